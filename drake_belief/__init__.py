@@ -1,0 +1,65 @@
+"""drake-belief: object and occupancy beliefs, fused on demand.
+
+The numpy core of drake-belief (never imports pydrake). See Wong, Kaelbling and
+Lozano-Perez, "Not Seeing Is Also Believing: Combining Object and Metric Spatial
+Information" (ICRA 2014).
+"""
+
+from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.errors import (
+    BeliefFileError,
+    CellOutOfGridError,
+    DrakeBeliefError,
+    FootprintOutOfGridError,
+    InconsistentEvidenceError,
+    InvalidGridError,
+    InvalidHypothesesError,
+    InvalidProbabilityError,
+    InvalidSensorDataError,
+)
+from drake_belief.footprints import (
+    box_footprint,
+    boxes_footprint,
+    cylinder_footprint,
+    pose_from_xyz_yaw,
+    segment_footprint,
+    sphere_footprint,
+    union_footprint,
+)
+from drake_belief.fusion import ObjectPosterior, Posterior, fuse
+from drake_belief.grid import (
+    OccupancyGrid,
+    SensorModel,
+    VoxelGrid,
+    logit,
+    probability_from_log_odds,
+)
+
+__all__ = [
+    "BeliefFileError",
+    "CellOutOfGridError",
+    "DrakeBeliefError",
+    "FootprintOutOfGridError",
+    "InconsistentEvidenceError",
+    "InvalidGridError",
+    "InvalidHypothesesError",
+    "InvalidProbabilityError",
+    "InvalidSensorDataError",
+    "ObjectBelief",
+    "ObjectPosterior",
+    "OccupancyGrid",
+    "Posterior",
+    "SensorModel",
+    "VoxelGrid",
+    "box_footprint",
+    "boxes_footprint",
+    "cylinder_footprint",
+    "entropy",
+    "fuse",
+    "logit",
+    "pose_from_xyz_yaw",
+    "probability_from_log_odds",
+    "segment_footprint",
+    "sphere_footprint",
+    "union_footprint",
+]

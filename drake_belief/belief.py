@@ -1,0 +1,278 @@
+"""Object beliefs: a finite set of hypotheses with footprints (the paper's object filter).
+
+Each hypothesis h of an object is a state (a type and a pose, or one sample of
+a continuous pose) with filter probability P(x = h | z) and a footprint J(h):
+the flat indices of the grid cells that the object occupies in that state. An
+empty footprint is a valid hypothesis: "the object is not in this region".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+
+from drake_belief.errors import FootprintOutOfGridError, InvalidHypothesesError
+from drake_belief.grid import VoxelGrid, check_flat_indices
+
+ArrayLike = np.typing.ArrayLike
+
+
+def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name: str) -> np.ndarray:
+    try:
+        values = np.array(probabilities, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidHypothesesError(f"{name} must be numbers, got {probabilities!r}") from None
+    if count is not None and values.shape[0] != count:
+        raise InvalidHypothesesError(f"{name} has {values.shape[0]} entries for {count} hypotheses")
+    if values.shape[0] == 0:
+        raise InvalidHypothesesError(f"{name} is empty: an object needs at least one hypothesis")
+    if np.any(np.isnan(values)):
+        raise InvalidHypothesesError(f"{name} contains NaN at hypothesis {int(np.argmax(np.isnan(values)))}")
+    if np.any(values < 0):
+        index = int(np.argmax(values < 0))
+        raise InvalidHypothesesError(f"{name} must be non-negative; got {values[index]!r} at hypothesis {index}")
+    if np.any(np.isinf(values)):
+        index = int(np.argmax(np.isinf(values)))
+        raise InvalidHypothesesError(f"{name} must be finite; got {values[index]!r} at hypothesis {index}")
+    total = float(values.sum())
+    if total <= 0.0:
+        raise InvalidHypothesesError(f"{name} are all zero: {values.tolist()[:8]}")
+    return values / total
+
+
+class ObjectBelief:
+    """The filter's distribution over one object's state, as weighted hypotheses.
+
+    Args:
+        footprints: one array of flat C-order cell indices per hypothesis
+            (duplicates are removed; an empty array means "not in the region").
+        probabilities: P(x = h | z) per hypothesis, non-negative, not all zero;
+            they are normalised.
+        labels: optional label per hypothesis (for example ``("L=3", 4)``); by
+            default the hypothesis index. Labels that are str, int, float, bool,
+            None or tuples / lists of these survive saving and loading.
+        name: the object's name (used in messages and files).
+        poses: optional (H, 4, 4) world poses X_WO of the hypotheses (the pose
+            samples of a continuous belief), carried through fusion.
+        types: optional (H,) int type index of each hypothesis, carried through fusion.
+        grid: if given, the footprints are checked against it now.
+
+    Raises:
+        InvalidHypothesesError: mismatched lengths, negative / NaN / all-zero probabilities.
+        FootprintOutOfGridError: with ``grid``: a footprint index outside the grid.
+    """
+
+    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types")
+
+    def __init__(
+        self,
+        footprints: Sequence[ArrayLike],
+        probabilities: ArrayLike,
+        labels: Sequence[Hashable] | None = None,
+        name: str | None = None,
+        poses: ArrayLike | None = None,
+        types: ArrayLike | None = None,
+        grid: VoxelGrid | None = None,
+    ):
+        footprint_list = list(footprints)
+        cleaned = []
+        for h, footprint in enumerate(footprint_list):
+            array = np.asarray(footprint)
+            if array.size == 0:
+                cleaned.append(np.zeros(0, dtype=np.int64))
+                continue
+            if not np.issubdtype(array.dtype, np.integer):
+                raise FootprintOutOfGridError(
+                    f"footprint of hypothesis {h} must hold integer cell indices, got dtype {array.dtype}"
+                )
+            array = np.unique(array.reshape(-1).astype(np.int64))
+            if array[0] < 0:
+                raise FootprintOutOfGridError(f"footprint of hypothesis {h} holds negative cell index {int(array[0])}")
+            cleaned.append(array)
+        sizes = np.array([a.shape[0] for a in cleaned], dtype=np.int64)
+        offsets = np.zeros(len(cleaned) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=offsets[1:])
+        indices = np.concatenate(cleaned) if cleaned else np.zeros(0, dtype=np.int64)
+        self._init_from_arrays(indices, offsets, probabilities, labels, name, poses, types, grid)
+
+    @classmethod
+    def from_flat(
+        cls,
+        footprint_indices: ArrayLike,
+        footprint_offsets: ArrayLike,
+        probabilities: ArrayLike,
+        labels: Sequence[Hashable] | None = None,
+        name: str | None = None,
+        poses: ArrayLike | None = None,
+        types: ArrayLike | None = None,
+        grid: VoxelGrid | None = None,
+    ) -> ObjectBelief:
+        """Build from the compressed layout: hypothesis h owns
+        ``footprint_indices[footprint_offsets[h]:footprint_offsets[h + 1]]``.
+
+        Each slice must already be sorted and free of duplicates (as
+        :func:`drake_belief.footprints` helpers return them); this is checked.
+        """
+        self = cls.__new__(cls)
+        indices = np.asarray(footprint_indices)
+        if indices.size and not np.issubdtype(indices.dtype, np.integer):
+            raise FootprintOutOfGridError(f"footprint indices must be integers, got dtype {indices.dtype}")
+        indices = indices.reshape(-1).astype(np.int64)
+        offsets = np.asarray(footprint_offsets).reshape(-1).astype(np.int64)
+        if offsets.shape[0] < 2 or offsets[0] != 0 or offsets[-1] != indices.shape[0] or np.any(np.diff(offsets) < 0):
+            raise InvalidHypothesesError(
+                f"footprint_offsets must rise from 0 to {indices.shape[0]}, got {offsets.tolist()[:8]}..."
+            )
+        if indices.size:
+            if indices.min() < 0:
+                raise FootprintOutOfGridError(f"footprint holds negative cell index {int(indices.min())}")
+            step = np.diff(indices)
+            starts = np.zeros(indices.shape[0], dtype=bool)
+            starts[offsets[:-1][offsets[:-1] < indices.shape[0]]] = True
+            if np.any((step <= 0) & ~starts[1:]):
+                raise InvalidHypothesesError("each footprint slice must be sorted without duplicates")
+        self._init_from_arrays(indices, offsets, probabilities, labels, name, poses, types, grid)
+        return self
+
+    def _init_from_arrays(self, indices, offsets, probabilities, labels, name, poses, types, grid):
+        count = offsets.shape[0] - 1
+        probability_array = _normalised_probabilities(probabilities, count, "hypothesis probabilities")
+        if labels is None:
+            label_tuple = tuple(range(count))
+        else:
+            label_tuple = tuple(labels)
+            if len(label_tuple) != count:
+                raise InvalidHypothesesError(f"labels has {len(label_tuple)} entries for {count} hypotheses")
+        if name is not None and not isinstance(name, str):
+            raise TypeError(f"name must be a str or None, got {name!r}")
+        pose_array = None
+        if poses is not None:
+            pose_array = np.array(poses, dtype=np.float64)
+            if pose_array.shape != (count, 4, 4) or not np.all(np.isfinite(pose_array)):
+                raise InvalidHypothesesError(
+                    f"poses must be a finite array of shape ({count}, 4, 4), got shape {pose_array.shape}"
+                )
+            pose_array.setflags(write=False)
+        type_array = None
+        if types is not None:
+            type_array = np.array(types).reshape(-1)
+            if type_array.shape != (count,) or (type_array.size and not np.issubdtype(type_array.dtype, np.integer)):
+                raise InvalidHypothesesError(f"types must be {count} integers, got {types!r}")
+            type_array = type_array.astype(np.int64)
+            type_array.setflags(write=False)
+        if grid is not None:
+            check_flat_indices(grid, indices, what="footprint cell index", error=FootprintOutOfGridError)
+        for array in (indices, offsets, probability_array):
+            array.setflags(write=False)
+        self._indices = indices
+        self._offsets = offsets
+        self._probabilities = probability_array
+        self._labels = label_tuple
+        self._name = name
+        self._poses = pose_array
+        self._types = type_array
+
+    # -- access --------------------------------------------------------------------
+    @property
+    def num_hypotheses(self) -> int:
+        return self._offsets.shape[0] - 1
+
+    def __len__(self) -> int:
+        return self.num_hypotheses
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        """Normalised P(x = h | z), read-only."""
+        return self._probabilities
+
+    @property
+    def labels(self) -> tuple:
+        return self._labels
+
+    @property
+    def name(self) -> str | None:
+        return self._name
+
+    @property
+    def poses(self) -> np.ndarray | None:
+        """(H, 4, 4) poses of the hypotheses, if given."""
+        return self._poses
+
+    @property
+    def types(self) -> np.ndarray | None:
+        """(H,) type index of the hypotheses, if given."""
+        return self._types
+
+    @property
+    def footprint_indices(self) -> np.ndarray:
+        """All footprints concatenated (read-only); see :attr:`footprint_offsets`."""
+        return self._indices
+
+    @property
+    def footprint_offsets(self) -> np.ndarray:
+        """(H + 1,) offsets: hypothesis h owns ``footprint_indices[offsets[h]:offsets[h+1]]``."""
+        return self._offsets
+
+    @property
+    def footprint_sizes(self) -> np.ndarray:
+        return np.diff(self._offsets)
+
+    def footprint(self, hypothesis: int) -> np.ndarray:
+        """Sorted flat cell indices of one hypothesis (read-only)."""
+        if not -self.num_hypotheses <= hypothesis < self.num_hypotheses:
+            raise IndexError(f"hypothesis {hypothesis} out of range for {self.num_hypotheses} hypotheses")
+        hypothesis %= self.num_hypotheses
+        return self._indices[self._offsets[hypothesis] : self._offsets[hypothesis + 1]]
+
+    @property
+    def footprints(self) -> list[np.ndarray]:
+        return [self.footprint(h) for h in range(self.num_hypotheses)]
+
+    def hypothesis_of_entry(self) -> np.ndarray:
+        """(len(footprint_indices),) the hypothesis each footprint entry belongs to."""
+        return np.repeat(np.arange(self.num_hypotheses), self.footprint_sizes)
+
+    def cells(self) -> np.ndarray:
+        """Sorted union of all footprints: every cell this object can occupy."""
+        return np.unique(self._indices)
+
+    def check_grid(self, grid: VoxelGrid) -> None:
+        """Raise FootprintOutOfGridError if a footprint index is not a cell of ``grid``."""
+        where = f" of object {self._name!r}" if self._name is not None else ""
+        check_flat_indices(grid, self._indices, what=f"footprint cell index{where}", error=FootprintOutOfGridError)
+
+    def display_name(self, index: int) -> str:
+        return self._name if self._name is not None else str(index)
+
+    def __repr__(self) -> str:
+        return (
+            f"ObjectBelief(name={self._name!r}, hypotheses={self.num_hypotheses}, "
+            f"cells={int(self._indices.shape[0])})"
+        )
+
+    def equals(self, other: ObjectBelief) -> bool:
+        """Exact equality of every field (used to check save / load round trips)."""
+        def same_optional(a, b):
+            return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+        return (
+            isinstance(other, ObjectBelief)
+            and self._name == other._name
+            and self._labels == other._labels
+            and np.array_equal(self._indices, other._indices)
+            and np.array_equal(self._offsets, other._offsets)
+            and np.array_equal(self._probabilities, other._probabilities)
+            and same_optional(self._poses, other._poses)
+            and same_optional(self._types, other._types)
+        )
+
+
+def entropy(probabilities: ArrayLike) -> float:
+    """Shannon entropy in nats of a discrete distribution."""
+    values = np.asarray(probabilities, dtype=np.float64)
+    values = values[values > 0]
+    return float(-(values * np.log(values)).sum()) if values.size else 0.0
+
+
+__all__ = ["ObjectBelief", "entropy"]

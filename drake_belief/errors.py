@@ -1,0 +1,62 @@
+"""Exception types of drake-belief.
+
+Every bad value raises a subclass of both :class:`DrakeBeliefError` and
+:class:`ValueError`, with a message that names the offending value. A failed
+call never changes the state of the object it was called on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+class DrakeBeliefError(Exception):
+    """Base class of every exception that drake-belief raises on purpose."""
+
+
+class InvalidGridError(DrakeBeliefError, ValueError):
+    """A voxel grid with no cells, a non-positive resolution or a bad origin."""
+
+
+class InvalidProbabilityError(DrakeBeliefError, ValueError):
+    """A probability that is NaN or outside [0, 1], or a prior of 0 or 1."""
+
+
+class InvalidHypothesesError(DrakeBeliefError, ValueError):
+    """Hypothesis probabilities that are negative, NaN or all zero, or mismatched lists."""
+
+
+class CellOutOfGridError(DrakeBeliefError, IndexError, ValueError):
+    """A cell index (flat or 3-D) that is not a cell of the grid."""
+
+
+class FootprintOutOfGridError(CellOutOfGridError):
+    """A footprint holds a cell index that is not a cell of the grid."""
+
+
+class InvalidSensorDataError(DrakeBeliefError, ValueError):
+    """Sensor input (points, depth image, intrinsics, pose) of the wrong shape or value."""
+
+
+class BeliefFileError(DrakeBeliefError, ValueError):
+    """A belief file that is not one drake-belief wrote, or that is damaged."""
+
+
+class InconsistentEvidenceError(DrakeBeliefError):
+    """The evidence rules out every joint hypothesis of some objects.
+
+    Attributes:
+        object_indices: indices (into the list given to ``fuse``) of the objects involved.
+        object_names: their names (the index as a string for unnamed objects).
+    """
+
+    def __init__(self, object_indices: Sequence[int], object_names: Sequence[str], detail: str = ""):
+        self.object_indices = tuple(int(i) for i in object_indices)
+        self.object_names = tuple(object_names)
+        message = (
+            "the evidence rules out every joint hypothesis of object(s) "
+            + ", ".join(f"{name!r} (index {i})" for i, name in zip(self.object_indices, self.object_names))
+        )
+        if detail:
+            message += f": {detail}"
+        super().__init__(message)

@@ -1,0 +1,132 @@
+"""Footprints: the grid cells an object occupies in a given state.
+
+A cell belongs to a shape's footprint when the cell's centre lies inside the
+shape (boundary included, up to ``_TOLERANCE`` to absorb rounding of rotated
+poses). Cells of the shape outside the grid are dropped: the grid holds no
+evidence there, and a cell outside every footprint contributes a factor of 1 to
+fusion. All helpers return sorted, duplicate-free int64 flat indices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from drake_belief.errors import InvalidGridError
+from drake_belief.grid import VoxelGrid
+
+ArrayLike = np.typing.ArrayLike
+
+_TOLERANCE = 1e-9
+
+
+def _as_pose(X_WB: ArrayLike | None, name: str = "X_WB") -> np.ndarray:
+    if X_WB is None:
+        return np.eye(4)
+    pose = np.asarray(X_WB, dtype=np.float64)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"{name} must be a finite 4x4 homogeneous transform, got shape {pose.shape}")
+    return pose
+
+
+def _positive_vector(values: ArrayLike, count: int, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64).reshape(-1)
+    if array.shape != (count,) or not np.all(np.isfinite(array)) or np.any(array <= 0):
+        raise ValueError(f"{name} must be {count} positive finite numbers, got {values!r}")
+    return array
+
+
+def _candidate_cells(grid: VoxelGrid, lower: np.ndarray, upper: np.ndarray):
+    """Flat indices and centres of the cells whose centres lie in a world AABB."""
+    begin, end = grid.index_range_of_box(lower, upper)
+    if np.any(end <= begin):
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    axes = [np.arange(b, e) for b, e in zip(begin, end)]
+    ijk = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    flat = np.ravel_multi_index(ijk.T, grid.shape).astype(np.int64)
+    return flat, grid.cell_center(ijk)
+
+
+def _world_aabb(X_WB: np.ndarray, half_extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    radius = np.abs(X_WB[:3, :3]) @ half_extents
+    return X_WB[:3, 3] - radius, X_WB[:3, 3] + radius
+
+
+def _to_body(X_WB: np.ndarray, points_W: np.ndarray) -> np.ndarray:
+    return (points_W - X_WB[:3, 3]) @ X_WB[:3, :3]
+
+
+def box_footprint(grid: VoxelGrid, size: ArrayLike, X_WB: ArrayLike | None = None) -> np.ndarray:
+    """Cells whose centres lie in a box of full edge lengths ``size`` centred at X_WB.
+
+    With X_WB None (or a pure translation) the box is axis-aligned; any rotation works.
+    """
+    pose = _as_pose(X_WB)
+    half = _positive_vector(size, 3, "box size") / 2.0
+    flat, centres = _candidate_cells(grid, *_world_aabb(pose, half))
+    inside = np.all(np.abs(_to_body(pose, centres)) <= half + _TOLERANCE, axis=1)
+    return flat[inside]
+
+
+def cylinder_footprint(grid: VoxelGrid, radius: float, length: float, X_WB: ArrayLike | None = None) -> np.ndarray:
+    """Cells whose centres lie in a cylinder (axis = body z, centred at X_WB)."""
+    pose = _as_pose(X_WB)
+    radius_value, length_value = _positive_vector([radius, length], 2, "cylinder radius and length")
+    half = np.array([radius_value, radius_value, length_value / 2.0])
+    flat, centres = _candidate_cells(grid, *_world_aabb(pose, half))
+    body = _to_body(pose, centres)
+    inside = (np.hypot(body[:, 0], body[:, 1]) <= radius_value + _TOLERANCE) & (
+        np.abs(body[:, 2]) <= length_value / 2.0 + _TOLERANCE
+    )
+    return flat[inside]
+
+
+def sphere_footprint(grid: VoxelGrid, radius: float, center: ArrayLike) -> np.ndarray:
+    """Cells whose centres lie in a ball."""
+    (radius_value,) = _positive_vector([radius], 1, "sphere radius")
+    centre = np.asarray(center, dtype=np.float64).reshape(-1)
+    if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+        raise ValueError(f"sphere center must be three finite numbers, got {center!r}")
+    flat, centres = _candidate_cells(grid, centre - radius_value, centre + radius_value)
+    inside = np.linalg.norm(centres - centre, axis=1) <= radius_value + _TOLERANCE
+    return flat[inside]
+
+
+def segment_footprint(grid: VoxelGrid, start: int, length: int) -> np.ndarray:
+    """Cells ``start, ..., start + length - 1`` of a 1-D world (shape (C, 1, 1)), 0-based.
+
+    This is the paper's 1-D object of length L at position x. Cells past the
+    end of the world are dropped, like any footprint.
+    """
+    if grid.shape[1:] != (1, 1):
+        raise InvalidGridError(f"segment_footprint needs a 1-D grid of shape (C, 1, 1), got {grid.shape}")
+    if int(length) != length or length < 0:
+        raise ValueError(f"segment length must be a non-negative integer, got {length!r}")
+    if int(start) != start:
+        raise ValueError(f"segment start must be an integer, got {start!r}")
+    cells = np.arange(int(start), int(start) + int(length), dtype=np.int64)
+    return cells[(cells >= 0) & (cells < grid.shape[0])]
+
+
+def union_footprint(*footprints: ArrayLike) -> np.ndarray:
+    """Union of footprints (a compound shape such as a train of several cars)."""
+    if not footprints:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1) for f in footprints]))
+
+
+def boxes_footprint(
+    grid: VoxelGrid, sizes: Sequence[ArrayLike], X_OBs: Sequence[ArrayLike], X_WO: ArrayLike
+) -> np.ndarray:
+    """Footprint of an object made of boxes: box k has ``sizes[k]`` at ``X_WO @ X_OBs[k]``."""
+    pose = _as_pose(X_WO, "X_WO")
+    if len(sizes) != len(X_OBs):
+        raise ValueError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
+    return union_footprint(*(box_footprint(grid, s, pose @ _as_pose(X, "X_OB")) for s, X in zip(sizes, X_OBs)))
+
+
+def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
+    """4x4 pose with translation (x, y, z) and a rotation by ``yaw`` about z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])

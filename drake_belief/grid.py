@@ -1,0 +1,521 @@
+"""Voxel grids and the occupancy grid (the paper's metric filter, Sec. III).
+
+A :class:`VoxelGrid` is the index math of a dense axis-aligned grid: ``shape``
+cells of edge ``resolution`` whose lowest corner is ``origin``. Cell ``(i, j, k)``
+spans ``origin + [i, i+1) * resolution`` along x (and likewise y, z), so when the
+origin is a multiple of the resolution the cell boundaries are OctoMap's
+(OctoMap keys are ``floor(coordinate / resolution)``). Flat indices are C-order
+over ``shape``; a 1-D world of the paper is ``shape=(C, 1, 1)`` and its flat index
+is the cell number.
+
+An :class:`OccupancyGrid` stores per-cell log-odds (float32, as OctoMap), which
+cells were ever observed, and which cells the robot swept without contact.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_belief.errors import (
+    CellOutOfGridError,
+    InvalidGridError,
+    InvalidProbabilityError,
+)
+
+ArrayLike = np.typing.ArrayLike
+
+
+def logit(probability: float) -> float:
+    """Log-odds log(p / (1 - p)) of a probability (+-inf at 1 and 0)."""
+    if probability <= 0.0:
+        return -math.inf
+    if probability >= 1.0:
+        return math.inf
+    return math.log(probability / (1.0 - probability))
+
+
+def probability_from_log_odds(log_odds: ArrayLike) -> np.ndarray:
+    """Inverse of :func:`logit`, elementwise, in float64 (exact at +-inf)."""
+    values = np.asarray(log_odds, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-values))
+
+
+class VoxelGrid:
+    """A dense axis-aligned voxel grid: shape, resolution and lowest corner.
+
+    Args:
+        shape: number of cells along x, y and z (three positive integers).
+        resolution: cell edge length in metres (positive, finite).
+        origin: the lowest corner of cell (0, 0, 0), in the world frame.
+
+    Raises:
+        InvalidGridError: a shape with zero cells or not of three integers, a
+            non-positive or non-finite resolution, a non-finite origin.
+    """
+
+    __slots__ = ("_shape", "_resolution", "_origin")
+
+    def __init__(
+        self,
+        shape: Sequence[int],
+        resolution: float,
+        origin: Sequence[float] = (0.0, 0.0, 0.0),
+    ):
+        try:
+            shape_tuple = tuple(int(n) for n in shape)
+            if any(int(n) != n for n in shape):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise InvalidGridError(f"grid shape must be three integers, got {shape!r}") from None
+        if len(shape_tuple) != 3:
+            raise InvalidGridError(f"grid shape must have three entries (x, y, z), got {shape!r}")
+        if any(n <= 0 for n in shape_tuple):
+            raise InvalidGridError(f"grid shape {shape_tuple!r} has zero cells; every entry must be >= 1")
+        try:
+            resolution_value = float(resolution)
+        except (TypeError, ValueError):
+            raise InvalidGridError(f"grid resolution must be a number, got {resolution!r}") from None
+        if not math.isfinite(resolution_value) or resolution_value <= 0.0:
+            raise InvalidGridError(f"grid resolution must be positive and finite, got {resolution!r}")
+        origin_array = np.array(origin, dtype=np.float64).reshape(-1)
+        if origin_array.shape != (3,) or not np.all(np.isfinite(origin_array)):
+            raise InvalidGridError(f"grid origin must be three finite numbers, got {origin!r}")
+        origin_array.setflags(write=False)
+        self._shape = shape_tuple
+        self._resolution = resolution_value
+        self._origin = origin_array
+
+    # -- basic properties --------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Cells along x, y, z."""
+        return self._shape
+
+    @property
+    def resolution(self) -> float:
+        """Cell edge length in metres."""
+        return self._resolution
+
+    @property
+    def origin(self) -> np.ndarray:
+        """Lowest corner of cell (0, 0, 0) (read-only array of 3)."""
+        return self._origin
+
+    @property
+    def num_cells(self) -> int:
+        """Total number of cells."""
+        return self._shape[0] * self._shape[1] * self._shape[2]
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lowest corner of the grid (same as ``origin``)."""
+        return self._origin.copy()
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Highest corner of the grid."""
+        return self._origin + np.array(self._shape, dtype=np.float64) * self._resolution
+
+    def __repr__(self) -> str:
+        return (
+            f"VoxelGrid(shape={self._shape}, resolution={self._resolution!r}, "
+            f"origin={tuple(float(v) for v in self._origin)})"
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, VoxelGrid):
+            return NotImplemented
+        return (
+            self._shape == other._shape
+            and self._resolution == other._resolution
+            and bool(np.array_equal(self._origin, other._origin))
+        )
+
+    def __hash__(self) -> int:
+        return hash((self._shape, self._resolution, tuple(self._origin.tolist())))
+
+    def to_dict(self) -> dict:
+        """A JSON-compatible description; :meth:`from_dict` restores it exactly."""
+        return {
+            "shape": list(self._shape),
+            "resolution": self._resolution,
+            "origin": [float(v) for v in self._origin],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> VoxelGrid:
+        """Inverse of :meth:`to_dict`."""
+        return cls(shape=data["shape"], resolution=data["resolution"], origin=data["origin"])
+
+    # -- index math ----------------------------------------------------------
+    def point_to_index(self, points: ArrayLike) -> np.ndarray:
+        """3-D cell index (int64, shape (N, 3)) of each point; not bounds-checked.
+
+        Points on a boundary between two cells belong to the higher cell (floor).
+        Use :meth:`contains_index` or :meth:`point_to_flat_index` to check bounds.
+        """
+        points_array = _as_points(points, "points")
+        return np.floor((points_array - self._origin) / self._resolution).astype(np.int64)
+
+    def contains_index(self, indices: ArrayLike) -> np.ndarray:
+        """Bool array (N,): is each 3-D index a cell of the grid."""
+        index_array = np.asarray(indices).reshape(-1, 3)
+        shape = np.array(self._shape)
+        return np.all((index_array >= 0) & (index_array < shape), axis=1)
+
+    def contains_point(self, points: ArrayLike) -> np.ndarray:
+        """Bool array (N,): does each point lie in a cell of the grid (NaN: False)."""
+        points_array = _as_points(points, "points")
+        relative = (points_array - self._origin) / self._resolution
+        with np.errstate(invalid="ignore"):
+            inside = (relative >= 0) & (relative < np.array(self._shape))
+        return np.all(inside, axis=1)
+
+    def point_to_flat_index(self, points: ArrayLike) -> np.ndarray:
+        """Flat index of each point's cell, or -1 where the point is outside the grid."""
+        points_array = _as_points(points, "points")
+        inside = self.contains_point(points_array)
+        flat = np.full(points_array.shape[0], -1, dtype=np.int64)
+        if np.any(inside):
+            flat[inside] = self.flat_index(self.point_to_index(points_array[inside]))
+        return flat
+
+    def flat_index(self, indices: ArrayLike) -> np.ndarray:
+        """Flat C-order index (int64, shape (N,)) of each 3-D index.
+
+        Raises:
+            CellOutOfGridError: an index outside the grid (the message names it).
+        """
+        index_array = np.asarray(indices)
+        if index_array.size and not np.issubdtype(index_array.dtype, np.integer):
+            raise CellOutOfGridError(f"cell indices must be integers, got dtype {index_array.dtype}")
+        index_array = index_array.reshape(-1, 3).astype(np.int64)
+        inside = self.contains_index(index_array)
+        if not np.all(inside):
+            bad = index_array[~inside][0]
+            raise CellOutOfGridError(f"cell index {tuple(int(v) for v in bad)} is outside grid shape {self._shape}")
+        return np.ravel_multi_index(index_array.T, self._shape).astype(np.int64)
+
+    def grid_index(self, flat_indices: ArrayLike) -> np.ndarray:
+        """3-D index (int64, shape (N, 3)) of each flat index.
+
+        Raises:
+            CellOutOfGridError: a flat index outside ``[0, num_cells)``.
+        """
+        flat = check_flat_indices(self, flat_indices, what="flat index")
+        return np.stack(np.unravel_index(flat, self._shape), axis=1).astype(np.int64)
+
+    def cell_center(self, indices: ArrayLike) -> np.ndarray:
+        """Centre (float64, shape (N, 3)) of each 3-D cell index (not bounds-checked)."""
+        index_array = np.asarray(indices, dtype=np.float64).reshape(-1, 3)
+        return self._origin + (index_array + 0.5) * self._resolution
+
+    def flat_cell_center(self, flat_indices: ArrayLike) -> np.ndarray:
+        """Centre (shape (N, 3)) of each flat cell index."""
+        return self.cell_center(self.grid_index(flat_indices))
+
+    def cell_centers(self) -> np.ndarray:
+        """Centres of all cells, shape ``shape + (3,)``."""
+        axes = [self._origin[a] + (np.arange(n) + 0.5) * self._resolution for a, n in enumerate(self._shape)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+    def index_range_of_box(self, lower: ArrayLike, upper: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Index bounds ``[begin, end)`` of the cells whose centres may lie in a world box.
+
+        The result is clipped to the grid; ``end <= begin`` on an axis means no cell.
+        """
+        lower_array = np.asarray(lower, dtype=np.float64)
+        upper_array = np.asarray(upper, dtype=np.float64)
+        begin = np.ceil((lower_array - self._origin) / self._resolution - 0.5 - 1e-9).astype(np.int64)
+        end = np.floor((upper_array - self._origin) / self._resolution - 0.5 + 1e-9).astype(np.int64) + 1
+        begin = np.clip(begin, 0, np.array(self._shape))
+        end = np.clip(end, 0, np.array(self._shape))
+        return begin, end
+
+
+def _as_points(points: ArrayLike, name: str) -> np.ndarray:
+    array = np.asarray(points, dtype=np.float64)
+    if array.ndim == 1 and array.shape[0] == 3:
+        array = array.reshape(1, 3)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {array.shape}")
+    return array
+
+
+def check_flat_indices(grid: VoxelGrid, flat_indices: ArrayLike, what: str = "cell index",
+                       error: type[CellOutOfGridError] = CellOutOfGridError) -> np.ndarray:
+    """Validate flat cell indices against a grid and return them as int64 (1-D).
+
+    Raises:
+        CellOutOfGridError (or ``error``): a non-integer array, or an index
+            outside ``[0, grid.num_cells)``; the message names the first bad one.
+    """
+    array = np.asarray(flat_indices)
+    if array.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if not np.issubdtype(array.dtype, np.integer):
+        raise error(f"{what}s must be integers, got dtype {array.dtype}")
+    array = array.reshape(-1).astype(np.int64)
+    bad = (array < 0) | (array >= grid.num_cells)
+    if np.any(bad):
+        raise error(
+            f"{what} {int(array[bad][0])} is outside the grid of {grid.num_cells} cells (shape {grid.shape})"
+        )
+    return array
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Inverse sensor model of OctoMap, stored as probabilities with log-odds accessors.
+
+    Defaults are OctoMap's: ``prob_hit = 0.7`` (log-odds 0.85), ``prob_miss = 0.4``
+    (-0.41), ``clamping_min = 0.1192`` (-2.0), ``clamping_max = 0.971`` (3.5).
+    """
+
+    prob_hit: float = 0.7  # log-odds 0.847
+    prob_miss: float = 0.4  # log-odds -0.405
+    clamping_min: float = 0.1192  # log-odds -2.0
+    clamping_max: float = 0.971  # log-odds 3.5
+
+    def __post_init__(self):
+        for name in ("prob_hit", "prob_miss", "clamping_min", "clamping_max"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0.0 < float(value) < 1.0:
+                raise InvalidProbabilityError(f"SensorModel.{name} must be in (0, 1), got {value!r}")
+        if not self.prob_hit > 0.5:
+            raise InvalidProbabilityError(f"SensorModel.prob_hit must be > 0.5, got {self.prob_hit!r}")
+        if not self.prob_miss < 0.5:
+            raise InvalidProbabilityError(f"SensorModel.prob_miss must be < 0.5, got {self.prob_miss!r}")
+        if not self.clamping_min < self.clamping_max:
+            raise InvalidProbabilityError(
+                f"SensorModel.clamping_min {self.clamping_min!r} must be below clamping_max {self.clamping_max!r}"
+            )
+
+    # Log-odds are float32 like OctoMap's, so updates round exactly as OctoMap's do.
+    @property
+    def hit_log_odds(self) -> np.float32:
+        return np.float32(logit(self.prob_hit))
+
+    @property
+    def miss_log_odds(self) -> np.float32:
+        return np.float32(logit(self.prob_miss))
+
+    @property
+    def clamping_min_log_odds(self) -> np.float32:
+        return np.float32(logit(self.clamping_min))
+
+    @property
+    def clamping_max_log_odds(self) -> np.float32:
+        return np.float32(logit(self.clamping_max))
+
+
+def _validate_probability_array(values: ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64)
+    if array.shape != shape:
+        raise InvalidProbabilityError(f"{name} must have shape {shape}, got {array.shape}")
+    bad = ~((array >= 0.0) & (array <= 1.0))  # NaN fails both comparisons
+    if np.any(bad):
+        where = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise InvalidProbabilityError(f"{name} must lie in [0, 1]; got {array[where]!r} at cell {where}")
+    return array
+
+
+def _validate_prior(prior: float, name: str = "prior") -> float:
+    try:
+        value = float(prior)
+    except (TypeError, ValueError):
+        raise InvalidProbabilityError(f"{name} must be a number in (0, 1), got {prior!r}") from None
+    if not 0.0 < value < 1.0:  # also rejects NaN
+        raise InvalidProbabilityError(f"{name} must be strictly between 0 and 1, got {prior!r}")
+    return value
+
+
+class OccupancyGrid:
+    """Per-cell occupancy log-odds with an observed mask and a swept mask.
+
+    This is the metric filter of the paper: every cell starts at the prior psi
+    and is updated independently. ``log_odds`` holds log(p / (1 - p)) in float32
+    (OctoMap's precision). ``observed`` records cells that were ever updated, so
+    "unknown" differs from "at the prior". ``swept`` records cells that the
+    robot's body occupied without contact (Sec. VI-C); fusion treats them as
+    observed empty with occupancy ``swept_occupancy``.
+
+    Args:
+        grid: the voxel grid.
+        prior: psi, the prior probability that a cell holds stuff, in (0, 1).
+        sensor_model: OctoMap-style hit / miss / clamping parameters.
+        swept_occupancy: occupancy that fusion uses for swept cells, in (0, 1);
+            small but not 0 so that a slightly wrong robot model cannot make the
+            belief inconsistent.
+
+    Raises:
+        InvalidProbabilityError: a prior of 0 or 1 (or NaN), a swept occupancy outside (0, 1).
+    """
+
+    def __init__(
+        self,
+        grid: VoxelGrid,
+        prior: float = 0.5,
+        sensor_model: SensorModel | None = None,
+        swept_occupancy: float = 0.001,
+    ):
+        if not isinstance(grid, VoxelGrid):
+            raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+        self._grid = grid
+        self._prior = _validate_prior(prior)
+        self._swept_occupancy = _validate_prior(swept_occupancy, "swept_occupancy")
+        self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
+        if not isinstance(self._sensor_model, SensorModel):
+            raise TypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
+        self._log_odds = np.full(grid.shape, self.prior_log_odds, dtype=np.float32)
+        self._observed = np.zeros(grid.shape, dtype=bool)
+        self._swept = np.zeros(grid.shape, dtype=bool)
+
+    # -- parameters ------------------------------------------------------------
+    @property
+    def grid(self) -> VoxelGrid:
+        return self._grid
+
+    @property
+    def prior(self) -> float:
+        """psi, as given."""
+        return self._prior
+
+    @property
+    def prior_log_odds(self) -> np.float32:
+        """logit(psi) in the grid's float32 precision: the value of an untouched cell."""
+        return np.float32(logit(self._prior))
+
+    @property
+    def effective_prior(self) -> float:
+        """psi as the grid stores it (float32 log-odds): the value fusion divides by."""
+        return float(probability_from_log_odds(self.prior_log_odds))
+
+    @property
+    def sensor_model(self) -> SensorModel:
+        return self._sensor_model
+
+    @property
+    def swept_occupancy(self) -> float:
+        return self._swept_occupancy
+
+    # -- state (read-only views; change it through the methods) ------------------
+    @property
+    def log_odds(self) -> np.ndarray:
+        """float32 array of ``grid.shape`` (read-only view)."""
+        return _read_only(self._log_odds)
+
+    @property
+    def observed(self) -> np.ndarray:
+        """bool array of ``grid.shape``: has the cell ever been updated (read-only view)."""
+        return _read_only(self._observed)
+
+    @property
+    def swept(self) -> np.ndarray:
+        """bool array of ``grid.shape``: swept by the robot without contact (read-only view)."""
+        return _read_only(self._swept)
+
+    def probabilities(self) -> np.ndarray:
+        """P(m_j occupied | w_j) for every cell, float64 array of ``grid.shape``."""
+        return probability_from_log_odds(self._log_odds)
+
+    def fusion_probabilities(self) -> np.ndarray:
+        """The p_j that fusion uses: :meth:`probabilities`, with swept cells at ``swept_occupancy``."""
+        probabilities = self.probabilities()
+        probabilities[self._swept] = self._swept_occupancy
+        return probabilities
+
+    # -- setting state -----------------------------------------------------------
+    def set_probabilities(self, probabilities: ArrayLike, observed: ArrayLike | None = None) -> None:
+        """Set P(m_j occupied | w_j) of every cell directly (no clamping).
+
+        Args:
+            probabilities: array of ``grid.shape`` in [0, 1]; 0 and 1 are allowed
+                and mean certainly free / occupied.
+            observed: bool array of ``grid.shape``; by default every cell whose
+                value differs from the prior counts as observed.
+
+        Raises:
+            InvalidProbabilityError: wrong shape, NaN or a value outside [0, 1]
+                (the grid is left unchanged).
+        """
+        values = _validate_probability_array(probabilities, self._grid.shape, "probabilities")
+        with np.errstate(divide="ignore"):
+            log_odds = (np.log(values) - np.log1p(-values)).astype(np.float32)
+        observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
+        if observed_mask is None:
+            observed_mask = log_odds != self.prior_log_odds
+        self._log_odds = log_odds
+        self._observed = observed_mask
+
+    def set_log_odds(self, log_odds: ArrayLike, observed: ArrayLike | None = None) -> None:
+        """Set the log-odds of every cell directly (float32; +-inf allowed, NaN not).
+
+        Raises:
+            InvalidProbabilityError: wrong shape or NaN (the grid is left unchanged).
+        """
+        array = np.asarray(log_odds, dtype=np.float32)
+        if array.shape != self._grid.shape:
+            raise InvalidProbabilityError(f"log_odds must have shape {self._grid.shape}, got {array.shape}")
+        if np.any(np.isnan(array)):
+            where = tuple(int(v) for v in np.argwhere(np.isnan(array))[0])
+            raise InvalidProbabilityError(f"log_odds must not be NaN; got NaN at cell {where}")
+        observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
+        if observed_mask is None:
+            observed_mask = self._observed | (array != self.prior_log_odds)
+        self._log_odds = array.copy()
+        self._observed = observed_mask
+
+    def mark_swept(self, mask: ArrayLike) -> None:
+        """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
+        swept = self._validate_mask(mask, "swept mask")
+        self._swept = self._swept | swept
+
+    def set_swept(self, mask: ArrayLike) -> None:
+        """Replace the swept mask (bool array of ``grid.shape``)."""
+        self._swept = self._validate_mask(mask, "swept mask").copy()
+
+    def reset(self) -> None:
+        """Forget all evidence: every cell back at the prior, unobserved, unswept."""
+        self._log_odds = np.full(self._grid.shape, self.prior_log_odds, dtype=np.float32)
+        self._observed = np.zeros(self._grid.shape, dtype=bool)
+        self._swept = np.zeros(self._grid.shape, dtype=bool)
+
+    def copy(self) -> OccupancyGrid:
+        """An independent copy (state arrays are copied)."""
+        other = OccupancyGrid(self._grid, self._prior, self._sensor_model, self._swept_occupancy)
+        other._log_odds = self._log_odds.copy()
+        other._observed = self._observed.copy()
+        other._swept = self._swept.copy()
+        return other
+
+    def _replace_state(self, log_odds: np.ndarray, observed: np.ndarray, swept: np.ndarray) -> None:
+        """Install already-validated state arrays (used by integration and loading)."""
+        self._log_odds = log_odds
+        self._observed = observed
+        self._swept = swept
+
+    def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
+        array = np.asarray(mask)
+        if array.shape != self._grid.shape:
+            raise ValueError(f"{name} must have shape {self._grid.shape}, got {array.shape}")
+        if array.dtype != np.bool_:
+            raise ValueError(f"{name} must be a bool array, got dtype {array.dtype}")
+        return array.copy()
+
+    def __repr__(self) -> str:
+        return (
+            f"OccupancyGrid({self._grid!r}, prior={self._prior!r}, "
+            f"observed_cells={int(self._observed.sum())}, swept_cells={int(self._swept.sum())})"
+        )
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.setflags(write=False)
+    return view
