@@ -34,6 +34,7 @@ from drake_belief.grid import (
     logit,
     probability_from_log_odds,
 )
+from drake_belief.io import SavedBelief, load_belief, save_belief
 
 __all__ = [
     "BeliefFileError",
@@ -49,6 +50,7 @@ __all__ = [
     "ObjectPosterior",
     "OccupancyGrid",
     "Posterior",
+    "SavedBelief",
     "SensorModel",
     "VoxelGrid",
     "box_footprint",
@@ -56,9 +58,11 @@ __all__ = [
     "cylinder_footprint",
     "entropy",
     "fuse",
+    "load_belief",
     "logit",
     "pose_from_xyz_yaw",
     "probability_from_log_odds",
+    "save_belief",
     "segment_footprint",
     "sphere_footprint",
     "union_footprint",

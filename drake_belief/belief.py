@@ -38,7 +38,8 @@ def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name:
     total = float(values.sum())
     if total <= 0.0:
         raise InvalidHypothesesError(f"{name} are all zero: {values.tolist()[:8]}")
-    return values / total
+    # Already-normalised input (for example a loaded file) is kept bit for bit.
+    return values if abs(total - 1.0) <= 1e-12 else values / total
 
 
 class ObjectBelief:

@@ -1,0 +1,114 @@
+"""``fuse`` against the brute-force enumeration of the generative model."""
+
+import numpy as np
+import pytest
+from fusion_reference import brute_force_posterior
+
+from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse, segment_footprint
+
+
+def random_world(rng, cells, objects):
+    grid = VoxelGrid((cells, 1, 1), 1.0)
+    psi = float(rng.uniform(0.1, 0.6))
+    occupancy = OccupancyGrid(grid, prior=psi)
+    p = np.full(cells, psi)
+    observed = rng.random(cells) < 0.6
+    p[observed] = rng.uniform(0.02, 0.98, size=int(observed.sum()))
+    if rng.random() < 0.3:
+        p[rng.integers(cells)] = 0.0  # a cell seen certainly free
+    occupancy.set_probabilities(p.reshape(grid.shape))
+    beliefs = []
+    for index in range(objects):
+        footprints, labels = [], []
+        for length in rng.choice([1, 2, 3], size=int(rng.integers(1, 3)), replace=False):
+            for start in range(0, cells - int(length) + 1):
+                footprints.append(segment_footprint(grid, start, int(length)))
+                labels.append((f"L={length}", start))
+        if rng.random() < 0.3:
+            footprints.append(np.zeros(0, dtype=np.int64))  # "not in this region"
+            labels.append("absent")
+        probabilities = rng.random(len(footprints)) + 0.05
+        beliefs.append(ObjectBelief(footprints, probabilities, labels=labels, name=f"object{index}"))
+    return grid, occupancy, beliefs
+
+
+@pytest.mark.parametrize("objects", [1, 2])
+@pytest.mark.parametrize("seed", range(12))
+def test_fuse_matches_brute_force(seed, objects):
+    rng = np.random.default_rng(1000 * objects + seed)
+    cells = 6 if objects == 2 else 7
+    grid, occupancy, beliefs = random_world(rng, cells, objects)
+    # The reference takes the grid's stored values, so only fusion is compared.
+    p = occupancy.fusion_probabilities().reshape(-1)
+    psi = occupancy.effective_prior
+    reference = brute_force_posterior(
+        [[set(f.tolist()) for f in b.footprints] for b in beliefs], [b.probabilities for b in beliefs], p, psi
+    )
+    posterior = fuse(beliefs, occupancy)
+    for i in range(objects):
+        np.testing.assert_allclose(posterior.objects[i].probabilities, reference["marginals"][i], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(posterior.overlap(i).reshape(-1), reference["overlap"][i], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(posterior.occupancy.reshape(-1), reference["occupancy"], atol=1e-9, rtol=0)
+    if objects == 2:
+        np.testing.assert_allclose(posterior.joint(0, 1), reference["joint01"], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(posterior.joint(1, 0), reference["joint01"].T, atol=1e-9, rtol=0)
+
+
+def test_sampled_group_approximates_exact_enumeration():
+    rng = np.random.default_rng(7)
+    grid, occupancy, beliefs = random_world(rng, 7, 2)
+    exact = fuse(beliefs, occupancy)
+    assert exact.sampled_groups == []
+    sampled = fuse(beliefs, occupancy, max_joint_hypotheses=1, num_joint_samples=200_000, rng=3)
+    assert sampled.sampled_groups == [(0, 1)]
+    for i in range(2):
+        np.testing.assert_allclose(sampled.objects[i].probabilities, exact.objects[i].probabilities, atol=0.01)
+    np.testing.assert_allclose(sampled.joint(0, 1), exact.joint(0, 1), atol=0.01)
+    np.testing.assert_allclose(sampled.occupancy, exact.occupancy, atol=0.01)
+    again = fuse(beliefs, occupancy, max_joint_hypotheses=1, num_joint_samples=200_000, rng=3)
+    np.testing.assert_array_equal(again.objects[0].probabilities, sampled.objects[0].probabilities)
+
+
+def test_independent_groups_match_joint_enumeration():
+    """Objects that can never touch are fused apart; the result equals fusing them jointly."""
+    grid = VoxelGrid((12, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    p = np.full(12, 0.3)
+    p[[1, 8]] = 0.05
+    p[[3, 10]] = 0.9
+    occupancy.set_probabilities(p.reshape(grid.shape))
+    left = ObjectBelief([segment_footprint(grid, s, 2) for s in range(0, 5)], np.ones(5), name="left")
+    right = ObjectBelief([segment_footprint(grid, s, 2) for s in range(7, 11)], np.ones(4), name="right")
+    posterior = fuse([left, right], occupancy)
+    assert sorted(posterior.groups) == [(0,), (1,)]
+    reference = brute_force_posterior(
+        [[set(f.tolist()) for f in b.footprints] for b in (left, right)],
+        [left.probabilities, right.probabilities],
+        occupancy.fusion_probabilities().reshape(-1),
+        occupancy.effective_prior,
+    )
+    np.testing.assert_allclose(posterior.joint(0, 1), reference["joint01"], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(posterior.occupancy.reshape(-1), reference["occupancy"], atol=1e-9, rtol=0)
+
+
+def test_three_objects_in_one_group_exclude_each_other():
+    grid = VoxelGrid((5, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.4)
+    beliefs = [
+        ObjectBelief([segment_footprint(grid, s, 2) for s in range(4)], np.ones(4), name=f"o{k}") for k in range(2)
+    ]
+    beliefs.append(ObjectBelief([segment_footprint(grid, s, 1) for s in range(5)], np.ones(5), name="o2"))
+    posterior = fuse(beliefs, occupancy)
+    assert posterior.groups == [(0, 1, 2)]
+    # Brute force over the three objects' joint states (cells at the prior: only the constraint matters).
+    weights = np.zeros((4, 4, 5))
+    for a in range(4):
+        for b in range(4):
+            for c in range(5):
+                cells = [set(range(a, a + 2)), set(range(b, b + 2)), {c}]
+                if not (cells[0] & cells[1] or cells[0] & cells[2] or cells[1] & cells[2]):
+                    weights[a, b, c] = 1.0
+    weights /= weights.sum()
+    np.testing.assert_allclose(posterior.objects[2].probabilities, weights.sum(axis=(0, 1)), atol=1e-12)
+    np.testing.assert_allclose(posterior.joint(0, 2), weights.sum(axis=1), atol=1e-12)
+    np.testing.assert_allclose(posterior.joint(2, 1), weights.sum(axis=0).T, atol=1e-12)
