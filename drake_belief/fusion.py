@@ -35,8 +35,9 @@ DEFAULT_NUM_JOINT_SAMPLES = 20_000
 def _log_sigmoid(log_odds: np.ndarray) -> np.ndarray:
     """log(1 / (1 + exp(-l))), stable for large |l| and exact at +-inf."""
     values = np.asarray(log_odds, dtype=np.float64)
+    # log(sigmoid(l)) = min(l, 0) - log1p(exp(-|l|)): one branch-free form, exact at +-inf.
     with np.errstate(over="ignore"):
-        return np.where(values >= 0, -np.log1p(np.exp(-np.abs(values))), values - np.log1p(np.exp(values)))
+        return np.minimum(values, 0.0) - np.log1p(np.exp(-np.abs(values)))
 
 
 def cell_log_ratios(occupancy: OccupancyGrid, flat_cells: np.ndarray) -> np.ndarray:
