@@ -34,6 +34,7 @@ from drake_belief.grid import (
     logit,
     probability_from_log_odds,
 )
+from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "DrakeBeliefError",
     "FootprintOutOfGridError",
     "InconsistentEvidenceError",
+    "IntegrationStats",
     "InvalidGridError",
     "InvalidHypothesesError",
     "InvalidProbabilityError",
@@ -49,6 +51,7 @@ __all__ = [
     "ObjectBelief",
     "ObjectPosterior",
     "OccupancyGrid",
+    "PinholeIntrinsics",
     "Posterior",
     "SavedBelief",
     "SensorModel",

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from drake_belief.errors import (
     InvalidGridError,
     InvalidProbabilityError,
 )
+
+if TYPE_CHECKING:
+    from drake_belief.integration import IntegrationStats
 
 ArrayLike = np.typing.ArrayLike
 
@@ -470,6 +474,62 @@ class OccupancyGrid:
             observed_mask = self._observed | (array != self.prior_log_odds)
         self._log_odds = array.copy()
         self._observed = observed_mask
+
+    def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
+                         max_range: float | None = None) -> IntegrationStats:
+        """Integrate one point cloud scan, with OctoMap's semantics (DESIGN.md, "Occupancy grid semantics").
+
+        Each cell is updated at most once (occupied over free), with clamping;
+        cells set to probability 0 or 1 stay there unless seen the other way,
+        which moves them to the clamping bound. See
+        :func:`drake_belief.integration.integrate_points` and that module's docstring.
+
+        Args:
+            points_W: (N, 3) float array of points in the world frame; rows with
+                NaN or +-inf are skipped and counted.
+            sensor_origin_W: the sensor position in the world frame.
+            max_range: rays longer than this are cut there and update free cells
+                only; None for no limit.
+
+        Returns:
+            Counts of points integrated, skipped, cut, and of cells hit and freed.
+
+        Raises:
+            InvalidSensorDataError: bad shapes, dtypes or values (the grid is left unchanged).
+        """
+        from drake_belief.integration import integrate_points
+
+        return integrate_points(self, points_W, sensor_origin_W, max_range)
+
+    def integrate_depth_image(self, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
+                              max_range: float | None = None, no_return_is_free: bool = True) -> IntegrationStats:
+        """Integrate one depth image (Drake's convention), with OctoMap's semantics.
+
+        Pixels with a return are integrated as :meth:`integrate_points` does;
+        with ``no_return_is_free`` and a ``max_range``, +inf pixels carve free
+        space along their ray up to ``max_range``. See
+        :func:`drake_belief.integration.integrate_depth_image`.
+
+        Args:
+            depth: (height, width) float32/float64 depth in metres: 0 too close,
+                +inf no return, NaN invalid.
+            intrinsics: a :class:`~drake_belief.integration.PinholeIntrinsics` or
+                any object with ``width``, ``height``, ``fx``, ``fy``, ``cx``, ``cy``.
+            X_WC: 4x4 pose of the camera C (x right, y down, z forward) in the world.
+            max_range: rays longer than this are cut there; None for no limit.
+            no_return_is_free: with a ``max_range``, no-return pixels carve free
+                space along their ray up to ``max_range``.
+
+        Returns:
+            Counts of pixels integrated, skipped, cut, carved, and of cells hit and freed.
+
+        Raises:
+            InvalidSensorDataError: bad shapes, dtypes, intrinsics, pose or values
+                (the grid is left unchanged).
+        """
+        from drake_belief.integration import integrate_depth_image
+
+        return integrate_depth_image(self, depth, intrinsics, X_WC, max_range, no_return_is_free)
 
     def mark_swept(self, mask: ArrayLike) -> None:
         """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
