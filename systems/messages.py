@@ -81,12 +81,16 @@ class Detection:
         pose: measured (x, y, z, yaw) of the object frame in W.
         covariance: 4x4 positive-definite covariance of that measurement.
         type_likelihoods: P(detection | type t) for each of the object's types.
+        time: when the measurement was taken (seconds), or None. A filter that
+            sees the same timed detection on several steps (a detector slower
+            than the filter) integrates it once.
     """
 
     object_name: str
     pose: np.ndarray
     covariance: np.ndarray
     type_likelihoods: np.ndarray
+    time: float | None = None
 
 
 @dataclass
@@ -161,6 +165,8 @@ class OccupancyPosteriorMessage:
         observed: bool array of grid.shape (cells the grid has evidence for).
         grid_probabilities: float array of grid.shape: the grid's own p_j.
         consistent, message: as in ObjectPosteriorMessage.
+        swept: bool array of grid.shape: cells the robot swept without contact
+            (None when the producer does not know them).
     """
 
     grid: object
@@ -172,3 +178,4 @@ class OccupancyPosteriorMessage:
     grid_probabilities: np.ndarray
     consistent: bool = True
     message: str = ""
+    swept: np.ndarray | None = None

@@ -1,0 +1,300 @@
+"""Toy train and arm sweep: not seeing the second car, and not touching it either.
+
+A toy train stands on a table in front of a Franka Panda. It is either one car
+(the engine) or two (the engine and a second car coupled behind it): the
+object filter holds both types, 50/50. A camera looks along the train, so it
+sees the engine's front and the free space around it, but the place where the
+second car would stand lies in the engine's shadow: the camera cannot tell
+the types apart (DESIGN.md, "Robot evidence"; Sec. VI-C of Wong, Kaelbling
+and Lozano-Perez, ICRA 2014).
+
+Then the arm sweeps its hand through that shadow, just behind the engine,
+and touches nothing. The cells wholly inside the hand during the sweep held
+no object; fusion, asked after the sweep, rules out every two-car pose whose
+second car covers one of them, and concludes the one-car type.
+
+The arm is kinematic (a scripted joint trajectory through waypoints found by
+inverse kinematics; nothing integrates its dynamics). The example prints the
+fused type probabilities before the sweep and at the end.
+
+Example:
+    python examples/arm_sweep.py                      # headless, prints the probabilities
+    python examples/arm_sweep.py --meshcat            # watch it in a browser (localhost)
+    python examples/arm_sweep.py --html sweep.html    # save a standalone HTML replay
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import Solve
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraInfo
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems import AddBeliefStack, MakeTableTopScene
+from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
+from drake_belief.systems.sensors import DetectableObject
+
+# The train. The grid's cell boundaries are at whole multiples of 2 cm in x
+# and y and at 2 mm + 2 cm multiples in z; every face of a car lies 3 mm
+# outside a boundary, so the cells of its footprint (centres inside it) are
+# wholly inside the box: no camera ray crosses them, and the hits on a face
+# land in the cells just outside. The footprint then never contradicts the
+# camera (a cell half in the box would be both seen free and covered).
+CAR_SIZE = (0.086, 0.106, 0.085)
+ENGINE_CENTER = (0.5, -0.07, 0.0425)  # the object frame O is the engine's centre; the engine stands on z = 0
+SECOND_CAR_OFFSET_Y = 0.126  # the second car's centre in O (a 2 cm coupling gap)
+X_OSecondCar = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, SECOND_CAR_OFFSET_Y], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+TRAIN = ObjectSpec(
+    name="train",
+    types=(
+        ObjectType("one_car", (BoxPart(CAR_SIZE),)),
+        ObjectType("two_cars", (BoxPart(CAR_SIZE), BoxPart(CAR_SIZE, X_OSecondCar))),
+    ),
+    type_prior=(0.5, 0.5),
+    initial_pose=(*ENGINE_CENTER, 0.0),
+    initial_covariance=np.diag([0.03**2, 0.03**2, 0.005**2, 0.1**2]),
+)
+
+# The detector's standard deviations (x, y, z in m, yaw in rad), the library's
+# default. Fusion gives both types the same pose draws, so before the sweep the
+# types differ only where a sampled second car would poke into space the camera
+# saw free: P(one_car) starts a little above 0.5.
+DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
+
+# The camera looks along the train at the engine's mid-height: the second car
+# would be wholly hidden behind the engine.
+CAMERA_EYE = (0.5, -0.75, 0.0425)
+CAMERA_TARGET = (0.5, 0.0, 0.0425)
+
+# The sweep: the hand points down, its long axis (its finger-to-finger y axis)
+# along the train, and moves along x through the second car's place. Its
+# y = 0.12 keeps the hand's end sphere (0.125 m from the axis) 1.2 cm off the
+# engine; at this height the fingertips clear the table by about 1 cm and the
+# axis of the hand's cylinder (radius 5 cm) is at z = 8.8 cm, so the cells
+# wholly inside it include the second car's top layer (centres at z = 7.2 cm).
+SWEEP_Y = 0.12
+SWEEP_HEIGHT = 0.118
+SWEEP_X = np.arange(0.30, 0.701, 0.05)
+R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
+
+# Timeline (seconds): look, approach, lower, sweep, lift, return home.
+LOOK_UNTIL = 1.0
+APPROACH_UNTIL = 2.0
+LOWER_UNTIL = 2.5
+SWEEP_UNTIL = 4.5
+LIFT_UNTIL = 5.0
+HOME_AT = 6.0
+
+
+@dataclass
+class ArmSweepResult:
+    """What :func:`run` measured.
+
+    Attributes:
+        type_names: the train's type names.
+        before: fused type probabilities just before the arm moves (at
+            ``before_time``), or at the end when the run is shorter.
+        after: fused type probabilities at the end (``duration``).
+        before_time: when ``before`` was taken.
+        swept_cells: cells the robot swept without contact by the end.
+        html_out: the written replay, or None.
+    """
+
+    type_names: tuple[str, ...]
+    before: np.ndarray
+    after: np.ndarray
+    before_time: float
+    swept_cells: int
+    html_out: Path | None
+
+
+def _hand_ik(plant: MultibodyPlant, position: Sequence[float], q_guess: np.ndarray) -> np.ndarray:
+    context = plant.CreateDefaultContext()
+    hand = plant.GetFrameByName("panda_hand")
+    ik = InverseKinematics(plant, context)
+    target = np.asarray(position, dtype=float)
+    ik.AddPositionConstraint(hand, np.zeros(3), plant.world_frame(), target - 1e-3, target + 1e-3)
+    ik.AddOrientationConstraint(hand, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
+    program = ik.get_mutable_prog()
+    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())  # stay near the last waypoint
+    program.SetInitialGuess(ik.q(), q_guess)
+    result = Solve(program)
+    if not result.is_success():
+        raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(target)}")
+    return result.GetSolution(ik.q())
+
+
+def sweep_trajectory(plant: MultibodyPlant) -> PiecewisePolynomial:
+    """The Panda's joint trajectory: look (home), approach, lower, sweep through the shadow, lift, home.
+
+    Joint-space linear interpolation between hand waypoints 5 cm apart keeps
+    the hand close to the straight line (it never leaves the Panda's reach).
+    """
+    home = PANDA_HOME_POSITIONS.copy()
+    times, knots = [0.0, LOOK_UNTIL], [home, home]
+    q = _hand_ik(plant, (SWEEP_X[0], SWEEP_Y, 0.3), home)
+    times.append(APPROACH_UNTIL)
+    knots.append(q)
+    sweep_times = np.linspace(LOWER_UNTIL, SWEEP_UNTIL, len(SWEEP_X))
+    for x, t in zip(SWEEP_X, sweep_times):
+        q = _hand_ik(plant, (x, SWEEP_Y, SWEEP_HEIGHT), q)
+        times.append(float(t))
+        knots.append(q)
+    q = _hand_ik(plant, (SWEEP_X[-1], SWEEP_Y, 0.3), q)
+    times += [LIFT_UNTIL, HOME_AT]
+    knots += [q, home]
+    return PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
+
+
+def train_grid(resolution: float) -> VoxelGrid:
+    """The belief grid: the space around the train, 40 x 60 x 30 cm, at ``resolution`` (origin z = 2 mm)."""
+    lower, upper = np.array([0.3, -0.3, 0.002]), np.array([0.7, 0.3, 0.302])
+    shape = np.ceil((upper - lower) / resolution - 1e-9).astype(int)
+    return VoxelGrid(shape, resolution, lower)
+
+
+def run(
+    *,
+    duration: float = HOME_AT,
+    meshcat: bool = False,
+    html_out: str | Path | None = None,
+    resolution: float = 0.02,
+    camera_size: tuple[int, int] = (160, 120),
+    period: float = 0.1,
+    num_samples: int = 64,
+    seed: int = 0,
+    verbose: bool = True,
+) -> ArmSweepResult:
+    """Simulate the train, the camera and the sweep; return the type probabilities before and after.
+
+    Args:
+        duration: simulated seconds (the whole sweep takes 6 s; a tiny value makes a smoke test).
+        meshcat: draw in a Meshcat on localhost, in real time, for a person to watch.
+        html_out: write a standalone HTML replay there (records the run; needs no browser).
+        resolution: the grid's cell edge in metres (cells wholly inside the hand
+            are needed, so the sweep rules the second car out at 2 cm and finer).
+        camera_size: the depth camera's width and height in pixels.
+        period: the update period of the detector and the filters.
+        num_samples: pose samples per type in fusion.
+        seed: the detector's and fusion's seed.
+        verbose: print the probabilities (and the Meshcat URL).
+
+    Returns:
+        An :class:`ArmSweepResult`.
+    """
+    if not duration > 0:
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    builder = DiagramBuilder()
+    # Build the plant once without a trajectory just to solve the IK on it.
+    ik_scene = MakeTableTopScene(DiagramBuilder())
+    trajectory = sweep_trajectory(ik_scene.plant)
+    scene = MakeTableTopScene(
+        builder, objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
+        panda_trajectory=trajectory,
+    )
+    viewer = None
+    illustration = None
+    if meshcat or html_out is not None:
+        viewer = Meshcat(MeshcatParams(host="localhost"))
+        illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
+    grid = train_grid(resolution)
+    width, height = camera_size
+    stack = AddBeliefStack(
+        builder, scene.plant, scene.scene_graph,
+        objects=[TRAIN],
+        detectable_objects=[DetectableObject("train", scene.plant.GetBodyByName("engine").index(),
+                                             type_likelihoods=(1.0, 1.0))],  # it sees the engine only
+        grid=grid,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=camera_pose_looking_at(CAMERA_EYE, CAMERA_TARGET),
+        camera_info=CameraInfo(int(width), int(height), np.pi / 4),
+        depth_range=(0.1, 2.0),
+        body_poses=scene.body_poses_output_port,
+        period=period,
+        num_samples=num_samples,
+        seed=seed,
+        detector_noise=DETECTOR_NOISE,
+        meshcat=viewer,
+        # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
+        visualizer_options={"publish_period": max(period, 0.2)} if html_out is not None else None,
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    if meshcat and html_out is None:
+        simulator.set_target_realtime_rate(1.0)
+    if html_out is not None:
+        illustration.StartRecording()
+        stack.visualizer.StartRecording()
+    if verbose and viewer is not None:
+        print(f"Meshcat: {viewer.web_url()}")
+
+    fusion = stack.fusion
+    names = tuple(t.name for t in TRAIN.types)
+
+    def type_probabilities() -> np.ndarray:
+        fusion_context = fusion.GetMyContextFromRoot(simulator.get_context())
+        posterior = fusion.get_object_posterior_output_port().Eval(fusion_context)
+        return np.array(posterior.type_probabilities[0], dtype=float)
+
+    before_time = min(LOOK_UNTIL, float(duration))
+    simulator.AdvanceTo(before_time)
+    before = type_probabilities()
+    if verbose:
+        print(f"before the sweep (t = {before_time:.2f} s): " + _format(names, before))
+    simulator.AdvanceTo(float(duration))
+    after = type_probabilities()
+    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(simulator.get_context()))
+    swept_cells = int(np.count_nonzero(occupancy.occupancy.swept))
+    if verbose:
+        print(f"after the sweep  (t = {float(duration):.2f} s): " + _format(names, after)
+              + f"  ({swept_cells} cells swept without contact)")
+
+    written = None
+    if html_out is not None:
+        illustration.StopRecording()
+        illustration.PublishRecording()
+        stack.visualizer.StopRecording()
+        stack.visualizer.PublishRecording()
+        written = Path(html_out)
+        written.write_text(viewer.StaticHtml())
+        if verbose:
+            print(f"wrote {written}")
+    return ArmSweepResult(names, before, after, before_time, swept_cells, written)
+
+
+def _format(names: Sequence[str], probabilities: np.ndarray) -> str:
+    return ", ".join(f"P({name}) = {p:.3f}" for name, p in zip(names, probabilities))
+
+
+def main(argv: Sequence[str] | None = None) -> ArmSweepResult:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=float, default=HOME_AT, help="simulated seconds (default: %(default)s)")
+    parser.add_argument("--meshcat", action="store_true", help="draw in Meshcat (localhost) in real time")
+    parser.add_argument("--html", type=Path, default=None, metavar="FILE", help="save a standalone HTML replay")
+    parser.add_argument("--resolution", type=float, default=0.02, help="grid cell edge in metres (default: 0.02)")
+    parser.add_argument("--seed", type=int, default=0, help="detector and fusion seed (default: 0)")
+    args = parser.parse_args(argv)
+    result = run(duration=args.duration, meshcat=args.meshcat, html_out=args.html, resolution=args.resolution,
+                 seed=args.seed)
+    if args.meshcat and sys.stdin.isatty():
+        input("Press Enter to exit (the Meshcat closes with this process).")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""Robot models that work offline: the Franka Panda of ``example-robot-data``.
+
+Drake's own ``package://drake_models/...`` Panda downloads at run time, so the
+belief stack uses the ``panda_collision.urdf`` of the ``example-robot-data``
+package (installed with pip / cmeel), whose collision geometry is spheres and
+cylinders. Its visual meshes are COLLADA (.dae) files, which Drake's renderers
+ignore, so :func:`AddPanda` replaces every ``<visual>`` by a copy of the link's
+collision geometry (the cameras then see the robot the belief stack models)
+or strips them.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+
+_PANDA_RELATIVE = Path("share/example-robot-data/robots/panda_description/urdf/panda_collision.urdf")
+
+
+def _candidate_prefixes() -> list[Path]:
+    prefixes = []
+    if os.environ.get("EXAMPLE_ROBOT_DATA_PREFIX"):
+        prefixes.append(Path(os.environ["EXAMPLE_ROBOT_DATA_PREFIX"]))
+    try:
+        import cmeel  # type: ignore[import-not-found]
+
+        prefixes.append(Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix")
+    except ImportError:
+        pass
+    for entry in sys.path:
+        if entry:
+            prefixes.append(Path(entry) / "cmeel.prefix")
+    prefixes += [Path(sys.prefix), Path(sys.base_prefix), Path("/usr/local"), Path("/opt/openrobots"), Path("/usr")]
+    return prefixes
+
+
+def panda_urdf_path() -> Path:
+    """Path of ``panda_collision.urdf`` from the installed ``example-robot-data``.
+
+    Looks in ``$EXAMPLE_ROBOT_DATA_PREFIX``, the ``cmeel.prefix`` folder of each
+    ``sys.path`` entry (where pip installs cmeel packages), then ``sys.prefix``
+    and the usual system prefixes.
+
+    Raises:
+        FileNotFoundError: example-robot-data is not installed (the message
+            lists where it looked).
+    """
+    searched = []
+    for prefix in _candidate_prefixes():
+        path = prefix / _PANDA_RELATIVE
+        if path.is_file():
+            return path
+        searched.append(str(path))
+    raise FileNotFoundError(
+        "panda_collision.urdf of example-robot-data not found (pip install example-robot-data); looked in: "
+        + ", ".join(dict.fromkeys(searched))
+    )
+
+
+def panda_urdf_text(*, visuals: str = "collision", model_name: str = "panda") -> str:
+    """The Panda URDF with its mesh visuals replaced (``"collision"``) or removed (``"none"``).
+
+    Also drops the ``<safety_controller>`` tags that Drake warns about.
+    """
+    if visuals not in ("collision", "none"):
+        raise ValueError(f"visuals must be 'collision' or 'none', got {visuals!r}")
+    root = ElementTree.parse(panda_urdf_path()).getroot()
+    root.set("name", model_name)
+    for link in root.iter("link"):
+        for visual in list(link.findall("visual")):
+            link.remove(visual)
+        if visuals == "collision":
+            for collision in link.findall("collision"):
+                visual = ElementTree.SubElement(link, "visual")
+                for child in collision:
+                    visual.append(child)
+                material = ElementTree.SubElement(visual, "material", name="panda_white")
+                ElementTree.SubElement(material, "color", rgba="0.9 0.9 0.9 1")
+    for joint in root.iter("joint"):
+        for tag in joint.findall("safety_controller"):
+            joint.remove(tag)
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+def AddPanda(
+    plant: MultibodyPlant,
+    *,
+    model_name: str = "panda",
+    visuals: str = "collision",
+    weld_to_world: bool = True,
+) -> ModelInstanceIndex:
+    """Adds the example-robot-data Panda (7 arm joints, 2 finger joints) to a plant.
+
+    Args:
+        plant: a MultibodyPlant, not yet finalised (registered with a SceneGraph
+            if its geometry is wanted).
+        model_name: the model instance's name (must be unique in the plant).
+        visuals: ``"collision"`` draws the collision spheres and cylinders as
+            the visual geometry (seen by cameras and Meshcat); ``"none"`` adds
+            no visual geometry.
+        weld_to_world: weld ``panda_link0`` to the world at the origin.
+
+    Returns:
+        The new model instance.
+    """
+    text = panda_urdf_text(visuals=visuals, model_name=model_name)
+    (instance,) = Parser(plant).AddModelsFromString(text, "urdf")
+    if weld_to_world:
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance))
+    return instance
+
+
+__all__ = ["AddPanda", "panda_urdf_path", "panda_urdf_text"]

@@ -1,0 +1,244 @@
+"""Demo scenes for the belief stack: a Panda at a table with box objects, and a camera pose.
+
+:func:`MakeTableTopScene` builds the plant and SceneGraph. The Panda is
+*kinematic* by default: its joint positions come from a trajectory (or stay
+at a fixed configuration) through a MultibodyPositionToGeometryPose system
+straight into SceneGraph, so nothing integrates the arm's dynamics. This is
+the cheapest reliable way to sweep an arm through space in a perception
+demo; pass ``time_step`` to get an ordinary simulated plant instead (then the
+caller drives the robot).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, SceneGraph
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+from pydrake.trajectories import Trajectory
+
+from drake_belief.systems.robots import AddPanda
+
+# A comfortable Panda configuration: elbow up, hand above the table in front of the base.
+PANDA_HOME_POSITIONS = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
+
+
+@dataclass(frozen=True)
+class SceneBox:
+    """A box of the scene, welded to the world.
+
+    Attributes:
+        name: model instance and body name (unique in the plant).
+        size: full edge lengths in metres.
+        X_WB: pose of the box's centre.
+        rgba: colour.
+    """
+
+    name: str
+    size: tuple[float, float, float]
+    X_WB: RigidTransform
+    rgba: tuple[float, float, float, float] = (0.8, 0.4, 0.1, 1.0)
+
+
+@dataclass
+class TableTopScene:
+    """What :func:`MakeTableTopScene` built.
+
+    Attributes:
+        plant: the MultibodyPlant (finalised). With a kinematic Panda it is
+            not a system of the diagram; ``position_source`` drives SceneGraph.
+        scene_graph: the SceneGraph (in the diagram).
+        panda: the Panda's model instance.
+        table: the table's model instance.
+        objects: model instance of each SceneBox, by name.
+        X_WC: suggested camera body pose (RgbdSensor convention: +z forward,
+            +y down) looking at the objects.
+        position_source: the TrajectorySource / ConstantVectorSource of the
+            plant positions (None when the plant is simulated).
+        to_geometry_pose: the MultibodyPositionToGeometryPose (None when simulated).
+        body_poses: the BodyPosesFromPositions giving the kinematic plant's body
+            poses (None when simulated); see ``body_poses_output_port``.
+        robot_model_instances: the robot's model instances (the Panda).
+    """
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    panda: ModelInstanceIndex
+    table: ModelInstanceIndex
+    objects: dict[str, ModelInstanceIndex]
+    X_WC: RigidTransform
+    position_source: object | None = None
+    to_geometry_pose: MultibodyPositionToGeometryPose | None = None
+    body_poses: BodyPosesFromPositions | None = None
+    robot_model_instances: list[ModelInstanceIndex] = field(default_factory=list)
+
+    @property
+    def body_poses_output_port(self) -> OutputPort:
+        """Every body's pose in the world (the plant's ``body_poses`` output, or the kinematic stand-in's)."""
+        if self.body_poses is not None:
+            return self.body_poses.get_output_port()
+        return self.plant.get_body_poses_output_port()
+
+
+class BodyPosesFromPositions(LeafSystem):
+    """The body poses of a plant at given positions, for a plant that is not simulated.
+
+    .. pydrake_system::
+
+        name: BodyPosesFromPositions
+        input_ports:
+        - position
+        output_ports:
+        - body_poses
+
+    ``position`` is the plant's position vector; ``body_poses`` is a list of
+    RigidTransform X_WB indexed by BodyIndex, like MultibodyPlant's own
+    ``body_poses`` output. The system keeps a plant Context as scratch space
+    (as Drake's MultibodyPositionToGeometryPose does): it is overwritten from
+    the input in every calculation, so it holds no state between them.
+
+    Args:
+        plant: a finalised MultibodyPlant (it must outlive this system).
+    """
+
+    def __init__(self, plant: MultibodyPlant):
+        super().__init__()
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        position = self.DeclareVectorInputPort("position", plant.num_positions())
+        self.DeclareAbstractOutputPort(
+            "body_poses", lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()), self._CalcBodyPoses,
+            prerequisites_of_calc={self.input_port_ticket(position.get_index())},
+        )
+
+    def _CalcBodyPoses(self, context: Context, output: AbstractValue) -> None:
+        self._plant.SetPositions(self._plant_context, self.get_input_port().Eval(context))
+        output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
+
+
+def camera_pose_looking_at(eye: Sequence[float], target: Sequence[float],
+                           up: Sequence[float] = (0.0, 0.0, 1.0)) -> RigidTransform:
+    """Pose X_WC of an RgbdSensor body at ``eye`` looking at ``target`` (camera +z forward, +y down).
+
+    Raises:
+        ValueError: eye and target coincide, or the view direction is parallel to ``up``.
+    """
+    eye_array, target_array = np.asarray(eye, dtype=float), np.asarray(target, dtype=float)
+    forward = target_array - eye_array
+    if np.linalg.norm(forward) < 1e-12:
+        raise ValueError(f"camera eye {tuple(eye)} and target {tuple(target)} coincide")
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up, dtype=float))
+    if np.linalg.norm(right) < 1e-9:
+        raise ValueError(f"view direction {tuple(forward)} is parallel to up {tuple(up)}")
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    return RigidTransform(RotationMatrix(np.column_stack([right, down, forward])), eye_array)
+
+
+def _add_welded_box(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
+    instance = plant.AddModelInstance(box.name)
+    body = plant.AddRigidBody(box.name, instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*box.size)))
+    shape = Box(*box.size)
+    plant.RegisterCollisionGeometry(body, RigidTransform(), shape, f"{box.name}_collision", CoulombFriction(0.5, 0.5))
+    # MultibodyPlant gives a visual geometry both the illustration and the
+    # perception role (label = the body's index), so cameras see and label it.
+    plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{box.name}_visual", np.asarray(box.rgba))
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), box.X_WB)
+    return instance
+
+
+def MakeTableTopScene(
+    builder: DiagramBuilder,
+    *,
+    objects: Sequence[SceneBox] = (),
+    table_size: tuple[float, float, float] = (0.9, 1.2, 0.05),
+    table_center_xy: tuple[float, float] = (0.65, 0.0),
+    panda_trajectory: Trajectory | None = None,
+    panda_positions: Sequence[float] | None = None,
+    time_step: float | None = None,
+    camera_eye: Sequence[float] = (0.5, -0.8, 0.25),
+    camera_target: Sequence[float] = (0.5, 0.0, 0.05),
+) -> TableTopScene:
+    """Adds a Panda beside a table (top at z = 0) with welded box objects, and picks a camera pose.
+
+    Every geometry is simple (boxes, and the Panda's spheres and cylinders) and
+    has the proximity, illustration and perception roles, so the contact
+    queries, Meshcat and the cameras all see the same scene. The objects are
+    welded: the belief stack's objects are static.
+
+    Args:
+        builder: the DiagramBuilder.
+        objects: boxes to put in the scene (welded; give ``X_WB`` on the table).
+        table_size: the table's full edge lengths; its top face is at z = 0.
+        table_center_xy: the table's centre in x, y; the Panda's base is at the origin, beside the
+            default table (its base spheres would otherwise sink into it).
+        panda_trajectory: kinematic mode: the Panda's 9 joint positions (7 arm,
+            2 fingers) over time; held at its end value afterwards.
+        panda_positions: kinematic mode without a trajectory: fixed joint
+            positions (default PANDA_HOME_POSITIONS).
+        time_step: None (default) for a kinematic Panda; otherwise the
+            simulated plant's time step (0 for continuous), the plant is
+            added to the builder with its geometry connected, and the caller
+            drives the robot.
+        camera_eye, camera_target: where the suggested camera pose X_WC looks from and at.
+
+    Returns:
+        A :class:`TableTopScene`.
+    """
+    kinematic = time_step is None
+    if kinematic:
+        plant = MultibodyPlant(0.0)
+        scene_graph = builder.AddSystem(SceneGraph())
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+    else:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    scene_graph.set_name("scene_graph")
+    panda = AddPanda(plant)
+    table_box = SceneBox(
+        "table", tuple(table_size),
+        RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]]), (0.55, 0.4, 0.3, 1.0),
+    )
+    table = _add_welded_box(plant, table_box)
+    instances = {box.name: _add_welded_box(plant, box) for box in objects}
+    plant.Finalize()
+
+    scene = TableTopScene(
+        plant=plant, scene_graph=scene_graph, panda=panda, table=table, objects=instances,
+        X_WC=camera_pose_looking_at(camera_eye, camera_target), robot_model_instances=[panda],
+    )
+    if kinematic:
+        if panda_trajectory is not None:
+            if panda_trajectory.rows() != plant.num_positions():
+                raise ValueError(
+                    f"panda_trajectory has {panda_trajectory.rows()} rows; "
+                    f"the plant has {plant.num_positions()} positions"
+                )
+            source = builder.AddSystem(TrajectorySource(panda_trajectory))
+        else:
+            positions = np.asarray(PANDA_HOME_POSITIONS if panda_positions is None else panda_positions, dtype=float)
+            if positions.shape != (plant.num_positions(),):
+                raise ValueError(f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}")
+            source = builder.AddSystem(ConstantVectorSource(positions))
+        source.set_name("panda_positions")
+        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+        to_pose.set_name("panda_to_geometry_pose")
+        builder.Connect(source.get_output_port(), to_pose.get_input_port())
+        builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+        body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
+        body_poses.set_name("body_poses")
+        builder.Connect(source.get_output_port(), body_poses.get_input_port())
+        scene.position_source = source
+        scene.to_geometry_pose = to_pose
+        scene.body_poses = body_poses
+    elif panda_trajectory is not None or panda_positions is not None:
+        raise ValueError("panda_trajectory / panda_positions need the kinematic Panda (time_step=None)")
+    return scene

@@ -1,0 +1,267 @@
+"""Simulation stand-ins for a perception pipeline and a collision sensor.
+
+- :class:`SimulatedObjectDetector` reports a noisy pose of an object's visible
+  part when a camera actually sees it: the object counts as seen when at least
+  ``min_pixels`` pixels of the RgbdSensor's label image carry one of its labels.
+  Only then is the plant's body pose read, to make the noisy measurement.
+- :class:`ContactSensor` reports the points where the robot's collision
+  geometry touches other geometry.
+
+These two are the only systems of the belief stack that read ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
+from pydrake.systems.sensors import ImageLabel16I
+
+from drake_belief.systems.messages import Detection, matrix_to_pose
+from drake_belief.systems.robot_geometry import robot_geometry_ids
+
+
+@dataclass(frozen=True)
+class DetectableObject:
+    """An object the simulated detector can report.
+
+    Attributes:
+        name: the object's name (the ObjectSpec name the detections refer to).
+        body: the body of its visible part (a Body or BodyIndex of the plant).
+        X_BO: pose of the object frame O (the frame the filter tracks) in that body.
+        labels: render labels that count as the object in the label image; by
+            default the body's index, which is the label MultibodyPlant gives
+            the visual geometry of a body.
+        type_likelihoods: P(detection | type) reported for each of the object's
+            types (a detector that cannot tell the types apart reports ones).
+    """
+
+    name: str
+    body: object
+    X_BO: np.ndarray = field(default_factory=lambda: np.eye(4))
+    labels: tuple[int, ...] | None = None
+    type_likelihoods: tuple[float, ...] = (1.0,)
+
+
+@dataclass
+class DetectorState:
+    """The detector's state: the step count and the detections of the last step."""
+
+    step: int
+    detections: list
+
+
+def count_labels(label_image: np.ndarray, labels: Sequence[int]) -> int:
+    """Pixels of a label image that carry one of ``labels``."""
+    return int(np.count_nonzero(np.isin(label_image, np.asarray(labels, dtype=label_image.dtype))))
+
+
+def noisy_pose(X_WO: np.ndarray, standard_deviations: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(x, y, z, yaw) of X_WO plus Gaussian noise, the yaw wrapped into [-pi, pi)."""
+    pose = matrix_to_pose(X_WO) + rng.normal(0.0, 1.0, 4) * standard_deviations
+    pose[3] = (pose[3] + np.pi) % (2.0 * np.pi) - np.pi
+    return pose
+
+
+class SimulatedObjectDetector(LeafSystem):
+    """Noisy detections of the objects a camera sees (simulation only).
+
+    .. pydrake_system::
+
+        name: SimulatedObjectDetector
+        input_ports:
+        - label_image
+        - body_poses
+        output_ports:
+        - detections
+
+    ``label_image`` is an RgbdSensor's ImageLabel16I; ``body_poses`` the
+    plant's ``body_poses`` output (ground truth, read only for objects that are
+    seen). Every ``period`` seconds the detector decides which objects are seen
+    (at least ``min_pixels`` pixels with one of their labels) and stores one
+    :class:`~drake_belief.systems.messages.Detection` per seen object in its
+    state: the object frame's (x, y, z, yaw) plus Gaussian noise of standard
+    deviations ``noise``, with covariance diag(noise**2) and the measurement
+    time. The noise comes from a generator seeded by (seed, step number), so a
+    simulation is reproducible and the output (the state) caches normally.
+    ``detections`` is that list (empty before the first update).
+
+    Args:
+        plant: the MultibodyPlant whose bodies the objects are.
+        objects: the objects to detect.
+        period: detection period in seconds.
+        seed: the noise seed.
+        noise: standard deviations of (x, y, z) in metres and yaw in radians.
+        min_pixels: pixels an object needs in the label image to count as seen.
+
+    Raises:
+        ValueError: an object body the plant does not have, repeated names, bad parameters.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        objects: Sequence[DetectableObject],
+        period: float,
+        *,
+        seed: int = 0,
+        noise: Sequence[float] = (0.005, 0.005, 0.005, 0.05),
+        min_pixels: int = 20,
+    ):
+        super().__init__()
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"SimulatedObjectDetector period must be positive and finite, got {period!r}")
+        standard_deviations = np.asarray(noise, dtype=np.float64).reshape(-1)
+        if standard_deviations.shape != (4,) or not np.all(np.isfinite(standard_deviations)) \
+                or np.any(standard_deviations <= 0):
+            raise ValueError(f"noise must be 4 positive standard deviations, got {noise!r}")
+        if isinstance(min_pixels, bool) or not isinstance(min_pixels, (int, np.integer)) or min_pixels < 1:
+            raise ValueError(f"min_pixels must be a positive integer, got {min_pixels!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self._period = float(period)
+        self._seed = int(seed)
+        self._noise = standard_deviations
+        self._covariance = np.diag(standard_deviations**2)
+        self._min_pixels = int(min_pixels)
+        self._objects = []  # (name, body index, X_BO, labels, likelihoods): constants, not state
+        names = set()
+        for k, obj in enumerate(objects):
+            if not isinstance(obj, DetectableObject):
+                raise ValueError(f"objects[{k}] must be a DetectableObject, got {type(obj).__name__}")
+            if obj.name in names:
+                raise ValueError(f"object name {obj.name!r} appears twice")
+            names.add(obj.name)
+            body_index = obj.body.index() if hasattr(obj.body, "index") else obj.body
+            valid = isinstance(body_index, (BodyIndex, int, np.integer)) and 0 <= int(body_index) < plant.num_bodies()
+            if not valid:
+                raise ValueError(
+                    f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)")
+            X_BO = np.asarray(obj.X_BO, dtype=np.float64)
+            if X_BO.shape != (4, 4) or not np.all(np.isfinite(X_BO)):
+                raise ValueError(f"object {obj.name!r}: X_BO must be a finite 4x4 transform")
+            labels = tuple(int(v) for v in (obj.labels if obj.labels is not None else (int(body_index),)))
+            likelihoods = np.asarray(obj.type_likelihoods, dtype=np.float64).reshape(-1)
+            if likelihoods.size == 0 or np.any(likelihoods < 0) or likelihoods.sum() <= 0:
+                raise ValueError(f"object {obj.name!r}: bad type_likelihoods {obj.type_likelihoods!r}")
+            self._objects.append((obj.name, int(body_index), X_BO, labels, likelihoods))
+
+        self._label_port = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+        self._body_poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(DetectorState(0, [])))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._Update)
+        self._detections_port = self.DeclareAbstractOutputPort(
+            "detections", lambda: AbstractValue.Make([]), self._CalcDetections,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+        )
+
+    def get_label_image_input_port(self) -> InputPort:
+        return self._label_port
+
+    def get_body_poses_input_port(self) -> InputPort:
+        return self._body_poses_port
+
+    def get_detections_output_port(self) -> OutputPort:
+        return self._detections_port
+
+    def _Update(self, context: Context, state: State) -> None:
+        previous = context.get_abstract_state(self._state_index).get_value()
+        step = previous.step
+        detections = []
+        if self._label_port.HasValue(context):
+            image = self._label_port.Eval(context)
+            labels = np.asarray(image.data).reshape(image.height(), image.width())
+            seen = [obj for obj in self._objects if count_labels(labels, obj[3]) >= self._min_pixels]
+            if seen:
+                if not self._body_poses_port.HasValue(context):
+                    raise RuntimeError("SimulatedObjectDetector input 'body_poses' is not connected")
+                body_poses = self._body_poses_port.Eval(context)
+                rng = np.random.default_rng([self._seed, step])
+                for name, body_index, X_BO, _, likelihoods in seen:
+                    X_WO = body_poses[body_index].GetAsMatrix4() @ X_BO
+                    detections.append(Detection(
+                        object_name=name,
+                        pose=noisy_pose(X_WO, self._noise, rng),
+                        covariance=self._covariance.copy(),
+                        type_likelihoods=likelihoods.copy(),
+                        time=float(context.get_time()),
+                    ))
+        state.get_mutable_abstract_state(self._state_index).set_value(DetectorState(step + 1, detections))
+
+    def _CalcDetections(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(list(context.get_abstract_state(self._state_index).get_value().detections))
+
+
+def robot_contact_points(query_object: QueryObject, robot_ids: frozenset) -> np.ndarray:
+    """(N, 3) midpoints of the penetrating pairs between a robot geometry and a non-robot one."""
+    points = []
+    for pair in query_object.ComputePointPairPenetration():
+        if (pair.id_A in robot_ids) != (pair.id_B in robot_ids):
+            points.append(0.5 * (pair.p_WCa + pair.p_WCb))
+    return np.array(points, dtype=np.float64).reshape(-1, 3)
+
+
+class ContactSensor(LeafSystem):
+    """Points where the robot touches something (simulation's collision sensor).
+
+    .. pydrake_system::
+
+        name: ContactSensor
+        input_ports:
+        - query_object
+        output_ports:
+        - contacts_W
+
+    ``contacts_W`` is an (N, 3) numpy array: for each penetrating pair of a
+    robot geometry and a non-robot geometry (``QueryObject.ComputePointPairPenetration``),
+    the midpoint of the two witness points. Pairs within the robot are ignored.
+    An unconnected ``query_object`` gives no contacts.
+
+    Args:
+        plant: the MultibodyPlant (registered with the SceneGraph).
+        robot_model_instances: the model instances that make up the robot.
+
+    Raises:
+        ValueError: a robot model instance the plant does not have.
+    """
+
+    def __init__(self, plant: MultibodyPlant, robot_model_instances: Sequence[ModelInstanceIndex]):
+        super().__init__()
+        self._robot_ids = frozenset(robot_geometry_ids(plant, list(robot_model_instances)))
+        self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
+        self._contacts_port = self.DeclareAbstractOutputPort(
+            "contacts_W", lambda: AbstractValue.Make(np.zeros((0, 3))), self._CalcContacts,
+            prerequisites_of_calc={self.input_port_ticket(self._query_port.get_index())},
+        )
+
+    def get_query_object_input_port(self) -> InputPort:
+        return self._query_port
+
+    def get_contacts_output_port(self) -> OutputPort:
+        return self._contacts_port
+
+    def _CalcContacts(self, context: Context, output: AbstractValue) -> None:
+        if not self._query_port.HasValue(context) or not self._robot_ids:
+            output.set_value(np.zeros((0, 3)))
+            return
+        output.set_value(robot_contact_points(self._query_port.Eval(context), self._robot_ids))
+
+
+__all__ = [
+    "ContactSensor",
+    "DetectableObject",
+    "DetectorState",
+    "SimulatedObjectDetector",
+    "count_labels",
+    "noisy_pose",
+    "robot_contact_points",
+]

@@ -1,0 +1,535 @@
+"""Meshcat drawing of the fused belief: one voxel mesh, translucent hypotheses, probability labels.
+
+The occupancy posterior is drawn as ONE triangle mesh with per-vertex colours
+(``Meshcat.SetTriangleColorMesh``), never as one Meshcat object per voxel. A
+quad is emitted only where a drawn cell meets a cell of another colour (or an
+undrawn cell, or the grid's boundary), so a solid block of n^3 cells costs
+O(n^2) faces. Quads face outwards and are rendered front side only, so where
+two drawn cells of different colours meet, a viewer always sees the nearer
+cell's face and the two coincident quads never fight.
+
+Meshcat animations (the HTML replay) can only animate transforms and
+properties, not geometry. So while recording, every publish whose drawing
+changed creates a new *keyframe* group with its own mesh, boxes and labels,
+and toggles the ``visible`` property of the groups at the recording's frames:
+keyframe k is hidden from time 0, shown from its time t_k and hidden again
+from t_{k+1}.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Meshcat, Rgba
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import Context, LeafSystem
+
+from drake_belief.systems.messages import (
+    ObjectPosteriorMessage,
+    ObjectSpec,
+    OccupancyPosteriorMessage,
+    pose_to_matrix,
+    wrap_angle,
+)
+
+# Cell categories of the voxel mesh (0 is "not drawn").
+HIDDEN = 0
+OBSERVED_FREE = 1
+OBSERVED_OCCUPIED = 2
+ROBOT = 3
+FIRST_TYPE = 4  # object type t of any object has category FIRST_TYPE + t
+
+# A grid p_j below this is a swept cell's swept_occupancy (see cell_categories).
+SWEPT_PROBABILITY_BELOW = 0.05
+
+FREE_COLOR = (1.0, 0.85, 0.1)  # yellow
+OCCUPIED_COLOR = (0.05, 0.05, 0.05)  # black
+ROBOT_COLOR = (0.85, 0.1, 0.1)  # red
+TYPE_COLORS = (
+    (0.1, 0.3, 0.95),  # blue
+    (0.1, 0.7, 0.2),  # green
+    (0.6, 0.2, 0.8),  # purple
+    (1.0, 0.5, 0.0),  # orange
+    (0.0, 0.75, 0.8),  # cyan
+    (0.9, 0.3, 0.6),  # pink
+)
+
+
+def type_color(type_index: int) -> tuple[float, float, float]:
+    """Colour of an object's type ``type_index`` (the same for voxels, boxes and labels)."""
+    return TYPE_COLORS[int(type_index) % len(TYPE_COLORS)]
+
+
+def _palette(num_types: int) -> np.ndarray:
+    colors = [(0.0, 0.0, 0.0), FREE_COLOR, OCCUPIED_COLOR, ROBOT_COLOR]
+    colors += [type_color(t) for t in range(max(num_types, 1))]
+    return np.array(colors, dtype=np.float64)
+
+
+def cell_categories(
+    posterior: OccupancyPosteriorMessage,
+    *,
+    object_threshold: float = 0.5,
+    occupied_threshold: float = 0.5,
+    draw_free: bool = True,
+) -> np.ndarray:
+    """Category of every cell (int16 array of the grid's shape), by priority.
+
+    Robot cells are ROBOT; else a cell with P(m_j = object i) >= object_threshold
+    for some object gets FIRST_TYPE + t, t the object's type most likely to cover
+    it; else an observed cell with the grid's own p_j >= occupied_threshold is
+    OBSERVED_OCCUPIED, and an observed cell below it OBSERVED_FREE (when
+    ``draw_free``); every other cell (unobserved) is HIDDEN. A cell swept by the
+    robot (``posterior.swept``; without it, p_j below SWEPT_PROBABILITY_BELOW)
+    counts as observed free.
+    """
+    shape = np.shape(posterior.occupied)
+    categories = np.zeros(shape, dtype=np.int16)
+    observed = np.asarray(posterior.observed, dtype=bool)
+    grid_probabilities = np.asarray(posterior.grid_probabilities)
+    # Swept cells are not "observed" by a sensor but count as seen free. BeliefFusion
+    # reports them in ``swept``; a producer that does not gives them the grid's
+    # swept_occupancy (0.001 by default) as p_j, a value that sensor updates cannot
+    # reach (OctoMap's clamping keeps p_j >= 0.12).
+    if posterior.swept is not None:
+        swept = np.asarray(posterior.swept, dtype=bool)
+        observed = observed | swept
+        grid_probabilities = np.where(swept, 0.0, grid_probabilities)
+    else:
+        observed = observed | (grid_probabilities < SWEPT_PROBABILITY_BELOW)
+    if draw_free:
+        categories[observed & (grid_probabilities < occupied_threshold)] = OBSERVED_FREE
+    categories[observed & (grid_probabilities >= occupied_threshold)] = OBSERVED_OCCUPIED
+    object_cells = np.asarray(posterior.object_cells)
+    if object_cells.size:
+        best_object = np.argmax(object_cells, axis=0)
+        best_value = np.take_along_axis(object_cells, best_object[None], axis=0)[0]
+        for i, type_cells in enumerate(posterior.object_type_cells):
+            type_cells = np.asarray(type_cells)
+            if type_cells.shape[0] == 0:
+                continue
+            mask = (best_object == i) & (best_value >= object_threshold)
+            if np.any(mask):
+                categories[mask] = FIRST_TYPE + np.argmax(type_cells, axis=0)[mask]
+    categories[np.asarray(posterior.robot_cells, dtype=bool)] = ROBOT
+    return categories
+
+
+# Per axis a: the two tangent unit vectors (u, v) with u x v = +e_a, so a quad
+# p, p+u, p+u+v, p+v is counter-clockwise (front-facing) seen from +e_a.
+_TANGENTS = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
+
+
+def voxel_surface_mesh(
+    categories: np.ndarray, colors: np.ndarray, resolution: float, origin: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Boundary quads of the drawn cells, as a triangle mesh with per-vertex colours.
+
+    A cell's face is emitted when the cell is drawn (category > 0) and its
+    neighbour across that face has another category (or lies outside the grid):
+    faces shared by two cells of one colour are culled.
+
+    Args:
+        categories: integer array (nx, ny, nz), 0 = not drawn.
+        colors: (num_categories, 3) RGB in [0, 1], indexed by category.
+        resolution: cell edge length.
+        origin: lowest corner of cell (0, 0, 0).
+
+    Returns:
+        ``(vertices, faces, vertex_colors)``: 3xN float64, 3xM int32 and 3xN
+        float64, Fortran-ordered as ``Meshcat.SetTriangleColorMesh`` wants them
+        (four vertices and two triangles per quad). Quads share no vertices on
+        purpose: Meshcat computes the missing normals per vertex, so shared
+        corners would shade the cubes as smooth blobs.
+    """
+    categories = np.asarray(categories)
+    origin_array = np.asarray(origin, dtype=np.float64)
+    corner_chunks, color_chunks = [], []
+    for axis in range(3):
+        u_axis, v_axis = _TANGENTS[axis]
+        for direction in (1, -1):
+            padded = np.pad(categories, [(1, 1) if a == axis else (0, 0) for a in range(3)])
+            neighbour = np.roll(padded, -direction, axis=axis)
+            neighbour = np.take(neighbour, np.arange(1, categories.shape[axis] + 1), axis=axis)
+            face = (categories > 0) & (categories != neighbour)
+            ijk = np.argwhere(face)
+            if ijk.shape[0] == 0:
+                continue
+            base = ijk.astype(np.float64)
+            if direction == 1:
+                base[:, axis] += 1.0
+                u, v = np.eye(3)[u_axis], np.eye(3)[v_axis]
+            else:
+                u, v = np.eye(3)[v_axis], np.eye(3)[u_axis]
+            quad = np.stack([base, base + u, base + u + v, base + v], axis=1)  # (F, 4, 3)
+            corner_chunks.append(quad.reshape(-1, 3))
+            color_chunks.append(np.repeat(colors[categories[face]], 4, axis=0))
+    if not corner_chunks:
+        return np.zeros((3, 0), order="F"), np.zeros((3, 0), dtype=np.int32, order="F"), np.zeros((3, 0), order="F")
+    vertices = origin_array + np.concatenate(corner_chunks) * float(resolution)
+    vertex_colors = np.concatenate(color_chunks)
+    first = np.arange(0, vertices.shape[0], 4, dtype=np.int32)
+    faces = np.concatenate(
+        [np.stack([first, first + 1, first + 2], axis=1), np.stack([first, first + 2, first + 3], axis=1)]
+    )
+    return (np.asfortranarray(vertices.T), np.asfortranarray(faces.T.astype(np.int32)),
+            np.asfortranarray(vertex_colors.T))
+
+
+# Seven-segment glyphs: segments a..g as (start, end) in a unit cell 0.6 wide, 1 high.
+_SEGMENTS = {
+    "a": ((0.0, 1.0), (0.6, 1.0)),
+    "b": ((0.6, 1.0), (0.6, 0.5)),
+    "c": ((0.6, 0.5), (0.6, 0.0)),
+    "d": ((0.0, 0.0), (0.6, 0.0)),
+    "e": ((0.0, 0.5), (0.0, 0.0)),
+    "f": ((0.0, 1.0), (0.0, 0.5)),
+    "g": ((0.0, 0.5), (0.6, 0.5)),
+}
+_GLYPHS = {
+    "0": "abcdef", "1": "bc", "2": "abged", "3": "abgcd", "4": "fgbc", "5": "afgcd",
+    "6": "afgedc", "7": "abc", "8": "abcdefg", "9": "abcdfg", "-": "g", " ": "",
+}
+
+
+def stroke_text_segments(text: str, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Line segments drawing ``text`` (digits, '.', '-', ' ') in a seven-segment style.
+
+    The text reads along +x with its baseline on the x axis and its glyphs
+    ``height`` tall in +z; returns ``(start, end)`` 3xN arrays for
+    ``Meshcat.SetLineSegments``.
+
+    Raises:
+        ValueError: a character that has no glyph (the message names it).
+    """
+    starts, ends = [], []
+    cursor = 0.0
+    for character in text:
+        if character == ".":
+            starts += [(cursor + 0.05, 0.0), (cursor + 0.05, 0.0)]
+            ends += [(cursor + 0.15, 0.0), (cursor + 0.15, 0.1)]
+            cursor += 0.4
+            continue
+        if character not in _GLYPHS:
+            raise ValueError(f"no stroke glyph for {character!r} in {text!r}")
+        for segment in _GLYPHS[character]:
+            (x0, z0), (x1, z1) = _SEGMENTS[segment]
+            starts.append((cursor + x0, z0))
+            ends.append((cursor + x1, z1))
+        cursor += 0.9
+    if not starts:
+        return np.zeros((3, 0), order="F"), np.zeros((3, 0), order="F")
+
+    def lift(points):
+        array = np.array(points, dtype=np.float64) * height
+        return np.asfortranarray(np.stack([array[:, 0], np.zeros(len(points)), array[:, 1]]))
+
+    return lift(starts), lift(ends)
+
+
+def _path_name(name: str) -> str:
+    """A Meshcat path segment from a name ('/' separates segments, so it and odd characters become '_')."""
+    return re.sub(r"[^A-Za-z0-9_.\-]", "_", str(name)) or "_"
+
+
+@dataclass
+class BeliefDrawing:
+    """Everything one publish sends to Meshcat (pure data, so it can be compared and tested).
+
+    Attributes:
+        vertices, faces, vertex_colors: the voxel mesh (see :func:`voxel_surface_mesh`).
+        boxes: per box, (object path, type path, part index, size, X_WB 4x4, rgba).
+        labels: per label, (object path, label path, text, X_WL 4x4, rgb).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_colors: np.ndarray
+    boxes: list
+    labels: list
+
+    def digest(self) -> str:
+        hasher = hashlib.sha1()
+        for array in (self.vertices, self.faces, self.vertex_colors):
+            hasher.update(np.ascontiguousarray(array).tobytes())
+        for box in self.boxes:
+            hasher.update(repr(box[:4]).encode())
+            hasher.update(np.round(box[4], 6).tobytes())
+            hasher.update(repr(box[5]).encode())
+        for label in self.labels:
+            hasher.update(repr(label[:3]).encode())
+            hasher.update(np.round(label[3], 6).tobytes())
+        return hasher.hexdigest()
+
+
+class MeshcatBeliefVisualizer(LeafSystem):
+    """Draws the fused belief in Meshcat: the occupancy posterior, object hypotheses, type probabilities.
+
+    .. pydrake_system::
+
+        name: MeshcatBeliefVisualizer
+        input_ports:
+        - occupancy_posterior
+        - object_posterior
+
+    ``occupancy_posterior`` (an OccupancyPosteriorMessage, from BeliefFusion) is
+    drawn as one coloured triangle mesh at ``{prefix}/.../voxels``: observed free
+    cells yellow, observed occupied black, cells that an object most likely
+    occupies in the colour of its most likely type there (blue, green, purple,
+    ...), cells inside the robot red, unobserved cells not at all.
+    ``object_posterior`` (an ObjectPosteriorMessage) is drawn, for each object
+    and each of its types, as translucent boxes (the type's parts, from
+    ``objects``) at the weighted mean pose of that type's samples, opaquer the
+    likelier the type. Either input may be left unconnected.
+
+    Text: pydrake's Meshcat has no text API (SetObject takes Drake shapes,
+    point clouds and meshes, never raw three.js JSON, so meshcat's own text
+    texture cannot be sent), and controls such as buttons, which could carry a
+    caption, are left out of the static HTML. So each type probability is drawn
+    as seven-segment digits made of line segments (``Meshcat.SetLineSegments``)
+    in the type's colour, stacked above the object, one line per type in type
+    order, which works live and in the replay alike; and the label's Meshcat
+    path is ``labels/<object>/<type>_p<probability>``, so the object and type
+    names appear in Meshcat's scene-tree panel next to the number.
+
+    The visualiser publishes periodically, on a forced publish, and once at
+    initialisation (when it deletes ``prefix``), like Drake's MeshcatVisualizer.
+    Call :meth:`StartRecording` before simulating to record an animation;
+    :meth:`PublishRecording` then sends it, and ``meshcat.StaticHtml()`` is a
+    standalone HTML replay in which the grid changes over time (see the module
+    docstring for how).
+
+    Args:
+        meshcat: the Meshcat to draw in.
+        objects: the ObjectSpecs (their types' box parts are drawn); objects
+            not listed get labels but no boxes.
+        publish_period: seconds between periodic publishes.
+        prefix: Meshcat path under which everything is drawn.
+        object_threshold: P(m_j = object i) at or above which a cell is drawn
+            as that object's.
+        occupied_threshold: the grid's p_j at or above which an observed cell
+            is drawn as occupied (below it: free).
+        draw_free: draw observed free cells (they can hide the rest).
+        min_box_opacity, max_box_opacity: box opacity at type probability 0 and 1.
+        label_height: height of a label's digits, in metres.
+    """
+
+    def __init__(
+        self,
+        meshcat: Meshcat,
+        objects: Sequence[ObjectSpec] = (),
+        *,
+        publish_period: float = 1.0 / 32,  # Drake's default: exactly representable in binary
+        prefix: str = "belief",
+        object_threshold: float = 0.5,
+        occupied_threshold: float = 0.5,
+        draw_free: bool = True,
+        min_box_opacity: float = 0.08,
+        max_box_opacity: float = 0.6,
+        label_height: float = 0.03,
+    ):
+        super().__init__()
+        if not isinstance(meshcat, Meshcat):
+            raise TypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
+        if not publish_period > 0.0:
+            raise ValueError(f"publish_period must be positive, got {publish_period!r}")
+        self._meshcat = meshcat
+        self._specs = {spec.name: spec for spec in objects}
+        self._prefix = "/" + prefix.strip("/")
+        self._object_threshold = float(object_threshold)
+        self._occupied_threshold = float(occupied_threshold)
+        self._draw_free = bool(draw_free)
+        self._min_box_opacity = float(min_box_opacity)
+        self._max_box_opacity = float(max_box_opacity)
+        self._label_height = float(label_height)
+        self._publish_period = float(publish_period)
+
+        self.occupancy_posterior_input_port = self.DeclareAbstractInputPort(
+            "occupancy_posterior", AbstractValue.Make(_empty_occupancy_posterior())
+        )
+        self.object_posterior_input_port = self.DeclareAbstractInputPort(
+            "object_posterior", AbstractValue.Make(_empty_object_posterior())
+        )
+        self.DeclarePeriodicPublishEvent(self._publish_period, 0.0, self._Publish)
+        self.DeclareForcedPublishEvent(self._Publish)
+        self.DeclareInitializationPublishEvent(self._OnInitialization)
+
+        # What was last sent to Meshcat. Meshcat is state outside the simulation
+        # (Drake's MeshcatVisualizer likewise keeps its recording flag and last
+        # sent version as members); none of it is simulation state.
+        self._recording = False
+        self._frames_per_second = 64.0
+        self._keyframe_count = 0
+        self._last_keyframe_path: str | None = None
+        self._last_digest: str | None = None
+
+    # -- recording (Drake's MeshcatVisualizer pattern) ---------------------------
+    def StartRecording(self, frames_per_second: float = 64.0) -> None:
+        """Starts recording publishes into the Meshcat's animation (see the module docstring)."""
+        self._frames_per_second = float(frames_per_second)
+        self._meshcat.StartRecording(frames_per_second=self._frames_per_second)
+        self._recording = True
+        self._last_digest = None  # the first publish while recording makes a keyframe
+
+    def StopRecording(self) -> None:
+        """Stops recording (the recorded frames are kept until DeleteRecording)."""
+        self._meshcat.StopRecording()
+        self._recording = False
+
+    def PublishRecording(self) -> None:
+        """Sends the recorded animation to Meshcat (and so into ``meshcat.StaticHtml()``)."""
+        self._meshcat.PublishRecording()
+
+    def DeleteRecording(self) -> None:
+        """Forgets the recorded animation and the keyframes' bookkeeping."""
+        self._meshcat.DeleteRecording()
+        self._keyframe_count = 0
+        self._last_keyframe_path = None
+
+    @property
+    def num_keyframes(self) -> int:
+        """Keyframe groups created while recording so far."""
+        return self._keyframe_count
+
+    @property
+    def prefix(self) -> str:
+        return self._prefix
+
+    # -- events ---------------------------------------------------------------------
+    def _OnInitialization(self, context: Context):
+        self._meshcat.Delete(self._prefix)
+        self._keyframe_count = 0
+        self._last_keyframe_path = None
+        self._last_digest = None
+        self._Publish(context)
+
+    def _Publish(self, context: Context):
+        drawing = self.CalcDrawing(context)
+        digest = drawing.digest()
+        if digest == self._last_digest:
+            return
+        self._last_digest = digest
+        time = context.get_time()
+        if self._recording:
+            path = f"{self._prefix}/keyframes/{self._keyframe_count:05d}"
+            self._keyframe_count += 1
+            self._Send(path, drawing)
+            self._meshcat.SetProperty(path, "visible", False, 0.0)
+            self._meshcat.SetProperty(path, "visible", True, time)
+            if self._last_keyframe_path is not None:
+                self._meshcat.SetProperty(self._last_keyframe_path, "visible", False, time)
+            self._last_keyframe_path = path
+        else:
+            path = f"{self._prefix}/current"
+            self._meshcat.Delete(path)
+            self._Send(path, drawing)
+
+    def CalcDrawing(self, context: Context) -> BeliefDrawing:
+        """What a publish at ``context`` draws (mesh arrays, boxes and labels), without drawing it."""
+        vertices = np.zeros((3, 0), order="F")
+        faces = np.zeros((3, 0), dtype=np.int32, order="F")
+        vertex_colors = np.zeros((3, 0), order="F")
+        if self.occupancy_posterior_input_port.HasValue(context):
+            posterior = self.occupancy_posterior_input_port.Eval(context)
+            if np.size(posterior.occupied):
+                categories = cell_categories(
+                    posterior,
+                    object_threshold=self._object_threshold,
+                    occupied_threshold=self._occupied_threshold,
+                    draw_free=self._draw_free,
+                )
+                num_types = max([np.shape(t)[0] for t in posterior.object_type_cells] + [1])
+                grid = getattr(posterior.grid, "grid", posterior.grid)  # an OccupancyGrid or a VoxelGrid
+                vertices, faces, vertex_colors = voxel_surface_mesh(
+                    categories, _palette(num_types), grid.resolution, grid.origin
+                )
+        boxes, labels = [], []
+        if self.object_posterior_input_port.HasValue(context):
+            boxes, labels = self._ObjectGeometry(self.object_posterior_input_port.Eval(context))
+        return BeliefDrawing(vertices, faces, vertex_colors, boxes, labels)
+
+    def _ObjectGeometry(self, posterior: ObjectPosteriorMessage):
+        boxes, labels = [], []
+        for i, name in enumerate(posterior.names):
+            probabilities = np.asarray(posterior.type_probabilities[i], dtype=np.float64)
+            spec = self._specs.get(name)
+            types = spec.types if spec is not None else ()
+            type_names = [types[t].name if t < len(types) else f"type{t}" for t in range(len(probabilities))]
+            object_path = _path_name(name)
+            mean_pose = np.asarray(posterior.mean_poses[i], dtype=np.float64)
+            top = mean_pose[2]
+            for t, probability in enumerate(probabilities[: len(types)]):
+                X_WO = pose_to_matrix(_type_mean_pose(posterior, i, t, mean_pose))
+                alpha = self._min_box_opacity + (self._max_box_opacity - self._min_box_opacity) * float(probability)
+                rgba = (*type_color(t), round(alpha, 4))
+                for k, part in enumerate(types[t].parts):
+                    X_WB = X_WO @ np.asarray(part.X_OB, dtype=np.float64)
+                    top = max(top, X_WB[2, 3] + 0.5 * float(np.abs(X_WB[2, :3]) @ np.asarray(part.size)))
+                    size = tuple(float(v) for v in part.size)
+                    boxes.append((object_path, _path_name(type_names[t]), k, size, X_WB, rgba))
+            line = 1.6 * self._label_height
+            for t, probability in enumerate(probabilities):
+                text = f"{float(probability):.2f}"
+                X_WL = np.eye(4)
+                X_WL[:3, 3] = (mean_pose[0], mean_pose[1], top + 0.02 + line * (len(probabilities) - 1 - t))
+                labels.append((object_path, f"{_path_name(type_names[t])}_p{text}", text, X_WL, type_color(t)))
+        return boxes, labels
+
+    def _Send(self, path: str, drawing: BeliefDrawing) -> None:
+        meshcat = self._meshcat
+        if drawing.faces.shape[1]:
+            meshcat.SetTriangleColorMesh(
+                f"{path}/voxels", drawing.vertices, drawing.faces, drawing.vertex_colors,
+                side=Meshcat.SideOfFaceToRender.kFrontSide,
+            )
+        for object_path, type_path, k, size, X_WB, rgba in drawing.boxes:
+            box_path = f"{path}/objects/{object_path}/{type_path}/part{k}"
+            meshcat.SetObject(box_path, Box(*size), Rgba(*rgba))
+            meshcat.SetTransform(box_path, RigidTransform(RotationMatrix(X_WB[:3, :3]), X_WB[:3, 3]))
+        for object_path, label_path, text, X_WL, rgb in drawing.labels:
+            start, end = stroke_text_segments(text, self._label_height)
+            label = f"{path}/labels/{object_path}/{label_path}"
+            meshcat.SetLineSegments(label, start, end, 2.0, Rgba(*rgb, 1.0))
+            meshcat.SetTransform(label, RigidTransform(X_WL[:3, 3]))
+
+
+def _type_mean_pose(posterior: ObjectPosteriorMessage, i: int, t: int, fallback: np.ndarray) -> np.ndarray:
+    """Weighted mean pose of object i's samples of type t (circular mean yaw); ``fallback`` if none."""
+    poses = np.asarray(posterior.sample_poses[i], dtype=np.float64).reshape(-1, 4)
+    types = np.asarray(posterior.sample_types[i]).reshape(-1)
+    weights = np.asarray(posterior.sample_weights[i], dtype=np.float64).reshape(-1)
+    if poses.shape[0] == 0 or types.shape[0] != poses.shape[0] or weights.shape[0] != poses.shape[0]:
+        return fallback
+    mask = types == t
+    total = float(weights[mask].sum()) if np.any(mask) else 0.0
+    if total <= 0.0:
+        if not np.any(mask):
+            return fallback
+        weights = np.ones(poses.shape[0])
+        total = float(mask.sum())
+    w = weights[mask] / total
+    selected = poses[mask]
+    mean = w @ selected
+    mean[3] = float(wrap_angle(np.arctan2(w @ np.sin(selected[:, 3]), w @ np.cos(selected[:, 3]))))
+    return mean
+
+
+def _empty_occupancy_posterior() -> OccupancyPosteriorMessage:
+    """Model value of the ``occupancy_posterior`` port (an empty grid: draws nothing)."""
+    empty = np.zeros((0, 0, 0))
+    return OccupancyPosteriorMessage(
+        grid=None, occupied=empty, object_cells=np.zeros((0, 0, 0, 0), dtype=np.float32), object_type_cells=[],
+        robot_cells=empty.astype(bool), observed=empty.astype(bool), grid_probabilities=empty,
+    )
+
+
+def _empty_object_posterior() -> ObjectPosteriorMessage:
+    """Model value of the ``object_posterior`` port (no objects)."""
+    return ObjectPosteriorMessage(
+        names=(), type_probabilities=[], sample_poses=[], sample_types=[], sample_weights=[], mean_poses=[]
+    )

@@ -1,0 +1,108 @@
+"""The full diagram: Panda, table, a box, an RgbdSensor and the belief stack, simulated headless."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraInfo
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems import AddBeliefStack, BeliefStack, MakeTableTopScene
+from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType, OccupancyPosteriorMessage
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
+from drake_belief.systems.sensors import DetectableObject
+
+# Box faces off the 4 cm cell boundaries, so the camera's hits on the box land in the box's cells.
+BOX_SIZE = (0.07, 0.07, 0.07)
+X_WBox = RigidTransform([0.5, 0.0, 0.035])
+TALL = BoxPart((0.07, 0.07, 0.19), np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.06], [0, 0, 0, 1.0]]))
+BOX_SPEC = ObjectSpec(
+    name="box",
+    types=(ObjectType("small", (BoxPart(BOX_SIZE),)), ObjectType("tall", (TALL,))),
+    type_prior=(0.5, 0.5),
+    initial_pose=(0.5, 0.0, 0.035, 0.0),
+    initial_covariance=np.diag([0.01, 0.01, 0.01, 0.1]),
+)
+GRID = VoxelGrid((16, 20, 16), 0.04, (0.2, -0.4, 0.0))
+
+
+def build_diagram(meshcat=None, *, period: float = 0.1):
+    """Panda (kinematic, moving its elbow), table, one box, a 160x120 camera and the belief stack."""
+    builder = DiagramBuilder()
+    moved = PANDA_HOME_POSITIONS.copy()
+    moved[0] += 0.4
+    trajectory = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([PANDA_HOME_POSITIONS, moved]))
+    scene = MakeTableTopScene(
+        builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)], panda_trajectory=trajectory,
+    )
+    box_body = scene.plant.GetBodyByName("box")
+    stack = AddBeliefStack(
+        builder, scene.plant, scene.scene_graph,
+        objects=[BOX_SPEC],
+        detectable_objects=[DetectableObject("box", box_body.index(), type_likelihoods=(1.0, 1.0))],
+        grid=GRID,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=camera_pose_looking_at((0.5, -0.7, 0.3), (0.5, 0.0, 0.04)),
+        camera_info=CameraInfo(160, 120, np.pi / 4),
+        body_poses=scene.body_poses_output_port,
+        period=period,
+        num_samples=32,
+        meshcat=meshcat,
+    )
+    return builder.Build(), scene, stack
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    diagram, scene, stack = build_diagram()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.0)
+    return diagram, scene, stack, simulator.get_context()
+
+
+def test_stack_has_every_system_and_no_visualizer_when_headless(simulated):
+    _, _, stack, _ = simulated
+    assert isinstance(stack, BeliefStack)
+    assert stack.visualizer is None
+    for name in ("camera", "detector", "object_filter", "contact_sensor", "occupancy_filter", "fusion"):
+        assert getattr(stack, name) is not None
+
+
+def test_one_second_updates_both_filters_and_fuses(simulated):
+    _, _, stack, context = simulated
+    belief = stack.object_filter.get_object_belief_output_port().Eval(
+        stack.object_filter.GetMyContextFromRoot(context))
+    assert belief.num_detections[0] >= 5  # the camera sees the box at (almost) every 0.1 s step
+    np.testing.assert_allclose(belief.means[0][0][:3], [0.5, 0.0, 0.035], atol=0.01)
+
+    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(context))
+    observed = np.asarray(occupancy.occupancy.observed)
+    assert observed.sum() > 100
+    assert occupancy.robot_cells.any()  # the Panda's links are in the grid
+    assert np.asarray(occupancy.occupancy.swept).any()
+
+    fusion_context = stack.fusion.GetMyContextFromRoot(context)
+    posterior = stack.fusion.get_occupancy_posterior_output_port().Eval(fusion_context)
+    assert isinstance(posterior, OccupancyPosteriorMessage) and posterior.consistent
+    box_cell = GRID.point_to_index([0.5, 0.0, 0.035])[0]
+    assert posterior.occupied[tuple(box_cell)] > 0.9
+    objects = stack.fusion.get_object_posterior_output_port().Eval(fusion_context)
+    assert objects.names == ("box",)
+    probabilities = objects.type_probabilities[0]
+    assert probabilities.shape == (2,) and abs(probabilities.sum() - 1.0) < 1e-9
+    # The camera looks down on the box and sees free space where a tall box's top would be.
+    assert probabilities[0] > 0.9
+
+
+def test_robot_geometry_is_not_grid_evidence_of_the_robot(simulated):
+    """Cells wholly inside the Panda now are in robot_cells, never observed occupied by its own depth points."""
+    _, _, stack, context = simulated
+    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(context))
+    probabilities = occupancy.occupancy.probabilities()
+    assert not np.any(probabilities[occupancy.robot_cells] > 0.6)

@@ -1,0 +1,82 @@
+"""Smoke test of examples/arm_sweep.py: a tiny duration runs headless and prints the type probabilities."""
+
+from __future__ import annotations
+
+import base64
+import importlib.util
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "arm_sweep.py"
+
+
+def load_example():
+    """Import examples/arm_sweep.py as the module ``arm_sweep`` (once per session)."""
+    if "arm_sweep" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("arm_sweep", EXAMPLE)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["arm_sweep"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["arm_sweep"]
+
+
+arm_sweep = load_example()
+
+
+def test_tiny_run_headless_prints_probabilities(capsys):
+    result = arm_sweep.run(duration=0.2, resolution=0.04, camera_size=(80, 60), num_samples=16)
+    out = capsys.readouterr().out
+    assert "before the sweep" in out and "after the sweep" in out
+    assert "P(one_car)" in out and "P(two_cars)" in out
+    assert result.type_names == ("one_car", "two_cars")
+    for probabilities in (result.before, result.after):
+        assert probabilities.shape == (2,) and abs(probabilities.sum() - 1.0) < 1e-9
+    assert result.html_out is None
+
+
+def test_tiny_run_saves_an_html_replay(tmp_path, capsys):
+    path = tmp_path / "sweep.html"
+    result = arm_sweep.run(duration=0.2, html_out=path, resolution=0.04, camera_size=(80, 60), num_samples=16)
+    assert result.html_out == path and path.is_file()
+    html = path.read_text()
+    commands = [base64.b64decode(m.group(1))
+                for m in re.finditer(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+    assert any(b"set_object" in c and b"/voxels" in c for c in commands)
+    assert any(b"set_animation" in c for c in commands)
+    assert f"wrote {path}" in capsys.readouterr().out
+
+
+def test_help_is_the_module_docstring(capsys):
+    try:
+        arm_sweep.main(["--help"])
+    except SystemExit as exit_:
+        assert exit_.code == 0
+    assert "Toy train and arm sweep" in capsys.readouterr().out
+
+
+def test_sweep_trajectory_reaches_the_shadow():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_belief.systems.scenes import MakeTableTopScene
+
+    scene = MakeTableTopScene(DiagramBuilder())
+    trajectory = arm_sweep.sweep_trajectory(scene.plant)
+    assert trajectory.end_time() == arm_sweep.HOME_AT
+    context = scene.plant.CreateDefaultContext()
+    hand = scene.plant.GetFrameByName("panda_hand")
+    for t, x in zip(np.linspace(arm_sweep.LOWER_UNTIL, arm_sweep.SWEEP_UNTIL, len(arm_sweep.SWEEP_X)),
+                    arm_sweep.SWEEP_X):
+        scene.plant.SetPositions(context, trajectory.value(t).reshape(-1))
+        np.testing.assert_allclose(hand.CalcPoseInWorld(context).translation(),
+                                   [x, arm_sweep.SWEEP_Y, arm_sweep.SWEEP_HEIGHT], atol=2e-3)
+
+
+def test_full_sweep_concludes_the_one_car_type(capsys):
+    """The camera cannot tell the types apart; the sweep through the engine's shadow can."""
+    result = arm_sweep.run(verbose=False)
+    np.testing.assert_allclose(result.before, [0.5, 0.5], atol=0.05)
+    assert result.after[0] > 0.999
+    assert result.swept_cells > 100

@@ -1,0 +1,212 @@
+"""BeliefFusion on its own: fixed object beliefs and occupancy grids."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+import drake_belief.systems.fusion_system as fusion_system
+from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief.footprints import box_footprint
+from drake_belief.systems import BeliefFusion
+from drake_belief.systems.messages import (
+    BoxPart,
+    ObjectBeliefMessage,
+    ObjectPosteriorMessage,
+    ObjectSpec,
+    ObjectType,
+    OccupancyMessage,
+    OccupancyPosteriorMessage,
+    pose_to_matrix,
+)
+
+CAR = (0.10, 0.06, 0.06)
+GRID = VoxelGrid((30, 20, 10), 0.02, (0.0, 0.0, 0.0))  # 0.6 x 0.4 x 0.2 m
+
+
+def train_spec(name="train"):
+    one = ObjectType("one car", (BoxPart(CAR),))
+    two = ObjectType("two cars", (BoxPart(CAR), BoxPart(CAR, pose_to_matrix([-0.12, 0.0, 0.0, 0.0]))))
+    return ObjectSpec(name, (one, two), (0.5, 0.5))
+
+
+def belief(specs, means, std=(0.005, 0.005, 0.001, 0.02), type_probabilities=None):
+    covariance = np.diag(np.asarray(std) ** 2)
+    return ObjectBeliefMessage(
+        specs=tuple(specs),
+        type_probabilities=[np.array([0.5, 0.5]) if type_probabilities is None else np.asarray(type_probabilities)
+                            for _ in specs],
+        means=[np.tile(np.asarray(mean, dtype=float), (2, 1)) for mean in means],
+        covariances=[np.tile(covariance, (2, 1, 1)) for _ in specs],
+        num_detections=np.ones(len(specs), dtype=np.int64),
+    )
+
+
+def occupancy_message(occupancy=None, robot_cells=None):
+    occupancy = OccupancyGrid(GRID, prior=0.3) if occupancy is None else occupancy
+    robot = np.zeros(GRID.shape, dtype=bool) if robot_cells is None else robot_cells
+    return OccupancyMessage(occupancy, robot)
+
+
+def make(specs=None, **kwargs):
+    specs = [train_spec()] if specs is None else specs
+    dut = BeliefFusion(specs, GRID, num_samples=kwargs.pop("num_samples", 32), **kwargs)
+    return dut, dut.CreateDefaultContext()
+
+
+def evaluate(dut, context, object_belief, occupancy):
+    dut.get_input_port(0).FixValue(context, object_belief)
+    dut.get_input_port(1).FixValue(context, occupancy)
+    return dut.get_output_port(0).Eval(context), dut.get_output_port(1).Eval(context)
+
+
+def test_ports():
+    dut, _ = make()
+    assert [dut.get_input_port(i).get_name() for i in range(2)] == ["object_belief", "occupancy"]
+    assert [dut.get_output_port(i).get_name() for i in range(2)] == ["object_posterior", "occupancy_posterior"]
+    assert dut.num_abstract_states() == 0 and dut.num_discrete_state_groups() == 0
+
+
+def test_without_grid_evidence_the_posterior_is_the_filter():
+    dut, context = make()
+    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message())
+    assert isinstance(objects, ObjectPosteriorMessage) and isinstance(cells, OccupancyPosteriorMessage)
+    assert objects.consistent and objects.message == ""
+    np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])
+    assert objects.sample_poses[0].shape == (64, 4) and objects.sample_types[0].shape == (64,)
+    np.testing.assert_allclose(objects.sample_weights[0], 1 / 64)
+    np.testing.assert_allclose(objects.mean_poses[0], [0.3, 0.2, 0.05, 0.0], atol=1e-2)
+    assert cells.object_cells.shape == (1,) + GRID.shape
+    assert cells.object_type_cells[0].shape == (2,) + GRID.shape
+    np.testing.assert_allclose(cells.object_type_cells[0].sum(axis=0), cells.object_cells[0], atol=1e-6)
+    # Eqn 10: the engine's cells are certainly occupied; far cells stay at the prior.
+    engine = box_footprint(GRID, (0.06, 0.04, 0.04), pose_to_matrix([0.3, 0.2, 0.05, 0.0]))
+    assert np.all(cells.occupied.reshape(-1)[engine] > 0.99)
+    assert cells.occupied[29, 19, 9] == pytest.approx(OccupancyGrid(GRID, 0.3).effective_prior)
+
+
+def test_free_space_behind_the_engine_rules_out_the_second_car():
+    occupancy = OccupancyGrid(GRID, prior=0.3)
+    probabilities = np.full(GRID.shape, 0.3)
+    second_car = box_footprint(GRID, (0.14, 0.10, 0.10), pose_to_matrix([0.18, 0.2, 0.05, 0.0]))
+    probabilities.reshape(-1)[second_car] = 0.01
+    occupancy.set_probabilities(probabilities)
+    dut, context = make()
+    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
+                              occupancy_message(occupancy))
+    assert objects.consistent
+    assert objects.type_probabilities[0][1] < 0.01
+    assert objects.type_probabilities[0][0] > 0.99
+    np.testing.assert_allclose(cells.grid_probabilities, occupancy.fusion_probabilities())
+    np.testing.assert_array_equal(cells.observed, occupancy.observed)
+
+
+def test_robot_cells_cannot_hold_the_object():
+    robot = np.zeros(GRID.shape, dtype=bool)
+    robot.reshape(-1)[box_footprint(GRID, (0.14, 0.10, 0.10), pose_to_matrix([0.18, 0.2, 0.05, 0.0]))] = True
+    dut, context = make()
+    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
+                              occupancy_message(robot_cells=robot))
+    assert objects.type_probabilities[0][1] < 0.05
+    np.testing.assert_array_equal(cells.robot_cells, robot)
+    dut, context = make(robot_cells_exclude_objects=False)
+    objects, _ = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
+                          occupancy_message(robot_cells=robot))
+    np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])
+
+
+def test_two_objects_may_not_share_cells():
+    specs = [train_spec("a"), train_spec("b")]
+    # b's engine sits where a's second car would be: "a has two cars" is ruled out.
+    dut, context = make(specs)
+    objects, cells = evaluate(dut, context, belief(specs, [[0.3, 0.2, 0.05, 0.0], [0.18, 0.2, 0.05, 0.0]],
+                                                   type_probabilities=[0.5, 0.5]), occupancy_message())
+    assert objects.names == ("a", "b")
+    assert objects.type_probabilities[0][1] < 0.05
+    assert np.all(cells.object_cells.sum(axis=0) <= 1.0 + 1e-6)
+
+
+def test_same_inputs_give_same_outputs_and_the_seed_matters():
+    inputs = (belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message())
+    dut, context = make(seed=7)
+    first, _ = evaluate(dut, context, *inputs)
+    other_dut, other_context = make(seed=7)
+    second, _ = evaluate(other_dut, other_context, *inputs)
+    np.testing.assert_array_equal(first.sample_poses[0], second.sample_poses[0])
+    third, _ = evaluate(*make(seed=8), *inputs)
+    assert not np.array_equal(first.sample_poses[0], third.sample_poses[0])
+
+
+def test_fusion_is_cached_until_an_input_changes(monkeypatch):
+    calls = []
+    real = fusion_system.fuse_beliefs
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fusion_system, "fuse_beliefs", counting)
+    dut, context = make()
+    object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
+    evaluate(dut, context, object_belief, occupancy_message())
+    dut.get_output_port(0).Eval(context)
+    dut.get_output_port(1).Eval(context)
+    dut.get_output_port(0).Eval(context)
+    assert len(calls) == 1
+    dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.32, 0.2, 0.05, 0.0]]))
+    dut.get_output_port(1).Eval(context)
+    dut.get_output_port(0).Eval(context)
+    assert len(calls) == 2
+    context.SetTime(5.0)  # time is not a prerequisite
+    dut.get_output_port(0).Eval(context)
+    assert len(calls) == 2
+
+
+def test_inconsistent_evidence_reports_the_filter_belief_and_warns_once(caplog):
+    occupancy = OccupancyGrid(GRID, prior=0.3)
+    occupancy.set_probabilities(np.zeros(GRID.shape))  # certainly free everywhere
+    dut, context = make()
+    with caplog.at_level(logging.WARNING, logger="drake_belief.systems.fusion_system"):
+        objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
+                                  occupancy_message(occupancy))
+        assert not objects.consistent and not cells.consistent
+        assert "train" in objects.message and objects.message == cells.message
+        np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])  # the filter's
+        np.testing.assert_allclose(objects.sample_weights[0], 1 / 64)
+        evaluate(dut, context, belief([train_spec()], [[0.31, 0.2, 0.05, 0.0]]), occupancy_message(occupancy))
+    warnings = [r for r in caplog.records if "inconsistent" in r.getMessage()]
+    assert len(warnings) == 1
+
+
+def test_zero_probability_type_has_no_samples():
+    dut, context = make()
+    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]],
+                                                   type_probabilities=[1.0, 0.0]), occupancy_message())
+    assert set(objects.sample_types[0].tolist()) == {0}
+    np.testing.assert_allclose(objects.type_probabilities[0], [1.0, 0.0])
+    assert not cells.object_type_cells[0][1].any()
+
+
+def test_bad_inputs():
+    dut, context = make()
+    with pytest.raises(RuntimeError, match="'occupancy' is not connected"):
+        dut.get_output_port(0).Eval(context)
+    other = OccupancyGrid(VoxelGrid((3, 3, 3), 0.1), 0.3)
+    dut.get_input_port(1).FixValue(context, occupancy_message(other))
+    with pytest.raises(ValueError, match="'occupancy' has grid"):
+        dut.get_output_port(0).Eval(context)
+    dut.get_input_port(1).FixValue(context, occupancy_message())
+    dut.get_input_port(0).FixValue(context, belief([train_spec("other")], [[0.3, 0.2, 0.05, 0.0]]))
+    with pytest.raises(ValueError, match="'object_belief' describes objects"):
+        dut.get_output_port(0).Eval(context)
+    with pytest.raises(ValueError, match="num_samples"):
+        BeliefFusion([train_spec()], GRID, num_samples=0)
+
+
+def test_unconnected_object_belief_uses_the_prior():
+    dut, context = make()
+    dut.get_input_port(1).FixValue(context, occupancy_message())
+    objects = dut.get_output_port(0).Eval(context)
+    np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])

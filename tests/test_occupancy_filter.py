@@ -1,0 +1,232 @@
+"""OccupancyGridFilter on its own: fixed depth images, point clouds, query objects and contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.perception import PointCloud
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraInfo, ImageDepth32F
+
+from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief.errors import InvalidSensorDataError
+from drake_belief.systems import AddPanda, OccupancyGridFilter, cells_inside
+from drake_belief.systems.messages import OccupancyMessage
+from drake_belief.systems.robot_geometry import points_within_distance, robot_geometry_ids
+
+HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
+PANDA_GRID = VoxelGrid((50, 50, 50), 0.02, (-0.5, -0.5, 0.0))
+
+
+@pytest.fixture(scope="module")
+def panda():
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    instance = AddPanda(plant)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    return plant, scene_graph, instance, context
+
+
+def query_at(panda, q):
+    plant, scene_graph, _, context = panda
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+    return scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+
+
+def empty_plant():
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    plant.Finalize()
+    return plant
+
+
+def point_cloud(points_W):
+    points = np.asarray(points_W, dtype=np.float32).reshape(-1, 3)
+    cloud = PointCloud(points.shape[0])
+    cloud.mutable_xyzs()[:] = points.T
+    return cloud
+
+
+def step(dut, context):
+    dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    return dut.get_output_port(0).Eval(context)
+
+
+def test_ports():
+    camera = CameraInfo(8, 6, np.pi / 3)
+    dut = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), camera, [], 0.1, plant=empty_plant())
+    names = [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())]
+    assert names == ["depth_image", "X_WC", "point_cloud_W", "query_object", "contacts_W"]
+    assert dut.get_output_port(0).get_name() == "occupancy"
+    no_camera = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant())
+    assert not no_camera.HasInputPort("depth_image")
+
+
+def test_nothing_connected_is_fine():
+    grid = VoxelGrid((4, 4, 4), 0.1)
+    dut = OccupancyGridFilter(grid, CameraInfo(8, 6, 1.0), [], 0.1, plant=empty_plant(), prior=0.3)
+    simulator = Simulator(dut)
+    simulator.AdvanceTo(0.25)
+    message = dut.get_output_port(0).Eval(simulator.get_context())
+    assert isinstance(message, OccupancyMessage)
+    assert not message.occupancy.observed.any() and not message.robot_cells.any()
+    assert message.occupancy.prior == 0.3
+
+
+def test_point_cloud_only():
+    grid = VoxelGrid((10, 1, 1), 0.1)
+    dut = OccupancyGridFilter(grid, None, [], 0.1, plant=empty_plant(), point_cloud_origin_W=(0.05, 0.05, 0.05))
+    context = dut.CreateDefaultContext()
+    dut.get_input_port(0 + 1).FixValue(context, point_cloud([[0.75, 0.05, 0.05]]))  # point_cloud_W
+    probabilities = step(dut, context).occupancy.probabilities()[:, 0, 0]
+    assert probabilities[7] > 0.5  # hit
+    assert np.all(probabilities[:7] < 0.5)  # free along the ray
+    np.testing.assert_allclose(probabilities[8:], 0.5)  # unknown beyond
+
+
+def test_depth_image_with_camera_pose():
+    camera = CameraInfo(16, 12, np.pi / 3)
+    grid = VoxelGrid((20, 20, 20), 0.1, (-1.0, -1.0, 0.0))
+    dut = OccupancyGridFilter(grid, camera, [], 0.1, plant=empty_plant())
+    context = dut.CreateDefaultContext()
+    image = ImageDepth32F(16, 12)
+    image.mutable_data[:] = 1.5  # a wall 1.5 m in front of the camera
+    X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 1.95])  # looking straight down
+    dut.GetInputPort("depth_image").FixValue(context, image)
+    dut.GetInputPort("X_WC").FixValue(context, X_WC)
+    occupancy = step(dut, context).occupancy
+    probabilities = occupancy.probabilities()
+    assert probabilities[10, 10, 4] > 0.5  # z = 0.45: the wall
+    assert probabilities[10, 10, 10] < 0.5  # between the camera and the wall
+    assert probabilities[10, 10, 1] == pytest.approx(0.5)  # behind the wall
+
+
+def test_robot_points_are_not_evidence_and_its_cells_are_swept(panda):
+    plant, _, instance, _ = panda
+    query_object = query_at(panda, HOME)
+    ids = robot_geometry_ids(plant, [instance])
+    robot = cells_inside(query_object, PANDA_GRID, ids)
+    assert robot.sum() > 100
+    # Points at robot cell centres (the camera sees the robot) and one far point.
+    robot_points = PANDA_GRID.cell_center(np.argwhere(robot)[::7])
+    far_point = np.array([[0.45, 0.45, 0.05]])
+    dut = OccupancyGridFilter(PANDA_GRID, None, [instance], 0.1, plant=plant, point_cloud_origin_W=(0.4, 0.4, 0.9))
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud(np.vstack([robot_points, far_point])))
+    dut.GetInputPort("query_object").FixValue(context, query_object)
+    message = step(dut, context)
+    np.testing.assert_array_equal(message.robot_cells, robot)
+    np.testing.assert_array_equal(message.occupancy.swept, robot)
+    probabilities = message.occupancy.probabilities()
+    far_cell = tuple(PANDA_GRID.point_to_index(far_point)[0])
+    assert probabilities[far_cell] > 0.5
+    # No robot point was integrated as a hit.
+    assert np.all(probabilities[robot] <= 0.5)
+    # The swept cells are kept when the robot moves on.
+    dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud(np.zeros((0, 3))))
+    dut.GetInputPort("query_object").FixValue(context, query_at(panda, HOME + 0.3))
+    message = step(dut, context)
+    assert np.all(message.occupancy.swept[robot])
+    assert np.all(message.occupancy.swept[message.robot_cells])
+
+
+def test_depth_pixels_on_the_robot_are_dropped(panda):
+    plant, _, instance, _ = panda
+    query_object = query_at(panda, HOME)
+    camera = CameraInfo(32, 24, np.pi / 2)
+    X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 1.2])
+    # Depth to the robot's cells straight below the camera: every pixel's point lies within the robot.
+    dut = OccupancyGridFilter(PANDA_GRID, camera, [instance], 0.1, plant=plant, robot_margin=0.02)
+    context = dut.CreateDefaultContext()
+    image = ImageDepth32F(32, 24)
+    image.mutable_data[:] = 1.2 - 0.333  # the plane z = 0.333, through the robot's shoulder
+    dut.GetInputPort("depth_image").FixValue(context, image)
+    dut.GetInputPort("X_WC").FixValue(context, X_WC)
+    dut.GetInputPort("query_object").FixValue(context, query_object)
+    with_robot = step(dut, context).occupancy.probabilities()
+    without = OccupancyGridFilter(PANDA_GRID, camera, [], 0.1, plant=plant)
+    context_without = without.CreateDefaultContext()
+    without.GetInputPort("depth_image").FixValue(context_without, image)
+    without.GetInputPort("X_WC").FixValue(context_without, X_WC)
+    plain = step(without, context_without).occupancy.probabilities()
+    hits_plain = plain > 0.5
+    hits_with_robot = with_robot > 0.5
+    assert 0 < hits_with_robot.sum() < hits_plain.sum()
+    assert not np.any(hits_with_robot & ~hits_plain)
+    # Every hit that was dropped is a cell of the plane near the robot's geometry.
+    dropped = PANDA_GRID.cell_center(np.argwhere(hits_plain & ~hits_with_robot))
+    ids = robot_geometry_ids(plant, [instance])
+    assert np.all(points_within_distance(query_object, ids, dropped, 0.02 + np.sqrt(3) * 0.02))
+    kept = PANDA_GRID.cell_center(np.argwhere(hits_with_robot))
+    assert not np.any(points_within_distance(query_object, ids, kept, -0.02))
+
+
+def test_contacts_give_occupied_evidence_and_stop_sweeping(panda):
+    plant, _, instance, _ = panda
+    query_object = query_at(panda, HOME)
+    dut = OccupancyGridFilter(PANDA_GRID, None, [instance], 0.1, plant=plant, contact_radius=0.03)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("query_object").FixValue(context, query_object)
+    contact = np.array([[0.3, 0.1, 0.2]])
+    dut.GetInputPort("contacts_W").FixValue(context, contact)
+    message = step(dut, context)
+    assert message.robot_cells.any()
+    assert not message.occupancy.swept.any()  # contact at this step: nothing swept
+    probabilities = message.occupancy.probabilities()
+    cell = tuple(PANDA_GRID.point_to_index(contact)[0])
+    assert probabilities[cell] > 0.5 and message.occupancy.observed[cell]
+    assert probabilities[0, 0, 0] == pytest.approx(0.5)
+
+
+def test_initial_occupancy_grid_is_the_initial_state():
+    grid = VoxelGrid((3, 3, 3), 0.1)
+    initial = OccupancyGrid(grid, prior=0.2)
+    probabilities = np.full(grid.shape, 0.2)
+    probabilities[1, 1, 1] = 0.9
+    initial.set_probabilities(probabilities)
+    dut = OccupancyGridFilter(initial, None, [], 0.1, plant=empty_plant())
+    message = dut.get_output_port(0).Eval(dut.CreateDefaultContext())
+    assert message.occupancy.probabilities()[1, 1, 1] == pytest.approx(0.9)
+    assert message.occupancy.prior == 0.2
+    with pytest.raises(ValueError, match="not both"):
+        OccupancyGridFilter(initial, None, [], 0.1, plant=empty_plant(), prior=0.3)
+
+
+def test_bad_inputs_are_named_at_the_port():
+    camera = CameraInfo(8, 6, 1.0)
+    grid = VoxelGrid((4, 4, 4), 0.1)
+    dut = OccupancyGridFilter(grid, camera, [], 0.1, plant=empty_plant())
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("depth_image").FixValue(context, ImageDepth32F(9, 6))
+    dut.GetInputPort("X_WC").FixValue(context, RigidTransform())
+    with pytest.raises(InvalidSensorDataError, match=r"'depth_image' is 9x6 pixels.*8x6"):
+        step(dut, context)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("depth_image").FixValue(context, ImageDepth32F(8, 6))
+    X_bad = RigidTransform()
+    X_bad.set_translation([np.nan, 0.0, 0.0])
+    dut.GetInputPort("X_WC").FixValue(context, X_bad)
+    with pytest.raises(InvalidSensorDataError, match="'X_WC' is not finite"):
+        step(dut, context)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("contacts_W").FixValue(context, np.zeros((2, 2)))
+    with pytest.raises(InvalidSensorDataError, match="'contacts_W'"):
+        step(dut, context)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[0.1, 0.1, 0.1]]))
+    with pytest.raises(InvalidSensorDataError, match="'point_cloud_W' needs a sensor origin"):
+        step(dut, context)
+    # The failed updates changed nothing.
+    assert not dut.get_output_port(0).Eval(context).occupancy.observed.any()
+
+
+def test_unknown_robot_model_instance_is_named_at_the_constructor(panda):
+    plant = panda[0]
+    with pytest.raises(ValueError, match="robot model instance 17 does not exist"):
+        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [ModelInstanceIndex(17)], 0.1, plant=plant)
