@@ -24,7 +24,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/integrate_vs_octomap.py
+	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
+	$(BIN)/python benchmarks/cells_inside_panda.py --configurations 20
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache
