@@ -21,6 +21,12 @@ Example:
     python examples/arm_sweep.py                      # headless, prints the probabilities
     python examples/arm_sweep.py --meshcat            # watch it in a browser (localhost)
     python examples/arm_sweep.py --html sweep.html    # save a standalone HTML replay
+    python examples/arm_sweep.py --snapshot-html end.html                 # the scene at the end, still
+    python examples/arm_sweep.py --duration 1 --snapshot-html before.html  # ... just before the sweep
+
+``--snapshot-html`` records nothing: it writes the Meshcat's current scene (the
+last publish, at ``--duration``) as a small standalone HTML page, no animation.
+Either HTML page opens with the Meshcat camera on the table, the arm and the grid.
 """
 
 from __future__ import annotations
@@ -99,6 +105,12 @@ SWEEP_UNTIL = 4.5
 LIFT_UNTIL = 5.0
 HOME_AT = 6.0
 
+# The Meshcat's initial view (Drake's z-up world frame): from the side of the
+# train opposite the depth camera, above the table, so the shadow behind the
+# engine, the grid and the Panda all show.
+VIEW_EYE = (1.35, 0.95, 0.75)
+VIEW_TARGET = (0.45, 0.0, 0.05)
+
 
 @dataclass
 class ArmSweepResult:
@@ -112,6 +124,7 @@ class ArmSweepResult:
         before_time: when ``before`` was taken.
         swept_cells: cells the robot swept without contact by the end.
         html_out: the written replay, or None.
+        snapshot_html_out: the written snapshot, or None.
     """
 
     type_names: tuple[str, ...]
@@ -120,6 +133,7 @@ class ArmSweepResult:
     before_time: float
     swept_cells: int
     html_out: Path | None
+    snapshot_html_out: Path | None = None
 
 
 def _hand_ik(plant: MultibodyPlant, position: Sequence[float], q_guess: np.ndarray) -> np.ndarray:
@@ -172,6 +186,7 @@ def run(
     duration: float = HOME_AT,
     meshcat: bool = False,
     html_out: str | Path | None = None,
+    snapshot_html_out: str | Path | None = None,
     resolution: float = 0.02,
     camera_size: tuple[int, int] = (160, 120),
     period: float = 0.1,
@@ -185,6 +200,8 @@ def run(
         duration: simulated seconds (the whole sweep takes 6 s; a tiny value makes a smoke test).
         meshcat: draw in a Meshcat on localhost, in real time, for a person to watch.
         html_out: write a standalone HTML replay there (records the run; needs no browser).
+        snapshot_html_out: write a standalone HTML page of the scene at ``duration`` there
+            (no recording; not together with ``html_out``).
         resolution: the grid's cell edge in metres (cells wholly inside the hand
             are needed, so the sweep rules the second car out at 2 cm and finer).
         camera_size: the depth camera's width and height in pixels.
@@ -198,6 +215,9 @@ def run(
     """
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration!r}")
+    if html_out is not None and snapshot_html_out is not None:
+        raise ValueError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
+    saving = html_out is not None or snapshot_html_out is not None
     builder = DiagramBuilder()
     # Build the plant once without a trajectory just to solve the IK on it.
     ik_scene = MakeTableTopScene(DiagramBuilder())
@@ -208,8 +228,9 @@ def run(
     )
     viewer = None
     illustration = None
-    if meshcat or html_out is not None:
+    if meshcat or saving:
         viewer = Meshcat(MeshcatParams(host="localhost"))
+        viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
         illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
     grid = train_grid(resolution)
     width, height = camera_size
@@ -230,11 +251,11 @@ def run(
         detector_noise=DETECTOR_NOISE,
         meshcat=viewer,
         # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
-        visualizer_options={"publish_period": max(period, 0.2)} if html_out is not None else None,
+        visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    if meshcat and html_out is None:
+    if meshcat and not saving:
         simulator.set_target_realtime_rate(1.0)
     if html_out is not None:
         illustration.StartRecording()
@@ -264,7 +285,13 @@ def run(
         print(f"after the sweep  (t = {float(duration):.2f} s): " + _format(names, after)
               + f"  ({swept_cells} cells swept without contact)")
 
-    written = None
+    written = snapshot = None
+    if snapshot_html_out is not None:
+        diagram.ForcedPublish(simulator.get_context())  # draw the state at ``duration`` exactly
+        snapshot = Path(snapshot_html_out)
+        snapshot.write_text(viewer.StaticHtml())
+        if verbose:
+            print(f"wrote {snapshot}")
     if html_out is not None:
         illustration.StopRecording()
         illustration.PublishRecording()
@@ -274,7 +301,7 @@ def run(
         written.write_text(viewer.StaticHtml())
         if verbose:
             print(f"wrote {written}")
-    return ArmSweepResult(names, before, after, before_time, swept_cells, written)
+    return ArmSweepResult(names, before, after, before_time, swept_cells, written, snapshot)
 
 
 def _format(names: Sequence[str], probabilities: np.ndarray) -> str:
@@ -286,10 +313,13 @@ def main(argv: Sequence[str] | None = None) -> ArmSweepResult:
     parser.add_argument("--duration", type=float, default=HOME_AT, help="simulated seconds (default: %(default)s)")
     parser.add_argument("--meshcat", action="store_true", help="draw in Meshcat (localhost) in real time")
     parser.add_argument("--html", type=Path, default=None, metavar="FILE", help="save a standalone HTML replay")
+    parser.add_argument("--snapshot-html", type=Path, default=None, metavar="FILE",
+                        help="save the scene at the end (--duration) as a standalone HTML page, no replay")
     parser.add_argument("--resolution", type=float, default=0.02, help="grid cell edge in metres (default: 0.02)")
     parser.add_argument("--seed", type=int, default=0, help="detector and fusion seed (default: 0)")
     args = parser.parse_args(argv)
-    result = run(duration=args.duration, meshcat=args.meshcat, html_out=args.html, resolution=args.resolution,
+    result = run(duration=args.duration, meshcat=args.meshcat, html_out=args.html,
+                 snapshot_html_out=args.snapshot_html, resolution=args.resolution,
                  seed=args.seed)
     if args.meshcat and sys.stdin.isatty():
         input("Press Enter to exit (the Meshcat closes with this process).")

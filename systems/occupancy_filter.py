@@ -27,7 +27,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
-from pydrake.systems.sensors import CameraInfo, ImageDepth32F
+from pydrake.systems.sensors import ImageDepth32F
 
 from drake_belief import integration
 from drake_belief.errors import InvalidSensorDataError
@@ -72,15 +72,6 @@ def grid_from_state(template: OccupancyGrid, state: OccupancyFilterState) -> Occ
     return occupancy
 
 
-def intrinsics_from_camera_info(camera_info: object) -> integration.PinholeIntrinsics:
-    """PinholeIntrinsics of a pydrake CameraInfo (or of any object with width, height, fx, fy, cx, cy)."""
-    if isinstance(camera_info, CameraInfo):
-        return integration.PinholeIntrinsics(
-            width=int(camera_info.width()), height=int(camera_info.height()), fx=camera_info.focal_x(),
-            fy=camera_info.focal_y(), cx=camera_info.center_x(), cy=camera_info.center_y())
-    return integration.PinholeIntrinsics.from_any(camera_info)
-
-
 def back_project_depth(depth: np.ndarray, intrinsics, X_WC: np.ndarray) -> np.ndarray:
     """(H*W, 3) world points of every pixel (NaN where the pixel has no finite positive depth)."""
     height, width = depth.shape
@@ -111,21 +102,6 @@ def apply_hits(occupancy: OccupancyGrid, cells: np.ndarray) -> None:
     # A cell already above the clamp (e.g. set to certain) is not pulled down by a hit.
     log_odds[cells] = np.maximum(updated, log_odds[cells]).astype(np.float32)
     occupancy.set_log_odds(log_odds, observed=np.asarray(occupancy.observed) | cells)
-
-
-def _integrate_depth(occupancy: OccupancyGrid, depth, intrinsics, X_WC, max_range, no_return_is_free):
-    method = getattr(occupancy, "integrate_depth_image", None)
-    if method is not None:
-        return method(depth, intrinsics, X_WC, max_range=max_range, no_return_is_free=no_return_is_free)
-    return integration.integrate_depth_image(occupancy, depth, intrinsics, X_WC, max_range=max_range,
-                                             no_return_is_free=no_return_is_free)
-
-
-def _integrate_points(occupancy: OccupancyGrid, points_W, origin_W, max_range):
-    method = getattr(occupancy, "integrate_points", None)
-    if method is not None:
-        return method(points_W, origin_W, max_range=max_range)
-    return integration.integrate_points(occupancy, points_W, origin_W, max_range=max_range)
 
 
 # -- the system ------------------------------------------------------------------------------------
@@ -241,7 +217,7 @@ class OccupancyGridFilter(LeafSystem):
                 raise ValueError(f"point_cloud_origin_W must be 3 finite numbers, got {point_cloud_origin_W!r}")
             self._point_cloud_origin_W = origin
         self._period = float(period)
-        self._intrinsics = None if camera_info is None else intrinsics_from_camera_info(camera_info)
+        self._intrinsics = None if camera_info is None else integration.PinholeIntrinsics.from_any(camera_info)
 
         self._depth_port = None
         if self._intrinsics is not None:
@@ -383,12 +359,13 @@ class OccupancyGridFilter(LeafSystem):
                 if np.any(on_robot):
                     depth = depth.copy()
                     depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
-            _integrate_depth(occupancy, depth, self._intrinsics, X_WC, self._max_range, self._no_return_is_free)
+            occupancy.integrate_depth_image(depth, self._intrinsics, X_WC, max_range=self._max_range,
+                                            no_return_is_free=self._no_return_is_free)
         if points_W is not None and points_W.shape[0]:
             if query_object is not None:
                 points_W = points_W[~points_within_distance(query_object, self._robot_ids, points_W,
                                                             self._robot_margin)]
-            _integrate_points(occupancy, points_W, origin_W, self._max_range)
+            occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
         swept = np.array(occupancy.swept)
         if contacts.shape[0] == 0:
             swept |= robot_cells
@@ -412,6 +389,5 @@ __all__ = [
     "back_project_depth",
     "contact_cells",
     "grid_from_state",
-    "intrinsics_from_camera_info",
     "state_from_grid",
 ]
