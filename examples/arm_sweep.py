@@ -24,9 +24,11 @@ Example:
     python examples/arm_sweep.py --snapshot-html end.html                 # the scene at the end, still
     python examples/arm_sweep.py --duration 1 --snapshot-html before.html  # ... just before the sweep
 
-``--snapshot-html`` records nothing: it writes the Meshcat's current scene (the
-last publish, at ``--duration``) as a small standalone HTML page, no animation.
-Either HTML page opens with the Meshcat camera on the table, the arm and the grid.
+``--snapshot-html`` records nothing: it draws the state at ``--duration`` and
+writes the Meshcat's current scene as a standalone HTML page with no animation
+(about 3 MB, against the replay's 20 MB).
+Every view (live or saved) opens with the Meshcat camera inside the seen free
+space, looking at the train (see ``VIEW_EYE``); zoom out to see the grid from outside.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_p
 from drake_belief.systems.sensors import DetectableObject
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
-# and y and at 2 mm + 2 cm multiples in z; every face of a car lies 3 mm
+# and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm
 # outside a boundary, so the cells of its footprint (centres inside it) are
 # wholly inside the box: no camera ray crosses them, and the hits on a face
 # land in the cells just outside. The footprint then never contradicts the
@@ -105,11 +107,15 @@ SWEEP_UNTIL = 4.5
 LIFT_UNTIL = 5.0
 HOME_AT = 6.0
 
-# The Meshcat's initial view (Drake's z-up world frame): from the side of the
-# train opposite the depth camera, above the table, so the shadow behind the
-# engine, the grid and the Panda all show.
-VIEW_EYE = (1.35, 0.95, 0.75)
-VIEW_TARGET = (0.45, 0.0, 0.05)
+# The Meshcat's initial view (Drake's z-up world frame): from inside the space
+# the depth camera saw free, near the grid's corner on the camera's side. The
+# voxel mesh's faces point outwards and are drawn front side only, so from
+# outside the yellow free cells hide everything in the grid, while from in
+# here they are invisible: the engine's cells, the boxes of both types, the
+# labels (they read along +x, so from this side) and the Panda show. Zoom out
+# to see the free space itself.
+VIEW_EYE = (0.69, -0.25, 0.13)
+VIEW_TARGET = (0.48, 0.04, 0.06)
 
 
 @dataclass
@@ -175,8 +181,14 @@ def sweep_trajectory(plant: MultibodyPlant) -> PiecewisePolynomial:
 
 
 def train_grid(resolution: float) -> VoxelGrid:
-    """The belief grid: the space around the train, 40 x 60 x 30 cm, at ``resolution`` (origin z = 2 mm)."""
-    lower, upper = np.array([0.3, -0.3, 0.002]), np.array([0.7, 0.3, 0.302])
+    """The belief grid: the space around the train, 40 x 60 x 28 cm, at ``resolution`` (origin z = 22 mm).
+
+    The grid starts one 2 cm layer above the table: the camera looks along the
+    table top at a grazing angle, where the rendered depth scatters the table's
+    points up to about 9 mm above it, which would otherwise mark a stripe of
+    cells just above the table occupied.
+    """
+    lower, upper = np.array([0.3, -0.3, 0.022]), np.array([0.7, 0.3, 0.302])
     shape = np.ceil((upper - lower) / resolution - 1e-9).astype(int)
     return VoxelGrid(shape, resolution, lower)
 

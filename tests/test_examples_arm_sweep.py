@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "arm_sweep.py"
 
@@ -48,6 +49,24 @@ def test_tiny_run_saves_an_html_replay(tmp_path, capsys):
     assert any(b"set_animation" in c for c in commands)
     assert f"wrote {path}" in capsys.readouterr().out
 
+
+
+def test_tiny_run_saves_a_still_snapshot(tmp_path, capsys):
+    path = tmp_path / "end.html"
+    result = arm_sweep.run(duration=0.2, snapshot_html_out=path, resolution=0.04, camera_size=(80, 60),
+                           num_samples=16)
+    assert result.snapshot_html_out == path and result.html_out is None
+    html = path.read_text()
+    commands = [base64.b64decode(m.group(1))
+                for m in re.finditer(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+    assert any(b"set_object" in c and b"/belief/current/voxels" in c for c in commands)
+    assert not any(b"set_animation" in c for c in commands)
+    assert f"wrote {path}" in capsys.readouterr().out
+
+
+def test_replay_and_snapshot_are_exclusive(tmp_path):
+    with pytest.raises(ValueError, match="not both"):
+        arm_sweep.run(duration=0.2, html_out=tmp_path / "a.html", snapshot_html_out=tmp_path / "b.html")
 
 def test_help_is_the_module_docstring(capsys):
     try:
