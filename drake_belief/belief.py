@@ -64,7 +64,7 @@ class ObjectBelief:
         FootprintOutOfGridError: with ``grid``: a footprint index outside the grid.
     """
 
-    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types")
+    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types", "_cells")
 
     def __init__(
         self,
@@ -173,6 +173,7 @@ class ObjectBelief:
         self._name = name
         self._poses = pose_array
         self._types = type_array
+        self._cells = None
 
     # -- access --------------------------------------------------------------------
     @property
@@ -235,8 +236,12 @@ class ObjectBelief:
         return np.repeat(np.arange(self.num_hypotheses), self.footprint_sizes)
 
     def cells(self) -> np.ndarray:
-        """Sorted union of all footprints: every cell this object can occupy."""
-        return np.unique(self._indices)
+        """Sorted union of all footprints: every cell this object can occupy (computed once, read-only)."""
+        if self._cells is None:
+            cells = np.unique(self._indices)
+            cells.setflags(write=False)
+            self._cells = cells
+        return self._cells
 
     def check_grid(self, grid: VoxelGrid) -> None:
         """Raise FootprintOutOfGridError if a footprint index is not a cell of ``grid``."""

@@ -34,6 +34,14 @@ class FootprintOutOfGridError(CellOutOfGridError):
     """A footprint holds a cell index that is not a cell of the grid."""
 
 
+class InvalidParameterError(DrakeBeliefError, ValueError):
+    """A bad argument: a mask or point array of the wrong shape or dtype, a bad count or bound."""
+
+
+class InvalidGeometryError(DrakeBeliefError, ValueError):
+    """A shape size, pose or centre that is not finite, positive or rigid."""
+
+
 class InvalidSensorDataError(DrakeBeliefError, ValueError):
     """Sensor input (points, depth image, intrinsics, pose) of the wrong shape or value."""
 

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from drake_belief.errors import InvalidGridError
-from drake_belief.grid import VoxelGrid
+from drake_belief.errors import InvalidGeometryError, InvalidGridError
+from drake_belief.grid import VoxelGrid, validate_rigid_transform
 
 ArrayLike = np.typing.ArrayLike
 
@@ -24,22 +24,20 @@ _TOLERANCE = 1e-9
 def _as_pose(X_WB: ArrayLike | None, name: str = "X_WB") -> np.ndarray:
     if X_WB is None:
         return np.eye(4)
-    pose = np.asarray(X_WB, dtype=np.float64)
-    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-        raise ValueError(f"{name} must be a finite 4x4 homogeneous transform, got shape {pose.shape}")
-    return pose
+    return validate_rigid_transform(X_WB, name, InvalidGeometryError)
 
 
 def _positive_vector(values: ArrayLike, count: int, name: str) -> np.ndarray:
     array = np.asarray(values, dtype=np.float64).reshape(-1)
     if array.shape != (count,) or not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"{name} must be {count} positive finite numbers, got {values!r}")
+        raise InvalidGeometryError(f"{name} must be {count} positive finite numbers, got {values!r}")
     return array
 
 
 def _candidate_cells(grid: VoxelGrid, lower: np.ndarray, upper: np.ndarray):
     """Flat indices and centres of the cells whose centres lie in a world AABB."""
-    begin, end = grid.index_range_of_box(lower, upper)
+    # Widened by the inside test's tolerance (metres), so no cell it accepts is left out.
+    begin, end = grid.index_range_of_box(lower - _TOLERANCE, upper + _TOLERANCE)
     if np.any(end <= begin):
         return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
     axes = [np.arange(b, e) for b, e in zip(begin, end)]
@@ -87,7 +85,7 @@ def sphere_footprint(grid: VoxelGrid, radius: float, center: ArrayLike) -> np.nd
     (radius_value,) = _positive_vector([radius], 1, "sphere radius")
     centre = np.asarray(center, dtype=np.float64).reshape(-1)
     if centre.shape != (3,) or not np.all(np.isfinite(centre)):
-        raise ValueError(f"sphere center must be three finite numbers, got {center!r}")
+        raise InvalidGeometryError(f"sphere center must be three finite numbers, got {center!r}")
     flat, centres = _candidate_cells(grid, centre - radius_value, centre + radius_value)
     inside = np.linalg.norm(centres - centre, axis=1) <= radius_value + _TOLERANCE
     return flat[inside]
@@ -102,9 +100,9 @@ def segment_footprint(grid: VoxelGrid, start: int, length: int) -> np.ndarray:
     if grid.shape[1:] != (1, 1):
         raise InvalidGridError(f"segment_footprint needs a 1-D grid of shape (C, 1, 1), got {grid.shape}")
     if int(length) != length or length < 0:
-        raise ValueError(f"segment length must be a non-negative integer, got {length!r}")
+        raise InvalidGeometryError(f"segment length must be a non-negative integer, got {length!r}")
     if int(start) != start:
-        raise ValueError(f"segment start must be an integer, got {start!r}")
+        raise InvalidGeometryError(f"segment start must be an integer, got {start!r}")
     cells = np.arange(int(start), int(start) + int(length), dtype=np.int64)
     return cells[(cells >= 0) & (cells < grid.shape[0])]
 
@@ -122,7 +120,7 @@ def boxes_footprint(
     """Footprint of an object made of boxes: box k has ``sizes[k]`` at ``X_WO @ X_OBs[k]``."""
     pose = _as_pose(X_WO, "X_WO")
     if len(sizes) != len(X_OBs):
-        raise ValueError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
+        raise InvalidGeometryError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
     return union_footprint(*(box_footprint(grid, s, pose @ _as_pose(X, "X_OB")) for s, X in zip(sizes, X_OBs)))
 
 

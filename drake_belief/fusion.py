@@ -25,10 +25,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import InconsistentEvidenceError
+from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
 
-DEFAULT_MAX_JOINT_HYPOTHESES = 1_000_000
+DEFAULT_MAX_JOINT_HYPOTHESES = 4_000_000  # 32 MB of float64: two objects of 2000 samples each
 DEFAULT_NUM_JOINT_SAMPLES = 20_000
 
 
@@ -162,6 +162,9 @@ class _Group:
 class Posterior:
     """Result of :func:`fuse`: object posteriors, pairwise joints and cell posteriors.
 
+    The cell arrays are computed when first asked for, from a snapshot of the
+    grid taken by :func:`fuse` (later changes to the grid do not leak in).
+
     Attributes:
         objects: one :class:`ObjectPosterior` per fused belief, in the given order.
         groups: tuples of object indices fused jointly (objects that may touch).
@@ -169,17 +172,18 @@ class Posterior:
     """
 
     def __init__(self, occupancy: OccupancyGrid, objects: list[ObjectPosterior], groups: list[_Group]):
-        self._occupancy_grid = occupancy
+        self._grid = occupancy.grid
+        self._snapshot = occupancy.copy()
         self.objects = objects
         self._groups = groups
         self._group_of = {i: g for g in groups for i in g.members}
         self._overlaps: dict[int, np.ndarray] = {}
+        self._object_cells: np.ndarray | None = None
         self._cell_probabilities: np.ndarray | None = None
-        self._fusion_probabilities = occupancy.fusion_probabilities()
 
     @property
     def grid(self):
-        return self._occupancy_grid.grid
+        return self._grid
 
     @property
     def groups(self) -> list[tuple[int, ...]]:
@@ -189,6 +193,10 @@ class Posterior:
     def sampled_groups(self) -> list[tuple[int, ...]]:
         return [g.members for g in self._groups if g.samples is not None]
 
+    def sampling_acceptance(self) -> dict[tuple[int, ...], tuple[int, int]]:
+        """(accepted, proposed) joint samples of each sampled group: how much the estimate rests on."""
+        return {g.members: (g.samples.shape[0], g.num_proposed) for g in self._groups if g.samples is not None}
+
     def index_of(self, name: str) -> int:
         """Index of the object called ``name``."""
         for i, posterior in enumerate(self.objects):
@@ -197,7 +205,7 @@ class Posterior:
         raise KeyError(f"no object named {name!r}; objects are {[p.name for p in self.objects]}")
 
     def _check_index(self, i: int) -> int:
-        if not isinstance(i, (int, np.integer)) or not 0 <= i < len(self.objects):
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < len(self.objects):
             raise IndexError(f"object index {i!r} out of range for {len(self.objects)} objects")
         return int(i)
 
@@ -223,31 +231,41 @@ class Posterior:
         """P(object i occupies cell j | z, w), array of ``grid.shape``."""
         i = self._check_index(i)
         if i not in self._overlaps:
-            posterior = self.objects[i]
-            belief = posterior.belief
-            weights = np.repeat(posterior.probabilities, belief.footprint_sizes)
-            values = np.bincount(belief.footprint_indices, weights=weights, minlength=self.grid.num_cells)
-            values = np.minimum(values, 1.0).reshape(self.grid.shape)  # guard rounding above 1
+            values = _cell_sums(self.grid.num_cells, [self.objects[i]]).reshape(self.grid.shape)
             values.setflags(write=False)
             self._overlaps[i] = values
         return self._overlaps[i]
 
     def object_cell_probability(self) -> np.ndarray:
         """s_j = sum_i P(m_j = object i | z, w), array of ``grid.shape``."""
-        total = np.zeros(self.grid.shape)
-        for i in range(len(self.objects)):
-            total += self.overlap(i)
-        return np.minimum(total, 1.0)
+        if self._object_cells is None:
+            values = _cell_sums(self.grid.num_cells, self.objects).reshape(self.grid.shape)
+            values.setflags(write=False)
+            self._object_cells = values
+        return self._object_cells
 
     @property
     def occupancy(self) -> np.ndarray:
         """P(m_j occupied | z, w) = s_j + p_j (1 - s_j), array of ``grid.shape``."""
         if self._cell_probabilities is None:
             s = self.object_cell_probability()
-            values = s + self._fusion_probabilities * (1.0 - s)
+            values = s + self._snapshot.fusion_probabilities() * (1.0 - s)
             values.setflags(write=False)
             self._cell_probabilities = values
         return self._cell_probabilities
+
+
+def _cell_sums(num_cells: int, posteriors: Sequence[ObjectPosterior]) -> np.ndarray:
+    """sum over the given objects and their hypotheses of P(h) [j in J(h)], flat, clipped to 1.
+
+    The overlaps of different objects are exclusive, so the sum is a probability
+    (up to rounding, hence the clip).
+    """
+    if not posteriors:
+        return np.zeros(num_cells)
+    indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
+    weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
+    return np.minimum(np.bincount(indices, weights=weights, minlength=num_cells), 1.0)
 
 
 def fuse(
@@ -284,15 +302,22 @@ def fuse(
         if not isinstance(belief, ObjectBelief):
             raise TypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
         belief.check_grid(occupancy.grid)
-    if int(max_joint_hypotheses) < 1:
-        raise ValueError(f"max_joint_hypotheses must be >= 1, got {max_joint_hypotheses!r}")
-    if int(num_joint_samples) < 1:
-        raise ValueError(f"num_joint_samples must be >= 1, got {num_joint_samples!r}")
+    max_joint = _positive_count(max_joint_hypotheses, "max_joint_hypotheses")
+    sample_count = _positive_count(num_joint_samples, "num_joint_samples")
+    generator = np.random.default_rng(rng)  # one stream for every sampled group
 
     scores = [hypothesis_log_scores(b, occupancy) for b in belief_list]
     with np.errstate(divide="ignore"):
         log_weights = [np.log(b.probabilities) + s for b, s in zip(belief_list, scores)]
     names = [b.display_name(i) for i, b in enumerate(belief_list)]
+    # Each object fused alone (Eqn 14 for one object): the answer for a group of one,
+    # and the proposal from which a large group is sampled.
+    alone = []
+    for i, weights in enumerate(log_weights):
+        probabilities, log_total = _log_normalise(weights)
+        if log_total == -np.inf:
+            raise InconsistentEvidenceError([i], [names[i]], "every hypothesis covers a cell known to be free")
+        alone.append(probabilities)
 
     marginals: list[np.ndarray | None] = [None] * len(belief_list)
     groups = []
@@ -300,11 +325,7 @@ def fuse(
         group = _Group(members)
         groups.append(group)
         if len(members) == 1:
-            (i,) = members
-            probabilities, log_total = _log_normalise(log_weights[i])
-            if log_total == -np.inf:
-                raise InconsistentEvidenceError([i], [names[i]], "every hypothesis covers a cell known to be free")
-            marginals[i] = probabilities
+            marginals[members[0]] = alone[members[0]]
             continue
         sizes = [belief_list[i].num_hypotheses for i in members]
         pair_overlaps = {
@@ -312,13 +333,19 @@ def fuse(
             for a in range(len(members))
             for b in range(a + 1, len(members))
         }
-        if float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint_hypotheses:
+        if float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint:
             _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals)
         else:
-            _sample_group(group, members, log_weights, pair_overlaps, names, marginals,
-                          int(num_joint_samples), np.random.default_rng(rng))
+            _sample_group(group, members, [alone[i] for i in members], pair_overlaps, names, marginals,
+                          sample_count, generator)
     objects = [ObjectPosterior(b, marginals[i], scores[i]) for i, b in enumerate(belief_list)]
     return Posterior(occupancy, objects, groups)
+
+
+def _positive_count(value, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InvalidParameterError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals):
@@ -346,13 +373,7 @@ def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, m
         marginals[i] = joint.sum(axis=tuple(ax for ax in range(dims) if ax != a))
 
 
-def _sample_group(group, members, log_weights, pair_overlaps, names, marginals, count, rng):
-    proposals = []
-    for i in members:
-        probabilities, log_total = _log_normalise(log_weights[i])
-        if log_total == -np.inf:
-            raise InconsistentEvidenceError([i], [names[i]], "every hypothesis covers a cell known to be free")
-        proposals.append(probabilities)
+def _sample_group(group, members, proposals, pair_overlaps, names, marginals, count, rng):
     samples = np.stack([rng.choice(p.shape[0], size=count, p=p) for p in proposals], axis=1)
     valid = np.ones(count, dtype=bool)
     for (a, b), overlaps in pair_overlaps.items():

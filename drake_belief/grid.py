@@ -15,6 +15,7 @@ cells were ever observed, and which cells the robot swept without contact.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -24,6 +25,7 @@ import numpy as np
 from drake_belief.errors import (
     CellOutOfGridError,
     InvalidGridError,
+    InvalidParameterError,
     InvalidProbabilityError,
 )
 
@@ -62,7 +64,7 @@ class VoxelGrid:
             non-positive or non-finite resolution, a non-finite origin.
     """
 
-    __slots__ = ("_shape", "_resolution", "_origin")
+    __slots__ = ("_shape", "_resolution", "_origin", "_unit_scale", "_unit_shift", "_aligned")
 
     def __init__(
         self,
@@ -89,10 +91,21 @@ class VoxelGrid:
         origin_array = np.array(origin, dtype=np.float64).reshape(-1)
         if origin_array.shape != (3,) or not np.all(np.isfinite(origin_array)):
             raise InvalidGridError(f"grid origin must be three finite numbers, got {origin!r}")
+        if math.prod(shape_tuple) >= 2**62:
+            raise InvalidGridError(f"grid shape {shape_tuple!r} has too many cells for 64-bit flat indices")
         origin_array.setflags(write=False)
         self._shape = shape_tuple
         self._resolution = resolution_value
         self._origin = origin_array
+        # World to grid units the way OctoMap computes keys, coordinate * (1 / resolution):
+        # when the origin is a multiple of the resolution, the origin's key is subtracted
+        # (``aligned``), so floor(units) is OctoMap's key minus the origin's, exactly.
+        self._unit_scale = 1.0 / resolution_value
+        origin_units = origin_array * self._unit_scale
+        origin_key = np.round(origin_units)
+        self._aligned = bool(np.all(np.abs(origin_units - origin_key) <= 1e-9 * np.maximum(1.0, np.abs(origin_units))))
+        self._unit_shift = origin_key if self._aligned else np.zeros(3)
+        self._unit_shift.setflags(write=False)
 
     # -- basic properties --------------------------------------------------
     @property
@@ -157,14 +170,31 @@ class VoxelGrid:
         return cls(shape=data["shape"], resolution=data["resolution"], origin=data["origin"])
 
     # -- index math ----------------------------------------------------------
+    @property
+    def unit_transform(self) -> tuple[float, np.ndarray, bool]:
+        """``(scale, shift, aligned)`` of :meth:`to_units` (for compiled kernels that repeat it)."""
+        return self._unit_scale, self._unit_shift, self._aligned
+
+    def to_units(self, points: ArrayLike) -> np.ndarray:
+        """Points in grid units (N, 3): cell (i, j, k) is [i, i+1) x [j, j+1) x [k, k+1).
+
+        Computed as OctoMap computes its keys (``coordinate * (1 / resolution)``,
+        minus the origin's key when the origin is a multiple of the resolution),
+        so that cell membership is OctoMap's, and the sensor integration's,
+        to the last bit.
+        """
+        points_array = _as_points(points, "points")
+        if self._aligned:
+            return points_array * self._unit_scale - self._unit_shift
+        return (points_array - self._origin) * self._unit_scale
+
     def point_to_index(self, points: ArrayLike) -> np.ndarray:
         """3-D cell index (int64, shape (N, 3)) of each point; not bounds-checked.
 
         Points on a boundary between two cells belong to the higher cell (floor).
         Use :meth:`contains_index` or :meth:`point_to_flat_index` to check bounds.
         """
-        points_array = _as_points(points, "points")
-        return np.floor((points_array - self._origin) / self._resolution).astype(np.int64)
+        return np.floor(self.to_units(points)).astype(np.int64)
 
     def contains_index(self, indices: ArrayLike) -> np.ndarray:
         """Bool array (N,): is each 3-D index a cell of the grid."""
@@ -174,8 +204,7 @@ class VoxelGrid:
 
     def contains_point(self, points: ArrayLike) -> np.ndarray:
         """Bool array (N,): does each point lie in a cell of the grid (NaN: False)."""
-        points_array = _as_points(points, "points")
-        relative = (points_array - self._origin) / self._resolution
+        relative = self.to_units(points)
         with np.errstate(invalid="ignore"):
             inside = (relative >= 0) & (relative < np.array(self._shape))
         return np.all(inside, axis=1)
@@ -235,20 +264,45 @@ class VoxelGrid:
         """
         lower_array = np.asarray(lower, dtype=np.float64)
         upper_array = np.asarray(upper, dtype=np.float64)
-        begin = np.ceil((lower_array - self._origin) / self._resolution - 0.5 - 1e-9).astype(np.int64)
-        end = np.floor((upper_array - self._origin) / self._resolution - 0.5 + 1e-9).astype(np.int64) + 1
-        begin = np.clip(begin, 0, np.array(self._shape))
-        end = np.clip(end, 0, np.array(self._shape))
-        return begin, end
+        shape = np.array(self._shape)
+        # Clipped before the conversion to integers, so a huge box cannot overflow int64.
+        begin = np.clip(np.ceil((lower_array - self._origin) / self._resolution - 0.5 - 1e-9), 0, shape)
+        end = np.clip(np.floor((upper_array - self._origin) / self._resolution - 0.5 + 1e-9) + 1, 0, shape)
+        return begin.astype(np.int64), end.astype(np.int64)
 
 
 def _as_points(points: ArrayLike, name: str) -> np.ndarray:
-    array = np.asarray(points, dtype=np.float64)
+    try:
+        array = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be an (N, 3) array of numbers, got {points!r}") from None
     if array.ndim == 1 and array.shape[0] == 3:
         array = array.reshape(1, 3)
     if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (N, 3), got {array.shape}")
+        raise InvalidParameterError(f"{name} must have shape (N, 3), got {array.shape}")
     return array
+
+
+def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """``X`` as a float64 4x4 array, checked to be a finite rigid transform.
+
+    Raises:
+        ``error``: not 4x4, not finite, or not rigid (orthonormal rotation with
+            determinant +1, last row 0 0 0 1); the message names ``name`` and the value.
+    """
+    try:
+        pose = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a 4x4 homogeneous transform, got {X!r}") from None
+    if pose.shape != (4, 4):
+        raise error(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
+    if not np.all(np.isfinite(pose)):
+        raise error(f"{name} must be finite, got {pose.tolist()!r}")
+    rotation = pose[:3, :3]
+    if (not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0.0
+            or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])):
+        raise error(f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {pose.tolist()!r}")
+    return pose
 
 
 def check_flat_indices(grid: VoxelGrid, flat_indices: ArrayLike, what: str = "cell index",
@@ -289,7 +343,7 @@ class SensorModel:
     def __post_init__(self):
         for name in ("prob_hit", "prob_miss", "clamping_min", "clamping_max"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not 0.0 < float(value) < 1.0:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < float(value) < 1.0:
                 raise InvalidProbabilityError(f"SensorModel.{name} must be in (0, 1), got {value!r}")
         if not self.prob_hit > 0.5:
             raise InvalidProbabilityError(f"SensorModel.prob_hit must be > 0.5, got {self.prob_hit!r}")
@@ -441,29 +495,35 @@ class OccupancyGrid:
         Args:
             probabilities: array of ``grid.shape`` in [0, 1]; 0 and 1 are allowed
                 and mean certainly free / occupied.
-            observed: bool array of ``grid.shape``; by default every cell whose
-                value differs from the prior counts as observed.
+            observed: bool array of ``grid.shape``; by default the cells observed
+                before, and every cell whose value differs from the prior.
 
         Raises:
             InvalidProbabilityError: wrong shape, NaN or a value outside [0, 1]
                 (the grid is left unchanged).
+            InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
         values = _validate_probability_array(probabilities, self._grid.shape, "probabilities")
         with np.errstate(divide="ignore"):
-            log_odds = (np.log(values) - np.log1p(-values)).astype(np.float32)
-        observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
-        if observed_mask is None:
-            observed_mask = log_odds != self.prior_log_odds
-        self._log_odds = log_odds
-        self._observed = observed_mask
+            log_odds = np.log(values) - np.log1p(-values)
+        self.set_log_odds(log_odds, observed)
 
     def set_log_odds(self, log_odds: ArrayLike, observed: ArrayLike | None = None) -> None:
         """Set the log-odds of every cell directly (float32; +-inf allowed, NaN not).
 
+        Args:
+            log_odds: array of ``grid.shape``.
+            observed: bool array of ``grid.shape``; by default the cells observed
+                before, and every cell whose value differs from the prior.
+
         Raises:
             InvalidProbabilityError: wrong shape or NaN (the grid is left unchanged).
+            InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        array = np.asarray(log_odds, dtype=np.float32)
+        try:
+            array = np.array(log_odds, dtype=np.float32, order="C")
+        except (TypeError, ValueError):
+            raise InvalidProbabilityError(f"log_odds must be an array of numbers, got {log_odds!r}") from None
         if array.shape != self._grid.shape:
             raise InvalidProbabilityError(f"log_odds must have shape {self._grid.shape}, got {array.shape}")
         if np.any(np.isnan(array)):
@@ -472,7 +532,7 @@ class OccupancyGrid:
         observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
         if observed_mask is None:
             observed_mask = self._observed | (array != self.prior_log_odds)
-        self._log_odds = array.copy()
+        self._log_odds = array
         self._observed = observed_mask
 
     def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
@@ -533,12 +593,11 @@ class OccupancyGrid:
 
     def mark_swept(self, mask: ArrayLike) -> None:
         """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
-        swept = self._validate_mask(mask, "swept mask")
-        self._swept = self._swept | swept
+        self._swept = self._swept | self._validate_mask(mask, "swept mask")
 
     def set_swept(self, mask: ArrayLike) -> None:
         """Replace the swept mask (bool array of ``grid.shape``)."""
-        self._swept = self._validate_mask(mask, "swept mask").copy()
+        self._swept = self._validate_mask(mask, "swept mask")
 
     def reset(self) -> None:
         """Forget all evidence: every cell back at the prior, unobserved, unswept."""
@@ -548,25 +607,21 @@ class OccupancyGrid:
 
     def copy(self) -> OccupancyGrid:
         """An independent copy (state arrays are copied)."""
-        other = OccupancyGrid(self._grid, self._prior, self._sensor_model, self._swept_occupancy)
+        other = OccupancyGrid.__new__(OccupancyGrid)
+        other.__dict__.update(self.__dict__)
         other._log_odds = self._log_odds.copy()
         other._observed = self._observed.copy()
         other._swept = self._swept.copy()
         return other
 
-    def _replace_state(self, log_odds: np.ndarray, observed: np.ndarray, swept: np.ndarray) -> None:
-        """Install already-validated state arrays (used by integration and loading)."""
-        self._log_odds = log_odds
-        self._observed = observed
-        self._swept = swept
-
     def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
+        """A C-ordered copy of a bool mask of ``grid.shape``."""
         array = np.asarray(mask)
         if array.shape != self._grid.shape:
-            raise ValueError(f"{name} must have shape {self._grid.shape}, got {array.shape}")
+            raise InvalidParameterError(f"{name} must have shape {self._grid.shape}, got {array.shape}")
         if array.dtype != np.bool_:
-            raise ValueError(f"{name} must be a bool array, got dtype {array.dtype}")
-        return array.copy()
+            raise InvalidParameterError(f"{name} must be a bool array, got dtype {array.dtype}")
+        return np.array(array, order="C")
 
     def __repr__(self) -> str:
         return (

@@ -58,6 +58,7 @@ import numba
 import numpy as np
 
 from drake_belief.errors import InvalidSensorDataError
+from drake_belief.grid import validate_rigid_transform
 
 if TYPE_CHECKING:
     from drake_belief.grid import OccupancyGrid
@@ -323,21 +324,7 @@ def _validate_max_range(max_range: float | None) -> float:
 
 
 def _validate_pose(X: ArrayLike, name: str) -> np.ndarray:
-    try:
-        pose = np.asarray(X, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidSensorDataError(f"{name} must be a 4x4 homogeneous transform, got {X!r}") from None
-    if pose.shape != (4, 4):
-        raise InvalidSensorDataError(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
-    if not np.all(np.isfinite(pose)):
-        raise InvalidSensorDataError(f"{name} must be finite, got {pose.tolist()!r}")
-    rotation = pose[:3, :3]
-    if (not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0.0
-            or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])):
-        raise InvalidSensorDataError(
-            f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {pose.tolist()!r}"
-        )
-    return pose
+    return validate_rigid_transform(X, name, InvalidSensorDataError)
 
 
 def _validate_depth(depth: ArrayLike, camera: PinholeIntrinsics) -> np.ndarray:
@@ -368,26 +355,16 @@ def _validate_depth(depth: ArrayLike, camera: PinholeIntrinsics) -> np.ndarray:
 
 
 class _GridFrame:
-    """How world points map to grid units: cell (i, j, k) is the unit cube [i, i+1) x [j, j+1) x [k, k+1).
-
-    Computed as OctoMap computes keys, ``coordinate * (1 / resolution)``; when the
-    origin is a multiple of the resolution the origin's key is subtracted
-    (``aligned``), so the floor of a grid unit is OctoMap's key minus the origin's.
-    """
+    """The grid's world-to-units map (:meth:`VoxelGrid.to_units`), unpacked for the numba kernels."""
 
     def __init__(self, grid):
-        self.scale = 1.0 / grid.resolution
-        origin_units = grid.origin * self.scale
-        origin_index = np.round(origin_units)
-        self.aligned = bool(np.all(np.abs(origin_units - origin_index)
-                                   <= 1e-9 * np.maximum(1.0, np.abs(origin_units))))
-        self.shift = origin_index if self.aligned else np.zeros(3)
+        self._grid = grid
+        self.scale, self.shift, self.aligned = grid.unit_transform
         self.origin = np.array(grid.origin, dtype=np.float64)
 
     def to_units(self, point_W: np.ndarray) -> np.ndarray:
-        if self.aligned:
-            return point_W * self.scale - self.shift
-        return (point_W - self.origin) * self.scale
+        """One point (3,) in grid units."""
+        return self._grid.to_units(point_W)[0]
 
 
 def _integrate_points(occupancy, points: np.ndarray, origin: np.ndarray, max_range: float,
@@ -424,16 +401,14 @@ def _cast_and_update(occupancy, origin_units: np.ndarray, ends: np.ndarray, cut:
                                       _EDGE_BIN_FACTOR, box)
     _mark_free(origin_units, ends, rays, shape, free)
     model = occupancy.sensor_model
-    log_odds, observed = occupancy._log_odds, occupancy._observed
-    in_place = all(array.flags.c_contiguous and array.flags.writeable for array in (log_odds, observed))
-    if not in_place:  # never expected; but reshape(-1) of such an array would silently update a copy
-        log_odds, observed = np.array(log_odds, np.float32, order="C"), np.array(observed, bool, order="C")
+    # The grid keeps its arrays C-ordered and writeable (its setters make them so), so these
+    # flat views write through to the grid.
+    log_odds, observed = occupancy._log_odds.reshape(-1), occupancy._observed.reshape(-1)
+    assert np.shares_memory(log_odds, occupancy._log_odds) and np.shares_memory(observed, occupancy._observed)
     hit, freed = _apply_marks(
-        occupied, free, box, shape, log_odds.reshape(-1), observed.reshape(-1),
+        occupied, free, box, shape, log_odds, observed,
         model.hit_log_odds, model.miss_log_odds, model.clamping_min_log_odds, model.clamping_max_log_odds,
     )
-    if not in_place:
-        occupancy._replace_state(log_odds, observed, occupancy._swept)
     return int(hit), int(freed)
 
 
@@ -646,55 +621,6 @@ def _boundary_rays(origin, ends, bin_factor):
         b = bin_of[r]
         if (count[b - nv - 1] == 0 or count[b - nv] == 0 or count[b - nv + 1] == 0 or count[b - 1] == 0
                 or count[b + 1] == 0 or count[b + nv - 1] == 0 or count[b + nv] == 0 or count[b + nv + 1] == 0):
-            edge[r] = True
-    return edge
-    wx, wy, wz = mx / norm, my / norm, mz / norm
-    if abs(wx) <= abs(wy) and abs(wx) <= abs(wz):
-        ax, ay, az = 0.0, wz, -wy
-    elif abs(wy) <= abs(wz):
-        ax, ay, az = -wz, 0.0, wx
-    else:
-        ax, ay, az = wy, -wx, 0.0
-    norm = math.sqrt(ax * ax + ay * ay + az * az)
-    ax, ay, az = ax / norm, ay / norm, az / norm
-    bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
-    u = np.empty(n)
-    v = np.empty(n)
-    low_u, low_v, high_u, high_v = np.inf, np.inf, -np.inf, -np.inf
-    inside = 0
-    for r in range(n):
-        rx, ry, rz = ends[r, 0] - origin[0], ends[r, 1] - origin[1], ends[r, 2] - origin[2]
-        along = rx * wx + ry * wy + rz * wz
-        if along <= 0.17 * math.sqrt(rx * rx + ry * ry + rz * rz):  # beyond ~80 degrees
-            edge[r] = True
-            continue
-        u[r] = (rx * ax + ry * ay + rz * az) / along
-        v[r] = (rx * bx + ry * by + rz * bz) / along
-        low_u, high_u = min(low_u, u[r]), max(high_u, u[r])
-        low_v, high_v = min(low_v, v[r]), max(high_v, v[r])
-        inside += 1
-    if inside < 16 or not (math.isfinite(high_u - low_u) and math.isfinite(high_v - low_v)):
-        edge[:] = True
-        return edge
-    spacing = math.sqrt(max((high_u - low_u) * (high_v - low_v), 1e-300) / inside)
-    size = bin_factor * max(spacing, 1e-12)
-    # At most about 4 bins per ray (a wide, thin fan makes the mean spacing misleading).
-    while (high_u - low_u) / size * (high_v - low_v) / size > 4.0 * inside + 1024.0:
-        size *= 1.5
-    nu = int((high_u - low_u) / size) + 3
-    nv = int((high_v - low_v) / size) + 3
-    count = np.zeros((nu, nv), dtype=np.int32)
-    for r in range(n):
-        if not edge[r]:
-            count[int((u[r] - low_u) / size) + 1, int((v[r] - low_v) / size) + 1] += 1
-    for r in range(n):
-        if edge[r]:
-            continue
-        i = int((u[r] - low_u) / size) + 1
-        j = int((v[r] - low_v) / size) + 1
-        if (count[i - 1, j - 1] == 0 or count[i - 1, j] == 0 or count[i - 1, j + 1] == 0 or count[i, j - 1] == 0
-                or count[i, j + 1] == 0 or count[i + 1, j - 1] == 0 or count[i + 1, j] == 0
-                or count[i + 1, j + 1] == 0):
             edge[r] = True
     return edge
 

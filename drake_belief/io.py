@@ -78,6 +78,8 @@ def save_belief(
 
     Raises:
         TypeError: a label that cannot be stored (nothing is written).
+        FootprintOutOfGridError: with ``occupancy``, a footprint outside its grid
+            (nothing is written).
     """
     target = Path(path)
     if target.suffix != ".npz":
@@ -105,6 +107,8 @@ def save_belief(
     for i, belief in enumerate(beliefs):
         if not isinstance(belief, ObjectBelief):
             raise TypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
+        if occupancy is not None:
+            belief.check_grid(occupancy.grid)  # a file load_belief would refuse is never written
         where = f"object {belief.display_name(i)!r}"
         header["beliefs"].append(
             {
@@ -127,6 +131,10 @@ def save_belief(
     descriptor, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(descriptor, "wb") as stream:
+            # mkstemp makes the file private (0600); give it the mode any new file would get.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(temporary, 0o666 & ~umask)
             np.savez_compressed(stream, **arrays)
             stream.flush()
             os.fsync(stream.fileno())
@@ -154,6 +162,8 @@ def load_belief(path: str | os.PathLike) -> SavedBelief:
         raise BeliefFileError(f"{str(source)!r} is not a readable drake-belief file: {error}") from None
     try:
         header = json.loads(arrays["header"].tobytes().decode("utf-8"))
+        if not isinstance(header, dict):
+            raise BeliefFileError(f"{str(source)!r} is not a drake-belief file (its header is not an object)")
         if header.get("format") != FORMAT_NAME:
             raise BeliefFileError(f"{str(source)!r} is not a drake-belief file (format {header.get('format')!r})")
         if header.get("version") != FORMAT_VERSION:
@@ -171,17 +181,10 @@ def load_belief(path: str | os.PathLike) -> SavedBelief:
             log_odds = arrays["occupancy_log_odds"]
             observed = arrays["occupancy_observed"]
             swept = arrays["occupancy_swept"]
-            for name, array, dtype in (
-                ("log-odds", log_odds, np.float32),
-                ("observed", observed, np.bool_),
-                ("swept", swept, np.bool_),
-            ):
-                if array.shape != grid.shape or array.dtype != dtype:
-                    raise BeliefFileError(
-                        f"{str(source)!r}: {name} array has shape {array.shape} and dtype {array.dtype}, "
-                        f"expected {grid.shape} and {np.dtype(dtype)}"
-                    )
-            occupancy._replace_state(log_odds.copy(), observed.copy(), swept.copy())
+            if log_odds.dtype != np.float32:
+                raise BeliefFileError(f"{str(source)!r}: log-odds array has dtype {log_odds.dtype}, expected float32")
+            occupancy.set_log_odds(log_odds, observed=observed)  # rejects NaN and bad shapes
+            occupancy.set_swept(swept)
         beliefs = []
         for i, description in enumerate(header["beliefs"]):
             beliefs.append(
@@ -198,6 +201,6 @@ def load_belief(path: str | os.PathLike) -> SavedBelief:
             )
     except BeliefFileError:
         raise
-    except (KeyError, TypeError, ValueError, UnicodeDecodeError) as error:
+    except (KeyError, TypeError, ValueError, AttributeError, UnicodeDecodeError) as error:
         raise BeliefFileError(f"{str(source)!r} is damaged: {type(error).__name__}: {error}") from None
     return SavedBelief(occupancy=occupancy, beliefs=beliefs)

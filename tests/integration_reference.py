@@ -18,13 +18,8 @@ from drake_belief import OccupancyGrid
 
 
 def grid_units(grid, points_W: np.ndarray) -> np.ndarray:
-    """Points in grid units (cell (i, j, k) is [i, i+1) x [j, j+1) x [k, k+1)), OctoMap's way."""
-    inverse_resolution = 1.0 / grid.resolution
-    origin_units = grid.origin * inverse_resolution
-    origin_index = np.round(origin_units)
-    if np.allclose(origin_units, origin_index, rtol=0.0, atol=1e-9):
-        return np.asarray(points_W, dtype=np.float64) * inverse_resolution - origin_index
-    return (np.asarray(points_W, dtype=np.float64) - grid.origin) * inverse_resolution
+    """Points in grid units (cell (i, j, k) is [i, i+1) x [j, j+1) x [k, k+1)), OctoMap's way: the grid's own map."""
+    return grid.to_units(points_W)
 
 
 def ray_free_cells(origin_units: np.ndarray, end_units: np.ndarray, shape) -> set[tuple[int, int, int]]:

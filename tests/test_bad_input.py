@@ -4,17 +4,29 @@ import numpy as np
 import pytest
 
 from drake_belief import (
+    DrakeBeliefError,
     FootprintOutOfGridError,
     InconsistentEvidenceError,
+    InvalidGeometryError,
     InvalidGridError,
     InvalidHypothesesError,
     InvalidProbabilityError,
     ObjectBelief,
     OccupancyGrid,
     VoxelGrid,
+    box_footprint,
     fuse,
     segment_footprint,
 )
+
+
+def state_of(occupancy):
+    return occupancy.log_odds.copy(), occupancy.observed.copy(), occupancy.swept.copy()
+
+
+def assert_unchanged(occupancy, before):
+    for array, saved in zip(state_of(occupancy), before):
+        np.testing.assert_array_equal(array, saved)
 
 
 @pytest.fixture
@@ -30,21 +42,22 @@ def world():
 @pytest.mark.parametrize("bad, text", [(1.5, "1.5"), (-0.2, "-0.2"), (np.nan, "nan")])
 def test_probabilities_outside_unit_interval_are_rejected_and_change_nothing(world, bad, text):
     grid, occupancy = world
-    before = occupancy.log_odds.copy(), occupancy.observed.copy()
+    before = state_of(occupancy)
     p = np.full(grid.shape, 0.5)
     p[7] = bad
     with pytest.raises(InvalidProbabilityError, match=text) as info:
         occupancy.set_probabilities(p)
     assert isinstance(info.value, ValueError)
     assert "(7, 0, 0)" in str(info.value)
-    np.testing.assert_array_equal(occupancy.log_odds, before[0])
-    np.testing.assert_array_equal(occupancy.observed, before[1])
+    assert_unchanged(occupancy, before)
 
 
 def test_probabilities_of_wrong_shape_are_rejected(world):
     grid, occupancy = world
+    before = state_of(occupancy)
     with pytest.raises(InvalidProbabilityError, match=r"\(10, 1, 1\).*\(10,\)"):
         occupancy.set_probabilities(np.full(10, 0.5))
+    assert_unchanged(occupancy, before)
 
 
 @pytest.mark.parametrize("prior", [0.0, 1.0, np.nan, -1.0, "half"])
@@ -128,14 +141,29 @@ def test_inconsistent_evidence_names_the_objects(world):
 
 def test_bad_state_masks_are_rejected_and_change_nothing(world):
     grid, occupancy = world
-    with pytest.raises(ValueError, match="bool"):
-        occupancy.mark_swept(np.zeros(grid.shape, dtype=np.int8))
-    with pytest.raises(ValueError, match=r"\(3,\)"):
-        occupancy.mark_swept(np.zeros(3, dtype=bool))
-    assert not occupancy.swept.any()
-    with pytest.raises(InvalidProbabilityError, match="NaN"):
-        occupancy.set_log_odds(np.full(grid.shape, np.nan))
-    assert occupancy.observed[2, 0, 0]
+    occupancy.mark_swept(np.arange(10).reshape(grid.shape) == 3)
+    before = state_of(occupancy)
+    calls = [
+        (lambda: occupancy.mark_swept(np.zeros(grid.shape, dtype=np.int8)), "bool"),
+        (lambda: occupancy.mark_swept(np.zeros(3, dtype=bool)), r"\(3,\)"),
+        (lambda: occupancy.set_swept(np.zeros(grid.shape, dtype=float)), "float64"),
+        (lambda: occupancy.set_log_odds(np.full(grid.shape, np.nan)), "NaN"),
+        (lambda: occupancy.set_probabilities(np.full(grid.shape, 0.5), observed=np.ones(4, dtype=bool)), r"\(4,\)"),
+        (lambda: occupancy.set_log_odds(np.zeros(grid.shape), observed=np.ones(grid.shape)), "bool"),
+    ]
+    for call, text in calls:
+        with pytest.raises(ValueError, match=text) as info:
+            call()
+        assert isinstance(info.value, DrakeBeliefError)
+        assert_unchanged(occupancy, before)
+
+
+def test_bad_shapes_raise_geometry_errors():
+    grid = VoxelGrid((4, 4, 4), 0.1)
+    with pytest.raises(InvalidGeometryError, match="-0.1"):
+        box_footprint(grid, [0.1, -0.1, 0.1])
+    with pytest.raises(InvalidGeometryError, match="4x4"):
+        box_footprint(grid, [0.1, 0.1, 0.1], np.eye(3))
 
 
 def test_state_views_are_read_only(world):

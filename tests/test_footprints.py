@@ -101,3 +101,19 @@ def test_compound_object_of_boxes():
 def test_bad_shapes_are_rejected(call, text):
     with pytest.raises(ValueError, match=text):
         call(VoxelGrid((4, 4, 4), 0.1))
+
+
+def test_huge_shapes_cover_the_whole_grid():
+    grid = VoxelGrid((4, 4, 4), 0.1)
+    assert sphere_footprint(grid, 1e19, [0.2, 0.2, 0.2]).size == 64
+    assert box_footprint(grid, [1e19] * 3).size == 64
+
+
+def test_cells_within_the_boundary_tolerance_are_found():
+    grid = VoxelGrid((10, 1, 1), 0.1)
+    pose = np.eye(4)
+    pose[:3, 3] = [0.1 - 5e-10, 0.05, 0.05]  # the box's face 5e-10 m short of cell 1's centre
+    body = all_centres_in_body(grid, pose)
+    expected = np.flatnonzero(np.all(np.abs(body) <= 0.05 + 1e-9, axis=1))
+    np.testing.assert_array_equal(expected, [0, 1])
+    np.testing.assert_array_equal(box_footprint(grid, [0.1, 0.1, 0.1], pose), expected)

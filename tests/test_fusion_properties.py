@@ -62,16 +62,17 @@ def test_unobserved_cells_change_nothing(world):
     blank = OccupancyGrid(grid, prior=occupancy.prior)
     posterior = fuse(beliefs, blank)
     np.testing.assert_allclose(posterior.objects[0].probabilities, beliefs[0].probabilities, rtol=1e-12)
-    # Setting one more unobserved cell leaves the posterior exactly as it was.
-    p = occupancy.probabilities().reshape(-1).copy()
+    # Removing the unobserved cells from every footprint changes nothing: they are factors of 1.
     before = fuse_or_none(beliefs, occupancy)
-    unobserved = np.flatnonzero(~occupancy.observed.reshape(-1))
-    if before is None or unobserved.size == 0:
+    if before is None:
         return
-    p[unobserved] = occupancy.effective_prior
-    occupancy.set_probabilities(p.reshape(grid.shape), observed=occupancy.observed.copy())
-    after = fuse(beliefs, occupancy)
+    unobserved = np.flatnonzero(~occupancy.observed.reshape(-1))
+    trimmed = ObjectBelief(
+        [np.setdiff1d(f, unobserved) for f in beliefs[0].footprints], beliefs[0].probabilities, name="trimmed"
+    )
+    after = fuse([trimmed], occupancy)
     np.testing.assert_allclose(after.objects[0].probabilities, before.objects[0].probabilities, rtol=1e-12)
+    np.testing.assert_allclose(after.objects[0].log_scores, before.objects[0].log_scores, rtol=1e-12, atol=1e-300)
 
 
 @settings(max_examples=60, deadline=None)

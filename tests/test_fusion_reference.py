@@ -112,3 +112,59 @@ def test_three_objects_in_one_group_exclude_each_other():
     np.testing.assert_allclose(posterior.objects[2].probabilities, weights.sum(axis=(0, 1)), atol=1e-12)
     np.testing.assert_allclose(posterior.joint(0, 2), weights.sum(axis=1), atol=1e-12)
     np.testing.assert_allclose(posterior.joint(2, 1), weights.sum(axis=0).T, atol=1e-12)
+
+
+def test_several_sampled_groups_get_independent_streams():
+    grid = VoxelGrid((20, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    left = [
+        ObjectBelief([segment_footprint(grid, s, 2) for s in range(0, 7)], np.ones(7), name=f"l{k}") for k in range(2)
+    ]
+    right = [
+        ObjectBelief([segment_footprint(grid, s, 2) for s in range(11, 18)], np.ones(7), name=f"r{k}") for k in range(2)
+    ]
+    posterior = fuse(left + right, occupancy, max_joint_hypotheses=1, num_joint_samples=5_000, rng=11)
+    assert posterior.sampled_groups == [(0, 1), (2, 3)]
+    # The two groups are the same problem; with one shared generator their samples differ.
+    assert not np.array_equal(posterior.objects[0].probabilities, posterior.objects[2].probabilities)
+    acceptance = posterior.sampling_acceptance()
+    assert set(acceptance) == {(0, 1), (2, 3)}
+    assert all(0 < accepted <= proposed == 5_000 for accepted, proposed in acceptance.values())
+
+
+def test_no_objects_and_empty_footprints():
+    grid = VoxelGrid((4, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    p = np.array([0.3, 0.9, 0.05, 0.3]).reshape(grid.shape)
+    occupancy.set_probabilities(p)
+    nothing = fuse([], occupancy)
+    np.testing.assert_allclose(nothing.occupancy, occupancy.probabilities())
+    absent = ObjectBelief([np.zeros(0, dtype=np.int64)] * 2, [0.25, 0.75])
+    posterior = fuse([absent, absent], occupancy)
+    np.testing.assert_allclose(posterior.objects[1].probabilities, [0.25, 0.75])
+    np.testing.assert_allclose(posterior.occupancy, occupancy.probabilities())
+
+
+def test_posterior_is_a_snapshot_of_the_grid():
+    grid = VoxelGrid((4, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    posterior = fuse([ObjectBelief([np.array([0])], [1.0])], occupancy)
+    occupancy.set_probabilities(np.full(grid.shape, 0.9))  # after fusing
+    np.testing.assert_allclose(posterior.occupancy.reshape(-1)[1:], 0.3, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("max_joint_hypotheses", 0),
+        ("max_joint_hypotheses", np.inf),
+        ("num_joint_samples", "many"),
+        ("num_joint_samples", True),
+    ],
+)
+def test_bad_fusion_parameters_are_named(name, value):
+    from drake_belief import InvalidParameterError
+
+    grid = VoxelGrid((4, 1, 1), 1.0)
+    with pytest.raises(InvalidParameterError, match=f"{name}.*{value!r}"):
+        fuse([ObjectBelief([np.array([0])], [1.0])], OccupancyGrid(grid), **{name: value})

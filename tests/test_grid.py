@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from drake_belief import CellOutOfGridError, OccupancyGrid, SensorModel, VoxelGrid, logit
+from drake_belief import CellOutOfGridError, InvalidGridError, OccupancyGrid, SensorModel, VoxelGrid, logit
 
 
 def test_index_math_round_trips():
@@ -79,3 +79,21 @@ def test_sensor_model_defaults_are_octomaps():
         SensorModel(prob_hit=0.4)
     with pytest.raises(ValueError, match="clamping_min"):
         SensorModel(clamping_min=0.99)
+
+
+@pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (-0.3, 0.2, 1.1), (0.0123, -0.0377, 0.5)])
+def test_point_cells_are_the_cells_the_sensor_updates(origin):
+    """point_to_index and integrate_points agree on every cell boundary (OctoMap's key arithmetic)."""
+    grid = VoxelGrid((40, 3, 3), 0.1, origin=origin)
+    boundaries = grid.origin[0] + np.arange(1, 40) * 0.1
+    for x in boundaries:
+        occupancy = OccupancyGrid(grid)
+        point = np.array([[x, grid.origin[1] + 0.15, grid.origin[2] + 0.15]])
+        occupancy.integrate_points(point, point[0] + [0.0, 0.0, 0.1])
+        hit = np.flatnonzero(occupancy.log_odds.reshape(-1) > 0)
+        np.testing.assert_array_equal(hit, grid.point_to_flat_index(point), err_msg=f"x = {x!r}")
+
+
+def test_grid_with_too_many_cells_is_rejected():
+    with pytest.raises(InvalidGridError, match="too many cells"):
+        VoxelGrid((3_000_000,) * 3, 1.0)

@@ -5,6 +5,7 @@ import pytest
 
 from drake_belief import (
     BeliefFileError,
+    FootprintOutOfGridError,
     ObjectBelief,
     OccupancyGrid,
     SensorModel,
@@ -109,3 +110,37 @@ def test_damaged_files_raise_belief_file_error(tmp_path):
         load_belief(other)
     with pytest.raises(FileNotFoundError):
         load_belief(tmp_path / "missing.npz")
+
+
+def test_belief_outside_the_grid_is_not_saved(tmp_path):
+    occupancy, _ = example(np.random.default_rng(5))
+    target = tmp_path / "belief.npz"
+    outside = ObjectBelief([np.array([occupancy.grid.num_cells])], [1.0], name="far")
+    with pytest.raises(FootprintOutOfGridError, match="'far'"):
+        save_belief(target, occupancy, [outside])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_file_with_nan_log_odds_or_a_bad_header_is_rejected(tmp_path):
+    occupancy, beliefs = example(np.random.default_rng(6))
+    path = save_belief(tmp_path / "belief.npz", occupancy, beliefs)
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["occupancy_log_odds"] = arrays["occupancy_log_odds"].copy()
+    arrays["occupancy_log_odds"][0, 0, 0] = np.nan
+    np.savez(tmp_path / "nan.npz", **arrays)
+    with pytest.raises(BeliefFileError, match="NaN"):
+        load_belief(tmp_path / "nan.npz")
+    np.savez(tmp_path / "list.npz", header=np.frombuffer(b"[1, 2]", dtype=np.uint8))
+    with pytest.raises(BeliefFileError, match="not an object"):
+        load_belief(tmp_path / "list.npz")
+
+
+def test_saved_file_has_the_usual_mode(tmp_path):
+    import os
+
+    occupancy, _ = example(np.random.default_rng(7))
+    umask = os.umask(0)
+    os.umask(umask)
+    path = save_belief(tmp_path / "belief.npz", occupancy)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
