@@ -128,3 +128,92 @@ def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
     """4x4 pose with translation (x, y, z) and a rotation by ``yaw`` about z."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+
+
+# boxes_footprints tests at most about this many (pose, candidate cell) pairs at once.
+_BATCH_CELLS = 2_000_000
+
+
+def boxes_footprints(
+    grid: VoxelGrid, sizes: Sequence[ArrayLike], X_OBs: Sequence[ArrayLike], X_WOs: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """Footprints of one object made of boxes at N poses, batched (:func:`boxes_footprint` per pose).
+
+    The cells of pose n are ``indices[offsets[n]:offsets[n + 1]]``, sorted and
+    duplicate-free, the same cells as ``boxes_footprint(grid, sizes, X_OBs, X_WOs[n])``:
+    for each box, the candidate cells are those of one AABB around every pose's
+    box, and each pose keeps the candidates inside its own AABB and its box.
+
+    Args:
+        grid: the voxel grid.
+        sizes: full edge lengths of each box.
+        X_OBs: pose of each box in the object frame.
+        X_WOs: (N, 4, 4) poses of the object.
+
+    Returns:
+        ``(indices, offsets)``: int64 flat cell indices and (N + 1,) int64 offsets.
+
+    Raises:
+        InvalidGeometryError: poses that are not an (N, 4, 4) array of finite
+            rigid transforms (as :func:`boxes_footprint` checks each), bad box sizes.
+        ValueError: as many box sizes as box poses are needed.
+    """
+    try:
+        poses = np.asarray(X_WOs, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidGeometryError(f"X_WOs must be an (N, 4, 4) array of transforms, got {X_WOs!r}") from None
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
+        raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
+    rotations_WO = poses[:, :3, :3]
+    gram = np.swapaxes(rotations_WO, 1, 2) @ rotations_WO
+    rigid = (np.all(np.isclose(gram, np.eye(3), atol=1e-6), axis=(1, 2)) & (np.linalg.det(rotations_WO) >= 0.0)
+             & np.all(poses[:, 3] == [0.0, 0.0, 0.0, 1.0], axis=1))
+    if not np.all(rigid):
+        n = int(np.argmin(rigid))
+        raise InvalidGeometryError(f"X_WOs[{n}] must be a rigid transform (orthonormal rotation, last row 0 0 0 1), "
+                                   f"got {poses[n].tolist()!r}")
+    if len(sizes) != len(X_OBs):
+        raise ValueError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
+    count = poses.shape[0]
+    pose_chunks, flat_chunks = [], []
+    for size, X_OB in zip(sizes, X_OBs):
+        half = _positive_vector(size, 3, "box size") / 2.0
+        if count == 0:
+            continue
+        X_WBs = poses @ _as_pose(X_OB, "X_OB")
+        rotations, translations = X_WBs[:, :3, :3], X_WBs[:, :3, 3]
+        radii = np.abs(rotations) @ half
+        # Each pose's candidate index range, as _candidate_cells computes it.
+        begins, ends = grid.index_range_of_box(translations - radii - _TOLERANCE, translations + radii + _TOLERANCE)
+        begin, end = begins.min(axis=0), ends.max(axis=0)
+        if np.any(end <= begin):
+            continue
+        axes = [np.arange(b, e) for b, e in zip(begin, end)]
+        ijk = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        flat = np.ravel_multi_index(ijk.T, grid.shape).astype(np.int64)
+        centres = grid.cell_center(ijk)
+        # Poses in chunks, so that a wide spread of poses cannot allocate poses x cells at once.
+        step = max(1, _BATCH_CELLS // max(1, ijk.shape[0]))
+        for start in range(0, count, step):
+            chunk = slice(start, min(count, start + step))
+            # The candidates form a product of three index ranges, so "inside pose n's range" is one per axis.
+            in_axis = [(axis[None] >= begins[chunk, a, None]) & (axis[None] < ends[chunk, a, None])
+                       for a, axis in enumerate(axes)]
+            in_range = (in_axis[0][:, :, None, None] & in_axis[1][:, None, :, None]
+                        & in_axis[2][:, None, None, :]).reshape(in_axis[0].shape[0], -1)
+            body = (centres[None] - translations[chunk, None]) @ rotations[chunk]
+            inside = in_range & (np.abs(body) <= half + _TOLERANCE).all(axis=2)
+            pose_index, cell = np.nonzero(inside)  # by pose, then by flat index (C order)
+            pose_chunks.append(pose_index + start)
+            flat_chunks.append(flat[cell])
+    if not flat_chunks:
+        return np.zeros(0, dtype=np.int64), np.zeros(count + 1, dtype=np.int64)
+    keys = np.concatenate(pose_chunks).astype(np.int64) * grid.num_cells + np.concatenate(flat_chunks)
+    if len(flat_chunks) > 1 and keys.size:
+        # Several boxes (or chunks): sorted by pose, then cell, without duplicates (boxes may overlap).
+        keys = np.sort(keys)
+        keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
+    pose_of, indices = np.divmod(keys, grid.num_cells)
+    offsets = np.zeros(count + 1, dtype=np.int64)
+    np.cumsum(np.bincount(pose_of, minlength=count), out=offsets[1:])
+    return indices, offsets

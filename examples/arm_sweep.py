@@ -51,7 +51,7 @@ from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddBeliefStack, MakeTableTopScene
+from drake_belief.systems import AddBeliefStack, AddPanda, MakeTableTopScene
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
@@ -158,6 +158,14 @@ def _hand_ik(plant: MultibodyPlant, position: Sequence[float], q_guess: np.ndarr
     return result.GetSolution(ik.q())
 
 
+def ik_plant() -> MultibodyPlant:
+    """A bare finalised plant holding only the Panda (no geometry): enough to solve the sweep's IK on."""
+    plant = MultibodyPlant(0.0)
+    AddPanda(plant, visuals="none")
+    plant.Finalize()
+    return plant
+
+
 def sweep_trajectory(plant: MultibodyPlant) -> PiecewisePolynomial:
     """The Panda's joint trajectory: look (home), approach, lower, sweep through the shadow, lift, home.
 
@@ -231,9 +239,7 @@ def run(
         raise ValueError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
     saving = html_out is not None or snapshot_html_out is not None
     builder = DiagramBuilder()
-    # Build the plant once without a trajectory just to solve the IK on it.
-    ik_scene = MakeTableTopScene(DiagramBuilder())
-    trajectory = sweep_trajectory(ik_scene.plant)
+    trajectory = sweep_trajectory(ik_plant())
     scene = MakeTableTopScene(
         builder, objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
         panda_trajectory=trajectory,

@@ -33,7 +33,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.systems.fusion_system import BeliefFusion
 from drake_belief.systems.messages import ObjectSpec
-from drake_belief.systems.object_filter import ObjectFilter
+from drake_belief.systems.object_filter import ObjectFilter, validate_object_specs
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
@@ -76,6 +76,22 @@ def MakeDepthCamera(
         raise ValueError(f"depth_range must be 0 < min < max, got {depth_range!r}")
     core = RenderCameraCore(renderer_name, camera_info, ClippingRange(0.5 * near, 1.5 * far), RigidTransform())
     return DepthRenderCamera(core, DepthRange(near, far))
+
+
+def _check_detectable_objects(specs: tuple[ObjectSpec, ...], detectable_objects: Sequence[DetectableObject]) -> None:
+    """Each detectable object names one of ``specs`` and gives one type likelihood per type."""
+    types_of = {spec.name: spec.types for spec in specs}
+    for k, detectable in enumerate(detectable_objects):
+        name = getattr(detectable, "name", None)
+        if name not in types_of:
+            raise ValueError(
+                f"detectable_objects[{k}] is named {name!r}, which is not among the objects {sorted(types_of)}")
+        count = np.asarray(detectable.type_likelihoods).reshape(-1).shape[0]
+        if count != len(types_of[name]):
+            type_names = [t.name for t in types_of[name]]
+            raise ValueError(
+                f"detectable_objects[{k}] ({name!r}) has {count} type likelihoods, but object {name!r} has "
+                f"{len(type_names)} types {type_names}")
 
 
 def AddBeliefStack(
@@ -144,8 +160,14 @@ def AddBeliefStack(
 
     Returns:
         A :class:`BeliefStack` of the added systems.
+
+    Raises:
+        ValueError: a detectable object whose name is not among ``objects``'
+            names, or whose type likelihoods are not one per type of that
+            object (checked before anything is added to the builder).
     """
-    specs = tuple(objects)
+    specs = validate_object_specs(objects)
+    _check_detectable_objects(specs, detectable_objects)
     if camera_info is None:
         camera_info = CameraInfo(160, 120, np.pi / 4)
     if not scene_graph.HasRenderer(renderer_name):

@@ -24,16 +24,19 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InconsistentEvidenceError
-from drake_belief.footprints import boxes_footprint
+from drake_belief.footprints import boxes_footprints
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.systems._checks import check_integer, read_input
 from drake_belief.systems.messages import (
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
     ObjectSpec,
     OccupancyMessage,
     OccupancyPosteriorMessage,
+    circular_mean_pose,
     pose_to_matrix,
+    type_mean_poses,
     wrap_angle,
 )
 from drake_belief.systems.object_filter import belief_message, initial_state, validate_object_specs
@@ -79,27 +82,45 @@ def sampled_object_beliefs(
     Each sample has filter weight P(type) / num_samples and carries its type
     index (``types``), its X_WO (``poses``) and, as its label, (type, sample).
     """
-    beliefs = []
+    return [object_belief for object_belief, _ in _sample_objects(belief, grid, num_samples, rng)]
+
+
+def _sample_objects(
+    belief: ObjectBeliefMessage, grid: VoxelGrid, num_samples: int, rng: np.random.Generator
+) -> list[tuple[ObjectBelief, np.ndarray]]:
+    """Per object, the ObjectBelief of :func:`sampled_object_beliefs` and its (H, 4) samples (x, y, z, yaw)."""
+    result = []
     for i, spec in enumerate(belief.specs):
-        footprints, weights, types, poses, labels = [], [], [], [], []
+        index_chunks, size_chunks, weight_chunks, type_chunks, pose_chunks, matrix_chunks = [], [], [], [], [], []
+        labels = []
         shared_draws = rng.standard_normal((num_samples, 4))
         for t, object_type in enumerate(spec.types):
             probability = float(belief.type_probabilities[i][t])
             if probability <= 0.0:
                 continue
-            sizes = [part.size for part in object_type.parts]
-            X_OBs = [np.asarray(part.X_OB, dtype=np.float64) for part in object_type.parts]
-            for k, pose in enumerate(sample_poses(belief.means[i][t], belief.covariances[i][t], num_samples, rng,
-                                                    standard_normal=shared_draws)):
-                X_WO = pose_to_matrix(pose)
-                footprints.append(boxes_footprint(grid, sizes, X_OBs, X_WO))
-                weights.append(probability / num_samples)
-                types.append(t)
-                poses.append(X_WO)
-                labels.append((t, k))
-        beliefs.append(ObjectBelief(footprints, weights, labels=labels, name=spec.name,
-                                    poses=np.array(poses), types=np.array(types, dtype=np.int64)))
-    return beliefs
+            poses = sample_poses(belief.means[i][t], belief.covariances[i][t], num_samples, rng,
+                                 standard_normal=shared_draws)
+            X_WOs = pose_to_matrix(poses)
+            indices, offsets = boxes_footprints(grid, [part.size for part in object_type.parts],
+                                                [part.X_OB for part in object_type.parts], X_WOs)
+            index_chunks.append(indices)
+            size_chunks.append(np.diff(offsets))
+            weight_chunks.append(np.full(num_samples, probability / num_samples))
+            type_chunks.append(np.full(num_samples, t, dtype=np.int64))
+            pose_chunks.append(poses)
+            matrix_chunks.append(X_WOs)
+            labels.extend((t, k) for k in range(num_samples))
+        offsets = np.zeros(sum(c.shape[0] for c in size_chunks) + 1, dtype=np.int64)
+        if size_chunks:
+            np.cumsum(np.concatenate(size_chunks), out=offsets[1:])
+        object_belief = ObjectBelief.from_flat(
+            np.concatenate(index_chunks) if index_chunks else np.zeros(0, dtype=np.int64), offsets,
+            np.concatenate(weight_chunks) if weight_chunks else np.zeros(0), labels=labels, name=spec.name,
+            poses=np.concatenate(matrix_chunks) if matrix_chunks else np.zeros((0, 4, 4)),
+            types=np.concatenate(type_chunks) if type_chunks else np.zeros(0, dtype=np.int64),
+        )
+        result.append((object_belief, np.concatenate(pose_chunks) if pose_chunks else np.zeros((0, 4))))
+    return result
 
 
 def with_robot_cells_excluded(occupancy: OccupancyGrid, robot_cells: np.ndarray) -> OccupancyGrid:
@@ -111,19 +132,12 @@ def with_robot_cells_excluded(occupancy: OccupancyGrid, robot_cells: np.ndarray)
     return excluded
 
 
-def _cell_map(grid: VoxelGrid, belief: ObjectBelief, probabilities: np.ndarray, selected: np.ndarray | None = None):
-    """P(object covers cell j) as float32 of grid.shape, from hypothesis probabilities (optionally a subset)."""
-    weights = np.repeat(probabilities if selected is None else np.where(selected, probabilities, 0.0),
-                        belief.footprint_sizes)
-    values = np.bincount(belief.footprint_indices, weights=weights, minlength=grid.num_cells)
-    return np.minimum(values, 1.0).reshape(grid.shape).astype(np.float32)  # guard rounding above 1
-
-
-def _circular_mean_pose(poses_xyzyaw: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    mean = np.empty(4)
-    mean[:3] = weights @ poses_xyzyaw[:, :3]
-    mean[3] = np.arctan2(weights @ np.sin(poses_xyzyaw[:, 3]), weights @ np.cos(poses_xyzyaw[:, 3]))
-    return mean
+def _type_cell_maps(grid: VoxelGrid, belief: ObjectBelief, probabilities: np.ndarray, num_types: int) -> np.ndarray:
+    """(num_types, num_cells) float64: P(object covers cell j with type t), from hypothesis probabilities."""
+    sizes = belief.footprint_sizes
+    keys = np.repeat(belief.types, sizes) * grid.num_cells + belief.footprint_indices
+    values = np.bincount(keys, weights=np.repeat(probabilities, sizes), minlength=num_types * grid.num_cells)
+    return values.reshape(num_types, grid.num_cells)
 
 
 def fuse_beliefs(
@@ -142,10 +156,16 @@ def fuse_beliefs(
     ``consistent=False``, a message, and the filter-only belief.
     """
     rng = np.random.default_rng(seed)
-    beliefs = sampled_object_beliefs(belief, grid, num_samples, rng)
+    sampled = _sample_objects(belief, grid, num_samples, rng)
+    beliefs = [object_belief for object_belief, _ in sampled]
     robot_cells = np.asarray(occupancy.robot_cells, dtype=bool)
-    evidence = with_robot_cells_excluded(occupancy.occupancy, robot_cells) if robot_cells_exclude_objects \
-        else occupancy.occupancy
+    grid_probabilities = occupancy.occupancy.fusion_probabilities()
+    evidence = occupancy.occupancy
+    evidence_probabilities = grid_probabilities
+    if robot_cells_exclude_objects and np.any(robot_cells):
+        evidence = with_robot_cells_excluded(occupancy.occupancy, robot_cells)
+        # What evidence.fusion_probabilities() gives: the robot's cells count as swept.
+        evidence_probabilities = np.where(robot_cells, evidence.swept_occupancy, grid_probabilities)
     consistent, message = True, ""
     try:
         posterior = fuse(beliefs, evidence, rng=rng)
@@ -155,26 +175,27 @@ def fuse_beliefs(
         probabilities = [b.probabilities for b in beliefs]
 
     names = tuple(spec.name for spec in specs)
-    type_probabilities, sample_poses_list, sample_types, sample_weights, mean_poses = [], [], [], [], []
+    type_probabilities, sample_poses_list, sample_types, sample_weights = [], [], [], []
+    mean_poses, type_mean_poses_list = [], []
     object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
     object_type_cells = []
-    for i, (spec, object_belief, weights) in enumerate(zip(specs, beliefs, probabilities)):
+    for i, (spec, (object_belief, poses), weights) in enumerate(zip(specs, sampled, probabilities)):
         types = object_belief.types
-        poses = np.array([[X[0, 3], X[1, 3], X[2, 3], np.arctan2(X[1, 0], X[0, 0])] for X in object_belief.poses])
+        weights = np.array(weights, dtype=np.float64)
         type_probabilities.append(np.bincount(types, weights=weights, minlength=len(spec.types)))
         sample_poses_list.append(poses)
         sample_types.append(types.copy())
-        sample_weights.append(np.array(weights, dtype=np.float64))
-        mean_poses.append(_circular_mean_pose(poses, weights))
-        per_type = np.zeros((len(spec.types),) + grid.shape, dtype=np.float32)
-        for t in np.unique(types):
-            per_type[t] = _cell_map(grid, object_belief, weights, types == t)
-        object_type_cells.append(per_type)
-        object_cells[i] = _cell_map(grid, object_belief, weights)
+        sample_weights.append(weights)
+        mean_poses.append(circular_mean_pose(poses, weights))
+        type_mean_poses_list.append(type_mean_poses(poses, types, weights, belief.means[i]))
+        per_type = _type_cell_maps(grid, object_belief, weights, len(spec.types))
+        # min(., 1) guards rounding above 1 (the sum over one object's hypotheses is a probability).
+        object_cells[i] = np.minimum(per_type.sum(axis=0), 1.0).reshape(grid.shape)
+        object_type_cells.append(np.minimum(per_type, 1.0).reshape((len(spec.types),) + grid.shape)
+                                 .astype(np.float32))
     # Eqns 6 and 10: P(occupied) = s_j + p_j (1 - s_j), s_j the probability that some object is there.
     object_total = np.minimum(object_cells.sum(axis=0, dtype=np.float64), 1.0)
-    grid_probabilities = occupancy.occupancy.fusion_probabilities()
-    occupied = object_total + evidence.fusion_probabilities() * (1.0 - object_total)
+    occupied = object_total + evidence_probabilities * (1.0 - object_total)
     return FusionResult(
         object_posterior=ObjectPosteriorMessage(
             names=names,
@@ -185,6 +206,7 @@ def fuse_beliefs(
             mean_poses=mean_poses,
             consistent=consistent,
             message=message,
+            type_mean_poses=type_mean_poses_list,
         ),
         occupancy_posterior=OccupancyPosteriorMessage(
             grid=grid,
@@ -278,13 +300,9 @@ class BeliefFusion(LeafSystem):
             grid = grid.grid
         if not isinstance(grid, VoxelGrid):
             raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
-        if isinstance(num_samples, bool) or not isinstance(num_samples, (int, np.integer)) or num_samples < 1:
-            raise ValueError(f"num_samples must be a positive integer, got {num_samples!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         self._grid = grid
-        self._num_samples = int(num_samples)
-        self._seed = int(seed)
+        self._num_samples = check_integer(num_samples, "num_samples", 1)
+        self._seed = check_integer(seed, "seed", 0)
         self._robot_cells_exclude_objects = bool(robot_cells_exclude_objects)
         self._warned_inconsistent = False  # logging only; not state
 
@@ -335,27 +353,41 @@ class BeliefFusion(LeafSystem):
         return self._fusion_cache.Eval(context)
 
     def _read_inputs(self, context: Context) -> tuple[ObjectBeliefMessage, OccupancyMessage]:
-        if not self._occupancy_port.HasValue(context):
+        occupancy = read_input("BeliefFusion", self._occupancy_port, context, OccupancyMessage,
+                               "an OccupancyMessage", error=TypeError)
+        if occupancy is None:
             raise RuntimeError("BeliefFusion input port 'occupancy' is not connected (connect OccupancyGridFilter)")
-        occupancy = self._occupancy_port.Eval(context)
-        if not isinstance(occupancy, OccupancyMessage):
-            raise TypeError(
-                f"BeliefFusion input 'occupancy' must be an OccupancyMessage, got {type(occupancy).__name__}")
         if occupancy.occupancy.grid != self._grid:
             raise ValueError(
                 f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, expected {self._grid!r}"
             )
-        belief = self._object_belief_port.Eval(context) if self._object_belief_port.HasValue(context) \
-            else self._prior_belief
-        if not isinstance(belief, ObjectBeliefMessage):
-            raise TypeError(
-                f"BeliefFusion input 'object_belief' must be an ObjectBeliefMessage, got {type(belief).__name__}")
+        belief = read_input("BeliefFusion", self._object_belief_port, context, ObjectBeliefMessage,
+                            "an ObjectBeliefMessage", error=TypeError)
+        if belief is None:
+            belief = self._prior_belief
+        self._check_belief_matches_objects(belief)
+        return belief, occupancy
+
+    def _check_belief_matches_objects(self, belief: ObjectBeliefMessage) -> None:
+        """The incoming belief is of this system's objects: same names, same types (names and counts)."""
+        where = "BeliefFusion input 'object_belief'"
         if tuple(s.name for s in belief.specs) != tuple(s.name for s in self._specs):
             raise ValueError(
-                f"BeliefFusion input 'object_belief' describes objects {[s.name for s in belief.specs]}, "
+                f"{where} describes objects {[s.name for s in belief.specs]}, "
                 f"expected {[s.name for s in self._specs]}"
             )
-        return belief, occupancy
+        for i, (theirs, ours) in enumerate(zip(belief.specs, self._specs)):
+            their_types, our_types = [t.name for t in theirs.types], [t.name for t in ours.types]
+            if their_types != our_types:
+                raise ValueError(
+                    f"{where}: object {ours.name!r} has types {their_types}, expected {our_types}")
+            count = len(our_types)
+            shapes = (np.shape(belief.type_probabilities[i]), np.shape(belief.means[i]),
+                      np.shape(belief.covariances[i]))
+            if shapes != ((count,), (count, 4), (count, 4, 4)):
+                raise ValueError(
+                    f"{where}: object {ours.name!r} has {count} types, but its type probabilities, means and "
+                    f"covariances have shapes {shapes}")
 
     def _CalcFusion(self, context: Context, value: AbstractValue) -> None:
         belief, occupancy = self._read_inputs(context)

@@ -3,7 +3,7 @@
 All of them hold plain numpy arrays (and core objects), so the systems layer
 converts Drake types only at its edges, and cloning a Context stays cheap.
 Poses of objects resting on a surface are (x, y, z, yaw); ``pose_to_matrix``
-turns one into a 4x4 X_WO.
+turns one (or an (N, 4) array of them) into a 4x4 X_WO.
 """
 
 from __future__ import annotations
@@ -12,14 +12,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_belief.grid import OccupancyGrid
+from drake_belief.footprints import pose_from_xyz_yaw
+from drake_belief.grid import OccupancyGrid, VoxelGrid
 
 
 def pose_to_matrix(pose_xyzyaw: np.ndarray) -> np.ndarray:
-    """4x4 X_WO of a pose (x, y, z, yaw): rotation about world z by yaw."""
-    x, y, z, yaw = (float(v) for v in pose_xyzyaw)
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+    """4x4 X_WO of a pose (x, y, z, yaw), rotation about world z by yaw; (N, 4, 4) of an (N, 4) array."""
+    poses = np.asarray(pose_xyzyaw, dtype=np.float64)
+    if poses.ndim == 1:
+        return pose_from_xyz_yaw(*(float(v) for v in poses))
+    # Many at once: the same entries as pose_from_xyz_yaw, without a Python loop.
+    c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+    X = np.zeros((poses.shape[0], 4, 4))
+    X[:, 0, 0], X[:, 0, 1], X[:, 1, 0], X[:, 1, 1] = c, -s, s, c
+    X[:, 2, 2] = X[:, 3, 3] = 1.0
+    X[:, :3, 3] = poses[:, :3]
+    return X
 
 
 def matrix_to_pose(X_WO: np.ndarray) -> np.ndarray:
@@ -31,6 +39,36 @@ def matrix_to_pose(X_WO: np.ndarray) -> np.ndarray:
 def wrap_angle(angle):
     """Angle(s) wrapped into [-pi, pi)."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def circular_mean_pose(poses_xyzyaw: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted mean of (N, 4) poses (x, y, z, yaw) with normalised weights; the yaw as a circular mean."""
+    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    mean = np.empty(4)
+    mean[:3] = w @ poses[:, :3]
+    mean[3] = wrap_angle(np.arctan2(w @ np.sin(poses[:, 3]), w @ np.cos(poses[:, 3])))
+    return mean
+
+
+def type_mean_poses(poses_xyzyaw: np.ndarray, types: np.ndarray, weights: np.ndarray,
+                    fallback: np.ndarray) -> np.ndarray:
+    """(T, 4) weighted circular mean pose of each type's samples (``fallback[t]`` for a type without samples).
+
+    A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
+    """
+    means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
+    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
+    types = np.asarray(types).reshape(-1)
+    weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+    for t in range(means.shape[0]):
+        mask = types == t
+        if not np.any(mask):
+            continue
+        total = float(weights[mask].sum())
+        w = weights[mask] / total if total > 0.0 else np.full(int(mask.sum()), 1.0 / mask.sum())
+        means[t] = circular_mean_pose(poses[mask], w)
+    return means
 
 
 @dataclass(frozen=True)
@@ -118,8 +156,10 @@ class OccupancyMessage:
     """Output ``occupancy`` of OccupancyGridFilter.
 
     Attributes:
-        occupancy: the metric filter (an independent copy of the state).
-        robot_cells: bool array of grid.shape: cells wholly inside the robot now.
+        occupancy: the metric filter. OccupancyGridFilter shares it with its
+            state (no update changes a stored state): read it, copy it before
+            changing it.
+        robot_cells: bool array of grid.shape (read-only): cells wholly inside the robot now.
     """
 
     occupancy: OccupancyGrid
@@ -140,6 +180,9 @@ class ObjectPosteriorMessage:
         consistent: False when the evidence was inconsistent; the entries then
             carry the filter-only belief.
         message: why it is inconsistent ('' when consistent).
+        type_mean_poses: list of (T_i, 4) weighted mean pose of each type's
+            samples (circular mean yaw; the filter's mean for a type without
+            samples), or None when the producer does not give them.
     """
 
     names: tuple[str, ...]
@@ -150,6 +193,7 @@ class ObjectPosteriorMessage:
     mean_poses: list[np.ndarray]
     consistent: bool = True
     message: str = ""
+    type_mean_poses: list[np.ndarray] | None = None
 
 
 @dataclass
@@ -157,6 +201,7 @@ class OccupancyPosteriorMessage:
     """Output ``occupancy_posterior`` of BeliefFusion.
 
     Attributes:
+        grid: the VoxelGrid the arrays are of (None only in a port's empty model value).
         occupied: float array of grid.shape: P(m_j occupied | z, w).
         object_cells: (num_objects, *grid.shape) float32: P(m_j = object i).
         object_type_cells: list per object of (T_i, *grid.shape) float32:
@@ -169,7 +214,7 @@ class OccupancyPosteriorMessage:
             (None when the producer does not know them).
     """
 
-    grid: object
+    grid: VoxelGrid | None
     occupied: np.ndarray
     object_cells: np.ndarray
     object_type_cells: list[np.ndarray]

@@ -16,6 +16,7 @@ covariance grows by the process noise (objects are static but may be nudged).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 
 from drake_belief.errors import InvalidSensorDataError
+from drake_belief.systems._checks import as_float_array, check_period, read_input
 from drake_belief.systems.messages import Detection, ObjectBeliefMessage, ObjectSpec, wrap_angle
 
 _YAW = 3  # index of the yaw in a pose (x, y, z, yaw)
@@ -99,15 +101,15 @@ def validate_detection(detection: object, index: int, specs: Sequence[ObjectSpec
         )
     i = index_of[detection.object_name]
     where += f" (object {detection.object_name!r})"
-    pose = np.asarray(detection.pose, dtype=np.float64).reshape(-1)
+    pose = as_float_array(detection.pose, where, "pose").reshape(-1)
     if pose.shape != (4,) or not np.all(np.isfinite(pose)):
         raise InvalidSensorDataError(f"{where} has pose {detection.pose!r}; it must be 4 finite numbers x, y, z, yaw")
-    covariance = np.asarray(detection.covariance, dtype=np.float64)
+    covariance = as_float_array(detection.covariance, where, "covariance")
     if not _is_positive_definite(covariance):
         raise InvalidSensorDataError(
             f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()}"
         )
-    likelihoods = np.asarray(detection.type_likelihoods, dtype=np.float64).reshape(-1)
+    likelihoods = as_float_array(detection.type_likelihoods, where, "type likelihoods").reshape(-1)
     count = len(specs[i].types)
     if likelihoods.shape != (count,) or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0):
         raise InvalidSensorDataError(
@@ -115,8 +117,11 @@ def validate_detection(detection: object, index: int, specs: Sequence[ObjectSpec
         )
     if likelihoods.sum() <= 0:
         raise InvalidSensorDataError(f"{where} has type likelihoods that are all zero")
-    if detection.time is not None and not math.isfinite(float(detection.time)):
-        raise InvalidSensorDataError(f"{where} has time {detection.time!r}")
+    if detection.time is not None:
+        time = detection.time
+        if isinstance(time, bool) or not isinstance(time, (numbers.Real, np.ndarray)) or np.ndim(time) != 0 \
+                or not math.isfinite(float(time)):
+            raise InvalidSensorDataError(f"{where} has time {time!r}; it must be a finite number or None")
     return i
 
 
@@ -190,7 +195,9 @@ def integrate_detection(state: ObjectFilterState, object_index: int, num_types: 
     """Kalman step of every type's Gaussian and Bayes step on the types, in place."""
     i = object_index
     measurement = np.asarray(detection.pose, dtype=np.float64).reshape(4)
-    measurement_covariance = np.asarray(detection.covariance, dtype=np.float64)
+    covariance = np.asarray(detection.covariance, dtype=np.float64)
+    # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
+    measurement_covariance = 0.5 * (covariance + covariance.T)
     likelihoods = np.asarray(detection.type_likelihoods, dtype=np.float64).reshape(-1)
     log_weights = np.full(num_types, -np.inf)
     with np.errstate(divide="ignore"):
@@ -245,9 +252,12 @@ class ObjectFilter(LeafSystem):
     ``detections`` is abstract: a list of :class:`~drake_belief.systems.messages.Detection`
     (an empty list, or an unconnected port, means nothing was seen). Every
     ``period`` seconds the filter grows each pose covariance by the process
-    noise and integrates the detections on the port, in order; a detection
-    with a ``time`` no newer than the last integrated one of its object is
-    skipped (a slower detector holds its output over several filter steps).
+    noise and integrates the detections on the port, in order. A detection
+    with a ``time`` is integrated only when it is strictly newer than every
+    timed detection of its object integrated before it (in earlier steps or
+    earlier in this list); otherwise it is skipped, so a slower detector can
+    hold its output over several filter steps. Detections without a time are
+    always integrated.
     ``object_belief`` is a :class:`~drake_belief.systems.messages.ObjectBeliefMessage`.
 
     Args:
@@ -261,7 +271,9 @@ class ObjectFilter(LeafSystem):
         ValueError: bad object descriptions, period or process noise.
         InvalidSensorDataError: (during an update) a detection of an unknown
             object, a covariance that is not positive definite, a non-finite
-            pose or wrong type likelihoods; the message names it.
+            pose, wrong type likelihoods, a time that is not a finite number,
+            or fields that are not numbers; the message names the port, the
+            detection and the value, and nothing of the step is integrated.
     """
 
     def __init__(
@@ -273,12 +285,10 @@ class ObjectFilter(LeafSystem):
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"ObjectFilter period must be positive and finite, got {period!r}")
         noise = np.asarray(process_noise, dtype=np.float64).reshape(-1)
         if noise.shape != (4,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ValueError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
-        self._period = float(period)
+        self._period = check_period("ObjectFilter", period)
         self._process_noise_covariance = np.diag(noise**2)
         self._index_of = {spec.name: i for i, spec in enumerate(self._specs)}
         self._num_types = [len(spec.types) for spec in self._specs]
@@ -316,25 +326,17 @@ class ObjectFilter(LeafSystem):
         context.get_mutable_abstract_state(self._state_index).set_value(state.copy())
 
     def _read_detections(self, context: Context) -> list:
-        if not self._detections_port.HasValue(context):
-            return []
-        value = self._detections_port.Eval(context)
-        if value is None:
-            return []
-        if isinstance(value, Detection) or not isinstance(value, (list, tuple)):
-            raise InvalidSensorDataError(
-                f"ObjectFilter input 'detections' must be a list of Detection, got {type(value).__name__}"
-            )
-        return list(value)
+        value = read_input("ObjectFilter", self._detections_port, context, (list, tuple), "a list of Detection")
+        return [] if value is None else list(value)
 
     def _Update(self, context: Context, state: State) -> None:
         detections = self._read_detections(context)
         object_indices = [validate_detection(d, k, self._specs, self._index_of) for k, d in enumerate(detections)]
         new_state = self.get_filter_state(context).copy()
         predict(new_state, self._process_noise_covariance, self._period)
-        previous_times = new_state.last_detection_time.copy()
         for detection, i in zip(detections, object_indices):
-            if detection.time is not None and float(detection.time) <= previous_times[i]:
+            # Against the newest detection integrated so far, this step's included.
+            if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
             integrate_detection(new_state, i, self._num_types[i], detection)
         state.get_mutable_abstract_state(self._state_index).set_value(new_state)

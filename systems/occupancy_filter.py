@@ -15,7 +15,9 @@ Every period the filter (DESIGN.md, "Robot evidence", Sec. VI-C of the paper):
 
 from __future__ import annotations
 
+import contextlib
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -33,43 +35,76 @@ from drake_belief import integration
 from drake_belief.errors import InvalidSensorDataError
 from drake_belief.footprints import sphere_footprint
 from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.systems._checks import check_period, read_input
 from drake_belief.systems.messages import OccupancyMessage
-from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
+from drake_belief.systems.robot_geometry import (
+    cells_inside,
+    geometry_snapshot,
+    points_within_distance,
+    robot_geometry_ids,
+)
+
+_NAME = "OccupancyGridFilter"
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+@contextlib.contextmanager
+def _named_port(port: str):
+    """Re-raises an InvalidSensorDataError of the core with the port's name in front."""
+    try:
+        yield
+    except InvalidSensorDataError as error:
+        raise type(error)(f"{_NAME} input {port!r}: {error}") from error
 
 
 # -- state and pure helpers ----------------------------------------------------------------------
 @dataclass
 class OccupancyFilterState:
-    """The filter's state: arrays of ``grid.shape``.
+    """The filter's state: the grid (log-odds, observed and swept masks) and the robot's cells.
+
+    A state is never changed once it is in a Context: an update works on a copy
+    of the grid and stores a new state, so the ``occupancy`` output can share
+    the state's arrays instead of copying them.
 
     Attributes:
-        log_odds: float32 occupancy log-odds.
-        observed: bool, the cell has evidence.
-        swept: bool, the robot occupied the cell without contact.
-        robot_cells: bool, the cells wholly inside the robot at the last update.
+        occupancy: the OccupancyGrid (do not modify it; copy it first).
+        robot_cells: bool array of ``grid.shape`` (read-only): the cells wholly
+            inside the robot at the last update.
     """
 
-    log_odds: np.ndarray
-    observed: np.ndarray
-    swept: np.ndarray
+    occupancy: OccupancyGrid
     robot_cells: np.ndarray
 
+    @property
+    def log_odds(self) -> np.ndarray:
+        """float32 occupancy log-odds (read-only view)."""
+        return self.occupancy.log_odds
+
+    @property
+    def observed(self) -> np.ndarray:
+        """bool: the cell has evidence (read-only view)."""
+        return self.occupancy.observed
+
+    @property
+    def swept(self) -> np.ndarray:
+        """bool: the robot occupied the cell without contact (read-only view)."""
+        return self.occupancy.swept
+
     def copy(self) -> OccupancyFilterState:
-        return OccupancyFilterState(self.log_odds.copy(), self.observed.copy(), self.swept.copy(),
-                                    self.robot_cells.copy())
+        return OccupancyFilterState(self.occupancy.copy(), _read_only(self.robot_cells.copy()))
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
 
 
 def state_from_grid(occupancy: OccupancyGrid) -> OccupancyFilterState:
-    return OccupancyFilterState(np.array(occupancy.log_odds, dtype=np.float32), np.array(occupancy.observed),
-                                np.array(occupancy.swept), np.zeros(occupancy.grid.shape, dtype=bool))
-
-
-def grid_from_state(template: OccupancyGrid, state: OccupancyFilterState) -> OccupancyGrid:
-    """An independent OccupancyGrid with the template's parameters and the state's arrays."""
-    occupancy = OccupancyGrid(template.grid, template.prior, template.sensor_model, template.swept_occupancy)
-    occupancy.set_log_odds(state.log_odds, observed=state.observed)
-    occupancy.set_swept(state.swept)
-    return occupancy
+    """A state holding a copy of ``occupancy`` and no robot cells."""
+    return OccupancyFilterState(occupancy.copy(), _read_only(np.zeros(occupancy.grid.shape, dtype=bool)))
 
 
 def back_project_depth(depth: np.ndarray, intrinsics, X_WC: np.ndarray) -> np.ndarray:
@@ -98,10 +133,11 @@ def apply_hits(occupancy: OccupancyGrid, cells: np.ndarray) -> None:
         return
     model = occupancy.sensor_model
     log_odds = np.array(occupancy.log_odds, dtype=np.float32)
-    updated = np.clip(log_odds[cells] + model.hit_log_odds, model.clamping_min_log_odds, model.clamping_max_log_odds)
+    before = log_odds[cells]
+    updated = np.clip(before + model.hit_log_odds, model.clamping_min_log_odds, model.clamping_max_log_odds)
     # A cell already above the clamp (e.g. set to certain) is not pulled down by a hit.
-    log_odds[cells] = np.maximum(updated, log_odds[cells]).astype(np.float32)
-    occupancy.set_log_odds(log_odds, observed=np.asarray(occupancy.observed) | cells)
+    log_odds[cells] = np.maximum(updated, before)
+    occupancy.set_log_odds(log_odds, observed=occupancy.observed | cells)
 
 
 # -- the system ------------------------------------------------------------------------------------
@@ -134,7 +170,9 @@ class OccupancyGridFilter(LeafSystem):
       something at this step (e.g. :class:`ContactSensor`).
 
     ``occupancy`` is an :class:`~drake_belief.systems.messages.OccupancyMessage`
-    (a copy of the grid and the robot's cells at the last update).
+    (the grid and the robot's cells at the last update, shared with the state
+    without a copy: an update never changes a stored state, so read them, and
+    copy the grid before changing it).
 
     Args:
         grid: a VoxelGrid, or an OccupancyGrid whose parameters and evidence
@@ -161,10 +199,13 @@ class OccupancyGridFilter(LeafSystem):
 
     Raises:
         ValueError: a robot model instance the plant does not have, bad
-            parameters.
+            parameters (a period, margin, radius or max_range that is not a
+            positive finite number, a bool period).
         InvalidSensorDataError: (during an update) a depth image of the wrong
-            size, a non-finite camera pose, contacts not of shape (N, 3), a
-            point cloud with no sensor origin; the message names the port.
+            size or with bad values (e.g. negative depth), a non-finite camera
+            pose, contacts that are not a finite (N, 3) array of numbers, a
+            point cloud with no sensor origin or bad points; the message names
+            the port, and the state is left as it was.
     """
 
     def __init__(
@@ -195,19 +236,21 @@ class OccupancyGridFilter(LeafSystem):
         else:
             raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
         self._grid = self._template.grid
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"OccupancyGridFilter period must be positive and finite, got {period!r}")
+        self._period = check_period("OccupancyGridFilter", period)
         if not isinstance(plant, MultibodyPlant):
             raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
-        for name, value in (("robot_margin", robot_margin),):
-            if not (math.isfinite(float(value)) and float(value) >= 0):
-                raise ValueError(f"{name} must be non-negative and finite, got {value!r}")
+        if not (_is_real(robot_margin) and math.isfinite(robot_margin) and robot_margin >= 0):
+            raise ValueError(f"robot_margin must be non-negative and finite, got {robot_margin!r}")
         self._robot_margin = float(robot_margin)
-        self._contact_radius = self._grid.resolution if contact_radius is None else float(contact_radius)
-        if not (math.isfinite(self._contact_radius) and self._contact_radius > 0):
+        if contact_radius is None:
+            contact_radius = self._grid.resolution
+        if not (_is_real(contact_radius) and math.isfinite(contact_radius) and contact_radius > 0):
             raise ValueError(f"contact_radius must be positive and finite, got {contact_radius!r}")
+        self._contact_radius = float(contact_radius)
+        if max_range is not None and not (_is_real(max_range) and math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f"max_range must be positive and finite, or None, got {max_range!r}")
         self._max_range = None if max_range is None else float(max_range)
         self._no_return_is_free = bool(no_return_is_free)
         self._point_cloud_origin_W = None
@@ -216,7 +259,6 @@ class OccupancyGridFilter(LeafSystem):
             if origin.shape != (3,) or not np.all(np.isfinite(origin)):
                 raise ValueError(f"point_cloud_origin_W must be 3 finite numbers, got {point_cloud_origin_W!r}")
             self._point_cloud_origin_W = origin
-        self._period = float(period)
         self._intrinsics = None if camera_info is None else integration.PinholeIntrinsics.from_any(camera_info)
 
         self._depth_port = None
@@ -228,6 +270,7 @@ class OccupancyGridFilter(LeafSystem):
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(state_from_grid(self._template)))
+        self._no_robot_cells = _read_only(np.zeros(self._grid.shape, dtype=bool))  # shared by states
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)  # one step on demand (tests, scripts)
         self._occupancy_port = self.DeclareAbstractOutputPort(
@@ -282,36 +325,39 @@ class OccupancyGridFilter(LeafSystem):
 
     # -- reading the ports -----------------------------------------------------------------------
     def _read_X_WC(self, context: Context) -> np.ndarray | None:
-        if not self._X_WC_port.HasValue(context):
+        value = read_input(_NAME, self._X_WC_port, context, RigidTransform, "a RigidTransform")
+        if value is None:
             return None
-        value = self._X_WC_port.Eval(context)
-        if not isinstance(value, RigidTransform):
-            raise InvalidSensorDataError(f"OccupancyGridFilter input 'X_WC' must be a RigidTransform, got {value!r}")
         X_WC = value.GetAsMatrix4()
         if not np.all(np.isfinite(X_WC)):
             raise InvalidSensorDataError(f"OccupancyGridFilter input 'X_WC' is not finite: {X_WC.tolist()}")
         return X_WC
 
     def _read_depth(self, context: Context) -> np.ndarray | None:
-        if self._depth_port is None or not self._depth_port.HasValue(context):
+        """The depth image as a (height, width) float32 array of this update's own (it may be changed)."""
+        if self._depth_port is None:
             return None
-        image = self._depth_port.Eval(context)
-        if not isinstance(image, ImageDepth32F):
-            raise InvalidSensorDataError(
-                f"OccupancyGridFilter input 'depth_image' must be an ImageDepth32F, got {type(image).__name__}")
+        image = read_input(_NAME, self._depth_port, context, ImageDepth32F, "an ImageDepth32F")
+        if image is None:
+            return None
         expected = (self._intrinsics.width, self._intrinsics.height)
         if (image.width(), image.height()) != expected:
             raise InvalidSensorDataError(
                 f"OccupancyGridFilter input 'depth_image' is {image.width()}x{image.height()} pixels, "
                 f"but camera_info says {expected[0]}x{expected[1]}"
             )
-        return np.array(image.data, dtype=np.float32).reshape(image.height(), image.width())
+        return np.array(image.data, dtype=np.float32).reshape(image.height(), image.width())  # the one copy
 
     def _read_contacts(self, context: Context) -> np.ndarray:
         if not self._contacts_port.HasValue(context):
             return np.zeros((0, 3))
         value = self._contacts_port.Eval(context)
-        contacts = np.asarray(value, dtype=np.float64)
+        try:
+            contacts = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidSensorDataError(
+                f"OccupancyGridFilter input 'contacts_W' must be a finite (N, 3) array of numbers, got {value!r}"
+            ) from None
         if contacts.size == 0:
             return np.zeros((0, 3))
         if contacts.ndim != 2 or contacts.shape[1] != 3 or not np.all(np.isfinite(contacts)):
@@ -320,12 +366,9 @@ class OccupancyGridFilter(LeafSystem):
         return contacts
 
     def _read_point_cloud(self, context: Context) -> np.ndarray | None:
-        if not self._point_cloud_port.HasValue(context):
+        cloud = read_input(_NAME, self._point_cloud_port, context, PointCloud, "a PointCloud")
+        if cloud is None:
             return None
-        cloud = self._point_cloud_port.Eval(context)
-        if not isinstance(cloud, PointCloud):
-            raise InvalidSensorDataError(
-                f"OccupancyGridFilter input 'point_cloud_W' must be a PointCloud, got {type(cloud).__name__}")
         if not cloud.has_xyzs():
             return np.zeros((0, 3))
         return np.array(cloud.xyzs(), dtype=np.float64).T
@@ -345,41 +388,46 @@ class OccupancyGridFilter(LeafSystem):
                 "or construct with point_cloud_origin_W")
         contacts = self._read_contacts(context)
         query_object = None
-        if self._robot_ids and self._query_port.HasValue(context):
-            query_object = self._query_port.Eval(context)
+        if self._robot_ids:
+            query_object = read_input(_NAME, self._query_port, context, QueryObject, "a QueryObject")
 
-        occupancy = grid_from_state(self._template, self.get_filter_state(context))
-        robot_cells = np.zeros(self._grid.shape, dtype=bool)
+        # The update's one copy of the state, changed in place below (the previous
+        # state, which the ``occupancy`` output may share, is left as it is).
+        occupancy = self.get_filter_state(context).occupancy.copy()
+        robot_cells = self._no_robot_cells
+        snapshot = None
         if query_object is not None:
-            robot_cells = cells_inside(query_object, self._grid, self._robot_ids)
+            snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
+            robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
         if depth is not None:
             if query_object is not None:
                 points = back_project_depth(depth, self._intrinsics, X_WC)
-                on_robot = points_within_distance(query_object, self._robot_ids, points, self._robot_margin)
-                if np.any(on_robot):
-                    depth = depth.copy()
-                    depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
-            occupancy.integrate_depth_image(depth, self._intrinsics, X_WC, max_range=self._max_range,
-                                            no_return_is_free=self._no_return_is_free)
+                on_robot = points_within_distance(query_object, self._robot_ids, points, self._robot_margin,
+                                                  snapshot=snapshot)
+                depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
+            with _named_port("depth_image"):
+                occupancy.integrate_depth_image(depth, self._intrinsics, X_WC, max_range=self._max_range,
+                                                no_return_is_free=self._no_return_is_free)
         if points_W is not None and points_W.shape[0]:
             if query_object is not None:
                 points_W = points_W[~points_within_distance(query_object, self._robot_ids, points_W,
-                                                            self._robot_margin)]
-            occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
-        swept = np.array(occupancy.swept)
+                                                            self._robot_margin, snapshot=snapshot)]
+            with _named_port("point_cloud_W"):
+                occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
         if contacts.shape[0] == 0:
-            swept |= robot_cells
+            if robot_cells is not self._no_robot_cells and robot_cells.any():
+                occupancy.mark_swept(robot_cells)
         else:
             touched = contact_cells(self._grid, contacts, self._contact_radius)
             apply_hits(occupancy, touched)
-            swept &= ~touched
-        new_state = OccupancyFilterState(np.array(occupancy.log_odds, dtype=np.float32),
-                                         np.array(occupancy.observed), swept, robot_cells)
-        state.get_mutable_abstract_state(self._state_index).set_value(new_state)
+            if np.any(occupancy.swept & touched):
+                occupancy.set_swept(occupancy.swept & ~touched)  # a touched cell may hold something
+        state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))
 
     def _CalcOccupancy(self, context: Context, output: AbstractValue) -> None:
+        # Shares the state's arrays: no update changes a state once it is stored.
         state = self.get_filter_state(context)
-        output.set_value(OccupancyMessage(grid_from_state(self._template, state), state.robot_cells.copy()))
+        output.set_value(OccupancyMessage(state.occupancy, state.robot_cells))
 
 
 __all__ = [
@@ -388,6 +436,5 @@ __all__ = [
     "apply_hits",
     "back_project_depth",
     "contact_cells",
-    "grid_from_state",
     "state_from_grid",
 ]

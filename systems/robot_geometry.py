@@ -23,6 +23,7 @@ as the brute-force reference, so the result is that reference's exactly.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryObject, Sphere
@@ -86,15 +87,38 @@ def geometry_aabbs_W(query_object: QueryObject, geometry_ids: Sequence[GeometryI
     return lower, upper
 
 
-def _convex_ids(query_object: QueryObject, geometry_ids: Iterable[GeometryId]) -> frozenset:
-    """The geometries whose signed distance function is convex (convex shapes, computed exactly)."""
+@dataclass(frozen=True)
+class GeometrySnapshot:
+    """What the queries of one step need to know of the robot's geometries, computed once.
+
+    Attributes:
+        ids: the geometries.
+        convex: those whose signed distance function is convex (convex shapes, computed exactly).
+        lower, upper: (G, 3) world axis-aligned bounds, in the order of ``geometry_ids``
+            (see :func:`geometry_aabbs_W`).
+    """
+
+    ids: frozenset
+    convex: frozenset
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def geometry_snapshot(query_object: QueryObject, geometry_ids: Sequence[GeometryId]) -> GeometrySnapshot:
+    """The :class:`GeometrySnapshot` of the geometries at ``query_object``'s poses."""
     inspector = query_object.inspector()
-    return frozenset(g for g in geometry_ids if isinstance(inspector.GetShape(g), _CONVEX_SHAPES))
+    lower, upper = geometry_aabbs_W(query_object, geometry_ids)
+    return GeometrySnapshot(
+        ids=frozenset(geometry_ids),
+        convex=frozenset(g for g in geometry_ids if isinstance(inspector.GetShape(g), _CONVEX_SHAPES)),
+        lower=lower,
+        upper=upper,
+    )
 
 
 def _classify(
     query_object: QueryObject,
-    geometry_ids: frozenset,
+    geometry: GeometrySnapshot,
     points: np.ndarray,
     threshold: float,
     block_origin: np.ndarray,
@@ -109,7 +133,7 @@ def _classify(
     for every geometry g near c (supporting-hyperplane bound). Blocks of one
     point are decided by the query at that point, as the reference would.
     """
-    convex = _convex_ids(query_object, geometry_ids)
+    geometry_ids, convex = geometry.ids, geometry.convex
     result = np.zeros(points.shape[0], dtype=bool)
     # Points in Z order (a Morton code over a lattice of 2^levels steps inside each top
     # block), so the blocks of every level are contiguous runs and no level has to sort.
@@ -218,18 +242,25 @@ def points_within_distance(
     geometry_ids: Sequence[GeometryId],
     points_W: np.ndarray,
     distance: float,
+    *,
+    snapshot: GeometrySnapshot | None = None,
 ) -> np.ndarray:
     """Bool (N,): is each point's signed distance to the geometries at most ``distance``.
 
     The signed distance to several geometries is the least of the distances to
     each (negative inside). Non-finite points are never within. Exactly the
     answer of querying ``ComputeSignedDistanceToPoint`` at every point.
+
+    Args:
+        snapshot: :func:`geometry_snapshot` of these geometries at this query
+            object, when the caller has it already (saves computing it again).
     """
     points = np.asarray(points_W, dtype=np.float64).reshape(-1, 3)
     result = np.zeros(points.shape[0], dtype=bool)
     if not len(geometry_ids) or points.shape[0] == 0:
         return result
-    lower, upper = geometry_aabbs_W(query_object, geometry_ids)
+    geometry = snapshot if snapshot is not None else geometry_snapshot(query_object, geometry_ids)
+    lower, upper = geometry.lower, geometry.upper
     finite = np.all(np.isfinite(points), axis=1)
     candidates = np.flatnonzero(finite)
     if candidates.size == 0:
@@ -247,13 +278,14 @@ def points_within_distance(
     if candidates.size == 0:
         return result
     result[candidates] = _classify(
-        query_object, frozenset(geometry_ids), points[candidates], float(distance),
+        query_object, geometry, points[candidates], float(distance),
         block_origin=points[candidates].min(axis=0), top_block_size=_TOP_BLOCK_SIZE,
     )
     return result
 
 
-def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Sequence[GeometryId]) -> np.ndarray:
+def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Sequence[GeometryId], *,
+                 snapshot: GeometrySnapshot | None = None) -> np.ndarray:
     """Bool array of ``grid.shape``: cells wholly inside the given geometries.
 
     A cell counts when the signed distance from its centre to the geometries is
@@ -265,12 +297,15 @@ def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Seque
         query_object: the SceneGraph's query object (geometry poses of the current context).
         grid: the voxel grid.
         geometry_ids: the robot's geometries (see :func:`robot_geometry_ids`).
+        snapshot: :func:`geometry_snapshot` of these geometries at this query
+            object, when the caller has it already (saves computing it again).
     """
     mask = np.zeros(grid.shape, dtype=bool)
     if not len(geometry_ids):
         return mask
+    geometry = snapshot if snapshot is not None else geometry_snapshot(query_object, geometry_ids)
     threshold = -np.sqrt(3.0) / 2.0 * grid.resolution
-    lower, upper = geometry_aabbs_W(query_object, geometry_ids)
+    lower, upper = geometry.lower, geometry.upper
     # A centre at depth |threshold| inside a shape lies in its box shrunk by that much.
     lower = np.maximum(lower - threshold, grid.lower)
     upper = np.minimum(upper + threshold, grid.upper)  # (also bounds unbounded shapes)
@@ -286,11 +321,18 @@ def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Seque
     # Blocks of 2^k cells aligned with the grid, so that each block holds whole cells.
     top = resolution * 2.0 ** max(0, int(np.ceil(np.log2(_TOP_BLOCK_SIZE / resolution))))
     inside = _classify(
-        query_object, frozenset(geometry_ids), grid.cell_center(ijk), threshold,
+        query_object, geometry, grid.cell_center(ijk), threshold,
         block_origin=np.asarray(grid.origin, dtype=np.float64), top_block_size=top,
     )
     mask[tuple(ijk[inside].T)] = True
     return mask
 
 
-__all__ = ["cells_inside", "geometry_aabbs_W", "points_within_distance", "robot_geometry_ids"]
+__all__ = [
+    "GeometrySnapshot",
+    "cells_inside",
+    "geometry_aabbs_W",
+    "geometry_snapshot",
+    "points_within_distance",
+    "robot_geometry_ids",
+]

@@ -37,7 +37,8 @@ def _candidate_prefixes() -> list[Path]:
         if entry:
             prefixes.append(Path(entry) / "cmeel.prefix")
     prefixes += [Path(sys.prefix), Path(sys.base_prefix), Path("/usr/local"), Path("/opt/openrobots"), Path("/usr")]
-    return prefixes
+    # The cmeel prefix is usually also a sys.path entry's, and sys.prefix often sys.base_prefix: each once.
+    return list(dict.fromkeys(prefix.resolve() for prefix in prefixes))
 
 
 def panda_urdf_path() -> Path:
@@ -59,7 +60,7 @@ def panda_urdf_path() -> Path:
         searched.append(str(path))
     raise FileNotFoundError(
         "panda_collision.urdf of example-robot-data not found (pip install example-robot-data); looked in: "
-        + ", ".join(dict.fromkeys(searched))
+        + ", ".join(searched)
     )
 
 

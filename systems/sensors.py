@@ -12,7 +12,6 @@ These two are the only systems of the belief stack that read ground truth.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -25,7 +24,8 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageLabel16I
 
-from drake_belief.systems.messages import Detection, matrix_to_pose
+from drake_belief.systems._checks import check_integer, check_period, read_input
+from drake_belief.systems.messages import Detection, matrix_to_pose, wrap_angle
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 
 
@@ -67,7 +67,7 @@ def count_labels(label_image: np.ndarray, labels: Sequence[int]) -> int:
 def noisy_pose(X_WO: np.ndarray, standard_deviations: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """(x, y, z, yaw) of X_WO plus Gaussian noise, the yaw wrapped into [-pi, pi)."""
     pose = matrix_to_pose(X_WO) + rng.normal(0.0, 1.0, 4) * standard_deviations
-    pose[3] = (pose[3] + np.pi) % (2.0 * np.pi) - np.pi
+    pose[3] = wrap_angle(pose[3])
     return pose
 
 
@@ -117,21 +117,15 @@ class SimulatedObjectDetector(LeafSystem):
         min_pixels: int = 20,
     ):
         super().__init__()
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"SimulatedObjectDetector period must be positive and finite, got {period!r}")
+        self._period = check_period("SimulatedObjectDetector", period)
         standard_deviations = np.asarray(noise, dtype=np.float64).reshape(-1)
         if standard_deviations.shape != (4,) or not np.all(np.isfinite(standard_deviations)) \
                 or np.any(standard_deviations <= 0):
             raise ValueError(f"noise must be 4 positive standard deviations, got {noise!r}")
-        if isinstance(min_pixels, bool) or not isinstance(min_pixels, (int, np.integer)) or min_pixels < 1:
-            raise ValueError(f"min_pixels must be a positive integer, got {min_pixels!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-        self._period = float(period)
-        self._seed = int(seed)
+        self._min_pixels = check_integer(min_pixels, "min_pixels", 1)
+        self._seed = check_integer(seed, "seed", 0)
         self._noise = standard_deviations
         self._covariance = np.diag(standard_deviations**2)
-        self._min_pixels = int(min_pixels)
         self._objects = []  # (name, body index, X_BO, labels, likelihoods): constants, not state
         names = set()
         for k, obj in enumerate(objects):
@@ -149,8 +143,13 @@ class SimulatedObjectDetector(LeafSystem):
             if X_BO.shape != (4, 4) or not np.all(np.isfinite(X_BO)):
                 raise ValueError(f"object {obj.name!r}: X_BO must be a finite 4x4 transform")
             labels = tuple(int(v) for v in (obj.labels if obj.labels is not None else (int(body_index),)))
-            likelihoods = np.asarray(obj.type_likelihoods, dtype=np.float64).reshape(-1)
-            if likelihoods.size == 0 or np.any(likelihoods < 0) or likelihoods.sum() <= 0:
+            try:
+                likelihoods = np.asarray(obj.type_likelihoods, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"object {obj.name!r}: type_likelihoods {obj.type_likelihoods!r} are not numbers") from None
+            if likelihoods.size == 0 or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0) \
+                    or likelihoods.sum() <= 0:
                 raise ValueError(f"object {obj.name!r}: bad type_likelihoods {obj.type_likelihoods!r}")
             self._objects.append((obj.name, int(body_index), X_BO, labels, likelihoods))
 
@@ -177,8 +176,8 @@ class SimulatedObjectDetector(LeafSystem):
         previous = context.get_abstract_state(self._state_index).get_value()
         step = previous.step
         detections = []
-        if self._label_port.HasValue(context):
-            image = self._label_port.Eval(context)
+        image = read_input("SimulatedObjectDetector", self._label_port, context, ImageLabel16I, "an ImageLabel16I")
+        if image is not None:
             labels = np.asarray(image.data).reshape(image.height(), image.width())
             seen = [obj for obj in self._objects if count_labels(labels, obj[3]) >= self._min_pixels]
             if seen:
@@ -250,10 +249,11 @@ class ContactSensor(LeafSystem):
         return self._contacts_port
 
     def _CalcContacts(self, context: Context, output: AbstractValue) -> None:
-        if not self._query_port.HasValue(context) or not self._robot_ids:
+        query_object = read_input("ContactSensor", self._query_port, context, QueryObject, "a QueryObject")
+        if query_object is None or not self._robot_ids:
             output.set_value(np.zeros((0, 3)))
             return
-        output.set_value(robot_contact_points(self._query_port.Eval(context), self._robot_ids))
+        output.set_value(robot_contact_points(query_object, self._robot_ids))
 
 
 __all__ = [

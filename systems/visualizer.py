@@ -29,12 +29,13 @@ from pydrake.geometry import Box, Meshcat, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, LeafSystem
 
+from drake_belief.systems._checks import check_period
 from drake_belief.systems.messages import (
     ObjectPosteriorMessage,
     ObjectSpec,
     OccupancyPosteriorMessage,
     pose_to_matrix,
-    wrap_angle,
+    type_mean_poses,
 )
 
 # Cell categories of the voxel mesh (0 is "not drawn").
@@ -336,8 +337,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
         super().__init__()
         if not isinstance(meshcat, Meshcat):
             raise TypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
-        if not publish_period > 0.0:
-            raise ValueError(f"publish_period must be positive, got {publish_period!r}")
+        self._publish_period = check_period("MeshcatBeliefVisualizer", publish_period, "publish_period")
         self._meshcat = meshcat
         self._specs = {spec.name: spec for spec in objects}
         self._prefix = "/" + prefix.strip("/")
@@ -347,7 +347,6 @@ class MeshcatBeliefVisualizer(LeafSystem):
         self._min_box_opacity = float(min_box_opacity)
         self._max_box_opacity = float(max_box_opacity)
         self._label_height = float(label_height)
-        self._publish_period = float(publish_period)
 
         self.occupancy_posterior_input_port = self.DeclareAbstractInputPort(
             "occupancy_posterior", AbstractValue.Make(_empty_occupancy_posterior())
@@ -413,7 +412,6 @@ class MeshcatBeliefVisualizer(LeafSystem):
         digest = drawing.digest()
         if digest == self._last_digest:
             return
-        self._last_digest = digest
         time = context.get_time()
         if self._recording:
             path = f"{self._prefix}/keyframes/{self._keyframe_count:05d}"
@@ -428,6 +426,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
             path = f"{self._prefix}/current"
             self._meshcat.Delete(path)
             self._Send(path, drawing)
+        # Only once it was sent: a publish that failed half way is sent again next time.
+        self._last_digest = digest
 
     def CalcDrawing(self, context: Context) -> BeliefDrawing:
         """What a publish at ``context`` draws (mesh arrays, boxes and labels), without drawing it."""
@@ -444,9 +444,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
                     draw_free=self._draw_free,
                 )
                 num_types = max([np.shape(t)[0] for t in posterior.object_type_cells] + [1])
-                grid = getattr(posterior.grid, "grid", posterior.grid)  # an OccupancyGrid or a VoxelGrid
                 vertices, faces, vertex_colors = voxel_surface_mesh(
-                    categories, _palette(num_types), grid.resolution, grid.origin
+                    categories, _palette(num_types), posterior.grid.resolution, posterior.grid.origin
                 )
         boxes, labels = [], []
         if self.object_posterior_input_port.HasValue(context):
@@ -499,24 +498,16 @@ class MeshcatBeliefVisualizer(LeafSystem):
 
 
 def _type_mean_pose(posterior: ObjectPosteriorMessage, i: int, t: int, fallback: np.ndarray) -> np.ndarray:
-    """Weighted mean pose of object i's samples of type t (circular mean yaw); ``fallback`` if none."""
+    """Mean pose of object i's type t: the message's ``type_mean_poses`` (BeliefFusion gives them), else
+    the weighted circular mean of that type's samples; ``fallback`` when it has none."""
+    if posterior.type_mean_poses is not None:
+        return np.asarray(posterior.type_mean_poses[i][t], dtype=np.float64)
     poses = np.asarray(posterior.sample_poses[i], dtype=np.float64).reshape(-1, 4)
     types = np.asarray(posterior.sample_types[i]).reshape(-1)
     weights = np.asarray(posterior.sample_weights[i], dtype=np.float64).reshape(-1)
-    if poses.shape[0] == 0 or types.shape[0] != poses.shape[0] or weights.shape[0] != poses.shape[0]:
+    if types.shape[0] != poses.shape[0] or weights.shape[0] != poses.shape[0]:
         return fallback
-    mask = types == t
-    total = float(weights[mask].sum()) if np.any(mask) else 0.0
-    if total <= 0.0:
-        if not np.any(mask):
-            return fallback
-        weights = np.ones(poses.shape[0])
-        total = float(mask.sum())
-    w = weights[mask] / total
-    selected = poses[mask]
-    mean = w @ selected
-    mean[3] = float(wrap_angle(np.arctan2(w @ np.sin(selected[:, 3]), w @ np.cos(selected[:, 3]))))
-    return mean
+    return type_mean_poses(poses, types, weights, np.tile(fallback, (t + 1, 1)))[t]
 
 
 def _empty_occupancy_posterior() -> OccupancyPosteriorMessage:

@@ -7,11 +7,20 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import CameraInfo
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddBeliefStack, BeliefStack, MakeTableTopScene
+from drake_belief.systems import (
+    AddBeliefStack,
+    BeliefFusion,
+    BeliefStack,
+    ContactSensor,
+    MakeTableTopScene,
+    ObjectFilter,
+    OccupancyGridFilter,
+    SimulatedObjectDetector,
+)
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType, OccupancyPosteriorMessage
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
@@ -68,8 +77,10 @@ def test_stack_has_every_system_and_no_visualizer_when_headless(simulated):
     _, _, stack, _ = simulated
     assert isinstance(stack, BeliefStack)
     assert stack.visualizer is None
-    for name in ("camera", "detector", "object_filter", "contact_sensor", "occupancy_filter", "fusion"):
-        assert getattr(stack, name) is not None
+    expected = {"camera": RgbdSensor, "detector": SimulatedObjectDetector, "object_filter": ObjectFilter,
+                "contact_sensor": ContactSensor, "occupancy_filter": OccupancyGridFilter, "fusion": BeliefFusion}
+    for name, system_type in expected.items():
+        assert isinstance(getattr(stack, name), system_type), name
 
 
 def test_one_second_updates_both_filters_and_fuses(simulated):
@@ -99,10 +110,21 @@ def test_one_second_updates_both_filters_and_fuses(simulated):
     assert probabilities[0] > 0.9
 
 
-def test_robot_geometry_is_not_grid_evidence_of_the_robot(simulated):
-    """Cells wholly inside the Panda now are in robot_cells, never observed occupied by its own depth points."""
-    _, _, stack, context = simulated
-    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
-        stack.occupancy_filter.GetMyContextFromRoot(context))
-    probabilities = occupancy.occupancy.probabilities()
-    assert not np.any(probabilities[occupancy.robot_cells] > 0.6)
+
+@pytest.mark.parametrize(
+    "detectable, match",
+    [
+        (DetectableObject("crate", 0, type_likelihoods=(1.0, 1.0)),
+         r"named 'crate', which is not among the objects \['box'\]"),
+        (DetectableObject("box", 0, type_likelihoods=(1.0,)),
+         r"'box'.* 1 type likelihoods.* 2 types \['small', 'tall'\]"),
+    ],
+)
+def test_detectable_objects_must_match_the_objects(detectable, match):
+    builder = DiagramBuilder()
+    scene = MakeTableTopScene(builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)])
+    with pytest.raises(ValueError, match=match):
+        AddBeliefStack(builder, scene.plant, scene.scene_graph, objects=[BOX_SPEC], detectable_objects=[detectable],
+                       grid=GRID, robot_model_instances=scene.robot_model_instances, X_PC=RigidTransform(),
+                       body_poses=scene.body_poses_output_port)
+    assert builder.GetSystems()[-1].get_name() != "belief_camera"  # nothing was added

@@ -4,30 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import DiagramBuilder
 
 from drake_belief import VoxelGrid
-from drake_belief.systems import AddPanda, cells_inside, panda_urdf_path
+from drake_belief.systems import cells_inside, panda_urdf_path
 from drake_belief.systems.robot_geometry import points_within_distance, robot_geometry_ids
-
-
-@pytest.fixture(scope="module")
-def panda():
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    instance = AddPanda(plant)
-    plant.Finalize()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    return plant, scene_graph, instance, diagram, context
-
-
-def query_at(panda, q):
-    plant, scene_graph, _, _, context = panda
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
-    return scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 
 
 def random_configuration(plant, rng):
@@ -51,7 +33,7 @@ def reference_min_distance(query_object, ids, points, threshold=0.05):
 
 def test_panda_urdf_is_found_and_parses(panda):
     assert panda_urdf_path().name == "panda_collision.urdf"
-    plant, _, instance, _, _ = panda
+    plant, instance = panda.plant, panda.instance
     assert plant.num_positions(instance) == 9
     assert len(robot_geometry_ids(plant, [instance])) > 20
 
@@ -61,10 +43,10 @@ def test_panda_urdf_is_found_and_parses(panda):
     [(0.03, (-0.9, -0.9, -0.15), 0), (0.03, (-0.91, -0.87, -0.13), 1), (0.02, (-0.9, -0.9, -0.1), 2)],
 )
 def test_cells_inside_agrees_with_drake_on_every_cell(panda, resolution, origin, seed):
-    plant, _, instance, _, _ = panda
+    plant, instance = panda.plant, panda.instance
     ids = robot_geometry_ids(plant, [instance])
     grid = VoxelGrid(np.ceil(np.array([1.8, 1.8, 1.35]) / resolution).astype(int), resolution, origin)
-    query_object = query_at(panda, random_configuration(plant, np.random.default_rng(seed)))
+    query_object = panda.query_at(random_configuration(plant, np.random.default_rng(seed)))
     mask = cells_inside(query_object, grid, ids)
     reference = reference_min_distance(query_object, ids, grid.cell_centers().reshape(-1, 3))
     expected = (reference <= -np.sqrt(3.0) / 2.0 * resolution).reshape(grid.shape)
@@ -73,10 +55,11 @@ def test_cells_inside_agrees_with_drake_on_every_cell(panda, resolution, origin,
 
 
 def test_cells_inside_at_one_centimetre_near_the_hand(panda):
-    plant, _, instance, _, _ = panda
+    plant, instance = panda.plant, panda.instance
     ids = robot_geometry_ids(plant, [instance])
-    query_object = query_at(panda, np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02]))
-    X_WH = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(panda[4]), plant.GetBodyByName("panda_hand", instance))
+    query_object = panda.query_at(PANDA_HOME_POSITIONS)
+    hand = plant.GetBodyByName("panda_hand", instance)
+    X_WH = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(panda.context), hand)
     centre = X_WH.translation()
     grid = VoxelGrid((30, 30, 30), 0.01, centre - 0.15 + 0.003)
     mask = cells_inside(query_object, grid, ids)
@@ -87,10 +70,10 @@ def test_cells_inside_at_one_centimetre_near_the_hand(panda):
 
 
 def test_points_within_distance_agrees_with_drake(panda):
-    plant, _, instance, _, _ = panda
+    plant, instance = panda.plant, panda.instance
     ids = robot_geometry_ids(plant, [instance])
     rng = np.random.default_rng(3)
-    query_object = query_at(panda, random_configuration(plant, rng))
+    query_object = panda.query_at(random_configuration(plant, rng))
     points = rng.uniform([-0.9, -0.9, -0.1], [0.9, 0.9, 1.2], size=(3000, 3))
     # Plus points on and near the robot's surface, where the answer is close.
     for result in query_object.ComputeSignedDistanceToPoint(np.array([0.0, 0.0, 0.5]))[:5]:
@@ -106,14 +89,14 @@ def test_points_within_distance_agrees_with_drake(panda):
 
 
 def test_no_geometry_and_robot_away_from_the_grid(panda):
-    plant, _, instance, _, _ = panda
-    query_object = query_at(panda, np.zeros(9))
+    plant, instance = panda.plant, panda.instance
+    query_object = panda.query_at(np.zeros(9))
     grid = VoxelGrid((5, 5, 5), 0.05, (3.0, 3.0, 3.0))
     assert not cells_inside(query_object, grid, []).any()
     assert not cells_inside(query_object, grid, robot_geometry_ids(plant, [instance])).any()
 
 
 def test_unknown_model_instance_is_named(panda):
-    plant = panda[0]
+    plant = panda.plant
     with pytest.raises(ValueError, match="robot model instance 42 does not exist"):
         robot_geometry_ids(plant, [ModelInstanceIndex(42)])

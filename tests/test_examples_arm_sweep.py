@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import base64
 import importlib.util
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from meshcat_html import html_commands
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "arm_sweep.py"
 
@@ -43,12 +42,10 @@ def test_tiny_run_saves_an_html_replay(tmp_path, capsys):
     result = arm_sweep.run(duration=0.2, html_out=path, resolution=0.04, camera_size=(80, 60), num_samples=16)
     assert result.html_out == path and path.is_file()
     html = path.read_text()
-    commands = [base64.b64decode(m.group(1))
-                for m in re.finditer(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+    commands = html_commands(html)
     assert any(b"set_object" in c and b"/voxels" in c for c in commands)
     assert any(b"set_animation" in c for c in commands)
     assert f"wrote {path}" in capsys.readouterr().out
-
 
 
 def test_tiny_run_saves_a_still_snapshot(tmp_path, capsys):
@@ -57,8 +54,7 @@ def test_tiny_run_saves_a_still_snapshot(tmp_path, capsys):
                            num_samples=16)
     assert result.snapshot_html_out == path and result.html_out is None
     html = path.read_text()
-    commands = [base64.b64decode(m.group(1))
-                for m in re.finditer(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+    commands = html_commands(html)
     assert any(b"set_object" in c and b"/belief/current/voxels" in c for c in commands)
     assert not any(b"set_animation" in c for c in commands)
     assert f"wrote {path}" in capsys.readouterr().out
@@ -68,11 +64,11 @@ def test_replay_and_snapshot_are_exclusive(tmp_path):
     with pytest.raises(ValueError, match="not both"):
         arm_sweep.run(duration=0.2, html_out=tmp_path / "a.html", snapshot_html_out=tmp_path / "b.html")
 
+
 def test_help_is_the_module_docstring(capsys):
-    try:
+    with pytest.raises(SystemExit) as exit_:
         arm_sweep.main(["--help"])
-    except SystemExit as exit_:
-        assert exit_.code == 0
+    assert exit_.value.code == 0
     assert "Toy train and arm sweep" in capsys.readouterr().out
 
 
@@ -82,7 +78,7 @@ def test_sweep_trajectory_reaches_the_shadow():
     from drake_belief.systems.scenes import MakeTableTopScene
 
     scene = MakeTableTopScene(DiagramBuilder())
-    trajectory = arm_sweep.sweep_trajectory(scene.plant)
+    trajectory = arm_sweep.sweep_trajectory(arm_sweep.ik_plant())  # solved on a bare Panda, run in the scene
     assert trajectory.end_time() == arm_sweep.HOME_AT
     context = scene.plant.CreateDefaultContext()
     hand = scene.plant.GetFrameByName("panda_hand")

@@ -201,8 +201,36 @@ def test_bad_inputs():
     dut.get_input_port(0).FixValue(context, belief([train_spec("other")], [[0.3, 0.2, 0.05, 0.0]]))
     with pytest.raises(ValueError, match="'object_belief' describes objects"):
         dut.get_output_port(0).Eval(context)
-    with pytest.raises(ValueError, match="num_samples"):
-        BeliefFusion([train_spec()], GRID, num_samples=0)
+    # Same object names, other types: a belief of different objects.
+    other_types = ObjectSpec(
+        "train", (ObjectType("one car", (BoxPart(CAR),)), ObjectType("three cars", (BoxPart(CAR),))), (0.5, 0.5))
+    dut.get_input_port(0).FixValue(context, belief([other_types], [[0.3, 0.2, 0.05, 0.0]]))
+    with pytest.raises(ValueError, match=r"object 'train' has types \['one car', 'three cars'\], expected"):
+        dut.get_output_port(0).Eval(context)
+    one_type = ObjectSpec("train", (ObjectType("one car", (BoxPart(CAR),)),), (1.0,))
+    dut.get_input_port(0).FixValue(context, belief([one_type], [[0.3, 0.2, 0.05, 0.0]]))
+    with pytest.raises(ValueError, match=r"types \['one car'\], expected \['one car', 'two cars'\]"):
+        dut.get_output_port(0).Eval(context)
+    short = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
+    short.means[0] = short.means[0][:1]
+    dut.get_input_port(0).FixValue(context, short)
+    with pytest.raises(ValueError, match="has 2 types, but its type probabilities, means and covariances"):
+        dut.get_output_port(0).Eval(context)
+    for bad in ({"num_samples": 0}, {"num_samples": True}, {"seed": -1}, {"seed": 1.5}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            BeliefFusion([train_spec()], GRID, **bad)
+
+
+def test_type_mean_poses_are_each_types_weighted_mean():
+    dut, context = make()
+    objects, _ = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]],
+                                               type_probabilities=[1.0, 0.0]), occupancy_message())
+    means = objects.type_mean_poses[0]
+    assert means.shape == (2, 4)
+    poses, weights = objects.sample_poses[0], objects.sample_weights[0]
+    np.testing.assert_allclose(means[0, :3], weights @ poses[:, :3] / weights.sum())
+    np.testing.assert_allclose(means[1], [0.3, 0.2, 0.05, 0.0])  # no samples: the filter's mean
+    np.testing.assert_allclose(objects.mean_poses[0], means[0])
 
 
 def test_unconnected_object_belief_uses_the_prior():

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import base64
 import re
 
 import numpy as np
 import pytest
+from meshcat_html import html_commands
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
@@ -49,12 +49,6 @@ def meshcat():
     return Meshcat(MeshcatParams(host="localhost"))
 
 
-def html_commands(html: str) -> list[bytes]:
-    """The msgpack commands embedded in a Meshcat static HTML (base64 data URLs)."""
-    return [base64.b64decode(m.group(1)) for m in re.finditer(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)",
-                                                              html)]
-
-
 def count_boundary_faces(categories: np.ndarray) -> int:
     """Naive reference: loop over every cell and its six neighbours."""
     count = 0
@@ -94,7 +88,7 @@ def posterior_message(
         robot_cells[5, 0, 1 + step % 3] = True
     object_cells = object_type_cells.sum(axis=0)[None]
     return OccupancyPosteriorMessage(
-        grid=occupancy,
+        grid=GRID,
         occupied=np.maximum(occupancy.probabilities(), object_cells[0]),
         object_cells=object_cells,
         object_type_cells=[object_type_cells],
@@ -232,8 +226,41 @@ def test_ports_and_bad_arguments(meshcat):
     assert dut.object_posterior_input_port.get_name() == "object_posterior"
     with pytest.raises(TypeError, match="Meshcat"):
         MeshcatBeliefVisualizer("not a meshcat")
-    with pytest.raises(ValueError, match="publish_period"):
-        MeshcatBeliefVisualizer(meshcat, publish_period=0.0)
+    for bad in (0.0, True, float("inf")):
+        with pytest.raises(ValueError, match="publish_period"):
+            MeshcatBeliefVisualizer(meshcat, publish_period=bad)
+
+
+def test_a_failed_send_is_sent_again_at_the_next_publish(meshcat, monkeypatch):
+    meshcat.Delete()
+    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], prefix="retry")
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("occupancy_posterior").FixValue(context, AbstractValue.Make(posterior_message()))
+    real_send = MeshcatBeliefVisualizer._Send
+
+    def failing_send(self, path, drawing):
+        raise ConnectionError("meshcat went away")
+
+    monkeypatch.setattr(MeshcatBeliefVisualizer, "_Send", failing_send)
+    with pytest.raises(ConnectionError):
+        dut.ForcedPublish(context)
+    assert not meshcat.HasPath("/retry/current/voxels")
+    monkeypatch.setattr(MeshcatBeliefVisualizer, "_Send", real_send)
+    dut.ForcedPublish(context)  # the same drawing: sent now, not skipped as already drawn
+    assert meshcat.HasPath("/retry/current/voxels")
+
+
+def test_type_mean_poses_of_the_message_place_the_boxes(meshcat):
+    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], prefix="means")
+    context = dut.CreateDefaultContext()
+    message = object_message(0.7)
+    from_samples = [box[4] for box in dut._ObjectGeometry(message)[0]]
+    message.type_mean_poses = [np.array([[0.1, 0.0, 0.08, 0.0], [0.2, 0.02, 0.08, 0.5]])]
+    dut.GetInputPort("object_posterior").FixValue(context, AbstractValue.Make(message))
+    boxes = dut.CalcDrawing(context).boxes
+    np.testing.assert_allclose(boxes[0][4][:3, 3], [0.1, 0.0, 0.08])
+    np.testing.assert_allclose(boxes[1][4][:3, 3], [0.2, 0.02, 0.08])
+    assert not np.allclose(boxes[1][4], from_samples[1])
 
 
 class _ChangingPosterior(LeafSystem):

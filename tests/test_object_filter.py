@@ -165,3 +165,112 @@ def test_bad_object_descriptions_are_rejected():
         ObjectFilter([train_spec(initial_covariance=np.zeros((4, 4)))], 0.1)
     with pytest.raises(ValueError, match="period"):
         ObjectFilter([train_spec()], 0.0)
+
+
+def gaussian_log_density(x, mean, covariance):
+    """log N(x; mean, covariance), written out (the closed form the filter's Bayes step must match)."""
+    difference = np.asarray(x, dtype=float) - mean
+    return float(-0.5 * (difference @ np.linalg.inv(covariance) @ difference
+                         + np.log(np.linalg.det(2.0 * np.pi * covariance))))
+
+
+def test_kalman_update_log_likelihood_is_the_innovation_density():
+    # Diagonal P and R: the density is a product of four 1-D Gaussians of variance P_kk + R_kk.
+    P = np.diag([0.04, 0.09, 0.01, 0.5])
+    R = np.diag([0.01, 0.02, 0.03, 0.1])
+    mean = np.array([0.1, -0.2, 0.3, np.pi - 0.1])
+    z = np.array([0.25, -0.1, 0.2, -np.pi + 0.2])  # yaw 0.3 rad away across the seam
+    _, _, log_likelihood = kalman_update(mean, P, z, R)
+    innovation = np.array([0.15, 0.1, -0.1, 0.3])
+    variances = np.diag(P) + np.diag(R)
+    expected = float(np.sum(-0.5 * innovation**2 / variances - 0.5 * np.log(2.0 * np.pi * variances)))
+    assert log_likelihood == pytest.approx(expected, rel=1e-12)
+    # And with a full covariance, against the written-out density.
+    A = np.random.default_rng(0).normal(size=(4, 4))
+    P_full = A @ A.T + np.eye(4)
+    _, _, log_likelihood = kalman_update(mean, P_full, z, R)
+    assert log_likelihood == pytest.approx(gaussian_log_density(innovation, 0.0, P_full + R), rel=1e-12)
+
+
+def test_type_update_weighs_each_types_own_gaussian():
+    """P(t | z) ∝ P(t) · L_t · N(z; mu_t, P_t + R), with a different mean and covariance per type."""
+    dut = ObjectFilter([train_spec(prior=(0.3, 0.7))], 0.1, process_noise=(0, 0, 0, 0))
+    context = dut.CreateDefaultContext()
+    state = dut.get_filter_state(context).copy()
+    means = np.array([[0.5, 0.2, 0.1, 0.3], [0.45, 0.3, 0.1, 0.1]])
+    covariances = np.array([np.diag([0.01, 0.01, 0.01, 0.1]), np.diag([0.02, 0.005, 0.01, 0.2])])
+    state.means[0, :2] = means
+    state.covariances[0, :2] = covariances
+    dut.set_filter_state(context, state)
+    R = np.diag([1e-3, 2e-3, 1e-3, 1e-2])
+    z = np.array([0.48, 0.22, 0.11, 0.25])
+    likelihoods = np.array([0.4, 0.6])
+    dut.get_input_port(0).FixValue(context, [detection(pose=z, covariance=R, likelihoods=likelihoods)])
+    step(dut, context)
+    log_weights = np.log([0.3, 0.7]) + np.log(likelihoods) + [
+        gaussian_log_density(z, means[t], covariances[t] + R) for t in range(2)]
+    expected = np.exp(log_weights - log_weights.max())
+    expected /= expected.sum()
+    belief = dut.get_output_port(0).Eval(context)
+    np.testing.assert_allclose(belief.type_probabilities[0], expected, rtol=1e-10)
+    assert abs(expected[0] - 0.3 * 0.4 / (0.3 * 0.4 + 0.7 * 0.6)) > 0.1  # the pose term matters here
+    # Each type's Gaussian got its own Kalman step.
+    for t in range(2):
+        gain = covariances[t] @ np.linalg.inv(covariances[t] + R)
+        np.testing.assert_allclose(belief.means[0][t], means[t] + gain @ (z - means[t]), rtol=1e-12)
+
+
+def test_a_detection_covariance_is_used_symmetrised():
+    R = np.diag([1e-2, 2e-2, 3e-2, 1e-1])
+    R[0, 1] = 1e-3
+    R[1, 0] = 1e-3 + 5e-13  # asymmetric within the validation's tolerance
+    results = []
+    for covariance in (R, 0.5 * (R + R.T)):
+        dut = ObjectFilter([train_spec()], 0.1, process_noise=(0, 0, 0, 0))
+        context = dut.CreateDefaultContext()
+        dut.get_input_port(0).FixValue(context, [detection(covariance=covariance)])
+        step(dut, context)
+        results.append(dut.get_filter_state(context))
+    np.testing.assert_array_equal(results[0].means, results[1].means)
+    np.testing.assert_array_equal(results[0].covariances, results[1].covariances)
+
+
+@pytest.mark.parametrize(
+    "times, integrated",
+    [((2.0, 2.0), 1), ((2.0, 1.5), 1), ((1.5, 2.0), 2), ((None, None), 2), ((1.0, None, 1.0), 2)],
+)
+def test_a_timed_detection_is_integrated_only_when_newer_than_every_one_before(times, integrated):
+    dut = ObjectFilter([train_spec()], 0.1)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port(0).FixValue(context, [detection(time=t) for t in times])
+    step(dut, context)
+    assert dut.get_filter_state(context).num_detections.tolist() == [integrated]
+    # The same list on the next step adds only the untimed ones.
+    step(dut, context)
+    untimed = sum(t is None for t in times)
+    assert dut.get_filter_state(context).num_detections.tolist() == [integrated + untimed]
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (detection(time="soon"), "time 'soon'"),
+        (detection(time=True), "time True"),
+        (detection(likelihoods=("high", "low")), "type likelihoods .* not numbers"),
+        (Detection("train", ("a", 0, 0, 0), np.eye(4), np.ones(2)), "pose .* not numbers"),
+        (Detection("train", np.zeros(4), [["x"] * 4] * 4, np.ones(2)), "covariance .* not numbers"),
+    ],
+)
+def test_non_numeric_detection_fields_are_named_at_the_port(bad, match):
+    dut = ObjectFilter([train_spec()], 0.1)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port(0).FixValue(context, [bad])
+    with pytest.raises(InvalidSensorDataError, match=match) as info:
+        step(dut, context)
+    assert "ObjectFilter input 'detections': detection 0" in str(info.value)
+
+
+@pytest.mark.parametrize("period", [True, -1.0, float("nan"), "0.1"])
+def test_bad_periods_are_rejected(period):
+    with pytest.raises(ValueError, match="ObjectFilter period"):
+        ObjectFilter([train_spec()], period)

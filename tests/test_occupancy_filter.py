@@ -14,29 +14,12 @@ from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.errors import InvalidSensorDataError
-from drake_belief.systems import AddPanda, OccupancyGridFilter, cells_inside
+from drake_belief.systems import OccupancyGridFilter, cells_inside
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.robot_geometry import points_within_distance, robot_geometry_ids
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 
-HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 PANDA_GRID = VoxelGrid((50, 50, 50), 0.02, (-0.5, -0.5, 0.0))
-
-
-@pytest.fixture(scope="module")
-def panda():
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    instance = AddPanda(plant)
-    plant.Finalize()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    return plant, scene_graph, instance, context
-
-
-def query_at(panda, q):
-    plant, scene_graph, _, context = panda
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
-    return scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
 
 
 def empty_plant():
@@ -108,8 +91,8 @@ def test_depth_image_with_camera_pose():
 
 
 def test_robot_points_are_not_evidence_and_its_cells_are_swept(panda):
-    plant, _, instance, _ = panda
-    query_object = query_at(panda, HOME)
+    plant, instance = panda.plant, panda.instance
+    query_object = panda.query_at(PANDA_HOME_POSITIONS)
     ids = robot_geometry_ids(plant, [instance])
     robot = cells_inside(query_object, PANDA_GRID, ids)
     assert robot.sum() > 100
@@ -130,15 +113,15 @@ def test_robot_points_are_not_evidence_and_its_cells_are_swept(panda):
     assert np.all(probabilities[robot] <= 0.5)
     # The swept cells are kept when the robot moves on.
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud(np.zeros((0, 3))))
-    dut.GetInputPort("query_object").FixValue(context, query_at(panda, HOME + 0.3))
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS + 0.3))
     message = step(dut, context)
     assert np.all(message.occupancy.swept[robot])
     assert np.all(message.occupancy.swept[message.robot_cells])
 
 
 def test_depth_pixels_on_the_robot_are_dropped(panda):
-    plant, _, instance, _ = panda
-    query_object = query_at(panda, HOME)
+    plant, instance = panda.plant, panda.instance
+    query_object = panda.query_at(PANDA_HOME_POSITIONS)
     camera = CameraInfo(32, 24, np.pi / 2)
     X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 1.2])
     # Depth to the robot's cells straight below the camera: every pixel's point lies within the robot.
@@ -168,8 +151,8 @@ def test_depth_pixels_on_the_robot_are_dropped(panda):
 
 
 def test_contacts_give_occupied_evidence_and_stop_sweeping(panda):
-    plant, _, instance, _ = panda
-    query_object = query_at(panda, HOME)
+    plant, instance = panda.plant, panda.instance
+    query_object = panda.query_at(PANDA_HOME_POSITIONS)
     dut = OccupancyGridFilter(PANDA_GRID, None, [instance], 0.1, plant=plant, contact_radius=0.03)
     context = dut.CreateDefaultContext()
     dut.GetInputPort("query_object").FixValue(context, query_object)
@@ -222,11 +205,132 @@ def test_bad_inputs_are_named_at_the_port():
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[0.1, 0.1, 0.1]]))
     with pytest.raises(InvalidSensorDataError, match="'point_cloud_W' needs a sensor origin"):
         step(dut, context)
-    # The failed updates changed nothing.
-    assert not dut.get_output_port(0).Eval(context).occupancy.observed.any()
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("contacts_W").FixValue(context, np.array([["a", "b", "c"]], dtype=object))
+    with pytest.raises(InvalidSensorDataError, match="OccupancyGridFilter input 'contacts_W' .* numbers"):
+        step(dut, context)
+
+
+def test_a_failed_update_changes_nothing(panda):
+    """A good update adds evidence; an update that fails late (in the integration) leaves the state as it was."""
+    camera = CameraInfo(32, 24, np.pi / 2)
+    dut = OccupancyGridFilter(PANDA_GRID, camera, [panda.instance], 0.1, plant=panda.plant, contact_radius=0.03)
+    context = dut.CreateDefaultContext()
+    image = ImageDepth32F(32, 24)
+    image.mutable_data[:] = 1.2 - 0.333
+    dut.GetInputPort("depth_image").FixValue(context, image)
+    dut.GetInputPort("X_WC").FixValue(context, RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 1.2]))
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
+    step(dut, context)
+    before = dut.get_filter_state(context)
+    arrays_before = [np.array(a, copy=True) for a in (before.log_odds, before.observed, before.swept,
+                                                      before.robot_cells)]
+    assert arrays_before[1].any() and arrays_before[2].any()
+    # The robot moved, a contact was sensed, and one pixel is negative: the integration rejects the image.
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS + 0.2))
+    dut.GetInputPort("contacts_W").FixValue(context, np.array([[0.3, 0.1, 0.2]]))
+    bad = ImageDepth32F(32, 24)
+    bad.mutable_data[:] = 1.2 - 0.333
+    bad.mutable_data[3, 4] = -1.0
+    dut.GetInputPort("depth_image").FixValue(context, bad)
+    with pytest.raises(InvalidSensorDataError, match="OccupancyGridFilter input 'depth_image'") as info:
+        step(dut, context)
+    assert isinstance(info.value.__cause__, InvalidSensorDataError)
+    after = dut.get_filter_state(context)
+    for array_before, array_after in zip(arrays_before, (after.log_odds, after.observed, after.swept,
+                                                         after.robot_cells)):
+        np.testing.assert_array_equal(array_after, array_before)
+
+
+def test_a_contact_un_sweeps_the_cells_it_touches(panda):
+    """Step 1 sweeps the robot's cells; step 2 senses a contact inside them: those cells are swept no more."""
+    dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant, contact_radius=0.05)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
+    swept = step(dut, context).occupancy.swept.copy()
+    assert swept.sum() > 100
+    contact = PANDA_GRID.cell_center(np.argwhere(swept)[len(np.argwhere(swept)) // 2][None])
+    dut.GetInputPort("contacts_W").FixValue(context, contact)
+    message = step(dut, context)
+    touched = (np.linalg.norm(PANDA_GRID.cell_centers() - contact[0], axis=-1) <= 0.05 + 1e-9)
+    assert np.any(swept & touched) and np.any(swept & ~touched)
+    np.testing.assert_array_equal(message.occupancy.swept, swept & ~touched)
+    probabilities = message.occupancy.probabilities()
+    assert np.all(probabilities[touched] > 0.5)
+
+
+def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
+    """Points on the arm's surface: dropped within robot_margin, so no occupied cell lies near the robot."""
+    ids = robot_geometry_ids(panda.plant, [panda.instance])
+    query_object = panda.query_at(PANDA_HOME_POSITIONS)
+    rng = np.random.default_rng(4)
+    surface = []
+    for result in query_object.ComputeSignedDistanceToPoint(np.array([0.3, 0.0, 0.6])):
+        if result.id_G in set(ids):
+            surface.append(query_object.GetPoseInWorld(result.id_G).multiply(result.p_GN))
+    surface = np.array(surface)
+    points = np.repeat(surface, 20, axis=0) + rng.normal(0.0, 0.003, size=(20 * len(surface), 3))
+    far = np.array([[0.41, 0.41, 0.05], [-0.41, 0.41, 0.05]])  # off the cell boundaries
+    origin = (0.3, 0.0, 0.95)
+    cloud = point_cloud(np.vstack([points, far]))
+    margin = 0.02
+
+    def occupied_after(query, robot_margin):
+        dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant,
+                                  robot_margin=robot_margin, point_cloud_origin_W=origin)
+        context = dut.CreateDefaultContext()
+        dut.GetInputPort("point_cloud_W").FixValue(context, cloud)
+        if query is not None:
+            dut.GetInputPort("query_object").FixValue(context, query)
+        return step(dut, context).occupancy.probabilities() > 0.5
+
+    def near_robot(occupied):
+        return points_within_distance(query_object, ids, PANDA_GRID.cell_center(np.argwhere(occupied)), margin)
+
+    dropping = occupied_after(query_object, margin)
+    assert np.all(dropping[tuple(PANDA_GRID.point_to_index(far).T)])
+    assert not np.any(near_robot(dropping))
+    for not_dropping in (occupied_after(None, margin), occupied_after(query_object, 1e-6)):
+        assert np.count_nonzero(near_robot(not_dropping)) > 10
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"max_range": -1.0}, "max_range"), ({"max_range": float("inf")}, "max_range"),
+     ({"robot_margin": -0.1}, "robot_margin"), ({"contact_radius": 0.0}, "contact_radius"),
+     ({"period": True}, "period"), ({"period": 0.0}, "period")],
+)
+def test_bad_parameters_are_rejected_at_construction(kwargs, match):
+    arguments = {"period": 0.1, **kwargs}
+    period = arguments.pop("period")
+    with pytest.raises(ValueError, match=match):
+        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], period, plant=empty_plant(), **arguments)
 
 
 def test_unknown_robot_model_instance_is_named_at_the_constructor(panda):
-    plant = panda[0]
+    plant = panda.plant
     with pytest.raises(ValueError, match="robot model instance 17 does not exist"):
         OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [ModelInstanceIndex(17)], 0.1, plant=plant)
+
+
+def test_the_output_shares_the_state_and_later_updates_leave_it_alone(panda):
+    dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant,
+                              point_cloud_origin_W=(0.4, 0.4, 0.9))
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[0.41, 0.41, 0.05]]))
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
+    message = step(dut, context)
+    state = dut.get_filter_state(context)
+    assert np.shares_memory(message.occupancy.log_odds, state.log_odds)  # no copy for the output
+    assert not message.robot_cells.flags.writeable
+    kept = [np.array(a, copy=True) for a in (message.occupancy.log_odds, message.occupancy.observed,
+                                             message.occupancy.swept, message.robot_cells)]
+    # Another update with new evidence, a moved robot and a contact: the old message is as it was.
+    dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[-0.41, 0.41, 0.05]]))
+    dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS + 0.3))
+    dut.GetInputPort("contacts_W").FixValue(context, np.array([[0.3, 0.1, 0.2]]))
+    new_message = step(dut, context)
+    assert not np.array_equal(new_message.occupancy.log_odds, kept[0])
+    for array_kept, array_now in zip(kept, (message.occupancy.log_odds, message.occupancy.observed,
+                                            message.occupancy.swept, message.robot_cells)):
+        np.testing.assert_array_equal(array_now, array_kept)

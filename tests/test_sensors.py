@@ -23,9 +23,8 @@ from pydrake.systems.sensors import CameraInfo, ImageLabel16I, RgbdSensor
 
 from drake_belief.systems import AddPanda, ContactSensor, ObjectFilter, SimulatedObjectDetector
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 from drake_belief.systems.sensors import DetectableObject
-
-HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 
 
 def scene(box_position=(0.5, 0.0, 0.05), with_camera=False):
@@ -112,6 +111,25 @@ def test_detector_bad_object_is_named():
         SimulatedObjectDetector(plant, [DetectableObject("ghost", 999)], 0.1)
 
 
+@pytest.mark.parametrize(
+    "objects, kwargs, match",
+    [
+        ([], {"period": True}, "SimulatedObjectDetector period"),
+        ([], {"period": float("nan")}, "SimulatedObjectDetector period"),
+        ([], {"seed": True}, "seed"),
+        ([], {"min_pixels": 0}, "min_pixels"),
+        ([DetectableObject("box", 1, type_likelihoods=("likely",))], {}, r"type_likelihoods \('likely',\) are not"),
+        ([DetectableObject("box", 1, type_likelihoods=(np.nan,))], {}, "bad type_likelihoods"),
+    ],
+)
+def test_detector_bad_parameters_are_rejected(objects, kwargs, match):
+    _, plant, _, _, _, _ = scene()
+    arguments = {"period": 0.1, **kwargs}
+    period = arguments.pop("period")
+    with pytest.raises(ValueError, match=match):
+        SimulatedObjectDetector(plant, objects, period, **arguments)
+
+
 def test_detector_behind_a_rendered_camera_feeds_the_object_filter():
     builder, plant, _, _, box, camera = scene(with_camera=True)
     detector = builder.AddSystem(make_detector(plant, box, min_pixels=10))
@@ -150,7 +168,7 @@ def test_contact_sensor_reports_robot_world_contacts_only():
     builder, plant, scene_graph, panda, _, _ = scene(box_position=(2.0, 2.0, 0.05))
     diagram = builder.Build()
     diagram_context = diagram.CreateDefaultContext()
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(diagram_context), panda, HOME)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(diagram_context), panda, PANDA_HOME_POSITIONS)
     dut = ContactSensor(plant, [panda])
     context = dut.CreateDefaultContext()
     dut.get_input_port(0).FixValue(

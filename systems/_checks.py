@@ -1,0 +1,71 @@
+"""Checks the systems share: constructor parameters and values read at input ports.
+
+Every message names the system and, for a port, the port ("ObjectFilter input
+'detections' ..."), so a bad value in a diagram is easy to trace.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+from pydrake.systems.framework import Context, InputPort
+
+from drake_belief.errors import InvalidSensorDataError
+
+
+def check_period(owner: str, period: object, name: str = "period") -> float:
+    """``period`` as a float; a positive finite real number (not a bool).
+
+    Raises:
+        ValueError: names ``owner`` and the value.
+    """
+    if isinstance(period, bool) or not isinstance(period, numbers.Real) or not math.isfinite(period) or period <= 0:
+        raise ValueError(f"{owner} {name} must be positive and finite, got {period!r}")
+    return float(period)
+
+
+def check_integer(value: object, name: str, minimum: int) -> int:
+    """``value`` as an int; an integer (not a bool) of at least ``minimum``.
+
+    Raises:
+        ValueError: names the parameter and the value.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        kind = {0: "a non-negative integer", 1: "a positive integer"}.get(minimum, f"an integer >= {minimum}")
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    return int(value)
+
+
+def port_name(owner: str, port: InputPort) -> str:
+    """``"<owner> input '<port>'"``, the prefix of every message about a port's value."""
+    return f"{owner} input '{port.get_name()}'"
+
+
+def read_input(owner: str, port: InputPort, context: Context, expected: type | tuple[type, ...],
+               description: str, *, error: type[Exception] = InvalidSensorDataError) -> object | None:
+    """The value at an abstract input port, or None when it is not connected.
+
+    Raises:
+        error: the value is not an instance of ``expected`` (the message names
+            the port, ``description`` of what it must be, and what it got).
+    """
+    if not port.HasValue(context):
+        return None
+    value = port.Eval(context)
+    if not isinstance(value, expected):
+        raise error(f"{port_name(owner, port)} must be {description}, got {type(value).__name__}")
+    return value
+
+
+def as_float_array(value: object, where: str, what: str) -> np.ndarray:
+    """``np.asarray(value, float64)``, with a clear InvalidSensorDataError for non-numbers.
+
+    Raises:
+        InvalidSensorDataError: "``where`` has ``what`` <value>, which is not numbers".
+    """
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidSensorDataError(f"{where} has {what} {value!r}, which is not numbers") from None
