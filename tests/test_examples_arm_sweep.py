@@ -2,28 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from meshcat_html import html_commands
+from repo_modules import load_script
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "arm_sweep.py"
-
-
-def load_example():
-    """Import examples/arm_sweep.py as the module ``arm_sweep`` (once per session)."""
-    if "arm_sweep" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("arm_sweep", EXAMPLE)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["arm_sweep"] = module
-        spec.loader.exec_module(module)
-    return sys.modules["arm_sweep"]
-
-
-arm_sweep = load_example()
+arm_sweep = load_script("examples/arm_sweep.py")
 
 
 def test_tiny_run_headless_prints_probabilities(capsys):

@@ -1,30 +1,17 @@
 """Smoke test of examples/paper_1d.py: it runs headless, writes its figures and prints the paper's numbers."""
 
 import contextlib
-import importlib.util
 import io
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from repo_modules import load_script
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_1d.py"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "overview.png")
 
 
-def load_example():
-    """Import examples/paper_1d.py as the module ``paper_1d`` (once per session)."""
-    if "paper_1d" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("paper_1d", EXAMPLE)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["paper_1d"] = module
-        spec.loader.exec_module(module)
-    return sys.modules["paper_1d"]
-
-
-paper = load_example()
+paper = load_script("examples/paper_1d.py")
 
 
 @pytest.fixture(scope="module")

@@ -10,21 +10,16 @@ agreement is printed over the cells that either map touched (the harder
 measure) and over the whole grid.
 """
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
+import pyoctomap  # a test dependency: an import error, not a skip, when it is missing
 import pytest
+from repo_modules import load_script
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief import integration as integration_module
 
-pyoctomap = pytest.importorskip("pyoctomap")
-
-_BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "integrate_vs_octomap.py"
-_spec = importlib.util.spec_from_file_location("integrate_vs_octomap", _BENCHMARK)
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
+bench = load_script("benchmarks/integrate_vs_octomap.py")
 
 
 def float32(array):

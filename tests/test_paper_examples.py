@@ -6,30 +6,15 @@ Cell numbers in comments and names are the paper's (1-based); indices in code
 are 0-based, so "cell 7" is index 6.
 """
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fusion_reference import brute_force_posterior
+from repo_modules import load_script
 
 from drake_belief import entropy
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_1d.py"
-
-
-def load_example():
-    """Import examples/paper_1d.py as the module ``paper_1d`` (once per session)."""
-    if "paper_1d" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("paper_1d", EXAMPLE)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["paper_1d"] = module  # dataclasses look their module up while the class is built
-        spec.loader.exec_module(module)
-    return sys.modules["paper_1d"]
-
-
-paper = load_example()
+paper = load_script("examples/paper_1d.py")
 PSI = paper.PSI
 
 
