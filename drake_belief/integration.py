@@ -625,6 +625,16 @@ def _boundary_rays(origin, ends, bin_factor):
     return edge
 
 
+
+@numba.njit(cache=True, inline="always")
+def _axis_start(k, o, d):
+    """Amanatides-Woo set-up along one axis: step, t of the first boundary, t per cell (1e300: never)."""
+    if d > 0.0:
+        return 1, (k + 1.0 - o) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (k - o) / d, -1.0 / d
+    return 0, 1e300, 1e300
+
 @numba.njit(cache=True)
 def _mark_hits_and_select_rays(origin, ends, cut, shape, occupied, collapse, directions, edge_bin_factor, box):
     """Mark the end cells of uncut rays occupied, and choose the rays to cast.
@@ -832,43 +842,9 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, free):
         if kx == kex and ky == key and kz == kez:
             return
     # Initialisation (parameter t along the segment, 0 at the origin, 1 at the end).
-    big = 1e300
-    if dx > 0.0:
-        sx = 1
-        tmx = (kx + 1.0 - ox) / dx
-        tdx = 1.0 / dx
-    elif dx < 0.0:
-        sx = -1
-        tmx = (kx - ox) / dx
-        tdx = -1.0 / dx
-    else:
-        sx = 0
-        tmx = big
-        tdx = big
-    if dy > 0.0:
-        sy = 1
-        tmy = (ky + 1.0 - oy) / dy
-        tdy = 1.0 / dy
-    elif dy < 0.0:
-        sy = -1
-        tmy = (ky - oy) / dy
-        tdy = -1.0 / dy
-    else:
-        sy = 0
-        tmy = big
-        tdy = big
-    if dz > 0.0:
-        sz = 1
-        tmz = (kz + 1.0 - oz) / dz
-        tdz = 1.0 / dz
-    elif dz < 0.0:
-        sz = -1
-        tmz = (kz - oz) / dz
-        tdz = -1.0 / dz
-    else:
-        sz = 0
-        tmz = big
-        tdz = big
+    sx, tmx, tdx = _axis_start(kx, ox, dx)
+    sy, tmy, tdy = _axis_start(ky, oy, dy)
+    sz, tmz, tdz = _axis_start(kz, oz, dz)
     stride_x = ny * nz
     flat = (kx * ny + ky) * nz + kz
     free[flat] = 1
