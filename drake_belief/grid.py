@@ -403,6 +403,10 @@ class OccupancyGrid:
     robot's body occupied without contact (Sec. VI-C); fusion treats them as
     observed empty with occupancy ``swept_occupancy``.
 
+    The three state arrays are never changed in place: every update installs
+    new, read-only arrays. So :meth:`copy` and the snapshot that ``fuse`` keeps
+    share arrays instead of copying whole grids.
+
     Args:
         grid: the voxel grid.
         prior: psi, the prior probability that a cell holds stuff, in (0, 1).
@@ -430,9 +434,7 @@ class OccupancyGrid:
         self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
         if not isinstance(self._sensor_model, SensorModel):
             raise TypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
-        self._log_odds = np.full(grid.shape, self.prior_log_odds, dtype=np.float32)
-        self._observed = np.zeros(grid.shape, dtype=bool)
-        self._swept = np.zeros(grid.shape, dtype=bool)
+        self.reset()
 
     # -- parameters ------------------------------------------------------------
     @property
@@ -465,18 +467,18 @@ class OccupancyGrid:
     # -- state (read-only views; change it through the methods) ------------------
     @property
     def log_odds(self) -> np.ndarray:
-        """float32 array of ``grid.shape`` (read-only view)."""
-        return _read_only(self._log_odds)
+        """float32 array of ``grid.shape`` (read-only)."""
+        return self._log_odds
 
     @property
     def observed(self) -> np.ndarray:
-        """bool array of ``grid.shape``: has the cell ever been updated (read-only view)."""
-        return _read_only(self._observed)
+        """bool array of ``grid.shape``: has the cell ever been updated (read-only)."""
+        return self._observed
 
     @property
     def swept(self) -> np.ndarray:
-        """bool array of ``grid.shape``: swept by the robot without contact (read-only view)."""
-        return _read_only(self._swept)
+        """bool array of ``grid.shape``: swept by the robot without contact (read-only)."""
+        return self._swept
 
     def probabilities(self) -> np.ndarray:
         """P(m_j occupied | w_j) for every cell, float64 array of ``grid.shape``."""
@@ -532,8 +534,7 @@ class OccupancyGrid:
         observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
         if observed_mask is None:
             observed_mask = self._observed | (array != self.prior_log_odds)
-        self._log_odds = array
-        self._observed = observed_mask
+        self._install(log_odds=array, observed=observed_mask)
 
     def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
                          max_range: float | None = None) -> IntegrationStats:
@@ -593,26 +594,38 @@ class OccupancyGrid:
 
     def mark_swept(self, mask: ArrayLike) -> None:
         """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
-        self._swept = self._swept | self._validate_mask(mask, "swept mask")
+        self._install(swept=self._swept | self._validate_mask(mask, "swept mask"))
 
     def set_swept(self, mask: ArrayLike) -> None:
         """Replace the swept mask (bool array of ``grid.shape``)."""
-        self._swept = self._validate_mask(mask, "swept mask")
+        self._install(swept=self._validate_mask(mask, "swept mask"))
 
     def reset(self) -> None:
         """Forget all evidence: every cell back at the prior, unobserved, unswept."""
-        self._log_odds = np.full(self._grid.shape, self.prior_log_odds, dtype=np.float32)
-        self._observed = np.zeros(self._grid.shape, dtype=bool)
-        self._swept = np.zeros(self._grid.shape, dtype=bool)
+        shape = self._grid.shape
+        self._install(
+            log_odds=np.full(shape, self.prior_log_odds, dtype=np.float32),
+            observed=np.zeros(shape, dtype=bool),
+            swept=np.zeros(shape, dtype=bool),
+        )
 
     def copy(self) -> OccupancyGrid:
-        """An independent copy (state arrays are copied)."""
+        """An independent copy: changing either grid later leaves the other as it was.
+
+        Costs nothing per cell: the state arrays are read-only and every update
+        installs new ones, so the copy shares them.
+        """
         other = OccupancyGrid.__new__(OccupancyGrid)
         other.__dict__.update(self.__dict__)
-        other._log_odds = self._log_odds.copy()
-        other._observed = self._observed.copy()
-        other._swept = self._swept.copy()
         return other
+
+    def _install(self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None,
+                 swept: np.ndarray | None = None) -> None:
+        """Make already-validated C-ordered arrays the state, read-only (shared by copies from then on)."""
+        for name, array in (("_log_odds", log_odds), ("_observed", observed), ("_swept", swept)):
+            if array is not None:
+                array.setflags(write=False)
+                setattr(self, name, array)
 
     def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
         """A C-ordered copy of a bool mask of ``grid.shape``."""
@@ -628,9 +641,3 @@ class OccupancyGrid:
             f"OccupancyGrid({self._grid!r}, prior={self._prior!r}, "
             f"observed_cells={int(self._observed.sum())}, swept_cells={int(self._swept.sum())})"
         )
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    view = array.view()
-    view.setflags(write=False)
-    return view

@@ -401,14 +401,13 @@ def _cast_and_update(occupancy, origin_units: np.ndarray, ends: np.ndarray, cut:
                                       _EDGE_BIN_FACTOR, box)
     _mark_free(origin_units, ends, rays, shape, free)
     model = occupancy.sensor_model
-    # The grid keeps its arrays C-ordered and writeable (its setters make them so), so these
-    # flat views write through to the grid.
-    log_odds, observed = occupancy._log_odds.reshape(-1), occupancy._observed.reshape(-1)
-    assert np.shares_memory(log_odds, occupancy._log_odds) and np.shares_memory(observed, occupancy._observed)
+    # The grid's arrays are read-only (copies of the grid share them): update new ones, then install them.
+    log_odds, observed = occupancy.log_odds.copy(), occupancy.observed.copy()
     hit, freed = _apply_marks(
-        occupied, free, box, shape, log_odds, observed,
+        occupied, free, box, shape, log_odds.reshape(-1), observed.reshape(-1),
         model.hit_log_odds, model.miss_log_odds, model.clamping_min_log_odds, model.clamping_max_log_odds,
     )
+    occupancy._install(log_odds=log_odds, observed=observed)
     return int(hit), int(freed)
 
 

@@ -97,3 +97,16 @@ def test_point_cells_are_the_cells_the_sensor_updates(origin):
 def test_grid_with_too_many_cells_is_rejected():
     with pytest.raises(InvalidGridError, match="too many cells"):
         VoxelGrid((3_000_000,) * 3, 1.0)
+
+
+def test_copies_share_read_only_arrays_and_stay_independent():
+    grid = VoxelGrid((10, 3, 3), 0.1)
+    occupancy = OccupancyGrid(grid)
+    copy = occupancy.copy()
+    assert not occupancy.log_odds.flags.writeable and not occupancy.observed.flags.writeable
+    assert np.shares_memory(copy.log_odds, occupancy.log_odds)  # no per-cell cost
+    occupancy.integrate_points(np.array([[0.85, 0.15, 0.15]]), [0.05, 0.15, 0.15])
+    occupancy.mark_swept(np.ones(grid.shape, dtype=bool))
+    assert occupancy.observed.sum() == 9 and occupancy.swept.all()
+    assert not copy.observed.any() and not copy.swept.any()
+    np.testing.assert_array_equal(copy.log_odds, OccupancyGrid(grid).log_odds)
