@@ -23,7 +23,6 @@ from drake_belief.footprints import (
     box_footprint,
     boxes_footprint,
     cylinder_footprint,
-    pose_from_xyz_yaw,
     segment_footprint,
     sphere_footprint,
     union_footprint,
@@ -36,12 +35,18 @@ from drake_belief.grid import (
     logit,
     probability_from_log_odds,
 )
+from drake_belief.hypotheses import SampledObject, sample_object, sample_objects, sample_poses, voxelise_boxes
 from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
+from drake_belief.object_filter import ObjectFilterState
+from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.poses import circular_mean_pose, matrix_to_pose, pose_from_xyz_yaw, pose_to_matrix, wrap_angle
 
 __all__ = [
     "BeliefFileError",
+    "BoxPart",
     "CellOutOfGridError",
+    "Detection",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
     "InconsistentEvidenceError",
@@ -53,24 +58,36 @@ __all__ = [
     "InvalidProbabilityError",
     "InvalidSensorDataError",
     "ObjectBelief",
+    "ObjectFilterState",
     "ObjectPosterior",
+    "ObjectSpec",
+    "ObjectType",
     "OccupancyGrid",
     "PinholeIntrinsics",
     "Posterior",
+    "SampledObject",
     "SavedBelief",
     "SensorModel",
     "VoxelGrid",
     "box_footprint",
     "boxes_footprint",
+    "circular_mean_pose",
     "cylinder_footprint",
     "entropy",
     "fuse",
     "load_belief",
     "logit",
+    "matrix_to_pose",
     "pose_from_xyz_yaw",
+    "pose_to_matrix",
     "probability_from_log_odds",
+    "sample_object",
+    "sample_objects",
+    "sample_poses",
     "save_belief",
     "segment_footprint",
     "sphere_footprint",
     "union_footprint",
+    "voxelise_boxes",
+    "wrap_angle",
 ]

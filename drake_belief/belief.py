@@ -35,11 +35,16 @@ def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name:
     if np.any(np.isinf(values)):
         index = int(np.argmax(np.isinf(values)))
         raise InvalidHypothesesError(f"{name} must be finite; got {values[index]!r} at hypothesis {index}")
-    total = float(values.sum())
-    if total <= 0.0:
+    peak = float(values.max())
+    if peak <= 0.0:
         raise InvalidHypothesesError(f"{name} are all zero: {values.tolist()[:8]}")
+    total = float(values.sum())
     # Already-normalised input (for example a loaded file) is kept bit for bit.
-    return values if abs(total - 1.0) <= 1e-12 else values / total
+    if abs(total - 1.0) <= 1e-12:
+        return values
+    # Divided by the largest first, so that huge weights (a sum that overflows to inf) still normalise.
+    scaled = values / peak
+    return scaled / float(scaled.sum())
 
 
 class ObjectBelief:
@@ -134,6 +139,21 @@ class ObjectBelief:
             if np.any((step <= 0) & ~starts[1:]):
                 raise InvalidHypothesesError("each footprint slice must be sorted without duplicates")
         self._init_from_arrays(indices, offsets, probabilities, labels, name, poses, types, grid)
+        return self
+
+    @classmethod
+    def _from_trusted_flat(cls, footprint_indices, footprint_offsets, probabilities, labels=None, name=None,
+                           poses=None, types=None) -> ObjectBelief:
+        """:meth:`from_flat` for int64 arrays that are sorted and duplicate-free per slice by construction.
+
+        For producers inside the package (the voxelisation kernel, whose
+        output is checked cell for cell in the tests): the footprint layout is
+        not re-checked; probabilities, labels, poses and types are.
+        """
+        self = cls.__new__(cls)
+        self._init_from_arrays(np.asarray(footprint_indices, dtype=np.int64),
+                               np.asarray(footprint_offsets, dtype=np.int64), probabilities, labels, name, poses,
+                               types, None)
         return self
 
     def _init_from_arrays(self, indices, offsets, probabilities, labels, name, poses, types, grid):

@@ -15,6 +15,10 @@ import numpy as np
 
 from drake_belief.errors import InvalidGeometryError, InvalidGridError
 from drake_belief.grid import VoxelGrid, validate_rigid_transform
+from drake_belief.poses import (
+    as_matrix4,
+    pose_from_xyz_yaw,  # noqa: F401  (its former home: still importable here)
+)
 
 ArrayLike = np.typing.ArrayLike
 
@@ -24,7 +28,7 @@ _TOLERANCE = 1e-9
 def _as_pose(X_WB: ArrayLike | None, name: str = "X_WB") -> np.ndarray:
     if X_WB is None:
         return np.eye(4)
-    return validate_rigid_transform(X_WB, name, InvalidGeometryError)
+    return validate_rigid_transform(as_matrix4(X_WB), name, InvalidGeometryError)
 
 
 def _positive_vector(values: ArrayLike, count: int, name: str) -> np.ndarray:
@@ -99,19 +103,39 @@ def segment_footprint(grid: VoxelGrid, start: int, length: int) -> np.ndarray:
     """
     if grid.shape[1:] != (1, 1):
         raise InvalidGridError(f"segment_footprint needs a 1-D grid of shape (C, 1, 1), got {grid.shape}")
-    if int(length) != length or length < 0:
+    for value, name in ((length, "length"), (start, "start")):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer, float, np.floating)) \
+                or not np.isfinite(value) or int(value) != value:
+            raise InvalidGeometryError(f"segment {name} must be an integer, got {value!r}")
+    if length < 0:
         raise InvalidGeometryError(f"segment length must be a non-negative integer, got {length!r}")
-    if int(start) != start:
-        raise InvalidGeometryError(f"segment start must be an integer, got {start!r}")
-    cells = np.arange(int(start), int(start) + int(length), dtype=np.int64)
-    return cells[(cells >= 0) & (cells < grid.shape[0])]
+    # Only the part inside the world is allocated: the cells are bounded by the grid, not by length.
+    begin = min(max(int(start), 0), grid.shape[0])
+    end = min(max(int(start) + int(length), 0), grid.shape[0])
+    return np.arange(begin, max(begin, end), dtype=np.int64)
 
 
 def union_footprint(*footprints: ArrayLike) -> np.ndarray:
     """Union of footprints (a compound shape such as a train of several cars)."""
     if not footprints:
         return np.zeros(0, dtype=np.int64)
-    return np.unique(np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1) for f in footprints]))
+    arrays = []
+    for k, footprint in enumerate(footprints):
+        array = np.asarray(footprint).reshape(-1)
+        if array.size == 0:
+            continue
+        if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.number):
+            raise InvalidGeometryError(f"footprints[{k}] must hold integer cell indices, got {footprint!r}")
+        if not np.issubdtype(array.dtype, np.integer):
+            if not np.all(np.isfinite(array)) or np.any(array != np.round(array)):
+                bad = array[~np.isfinite(array) | (array != np.round(array))][0]
+                raise InvalidGeometryError(f"footprints[{k}] holds cell index {bad!r}, which is not an integer")
+        if np.any(array < 0):
+            raise InvalidGeometryError(f"footprints[{k}] holds negative cell index {array[array < 0][0]!r}")
+        arrays.append(array.astype(np.int64))
+    if not arrays:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.concatenate(arrays))
 
 
 def boxes_footprint(
@@ -122,12 +146,6 @@ def boxes_footprint(
     if len(sizes) != len(X_OBs):
         raise InvalidGeometryError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
     return union_footprint(*(box_footprint(grid, s, pose @ _as_pose(X, "X_OB")) for s, X in zip(sizes, X_OBs)))
-
-
-def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
-    """4x4 pose with translation (x, y, z) and a rotation by ``yaw`` about z."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
 
 
 # boxes_footprints tests at most about this many (pose, candidate cell) pairs at once.

@@ -24,9 +24,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from drake_belief._fusion_kernels import hypothesis_scores_kernel, type_cell_sums_kernel
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
+
+ON_INCONSISTENT = ("raise", "filter")
 
 DEFAULT_MAX_JOINT_HYPOTHESES = 4_000_000  # 32 MB of float64: two objects of 2000 samples each
 DEFAULT_NUM_JOINT_SAMPLES = 20_000
@@ -53,17 +56,20 @@ def cell_log_ratios(occupancy: OccupancyGrid, flat_cells: np.ndarray) -> np.ndar
     return _log_sigmoid(log_odds) - float(_log_sigmoid(np.float64(occupancy.prior_log_odds)))
 
 
+def _swept_log_odds(occupancy: OccupancyGrid) -> float:
+    return float(np.log(occupancy.swept_occupancy) - np.log1p(-occupancy.swept_occupancy))
+
+
 def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.ndarray:
-    """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (0 for an empty footprint)."""
-    ratios = cell_log_ratios(occupancy, belief.footprint_indices)
-    scores = np.zeros(belief.num_hypotheses, dtype=np.float64)
-    sizes = belief.footprint_sizes
-    nonempty = sizes > 0
-    if np.any(nonempty):
-        # reduceat sums each slice exactly (no cumulative-sum cancellation); only
-        # non-empty slices are passed because reduceat mishandles empty ones.
-        scores[nonempty] = np.add.reduceat(ratios, belief.footprint_offsets[:-1][nonempty])
-    return scores
+    """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (0 for an empty footprint).
+
+    Each cell's log ratio is computed once however many footprints hold it
+    (a numba kernel; :func:`cell_log_ratios` is the per-entry reference).
+    """
+    return hypothesis_scores_kernel(
+        belief.footprint_indices, belief.footprint_offsets, occupancy.log_odds.reshape(-1),
+        occupancy.swept.reshape(-1), _swept_log_odds(occupancy),
+        float(np.float64(occupancy.prior_log_odds)), occupancy.grid.num_cells)
 
 
 def _log_normalise(log_weights: np.ndarray) -> tuple[np.ndarray, float]:
@@ -86,8 +92,9 @@ def _groups_of_touching_objects(beliefs: Sequence[ObjectBelief]) -> list[tuple[i
             i = parent[i]
         return i
 
-    cells = [belief.cells() for belief in beliefs]
     if count > 1:
+        # (A lone object needs no cell union: ObjectBelief.cells() is a sort of every entry.)
+        cells = [belief.cells() for belief in beliefs]
         all_cells = np.concatenate(cells)
         owners = np.concatenate([np.full(c.shape[0], i, dtype=np.int64) for i, c in enumerate(cells)])
         order = np.argsort(all_cells, kind="stable")
@@ -169,17 +176,35 @@ class Posterior:
         objects: one :class:`ObjectPosterior` per fused belief, in the given order.
         groups: tuples of object indices fused jointly (objects that may touch).
         sampled_groups: the groups fused by sampling instead of enumeration.
+        consistent: False when the evidence ruled out every joint state of some
+            group and ``fuse(..., on_inconsistent="filter")`` fell back to the
+            filter-only belief (every object then alone, at its filter
+            probabilities, and the cell arrays follow from those).
+        message: why it is inconsistent ('' when consistent).
     """
 
-    def __init__(self, occupancy: OccupancyGrid, objects: list[ObjectPosterior], groups: list[_Group]):
+    def __init__(self, occupancy: OccupancyGrid, objects: list[ObjectPosterior], groups: list[_Group], *,
+                 evidence: OccupancyGrid | None = None, robot_cells: np.ndarray | None = None,
+                 consistent: bool = True, message: str = ""):
         self._grid = occupancy.grid
-        self._snapshot = occupancy.copy()
+        self._original = occupancy.copy()
+        # The grid fusion weighed the hypotheses by: the robot's cells counted as swept.
+        self._snapshot = occupancy.copy() if evidence is None else evidence
+        if robot_cells is None:
+            robot_cells = np.zeros(self._grid.shape, dtype=bool)
+            robot_cells.setflags(write=False)
+        self._robot_cells = robot_cells
         self.objects = objects
         self._groups = groups
         self._group_of = {i: g for g in groups for i in g.members}
+        self.consistent = bool(consistent)
+        self.message = str(message)
+        self._type_sums: dict[int, np.ndarray] = {}
         self._overlaps: dict[int, np.ndarray] = {}
         self._object_cells: np.ndarray | None = None
         self._cell_probabilities: np.ndarray | None = None
+        self._evidence_probabilities: np.ndarray | None = None
+        self._grid_probabilities: np.ndarray | None = None
 
     @property
     def grid(self):
@@ -192,6 +217,40 @@ class Posterior:
     @property
     def sampled_groups(self) -> list[tuple[int, ...]]:
         return [g.members for g in self._groups if g.samples is not None]
+
+    @property
+    def robot_cells(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells ``fuse`` counted as the robot's (no object there)."""
+        return self._robot_cells
+
+    @property
+    def observed(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells the grid has evidence for."""
+        return self._original.observed
+
+    @property
+    def swept(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells the robot swept without contact."""
+        return self._original.swept
+
+    def grid_probabilities(self) -> np.ndarray:
+        """The grid's own p_j (:meth:`OccupancyGrid.fusion_probabilities`, swept cells included), read-only."""
+        if self._grid_probabilities is None:
+            values = self._original.fusion_probabilities()
+            values.setflags(write=False)
+            self._grid_probabilities = values
+        return self._grid_probabilities
+
+    def evidence_probabilities(self) -> np.ndarray:
+        """The p_j fusion used: :meth:`grid_probabilities` with the robot's cells counted as swept, read-only."""
+        if self._evidence_probabilities is None:
+            if self._snapshot is self._original or not self._robot_cells.any():
+                values = self.grid_probabilities()
+            else:
+                values = self._snapshot.fusion_probabilities()
+                values.setflags(write=False)
+            self._evidence_probabilities = values
+        return self._evidence_probabilities
 
     def sampling_acceptance(self) -> dict[tuple[int, ...], tuple[int, int]]:
         """(accepted, proposed) joint samples of each sampled group: how much the estimate rests on."""
@@ -227,11 +286,40 @@ class Posterior:
         np.add.at(counts, (group.samples[:, a], group.samples[:, b]), 1.0)
         return counts / group.samples.shape[0]
 
+    def _raw_type_sums(self, i: int) -> np.ndarray:
+        """(T, num_cells) unclipped sum of P(h) over object i's hypotheses of type t covering each cell."""
+        if i not in self._type_sums:
+            posterior = self.objects[i]
+            belief = posterior.belief
+            types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
+            num_types = int(types.max()) + 1 if types.size else 1
+            self._type_sums[i] = type_cell_sums_kernel(
+                belief.footprint_indices, belief.footprint_offsets, posterior.probabilities, types, num_types,
+                self._grid.num_cells)
+        return self._type_sums[i]
+
+    def type_overlap(self, i: int, num_types: int | None = None) -> np.ndarray:
+        """P(m_j = object i with type t | z, w), array ``(num_types,) + grid.shape`` (Eqn 10 per type).
+
+        The hypotheses' ``types`` say which type each is (all type 0 without
+        them); ``num_types`` (by default the largest type index + 1) pads types
+        without hypotheses with zeros.
+        """
+        i = self._check_index(i)
+        sums = self._raw_type_sums(i)
+        count = sums.shape[0] if num_types is None else int(num_types)
+        if count < sums.shape[0]:
+            raise InvalidParameterError(f"num_types {num_types!r} is below the {sums.shape[0]} types of object {i}")
+        values = np.zeros((count, self._grid.num_cells))
+        # min(., 1) guards rounding above 1 (the sum over one object's hypotheses is a probability).
+        np.minimum(sums, 1.0, out=values[: sums.shape[0]])
+        return values.reshape((count,) + self._grid.shape)
+
     def overlap(self, i: int) -> np.ndarray:
-        """P(object i occupies cell j | z, w), array of ``grid.shape``."""
+        """P(object i occupies cell j | z, w), array of ``grid.shape`` (Eqn 10)."""
         i = self._check_index(i)
         if i not in self._overlaps:
-            values = _cell_sums(self.grid.num_cells, [self.objects[i]]).reshape(self.grid.shape)
+            values = np.minimum(self._raw_type_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
             self._overlaps[i] = values
         return self._overlaps[i]
@@ -239,39 +327,35 @@ class Posterior:
     def object_cell_probability(self) -> np.ndarray:
         """s_j = sum_i P(m_j = object i | z, w), array of ``grid.shape``."""
         if self._object_cells is None:
-            values = _cell_sums(self.grid.num_cells, self.objects).reshape(self.grid.shape)
+            # The overlaps of different objects are exclusive, so the sum is a probability (up to rounding).
+            total = np.zeros(self._grid.num_cells)
+            for i in range(len(self.objects)):
+                total += self._raw_type_sums(i).sum(axis=0)
+            values = np.minimum(total, 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
             self._object_cells = values
         return self._object_cells
 
     @property
     def occupancy(self) -> np.ndarray:
-        """P(m_j occupied | z, w) = s_j + p_j (1 - s_j), array of ``grid.shape``."""
+        """P(m_j occupied | z, w) = s_j + p_j (1 - s_j) (Eqns 6 and 10), array of ``grid.shape``.
+
+        p_j is :meth:`evidence_probabilities`: the robot's cells hold no object.
+        """
         if self._cell_probabilities is None:
             s = self.object_cell_probability()
-            values = s + self._snapshot.fusion_probabilities() * (1.0 - s)
+            values = s + self.evidence_probabilities() * (1.0 - s)
             values.setflags(write=False)
             self._cell_probabilities = values
         return self._cell_probabilities
-
-
-def _cell_sums(num_cells: int, posteriors: Sequence[ObjectPosterior]) -> np.ndarray:
-    """sum over the given objects and their hypotheses of P(h) [j in J(h)], flat, clipped to 1.
-
-    The overlaps of different objects are exclusive, so the sum is a probability
-    (up to rounding, hence the clip).
-    """
-    if not posteriors:
-        return np.zeros(num_cells)
-    indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
-    weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
-    return np.minimum(np.bincount(indices, weights=weights, minlength=num_cells), 1.0)
 
 
 def fuse(
     beliefs: Sequence[ObjectBelief],
     occupancy: OccupancyGrid,
     *,
+    robot_cells: np.ndarray | None = None,
+    on_inconsistent: str = "raise",
     max_joint_hypotheses: int = DEFAULT_MAX_JOINT_HYPOTHESES,
     num_joint_samples: int = DEFAULT_NUM_JOINT_SAMPLES,
     rng: np.random.Generator | int | None = None,
@@ -280,7 +364,15 @@ def fuse(
 
     Args:
         beliefs: the objects' filter beliefs; their footprints index ``occupancy.grid``.
+            Names, where given, must be unique.
         occupancy: the metric filter; swept cells count as observed empty.
+        robot_cells: optional bool mask of ``grid.shape``: the cells the robot
+            occupies now, which cannot hold an object (Sec. VI-C); fusion counts
+            them as swept.
+        on_inconsistent: ``"raise"`` (default) raises InconsistentEvidenceError
+            when the evidence rules out every joint state of some group;
+            ``"filter"`` returns the filter-only belief instead, with
+            ``Posterior.consistent`` False and the error's text as its ``message``.
         max_joint_hypotheses: a group of touching objects is enumerated exactly
             while the product of its hypothesis counts is at most this.
         num_joint_samples: joint samples drawn for a larger group. Each object's
@@ -294,19 +386,57 @@ def fuse(
 
     Raises:
         FootprintOutOfGridError: a footprint index outside the grid.
-        InconsistentEvidenceError: the evidence rules out every joint state of
-            some group of objects (the error names them).
+        InvalidParameterError: two beliefs with the same name (named), a bad
+            ``robot_cells`` mask or ``on_inconsistent`` value.
+        InconsistentEvidenceError: (with ``on_inconsistent="raise"``) the
+            evidence rules out every joint state of some group of objects (the
+            error names them).
     """
     belief_list = list(beliefs)
+    seen: dict[str, int] = {}
     for i, belief in enumerate(belief_list):
         if not isinstance(belief, ObjectBelief):
             raise TypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
         belief.check_grid(occupancy.grid)
+        if belief.name is not None:
+            if belief.name in seen:
+                raise InvalidParameterError(
+                    f"two beliefs are named {belief.name!r} (beliefs[{seen[belief.name]}] and beliefs[{i}]); "
+                    "object names must be unique")
+            seen[belief.name] = i
+    if on_inconsistent not in ON_INCONSISTENT:
+        raise InvalidParameterError(f"on_inconsistent must be one of {ON_INCONSISTENT}, got {on_inconsistent!r}")
     max_joint = _positive_count(max_joint_hypotheses, "max_joint_hypotheses")
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
+    robot_mask = None
+    evidence = occupancy.copy()
+    if robot_cells is not None:
+        robot_mask = np.asarray(robot_cells)
+        if robot_mask.shape != occupancy.grid.shape or robot_mask.dtype != np.bool_:
+            raise InvalidParameterError(
+                f"robot_cells must be a bool array of shape {occupancy.grid.shape}, got "
+                f"{robot_mask.dtype} of shape {robot_mask.shape}")
+        robot_mask = np.array(robot_mask, order="C")
+        robot_mask.setflags(write=False)
+        if robot_mask.any():
+            evidence.mark_swept(robot_mask)
     generator = np.random.default_rng(rng)  # one stream for every sampled group
 
-    scores = [hypothesis_log_scores(b, occupancy) for b in belief_list]
+    scores = [hypothesis_log_scores(b, evidence) for b in belief_list]
+    try:
+        objects, groups = _fuse_groups(belief_list, scores, max_joint, sample_count, generator)
+    except InconsistentEvidenceError as error:
+        if on_inconsistent == "raise":
+            raise
+        objects = [ObjectPosterior(b, np.array(b.probabilities), scores[i]) for i, b in enumerate(belief_list)]
+        groups = [_Group((i,)) for i in range(len(belief_list))]
+        return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask,
+                         consistent=False, message=str(error))
+    return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask)
+
+
+def _fuse_groups(belief_list, scores, max_joint, sample_count, generator):
+    """The object posteriors and groups of :func:`fuse` (raises InconsistentEvidenceError)."""
     with np.errstate(divide="ignore"):
         log_weights = [np.log(b.probabilities) + s for b, s in zip(belief_list, scores)]
     names = [b.display_name(i) for i, b in enumerate(belief_list)]
@@ -339,7 +469,7 @@ def fuse(
             _sample_group(group, members, [alone[i] for i in members], pair_overlaps, names, marginals,
                           sample_count, generator)
     objects = [ObjectPosterior(b, marginals[i], scores[i]) for i, b in enumerate(belief_list)]
-    return Posterior(occupancy, objects, groups)
+    return objects, groups
 
 
 def _positive_count(value, name: str) -> int:

@@ -3,132 +3,27 @@
 All of them hold plain numpy arrays (and core objects), so the systems layer
 converts Drake types only at its edges, and cloning a Context stays cheap.
 Poses of objects resting on a surface are (x, y, z, yaw); ``pose_to_matrix``
-turns one (or an (N, 4) array of them) into a 4x4 X_WO.
+turns one (or an (N, 4) array of them) into a 4x4 X_WO. The object model
+(:class:`BoxPart`, :class:`ObjectType`, :class:`ObjectSpec`, :class:`Detection`)
+and the pose helpers are defined in the core (:mod:`drake_belief.objects`,
+:mod:`drake_belief.poses`) and re-exported here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief.footprints import pose_from_xyz_yaw
 from drake_belief.grid import OccupancyGrid, VoxelGrid
-
-
-def pose_to_matrix(pose_xyzyaw: np.ndarray) -> np.ndarray:
-    """4x4 X_WO of a pose (x, y, z, yaw), rotation about world z by yaw; (N, 4, 4) of an (N, 4) array."""
-    poses = np.asarray(pose_xyzyaw, dtype=np.float64)
-    if poses.ndim == 1:
-        return pose_from_xyz_yaw(*(float(v) for v in poses))
-    # Many at once: the same entries as pose_from_xyz_yaw, without a Python loop.
-    c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
-    X = np.zeros((poses.shape[0], 4, 4))
-    X[:, 0, 0], X[:, 0, 1], X[:, 1, 0], X[:, 1, 1] = c, -s, s, c
-    X[:, 2, 2] = X[:, 3, 3] = 1.0
-    X[:, :3, 3] = poses[:, :3]
-    return X
-
-
-def matrix_to_pose(X_WO: np.ndarray) -> np.ndarray:
-    """(x, y, z, yaw) of a 4x4 pose (yaw from the rotation's x axis projected on the xy plane)."""
-    X = np.asarray(X_WO, dtype=np.float64)
-    return np.array([X[0, 3], X[1, 3], X[2, 3], np.arctan2(X[1, 0], X[0, 0])])
-
-
-def wrap_angle(angle):
-    """Angle(s) wrapped into [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def circular_mean_pose(poses_xyzyaw: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Weighted mean of (N, 4) poses (x, y, z, yaw) with normalised weights; the yaw as a circular mean."""
-    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
-    w = np.asarray(weights, dtype=np.float64).reshape(-1)
-    mean = np.empty(4)
-    mean[:3] = w @ poses[:, :3]
-    mean[3] = wrap_angle(np.arctan2(w @ np.sin(poses[:, 3]), w @ np.cos(poses[:, 3])))
-    return mean
-
-
-def type_mean_poses(poses_xyzyaw: np.ndarray, types: np.ndarray, weights: np.ndarray,
-                    fallback: np.ndarray) -> np.ndarray:
-    """(T, 4) weighted circular mean pose of each type's samples (``fallback[t]`` for a type without samples).
-
-    A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
-    """
-    means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
-    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
-    types = np.asarray(types).reshape(-1)
-    weights = np.asarray(weights, dtype=np.float64).reshape(-1)
-    for t in range(means.shape[0]):
-        mask = types == t
-        if not np.any(mask):
-            continue
-        total = float(weights[mask].sum())
-        w = weights[mask] / total if total > 0.0 else np.full(int(mask.sum()), 1.0 / mask.sum())
-        means[t] = circular_mean_pose(poses[mask], w)
-    return means
-
-
-@dataclass(frozen=True)
-class BoxPart:
-    """One box of an object type: full edge lengths ``size`` at pose ``X_OB`` in the object frame."""
-
-    size: tuple[float, float, float]
-    X_OB: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-
-@dataclass(frozen=True)
-class ObjectType:
-    """A candidate type (shape) of an object: a name and one or more boxes.
-
-    The object frame O is at the part a detector sees (for a toy train, the
-    engine), so every type of one object shares the detected pose.
-    """
-
-    name: str
-    parts: tuple[BoxPart, ...]
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """What the ObjectFilter knows of one object before any detection.
-
-    Attributes:
-        name: unique object name (detections refer to it).
-        types: candidate types.
-        type_prior: prior over types (normalised).
-        initial_pose: (x, y, z, yaw) mean before the first detection.
-        initial_covariance: 4x4 covariance before the first detection.
-    """
-
-    name: str
-    types: tuple[ObjectType, ...]
-    type_prior: tuple[float, ...]
-    initial_pose: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    initial_covariance: np.ndarray = field(default_factory=lambda: np.diag([1.0, 1.0, 1.0, 10.0]))
-
-
-@dataclass(frozen=True)
-class Detection:
-    """One detection of an object by a perception pipeline.
-
-    Attributes:
-        object_name: which object (an ObjectSpec name).
-        pose: measured (x, y, z, yaw) of the object frame in W.
-        covariance: 4x4 positive-definite covariance of that measurement.
-        type_likelihoods: P(detection | type t) for each of the object's types.
-        time: when the measurement was taken (seconds), or None. A filter that
-            sees the same timed detection on several steps (a detector slower
-            than the filter) integrates it once.
-    """
-
-    object_name: str
-    pose: np.ndarray
-    covariance: np.ndarray
-    type_likelihoods: np.ndarray
-    time: float | None = None
+from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.poses import (
+    circular_mean_pose,
+    matrix_to_pose,
+    pose_to_matrix,
+    type_mean_poses,
+    wrap_angle,
+)
 
 
 @dataclass
@@ -181,8 +76,9 @@ class ObjectPosteriorMessage:
             carry the filter-only belief.
         message: why it is inconsistent ('' when consistent).
         type_mean_poses: list of (T_i, 4) weighted mean pose of each type's
-            samples (circular mean yaw; the filter's mean for a type without
-            samples), or None when the producer does not give them.
+            samples (circular mean yaw; the object's mean pose for a type
+            without samples). BeliefFusion gives them; when a producer leaves
+            them out they are computed from the samples at construction.
     """
 
     names: tuple[str, ...]
@@ -193,7 +89,16 @@ class ObjectPosteriorMessage:
     mean_poses: list[np.ndarray]
     consistent: bool = True
     message: str = ""
-    type_mean_poses: list[np.ndarray] | None = None
+    type_mean_poses: list[np.ndarray] = None
+
+    def __post_init__(self):
+        if self.type_mean_poses is None:
+            self.type_mean_poses = [
+                type_mean_poses(self.sample_poses[i], self.sample_types[i], self.sample_weights[i],
+                                np.tile(np.asarray(self.mean_poses[i], dtype=np.float64).reshape(1, 4),
+                                        (len(self.type_probabilities[i]), 1)))
+                for i in range(len(self.names))
+            ]
 
 
 @dataclass
@@ -211,7 +116,7 @@ class OccupancyPosteriorMessage:
         grid_probabilities: float array of grid.shape: the grid's own p_j.
         consistent, message: as in ObjectPosteriorMessage.
         swept: bool array of grid.shape: cells the robot swept without contact
-            (None when the producer does not know them).
+            (BeliefFusion gives them; a producer that leaves them out means none).
     """
 
     grid: VoxelGrid | None
@@ -223,4 +128,25 @@ class OccupancyPosteriorMessage:
     grid_probabilities: np.ndarray
     consistent: bool = True
     message: str = ""
-    swept: np.ndarray | None = None
+    swept: np.ndarray = None
+
+    def __post_init__(self):
+        if self.swept is None:
+            self.swept = np.zeros(np.shape(self.observed), dtype=bool)
+
+
+__all__ = [
+    "BoxPart",
+    "Detection",
+    "ObjectBeliefMessage",
+    "ObjectPosteriorMessage",
+    "ObjectSpec",
+    "ObjectType",
+    "OccupancyMessage",
+    "OccupancyPosteriorMessage",
+    "circular_mean_pose",
+    "matrix_to_pose",
+    "pose_to_matrix",
+    "type_mean_poses",
+    "wrap_angle",
+]

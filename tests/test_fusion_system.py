@@ -139,29 +139,42 @@ def test_same_inputs_give_same_outputs_and_the_seed_matters():
     assert not np.array_equal(first.sample_poses[0], third.sample_poses[0])
 
 
-def test_fusion_is_cached_until_an_input_changes(monkeypatch):
-    calls = []
-    real = fusion_system.fuse_beliefs
+def test_fusion_is_cached_until_an_input_changes_and_an_occupancy_change_reuses_the_samples(monkeypatch):
+    sampled, fused = [], []
+    real_sample, real_fuse = fusion_system.sample_objects, fusion_system.fuse
 
-    def counting(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
+    def counting_sample(*args, **kwargs):
+        sampled.append(1)
+        return real_sample(*args, **kwargs)
 
-    monkeypatch.setattr(fusion_system, "fuse_beliefs", counting)
+    def counting_fuse(*args, **kwargs):
+        fused.append(1)
+        return real_fuse(*args, **kwargs)
+
+    monkeypatch.setattr(fusion_system, "sample_objects", counting_sample)
+    monkeypatch.setattr(fusion_system, "fuse", counting_fuse)
     dut, context = make()
     object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
     evaluate(dut, context, object_belief, occupancy_message())
     dut.get_output_port(0).Eval(context)
     dut.get_output_port(1).Eval(context)
     dut.get_output_port(0).Eval(context)
-    assert len(calls) == 1
+    assert (len(sampled), len(fused)) == (1, 1)
     dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.32, 0.2, 0.05, 0.0]]))
     dut.get_output_port(1).Eval(context)
     dut.get_output_port(0).Eval(context)
-    assert len(calls) == 2
+    assert (len(sampled), len(fused)) == (2, 2)
+    samples_before = dut.get_output_port(0).Eval(context).sample_poses[0]
+    # An occupancy change alone re-fuses the cached samples: no new voxelisation.
+    occupancy = OccupancyGrid(GRID, prior=0.3)
+    occupancy.mark_swept(np.ones(GRID.shape, dtype=bool) & (np.arange(GRID.shape[0]) < 5)[:, None, None])
+    dut.get_input_port(1).FixValue(context, occupancy_message(occupancy))
+    objects = dut.get_output_port(0).Eval(context)
+    assert (len(sampled), len(fused)) == (2, 3)
+    assert objects.sample_poses[0] is samples_before  # the very same cached samples
     context.SetTime(5.0)  # time is not a prerequisite
     dut.get_output_port(0).Eval(context)
-    assert len(calls) == 2
+    assert (len(sampled), len(fused)) == (2, 3)
 
 
 def test_inconsistent_evidence_reports_the_filter_belief_and_warns_once(caplog):

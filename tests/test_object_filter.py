@@ -7,6 +7,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_belief.errors import InvalidSensorDataError
+from drake_belief.object_filter import kalman_update
 from drake_belief.systems import ObjectFilter
 from drake_belief.systems.messages import (
     BoxPart,
@@ -16,7 +17,6 @@ from drake_belief.systems.messages import (
     ObjectType,
     pose_to_matrix,
 )
-from drake_belief.systems.object_filter import kalman_update
 
 CAR = (0.10, 0.05, 0.05)
 

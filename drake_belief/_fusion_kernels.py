@@ -1,0 +1,65 @@
+"""Numba kernels of fusion: per-hypothesis log scores and per-type cell sums.
+
+Private: :mod:`drake_belief.fusion` validates the arguments and calls them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _log_sigmoid(log_odds):
+    """log(1 / (1 + exp(-l))) = min(l, 0) - log1p(exp(-|l|)), exact at +-inf."""
+    return min(log_odds, 0.0) - math.log1p(math.exp(-abs(log_odds)))
+
+
+@numba.njit(cache=True)
+def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, prior_log_odds, num_cells):
+    """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (Eqn 14's cell factor, in log space).
+
+    Each cell's log ratio is computed once, the first time an entry reaches it
+    (a cell that many samples share costs one ``exp`` and ``log1p``), and read
+    back for every later entry; swept cells count at ``swept_log_odds``.
+
+    Args:
+        indices, offsets: the belief's footprints (hypothesis h owns
+            ``indices[offsets[h]:offsets[h + 1]]``), validated against the grid.
+        log_odds: flat float32 log odds of the grid; swept: flat bool swept mask.
+        swept_log_odds: log odds of a swept cell; prior_log_odds: the prior psi as log odds
+            (an untouched cell gives exactly 0).
+        num_cells: the grid's cell count.
+    """
+    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+    ratio = np.empty(num_cells, dtype=np.float64)
+    known = np.zeros(num_cells, dtype=np.bool_)
+    count = offsets.shape[0] - 1
+    scores = np.zeros(count, dtype=np.float64)
+    for h in range(count):
+        total = 0.0
+        for e in range(offsets[h], offsets[h + 1]):
+            j = indices[e]
+            if not known[j]:
+                value = swept_log_odds if swept[j] else np.float64(log_odds[j])
+                ratio[j] = _log_sigmoid(value) - prior_log_sigmoid
+                known[j] = True
+            total += ratio[j]
+        scores[h] = total
+    return scores
+
+
+@numba.njit(cache=True)
+def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num_cells):
+    """(num_types, num_cells): sum over hypotheses h of type t of P(h) [j in J(h)] (Eqn 10 per type)."""
+    sums = np.zeros((num_types, num_cells), dtype=np.float64)
+    for h in range(offsets.shape[0] - 1):
+        p = probabilities[h]
+        if p == 0.0:
+            continue
+        t = types[h]
+        for e in range(offsets[h], offsets[h + 1]):
+            sums[t, indices[e]] += p
+    return sums

@@ -1,0 +1,179 @@
+"""From the object filter's Gaussians to weighted hypotheses with footprints (the paper's Sec. V).
+
+For object i and type t with filter probability P(t) and pose Gaussian
+N(mu_t, P_t), N poses (x, y, z, yaw) are drawn and each is voxelised into a
+footprint (the cells whose centres lie in one of the type's boxes); each sample
+is one hypothesis of weight P(t) / N. The types of one object share their
+standard-normal draws (common random numbers), so their fused weights differ
+by the types' shapes, not by which type happened to get luckier samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_belief._voxelise import boxes_footprints_kernel
+from drake_belief.belief import ObjectBelief
+from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError
+from drake_belief.grid import VoxelGrid
+from drake_belief.objects import BoxPart, ObjectSpec, is_positive_definite
+from drake_belief.poses import pose_to_matrix, wrap_angle
+
+ArrayLike = np.typing.ArrayLike
+
+
+def sample_poses(
+    mean: ArrayLike, covariance: ArrayLike, count: int, rng: np.random.Generator | None = None,
+    standard_normal: ArrayLike | None = None,
+) -> np.ndarray:
+    """(count, 4) samples of (x, y, z, yaw) from a Gaussian, the yaw wrapped into [-pi, pi).
+
+    With ``standard_normal`` ((count, 4) draws of N(0, I)) the samples are
+    ``mean + L z`` for the Cholesky factor L of the covariance, and ``rng`` is not used.
+
+    Raises:
+        InvalidHypothesesError: a covariance that is not positive definite.
+    """
+    mean_array = np.asarray(mean, dtype=np.float64)
+    if standard_normal is None:
+        standard_normal = np.random.default_rng(rng).standard_normal((count, mean_array.shape[0]))
+    try:
+        factor = np.linalg.cholesky(np.asarray(covariance, dtype=np.float64))
+    except np.linalg.LinAlgError:
+        raise InvalidHypothesesError(
+            f"pose covariance must be positive definite, got {np.asarray(covariance).tolist()!r}") from None
+    draws = np.asarray(standard_normal, dtype=np.float64)[:count]
+    # mean + draws @ L^T, written out: no BLAS product on this hot path.
+    samples = mean_array + (draws[:, None, :] * factor[None, :, :]).sum(axis=2)
+    samples[:, 3] = wrap_angle(samples[:, 3])
+    return samples
+
+
+def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Footprints of an object made of boxes at N poses (numba; the cells of
+    :func:`drake_belief.footprints.boxes_footprint` at each pose).
+
+    Args:
+        grid: the voxel grid.
+        parts: the object's boxes (validated :class:`BoxPart`).
+        X_WOs: (N, 4, 4) rigid poses of the object.
+
+    Returns:
+        ``(indices, offsets)``: int64 flat cell indices, sorted and
+        duplicate-free per pose; pose n owns ``indices[offsets[n]:offsets[n + 1]]``.
+
+    Raises:
+        InvalidGeometryError: poses that are not a finite (N, 4, 4) array.
+    """
+    poses = np.asarray(X_WOs, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
+        raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
+    if not parts:
+        return np.zeros(0, dtype=np.int64), np.zeros(poses.shape[0] + 1, dtype=np.int64)
+    X_WBs = np.stack([poses @ part.X_OB for part in parts])
+    halves = np.array([np.asarray(part.size, dtype=np.float64) / 2.0 for part in parts])
+    return boxes_footprints_kernel(X_WBs, halves, np.asarray(grid.origin, dtype=np.float64),
+                                   float(grid.resolution), np.array(grid.shape, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class SampledObject:
+    """The hypotheses of one object drawn from its Gaussians.
+
+    Attributes:
+        belief: the ObjectBelief: hypothesis (type t, sample k) has weight
+            P(t) / N, label ``(t, k)``, type ``t`` and pose X_WO.
+        poses: (H, 4) the hypotheses' poses (x, y, z, yaw).
+    """
+
+    belief: ObjectBelief
+    poses: np.ndarray
+
+
+def _check_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+    count = len(spec.types)
+    try:
+        probabilities = np.asarray(type_probabilities, dtype=np.float64)
+        mean_array = np.asarray(means, dtype=np.float64)
+        covariance_array = np.asarray(covariances, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidHypothesesError(f"object {spec.name!r}: type probabilities, means and covariances must be "
+                                     "numbers") from None
+    shapes = (probabilities.shape, mean_array.shape, covariance_array.shape)
+    if shapes != ((count,), (count, 4), (count, 4, 4)):
+        raise InvalidHypothesesError(
+            f"object {spec.name!r} has {count} types, but its type probabilities, means and covariances have "
+            f"shapes {shapes}")
+    if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
+        raise InvalidHypothesesError(
+            f"type probabilities of object {spec.name!r} must be non-negative and finite, not all zero: "
+            f"{probabilities.tolist()}")
+    if not np.all(np.isfinite(mean_array)):
+        raise InvalidHypothesesError(f"pose means of object {spec.name!r} must be finite: {mean_array.tolist()}")
+    for t in range(count):
+        if probabilities[t] > 0 and not is_positive_definite(covariance_array[t]):
+            raise InvalidHypothesesError(
+                f"pose covariance of type {spec.types[t].name!r} of object {spec.name!r} must be symmetric "
+                f"positive definite, got {covariance_array[t].tolist()}")
+    return probabilities / probabilities.sum(), mean_array, covariance_array
+
+
+def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike,
+                  grid: VoxelGrid, num_samples: int, rng: np.random.Generator) -> SampledObject:
+    """``num_samples`` voxelised pose samples per type of non-zero probability of one object.
+
+    Args:
+        spec: the object (validated, see :func:`drake_belief.objects.validate_object_specs`).
+        type_probabilities: (T,) P(type t) (normalised here).
+        means: (T, 4) pose means; covariances: (T, 4, 4) pose covariances.
+        grid: the voxel grid the footprints index.
+        num_samples: samples per type.
+        rng: the generator; one (num_samples, 4) block of standard normals is
+            drawn from it per object, shared by its types.
+
+    Raises:
+        InvalidHypothesesError: probabilities that are negative, not finite or
+            all zero, shapes that do not fit the object's types, non-finite
+            means, or a covariance that is not positive definite (each names
+            the object and, where it applies, the type).
+    """
+    probabilities, mean_array, covariance_array = _check_gaussians(spec, type_probabilities, means, covariances)
+    shared_draws = rng.standard_normal((num_samples, 4))
+    index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, labels = [], [], [], [], [], []
+    weight_chunks = []
+    for t, object_type in enumerate(spec.types):
+        probability = float(probabilities[t])
+        if probability <= 0.0:
+            continue
+        poses = sample_poses(mean_array[t], covariance_array[t], num_samples, standard_normal=shared_draws)
+        X_WOs = pose_to_matrix(poses)
+        indices, offsets = voxelise_boxes(grid, object_type.parts, X_WOs)
+        index_chunks.append(indices)
+        size_chunks.append(np.diff(offsets))
+        weight_chunks.append(np.full(num_samples, probability / num_samples))
+        type_chunks.append(np.full(num_samples, t, dtype=np.int64))
+        pose_chunks.append(poses)
+        matrix_chunks.append(X_WOs)
+        labels.extend((t, k) for k in range(num_samples))
+    offsets = np.zeros(sum(c.shape[0] for c in size_chunks) + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(size_chunks), out=offsets[1:])
+    belief = ObjectBelief._from_trusted_flat(
+        np.concatenate(index_chunks), offsets, np.concatenate(weight_chunks), labels=labels, name=spec.name,
+        poses=np.concatenate(matrix_chunks), types=np.concatenate(type_chunks),
+    )
+    return SampledObject(belief, np.concatenate(pose_chunks))
+
+
+def sample_objects(specs: Sequence[ObjectSpec], type_probabilities: Sequence[ArrayLike], means: Sequence[ArrayLike],
+                   covariances: Sequence[ArrayLike], grid: VoxelGrid, num_samples: int,
+                   rng: np.random.Generator | int | None = None) -> list[SampledObject]:
+    """:func:`sample_object` for every object, in order, from one generator (or seed)."""
+    generator = np.random.default_rng(rng)
+    return [sample_object(spec, type_probabilities[i], means[i], covariances[i], grid, num_samples, generator)
+            for i, spec in enumerate(specs)]
+
+
+__all__ = ["SampledObject", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]

@@ -1,0 +1,93 @@
+"""Poses of objects resting on a surface: (x, y, z, yaw) and their 4x4 transforms.
+
+A pose (x, y, z, yaw) is the transform X_WO with translation (x, y, z) and a
+rotation by ``yaw`` about the world z axis. Yaw angles live in [-pi, pi); the
+mean of several yaws is their circular mean (the angle of the mean unit vector).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ArrayLike = np.typing.ArrayLike
+
+
+def as_matrix4(X: object) -> object:
+    """``X.GetAsMatrix4()`` for an object that has it (a pydrake ``RigidTransform``), else ``X`` unchanged.
+
+    The core takes such objects wherever it takes a 4x4 pose, without importing pydrake.
+    """
+    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
+
+
+def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
+    """4x4 pose with translation (x, y, z) and a rotation by ``yaw`` about z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+
+
+def pose_to_matrix(pose_xyzyaw: ArrayLike) -> np.ndarray:
+    """4x4 X_WO of a pose (x, y, z, yaw), rotation about world z by yaw; (N, 4, 4) of an (N, 4) array."""
+    poses = np.asarray(pose_xyzyaw, dtype=np.float64)
+    if poses.ndim == 1:
+        return pose_from_xyz_yaw(*(float(v) for v in poses))
+    # Many at once: the same entries as pose_from_xyz_yaw, without a Python loop.
+    c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+    X = np.zeros((poses.shape[0], 4, 4))
+    X[:, 0, 0], X[:, 0, 1], X[:, 1, 0], X[:, 1, 1] = c, -s, s, c
+    X[:, 2, 2] = X[:, 3, 3] = 1.0
+    X[:, :3, 3] = poses[:, :3]
+    return X
+
+
+def matrix_to_pose(X_WO: object) -> np.ndarray:
+    """(x, y, z, yaw) of a 4x4 pose (yaw from the rotation's x axis projected on the xy plane)."""
+    X = np.asarray(as_matrix4(X_WO), dtype=np.float64)
+    return np.array([X[0, 3], X[1, 3], X[2, 3], np.arctan2(X[1, 0], X[0, 0])])
+
+
+def wrap_angle(angle: ArrayLike) -> np.ndarray:
+    """Angle(s) wrapped into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def circular_mean_pose(poses_xyzyaw: ArrayLike, weights: ArrayLike) -> np.ndarray:
+    """Weighted mean of (N, 4) poses (x, y, z, yaw) with normalised weights; the yaw as a circular mean."""
+    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    mean = np.empty(4)
+    # Explicit sums, not BLAS products (see the project's note on threaded BLAS on hot paths).
+    mean[:3] = (w[:, None] * poses[:, :3]).sum(axis=0)
+    mean[3] = wrap_angle(np.arctan2((w * np.sin(poses[:, 3])).sum(), (w * np.cos(poses[:, 3])).sum()))
+    return mean
+
+
+def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike,
+                    fallback: ArrayLike) -> np.ndarray:
+    """(T, 4) weighted circular mean pose of each type's samples (``fallback[t]`` for a type without samples).
+
+    A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
+    """
+    means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
+    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
+    types = np.asarray(types).reshape(-1)
+    weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+    for t in range(means.shape[0]):
+        mask = types == t
+        if not np.any(mask):
+            continue
+        total = float(weights[mask].sum())
+        w = weights[mask] / total if total > 0.0 else np.full(int(mask.sum()), 1.0 / mask.sum())
+        means[t] = circular_mean_pose(poses[mask], w)
+    return means
+
+
+__all__ = [
+    "as_matrix4",
+    "circular_mean_pose",
+    "matrix_to_pose",
+    "pose_from_xyz_yaw",
+    "pose_to_matrix",
+    "type_mean_poses",
+    "wrap_angle",
+]
