@@ -45,8 +45,6 @@ OBSERVED_OCCUPIED = 2
 ROBOT = 3
 FIRST_TYPE = 4  # object type t of any object has category FIRST_TYPE + t
 
-# A grid p_j below this is a swept cell's swept_occupancy (see cell_categories).
-SWEPT_PROBABILITY_BELOW = 0.05
 
 FREE_COLOR = (1.0, 0.85, 0.1)  # yellow
 OCCUPIED_COLOR = (0.05, 0.05, 0.05)  # black
@@ -86,23 +84,16 @@ def cell_categories(
     it; else an observed cell with the grid's own p_j >= occupied_threshold is
     OBSERVED_OCCUPIED, and an observed cell below it OBSERVED_FREE (when
     ``draw_free``); every other cell (unobserved) is HIDDEN. A cell swept by the
-    robot (``posterior.swept``; without it, p_j below SWEPT_PROBABILITY_BELOW)
-    counts as observed free.
+    robot (``posterior.swept``) counts as observed free.
     """
     shape = np.shape(posterior.occupied)
     categories = np.zeros(shape, dtype=np.int16)
     observed = np.asarray(posterior.observed, dtype=bool)
     grid_probabilities = np.asarray(posterior.grid_probabilities)
-    # Swept cells are not "observed" by a sensor but count as seen free. BeliefFusion
-    # reports them in ``swept``; a producer that does not gives them the grid's
-    # swept_occupancy (0.001 by default) as p_j, a value that sensor updates cannot
-    # reach (OctoMap's clamping keeps p_j >= 0.12).
-    if posterior.swept is not None:
-        swept = np.asarray(posterior.swept, dtype=bool)
-        observed = observed | swept
-        grid_probabilities = np.where(swept, 0.0, grid_probabilities)
-    else:
-        observed = observed | (grid_probabilities < SWEPT_PROBABILITY_BELOW)
+    # Swept cells are not "observed" by a sensor but count as seen free (the message's ``swept``).
+    swept = np.asarray(posterior.swept, dtype=bool)
+    observed = observed | swept
+    grid_probabilities = np.where(swept, 0.0, grid_probabilities)
     if draw_free:
         categories[observed & (grid_probabilities < occupied_threshold)] = OBSERVED_FREE
     categories[observed & (grid_probabilities >= occupied_threshold)] = OBSERVED_OCCUPIED
