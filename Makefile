@@ -26,6 +26,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
 	$(BIN)/python benchmarks/cells_inside_panda.py --configurations 20
+	$(BIN)/python benchmarks/fusion_query.py --runs 50
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache

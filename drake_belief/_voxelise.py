@@ -33,8 +33,59 @@ def _axis_range(centre, radius, origin, resolution, count):
 
 
 @numba.njit(cache=True)
+def _merge_unique(indices, start, middle, end, scratch):
+    """Merge the sorted runs indices[start:middle] and indices[middle:end] in place, dropping duplicates.
+
+    Returns the new end of the merged run.
+    """
+    if indices[middle] > indices[middle - 1]:
+        return end  # already in order (the later box's cells all come after)
+    if indices[end - 1] < indices[start]:
+        # The later box's cells all come first: rotate the two runs.
+        later, earlier = end - middle, middle - start
+        scratch[:later] = indices[middle:end]
+        scratch[later:later + earlier] = indices[start:middle]
+        indices[start:end] = scratch[:later + earlier]
+        return end
+    a, b, m = start, middle, 0
+    while a < middle or b < end:
+        if b >= end or (a < middle and indices[a] <= indices[b]):
+            value = indices[a]
+            a += 1
+        else:
+            value = indices[b]
+            b += 1
+        if m == 0 or scratch[m - 1] != value:
+            scratch[m] = value
+            m += 1
+    indices[start:start + m] = scratch[:m]
+    return start + m
+
+
+@numba.njit(cache=True)
+def _grow(indices, size, need):
+    capacity = indices.shape[0]
+    if need <= capacity:
+        return indices
+    while capacity < need:
+        capacity *= 2
+    grown = np.empty(capacity, dtype=np.int64)
+    grown[:size] = indices[:size]
+    return grown
+
+
+@numba.njit(cache=True)
 def boxes_footprints_kernel(X_WBs, halves, origin, resolution, shape):
     """Sorted, duplicate-free flat cells of the union of P boxes at each of N poses.
+
+    For each box the candidates are the cells of its world AABB (widened by
+    TOLERANCE) and a candidate is inside when ``|R^T (c - t)| <= half + TOLERANCE``
+    on every axis, in the arithmetic of ``box_footprint``. When the box's z axis
+    is the world's (rotations about z only: the pose samples' case) the z test
+    depends on the cell's k alone and is evaluated once per k, and the x and y
+    tests once per (i, j), with the same expressions (the terms they drop are
+    products with an exact zero). Each box's cells come out in C order; a
+    later box's are merged into the pose's run without the shared cells.
 
     Args:
         X_WBs: (P, N, 4, 4) float64 pose of box p in the world for pose n (rigid, validated).
@@ -49,55 +100,68 @@ def boxes_footprints_kernel(X_WBs, halves, origin, resolution, shape):
     num_parts = X_WBs.shape[0]
     count = X_WBs.shape[1]
     nx, ny, nz = shape[0], shape[1], shape[2]
+    ox, oy, oz = origin[0], origin[1], origin[2]
     offsets = np.zeros(count + 1, dtype=np.int64)
-    capacity = 1024
-    indices = np.empty(capacity, dtype=np.int64)
+    indices = np.empty(1024, dtype=np.int64)
+    scratch = np.empty(1024, dtype=np.int64)
     size = 0
     for n in range(count):
         start = size
         for p in range(num_parts):
             hx, hy, hz = halves[p, 0], halves[p, 1], halves[p, 2]
-            X = X_WBs[p, n]
-            tx, ty, tz = X[0, 3], X[1, 3], X[2, 3]
-            rx = abs(X[0, 0]) * hx + abs(X[0, 1]) * hy + abs(X[0, 2]) * hz
-            ry = abs(X[1, 0]) * hx + abs(X[1, 1]) * hy + abs(X[1, 2]) * hz
-            rz = abs(X[2, 0]) * hx + abs(X[2, 1]) * hy + abs(X[2, 2]) * hz
-            bi, ei = _axis_range(tx, rx, origin[0], resolution, nx)
-            bj, ej = _axis_range(ty, ry, origin[1], resolution, ny)
-            bk, ek = _axis_range(tz, rz, origin[2], resolution, nz)
+            r00, r01, r02 = X_WBs[p, n, 0, 0], X_WBs[p, n, 0, 1], X_WBs[p, n, 0, 2]
+            r10, r11, r12 = X_WBs[p, n, 1, 0], X_WBs[p, n, 1, 1], X_WBs[p, n, 1, 2]
+            r20, r21, r22 = X_WBs[p, n, 2, 0], X_WBs[p, n, 2, 1], X_WBs[p, n, 2, 2]
+            tx, ty, tz = X_WBs[p, n, 0, 3], X_WBs[p, n, 1, 3], X_WBs[p, n, 2, 3]
+            rx = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
+            ry = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
+            rz = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
+            bi, ei = _axis_range(tx, rx, ox, resolution, nx)
+            bj, ej = _axis_range(ty, ry, oy, resolution, ny)
+            bk, ek = _axis_range(tz, rz, oz, resolution, nz)
             if ei <= bi or ej <= bj or ek <= bk:
                 continue
-            need = size + (ei - bi) * (ej - bj) * (ek - bk)
-            if need > capacity:
-                while capacity < need:
-                    capacity *= 2
-                grown = np.empty(capacity, dtype=np.int64)
-                grown[:size] = indices[:size]
-                indices = grown
+            indices = _grow(indices, size, size + (ei - bi) * (ej - bj) * (ek - bk))
+            if scratch.shape[0] < indices.shape[0]:
+                scratch = np.empty(indices.shape[0], dtype=np.int64)
+            part_start = size
             limit_x, limit_y, limit_z = hx + TOLERANCE, hy + TOLERANCE, hz + TOLERANCE
-            for i in range(bi, ei):
-                dx = origin[0] + (i + 0.5) * resolution - tx
-                for j in range(bj, ej):
-                    dy = origin[1] + (j + 0.5) * resolution - ty
-                    for k in range(bk, ek):
-                        dz = origin[2] + (k + 0.5) * resolution - tz
-                        # body = R^T (c - t), the footprint's (centres - t) @ R
-                        if abs(dx * X[0, 0] + dy * X[1, 0] + dz * X[2, 0]) > limit_x:
+            if r20 == 0.0 and r21 == 0.0 and r02 == 0.0 and r12 == 0.0:
+                # z axis along the world's: the z test on k alone, a contiguous run (dz is monotonic in k).
+                run_begin, run_end = ek, ek
+                for k in range(bk, ek):
+                    if abs((oz + (k + 0.5) * resolution - tz) * r22) <= limit_z:
+                        if run_begin == ek:
+                            run_begin = k
+                        run_end = k + 1
+                for i in range(bi, ei):
+                    dx = ox + (i + 0.5) * resolution - tx
+                    for j in range(bj, ej):
+                        dy = oy + (j + 0.5) * resolution - ty
+                        if abs(dx * r00 + dy * r10) > limit_x or abs(dx * r01 + dy * r11) > limit_y:
                             continue
-                        if abs(dx * X[0, 1] + dy * X[1, 1] + dz * X[2, 1]) > limit_y:
-                            continue
-                        if abs(dx * X[0, 2] + dy * X[1, 2] + dz * X[2, 2]) > limit_z:
-                            continue
-                        indices[size] = (i * ny + j) * nz + k
-                        size += 1
-        if num_parts > 1 and size - start > 1:
-            # Several boxes: sort this pose's cells and drop the ones two boxes share.
-            block = np.sort(indices[start:size])
-            kept = start
-            for m in range(block.shape[0]):
-                if m == 0 or block[m] != block[m - 1]:
-                    indices[kept] = block[m]
-                    kept += 1
-            size = kept
+                        base = (i * ny + j) * nz
+                        for k in range(run_begin, run_end):
+                            indices[size] = base + k
+                            size += 1
+            else:
+                for i in range(bi, ei):
+                    dx = ox + (i + 0.5) * resolution - tx
+                    for j in range(bj, ej):
+                        dy = oy + (j + 0.5) * resolution - ty
+                        for k in range(bk, ek):
+                            dz = oz + (k + 0.5) * resolution - tz
+                            # body = R^T (c - t), the footprint's (centres - t) @ R
+                            if abs(dx * r00 + dy * r10 + dz * r20) > limit_x:
+                                continue
+                            if abs(dx * r01 + dy * r11 + dz * r21) > limit_y:
+                                continue
+                            if abs(dx * r02 + dy * r12 + dz * r22) > limit_z:
+                                continue
+                            indices[size] = (i * ny + j) * nz + k
+                            size += 1
+            if part_start > start and size > part_start:
+                # A later box: merge its (sorted) cells into this pose's, without the shared ones.
+                size = _merge_unique(indices, start, part_start, size, scratch)
         offsets[n + 1] = size
     return indices[:size].copy(), offsets

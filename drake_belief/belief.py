@@ -38,7 +38,8 @@ def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name:
     peak = float(values.max())
     if peak <= 0.0:
         raise InvalidHypothesesError(f"{name} are all zero: {values.tolist()[:8]}")
-    total = float(values.sum())
+    with np.errstate(over="ignore"):
+        total = float(values.sum())  # inf for huge weights: normalised below
     # Already-normalised input (for example a loaded file) is kept bit for bit.
     if abs(total - 1.0) <= 1e-12:
         return values
@@ -69,7 +70,8 @@ class ObjectBelief:
         FootprintOutOfGridError: with ``grid``: a footprint index outside the grid.
     """
 
-    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types", "_cells")
+    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types", "_cells",
+                 "_checked_grid")
 
     def __init__(
         self,
@@ -142,18 +144,28 @@ class ObjectBelief:
         return self
 
     @classmethod
-    def _from_trusted_flat(cls, footprint_indices, footprint_offsets, probabilities, labels=None, name=None,
-                           poses=None, types=None) -> ObjectBelief:
-        """:meth:`from_flat` for int64 arrays that are sorted and duplicate-free per slice by construction.
+    def _from_trusted_flat(cls, footprint_indices: np.ndarray, footprint_offsets: np.ndarray,
+                           probabilities: np.ndarray, labels, name: str | None, poses: np.ndarray,
+                           types: np.ndarray, grid: VoxelGrid) -> ObjectBelief:
+        """:meth:`from_flat` for fresh arrays that a producer inside the package made valid by construction.
 
-        For producers inside the package (the voxelisation kernel, whose
-        output is checked cell for cell in the tests): the footprint layout is
-        not re-checked; probabilities, labels, poses and types are.
+        For the pose-sample hypotheses (:mod:`drake_belief.hypotheses`): int64
+        footprints sorted and duplicate-free per slice and inside ``grid`` (the
+        voxelisation kernel's output, checked cell for cell in the tests),
+        finite (H, 4, 4) float64 poses and (H,) int64 types, which are taken
+        without copies; ``labels`` may be a callable that returns them, called
+        the first time they are read. The probabilities are checked and normalised.
         """
         self = cls.__new__(cls)
-        self._init_from_arrays(np.asarray(footprint_indices, dtype=np.int64),
-                               np.asarray(footprint_offsets, dtype=np.int64), probabilities, labels, name, poses,
-                               types, None)
+        count = footprint_offsets.shape[0] - 1
+        probability_array = _normalised_probabilities(probabilities, count, "hypothesis probabilities")
+        for array in (footprint_indices, footprint_offsets, probability_array, poses, types):
+            array.setflags(write=False)
+        self._indices, self._offsets, self._probabilities = footprint_indices, footprint_offsets, probability_array
+        self._labels = labels
+        self._name, self._poses, self._types = name, poses, types
+        self._cells = None
+        self._checked_grid = grid
         return self
 
     def _init_from_arrays(self, indices, offsets, probabilities, labels, name, poses, types, grid):
@@ -194,6 +206,7 @@ class ObjectBelief:
         self._poses = pose_array
         self._types = type_array
         self._cells = None
+        self._checked_grid = grid  # the footprints are immutable: checked once per grid
 
     # -- access --------------------------------------------------------------------
     @property
@@ -210,6 +223,8 @@ class ObjectBelief:
 
     @property
     def labels(self) -> tuple:
+        if callable(self._labels):
+            self._labels = tuple(self._labels())
         return self._labels
 
     @property
@@ -265,8 +280,15 @@ class ObjectBelief:
 
     def check_grid(self, grid: VoxelGrid) -> None:
         """Raise FootprintOutOfGridError if a footprint index is not a cell of ``grid``."""
+        if self._checked_grid is not None and self._checked_grid == grid:
+            return
         where = f" of object {self._name!r}" if self._name is not None else ""
+        # Only the extremes can be out of range: checked on them, without a pass of comparisons per entry.
+        if self._indices.size and 0 <= int(self._indices.min()) and int(self._indices.max()) < grid.num_cells:
+            self._checked_grid = grid
+            return
         check_flat_indices(grid, self._indices, what=f"footprint cell index{where}", error=FootprintOutOfGridError)
+        self._checked_grid = grid
 
     def display_name(self, index: int) -> str:
         return self._name if self._name is not None else str(index)
@@ -285,7 +307,7 @@ class ObjectBelief:
         return (
             isinstance(other, ObjectBelief)
             and self._name == other._name
-            and self._labels == other._labels
+            and self.labels == other.labels
             and np.array_equal(self._indices, other._indices)
             and np.array_equal(self._offsets, other._offsets)
             and np.array_equal(self._probabilities, other._probabilities)

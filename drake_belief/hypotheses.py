@@ -10,6 +10,7 @@ by the types' shapes, not by which type happened to get luckier samples.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -46,8 +47,10 @@ def sample_poses(
         raise InvalidHypothesesError(
             f"pose covariance must be positive definite, got {np.asarray(covariance).tolist()!r}") from None
     draws = np.asarray(standard_normal, dtype=np.float64)[:count]
-    # mean + draws @ L^T, written out: no BLAS product on this hot path.
-    samples = mean_array + (draws[:, None, :] * factor[None, :, :]).sum(axis=2)
+    # mean + draws @ L^T, written out column by column: no BLAS product on this hot path.
+    samples = np.repeat(mean_array[None], draws.shape[0], axis=0)
+    for column in range(factor.shape[1]):
+        samples += draws[:, column, None] * factor[:, column]
     samples[:, 3] = wrap_angle(samples[:, 3])
     return samples
 
@@ -142,7 +145,7 @@ def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayL
     """
     probabilities, mean_array, covariance_array = _check_gaussians(spec, type_probabilities, means, covariances)
     shared_draws = rng.standard_normal((num_samples, 4))
-    index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, labels = [], [], [], [], [], []
+    index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, sampled_types = [], [], [], [], [], []
     weight_chunks = []
     for t, object_type in enumerate(spec.types):
         probability = float(probabilities[t])
@@ -157,13 +160,15 @@ def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayL
         type_chunks.append(np.full(num_samples, t, dtype=np.int64))
         pose_chunks.append(poses)
         matrix_chunks.append(X_WOs)
-        labels.extend((t, k) for k in range(num_samples))
+        sampled_types.append(t)
     offsets = np.zeros(sum(c.shape[0] for c in size_chunks) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(size_chunks), out=offsets[1:])
+    def make_labels(types=tuple(sampled_types), count=num_samples):  # (t, k), built when first read
+        return itertools.chain.from_iterable(zip(itertools.repeat(t, count), range(count)) for t in types)
+
     belief = ObjectBelief._from_trusted_flat(
-        np.concatenate(index_chunks), offsets, np.concatenate(weight_chunks), labels=labels, name=spec.name,
-        poses=np.concatenate(matrix_chunks), types=np.concatenate(type_chunks),
-    )
+        np.concatenate(index_chunks), offsets, np.concatenate(weight_chunks), make_labels, spec.name,
+        np.concatenate(matrix_chunks), np.concatenate(type_chunks), grid)
     return SampledObject(belief, np.concatenate(pose_chunks))
 
 

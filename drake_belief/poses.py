@@ -69,16 +69,30 @@ def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLik
     A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
     """
     means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
+    count = means.shape[0]
     poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
-    types = np.asarray(types).reshape(-1)
+    types = np.asarray(types).reshape(-1).astype(np.int64)
     weights = np.asarray(weights, dtype=np.float64).reshape(-1)
-    for t in range(means.shape[0]):
-        mask = types == t
-        if not np.any(mask):
-            continue
-        total = float(weights[mask].sum())
-        w = weights[mask] / total if total > 0.0 else np.full(int(mask.sum()), 1.0 / mask.sum())
-        means[t] = circular_mean_pose(poses[mask], w)
+    if poses.shape[0] == 0:
+        return means
+    inside = (types >= 0) & (types < count)
+    if not inside.all():
+        poses, types, weights = poses[inside], types[inside], weights[inside]
+    samples = np.bincount(types, minlength=count)[:count]
+    totals = np.bincount(types, weights=weights, minlength=count)[:count]
+    # A type whose samples all weigh 0: their unweighted mean (weight 1 each).
+    unweighted = (totals <= 0.0) & (samples > 0)
+    if unweighted.any():
+        weights = np.where(unweighted[types], 1.0, weights)
+        totals = np.bincount(types, weights=weights, minlength=count)[:count]
+    # Per-type weighted sums by bincount: one pass per coordinate, no BLAS products.
+    sums = [np.bincount(types, weights=weights * poses[:, a], minlength=count)[:count] for a in range(3)]
+    sin = np.bincount(types, weights=weights * np.sin(poses[:, 3]), minlength=count)[:count]
+    cos = np.bincount(types, weights=weights * np.cos(poses[:, 3]), minlength=count)[:count]
+    present = samples > 0
+    for a in range(3):
+        means[present, a] = sums[a][present] / totals[present]
+    means[present, 3] = wrap_angle(np.arctan2(sin[present] / totals[present], cos[present] / totals[present]))
     return means
 
 

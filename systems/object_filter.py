@@ -144,9 +144,10 @@ class ObjectFilter(LeafSystem):
             if not new_state.integrate(i, self._num_types[i], detection, gate=self._gate) \
                     and not self._warned_rejected:
                 self._warned_rejected = True
-                _logger.warning("ObjectFilter: rejected a detection of object %r beyond the gate (squared "
-                                "Mahalanobis distance %.3g); later rejections are only counted in the "
-                                "filter state's num_rejected", detection.object_name, self._gate)
+                _logger.warning("ObjectFilter: rejected a detection of object %r at pose %s: farther than the "
+                                "gate (squared Mahalanobis distance %.3g) from every type's Gaussian; later "
+                                "rejections are only counted in the filter state's num_rejected",
+                                detection.object_name, np.asarray(detection.pose).tolist(), self._gate)
         state.get_mutable_abstract_state(self._state_index).set_value(new_state)
 
     def _CalcObjectBelief(self, context: Context, output: AbstractValue) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import drake_belief.systems.fusion_system as fusion_system
-from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief import OccupancyGrid, VoxelGrid, fuse
 from drake_belief.footprints import box_footprint
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
@@ -251,3 +251,51 @@ def test_unconnected_object_belief_uses_the_prior():
     dut.get_input_port(1).FixValue(context, occupancy_message())
     objects = dut.get_output_port(0).Eval(context)
     np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])
+
+
+@pytest.mark.parametrize("inconsistent", [False, True])
+def test_outputs_are_exactly_the_core_posteriors_views(inconsistent):
+    occupancy = OccupancyGrid(GRID, prior=0.3)
+    occupancy.set_probabilities(np.zeros(GRID.shape) if inconsistent else np.full(GRID.shape, 0.2),
+                                np.ones(GRID.shape, dtype=bool))
+    robot = np.zeros(GRID.shape, dtype=bool)
+    robot[:8] = True
+    dut, context = make()
+    object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
+    objects, cells = evaluate(dut, context, object_belief, occupancy_message(occupancy, robot))
+    # The same computation done with the core alone, outside the system.
+    sampled = fusion_system.sample_objects(dut.objects, object_belief.type_probabilities, object_belief.means,
+                                           object_belief.covariances, GRID, 32, np.random.default_rng(0))
+    posterior = fuse([s.belief for s in sampled], occupancy, robot_cells=robot, on_inconsistent="filter")
+    assert posterior.consistent is not inconsistent and objects.consistent is not inconsistent
+    assert objects.message == cells.message == posterior.message
+    equal = np.testing.assert_array_equal
+    equal(cells.occupied, posterior.occupancy)
+    equal(cells.grid_probabilities, posterior.grid_probabilities())
+    equal(cells.observed, posterior.observed)
+    equal(cells.swept, posterior.swept)
+    equal(cells.robot_cells, robot)
+    equal(cells.object_cells[0], posterior.overlap(0).astype(np.float32))
+    equal(cells.object_type_cells[0], posterior.type_overlap(0, 2).astype(np.float32))
+    equal(objects.sample_weights[0], posterior.objects[0].probabilities)
+    equal(objects.sample_poses[0], sampled[0].poses)
+    equal(objects.sample_types[0], sampled[0].belief.types)
+    equal(objects.type_probabilities[0], np.bincount(sampled[0].belief.types,
+                                                     weights=posterior.objects[0].probabilities, minlength=2))
+    assert np.array_equal(dut.EvalFusion(context).posterior.occupancy, posterior.occupancy)
+
+
+def test_a_rigid_transform_box_part_gives_the_same_outputs_as_its_matrix():
+    from pydrake.math import RigidTransform
+
+    X = pose_to_matrix([-0.12, 0.0, 0.0, 0.0])
+    with_matrix = ObjectSpec("train", (ObjectType("two", (BoxPart(CAR), BoxPart(CAR, X))),), (1.0,))
+    with_transform = ObjectSpec("train", (ObjectType("two", (BoxPart(CAR), BoxPart(CAR, RigidTransform(X)))),),
+                                (1.0,))
+    outputs = []
+    for spec in (with_matrix, with_transform):
+        dut, context = make([spec])
+        message = ObjectBeliefMessage((spec,), [np.ones(1)], [np.array([[0.3, 0.2, 0.05, 0.0]])],
+                                      [np.diag([1e-4, 1e-4, 1e-6, 1e-3])[None]], np.ones(1, dtype=np.int64))
+        outputs.append(evaluate(dut, context, message, occupancy_message())[1].object_cells)
+    np.testing.assert_array_equal(outputs[0], outputs[1])
