@@ -33,36 +33,6 @@ def _axis_range(centre, radius, origin, resolution, count):
 
 
 @numba.njit(cache=True)
-def _merge_unique(indices, start, middle, end, scratch):
-    """Merge the sorted runs indices[start:middle] and indices[middle:end] in place, dropping duplicates.
-
-    Returns the new end of the merged run.
-    """
-    if indices[middle] > indices[middle - 1]:
-        return end  # already in order (the later box's cells all come after)
-    if indices[end - 1] < indices[start]:
-        # The later box's cells all come first: rotate the two runs.
-        later, earlier = end - middle, middle - start
-        scratch[:later] = indices[middle:end]
-        scratch[later:later + earlier] = indices[start:middle]
-        indices[start:end] = scratch[:later + earlier]
-        return end
-    a, b, m = start, middle, 0
-    while a < middle or b < end:
-        if b >= end or (a < middle and indices[a] <= indices[b]):
-            value = indices[a]
-            a += 1
-        else:
-            value = indices[b]
-            b += 1
-        if m == 0 or scratch[m - 1] != value:
-            scratch[m] = value
-            m += 1
-    indices[start:start + m] = scratch[:m]
-    return start + m
-
-
-@numba.njit(cache=True)
 def _grow(indices, size, need):
     capacity = indices.shape[0]
     if need <= capacity:
@@ -75,21 +45,20 @@ def _grow(indices, size, need):
 
 
 @numba.njit(cache=True)
-def boxes_footprints_kernel(X_WBs, halves, origin, resolution, shape):
-    """Sorted, duplicate-free flat cells of the union of P boxes at each of N poses.
+def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
+    """Sorted flat cells of one box at each of N poses.
 
-    For each box the candidates are the cells of its world AABB (widened by
+    The candidates are the cells of the box's world AABB (widened by
     TOLERANCE) and a candidate is inside when ``|R^T (c - t)| <= half + TOLERANCE``
     on every axis, in the arithmetic of ``box_footprint``. When the box's z axis
     is the world's (rotations about z only: the pose samples' case) the z test
     depends on the cell's k alone and is evaluated once per k, and the x and y
     tests once per (i, j), with the same expressions (the terms they drop are
-    products with an exact zero). Each box's cells come out in C order; a
-    later box's are merged into the pose's run without the shared cells.
+    products with an exact zero). The cells come out in C order.
 
     Args:
-        X_WBs: (P, N, 4, 4) float64 pose of box p in the world for pose n (rigid, validated).
-        halves: (P, 3) float64 half edge lengths of each box.
+        X_WBs: (N, 4, 4) float64 poses of the box in the world (rigid, validated).
+        half: (3,) float64 half edge lengths.
         origin: (3,) float64 grid origin; resolution: cell edge length.
         shape: (3,) int64 grid shape.
 
@@ -97,35 +66,27 @@ def boxes_footprints_kernel(X_WBs, halves, origin, resolution, shape):
         ``(indices, offsets)``: int64 flat C-order indices; pose n owns
         ``indices[offsets[n]:offsets[n + 1]]``.
     """
-    num_parts = X_WBs.shape[0]
-    count = X_WBs.shape[1]
+    count = X_WBs.shape[0]
     nx, ny, nz = shape[0], shape[1], shape[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
+    hx, hy, hz = half[0], half[1], half[2]
+    limit_x, limit_y, limit_z = hx + TOLERANCE, hy + TOLERANCE, hz + TOLERANCE
     offsets = np.zeros(count + 1, dtype=np.int64)
     indices = np.empty(1024, dtype=np.int64)
-    scratch = np.empty(1024, dtype=np.int64)
     size = 0
     for n in range(count):
-        start = size
-        for p in range(num_parts):
-            hx, hy, hz = halves[p, 0], halves[p, 1], halves[p, 2]
-            r00, r01, r02 = X_WBs[p, n, 0, 0], X_WBs[p, n, 0, 1], X_WBs[p, n, 0, 2]
-            r10, r11, r12 = X_WBs[p, n, 1, 0], X_WBs[p, n, 1, 1], X_WBs[p, n, 1, 2]
-            r20, r21, r22 = X_WBs[p, n, 2, 0], X_WBs[p, n, 2, 1], X_WBs[p, n, 2, 2]
-            tx, ty, tz = X_WBs[p, n, 0, 3], X_WBs[p, n, 1, 3], X_WBs[p, n, 2, 3]
-            rx = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
-            ry = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
-            rz = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
-            bi, ei = _axis_range(tx, rx, ox, resolution, nx)
-            bj, ej = _axis_range(ty, ry, oy, resolution, ny)
-            bk, ek = _axis_range(tz, rz, oz, resolution, nz)
-            if ei <= bi or ej <= bj or ek <= bk:
-                continue
+        r00, r01, r02 = X_WBs[n, 0, 0], X_WBs[n, 0, 1], X_WBs[n, 0, 2]
+        r10, r11, r12 = X_WBs[n, 1, 0], X_WBs[n, 1, 1], X_WBs[n, 1, 2]
+        r20, r21, r22 = X_WBs[n, 2, 0], X_WBs[n, 2, 1], X_WBs[n, 2, 2]
+        tx, ty, tz = X_WBs[n, 0, 3], X_WBs[n, 1, 3], X_WBs[n, 2, 3]
+        rx = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
+        ry = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
+        rz = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
+        bi, ei = _axis_range(tx, rx, ox, resolution, nx)
+        bj, ej = _axis_range(ty, ry, oy, resolution, ny)
+        bk, ek = _axis_range(tz, rz, oz, resolution, nz)
+        if ei > bi and ej > bj and ek > bk:
             indices = _grow(indices, size, size + (ei - bi) * (ej - bj) * (ek - bk))
-            if scratch.shape[0] < indices.shape[0]:
-                scratch = np.empty(indices.shape[0], dtype=np.int64)
-            part_start = size
-            limit_x, limit_y, limit_z = hx + TOLERANCE, hy + TOLERANCE, hz + TOLERANCE
             if r20 == 0.0 and r21 == 0.0 and r02 == 0.0 and r12 == 0.0:
                 # z axis along the world's: the z test on k alone, a contiguous run (dz is monotonic in k).
                 run_begin, run_end = ek, ek
@@ -160,8 +121,36 @@ def boxes_footprints_kernel(X_WBs, halves, origin, resolution, shape):
                                 continue
                             indices[size] = (i * ny + j) * nz + k
                             size += 1
-            if part_start > start and size > part_start:
-                # A later box: merge its (sorted) cells into this pose's, without the shared ones.
-                size = _merge_unique(indices, start, part_start, size, scratch)
+        offsets[n + 1] = size
+    return indices[:size].copy(), offsets
+
+
+@numba.njit(cache=True)
+def merge_footprints_kernel(indices_a, offsets_a, indices_b, offsets_b):
+    """Per pose n, the sorted union without duplicates of two footprint sets' n-th footprints."""
+    count = offsets_a.shape[0] - 1
+    offsets = np.zeros(count + 1, dtype=np.int64)
+    indices = np.empty(indices_a.shape[0] + indices_b.shape[0], dtype=np.int64)
+    size = 0
+    for n in range(count):
+        a, end_a = offsets_a[n], offsets_a[n + 1]
+        b, end_b = offsets_b[n], offsets_b[n + 1]
+        start = size
+        if a < end_a and b < end_b and indices_b[end_b - 1] < indices_a[a]:
+            # All of b first (a later box behind the first): two copies, no comparisons.
+            for e in range(b, end_b):
+                indices[size] = indices_b[e]
+                size += 1
+            b = end_b
+        while a < end_a or b < end_b:
+            if b >= end_b or (a < end_a and indices_a[a] <= indices_b[b]):
+                value = indices_a[a]
+                a += 1
+            else:
+                value = indices_b[b]
+                b += 1
+            if size == start or indices[size - 1] != value:
+                indices[size] = value
+                size += 1
         offsets[n + 1] = size
     return indices[:size].copy(), offsets

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief._voxelise import boxes_footprints_kernel
+from drake_belief._voxelise import box_footprints_kernel, merge_footprints_kernel
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError
 from drake_belief.grid import VoxelGrid
@@ -55,9 +55,12 @@ def sample_poses(
     return samples
 
 
-def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray,
+                   _cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Footprints of an object made of boxes at N poses (numba; the cells of
     :func:`drake_belief.footprints.boxes_footprint` at each pose).
+
+    Each box is voxelised on its own and the boxes' footprints are merged per pose.
 
     Args:
         grid: the voxel grid.
@@ -74,12 +77,23 @@ def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray)
     poses = np.asarray(X_WOs, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
         raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
-    if not parts:
+    result = None
+    for part in parts:
+        # A box shared by several types at the same poses (common random numbers) is voxelised once.
+        key = (tuple(part.size), part.X_OB.tobytes())
+        if _cache is not None and key in _cache:
+            footprints = _cache[key]
+        else:
+            footprints = box_footprints_kernel(
+                poses @ part.X_OB, np.asarray(part.size, dtype=np.float64) / 2.0,
+                np.asarray(grid.origin, dtype=np.float64), float(grid.resolution),
+                np.array(grid.shape, dtype=np.int64))
+            if _cache is not None:
+                _cache[key] = footprints
+        result = footprints if result is None else merge_footprints_kernel(*result, *footprints)
+    if result is None:
         return np.zeros(0, dtype=np.int64), np.zeros(poses.shape[0] + 1, dtype=np.int64)
-    X_WBs = np.stack([poses @ part.X_OB for part in parts])
-    halves = np.array([np.asarray(part.size, dtype=np.float64) / 2.0 for part in parts])
-    return boxes_footprints_kernel(X_WBs, halves, np.asarray(grid.origin, dtype=np.float64),
-                                   float(grid.resolution), np.array(grid.shape, dtype=np.int64))
+    return result
 
 
 @dataclass(frozen=True)
@@ -147,13 +161,19 @@ def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayL
     shared_draws = rng.standard_normal((num_samples, 4))
     index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, sampled_types = [], [], [], [], [], []
     weight_chunks = []
+    # Types with the same Gaussian (the filter gives every type the same Kalman steps) share their
+    # samples and, box by box, their voxelisation.
+    shared: dict[bytes, tuple[np.ndarray, np.ndarray, dict]] = {}
     for t, object_type in enumerate(spec.types):
         probability = float(probabilities[t])
         if probability <= 0.0:
             continue
-        poses = sample_poses(mean_array[t], covariance_array[t], num_samples, standard_normal=shared_draws)
-        X_WOs = pose_to_matrix(poses)
-        indices, offsets = voxelise_boxes(grid, object_type.parts, X_WOs)
+        key = mean_array[t].tobytes() + covariance_array[t].tobytes()
+        if key not in shared:
+            poses = sample_poses(mean_array[t], covariance_array[t], num_samples, standard_normal=shared_draws)
+            shared[key] = (poses, pose_to_matrix(poses), {})
+        poses, X_WOs, footprint_cache = shared[key]
+        indices, offsets = voxelise_boxes(grid, object_type.parts, X_WOs, footprint_cache)
         index_chunks.append(indices)
         size_chunks.append(np.diff(offsets))
         weight_chunks.append(np.full(num_samples, probability / num_samples))

@@ -22,30 +22,21 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, ValueProducer
 
-from drake_belief.fusion import Posterior, fuse
+from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
 from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
-from drake_belief.poses import circular_mean_pose, type_mean_poses
 from drake_belief.systems._checks import check_integer, read_input
 from drake_belief.systems.messages import (
+    FusionResult,
     ObjectBeliefMessage,
-    ObjectPosteriorMessage,
     OccupancyMessage,
-    OccupancyPosteriorMessage,
+    empty_fusion_result,
+    posterior_messages,
 )
 
 _logger = logging.getLogger(__name__)
-
-
-@dataclass
-class FusionResult:
-    """Both outputs of one fusion (the value of BeliefFusion's cache entry) and the core Posterior."""
-
-    object_posterior: ObjectPosteriorMessage
-    occupancy_posterior: OccupancyPosteriorMessage
-    posterior: Posterior | None = None
 
 
 @dataclass
@@ -54,48 +45,6 @@ class _Hypotheses:
 
     objects: list[SampledObject]
     means: list[np.ndarray]
-
-
-def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledObject], means: Sequence[np.ndarray],
-                       posterior: Posterior, robot_cells: np.ndarray) -> FusionResult:
-    """The two output messages: views of ``posterior`` (no equation is computed here)."""
-    weights = [p.probabilities for p in posterior.objects]
-    types = [s.belief.types for s in sampled]
-    counts = [len(spec.types) for spec in specs]
-    objects = ObjectPosteriorMessage(
-        names=tuple(spec.name for spec in specs),
-        type_probabilities=[np.bincount(t, weights=w, minlength=c) for t, w, c in zip(types, weights, counts)],
-        sample_poses=[s.poses for s in sampled], sample_types=types, sample_weights=weights,
-        mean_poses=[circular_mean_pose(s.poses, w) for s, w in zip(sampled, weights)],
-        consistent=posterior.consistent, message=posterior.message,
-        type_mean_poses=[type_mean_poses(s.poses, t, w, m) for s, t, w, m in zip(sampled, types, weights, means)])
-    grid = posterior.grid
-    object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
-    for i in range(len(specs)):
-        object_cells[i] = posterior.overlap(i)
-    cells = OccupancyPosteriorMessage(
-        grid=grid, occupied=posterior.occupancy, object_cells=object_cells,
-        object_type_cells=[posterior.type_overlap(i, c).astype(np.float32) for i, c in enumerate(counts)],
-        robot_cells=robot_cells, observed=posterior.observed, grid_probabilities=posterior.grid_probabilities(),
-        consistent=posterior.consistent, message=posterior.message, swept=posterior.swept)
-    return FusionResult(objects, cells, posterior)
-
-
-def empty_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> FusionResult:
-    """A placeholder of the right types (what the ports allocate)."""
-    zeros = np.zeros(grid.shape)
-    return FusionResult(
-        ObjectPosteriorMessage(
-            names=tuple(s.name for s in specs),
-            type_probabilities=[np.asarray(s.type_prior, dtype=np.float64) / np.sum(s.type_prior) for s in specs],
-            sample_poses=[np.zeros((0, 4)) for _ in specs], sample_types=[np.zeros(0, dtype=np.int64) for _ in specs],
-            sample_weights=[np.zeros(0) for _ in specs],
-            mean_poses=[np.asarray(s.initial_pose, dtype=np.float64) for s in specs]),
-        OccupancyPosteriorMessage(
-            grid=grid, occupied=zeros, object_cells=np.zeros((len(specs),) + grid.shape, dtype=np.float32),
-            object_type_cells=[np.zeros((len(s.types),) + grid.shape, dtype=np.float32) for s in specs],
-            robot_cells=np.zeros(grid.shape, dtype=bool), observed=np.zeros(grid.shape, dtype=bool),
-            grid_probabilities=zeros, swept=np.zeros(grid.shape, dtype=bool)))
 
 
 class BeliefFusion(LeafSystem):
@@ -160,7 +109,7 @@ class BeliefFusion(LeafSystem):
             "voxelised pose samples of object_belief",
             ValueProducer(allocate=lambda: AbstractValue.Make(_Hypotheses([], [])), calc=self._CalcHypotheses),
             prerequisites_of_calc={self.input_port_ticket(self._object_belief_port.get_index())})
-        placeholder = empty_result(self._specs, grid)
+        placeholder = empty_fusion_result(self._specs, grid)
         self._fusion_cache = self.DeclareCacheEntry(
             "fusion of the samples and occupancy",
             ValueProducer(allocate=lambda: AbstractValue.Make(placeholder), calc=self._CalcFusion),
@@ -234,4 +183,4 @@ class BeliefFusion(LeafSystem):
         value.set_value(posterior_messages(self._specs, hypotheses.objects, hypotheses.means, posterior, robot_cells))
 
 
-__all__ = ["BeliefFusion", "FusionResult", "empty_result", "posterior_messages"]
+__all__ = ["BeliefFusion", "FusionResult"]

@@ -11,11 +11,14 @@ and the pose helpers are defined in the core (:mod:`drake_belief.objects`,
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from drake_belief.fusion import Posterior
 from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.hypotheses import SampledObject
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.poses import (
     circular_mean_pose,
@@ -135,9 +138,61 @@ class OccupancyPosteriorMessage:
             self.swept = np.zeros(np.shape(self.observed), dtype=bool)
 
 
+@dataclass
+class FusionResult:
+    """Both outputs of one fusion (the value of BeliefFusion's cache entry) and the core Posterior."""
+
+    object_posterior: ObjectPosteriorMessage
+    occupancy_posterior: OccupancyPosteriorMessage
+    posterior: Posterior | None = None
+
+
+def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledObject], means: Sequence[np.ndarray],
+                       posterior: Posterior, robot_cells: np.ndarray) -> FusionResult:
+    """The two output messages: views of ``posterior`` (no equation is computed here)."""
+    weights = [p.probabilities for p in posterior.objects]
+    types = [s.belief.types for s in sampled]
+    counts = [len(spec.types) for spec in specs]
+    objects = ObjectPosteriorMessage(
+        names=tuple(spec.name for spec in specs),
+        type_probabilities=[np.bincount(t, weights=w, minlength=c) for t, w, c in zip(types, weights, counts)],
+        sample_poses=[s.poses for s in sampled], sample_types=types, sample_weights=weights,
+        mean_poses=[circular_mean_pose(s.poses, w) for s, w in zip(sampled, weights)],
+        consistent=posterior.consistent, message=posterior.message,
+        type_mean_poses=[type_mean_poses(s.poses, t, w, m) for s, t, w, m in zip(sampled, types, weights, means)])
+    grid = posterior.grid
+    object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
+    for i in range(len(specs)):
+        object_cells[i] = posterior.overlap(i)
+    cells = OccupancyPosteriorMessage(
+        grid=grid, occupied=posterior.occupancy, object_cells=object_cells,
+        object_type_cells=[posterior.type_overlap(i, c).astype(np.float32) for i, c in enumerate(counts)],
+        robot_cells=robot_cells, observed=posterior.observed, grid_probabilities=posterior.grid_probabilities(),
+        consistent=posterior.consistent, message=posterior.message, swept=posterior.swept)
+    return FusionResult(objects, cells, posterior)
+
+
+def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> FusionResult:
+    """A placeholder of the right types (what the ports allocate)."""
+    zeros = np.zeros(grid.shape)
+    return FusionResult(
+        ObjectPosteriorMessage(
+            names=tuple(s.name for s in specs),
+            type_probabilities=[np.asarray(s.type_prior, dtype=np.float64) / np.sum(s.type_prior) for s in specs],
+            sample_poses=[np.zeros((0, 4)) for _ in specs], sample_types=[np.zeros(0, dtype=np.int64) for _ in specs],
+            sample_weights=[np.zeros(0) for _ in specs],
+            mean_poses=[np.asarray(s.initial_pose, dtype=np.float64) for s in specs]),
+        OccupancyPosteriorMessage(
+            grid=grid, occupied=zeros, object_cells=np.zeros((len(specs),) + grid.shape, dtype=np.float32),
+            object_type_cells=[np.zeros((len(s.types),) + grid.shape, dtype=np.float32) for s in specs],
+            robot_cells=np.zeros(grid.shape, dtype=bool), observed=np.zeros(grid.shape, dtype=bool),
+            grid_probabilities=zeros, swept=np.zeros(grid.shape, dtype=bool)))
+
+
 __all__ = [
     "BoxPart",
     "Detection",
+    "FusionResult",
     "ObjectBeliefMessage",
     "ObjectPosteriorMessage",
     "ObjectSpec",
@@ -145,8 +200,10 @@ __all__ = [
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "circular_mean_pose",
+    "empty_fusion_result",
     "matrix_to_pose",
     "pose_to_matrix",
+    "posterior_messages",
     "type_mean_poses",
     "wrap_angle",
 ]
