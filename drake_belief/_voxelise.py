@@ -72,7 +72,15 @@ def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
     hx, hy, hz = half[0], half[1], half[2]
     limit_x, limit_y, limit_z = hx + TOLERANCE, hy + TOLERANCE, hz + TOLERANCE
     offsets = np.zeros(count + 1, dtype=np.int64)
-    indices = np.empty(1024, dtype=np.int64)
+    # Sized for every pose's candidates as many as the first pose's (grown if a pose needs more).
+    first = 1
+    if count > 0:
+        rx0 = abs(X_WBs[0, 0, 0]) * hx + abs(X_WBs[0, 0, 1]) * hy + abs(X_WBs[0, 0, 2]) * hz
+        ry0 = abs(X_WBs[0, 1, 0]) * hx + abs(X_WBs[0, 1, 1]) * hy + abs(X_WBs[0, 1, 2]) * hz
+        rz0 = abs(X_WBs[0, 2, 0]) * hx + abs(X_WBs[0, 2, 1]) * hy + abs(X_WBs[0, 2, 2]) * hz
+        first = (int(2.0 * rx0 / resolution) + 2) * (int(2.0 * ry0 / resolution) + 2) \
+            * (int(2.0 * rz0 / resolution) + 2)
+    indices = np.empty(max(1024, min(count * first, 1 << 24)), dtype=np.int64)
     size = 0
     for n in range(count):
         r00, r01, r02 = X_WBs[n, 0, 0], X_WBs[n, 0, 1], X_WBs[n, 0, 2]
@@ -122,7 +130,7 @@ def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
                             indices[size] = (i * ny + j) * nz + k
                             size += 1
         offsets[n + 1] = size
-    return indices[:size].copy(), offsets
+    return indices[:size], offsets
 
 
 @numba.njit(cache=True)
@@ -153,4 +161,4 @@ def merge_footprints_kernel(indices_a, offsets_a, indices_b, offsets_b):
                 indices[size] = value
                 size += 1
         offsets[n + 1] = size
-    return indices[:size].copy(), offsets
+    return indices[:size], offsets

@@ -68,38 +68,59 @@ def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLik
 
     A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
     """
+    return mean_poses(poses_xyzyaw, types, weights, fallback)[1]
+
+
+def mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike,
+               fallback: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """The weighted circular mean pose of all samples, (4,), and of each type's, (T, 4), in one pass.
+
+    The overall mean is :func:`circular_mean_pose` of all samples with the
+    weights normalised (``fallback`` averaged when every weight is 0); the
+    per-type means are :func:`type_mean_poses`.
+    """
     means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
     count = means.shape[0]
     poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
     types = np.asarray(types).reshape(-1).astype(np.int64)
     weights = np.asarray(weights, dtype=np.float64).reshape(-1)
     if poses.shape[0] == 0:
-        return means
+        return means.mean(axis=0) if count else np.zeros(4), means
     inside = (types >= 0) & (types < count)
     if not inside.all():
         poses, types, weights = poses[inside], types[inside], weights[inside]
+    sin, cos = np.sin(poses[:, 3]), np.cos(poses[:, 3])
+
+    def sums(w):
+        # Per-type weighted sums by bincount: one pass per quantity, no BLAS products.
+        return np.stack([np.bincount(types, weights=w * v, minlength=count)[:count]
+                         for v in (np.ones_like(w), poses[:, 0], poses[:, 1], poses[:, 2], sin, cos)])
+
+    per_type = sums(weights)
+    overall = per_type.sum(axis=1)
     samples = np.bincount(types, minlength=count)[:count]
-    totals = np.bincount(types, weights=weights, minlength=count)[:count]
-    # A type whose samples all weigh 0: their unweighted mean (weight 1 each).
-    unweighted = (totals <= 0.0) & (samples > 0)
-    if unweighted.any():
-        weights = np.where(unweighted[types], 1.0, weights)
-        totals = np.bincount(types, weights=weights, minlength=count)[:count]
-    # Per-type weighted sums by bincount: one pass per coordinate, no BLAS products.
-    sums = [np.bincount(types, weights=weights * poses[:, a], minlength=count)[:count] for a in range(3)]
-    sin = np.bincount(types, weights=weights * np.sin(poses[:, 3]), minlength=count)[:count]
-    cos = np.bincount(types, weights=weights * np.cos(poses[:, 3]), minlength=count)[:count]
+    unweighted = (per_type[0] <= 0.0) & (samples > 0)
+    if unweighted.any():  # a type whose samples all weigh 0: their unweighted mean
+        per_type[:, unweighted] = sums(np.where(unweighted[types], 1.0, 0.0))[:, unweighted]
     present = samples > 0
+    totals = per_type[0, present]
     for a in range(3):
-        means[present, a] = sums[a][present] / totals[present]
-    means[present, 3] = wrap_angle(np.arctan2(sin[present] / totals[present], cos[present] / totals[present]))
-    return means
+        means[present, a] = per_type[1 + a, present] / totals
+    means[present, 3] = wrap_angle(np.arctan2(per_type[4, present] / totals, per_type[5, present] / totals))
+    mean = np.empty(4)
+    if overall[0] > 0.0:
+        mean[:3] = overall[1:4] / overall[0]
+        mean[3] = wrap_angle(np.arctan2(overall[4] / overall[0], overall[5] / overall[0]))
+    else:
+        mean = circular_mean_pose(poses, np.full(poses.shape[0], 1.0 / poses.shape[0]))
+    return mean, means
 
 
 __all__ = [
     "as_matrix4",
     "circular_mean_pose",
     "matrix_to_pose",
+    "mean_poses",
     "pose_from_xyz_yaw",
     "pose_to_matrix",
     "type_mean_poses",

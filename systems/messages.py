@@ -23,6 +23,7 @@ from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.poses import (
     circular_mean_pose,
     matrix_to_pose,
+    mean_poses,
     pose_to_matrix,
     type_mean_poses,
     wrap_angle,
@@ -153,13 +154,14 @@ def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledO
     weights = [p.probabilities for p in posterior.objects]
     types = [s.belief.types for s in sampled]
     counts = [len(spec.types) for spec in specs]
+    means_of = [mean_poses(s.poses, t, w, m) for s, t, w, m in zip(sampled, types, weights, means)]
     objects = ObjectPosteriorMessage(
         names=tuple(spec.name for spec in specs),
         type_probabilities=[np.bincount(t, weights=w, minlength=c) for t, w, c in zip(types, weights, counts)],
         sample_poses=[s.poses for s in sampled], sample_types=types, sample_weights=weights,
-        mean_poses=[circular_mean_pose(s.poses, w) for s, w in zip(sampled, weights)],
+        mean_poses=[overall for overall, _ in means_of],
         consistent=posterior.consistent, message=posterior.message,
-        type_mean_poses=[type_mean_poses(s.poses, t, w, m) for s, t, w, m in zip(sampled, types, weights, means)])
+        type_mean_poses=[per_type for _, per_type in means_of])
     grid = posterior.grid
     object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
     for i in range(len(specs)):
