@@ -7,7 +7,6 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_belief.errors import InvalidSensorDataError
-from drake_belief.object_filter import kalman_update
 from drake_belief.systems import ObjectFilter
 from drake_belief.systems.messages import (
     BoxPart,
@@ -66,16 +65,6 @@ def test_one_detection_is_a_kalman_step_and_a_bayes_step():
     # Both types had the same Gaussian, so only the type likelihoods move the type probabilities.
     np.testing.assert_allclose(belief.type_probabilities[0], [0.8, 0.2])
     assert belief.num_detections.tolist() == [1]
-
-
-def test_kalman_update_wraps_the_yaw():
-    mean = np.array([0.0, 0.0, 0.0, np.pi - 0.05])
-    covariance = np.diag([1.0, 1.0, 1.0, 0.1])
-    new_mean, new_covariance, _ = kalman_update(mean, covariance, np.array([0, 0, 0, -np.pi + 0.05]),
-                                                np.diag([1.0, 1.0, 1.0, 0.1]))
-    # The measurement is 0.1 rad away across the +-pi seam: the mean moves 0.05 across it, not to 0.
-    assert abs(abs(new_mean[3]) - np.pi) < 1e-9
-    assert new_covariance[3, 3] == pytest.approx(0.05)
 
 
 def test_repeated_detections_converge_and_simulator_runs_the_periodic_update():
@@ -172,24 +161,6 @@ def gaussian_log_density(x, mean, covariance):
     difference = np.asarray(x, dtype=float) - mean
     return float(-0.5 * (difference @ np.linalg.inv(covariance) @ difference
                          + np.log(np.linalg.det(2.0 * np.pi * covariance))))
-
-
-def test_kalman_update_log_likelihood_is_the_innovation_density():
-    # Diagonal P and R: the density is a product of four 1-D Gaussians of variance P_kk + R_kk.
-    P = np.diag([0.04, 0.09, 0.01, 0.5])
-    R = np.diag([0.01, 0.02, 0.03, 0.1])
-    mean = np.array([0.1, -0.2, 0.3, np.pi - 0.1])
-    z = np.array([0.25, -0.1, 0.2, -np.pi + 0.2])  # yaw 0.3 rad away across the seam
-    _, _, log_likelihood = kalman_update(mean, P, z, R)
-    innovation = np.array([0.15, 0.1, -0.1, 0.3])
-    variances = np.diag(P) + np.diag(R)
-    expected = float(np.sum(-0.5 * innovation**2 / variances - 0.5 * np.log(2.0 * np.pi * variances)))
-    assert log_likelihood == pytest.approx(expected, rel=1e-12)
-    # And with a full covariance, against the written-out density.
-    A = np.random.default_rng(0).normal(size=(4, 4))
-    P_full = A @ A.T + np.eye(4)
-    _, _, log_likelihood = kalman_update(mean, P_full, z, R)
-    assert log_likelihood == pytest.approx(gaussian_log_density(innovation, 0.0, P_full + R), rel=1e-12)
 
 
 def test_type_update_weighs_each_types_own_gaussian():

@@ -17,6 +17,7 @@ from drake_belief.object_filter import (
     ObjectFilterState,
     initial_state,
     integrate_detection,
+    kalman_update,
     mahalanobis_squared,
     predict,
     update,
@@ -82,6 +83,41 @@ def test_update_rejects_bad_arrays_by_name():
         update(np.zeros(3), np.eye(4), np.zeros(4), np.eye(4))
     with pytest.raises(InvalidParameterError, match="dt"):
         predict(np.zeros(4), np.eye(4), np.eye(4), -1.0)
+
+
+def test_kalman_update_wraps_the_yaw():
+    mean = np.array([0.0, 0.0, 0.0, np.pi - 0.05])
+    covariance = np.diag([1.0, 1.0, 1.0, 0.1])
+    new_mean, new_covariance, _ = kalman_update(mean, covariance, np.array([0, 0, 0, -np.pi + 0.05]),
+                                                np.diag([1.0, 1.0, 1.0, 0.1]))
+    # The measurement is 0.1 rad away across the +-pi seam: the mean moves 0.05 across it, not to 0.
+    assert abs(abs(new_mean[3]) - np.pi) < 1e-9
+    assert new_covariance[3, 3] == pytest.approx(0.05)
+
+
+def gaussian_log_density(x, mean, covariance):
+    """log N(x; mean, covariance), written out (the closed form the filter's Bayes step must match)."""
+    difference = np.asarray(x, dtype=float) - mean
+    return float(-0.5 * (difference @ np.linalg.inv(covariance) @ difference
+                         + np.log(np.linalg.det(2.0 * np.pi * covariance))))
+
+
+def test_kalman_update_log_likelihood_is_the_innovation_density():
+    # Diagonal P and R: the density is a product of four 1-D Gaussians of variance P_kk + R_kk.
+    P = np.diag([0.04, 0.09, 0.01, 0.5])
+    R = np.diag([0.01, 0.02, 0.03, 0.1])
+    mean = np.array([0.1, -0.2, 0.3, np.pi - 0.1])
+    z = np.array([0.25, -0.1, 0.2, -np.pi + 0.2])  # yaw 0.3 rad away across the seam
+    _, _, log_likelihood = kalman_update(mean, P, z, R)
+    innovation = np.array([0.15, 0.1, -0.1, 0.3])
+    variances = np.diag(P) + np.diag(R)
+    expected = float(np.sum(-0.5 * innovation**2 / variances - 0.5 * np.log(2.0 * np.pi * variances)))
+    assert log_likelihood == pytest.approx(expected, rel=1e-12)
+    # And with a full covariance, against the written-out density.
+    A = np.random.default_rng(0).normal(size=(4, 4))
+    P_full = A @ A.T + np.eye(4)
+    _, _, log_likelihood = kalman_update(mean, P_full, z, R)
+    assert log_likelihood == pytest.approx(gaussian_log_density(innovation, 0.0, P_full + R), rel=1e-12)
 
 
 def spec():
