@@ -38,6 +38,7 @@ from drake_belief.grid import (
 )
 from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
+from drake_belief.planning import cells_to_boxes, collision_probability, expected_information_gain
 
 __all__ = [
     "BeliefFileError",
@@ -62,8 +63,11 @@ __all__ = [
     "VoxelGrid",
     "box_footprint",
     "boxes_footprint",
+    "cells_to_boxes",
+    "collision_probability",
     "cylinder_footprint",
     "entropy",
+    "expected_information_gain",
     "fuse",
     "load_belief",
     "logit",

@@ -1,0 +1,438 @@
+"""Planning queries on a fused belief: collision risk, information gain, boxes for planners.
+
+These answer, from a :class:`~drake_belief.fusion.Posterior`, the questions a
+motion planner asks of the belief (``docs/design.md``, "Planning with the
+belief"). A motion is represented by the set C of grid cells it sweeps.
+
+Collision probability, exact under the generative model of fusion (Sec. VI of
+the paper: the labelled-cell model behind Eqns 6, 10 and 14). Given the object
+state x, a cell in some footprint holds that object, and every other cell
+holds stuff independently with probability p_j (the grid's fusion probability,
+swept cells at the swept value). So::
+
+    P(no contact | x, w) = [no footprint of x meets C] · prod_{j in C} (1 - p_j)
+    P(no contact | z, w) = prod_groups sum_x P(x | z, w) [no footprint of x meets C] · prod_{j in C} (1 - p_j)
+
+where groups are the independently fused groups of objects (their joint is
+exact, or a set of weighted joint samples).
+
+Expected information gain of a sweep through C that reports one bit (contact
+or not) about object k: the mutual information between that bit and x_k (or
+``key(label)`` of x_k), i.e. the expected decrease of the entropy of x_k's
+posterior, in bits. After no contact, P(x_k) is proportional to
+sum over its group-mates of P(x | z, w) [no footprint meets C]; after contact, to
+P(x_k | z, w) minus that times the other factors of P(no contact).
+
+Cost: each query builds the per-hypothesis test "footprint meets C" in one
+vectorised pass over every footprint entry (a grid-sized bool mask gathered at
+``footprint_indices`` and OR-reduced over ``footprint_offsets``), then sums
+probabilities; no dense matrix products.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from drake_belief.errors import CellOutOfGridError, InvalidParameterError
+from drake_belief.grid import VoxelGrid, check_flat_indices, probability_from_log_odds
+
+ArrayLike = np.typing.ArrayLike
+
+
+# -- access to the Posterior's groups (the one place that reads its internals) ------------------
+
+@dataclass(frozen=True)
+class _GroupDistribution:
+    """The fused joint of one group of objects, in one of three forms.
+
+    Exactly one of ``joint``, ``samples`` or ``probabilities`` is set:
+
+    - ``joint``: dense normalised array over the members' hypotheses;
+    - ``samples``: (N, len(members)) hypothesis indices with ``weights`` (N,) summing to 1;
+    - ``probabilities``: a group of one, its posterior over hypotheses.
+    """
+
+    members: tuple[int, ...]
+    joint: np.ndarray | None = None
+    samples: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    probabilities: np.ndarray | None = None
+
+
+def _group_distributions(posterior) -> list[_GroupDistribution]:
+    """The joint distribution of each fused group of ``posterior``, read from its internals.
+
+    ``posterior._groups`` holds objects with ``members``, ``joint`` (dense or
+    None), ``samples`` ((N, m) or None) and optionally ``sample_weights`` ((N,)
+    or None for uniform); a group of one has neither joint nor samples.
+    """
+    result = []
+    for group in posterior._groups:
+        members = tuple(int(i) for i in group.members)
+        joint = getattr(group, "joint", None)
+        samples = getattr(group, "samples", None)
+        if joint is not None:
+            result.append(_GroupDistribution(members, joint=np.asarray(joint, dtype=np.float64)))
+        elif samples is not None:
+            samples = np.asarray(samples, dtype=np.int64).reshape(-1, len(members))
+            weights = getattr(group, "sample_weights", None)
+            if weights is None:
+                weights = np.full(samples.shape[0], 1.0 / samples.shape[0])
+            else:
+                weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+                weights = weights / weights.sum()
+            result.append(_GroupDistribution(members, samples=samples, weights=weights))
+        else:
+            if len(members) != 1:
+                raise ValueError(f"fused group {members} has neither a joint nor samples")
+            result.append(_GroupDistribution(members, probabilities=posterior.objects[members[0]].probabilities))
+    return result
+
+
+# -- input checks ---------------------------------------------------------------------------------
+
+def flat_cells(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
+    """Sorted unique flat indices of ``cells``: a bool mask of ``grid.shape`` or integer flat indices.
+
+    Raises:
+        InvalidParameterError: a mask of the wrong shape, or an array that is
+            neither bool nor integer (the message names the shape or dtype).
+        CellOutOfGridError: a flat index outside the grid (named in the message).
+    """
+    array = np.asarray(cells)
+    if array.dtype == np.bool_:
+        if array.shape != grid.shape:
+            raise InvalidParameterError(
+                f"{name} as a bool mask must have the grid's shape {grid.shape}, got shape {array.shape}"
+            )
+        return np.flatnonzero(array)
+    if array.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if not np.issubdtype(array.dtype, np.integer):
+        raise InvalidParameterError(
+            f"{name} must be a bool mask of shape {grid.shape} or integer flat cell indices, got dtype {array.dtype}"
+        )
+    flat = check_flat_indices(grid, array, what=f"{name} flat index", error=CellOutOfGridError)
+    return np.unique(flat)
+
+
+def _cell_mask(grid: VoxelGrid, flat: np.ndarray) -> np.ndarray:
+    mask = np.zeros(grid.num_cells, dtype=bool)
+    mask[flat] = True
+    return mask
+
+
+def cell_probabilities(occupancy, flat: np.ndarray) -> np.ndarray:
+    """The fusion probabilities p_j of the given flat cells (swept cells at the swept value).
+
+    The same numbers as ``occupancy.fusion_probabilities().reshape(-1)[flat]``,
+    computed for these cells only.
+    """
+    values = probability_from_log_odds(np.asarray(occupancy.log_odds).reshape(-1)[flat])
+    swept = np.asarray(occupancy.swept).reshape(-1)[flat]
+    values[swept] = occupancy.swept_occupancy
+    return values
+
+
+def _check_object(posterior, index) -> int:
+    count = len(posterior.objects)
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < count:
+        raise InvalidParameterError(f"object index {index!r} is out of range for {count} fused objects")
+    return int(index)
+
+
+# -- the queries ----------------------------------------------------------------------------------
+
+def footprints_meet(belief, cell_mask: np.ndarray) -> np.ndarray:
+    """Bool (H,): does hypothesis h's footprint hold a cell of ``cell_mask`` (flat bool of num_cells).
+
+    One gather over every footprint entry and one OR-reduction per hypothesis.
+    """
+    result = np.zeros(belief.num_hypotheses, dtype=bool)
+    indices = belief.footprint_indices
+    if indices.shape[0] == 0:
+        return result
+    hit = cell_mask[indices]
+    starts = belief.footprint_offsets[:-1]
+    nonempty = starts < belief.footprint_offsets[1:]
+    # reduceat of a slice [a, a) returns entry a, so only non-empty slices are reduced.
+    result[nonempty] = np.logical_or.reduceat(hit, starts[nonempty])
+    return result
+
+
+class _Evaluation:
+    """The pieces both queries share, for one posterior and one cell set."""
+
+    def __init__(self, posterior, flat: np.ndarray):
+        self.groups = _group_distributions(posterior)
+        grid = posterior.grid
+        mask = _cell_mask(grid, flat)
+        self.miss = [~footprints_meet(p.belief, mask) for p in posterior.objects]
+        p = cell_probabilities(posterior._snapshot, flat)
+        self.cells_free = float(np.prod(1.0 - p)) if p.size else 1.0  # prod_{j in C} (1 - p_j)
+        self.group_free = [self._group_free(g) for g in self.groups]
+
+    def _group_free(self, group: _GroupDistribution) -> float:
+        """sum_x P_g(x) [no member's footprint meets C]."""
+        if group.probabilities is not None:
+            return float(np.sum(group.probabilities, where=self.miss[group.members[0]]))
+        if group.joint is not None:
+            return float(group.joint[np.ix_(*[self.miss[i] for i in group.members])].sum())
+        return float(np.sum(group.weights, where=self._sample_free(group)))
+
+    def _sample_free(self, group: _GroupDistribution) -> np.ndarray:
+        free = np.ones(group.samples.shape[0], dtype=bool)
+        for a, i in enumerate(group.members):
+            free &= self.miss[i][group.samples[:, a]]
+        return free
+
+    def probability_free(self) -> float:
+        return self.cells_free * math.prod(self.group_free)
+
+    def object_terms(self, index: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """(P(x_k), sum over group-mates of P(x) [none meets C], the other groups' and cells' factor)."""
+        g = next(n for n, group in enumerate(self.groups) if index in group.members)
+        group = self.groups[g]
+        others = self.cells_free * math.prod(f for n, f in enumerate(self.group_free) if n != g)
+        if group.probabilities is not None:
+            marginal = group.probabilities
+            return marginal, np.where(self.miss[index], marginal, 0.0), others
+        axis = group.members.index(index)
+        if group.joint is not None:
+            joint = group.joint
+            marginal = joint.sum(axis=tuple(a for a in range(joint.ndim) if a != axis))
+            selection = [self.miss[i] if a != axis else np.ones(joint.shape[a], dtype=bool)
+                         for a, i in enumerate(group.members)]
+            free = joint[np.ix_(*selection)]
+            free_marginal = free.sum(axis=tuple(a for a in range(joint.ndim) if a != axis))
+            return marginal, np.where(self.miss[index], free_marginal, 0.0), others
+        count = self.miss[index].shape[0]
+        column = group.samples[:, axis]
+        marginal = np.bincount(column, weights=group.weights, minlength=count)
+        free = self._sample_free(group)
+        free_marginal = np.bincount(column[free], weights=group.weights[free], minlength=count)
+        return marginal, free_marginal, others
+
+
+def collision_probability(posterior, cells: ArrayLike) -> float:
+    """P(some cell of ``cells`` holds an object or stuff | z, w), exact under the model.
+
+    P(no collision) = prod over fused groups of sum_x P(x | z, w) [no footprint
+    of x meets C], times prod over the cells of (1 - p_j), with p_j the grid's
+    fusion probability (swept cells at the swept value); see the module
+    docstring. Sampled groups use their (weighted) joint samples.
+
+    Args:
+        posterior: a :class:`~drake_belief.fusion.Posterior` from ``fuse``.
+        cells: a bool mask of ``grid.shape``, or integer flat cell indices (a
+            motion's swept cells); duplicates count once.
+
+    Returns:
+        The probability, in [0, 1]; 0 for an empty set.
+
+    Raises:
+        InvalidParameterError: a mask of the wrong shape or dtype.
+        CellOutOfGridError: a flat index outside the grid.
+    """
+    flat = flat_cells(posterior.grid, cells)
+    if flat.size == 0:
+        return 0.0
+    return min(1.0, max(0.0, 1.0 - _Evaluation(posterior, flat).probability_free()))
+
+
+_KEY_CACHE: collections.OrderedDict = collections.OrderedDict()
+_KEY_CACHE_SIZE = 16
+
+
+def _key_classes(labels: tuple, key: Callable[[Hashable], Hashable] | None, name: str) -> tuple[np.ndarray, int]:
+    """(class index per hypothesis, number of classes) for ``key`` over ``labels``.
+
+    Cached per (labels tuple, key function) so a planner that asks many cell
+    sets of one posterior calls ``key`` once per label. The cache holds the
+    labels and the key, so their ids are not reused while cached.
+    """
+    if key is None:
+        return np.arange(len(labels)), len(labels)
+    cache_key = (id(labels), id(key))
+    hit = _KEY_CACHE.get(cache_key)
+    if hit is not None and hit[0] is labels and hit[1] is key:
+        _KEY_CACHE.move_to_end(cache_key)
+        return hit[2], hit[3]
+    classes: dict = {}
+    index = np.empty(len(labels), dtype=np.int64)
+    for h, label in enumerate(labels):
+        try:
+            value = key(label)
+            index[h] = classes.setdefault(value, len(classes))
+        except Exception as error:  # a key that fails on a label is a bad argument
+            raise InvalidParameterError(
+                f"key failed on label {label!r} of hypothesis {h} of {name}: {type(error).__name__}: {error}"
+            ) from error
+    index.setflags(write=False)
+    _KEY_CACHE[cache_key] = (labels, key, index, len(classes))
+    if len(_KEY_CACHE) > _KEY_CACHE_SIZE:
+        _KEY_CACHE.popitem(last=False)
+    return index, len(classes)
+
+
+def _entropy_bits(probabilities: np.ndarray) -> float:
+    values = probabilities[probabilities > 0]
+    return float(-(values * np.log2(values)).sum()) if values.size else 0.0
+
+
+def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
+                              key: Callable[[Hashable], Hashable] | None = None) -> float:
+    """Expected decrease, in bits, of the entropy of one object's posterior after sweeping ``cells``.
+
+    The sweep reports one bit, contact (some cell of ``cells`` occupied) or no
+    contact. The gain is the mutual information between that bit and object
+    ``object``'s hypothesis, or ``key(label)`` of it when ``key`` is given (for
+    example ``key=lambda label: label[0]`` for its type)::
+
+        P(x_k, no contact) = sum over group-mates of P(x | z, w) [no footprint meets C] · R
+        P(x_k, contact)    = P(x_k | z, w) - P(x_k, no contact)
+        gain = H(Y) - P(no contact) H(Y | no contact) - P(contact) H(Y | contact)
+
+    with R the product of the other groups' no-contact sums and of
+    prod_{j in C} (1 - p_j), and Y = x_k or key(x_k). Both outcomes come from
+    the same joint as :func:`collision_probability`, so a group-mate pushed
+    around by the outcome is accounted for.
+
+    Args:
+        posterior: a :class:`~drake_belief.fusion.Posterior`.
+        cells: a bool mask of ``grid.shape`` or integer flat cell indices.
+        object: index of the object (into the list given to ``fuse``).
+        key: None (over hypotheses) or a function of a hypothesis label
+            returning a hashable value; it is called once per label (and
+            cached for the same labels and function).
+
+    Returns:
+        The gain in bits, >= 0; 0 for an empty set.
+
+    Raises:
+        InvalidParameterError: a bad mask, an object index out of range, or a
+            ``key`` that raises on some label (the label is named).
+        CellOutOfGridError: a flat index outside the grid.
+    """
+    flat = flat_cells(posterior.grid, cells)
+    index = _check_object(posterior, object)
+    classes, count = _key_classes(posterior.objects[index].labels, key, f"object {index}")
+    if flat.size == 0:
+        return 0.0
+    marginal, free_marginal, others = _Evaluation(posterior, flat).object_terms(index)
+    joint_free = np.bincount(classes, weights=free_marginal * others, minlength=count)
+    prior = np.bincount(classes, weights=marginal, minlength=count)
+    joint_contact = np.maximum(prior - joint_free, 0.0)
+    p_free = float(joint_free.sum())
+    p_contact = float(joint_contact.sum())
+    # I(Y; O) = H(Y) + H(O) - H(Y, O), each from the joint table of (class, outcome).
+    gain = (_entropy_bits(prior) + _entropy_bits(np.array([p_free, p_contact]))
+            - _entropy_bits(np.concatenate([joint_free, joint_contact])))
+    return max(0.0, gain)
+
+
+# -- boxes for planners ---------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _greedy_boxes(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """(N, 2, 3) int index boxes [begin, end) covering ``mask`` exactly, disjoint (greedy, C order)."""
+    nx, ny, nz = mask.shape
+    left = mask.copy()
+    boxes = np.empty((max(1, int(mask.sum())), 2, 3), dtype=np.int64)
+    count = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not left[i, j, k]:
+                    continue
+                k2 = k + 1
+                while k2 < nz and left[i, j, k2]:
+                    k2 += 1
+                j2 = j + 1
+                while j2 < ny:
+                    full = True
+                    for kk in range(k, k2):
+                        if not left[i, j2, kk]:
+                            full = False
+                            break
+                    if not full:
+                        break
+                    j2 += 1
+                i2 = i + 1
+                while i2 < nx:
+                    full = True
+                    for jj in range(j, j2):
+                        for kk in range(k, k2):
+                            if not left[i2, jj, kk]:
+                                full = False
+                                break
+                        if not full:
+                            break
+                    if not full:
+                        break
+                    i2 += 1
+                for ii in range(i, i2):
+                    for jj in range(j, j2):
+                        for kk in range(k, k2):
+                            left[ii, jj, kk] = False
+                boxes[count, 0, 0], boxes[count, 0, 1], boxes[count, 0, 2] = i, j, k
+                boxes[count, 1, 0], boxes[count, 1, 1], boxes[count, 1, 2] = i2, j2, k2
+                count += 1
+    return boxes[:count]
+
+
+def cells_to_index_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
+    """(N, 2, 3) int64 cell-index boxes ``[begin, end)`` that :func:`cells_to_boxes` returns in metres."""
+    if not isinstance(grid, VoxelGrid):
+        raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+    array = np.asarray(mask)
+    if array.shape != grid.shape:
+        raise InvalidParameterError(f"mask must have the grid's shape {grid.shape}, got shape {array.shape}")
+    if array.dtype != np.bool_:
+        raise InvalidParameterError(f"mask must be a bool array, got dtype {array.dtype}")
+    if not array.any():
+        return np.zeros((0, 2, 3), dtype=np.int64)
+    return _greedy_boxes(np.ascontiguousarray(array))
+
+
+def cells_to_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
+    """Merge a cell mask into few axis-aligned boxes: disjoint, their union exactly the masked cells.
+
+    Greedy maximal boxes: cells are visited in C order (x, then y, then z
+    fastest); each cell not yet covered starts a box that grows as far as it
+    can along z, then y, then x over uncovered masked cells. Linear in the
+    number of cells (compiled).
+
+    On a table-top posterior, the box count N against the number of cells is
+    printed by ``benchmarks/planning_queries.py``.
+
+    Args:
+        grid: the voxel grid.
+        mask: bool array of ``grid.shape``.
+
+    Returns:
+        (N, 2, 3) float array: ``boxes[n, 0]`` the lower and ``boxes[n, 1]`` the
+        upper corner of box n in the world frame.
+
+    Raises:
+        InvalidParameterError: a mask of the wrong shape or not bool (the message names it).
+    """
+    index_boxes = cells_to_index_boxes(grid, mask)
+    return grid.origin + index_boxes.astype(np.float64) * grid.resolution
+
+
+__all__ = [
+    "cell_probabilities",
+    "cells_to_boxes",
+    "cells_to_index_boxes",
+    "collision_probability",
+    "expected_information_gain",
+    "flat_cells",
+    "footprints_meet",
+]
