@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import collections
 import math
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -167,60 +167,101 @@ def footprints_meet(belief, cell_mask: np.ndarray) -> np.ndarray:
 
 
 class _Evaluation:
-    """The pieces both queries share, for one posterior and one cell set."""
+    """The pieces both queries share, for one posterior and one cell set.
 
-    def __init__(self, posterior, flat: np.ndarray):
+    ``free[i][h]`` is the factor that object i in state h contributes to
+    P(no contact | x): [footprint misses C], or, for an ignored object,
+    1 / prod_{j in J(h) and C} (1 - p_j) (its cells hold it, not stuff).
+    """
+
+    def __init__(self, posterior, flat: np.ndarray, ignore: frozenset = frozenset()):
         self.groups = _group_distributions(posterior)
         grid = posterior.grid
-        mask = _cell_mask(grid, flat)
-        self.miss = [~footprints_meet(p.belief, mask) for p in posterior.objects]
         p = cell_probabilities(posterior._snapshot, flat)
+        mask = _cell_mask(grid, flat)
+        self.free = []
+        for i, object_posterior in enumerate(posterior.objects):
+            belief = object_posterior.belief
+            if i in ignore:
+                # p_j = 1 would make the factor infinite (and the cells' product 0); such a
+                # cell is taken as 1 - 1e-12 here, so the answer stays finite.
+                log_free = np.zeros(grid.num_cells)
+                log_free[flat] = -np.log1p(-np.minimum(p, 1.0 - 1e-12))
+                self.free.append(np.exp(_sum_over_footprints(belief, log_free)))
+            else:
+                self.free.append((~footprints_meet(belief, mask)).astype(np.float64))
+        if ignore:
+            p = np.minimum(p, 1.0 - 1e-12)
         self.cells_free = float(np.prod(1.0 - p)) if p.size else 1.0  # prod_{j in C} (1 - p_j)
         self.group_free = [self._group_free(g) for g in self.groups]
 
-    def _group_free(self, group: _GroupDistribution) -> float:
-        """sum_x P_g(x) [no member's footprint meets C]."""
-        if group.probabilities is not None:
-            return float(np.sum(group.probabilities, where=self.miss[group.members[0]]))
-        if group.joint is not None:
-            return float(group.joint[np.ix_(*[self.miss[i] for i in group.members])].sum())
-        return float(np.sum(group.weights, where=self._sample_free(group)))
-
-    def _sample_free(self, group: _GroupDistribution) -> np.ndarray:
-        free = np.ones(group.samples.shape[0], dtype=bool)
+    def _joint_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
+        """joint · prod over members (but ``keep``) of their factors, on the states with non-zero factor."""
+        joint = group.joint
+        selection = [np.flatnonzero(self.free[i]) if a != keep else np.arange(joint.shape[a])
+                     for a, i in enumerate(group.members)]
+        values = joint[np.ix_(*selection)]
         for a, i in enumerate(group.members):
-            free &= self.miss[i][group.samples[:, a]]
+            if a != keep:
+                shape = [1] * joint.ndim
+                shape[a] = selection[a].shape[0]
+                factor = self.free[i][selection[a]]
+                if not np.all(factor == 1.0):
+                    values = values * factor.reshape(shape)
+        return values
+
+    def _sample_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
+        free = np.ones(group.samples.shape[0])
+        for a, i in enumerate(group.members):
+            if a != keep:
+                free *= self.free[i][group.samples[:, a]]
         return free
+
+    def _group_free(self, group: _GroupDistribution) -> float:
+        """sum_x P_g(x) prod over members of their no-contact factors."""
+        if group.probabilities is not None:
+            return float(np.dot(group.probabilities, self.free[group.members[0]]))
+        if group.joint is not None:
+            return float(self._joint_free(group).sum())
+        return float(np.dot(group.weights, self._sample_free(group)))
 
     def probability_free(self) -> float:
         return self.cells_free * math.prod(self.group_free)
 
     def object_terms(self, index: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """(P(x_k), sum over group-mates of P(x) [none meets C], the other groups' and cells' factor)."""
+        """(P(x_k), sum over group-mates of P(x) · factors, the other groups' and cells' factor)."""
         g = next(n for n, group in enumerate(self.groups) if index in group.members)
         group = self.groups[g]
         others = self.cells_free * math.prod(f for n, f in enumerate(self.group_free) if n != g)
         if group.probabilities is not None:
             marginal = group.probabilities
-            return marginal, np.where(self.miss[index], marginal, 0.0), others
+            return marginal, marginal * self.free[index], others
         axis = group.members.index(index)
         if group.joint is not None:
             joint = group.joint
-            marginal = joint.sum(axis=tuple(a for a in range(joint.ndim) if a != axis))
-            selection = [self.miss[i] if a != axis else np.ones(joint.shape[a], dtype=bool)
-                         for a, i in enumerate(group.members)]
-            free = joint[np.ix_(*selection)]
-            free_marginal = free.sum(axis=tuple(a for a in range(joint.ndim) if a != axis))
-            return marginal, np.where(self.miss[index], free_marginal, 0.0), others
-        count = self.miss[index].shape[0]
+            other_axes = tuple(a for a in range(joint.ndim) if a != axis)
+            marginal = joint.sum(axis=other_axes)
+            free_marginal = self._joint_free(group, keep=axis).sum(axis=other_axes)
+            return marginal, free_marginal * self.free[index], others
+        count = self.free[index].shape[0]
         column = group.samples[:, axis]
         marginal = np.bincount(column, weights=group.weights, minlength=count)
-        free = self._sample_free(group)
-        free_marginal = np.bincount(column[free], weights=group.weights[free], minlength=count)
+        free_marginal = np.bincount(column, weights=group.weights * self._sample_free(group), minlength=count)
         return marginal, free_marginal, others
 
 
-def collision_probability(posterior, cells: ArrayLike) -> float:
+def _sum_over_footprints(belief, values: np.ndarray) -> np.ndarray:
+    """(H,) sum over each hypothesis's footprint of ``values`` (flat, per cell)."""
+    result = np.zeros(belief.num_hypotheses)
+    if belief.footprint_indices.shape[0] == 0:
+        return result
+    starts = belief.footprint_offsets[:-1]
+    nonempty = starts < belief.footprint_offsets[1:]
+    result[nonempty] = np.add.reduceat(values[belief.footprint_indices], starts[nonempty])
+    return result
+
+
+def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = ()) -> float:
     """P(some cell of ``cells`` holds an object or stuff | z, w), exact under the model.
 
     P(no collision) = prod over fused groups of sum_x P(x | z, w) [no footprint
@@ -232,18 +273,24 @@ def collision_probability(posterior, cells: ArrayLike) -> float:
         posterior: a :class:`~drake_belief.fusion.Posterior` from ``fuse``.
         cells: a bool mask of ``grid.shape``, or integer flat cell indices (a
             motion's swept cells); duplicates count once.
+        ignore_objects: indices of objects that do not count: the probability
+            of meeting anything else (their cells then hold them, not stuff:
+            each of their states h contributes 1 / prod_{j in J(h) and C} (1 - p_j)).
+            Used to ask the risk of a sweep that means to find such an object.
 
     Returns:
         The probability, in [0, 1]; 0 for an empty set.
 
     Raises:
-        InvalidParameterError: a mask of the wrong shape or dtype.
+        InvalidParameterError: a mask of the wrong shape or dtype, an ignored
+            object index out of range.
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)
+    ignore = frozenset(_check_object(posterior, i) for i in ignore_objects)
     if flat.size == 0:
         return 0.0
-    return min(1.0, max(0.0, 1.0 - _Evaluation(posterior, flat).probability_free()))
+    return min(1.0, max(0.0, 1.0 - _Evaluation(posterior, flat, ignore).probability_free()))
 
 
 _KEY_CACHE: collections.OrderedDict = collections.OrderedDict()

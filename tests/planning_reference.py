@@ -14,7 +14,7 @@ import itertools
 import numpy as np
 
 
-def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, keys=None):
+def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, keys=None, ignore=()):
     """Exact P(contact) and, per object, P(key(x_i), contact) by enumeration.
 
     Args:
@@ -23,6 +23,7 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
         p: (C,) grid probabilities (in [0, 1)); psi: the prior.
         cells: the swept cell set (a set of flat indices).
         keys: per object, the class of each hypothesis (default: the hypothesis).
+        ignore: objects whose labels do not count as contact.
 
     Returns:
         dict with 'contact' (P(contact)), 'tables' (per object an array
@@ -70,7 +71,7 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
                     weight *= 1 - psi
             if weight == 0.0:
                 continue
-            contact = any(label[j] is not None or stuff[j] for j in cells)
+            contact = any((label[j] is not None and label[j] not in ignore) or stuff[j] for j in cells)
             total += weight
             contact_weight += weight if contact else 0.0
             for i, h in enumerate(x):

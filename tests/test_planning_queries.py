@@ -91,6 +91,24 @@ def test_queries_match_brute_force(seed, objects):
                        - by_type["gains"][i]) < 1e-9
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_collision_ignoring_an_object_matches_brute_force(seed):
+    rng = np.random.default_rng(900 + seed)
+    objects = 1 + seed % 2
+    grid, occupancy, beliefs = random_world(rng, 6, objects)
+    posterior = fuse(beliefs, occupancy)
+    p = occupancy.fusion_probabilities().reshape(-1)
+    footprints = [[set(f.tolist()) for f in b.footprints] for b in beliefs]
+    for _ in range(3):
+        cells = random_cells(rng, grid)
+        for ignore in [(0,), tuple(range(objects))]:
+            expected = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p,
+                                         occupancy.effective_prior, set(cells.tolist()), ignore=ignore)
+            assert abs(collision_probability(posterior, cells, ignore_objects=ignore) - expected["contact"]) < 1e-9
+    with pytest.raises(InvalidParameterError, match="object index 5"):
+        collision_probability(posterior, [0], ignore_objects=[5])
+
+
 def test_the_two_references_agree():
     """The sweep reference enumerates the same model as fusion's reference."""
     rng = np.random.default_rng(3)

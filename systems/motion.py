@@ -1,0 +1,333 @@
+"""The grid cells a robot motion sweeps, and those wholly inside the robot along it, by Drake's queries.
+
+A motion is a joint trajectory (a pydrake ``Trajectory``, or a sequence of
+configurations joined by straight lines in joint space). Two cell sets matter
+to planning with the belief (``docs/design.md``, "Planning with the belief"):
+
+- **touched** cells, which the robot's collision geometry may meet at some
+  instant: a cell counts when its centre is within (sqrt(3)/2)·res (+ the
+  sampling slack below) of the geometry, so any cell the geometry reaches into
+  counts (conservative). These are the cells whose contents a motion risks
+  hitting (:func:`drake_belief.collision_probability`);
+- **inside** cells, wholly inside the robot at some sampled instant (centre at
+  signed distance <= -(sqrt(3)/2)·res, as ``cells_inside``): the evidence
+  that an executed, contact-free motion gives (Sec. VI-C of the paper).
+
+**Sampling so that no cell is skipped.** A point p of a body moves, under a
+revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k) <= |q̇_k| · L_k,
+where L_k bounds the distance from joint k's origin to any collision-geometry
+point outboard of it. L_k is configuration independent: it is computed down
+the kinematic tree with the triangle inequality from the fixed joint-frame
+offsets and each geometry's bounding sphere (its OBB's centre and
+half-diagonal); a prismatic joint moves points at |q̇_k|. Between two samples
+every geometry point therefore travels at most d = sum_k L_k |Δq_k| (the joint
+path length between the samples; exact for straight joint-space segments,
+and the samples include every break time of a piecewise trajectory).
+Intervals are bisected until d <= ``max_step`` (default res / 2); then any
+point reached between two samples lies within d/2 of its position at one of
+them, so querying at the samples with the threshold (sqrt(3)/2)·res + d/2
+finds every touched cell.
+
+Each sample queries only cells in the geometries' bounding boxes that no
+earlier sample has already found, with ``points_within_distance`` (Drake's
+``ComputeSignedDistanceToPoint`` behind a Lipschitz block hierarchy; the
+answer equals a query per cell centre).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.trajectories import PiecewisePolynomial, Trajectory
+
+from drake_belief.errors import InvalidParameterError
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
+
+_SQRT3_2 = np.sqrt(3.0) / 2.0
+
+
+@dataclass(frozen=True)
+class MotionCells:
+    """The cells of one motion.
+
+    Attributes:
+        touched: bool array of ``grid.shape``: cells the robot's geometry may meet
+            at some instant (conservative, see the module docstring).
+        inside: bool array of ``grid.shape``: cells wholly inside the robot at some sample.
+        times: (S,) the sample times (for a sequence of configurations: their
+            index, fractional between them).
+        configurations: (S, n) the sampled joint positions.
+        max_displacement: the bound d on any geometry point's travel between two samples (m).
+        threshold: the distance used for ``touched`` ((sqrt(3)/2)·res + d/2).
+    """
+
+    touched: np.ndarray
+    inside: np.ndarray
+    times: np.ndarray
+    configurations: np.ndarray
+    max_displacement: float
+    threshold: float
+
+
+def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
+                        ) -> np.ndarray:
+    """(plant.num_positions(),) L_k: a geometry point moves at most L_k per unit of position k.
+
+    Revolute joints: the largest distance from the joint's origin to any
+    collision-geometry point outboard of it (configuration independent, by the
+    triangle inequality down the tree). Prismatic joints: 1. Positions of
+    other model instances: 0 (they are not the robot's and do not move it).
+
+    Raises:
+        InvalidParameterError: a robot joint that is neither revolute,
+            prismatic nor weld (for example a floating base), named in the message.
+    """
+    instances = {int(i) for i in robot_model_instances}
+    children: dict[int, list] = {}
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        children.setdefault(int(joint.parent_body().index()), []).append(joint)
+
+    def travel(joint) -> float:
+        if joint.type_name() != "prismatic":
+            return 0.0
+        limits = np.concatenate([joint.position_lower_limits(), joint.position_upper_limits()])
+        if not np.all(np.isfinite(limits)):
+            raise InvalidParameterError(f"prismatic joint {joint.name()!r} has unbounded limits {limits.tolist()}")
+        return float(np.max(np.abs(limits)))
+
+    def reach(body, point: np.ndarray) -> float:
+        """Largest distance from ``point`` (in ``body``'s frame) to any collision point on or outboard of body."""
+        best = 0.0
+        for geometry_id in plant.GetCollisionGeometriesForBody(body):
+            obb = inspector.GetObbInGeometryFrame(geometry_id)
+            X_BG = inspector.GetPoseInFrame(geometry_id)
+            if obb is None:
+                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
+            centre = X_BG.multiply(obb.pose().translation())
+            best = max(best, float(np.linalg.norm(centre - point) + np.linalg.norm(obb.half_width())))
+        for joint in children.get(int(body.index()), []):
+            p_BF = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            best = max(best, float(np.linalg.norm(p_BF - point)) + travel(joint) + reach(joint.child_body(), p_CM))
+        return best
+
+    bounds = np.zeros(plant.num_positions())
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        if joint.num_positions() == 0:
+            continue
+        if int(joint.model_instance()) not in instances:
+            continue
+        kind = joint.type_name()
+        start = joint.position_start()
+        if kind == "revolute":
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            bounds[start] = reach(joint.child_body(), p_CM)
+        elif kind == "prismatic":
+            bounds[start] = 1.0
+        else:
+            raise InvalidParameterError(
+                f"joint {joint.name()!r} of type {kind!r}: only revolute and prismatic robot joints are supported"
+            )
+    return bounds
+
+
+class RobotCellQuery:
+    """Answers "which cells does the robot touch / fill" at configurations and along motions.
+
+    Args:
+        diagram: a Diagram holding ``plant`` and ``scene_graph`` with the
+            plant's geometry poses connected (for example a
+            ``RobotDiagram`` from ``RobotDiagramBuilder``, whose own plant and
+            scene graph are used when those are not given).
+        robot_model_instances: the robot's model instances.
+        grid: the voxel grid.
+        plant, scene_graph: the diagram's plant and scene graph (default:
+            ``diagram.plant()`` and ``diagram.scene_graph()``).
+        max_step: the largest travel of any geometry point between two samples
+            (m); default half a cell.
+
+    Raises:
+        InvalidParameterError: a non-positive ``max_step``, or an unsupported robot joint.
+        ValueError: a model instance that is not in the plant.
+    """
+
+    def __init__(self, diagram, robot_model_instances: Sequence[ModelInstanceIndex], grid: VoxelGrid, *,
+                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None):
+        if not isinstance(grid, VoxelGrid):
+            raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+        self._plant = plant if plant is not None else diagram.plant()
+        self._scene_graph = scene_graph if scene_graph is not None else diagram.scene_graph()
+        self._grid = grid
+        self._instances = list(robot_model_instances)
+        self._ids = robot_geometry_ids(self._plant, self._instances)
+        step = 0.5 * grid.resolution if max_step is None else float(max_step)
+        if not np.isfinite(step) or step <= 0.0:
+            raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
+        self._max_step = step
+        self._context = diagram.CreateDefaultContext()
+        self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
+        self._scene_graph_context = self._scene_graph.GetMyContextFromRoot(self._context)
+        inspector = self._scene_graph.model_inspector()
+        self._bounds = displacement_bounds(self._plant, inspector, self._instances)
+
+    @property
+    def grid(self) -> VoxelGrid:
+        return self._grid
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self._plant
+
+    @property
+    def displacement_bounds(self) -> np.ndarray:
+        """L_k of :func:`displacement_bounds` (m per unit of each position)."""
+        return self._bounds
+
+    def _check_configurations(self, values, name: str) -> np.ndarray:
+        try:
+            array = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"{name} must be numbers, got {values!r}") from None
+        if array.ndim == 1:
+            array = array.reshape(1, -1)
+        n = self._plant.num_positions()
+        if array.ndim != 2 or array.shape[1] != n:
+            raise InvalidParameterError(
+                f"{name} must hold configurations of the plant's {n} positions, got shape {np.shape(values)}"
+            )
+        if not np.all(np.isfinite(array)):
+            raise InvalidParameterError(f"{name} must be finite")
+        return array
+
+    def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
+        """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
+        n = self._plant.num_positions()
+        if isinstance(motion, Trajectory):
+            if motion.rows() != n or motion.cols() != 1:
+                raise InvalidParameterError(
+                    f"the trajectory has size {motion.rows()}x{motion.cols()}; the plant has {n} positions"
+                )
+            start, end = motion.start_time(), motion.end_time()
+            times = [start, end]
+            if isinstance(motion, PiecewisePolynomial):
+                times += list(motion.get_segment_times())
+            times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
+
+            def evaluate(t):
+                return np.column_stack([motion.value(float(s)).reshape(-1) for s in t]).T
+
+            q = evaluate(times)
+            for _ in range(40):
+                step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(0)
+                long = np.flatnonzero(step > self._max_step)
+                if long.size == 0:
+                    break
+                # Split each long interval into as many pieces as its bound asks for, then check again.
+                pieces = np.ceil(step[long] / self._max_step).astype(int)
+                new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
+                                            for i, m in zip(long, pieces)])
+                times = np.union1d(times, new_times)
+                q = evaluate(times)
+            step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(1)
+            return times, q, float(step.max(initial=0.0))
+        knots = self._check_configurations(motion, "configurations")
+        if knots.shape[0] == 1:
+            return np.zeros(1), knots, 0.0
+        steps = np.abs(np.diff(knots, axis=0)) @ self._bounds
+        pieces = np.maximum(1, np.ceil(steps / self._max_step).astype(int))
+        times = [np.zeros(1)]
+        configurations = [knots[:1]]
+        for i, m in enumerate(pieces):
+            fraction = np.arange(1, m + 1) / m
+            times.append(i + fraction)
+            configurations.append(knots[i] + fraction[:, None] * (knots[i + 1] - knots[i]))
+        return np.concatenate(times), np.concatenate(configurations), float(np.max(steps / pieces))
+
+    def _query_object(self, q: np.ndarray):
+        self._plant.SetPositions(self._plant_context, q)
+        return self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
+
+    def _candidates(self, lower, upper, margin, exclude):
+        grid = self._grid
+        mask = np.zeros(grid.shape, dtype=bool)
+        for g in range(lower.shape[0]):
+            begin, end = grid.index_range_of_box(lower[g] - margin, upper[g] + margin)
+            if np.all(end > begin):
+                mask[begin[0]:end[0], begin[1]:end[1], begin[2]:end[2]] = True
+        mask &= ~exclude
+        return np.argwhere(mask)
+
+    def _add_cells(self, query_object, snapshot, found, distance, margin):
+        ijk = self._candidates(snapshot.lower, snapshot.upper, margin, found)
+        if ijk.shape[0]:
+            near = points_within_distance(query_object, self._ids, self._grid.cell_center(ijk), distance,
+                                          snapshot=snapshot)
+            found[tuple(ijk[near].T)] = True
+
+    def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
+        (q_checked,) = self._check_configurations(q, "q")
+        touched = np.zeros(self._grid.shape, dtype=bool)
+        inside = np.zeros(self._grid.shape, dtype=bool)
+        self._accumulate(q_checked, touched, inside, _SQRT3_2 * self._grid.resolution if threshold is None
+                         else float(threshold))
+        return touched, inside
+
+    def _accumulate(self, q, touched, inside, threshold):
+        if not self._ids:
+            return
+        query_object = self._query_object(q)
+        snapshot = geometry_snapshot(query_object, self._ids)
+        self._add_cells(query_object, snapshot, touched, threshold, threshold)
+        self._add_cells(query_object, snapshot, inside, -_SQRT3_2 * self._grid.resolution, 0.0)
+
+    def motion_cells(self, motion) -> MotionCells:
+        """The touched and inside cells of a motion (a ``Trajectory`` or a sequence of configurations).
+
+        Raises:
+            InvalidParameterError: a trajectory or configurations whose size differs
+                from the plant's positions (the size is named), or non-finite values.
+        """
+        times, configurations, displacement = self.sample(motion)
+        threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
+        touched = np.zeros(self._grid.shape, dtype=bool)
+        inside = np.zeros(self._grid.shape, dtype=bool)
+        for q in configurations:
+            self._accumulate(q, touched, inside, threshold)
+        for array in (touched, inside, times, configurations):
+            array.setflags(write=False)
+        return MotionCells(touched, inside, times, configurations, displacement, threshold)
+
+
+def motion_collision_probability(posterior, query: RobotCellQuery, motion, *, current=None,
+                                 ignore_objects: Sequence[int] = ()) -> float:
+    """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
+
+    The robot's current cells (touched at ``current``, by default the motion's
+    first configuration) are taken out: the robot is there now, so the grid's
+    evidence there is of the robot.
+
+    Args:
+        posterior: a fused :class:`~drake_belief.fusion.Posterior` on ``query.grid``.
+        query: the :class:`RobotCellQuery` of the robot.
+        motion: a ``Trajectory`` or a sequence of configurations.
+        current: the robot's current configuration (default: the motion's start).
+        ignore_objects: objects whose own footprints do not count as collisions
+            (see :func:`drake_belief.planning.collision_probability`).
+    """
+    from drake_belief.planning import collision_probability
+
+    cells = query.motion_cells(motion)
+    start = cells.configurations[0] if current is None else current
+    own, _ = query.cells_at(start)
+    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore_objects)
+
+
+__all__ = ["MotionCells", "RobotCellQuery", "displacement_bounds", "motion_collision_probability"]
