@@ -176,6 +176,18 @@ class RobotCellQuery:
         self._scene_graph_context = self._scene_graph.GetMyContextFromRoot(self._context)
         inspector = self._scene_graph.model_inspector()
         self._bounds = displacement_bounds(self._plant, inspector, self._instances)
+        # A bounding sphere per robot geometry, in its body's frame: a cheap test of "near the grid".
+        bodies, centres, radii = [], [], []
+        for geometry_id in self._ids:
+            obb = inspector.GetObbInGeometryFrame(geometry_id)
+            if obb is None:
+                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
+            bodies.append(int(self._plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id)).index()))
+            centres.append(inspector.GetPoseInFrame(geometry_id).multiply(obb.pose().translation()))
+            radii.append(float(np.linalg.norm(obb.half_width())))
+        self._sphere_bodies = bodies
+        self._sphere_centres_B = np.array(centres).reshape(-1, 3)
+        self._sphere_radii = np.array(radii)
 
     @property
     def grid(self) -> VoxelGrid:
@@ -250,26 +262,32 @@ class RobotCellQuery:
             configurations.append(knots[i] + fraction[:, None] * (knots[i + 1] - knots[i]))
         return np.concatenate(times), np.concatenate(configurations), float(np.max(steps / pieces))
 
-    def _query_object(self, q: np.ndarray):
+    def _set_positions(self, q: np.ndarray) -> None:
         self._plant.SetPositions(self._plant_context, q)
-        return self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
 
-    def _candidates(self, lower, upper, margin, exclude):
+    def _geometry_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (G, 3) and radii (G,) of spheres bounding each robot geometry, now."""
+        poses = self._plant.get_body_poses_output_port().Eval(self._plant_context)
+        rotations = np.array([poses[b].rotation().matrix() for b in self._sphere_bodies])
+        translations = np.array([poses[b].translation() for b in self._sphere_bodies])
+        centres = np.einsum("gij,gj->gi", rotations, self._sphere_centres_B) + translations
+        return centres, self._sphere_radii
+
+    def _candidates(self, lower, upper, exclude):
+        """(K, 3) indices of cells whose centres lie in some box [lower_g, upper_g], not in ``exclude``."""
         grid = self._grid
+        shape = np.array(grid.shape)
+        # grid.index_range_of_box, for every box at once.
+        begin = np.clip(np.ceil((lower - grid.origin) / grid.resolution - 0.5 - 1e-9), 0, shape).astype(np.int64)
+        end = np.clip(np.floor((upper - grid.origin) / grid.resolution - 0.5 + 1e-9) + 1, 0, shape).astype(np.int64)
+        boxes = np.flatnonzero(np.all(end > begin, axis=1))
+        if boxes.size == 0:
+            return np.zeros((0, 3), dtype=np.int64)
         mask = np.zeros(grid.shape, dtype=bool)
-        for g in range(lower.shape[0]):
-            begin, end = grid.index_range_of_box(lower[g] - margin, upper[g] + margin)
-            if np.all(end > begin):
-                mask[begin[0]:end[0], begin[1]:end[1], begin[2]:end[2]] = True
+        for g in boxes:
+            mask[begin[g, 0]:end[g, 0], begin[g, 1]:end[g, 1], begin[g, 2]:end[g, 2]] = True
         mask &= ~exclude
         return np.argwhere(mask)
-
-    def _add_cells(self, query_object, snapshot, found, distance, margin):
-        ijk = self._candidates(snapshot.lower, snapshot.upper, margin, found)
-        if ijk.shape[0]:
-            near = points_within_distance(query_object, self._ids, self._grid.cell_center(ijk), distance,
-                                          snapshot=snapshot)
-            found[tuple(ijk[near].T)] = True
 
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
@@ -283,10 +301,23 @@ class RobotCellQuery:
     def _accumulate(self, q, touched, inside, threshold):
         if not self._ids:
             return
-        query_object = self._query_object(q)
+        self._set_positions(q)
+        centres, radii = self._geometry_spheres()
+        reach = (radii + threshold)[:, None]
+        touch_candidates = self._candidates(centres - reach, centres + reach, touched)
+        if touch_candidates.shape[0] == 0:
+            return  # nothing of the robot is near the grid's remaining cells
+        query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
         snapshot = geometry_snapshot(query_object, self._ids)
-        self._add_cells(query_object, snapshot, touched, threshold, threshold)
-        self._add_cells(query_object, snapshot, inside, -_SQRT3_2 * self._grid.resolution, 0.0)
+        near = points_within_distance(query_object, self._ids, self._grid.cell_center(touch_candidates), threshold,
+                                      snapshot=snapshot)
+        touched[tuple(touch_candidates[near].T)] = True
+        depth = _SQRT3_2 * self._grid.resolution
+        inside_candidates = self._candidates(snapshot.lower + depth, snapshot.upper - depth, inside)
+        if inside_candidates.shape[0]:
+            deep = points_within_distance(query_object, self._ids, self._grid.cell_center(inside_candidates), -depth,
+                                          snapshot=snapshot)
+            inside[tuple(inside_candidates[deep].T)] = True
 
     def motion_cells(self, motion) -> MotionCells:
         """The touched and inside cells of a motion (a ``Trajectory`` or a sequence of configurations).

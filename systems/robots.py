@@ -107,10 +107,24 @@ def AddPanda(
             no visual geometry.
         weld_to_world: weld ``panda_link0`` to the world at the origin.
 
+    The collision pair panda_link1 / panda_link3, which overlaps at the home
+    pose in ``panda_collision.urdf``, is filtered.
+
     Returns:
         The new model instance.
     """
     text = panda_urdf_text(visuals=visuals, model_name=model_name)
+    # panda_collision.urdf's link1 and link3 collision shapes overlap by 4.4 cm at the home pose, so
+    # a SceneGraphCollisionChecker reports the arm in self-collision there: that pair is filtered
+    # here, with Drake's URDF collision filter groups.
+    drake = "http://drake.mit.edu"
+    ElementTree.register_namespace("drake", drake)
+    root = ElementTree.fromstring(text)
+    group = ElementTree.SubElement(root, f"{{{drake}}}collision_filter_group", name="panda_link1_link3")
+    for link in ("panda_link1", "panda_link3"):
+        ElementTree.SubElement(group, f"{{{drake}}}member", link=link)
+    ElementTree.SubElement(group, f"{{{drake}}}ignored_collision_filter_group", name="panda_link1_link3")
+    text = ElementTree.tostring(root, encoding="unicode")
     (instance,) = Parser(plant).AddModelsFromString(text, "urdf")
     if weld_to_world:
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance))

@@ -1,0 +1,440 @@
+"""Planning with the fused belief in Drake: obstacles for Drake's planners, and the sweep that settles a question.
+
+Two bridges (``docs/design.md``, "Planning with the belief"):
+
+- **Belief obstacles.** :func:`belief_obstacle_mask` takes the cells whose fused
+  occupancy is at least a threshold (optionally counting unobserved cells as
+  occupied); :func:`drake_belief.cells_to_boxes` merges them into few boxes;
+  :func:`BuildBeliefPlanningModel` registers those boxes as collision geometry
+  in a planning plant built with ``RobotDiagramBuilder`` *before*
+  ``Finalize``, and returns a ``SceneGraphCollisionChecker`` on it. The same
+  plant serves ``KinematicTrajectoryOptimization`` with
+  ``MinimumDistanceLowerBoundConstraint``, ``IrisZo`` and GCS.
+
+  Costs measured with pydrake 1.51 and the Panda (2-core machine): adding
+  shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
+  collision filters on every add (``AddCollisionShapes`` of 200 boxes took
+  0.8 s, of 1,000 boxes 167 s), while registering 1,000 boxes in a plant
+  before ``Finalize`` took 0.8 s plus 1.0 s for the checker, 5,000 boxes 32 s
+  plus 51 s. Hence boxes, registered before ``Finalize``; keep their number in
+  the hundreds (a table-top posterior gives tens to a few hundred, see
+  ``benchmarks/planning_queries.py``).
+
+- **The disambiguating sweep.** :func:`plan_disambiguating_sweep` finds where
+  an object's hypotheses disagree (cells covered under some values of ``key``
+  and not others, weighted by the posterior), proposes straight hand passes
+  through that region (inverse kinematics to waypoints along each pass, a
+  piecewise-linear joint trajectory), rejects those whose collision
+  probability with anything but that object exceeds a threshold (or that
+  touch the object where its hypotheses agree, or collide with the
+  environment), and ranks the rest by expected information gain per second
+  of motion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import Box, ProximityProperties, Rgba
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.solvers import Solve
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
+from drake_belief.grid import VoxelGrid
+from drake_belief.planning import (
+    _check_object,
+    _key_classes,
+    cells_to_boxes,
+    collision_probability,
+    expected_information_gain,
+)
+from drake_belief.systems.motion import RobotCellQuery
+
+
+def _check_threshold(value, name: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InvalidProbabilityError(f"{name} must be a number in [0, 1], got {value!r}") from None
+    if not 0.0 <= number <= 1.0:  # also NaN
+        raise InvalidProbabilityError(f"{name} must lie in [0, 1], got {value!r}")
+    return number
+
+
+def belief_obstacle_mask(posterior, threshold: float = 0.5, *, unobserved_occupied: bool = False) -> np.ndarray:
+    """Bool mask of ``grid.shape``: fused occupancy P(m_j occupied | z, w) >= ``threshold``.
+
+    Args:
+        posterior: a fused :class:`~drake_belief.fusion.Posterior`.
+        threshold: in [0, 1].
+        unobserved_occupied: also count cells never observed (nor swept) as
+            occupied, as a cautious planner would.
+
+    Raises:
+        InvalidProbabilityError: a threshold outside [0, 1] (named in the message).
+    """
+    value = _check_threshold(threshold, "threshold")
+    mask = np.asarray(posterior.occupancy) >= value
+    if unobserved_occupied:
+        snapshot = posterior._snapshot
+        mask = mask | ~(np.asarray(snapshot.observed) | np.asarray(snapshot.swept))
+    return mask
+
+
+def AddBoxObstacles(plant: MultibodyPlant, boxes: np.ndarray, *, name: str = "belief_box",
+                    color: Sequence[float] | None = (0.9, 0.3, 0.2, 0.4)) -> list:
+    """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world) as collision geometry
+    on the world body of a plant that is not finalised yet. Returns their geometry ids.
+
+    Raises:
+        InvalidParameterError: boxes not of shape (N, 2, 3), with an upper corner not above its lower.
+        RuntimeError: (Drake) the plant is finalised or has no SceneGraph.
+    """
+    array = np.asarray(boxes, dtype=np.float64)
+    if array.ndim != 3 or array.shape[1:] != (2, 3):
+        raise InvalidParameterError(f"boxes must have shape (N, 2, 3), got {array.shape}")
+    size = array[:, 1] - array[:, 0]
+    if np.any(~(size > 0)):
+        raise InvalidParameterError(f"box {int(np.argmax(~np.all(size > 0, axis=1)))} has a non-positive size")
+    world = plant.world_body()
+    ids = []
+    for n, (lower, upper) in enumerate(array):
+        X_WB = RigidTransform(0.5 * (lower + upper))
+        shape = Box(*(upper - lower))
+        ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
+        if color is not None:
+            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", Rgba(*color))
+    return ids
+
+
+@dataclass
+class BeliefPlanningModel:
+    """A planning plant with the belief's obstacles, and a collision checker on it.
+
+    Attributes:
+        checker: a ``SceneGraphCollisionChecker``; ``checker.model()`` is the
+            ``RobotDiagram`` (plant and scene graph), ``checker.plant()`` its plant.
+        robot_model_instances: the robot's model instances in that plant.
+        boxes: (N, 2, 3) the obstacle boxes registered (world frame).
+    """
+
+    checker: SceneGraphCollisionChecker
+    robot_model_instances: list[ModelInstanceIndex]
+    boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+
+    @property
+    def diagram(self):
+        return self.checker.model()
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self.checker.plant()
+
+
+def BuildBeliefPlanningModel(
+    add_robot: Callable[[MultibodyPlant], Sequence[ModelInstanceIndex]],
+    *,
+    grid: VoxelGrid | None = None,
+    mask: np.ndarray | None = None,
+    boxes: np.ndarray | None = None,
+    add_environment: Callable[[MultibodyPlant], None] | None = None,
+    edge_step_size: float = 0.05,
+    env_collision_padding: float = 0.0,
+) -> BeliefPlanningModel:
+    """Builds a planning plant (``RobotDiagramBuilder``) with belief boxes registered before ``Finalize``.
+
+    Give either ``grid`` and ``mask`` (cells to avoid, merged with
+    :func:`~drake_belief.cells_to_boxes`) or ``boxes``. See the module
+    docstring for what it costs (about 1.8 s for 1,000 boxes with the Panda).
+
+    Args:
+        add_robot: adds the robot to the plant and returns its model instances
+            (for example ``lambda plant: [AddPanda(plant, visuals="none")]``).
+        grid, mask: the belief's grid and a bool mask of cells to avoid.
+        boxes: (N, 2, 3) boxes instead of a mask.
+        add_environment: adds known fixed geometry (a table...) to the plant.
+        edge_step_size, env_collision_padding: the checker's parameters.
+    """
+    if boxes is None:
+        if grid is None or mask is None:
+            raise InvalidParameterError("give grid and mask, or boxes")
+        boxes = cells_to_boxes(grid, mask)
+    builder = RobotDiagramBuilder(0.0)
+    plant = builder.plant()
+    instances = list(add_robot(plant))
+    if add_environment is not None:
+        add_environment(plant)
+    AddBoxObstacles(plant, boxes)
+    plant.Finalize()
+    diagram = builder.Build()
+    checker = SceneGraphCollisionChecker(model=diagram, robot_model_instances=instances,
+                                         edge_step_size=edge_step_size, env_collision_padding=env_collision_padding)
+    return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
+
+
+# -- the sweep that settles the question ----------------------------------------------------------
+
+def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] | None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``."""
+    index = _check_object(posterior, object)
+    object_posterior = posterior.objects[index]
+    classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
+    belief = object_posterior.belief
+    cells = posterior.grid.num_cells
+    probabilities = np.asarray(object_posterior.probabilities)
+    class_probability = np.bincount(classes, weights=probabilities, minlength=count)
+    entry_class = np.repeat(classes, belief.footprint_sizes)
+    entry_weight = np.repeat(probabilities, belief.footprint_sizes)
+    coverage = np.bincount(entry_class * cells + belief.footprint_indices, weights=entry_weight,
+                           minlength=count * cells).reshape(count, cells)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coverage = np.where(class_probability[:, None] > 0, coverage / class_probability[:, None], 0.0)
+    return class_probability, coverage
+
+
+def disagreement_map(posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> np.ndarray:
+    """Array of ``grid.shape``: d_j = sum_y P(y) |P(j covered | y) - P(j covered)|.
+
+    Large where a cell is covered under some values of ``key`` and not others
+    (weighted by the posterior); 0 where every value agrees.
+    """
+    class_probability, coverage = class_coverage(posterior, object, key)
+    mean = (class_probability[:, None] * coverage).sum(axis=0)
+    values = (class_probability[:, None] * np.abs(coverage - mean[None, :])).sum(axis=0)
+    return values.reshape(posterior.grid.shape)
+
+
+@dataclass
+class SweepCandidate:
+    """One candidate pass and what was computed for it.
+
+    Attributes:
+        axis: 0 (along x) or 1 (along y).
+        offset: the pass's fixed horizontal coordinate across ``axis`` (m).
+        height: the hand frame's height (m).
+        waypoints: (K, 3) hand positions of the pass.
+        trajectory: the joint trajectory, or None when IK failed.
+        duration: seconds of motion (without the initial hold).
+        risk: collision probability with anything but the object.
+        known_contact: collision probability within the cells that every value
+            of ``key`` covers (touching the object where it certainly is).
+        gain: expected information gain (bits) of the cells wholly inside the robot.
+        gain_per_second: gain / duration.
+        rejected: why it was rejected, or None.
+    """
+
+    axis: int
+    offset: float
+    height: float
+    waypoints: np.ndarray
+    trajectory: PiecewisePolynomial | None = None
+    duration: float = float("nan")
+    risk: float = float("nan")
+    known_contact: float = float("nan")
+    gain: float = 0.0
+    gain_per_second: float = 0.0
+    rejected: str | None = None
+
+
+@dataclass
+class SweepPlan:
+    """The result of :func:`plan_disambiguating_sweep`.
+
+    Attributes:
+        trajectory: the chosen joint trajectory (None when every candidate was rejected).
+        chosen: index of the chosen candidate in ``candidates`` (or None).
+        candidates: every candidate with its figures.
+        disagreement: the disagreement map it planned through.
+    """
+
+    trajectory: PiecewisePolynomial | None
+    chosen: int | None
+    candidates: list[SweepCandidate]
+    disagreement: np.ndarray
+
+    @property
+    def best(self) -> SweepCandidate | None:
+        return None if self.chosen is None else self.candidates[self.chosen]
+
+
+def _hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e-3):
+    ik = InverseKinematics(plant, context)
+    target = np.asarray(position, dtype=float)
+    ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)
+    ik.AddOrientationConstraint(hand_frame, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
+    program = ik.get_mutable_prog()
+    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())
+    program.SetInitialGuess(ik.q(), q_guess)
+    result = Solve(program)
+    return result.GetSolution(ik.q()) if result.is_success() else None
+
+
+def plan_disambiguating_sweep(
+    posterior,
+    query: RobotCellQuery,
+    start: Sequence[float],
+    *,
+    object: int = 0,
+    key: Callable[[Hashable], Hashable] | None = None,
+    hand_frame: str = "panda_hand",
+    R_WHand: RotationMatrix | None = None,
+    hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05),
+    num_offsets: int = 2,
+    axes: Sequence[int] = (0, 1),
+    margin: float = 0.06,
+    waypoint_spacing: float = 0.05,
+    approach_height: float = 0.3,
+    hand_speed: float = 0.2,
+    move_time: float = 1.0,
+    start_time: float = 0.0,
+    risk_threshold: float = 0.05,
+    checker: SceneGraphCollisionChecker | None = None,
+) -> SweepPlan:
+    """Plans a hand pass that best tells the values of ``key`` of one object apart.
+
+    1. The disagreement map (:func:`disagreement_map`); its region is the cells
+       at >= 1/4 of its maximum.
+    2. Candidates: for each axis in ``axes``, the ``num_offsets`` cross
+       positions where the region's disagreement sums highest, and for each
+       hand height (the region's top plus ``hand_height_offsets``, for a hand
+       pointing down whose inside reaches that far below its frame), a straight
+       pass over the region's extent (+ ``margin``) with waypoints
+       ``waypoint_spacing`` apart. The trajectory: hold ``start`` until
+       ``start_time``, move above the first waypoint at ``approach_height``
+       (``move_time``), lower, pass at ``hand_speed``, lift, and return to
+       ``start``, piecewise linear in joint space between IK solutions.
+    3. Figures per candidate, from its motion cells (:class:`RobotCellQuery`):
+       ``risk``, collision probability of its touched cells (minus the robot's
+       cells at ``start``) with anything except the object
+       (``ignore_objects``); ``known_contact``, collision probability within
+       cells that every key value covers with probability >= 1/2; ``gain``,
+       :func:`~drake_belief.expected_information_gain` of its inside cells
+       (the evidence a contact-free pass gives).
+    4. Rejected: IK failure, ``risk`` or ``known_contact`` above
+       ``risk_threshold``, a sampled configuration in collision (with
+       ``checker``), or no gain. The rest are ranked by gain per second.
+
+    Args:
+        posterior: the fused belief (on ``query.grid``).
+        query: the robot's :class:`RobotCellQuery` (its plant is used for IK).
+        start: the robot's current configuration.
+        object, key: the object and the question (for example its type: ``key=lambda label: label[0]``).
+        R_WHand: the hand's orientation during the pass (default: pointing
+            down, fingers along y).
+        checker: optional collision checker of the environment (same plant
+            positions) to reject passes that hit known geometry.
+
+    Returns:
+        A :class:`SweepPlan`.
+
+    Raises:
+        InvalidProbabilityError: a risk threshold outside [0, 1].
+        InvalidParameterError: a bad object index or start configuration, a failing key.
+    """
+    threshold = _check_threshold(risk_threshold, "risk_threshold")
+    index = _check_object(posterior, object)
+    plant = query.plant
+    (q_start,) = query._check_configurations(start, "start")
+    grid = query.grid
+    if R_WHand is None:
+        R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
+    disagreement = disagreement_map(posterior, index, key)
+    class_probability, coverage = class_coverage(posterior, index, key)
+    agreed = (coverage[class_probability > 0].min(axis=0) >= 0.5).reshape(grid.shape)
+    candidates: list[SweepCandidate] = []
+    peak = float(disagreement.max())
+    if peak <= 0.0:
+        return SweepPlan(None, None, candidates, disagreement)
+    region = disagreement >= 0.25 * peak
+    ijk = np.argwhere(region)
+    centres = grid.cell_center(ijk)
+    half = 0.5 * grid.resolution
+    lower, upper = centres.min(axis=0) - half, centres.max(axis=0) + half
+    weights = disagreement[region]
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(hand_frame)
+    for axis in axes:
+        across = 1 - axis
+        profile = np.bincount(ijk[:, across], weights=weights)
+        best_rows = np.argsort(profile)[::-1][:num_offsets]
+        for row in best_rows:
+            offset = float(grid.origin[across] + (row + 0.5) * grid.resolution)
+            for dz in hand_height_offsets:
+                height = float(upper[2] + dz)
+                along = np.arange(lower[axis] - margin, upper[axis] + margin + 1e-9, waypoint_spacing)
+                waypoints = np.zeros((along.shape[0], 3))
+                waypoints[:, axis] = along
+                waypoints[:, across] = offset
+                waypoints[:, 2] = height
+                candidate = SweepCandidate(axis, offset, height, waypoints)
+                candidates.append(candidate)
+                _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed, plant, context, frame,
+                                    R_WHand, approach_height, hand_speed, move_time, start_time, threshold, checker)
+    ranked = [n for n, c in enumerate(candidates) if c.rejected is None]
+    if not ranked:
+        return SweepPlan(None, None, candidates, disagreement)
+    chosen = max(ranked, key=lambda n: candidates[n].gain_per_second)
+    return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement)
+
+
+def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed, plant, context, frame, R_WHand,
+                        approach_height, hand_speed, move_time, start_time, threshold, checker):
+    waypoints = candidate.waypoints
+    above_first = waypoints[0].copy()
+    above_first[2] = approach_height
+    above_last = waypoints[-1].copy()
+    above_last[2] = approach_height
+    knots, q = [], q_start
+    for position in [above_first, *waypoints, above_last]:
+        q = _hand_ik(plant, context, frame, R_WHand, position, q)
+        if q is None:
+            candidate.rejected = f"no IK solution with the hand at {tuple(np.round(position, 3))}"
+            return
+        knots.append(q)
+    lower_time = max(0.25, (approach_height - waypoints[0, 2]) / (2 * hand_speed))
+    pass_time = max(0.25, np.linalg.norm(waypoints[-1] - waypoints[0]) / hand_speed)
+    times = [0.0, start_time, start_time + move_time, start_time + move_time + lower_time]
+    times += list(times[-1] + pass_time * np.linspace(0, 1, len(waypoints))[1:])
+    times += [times[-1] + lower_time, times[-1] + lower_time + move_time]
+    configurations = [q_start, q_start, *knots, q_start]
+    if start_time <= 0.0:
+        times, configurations = times[1:], configurations[1:]
+    trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(configurations))
+    candidate.trajectory = trajectory
+    candidate.duration = float(times[-1] - max(start_time, 0.0))
+    cells = query.motion_cells(trajectory)
+    own, _ = query.cells_at(q_start)
+    touched = cells.touched & ~own
+    candidate.risk = collision_probability(posterior, touched, ignore_objects=[index])
+    candidate.known_contact = collision_probability(posterior, touched & agreed)
+    candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key)
+    candidate.gain_per_second = candidate.gain / candidate.duration
+    if candidate.risk > threshold:
+        candidate.rejected = f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}"
+    elif candidate.known_contact > threshold:
+        candidate.rejected = f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})"
+    elif checker is not None and not all(checker.CheckConfigsCollisionFree(list(cells.configurations))):
+        candidate.rejected = "a sampled configuration collides with the environment"
+    elif candidate.gain <= 0.0:
+        candidate.rejected = "no information gain"
+
+
+__all__ = [
+    "AddBoxObstacles",
+    "BeliefPlanningModel",
+    "BuildBeliefPlanningModel",
+    "SweepCandidate",
+    "SweepPlan",
+    "belief_obstacle_mask",
+    "class_coverage",
+    "disagreement_map",
+    "plan_disambiguating_sweep",
+]
