@@ -174,11 +174,16 @@ class _Evaluation:
     1 / prod_{j in J(h) and C} (1 - p_j) (its cells hold it, not stuff).
     """
 
-    def __init__(self, posterior, flat: np.ndarray, ignore: frozenset = frozenset()):
+    def __init__(self, posterior, flat: np.ndarray, ignore: frozenset = frozenset(),
+                 stuff_flat: np.ndarray | None = None):
         self.groups = _group_distributions(posterior)
         grid = posterior.grid
-        p = cell_probabilities(posterior._snapshot, flat)
         mask = _cell_mask(grid, flat)
+        if stuff_flat is not None:
+            stuff_flat = flat[_cell_mask(grid, stuff_flat)[flat]]  # stuff counts in these cells of C only
+        else:
+            stuff_flat = flat
+        p = cell_probabilities(posterior._snapshot, stuff_flat)
         self.free = []
         for i, object_posterior in enumerate(posterior.objects):
             belief = object_posterior.belief
@@ -186,7 +191,7 @@ class _Evaluation:
                 # p_j = 1 would make the factor infinite (and the cells' product 0); such a
                 # cell is taken as 1 - 1e-12 here, so the answer stays finite.
                 log_free = np.zeros(grid.num_cells)
-                log_free[flat] = -np.log1p(-np.minimum(p, 1.0 - 1e-12))
+                log_free[stuff_flat] = -np.log1p(-np.minimum(p, 1.0 - 1e-12))
                 self.free.append(np.exp(_sum_over_footprints(belief, log_free)))
             else:
                 self.free.append((~footprints_meet(belief, mask)).astype(np.float64))
@@ -261,7 +266,8 @@ def _sum_over_footprints(belief, values: np.ndarray) -> np.ndarray:
     return result
 
 
-def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = ()) -> float:
+def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = (),
+                          stuff_cells: ArrayLike | None = None) -> float:
     """P(some cell of ``cells`` holds an object or stuff | z, w), exact under the model.
 
     P(no collision) = prod over fused groups of sum_x P(x | z, w) [no footprint
@@ -277,6 +283,13 @@ def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequen
             of meeting anything else (their cells then hold them, not stuff:
             each of their states h contributes 1 / prod_{j in J(h) and C} (1 - p_j)).
             Used to ask the risk of a sweep that means to find such an object.
+        stuff_cells: if given (mask or flat indices), stuff counts only in
+            these cells of ``cells`` (objects still count in all of ``cells``):
+            P(an object meets ``cells`` or stuff is in ``cells`` and
+            ``stuff_cells``). A planner's reading of the grid (for example only
+            cells seen occupied), since hundreds of cells at OctoMap's clamped
+            free value (0.12) make contact with stuff all but certain under the
+            independent-cell model.
 
     Returns:
         The probability, in [0, 1]; 0 for an empty set.
@@ -288,9 +301,10 @@ def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequen
     """
     flat = flat_cells(posterior.grid, cells)
     ignore = frozenset(_check_object(posterior, i) for i in ignore_objects)
+    stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     if flat.size == 0:
         return 0.0
-    return min(1.0, max(0.0, 1.0 - _Evaluation(posterior, flat, ignore).probability_free()))
+    return min(1.0, max(0.0, 1.0 - _Evaluation(posterior, flat, ignore, stuff).probability_free()))
 
 
 _KEY_CACHE: collections.OrderedDict = collections.OrderedDict()
@@ -334,7 +348,8 @@ def _entropy_bits(probabilities: np.ndarray) -> float:
 
 
 def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
-                              key: Callable[[Hashable], Hashable] | None = None) -> float:
+                              key: Callable[[Hashable], Hashable] | None = None, *,
+                              stuff_cells: ArrayLike | None = None) -> float:
     """Expected decrease, in bits, of the entropy of one object's posterior after sweeping ``cells``.
 
     The sweep reports one bit, contact (some cell of ``cells`` occupied) or no
@@ -358,6 +373,8 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
         key: None (over hypotheses) or a function of a hypothesis label
             returning a hashable value; it is called once per label (and
             cached for the same labels and function).
+        stuff_cells: as for :func:`collision_probability`: stuff makes contact
+            only in these cells of ``cells``.
 
     Returns:
         The gain in bits, >= 0; 0 for an empty set.
@@ -368,11 +385,12 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)
+    stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     index = _check_object(posterior, object)
     classes, count = _key_classes(posterior.objects[index].labels, key, f"object {index}")
     if flat.size == 0:
         return 0.0
-    marginal, free_marginal, others = _Evaluation(posterior, flat).object_terms(index)
+    marginal, free_marginal, others = _Evaluation(posterior, flat, stuff_flat=stuff).object_terms(index)
     joint_free = np.bincount(classes, weights=free_marginal * others, minlength=count)
     prior = np.bincount(classes, weights=marginal, minlength=count)
     joint_contact = np.maximum(prior - joint_free, 0.0)

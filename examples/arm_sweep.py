@@ -40,19 +40,32 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.geometry import (
+    Box,
+    Meshcat,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    ProximityProperties,
+)
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.solvers import Solve
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
-from pydrake.trajectories import PiecewisePolynomial
 
+from drake_belief import fuse
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems import AddBeliefStack, AddPanda, MakeTableTopScene
+from drake_belief.systems.fusion_system import sampled_object_beliefs, with_robot_cells_excluded
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.planning import (
+    BeliefPlanningModel,
+    BuildBeliefPlanningModel,
+    SweepPlan,
+    plan_disambiguating_sweep,
+)
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
 
@@ -88,24 +101,19 @@ DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
 CAMERA_EYE = (0.5, -0.75, 0.0425)
 CAMERA_TARGET = (0.5, 0.0, 0.0425)
 
-# The sweep: the hand points down, its long axis (its finger-to-finger y axis)
-# along the train, and moves along x through the second car's place. Its
-# y = 0.12 keeps the hand's end sphere (0.125 m from the axis) 1.2 cm off the
-# engine; at this height the fingertips clear the table by about 1 cm and the
-# axis of the hand's cylinder (radius 5 cm) is at z = 8.8 cm, so the cells
-# wholly inside it include the second car's top layer (centres at z = 7.2 cm).
-SWEEP_Y = 0.12
-SWEEP_HEIGHT = 0.118
-SWEEP_X = np.arange(0.30, 0.701, 0.05)
+# The sweep is planned (``plan_disambiguating_sweep``): after the look, the
+# fused belief says where the two types disagree (the second car's place in
+# the engine's shadow); the planner tries straight hand passes through it, the
+# hand pointing down with its long axis (its finger-to-finger y axis) along y,
+# keeps those whose collision risk with anything but the train is low and that
+# stay off the engine (where both types agree), and picks the one whose cells
+# wholly inside the hand tell the types apart best per second.
 R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
 
-# Timeline (seconds): look, approach, lower, sweep, lift, return home.
+# Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
 LOOK_UNTIL = 1.0
-APPROACH_UNTIL = 2.0
-LOWER_UNTIL = 2.5
-SWEEP_UNTIL = 4.5
-LIFT_UNTIL = 5.0
-HOME_AT = 6.0
+TABLE_SIZE = (0.9, 1.2, 0.05)  # MakeTableTopScene's default table, top at z = 0
+TABLE_CENTER_XY = (0.65, 0.0)
 
 # The Meshcat's initial view (Drake's z-up world frame): from inside the space
 # the depth camera saw free, near the grid's corner on the camera's side. The
@@ -131,6 +139,7 @@ class ArmSweepResult:
         swept_cells: cells the robot swept without contact by the end.
         html_out: the written replay, or None.
         snapshot_html_out: the written snapshot, or None.
+        plan: the planned sweep with every candidate's figures (None for a run within the look).
     """
 
     type_names: tuple[str, ...]
@@ -140,52 +149,47 @@ class ArmSweepResult:
     swept_cells: int
     html_out: Path | None
     snapshot_html_out: Path | None = None
+    plan: SweepPlan | None = None
 
 
-def _hand_ik(plant: MultibodyPlant, position: Sequence[float], q_guess: np.ndarray) -> np.ndarray:
-    context = plant.CreateDefaultContext()
-    hand = plant.GetFrameByName("panda_hand")
-    ik = InverseKinematics(plant, context)
-    target = np.asarray(position, dtype=float)
-    ik.AddPositionConstraint(hand, np.zeros(3), plant.world_frame(), target - 1e-3, target + 1e-3)
-    ik.AddOrientationConstraint(hand, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
-    program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())  # stay near the last waypoint
-    program.SetInitialGuess(ik.q(), q_guess)
-    result = Solve(program)
-    if not result.is_success():
-        raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(target)}")
-    return result.GetSolution(ik.q())
+def _add_table(plant: MultibodyPlant) -> None:
+    """The scene's table as collision geometry of a planning plant (the belief grid starts above it)."""
+    X_WT = RigidTransform([TABLE_CENTER_XY[0], TABLE_CENTER_XY[1], -0.5 * TABLE_SIZE[2]])
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", ProximityProperties())
 
 
-def ik_plant() -> MultibodyPlant:
-    """A bare finalised plant holding only the Panda (no geometry): enough to solve the sweep's IK on."""
-    plant = MultibodyPlant(0.0)
-    AddPanda(plant, visuals="none")
-    plant.Finalize()
-    return plant
+def planning_model() -> BeliefPlanningModel:
+    """The planning plant: the Panda and the table (no belief boxes), with its collision checker."""
+    return BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)),
+                                    add_environment=_add_table)
 
 
-def sweep_trajectory(plant: MultibodyPlant) -> PiecewisePolynomial:
-    """The Panda's joint trajectory: look (home), approach, lower, sweep through the shadow, lift, home.
+def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
+    """The sweep that best settles the train's type, planned on the belief after the look.
 
-    Joint-space linear interpolation between hand waypoints 5 cm apart keeps
-    the hand close to the straight line (it never leaves the Panda's reach).
+    Starts from the home pose at ``LOOK_UNTIL`` and returns home at the end.
     """
-    home = PANDA_HOME_POSITIONS.copy()
-    times, knots = [0.0, LOOK_UNTIL], [home, home]
-    q = _hand_ik(plant, (SWEEP_X[0], SWEEP_Y, 0.3), home)
-    times.append(APPROACH_UNTIL)
-    knots.append(q)
-    sweep_times = np.linspace(LOWER_UNTIL, SWEEP_UNTIL, len(SWEEP_X))
-    for x, t in zip(SWEEP_X, sweep_times):
-        q = _hand_ik(plant, (x, SWEEP_Y, SWEEP_HEIGHT), q)
-        times.append(float(t))
-        knots.append(q)
-    q = _hand_ik(plant, (SWEEP_X[-1], SWEEP_Y, 0.3), q)
-    times += [LIFT_UNTIL, HOME_AT]
-    knots += [q, home]
-    return PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
+    model = planning_model() if model is None else model
+    query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
+    screen = RobotCellQuery(model.diagram, model.robot_model_instances, grid, max_step=2 * grid.resolution)
+    return plan_disambiguating_sweep(
+        posterior, query, PANDA_HOME_POSITIONS, object=0, key=train_type, R_WHand=R_WHand,
+        start_time=LOOK_UNTIL, checker=model.checker, screen_query=screen, axes=(0,), num_offsets=5,
+        hand_height_offsets=(0.04, 0.05, 0.06),
+    )
+
+
+def train_type(label) -> int:
+    """The type index of a fused hypothesis (its label is (type, sample))."""
+    return label[0]
+
+
+def fused_posterior(belief, occupancy, grid: VoxelGrid, num_samples: int, seed: int):
+    """The core ``Posterior`` that ``BeliefFusion`` computes from these filter outputs (same samples, same seed)."""
+    rng = np.random.default_rng(seed)
+    beliefs = sampled_object_beliefs(belief, grid, num_samples, rng)
+    evidence = with_robot_cells_excluded(occupancy.occupancy, occupancy.robot_cells)
+    return fuse(beliefs, evidence, rng=rng)
 
 
 def train_grid(resolution: float) -> VoxelGrid:
@@ -201,54 +205,15 @@ def train_grid(resolution: float) -> VoxelGrid:
     return VoxelGrid(shape, resolution, lower)
 
 
-def run(
-    *,
-    duration: float = HOME_AT,
-    meshcat: bool = False,
-    html_out: str | Path | None = None,
-    snapshot_html_out: str | Path | None = None,
-    resolution: float = 0.02,
-    camera_size: tuple[int, int] = (160, 120),
-    period: float = 0.1,
-    num_samples: int = 64,
-    seed: int = 0,
-    verbose: bool = True,
-) -> ArmSweepResult:
-    """Simulate the train, the camera and the sweep; return the type probabilities before and after.
-
-    Args:
-        duration: simulated seconds (the whole sweep takes 6 s; a tiny value makes a smoke test).
-        meshcat: draw in a Meshcat on localhost, in real time, for a person to watch.
-        html_out: write a standalone HTML replay there (records the run; needs no browser).
-        snapshot_html_out: write a standalone HTML page of the scene at ``duration`` there
-            (no recording; not together with ``html_out``).
-        resolution: the grid's cell edge in metres (cells wholly inside the hand
-            are needed, so the sweep rules the second car out at 2 cm and finer).
-        camera_size: the depth camera's width and height in pixels.
-        period: the update period of the detector and the filters.
-        num_samples: pose samples per type in fusion.
-        seed: the detector's and fusion's seed.
-        verbose: print the probabilities (and the Meshcat URL).
-
-    Returns:
-        An :class:`ArmSweepResult`.
-    """
-    if not duration > 0:
-        raise ValueError(f"duration must be positive, got {duration!r}")
-    if html_out is not None and snapshot_html_out is not None:
-        raise ValueError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
-    saving = html_out is not None or snapshot_html_out is not None
+def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, viewer=None, saving=False):
+    """The simulated scene and belief stack, the Panda following ``trajectory`` (None: at home)."""
     builder = DiagramBuilder()
-    trajectory = sweep_trajectory(ik_plant())
     scene = MakeTableTopScene(
         builder, objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
-        panda_trajectory=trajectory,
+        panda_trajectory=trajectory, table_size=TABLE_SIZE, table_center_xy=TABLE_CENTER_XY,
     )
-    viewer = None
     illustration = None
-    if meshcat or saving:
-        viewer = Meshcat(MeshcatParams(host="localhost"))
-        viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
+    if viewer is not None:
         illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
     grid = train_grid(resolution)
     width, height = camera_size
@@ -272,6 +237,92 @@ def run(
         visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
     )
     diagram = builder.Build()
+    return diagram, stack, illustration, grid
+
+
+def look_and_plan(*, resolution: float = 0.02, camera_size: tuple[int, int] = (160, 120), period: float = 0.1,
+                  num_samples: int = 64, seed: int = 0):
+    """Simulate the look (the arm at home until ``LOOK_UNTIL``), fuse, and plan the sweep.
+
+    Returns:
+        (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
+    """
+    diagram, stack, _, grid = _build(None, resolution=resolution, camera_size=camera_size, period=period,
+                                     num_samples=num_samples, seed=seed)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(LOOK_UNTIL)
+    root = simulator.get_context()
+    belief = stack.object_filter.get_object_belief_output_port().Eval(stack.object_filter.GetMyContextFromRoot(root))
+    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(root))
+    posterior = fused_posterior(belief, occupancy, grid, num_samples, seed)
+    return posterior, plan_sweep(posterior, grid)
+
+
+def run(
+    *,
+    duration: float | None = None,
+    meshcat: bool = False,
+    html_out: str | Path | None = None,
+    snapshot_html_out: str | Path | None = None,
+    resolution: float = 0.02,
+    camera_size: tuple[int, int] = (160, 120),
+    period: float = 0.1,
+    num_samples: int = 64,
+    seed: int = 0,
+    verbose: bool = True,
+) -> ArmSweepResult:
+    """Simulate the train, the camera and the planned sweep; return the type probabilities before and after.
+
+    The look is simulated first (to ``LOOK_UNTIL``) to plan the sweep on its
+    fused belief; then the whole run, with the planned trajectory, is
+    simulated (the same up to ``LOOK_UNTIL``: the simulation is deterministic).
+
+    Args:
+        duration: simulated seconds (default: to the end of the planned sweep;
+            a value up to ``LOOK_UNTIL`` makes a smoke test that plans nothing).
+        meshcat: draw in a Meshcat on localhost, in real time, for a person to watch.
+        html_out: write a standalone HTML replay there (records the run; needs no browser).
+        snapshot_html_out: write a standalone HTML page of the scene at ``duration`` there
+            (no recording; not together with ``html_out``).
+        resolution: the grid's cell edge in metres (cells wholly inside the hand
+            are needed, so the sweep rules the second car out at 2 cm and finer).
+        camera_size: the depth camera's width and height in pixels.
+        period: the update period of the detector and the filters.
+        num_samples: pose samples per type in fusion.
+        seed: the detector's and fusion's seed.
+        verbose: print the probabilities, the plan (and the Meshcat URL).
+
+    Returns:
+        An :class:`ArmSweepResult`.
+    """
+    if duration is not None and not duration > 0:
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    if html_out is not None and snapshot_html_out is not None:
+        raise ValueError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
+    saving = html_out is not None or snapshot_html_out is not None
+    options = dict(resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed)
+    plan = None
+    trajectory = None
+    if duration is None or duration > LOOK_UNTIL:
+        _, plan = look_and_plan(**options)
+        if plan.trajectory is None:
+            raise RuntimeError("no sweep candidate passed: " + "; ".join(
+                f"{c.rejected}" for c in plan.candidates))
+        trajectory = plan.trajectory
+        if verbose:
+            best = plan.best
+            print(f"planned sweep: pass along {'xy'[best.axis]} at {'yx'[best.axis]} = {best.offset:.3f} m, "
+                  f"hand height {best.height:.3f} m: {best.gain:.3f} bits in {best.duration:.2f} s, "
+                  f"risk {best.risk:.3g} ({len(plan.candidates)} candidates, "
+                  f"{sum(c.rejected is None for c in plan.candidates)} kept)")
+    if duration is None:
+        duration = trajectory.end_time()
+    viewer = None
+    if meshcat or saving:
+        viewer = Meshcat(MeshcatParams(host="localhost"))
+        viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
+    diagram, stack, illustration, grid = _build(trajectory, viewer=viewer, saving=saving, **options)
     simulator = Simulator(diagram)
     if meshcat and not saving:
         simulator.set_target_realtime_rate(1.0)
@@ -319,7 +370,7 @@ def run(
         written.write_text(viewer.StaticHtml())
         if verbose:
             print(f"wrote {written}")
-    return ArmSweepResult(names, before, after, before_time, swept_cells, written, snapshot)
+    return ArmSweepResult(names, before, after, before_time, swept_cells, written, snapshot, plan)
 
 
 def _format(names: Sequence[str], probabilities: np.ndarray) -> str:
@@ -328,7 +379,8 @@ def _format(names: Sequence[str], probabilities: np.ndarray) -> str:
 
 def main(argv: Sequence[str] | None = None) -> ArmSweepResult:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--duration", type=float, default=HOME_AT, help="simulated seconds (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: to the end of the planned sweep)")
     parser.add_argument("--meshcat", action="store_true", help="draw in Meshcat (localhost) in real time")
     parser.add_argument("--html", type=Path, default=None, metavar="FILE", help="save a standalone HTML replay")
     parser.add_argument("--snapshot-html", type=Path, default=None, metavar="FILE",

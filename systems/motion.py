@@ -51,6 +51,16 @@ from drake_belief.systems.robot_geometry import geometry_snapshot, points_within
 _SQRT3_2 = np.sqrt(3.0) / 2.0
 
 
+def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Bool (N,): is each point within radii[g] of centres[g] for some g."""
+    result = np.zeros(points.shape[0], dtype=bool)
+    for start in range(0, points.shape[0], chunk):
+        block = points[start:start + chunk]
+        squared = ((block[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        result[start:start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
+    return result
+
+
 @dataclass(frozen=True)
 class MotionCells:
     """The cells of one motion.
@@ -171,6 +181,7 @@ class RobotCellQuery:
         if not np.isfinite(step) or step <= 0.0:
             raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
         self._max_step = step
+        self._inside_step = 0.5 * grid.resolution
         self._context = diagram.CreateDefaultContext()
         self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
         self._scene_graph_context = self._scene_graph.GetMyContextFromRoot(self._context)
@@ -303,21 +314,34 @@ class RobotCellQuery:
             return
         self._set_positions(q)
         centres, radii = self._geometry_spheres()
-        reach = (radii + threshold)[:, None]
-        touch_candidates = self._candidates(centres - reach, centres + reach, touched)
+        reach = radii + threshold
+        touch_candidates = self._candidates(centres - reach[:, None], centres + reach[:, None], touched)
+        touch_points = self._grid.cell_center(touch_candidates)
+        # Only cells within some geometry's bounding sphere (+ the threshold) can be within the threshold of it.
+        keep = _within_some_sphere(touch_points, centres, reach)
+        touch_candidates, touch_points = touch_candidates[keep], touch_points[keep]
         if touch_candidates.shape[0] == 0:
             return  # nothing of the robot is near the grid's remaining cells
         query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
         snapshot = geometry_snapshot(query_object, self._ids)
-        near = points_within_distance(query_object, self._ids, self._grid.cell_center(touch_candidates), threshold,
-                                      snapshot=snapshot)
+        near = points_within_distance(query_object, self._ids, touch_points, threshold, snapshot=snapshot)
         touched[tuple(touch_candidates[near].T)] = True
+        if inside is None:
+            return
+        # A cell wholly inside the robot has its centre at least ``depth`` inside some geometry's sphere.
         depth = _SQRT3_2 * self._grid.resolution
-        inside_candidates = self._candidates(snapshot.lower + depth, snapshot.upper - depth, inside)
-        if inside_candidates.shape[0]:
-            deep = points_within_distance(query_object, self._ids, self._grid.cell_center(inside_candidates), -depth,
-                                          snapshot=snapshot)
-            inside[tuple(inside_candidates[deep].T)] = True
+        shrunk = radii - depth
+        deep_enough = shrunk > 0
+        if not np.any(deep_enough):
+            return
+        centres, shrunk = centres[deep_enough], shrunk[deep_enough]
+        inside_candidates = self._candidates(centres - shrunk[:, None], centres + shrunk[:, None], inside)
+        inside_points = self._grid.cell_center(inside_candidates)
+        keep = _within_some_sphere(inside_points, centres, shrunk)
+        if np.any(keep):
+            deep = points_within_distance(query_object, self._ids, inside_points[keep], -depth, snapshot=snapshot)
+            found = inside_candidates[keep][deep]
+            inside[tuple(found.T)] = True
 
     def motion_cells(self, motion) -> MotionCells:
         """The touched and inside cells of a motion (a ``Trajectory`` or a sequence of configurations).
@@ -330,8 +354,16 @@ class RobotCellQuery:
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
         touched = np.zeros(self._grid.shape, dtype=bool)
         inside = np.zeros(self._grid.shape, dtype=bool)
-        for q in configurations:
-            self._accumulate(q, touched, inside, threshold)
+        travelled = np.inf
+        steps = np.r_[0.0, np.abs(np.diff(configurations, axis=0)) @ self._bounds]
+        for q, step in zip(configurations, steps):
+            # Inside cells are evidence at any subset of instants: they are taken again only once the
+            # robot has moved by half a cell since the last time (sound, and half the queries).
+            travelled += step
+            take_inside = travelled >= self._inside_step
+            if take_inside:
+                travelled = 0.0
+            self._accumulate(q, touched, inside if take_inside else None, threshold)
         for array in (touched, inside, times, configurations):
             array.setflags(write=False)
         return MotionCells(touched, inside, times, configurations, displacement, threshold)

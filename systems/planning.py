@@ -223,12 +223,15 @@ class SweepCandidate:
         waypoints: (K, 3) hand positions of the pass.
         trajectory: the joint trajectory, or None when IK failed.
         duration: seconds of motion (without the initial hold).
-        risk: collision probability with anything but the object.
+        risk: collision probability with anything but the object (stuff
+            counted as :func:`plan_disambiguating_sweep` says).
+        unobserved_cells: touched cells never observed (what the pass explores).
         known_contact: collision probability within the cells that every value
             of ``key`` covers (touching the object where it certainly is).
         gain: expected information gain (bits) of the cells wholly inside the robot.
         gain_per_second: gain / duration.
         rejected: why it was rejected, or None.
+        screened: evaluated again with the fine query after the screen.
     """
 
     axis: int
@@ -238,10 +241,12 @@ class SweepCandidate:
     trajectory: PiecewisePolynomial | None = None
     duration: float = float("nan")
     risk: float = float("nan")
+    unobserved_cells: int = 0
     known_contact: float = float("nan")
     gain: float = 0.0
     gain_per_second: float = 0.0
     rejected: str | None = None
+    screened: bool = False
 
 
 @dataclass
@@ -287,7 +292,8 @@ def plan_disambiguating_sweep(
     hand_frame: str = "panda_hand",
     R_WHand: RotationMatrix | None = None,
     hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05),
-    num_offsets: int = 2,
+    num_offsets: int = 5,
+    lateral_spread: float = 0.06,
     axes: Sequence[int] = (0, 1),
     margin: float = 0.06,
     waypoint_spacing: float = 0.05,
@@ -296,17 +302,23 @@ def plan_disambiguating_sweep(
     move_time: float = 1.0,
     start_time: float = 0.0,
     risk_threshold: float = 0.05,
+    stuff_threshold: float = 0.5,
+    count_unobserved: bool = False,
     checker: SceneGraphCollisionChecker | None = None,
+    screen_query: RobotCellQuery | None = None,
+    refine: int = 2,
 ) -> SweepPlan:
     """Plans a hand pass that best tells the values of ``key`` of one object apart.
 
     1. The disagreement map (:func:`disagreement_map`); its region is the cells
        at >= 1/4 of its maximum.
-    2. Candidates: for each axis in ``axes``, the ``num_offsets`` cross
-       positions where the region's disagreement sums highest, and for each
-       hand height (the region's top plus ``hand_height_offsets``, for a hand
-       pointing down whose inside reaches that far below its frame), a straight
-       pass over the region's extent (+ ``margin``) with waypoints
+    2. Candidates: for each axis in ``axes``, ``num_offsets`` cross positions
+       evenly from the region's lower to its upper bound across the axis,
+       widened by ``lateral_spread`` on both sides (a hand is wide: the pass
+       that reaches into the region may have its axis outside it), and for
+       each hand height (the region's top plus ``hand_height_offsets``, for a
+       hand pointing down whose inside reaches that far below its frame), a
+       straight pass over the region's extent (+ ``margin``) with waypoints
        ``waypoint_spacing`` apart. The trajectory: hold ``start`` until
        ``start_time``, move above the first waypoint at ``approach_height``
        (``move_time``), lower, pass at ``hand_speed``, lift, and return to
@@ -317,7 +329,13 @@ def plan_disambiguating_sweep(
        (``ignore_objects``); ``known_contact``, collision probability within
        cells that every key value covers with probability >= 1/2; ``gain``,
        :func:`~drake_belief.expected_information_gain` of its inside cells
-       (the evidence a contact-free pass gives).
+       (the evidence a contact-free pass gives). In all three, stuff counts
+       only in cells observed with p_j >= ``stuff_threshold`` (and in
+       unobserved cells with ``count_unobserved``), objects everywhere
+       (``stuff_cells``): under the independent-cell model, the hundreds of
+       cells a pass crosses at OctoMap's clamped free value (0.12) or tens of
+       unseen cells at the prior would make contact all but certain (0.88^300
+       is 2e-17), so every pass would be rejected and none could inform.
     4. Rejected: IK failure, ``risk`` or ``known_contact`` above
        ``risk_threshold``, a sampled configuration in collision (with
        ``checker``), or no gain. The rest are ranked by gain per second.
@@ -330,7 +348,12 @@ def plan_disambiguating_sweep(
         R_WHand: the hand's orientation during the pass (default: pointing
             down, fingers along y).
         checker: optional collision checker of the environment (same plant
-            positions) to reject passes that hit known geometry.
+            positions) to reject passes that hit known geometry (robot
+            self-contact is not counted).
+        screen_query: optional coarser :class:`RobotCellQuery` (a larger
+            ``max_step``: fewer samples, a looser touched threshold) to
+            evaluate every candidate with first; the ``refine`` best are then
+            evaluated with ``query`` and the best of those is chosen.
 
     Returns:
         A :class:`SweepPlan`.
@@ -358,15 +381,12 @@ def plan_disambiguating_sweep(
     centres = grid.cell_center(ijk)
     half = 0.5 * grid.resolution
     lower, upper = centres.min(axis=0) - half, centres.max(axis=0) + half
-    weights = disagreement[region]
     context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(hand_frame)
     for axis in axes:
         across = 1 - axis
-        profile = np.bincount(ijk[:, across], weights=weights)
-        best_rows = np.argsort(profile)[::-1][:num_offsets]
-        for row in best_rows:
-            offset = float(grid.origin[across] + (row + 0.5) * grid.resolution)
+        for offset in np.linspace(lower[across] - lateral_spread, upper[across] + lateral_spread, num_offsets):
+            offset = float(offset)
             for dz in hand_height_offsets:
                 height = float(upper[2] + dz)
                 along = np.arange(lower[axis] - margin, upper[axis] + margin + 1e-9, waypoint_spacing)
@@ -376,17 +396,47 @@ def plan_disambiguating_sweep(
                 waypoints[:, 2] = height
                 candidate = SweepCandidate(axis, offset, height, waypoints)
                 candidates.append(candidate)
-                _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed, plant, context, frame,
-                                    R_WHand, approach_height, hand_speed, move_time, start_time, threshold, checker)
-    ranked = [n for n, c in enumerate(candidates) if c.rejected is None]
+                _evaluate_candidate(candidate, posterior, query if screen_query is None else screen_query, q_start,
+                                    index, key, agreed, plant, context, frame, R_WHand, approach_height,
+                                    hand_speed, move_time, start_time, threshold, stuff_threshold,
+                                    count_unobserved, checker)
+    ranked = sorted((n for n, c in enumerate(candidates) if c.rejected is None),
+                    key=lambda n: -candidates[n].gain_per_second)
+    if screen_query is not None:
+        # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
+        # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
+        for n in ranked[:refine]:
+            old = candidates[n]
+            fine = SweepCandidate(old.axis, old.offset, old.height, old.waypoints)
+            _evaluate_candidate(fine, posterior, query, q_start, index, key, agreed, plant, context, frame,
+                                R_WHand, approach_height, hand_speed, move_time, start_time, threshold,
+                                stuff_threshold, count_unobserved, checker)
+            fine.screened = True
+            candidates[n] = fine
+        ranked = sorted((n for n in ranked[:refine] if candidates[n].rejected is None),
+                        key=lambda n: -candidates[n].gain_per_second)
     if not ranked:
         return SweepPlan(None, None, candidates, disagreement)
-    chosen = max(ranked, key=lambda n: candidates[n].gain_per_second)
+    chosen = ranked[0]
     return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement)
 
 
+def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.ndarray) -> bool:
+    """Does some configuration put a robot body into non-robot geometry (self-contact is not asked)."""
+    for q in configurations:
+        clearance = checker.CalcRobotClearance(q, 0.01)
+        distances = clearance.distances()
+        if distances.size == 0 or distances.min() >= 0.0:
+            continue
+        for distance, other in zip(distances, clearance.other_indices()):
+            if distance < 0.0 and not checker.IsPartOfRobot(checker.get_body(other)):
+                return True
+    return False
+
+
 def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed, plant, context, frame, R_WHand,
-                        approach_height, hand_speed, move_time, start_time, threshold, checker):
+                        approach_height, hand_speed, move_time, start_time, threshold, stuff_threshold,
+                        count_unobserved, checker):
     waypoints = candidate.waypoints
     above_first = waypoints[0].copy()
     above_first[2] = approach_height
@@ -413,15 +463,22 @@ def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed
     cells = query.motion_cells(trajectory)
     own, _ = query.cells_at(q_start)
     touched = cells.touched & ~own
-    candidate.risk = collision_probability(posterior, touched, ignore_objects=[index])
-    candidate.known_contact = collision_probability(posterior, touched & agreed)
-    candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key)
+    snapshot = posterior._snapshot
+    known = np.asarray(snapshot.observed) | np.asarray(snapshot.swept)
+    stuff = known & (snapshot.fusion_probabilities() >= stuff_threshold)
+    if count_unobserved:
+        stuff |= ~known
+    candidate.risk = collision_probability(posterior, touched, ignore_objects=[index], stuff_cells=stuff)
+    candidate.unobserved_cells = int(np.count_nonzero(touched & ~known))
+    candidate.known_contact = collision_probability(posterior, touched & agreed, stuff_cells=stuff)
+    candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key, stuff_cells=stuff)
     candidate.gain_per_second = candidate.gain / candidate.duration
     if candidate.risk > threshold:
         candidate.rejected = f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}"
     elif candidate.known_contact > threshold:
-        candidate.rejected = f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})"
-    elif checker is not None and not all(checker.CheckConfigsCollisionFree(list(cells.configurations))):
+        candidate.rejected = (f"touches the object where its hypotheses agree "
+                              f"(probability {candidate.known_contact:.3g})")
+    elif checker is not None and _hits_environment(checker, cells.configurations):
         candidate.rejected = "a sampled configuration collides with the environment"
     elif candidate.gain <= 0.0:
         candidate.rejected = "no information gain"

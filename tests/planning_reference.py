@@ -14,7 +14,7 @@ import itertools
 import numpy as np
 
 
-def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, keys=None, ignore=()):
+def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, keys=None, ignore=(), stuff_cells=None):
     """Exact P(contact) and, per object, P(key(x_i), contact) by enumeration.
 
     Args:
@@ -24,6 +24,7 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
         cells: the swept cell set (a set of flat indices).
         keys: per object, the class of each hypothesis (default: the hypothesis).
         ignore: objects whose labels do not count as contact.
+        stuff_cells: cells where stuff counts as contact (default: all of ``cells``).
 
     Returns:
         dict with 'contact' (P(contact)), 'tables' (per object an array
@@ -32,6 +33,7 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
     """
     p = np.asarray(p, dtype=np.float64)
     count = p.shape[0]
+    stuff_cells = set(range(count)) if stuff_cells is None else set(stuff_cells)
     ratio = (p / (1 - p)) / (psi / (1 - psi))
     sizes = [len(f) for f in footprints_per_object]
     if keys is None:
@@ -71,7 +73,7 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
                     weight *= 1 - psi
             if weight == 0.0:
                 continue
-            contact = any((label[j] is not None and label[j] not in ignore) or stuff[j] for j in cells)
+            contact = any((label[j] is not None and label[j] not in ignore) or (stuff[j] and j in stuff_cells) for j in cells)
             total += weight
             contact_weight += weight if contact else 0.0
             for i, h in enumerate(x):

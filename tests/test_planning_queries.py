@@ -109,6 +109,29 @@ def test_collision_ignoring_an_object_matches_brute_force(seed):
         collision_probability(posterior, [0], ignore_objects=[5])
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_stuff_in_some_cells_only_matches_brute_force(seed):
+    rng = np.random.default_rng(1300 + seed)
+    objects = 1 + seed % 2
+    grid, occupancy, beliefs = random_world(rng, 6, objects)
+    posterior = fuse(beliefs, occupancy)
+    p = occupancy.fusion_probabilities().reshape(-1)
+    footprints = [[set(f.tolist()) for f in b.footprints] for b in beliefs]
+    for _ in range(3):
+        cells = random_cells(rng, grid)
+        stuff = np.flatnonzero(rng.random(grid.num_cells) < 0.5)
+        expected = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p, occupancy.effective_prior,
+                                     set(cells.tolist()), stuff_cells=stuff.tolist())
+        assert abs(collision_probability(posterior, cells, stuff_cells=stuff) - expected["contact"]) < 1e-9
+        for i in range(objects):
+            assert abs(expected_information_gain(posterior, cells, i, stuff_cells=stuff)
+                       - expected["gains"][i]) < 1e-9
+        ignored = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p, occupancy.effective_prior,
+                                    set(cells.tolist()), ignore=(0,), stuff_cells=stuff.tolist())
+        assert abs(collision_probability(posterior, cells, ignore_objects=[0], stuff_cells=stuff)
+                   - ignored["contact"]) < 1e-9
+
+
 def test_the_two_references_agree():
     """The sweep reference enumerates the same model as fusion's reference."""
     rng = np.random.default_rng(3)
