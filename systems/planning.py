@@ -37,7 +37,7 @@ from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import Box, ProximityProperties, Rgba
+from pydrake.geometry import Box, ProximityProperties
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
@@ -110,7 +110,7 @@ def AddBoxObstacles(plant: MultibodyPlant, boxes: np.ndarray, *, name: str = "be
         shape = Box(*(upper - lower))
         ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
         if color is not None:
-            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", Rgba(*color))
+            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", np.asarray(color, dtype=float))
     return ids
 
 

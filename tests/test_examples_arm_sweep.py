@@ -56,26 +56,38 @@ def test_help_is_the_module_docstring(capsys):
     assert "Toy train and arm sweep" in capsys.readouterr().out
 
 
-def test_sweep_trajectory_reaches_the_shadow():
+@pytest.fixture(scope="module")
+def full_run():
+    return arm_sweep.run(verbose=False)
+
+
+def test_full_sweep_concludes_the_one_car_type(full_run):
+    """The camera cannot tell the types apart; the planned sweep through the engine's shadow can."""
+    np.testing.assert_allclose(full_run.before, [0.5, 0.5], atol=0.05)
+    assert full_run.after[0] >= 0.99
+    assert full_run.swept_cells > 100
+
+
+def test_the_sweep_is_planned_and_follows_its_pass(full_run):
     from pydrake.systems.framework import DiagramBuilder
 
     from drake_belief.systems.scenes import MakeTableTopScene
 
+    plan = full_run.plan
+    best = plan.best
+    assert best is not None and best.rejected is None and best.screened
+    assert best.risk <= 0.05 and best.known_contact <= 0.05
+    assert best.gain > 0.5  # bits about the type, of at most 1
+    assert all(np.isfinite(c.risk) and c.gain >= 0.0 for c in plan.candidates if c.trajectory is not None)
+    assert any(c.rejected is not None for c in plan.candidates)  # the passes through the engine are refused
+    # The trajectory holds home through the look, then its hand follows the planned pass.
+    trajectory = plan.trajectory
+    np.testing.assert_allclose(trajectory.value(arm_sweep.LOOK_UNTIL).reshape(-1), arm_sweep.PANDA_HOME_POSITIONS)
     scene = MakeTableTopScene(DiagramBuilder())
-    trajectory = arm_sweep.sweep_trajectory(arm_sweep.ik_plant())  # solved on a bare Panda, run in the scene
-    assert trajectory.end_time() == arm_sweep.HOME_AT
     context = scene.plant.CreateDefaultContext()
     hand = scene.plant.GetFrameByName("panda_hand")
-    for t, x in zip(np.linspace(arm_sweep.LOWER_UNTIL, arm_sweep.SWEEP_UNTIL, len(arm_sweep.SWEEP_X)),
-                    arm_sweep.SWEEP_X):
+    times = trajectory.get_segment_times()
+    pass_times = times[3:3 + len(best.waypoints)] if arm_sweep.LOOK_UNTIL > 0 else times[2:]
+    for t, waypoint in zip(pass_times, best.waypoints):
         scene.plant.SetPositions(context, trajectory.value(t).reshape(-1))
-        np.testing.assert_allclose(hand.CalcPoseInWorld(context).translation(),
-                                   [x, arm_sweep.SWEEP_Y, arm_sweep.SWEEP_HEIGHT], atol=2e-3)
-
-
-def test_full_sweep_concludes_the_one_car_type(capsys):
-    """The camera cannot tell the types apart; the sweep through the engine's shadow can."""
-    result = arm_sweep.run(verbose=False)
-    np.testing.assert_allclose(result.before, [0.5, 0.5], atol=0.05)
-    assert result.after[0] > 0.999
-    assert result.swept_cells > 100
+        np.testing.assert_allclose(hand.CalcPoseInWorld(context).translation(), waypoint, atol=2e-3)
