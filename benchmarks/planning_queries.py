@@ -71,8 +71,9 @@ def paper_scale_posterior(seed: int = 0):
     rng = np.random.default_rng(seed)
     grid = VoxelGrid((50, 20, 10), 0.02)
     occupancy = OccupancyGrid(grid, prior=0.5)
-    # Mostly swept free (0.001), some cells unseen (0.5): a set of 500 cells is not certain to meet stuff.
-    probabilities = np.where(rng.random(grid.shape) < 0.995, 0.001, 0.5)
+    # Seen free (0.12) except where the train may stand, which the camera did not see (the prior).
+    probabilities = np.full(grid.shape, 0.12)
+    probabilities[15:35, 2:20, 0:6] = 0.5
     occupancy.set_probabilities(probabilities)
     car = (0.086, 0.106, 0.085)
     X_OSecond = pose_from_xyz_yaw(0.0, 0.126, 0.0, 0.0)
@@ -103,13 +104,18 @@ def bench_queries(repetitions: int) -> None:
 
     print(f"paper scale: {grid.num_cells} cells, {belief.num_hypotheses} hypotheses, "
           f"{belief.footprint_indices.shape[0]} footprint entries, swept set of {cells.shape[0]} cells")
+    none = np.zeros(0, dtype=np.int64)
     p = collision_probability(posterior, cells)
-    gain = expected_information_gain(posterior, cells, key=key)
-    print(f"  collision probability {p:.4f}, expected information gain {gain:.4f} bits")
+    p_object = collision_probability(posterior, cells, stuff_cells=none)
+    gain = expected_information_gain(posterior, cells, key=key, stuff_cells=none)
+    print(f"  collision probability {p:.4f} (with the train alone: {p_object:.4f}); expected information gain "
+          f"about the type, contact with the train alone: {gain:.4f} bits")
     t = _median_ms(lambda: collision_probability(posterior, cells), repetitions)
     print(f"  collision_probability:     {t:8.3f} ms   {_goal(t, 1.0)}")
     t = _median_ms(lambda: expected_information_gain(posterior, cells, key=key), repetitions)
     print(f"  expected_information_gain: {t:8.3f} ms   {_goal(t, 1.0)}")
+    t = _median_ms(lambda: expected_information_gain(posterior, cells, key=key, stuff_cells=none), repetitions)
+    print(f"  ... with stuff_cells:      {t:8.3f} ms   {_goal(t, 1.0)}")
 
 
 def bench_swept_cells(repetitions: int, arm_sweep) -> None:

@@ -147,6 +147,7 @@ def BuildBeliefPlanningModel(
     add_environment: Callable[[MultibodyPlant], None] | None = None,
     edge_step_size: float = 0.05,
     env_collision_padding: float = 0.0,
+    self_collision_padding: float = 0.0,
 ) -> BeliefPlanningModel:
     """Builds a planning plant (``RobotDiagramBuilder``) with belief boxes registered before ``Finalize``.
 
@@ -160,7 +161,10 @@ def BuildBeliefPlanningModel(
         grid, mask: the belief's grid and a bool mask of cells to avoid.
         boxes: (N, 2, 3) boxes instead of a mask.
         add_environment: adds known fixed geometry (a table...) to the plant.
-        edge_step_size, env_collision_padding: the checker's parameters.
+        edge_step_size, env_collision_padding, self_collision_padding: the
+            checker's parameters (a negative self padding tolerates the
+            overlaps of a coarse collision model, such as panda_collision.urdf's
+            link5 / link7 spheres by about 3 mm with the hand pointing down).
     """
     if boxes is None:
         if grid is None or mask is None:
@@ -175,7 +179,8 @@ def BuildBeliefPlanningModel(
     plant.Finalize()
     diagram = builder.Build()
     checker = SceneGraphCollisionChecker(model=diagram, robot_model_instances=instances,
-                                         edge_step_size=edge_step_size, env_collision_padding=env_collision_padding)
+                                         edge_step_size=edge_step_size, env_collision_padding=env_collision_padding,
+                                         self_collision_padding=self_collision_padding)
     return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
 
 
