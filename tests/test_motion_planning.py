@@ -228,6 +228,16 @@ def test_the_planner_bridge_plans_around_belief_boxes():
     query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
     assert motion_collision_probability(posterior, query, plan) < 1e-9
     assert motion_collision_probability(posterior, query, [start, goal]) > 0.99
+    # The same plant serves trajectory optimisation's distance constraint.
+    from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
+
+    context = model.diagram.CreateDefaultContext()
+    constraint = MinimumDistanceLowerBoundConstraint(model.plant, 0.005, model.plant.GetMyMutableContextFromRoot(
+        context))
+    straight = [s * goal + (1 - s) * start for s in np.linspace(0, 1, 50)]
+    midway = min(straight, key=lambda q: checker.CalcRobotClearance(q, 0.05).distances().min())
+    assert checker.CalcRobotClearance(midway, 0.05).distances().min() < 0.0  # into a belief box
+    assert constraint.CheckSatisfied(plan[1]) and not constraint.CheckSatisfied(midway)
 
 
 def test_disagreement_map_matches_a_loop():
