@@ -125,7 +125,7 @@ def bench_swept_cells(repetitions: int, arm_sweep) -> None:
     # A 2 s motion: the example's kind of pass (lower to 13 cm, 40 cm along x at y = 16 cm, lift).
     from pydrake.trajectories import PiecewisePolynomial
 
-    from drake_belief.systems.planning import _hand_ik
+    from drake_belief.systems.planning import hand_ik
 
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -133,7 +133,7 @@ def bench_swept_cells(repetitions: int, arm_sweep) -> None:
     q = arm_sweep.PANDA_HOME_POSITIONS
     knots = []
     for position in [(0.3, 0.16, 0.3), *[(x, 0.16, 0.132) for x in np.arange(0.3, 0.701, 0.05)], (0.7, 0.16, 0.3)]:
-        q = _hand_ik(plant, context, frame, arm_sweep.R_WHand, position, q)
+        q = hand_ik(plant, context, frame, arm_sweep.R_WHand, position, q)
         knots.append(q)
     times = np.r_[0.0, np.linspace(0.3, 1.7, len(knots) - 2), 2.0]
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))

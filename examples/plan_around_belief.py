@@ -48,8 +48,8 @@ from drake_belief import collision_probability  # noqa: E402
 from drake_belief.systems.motion import RobotCellQuery  # noqa: E402
 from drake_belief.systems.planning import (  # noqa: E402
     BuildBeliefPlanningModel,
-    _hand_ik,
     belief_obstacle_mask,
+    hand_ik,
 )
 from drake_belief.systems.robots import AddPanda  # noqa: E402
 
@@ -105,8 +105,8 @@ def _plan(model, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     frame = plant.GetFrameByName("panda_hand")
     for height in VIA_HEIGHTS:
         # Up from the start, across above the grid, down to the goal.
-        up = _hand_ik(plant, context, frame, R_WHand, (REACH_START[0], REACH_START[1], height), start)
-        over = None if up is None else _hand_ik(plant, context, frame, R_WHand,
+        up = hand_ik(plant, context, frame, R_WHand, (REACH_START[0], REACH_START[1], height), start)
+        over = None if up is None else hand_ik(plant, context, frame, R_WHand,
                                                  (REACH_GOAL[0], REACH_GOAL[1], height), up)
         if over is None:
             continue
@@ -151,8 +151,8 @@ def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbo
         plant = model.plant
         context = plant.CreateDefaultContext()
         frame = plant.GetFrameByName("panda_hand")
-        start = _hand_ik(plant, context, frame, R_WHand, REACH_START, arm_sweep.PANDA_HOME_POSITIONS)
-        goal = _hand_ik(plant, context, frame, R_WHand, REACH_GOAL, start)
+        start = hand_ik(plant, context, frame, R_WHand, REACH_START, arm_sweep.PANDA_HOME_POSITIONS)
+        goal = hand_ik(plant, context, frame, R_WHand, REACH_GOAL, start)
         configurations = _plan(model, start, goal)
         query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
         cells = query.motion_cells(configurations)

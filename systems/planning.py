@@ -275,7 +275,9 @@ class SweepPlan:
         return None if self.chosen is None else self.candidates[self.chosen]
 
 
-def _hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e-3):
+def hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e-3):
+    """Joint positions with ``hand_frame`` at ``position`` (within ``tolerance``) and orientation ``R_WHand``
+    (within 0.01 rad), nearest ``q_guess``; None when IK finds none."""
     ik = InverseKinematics(plant, context)
     target = np.asarray(position, dtype=float)
     ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)
@@ -449,7 +451,7 @@ def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed
     above_last[2] = approach_height
     knots, q = [], q_start
     for position in [above_first, *waypoints, above_last]:
-        q = _hand_ik(plant, context, frame, R_WHand, position, q)
+        q = hand_ik(plant, context, frame, R_WHand, position, q)
         if q is None:
             candidate.rejected = f"no IK solution with the hand at {tuple(np.round(position, 3))}"
             return
@@ -498,5 +500,6 @@ __all__ = [
     "belief_obstacle_mask",
     "class_coverage",
     "disagreement_map",
+    "hand_ik",
     "plan_disambiguating_sweep",
 ]
