@@ -5,17 +5,21 @@ A toy train stands on a table in front of a Franka Panda. It is either one car
 object filter holds both types, 50/50. A camera looks along the train, so it
 sees the engine's front and the free space around it, but the place where the
 second car would stand lies in the engine's shadow: the camera cannot tell
-the types apart (DESIGN.md, "Robot evidence"; Sec. VI-C of Wong, Kaelbling
-and Lozano-Perez, ICRA 2014).
+the types apart (docs/design.md, "Robot evidence"; Sec. VI-C of Wong,
+Kaelbling and Lozano-Perez, ICRA 2014).
 
-Then the arm sweeps its hand through that shadow, just behind the engine,
-and touches nothing. The cells wholly inside the hand during the sweep held
-no object; fusion, asked after the sweep, rules out every two-car pose whose
+Then the arm sweeps its hand through that shadow, beside the engine, and
+touches nothing. The sweep is planned on the fused belief after the look
+(``plan_disambiguating_sweep``): the cells where the two types disagree, hand
+passes through them, the risky ones and those that would touch the engine
+rejected, the one with the most expected information about the type per
+second chosen. The cells wholly inside the hand during the sweep held no
+object; fusion, asked after the sweep, rules out every two-car pose whose
 second car covers one of them, and concludes the one-car type.
 
-The arm is kinematic (a scripted joint trajectory through waypoints found by
-inverse kinematics; nothing integrates its dynamics). The example prints the
-fused type probabilities before the sweep and at the end.
+The arm is kinematic (a joint trajectory through waypoints found by inverse
+kinematics; nothing integrates its dynamics). The example prints the plan and
+the fused type probabilities before the sweep and at the end.
 
 Example:
     python examples/arm_sweep.py                      # headless, prints the probabilities
