@@ -32,6 +32,16 @@ Each sample queries only cells in the geometries' bounding boxes that no
 earlier sample has already found, with ``points_within_distance`` (Drake's
 ``ComputeSignedDistanceToPoint`` behind a Lipschitz block hierarchy; the
 answer equals a query per cell centre).
+
+Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
+work): a 2 s Panda pass at 2 cm takes 534 samples; 2.4 to 7.7 s on the
+arm-sweep example's 8,400-cell grid and 31 to 52 s on a grid over the Panda's
+whole reach (about 5 to 15 ms per sample, in Python-driven Drake point
+queries of the cells near the robot that no earlier sample found). The
+planning issue's goal of 50 ms is missed by 50x to 1000x: the bound L_k is
+conservative (the whole arm's reach for the shoulder joints, about 1.26 m,
+while the hand is 0.6 m from their axes), and every sample re-queries the
+shell of candidate cells around the geometry.
 """
 
 from __future__ import annotations
