@@ -131,6 +131,25 @@ def test_motion_cells_equal_the_reference_at_the_samples_and_skip_nothing(panda)
     assert not np.any(fine_touched & ~cells.touched)
 
 
+def test_a_curved_trajectory_skips_no_cell(panda):
+    """A cubic through three configurations: the bisection on joint steps still misses nothing."""
+    diagram, instance = panda
+    grid = hand_grid()
+    query = RobotCellQuery(diagram, [instance], grid)
+    middle = HOME.copy()
+    middle[[0, 1, 3]] += [0.5, 0.2, 0.1]
+    end = HOME.copy()
+    end[[0, 1, 3]] += [0.1, 0.4, 0.5]
+    trajectory = PiecewisePolynomial.CubicShapePreserving([0.0, 0.5, 1.0], np.column_stack([HOME, middle, end]))
+    cells = query.motion_cells(trajectory)
+    assert cells.max_displacement <= 0.5 * grid.resolution
+    fine_times = np.linspace(0.0, 1.0, 8 * len(cells.times))
+    fine = np.array([trajectory.value(t).reshape(-1) for t in fine_times])
+    fine_touched, _ = reference_cells(diagram, instance, grid, fine, np.sqrt(3) / 2 * grid.resolution)
+    assert fine_touched.sum() > 100
+    assert not np.any(fine_touched & ~cells.touched)
+
+
 def test_a_sequence_of_configurations_is_joined_by_straight_lines(panda):
     diagram, instance = panda
     grid = hand_grid()
