@@ -40,6 +40,7 @@ from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.planning import cells_to_boxes, collision_probability, expected_information_gain
 from drake_belief.poses import circular_mean_pose, matrix_to_pose, pose_from_xyz_yaw, pose_to_matrix, wrap_angle
 
 __all__ = [
@@ -71,9 +72,12 @@ __all__ = [
     "VoxelGrid",
     "box_footprint",
     "boxes_footprint",
+    "cells_to_boxes",
     "circular_mean_pose",
+    "collision_probability",
     "cylinder_footprint",
     "entropy",
+    "expected_information_gain",
     "fuse",
     "load_belief",
     "logit",

@@ -1,0 +1,406 @@
+"""The grid cells a robot motion sweeps, and those wholly inside the robot along it, by Drake's queries.
+
+A motion is a joint trajectory (a pydrake ``Trajectory``, or a sequence of
+configurations joined by straight lines in joint space). Two cell sets matter
+to planning with the belief (``docs/design.md``, "Planning with the belief"):
+
+- **touched** cells, which the robot's collision geometry may meet at some
+  instant: a cell counts when its centre is within (sqrt(3)/2)·res (+ the
+  sampling slack below) of the geometry, so any cell the geometry reaches into
+  counts (conservative). These are the cells whose contents a motion risks
+  hitting (:func:`drake_belief.collision_probability`);
+- **inside** cells, wholly inside the robot at some sampled instant (centre at
+  signed distance <= -(sqrt(3)/2)·res, as ``cells_inside``): the evidence
+  that an executed, contact-free motion gives (Sec. VI-C of the paper).
+
+**Sampling so that no cell is skipped.** A point p of a body moves, under a
+revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k) <= |q̇_k| · L_k,
+where L_k bounds the distance from joint k's origin to any collision-geometry
+point outboard of it. L_k is configuration independent: it is computed down
+the kinematic tree with the triangle inequality from the fixed joint-frame
+offsets and each geometry's bounding sphere (its OBB's centre and
+half-diagonal); a prismatic joint moves points at |q̇_k|. Between two samples
+every geometry point therefore travels at most d = sum_k L_k |Δq_k| (the joint
+path length between the samples; exact for straight joint-space segments,
+and the samples include every break time of a piecewise trajectory).
+Intervals are bisected until d <= ``max_step`` (default res / 2); then any
+point reached between two samples lies within d/2 of its position at one of
+them, so querying at the samples with the threshold (sqrt(3)/2)·res + d/2
+finds every touched cell.
+
+Each sample queries only cells in the geometries' bounding boxes that no
+earlier sample has already found, with ``points_within_distance`` (Drake's
+``ComputeSignedDistanceToPoint`` behind a Lipschitz block hierarchy; the
+answer equals a query per cell centre).
+
+Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
+work): a 2 s Panda pass at 2 cm takes 534 samples; 2.4 to 7.7 s on the
+arm-sweep example's 8,400-cell grid and 31 to 52 s on a grid over the Panda's
+whole reach (about 5 to 15 ms per sample, in Python-driven Drake point
+queries of the cells near the robot that no earlier sample found). The
+planning issue's goal of 50 ms is missed by 50x to 1000x: the bound L_k is
+conservative (the whole arm's reach for the shoulder joints, about 1.26 m,
+while the hand is 0.6 m from their axes), and every sample re-queries the
+shell of candidate cells around the geometry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.trajectories import PiecewisePolynomial, Trajectory
+
+from drake_belief.errors import InvalidParameterError
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
+
+_SQRT3_2 = np.sqrt(3.0) / 2.0
+
+
+def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Bool (N,): is each point within radii[g] of centres[g] for some g."""
+    result = np.zeros(points.shape[0], dtype=bool)
+    for start in range(0, points.shape[0], chunk):
+        block = points[start:start + chunk]
+        squared = ((block[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        result[start:start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
+    return result
+
+
+@dataclass(frozen=True)
+class MotionCells:
+    """The cells of one motion.
+
+    Attributes:
+        touched: bool array of ``grid.shape``: cells the robot's geometry may meet
+            at some instant (conservative, see the module docstring).
+        inside: bool array of ``grid.shape``: cells wholly inside the robot at some sample.
+        times: (S,) the sample times (for a sequence of configurations: their
+            index, fractional between them).
+        configurations: (S, n) the sampled joint positions.
+        max_displacement: the bound d on any geometry point's travel between two samples (m).
+        threshold: the distance used for ``touched`` ((sqrt(3)/2)·res + d/2).
+    """
+
+    touched: np.ndarray
+    inside: np.ndarray
+    times: np.ndarray
+    configurations: np.ndarray
+    max_displacement: float
+    threshold: float
+
+
+def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
+                        ) -> np.ndarray:
+    """(plant.num_positions(),) L_k: a geometry point moves at most L_k per unit of position k.
+
+    Revolute joints: the largest distance from the joint's origin to any
+    collision-geometry point outboard of it (configuration independent, by the
+    triangle inequality down the tree). Prismatic joints: 1. Positions of
+    other model instances: 0 (they are not the robot's and do not move it).
+
+    Raises:
+        InvalidParameterError: a robot joint that is neither revolute,
+            prismatic nor weld (for example a floating base), named in the message.
+    """
+    instances = {int(i) for i in robot_model_instances}
+    children: dict[int, list] = {}
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        children.setdefault(int(joint.parent_body().index()), []).append(joint)
+
+    def travel(joint) -> float:
+        if joint.type_name() != "prismatic":
+            return 0.0
+        limits = np.concatenate([joint.position_lower_limits(), joint.position_upper_limits()])
+        if not np.all(np.isfinite(limits)):
+            raise InvalidParameterError(f"prismatic joint {joint.name()!r} has unbounded limits {limits.tolist()}")
+        return float(np.max(np.abs(limits)))
+
+    def reach(body, point: np.ndarray) -> float:
+        """Largest distance from ``point`` (in ``body``'s frame) to any collision point on or outboard of body."""
+        best = 0.0
+        for geometry_id in plant.GetCollisionGeometriesForBody(body):
+            obb = inspector.GetObbInGeometryFrame(geometry_id)
+            X_BG = inspector.GetPoseInFrame(geometry_id)
+            if obb is None:
+                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
+            centre = X_BG.multiply(obb.pose().translation())
+            best = max(best, float(np.linalg.norm(centre - point) + np.linalg.norm(obb.half_width())))
+        for joint in children.get(int(body.index()), []):
+            p_BF = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            best = max(best, float(np.linalg.norm(p_BF - point)) + travel(joint) + reach(joint.child_body(), p_CM))
+        return best
+
+    bounds = np.zeros(plant.num_positions())
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        if joint.num_positions() == 0:
+            continue
+        if int(joint.model_instance()) not in instances:
+            continue
+        kind = joint.type_name()
+        start = joint.position_start()
+        if kind == "revolute":
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            bounds[start] = reach(joint.child_body(), p_CM)
+        elif kind == "prismatic":
+            bounds[start] = 1.0
+        else:
+            raise InvalidParameterError(
+                f"joint {joint.name()!r} of type {kind!r}: only revolute and prismatic robot joints are supported"
+            )
+    return bounds
+
+
+class RobotCellQuery:
+    """Answers "which cells does the robot touch / fill" at configurations and along motions.
+
+    Args:
+        diagram: a Diagram holding ``plant`` and ``scene_graph`` with the
+            plant's geometry poses connected (for example a
+            ``RobotDiagram`` from ``RobotDiagramBuilder``, whose own plant and
+            scene graph are used when those are not given).
+        robot_model_instances: the robot's model instances.
+        grid: the voxel grid.
+        plant, scene_graph: the diagram's plant and scene graph (default:
+            ``diagram.plant()`` and ``diagram.scene_graph()``).
+        max_step: the largest travel of any geometry point between two samples
+            (m); default half a cell.
+
+    Raises:
+        InvalidParameterError: a non-positive ``max_step``, or an unsupported robot joint.
+        ValueError: a model instance that is not in the plant.
+    """
+
+    def __init__(self, diagram, robot_model_instances: Sequence[ModelInstanceIndex], grid: VoxelGrid, *,
+                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None):
+        if not isinstance(grid, VoxelGrid):
+            raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+        self._plant = plant if plant is not None else diagram.plant()
+        self._scene_graph = scene_graph if scene_graph is not None else diagram.scene_graph()
+        self._grid = grid
+        self._instances = list(robot_model_instances)
+        self._ids = robot_geometry_ids(self._plant, self._instances)
+        step = 0.5 * grid.resolution if max_step is None else float(max_step)
+        if not np.isfinite(step) or step <= 0.0:
+            raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
+        self._max_step = step
+        self._inside_step = 0.5 * grid.resolution
+        self._context = diagram.CreateDefaultContext()
+        self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
+        self._scene_graph_context = self._scene_graph.GetMyContextFromRoot(self._context)
+        inspector = self._scene_graph.model_inspector()
+        self._bounds = displacement_bounds(self._plant, inspector, self._instances)
+        # A bounding sphere per robot geometry, in its body's frame: a cheap test of "near the grid".
+        bodies, centres, radii = [], [], []
+        for geometry_id in self._ids:
+            obb = inspector.GetObbInGeometryFrame(geometry_id)
+            if obb is None:
+                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
+            bodies.append(int(self._plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id)).index()))
+            centres.append(inspector.GetPoseInFrame(geometry_id).multiply(obb.pose().translation()))
+            radii.append(float(np.linalg.norm(obb.half_width())))
+        self._sphere_bodies = bodies
+        self._sphere_centres_B = np.array(centres).reshape(-1, 3)
+        self._sphere_radii = np.array(radii)
+
+    @property
+    def grid(self) -> VoxelGrid:
+        return self._grid
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self._plant
+
+    @property
+    def displacement_bounds(self) -> np.ndarray:
+        """L_k of :func:`displacement_bounds` (m per unit of each position)."""
+        return self._bounds
+
+    def _check_configurations(self, values, name: str) -> np.ndarray:
+        try:
+            array = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"{name} must be numbers, got {values!r}") from None
+        if array.ndim == 1:
+            array = array.reshape(1, -1)
+        n = self._plant.num_positions()
+        if array.ndim != 2 or array.shape[1] != n:
+            raise InvalidParameterError(
+                f"{name} must hold configurations of the plant's {n} positions, got shape {np.shape(values)}"
+            )
+        if not np.all(np.isfinite(array)):
+            raise InvalidParameterError(f"{name} must be finite")
+        return array
+
+    def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
+        """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
+        n = self._plant.num_positions()
+        if isinstance(motion, Trajectory):
+            if motion.rows() != n or motion.cols() != 1:
+                raise InvalidParameterError(
+                    f"the trajectory has size {motion.rows()}x{motion.cols()}; the plant has {n} positions"
+                )
+            start, end = motion.start_time(), motion.end_time()
+            times = [start, end]
+            if isinstance(motion, PiecewisePolynomial):
+                times += list(motion.get_segment_times())
+            times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
+
+            def evaluate(t):
+                return np.column_stack([motion.value(float(s)).reshape(-1) for s in t]).T
+
+            q = evaluate(times)
+            for _ in range(40):
+                step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(0)
+                long = np.flatnonzero(step > self._max_step)
+                if long.size == 0:
+                    break
+                # Split each long interval into as many pieces as its bound asks for, then check again.
+                pieces = np.ceil(step[long] / self._max_step).astype(int)
+                new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
+                                            for i, m in zip(long, pieces)])
+                times = np.union1d(times, new_times)
+                q = evaluate(times)
+            step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(1)
+            return times, q, float(step.max(initial=0.0))
+        knots = self._check_configurations(motion, "configurations")
+        if knots.shape[0] == 1:
+            return np.zeros(1), knots, 0.0
+        steps = np.abs(np.diff(knots, axis=0)) @ self._bounds
+        pieces = np.maximum(1, np.ceil(steps / self._max_step).astype(int))
+        times = [np.zeros(1)]
+        configurations = [knots[:1]]
+        for i, m in enumerate(pieces):
+            fraction = np.arange(1, m + 1) / m
+            times.append(i + fraction)
+            configurations.append(knots[i] + fraction[:, None] * (knots[i + 1] - knots[i]))
+        return np.concatenate(times), np.concatenate(configurations), float(np.max(steps / pieces))
+
+    def _set_positions(self, q: np.ndarray) -> None:
+        self._plant.SetPositions(self._plant_context, q)
+
+    def _geometry_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (G, 3) and radii (G,) of spheres bounding each robot geometry, now."""
+        poses = self._plant.get_body_poses_output_port().Eval(self._plant_context)
+        rotations = np.array([poses[b].rotation().matrix() for b in self._sphere_bodies])
+        translations = np.array([poses[b].translation() for b in self._sphere_bodies])
+        centres = np.einsum("gij,gj->gi", rotations, self._sphere_centres_B) + translations
+        return centres, self._sphere_radii
+
+    def _candidates(self, lower, upper, exclude):
+        """(K, 3) indices of cells whose centres lie in some box [lower_g, upper_g], not in ``exclude``."""
+        grid = self._grid
+        shape = np.array(grid.shape)
+        # grid.index_range_of_box, for every box at once.
+        begin = np.clip(np.ceil((lower - grid.origin) / grid.resolution - 0.5 - 1e-9), 0, shape).astype(np.int64)
+        end = np.clip(np.floor((upper - grid.origin) / grid.resolution - 0.5 + 1e-9) + 1, 0, shape).astype(np.int64)
+        boxes = np.flatnonzero(np.all(end > begin, axis=1))
+        if boxes.size == 0:
+            return np.zeros((0, 3), dtype=np.int64)
+        mask = np.zeros(grid.shape, dtype=bool)
+        for g in boxes:
+            mask[begin[g, 0]:end[g, 0], begin[g, 1]:end[g, 1], begin[g, 2]:end[g, 2]] = True
+        mask &= ~exclude
+        return np.argwhere(mask)
+
+    def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
+        (q_checked,) = self._check_configurations(q, "q")
+        touched = np.zeros(self._grid.shape, dtype=bool)
+        inside = np.zeros(self._grid.shape, dtype=bool)
+        self._accumulate(q_checked, touched, inside, _SQRT3_2 * self._grid.resolution if threshold is None
+                         else float(threshold))
+        return touched, inside
+
+    def _accumulate(self, q, touched, inside, threshold):
+        if not self._ids:
+            return
+        self._set_positions(q)
+        centres, radii = self._geometry_spheres()
+        reach = radii + threshold
+        touch_candidates = self._candidates(centres - reach[:, None], centres + reach[:, None], touched)
+        touch_points = self._grid.cell_center(touch_candidates)
+        # Only cells within some geometry's bounding sphere (+ the threshold) can be within the threshold of it.
+        keep = _within_some_sphere(touch_points, centres, reach)
+        touch_candidates, touch_points = touch_candidates[keep], touch_points[keep]
+        if touch_candidates.shape[0] == 0:
+            return  # nothing of the robot is near the grid's remaining cells
+        query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
+        snapshot = geometry_snapshot(query_object, self._ids)
+        near = points_within_distance(query_object, self._ids, touch_points, threshold, snapshot=snapshot)
+        touched[tuple(touch_candidates[near].T)] = True
+        if inside is None:
+            return
+        # A cell wholly inside the robot has its centre at least ``depth`` inside some geometry's sphere.
+        depth = _SQRT3_2 * self._grid.resolution
+        shrunk = radii - depth
+        deep_enough = shrunk > 0
+        if not np.any(deep_enough):
+            return
+        centres, shrunk = centres[deep_enough], shrunk[deep_enough]
+        inside_candidates = self._candidates(centres - shrunk[:, None], centres + shrunk[:, None], inside)
+        inside_points = self._grid.cell_center(inside_candidates)
+        keep = _within_some_sphere(inside_points, centres, shrunk)
+        if np.any(keep):
+            deep = points_within_distance(query_object, self._ids, inside_points[keep], -depth, snapshot=snapshot)
+            found = inside_candidates[keep][deep]
+            inside[tuple(found.T)] = True
+
+    def motion_cells(self, motion) -> MotionCells:
+        """The touched and inside cells of a motion (a ``Trajectory`` or a sequence of configurations).
+
+        Raises:
+            InvalidParameterError: a trajectory or configurations whose size differs
+                from the plant's positions (the size is named), or non-finite values.
+        """
+        times, configurations, displacement = self.sample(motion)
+        threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
+        touched = np.zeros(self._grid.shape, dtype=bool)
+        inside = np.zeros(self._grid.shape, dtype=bool)
+        travelled = np.inf
+        steps = np.r_[0.0, np.abs(np.diff(configurations, axis=0)) @ self._bounds]
+        for q, step in zip(configurations, steps):
+            # Inside cells are evidence at any subset of instants: they are taken again only once the
+            # robot has moved by half a cell since the last time (sound, and half the queries).
+            travelled += step
+            take_inside = travelled >= self._inside_step
+            if take_inside:
+                travelled = 0.0
+            self._accumulate(q, touched, inside if take_inside else None, threshold)
+        for array in (touched, inside, times, configurations):
+            array.setflags(write=False)
+        return MotionCells(touched, inside, times, configurations, displacement, threshold)
+
+
+def motion_collision_probability(posterior, query: RobotCellQuery, motion, *, current=None,
+                                 ignore_objects: Sequence[int] = ()) -> float:
+    """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
+
+    The robot's current cells (touched at ``current``, by default the motion's
+    first configuration) are taken out: the robot is there now, so the grid's
+    evidence there is of the robot.
+
+    Args:
+        posterior: a fused :class:`~drake_belief.fusion.Posterior` on ``query.grid``.
+        query: the :class:`RobotCellQuery` of the robot.
+        motion: a ``Trajectory`` or a sequence of configurations.
+        current: the robot's current configuration (default: the motion's start).
+        ignore_objects: objects whose own footprints do not count as collisions
+            (see :func:`drake_belief.planning.collision_probability`).
+    """
+    from drake_belief.planning import collision_probability
+
+    cells = query.motion_cells(motion)
+    start = cells.configurations[0] if current is None else current
+    own, _ = query.cells_at(start)
+    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore_objects)
+
+
+__all__ = ["MotionCells", "RobotCellQuery", "displacement_bounds", "motion_collision_probability"]
