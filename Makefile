@@ -1,6 +1,7 @@
 # Quick start: `make test` and `make demo`; both create .venv when it is missing.
+# Another interpreter gets its own environment, e.g. `make test PYTHON=python3.12 VENV=.venv312`.
 PYTHON ?= python3
-VENV := .venv
+VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 

@@ -18,8 +18,9 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_belief import VoxelGrid
-from drake_belief.systems import AddPanda, cells_inside
+from drake_belief.systems import cells_inside
 from drake_belief.systems.robot_geometry import geometry_aabbs_W, robot_geometry_ids
+from drake_belief.systems.scenes import AddPanda
 
 
 def brute_force(query_object, grid, ids):

@@ -51,9 +51,15 @@ from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddBeliefStack, AddPanda, MakeTableTopScene
+from drake_belief.systems import AddBeliefStack
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
+from drake_belief.systems.scenes import (
+    PANDA_HOME_POSITIONS,
+    AddPanda,
+    MakeTableTopScene,
+    SceneBox,
+    camera_pose_looking_at,
+)
 from drake_belief.systems.sensors import DetectableObject
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x

@@ -1,26 +1,69 @@
-"""Drake systems of drake-belief: filters, fusion, sensors, visualisation, builders."""
+"""Drake systems of drake-belief: filters, fusion, sensors, visualisation, and the builder that wires them.
 
+Everything a user of :func:`AddBeliefStack` needs is here: the systems, the
+object model (:class:`ObjectSpec`, :class:`ObjectType`, :class:`BoxPart`), what
+the simulated detector reports (:class:`DetectableObject`, :class:`Detection`),
+the messages on the ports, and the grid types the stack takes
+(:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). The demo scene
+(a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
+"""
+
+import warnings
+
+from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.fusion_system import BeliefFusion
+from drake_belief.systems.messages import (
+    BoxPart,
+    Detection,
+    ObjectBeliefMessage,
+    ObjectPosteriorMessage,
+    ObjectSpec,
+    ObjectType,
+    OccupancyMessage,
+    OccupancyPosteriorMessage,
+)
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.robot_geometry import cells_inside
-from drake_belief.systems.robots import AddPanda, panda_urdf_path
-from drake_belief.systems.scenes import MakeTableTopScene
-from drake_belief.systems.sensors import ContactSensor, SimulatedObjectDetector
+from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
 __all__ = [
     "AddBeliefStack",
-    "AddPanda",
     "BeliefFusion",
     "BeliefStack",
+    "BoxPart",
     "ContactSensor",
-    "MakeTableTopScene",
+    "DetectableObject",
+    "Detection",
     "MeshcatBeliefVisualizer",
+    "ObjectBeliefMessage",
     "ObjectFilter",
+    "ObjectPosteriorMessage",
+    "ObjectSpec",
+    "ObjectType",
+    "OccupancyGrid",
     "OccupancyGridFilter",
+    "OccupancyMessage",
+    "OccupancyPosteriorMessage",
     "SimulatedObjectDetector",
+    "VoxelGrid",
     "cells_inside",
-    "panda_urdf_path",
 ]
+
+# Demo helpers that version 0.1 exported here; they live in drake_belief.systems.scenes now.
+_MOVED_TO_SCENES = ("AddPanda", "MakeTableTopScene", "panda_urdf_path")
+
+
+def __getattr__(name: str):
+    """``drake_belief.systems.AddPanda`` etc. still work, with a DeprecationWarning naming the new module."""
+    if name in _MOVED_TO_SCENES:
+        warnings.warn(
+            f"drake_belief.systems.{name} is a demo helper and moved: import it from drake_belief.systems.scenes",
+            DeprecationWarning, stacklevel=2,
+        )
+        from drake_belief.systems import scenes
+
+        return getattr(scenes, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

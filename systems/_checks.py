@@ -10,9 +10,13 @@ import math
 import numbers
 
 import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort
 
-from drake_belief.errors import InvalidSensorDataError
+from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidSensorDataError
+
+# How far a 4x4 pose may be from a rigid transform (rotation orthonormal, bottom row 0 0 0 1).
+RIGID_TOLERANCE = 1e-6
 
 
 def check_period(owner: str, period: object, name: str = "period") -> float:
@@ -36,6 +40,71 @@ def check_integer(value: object, name: str, minimum: int) -> int:
         kind = {0: "a non-negative integer", 1: "a positive integer"}.get(minimum, f"an integer >= {minimum}")
         raise ValueError(f"{name} must be {kind}, got {value!r}")
     return int(value)
+
+
+def check_unit_interval(value: object, name: str) -> float:
+    """``value`` as a float; a real number (not a bool) in [0, 1].
+
+    Raises:
+        InvalidParameterError: names the parameter and the value (NaN included).
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= value <= 1.0:
+        raise InvalidParameterError(f"{name} must be a number in [0, 1], got {value!r}")
+    return float(value)
+
+
+def check_positive(value: object, name: str) -> float:
+    """``value`` as a float; a positive finite real number (not a bool).
+
+    Raises:
+        InvalidParameterError: names the parameter and the value.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:
+        raise InvalidParameterError(f"{name} must be positive and finite, got {value!r}")
+    return float(value)
+
+
+def pose_matrix(value: object, name: str) -> np.ndarray:
+    """A rigid pose as a new 4x4 float64 array: a RigidTransform (anything with ``GetAsMatrix4()``) or a 4x4 array.
+
+    Raises:
+        InvalidGeometryError: names ``name`` when the value is not 4x4 numbers,
+            not finite, or not rigid (rotation part orthonormal with
+            determinant +1, bottom row 0 0 0 1, within RIGID_TOLERANCE).
+    """
+    matrix = value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else value
+    try:
+        array = np.array(matrix, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidGeometryError(
+            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got {value!r}") from None
+    if array.shape != (4, 4):
+        raise InvalidGeometryError(
+            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got an array of shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise InvalidGeometryError(f"{name} has entries that are not finite: {array.tolist()}")
+    rotation = array[:3, :3]
+    rigid = (np.allclose(array[3], (0.0, 0.0, 0.0, 1.0), rtol=0.0, atol=RIGID_TOLERANCE)
+             and np.allclose(rotation.T @ rotation, np.eye(3), rtol=0.0, atol=RIGID_TOLERANCE)
+             and np.linalg.det(rotation) > 0)
+    if not rigid:
+        raise InvalidGeometryError(
+            f"{name} is not a rigid transform (its rotation part must be orthonormal with determinant +1 and "
+            f"its bottom row 0 0 0 1): {array.tolist()}")
+    return array
+
+
+def as_rigid_transform(value: object, name: str) -> RigidTransform:
+    """``value`` as a RigidTransform: a RigidTransform as is, else a 4x4 pose checked by :func:`pose_matrix`.
+
+    Raises:
+        InvalidGeometryError: names ``name`` (see :func:`pose_matrix`).
+    """
+    if isinstance(value, RigidTransform):
+        return value
+    array = pose_matrix(value, name)
+    # Within the tolerance above, but perhaps not within Drake's own (a few ulps): project.
+    return RigidTransform(RotationMatrix.ProjectToRotationMatrix(array[:3, :3]), array[:3, 3])
 
 
 def port_name(owner: str, port: InputPort) -> str:

@@ -1,6 +1,6 @@
 """AddBeliefStack: wires a camera, the two filters, fusion and (optionally) the Meshcat visualiser.
 
-Data flows one way (DESIGN.md)::
+Data flows one way (docs/design.md)::
 
     SceneGraph ──query──> RgbdSensor ──depth, X_WC──────────────> OccupancyGridFilter ──occupancy──┐
         │                     └──label──> SimulatedObjectDetector ──> ObjectFilter ──object_belief─┤
@@ -10,6 +10,7 @@ Data flows one way (DESIGN.md)::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,10 +31,12 @@ from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief.errors import InvalidParameterError
+from drake_belief.systems._checks import as_rigid_transform, check_period
 from drake_belief.systems.fusion_system import BeliefFusion
 from drake_belief.systems.messages import ObjectSpec
-from drake_belief.systems.object_filter import ObjectFilter, validate_object_specs
+from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
@@ -94,6 +97,53 @@ def _check_detectable_objects(specs: tuple[ObjectSpec, ...], detectable_objects:
                 f"{len(type_names)} types {type_names}")
 
 
+# The systems one stack adds, as (BeliefStack attribute, name suffix): stack "belief" names its camera "belief_camera".
+_SYSTEM_SUFFIXES = (
+    ("camera", "camera"),
+    ("detector", "object_detector"),
+    ("object_filter", "object_filter"),
+    ("contact_sensor", "contact_sensor"),
+    ("occupancy_filter", "occupancy_filter"),
+    ("fusion", "fusion"),
+    ("visualizer", "visualizer"),
+)
+DEFAULT_STACK_NAME = "belief"
+
+
+def _system_names(stack_name: str) -> dict[str, str]:
+    return {attribute: f"{stack_name}_{suffix}" for attribute, suffix in _SYSTEM_SUFFIXES}
+
+
+def _in_builder(builder: DiagramBuilder, system: object) -> bool:
+    return any(candidate is system for candidate in builder.GetSystems())
+
+
+def _stack_name(builder: DiagramBuilder, name: str | None) -> str:
+    """``name`` checked against the builder's system names, or the first free default: belief, belief_2, ..."""
+    taken = {system.get_name() for system in builder.GetSystems()}
+    if name is None:
+        candidates = (DEFAULT_STACK_NAME if k == 1 else f"{DEFAULT_STACK_NAME}_{k}" for k in range(1, len(taken) + 2))
+        return next(c for c in candidates if taken.isdisjoint(_system_names(c).values()))
+    if not isinstance(name, str) or not name:
+        raise InvalidParameterError(f"AddBeliefStack name must be a non-empty string, got {name!r}")
+    clash = sorted(taken.intersection(_system_names(name).values()))
+    if clash:
+        raise InvalidParameterError(
+            f"AddBeliefStack name {name!r}: the builder already has systems named {clash} (another stack of that "
+            "name?); give another name")
+    return name
+
+
+def _check_depth_range(depth_range: object) -> tuple[float, float]:
+    try:
+        near, far = (float(v) for v in depth_range)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"depth_range must be (min, max) in metres, got {depth_range!r}") from None
+    if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
+        raise InvalidParameterError(f"depth_range must be 0 < min < max, finite, got {depth_range!r}")
+    return near, far
+
+
 def AddBeliefStack(
     builder: DiagramBuilder,
     plant: MultibodyPlant,
@@ -103,7 +153,7 @@ def AddBeliefStack(
     detectable_objects: Sequence[DetectableObject],
     grid: VoxelGrid | OccupancyGrid,
     robot_model_instances: Sequence[ModelInstanceIndex],
-    X_PC: RigidTransform,
+    X_PC: RigidTransform | np.ndarray,
     camera_parent_frame: Frame | None = None,
     camera_info: CameraInfo | None = None,
     depth_range: tuple[float, float] = (0.1, 3.0),
@@ -117,6 +167,7 @@ def AddBeliefStack(
     occupancy_filter_options: dict | None = None,
     meshcat: Meshcat | None = None,
     visualizer_options: dict | None = None,
+    name: str | None = None,
 ) -> BeliefStack:
     """Adds the belief stack: camera, detector, object filter, contact sensor, occupancy filter, fusion, visualiser.
 
@@ -126,6 +177,17 @@ def AddBeliefStack(
     seconds. With ``meshcat=None`` everything builds headless (no visualiser);
     with a Meshcat, a MeshcatBeliefVisualizer draws the fused belief, publishing
     every ``period`` seconds.
+
+    One builder can hold several stacks (two cameras, two robots): each call's
+    systems are named ``<name>_camera``, ``<name>_object_detector``,
+    ``<name>_object_filter``, ``<name>_contact_sensor``,
+    ``<name>_occupancy_filter``, ``<name>_fusion`` and ``<name>_visualizer``,
+    and the visualiser draws under the Meshcat path ``/<name>`` (unless
+    ``visualizer_options`` gives a ``prefix``).
+
+    Every argument is checked, and every system constructed, before anything is
+    added to ``builder`` or ``scene_graph``: a call that raises leaves both as
+    they were.
 
     Args:
         builder: the DiagramBuilder that holds ``scene_graph`` (and usually ``plant``).
@@ -137,8 +199,10 @@ def AddBeliefStack(
         grid: the occupancy grid's VoxelGrid (or an OccupancyGrid with its prior and evidence).
         robot_model_instances: the robot's model instances (its cells are swept,
             its own points in the depth image are dropped).
-        X_PC: the camera body's pose in ``camera_parent_frame`` (RgbdSensor
-            convention: +z forward, +y down; see scenes.camera_pose_looking_at).
+        X_PC: the camera body's pose in ``camera_parent_frame``: a
+            RigidTransform or a 4x4 homogeneous transform (RgbdSensor
+            convention: +z forward, +y down; see
+            ``drake_belief.systems.scenes.camera_pose_looking_at``).
         camera_parent_frame: a plant frame the camera is attached to (it moves
             with it), or None for the world.
         camera_info: the camera's intrinsics (default 160x120, 45 degree vertical field of view).
@@ -146,8 +210,9 @@ def AddBeliefStack(
             the occupancy filter's max range.
         renderer_name: the SceneGraph renderer the camera uses.
         body_poses: an output port of every body's pose (ground truth, for the
-            simulated detector); default: ``plant``'s ``body_poses`` output
-            (then the plant must be a system of ``builder``).
+            simulated detector), of a system in ``builder``; default:
+            ``plant``'s ``body_poses`` output (then the plant must be a system
+            of ``builder``).
         period: update period of the detector and the filters, in seconds.
         num_samples: pose samples per object type in fusion.
         seed: seed of the detector's noise and of fusion's samples.
@@ -157,74 +222,122 @@ def AddBeliefStack(
             (e.g. ``prior``, ``robot_margin``).
         meshcat: a Meshcat to draw in, or None for none.
         visualizer_options: extra keyword arguments of MeshcatBeliefVisualizer.
+        name: the stack's name (its systems' name prefix); default
+            ``"belief"``, or ``"belief_2"``, ``"belief_3"``, ... when the
+            builder already holds a stack of that name.
 
     Returns:
         A :class:`BeliefStack` of the added systems.
 
     Raises:
+        InvalidParameterError: a ``name`` whose system names the builder
+            already has, a ``scene_graph`` or default ``body_poses`` source
+            that is not in ``builder``, a bad ``depth_range``, ``camera_info``
+            or ``camera_parent_frame``.
+        InvalidGeometryError: ``X_PC`` is not a rigid transform.
         ValueError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
-            object (checked before anything is added to the builder).
+            object; any error of the systems' constructors (bad period,
+            samples, options, ...).
+        TypeError: arguments of the wrong kind (for example an unknown key in
+            ``occupancy_filter_options``).
     """
-    specs = validate_object_specs(objects)
-    _check_detectable_objects(specs, detectable_objects)
+    # 1. Check the arguments that no system constructor sees.
+    if not isinstance(builder, DiagramBuilder):
+        raise TypeError(f"builder must be a DiagramBuilder, got {type(builder).__name__}")
+    if not isinstance(plant, MultibodyPlant):
+        raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+    if not plant.is_finalized():
+        raise InvalidParameterError("plant must be finalised (plant.Finalize()) before AddBeliefStack")
+    if not isinstance(scene_graph, SceneGraph):
+        raise TypeError(f"scene_graph must be a SceneGraph, got {type(scene_graph).__name__}")
+    if not _in_builder(builder, scene_graph):
+        raise InvalidParameterError("scene_graph is not a system of builder (add it to the builder first)")
+    stack_name = _stack_name(builder, name)
+    names = _system_names(stack_name)
+    period = check_period("AddBeliefStack", period)
+    X_PC = as_rigid_transform(X_PC, "AddBeliefStack X_PC")
     if camera_info is None:
         camera_info = CameraInfo(160, 120, np.pi / 4)
-    if not scene_graph.HasRenderer(renderer_name):
-        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    elif not isinstance(camera_info, CameraInfo):
+        raise InvalidParameterError(
+            f"camera_info must be a pydrake.systems.sensors.CameraInfo, got {type(camera_info).__name__}")
+    near, far = _check_depth_range(depth_range)
+    if not isinstance(renderer_name, str) or not renderer_name:
+        raise InvalidParameterError(f"renderer_name must be a non-empty string, got {renderer_name!r}")
+    if camera_parent_frame is not None and not isinstance(camera_parent_frame, Frame):
+        raise InvalidParameterError(
+            f"camera_parent_frame must be a plant Frame or None, got {type(camera_parent_frame).__name__}")
+    if body_poses is None:
+        if not _in_builder(builder, plant):
+            raise InvalidParameterError(
+                "the plant is not a system of builder, so its body_poses output cannot be used: give body_poses "
+                "(e.g. the TableTopScene's body_poses_output_port)")
+        body_poses = plant.get_body_poses_output_port()
+    elif not isinstance(body_poses, OutputPort) or not _in_builder(builder, body_poses.get_system()):
+        raise InvalidParameterError(f"body_poses must be an output port of a system in builder, got {body_poses!r}")
+    for option_name, options in (("occupancy_filter_options", occupancy_filter_options),
+                                 ("visualizer_options", visualizer_options)):
+        if options is not None and not isinstance(options, dict):
+            raise InvalidParameterError(f"{option_name} must be a dict or None, got {type(options).__name__}")
+    objects = tuple(objects)
+    detectable_objects = tuple(detectable_objects)
+    robot_model_instances = list(robot_model_instances)
 
+    # 2. Construct every system (their constructors check the rest); nothing is added yet.
     if camera_parent_frame is None:
         parent_id, X_PB = scene_graph.world_frame_id(), X_PC
     else:
         parent_id = plant.GetBodyFrameIdOrThrow(camera_parent_frame.body().index())
         X_PB = camera_parent_frame.GetFixedPoseInBodyFrame().multiply(X_PC)
-    camera = builder.AddSystem(
-        RgbdSensor(parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=depth_range))
-    )
-    camera.set_name("belief_camera")
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    camera = RgbdSensor(
+        parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=(near, far)))
+    object_filter = ObjectFilter(objects, period)
+    _check_detectable_objects(objects, detectable_objects)
+    detector = SimulatedObjectDetector(
+        plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels)
+    contact_sensor = ContactSensor(plant, robot_model_instances)
+    options = {"max_range": far}
+    options.update(occupancy_filter_options or {})
+    occupancy_filter = OccupancyGridFilter(grid, camera_info, robot_model_instances, period, plant=plant, **options)
+    fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
+    visualizer = None
+    if meshcat is not None:
+        visualizer_kwargs = {"publish_period": period, "prefix": stack_name}
+        visualizer_kwargs.update(visualizer_options or {})
+        visualizer = MeshcatBeliefVisualizer(meshcat, objects, **visualizer_kwargs)
+    systems = {"camera": camera, "detector": detector, "object_filter": object_filter,
+               "contact_sensor": contact_sensor, "occupancy_filter": occupancy_filter, "fusion": fusion,
+               "visualizer": visualizer}
 
-    detector = builder.AddSystem(SimulatedObjectDetector(
-        plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels))
-    detector.set_name("object_detector")
+    # 3. Add and connect (nothing below raises for arguments that passed the checks above).
+    if not scene_graph.HasRenderer(renderer_name):
+        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    for attribute, system in systems.items():
+        if system is not None:
+            builder.AddSystem(system)
+            system.set_name(names[attribute])
+    query = scene_graph.get_query_output_port()
+    builder.Connect(query, camera.query_object_input_port())
+
     builder.Connect(camera.label_image_output_port(), detector.get_label_image_input_port())
-    builder.Connect(body_poses if body_poses is not None else plant.get_body_poses_output_port(),
-                    detector.get_body_poses_input_port())
-
-    object_filter = builder.AddSystem(ObjectFilter(specs, period))
-    object_filter.set_name("object_filter")
+    builder.Connect(body_poses, detector.get_body_poses_input_port())
     builder.Connect(detector.get_detections_output_port(), object_filter.get_detections_input_port())
 
-    contact_sensor = builder.AddSystem(ContactSensor(plant, robot_model_instances))
-    contact_sensor.set_name("contact_sensor")
-    builder.Connect(scene_graph.get_query_output_port(), contact_sensor.get_query_object_input_port())
+    builder.Connect(query, contact_sensor.get_query_object_input_port())
 
-    options = {"max_range": float(depth_range[1])}
-    options.update(occupancy_filter_options or {})
-    occupancy_filter = builder.AddSystem(
-        OccupancyGridFilter(grid, camera_info, list(robot_model_instances), period, plant=plant, **options))
-    occupancy_filter.set_name("occupancy_filter")
     builder.Connect(camera.depth_image_32F_output_port(), occupancy_filter.get_depth_image_input_port())
     # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
     builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
-    builder.Connect(scene_graph.get_query_output_port(), occupancy_filter.get_query_object_input_port())
+    builder.Connect(query, occupancy_filter.get_query_object_input_port())
     builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_input_port())
 
-    fusion = builder.AddSystem(BeliefFusion(specs, grid, num_samples=num_samples, seed=seed))
-    fusion.set_name("belief_fusion")
     builder.Connect(object_filter.get_object_belief_output_port(), fusion.get_object_belief_input_port())
     builder.Connect(occupancy_filter.get_occupancy_output_port(), fusion.get_occupancy_input_port())
 
-    visualizer = None
-    if meshcat is not None:
-        visualizer_kwargs = {"publish_period": period}
-        visualizer_kwargs.update(visualizer_options or {})
-        visualizer = builder.AddSystem(MeshcatBeliefVisualizer(meshcat, specs, **visualizer_kwargs))
-        visualizer.set_name("belief_visualizer")
-        builder.Connect(fusion.get_occupancy_posterior_output_port(), visualizer.occupancy_posterior_input_port)
-        builder.Connect(fusion.get_object_posterior_output_port(), visualizer.object_posterior_input_port)
+    if visualizer is not None:
+        builder.Connect(fusion.get_occupancy_posterior_output_port(),
+                        visualizer.get_occupancy_posterior_input_port())
+        builder.Connect(fusion.get_object_posterior_output_port(), visualizer.get_object_posterior_input_port())
 
-    return BeliefStack(
-        camera=camera, detector=detector, object_filter=object_filter, contact_sensor=contact_sensor,
-        occupancy_filter=occupancy_filter, fusion=fusion, visualizer=visualizer,
-    )
+    return BeliefStack(**systems)

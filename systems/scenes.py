@@ -1,5 +1,12 @@
 """Demo scenes for the belief stack: a Panda at a table with box objects, and a camera pose.
 
+Demo helpers, kept out of ``drake_belief.systems`` (whose names are the belief
+stack itself): :func:`MakeTableTopScene`, :class:`SceneBox`,
+:func:`camera_pose_looking_at`, and, from ``drake_belief.systems.robots``,
+:func:`AddPanda` and :func:`panda_urdf_path`. The Panda comes from the
+``example-robot-data`` package, which the ``panda`` extra installs
+(``pip install "drake-belief[panda]"``).
+
 :func:`MakeTableTopScene` builds the plant and SceneGraph. The Panda is
 *kinematic* by default: its joint positions come from a trajectory (or stay
 at a fixed configuration) through a MultibodyPositionToGeometryPose system
@@ -20,12 +27,12 @@ from pydrake.geometry import Box, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort
+from pydrake.systems.framework import Context, DiagramBuilder, InputPort, LeafSystem, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import Trajectory
 
-from drake_belief.systems.robots import AddPanda
+from drake_belief.systems.robots import AddPanda, panda_urdf_path
 
 # A comfortable Panda configuration: elbow up, hand above the table in front of the base.
 PANDA_HOME_POSITIONS = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
@@ -84,7 +91,7 @@ class TableTopScene:
     def body_poses_output_port(self) -> OutputPort:
         """Every body's pose in the world (the plant's ``body_poses`` output, or the kinematic stand-in's)."""
         if self.body_poses is not None:
-            return self.body_poses.get_output_port()
+            return self.body_poses.get_body_poses_output_port()
         return self.plant.get_body_poses_output_port()
 
 
@@ -113,14 +120,20 @@ class BodyPosesFromPositions(LeafSystem):
         super().__init__()
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
-        position = self.DeclareVectorInputPort("position", plant.num_positions())
-        self.DeclareAbstractOutputPort(
+        self._position_port = self.DeclareVectorInputPort("position", plant.num_positions())
+        self._body_poses_port = self.DeclareAbstractOutputPort(
             "body_poses", lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()), self._CalcBodyPoses,
-            prerequisites_of_calc={self.input_port_ticket(position.get_index())},
+            prerequisites_of_calc={self.input_port_ticket(self._position_port.get_index())},
         )
 
+    def get_position_input_port(self) -> InputPort:
+        return self._position_port
+
+    def get_body_poses_output_port(self) -> OutputPort:
+        return self._body_poses_port
+
     def _CalcBodyPoses(self, context: Context, output: AbstractValue) -> None:
-        self._plant.SetPositions(self._plant_context, self.get_input_port().Eval(context))
+        self._plant.SetPositions(self._plant_context, self._position_port.Eval(context))
         output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
 
 
@@ -193,7 +206,17 @@ def MakeTableTopScene(
 
     Returns:
         A :class:`TableTopScene`.
+
+    Raises:
+        FileNotFoundError: the Panda model is not installed (the message names
+            the ``panda`` extra); raised before anything is added to ``builder``.
     """
+    try:
+        panda_urdf_path()
+    except FileNotFoundError as error:
+        raise FileNotFoundError(
+            'the demo scene needs the Panda of example-robot-data: pip install "drake-belief[panda]" '
+            f"(or pip install example-robot-data). {error}") from None
     kinematic = time_step is None
     if kinematic:
         plant = MultibodyPlant(0.0)
@@ -235,10 +258,22 @@ def MakeTableTopScene(
         builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
         body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
         body_poses.set_name("body_poses")
-        builder.Connect(source.get_output_port(), body_poses.get_input_port())
+        builder.Connect(source.get_output_port(), body_poses.get_position_input_port())
         scene.position_source = source
         scene.to_geometry_pose = to_pose
         scene.body_poses = body_poses
     elif panda_trajectory is not None or panda_positions is not None:
         raise ValueError("panda_trajectory / panda_positions need the kinematic Panda (time_step=None)")
     return scene
+
+
+__all__ = [
+    "PANDA_HOME_POSITIONS",
+    "AddPanda",
+    "BodyPosesFromPositions",
+    "MakeTableTopScene",
+    "SceneBox",
+    "TableTopScene",
+    "camera_pose_looking_at",
+    "panda_urdf_path",
+]

@@ -20,11 +20,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageLabel16I
 
-from drake_belief.systems._checks import check_integer, check_period, read_input
+from drake_belief.errors import InvalidParameterError
+from drake_belief.systems._checks import check_integer, check_period, pose_matrix, read_input
 from drake_belief.systems.messages import Detection, matrix_to_pose, wrap_angle
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 
@@ -33,15 +34,26 @@ from drake_belief.systems.robot_geometry import robot_geometry_ids
 class DetectableObject:
     """An object the simulated detector can report.
 
+    Every field is checked at construction; ``X_BO`` is stored as a 4x4 array,
+    ``labels`` and ``type_likelihoods`` as tuples.
+
     Attributes:
         name: the object's name (the ObjectSpec name the detections refer to).
-        body: the body of its visible part (a Body or BodyIndex of the plant).
-        X_BO: pose of the object frame O (the frame the filter tracks) in that body.
+        body: the body of its visible part: a RigidBody of the plant or its
+            BodyIndex (an int is taken as a BodyIndex). A body's name is not
+            accepted: look it up with ``plant.GetBodyByName(name)``.
+        X_BO: pose of the object frame O (the frame the filter tracks) in that
+            body: a RigidTransform or a 4x4 homogeneous transform.
         labels: render labels that count as the object in the label image; by
             default the body's index, which is the label MultibodyPlant gives
             the visual geometry of a body.
         type_likelihoods: P(detection | type) reported for each of the object's
             types (a detector that cannot tell the types apart reports ones).
+
+    Raises:
+        InvalidParameterError: a bad ``name``, ``body``, ``labels`` or
+            ``type_likelihoods`` (the message names the field and the value).
+        InvalidGeometryError: ``X_BO`` is not a finite rigid 4x4 transform.
     """
 
     name: str
@@ -49,6 +61,43 @@ class DetectableObject:
     X_BO: np.ndarray = field(default_factory=lambda: np.eye(4))
     labels: tuple[int, ...] | None = None
     type_likelihoods: tuple[float, ...] = (1.0,)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise InvalidParameterError(f"DetectableObject name must be a non-empty string, got {self.name!r}")
+        where = f"DetectableObject {self.name!r}"
+        body = self.body
+        is_index = isinstance(body, BodyIndex) or (isinstance(body, (int, np.integer)) and not isinstance(body, bool))
+        if is_index:
+            if int(body) < 0:
+                raise InvalidParameterError(f"{where}: body must be a RigidBody or a BodyIndex, got {body!r}")
+        elif not isinstance(body, RigidBody):
+            hint = f" (for a body named {body!r} give plant.GetBodyByName({body!r}))" if isinstance(body, str) else ""
+            raise InvalidParameterError(
+                f"{where}: body must be a RigidBody or a BodyIndex, got {type(body).__name__} {body!r}{hint}")
+        X_BO = pose_matrix(self.X_BO, f"{where}: X_BO")
+        X_BO.flags.writeable = False  # the dataclass is frozen: so is its pose
+        object.__setattr__(self, "X_BO", X_BO)
+        if self.labels is not None:
+            labels = tuple(self.labels) if isinstance(self.labels, (list, tuple, np.ndarray)) else None
+            label_limit = np.iinfo(np.int16).max  # ImageLabel16I
+            if not labels or not all(
+                    isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v <= label_limit
+                    for v in labels):
+                raise InvalidParameterError(
+                    f"{where}: labels must be a non-empty sequence of render labels (integers in "
+                    f"[0, {label_limit}]), got {self.labels!r}")
+            object.__setattr__(self, "labels", tuple(int(v) for v in labels))
+        try:
+            likelihoods = np.asarray(self.type_likelihoods, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                f"{where}: type_likelihoods {self.type_likelihoods!r} are not numbers") from None
+        if likelihoods.size == 0 or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0) \
+                or likelihoods.sum() <= 0:
+            raise InvalidParameterError(
+                f"{where}: bad type_likelihoods {self.type_likelihoods!r} (finite, non-negative, not all zero)")
+        object.__setattr__(self, "type_likelihoods", tuple(float(v) for v in likelihoods))
 
 
 @dataclass
@@ -78,7 +127,7 @@ class SimulatedObjectDetector(LeafSystem):
 
         name: SimulatedObjectDetector
         input_ports:
-        - label_image
+        - label_image (optional)
         - body_poses
         output_ports:
         - detections
@@ -92,7 +141,9 @@ class SimulatedObjectDetector(LeafSystem):
     deviations ``noise``, with covariance diag(noise**2) and the measurement
     time. The noise comes from a generator seeded by (seed, step number), so a
     simulation is reproducible and the output (the state) caches normally.
-    ``detections`` is that list (empty before the first update).
+    ``detections`` is that list (empty before the first update). With
+    ``label_image`` unconnected nothing is seen (no detections); ``body_poses``
+    must be connected once something is seen.
 
     Args:
         plant: the MultibodyPlant whose bodies the objects are.
@@ -134,23 +185,14 @@ class SimulatedObjectDetector(LeafSystem):
             if obj.name in names:
                 raise ValueError(f"object name {obj.name!r} appears twice")
             names.add(obj.name)
-            body_index = obj.body.index() if hasattr(obj.body, "index") else obj.body
-            valid = isinstance(body_index, (BodyIndex, int, np.integer)) and 0 <= int(body_index) < plant.num_bodies()
-            if not valid:
+            # DetectableObject checked its fields; what is left is whether the body is the plant's.
+            body_index = int(obj.body.index() if isinstance(obj.body, RigidBody) else obj.body)
+            if not 0 <= body_index < plant.num_bodies():
                 raise ValueError(
                     f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)")
-            X_BO = np.asarray(obj.X_BO, dtype=np.float64)
-            if X_BO.shape != (4, 4) or not np.all(np.isfinite(X_BO)):
-                raise ValueError(f"object {obj.name!r}: X_BO must be a finite 4x4 transform")
-            labels = tuple(int(v) for v in (obj.labels if obj.labels is not None else (int(body_index),)))
-            try:
-                likelihoods = np.asarray(obj.type_likelihoods, dtype=np.float64).reshape(-1)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"object {obj.name!r}: type_likelihoods {obj.type_likelihoods!r} are not numbers") from None
-            if likelihoods.size == 0 or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0) \
-                    or likelihoods.sum() <= 0:
-                raise ValueError(f"object {obj.name!r}: bad type_likelihoods {obj.type_likelihoods!r}")
+            X_BO = np.array(obj.X_BO, dtype=np.float64)
+            labels = obj.labels if obj.labels is not None else (body_index,)
+            likelihoods = np.array(obj.type_likelihoods, dtype=np.float64)
             self._objects.append((obj.name, int(body_index), X_BO, labels, likelihoods))
 
         self._label_port = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
@@ -216,7 +258,7 @@ class ContactSensor(LeafSystem):
 
         name: ContactSensor
         input_ports:
-        - query_object
+        - query_object (optional)
         output_ports:
         - contacts_W
 

@@ -27,9 +27,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Meshcat, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import Context, LeafSystem
+from pydrake.systems.framework import Context, InputPort, LeafSystem
 
-from drake_belief.systems._checks import check_period
+from drake_belief.errors import InvalidParameterError
+from drake_belief.systems._checks import check_period, check_positive, check_unit_interval
 from drake_belief.systems.messages import (
     ObjectPosteriorMessage,
     ObjectSpec,
@@ -275,8 +276,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
 
         name: MeshcatBeliefVisualizer
         input_ports:
-        - occupancy_posterior
-        - object_posterior
+        - occupancy_posterior (optional)
+        - object_posterior (optional)
 
     ``occupancy_posterior`` (an OccupancyPosteriorMessage, from BeliefFusion) is
     drawn as one coloured triangle mesh at ``{prefix}/.../voxels``: observed free
@@ -316,8 +317,19 @@ class MeshcatBeliefVisualizer(LeafSystem):
         occupied_threshold: the grid's p_j at or above which an observed cell
             is drawn as occupied (below it: free).
         draw_free: draw observed free cells (they can hide the rest).
-        min_box_opacity, max_box_opacity: box opacity at type probability 0 and 1.
+        min_box_opacity, max_box_opacity: box opacity at type probability 0 and
+            1, each in [0, 1], the first at most the second.
         label_height: height of a label's digits, in metres.
+
+    Raises:
+        TypeError: ``meshcat`` is not a Meshcat.
+        ValueError: a bad ``publish_period``; InvalidParameterError (a
+            ValueError) for every other bad option, naming it: an ``objects``
+            entry that is not an ObjectSpec or repeats a name, an empty or
+            non-string ``prefix``, a threshold or opacity outside [0, 1] (NaN
+            included), ``min_box_opacity`` above ``max_box_opacity``, a
+            non-positive ``label_height``, a non-bool ``draw_free``. All are
+            checked here, not at the first publish.
     """
 
     def __init__(
@@ -339,19 +351,35 @@ class MeshcatBeliefVisualizer(LeafSystem):
             raise TypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
         self._publish_period = check_period("MeshcatBeliefVisualizer", publish_period, "publish_period")
         self._meshcat = meshcat
-        self._specs = {spec.name: spec for spec in objects}
+        self._specs = {}
+        for k, spec in enumerate(objects):
+            if not isinstance(spec, ObjectSpec):
+                raise InvalidParameterError(
+                    f"MeshcatBeliefVisualizer objects[{k}] must be an ObjectSpec, got {type(spec).__name__}")
+            if spec.name in self._specs:
+                raise InvalidParameterError(f"MeshcatBeliefVisualizer objects: name {spec.name!r} appears twice")
+            self._specs[spec.name] = spec
+        if not isinstance(prefix, str) or not prefix.strip("/"):
+            raise InvalidParameterError(f"MeshcatBeliefVisualizer prefix must be a non-empty path, got {prefix!r}")
         self._prefix = "/" + prefix.strip("/")
-        self._object_threshold = float(object_threshold)
-        self._occupied_threshold = float(occupied_threshold)
+        self._object_threshold = check_unit_interval(object_threshold, "MeshcatBeliefVisualizer object_threshold")
+        self._occupied_threshold = check_unit_interval(
+            occupied_threshold, "MeshcatBeliefVisualizer occupied_threshold")
+        if not isinstance(draw_free, (bool, np.bool_)):
+            raise InvalidParameterError(f"MeshcatBeliefVisualizer draw_free must be a bool, got {draw_free!r}")
         self._draw_free = bool(draw_free)
-        self._min_box_opacity = float(min_box_opacity)
-        self._max_box_opacity = float(max_box_opacity)
-        self._label_height = float(label_height)
+        self._min_box_opacity = check_unit_interval(min_box_opacity, "MeshcatBeliefVisualizer min_box_opacity")
+        self._max_box_opacity = check_unit_interval(max_box_opacity, "MeshcatBeliefVisualizer max_box_opacity")
+        if self._min_box_opacity > self._max_box_opacity:
+            raise InvalidParameterError(
+                f"MeshcatBeliefVisualizer min_box_opacity {min_box_opacity!r} is above max_box_opacity "
+                f"{max_box_opacity!r}")
+        self._label_height = check_positive(label_height, "MeshcatBeliefVisualizer label_height")
 
-        self.occupancy_posterior_input_port = self.DeclareAbstractInputPort(
+        self._occupancy_posterior_port = self.DeclareAbstractInputPort(
             "occupancy_posterior", AbstractValue.Make(_empty_occupancy_posterior())
         )
-        self.object_posterior_input_port = self.DeclareAbstractInputPort(
+        self._object_posterior_port = self.DeclareAbstractInputPort(
             "object_posterior", AbstractValue.Make(_empty_object_posterior())
         )
         self.DeclarePeriodicPublishEvent(self._publish_period, 0.0, self._Publish)
@@ -367,10 +395,23 @@ class MeshcatBeliefVisualizer(LeafSystem):
         self._last_keyframe_path: str | None = None
         self._last_digest: str | None = None
 
+    # -- ports -----------------------------------------------------------------------
+    def get_occupancy_posterior_input_port(self) -> InputPort:
+        """The ``occupancy_posterior`` input (an OccupancyPosteriorMessage; optional)."""
+        return self._occupancy_posterior_port
+
+    def get_object_posterior_input_port(self) -> InputPort:
+        """The ``object_posterior`` input (an ObjectPosteriorMessage; optional)."""
+        return self._object_posterior_port
+
     # -- recording (Drake's MeshcatVisualizer pattern) ---------------------------
     def StartRecording(self, frames_per_second: float = 64.0) -> None:
-        """Starts recording publishes into the Meshcat's animation (see the module docstring)."""
-        self._frames_per_second = float(frames_per_second)
+        """Starts recording publishes into the Meshcat's animation (see the module docstring).
+
+        Raises:
+            InvalidParameterError: ``frames_per_second`` is not positive and finite.
+        """
+        self._frames_per_second = check_positive(frames_per_second, "MeshcatBeliefVisualizer frames_per_second")
         self._meshcat.StartRecording(frames_per_second=self._frames_per_second)
         self._recording = True
         self._last_digest = None  # the first publish while recording makes a keyframe
@@ -434,8 +475,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
         vertices = np.zeros((3, 0), order="F")
         faces = np.zeros((3, 0), dtype=np.int32, order="F")
         vertex_colors = np.zeros((3, 0), order="F")
-        if self.occupancy_posterior_input_port.HasValue(context):
-            posterior = self.occupancy_posterior_input_port.Eval(context)
+        if self._occupancy_posterior_port.HasValue(context):
+            posterior = self._occupancy_posterior_port.Eval(context)
             if np.size(posterior.occupied):
                 categories = cell_categories(
                     posterior,
@@ -448,8 +489,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
                     categories, _palette(num_types), posterior.grid.resolution, posterior.grid.origin
                 )
         boxes, labels = [], []
-        if self.object_posterior_input_port.HasValue(context):
-            boxes, labels = self._ObjectGeometry(self.object_posterior_input_port.Eval(context))
+        if self._object_posterior_port.HasValue(context):
+            boxes, labels = self._ObjectGeometry(self._object_posterior_port.Eval(context))
         return BeliefDrawing(vertices, faces, vertex_colors, boxes, labels)
 
     def _ObjectGeometry(self, posterior: ObjectPosteriorMessage):

@@ -30,7 +30,7 @@ class PandaWorld:
 
 @pytest.fixture(scope="session")
 def panda() -> PandaWorld:
-    from drake_belief.systems import AddPanda
+    from drake_belief.systems.scenes import AddPanda
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)

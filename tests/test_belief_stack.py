@@ -16,13 +16,12 @@ from drake_belief.systems import (
     BeliefFusion,
     BeliefStack,
     ContactSensor,
-    MakeTableTopScene,
     ObjectFilter,
     OccupancyGridFilter,
     SimulatedObjectDetector,
 )
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType, OccupancyPosteriorMessage
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, MakeTableTopScene, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
 
 # Box faces off the 4 cm cell boundaries, so the camera's hits on the box land in the box's cells.

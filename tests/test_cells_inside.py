@@ -7,9 +7,9 @@ import pytest
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from drake_belief import VoxelGrid
-from drake_belief.systems import cells_inside, panda_urdf_path
+from drake_belief.systems import cells_inside
 from drake_belief.systems.robot_geometry import points_within_distance, robot_geometry_ids
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, panda_urdf_path
 
 
 def random_configuration(plant, rng):

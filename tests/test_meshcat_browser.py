@@ -77,7 +77,7 @@ def test_voxel_mesh_draws_its_colours_in_a_browser(tmp_path):
     empty.write_text(meshcat.StaticHtml())
     dut = MeshcatBeliefVisualizer(meshcat)
     context = dut.CreateDefaultContext()
-    dut.occupancy_posterior_input_port.FixValue(context, AbstractValue.Make(three_blocks()))
+    dut.get_occupancy_posterior_input_port().FixValue(context, AbstractValue.Make(three_blocks()))
     dut.ForcedPublish(context)
     page = tmp_path / "belief.html"
     page.write_text(meshcat.StaticHtml())

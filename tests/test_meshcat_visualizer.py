@@ -222,8 +222,8 @@ def test_dut_with_unconnected_inputs_draws_nothing(meshcat):
 def test_ports_and_bad_arguments(meshcat):
     dut = MeshcatBeliefVisualizer(meshcat)
     assert dut.num_input_ports() == 2 and dut.num_output_ports() == 0
-    assert dut.occupancy_posterior_input_port.get_name() == "occupancy_posterior"
-    assert dut.object_posterior_input_port.get_name() == "object_posterior"
+    assert dut.get_occupancy_posterior_input_port().get_name() == "occupancy_posterior"
+    assert dut.get_object_posterior_input_port().get_name() == "object_posterior"
     with pytest.raises(TypeError, match="Meshcat"):
         MeshcatBeliefVisualizer("not a meshcat")
     for bad in (0.0, True, float("inf")):

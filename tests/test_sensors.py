@@ -21,9 +21,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, ImageLabel16I, RgbdSensor
 
-from drake_belief.systems import AddPanda, ContactSensor, ObjectFilter, SimulatedObjectDetector
+from drake_belief.systems import ContactSensor, ObjectFilter, SimulatedObjectDetector
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
 from drake_belief.systems.sensors import DetectableObject
 
 
@@ -118,8 +118,6 @@ def test_detector_bad_object_is_named():
         ([], {"period": float("nan")}, "SimulatedObjectDetector period"),
         ([], {"seed": True}, "seed"),
         ([], {"min_pixels": 0}, "min_pixels"),
-        ([DetectableObject("box", 1, type_likelihoods=("likely",))], {}, r"type_likelihoods \('likely',\) are not"),
-        ([DetectableObject("box", 1, type_likelihoods=(np.nan,))], {}, "bad type_likelihoods"),
     ],
 )
 def test_detector_bad_parameters_are_rejected(objects, kwargs, match):
@@ -128,6 +126,15 @@ def test_detector_bad_parameters_are_rejected(objects, kwargs, match):
     period = arguments.pop("period")
     with pytest.raises(ValueError, match=match):
         SimulatedObjectDetector(plant, objects, period, **arguments)
+
+
+@pytest.mark.parametrize(
+    "likelihoods, match",
+    [(("likely",), r"type_likelihoods \('likely',\) are not"), ((np.nan,), "bad type_likelihoods")],
+)
+def test_detectable_object_bad_likelihoods_are_rejected_at_construction(likelihoods, match):
+    with pytest.raises(ValueError, match=match):
+        DetectableObject("box", 1, type_likelihoods=likelihoods)
 
 
 def test_detector_behind_a_rendered_camera_feeds_the_object_filter():
