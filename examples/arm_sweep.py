@@ -5,7 +5,7 @@ A toy train stands on a table in front of a Franka Panda. It is either one car
 object filter holds both types, 50/50. A camera looks along the train, so it
 sees the engine's front and the free space around it, but the place where the
 second car would stand lies in the engine's shadow: the camera cannot tell
-the types apart (DESIGN.md, "Robot evidence"; Sec. VI-C of Wong, Kaelbling
+the types apart (docs/design.md, "Robot evidence"; Sec. VI-C of Wong, Kaelbling
 and Lozano-Perez, ICRA 2014).
 
 Then the arm sweeps its hand through that shadow, just behind the engine,

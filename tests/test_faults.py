@@ -5,7 +5,7 @@
    writer makes, the flush, the fsync, the rename, the directory's fsync):
    once by an exception at that step (the error path runs), and once by a real
    crash (a forked child that ``os._exit``s at that step, so no clean-up code
-   runs). Before the rename the old file must be there, unchanged and
+   runs; see tests/save_faults.py). Before the rename the old file must be there, unchanged and
    loadable; after it, the new one, complete.
 2. The belief stack (camera at 10 Hz, both filters, fusion, the Meshcat
    visualiser publishing every update) runs 600 s of simulated time; its
@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import gc
 import os
-import tempfile
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,8 +28,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
+from save_faults import NEW_SEED, OLD_SEED, StepCounter, belief_state, instrumented
 
-from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, load_belief, save_belief
+from drake_belief import OccupancyGrid, VoxelGrid, load_belief, save_belief
 from drake_belief.systems import AddBeliefStack, BoxPart, DetectableObject, ObjectSpec, ObjectType
 from drake_belief.systems.scenes import MakeTableTopScene, SceneBox, camera_pose_looking_at
 
@@ -38,162 +41,81 @@ class SimulatedCrash(BaseException):
     """Raised at the chosen step; a BaseException, as a crash is not an error the code may handle."""
 
 
-class StepCounter:
-    """Counts save_belief's write steps and interrupts the ``fail_at``-th (1-based; None: never)."""
-
-    def __init__(self, fail_at: int | None, crash):
-        self.fail_at = fail_at
-        self.crash = crash
-        self.steps: list[str] = []
-
-    def step(self, what: str) -> None:
-        self.steps.append(what)
-        if len(self.steps) == self.fail_at:
-            self.crash(what)
-
-
-class CountedStream:
-    """A file object whose writes and flushes are steps (everything else is the real file's)."""
-
-    def __init__(self, stream, counter: StepCounter):
-        self._stream = stream
-        self._counter = counter
-
-    def write(self, data):
-        self._counter.step("write")
-        return self._stream.write(data)
-
-    def flush(self):
-        self._counter.step("flush")
-        return self._stream.flush()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc_info):
-        self._stream.close()
-        return False
-
-    def __getattr__(self, name):
-        return getattr(self._stream, name)
-
-
-def instrument(monkeypatch, counter: StepCounter) -> None:
-    """Every file-system call save_belief makes becomes a counted step."""
-    real_mkstemp, real_fdopen = tempfile.mkstemp, os.fdopen
-    real_chmod, real_fsync, real_replace = os.chmod, os.fsync, os.replace
-
-    def mkstemp(*args, **kwargs):
-        counter.step("mkstemp")
-        return real_mkstemp(*args, **kwargs)
-
-    def chmod(*args, **kwargs):
-        counter.step("chmod")
-        return real_chmod(*args, **kwargs)
-
-    def fsync(descriptor):
-        counter.step("fsync")
-        return real_fsync(descriptor)
-
-    def replace(*args, **kwargs):
-        counter.step("replace")
-        return real_replace(*args, **kwargs)
-
-    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
-    monkeypatch.setattr(os, "fdopen", lambda *args, **kwargs: CountedStream(real_fdopen(*args, **kwargs), counter))
-    monkeypatch.setattr(os, "chmod", chmod)
-    monkeypatch.setattr(os, "fsync", fsync)
-    monkeypatch.setattr(os, "replace", replace)
-
-
-def belief_state(seed: int) -> tuple[OccupancyGrid, list[ObjectBelief]]:
-    rng = np.random.default_rng(seed)
-    occupancy = OccupancyGrid(VoxelGrid((12, 10, 8), 0.05), prior=0.3)
-    occupancy.set_probabilities(rng.uniform(0.05, 0.95, occupancy.grid.shape),
-                                observed=rng.random(occupancy.grid.shape) < 0.6)
-    beliefs = [ObjectBelief([rng.choice(960, size=20, replace=False) for _ in range(30)], rng.random(30) + 0.1,
-                            labels=list(range(30)), name=f"object{seed}")]
-    return occupancy, beliefs
-
-
-def assert_same(loaded, occupancy: OccupancyGrid, beliefs: list[ObjectBelief]) -> None:
+def assert_same(loaded, occupancy: OccupancyGrid, beliefs) -> None:
     np.testing.assert_array_equal(loaded.occupancy.log_odds, occupancy.log_odds)
     np.testing.assert_array_equal(loaded.occupancy.observed, occupancy.observed)
     assert [b.name for b in loaded.beliefs] == [b.name for b in beliefs]
     np.testing.assert_array_equal(loaded.beliefs[0].probabilities, beliefs[0].probabilities)
 
 
-def save_steps(tmp_path, monkeypatch) -> list[str]:
+def save_steps(tmp_path: Path) -> list[str]:
     """The steps of one uninterrupted save (of the new state over an old file)."""
     target = tmp_path / "count.npz"
-    save_belief(target, *belief_state(1))
-    counter = StepCounter(None, None)
-    with monkeypatch.context() as patch:
-        instrument(patch, counter)
-        save_belief(target, *belief_state(2))
+    save_belief(target, *belief_state(OLD_SEED))
+    with instrumented(StepCounter()) as counter:
+        save_belief(target, *belief_state(NEW_SEED))
     return counter.steps
 
 
-def test_the_save_has_the_expected_steps(tmp_path, monkeypatch):
-    steps = save_steps(tmp_path, monkeypatch)
+def test_the_save_has_the_expected_steps(tmp_path):
+    steps = save_steps(tmp_path)
     assert steps[:2] == ["mkstemp", "chmod"]
     assert steps.count("write") >= 5  # local headers, compressed data, the central directory
     tail = steps[steps.index("replace") - 2:]
     assert tail == ["flush", "fsync", "replace", "fsync"]  # file data, rename, then the directory
 
 
-def test_a_save_that_fails_at_any_step_leaves_the_old_file(tmp_path, monkeypatch):
-    steps = save_steps(tmp_path, monkeypatch)
+def prepare(folder: Path, count: int) -> dict[int, bytes]:
+    """step<k>/belief.npz holding the old state, for k = 1..count; their bytes."""
+    before = {}
+    for k in range(1, count + 1):
+        (folder / f"step{k}").mkdir()
+        before[k] = save_belief(folder / f"step{k}" / "belief.npz", *belief_state(OLD_SEED)).read_bytes()
+    return before
+
+
+def test_a_save_that_fails_at_any_step_leaves_the_old_file(tmp_path):
+    steps = save_steps(tmp_path)
     replace_step = steps.index("replace") + 1
-    old, new = belief_state(1), belief_state(2)
+    old, new = belief_state(OLD_SEED), belief_state(NEW_SEED)
+    before = prepare(tmp_path, len(steps))
     for k in range(1, len(steps) + 1):
-        folder = tmp_path / f"step{k}"
-        folder.mkdir()
-        target = save_belief(folder / "belief.npz", *old)
-        before = target.read_bytes()
+        target = tmp_path / f"step{k}" / "belief.npz"
 
         def crash(what, k=k):
             raise SimulatedCrash(f"step {k}: {what}")
 
-        with monkeypatch.context() as patch:
-            instrument(patch, StepCounter(k, crash))
-            with pytest.raises(SimulatedCrash):
-                save_belief(target, *new)
+        with pytest.raises(SimulatedCrash), instrumented(StepCounter(k, crash)):
+            save_belief(target, *new)
         if k <= replace_step:
-            assert target.read_bytes() == before, f"step {k} ({steps[k - 1]})"
+            assert target.read_bytes() == before[k], f"step {k} ({steps[k - 1]})"
             assert_same(load_belief(target), *old)
         else:  # the rename happened: the new file is complete
             assert_same(load_belief(target), *new)
-        assert sorted(p.name for p in folder.iterdir()) == ["belief.npz"], f"step {k}: temporary file left"
+        assert [p.name for p in target.parent.iterdir()] == ["belief.npz"], f"step {k}: temporary file left"
 
 
-def test_a_save_killed_at_any_step_leaves_the_old_file(tmp_path, monkeypatch):
-    steps = save_steps(tmp_path, monkeypatch)
+@pytest.mark.skipif(not hasattr(os, "fork") or not os.path.exists("/proc/self/status"), reason="needs POSIX fork")
+def test_a_save_killed_at_any_step_leaves_the_old_file(tmp_path):
+    steps = save_steps(tmp_path)
     replace_step = steps.index("replace") + 1
-    old, new = belief_state(1), belief_state(2)
+    old, new = belief_state(OLD_SEED), belief_state(NEW_SEED)
+    before = prepare(tmp_path, len(steps))
+    # One BLAS thread and no pydrake: the driver forks from a single-threaded process.
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    driver = subprocess.run([sys.executable, str(Path(__file__).with_name("save_faults.py")), str(tmp_path),
+                             str(len(steps))], env=env, capture_output=True, text=True, timeout=600)
+    assert driver.returncode == 0, driver.stdout + driver.stderr
     for k in range(1, len(steps) + 1):
-        folder = tmp_path / f"step{k}"
-        folder.mkdir()
-        target = save_belief(folder / "belief.npz", *old)
-        before = target.read_bytes()
-        pid = os.fork()
-        if pid == 0:  # the child dies at step k: no exception handler, no clean-up, no buffered data written
-            try:
-                with monkeypatch.context() as patch:
-                    instrument(patch, StepCounter(k, lambda what: os._exit(17)))
-                    save_belief(target, *new)
-            finally:
-                os._exit(0)
-        _, status = os.waitpid(pid, 0)
-        assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 17, f"step {k}: child did not stop there"
+        target = tmp_path / f"step{k}" / "belief.npz"
         if k <= replace_step:
-            assert target.read_bytes() == before, f"step {k} ({steps[k - 1]})"
+            assert target.read_bytes() == before[k], f"step {k} ({steps[k - 1]})"
             assert_same(load_belief(target), *old)
         else:
             assert_same(load_belief(target), *new)
         # A crash may leave the temporary file (hidden, beside the target); the next save still works.
         assert all(p.name == "belief.npz" or (p.name.startswith(".belief.npz.") and p.name.endswith(".tmp"))
-                   for p in folder.iterdir())
+                   for p in target.parent.iterdir())
         save_belief(target, *new)
         assert_same(load_belief(target), *new)
 

@@ -1,5 +1,6 @@
 """The README's diagram-building snippet runs as written (so the README stays true)."""
 
+import ast
 import re
 from pathlib import Path
 
@@ -16,6 +17,19 @@ def test_readme_diagram_snippet_runs(capsys):
     probabilities = namespace["posterior"].type_probabilities[0]
     assert probabilities[0] > 0.9, printed
     assert "P(small) = 1.000" in printed
+
+
+def test_readme_diagram_snippet_imports_from_two_drake_belief_modules():
+    text = README.read_text()
+    snippet = re.search(r"<!-- readme-snippet[^>]*-->\s*```python\n(.*?)```", text, re.DOTALL).group(1)
+    modules = set()
+    for node in ast.walk(ast.parse(snippet)):
+        if isinstance(node, ast.ImportFrom):
+            modules.add(node.module)
+        elif isinstance(node, ast.Import):
+            modules.update(alias.name for alias in node.names)
+    ours = {module for module in modules if module.split(".")[0] == "drake_belief"}
+    assert ours == {"drake_belief.systems", "drake_belief.systems.scenes"}, ours  # the stack's API, the demo scene
 
 
 def test_readme_core_snippet_runs():
