@@ -50,9 +50,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddBeliefStack
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems import AddBeliefStack, BoxPart, DetectableObject, ObjectSpec, ObjectType, VoxelGrid
 from drake_belief.systems.scenes import (
     PANDA_HOME_POSITIONS,
     AddPanda,
@@ -60,7 +58,6 @@ from drake_belief.systems.scenes import (
     SceneBox,
     camera_pose_looking_at,
 )
-from drake_belief.systems.sensors import DetectableObject
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
 # and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm
