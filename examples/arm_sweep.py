@@ -58,9 +58,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 
-from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddBeliefStack, AddPanda, MakeTableTopScene
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems import AddBeliefStack, BoxPart, DetectableObject, ObjectSpec, ObjectType, VoxelGrid
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.planning import (
     BeliefPlanningModel,
@@ -68,8 +66,13 @@ from drake_belief.systems.planning import (
     SweepPlan,
     plan_disambiguating_sweep,
 )
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, SceneBox, camera_pose_looking_at
-from drake_belief.systems.sensors import DetectableObject
+from drake_belief.systems.scenes import (
+    PANDA_HOME_POSITIONS,
+    AddPanda,
+    MakeTableTopScene,
+    SceneBox,
+    camera_pose_looking_at,
+)
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
 # and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm
