@@ -6,6 +6,14 @@ Information" (ICRA 2014).
 """
 
 from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.dense import (
+    DenseObjectPosterior,
+    DensePoseBelief,
+    box_templates,
+    fuse_dense,
+    gaussian_pose_prior,
+    uniform_pose_prior,
+)
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,
@@ -42,6 +50,8 @@ from drake_belief.io import SavedBelief, load_belief, save_belief
 __all__ = [
     "BeliefFileError",
     "CellOutOfGridError",
+    "DenseObjectPosterior",
+    "DensePoseBelief",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
     "InconsistentEvidenceError",
@@ -61,10 +71,13 @@ __all__ = [
     "SensorModel",
     "VoxelGrid",
     "box_footprint",
+    "box_templates",
     "boxes_footprint",
     "cylinder_footprint",
     "entropy",
     "fuse",
+    "fuse_dense",
+    "gaussian_pose_prior",
     "load_belief",
     "logit",
     "pose_from_xyz_yaw",
@@ -72,5 +85,6 @@ __all__ = [
     "save_belief",
     "segment_footprint",
     "sphere_footprint",
+    "uniform_pose_prior",
     "union_footprint",
 ]
