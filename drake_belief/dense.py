@@ -543,16 +543,72 @@ def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: 
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
     total = None
-    for k in range(belief.num_orientations):
-        if not np.any(probabilities[k]):
+    for bins in _unique_templates(belief.templates):
+        # Bins with one template share one convolution: of the sum of their pose posteriors.
+        poses = probabilities[bins[0]] if len(bins) == 1 else probabilities[bins].sum(axis=0)
+        if not np.any(poses):
             continue
-        spectrum = scipy.fft.rfftn(probabilities[k], s=fft_shape, workers=workers)
-        spectrum *= _template_spectrum(belief.templates[k], fft_shape, workers)
-        total = spectrum if total is None else total + spectrum
+        spectrum = scipy.fft.rfftn(poses, s=fft_shape, workers=workers)
+        spectrum *= _template_spectrum(belief.templates[bins[0]], fft_shape, workers)
+        total = spectrum if total is None else np.add(total, spectrum, out=total)
     if total is None:
         return np.zeros(shape)
-    values = scipy.fft.irfftn(total, s=fft_shape, workers=workers)[: shape[0], : shape[1], : shape[2]]
+    values = scipy.fft.irfftn(total, s=fft_shape, workers=workers, overwrite_x=True)[: shape[0], : shape[1], : shape[2]]
     return np.clip(values, 0.0, 1.0)
+
+
+def _unique_templates(templates: np.ndarray) -> list[list[int]]:
+    """Bins grouped by identical template (a box at yaw and yaw + pi, say): each group needs one correlation."""
+    groups: dict[bytes, list[int]] = {}
+    for k in range(templates.shape[0]):
+        groups.setdefault(templates[k].tobytes(), []).append(k)
+    return list(groups.values())
+
+
+def _fill_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, scores: np.ndarray, workers: int,
+                     weights: np.ndarray | None = None) -> float:
+    """Write sum_{t in T_k} log(p_{a+t} / psi) into ``scores`` (K, nx, ny, nz), -inf where ruled out.
+
+    With ``weights``, also write ``scores + log prior`` there, bin by bin while the bin's
+    scores are fresh in cache, and return the peak of the weights (else -inf).
+    """
+    peak = -np.inf
+    log_prior = belief.log_prior() if weights is not None else None
+    shape = belief.grid_shape
+    fft_shape = _fft_shape(shape)
+    ratios = grid_log_ratios(occupancy)
+    impossible = ratios < IMPOSSIBLE_LOG_RATIO
+    any_impossible = bool(np.any(impossible))
+    if any_impossible:
+        ratios[impossible] = 0.0  # the finite part; the count of impossible cells is correlated on its own
+    ratio_spectrum = scipy.fft.rfftn(ratios, s=fft_shape, workers=workers)
+    del ratios
+    impossible_spectrum = (scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers)
+                           if any_impossible else None)
+    for bins in _unique_templates(belief.templates):
+        k = bins[0]
+        ends = tuple(int(n - e + 1) for n, e in zip(shape, belief.extents[k]))
+        inside = (slice(0, ends[0]), slice(0, ends[1]), slice(0, ends[2]))
+        # Cross-correlation: score(a) = sum_t T(t) R(a + t)  <=>  R^ . conj(T^); no wrap-around reaches a
+        # valid anchor, since its cells a + t all lie inside the grid.
+        template_conj = np.conj(_template_spectrum(belief.templates[k], fft_shape, workers))
+        product = ratio_spectrum * template_conj
+        block = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
+        if any_impossible:
+            np.multiply(impossible_spectrum, template_conj, out=product)
+            counts = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
+            block[counts > 0.5] = -np.inf
+        for b in bins:
+            target = scores[b]
+            target[inside] = block
+            # Anchors where the shape would leave the grid: the faces beyond ``ends``.
+            target[ends[0]:] = -np.inf
+            target[:, ends[1]:] = -np.inf
+            target[:, :, ends[2]:] = -np.inf
+            if weights is not None:
+                np.add(target, log_prior[b], out=weights[b])
+                peak = max(peak, float(weights[b].max()))
+    return peak
 
 
 def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
@@ -563,36 +619,19 @@ def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
         (K, nx, ny, nz) float64; -inf where a covered cell has log(p_j / psi) below
         :data:`IMPOSSIBLE_LOG_RATIO` (p_j = 0) and where the shape would leave the grid.
     """
-    belief.check_grid(occupancy.grid)
-    workers = _worker_count(workers)
-    shape = belief.grid_shape
-    fft_shape = _fft_shape(shape)
-    ratios = grid_log_ratios(occupancy)
-    impossible = ratios < IMPOSSIBLE_LOG_RATIO
-    any_impossible = bool(np.any(impossible))
-    if any_impossible:
-        ratios[impossible] = 0.0
-    ratio_spectrum = scipy.fft.rfftn(ratios, s=fft_shape, workers=workers)
-    impossible_spectrum = (scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers)
-                           if any_impossible else None)
-    scores = np.full((belief.num_orientations, *shape), -np.inf)
-    for k in range(belief.num_orientations):
-        extent = belief.extents[k]
-        ends = tuple(int(n - e + 1) for n, e in zip(shape, extent))
-        # Cross-correlation: score(a) = sum_t T(t) R(a + t)  <=>  R^ . conj(T^).
-        template_conj = np.conj(_template_spectrum(belief.templates[k], fft_shape, workers))
-        correlation = scipy.fft.irfftn(ratio_spectrum * template_conj, s=fft_shape, workers=workers)
-        block = correlation[: ends[0], : ends[1], : ends[2]]
-        if any_impossible:
-            counts = scipy.fft.irfftn(impossible_spectrum * template_conj, s=fft_shape, workers=workers)
-            block = np.where(counts[: ends[0], : ends[1], : ends[2]] > 0.5, -np.inf, block)
-        scores[k, : ends[0], : ends[1], : ends[2]] = block
+    _check_fuse_arguments(belief, occupancy)
+    scores = np.empty((belief.num_orientations, *belief.grid_shape))
+    _fill_log_scores(belief, occupancy, scores, _worker_count(workers))
     return scores
 
 
 def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
                workers: int = DEFAULT_FFT_WORKERS) -> DenseObjectPosterior:
     """Fuse one dense pose belief with an occupancy grid (Eqn 14 for one object, every anchor at once).
+
+    The log-weights ``log P(k, a | z) + log_scores`` are normalised as
+    :func:`drake_belief.fuse` normalises an explicit hypothesis list (shift by the
+    peak, exponentiate, divide by the sum).
 
     Args:
         belief: the dense belief; its prior's grid shape must be the grid's.
@@ -603,26 +642,31 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
         A :class:`DenseObjectPosterior`.
 
     Raises:
-        TypeError: ``belief`` is not a :class:`DensePoseBelief`.
+        TypeError: ``belief`` is not a :class:`DensePoseBelief` or ``occupancy`` not an OccupancyGrid.
         InvalidParameterError: a grid of another shape than the belief's, a bad ``workers``.
         InconsistentEvidenceError: every pose with prior mass covers a cell known to be free.
     """
+    _check_fuse_arguments(belief, occupancy)
+    workers = _worker_count(workers)
+    scores = np.empty((belief.num_orientations, *belief.grid_shape))
+    weights = np.empty_like(scores)
+    peak = _fill_log_scores(belief, occupancy, scores, workers, weights)
+    if peak == -np.inf:
+        raise InconsistentEvidenceError([0], [belief.display_name(0)],
+                                        "every pose covers a cell known to be free")
+    np.subtract(weights, peak, out=weights)
+    np.exp(weights, out=weights)
+    total = float(weights.sum())
+    np.divide(weights, total, out=weights)
+    return DenseObjectPosterior(belief, weights, scores, peak + math.log(total), workers)
+
+
+def _check_fuse_arguments(belief, occupancy) -> None:
     if not isinstance(belief, DensePoseBelief):
         raise TypeError(f"belief must be a DensePoseBelief, got {type(belief).__name__}")
     if not isinstance(occupancy, OccupancyGrid):
         raise TypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
-    workers = _worker_count(workers)
-    scores = dense_log_scores(belief, occupancy, workers=workers)
-    log_weights = scores + belief.log_prior()
-    peak = float(np.max(log_weights))
-    if peak == -np.inf:
-        raise InconsistentEvidenceError([0], [belief.display_name(0)],
-                                        "every pose covers a cell known to be free")
-    log_weights -= peak
-    probabilities = np.exp(log_weights, out=log_weights)
-    total = float(probabilities.sum())
-    probabilities /= total
-    return DenseObjectPosterior(belief, probabilities, scores, peak + math.log(total), workers)
+    belief.check_grid(occupancy.grid)
 
 
 def _worker_count(workers) -> int:

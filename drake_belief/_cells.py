@@ -1,0 +1,117 @@
+"""Cell posteriors computed only where they differ from the grid's own (near objects).
+
+``Posterior.occupancy`` is P(m_j occupied | z, w) = s_j + p_j (1 - s_j) (Eqns 6
+and 10), where s_j = sum_i P(m_j = object i | z, w) is zero at every cell that
+no footprint covers; there the cell posterior is the grid's own p_j. So a
+posterior needs only
+
+* the sorted cells that some footprint covers and their s_j (16 bytes per
+  covered cell, :func:`sparse_object_cells`), and
+* the grid's fusion probabilities p_j (swept cells at ``swept_occupancy``),
+  which depend on the grid alone: :func:`grid_fusion_probabilities` computes
+  them once per grid state and shares them between every posterior of that
+  state (the grid's state arrays are read-only and replaced on every update,
+  so the identity of the arrays names the state).
+
+The dense occupancy is then a copy of the grid's probabilities with the covered
+cells overwritten (:func:`sparse_occupancy`): per query, O(covered cells) of
+arithmetic and one copy, instead of a bincount over every cell, a fresh sigmoid
+of every cell and three temporaries (32 bytes per cell).
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+from collections.abc import Sequence
+
+import numpy as np
+
+from drake_belief.grid import OccupancyGrid
+
+# Grid states whose fusion probabilities are kept (a posterior of the current state and one of the previous).
+_CACHE_SIZE = 2
+_cache: list[tuple[tuple, np.ndarray]] = []
+_cache_lock = threading.Lock()
+
+
+def _state_key(occupancy: OccupancyGrid) -> tuple:
+    return (weakref.ref(occupancy.log_odds), weakref.ref(occupancy.swept), float(occupancy.swept_occupancy))
+
+
+def _same_state(key: tuple, occupancy: OccupancyGrid) -> bool:
+    return (key[0]() is occupancy.log_odds and key[1]() is occupancy.swept
+            and key[2] == float(occupancy.swept_occupancy))
+
+
+def grid_fusion_probabilities(occupancy: OccupancyGrid) -> np.ndarray:
+    """``occupancy.fusion_probabilities()``, read-only, computed once per grid state.
+
+    The value is kept (for the last ``_CACHE_SIZE`` grid states, while their
+    arrays live) and returned again for any grid or snapshot that holds the
+    same state arrays.
+    """
+    with _cache_lock:
+        _cache[:] = [entry for entry in _cache if entry[0][0]() is not None and entry[0][1]() is not None]
+        for key, values in _cache:
+            if _same_state(key, occupancy):
+                return values
+    values = occupancy.fusion_probabilities()
+    values.setflags(write=False)
+    with _cache_lock:
+        _cache.insert(0, (_state_key(occupancy), values))
+        del _cache[_CACHE_SIZE:]
+    return values
+
+
+def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """The cells that some footprint covers, and s_j there.
+
+    Args:
+        posteriors: objects with ``.belief`` (an :class:`~drake_belief.ObjectBelief`)
+            and ``.probabilities`` (H,), such as ``Posterior.objects``.
+
+    Returns:
+        ``(cells, s)``: sorted unique flat cell indices (int64) and
+        s_j = sum over the objects and their hypotheses of P(h) [j in J(h)],
+        clipped to 1, at those cells. Summed in the order of
+        ``Posterior.object_cell_probability`` (the footprint entries of every
+        object, concatenated), so the values are the same bit for bit.
+    """
+    if not posteriors:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    cell_sets = [p.belief.cells() for p in posteriors]  # cached per belief
+    cells = cell_sets[0] if len(cell_sets) == 1 else np.unique(np.concatenate(cell_sets))
+    indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
+    weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
+    positions = np.searchsorted(cells, indices)
+    sums = np.bincount(positions, weights=weights, minlength=cells.shape[0])
+    return cells, np.minimum(sums, 1.0)
+
+
+def sparse_occupancy(occupancy: OccupancyGrid, cells: np.ndarray, object_cells: np.ndarray) -> np.ndarray:
+    """P(m_j occupied | z, w) for every cell: the grid's p_j, with s_j + p_j (1 - s_j) at ``cells``.
+
+    Args:
+        occupancy: the grid (or the posterior's snapshot of it).
+        cells: sorted flat cell indices that some footprint covers.
+        object_cells: s_j at those cells.
+
+    Returns:
+        float64 array of ``grid.shape`` (a new, writable array).
+    """
+    values = np.array(grid_fusion_probabilities(occupancy))  # a copy
+    flat = values.reshape(-1)
+    p = flat[cells]
+    flat[cells] = object_cells + p * (1.0 - object_cells)
+    return values
+
+
+def occupancy_near_objects(occupancy: OccupancyGrid, cells: np.ndarray,
+                           object_cells: np.ndarray) -> np.ndarray:
+    """s_j + p_j (1 - s_j) at the given cells only (elsewhere the posterior is the grid's p_j)."""
+    log_odds = occupancy.log_odds.reshape(-1)[cells].astype(np.float64)
+    with np.errstate(over="ignore"):
+        p = 1.0 / (1.0 + np.exp(-log_odds))
+    p[occupancy.swept.reshape(-1)[cells]] = occupancy.swept_occupancy
+    return object_cells + p * (1.0 - object_cells)

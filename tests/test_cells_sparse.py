@@ -1,0 +1,84 @@
+"""Sparse cell posteriors (drake_belief._cells) against today's dense Posterior.occupancy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
+from drake_belief._cells import (
+    grid_fusion_probabilities,
+    occupancy_near_objects,
+    sparse_object_cells,
+    sparse_occupancy,
+)
+
+
+def random_scene(seed, objects):
+    rng = np.random.default_rng(seed)
+    grid = VoxelGrid((14, 11, 9), 0.05)
+    occupancy = OccupancyGrid(grid, prior=0.35, swept_occupancy=0.01)
+    probabilities = rng.uniform(0.02, 0.98, grid.shape)
+    probabilities[rng.random(grid.shape) < 0.3] = occupancy.effective_prior
+    occupancy.set_probabilities(probabilities)
+    occupancy.set_swept(rng.random(grid.shape) < 0.1)
+    beliefs = []
+    for i in range(objects):
+        footprints = []
+        for _ in range(int(rng.integers(2, 12))):
+            if rng.random() < 0.1:
+                footprints.append([])  # "not in this region"
+                continue
+            corner = rng.integers(0, [10, 8, 6]) if i == 0 else rng.integers([0, 0, 0], [12, 9, 7])
+            extent = rng.integers(1, 4, size=3)
+            ijk = np.stack(np.meshgrid(*[np.arange(c, min(c + e, n)) for c, e, n in zip(corner, extent, grid.shape)],
+                                       indexing="ij"), axis=-1).reshape(-1, 3)
+            footprints.append(grid.flat_index(ijk))
+        beliefs.append(ObjectBelief(footprints, rng.random(len(footprints)) + 0.01, name=f"o{i}"))
+    return occupancy, beliefs
+
+
+@pytest.mark.parametrize(("seed", "objects"), [(0, 1), (1, 1), (2, 2), (3, 3), (4, 2)])
+def test_sparse_occupancy_is_todays_posterior_occupancy_bit_for_bit(seed, objects):
+    occupancy, beliefs = random_scene(seed, objects)
+    posterior = fuse(beliefs, occupancy, rng=0)
+    cells, s = sparse_object_cells(posterior.objects)
+    assert np.all(np.diff(cells) > 0)
+    expected_cells = np.unique(np.concatenate([b.footprint_indices for b in beliefs]))
+    assert np.array_equal(cells, expected_cells)
+    dense_s = posterior.object_cell_probability().reshape(-1)
+    assert np.array_equal(s, dense_s[cells])
+    elsewhere = np.ones(dense_s.shape[0], dtype=bool)
+    elsewhere[cells] = False
+    assert np.all(dense_s[elsewhere] == 0.0)
+    values = sparse_occupancy(occupancy, cells, s)
+    assert values.shape == occupancy.grid.shape
+    assert np.array_equal(values, posterior.occupancy)
+    assert np.array_equal(occupancy_near_objects(occupancy, cells, s), posterior.occupancy.reshape(-1)[cells])
+
+
+def test_no_objects_gives_the_grid_itself():
+    occupancy, _ = random_scene(7, 1)
+    cells, s = sparse_object_cells([])
+    assert cells.shape == (0,) and s.shape == (0,)
+    assert np.array_equal(sparse_occupancy(occupancy, cells, s), occupancy.fusion_probabilities())
+
+
+def test_grid_probabilities_are_shared_per_state_and_renewed_on_update():
+    occupancy, _ = random_scene(8, 1)
+    first = grid_fusion_probabilities(occupancy)
+    assert not first.flags.writeable
+    assert np.array_equal(first, occupancy.fusion_probabilities())
+    assert grid_fusion_probabilities(occupancy) is first
+    assert grid_fusion_probabilities(occupancy.copy()) is first  # a snapshot shares the state arrays
+    snapshot = occupancy.copy()
+    mask = np.zeros(occupancy.grid.shape, dtype=bool)
+    mask[0, 0, 0] = True
+    occupancy.mark_swept(mask)  # a new swept array: a new state
+    swept = grid_fusion_probabilities(occupancy)
+    assert swept is not first and swept[0, 0, 0] == occupancy.swept_occupancy
+    assert np.array_equal(swept, occupancy.fusion_probabilities())
+    occupancy.set_probabilities(np.full(occupancy.grid.shape, 0.25))
+    assert np.array_equal(grid_fusion_probabilities(occupancy), occupancy.fusion_probabilities())
+    assert grid_fusion_probabilities(snapshot) is not None
+    assert np.array_equal(grid_fusion_probabilities(snapshot), snapshot.fusion_probabilities())
