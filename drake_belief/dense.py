@@ -489,23 +489,35 @@ class DenseObjectPosterior:
     Attributes:
         belief: the :class:`DensePoseBelief` fused.
         probabilities: (K, nx, ny, nz) P(orientation k, anchor cell a | z, w), read-only.
-        log_scores: (K, nx, ny, nz) sum over the covered cells of log(p_j / psi);
-            -inf where a covered cell is impossible or the shape would leave the grid. Read-only.
-        log_evidence: log of the normaliser sum_{k,a} P(k, a | z) exp(log_scores).
+        log_evidence: log of the normaliser sum_{k,a} P(k, a | z) exp(sum_t log(p_{a+t} / psi)).
     """
 
-    __slots__ = ("belief", "probabilities", "log_scores", "log_evidence", "_workers", "_overlap")
+    __slots__ = ("belief", "probabilities", "log_evidence", "_snapshot", "_workers", "_overlap", "_log_scores")
 
-    def __init__(self, belief: DensePoseBelief, probabilities: np.ndarray, log_scores: np.ndarray,
+    def __init__(self, belief: DensePoseBelief, probabilities: np.ndarray, snapshot: OccupancyGrid,
                  log_evidence: float, workers: int):
         probabilities.setflags(write=False)
-        log_scores.setflags(write=False)
         self.belief = belief
         self.probabilities = probabilities
-        self.log_scores = log_scores
         self.log_evidence = log_evidence
+        self._snapshot = snapshot  # shares the grid's read-only state arrays
         self._workers = workers
         self._overlap = None
+        self._log_scores = None
+
+    @property
+    def log_scores(self) -> np.ndarray:
+        """(K, nx, ny, nz) sum over the covered cells of log(p_j / psi), read-only.
+
+        -inf where a covered cell is impossible or the shape would leave the
+        grid. Computed when first asked for (the correlations once more, from
+        the grid as it was fused), so that fusion writes one array, not two.
+        """
+        if self._log_scores is None:
+            scores = dense_log_scores(self.belief, self._snapshot, workers=self._workers)
+            scores.setflags(write=False)
+            self._log_scores = scores
+        return self._log_scores
 
     @property
     def name(self) -> str | None:
@@ -565,15 +577,14 @@ def _unique_templates(templates: np.ndarray) -> list[list[int]]:
     return list(groups.values())
 
 
-def _fill_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, scores: np.ndarray, workers: int,
-                     weights: np.ndarray | None = None) -> float:
-    """Write sum_{t in T_k} log(p_{a+t} / psi) into ``scores`` (K, nx, ny, nz), -inf where ruled out.
+def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, out: np.ndarray,
+               add: np.ndarray | None = None) -> float:
+    """Write sum_{t in T_k} log(p_{a+t} / psi) (+ ``add``) into ``out`` (K, nx, ny, nz); return its peak.
 
-    With ``weights``, also write ``scores + log prior`` there, bin by bin while the bin's
-    scores are fresh in cache, and return the peak of the weights (else -inf).
+    -inf where a covered cell is impossible or the shape would leave the grid.
+    ``add`` (the log prior, say) is added bin by bin, straight from each
+    correlation, so no second array of scores is written.
     """
-    peak = -np.inf
-    log_prior = belief.log_prior() if weights is not None else None
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
     ratios = grid_log_ratios(occupancy)
@@ -585,6 +596,7 @@ def _fill_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, scores: 
     del ratios
     impossible_spectrum = (scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers)
                            if any_impossible else None)
+    peak = -np.inf
     for bins in _unique_templates(belief.templates):
         k = bins[0]
         ends = tuple(int(n - e + 1) for n, e in zip(shape, belief.extents[k]))
@@ -592,22 +604,23 @@ def _fill_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, scores: 
         # Cross-correlation: score(a) = sum_t T(t) R(a + t)  <=>  R^ . conj(T^); no wrap-around reaches a
         # valid anchor, since its cells a + t all lie inside the grid.
         template_conj = np.conj(_template_spectrum(belief.templates[k], fft_shape, workers))
-        product = ratio_spectrum * template_conj
+        product = np.multiply(ratio_spectrum, template_conj, out=template_conj if not any_impossible else None)
         block = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
         if any_impossible:
             np.multiply(impossible_spectrum, template_conj, out=product)
             counts = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
             block[counts > 0.5] = -np.inf
         for b in bins:
-            target = scores[b]
-            target[inside] = block
+            target = out[b]
+            if add is None:
+                target[inside] = block
+            else:
+                np.add(block, add[b][inside], out=target[inside])
+            peak = max(peak, float(target[inside].max()))
             # Anchors where the shape would leave the grid: the faces beyond ``ends``.
             target[ends[0]:] = -np.inf
             target[:, ends[1]:] = -np.inf
             target[:, :, ends[2]:] = -np.inf
-            if weights is not None:
-                np.add(target, log_prior[b], out=weights[b])
-                peak = max(peak, float(weights[b].max()))
     return peak
 
 
@@ -621,7 +634,7 @@ def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     """
     _check_fuse_arguments(belief, occupancy)
     scores = np.empty((belief.num_orientations, *belief.grid_shape))
-    _fill_log_scores(belief, occupancy, scores, _worker_count(workers))
+    _correlate(belief, occupancy, _worker_count(workers), scores)
     return scores
 
 
@@ -629,9 +642,9 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
                workers: int = DEFAULT_FFT_WORKERS) -> DenseObjectPosterior:
     """Fuse one dense pose belief with an occupancy grid (Eqn 14 for one object, every anchor at once).
 
-    The log-weights ``log P(k, a | z) + log_scores`` are normalised as
-    :func:`drake_belief.fuse` normalises an explicit hypothesis list (shift by the
-    peak, exponentiate, divide by the sum).
+    The log-weights ``log P(k, a | z) + sum_t log(p_{a+t} / psi)`` are normalised
+    as :func:`drake_belief.fuse` normalises an explicit hypothesis list (shift by
+    the peak, exponentiate, divide by the sum).
 
     Args:
         belief: the dense belief; its prior's grid shape must be the grid's.
@@ -648,9 +661,8 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     """
     _check_fuse_arguments(belief, occupancy)
     workers = _worker_count(workers)
-    scores = np.empty((belief.num_orientations, *belief.grid_shape))
-    weights = np.empty_like(scores)
-    peak = _fill_log_scores(belief, occupancy, scores, workers, weights)
+    weights = np.empty((belief.num_orientations, *belief.grid_shape))
+    peak = _correlate(belief, occupancy, workers, weights, add=belief.log_prior())
     if peak == -np.inf:
         raise InconsistentEvidenceError([0], [belief.display_name(0)],
                                         "every pose covers a cell known to be free")
@@ -658,7 +670,7 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     np.exp(weights, out=weights)
     total = float(weights.sum())
     np.divide(weights, total, out=weights)
-    return DenseObjectPosterior(belief, weights, scores, peak + math.log(total), workers)
+    return DenseObjectPosterior(belief, weights, occupancy.copy(), peak + math.log(total), workers)
 
 
 def _check_fuse_arguments(belief, occupancy) -> None:
