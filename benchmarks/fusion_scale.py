@@ -52,7 +52,12 @@ from drake_belief import (
     fuse_dense,
     gaussian_pose_prior,
 )
-from drake_belief._cells import grid_fusion_probabilities, sparse_object_cells, sparse_occupancy
+from drake_belief._cells import (
+    grid_fusion_probabilities,
+    occupancy_near_objects,
+    sparse_object_cells,
+    sparse_occupancy,
+)
 from drake_belief.footprints import boxes_footprints
 
 RESOLUTION = 0.01
@@ -279,10 +284,12 @@ def train_posterior_occupancy(args, rng) -> None:
             peaks.append(tracemalloc.get_traced_memory()[1])
             tracemalloc.stop()
         start = time.perf_counter()
-        sparse_object_cells(posterior.objects)
+        near_cells, near_s = sparse_object_cells(posterior.objects)
+        near_values = occupancy_near_objects(occupancy, near_cells, near_s)
         sparse_only.append(time.perf_counter() - start)
     same = bool(np.array_equal(values, reference))
-    grid_fusion_probabilities(occupancy)
+    cached = grid_fusion_probabilities(occupancy)
+    copy_times, _ = timed(lambda: np.array(cached), args.repetitions)
     print(f"Posterior.occupancy, {grid.num_cells:,}-cell grid, one train ({train.num_hypotheses} hypotheses, "
           f"{train.footprint_indices.shape[0]:,} footprint cells, {cells.shape[0]:,} distinct cells):")
     print(f"  today (dense)         {describe(np.array(today))}, peak {max(peak_today) / 1e6:.0f} MB "
@@ -291,12 +298,41 @@ def train_posterior_occupancy(args, rng) -> None:
           "(first posterior of a grid state: computes the grid's probabilities)")
     print(f"  sparse, warm          {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
           "(the grid's probabilities shared; one copy + the covered cells)")
-    print(f"  covered cells and s_j {describe(np.array(sparse_only))}")
-    print(f"  same values as today: {same}")
+    print(f"  near objects only     {describe(np.array(sparse_only))} (the covered cells, s_j and the "
+          "posterior there: nothing per grid cell)")
+    same_near = bool(np.array_equal(near_values, reference.reshape(-1)[near_cells]))
+    print(f"  same values as today: dense {same}, near objects {same_near}")
+    print(f"  floor now: one copy of the grid's {cached.nbytes / 1e6:.0f} MB of probabilities {describe(copy_times)}")
     median = float(np.median(warm))
-    goal("under 20 ms (warm)", median < 0.020, f"median {1e3 * median:.1f} ms")
+    goal("under 20 ms (warm, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
+    median = float(np.median(sparse_only))
+    goal("under 20 ms (near objects only)", median < 0.020, f"median {1e3 * median:.1f} ms")
     median = float(np.median(cold))
-    goal("under 20 ms (cold)", median < 0.020, f"median {1e3 * median:.1f} ms")
+    goal("under 20 ms (cold, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
+
+
+def touching_pair(args, rng) -> None:
+    """Two touching boxes on a 60,000-cell table grid, 500 pose samples each: which pairs share a cell."""
+    from drake_belief import fusion
+    from drake_belief._touching import footprint_overlaps_sparse
+
+    grid = VoxelGrid((50, 40, 30), RESOLUTION)
+    beliefs = []
+    for centre in ((0.2, 0.2, 0.05), (0.26, 0.2, 0.05)):
+        poses = np.tile(np.eye(4), (500, 1, 1))
+        poses[:, :3, 3] = np.array(centre) + rng.normal(0.0, [0.01, 0.01, 0.002], (500, 3))
+        indices, offsets = boxes_footprints(grid, [(0.06, 0.06, 0.06)], [np.eye(4)], poses)
+        beliefs.append(ObjectBelief.from_flat(indices, offsets, np.ones(500)))
+    for belief in beliefs:
+        belief.cells()
+    footprint_overlaps_sparse(*beliefs)  # compiles (cached on disk) once
+    sparse_times, sparse = timed(lambda: footprint_overlaps_sparse(*beliefs), args.repetitions)
+    print(f"Touching pair, 60,000-cell grid, 2 boxes x 500 samples ({sparse.mean():.0%} of pairs overlap):")
+    print(f"  bitsets over sorted cell lists (_touching)  {describe(sparse_times)}")
+    if hasattr(fusion, "footprint_overlaps"):
+        dense_times, dense = timed(lambda: fusion.footprint_overlaps(*beliefs), args.repetitions)
+        print(f"  incidence product (fusion.footprint_overlaps, default BLAS threads)  {describe(dense_times)}; "
+              f"same answer: {bool(np.array_equal(dense, sparse))}")
 
 
 def main() -> None:
@@ -305,7 +341,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="scipy.fft worker threads")
     parser.add_argument("--subset", type=int, default=20_000, help="hypotheses the direct side is timed on")
     parser.add_argument("--zero-fraction", type=float, default=0.0, help="fraction of cells at p_j = 0")
-    parser.add_argument("--only", choices=["dense", "large", "cells"], default=None)
+    parser.add_argument("--only", choices=["dense", "large", "cells", "touching"], default=None)
     args = parser.parse_args()
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"cores: {os.cpu_count()} ({affinity} usable), load average {os.getloadavg()[0]:.1f}; "
@@ -318,6 +354,8 @@ def main() -> None:
         dense_large(args, rng)
     if args.only in (None, "cells"):
         train_posterior_occupancy(args, rng)
+    if args.only in (None, "touching"):
+        touching_pair(args, rng)
 
 
 if __name__ == "__main__":

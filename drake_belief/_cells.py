@@ -82,10 +82,21 @@ def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     cell_sets = [p.belief.cells() for p in posteriors]  # cached per belief
     cells = cell_sets[0] if len(cell_sets) == 1 else np.unique(np.concatenate(cell_sets))
-    indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
-    weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
-    positions = np.searchsorted(cells, indices)
-    sums = np.bincount(positions, weights=weights, minlength=cells.shape[0])
+    if cells.shape[0] == 0:
+        return cells, np.zeros(0)
+    if len(posteriors) == 1:
+        indices = posteriors[0].belief.footprint_indices
+        weights = np.repeat(posteriors[0].probabilities, posteriors[0].belief.footprint_sizes)
+    else:
+        indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
+        weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
+    low, span = int(cells[0]), int(cells[-1]) - int(cells[0]) + 1
+    if span <= max(4 * indices.shape[0], 1 << 16):
+        # The covered cells span a compact range of flat indices (one object, or a few close together):
+        # a bincount over that range, then the covered cells picked out, is O(entries + span).
+        sums = np.bincount(indices - low, weights=weights, minlength=span)[cells - low]
+    else:
+        sums = np.bincount(np.searchsorted(cells, indices), weights=weights, minlength=cells.shape[0])
     return cells, np.minimum(sums, 1.0)
 
 

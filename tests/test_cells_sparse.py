@@ -82,3 +82,21 @@ def test_grid_probabilities_are_shared_per_state_and_renewed_on_update():
     assert np.array_equal(grid_fusion_probabilities(occupancy), occupancy.fusion_probabilities())
     assert grid_fusion_probabilities(snapshot) is not None
     assert np.array_equal(grid_fusion_probabilities(snapshot), snapshot.fusion_probabilities())
+
+
+def test_objects_far_apart_on_a_large_grid():
+    """Covered cells spread over a wide range of flat indices (the sorted-search branch)."""
+    rng = np.random.default_rng(9)
+    grid = VoxelGrid((400_000, 1, 1), 0.01)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    probabilities = rng.uniform(0.05, 0.95, grid.shape)
+    occupancy.set_probabilities(probabilities)
+    beliefs = [
+        ObjectBelief([np.arange(s, s + 5) for s in (10, 12, 40)], [0.2, 0.5, 0.3], name="near"),
+        ObjectBelief([np.arange(s, s + 3) for s in (399_000, 399_990)], [0.6, 0.4], name="far"),
+    ]
+    posterior = fuse(beliefs, occupancy)
+    cells, s = sparse_object_cells(posterior.objects)
+    assert cells[-1] - cells[0] > 4 * cells.shape[0]
+    assert np.array_equal(s, posterior.object_cell_probability().reshape(-1)[cells])
+    assert np.array_equal(sparse_occupancy(occupancy, cells, s), posterior.occupancy)
