@@ -53,6 +53,10 @@ IMPOSSIBLE_LOG_RATIO = -800.0
 # loaded the machine is (threaded numerical libraries were 2-3x slower on a loaded 2-core machine).
 DEFAULT_FFT_WORKERS = 1
 
+# A belief keeps the FFTs of its distinct templates (for one FFT shape) while they take at most this many
+# bytes (16 distinct 128^3 templates: 272 MB); larger sets are transformed anew on every fusion.
+TEMPLATE_SPECTRA_CACHE_BYTES = 512 * 2**20
+
 # Tolerance (metres) of the voxelisation's inside test, as in drake_belief.footprints.
 _TOLERANCE = 1e-9
 
@@ -148,7 +152,7 @@ class DensePoseBelief:
             leave the grid; labels of the wrong length.
     """
 
-    __slots__ = ("_templates", "_prior", "_name", "_labels", "_extents", "_log_prior")
+    __slots__ = ("_templates", "_prior", "_name", "_labels", "_extents", "_log_prior", "_spectra")
 
     def __init__(
         self,
@@ -212,6 +216,7 @@ class DensePoseBelief:
         self._labels = label_tuple
         self._extents = extents
         self._log_prior = None
+        self._spectra: dict = {}
 
     # -- access ----------------------------------------------------------------------------------------------
     @property
@@ -483,6 +488,25 @@ def _template_spectrum(template: np.ndarray, fft_shape: tuple[int, ...], workers
     return scipy.fft.fft(spectrum, n=fft_shape[0], axis=0, workers=workers)
 
 
+def _template_spectra(belief: DensePoseBelief, fft_shape: tuple[int, ...], workers: int):
+    """(bins, spectrum) for each distinct template; kept on the belief when they fit the cache bound."""
+    groups = _unique_templates(belief.templates)
+    cached = belief._spectra.get(fft_shape)
+    if cached is not None:
+        return cached
+    spectrum_bytes = 16 * fft_shape[0] * fft_shape[1] * (fft_shape[2] // 2 + 1)
+    if len(groups) * spectrum_bytes > TEMPLATE_SPECTRA_CACHE_BYTES:
+        return ((bins, _template_spectrum(belief.templates[bins[0]], fft_shape, workers)) for bins in groups)
+    spectra = []
+    for bins in groups:
+        spectrum = _template_spectrum(belief.templates[bins[0]], fft_shape, workers)
+        spectrum.setflags(write=False)
+        spectra.append((bins, spectrum))
+    belief._spectra.clear()
+    belief._spectra[fft_shape] = spectra
+    return spectra
+
+
 class DenseObjectPosterior:
     """The fused distribution of one dense belief: P(k, a | z, w) for every bin and anchor.
 
@@ -555,13 +579,13 @@ def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: 
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
     total = None
-    for bins in _unique_templates(belief.templates):
+    for bins, template_spectrum in _template_spectra(belief, fft_shape, workers):
         # Bins with one template share one convolution: of the sum of their pose posteriors.
         poses = probabilities[bins[0]] if len(bins) == 1 else probabilities[bins].sum(axis=0)
         if not np.any(poses):
             continue
         spectrum = scipy.fft.rfftn(poses, s=fft_shape, workers=workers)
-        spectrum *= _template_spectrum(belief.templates[bins[0]], fft_shape, workers)
+        spectrum *= template_spectrum
         total = spectrum if total is None else np.add(total, spectrum, out=total)
     if total is None:
         return np.zeros(shape)
@@ -578,12 +602,18 @@ def _unique_templates(templates: np.ndarray) -> list[list[int]]:
 
 
 def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, out: np.ndarray,
-               add: np.ndarray | None = None) -> float:
-    """Write sum_{t in T_k} log(p_{a+t} / psi) (+ ``add``) into ``out`` (K, nx, ny, nz); return its peak.
+               log_prior: np.ndarray | None = None) -> tuple[float, float]:
+    """Fill ``out`` (K, nx, ny, nz) bin by bin from the FFT correlations.
 
-    -inf where a covered cell is impossible or the shape would leave the grid.
-    ``add`` (the log prior, say) is added bin by bin, straight from each
-    correlation, so no second array of scores is written.
+    Without ``log_prior``: the log scores sum_{t in T_k} log(p_{a+t} / psi), -inf
+    where a covered cell is impossible or the shape would leave the grid;
+    returns (their peak, nan).
+
+    With ``log_prior``: the normalised posterior. Each bin's log weights
+    (score + log prior) are exponentiated while the bin is fresh in cache,
+    shifted by the running peak s_b (so every value is at most 1); a last pass
+    scales bin b by exp(s_b - peak) / total. Returns (peak, total): the log
+    normaliser is ``peak + log(total)``; a peak of -inf means every pose is ruled out.
     """
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
@@ -597,31 +627,52 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
     impossible_spectrum = (scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers)
                            if any_impossible else None)
     peak = -np.inf
-    for bins in _unique_templates(belief.templates):
-        k = bins[0]
-        ends = tuple(int(n - e + 1) for n, e in zip(shape, belief.extents[k]))
+    shifts = np.full(belief.num_orientations, -np.inf)
+    sums = np.zeros(belief.num_orientations)
+    product = None
+    for bins, template_spectrum in _template_spectra(belief, fft_shape, workers):
+        ends = tuple(int(n - e + 1) for n, e in zip(shape, belief.extents[bins[0]]))
         inside = (slice(0, ends[0]), slice(0, ends[1]), slice(0, ends[2]))
         # Cross-correlation: score(a) = sum_t T(t) R(a + t)  <=>  R^ . conj(T^); no wrap-around reaches a
         # valid anchor, since its cells a + t all lie inside the grid.
-        template_conj = np.conj(_template_spectrum(belief.templates[k], fft_shape, workers))
-        product = np.multiply(ratio_spectrum, template_conj, out=template_conj if not any_impossible else None)
-        block = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
+        product = np.conjugate(template_spectrum, out=product)
+        np.multiply(product, ratio_spectrum, out=product)
+        block = scipy.fft.irfftn(product, s=fft_shape, workers=workers)[inside]
         if any_impossible:
-            np.multiply(impossible_spectrum, template_conj, out=product)
-            counts = scipy.fft.irfftn(product, s=fft_shape, workers=workers, overwrite_x=True)[inside]
+            np.conjugate(template_spectrum, out=product)
+            np.multiply(product, impossible_spectrum, out=product)
+            counts = scipy.fft.irfftn(product, s=fft_shape, workers=workers)[inside]
             block[counts > 0.5] = -np.inf
         for b in bins:
             target = out[b]
-            if add is None:
-                target[inside] = block
+            values = target[inside]
+            if log_prior is None:
+                values[...] = block
+                peak = max(peak, float(values.max()))
+                outside_value = -np.inf
             else:
-                np.add(block, add[b][inside], out=target[inside])
-            peak = max(peak, float(target[inside].max()))
+                np.add(block, log_prior[b][inside], out=values)
+                peak = max(peak, float(values.max()))
+                shifts[b] = peak
+                if peak > -np.inf:
+                    np.subtract(values, peak, out=values)
+                    np.exp(values, out=values)
+                    sums[b] = float(values.sum())
+                else:
+                    values[...] = 0.0
+                outside_value = 0.0
             # Anchors where the shape would leave the grid: the faces beyond ``ends``.
-            target[ends[0]:] = -np.inf
-            target[:, ends[1]:] = -np.inf
-            target[:, :, ends[2]:] = -np.inf
-    return peak
+            target[ends[0]:] = outside_value
+            target[:, ends[1]:] = outside_value
+            target[:, :, ends[2]:] = outside_value
+    if log_prior is None or peak == -np.inf:
+        return peak, np.nan
+    with np.errstate(invalid="ignore"):
+        factors = np.where(shifts > -np.inf, np.exp(shifts - peak), 0.0)
+    total = float(np.dot(sums, factors))
+    for b in range(belief.num_orientations):
+        np.multiply(out[b], factors[b] / total, out=out[b])
+    return peak, total
 
 
 def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
@@ -642,9 +693,11 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
                workers: int = DEFAULT_FFT_WORKERS) -> DenseObjectPosterior:
     """Fuse one dense pose belief with an occupancy grid (Eqn 14 for one object, every anchor at once).
 
-    The log-weights ``log P(k, a | z) + sum_t log(p_{a+t} / psi)`` are normalised
-    as :func:`drake_belief.fuse` normalises an explicit hypothesis list (shift by
-    the peak, exponentiate, divide by the sum).
+    The log-weights ``log P(k, a | z) + sum_t log(p_{a+t} / psi)`` are shifted
+    by a peak, exponentiated and normalised as :func:`drake_belief.fuse` does
+    for an explicit hypothesis list; here each bin is exponentiated as soon as
+    its correlation is done, against the running peak, and rescaled at the end
+    (the same values to a few ulps).
 
     Args:
         belief: the dense belief; its prior's grid shape must be the grid's.
@@ -661,16 +714,12 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     """
     _check_fuse_arguments(belief, occupancy)
     workers = _worker_count(workers)
-    weights = np.empty((belief.num_orientations, *belief.grid_shape))
-    peak = _correlate(belief, occupancy, workers, weights, add=belief.log_prior())
+    probabilities = np.empty((belief.num_orientations, *belief.grid_shape))
+    peak, total = _correlate(belief, occupancy, workers, probabilities, log_prior=belief.log_prior())
     if peak == -np.inf:
         raise InconsistentEvidenceError([0], [belief.display_name(0)],
                                         "every pose covers a cell known to be free")
-    np.subtract(weights, peak, out=weights)
-    np.exp(weights, out=weights)
-    total = float(weights.sum())
-    np.divide(weights, total, out=weights)
-    return DenseObjectPosterior(belief, weights, occupancy.copy(), peak + math.log(total), workers)
+    return DenseObjectPosterior(belief, probabilities, occupancy.copy(), peak + math.log(total), workers)
 
 
 def _check_fuse_arguments(belief, occupancy) -> None:

@@ -97,6 +97,10 @@ def test_fft_path_matches_the_direct_sum_over_every_hypothesis(seed):
     # Cell posterior: the convolution of the pose posterior with the templates.
     np.testing.assert_allclose(dense.overlap(), direct.overlap(0), rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(dense.orientation_probabilities().sum(), 1.0, rtol=1e-12)
+    with np.errstate(divide="ignore"):
+        log_weights = np.log(direct.objects[0].belief.probabilities) + direct_scores
+    peak = np.max(log_weights)
+    np.testing.assert_allclose(dense.log_evidence, peak + np.log(np.exp(log_weights - peak).sum()), rtol=1e-12)
 
 
 def test_cells_at_zero_rule_out_exactly_the_poses_that_cover_them():
@@ -178,6 +182,24 @@ def test_gaussian_prior_is_zero_outside_and_peaks_at_the_mean():
     centre = grid.cell_center(anchor)[0] + centers[k]
     assert np.all(np.abs(centre - mean) <= grid.resolution / 2 + 1e-12)
     DensePoseBelief(templates, prior)  # a valid prior
+
+
+def test_kept_template_spectra_give_the_same_answer(monkeypatch):
+    import drake_belief.dense as dense_module
+
+    rng = np.random.default_rng(6)
+    shape = (10, 9, 8)
+    templates = random_templates(rng, 4, (3, 2, 2))
+    templates[2] = templates[0]  # two bins with one template share a correlation
+    occupancy = random_occupancy(rng, shape, prior=0.4, impossible_fraction=0.02)
+    belief = DensePoseBelief(templates, uniform_pose_prior(templates, shape))
+    kept = [fuse_dense(belief, occupancy) for _ in range(2)]  # the second uses the kept spectra
+    monkeypatch.setattr(dense_module, "TEMPLATE_SPECTRA_CACHE_BYTES", 0)
+    fresh = fuse_dense(DensePoseBelief(templates, uniform_pose_prior(templates, shape)), occupancy)
+    for posterior in kept:
+        np.testing.assert_array_equal(posterior.probabilities, fresh.probabilities)
+        np.testing.assert_array_equal(posterior.overlap(), fresh.overlap())
+    np.testing.assert_array_equal(fresh.probabilities[0] > 0, fresh.probabilities[2] > 0)
 
 
 def test_workers_do_not_change_the_answer():
@@ -266,3 +288,14 @@ def test_bad_gaussian_prior():
         gaussian_pose_prior(templates, grid, [0.3, 0.3, 0.3], 0.1, orientation_weights=[0, 0])
     with pytest.raises(InvalidParameterError, match="centers"):
         gaussian_pose_prior(templates, grid, [0.3, 0.3, 0.3], 0.1, centers=np.zeros((3, 3)))
+
+
+def test_reprs_name_the_object_and_its_best_pose():
+    templates = np.ones((2, 2, 1, 1), dtype=bool)
+    belief = DensePoseBelief(templates, uniform_pose_prior(templates, (4, 3, 2)), name="bar", labels=["0", "pi"])
+    occupancy = OccupancyGrid(VoxelGrid((4, 3, 2), 0.1))
+    assert "bar" in repr(belief) and "orientations=2" in repr(belief)
+    posterior = fuse_dense(belief, occupancy)
+    assert "bar" in repr(posterior) and "anchor" in repr(posterior)
+    assert posterior.labels == ("0", "pi") and posterior.name == "bar"
+    np.testing.assert_allclose(posterior.orientation_probabilities(), [0.5, 0.5], rtol=1e-12)
