@@ -95,6 +95,7 @@ def dense_belief(occupancy: OccupancyGrid, bins: int) -> DensePoseBelief:
 def timed(function, repetitions: int) -> tuple[np.ndarray, object]:
     times, result = [], None
     for _ in range(repetitions):
+        result = None  # the previous result is released first, as a filter loop replacing its posterior would
         start = time.perf_counter()
         result = function()
         times.append(time.perf_counter() - start)

@@ -53,6 +53,12 @@ IMPOSSIBLE_LOG_RATIO = -800.0
 # loaded the machine is (threaded numerical libraries were 2-3x slower on a loaded 2-core machine).
 DEFAULT_FFT_WORKERS = 1
 
+# Shifted log weights below this are flushed to weight 0 before exponentiating: exp into the subnormal range
+# (below 2.2e-308) is ~70x slower on x86, and so is arithmetic on subnormals. Probabilities under about
+# 1e-300 therefore come out as 0, where the direct sum gives subnormal numbers.
+_LOG_SMALLEST_NORMAL = -708.0
+_SMALLEST_NORMAL = float(np.finfo(np.float64).tiny)
+
 # A belief keeps the FFTs of its distinct templates (for one FFT shape) while they take at most this many
 # bytes (16 distinct 128^3 templates: 272 MB); larger sets are transformed anew on every fusion.
 TEMPLATE_SPECTRA_CACHE_BYTES = 512 * 2**20
@@ -656,6 +662,7 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
                 shifts[b] = peak
                 if peak > -np.inf:
                     np.subtract(values, peak, out=values)
+                    np.putmask(values, values < _LOG_SMALLEST_NORMAL, -np.inf)
                     np.exp(values, out=values)
                     sums[b] = float(values.sum())
                 else:
@@ -671,7 +678,14 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
         factors = np.where(shifts > -np.inf, np.exp(shifts - peak), 0.0)
     total = float(np.dot(sums, factors))
     for b in range(belief.num_orientations):
-        np.multiply(out[b], factors[b] / total, out=out[b])
+        factor = factors[b] / total
+        if factor == 0.0:
+            out[b] = 0.0  # a bin whose every pose was ruled out before the peak was found
+            continue
+        if factor < 1.0:
+            # Values whose product would be subnormal become 0 first (see _LOG_SMALLEST_NORMAL).
+            np.putmask(out[b], out[b] < _SMALLEST_NORMAL / factor, 0.0)
+        np.multiply(out[b], factor, out=out[b])
     return peak, total
 
 
@@ -697,7 +711,8 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     by a peak, exponentiated and normalised as :func:`drake_belief.fuse` does
     for an explicit hypothesis list; here each bin is exponentiated as soon as
     its correlation is done, against the running peak, and rescaled at the end
-    (the same values to a few ulps).
+    (the same values to a few ulps; probabilities below about 1e-300, which
+    the direct sum gives as subnormal numbers, come out as 0).
 
     Args:
         belief: the dense belief; its prior's grid shape must be the grid's.

@@ -84,7 +84,8 @@ def test_fft_path_matches_the_direct_sum_over_every_hypothesis(seed):
     at = tuple(np.array(keys).T)
     reference = direct.objects[0].probabilities
     assert dense.probabilities.shape == (count, *shape)
-    np.testing.assert_allclose(dense.probabilities[at], reference, rtol=1e-9, atol=0.0)
+    # Relative 1e-9; below 1e-300 the direct sum's subnormal numbers are flushed to 0 by fuse_dense.
+    np.testing.assert_allclose(dense.probabilities[at], reference, rtol=1e-9, atol=1e-300)
     outside = np.ones(prior.shape, dtype=bool)
     outside[at] = False
     assert np.all(dense.probabilities[outside] == 0.0)
@@ -101,6 +102,27 @@ def test_fft_path_matches_the_direct_sum_over_every_hypothesis(seed):
         log_weights = np.log(direct.objects[0].belief.probabilities) + direct_scores
     peak = np.max(log_weights)
     np.testing.assert_allclose(dense.log_evidence, peak + np.log(np.exp(log_weights - peak).sum()), rtol=1e-12)
+
+
+def test_weights_in_the_subnormal_range_are_flushed_to_zero():
+    rng = np.random.default_rng(12)
+    shape = (9, 8, 6)
+    templates = random_templates(rng, 3, (2, 2, 2))
+    prior = valid_anchors(templates, shape) * 1.0
+    prior[1] *= 1e-306  # bin 1 lands near or below the smallest normal number after fusion
+    prior[2, :2] = 0.0
+    occupancy = random_occupancy(rng, shape, prior=0.3, impossible_fraction=0.02)
+    belief = DensePoseBelief(templates, prior)
+    dense = fuse_dense(belief, occupancy)
+    footprints, weights, keys = explicit_hypotheses(templates, belief.prior)
+    reference = fuse([ObjectBelief(footprints, weights)], occupancy).objects[0].probabilities
+    at = tuple(np.array(keys).T)
+    normal = reference >= np.finfo(np.float64).tiny * 1e3
+    np.testing.assert_allclose(dense.probabilities[at][normal], reference[normal], rtol=1e-9)
+    assert np.all(dense.probabilities[at][~normal] <= reference[~normal] * 2 + 1e-300)
+    flushed = dense.probabilities[at][~normal]
+    assert np.all((flushed == 0.0) | (flushed >= np.finfo(np.float64).tiny))  # never subnormal
+    assert np.any(reference[~normal] > 0) and np.any(flushed == 0.0)
 
 
 def test_cells_at_zero_rule_out_exactly_the_poses_that_cover_them():
