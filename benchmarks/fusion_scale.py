@@ -18,6 +18,14 @@ costs one more correlation per template.
   renormalised over the subset), and in full on a 20^3 grid.
 * 128^3 cells, 32 yaw bins: ``fuse_dense`` alone, and with ``overlap()``.
 
+The FFT side runs after one warm-up fusion, so the belief's template FFTs are
+already kept (a belief's first fusion transforms its distinct templates once
+more: 16 at 128^3). Each timed call releases the previous result first. The
+"floors" lines time, in the same run, one inverse FFT of the grid and the
+writing of one fresh array of the output's size: the output of the 128^3 case
+alone is 537 MB, and on a virtual machine whose memory is not yet backed,
+first writes to fresh memory cost from 0.2 s to several seconds for that size.
+
 Cell posteriors of a 10^7-cell grid (250 x 200 x 200 at 1 cm) with one train
 (2 types x 500 pose samples, one or two 8.6 x 10.6 x 8.5 cm cars):
 today's ``Posterior.occupancy`` against the sparse form of
