@@ -6,6 +6,14 @@ Information" (ICRA 2014).
 """
 
 from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.dense import (
+    DenseObjectPosterior,
+    DensePoseBelief,
+    box_templates,
+    fuse_dense,
+    gaussian_pose_prior,
+    uniform_pose_prior,
+)
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,
@@ -47,6 +55,8 @@ __all__ = [
     "BeliefFileError",
     "BoxPart",
     "CellOutOfGridError",
+    "DenseObjectPosterior",
+    "DensePoseBelief",
     "Detection",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
@@ -71,6 +81,7 @@ __all__ = [
     "SensorModel",
     "VoxelGrid",
     "box_footprint",
+    "box_templates",
     "boxes_footprint",
     "cells_to_boxes",
     "circular_mean_pose",
@@ -79,6 +90,8 @@ __all__ = [
     "entropy",
     "expected_information_gain",
     "fuse",
+    "fuse_dense",
+    "gaussian_pose_prior",
     "load_belief",
     "logit",
     "matrix_to_pose",
@@ -91,6 +104,7 @@ __all__ = [
     "save_belief",
     "segment_footprint",
     "sphere_footprint",
+    "uniform_pose_prior",
     "union_footprint",
     "voxelise_boxes",
     "wrap_angle",
