@@ -1,0 +1,415 @@
+"""The toy-train scene of ``train_demo.py``: a table, a train of one or two cars, a sliding board, a Panda.
+
+The paper's robot demonstration (Sec. VI-C, Fig. 6 of Wong, Kaelbling and
+Lozano-Perez, ICRA 2014) as a Drake scene. World frame: the Panda's base at
+the origin, the table top at z = 0, x away from the robot, z up.
+
+- The train stands on the table, its cars along its own y axis: the engine
+  (the object frame O is the engine's centre) and, when there are two cars,
+  a second car 12.6 cm behind it (a 2 cm coupling gap). Its pose is drawn per
+  seed (:func:`train_pose`), never placed against the cells on purpose.
+- An RGB-D camera on a stand across the table looks back at the train.
+- A board (25 cm tall) on a prismatic joint along y stands between the camera
+  and the train, its edge at the engine's middle (as seen from the camera):
+  the camera sees the engine's front half, and the place where a second car
+  would stand lies in the board's shadow. Sliding the board along +y shows it.
+- The Panda is kinematic: its joint positions (and the board's) come from a
+  :class:`TrainSceneDriver`, which follows a planned trajectory, stops when the
+  arm touches something and withdraws along the path it came.
+
+The belief grid is the paper's: 1 m x 0.4 m x 0.2 m over the table at 2 cm
+(10^4 cells), see :func:`train_grid`.
+
+Nothing is placed against the cells: the train's faces fall anywhere in them,
+and the grid starts at the table top. How the demo keeps a cell that a car
+covers only in part from contradicting the true hypothesis is the sensor
+model's business (``train_demo.py``, ``SENSOR_MODEL``); why the footprints
+leave the table's surface layer out, :func:`train_spec`'s.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, SceneGraph
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    ModelInstanceIndex,
+    PrismaticJoint,
+    SpatialInertia,
+    UnitInertia,
+)
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+from pydrake.trajectories import Trajectory
+
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems import AddPanda
+from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, BodyPosesFromPositions, camera_pose_looking_at
+
+# -- the grid ------------------------------------------------------------------------------------
+RESOLUTION = 0.02
+GRID_LOWER = (0.30, -0.50, 0.0)  # x 0.3..0.7 (0.4 m), y -0.5..0.5 (1 m), z 0..0.2 (0.2 m): the paper's volume
+GRID_SIZE = (0.40, 1.00, 0.20)
+
+# -- the train -----------------------------------------------------------------------------------
+CAR_SIZE = (0.086, 0.106, 0.085)  # x (across the train), y (along it), z
+CAR_GAP = 0.02
+SECOND_CAR_OFFSET = CAR_SIZE[1] + CAR_GAP  # the second car's centre along the train's y axis, in O
+# The default scene (seed 0): the engine's centre (x, y) and yaw. Any numbers would do.
+NOMINAL_TRAIN_POSE = (0.505, -0.105, 0.12)
+POSE_SPREAD_XY = 0.03  # --seed N: x and y within +-3 cm of the nominal pose
+POSE_SPREAD_YAW = math.radians(20.0)  # and the yaw within +-20 degrees of 0
+
+# -- camera and board ----------------------------------------------------------------------------
+CAMERA_EYE = (1.25, -0.20, 0.30)
+CAMERA_TARGET = (0.50, -0.05, 0.04)
+BOARD_X = 0.685  # the board's mid-plane (inside the grid's last row of cells)
+BOARD_SIZE = (0.01, 0.45, 0.25)  # thickness (x), width (y), height (z)
+BOARD_TRAVEL = 0.45  # the board slides this far along +y when it is moved (its whole width)
+# The board's edge is on the camera's line through this point of the train's axis
+# (along the train from the engine's centre): the camera sees the engine in front of it.
+BOARD_EDGE_ALONG_TRAIN = 0.005
+
+TRAIN_COLOR = (0.2, 0.3, 0.8, 1.0)
+SECOND_CAR_COLOR = (0.2, 0.6, 0.3, 1.0)
+BOARD_COLOR = (0.85, 0.8, 0.7, 1.0)
+
+
+def train_grid() -> VoxelGrid:
+    """The paper's grid: 1 m x 0.4 m x 0.2 m over the table at 2 cm (20 x 50 x 10 = 10^4 cells)."""
+    shape = tuple(int(round(s / RESOLUTION)) for s in GRID_SIZE)
+    return VoxelGrid(shape, RESOLUTION, GRID_LOWER)
+
+
+def train_spec(*, prior_one_car: float = 0.5, surface_layer: float = RESOLUTION) -> ObjectSpec:
+    """The object filter's train: one car or two, at equal prior.
+
+    Each car's footprint box is the car above the table's surface layer (the
+    grid's bottom ``surface_layer``): the rendered table top lies 2-2.5 mm above
+    z = 0, inside the grid's first layer, so every first-layer cell the camera
+    sees holds the table's hits, car or no car. Those cells say nothing about the
+    train, and its footprint leaves them out (the boxes start at z = 2 cm).
+    """
+    height = CAR_SIZE[2] - surface_layer
+    part = (CAR_SIZE[0], CAR_SIZE[1], height)
+    lift = 0.5 * surface_layer  # the box's centre above the car's centre (O)
+    X_OEngine = np.eye(4)
+    X_OEngine[2, 3] = lift
+    X_OSecond = X_OEngine.copy()
+    X_OSecond[1, 3] = SECOND_CAR_OFFSET
+    x, y, _ = NOMINAL_TRAIN_POSE
+    return ObjectSpec(
+        name="train",
+        types=(
+            ObjectType("one_car", (BoxPart(part, X_OEngine),)),
+            ObjectType("two_cars", (BoxPart(part, X_OEngine), BoxPart(part, X_OSecond))),
+        ),
+        type_prior=(prior_one_car, 1.0 - prior_one_car),
+        initial_pose=(x, y, 0.5 * CAR_SIZE[2], 0.0),
+        initial_covariance=np.diag([0.05**2, 0.05**2, 0.01**2, 0.5**2]),
+    )
+
+
+def train_pose(seed: int) -> tuple[float, float, float]:
+    """The true engine's (x, y, yaw): the nominal pose for seed 0, else drawn from the seed.
+
+    x and y are uniform within ``POSE_SPREAD_XY`` of the nominal position, the yaw
+    uniform within +-20 degrees: continuous draws, so faces fall anywhere in the cells.
+
+    Raises:
+        ValueError: a negative or non-integer seed.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if seed == 0:
+        return NOMINAL_TRAIN_POSE
+    rng = np.random.default_rng([0x7261, int(seed)])
+    dx, dy = rng.uniform(-POSE_SPREAD_XY, POSE_SPREAD_XY, 2)
+    yaw = rng.uniform(-POSE_SPREAD_YAW, POSE_SPREAD_YAW)
+    return NOMINAL_TRAIN_POSE[0] + float(dx), NOMINAL_TRAIN_POSE[1] + float(dy), float(yaw)
+
+
+def engine_pose(pose: tuple[float, float, float]) -> RigidTransform:
+    """X_WE of the engine (its centre; it stands on the table) for a train pose (x, y, yaw)."""
+    x, y, yaw = pose
+    return RigidTransform(RollPitchYaw(0.0, 0.0, yaw), [x, y, 0.5 * CAR_SIZE[2]])
+
+
+def second_car_pose(pose: tuple[float, float, float]) -> RigidTransform:
+    """X_WS of the second car's centre (it is coupled behind the engine, along the train's y axis)."""
+    return engine_pose(pose).multiply(RigidTransform([0.0, SECOND_CAR_OFFSET, 0.0]))
+
+
+def board_edge_y(pose: tuple[float, float, float]) -> float:
+    """y of the board's -y edge: on the camera's line of sight through the engine's middle."""
+    X_WE = engine_pose(pose)
+    point = X_WE.multiply(np.array([0.0, BOARD_EDGE_ALONG_TRAIN, 0.0]))
+    eye = np.asarray(CAMERA_EYE)
+    fraction = (eye[0] - BOARD_X) / (eye[0] - point[0])
+    return float(eye[1] + (point[1] - eye[1]) * fraction)
+
+
+def camera_pose() -> RigidTransform:
+    """X_WC of the RGB-D camera (RgbdSensor convention: +z forward, +y down)."""
+    return camera_pose_looking_at(CAMERA_EYE, CAMERA_TARGET)
+
+
+# -- the plant -----------------------------------------------------------------------------------
+@dataclass
+class TrainScene:
+    """What :func:`AddTrainScene` built.
+
+    Attributes:
+        plant: the kinematic MultibodyPlant (finalised; not a system of the diagram).
+        scene_graph: the SceneGraph.
+        panda: the Panda's model instance (the robot).
+        board_joint: the board's prismatic joint (along world y).
+        engine_body_index: the engine's body index (what the detector sees).
+        pose: the train's (x, y, yaw).
+        cars: the true number of cars.
+        driver: the TrainSceneDriver giving every position.
+        body_poses: the BodyPosesFromPositions of the plant (ground truth for the detector).
+    """
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    panda: ModelInstanceIndex
+    board_joint: PrismaticJoint
+    engine_body_index: object
+    pose: tuple[float, float, float]
+    cars: int
+    driver: TrainSceneDriver | None = None
+    body_poses: BodyPosesFromPositions | None = None
+
+    @property
+    def robot_model_instances(self) -> list[ModelInstanceIndex]:
+        return [self.panda]
+
+    @property
+    def body_poses_output_port(self):
+        return self.body_poses.get_output_port()
+
+
+def _add_box_body(plant: MultibodyPlant, name: str, size, rgba) -> object:
+    instance = plant.AddModelInstance(name)
+    body = plant.AddRigidBody(name, instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*size)))
+    shape = Box(*size)
+    plant.RegisterCollisionGeometry(body, RigidTransform(), shape, f"{name}_collision", CoulombFriction(0.5, 0.5))
+    plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{name}_visual", np.asarray(rgba))
+    return body
+
+
+def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, float, float]) -> TrainScene:
+    """Adds the scene (plant, SceneGraph, driver, body poses) to ``builder``.
+
+    Args:
+        builder: the DiagramBuilder.
+        cars: the true train's cars, 1 or 2 (the second car is a real body when 2).
+        pose: the engine's (x, y, yaw) on the table (see :func:`train_pose`).
+
+    Raises:
+        ValueError: ``cars`` not 1 or 2.
+    """
+    if cars not in (1, 2):
+        raise ValueError(f"cars must be 1 or 2, got {cars!r}")
+    plant = MultibodyPlant(0.0)
+    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph.set_name("scene_graph")
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    panda = AddPanda(plant)
+    table = _add_box_body(plant, "table", (0.9, 1.2, 0.05), (0.55, 0.4, 0.3, 1.0))
+    plant.WeldFrames(plant.world_frame(), table.body_frame(), RigidTransform([0.65, 0.0, -0.025]))
+    engine = _add_box_body(plant, "engine", CAR_SIZE, TRAIN_COLOR)
+    plant.WeldFrames(plant.world_frame(), engine.body_frame(), engine_pose(pose))
+    if cars == 2:
+        second = _add_box_body(plant, "second_car", CAR_SIZE, SECOND_CAR_COLOR)
+        plant.WeldFrames(plant.world_frame(), second.body_frame(), second_car_pose(pose))
+    board = _add_box_body(plant, "board", BOARD_SIZE, BOARD_COLOR)
+    X_WJ = RigidTransform([BOARD_X, board_edge_y(pose) + 0.5 * BOARD_SIZE[1], 0.5 * BOARD_SIZE[2]])
+    # The joint slides along world y from a rail frame at the board's starting pose.
+    rail = plant.AddFrame(FixedOffsetFrame("board_rail", plant.world_frame(), X_WJ))
+    board_joint = plant.AddJoint(PrismaticJoint("board_slide", rail, board.body_frame(), [0.0, 1.0, 0.0]))
+    plant.Finalize()
+
+    scene = TrainScene(plant=plant, scene_graph=scene_graph, panda=panda, board_joint=board_joint,
+                       engine_body_index=engine.index(), pose=tuple(pose), cars=cars)
+    driver = builder.AddSystem(TrainSceneDriver(plant, panda, board_joint))
+    driver.set_name("scene_driver")
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    to_pose.set_name("to_geometry_pose")
+    builder.Connect(driver.get_positions_output_port(), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
+    body_poses.set_name("body_poses")
+    builder.Connect(driver.get_positions_output_port(), body_poses.get_input_port())
+    scene.driver = driver
+    scene.body_poses = body_poses
+    return scene
+
+
+# -- the driver ----------------------------------------------------------------------------------
+@dataclass
+class MotionPlan:
+    """What the scene does: an arm trajectory and a board slide (either may be absent).
+
+    Attributes:
+        arm: the Panda's 9 joint positions over (absolute) time, or None to stay at home.
+        board_start: when the board starts sliding (seconds), or None to stay.
+        board_speed: its speed along +y (m/s).
+        board_travel: how far it slides (m).
+    """
+
+    arm: Trajectory | None = None
+    board_start: float | None = None
+    board_speed: float = 0.15
+    board_travel: float = BOARD_TRAVEL
+
+    def board_position(self, time: float) -> float:
+        if self.board_start is None or time <= self.board_start:
+            return 0.0
+        return min(self.board_travel, self.board_speed * (time - self.board_start))
+
+    @property
+    def end_time(self) -> float:
+        """When the planned motion is over (0 when nothing moves)."""
+        end = 0.0
+        if self.arm is not None:
+            end = self.arm.end_time()
+        if self.board_start is not None:
+            end = max(end, self.board_start + self.board_travel / self.board_speed)
+        return end
+
+
+@dataclass
+class DriverState:
+    """The driver's state: the plan, and the first contact (time and arm positions) if any."""
+
+    plan: MotionPlan = field(default_factory=MotionPlan)
+    contact_time: float | None = None
+    contact_points_W: np.ndarray | None = None  # noqa: N815 - monogram frame suffix
+
+
+class TrainSceneDriver(LeafSystem):
+    """The scene's positions over time: the Panda on its plan (stopping at contact), the board on its slide.
+
+    .. pydrake_system::
+
+        name: TrainSceneDriver
+        input_ports:
+        - contacts_W (optional)
+        output_ports:
+        - positions
+
+    ``positions`` is the plant's position vector: the Panda's 9 joints and the
+    board's slide. The arm follows ``plan.arm``; every ``check_period`` seconds
+    the driver reads ``contacts_W`` (the ContactSensor's (N, 3) contact points),
+    and at the first contact while the arm moves it records the time: from then
+    on the arm holds still for ``hold`` seconds (the contact stays sensed, so
+    the occupancy filter gets its occupied evidence on a few updates), then
+    withdraws along the path it came, at the speed it came, back to where the
+    plan started. ``positions`` depends on time and state only (never on the
+    contacts directly), so the loop arm -> SceneGraph -> contacts -> driver has
+    no algebraic loop. The plan is state: set it with :meth:`set_plan`.
+
+    Args:
+        plant: the kinematic plant.
+        panda: the Panda's model instance.
+        board_joint: the board's prismatic joint.
+        check_period: how often contacts are checked (seconds).
+        hold: how long the arm stays at the contact before withdrawing (seconds).
+    """
+
+    def __init__(self, plant: MultibodyPlant, panda: ModelInstanceIndex, board_joint: PrismaticJoint, *,
+                 check_period: float = 0.01, hold: float = 0.5):
+        super().__init__()
+        self._plant = plant
+        self._panda = panda
+        self._board_start = board_joint.position_start()
+        self._num_positions = plant.num_positions()
+        self._hold = float(hold)
+        self._home = PANDA_HOME_POSITIONS.copy()
+        self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(DriverState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(check_period, 0.0, self._CheckContact)
+        self._positions_port = self.DeclareVectorOutputPort(
+            "positions", self._num_positions, self._CalcPositions,
+            prerequisites_of_calc={self.time_ticket(), self.abstract_state_ticket(self._state_index)})
+
+    def get_contacts_input_port(self):
+        return self._contacts_port
+
+    def get_positions_output_port(self):
+        return self._positions_port
+
+    def driver_state(self, context: Context) -> DriverState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def set_plan(self, context: Context, plan: MotionPlan) -> None:
+        """Replace the plan (and forget any contact) in ``context``."""
+        context.get_mutable_abstract_state(self._state_index).set_value(DriverState(plan=plan))
+
+    def arm_positions(self, state: DriverState, time: float) -> np.ndarray:
+        """The Panda's 9 positions at ``time`` under ``state`` (the plan, or the stop and withdrawal)."""
+        arm = state.plan.arm
+        if arm is None:
+            return self._home
+        if state.contact_time is None:
+            tau = time
+        else:
+            tc = state.contact_time
+            tau = tc if time <= tc + self._hold else tc - (time - tc - self._hold)
+        tau = min(max(tau, arm.start_time()), arm.end_time())
+        return np.asarray(arm.value(tau), dtype=float).reshape(-1)
+
+    def withdrawn_time(self, state: DriverState) -> float | None:
+        """When the arm is back where its plan started after a contact (None without a contact)."""
+        if state.contact_time is None or state.plan.arm is None:
+            return None
+        return state.contact_time + self._hold + (state.contact_time - state.plan.arm.start_time())
+
+    def _CheckContact(self, context: Context, state: State) -> None:
+        current = context.get_abstract_state(self._state_index).get_value()
+        arm = current.plan.arm
+        if current.contact_time is not None or arm is None or not self._contacts_port.HasValue(context):
+            return
+        time = context.get_time()
+        if not arm.start_time() <= time <= arm.end_time():
+            return
+        contacts = np.asarray(self._contacts_port.Eval(context), dtype=float).reshape(-1, 3)
+        if contacts.shape[0]:
+            updated = copy.copy(current)
+            updated.contact_time = float(time)
+            updated.contact_points_W = contacts.copy()
+            state.get_mutable_abstract_state(self._state_index).set_value(updated)
+
+    def _CalcPositions(self, context: Context, output) -> None:
+        state = self.driver_state(context)
+        time = context.get_time()
+        q = np.zeros(self._num_positions)
+        self._plant.SetPositionsInArray(self._panda, self.arm_positions(state, time), q)
+        q[self._board_start] = state.plan.board_position(time)
+        output.SetFromVector(q)
+
+
+__all__ = [
+    "AddTrainScene",
+    "DriverState",
+    "MotionPlan",
+    "TrainScene",
+    "TrainSceneDriver",
+    "board_edge_y",
+    "camera_pose",
+    "engine_pose",
+    "second_car_pose",
+    "train_grid",
+    "train_pose",
+    "train_spec",
+]
