@@ -88,6 +88,15 @@ SENSOR_MODEL = SensorModel(clamping_min=0.4)
 CONTACT_RADIUS = 2.5 * train_scene.RESOLUTION
 
 FIGURE_DPI = 110
+REPLAY_PERIOD = 0.5  # seconds between the replay's belief frames
+
+# The Meshcat's initial view: from inside the space the camera saw free, beside
+# the engine, looking along the train. Voxel faces point outwards and are drawn
+# front side only, so from in here the yellow free cells are invisible and the
+# train's cells (blue, green), the black board and the red arm show; zoom out to
+# see the free space itself.
+VIEW_EYE = (0.66, -0.30, 0.08)
+VIEW_TARGET = (0.48, 0.02, 0.04)
 
 
 # -- bad input ---------------------------------------------------------------------------------------
@@ -188,6 +197,7 @@ class Demo:
     meshcat: Meshcat | None = None
     illustration: MeshcatVisualizer | None = None
     ablation: WithoutRobotEvidence | None = None
+    recorder: ReplayRecorder | None = None
 
     @property
     def context(self):
@@ -222,9 +232,13 @@ class Demo:
 
 
 def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), num_samples: int = 64,
-          robot_evidence: bool = True, meshcat: bool = False, record: bool = False,
-          replay_period: float = 0.5) -> Demo:
-    """Builds the scene, the belief stack and the simulator (see the module docstring)."""
+          robot_evidence: bool = True, meshcat: bool = False, record: bool = False) -> Demo:
+    """Builds the scene, the belief stack and the simulator (see the module docstring).
+
+    With ``meshcat`` (and no ``record``) the library's MeshcatBeliefVisualizer
+    draws live; with ``record`` a :class:`ReplayRecorder` collects the belief's
+    colours for a small replay, and the scene's MeshcatVisualizer its bodies.
+    """
     builder = DiagramBuilder()
     pose = train_scene.train_pose(seed)
     scene = train_scene.AddTrainScene(builder, cars=cars, pose=pose)
@@ -233,7 +247,7 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
     viewer = illustration = None
     if meshcat or record:
         viewer = Meshcat(MeshcatParams(host="localhost"))
-        viewer.SetCameraPose(np.array([0.05, -0.55, 0.75]), np.array([0.5, 0.0, 0.05]))
+        viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
         illustration = MeshcatVisualizer.AddToBuilder(
             builder, scene.scene_graph, viewer, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32))
     width, height = camera_size
@@ -251,8 +265,7 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
         num_samples=num_samples,
         seed=seed,
         occupancy_filter_options={"sensor_model": SENSOR_MODEL, "contact_radius": CONTACT_RADIUS},
-        meshcat=viewer,
-        visualizer_options={"publish_period": replay_period} if record else None,
+        meshcat=viewer if meshcat and not record else None,
     )
     builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
     ablation = None
@@ -265,8 +278,9 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
         builder.Connect(ablation.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    recorder = ReplayRecorder(viewer, grid, len(spec.types)) if record else None
     return Demo(diagram, simulator, scene, stack, grid, spec, num_samples, seed, robot_evidence, viewer,
-                illustration, ablation)
+                illustration, ablation, recorder)
 
 
 # -- the actions -------------------------------------------------------------------------------------------
@@ -563,7 +577,6 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         say(f"Meshcat: {demo.meshcat.web_url()}")
     if html_out is not None:
         demo.illustration.StartRecording()
-        demo.stack.visualizer.StartRecording()
 
     times: list[float] = []
     p_one: list[float] = []
@@ -582,6 +595,9 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         if not times or now > times[-1] + 1e-9:
             times.append(now)
             p_one.append(value)
+            if demo.recorder is not None and (not demo.recorder.times
+                                              or now >= demo.recorder.times[-1] + REPLAY_PERIOD - 1e-9):
+                demo.recorder.add(now, result.occupancy_posterior)
         if now >= last_progress[0] + PROGRESS_EVERY - 1e-9:
             last_progress[0] = now
             say(f"  t = {now:4.1f} s  P(one car) = {value:.3f}{'  ' + label if label else ''}")
@@ -649,10 +665,10 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
     simulated = float(demo.context.get_time())
 
     if html_out is not None:
+        demo.recorder.add(simulated, demo.fusion_result().occupancy_posterior)
+        demo.recorder.send()
         demo.illustration.StopRecording()
         demo.illustration.PublishRecording()
-        demo.stack.visualizer.StopRecording()
-        demo.stack.visualizer.PublishRecording()
     result = TrainDemoResult(
         truth_cars=cars, strategy=strategy, seed=seed, times=times, p_one_car=p_one,
         p_one_car_initial=stages[0].p_one_car, p_one_car_final=final.p_one_car,
@@ -667,9 +683,10 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         f"final {result.p_one_car_final:.3f}; contact: {result.contact}; "
         f"{simulated:.1f} s simulated in {wall:.1f} s (real-time factor {result.realtime_factor:.2f})")
     if html_out is not None:
-        html_out.write_text(write_replay_html(demo))
+        html_out.write_text(demo.meshcat.StaticHtml())
         result.written.append(str(html_out))
-        say(f"wrote {html_out} ({html_out.stat().st_size / 1e6:.1f} MB)")
+        say(f"wrote {html_out} ({html_out.stat().st_size / 1e6:.1f} MB: {len(demo.recorder.frames)} belief frames "
+            f"in {demo.recorder.num_meshes} meshes)")
     if out is not None:
         title = (f"{cars} car{'s' if cars == 2 else ''}, strategy {strategy}"
                  + (f" (chose {action})" if strategy == "auto" else "") + f", seed {seed}")
@@ -683,14 +700,75 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
     return result
 
 
-def write_replay_html(demo: Demo) -> str:
-    """The Meshcat's standalone page, its animation set to start at the last frame.
+class ReplayRecorder:
+    """A small Meshcat replay of the belief: every cell drawn once per stretch of time it keeps its colour.
 
-    The belief is drawn every 0.5 s (one voxel mesh per change), the scene's
-    bodies at 10 Hz; the page opens showing the end of the run (what a
-    screenshot sees) and plays from the start with Meshcat's animation controls.
+    MeshcatBeliefVisualizer's replay keeps one whole voxel mesh per drawn frame
+    (the arm-sweep example's 6 s replay is 19 MB). Here each cell's colour
+    (the visualiser's :func:`~drake_belief.systems.visualizer.cell_categories`)
+    is recorded at every frame; a cell's history splits into runs of one colour,
+    and the runs that start and end at the same frames share one mesh, visible
+    from the run's start to its end (Meshcat animates visibility, not geometry).
+    A cell that keeps its colour is drawn once, so the page grows with what
+    changes, not with the number of frames. The page opens on the last frame
+    (every mesh's visibility is also set to its final value).
     """
-    return demo.meshcat.StaticHtml()
+
+    def __init__(self, meshcat: Meshcat, grid, num_types: int, *, prefix: str = "/belief_replay"):
+        from drake_belief.systems import visualizer
+
+        self._visualizer = visualizer
+        self._meshcat = meshcat
+        self._grid = grid
+        self._prefix = prefix
+        colors = [(0.0, 0.0, 0.0), visualizer.FREE_COLOR, visualizer.OCCUPIED_COLOR, visualizer.ROBOT_COLOR]
+        self._palette = np.array(colors + [visualizer.type_color(t) for t in range(num_types)])
+        self.times: list[float] = []
+        self.frames: list[np.ndarray] = []
+        self.num_meshes = 0
+
+    def add(self, time_s: float, occupancy_posterior) -> None:
+        """Records the colours at ``time_s`` (a frame equal to the last one is skipped)."""
+        categories = self._visualizer.cell_categories(occupancy_posterior).reshape(-1)
+        if self.frames and np.array_equal(categories, self.frames[-1]):
+            return
+        self.times.append(float(time_s))
+        self.frames.append(categories)
+
+    def runs(self) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
+        """(first frame, frame after the last) -> (flat cells, their category) of every drawn run."""
+        history = np.stack(self.frames)  # (K, N)
+        count = history.shape[0]
+        starts = np.ones_like(history, dtype=bool)
+        starts[1:] = history[1:] != history[:-1]
+        groups: dict[tuple[int, int], list] = {}
+        for cell in np.flatnonzero((history > 0).any(axis=0)):
+            begins = np.flatnonzero(starts[:, cell])
+            ends = np.append(begins[1:], count)
+            for begin, end in zip(begins, ends):
+                category = history[begin, cell]
+                if category > 0:
+                    groups.setdefault((int(begin), int(end)), []).append((cell, category))
+        return {key: (np.array([c for c, _ in v]), np.array([k for _, k in v])) for key, v in groups.items()}
+
+    def send(self) -> None:
+        """Draws the runs into the Meshcat (call while it records, before PublishRecording)."""
+        meshcat = self._meshcat
+        count = len(self.frames)
+        for (begin, end), (cells, categories) in sorted(self.runs().items()):
+            drawn = np.zeros(self._grid.num_cells, dtype=np.int16)
+            drawn[cells] = categories
+            vertices, faces, colors = self._visualizer.voxel_surface_mesh(
+                drawn.reshape(self._grid.shape), self._palette, self._grid.resolution, self._grid.origin)
+            path = f"{self._prefix}/run_{begin:03d}_{end:03d}"
+            meshcat.SetTriangleColorMesh(f"{path}/voxels", vertices, faces, colors,
+                                         side=Meshcat.SideOfFaceToRender.kFrontSide)
+            meshcat.SetProperty(path, "visible", begin == 0, 0.0)
+            if begin > 0:
+                meshcat.SetProperty(path, "visible", True, self.times[begin])
+            if end < count:
+                meshcat.SetProperty(path, "visible", False, self.times[end])
+            self.num_meshes += 1
 
 
 def main(argv: Sequence[str] | None = None) -> TrainDemoResult:

@@ -1,0 +1,323 @@
+"""The toy-train demo (examples/train_demo.py): its queries against brute force, its driver, and its results.
+
+The scenario tests run the whole simulation (camera, filters, fusion at every
+step) with a small camera and a fast board; the many-seed matrix is marked
+``slow`` (it still runs in ``make test``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from repo_modules import load_script
+
+from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
+from drake_belief.errors import CellOutOfGridError, InvalidParameterError
+
+train_scene = load_script("examples/train_scene.py")
+train_belief = load_script("examples/train_belief.py")
+train_demo = load_script("examples/train_demo.py")
+
+FAST = {"camera_size": (96, 72), "board_speed": 0.3, "verbose": False}
+RANDOM_SEEDS = (1, 2, 3, 4, 5)
+
+
+# -- expected information gain against brute force ------------------------------------------------------------
+def brute_force_gain(probabilities, footprints, keys, stuff, cells) -> float:
+    """Enumerate every hypothesis and every stuff state of the cells: H(K) - E[H(K | contact or not)], in bits."""
+    cells = sorted(cells)
+    joint: dict[tuple, float] = {}
+    for h, probability in enumerate(probabilities):
+        for states in itertools.product((0, 1), repeat=len(cells)):
+            weight = probability
+            for j, state in zip(cells, states):
+                weight *= stuff[j] if state else 1.0 - stuff[j]
+            contact = any(states) or any(j in footprints[h] for j in cells)
+            joint[(keys[h], contact)] = joint.get((keys[h], contact), 0.0) + weight
+
+    def entropy(values):
+        total = sum(values)
+        return -sum(v / total * math.log2(v / total) for v in values if v > 0) if total > 0 else 0.0
+
+    key_set = sorted(set(keys))
+    prior = [sum(joint.get((k, c), 0.0) for c in (False, True)) for k in key_set]
+    expected = 0.0
+    for contact in (False, True):
+        values = [joint.get((k, contact), 0.0) for k in key_set]
+        expected += sum(values) * entropy(values)
+    return entropy(prior) - expected
+
+
+def one_d_posterior(seed: int):
+    """A random 1-D world: 10 cells, 6 hypotheses of 2 types with interval footprints, a partly observed grid."""
+    rng = np.random.default_rng(seed)
+    grid = VoxelGrid((10, 1, 1), 1.0, (0.0, 0.0, 0.0))
+    footprints, labels = [], []
+    for h in range(6):
+        start = int(rng.integers(0, 7))
+        footprints.append(np.arange(start, start + int(rng.integers(1, 4))))
+        labels.append((h % 2, h))
+    belief = ObjectBelief(footprints, rng.uniform(0.2, 1.0, 6), labels=labels, name="thing")
+    occupancy = OccupancyGrid(grid, 0.5)
+    probabilities = np.full(grid.shape, 0.5)
+    observed = rng.random(grid.shape) < 0.5
+    probabilities[observed] = rng.uniform(0.15, 0.95, observed.sum())
+    occupancy.set_probabilities(probabilities, observed=observed)
+    swept = np.zeros(grid.shape, dtype=bool)
+    swept[int(rng.integers(0, 10))] = True
+    occupancy.mark_swept(swept)
+    return fuse([belief], occupancy), occupancy, [set(f.tolist()) for f in footprints]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_expected_gain_matches_brute_force(seed):
+    posterior, occupancy, footprints = one_d_posterior(seed)
+    probabilities = posterior.objects[0].probabilities
+    stuff = occupancy.fusion_probabilities().reshape(-1)  # the reference reads the grid, not the posterior
+    rng = np.random.default_rng(100 + seed)
+    for _ in range(4):
+        cells = np.sort(rng.choice(10, size=int(rng.integers(1, 5)), replace=False))
+        for key, keys in ((train_belief.type_key, [label[0] for label in posterior.objects[0].labels]),
+                          (None, list(range(6)))):
+            expected = brute_force_gain(probabilities, footprints, keys, stuff, cells)
+            assert train_belief.expected_gain(posterior, cells, key) == pytest.approx(expected, abs=1e-9)
+            no_stuff = brute_force_gain(probabilities, footprints, keys, np.zeros(10), cells)
+            mask = np.zeros((10, 1, 1), dtype=bool)
+            mask[cells] = True
+            assert train_belief.expected_gain(posterior, mask, key, include_stuff=False) == pytest.approx(
+                no_stuff, abs=1e-9)
+
+
+def test_grid_probabilities_from_the_posterior_are_the_grids():
+    posterior, occupancy, _ = one_d_posterior(7)
+    np.testing.assert_allclose(train_belief.grid_probabilities(posterior),
+                               occupancy.fusion_probabilities().reshape(-1), atol=1e-12)
+
+
+def test_expected_gain_bad_input_names_the_value():
+    posterior, _, _ = one_d_posterior(0)
+    with pytest.raises(InvalidParameterError, match="shape"):
+        train_belief.expected_gain(posterior, np.zeros((3, 1, 1), dtype=bool))
+    with pytest.raises(CellOutOfGridError, match="12"):
+        train_belief.expected_gain(posterior, np.array([1, 12]))
+    with pytest.raises(InvalidParameterError, match="out of range"):
+        train_belief.expected_gain(posterior, np.array([1]), object=3)
+    with pytest.raises(InvalidParameterError, match="key failed"):
+        train_belief.expected_gain(posterior, np.array([1]), key=lambda label: label[5])
+    with pytest.raises(InvalidParameterError, match="dtype"):
+        train_belief.expected_gain(posterior, np.array([1.5]))
+
+
+# -- the scene and the driver -----------------------------------------------------------------------------------
+def test_random_poses_stay_near_the_nominal_pose_and_differ():
+    x0, y0, _ = train_scene.NOMINAL_TRAIN_POSE
+    poses = [train_scene.train_pose(seed) for seed in range(1, 30)]
+    for x, y, yaw in poses:
+        assert abs(x - x0) <= 0.03 and abs(y - y0) <= 0.03 and abs(yaw) <= math.radians(20)
+    assert len({p for p in poses}) == len(poses)
+    assert train_scene.train_pose(0) == train_scene.NOMINAL_TRAIN_POSE
+    with pytest.raises(ValueError, match="-1"):
+        train_scene.train_pose(-1)
+
+
+def test_grid_is_the_papers():
+    grid = train_scene.train_grid()
+    assert grid.num_cells == 10_000 and grid.resolution == 0.02
+    np.testing.assert_allclose(grid.upper - grid.lower, [0.4, 1.0, 0.2])
+
+
+def test_driver_stops_at_contact_holds_and_withdraws_along_its_path():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.trajectories import PiecewisePolynomial
+
+    scene = train_scene.AddTrainScene(DiagramBuilder(), cars=1, pose=train_scene.NOMINAL_TRAIN_POSE)
+    driver = scene.driver
+    knots = np.linspace(0.0, 1.0, 9)[:, None] * np.ones((9, 3))
+    arm = PiecewisePolynomial.FirstOrderHold([1.0, 2.0, 3.0], knots)
+    state = train_scene.DriverState(plan=train_scene.MotionPlan(arm=arm))
+    np.testing.assert_allclose(driver.arm_positions(state, 2.5), arm.value(2.5).reshape(-1))
+    state.contact_time = 2.5
+    for t in (2.5, 2.7, 3.0):  # holds for 0.5 s
+        np.testing.assert_allclose(driver.arm_positions(state, t), arm.value(2.5).reshape(-1))
+    np.testing.assert_allclose(driver.arm_positions(state, 3.4), arm.value(2.1).reshape(-1))  # retraces
+    assert driver.withdrawn_time(state) == pytest.approx(4.5)
+    np.testing.assert_allclose(driver.arm_positions(state, 9.0), arm.value(1.0).reshape(-1))  # back at the start
+    plan = train_scene.MotionPlan(board_start=1.0, board_speed=0.2)
+    assert plan.board_position(0.5) == 0.0 and plan.board_position(2.0) == pytest.approx(0.2)
+    assert plan.board_position(10.0) == pytest.approx(train_scene.BOARD_TRAVEL)
+
+
+# -- bad input ---------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("argument", ["out", "report", "html"])
+def test_unwritable_outputs_fail_before_the_simulation(tmp_path, argument, monkeypatch):
+    monkeypatch.setattr(train_demo, "build", lambda **kwargs: pytest.fail("the simulation was built"))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    target = blocker / "sub" if argument == "out" else blocker / "x.json"
+    with pytest.raises(InvalidParameterError, match=f"--{argument}"):
+        train_demo.run(**{{"out": "out", "report": "report_out", "html": "html_out"}[argument]: target}, **FAST)
+
+
+def test_bad_flag_values_are_argparse_errors(capsys, tmp_path):
+    for argv in (["--strategy", "wave"], ["--cars", "3"], ["--seed", "-2"],
+                 ["--report", str(tmp_path / "missing" / "r.json")]):
+        with pytest.raises(SystemExit) as exit_:
+            train_demo.main(argv)
+        assert exit_.value.code == 2
+    assert "invalid choice: 'wave'" in capsys.readouterr().err
+
+
+# -- the scenario --------------------------------------------------------------------------------------------------
+def check_run(result, cars: int) -> None:
+    assert result.consistent
+    assert 0.3 <= result.p_one_car_initial <= 0.7, result.p_one_car_initial
+    if cars == 1:
+        assert result.p_one_car_final >= 0.95, result.report()
+    else:
+        assert 1.0 - result.p_one_car_final >= 0.95, result.report()
+
+
+@pytest.mark.parametrize("cars", [1, 2])
+def test_board_settles_the_question(cars, tmp_path):
+    report = tmp_path / "report.json"
+    result = train_demo.run(cars=cars, strategy="board", report_out=report, **FAST)
+    check_run(result, cars)
+    assert not result.contact
+    data = json.loads(report.read_text())
+    for key in ("truth_cars", "strategy", "seed", "times", "p_one_car", "p_one_car_initial", "p_one_car_final",
+                "contact", "chosen_action", "realtime_factor"):
+        assert key in data, key
+    assert data["truth_cars"] == cars and data["strategy"] == "board" and data["chosen_action"] is None
+    assert len(data["times"]) == len(data["p_one_car"]) >= 25
+    print(f"board, {cars} car(s): real-time factor {result.realtime_factor:.2f}")
+
+
+@pytest.mark.parametrize("cars", [1, 2])
+def test_sweep_settles_the_question(cars):
+    result = train_demo.run(cars=cars, strategy="sweep", **FAST)
+    check_run(result, cars)
+    assert result.contact == (cars == 2)  # the hand touches the second car exactly when it is there
+    print(f"sweep, {cars} car(s): real-time factor {result.realtime_factor:.2f}")
+
+
+def test_looking_on_leaves_the_question_open():
+    result = train_demo.run(cars=1, strategy="none", **FAST)
+    assert result.consistent and 0.3 <= result.p_one_car_final <= 0.7
+
+
+def test_without_robot_evidence_the_sweep_leaves_it_open():
+    result = train_demo.run(cars=1, strategy="sweep", robot_evidence=False, **FAST)
+    assert result.consistent and not result.contact
+    assert result.p_one_car_final < 0.9
+
+
+@pytest.mark.parametrize("cars", [1, 2])
+def test_auto_picks_an_action_that_settles_it(cars, capsys):
+    result = train_demo.run(cars=cars, strategy="auto", **{**FAST, "verbose": True})
+    assert result.chosen_action in ("board", "sweep")
+    check_run(result, cars)
+    gains = result.choice["gains_bits"]
+    assert gains["look"] == 0.0 and gains[result.chosen_action] > 0.5
+    assert "expected information gain per second" in capsys.readouterr().out
+
+
+def test_fusion_system_and_core_posterior_agree():
+    """The queries' posterior (core fuse of the filters' outputs) is BeliefFusion's, step for step."""
+    demo = train_demo.build(cars=2, seed=3, camera_size=(96, 72))
+    demo.set_plan(train_scene.MotionPlan(board_start=0.5, board_speed=0.3))
+    for t in (0.5, 1.0, 1.5):
+        demo.simulator.AdvanceTo(t)
+        system = demo.fusion_result().object_posterior
+        core = demo.posterior().objects[0]
+        types = core.belief.types
+        core_types = [core.probabilities[types == k].sum() for k in (0, 1)]
+        np.testing.assert_allclose(core_types, system.type_probabilities[0], atol=1e-12)
+        np.testing.assert_allclose(core.probabilities, system.sample_weights[0], atol=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", ["board", "sweep"])
+@pytest.mark.parametrize("cars", [1, 2])
+def test_random_poses_settle_the_question(strategy, cars):
+    finals = []
+    for seed in RANDOM_SEEDS:
+        result = train_demo.run(cars=cars, strategy=strategy, seed=seed, **FAST)
+        check_run(result, cars)
+        if strategy == "sweep":
+            assert result.contact == (cars == 2), seed
+        finals.append(round(result.p_one_car_final, 4))
+    print(f"{strategy}, {cars} car(s), seeds {RANDOM_SEEDS}: final P(one car) {finals}")
+
+
+# -- the pictures and the replay -------------------------------------------------------------------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def test_pictures_replay_and_report(tmp_path):
+    out = tmp_path / "pictures"
+    html = tmp_path / "replay.html"
+    result = train_demo.run(cars=2, strategy="sweep", out=out, html_out=html, report_out=tmp_path / "r.json", **FAST)
+    names = sorted(p.name for p in out.iterdir())
+    assert "train_stages.png" in names and "train_p_one_car.png" in names
+    assert any(name.startswith("train_stage_1_contact") for name in names)
+    size = html.stat().st_size
+    print(f"replay: {size / 1e6:.1f} MB")
+    assert size < 6e6  # Meshcat's own page is 2.2 MB; the drawn runs add about 1 MB
+    assert result.contact
+
+    from PIL import Image
+
+    picture = np.asarray(Image.open(out / "train_stage_0_first_look.png").convert("RGB"), dtype=int)
+    r, g, b = picture[..., 0], picture[..., 1], picture[..., 2]
+    assert ((r > 200) & (g > 170) & (b < 80)).mean() > 0.005  # yellow: seen free
+    assert ((g > r + 40) & (g > b + 20)).mean() > 0.001  # green: inferred from two cars
+
+
+def test_replay_records_each_cell_once_per_run():
+    """The replay's runs reproduce every recorded frame exactly (the slow reference: one frame at a time)."""
+    demo = train_demo.build(cars=1, seed=0, camera_size=(96, 72), record=True)
+    demo.set_plan(train_scene.MotionPlan(board_start=0.3, board_speed=0.4))
+    for t in np.arange(0.1, 1.6, 0.1):
+        demo.simulator.AdvanceTo(float(t))
+        demo.recorder.add(t, demo.fusion_result().occupancy_posterior)
+    runs = demo.recorder.runs()
+    assert len(demo.recorder.frames) > 3
+    for k, frame in enumerate(demo.recorder.frames):
+        drawn = np.zeros_like(frame)
+        for (begin, end), (cells, categories) in runs.items():
+            if begin <= k < end:
+                assert not drawn[cells].any()  # no cell drawn twice at once
+                drawn[cells] = categories
+        np.testing.assert_array_equal(drawn, frame)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium)")
+def test_replay_draws_the_voxel_colours_in_a_browser(tmp_path):
+    from PIL import Image
+
+    html = tmp_path / "replay.html"
+    train_demo.run(cars=2, strategy="board", html_out=html, **FAST)
+    shot = tmp_path / "shot.png"
+    # The page opens on its last frame; a short virtual-time budget renders it.
+    subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run",
+         f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600", "--virtual-time-budget=3000",
+         f"--screenshot={shot}", html.as_uri()],
+        check=True, capture_output=True, timeout=180, env={**os.environ, "HOME": str(tmp_path)},
+    )
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    fractions = {
+        "green": float(((g > 120) & (g > r + 50) & (g > b + 40)).mean()),  # the seen second car's cells
+        "black": float(((r < 40) & (g < 40) & (b < 40)).mean()),  # seen occupied
+    }
+    print("fractions of the screenshot:", fractions)
+    assert fractions["green"] > 0.005 and fractions["black"] > 0.01, fractions
