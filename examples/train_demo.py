@@ -88,6 +88,9 @@ SENSOR_MODEL = SensorModel(clamping_min=0.4)
 CONTACT_RADIUS = 2.5 * train_scene.RESOLUTION
 
 FIGURE_DPI = 110
+# The replay opens on its last frame (the answer) and does not play by itself:
+# play it from Meshcat's controls (Open Controls > Animation > play).
+AUTOPLAY = False
 REPLAY_PERIOD = 0.5  # seconds between the replay's belief frames
 
 # The Meshcat's initial view: from inside the space the camera saw free, beside
@@ -473,10 +476,13 @@ def write_pictures(out: Path, stages: Sequence[Stage], times, p_one, marks: dict
     figure, axis = plt.subplots(figsize=(5.0, 2.6))
     axis.plot(times, p_one, color="tab:blue", lw=1.5)
     axis.axhline(0.5, color="0.6", lw=0.8, ls=":")
+    moments: dict[float, list[str]] = {}
     for name, moment in marks.items():
+        moments.setdefault(round(float(moment), 3), []).append(name)
+    for k, (moment, names) in enumerate(sorted(moments.items())):
         axis.axvline(moment, color="0.3", lw=0.8, ls="--")
-        axis.text(moment, 1.02, name, rotation=0, fontsize=7, ha="center", va="bottom")
-    axis.set_ylim(-0.02, 1.12)
+        axis.text(moment, 1.02 + 0.06 * (k % 2), " / ".join(names), fontsize=7, ha="center", va="bottom")
+    axis.set_ylim(-0.02, 1.2)
     axis.set_xlabel("simulated time (s)", fontsize=8)
     axis.set_ylabel("P(one car)", fontsize=8)
     axis.set_title(title, fontsize=8, pad=14)
@@ -644,15 +650,16 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
     else:
         end = LOOK_UNTIL + LOOK_DURATION
     demo.set_plan(plan)
-    marks[f"{action} starts" if action != "none" else "looking on"] = LOOK_UNTIL
+    marks[f"{action} starts" if action not in ("none", "look") else "looking on"] = LOOK_UNTIL
 
+    doing = "looking on" if action in ("none", "look") else action
     middle = LOOK_UNTIL + 0.5 * (end - LOOK_UNTIL)
     if action == "sweep":  # the hand in the shadow: the end of the lowering
         middle = sweep.trajectory.start_time() + 1.0 + 0.5 + 0.5 * 2.0
-    advance(middle, action)
+    advance(middle, doing)
     if demo.driver_state().contact_time is None:
-        stage(f"during {action}")
-    advance(end, action)
+        stage(f"during {doing}")
+    advance(end, doing)
     contact_time = demo.driver_state().contact_time
     if contact_time is not None:
         marks["contact"] = contact_time
@@ -660,13 +667,15 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         advance(end, "withdrawing")
     marks["done"] = end
     advance(end + SETTLE, "looking on")
-    final = stage(f"after {action}")
+    final = stage(f"after {doing}")
     wall = time.perf_counter() - wall_start
     simulated = float(demo.context.get_time())
 
     if html_out is not None:
         demo.recorder.add(simulated, demo.fusion_result().occupancy_posterior)
         demo.recorder.send()
+        if not AUTOPLAY:
+            demo.meshcat.get_mutable_recording().set_autoplay(False)
         demo.illustration.StopRecording()
         demo.illustration.PublishRecording()
     result = TrainDemoResult(

@@ -78,8 +78,8 @@ BOARD_TRAVEL = 0.45  # the board slides this far along +y when it is moved (its 
 # (along the train from the engine's centre): the camera sees the engine in front of it.
 BOARD_EDGE_ALONG_TRAIN = 0.005
 
-TRAIN_COLOR = (0.2, 0.3, 0.8, 1.0)
-SECOND_CAR_COLOR = (0.2, 0.6, 0.3, 1.0)
+TRAIN_COLOR = (0.95, 0.55, 0.15, 1.0)  # orange: no colour of the belief's palette
+SECOND_CAR_COLOR = (0.8, 0.45, 0.1, 1.0)
 BOARD_COLOR = (0.85, 0.8, 0.7, 1.0)
 
 

@@ -318,6 +318,8 @@ def test_replay_draws_the_voxel_colours_in_a_browser(tmp_path):
     fractions = {
         "green": float(((g > 120) & (g > r + 50) & (g > b + 40)).mean()),  # the seen second car's cells
         "black": float(((r < 40) & (g < 40) & (b < 40)).mean()),  # seen occupied
+        "yellow": float(((r > 150) & (g > 130) & (b < g - 40) & (np.abs(r - g) < 60)).mean()),  # seen free
     }
     print("fractions of the screenshot:", fractions)
-    assert fractions["green"] > 0.005 and fractions["black"] > 0.01, fractions
+    # The scene's own bodies are orange, white and brown: these colours are the voxels'.
+    assert all(value > 0.005 for value in fractions.values()), fractions
