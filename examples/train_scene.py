@@ -328,7 +328,7 @@ class TrainSceneDriver(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, panda: ModelInstanceIndex, board_joint: PrismaticJoint, *,
-                 check_period: float = 0.01, hold: float = 0.5):
+                 check_period: float = 0.02, hold: float = 0.5):
         super().__init__()
         self._plant = plant
         self._panda = panda

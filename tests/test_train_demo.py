@@ -242,6 +242,25 @@ def test_fusion_system_and_core_posterior_agree():
         np.testing.assert_allclose(core.probabilities, system.sample_weights[0], atol=1e-12)
 
 
+def test_predicted_sweep_cells_are_swept_in_the_simulation():
+    """The planner's capsule model of the hand against Drake's cells wholly inside the robot, after the sweep."""
+    demo = train_demo.build(cars=1, seed=2, camera_size=(96, 72))
+    demo.simulator.AdvanceTo(train_demo.LOOK_UNTIL)
+    plan = train_belief.scripted_sweep(demo.posterior(), plant=train_belief.ik_plant(),
+                                       start_time=train_demo.LOOK_UNTIL)
+    demo.set_plan(train_scene.MotionPlan(arm=plan.trajectory))
+    demo.simulator.AdvanceTo(plan.trajectory.end_time())
+    swept = np.asarray(demo.occupancy().occupancy.swept).reshape(-1)
+    predicted = plan.swept_cells
+    assert predicted.size > 100 and demo.driver_state().contact_time is None
+    assert swept[predicted].mean() > 0.9, swept[predicted].mean()
+    # The sweep reaches into every two-car hypothesis' second car, none of the one-car ones.
+    posterior = demo.posterior()
+    meets = train_belief.hypotheses_meeting(posterior, predicted)
+    types = posterior.objects[0].belief.types
+    assert meets[types == 1].all() and not meets[types == 0].any()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["board", "sweep"])
 @pytest.mark.parametrize("cars", [1, 2])
