@@ -260,14 +260,17 @@ def hand_ik(plant: MultibodyPlant, position: Sequence[float], R_WHand, q_guess: 
     return result.GetSolution(ik.q())
 
 
-def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """Flat indices of cells wholly inside the hand's capsule at some of the given hand-capsule centres.
+def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, *,
+                        touched: bool = False) -> np.ndarray:
+    """Flat indices of cells wholly inside (or, with ``touched``, touched by) the hand's capsule at some centre.
 
     A cell is wholly inside when its centre lies within radius - (sqrt(3)/2)·resolution
-    of the capsule's segment (the test the occupancy filter uses, on the hand alone).
+    of the capsule's segment (the test the occupancy filter uses, on the hand alone),
+    and may be touched when it lies within radius + (sqrt(3)/2)·resolution.
     """
     centres_cells = grid.cell_centers().reshape(-1, 3)
-    inner = HAND_RADIUS - 0.5 * math.sqrt(3.0) * grid.resolution
+    half_diagonal = 0.5 * math.sqrt(3.0) * grid.resolution
+    inner = HAND_RADIUS + half_diagonal if touched else HAND_RADIUS - half_diagonal
     inside = np.zeros(grid.num_cells, dtype=bool)
     for centre in centres:
         rel = centres_cells - centre
@@ -289,8 +292,10 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     its long axis along the train, placed along the axis so that its end stays
     ``CLEARANCE`` off the farthest cell both types share plus one diagonal cell
     (where the engine's face may be). It sweeps across the train, from the
-    robot's side of R to R's middle: the cells wholly inside it then cover
-    part of every two-car hypothesis' second car.
+    robot's side of R to R's middle, or to the last waypoint before its capsule
+    would touch a cell the grid holds occupied (p_j > 0.6: the board, the
+    engine's seen face): the cells wholly inside it then cover part of every
+    two-car hypothesis' second car.
 
     Args:
         posterior: the fused posterior (core).
@@ -333,6 +338,17 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     times, knots = [start_time], [home]
     steps = max(2, int(math.ceil((end_across - start_across) / 0.025)) + 1)
     positions = [np.array([*(base + a * across), SWEEP_HEIGHT]) for a in np.linspace(start_across, end_across, steps)]
+    # Stop short of anything seen occupied (the board, the engine's seen face): the sweep
+    # ends at the last waypoint whose capsule touches no cell with the grid's p_j > 0.6.
+    axis = np.array([direction[0], direction[1], 0.0])
+    seen_occupied = grid_probabilities(posterior) > 0.6
+    reached = len(positions)
+    for k, position in enumerate(positions):
+        centre = position - np.array([0.0, 0.0, HAND_CAPSULE_OFFSET])
+        if seen_occupied[capsule_swept_cells(grid, centre[None], axis, touched=True)].any():
+            reached = max(k, 2)
+            break
+    positions = positions[:reached]
     # The hand is symmetric under a half turn about its axis: take the turn the arm reaches.
     for turn in (0.0, math.pi, -math.pi):
         R_WHand = hand_rotation(yaw + turn)
@@ -354,7 +370,6 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     times.append(start_time + approach + lower + sweep + lift + back)
     knots.append(home)
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
-    axis = np.array([direction[0], direction[1], 0.0])
     capsule_centres = np.array([[p[0], p[1], p[2] - HAND_CAPSULE_OFFSET] for p in positions])
     # Densify the sweep's capsule centres to 1 cm steps for the prediction.
     dense = np.concatenate([np.linspace(a, b, 4, endpoint=False) for a, b in zip(capsule_centres[:-1],
@@ -369,6 +384,7 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
         "sweep_to": [float(v) for v in positions[-1]],
         "predicted_swept_cells": int(swept.size),
         "predicted_region_cells_swept": int(np.intersect1d(swept, region).size),
+        "waypoints_kept": f"{reached} of {steps}",
         "duration": float(times[-1] - start_time),
     }
     return SweepPlan(trajectory, swept, figures)
