@@ -33,7 +33,7 @@ import time
 import numba
 import numpy as np
 
-from drake_belief import OccupancyGrid, PinholeIntrinsics, VoxelGrid, integration
+from drake_belief import OccupancyGrid, PinholeIntrinsics, VoxelGrid
 
 # -- the scene --------------------------------------------------------------------------------------
 
@@ -220,7 +220,7 @@ def run(*, repetitions: int = 5, resolutions=(0.02, 0.01), width: int = 640, hei
         grid = grid_for(resolution)
         OccupancyGrid(grid).integrate_points(points_W[:100], origin_W)  # compile / load the kernels
         OccupancyGrid(grid).integrate_depth_image(depth, intrinsics, X_WC, max_range=CAMERA_RANGE)
-        integration._integrate_points(OccupancyGrid(grid), points_W[:100], origin_W, -1.0, collapse=False)
+        OccupancyGrid(grid).integrate_points(points_W[:100], origin_W, every_ray=True)
         times = {"octomap": [], "ours": [], "every ray": [], "depth image": []}
         for _ in range(repetitions):
             tree = pyoctomap.OcTree(resolution)
@@ -233,7 +233,7 @@ def run(*, repetitions: int = 5, resolutions=(0.02, 0.01), width: int = 640, hei
             times["ours"].append(time.perf_counter() - start)
             exact = OccupancyGrid(grid, prior=0.5)
             start = time.perf_counter()
-            integration._integrate_points(exact, points_W, origin_W, -1.0, collapse=False)
+            exact.integrate_points(points_W, origin_W, every_ray=True)
             times["every ray"].append(time.perf_counter() - start)
             carved = OccupancyGrid(grid, prior=0.5)
             start = time.perf_counter()

@@ -6,11 +6,13 @@ Information" (ICRA 2014).
 """
 
 from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,
     DrakeBeliefError,
     FootprintOutOfGridError,
+    GridTooLargeError,
     InconsistentEvidenceError,
     InvalidGeometryError,
     InvalidGridError,
@@ -30,13 +32,13 @@ from drake_belief.footprints import (
 )
 from drake_belief.fusion import ObjectPosterior, Posterior, fuse
 from drake_belief.grid import (
+    IntegrationStats,
     OccupancyGrid,
     SensorModel,
     VoxelGrid,
     logit,
     probability_from_log_odds,
 )
-from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "CellOutOfGridError",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
+    "GridTooLargeError",
     "InconsistentEvidenceError",
     "IntegrationStats",
     "InvalidGeometryError",
@@ -60,6 +63,7 @@ __all__ = [
     "SavedBelief",
     "SensorModel",
     "VoxelGrid",
+    "back_project",
     "box_footprint",
     "boxes_footprint",
     "cylinder_footprint",

@@ -18,6 +18,10 @@ class InvalidGridError(DrakeBeliefError, ValueError):
     """A voxel grid with no cells, a non-positive resolution or a bad origin."""
 
 
+class GridTooLargeError(InvalidGridError, MemoryError):
+    """A grid whose state needs more memory than the machine has available (the message names the size)."""
+
+
 class InvalidProbabilityError(DrakeBeliefError, ValueError):
     """A probability that is NaN or outside [0, 1], or a prior of 0 or 1."""
 

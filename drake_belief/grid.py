@@ -16,21 +16,32 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drake_belief import _ray_selection, _raycast
+from drake_belief._jit import njit
+from drake_belief._validation import (
+    MAX_GRID_UNITS,
+    validate_depth,
+    validate_max_range,
+    validate_points,
+    validate_rigid_transform,
+    validate_vector3,
+)
+from drake_belief.camera import PinholeIntrinsics, back_project_depth
 from drake_belief.errors import (
     CellOutOfGridError,
+    GridTooLargeError,
     InvalidGridError,
     InvalidParameterError,
     InvalidProbabilityError,
+    InvalidSensorDataError,
 )
-
-if TYPE_CHECKING:
-    from drake_belief.integration import IntegrationStats
 
 ArrayLike = np.typing.ArrayLike
 
@@ -61,7 +72,10 @@ class VoxelGrid:
 
     Raises:
         InvalidGridError: a shape with zero cells or not of three integers, a
-            non-positive or non-finite resolution, a non-finite origin.
+            non-positive or non-finite resolution, a non-finite origin; a
+            resolution so small that 1 / resolution overflows, a non-finite
+            upper corner, or coordinates beyond 2**32 cells from zero, where
+            a point cannot be placed in its cell to a cell's precision.
     """
 
     __slots__ = ("_shape", "_resolution", "_origin", "_unit_scale", "_unit_shift", "_aligned")
@@ -93,6 +107,24 @@ class VoxelGrid:
             raise InvalidGridError(f"grid origin must be three finite numbers, got {origin!r}")
         if math.prod(shape_tuple) >= 2**62:
             raise InvalidGridError(f"grid shape {shape_tuple!r} has too many cells for 64-bit flat indices")
+        # The grid's arithmetic: 1 / resolution finite (a subnormal resolution is not), the upper corner
+        # finite, and every cell boundary representable to a small fraction of a cell in grid units.
+        unit_scale = 1.0 / resolution_value
+        with np.errstate(over="ignore", invalid="ignore"):
+            upper = origin_array + np.array(shape_tuple, dtype=np.float64) * resolution_value
+            extent_units = np.abs(origin_array) * unit_scale + np.array(shape_tuple, dtype=np.float64)
+        if not math.isfinite(unit_scale):
+            raise InvalidGridError(f"grid resolution {resolution!r} is too small: 1 / resolution is not finite")
+        if not np.all(np.isfinite(upper)):
+            raise InvalidGridError(
+                f"grid of shape {shape_tuple!r} at resolution {resolution!r} from origin {origin_array.tolist()!r} "
+                f"has a non-finite upper corner {upper.tolist()!r}"
+            )
+        if not np.all(extent_units < MAX_GRID_UNITS):
+            raise InvalidGridError(
+                f"grid of shape {shape_tuple!r} at resolution {resolution!r} from origin {origin_array.tolist()!r} "
+                f"spans coordinates beyond 2**32 cells, where a coordinate cannot be represented to a cell's precision"
+            )
         origin_array.setflags(write=False)
         self._shape = shape_tuple
         self._resolution = resolution_value
@@ -100,7 +132,7 @@ class VoxelGrid:
         # World to grid units the way OctoMap computes keys, coordinate * (1 / resolution):
         # when the origin is a multiple of the resolution, the origin's key is subtracted
         # (``aligned``), so floor(units) is OctoMap's key minus the origin's, exactly.
-        self._unit_scale = 1.0 / resolution_value
+        self._unit_scale = unit_scale
         origin_units = origin_array * self._unit_scale
         origin_key = np.round(origin_units)
         self._aligned = bool(np.all(np.abs(origin_units - origin_key) <= 1e-9 * np.maximum(1.0, np.abs(origin_units))))
@@ -283,28 +315,6 @@ def _as_points(points: ArrayLike, name: str) -> np.ndarray:
     return array
 
 
-def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    """``X`` as a float64 4x4 array, checked to be a finite rigid transform.
-
-    Raises:
-        ``error``: not 4x4, not finite, or not rigid (orthonormal rotation with
-            determinant +1, last row 0 0 0 1); the message names ``name`` and the value.
-    """
-    try:
-        pose = np.asarray(X, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise error(f"{name} must be a 4x4 homogeneous transform, got {X!r}") from None
-    if pose.shape != (4, 4):
-        raise error(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
-    if not np.all(np.isfinite(pose)):
-        raise error(f"{name} must be finite, got {pose.tolist()!r}")
-    rotation = pose[:3, :3]
-    if (not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0.0
-            or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])):
-        raise error(f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {pose.tolist()!r}")
-    return pose
-
-
 def check_flat_indices(grid: VoxelGrid, flat_indices: ArrayLike, what: str = "cell index",
                        error: type[CellOutOfGridError] = CellOutOfGridError) -> np.ndarray:
     """Validate flat cell indices against a grid and return them as int64 (1-D).
@@ -393,6 +403,107 @@ def _validate_prior(prior: float, name: str = "prior") -> float:
     return value
 
 
+@dataclass(frozen=True)
+class IntegrationStats:
+    """What one call of ``integrate_points`` / ``integrate_depth_image`` did.
+
+    Attributes:
+        points_total: points given (pixels, for a depth image).
+        points_integrated: points that cast a ray ending at a return, including
+            those cut at max range.
+        points_skipped_nonfinite: points skipped because a coordinate is NaN or
+            +-inf (for a depth image: NaN pixels, and no-return pixels that did not
+            carve free space).
+        points_cut_at_max_range: integrated points farther than ``max_range``,
+            whose ray was cut there and updated free cells only.
+        points_too_close: depth-image pixels at 0 (Drake: closer than the
+            camera's minimum depth); skipped. Always 0 for a point cloud.
+        no_return_rays_carved: depth-image pixels with no return (+inf) whose ray
+            carved free space up to ``max_range``. Always 0 for a point cloud.
+        cells_hit: grid cells updated as occupied.
+        cells_freed: grid cells updated as free.
+    """
+
+    points_total: int = 0
+    points_integrated: int = 0
+    points_skipped_nonfinite: int = 0
+    points_cut_at_max_range: int = 0
+    points_too_close: int = 0
+    no_return_rays_carved: int = 0
+    cells_hit: int = 0
+    cells_freed: int = 0
+
+    @property
+    def cells_updated(self) -> int:
+        """Cells updated by the scan (hit or freed)."""
+        return self.cells_hit + self.cells_freed
+
+
+@njit
+def _update_cells(log_odds, observed, cells, update, clamp_min, clamp_max):
+    """The one clamp-and-update: OctoMap's ``updateNode`` + ``updateNodeLogOdds`` on each listed flat cell.
+
+    Adds ``update`` (float32) and clamps to [clamp_min, clamp_max], except that a
+    hit (update > 0) on a cell at or above ``clamp_max``, or a miss on a cell at
+    or below ``clamp_min``, changes nothing (OctoMap's early abort). Each cell
+    must be listed once.
+    """
+    hit = update > 0.0
+    for position in range(cells.shape[0]):
+        flat = cells[position]
+        value = log_odds[flat]
+        if (hit and not value >= clamp_max) or (not hit and not value <= clamp_min):
+            value = value + update
+            if value < clamp_min:
+                value = clamp_min
+            elif value > clamp_max:
+                value = clamp_max
+            log_odds[flat] = value
+        observed[flat] = True
+
+
+# Bytes of state per cell: log-odds (float32), observed, swept, and a scan's work byte.
+_BYTES_PER_CELL = 7
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the machine can still give (``MemAvailable`` of /proc/meminfo, else sysconf), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _format_bytes(count: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if count < 1024.0 or unit == "PiB":
+            return f"{count:.1f} {unit}"
+        count /= 1024.0
+    return f"{count:.1f} PiB"  # pragma: no cover
+
+
+class _Probe:
+    pass
+
+
+def _reference_count(owner: object, name: str) -> int:
+    return sys.getrefcount(owner.__dict__[name])
+
+
+_probe = _Probe()
+_probe.array = np.zeros(1)
+# References to a state array that only its grid holds, as :func:`_reference_count` sees them.
+_OWNED_REFERENCES = _reference_count(_probe, "array")
+del _probe
+
+
 class OccupancyGrid:
     """Per-cell occupancy log-odds with an observed mask and a swept mask.
 
@@ -403,9 +514,17 @@ class OccupancyGrid:
     robot's body occupied without contact (Sec. VI-C); fusion treats them as
     observed empty with occupancy ``swept_occupancy``.
 
-    The three state arrays are never changed in place: every update installs
-    new, read-only arrays. So :meth:`copy` and the snapshot that ``fuse`` keeps
-    share arrays instead of copying whole grids.
+    The grid owns every update (point clouds, depth images, hit and miss
+    cells, swept masks), with one clamp-and-update routine, as OctoMap's
+    ``OccupancyOcTreeBase`` does. An update writes only the cells it touches,
+    so a scan costs what it touches, not the grid's size.
+
+    Copy-on-write: :meth:`copy` (and ``fuse``'s snapshot, and a Drake context's
+    clone) shares the state arrays instead of copying them, and the arrays are
+    read-only. An update writes an array in place only when no one else holds
+    it (no copy of the grid, no array handed out by ``log_odds``, ``observed``
+    or ``swept`` and still referenced): otherwise it first copies that array.
+    So a copy, or an array read earlier, never sees a later update.
 
     Args:
         grid: the voxel grid.
@@ -417,6 +536,8 @@ class OccupancyGrid:
 
     Raises:
         InvalidProbabilityError: a prior of 0 or 1 (or NaN), a swept occupancy outside (0, 1).
+        GridTooLargeError: the grid's state (7 bytes per cell) needs more memory
+            than the machine has available (the message names the size).
     """
 
     def __init__(
@@ -434,7 +555,21 @@ class OccupancyGrid:
         self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
         if not isinstance(self._sensor_model, SensorModel):
             raise TypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
-        self.reset()
+        needed = grid.num_cells * _BYTES_PER_CELL
+        available = available_memory_bytes()
+        if available is not None and needed > available:
+            raise GridTooLargeError(
+                f"a grid of shape {grid.shape} ({grid.num_cells:,} cells) needs {_format_bytes(needed)} "
+                f"({_BYTES_PER_CELL} bytes per cell), but only {_format_bytes(available)} of memory is available"
+            )
+        self._marks = None
+        try:
+            self.reset()
+        except MemoryError:
+            raise GridTooLargeError(
+                f"a grid of shape {grid.shape} ({grid.num_cells:,} cells) needs {_format_bytes(needed)}; "
+                "allocating it failed"
+            ) from None
 
     # -- parameters ------------------------------------------------------------
     @property
@@ -464,20 +599,20 @@ class OccupancyGrid:
     def swept_occupancy(self) -> float:
         return self._swept_occupancy
 
-    # -- state (read-only views; change it through the methods) ------------------
+    # -- state (read-only; change it through the methods) --------------------------
     @property
     def log_odds(self) -> np.ndarray:
-        """float32 array of ``grid.shape`` (read-only)."""
+        """float32 array of ``grid.shape`` (read-only; later updates never change it)."""
         return self._log_odds
 
     @property
     def observed(self) -> np.ndarray:
-        """bool array of ``grid.shape``: has the cell ever been updated (read-only)."""
+        """bool array of ``grid.shape``: has the cell ever been updated (read-only; later updates never change it)."""
         return self._observed
 
     @property
     def swept(self) -> np.ndarray:
-        """bool array of ``grid.shape``: swept by the robot without contact (read-only)."""
+        """bool array of ``grid.shape``: swept by the robot without contact (read-only; never changed later)."""
         return self._swept
 
     def probabilities(self) -> np.ndarray:
@@ -534,16 +669,19 @@ class OccupancyGrid:
         observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
         if observed_mask is None:
             observed_mask = self._observed | (array != self.prior_log_odds)
-        self._install(log_odds=array, observed=observed_mask)
+        self._replace(log_odds=array, observed=observed_mask)
 
+    # -- sensor integration --------------------------------------------------------
     def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
-                         max_range: float | None = None) -> IntegrationStats:
-        """Integrate one point cloud scan, with OctoMap's semantics (DESIGN.md, "Occupancy grid semantics").
+                         max_range: float | None = None, *, every_ray: bool = False) -> IntegrationStats:
+        """Integrate one point cloud scan, with OctoMap's semantics (:mod:`drake_belief.integration`).
 
-        Each cell is updated at most once (occupied over free), with clamping;
-        cells set to probability 0 or 1 stay there unless seen the other way,
-        which moves them to the clamping bound. See
-        :func:`drake_belief.integration.integrate_points` and that module's docstring.
+        Each point casts a ray from the sensor origin: cells crossed before the
+        point's cell are free, the point's cell is occupied; each cell is
+        updated at most once per scan (occupied over free), with clamping
+        (OctoMap's ``insertPointCloud`` with ``discretize = false``). Cells set
+        to probability 0 or 1 stay there unless seen the other way, which moves
+        them to the clamping bound.
 
         Args:
             points_W: (N, 3) float array of points in the world frame; rows with
@@ -551,32 +689,56 @@ class OccupancyGrid:
             sensor_origin_W: the sensor position in the world frame.
             max_range: rays longer than this are cut there and update free cells
                 only; None for no limit.
+            every_ray: cast every ray instead of collapsing rays that end in one
+                crowded cell (exact OctoMap semantics, slower on dense clouds).
 
         Returns:
             Counts of points integrated, skipped, cut, and of cells hit and freed.
 
         Raises:
-            InvalidSensorDataError: bad shapes, dtypes or values (the grid is left unchanged).
+            InvalidSensorDataError: bad shapes, dtypes or values, or a sensor
+                origin so far from the grid (more than 2**32 cells) that its
+                rays cannot be cast to a cell's precision (the grid is left unchanged).
         """
-        from drake_belief.integration import integrate_points
-
-        return integrate_points(self, points_W, sensor_origin_W, max_range)
+        points = validate_points(points_W)
+        origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
+        max_range_value = validate_max_range(max_range)
+        origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
+        scale, shift, aligned = self._grid.unit_transform
+        ends, cut, num_cut, _ = _raycast.points_to_rays(points, _NO_FORCED_CUTS, origin, max_range_value, scale,
+                                                         shift, aligned, self._grid.origin)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray)
+        return IntegrationStats(
+            points_total=points.shape[0],
+            points_integrated=ends.shape[0],
+            points_skipped_nonfinite=points.shape[0] - ends.shape[0],
+            points_cut_at_max_range=int(num_cut),
+            cells_hit=hit,
+            cells_freed=freed,
+        )
 
     def integrate_depth_image(self, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
                               max_range: float | None = None, no_return_is_free: bool = True) -> IntegrationStats:
         """Integrate one depth image (Drake's convention), with OctoMap's semantics.
 
-        Pixels with a return are integrated as :meth:`integrate_points` does;
-        with ``no_return_is_free`` and a ``max_range``, +inf pixels carve free
-        space along their ray up to ``max_range``. See
-        :func:`drake_belief.integration.integrate_depth_image`.
+        Each pixel with a return is back-projected (:func:`drake_belief.camera.back_project`)
+        and integrated as by :meth:`integrate_points` with the camera position
+        as the sensor origin. Pixel values follow Drake's convention: metres
+        along the optical axis; 0 means closer than the camera's minimum depth
+        (skipped), +inf farther than its maximum (no return), NaN invalid
+        (skipped). With ``no_return_is_free`` and a ``max_range`` (the sensor's
+        range), a no-return pixel's ray carves free space up to ``max_range``
+        (and, like a cut ray, leaves the cell at max range alone); without a
+        ``max_range`` the extent of that free space is unknown, so no-return
+        pixels are skipped and counted as non-finite.
 
         Args:
             depth: (height, width) float32/float64 depth in metres: 0 too close,
                 +inf no return, NaN invalid.
-            intrinsics: a :class:`~drake_belief.integration.PinholeIntrinsics` or
+            intrinsics: a :class:`~drake_belief.camera.PinholeIntrinsics` or
                 any object with ``width``, ``height``, ``fx``, ``fy``, ``cx``, ``cy``.
-            X_WC: 4x4 pose of the camera C (x right, y down, z forward) in the world.
+            X_WC: pose of the camera C (x right, y down, z forward) in the world:
+                a 4x4 array or a pydrake ``RigidTransform``.
             max_range: rays longer than this are cut there; None for no limit.
             no_return_is_free: with a ``max_range``, no-return pixels carve free
                 space along their ray up to ``max_range``.
@@ -585,25 +747,91 @@ class OccupancyGrid:
             Counts of pixels integrated, skipped, cut, carved, and of cells hit and freed.
 
         Raises:
-            InvalidSensorDataError: bad shapes, dtypes, intrinsics, pose or values
-                (the grid is left unchanged).
+            InvalidSensorDataError: bad shapes, dtypes, intrinsics, pose or values,
+                or a camera so far from the grid (more than 2**32 cells) that its
+                rays cannot be cast to a cell's precision (the grid is left unchanged).
         """
-        from drake_belief.integration import integrate_depth_image
+        camera = PinholeIntrinsics.from_any(intrinsics)
+        image = validate_depth(depth, camera.height, camera.width)
+        pose = validate_rigid_transform(X_WC, "X_WC", InvalidSensorDataError)
+        max_range_value = validate_max_range(max_range)
+        if not isinstance(no_return_is_free, (bool, np.bool_)):
+            raise InvalidSensorDataError(f"no_return_is_free must be a bool, got {no_return_is_free!r}")
+        origin = pose[:3, 3].copy()
+        origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")
+        carve_range = max_range_value if bool(no_return_is_free) and max_range_value > 0.0 else -1.0
+        points_W, no_return, counts = back_project_depth(image, camera, pose, carve_range)
+        scale, shift, aligned = self._grid.unit_transform
+        ends, cut, num_cut, carved = _raycast.points_to_rays(points_W, no_return, origin, max_range_value, scale,
+                                                             shift, aligned, self._grid.origin)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True)
+        too_close = int(counts[0])
+        integrated = ends.shape[0] - int(carved)
+        return IntegrationStats(
+            points_total=image.size,
+            points_integrated=integrated,
+            points_skipped_nonfinite=image.size - too_close - integrated - int(carved),
+            points_cut_at_max_range=int(num_cut),
+            points_too_close=too_close,
+            no_return_rays_carved=int(carved),
+            cells_hit=hit,
+            cells_freed=freed,
+        )
 
-        return integrate_depth_image(self, depth, intrinsics, X_WC, max_range, no_return_is_free)
+    def integrate_hits(self, cells: ArrayLike) -> int:
+        """One occupied (hit) update of the given cells, clamped as the sensor model says (e.g. contacts).
 
+        Args:
+            cells: flat cell indices (each updated once, however often listed),
+                or a bool mask of ``grid.shape``.
+
+        Returns:
+            The number of cells updated.
+
+        Raises:
+            CellOutOfGridError: an index outside the grid; InvalidParameterError:
+                a mask of the wrong shape. The grid is left unchanged.
+        """
+        flat = self._cells_argument(cells)
+        self._update(flat, self._sensor_model.hit_log_odds)
+        return int(flat.shape[0])
+
+    def integrate_misses(self, cells: ArrayLike) -> int:
+        """One free (miss) update of the given cells, clamped as the sensor model says.
+
+        Args:
+            cells: flat cell indices (each updated once), or a bool mask of ``grid.shape``.
+
+        Returns:
+            The number of cells updated.
+
+        Raises:
+            CellOutOfGridError: an index outside the grid; InvalidParameterError:
+                a mask of the wrong shape. The grid is left unchanged.
+        """
+        flat = self._cells_argument(cells)
+        self._update(flat, self._sensor_model.miss_log_odds)
+        return int(flat.shape[0])
+
+    # -- swept cells ---------------------------------------------------------------
     def mark_swept(self, mask: ArrayLike) -> None:
         """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
-        self._install(swept=self._swept | self._validate_mask(mask, "swept mask"))
+        cells = self._validate_mask(mask, "swept mask")
+        swept = self._writable("_swept")
+        swept.setflags(write=True)
+        try:
+            np.logical_or(swept, cells, out=swept)
+        finally:
+            swept.setflags(write=False)
 
     def set_swept(self, mask: ArrayLike) -> None:
         """Replace the swept mask (bool array of ``grid.shape``)."""
-        self._install(swept=self._validate_mask(mask, "swept mask"))
+        self._replace(swept=self._validate_mask(mask, "swept mask"))
 
     def reset(self) -> None:
         """Forget all evidence: every cell back at the prior, unobserved, unswept."""
         shape = self._grid.shape
-        self._install(
+        self._replace(
             log_odds=np.full(shape, self.prior_log_odds, dtype=np.float32),
             observed=np.zeros(shape, dtype=bool),
             swept=np.zeros(shape, dtype=bool),
@@ -612,20 +840,97 @@ class OccupancyGrid:
     def copy(self) -> OccupancyGrid:
         """An independent copy: changing either grid later leaves the other as it was.
 
-        Costs nothing per cell: the state arrays are read-only and every update
-        installs new ones, so the copy shares them.
+        Costs nothing per cell: the copy shares the state arrays, and whichever
+        grid is updated first copies them then (copy-on-write).
         """
         other = OccupancyGrid.__new__(OccupancyGrid)
         other.__dict__.update(self.__dict__)
+        other._marks = None  # a scan's work array is each grid's own
         return other
 
-    def _install(self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None,
+    def __copy__(self) -> OccupancyGrid:
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> OccupancyGrid:
+        # Sharing is safe (copy-on-write), and it makes a Drake context's clone of a state holding a grid cheap.
+        return self.copy()
+
+    # -- internals -----------------------------------------------------------------
+    def _sensor_origin_units(self, origin: np.ndarray, name: str) -> np.ndarray:
+        """The sensor origin in grid units, checked to be representable to a cell's precision."""
+        scale, _, _ = self._grid.unit_transform
+        with np.errstate(over="ignore", invalid="ignore"):
+            units = self._grid.to_units(origin)[0]
+            magnitude = np.maximum(np.abs(origin) * scale, np.abs(units))
+        if not np.all(magnitude < MAX_GRID_UNITS):
+            raise InvalidSensorDataError(
+                f"{name} = {origin.tolist()!r} is too far from the grid to cast rays to a cell's precision: "
+                f"coordinates must stay within 2**32 cells ({MAX_GRID_UNITS * self._grid.resolution:.6g} m "
+                f"at resolution {self._grid.resolution!r})"
+            )
+        return units
+
+    def _cast_and_update(self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray,
+                         collapse: bool) -> tuple[int, int]:
+        """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
+        if ends.shape[0] == 0:
+            return 0, 0
+        if self._marks is None:
+            self._marks = np.zeros(self._grid.num_cells, dtype=np.uint8)  # calloc: pages appear when touched
+        rays = _ray_selection.select_rays(origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS,
+                                          _ray_selection.EDGE_BIN_FACTOR)
+        shape = np.array(self._grid.shape, dtype=np.int64)
+        hits, frees = _raycast.mark_scan(origin_units, ends, cut, rays, shape, self._marks)
+        log_odds, observed = self._writable("_log_odds"), self._writable("_observed")
+        model = self._sensor_model
+        log_odds.setflags(write=True)
+        observed.setflags(write=True)
+        try:
+            for cells, update in ((hits, model.hit_log_odds), (frees, model.miss_log_odds)):
+                _update_cells(log_odds.reshape(-1), observed.reshape(-1), cells, update,
+                              model.clamping_min_log_odds, model.clamping_max_log_odds)
+        finally:
+            log_odds.setflags(write=False)
+            observed.setflags(write=False)
+        return int(hits.shape[0]), int(frees.shape[0])
+
+    def _update(self, flat: np.ndarray, update: np.float32) -> None:
+        if flat.shape[0] == 0:
+            return
+        model = self._sensor_model
+        log_odds, observed = self._writable("_log_odds"), self._writable("_observed")
+        log_odds.setflags(write=True)
+        observed.setflags(write=True)
+        try:
+            _update_cells(log_odds.reshape(-1), observed.reshape(-1), flat, update, model.clamping_min_log_odds,
+                          model.clamping_max_log_odds)
+        finally:
+            log_odds.setflags(write=False)
+            observed.setflags(write=False)
+
+    def _cells_argument(self, cells: ArrayLike) -> np.ndarray:
+        """Unique flat indices from flat indices or a bool mask of ``grid.shape``."""
+        array = np.asarray(cells)
+        if array.dtype == np.bool_:
+            if array.shape != self._grid.shape:
+                raise InvalidParameterError(f"cell mask must have shape {self._grid.shape}, got {array.shape}")
+            return np.flatnonzero(array).astype(np.int64)
+        return np.unique(check_flat_indices(self._grid, array))
+
+    def _writable(self, name: str) -> np.ndarray:
+        """The state array ``name``, copied first unless this grid is its only holder (copy-on-write)."""
+        if _reference_count(self, name) > _OWNED_REFERENCES:
+            self.__dict__[name] = self.__dict__[name].copy()  # C order, writable; made read-only below
+            self.__dict__[name].setflags(write=False)
+        return self.__dict__[name]
+
+    def _replace(self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None,
                  swept: np.ndarray | None = None) -> None:
-        """Make already-validated C-ordered arrays the state, read-only (shared by copies from then on)."""
+        """Make already-validated C-ordered arrays of this grid's own the state, read-only."""
         for name, array in (("_log_odds", log_odds), ("_observed", observed), ("_swept", swept)):
             if array is not None:
                 array.setflags(write=False)
-                setattr(self, name, array)
+                self.__dict__[name] = array
 
     def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
         """A C-ordered copy of a bool mask of ``grid.shape``."""
@@ -641,3 +946,6 @@ class OccupancyGrid:
             f"OccupancyGrid({self._grid!r}, prior={self._prior!r}, "
             f"observed_cells={int(self._observed.sum())}, swept_cells={int(self._swept.sum())})"
         )
+
+
+_NO_FORCED_CUTS = np.zeros(0, dtype=np.bool_)

@@ -1,16 +1,22 @@
 """OccupancyGridFilter: the metric filter, fed by depth images / point clouds and the robot's body.
 
-Every period the filter (DESIGN.md, "Robot evidence", Sec. VI-C of the paper):
+Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the paper):
 
 1. finds the cells wholly inside the robot's collision geometry
    (:func:`~drake_belief.systems.robot_geometry.cells_inside`);
 2. drops the depth points within ``robot_margin`` of the robot's geometry (the
    robot seeing itself is not evidence) and integrates the rest (OctoMap's
-   sensor model, :mod:`drake_belief.integration`);
+   sensor model, :meth:`~drake_belief.grid.OccupancyGrid.integrate_depth_image`);
 3. marks the robot's cells as swept, only when no contact is reported at this
    step (if the arm touched something, its cells may hold it);
 4. gives the cells within ``contact_radius`` of each reported contact point an
-   occupied update (the sensor model's hit), and un-sweeps them.
+   occupied update (the sensor model's hit,
+   :meth:`~drake_belief.grid.OccupancyGrid.integrate_hits`), and un-sweeps them.
+
+This module only converts Drake types (ports, ``RigidTransform``, images,
+``QueryObject``) and calls the grid's update methods; every update and the
+back-projection of depth pixels (:func:`drake_belief.camera.back_project`)
+live in the core.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageDepth32F
 
-from drake_belief import integration
+from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import InvalidSensorDataError
 from drake_belief.footprints import sphere_footprint
 from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
@@ -96,6 +102,11 @@ class OccupancyFilterState:
     def copy(self) -> OccupancyFilterState:
         return OccupancyFilterState(self.occupancy.copy(), _read_only(self.robot_cells.copy()))
 
+    def __deepcopy__(self, memo: dict) -> OccupancyFilterState:
+        # pydrake deep-copies a Python state value whenever it clones a context: the grid's copy shares its
+        # arrays copy-on-write (a later update of either copies them first), and robot_cells is read-only.
+        return OccupancyFilterState(self.occupancy.copy(), self.robot_cells)
+
 
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.setflags(write=False)
@@ -107,37 +118,12 @@ def state_from_grid(occupancy: OccupancyGrid) -> OccupancyFilterState:
     return OccupancyFilterState(occupancy.copy(), _read_only(np.zeros(occupancy.grid.shape, dtype=bool)))
 
 
-def back_project_depth(depth: np.ndarray, intrinsics, X_WC: np.ndarray) -> np.ndarray:
-    """(H*W, 3) world points of every pixel (NaN where the pixel has no finite positive depth)."""
-    height, width = depth.shape
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    d = depth.astype(np.float64)
-    valid = np.isfinite(d) & (d > 0)
-    d = np.where(valid, d, np.nan)
-    points_C = np.stack([(u - intrinsics.cx) / intrinsics.fx * d, (v - intrinsics.cy) / intrinsics.fy * d, d],
-                        axis=-1).reshape(-1, 3)
-    return points_C @ X_WC[:3, :3].T + X_WC[:3, 3]
-
-
 def contact_cells(grid: VoxelGrid, contacts_W: np.ndarray, radius: float) -> np.ndarray:
-    """Bool of ``grid.shape``: cells whose centres lie within ``radius`` of some contact point."""
-    mask = np.zeros(grid.num_cells, dtype=bool)
-    for point in contacts_W:
-        mask[sphere_footprint(grid, radius, point)] = True
-    return mask.reshape(grid.shape)
-
-
-def apply_hits(occupancy: OccupancyGrid, cells: np.ndarray) -> None:
-    """One occupied (hit) update of the given cells, clamped as the sensor model says; in place."""
-    if not np.any(cells):
-        return
-    model = occupancy.sensor_model
-    log_odds = np.array(occupancy.log_odds, dtype=np.float32)
-    before = log_odds[cells]
-    updated = np.clip(before + model.hit_log_odds, model.clamping_min_log_odds, model.clamping_max_log_odds)
-    # A cell already above the clamp (e.g. set to certain) is not pulled down by a hit.
-    log_odds[cells] = np.maximum(updated, before)
-    occupancy.set_log_odds(log_odds, observed=occupancy.observed | cells)
+    """Flat indices (sorted, unique) of the cells whose centres lie within ``radius`` of some contact point."""
+    cells = [sphere_footprint(grid, radius, point) for point in contacts_W]
+    if not cells:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.concatenate(cells)).astype(np.int64)
 
 
 # -- the system ------------------------------------------------------------------------------------
@@ -148,15 +134,18 @@ class OccupancyGridFilter(LeafSystem):
 
         name: OccupancyGridFilter
         input_ports:
-        - depth_image (only with camera_info)
-        - X_WC
-        - point_cloud_W
-        - query_object
-        - contacts_W
+        - depth_image (optional; only with camera_info)
+        - X_WC (optional)
+        - point_cloud_W (optional)
+        - query_object (optional; required with robot_model_instances)
+        - contacts_W (optional)
         output_ports:
         - occupancy
 
-    Every input is optional; an unconnected one contributes nothing.
+    Every input is optional; an unconnected one contributes nothing, except
+    ``query_object`` when the filter has robot model instances: then an update
+    without it is an error (the camera's points on the robot would be
+    integrated as obstacles).
 
     - ``depth_image``: ImageDepth32F of the camera described by ``camera_info``
       (metres along the optical axis, +inf: no return), with ``X_WC``, the
@@ -203,7 +192,7 @@ class OccupancyGridFilter(LeafSystem):
             positive finite number, a bool period).
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
-            pose, contacts that are not a finite (N, 3) array of numbers, a
+            pose, an unconnected ``query_object`` with robot model instances, contacts that are not a finite (N, 3) array of numbers, a
             point cloud with no sensor origin or bad points; the message names
             the port, and the state is left as it was.
     """
@@ -259,7 +248,7 @@ class OccupancyGridFilter(LeafSystem):
             if origin.shape != (3,) or not np.all(np.isfinite(origin)):
                 raise ValueError(f"point_cloud_origin_W must be 3 finite numbers, got {point_cloud_origin_W!r}")
             self._point_cloud_origin_W = origin
-        self._intrinsics = None if camera_info is None else integration.PinholeIntrinsics.from_any(camera_info)
+        self._intrinsics = None if camera_info is None else PinholeIntrinsics.from_any(camera_info)
 
         self._depth_port = None
         if self._intrinsics is not None:
@@ -301,13 +290,21 @@ class OccupancyGridFilter(LeafSystem):
     def get_X_WC_input_port(self) -> InputPort:
         return self._X_WC_port
 
+    def get_point_cloud_W_input_port(self) -> InputPort:
+        return self._point_cloud_port
+
     def get_point_cloud_input_port(self) -> InputPort:
+        """Same as :meth:`get_point_cloud_W_input_port`."""
         return self._point_cloud_port
 
     def get_query_object_input_port(self) -> InputPort:
         return self._query_port
 
+    def get_contacts_W_input_port(self) -> InputPort:
+        return self._contacts_port
+
     def get_contacts_input_port(self) -> InputPort:
+        """Same as :meth:`get_contacts_W_input_port`."""
         return self._contacts_port
 
     def get_occupancy_output_port(self) -> OutputPort:
@@ -390,6 +387,12 @@ class OccupancyGridFilter(LeafSystem):
         query_object = None
         if self._robot_ids:
             query_object = read_input(_NAME, self._query_port, context, QueryObject, "a QueryObject")
+            if query_object is None:
+                # Without the robot's geometry the camera's points on the robot would be integrated as obstacles.
+                raise InvalidSensorDataError(
+                    f"{_NAME} input 'query_object' is not connected, but the filter was given "
+                    f"{len(self._robot_ids)} robot geometries: connect the SceneGraph's query object "
+                    "(or construct the filter without robot_model_instances)")
 
         # The update's one copy of the state, changed in place below (the previous
         # state, which the ``occupancy`` output may share, is left as it is).
@@ -400,12 +403,12 @@ class OccupancyGridFilter(LeafSystem):
             snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
             robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
         if depth is not None:
-            if query_object is not None:
-                points = back_project_depth(depth, self._intrinsics, X_WC)
-                on_robot = points_within_distance(query_object, self._robot_ids, points, self._robot_margin,
-                                                  snapshot=snapshot)
-                depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
             with _named_port("depth_image"):
+                if query_object is not None:
+                    points = back_project(depth, self._intrinsics, X_WC)
+                    on_robot = points_within_distance(query_object, self._robot_ids, points, self._robot_margin,
+                                                      snapshot=snapshot)
+                    depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
                 occupancy.integrate_depth_image(depth, self._intrinsics, X_WC, max_range=self._max_range,
                                                 no_return_is_free=self._no_return_is_free)
         if points_W is not None and points_W.shape[0]:
@@ -419,9 +422,11 @@ class OccupancyGridFilter(LeafSystem):
                 occupancy.mark_swept(robot_cells)
         else:
             touched = contact_cells(self._grid, contacts, self._contact_radius)
-            apply_hits(occupancy, touched)
-            if np.any(occupancy.swept & touched):
-                occupancy.set_swept(occupancy.swept & ~touched)  # a touched cell may hold something
+            occupancy.integrate_hits(touched)
+            if np.any(occupancy.swept.reshape(-1)[touched]):
+                swept = occupancy.swept.copy()
+                swept.reshape(-1)[touched] = False  # a touched cell may hold something
+                occupancy.set_swept(swept)
         state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))
 
     def _CalcOccupancy(self, context: Context, output: AbstractValue) -> None:
@@ -433,8 +438,6 @@ class OccupancyGridFilter(LeafSystem):
 __all__ = [
     "OccupancyFilterState",
     "OccupancyGridFilter",
-    "apply_hits",
-    "back_project_depth",
     "contact_cells",
     "state_from_grid",
 ]

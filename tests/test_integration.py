@@ -20,7 +20,6 @@ from drake_belief import (
     SensorModel,
     VoxelGrid,
 )
-from drake_belief import integration as integration_module
 
 MODEL = SensorModel()
 HIT = MODEL.hit_log_odds
@@ -283,7 +282,7 @@ def test_dense_surface_every_ray_equals_reference_and_collapsed_nearly():
     points = points[np.hypot(x.ravel() - 0.1, y.ravel() + 0.1) > 0.12]  # with a hole
     expected = reference_integrate_points(occupancy, points, sensor)
     exact = occupancy.copy()
-    integration_module._integrate_points(exact, points, sensor, -1.0, collapse=False)
+    exact.integrate_points(points, sensor, every_ray=True)
     np.testing.assert_array_equal(exact.observed, expected["observed"])
     np.testing.assert_array_equal(exact.log_odds, expected["log_odds"])
     collapsed = occupancy.copy()

@@ -276,7 +276,8 @@ def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
     margin = 0.02
 
     def occupied_after(query, robot_margin):
-        dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant,
+        instances = [panda.instance] if query is not None else []  # a filter with no robot needs no query object
+        dut = OccupancyGridFilter(PANDA_GRID, None, instances, 0.1, plant=panda.plant,
                                   robot_margin=robot_margin, point_cloud_origin_W=origin)
         context = dut.CreateDefaultContext()
         dut.GetInputPort("point_cloud_W").FixValue(context, cloud)

@@ -17,7 +17,6 @@ import pytest
 from repo_modules import load_script
 
 from drake_belief import OccupancyGrid, VoxelGrid
-from drake_belief import integration as integration_module
 
 bench = load_script("benchmarks/integrate_vs_octomap.py")
 
@@ -52,7 +51,7 @@ def test_table_top_depth_cloud_agrees_with_octomap(table_top, resolution):
     assert stats.points_integrated == len(points_W) and stats.cells_hit > 100
     check_agreement(ours, tree, f"table top, {len(points_W)} points, {resolution * 100:.0f} cm")
     every_ray = OccupancyGrid(grid, prior=0.5)
-    integration_module._integrate_points(every_ray, points_W, origin_W, -1.0, collapse=False)
+    every_ray.integrate_points(points_W, origin_W, every_ray=True)
     check_agreement(every_ray, tree, "  the same, casting every ray", at_least=0.99999)
 
 

@@ -1,0 +1,262 @@
+"""Ray-casting kernels of the sensor integration (private; arrays in, cell lists out, no grid object).
+
+Coordinates are in grid units (cell (i, j, k) is [i, i+1) x [j, j+1) x [k, k+1)).
+The traversal is Amanatides and Woo's ("A Fast Voxel Traversal Algorithm for
+Ray Tracing", Eurographics 1987), the one in OctoMap's ``computeRayKeys``, with
+OctoMap's tie-breaking and end test, clipped to the grid.
+
+One scan's marks live in a per-cell byte array ``marks`` (all zero on entry and
+on return): :func:`mark_scan` sets the end cells of uncut rays to ``HIT``, then
+every cell a cast ray crosses before its end cell and that is not marked yet
+to ``FREE``, and lists each newly marked cell once. So "each cell once per
+scan, occupied wins" (OctoMap's free set minus its occupied set) costs one
+byte per cell crossed, and the scan's cost depends on the cells it touches,
+not on the size of the grid. It returns the two lists and clears the marks.
+
+Every traversal loop is bounded by the grid's size (a ray crosses at most
+``nx + ny + nz`` cells of a box), and a ray whose end lies outside the grid is
+shortened, exactly (a power-of-two scale of its direction), before casting, so
+that no step underflows.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_belief._jit import njit
+
+HIT = 1
+FREE = 2
+# A ray whose end is outside the grid and farther than this (grid units, per axis) is scaled down to about it.
+_LONG_RAY = 2.0**40
+
+
+@njit
+def to_units(x, y, z, scale, shift, aligned, grid_origin):
+    """One point in grid units (:meth:`drake_belief.grid.VoxelGrid.to_units`)."""
+    if aligned:
+        return x * scale - shift[0], y * scale - shift[1], z * scale - shift[2]
+    return (x - grid_origin[0]) * scale, (y - grid_origin[1]) * scale, (z - grid_origin[2]) * scale
+
+
+@njit
+def length3(dx, dy, dz):
+    """Euclidean length, without overflow for huge finite components."""
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if math.isfinite(length):
+        return length
+    scale = max(abs(dx), max(abs(dy), abs(dz)))
+    dx, dy, dz = dx / scale, dy / scale, dz / scale
+    return scale * math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit
+def points_to_rays(points, forced_cut, origin, max_range, scale, shift, aligned, grid_origin):
+    """Finite points as ray ends in grid units, cut at max range (OctoMap's ``computeUpdate``).
+
+    Rows with a NaN or +-inf coordinate are dropped. A row of ``forced_cut``
+    (empty: none) is a ray that is cut where it ends (a no-return pixel carved
+    up to max range). Returns (ends, cut, number cut at max range, number forced).
+    """
+    n = points.shape[0]
+    ends = np.empty((n, 3), dtype=np.float64)
+    cut = np.zeros(n, dtype=np.bool_)
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    has_forced = forced_cut.shape[0] == n
+    count = 0
+    num_cut = 0
+    num_forced = 0
+    for i in range(n):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            continue
+        forced = has_forced and forced_cut[i]
+        is_cut = False
+        if max_range > 0.0 and not forced:
+            dx, dy, dz = x - ox, y - oy, z - oz
+            length = length3(dx, dy, dz)
+            if length > max_range:  # OctoMap keeps (p - origin).norm() <= maxrange
+                x = ox + dx / length * max_range
+                y = oy + dy / length * max_range
+                z = oz + dz / length * max_range
+                is_cut = True
+        ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
+        if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
+            continue  # finite, but beyond 1e308 grid cells: as good as infinite
+        ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
+        cut[count] = is_cut or forced
+        num_cut += is_cut
+        num_forced += forced
+        count += 1
+    return ends[:count], cut[:count], num_cut, num_forced
+
+
+@njit(inline="always")
+def _axis_start(k, o, d):
+    """Amanatides-Woo set-up along one axis: step, t of the first boundary, t per cell (1e300: never)."""
+    if d > 0.0:
+        return 1, (k + 1.0 - o) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (k - o) / d, -1.0 / d
+    return 0, 1e300, 1e300
+
+
+@njit(inline="always")
+def _push(cells, count, flat):
+    """Append ``flat`` to a growable list ``cells[:count]``; returns the (maybe new) array and count."""
+    if count == cells.shape[0]:
+        grown = np.empty(2 * cells.shape[0], dtype=np.int64)
+        grown[:count] = cells[:count]
+        cells = grown
+    cells[count] = flat
+    return cells, count + 1
+
+
+@njit(inline="always")
+def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
+    """Mark the free cells of one ray (OctoMap's ``computeRayKeys``, clipped to the grid).
+
+    The cells from the origin's up to, not including, the end point's that are
+    not marked yet are marked ``FREE`` and appended to ``frees``. Returns
+    (frees, count).
+    """
+    # End cell; a sentinel outside the grid when the end is outside (the ray then
+    # stops where it leaves the grid).
+    dx = ex - ox
+    dy = ey - oy
+    dz = ez - oz
+    if 0.0 <= ex < nx and 0.0 <= ey < ny and 0.0 <= ez < nz:
+        kex = int(math.floor(ex))
+        key = int(math.floor(ey))
+        kez = int(math.floor(ez))
+    else:
+        kex = -2
+        key = -2
+        kez = -2
+        # A long ray leaving the grid: the same ray, shorter by a power of two (exact), so t steps stay normal.
+        longest = max(abs(dx), max(abs(dy), abs(dz)))
+        if longest > _LONG_RAY:
+            exponent = math.frexp(longest / _LONG_RAY)[1]
+            dx = math.ldexp(dx, -exponent)
+            dy = math.ldexp(dy, -exponent)
+            dz = math.ldexp(dz, -exponent)
+    origin_inside = 0.0 <= ox < nx and 0.0 <= oy < ny and 0.0 <= oz < nz
+    if origin_inside:
+        kx = int(math.floor(ox))
+        ky = int(math.floor(oy))
+        kz = int(math.floor(oz))
+        if kx == kex and ky == key and kz == kez:
+            return frees, count  # OctoMap: key_origin == key_end, no free cells
+    else:
+        # Clip the segment to the grid box [0, n]^3 (slab method) and start in the entry cell.
+        t_enter = 0.0
+        t_exit = 1.0
+        for axis in range(3):
+            if axis == 0:
+                o, d, n = ox, dx, nx
+            elif axis == 1:
+                o, d, n = oy, dy, ny
+            else:
+                o, d, n = oz, dz, nz
+            if d == 0.0:
+                if o < 0.0 or o >= n:
+                    return frees, count
+            else:
+                ta = (0.0 - o) / d
+                tb = (n - o) / d
+                if ta > tb:
+                    ta, tb = tb, ta
+                t_enter = max(t_enter, ta)
+                t_exit = min(t_exit, tb)
+        if not t_enter < t_exit:  # also NaN
+            return frees, count
+        kx = min(max(int(math.floor(ox + t_enter * dx)), 0), nx - 1)
+        ky = min(max(int(math.floor(oy + t_enter * dy)), 0), ny - 1)
+        kz = min(max(int(math.floor(oz + t_enter * dz)), 0), nz - 1)
+        if kx == kex and ky == key and kz == kez:
+            return frees, count
+    # Initialisation (parameter t along the segment, 0 at the origin, 1 at the end).
+    sx, tmx, tdx = _axis_start(kx, ox, dx)
+    sy, tmy, tdy = _axis_start(ky, oy, dy)
+    sz, tmz, tdz = _axis_start(kz, oz, dz)
+    stride_x = ny * nz
+    flat = (kx * ny + ky) * nz + kz
+    if marks[flat] == 0:
+        marks[flat] = FREE
+        frees, count = _push(frees, count, flat)
+    # Incremental phase: OctoMap's loop, with its tie-breaking, plus the grid border; a ray crosses at most
+    # nx + ny + nz cells of the grid, so the loop is bounded whatever the arithmetic.
+    for _ in range(nx + ny + nz):
+        if tmx < tmy:
+            if tmx < tmz:
+                kx += sx
+                if kx < 0 or kx >= nx:
+                    break
+                tmx += tdx
+                flat += sx * stride_x
+            else:
+                kz += sz
+                if kz < 0 or kz >= nz:
+                    break
+                tmz += tdz
+                flat += sz
+        else:
+            if tmy < tmz:
+                ky += sy
+                if ky < 0 or ky >= ny:
+                    break
+                tmy += tdy
+                flat += sy * nz
+            else:
+                kz += sz
+                if kz < 0 or kz >= nz:
+                    break
+                tmz += tdz
+                flat += sz
+        if kx == kex and ky == key and kz == kez:
+            break
+        # The ray ends inside the current cell (OctoMap: dist_from_origin > length).
+        if min(tmx, min(tmy, tmz)) > 1.0:
+            break
+        if marks[flat] == 0:
+            marks[flat] = FREE
+            frees, count = _push(frees, count, flat)
+    return frees, count
+
+
+@njit
+def mark_scan(origin, ends, cut, rays, shape, marks):
+    """The cells one scan updates: (hit cells, free cells), flat indices, each once, occupied over free.
+
+    Args:
+        origin: (3,) sensor origin in grid units.
+        ends: (N, 3) ray ends in grid units.
+        cut: (N,) bool, rays cut at max range (their end cell is not a hit).
+        rays: indices of the rays to cast (:func:`drake_belief._ray_selection.select_rays`).
+        shape: (3,) int64 grid shape.
+        marks: (num_cells,) uint8 work array, all zero; all zero again on return.
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    hits = np.empty(max(16, ends.shape[0] // 4), dtype=np.int64)
+    num_hits = 0
+    for r in range(ends.shape[0]):
+        x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
+        if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
+            flat = (int(math.floor(x)) * ny + int(math.floor(y))) * nz + int(math.floor(z))
+            if marks[flat] == 0:
+                marks[flat] = HIT
+                hits, num_hits = _push(hits, num_hits, flat)
+    frees = np.empty(max(64, 4 * rays.shape[0]), dtype=np.int64)
+    num_frees = 0
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        frees, num_frees = _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, frees,
+                                     num_frees)
+    for i in range(num_hits):
+        marks[hits[i]] = 0
+    for i in range(num_frees):
+        marks[frees[i]] = 0
+    return hits[:num_hits], frees[:num_frees]
