@@ -5,10 +5,10 @@ The traversal is Amanatides and Woo's ("A Fast Voxel Traversal Algorithm for
 Ray Tracing", Eurographics 1987), the one in OctoMap's ``computeRayKeys``, with
 OctoMap's tie-breaking and end test, clipped to the grid.
 
-One scan's marks live in a per-cell byte array ``marks`` (all zero on entry and
-on return): :func:`mark_scan` sets the end cells of uncut rays to ``HIT``, then
-every cell a cast ray crosses before its end cell and that is not marked yet
-to ``FREE``, and lists each newly marked cell once. So "each cell once per
+One scan's marks live in a per-cell byte array ``marks`` (0 or 1; all zero on
+entry and on return): :func:`mark_scan` marks and lists the end cells of uncut
+rays (the hits), then every cell a cast ray crosses before its end cell and
+that is not marked yet (the free cells), so each cell is listed once. So "each cell once per
 scan, occupied wins" (OctoMap's free set minus its occupied set) costs one
 byte per cell crossed, and the scan's cost depends on the cells it touches,
 not on the size of the grid. It returns the two lists and clears the marks.
@@ -27,8 +27,6 @@ import numpy as np
 
 from drake_belief._jit import njit
 
-HIT = 1
-FREE = 2
 # A ray whose end is outside the grid and farther than this (grid units, per axis) is scaled down to about it.
 _LONG_RAY = 2.0**40
 
@@ -103,15 +101,12 @@ def _axis_start(k, o, d):
     return 0, 1e300, 1e300
 
 
-@njit(inline="always")
-def _push(cells, count, flat):
-    """Append ``flat`` to a growable list ``cells[:count]``; returns the (maybe new) array and count."""
-    if count == cells.shape[0]:
-        grown = np.empty(2 * cells.shape[0], dtype=np.int64)
-        grown[:count] = cells[:count]
-        cells = grown
-    cells[count] = flat
-    return cells, count + 1
+@njit
+def _grown(cells, count, needed):
+    """A larger copy of the list ``cells[:count]`` with room for at least ``needed`` entries."""
+    grown = np.empty(max(2 * cells.shape[0], needed), dtype=np.int64)
+    grown[:count] = cells[:count]
+    return grown
 
 
 @njit(inline="always")
@@ -119,8 +114,8 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
     """Mark the free cells of one ray (OctoMap's ``computeRayKeys``, clipped to the grid).
 
     The cells from the origin's up to, not including, the end point's that are
-    not marked yet are marked ``FREE`` and appended to ``frees``. Returns
-    (frees, count).
+    not marked yet are marked ``FREE`` and written to ``frees[count:]``, which
+    must have room for ``nx + ny + nz`` more. Returns the new count.
     """
     # End cell; a sentinel outside the grid when the end is outside (the ray then
     # stops where it leaves the grid).
@@ -148,7 +143,7 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
         ky = int(math.floor(oy))
         kz = int(math.floor(oz))
         if kx == kex and ky == key and kz == kez:
-            return frees, count  # OctoMap: key_origin == key_end, no free cells
+            return count  # OctoMap: key_origin == key_end, no free cells
     else:
         # Clip the segment to the grid box [0, n]^3 (slab method) and start in the entry cell.
         t_enter = 0.0
@@ -162,7 +157,7 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
                 o, d, n = oz, dz, nz
             if d == 0.0:
                 if o < 0.0 or o >= n:
-                    return frees, count
+                    return count
             else:
                 ta = (0.0 - o) / d
                 tb = (n - o) / d
@@ -171,21 +166,23 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
                 t_enter = max(t_enter, ta)
                 t_exit = min(t_exit, tb)
         if not t_enter < t_exit:  # also NaN
-            return frees, count
+            return count
         kx = min(max(int(math.floor(ox + t_enter * dx)), 0), nx - 1)
         ky = min(max(int(math.floor(oy + t_enter * dy)), 0), ny - 1)
         kz = min(max(int(math.floor(oz + t_enter * dz)), 0), nz - 1)
         if kx == kex and ky == key and kz == kez:
-            return frees, count
+            return count
     # Initialisation (parameter t along the segment, 0 at the origin, 1 at the end).
     sx, tmx, tdx = _axis_start(kx, ox, dx)
     sy, tmy, tdy = _axis_start(ky, oy, dy)
     sz, tmz, tdz = _axis_start(kz, oz, dz)
     stride_x = ny * nz
     flat = (kx * ny + ky) * nz + kz
-    if marks[flat] == 0:
-        marks[flat] = FREE
-        frees, count = _push(frees, count, flat)
+    # Branch-free "append if not marked yet": the store always happens, the count moves only for a new cell.
+    seen = marks[flat]
+    marks[flat] = 1
+    frees[count] = flat
+    count += 1 - seen
     # Incremental phase: OctoMap's loop, with its tie-breaking, plus the grid border; a ray crosses at most
     # nx + ny + nz cells of the grid, so the loop is bounded whatever the arithmetic.
     for _ in range(nx + ny + nz):
@@ -220,10 +217,11 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
         # The ray ends inside the current cell (OctoMap: dist_from_origin > length).
         if min(tmx, min(tmy, tmz)) > 1.0:
             break
-        if marks[flat] == 0:
-            marks[flat] = FREE
-            frees, count = _push(frees, count, flat)
-    return frees, count
+        seen = marks[flat]
+        marks[flat] = 1
+        frees[count] = flat
+        count += 1 - seen
+    return count
 
 
 @njit
@@ -239,22 +237,25 @@ def mark_scan(origin, ends, cut, rays, shape, marks):
         marks: (num_cells,) uint8 work array, all zero; all zero again on return.
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
-    hits = np.empty(max(16, ends.shape[0] // 4), dtype=np.int64)
+    hits = np.empty(ends.shape[0], dtype=np.int64)
     num_hits = 0
     for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
             flat = (int(math.floor(x)) * ny + int(math.floor(y))) * nz + int(math.floor(z))
             if marks[flat] == 0:
-                marks[flat] = HIT
-                hits, num_hits = _push(hits, num_hits, flat)
-    frees = np.empty(max(64, 4 * rays.shape[0]), dtype=np.int64)
+                marks[flat] = 1
+                hits[num_hits] = flat
+                num_hits += 1
+    per_ray = nx + ny + nz + 1  # the most cells one ray can add
+    frees = np.empty(4 * rays.shape[0] + per_ray, dtype=np.int64)
     num_frees = 0
     ox, oy, oz = origin[0], origin[1], origin[2]
     for position in range(rays.shape[0]):
+        if num_frees + per_ray > frees.shape[0]:
+            frees = _grown(frees, num_frees, num_frees + per_ray)
         r = rays[position]
-        frees, num_frees = _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, frees,
-                                     num_frees)
+        num_frees = _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, frees, num_frees)
     for i in range(num_hits):
         marks[hits[i]] = 0
     for i in range(num_frees):

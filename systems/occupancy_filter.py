@@ -192,9 +192,10 @@ class OccupancyGridFilter(LeafSystem):
             positive finite number, a bool period).
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
-            pose, an unconnected ``query_object`` with robot model instances, contacts that are not a finite (N, 3) array of numbers, a
-            point cloud with no sensor origin or bad points; the message names
-            the port, and the state is left as it was.
+            pose, an unconnected ``query_object`` with robot model instances,
+            contacts that are not a finite (N, 3) array of numbers, a point
+            cloud with no sensor origin or bad points; the message names the
+            port, and the state is left as it was.
     """
 
     def __init__(

@@ -30,23 +30,30 @@ def ray_free_cells(origin_units: np.ndarray, end_units: np.ndarray, shape) -> se
         if direction[axis] == 0.0:
             continue
         low, high = sorted((origin_units[axis], end_units[axis]))
-        planes = np.arange(np.floor(low) + 1.0, np.floor(high) + 1.0)
+        # Every boundary plane the segment crosses inside the grid, and the grid's own faces: samples
+        # outside the grid are dropped anyway, so planes beyond its faces cannot matter (long rays stay cheap).
+        planes = np.arange(max(np.floor(low) + 1.0, 0.0), min(np.floor(high), float(shape[axis])) + 1.0)
         crossings.extend(((planes - origin_units[axis]) / direction[axis]).tolist())
     parameters = np.unique(np.clip(np.array(crossings), 0.0, 1.0))
     midpoints = 0.5 * (parameters[:-1] + parameters[1:])
     samples = origin_units + midpoints[:, None] * direction
-    cells = np.floor(samples).astype(np.int64)
-    end_cell = tuple(int(v) for v in np.floor(end_units))
-    origin_cell = tuple(int(v) for v in np.floor(origin_units))
+    # Cells as floats (a sample far outside the grid does not fit an int64), converted where inside the grid.
+    cells = np.floor(samples)
+    end_cell = tuple(float(v) for v in np.floor(end_units))
+    origin_cell = tuple(float(v) for v in np.floor(origin_units))
     if origin_cell == end_cell:
         return set()
+
+    def inside(cell) -> bool:
+        return all(0 <= cell[a] < shape[a] for a in range(3))
+
     # OctoMap puts the origin's own cell on the ray even when the origin lies on its boundary.
-    result = {origin_cell} if all(0 <= origin_cell[a] < shape[a] for a in range(3)) else set()
+    result = {tuple(int(v) for v in origin_cell)} if inside(origin_cell) else set()
     for cell in map(tuple, cells.tolist()):
         if cell == end_cell:
             break
-        if all(0 <= cell[a] < shape[a] for a in range(3)):
-            result.add(cell)
+        if inside(cell):
+            result.add(tuple(int(v) for v in cell))
     return result
 
 
@@ -62,7 +69,8 @@ def reference_integrate_points(occupancy: OccupancyGrid, points_W, sensor_origin
     cut_count = 0
     for point in points[finite]:
         offset = point - origin
-        length = float(np.sqrt(offset @ offset))
+        scale = float(np.abs(offset).max()) or 1.0
+        length = scale * float(np.linalg.norm(offset / scale))  # no overflow for huge offsets
         cut = max_range is not None and length > max_range
         end = origin + offset / length * max_range if cut else point
         cut_count += int(cut)

@@ -7,6 +7,7 @@ images and bad input. OctoMap itself is in ``test_octomap_agreement.py``.
 """
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -268,6 +269,37 @@ def test_fast_kernel_equals_reference_on_random_clouds(aligned):
         assert stats.cells_hit == len(expected["occupied"]) and stats.cells_freed == len(expected["free"])
         assert stats.points_cut_at_max_range == expected["points_cut_at_max_range"]
         assert stats.points_integrated == expected["points_integrated"]
+
+
+@pytest.mark.parametrize("case", ["far sensor", "long rays", "far sensor, long rays", "sensor inside, huge rays"])
+def test_far_sensors_and_long_rays_equal_reference(case):
+    """A sensor far outside the grid (1e4 to 1e6 m) and rays far beyond it are cast and clipped exactly."""
+    rng = np.random.default_rng(zlib.crc32(case.encode()))
+    for trial in range(12):
+        resolution = float(rng.choice([0.05, 0.1]))
+        shape = tuple(int(v) for v in rng.integers(3, 12, size=3))
+        occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-4, 4, size=3) * resolution),
+                                  prior=0.4)
+        lower, upper = occupancy.grid.lower, occupancy.grid.upper
+        centre = 0.5 * (lower + upper)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        distance = float(10.0 ** rng.uniform(4, 6))
+        sensor = centre + direction * distance if "far sensor" in case else rng.uniform(lower, upper)
+        points = rng.uniform(lower, upper, size=(int(rng.integers(1, 30)), 3))
+        if "long rays" in case or "huge" in case:
+            # The points, pushed on along their rays far beyond the grid: 1e4 .. 1e8 m, or 0.8e308 cells,
+            # where 1 / (ray length in cells) is subnormal.
+            reach = 0.8e308 * resolution if "huge" in case else 10.0 ** rng.uniform(4, 8, size=(len(points), 1))
+            offsets = points - sensor
+            points = sensor + offsets / np.linalg.norm(offsets, axis=1, keepdims=True) * reach
+        max_range = None if rng.random() < 0.7 or "huge" in case else float(distance * rng.uniform(0.5, 2.0))
+        expected = reference_integrate_points(occupancy, points, sensor, max_range)
+        stats = occupancy.integrate_points(points, sensor, max_range=max_range, every_ray=True)
+        message = f"{case}, trial {trial}"
+        np.testing.assert_array_equal(occupancy.observed, expected["observed"], err_msg=message)
+        np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"], err_msg=message)
+        assert stats.cells_hit == len(expected["occupied"]) and stats.cells_freed == len(expected["free"]), message
 
 
 def test_dense_surface_every_ray_equals_reference_and_collapsed_nearly():
