@@ -217,7 +217,7 @@ def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_
     ((20, 20, 20), 1e308, (0.0, 0.0, 0.0), "non-finite upper corner"),
     ((20, 20, 20), 1e-3, (1e9, 0.0, 0.0), "2\\*\\*32 cells"),
     ((10, 10, 10), 0.1, (1.7e308, 0.0, 0.0), "2\\*\\*32 cells"),
-    ((10, 10, 10), 1e300, (-1.7e308, 0.0, 0.0), "2\\*\\*32 cells"),
+    ((10, 10, 10), 1e307, (1.7e308, 0.0, 0.0), "non-finite upper corner"),
 ])
 def test_grid_arithmetic_is_validated_at_construction(shape, resolution, origin, match):
     with pytest.raises(InvalidGridError, match=match):

@@ -1,0 +1,298 @@
+"""The grid as the one owner of updates: copy-on-write snapshots, sparse in-place scans, hit and miss cells,
+RigidTransform poses, and a core without import cycles."""
+
+from __future__ import annotations
+
+import ast
+import copy
+import gc
+import importlib
+import subprocess
+import sys
+import weakref
+from pathlib import Path
+
+import numpy as np
+import pytest
+from integration_reference import octomap_update
+
+from drake_belief import (
+    CellOutOfGridError,
+    InvalidParameterError,
+    InvalidSensorDataError,
+    ObjectBelief,
+    OccupancyGrid,
+    PinholeIntrinsics,
+    VoxelGrid,
+    back_project,
+    fuse,
+)
+from drake_belief.grid import validate_rigid_transform
+
+CORE = Path(__file__).resolve().parents[1] / "drake_belief"
+POINT = np.array([[0.85, 0.15, 0.15]])
+SENSOR = np.array([0.05, 0.15, 0.15])
+
+
+def scanned_grid() -> OccupancyGrid:
+    occupancy = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1), prior=0.4)
+    occupancy.integrate_points(POINT, SENSOR)
+    return occupancy
+
+
+# -- copy-on-write -----------------------------------------------------------------------------------------
+
+def test_a_scan_with_no_other_holder_updates_the_arrays_in_place():
+    occupancy = scanned_grid()
+    log_odds = weakref.ref(occupancy.log_odds)
+    observed = weakref.ref(occupancy.observed)
+    occupancy.integrate_points(POINT, SENSOR)
+    assert log_odds() is occupancy.log_odds and observed() is occupancy.observed  # no new arrays
+    assert not occupancy.log_odds.flags.writeable and not occupancy.observed.flags.writeable
+
+
+@pytest.mark.parametrize("holder", ["copy", "copy.copy", "deepcopy", "array read earlier"])
+def test_nothing_held_elsewhere_sees_a_later_update(holder):
+    occupancy = scanned_grid()
+    if holder == "copy":
+        held = occupancy.copy()
+    elif holder == "copy.copy":
+        held = copy.copy(occupancy)
+    elif holder == "deepcopy":
+        held = copy.deepcopy(occupancy)
+    else:
+        held = None
+    arrays = (occupancy.log_odds, occupancy.observed, occupancy.swept)
+    expected = [array.copy() for array in arrays]
+    occupancy.integrate_points(np.array([[0.55, 0.25, 0.05]]), SENSOR)
+    occupancy.integrate_hits([0, 1, 2])
+    occupancy.integrate_misses(np.array([5, 6]))
+    occupancy.mark_swept(np.ones(occupancy.grid.shape, dtype=bool))
+    for array, before in zip(arrays, expected):
+        np.testing.assert_array_equal(array, before)
+    if held is not None:
+        for array, before in zip((held.log_odds, held.observed, held.swept), expected):
+            np.testing.assert_array_equal(array, before)
+        # and the other way round: updating the copy leaves the original as it is
+        now = occupancy.log_odds.copy()
+        held.integrate_hits(np.arange(held.grid.num_cells))
+        np.testing.assert_array_equal(occupancy.log_odds, now)
+    assert occupancy.swept.all() and occupancy.observed[0, 0, 0]
+
+
+def test_copy_costs_nothing_per_cell_and_a_dropped_copy_frees_the_grid_to_write_in_place():
+    occupancy = scanned_grid()
+    snapshot = occupancy.copy()
+    assert np.shares_memory(snapshot.log_odds, occupancy.log_odds)
+    occupancy.integrate_points(POINT, SENSOR)  # copies once (the snapshot holds the arrays)
+    assert not np.shares_memory(snapshot.log_odds, occupancy.log_odds)
+    del snapshot
+    gc.collect()
+    log_odds = weakref.ref(occupancy.log_odds)
+    occupancy.integrate_points(POINT, SENSOR)
+    assert log_odds() is occupancy.log_odds
+
+
+def test_a_posterior_never_sees_a_later_scan():
+    occupancy = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1), prior=0.4)
+    belief = ObjectBelief([np.array([8]), np.array([17])], [0.5, 0.5], name="box")
+    posterior = fuse([belief], occupancy)  # its cell posteriors are computed later, from fuse's snapshot
+    expected = fuse([belief], OccupancyGrid(occupancy.grid, prior=0.4)).occupancy
+    occupancy.integrate_points(POINT, SENSOR)
+    occupancy.integrate_hits(np.arange(occupancy.grid.num_cells))
+    np.testing.assert_array_equal(posterior.occupancy, expected)
+    assert not np.array_equal(fuse([belief], occupancy).occupancy, expected)  # the grid did change
+
+
+def test_a_cloned_drake_context_never_sees_a_later_update():
+    pytest.importorskip("pydrake")
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.perception import PointCloud
+
+    from drake_belief.systems import OccupancyGridFilter
+
+    plant = MultibodyPlant(0.0)
+    plant.Finalize()
+    grid = VoxelGrid((10, 3, 3), 0.1)
+    dut = OccupancyGridFilter(grid, None, [], 0.1, plant=plant, point_cloud_origin_W=SENSOR)
+    context = dut.CreateDefaultContext()
+    cloud = PointCloud(1)
+    cloud.mutable_xyzs()[:] = POINT.T
+    dut.get_point_cloud_W_input_port().FixValue(context, cloud)
+    dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    message = dut.get_occupancy_output_port().Eval(context)
+    clone = context.Clone()
+    held = message.occupancy.log_odds.copy()
+    for _ in range(3):
+        dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    np.testing.assert_array_equal(dut.get_filter_state(clone).log_odds, held)
+    np.testing.assert_array_equal(message.occupancy.log_odds, held)
+    assert not np.array_equal(dut.get_filter_state(context).log_odds, held)  # the updates did happen
+
+
+# -- hit and miss cells: the one clamp-and-update ----------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["integrate_hits", "integrate_misses"])
+def test_hit_and_miss_cells_follow_octomaps_update(method):
+    rng = np.random.default_rng(3)
+    occupancy = OccupancyGrid(VoxelGrid((6, 5, 4), 0.1), prior=0.3)
+    start = rng.choice([-np.inf, -2.5, -2.0, -1.0, 0.0, 1.0, 3.5, 3.6, np.inf], size=occupancy.grid.shape)
+    occupancy.set_log_odds(start.astype(np.float32), observed=np.zeros(occupancy.grid.shape, dtype=bool))
+    cells = rng.choice(occupancy.grid.num_cells, size=50)  # with repeats: each cell once
+    model = occupancy.sensor_model
+    update = model.hit_log_odds if method == "integrate_hits" else model.miss_log_odds
+    expected = np.array(occupancy.log_odds).reshape(-1)
+    for cell in np.unique(cells):
+        expected[cell] = octomap_update(expected[cell], update, model)
+    count = getattr(occupancy, method)(cells)
+    assert count == len(np.unique(cells))
+    np.testing.assert_array_equal(occupancy.log_odds.reshape(-1), expected)
+    np.testing.assert_array_equal(np.flatnonzero(occupancy.observed), np.unique(cells))
+    mask = np.zeros(occupancy.grid.shape, dtype=bool)
+    mask.reshape(-1)[[1, 2]] = True
+    assert getattr(occupancy, method)(mask) == 2
+
+
+def test_bad_hit_cells_change_nothing():
+    occupancy = scanned_grid()
+    before = occupancy.log_odds.copy()
+    with pytest.raises(CellOutOfGridError, match="90"):
+        occupancy.integrate_hits([3, 90])
+    with pytest.raises(CellOutOfGridError, match="integers"):
+        occupancy.integrate_misses([1.5])
+    with pytest.raises(InvalidParameterError, match="shape"):
+        occupancy.integrate_hits(np.zeros((2, 2), dtype=bool))
+    np.testing.assert_array_equal(occupancy.log_odds, before)
+
+
+# -- RigidTransform (or anything with GetAsMatrix4) wherever a pose is taken -----------------------------------
+
+class Pose:
+    """A pose that is not an array: only ``GetAsMatrix4()``, as pydrake's RigidTransform has."""
+
+    def __init__(self, matrix):
+        self._matrix = np.asarray(matrix, dtype=np.float64)
+
+    def GetAsMatrix4(self):
+        return self._matrix.copy()
+
+
+def camera_case():
+    intrinsics = PinholeIntrinsics(6, 4, 3.0, 3.0, 2.5, 1.5)
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]  # looking along +x
+    X_WC[:3, 3] = [0.05, 0.15, 0.15]
+    depth = np.full((4, 6), 0.62, dtype=np.float32)
+    depth[0, 0] = np.inf
+    return depth, intrinsics, X_WC
+
+
+@pytest.mark.parametrize("pose_type", ["duck", "RigidTransform"])
+def test_poses_may_be_rigid_transforms(pose_type):
+    depth, intrinsics, X_WC = camera_case()
+    if pose_type == "duck":
+        pose = Pose(X_WC)
+    else:
+        RigidTransform = pytest.importorskip("pydrake.math").RigidTransform
+        pose = RigidTransform(X_WC)
+    np.testing.assert_array_equal(validate_rigid_transform(pose, "X"), X_WC)
+    np.testing.assert_allclose(back_project(depth, intrinsics, pose), back_project(depth, intrinsics, X_WC))
+    with_matrix = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1))
+    with_pose = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1))
+    assert with_matrix.integrate_depth_image(depth, intrinsics, X_WC, max_range=1.0) == \
+        with_pose.integrate_depth_image(depth, intrinsics, pose, max_range=1.0)
+    np.testing.assert_array_equal(with_pose.log_odds, with_matrix.log_odds)
+    assert with_pose.observed.any()
+
+
+def test_a_pose_that_is_not_rigid_is_named():
+    scaled = np.diag([2.0, 1.0, 1.0, 1.0])
+    with pytest.raises(InvalidSensorDataError, match="X_WC must be a rigid transform"):
+        back_project(np.ones((4, 6), dtype=np.float32), PinholeIntrinsics(6, 4, 3.0, 3.0, 2.5, 1.5), Pose(scaled))
+
+
+def test_back_projection_is_the_pinhole_model():
+    depth, intrinsics, X_WC = camera_case()
+    depth[1, 2] = 0.0
+    depth[2, 3] = np.nan
+    points = back_project(depth, intrinsics, X_WC)
+    rows, columns = np.mgrid[0:4, 0:6]
+    d = depth.astype(np.float64)
+    finite = np.isfinite(d.reshape(-1)) & (d.reshape(-1) > 0)
+    d = np.where(np.isfinite(d), d, 0.0)
+    points_C = np.stack([(columns - 2.5) / 3.0 * d, (rows - 1.5) / 3.0 * d, d], axis=-1).reshape(-1, 3)
+    expected = points_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+    np.testing.assert_allclose(points[finite], expected[finite], rtol=0, atol=1e-12)
+    assert np.all(np.isnan(points[~finite]))
+
+
+# -- layout: no import cycle in the core, no pydrake --------------------------------------------------------
+
+def module_imports(path: Path) -> set[str]:
+    """drake_belief modules that a module imports when it is imported (not inside functions or TYPE_CHECKING)."""
+    tree = ast.parse(path.read_text())
+    found: set[str] = set()
+
+    def visit(nodes):
+        for node in nodes:
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                found.add(node.module)
+                if node.module == "drake_belief":
+                    found.update(f"drake_belief.{alias.name}" for alias in node.names)
+            if isinstance(node, (ast.If, ast.Try, ast.ClassDef, ast.With)):
+                visit(ast.iter_child_nodes(node))
+
+    visit(tree.body)
+    return found
+
+
+def core_modules() -> dict[str, Path]:
+    return {f"drake_belief.{path.stem}": path for path in sorted(CORE.glob("*.py")) if path.stem != "__init__"}
+
+
+def test_the_core_has_no_import_cycle_and_never_imports_pydrake():
+    modules = core_modules()
+    graph = {}
+    for name, path in modules.items():
+        imports = module_imports(path)
+        assert not any(i == "pydrake" or i.startswith("pydrake.") for i in imports), name
+        graph[name] = sorted(i for i in imports if i in modules)
+    state: dict[str, int] = {}
+
+    def visit(name, chain):
+        if state.get(name) == 1:
+            raise AssertionError("import cycle: " + " -> ".join([*chain, name]))
+        if state.get(name) == 2:
+            return
+        state[name] = 1
+        for other in graph[name]:
+            visit(other, [*chain, name])
+        state[name] = 2
+
+    for name in graph:
+        visit(name, [])
+    assert "drake_belief.integration" not in graph["drake_belief.grid"]
+    assert graph["drake_belief._raycast"] == ["drake_belief._jit"]  # kernels never touch the grid
+
+
+@pytest.mark.parametrize("name", sorted(core_modules()))
+def test_each_core_module_imports_alone(name):
+    result = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+
+
+def test_public_names_stay_importable():
+    import drake_belief
+    from drake_belief import integration
+
+    for name in ("PinholeIntrinsics", "IntegrationStats", "OccupancyGrid", "back_project", "GridTooLargeError"):
+        assert hasattr(drake_belief, name) and name in drake_belief.__all__
+    assert integration.PinholeIntrinsics is drake_belief.PinholeIntrinsics
+    assert integration.IntegrationStats is drake_belief.IntegrationStats
+    assert importlib.import_module("drake_belief.camera").PinholeIntrinsics is drake_belief.PinholeIntrinsics
