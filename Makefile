@@ -25,6 +25,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
+	$(BIN)/python benchmarks/scan_cost.py --runs 30
 	$(BIN)/python benchmarks/cells_inside_panda.py --configurations 20
 
 clean:

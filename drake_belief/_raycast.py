@@ -5,13 +5,16 @@ The traversal is Amanatides and Woo's ("A Fast Voxel Traversal Algorithm for
 Ray Tracing", Eurographics 1987), the one in OctoMap's ``computeRayKeys``, with
 OctoMap's tie-breaking and end test, clipped to the grid.
 
-One scan's marks live in a per-cell byte array ``marks`` (0 or 1; all zero on
-entry and on return): :func:`mark_scan` marks and lists the end cells of uncut
-rays (the hits), then every cell a cast ray crosses before its end cell and
-that is not marked yet (the free cells), so each cell is listed once. So "each cell once per
-scan, occupied wins" (OctoMap's free set minus its occupied set) costs one
-byte per cell crossed, and the scan's cost depends on the cells it touches,
-not on the size of the grid. It returns the two lists and clears the marks.
+One scan's marks live in a per-cell byte array ``marks`` and per-chunk dirty
+flags (all zero on entry and on return): :func:`mark_scan` marks every cell a
+cast ray crosses before its end cell free (1), then the end cells of uncut rays
+occupied (2, over free), flagging each marked cell's chunk of 64 consecutive
+cells; it then collects the marked cells from the flagged chunks into two
+lists (hits, frees), each cell once, and clears what it marked. So "each cell
+once per scan, occupied wins" (OctoMap's free set minus its occupied set)
+costs write-only stores in the traversal, and the scan's cost depends on the
+cells it touches, not on the size of the grid (but for reading the flags, one
+byte per 64 cells, eight at a time).
 
 Every traversal loop is bounded by the grid's size (a ray crosses at most
 ``nx + ny + nz`` cells of a box), and a ray whose end lies outside the grid is
@@ -101,24 +104,19 @@ def _axis_start(k, o, d):
     return 0, 1e300, 1e300
 
 
-@njit
-def _grown(cells, count, needed):
-    """A larger copy of the list ``cells[:count]`` with room for at least ``needed`` entries."""
-    grown = np.empty(max(2 * cells.shape[0], needed), dtype=np.int64)
-    grown[:count] = cells[:count]
-    return grown
+# A scan flags the chunks of 2**CHUNK_BITS consecutive flat cells that it marks, so that collecting the marks
+# reads the flagged chunks only (and the flags, 1/512 byte per cell, 8 at a time).
+CHUNK_BITS = 6
 
 
 @njit(inline="always")
-def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
+def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty):
     """Mark the free cells of one ray (OctoMap's ``computeRayKeys``, clipped to the grid).
 
-    The cells from the origin's up to, not including, the end point's that are
-    not marked yet are marked ``FREE`` and written to ``frees[count:]``, which
-    must have room for ``nx + ny + nz`` more. Returns the new count.
+    The cells from the origin's up to, not including, the end point's get
+    ``marks[flat] = 1`` and their chunk's dirty flag (plain stores, no loads:
+    the hot loop's memory traffic is write-only).
     """
-    # End cell; a sentinel outside the grid when the end is outside (the ray then
-    # stops where it leaves the grid).
     dx = ex - ox
     dy = ey - oy
     dz = ez - oz
@@ -127,10 +125,12 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
         key = int(math.floor(ey))
         kez = int(math.floor(ez))
     else:
+        # End cell: a sentinel outside the grid when the end is outside (the ray then stops where it leaves
+        # the grid). A long ray leaving the grid: the same ray, shorter by a power of two (exact), so that
+        # the t steps stay normal numbers.
         kex = -2
         key = -2
         kez = -2
-        # A long ray leaving the grid: the same ray, shorter by a power of two (exact), so t steps stay normal.
         longest = max(abs(dx), max(abs(dy), abs(dz)))
         if longest > _LONG_RAY:
             exponent = math.frexp(longest / _LONG_RAY)[1]
@@ -143,7 +143,7 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
         ky = int(math.floor(oy))
         kz = int(math.floor(oz))
         if kx == kex and ky == key and kz == kez:
-            return count  # OctoMap: key_origin == key_end, no free cells
+            return
     else:
         # Clip the segment to the grid box [0, n]^3 (slab method) and start in the entry cell.
         t_enter = 0.0
@@ -157,7 +157,7 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
                 o, d, n = oz, dz, nz
             if d == 0.0:
                 if o < 0.0 or o >= n:
-                    return count
+                    return
             else:
                 ta = (0.0 - o) / d
                 tb = (n - o) / d
@@ -166,23 +166,20 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
                 t_enter = max(t_enter, ta)
                 t_exit = min(t_exit, tb)
         if not t_enter < t_exit:  # also NaN
-            return count
+            return
         kx = min(max(int(math.floor(ox + t_enter * dx)), 0), nx - 1)
         ky = min(max(int(math.floor(oy + t_enter * dy)), 0), ny - 1)
         kz = min(max(int(math.floor(oz + t_enter * dz)), 0), nz - 1)
         if kx == kex and ky == key and kz == kez:
-            return count
+            return
     # Initialisation (parameter t along the segment, 0 at the origin, 1 at the end).
     sx, tmx, tdx = _axis_start(kx, ox, dx)
     sy, tmy, tdy = _axis_start(ky, oy, dy)
     sz, tmz, tdz = _axis_start(kz, oz, dz)
     stride_x = ny * nz
     flat = (kx * ny + ky) * nz + kz
-    # Branch-free "append if not marked yet": the store always happens, the count moves only for a new cell.
-    seen = marks[flat]
     marks[flat] = 1
-    frees[count] = flat
-    count += 1 - seen
+    dirty[flat >> CHUNK_BITS] = 1
     # Incremental phase: OctoMap's loop, with its tie-breaking, plus the grid border; a ray crosses at most
     # nx + ny + nz cells of the grid, so the loop is bounded whatever the arithmetic.
     for _ in range(nx + ny + nz):
@@ -190,43 +187,50 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, frees, count):
             if tmx < tmz:
                 kx += sx
                 if kx < 0 or kx >= nx:
-                    break
+                    return
                 tmx += tdx
                 flat += sx * stride_x
             else:
                 kz += sz
                 if kz < 0 or kz >= nz:
-                    break
+                    return
                 tmz += tdz
                 flat += sz
         else:
             if tmy < tmz:
                 ky += sy
                 if ky < 0 or ky >= ny:
-                    break
+                    return
                 tmy += tdy
                 flat += sy * nz
             else:
                 kz += sz
                 if kz < 0 or kz >= nz:
-                    break
+                    return
                 tmz += tdz
                 flat += sz
         if kx == kex and ky == key and kz == kez:
-            break
+            return
         # The ray ends inside the current cell (OctoMap: dist_from_origin > length).
         if min(tmx, min(tmy, tmz)) > 1.0:
-            break
-        seen = marks[flat]
+            return
         marks[flat] = 1
-        frees[count] = flat
-        count += 1 - seen
-    return count
+        dirty[flat >> CHUNK_BITS] = 1
+
+
+def dirty_flags(num_cells: int) -> np.ndarray:
+    """A zeroed dirty-flag array for :func:`mark_scan` (one byte per chunk, a whole number of 8-byte words)."""
+    chunks = (num_cells + (1 << CHUNK_BITS) - 1) >> CHUNK_BITS
+    return np.zeros((chunks + 7) // 8 * 8, dtype=np.uint8)
 
 
 @njit
-def mark_scan(origin, ends, cut, rays, shape, marks):
+def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     """The cells one scan updates: (hit cells, free cells), flat indices, each once, occupied over free.
+
+    Casts the rays (free marks, 1), then marks the end cells of uncut rays in
+    the grid (hit marks, 2, over any free mark), then collects the marked
+    cells chunk by chunk and clears the marks and flags.
 
     Args:
         origin: (3,) sensor origin in grid units.
@@ -235,29 +239,46 @@ def mark_scan(origin, ends, cut, rays, shape, marks):
         rays: indices of the rays to cast (:func:`drake_belief._ray_selection.select_rays`).
         shape: (3,) int64 grid shape.
         marks: (num_cells,) uint8 work array, all zero; all zero again on return.
+        dirty: :func:`dirty_flags` of the grid, all zero; all zero again on return.
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
-    hits = np.empty(ends.shape[0], dtype=np.int64)
-    num_hits = 0
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty)
     for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
             flat = (int(math.floor(x)) * ny + int(math.floor(y))) * nz + int(math.floor(z))
-            if marks[flat] == 0:
-                marks[flat] = 1
-                hits[num_hits] = flat
-                num_hits += 1
-    per_ray = nx + ny + nz + 1  # the most cells one ray can add
-    frees = np.empty(4 * rays.shape[0] + per_ray, dtype=np.int64)
+            marks[flat] = 2
+            dirty[flat >> CHUNK_BITS] = 1
+    words = dirty.view(np.uint64)
+    num_dirty = 0
+    for w in range(words.shape[0]):
+        if words[w] != 0:
+            for c in range(8 * w, 8 * w + 8):
+                num_dirty += dirty[c]
+    num_cells = nx * ny * nz
+    hits = np.empty(ends.shape[0], dtype=np.int64)
+    frees = np.empty(num_dirty << CHUNK_BITS, dtype=np.int64)
+    num_hits = 0
     num_frees = 0
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    for position in range(rays.shape[0]):
-        if num_frees + per_ray > frees.shape[0]:
-            frees = _grown(frees, num_frees, num_frees + per_ray)
-        r = rays[position]
-        num_frees = _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, frees, num_frees)
-    for i in range(num_hits):
-        marks[hits[i]] = 0
-    for i in range(num_frees):
-        marks[frees[i]] = 0
+    for w in range(words.shape[0]):
+        if words[w] == 0:
+            continue
+        for c in range(8 * w, 8 * w + 8):
+            if dirty[c] == 0:
+                continue
+            dirty[c] = 0
+            for flat in range(c << CHUNK_BITS, min((c + 1) << CHUNK_BITS, num_cells)):
+                m = marks[flat]
+                if m == 0:
+                    continue
+                marks[flat] = 0
+                if m == 2:
+                    hits[num_hits] = flat
+                    num_hits += 1
+                else:
+                    frees[num_frees] = flat
+                    num_frees += 1
     return hits[:num_hits], frees[:num_frees]

@@ -462,7 +462,7 @@ def _update_cells(log_odds, observed, cells, update, clamp_min, clamp_max):
         observed[flat] = True
 
 
-# Bytes of state per cell: log-odds (float32), observed, swept, and a scan's work byte.
+# Bytes of state per cell: log-odds (float32), observed, swept, and a scan's work byte (and 1/64 byte of flags).
 _BYTES_PER_CELL = 7
 
 
@@ -562,7 +562,7 @@ class OccupancyGrid:
                 f"a grid of shape {grid.shape} ({grid.num_cells:,} cells) needs {_format_bytes(needed)} "
                 f"({_BYTES_PER_CELL} bytes per cell), but only {_format_bytes(available)} of memory is available"
             )
-        self._marks = None
+        self._marks = self._dirty = None
         try:
             self.reset()
         except MemoryError:
@@ -845,7 +845,7 @@ class OccupancyGrid:
         """
         other = OccupancyGrid.__new__(OccupancyGrid)
         other.__dict__.update(self.__dict__)
-        other._marks = None  # a scan's work array is each grid's own
+        other._marks = other._dirty = None  # a scan's work arrays are each grid's own
         return other
 
     def __copy__(self) -> OccupancyGrid:
@@ -875,12 +875,13 @@ class OccupancyGrid:
         """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
         if ends.shape[0] == 0:
             return 0, 0
-        if self._marks is None:
-            self._marks = np.zeros(self._grid.num_cells, dtype=np.uint8)  # calloc: pages appear when touched
+        if self._marks is None:  # a scan's work arrays (calloc: pages appear when touched), zero between scans
+            self._marks = np.zeros(self._grid.num_cells, dtype=np.uint8)
+            self._dirty = _raycast.dirty_flags(self._grid.num_cells)
         rays = _ray_selection.select_rays(origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS,
                                           _ray_selection.EDGE_BIN_FACTOR)
         shape = np.array(self._grid.shape, dtype=np.int64)
-        hits, frees = _raycast.mark_scan(origin_units, ends, cut, rays, shape, self._marks)
+        hits, frees = _raycast.mark_scan(origin_units, ends, cut, rays, shape, self._marks, self._dirty)
         log_odds, observed = self._writable("_log_odds"), self._writable("_observed")
         model = self._sensor_model
         log_odds.setflags(write=True)

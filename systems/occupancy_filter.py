@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -37,6 +36,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageDepth32F
 
+from drake_belief._validation import is_real
 from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import InvalidSensorDataError
 from drake_belief.footprints import sphere_footprint
@@ -51,10 +51,6 @@ from drake_belief.systems.robot_geometry import (
 )
 
 _NAME = "OccupancyGridFilter"
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @contextlib.contextmanager
@@ -231,15 +227,15 @@ class OccupancyGridFilter(LeafSystem):
             raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
-        if not (_is_real(robot_margin) and math.isfinite(robot_margin) and robot_margin >= 0):
+        if not (is_real(robot_margin) and math.isfinite(robot_margin) and robot_margin >= 0):
             raise ValueError(f"robot_margin must be non-negative and finite, got {robot_margin!r}")
         self._robot_margin = float(robot_margin)
         if contact_radius is None:
             contact_radius = self._grid.resolution
-        if not (_is_real(contact_radius) and math.isfinite(contact_radius) and contact_radius > 0):
+        if not (is_real(contact_radius) and math.isfinite(contact_radius) and contact_radius > 0):
             raise ValueError(f"contact_radius must be positive and finite, got {contact_radius!r}")
         self._contact_radius = float(contact_radius)
-        if max_range is not None and not (_is_real(max_range) and math.isfinite(max_range) and max_range > 0):
+        if max_range is not None and not (is_real(max_range) and math.isfinite(max_range) and max_range > 0):
             raise ValueError(f"max_range must be positive and finite, or None, got {max_range!r}")
         self._max_range = None if max_range is None else float(max_range)
         self._no_return_is_free = bool(no_return_is_free)

@@ -75,12 +75,13 @@ def test_traversal_is_bounded_whatever_the_origin():
         from drake_belief import _raycast
         shape = np.array([20, 20, 20], dtype=np.int64)
         marks = np.zeros(8000, dtype=np.uint8)
+        dirty = _raycast.dirty_flags(8000)
         ends = np.array([[10.5, 10.5, 10.5], [1e300, 3.5, 2.5], [-1e308, 1e308, 0.5]])
         cut = np.zeros(3, dtype=np.bool_)
         for origin in ([np.inf, 10.5, 10.5], [np.nan, 1.0, 1.0], [1e300, 10.5, 10.5], [-np.inf, np.inf, 3.0],
                        [2.5, 2.5, 2.5]):
-            hits, frees = _raycast.mark_scan(np.array(origin), ends, cut, np.arange(3), shape, marks)
-            assert not marks.any() and len(frees) <= 3 * 60
+            hits, frees = _raycast.mark_scan(np.array(origin), ends, cut, np.arange(3), shape, marks, dirty)
+            assert not marks.any() and not dirty.any() and len(frees) <= 3 * 60
         print("RETURNED")
     """, timeout=300)
     assert result.returncode == 0, result.stderr
