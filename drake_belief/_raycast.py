@@ -13,8 +13,9 @@ cells; it then collects the marked cells from the flagged chunks into two
 lists (hits, frees), each cell once, and clears what it marked. So "each cell
 once per scan, occupied wins" (OctoMap's free set minus its occupied set)
 costs write-only stores in the traversal, and the scan's cost depends on the
-cells it touches, not on the size of the grid (but for reading the flags, one
-byte per 64 cells, eight at a time).
+cells it touches, not on the size of the grid (but for reading the flags of
+the x-slab that the scan's bounding box spans, one byte per 64 cells, eight
+at a time).
 
 Every traversal loop is bounded by the grid's size (a ray crosses at most
 ``nx + ny + nz`` cells of a box), and a ray whose end lies outside the grid is
@@ -246,15 +247,25 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     for position in range(rays.shape[0]):
         r = rays[position]
         _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty)
+    low_x = high_x = ox
     for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
+        low_x, high_x = min(low_x, x), max(high_x, x)
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
             flat = (int(math.floor(x)) * ny + int(math.floor(y))) * nz + int(math.floor(z))
             marks[flat] = 2
             dirty[flat >> CHUNK_BITS] = 1
+    # Every marked cell lies in the x-slab of the scan's bounding box: read the flags of that slab only.
     words = dirty.view(np.uint64)
+    begin = 0
+    end = nx * ny * nz
+    if math.isfinite(low_x) and math.isfinite(high_x):  # (a NaN origin, which validation refuses: all flags)
+        begin = int(min(max(math.floor(low_x) - 1.0, 0.0), nx - 1.0)) * ny * nz
+        end = (int(min(max(math.floor(high_x) + 1.0, 0.0), nx - 1.0)) + 1) * ny * nz
+    first_word = begin >> (CHUNK_BITS + 3)
+    last_word = min(((end - 1) >> (CHUNK_BITS + 3)) + 1, words.shape[0])
     num_dirty = 0
-    for w in range(words.shape[0]):
+    for w in range(first_word, last_word):
         if words[w] != 0:
             for c in range(8 * w, 8 * w + 8):
                 num_dirty += dirty[c]
@@ -263,7 +274,7 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     frees = np.empty(num_dirty << CHUNK_BITS, dtype=np.int64)
     num_hits = 0
     num_frees = 0
-    for w in range(words.shape[0]):
+    for w in range(first_word, last_word):
         if words[w] == 0:
             continue
         for c in range(8 * w, 8 * w + 8):

@@ -296,3 +296,20 @@ def test_public_names_stay_importable():
     assert integration.PinholeIntrinsics is drake_belief.PinholeIntrinsics
     assert integration.IntegrationStats is drake_belief.IntegrationStats
     assert importlib.import_module("drake_belief.camera").PinholeIntrinsics is drake_belief.PinholeIntrinsics
+
+
+def test_many_scans_into_one_grid_equal_the_reference_scan_by_scan():
+    """The scan's work marks are cleared after each scan: a sequence of scans stays exact."""
+    from integration_reference import reference_integrate_points
+
+    rng = np.random.default_rng(11)
+    occupancy = OccupancyGrid(VoxelGrid((13, 9, 7), 0.1, (-0.3, 0.2, 0.0)), prior=0.45)
+    lower, upper = occupancy.grid.lower, occupancy.grid.upper
+    for scan in range(25):
+        sensor = rng.uniform(lower - 0.5, upper + 0.5)
+        points = rng.uniform(lower - 0.2, upper + 0.2, size=(int(rng.integers(1, 80)), 3))
+        max_range = None if scan % 3 else 0.6
+        expected = reference_integrate_points(occupancy, points, sensor, max_range)
+        occupancy.integrate_points(points, sensor, max_range=max_range, every_ray=True)
+        np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"], err_msg=f"scan {scan}")
+        np.testing.assert_array_equal(occupancy.observed, expected["observed"], err_msg=f"scan {scan}")
