@@ -855,6 +855,16 @@ class OccupancyGrid:
         # Sharing is safe (copy-on-write), and it makes a Drake context's clone of a state holding a grid cheap.
         return self.copy()
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_marks"] = state["_dirty"] = None  # work arrays, all zero: not worth pickling
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        for name in ("_log_odds", "_observed", "_swept"):
+            self.__dict__[name].setflags(write=False)
+
     # -- internals -----------------------------------------------------------------
     def _sensor_origin_units(self, origin: np.ndarray, name: str) -> np.ndarray:
         """The sensor origin in grid units, checked to be representable to a cell's precision."""
@@ -930,6 +940,8 @@ class OccupancyGrid:
         """Make already-validated C-ordered arrays of this grid's own the state, read-only."""
         for name, array in (("_log_odds", log_odds), ("_observed", observed), ("_swept", swept)):
             if array is not None:
+                if array.base is not None:  # copy-on-write counts references to the array that owns the data
+                    array = array.copy()
                 array.setflags(write=False)
                 self.__dict__[name] = array
 

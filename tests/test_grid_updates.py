@@ -7,6 +7,7 @@ import ast
 import copy
 import gc
 import importlib
+import pickle
 import subprocess
 import sys
 import weakref
@@ -51,7 +52,7 @@ def test_a_scan_with_no_other_holder_updates_the_arrays_in_place():
     assert not occupancy.log_odds.flags.writeable and not occupancy.observed.flags.writeable
 
 
-@pytest.mark.parametrize("holder", ["copy", "copy.copy", "deepcopy", "array read earlier"])
+@pytest.mark.parametrize("holder", ["copy", "copy.copy", "deepcopy", "pickle", "array read earlier"])
 def test_nothing_held_elsewhere_sees_a_later_update(holder):
     occupancy = scanned_grid()
     if holder == "copy":
@@ -60,6 +61,9 @@ def test_nothing_held_elsewhere_sees_a_later_update(holder):
         held = copy.copy(occupancy)
     elif holder == "deepcopy":
         held = copy.deepcopy(occupancy)
+    elif holder == "pickle":
+        held = pickle.loads(pickle.dumps(occupancy))
+        assert not held.log_odds.flags.writeable
     else:
         held = None
     arrays = (occupancy.log_odds, occupancy.observed, occupancy.swept)
