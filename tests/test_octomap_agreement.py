@@ -73,6 +73,28 @@ def test_random_clouds_with_max_range_agree_with_octomap():
         check_agreement(ours, tree, f"random cloud {trial}, max range {max_range:.2f} m")
 
 
+def test_sensor_outside_the_grid_and_rays_beyond_it_agree_with_octomap():
+    """A sensor metres outside the grid, rays that cross it and end far beyond it (OctoMap's tree is unbounded)."""
+    rng = np.random.default_rng(12)
+    resolution = 0.05
+    grid = VoxelGrid((40, 40, 30), resolution, origin=(-1.0, -1.0, -0.5))
+    for trial in range(2):
+        origin_W = float32(rng.uniform([2.0, 1.5, 1.0], [6.0, 4.0, 3.0]))
+        targets = rng.uniform([-1.0, -1.0, -0.5], [1.0, 1.0, 1.0], size=(2000, 3))
+        offsets = targets - origin_W
+        reach = rng.uniform(0.5, 3.0, size=(2000, 1))  # up to 3 times as far: many rays end beyond the grid
+        points_W = float32(origin_W + offsets * reach)
+        tree = pyoctomap.OcTree(resolution)
+        tree.insertPointCloud(points_W, origin_W)
+        every_ray = OccupancyGrid(grid, prior=0.5)
+        stats = every_ray.integrate_points(points_W, origin_W, every_ray=True)
+        assert stats.cells_freed > 1000
+        check_agreement(every_ray, tree, f"sensor outside {trial}, every ray", at_least=0.9999)
+        ours = OccupancyGrid(grid, prior=0.5)
+        ours.integrate_points(points_W, origin_W)
+        check_agreement(ours, tree, f"sensor outside {trial}")
+
+
 def test_several_scans_accumulate_and_clamp_like_octomap(table_top):
     """Three scans from different poses, then the first again and again: log-odds sums and clamping agree."""
     resolution = 0.04
