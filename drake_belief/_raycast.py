@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from drake_belief._jit import njit
+from drake_belief.camera import INVALID, NO_RETURN, NO_RETURN_CARVED, RETURN, pixel_point
 
 # A ray whose end is outside the grid and farther than this (grid units, per axis) is scaled down to about it.
 _LONG_RAY = 2.0**40
@@ -54,45 +55,90 @@ def length3(dx, dy, dz):
     return scale * math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@njit(inline="always")
+def _ray_end(x, y, z, forced, ox, oy, oz, max_range, scale, shift, aligned, grid_origin):
+    """One finite point as a ray end in grid units, cut at max range: (kept, ux, uy, uz, cut at max range)."""
+    is_cut = False
+    if max_range > 0.0 and not forced:
+        dx, dy, dz = x - ox, y - oy, z - oz
+        length = length3(dx, dy, dz)
+        if length > max_range:  # OctoMap keeps (p - origin).norm() <= maxrange
+            x = ox + dx / length * max_range
+            y = oy + dy / length * max_range
+            z = oz + dz / length * max_range
+            is_cut = True
+    ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
+    kept = math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)  # else beyond 1e308 cells
+    return kept, ux, uy, uz, is_cut
+
+
 @njit
-def points_to_rays(points, forced_cut, origin, max_range, scale, shift, aligned, grid_origin):
+def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin):
     """Finite points as ray ends in grid units, cut at max range (OctoMap's ``computeUpdate``).
 
-    Rows with a NaN or +-inf coordinate are dropped. A row of ``forced_cut``
-    (empty: none) is a ray that is cut where it ends (a no-return pixel carved
-    up to max range). Returns (ends, cut, number cut at max range, number forced).
+    Rows with a NaN or +-inf coordinate are dropped. Returns (ends, cut, number cut).
     """
     n = points.shape[0]
     ends = np.empty((n, 3), dtype=np.float64)
     cut = np.zeros(n, dtype=np.bool_)
     ox, oy, oz = origin[0], origin[1], origin[2]
-    has_forced = forced_cut.shape[0] == n
     count = 0
     num_cut = 0
-    num_forced = 0
     for i in range(n):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
-        forced = has_forced and forced_cut[i]
-        is_cut = False
-        if max_range > 0.0 and not forced:
-            dx, dy, dz = x - ox, y - oy, z - oz
-            length = length3(dx, dy, dz)
-            if length > max_range:  # OctoMap keeps (p - origin).norm() <= maxrange
-                x = ox + dx / length * max_range
-                y = oy + dy / length * max_range
-                z = oz + dz / length * max_range
-                is_cut = True
-        ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
-        if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
-            continue  # finite, but beyond 1e308 grid cells: as good as infinite
-        ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
-        cut[count] = is_cut or forced
-        num_cut += is_cut
-        num_forced += forced
-        count += 1
-    return ends[:count], cut[:count], num_cut, num_forced
+        kept, ux, uy, uz, is_cut = _ray_end(x, y, z, False, ox, oy, oz, max_range, scale, shift, aligned,
+                                            grid_origin)
+        if kept:
+            ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
+            cut[count] = is_cut
+            num_cut += is_cut
+            count += 1
+    return ends[:count], cut[:count], num_cut
+
+
+@njit
+def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_range, scale, shift, aligned,
+                   grid_origin):
+    """A depth image's pixels as ray ends in grid units (:func:`drake_belief.camera.pixel_point`, then as points).
+
+    A no-return pixel carved to ``no_return_range`` is a ray cut where it ends.
+    Returns (ends, cut, counts) with counts = (too close, invalid, no return,
+    cut at max range, no return carved); a finite depth beyond 1e308 cells
+    counts as invalid.
+    """
+    height, width = depth.shape
+    n = height * width
+    ends = np.empty((n, 3), dtype=np.float64)
+    cut = np.zeros(n, dtype=np.bool_)
+    counts = np.zeros(5, dtype=np.int64)
+    ox, oy, oz = p_WC[0], p_WC[1], p_WC[2]
+    count = 0
+    for row in range(height):
+        for column in range(width):
+            kind, x, y, z = pixel_point(np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy,
+                                        oz, no_return_range)
+            if kind != RETURN and kind != NO_RETURN_CARVED:
+                counts[kind] += 1
+                continue
+            carved = kind == NO_RETURN_CARVED
+            if carved:
+                counts[NO_RETURN] += 1
+            kept, ux, uy, uz, is_cut = _ray_end(x, y, z, carved, ox, oy, oz, max_range, scale, shift, aligned,
+                                                grid_origin)
+            if not kept:
+                if not carved:
+                    counts[INVALID] += 1
+                continue
+            ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
+            cut[count] = is_cut or carved
+            if carved:
+                counts[4] += 1
+            elif is_cut:
+                counts[3] += 1
+            count += 1
+    return ends[:count], cut[:count], counts
 
 
 @njit(inline="always")

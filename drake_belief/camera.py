@@ -108,22 +108,47 @@ class PinholeIntrinsics:
         return x_scale, y_scale
 
 
-# Pixel kinds that :func:`back_project_pixels` counts.
-TOO_CLOSE, INVALID, NO_RETURN = 0, 1, 2
+# What a pixel is (:func:`pixel_point`); :func:`back_project_pixels` counts the first three.
+TOO_CLOSE, INVALID, NO_RETURN, RETURN, NO_RETURN_CARVED = 0, 1, 2, 3, 4
+
+
+@njit(inline="always")
+def pixel_point(d, x_scale, y_scale, R_WC, ox, oy, oz, no_return_range):
+    """The one back-projection of a pixel: (kind, x, y, z) in the world.
+
+    A finite positive depth ``d`` gives ``R_WC @ (x_scale d, y_scale d, d) + p_WC``
+    (kind ``RETURN``); a no-return pixel (+inf), when ``no_return_range > 0``,
+    the point at that distance along its ray (``NO_RETURN_CARVED``); else the
+    kind (``TOO_CLOSE`` for 0, ``INVALID`` for NaN, ``NO_RETURN``) and NaN.
+    """
+    if d > 0.0 and d < np.inf:
+        xc, yc, zc = x_scale * d, y_scale * d, d
+        dx = R_WC[0, 0] * xc + R_WC[0, 1] * yc + R_WC[0, 2] * zc
+        dy = R_WC[1, 0] * xc + R_WC[1, 1] * yc + R_WC[1, 2] * zc
+        dz = R_WC[2, 0] * xc + R_WC[2, 1] * yc + R_WC[2, 2] * zc
+        return RETURN, dx + ox, dy + oy, dz + oz
+    if d == np.inf:
+        if no_return_range > 0.0:
+            norm = math.sqrt(x_scale * x_scale + y_scale * y_scale + 1.0)
+            xc, yc, zc = x_scale / norm, y_scale / norm, 1.0 / norm
+            dx = R_WC[0, 0] * xc + R_WC[0, 1] * yc + R_WC[0, 2] * zc
+            dy = R_WC[1, 0] * xc + R_WC[1, 1] * yc + R_WC[1, 2] * zc
+            dz = R_WC[2, 0] * xc + R_WC[2, 1] * yc + R_WC[2, 2] * zc
+            return NO_RETURN_CARVED, ox + dx * no_return_range, oy + dy * no_return_range, oz + dz * no_return_range
+        return NO_RETURN, np.nan, np.nan, np.nan
+    if d == 0.0:
+        return TOO_CLOSE, np.nan, np.nan, np.nan
+    return INVALID, np.nan, np.nan, np.nan
 
 
 @njit
 def back_project_pixels(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, points_W, no_return):
-    """Back-project every pixel of a depth image into world points (the one back-projection).
-
-    A pixel with a finite positive depth ``d`` goes to ``R_WC @ (x_scale[u] d, y_scale[v] d, d) + p_WC``.
-    A no-return pixel (+inf) goes, when ``no_return_range > 0``, to the point at that distance
-    along its ray (and ``no_return`` is set), else to NaN; 0 and NaN pixels go to NaN.
+    """Back-project every pixel of a depth image into world points (:func:`pixel_point`).
 
     Args:
         depth: (height, width) float32 or float64.
-        points_W: (height * width, 3) float64, written.
-        no_return: (height * width,) bool, written.
+        points_W: (height * width, 3) float64, written (NaN rows for pixels with no point).
+        no_return: (height * width,) bool, written: the pixel is a no-return ray carved to ``no_return_range``.
 
     Returns:
         counts (3,) int64: pixels too close (0), invalid (NaN), with no return (+inf).
@@ -134,33 +159,14 @@ def back_project_pixels(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, po
     for row in range(height):
         for column in range(width):
             index = row * width + column
-            d = np.float64(depth[row, column])
-            no_return[index] = False
-            if d > 0.0 and d < np.inf:
-                xc, yc, zc = x_scale[column] * d, y_scale[row] * d, d
-                dx = R_WC[0, 0] * xc + R_WC[0, 1] * yc + R_WC[0, 2] * zc
-                dy = R_WC[1, 0] * xc + R_WC[1, 1] * yc + R_WC[1, 2] * zc
-                dz = R_WC[2, 0] * xc + R_WC[2, 1] * yc + R_WC[2, 2] * zc
-                points_W[index, 0], points_W[index, 1], points_W[index, 2] = dx + ox, dy + oy, dz + oz
-                continue
-            if d == np.inf:
+            kind, x, y, z = pixel_point(np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy,
+                                        oz, no_return_range)
+            points_W[index, 0], points_W[index, 1], points_W[index, 2] = x, y, z
+            no_return[index] = kind == NO_RETURN_CARVED
+            if kind == NO_RETURN_CARVED:
                 counts[NO_RETURN] += 1
-                if no_return_range > 0.0:
-                    norm = math.sqrt(x_scale[column] * x_scale[column] + y_scale[row] * y_scale[row] + 1.0)
-                    xc, yc, zc = x_scale[column] / norm, y_scale[row] / norm, 1.0 / norm
-                    dx = R_WC[0, 0] * xc + R_WC[0, 1] * yc + R_WC[0, 2] * zc
-                    dy = R_WC[1, 0] * xc + R_WC[1, 1] * yc + R_WC[1, 2] * zc
-                    dz = R_WC[2, 0] * xc + R_WC[2, 1] * yc + R_WC[2, 2] * zc
-                    points_W[index, 0] = ox + dx * no_return_range
-                    points_W[index, 1] = oy + dy * no_return_range
-                    points_W[index, 2] = oz + dz * no_return_range
-                    no_return[index] = True
-                    continue
-            elif d == 0.0:
-                counts[TOO_CLOSE] += 1
-            else:
-                counts[INVALID] += 1
-            points_W[index, 0], points_W[index, 1], points_W[index, 2] = np.nan, np.nan, np.nan
+            elif kind != RETURN:
+                counts[kind] += 1
     return counts
 
 

@@ -33,7 +33,7 @@ from drake_belief._validation import (
     validate_rigid_transform,
     validate_vector3,
 )
-from drake_belief.camera import PinholeIntrinsics, back_project_depth
+from drake_belief.camera import PinholeIntrinsics
 from drake_belief.errors import (
     CellOutOfGridError,
     GridTooLargeError,
@@ -705,8 +705,8 @@ class OccupancyGrid:
         max_range_value = validate_max_range(max_range)
         origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
         scale, shift, aligned = self._grid.unit_transform
-        ends, cut, num_cut, _ = _raycast.points_to_rays(points, _NO_FORCED_CUTS, origin, max_range_value, scale,
-                                                         shift, aligned, self._grid.origin)
+        ends, cut, num_cut = _raycast.points_to_rays(points, origin, max_range_value, scale, shift, aligned,
+                                                     self._grid.origin)
         hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray)
         return IntegrationStats(
             points_total=points.shape[0],
@@ -760,20 +760,20 @@ class OccupancyGrid:
         origin = pose[:3, 3].copy()
         origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")
         carve_range = max_range_value if bool(no_return_is_free) and max_range_value > 0.0 else -1.0
-        points_W, no_return, counts = back_project_depth(image, camera, pose, carve_range)
+        x_scale, y_scale = camera.pixel_scales()
         scale, shift, aligned = self._grid.unit_transform
-        ends, cut, num_cut, carved = _raycast.points_to_rays(points_W, no_return, origin, max_range_value, scale,
-                                                             shift, aligned, self._grid.origin)
+        ends, cut, counts = _raycast.pixels_to_rays(
+            np.ascontiguousarray(image), x_scale, y_scale, np.ascontiguousarray(pose[:3, :3]), origin, carve_range,
+            max_range_value, scale, shift, aligned, self._grid.origin)
+        too_close, invalid, no_return, num_cut, carved = (int(v) for v in counts)
         hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True)
-        too_close = int(counts[0])
-        integrated = ends.shape[0] - int(carved)
         return IntegrationStats(
             points_total=image.size,
-            points_integrated=integrated,
-            points_skipped_nonfinite=image.size - too_close - integrated - int(carved),
-            points_cut_at_max_range=int(num_cut),
+            points_integrated=ends.shape[0] - carved,
+            points_skipped_nonfinite=invalid + no_return - carved,
+            points_cut_at_max_range=num_cut,
             points_too_close=too_close,
-            no_return_rays_carved=int(carved),
+            no_return_rays_carved=carved,
             cells_hit=hit,
             cells_freed=freed,
         )
@@ -961,4 +961,3 @@ class OccupancyGrid:
         )
 
 
-_NO_FORCED_CUTS = np.zeros(0, dtype=np.bool_)

@@ -282,7 +282,9 @@ def test_the_core_has_no_import_cycle_and_never_imports_pydrake():
     for name in graph:
         visit(name, [])
     assert "drake_belief.integration" not in graph["drake_belief.grid"]
-    assert graph["drake_belief._raycast"] == ["drake_belief._jit"]  # kernels never touch the grid
+    # kernels never touch the grid
+    assert graph["drake_belief._raycast"] == ["drake_belief._jit", "drake_belief.camera"]
+    assert "drake_belief.grid" not in graph["drake_belief._ray_selection"]
 
 
 @pytest.mark.parametrize("name", sorted(core_modules()))
