@@ -55,23 +55,6 @@ def length3(dx, dy, dz):
     return scale * math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(inline="always")
-def _ray_end(x, y, z, forced, ox, oy, oz, max_range, scale, shift, aligned, grid_origin):
-    """One finite point as a ray end in grid units, cut at max range: (kept, ux, uy, uz, cut at max range)."""
-    is_cut = False
-    if max_range > 0.0 and not forced:
-        dx, dy, dz = x - ox, y - oy, z - oz
-        length = length3(dx, dy, dz)
-        if length > max_range:  # OctoMap keeps (p - origin).norm() <= maxrange
-            x = ox + dx / length * max_range
-            y = oy + dy / length * max_range
-            z = oz + dz / length * max_range
-            is_cut = True
-    ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
-    kept = math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)  # else beyond 1e308 cells
-    return kept, ux, uy, uz, is_cut
-
-
 @njit
 def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin):
     """Finite points as ray ends in grid units, cut at max range (OctoMap's ``computeUpdate``).
@@ -88,13 +71,24 @@ def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
-        kept, ux, uy, uz, is_cut = _ray_end(x, y, z, False, ox, oy, oz, max_range, scale, shift, aligned,
-                                            grid_origin)
-        if kept:
-            ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
-            cut[count] = is_cut
-            num_cut += is_cut
-            count += 1
+        # The ray-end rule (written out here and in pixels_to_rays: as a called function, numba compiled it
+        # about 10x slower).
+        is_cut = False
+        if max_range > 0.0:
+            dx, dy, dz = x - ox, y - oy, z - oz
+            length = length3(dx, dy, dz)
+            if length > max_range:  # OctoMap keeps (p - origin).norm() <= maxrange
+                x = ox + dx / length * max_range
+                y = oy + dy / length * max_range
+                z = oz + dz / length * max_range
+                is_cut = True
+        ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
+        if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
+            continue  # finite, but beyond 1e308 grid cells: as good as infinite
+        ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
+        cut[count] = is_cut
+        num_cut += is_cut
+        count += 1
     return ends[:count], cut[:count], num_cut
 
 
@@ -125,11 +119,20 @@ def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_ran
             carved = kind == NO_RETURN_CARVED
             if carved:
                 counts[NO_RETURN] += 1
-            kept, ux, uy, uz, is_cut = _ray_end(x, y, z, carved, ox, oy, oz, max_range, scale, shift, aligned,
-                                                grid_origin)
-            if not kept:
+            # The ray-end rule of points_to_rays; a carved ray is cut where it ends.
+            is_cut = False
+            if max_range > 0.0 and not carved:
+                dx, dy, dz = x - ox, y - oy, z - oz
+                length = length3(dx, dy, dz)
+                if length > max_range:
+                    x = ox + dx / length * max_range
+                    y = oy + dy / length * max_range
+                    z = oz + dz / length * max_range
+                    is_cut = True
+            ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
+            if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
                 if not carved:
-                    counts[INVALID] += 1
+                    counts[INVALID] += 1  # a finite depth beyond 1e308 grid cells: as good as invalid
                 continue
             ends[count, 0], ends[count, 1], ends[count, 2] = ux, uy, uz
             cut[count] = is_cut or carved
