@@ -157,10 +157,12 @@ def _axis_start(k, o, d):
 # A scan flags the chunks of 2**CHUNK_BITS consecutive flat cells that it marks, so that collecting the marks
 # reads the flagged chunks only (and the flags, 1/512 byte per cell, 8 at a time).
 CHUNK_BITS = 6
+# A scan whose x-slab has at most this many times as many cells as its rays may cross reads the slab directly.
+_DENSE_SLAB = 4.0
 
 
 @njit(inline="always")
-def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty):
+def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks):
     """Mark the free cells of one ray (OctoMap's ``computeRayKeys``, clipped to the grid).
 
     The cells from the origin's up to, not including, the end point's get
@@ -229,7 +231,8 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty):
     stride_x = ny * nz
     flat = (kx * ny + ky) * nz + kz
     marks[flat] = 1
-    dirty[flat >> CHUNK_BITS] = 1
+    if flag_chunks:
+        dirty[flat >> CHUNK_BITS] = 1
     # Incremental phase: OctoMap's loop, with its tie-breaking, plus the grid border; a ray crosses at most
     # nx + ny + nz cells of the grid, so the loop is bounded whatever the arithmetic.
     for _ in range(nx + ny + nz):
@@ -265,7 +268,8 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty):
         if min(tmx, min(tmy, tmz)) > 1.0:
             return
         marks[flat] = 1
-        dirty[flat >> CHUNK_BITS] = 1
+        if flag_chunks:
+            dirty[flat >> CHUNK_BITS] = 1
 
 
 def dirty_flags(num_cells: int) -> np.ndarray:
@@ -280,7 +284,9 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
 
     Casts the rays (free marks, 1), then marks the end cells of uncut rays in
     the grid (hit marks, 2, over any free mark), then collects the marked
-    cells chunk by chunk and clears the marks and flags.
+    cells and clears the marks: a dense scan (one whose x-slab of the grid
+    holds at most ``_DENSE_SLAB`` times the cells its rays may cross) from the
+    slab, a sparse one from the chunks it flagged as it marked them.
 
     Args:
         origin: (3,) sensor origin in grid units.
@@ -293,24 +299,35 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
-    for position in range(rays.shape[0]):
-        r = rays[position]
-        _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty)
+    # Every marked cell lies in the x-slab [begin, end) of flat indices that the scan's bounding box spans.
     low_x = high_x = ox
     for r in range(ends.shape[0]):
+        low_x, high_x = min(low_x, ends[r, 0]), max(high_x, ends[r, 0])
+    begin = 0
+    end = nx * ny * nz
+    if math.isfinite(low_x) and math.isfinite(high_x):  # (a NaN origin, which validation refuses: all cells)
+        begin = int(min(max(math.floor(low_x) - 1.0, 0.0), nx - 1.0)) * ny * nz
+        end = (int(min(max(math.floor(high_x) + 1.0, 0.0), nx - 1.0)) + 1) * ny * nz
+    # A dense scan (the slab within a few times the cells the rays may cross) reads the slab's marks
+    # directly; a sparse one flags the chunks it marks and reads only those.
+    visits = 0.0
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        visits += min(abs(ends[r, 0] - ox) + abs(ends[r, 1] - oy) + abs(ends[r, 2] - oz) + 1.0, nx + ny + nz)
+    flag_chunks = not (end - begin <= _DENSE_SLAB * (visits + ends.shape[0]))
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty, flag_chunks)
+    for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
-        low_x, high_x = min(low_x, x), max(high_x, x)
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
             flat = (int(math.floor(x)) * ny + int(math.floor(y))) * nz + int(math.floor(z))
             marks[flat] = 2
-            dirty[flat >> CHUNK_BITS] = 1
-    # Every marked cell lies in the x-slab of the scan's bounding box: read the flags of that slab only.
+            if flag_chunks:
+                dirty[flat >> CHUNK_BITS] = 1
+    if not flag_chunks:
+        return _collect(marks, begin, end, ends.shape[0], end - begin)
     words = dirty.view(np.uint64)
-    begin = 0
-    end = nx * ny * nz
-    if math.isfinite(low_x) and math.isfinite(high_x):  # (a NaN origin, which validation refuses: all flags)
-        begin = int(min(max(math.floor(low_x) - 1.0, 0.0), nx - 1.0)) * ny * nz
-        end = (int(min(max(math.floor(high_x) + 1.0, 0.0), nx - 1.0)) + 1) * ny * nz
     first_word = begin >> (CHUNK_BITS + 3)
     last_word = min(((end - 1) >> (CHUNK_BITS + 3)) + 1, words.shape[0])
     num_dirty = 0
@@ -330,15 +347,31 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
             if dirty[c] == 0:
                 continue
             dirty[c] = 0
-            for flat in range(c << CHUNK_BITS, min((c + 1) << CHUNK_BITS, num_cells)):
-                m = marks[flat]
-                if m == 0:
-                    continue
-                marks[flat] = 0
-                if m == 2:
-                    hits[num_hits] = flat
-                    num_hits += 1
-                else:
-                    frees[num_frees] = flat
-                    num_frees += 1
+            num_hits, num_frees = _collect_into(marks, c << CHUNK_BITS, min((c + 1) << CHUNK_BITS, num_cells), hits,
+                                                num_hits, frees, num_frees)
+    return hits[:num_hits], frees[:num_frees]
+
+
+@njit(inline="always")
+def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
+    """Move the marked cells of ``marks[begin:end]`` into the lists (2: hit, 1: free) and clear them."""
+    for flat in range(begin, end):
+        m = marks[flat]
+        if m == 0:
+            continue
+        marks[flat] = 0
+        if m == 2:
+            hits[num_hits] = flat
+            num_hits += 1
+        else:
+            frees[num_frees] = flat
+            num_frees += 1
+    return num_hits, num_frees
+
+
+@njit
+def _collect(marks, begin, end, max_hits, max_cells):
+    hits = np.empty(max_hits, dtype=np.int64)
+    frees = np.empty(max_cells, dtype=np.int64)
+    num_hits, num_frees = _collect_into(marks, begin, end, hits, 0, frees, 0)
     return hits[:num_hits], frees[:num_frees]

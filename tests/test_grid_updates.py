@@ -319,3 +319,19 @@ def test_many_scans_into_one_grid_equal_the_reference_scan_by_scan():
         occupancy.integrate_points(points, sensor, max_range=max_range, every_ray=True)
         np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"], err_msg=f"scan {scan}")
         np.testing.assert_array_equal(occupancy.observed, expected["observed"], err_msg=f"scan {scan}")
+
+
+@pytest.mark.parametrize("rays", [1, 3, 400])
+def test_sparse_and_dense_scans_of_a_large_grid_equal_the_reference(rays):
+    """A few short rays in a large grid take the sparse path (flagged chunks), many long rays the dense one."""
+    from integration_reference import reference_integrate_points
+
+    rng = np.random.default_rng(rays)
+    occupancy = OccupancyGrid(VoxelGrid((64, 48, 40), 0.05), prior=0.35)
+    for _ in range(4):
+        sensor = rng.uniform([0.2, 0.2, 0.2], [3.0, 2.2, 1.8])
+        points = sensor + rng.normal(scale=0.08 if rays < 10 else 0.6, size=(rays, 3))
+        expected = reference_integrate_points(occupancy, points, sensor)
+        occupancy.integrate_points(points, sensor, every_ray=True)
+        np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"])
+        np.testing.assert_array_equal(occupancy.observed, expected["observed"])
