@@ -272,6 +272,15 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks):
             dirty[flat >> CHUNK_BITS] = 1
 
 
+@njit
+def _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks):
+    """:func:`_cast_ray` for each listed ray (a function of its own: numba compiles the loop better so)."""
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty, flag_chunks)
+
+
 def dirty_flags(num_cells: int) -> np.ndarray:
     """A zeroed dirty-flag array for :func:`mark_scan` (one byte per chunk, a whole number of 8-byte words)."""
     chunks = (num_cells + (1 << CHUNK_BITS) - 1) >> CHUNK_BITS
@@ -315,9 +324,7 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
         r = rays[position]
         visits += min(abs(ends[r, 0] - ox) + abs(ends[r, 1] - oy) + abs(ends[r, 2] - oz) + 1.0, nx + ny + nz)
     flag_chunks = not (end - begin <= _DENSE_SLAB * (visits + ends.shape[0]))
-    for position in range(rays.shape[0]):
-        r = rays[position]
-        _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty, flag_chunks)
+    _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks)
     for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
