@@ -10,8 +10,8 @@ posterior needs only
 * the grid's fusion probabilities p_j (swept cells at ``swept_occupancy``),
   which depend on the grid alone: :func:`grid_fusion_probabilities` computes
   them once per grid state and shares them between every posterior of that
-  state (the grid's state arrays are read-only and replaced on every update,
-  so the identity of the arrays names the state).
+  state (:attr:`OccupancyGrid.state_id` names the state: updates may write the
+  arrays in place, so their identity does not).
 
 The dense occupancy is then a copy of the grid's probabilities with the covered
 cells overwritten (:func:`sparse_occupancy`): per query, O(covered cells) of
@@ -22,7 +22,6 @@ of every cell and three temporaries (32 bytes per cell).
 from __future__ import annotations
 
 import threading
-import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,30 +35,24 @@ _cache_lock = threading.Lock()
 
 
 def _state_key(occupancy: OccupancyGrid) -> tuple:
-    return (weakref.ref(occupancy.log_odds), weakref.ref(occupancy.swept), float(occupancy.swept_occupancy))
-
-
-def _same_state(key: tuple, occupancy: OccupancyGrid) -> bool:
-    return (key[0]() is occupancy.log_odds and key[1]() is occupancy.swept
-            and key[2] == float(occupancy.swept_occupancy))
+    return (occupancy.state_id, float(occupancy.swept_occupancy))
 
 
 def grid_fusion_probabilities(occupancy: OccupancyGrid) -> np.ndarray:
     """``occupancy.fusion_probabilities()``, read-only, computed once per grid state.
 
-    The value is kept (for the last ``_CACHE_SIZE`` grid states, while their
-    arrays live) and returned again for any grid or snapshot that holds the
-    same state arrays.
+    The value is kept for the last ``_CACHE_SIZE`` grid states and returned
+    again for any grid or snapshot in the same state (the same ``state_id``).
     """
+    key = _state_key(occupancy)
     with _cache_lock:
-        _cache[:] = [entry for entry in _cache if entry[0][0]() is not None and entry[0][1]() is not None]
-        for key, values in _cache:
-            if _same_state(key, occupancy):
+        for cached_key, values in _cache:
+            if cached_key == key:
                 return values
     values = occupancy.fusion_probabilities()
     values.setflags(write=False)
     with _cache_lock:
-        _cache.insert(0, (_state_key(occupancy), values))
+        _cache.insert(0, (key, values))
         del _cache[_CACHE_SIZE:]
     return values
 

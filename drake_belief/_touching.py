@@ -18,13 +18,13 @@ one single-threaded compiled loop, and memory is |shared| · H_b / 8 bytes.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from drake_belief._jit import njit
 from drake_belief.belief import ObjectBelief
 
 
-@numba.njit(cache=True)
+@njit
 def _overlap_bitsets(offsets_a, positions_a, offsets_b, positions_b, shared_count, count_b):  # pragma: no cover
     words = (count_b + 63) // 64
     cell_bits = np.zeros((shared_count, words), dtype=np.uint64)

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from drake_belief._jit import njit
 
 TOLERANCE = 1e-9  # the tolerance of drake_belief.footprints
 
 
-@numba.njit(cache=True)
+@njit
 def _axis_range(centre, radius, origin, resolution, count):
     """[begin, end) of the cells whose centres may lie in [centre - radius, centre + radius] on one axis.
 
@@ -32,7 +33,7 @@ def _axis_range(centre, radius, origin, resolution, count):
     return int(begin), int(end)
 
 
-@numba.njit(cache=True)
+@njit
 def _grow(indices, size, need):
     capacity = indices.shape[0]
     if need <= capacity:
@@ -44,7 +45,7 @@ def _grow(indices, size, need):
     return grown
 
 
-@numba.njit(cache=True)
+@njit
 def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
     """Sorted flat cells of one box at each of N poses.
 
@@ -133,7 +134,7 @@ def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
     return indices[:size], offsets
 
 
-@numba.njit(cache=True)
+@njit
 def merge_footprints_kernel(indices_a, offsets_a, indices_b, offsets_b):
     """Per pose n, the sorted union without duplicates of two footprint sets' n-th footprints."""
     count = offsets_a.shape[0] - 1

@@ -100,3 +100,17 @@ def test_objects_far_apart_on_a_large_grid():
     assert cells[-1] - cells[0] > 4 * cells.shape[0]
     assert np.array_equal(s, posterior.object_cell_probability().reshape(-1)[cells])
     assert np.array_equal(sparse_occupancy(occupancy, cells, s), posterior.occupancy)
+
+
+def test_an_in_place_update_is_a_new_state():
+    """Copy-on-write updates keep the arrays' identity; the cached probabilities must not survive them."""
+    occupancy = OccupancyGrid(VoxelGrid((6, 5, 4), 0.1), prior=0.3)
+    before = grid_fusion_probabilities(occupancy)
+    state = occupancy.state_id
+    occupancy.integrate_points(np.array([[0.35, 0.25, 0.15]]), (0.05, 0.05, 0.05))
+    assert occupancy.state_id != state
+    after = grid_fusion_probabilities(occupancy)
+    assert not np.array_equal(before, after)
+    assert np.array_equal(after, occupancy.fusion_probabilities())
+    snapshot = occupancy.copy()
+    assert snapshot.state_id == occupancy.state_id  # copies that share the state share the id
