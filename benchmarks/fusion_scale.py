@@ -344,13 +344,76 @@ def touching_pair(args, rng) -> None:
               f"same answer: {bool(np.array_equal(dense, sparse))}")
 
 
+TYPES = ((0.04, 0.04, 0.06), (0.06, 0.03, 0.04))  # two box types, 500 pose samples each
+
+
+def table_objects(rng: np.random.Generator, samples: int = 500) -> tuple[OccupancyGrid, list[ObjectBelief]]:
+    """Twenty objects on a 50 x 40 x 30-cell table grid (60,000 cells at 1 cm), some close enough to touch.
+
+    Five columns and four rows; in rows 0 and 2 two pairs stand 6 cm apart
+    (their pose samples overlap), elsewhere objects are 10 cm apart. Each
+    object has 2 types x ``samples`` poses (centre std 0.7 cm, yaw std 0.15
+    rad, resting on the table). The grid: the table slab seen occupied, noisy
+    evidence above it.
+    """
+    grid = VoxelGrid((50, 40, 30), RESOLUTION)
+    occupancy = OccupancyGrid(grid, prior=PRIOR)
+    probabilities = rng.uniform(0.15, 0.85, grid.shape)
+    probabilities[:, :, :5] = 0.97
+    probabilities[:, :, 15:] = 0.12
+    occupancy.set_probabilities(probabilities)
+    beliefs = []
+    for row in range(4):
+        xs = (0.05, 0.11, 0.25, 0.39, 0.45) if row % 2 == 0 else (0.05, 0.15, 0.25, 0.35, 0.45)
+        for x in xs:
+            parts, types = [], []
+            for t, size in enumerate(TYPES):
+                poses = np.tile(np.eye(4), (samples, 1, 1))
+                yaw = rng.normal(0.0, 0.15, samples)
+                c, s_ = np.cos(yaw), np.sin(yaw)
+                poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s_, s_, c
+                centre = np.array([x, 0.05 + 0.1 * row, 0.05 + size[2] / 2])
+                poses[:, :3, 3] = centre + rng.normal(0.0, [0.007, 0.007, 0.001], (samples, 3))
+                parts.append(boxes_footprints(grid, [size], [np.eye(4)], poses))
+                types.append(np.full(samples, t))
+            indices = np.concatenate([parts[0][0], parts[1][0]])
+            offsets = np.concatenate([parts[0][1], parts[1][1][1:] + parts[0][1][-1]])
+            beliefs.append(ObjectBelief.from_flat(indices, offsets, np.full(2 * samples, 0.5 / samples),
+                                                  name=f"object{len(beliefs)}", types=np.concatenate(types)))
+    return occupancy, beliefs
+
+
+def twenty_objects(args, rng) -> None:
+    """One fusion query of twenty table-top objects (2 types x 500 samples each), cell posterior included."""
+    occupancy, beliefs = table_objects(rng)
+    entries = sum(b.footprint_indices.shape[0] for b in beliefs)
+
+    def query():
+        posterior = fuse(beliefs, occupancy, rng=0)
+        posterior.occupancy  # noqa: B018 (the property computes it)
+        return posterior
+
+    query()  # compiles the kernels (cached on disk) and each belief's cell list (cached on the belief)
+    times, posterior = timed(query, max(args.repetitions, 5))
+    fuse_times, _ = timed(lambda: fuse(beliefs, occupancy, rng=0), max(args.repetitions, 5))
+    sizes = sorted((len(g) for g in posterior.groups), reverse=True)
+    print(f"Twenty objects, {occupancy.grid.num_cells:,}-cell table grid, 2 types x 500 samples each "
+          f"({entries:,} footprint entries); groups by size {sizes}, sampled {posterior.sampled_groups}, "
+          f"ESS {({k: round(v) for k, v in posterior.effective_sample_size().items()})}:")
+    print(f"  fuse                       {describe(fuse_times)}")
+    print(f"  fuse + Posterior.occupancy {describe(times)}")
+    median = float(np.median(times))
+    goal("twenty objects under 50 ms", median < 0.050,
+         f"median {1e3 * median:.1f} ms; was 125 ms (BLAS, 1 thread) / 340 ms (2 threads) on this machine")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repetitions", type=int, default=3)
     parser.add_argument("--workers", type=int, default=1, help="scipy.fft worker threads")
     parser.add_argument("--subset", type=int, default=20_000, help="hypotheses the direct side is timed on")
     parser.add_argument("--zero-fraction", type=float, default=0.0, help="fraction of cells at p_j = 0")
-    parser.add_argument("--only", choices=["dense", "large", "cells", "touching"], default=None)
+    parser.add_argument("--only", choices=["dense", "large", "cells", "touching", "twenty"], default=None)
     args = parser.parse_args()
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"cores: {os.cpu_count()} ({affinity} usable), load average {os.getloadavg()[0]:.1f}; "
@@ -365,6 +428,8 @@ def main() -> None:
         train_posterior_occupancy(args, rng)
     if args.only in (None, "touching"):
         touching_pair(args, rng)
+    if args.only in (None, "twenty"):
+        twenty_objects(args, rng)
 
 
 if __name__ == "__main__":

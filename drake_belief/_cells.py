@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from drake_belief._jit import njit
 from drake_belief.grid import OccupancyGrid
 
 # Grid states whose fusion probabilities are kept (a posterior of the current state and one of the previous).
@@ -57,6 +58,15 @@ def grid_fusion_probabilities(occupancy: OccupancyGrid) -> np.ndarray:
     return values
 
 
+@njit
+def _add_footprint_sums(indices, offsets, probabilities, sums, low):  # pragma: no cover (compiled)
+    """sums[j - low] += P(h) for every entry j of every hypothesis h, in entry order."""
+    for h in range(offsets.shape[0] - 1):
+        p = probabilities[h]
+        for e in range(offsets[h], offsets[h + 1]):
+            sums[indices[e] - low] += p
+
+
 def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
     """The cells that some footprint covers, and s_j there.
 
@@ -77,18 +87,20 @@ def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
     cells = cell_sets[0] if len(cell_sets) == 1 else np.unique(np.concatenate(cell_sets))
     if cells.shape[0] == 0:
         return cells, np.zeros(0)
-    if len(posteriors) == 1:
-        indices = posteriors[0].belief.footprint_indices
-        weights = np.repeat(posteriors[0].probabilities, posteriors[0].belief.footprint_sizes)
+    entries = sum(p.belief.footprint_indices.shape[0] for p in posteriors)
+    low, span = int(cells[0]), int(cells[-1]) - int(cells[0]) + 1
+    if span <= max(4 * entries, 1 << 16):
+        # The covered cells span a compact range of flat indices (one object, or a few close together):
+        # one compiled pass over the entries into that range, then the covered cells picked out,
+        # O(entries + span), no per-entry temporaries.
+        dense = np.zeros(span)
+        for p in posteriors:
+            _add_footprint_sums(p.belief.footprint_indices, p.belief.footprint_offsets,
+                                np.asarray(p.probabilities, dtype=np.float64), dense, low)
+        sums = dense[cells - low]
     else:
         indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
         weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
-    low, span = int(cells[0]), int(cells[-1]) - int(cells[0]) + 1
-    if span <= max(4 * indices.shape[0], 1 << 16):
-        # The covered cells span a compact range of flat indices (one object, or a few close together):
-        # a bincount over that range, then the covered cells picked out, is O(entries + span).
-        sums = np.bincount(indices - low, weights=weights, minlength=span)[cells - low]
-    else:
         sums = np.bincount(np.searchsorted(cells, indices), weights=weights, minlength=cells.shape[0])
     return cells, np.minimum(sums, 1.0)
 

@@ -64,3 +64,33 @@ def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num
         for e in range(offsets[h], offsets[h + 1]):
             sums[t, indices[e]] += p
     return sums
+
+
+@njit
+def pair_marginals_kernel(overlaps, p_a, p_b):  # pragma: no cover (compiled)
+    """Marginals of the pair joint P(h_a, h_b) ∝ p_a[h_a] p_b[h_b] [no shared cell] (Eqn 14 for two objects).
+
+    One pass over the (H_a, H_b) bool overlap matrix, no (H_a, H_b) float
+    array: ``m_a[h] = p_a[h] sum_{k: no overlap} p_b[k]``, ``m_b`` likewise
+    (sums over the compatible states, so nothing cancels), and the surviving
+    mass ``Z = sum_h m_a[h]``.
+
+    Returns:
+        ``(m_a, m_b, Z)``: unnormalised marginals and their common total.
+    """
+    count_a, count_b = overlaps.shape
+    m_a = np.empty(count_a, dtype=np.float64)
+    free_b = np.zeros(count_b, dtype=np.float64)
+    for h in range(count_a):
+        pa = p_a[h]
+        if pa == 0.0:
+            m_a[h] = 0.0
+            continue
+        free = 0.0
+        for k in range(count_b):
+            if not overlaps[h, k]:
+                free += p_b[k]
+                free_b[k] += pa
+        m_a[h] = pa * free
+    m_b = p_b * free_b
+    return m_a, m_b, m_a.sum()

@@ -53,9 +53,28 @@ def _overlap_bitsets(offsets_a, positions_a, offsets_b, positions_b, shared_coun
     return result
 
 
+@njit
+def _positions_from_lookup(indices, lookup, low):  # pragma: no cover (compiled)
+    span = lookup.shape[0]
+    positions = np.empty(indices.shape[0], dtype=np.int64)
+    for e in range(indices.shape[0]):
+        offset = indices[e] - low
+        positions[e] = lookup[offset] if 0 <= offset < span else -1
+    return positions
+
+
 def _shared_positions(belief: ObjectBelief, shared: np.ndarray) -> np.ndarray:
-    """For each footprint entry, its index in ``shared``, or -1 where the cell is not shared."""
+    """For each footprint entry, its index in ``shared``, or -1 where the cell is not shared.
+
+    A lookup table over the flat-index span of the shared cells when that span
+    is compact (one pass over the entries), a binary search otherwise.
+    """
     indices = belief.footprint_indices
+    low, span = int(shared[0]), int(shared[-1]) - int(shared[0]) + 1
+    if span <= max(4 * indices.shape[0], 1 << 16):
+        lookup = np.full(span, -1, dtype=np.int64)
+        lookup[shared - low] = np.arange(shared.shape[0])
+        return _positions_from_lookup(indices, lookup, low)
     position = np.minimum(np.searchsorted(shared, indices), shared.shape[0] - 1)
     return np.where(shared[position] == indices, position, -1).astype(np.int64)
 

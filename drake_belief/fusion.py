@@ -24,7 +24,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from drake_belief._fusion_kernels import hypothesis_scores_kernel, type_cell_sums_kernel
+from drake_belief import _cells
+from drake_belief._fusion_kernels import hypothesis_scores_kernel, pair_marginals_kernel, type_cell_sums_kernel
+from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
@@ -112,20 +114,13 @@ def _groups_of_touching_objects(beliefs: Sequence[ObjectBelief]) -> list[tuple[i
 
 
 def footprint_overlaps(belief_a: ObjectBelief, belief_b: ObjectBelief) -> np.ndarray:
-    """Bool (H_a, H_b): do hypothesis h_a of one object and h_b of the other share a cell."""
-    shared = np.intersect1d(belief_a.cells(), belief_b.cells(), assume_unique=True)
-    if shared.size == 0:
-        return np.zeros((belief_a.num_hypotheses, belief_b.num_hypotheses), dtype=bool)
+    """Bool (H_a, H_b): do hypothesis h_a of one object and h_b of the other share a cell.
 
-    def incidence(belief: ObjectBelief) -> np.ndarray:
-        position = np.searchsorted(shared, belief.footprint_indices)
-        position = np.minimum(position, shared.shape[0] - 1)
-        in_shared = shared[position] == belief.footprint_indices
-        matrix = np.zeros((belief.num_hypotheses, shared.shape[0]), dtype=np.float32)
-        matrix[belief.hypothesis_of_entry()[in_shared], position[in_shared]] = 1.0
-        return matrix
-
-    return (incidence(belief_a) @ incidence(belief_b).T) > 0.5
+    From the sorted cell lists of both objects and bitsets of the hypotheses
+    covering each shared cell (:func:`drake_belief._touching.footprint_overlaps_sparse`):
+    single-threaded compiled code, no incidence matrices and no BLAS product.
+    """
+    return footprint_overlaps_sparse(belief_a, belief_b)
 
 
 class ObjectPosterior:
@@ -157,13 +152,51 @@ class ObjectPosterior:
 
 
 class _Group:
-    """One connected group of objects, fused jointly."""
+    """One connected group of objects, fused jointly.
+
+    Attributes:
+        members: the object indices of the group.
+        joint: the exact joint over the members (an array of their hypothesis
+            counts), or None for a group of one or a sampled group. A pair's
+            joint is built from its marginals' ingredients when first read.
+        samples: (N, len(members)) joint samples of a sampled group, else None.
+        sample_weights: (N,) normalised importance weights of those samples.
+        num_proposed: how many joint states were proposed to get them.
+    """
 
     def __init__(self, members: tuple[int, ...]):
         self.members = members
-        self.joint: np.ndarray | None = None  # dense joint over members (exact)
-        self.samples: np.ndarray | None = None  # (N, len(members)) accepted joint samples
+        self._joint: np.ndarray | None = None
+        self._pair: tuple | None = None  # (p_a, p_b, overlaps, total): a pair's joint, unbuilt
+        self.samples: np.ndarray | None = None
+        self.sample_weights: np.ndarray | None = None
         self.num_proposed = 0
+
+    @property
+    def joint(self) -> np.ndarray | None:
+        if self._joint is None and self._pair is not None:
+            p_a, p_b, overlaps, total = self._pair
+            joint = np.outer(p_a, p_b)
+            joint[overlaps] = 0.0
+            joint /= total
+            joint.setflags(write=False)
+            self._joint, self._pair = joint, None
+        return self._joint
+
+    @joint.setter
+    def joint(self, value: np.ndarray | None) -> None:
+        self._joint, self._pair = value, None
+
+    def effective_sample_size(self) -> float:
+        """Kish's effective sample size (sum w)^2 / sum w^2 over every proposed joint state.
+
+        Rejected proposals have weight 0 and accepted ones equal weights, so
+        this is the number of accepted samples.
+        """
+        if self.samples is None:
+            raise ValueError(f"group {self.members} is not sampled")
+        weights = self.sample_weights
+        return float(weights.sum() ** 2 / np.dot(weights, weights))
 
 
 class Posterior:
@@ -202,6 +235,7 @@ class Posterior:
         self._type_sums: dict[int, np.ndarray] = {}
         self._overlaps: dict[int, np.ndarray] = {}
         self._object_cells: np.ndarray | None = None
+        self._sparse: tuple[np.ndarray, np.ndarray] | None = None
         self._cell_probabilities: np.ndarray | None = None
         self._evidence_probabilities: np.ndarray | None = None
         self._grid_probabilities: np.ndarray | None = None
@@ -236,9 +270,7 @@ class Posterior:
     def grid_probabilities(self) -> np.ndarray:
         """The grid's own p_j (:meth:`OccupancyGrid.fusion_probabilities`, swept cells included), read-only."""
         if self._grid_probabilities is None:
-            values = self._original.fusion_probabilities()
-            values.setflags(write=False)
-            self._grid_probabilities = values
+            self._grid_probabilities = _cells.grid_fusion_probabilities(self._original)  # shared per grid state
         return self._grid_probabilities
 
     def evidence_probabilities(self) -> np.ndarray:
@@ -247,10 +279,17 @@ class Posterior:
             if self._snapshot is self._original or not self._robot_cells.any():
                 values = self.grid_probabilities()
             else:
-                values = self._snapshot.fusion_probabilities()
-                values.setflags(write=False)
+                values = _cells.grid_fusion_probabilities(self._snapshot)
             self._evidence_probabilities = values
         return self._evidence_probabilities
+
+    def effective_sample_size(self) -> dict[tuple[int, ...], float]:
+        """Kish's effective sample size, (sum w)^2 / sum w^2, of each sampled group's weighted joint samples.
+
+        The estimate of a sampled group's marginals has a standard error of
+        about sqrt(P (1 - P) / ESS) per probability P.
+        """
+        return {g.members: g.effective_sample_size() for g in self._groups if g.samples is not None}
 
     def sampling_acceptance(self) -> dict[tuple[int, ...], tuple[int, int]]:
         """(accepted, proposed) joint samples of each sampled group: how much the estimate rests on."""
@@ -283,8 +322,8 @@ class Posterior:
             pair = group.joint.sum(axis=other_axes)
             return pair if a < b else pair.T
         counts = np.zeros((p_i.shape[0], p_k.shape[0]))
-        np.add.at(counts, (group.samples[:, a], group.samples[:, b]), 1.0)
-        return counts / group.samples.shape[0]
+        np.add.at(counts, (group.samples[:, a], group.samples[:, b]), group.sample_weights)
+        return counts / counts.sum()
 
     def _raw_type_sums(self, i: int) -> np.ndarray:
         """(T, num_cells) unclipped sum of P(h) over object i's hypotheses of type t covering each cell."""
@@ -324,27 +363,53 @@ class Posterior:
             self._overlaps[i] = values
         return self._overlaps[i]
 
+    def _near_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sorted flat cells some footprint covers, and s_j there (:func:`._cells.sparse_object_cells`)."""
+        if self._sparse is None:
+            cells, s = _cells.sparse_object_cells(self.objects)
+            cells.setflags(write=False)
+            s.setflags(write=False)
+            self._sparse = (cells, s)
+        return self._sparse
+
     def object_cell_probability(self) -> np.ndarray:
         """s_j = sum_i P(m_j = object i | z, w), array of ``grid.shape``."""
         if self._object_cells is None:
             # The overlaps of different objects are exclusive, so the sum is a probability (up to rounding).
-            total = np.zeros(self._grid.num_cells)
-            for i in range(len(self.objects)):
-                total += self._raw_type_sums(i).sum(axis=0)
-            values = np.minimum(total, 1.0).reshape(self.grid.shape)
+            cells, s = self._near_objects()
+            values = np.zeros(self._grid.num_cells)
+            values[cells] = s
+            values = values.reshape(self.grid.shape)
             values.setflags(write=False)
             self._object_cells = values
         return self._object_cells
+
+    def occupancy_near_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """The cell posterior only where it differs from the grid's own: ``(cells, values)``.
+
+        Every cell outside some footprint has s_j = 0, so its posterior is the
+        grid's p_j (:meth:`evidence_probabilities`); this returns the sorted flat
+        indices of the covered cells (int64) and s_j + p_j (1 - s_j) there
+        (Eqns 6 and 10), in O(covered cells) time and memory, nothing per grid
+        cell. Both arrays are read-only.
+        """
+        cells, s = self._near_objects()
+        values = _cells.occupancy_near_objects(self._snapshot, cells, s)
+        values.setflags(write=False)
+        return cells, values
 
     @property
     def occupancy(self) -> np.ndarray:
         """P(m_j occupied | z, w) = s_j + p_j (1 - s_j) (Eqns 6 and 10), array of ``grid.shape``.
 
         p_j is :meth:`evidence_probabilities`: the robot's cells hold no object.
+        Computed as a copy of the grid's probabilities (shared by every
+        posterior of one grid state) with the covered cells overwritten; see
+        :meth:`occupancy_near_objects` for the covered cells alone.
         """
         if self._cell_probabilities is None:
-            s = self.object_cell_probability()
-            values = s + self.evidence_probabilities() * (1.0 - s)
+            cells, s = self._near_objects()
+            values = _cells.sparse_occupancy(self._snapshot, cells, s)
             values.setflags(write=False)
             self._cell_probabilities = values
         return self._cell_probabilities
@@ -463,7 +528,10 @@ def _fuse_groups(belief_list, scores, max_joint, sample_count, generator):
             for a in range(len(members))
             for b in range(a + 1, len(members))
         }
-        if float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint:
+        enumerable = float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint
+        if enumerable and len(members) == 2 and _fuse_pair(group, members, alone, pair_overlaps[0, 1], marginals):
+            continue
+        if enumerable:
             _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals)
         else:
             _sample_group(group, members, [alone[i] for i in members], pair_overlaps, names, marginals,
@@ -476,6 +544,24 @@ def _positive_count(value, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise InvalidParameterError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
+
+
+def _fuse_pair(group, members, alone, overlaps, marginals) -> bool:
+    """Exact fusion of two touching objects from their lone posteriors (False: fall back to log space).
+
+    P(h_a, h_b | z, w) ∝ P_a(h_a) P_b(h_b) [J(h_a) ∩ J(h_b) empty], with P_a, P_b
+    each object fused alone (Eqn 14: the cell factors of the two footprints
+    multiply once the footprints are disjoint). The marginals come from one
+    pass over the overlap matrix; the joint is built only if read.
+    """
+    p_a, p_b = alone[members[0]], alone[members[1]]
+    m_a, m_b, total = pair_marginals_kernel(overlaps, p_a, p_b)
+    if not total > 1e-200:  # (almost) every state ruled out: the log-space path decides, without underflow
+        return False
+    marginals[members[0]] = m_a / total
+    marginals[members[1]] = m_b / total
+    group._pair = (p_a, p_b, overlaps, total)
+    return True
 
 
 def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals):
@@ -513,7 +599,12 @@ def _sample_group(group, members, proposals, pair_overlaps, names, marginals, co
             list(members), [names[i] for i in members],
             f"none of {count} sampled joint states is free of overlapping objects",
         )
+    # Importance weights: target / proposal ∝ [no two footprints share a cell], so the accepted
+    # samples weigh the same and the rejected ones nothing (kept out of ``samples``).
     group.samples = samples[valid]
+    accepted = group.samples.shape[0]
+    group.sample_weights = np.full(accepted, 1.0 / accepted)
     group.num_proposed = count
     for a, i in enumerate(members):
-        marginals[i] = np.bincount(group.samples[:, a], minlength=proposals[a].shape[0]) / group.samples.shape[0]
+        marginals[i] = np.bincount(group.samples[:, a], weights=group.sample_weights,
+                                   minlength=proposals[a].shape[0])

@@ -1,4 +1,4 @@
-"""Sparse cell posteriors (drake_belief._cells) against today's dense Posterior.occupancy."""
+"""Sparse cell posteriors (drake_belief._cells, which Posterior.occupancy uses) against the dense formulas."""
 
 from __future__ import annotations
 
@@ -12,6 +12,16 @@ from drake_belief._cells import (
     sparse_object_cells,
     sparse_occupancy,
 )
+
+
+def dense_reference(posterior, occupancy):
+    """s_j and P(m_j occupied) of every cell, as Posterior computed them before: per-object type sums, dense."""
+    total = np.zeros(occupancy.grid.num_cells)
+    for i in range(len(posterior.objects)):
+        total += posterior._raw_type_sums(i).sum(axis=0)
+    s = np.minimum(total, 1.0)
+    p = occupancy.fusion_probabilities().reshape(-1)
+    return s, (s + p * (1.0 - s)).reshape(occupancy.grid.shape)
 
 
 def random_scene(seed, objects):
@@ -39,9 +49,14 @@ def random_scene(seed, objects):
 
 
 @pytest.mark.parametrize(("seed", "objects"), [(0, 1), (1, 1), (2, 2), (3, 3), (4, 2)])
-def test_sparse_occupancy_is_todays_posterior_occupancy_bit_for_bit(seed, objects):
+def test_sparse_occupancy_is_the_dense_formula(seed, objects):
     occupancy, beliefs = random_scene(seed, objects)
     posterior = fuse(beliefs, occupancy, rng=0)
+    reference_s, reference = dense_reference(posterior, occupancy)
+    np.testing.assert_allclose(posterior.object_cell_probability().reshape(-1), reference_s, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(posterior.occupancy, reference, rtol=1e-12, atol=0)
+    near_cells, near_values = posterior.occupancy_near_objects()
+    assert not near_values.flags.writeable
     cells, s = sparse_object_cells(posterior.objects)
     assert np.all(np.diff(cells) > 0)
     expected_cells = np.unique(np.concatenate([b.footprint_indices for b in beliefs]))
@@ -55,6 +70,10 @@ def test_sparse_occupancy_is_todays_posterior_occupancy_bit_for_bit(seed, object
     assert values.shape == occupancy.grid.shape
     assert np.array_equal(values, posterior.occupancy)
     assert np.array_equal(occupancy_near_objects(occupancy, cells, s), posterior.occupancy.reshape(-1)[cells])
+    assert np.array_equal(near_cells, cells)
+    assert np.array_equal(near_values, posterior.occupancy.reshape(-1)[cells])
+    assert np.array_equal(posterior.occupancy.reshape(-1)[elsewhere],
+                          posterior.evidence_probabilities().reshape(-1)[elsewhere])
 
 
 def test_no_objects_gives_the_grid_itself():

@@ -168,3 +168,53 @@ def test_bad_fusion_parameters_are_named(name, value):
     grid = VoxelGrid((4, 1, 1), 1.0)
     with pytest.raises(InvalidParameterError, match=f"{name}.*{value!r}"):
         fuse([ObjectBelief([np.array([0])], [1.0])], OccupancyGrid(grid), **{name: value})
+
+
+def test_sampled_three_object_group_matches_enumeration_within_tolerance():
+    """A triple sampled (20,000 proposals, seed 5) against its exact enumeration: within 0.02 per probability.
+
+    The tolerance is about 4 standard errors sqrt(P (1 - P) / ESS) at P = 0.5
+    for the effective sample size reached here (it is asserted too).
+    """
+    grid = VoxelGrid((9, 1, 1), 1.0)
+    occupancy = OccupancyGrid(grid, prior=0.35)
+    rng = np.random.default_rng(4)
+    occupancy.set_probabilities(rng.uniform(0.1, 0.9, grid.shape))
+    beliefs = [ObjectBelief([segment_footprint(grid, s, 2) for s in range(8)], rng.random(8) + 0.1, name=f"o{k}")
+               for k in range(3)]
+    exact = fuse(beliefs, occupancy)
+    assert exact.groups == [(0, 1, 2)] and exact.sampled_groups == []
+    sampled = fuse(beliefs, occupancy, max_joint_hypotheses=100, num_joint_samples=20_000, rng=5)
+    assert sampled.sampled_groups == [(0, 1, 2)]
+    ess = sampled.effective_sample_size()[(0, 1, 2)]
+    accepted, proposed = sampled.sampling_acceptance()[(0, 1, 2)]
+    assert proposed == 20_000 and ess == pytest.approx(accepted)  # equal weights: ESS = accepted samples
+    assert ess > 2_500
+    group = [g for g in sampled._groups if g.samples is not None][0]
+    assert group.sample_weights.shape == (accepted,) and group.sample_weights.sum() == pytest.approx(1.0)
+    for i in range(3):
+        np.testing.assert_allclose(sampled.objects[i].probabilities, exact.objects[i].probabilities, atol=0.02)
+    np.testing.assert_allclose(sampled.joint(0, 2), exact.joint(0, 2), atol=0.02)
+    np.testing.assert_allclose(sampled.occupancy, exact.occupancy, atol=0.02)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pair_marginals_equal_the_log_space_enumeration(seed):
+    """Two touching objects: the one-pass pair kernel against the general joint enumeration in log space."""
+    from drake_belief import fusion
+
+    rng = np.random.default_rng(seed)
+    grid, occupancy, beliefs = random_world(rng, 12, 2)
+    posterior = fuse(beliefs, occupancy)
+    if posterior.groups != [(0, 1)]:
+        pytest.skip("the objects do not touch in this world")
+    scores = [fusion.hypothesis_log_scores(b, occupancy) for b in beliefs]
+    with np.errstate(divide="ignore"):
+        log_weights = [np.log(b.probabilities) + s for b, s in zip(beliefs, scores)]
+    group, marginals = fusion._Group((0, 1)), [None, None]
+    overlaps = {(0, 1): fusion.footprint_overlaps(*beliefs)}
+    fusion._enumerate_group(group, (0, 1), [b.num_hypotheses for b in beliefs], log_weights, overlaps,
+                            ["a", "b"], marginals)
+    for i in range(2):
+        np.testing.assert_allclose(posterior.objects[i].probabilities, marginals[i], rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(posterior.joint(0, 1), group.joint, rtol=1e-12, atol=1e-300)

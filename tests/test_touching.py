@@ -52,3 +52,13 @@ def test_one_shared_cell_marks_exactly_the_pairs_that_cover_it():
     b = ObjectBelief([[5], [6, 7], [8]], [1, 1, 1])
     expected = np.array([[True, False, False], [False, False, False], [True, True, False]])
     assert np.array_equal(footprint_overlaps_sparse(a, b), expected)
+
+
+def test_shared_cells_far_apart_in_flat_index_use_the_search_and_agree():
+    """Shared cells spread over a wide flat-index span (a binary search instead of the lookup table)."""
+    a = ObjectBelief([[0, 1], [200_000], [7]], [1, 1, 1])
+    b = ObjectBelief([[1], [200_000, 200_001], [5], [0, 199_999]], [1, 1, 1, 1])
+    expected = naive_overlaps(a, b)
+    assert expected.any()
+    assert np.array_equal(footprint_overlaps_sparse(a, b), expected)
+    assert np.array_equal(footprint_overlaps_sparse(b, a), expected.T)
