@@ -60,12 +60,7 @@ from drake_belief import (
     fuse_dense,
     gaussian_pose_prior,
 )
-from drake_belief._cells import (
-    grid_fusion_probabilities,
-    occupancy_near_objects,
-    sparse_object_cells,
-    sparse_occupancy,
-)
+from drake_belief._cells import grid_fusion_probabilities
 from drake_belief.footprints import boxes_footprints
 
 RESOLUTION = 0.01
@@ -268,53 +263,64 @@ def train_posterior_occupancy(args, rng) -> None:
     train = ObjectBelief.from_flat(indices, offsets, np.full(2 * samples, 1.0 / (2 * samples)), name="train")
     train.cells()  # cached on the belief
 
-    today, peak_today = [], []
-    for _ in range(args.repetitions):
-        posterior = fuse([train], occupancy)
+    def measure(function):
         tracemalloc.start()
         start = time.perf_counter()
-        posterior.occupancy  # noqa: B018 (the property computes it)
-        today.append(time.perf_counter() - start)
-        peak_today.append(tracemalloc.get_traced_memory()[1])
+        result = function()
+        elapsed = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    posterior = fuse([train], occupancy)
-    reference = posterior.occupancy
+        return result, elapsed, peak
 
-    cold, warm, sparse_only, peak_cold, peak_warm = [], [], [], [], []
+    def before(posterior):
+        """Posterior.occupancy as it was computed before: per-object type sums over every cell, dense arithmetic."""
+        total = np.zeros(grid.num_cells)
+        for i in range(len(posterior.objects)):
+            total += posterior._raw_type_sums(i).sum(axis=0)
+        s = np.minimum(total, 1.0).reshape(grid.shape)
+        return s + occupancy.fusion_probabilities() * (1.0 - s)
+
+    old, peak_old, cold, warm, near, peak_cold, peak_warm, peak_near = ([] for _ in range(8))
     for _ in range(args.repetitions):
         occupancy.set_log_odds(log_odds)  # a new grid state (the same values): nothing cached for it
         posterior = fuse([train], occupancy)
-        for times, peaks in ((cold, peak_cold), (warm, peak_warm)):
-            tracemalloc.start()
-            start = time.perf_counter()
-            cells, s = sparse_object_cells(posterior.objects)
-            values = sparse_occupancy(occupancy, cells, s)
-            times.append(time.perf_counter() - start)
-            peaks.append(tracemalloc.get_traced_memory()[1])
-            tracemalloc.stop()
-        start = time.perf_counter()
-        near_cells, near_s = sparse_object_cells(posterior.objects)
-        near_values = occupancy_near_objects(occupancy, near_cells, near_s)
-        sparse_only.append(time.perf_counter() - start)
-    same = bool(np.array_equal(values, reference))
+        reference, elapsed, peak = measure(lambda: before(posterior))  # noqa: B023
+        old.append(elapsed)
+        peak_old.append(peak)
+        values, elapsed, peak = measure(lambda: posterior.occupancy)  # noqa: B023
+        cold.append(elapsed)
+        peak_cold.append(peak)
+        posterior = fuse([train], occupancy)  # a second posterior of the same grid state
+        values, elapsed, peak = measure(lambda: posterior.occupancy)  # noqa: B023
+        warm.append(elapsed)
+        peak_warm.append(peak)
+        posterior = fuse([train], occupancy)
+        (near_cells, near_values), elapsed, peak = measure(posterior.occupancy_near_objects)
+        near.append(elapsed)
+        peak_near.append(peak)
+    same = bool(np.allclose(values, reference, rtol=1e-12, atol=0))
     cached = grid_fusion_probabilities(occupancy)
     copy_times, _ = timed(lambda: np.array(cached), args.repetitions)
     print(f"Posterior.occupancy, {grid.num_cells:,}-cell grid, one train ({train.num_hypotheses} hypotheses, "
-          f"{train.footprint_indices.shape[0]:,} footprint cells, {cells.shape[0]:,} distinct cells):")
-    print(f"  today (dense)         {describe(np.array(today))}, peak {max(peak_today) / 1e6:.0f} MB "
-          f"({max(peak_today) / grid.num_cells:.1f} B/cell)")
-    print(f"  sparse, cold          {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
+          f"{train.footprint_indices.shape[0]:,} footprint cells, {near_cells.shape[0]:,} distinct cells):")
+    print(f"  before (dense type sums)        {describe(np.array(old))}, peak {max(peak_old) / 1e6:.0f} MB "
+          f"({max(peak_old) / grid.num_cells:.1f} B/cell)")
+    print(f"  Posterior.occupancy, cold       {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
           "(first posterior of a grid state: computes the grid's probabilities)")
-    print(f"  sparse, warm          {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
+    print(f"  Posterior.occupancy, warm       {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
           "(the grid's probabilities shared; one copy + the covered cells)")
-    print(f"  near objects only     {describe(np.array(sparse_only))} (the covered cells, s_j and the "
-          "posterior there: nothing per grid cell)")
-    same_near = bool(np.array_equal(near_values, reference.reshape(-1)[near_cells]))
-    print(f"  same values as today: dense {same}, near objects {same_near}")
+    print(f"  Posterior.occupancy_near_objects() {describe(np.array(near))}, peak {max(peak_near) / 1e3:.0f} kB "
+          "(the covered cells and the posterior there: nothing per grid cell)")
+    same_near = bool(np.allclose(near_values, reference.reshape(-1)[near_cells], rtol=1e-12, atol=0))
+    print(f"  same values as before (1e-12 relative): dense {same}, near objects {same_near}")
     print(f"  floor now: one copy of the grid's {cached.nbytes / 1e6:.0f} MB of probabilities {describe(copy_times)}")
+    print(f"  memory per cell: grid {7} B (float32 log-odds, observed, swept, a scan's work byte); a posterior "
+          "shares the grid's arrays (copy-on-write, 0 B), the grid's fusion probabilities 8 B (float64, shared "
+          "by every posterior of one grid state), 8 B for Posterior.occupancy once asked for, 8 B for "
+          "object_cell_probability() once asked for; near objects 16 B per covered cell")
     median = float(np.median(warm))
     goal("under 20 ms (warm, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
-    median = float(np.median(sparse_only))
+    median = float(np.median(near))
     goal("under 20 ms (near objects only)", median < 0.020, f"median {1e3 * median:.1f} ms")
     median = float(np.median(cold))
     goal("under 20 ms (cold, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
