@@ -34,6 +34,7 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 import scipy.fft
 
+from drake_belief._jit import njit
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import (
     InconsistentEvidenceError,
@@ -158,7 +159,8 @@ class DensePoseBelief:
             leave the grid; labels of the wrong length.
     """
 
-    __slots__ = ("_templates", "_prior", "_name", "_labels", "_extents", "_log_prior", "_spectra")
+    __slots__ = ("_templates", "_prior", "_name", "_labels", "_extents", "_log_prior", "_spectra", "_support",
+                 "_covered")
 
     def __init__(
         self,
@@ -223,6 +225,8 @@ class DensePoseBelief:
         self._extents = extents
         self._log_prior = None
         self._spectra: dict = {}
+        self._support = None
+        self._covered = None
 
     # -- access ----------------------------------------------------------------------------------------------
     @property
@@ -291,13 +295,71 @@ class DensePoseBelief:
                 f"dense belief{where} has prior over a grid of shape {self.grid_shape}, but the grid is {grid.shape}"
             )
 
-    def to_object_belief(self, min_probability: float = 0.0) -> ObjectBelief:
+    def support(self) -> np.ndarray:
+        """Flat indices into ``prior`` (C order of (k, a)) of the poses with prior above 0, read-only, cached.
+
+        :func:`drake_belief.fuse` numbers a dense object's hypotheses this way
+        wherever it needs them one by one (a group's joint or samples, the
+        planning queries): hypothesis h is the pose ``support()[h]``, the h-th
+        hypothesis of :meth:`to_object_belief`.
+        """
+        if self._support is None:
+            values = np.flatnonzero(self._prior.reshape(-1) > 0.0)
+            values.setflags(write=False)
+            self._support = values
+        return self._support
+
+    def covered_cells(self) -> np.ndarray:
+        """Sorted flat grid cells that some pose with prior above 0 covers (read-only, cached).
+
+        The prior's support dilated by each bin's template: the convolution of
+        the support's indicator with the template (by FFT, one worker),
+        thresholded at 0.5 (the exact sums are integers).
+        """
+        if self._covered is None:
+            indicator = (self._prior > 0.0).astype(np.float64)
+            counts = _dense_overlap(self, indicator, 1, clip=False)
+            values = np.flatnonzero(counts.reshape(-1) > 0.5)
+            values.setflags(write=False)
+            self._covered = values
+        return self._covered
+
+    def poses_meeting(self, cells: np.ndarray, values: np.ndarray | None = None) -> np.ndarray:
+        """For every pose (k, a): does its footprint hold one of ``cells``, or the sum of ``values`` over them.
+
+        Args:
+            cells: flat grid cell indices (unique).
+            values: optional float per cell; without it the result is bool.
+
+        Returns:
+            (K, nx, ny, nz): bool [a + T_k meets ``cells``] (the cell set
+            dilated by -T_k), or the float sum over t in T_k of values[a + t]
+            where a + t is in ``cells``. Exact (a compiled loop over
+            |cells| · |T_k| per bin, no FFT).
+        """
+        flat = np.asarray(cells, dtype=np.int64).reshape(-1)
+        ijk = np.stack(np.unravel_index(flat, self.grid_shape), axis=1).astype(np.int64)
+        weights = np.ones(flat.shape[0]) if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
+        out = np.zeros((self.num_orientations, *self.grid_shape))
+        for k in range(self.num_orientations):
+            _anchor_sums(ijk, weights, self.template_cells(k), out[k])
+        return out > 0.5 if values is None else out
+
+    def to_object_belief(self, min_probability: float = 0.0, hypotheses: np.ndarray | None = None) -> ObjectBelief:
         """The same belief as an explicit hypothesis list (the paper's direct form).
 
         One hypothesis per (k, a) with prior above ``min_probability``, labelled
         ``(k, i, j, l)``, in C order of (k, a). Its size is K · N · |T| cell
         indices: only for small grids (or with a threshold).
+
+        Args:
+            min_probability: poses with prior at most this are left out.
+            hypotheses: optional indices into :meth:`support`: only those poses
+                (in that order; ``min_probability`` is then ignored), with their
+                prior probabilities (not renormalised).
         """
+        if hypotheses is not None:
+            return self._subset_belief(np.asarray(hypotheses, dtype=np.int64).reshape(-1))
         keep = self._prior > min_probability
         labels, chunks, sizes = [], [], []
         shape = self.grid_shape
@@ -316,6 +378,27 @@ class DensePoseBelief:
         np.cumsum(sizes_array, out=offsets_array[1:])
         probabilities = self._prior[keep]
         return ObjectBelief.from_flat(np.concatenate(chunks), offsets_array, probabilities, labels=labels,
+                                      name=self._name)
+
+    def _subset_belief(self, hypotheses: np.ndarray) -> ObjectBelief:
+        poses = self.support()[hypotheses]
+        k, i, j, l_ = np.unravel_index(poses, self._prior.shape)
+        shape = self.grid_shape
+        sizes = np.array([int(self._templates[b].sum()) for b in range(self.num_orientations)], dtype=np.int64)
+        offsets = np.zeros(poses.shape[0] + 1, dtype=np.int64)
+        np.cumsum(sizes[k], out=offsets[1:])
+        indices = np.empty(offsets[-1], dtype=np.int64)
+        anchors = np.stack([i, j, l_], axis=1)
+        for b in range(self.num_orientations):
+            rows = np.flatnonzero(k == b)
+            if rows.shape[0] == 0:
+                continue
+            cells = anchors[rows][:, None, :] + self.template_cells(b)[None, :, :]
+            flat = np.sort(np.ravel_multi_index(cells.reshape(-1, 3).T, shape).reshape(rows.shape[0], -1), axis=1)
+            positions = offsets[rows][:, None] + np.arange(sizes[b])[None, :]
+            indices[positions.reshape(-1)] = flat.reshape(-1)
+        labels = [(int(a), int(b), int(c), int(d)) for a, b, c, d in zip(k, i, j, l_)]
+        return ObjectBelief.from_flat(indices, offsets, self._prior.reshape(-1)[poses], labels=labels,
                                       name=self._name)
 
     def __repr__(self) -> str:
@@ -557,6 +640,10 @@ class DenseObjectPosterior:
     def labels(self) -> tuple:
         return self.belief.labels
 
+    def support_probabilities(self) -> np.ndarray:
+        """(H,) P(pose | z, w) over the poses of :meth:`DensePoseBelief.support` (their hypothesis numbering)."""
+        return self.probabilities.reshape(-1)[self.belief.support()]
+
     def orientation_probabilities(self) -> np.ndarray:
         """(K,) P(orientation bin k | z, w)."""
         return self.probabilities.reshape(self.probabilities.shape[0], -1).sum(axis=1)
@@ -581,7 +668,21 @@ class DenseObjectPosterior:
         )
 
 
-def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: int) -> np.ndarray:
+@njit
+def _anchor_sums(cells, values, offsets, out):  # pragma: no cover (compiled)
+    """out[c - t] += values[c] for every cell c and template offset t with c - t inside the grid."""
+    nx, ny, nz = out.shape
+    for n in range(cells.shape[0]):
+        for m in range(offsets.shape[0]):
+            a0 = cells[n, 0] - offsets[m, 0]
+            a1 = cells[n, 1] - offsets[m, 1]
+            a2 = cells[n, 2] - offsets[m, 2]
+            if 0 <= a0 < nx and 0 <= a1 < ny and 0 <= a2 < nz:
+                out[a0, a1, a2] += values[n]
+
+
+def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: int,
+                   clip: bool = True) -> np.ndarray:
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
     total = None
@@ -596,7 +697,7 @@ def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: 
     if total is None:
         return np.zeros(shape)
     values = scipy.fft.irfftn(total, s=fft_shape, workers=workers, overwrite_x=True)[: shape[0], : shape[1], : shape[2]]
-    return np.clip(values, 0.0, 1.0)
+    return np.clip(values, 0.0, 1.0) if clip else values
 
 
 def _unique_templates(templates: np.ndarray) -> list[list[int]]:

@@ -26,8 +26,10 @@ import numpy as np
 
 from drake_belief import _cells
 from drake_belief._fusion_kernels import hypothesis_scores_kernel, pair_marginals_kernel, type_cell_sums_kernel
+from drake_belief._jit import njit
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
+from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, fuse_dense
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
 
@@ -83,7 +85,12 @@ def _log_normalise(log_weights: np.ndarray) -> tuple[np.ndarray, float]:
     return shifted / total, peak + float(np.log(total))
 
 
-def _groups_of_touching_objects(beliefs: Sequence[ObjectBelief]) -> list[tuple[int, ...]]:
+def _object_cells(belief) -> np.ndarray:
+    """Sorted cells that some hypothesis of the belief can cover (a dense belief: its support dilated)."""
+    return belief.covered_cells() if isinstance(belief, DensePoseBelief) else belief.cells()
+
+
+def _groups_of_touching_objects(beliefs: Sequence) -> list[tuple[int, ...]]:
     """Connected components of the graph "object i and k have a cell in common"."""
     count = len(beliefs)
     parent = list(range(count))
@@ -96,7 +103,7 @@ def _groups_of_touching_objects(beliefs: Sequence[ObjectBelief]) -> list[tuple[i
 
     if count > 1:
         # (A lone object needs no cell union: ObjectBelief.cells() is a sort of every entry.)
-        cells = [belief.cells() for belief in beliefs]
+        cells = [_object_cells(belief) for belief in beliefs]
         all_cells = np.concatenate(cells)
         owners = np.concatenate([np.full(c.shape[0], i, dtype=np.int64) for i, c in enumerate(cells)])
         order = np.argsort(all_cells, kind="stable")
@@ -307,10 +314,23 @@ class Posterior:
             raise IndexError(f"object index {i!r} out of range for {len(self.objects)} objects")
         return int(i)
 
+    def _is_dense(self, i: int) -> bool:
+        return isinstance(self.objects[i], DenseObjectPosterior)
+
+    def hypothesis_probabilities(self, i: int) -> np.ndarray:
+        """(H_i,) P(x_i = h | z, w) in the numbering of :meth:`joint` and the groups.
+
+        An explicit object's ``probabilities``; a dense object's over the poses
+        of :meth:`DensePoseBelief.support` (those with prior above 0).
+        """
+        i = self._check_index(i)
+        posterior = self.objects[i]
+        return posterior.support_probabilities() if self._is_dense(i) else posterior.probabilities
+
     def joint(self, i: int, k: int) -> np.ndarray:
-        """P(x_i, x_k | z, w) as an array (H_i, H_k)."""
+        """P(x_i, x_k | z, w) as an array (H_i, H_k) (a dense object's poses numbered as its support)."""
         i, k = self._check_index(i), self._check_index(k)
-        p_i, p_k = self.objects[i].probabilities, self.objects[k].probabilities
+        p_i, p_k = self.hypothesis_probabilities(i), self.hypothesis_probabilities(k)
         if i == k:
             return np.diag(p_i)
         group = self._group_of[i]
@@ -327,6 +347,8 @@ class Posterior:
 
     def _raw_type_sums(self, i: int) -> np.ndarray:
         """(T, num_cells) unclipped sum of P(h) over object i's hypotheses of type t covering each cell."""
+        if i not in self._type_sums and self._is_dense(i):
+            self._type_sums[i] = self.objects[i].overlap().reshape(1, -1)  # one type: the shape of every bin
         if i not in self._type_sums:
             posterior = self.objects[i]
             belief = posterior.belief
@@ -341,8 +363,8 @@ class Posterior:
         """P(m_j = object i with type t | z, w), array ``(num_types,) + grid.shape`` (Eqn 10 per type).
 
         The hypotheses' ``types`` say which type each is (all type 0 without
-        them); ``num_types`` (by default the largest type index + 1) pads types
-        without hypotheses with zeros.
+        them; a dense object has one type); ``num_types`` (by default the largest
+        type index + 1) pads types without hypotheses with zeros.
         """
         i = self._check_index(i)
         sums = self._raw_type_sums(i)
@@ -355,8 +377,14 @@ class Posterior:
         return values.reshape((count,) + self._grid.shape)
 
     def overlap(self, i: int) -> np.ndarray:
-        """P(object i occupies cell j | z, w), array of ``grid.shape`` (Eqn 10)."""
+        """P(object i occupies cell j | z, w), array of ``grid.shape`` (Eqn 10).
+
+        For a dense object, :meth:`DenseObjectPosterior.overlap`: the convolution
+        of its pose posterior with its templates.
+        """
         i = self._check_index(i)
+        if self._is_dense(i):
+            return self.objects[i].overlap()
         if i not in self._overlaps:
             values = np.minimum(self._raw_type_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
@@ -366,7 +394,19 @@ class Posterior:
     def _near_objects(self) -> tuple[np.ndarray, np.ndarray]:
         """The sorted flat cells some footprint covers, and s_j there (:func:`._cells.sparse_object_cells`)."""
         if self._sparse is None:
-            cells, s = _cells.sparse_object_cells(self.objects)
+            explicit = [p for p in self.objects if not isinstance(p, DenseObjectPosterior)]
+            cells, s = _cells.sparse_object_cells(explicit)
+            for i, posterior in enumerate(self.objects):
+                if isinstance(posterior, DenseObjectPosterior):
+                    # A dense object's overlap is zero outside the cells its support covers (there
+                    # its FFT convolution holds rounding only).
+                    covered = posterior.belief.covered_cells()
+                    values = self.overlap(i).reshape(-1)[covered]
+                    union = np.union1d(cells, covered)
+                    total = np.zeros(union.shape[0])
+                    total[np.searchsorted(union, cells)] += s
+                    total[np.searchsorted(union, covered)] += values
+                    cells, s = union, np.minimum(total, 1.0)
             cells.setflags(write=False)
             s.setflags(write=False)
             self._sparse = (cells, s)
@@ -416,7 +456,7 @@ class Posterior:
 
 
 def fuse(
-    beliefs: Sequence[ObjectBelief],
+    beliefs: Sequence[ObjectBelief | DensePoseBelief],
     occupancy: OccupancyGrid,
     *,
     robot_cells: np.ndarray | None = None,
@@ -428,8 +468,10 @@ def fuse(
     """Fuse object beliefs with an occupancy grid (the paper's combine-on-demand).
 
     Args:
-        beliefs: the objects' filter beliefs; their footprints index ``occupancy.grid``.
-            Names, where given, must be unique.
+        beliefs: the objects' filter beliefs: :class:`~drake_belief.ObjectBelief`
+            (explicit hypotheses, their footprints index ``occupancy.grid``) or
+            :class:`~drake_belief.DensePoseBelief` (every anchor cell of the grid
+            for each orientation bin). Names, where given, must be unique.
         occupancy: the metric filter; swept cells count as observed empty.
         robot_cells: optional bool mask of ``grid.shape``: the cells the robot
             occupies now, which cannot hold an object (Sec. VI-C); fusion counts
@@ -446,6 +488,20 @@ def fuse(
             non-interpenetration indicator remains to weigh them by.
         rng: numpy Generator or seed for that sampling (never used otherwise).
 
+    Dense beliefs: alone in their group (no other object's footprints can
+    reach the cells their support covers) they are fused exactly by
+    :func:`~drake_belief.fuse_dense` (FFT correlation, one worker thread), and
+    ``objects[i]`` is a :class:`~drake_belief.DenseObjectPosterior`. In a group
+    with other objects, a dense object's hypotheses are its poses with prior
+    above 0 (:meth:`~drake_belief.DensePoseBelief.support`): while the product
+    of the group's hypothesis counts is at most ``max_joint_hypotheses`` the
+    group is enumerated exactly, the dense object as its explicit hypothesis
+    list; otherwise joint states are sampled from each object's lone
+    posterior (the dense one from ``fuse_dense``) and weighed by
+    non-interpenetration, tested sample by sample on the sorted footprints.
+    Either way ``objects[i]`` is a ``DenseObjectPosterior`` holding the
+    group's marginal (its ``log_evidence`` is the object's alone).
+
     Returns:
         A :class:`Posterior`.
 
@@ -460,8 +516,8 @@ def fuse(
     belief_list = list(beliefs)
     seen: dict[str, int] = {}
     for i, belief in enumerate(belief_list):
-        if not isinstance(belief, ObjectBelief):
-            raise TypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
+        if not isinstance(belief, (ObjectBelief, DensePoseBelief)):
+            raise TypeError(f"beliefs[{i}] must be an ObjectBelief or a DensePoseBelief, got {type(belief).__name__}")
         belief.check_grid(occupancy.grid)
         if belief.name is not None:
             if belief.name in seen:
@@ -487,31 +543,44 @@ def fuse(
             evidence.mark_swept(robot_mask)
     generator = np.random.default_rng(rng)  # one stream for every sampled group
 
-    scores = [hypothesis_log_scores(b, evidence) for b in belief_list]
+    scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
     try:
-        objects, groups = _fuse_groups(belief_list, scores, max_joint, sample_count, generator)
+        objects, groups = _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator)
     except InconsistentEvidenceError as error:
         if on_inconsistent == "raise":
             raise
-        objects = [ObjectPosterior(b, np.array(b.probabilities), scores[i]) for i, b in enumerate(belief_list)]
+        objects = [
+            DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
+            if isinstance(b, DensePoseBelief) else ObjectPosterior(b, np.array(b.probabilities), scores[i])
+            for i, b in enumerate(belief_list)
+        ]
         groups = [_Group((i,)) for i in range(len(belief_list))]
         return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask,
                          consistent=False, message=str(error))
     return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask)
 
 
-def _fuse_groups(belief_list, scores, max_joint, sample_count, generator):
+def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator):
     """The object posteriors and groups of :func:`fuse` (raises InconsistentEvidenceError)."""
-    with np.errstate(divide="ignore"):
-        log_weights = [np.log(b.probabilities) + s for b, s in zip(belief_list, scores)]
     names = [b.display_name(i) for i, b in enumerate(belief_list)]
     # Each object fused alone (Eqn 14 for one object): the answer for a group of one,
     # and the proposal from which a large group is sampled.
-    alone = []
-    for i, weights in enumerate(log_weights):
+    log_weights: list[np.ndarray | None] = []
+    alone: list = []  # explicit: (H,) probabilities; dense: its DenseObjectPosterior
+    for i, belief in enumerate(belief_list):
+        if isinstance(belief, DensePoseBelief):
+            try:
+                alone.append(fuse_dense(belief, evidence, workers=1))
+            except InconsistentEvidenceError:
+                raise InconsistentEvidenceError([i], [names[i]], "every pose covers a cell known to be free") from None
+            log_weights.append(None)
+            continue
+        with np.errstate(divide="ignore"):
+            weights = np.log(belief.probabilities) + scores[i]
         probabilities, log_total = _log_normalise(weights)
         if log_total == -np.inf:
             raise InconsistentEvidenceError([i], [names[i]], "every hypothesis covers a cell known to be free")
+        log_weights.append(weights)
         alone.append(probabilities)
 
     marginals: list[np.ndarray | None] = [None] * len(belief_list)
@@ -522,22 +591,101 @@ def _fuse_groups(belief_list, scores, max_joint, sample_count, generator):
         if len(members) == 1:
             marginals[members[0]] = alone[members[0]]
             continue
-        sizes = [belief_list[i].num_hypotheses for i in members]
+        dense = [isinstance(belief_list[i], DensePoseBelief) for i in members]
+        sizes = [belief_list[i].support().shape[0] if d else belief_list[i].num_hypotheses
+                 for i, d in zip(members, dense)]
+        enumerable = float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint
+        if any(dense) and not enumerable:
+            _sample_group_with_dense(group, members, belief_list, alone, names, marginals, sample_count, generator)
+            continue
+        # Explicit stand-ins: a dense member as its explicit hypothesis list over its support.
+        stand_ins, member_weights, member_alone = {}, {}, {}
+        for i, d in zip(members, dense):
+            if d:
+                stand_in = belief_list[i].to_object_belief(hypotheses=np.arange(sizes[members.index(i)]))
+                with np.errstate(divide="ignore"):
+                    weights = np.log(stand_in.probabilities) + hypothesis_log_scores(stand_in, evidence)
+                stand_ins[i], member_weights[i], member_alone[i] = stand_in, weights, _log_normalise(weights)[0]
+            else:
+                stand_ins[i], member_weights[i], member_alone[i] = belief_list[i], log_weights[i], alone[i]
         pair_overlaps = {
-            (a, b): footprint_overlaps(belief_list[members[a]], belief_list[members[b]])
+            (a, b): footprint_overlaps(stand_ins[members[a]], stand_ins[members[b]])
             for a in range(len(members))
             for b in range(a + 1, len(members))
         }
-        enumerable = float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint
-        if enumerable and len(members) == 2 and _fuse_pair(group, members, alone, pair_overlaps[0, 1], marginals):
-            continue
-        if enumerable:
-            _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals)
+        if enumerable and len(members) == 2 and _fuse_pair(group, members, member_alone, pair_overlaps[0, 1],
+                                                           marginals):
+            pass
+        elif enumerable:
+            _enumerate_group(group, members, sizes, member_weights, pair_overlaps, names, marginals)
         else:
             _sample_group(group, members, [alone[i] for i in members], pair_overlaps, names, marginals,
                           sample_count, generator)
-    objects = [ObjectPosterior(b, marginals[i], scores[i]) for i, b in enumerate(belief_list)]
+    objects = []
+    for i, belief in enumerate(belief_list):
+        if isinstance(belief, DensePoseBelief):
+            posterior = alone[i]
+            if marginals[i] is not posterior:  # a member of a larger group: its marginal there
+                probabilities = np.zeros(belief.num_hypotheses)
+                probabilities[belief.support()] = marginals[i]
+                posterior = DenseObjectPosterior(belief, probabilities.reshape(belief.prior.shape), evidence.copy(),
+                                                 posterior.log_evidence, 1)
+            objects.append(posterior)
+        else:
+            objects.append(ObjectPosterior(belief, marginals[i], scores[i]))
     return objects, groups
+
+
+@njit
+def _footprints_share_a_cell(indices_a, offsets_a, rows_a, indices_b, offsets_b, rows_b):  # pragma: no cover
+    """For each sample n: do footprint rows_a[n] of A and rows_b[n] of B share a cell (sorted merge)."""
+    count = rows_a.shape[0]
+    result = np.zeros(count, dtype=np.bool_)
+    for n in range(count):
+        e, e_end = offsets_a[rows_a[n]], offsets_a[rows_a[n] + 1]
+        f, f_end = offsets_b[rows_b[n]], offsets_b[rows_b[n] + 1]
+        while e < e_end and f < f_end:
+            if indices_a[e] == indices_b[f]:
+                result[n] = True
+                break
+            if indices_a[e] < indices_b[f]:
+                e += 1
+            else:
+                f += 1
+    return result
+
+
+def _draw(rng, probabilities: np.ndarray, count: int) -> np.ndarray:
+    """``count`` indices drawn from ``probabilities`` (inverse CDF of one uniform each)."""
+    cumulative = np.cumsum(probabilities)
+    return np.minimum(np.searchsorted(cumulative, rng.random(count) * cumulative[-1], side="right"),
+                      probabilities.shape[0] - 1)
+
+
+def _sample_group_with_dense(group, members, belief_list, alone, names, marginals, count, rng):
+    """Sample a group with a dense member: proposals from each lone posterior, pairs tested per sample.
+
+    A dense member's samples index its support; only the poses drawn become
+    explicit footprints (:meth:`DensePoseBelief.to_object_belief` of those), so
+    nothing is built per pose of the whole grid.
+    """
+    proposals = [alone[i].support_probabilities() if isinstance(belief_list[i], DensePoseBelief) else alone[i]
+                 for i in members]
+    samples = np.stack([_draw(rng, p, count) for p in proposals], axis=1)
+    footprints = []  # per member: (belief whose footprints are tested, row of each sample)
+    for a, i in enumerate(members):
+        if isinstance(belief_list[i], DensePoseBelief):
+            drawn, rows = np.unique(samples[:, a], return_inverse=True)
+            footprints.append((belief_list[i].to_object_belief(hypotheses=drawn), rows.astype(np.int64)))
+        else:
+            footprints.append((belief_list[i], samples[:, a].astype(np.int64)))
+    valid = np.ones(count, dtype=bool)
+    for a in range(len(members)):
+        for b in range(a + 1, len(members)):
+            (belief_a, rows_a), (belief_b, rows_b) = footprints[a], footprints[b]
+            valid &= ~_footprints_share_a_cell(belief_a.footprint_indices, belief_a.footprint_offsets, rows_a,
+                                               belief_b.footprint_indices, belief_b.footprint_offsets, rows_b)
+    _keep_samples(group, members, samples, valid, [p.shape[0] for p in proposals], names, marginals, count)
 
 
 def _positive_count(value, name: str) -> int:
@@ -594,6 +742,10 @@ def _sample_group(group, members, proposals, pair_overlaps, names, marginals, co
     valid = np.ones(count, dtype=bool)
     for (a, b), overlaps in pair_overlaps.items():
         valid &= ~overlaps[samples[:, a], samples[:, b]]
+    _keep_samples(group, members, samples, valid, [p.shape[0] for p in proposals], names, marginals, count)
+
+
+def _keep_samples(group, members, samples, valid, sizes, names, marginals, count):
     if not valid.any():
         raise InconsistentEvidenceError(
             list(members), [names[i] for i in members],
@@ -606,5 +758,4 @@ def _sample_group(group, members, proposals, pair_overlaps, names, marginals, co
     group.sample_weights = np.full(accepted, 1.0 / accepted)
     group.num_proposed = count
     for a, i in enumerate(members):
-        marginals[i] = np.bincount(group.samples[:, a], weights=group.sample_weights,
-                                   minlength=proposals[a].shape[0])
+        marginals[i] = np.bincount(group.samples[:, a], weights=group.sample_weights, minlength=sizes[a])

@@ -91,8 +91,21 @@ def _group_distributions(posterior) -> list[_GroupDistribution]:
         else:
             if len(members) != 1:
                 raise ValueError(f"fused group {members} has neither a joint nor samples")
-            result.append(_GroupDistribution(members, probabilities=posterior.objects[members[0]].probabilities))
+            result.append(_GroupDistribution(members, probabilities=_hypothesis_probabilities(posterior, members[0])))
     return result
+
+
+def _is_dense(object_posterior) -> bool:
+    """A dense object's posterior (:class:`~drake_belief.DenseObjectPosterior`): its hypotheses are poses."""
+    return hasattr(object_posterior, "support_probabilities")
+
+
+def _hypothesis_probabilities(posterior, i: int) -> np.ndarray:
+    """(H,) object i's posterior over its hypotheses (a dense object: over its support's poses)."""
+    object_posterior = posterior.objects[i]
+    if _is_dense(object_posterior):
+        return object_posterior.support_probabilities()
+    return object_posterior.probabilities
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -187,6 +200,16 @@ class _Evaluation:
         self.free = []
         for i, object_posterior in enumerate(posterior.objects):
             belief = object_posterior.belief
+            if _is_dense(object_posterior):
+                # Pose (k, a) meets C iff a lies in C dilated by -T_k: one exact pass per bin.
+                support = belief.support()
+                if i in ignore:
+                    log_free = -np.log1p(-np.minimum(p, 1.0 - 1e-12))
+                    sums = belief.poses_meeting(stuff_flat, log_free).reshape(-1)[support]
+                    self.free.append(np.exp(sums))
+                else:
+                    self.free.append((~belief.poses_meeting(flat).reshape(-1)[support]).astype(np.float64))
+                continue
             if i in ignore:
                 # p_j = 1 would make the factor infinite (and the cells' product 0); such a
                 # cell is taken as 1 - 1e-12 here, so the answer stays finite.
@@ -372,7 +395,9 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
         object: index of the object (into the list given to ``fuse``).
         key: None (over hypotheses) or a function of a hypothesis label
             returning a hashable value; it is called once per label (and
-            cached for the same labels and function).
+            cached for the same labels and function). For a dense object the
+            hypotheses are its poses with prior above 0 and ``key`` is called
+            on its orientation bins' labels.
         stuff_cells: as for :func:`collision_probability`: stuff makes contact
             only in these cells of ``cells``.
 
@@ -387,7 +412,17 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
     flat = flat_cells(posterior.grid, cells)
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     index = _check_object(posterior, object)
-    classes, count = _key_classes(posterior.objects[index].labels, key, f"object {index}")
+    object_posterior = posterior.objects[index]
+    if _is_dense(object_posterior):
+        # A dense object's hypotheses are its poses (k, a); ``key`` sees the bin's label, None every pose.
+        support = object_posterior.belief.support()
+        if key is None:
+            classes, count = np.arange(support.shape[0]), support.shape[0]
+        else:
+            bin_classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
+            classes = bin_classes[support // int(np.prod(object_posterior.belief.grid_shape))]
+    else:
+        classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
     if flat.size == 0:
         return 0.0
     marginal, free_marginal, others = _Evaluation(posterior, flat, stuff_flat=stuff).object_terms(index)

@@ -48,7 +48,7 @@ def random_templates(rng, count, max_extent):
     templates = rng.random((count, *max_extent)) < 0.4
     for k in range(count):
         if not templates[k].any():
-            templates[k, tuple(rng.integers(0, e) for e in max_extent)] = True
+            templates[(k, *(int(rng.integers(0, e)) for e in max_extent))] = True
     return templates
 
 
