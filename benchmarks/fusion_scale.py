@@ -61,6 +61,7 @@ from drake_belief import (
     gaussian_pose_prior,
 )
 from drake_belief._cells import grid_fusion_probabilities
+from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.footprints import boxes_footprints
 
 RESOLUTION = 0.01
@@ -162,6 +163,8 @@ def dense_vs_direct(args, rng) -> None:
         overlap_times.append(time.perf_counter() - start)
     overlap_times = np.array(overlap_times)
     dense_total = np.median(fuse_times) + np.median(overlap_times)
+    fuse([belief], occupancy)  # the belief's covered cells (for grouping) are computed once and kept
+    through_fuse, _ = timed(lambda: fuse([belief], occupancy).overlap(0), args.repetitions)
 
     keys_all = np.argwhere(belief.prior > 0)
     cells_per = int(belief.templates[0].sum())
@@ -194,6 +197,7 @@ def dense_vs_direct(args, rng) -> None:
           f"{keys_all.shape[0]:,} hypotheses with prior > 0:")
     print(f"  fuse_dense            {describe(fuse_times)}")
     print(f"  overlap() (FFT)       {describe(overlap_times)}")
+    print(f"  fuse([belief]).overlap(0) (the same through fuse) {describe(through_fuse)}")
     print(f"  direct fuse           {describe(direct_fuse)} on {count:,} hypotheses "
           f"({count * cells_per:,} footprint cells); x {scale:.1f} extrapolated linearly to all: "
           f"{np.median(direct_fuse) * scale:.2f} s")
@@ -328,9 +332,6 @@ def train_posterior_occupancy(args, rng) -> None:
 
 def touching_pair(args, rng) -> None:
     """Two touching boxes on a 60,000-cell table grid, 500 pose samples each: which pairs share a cell."""
-    from drake_belief import fusion
-    from drake_belief._touching import footprint_overlaps_sparse
-
     grid = VoxelGrid((50, 40, 30), RESOLUTION)
     beliefs = []
     for centre in ((0.2, 0.2, 0.05), (0.26, 0.2, 0.05)):
@@ -344,10 +345,10 @@ def touching_pair(args, rng) -> None:
     sparse_times, sparse = timed(lambda: footprint_overlaps_sparse(*beliefs), args.repetitions)
     print(f"Touching pair, 60,000-cell grid, 2 boxes x 500 samples ({sparse.mean():.0%} of pairs overlap):")
     print(f"  bitsets over sorted cell lists (_touching)  {describe(sparse_times)}")
-    if hasattr(fusion, "footprint_overlaps"):
-        dense_times, dense = timed(lambda: fusion.footprint_overlaps(*beliefs), args.repetitions)
-        print(f"  incidence product (fusion.footprint_overlaps, default BLAS threads)  {describe(dense_times)}; "
-              f"same answer: {bool(np.array_equal(dense, sparse))}")
+    dense_times, dense = timed(lambda: incidence_product(*beliefs), args.repetitions)
+    print(f"  incidence product (the former fusion.footprint_overlaps, OPENBLAS_NUM_THREADS="
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')})  {describe(dense_times)}; "
+          f"same answer: {bool(np.array_equal(dense, sparse))}")
 
 
 TYPES = ((0.04, 0.04, 0.06), (0.06, 0.03, 0.04))  # two box types, 500 pose samples each
@@ -389,6 +390,22 @@ def table_objects(rng: np.random.Generator, samples: int = 500) -> tuple[Occupan
     return occupancy, beliefs
 
 
+def incidence_product(belief_a: ObjectBelief, belief_b: ObjectBelief) -> np.ndarray:
+    """The overlap test fusion used before: dense float32 incidence matrices multiplied (BLAS), for comparison."""
+    shared = np.intersect1d(belief_a.cells(), belief_b.cells(), assume_unique=True)
+    if shared.size == 0:
+        return np.zeros((belief_a.num_hypotheses, belief_b.num_hypotheses), dtype=bool)
+
+    def incidence(belief: ObjectBelief) -> np.ndarray:
+        position = np.minimum(np.searchsorted(shared, belief.footprint_indices), shared.shape[0] - 1)
+        in_shared = shared[position] == belief.footprint_indices
+        matrix = np.zeros((belief.num_hypotheses, shared.shape[0]), dtype=np.float32)
+        matrix[belief.hypothesis_of_entry()[in_shared], position[in_shared]] = 1.0
+        return matrix
+
+    return (incidence(belief_a) @ incidence(belief_b).T) > 0.5
+
+
 def twenty_objects(args, rng) -> None:
     """One fusion query of twenty table-top objects (2 types x 500 samples each), cell posterior included."""
     occupancy, beliefs = table_objects(rng)
@@ -403,11 +420,19 @@ def twenty_objects(args, rng) -> None:
     times, posterior = timed(query, max(args.repetitions, 5))
     fuse_times, _ = timed(lambda: fuse(beliefs, occupancy, rng=0), max(args.repetitions, 5))
     sizes = sorted((len(g) for g in posterior.groups), reverse=True)
+    pairs = [(g[a], g[b]) for g in posterior.groups for a in range(len(g)) for b in range(a + 1, len(g))]
+    blas_times, _ = timed(lambda: [incidence_product(beliefs[a], beliefs[b]) for a, b in pairs],
+                          max(args.repetitions, 5))
+    same = all(np.array_equal(incidence_product(beliefs[a], beliefs[b]),
+                              footprint_overlaps_sparse(beliefs[a], beliefs[b])) for a, b in pairs)
     print(f"Twenty objects, {occupancy.grid.num_cells:,}-cell table grid, 2 types x 500 samples each "
           f"({entries:,} footprint entries); groups by size {sizes}, sampled {posterior.sampled_groups}, "
           f"ESS {({k: round(v) for k, v in posterior.effective_sample_size().items()})}:")
     print(f"  fuse                       {describe(fuse_times)}")
     print(f"  fuse + Posterior.occupancy {describe(times)}")
+    print(f"  before: the incidence-matrix product alone for the same {len(pairs)} pairs (BLAS threads: "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}) {describe(blas_times)}; "
+          f"same overlaps as the bitsets: {same}")
     median = float(np.median(times))
     goal("twenty objects under 50 ms", median < 0.050,
          f"median {1e3 * median:.1f} ms; was 125 ms (BLAS, 1 thread) / 340 ms (2 threads) on this machine")

@@ -16,6 +16,24 @@ never share a cell are independent given w, so the "may touch" graph is split
 into connected groups and each group is fused on its own: exactly, by
 enumerating its joint states, while their number stays below
 ``max_joint_hypotheses``; otherwise by sampling.
+
+Cost and where it goes (no dense matrix product anywhere, so the speed does not
+depend on BLAS threading):
+
+* the "may touch" graph: one sort of every object's cell list;
+* which hypothesis pairs of two touching objects share a cell: bitsets over
+  the sorted cell lists (:mod:`drake_belief._touching`);
+* a pair's marginals: one compiled pass over that (H_a, H_b) bool matrix
+  (:func:`~drake_belief._fusion_kernels.pair_marginals_kernel`); the joint
+  array is built only when read;
+* a larger group: importance sampling with each object's lone posterior as
+  the proposal, so the weight of a joint sample is the non-interpenetration
+  indicator; :meth:`Posterior.effective_sample_size` reports Kish's ESS;
+* cell posteriors: only at the cells some footprint covers
+  (:mod:`drake_belief._cells`); elsewhere the posterior is the grid's p_j.
+
+Dense pose beliefs (:class:`~drake_belief.DensePoseBelief`) take part as
+described in :func:`fuse`.
 """
 
 from __future__ import annotations
@@ -208,6 +226,18 @@ class _Group:
 
 class Posterior:
     """Result of :func:`fuse`: object posteriors, pairwise joints and cell posteriors.
+
+    ``objects[i]`` is an :class:`ObjectPosterior` for an explicit belief and a
+    :class:`~drake_belief.DenseObjectPosterior` (``probabilities`` of shape
+    (K, nx, ny, nz)) for a dense one; :meth:`overlap`, :meth:`type_overlap`,
+    :meth:`occupancy` and :meth:`joint` take both.
+
+    Memory per grid cell: the snapshots share the grid's state arrays
+    (copy-on-write, nothing per cell); the grid's fusion probabilities (8
+    bytes per cell) are shared by every posterior of one grid state; the
+    dense :attr:`occupancy` and :meth:`object_cell_probability` cost 8 bytes
+    per cell each once asked for; :meth:`occupancy_near_objects` 16 bytes per
+    covered cell and nothing per grid cell.
 
     The cell arrays are computed when first asked for, from a snapshot of the
     grid taken by :func:`fuse` (later changes to the grid do not leak in).
@@ -738,7 +768,7 @@ def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, m
 
 
 def _sample_group(group, members, proposals, pair_overlaps, names, marginals, count, rng):
-    samples = np.stack([rng.choice(p.shape[0], size=count, p=p) for p in proposals], axis=1)
+    samples = np.stack([_draw(rng, p, count) for p in proposals], axis=1)
     valid = np.ones(count, dtype=bool)
     for (a, b), overlaps in pair_overlaps.items():
         valid &= ~overlaps[samples[:, a], samples[:, b]]
