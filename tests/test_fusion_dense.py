@@ -9,8 +9,11 @@ from test_dense import random_occupancy, random_templates
 from drake_belief import (
     DenseObjectPosterior,
     DensePoseBelief,
+    InconsistentEvidenceError,
     InvalidParameterError,
     ObjectBelief,
+    OccupancyGrid,
+    VoxelGrid,
     collision_probability,
     expected_information_gain,
     fuse,
@@ -187,3 +190,31 @@ def test_bad_beliefs_in_fuse():
         fuse([random_dense(rng, (5, 5, 5)), "box"], occupancy)
     with pytest.raises(InvalidParameterError, match=r"grid of shape \(4, 5, 5\)"):
         fuse([random_dense(rng, (4, 5, 5))], occupancy)
+
+
+def test_two_touching_dense_objects_are_exact():
+    rng = np.random.default_rng(60)
+    shape = (5, 4, 4)
+    occupancy = random_occupancy(rng, shape, prior=0.3, impossible_fraction=0.0)
+    first, second = random_dense(rng, shape, "first", sparsity=0.7), random_dense(rng, shape, "second", sparsity=0.7)
+    posterior = fuse([first, second], occupancy)
+    assert posterior.groups == [(0, 1)] and posterior.sampled_groups == []
+    direct = fuse([first.to_object_belief(), second.to_object_belief()], occupancy)
+    compare(posterior, direct, [0, 1])
+    np.testing.assert_allclose(posterior.joint(1, 0), direct.joint(1, 0), rtol=1e-9, atol=1e-300)
+
+
+def test_a_dense_object_ruled_out_by_the_grid_is_inconsistent():
+    shape = (4, 4, 4)
+    occupancy = OccupancyGrid(VoxelGrid(shape, 0.05), prior=0.3)
+    probabilities = np.random.default_rng(61).uniform(0.1, 0.9, shape)
+    probabilities[:, :, 0] = 0.0  # every pose of a full-height column covers a free cell
+    occupancy.set_probabilities(probabilities)
+    templates = np.ones((1, 1, 1, 4), dtype=bool)
+    belief = DensePoseBelief(templates, valid_anchors(templates, shape) * 1.0, name="column")
+    with pytest.raises(InconsistentEvidenceError, match="column"):
+        fuse([belief], occupancy)
+    posterior = fuse([belief], occupancy, on_inconsistent="filter")
+    assert not posterior.consistent and "column" in posterior.message
+    np.testing.assert_array_equal(posterior.objects[0].probabilities, belief.prior)
+    np.testing.assert_allclose(posterior.overlap(0).sum(), 4.0, rtol=1e-9)
