@@ -406,9 +406,9 @@ def incidence_product(belief_a: ObjectBelief, belief_b: ObjectBelief) -> np.ndar
     return (incidence(belief_a) @ incidence(belief_b).T) > 0.5
 
 
-def twenty_objects(args, rng) -> None:
+def twenty_objects(args, _rng) -> None:
     """One fusion query of twenty table-top objects (2 types x 500 samples each), cell posterior included."""
-    occupancy, beliefs = table_objects(rng)
+    occupancy, beliefs = table_objects(np.random.default_rng(1))  # the same scene however the run began
     entries = sum(b.footprint_indices.shape[0] for b in beliefs)
 
     def query():
@@ -418,6 +418,11 @@ def twenty_objects(args, rng) -> None:
 
     query()  # compiles the kernels (cached on disk) and each belief's cell list (cached on the belief)
     times, posterior = timed(query, max(args.repetitions, 5))
+    cpu = []
+    for _ in range(max(args.repetitions, 5)):
+        start = time.process_time()
+        query()
+        cpu.append(time.process_time() - start)
     fuse_times, _ = timed(lambda: fuse(beliefs, occupancy, rng=0), max(args.repetitions, 5))
     sizes = sorted((len(g) for g in posterior.groups), reverse=True)
     pairs = [(g[a], g[b]) for g in posterior.groups for a in range(len(g)) for b in range(a + 1, len(g))]
@@ -430,6 +435,8 @@ def twenty_objects(args, rng) -> None:
           f"ESS {({k: round(v) for k, v in posterior.effective_sample_size().items()})}:")
     print(f"  fuse                       {describe(fuse_times)}")
     print(f"  fuse + Posterior.occupancy {describe(times)}")
+    print(f"  fuse + Posterior.occupancy, CPU time of this process {describe(np.array(cpu))} "
+          "(what the query costs without the other processes' share of the cores)")
     print(f"  before: the incidence-matrix product alone for the same {len(pairs)} pairs (BLAS threads: "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}) {describe(blas_times)}; "
           f"same overlaps as the bitsets: {same}")

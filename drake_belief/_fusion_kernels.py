@@ -94,3 +94,27 @@ def pair_marginals_kernel(overlaps, p_a, p_b):  # pragma: no cover (compiled)
         m_a[h] = pa * free
     m_b = p_b * free_b
     return m_a, m_b, m_a.sum()
+
+
+@njit
+def cell_log_ratios_kernel(log_odds, swept, swept_log_odds, prior_log_odds):  # pragma: no cover (compiled)
+    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel."""
+    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+    ratio = np.empty(log_odds.shape[0], dtype=np.float64)
+    for j in range(log_odds.shape[0]):
+        value = swept_log_odds if swept[j] else np.float64(log_odds[j])
+        ratio[j] = _log_sigmoid(value) - prior_log_sigmoid
+    return ratio
+
+
+@njit
+def footprint_sums_kernel(indices, offsets, ratio):  # pragma: no cover (compiled)
+    """sum over each footprint of ``ratio`` (per cell), in entry order (as hypothesis_scores_kernel sums)."""
+    count = offsets.shape[0] - 1
+    scores = np.zeros(count, dtype=np.float64)
+    for h in range(count):
+        total = 0.0
+        for e in range(offsets[h], offsets[h + 1]):
+            total += ratio[indices[e]]
+        scores[h] = total
+    return scores

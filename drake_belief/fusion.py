@@ -43,7 +43,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_belief import _cells
-from drake_belief._fusion_kernels import hypothesis_scores_kernel, pair_marginals_kernel, type_cell_sums_kernel
+from drake_belief._fusion_kernels import (
+    cell_log_ratios_kernel,
+    footprint_sums_kernel,
+    hypothesis_scores_kernel,
+    pair_marginals_kernel,
+    type_cell_sums_kernel,
+)
 from drake_belief._jit import njit
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
@@ -573,7 +579,17 @@ def fuse(
             evidence.mark_swept(robot_mask)
     generator = np.random.default_rng(rng)  # one stream for every sampled group
 
-    scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
+    explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
+    if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
+        # Many footprint entries per cell: every cell's ratio once, then one gather per entry (the same
+        # per-cell formula and summation order as hypothesis_log_scores, so the same numbers).
+        ratios = cell_log_ratios_kernel(evidence.log_odds.reshape(-1), evidence.swept.reshape(-1),
+                                        _swept_log_odds(evidence), float(np.float64(evidence.prior_log_odds)))
+        scores = [None if isinstance(b, DensePoseBelief)
+                  else footprint_sums_kernel(b.footprint_indices, b.footprint_offsets, ratios) for b in belief_list]
+    else:
+        scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence)
+                  for b in belief_list]
     try:
         objects, groups = _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator)
     except InconsistentEvidenceError as error:

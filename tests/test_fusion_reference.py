@@ -218,3 +218,15 @@ def test_pair_marginals_equal_the_log_space_enumeration(seed):
     for i in range(2):
         np.testing.assert_allclose(posterior.objects[i].probabilities, marginals[i], rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(posterior.joint(0, 1), group.joint, rtol=1e-12, atol=1e-300)
+
+
+def test_scores_from_every_cells_ratio_are_the_per_belief_scores():
+    """fuse's shared per-cell ratios (many entries per cell) give hypothesis_log_scores' numbers exactly."""
+    from drake_belief import fusion
+
+    rng = np.random.default_rng(12)
+    grid, occupancy, beliefs = random_world(rng, 6, 2)
+    assert sum(b.footprint_indices.shape[0] for b in beliefs) >= grid.num_cells  # the shared-ratio branch
+    posterior = fuse(beliefs, occupancy)
+    for i, belief in enumerate(beliefs):
+        assert np.array_equal(posterior.objects[i].log_scores, fusion.hypothesis_log_scores(belief, occupancy))
