@@ -50,15 +50,31 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
+from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
 
 _SQRT3_2 = np.sqrt(3.0) / 2.0
+_METHODS = ("kernel", "drake")
+
+
+def _primitive(shape) -> tuple[int, tuple[float, float, float]] | None:
+    """(kind, parameters) of a shape the compiled kernel knows (``drake_belief._shape_distance``), else None."""
+    if isinstance(shape, Sphere):
+        return _shape_distance.SPHERE, (shape.radius(), 0.0, 0.0)
+    if isinstance(shape, Cylinder):
+        return _shape_distance.CYLINDER, (shape.radius(), shape.length(), 0.0)
+    if isinstance(shape, Box):
+        return _shape_distance.BOX, (0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height())
+    if isinstance(shape, Capsule):
+        return _shape_distance.CAPSULE, (shape.radius(), shape.length(), 0.0)
+    return None
 
 
 def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
@@ -172,14 +188,24 @@ class RobotCellQuery:
             ``diagram.plant()`` and ``diagram.scene_graph()``).
         max_step: the largest travel of any geometry point between two samples
             (m); default half a cell.
+        method: ``"kernel"`` (default): spheres, cylinders, boxes and capsules
+            are tested by the compiled kernel of ``drake_belief._shape_distance``
+            (closed-form signed distance at every cell of each shape's bounding
+            box, all samples at once; distances within 1e-9 m of a threshold
+            are decided by Drake's query, so the cells equal Drake's), other
+            shapes by Drake's point queries; ``"drake"``: every shape by
+            Drake's point queries (``points_within_distance``), the reference.
 
     Raises:
-        InvalidParameterError: a non-positive ``max_step``, or an unsupported robot joint.
+        InvalidParameterError: a non-positive ``max_step``, an unknown ``method``, or an unsupported robot joint.
         ValueError: a model instance that is not in the plant.
     """
 
     def __init__(self, diagram, robot_model_instances: Sequence[ModelInstanceIndex], grid: VoxelGrid, *,
-                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None):
+                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None,
+                 method: str = "kernel"):
+        if method not in _METHODS:
+            raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
         if not isinstance(grid, VoxelGrid):
             raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._plant = plant if plant is not None else diagram.plant()
@@ -209,6 +235,20 @@ class RobotCellQuery:
         self._sphere_bodies = bodies
         self._sphere_centres_B = np.array(centres).reshape(-1, 3)
         self._sphere_radii = np.array(radii)
+        # The compiled kernel's shapes (method "kernel"): primitives, each with its body and pose in it.
+        self._method = method
+        fast = [] if method == "drake" else [g for g, i in enumerate(self._ids)
+                                             if _primitive(inspector.GetShape(i)) is not None]
+        self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
+        self._fast = np.array(fast, dtype=np.int64)
+        self._fast_ids = [self._ids[g] for g in fast]
+        primitives = [_primitive(inspector.GetShape(self._ids[g])) for g in fast]
+        self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
+        self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
+        self._pose_bodies = sorted({bodies[g] for g in fast})
+        self._shape_body = np.array([self._pose_bodies.index(bodies[g]) for g in fast], dtype=np.int64)
+        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]
+                              ).reshape(-1, 3, 4)
 
     @property
     def grid(self) -> VoxelGrid:
@@ -254,7 +294,7 @@ class RobotCellQuery:
             times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
 
             def evaluate(t):
-                return np.column_stack([motion.value(float(s)).reshape(-1) for s in t]).T
+                return np.asarray(motion.vector_values(np.asarray(t, dtype=np.float64).tolist())).T.reshape(-1, n)
 
             q = evaluate(times)
             for _ in range(40):
@@ -313,29 +353,93 @@ class RobotCellQuery:
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
         (q_checked,) = self._check_configurations(q, "q")
+        limit = _SQRT3_2 * self._grid.resolution if threshold is None else float(threshold)
+        if not np.isfinite(limit):
+            raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
+        return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))
+
+    def _cells(self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(touched, inside) over the configurations: touched at ``threshold``, inside at the ``take_inside`` ones."""
         touched = np.zeros(self._grid.shape, dtype=bool)
         inside = np.zeros(self._grid.shape, dtype=bool)
-        self._accumulate(q_checked, touched, inside, _SQRT3_2 * self._grid.resolution if threshold is None
-                         else float(threshold))
+        if self._fast.size:
+            self._kernel_cells(configurations, threshold, take_inside, touched, inside)
+        if self._slow.size:
+            for q, take in zip(configurations, take_inside):
+                self._accumulate(q, touched, inside if take else None, threshold, self._slow)
         return touched, inside
 
-    def _accumulate(self, q, touched, inside, threshold):
+    def _shape_poses(self, configurations: np.ndarray) -> np.ndarray:
+        """(S, G, 3, 4) world poses X_WG of the kernel's shapes at each configuration (Drake's kinematics)."""
+        port = self._plant.get_body_poses_output_port()
+        X_WB = np.empty((configurations.shape[0], len(self._pose_bodies), 3, 4))
+        for s, q in enumerate(configurations):
+            self._set_positions(q)
+            poses = port.Eval(self._plant_context)
+            for b, body in enumerate(self._pose_bodies):
+                X_WB[s, b] = poses[body].GetAsMatrix34()
+        X_WB = X_WB[:, self._shape_body]
+        R_WB, p_WB = X_WB[..., :3], X_WB[..., 3]
+        X_WG = np.empty((configurations.shape[0], self._fast.size, 3, 4))
+        X_WG[..., :3] = np.einsum("sgij,gjk->sgik", R_WB, self._X_BG[:, :, :3])
+        X_WG[..., 3] = np.einsum("sgij,gj->sgi", R_WB, self._X_BG[:, :, 3]) + p_WB
+        return X_WG
+
+    def _kernel_cells(self, configurations, threshold, take_inside, touched, inside) -> None:
+        """Add the kernel shapes' cells to ``touched`` and ``inside`` (flat views are written in place)."""
+        grid = self._grid
+        X_WG = self._shape_poses(configurations)
+        depth = -_SQRT3_2 * grid.resolution
+        flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
+        room = 4096
+        while True:
+            ambiguous = np.empty((room, 3), dtype=np.int64)
+            flat_touched[:] = False
+            flat_inside[:] = False
+            count = _shape_distance.sweep_cells(
+                X_WG, self._kinds, self._params, np.asarray(grid.shape, dtype=np.int64),
+                np.asarray(grid.origin, dtype=np.float64), float(grid.resolution), float(threshold), depth,
+                np.ascontiguousarray(take_inside, dtype=np.bool_), flat_touched, flat_inside, ambiguous,
+            )
+            if count <= room:
+                break
+            room = count
+        # Distances within 1e-9 m of a threshold: Drake's query decides, as in the reference.
+        rows = ambiguous[:count]
+        open_rows = rows[np.where(rows[:, 2] == 0, ~flat_touched[rows[:, 1]], ~flat_inside[rows[:, 1]])]
+        for sample in np.unique(open_rows[:, 0]):
+            mine = open_rows[open_rows[:, 0] == sample]
+            self._set_positions(configurations[sample])
+            query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
+            for test, mask, limit in ((0, flat_touched, threshold), (1, flat_inside, depth)):
+                cells = mine[mine[:, 2] == test, 1]
+                if cells.size:
+                    near = points_within_distance(query_object, self._fast_ids, grid.flat_cell_center(cells), limit)
+                    mask[cells[near]] = True
+
+    def _accumulate(self, q, touched, inside, threshold, geometries=None):
+        """Drake's point queries (the reference path): add the cells of ``geometries`` (indices; default all)."""
         if not self._ids:
             return
+        geometries = np.arange(len(self._ids)) if geometries is None else geometries
+        ids = [self._ids[g] for g in geometries]
         self._set_positions(q)
         centres, radii = self._geometry_spheres()
+        centres, radii = centres[geometries], radii[geometries]
         reach = radii + threshold
         touch_candidates = self._candidates(centres - reach[:, None], centres + reach[:, None], touched)
         touch_points = self._grid.cell_center(touch_candidates)
         # Only cells within some geometry's bounding sphere (+ the threshold) can be within the threshold of it.
         keep = _within_some_sphere(touch_points, centres, reach)
         touch_candidates, touch_points = touch_candidates[keep], touch_points[keep]
-        if touch_candidates.shape[0] == 0:
+        if touch_candidates.shape[0] == 0 and inside is None:
             return  # nothing of the robot is near the grid's remaining cells
         query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
-        snapshot = geometry_snapshot(query_object, self._ids)
-        near = points_within_distance(query_object, self._ids, touch_points, threshold, snapshot=snapshot)
-        touched[tuple(touch_candidates[near].T)] = True
+        snapshot = geometry_snapshot(query_object, ids)
+        if touch_candidates.shape[0]:
+            near = points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
+            touched[tuple(touch_candidates[near].T)] = True
         if inside is None:
             return
         # A cell wholly inside the robot has its centre at least ``depth`` inside some geometry's sphere.
@@ -349,7 +453,7 @@ class RobotCellQuery:
         inside_points = self._grid.cell_center(inside_candidates)
         keep = _within_some_sphere(inside_points, centres, shrunk)
         if np.any(keep):
-            deep = points_within_distance(query_object, self._ids, inside_points[keep], -depth, snapshot=snapshot)
+            deep = points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
             found = inside_candidates[keep][deep]
             inside[tuple(found.T)] = True
 
@@ -362,18 +466,17 @@ class RobotCellQuery:
         """
         times, configurations, displacement = self.sample(motion)
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
-        touched = np.zeros(self._grid.shape, dtype=bool)
-        inside = np.zeros(self._grid.shape, dtype=bool)
-        travelled = np.inf
         steps = np.r_[0.0, np.abs(np.diff(configurations, axis=0)) @ self._bounds]
-        for q, step in zip(configurations, steps):
-            # Inside cells are evidence at any subset of instants: they are taken again only once the
-            # robot has moved by half a cell since the last time (sound, and half the queries).
+        # Inside cells are evidence at any subset of instants: they are taken again only once the
+        # robot has moved by half a cell since the last time (sound, and half the queries).
+        take_inside = np.zeros(configurations.shape[0], dtype=bool)
+        travelled = np.inf
+        for s, step in enumerate(steps):
             travelled += step
-            take_inside = travelled >= self._inside_step
-            if take_inside:
+            if travelled >= self._inside_step:
+                take_inside[s] = True
                 travelled = 0.0
-            self._accumulate(q, touched, inside if take_inside else None, threshold)
+        touched, inside = self._cells(configurations, threshold, take_inside)
         for array in (touched, inside, times, configurations):
             array.setflags(write=False)
         return MotionCells(touched, inside, times, configurations, displacement, threshold)
