@@ -105,6 +105,135 @@ def _record(ambiguous: np.ndarray, count: int, sample: int, cell: int, test: int
 
 
 @numba.njit(cache=True)
+def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> tuple:
+    """(half segment length s along z, radius) of a capsule of G holding every point with phi <= offset.
+
+    ``offset`` may be negative (points at least -offset deep) as long as the
+    shrunk half extents stay non-negative: the set {phi <= offset} of a sphere,
+    cylinder or capsule is the same shape with radius (and a cylinder's half
+    length) grown by ``offset``; of a box, the box grown by ``offset`` on each
+    side for offset <= 0, and inside its corners' sphere grown by it for offset > 0.
+    """
+    if kind == SPHERE:
+        return 0.0, a + offset
+    if kind == CYLINDER:
+        return max(0.5 * b + min(offset, 0.0), 0.0), a + offset
+    if kind == BOX:
+        if offset <= 0.0:
+            x, y, z = a + offset, b + offset, c + offset
+            return 0.0, np.sqrt(x * x + y * y + z * z)
+        return 0.0, np.sqrt(a * a + b * b + c * c) + offset
+    return 0.5 * b, a + offset
+
+
+@numba.njit(cache=True)
+def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float
+                  ) -> tuple:
+    """World z interval (lo, hi; empty when lo > hi) of the line w + z e_z within ``radius`` of the segment [-s u, s u].
+
+    The points within a distance of a segment (a capsule) form a convex set, so
+    its intersection with the line is the hull of the line's intersections with
+    the two end balls and with the finite cylinder between them.
+    """
+    lo = np.inf
+    hi = -np.inf
+    r2 = radius * radius
+    for sign in (-1.0, 1.0):
+        dx = wx - sign * s * ux
+        dy = wy - sign * s * uy
+        rest = r2 - dx * dx - dy * dy
+        if rest >= 0.0:
+            root = np.sqrt(rest)
+            centre = sign * s * uz - wz
+            lo = min(lo, centre - root)
+            hi = max(hi, centre + root)
+    if s > 0.0:
+        wu = wx * ux + wy * uy + wz * uz
+        # Axial: -s <= wu + z uz <= s.
+        if abs(uz) > 1e-12:
+            z0 = (-s - wu) / uz
+            z1 = (s - wu) / uz
+            axial_lo, axial_hi = min(z0, z1), max(z0, z1)
+        elif abs(wu) <= s:
+            axial_lo, axial_hi = -np.inf, np.inf
+        else:
+            axial_lo, axial_hi = np.inf, -np.inf
+        # Radial: |A + z B|^2 <= r^2 with A = w - (w.u) u, B = e_z - u_z u.
+        ax, ay, az = wx - wu * ux, wy - wu * uy, wz - wu * uz
+        bx, by, bz = -uz * ux, -uz * uy, 1.0 - uz * uz
+        bb = bx * bx + by * by + bz * bz
+        ab = ax * bx + ay * by + az * bz
+        aa = ax * ax + ay * ay + az * az
+        if bb > 1e-18:
+            disc = ab * ab - bb * (aa - r2)
+            if disc >= 0.0:
+                root = np.sqrt(disc)
+                radial_lo, radial_hi = (-ab - root) / bb, (-ab + root) / bb
+            else:
+                radial_lo, radial_hi = np.inf, -np.inf
+        elif aa <= r2:
+            radial_lo, radial_hi = -np.inf, np.inf
+        else:
+            radial_lo, radial_hi = np.inf, -np.inf
+        part_lo, part_hi = max(axial_lo, radial_lo), min(axial_hi, radial_hi)
+        if part_lo <= part_hi:
+            lo = min(lo, part_lo)
+            hi = max(hi, part_hi)
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
+    """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
+    hx, hy, hz = local_half_extents(kind, a, b, c)
+    # Every point with phi <= threshold + AMBIGUITY lies in the shape's box grown by ``offset`` and in its
+    # bounding capsule for that offset (widened by a micrometre against rounding).
+    hx, hy, hz = hx + offset, hy + offset, hz + offset
+    if hx < 0.0 or hy < 0.0 or hz < 0.0:
+        return count
+    s, radius = bounding_capsule(kind, a, b, c, offset)
+    if radius < 0.0:
+        return count
+    radius += 1e-6
+    begin = np.empty(3, dtype=np.int64)
+    end = np.empty(3, dtype=np.int64)
+    for axis in range(3):
+        half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
+        begin[axis] = max(0, int(np.ceil((X[axis, 3] - half - origin[axis]) / resolution - 0.5 - 1e-9)))
+        end[axis] = min(shape[axis], int(np.floor((X[axis, 3] + half - origin[axis]) / resolution - 0.5 + 1e-9)) + 1)
+        if end[axis] <= begin[axis]:
+            return count
+    ny, nz = shape[1], shape[2]
+    inner = threshold - AMBIGUITY
+    outer = threshold + AMBIGUITY
+    ux, uy, uz = X[0, 2], X[1, 2], X[2, 2]
+    for i in range(begin[0], end[0]):
+        px = origin[0] + (i + 0.5) * resolution - X[0, 3]
+        for j in range(begin[1], end[1]):
+            py = origin[1] + (j + 0.5) * resolution - X[1, 3]
+            lo, hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius)
+            if lo > hi:
+                continue
+            k_begin = max(begin[2], int(np.ceil((lo - origin[2]) / resolution - 0.5 - 1e-9)))
+            k_end = min(end[2], int(np.floor((hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
+            row = (i * ny + j) * nz
+            for k in range(k_begin, k_end):
+                cell = row + k
+                if mask[cell]:
+                    continue
+                pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+                x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
+                y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
+                z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
+                phi = _signed_distance_local(kind, a, b, c, x, y, z)
+                if phi <= inner:
+                    mask[cell] = True
+                elif phi <= outer:
+                    count = _record(ambiguous, count, sample, cell, test)
+    return count
+
+
+@numba.njit(cache=True)
 def sweep_cells(
     X_WG: np.ndarray,
     kinds: np.ndarray,
@@ -121,17 +250,18 @@ def sweep_cells(
 ) -> int:
     """Mark the cells near shapes posed at every sample; return how many undecided (sample, cell, test) there were.
 
-    For every sample s and shape g, every cell whose centre lies in g's world
-    bounding box grown by ``max(touch_threshold, 0) + AMBIGUITY`` is tested:
+    For every sample s and shape g, the cells whose centre may lie at signed
+    distance at most ``touch_threshold`` + AMBIGUITY from g (those in g's
+    world bounding box and bounding capsule grown by that much) are tested:
     ``touched[cell]`` is set when phi_g(centre) <= touch_threshold - AMBIGUITY
     and, at samples with ``take_inside[s]``, ``inside[cell]`` when
-    phi_g(centre) <= inside_threshold - AMBIGUITY. A distance within
-    AMBIGUITY of a threshold is written to ``ambiguous`` as a row (s, flat
-    cell, 0 for touched / 1 for inside) while rows remain (the count returned
-    counts them all, so a count above ``ambiguous.shape[0]`` asks for a rerun
-    with more room). Cells outside every grown box are farther than the
-    threshold from the shape, so the masks, with the ambiguous rows decided,
-    equal testing every cell centre at every sample.
+    phi_g(centre) <= inside_threshold - AMBIGUITY (among the cells of the
+    bounds shrunk by -inside_threshold). A distance within AMBIGUITY of a
+    threshold is written to ``ambiguous`` as a row (s, flat cell, 0 for
+    touched / 1 for inside) while rows remain (the count returned counts them
+    all, so a count above ``ambiguous.shape[0]`` asks for a rerun with more
+    room). The masks, with the ambiguous rows decided, therefore equal testing
+    every cell centre at every sample.
 
     Args:
         X_WG: (S, G, 3, 4) world pose of each shape at each sample (rotation | translation).
@@ -144,57 +274,12 @@ def sweep_cells(
         ambiguous: (K, 3) int64 room for the undecided rows.
     """
     count = 0
-    ny, nz = shape[1], shape[2]
-    grow = max(touch_threshold, 0.0) + AMBIGUITY
-    touch_in = touch_threshold - AMBIGUITY
-    touch_out = touch_threshold + AMBIGUITY
-    inside_in = inside_threshold - AMBIGUITY
-    inside_out = inside_threshold + AMBIGUITY
-    begin = np.empty(3, dtype=np.int64)
-    end = np.empty(3, dtype=np.int64)
     for s in range(X_WG.shape[0]):
-        with_inside = take_inside[s]
         for g in range(kinds.shape[0]):
-            kind = kinds[g]
             a, b, c = params[g, 0], params[g, 1], params[g, 2]
-            hx, hy, hz = local_half_extents(kind, a, b, c)
-            X = X_WG[s, g]
-            empty = False
-            for axis in range(3):
-                half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + grow
-                low = (X[axis, 3] - half - origin[axis]) / resolution - 0.5
-                high = (X[axis, 3] + half - origin[axis]) / resolution - 0.5
-                first = max(0, int(np.ceil(low - 1e-9)))
-                last = min(shape[axis], int(np.floor(high + 1e-9)) + 1)
-                begin[axis] = first
-                end[axis] = last
-                if last <= first:
-                    empty = True
-            if empty:
-                continue
-            for i in range(begin[0], end[0]):
-                px = origin[0] + (i + 0.5) * resolution - X[0, 3]
-                for j in range(begin[1], end[1]):
-                    py = origin[1] + (j + 0.5) * resolution - X[1, 3]
-                    row = (i * ny + j) * nz
-                    for k in range(begin[2], end[2]):
-                        cell = row + k
-                        need_inside = with_inside and not inside[cell]
-                        if touched[cell] and not need_inside:
-                            continue
-                        pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                        x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
-                        y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
-                        z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
-                        phi = _signed_distance_local(kind, a, b, c, x, y, z)
-                        if not touched[cell]:
-                            if phi <= touch_in:
-                                touched[cell] = True
-                            elif phi <= touch_out:
-                                count = _record(ambiguous, count, s, cell, 0)
-                        if need_inside:
-                            if phi <= inside_in:
-                                inside[cell] = True
-                            elif phi <= inside_out:
-                                count = _record(ambiguous, count, s, cell, 1)
+            count = _mark(X_WG[s, g], kinds[g], a, b, c, touch_threshold + AMBIGUITY, touch_threshold, origin,
+                          resolution, shape, touched, ambiguous, count, s, 0)
+            if take_inside[s]:
+                count = _mark(X_WG[s, g], kinds[g], a, b, c, inside_threshold + AMBIGUITY, inside_threshold,
+                              origin, resolution, shape, inside, ambiguous, count, s, 1)
     return count
