@@ -104,6 +104,15 @@ def reference_cells(diagram, instance, grid, configurations, threshold):
     return touched.reshape(grid.shape), inside
 
 
+def touched_union(query, configurations, threshold):
+    """Cells touched at any of the configurations, at ``threshold`` (the kernel path, which
+    ``test_motion_cells_kernel.py`` checks cell for cell against Drake's queries)."""
+    touched = np.zeros(query.grid.shape, dtype=bool)
+    for q in configurations:
+        touched |= query.cells_at(q, threshold=threshold)[0]
+    return touched
+
+
 def reaching_motion():
     target = HOME.copy()
     target[[0, 1, 3]] += [0.3, 0.35, 0.4]
@@ -127,7 +136,7 @@ def test_motion_cells_equal_the_reference_at_the_samples_and_skip_nothing(panda)
     # Nothing between the samples is skipped: 8x finer sampling at the exact threshold finds no more cells.
     fine_times = np.linspace(0.0, 1.0, 8 * len(cells.times))
     fine = np.array([trajectory.value(t).reshape(-1) for t in fine_times])
-    fine_touched, _ = reference_cells(diagram, instance, grid, fine, np.sqrt(3) / 2 * grid.resolution)
+    fine_touched = touched_union(query, fine, np.sqrt(3) / 2 * grid.resolution)
     assert not np.any(fine_touched & ~cells.touched)
 
 
@@ -145,7 +154,7 @@ def test_a_curved_trajectory_skips_no_cell(panda):
     assert cells.max_displacement <= 0.5 * grid.resolution
     fine_times = np.linspace(0.0, 1.0, 8 * len(cells.times))
     fine = np.array([trajectory.value(t).reshape(-1) for t in fine_times])
-    fine_touched, _ = reference_cells(diagram, instance, grid, fine, np.sqrt(3) / 2 * grid.resolution)
+    fine_touched = touched_union(query, fine, np.sqrt(3) / 2 * grid.resolution)
     assert fine_touched.sum() > 100
     assert not np.any(fine_touched & ~cells.touched)
 
