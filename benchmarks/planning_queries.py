@@ -7,7 +7,9 @@
 2. Swept (touched and inside) cells of a 2 s Panda trajectory at 2 cm: the
    arm-sweep example's pass (lower, pass along x, lift). Goal: at most 50 ms.
    Measured on the example's grid (40 x 60 x 28 cm) and on one over the
-   Panda's reach (1.8 x 1.8 x 1.35 m).
+   Panda's reach (1.8 x 1.8 x 1.35 m), by the compiled shape kernel (the
+   default) and, once, by Drake's point queries (``method="drake"``, the
+   reference path), with the ratio and whether both give the same cells.
 3. ``cells_to_boxes`` of a table-top posterior's occupied cells (the arm-sweep
    example after its look), with the box count, and the cost of a planning
    plant and checker with those boxes.
@@ -118,7 +120,7 @@ def bench_queries(repetitions: int) -> None:
     print(f"  ... with stuff_cells:      {t:8.3f} ms   {_goal(t, 1.0)}")
 
 
-def bench_swept_cells(repetitions: int, arm_sweep) -> None:
+def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> None:
     from drake_belief.systems.motion import RobotCellQuery
 
     model = arm_sweep.planning_model()
@@ -141,10 +143,19 @@ def bench_swept_cells(repetitions: int, arm_sweep) -> None:
                        ("Panda's reach 1.8x1.8x1.35 m", VoxelGrid((90, 90, 68), 0.02, (-0.9, -0.9, -0.15)))]:
         query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
         cells = query.motion_cells(trajectory)
-        t = _median_ms(lambda query=query: query.motion_cells(trajectory), max(3, repetitions // 10))
+        t = _median_ms(lambda query=query: query.motion_cells(trajectory), max(5, repetitions // 3))
         print(f"swept cells of a 2 s Panda trajectory at 2 cm, {name}: {len(cells.times)} samples, "
               f"{int(cells.touched.sum())} touched, {int(cells.inside.sum())} inside")
-        print(f"  motion_cells: {t:8.1f} ms   {_goal(t, 50.0)}")
+        print(f"  motion_cells (shape kernel): {t:8.1f} ms   {_goal(t, 50.0)}")
+        if reference:
+            # The Drake point-query path (method="drake"), once: seconds per call.
+            slow = RobotCellQuery(model.diagram, model.robot_model_instances, grid, method="drake")
+            start = time.perf_counter()
+            expected = slow.motion_cells(trajectory)
+            t_slow = 1e3 * (time.perf_counter() - start)
+            same = np.array_equal(expected.touched, cells.touched) and np.array_equal(expected.inside, cells.inside)
+            print(f"  motion_cells (Drake point queries, one run): {t_slow:8.1f} ms   "
+                  f"{t_slow / t:.0f}x the kernel's time; same cells: {same}")
 
 
 def bench_boxes(repetitions: int, arm_sweep) -> None:
@@ -180,10 +191,12 @@ def bench_boxes(repetitions: int, arm_sweep) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repetitions", type=int, default=30)
+    parser.add_argument("--no-reference", action="store_true",
+                        help="skip timing motion cells by Drake's point queries (about a minute)")
     args = parser.parse_args(argv)
     bench_queries(args.repetitions)
     arm_sweep = _load_example("arm_sweep")
-    bench_swept_cells(args.repetitions, arm_sweep)
+    bench_swept_cells(args.repetitions, arm_sweep, reference=not args.no_reference)
     bench_boxes(args.repetitions, arm_sweep)
 
 
