@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
@@ -62,6 +62,8 @@ from drake_belief.systems.robot_geometry import geometry_snapshot, points_within
 
 _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")
+# ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
+_COARSE = 8.0
 
 
 def _primitive(shape) -> tuple[int, tuple[float, float, float]] | None:
@@ -245,8 +247,33 @@ class RobotCellQuery:
         primitives = [_primitive(inspector.GetShape(self._ids[g])) for g in fast]
         self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
         self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
-        self._pose_bodies = sorted({bodies[g] for g in fast})
+        # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
+        # joint's kind, child frame and axis, and which geometries it moves (A[g, k]).
+        positions = self._plant.num_positions()
+        self._revolute = np.zeros(positions, dtype=bool)
+        self._prismatic = np.zeros(positions, dtype=bool)
+        self._axes_M = np.zeros((positions, 3))
+        self._X_CM = np.tile(np.eye(4)[:3], (positions, 1, 1))
+        joint_bodies = np.zeros(positions, dtype=np.int64)
+        self._moves = np.zeros((len(bodies), positions), dtype=bool)
+        for k in np.flatnonzero(self._bounds):
+            joint = next(j for j in (self._plant.get_joint(i) for i in self._plant.GetJointIndices())
+                         if j.num_positions() == 1 and j.position_start() == k)
+            outboard = {int(b) for b in self._plant.GetBodiesKinematicallyAffectedBy([joint.index()])}
+            self._moves[:, k] = [b in outboard for b in bodies]
+            if joint.type_name() == "revolute":
+                self._revolute[k] = True
+                self._axes_M[k] = joint.revolute_axis()
+                self._X_CM[k] = joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix34()
+                joint_bodies[k] = int(joint.child_body().index())
+            else:
+                self._prismatic[k] = True
+        self._pose_bodies = sorted(set(bodies) | {int(b) for b in joint_bodies[self._revolute]})
+        self._pose_body_objects = [self._plant.get_body(BodyIndex(b)) for b in self._pose_bodies]
         self._shape_body = np.array([self._pose_bodies.index(bodies[g]) for g in fast], dtype=np.int64)
+        self._sphere_pose = np.array([self._pose_bodies.index(b) for b in bodies], dtype=np.int64)
+        self._joint_pose = np.array([self._pose_bodies.index(b) if r else 0 for b, r in
+                                     zip(joint_bodies, self._revolute)], dtype=np.int64)
         self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]
                               ).reshape(-1, 3, 4)
 
@@ -281,6 +308,53 @@ class RobotCellQuery:
 
     def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
         """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
+        times, configurations, displacement, _, _ = self._sample(motion)
+        return times, configurations, displacement
+
+    def _body_poses(self, configurations: np.ndarray) -> np.ndarray:
+        """(S, B, 3, 4) world poses of the bodies the queries need, at each configuration (Drake's kinematics)."""
+        X_WB = np.empty((configurations.shape[0], len(self._pose_bodies), 3, 4))
+        for s, q in enumerate(configurations):
+            self._set_positions(q)
+            for b, body in enumerate(self._pose_body_objects):
+                X_WB[s, b] = self._plant.EvalBodyPoseInWorld(self._plant_context, body).GetAsMatrix34()
+        return X_WB
+
+    def _lever_arms(self, X_WB: np.ndarray) -> np.ndarray:
+        """(S, G, n) r[s, g, k]: how far a point of geometry g moves per unit of position k, at sample s.
+
+        Revolute k moving g: the distance from g's bounding-sphere centre to
+        joint k's axis plus the sphere's radius; prismatic k moving g: 1; else 0.
+        """
+        R = X_WB[..., :3]
+        p = X_WB[..., 3]
+        centres = np.einsum("sgij,gj->sgi", R[:, self._sphere_pose], self._sphere_centres_B) + p[:, self._sphere_pose]
+        result = np.zeros((X_WB.shape[0], len(self._sphere_bodies), self._plant.num_positions()))
+        revolute = np.flatnonzero(self._revolute)
+        if revolute.size:
+            R_WC, p_WC = R[:, self._joint_pose[revolute]], p[:, self._joint_pose[revolute]]
+            origins = np.einsum("skij,kj->ski", R_WC, self._X_CM[revolute, :, 3]) + p_WC
+            axes = np.einsum("skij,kj->ski", np.einsum("skij,kjl->skil", R_WC, self._X_CM[revolute, :, :3]),
+                             self._axes_M[revolute])
+            offsets = centres[:, :, None, :] - origins[:, None, :, :]
+            arms = np.linalg.norm(np.cross(offsets, axes[:, None, :, :]), axis=-1) + self._sphere_radii[None, :, None]
+            result[:, :, revolute] = np.where(self._moves[None, :, revolute], arms, 0.0)
+        result[:, :, self._prismatic] = self._moves[:, self._prismatic]
+        return result
+
+    def _steps(self, q: np.ndarray, arms: np.ndarray) -> np.ndarray:
+        """(S - 1,) bound on any geometry point's travel between consecutive samples (module docstring)."""
+        if q.shape[0] < 2:
+            return np.zeros(0)
+        delta = np.abs(np.diff(q, axis=0))
+        conservative = delta @ self._bounds
+        # Over an interval, a lever arm grows by at most the travel of the geometry relative to the joint,
+        # which outboard joints cause and the conservative bound covers.
+        grown = arms[:-1] + conservative[:, None, None] * (self._moves & self._revolute[None, :])[None]
+        return np.minimum(conservative, np.einsum("sgk,sk->sg", grown, delta).max(axis=1, initial=0.0))
+
+    def _sample(self, motion) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        """``sample``, with the body poses at the samples (``_body_poses``) and the (S - 1,) step bounds."""
         n = self._plant.num_positions()
         if isinstance(motion, Trajectory):
             if motion.rows() != n or motion.cols() != 1:
@@ -292,36 +366,52 @@ class RobotCellQuery:
             if isinstance(motion, PiecewisePolynomial):
                 times += list(motion.get_segment_times())
             times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
+            trajectory = motion
+        else:
+            knots = self._check_configurations(motion, "configurations")
+            if knots.shape[0] == 1:
+                return np.zeros(1), knots, 0.0, self._body_poses(knots), np.zeros(0)
+            times = np.arange(knots.shape[0], dtype=np.float64)
+            trajectory = PiecewisePolynomial.FirstOrderHold(times, knots.T)
 
-            def evaluate(t):
-                return np.asarray(motion.vector_values(np.asarray(t, dtype=np.float64).tolist())).T.reshape(-1, n)
+        def evaluate(t):
+            return np.asarray(trajectory.vector_values(np.asarray(t, dtype=np.float64).tolist())).T.reshape(-1, n)
 
-            q = evaluate(times)
-            for _ in range(40):
-                step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(0)
-                long = np.flatnonzero(step > self._max_step)
-                if long.size == 0:
-                    break
-                # Split each long interval into as many pieces as its bound asks for, then check again.
-                pieces = np.ceil(step[long] / self._max_step).astype(int)
-                new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
-                                            for i, m in zip(long, pieces)])
-                times = np.union1d(times, new_times)
-                q = evaluate(times)
-            step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(1)
-            return times, q, float(step.max(initial=0.0))
-        knots = self._check_configurations(motion, "configurations")
-        if knots.shape[0] == 1:
-            return np.zeros(1), knots, 0.0
-        steps = np.abs(np.diff(knots, axis=0)) @ self._bounds
-        pieces = np.maximum(1, np.ceil(steps / self._max_step).astype(int))
-        times = [np.zeros(1)]
-        configurations = [knots[:1]]
-        for i, m in enumerate(pieces):
-            fraction = np.arange(1, m + 1) / m
-            times.append(i + fraction)
-            configurations.append(knots[i] + fraction[:, None] * (knots[i + 1] - knots[i]))
-        return np.concatenate(times), np.concatenate(configurations), float(np.max(steps / pieces))
+        def split(times, q, step, limit):
+            long = np.flatnonzero(step > limit)
+            if long.size == 0:
+                return times, q, False
+            # Split each long interval into as many pieces as its bound asks for.
+            pieces = np.ceil(step[long] / limit).astype(int)
+            new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
+                                        for i, m in zip(long, pieces)])
+            times = np.union1d(times, new_times)
+            return times, evaluate(times), True
+
+        q = evaluate(times)
+        # First by the configuration-independent bound, to pieces of at most 8 steps (no kinematics needed) ...
+        for _ in range(40):
+            times, q, again = split(times, q, np.abs(np.diff(q, axis=0)) @ self._bounds, _COARSE * self._max_step)
+            if not again:
+                break
+        # ... then by the lever arms at each piece's start, until every piece is at most max_step.
+        X_WB = self._body_poses(q)
+        arms = self._lever_arms(X_WB)
+        for _ in range(40):
+            new_times, new_q, again = split(times, q, self._steps(q, arms), self._max_step)
+            if not again:
+                break
+            fresh = ~np.isin(new_times, times)
+            X_fresh = self._body_poses(new_q[fresh])
+            poses = np.empty((new_times.shape[0],) + X_WB.shape[1:])
+            poses[fresh] = X_fresh
+            poses[~fresh] = X_WB
+            lever = np.empty((new_times.shape[0],) + arms.shape[1:])
+            lever[fresh] = self._lever_arms(X_fresh)
+            lever[~fresh] = arms
+            times, q, X_WB, arms = new_times, new_q, poses, lever
+        steps = self._steps(q, arms)
+        return times, q, float(steps.max(initial=0.0)), X_WB, steps
 
     def _set_positions(self, q: np.ndarray) -> None:
         self._plant.SetPositions(self._plant_context, q)
@@ -358,38 +448,31 @@ class RobotCellQuery:
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
         return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))
 
-    def _cells(self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray
+    def _cells(self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray, X_WB=None
                ) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) over the configurations: touched at ``threshold``, inside at the ``take_inside`` ones."""
         touched = np.zeros(self._grid.shape, dtype=bool)
         inside = np.zeros(self._grid.shape, dtype=bool)
         if self._fast.size:
-            self._kernel_cells(configurations, threshold, take_inside, touched, inside)
+            self._kernel_cells(configurations, threshold, take_inside, touched, inside, X_WB)
         if self._slow.size:
             for q, take in zip(configurations, take_inside):
                 self._accumulate(q, touched, inside if take else None, threshold, self._slow)
         return touched, inside
 
-    def _shape_poses(self, configurations: np.ndarray) -> np.ndarray:
-        """(S, G, 3, 4) world poses X_WG of the kernel's shapes at each configuration (Drake's kinematics)."""
-        port = self._plant.get_body_poses_output_port()
-        X_WB = np.empty((configurations.shape[0], len(self._pose_bodies), 3, 4))
-        for s, q in enumerate(configurations):
-            self._set_positions(q)
-            poses = port.Eval(self._plant_context)
-            for b, body in enumerate(self._pose_bodies):
-                X_WB[s, b] = poses[body].GetAsMatrix34()
+    def _shape_poses(self, X_WB: np.ndarray) -> np.ndarray:
+        """(S, G, 3, 4) world poses X_WG of the kernel's shapes, from the body poses of ``_body_poses``."""
         X_WB = X_WB[:, self._shape_body]
         R_WB, p_WB = X_WB[..., :3], X_WB[..., 3]
-        X_WG = np.empty((configurations.shape[0], self._fast.size, 3, 4))
+        X_WG = np.empty((X_WB.shape[0], self._fast.size, 3, 4))
         X_WG[..., :3] = np.einsum("sgij,gjk->sgik", R_WB, self._X_BG[:, :, :3])
         X_WG[..., 3] = np.einsum("sgij,gj->sgi", R_WB, self._X_BG[:, :, 3]) + p_WB
         return X_WG
 
-    def _kernel_cells(self, configurations, threshold, take_inside, touched, inside) -> None:
+    def _kernel_cells(self, configurations, threshold, take_inside, touched, inside, X_WB=None) -> None:
         """Add the kernel shapes' cells to ``touched`` and ``inside`` (flat views are written in place)."""
         grid = self._grid
-        X_WG = self._shape_poses(configurations)
+        X_WG = self._shape_poses(self._body_poses(configurations) if X_WB is None else X_WB)
         depth = -_SQRT3_2 * grid.resolution
         flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
         room = 4096
@@ -464,9 +547,9 @@ class RobotCellQuery:
             InvalidParameterError: a trajectory or configurations whose size differs
                 from the plant's positions (the size is named), or non-finite values.
         """
-        times, configurations, displacement = self.sample(motion)
+        times, configurations, displacement, X_WB, steps = self._sample(motion)
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
-        steps = np.r_[0.0, np.abs(np.diff(configurations, axis=0)) @ self._bounds]
+        steps = np.r_[0.0, steps]
         # Inside cells are evidence at any subset of instants: they are taken again only once the
         # robot has moved by half a cell since the last time (sound, and half the queries).
         take_inside = np.zeros(configurations.shape[0], dtype=bool)
@@ -476,7 +559,7 @@ class RobotCellQuery:
             if travelled >= self._inside_step:
                 take_inside[s] = True
                 travelled = 0.0
-        touched, inside = self._cells(configurations, threshold, take_inside)
+        touched, inside = self._cells(configurations, threshold, take_inside, X_WB)
         for array in (touched, inside, times, configurations):
             array.setflags(write=False)
         return MotionCells(touched, inside, times, configurations, displacement, threshold)
