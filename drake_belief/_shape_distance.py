@@ -236,8 +236,12 @@ def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, 
 @numba.njit(cache=True)
 def sweep_cells(
     X_WG: np.ndarray,
-    kinds: np.ndarray,
-    params: np.ndarray,
+    touch_shapes: np.ndarray,
+    touch_kinds: np.ndarray,
+    touch_params: np.ndarray,
+    inside_shapes: np.ndarray,
+    inside_kinds: np.ndarray,
+    inside_params: np.ndarray,
     shape: np.ndarray,
     origin: np.ndarray,
     resolution: float,
@@ -250,23 +254,24 @@ def sweep_cells(
 ) -> int:
     """Mark the cells near shapes posed at every sample; return how many undecided (sample, cell, test) there were.
 
-    For every sample s and shape g, the cells whose centre may lie at signed
-    distance at most ``touch_threshold`` + AMBIGUITY from g (those in g's
-    world bounding box and bounding capsule grown by that much) are tested:
-    ``touched[cell]`` is set when phi_g(centre) <= touch_threshold - AMBIGUITY
-    and, at samples with ``take_inside[s]``, ``inside[cell]`` when
-    phi_g(centre) <= inside_threshold - AMBIGUITY (among the cells of the
-    bounds shrunk by -inside_threshold). A distance within AMBIGUITY of a
-    threshold is written to ``ambiguous`` as a row (s, flat cell, 0 for
-    touched / 1 for inside) while rows remain (the count returned counts them
-    all, so a count above ``ambiguous.shape[0]`` asks for a rerun with more
-    room). The masks, with the ambiguous rows decided, therefore equal testing
-    every cell centre at every sample.
+    For every sample s and touch shape g, the cells whose centre may lie at
+    signed distance at most ``touch_threshold`` + AMBIGUITY from g (those in
+    g's world bounding box and bounding capsule grown by that much) are
+    tested: ``touched[cell]`` is set when phi_g(centre) <= touch_threshold -
+    AMBIGUITY. At samples with ``take_inside[s]``, likewise ``inside[cell]``
+    for the inside shapes when phi_g(centre) <= inside_threshold - AMBIGUITY
+    (among the cells of the bounds shrunk by -inside_threshold). A distance
+    within AMBIGUITY of a threshold is written to ``ambiguous`` as a row (s,
+    flat cell, 0 for touched / 1 for inside) while rows remain (the count
+    returned counts them all, so a count above ``ambiguous.shape[0]`` asks for
+    a rerun with more room). The masks, with the ambiguous rows decided,
+    therefore equal testing every cell centre at every sample.
 
     Args:
-        X_WG: (S, G, 3, 4) world pose of each shape at each sample (rotation | translation).
-        kinds: (G,) shape kinds (``SPHERE``, ``CYLINDER``, ``BOX``, ``CAPSULE``).
-        params: (G, 3) shape parameters (see the module docstring).
+        X_WG: (S, P, 3, 4) world poses at each sample (rotation | translation).
+        touch_shapes, inside_shapes: (G,) the pose (index into P) of each shape of the two tests.
+        touch_kinds, inside_kinds: (G,) shape kinds (``SPHERE``, ``CYLINDER``, ``BOX``, ``CAPSULE``).
+        touch_params, inside_params: (G, 3) shape parameters (see the module docstring).
         shape: (3,) the grid's cells per axis; origin: (3,) its lowest corner; resolution: the cell edge.
         touch_threshold, inside_threshold: the two distance thresholds.
         take_inside: (S,) bool, the samples at which inside cells are taken.
@@ -275,11 +280,83 @@ def sweep_cells(
     """
     count = 0
     for s in range(X_WG.shape[0]):
-        for g in range(kinds.shape[0]):
-            a, b, c = params[g, 0], params[g, 1], params[g, 2]
-            count = _mark(X_WG[s, g], kinds[g], a, b, c, touch_threshold + AMBIGUITY, touch_threshold, origin,
-                          resolution, shape, touched, ambiguous, count, s, 0)
-            if take_inside[s]:
-                count = _mark(X_WG[s, g], kinds[g], a, b, c, inside_threshold + AMBIGUITY, inside_threshold,
-                              origin, resolution, shape, inside, ambiguous, count, s, 1)
+        for g in range(touch_kinds.shape[0]):
+            count = _mark(X_WG[s, touch_shapes[g]], touch_kinds[g], touch_params[g, 0], touch_params[g, 1],
+                          touch_params[g, 2], touch_threshold + AMBIGUITY, touch_threshold, origin, resolution,
+                          shape, touched, ambiguous, count, s, 0)
+        if take_inside[s]:
+            for g in range(inside_kinds.shape[0]):
+                count = _mark(X_WG[s, inside_shapes[g]], inside_kinds[g], inside_params[g, 0], inside_params[g, 1],
+                              inside_params[g, 2], inside_threshold + AMBIGUITY, inside_threshold, origin,
+                              resolution, shape, inside, ambiguous, count, s, 1)
     return count
+
+
+@numba.njit(cache=True)
+def lever_arms(
+    X_WB: np.ndarray,
+    sphere_pose: np.ndarray,
+    centres_B: np.ndarray,
+    radii: np.ndarray,
+    joint_pose: np.ndarray,
+    X_CM: np.ndarray,
+    axes_M: np.ndarray,
+    moves: np.ndarray,
+    revolute: np.ndarray,
+    prismatic: np.ndarray,
+) -> np.ndarray:
+    """(S, G, n) how far a point of geometry g moves per unit of position k, at each sample.
+
+    For a revolute position k that moves geometry g: the distance from g's
+    bounding-sphere centre to joint k's axis plus the sphere's radius (a
+    point p of g moves at |q̇_k| · dist(p, axis_k) under joint k); for a
+    prismatic one: 1; otherwise 0.
+
+    Args:
+        X_WB: (S, B, 3, 4) world poses of bodies at each sample.
+        sphere_pose: (G,) the body (index into B) of each geometry; centres_B: (G, 3) its bounding
+            sphere's centre in that body's frame; radii: (G,) the sphere's radius.
+        joint_pose: (n,) the child body (index into B) of each revolute position's joint; X_CM: (n, 3, 4)
+            the joint's child frame M in that body; axes_M: (n, 3) the joint's unit axis in M.
+        moves: (G, n) bool, whether position k moves geometry g.
+        revolute, prismatic: (n,) bool, the kind of each position's joint.
+    """
+    samples = X_WB.shape[0]
+    geometries = sphere_pose.shape[0]
+    positions = revolute.shape[0]
+    result = np.zeros((samples, geometries, positions))
+    centre = np.empty(3)
+    origin = np.empty(3)
+    axis = np.empty(3)
+    axis_C = np.empty(3)
+    for s in range(samples):
+        for k in range(positions):
+            if prismatic[k]:
+                for g in range(geometries):
+                    if moves[g, k]:
+                        result[s, g, k] = 1.0
+                continue
+            if not revolute[k]:
+                continue
+            X = X_WB[s, joint_pose[k]]
+            for a in range(3):
+                origin[a] = X[a, 3]
+                axis_C[a] = 0.0
+            for a in range(3):
+                for b in range(3):
+                    origin[a] += X[a, b] * X_CM[k, b, 3]
+                    axis_C[a] += X_CM[k, a, b] * axes_M[k, b]
+            for a in range(3):
+                axis[a] = X[a, 0] * axis_C[0] + X[a, 1] * axis_C[1] + X[a, 2] * axis_C[2]
+            for g in range(geometries):
+                if not moves[g, k]:
+                    continue
+                Y = X_WB[s, sphere_pose[g]]
+                for a in range(3):
+                    centre[a] = Y[a, 3] + Y[a, 0] * centres_B[g, 0] + Y[a, 1] * centres_B[g, 1] \
+                        + Y[a, 2] * centres_B[g, 2] - origin[a]
+                cx = centre[1] * axis[2] - centre[2] * axis[1]
+                cy = centre[2] * axis[0] - centre[0] * axis[2]
+                cz = centre[0] * axis[1] - centre[1] * axis[0]
+                result[s, g, k] = np.sqrt(cx * cx + cy * cy + cz * cz) + radii[g]
+    return result

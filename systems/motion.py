@@ -176,6 +176,39 @@ def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances:
     return bounds
 
 
+def _capsules(kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
+
+    A cylinder of radius r and length l whose body also carries balls of
+    radius r centred at its two end discs' centres (``panda_collision.urdf``
+    models every link so) is, with them, exactly the capsule (r, l). Outside
+    it the distance to the union is the least of the three distances, and
+    inside it both are at most 0, so for a threshold t >= 0 "some shape within
+    t" equals "the capsule within t", with a third of the work. (Rounding
+    differences are far below the kernel's AMBIGUITY, whose cells Drake's
+    query decides with the original shapes.)
+    """
+    used = np.zeros(kinds.shape[0], dtype=bool)
+    fused = []
+    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
+        radius, length = params[c, 0], params[c, 1]
+        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
+        caps = []
+        for end in ends.T:
+            caps += [g for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
+                     if bodies[g] == bodies[c] and abs(params[g, 0] - radius) <= 1e-12
+                     and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10][:1]
+        if len(caps) == 2 and caps[0] != caps[1]:
+            used[[c, *caps]] = True
+            fused.append(c)
+    rest = np.flatnonzero(~used)
+    pose = np.r_[fused, rest].astype(np.int64)
+    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
+    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
+    return pose, kind, parameters
+
+
 class RobotCellQuery:
     """Answers "which cells does the robot touch / fill" at configurations and along motions.
 
@@ -276,6 +309,7 @@ class RobotCellQuery:
                                      zip(joint_bodies, self._revolute)], dtype=np.int64)
         self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]
                               ).reshape(-1, 3, 4)
+        self._touch_shapes = _capsules(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
     def grid(self) -> VoxelGrid:
@@ -326,21 +360,10 @@ class RobotCellQuery:
         Revolute k moving g: the distance from g's bounding-sphere centre to
         joint k's axis plus the sphere's radius; prismatic k moving g: 1; else 0.
         """
-        R = X_WB[..., :3]
-        p = X_WB[..., 3]
-        centres = np.einsum("sgij,gj->sgi", R[:, self._sphere_pose], self._sphere_centres_B) + p[:, self._sphere_pose]
-        result = np.zeros((X_WB.shape[0], len(self._sphere_bodies), self._plant.num_positions()))
-        revolute = np.flatnonzero(self._revolute)
-        if revolute.size:
-            R_WC, p_WC = R[:, self._joint_pose[revolute]], p[:, self._joint_pose[revolute]]
-            origins = np.einsum("skij,kj->ski", R_WC, self._X_CM[revolute, :, 3]) + p_WC
-            axes = np.einsum("skij,kj->ski", np.einsum("skij,kjl->skil", R_WC, self._X_CM[revolute, :, :3]),
-                             self._axes_M[revolute])
-            offsets = centres[:, :, None, :] - origins[:, None, :, :]
-            arms = np.linalg.norm(np.cross(offsets, axes[:, None, :, :]), axis=-1) + self._sphere_radii[None, :, None]
-            result[:, :, revolute] = np.where(self._moves[None, :, revolute], arms, 0.0)
-        result[:, :, self._prismatic] = self._moves[:, self._prismatic]
-        return result
+        return _shape_distance.lever_arms(
+            np.ascontiguousarray(X_WB), self._sphere_pose, self._sphere_centres_B, self._sphere_radii,
+            self._joint_pose, self._X_CM, self._axes_M, self._moves, self._revolute, self._prismatic,
+        )
 
     def _steps(self, q: np.ndarray, arms: np.ndarray) -> np.ndarray:
         """(S - 1,) bound on any geometry point's travel between consecutive samples (module docstring)."""
@@ -465,8 +488,8 @@ class RobotCellQuery:
         X_WB = X_WB[:, self._shape_body]
         R_WB, p_WB = X_WB[..., :3], X_WB[..., 3]
         X_WG = np.empty((X_WB.shape[0], self._fast.size, 3, 4))
-        X_WG[..., :3] = np.einsum("sgij,gjk->sgik", R_WB, self._X_BG[:, :, :3])
-        X_WG[..., 3] = np.einsum("sgij,gj->sgi", R_WB, self._X_BG[:, :, 3]) + p_WB
+        X_WG[..., :3] = R_WB @ self._X_BG[:, :, :3]
+        X_WG[..., 3] = (R_WB @ self._X_BG[:, :, 3:])[..., 0] + p_WB
         return X_WG
 
     def _kernel_cells(self, configurations, threshold, take_inside, touched, inside, X_WB=None) -> None:
@@ -475,13 +498,16 @@ class RobotCellQuery:
         X_WG = self._shape_poses(self._body_poses(configurations) if X_WB is None else X_WB)
         depth = -_SQRT3_2 * grid.resolution
         flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
+        # Capsules in place of capped cylinders: the same cells for thresholds >= 0 (see ``_capsules``).
+        touch = self._touch_shapes if threshold >= 0.0 else (np.arange(self._kinds.size), self._kinds, self._params)
         room = 4096
         while True:
             ambiguous = np.empty((room, 3), dtype=np.int64)
             flat_touched[:] = False
             flat_inside[:] = False
             count = _shape_distance.sweep_cells(
-                X_WG, self._kinds, self._params, np.asarray(grid.shape, dtype=np.int64),
+                X_WG, *touch, np.arange(self._kinds.size), self._kinds, self._params,
+                np.asarray(grid.shape, dtype=np.int64),
                 np.asarray(grid.origin, dtype=np.float64), float(grid.resolution), float(threshold), depth,
                 np.ascontiguousarray(take_inside, dtype=np.bool_), flat_touched, flat_inside, ambiguous,
             )
@@ -547,9 +573,9 @@ class RobotCellQuery:
             InvalidParameterError: a trajectory or configurations whose size differs
                 from the plant's positions (the size is named), or non-finite values.
         """
-        times, configurations, displacement, X_WB, steps = self._sample(motion)
+        times, configurations, displacement, X_WB, between = self._sample(motion)
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
-        steps = np.r_[0.0, steps]
+        steps = np.r_[0.0, between]
         # Inside cells are evidence at any subset of instants: they are taken again only once the
         # robot has moved by half a cell since the last time (sound, and half the queries).
         take_inside = np.zeros(configurations.shape[0], dtype=bool)

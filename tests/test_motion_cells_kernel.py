@@ -160,7 +160,8 @@ def test_distances_at_the_threshold_are_decided_by_drake():
     ambiguous = np.zeros((16, 3), dtype=np.int64)
     X_WG = np.zeros((1, 1, 3, 4))
     X_WG[0, 0, :, :3] = np.eye(3)
-    count = kernel.sweep_cells(X_WG, np.array([kernel.SPHERE]), np.array([[0.05, 0.0, 0.0]]),
+    one = (np.zeros(1, dtype=np.int64), np.array([kernel.SPHERE]), np.array([[0.05, 0.0, 0.0]]))
+    count = kernel.sweep_cells(X_WG, *one, *one,
                            np.array(grid.shape), np.asarray(grid.origin), 0.1, 0.05, -0.5,
                            np.ones(1, dtype=bool), touched, inside, ambiguous)
     assert count == 6 and touched.sum() == 1 and np.all(ambiguous[:6, 2] == 0)
