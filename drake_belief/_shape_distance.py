@@ -36,6 +36,8 @@ CAPSULE = 3
 
 # Distances within this of a threshold are left to the caller (Drake's own query).
 AMBIGUITY = 1e-9
+# Rows of cells share one z interval in blocks of this many by this many (see ``_mark``).
+_ROW_BLOCK = 2
 
 
 @numba.njit(cache=True)
@@ -207,29 +209,37 @@ def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, 
     inner = threshold - AMBIGUITY
     outer = threshold + AMBIGUITY
     ux, uy, uz = X[0, 2], X[1, 2], X[2, 2]
-    for i in range(begin[0], end[0]):
-        px = origin[0] + (i + 0.5) * resolution - X[0, 3]
-        for j in range(begin[1], end[1]):
-            py = origin[1] + (j + 0.5) * resolution - X[1, 3]
-            lo, hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius)
+    # Rows (along z) in blocks of B x B: every row's line lies within (B - 1) res / sqrt(2) of the
+    # block's centre line, so one z interval, of the capsule widened by that much, holds all their cells.
+    block_radius = radius + (_ROW_BLOCK - 1) * 0.7072 * resolution
+    for i0 in range(begin[0], end[0], _ROW_BLOCK):
+        bx = origin[0] + (i0 + 0.5 * _ROW_BLOCK) * resolution - X[0, 3]
+        for j0 in range(begin[1], end[1], _ROW_BLOCK):
+            by = origin[1] + (j0 + 0.5 * _ROW_BLOCK) * resolution - X[1, 3]
+            lo, hi = _row_interval(bx, by, -X[2, 3], ux, uy, uz, s, block_radius)
             if lo > hi:
                 continue
             k_begin = max(begin[2], int(np.ceil((lo - origin[2]) / resolution - 0.5 - 1e-9)))
             k_end = min(end[2], int(np.floor((hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
-            row = (i * ny + j) * nz
-            for k in range(k_begin, k_end):
-                cell = row + k
-                if mask[cell]:
-                    continue
-                pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
-                y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
-                z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
-                phi = _signed_distance_local(kind, a, b, c, x, y, z)
-                if phi <= inner:
-                    mask[cell] = True
-                elif phi <= outer:
-                    count = _record(ambiguous, count, sample, cell, test)
+            for i in range(i0, min(i0 + _ROW_BLOCK, end[0])):
+                px = origin[0] + (i + 0.5) * resolution - X[0, 3]
+                for j in range(j0, min(j0 + _ROW_BLOCK, end[1])):
+                    py = origin[1] + (j + 0.5) * resolution - X[1, 3]
+                    row = (i * ny + j) * nz
+                    x0 = X[0, 0] * px + X[1, 0] * py
+                    y0 = X[0, 1] * px + X[1, 1] * py
+                    z0 = X[0, 2] * px + X[1, 2] * py
+                    for k in range(k_begin, k_end):
+                        cell = row + k
+                        if mask[cell]:
+                            continue
+                        pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+                        phi = _signed_distance_local(kind, a, b, c, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz,
+                                                     z0 + X[2, 2] * pz)
+                        if phi <= inner:
+                            mask[cell] = True
+                        elif phi <= outer:
+                            count = _record(ambiguous, count, sample, cell, test)
     return count
 
 
