@@ -1,4 +1,4 @@
-"""The grid cells a robot motion sweeps, and those wholly inside the robot along it, by Drake's queries.
+"""The grid cells a robot motion sweeps, and those wholly inside the robot along it.
 
 A motion is a joint trajectory (a pydrake ``Trajectory``, or a sequence of
 configurations joined by straight lines in joint space). Two cell sets matter
@@ -14,34 +14,53 @@ to planning with the belief (``docs/design.md``, "Planning with the belief"):
   that an executed, contact-free motion gives (Sec. VI-C of the paper).
 
 **Sampling so that no cell is skipped.** A point p of a body moves, under a
-revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k) <= |q̇_k| · L_k,
-where L_k bounds the distance from joint k's origin to any collision-geometry
-point outboard of it. L_k is configuration independent: it is computed down
-the kinematic tree with the triangle inequality from the fixed joint-frame
-offsets and each geometry's bounding sphere (its OBB's centre and
-half-diagonal); a prismatic joint moves points at |q̇_k|. Between two samples
-every geometry point therefore travels at most d = sum_k L_k |Δq_k| (the joint
-path length between the samples; exact for straight joint-space segments,
-and the samples include every break time of a piecewise trajectory).
-Intervals are bisected until d <= ``max_step`` (default res / 2); then any
-point reached between two samples lies within d/2 of its position at one of
-them, so querying at the samples with the threshold (sqrt(3)/2)·res + d/2
-finds every touched cell.
+revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k), and under a
+prismatic one at |q̇_k|. Two bounds of dist(p, axis_k) serve:
 
-Each sample queries only cells in the geometries' bounding boxes that no
-earlier sample has already found, with ``points_within_distance`` (Drake's
-``ComputeSignedDistanceToPoint`` behind a Lipschitz block hierarchy; the
-answer equals a query per cell centre).
+- L_k (:func:`displacement_bounds`), configuration independent: the distance
+  from joint k's origin to any collision-geometry point outboard of it,
+  computed down the kinematic tree with the triangle inequality from the
+  fixed joint-frame offsets and each geometry's bounding sphere (its OBB's
+  centre and half-diagonal). Between two samples every geometry point
+  travels at most D = sum_k L_k |Δq_k|.
+- the lever arm r_gk(q) at a sample: the distance from geometry g's bounding
+  sphere centre to joint k's axis, plus the sphere's radius, from Drake's
+  body poses. Along the piece to the next sample r_gk grows by at most the
+  travel of g relative to joint k, which only joints outboard of k cause, so
+  by at most D; every point of g then travels at most
+  d = max_g sum_k |Δq_k| (r_gk(q) + D) (and at most D).
+
+|Δq_k| is the joint path length between the samples (exact for straight
+joint-space segments; the samples include every break time of a piecewise
+trajectory). The motion is first split until D <= 8 ``max_step``, then until
+d <= ``max_step`` (default res / 2). Any point reached between two samples
+then lies within d/2 of its position at one of them, so testing at the
+samples with the threshold (sqrt(3)/2)·res + d/2 finds every touched cell.
+(For the benchmark's 2 s Panda pass at 2 cm the lever arms cut the samples
+from 534 to 396: L_k is the whole arm's reach for the shoulder joints, about
+1.26 m, while the hand is about 0.6 m from their axes.)
+
+**The tests at the samples.** ``method="kernel"`` (the default): spheres,
+cylinders, boxes and capsules are tested by the compiled kernel of
+``drake_belief._shape_distance``, which computes the closed-form signed
+distance (Drake's) at the cell centres of each shape's bounding box and
+capsule, for all samples at once, from the shapes' world poses at the samples
+(Drake's kinematics: ``EvalBodyPoseInWorld`` per body, X_BG from the
+inspector). A cylinder capped by two balls of its radius (every link of
+``panda_collision.urdf``) is one capsule for the touch test (the same cells
+for thresholds >= 0). Distances within 1e-9 m of a threshold are decided by
+Drake's query, so the cells equal Drake's. Other shapes (meshes, convex
+hulls, ellipsoids, half spaces) go to Drake's point queries
+(``points_within_distance``, which equals a query per cell centre), as every
+shape does with ``method="drake"``, the reference path.
 
 Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
-work): a 2 s Panda pass at 2 cm takes 534 samples; 2.4 to 7.7 s on the
-arm-sweep example's 8,400-cell grid and 31 to 52 s on a grid over the Panda's
-whole reach (about 5 to 15 ms per sample, in Python-driven Drake point
-queries of the cells near the robot that no earlier sample found). The
-planning issue's goal of 50 ms is missed by 50x to 1000x: the bound L_k is
-conservative (the whole arm's reach for the shoulder joints, about 1.26 m,
-while the hand is 0.6 m from their axes), and every sample re-queries the
-shell of candidate cells around the geometry.
+work, 396 samples): the 2 s Panda pass at 2 cm takes about 20 to 45 ms on the
+arm-sweep example's 8,400-cell grid and 50 to 100 ms on a 551,000-cell grid
+over the Panda's whole reach, of which about 10 to 20 ms is the sampling
+(Drake's body poses at every sample, driven from Python, about 20 µs a
+sample) and the rest the kernel. Drake's point queries (``method="drake"``)
+take 2 to 8 s and 20 to 50 s.
 """
 
 from __future__ import annotations

@@ -28,9 +28,10 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   probability with anything but that object exceeds a threshold (or that
   touch the object where its hypotheses agree, or collide with the
   environment), and ranks the rest by expected information gain per second
-  of motion. Each candidate costs its motion cells (seconds, see
-  :mod:`drake_belief.systems.motion`): the arm-sweep example screens 15 passes
-  with a coarse query and refines 2, about 40 s in all.
+  of motion. Each candidate costs its motion cells (tens of milliseconds, see
+  :mod:`drake_belief.systems.motion`) and its inverse kinematics: the
+  arm-sweep example screens 15 passes with a coarse query and refines 2,
+  about 1 s in all.
 """
 
 from __future__ import annotations
