@@ -55,12 +55,13 @@ hulls, ellipsoids, half spaces) go to Drake's point queries
 shape does with ``method="drake"``, the reference path.
 
 Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
-work, 396 samples): the 2 s Panda pass at 2 cm takes about 20 to 45 ms on the
-arm-sweep example's 8,400-cell grid and 50 to 100 ms on a 551,000-cell grid
-over the Panda's whole reach, of which about 10 to 20 ms is the sampling
+work, 396 samples, three runs): the 2 s Panda pass at 2 cm takes 18 to 31 ms
+on the arm-sweep example's 8,400-cell grid and 40 to 91 ms on a 551,000-cell
+grid over the Panda's whole reach, of which about 10 to 20 ms is the sampling
 (Drake's body poses at every sample, driven from Python, about 20 µs a
-sample) and the rest the kernel. Drake's point queries (``method="drake"``)
-take 2 to 8 s and 20 to 50 s.
+sample) and the rest the kernel (mostly visiting the rows of cells near each
+shape at every sample). Drake's point queries (``method="drake"``) take 1.7
+to 3.0 s and 17 to 26 s for the same cells.
 """
 
 from __future__ import annotations
