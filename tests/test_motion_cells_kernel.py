@@ -173,3 +173,39 @@ def test_a_bad_method_is_named(panda):
 
     with pytest.raises(InvalidParameterError, match="method must be one of .* got 'fast'"):
         RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1), method="fast")
+
+
+def test_lever_arm_steps_bound_how_far_geometry_moves(panda):
+    """The configuration-dependent step bound of ``sample`` covers the travel of every OBB corner along a piece."""
+    diagram, instance = panda
+    query = RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1))
+    plant = diagram.plant()
+    context = plant.CreateDefaultContext()
+    inspector = diagram.scene_graph().model_inspector()
+    ids = [g for g in inspector.GetAllGeometryIds() if inspector.GetProximityProperties(g) is not None]
+
+    def corners(q):
+        plant.SetPositions(context, q)
+        result = []
+        for g in ids:
+            X_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyFromFrameId(inspector.GetFrameId(g)))
+            obb = inspector.GetObbInGeometryFrame(g)
+            X_WO = X_WB.multiply(inspector.GetPoseInFrame(g)).multiply(obb.pose())
+            for corner in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T:
+                result.append(X_WO.multiply(corner * obb.half_width()))
+        return np.array(result)
+
+    rng = np.random.default_rng(5)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    ratios = []
+    for _ in range(20):
+        q = rng.uniform(lower, upper)
+        dq = rng.normal(size=q.shape) * 0.02
+        pair = np.stack([q, q + dq])
+        bound = query._steps(pair, query._lever_arms(query._body_poses(pair)))[0]
+        # The corners' path length along the straight piece (finely subdivided).
+        path = np.array([corners(q + f * dq) for f in np.linspace(0.0, 1.0, 21)])
+        travelled = np.linalg.norm(np.diff(path, axis=0), axis=2).sum(axis=0).max()
+        assert travelled <= bound + 1e-12
+        ratios.append(bound / (np.abs(dq) @ query.displacement_bounds))
+    assert max(ratios) <= 1.0 and np.mean(ratios) < 0.9  # never looser, usually tighter than L_k
