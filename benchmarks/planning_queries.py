@@ -168,11 +168,7 @@ def bench_boxes(repetitions: int, arm_sweep) -> None:
                                                num_samples=64, seed=0)
     simulator = Simulator(diagram)
     simulator.AdvanceTo(arm_sweep.LOOK_UNTIL)
-    root = simulator.get_context()
-    belief = stack.object_filter.get_object_belief_output_port().Eval(stack.object_filter.GetMyContextFromRoot(root))
-    occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
-        stack.occupancy_filter.GetMyContextFromRoot(root))
-    posterior = arm_sweep.fused_posterior(belief, occupancy, grid, 64, 0)
+    posterior = arm_sweep.fused_posterior(stack, simulator.get_context())
     for label, threshold, unobserved in (("fused occupancy >= 0.9", 0.9, False),
                                          ("fused occupancy >= 0.6", 0.6, False),
                                          ("fused occupancy >= 0.5 (unseen cells are at the prior 0.5)", 0.5, False),

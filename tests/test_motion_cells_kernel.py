@@ -173,6 +173,9 @@ def test_a_bad_method_is_named(panda):
 
     with pytest.raises(InvalidParameterError, match="method must be one of .* got 'fast'"):
         RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1), method="fast")
+    query = RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1))
+    with pytest.raises(InvalidParameterError, match="threshold must be finite, got nan"):
+        query.cells_at(PANDA_HOME_POSITIONS, threshold=float("nan"))
 
 
 def test_lever_arm_steps_bound_how_far_geometry_moves(panda):
