@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/scan_cost.py --runs 30
 	$(BIN)/python benchmarks/cells_inside_panda.py --configurations 20
 	$(BIN)/python benchmarks/fusion_query.py --runs 50
+	$(BIN)/python benchmarks/planning_queries.py --repetitions 30
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache
