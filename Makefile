@@ -1,6 +1,7 @@
 # Quick start: `make test` and `make demo`; both create .venv when it is missing.
+# Another interpreter gets its own environment, e.g. `make test PYTHON=python3.12 VENV=.venv312`.
 PYTHON ?= python3
-VENV := .venv
+VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
@@ -25,8 +26,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
+	$(BIN)/python benchmarks/scan_cost.py --runs 30
 	$(BIN)/python benchmarks/cells_inside_panda.py --configurations 20
 	$(BIN)/python benchmarks/fusion_query.py --runs 50
+	$(BIN)/python benchmarks/planning_queries.py --repetitions 30
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache

@@ -6,11 +6,21 @@ Information" (ICRA 2014).
 """
 
 from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.camera import PinholeIntrinsics, back_project
+from drake_belief.dense import (
+    DenseObjectPosterior,
+    DensePoseBelief,
+    box_templates,
+    fuse_dense,
+    gaussian_pose_prior,
+    uniform_pose_prior,
+)
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,
     DrakeBeliefError,
     FootprintOutOfGridError,
+    GridTooLargeError,
     InconsistentEvidenceError,
     InvalidGeometryError,
     InvalidGridError,
@@ -29,6 +39,7 @@ from drake_belief.footprints import (
 )
 from drake_belief.fusion import ObjectPosterior, Posterior, fuse
 from drake_belief.grid import (
+    IntegrationStats,
     OccupancyGrid,
     SensorModel,
     VoxelGrid,
@@ -36,7 +47,6 @@ from drake_belief.grid import (
     probability_from_log_odds,
 )
 from drake_belief.hypotheses import SampledObject, sample_object, sample_objects, sample_poses, voxelise_boxes
-from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
@@ -47,9 +57,12 @@ __all__ = [
     "BeliefFileError",
     "BoxPart",
     "CellOutOfGridError",
+    "DenseObjectPosterior",
+    "DensePoseBelief",
     "Detection",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
+    "GridTooLargeError",
     "InconsistentEvidenceError",
     "IntegrationStats",
     "InvalidGeometryError",
@@ -70,7 +83,9 @@ __all__ = [
     "SavedBelief",
     "SensorModel",
     "VoxelGrid",
+    "back_project",
     "box_footprint",
+    "box_templates",
     "boxes_footprint",
     "cells_to_boxes",
     "circular_mean_pose",
@@ -79,6 +94,8 @@ __all__ = [
     "entropy",
     "expected_information_gain",
     "fuse",
+    "fuse_dense",
+    "gaussian_pose_prior",
     "load_belief",
     "logit",
     "matrix_to_pose",
@@ -91,6 +108,7 @@ __all__ = [
     "save_belief",
     "segment_footprint",
     "sphere_footprint",
+    "uniform_pose_prior",
     "union_footprint",
     "voxelise_boxes",
     "wrap_angle",

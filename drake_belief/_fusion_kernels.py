@@ -7,17 +7,18 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from drake_belief._jit import njit
 
-@numba.njit(cache=True)
+
+@njit
 def _log_sigmoid(log_odds):
     """log(1 / (1 + exp(-l))) = min(l, 0) - log1p(exp(-|l|)), exact at +-inf."""
     return min(log_odds, 0.0) - math.log1p(math.exp(-abs(log_odds)))
 
 
-@numba.njit(cache=True)
+@njit
 def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, prior_log_odds, num_cells):
     """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (Eqn 14's cell factor, in log space).
 
@@ -51,7 +52,7 @@ def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, 
     return scores
 
 
-@numba.njit(cache=True)
+@njit
 def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num_cells):
     """(num_types, num_cells): sum over hypotheses h of type t of P(h) [j in J(h)] (Eqn 10 per type)."""
     sums = np.zeros((num_types, num_cells), dtype=np.float64)

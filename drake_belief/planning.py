@@ -36,9 +36,9 @@ import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from drake_belief._jit import njit
 from drake_belief.errors import CellOutOfGridError, InvalidParameterError
 from drake_belief.grid import VoxelGrid, check_flat_indices, probability_from_log_odds
 
@@ -404,7 +404,7 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
 
 # -- boxes for planners ---------------------------------------------------------------------------
 
-@numba.njit(cache=True)
+@njit
 def _greedy_boxes(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """(N, 2, 3) int index boxes [begin, end) covering ``mask`` exactly, disjoint (greedy, C order)."""
     nx, ny, nz = mask.shape

@@ -17,7 +17,6 @@ import pytest
 from repo_modules import load_script
 
 from drake_belief import OccupancyGrid, VoxelGrid
-from drake_belief import integration as integration_module
 
 bench = load_script("benchmarks/integrate_vs_octomap.py")
 
@@ -52,7 +51,7 @@ def test_table_top_depth_cloud_agrees_with_octomap(table_top, resolution):
     assert stats.points_integrated == len(points_W) and stats.cells_hit > 100
     check_agreement(ours, tree, f"table top, {len(points_W)} points, {resolution * 100:.0f} cm")
     every_ray = OccupancyGrid(grid, prior=0.5)
-    integration_module._integrate_points(every_ray, points_W, origin_W, -1.0, collapse=False)
+    every_ray.integrate_points(points_W, origin_W, every_ray=True)
     check_agreement(every_ray, tree, "  the same, casting every ray", at_least=0.99999)
 
 
@@ -72,6 +71,28 @@ def test_random_clouds_with_max_range_agree_with_octomap():
         stats = ours.integrate_points(points_W, origin_W, max_range=max_range)
         assert stats.points_cut_at_max_range > 0
         check_agreement(ours, tree, f"random cloud {trial}, max range {max_range:.2f} m")
+
+
+def test_sensor_outside_the_grid_and_rays_beyond_it_agree_with_octomap():
+    """A sensor metres outside the grid, rays that cross it and end far beyond it (OctoMap's tree is unbounded)."""
+    rng = np.random.default_rng(12)
+    resolution = 0.05
+    grid = VoxelGrid((40, 40, 30), resolution, origin=(-1.0, -1.0, -0.5))
+    for trial in range(2):
+        origin_W = float32(rng.uniform([2.0, 1.5, 1.0], [6.0, 4.0, 3.0]))
+        targets = rng.uniform([-1.0, -1.0, -0.5], [1.0, 1.0, 1.0], size=(2000, 3))
+        offsets = targets - origin_W
+        reach = rng.uniform(0.5, 3.0, size=(2000, 1))  # up to 3 times as far: many rays end beyond the grid
+        points_W = float32(origin_W + offsets * reach)
+        tree = pyoctomap.OcTree(resolution)
+        tree.insertPointCloud(points_W, origin_W)
+        every_ray = OccupancyGrid(grid, prior=0.5)
+        stats = every_ray.integrate_points(points_W, origin_W, every_ray=True)
+        assert stats.cells_freed > 1000
+        check_agreement(every_ray, tree, f"sensor outside {trial}, every ray", at_least=0.9999)
+        ours = OccupancyGrid(grid, prior=0.5)
+        ours.integrate_points(points_W, origin_W)
+        check_agreement(ours, tree, f"sensor outside {trial}")
 
 
 def test_several_scans_accumulate_and_clamp_like_octomap(table_top):
