@@ -26,8 +26,9 @@ This module imports no pydrake.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from drake_belief._jit import njit
 
 SPHERE = 0
 CYLINDER = 1
@@ -40,7 +41,7 @@ AMBIGUITY = 1e-9
 _ROW_BLOCK = 2
 
 
-@numba.njit(cache=True)
+@njit
 def _signed_distance_local(kind: int, a: float, b: float, c: float, x: float, y: float, z: float) -> float:
     """Signed distance of the point (x, y, z) of frame G to the shape (kind, a, b, c) of G."""
     if kind == SPHERE:
@@ -68,7 +69,7 @@ def _signed_distance_local(kind: int, a: float, b: float, c: float, x: float, y:
     return np.sqrt(x * x + y * y + dz * dz) - a
 
 
-@numba.njit(cache=True)
+@njit
 def local_half_extents(kind: int, a: float, b: float, c: float) -> tuple:
     """Half extents of the shape's bounding box in its own frame."""
     if kind == SPHERE:
@@ -80,7 +81,7 @@ def local_half_extents(kind: int, a: float, b: float, c: float) -> tuple:
     return a, a, 0.5 * b + a
 
 
-@numba.njit(cache=True)
+@njit
 def signed_distances(kind: int, params: np.ndarray, X_WG: np.ndarray, points_W: np.ndarray) -> np.ndarray:
     """(N,) signed distance of each world point to one shape posed at X_WG ((3, 4): rotation | translation)."""
     n = points_W.shape[0]
@@ -97,7 +98,7 @@ def signed_distances(kind: int, params: np.ndarray, X_WG: np.ndarray, points_W: 
     return result
 
 
-@numba.njit(cache=True)
+@njit
 def _record(ambiguous: np.ndarray, count: int, sample: int, cell: int, test: int) -> int:
     if count < ambiguous.shape[0]:
         ambiguous[count, 0] = sample
@@ -106,7 +107,7 @@ def _record(ambiguous: np.ndarray, count: int, sample: int, cell: int, test: int
     return count + 1
 
 
-@numba.njit(cache=True)
+@njit
 def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> tuple:
     """(half segment length s along z, radius) of a capsule of G holding every point with phi <= offset.
 
@@ -128,7 +129,7 @@ def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> 
     return 0.5 * b, a + offset
 
 
-@numba.njit(cache=True)
+@njit
 def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float
                   ) -> tuple:
     """World z interval (lo, hi; empty when lo > hi) of the line w + z e_z within ``radius`` of the segment [-s u, s u].
@@ -184,7 +185,7 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
     return lo, hi
 
 
-@numba.njit(cache=True)
+@njit
 def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
     """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
     hx, hy, hz = local_half_extents(kind, a, b, c)
@@ -243,7 +244,7 @@ def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, 
     return count
 
 
-@numba.njit(cache=True)
+@njit
 def sweep_cells(
     X_WG: np.ndarray,
     touch_shapes: np.ndarray,
@@ -302,7 +303,7 @@ def sweep_cells(
     return count
 
 
-@numba.njit(cache=True)
+@njit
 def lever_arms(
     X_WB: np.ndarray,
     sphere_pose: np.ndarray,
