@@ -111,3 +111,15 @@ def test_ten_thousand_small_factors_do_not_underflow():
     posterior = fuse([ObjectBelief([all_small, one_neutral], [1, 1])], occupancy)
     ratio = occupancy.fusion_probabilities().reshape(-1)[0] / occupancy.effective_prior
     np.testing.assert_allclose(posterior.objects[0].probabilities, [ratio / (1 + ratio), 1 / (1 + ratio)], rtol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(min_value=0, max_value=5000), max_size=400), st.booleans())
+def test_belief_cells_equal_numpy_unique(cells, spread):
+    """ObjectBelief.cells() (a bitmap over a compact range, np.unique otherwise) is np.unique of the entries."""
+    from drake_belief.belief import _sorted_unique_cells
+
+    indices = np.asarray(cells, dtype=np.int64) * (1000 if spread else 1)
+    result = _sorted_unique_cells(indices)
+    np.testing.assert_array_equal(result, np.unique(indices))
+    assert result.dtype == np.unique(indices).dtype
