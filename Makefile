@@ -1,11 +1,12 @@
-# Quick start: `make test` and `make demo`; both create .venv when it is missing.
+# Quick start: `make test` and `make demo` (the toy train; `make figures`: the paper's 1-D figures); each creates
+# .venv when it is missing.
 # Another interpreter gets its own environment, e.g. `make test PYTHON=python3.12 VENV=.venv312`.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo lint bench clean
+.PHONY: test demo figures lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,7 +19,13 @@ $(STAMP): $(BIN)/python pyproject.toml
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# The toy train (examples/train_demo.py): pictures, replay and report per run, under demo_output/.
 demo: $(STAMP)
+	$(BIN)/python examples/train_demo.py --cars 1 --strategy board --out demo_output/train_board --report demo_output/train_board/report.json --html demo_output/train_board/replay.html
+	$(BIN)/python examples/train_demo.py --cars 1 --strategy sweep --out demo_output/train_sweep --report demo_output/train_sweep/report.json --html demo_output/train_sweep/replay.html
+	$(BIN)/python examples/train_demo.py --cars 2 --strategy auto --out demo_output/train_auto_two_cars --report demo_output/train_auto_two_cars/report.json
+
+figures: $(STAMP)
 	$(BIN)/python examples/paper_1d.py --out demo_output
 
 lint: $(STAMP)

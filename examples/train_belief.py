@@ -1,200 +1,209 @@
-"""Belief-side pieces of the toy-train demo: the fused posterior, expected information gain, the sweep.
+"""Belief-side pieces of the toy-train demo: the planned sweep and the question's key.
 
-Everything here reads the belief and never the true scene:
+Everything here reads the belief and never the true scene. The belief is the
+core :class:`~drake_belief.fusion.Posterior` that the stack's BeliefFusion
+holds (``stack.fusion.EvalFusion(context).posterior``); the planning queries
+are the library's (:func:`drake_belief.expected_information_gain`,
+:func:`drake_belief.systems.planning.plan_disambiguating_sweep`).
 
-- :func:`core_posterior` rebuilds, from the filters' outputs, the core
-  :class:`~drake_belief.fusion.Posterior` (with its hypotheses' footprints) that
-  BeliefFusion computes, the input of the planning queries below;
-- :func:`expected_gain` is the expected information gain of a binary outcome
-  over a cell set (contact / no contact, seen / not seen), in bits;
-- :func:`disagreement` gives the cells covered under one type and not the
-  other (where the question is answered);
-- :func:`scripted_sweep` plans the Panda's sweep through those cells: the
-  interim stand-in for the library's planned sweep (``plan_disambiguating_sweep``),
-  with the same contract: the posterior in, a joint trajectory of the Panda out.
+- :func:`type_key` is the question: the type of a fused hypothesis (one car
+  or two);
+- :func:`plan_sweep` wraps the library's planned sweep for the demo's driver:
+  the Panda's positions as a trajectory in absolute time, starting at
+  ``start_time`` from home, the cells the hand is predicted to sweep, and the
+  figures the planner computed;
+- :func:`scripted_sweep` is its documented fallback, used only where the
+  planner rejects every pass (two of the first six seeds, see
+  :func:`plan_sweep`): a pass placed from the belief by hand-set rules.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.geometry import Box, ProximityProperties
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief.errors import CellOutOfGridError, InvalidParameterError
-from drake_belief.fusion import Posterior, fuse
+from drake_belief.errors import InvalidParameterError
+from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddPanda
-from drake_belief.systems.fusion_system import sampled_object_beliefs, with_robot_cells_excluded
-from drake_belief.systems.messages import ObjectBeliefMessage, OccupancyMessage
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.planning import (
+    BeliefPlanningModel,
+    BuildBeliefPlanningModel,
+    class_coverage,
+    hand_ik,
+    plan_disambiguating_sweep,
+)
+from drake_belief.systems.planning import SweepPlan as LibrarySweepPlan
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
 
+TABLE_SIZE = (0.9, 1.2, 0.05)  # train_scene's table, its top at z = 0
+TABLE_CENTER = (0.65, 0.0, -0.025)
 
-def core_posterior(belief: ObjectBeliefMessage, occupancy: OccupancyMessage, grid: VoxelGrid, *,
-                   num_samples: int, seed: int, robot_cells_exclude_objects: bool = True) -> Posterior:
-    """The core Posterior that BeliefFusion computes from these inputs (same samples, same weights).
-
-    BeliefFusion's ``fuse_beliefs`` draws the pose samples from a generator seeded
-    with ``seed`` and fuses them with the same generator; this repeats those
-    steps (``sampled_object_beliefs``, then :func:`drake_belief.fuse`) so that
-    the queries get the hypotheses' footprints, which the output message does
-    not carry. A test checks the type probabilities against the system's.
-
-    Raises:
-        InconsistentEvidenceError: the evidence rules out every hypothesis (the
-            system reports ``consistent=False`` instead).
-    """
-    rng = np.random.default_rng(seed)
-    beliefs = sampled_object_beliefs(belief, grid, num_samples, rng)
-    evidence = occupancy.occupancy
-    if robot_cells_exclude_objects:
-        evidence = with_robot_cells_excluded(occupancy.occupancy, occupancy.robot_cells)
-    return fuse(beliefs, evidence, rng=rng)
+# The sweep's hand: pointing down, its long (finger-to-finger) y axis along the
+# world's y (along the train, to within the pose's +-20 degrees), passing along x
+# from the robot's side towards the board. A pass whose hand end stays off the
+# engine (where both types agree, which the planner rejects) reaches into the
+# second car's place. With the long axis along the pass instead, the hand's far
+# end reached the board at the end of every pass; turned with the train's yaw,
+# its end swung into the board's cells on trains yawed towards the board
+# (seed 3, -12 degrees: every pass at risk 1).
+R_WHAND = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
+# The hand frame's height above the disagreement region's top (m). The cells
+# wholly inside the hand lie 0 to 6 cm below its frame: the frame at most
+# 5 cm above the second car's top cells keeps some of them inside the hand
+# (6 cm above, no cell of the car is, and the pass tells nothing); 3 cm above,
+# the fingers reach the table on some passes. Where both 4 and 5 cm were tried
+# (seeds 0, 1, 2, 4, 5), the planner chose 5 cm each time, so only 5 cm is
+# tried: every candidate costs seconds of motion-cell queries.
+#
+# Every candidate is evaluated with the fine query (half-cell steps): the
+# library's coarse screen (``screen_query``) counts a looser set of touched
+# cells, in which the engine's seen face or the board lies next to every
+# pass here, so it rejected all of them (seed 0: 15 of 15 at risk >= 0.999,
+# while the fine query accepted 2).
+HAND_HEIGHT_OFFSETS = (0.05,)
+# How far each pass's waypoints run past the disagreement region's ends (m):
+# negative, they stop 1 cm short of them. The hand is 10 cm wide, so it still
+# covers the region's ends; the library's default (6 cm) put the hand into the
+# board's cells whenever the train stands nearer the board (seeds 2 and 3:
+# every pass at risk 1; 2 cm was still too far at seed 3).
+PASS_MARGIN = -0.01
 
 
 def type_key(label) -> int:
-    """The type of a BeliefFusion hypothesis label (type, sample)."""
+    """The type of a BeliefFusion hypothesis label (type, sample): 0 one car, 1 two cars."""
     return int(label[0])
 
 
-def _cell_mask(grid: VoxelGrid, cells) -> np.ndarray:
-    """Flat bool mask of a bool array of ``grid.shape`` or an int array of flat indices."""
-    array = np.asarray(cells)
-    if array.dtype == bool:
-        if array.shape != grid.shape and array.shape != (grid.num_cells,):
-            raise InvalidParameterError(f"cells mask has shape {array.shape}, expected {grid.shape}")
-        return array.reshape(-1)
-    if not np.issubdtype(array.dtype, np.integer):
-        raise InvalidParameterError(f"cells must be a bool mask or int flat indices, got dtype {array.dtype}")
-    flat = array.reshape(-1)
-    if flat.size and (flat.min() < 0 or flat.max() >= grid.num_cells):
-        bad = flat[(flat < 0) | (flat >= grid.num_cells)][0]
-        raise CellOutOfGridError(f"cell index {int(bad)} is outside the grid of {grid.num_cells} cells")
-    mask = np.zeros(grid.num_cells, dtype=bool)
-    mask[flat] = True
-    return mask
+def type_coverage(posterior: Posterior, num_types: int = 2) -> np.ndarray:
+    """(num_types, num_cells): P(cell covered | type t), the library's ``class_coverage`` indexed by type."""
+    class_probability, coverage = class_coverage(posterior, 0, type_key)
+    # class_coverage numbers the key's values in the order they first occur among the labels.
+    order = list(dict.fromkeys(type_key(label) for label in posterior.objects[0].labels))
+    result = np.zeros((num_types, posterior.grid.num_cells))
+    for index, value in enumerate(order):
+        result[value] = coverage[index]
+    return result
 
 
-def _entropy_bits(probabilities: np.ndarray) -> float:
-    values = probabilities[probabilities > 0]
-    return float(-(values * np.log2(values)).sum()) if values.size else 0.0
+def _add_table(plant: MultibodyPlant) -> None:
+    """The scene's table as collision geometry of a planning plant."""
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(TABLE_CENTER), Box(*TABLE_SIZE), "table",
+                                    ProximityProperties())
 
 
-def hypotheses_meeting(posterior: Posterior, cells, object: int = 0) -> np.ndarray:
-    """Bool (H,): does hypothesis h's footprint meet ``cells``."""
-    belief = posterior.objects[object].belief
-    mask = _cell_mask(posterior.grid, cells)
-    entries = mask[belief.footprint_indices]
-    meets = np.zeros(belief.num_hypotheses, dtype=bool)
-    if entries.size:
-        np.logical_or.at(meets, belief.hypothesis_of_entry(), entries)
-    return meets
+def planning_model() -> BeliefPlanningModel:
+    """The planning plant: the Panda and the table (the rest is the belief's), with its collision checker."""
+    return BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)),
+                                    add_environment=_add_table)
 
 
-def grid_probabilities(posterior: Posterior) -> np.ndarray:
-    """The grid's own p_j (swept cells at their swept value), flat, from the posterior's public cell arrays.
+@dataclass
+class TrainSweep:
+    """The planned sweep, as the demo's driver needs it.
 
-    P(occupied) = s_j + p_j (1 - s_j) (Eqns 6 and 10), so p_j = (P(occupied) - s_j) / (1 - s_j);
-    where s_j = 1 every hypothesis covers the cell and p_j does not matter (0 is returned).
+    Attributes:
+        trajectory: the Panda's 9 positions over absolute time, from home at
+            ``start_time`` back to home.
+        swept_cells: flat indices of the cells wholly inside the robot along it
+            (the evidence a contact-free sweep gives).
+        figures: what the planner computed for the chosen pass (for the report):
+            its axis, offset, height, duration (s), risk, gain (bits), gain per
+            second, and how many candidates were tried and rejected.
+        plan: the library's :class:`~drake_belief.systems.planning.SweepPlan`
+            with every candidate's figures.
     """
-    s = np.asarray(posterior.object_cell_probability(), dtype=np.float64).reshape(-1)
-    occupied = np.asarray(posterior.occupancy, dtype=np.float64).reshape(-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.where(s < 1.0 - 1e-12, (occupied - s) / (1.0 - s), 0.0)
-    return np.clip(p, 0.0, 1.0)
+
+    trajectory: PiecewisePolynomial
+    swept_cells: np.ndarray
+    figures: dict = field(default_factory=dict)
+    plan: LibrarySweepPlan | None = None
 
 
-def expected_gain(posterior: Posterior, cells, key: Callable | None = type_key, *, object: int = 0,
-                  include_stuff: bool = True) -> float:
-    """Expected information gain, in bits, of learning whether something occupies ``cells``.
+def plan_sweep(posterior: Posterior, *, start_time: float, model: BeliefPlanningModel | None = None,
+               R_WHand: RotationMatrix | None = None,
+               hand_height_offsets=HAND_HEIGHT_OFFSETS, num_offsets: int = 5, fallback: bool = True) -> TrainSweep:
+    """The sweep that best tells one car from two, planned on the fused belief (the library's planner).
 
-    The action (a sweep through ``cells``, or a look at them) reports one bit:
-    *contact* (some cell of ``cells`` holds the object or other stuff) or none.
-    With P(x) the object's fused posterior and q = prod_{j in cells} (1 - p_j)
-    the probability that the grid's stuff leaves them all empty::
-
-        P(no contact | x) = [footprint of x misses cells] · q
-        gain = H(K) - P(no contact) H(K | no contact) - P(contact) H(K | contact)
-
-    with K = key(label of x) (the type, by default; ``key=None``: the hypothesis
-    itself). This is the contract of the library's ``expected_information_gain``
-    (issue "Plan with the belief"), for an object that is alone in its fused
-    group; ``include_stuff=False`` sets q = 1 (the outcome is whether the
-    *object* is there, for a sensor that tells the object from other stuff, such
-    as a camera that sees every cell).
+    Calls :func:`~drake_belief.systems.planning.plan_disambiguating_sweep` with
+    the question :func:`type_key`, passes along x (from the robot's side towards
+    the board, through the board's shadow), the hand pointing down with its long
+    axis along the pass, the Panda starting from and returning to home. Stuff
+    counts where the grid saw it occupied (the planner's ``stuff_cells``), so
+    the board and the engine's seen face make a pass risky, the cells seen free
+    do not.
 
     Args:
-        posterior: a core Posterior (:func:`core_posterior`).
-        cells: bool mask of the grid's shape, or int flat indices.
-        key: label -> key (hashable), or None for the hypotheses themselves.
-        object: the object's index in the posterior.
-        include_stuff: count contact with the grid's stuff (see above).
+        posterior: the fused posterior (``BeliefFusion.EvalFusion(context).posterior``).
+        start_time: when the motion starts (absolute simulation time).
+        model: the planning model (default: :func:`planning_model`, about 1 s to build).
+        R_WHand: the hand's orientation during the pass (default: ``R_WHAND``).
+        hand_height_offsets: hand frame heights above the disagreement region's top.
+        num_offsets: cross positions of the passes.
+        fallback: when the planner rejects every pass, use :func:`scripted_sweep`
+            (its figures say ``"planner": "scripted"`` and why) instead of raising.
+
+    Returns:
+        A :class:`TrainSweep`.
+
+    Which seeds need the fallback (measured; see ``tests/test_train_demo.py``):
+    the planner finds a pass at seeds 0, 1, 2, 4 and 5 and rejects every pass at
+    seeds 3 and 6 (trains yawed 12 and 20 degrees towards the board: the passes
+    that reach the second car's place also touch the engine's seen face or the
+    board's cells).
 
     Raises:
-        InvalidParameterError: a bad cell mask, an object index out of range, a
-            key that fails on a label, an object fused jointly with others.
-        CellOutOfGridError: a flat cell index outside the grid.
+        InvalidParameterError: without ``fallback``, every candidate pass was
+            rejected (the message gives each one's reason); with it, the types
+            disagree nowhere.
     """
-    if isinstance(object, bool) or not isinstance(object, (int, np.integer)) \
-            or not 0 <= object < len(posterior.objects):
-        raise InvalidParameterError(f"object {object!r} is out of range for {len(posterior.objects)} objects")
-    group = next(g for g in posterior.groups if object in g)
-    if len(group) > 1:
-        raise InvalidParameterError(f"object {object} is fused jointly with {group}: give the library's version")
-    mask = _cell_mask(posterior.grid, cells)
-    fused = posterior.objects[object]
-    probabilities = np.asarray(fused.probabilities, dtype=np.float64)
-    labels = fused.labels
-    try:
-        keys = [label if key is None else key(label) for label in labels]
-    except Exception as error:  # noqa: BLE001 - any failure of the user's key is reported with the label
-        raise InvalidParameterError(f"key failed on a label of object {object}: {error!r}") from error
-    index_of: dict = {}
-    key_index = np.array([index_of.setdefault(k, len(index_of)) for k in keys], dtype=np.int64)
-    num_keys = len(index_of)
-    meets = hypotheses_meeting(posterior, mask, object)
-    q = 1.0
-    if include_stuff:
-        p = grid_probabilities(posterior)[mask]
-        q = float(np.exp(np.sum(np.log1p(-np.minimum(p, 1.0 - 1e-300))))) if p.size else 1.0
-    no_contact_given_h = np.where(meets, 0.0, q)
-    p_no_contact = float(probabilities @ no_contact_given_h)
-    prior = np.bincount(key_index, weights=probabilities, minlength=num_keys)
-    gain = _entropy_bits(prior)
-    if p_no_contact > 0:
-        after = np.bincount(key_index, weights=probabilities * no_contact_given_h, minlength=num_keys) / p_no_contact
-        gain -= p_no_contact * _entropy_bits(after)
-    p_contact = 1.0 - p_no_contact
-    if p_contact > 1e-15:
-        after = np.bincount(key_index, weights=probabilities * (1.0 - no_contact_given_h), minlength=num_keys)
-        gain -= p_contact * _entropy_bits(after / after.sum())
-    return max(gain, 0.0)
-
-
-def disagreement(posterior: Posterior, *, object: int = 0, num_types: int = 2) -> np.ndarray:
-    """(num_types, num_cells): P(cell covered | type t), from the fused hypotheses of each type.
-
-    The cells where the types disagree (covered under one, not the other) are
-    where an observation answers the question.
-    """
-    fused = posterior.objects[object]
-    belief = fused.belief
-    types = np.asarray(belief.types)
-    coverage = np.zeros((num_types, posterior.grid.num_cells))
-    for t in range(num_types):
-        weights = np.where(types == t, fused.probabilities, 0.0)
-        total = weights.sum()
-        if total <= 0:
-            continue
-        per_entry = np.repeat(weights / total, belief.footprint_sizes)
-        coverage[t] = np.bincount(belief.footprint_indices, weights=per_entry, minlength=posterior.grid.num_cells)
-    return np.minimum(coverage, 1.0)
+    model = planning_model() if model is None else model
+    grid = posterior.grid
+    R_WHand = R_WHAND if R_WHand is None else R_WHand
+    query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
+    plan = plan_disambiguating_sweep(
+        posterior, query, PANDA_HOME_POSITIONS, object=0, key=type_key, R_WHand=R_WHand,
+        start_time=start_time, checker=model.checker, axes=(0,), num_offsets=num_offsets,
+        hand_height_offsets=tuple(hand_height_offsets), margin=PASS_MARGIN,
+    )
+    if plan.best is None:
+        reasons = sorted({c.rejected for c in plan.candidates if c.rejected})
+        why = (f"{len(plan.candidates)} planned passes, all rejected "
+               f"({'; '.join(reasons) or 'the types disagree on no cell'})")
+        if not fallback:
+            raise InvalidParameterError(f"no sweep found: {why}")
+        sweep = scripted_sweep(posterior, model=model, start_time=start_time)
+        sweep.figures["fallback_because"] = why
+        sweep.plan = plan
+        return sweep
+    best = plan.best
+    trajectory = plan.trajectory
+    # The driver follows the trajectory from its start time: the library's starts at 0, holding home.
+    if trajectory.start_time() < start_time - 1e-9:
+        times = [t for t in trajectory.get_segment_times() if t >= start_time - 1e-9]
+        knots = np.column_stack([trajectory.value(t).reshape(-1) for t in times])
+        trajectory = PiecewisePolynomial.FirstOrderHold(times, knots)
+    swept = np.flatnonzero(query.motion_cells(trajectory).inside.reshape(-1))
+    # Knots: start, above the first waypoint, the pass's waypoints, above the last, home.
+    segment_times = trajectory.get_segment_times()
+    figures = {
+        "planner": "plan_disambiguating_sweep",
+        "axis": int(best.axis), "offset": float(best.offset), "height": float(best.height),
+        "duration": float(trajectory.end_time() - start_time),
+        "pass_start": float(segment_times[2]), "pass_end": float(segment_times[-3]),
+        "risk": float(best.risk), "known_contact": float(best.known_contact),
+        "gain_bits": float(best.gain), "gain_per_second": float(best.gain_per_second),
+        "candidates": len(plan.candidates),
+        "rejected": sum(c.rejected is not None for c in plan.candidates),
+        "predicted_swept_cells": int(swept.size),
+    }
+    return TrainSweep(trajectory, swept, figures, plan)
 
 
 # -- the sweep --------------------------------------------------------------------------------------
@@ -210,54 +219,23 @@ CLEARANCE = 0.012  # between the hand's end and the nearest cell the types share
 APPROACH_HEIGHT = 0.30
 
 
-@dataclass
-class SweepPlan:
-    """A planned sweep: the Panda's trajectory and what the planner computed.
-
-    Attributes:
-        trajectory: the Panda's 9 positions over absolute time.
-        swept_cells: flat indices of the cells the hand is predicted to sweep wholly.
-        figures: numbers the planner computed (for the report).
-    """
-
-    trajectory: PiecewisePolynomial
-    swept_cells: np.ndarray
-    figures: dict = field(default_factory=dict)
-
-
 def hand_rotation(yaw: float) -> RotationMatrix:
     """R_WHand of the sweeping hand: pointing down, its finger-to-finger (y) axis along a train of yaw ``yaw``."""
     down = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
     return RotationMatrix.MakeZRotation(yaw).multiply(down)
 
 
-def ik_plant() -> MultibodyPlant:
-    """A bare finalised plant holding only the Panda (no geometry): enough to solve the sweep's IK on."""
-    plant = MultibodyPlant(0.0)
-    AddPanda(plant, visuals="none")
-    plant.Finalize()
-    return plant
-
-
-def hand_ik(plant: MultibodyPlant, position: Sequence[float], R_WHand, q_guess: np.ndarray) -> np.ndarray:
+def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarray:
     """Panda positions with the hand frame at ``position`` and orientation ``R_WHand``, near ``q_guess``.
 
     Raises:
         RuntimeError: no solution (the message names the position).
     """
-    context = plant.CreateDefaultContext()
-    hand = plant.GetFrameByName("panda_hand")
-    ik = InverseKinematics(plant, context)
-    target = np.asarray(position, dtype=float)
-    ik.AddPositionConstraint(hand, np.zeros(3), plant.world_frame(), target - 1e-3, target + 1e-3)
-    ik.AddOrientationConstraint(hand, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
-    program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())
-    program.SetInitialGuess(ik.q(), q_guess)
-    result = Solve(program)
-    if not result.is_success():
-        raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(target)}")
-    return result.GetSolution(ik.q())
+    plant = model.plant
+    q = hand_ik(plant, plant.CreateDefaultContext(), plant.GetFrameByName("panda_hand"), R_WHand, position, q_guess)
+    if q is None:
+        raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
+    return q
 
 
 def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, *,
@@ -280,10 +258,10 @@ def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, 
     return np.flatnonzero(inside)
 
 
-def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: float,
+def scripted_sweep(posterior: Posterior, *, model: BeliefPlanningModel, start_time: float,
                    q_start: np.ndarray | None = None, threshold: float = 0.3,
-                   timing: tuple[float, float, float, float, float] = (1.0, 0.5, 2.0, 0.5, 1.0)) -> SweepPlan:
-    """A sweep of the hand through the cells where the train's types disagree (interim planner).
+                   timing: tuple[float, float, float, float, float] = (1.0, 0.5, 2.0, 0.5, 1.0)) -> TrainSweep:
+    """A scripted sweep of the hand through the cells where the train's types disagree (the fallback).
 
     From the posterior: the disagreement region R (cells covered under two cars
     with probability at least ``threshold`` more than under one car) and the
@@ -299,20 +277,20 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
 
     Args:
         posterior: the fused posterior (core).
-        plant: a Panda-only plant for IK (:func:`ik_plant`).
+        model: the planning model (its plant is used for IK).
         start_time: when the motion starts (absolute simulation time).
         q_start: the Panda's positions at the start (default: home).
         threshold: minimum coverage difference for a cell of R.
         timing: seconds to approach (above the start), lower, sweep, lift, return.
 
     Returns:
-        A :class:`SweepPlan`.
+        A :class:`TrainSweep`.
 
     Raises:
         InvalidParameterError: the types do not disagree anywhere (nothing to sweep).
     """
     grid = posterior.grid
-    coverage = disagreement(posterior)
+    coverage = type_coverage(posterior)
     region = np.flatnonzero(coverage[1] - coverage[0] >= threshold)
     shared = np.flatnonzero(np.minimum(coverage[0], coverage[1]) >= 0.5)
     if region.size == 0 or shared.size == 0:
@@ -341,7 +319,7 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     # Stop short of anything seen occupied (the board, the engine's seen face): the sweep
     # ends at the last waypoint whose capsule touches no cell with the grid's p_j > 0.6.
     axis = np.array([direction[0], direction[1], 0.0])
-    seen_occupied = grid_probabilities(posterior) > 0.6
+    seen_occupied = np.asarray(posterior.evidence_probabilities()).reshape(-1) > 0.6
     reached = len(positions)
     for k, position in enumerate(positions):
         centre = position - np.array([0.0, 0.0, HAND_CAPSULE_OFFSET])
@@ -353,7 +331,7 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     for turn in (0.0, math.pi, -math.pi):
         R_WHand = hand_rotation(yaw + turn)
         try:
-            q = hand_ik(plant, (*positions[0][:2], APPROACH_HEIGHT), R_WHand, home)
+            q = _hand_ik(model, (*positions[0][:2], APPROACH_HEIGHT), R_WHand, home)
             break
         except RuntimeError:
             if turn == -math.pi:
@@ -361,10 +339,10 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
     times.append(start_time + approach)
     knots.append(q)
     for t, position in zip(np.linspace(lower, lower + sweep, steps), positions):
-        q = hand_ik(plant, position, R_WHand, q)
+        q = _hand_ik(model, position, R_WHand, q)
         times.append(start_time + approach + float(t))
         knots.append(q)
-    q = hand_ik(plant, (*positions[-1][:2], APPROACH_HEIGHT), R_WHand, q)
+    q = _hand_ik(model, (*positions[-1][:2], APPROACH_HEIGHT), R_WHand, q)
     times.append(start_time + approach + lower + sweep + lift)
     knots.append(q)
     times.append(start_time + approach + lower + sweep + lift + back)
@@ -377,6 +355,8 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
                            + [capsule_centres[-1:]])
     swept = capsule_swept_cells(grid, dense, axis)
     figures = {
+        "planner": "scripted",
+        "pass_start": start_time + approach + lower, "pass_end": start_time + approach + lower + sweep,
         "region_cells": int(region.size),
         "hand_yaw": yaw,
         "hand_along_train": s_hand,
@@ -387,20 +367,18 @@ def scripted_sweep(posterior: Posterior, *, plant: MultibodyPlant, start_time: f
         "waypoints_kept": f"{reached} of {steps}",
         "duration": float(times[-1] - start_time),
     }
-    return SweepPlan(trajectory, swept, figures)
+    return TrainSweep(trajectory, swept, figures)
+
 
 
 __all__ = [
-    "SweepPlan",
     "capsule_swept_cells",
-    "core_posterior",
-    "disagreement",
-    "expected_gain",
-    "grid_probabilities",
-    "hand_ik",
-    "hand_rotation",
-    "hypotheses_meeting",
-    "ik_plant",
     "scripted_sweep",
+    "type_coverage",
+    "HAND_HEIGHT_OFFSETS",
+    "R_WHAND",
+    "TrainSweep",
+    "plan_sweep",
+    "planning_model",
     "type_key",
 ]

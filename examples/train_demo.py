@@ -58,8 +58,10 @@ from pydrake.systems.sensors import CameraInfo  # noqa: E402
 
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError  # noqa: E402
 from drake_belief.grid import SensorModel  # noqa: E402
+from drake_belief.planning import expected_information_gain  # noqa: E402
 from drake_belief.systems import AddBeliefStack  # noqa: E402
 from drake_belief.systems.messages import OccupancyMessage  # noqa: E402
+from drake_belief.systems.planning import class_coverage  # noqa: E402
 from drake_belief.systems.sensors import DetectableObject  # noqa: E402
 
 STRATEGIES = ("board", "sweep", "none", "auto")
@@ -220,10 +222,8 @@ class Demo:
         return system.get_object_belief_output_port().Eval(system.GetMyContextFromRoot(self.context))
 
     def posterior(self):
-        """The core Posterior of the current inputs (the hypotheses with their footprints)."""
-        return train_belief.core_posterior(self.belief(), self.occupancy(), self.grid,
-                                           num_samples=self.num_samples, seed=self.seed,
-                                           robot_cells_exclude_objects=self.robot_evidence)
+        """The core Posterior that BeliefFusion holds now (the hypotheses with their footprints)."""
+        return self.fusion_result().posterior
 
     def driver_state(self) -> train_scene.DriverState:
         driver = self.scene.driver
@@ -287,12 +287,10 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
 
 
 # -- the actions -------------------------------------------------------------------------------------------
-SweepPlanner = Callable[..., train_belief.SweepPlan]
-# The sweep planner: the posterior in, the Panda's trajectory out. The library's
-# ``plan_disambiguating_sweep`` replaces this interim scripted one.
-SWEEP_PLANNER: SweepPlanner = train_belief.scripted_sweep
-# The expected information gain: the library's ``expected_information_gain`` replaces this one.
-EXPECTED_GAIN = train_belief.expected_gain
+SweepPlanner = Callable[..., train_belief.TrainSweep]
+# The sweep planner: the posterior in, the Panda's trajectory out (the library's
+# ``plan_disambiguating_sweep``, wrapped for the driver by train_belief.plan_sweep).
+SWEEP_PLANNER: SweepPlanner = train_belief.plan_sweep
 
 
 def revealed_cells(demo: Demo, occupancy: OccupancyMessage) -> np.ndarray:
@@ -344,39 +342,55 @@ class Choice:
                 "bits_per_second": self.rates, "reason": self.reason}
 
 
-def choose_action(demo: Demo, posterior, sweep: train_belief.SweepPlan | None, *, board_speed: float) -> Choice:
+def sweep_stuff_cells(posterior) -> np.ndarray:
+    """Where the sweep's contact may come from stuff: cells observed (or swept) with p_j >= 0.5.
+
+    The reading :func:`~drake_belief.systems.planning.plan_disambiguating_sweep`
+    uses (its ``stuff_threshold``): the board and the engine's seen face count,
+    cells seen free and the unobserved shadow do not (counted at the prior, the
+    shadow's hundreds of cells would make contact with *something* all but certain).
+    """
+    known = posterior.observed | posterior.swept
+    return known & (posterior.evidence_probabilities() >= 0.5)
+
+
+def choose_action(demo: Demo, posterior, sweep: train_belief.TrainSweep | None, *, board_speed: float) -> Choice:
     """Expected information gain per second of each action (look on, move the board, sweep), best first.
 
+    Every gain is the library's :func:`~drake_belief.expected_information_gain`
+    of the type (:func:`train_belief.type_key`) for a binary outcome over a cell set:
+
     - look: the cells the camera sees now are observed already, so looking on
-      reveals nothing: the gain of observing the still unobserved cells in view
-      (none here) over ``LOOK_DURATION``.
+      reveals nothing new: gain 0 over ``LOOK_DURATION``.
     - board: the cells the camera would see with the board gone
       (:func:`revealed_cells`) where the types disagree (their coverage differs by
-      5% or more), outcome "the train is seen there or not"
-      (``include_stuff=False``: the camera sees each cell, so other stuff there
-      does not mask the train), over the board's travel time.
-    - sweep: the cells the planned sweep sweeps, outcome contact or not, with
-      the grid's stuff counted (``include_stuff=True``: the arm cannot tell the
-      train from stuff), over the sweep's duration.
+      5% or more), outcome "the train is seen there or not", with
+      ``stuff_cells`` an empty mask (stuff counts nowhere: the camera sees each
+      cell and tells the train from other stuff, so only the train's
+      footprint decides the outcome), over the board's travel time.
+    - sweep: the cells wholly inside the arm along the planned sweep, outcome
+      contact or not, stuff counted in :func:`sweep_stuff_cells` (as the planner
+      does: the arm cannot tell the train from stuff), over the sweep's duration.
     """
     occupancy = demo.occupancy()
-    gains, durations = {}, {}
+    gains, durations, notes = {}, {}, {}
     gains["look"] = 0.0
     durations["look"] = LOOK_DURATION
-    # The camera sees every revealed cell, so it answers at least the yes/no question
-    # "is the train in the revealed cells where the types disagree".
-    coverage = train_belief.disagreement(posterior)
-    disagree = np.flatnonzero(np.abs(coverage[1] - coverage[0]) >= 0.05)
+    class_probability, coverage = class_coverage(posterior, 0, train_belief.type_key)
+    disagree = np.flatnonzero(np.abs(coverage[1] - coverage[0]) >= 0.05) if coverage.shape[0] == 2 \
+        else np.zeros(0, dtype=np.int64)
     revealed = np.intersect1d(revealed_cells(demo, occupancy), disagree)
-    gains["board"] = EXPECTED_GAIN(posterior, revealed, train_belief.type_key, include_stuff=False)
+    no_stuff = np.zeros(demo.grid.shape, dtype=bool)
+    gains["board"] = expected_information_gain(posterior, revealed, 0, train_belief.type_key, stuff_cells=no_stuff)
     durations["board"] = train_scene.BOARD_TRAVEL / board_speed
+    notes["board"] = f" ({revealed.size} revealed cells where the types disagree)"
     if sweep is not None:
-        gains["sweep"] = EXPECTED_GAIN(posterior, sweep.swept_cells, train_belief.type_key, include_stuff=True)
+        stuff = sweep_stuff_cells(posterior)
+        gains["sweep"] = expected_information_gain(posterior, sweep.swept_cells, 0, train_belief.type_key,
+                                                   stuff_cells=stuff)
         durations["sweep"] = sweep.figures["duration"]
-    notes = {}
-    if sweep is not None:
-        p = train_belief.grid_probabilities(posterior)[sweep.swept_cells]
-        notes["sweep"] = f" (P(no other stuff on its path) = {float(np.prod(1.0 - p)):.1e})"
+        notes["sweep"] = (f" ({sweep.swept_cells.size} cells inside the arm, "
+                          f"{int(np.count_nonzero(stuff.reshape(-1)[sweep.swept_cells]))} of them seen occupied)")
     rates = {a: gains[a] / durations[a] for a in gains}
     best = max(rates, key=lambda a: (rates[a], a != "look"))
     if rates[best] <= 0:
@@ -498,7 +512,13 @@ def write_pictures(out: Path, stages: Sequence[Stage], times, p_one, marks: dict
 # -- the run -----------------------------------------------------------------------------------------------
 @dataclass
 class TrainDemoResult:
-    """What :func:`run` measured (the report's content)."""
+    """What :func:`run` measured (the report's content).
+
+    ``realtime_factor`` is simulated seconds per wall-clock second of the
+    simulation itself; the simulation waits while the robot plans (the sweep,
+    ``auto``'s gains), and that time is ``planning_seconds``, apart
+    (``wall_seconds`` holds both).
+    """
 
     truth_cars: int
     strategy: str
@@ -519,6 +539,7 @@ class TrainDemoResult:
     contact_time: float | None = None
     simulated_seconds: float = 0.0
     wall_seconds: float = 0.0
+    planning_seconds: float = 0.0
     written: list[str] = field(default_factory=list)
 
     def report(self) -> dict:
@@ -528,7 +549,7 @@ class TrainDemoResult:
             "p_one_car_initial": self.p_one_car_initial, "p_one_car_final": self.p_one_car_final,
             "contact": self.contact, "contact_time": self.contact_time, "chosen_action": self.chosen_action,
             "realtime_factor": self.realtime_factor, "simulated_seconds": self.simulated_seconds,
-            "wall_seconds": self.wall_seconds, "consistent": self.consistent,
+            "wall_seconds": self.wall_seconds, "planning_seconds": self.planning_seconds, "consistent": self.consistent,
             "robot_evidence": self.robot_evidence, "train_pose": list(self.train_pose), "stages": self.stages,
             "choice": self.choice, "sweep": self.sweep,
         }
@@ -553,6 +574,18 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         camera_size: the camera's width and height in pixels.
         num_samples: pose samples per type in fusion.
         verbose: print the stages and progress.
+
+    Returns:
+        A :class:`TrainDemoResult`; its :meth:`~TrainDemoResult.report` is the
+        ``--report`` JSON (``truth_cars``, ``strategy``, ``seed``, ``times``,
+        ``p_one_car``, ``p_one_car_initial``, ``p_one_car_final``, ``contact``,
+        ``chosen_action``, ``realtime_factor``, ``consistent``, ``stages``,
+        ``choice`` (auto's gains), ``sweep`` (the planner's figures), ...). For
+        the same arguments every field is the same from run to run (the scene,
+        the detector, fusion and the planner are seeded or deterministic),
+        except the wall-clock ones: ``realtime_factor`` and ``wall_seconds``.
+        Safe to call from worker processes (nothing global is changed; Meshcat
+        only with ``meshcat`` or ``html_out``).
 
     Raises:
         InvalidParameterError: a bad strategy, number of cars, speed or output path
@@ -633,13 +666,18 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
     action = strategy
     choice = sweep = None
     posterior = None
+    planning_start = time.perf_counter()
     if strategy in ("sweep", "auto"):
         posterior = demo.posterior()
-        sweep = SWEEP_PLANNER(posterior, plant=train_belief.ik_plant(), start_time=LOOK_UNTIL)
+        sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL)
+        if sweep.figures.get("planner") != "plan_disambiguating_sweep":
+            say(f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
+                f"using the scripted pass")
     if strategy == "auto":
         choice = choose_action(demo, posterior, sweep, board_speed=board_speed)
         action = choice.action
         say(f"auto: expected information gain per second: {choice.reason}; chose {action!r}")
+    planning = time.perf_counter() - planning_start  # the simulation waits while the robot plans
     plan = train_scene.MotionPlan(board_speed=board_speed)
     if action == "board":
         plan.board_start = LOOK_UNTIL
@@ -654,8 +692,8 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
 
     doing = "looking on" if action in ("none", "look") else action
     middle = LOOK_UNTIL + 0.5 * (end - LOOK_UNTIL)
-    if action == "sweep":  # the hand in the shadow: the end of the lowering
-        middle = sweep.trajectory.start_time() + 1.0 + 0.5 + 0.5 * 2.0
+    if action == "sweep":  # the hand in the shadow: the middle of the pass
+        middle = 0.5 * (sweep.figures["pass_start"] + sweep.figures["pass_end"])
     advance(middle, doing)
     if demo.driver_state().contact_time is None:
         stage(f"during {doing}")
@@ -682,15 +720,16 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         truth_cars=cars, strategy=strategy, seed=seed, times=times, p_one_car=p_one,
         p_one_car_initial=stages[0].p_one_car, p_one_car_final=final.p_one_car,
         contact=contact_time is not None, chosen_action=choice.action if choice else None,
-        realtime_factor=simulated / wall, consistent=consistent, robot_evidence=robot_evidence,
+        realtime_factor=simulated / (wall - planning), consistent=consistent, robot_evidence=robot_evidence,
         train_pose=tuple(demo.scene.pose),
         stages=[{"name": s.name, "time": s.time, "p_one_car": s.p_one_car} for s in stages],
         choice=choice.as_dict() if choice else None, sweep=sweep.figures if sweep else None,
-        contact_time=contact_time, simulated_seconds=simulated, wall_seconds=wall,
+        contact_time=contact_time, simulated_seconds=simulated, wall_seconds=wall, planning_seconds=planning,
     )
     say(f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
         f"final {result.p_one_car_final:.3f}; contact: {result.contact}; "
-        f"{simulated:.1f} s simulated in {wall:.1f} s (real-time factor {result.realtime_factor:.2f})")
+        f"{simulated:.1f} s simulated in {wall - planning:.1f} s (real-time factor {result.realtime_factor:.2f}), "
+        f"planning {planning:.1f} s")
     if html_out is not None:
         html_out.write_text(demo.meshcat.StaticHtml())
         result.written.append(str(html_out))

@@ -50,9 +50,13 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import Trajectory
 
 from drake_belief.grid import VoxelGrid
-from drake_belief.systems import AddPanda
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, BodyPosesFromPositions, camera_pose_looking_at
+from drake_belief.systems.scenes import (
+    PANDA_HOME_POSITIONS,
+    AddPanda,
+    BodyPosesFromPositions,
+    camera_pose_looking_at,
+)
 
 # -- the grid ------------------------------------------------------------------------------------
 RESOLUTION = 0.02

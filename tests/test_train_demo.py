@@ -19,7 +19,8 @@ import pytest
 from repo_modules import load_script
 
 from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
-from drake_belief.errors import CellOutOfGridError, InvalidParameterError
+from drake_belief.errors import InvalidParameterError
+from drake_belief.planning import expected_information_gain, footprints_meet
 
 train_scene = load_script("examples/train_scene.py")
 train_belief = load_script("examples/train_belief.py")
@@ -77,42 +78,19 @@ def one_d_posterior(seed: int):
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_expected_gain_matches_brute_force(seed):
-    posterior, occupancy, footprints = one_d_posterior(seed)
+def test_board_gain_with_no_stuff_cells_counts_only_the_object(seed):
+    """``auto``'s board outcome (the library's gain with ``stuff_cells`` an empty mask) against brute force
+    with no stuff anywhere: the outcome is whether the object's footprint meets the cells."""
+    posterior, _, footprints = one_d_posterior(seed)
     probabilities = posterior.objects[0].probabilities
-    stuff = occupancy.fusion_probabilities().reshape(-1)  # the reference reads the grid, not the posterior
+    no_stuff = np.zeros((10, 1, 1), dtype=bool)
     rng = np.random.default_rng(100 + seed)
     for _ in range(4):
         cells = np.sort(rng.choice(10, size=int(rng.integers(1, 5)), replace=False))
-        for key, keys in ((train_belief.type_key, [label[0] for label in posterior.objects[0].labels]),
-                          (None, list(range(6)))):
-            expected = brute_force_gain(probabilities, footprints, keys, stuff, cells)
-            assert train_belief.expected_gain(posterior, cells, key) == pytest.approx(expected, abs=1e-9)
-            no_stuff = brute_force_gain(probabilities, footprints, keys, np.zeros(10), cells)
-            mask = np.zeros((10, 1, 1), dtype=bool)
-            mask[cells] = True
-            assert train_belief.expected_gain(posterior, mask, key, include_stuff=False) == pytest.approx(
-                no_stuff, abs=1e-9)
-
-
-def test_grid_probabilities_from_the_posterior_are_the_grids():
-    posterior, occupancy, _ = one_d_posterior(7)
-    np.testing.assert_allclose(train_belief.grid_probabilities(posterior),
-                               occupancy.fusion_probabilities().reshape(-1), atol=1e-12)
-
-
-def test_expected_gain_bad_input_names_the_value():
-    posterior, _, _ = one_d_posterior(0)
-    with pytest.raises(InvalidParameterError, match="shape"):
-        train_belief.expected_gain(posterior, np.zeros((3, 1, 1), dtype=bool))
-    with pytest.raises(CellOutOfGridError, match="12"):
-        train_belief.expected_gain(posterior, np.array([1, 12]))
-    with pytest.raises(InvalidParameterError, match="out of range"):
-        train_belief.expected_gain(posterior, np.array([1]), object=3)
-    with pytest.raises(InvalidParameterError, match="key failed"):
-        train_belief.expected_gain(posterior, np.array([1]), key=lambda label: label[5])
-    with pytest.raises(InvalidParameterError, match="dtype"):
-        train_belief.expected_gain(posterior, np.array([1.5]))
+        keys = [label[0] for label in posterior.objects[0].labels]
+        expected = brute_force_gain(probabilities, footprints, keys, np.zeros(10), cells)
+        gain = expected_information_gain(posterior, cells, 0, train_belief.type_key, stuff_cells=no_stuff)
+        assert gain == pytest.approx(expected, abs=1e-9)
 
 
 # -- the scene and the driver -----------------------------------------------------------------------------------
@@ -228,26 +206,18 @@ def test_auto_picks_an_action_that_settles_it(cars, capsys):
     assert "expected information gain per second" in capsys.readouterr().out
 
 
-def test_fusion_system_and_core_posterior_agree():
-    """The queries' posterior (core fuse of the filters' outputs) is BeliefFusion's, step for step."""
-    demo = train_demo.build(cars=2, seed=3, camera_size=(96, 72))
-    demo.set_plan(train_scene.MotionPlan(board_start=0.5, board_speed=0.3))
-    for t in (0.5, 1.0, 1.5):
-        demo.simulator.AdvanceTo(t)
-        system = demo.fusion_result().object_posterior
-        core = demo.posterior().objects[0]
-        types = core.belief.types
-        core_types = [core.probabilities[types == k].sum() for k in (0, 1)]
-        np.testing.assert_allclose(core_types, system.type_probabilities[0], atol=1e-12)
-        np.testing.assert_allclose(core.probabilities, system.sample_weights[0], atol=1e-12)
-
-
-def test_predicted_sweep_cells_are_swept_in_the_simulation():
-    """The planner's capsule model of the hand against Drake's cells wholly inside the robot, after the sweep."""
+def test_planned_sweep_cells_are_swept_in_the_simulation():
+    """The planner's cells wholly inside the arm (Drake's query on the planning plant) against the
+    occupancy filter's swept cells after the simulated sweep, and what they tell apart."""
     demo = train_demo.build(cars=1, seed=2, camera_size=(96, 72))
     demo.simulator.AdvanceTo(train_demo.LOOK_UNTIL)
-    plan = train_belief.scripted_sweep(demo.posterior(), plant=train_belief.ik_plant(),
-                                       start_time=train_demo.LOOK_UNTIL)
+    plan = train_belief.plan_sweep(demo.posterior(), start_time=train_demo.LOOK_UNTIL)
+    assert plan.trajectory.start_time() == pytest.approx(train_demo.LOOK_UNTIL)
+    np.testing.assert_allclose(plan.trajectory.value(train_demo.LOOK_UNTIL).reshape(-1),
+                               train_belief.PANDA_HOME_POSITIONS)
+    np.testing.assert_allclose(plan.trajectory.value(plan.trajectory.end_time()).reshape(-1),
+                               train_belief.PANDA_HOME_POSITIONS)
+    assert plan.figures["duration"] == pytest.approx(plan.trajectory.end_time() - train_demo.LOOK_UNTIL)
     demo.set_plan(train_scene.MotionPlan(arm=plan.trajectory))
     demo.simulator.AdvanceTo(plan.trajectory.end_time())
     swept = np.asarray(demo.occupancy().occupancy.swept).reshape(-1)
@@ -256,7 +226,9 @@ def test_predicted_sweep_cells_are_swept_in_the_simulation():
     assert swept[predicted].mean() > 0.9, swept[predicted].mean()
     # The sweep reaches into every two-car hypothesis' second car, none of the one-car ones.
     posterior = demo.posterior()
-    meets = train_belief.hypotheses_meeting(posterior, predicted)
+    mask = np.zeros(posterior.grid.num_cells, dtype=bool)
+    mask[predicted] = True
+    meets = footprints_meet(posterior.objects[0].belief, mask)
     types = posterior.objects[0].belief.types
     assert meets[types == 1].all() and not meets[types == 0].any()
 
