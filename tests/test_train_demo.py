@@ -182,6 +182,8 @@ def test_sweep_settles_the_question(cars):
     result = train_demo.run(cars=cars, strategy="sweep", **FAST)
     check_run(result, cars)
     assert result.contact == (cars == 2)  # the hand touches the second car exactly when it is there
+    assert result.sweep["planner"] == "plan_disambiguating_sweep"  # the library's plan, not the fallback
+    assert result.sweep["risk"] <= 0.05 and result.sweep["gain_bits"] > 0.5
     print(f"sweep, {cars} car(s): real-time factor {result.realtime_factor:.2f}")
 
 
@@ -201,9 +203,13 @@ def test_auto_picks_an_action_that_settles_it(cars, capsys):
     result = train_demo.run(cars=cars, strategy="auto", **{**FAST, "verbose": True})
     assert result.chosen_action in ("board", "sweep")
     check_run(result, cars)
-    gains = result.choice["gains_bits"]
+    gains, rates = result.choice["gains_bits"], result.choice["bits_per_second"]
     assert gains["look"] == 0.0 and gains[result.chosen_action] > 0.5
-    assert "expected information gain per second" in capsys.readouterr().out
+    assert set(gains) == {"look", "board", "sweep"}
+    assert rates[result.chosen_action] == max(rates.values())  # the best expected bits per second
+    out = capsys.readouterr().out
+    assert "expected information gain per second" in out and "sweep:" in out and "board:" in out
+    print(f"auto, {cars} car(s): {result.choice['reason']}; chose {result.chosen_action}")
 
 
 def test_planned_sweep_cells_are_swept_in_the_simulation():
@@ -234,17 +240,29 @@ def test_planned_sweep_cells_are_swept_in_the_simulation():
 
 
 @pytest.mark.slow
+def test_auto_sweeps_when_the_board_is_slow():
+    """With the board at 5 cm/s (9 s of travel) the sweep gives more bits per second: auto sweeps, and settles it."""
+    result = train_demo.run(cars=1, strategy="auto", **{**FAST, "board_speed": 0.05})
+    rates = result.choice["bits_per_second"]
+    assert result.chosen_action == "sweep" and rates["sweep"] > rates["board"], result.choice
+    check_run(result, 1)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["board", "sweep"])
 @pytest.mark.parametrize("cars", [1, 2])
 def test_random_poses_settle_the_question(strategy, cars):
-    finals = []
+    finals, planners = [], []
     for seed in RANDOM_SEEDS:
         result = train_demo.run(cars=cars, strategy=strategy, seed=seed, **FAST)
         check_run(result, cars)
         if strategy == "sweep":
             assert result.contact == (cars == 2), seed
+            planners.append(result.sweep["planner"])
         finals.append(round(result.p_one_car_final, 4))
-    print(f"{strategy}, {cars} car(s), seeds {RANDOM_SEEDS}: final P(one car) {finals}")
+    print(f"{strategy}, {cars} car(s), seeds {RANDOM_SEEDS}: final P(one car) {finals}, sweeps {planners}")
+    if strategy == "sweep":  # the scripted pass is the fallback, not the rule
+        assert planners.count("plan_disambiguating_sweep") >= 3, planners
 
 
 # -- the pictures and the replay -------------------------------------------------------------------------------------
