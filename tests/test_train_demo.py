@@ -187,6 +187,13 @@ def test_sweep_settles_the_question(cars):
     print(f"sweep, {cars} car(s): real-time factor {result.realtime_factor:.2f}")
 
 
+def test_run_is_deterministic_for_a_seed():
+    """Two runs with the same arguments give the same report, but for the wall-clock fields."""
+    wall = ("realtime_factor", "wall_seconds", "planning_seconds")
+    first, second = (train_demo.run(cars=2, strategy="board", seed=4, **FAST).report() for _ in range(2))
+    assert {k: v for k, v in first.items() if k not in wall} == {k: v for k, v in second.items() if k not in wall}
+
+
 def test_looking_on_leaves_the_question_open():
     result = train_demo.run(cars=1, strategy="none", **FAST)
     assert result.consistent and 0.3 <= result.p_one_car_final <= 0.7
