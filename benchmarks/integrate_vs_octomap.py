@@ -109,6 +109,69 @@ def grid_for(resolution: float) -> VoxelGrid:
     return VoxelGrid(shape, resolution, GRID_LOWER)
 
 
+# -- the outdoor scene ------------------------------------------------------------------------------
+
+LIDAR_HEIGHT = 1.713  # metres above the ground; the sensor is at the origin (surfaces kept off cell boundaries)
+LIDAR_RANGE = 30.0  # metres; farther returns are dropped (no return)
+OUTDOOR_LOWER = np.array([-30.4, -30.4, -2.0])
+OUTDOOR_UPPER = np.array([30.4, 30.4, 4.4])
+
+
+def outdoor_scene(rings: int = 64, azimuths: int = 1600, seed: int = 3):
+    """A rotating-lidar scan of a street-like scene: (points (N, 3), sensor origin), rounded to float32.
+
+    The sensor is at the origin, 1.713 m above flat ground; ``rings`` beams from
+    -24.8 to +2 degrees elevation, each sampled at ``azimuths`` angles (64 x 1600
+    = 102,400 rays), see building walls (axis-aligned boxes 3-6 m high at 6-28 m),
+    poles (0.3 m square, 4-6 m high) and the ground; returns beyond 30 m, and
+    rays that see nothing, are dropped. Pure numpy.
+    """
+    rng = np.random.default_rng(seed)
+    elevation = np.deg2rad(np.linspace(-24.8, 2.0, rings))
+    azimuth = np.linspace(0.0, 2.0 * np.pi, azimuths, endpoint=False) + 0.000713
+    elevation, azimuth = np.meshgrid(elevation, azimuth, indexing="ij")
+    directions = np.stack((np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                           np.sin(elevation)), axis=-1).reshape(-1, 3)
+    ground = -LIDAR_HEIGHT
+    boxes = [((-30.0, -30.0, ground - 0.5), (30.0, 30.0, ground))]  # the ground
+    for side in range(4):  # a street: a row of buildings on each side, the street's ends closed by walls
+        for _ in range(6):
+            along = rng.uniform(-26.0, 22.0)
+            length = rng.uniform(3.0, 8.0)
+            distance = rng.uniform(6.0, 28.0) if side >= 2 else rng.uniform(6.0, 12.0)
+            depth = rng.uniform(2.0, 6.0)
+            height = ground + rng.uniform(3.0, 6.0)
+            near = distance if side % 2 == 0 else -distance - depth
+            lower = [along, near, ground]
+            upper = [along + length, near + depth, height]
+            if side >= 2:  # across the street's axis
+                lower[0], lower[1], upper[0], upper[1] = near, along, near + depth, along + length
+            boxes.append((tuple(lower), tuple(upper)))
+    for _ in range(40):  # poles and posts
+        x, y = rng.uniform(-27.0, 27.0, size=2)
+        if np.hypot(x, y) < 2.0:
+            continue
+        boxes.append(((x - 0.15, y - 0.15, ground), (x + 0.15, y + 0.15, ground + rng.uniform(4.0, 6.0))))
+    distance = np.full(directions.shape[0], np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for lower, upper in boxes:
+            lower, upper = np.array(lower) + 0.00137, np.array(upper) + 0.00137  # off the cell boundaries
+            t1 = lower / directions
+            t2 = upper / directions
+            t_near = np.nanmax(np.minimum(t1, t2), axis=-1)
+            t_far = np.nanmin(np.maximum(t1, t2), axis=-1)
+            hit = (t_far >= t_near) & (t_near > 0.0)
+            distance = np.where(hit & (t_near < distance), t_near, distance)
+    keep = distance <= LIDAR_RANGE
+    points = directions[keep] * distance[keep, None]
+    return points.astype(np.float32).astype(np.float64), np.zeros(3)
+
+
+def outdoor_grid_for(resolution: float) -> VoxelGrid:
+    shape = np.round((OUTDOOR_UPPER - OUTDOOR_LOWER) / resolution).astype(int)
+    return VoxelGrid(shape, resolution, OUTDOOR_LOWER)
+
+
 # -- reading OctoMap back ---------------------------------------------------------------------------
 
 
@@ -205,78 +268,134 @@ def agreement(occupancy: OccupancyGrid, tree) -> tuple[float, float, int]:
 # -- the benchmark ----------------------------------------------------------------------------------
 
 
-def run(*, repetitions: int = 5, resolutions=(0.02, 0.01), width: int = 640, height: int = 480) -> list[dict]:
-    """Time both on the same clouds, interleaved; print and return one row per resolution and method."""
-    import pyoctomap
+GOAL_RATIO = 10.0  # the default path against OctoMap's insertPointCloud, on every row
+GOAL_AGREEMENT = 0.999  # of the cells that either map touched
 
+
+def scans(width: int = 640, height: int = 480, rings: int = 64, azimuths: int = 1600) -> list[dict]:
+    """The benchmark's scan kinds: name, cloud, sensor origin, resolutions, grid maker (and the image, if any)."""
     depth, intrinsics, X_WC = table_top_scene(width, height)
     points_W, origin_W = cloud_of(depth, intrinsics, X_WC)
-    num_points = points_W.shape[0]
-    print(f"table-top depth image {width}x{height}: {num_points} finite points, "
-          f"{int(np.isinf(depth).sum())} no-return pixels, median depth {np.median(depth[np.isfinite(depth)]):.2f} m; "
-          f"{repetitions} repetitions, medians; numba threads {numba.get_num_threads()}")
+    small_depth, small_intrinsics, _ = table_top_scene(320, 240)
+    small_points_W, _ = cloud_of(small_depth, small_intrinsics, X_WC)
+    outdoor_points, outdoor_origin = outdoor_scene(rings, azimuths)
+    return [
+        {"name": f"table top {width}x{height}", "points": points_W, "origin": origin_W, "grid": grid_for,
+         "resolutions": (0.02, 0.01), "image": (depth, intrinsics, X_WC)},
+        {"name": "table top 320x240", "points": small_points_W, "origin": origin_W, "grid": grid_for,
+         "resolutions": (0.02, 0.01)},
+        {"name": f"outdoor lidar {rings}x{azimuths}", "points": outdoor_points, "origin": outdoor_origin,
+         "grid": outdoor_grid_for, "resolutions": (0.2, 0.1, 0.05)},
+    ]
+
+
+def _time(call, *args, **kwargs) -> float:
+    start = time.perf_counter()
+    call(*args, **kwargs)
+    return time.perf_counter() - start
+
+
+def run(*, repetitions: int = 5, kinds=None, resolutions=None, width: int = 640, height: int = 480,
+        threads: int | None = None) -> list[dict]:
+    """Time OctoMap and both grid paths on the same clouds, interleaved; print and return one row per scan.
+
+    Each repetition inserts the cloud into a fresh OctoMap tree and into a fresh
+    grid of the same shape (so each pays for its first touch of memory, as a new
+    map does), OctoMap first, then the default path, then every ray.
+    """
+    import pyoctomap
+
     rows = []
-    for resolution in resolutions:
-        grid = grid_for(resolution)
-        OccupancyGrid(grid).integrate_points(points_W[:100], origin_W)  # compile / load the kernels
-        OccupancyGrid(grid).integrate_depth_image(depth, intrinsics, X_WC, max_range=CAMERA_RANGE)
-        OccupancyGrid(grid).integrate_points(points_W[:100], origin_W, every_ray=True)
-        times = {"octomap": [], "ours": [], "every ray": [], "depth image": []}
-        for _ in range(repetitions):
-            tree = pyoctomap.OcTree(resolution)
-            start = time.perf_counter()
-            tree.insertPointCloud(points_W, origin_W)
-            times["octomap"].append(time.perf_counter() - start)
-            occupancy = OccupancyGrid(grid, prior=0.5)
-            start = time.perf_counter()
-            occupancy.integrate_points(points_W, origin_W)
-            times["ours"].append(time.perf_counter() - start)
-            exact = OccupancyGrid(grid, prior=0.5)
-            start = time.perf_counter()
-            exact.integrate_points(points_W, origin_W, every_ray=True)
-            times["every ray"].append(time.perf_counter() - start)
-            carved = OccupancyGrid(grid, prior=0.5)
-            start = time.perf_counter()
-            stats = carved.integrate_depth_image(depth, intrinsics, X_WC, max_range=CAMERA_RANGE,
-                                                 no_return_is_free=True)
-            times["depth image"].append(time.perf_counter() - start)
-        octomap_rate = num_points / float(np.median(times["octomap"]))
-        for method, occupancy_used in (("octomap", None), ("ours", occupancy), ("every ray", exact)):
-            rate = num_points / float(np.median(times[method]))
-            row = {"resolution": resolution, "method": method, "points_per_second": rate,
-                   "ratio": rate / octomap_rate}
-            if occupancy_used is not None:
-                row["agreement_all"], row["agreement_touched"], row["mismatches"] = agreement(occupancy_used, tree)
+    print(f"{repetitions} repetitions, medians [min, max]; grid threads "
+          f"{threads if threads is not None else 'default'}; numba threads {numba.get_num_threads()}")
+    for scan in scans(width, height):
+        if kinds is not None and not any(kind in scan["name"] for kind in kinds):
+            continue
+        points_W, origin_W = scan["points"], scan["origin"]
+        num_points = points_W.shape[0]
+        print(f"{scan['name']}: {num_points} points, farthest "
+              f"{np.max(np.linalg.norm(points_W - origin_W, axis=1)):.1f} m")
+        for resolution in scan["resolutions"]:
+            if resolutions is not None and not any(abs(resolution - r) < 1e-9 for r in resolutions):
+                continue
+            grid = scan["grid"](resolution)
+            OccupancyGrid(grid).integrate_points(points_W[:100], origin_W, threads=threads)  # compile / load
+            OccupancyGrid(grid).integrate_points(points_W[:100], origin_W, every_ray=True, threads=threads)
+            times = {"octomap": [], "ours": [], "every ray": [], "depth image": []}
+            for _ in range(repetitions):
+                tree = pyoctomap.OcTree(resolution)
+                times["octomap"].append(_time(tree.insertPointCloud, points_W, origin_W))
+                occupancy = OccupancyGrid(grid, prior=0.5)
+                times["ours"].append(_time(occupancy.integrate_points, points_W, origin_W, threads=threads))
+                exact = OccupancyGrid(grid, prior=0.5)
+                times["every ray"].append(_time(exact.integrate_points, points_W, origin_W, every_ray=True,
+                                                       threads=threads))
+                if "image" in scan:
+                    depth, intrinsics, X_WC = scan["image"]
+                    carved = OccupancyGrid(grid, prior=0.5)
+                    times["depth image"].append(_time(carved.integrate_depth_image, depth, intrinsics, X_WC,
+                                                         max_range=CAMERA_RANGE, no_return_is_free=True,
+                                                         threads=threads))
+            octomap = float(np.median(times["octomap"]))
+            row = {"scan": scan["name"], "resolution": resolution, "points": num_points, "cells": grid.num_cells,
+                   "octomap_ms": 1e3 * octomap, "octomap_range_ms": (1e3 * min(times["octomap"]),
+                                                                     1e3 * max(times["octomap"]))}
+            for method, occupancy_used in (("ours", occupancy), ("every ray", exact)):
+                median = float(np.median(times[method]))
+                row[f"{method}_ms"] = 1e3 * median
+                row[f"{method}_ratio"] = octomap / median
+                all_cells, touched, mismatches = agreement(occupancy_used, tree)
+                row[f"{method}_agreement"], row[f"{method}_agreement_all"] = touched, all_cells
+                row[f"{method}_mismatches"] = mismatches
+            if times["depth image"]:
+                row["depth_image_ms"] = 1e3 * float(np.median(times["depth image"]))
             rows.append(row)
-        rows.append({"resolution": resolution, "method": "depth image", "ratio": float("nan"),
-                     "points_per_second": depth.size / float(np.median(times["depth image"])),
-                     "note": f"pixels/s; {stats.no_return_rays_carved} no-return rays carved to {CAMERA_RANGE} m, "
-                             f"{stats.cells_freed} cells freed, {stats.cells_hit} hit"})
+            del occupancy, exact, tree
     _print_table(rows)
     return rows
 
 
+def verdict(row: dict) -> str:
+    """'met', or by how much the default path misses the goals (ratio, agreement)."""
+    misses = []
+    if row["ours_ratio"] < GOAL_RATIO:
+        misses.append(f"missed by {GOAL_RATIO / row['ours_ratio']:.2f}x")
+    if row["ours_agreement"] < GOAL_AGREEMENT:
+        misses.append(f"agreement missed by {100 * (GOAL_AGREEMENT - row['ours_agreement']):.3f} points")
+    return "met" if not misses else ", ".join(misses)
+
+
 def _print_table(rows: list[dict]) -> None:
-    print(f"{'resolution':>10}  {'method':<12} {'points/s':>12} {'ratio':>7}  {'agree (all cells)':>17}  "
-          f"{'agree (touched)':>15}  mismatches")
+    print(f"\ngoal: default path >= {GOAL_RATIO:.0f}x OctoMap insertPointCloud, >= {GOAL_AGREEMENT:.1%} of touched "
+          "cells agreeing")
+    print(f"{'scan':<26} {'res':>6} {'points':>7} {'OctoMap ms':>11} {'default ms':>10} {'ratio':>6} {'agree':>9} "
+          f"{'every ray ms':>12} {'ratio':>6} {'agree':>9}  goal")
     for row in rows:
-        ratio = "" if np.isnan(row["ratio"]) else f"{row['ratio']:.1f}x"
-        line = f"{row['resolution'] * 100:>8.0f}cm  {row['method']:<12} {row['points_per_second']:>12,.0f} {ratio:>7}"
-        if "agreement_all" in row:
-            line += f"  {row['agreement_all']:>17.6%}  {row['agreement_touched']:>15.5%}  {row['mismatches']}"
-        if "note" in row:
-            line += f"  ({row['note']})"
+        line = (f"{row['scan']:<26} {row['resolution'] * 100:>4.0f}cm {row['points']:>7} {row['octomap_ms']:>11.1f} "
+                f"{row['ours_ms']:>10.2f} {row['ours_ratio']:>5.1f}x {row['ours_agreement']:>9.4%} "
+                f"{row['every ray_ms']:>12.2f} {row['every ray_ratio']:>5.1f}x {row['every ray_agreement']:>9.4%}  "
+                f"{verdict(row)}")
         print(line)
+    for row in rows:
+        if "depth_image_ms" in row:
+            print(f"{row['scan']} at {row['resolution'] * 100:.0f} cm as a depth image (integrate_depth_image, "
+                  f"no-return pixels carved to {CAMERA_RANGE} m): {row['depth_image_ms']:.2f} ms")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repetitions", type=int, default=5, help="timed runs of each method (default 5)")
-    parser.add_argument("--resolutions", type=float, nargs="+", default=[0.02, 0.01], help="voxel sizes in metres")
+    parser.add_argument("--kinds", nargs="+", default=None,
+                        help="scan kinds to run, by part of their name (table, 320x240, outdoor); default all")
+    parser.add_argument("--resolutions", type=float, nargs="+", default=None,
+                        help="only the rows at these voxel sizes (metres; default all of each kind's own)")
+    parser.add_argument("--threads", type=int, default=None, help="grid threads per scan (default: the grid's)")
     parser.add_argument("--width", type=int, default=640, help="image width (default 640)")
     parser.add_argument("--height", type=int, default=480, help="image height (default 480)")
     args = parser.parse_args()
-    run(repetitions=args.repetitions, resolutions=tuple(args.resolutions), width=args.width, height=args.height)
+    run(repetitions=args.repetitions, kinds=args.kinds,
+        resolutions=None if args.resolutions is None else tuple(args.resolutions), width=args.width,
+        height=args.height, threads=args.threads)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,14 @@ def boundary_rays(origin, ends, bin_factor):
     virtual image) and binned at ``bin_factor`` times their mean spacing; a ray
     whose bin has an empty neighbour bin is on the edge. There the union of the
     rays is one-sided, so each of these rays may be the only one to cross some
-    cells, and they are always cast. Rays more than about 80 degrees from the
-    mean direction count as on the edge. A sparse cloud is all edge.
+    cells, and they are always cast. A sparse cloud is all edge.
+
+    A wide scan (more than 1% of its rays over about 80 degrees from the mean
+    direction: a rotating lidar, a panorama) is binned in azimuth and
+    elevation instead (:func:`_spherical_edges`, azimuth wrapping around); then
+    only rays within 10 degrees of straight up or down count as edge by angle.
+    Otherwise rays more than about 80 degrees from the mean direction count as
+    on the edge.
     """
     n = ends.shape[0]
     edge = np.zeros(n, dtype=np.bool_)
@@ -60,6 +66,13 @@ def boundary_rays(origin, ends, bin_factor):
     norm = math.sqrt(ax * ax + ay * ay + az * az)
     ax, ay, az = ax / norm, ay / norm, az / norm
     bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+    wide = 0
+    for r in range(n):
+        rx, ry, rz = ends[r, 0] - ox, ends[r, 1] - oy, ends[r, 2] - oz
+        if not rx * wx + ry * wy + rz * wz > 0.17 * length3(rx, ry, rz):
+            wide += 1
+    if wide > 0.01 * n:
+        return _spherical_edges(origin, ends, bin_factor)
     u = np.empty(n)
     v = np.empty(n)
     low_u, low_v, high_u, high_v = np.inf, np.inf, -np.inf, -np.inf
@@ -104,6 +117,76 @@ def boundary_rays(origin, ends, bin_factor):
         b = bin_of[r]
         if (count[b - nv - 1] == 0 or count[b - nv] == 0 or count[b - nv + 1] == 0 or count[b - 1] == 0
                 or count[b + 1] == 0 or count[b + nv - 1] == 0 or count[b + nv] == 0 or count[b + nv + 1] == 0):
+            edge[r] = True
+    return edge
+
+
+_AZIMUTH_COVERAGE_BINS = 360
+
+
+@njit
+def _spherical_edges(origin, ends, bin_factor):
+    """:func:`boundary_rays` of a wide scan: directions binned in (azimuth, elevation), azimuth periodic.
+
+    Bins are ``bin_factor`` times the mean angular spacing of the rays (over
+    the azimuth range the scan covers, in 1-degree steps, times its elevation
+    range); a ray whose bin has an empty neighbour (the azimuth wrapping
+    around) is on the edge, and so are rays within 10 degrees of the poles,
+    zero-length and overflowing rays.
+    """
+    n = ends.shape[0]
+    edge = np.zeros(n, dtype=np.bool_)
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    azimuth = np.empty(n)
+    elevation = np.empty(n)
+    low_e, high_e = np.inf, -np.inf
+    covered = np.zeros(_AZIMUTH_COVERAGE_BINS, dtype=np.bool_)
+    inside = 0
+    pole = math.radians(80.0)
+    for r in range(n):
+        rx, ry, rz = ends[r, 0] - ox, ends[r, 1] - oy, ends[r, 2] - oz
+        if not (math.isfinite(rx) and math.isfinite(ry) and math.isfinite(rz)) or (rx == 0.0 and ry == 0.0):
+            edge[r] = True
+            continue
+        a = math.atan2(ry, rx)
+        e = math.atan2(rz, math.hypot(rx, ry))
+        if not (math.isfinite(a) and math.isfinite(e)) or abs(e) > pole:
+            edge[r] = True
+            continue
+        azimuth[r], elevation[r] = a, e
+        low_e, high_e = min(low_e, e), max(high_e, e)
+        covered[min(int((a + math.pi) / (2.0 * math.pi) * _AZIMUTH_COVERAGE_BINS), _AZIMUTH_COVERAGE_BINS - 1)] = True
+        inside += 1
+    if inside < 16:
+        edge[:] = True
+        return edge
+    span_a = 2.0 * math.pi * np.count_nonzero(covered) / _AZIMUTH_COVERAGE_BINS
+    spacing = math.sqrt(max(span_a * (high_e - low_e), 1e-300) / inside)
+    size = bin_factor * max(spacing, 1e-12)
+    while 2.0 * math.pi / size * (high_e - low_e) / size > 4.0 * inside + 1024.0:
+        size *= 1.5
+    nu = max(int(2.0 * math.pi / size), 3)  # periodic: bins of 2 pi / nu, at least size wide
+    nv = int((high_e - low_e) / size) + 3
+    scale_u = nu / (2.0 * math.pi)
+    inverse_size = 1.0 / size
+    count = np.zeros(nu * nv, dtype=np.int32)
+    bin_of = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        if not edge[r]:
+            i = min(int((azimuth[r] + math.pi) * scale_u), nu - 1)
+            j = min(int((elevation[r] - low_e) * inverse_size) + 1, nv - 2)
+            bin_of[r] = i * nv + j
+            count[i * nv + j] += 1
+    for r in range(n):
+        if edge[r]:
+            continue
+        i, j = bin_of[r] // nv, bin_of[r] % nv
+        before = ((i + nu - 1) % nu) * nv
+        here = i * nv
+        after = ((i + 1) % nu) * nv
+        if (count[before + j - 1] == 0 or count[before + j] == 0 or count[before + j + 1] == 0
+                or count[here + j - 1] == 0 or count[here + j + 1] == 0
+                or count[after + j - 1] == 0 or count[after + j] == 0 or count[after + j + 1] == 0):
             edge[r] = True
     return edge
 

@@ -25,7 +25,9 @@ that no step underflows.
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
+import threading
 
 import numpy as np
 
@@ -272,7 +274,7 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks):
             dirty[flat >> CHUNK_BITS] = 1
 
 
-@njit
+@njit(nogil=True)
 def _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks):
     """:func:`_cast_ray` for each listed ray (a function of its own: numba compiles the loop better so)."""
     ox, oy, oz = origin[0], origin[1], origin[2]
@@ -287,28 +289,20 @@ def dirty_flags(num_cells: int) -> np.ndarray:
     return np.zeros((chunks + 7) // 8 * 8, dtype=np.uint8)
 
 
-@njit
-def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
-    """The cells one scan updates: (hit cells, free cells), flat indices, each once, occupied over free.
+@njit(nogil=True)
+def plan_scan(origin, ends, rays, shape, parts):
+    """Where one scan's marks lie, how to collect them, and its rays in ``parts`` parts of about equal work.
 
-    Casts the rays (free marks, 1), then marks the end cells of uncut rays in
-    the grid (hit marks, 2, over any free mark), then collects the marked
-    cells and clears the marks: a dense scan (one whose x-slab of the grid
-    holds at most ``_DENSE_SLAB`` times the cells its rays may cross) from the
-    slab, a sparse one from the chunks it flagged as it marked them.
-
-    Args:
-        origin: (3,) sensor origin in grid units.
-        ends: (N, 3) ray ends in grid units.
-        cut: (N,) bool, rays cut at max range (their end cell is not a hit).
-        rays: indices of the rays to cast (:func:`drake_belief._ray_selection.select_rays`).
-        shape: (3,) int64 grid shape.
-        marks: (num_cells,) uint8 work array, all zero; all zero again on return.
-        dirty: :func:`dirty_flags` of the grid, all zero; all zero again on return.
+    Returns (begin, end, flag_chunks, bounds, total visits): every marked cell lies in the
+    x-slab ``[begin, end)`` of flat indices that the scan's bounding box spans;
+    ``flag_chunks`` says whether the casting flags the chunks it marks (a
+    sparse scan) or the slab is read directly (a dense one: the slab within
+    ``_DENSE_SLAB`` times the cells the rays may cross); part ``p`` casts
+    ``rays[bounds[p]:bounds[p + 1]]``, the parts consecutive and of about
+    equal estimated cell visits.
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
-    # Every marked cell lies in the x-slab [begin, end) of flat indices that the scan's bounding box spans.
     low_x = high_x = ox
     for r in range(ends.shape[0]):
         low_x, high_x = min(low_x, ends[r, 0]), max(high_x, ends[r, 0])
@@ -317,14 +311,41 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     if math.isfinite(low_x) and math.isfinite(high_x):  # (a NaN origin, which validation refuses: all cells)
         begin = int(min(max(math.floor(low_x) - 1.0, 0.0), nx - 1.0)) * ny * nz
         end = (int(min(max(math.floor(high_x) + 1.0, 0.0), nx - 1.0)) + 1) * ny * nz
-    # A dense scan (the slab within a few times the cells the rays may cross) reads the slab's marks
-    # directly; a sparse one flags the chunks it marks and reads only those.
-    visits = 0.0
+    cumulative = np.empty(rays.shape[0] + 1, dtype=np.float64)
+    cumulative[0] = 0.0
+    limit = float(nx + ny + nz)
     for position in range(rays.shape[0]):
         r = rays[position]
-        visits += min(abs(ends[r, 0] - ox) + abs(ends[r, 1] - oy) + abs(ends[r, 2] - oz) + 1.0, nx + ny + nz)
-    flag_chunks = not (end - begin <= _DENSE_SLAB * (visits + ends.shape[0]))
-    _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks)
+        visits = abs(ends[r, 0] - ox) + abs(ends[r, 1] - oy) + abs(ends[r, 2] - oz) + 1.0
+        cumulative[position + 1] = cumulative[position] + (visits if visits < limit else limit)  # (NaN: the limit)
+    total = cumulative[rays.shape[0]]
+    flag_chunks = not (end - begin <= _DENSE_SLAB * (total + ends.shape[0]))
+    bounds = np.empty(parts + 1, dtype=np.int64)
+    bounds[0] = 0
+    position = 0
+    for p in range(1, parts):
+        while position < rays.shape[0] and cumulative[position] < total * p / parts:
+            position += 1
+        bounds[p] = position
+    bounds[parts] = rays.shape[0]
+    return begin, end, flag_chunks, bounds, total
+
+
+@njit(nogil=True)
+def cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, first, last):
+    """Cast ``rays[first:last]`` (one part of :func:`plan_scan`): free marks (1), and chunk flags if asked.
+
+    Parts may run at once in several threads on the same ``marks`` and
+    ``dirty``: the casting only ever stores the value 1 there (no loads), so
+    the result is the same, whatever the parts and their order.
+    """
+    _cast_rays(origin, ends, rays[first:last], shape[0], shape[1], shape[2], marks, dirty, flag_chunks)
+
+
+@njit(nogil=True)
+def finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks):
+    """After the casting: mark the end cells of uncut rays (2, over free), collect (hits, frees), clear."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
     for r in range(ends.shape[0]):
         x, y, z = ends[r, 0], ends[r, 1], ends[r, 2]
         if not cut[r] and 0.0 <= x < nx and 0.0 <= y < ny and 0.0 <= z < nz:
@@ -359,6 +380,77 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     return hits[:num_hits], frees[:num_frees]
 
 
+@njit(nogil=True)
+def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
+    """The cells one scan updates: (hit cells, free cells), flat indices, each once, occupied over free.
+
+    Casts the rays (free marks, 1), then marks the end cells of uncut rays in
+    the grid (hit marks, 2, over any free mark), then collects the marked
+    cells and clears the marks: a dense scan (one whose x-slab of the grid
+    holds at most ``_DENSE_SLAB`` times the cells its rays may cross) from the
+    slab, a sparse one from the chunks it flagged as it marked them. One
+    thread; :func:`mark_scan_threaded` is the same in several.
+
+    Args:
+        origin: (3,) sensor origin in grid units.
+        ends: (N, 3) ray ends in grid units.
+        cut: (N,) bool, rays cut at max range (their end cell is not a hit).
+        rays: indices of the rays to cast (:func:`drake_belief._ray_selection.select_rays`).
+        shape: (3,) int64 grid shape.
+        marks: (num_cells,) uint8 work array, all zero; all zero again on return.
+        dirty: :func:`dirty_flags` of the grid, all zero; all zero again on return.
+    """
+    begin, end, flag_chunks, _, _ = plan_scan(origin, ends, rays, shape, 1)
+    cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0])
+    return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
+
+
+# Below this many estimated cell visits a scan is cast in one thread (a thread's start costs about 0.05 ms).
+MIN_VISITS_PER_THREAD = 100_000
+_POOL_LOCK = threading.Lock()
+_POOL: concurrent.futures.ThreadPoolExecutor | None = None
+_POOL_SIZE = 0
+
+
+def _pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
+    """The module's worker threads (at least ``workers``), made on first use."""
+    global _POOL, _POOL_SIZE
+    with _POOL_LOCK:
+        if _POOL is None or _POOL_SIZE < workers:
+            if _POOL is not None:
+                _POOL.shutdown(wait=False)
+            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="drake_belief-scan")
+            _POOL_SIZE = workers
+        return _POOL
+
+
+def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads):
+    """:func:`mark_scan` with the casting split into ``threads`` parts of about equal work, run at once.
+
+    The result is the same for every thread count (the casting's stores are
+    all the same value; hits and the collection run in the calling thread,
+    after every part has finished). Scans of fewer than
+    ``MIN_VISITS_PER_THREAD`` estimated cell visits per thread use fewer threads.
+    """
+    if threads <= 1 or rays.shape[0] < 2:
+        return mark_scan(origin, ends, cut, rays, shape, marks, dirty)
+    begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads)
+    if total < 2 * MIN_VISITS_PER_THREAD:
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0])
+        return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
+    futures = [
+        _pool(threads - 1).submit(cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p],
+                                  bounds[p + 1])
+        for p in range(1, threads) if bounds[p + 1] > bounds[p]
+    ]
+    try:
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1])
+    finally:
+        for future in futures:
+            future.result()
+    return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
+
+
 @njit(inline="always")
 def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
     """Move the marked cells of ``marks[begin:end]`` into the lists (2: hit, 1: free) and clear them."""
@@ -376,7 +468,7 @@ def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
     return num_hits, num_frees
 
 
-@njit
+@njit(nogil=True)
 def _collect(marks, begin, end, max_hits, max_cells):
     hits = np.empty(max_hits, dtype=np.int64)
     frees = np.empty(max_cells, dtype=np.int64)

@@ -463,6 +463,22 @@ def _update_cells(log_odds, observed, cells, update, clamp_min, clamp_max):
         observed[flat] = True
 
 
+# Threads that cast one scan's rays unless a call says otherwise: both cores of a two-core machine.
+DEFAULT_SCAN_THREADS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                                  else (os.cpu_count() or 1)))
+_MAX_SCAN_THREADS = 64
+
+
+def _validate_threads(threads: int | None) -> int:
+    """The scan's thread count: ``DEFAULT_SCAN_THREADS`` for None, else an int in [1, 64]."""
+    if threads is None:
+        return DEFAULT_SCAN_THREADS
+    if isinstance(threads, (bool, np.bool_)) or not isinstance(threads, numbers.Integral) or not (
+            1 <= threads <= _MAX_SCAN_THREADS):
+        raise InvalidParameterError(f"threads must be an int from 1 to {_MAX_SCAN_THREADS} or None, got {threads!r}")
+    return int(threads)
+
+
 # Bytes of state per cell: log-odds (float32), observed, swept, and a scan's work byte (and 1/64 byte of flags).
 _BYTES_PER_CELL = 7
 
@@ -689,7 +705,8 @@ class OccupancyGrid:
 
     # -- sensor integration --------------------------------------------------------
     def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
-                         max_range: float | None = None, *, every_ray: bool = False) -> IntegrationStats:
+                         max_range: float | None = None, *, every_ray: bool = False,
+                         threads: int | None = None) -> IntegrationStats:
         """Integrate one point cloud scan, with OctoMap's semantics (:mod:`drake_belief.integration`).
 
         Each point casts a ray from the sensor origin: cells crossed before the
@@ -707,6 +724,9 @@ class OccupancyGrid:
                 only; None for no limit.
             every_ray: cast every ray instead of collapsing rays that end in one
                 crowded cell (exact OctoMap semantics, slower on dense clouds).
+            threads: threads that cast the rays (the result is the same for
+                any number); None for ``DEFAULT_SCAN_THREADS`` (2, or 1 on a
+                one-core machine). Small scans use one thread whatever this says.
 
         Returns:
             Counts of points integrated, skipped, cut, and of cells hit and freed.
@@ -719,11 +739,12 @@ class OccupancyGrid:
         points = validate_points(points_W)
         origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
         max_range_value = validate_max_range(max_range)
+        num_threads = _validate_threads(threads)
         origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
         scale, shift, aligned = self._grid.unit_transform
         ends, cut, num_cut = _raycast.points_to_rays(points, origin, max_range_value, scale, shift, aligned,
                                                      self._grid.origin)
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray, threads=num_threads)
         return IntegrationStats(
             points_total=points.shape[0],
             points_integrated=ends.shape[0],
@@ -734,7 +755,8 @@ class OccupancyGrid:
         )
 
     def integrate_depth_image(self, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
-                              max_range: float | None = None, no_return_is_free: bool = True) -> IntegrationStats:
+                              max_range: float | None = None, no_return_is_free: bool = True, *,
+                              threads: int | None = None) -> IntegrationStats:
         """Integrate one depth image (Drake's convention), with OctoMap's semantics.
 
         Each pixel with a return is back-projected (:func:`drake_belief.camera.back_project`)
@@ -758,6 +780,7 @@ class OccupancyGrid:
             max_range: rays longer than this are cut there; None for no limit.
             no_return_is_free: with a ``max_range``, no-return pixels carve free
                 space along their ray up to ``max_range``.
+            threads: threads that cast the rays, as in :meth:`integrate_points`.
 
         Returns:
             Counts of pixels integrated, skipped, cut, carved, and of cells hit and freed.
@@ -773,6 +796,7 @@ class OccupancyGrid:
         max_range_value = validate_max_range(max_range)
         if not isinstance(no_return_is_free, (bool, np.bool_)):
             raise InvalidSensorDataError(f"no_return_is_free must be a bool, got {no_return_is_free!r}")
+        num_threads = _validate_threads(threads)
         origin = pose[:3, 3].copy()
         origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")
         carve_range = max_range_value if bool(no_return_is_free) and max_range_value > 0.0 else -1.0
@@ -782,7 +806,7 @@ class OccupancyGrid:
             np.ascontiguousarray(image), x_scale, y_scale, np.ascontiguousarray(pose[:3, :3]), origin, carve_range,
             max_range_value, scale, shift, aligned, self._grid.origin)
         too_close, invalid, no_return, num_cut, carved = (int(v) for v in counts)
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True, threads=num_threads)
         return IntegrationStats(
             points_total=image.size,
             points_integrated=ends.shape[0] - carved,
@@ -898,7 +922,7 @@ class OccupancyGrid:
         return units
 
     def _cast_and_update(self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray,
-                         collapse: bool) -> tuple[int, int]:
+                         collapse: bool, threads: int = 1) -> tuple[int, int]:
         """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
         if ends.shape[0] == 0:
             return 0, 0
@@ -908,7 +932,8 @@ class OccupancyGrid:
         rays = _ray_selection.select_rays(origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS,
                                           _ray_selection.EDGE_BIN_FACTOR)
         shape = np.array(self._grid.shape, dtype=np.int64)
-        hits, frees = _raycast.mark_scan(origin_units, ends, cut, rays, shape, self._marks, self._dirty)
+        hits, frees = _raycast.mark_scan_threaded(origin_units, ends, cut, rays, shape, self._marks, self._dirty,
+                                                  threads)
         log_odds, observed = self._writable("_log_odds"), self._writable("_observed")
         model = self._sensor_model
         log_odds.setflags(write=True)
