@@ -121,6 +121,16 @@ def boundary_rays(origin, ends, bin_factor):
     return edge
 
 
+@njit(inline="always")
+def pseudo_azimuth(x, y):
+    """A cheap stand-in for the azimuth ``atan2(y, x)`` (the "diamond angle"): in [0, 4), increasing with the
+    angle, 0.5 to 1 unit per radian (no transcendental function)."""
+    if y >= 0.0:
+        return y / (x + y) if x >= 0.0 else 1.0 - x / (y - x)
+    return 2.0 - y / (-x - y) if x < 0.0 else 3.0 + x / (x - y)
+
+
+
 _AZIMUTH_COVERAGE_BINS = 360
 
 
@@ -128,9 +138,10 @@ _AZIMUTH_COVERAGE_BINS = 360
 def _spherical_edges(origin, ends, bin_factor):
     """:func:`boundary_rays` of a wide scan: directions binned in (azimuth, elevation), azimuth periodic.
 
-    Bins are ``bin_factor`` times the mean angular spacing of the rays (over
-    the azimuth range the scan covers, in 1-degree steps, times its elevation
-    range); a ray whose bin has an empty neighbour (the azimuth wrapping
+    Cheap angles: :func:`pseudo_azimuth` and the tangent of the elevation.
+    Bins are ``bin_factor`` times the mean spacing of the rays in these
+    coordinates (over the azimuth range the scan covers, in 1-degree steps,
+    times its elevation range); a ray whose bin has an empty neighbour (the azimuth wrapping
     around) is on the edge, and so are rays within 10 degrees of the poles,
     zero-length and overflowing rays.
     """
@@ -142,38 +153,38 @@ def _spherical_edges(origin, ends, bin_factor):
     low_e, high_e = np.inf, -np.inf
     covered = np.zeros(_AZIMUTH_COVERAGE_BINS, dtype=np.bool_)
     inside = 0
-    pole = math.radians(80.0)
+    pole = math.tan(math.radians(80.0))
     for r in range(n):
         rx, ry, rz = ends[r, 0] - ox, ends[r, 1] - oy, ends[r, 2] - oz
         if not (math.isfinite(rx) and math.isfinite(ry) and math.isfinite(rz)) or (rx == 0.0 and ry == 0.0):
             edge[r] = True
             continue
-        a = math.atan2(ry, rx)
-        e = math.atan2(rz, math.hypot(rx, ry))
+        a = pseudo_azimuth(rx, ry)
+        e = rz / math.hypot(rx, ry)  # tan(elevation)
         if not (math.isfinite(a) and math.isfinite(e)) or abs(e) > pole:
             edge[r] = True
             continue
         azimuth[r], elevation[r] = a, e
         low_e, high_e = min(low_e, e), max(high_e, e)
-        covered[min(int((a + math.pi) / (2.0 * math.pi) * _AZIMUTH_COVERAGE_BINS), _AZIMUTH_COVERAGE_BINS - 1)] = True
+        covered[min(int(a * 0.25 * _AZIMUTH_COVERAGE_BINS), _AZIMUTH_COVERAGE_BINS - 1)] = True
         inside += 1
     if inside < 16:
         edge[:] = True
         return edge
-    span_a = 2.0 * math.pi * np.count_nonzero(covered) / _AZIMUTH_COVERAGE_BINS
+    span_a = 4.0 * np.count_nonzero(covered) / _AZIMUTH_COVERAGE_BINS
     spacing = math.sqrt(max(span_a * (high_e - low_e), 1e-300) / inside)
     size = bin_factor * max(spacing, 1e-12)
-    while 2.0 * math.pi / size * (high_e - low_e) / size > 4.0 * inside + 1024.0:
+    while 4.0 / size * (high_e - low_e) / size > 4.0 * inside + 1024.0:
         size *= 1.5
-    nu = max(int(2.0 * math.pi / size), 3)  # periodic: bins of 2 pi / nu, at least size wide
+    nu = max(int(4.0 / size), 3)  # periodic: bins of 4 / nu, at least size wide
     nv = int((high_e - low_e) / size) + 3
-    scale_u = nu / (2.0 * math.pi)
+    scale_u = nu / 4.0
     inverse_size = 1.0 / size
     count = np.zeros(nu * nv, dtype=np.int32)
     bin_of = np.empty(n, dtype=np.int64)
     for r in range(n):
         if not edge[r]:
-            i = min(int((azimuth[r] + math.pi) * scale_u), nu - 1)
+            i = min(int(azimuth[r] * scale_u), nu - 1)
             j = min(int((elevation[r] - low_e) * inverse_size) + 1, nv - 2)
             bin_of[r] = i * nv + j
             count[i * nv + j] += 1
@@ -323,3 +334,4 @@ def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
             selected[num_selected] = r
             num_selected += 1
     return selected[:num_selected]
+

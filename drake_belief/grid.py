@@ -14,11 +14,14 @@ cells were ever observed, and which cells the robot swept without contact.
 
 from __future__ import annotations
 
+import collections
 import itertools
 import math
 import numbers
 import os
 import sys
+import threading
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -461,6 +464,33 @@ def _update_cells(log_odds, observed, cells, update, clamp_min, clamp_max):
                 value = clamp_max
             log_odds[flat] = value
         observed[flat] = True
+
+
+# Work arrays of grids that are gone, all zero, for the next grid of the same size (a new grid's first scan
+# then does not pay for zeroing and first-touching its marks), least recently returned dropped first.
+_IDLE_WORK_LOCK = threading.Lock()
+_IDLE_WORK: collections.OrderedDict[int, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
+_IDLE_WORK_BYTES = 512 * 2**20
+
+
+def _take_work_arrays(num_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """A scan's (marks, dirty flags) for a grid of ``num_cells``: an idle pair, or new ones (calloc, lazy pages)."""
+    with _IDLE_WORK_LOCK:
+        arrays = _IDLE_WORK.pop(num_cells, None)
+    if arrays is None:
+        arrays = np.zeros(num_cells, dtype=np.uint8), _raycast.dirty_flags(num_cells)
+    return arrays
+
+
+def _give_back_work_arrays(num_cells: int, marks: np.ndarray, dirty: np.ndarray) -> None:
+    """Keep a gone grid's work arrays for the next grid of its size, if they are clean and fit the budget."""
+    if marks.nbytes + dirty.nbytes > _IDLE_WORK_BYTES or marks.any() or dirty.any():
+        return
+    with _IDLE_WORK_LOCK:
+        _IDLE_WORK[num_cells] = (marks, dirty)
+        _IDLE_WORK.move_to_end(num_cells)
+        while sum(m.nbytes + d.nbytes for m, d in _IDLE_WORK.values()) > _IDLE_WORK_BYTES:
+            _IDLE_WORK.popitem(last=False)
 
 
 # Threads that cast one scan's rays unless a call says otherwise: both cores of a two-core machine.
@@ -926,9 +956,9 @@ class OccupancyGrid:
         """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
         if ends.shape[0] == 0:
             return 0, 0
-        if self._marks is None:  # a scan's work arrays (calloc: pages appear when touched), zero between scans
-            self._marks = np.zeros(self._grid.num_cells, dtype=np.uint8)
-            self._dirty = _raycast.dirty_flags(self._grid.num_cells)
+        if self._marks is None:  # a scan's work arrays, zero between scans: a gone grid's, or new ones
+            self._marks, self._dirty = _take_work_arrays(self._grid.num_cells)
+            weakref.finalize(self, _give_back_work_arrays, self._grid.num_cells, self._marks, self._dirty)
         rays = _ray_selection.select_rays(origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS,
                                           _ray_selection.EDGE_BIN_FACTOR)
         shape = np.array(self._grid.shape, dtype=np.int64)

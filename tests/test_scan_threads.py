@@ -1,0 +1,177 @@
+"""Scans cast in several threads, wide (lidar) scans, and a scan's work arrays (issue 13).
+
+The casting may split a scan's rays into parts cast at once; the result must
+not depend on the thread count, and the exact path (``every_ray``) must still
+equal the slow reference cell for cell: random scans with a sensor inside and
+outside the grid, rays leaving the grid, rays passing it by, rays along cell
+boundaries. A rotating-lidar scan (the benchmark's outdoor scene) agrees with
+OctoMap itself whatever the thread count.
+"""
+
+import numpy as np
+import pyoctomap
+import pytest
+from integration_reference import reference_integrate_points
+from repo_modules import load_script
+
+from drake_belief import InvalidParameterError, OccupancyGrid, PinholeIntrinsics, VoxelGrid, _ray_selection, _raycast
+from drake_belief import grid as grid_module
+
+bench = load_script("benchmarks/integrate_vs_octomap.py")
+
+
+@pytest.fixture
+def always_split(monkeypatch):
+    """Split every scan, however small, into the parts its thread count asks for."""
+    monkeypatch.setattr(_raycast, "MIN_VISITS_PER_THREAD", 0)
+
+
+def random_scan(rng):
+    """A random grid, sensor and cloud: long rays leaving the grid, rays missing it, rays along cell boundaries."""
+    shape = tuple(int(v) for v in rng.integers(5, 16, size=3))
+    resolution = float(rng.choice([0.05, 0.1, 0.2]))
+    occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-5, 5, size=3) * resolution),
+                              prior=float(rng.uniform(0.2, 0.8)))
+    lower, upper = occupancy.grid.lower, occupancy.grid.upper
+    span = upper - lower
+    kind = rng.integers(4)
+    if kind == 0:
+        sensor = rng.uniform(lower, upper)
+    elif kind == 1:  # outside the grid
+        sensor = lower - rng.uniform(0.1, 1.5, size=3) * span
+    else:  # on cell boundaries (inside or on the grid's faces)
+        sensor = lower + rng.integers(0, np.array(shape) + 1) * resolution
+    count = int(rng.integers(20, 400))
+    points = rng.uniform(lower - 0.5 * span, upper + 0.5 * span, size=(count, 3))
+    if kind == 3:  # rays along cell boundary planes: one coordinate of the points on the sensor's boundary
+        axis = rng.integers(3, size=count)
+        points[np.arange(count), axis] = sensor[axis]
+    if rng.random() < 0.3:  # rays far beyond the grid
+        offsets = points - sensor
+        points = sensor + offsets * 10.0 ** rng.uniform(2, 6, size=(count, 1))
+    if rng.random() < 0.3:  # a dense cluster: collapsing has something to do
+        points = np.concatenate([points, rng.normal(rng.uniform(lower, upper), 0.3 * resolution, size=(300, 3))])
+    max_range = None if rng.random() < 0.6 else float(rng.uniform(0.3, 1.0) * np.linalg.norm(span))
+    return occupancy, points, sensor, max_range
+
+
+def scan_with(occupancy, points, sensor, max_range, threads, every_ray):
+    other = occupancy.copy()
+    stats = other.integrate_points(points, sensor, max_range=max_range, every_ray=every_ray, threads=threads)
+    return other, stats
+
+
+def test_every_thread_count_gives_the_reference_scan(always_split):
+    rng = np.random.default_rng(13)
+    for trial in range(40):
+        occupancy, points, sensor, max_range = random_scan(rng)
+        expected = reference_integrate_points(occupancy, points, sensor, max_range)
+        for threads in (1, 2, 3):
+            exact, stats = scan_with(occupancy, points, sensor, max_range, threads, every_ray=True)
+            message = f"trial {trial}, {threads} threads"
+            np.testing.assert_array_equal(exact.observed, expected["observed"], err_msg=message)
+            np.testing.assert_array_equal(exact.log_odds, expected["log_odds"], err_msg=message)
+            assert stats.cells_hit == len(expected["occupied"]) and stats.cells_freed == len(expected["free"])
+
+
+def test_collapsed_scans_do_not_depend_on_the_thread_count(always_split):
+    rng = np.random.default_rng(17)
+    for trial in range(40):
+        occupancy, points, sensor, max_range = random_scan(rng)
+        one, one_stats = scan_with(occupancy, points, sensor, max_range, 1, every_ray=False)
+        for threads in (2, 3, 5):
+            many, stats = scan_with(occupancy, points, sensor, max_range, threads, every_ray=False)
+            np.testing.assert_array_equal(many.log_odds, one.log_odds, err_msg=f"trial {trial}, {threads} threads")
+            np.testing.assert_array_equal(many.observed, one.observed, err_msg=f"trial {trial}, {threads} threads")
+            assert stats == one_stats
+
+
+def test_split_scan_leaves_the_work_arrays_clean(always_split):
+    occupancy = OccupancyGrid(VoxelGrid((30, 30, 30), 0.1))
+    rng = np.random.default_rng(3)
+    occupancy.integrate_points(rng.uniform(0.0, 3.0, size=(2000, 3)), (1.5, 1.5, 1.5), threads=4)
+    assert not occupancy._marks.any() and not occupancy._dirty.any()
+
+
+def test_random_scan_in_two_threads_agrees_with_octomap(always_split):
+    rng = np.random.default_rng(5)
+    resolution = 0.1
+    grid = VoxelGrid((40, 40, 20), resolution, (-2.0, -2.0, -1.0))
+    sensor = np.float32([0.013, -0.027, 0.0519]).astype(np.float64)
+    points = np.concatenate([rng.uniform(-2.0, 2.0, size=(3000, 3)),
+                             rng.normal((1.0, 0.5, 0.3), 0.2, size=(3000, 3)),
+                             rng.uniform(-50.0, 50.0, size=(200, 3))])  # rays leaving the grid
+    points = points.astype(np.float32).astype(np.float64)
+    tree = pyoctomap.OcTree(resolution)
+    tree.insertPointCloud(points, sensor)
+    for every_ray, at_least in ((True, 1.0), (False, 0.999)):
+        ours = OccupancyGrid(grid, prior=0.5)
+        ours.integrate_points(points, sensor, every_ray=every_ray, threads=2)
+        _, touched, mismatches = bench.agreement(ours, tree)
+        assert touched >= at_least, (every_ray, mismatches)
+
+
+@pytest.fixture(scope="module")
+def lidar_scan():
+    return bench.outdoor_scene(rings=32, azimuths=800)
+
+
+def test_lidar_scan_agrees_with_octomap_in_any_thread_count(lidar_scan):
+    """A 360-degree scan: its edge rays are found in azimuth and elevation, and collapsing stays accurate."""
+    points, sensor = lidar_scan
+    resolution = 0.4
+    grid = bench.outdoor_grid_for(resolution)
+    tree = pyoctomap.OcTree(resolution)
+    tree.insertPointCloud(points, sensor)
+    scans = {}
+    for threads in (1, 2):
+        ours = OccupancyGrid(grid, prior=0.5)
+        ours.integrate_points(points, sensor, threads=threads)
+        scans[threads] = ours
+        _, touched, mismatches = bench.agreement(ours, tree)
+        print(f"lidar, {len(points)} points, {threads} threads: {touched:.5%} of touched cells agree ({mismatches})")
+        assert touched >= 0.999
+    np.testing.assert_array_equal(scans[1].log_odds, scans[2].log_odds)
+    np.testing.assert_array_equal(scans[1].observed, scans[2].observed)
+
+
+def test_wide_scan_edges_are_its_rim_not_its_interior(lidar_scan):
+    points, sensor = lidar_scan
+    edge = _ray_selection.boundary_rays(sensor, points, _ray_selection.EDGE_BIN_FACTOR)
+    elevation = np.degrees(np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1])))
+    lowest = elevation < elevation.min() + 0.5
+    assert edge[lowest].all()  # the lowest ring is the scan's rim
+    assert edge.mean() < 0.25  # most rays see rays all around them (a plane projection made half of them edge)
+
+
+@pytest.mark.parametrize("threads", [0, -1, 65, 1.5, "2", True])
+def test_bad_thread_count(threads):
+    occupancy = OccupancyGrid(VoxelGrid((10, 10, 10), 0.1))
+    state = occupancy.state_id
+    with pytest.raises(InvalidParameterError, match="threads"):
+        occupancy.integrate_points(np.array([[0.55, 0.55, 0.55]]), (0.05, 0.05, 0.05), threads=threads)
+    with pytest.raises(InvalidParameterError, match="threads"):
+        occupancy.integrate_depth_image(np.ones((2, 2), np.float32), PinholeIntrinsics(2, 2, 1.0, 1.0, 0.5, 0.5),
+                                        np.eye(4), threads=threads)
+    assert occupancy.state_id == state and not occupancy.observed.any()
+
+
+def test_default_thread_count_is_sensible():
+    assert 1 <= grid_module.DEFAULT_SCAN_THREADS <= 2
+
+
+def test_a_gone_grids_work_arrays_serve_the_next_grid_of_its_size():
+    grid = VoxelGrid((17, 19, 23), 0.1)  # a size no other test uses
+    first = OccupancyGrid(grid)
+    first.integrate_points(np.array([[1.0, 1.0, 1.0]]), (0.05, 0.05, 0.05))
+    marks = first._marks
+    del first
+    second = OccupancyGrid(grid)
+    before = second.state_id
+    stats = second.integrate_points(np.array([[1.0, 1.0, 1.0]]), (0.05, 0.05, 0.05))
+    assert second._marks is marks and not marks.any()
+    assert stats.cells_hit == 1 and second.state_id != before
+    third = OccupancyGrid(grid)  # while the second lives, a grid of its size gets arrays of its own
+    third.integrate_points(np.array([[1.0, 1.0, 1.0]]), (0.05, 0.05, 0.05))
+    assert third._marks is not marks
+    np.testing.assert_array_equal(third.log_odds, second.log_odds)
