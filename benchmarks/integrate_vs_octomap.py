@@ -1,19 +1,28 @@
-"""Depth-image clouds into an occupancy grid: drake-belief against OctoMap, side by side.
+"""Point clouds into an occupancy grid: drake-belief against OctoMap, side by side, on three kinds of scan.
 
-Synthesises (pure numpy) a 640x480 pinhole depth image of a table-top scene: a
-table top 1.2 m x 0.8 m at 0.75 m height with a few boxes on it, the floor, and
-a low partition behind the table; the camera looks down at the table from
-about 1 m. Pixels that see nothing within the camera's range are +inf (Drake's
-"too far"). The finite pixels, back-projected to world points (rounded to
-float32, as OctoMap stores them), go into OctoMap's ``insertPointCloud`` (the
-``pyoctomap`` binding; ``discretize = false``, ``lazy_eval = false``, no max
-range) and into ``OccupancyGrid.integrate_points``, in one run, interleaved,
-with a fresh map for every repetition, at 2 cm and 1 cm voxels. It prints the
-median points per second of each and their ratio, and how many grid cells agree
-after one scan (observed / unobserved, and log-odds to 1e-5; OctoMap's tree is
-read back leaf by leaf): over all cells of the grid, and over the cells that
-either map touched. The row "every ray" casts every ray without collapsing
-duplicate endpoints (exact OctoMap semantics, slower). It also times
+Scans (synthesised in pure numpy, the points rounded to float32 as OctoMap stores them):
+
+- a 640x480 pinhole depth image of a table-top scene (a table top 1.2 m x 0.8 m
+  at 0.75 m height with a few boxes on it, the floor, a low partition behind
+  the table; the camera looks down at the table from about 1 m; pixels that see
+  nothing within 2.5 m are +inf, Drake's "too far"), at 2 cm and 1 cm;
+- the same scene as a small 320x240 image (per-call costs show there), at 2 cm and 1 cm;
+- a rotating-lidar scan of an outdoor, street-like scene (64 rings from -24.8
+  to +2 degrees, 1600 azimuths: about 97,000 returns; ground, building walls
+  and poles up to 30 m; the sensor at the origin, 1.7 m above the ground), at
+  0.2, 0.1 and 0.05 m, in a grid of 60.8 m x 60.8 m x 6.4 m (3M to 189M cells).
+
+The finite points go into OctoMap's ``insertPointCloud`` (the ``pyoctomap``
+binding; ``discretize = false``, ``lazy_eval = false``, no max range) and into
+``OccupancyGrid.integrate_points``, in one run, interleaved (OctoMap, the
+default path, every ray), with a fresh map of each for every repetition. Each
+row prints the median times and their ratio to OctoMap's, and how many cells
+agree with OctoMap after the scan (observed / unobserved, and log-odds to 1e-5;
+OctoMap's tree is read back leaf by leaf, and only the grid's cells are
+compared) over the cells that either map touched, and whether the goal is met:
+the default path at least 10x OctoMap with at least 99.9% of the touched cells
+agreeing. "every ray" casts every ray without collapsing duplicate endpoints
+(exact OctoMap semantics, slower). For the 640x480 image it also times
 ``integrate_depth_image`` on the image itself, with no-return pixels carving
 free space up to the camera's range (OctoMap cannot do that from a cloud).
 
@@ -22,7 +31,8 @@ The grid's prior is 0.5 so that its log-odds are comparable with OctoMap's
 that the cells are OctoMap's voxels.
 
 Usage:
-    .venv/bin/python benchmarks/integrate_vs_octomap.py [--repetitions N] [--resolutions R [R ...]]
+    .venv/bin/python benchmarks/integrate_vs_octomap.py [--repetitions N] [--kinds table 320x240 outdoor]
+        [--resolutions R [R ...]] [--threads T]
 """
 
 from __future__ import annotations
@@ -306,7 +316,7 @@ def run(*, repetitions: int = 5, kinds=None, resolutions=None, width: int = 640,
     import pyoctomap
 
     rows = []
-    print(f"{repetitions} repetitions, medians [min, max]; grid threads "
+    print(f"{repetitions} repetitions, medians; grid threads "
           f"{threads if threads is not None else 'default'}; numba threads {numba.get_num_threads()}")
     for scan in scans(width, height):
         if kinds is not None and not any(kind in scan["name"] for kind in kinds):

@@ -21,12 +21,20 @@ Every traversal loop is bounded by the grid's size (a ray crosses at most
 ``nx + ny + nz`` cells of a box), and a ray whose end lies outside the grid is
 shortened, exactly (a power-of-two scale of its direction), before casting, so
 that no step underflows.
+
+:func:`mark_scan_threaded` casts one scan's rays in several threads at once
+(:func:`plan_scan` splits them into consecutive parts of about equal estimated
+work; :func:`cast_part` casts one part, without the GIL): the threads share the
+marks and the dirty flags, where the casting only ever stores 1, and the hit
+marks and the collection run after every part has finished, so the result does
+not depend on the thread count.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import math
+import os
 import threading
 
 import numpy as np
@@ -410,17 +418,19 @@ MIN_VISITS_PER_THREAD = 100_000
 _POOL_LOCK = threading.Lock()
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
+_POOL_PID = 0
 
 
 def _pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
-    """The module's worker threads (at least ``workers``), made on first use."""
-    global _POOL, _POOL_SIZE
+    """The module's worker threads (at least ``workers``), made on first use and again in a forked child."""
+    global _POOL, _POOL_SIZE, _POOL_PID
     with _POOL_LOCK:
-        if _POOL is None or _POOL_SIZE < workers:
-            if _POOL is not None:
+        if _POOL is None or _POOL_SIZE < workers or _POOL_PID != os.getpid():
+            if _POOL is not None and _POOL_PID == os.getpid():
                 _POOL.shutdown(wait=False)
             _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="drake_belief-scan")
             _POOL_SIZE = workers
+            _POOL_PID = os.getpid()
         return _POOL
 
 

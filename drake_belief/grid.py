@@ -765,6 +765,7 @@ class OccupancyGrid:
             InvalidSensorDataError: bad shapes, dtypes or values, or a sensor
                 origin so far from the grid (more than 2**32 cells) that its
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
+            InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
         points = validate_points(points_W)
         origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
@@ -819,6 +820,7 @@ class OccupancyGrid:
             InvalidSensorDataError: bad shapes, dtypes, intrinsics, pose or values,
                 or a camera so far from the grid (more than 2**32 cells) that its
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
+            InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
         camera = PinholeIntrinsics.from_any(intrinsics)
         image = validate_depth(depth, camera.height, camera.width)

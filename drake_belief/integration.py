@@ -58,7 +58,19 @@ clips is missed. On the table-top benchmark (``benchmarks/integrate_vs_octomap.p
 640x480 depth image) casting every ray agrees with OctoMap in every cell, and
 collapsing agrees with it in 99.95% (2 cm) and 99.99% (1 cm) of the cells that
 either touched (99.993% and 99.999% of all grid cells), for about 2.7 (2 cm)
-and 1.6 (1 cm) times the speed of casting every ray.
+and 1.6 (1 cm) times the speed of casting every ray. A wide scan (a rotating
+lidar) finds the edge of its coverage in azimuth and elevation, the azimuth
+wrapping around (``drake_belief._ray_selection.boundary_rays``).
+
+Threads. A scan's rays may be cast in several threads at once (the ``threads``
+argument of ``integrate_points`` and ``integrate_depth_image``; by default
+``drake_belief.grid.DEFAULT_SCAN_THREADS``, 2 where two cores are available).
+The rays are split into consecutive parts of about equal estimated work
+(``drake_belief._raycast.plan_scan``), each part cast by one thread into the
+scan's shared mark array; the casting only ever stores the same value there,
+and the hits and the collection of the marked cells run after every part has
+finished, so the result is the same for every thread count. Scans of fewer
+than ``2 * MIN_VISITS_PER_THREAD`` estimated cell visits use one thread.
 """
 
 from __future__ import annotations
@@ -77,23 +89,27 @@ ArrayLike = np.typing.ArrayLike
 
 
 def integrate_points(occupancy: OccupancyGrid, points_W: ArrayLike, sensor_origin_W: ArrayLike,
-                     max_range: float | None = None) -> IntegrationStats:
+                     max_range: float | None = None, *, every_ray: bool = False,
+                     threads: int | None = None) -> IntegrationStats:
     """Integrate one point cloud scan into ``occupancy`` (:meth:`OccupancyGrid.integrate_points`).
 
     Raises:
-        InvalidSensorDataError: bad points, origin or max range (the grid is left unchanged).
+        InvalidSensorDataError: bad points, origin or max range; InvalidParameterError:
+            a bad thread count (the grid is left unchanged).
     """
-    return occupancy.integrate_points(points_W, sensor_origin_W, max_range)
+    return occupancy.integrate_points(points_W, sensor_origin_W, max_range, every_ray=every_ray, threads=threads)
 
 
 def integrate_depth_image(occupancy: OccupancyGrid, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
-                          max_range: float | None = None, no_return_is_free: bool = True) -> IntegrationStats:
+                          max_range: float | None = None, no_return_is_free: bool = True, *,
+                          threads: int | None = None) -> IntegrationStats:
     """Integrate one depth image into ``occupancy`` (:meth:`OccupancyGrid.integrate_depth_image`).
 
     Raises:
-        InvalidSensorDataError: bad image, intrinsics, pose or max range (the grid is left unchanged).
+        InvalidSensorDataError: bad image, intrinsics, pose or max range; InvalidParameterError:
+            a bad thread count (the grid is left unchanged).
     """
-    return occupancy.integrate_depth_image(depth, intrinsics, X_WC, max_range, no_return_is_free)
+    return occupancy.integrate_depth_image(depth, intrinsics, X_WC, max_range, no_return_is_free, threads=threads)
 
 
 __all__ = ["IntegrationStats", "PinholeIntrinsics", "integrate_depth_image", "integrate_points"]

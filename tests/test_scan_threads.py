@@ -175,3 +175,38 @@ def test_a_gone_grids_work_arrays_serve_the_next_grid_of_its_size():
     third.integrate_points(np.array([[1.0, 1.0, 1.0]]), (0.05, 0.05, 0.05))
     assert third._marks is not marks
     np.testing.assert_array_equal(third.log_odds, second.log_odds)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork here")
+def test_split_scan_works_in_a_forked_child(always_split):
+    """The worker threads do not survive a fork: a child makes its own (instead of waiting for none)."""
+    import os
+    import signal
+    import time
+
+    occupancy = OccupancyGrid(VoxelGrid((20, 20, 20), 0.1))
+    points = np.random.default_rng(2).uniform(0.0, 2.0, size=(500, 3))
+    occupancy.copy().integrate_points(points, (1.0, 1.0, 1.0), threads=2)  # the parent's pool exists
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: scan in two threads, report, and leave at once
+        try:
+            stats = occupancy.integrate_points(points, (1.0, 1.0, 1.0), threads=2)
+            os.write(write, str(stats.cells_hit).encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    deadline = time.monotonic() + 120.0
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            pytest.fail("the forked child's split scan did not finish (waiting for worker threads it has not)")
+        time.sleep(0.05)
+    reported = os.read(read, 64).decode()
+    os.close(read)
+    expected = occupancy.copy().integrate_points(points, (1.0, 1.0, 1.0), threads=1).cells_hit
+    assert status == 0 and reported == str(expected)
