@@ -369,7 +369,7 @@ def verdict(row: dict) -> str:
     """'met', or by how much the default path misses the goals (ratio, agreement)."""
     misses = []
     if row["ours_ratio"] < GOAL_RATIO:
-        misses.append(f"missed by {GOAL_RATIO / row['ours_ratio']:.2f}x")
+        misses.append(f"missed by {GOAL_RATIO - row['ours_ratio']:.2f}x")
     if row["ours_agreement"] < GOAL_AGREEMENT:
         misses.append(f"agreement missed by {100 * (GOAL_AGREEMENT - row['ours_agreement']):.3f} points")
     return "met" if not misses else ", ".join(misses)

@@ -33,8 +33,8 @@ def boundary_rays(origin, ends, bin_factor):
     rays is one-sided, so each of these rays may be the only one to cross some
     cells, and they are always cast. A sparse cloud is all edge.
 
-    A wide scan (more than 1% of its rays over about 80 degrees from the mean
-    direction: a rotating lidar, a panorama) is binned in azimuth and
+    A wide scan (more than 1% of its rays, in a subsample of about 4096, over
+    about 80 degrees from the mean direction: a rotating lidar, a panorama) is binned in azimuth and
     elevation instead (:func:`_spherical_edges`, azimuth wrapping around); then
     only rays within 10 degrees of straight up or down count as edge by angle.
     Otherwise rays more than about 80 degrees from the mean direction count as
@@ -67,11 +67,13 @@ def boundary_rays(origin, ends, bin_factor):
     ax, ay, az = ax / norm, ay / norm, az / norm
     bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
     wide = 0
-    for r in range(n):
+    sampled = 0
+    for r in range(0, n, max(n // 4096, 1)):  # as is the share of rays beyond ~80 degrees
         rx, ry, rz = ends[r, 0] - ox, ends[r, 1] - oy, ends[r, 2] - oz
+        sampled += 1
         if not rx * wx + ry * wy + rz * wz > 0.17 * length3(rx, ry, rz):
             wide += 1
-    if wide > 0.01 * n:
+    if wide > 0.01 * sampled:
         return _spherical_edges(origin, ends, bin_factor)
     u = np.empty(n)
     v = np.empty(n)
@@ -160,7 +162,7 @@ def _spherical_edges(origin, ends, bin_factor):
             edge[r] = True
             continue
         a = pseudo_azimuth(rx, ry)
-        e = rz / math.hypot(rx, ry)  # tan(elevation)
+        e = rz / math.sqrt(rx * rx + ry * ry)  # tan(elevation) (inf over inf: NaN, an edge)
         if not (math.isfinite(a) and math.isfinite(e)) or abs(e) > pole:
             edge[r] = True
             continue
