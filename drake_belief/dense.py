@@ -43,6 +43,8 @@ from drake_belief.errors import (
     InvalidParameterError,
 )
 from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.hypotheses import voxelise_boxes
+from drake_belief.poses import pose_to_matrix
 
 ArrayLike = np.typing.ArrayLike
 
@@ -852,17 +854,203 @@ def _worker_count(workers) -> int:
     return int(workers)
 
 
+# -- dense beliefs of multi-box object types -------------------------------------------------------------------
+# Where the object frame's origin sits inside its anchor-side cell while voxelising a type (in cells, per axis):
+# a quarter cell off the centre, so that no axis-aligned face of a box centred on the origin lies on a cell
+# centre (a box of n cells along an axis then covers exactly n cells, as box_templates arranges by parity).
+_OBJECT_ORIGIN_PHASE = 0.75
+
+
+def object_type_templates(types: Sequence, resolution: float, yaws: int | ArrayLike
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Voxel templates of several object types (each a union of boxes) at K yaws, one bin per (type, yaw).
+
+    Each type's :class:`~drake_belief.BoxPart` s are voxelised together, at the
+    object pose (0, 0, 0, yaw), by :func:`drake_belief.hypotheses.voxelise_boxes`
+    (a cell is covered when its centre lies in some box) on a local grid
+    whose cells are those of the world grid shifted so that the object frame's
+    origin lies a quarter cell off a cell centre; each template is the union
+    of the type's boxes' cells, shifted so that its lowest covered cell on
+    each axis is 0, and all are padded to one common shape. Bin ``b = t * K + k``
+    is type t at ``yaws[k]``.
+
+    Args:
+        types: the :class:`~drake_belief.ObjectType` s (each with one or more boxes).
+        resolution: the grid's cell edge in metres.
+        yaws: the yaw of each bin in radians, or a bin count K for yaws ``2 pi k / K``.
+
+    Returns:
+        ``(templates, centers, yaw_values)``: bool (T * K, tx, ty, tz); (T * K, 3)
+        the object frame's origin relative to the centre of the anchor cell, in
+        metres (in hypothesis (b, a) the object is at
+        ``(grid.cell_center(a) + centers[b], yaw_values[b % K])``, and covers the
+        cells of ``templates[b]`` at ``a``); (K,) the yaws.
+
+    Raises:
+        InvalidGeometryError: no types, a type without boxes, a bad resolution,
+            no yaws or a non-finite yaw, a type that covers no cell centre.
+    """
+    type_list = tuple(types)
+    if not type_list:
+        raise InvalidGeometryError("types is empty: a dense object needs at least one type")
+    res = float(resolution)
+    if not math.isfinite(res) or res <= 0:
+        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
+    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
+        if yaws < 1:
+            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
+        yaw_array = 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
+    else:
+        yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
+        if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
+            raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
+    cell_sets, lows = [], []
+    for object_type in type_list:
+        parts = tuple(object_type.parts)
+        if not parts:
+            raise InvalidGeometryError(f"object type {object_type.name!r} has no boxes")
+        # Every box's farthest corner from the object origin bounds the type at any yaw (about z).
+        reach = np.zeros(3)
+        for part in parts:
+            corners = np.array(np.meshgrid(*[[-s / 2.0, s / 2.0] for s in part.size], indexing="ij")).reshape(3, -1)
+            points = part.X_OB[:3, :3] @ corners + part.X_OB[:3, 3:4]
+            reach[:2] = np.maximum(reach[:2], np.hypot(points[0], points[1]).max())
+            reach[2] = max(reach[2], float(np.abs(points[2]).max()))
+        margin = np.ceil(reach / res).astype(np.int64) + 2
+        local = VoxelGrid(tuple(int(v) for v in 2 * margin + 1), res, (0.0, 0.0, 0.0))
+        origin = (margin + _OBJECT_ORIGIN_PHASE) * res  # the object origin in the local grid
+        X_WOs = pose_to_matrix(np.column_stack([np.tile(origin, (yaw_array.size, 1)), yaw_array]))
+        indices, offsets = voxelise_boxes(local, parts, X_WOs.reshape(-1, 4, 4))
+        for k in range(yaw_array.size):
+            flat = indices[offsets[k]:offsets[k + 1]]
+            if flat.size == 0:
+                raise InvalidGeometryError(
+                    f"object type {object_type.name!r} covers no cell centre at yaw {float(yaw_array[k])!r} "
+                    f"and resolution {res}")
+            cells = np.stack(np.unravel_index(flat, local.shape), axis=1).astype(np.int64)
+            low = cells.min(axis=0)
+            cell_sets.append(cells - low)
+            # The object origin relative to the anchor cell's centre (the anchor is local cell ``low``).
+            lows.append(origin - (low + 0.5) * res)
+    shape = np.max([cells.max(axis=0) + 1 for cells in cell_sets], axis=0)
+    templates = np.zeros((len(cell_sets), *shape), dtype=bool)
+    for b, cells in enumerate(cell_sets):
+        templates[b, cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    return templates, np.array(lows), yaw_array
+
+
+def wrapped_normal_weights(yaws: ArrayLike, mean: float, variance: float) -> np.ndarray:
+    """(K,) the wrapped normal density of a yaw Gaussian at each of ``yaws``, scaled so the largest is 1.
+
+    Summed over the wraps ``yaw + 2 pi n`` within 8 standard deviations and
+    computed in the log domain, so that a narrow Gaussian far from every bin
+    still gives its nearest bin weight 1.
+
+    Raises:
+        InvalidParameterError: a non-finite mean or a variance that is not positive and finite.
+    """
+    values = np.asarray(yaws, dtype=np.float64).reshape(-1)
+    mu, var = float(mean), float(variance)
+    if not math.isfinite(mu):
+        raise InvalidParameterError(f"yaw mean must be finite, got {mean!r}")
+    if not (math.isfinite(var) and var > 0):
+        raise InvalidParameterError(f"yaw variance must be positive and finite, got {variance!r}")
+    sigma = math.sqrt(var)
+    wraps = int(math.ceil(8.0 * sigma / (2.0 * math.pi))) + 1
+    shifts = 2.0 * np.pi * np.arange(-wraps, wraps + 1)
+    centred = np.angle(np.exp(1j * (values - mu)))  # in (-pi, pi]
+    logs = -0.5 * ((centred[:, None] + shifts[None, :]) / sigma) ** 2
+    peak = logs.max()
+    weights = np.exp(logs - peak).sum(axis=1)
+    return weights / weights.max()
+
+
+def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: np.ndarray, grid: VoxelGrid,
+                       type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike,
+                       name: str | None = None) -> DensePoseBelief:
+    """A :class:`DensePoseBelief` over (type, yaw) bins from the filter's Gaussian per type.
+
+    The templates and centres come from :func:`object_type_templates` (bin
+    ``t * K + k``: type t at ``yaw_values[k]``). The prior of type t's bins is
+    ``P(t)`` times :func:`gaussian_pose_prior` of its templates (normalised over
+    them) with the mean ``means[t][:3]``, the per-axis standard deviations
+    ``sqrt(diag(covariances[t])[:3])`` and ``orientation_weights`` from
+    :func:`wrapped_normal_weights` of the yaw's mean and variance: the
+    Gaussian's cross-covariances (between axes, and between position and yaw)
+    are dropped. Zero where the shape would leave the grid. Labels are
+    ``(t, yaw)``.
+
+    Raises:
+        InvalidHypothesesError: arrays of the wrong shapes, type probabilities
+            negative, non-finite or all zero.
+        InvalidParameterError: a non-finite mean, a non-positive variance.
+    """
+    count = yaw_values.shape[0]
+    num_types = templates.shape[0] // count
+    probabilities = np.asarray(type_probabilities, dtype=np.float64).reshape(-1)
+    mean_array = np.asarray(means, dtype=np.float64)
+    covariance_array = np.asarray(covariances, dtype=np.float64)
+    if (templates.shape[0] != num_types * count or probabilities.shape != (num_types,)
+            or mean_array.shape != (num_types, 4) or covariance_array.shape != (num_types, 4, 4)):
+        raise InvalidHypothesesError(
+            f"object {name!r}: {num_types} types x {count} yaws, but type probabilities, means and covariances "
+            f"have shapes {probabilities.shape}, {mean_array.shape}, {covariance_array.shape}")
+    if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
+        raise InvalidHypothesesError(
+            f"type probabilities of object {name!r} must be non-negative and finite, not all zero: "
+            f"{probabilities.tolist()}")
+    prior = np.zeros((templates.shape[0], *grid.shape))
+    for t in range(num_types):
+        if probabilities[t] == 0.0:
+            continue
+        bins = slice(t * count, (t + 1) * count)
+        variances = np.diag(covariance_array[t])
+        weights = wrapped_normal_weights(yaw_values, mean_array[t, 3], variances[3])
+        if not np.all(np.isfinite(variances[:3])) or np.any(variances[:3] <= 0):
+            raise InvalidParameterError(
+                f"object {name!r}: position variances of type {t} must be positive and finite, got "
+                f"{variances[:3].tolist()}")
+        prior[bins] = probabilities[t] * gaussian_pose_prior(
+            templates[bins], grid, mean_array[t, :3], np.sqrt(variances[:3]), centers=centers[bins],
+            orientation_weights=weights)
+    labels = [(t, float(yaw)) for t in range(num_types) for yaw in yaw_values]
+    return DensePoseBelief(templates, prior, name=name, labels=labels)
+
+
+def bin_group_overlaps(posterior: DenseObjectPosterior, groups: Sequence[Sequence[int]]) -> np.ndarray:
+    """P(object covers cell j and its bin is in ``groups[g]`` | z, w) for each group, (G,) + grid shape.
+
+    For bins = (type, yaw) pairs grouped by type these are the per-type cell
+    maps (Eqn 10 per type): the convolution, by FFT, of the group's bins' pose
+    posterior with their templates (the other bins set to 0); clipped to [0, 1].
+    """
+    out = np.zeros((len(groups), *posterior.belief.grid_shape))
+    for g, bins in enumerate(groups):
+        members = np.asarray(list(bins), dtype=np.int64)
+        if members.size == 0:
+            continue
+        masked = np.zeros_like(posterior.probabilities)
+        masked[members] = posterior.probabilities[members]
+        if np.any(masked):
+            out[g] = _dense_overlap(posterior.belief, masked, posterior._workers)
+    return out
+
+
 __all__ = [
     "DEFAULT_FFT_WORKERS",
     "IMPOSSIBLE_LOG_RATIO",
     "DenseObjectPosterior",
     "DensePoseBelief",
+    "bin_group_overlaps",
     "box_templates",
     "dense_log_scores",
     "fuse_dense",
     "gaussian_pose_prior",
     "grid_log_ratios",
+    "object_type_templates",
     "template_extents",
+    "typed_dense_belief",
     "uniform_pose_prior",
     "valid_anchors",
+    "wrapped_normal_weights",
 ]

@@ -10,18 +10,27 @@ The samples come from a generator seeded at construction and created afresh
 for every computation, so equal inputs give equal outputs, and Drake's cache
 keeps them until the object belief changes: an occupancy change alone re-fuses
 the cached samples.
+
+An object whose pose the filter knows only coarsely can instead be given a
+dense pose belief (``dense_objects={"train": DensePoseOptions(yaw_bins=16)}``):
+a :class:`~drake_belief.DensePoseBelief` over every anchor cell of the grid for
+each (type, yaw bin) pair, its prior the filter's Gaussian per type times the
+type probability (:func:`drake_belief.dense.typed_dense_belief`), fused by FFT
+correlation (:func:`drake_belief.fuse_dense`) instead of over pose samples.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, ValueProducer
 
+from drake_belief.dense import object_type_templates, template_extents, typed_dense_belief
+from drake_belief.errors import InvalidGeometryError, InvalidParameterError
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
@@ -29,6 +38,7 @@ from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
 from drake_belief.systems._checks import check_integer, read_input
 from drake_belief.systems.messages import (
+    DenseHypotheses,
     FusionResult,
     ObjectBeliefMessage,
     OccupancyMessage,
@@ -39,11 +49,47 @@ from drake_belief.systems.messages import (
 _logger = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class DensePoseOptions:
+    """BeliefFusion's option for an object whose pose the filter knows only coarsely: a dense pose belief.
+
+    The object's belief becomes a :class:`~drake_belief.DensePoseBelief` over
+    every anchor cell of the grid for each (type, yaw bin) pair: bin
+    ``t * yaw_bins + k`` is type t at yaw ``2 pi k / yaw_bins``, its template the
+    union of the type's boxes' cells at that yaw
+    (:func:`drake_belief.dense.object_type_templates`).
+
+    Attributes:
+        yaw_bins: number of yaw bins per type (a positive integer).
+
+    Raises:
+        InvalidParameterError: ``yaw_bins`` not a positive integer (names it).
+    """
+
+    yaw_bins: int = 16
+
+    def __post_init__(self):
+        value = self.yaw_bins
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InvalidParameterError(f"DensePoseOptions.yaw_bins must be a positive integer, got {value!r}")
+        object.__setattr__(self, "yaw_bins", int(value))
+
+
+@dataclass
+class _DenseTemplates:
+    """What a dense object's beliefs share: templates per (type, yaw) bin, their centres, the yaws."""
+
+    templates: np.ndarray
+    centers: np.ndarray
+    yaws: np.ndarray
+
+
 @dataclass
 class _Hypotheses:
-    """The cached samples of one object belief, with the filter's means (for types without samples)."""
+    """The cached hypotheses of one object belief (samples, or a dense belief per dense object), with the
+    filter's means (for types without samples)."""
 
-    objects: list[SampledObject]
+    objects: list[SampledObject | DenseHypotheses]
     means: list[np.ndarray]
 
 
@@ -79,10 +125,31 @@ class BeliefFusion(LeafSystem):
         seed: seed of the pose samples (the same inputs give the same outputs).
         robot_cells_exclude_objects: the cells the robot occupies now cannot
             hold an object (Sec. VI-C): ``fuse(..., robot_cells=...)``.
+        dense_objects: optional mapping from object name to
+            :class:`DensePoseOptions`: those objects get a dense pose belief
+            (see the module docstring) instead of pose samples. Their entries
+            in ``object_posterior`` hold the fused type probabilities (summed
+            over each type's bins), the mean pose and each type's mean pose
+            under the dense posterior (circular mean yaw over the bins; the
+            filter's mean for a type with no posterior mass), and empty
+            sample arrays (``sample_poses`` (0, 4), ``sample_types`` and
+            ``sample_weights`` (0,)); their ``object_type_cells`` are each
+            type's bins convolved with their templates
+            (:func:`drake_belief.dense.bin_group_overlaps`). The filter's
+            position and yaw variances are used per axis; cross-covariances
+            are dropped (:func:`drake_belief.dense.typed_dense_belief`).
+
+    Raises:
+        InvalidParameterError: ``dense_objects`` not a mapping, or naming an
+            unknown object (the message names it and lists the objects).
+        TypeError: a ``dense_objects`` value that is not a DensePoseOptions.
+        InvalidGeometryError: a dense object's type whose template (at some
+            yaw bin) does not fit the grid (names the object and the type).
     """
 
     def __init__(self, objects: Sequence[ObjectSpec], grid: VoxelGrid | OccupancyGrid, *, num_samples: int = 64,
-                 seed: int = 0, robot_cells_exclude_objects: bool = True):
+                 seed: int = 0, robot_cells_exclude_objects: bool = True,
+                 dense_objects: Mapping[str, DensePoseOptions] | None = None):
         super().__init__()
         self._specs = validate_object_specs(objects)
         if isinstance(grid, OccupancyGrid):
@@ -93,6 +160,7 @@ class BeliefFusion(LeafSystem):
         self._num_samples = check_integer(num_samples, "num_samples", 1)
         self._seed = check_integer(seed, "seed", 0)
         self._robot_cells_exclude_objects = bool(robot_cells_exclude_objects)
+        self._dense = self._dense_templates(dense_objects)
         self._warned_inconsistent = False  # logging only; not state
 
         prior = initial_state(self._specs)
@@ -124,9 +192,46 @@ class BeliefFusion(LeafSystem):
             lambda context, out: out.set_value(self.EvalFusion(context).occupancy_posterior),
             prerequisites_of_calc=fused)
 
+    def _dense_templates(self, dense_objects) -> dict[int, _DenseTemplates]:
+        """Validate ``dense_objects`` and build each dense object's templates (object index -> templates)."""
+        if dense_objects is None:
+            return {}
+        if not isinstance(dense_objects, Mapping):
+            raise InvalidParameterError(
+                f"dense_objects must be a mapping from object name to DensePoseOptions, got "
+                f"{type(dense_objects).__name__}")
+        names = [s.name for s in self._specs]
+        for name, options in dense_objects.items():
+            if name not in names:
+                raise InvalidParameterError(f"dense_objects names unknown object {name!r}; the objects are {names}")
+            if not isinstance(options, DensePoseOptions):
+                raise TypeError(f"dense_objects[{name!r}] must be a DensePoseOptions, got {type(options).__name__}")
+        result = {}
+        for name, options in dense_objects.items():
+            index = names.index(name)
+            spec = self._specs[index]
+            templates, centers, yaws = object_type_templates(spec.types, self._grid.resolution, options.yaw_bins)
+            extents = template_extents(templates)
+            too_big = np.any(extents > np.array(self._grid.shape), axis=1)
+            if np.any(too_big):
+                b = int(np.argmax(too_big))
+                raise InvalidGeometryError(
+                    f"dense_objects[{name!r}]: type {spec.types[b // yaws.size].name!r} at yaw "
+                    f"{float(yaws[b % yaws.size]):.4g} spans {tuple(int(v) for v in extents[b])} cells, more than "
+                    f"the grid {self._grid.shape}")
+            for array in (templates, centers, yaws):
+                array.setflags(write=False)
+            result[index] = _DenseTemplates(templates, centers, yaws)
+        return result
+
     @property
     def grid(self) -> VoxelGrid:
         return self._grid
+
+    @property
+    def dense_objects(self) -> tuple[str, ...]:
+        """Names of the objects with a dense pose belief, in object order."""
+        return tuple(self._specs[i].name for i in sorted(self._dense))
 
     @property
     def objects(self) -> tuple[ObjectSpec, ...]:
@@ -159,9 +264,24 @@ class BeliefFusion(LeafSystem):
             if [t.name for t in theirs.types] != [t.name for t in ours.types]:
                 raise ValueError(f"{where}: object {ours.name!r} has types {[t.name for t in theirs.types]}, "
                                  f"expected {[t.name for t in ours.types]}")
-        sampled = sample_objects(self._specs, belief.type_probabilities, belief.means, belief.covariances,
-                                 self._grid, self._num_samples, np.random.default_rng(self._seed))
-        value.set_value(_Hypotheses(sampled, [np.asarray(m, dtype=np.float64) for m in belief.means]))
+        # The sampled objects draw from one generator in order (dense objects draw nothing).
+        sampled_indices = [i for i in range(len(self._specs)) if i not in self._dense]
+        sampled = iter(sample_objects([self._specs[i] for i in sampled_indices],
+                                      [belief.type_probabilities[i] for i in sampled_indices],
+                                      [belief.means[i] for i in sampled_indices],
+                                      [belief.covariances[i] for i in sampled_indices],
+                                      self._grid, self._num_samples, np.random.default_rng(self._seed)))
+        hypotheses = []
+        for i, spec in enumerate(self._specs):
+            dense = self._dense.get(i)
+            if dense is None:
+                hypotheses.append(next(sampled))
+            else:
+                dense_belief = typed_dense_belief(dense.templates, dense.centers, dense.yaws, self._grid,
+                                                  belief.type_probabilities[i], belief.means[i],
+                                                  belief.covariances[i], name=spec.name)
+                hypotheses.append(DenseHypotheses(dense_belief, dense.centers, dense.yaws, len(spec.types)))
+        value.set_value(_Hypotheses(hypotheses, [np.asarray(m, dtype=np.float64) for m in belief.means]))
 
     def _CalcFusion(self, context: Context, value: AbstractValue) -> None:
         occupancy = read_input("BeliefFusion", self._occupancy_port, context, OccupancyMessage,
@@ -183,4 +303,4 @@ class BeliefFusion(LeafSystem):
         value.set_value(posterior_messages(self._specs, hypotheses.objects, hypotheses.means, posterior, robot_cells))
 
 
-__all__ = ["BeliefFusion", "FusionResult"]
+__all__ = ["BeliefFusion", "DenseHypotheses", "DensePoseOptions", "FusionResult"]

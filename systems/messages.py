@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, bin_group_overlaps
 from drake_belief.fusion import Posterior
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.hypotheses import SampledObject
@@ -72,7 +73,9 @@ class ObjectPosteriorMessage:
     Attributes:
         names: object names.
         type_probabilities: list of (T_i,) fused type probabilities.
-        sample_poses: list of (N_i, 4) pose samples (x, y, z, yaw).
+        sample_poses: list of (N_i, 4) pose samples (x, y, z, yaw); empty ((0, 4),
+            and ``sample_types``, ``sample_weights`` (0,)) for an object that
+            BeliefFusion gives a dense pose belief (its ``dense_objects``).
         sample_types: list of (N_i,) type index of each sample.
         sample_weights: list of (N_i,) normalised weights (the fused posterior).
         mean_poses: list of (4,) weighted mean pose (yaw as a circular mean).
@@ -148,27 +151,103 @@ class FusionResult:
     posterior: Posterior | None = None
 
 
-def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledObject], means: Sequence[np.ndarray],
-                       posterior: Posterior, robot_cells: np.ndarray) -> FusionResult:
-    """The two output messages: views of ``posterior`` (no equation is computed here)."""
-    weights = [p.probabilities for p in posterior.objects]
-    types = [s.belief.types for s in sampled]
+@dataclass
+class DenseHypotheses:
+    """A dense object's belief as BeliefFusion builds it: bins are (type, yaw) pairs.
+
+    Attributes:
+        belief: the :class:`~drake_belief.DensePoseBelief`; bin ``t * K + k`` is
+            type t at ``yaws[k]`` (K = ``yaws.size``).
+        centers: (T * K, 3) the object frame's origin relative to the anchor
+            cell's centre in each bin (metres).
+        yaws: (K,) the yaw of each bin of a type.
+        num_types: T.
+    """
+
+    belief: DensePoseBelief
+    centers: np.ndarray
+    yaws: np.ndarray
+    num_types: int
+
+    def type_bins(self) -> list[range]:
+        """The bins of each type."""
+        count = self.yaws.size
+        return [range(t * count, (t + 1) * count) for t in range(self.num_types)]
+
+
+def dense_pose_summary(hypotheses: DenseHypotheses, posterior: DenseObjectPosterior, grid: VoxelGrid,
+                       means: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Type probabilities (T,), the mean pose (4,) and each type's mean pose (T, 4) under a dense posterior.
+
+    A bin's mean pose is its probability-weighted mean anchor centre plus the
+    bin's centre offset, at the bin's yaw; the means over bins are
+    :func:`~drake_belief.poses.mean_poses` of those weighted by the bins'
+    probabilities (circular mean yaw). A type with no posterior mass gets
+    ``means[t]`` (the filter's mean).
+    """
+    probabilities = posterior.probabilities
+    bins = probabilities.shape[0]
+    masses = probabilities.reshape(bins, -1).sum(axis=1)
+    count = hypotheses.yaws.size
+    bin_types = np.repeat(np.arange(hypotheses.num_types), count)
+    type_probabilities = np.bincount(bin_types, weights=masses, minlength=hypotheses.num_types)
+    axes = [grid.origin[a] + (np.arange(n) + 0.5) * grid.resolution for a, n in enumerate(grid.shape)]
+    kept = np.flatnonzero(masses > 0.0)
+    bin_poses = np.zeros((kept.size, 4))
+    for row, b in enumerate(kept):
+        for a, other in enumerate(((1, 2), (0, 2), (0, 1))):
+            marginal = probabilities[b].sum(axis=other)
+            bin_poses[row, a] = float((marginal * axes[a]).sum()) / masses[b] + hypotheses.centers[b, a]
+        bin_poses[row, 3] = hypotheses.yaws[b % count]
+    overall, per_type = mean_poses(bin_poses, bin_types[kept], masses[kept] / masses[kept].sum(), means)
+    return type_probabilities, overall, per_type
+
+
+def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledObject | DenseHypotheses],
+                       means: Sequence[np.ndarray], posterior: Posterior, robot_cells: np.ndarray) -> FusionResult:
+    """The two output messages: views of ``posterior`` (no equation is computed here).
+
+    An object given as :class:`DenseHypotheses` (a dense pose belief) has empty
+    sample arrays, its type probabilities and mean poses from
+    :func:`dense_pose_summary`, and its per-type cell maps from
+    :func:`drake_belief.dense.bin_group_overlaps` over each type's bins.
+    """
     counts = [len(spec.types) for spec in specs]
-    means_of = [mean_poses(s.poses, t, w, m) for s, t, w, m in zip(sampled, types, weights, means)]
+    type_probabilities, sample_poses, sample_types, sample_weights, overall_means, per_type_means = \
+        [], [], [], [], [], []
+    for i, entry in enumerate(sampled):
+        if isinstance(entry, DenseHypotheses):
+            probabilities, overall, per_type = dense_pose_summary(entry, posterior.objects[i], posterior.grid,
+                                                                  means[i])
+            poses, types, weights = np.zeros((0, 4)), np.zeros(0, dtype=np.int64), np.zeros(0)
+        else:
+            poses, types, weights = entry.poses, entry.belief.types, posterior.objects[i].probabilities
+            overall, per_type = mean_poses(poses, types, weights, means[i])
+            probabilities = np.bincount(types, weights=weights, minlength=counts[i])
+        type_probabilities.append(probabilities)
+        sample_poses.append(poses)
+        sample_types.append(types)
+        sample_weights.append(weights)
+        overall_means.append(overall)
+        per_type_means.append(per_type)
     objects = ObjectPosteriorMessage(
         names=tuple(spec.name for spec in specs),
-        type_probabilities=[np.bincount(t, weights=w, minlength=c) for t, w, c in zip(types, weights, counts)],
-        sample_poses=[s.poses for s in sampled], sample_types=types, sample_weights=weights,
-        mean_poses=[overall for overall, _ in means_of],
+        type_probabilities=type_probabilities,
+        sample_poses=sample_poses, sample_types=sample_types, sample_weights=sample_weights,
+        mean_poses=overall_means,
         consistent=posterior.consistent, message=posterior.message,
-        type_mean_poses=[per_type for _, per_type in means_of])
+        type_mean_poses=per_type_means)
     grid = posterior.grid
     object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
     for i in range(len(specs)):
         object_cells[i] = posterior.overlap(i)
+    object_type_cells = [
+        bin_group_overlaps(posterior.objects[i], entry.type_bins()).astype(np.float32)
+        if isinstance(entry, DenseHypotheses) else posterior.type_overlap(i, counts[i]).astype(np.float32)
+        for i, entry in enumerate(sampled)]
     cells = OccupancyPosteriorMessage(
         grid=grid, occupied=posterior.occupancy, object_cells=object_cells,
-        object_type_cells=[posterior.type_overlap(i, c).astype(np.float32) for i, c in enumerate(counts)],
+        object_type_cells=object_type_cells,
         robot_cells=robot_cells, observed=posterior.observed, grid_probabilities=posterior.grid_probabilities(),
         consistent=posterior.consistent, message=posterior.message, swept=posterior.swept)
     return FusionResult(objects, cells, posterior)
@@ -193,6 +272,7 @@ def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> Fusio
 
 __all__ = [
     "BoxPart",
+    "DenseHypotheses",
     "Detection",
     "FusionResult",
     "ObjectBeliefMessage",
@@ -202,6 +282,7 @@ __all__ = [
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "circular_mean_pose",
+    "dense_pose_summary",
     "empty_fusion_result",
     "matrix_to_pose",
     "pose_to_matrix",
