@@ -967,7 +967,7 @@ def wrapped_normal_weights(yaws: ArrayLike, mean: float, variance: float) -> np.
 
 def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: np.ndarray, grid: VoxelGrid,
                        type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike,
-                       name: str | None = None) -> DensePoseBelief:
+                       name: str | None = None, support_stddevs: float | None = None) -> DensePoseBelief:
     """A :class:`DensePoseBelief` over (type, yaw) bins from the filter's Gaussian per type.
 
     The templates and centres come from :func:`object_type_templates` (bin
@@ -979,6 +979,13 @@ def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: n
     Gaussian's cross-covariances (between axes, and between position and yaw)
     are dropped. Zero where the shape would leave the grid. Labels are
     ``(t, yaw)``.
+
+    With ``support_stddevs`` = r, the prior is also zero where the object's
+    centre lies farther than r from the mean in the per-axis standardised
+    distance (``sum_a ((c_a - m_a) / sigma_a)^2 > r^2``), so that the belief's
+    support, and with it the cells it can cover, is bounded: fusion then
+    groups the object only with objects that can reach those cells. For r = 5
+    the mass left out is under 2e-5 of the Gaussian's.
 
     Raises:
         InvalidHypothesesError: arrays of the wrong shapes, type probabilities
@@ -1010,9 +1017,23 @@ def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: n
             raise InvalidParameterError(
                 f"object {name!r}: position variances of type {t} must be positive and finite, got "
                 f"{variances[:3].tolist()}")
-        prior[bins] = probabilities[t] * gaussian_pose_prior(
-            templates[bins], grid, mean_array[t, :3], np.sqrt(variances[:3]), centers=centers[bins],
-            orientation_weights=weights)
+        sigma = np.sqrt(variances[:3])
+        values = gaussian_pose_prior(templates[bins], grid, mean_array[t, :3], sigma, centers=centers[bins],
+                                     orientation_weights=weights)
+        if support_stddevs is not None:
+            axes = [grid.origin[a] + (np.arange(n) + 0.5) * grid.resolution for a, n in enumerate(grid.shape)]
+            for k, b in enumerate(range(t * count, (t + 1) * count)):
+                terms = [((axes[a] + centers[b, a] - mean_array[t, a]) / sigma[a]) ** 2 for a in range(3)]
+                far = terms[0][:, None, None] + terms[1][None, :, None] + terms[2][None, None, :] \
+                    > float(support_stddevs) ** 2
+                values[k][far] = 0.0
+            total = float(values.sum())
+            if not total > 0.0:
+                raise InvalidParameterError(
+                    f"object {name!r}: type {t}'s Gaussian puts no anchor where the shape fits within "
+                    f"{support_stddevs!r} standard deviations of its mean {mean_array[t, :3].tolist()}")
+            values /= total
+        prior[bins] = probabilities[t] * values
     labels = [(t, float(yaw)) for t in range(num_types) for yaw in yaw_values]
     return DensePoseBelief(templates, prior, name=name, labels=labels)
 

@@ -22,6 +22,7 @@ correlation (:func:`drake_belief.fuse_dense`) instead of over pose samples.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -61,18 +62,33 @@ class DensePoseOptions:
 
     Attributes:
         yaw_bins: number of yaw bins per type (a positive integer).
+        support_stddevs: the prior is zero where the object's centre is
+            farther than this many (per-axis) standard deviations from the
+            filter's mean, so that the object is fused jointly only with
+            objects that can reach the cells it may cover (an unbounded
+            Gaussian would touch every object on the grid); None keeps the
+            whole Gaussian. See :func:`drake_belief.dense.typed_dense_belief`.
 
     Raises:
-        InvalidParameterError: ``yaw_bins`` not a positive integer (names it).
+        InvalidParameterError: ``yaw_bins`` not a positive integer, or
+            ``support_stddevs`` neither None nor positive and finite (names it).
     """
 
     yaw_bins: int = 16
+    support_stddevs: float | None = 5.0
 
     def __post_init__(self):
         value = self.yaw_bins
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise InvalidParameterError(f"DensePoseOptions.yaw_bins must be a positive integer, got {value!r}")
         object.__setattr__(self, "yaw_bins", int(value))
+        cutoff = self.support_stddevs
+        if cutoff is not None:
+            if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(cutoff) or cutoff <= 0:
+                raise InvalidParameterError(
+                    f"DensePoseOptions.support_stddevs must be None or positive and finite, got {cutoff!r}")
+            object.__setattr__(self, "support_stddevs", float(cutoff))
 
 
 @dataclass
@@ -82,6 +98,7 @@ class _DenseTemplates:
     templates: np.ndarray
     centers: np.ndarray
     yaws: np.ndarray
+    support_stddevs: float | None
 
 
 @dataclass
@@ -221,7 +238,7 @@ class BeliefFusion(LeafSystem):
                     f"the grid {self._grid.shape}")
             for array in (templates, centers, yaws):
                 array.setflags(write=False)
-            result[index] = _DenseTemplates(templates, centers, yaws)
+            result[index] = _DenseTemplates(templates, centers, yaws, options.support_stddevs)
         return result
 
     @property
@@ -279,7 +296,8 @@ class BeliefFusion(LeafSystem):
             else:
                 dense_belief = typed_dense_belief(dense.templates, dense.centers, dense.yaws, self._grid,
                                                   belief.type_probabilities[i], belief.means[i],
-                                                  belief.covariances[i], name=spec.name)
+                                                  belief.covariances[i], name=spec.name,
+                                                  support_stddevs=dense.support_stddevs)
                 hypotheses.append(DenseHypotheses(dense_belief, dense.centers, dense.yaws, len(spec.types)))
         value.set_value(_Hypotheses(hypotheses, [np.asarray(m, dtype=np.float64) for m in belief.means]))
 

@@ -77,17 +77,24 @@ def random_occupancy(grid, seed, prior=0.3):
     return occupancy
 
 
-def hand_built_belief(spec, grid, yaw_bins, probabilities, means, covariances):
+def hand_built_belief(spec, grid, yaw_bins, probabilities, means, covariances, support_stddevs=5.0):
     """The dense belief from the core pieces, the yaw weights written out (narrow yaw: one wrap suffices)."""
     templates, centers, yaws = object_type_templates(spec.types, grid.resolution, yaw_bins)
+    cell_centres = grid.origin + (np.argwhere(np.ones(grid.shape, dtype=bool)) + 0.5) * grid.resolution
     priors = []
     for t in range(len(spec.types)):
         bins = slice(t * yaw_bins, (t + 1) * yaw_bins)
         sigma_yaw = math.sqrt(covariances[t][3, 3])
+        sigma = np.sqrt(np.diag(covariances[t])[:3])
         weights = np.exp(-0.5 * (wrap_angle(yaws - means[t][3]) / sigma_yaw) ** 2)
-        priors.append(probabilities[t] * gaussian_pose_prior(
-            templates[bins], grid, means[t][:3], np.sqrt(np.diag(covariances[t])[:3]), centers=centers[bins],
-            orientation_weights=weights))
+        prior = gaussian_pose_prior(templates[bins], grid, means[t][:3], sigma, centers=centers[bins],
+                                    orientation_weights=weights)
+        if support_stddevs is not None:
+            for k, b in enumerate(range(t * yaw_bins, (t + 1) * yaw_bins)):
+                distances = np.sum(((cell_centres + centers[b] - means[t][:3]) / sigma) ** 2, axis=1)
+                prior[k][(distances > support_stddevs ** 2).reshape(grid.shape)] = 0.0
+            prior /= prior.sum()
+        priors.append(probabilities[t] * prior)
     return DensePoseBelief(templates, np.concatenate(priors), name=spec.name), centers, yaws
 
 
@@ -202,6 +209,12 @@ def test_a_sampled_object_beside_a_dense_one_keeps_its_samples():
     # The two objects never touch (far apart), so the sampled one's posterior is unchanged.
     np.testing.assert_allclose(mixed[0].sample_weights[0], plain[0].sample_weights[0], rtol=1e-12)
     np.testing.assert_allclose(mixed[1].object_cells[0], plain[1].object_cells[0], atol=1e-7)
+    # The dense object's support is cut at 5 standard deviations: it is fused alone, exactly (fuse_dense).
+    assert [tuple(g) for g in mixed[2].groups] == [(0,), (1,)]
+    whole = evaluate(BeliefFusion(specs, GRID, num_samples=16,
+                                  dense_objects={"far": DensePoseOptions(4, support_stddevs=None)}),
+                     message(specs, entries), occupancy)
+    assert [tuple(g) for g in whole[2].groups] == [(0, 1)]
 
 
 def test_inconsistent_evidence_reports_the_dense_prior():
@@ -244,6 +257,9 @@ def test_bad_options_raise_named_errors():
     for bins in (0, -3, 2.5, True, "16"):
         with pytest.raises(InvalidParameterError, match="yaw_bins"):
             DensePoseOptions(yaw_bins=bins)
+    for cutoff in (0.0, -1.0, float("inf"), float("nan"), "5", True):
+        with pytest.raises(InvalidParameterError, match="support_stddevs"):
+            DensePoseOptions(support_stddevs=cutoff)
     with pytest.raises(TypeError, match=r"dense_objects\['train'\]"):
         BeliefFusion([spec], GRID, dense_objects={"train": 16})
     with pytest.raises(InvalidParameterError, match="dense_objects"):
