@@ -15,7 +15,7 @@ import warnings
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
-from drake_belief.systems.fusion_system import BeliefFusion
+from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
 from drake_belief.systems.messages import (
     BoxPart,
     Detection,
@@ -52,6 +52,7 @@ __all__ = [
     "BoxPart",
     "BuildBeliefPlanningModel",
     "ContactSensor",
+    "DensePoseOptions",
     "DetectableObject",
     "Detection",
     "MeshcatBeliefVisualizer",
