@@ -1,0 +1,286 @@
+"""examples/evaluate_strategies.py: scenes in-process and on a local Ray cluster, failures, resume, the summary.
+
+The mechanics run with a cheap stand-in for the train scenario (:func:`fake_scene`,
+imported by the Ray workers by its ``module:attr`` name); one slow test runs the
+real scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from drake_belief.errors import InvalidParameterError
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+
+import evaluate_strategies as ev  # noqa: E402
+
+STRATEGIES = ("board", "sweep", "auto", "none", "explode", "die-once", "die", "slow")
+FAKE = "test_evaluate_strategies:fake_scene"
+DIE_SEED_ENV = "DRAKE_BELIEF_TEST_DIE_SEED"
+MARKS_ENV = "DRAKE_BELIEF_TEST_MARKS"
+
+
+def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
+    """A cheap, deterministic stand-in for ``train_demo.run``: P(one car) moves towards the truth by the seed.
+
+    Test-only strategies: "explode" raises; "die-once" kills its own process the first time it runs the seed
+    in $DRAKE_BELIEF_TEST_DIE_SEED (a mark file in $DRAKE_BELIEF_TEST_MARKS remembers it), "die" every time;
+    "slow" sleeps 0.4 s.
+    """
+    if strategy == "explode":
+        raise RuntimeError(f"forced failure at seed {seed}")
+    if strategy in ("die-once", "die") and str(seed) == os.environ.get(DIE_SEED_ENV):
+        mark = Path(os.environ[MARKS_ENV]) / f"{strategy}-{seed}"
+        if strategy == "die" or not mark.exists():
+            mark.touch()
+            os.kill(os.getpid(), signal.SIGKILL)
+    if strategy == "slow":
+        time.sleep(0.4)
+    rng = np.random.default_rng([seed, len(strategy), num_samples, camera_size[0]])
+    rate = 0.0 if strategy == "none" else rng.uniform(0.5, 3.0)
+    times = [0.1 * k for k in range(1, 41)]
+    p_truth = [0.5 + 0.5 * (1.0 - math.exp(-rate * max(0.0, t - 1.0))) for t in times]
+    p_one = [p if cars == 1 else 1.0 - p for p in p_truth]
+    return SimpleNamespace(times=times, p_one_car=p_one, p_one_car_final=p_one[-1],
+                           contact=bool(cars == 2 and strategy == "sweep"), chosen_action=None,
+                           simulated_seconds=times[-1], action_time=2.5)
+
+
+def run_fake(out, **kwargs):
+    kwargs = {"scenes": 6, "strategies": ("board", "none"), "scene_function": FAKE, "out": out, "seed": 11,
+              "plot": False, **kwargs}
+    return ev.evaluate(**kwargs)
+
+
+def without_wall_time(rows):
+    return sorted(({k: v for k, v in row.items() if k != "wall_time"} for row in rows),
+                  key=lambda row: (row["seed"], row["strategy"]))
+
+
+def file_rows(out):
+    return [json.loads(line) for line in (Path(out) / ev.RESULTS_FILE).read_text().splitlines()]
+
+
+# -- seeds and statistics ------------------------------------------------------------------------------------
+def test_scene_seeds_derive_from_the_run_seed_and_the_index():
+    scenes = ev.make_scenes(200, 3, (1, 2))
+    assert [s.seed for s in scenes] == [ev.scene_seed(3, i) for i in range(200)]
+    assert ev.make_scenes(200, 3, (1, 2)) == scenes
+    assert len({s.seed for s in scenes}) == 200 and all(1 <= s.seed <= ev.MAX_SEED for s in scenes)
+    assert {s.seed for s in ev.make_scenes(50, 4, (1, 2))}.isdisjoint(s.seed for s in scenes[:50])
+    ones = sum(s.truth_cars == 1 for s in scenes)
+    assert 70 <= ones <= 130  # half each, drawn
+    assert {s.truth_cars for s in ev.make_scenes(20, 3, (2,))} == {2}
+
+
+def test_wilson_interval_against_its_formula_and_known_values():
+    low, high = ev.wilson_interval(0, 10)
+    assert low == 0.0 and high == pytest.approx(0.2775, abs=1e-4)
+    low, high = ev.wilson_interval(5, 10)
+    assert (low, high) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
+    low, high = ev.wilson_interval(200, 200)
+    assert high == 1.0 and low == pytest.approx(0.98116, abs=1e-4)
+    assert all(math.isnan(v) for v in ev.wilson_interval(0, 0))
+
+
+def test_time_to_decision_is_when_the_threshold_is_reached_for_good():
+    times = [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert ev.time_to_decision(times, [0.5, 0.96, 0.5, 0.97, 0.99], 0.95) == 0.4
+    assert ev.time_to_decision(times, [0.5, 0.96, 0.97, 0.98, 0.9], 0.95) is None
+    assert ev.time_to_decision(times, [0.95] * 5, 0.95) == 0.1
+
+
+def test_dedupe_keeps_one_row_per_seed_and_strategy_preferring_success():
+    ok = {"seed": 1, "strategy": "board", "error": None, "n": 1}
+    bad = {"seed": 1, "strategy": "board", "error": "x", "n": 2}
+    other = {"seed": 2, "strategy": "board", "error": None, "n": 3}
+    assert ev.dedupe([bad, ok, other, bad]) == [ok, other]
+
+
+# -- in-process runs -------------------------------------------------------------------------------------------
+def test_in_process_run_writes_rows_summary_and_plot(tmp_path):
+    evaluation = run_fake(tmp_path, strategies=("board", "none", "explode"), plot=True)
+    rows = file_rows(tmp_path)
+    assert len(rows) == 18 and evaluation.new_rows == 18
+    assert all(list(row) == list(ev.COLUMNS) for row in rows)
+    seeds = [s.seed for s in ev.make_scenes(6, 11, (1, 2))]
+    assert sorted({row["seed"] for row in rows}) == sorted(seeds)
+    for row in rows:
+        truth = row["truth_cars"]
+        if row["strategy"] == "explode":  # recorded, with its seed, and the run went on
+            assert row["error"] == f"RuntimeError: forced failure at seed {row['seed']}"
+            assert row["correct"] is None and row["wall_time"] is not None
+            continue
+        expected = fake_scene(cars=truth, strategy=row["strategy"], seed=row["seed"], camera_size=(80, 60),
+                              num_samples=64, verbose=False)
+        p_truth = expected.p_one_car[-1] if truth == 1 else 1.0 - expected.p_one_car[-1]
+        assert row["final_p_truth"] == pytest.approx(p_truth)
+        assert row["correct"] == (p_truth >= 0.95) and row["error"] is None
+        assert row["action_time"] == 2.5 and row["contacts"] == 0
+    # the summary's counts are the rows'
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["rows"] == len(rows) and summary["failed"] == 6
+    for entry in summary["table"]:
+        mine = [row for row in rows if row["strategy"] == entry["strategy"]]
+        good = [row for row in mine if row["error"] is None]
+        assert entry["rows"] == len(mine) == 6
+        assert entry["failures"] == len(mine) - len(good)
+        assert entry["correct"] == sum(row["correct"] for row in good)
+        assert entry["decided"] == sum(row["time_to_decision"] is not None for row in good)
+        decisions = sorted(row["time_to_decision"] for row in good if row["time_to_decision"] is not None)
+        if decisions:
+            assert entry["median_time_to_decision"] == pytest.approx(float(np.median(decisions)))
+    none = next(entry for entry in summary["table"] if entry["strategy"] == "none")
+    assert none["correct"] == 0 and none["decided"] == 0  # looking on never settles the fake scene
+    markdown = (tmp_path / "summary.md").read_text()
+    table = {entry["strategy"]: entry for entry in summary["table"]}
+    board = table["board"]
+    assert f"| board | {board['scenes']} | {board['correct']} | " in markdown
+    assert "| explode | 0 | 0 | - |" in markdown and "RuntimeError: forced failure" in markdown
+    assert "python examples/train_demo.py --seed" in markdown
+    assert (tmp_path / "summary.png").stat().st_size > 1000
+
+
+def test_resume_after_a_killed_run_finishes_without_duplicates(tmp_path):
+    """The command line, killed (SIGKILL) once 3 rows are in the file, then --resume."""
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")])}
+    command = [sys.executable, str(ROOT / "examples" / "evaluate_strategies.py"), "--scenes", "6",
+               "--strategies", "slow", "--scene-function", FAKE, "--out", str(out), "--seed", "11", "--no-plot"]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    results = out / ev.RESULTS_FILE
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if results.exists() and results.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.05)
+    process.kill()
+    process.wait()
+    before = file_rows(out)
+    assert 3 <= len(before) < 6, "the run was not interrupted mid-way"
+    # without --resume the run refuses to mix into the old one
+    with pytest.raises(InvalidParameterError, match="resume"):
+        run_fake(out, strategies=("slow",))
+    # other settings are refused too
+    with pytest.raises(InvalidParameterError, match="other settings"):
+        run_fake(out, strategies=("slow",), seed=12, resume=True)
+    evaluation = run_fake(out, strategies=("slow",), resume=True)
+    assert evaluation.skipped == len(before) and evaluation.new_rows == 6 - len(before)
+    after = file_rows(out)
+    assert len(after) == 6 and len({(row["seed"], row["strategy"]) for row in after}) == 6
+    assert after[:len(before)] == before
+    fresh = run_fake(tmp_path / "fresh", strategies=("slow",))
+    assert without_wall_time(after) == without_wall_time(fresh.rows)
+
+
+def test_stop_after_then_resume_and_a_cut_short_last_line(tmp_path):
+    run_fake(tmp_path, stop_after=3)
+    assert len(file_rows(tmp_path)) == 3
+    with (tmp_path / ev.RESULTS_FILE).open("a") as results:
+        results.write('{"seed": 1, "stra')  # killed while writing
+    evaluation = run_fake(tmp_path, resume=True)
+    assert evaluation.skipped == 3 and evaluation.new_rows == 9
+    rows = file_rows(tmp_path)
+    assert len(rows) == 12 and len({(row["seed"], row["strategy"]) for row in rows}) == 12
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["rows"] == 12 and [entry["rows"] for entry in summary["table"]] == [6, 6]
+
+
+def test_bad_arguments_name_the_argument(tmp_path):
+    for kwargs, match in [({"scenes": 0}, "scenes"), ({"strategies": ("board", "board")}, "strategies"),
+                          ({"cars": (3,)}, "cars"), ({"workers": 0}, "workers"), ({"seed": -1}, "seed"),
+                          ({"camera_size": (80,)}, "camera_size"), ({"num_samples": 0}, "num_samples"),
+                          ({"threshold": 1.0}, "threshold"), ({"strategies": ("teleport",)}, "teleport"),
+                          ({"scene_function": "nope_module:run"}, "nope_module"),
+                          ({"scene_function": "train_demo"}, "module:attr")]:
+        with pytest.raises(InvalidParameterError, match=match):
+            run_fake(tmp_path / "bad", **kwargs)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_command_line_rejects_bad_input(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        ev.main(["--scenes", "2", "--cars", "1,x", "--out", str(tmp_path)])
+    assert "--cars" in capsys.readouterr().err
+
+
+# -- on Ray ------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ray_run(tmp_path_factory):
+    """One local Ray run (2 workers) with every test-only strategy: its rows, and the in-process rows."""
+    pytest.importorskip("ray")
+    base = tmp_path_factory.mktemp("ray")
+    marks = base / "marks"
+    marks.mkdir()
+    die_seed = ev.scene_seed(11, 2)
+    old = {name: os.environ.get(name) for name in (DIE_SEED_ENV, MARKS_ENV)}
+    os.environ[DIE_SEED_ENV], os.environ[MARKS_ENV] = str(die_seed), str(marks)
+    try:
+        on_ray = run_fake(base / "ray", strategies=("board", "none", "explode", "die-once", "die"), workers=2)
+    finally:
+        for name, value in old.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+    in_process = run_fake(base / "local", strategies=("board", "none", "explode"), workers=1)
+    return SimpleNamespace(on_ray=on_ray, in_process=in_process, die_seed=die_seed, marks=marks,
+                           rows=file_rows(base / "ray"))
+
+
+def test_ray_gives_the_same_rows_as_in_process(ray_run):
+    ray_rows = [row for row in ray_run.rows if row["strategy"] in ("board", "none", "explode")]
+    assert len(ray_rows) == 18
+    assert without_wall_time(ray_rows) == without_wall_time(file_rows(ray_run.in_process.results_path.parent))
+    assert ray_run.on_ray.ray_init_seconds is not None and ray_run.in_process.ray_init_seconds is None
+
+
+def test_ray_records_a_failing_scene_and_goes_on(ray_run):
+    exploded = [row for row in ray_run.rows if row["strategy"] == "explode"]
+    assert len(exploded) == 6 and all(row["error"].startswith("RuntimeError: forced failure") for row in exploded)
+
+
+def test_ray_retries_a_killed_worker_once_and_counts_nothing_twice(ray_run):
+    assert (ray_run.marks / f"die-once-{ray_run.die_seed}").exists()  # it was killed once
+    once = [row for row in ray_run.rows if row["strategy"] == "die-once"]
+    assert len(once) == 6 and all(row["error"] is None for row in once)  # retried, one row each
+    dying = [row for row in ray_run.rows if row["strategy"] == "die" and row["seed"] == ray_run.die_seed]
+    assert len(dying) == 1 and "retried once" in dying[0]["error"]
+    assert all(row["error"] is None for row in ray_run.rows if row["strategy"] == "die" and row is not dying[0])
+    assert len(ray_run.rows) == 30 and len({(row["seed"], row["strategy"]) for row in ray_run.rows}) == 30
+    summary = json.loads((ray_run.on_ray.results_path.parent / "summary.json").read_text())
+    counts = {entry["strategy"]: (entry["rows"], entry["failures"]) for entry in summary["table"]}
+    assert counts == {"board": (6, 0), "none": (6, 0), "explode": (6, 6), "die-once": (6, 0), "die": (6, 1)}
+
+
+# -- the real scenario -------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_the_real_scenario_in_process_and_on_ray(tmp_path):
+    """Two scenes of train_demo.run, in-process and on 2 Ray workers: the same rows; the rerun command agrees."""
+    pytest.importorskip("ray")
+    kwargs = {"scenes": 2, "strategies": ("board",), "seed": 1, "plot": False, "camera_size": (80, 60),
+              "num_samples": 16}
+    local = ev.evaluate(out=tmp_path / "local", workers=1, **kwargs)
+    on_ray = ev.evaluate(out=tmp_path / "ray", workers=2, **kwargs)
+    assert all(row["error"] is None for row in local.rows), local.rows
+    assert without_wall_time(local.rows) == without_wall_time(on_ray.rows)
+    import train_demo
+
+    row = local.rows[0]
+    alone = train_demo.run(cars=row["truth_cars"], strategy="board", seed=row["seed"], camera_size=(80, 60),
+                           num_samples=16, verbose=False)
+    p_truth = alone.p_one_car_final if row["truth_cars"] == 1 else 1.0 - alone.p_one_car_final
+    assert row["final_p_truth"] == p_truth
