@@ -590,12 +590,14 @@ def write_summary(out: Path, table: Sequence[StrategySummary], rows: Sequence[di
     failed = [row for row in rows if row["error"] is not None]
     where = f"Ray cluster at {address}" if address else (f"{workers} local Ray workers" if workers > 1
                                                          else "in-process (1 worker, no Ray)")
-    truths = {cars: sum(1 for row in rows if row["truth_cars"] == cars) // max(1, len(strategies))
-              for cars in settings["cars"]}
+    truths = {cars: len({row["seed"] for row in rows if row["truth_cars"] == cars}) for cars in settings["cars"]}
     lines = [f"# Strategy evaluation: {scenes} scenes x {len(strategies)} strategies", "",
-             format_table(table), "",
-             f"- rows: {len(rows)} ({len(failed)} failed); truths: "
-             + ", ".join(f"{cars} car{'s' if cars == 2 else ''}: ~{n} scenes" for cars, n in truths.items()),
+             format_table(table), ""]
+    missing = [f"{s.strategy} {s.rows}/{scenes}" for s in table if s.rows < scenes]
+    if missing:
+        lines += ["**Incomplete** (rows present of scenes; finish with `--resume`): " + ", ".join(missing), ""]
+    lines += [f"- rows: {len(rows)} ({len(failed)} failed); truths: "
+             + ", ".join(f"{cars} car{'s' if cars == 2 else ''}: {n} scenes" for cars, n in truths.items()),
              f"- settings: seed {settings['seed']}, camera {settings['camera_size'][0]}x{settings['camera_size'][1]}, "
              f"{settings['num_samples']} samples per type, settled at P(truth) >= {settings['threshold']}, "
              f"scene function {settings['scene_function']}",
