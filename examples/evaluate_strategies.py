@@ -487,7 +487,8 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
         cars: the truths to draw from (uniformly, by the scene's seed).
         workers: 1 runs in this process without Ray (unless ``address``); K > 1 runs Ray tasks on a local
             cluster of K CPUs.
-        address: join this Ray cluster (e.g. "auto" or "ray://head:10001") instead of starting one.
+        address: join this Ray cluster (e.g. "auto" or "ray://head:10001") instead of starting one; its CPUs
+            are used (``workers`` then does not matter).
         out: the directory for ``results.jsonl``, ``run.json``, ``summary.md``, ``summary.json``, ``summary.png``.
         seed: the run's seed S; scene i's seed is ``scene_seed(S, i)``.
         resume: append to an existing run in ``out`` (same settings), running only the missing rows.
@@ -560,7 +561,7 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
 
         progress.update()
         try:
-            if workers == 1 and address is None:
+            if (workers == 1 and address is None) or not tasks:
                 _run_in_process(tasks, on_row)
             else:
                 ray_init = _run_on_ray(tasks, on_row, workers=workers, address=address)

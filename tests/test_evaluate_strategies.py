@@ -19,13 +19,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from repo_modules import ROOT, load_script
 
 from drake_belief.errors import InvalidParameterError
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "examples"))
-
-import evaluate_strategies as ev  # noqa: E402
+ev = load_script("examples/evaluate_strategies.py")  # it puts examples/ on sys.path, for its Ray workers too
 
 STRATEGIES = ("board", "sweep", "auto", "none", "explode", "die-once", "die", "slow")
 FAKE = "test_evaluate_strategies:fake_scene"
