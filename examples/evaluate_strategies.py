@@ -413,7 +413,7 @@ def _run_on_ray(tasks: Sequence[Task], on_row: Callable[[dict], None], *, worker
         remote = ray.remote(num_cpus=1, max_retries=1)(run_task)
         pending = {remote.remote(task): task for task in tasks}
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)  # a timeout: Ctrl-C is seen
             for ref in done:
                 task = pending.pop(ref)
                 try:
@@ -478,7 +478,8 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
              workers: int = 1, address: str | None = None, out: str | Path = "evaluation", seed: int = 0,
              resume: bool = False, camera_size: Sequence[int] = (80, 60), num_samples: int = 64,
              threshold: float = 0.95, scene_function: str = DEFAULT_SCENE_FUNCTION,
-             stop_after: int | None = None, progress_stream=None, plot: bool = True) -> Evaluation:
+             stop_after: int | None = None, retry_failed: bool = False, progress_stream=None,
+             plot: bool = True) -> Evaluation:
     """Runs every scene under every strategy and writes the rows, the summary and the plot into ``out``.
 
     Args:
@@ -499,6 +500,8 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
             ``cars, strategy, seed, camera_size, num_samples, verbose`` as keywords and gives a result with
             ``times, p_one_car, p_one_car_final, contact, chosen_action, simulated_seconds``.
         stop_after: stop after this many new rows, as an interruption would (for budgeted runs and tests).
+        retry_failed: with ``resume``, run the rows that failed again too (the table keeps one row per scene and
+            strategy: the successful one).
         progress_stream: where the progress bar goes (stderr by default).
         plot: write ``summary.png`` (needs matplotlib).
 
@@ -539,7 +542,7 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
     settings_path.write_text(json.dumps(settings, indent=1) + "\n")
     if existing:
         rewrite_complete_rows(results_path, existing)
-    done = {(row["seed"], row["strategy"]) for row in existing}
+    done = {(row["seed"], row["strategy"]) for row in existing if not (retry_failed and row["error"] is not None)}
     all_scenes = make_scenes(scenes, seed, cars)
     tasks = [Task(scene, strategy, scene_function, camera_size, num_samples, float(threshold))
              for scene in all_scenes for strategy in strategies if (scene.seed, strategy) not in done]
@@ -573,7 +576,7 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
     rows = [row for row in dedupe(read_rows(results_path)) if (row["seed"], row["strategy"]) in wanted]
     table = summarize(rows, strategies)
     summary_path = write_summary(out, table, rows, settings, scenes=scenes, strategies=strategies,
-                                 wall_seconds=wall, workers=workers, address=address)
+                                 wall_seconds=wall, workers=workers, address=address, new_rows=new_rows)
     plot_path = write_plot(out / "summary.png", table, rows) if plot and rows else None
     return Evaluation(rows, table, new_rows, skipped, wall, ray_init, results_path, summary_path, plot_path)
 
@@ -586,7 +589,7 @@ def rerun_command(row: dict, camera_size: Sequence[int]) -> str:
 
 def write_summary(out: Path, table: Sequence[StrategySummary], rows: Sequence[dict], settings: dict, *,
                   scenes: int, strategies: Sequence[str], wall_seconds: float, workers: int,
-                  address: str | None) -> Path:
+                  address: str | None, new_rows: int) -> Path:
     """Writes ``summary.md`` (the table, the settings, the failures with their rerun commands) and ``summary.json``."""
     failed = [row for row in rows if row["error"] is not None]
     where = f"Ray cluster at {address}" if address else (f"{workers} local Ray workers" if workers > 1
@@ -602,7 +605,7 @@ def write_summary(out: Path, table: Sequence[StrategySummary], rows: Sequence[di
              f"- settings: seed {settings['seed']}, camera {settings['camera_size'][0]}x{settings['camera_size'][1]}, "
              f"{settings['num_samples']} samples per type, settled at P(truth) >= {settings['threshold']}, "
              f"scene function {settings['scene_function']}",
-             f"- this invocation: {where}, {wall_seconds:.1f} s wall",
+             f"- this invocation: {new_rows} new rows, {where}, {wall_seconds:.1f} s wall",
              "- success rate: scenes that ended with P(truth) >= the threshold, of those that ran to the end; "
              "95% Wilson interval; time to decision: simulated seconds until P(truth) reached the threshold "
              "for good", ""]
@@ -616,7 +619,8 @@ def write_summary(out: Path, table: Sequence[StrategySummary], rows: Sequence[di
     path.write_text("\n".join(lines))
     (out / "summary.json").write_text(json.dumps(
         {"settings": settings, "scenes": scenes, "strategies": list(strategies), "rows": len(rows),
-         "failed": len(failed), "wall_seconds": wall_seconds, "table": [asdict(s) for s in table]}, indent=1) + "\n")
+         "failed": len(failed), "new_rows": new_rows, "wall_seconds": wall_seconds,
+         "table": [asdict(s) for s in table]}, indent=1) + "\n")
     return path
 
 
@@ -652,6 +656,7 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
                         help=f"the scenario's run function (default: {DEFAULT_SCENE_FUNCTION})")
     parser.add_argument("--stop-after", type=int, default=None, metavar="ROWS",
                         help="stop after this many new rows (finish later with --resume)")
+    parser.add_argument("--retry-failed", action="store_true", help="with --resume: run the failed rows again")
     parser.add_argument("--no-plot", action="store_true", help="do not write summary.png")
     args = parser.parse_args(argv)
     try:
@@ -659,7 +664,7 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
                               address=args.address, out=args.out, seed=args.seed, resume=args.resume,
                               camera_size=tuple(args.camera_size), num_samples=args.num_samples,
                               threshold=args.threshold, scene_function=args.scene_function,
-                              stop_after=args.stop_after, plot=not args.no_plot)
+                              stop_after=args.stop_after, retry_failed=args.retry_failed, plot=not args.no_plot)
     except InvalidParameterError as error:
         parser.error(str(error))
     except KeyboardInterrupt:

@@ -197,6 +197,16 @@ def test_stop_after_then_resume_and_a_cut_short_last_line(tmp_path):
     assert summary["rows"] == 12 and [entry["rows"] for entry in summary["table"]] == [6, 6]
 
 
+def test_retry_failed_reruns_failed_rows_and_counts_each_scene_once(tmp_path):
+    run_fake(tmp_path, strategies=("board", "explode"))
+    again = run_fake(tmp_path, strategies=("board", "explode"), resume=True, retry_failed=True)
+    assert again.new_rows == 6 and again.skipped == 6  # only the failed rows ran again
+    assert len(file_rows(tmp_path)) == 18 and len(again.rows) == 12
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["rows"] == 12 and [(e["rows"], e["failures"]) for e in summary["table"]] == [(6, 0), (6, 6)]
+    assert run_fake(tmp_path, strategies=("board", "explode"), resume=True).new_rows == 0
+
+
 def test_bad_arguments_name_the_argument(tmp_path):
     for kwargs, match in [({"scenes": 0}, "scenes"), ({"strategies": ("board", "board")}, "strategies"),
                           ({"cars": (3,)}, "cars"), ({"workers": 0}, "workers"), ({"seed": -1}, "seed"),
