@@ -313,11 +313,13 @@ def write_plot(path: Path, table: Sequence[StrategySummary], rows: Sequence[dict
     import matplotlib.pyplot as plt
 
     names = [s.strategy for s in table]
+    labels = [f"{s.strategy}\n({s.scenes} scenes)" for s in table]
     figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
     rates = [100 * (s.success_rate or 0.0) for s in table]
     lows = [max(0.0, 100 * ((s.success_rate or 0.0) - (s.success_low or 0.0))) for s in table]
     highs = [max(0.0, 100 * ((s.success_high or 0.0) - (s.success_rate or 0.0))) for s in table]
-    left.bar(names, rates, yerr=[lows, highs], capsize=4, color="#4c72b0")
+    left.bar(range(len(names)), rates, yerr=[lows, highs], capsize=4, color="#4c72b0")
+    left.set_xticks(range(len(names)), labels)
     left.set_ylim(0, 105)
     left.set_ylabel("success rate (%), 95% interval")
     left.set_title("settled correctly")
@@ -326,7 +328,7 @@ def write_plot(path: Path, table: Sequence[StrategySummary], rows: Sequence[dict
     positions = [i for i, values in enumerate(times) if values]
     if positions:
         right.boxplot([times[i] for i in positions], positions=positions, widths=0.5)
-    right.set_xticks(range(len(names)), names)
+    right.set_xticks(range(len(names)), labels)
     right.set_xlim(-0.5, len(names) - 0.5)
     right.set_ylabel("simulated seconds")
     right.set_title("time to decision (decided scenes)")
