@@ -38,10 +38,13 @@ are written into ``--out``. A row's columns:
   failed; a scene whose worker died is retried once, then recorded with its
   error too.
 
-The scenes are cheaper than the demo's own defaults where that does not change
-the question: ``--camera-size`` (default 80 60, the demo's 160 120) and
-``--num-samples`` (default 64, as the demo, whose command line has no flag for
-it: the rerun command gives the same numbers only at 64).
+The scene settings are flags: ``--camera-size`` (default 160 120, as the demo)
+and ``--num-samples`` (default 64, as the demo, whose command line has no flag
+for it: the rerun command gives the same numbers only at 64). A cheaper camera
+is a poorer one: at 80 60 the board and the look cost half as much (about 1 s
+instead of 2 s a scene here; the sweep's and auto's 20-40 s are planning and do
+not change), but 2 of 200 two-car scenes stayed unsettled after the board
+(P(truth) 0.92 and 0.71) that 160 120 settles (0.99).
 
 Example:
     python examples/evaluate_strategies.py --scenes 200 --strategies board,sweep,auto,none --workers 2 --out eval
@@ -478,7 +481,7 @@ def check_arguments(scenes: int, strategies: Sequence[str], cars: Sequence[int],
 
 def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, cars: Sequence[int] = (1, 2),
              workers: int = 1, address: str | None = None, out: str | Path = "evaluation", seed: int = 0,
-             resume: bool = False, camera_size: Sequence[int] = (80, 60), num_samples: int = 64,
+             resume: bool = False, camera_size: Sequence[int] = (160, 120), num_samples: int = 64,
              threshold: float = 0.95, scene_function: str = DEFAULT_SCENE_FUNCTION,
              stop_after: int | None = None, retry_failed: bool = False, progress_stream=None,
              plot: bool = True) -> Evaluation:
@@ -650,8 +653,8 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
                         help="results.jsonl, summary.md, summary.png go there (default: evaluation)")
     parser.add_argument("--seed", type=int, default=0, help="the run's seed S (default: 0)")
     parser.add_argument("--resume", action="store_true", help="finish the run in --out: skip its rows")
-    parser.add_argument("--camera-size", type=int, nargs=2, default=(80, 60), metavar=("W", "H"),
-                        help="camera pixels per scene (default: 80 60; the demo's: 160 120)")
+    parser.add_argument("--camera-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"),
+                        help="camera pixels per scene (default: 160 120, as the demo)")
     parser.add_argument("--num-samples", type=int, default=64, help="fusion's samples per type (default: 64)")
     parser.add_argument("--threshold", type=float, default=0.95, help="P(truth) that settles it (default: 0.95)")
     parser.add_argument("--scene-function", default=DEFAULT_SCENE_FUNCTION, metavar="MODULE:ATTR",

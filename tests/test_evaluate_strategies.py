@@ -122,7 +122,7 @@ def test_in_process_run_writes_rows_summary_and_plot(tmp_path):
             assert row["error"] == f"RuntimeError: forced failure at seed {row['seed']}"
             assert row["correct"] is None and row["wall_time"] is not None
             continue
-        expected = fake_scene(cars=truth, strategy=row["strategy"], seed=row["seed"], camera_size=(80, 60),
+        expected = fake_scene(cars=truth, strategy=row["strategy"], seed=row["seed"], camera_size=(160, 120),
                               num_samples=64, verbose=False)
         p_truth = expected.p_one_car[-1] if truth == 1 else 1.0 - expected.p_one_car[-1]
         assert row["final_p_truth"] == pytest.approx(p_truth)
