@@ -60,12 +60,8 @@ from drake_belief import (
     fuse_dense,
     gaussian_pose_prior,
 )
-from drake_belief._cells import (
-    grid_fusion_probabilities,
-    occupancy_near_objects,
-    sparse_object_cells,
-    sparse_occupancy,
-)
+from drake_belief._cells import grid_fusion_probabilities
+from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.footprints import boxes_footprints
 
 RESOLUTION = 0.01
@@ -167,6 +163,8 @@ def dense_vs_direct(args, rng) -> None:
         overlap_times.append(time.perf_counter() - start)
     overlap_times = np.array(overlap_times)
     dense_total = np.median(fuse_times) + np.median(overlap_times)
+    fuse([belief], occupancy)  # the belief's covered cells (for grouping) are computed once and kept
+    through_fuse, _ = timed(lambda: fuse([belief], occupancy).overlap(0), args.repetitions)
 
     keys_all = np.argwhere(belief.prior > 0)
     cells_per = int(belief.templates[0].sum())
@@ -199,6 +197,7 @@ def dense_vs_direct(args, rng) -> None:
           f"{keys_all.shape[0]:,} hypotheses with prior > 0:")
     print(f"  fuse_dense            {describe(fuse_times)}")
     print(f"  overlap() (FFT)       {describe(overlap_times)}")
+    print(f"  fuse([belief]).overlap(0) (the same through fuse) {describe(through_fuse)}")
     print(f"  direct fuse           {describe(direct_fuse)} on {count:,} hypotheses "
           f"({count * cells_per:,} footprint cells); x {scale:.1f} extrapolated linearly to all: "
           f"{np.median(direct_fuse) * scale:.2f} s")
@@ -268,53 +267,64 @@ def train_posterior_occupancy(args, rng) -> None:
     train = ObjectBelief.from_flat(indices, offsets, np.full(2 * samples, 1.0 / (2 * samples)), name="train")
     train.cells()  # cached on the belief
 
-    today, peak_today = [], []
-    for _ in range(args.repetitions):
-        posterior = fuse([train], occupancy)
+    def measure(function):
         tracemalloc.start()
         start = time.perf_counter()
-        posterior.occupancy  # noqa: B018 (the property computes it)
-        today.append(time.perf_counter() - start)
-        peak_today.append(tracemalloc.get_traced_memory()[1])
+        result = function()
+        elapsed = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    posterior = fuse([train], occupancy)
-    reference = posterior.occupancy
+        return result, elapsed, peak
 
-    cold, warm, sparse_only, peak_cold, peak_warm = [], [], [], [], []
+    def before(posterior):
+        """Posterior.occupancy as it was computed before: per-object type sums over every cell, dense arithmetic."""
+        total = np.zeros(grid.num_cells)
+        for i in range(len(posterior.objects)):
+            total += posterior._raw_type_sums(i).sum(axis=0)
+        s = np.minimum(total, 1.0).reshape(grid.shape)
+        return s + occupancy.fusion_probabilities() * (1.0 - s)
+
+    old, peak_old, cold, warm, near, peak_cold, peak_warm, peak_near = ([] for _ in range(8))
     for _ in range(args.repetitions):
         occupancy.set_log_odds(log_odds)  # a new grid state (the same values): nothing cached for it
         posterior = fuse([train], occupancy)
-        for times, peaks in ((cold, peak_cold), (warm, peak_warm)):
-            tracemalloc.start()
-            start = time.perf_counter()
-            cells, s = sparse_object_cells(posterior.objects)
-            values = sparse_occupancy(occupancy, cells, s)
-            times.append(time.perf_counter() - start)
-            peaks.append(tracemalloc.get_traced_memory()[1])
-            tracemalloc.stop()
-        start = time.perf_counter()
-        near_cells, near_s = sparse_object_cells(posterior.objects)
-        near_values = occupancy_near_objects(occupancy, near_cells, near_s)
-        sparse_only.append(time.perf_counter() - start)
-    same = bool(np.array_equal(values, reference))
+        reference, elapsed, peak = measure(lambda: before(posterior))  # noqa: B023
+        old.append(elapsed)
+        peak_old.append(peak)
+        values, elapsed, peak = measure(lambda: posterior.occupancy)  # noqa: B023
+        cold.append(elapsed)
+        peak_cold.append(peak)
+        posterior = fuse([train], occupancy)  # a second posterior of the same grid state
+        values, elapsed, peak = measure(lambda: posterior.occupancy)  # noqa: B023
+        warm.append(elapsed)
+        peak_warm.append(peak)
+        posterior = fuse([train], occupancy)
+        (near_cells, near_values), elapsed, peak = measure(posterior.occupancy_near_objects)
+        near.append(elapsed)
+        peak_near.append(peak)
+    same = bool(np.allclose(values, reference, rtol=1e-12, atol=0))
     cached = grid_fusion_probabilities(occupancy)
     copy_times, _ = timed(lambda: np.array(cached), args.repetitions)
     print(f"Posterior.occupancy, {grid.num_cells:,}-cell grid, one train ({train.num_hypotheses} hypotheses, "
-          f"{train.footprint_indices.shape[0]:,} footprint cells, {cells.shape[0]:,} distinct cells):")
-    print(f"  today (dense)         {describe(np.array(today))}, peak {max(peak_today) / 1e6:.0f} MB "
-          f"({max(peak_today) / grid.num_cells:.1f} B/cell)")
-    print(f"  sparse, cold          {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
+          f"{train.footprint_indices.shape[0]:,} footprint cells, {near_cells.shape[0]:,} distinct cells):")
+    print(f"  before (dense type sums)        {describe(np.array(old))}, peak {max(peak_old) / 1e6:.0f} MB "
+          f"({max(peak_old) / grid.num_cells:.1f} B/cell)")
+    print(f"  Posterior.occupancy, cold       {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
           "(first posterior of a grid state: computes the grid's probabilities)")
-    print(f"  sparse, warm          {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
+    print(f"  Posterior.occupancy, warm       {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
           "(the grid's probabilities shared; one copy + the covered cells)")
-    print(f"  near objects only     {describe(np.array(sparse_only))} (the covered cells, s_j and the "
-          "posterior there: nothing per grid cell)")
-    same_near = bool(np.array_equal(near_values, reference.reshape(-1)[near_cells]))
-    print(f"  same values as today: dense {same}, near objects {same_near}")
+    print(f"  Posterior.occupancy_near_objects() {describe(np.array(near))}, peak {max(peak_near) / 1e3:.0f} kB "
+          "(the covered cells and the posterior there: nothing per grid cell)")
+    same_near = bool(np.allclose(near_values, reference.reshape(-1)[near_cells], rtol=1e-12, atol=0))
+    print(f"  same values as before (1e-12 relative): dense {same}, near objects {same_near}")
     print(f"  floor now: one copy of the grid's {cached.nbytes / 1e6:.0f} MB of probabilities {describe(copy_times)}")
+    print(f"  memory per cell: grid {7} B (float32 log-odds, observed, swept, a scan's work byte); a posterior "
+          "shares the grid's arrays (copy-on-write, 0 B), the grid's fusion probabilities 8 B (float64, shared "
+          "by every posterior of one grid state), 8 B for Posterior.occupancy once asked for, 8 B for "
+          "object_cell_probability() once asked for; near objects 16 B per covered cell")
     median = float(np.median(warm))
     goal("under 20 ms (warm, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
-    median = float(np.median(sparse_only))
+    median = float(np.median(near))
     goal("under 20 ms (near objects only)", median < 0.020, f"median {1e3 * median:.1f} ms")
     median = float(np.median(cold))
     goal("under 20 ms (cold, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
@@ -322,9 +332,6 @@ def train_posterior_occupancy(args, rng) -> None:
 
 def touching_pair(args, rng) -> None:
     """Two touching boxes on a 60,000-cell table grid, 500 pose samples each: which pairs share a cell."""
-    from drake_belief import fusion
-    from drake_belief._touching import footprint_overlaps_sparse
-
     grid = VoxelGrid((50, 40, 30), RESOLUTION)
     beliefs = []
     for centre in ((0.2, 0.2, 0.05), (0.26, 0.2, 0.05)):
@@ -338,10 +345,104 @@ def touching_pair(args, rng) -> None:
     sparse_times, sparse = timed(lambda: footprint_overlaps_sparse(*beliefs), args.repetitions)
     print(f"Touching pair, 60,000-cell grid, 2 boxes x 500 samples ({sparse.mean():.0%} of pairs overlap):")
     print(f"  bitsets over sorted cell lists (_touching)  {describe(sparse_times)}")
-    if hasattr(fusion, "footprint_overlaps"):
-        dense_times, dense = timed(lambda: fusion.footprint_overlaps(*beliefs), args.repetitions)
-        print(f"  incidence product (fusion.footprint_overlaps, default BLAS threads)  {describe(dense_times)}; "
-              f"same answer: {bool(np.array_equal(dense, sparse))}")
+    dense_times, dense = timed(lambda: incidence_product(*beliefs), args.repetitions)
+    print(f"  incidence product (the former fusion.footprint_overlaps, OPENBLAS_NUM_THREADS="
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')})  {describe(dense_times)}; "
+          f"same answer: {bool(np.array_equal(dense, sparse))}")
+
+
+TYPES = ((0.04, 0.04, 0.06), (0.06, 0.03, 0.04))  # two box types, 500 pose samples each
+
+
+def table_objects(rng: np.random.Generator, samples: int = 500) -> tuple[OccupancyGrid, list[ObjectBelief]]:
+    """Twenty objects on a 50 x 40 x 30-cell table grid (60,000 cells at 1 cm), some close enough to touch.
+
+    Five columns and four rows; in rows 0 and 2 two pairs stand 6 cm apart
+    (their pose samples overlap), elsewhere objects are 10 cm apart. Each
+    object has 2 types x ``samples`` poses (centre std 0.7 cm, yaw std 0.15
+    rad, resting on the table). The grid: the table slab seen occupied, noisy
+    evidence above it.
+    """
+    grid = VoxelGrid((50, 40, 30), RESOLUTION)
+    occupancy = OccupancyGrid(grid, prior=PRIOR)
+    probabilities = rng.uniform(0.15, 0.85, grid.shape)
+    probabilities[:, :, :5] = 0.97
+    probabilities[:, :, 15:] = 0.12
+    occupancy.set_probabilities(probabilities)
+    beliefs = []
+    for row in range(4):
+        xs = (0.05, 0.11, 0.25, 0.39, 0.45) if row % 2 == 0 else (0.05, 0.15, 0.25, 0.35, 0.45)
+        for x in xs:
+            parts, types = [], []
+            for t, size in enumerate(TYPES):
+                poses = np.tile(np.eye(4), (samples, 1, 1))
+                yaw = rng.normal(0.0, 0.15, samples)
+                c, s_ = np.cos(yaw), np.sin(yaw)
+                poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s_, s_, c
+                centre = np.array([x, 0.05 + 0.1 * row, 0.05 + size[2] / 2])
+                poses[:, :3, 3] = centre + rng.normal(0.0, [0.007, 0.007, 0.001], (samples, 3))
+                parts.append(boxes_footprints(grid, [size], [np.eye(4)], poses))
+                types.append(np.full(samples, t))
+            indices = np.concatenate([parts[0][0], parts[1][0]])
+            offsets = np.concatenate([parts[0][1], parts[1][1][1:] + parts[0][1][-1]])
+            beliefs.append(ObjectBelief.from_flat(indices, offsets, np.full(2 * samples, 0.5 / samples),
+                                                  name=f"object{len(beliefs)}", types=np.concatenate(types)))
+    return occupancy, beliefs
+
+
+def incidence_product(belief_a: ObjectBelief, belief_b: ObjectBelief) -> np.ndarray:
+    """The overlap test fusion used before: dense float32 incidence matrices multiplied (BLAS), for comparison."""
+    shared = np.intersect1d(belief_a.cells(), belief_b.cells(), assume_unique=True)
+    if shared.size == 0:
+        return np.zeros((belief_a.num_hypotheses, belief_b.num_hypotheses), dtype=bool)
+
+    def incidence(belief: ObjectBelief) -> np.ndarray:
+        position = np.minimum(np.searchsorted(shared, belief.footprint_indices), shared.shape[0] - 1)
+        in_shared = shared[position] == belief.footprint_indices
+        matrix = np.zeros((belief.num_hypotheses, shared.shape[0]), dtype=np.float32)
+        matrix[belief.hypothesis_of_entry()[in_shared], position[in_shared]] = 1.0
+        return matrix
+
+    return (incidence(belief_a) @ incidence(belief_b).T) > 0.5
+
+
+def twenty_objects(args, _rng) -> None:
+    """One fusion query of twenty table-top objects (2 types x 500 samples each), cell posterior included."""
+    occupancy, beliefs = table_objects(np.random.default_rng(1))  # the same scene however the run began
+    entries = sum(b.footprint_indices.shape[0] for b in beliefs)
+
+    def query():
+        posterior = fuse(beliefs, occupancy, rng=0)
+        posterior.occupancy  # noqa: B018 (the property computes it)
+        return posterior
+
+    query()  # compiles the kernels (cached on disk) and each belief's cell list (cached on the belief)
+    times, posterior = timed(query, max(args.repetitions, 5))
+    cpu = []
+    for _ in range(max(args.repetitions, 5)):
+        start = time.process_time()
+        query()
+        cpu.append(time.process_time() - start)
+    fuse_times, _ = timed(lambda: fuse(beliefs, occupancy, rng=0), max(args.repetitions, 5))
+    sizes = sorted((len(g) for g in posterior.groups), reverse=True)
+    pairs = [(g[a], g[b]) for g in posterior.groups for a in range(len(g)) for b in range(a + 1, len(g))]
+    blas_times, _ = timed(lambda: [incidence_product(beliefs[a], beliefs[b]) for a, b in pairs],
+                          max(args.repetitions, 5))
+    same = all(np.array_equal(incidence_product(beliefs[a], beliefs[b]),
+                              footprint_overlaps_sparse(beliefs[a], beliefs[b])) for a, b in pairs)
+    print(f"Twenty objects, {occupancy.grid.num_cells:,}-cell table grid, 2 types x 500 samples each "
+          f"({entries:,} footprint entries); groups by size {sizes}, sampled {posterior.sampled_groups}, "
+          f"ESS {({k: round(v) for k, v in posterior.effective_sample_size().items()})}:")
+    print(f"  fuse                       {describe(fuse_times)}")
+    print(f"  fuse + Posterior.occupancy {describe(times)}")
+    print(f"  fuse + Posterior.occupancy, CPU time of this process {describe(np.array(cpu))} "
+          "(what the query costs without the other processes' share of the cores)")
+    print(f"  before: the incidence-matrix product alone for the same {len(pairs)} pairs (BLAS threads: "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}) {describe(blas_times)}; "
+          f"same overlaps as the bitsets: {same}")
+    median = float(np.median(times))
+    goal("twenty objects under 50 ms", median < 0.050,
+         f"median {1e3 * median:.1f} ms; was 125 ms (BLAS, 1 thread) / 340 ms (2 threads) on this machine")
 
 
 def main() -> None:
@@ -350,7 +451,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="scipy.fft worker threads")
     parser.add_argument("--subset", type=int, default=20_000, help="hypotheses the direct side is timed on")
     parser.add_argument("--zero-fraction", type=float, default=0.0, help="fraction of cells at p_j = 0")
-    parser.add_argument("--only", choices=["dense", "large", "cells", "touching"], default=None)
+    parser.add_argument("--only", choices=["dense", "large", "cells", "touching", "twenty"], default=None)
     args = parser.parse_args()
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"cores: {os.cpu_count()} ({affinity} usable), load average {os.getloadavg()[0]:.1f}; "
@@ -365,6 +466,8 @@ def main() -> None:
         train_posterior_occupancy(args, rng)
     if args.only in (None, "touching"):
         touching_pair(args, rng)
+    if args.only in (None, "twenty"):
+        twenty_objects(args, rng)
 
 
 if __name__ == "__main__":

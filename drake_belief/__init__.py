@@ -6,6 +6,7 @@ Information" (ICRA 2014).
 """
 
 from drake_belief.belief import ObjectBelief, entropy
+from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.dense import (
     DenseObjectPosterior,
     DensePoseBelief,
@@ -19,6 +20,7 @@ from drake_belief.errors import (
     CellOutOfGridError,
     DrakeBeliefError,
     FootprintOutOfGridError,
+    GridTooLargeError,
     InconsistentEvidenceError,
     InvalidGeometryError,
     InvalidGridError,
@@ -37,6 +39,7 @@ from drake_belief.footprints import (
 )
 from drake_belief.fusion import ObjectPosterior, Posterior, fuse
 from drake_belief.grid import (
+    IntegrationStats,
     OccupancyGrid,
     SensorModel,
     VoxelGrid,
@@ -44,7 +47,6 @@ from drake_belief.grid import (
     probability_from_log_odds,
 )
 from drake_belief.hypotheses import SampledObject, sample_object, sample_objects, sample_poses, voxelise_boxes
-from drake_belief.integration import IntegrationStats, PinholeIntrinsics
 from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
@@ -60,6 +62,7 @@ __all__ = [
     "Detection",
     "DrakeBeliefError",
     "FootprintOutOfGridError",
+    "GridTooLargeError",
     "InconsistentEvidenceError",
     "IntegrationStats",
     "InvalidGeometryError",
@@ -80,6 +83,7 @@ __all__ = [
     "SavedBelief",
     "SensorModel",
     "VoxelGrid",
+    "back_project",
     "box_footprint",
     "box_templates",
     "boxes_footprint",

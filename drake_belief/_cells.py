@@ -10,8 +10,8 @@ posterior needs only
 * the grid's fusion probabilities p_j (swept cells at ``swept_occupancy``),
   which depend on the grid alone: :func:`grid_fusion_probabilities` computes
   them once per grid state and shares them between every posterior of that
-  state (the grid's state arrays are read-only and replaced on every update,
-  so the identity of the arrays names the state).
+  state (:attr:`OccupancyGrid.state_id` names the state: updates may write the
+  arrays in place, so their identity does not).
 
 The dense occupancy is then a copy of the grid's probabilities with the covered
 cells overwritten (:func:`sparse_occupancy`): per query, O(covered cells) of
@@ -22,11 +22,11 @@ of every cell and three temporaries (32 bytes per cell).
 from __future__ import annotations
 
 import threading
-import weakref
 from collections.abc import Sequence
 
 import numpy as np
 
+from drake_belief._jit import njit
 from drake_belief.grid import OccupancyGrid
 
 # Grid states whose fusion probabilities are kept (a posterior of the current state and one of the previous).
@@ -36,32 +36,35 @@ _cache_lock = threading.Lock()
 
 
 def _state_key(occupancy: OccupancyGrid) -> tuple:
-    return (weakref.ref(occupancy.log_odds), weakref.ref(occupancy.swept), float(occupancy.swept_occupancy))
-
-
-def _same_state(key: tuple, occupancy: OccupancyGrid) -> bool:
-    return (key[0]() is occupancy.log_odds and key[1]() is occupancy.swept
-            and key[2] == float(occupancy.swept_occupancy))
+    return (occupancy.state_id, float(occupancy.swept_occupancy))
 
 
 def grid_fusion_probabilities(occupancy: OccupancyGrid) -> np.ndarray:
     """``occupancy.fusion_probabilities()``, read-only, computed once per grid state.
 
-    The value is kept (for the last ``_CACHE_SIZE`` grid states, while their
-    arrays live) and returned again for any grid or snapshot that holds the
-    same state arrays.
+    The value is kept for the last ``_CACHE_SIZE`` grid states and returned
+    again for any grid or snapshot in the same state (the same ``state_id``).
     """
+    key = _state_key(occupancy)
     with _cache_lock:
-        _cache[:] = [entry for entry in _cache if entry[0][0]() is not None and entry[0][1]() is not None]
-        for key, values in _cache:
-            if _same_state(key, occupancy):
+        for cached_key, values in _cache:
+            if cached_key == key:
                 return values
     values = occupancy.fusion_probabilities()
     values.setflags(write=False)
     with _cache_lock:
-        _cache.insert(0, (_state_key(occupancy), values))
+        _cache.insert(0, (key, values))
         del _cache[_CACHE_SIZE:]
     return values
+
+
+@njit
+def _add_footprint_sums(indices, offsets, probabilities, sums, low):  # pragma: no cover (compiled)
+    """sums[j - low] += P(h) for every entry j of every hypothesis h, in entry order."""
+    for h in range(offsets.shape[0] - 1):
+        p = probabilities[h]
+        for e in range(offsets[h], offsets[h + 1]):
+            sums[indices[e] - low] += p
 
 
 def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
@@ -84,18 +87,20 @@ def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
     cells = cell_sets[0] if len(cell_sets) == 1 else np.unique(np.concatenate(cell_sets))
     if cells.shape[0] == 0:
         return cells, np.zeros(0)
-    if len(posteriors) == 1:
-        indices = posteriors[0].belief.footprint_indices
-        weights = np.repeat(posteriors[0].probabilities, posteriors[0].belief.footprint_sizes)
+    entries = sum(p.belief.footprint_indices.shape[0] for p in posteriors)
+    low, span = int(cells[0]), int(cells[-1]) - int(cells[0]) + 1
+    if span <= max(4 * entries, 1 << 16):
+        # The covered cells span a compact range of flat indices (one object, or a few close together):
+        # one compiled pass over the entries into that range, then the covered cells picked out,
+        # O(entries + span), no per-entry temporaries.
+        dense = np.zeros(span)
+        for p in posteriors:
+            _add_footprint_sums(p.belief.footprint_indices, p.belief.footprint_offsets,
+                                np.asarray(p.probabilities, dtype=np.float64), dense, low)
+        sums = dense[cells - low]
     else:
         indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
         weights = np.concatenate([np.repeat(p.probabilities, p.belief.footprint_sizes) for p in posteriors])
-    low, span = int(cells[0]), int(cells[-1]) - int(cells[0]) + 1
-    if span <= max(4 * indices.shape[0], 1 << 16):
-        # The covered cells span a compact range of flat indices (one object, or a few close together):
-        # a bincount over that range, then the covered cells picked out, is O(entries + span).
-        sums = np.bincount(indices - low, weights=weights, minlength=span)[cells - low]
-    else:
         sums = np.bincount(np.searchsorted(cells, indices), weights=weights, minlength=cells.shape[0])
     return cells, np.minimum(sums, 1.0)
 

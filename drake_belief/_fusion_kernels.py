@@ -7,17 +7,18 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from drake_belief._jit import njit
 
-@numba.njit(cache=True)
+
+@njit
 def _log_sigmoid(log_odds):
     """log(1 / (1 + exp(-l))) = min(l, 0) - log1p(exp(-|l|)), exact at +-inf."""
     return min(log_odds, 0.0) - math.log1p(math.exp(-abs(log_odds)))
 
 
-@numba.njit(cache=True)
+@njit
 def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, prior_log_odds, num_cells):
     """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (Eqn 14's cell factor, in log space).
 
@@ -51,7 +52,7 @@ def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, 
     return scores
 
 
-@numba.njit(cache=True)
+@njit
 def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num_cells):
     """(num_types, num_cells): sum over hypotheses h of type t of P(h) [j in J(h)] (Eqn 10 per type)."""
     sums = np.zeros((num_types, num_cells), dtype=np.float64)
@@ -63,3 +64,57 @@ def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num
         for e in range(offsets[h], offsets[h + 1]):
             sums[t, indices[e]] += p
     return sums
+
+
+@njit
+def pair_marginals_kernel(overlaps, p_a, p_b):  # pragma: no cover (compiled)
+    """Marginals of the pair joint P(h_a, h_b) ∝ p_a[h_a] p_b[h_b] [no shared cell] (Eqn 14 for two objects).
+
+    One pass over the (H_a, H_b) bool overlap matrix, no (H_a, H_b) float
+    array: ``m_a[h] = p_a[h] sum_{k: no overlap} p_b[k]``, ``m_b`` likewise
+    (sums over the compatible states, so nothing cancels), and the surviving
+    mass ``Z = sum_h m_a[h]``.
+
+    Returns:
+        ``(m_a, m_b, Z)``: unnormalised marginals and their common total.
+    """
+    count_a, count_b = overlaps.shape
+    m_a = np.empty(count_a, dtype=np.float64)
+    free_b = np.zeros(count_b, dtype=np.float64)
+    for h in range(count_a):
+        pa = p_a[h]
+        if pa == 0.0:
+            m_a[h] = 0.0
+            continue
+        free = 0.0
+        for k in range(count_b):
+            if not overlaps[h, k]:
+                free += p_b[k]
+                free_b[k] += pa
+        m_a[h] = pa * free
+    m_b = p_b * free_b
+    return m_a, m_b, m_a.sum()
+
+
+@njit
+def cell_log_ratios_kernel(log_odds, swept, swept_log_odds, prior_log_odds):  # pragma: no cover (compiled)
+    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel."""
+    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+    ratio = np.empty(log_odds.shape[0], dtype=np.float64)
+    for j in range(log_odds.shape[0]):
+        value = swept_log_odds if swept[j] else np.float64(log_odds[j])
+        ratio[j] = _log_sigmoid(value) - prior_log_sigmoid
+    return ratio
+
+
+@njit
+def footprint_sums_kernel(indices, offsets, ratio):  # pragma: no cover (compiled)
+    """sum over each footprint of ``ratio`` (per cell), in entry order (as hypothesis_scores_kernel sums)."""
+    count = offsets.shape[0] - 1
+    scores = np.zeros(count, dtype=np.float64)
+    for h in range(count):
+        total = 0.0
+        for e in range(offsets[h], offsets[h + 1]):
+            total += ratio[indices[e]]
+        scores[h] = total
+    return scores

@@ -1,4 +1,4 @@
-"""The grid cells a robot motion sweeps, and those wholly inside the robot along it, by Drake's queries.
+"""The grid cells a robot motion sweeps, and those wholly inside the robot along it.
 
 A motion is a joint trajectory (a pydrake ``Trajectory``, or a sequence of
 configurations joined by straight lines in joint space). Two cell sets matter
@@ -14,34 +14,55 @@ to planning with the belief (``docs/design.md``, "Planning with the belief"):
   that an executed, contact-free motion gives (Sec. VI-C of the paper).
 
 **Sampling so that no cell is skipped.** A point p of a body moves, under a
-revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k) <= |q̇_k| · L_k,
-where L_k bounds the distance from joint k's origin to any collision-geometry
-point outboard of it. L_k is configuration independent: it is computed down
-the kinematic tree with the triangle inequality from the fixed joint-frame
-offsets and each geometry's bounding sphere (its OBB's centre and
-half-diagonal); a prismatic joint moves points at |q̇_k|. Between two samples
-every geometry point therefore travels at most d = sum_k L_k |Δq_k| (the joint
-path length between the samples; exact for straight joint-space segments,
-and the samples include every break time of a piecewise trajectory).
-Intervals are bisected until d <= ``max_step`` (default res / 2); then any
-point reached between two samples lies within d/2 of its position at one of
-them, so querying at the samples with the threshold (sqrt(3)/2)·res + d/2
-finds every touched cell.
+revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k), and under a
+prismatic one at |q̇_k|. Two bounds of dist(p, axis_k) serve:
 
-Each sample queries only cells in the geometries' bounding boxes that no
-earlier sample has already found, with ``points_within_distance`` (Drake's
-``ComputeSignedDistanceToPoint`` behind a Lipschitz block hierarchy; the
-answer equals a query per cell centre).
+- L_k (:func:`displacement_bounds`), configuration independent: the distance
+  from joint k's origin to any collision-geometry point outboard of it,
+  computed down the kinematic tree with the triangle inequality from the
+  fixed joint-frame offsets and each geometry's bounding sphere (its OBB's
+  centre and half-diagonal). Between two samples every geometry point
+  travels at most D = sum_k L_k |Δq_k|.
+- the lever arm r_gk(q) at a sample: the distance from geometry g's bounding
+  sphere centre to joint k's axis, plus the sphere's radius, from Drake's
+  body poses. Along the piece to the next sample r_gk grows by at most the
+  travel of g relative to joint k, which only joints outboard of k cause, so
+  by at most D; every point of g then travels at most
+  d = max_g sum_k |Δq_k| (r_gk(q) + D) (and at most D).
+
+|Δq_k| is the joint path length between the samples (exact for straight
+joint-space segments; the samples include every break time of a piecewise
+trajectory). The motion is first split until D <= 8 ``max_step``, then until
+d <= ``max_step`` (default res / 2). Any point reached between two samples
+then lies within d/2 of its position at one of them, so testing at the
+samples with the threshold (sqrt(3)/2)·res + d/2 finds every touched cell.
+(For the benchmark's 2 s Panda pass at 2 cm the lever arms cut the samples
+from 534 to 396: L_k is the whole arm's reach for the shoulder joints, about
+1.26 m, while the hand is about 0.6 m from their axes.)
+
+**The tests at the samples.** ``method="kernel"`` (the default): spheres,
+cylinders, boxes and capsules are tested by the compiled kernel of
+``drake_belief._shape_distance``, which computes the closed-form signed
+distance (Drake's) at the cell centres of each shape's bounding box and
+capsule, for all samples at once, from the shapes' world poses at the samples
+(Drake's kinematics: ``EvalBodyPoseInWorld`` per body, X_BG from the
+inspector). A cylinder capped by two balls of its radius (every link of
+``panda_collision.urdf``) is one capsule for the touch test (the same cells
+for thresholds >= 0). Distances within 1e-9 m of a threshold are decided by
+Drake's query, so the cells equal Drake's. Other shapes (meshes, convex
+hulls, ellipsoids, half spaces) go to Drake's point queries
+(``points_within_distance``, which equals a query per cell centre), as every
+shape does with ``method="drake"``, the reference path.
 
 Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
-work): a 2 s Panda pass at 2 cm takes 534 samples; 2.4 to 7.7 s on the
-arm-sweep example's 8,400-cell grid and 31 to 52 s on a grid over the Panda's
-whole reach (about 5 to 15 ms per sample, in Python-driven Drake point
-queries of the cells near the robot that no earlier sample found). The
-planning issue's goal of 50 ms is missed by 50x to 1000x: the bound L_k is
-conservative (the whole arm's reach for the shoulder joints, about 1.26 m,
-while the hand is 0.6 m from their axes), and every sample re-queries the
-shell of candidate cells around the geometry.
+work, 396 samples, three runs): the 2 s Panda pass at 2 cm takes 18 to 31 ms
+on the arm-sweep example's 8,400-cell grid and 40 to 91 ms on a 551,000-cell
+grid over the Panda's whole reach (44 to 57 ms and 137 ms in two runs with
+the machine's load average at 7), of which about 10 to 20 ms is the sampling
+(Drake's body poses at every sample, driven from Python, about 20 µs a
+sample) and the rest the kernel (mostly visiting the rows of cells near each
+shape at every sample). Drake's point queries (``method="drake"``) take 1.7
+to 3.0 s and 17 to 26 s for the same cells.
 """
 
 from __future__ import annotations
@@ -50,15 +71,33 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
+from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
 
 _SQRT3_2 = np.sqrt(3.0) / 2.0
+_METHODS = ("kernel", "drake")
+# ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
+_COARSE = 8.0
+
+
+def _primitive(shape) -> tuple[int, tuple[float, float, float]] | None:
+    """(kind, parameters) of a shape the compiled kernel knows (``drake_belief._shape_distance``), else None."""
+    if isinstance(shape, Sphere):
+        return _shape_distance.SPHERE, (shape.radius(), 0.0, 0.0)
+    if isinstance(shape, Cylinder):
+        return _shape_distance.CYLINDER, (shape.radius(), shape.length(), 0.0)
+    if isinstance(shape, Box):
+        return _shape_distance.BOX, (0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height())
+    if isinstance(shape, Capsule):
+        return _shape_distance.CAPSULE, (shape.radius(), shape.length(), 0.0)
+    return None
 
 
 def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
@@ -158,6 +197,39 @@ def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances:
     return bounds
 
 
+def _capsules(kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
+
+    A cylinder of radius r and length l whose body also carries balls of
+    radius r centred at its two end discs' centres (``panda_collision.urdf``
+    models every link so) is, with them, exactly the capsule (r, l). Outside
+    it the distance to the union is the least of the three distances, and
+    inside it both are at most 0, so for a threshold t >= 0 "some shape within
+    t" equals "the capsule within t", with a third of the work. (Rounding
+    differences are far below the kernel's AMBIGUITY, whose cells Drake's
+    query decides with the original shapes.)
+    """
+    used = np.zeros(kinds.shape[0], dtype=bool)
+    fused = []
+    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
+        radius, length = params[c, 0], params[c, 1]
+        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
+        caps = []
+        for end in ends.T:
+            caps += [g for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
+                     if bodies[g] == bodies[c] and abs(params[g, 0] - radius) <= 1e-12
+                     and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10][:1]
+        if len(caps) == 2 and caps[0] != caps[1]:
+            used[[c, *caps]] = True
+            fused.append(c)
+    rest = np.flatnonzero(~used)
+    pose = np.r_[fused, rest].astype(np.int64)
+    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
+    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
+    return pose, kind, parameters
+
+
 class RobotCellQuery:
     """Answers "which cells does the robot touch / fill" at configurations and along motions.
 
@@ -172,14 +244,24 @@ class RobotCellQuery:
             ``diagram.plant()`` and ``diagram.scene_graph()``).
         max_step: the largest travel of any geometry point between two samples
             (m); default half a cell.
+        method: ``"kernel"`` (default): spheres, cylinders, boxes and capsules
+            are tested by the compiled kernel of ``drake_belief._shape_distance``
+            (closed-form signed distance at every cell of each shape's bounding
+            box, all samples at once; distances within 1e-9 m of a threshold
+            are decided by Drake's query, so the cells equal Drake's), other
+            shapes by Drake's point queries; ``"drake"``: every shape by
+            Drake's point queries (``points_within_distance``), the reference.
 
     Raises:
-        InvalidParameterError: a non-positive ``max_step``, or an unsupported robot joint.
+        InvalidParameterError: a non-positive ``max_step``, an unknown ``method``, or an unsupported robot joint.
         ValueError: a model instance that is not in the plant.
     """
 
     def __init__(self, diagram, robot_model_instances: Sequence[ModelInstanceIndex], grid: VoxelGrid, *,
-                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None):
+                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None,
+                 method: str = "kernel"):
+        if method not in _METHODS:
+            raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
         if not isinstance(grid, VoxelGrid):
             raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._plant = plant if plant is not None else diagram.plant()
@@ -209,6 +291,46 @@ class RobotCellQuery:
         self._sphere_bodies = bodies
         self._sphere_centres_B = np.array(centres).reshape(-1, 3)
         self._sphere_radii = np.array(radii)
+        # The compiled kernel's shapes (method "kernel"): primitives, each with its body and pose in it.
+        self._method = method
+        fast = [] if method == "drake" else [g for g, i in enumerate(self._ids)
+                                             if _primitive(inspector.GetShape(i)) is not None]
+        self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
+        self._fast = np.array(fast, dtype=np.int64)
+        self._fast_ids = [self._ids[g] for g in fast]
+        primitives = [_primitive(inspector.GetShape(self._ids[g])) for g in fast]
+        self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
+        self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
+        # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
+        # joint's kind, child frame and axis, and which geometries it moves (A[g, k]).
+        positions = self._plant.num_positions()
+        self._revolute = np.zeros(positions, dtype=bool)
+        self._prismatic = np.zeros(positions, dtype=bool)
+        self._axes_M = np.zeros((positions, 3))
+        self._X_CM = np.tile(np.eye(4)[:3], (positions, 1, 1))
+        joint_bodies = np.zeros(positions, dtype=np.int64)
+        self._moves = np.zeros((len(bodies), positions), dtype=bool)
+        for k in np.flatnonzero(self._bounds):
+            joint = next(j for j in (self._plant.get_joint(i) for i in self._plant.GetJointIndices())
+                         if j.num_positions() == 1 and j.position_start() == k)
+            outboard = {int(b) for b in self._plant.GetBodiesKinematicallyAffectedBy([joint.index()])}
+            self._moves[:, k] = [b in outboard for b in bodies]
+            if joint.type_name() == "revolute":
+                self._revolute[k] = True
+                self._axes_M[k] = joint.revolute_axis()
+                self._X_CM[k] = joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix34()
+                joint_bodies[k] = int(joint.child_body().index())
+            else:
+                self._prismatic[k] = True
+        self._pose_bodies = sorted(set(bodies) | {int(b) for b in joint_bodies[self._revolute]})
+        self._pose_body_objects = [self._plant.get_body(BodyIndex(b)) for b in self._pose_bodies]
+        self._shape_body = np.array([self._pose_bodies.index(bodies[g]) for g in fast], dtype=np.int64)
+        self._sphere_pose = np.array([self._pose_bodies.index(b) for b in bodies], dtype=np.int64)
+        self._joint_pose = np.array([self._pose_bodies.index(b) if r else 0 for b, r in
+                                     zip(joint_bodies, self._revolute)], dtype=np.int64)
+        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]
+                              ).reshape(-1, 3, 4)
+        self._touch_shapes = _capsules(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
     def grid(self) -> VoxelGrid:
@@ -241,6 +363,42 @@ class RobotCellQuery:
 
     def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
         """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
+        times, configurations, displacement, _, _ = self._sample(motion)
+        return times, configurations, displacement
+
+    def _body_poses(self, configurations: np.ndarray) -> np.ndarray:
+        """(S, B, 3, 4) world poses of the bodies the queries need, at each configuration (Drake's kinematics)."""
+        X_WB = np.empty((configurations.shape[0], len(self._pose_bodies), 3, 4))
+        for s, q in enumerate(configurations):
+            self._set_positions(q)
+            for b, body in enumerate(self._pose_body_objects):
+                X_WB[s, b] = self._plant.EvalBodyPoseInWorld(self._plant_context, body).GetAsMatrix34()
+        return X_WB
+
+    def _lever_arms(self, X_WB: np.ndarray) -> np.ndarray:
+        """(S, G, n) r[s, g, k]: how far a point of geometry g moves per unit of position k, at sample s.
+
+        Revolute k moving g: the distance from g's bounding-sphere centre to
+        joint k's axis plus the sphere's radius; prismatic k moving g: 1; else 0.
+        """
+        return _shape_distance.lever_arms(
+            np.ascontiguousarray(X_WB), self._sphere_pose, self._sphere_centres_B, self._sphere_radii,
+            self._joint_pose, self._X_CM, self._axes_M, self._moves, self._revolute, self._prismatic,
+        )
+
+    def _steps(self, q: np.ndarray, arms: np.ndarray) -> np.ndarray:
+        """(S - 1,) bound on any geometry point's travel between consecutive samples (module docstring)."""
+        if q.shape[0] < 2:
+            return np.zeros(0)
+        delta = np.abs(np.diff(q, axis=0))
+        conservative = delta @ self._bounds
+        # Over an interval, a lever arm grows by at most the travel of the geometry relative to the joint,
+        # which outboard joints cause and the conservative bound covers.
+        grown = arms[:-1] + conservative[:, None, None] * (self._moves & self._revolute[None, :])[None]
+        return np.minimum(conservative, np.einsum("sgk,sk->sg", grown, delta).max(axis=1, initial=0.0))
+
+    def _sample(self, motion) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        """``sample``, with the body poses at the samples (``_body_poses``) and the (S - 1,) step bounds."""
         n = self._plant.num_positions()
         if isinstance(motion, Trajectory):
             if motion.rows() != n or motion.cols() != 1:
@@ -252,36 +410,52 @@ class RobotCellQuery:
             if isinstance(motion, PiecewisePolynomial):
                 times += list(motion.get_segment_times())
             times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
+            trajectory = motion
+        else:
+            knots = self._check_configurations(motion, "configurations")
+            if knots.shape[0] == 1:
+                return np.zeros(1), knots, 0.0, self._body_poses(knots), np.zeros(0)
+            times = np.arange(knots.shape[0], dtype=np.float64)
+            trajectory = PiecewisePolynomial.FirstOrderHold(times, knots.T)
 
-            def evaluate(t):
-                return np.column_stack([motion.value(float(s)).reshape(-1) for s in t]).T
+        def evaluate(t):
+            return np.asarray(trajectory.vector_values(np.asarray(t, dtype=np.float64).tolist())).T.reshape(-1, n)
 
-            q = evaluate(times)
-            for _ in range(40):
-                step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(0)
-                long = np.flatnonzero(step > self._max_step)
-                if long.size == 0:
-                    break
-                # Split each long interval into as many pieces as its bound asks for, then check again.
-                pieces = np.ceil(step[long] / self._max_step).astype(int)
-                new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
-                                            for i, m in zip(long, pieces)])
-                times = np.union1d(times, new_times)
-                q = evaluate(times)
-            step = np.abs(np.diff(q, axis=0)) @ self._bounds if q.shape[0] > 1 else np.zeros(1)
-            return times, q, float(step.max(initial=0.0))
-        knots = self._check_configurations(motion, "configurations")
-        if knots.shape[0] == 1:
-            return np.zeros(1), knots, 0.0
-        steps = np.abs(np.diff(knots, axis=0)) @ self._bounds
-        pieces = np.maximum(1, np.ceil(steps / self._max_step).astype(int))
-        times = [np.zeros(1)]
-        configurations = [knots[:1]]
-        for i, m in enumerate(pieces):
-            fraction = np.arange(1, m + 1) / m
-            times.append(i + fraction)
-            configurations.append(knots[i] + fraction[:, None] * (knots[i + 1] - knots[i]))
-        return np.concatenate(times), np.concatenate(configurations), float(np.max(steps / pieces))
+        def split(times, q, step, limit):
+            long = np.flatnonzero(step > limit)
+            if long.size == 0:
+                return times, q, False
+            # Split each long interval into as many pieces as its bound asks for.
+            pieces = np.ceil(step[long] / limit).astype(int)
+            new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
+                                        for i, m in zip(long, pieces)])
+            times = np.union1d(times, new_times)
+            return times, evaluate(times), True
+
+        q = evaluate(times)
+        # First by the configuration-independent bound, to pieces of at most 8 steps (no kinematics needed) ...
+        for _ in range(40):
+            times, q, again = split(times, q, np.abs(np.diff(q, axis=0)) @ self._bounds, _COARSE * self._max_step)
+            if not again:
+                break
+        # ... then by the lever arms at each piece's start, until every piece is at most max_step.
+        X_WB = self._body_poses(q)
+        arms = self._lever_arms(X_WB)
+        for _ in range(40):
+            new_times, new_q, again = split(times, q, self._steps(q, arms), self._max_step)
+            if not again:
+                break
+            fresh = ~np.isin(new_times, times)
+            X_fresh = self._body_poses(new_q[fresh])
+            poses = np.empty((new_times.shape[0],) + X_WB.shape[1:])
+            poses[fresh] = X_fresh
+            poses[~fresh] = X_WB
+            lever = np.empty((new_times.shape[0],) + arms.shape[1:])
+            lever[fresh] = self._lever_arms(X_fresh)
+            lever[~fresh] = arms
+            times, q, X_WB, arms = new_times, new_q, poses, lever
+        steps = self._steps(q, arms)
+        return times, q, float(steps.max(initial=0.0)), X_WB, steps
 
     def _set_positions(self, q: np.ndarray) -> None:
         self._plant.SetPositions(self._plant_context, q)
@@ -313,29 +487,89 @@ class RobotCellQuery:
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
         (q_checked,) = self._check_configurations(q, "q")
+        limit = _SQRT3_2 * self._grid.resolution if threshold is None else float(threshold)
+        if not np.isfinite(limit):
+            raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
+        return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))
+
+    def _cells(self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray, X_WB=None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(touched, inside) over the configurations: touched at ``threshold``, inside at the ``take_inside`` ones."""
         touched = np.zeros(self._grid.shape, dtype=bool)
         inside = np.zeros(self._grid.shape, dtype=bool)
-        self._accumulate(q_checked, touched, inside, _SQRT3_2 * self._grid.resolution if threshold is None
-                         else float(threshold))
+        if self._fast.size:
+            self._kernel_cells(configurations, threshold, take_inside, touched, inside, X_WB)
+        if self._slow.size:
+            for q, take in zip(configurations, take_inside):
+                self._accumulate(q, touched, inside if take else None, threshold, self._slow)
         return touched, inside
 
-    def _accumulate(self, q, touched, inside, threshold):
+    def _shape_poses(self, X_WB: np.ndarray) -> np.ndarray:
+        """(S, G, 3, 4) world poses X_WG of the kernel's shapes, from the body poses of ``_body_poses``."""
+        X_WB = X_WB[:, self._shape_body]
+        R_WB, p_WB = X_WB[..., :3], X_WB[..., 3]
+        X_WG = np.empty((X_WB.shape[0], self._fast.size, 3, 4))
+        X_WG[..., :3] = R_WB @ self._X_BG[:, :, :3]
+        X_WG[..., 3] = (R_WB @ self._X_BG[:, :, 3:])[..., 0] + p_WB
+        return X_WG
+
+    def _kernel_cells(self, configurations, threshold, take_inside, touched, inside, X_WB=None) -> None:
+        """Add the kernel shapes' cells to ``touched`` and ``inside`` (flat views are written in place)."""
+        grid = self._grid
+        X_WG = self._shape_poses(self._body_poses(configurations) if X_WB is None else X_WB)
+        depth = -_SQRT3_2 * grid.resolution
+        flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
+        # Capsules in place of capped cylinders: the same cells for thresholds >= 0 (see ``_capsules``).
+        touch = self._touch_shapes if threshold >= 0.0 else (np.arange(self._kinds.size), self._kinds, self._params)
+        room = 4096
+        while True:
+            ambiguous = np.empty((room, 3), dtype=np.int64)
+            flat_touched[:] = False
+            flat_inside[:] = False
+            count = _shape_distance.sweep_cells(
+                X_WG, *touch, np.arange(self._kinds.size), self._kinds, self._params,
+                np.asarray(grid.shape, dtype=np.int64),
+                np.asarray(grid.origin, dtype=np.float64), float(grid.resolution), float(threshold), depth,
+                np.ascontiguousarray(take_inside, dtype=np.bool_), flat_touched, flat_inside, ambiguous,
+            )
+            if count <= room:
+                break
+            room = count
+        # Distances within 1e-9 m of a threshold: Drake's query decides, as in the reference.
+        rows = ambiguous[:count]
+        open_rows = rows[np.where(rows[:, 2] == 0, ~flat_touched[rows[:, 1]], ~flat_inside[rows[:, 1]])]
+        for sample in np.unique(open_rows[:, 0]):
+            mine = open_rows[open_rows[:, 0] == sample]
+            self._set_positions(configurations[sample])
+            query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
+            for test, mask, limit in ((0, flat_touched, threshold), (1, flat_inside, depth)):
+                cells = mine[mine[:, 2] == test, 1]
+                if cells.size:
+                    near = points_within_distance(query_object, self._fast_ids, grid.flat_cell_center(cells), limit)
+                    mask[cells[near]] = True
+
+    def _accumulate(self, q, touched, inside, threshold, geometries=None):
+        """Drake's point queries (the reference path): add the cells of ``geometries`` (indices; default all)."""
         if not self._ids:
             return
+        geometries = np.arange(len(self._ids)) if geometries is None else geometries
+        ids = [self._ids[g] for g in geometries]
         self._set_positions(q)
         centres, radii = self._geometry_spheres()
+        centres, radii = centres[geometries], radii[geometries]
         reach = radii + threshold
         touch_candidates = self._candidates(centres - reach[:, None], centres + reach[:, None], touched)
         touch_points = self._grid.cell_center(touch_candidates)
         # Only cells within some geometry's bounding sphere (+ the threshold) can be within the threshold of it.
         keep = _within_some_sphere(touch_points, centres, reach)
         touch_candidates, touch_points = touch_candidates[keep], touch_points[keep]
-        if touch_candidates.shape[0] == 0:
+        if touch_candidates.shape[0] == 0 and inside is None:
             return  # nothing of the robot is near the grid's remaining cells
         query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
-        snapshot = geometry_snapshot(query_object, self._ids)
-        near = points_within_distance(query_object, self._ids, touch_points, threshold, snapshot=snapshot)
-        touched[tuple(touch_candidates[near].T)] = True
+        snapshot = geometry_snapshot(query_object, ids)
+        if touch_candidates.shape[0]:
+            near = points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
+            touched[tuple(touch_candidates[near].T)] = True
         if inside is None:
             return
         # A cell wholly inside the robot has its centre at least ``depth`` inside some geometry's sphere.
@@ -349,7 +583,7 @@ class RobotCellQuery:
         inside_points = self._grid.cell_center(inside_candidates)
         keep = _within_some_sphere(inside_points, centres, shrunk)
         if np.any(keep):
-            deep = points_within_distance(query_object, self._ids, inside_points[keep], -depth, snapshot=snapshot)
+            deep = points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
             found = inside_candidates[keep][deep]
             inside[tuple(found.T)] = True
 
@@ -360,20 +594,19 @@ class RobotCellQuery:
             InvalidParameterError: a trajectory or configurations whose size differs
                 from the plant's positions (the size is named), or non-finite values.
         """
-        times, configurations, displacement = self.sample(motion)
+        times, configurations, displacement, X_WB, between = self._sample(motion)
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
-        touched = np.zeros(self._grid.shape, dtype=bool)
-        inside = np.zeros(self._grid.shape, dtype=bool)
+        steps = np.r_[0.0, between]
+        # Inside cells are evidence at any subset of instants: they are taken again only once the
+        # robot has moved by half a cell since the last time (sound, and half the queries).
+        take_inside = np.zeros(configurations.shape[0], dtype=bool)
         travelled = np.inf
-        steps = np.r_[0.0, np.abs(np.diff(configurations, axis=0)) @ self._bounds]
-        for q, step in zip(configurations, steps):
-            # Inside cells are evidence at any subset of instants: they are taken again only once the
-            # robot has moved by half a cell since the last time (sound, and half the queries).
+        for s, step in enumerate(steps):
             travelled += step
-            take_inside = travelled >= self._inside_step
-            if take_inside:
+            if travelled >= self._inside_step:
+                take_inside[s] = True
                 travelled = 0.0
-            self._accumulate(q, touched, inside if take_inside else None, threshold)
+        touched, inside = self._cells(configurations, threshold, take_inside, X_WB)
         for array in (touched, inside, times, configurations):
             array.setflags(write=False)
         return MotionCells(touched, inside, times, configurations, displacement, threshold)

@@ -1,0 +1,373 @@
+"""Signed distance from points to primitive shapes, and the grid cells near posed shapes, compiled with numba.
+
+The robot's cells along a motion (``drake_belief.systems.motion``) ask, at
+every sample of the motion, which grid cells have their centre at signed
+distance at most t from some collision shape of the robot. For the primitive
+shapes (sphere, cylinder, box, capsule) the signed distance has a closed form,
+the same one Drake's ``QueryObject.ComputeSignedDistanceToPoint`` evaluates
+(exact to a few ulps), so the kernel here answers for all samples at once and
+visits only the cells of each shape's world-aligned bounding box.
+
+Shapes are described in their own frame G, as Drake (and SDFormat) define them:
+
+- sphere (``SPHERE``): radius r at the origin;
+- cylinder (``CYLINDER``): radius r, length l along z, centred at the origin;
+- box (``BOX``): half sizes (a, b, c), centred at the origin;
+- capsule (``CAPSULE``): the points within r of the segment z in [-l/2, l/2].
+
+Signed distance is negative inside (minus the distance to the boundary).
+Floating-point differences from Drake's own evaluation are far below
+``AMBIGUITY``: a cell whose distance lies within ``AMBIGUITY`` of the threshold
+is not decided here but reported, so that the caller can decide it with
+Drake's query and the answer equals Drake's exactly.
+
+This module imports no pydrake.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_belief._jit import njit
+
+SPHERE = 0
+CYLINDER = 1
+BOX = 2
+CAPSULE = 3
+
+# Distances within this of a threshold are left to the caller (Drake's own query).
+AMBIGUITY = 1e-9
+# Rows of cells share one z interval in blocks of this many by this many (see ``_mark``).
+_ROW_BLOCK = 2
+
+
+@njit
+def _signed_distance_local(kind: int, a: float, b: float, c: float, x: float, y: float, z: float) -> float:
+    """Signed distance of the point (x, y, z) of frame G to the shape (kind, a, b, c) of G."""
+    if kind == SPHERE:
+        return np.sqrt(x * x + y * y + z * z) - a
+    if kind == CYLINDER:
+        radial = np.sqrt(x * x + y * y) - a
+        axial = abs(z) - 0.5 * b
+        if radial > 0.0 and axial > 0.0:
+            return np.sqrt(radial * radial + axial * axial)
+        return max(radial, axial)
+    if kind == BOX:
+        dx = abs(x) - a
+        dy = abs(y) - b
+        dz = abs(z) - c
+        if dx <= 0.0 and dy <= 0.0 and dz <= 0.0:
+            return max(dx, max(dy, dz))
+        ox = max(dx, 0.0)
+        oy = max(dy, 0.0)
+        oz = max(dz, 0.0)
+        return np.sqrt(ox * ox + oy * oy + oz * oz)
+    # CAPSULE
+    half = 0.5 * b
+    zc = min(max(z, -half), half)
+    dz = z - zc
+    return np.sqrt(x * x + y * y + dz * dz) - a
+
+
+@njit
+def local_half_extents(kind: int, a: float, b: float, c: float) -> tuple:
+    """Half extents of the shape's bounding box in its own frame."""
+    if kind == SPHERE:
+        return a, a, a
+    if kind == CYLINDER:
+        return a, a, 0.5 * b
+    if kind == BOX:
+        return a, b, c
+    return a, a, 0.5 * b + a
+
+
+@njit
+def signed_distances(kind: int, params: np.ndarray, X_WG: np.ndarray, points_W: np.ndarray) -> np.ndarray:
+    """(N,) signed distance of each world point to one shape posed at X_WG ((3, 4): rotation | translation)."""
+    n = points_W.shape[0]
+    result = np.empty(n)
+    for i in range(n):
+        px = points_W[i, 0] - X_WG[0, 3]
+        py = points_W[i, 1] - X_WG[1, 3]
+        pz = points_W[i, 2] - X_WG[2, 3]
+        # p_G = R_WG^T (p_W - p_WG)
+        x = X_WG[0, 0] * px + X_WG[1, 0] * py + X_WG[2, 0] * pz
+        y = X_WG[0, 1] * px + X_WG[1, 1] * py + X_WG[2, 1] * pz
+        z = X_WG[0, 2] * px + X_WG[1, 2] * py + X_WG[2, 2] * pz
+        result[i] = _signed_distance_local(kind, params[0], params[1], params[2], x, y, z)
+    return result
+
+
+@njit
+def _record(ambiguous: np.ndarray, count: int, sample: int, cell: int, test: int) -> int:
+    if count < ambiguous.shape[0]:
+        ambiguous[count, 0] = sample
+        ambiguous[count, 1] = cell
+        ambiguous[count, 2] = test
+    return count + 1
+
+
+@njit
+def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> tuple:
+    """(half segment length s along z, radius) of a capsule of G holding every point with phi <= offset.
+
+    ``offset`` may be negative (points at least -offset deep) as long as the
+    shrunk half extents stay non-negative: the set {phi <= offset} of a sphere,
+    cylinder or capsule is the same shape with radius (and a cylinder's half
+    length) grown by ``offset``; of a box, the box grown by ``offset`` on each
+    side for offset <= 0, and inside its corners' sphere grown by it for offset > 0.
+    """
+    if kind == SPHERE:
+        return 0.0, a + offset
+    if kind == CYLINDER:
+        return max(0.5 * b + min(offset, 0.0), 0.0), a + offset
+    if kind == BOX:
+        if offset <= 0.0:
+            x, y, z = a + offset, b + offset, c + offset
+            return 0.0, np.sqrt(x * x + y * y + z * z)
+        return 0.0, np.sqrt(a * a + b * b + c * c) + offset
+    return 0.5 * b, a + offset
+
+
+@njit
+def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float
+                  ) -> tuple:
+    """World z interval (lo, hi; empty when lo > hi) of the line w + z e_z within ``radius`` of the segment [-s u, s u].
+
+    The points within a distance of a segment (a capsule) form a convex set, so
+    its intersection with the line is the hull of the line's intersections with
+    the two end balls and with the finite cylinder between them.
+    """
+    lo = np.inf
+    hi = -np.inf
+    r2 = radius * radius
+    for sign in (-1.0, 1.0):
+        dx = wx - sign * s * ux
+        dy = wy - sign * s * uy
+        rest = r2 - dx * dx - dy * dy
+        if rest >= 0.0:
+            root = np.sqrt(rest)
+            centre = sign * s * uz - wz
+            lo = min(lo, centre - root)
+            hi = max(hi, centre + root)
+    if s > 0.0:
+        wu = wx * ux + wy * uy + wz * uz
+        # Axial: -s <= wu + z uz <= s.
+        if abs(uz) > 1e-12:
+            z0 = (-s - wu) / uz
+            z1 = (s - wu) / uz
+            axial_lo, axial_hi = min(z0, z1), max(z0, z1)
+        elif abs(wu) <= s:
+            axial_lo, axial_hi = -np.inf, np.inf
+        else:
+            axial_lo, axial_hi = np.inf, -np.inf
+        # Radial: |A + z B|^2 <= r^2 with A = w - (w.u) u, B = e_z - u_z u.
+        ax, ay, az = wx - wu * ux, wy - wu * uy, wz - wu * uz
+        bx, by, bz = -uz * ux, -uz * uy, 1.0 - uz * uz
+        bb = bx * bx + by * by + bz * bz
+        ab = ax * bx + ay * by + az * bz
+        aa = ax * ax + ay * ay + az * az
+        if bb > 1e-18:
+            disc = ab * ab - bb * (aa - r2)
+            if disc >= 0.0:
+                root = np.sqrt(disc)
+                radial_lo, radial_hi = (-ab - root) / bb, (-ab + root) / bb
+            else:
+                radial_lo, radial_hi = np.inf, -np.inf
+        elif aa <= r2:
+            radial_lo, radial_hi = -np.inf, np.inf
+        else:
+            radial_lo, radial_hi = np.inf, -np.inf
+        part_lo, part_hi = max(axial_lo, radial_lo), min(axial_hi, radial_hi)
+        if part_lo <= part_hi:
+            lo = min(lo, part_lo)
+            hi = max(hi, part_hi)
+    return lo, hi
+
+
+@njit
+def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
+    """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
+    hx, hy, hz = local_half_extents(kind, a, b, c)
+    # Every point with phi <= threshold + AMBIGUITY lies in the shape's box grown by ``offset`` and in its
+    # bounding capsule for that offset (widened by a micrometre against rounding).
+    hx, hy, hz = hx + offset, hy + offset, hz + offset
+    if hx < 0.0 or hy < 0.0 or hz < 0.0:
+        return count
+    s, radius = bounding_capsule(kind, a, b, c, offset)
+    if radius < 0.0:
+        return count
+    radius += 1e-6
+    begin = np.empty(3, dtype=np.int64)
+    end = np.empty(3, dtype=np.int64)
+    for axis in range(3):
+        half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
+        begin[axis] = max(0, int(np.ceil((X[axis, 3] - half - origin[axis]) / resolution - 0.5 - 1e-9)))
+        end[axis] = min(shape[axis], int(np.floor((X[axis, 3] + half - origin[axis]) / resolution - 0.5 + 1e-9)) + 1)
+        if end[axis] <= begin[axis]:
+            return count
+    ny, nz = shape[1], shape[2]
+    inner = threshold - AMBIGUITY
+    outer = threshold + AMBIGUITY
+    ux, uy, uz = X[0, 2], X[1, 2], X[2, 2]
+    # Rows (along z) in blocks of B x B: every row's line lies within (B - 1) res / sqrt(2) of the
+    # block's centre line, so one z interval, of the capsule widened by that much, holds all their cells.
+    block_radius = radius + (_ROW_BLOCK - 1) * 0.7072 * resolution
+    for i0 in range(begin[0], end[0], _ROW_BLOCK):
+        bx = origin[0] + (i0 + 0.5 * _ROW_BLOCK) * resolution - X[0, 3]
+        for j0 in range(begin[1], end[1], _ROW_BLOCK):
+            by = origin[1] + (j0 + 0.5 * _ROW_BLOCK) * resolution - X[1, 3]
+            lo, hi = _row_interval(bx, by, -X[2, 3], ux, uy, uz, s, block_radius)
+            if lo > hi:
+                continue
+            k_begin = max(begin[2], int(np.ceil((lo - origin[2]) / resolution - 0.5 - 1e-9)))
+            k_end = min(end[2], int(np.floor((hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
+            for i in range(i0, min(i0 + _ROW_BLOCK, end[0])):
+                px = origin[0] + (i + 0.5) * resolution - X[0, 3]
+                for j in range(j0, min(j0 + _ROW_BLOCK, end[1])):
+                    py = origin[1] + (j + 0.5) * resolution - X[1, 3]
+                    row = (i * ny + j) * nz
+                    x0 = X[0, 0] * px + X[1, 0] * py
+                    y0 = X[0, 1] * px + X[1, 1] * py
+                    z0 = X[0, 2] * px + X[1, 2] * py
+                    for k in range(k_begin, k_end):
+                        cell = row + k
+                        if mask[cell]:
+                            continue
+                        pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+                        phi = _signed_distance_local(kind, a, b, c, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz,
+                                                     z0 + X[2, 2] * pz)
+                        if phi <= inner:
+                            mask[cell] = True
+                        elif phi <= outer:
+                            count = _record(ambiguous, count, sample, cell, test)
+    return count
+
+
+@njit
+def sweep_cells(
+    X_WG: np.ndarray,
+    touch_shapes: np.ndarray,
+    touch_kinds: np.ndarray,
+    touch_params: np.ndarray,
+    inside_shapes: np.ndarray,
+    inside_kinds: np.ndarray,
+    inside_params: np.ndarray,
+    shape: np.ndarray,
+    origin: np.ndarray,
+    resolution: float,
+    touch_threshold: float,
+    inside_threshold: float,
+    take_inside: np.ndarray,
+    touched: np.ndarray,
+    inside: np.ndarray,
+    ambiguous: np.ndarray,
+) -> int:
+    """Mark the cells near shapes posed at every sample; return how many undecided (sample, cell, test) there were.
+
+    For every sample s and touch shape g, the cells whose centre may lie at
+    signed distance at most ``touch_threshold`` + AMBIGUITY from g (those in
+    g's world bounding box and bounding capsule grown by that much) are
+    tested: ``touched[cell]`` is set when phi_g(centre) <= touch_threshold -
+    AMBIGUITY. At samples with ``take_inside[s]``, likewise ``inside[cell]``
+    for the inside shapes when phi_g(centre) <= inside_threshold - AMBIGUITY
+    (among the cells of the bounds shrunk by -inside_threshold). A distance
+    within AMBIGUITY of a threshold is written to ``ambiguous`` as a row (s,
+    flat cell, 0 for touched / 1 for inside) while rows remain (the count
+    returned counts them all, so a count above ``ambiguous.shape[0]`` asks for
+    a rerun with more room). The masks, with the ambiguous rows decided,
+    therefore equal testing every cell centre at every sample.
+
+    Args:
+        X_WG: (S, P, 3, 4) world poses at each sample (rotation | translation).
+        touch_shapes, inside_shapes: (G,) the pose (index into P) of each shape of the two tests.
+        touch_kinds, inside_kinds: (G,) shape kinds (``SPHERE``, ``CYLINDER``, ``BOX``, ``CAPSULE``).
+        touch_params, inside_params: (G, 3) shape parameters (see the module docstring).
+        shape: (3,) the grid's cells per axis; origin: (3,) its lowest corner; resolution: the cell edge.
+        touch_threshold, inside_threshold: the two distance thresholds.
+        take_inside: (S,) bool, the samples at which inside cells are taken.
+        touched, inside: flat (C-order) bool masks of the grid, updated in place.
+        ambiguous: (K, 3) int64 room for the undecided rows.
+    """
+    count = 0
+    for s in range(X_WG.shape[0]):
+        for g in range(touch_kinds.shape[0]):
+            count = _mark(X_WG[s, touch_shapes[g]], touch_kinds[g], touch_params[g, 0], touch_params[g, 1],
+                          touch_params[g, 2], touch_threshold + AMBIGUITY, touch_threshold, origin, resolution,
+                          shape, touched, ambiguous, count, s, 0)
+        if take_inside[s]:
+            for g in range(inside_kinds.shape[0]):
+                count = _mark(X_WG[s, inside_shapes[g]], inside_kinds[g], inside_params[g, 0], inside_params[g, 1],
+                              inside_params[g, 2], inside_threshold + AMBIGUITY, inside_threshold, origin,
+                              resolution, shape, inside, ambiguous, count, s, 1)
+    return count
+
+
+@njit
+def lever_arms(
+    X_WB: np.ndarray,
+    sphere_pose: np.ndarray,
+    centres_B: np.ndarray,
+    radii: np.ndarray,
+    joint_pose: np.ndarray,
+    X_CM: np.ndarray,
+    axes_M: np.ndarray,
+    moves: np.ndarray,
+    revolute: np.ndarray,
+    prismatic: np.ndarray,
+) -> np.ndarray:
+    """(S, G, n) how far a point of geometry g moves per unit of position k, at each sample.
+
+    For a revolute position k that moves geometry g: the distance from g's
+    bounding-sphere centre to joint k's axis plus the sphere's radius (a
+    point p of g moves at |q̇_k| · dist(p, axis_k) under joint k); for a
+    prismatic one: 1; otherwise 0.
+
+    Args:
+        X_WB: (S, B, 3, 4) world poses of bodies at each sample.
+        sphere_pose: (G,) the body (index into B) of each geometry; centres_B: (G, 3) its bounding
+            sphere's centre in that body's frame; radii: (G,) the sphere's radius.
+        joint_pose: (n,) the child body (index into B) of each revolute position's joint; X_CM: (n, 3, 4)
+            the joint's child frame M in that body; axes_M: (n, 3) the joint's unit axis in M.
+        moves: (G, n) bool, whether position k moves geometry g.
+        revolute, prismatic: (n,) bool, the kind of each position's joint.
+    """
+    samples = X_WB.shape[0]
+    geometries = sphere_pose.shape[0]
+    positions = revolute.shape[0]
+    result = np.zeros((samples, geometries, positions))
+    centre = np.empty(3)
+    origin = np.empty(3)
+    axis = np.empty(3)
+    axis_C = np.empty(3)
+    for s in range(samples):
+        for k in range(positions):
+            if prismatic[k]:
+                for g in range(geometries):
+                    if moves[g, k]:
+                        result[s, g, k] = 1.0
+                continue
+            if not revolute[k]:
+                continue
+            X = X_WB[s, joint_pose[k]]
+            for a in range(3):
+                origin[a] = X[a, 3]
+                axis_C[a] = 0.0
+            for a in range(3):
+                for b in range(3):
+                    origin[a] += X[a, b] * X_CM[k, b, 3]
+                    axis_C[a] += X_CM[k, a, b] * axes_M[k, b]
+            for a in range(3):
+                axis[a] = X[a, 0] * axis_C[0] + X[a, 1] * axis_C[1] + X[a, 2] * axis_C[2]
+            for g in range(geometries):
+                if not moves[g, k]:
+                    continue
+                Y = X_WB[s, sphere_pose[g]]
+                for a in range(3):
+                    centre[a] = Y[a, 3] + Y[a, 0] * centres_B[g, 0] + Y[a, 1] * centres_B[g, 1] \
+                        + Y[a, 2] * centres_B[g, 2] - origin[a]
+                cx = centre[1] * axis[2] - centre[2] * axis[1]
+                cy = centre[2] * axis[0] - centre[0] * axis[2]
+                cz = centre[0] * axis[1] - centre[1] * axis[0]
+                result[s, g, k] = np.sqrt(cx * cx + cy * cy + cz * cz) + radii[g]
+    return result
