@@ -411,6 +411,21 @@ class DensePoseBelief:
 
 
 # -- building templates and priors --------------------------------------------------------------------------------
+def _resolution_and_yaws(resolution, yaws) -> tuple[float, np.ndarray]:
+    """A checked cell size, and the yaw of every bin: ``yaws`` bins evenly spaced, or the given yaws."""
+    res = float(resolution)
+    if not math.isfinite(res) or res <= 0:
+        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
+    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
+        if yaws < 1:
+            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
+        return res, 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
+    yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
+    if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
+        raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
+    return res, yaw_array
+
+
 def box_templates(size: ArrayLike, resolution: float, yaws: int | ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Voxel templates of a box at several yaws (rotations about z), for :class:`DensePoseBelief`.
 
@@ -439,17 +454,7 @@ def box_templates(size: ArrayLike, resolution: float, yaws: int | ArrayLike) -> 
     sizes = np.asarray(size, dtype=np.float64).reshape(-1)
     if sizes.shape != (3,) or not np.all(np.isfinite(sizes)) or np.any(sizes <= 0):
         raise InvalidGeometryError(f"box size must be three positive finite numbers, got {size!r}")
-    res = float(resolution)
-    if not math.isfinite(res) or res <= 0:
-        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
-    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
-        if yaws < 1:
-            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
-        yaw_array = 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
-    else:
-        yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
-        if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
-            raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
+    res, yaw_array = _resolution_and_yaws(resolution, yaws)
     half = sizes / 2.0
     cells_at_zero = np.round(sizes / res).astype(np.int64)
     phase = np.where(cells_at_zero % 2 == 1, 0.5, 0.0)  # box centre in cell units, within cell 0
@@ -893,17 +898,7 @@ def object_type_templates(types: Sequence, resolution: float, yaws: int | ArrayL
     type_list = tuple(types)
     if not type_list:
         raise InvalidGeometryError("types is empty: a dense object needs at least one type")
-    res = float(resolution)
-    if not math.isfinite(res) or res <= 0:
-        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
-    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
-        if yaws < 1:
-            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
-        yaw_array = 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
-    else:
-        yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
-        if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
-            raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
+    res, yaw_array = _resolution_and_yaws(resolution, yaws)
     cell_sets, lows = [], []
     for object_type in type_list:
         parts = tuple(object_type.parts)
