@@ -35,8 +35,10 @@ def readme_snippet() -> str:
 
 
 def readme_extra() -> str:
-    """The extra the README tells a user to install for the snippet's demo scene."""
-    match = re.search(r'pip install "drake-belief\[(\w+)\]"', (ROOT / "README.md").read_text())
+    """The extra the README tells a user to install for the snippet's demo scene (said just before the snippet)."""
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("## In a Drake diagram"):readme.index("<!-- readme-snippet")]
+    match = re.search(r'pip install "drake-belief\[(\w+)\]"', section)
     assert match, 'README does not say which extra the diagram snippet needs (pip install "drake-belief[...]")'
     return match.group(1)
 
