@@ -178,6 +178,9 @@ def test_a_gone_grids_work_arrays_serve_the_next_grid_of_its_size():
 
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork here")
+# Forking a process with worker threads is the case under test (Python 3.12 warns about it); a child
+# that deadlocks is killed at the deadline below and fails the test, so the suite cannot hang.
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded:DeprecationWarning")
 def test_split_scan_works_in_a_forked_child(always_split):
     """The worker threads do not survive a fork: a child makes its own (instead of waiting for none)."""
     import os
