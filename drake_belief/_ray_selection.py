@@ -17,6 +17,20 @@ import numpy as np
 from drake_belief._jit import njit
 from drake_belief._raycast import length3
 
+
+@njit(inline="always")
+def _perpendicular_basis(wx, wy, wz):  # pragma: no cover (compiled)
+    """Unit vectors a, b with (w, a, b) orthonormal: a along w x (the grid axis least along w), b = w x a."""
+    if abs(wx) <= abs(wy) and abs(wx) <= abs(wz):
+        ax, ay, az = 0.0, wz, -wy
+    elif abs(wy) <= abs(wz):
+        ax, ay, az = -wz, 0.0, wx
+    else:
+        ax, ay, az = wy, -wx, 0.0
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / norm, ay / norm, az / norm
+    return ax, ay, az, wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+
 _KEY_BITS = 20  # per axis: endpoint cells within +-2**19 cells of the grid origin are grouped
 # Lateral directions (cos, sin) in which a crowded endpoint cell keeps its angularly extreme rays: 3 -> 6 rays.
 EXTREME_DIRECTIONS = np.array([[math.cos(a), math.sin(a)] for a in np.arange(3) * math.pi / 3])
@@ -57,15 +71,7 @@ def boundary_rays(origin, ends, bin_factor):
         edge[:] = True
         return edge
     wx, wy, wz = mx / norm, my / norm, mz / norm
-    if abs(wx) <= abs(wy) and abs(wx) <= abs(wz):
-        ax, ay, az = 0.0, wz, -wy
-    elif abs(wy) <= abs(wz):
-        ax, ay, az = -wz, 0.0, wx
-    else:
-        ax, ay, az = wy, -wx, 0.0
-    norm = math.sqrt(ax * ax + ay * ay + az * az)
-    ax, ay, az = ax / norm, ay / norm, az / norm
-    bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+    ax, ay, az, bx, by, bz = _perpendicular_basis(wx, wy, wz)
     wide = 0
     sampled = 0
     for r in range(0, n, max(n // 4096, 1)):  # as is the share of rays beyond ~80 degrees
@@ -294,16 +300,7 @@ def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
                 norm = 1.0
                 rz = 1.0
             wx, wy, wz = rx / norm, ry / norm, rz / norm
-            # a = w x (the grid axis least along w), b = w x a
-            if abs(wx) <= abs(wy) and abs(wx) <= abs(wz):
-                ax, ay, az = 0.0, wz, -wy
-            elif abs(wy) <= abs(wz):
-                ax, ay, az = -wz, 0.0, wx
-            else:
-                ax, ay, az = wy, -wx, 0.0
-            norm = math.sqrt(ax * ax + ay * ay + az * az)
-            ax, ay, az = ax / norm, ay / norm, az / norm
-            bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+            ax, ay, az, bx, by, bz = _perpendicular_basis(wx, wy, wz)
             basis[g, 0], basis[g, 1], basis[g, 2] = wx, wy, wz
             basis[g, 3], basis[g, 4], basis[g, 5] = ax, ay, az
             basis[g, 6], basis[g, 7], basis[g, 8] = bx, by, bz
