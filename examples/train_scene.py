@@ -46,7 +46,6 @@ from pydrake.multibody.tree import (
     UnitInertia,
 )
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import Trajectory
 
 from drake_belief.grid import VoxelGrid
@@ -55,6 +54,7 @@ from drake_belief.systems.scenes import (
     PANDA_HOME_POSITIONS,
     AddPanda,
     BodyPosesFromPositions,
+    ConnectKinematicPositions,
     camera_pose_looking_at,
 )
 
@@ -247,13 +247,7 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
                        engine_body_index=engine.index(), pose=tuple(pose), cars=cars)
     driver = builder.AddSystem(TrainSceneDriver(plant, panda, board_joint))
     driver.set_name("scene_driver")
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
-    to_pose.set_name("to_geometry_pose")
-    builder.Connect(driver.get_positions_output_port(), to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
-    body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
-    body_poses.set_name("body_poses")
-    builder.Connect(driver.get_positions_output_port(), body_poses.get_input_port())
+    _, body_poses = ConnectKinematicPositions(builder, plant, scene_graph, driver.get_positions_output_port())
     scene.driver = driver
     scene.body_poses = body_poses
     return scene

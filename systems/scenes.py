@@ -137,6 +137,29 @@ class BodyPosesFromPositions(LeafSystem):
         output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
 
 
+def ConnectKinematicPositions(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph: SceneGraph,
+                              positions: OutputPort, *, geometry_pose_name: str = "to_geometry_pose",
+                              body_poses_name: str = "body_poses",
+                              ) -> tuple[MultibodyPositionToGeometryPose, BodyPosesFromPositions]:
+    """Drive a plant that nothing integrates (a kinematic scene) from a positions port.
+
+    The positions set the geometry poses in ``scene_graph`` (``MultibodyPositionToGeometryPose``)
+    and the bodies' world poses (:class:`BodyPosesFromPositions`, which stands in for the
+    plant's ``body_poses`` output).
+
+    Returns:
+        (the MultibodyPositionToGeometryPose, the BodyPosesFromPositions), both added to ``builder``.
+    """
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    to_pose.set_name(geometry_pose_name)
+    builder.Connect(positions, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
+    body_poses.set_name(body_poses_name)
+    builder.Connect(positions, body_poses.get_position_input_port())
+    return to_pose, body_poses
+
+
 def camera_pose_looking_at(eye: Sequence[float], target: Sequence[float],
                            up: Sequence[float] = (0.0, 0.0, 1.0)) -> RigidTransform:
     """Pose X_WC of an RgbdSensor body at ``eye`` looking at ``target`` (camera +z forward, +y down).
@@ -252,13 +275,8 @@ def MakeTableTopScene(
                 raise ValueError(f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}")
             source = builder.AddSystem(ConstantVectorSource(positions))
         source.set_name("panda_positions")
-        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
-        to_pose.set_name("panda_to_geometry_pose")
-        builder.Connect(source.get_output_port(), to_pose.get_input_port())
-        builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
-        body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
-        body_poses.set_name("body_poses")
-        builder.Connect(source.get_output_port(), body_poses.get_position_input_port())
+        to_pose, body_poses = ConnectKinematicPositions(builder, plant, scene_graph, source.get_output_port(),
+                                                        geometry_pose_name="panda_to_geometry_pose")
         scene.position_source = source
         scene.to_geometry_pose = to_pose
         scene.body_poses = body_poses
@@ -271,6 +289,7 @@ __all__ = [
     "PANDA_HOME_POSITIONS",
     "AddPanda",
     "BodyPosesFromPositions",
+    "ConnectKinematicPositions",
     "MakeTableTopScene",
     "SceneBox",
     "TableTopScene",
