@@ -31,7 +31,7 @@ def brute_force(query_object, grid, ids):
     for g in range(lower.shape[0]):
         begin, end = grid.index_range_of_box(lower[g], upper[g])
         if np.all(end > begin):
-            candidate[begin[0]:end[0], begin[1]:end[1], begin[2]:end[2]] = True
+            candidate[begin[0] : end[0], begin[1] : end[1], begin[2] : end[2]] = True
     id_set = set(ids)
     mask = np.zeros(grid.shape, dtype=bool)
     for ijk in np.argwhere(candidate):
@@ -41,8 +41,9 @@ def brute_force(query_object, grid, ids):
     return mask
 
 
-def run(*, configurations: int = 10, resolutions: tuple[float, ...] = (0.01, 0.02), seed: int = 0,
-        reference: bool = True) -> dict[float, float]:
+def run(
+    *, configurations: int = 10, resolutions: tuple[float, ...] = (0.01, 0.02), seed: int = 0, reference: bool = True
+) -> dict[float, float]:
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     panda = AddPanda(plant)
@@ -56,8 +57,7 @@ def run(*, configurations: int = 10, resolutions: tuple[float, ...] = (0.01, 0.0
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     results = {}
     for resolution in resolutions:
-        grid = VoxelGrid(np.ceil(np.array([1.8, 1.8, 1.35]) / resolution).astype(int), resolution,
-                         (-0.9, -0.9, -0.15))
+        grid = VoxelGrid(np.ceil(np.array([1.8, 1.8, 1.35]) / resolution).astype(int), resolution, (-0.9, -0.9, -0.15))
         times, reference_times, inside = [], [], []
         for _ in range(configurations):
             plant.SetPositions(plant_context, panda, rng.uniform(lower, upper))
@@ -73,9 +73,11 @@ def run(*, configurations: int = 10, resolutions: tuple[float, ...] = (0.01, 0.0
                 assert np.array_equal(mask, expected), "cells_inside disagrees with the brute-force reference"
         median = 1e3 * float(np.median(times))
         results[resolution] = median
-        line = (f"resolution {resolution * 100:g} cm, grid {grid.shape}: cells_inside {median:.1f} ms per call "
-                f"(median of {configurations}; min {1e3 * min(times):.1f}, max {1e3 * max(times):.1f}), "
-                f"{int(np.median(inside))} cells inside")
+        line = (
+            f"resolution {resolution * 100:g} cm, grid {grid.shape}: cells_inside {median:.1f} ms per call "
+            f"(median of {configurations}; min {1e3 * min(times):.1f}, max {1e3 * max(times):.1f}), "
+            f"{int(np.median(inside))} cells inside"
+        )
         if reference_times:
             brute = 1e3 * float(np.median(reference_times))
             line += f"; brute force {brute:.1f} ms, ratio {brute / median:.1f}x"
@@ -90,8 +92,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-reference", action="store_true", help="skip the brute-force comparison")
     args = parser.parse_args()
-    run(configurations=args.configurations, resolutions=tuple(args.resolutions), seed=args.seed,
-        reference=not args.no_reference)
+    run(
+        configurations=args.configurations,
+        resolutions=tuple(args.resolutions),
+        seed=args.seed,
+        reference=not args.no_reference,
+    )
 
 
 if __name__ == "__main__":

@@ -47,9 +47,12 @@ def train() -> ObjectSpec:
 def belief(spec: ObjectSpec, x: float) -> ObjectBeliefMessage:
     covariance = np.diag([0.01, 0.01, 0.002, 0.1]) ** 2
     return ObjectBeliefMessage(
-        specs=(spec,), type_probabilities=[np.array([0.4, 0.6])],
-        means=[np.tile([x, 0.2, 0.05, 0.1], (2, 1))], covariances=[np.tile(covariance, (2, 1, 1))],
-        num_detections=np.ones(1, dtype=np.int64))
+        specs=(spec,),
+        type_probabilities=[np.array([0.4, 0.6])],
+        means=[np.tile([x, 0.2, 0.05, 0.1], (2, 1))],
+        covariances=[np.tile(covariance, (2, 1, 1))],
+        num_detections=np.ones(1, dtype=np.int64),
+    )
 
 
 def occupancy(free_until: float) -> OccupancyGrid:
@@ -79,8 +82,9 @@ def report(what: str, measured: tuple[float, float, float], goal_ms: float, befo
     median, low, high = measured
     verdict = "met" if median <= goal_ms else f"missed by {median - goal_ms:.2f} ms ({median / goal_ms:.1f}x)"
     extra = f"; before Core v2: {before}" if before else ""
-    print(f"{what:<58s} median {median:7.3f} ms (min {low:.3f}, max {high:.3f})  goal <= {goal_ms:g} ms: "
-          f"{verdict}{extra}")
+    print(
+        f"{what:<58s} median {median:7.3f} ms (min {low:.3f}, max {high:.3f})  goal <= {goal_ms:g} ms: {verdict}{extra}"
+    )
 
 
 def main() -> None:
@@ -102,8 +106,10 @@ def main() -> None:
     for port in outputs:  # warm-up: numba compiles (or loads its cache)
         port.Eval(context)
     sampled = fusion.EvalFusion(context).posterior.objects[0].belief
-    print(f"grid {GRID.shape} = {GRID.num_cells} cells of {GRID.resolution} m; {sampled.num_hypotheses} hypotheses, "
-          f"{sampled.footprint_indices.shape[0]} footprint entries; medians over {runs} runs")
+    print(
+        f"grid {GRID.shape} = {GRID.num_cells} cells of {GRID.resolution} m; {sampled.num_hypotheses} hypotheses, "
+        f"{sampled.footprint_indices.shape[0]} footprint entries; medians over {runs} runs"
+    )
 
     fixed = {"belief": 0, "occupancy": 0}
 
@@ -131,27 +137,30 @@ def main() -> None:
     report("BeliefFusion Eval after an object-belief change", timed_after(prepare_belief), 2.0, "87 ms")
     report("BeliefFusion Eval after an occupancy change only", timed_after(prepare_occupancy), 1.0)
 
-    hypotheses = sample_objects([spec], beliefs[0].type_probabilities, beliefs[0].means, beliefs[0].covariances,
-                                GRID, SAMPLES, 0)
+    hypotheses = sample_objects(
+        [spec], beliefs[0].type_probabilities, beliefs[0].means, beliefs[0].covariances, GRID, SAMPLES, 0
+    )
     lone = [hypotheses[0].belief]
     fuse(lone, grids[0])
-    report("core fuse of the 4,000-hypothesis belief", median_ms(lambda k: fuse(lone, grids[k % 2]), runs), 1.0,
-           "6 ms")
+    report("core fuse of the 4,000-hypothesis belief", median_ms(lambda k: fuse(lone, grids[k % 2]), runs), 1.0, "6 ms")
     # For scale (no goal): the pieces of an object-belief change.
     rng_seed = [0]
 
     def sample(k: int) -> None:
         rng_seed[0] += 1
-        sample_objects([spec], beliefs[0].type_probabilities, beliefs[0].means, beliefs[0].covariances, GRID,
-                       SAMPLES, rng_seed[0])
+        sample_objects(
+            [spec], beliefs[0].type_probabilities, beliefs[0].means, beliefs[0].covariances, GRID, SAMPLES, rng_seed[0]
+        )
 
     def fuse_and_cells(k: int) -> None:
         posterior = fuse(lone, grids[k % 2])
         assert posterior.occupancy.shape == GRID.shape
         posterior.type_overlap(0, 2)
 
-    for what, function in (("  of which: sampling + voxelising 4,000 poses", sample),
-                           ("  of which: fuse + cell maps (occupancy, per type)", fuse_and_cells)):
+    for what, function in (
+        ("  of which: sampling + voxelising 4,000 poses", sample),
+        ("  of which: fuse + cell maps (occupancy, per type)", fuse_and_cells),
+    ):
         median, low, high = median_ms(function, runs)
         print(f"{what:<58s} median {median:7.3f} ms (min {low:.3f}, max {high:.3f})")
 

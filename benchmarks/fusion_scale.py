@@ -108,8 +108,7 @@ def timed(function, repetitions: int) -> tuple[np.ndarray, object]:
 
 def describe(times: np.ndarray, unit: str = "ms") -> str:
     scale = 1e3 if unit == "ms" else 1.0
-    return (f"{scale * times.min():.1f}-{scale * times.max():.1f} {unit} "
-            f"(median {scale * np.median(times):.1f})")
+    return f"{scale * times.min():.1f}-{scale * times.max():.1f} {unit} (median {scale * np.median(times):.1f})"
 
 
 def goal(name: str, met: bool, detail: str) -> None:
@@ -127,8 +126,10 @@ def floors(n: int, bins: int, repetitions: int) -> str:
         return None
 
     fill_times, _ = timed(fresh_array, repetitions)
-    return (f"  floors now: one {n}^3 irfftn (1 worker) {describe(fft_times)}; writing a fresh "
-            f"({bins}, {n}^3) float64 array ({bins * n**3 * 8 / 1e6:.0f} MB) {describe(fill_times)}")
+    return (
+        f"  floors now: one {n}^3 irfftn (1 worker) {describe(fft_times)}; writing a fresh "
+        f"({bins}, {n}^3) float64 array ({bins * n**3 * 8 / 1e6:.0f} MB) {describe(fill_times)}"
+    )
 
 
 def subset_belief(belief: DensePoseBelief, keys: np.ndarray) -> ObjectBelief:
@@ -193,21 +194,31 @@ def dense_vs_direct(args, rng) -> None:
     positive = reference > 1e-300
     probability_error = float(np.max(np.abs(renormalised[positive] / reference[positive] - 1.0), initial=0.0))
 
-    print(f"Dense, {n}^3 grid, 10x6x6-cell box ({cells_per} cells), {bins} yaw bins, "
-          f"{keys_all.shape[0]:,} hypotheses with prior > 0:")
+    print(
+        f"Dense, {n}^3 grid, 10x6x6-cell box ({cells_per} cells), {bins} yaw bins, "
+        f"{keys_all.shape[0]:,} hypotheses with prior > 0:"
+    )
     print(f"  fuse_dense            {describe(fuse_times)}")
     print(f"  overlap() (FFT)       {describe(overlap_times)}")
     print(f"  fuse([belief]).overlap(0) (the same through fuse) {describe(through_fuse)}")
-    print(f"  direct fuse           {describe(direct_fuse)} on {count:,} hypotheses "
-          f"({count * cells_per:,} footprint cells); x {scale:.1f} extrapolated linearly to all: "
-          f"{np.median(direct_fuse) * scale:.2f} s")
-    print(f"  direct overlap(0)     {describe(direct_overlap)} on the subset; extrapolated: "
-          f"{np.median(direct_overlap) * scale:.2f} s")
-    print(f"  same answer on the subset: log-likelihood max |diff| {score_error:.2e}, same -inf pattern "
-          f"{same_pattern}; renormalised probabilities max relative diff {probability_error:.2e}")
+    print(
+        f"  direct fuse           {describe(direct_fuse)} on {count:,} hypotheses "
+        f"({count * cells_per:,} footprint cells); x {scale:.1f} extrapolated linearly to all: "
+        f"{np.median(direct_fuse) * scale:.2f} s"
+    )
+    print(
+        f"  direct overlap(0)     {describe(direct_overlap)} on the subset; extrapolated: "
+        f"{np.median(direct_overlap) * scale:.2f} s"
+    )
+    print(
+        f"  same answer on the subset: log-likelihood max |diff| {score_error:.2e}, same -inf pattern "
+        f"{same_pattern}; renormalised probabilities max relative diff {probability_error:.2e}"
+    )
     ratio = direct_total / dense_total
-    print(f"  ratio (direct / FFT, fuse + overlap, medians): {ratio:.0f}x; fuse alone: "
-          f"{np.median(direct_fuse) * scale / np.median(fuse_times):.0f}x")
+    print(
+        f"  ratio (direct / FFT, fuse + overlap, medians): {ratio:.0f}x; fuse alone: "
+        f"{np.median(direct_fuse) * scale / np.median(fuse_times):.0f}x"
+    )
     print(floors(n, bins, args.repetitions))
     goal(">= 100x faster", ratio >= 100, f"{ratio:.0f}x" + ("" if ratio >= 100 else f", short by {100 / ratio:.1f}x"))
     full_check(args, rng)
@@ -225,8 +236,10 @@ def full_check(args, rng) -> None:
     positive = reference > 1e-300
     error = np.max(np.abs(dense.probabilities[tuple(keys.T)][positive] / reference[positive] - 1.0))
     overlap_error = np.max(np.abs(dense.overlap() - direct.overlap(0)))
-    print(f"  full check, 20^3 grid, {keys.shape[0]:,} hypotheses: probabilities max relative diff {error:.2e}, "
-          f"overlap max |diff| {overlap_error:.2e}")
+    print(
+        f"  full check, 20^3 grid, {keys.shape[0]:,} hypotheses: probabilities max relative diff {error:.2e}, "
+        f"overlap max |diff| {overlap_error:.2e}"
+    )
 
 
 def dense_large(args, rng) -> None:
@@ -305,23 +318,35 @@ def train_posterior_occupancy(args, rng) -> None:
     same = bool(np.allclose(values, reference, rtol=1e-12, atol=0))
     cached = grid_fusion_probabilities(occupancy)
     copy_times, _ = timed(lambda: np.array(cached), args.repetitions)
-    print(f"Posterior.occupancy, {grid.num_cells:,}-cell grid, one train ({train.num_hypotheses} hypotheses, "
-          f"{train.footprint_indices.shape[0]:,} footprint cells, {near_cells.shape[0]:,} distinct cells):")
-    print(f"  before (dense type sums)        {describe(np.array(old))}, peak {max(peak_old) / 1e6:.0f} MB "
-          f"({max(peak_old) / grid.num_cells:.1f} B/cell)")
-    print(f"  Posterior.occupancy, cold       {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
-          "(first posterior of a grid state: computes the grid's probabilities)")
-    print(f"  Posterior.occupancy, warm       {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
-          "(the grid's probabilities shared; one copy + the covered cells)")
-    print(f"  Posterior.occupancy_near_objects() {describe(np.array(near))}, peak {max(peak_near) / 1e3:.0f} kB "
-          "(the covered cells and the posterior there: nothing per grid cell)")
+    print(
+        f"Posterior.occupancy, {grid.num_cells:,}-cell grid, one train ({train.num_hypotheses} hypotheses, "
+        f"{train.footprint_indices.shape[0]:,} footprint cells, {near_cells.shape[0]:,} distinct cells):"
+    )
+    print(
+        f"  before (dense type sums)        {describe(np.array(old))}, peak {max(peak_old) / 1e6:.0f} MB "
+        f"({max(peak_old) / grid.num_cells:.1f} B/cell)"
+    )
+    print(
+        f"  Posterior.occupancy, cold       {describe(np.array(cold))}, peak {max(peak_cold) / 1e6:.0f} MB "
+        "(first posterior of a grid state: computes the grid's probabilities)"
+    )
+    print(
+        f"  Posterior.occupancy, warm       {describe(np.array(warm))}, peak {max(peak_warm) / 1e6:.0f} MB "
+        "(the grid's probabilities shared; one copy + the covered cells)"
+    )
+    print(
+        f"  Posterior.occupancy_near_objects() {describe(np.array(near))}, peak {max(peak_near) / 1e3:.0f} kB "
+        "(the covered cells and the posterior there: nothing per grid cell)"
+    )
     same_near = bool(np.allclose(near_values, reference.reshape(-1)[near_cells], rtol=1e-12, atol=0))
     print(f"  same values as before (1e-12 relative): dense {same}, near objects {same_near}")
     print(f"  floor now: one copy of the grid's {cached.nbytes / 1e6:.0f} MB of probabilities {describe(copy_times)}")
-    print(f"  memory per cell: grid {7} B (float32 log-odds, observed, swept, a scan's work byte); a posterior "
-          "shares the grid's arrays (copy-on-write, 0 B), the grid's fusion probabilities 8 B (float64, shared "
-          "by every posterior of one grid state), 8 B for Posterior.occupancy once asked for, 8 B for "
-          "object_cell_probability() once asked for; near objects 16 B per covered cell")
+    print(
+        f"  memory per cell: grid {7} B (float32 log-odds, observed, swept, a scan's work byte); a posterior "
+        "shares the grid's arrays (copy-on-write, 0 B), the grid's fusion probabilities 8 B (float64, shared "
+        "by every posterior of one grid state), 8 B for Posterior.occupancy once asked for, 8 B for "
+        "object_cell_probability() once asked for; near objects 16 B per covered cell"
+    )
     median = float(np.median(warm))
     goal("under 20 ms (warm, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
     median = float(np.median(near))
@@ -346,9 +371,11 @@ def touching_pair(args, rng) -> None:
     print(f"Touching pair, 60,000-cell grid, 2 boxes x 500 samples ({sparse.mean():.0%} of pairs overlap):")
     print(f"  bitsets over sorted cell lists (_touching)  {describe(sparse_times)}")
     dense_times, dense = timed(lambda: incidence_product(*beliefs), args.repetitions)
-    print(f"  incidence product (the former fusion.footprint_overlaps, OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')})  {describe(dense_times)}; "
-          f"same answer: {bool(np.array_equal(dense, sparse))}")
+    print(
+        f"  incidence product (the former fusion.footprint_overlaps, OPENBLAS_NUM_THREADS="
+        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')})  {describe(dense_times)}; "
+        f"same answer: {bool(np.array_equal(dense, sparse))}"
+    )
 
 
 TYPES = ((0.04, 0.04, 0.06), (0.06, 0.03, 0.04))  # two box types, 500 pose samples each
@@ -385,8 +412,15 @@ def table_objects(rng: np.random.Generator, samples: int = 500) -> tuple[Occupan
                 types.append(np.full(samples, t))
             indices = np.concatenate([parts[0][0], parts[1][0]])
             offsets = np.concatenate([parts[0][1], parts[1][1][1:] + parts[0][1][-1]])
-            beliefs.append(ObjectBelief.from_flat(indices, offsets, np.full(2 * samples, 0.5 / samples),
-                                                  name=f"object{len(beliefs)}", types=np.concatenate(types)))
+            beliefs.append(
+                ObjectBelief.from_flat(
+                    indices,
+                    offsets,
+                    np.full(2 * samples, 0.5 / samples),
+                    name=f"object{len(beliefs)}",
+                    types=np.concatenate(types),
+                )
+            )
     return occupancy, beliefs
 
 
@@ -426,23 +460,35 @@ def twenty_objects(args, _rng) -> None:
     fuse_times, _ = timed(lambda: fuse(beliefs, occupancy, rng=0), max(args.repetitions, 5))
     sizes = sorted((len(g) for g in posterior.groups), reverse=True)
     pairs = [(g[a], g[b]) for g in posterior.groups for a in range(len(g)) for b in range(a + 1, len(g))]
-    blas_times, _ = timed(lambda: [incidence_product(beliefs[a], beliefs[b]) for a, b in pairs],
-                          max(args.repetitions, 5))
-    same = all(np.array_equal(incidence_product(beliefs[a], beliefs[b]),
-                              footprint_overlaps_sparse(beliefs[a], beliefs[b])) for a, b in pairs)
-    print(f"Twenty objects, {occupancy.grid.num_cells:,}-cell table grid, 2 types x 500 samples each "
-          f"({entries:,} footprint entries); groups by size {sizes}, sampled {posterior.sampled_groups}, "
-          f"ESS {({k: round(v) for k, v in posterior.effective_sample_size().items()})}:")
+    blas_times, _ = timed(
+        lambda: [incidence_product(beliefs[a], beliefs[b]) for a, b in pairs], max(args.repetitions, 5)
+    )
+    same = all(
+        np.array_equal(incidence_product(beliefs[a], beliefs[b]), footprint_overlaps_sparse(beliefs[a], beliefs[b]))
+        for a, b in pairs
+    )
+    print(
+        f"Twenty objects, {occupancy.grid.num_cells:,}-cell table grid, 2 types x 500 samples each "
+        f"({entries:,} footprint entries); groups by size {sizes}, sampled {posterior.sampled_groups}, "
+        f"ESS { ({k: round(v) for k, v in posterior.effective_sample_size().items()}) }:"
+    )
     print(f"  fuse                       {describe(fuse_times)}")
     print(f"  fuse + Posterior.occupancy {describe(times)}")
-    print(f"  fuse + Posterior.occupancy, CPU time of this process {describe(np.array(cpu))} "
-          "(what the query costs without the other processes' share of the cores)")
-    print(f"  before: the incidence-matrix product alone for the same {len(pairs)} pairs (BLAS threads: "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}) {describe(blas_times)}; "
-          f"same overlaps as the bitsets: {same}")
+    print(
+        f"  fuse + Posterior.occupancy, CPU time of this process {describe(np.array(cpu))} "
+        "(what the query costs without the other processes' share of the cores)"
+    )
+    print(
+        f"  before: the incidence-matrix product alone for the same {len(pairs)} pairs (BLAS threads: "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}) {describe(blas_times)}; "
+        f"same overlaps as the bitsets: {same}"
+    )
     median = float(np.median(times))
-    goal("twenty objects under 50 ms", median < 0.050,
-         f"median {1e3 * median:.1f} ms; was 125 ms (BLAS, 1 thread) / 340 ms (2 threads) on this machine")
+    goal(
+        "twenty objects under 50 ms",
+        median < 0.050,
+        f"median {1e3 * median:.1f} ms; was 125 ms (BLAS, 1 thread) / 340 ms (2 threads) on this machine",
+    )
 
 
 def main() -> None:
@@ -454,9 +500,11 @@ def main() -> None:
     parser.add_argument("--only", choices=["dense", "large", "cells", "touching", "twenty"], default=None)
     args = parser.parse_args()
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    print(f"cores: {os.cpu_count()} ({affinity} usable), load average {os.getloadavg()[0]:.1f}; "
-          f"numpy {np.__version__}, scipy {scipy.__version__}; scipy.fft workers={args.workers}; "
-          f"repetitions {args.repetitions}; cells at p_j = 0: {args.zero_fraction}")
+    print(
+        f"cores: {os.cpu_count()} ({affinity} usable), load average {os.getloadavg()[0]:.1f}; "
+        f"numpy {np.__version__}, scipy {scipy.__version__}; scipy.fft workers={args.workers}; "
+        f"repetitions {args.repetitions}; cells at p_j = 0: {args.zero_fraction}"
+    )
     rng = np.random.default_rng(0)
     if args.only in (None, "dense"):
         dense_vs_direct(args, rng)

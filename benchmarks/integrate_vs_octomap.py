@@ -86,8 +86,10 @@ def table_top_scene(width: int = 640, height: int = 480, X_WC: np.ndarray | None
         ((-3.0, 1.005, 0.0), (3.0, 1.055, 1.103)),  # low partition behind the table
     ]
     columns, rows = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    directions_C = np.stack(((columns - intrinsics.cx) / intrinsics.fx, (rows - intrinsics.cy) / intrinsics.fy,
-                             np.ones_like(columns)), axis=-1)
+    directions_C = np.stack(
+        ((columns - intrinsics.cx) / intrinsics.fx, (rows - intrinsics.cy) / intrinsics.fy, np.ones_like(columns)),
+        axis=-1,
+    )
     directions_W = directions_C @ X_WC[:3, :3].T  # per unit depth
     eye = X_WC[:3, 3]
     depth = np.full((height, width), np.inf)
@@ -108,8 +110,9 @@ def cloud_of(depth: np.ndarray, intrinsics: PinholeIntrinsics, X_WC: np.ndarray)
     """World points of the finite pixels and the camera position, both rounded to float32."""
     rows, columns = np.nonzero(np.isfinite(depth) & (depth > 0))
     d = depth[rows, columns].astype(np.float64)
-    points_C = np.stack(((columns - intrinsics.cx) / intrinsics.fx * d, (rows - intrinsics.cy) / intrinsics.fy * d, d),
-                        axis=1)
+    points_C = np.stack(
+        ((columns - intrinsics.cx) / intrinsics.fx * d, (rows - intrinsics.cy) / intrinsics.fy * d, d), axis=1
+    )
     points_W = points_C @ X_WC[:3, :3].T + X_WC[:3, 3]
     return points_W.astype(np.float32).astype(np.float64), X_WC[:3, 3].astype(np.float32).astype(np.float64)
 
@@ -140,8 +143,9 @@ def outdoor_scene(rings: int = 64, azimuths: int = 1600, seed: int = 3):
     elevation = np.deg2rad(np.linspace(-24.8, 2.0, rings))
     azimuth = np.linspace(0.0, 2.0 * np.pi, azimuths, endpoint=False) + 0.000713
     elevation, azimuth = np.meshgrid(elevation, azimuth, indexing="ij")
-    directions = np.stack((np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                           np.sin(elevation)), axis=-1).reshape(-1, 3)
+    directions = np.stack(
+        (np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)), axis=-1
+    ).reshape(-1, 3)
     ground = -LIDAR_HEIGHT
     boxes = [((-30.0, -30.0, ground - 0.5), (30.0, 30.0, ground))]  # the ground
     for side in range(4):  # a street: a row of buildings on each side, the street's ends closed by walls
@@ -222,7 +226,7 @@ def _parse_octree(data):
         x = stack_low[depth, 0] + (child & 1) * half
         y = stack_low[depth, 1] + ((child >> 1) & 1) * half
         z = stack_low[depth, 2] + ((child >> 2) & 1) * half
-        value = data[position:position + 4].view(np.float32)[0]
+        value = data[position : position + 4].view(np.float32)[0]
         children = data[position + 4]
         position += 5
         if children == 0:
@@ -256,7 +260,7 @@ def octree_to_dense(tree, grid: VoxelGrid) -> tuple[np.ndarray, np.ndarray]:
     The grid origin must be a multiple of the tree's resolution.
     """
     stream = tree.write()
-    data = np.frombuffer(stream[stream.index(b"data\n") + 5:], dtype=np.uint8)
+    data = np.frombuffer(stream[stream.index(b"data\n") + 5 :], dtype=np.uint8)
     lows, sizes, values = _parse_octree(data)
     offset = np.round(grid.origin / grid.resolution).astype(np.int64) + (1 << 15)  # OctoMap's tree_max_val
     log_odds = np.zeros(grid.shape, dtype=np.float32)
@@ -290,12 +294,28 @@ def scans(width: int = 640, height: int = 480, rings: int = 64, azimuths: int = 
     small_points_W, _ = cloud_of(small_depth, small_intrinsics, X_WC)
     outdoor_points, outdoor_origin = outdoor_scene(rings, azimuths)
     return [
-        {"name": f"table top {width}x{height}", "points": points_W, "origin": origin_W, "grid": grid_for,
-         "resolutions": (0.02, 0.01), "image": (depth, intrinsics, X_WC)},
-        {"name": "table top 320x240", "points": small_points_W, "origin": origin_W, "grid": grid_for,
-         "resolutions": (0.02, 0.01)},
-        {"name": f"outdoor lidar {rings}x{azimuths}", "points": outdoor_points, "origin": outdoor_origin,
-         "grid": outdoor_grid_for, "resolutions": (0.2, 0.1, 0.05)},
+        {
+            "name": f"table top {width}x{height}",
+            "points": points_W,
+            "origin": origin_W,
+            "grid": grid_for,
+            "resolutions": (0.02, 0.01),
+            "image": (depth, intrinsics, X_WC),
+        },
+        {
+            "name": "table top 320x240",
+            "points": small_points_W,
+            "origin": origin_W,
+            "grid": grid_for,
+            "resolutions": (0.02, 0.01),
+        },
+        {
+            "name": f"outdoor lidar {rings}x{azimuths}",
+            "points": outdoor_points,
+            "origin": outdoor_origin,
+            "grid": outdoor_grid_for,
+            "resolutions": (0.2, 0.1, 0.05),
+        },
     ]
 
 
@@ -305,8 +325,15 @@ def _time(call, *args, **kwargs) -> float:
     return time.perf_counter() - start
 
 
-def run(*, repetitions: int = 5, kinds=None, resolutions=None, width: int = 640, height: int = 480,
-        threads: int | None = None) -> list[dict]:
+def run(
+    *,
+    repetitions: int = 5,
+    kinds=None,
+    resolutions=None,
+    width: int = 640,
+    height: int = 480,
+    threads: int | None = None,
+) -> list[dict]:
     """Time OctoMap and both grid paths on the same clouds, interleaved; print and return one row per scan.
 
     Each repetition inserts the cloud into a fresh OctoMap tree and into a fresh
@@ -316,15 +343,18 @@ def run(*, repetitions: int = 5, kinds=None, resolutions=None, width: int = 640,
     import pyoctomap
 
     rows = []
-    print(f"{repetitions} repetitions, medians; grid threads "
-          f"{threads if threads is not None else 'default'}; numba threads {numba.get_num_threads()}")
+    print(
+        f"{repetitions} repetitions, medians; grid threads "
+        f"{threads if threads is not None else 'default'}; numba threads {numba.get_num_threads()}"
+    )
     for scan in scans(width, height):
         if kinds is not None and not any(kind in scan["name"] for kind in kinds):
             continue
         points_W, origin_W = scan["points"], scan["origin"]
         num_points = points_W.shape[0]
-        print(f"{scan['name']}: {num_points} points, farthest "
-              f"{np.max(np.linalg.norm(points_W - origin_W, axis=1)):.1f} m")
+        print(
+            f"{scan['name']}: {num_points} points, farthest {np.max(np.linalg.norm(points_W - origin_W, axis=1)):.1f} m"
+        )
         for resolution in scan["resolutions"]:
             if resolutions is not None and not any(abs(resolution - r) < 1e-9 for r in resolutions):
                 continue
@@ -338,18 +368,32 @@ def run(*, repetitions: int = 5, kinds=None, resolutions=None, width: int = 640,
                 occupancy = OccupancyGrid(grid, prior=0.5)
                 times["ours"].append(_time(occupancy.integrate_points, points_W, origin_W, threads=threads))
                 exact = OccupancyGrid(grid, prior=0.5)
-                times["every ray"].append(_time(exact.integrate_points, points_W, origin_W, every_ray=True,
-                                                       threads=threads))
+                times["every ray"].append(
+                    _time(exact.integrate_points, points_W, origin_W, every_ray=True, threads=threads)
+                )
                 if "image" in scan:
                     depth, intrinsics, X_WC = scan["image"]
                     carved = OccupancyGrid(grid, prior=0.5)
-                    times["depth image"].append(_time(carved.integrate_depth_image, depth, intrinsics, X_WC,
-                                                         max_range=CAMERA_RANGE, no_return_is_free=True,
-                                                         threads=threads))
+                    times["depth image"].append(
+                        _time(
+                            carved.integrate_depth_image,
+                            depth,
+                            intrinsics,
+                            X_WC,
+                            max_range=CAMERA_RANGE,
+                            no_return_is_free=True,
+                            threads=threads,
+                        )
+                    )
             octomap = float(np.median(times["octomap"]))
-            row = {"scan": scan["name"], "resolution": resolution, "points": num_points, "cells": grid.num_cells,
-                   "octomap_ms": 1e3 * octomap, "octomap_range_ms": (1e3 * min(times["octomap"]),
-                                                                     1e3 * max(times["octomap"]))}
+            row = {
+                "scan": scan["name"],
+                "resolution": resolution,
+                "points": num_points,
+                "cells": grid.num_cells,
+                "octomap_ms": 1e3 * octomap,
+                "octomap_range_ms": (1e3 * min(times["octomap"]), 1e3 * max(times["octomap"])),
+            }
             for method, occupancy_used in (("ours", occupancy), ("every ray", exact)):
                 median = float(np.median(times[method]))
                 row[f"{method}_ms"] = 1e3 * median
@@ -376,36 +420,58 @@ def verdict(row: dict) -> str:
 
 
 def _print_table(rows: list[dict]) -> None:
-    print(f"\ngoal: default path >= {GOAL_RATIO:.0f}x OctoMap insertPointCloud, >= {GOAL_AGREEMENT:.1%} of touched "
-          "cells agreeing")
-    print(f"{'scan':<26} {'res':>6} {'points':>7} {'OctoMap ms':>11} {'default ms':>10} {'ratio':>6} {'agree':>9} "
-          f"{'every ray ms':>12} {'ratio':>6} {'agree':>9}  goal")
+    print(
+        f"\ngoal: default path >= {GOAL_RATIO:.0f}x OctoMap insertPointCloud, >= {GOAL_AGREEMENT:.1%} of touched "
+        "cells agreeing"
+    )
+    print(
+        f"{'scan':<26} {'res':>6} {'points':>7} {'OctoMap ms':>11} {'default ms':>10} {'ratio':>6} {'agree':>9} "
+        f"{'every ray ms':>12} {'ratio':>6} {'agree':>9}  goal"
+    )
     for row in rows:
-        line = (f"{row['scan']:<26} {row['resolution'] * 100:>4.0f}cm {row['points']:>7} {row['octomap_ms']:>11.1f} "
-                f"{row['ours_ms']:>10.2f} {row['ours_ratio']:>5.1f}x {row['ours_agreement']:>9.4%} "
-                f"{row['every ray_ms']:>12.2f} {row['every ray_ratio']:>5.1f}x {row['every ray_agreement']:>9.4%}  "
-                f"{verdict(row)}")
+        line = (
+            f"{row['scan']:<26} {row['resolution'] * 100:>4.0f}cm {row['points']:>7} {row['octomap_ms']:>11.1f} "
+            f"{row['ours_ms']:>10.2f} {row['ours_ratio']:>5.1f}x {row['ours_agreement']:>9.4%} "
+            f"{row['every ray_ms']:>12.2f} {row['every ray_ratio']:>5.1f}x {row['every ray_agreement']:>9.4%}  "
+            f"{verdict(row)}"
+        )
         print(line)
     for row in rows:
         if "depth_image_ms" in row:
-            print(f"{row['scan']} at {row['resolution'] * 100:.0f} cm as a depth image (integrate_depth_image, "
-                  f"no-return pixels carved to {CAMERA_RANGE} m): {row['depth_image_ms']:.2f} ms")
+            print(
+                f"{row['scan']} at {row['resolution'] * 100:.0f} cm as a depth image (integrate_depth_image, "
+                f"no-return pixels carved to {CAMERA_RANGE} m): {row['depth_image_ms']:.2f} ms"
+            )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repetitions", type=int, default=5, help="timed runs of each method (default 5)")
-    parser.add_argument("--kinds", nargs="+", default=None,
-                        help="scan kinds to run, by part of their name (table, 320x240, outdoor); default all")
-    parser.add_argument("--resolutions", type=float, nargs="+", default=None,
-                        help="only the rows at these voxel sizes (metres; default all of each kind's own)")
+    parser.add_argument(
+        "--kinds",
+        nargs="+",
+        default=None,
+        help="scan kinds to run, by part of their name (table, 320x240, outdoor); default all",
+    )
+    parser.add_argument(
+        "--resolutions",
+        type=float,
+        nargs="+",
+        default=None,
+        help="only the rows at these voxel sizes (metres; default all of each kind's own)",
+    )
     parser.add_argument("--threads", type=int, default=None, help="grid threads per scan (default: the grid's)")
     parser.add_argument("--width", type=int, default=640, help="image width (default 640)")
     parser.add_argument("--height", type=int, default=480, help="image height (default 480)")
     args = parser.parse_args()
-    run(repetitions=args.repetitions, kinds=args.kinds,
-        resolutions=None if args.resolutions is None else tuple(args.resolutions), width=args.width,
-        height=args.height, threads=args.threads)
+    run(
+        repetitions=args.repetitions,
+        kinds=args.kinds,
+        resolutions=None if args.resolutions is None else tuple(args.resolutions),
+        width=args.width,
+        height=args.height,
+        threads=args.threads,
+    )
 
 
 if __name__ == "__main__":

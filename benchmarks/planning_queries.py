@@ -80,17 +80,23 @@ def paper_scale_posterior(seed: int = 0):
     car = (0.086, 0.106, 0.085)
     X_OSecond = pose_from_xyz_yaw(0.0, 0.126, 0.0, 0.0)
     samples = 2000
-    poses = np.array([pose_from_xyz_yaw(x, y, 0.0425, yaw) for x, y, yaw in
-                      zip(rng.normal(0.5, 0.02, samples), rng.normal(0.12, 0.02, samples),
-                          rng.normal(0.0, 0.1, samples))])
+    poses = np.array(
+        [
+            pose_from_xyz_yaw(x, y, 0.0425, yaw)
+            for x, y, yaw in zip(
+                rng.normal(0.5, 0.02, samples), rng.normal(0.12, 0.02, samples), rng.normal(0.0, 0.1, samples)
+            )
+        ]
+    )
     indices, offsets, labels = [], [0], []
     for t, parts in enumerate([[(car, np.eye(4))], [(car, np.eye(4)), (car, X_OSecond)]]):
         type_indices, type_offsets = boxes_footprints(grid, [s for s, _ in parts], [X for _, X in parts], poses)
         indices.append(type_indices)
         offsets.extend((offsets[-1] + type_offsets[1:]).tolist())
         labels.extend((t, k) for k in range(samples))
-    belief = ObjectBelief.from_flat(np.concatenate(indices), np.array(offsets), np.ones(2 * samples),
-                                    labels=labels, name="train")
+    belief = ObjectBelief.from_flat(
+        np.concatenate(indices), np.array(offsets), np.ones(2 * samples), labels=labels, name="train"
+    )
     return grid, fuse([belief], occupancy), belief
 
 
@@ -104,14 +110,18 @@ def bench_queries(repetitions: int) -> None:
     def key(label):
         return label[0]
 
-    print(f"paper scale: {grid.num_cells} cells, {belief.num_hypotheses} hypotheses, "
-          f"{belief.footprint_indices.shape[0]} footprint entries, swept set of {cells.shape[0]} cells")
+    print(
+        f"paper scale: {grid.num_cells} cells, {belief.num_hypotheses} hypotheses, "
+        f"{belief.footprint_indices.shape[0]} footprint entries, swept set of {cells.shape[0]} cells"
+    )
     none = np.zeros(0, dtype=np.int64)
     p = collision_probability(posterior, cells)
     p_object = collision_probability(posterior, cells, stuff_cells=none)
     gain = expected_information_gain(posterior, cells, key=key, stuff_cells=none)
-    print(f"  collision probability {p:.4f} (with the train alone: {p_object:.4f}); expected information gain "
-          f"about the type, contact with the train alone: {gain:.4f} bits")
+    print(
+        f"  collision probability {p:.4f} (with the train alone: {p_object:.4f}); expected information gain "
+        f"about the type, contact with the train alone: {gain:.4f} bits"
+    )
     t = _median_ms(lambda: collision_probability(posterior, cells), repetitions)
     print(f"  collision_probability:     {t:8.3f} ms   {_goal(t, 1.0)}")
     t = _median_ms(lambda: expected_information_gain(posterior, cells, key=key), repetitions)
@@ -139,13 +149,17 @@ def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> No
         knots.append(q)
     times = np.r_[0.0, np.linspace(0.3, 1.7, len(knots) - 2), 2.0]
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
-    for name, grid in [("example grid 40x60x28 cm", arm_sweep.train_grid(0.02)),
-                       ("Panda's reach 1.8x1.8x1.35 m", VoxelGrid((90, 90, 68), 0.02, (-0.9, -0.9, -0.15)))]:
+    for name, grid in [
+        ("example grid 40x60x28 cm", arm_sweep.train_grid(0.02)),
+        ("Panda's reach 1.8x1.8x1.35 m", VoxelGrid((90, 90, 68), 0.02, (-0.9, -0.9, -0.15))),
+    ]:
         query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
         cells = query.motion_cells(trajectory)
         t = _median_ms(lambda query=query: query.motion_cells(trajectory), max(5, repetitions // 3))
-        print(f"swept cells of a 2 s Panda trajectory at 2 cm, {name}: {len(cells.times)} samples, "
-              f"{int(cells.touched.sum())} touched, {int(cells.inside.sum())} inside")
+        print(
+            f"swept cells of a 2 s Panda trajectory at 2 cm, {name}: {len(cells.times)} samples, "
+            f"{int(cells.touched.sum())} touched, {int(cells.inside.sum())} inside"
+        )
         print(f"  motion_cells (shape kernel): {t:8.1f} ms   {_goal(t, 50.0)}")
         if reference:
             # The Drake point-query path (method="drake"), once: seconds per call.
@@ -154,8 +168,10 @@ def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> No
             expected = slow.motion_cells(trajectory)
             t_slow = 1e3 * (time.perf_counter() - start)
             same = np.array_equal(expected.touched, cells.touched) and np.array_equal(expected.inside, cells.inside)
-            print(f"  motion_cells (Drake point queries, one run): {t_slow:8.1f} ms   "
-                  f"{t_slow / t:.0f}x the kernel's time; same cells: {same}")
+            print(
+                f"  motion_cells (Drake point queries, one run): {t_slow:8.1f} ms   "
+                f"{t_slow / t:.0f}x the kernel's time; same cells: {same}"
+            )
 
 
 def bench_boxes(repetitions: int, arm_sweep) -> None:
@@ -164,31 +180,37 @@ def bench_boxes(repetitions: int, arm_sweep) -> None:
     from drake_belief.systems.planning import BuildBeliefPlanningModel, belief_obstacle_mask
     from drake_belief.systems.robots import AddPanda
 
-    diagram, stack, _, grid = arm_sweep._build(None, resolution=0.02, camera_size=(160, 120), period=0.1,
-                                               num_samples=64, seed=0)
+    diagram, stack, _, grid = arm_sweep._build(
+        None, resolution=0.02, camera_size=(160, 120), period=0.1, num_samples=64, seed=0
+    )
     simulator = Simulator(diagram)
     simulator.AdvanceTo(arm_sweep.LOOK_UNTIL)
     posterior = arm_sweep.fused_posterior(stack, simulator.get_context())
-    for label, threshold, unobserved in (("fused occupancy >= 0.9", 0.9, False),
-                                         ("fused occupancy >= 0.6", 0.6, False),
-                                         ("fused occupancy >= 0.5 (unseen cells are at the prior 0.5)", 0.5, False),
-                                         ("fused occupancy >= 0.6 or unobserved", 0.6, True)):
+    for label, threshold, unobserved in (
+        ("fused occupancy >= 0.9", 0.9, False),
+        ("fused occupancy >= 0.6", 0.6, False),
+        ("fused occupancy >= 0.5 (unseen cells are at the prior 0.5)", 0.5, False),
+        ("fused occupancy >= 0.6 or unobserved", 0.6, True),
+    ):
         mask = belief_obstacle_mask(posterior, threshold, unobserved_occupied=unobserved)
         boxes = cells_to_boxes(grid, mask)
         t = _median_ms(lambda mask=mask: cells_to_boxes(grid, mask), repetitions)
         start = time.perf_counter()
         BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask)
         build = time.perf_counter() - start
-        print(f"table-top posterior ({grid.num_cells} cells), {label}: {int(mask.sum())} cells -> "
-              f"{boxes.shape[0]} boxes ({mask.sum() / max(1, boxes.shape[0]):.1f} cells per box); "
-              f"cells_to_boxes {t:.3f} ms; planning plant + checker {build:.2f} s")
+        print(
+            f"table-top posterior ({grid.num_cells} cells), {label}: {int(mask.sum())} cells -> "
+            f"{boxes.shape[0]} boxes ({mask.sum() / max(1, boxes.shape[0]):.1f} cells per box); "
+            f"cells_to_boxes {t:.3f} ms; planning plant + checker {build:.2f} s"
+        )
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repetitions", type=int, default=30)
-    parser.add_argument("--no-reference", action="store_true",
-                        help="skip timing motion cells by Drake's point queries (about a minute)")
+    parser.add_argument(
+        "--no-reference", action="store_true", help="skip timing motion cells by Drake's point queries (about a minute)"
+    )
     args = parser.parse_args(argv)
     bench_queries(args.repetitions)
     arm_sweep = _load_example("arm_sweep")

@@ -52,8 +52,10 @@ def main() -> None:
     for side in args.sizes:
         plain = scan_times(side, runs, keep_snapshot=False) * 1e3
         shared = scan_times(side, runs, keep_snapshot=True) * 1e3
-        print(f"{side ** 3:>12,} {np.median(plain):>9.3f} [{plain.min():.3f}, {plain.max():.3f}]"
-              f" {np.median(shared):>11.3f} [{shared.min():.3f}, {shared.max():.3f}]")
+        print(
+            f"{side**3:>12,} {np.median(plain):>9.3f} [{plain.min():.3f}, {plain.max():.3f}]"
+            f" {np.median(shared):>11.3f} [{shared.min():.3f}, {shared.max():.3f}]"
+        )
         if side == 200:
             verdict = "met" if np.median(plain) <= 1.0 else f"missed by {np.median(plain) - 1.0:.3f} ms"
             print(f"{'':>12} goal: 8M cells at most 1 ms: {verdict}")

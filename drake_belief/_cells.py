@@ -95,8 +95,13 @@ def sparse_object_cells(posteriors: Sequence) -> tuple[np.ndarray, np.ndarray]:
         # O(entries + span), no per-entry temporaries.
         dense = np.zeros(span)
         for p in posteriors:
-            _add_footprint_sums(p.belief.footprint_indices, p.belief.footprint_offsets,
-                                np.asarray(p.probabilities, dtype=np.float64), dense, low)
+            _add_footprint_sums(
+                p.belief.footprint_indices,
+                p.belief.footprint_offsets,
+                np.asarray(p.probabilities, dtype=np.float64),
+                dense,
+                low,
+            )
         sums = dense[cells - low]
     else:
         indices = np.concatenate([p.belief.footprint_indices for p in posteriors])
@@ -123,8 +128,7 @@ def sparse_occupancy(occupancy: OccupancyGrid, cells: np.ndarray, object_cells: 
     return values
 
 
-def occupancy_near_objects(occupancy: OccupancyGrid, cells: np.ndarray,
-                           object_cells: np.ndarray) -> np.ndarray:
+def occupancy_near_objects(occupancy: OccupancyGrid, cells: np.ndarray, object_cells: np.ndarray) -> np.ndarray:
     """s_j + p_j (1 - s_j) at the given cells only (elsewhere the posterior is the grid's p_j)."""
     log_odds = occupancy.log_odds.reshape(-1)[cells].astype(np.float64)
     with np.errstate(over="ignore"):

@@ -31,6 +31,7 @@ def _perpendicular_basis(wx, wy, wz):  # pragma: no cover (compiled)
     ax, ay, az = ax / norm, ay / norm, az / norm
     return ax, ay, az, wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
 
+
 _KEY_BITS = 20  # per axis: endpoint cells within +-2**19 cells of the grid origin are grouped
 # Lateral directions (cos, sin) in which a crowded endpoint cell keeps its angularly extreme rays: 3 -> 6 rays.
 EXTREME_DIRECTIONS = np.array([[math.cos(a), math.sin(a)] for a in np.arange(3) * math.pi / 3])
@@ -123,8 +124,16 @@ def boundary_rays(origin, ends, bin_factor):
         if edge[r]:
             continue
         b = bin_of[r]
-        if (count[b - nv - 1] == 0 or count[b - nv] == 0 or count[b - nv + 1] == 0 or count[b - 1] == 0
-                or count[b + 1] == 0 or count[b + nv - 1] == 0 or count[b + nv] == 0 or count[b + nv + 1] == 0):
+        if (
+            count[b - nv - 1] == 0
+            or count[b - nv] == 0
+            or count[b - nv + 1] == 0
+            or count[b - 1] == 0
+            or count[b + 1] == 0
+            or count[b + nv - 1] == 0
+            or count[b + nv] == 0
+            or count[b + nv + 1] == 0
+        ):
             edge[r] = True
     return edge
 
@@ -136,7 +145,6 @@ def pseudo_azimuth(x, y):
     if y >= 0.0:
         return y / (x + y) if x >= 0.0 else 1.0 - x / (y - x)
     return 2.0 - y / (-x - y) if x < 0.0 else 3.0 + x / (x - y)
-
 
 
 _AZIMUTH_COVERAGE_BINS = 360
@@ -203,9 +211,16 @@ def _spherical_edges(origin, ends, bin_factor):
         before = ((i + nu - 1) % nu) * nv
         here = i * nv
         after = ((i + 1) % nu) * nv
-        if (count[before + j - 1] == 0 or count[before + j] == 0 or count[before + j + 1] == 0
-                or count[here + j - 1] == 0 or count[here + j + 1] == 0
-                or count[after + j - 1] == 0 or count[after + j] == 0 or count[after + j + 1] == 0):
+        if (
+            count[before + j - 1] == 0
+            or count[before + j] == 0
+            or count[before + j + 1] == 0
+            or count[here + j - 1] == 0
+            or count[here + j + 1] == 0
+            or count[after + j - 1] == 0
+            or count[after + j] == 0
+            or count[after + j + 1] == 0
+        ):
             edge[r] = True
     return edge
 
@@ -333,4 +348,3 @@ def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
             selected[num_selected] = r
             num_selected += 1
     return selected[:num_selected]
-

@@ -103,8 +103,7 @@ def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin
 
 
 @njit
-def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_range, scale, shift, aligned,
-                   grid_origin):
+def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_range, scale, shift, aligned, grid_origin):
     """A depth image's pixels as ray ends in grid units (:func:`drake_belief.camera.pixel_point`, then as points).
 
     A no-return pixel carved to ``no_return_range`` is a ray cut where it ends.
@@ -121,8 +120,9 @@ def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_ran
     count = 0
     for row in range(height):
         for column in range(width):
-            kind, x, y, z = pixel_point(np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy,
-                                        oz, no_return_range)
+            kind, x, y, z = pixel_point(
+                np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy, oz, no_return_range
+            )
             if kind != RETURN and kind != NO_RETURN_CARVED:
                 counts[kind] += 1
                 continue
@@ -383,8 +383,9 @@ def finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks):
             if dirty[c] == 0:
                 continue
             dirty[c] = 0
-            num_hits, num_frees = _collect_into(marks, c << CHUNK_BITS, min((c + 1) << CHUNK_BITS, num_cells), hits,
-                                                num_hits, frees, num_frees)
+            num_hits, num_frees = _collect_into(
+                marks, c << CHUNK_BITS, min((c + 1) << CHUNK_BITS, num_cells), hits, num_hits, frees, num_frees
+            )
     return hits[:num_hits], frees[:num_frees]
 
 
@@ -449,9 +450,11 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads):
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0])
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
     futures = [
-        _pool(threads - 1).submit(cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p],
-                                  bounds[p + 1])
-        for p in range(1, threads) if bounds[p + 1] > bounds[p]
+        _pool(threads - 1).submit(
+            cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1]
+        )
+        for p in range(1, threads)
+        if bounds[p + 1] > bounds[p]
     ]
     try:
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1])

@@ -130,8 +130,7 @@ def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> 
 
 
 @njit
-def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float
-                  ) -> tuple:
+def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float) -> tuple:
     """World z interval (lo, hi; empty when lo > hi) of the line w + z e_z within ``radius`` of the segment [-s u, s u].
 
     The points within a distance of a segment (a capsule) form a convex set, so
@@ -235,8 +234,9 @@ def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, 
                         if mask[cell]:
                             continue
                         pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                        phi = _signed_distance_local(kind, a, b, c, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz,
-                                                     z0 + X[2, 2] * pz)
+                        phi = _signed_distance_local(
+                            kind, a, b, c, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
+                        )
                         if phi <= inner:
                             mask[cell] = True
                         elif phi <= outer:
@@ -292,14 +292,42 @@ def sweep_cells(
     count = 0
     for s in range(X_WG.shape[0]):
         for g in range(touch_kinds.shape[0]):
-            count = _mark(X_WG[s, touch_shapes[g]], touch_kinds[g], touch_params[g, 0], touch_params[g, 1],
-                          touch_params[g, 2], touch_threshold + AMBIGUITY, touch_threshold, origin, resolution,
-                          shape, touched, ambiguous, count, s, 0)
+            count = _mark(
+                X_WG[s, touch_shapes[g]],
+                touch_kinds[g],
+                touch_params[g, 0],
+                touch_params[g, 1],
+                touch_params[g, 2],
+                touch_threshold + AMBIGUITY,
+                touch_threshold,
+                origin,
+                resolution,
+                shape,
+                touched,
+                ambiguous,
+                count,
+                s,
+                0,
+            )
         if take_inside[s]:
             for g in range(inside_kinds.shape[0]):
-                count = _mark(X_WG[s, inside_shapes[g]], inside_kinds[g], inside_params[g, 0], inside_params[g, 1],
-                              inside_params[g, 2], inside_threshold + AMBIGUITY, inside_threshold, origin,
-                              resolution, shape, inside, ambiguous, count, s, 1)
+                count = _mark(
+                    X_WG[s, inside_shapes[g]],
+                    inside_kinds[g],
+                    inside_params[g, 0],
+                    inside_params[g, 1],
+                    inside_params[g, 2],
+                    inside_threshold + AMBIGUITY,
+                    inside_threshold,
+                    origin,
+                    resolution,
+                    shape,
+                    inside,
+                    ambiguous,
+                    count,
+                    s,
+                    1,
+                )
     return count
 
 
@@ -364,8 +392,13 @@ def lever_arms(
                     continue
                 Y = X_WB[s, sphere_pose[g]]
                 for a in range(3):
-                    centre[a] = Y[a, 3] + Y[a, 0] * centres_B[g, 0] + Y[a, 1] * centres_B[g, 1] \
-                        + Y[a, 2] * centres_B[g, 2] - origin[a]
+                    centre[a] = (
+                        Y[a, 3]
+                        + Y[a, 0] * centres_B[g, 0]
+                        + Y[a, 1] * centres_B[g, 1]
+                        + Y[a, 2] * centres_B[g, 2]
+                        - origin[a]
+                    )
                 cx = centre[1] * axis[2] - centre[2] * axis[1]
                 cy = centre[2] * axis[0] - centre[0] * axis[2]
                 cz = centre[0] * axis[1] - centre[1] * axis[0]

@@ -89,7 +89,10 @@ def footprint_overlaps_sparse(belief_a: ObjectBelief, belief_b: ObjectBelief) ->
     if shared.size == 0:
         return np.zeros((belief_a.num_hypotheses, belief_b.num_hypotheses), dtype=bool)
     return _overlap_bitsets(
-        belief_a.footprint_offsets, _shared_positions(belief_a, shared),
-        belief_b.footprint_offsets, _shared_positions(belief_b, shared),
-        shared.shape[0], belief_b.num_hypotheses,
+        belief_a.footprint_offsets,
+        _shared_positions(belief_a, shared),
+        belief_b.footprint_offsets,
+        _shared_positions(belief_b, shared),
+        shared.shape[0],
+        belief_b.num_hypotheses,
     )

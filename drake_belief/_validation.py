@@ -47,8 +47,11 @@ def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = I
     if not np.all(np.isfinite(pose)):
         raise error(f"{name} must be finite, got {pose.tolist()!r}")
     rotation = pose[:3, :3]
-    if (not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0.0
-            or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])):
+    if (
+        not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
+        or np.linalg.det(rotation) < 0.0
+        or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])
+    ):
         raise error(f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {pose.tolist()!r}")
     return pose
 

@@ -79,8 +79,9 @@ def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
         rx0 = abs(X_WBs[0, 0, 0]) * hx + abs(X_WBs[0, 0, 1]) * hy + abs(X_WBs[0, 0, 2]) * hz
         ry0 = abs(X_WBs[0, 1, 0]) * hx + abs(X_WBs[0, 1, 1]) * hy + abs(X_WBs[0, 1, 2]) * hz
         rz0 = abs(X_WBs[0, 2, 0]) * hx + abs(X_WBs[0, 2, 1]) * hy + abs(X_WBs[0, 2, 2]) * hz
-        first = (int(2.0 * rx0 / resolution) + 2) * (int(2.0 * ry0 / resolution) + 2) \
-            * (int(2.0 * rz0 / resolution) + 2)
+        first = (
+            (int(2.0 * rx0 / resolution) + 2) * (int(2.0 * ry0 / resolution) + 2) * (int(2.0 * rz0 / resolution) + 2)
+        )
     indices = np.empty(max(1024, min(count * first, 1 << 24)), dtype=np.int64)
     size = 0
     for n in range(count):

@@ -88,8 +88,17 @@ class ObjectBelief:
         FootprintOutOfGridError: with ``grid``: a footprint index outside the grid.
     """
 
-    __slots__ = ("_indices", "_offsets", "_probabilities", "_labels", "_name", "_poses", "_types", "_cells",
-                 "_checked_grid")
+    __slots__ = (
+        "_indices",
+        "_offsets",
+        "_probabilities",
+        "_labels",
+        "_name",
+        "_poses",
+        "_types",
+        "_cells",
+        "_checked_grid",
+    )
 
     def __init__(
         self,
@@ -162,9 +171,17 @@ class ObjectBelief:
         return self
 
     @classmethod
-    def _from_trusted_flat(cls, footprint_indices: np.ndarray, footprint_offsets: np.ndarray,
-                           probabilities: np.ndarray, labels, name: str | None, poses: np.ndarray,
-                           types: np.ndarray, grid: VoxelGrid) -> ObjectBelief:
+    def _from_trusted_flat(
+        cls,
+        footprint_indices: np.ndarray,
+        footprint_offsets: np.ndarray,
+        probabilities: np.ndarray,
+        labels,
+        name: str | None,
+        poses: np.ndarray,
+        types: np.ndarray,
+        grid: VoxelGrid,
+    ) -> ObjectBelief:
         """:meth:`from_flat` for fresh arrays that a producer inside the package made valid by construction.
 
         For the pose-sample hypotheses (:mod:`drake_belief.hypotheses`): int64
@@ -313,12 +330,12 @@ class ObjectBelief:
 
     def __repr__(self) -> str:
         return (
-            f"ObjectBelief(name={self._name!r}, hypotheses={self.num_hypotheses}, "
-            f"cells={int(self._indices.shape[0])})"
+            f"ObjectBelief(name={self._name!r}, hypotheses={self.num_hypotheses}, cells={int(self._indices.shape[0])})"
         )
 
     def equals(self, other: ObjectBelief) -> bool:
         """Exact equality of every field (used to check save / load round trips)."""
+
         def same_optional(a, b):
             return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 

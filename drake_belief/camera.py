@@ -81,8 +81,14 @@ class PinholeIntrinsics:
         if isinstance(intrinsics, cls):
             return intrinsics
         values = {}
-        for name, alternative in (("width", None), ("height", None), ("fx", "focal_x"), ("fy", "focal_y"),
-                                  ("cx", "center_x"), ("cy", "center_y")):
+        for name, alternative in (
+            ("width", None),
+            ("height", None),
+            ("fx", "focal_x"),
+            ("fy", "focal_y"),
+            ("cx", "center_x"),
+            ("cy", "center_y"),
+        ):
             if hasattr(intrinsics, name):
                 value = getattr(intrinsics, name)
             elif alternative is not None and hasattr(intrinsics, alternative):
@@ -159,8 +165,9 @@ def back_project_pixels(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, po
     for row in range(height):
         for column in range(width):
             index = row * width + column
-            kind, x, y, z = pixel_point(np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy,
-                                        oz, no_return_range)
+            kind, x, y, z = pixel_point(
+                np.float64(depth[row, column]), x_scale[column], y_scale[row], R_WC, ox, oy, oz, no_return_range
+            )
             points_W[index, 0], points_W[index, 1], points_W[index, 2] = x, y, z
             no_return[index] = kind == NO_RETURN_CARVED
             if kind == NO_RETURN_CARVED:
@@ -170,14 +177,23 @@ def back_project_pixels(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, po
     return counts
 
 
-def back_project_depth(depth: np.ndarray, intrinsics: PinholeIntrinsics, X_WC: np.ndarray,
-                       no_return_range: float = -1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def back_project_depth(
+    depth: np.ndarray, intrinsics: PinholeIntrinsics, X_WC: np.ndarray, no_return_range: float = -1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`back_project_pixels` on validated arguments: (points_W, no_return, counts)."""
     x_scale, y_scale = intrinsics.pixel_scales()
     points_W = np.empty((depth.size, 3), dtype=np.float64)
     no_return = np.empty(depth.size, dtype=np.bool_)
-    counts = back_project_pixels(np.ascontiguousarray(depth), x_scale, y_scale, np.ascontiguousarray(X_WC[:3, :3]),
-                                 np.ascontiguousarray(X_WC[:3, 3]), float(no_return_range), points_W, no_return)
+    counts = back_project_pixels(
+        np.ascontiguousarray(depth),
+        x_scale,
+        y_scale,
+        np.ascontiguousarray(X_WC[:3, :3]),
+        np.ascontiguousarray(X_WC[:3, 3]),
+        float(no_return_range),
+        points_W,
+        no_return,
+    )
     return points_W, no_return, counts
 
 

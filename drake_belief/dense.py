@@ -161,8 +161,17 @@ class DensePoseBelief:
             leave the grid; labels of the wrong length.
     """
 
-    __slots__ = ("_templates", "_prior", "_name", "_labels", "_extents", "_log_prior", "_spectra", "_support",
-                 "_covered")
+    __slots__ = (
+        "_templates",
+        "_prior",
+        "_name",
+        "_labels",
+        "_extents",
+        "_log_prior",
+        "_spectra",
+        "_support",
+        "_covered",
+    )
 
     def __init__(
         self,
@@ -379,8 +388,9 @@ class DensePoseBelief:
         offsets_array = np.zeros(sizes_array.shape[0] + 1, dtype=np.int64)
         np.cumsum(sizes_array, out=offsets_array[1:])
         probabilities = self._prior[keep]
-        return ObjectBelief.from_flat(np.concatenate(chunks), offsets_array, probabilities, labels=labels,
-                                      name=self._name)
+        return ObjectBelief.from_flat(
+            np.concatenate(chunks), offsets_array, probabilities, labels=labels, name=self._name
+        )
 
     def _subset_belief(self, hypotheses: np.ndarray) -> ObjectBelief:
         poses = self.support()[hypotheses]
@@ -400,8 +410,7 @@ class DensePoseBelief:
             positions = offsets[rows][:, None] + np.arange(sizes[b])[None, :]
             indices[positions.reshape(-1)] = flat.reshape(-1)
         labels = [(int(a), int(b), int(c), int(d)) for a, b, c, d in zip(k, i, j, l_)]
-        return ObjectBelief.from_flat(indices, offsets, self._prior.reshape(-1)[poses], labels=labels,
-                                      name=self._name)
+        return ObjectBelief.from_flat(indices, offsets, self._prior.reshape(-1)[poses], labels=labels, name=self._name)
 
     def __repr__(self) -> str:
         return (
@@ -468,8 +477,11 @@ def box_templates(size: ArrayLike, resolution: float, yaws: int | ArrayLike) -> 
         c, s = math.cos(yaw), math.sin(yaw)
         body_x = c * relative[:, 0] + s * relative[:, 1]
         body_y = -s * relative[:, 0] + c * relative[:, 1]
-        inside = ((np.abs(body_x) <= half[0] + _TOLERANCE) & (np.abs(body_y) <= half[1] + _TOLERANCE)
-                  & (np.abs(relative[:, 2]) <= half[2] + _TOLERANCE))
+        inside = (
+            (np.abs(body_x) <= half[0] + _TOLERANCE)
+            & (np.abs(body_y) <= half[1] + _TOLERANCE)
+            & (np.abs(relative[:, 2]) <= half[2] + _TOLERANCE)
+        )
         cells = ijk[inside]
         if cells.shape[0] == 0:
             raise InvalidGeometryError(f"box of size {sizes.tolist()} covers no cell centre at resolution {res}")
@@ -521,8 +533,9 @@ def gaussian_pose_prior(
     mean_array = np.asarray(mean, dtype=np.float64).reshape(-1)
     if mean_array.shape != (3,) or not np.all(np.isfinite(mean_array)):
         raise InvalidParameterError(f"mean must be three finite numbers, got {mean!r}")
-    sigma = np.broadcast_to(np.asarray(stddev, dtype=np.float64).reshape(-1), (3,)) if np.size(stddev) in (1, 3) \
-        else None
+    sigma = (
+        np.broadcast_to(np.asarray(stddev, dtype=np.float64).reshape(-1), (3,)) if np.size(stddev) in (1, 3) else None
+    )
     if sigma is None or not np.all(np.isfinite(sigma)) or np.any(sigma <= 0):
         raise InvalidParameterError(f"stddev must be one or three positive finite numbers, got {stddev!r}")
     offsets = np.zeros((count, 3)) if centers is None else np.asarray(centers, dtype=np.float64)
@@ -614,8 +627,14 @@ class DenseObjectPosterior:
 
     __slots__ = ("belief", "probabilities", "log_evidence", "_snapshot", "_workers", "_overlap", "_log_scores")
 
-    def __init__(self, belief: DensePoseBelief, probabilities: np.ndarray, snapshot: OccupancyGrid,
-                 log_evidence: float, workers: int):
+    def __init__(
+        self,
+        belief: DensePoseBelief,
+        probabilities: np.ndarray,
+        snapshot: OccupancyGrid,
+        log_evidence: float,
+        workers: int,
+    ):
         probabilities.setflags(write=False)
         self.belief = belief
         self.probabilities = probabilities
@@ -688,8 +707,7 @@ def _anchor_sums(cells, values, offsets, out):  # pragma: no cover (compiled)
                 out[a0, a1, a2] += values[n]
 
 
-def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: int,
-                   clip: bool = True) -> np.ndarray:
+def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: int, clip: bool = True) -> np.ndarray:
     shape = belief.grid_shape
     fft_shape = _fft_shape(shape)
     total = None
@@ -715,8 +733,13 @@ def _unique_templates(templates: np.ndarray) -> list[list[int]]:
     return list(groups.values())
 
 
-def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, out: np.ndarray,
-               log_prior: np.ndarray | None = None) -> tuple[float, float]:
+def _correlate(
+    belief: DensePoseBelief,
+    occupancy: OccupancyGrid,
+    workers: int,
+    out: np.ndarray,
+    log_prior: np.ndarray | None = None,
+) -> tuple[float, float]:
     """Fill ``out`` (K, nx, ny, nz) bin by bin from the FFT correlations.
 
     Without ``log_prior``: the log scores sum_{t in T_k} log(p_{a+t} / psi), -inf
@@ -738,8 +761,9 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
         ratios[impossible] = 0.0  # the finite part; the count of impossible cells is correlated on its own
     ratio_spectrum = scipy.fft.rfftn(ratios, s=fft_shape, workers=workers)
     del ratios
-    impossible_spectrum = (scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers)
-                           if any_impossible else None)
+    impossible_spectrum = (
+        scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers) if any_impossible else None
+    )
     peak = -np.inf
     shifts = np.full(belief.num_orientations, -np.inf)
     sums = np.zeros(belief.num_orientations)
@@ -777,9 +801,9 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
                     values[...] = 0.0
                 outside_value = 0.0
             # Anchors where the shape would leave the grid: the faces beyond ``ends``.
-            target[ends[0]:] = outside_value
-            target[:, ends[1]:] = outside_value
-            target[:, :, ends[2]:] = outside_value
+            target[ends[0] :] = outside_value
+            target[:, ends[1] :] = outside_value
+            target[:, :, ends[2] :] = outside_value
     if log_prior is None or peak == -np.inf:
         return peak, np.nan
     with np.errstate(invalid="ignore"):
@@ -797,8 +821,9 @@ def _correlate(belief: DensePoseBelief, occupancy: OccupancyGrid, workers: int, 
     return peak, total
 
 
-def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
-                     workers: int = DEFAULT_FFT_WORKERS) -> np.ndarray:
+def dense_log_scores(
+    belief: DensePoseBelief, occupancy: OccupancyGrid, *, workers: int = DEFAULT_FFT_WORKERS
+) -> np.ndarray:
     """sum_{t in T_k} log(p_{a+t} / psi) for every bin k and anchor a, by FFT cross-correlation.
 
     Returns:
@@ -811,8 +836,9 @@ def dense_log_scores(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     return scores
 
 
-def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
-               workers: int = DEFAULT_FFT_WORKERS) -> DenseObjectPosterior:
+def fuse_dense(
+    belief: DensePoseBelief, occupancy: OccupancyGrid, *, workers: int = DEFAULT_FFT_WORKERS
+) -> DenseObjectPosterior:
     """Fuse one dense pose belief with an occupancy grid (Eqn 14 for one object, every anchor at once).
 
     The log-weights ``log P(k, a | z) + sum_t log(p_{a+t} / psi)`` are shifted
@@ -840,8 +866,7 @@ def fuse_dense(belief: DensePoseBelief, occupancy: OccupancyGrid, *,
     probabilities = np.empty((belief.num_orientations, *belief.grid_shape))
     peak, total = _correlate(belief, occupancy, workers, probabilities, log_prior=belief.log_prior())
     if peak == -np.inf:
-        raise InconsistentEvidenceError([0], [belief.display_name(0)],
-                                        "every pose covers a cell known to be free")
+        raise InconsistentEvidenceError([0], [belief.display_name(0)], "every pose covers a cell known to be free")
     return DenseObjectPosterior(belief, probabilities, occupancy.copy(), peak + math.log(total), workers)
 
 
@@ -866,8 +891,9 @@ def _worker_count(workers) -> int:
 _OBJECT_ORIGIN_PHASE = 0.75
 
 
-def object_type_templates(types: Sequence, resolution: float, yaws: int | ArrayLike
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def object_type_templates(
+    types: Sequence, resolution: float, yaws: int | ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Voxel templates of several object types (each a union of boxes) at K yaws, one bin per (type, yaw).
 
     Each type's :class:`~drake_belief.BoxPart` s are voxelised together, at the
@@ -917,11 +943,12 @@ def object_type_templates(types: Sequence, resolution: float, yaws: int | ArrayL
         X_WOs = pose_to_matrix(np.column_stack([np.tile(origin, (yaw_array.size, 1)), yaw_array]))
         indices, offsets = voxelise_boxes(local, parts, X_WOs.reshape(-1, 4, 4))
         for k in range(yaw_array.size):
-            flat = indices[offsets[k]:offsets[k + 1]]
+            flat = indices[offsets[k] : offsets[k + 1]]
             if flat.size == 0:
                 raise InvalidGeometryError(
                     f"object type {object_type.name!r} covers no cell centre at yaw {float(yaw_array[k])!r} "
-                    f"and resolution {res}")
+                    f"and resolution {res}"
+                )
             cells = np.stack(np.unravel_index(flat, local.shape), axis=1).astype(np.int64)
             low = cells.min(axis=0)
             cell_sets.append(cells - low)
@@ -960,9 +987,17 @@ def wrapped_normal_weights(yaws: ArrayLike, mean: float, variance: float) -> np.
     return weights / weights.max()
 
 
-def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: np.ndarray, grid: VoxelGrid,
-                       type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike,
-                       name: str | None = None, support_stddevs: float | None = None) -> DensePoseBelief:
+def typed_dense_belief(
+    templates: np.ndarray,
+    centers: np.ndarray,
+    yaw_values: np.ndarray,
+    grid: VoxelGrid,
+    type_probabilities: ArrayLike,
+    means: ArrayLike,
+    covariances: ArrayLike,
+    name: str | None = None,
+    support_stddevs: float | None = None,
+) -> DensePoseBelief:
     """A :class:`DensePoseBelief` over (type, yaw) bins from the filter's Gaussian per type.
 
     The templates and centres come from :func:`object_type_templates` (bin
@@ -992,15 +1027,21 @@ def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: n
     probabilities = np.asarray(type_probabilities, dtype=np.float64).reshape(-1)
     mean_array = np.asarray(means, dtype=np.float64)
     covariance_array = np.asarray(covariances, dtype=np.float64)
-    if (templates.shape[0] != num_types * count or probabilities.shape != (num_types,)
-            or mean_array.shape != (num_types, 4) or covariance_array.shape != (num_types, 4, 4)):
+    if (
+        templates.shape[0] != num_types * count
+        or probabilities.shape != (num_types,)
+        or mean_array.shape != (num_types, 4)
+        or covariance_array.shape != (num_types, 4, 4)
+    ):
         raise InvalidHypothesesError(
             f"object {name!r}: {num_types} types x {count} yaws, but type probabilities, means and covariances "
-            f"have shapes {probabilities.shape}, {mean_array.shape}, {covariance_array.shape}")
+            f"have shapes {probabilities.shape}, {mean_array.shape}, {covariance_array.shape}"
+        )
     if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
         raise InvalidHypothesesError(
             f"type probabilities of object {name!r} must be non-negative and finite, not all zero: "
-            f"{probabilities.tolist()}")
+            f"{probabilities.tolist()}"
+        )
     prior = np.zeros((templates.shape[0], *grid.shape))
     for t in range(num_types):
         if probabilities[t] == 0.0:
@@ -1011,22 +1052,27 @@ def typed_dense_belief(templates: np.ndarray, centers: np.ndarray, yaw_values: n
         if not np.all(np.isfinite(variances[:3])) or np.any(variances[:3] <= 0):
             raise InvalidParameterError(
                 f"object {name!r}: position variances of type {t} must be positive and finite, got "
-                f"{variances[:3].tolist()}")
+                f"{variances[:3].tolist()}"
+            )
         sigma = np.sqrt(variances[:3])
-        values = gaussian_pose_prior(templates[bins], grid, mean_array[t, :3], sigma, centers=centers[bins],
-                                     orientation_weights=weights)
+        values = gaussian_pose_prior(
+            templates[bins], grid, mean_array[t, :3], sigma, centers=centers[bins], orientation_weights=weights
+        )
         if support_stddevs is not None:
             axes = [grid.origin[a] + (np.arange(n) + 0.5) * grid.resolution for a, n in enumerate(grid.shape)]
             for k, b in enumerate(range(t * count, (t + 1) * count)):
                 terms = [((axes[a] + centers[b, a] - mean_array[t, a]) / sigma[a]) ** 2 for a in range(3)]
-                far = terms[0][:, None, None] + terms[1][None, :, None] + terms[2][None, None, :] \
+                far = (
+                    terms[0][:, None, None] + terms[1][None, :, None] + terms[2][None, None, :]
                     > float(support_stddevs) ** 2
+                )
                 values[k][far] = 0.0
             total = float(values.sum())
             if not total > 0.0:
                 raise InvalidParameterError(
                     f"object {name!r}: type {t}'s Gaussian puts no anchor where the shape fits within "
-                    f"{support_stddevs!r} standard deviations of its mean {mean_array[t, :3].tolist()}")
+                    f"{support_stddevs!r} standard deviations of its mean {mean_array[t, :3].tolist()}"
+                )
             values /= total
         prior[bins] = probabilities[t] * values
     labels = [(t, float(yaw)) for t in range(num_types) for yaw in yaw_values]

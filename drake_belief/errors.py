@@ -65,9 +65,8 @@ class InconsistentEvidenceError(DrakeBeliefError):
     def __init__(self, object_indices: Sequence[int], object_names: Sequence[str], detail: str = ""):
         self.object_indices = tuple(int(i) for i in object_indices)
         self.object_names = tuple(object_names)
-        message = (
-            "the evidence rules out every joint hypothesis of object(s) "
-            + ", ".join(f"{name!r} (index {i})" for i, name in zip(self.object_indices, self.object_names))
+        message = "the evidence rules out every joint hypothesis of object(s) " + ", ".join(
+            f"{name!r} (index {i})" for i, name in zip(self.object_indices, self.object_names)
         )
         if detail:
             message += f": {detail}"

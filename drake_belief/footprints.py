@@ -104,8 +104,12 @@ def segment_footprint(grid: VoxelGrid, start: int, length: int) -> np.ndarray:
     if grid.shape[1:] != (1, 1):
         raise InvalidGridError(f"segment_footprint needs a 1-D grid of shape (C, 1, 1), got {grid.shape}")
     for value, name in ((length, "length"), (start, "start")):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer, float, np.floating)) \
-                or not np.isfinite(value) or int(value) != value:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, np.integer, float, np.floating))
+            or not np.isfinite(value)
+            or int(value) != value
+        ):
             raise InvalidGeometryError(f"segment {name} must be an integer, got {value!r}")
     if length < 0:
         raise InvalidGeometryError(f"segment length must be a non-negative integer, got {length!r}")
@@ -184,12 +188,16 @@ def boxes_footprints(
         raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
     rotations_WO = poses[:, :3, :3]
     gram = np.swapaxes(rotations_WO, 1, 2) @ rotations_WO
-    rigid = (np.all(np.isclose(gram, np.eye(3), atol=1e-6), axis=(1, 2)) & (np.linalg.det(rotations_WO) >= 0.0)
-             & np.all(poses[:, 3] == [0.0, 0.0, 0.0, 1.0], axis=1))
+    rigid = (
+        np.all(np.isclose(gram, np.eye(3), atol=1e-6), axis=(1, 2))
+        & (np.linalg.det(rotations_WO) >= 0.0)
+        & np.all(poses[:, 3] == [0.0, 0.0, 0.0, 1.0], axis=1)
+    )
     if not np.all(rigid):
         n = int(np.argmin(rigid))
-        raise InvalidGeometryError(f"X_WOs[{n}] must be a rigid transform (orthonormal rotation, last row 0 0 0 1), "
-                                   f"got {poses[n].tolist()!r}")
+        raise InvalidGeometryError(
+            f"X_WOs[{n}] must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {poses[n].tolist()!r}"
+        )
     if len(sizes) != len(X_OBs):
         raise ValueError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
     count = poses.shape[0]
@@ -215,10 +223,13 @@ def boxes_footprints(
         for start in range(0, count, step):
             chunk = slice(start, min(count, start + step))
             # The candidates form a product of three index ranges, so "inside pose n's range" is one per axis.
-            in_axis = [(axis[None] >= begins[chunk, a, None]) & (axis[None] < ends[chunk, a, None])
-                       for a, axis in enumerate(axes)]
-            in_range = (in_axis[0][:, :, None, None] & in_axis[1][:, None, :, None]
-                        & in_axis[2][:, None, None, :]).reshape(in_axis[0].shape[0], -1)
+            in_axis = [
+                (axis[None] >= begins[chunk, a, None]) & (axis[None] < ends[chunk, a, None])
+                for a, axis in enumerate(axes)
+            ]
+            in_range = (
+                in_axis[0][:, :, None, None] & in_axis[1][:, None, :, None] & in_axis[2][:, None, None, :]
+            ).reshape(in_axis[0].shape[0], -1)
             body = (centres[None] - translations[chunk, None]) @ rotations[chunk]
             inside = in_range & (np.abs(body) <= half + _TOLERANCE).all(axis=2)
             pose_index, cell = np.nonzero(inside)  # by pose, then by flat index (C order)

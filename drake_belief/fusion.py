@@ -95,9 +95,14 @@ def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.
     (a numba kernel; :func:`cell_log_ratios` is the per-entry reference).
     """
     return hypothesis_scores_kernel(
-        belief.footprint_indices, belief.footprint_offsets, occupancy.log_odds.reshape(-1),
-        occupancy.swept.reshape(-1), _swept_log_odds(occupancy),
-        float(np.float64(occupancy.prior_log_odds)), occupancy.grid.num_cells)
+        belief.footprint_indices,
+        belief.footprint_offsets,
+        occupancy.log_odds.reshape(-1),
+        occupancy.swept.reshape(-1),
+        _swept_log_odds(occupancy),
+        float(np.float64(occupancy.prior_log_odds)),
+        occupancy.grid.num_cells,
+    )
 
 
 def _log_normalise(log_weights: np.ndarray) -> tuple[np.ndarray, float]:
@@ -259,9 +264,17 @@ class Posterior:
         message: why it is inconsistent ('' when consistent).
     """
 
-    def __init__(self, occupancy: OccupancyGrid, objects: list[ObjectPosterior], groups: list[_Group], *,
-                 evidence: OccupancyGrid | None = None, robot_cells: np.ndarray | None = None,
-                 consistent: bool = True, message: str = ""):
+    def __init__(
+        self,
+        occupancy: OccupancyGrid,
+        objects: list[ObjectPosterior],
+        groups: list[_Group],
+        *,
+        evidence: OccupancyGrid | None = None,
+        robot_cells: np.ndarray | None = None,
+        consistent: bool = True,
+        message: str = "",
+    ):
         self._grid = occupancy.grid
         self._original = occupancy.copy()
         # The grid fusion weighed the hypotheses by: the robot's cells counted as swept.
@@ -391,8 +404,13 @@ class Posterior:
             types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
             num_types = int(types.max()) + 1 if types.size else 1
             self._type_sums[i] = type_cell_sums_kernel(
-                belief.footprint_indices, belief.footprint_offsets, posterior.probabilities, types, num_types,
-                self._grid.num_cells)
+                belief.footprint_indices,
+                belief.footprint_offsets,
+                posterior.probabilities,
+                types,
+                num_types,
+                self._grid.num_cells,
+            )
         return self._type_sums[i]
 
     def type_overlap(self, i: int, num_types: int | None = None) -> np.ndarray:
@@ -559,7 +577,8 @@ def fuse(
             if belief.name in seen:
                 raise InvalidParameterError(
                     f"two beliefs are named {belief.name!r} (beliefs[{seen[belief.name]}] and beliefs[{i}]); "
-                    "object names must be unique")
+                    "object names must be unique"
+                )
             seen[belief.name] = i
     if on_inconsistent not in ON_INCONSISTENT:
         raise InvalidParameterError(f"on_inconsistent must be one of {ON_INCONSISTENT}, got {on_inconsistent!r}")
@@ -572,7 +591,8 @@ def fuse(
         if robot_mask.shape != occupancy.grid.shape or robot_mask.dtype != np.bool_:
             raise InvalidParameterError(
                 f"robot_cells must be a bool array of shape {occupancy.grid.shape}, got "
-                f"{robot_mask.dtype} of shape {robot_mask.shape}")
+                f"{robot_mask.dtype} of shape {robot_mask.shape}"
+            )
         robot_mask = np.array(robot_mask, order="C")
         robot_mask.setflags(write=False)
         if robot_mask.any():
@@ -583,13 +603,20 @@ def fuse(
     if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
         # Many footprint entries per cell: every cell's ratio once, then one gather per entry (the same
         # per-cell formula and summation order as hypothesis_log_scores, so the same numbers).
-        ratios = cell_log_ratios_kernel(evidence.log_odds.reshape(-1), evidence.swept.reshape(-1),
-                                        _swept_log_odds(evidence), float(np.float64(evidence.prior_log_odds)))
-        scores = [None if isinstance(b, DensePoseBelief)
-                  else footprint_sums_kernel(b.footprint_indices, b.footprint_offsets, ratios) for b in belief_list]
+        ratios = cell_log_ratios_kernel(
+            evidence.log_odds.reshape(-1),
+            evidence.swept.reshape(-1),
+            _swept_log_odds(evidence),
+            float(np.float64(evidence.prior_log_odds)),
+        )
+        scores = [
+            None
+            if isinstance(b, DensePoseBelief)
+            else footprint_sums_kernel(b.footprint_indices, b.footprint_offsets, ratios)
+            for b in belief_list
+        ]
     else:
-        scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence)
-                  for b in belief_list]
+        scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
     try:
         objects, groups = _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator)
     except InconsistentEvidenceError as error:
@@ -597,12 +624,14 @@ def fuse(
             raise
         objects = [
             DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
-            if isinstance(b, DensePoseBelief) else ObjectPosterior(b, np.array(b.probabilities), scores[i])
+            if isinstance(b, DensePoseBelief)
+            else ObjectPosterior(b, np.array(b.probabilities), scores[i])
             for i, b in enumerate(belief_list)
         ]
         groups = [_Group((i,)) for i in range(len(belief_list))]
-        return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask,
-                         consistent=False, message=str(error))
+        return Posterior(
+            occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask, consistent=False, message=str(error)
+        )
     return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask)
 
 
@@ -638,8 +667,9 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
             marginals[members[0]] = alone[members[0]]
             continue
         dense = [isinstance(belief_list[i], DensePoseBelief) for i in members]
-        sizes = [belief_list[i].support().shape[0] if d else belief_list[i].num_hypotheses
-                 for i, d in zip(members, dense)]
+        sizes = [
+            belief_list[i].support().shape[0] if d else belief_list[i].num_hypotheses for i, d in zip(members, dense)
+        ]
         enumerable = float(np.prod(np.array(sizes, dtype=np.float64))) <= max_joint
         if any(dense) and not enumerable:
             _sample_group_with_dense(group, members, belief_list, alone, names, marginals, sample_count, generator)
@@ -659,14 +689,18 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
             for a in range(len(members))
             for b in range(a + 1, len(members))
         }
-        if enumerable and len(members) == 2 and _fuse_pair(group, members, member_alone, pair_overlaps[0, 1],
-                                                           marginals):
+        if (
+            enumerable
+            and len(members) == 2
+            and _fuse_pair(group, members, member_alone, pair_overlaps[0, 1], marginals)
+        ):
             pass
         elif enumerable:
             _enumerate_group(group, members, sizes, member_weights, pair_overlaps, names, marginals)
         else:
-            _sample_group(group, members, [alone[i] for i in members], pair_overlaps, names, marginals,
-                          sample_count, generator)
+            _sample_group(
+                group, members, [alone[i] for i in members], pair_overlaps, names, marginals, sample_count, generator
+            )
     objects = []
     for i, belief in enumerate(belief_list):
         if isinstance(belief, DensePoseBelief):
@@ -674,8 +708,9 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
             if marginals[i] is not posterior:  # a member of a larger group: its marginal there
                 probabilities = np.zeros(belief.num_hypotheses)
                 probabilities[belief.support()] = marginals[i]
-                posterior = DenseObjectPosterior(belief, probabilities.reshape(belief.prior.shape), evidence.copy(),
-                                                 posterior.log_evidence, 1)
+                posterior = DenseObjectPosterior(
+                    belief, probabilities.reshape(belief.prior.shape), evidence.copy(), posterior.log_evidence, 1
+                )
             objects.append(posterior)
         else:
             objects.append(ObjectPosterior(belief, marginals[i], scores[i]))
@@ -704,8 +739,9 @@ def _footprints_share_a_cell(indices_a, offsets_a, rows_a, indices_b, offsets_b,
 def _draw(rng, probabilities: np.ndarray, count: int) -> np.ndarray:
     """``count`` indices drawn from ``probabilities`` (inverse CDF of one uniform each)."""
     cumulative = np.cumsum(probabilities)
-    return np.minimum(np.searchsorted(cumulative, rng.random(count) * cumulative[-1], side="right"),
-                      probabilities.shape[0] - 1)
+    return np.minimum(
+        np.searchsorted(cumulative, rng.random(count) * cumulative[-1], side="right"), probabilities.shape[0] - 1
+    )
 
 
 def _sample_group_with_dense(group, members, belief_list, alone, names, marginals, count, rng):
@@ -715,8 +751,9 @@ def _sample_group_with_dense(group, members, belief_list, alone, names, marginal
     explicit footprints (:meth:`DensePoseBelief.to_object_belief` of those), so
     nothing is built per pose of the whole grid.
     """
-    proposals = [alone[i].support_probabilities() if isinstance(belief_list[i], DensePoseBelief) else alone[i]
-                 for i in members]
+    proposals = [
+        alone[i].support_probabilities() if isinstance(belief_list[i], DensePoseBelief) else alone[i] for i in members
+    ]
     samples = np.stack([_draw(rng, p, count) for p in proposals], axis=1)
     footprints = []  # per member: (belief whose footprints are tested, row of each sample)
     for a, i in enumerate(members):
@@ -729,8 +766,14 @@ def _sample_group_with_dense(group, members, belief_list, alone, names, marginal
     for a in range(len(members)):
         for b in range(a + 1, len(members)):
             (belief_a, rows_a), (belief_b, rows_b) = footprints[a], footprints[b]
-            valid &= ~_footprints_share_a_cell(belief_a.footprint_indices, belief_a.footprint_offsets, rows_a,
-                                               belief_b.footprint_indices, belief_b.footprint_offsets, rows_b)
+            valid &= ~_footprints_share_a_cell(
+                belief_a.footprint_indices,
+                belief_a.footprint_offsets,
+                rows_a,
+                belief_b.footprint_indices,
+                belief_b.footprint_offsets,
+                rows_b,
+            )
     _keep_samples(group, members, samples, valid, [p.shape[0] for p in proposals], names, marginals, count)
 
 
@@ -774,7 +817,8 @@ def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, m
     joint, log_total = _log_normalise(joint_log.reshape(-1))
     if log_total == -np.inf:
         raise InconsistentEvidenceError(
-            list(members), [names[i] for i in members],
+            list(members),
+            [names[i] for i in members],
             "every joint state either overlaps two objects or covers a cell known to be free",
         )
     joint = joint.reshape(sizes)
@@ -794,7 +838,8 @@ def _sample_group(group, members, proposals, pair_overlaps, names, marginals, co
 def _keep_samples(group, members, samples, valid, sizes, names, marginals, count):
     if not valid.any():
         raise InconsistentEvidenceError(
-            list(members), [names[i] for i in members],
+            list(members),
+            [names[i] for i in members],
             f"none of {count} sampled joint states is free of overlapping objects",
         )
     # Importance weights: target / proposal ∝ [no two footprints share a cell], so the accepted

@@ -319,8 +319,12 @@ def _as_points(points: ArrayLike, name: str) -> np.ndarray:
     return array
 
 
-def check_flat_indices(grid: VoxelGrid, flat_indices: ArrayLike, what: str = "cell index",
-                       error: type[CellOutOfGridError] = CellOutOfGridError) -> np.ndarray:
+def check_flat_indices(
+    grid: VoxelGrid,
+    flat_indices: ArrayLike,
+    what: str = "cell index",
+    error: type[CellOutOfGridError] = CellOutOfGridError,
+) -> np.ndarray:
     """Validate flat cell indices against a grid and return them as int64 (1-D).
 
     Raises:
@@ -335,9 +339,7 @@ def check_flat_indices(grid: VoxelGrid, flat_indices: ArrayLike, what: str = "ce
     array = array.reshape(-1).astype(np.int64)
     bad = (array < 0) | (array >= grid.num_cells)
     if np.any(bad):
-        raise error(
-            f"{what} {int(array[bad][0])} is outside the grid of {grid.num_cells} cells (shape {grid.shape})"
-        )
+        raise error(f"{what} {int(array[bad][0])} is outside the grid of {grid.num_cells} cells (shape {grid.shape})")
     return array
 
 
@@ -494,8 +496,9 @@ def _give_back_work_arrays(num_cells: int, marks: np.ndarray, dirty: np.ndarray)
 
 
 # Threads that cast one scan's rays unless a call says otherwise: both cores of a two-core machine.
-DEFAULT_SCAN_THREADS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                                  else (os.cpu_count() or 1)))
+DEFAULT_SCAN_THREADS = max(
+    1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+)
 _MAX_SCAN_THREADS = 64
 
 
@@ -503,8 +506,11 @@ def _validate_threads(threads: int | None) -> int:
     """The scan's thread count: ``DEFAULT_SCAN_THREADS`` for None, else an int in [1, 64]."""
     if threads is None:
         return DEFAULT_SCAN_THREADS
-    if isinstance(threads, (bool, np.bool_)) or not isinstance(threads, numbers.Integral) or not (
-            1 <= threads <= _MAX_SCAN_THREADS):
+    if (
+        isinstance(threads, (bool, np.bool_))
+        or not isinstance(threads, numbers.Integral)
+        or not (1 <= threads <= _MAX_SCAN_THREADS)
+    ):
         raise InvalidParameterError(f"threads must be an int from 1 to {_MAX_SCAN_THREADS} or None, got {threads!r}")
     return int(threads)
 
@@ -734,9 +740,15 @@ class OccupancyGrid:
         self._replace(log_odds=array, observed=observed_mask)
 
     # -- sensor integration --------------------------------------------------------
-    def integrate_points(self, points_W: ArrayLike, sensor_origin_W: ArrayLike,
-                         max_range: float | None = None, *, every_ray: bool = False,
-                         threads: int | None = None) -> IntegrationStats:
+    def integrate_points(
+        self,
+        points_W: ArrayLike,
+        sensor_origin_W: ArrayLike,
+        max_range: float | None = None,
+        *,
+        every_ray: bool = False,
+        threads: int | None = None,
+    ) -> IntegrationStats:
         """Integrate one point cloud scan, with OctoMap's semantics (:mod:`drake_belief.integration`).
 
         Each point casts a ray from the sensor origin: cells crossed before the
@@ -773,8 +785,9 @@ class OccupancyGrid:
         num_threads = _validate_threads(threads)
         origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
         scale, shift, aligned = self._grid.unit_transform
-        ends, cut, num_cut = _raycast.points_to_rays(points, origin, max_range_value, scale, shift, aligned,
-                                                     self._grid.origin)
+        ends, cut, num_cut = _raycast.points_to_rays(
+            points, origin, max_range_value, scale, shift, aligned, self._grid.origin
+        )
         hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray, threads=num_threads)
         return IntegrationStats(
             points_total=points.shape[0],
@@ -785,9 +798,16 @@ class OccupancyGrid:
             cells_freed=freed,
         )
 
-    def integrate_depth_image(self, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
-                              max_range: float | None = None, no_return_is_free: bool = True, *,
-                              threads: int | None = None) -> IntegrationStats:
+    def integrate_depth_image(
+        self,
+        depth: ArrayLike,
+        intrinsics: object,
+        X_WC: ArrayLike,
+        max_range: float | None = None,
+        no_return_is_free: bool = True,
+        *,
+        threads: int | None = None,
+    ) -> IntegrationStats:
         """Integrate one depth image (Drake's convention), with OctoMap's semantics.
 
         Each pixel with a return is back-projected (:func:`drake_belief.camera.back_project`)
@@ -835,8 +855,18 @@ class OccupancyGrid:
         x_scale, y_scale = camera.pixel_scales()
         scale, shift, aligned = self._grid.unit_transform
         ends, cut, counts = _raycast.pixels_to_rays(
-            np.ascontiguousarray(image), x_scale, y_scale, np.ascontiguousarray(pose[:3, :3]), origin, carve_range,
-            max_range_value, scale, shift, aligned, self._grid.origin)
+            np.ascontiguousarray(image),
+            x_scale,
+            y_scale,
+            np.ascontiguousarray(pose[:3, :3]),
+            origin,
+            carve_range,
+            max_range_value,
+            scale,
+            shift,
+            aligned,
+            self._grid.origin,
+        )
         too_close, invalid, no_return, num_cut, carved = (int(v) for v in counts)
         hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True, threads=num_threads)
         return IntegrationStats(
@@ -953,27 +983,36 @@ class OccupancyGrid:
             )
         return units
 
-    def _cast_and_update(self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray,
-                         collapse: bool, threads: int = 1) -> tuple[int, int]:
+    def _cast_and_update(
+        self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray, collapse: bool, threads: int = 1
+    ) -> tuple[int, int]:
         """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
         if ends.shape[0] == 0:
             return 0, 0
         if self._marks is None:  # a scan's work arrays, zero between scans: a gone grid's, or new ones
             self._marks, self._dirty = _take_work_arrays(self._grid.num_cells)
             weakref.finalize(self, _give_back_work_arrays, self._grid.num_cells, self._marks, self._dirty)
-        rays = _ray_selection.select_rays(origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS,
-                                          _ray_selection.EDGE_BIN_FACTOR)
+        rays = _ray_selection.select_rays(
+            origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS, _ray_selection.EDGE_BIN_FACTOR
+        )
         shape = np.array(self._grid.shape, dtype=np.int64)
-        hits, frees = _raycast.mark_scan_threaded(origin_units, ends, cut, rays, shape, self._marks, self._dirty,
-                                                  threads)
+        hits, frees = _raycast.mark_scan_threaded(
+            origin_units, ends, cut, rays, shape, self._marks, self._dirty, threads
+        )
         log_odds, observed = self._writable("_log_odds"), self._writable("_observed")
         model = self._sensor_model
         log_odds.setflags(write=True)
         observed.setflags(write=True)
         try:
             for cells, update in ((hits, model.hit_log_odds), (frees, model.miss_log_odds)):
-                _update_cells(log_odds.reshape(-1), observed.reshape(-1), cells, update,
-                              model.clamping_min_log_odds, model.clamping_max_log_odds)
+                _update_cells(
+                    log_odds.reshape(-1),
+                    observed.reshape(-1),
+                    cells,
+                    update,
+                    model.clamping_min_log_odds,
+                    model.clamping_max_log_odds,
+                )
         finally:
             log_odds.setflags(write=False)
             observed.setflags(write=False)
@@ -987,8 +1026,14 @@ class OccupancyGrid:
         log_odds.setflags(write=True)
         observed.setflags(write=True)
         try:
-            _update_cells(log_odds.reshape(-1), observed.reshape(-1), flat, update, model.clamping_min_log_odds,
-                          model.clamping_max_log_odds)
+            _update_cells(
+                log_odds.reshape(-1),
+                observed.reshape(-1),
+                flat,
+                update,
+                model.clamping_min_log_odds,
+                model.clamping_max_log_odds,
+            )
         finally:
             log_odds.setflags(write=False)
             observed.setflags(write=False)
@@ -1010,8 +1055,9 @@ class OccupancyGrid:
             self.__dict__[name].setflags(write=False)
         return self.__dict__[name]
 
-    def _replace(self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None,
-                 swept: np.ndarray | None = None) -> None:
+    def _replace(
+        self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None, swept: np.ndarray | None = None
+    ) -> None:
         """Make already-validated C-ordered arrays of this grid's own the state, read-only."""
         self._state_id = next(_STATE_IDS)
         for name, array in (("_log_odds", log_odds), ("_observed", observed), ("_swept", swept)):
@@ -1035,5 +1081,3 @@ class OccupancyGrid:
             f"OccupancyGrid({self._grid!r}, prior={self._prior!r}, "
             f"observed_cells={int(self._observed.sum())}, swept_cells={int(self._swept.sum())})"
         )
-
-

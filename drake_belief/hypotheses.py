@@ -27,7 +27,10 @@ ArrayLike = np.typing.ArrayLike
 
 
 def sample_poses(
-    mean: ArrayLike, covariance: ArrayLike, count: int, rng: np.random.Generator | None = None,
+    mean: ArrayLike,
+    covariance: ArrayLike,
+    count: int,
+    rng: np.random.Generator | None = None,
     standard_normal: ArrayLike | None = None,
 ) -> np.ndarray:
     """(count, 4) samples of (x, y, z, yaw) from a Gaussian, the yaw wrapped into [-pi, pi).
@@ -45,7 +48,8 @@ def sample_poses(
         factor = np.linalg.cholesky(np.asarray(covariance, dtype=np.float64))
     except np.linalg.LinAlgError:
         raise InvalidHypothesesError(
-            f"pose covariance must be positive definite, got {np.asarray(covariance).tolist()!r}") from None
+            f"pose covariance must be positive definite, got {np.asarray(covariance).tolist()!r}"
+        ) from None
     draws = np.asarray(standard_normal, dtype=np.float64)[:count]
     # mean + draws @ L^T, written out column by column: no BLAS product on this hot path.
     samples = np.repeat(mean_array[None], draws.shape[0], axis=0)
@@ -55,8 +59,9 @@ def sample_poses(
     return samples
 
 
-def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray,
-                   _cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+def voxelise_boxes(
+    grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray, _cache: dict | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Footprints of an object made of boxes at N poses (numba; the cells of
     :func:`drake_belief.footprints.boxes_footprint` at each pose).
 
@@ -85,9 +90,12 @@ def voxelise_boxes(grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray,
             footprints = _cache[key]
         else:
             footprints = box_footprints_kernel(
-                poses @ part.X_OB, np.asarray(part.size, dtype=np.float64) / 2.0,
-                np.asarray(grid.origin, dtype=np.float64), float(grid.resolution),
-                np.array(grid.shape, dtype=np.int64))
+                poses @ part.X_OB,
+                np.asarray(part.size, dtype=np.float64) / 2.0,
+                np.asarray(grid.origin, dtype=np.float64),
+                float(grid.resolution),
+                np.array(grid.shape, dtype=np.int64),
+            )
             if _cache is not None:
                 _cache[key] = footprints
         result = footprints if result is None else merge_footprints_kernel(*result, *footprints)
@@ -117,29 +125,40 @@ def _check_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
         mean_array = np.asarray(means, dtype=np.float64)
         covariance_array = np.asarray(covariances, dtype=np.float64)
     except (TypeError, ValueError):
-        raise InvalidHypothesesError(f"object {spec.name!r}: type probabilities, means and covariances must be "
-                                     "numbers") from None
+        raise InvalidHypothesesError(
+            f"object {spec.name!r}: type probabilities, means and covariances must be numbers"
+        ) from None
     shapes = (probabilities.shape, mean_array.shape, covariance_array.shape)
     if shapes != ((count,), (count, 4), (count, 4, 4)):
         raise InvalidHypothesesError(
             f"object {spec.name!r} has {count} types, but its type probabilities, means and covariances have "
-            f"shapes {shapes}")
+            f"shapes {shapes}"
+        )
     if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
         raise InvalidHypothesesError(
             f"type probabilities of object {spec.name!r} must be non-negative and finite, not all zero: "
-            f"{probabilities.tolist()}")
+            f"{probabilities.tolist()}"
+        )
     if not np.all(np.isfinite(mean_array)):
         raise InvalidHypothesesError(f"pose means of object {spec.name!r} must be finite: {mean_array.tolist()}")
     for t in range(count):
         if probabilities[t] > 0 and not is_positive_definite(covariance_array[t]):
             raise InvalidHypothesesError(
                 f"pose covariance of type {spec.types[t].name!r} of object {spec.name!r} must be symmetric "
-                f"positive definite, got {covariance_array[t].tolist()}")
+                f"positive definite, got {covariance_array[t].tolist()}"
+            )
     return probabilities / probabilities.sum(), mean_array, covariance_array
 
 
-def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike,
-                  grid: VoxelGrid, num_samples: int, rng: np.random.Generator) -> SampledObject:
+def sample_object(
+    spec: ObjectSpec,
+    type_probabilities: ArrayLike,
+    means: ArrayLike,
+    covariances: ArrayLike,
+    grid: VoxelGrid,
+    num_samples: int,
+    rng: np.random.Generator,
+) -> SampledObject:
     """``num_samples`` voxelised pose samples per type of non-zero probability of one object.
 
     Args:
@@ -183,22 +202,38 @@ def sample_object(spec: ObjectSpec, type_probabilities: ArrayLike, means: ArrayL
         sampled_types.append(t)
     offsets = np.zeros(sum(c.shape[0] for c in size_chunks) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(size_chunks), out=offsets[1:])
+
     def make_labels(types=tuple(sampled_types), count=num_samples):  # (t, k), built when first read
         return itertools.chain.from_iterable(zip(itertools.repeat(t, count), range(count)) for t in types)
 
     belief = ObjectBelief._from_trusted_flat(
-        np.concatenate(index_chunks), offsets, np.concatenate(weight_chunks), make_labels, spec.name,
-        np.concatenate(matrix_chunks), np.concatenate(type_chunks), grid)
+        np.concatenate(index_chunks),
+        offsets,
+        np.concatenate(weight_chunks),
+        make_labels,
+        spec.name,
+        np.concatenate(matrix_chunks),
+        np.concatenate(type_chunks),
+        grid,
+    )
     return SampledObject(belief, np.concatenate(pose_chunks))
 
 
-def sample_objects(specs: Sequence[ObjectSpec], type_probabilities: Sequence[ArrayLike], means: Sequence[ArrayLike],
-                   covariances: Sequence[ArrayLike], grid: VoxelGrid, num_samples: int,
-                   rng: np.random.Generator | int | None = None) -> list[SampledObject]:
+def sample_objects(
+    specs: Sequence[ObjectSpec],
+    type_probabilities: Sequence[ArrayLike],
+    means: Sequence[ArrayLike],
+    covariances: Sequence[ArrayLike],
+    grid: VoxelGrid,
+    num_samples: int,
+    rng: np.random.Generator | int | None = None,
+) -> list[SampledObject]:
     """:func:`sample_object` for every object, in order, from one generator (or seed)."""
     generator = np.random.default_rng(rng)
-    return [sample_object(spec, type_probabilities[i], means[i], covariances[i], grid, num_samples, generator)
-            for i, spec in enumerate(specs)]
+    return [
+        sample_object(spec, type_probabilities[i], means[i], covariances[i], grid, num_samples, generator)
+        for i, spec in enumerate(specs)
+    ]
 
 
 __all__ = ["SampledObject", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]

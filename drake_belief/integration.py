@@ -88,9 +88,15 @@ if TYPE_CHECKING:
 ArrayLike = np.typing.ArrayLike
 
 
-def integrate_points(occupancy: OccupancyGrid, points_W: ArrayLike, sensor_origin_W: ArrayLike,
-                     max_range: float | None = None, *, every_ray: bool = False,
-                     threads: int | None = None) -> IntegrationStats:
+def integrate_points(
+    occupancy: OccupancyGrid,
+    points_W: ArrayLike,
+    sensor_origin_W: ArrayLike,
+    max_range: float | None = None,
+    *,
+    every_ray: bool = False,
+    threads: int | None = None,
+) -> IntegrationStats:
     """Integrate one point cloud scan into ``occupancy`` (:meth:`OccupancyGrid.integrate_points`).
 
     Raises:
@@ -100,9 +106,16 @@ def integrate_points(occupancy: OccupancyGrid, points_W: ArrayLike, sensor_origi
     return occupancy.integrate_points(points_W, sensor_origin_W, max_range, every_ray=every_ray, threads=threads)
 
 
-def integrate_depth_image(occupancy: OccupancyGrid, depth: ArrayLike, intrinsics: object, X_WC: ArrayLike,
-                          max_range: float | None = None, no_return_is_free: bool = True, *,
-                          threads: int | None = None) -> IntegrationStats:
+def integrate_depth_image(
+    occupancy: OccupancyGrid,
+    depth: ArrayLike,
+    intrinsics: object,
+    X_WC: ArrayLike,
+    max_range: float | None = None,
+    no_return_is_free: bool = True,
+    *,
+    threads: int | None = None,
+) -> IntegrationStats:
     """Integrate one depth image into ``occupancy`` (:meth:`OccupancyGrid.integrate_depth_image`).
 
     Raises:

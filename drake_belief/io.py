@@ -265,7 +265,8 @@ def _check_archive(source: Path) -> None:
                 if header_bytes + claimed != info.file_size:
                     raise BeliefFileError(
                         f"{name} is damaged: array {info.filename!r} of shape {tuple(shape)} and dtype {dtype} "
-                        f"needs {claimed} bytes, but the file holds {info.file_size - header_bytes}")
+                        f"needs {claimed} bytes, but the file holds {info.file_size - header_bytes}"
+                    )
                 total += claimed
         except BeliefFileError:
             raise
@@ -273,7 +274,8 @@ def _check_archive(source: Path) -> None:
             raise BeliefFileError(f"{name} is damaged: {type(error).__name__}: {error}") from None
     if total > _memory_bytes():
         raise BeliefFileError(
-            f"{name} claims {total} bytes of arrays, more than this machine's memory ({_memory_bytes()} bytes)")
+            f"{name} claims {total} bytes of arrays, more than this machine's memory ({_memory_bytes()} bytes)"
+        )
 
 
 def load_belief(path: str | os.PathLike) -> SavedBelief:
@@ -317,7 +319,8 @@ def load_belief(path: str | os.PathLike) -> SavedBelief:
                 if tuple(array.shape) != tuple(grid.shape):
                     raise BeliefFileError(
                         f"{str(source)!r} is damaged: its header's grid has shape {tuple(grid.shape)}, its "
-                        f"{array_name} array {tuple(array.shape)}")
+                        f"{array_name} array {tuple(array.shape)}"
+                    )
             occupancy = OccupancyGrid(
                 grid,
                 prior=description["prior"],
@@ -342,7 +345,15 @@ def load_belief(path: str | os.PathLike) -> SavedBelief:
             )
     except BeliefFileError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError, UnicodeDecodeError, IndexError, OverflowError,
-            MemoryError) as error:
+    except (
+        KeyError,
+        TypeError,
+        ValueError,
+        AttributeError,
+        UnicodeDecodeError,
+        IndexError,
+        OverflowError,
+        MemoryError,
+    ) as error:
         raise BeliefFileError(f"{str(source)!r} is damaged: {type(error).__name__}: {error}") from None
     return SavedBelief(occupancy=occupancy, beliefs=beliefs)

@@ -49,8 +49,9 @@ def _checked(value, shape: tuple[int, ...], name: str) -> np.ndarray:
     return array
 
 
-def predict(mean: np.ndarray, covariance: np.ndarray, process_noise_covariance: np.ndarray,
-            dt: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def predict(
+    mean: np.ndarray, covariance: np.ndarray, process_noise_covariance: np.ndarray, dt: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Prediction of a static object: the mean stays, the covariance grows by ``Q * dt``.
 
     Returns:
@@ -59,8 +60,12 @@ def predict(mean: np.ndarray, covariance: np.ndarray, process_noise_covariance: 
     mean_array = _checked(mean, (4,), "mean")
     covariance_array = _checked(covariance, (4, 4), "covariance")
     noise = _checked(process_noise_covariance, (4, 4), "process_noise_covariance")
-    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(dt) or dt < 0:
+    if (
+        isinstance(dt, bool)
+        or not isinstance(dt, (int, float, np.floating, np.integer))
+        or not math.isfinite(dt)
+        or dt < 0
+    ):
         raise InvalidParameterError(f"dt must be a non-negative finite number, got {dt!r}")
     return mean_array.copy(), covariance_array + noise * float(dt)
 
@@ -71,15 +76,17 @@ def _innovation(mean, covariance, measurement, measurement_covariance):
     return innovation, covariance + measurement_covariance
 
 
-def mahalanobis_squared(mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray,
-                        measurement_covariance: np.ndarray) -> float:
+def mahalanobis_squared(
+    mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray, measurement_covariance: np.ndarray
+) -> float:
     """Squared Mahalanobis distance of a measurement, v^T S^-1 v with v the wrapped innovation, S = P + R."""
     innovation, innovation_covariance = _innovation(mean, covariance, measurement, measurement_covariance)
     return float(innovation @ np.linalg.solve(innovation_covariance, innovation))
 
 
-def update(mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray,
-           measurement_covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def update(
+    mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray, measurement_covariance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
     """One Kalman step for a direct measurement of (x, y, z, yaw), the yaw innovation wrapped.
 
     With v = wrap(z - mu), S = P + R and K = P S^-1: mu' = mu + K v (yaw wrapped),
@@ -98,7 +105,8 @@ def update(mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray,
     measurement_covariance = _checked(measurement_covariance, (4, 4), "measurement_covariance")
     if not is_positive_definite(measurement_covariance):
         raise InvalidParameterError(
-            f"measurement_covariance must be symmetric positive definite, got {measurement_covariance.tolist()!r}")
+            f"measurement_covariance must be symmetric positive definite, got {measurement_covariance.tolist()!r}"
+        )
     return _update(mean, covariance, measurement, measurement_covariance)
 
 
@@ -145,16 +153,25 @@ class ObjectFilterState:
             self.num_rejected = np.zeros(np.shape(self.num_detections), dtype=np.int64)
 
     def copy(self) -> ObjectFilterState:
-        return ObjectFilterState(*(np.array(a, copy=True) for a in (
-            self.type_probabilities, self.means, self.covariances, self.num_detections, self.last_detection_time,
-            self.num_rejected)))
+        return ObjectFilterState(
+            *(
+                np.array(a, copy=True)
+                for a in (
+                    self.type_probabilities,
+                    self.means,
+                    self.covariances,
+                    self.num_detections,
+                    self.last_detection_time,
+                    self.num_rejected,
+                )
+            )
+        )
 
     def predict(self, process_noise_covariance: np.ndarray, dt: float) -> None:
         """Grow every pose covariance by ``process_noise_covariance * dt``, in place."""
         self.covariances += process_noise_covariance * dt
 
-    def integrate(self, object_index: int, num_types: int, detection: Detection, *,
-                  gate: float = DEFAULT_GATE) -> bool:
+    def integrate(self, object_index: int, num_types: int, detection: Detection, *, gate: float = DEFAULT_GATE) -> bool:
         """Integrate one validated detection of object ``object_index``, in place; see :func:`integrate_detection`."""
         return integrate_detection(self, object_index, num_types, detection, gate=gate)
 
@@ -174,8 +191,14 @@ def initial_state(specs: Sequence[ObjectSpec]) -> ObjectFilterState:
         mean[YAW] = wrap_angle(mean[YAW])
         means[i, :types] = mean
         covariances[i, :types] = np.asarray(spec.initial_covariance, dtype=np.float64)
-    return ObjectFilterState(probabilities, means, covariances, np.zeros(count, dtype=np.int64),
-                             np.full(count, -np.inf), np.zeros(count, dtype=np.int64))
+    return ObjectFilterState(
+        probabilities,
+        means,
+        covariances,
+        np.zeros(count, dtype=np.int64),
+        np.full(count, -np.inf),
+        np.zeros(count, dtype=np.int64),
+    )
 
 
 def check_gate(gate: object) -> float:
@@ -184,14 +207,19 @@ def check_gate(gate: object) -> float:
     Raises:
         InvalidParameterError: names the value.
     """
-    if isinstance(gate, bool) or not isinstance(gate, (int, float, np.integer, np.floating)) \
-            or math.isnan(gate) or gate <= 0:
+    if (
+        isinstance(gate, bool)
+        or not isinstance(gate, (int, float, np.integer, np.floating))
+        or math.isnan(gate)
+        or gate <= 0
+    ):
         raise InvalidParameterError(f"gate (a squared Mahalanobis distance) must be positive, got {gate!r}")
     return float(gate)
 
 
-def integrate_detection(state: ObjectFilterState, object_index: int, num_types: int, detection: Detection, *,
-                        gate: float = DEFAULT_GATE) -> bool:
+def integrate_detection(
+    state: ObjectFilterState, object_index: int, num_types: int, detection: Detection, *, gate: float = DEFAULT_GATE
+) -> bool:
     """Kalman step of every type's Gaussian and Bayes step on the types, in place.
 
     The detection must be valid (:func:`drake_belief.objects.validate_detection`).
@@ -209,8 +237,10 @@ def integrate_detection(state: ObjectFilterState, object_index: int, num_types: 
     # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
     measurement_covariance = 0.5 * (covariance + covariance.T)
     live = [t for t in range(num_types) if state.type_probabilities[i, t] > 0.0] or list(range(num_types))
-    distances = [mahalanobis_squared(state.means[i, t], state.covariances[i, t], measurement,
-                                     measurement_covariance) for t in live]
+    distances = [
+        mahalanobis_squared(state.means[i, t], state.covariances[i, t], measurement, measurement_covariance)
+        for t in live
+    ]
     if min(distances) > gate:
         state.num_rejected[i] += 1
         return False

@@ -105,8 +105,7 @@ class Detection:
 
 def is_positive_definite(matrix: np.ndarray, size: int = 4) -> bool:
     """A finite, symmetric (to 1e-12) ``size`` x ``size`` matrix with a Cholesky factor."""
-    if matrix.shape != (size, size) or not np.all(np.isfinite(matrix)) \
-            or not np.allclose(matrix, matrix.T, atol=1e-12):
+    if matrix.shape != (size, size) or not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, atol=1e-12):
         return False
     try:
         np.linalg.cholesky(matrix)
@@ -143,14 +142,16 @@ def validate_object_specs(objects: Sequence[ObjectSpec]) -> tuple[ObjectSpec, ..
         for type_ in spec.types:
             if not isinstance(type_, ObjectType):
                 raise InvalidParameterError(
-                    f"types of object {spec.name!r} must be ObjectTypes, got {type(type_).__name__}")
+                    f"types of object {spec.name!r} must be ObjectTypes, got {type(type_).__name__}"
+                )
             if len(type_.parts) == 0:
                 raise InvalidParameterError(f"type {type_.name!r} of object {spec.name!r} has no boxes")
             for part in type_.parts:
                 if not isinstance(part, BoxPart):
                     raise InvalidParameterError(
                         f"parts of type {type_.name!r} of object {spec.name!r} must be BoxParts, "
-                        f"got {type(part).__name__}")
+                        f"got {type(part).__name__}"
+                    )
         prior = _float_array(spec.type_prior, InvalidParameterError, f"object {spec.name!r}", "type prior")
         prior = prior.reshape(-1)
         if prior.shape != (len(spec.types),):
@@ -159,22 +160,27 @@ def validate_object_specs(objects: Sequence[ObjectSpec]) -> tuple[ObjectSpec, ..
             )
         if not np.all(np.isfinite(prior)) or np.any(prior < 0) or prior.sum() <= 0:
             raise InvalidParameterError(
-                f"type prior of object {spec.name!r} must be non-negative, not all zero: {prior}")
+                f"type prior of object {spec.name!r} must be non-negative, not all zero: {prior}"
+            )
         pose = _float_array(spec.initial_pose, InvalidParameterError, f"object {spec.name!r}", "initial pose")
         if pose.reshape(-1).shape != (4,) or not np.all(np.isfinite(pose)):
             raise InvalidParameterError(
-                f"initial pose of object {spec.name!r} must be 4 finite numbers, got {spec.initial_pose!r}")
-        covariance = _float_array(spec.initial_covariance, InvalidParameterError, f"object {spec.name!r}",
-                                  "initial covariance")
+                f"initial pose of object {spec.name!r} must be 4 finite numbers, got {spec.initial_pose!r}"
+            )
+        covariance = _float_array(
+            spec.initial_covariance, InvalidParameterError, f"object {spec.name!r}", "initial covariance"
+        )
         if not is_positive_definite(covariance):
             raise InvalidParameterError(
                 f"initial covariance of object {spec.name!r} must be a symmetric positive-definite 4x4, "
-                f"got {covariance.tolist()!r}")
+                f"got {covariance.tolist()!r}"
+            )
     return specs
 
 
-def validate_detection(detection: object, specs: Sequence[ObjectSpec], index_of: Mapping[str, int],
-                       where: str = "detection") -> int:
+def validate_detection(
+    detection: object, specs: Sequence[ObjectSpec], index_of: Mapping[str, int], where: str = "detection"
+) -> int:
     """Check one detection against the objects; returns the index of its object.
 
     Args:
@@ -206,8 +212,9 @@ def validate_detection(detection: object, specs: Sequence[ObjectSpec], index_of:
         raise InvalidSensorDataError(
             f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()}"
         )
-    likelihoods = _float_array(detection.type_likelihoods, InvalidSensorDataError, where,
-                               "type likelihoods").reshape(-1)
+    likelihoods = _float_array(detection.type_likelihoods, InvalidSensorDataError, where, "type likelihoods").reshape(
+        -1
+    )
     count = len(specs[i].types)
     if likelihoods.shape != (count,) or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0):
         raise InvalidSensorDataError(
@@ -217,8 +224,12 @@ def validate_detection(detection: object, specs: Sequence[ObjectSpec], index_of:
         raise InvalidSensorDataError(f"{where} has type likelihoods that are all zero: {likelihoods.tolist()}")
     if detection.time is not None:
         time = detection.time
-        if isinstance(time, bool) or not isinstance(time, (numbers.Real, np.ndarray)) or np.ndim(time) != 0 \
-                or not math.isfinite(float(time)):
+        if (
+            isinstance(time, bool)
+            or not isinstance(time, (numbers.Real, np.ndarray))
+            or np.ndim(time) != 0
+            or not math.isfinite(float(time))
+        ):
             raise InvalidSensorDataError(f"{where} has time {time!r}; it must be a finite number or None")
     return i
 

@@ -47,6 +47,7 @@ ArrayLike = np.typing.ArrayLike
 
 # -- access to the Posterior's groups (the one place that reads its internals) ------------------
 
+
 @dataclass(frozen=True)
 class _GroupDistribution:
     """The fused joint of one group of objects, in one of three forms.
@@ -110,6 +111,7 @@ def _hypothesis_probabilities(posterior, i: int) -> np.ndarray:
 
 # -- input checks ---------------------------------------------------------------------------------
 
+
 def flat_cells(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
     """Sorted unique flat indices of ``cells``: a bool mask of ``grid.shape`` or integer flat indices.
 
@@ -162,6 +164,7 @@ def _check_object(posterior, index) -> int:
 
 # -- the queries ----------------------------------------------------------------------------------
 
+
 def footprints_meet(belief, cell_mask: np.ndarray) -> np.ndarray:
     """Bool (H,): does hypothesis h's footprint hold a cell of ``cell_mask`` (flat bool of num_cells).
 
@@ -187,8 +190,9 @@ class _Evaluation:
     1 / prod_{j in J(h) and C} (1 - p_j) (its cells hold it, not stuff).
     """
 
-    def __init__(self, posterior, flat: np.ndarray, ignore: frozenset = frozenset(),
-                 stuff_flat: np.ndarray | None = None):
+    def __init__(
+        self, posterior, flat: np.ndarray, ignore: frozenset = frozenset(), stuff_flat: np.ndarray | None = None
+    ):
         self.groups = _group_distributions(posterior)
         grid = posterior.grid
         mask = _cell_mask(grid, flat)
@@ -226,8 +230,10 @@ class _Evaluation:
     def _joint_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
         """joint · prod over members (but ``keep``) of their factors, on the states with non-zero factor."""
         joint = group.joint
-        selection = [np.flatnonzero(self.free[i]) if a != keep else np.arange(joint.shape[a])
-                     for a, i in enumerate(group.members)]
+        selection = [
+            np.flatnonzero(self.free[i]) if a != keep else np.arange(joint.shape[a])
+            for a, i in enumerate(group.members)
+        ]
         values = joint[np.ix_(*selection)]
         for a, i in enumerate(group.members):
             if a != keep:
@@ -289,8 +295,9 @@ def _sum_over_footprints(belief, values: np.ndarray) -> np.ndarray:
     return result
 
 
-def collision_probability(posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = (),
-                          stuff_cells: ArrayLike | None = None) -> float:
+def collision_probability(
+    posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = (), stuff_cells: ArrayLike | None = None
+) -> float:
     """P(some cell of ``cells`` holds an object or stuff | z, w), exact under the model.
 
     P(no collision) = prod over fused groups of sum_x P(x | z, w) [no footprint
@@ -370,9 +377,14 @@ def _entropy_bits(probabilities: np.ndarray) -> float:
     return float(-(values * np.log2(values)).sum()) if values.size else 0.0
 
 
-def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
-                              key: Callable[[Hashable], Hashable] | None = None, *,
-                              stuff_cells: ArrayLike | None = None) -> float:
+def expected_information_gain(
+    posterior,
+    cells: ArrayLike,
+    object: int = 0,
+    key: Callable[[Hashable], Hashable] | None = None,
+    *,
+    stuff_cells: ArrayLike | None = None,
+) -> float:
     """Expected decrease, in bits, of the entropy of one object's posterior after sweeping ``cells``.
 
     The sweep reports one bit, contact (some cell of ``cells`` occupied) or no
@@ -432,12 +444,16 @@ def expected_information_gain(posterior, cells: ArrayLike, object: int = 0,
     p_free = float(joint_free.sum())
     p_contact = float(joint_contact.sum())
     # I(Y; O) = H(Y) + H(O) - H(Y, O), each from the joint table of (class, outcome).
-    gain = (_entropy_bits(prior) + _entropy_bits(np.array([p_free, p_contact]))
-            - _entropy_bits(np.concatenate([joint_free, joint_contact])))
+    gain = (
+        _entropy_bits(prior)
+        + _entropy_bits(np.array([p_free, p_contact]))
+        - _entropy_bits(np.concatenate([joint_free, joint_contact]))
+    )
     return max(0.0, gain)
 
 
 # -- boxes for planners ---------------------------------------------------------------------------
+
 
 @njit
 def _greedy_boxes(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled

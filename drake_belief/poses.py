@@ -62,8 +62,7 @@ def circular_mean_pose(poses_xyzyaw: ArrayLike, weights: ArrayLike) -> np.ndarra
     return mean
 
 
-def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike,
-                    fallback: ArrayLike) -> np.ndarray:
+def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike, fallback: ArrayLike) -> np.ndarray:
     """(T, 4) weighted circular mean pose of each type's samples (``fallback[t]`` for a type without samples).
 
     A type whose samples all have weight 0 (all ruled out) gets their unweighted mean.
@@ -71,8 +70,9 @@ def type_mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLik
     return mean_poses(poses_xyzyaw, types, weights, fallback)[1]
 
 
-def mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike,
-               fallback: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+def mean_poses(
+    poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike, fallback: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """The weighted circular mean pose of all samples, (4,), and of each type's, (T, 4), in one pass.
 
     The overall mean is :func:`circular_mean_pose` of all samples with the
@@ -93,8 +93,12 @@ def mean_poses(poses_xyzyaw: ArrayLike, types: ArrayLike, weights: ArrayLike,
 
     def sums(w):
         # Per-type weighted sums by bincount: one pass per quantity, no BLAS products.
-        return np.stack([np.bincount(types, weights=w * v, minlength=count)[:count]
-                         for v in (np.ones_like(w), poses[:, 0], poses[:, 1], poses[:, 2], sin, cos)])
+        return np.stack(
+            [
+                np.bincount(types, weights=w * v, minlength=count)[:count]
+                for v in (np.ones_like(w), poses[:, 0], poses[:, 1], poses[:, 2], sin, cos)
+            ]
+        )
 
     per_type = sums(weights)
     overall = per_type.sum(axis=1)

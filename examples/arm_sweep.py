@@ -165,8 +165,9 @@ def _add_table(plant: MultibodyPlant) -> None:
 
 def planning_model() -> BeliefPlanningModel:
     """The planning plant: the Panda and the table (no belief boxes), with its collision checker."""
-    return BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)),
-                                    add_environment=_add_table)
+    return BuildBeliefPlanningModel(
+        lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)), add_environment=_add_table
+    )
 
 
 def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
@@ -178,8 +179,17 @@ def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = N
     query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
     screen = RobotCellQuery(model.diagram, model.robot_model_instances, grid, max_step=2 * grid.resolution)
     return plan_disambiguating_sweep(
-        posterior, query, PANDA_HOME_POSITIONS, object=0, key=train_type, R_WHand=R_WHand,
-        start_time=LOOK_UNTIL, checker=model.checker, screen_query=screen, axes=(0,), num_offsets=5,
+        posterior,
+        query,
+        PANDA_HOME_POSITIONS,
+        object=0,
+        key=train_type,
+        R_WHand=R_WHand,
+        start_time=LOOK_UNTIL,
+        checker=model.checker,
+        screen_query=screen,
+        axes=(0,),
+        num_offsets=5,
         hand_height_offsets=(0.04, 0.05, 0.06),
     )
 
@@ -211,8 +221,11 @@ def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, vi
     """The simulated scene and belief stack, the Panda following ``trajectory`` (None: at home)."""
     builder = DiagramBuilder()
     scene = MakeTableTopScene(
-        builder, objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
-        panda_trajectory=trajectory, table_size=TABLE_SIZE, table_center_xy=TABLE_CENTER_XY,
+        builder,
+        objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
+        panda_trajectory=trajectory,
+        table_size=TABLE_SIZE,
+        table_center_xy=TABLE_CENTER_XY,
     )
     illustration = None
     if viewer is not None:
@@ -220,10 +233,13 @@ def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, vi
     grid = train_grid(resolution)
     width, height = camera_size
     stack = AddBeliefStack(
-        builder, scene.plant, scene.scene_graph,
+        builder,
+        scene.plant,
+        scene.scene_graph,
         objects=[TRAIN],
-        detectable_objects=[DetectableObject("train", scene.plant.GetBodyByName("engine").index(),
-                                             type_likelihoods=(1.0, 1.0))],  # it sees the engine only
+        detectable_objects=[
+            DetectableObject("train", scene.plant.GetBodyByName("engine").index(), type_likelihoods=(1.0, 1.0))
+        ],  # it sees the engine only
         grid=grid,
         robot_model_instances=scene.robot_model_instances,
         X_PC=camera_pose_looking_at(CAMERA_EYE, CAMERA_TARGET),
@@ -242,15 +258,22 @@ def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, vi
     return diagram, stack, illustration, grid
 
 
-def look_and_plan(*, resolution: float = 0.02, camera_size: tuple[int, int] = (160, 120), period: float = 0.1,
-                  num_samples: int = 64, seed: int = 0):
+def look_and_plan(
+    *,
+    resolution: float = 0.02,
+    camera_size: tuple[int, int] = (160, 120),
+    period: float = 0.1,
+    num_samples: int = 64,
+    seed: int = 0,
+):
     """Simulate the look (the arm at home until ``LOOK_UNTIL``), fuse, and plan the sweep.
 
     Returns:
         (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
     """
-    diagram, stack, _, grid = _build(None, resolution=resolution, camera_size=camera_size, period=period,
-                                     num_samples=num_samples, seed=seed)
+    diagram, stack, _, grid = _build(
+        None, resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed
+    )
     simulator = Simulator(diagram)
     simulator.AdvanceTo(LOOK_UNTIL)
     posterior = fused_posterior(stack, simulator.get_context())
@@ -305,15 +328,16 @@ def run(
     if duration is None or duration > LOOK_UNTIL:
         _, plan = look_and_plan(**options)
         if plan.trajectory is None:
-            raise RuntimeError("no sweep candidate passed: " + "; ".join(
-                f"{c.rejected}" for c in plan.candidates))
+            raise RuntimeError("no sweep candidate passed: " + "; ".join(f"{c.rejected}" for c in plan.candidates))
         trajectory = plan.trajectory
         if verbose:
             best = plan.best
-            print(f"planned sweep: pass along {'xy'[best.axis]} at {'yx'[best.axis]} = {best.offset:.3f} m, "
-                  f"hand height {best.height:.3f} m: {best.gain:.3f} bits in {best.duration:.2f} s, "
-                  f"risk {best.risk:.3g} ({len(plan.candidates)} candidates, "
-                  f"{sum(c.rejected is None for c in plan.candidates)} kept)")
+            print(
+                f"planned sweep: pass along {'xy'[best.axis]} at {'yx'[best.axis]} = {best.offset:.3f} m, "
+                f"hand height {best.height:.3f} m: {best.gain:.3f} bits in {best.duration:.2f} s, "
+                f"risk {best.risk:.3g} ({len(plan.candidates)} candidates, "
+                f"{sum(c.rejected is None for c in plan.candidates)} kept)"
+            )
     if duration is None:
         duration = trajectory.end_time()
     viewer = None
@@ -346,11 +370,15 @@ def run(
     simulator.AdvanceTo(float(duration))
     after = type_probabilities()
     occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
-        stack.occupancy_filter.GetMyContextFromRoot(simulator.get_context()))
+        stack.occupancy_filter.GetMyContextFromRoot(simulator.get_context())
+    )
     swept_cells = int(np.count_nonzero(occupancy.occupancy.swept))
     if verbose:
-        print(f"after the sweep  (t = {float(duration):.2f} s): " + _format(names, after)
-              + f"  ({swept_cells} cells swept without contact)")
+        print(
+            f"after the sweep  (t = {float(duration):.2f} s): "
+            + _format(names, after)
+            + f"  ({swept_cells} cells swept without contact)"
+        )
 
     written = snapshot = None
     if snapshot_html_out is not None:
@@ -377,18 +405,29 @@ def _format(names: Sequence[str], probabilities: np.ndarray) -> str:
 
 def main(argv: Sequence[str] | None = None) -> ArmSweepResult:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds (default: to the end of the planned sweep)")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: to the end of the planned sweep)"
+    )
     parser.add_argument("--meshcat", action="store_true", help="draw in Meshcat (localhost) in real time")
     parser.add_argument("--html", type=Path, default=None, metavar="FILE", help="save a standalone HTML replay")
-    parser.add_argument("--snapshot-html", type=Path, default=None, metavar="FILE",
-                        help="save the scene at the end (--duration) as a standalone HTML page, no replay")
+    parser.add_argument(
+        "--snapshot-html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="save the scene at the end (--duration) as a standalone HTML page, no replay",
+    )
     parser.add_argument("--resolution", type=float, default=0.02, help="grid cell edge in metres (default: 0.02)")
     parser.add_argument("--seed", type=int, default=0, help="detector and fusion seed (default: 0)")
     args = parser.parse_args(argv)
-    result = run(duration=args.duration, meshcat=args.meshcat, html_out=args.html,
-                 snapshot_html_out=args.snapshot_html, resolution=args.resolution,
-                 seed=args.seed)
+    result = run(
+        duration=args.duration,
+        meshcat=args.meshcat,
+        html_out=args.html,
+        snapshot_html_out=args.snapshot_html,
+        resolution=args.resolution,
+        seed=args.seed,
+    )
     if args.meshcat and sys.stdin.isatty():
         input("Press Enter to exit (the Meshcat closes with this process).")
     return result

@@ -77,14 +77,31 @@ DEFAULT_SCENE_FUNCTION = "train_demo:run"
 DEFAULT_STRATEGIES = ("board", "sweep", "auto", "none")
 RESULTS_FILE = "results.jsonl"
 SETTINGS_FILE = "run.json"
-COLUMNS = ("seed", "truth_cars", "strategy", "index", "correct", "final_p_truth", "time_to_decision",
-           "action_time", "contacts", "chosen_action", "wall_time", "error")
+COLUMNS = (
+    "seed",
+    "truth_cars",
+    "strategy",
+    "index",
+    "correct",
+    "final_p_truth",
+    "time_to_decision",
+    "action_time",
+    "contacts",
+    "chosen_action",
+    "wall_time",
+    "error",
+)
 SEED_SALT = 0x65766131  # scene seeds differ from other uses of the same base seed
 MAX_SEED = 2**31 - 1
 Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 # One thread per scene: a worker is one CPU, and the numbers must not depend on the machine's thread count.
-SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                   "NUMBA_NUM_THREADS": "1", "DRAKE_NUM_THREADS": "1"}
+SINGLE_THREADED = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+    "DRAKE_NUM_THREADS": "1",
+}
 
 
 # -- scenes ------------------------------------------------------------------------------------------------
@@ -169,9 +186,20 @@ def action_time(result, module) -> float | None:
 
 def error_row(task: Task, error: str, wall_time: float | None = None) -> dict:
     """The row of a scene that failed."""
-    return {"seed": task.scene.seed, "truth_cars": task.scene.truth_cars, "strategy": task.strategy,
-            "index": task.scene.index, "correct": None, "final_p_truth": None, "time_to_decision": None,
-            "action_time": None, "contacts": None, "chosen_action": None, "wall_time": wall_time, "error": error}
+    return {
+        "seed": task.scene.seed,
+        "truth_cars": task.scene.truth_cars,
+        "strategy": task.strategy,
+        "index": task.scene.index,
+        "correct": None,
+        "final_p_truth": None,
+        "time_to_decision": None,
+        "action_time": None,
+        "contacts": None,
+        "chosen_action": None,
+        "wall_time": wall_time,
+        "error": error,
+    }
 
 
 def run_task(task: Task) -> dict:
@@ -180,16 +208,30 @@ def run_task(task: Task) -> dict:
     try:
         function = resolve_scene_function(task.scene_function)
         module = sys.modules[function.__module__]
-        result = function(cars=task.scene.truth_cars, strategy=task.strategy, seed=task.scene.seed,
-                          camera_size=tuple(task.camera_size), num_samples=task.num_samples, verbose=False)
+        result = function(
+            cars=task.scene.truth_cars,
+            strategy=task.strategy,
+            seed=task.scene.seed,
+            camera_size=tuple(task.camera_size),
+            num_samples=task.num_samples,
+            verbose=False,
+        )
         p_truth = p_truth_series(result, task.scene.truth_cars)
-        final = (float(result.p_one_car_final) if task.scene.truth_cars == 1
-                 else 1.0 - float(result.p_one_car_final))
-        row = {"seed": task.scene.seed, "truth_cars": task.scene.truth_cars, "strategy": task.strategy,
-               "index": task.scene.index, "correct": bool(final >= task.threshold), "final_p_truth": final,
-               "time_to_decision": time_to_decision(result.times, p_truth, task.threshold),
-               "action_time": action_time(result, module), "contacts": int(bool(result.contact)),
-               "chosen_action": result.chosen_action, "wall_time": None, "error": None}
+        final = float(result.p_one_car_final) if task.scene.truth_cars == 1 else 1.0 - float(result.p_one_car_final)
+        row = {
+            "seed": task.scene.seed,
+            "truth_cars": task.scene.truth_cars,
+            "strategy": task.strategy,
+            "index": task.scene.index,
+            "correct": bool(final >= task.threshold),
+            "final_p_truth": final,
+            "time_to_decision": time_to_decision(result.times, p_truth, task.threshold),
+            "action_time": action_time(result, module),
+            "contacts": int(bool(result.contact)),
+            "chosen_action": result.chosen_action,
+            "wall_time": None,
+            "error": None,
+        }
     except Exception as error:  # a scene that fails is a row, and the run goes on
         row = error_row(task, f"{type(error).__name__}: {error}")
     row["wall_time"] = time.perf_counter() - start
@@ -277,14 +319,24 @@ def summarize(rows: Sequence[dict], strategies: Sequence[str]) -> list[StrategyS
         actions = [row["action_time"] for row in good if row["action_time"] is not None]
         contacts = sum(1 for row in good if row["contacts"])
         walls = [row["wall_time"] for row in mine if row["wall_time"] is not None]
-        table.append(StrategySummary(
-            strategy=strategy, rows=len(mine), failures=len(mine) - len(good), scenes=len(good), correct=correct,
-            success_rate=correct / len(good) if good else None,
-            success_low=None if math.isnan(low) else low, success_high=None if math.isnan(high) else high,
-            decided=len(decisions), median_time_to_decision=statistics.median(decisions) if decisions else None,
-            median_action_time=statistics.median(actions) if actions else None,
-            contacts=contacts, contact_rate=contacts / len(good) if good else None,
-            median_wall_time=statistics.median(walls) if walls else None))
+        table.append(
+            StrategySummary(
+                strategy=strategy,
+                rows=len(mine),
+                failures=len(mine) - len(good),
+                scenes=len(good),
+                correct=correct,
+                success_rate=correct / len(good) if good else None,
+                success_low=None if math.isnan(low) else low,
+                success_high=None if math.isnan(high) else high,
+                decided=len(decisions),
+                median_time_to_decision=statistics.median(decisions) if decisions else None,
+                median_action_time=statistics.median(actions) if actions else None,
+                contacts=contacts,
+                contact_rate=contacts / len(good) if good else None,
+                median_wall_time=statistics.median(walls) if walls else None,
+            )
+        )
     return table
 
 
@@ -294,17 +346,24 @@ def _number(value: float | None, spec: str = ".2f", suffix: str = "") -> str:
 
 def format_table(table: Sequence[StrategySummary]) -> str:
     """The table as Markdown (also readable as plain text)."""
-    lines = ["| strategy | scenes | correct | success rate (95% CI) | median time to decision | "
-             "median action time | contact rate | failures | median wall time |",
-             "|---|---:|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| strategy | scenes | correct | success rate (95% CI) | median time to decision | "
+        "median action time | contact rate | failures | median wall time |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|",
+    ]
     for s in table:
-        rate = ("-" if s.success_rate is None
-                else f"{100 * s.success_rate:.1f}% ({100 * s.success_low:.1f}-{100 * s.success_high:.1f}%)")
+        rate = (
+            "-"
+            if s.success_rate is None
+            else f"{100 * s.success_rate:.1f}% ({100 * s.success_low:.1f}-{100 * s.success_high:.1f}%)"
+        )
         decided = f"{_number(s.median_time_to_decision, '.1f', ' s')} ({s.decided} decided)"
         contact = "-" if s.contact_rate is None else f"{100 * s.contact_rate:.1f}% ({s.contacts})"
-        lines.append(f"| {s.strategy} | {s.scenes} | {s.correct} | {rate} | {decided} | "
-                     f"{_number(s.median_action_time, '.1f', ' s')} | {contact} | {s.failures} | "
-                     f"{_number(s.median_wall_time, '.2f', ' s')} |")
+        lines.append(
+            f"| {s.strategy} | {s.scenes} | {s.correct} | {rate} | {decided} | "
+            f"{_number(s.median_action_time, '.1f', ' s')} | {contact} | {s.failures} | "
+            f"{_number(s.median_wall_time, '.2f', ' s')} |"
+        )
     return "\n".join(lines)
 
 
@@ -326,8 +385,14 @@ def write_plot(path: Path, table: Sequence[StrategySummary], rows: Sequence[dict
     left.set_ylim(0, 105)
     left.set_ylabel("success rate (%), 95% interval")
     left.set_title("settled correctly")
-    times = [[row["time_to_decision"] for row in rows if row["strategy"] == name and row["error"] is None
-              and row["time_to_decision"] is not None] for name in names]
+    times = [
+        [
+            row["time_to_decision"]
+            for row in rows
+            if row["strategy"] == name and row["error"] is None and row["time_to_decision"] is not None
+        ]
+        for name in names
+    ]
     positions = [i for i, values in enumerate(times) if values]
     if positions:
         right.boxplot([times[i] for i in positions], positions=positions, widths=0.5)
@@ -366,8 +431,10 @@ class Progress:
         elapsed = time.perf_counter() - self.start
         eta = "?" if self.done == 0 else _clock(elapsed / self.done * (self.total - self.done))
         filled = self.width if self.total == 0 else int(self.width * self.done / self.total)
-        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} done, "
-                f"{self.failed} failed, elapsed {_clock(elapsed)}, remaining {eta}")
+        return (
+            f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} done, "
+            f"{self.failed} failed, elapsed {_clock(elapsed)}, remaining {eta}"
+        )
 
     def update(self, row: dict | None = None) -> None:
         if row is not None:
@@ -393,15 +460,16 @@ def _run_in_process(tasks: Sequence[Task], on_row: Callable[[dict], None]) -> No
         on_row(run_task(task))
 
 
-def _run_on_ray(tasks: Sequence[Task], on_row: Callable[[dict], None], *, workers: int,
-                address: str | None) -> float:
+def _run_on_ray(tasks: Sequence[Task], on_row: Callable[[dict], None], *, workers: int, address: str | None) -> float:
     """Runs the tasks as Ray tasks (a worker that dies is retried once); gives the seconds ``ray.init`` took."""
     try:
         import ray
         from ray.exceptions import RayError
     except ImportError as error:
-        raise InvalidParameterError(f"--workers {workers} or --address needs Ray: pip install "
-                                    f"'drake-belief[cluster]' (or --workers 1 to run in this process)") from error
+        raise InvalidParameterError(
+            f"--workers {workers} or --address needs Ray: pip install "
+            f"'drake-belief[cluster]' (or --workers 1 to run in this process)"
+        ) from error
     # The workers import this module and the scene function's module: give them this process's path.
     python_path = os.pathsep.join([str(EXAMPLES)] + [p for p in sys.path if p])
     runtime_env = {"env_vars": {"PYTHONPATH": python_path, **SINGLE_THREADED}}
@@ -409,8 +477,14 @@ def _run_on_ray(tasks: Sequence[Task], on_row: Callable[[dict], None], *, worker
     started_here = not ray.is_initialized()
     if started_here:
         if address is None:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env,
-                     configure_logging=True, logging_level="warning")
+            ray.init(
+                num_cpus=workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env=runtime_env,
+                configure_logging=True,
+                logging_level="warning",
+            )
         else:
             ray.init(address=address, log_to_driver=False, runtime_env=runtime_env, logging_level="warning")
     init_seconds = time.perf_counter() - start
@@ -452,10 +526,19 @@ def _settings(**kwargs) -> dict:
     return {key: list(value) if isinstance(value, tuple) else value for key, value in kwargs.items()}
 
 
-def check_arguments(scenes: int, strategies: Sequence[str], cars: Sequence[int], workers: int, seed: int,
-                    camera_size: Sequence[int], num_samples: int, threshold: float,
-                    stop_after: int | None) -> None:
+def check_arguments(
+    scenes: int,
+    strategies: Sequence[str],
+    cars: Sequence[int],
+    workers: int,
+    seed: int,
+    camera_size: Sequence[int],
+    num_samples: int,
+    threshold: float,
+    stop_after: int | None,
+) -> None:
     """Raises InvalidParameterError naming the first bad argument."""
+
     def integer(value) -> bool:
         return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
@@ -479,12 +562,25 @@ def check_arguments(scenes: int, strategies: Sequence[str], cars: Sequence[int],
         raise InvalidParameterError(f"stop_after must be a non-negative integer, got {stop_after!r}")
 
 
-def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, cars: Sequence[int] = (1, 2),
-             workers: int = 1, address: str | None = None, out: str | Path = "evaluation", seed: int = 0,
-             resume: bool = False, camera_size: Sequence[int] = (160, 120), num_samples: int = 64,
-             threshold: float = 0.95, scene_function: str = DEFAULT_SCENE_FUNCTION,
-             stop_after: int | None = None, retry_failed: bool = False, progress_stream=None,
-             plot: bool = True) -> Evaluation:
+def evaluate(
+    *,
+    scenes: int,
+    strategies: Sequence[str] = DEFAULT_STRATEGIES,
+    cars: Sequence[int] = (1, 2),
+    workers: int = 1,
+    address: str | None = None,
+    out: str | Path = "evaluation",
+    seed: int = 0,
+    resume: bool = False,
+    camera_size: Sequence[int] = (160, 120),
+    num_samples: int = 64,
+    threshold: float = 0.95,
+    scene_function: str = DEFAULT_SCENE_FUNCTION,
+    stop_after: int | None = None,
+    retry_failed: bool = False,
+    progress_stream=None,
+    plot: bool = True,
+) -> Evaluation:
     """Runs every scene under every strategy and writes the rows, the summary and the plot into ``out``.
 
     Args:
@@ -527,20 +623,29 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
     if out.exists() and not out.is_dir():
         raise InvalidParameterError(f"out {str(out)!r} exists and is not a directory")
     results_path, settings_path = out / RESULTS_FILE, out / SETTINGS_FILE
-    settings = _settings(seed=seed, cars=cars, camera_size=camera_size, num_samples=num_samples,
-                         threshold=threshold, scene_function=scene_function)
+    settings = _settings(
+        seed=seed,
+        cars=cars,
+        camera_size=camera_size,
+        num_samples=num_samples,
+        threshold=threshold,
+        scene_function=scene_function,
+    )
     existing: list[dict] = []
     if results_path.exists() and results_path.stat().st_size > 0:
         if not resume:
-            raise InvalidParameterError(f"out {str(out)!r} holds a run ({RESULTS_FILE}): pass resume (--resume) "
-                                        "to finish it, or another out")
+            raise InvalidParameterError(
+                f"out {str(out)!r} holds a run ({RESULTS_FILE}): pass resume (--resume) to finish it, or another out"
+            )
         if settings_path.exists():
             previous = json.loads(settings_path.read_text())
-            different = {key: (previous.get(key), value) for key, value in settings.items()
-                         if previous.get(key) != value}
+            different = {
+                key: (previous.get(key), value) for key, value in settings.items() if previous.get(key) != value
+            }
             if different:
-                raise InvalidParameterError(f"resume: the run in {str(out)!r} has other settings "
-                                            f"(theirs, these): {different}")
+                raise InvalidParameterError(
+                    f"resume: the run in {str(out)!r} has other settings (theirs, these): {different}"
+                )
         existing = read_rows(results_path)
 
     out.mkdir(parents=True, exist_ok=True)
@@ -549,8 +654,12 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
         rewrite_complete_rows(results_path, existing)
     done = {(row["seed"], row["strategy"]) for row in existing if not (retry_failed and row["error"] is not None)}
     all_scenes = make_scenes(scenes, seed, cars)
-    tasks = [Task(scene, strategy, scene_function, camera_size, num_samples, float(threshold))
-             for scene in all_scenes for strategy in strategies if (scene.seed, strategy) not in done]
+    tasks = [
+        Task(scene, strategy, scene_function, camera_size, num_samples, float(threshold))
+        for scene in all_scenes
+        for strategy in strategies
+        if (scene.seed, strategy) not in done
+    ]
     skipped = len(all_scenes) * len(strategies) - len(tasks)
     if stop_after is not None:
         tasks = tasks[:stop_after]
@@ -560,6 +669,7 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
     start = time.perf_counter()
     ray_init = None
     with results_path.open("a") as results:
+
         def on_row(row: dict) -> None:
             nonlocal new_rows
             results.write(json.dumps({key: row[key] for key in COLUMNS}) + "\n")
@@ -580,52 +690,93 @@ def evaluate(*, scenes: int, strategies: Sequence[str] = DEFAULT_STRATEGIES, car
     wanted = {(scene.seed, strategy) for scene in all_scenes for strategy in strategies}
     rows = [row for row in dedupe(read_rows(results_path)) if (row["seed"], row["strategy"]) in wanted]
     table = summarize(rows, strategies)
-    summary_path = write_summary(out, table, rows, settings, scenes=scenes, strategies=strategies,
-                                 wall_seconds=wall, workers=workers, address=address, new_rows=new_rows)
+    summary_path = write_summary(
+        out,
+        table,
+        rows,
+        settings,
+        scenes=scenes,
+        strategies=strategies,
+        wall_seconds=wall,
+        workers=workers,
+        address=address,
+        new_rows=new_rows,
+    )
     plot_path = write_plot(out / "summary.png", table, rows) if plot and rows else None
     return Evaluation(rows, table, new_rows, skipped, wall, ray_init, results_path, summary_path, plot_path)
 
 
 def rerun_command(row: dict, camera_size: Sequence[int]) -> str:
     """The command that reruns a row's scene alone (the same numbers at the default ``num_samples``)."""
-    return (f"python examples/train_demo.py --seed {row['seed']} --cars {row['truth_cars']} "
-            f"--strategy {row['strategy']} --camera-size {camera_size[0]} {camera_size[1]}")
+    return (
+        f"python examples/train_demo.py --seed {row['seed']} --cars {row['truth_cars']} "
+        f"--strategy {row['strategy']} --camera-size {camera_size[0]} {camera_size[1]}"
+    )
 
 
-def write_summary(out: Path, table: Sequence[StrategySummary], rows: Sequence[dict], settings: dict, *,
-                  scenes: int, strategies: Sequence[str], wall_seconds: float, workers: int,
-                  address: str | None, new_rows: int) -> Path:
+def write_summary(
+    out: Path,
+    table: Sequence[StrategySummary],
+    rows: Sequence[dict],
+    settings: dict,
+    *,
+    scenes: int,
+    strategies: Sequence[str],
+    wall_seconds: float,
+    workers: int,
+    address: str | None,
+    new_rows: int,
+) -> Path:
     """Writes ``summary.md`` (the table, the settings, the failures with their rerun commands) and ``summary.json``."""
     failed = [row for row in rows if row["error"] is not None]
-    where = f"Ray cluster at {address}" if address else (f"{workers} local Ray workers" if workers > 1
-                                                         else "in-process (1 worker, no Ray)")
+    where = (
+        f"Ray cluster at {address}"
+        if address
+        else (f"{workers} local Ray workers" if workers > 1 else "in-process (1 worker, no Ray)")
+    )
     truths = {cars: len({row["seed"] for row in rows if row["truth_cars"] == cars}) for cars in settings["cars"]}
-    lines = [f"# Strategy evaluation: {scenes} scenes x {len(strategies)} strategies", "",
-             format_table(table), ""]
+    lines = [f"# Strategy evaluation: {scenes} scenes x {len(strategies)} strategies", "", format_table(table), ""]
     missing = [f"{s.strategy} {s.rows}/{scenes}" for s in table if s.rows < scenes]
     if missing:
         lines += ["**Incomplete** (rows present of scenes; finish with `--resume`): " + ", ".join(missing), ""]
-    lines += [f"- rows: {len(rows)} ({len(failed)} failed); truths: "
-             + ", ".join(f"{cars} car{'s' if cars == 2 else ''}: {n} scenes" for cars, n in truths.items()),
-             f"- settings: seed {settings['seed']}, camera {settings['camera_size'][0]}x{settings['camera_size'][1]}, "
-             f"{settings['num_samples']} samples per type, settled at P(truth) >= {settings['threshold']}, "
-             f"scene function {settings['scene_function']}",
-             f"- this invocation: {new_rows} new rows, {where}, {wall_seconds:.1f} s wall",
-             "- success rate: scenes that ended with P(truth) >= the threshold, of those that ran to the end; "
-             "95% Wilson interval; time to decision: simulated seconds until P(truth) reached the threshold "
-             "for good", ""]
+    lines += [
+        f"- rows: {len(rows)} ({len(failed)} failed); truths: "
+        + ", ".join(f"{cars} car{'s' if cars == 2 else ''}: {n} scenes" for cars, n in truths.items()),
+        f"- settings: seed {settings['seed']}, camera {settings['camera_size'][0]}x{settings['camera_size'][1]}, "
+        f"{settings['num_samples']} samples per type, settled at P(truth) >= {settings['threshold']}, "
+        f"scene function {settings['scene_function']}",
+        f"- this invocation: {new_rows} new rows, {where}, {wall_seconds:.1f} s wall",
+        "- success rate: scenes that ended with P(truth) >= the threshold, of those that ran to the end; "
+        "95% Wilson interval; time to decision: simulated seconds until P(truth) reached the threshold "
+        "for good",
+        "",
+    ]
     if failed:
         lines += ["## Failures", ""]
         for row in failed:
-            lines.append(f"- seed {row['seed']} ({row['truth_cars']} cars, {row['strategy']}): {row['error']} "
-                         f"- rerun: `{rerun_command(row, settings['camera_size'])}`")
+            lines.append(
+                f"- seed {row['seed']} ({row['truth_cars']} cars, {row['strategy']}): {row['error']} "
+                f"- rerun: `{rerun_command(row, settings['camera_size'])}`"
+            )
         lines.append("")
     path = out / "summary.md"
     path.write_text("\n".join(lines))
-    (out / "summary.json").write_text(json.dumps(
-        {"settings": settings, "scenes": scenes, "strategies": list(strategies), "rows": len(rows),
-         "failed": len(failed), "new_rows": new_rows, "wall_seconds": wall_seconds,
-         "table": [asdict(s) for s in table]}, indent=1) + "\n")
+    (out / "summary.json").write_text(
+        json.dumps(
+            {
+                "settings": settings,
+                "scenes": scenes,
+                "strategies": list(strategies),
+                "rows": len(rows),
+                "failed": len(failed),
+                "new_rows": new_rows,
+                "wall_seconds": wall_seconds,
+                "table": [asdict(s) for s in table],
+            },
+            indent=1,
+        )
+        + "\n"
+    )
     return path
 
 
@@ -636,50 +787,98 @@ def _list(kind: Callable, name: str) -> Callable[[str], tuple]:
             return tuple(kind(part) for part in text.split(",") if part)
         except ValueError as error:
             raise argparse.ArgumentTypeError(f"{name}: a comma-separated list, got {text!r}") from error
+
     return parse
 
 
 def main(argv: Sequence[str] | None = None) -> Evaluation:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, required=True, help="how many random scenes")
-    parser.add_argument("--strategies", type=_list(str, "--strategies"), default=DEFAULT_STRATEGIES,
-                        help="comma-separated (default: board,sweep,auto,none)")
-    parser.add_argument("--cars", type=_list(int, "--cars"), default=(1, 2),
-                        help="the truths to draw from, comma-separated (default: 1,2: half each)")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="1: in this process, without Ray; K: a local Ray cluster of K CPUs (default: 1)")
+    parser.add_argument(
+        "--strategies",
+        type=_list(str, "--strategies"),
+        default=DEFAULT_STRATEGIES,
+        help="comma-separated (default: board,sweep,auto,none)",
+    )
+    parser.add_argument(
+        "--cars",
+        type=_list(int, "--cars"),
+        default=(1, 2),
+        help="the truths to draw from, comma-separated (default: 1,2: half each)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="1: in this process, without Ray; K: a local Ray cluster of K CPUs (default: 1)",
+    )
     parser.add_argument("--address", default=None, help="join this Ray cluster instead (e.g. auto)")
-    parser.add_argument("--out", type=Path, default=Path("evaluation"), metavar="DIR",
-                        help="results.jsonl, summary.md, summary.png go there (default: evaluation)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("evaluation"),
+        metavar="DIR",
+        help="results.jsonl, summary.md, summary.png go there (default: evaluation)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="the run's seed S (default: 0)")
     parser.add_argument("--resume", action="store_true", help="finish the run in --out: skip its rows")
-    parser.add_argument("--camera-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"),
-                        help="camera pixels per scene (default: 160 120, as the demo)")
+    parser.add_argument(
+        "--camera-size",
+        type=int,
+        nargs=2,
+        default=(160, 120),
+        metavar=("W", "H"),
+        help="camera pixels per scene (default: 160 120, as the demo)",
+    )
     parser.add_argument("--num-samples", type=int, default=64, help="fusion's samples per type (default: 64)")
     parser.add_argument("--threshold", type=float, default=0.95, help="P(truth) that settles it (default: 0.95)")
-    parser.add_argument("--scene-function", default=DEFAULT_SCENE_FUNCTION, metavar="MODULE:ATTR",
-                        help=f"the scenario's run function (default: {DEFAULT_SCENE_FUNCTION})")
-    parser.add_argument("--stop-after", type=int, default=None, metavar="ROWS",
-                        help="stop after this many new rows (finish later with --resume)")
+    parser.add_argument(
+        "--scene-function",
+        default=DEFAULT_SCENE_FUNCTION,
+        metavar="MODULE:ATTR",
+        help=f"the scenario's run function (default: {DEFAULT_SCENE_FUNCTION})",
+    )
+    parser.add_argument(
+        "--stop-after",
+        type=int,
+        default=None,
+        metavar="ROWS",
+        help="stop after this many new rows (finish later with --resume)",
+    )
     parser.add_argument("--retry-failed", action="store_true", help="with --resume: run the failed rows again")
     parser.add_argument("--no-plot", action="store_true", help="do not write summary.png")
     args = parser.parse_args(argv)
     try:
-        evaluation = evaluate(scenes=args.scenes, strategies=args.strategies, cars=args.cars, workers=args.workers,
-                              address=args.address, out=args.out, seed=args.seed, resume=args.resume,
-                              camera_size=tuple(args.camera_size), num_samples=args.num_samples,
-                              threshold=args.threshold, scene_function=args.scene_function,
-                              stop_after=args.stop_after, retry_failed=args.retry_failed, plot=not args.no_plot)
+        evaluation = evaluate(
+            scenes=args.scenes,
+            strategies=args.strategies,
+            cars=args.cars,
+            workers=args.workers,
+            address=args.address,
+            out=args.out,
+            seed=args.seed,
+            resume=args.resume,
+            camera_size=tuple(args.camera_size),
+            num_samples=args.num_samples,
+            threshold=args.threshold,
+            scene_function=args.scene_function,
+            stop_after=args.stop_after,
+            retry_failed=args.retry_failed,
+            plot=not args.no_plot,
+        )
     except InvalidParameterError as error:
         parser.error(str(error))
     except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished rows are in {args.out / RESULTS_FILE}; rerun with --resume",
-              file=sys.stderr)
+        print(
+            f"\ninterrupted: the finished rows are in {args.out / RESULTS_FILE}; rerun with --resume", file=sys.stderr
+        )
         sys.exit(128 + signal.SIGINT)
     print(format_table(evaluation.table))
-    print(f"{evaluation.new_rows} new rows ({evaluation.skipped} already there) in {evaluation.wall_seconds:.1f} s; "
-          f"wrote {evaluation.results_path}, {evaluation.summary_path}"
-          + (f", {evaluation.plot_path}" if evaluation.plot_path else ""))
+    print(
+        f"{evaluation.new_rows} new rows ({evaluation.skipped} already there) in {evaluation.wall_seconds:.1f} s; "
+        f"wrote {evaluation.results_path}, {evaluation.summary_path}"
+        + (f", {evaluation.plot_path}" if evaluation.plot_path else "")
+    )
     return evaluation
 
 

@@ -380,8 +380,15 @@ def _draw_locations(ax, by_length: Mapping[int, Sequence[float]], title: str, yl
     bottom = np.zeros(NUM_CELLS)
     for length, values in sorted(by_length.items()):
         values = np.asarray(values)
-        ax.bar(CELL_NUMBERS, values, bottom=bottom, color=LENGTH_COLORS.get(length, "tab:red"),
-               edgecolor="white", linewidth=0.5, label=f"L = {length}")
+        ax.bar(
+            CELL_NUMBERS,
+            values,
+            bottom=bottom,
+            color=LENGTH_COLORS.get(length, "tab:red"),
+            edgecolor="white",
+            linewidth=0.5,
+            label=f"L = {length}",
+        )
         bottom = bottom + values
     if len(by_length) > 1:
         ax.legend(loc="upper right", fontsize="small")
@@ -398,8 +405,9 @@ def _draw_cells(ax, values: Sequence[float], title: str) -> None:
     _style_axis(ax, "cell j", "P(cell occupied)")
 
 
-def _single_object_figure(title: str, filter_locations, posterior_locations, filter_cells, posterior_cells,
-                          location_ylim: float = 1.0) -> Figure:
+def _single_object_figure(
+    title: str, filter_locations, posterior_locations, filter_cells, posterior_cells, location_ylim: float = 1.0
+) -> Figure:
     """The layout of Figs. 2, 3 and 5: (a) filters on the left, (b) posteriors on the right."""
     figure = Figure(figsize=(10, 6.5), layout="constrained")
     axes = figure.subplots(2, 2)
@@ -417,11 +425,24 @@ def _draw_two_objects(ax, panel: Mapping, title: str) -> None:
     bottom = np.zeros(NUM_CELLS)
     for length, values in sorted(panel["object_1_location_by_length"].items()):
         values = np.asarray(values)
-        ax.bar(CELL_NUMBERS - width / 2, values, width=width, bottom=bottom, color=LENGTH_COLORS[length],
-               label=f"obj 1, L = {length}")
+        ax.bar(
+            CELL_NUMBERS - width / 2,
+            values,
+            width=width,
+            bottom=bottom,
+            color=LENGTH_COLORS[length],
+            label=f"obj 1, L = {length}",
+        )
         bottom = bottom + values
-    ax.bar(CELL_NUMBERS + width / 2, panel["object_2_location"], width=width, color=OBJECT_2_COLOR,
-           edgecolor="darkgoldenrod", linewidth=0.5, label="obj 2, L = 3")
+    ax.bar(
+        CELL_NUMBERS + width / 2,
+        panel["object_2_location"],
+        width=width,
+        color=OBJECT_2_COLOR,
+        edgecolor="darkgoldenrod",
+        linewidth=0.5,
+        label="obj 2, L = 3",
+    )
     ax.legend(loc="upper right", fontsize="small")
     ax.set_title(title, fontsize="medium")
     _style_axis(ax, "object location x (left-most cell)", "probability", 1.0)
@@ -431,8 +452,7 @@ def _draw_joint(ax, joint: Sequence[Sequence[float]], title: str) -> None:
     """Heat map of P(x1, x2 | z, w); white where the probability is exactly zero."""
     values = np.ma.masked_equal(np.asarray(joint), 0.0)
     cmap = colormaps["viridis"].with_extremes(bad="white")
-    image = ax.imshow(values, cmap=cmap, origin="upper", vmin=0.0,
-                      extent=(0.5, NUM_CELLS + 0.5, NUM_CELLS + 0.5, 0.5))
+    image = ax.imshow(values, cmap=cmap, origin="upper", vmin=0.0, extent=(0.5, NUM_CELLS + 0.5, NUM_CELLS + 0.5, 0.5))
     ax.plot([0.5, NUM_CELLS + 0.5], [0.5, NUM_CELLS + 0.5], color="grey", linewidth=0.8, linestyle=":")
     ax.set_xticks(CELL_NUMBERS)
     ax.set_yticks(CELL_NUMBERS)
@@ -445,24 +465,33 @@ def _draw_joint(ax, joint: Sequence[Sequence[float]], title: str) -> None:
 def draw_fig2(numbers: Mapping) -> Figure:
     return _single_object_figure(
         "Fig. 2: object observed (x uniform on 5-7, L = 3), no cell observed",
-        {3: numbers["filter_location"]}, {3: numbers["posterior_location"]},
-        numbers["filter_occupancy"], numbers["cell_occupancy"], location_ylim=0.5,
+        {3: numbers["filter_location"]},
+        {3: numbers["posterior_location"]},
+        numbers["filter_occupancy"],
+        numbers["cell_occupancy"],
+        location_ylim=0.5,
     )
 
 
 def draw_fig3(numbers: Mapping) -> Figure:
     return _single_object_figure(
         "Fig. 3: cells 5-7 seen free, cell 4 seen occupied once, object never observed (L = 3)",
-        {3: numbers["filter_location"]}, {3: numbers["posterior_location"]},
-        numbers["filter_occupancy"], numbers["cell_occupancy"], location_ylim=0.5,
+        {3: numbers["filter_location"]},
+        {3: numbers["posterior_location"]},
+        numbers["filter_occupancy"],
+        numbers["cell_occupancy"],
+        location_ylim=0.5,
     )
 
 
 def draw_fig5(numbers: Mapping) -> Figure:
     return _single_object_figure(
         "Fig. 5: length L = 3 or 5; cell 7 likely free (0.01), cell 8 likely occupied (0.99)",
-        numbers["filter_location_by_length"], numbers["posterior_location_by_length"],
-        numbers["filter_occupancy"], numbers["cell_occupancy"], location_ylim=0.5,
+        numbers["filter_location_by_length"],
+        numbers["posterior_location_by_length"],
+        numbers["filter_occupancy"],
+        numbers["cell_occupancy"],
+        location_ylim=0.5,
     )
 
 
@@ -504,12 +533,21 @@ def draw_overview(numbers: Mapping) -> Figure:
     ax = axes[1, 0]
     fig5 = numbers["fig5"]
     width = 0.4
-    for offset, key, alpha, name in ((-width / 2, "filter_location_by_length", 0.35, "filter"),
-                                     (width / 2, "posterior_location_by_length", 1.0, "posterior")):
+    for offset, key, alpha, name in (
+        (-width / 2, "filter_location_by_length", 0.35, "filter"),
+        (width / 2, "posterior_location_by_length", 1.0, "posterior"),
+    ):
         bottom = np.zeros(NUM_CELLS)
         for length, values in sorted(fig5[key].items()):
-            ax.bar(CELL_NUMBERS + offset, values, width=width, bottom=bottom, color=LENGTH_COLORS[length],
-                   alpha=alpha, label=f"{name}, L = {length}")
+            ax.bar(
+                CELL_NUMBERS + offset,
+                values,
+                width=width,
+                bottom=bottom,
+                color=LENGTH_COLORS[length],
+                alpha=alpha,
+                label=f"{name}, L = {length}",
+            )
             bottom = bottom + np.asarray(values)
     ax.legend(loc="upper right", fontsize="small")
     ax.set_title(
@@ -518,8 +556,7 @@ def draw_overview(numbers: Mapping) -> Figure:
     )
     _style_axis(ax, "object location x (left-most cell)", "probability", 0.6)
 
-    _draw_joint(axes[1, 1], numbers["fig4"]["c"]["joint"],
-                "Fig. 4(b): two objects may not overlap: P(x1, x2 | z, w)")
+    _draw_joint(axes[1, 1], numbers["fig4"]["c"]["joint"], "Fig. 4(b): two objects may not overlap: P(x1, x2 | z, w)")
     figure.suptitle("Not Seeing Is Also Believing: the paper's 1-D examples, fused by drake-belief")
     return figure
 
@@ -571,7 +608,8 @@ def report(numbers: Mapping) -> str:
         "  with cells 2 and 10 seen free (0.02):",
         f"    P(L1 = 3) = {d['object_1_length'][3]:.3f} (paper: 0.98); "
         f"obj 1 at {_locations_text(d['object_1_location'], 6)}",
-        "    joint states " + ", ".join(f"({a + 1}, {b + 1})" for a, b in d["top_joint_states"])
+        "    joint states "
+        + ", ".join(f"({a + 1}, {b + 1})" for a, b in d["top_joint_states"])
         + f" hold P = {d['top_joint_mass']:.3f} (paper: the only possibilities)",
     ]
     return "\n".join(lines)

@@ -62,8 +62,11 @@ BELIEF_THRESHOLD = 0.3
 SELF_PADDING = -0.01
 # The hand points down with its finger-to-finger axis along x, the direction of the reach (it is narrow across).
 R_WHand = RotationMatrix(np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
-SECOND_CAR_CENTER = (arm_sweep.ENGINE_CENTER[0], arm_sweep.ENGINE_CENTER[1] + arm_sweep.SECOND_CAR_OFFSET_Y,
-                     arm_sweep.ENGINE_CENTER[2])
+SECOND_CAR_CENTER = (
+    arm_sweep.ENGINE_CENTER[0],
+    arm_sweep.ENGINE_CENTER[1] + arm_sweep.SECOND_CAR_OFFSET_Y,
+    arm_sweep.ENGINE_CENTER[2],
+)
 
 
 @dataclass
@@ -92,8 +95,9 @@ def _add_table(plant) -> None:
 def _add_true_train(plant) -> None:
     arm_sweep._add_table(plant)
     for name, centre in (("engine", arm_sweep.ENGINE_CENTER), ("second_car", SECOND_CAR_CENTER)):
-        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(centre), Box(*arm_sweep.CAR_SIZE), name,
-                                        ProximityProperties())
+        plant.RegisterCollisionGeometry(
+            plant.world_body(), RigidTransform(centre), Box(*arm_sweep.CAR_SIZE), name, ProximityProperties()
+        )
 
 
 def _plan(model, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -106,8 +110,9 @@ def _plan(model, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     for height in VIA_HEIGHTS:
         # Up from the start, across above the grid, down to the goal.
         up = hand_ik(plant, context, frame, R_WHand, (REACH_START[0], REACH_START[1], height), start)
-        over = None if up is None else hand_ik(plant, context, frame, R_WHand,
-                                                 (REACH_GOAL[0], REACH_GOAL[1], height), up)
+        over = (
+            None if up is None else hand_ik(plant, context, frame, R_WHand, (REACH_GOAL[0], REACH_GOAL[1], height), up)
+        )
         if over is None:
             continue
         knots = np.array([start, up, over, goal])
@@ -123,8 +128,9 @@ def _contact(checker, configurations: np.ndarray) -> bool:
 
 def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbose: bool = True) -> list[PlanResult]:
     """Look, fuse, plan twice, score both plans under the belief and against the truth."""
-    diagram, stack, _, grid = arm_sweep._build(None, resolution=resolution, camera_size=(160, 120), period=0.1,
-                                               num_samples=num_samples, seed=seed)
+    diagram, stack, _, grid = arm_sweep._build(
+        None, resolution=resolution, camera_size=(160, 120), period=0.1, num_samples=num_samples, seed=seed
+    )
     simulator = Simulator(diagram)
     simulator.AdvanceTo(arm_sweep.LOOK_UNTIL)
     posterior = arm_sweep.fused_posterior(stack, simulator.get_context())
@@ -133,16 +139,24 @@ def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbo
         print(f"after the look: P(one_car) = {types[0]:.3f}, P(two_cars) = {types[1]:.3f} (truth: two cars)")
 
     seen_occupied = posterior.observed & (posterior.grid_probabilities() >= 0.5)
-    masks = {"grid only": seen_occupied,
-             "belief aware": belief_obstacle_mask(posterior, BELIEF_THRESHOLD)}
-    truth = BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)),
-                                     add_environment=_add_true_train, edge_step_size=0.001,
-                                     self_collision_padding=SELF_PADDING)
+    masks = {"grid only": seen_occupied, "belief aware": belief_obstacle_mask(posterior, BELIEF_THRESHOLD)}
+    truth = BuildBeliefPlanningModel(
+        lambda plant: [AddPanda(plant, visuals="none")],
+        boxes=np.zeros((0, 2, 3)),
+        add_environment=_add_true_train,
+        edge_step_size=0.001,
+        self_collision_padding=SELF_PADDING,
+    )
     results = []
     for name, mask in masks.items():
-        model = BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask,
-                                         add_environment=_add_table, env_collision_padding=0.01,
-                                         self_collision_padding=SELF_PADDING)
+        model = BuildBeliefPlanningModel(
+            lambda plant: [AddPanda(plant, visuals="none")],
+            grid=grid,
+            mask=mask,
+            add_environment=_add_table,
+            env_collision_padding=0.01,
+            self_collision_padding=SELF_PADDING,
+        )
         plant = model.plant
         context = plant.CreateDefaultContext()
         frame = plant.GetFrameByName("panda_hand")
@@ -158,9 +172,11 @@ def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbo
         contact = _contact(truth.checker, configurations)
         results.append(PlanResult(name, configurations, int(model.boxes.shape[0]), risk, contact))
         if verbose:
-            print(f"{name:>12}: {len(configurations) - 1} segment(s) around {model.boxes.shape[0]} boxes; "
-                  f"collision probability under the belief {risk:.3f}; with the true train: "
-                  + ("CONTACT" if contact else "no contact"))
+            print(
+                f"{name:>12}: {len(configurations) - 1} segment(s) around {model.boxes.shape[0]} boxes; "
+                f"collision probability under the belief {risk:.3f}; with the true train: "
+                + ("CONTACT" if contact else "no contact")
+            )
     return results
 
 

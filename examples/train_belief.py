@@ -94,14 +94,16 @@ def type_coverage(posterior: Posterior, num_types: int = 2) -> np.ndarray:
 
 def _add_table(plant: MultibodyPlant) -> None:
     """The scene's table as collision geometry of a planning plant."""
-    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(TABLE_CENTER), Box(*TABLE_SIZE), "table",
-                                    ProximityProperties())
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(TABLE_CENTER), Box(*TABLE_SIZE), "table", ProximityProperties()
+    )
 
 
 def planning_model() -> BeliefPlanningModel:
     """The planning plant: the Panda and the table (the rest is the belief's), with its collision checker."""
-    return BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)),
-                                    add_environment=_add_table)
+    return BuildBeliefPlanningModel(
+        lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)), add_environment=_add_table
+    )
 
 
 @dataclass
@@ -126,9 +128,16 @@ class TrainSweep:
     plan: LibrarySweepPlan | None = None
 
 
-def plan_sweep(posterior: Posterior, *, start_time: float, model: BeliefPlanningModel | None = None,
-               R_WHand: RotationMatrix | None = None,
-               hand_height_offsets=HAND_HEIGHT_OFFSETS, num_offsets: int = 5, fallback: bool = True) -> TrainSweep:
+def plan_sweep(
+    posterior: Posterior,
+    *,
+    start_time: float,
+    model: BeliefPlanningModel | None = None,
+    R_WHand: RotationMatrix | None = None,
+    hand_height_offsets=HAND_HEIGHT_OFFSETS,
+    num_offsets: int = 5,
+    fallback: bool = True,
+) -> TrainSweep:
     """The sweep that best tells one car from two, planned on the fused belief (the library's planner).
 
     Calls :func:`~drake_belief.systems.planning.plan_disambiguating_sweep` with
@@ -168,14 +177,25 @@ def plan_sweep(posterior: Posterior, *, start_time: float, model: BeliefPlanning
     R_WHand = R_WHAND if R_WHand is None else R_WHand
     query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
     plan = plan_disambiguating_sweep(
-        posterior, query, PANDA_HOME_POSITIONS, object=0, key=type_key, R_WHand=R_WHand,
-        start_time=start_time, checker=model.checker, axes=(0,), num_offsets=num_offsets,
-        hand_height_offsets=tuple(hand_height_offsets), margin=PASS_MARGIN,
+        posterior,
+        query,
+        PANDA_HOME_POSITIONS,
+        object=0,
+        key=type_key,
+        R_WHand=R_WHand,
+        start_time=start_time,
+        checker=model.checker,
+        axes=(0,),
+        num_offsets=num_offsets,
+        hand_height_offsets=tuple(hand_height_offsets),
+        margin=PASS_MARGIN,
     )
     if plan.best is None:
         reasons = sorted({c.rejected for c in plan.candidates if c.rejected})
-        why = (f"{len(plan.candidates)} planned passes, all rejected "
-               f"({'; '.join(reasons) or 'the types disagree on no cell'})")
+        why = (
+            f"{len(plan.candidates)} planned passes, all rejected "
+            f"({'; '.join(reasons) or 'the types disagree on no cell'})"
+        )
         if not fallback:
             raise InvalidParameterError(f"no sweep found: {why}")
         sweep = scripted_sweep(posterior, model=model, start_time=start_time)
@@ -194,11 +214,16 @@ def plan_sweep(posterior: Posterior, *, start_time: float, model: BeliefPlanning
     segment_times = trajectory.get_segment_times()
     figures = {
         "planner": "plan_disambiguating_sweep",
-        "axis": int(best.axis), "offset": float(best.offset), "height": float(best.height),
+        "axis": int(best.axis),
+        "offset": float(best.offset),
+        "height": float(best.height),
         "duration": float(trajectory.end_time() - start_time),
-        "pass_start": float(segment_times[2]), "pass_end": float(segment_times[-3]),
-        "risk": float(best.risk), "known_contact": float(best.known_contact),
-        "gain_bits": float(best.gain), "gain_per_second": float(best.gain_per_second),
+        "pass_start": float(segment_times[2]),
+        "pass_end": float(segment_times[-3]),
+        "risk": float(best.risk),
+        "known_contact": float(best.known_contact),
+        "gain_bits": float(best.gain),
+        "gain_per_second": float(best.gain_per_second),
         "candidates": len(plan.candidates),
         "rejected": sum(c.rejected is not None for c in plan.candidates),
         "predicted_swept_cells": int(swept.size),
@@ -238,8 +263,7 @@ def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarr
     return q
 
 
-def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, *,
-                        touched: bool = False) -> np.ndarray:
+def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, *, touched: bool = False) -> np.ndarray:
     """Flat indices of cells wholly inside (or, with ``touched``, touched by) the hand's capsule at some centre.
 
     A cell is wholly inside when its centre lies within radius - (sqrt(3)/2)·resolution
@@ -258,9 +282,15 @@ def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, 
     return np.flatnonzero(inside)
 
 
-def scripted_sweep(posterior: Posterior, *, model: BeliefPlanningModel, start_time: float,
-                   q_start: np.ndarray | None = None, threshold: float = 0.3,
-                   timing: tuple[float, float, float, float, float] = (1.0, 0.5, 2.0, 0.5, 1.0)) -> TrainSweep:
+def scripted_sweep(
+    posterior: Posterior,
+    *,
+    model: BeliefPlanningModel,
+    start_time: float,
+    q_start: np.ndarray | None = None,
+    threshold: float = 0.3,
+    timing: tuple[float, float, float, float, float] = (1.0, 0.5, 2.0, 0.5, 1.0),
+) -> TrainSweep:
     """A scripted sweep of the hand through the cells where the train's types disagree (the fallback).
 
     From the posterior: the disagreement region R (cells covered under two cars
@@ -350,13 +380,15 @@ def scripted_sweep(posterior: Posterior, *, model: BeliefPlanningModel, start_ti
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
     capsule_centres = np.array([[p[0], p[1], p[2] - HAND_CAPSULE_OFFSET] for p in positions])
     # Densify the sweep's capsule centres to 1 cm steps for the prediction.
-    dense = np.concatenate([np.linspace(a, b, 4, endpoint=False) for a, b in zip(capsule_centres[:-1],
-                                                                                 capsule_centres[1:])]
-                           + [capsule_centres[-1:]])
+    dense = np.concatenate(
+        [np.linspace(a, b, 4, endpoint=False) for a, b in zip(capsule_centres[:-1], capsule_centres[1:])]
+        + [capsule_centres[-1:]]
+    )
     swept = capsule_swept_cells(grid, dense, axis)
     figures = {
         "planner": "scripted",
-        "pass_start": start_time + approach + lower, "pass_end": start_time + approach + lower + sweep,
+        "pass_start": start_time + approach + lower,
+        "pass_end": start_time + approach + lower + sweep,
         "region_cells": int(region.size),
         "hand_yaw": yaw,
         "hand_along_train": s_hand,
@@ -368,7 +400,6 @@ def scripted_sweep(posterior: Posterior, *, model: BeliefPlanningModel, start_ti
         "duration": float(times[-1] - start_time),
     }
     return TrainSweep(trajectory, swept, figures)
-
 
 
 __all__ = [

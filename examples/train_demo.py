@@ -166,8 +166,11 @@ class WithoutRobotEvidence(LeafSystem):
 
         self._input = self.DeclareAbstractInputPort("occupancy", AbstractValue.Make(model))
         self._output = self.DeclareAbstractOutputPort(
-            "occupancy", lambda: AbstractValue.Make(model), self._Calc,
-            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())})
+            "occupancy",
+            lambda: AbstractValue.Make(model),
+            self._Calc,
+            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
+        )
         self._no_cells = np.zeros(grid.shape, dtype=bool)
         self._no_cells.setflags(write=False)
 
@@ -234,8 +237,16 @@ class Demo:
         driver.set_plan(driver.GetMyMutableContextFromRoot(self.simulator.get_mutable_context()), plan)
 
 
-def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), num_samples: int = 64,
-          robot_evidence: bool = True, meshcat: bool = False, record: bool = False) -> Demo:
+def build(
+    *,
+    cars: int,
+    seed: int,
+    camera_size: tuple[int, int] = (160, 120),
+    num_samples: int = 64,
+    robot_evidence: bool = True,
+    meshcat: bool = False,
+    record: bool = False,
+) -> Demo:
     """Builds the scene, the belief stack and the simulator (see the module docstring).
 
     With ``meshcat`` (and no ``record``) the library's MeshcatBeliefVisualizer
@@ -252,10 +263,13 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
         viewer = Meshcat(MeshcatParams(host="localhost"))
         viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
         illustration = MeshcatVisualizer.AddToBuilder(
-            builder, scene.scene_graph, viewer, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32))
+            builder, scene.scene_graph, viewer, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32)
+        )
     width, height = camera_size
     stack = AddBeliefStack(
-        builder, scene.plant, scene.scene_graph,
+        builder,
+        scene.plant,
+        scene.scene_graph,
         objects=[spec],
         detectable_objects=[DetectableObject("train", scene.engine_body_index, type_likelihoods=(1.0, 1.0))],
         grid=grid,
@@ -275,15 +289,27 @@ def build(*, cars: int, seed: int, camera_size: tuple[int, int] = (160, 120), nu
     if not robot_evidence:
         ablation = builder.AddSystem(WithoutRobotEvidence(grid))
         ablation.set_name("without_robot_evidence")
-        builder.Disconnect(stack.occupancy_filter.get_occupancy_output_port(),
-                           stack.fusion.get_occupancy_input_port())
+        builder.Disconnect(stack.occupancy_filter.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
         builder.Connect(stack.occupancy_filter.get_occupancy_output_port(), ablation.get_occupancy_input_port())
         builder.Connect(ablation.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     recorder = ReplayRecorder(viewer, grid, len(spec.types)) if record else None
-    return Demo(diagram, simulator, scene, stack, grid, spec, num_samples, seed, robot_evidence, viewer,
-                illustration, ablation, recorder)
+    return Demo(
+        diagram,
+        simulator,
+        scene,
+        stack,
+        grid,
+        spec,
+        num_samples,
+        seed,
+        robot_evidence,
+        viewer,
+        illustration,
+        ablation,
+        recorder,
+    )
 
 
 # -- the actions -------------------------------------------------------------------------------------------
@@ -310,8 +336,12 @@ def revealed_cells(demo: Demo, occupancy: OccupancyMessage) -> np.ndarray:
     fraction = (eye[0] - train_scene.BOARD_X) / (eye[0] - centres[candidates, 0])
     at_board = eye + fraction[:, None] * (centres[candidates] - eye)
     behind = (fraction > 0) & (fraction < 1)
-    in_board = behind & (at_board[:, 1] >= edge) & (at_board[:, 1] <= edge + train_scene.BOARD_SIZE[1]) \
+    in_board = (
+        behind
+        & (at_board[:, 1] >= edge)
+        & (at_board[:, 1] <= edge + train_scene.BOARD_SIZE[1])
         & (at_board[:, 2] <= train_scene.BOARD_SIZE[2])
+    )
     candidates = candidates[in_board]
     blocked = np.zeros(candidates.shape[0], dtype=bool)
     occupied = observed & (probabilities >= 0.5)
@@ -338,8 +368,13 @@ class Choice:
     reason: str
 
     def as_dict(self) -> dict:
-        return {"action": self.action, "gains_bits": self.gains, "durations_s": self.durations,
-                "bits_per_second": self.rates, "reason": self.reason}
+        return {
+            "action": self.action,
+            "gains_bits": self.gains,
+            "durations_s": self.durations,
+            "bits_per_second": self.rates,
+            "reason": self.reason,
+        }
 
 
 def sweep_stuff_cells(posterior) -> np.ndarray:
@@ -377,8 +412,11 @@ def choose_action(demo: Demo, posterior, sweep: train_belief.TrainSweep | None, 
     gains["look"] = 0.0
     durations["look"] = LOOK_DURATION
     class_probability, coverage = class_coverage(posterior, 0, train_belief.type_key)
-    disagree = np.flatnonzero(np.abs(coverage[1] - coverage[0]) >= 0.05) if coverage.shape[0] == 2 \
+    disagree = (
+        np.flatnonzero(np.abs(coverage[1] - coverage[0]) >= 0.05)
+        if coverage.shape[0] == 2
         else np.zeros(0, dtype=np.int64)
+    )
     revealed = np.intersect1d(revealed_cells(demo, occupancy), disagree)
     no_stuff = np.zeros(demo.grid.shape, dtype=bool)
     gains["board"] = expected_information_gain(posterior, revealed, 0, train_belief.type_key, stuff_cells=no_stuff)
@@ -386,17 +424,21 @@ def choose_action(demo: Demo, posterior, sweep: train_belief.TrainSweep | None, 
     notes["board"] = f" ({revealed.size} revealed cells where the types disagree)"
     if sweep is not None:
         stuff = sweep_stuff_cells(posterior)
-        gains["sweep"] = expected_information_gain(posterior, sweep.swept_cells, 0, train_belief.type_key,
-                                                   stuff_cells=stuff)
+        gains["sweep"] = expected_information_gain(
+            posterior, sweep.swept_cells, 0, train_belief.type_key, stuff_cells=stuff
+        )
         durations["sweep"] = sweep.figures["duration"]
-        notes["sweep"] = (f" ({sweep.swept_cells.size} cells inside the arm, "
-                          f"{int(np.count_nonzero(stuff.reshape(-1)[sweep.swept_cells]))} of them seen occupied)")
+        notes["sweep"] = (
+            f" ({sweep.swept_cells.size} cells inside the arm, "
+            f"{int(np.count_nonzero(stuff.reshape(-1)[sweep.swept_cells]))} of them seen occupied)"
+        )
     rates = {a: gains[a] / durations[a] for a in gains}
     best = max(rates, key=lambda a: (rates[a], a != "look"))
     if rates[best] <= 0:
         best = "look"
-    reason = ", ".join(f"{a}: {gains[a]:.3f} bit in {durations[a]:.1f} s = {rates[a]:.3f} bit/s{notes.get(a, '')}"
-                       for a in gains)
+    reason = ", ".join(
+        f"{a}: {gains[a]:.3f} bit in {durations[a]:.1f} s = {rates[a]:.3f} bit/s{notes.get(a, '')}" for a in gains
+    )
     return Choice(best, gains, durations, rates, reason)
 
 
@@ -464,8 +506,9 @@ def write_pictures(out: Path, stages: Sequence[Stage], times, p_one, marks: dict
         picture = top_down_rgb(stage.occupancy_posterior)
         axis.imshow(picture, origin="lower", extent=extent, interpolation="nearest")
         letter = chr(ord("a") + k)
-        axis.set_title(f"({letter}) {stage.name}, t = {stage.time:.1f} s\nP(one car) = {stage.p_one_car:.2f}",
-                       fontsize=8)
+        axis.set_title(
+            f"({letter}) {stage.name}, t = {stage.time:.1f} s\nP(one car) = {stage.p_one_car:.2f}", fontsize=8
+        )
         axis.set_xlabel("y (m)", fontsize=7)
         axis.set_ylabel("x (m)", fontsize=7)
         axis.tick_params(labelsize=6)
@@ -544,21 +587,44 @@ class TrainDemoResult:
 
     def report(self) -> dict:
         return {
-            "truth_cars": self.truth_cars, "strategy": self.strategy, "seed": self.seed,
-            "times": self.times, "p_one_car": self.p_one_car,
-            "p_one_car_initial": self.p_one_car_initial, "p_one_car_final": self.p_one_car_final,
-            "contact": self.contact, "contact_time": self.contact_time, "chosen_action": self.chosen_action,
-            "realtime_factor": self.realtime_factor, "simulated_seconds": self.simulated_seconds,
-            "wall_seconds": self.wall_seconds, "planning_seconds": self.planning_seconds, "consistent": self.consistent,
-            "robot_evidence": self.robot_evidence, "train_pose": list(self.train_pose), "stages": self.stages,
-            "choice": self.choice, "sweep": self.sweep,
+            "truth_cars": self.truth_cars,
+            "strategy": self.strategy,
+            "seed": self.seed,
+            "times": self.times,
+            "p_one_car": self.p_one_car,
+            "p_one_car_initial": self.p_one_car_initial,
+            "p_one_car_final": self.p_one_car_final,
+            "contact": self.contact,
+            "contact_time": self.contact_time,
+            "chosen_action": self.chosen_action,
+            "realtime_factor": self.realtime_factor,
+            "simulated_seconds": self.simulated_seconds,
+            "wall_seconds": self.wall_seconds,
+            "planning_seconds": self.planning_seconds,
+            "consistent": self.consistent,
+            "robot_evidence": self.robot_evidence,
+            "train_pose": list(self.train_pose),
+            "stages": self.stages,
+            "choice": self.choice,
+            "sweep": self.sweep,
         }
 
 
-def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: float = BOARD_SPEED,
-        robot_evidence: bool = True, meshcat: bool = False, html_out: str | Path | None = None,
-        out: str | Path | None = None, report_out: str | Path | None = None,
-        camera_size: tuple[int, int] = (160, 120), num_samples: int = 64, verbose: bool = True) -> TrainDemoResult:
+def run(
+    *,
+    cars: int = 1,
+    strategy: str = "auto",
+    seed: int = 0,
+    board_speed: float = BOARD_SPEED,
+    robot_evidence: bool = True,
+    meshcat: bool = False,
+    html_out: str | Path | None = None,
+    out: str | Path | None = None,
+    report_out: str | Path | None = None,
+    camera_size: tuple[int, int] = (160, 120),
+    num_samples: int = 64,
+    verbose: bool = True,
+) -> TrainDemoResult:
     """Runs the demo: look, act by ``strategy``, look on; P(one car) at every filter step.
 
     Args:
@@ -607,8 +673,15 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
     check_writable_file(report_out, "--report")
     say = print if verbose else (lambda *args, **kwargs: None)
 
-    demo = build(cars=cars, seed=seed, camera_size=camera_size, num_samples=num_samples,
-                 robot_evidence=robot_evidence, meshcat=meshcat, record=html_out is not None)
+    demo = build(
+        cars=cars,
+        seed=seed,
+        camera_size=camera_size,
+        num_samples=num_samples,
+        robot_evidence=robot_evidence,
+        meshcat=meshcat,
+        record=html_out is not None,
+    )
     simulator = demo.simulator
     if meshcat and html_out is None:
         simulator.set_target_realtime_rate(1.0)
@@ -634,8 +707,9 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         if not times or now > times[-1] + 1e-9:
             times.append(now)
             p_one.append(value)
-            if demo.recorder is not None and (not demo.recorder.times
-                                              or now >= demo.recorder.times[-1] + REPLAY_PERIOD - 1e-9):
+            if demo.recorder is not None and (
+                not demo.recorder.times or now >= demo.recorder.times[-1] + REPLAY_PERIOD - 1e-9
+            ):
                 demo.recorder.add(now, result.occupancy_posterior)
         if now >= last_progress[0] + PROGRESS_EVERY - 1e-9:
             last_progress[0] = now
@@ -671,8 +745,10 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         posterior = demo.posterior()
         sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL)
         if sweep.figures.get("planner") != "plan_disambiguating_sweep":
-            say(f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
-                f"using the scripted pass")
+            say(
+                f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
+                f"using the scripted pass"
+            )
     if strategy == "auto":
         choice = choose_action(demo, posterior, sweep, board_speed=board_speed)
         action = choice.action
@@ -717,27 +793,46 @@ def run(*, cars: int = 1, strategy: str = "auto", seed: int = 0, board_speed: fl
         demo.illustration.StopRecording()
         demo.illustration.PublishRecording()
     result = TrainDemoResult(
-        truth_cars=cars, strategy=strategy, seed=seed, times=times, p_one_car=p_one,
-        p_one_car_initial=stages[0].p_one_car, p_one_car_final=final.p_one_car,
-        contact=contact_time is not None, chosen_action=choice.action if choice else None,
-        realtime_factor=simulated / (wall - planning), consistent=consistent, robot_evidence=robot_evidence,
+        truth_cars=cars,
+        strategy=strategy,
+        seed=seed,
+        times=times,
+        p_one_car=p_one,
+        p_one_car_initial=stages[0].p_one_car,
+        p_one_car_final=final.p_one_car,
+        contact=contact_time is not None,
+        chosen_action=choice.action if choice else None,
+        realtime_factor=simulated / (wall - planning),
+        consistent=consistent,
+        robot_evidence=robot_evidence,
         train_pose=tuple(demo.scene.pose),
         stages=[{"name": s.name, "time": s.time, "p_one_car": s.p_one_car} for s in stages],
-        choice=choice.as_dict() if choice else None, sweep=sweep.figures if sweep else None,
-        contact_time=contact_time, simulated_seconds=simulated, wall_seconds=wall, planning_seconds=planning,
+        choice=choice.as_dict() if choice else None,
+        sweep=sweep.figures if sweep else None,
+        contact_time=contact_time,
+        simulated_seconds=simulated,
+        wall_seconds=wall,
+        planning_seconds=planning,
     )
-    say(f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
+    say(
+        f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
         f"final {result.p_one_car_final:.3f}; contact: {result.contact}; "
         f"{simulated:.1f} s simulated in {wall - planning:.1f} s (real-time factor {result.realtime_factor:.2f}), "
-        f"planning {planning:.1f} s")
+        f"planning {planning:.1f} s"
+    )
     if html_out is not None:
         html_out.write_text(demo.meshcat.StaticHtml())
         result.written.append(str(html_out))
-        say(f"wrote {html_out} ({html_out.stat().st_size / 1e6:.1f} MB: {len(demo.recorder.frames)} belief frames "
-            f"in {demo.recorder.num_meshes} meshes)")
+        say(
+            f"wrote {html_out} ({html_out.stat().st_size / 1e6:.1f} MB: {len(demo.recorder.frames)} belief frames "
+            f"in {demo.recorder.num_meshes} meshes)"
+        )
     if out is not None:
-        title = (f"{cars} car{'s' if cars == 2 else ''}, strategy {strategy}"
-                 + (f" (chose {action})" if strategy == "auto" else "") + f", seed {seed}")
+        title = (
+            f"{cars} car{'s' if cars == 2 else ''}, strategy {strategy}"
+            + (f" (chose {action})" if strategy == "auto" else "")
+            + f", seed {seed}"
+        )
         for path in write_pictures(out, stages, times, p_one, marks, title):
             result.written.append(str(path))
             say(f"wrote {path}")
@@ -807,10 +902,12 @@ class ReplayRecorder:
             drawn = np.zeros(self._grid.num_cells, dtype=np.int16)
             drawn[cells] = categories
             vertices, faces, colors = self._visualizer.voxel_surface_mesh(
-                drawn.reshape(self._grid.shape), self._palette, self._grid.resolution, self._grid.origin)
+                drawn.reshape(self._grid.shape), self._palette, self._grid.resolution, self._grid.origin
+            )
             path = f"{self._prefix}/run_{begin:03d}_{end:03d}"
-            meshcat.SetTriangleColorMesh(f"{path}/voxels", vertices, faces, colors,
-                                         side=Meshcat.SideOfFaceToRender.kFrontSide)
+            meshcat.SetTriangleColorMesh(
+                f"{path}/voxels", vertices, faces, colors, side=Meshcat.SideOfFaceToRender.kFrontSide
+            )
             meshcat.SetProperty(path, "visible", begin == 0, 0.0)
             if begin > 0:
                 meshcat.SetProperty(path, "visible", True, self.times[begin])
@@ -830,15 +927,30 @@ def main(argv: Sequence[str] | None = None) -> TrainDemoResult:
     parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="write the pictures there")
     parser.add_argument("--report", type=Path, default=None, metavar="FILE", help="write a JSON report there")
     parser.add_argument("--no-robot-evidence", action="store_true", help="ablation: ignore the arm's cells")
-    parser.add_argument("--camera-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"),
-                        help="camera pixels (default: 160 120)")
+    parser.add_argument(
+        "--camera-size",
+        type=int,
+        nargs=2,
+        default=(160, 120),
+        metavar=("W", "H"),
+        help="camera pixels (default: 160 120)",
+    )
     args = parser.parse_args(argv)
     if args.seed < 0:
         parser.error(f"argument --seed: must be >= 0, got {args.seed}")
     try:
-        result = run(cars=args.cars, strategy=args.strategy, seed=args.seed, board_speed=args.board_speed,
-                     robot_evidence=not args.no_robot_evidence, meshcat=args.meshcat, html_out=args.html,
-                     out=args.out, report_out=args.report, camera_size=tuple(args.camera_size))
+        result = run(
+            cars=args.cars,
+            strategy=args.strategy,
+            seed=args.seed,
+            board_speed=args.board_speed,
+            robot_evidence=not args.no_robot_evidence,
+            meshcat=args.meshcat,
+            html_out=args.html,
+            out=args.out,
+            report_out=args.report,
+            camera_size=tuple(args.camera_size),
+        )
     except InvalidParameterError as error:
         parser.error(str(error))
     if args.meshcat and sys.stdin.isatty():

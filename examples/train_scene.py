@@ -243,8 +243,15 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
     board_joint = plant.AddJoint(PrismaticJoint("board_slide", rail, board.body_frame(), [0.0, 1.0, 0.0]))
     plant.Finalize()
 
-    scene = TrainScene(plant=plant, scene_graph=scene_graph, panda=panda, board_joint=board_joint,
-                       engine_body_index=engine.index(), pose=tuple(pose), cars=cars)
+    scene = TrainScene(
+        plant=plant,
+        scene_graph=scene_graph,
+        panda=panda,
+        board_joint=board_joint,
+        engine_body_index=engine.index(),
+        pose=tuple(pose),
+        cars=cars,
+    )
     driver = builder.AddSystem(TrainSceneDriver(plant, panda, board_joint))
     driver.set_name("scene_driver")
     _, body_poses = ConnectKinematicPositions(builder, plant, scene_graph, driver.get_positions_output_port())
@@ -325,8 +332,15 @@ class TrainSceneDriver(LeafSystem):
         hold: how long the arm stays at the contact before withdrawing (seconds).
     """
 
-    def __init__(self, plant: MultibodyPlant, panda: ModelInstanceIndex, board_joint: PrismaticJoint, *,
-                 check_period: float = 0.02, hold: float = 0.5):
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        panda: ModelInstanceIndex,
+        board_joint: PrismaticJoint,
+        *,
+        check_period: float = 0.02,
+        hold: float = 0.5,
+    ):
         super().__init__()
         self._plant = plant
         self._panda = panda
@@ -338,8 +352,11 @@ class TrainSceneDriver(LeafSystem):
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(DriverState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(check_period, 0.0, self._CheckContact)
         self._positions_port = self.DeclareVectorOutputPort(
-            "positions", self._num_positions, self._CalcPositions,
-            prerequisites_of_calc={self.time_ticket(), self.abstract_state_ticket(self._state_index)})
+            "positions",
+            self._num_positions,
+            self._CalcPositions,
+            prerequisites_of_calc={self.time_ticket(), self.abstract_state_ticket(self._state_index)},
+        )
 
     def get_contacts_input_port(self):
         return self._contacts_port

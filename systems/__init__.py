@@ -87,7 +87,8 @@ def __getattr__(name: str):
     if name in _MOVED_TO_SCENES:
         warnings.warn(
             f"drake_belief.systems.{name} is a demo helper and moved: import it from drake_belief.systems.scenes",
-            DeprecationWarning, stacklevel=2,
+            DeprecationWarning,
+            stacklevel=2,
         )
         from drake_belief.systems import scenes
 

@@ -77,20 +77,25 @@ def pose_matrix(value: object, name: str) -> np.ndarray:
         array = np.array(matrix, dtype=np.float64)
     except (TypeError, ValueError):
         raise InvalidGeometryError(
-            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got {value!r}") from None
+            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got {value!r}"
+        ) from None
     if array.shape != (4, 4):
         raise InvalidGeometryError(
-            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got an array of shape {array.shape}")
+            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got an array of shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
         raise InvalidGeometryError(f"{name} has entries that are not finite: {array.tolist()}")
     rotation = array[:3, :3]
-    rigid = (np.allclose(array[3], (0.0, 0.0, 0.0, 1.0), rtol=0.0, atol=RIGID_TOLERANCE)
-             and np.allclose(rotation.T @ rotation, np.eye(3), rtol=0.0, atol=RIGID_TOLERANCE)
-             and np.linalg.det(rotation) > 0)
+    rigid = (
+        np.allclose(array[3], (0.0, 0.0, 0.0, 1.0), rtol=0.0, atol=RIGID_TOLERANCE)
+        and np.allclose(rotation.T @ rotation, np.eye(3), rtol=0.0, atol=RIGID_TOLERANCE)
+        and np.linalg.det(rotation) > 0
+    )
     if not rigid:
         raise InvalidGeometryError(
             f"{name} is not a rigid transform (its rotation part must be orthonormal with determinant +1 and "
-            f"its bottom row 0 0 0 1): {array.tolist()}")
+            f"its bottom row 0 0 0 1): {array.tolist()}"
+        )
     return array
 
 
@@ -112,8 +117,15 @@ def port_name(owner: str, port: InputPort) -> str:
     return f"{owner} input '{port.get_name()}'"
 
 
-def read_input(owner: str, port: InputPort, context: Context, expected: type | tuple[type, ...],
-               description: str, *, error: type[Exception] = InvalidSensorDataError) -> object | None:
+def read_input(
+    owner: str,
+    port: InputPort,
+    context: Context,
+    expected: type | tuple[type, ...],
+    description: str,
+    *,
+    error: type[Exception] = InvalidSensorDataError,
+) -> object | None:
     """The value at an abstract input port, or None when it is not connected.
 
     Raises:

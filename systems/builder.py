@@ -88,13 +88,15 @@ def _check_detectable_objects(specs: tuple[ObjectSpec, ...], detectable_objects:
         name = getattr(detectable, "name", None)
         if name not in types_of:
             raise ValueError(
-                f"detectable_objects[{k}] is named {name!r}, which is not among the objects {sorted(types_of)}")
+                f"detectable_objects[{k}] is named {name!r}, which is not among the objects {sorted(types_of)}"
+            )
         count = np.asarray(detectable.type_likelihoods).reshape(-1).shape[0]
         if count != len(types_of[name]):
             type_names = [t.name for t in types_of[name]]
             raise ValueError(
                 f"detectable_objects[{k}] ({name!r}) has {count} type likelihoods, but object {name!r} has "
-                f"{len(type_names)} types {type_names}")
+                f"{len(type_names)} types {type_names}"
+            )
 
 
 # The systems one stack adds, as (BeliefStack attribute, name suffix): stack "belief" names its camera "belief_camera".
@@ -130,7 +132,8 @@ def _stack_name(builder: DiagramBuilder, name: str | None) -> str:
     if clash:
         raise InvalidParameterError(
             f"AddBeliefStack name {name!r}: the builder already has systems named {clash} (another stack of that "
-            "name?); give another name")
+            "name?); give another name"
+        )
     return name
 
 
@@ -261,23 +264,28 @@ def AddBeliefStack(
         camera_info = CameraInfo(160, 120, np.pi / 4)
     elif not isinstance(camera_info, CameraInfo):
         raise InvalidParameterError(
-            f"camera_info must be a pydrake.systems.sensors.CameraInfo, got {type(camera_info).__name__}")
+            f"camera_info must be a pydrake.systems.sensors.CameraInfo, got {type(camera_info).__name__}"
+        )
     near, far = _check_depth_range(depth_range)
     if not isinstance(renderer_name, str) or not renderer_name:
         raise InvalidParameterError(f"renderer_name must be a non-empty string, got {renderer_name!r}")
     if camera_parent_frame is not None and not isinstance(camera_parent_frame, Frame):
         raise InvalidParameterError(
-            f"camera_parent_frame must be a plant Frame or None, got {type(camera_parent_frame).__name__}")
+            f"camera_parent_frame must be a plant Frame or None, got {type(camera_parent_frame).__name__}"
+        )
     if body_poses is None:
         if not _in_builder(builder, plant):
             raise InvalidParameterError(
                 "the plant is not a system of builder, so its body_poses output cannot be used: give body_poses "
-                "(e.g. the TableTopScene's body_poses_output_port)")
+                "(e.g. the TableTopScene's body_poses_output_port)"
+            )
         body_poses = plant.get_body_poses_output_port()
     elif not isinstance(body_poses, OutputPort) or not _in_builder(builder, body_poses.get_system()):
         raise InvalidParameterError(f"body_poses must be an output port of a system in builder, got {body_poses!r}")
-    for option_name, options in (("occupancy_filter_options", occupancy_filter_options),
-                                 ("visualizer_options", visualizer_options)):
+    for option_name, options in (
+        ("occupancy_filter_options", occupancy_filter_options),
+        ("visualizer_options", visualizer_options),
+    ):
         if options is not None and not isinstance(options, dict):
             raise InvalidParameterError(f"{option_name} must be a dict or None, got {type(options).__name__}")
     objects = tuple(objects)
@@ -291,11 +299,13 @@ def AddBeliefStack(
         parent_id = plant.GetBodyFrameIdOrThrow(camera_parent_frame.body().index())
         X_PB = camera_parent_frame.GetFixedPoseInBodyFrame().multiply(X_PC)
     camera = RgbdSensor(
-        parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=(near, far)))
+        parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=(near, far))
+    )
     object_filter = ObjectFilter(objects, period)
     _check_detectable_objects(objects, detectable_objects)
     detector = SimulatedObjectDetector(
-        plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels)
+        plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels
+    )
     contact_sensor = ContactSensor(plant, robot_model_instances)
     options = {"max_range": far}
     options.update(occupancy_filter_options or {})
@@ -306,9 +316,15 @@ def AddBeliefStack(
         visualizer_kwargs = {"publish_period": period, "prefix": stack_name}
         visualizer_kwargs.update(visualizer_options or {})
         visualizer = MeshcatBeliefVisualizer(meshcat, objects, **visualizer_kwargs)
-    systems = {"camera": camera, "detector": detector, "object_filter": object_filter,
-               "contact_sensor": contact_sensor, "occupancy_filter": occupancy_filter, "fusion": fusion,
-               "visualizer": visualizer}
+    systems = {
+        "camera": camera,
+        "detector": detector,
+        "object_filter": object_filter,
+        "contact_sensor": contact_sensor,
+        "occupancy_filter": occupancy_filter,
+        "fusion": fusion,
+        "visualizer": visualizer,
+    }
 
     # 3. Add and connect (nothing below raises for arguments that passed the checks above).
     if not scene_graph.HasRenderer(renderer_name):
@@ -336,8 +352,7 @@ def AddBeliefStack(
     builder.Connect(occupancy_filter.get_occupancy_output_port(), fusion.get_occupancy_input_port())
 
     if visualizer is not None:
-        builder.Connect(fusion.get_occupancy_posterior_output_port(),
-                        visualizer.get_occupancy_posterior_input_port())
+        builder.Connect(fusion.get_occupancy_posterior_output_port(), visualizer.get_occupancy_posterior_input_port())
         builder.Connect(fusion.get_object_posterior_output_port(), visualizer.get_object_posterior_input_port())
 
     return BeliefStack(**systems)

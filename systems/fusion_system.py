@@ -84,10 +84,15 @@ class DensePoseOptions:
         object.__setattr__(self, "yaw_bins", int(value))
         cutoff = self.support_stddevs
         if cutoff is not None:
-            if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float, np.integer, np.floating)) \
-                    or not math.isfinite(cutoff) or cutoff <= 0:
+            if (
+                isinstance(cutoff, bool)
+                or not isinstance(cutoff, (int, float, np.integer, np.floating))
+                or not math.isfinite(cutoff)
+                or cutoff <= 0
+            ):
                 raise InvalidParameterError(
-                    f"DensePoseOptions.support_stddevs must be None or positive and finite, got {cutoff!r}")
+                    f"DensePoseOptions.support_stddevs must be None or positive and finite, got {cutoff!r}"
+                )
             object.__setattr__(self, "support_stddevs", float(cutoff))
 
 
@@ -164,9 +169,16 @@ class BeliefFusion(LeafSystem):
             yaw bin) does not fit the grid (names the object and the type).
     """
 
-    def __init__(self, objects: Sequence[ObjectSpec], grid: VoxelGrid | OccupancyGrid, *, num_samples: int = 64,
-                 seed: int = 0, robot_cells_exclude_objects: bool = True,
-                 dense_objects: Mapping[str, DensePoseOptions] | None = None):
+    def __init__(
+        self,
+        objects: Sequence[ObjectSpec],
+        grid: VoxelGrid | OccupancyGrid,
+        *,
+        num_samples: int = 64,
+        seed: int = 0,
+        robot_cells_exclude_objects: bool = True,
+        dense_objects: Mapping[str, DensePoseOptions] | None = None,
+    ):
         super().__init__()
         self._specs = validate_object_specs(objects)
         if isinstance(grid, OccupancyGrid):
@@ -183,31 +195,45 @@ class BeliefFusion(LeafSystem):
         prior = initial_state(self._specs)
         counts = [len(s.types) for s in self._specs]
         self._prior_belief = ObjectBeliefMessage(
-            self._specs, [prior.type_probabilities[i, :c] for i, c in enumerate(counts)],
+            self._specs,
+            [prior.type_probabilities[i, :c] for i, c in enumerate(counts)],
             [prior.means[i, :c] for i, c in enumerate(counts)],
-            [prior.covariances[i, :c] for i, c in enumerate(counts)], prior.num_detections)
+            [prior.covariances[i, :c] for i, c in enumerate(counts)],
+            prior.num_detections,
+        )
         self._object_belief_port = self.DeclareAbstractInputPort(
-            "object_belief", AbstractValue.Make(self._prior_belief))
+            "object_belief", AbstractValue.Make(self._prior_belief)
+        )
         self._occupancy_port = self.DeclareAbstractInputPort(
-            "occupancy", AbstractValue.Make(OccupancyMessage(OccupancyGrid(grid), np.zeros(grid.shape, dtype=bool))))
+            "occupancy", AbstractValue.Make(OccupancyMessage(OccupancyGrid(grid), np.zeros(grid.shape, dtype=bool)))
+        )
         self._hypotheses_cache = self.DeclareCacheEntry(
             "voxelised pose samples of object_belief",
             ValueProducer(allocate=lambda: AbstractValue.Make(_Hypotheses([], [])), calc=self._CalcHypotheses),
-            prerequisites_of_calc={self.input_port_ticket(self._object_belief_port.get_index())})
+            prerequisites_of_calc={self.input_port_ticket(self._object_belief_port.get_index())},
+        )
         placeholder = empty_fusion_result(self._specs, grid)
         self._fusion_cache = self.DeclareCacheEntry(
             "fusion of the samples and occupancy",
             ValueProducer(allocate=lambda: AbstractValue.Make(placeholder), calc=self._CalcFusion),
-            prerequisites_of_calc={self._hypotheses_cache.ticket(),
-                                   self.input_port_ticket(self._occupancy_port.get_index())})
+            prerequisites_of_calc={
+                self._hypotheses_cache.ticket(),
+                self.input_port_ticket(self._occupancy_port.get_index()),
+            },
+        )
         fused = {self._fusion_cache.ticket()}
         self._object_posterior_port = self.DeclareAbstractOutputPort(
-            "object_posterior", lambda: AbstractValue.Make(placeholder.object_posterior),
-            lambda context, out: out.set_value(self.EvalFusion(context).object_posterior), prerequisites_of_calc=fused)
+            "object_posterior",
+            lambda: AbstractValue.Make(placeholder.object_posterior),
+            lambda context, out: out.set_value(self.EvalFusion(context).object_posterior),
+            prerequisites_of_calc=fused,
+        )
         self._occupancy_posterior_port = self.DeclareAbstractOutputPort(
-            "occupancy_posterior", lambda: AbstractValue.Make(placeholder.occupancy_posterior),
+            "occupancy_posterior",
+            lambda: AbstractValue.Make(placeholder.occupancy_posterior),
             lambda context, out: out.set_value(self.EvalFusion(context).occupancy_posterior),
-            prerequisites_of_calc=fused)
+            prerequisites_of_calc=fused,
+        )
 
     def _dense_templates(self, dense_objects) -> dict[int, _DenseTemplates]:
         """Validate ``dense_objects`` and build each dense object's templates (object index -> templates)."""
@@ -216,7 +242,8 @@ class BeliefFusion(LeafSystem):
         if not isinstance(dense_objects, Mapping):
             raise InvalidParameterError(
                 f"dense_objects must be a mapping from object name to DensePoseOptions, got "
-                f"{type(dense_objects).__name__}")
+                f"{type(dense_objects).__name__}"
+            )
         names = [s.name for s in self._specs]
         for name, options in dense_objects.items():
             if name not in names:
@@ -235,7 +262,8 @@ class BeliefFusion(LeafSystem):
                 raise InvalidGeometryError(
                     f"dense_objects[{name!r}]: type {spec.types[b // yaws.size].name!r} at yaw "
                     f"{float(yaws[b % yaws.size]):.4g} spans {tuple(int(v) for v in extents[b])} cells, more than "
-                    f"the grid {self._grid.shape}")
+                    f"the grid {self._grid.shape}"
+                )
             for array in (templates, centers, yaws):
                 array.setflags(write=False)
             result[index] = _DenseTemplates(templates, centers, yaws, options.support_stddevs)
@@ -271,53 +299,85 @@ class BeliefFusion(LeafSystem):
         return self._fusion_cache.Eval(context)
 
     def _CalcHypotheses(self, context: Context, value: AbstractValue) -> None:
-        belief = read_input("BeliefFusion", self._object_belief_port, context, ObjectBeliefMessage,
-                            "an ObjectBeliefMessage", error=TypeError) or self._prior_belief
+        belief = (
+            read_input(
+                "BeliefFusion",
+                self._object_belief_port,
+                context,
+                ObjectBeliefMessage,
+                "an ObjectBeliefMessage",
+                error=TypeError,
+            )
+            or self._prior_belief
+        )
         where = "BeliefFusion input 'object_belief'"
         if [s.name for s in belief.specs] != [s.name for s in self._specs]:
-            raise ValueError(f"{where} describes objects {[s.name for s in belief.specs]}, "
-                             f"expected {[s.name for s in self._specs]}")
+            raise ValueError(
+                f"{where} describes objects {[s.name for s in belief.specs]}, expected {[s.name for s in self._specs]}"
+            )
         for theirs, ours in zip(belief.specs, self._specs):
             if [t.name for t in theirs.types] != [t.name for t in ours.types]:
-                raise ValueError(f"{where}: object {ours.name!r} has types {[t.name for t in theirs.types]}, "
-                                 f"expected {[t.name for t in ours.types]}")
+                raise ValueError(
+                    f"{where}: object {ours.name!r} has types {[t.name for t in theirs.types]}, "
+                    f"expected {[t.name for t in ours.types]}"
+                )
         # The sampled objects draw from one generator in order (dense objects draw nothing).
         sampled_indices = [i for i in range(len(self._specs)) if i not in self._dense]
-        sampled = iter(sample_objects([self._specs[i] for i in sampled_indices],
-                                      [belief.type_probabilities[i] for i in sampled_indices],
-                                      [belief.means[i] for i in sampled_indices],
-                                      [belief.covariances[i] for i in sampled_indices],
-                                      self._grid, self._num_samples, np.random.default_rng(self._seed)))
+        sampled = iter(
+            sample_objects(
+                [self._specs[i] for i in sampled_indices],
+                [belief.type_probabilities[i] for i in sampled_indices],
+                [belief.means[i] for i in sampled_indices],
+                [belief.covariances[i] for i in sampled_indices],
+                self._grid,
+                self._num_samples,
+                np.random.default_rng(self._seed),
+            )
+        )
         hypotheses = []
         for i, spec in enumerate(self._specs):
             dense = self._dense.get(i)
             if dense is None:
                 hypotheses.append(next(sampled))
             else:
-                dense_belief = typed_dense_belief(dense.templates, dense.centers, dense.yaws, self._grid,
-                                                  belief.type_probabilities[i], belief.means[i],
-                                                  belief.covariances[i], name=spec.name,
-                                                  support_stddevs=dense.support_stddevs)
+                dense_belief = typed_dense_belief(
+                    dense.templates,
+                    dense.centers,
+                    dense.yaws,
+                    self._grid,
+                    belief.type_probabilities[i],
+                    belief.means[i],
+                    belief.covariances[i],
+                    name=spec.name,
+                    support_stddevs=dense.support_stddevs,
+                )
                 hypotheses.append(DenseHypotheses(dense_belief, dense.centers, dense.yaws, len(spec.types)))
         value.set_value(_Hypotheses(hypotheses, [np.asarray(m, dtype=np.float64) for m in belief.means]))
 
     def _CalcFusion(self, context: Context, value: AbstractValue) -> None:
-        occupancy = read_input("BeliefFusion", self._occupancy_port, context, OccupancyMessage,
-                               "an OccupancyMessage", error=TypeError)
+        occupancy = read_input(
+            "BeliefFusion", self._occupancy_port, context, OccupancyMessage, "an OccupancyMessage", error=TypeError
+        )
         if occupancy is None:
             raise RuntimeError("BeliefFusion input port 'occupancy' is not connected (connect OccupancyGridFilter)")
         if occupancy.occupancy.grid != self._grid:
-            raise ValueError(f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, "
-                             f"expected {self._grid!r}")
+            raise ValueError(
+                f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, expected {self._grid!r}"
+            )
         hypotheses = self._hypotheses_cache.Eval(context)
         robot_cells = np.asarray(occupancy.robot_cells, dtype=bool)
-        posterior = fuse([s.belief for s in hypotheses.objects], occupancy.occupancy,
-                         robot_cells=robot_cells if self._robot_cells_exclude_objects else None,
-                         on_inconsistent="filter", rng=np.random.default_rng((self._seed, 1)))
+        posterior = fuse(
+            [s.belief for s in hypotheses.objects],
+            occupancy.occupancy,
+            robot_cells=robot_cells if self._robot_cells_exclude_objects else None,
+            on_inconsistent="filter",
+            rng=np.random.default_rng((self._seed, 1)),
+        )
         if not posterior.consistent and not self._warned_inconsistent:
             self._warned_inconsistent = True
-            _logger.warning("BeliefFusion: inconsistent evidence, reporting the filter-only belief: %s",
-                            posterior.message)
+            _logger.warning(
+                "BeliefFusion: inconsistent evidence, reporting the filter-only belief: %s", posterior.message
+            )
         value.set_value(posterior_messages(self._specs, hypotheses.objects, hypotheses.means, posterior, robot_cells))
 
 

@@ -101,9 +101,15 @@ class ObjectPosteriorMessage:
     def __post_init__(self):
         if self.type_mean_poses is None:
             self.type_mean_poses = [
-                type_mean_poses(self.sample_poses[i], self.sample_types[i], self.sample_weights[i],
-                                np.tile(np.asarray(self.mean_poses[i], dtype=np.float64).reshape(1, 4),
-                                        (len(self.type_probabilities[i]), 1)))
+                type_mean_poses(
+                    self.sample_poses[i],
+                    self.sample_types[i],
+                    self.sample_weights[i],
+                    np.tile(
+                        np.asarray(self.mean_poses[i], dtype=np.float64).reshape(1, 4),
+                        (len(self.type_probabilities[i]), 1),
+                    ),
+                )
                 for i in range(len(self.names))
             ]
 
@@ -175,8 +181,9 @@ class DenseHypotheses:
         return [range(t * count, (t + 1) * count) for t in range(self.num_types)]
 
 
-def dense_pose_summary(hypotheses: DenseHypotheses, posterior: DenseObjectPosterior, grid: VoxelGrid,
-                       means: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dense_pose_summary(
+    hypotheses: DenseHypotheses, posterior: DenseObjectPosterior, grid: VoxelGrid, means: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Type probabilities (T,), the mean pose (4,) and each type's mean pose (T, 4) under a dense posterior.
 
     A bin's mean pose is its probability-weighted mean anchor centre plus the
@@ -203,8 +210,13 @@ def dense_pose_summary(hypotheses: DenseHypotheses, posterior: DenseObjectPoster
     return type_probabilities, overall, per_type
 
 
-def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledObject | DenseHypotheses],
-                       means: Sequence[np.ndarray], posterior: Posterior, robot_cells: np.ndarray) -> FusionResult:
+def posterior_messages(
+    specs: tuple[ObjectSpec, ...],
+    sampled: Sequence[SampledObject | DenseHypotheses],
+    means: Sequence[np.ndarray],
+    posterior: Posterior,
+    robot_cells: np.ndarray,
+) -> FusionResult:
     """The two output messages: views of ``posterior`` (no equation is computed here).
 
     An object given as :class:`DenseHypotheses` (a dense pose belief) has empty
@@ -213,12 +225,17 @@ def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledO
     :func:`drake_belief.dense.bin_group_overlaps` over each type's bins.
     """
     counts = [len(spec.types) for spec in specs]
-    type_probabilities, sample_poses, sample_types, sample_weights, overall_means, per_type_means = \
-        [], [], [], [], [], []
+    type_probabilities, sample_poses, sample_types, sample_weights, overall_means, per_type_means = (
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+    )
     for i, entry in enumerate(sampled):
         if isinstance(entry, DenseHypotheses):
-            probabilities, overall, per_type = dense_pose_summary(entry, posterior.objects[i], posterior.grid,
-                                                                  means[i])
+            probabilities, overall, per_type = dense_pose_summary(entry, posterior.objects[i], posterior.grid, means[i])
             poses, types, weights = np.zeros((0, 4)), np.zeros(0, dtype=np.int64), np.zeros(0)
         else:
             poses, types, weights = entry.poses, entry.belief.types, posterior.objects[i].probabilities
@@ -233,23 +250,36 @@ def posterior_messages(specs: tuple[ObjectSpec, ...], sampled: Sequence[SampledO
     objects = ObjectPosteriorMessage(
         names=tuple(spec.name for spec in specs),
         type_probabilities=type_probabilities,
-        sample_poses=sample_poses, sample_types=sample_types, sample_weights=sample_weights,
+        sample_poses=sample_poses,
+        sample_types=sample_types,
+        sample_weights=sample_weights,
         mean_poses=overall_means,
-        consistent=posterior.consistent, message=posterior.message,
-        type_mean_poses=per_type_means)
+        consistent=posterior.consistent,
+        message=posterior.message,
+        type_mean_poses=per_type_means,
+    )
     grid = posterior.grid
     object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
     for i in range(len(specs)):
         object_cells[i] = posterior.overlap(i)
     object_type_cells = [
         bin_group_overlaps(posterior.objects[i], entry.type_bins()).astype(np.float32)
-        if isinstance(entry, DenseHypotheses) else posterior.type_overlap(i, counts[i]).astype(np.float32)
-        for i, entry in enumerate(sampled)]
+        if isinstance(entry, DenseHypotheses)
+        else posterior.type_overlap(i, counts[i]).astype(np.float32)
+        for i, entry in enumerate(sampled)
+    ]
     cells = OccupancyPosteriorMessage(
-        grid=grid, occupied=posterior.occupancy, object_cells=object_cells,
+        grid=grid,
+        occupied=posterior.occupancy,
+        object_cells=object_cells,
         object_type_cells=object_type_cells,
-        robot_cells=robot_cells, observed=posterior.observed, grid_probabilities=posterior.grid_probabilities(),
-        consistent=posterior.consistent, message=posterior.message, swept=posterior.swept)
+        robot_cells=robot_cells,
+        observed=posterior.observed,
+        grid_probabilities=posterior.grid_probabilities(),
+        consistent=posterior.consistent,
+        message=posterior.message,
+        swept=posterior.swept,
+    )
     return FusionResult(objects, cells, posterior)
 
 
@@ -260,14 +290,22 @@ def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> Fusio
         ObjectPosteriorMessage(
             names=tuple(s.name for s in specs),
             type_probabilities=[np.asarray(s.type_prior, dtype=np.float64) / np.sum(s.type_prior) for s in specs],
-            sample_poses=[np.zeros((0, 4)) for _ in specs], sample_types=[np.zeros(0, dtype=np.int64) for _ in specs],
+            sample_poses=[np.zeros((0, 4)) for _ in specs],
+            sample_types=[np.zeros(0, dtype=np.int64) for _ in specs],
             sample_weights=[np.zeros(0) for _ in specs],
-            mean_poses=[np.asarray(s.initial_pose, dtype=np.float64) for s in specs]),
+            mean_poses=[np.asarray(s.initial_pose, dtype=np.float64) for s in specs],
+        ),
         OccupancyPosteriorMessage(
-            grid=grid, occupied=zeros, object_cells=np.zeros((len(specs),) + grid.shape, dtype=np.float32),
+            grid=grid,
+            occupied=zeros,
+            object_cells=np.zeros((len(specs),) + grid.shape, dtype=np.float32),
             object_type_cells=[np.zeros((len(s.types),) + grid.shape, dtype=np.float32) for s in specs],
-            robot_cells=np.zeros(grid.shape, dtype=bool), observed=np.zeros(grid.shape, dtype=bool),
-            grid_probabilities=zeros, swept=np.zeros(grid.shape, dtype=bool)))
+            robot_cells=np.zeros(grid.shape, dtype=bool),
+            observed=np.zeros(grid.shape, dtype=bool),
+            grid_probabilities=zeros,
+            swept=np.zeros(grid.shape, dtype=bool),
+        ),
+    )
 
 
 __all__ = [

@@ -104,9 +104,9 @@ def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarr
     """Bool (N,): is each point within radii[g] of centres[g] for some g."""
     result = np.zeros(points.shape[0], dtype=bool)
     for start in range(0, points.shape[0], chunk):
-        block = points[start:start + chunk]
+        block = points[start : start + chunk]
         squared = ((block[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-        result[start:start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
+        result[start : start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
     return result
 
 
@@ -133,8 +133,9 @@ class MotionCells:
     threshold: float
 
 
-def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
-                        ) -> np.ndarray:
+def displacement_bounds(
+    plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
+) -> np.ndarray:
     """(plant.num_positions(),) L_k: a geometry point moves at most L_k per unit of position k.
 
     Revolute joints: the largest distance from the joint's origin to any
@@ -197,8 +198,9 @@ def displacement_bounds(plant: MultibodyPlant, inspector, robot_model_instances:
     return bounds
 
 
-def _capsules(kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _capsules(
+    kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
 
     A cylinder of radius r and length l whose body also carries balls of
@@ -217,9 +219,13 @@ def _capsules(kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: l
         ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
         caps = []
         for end in ends.T:
-            caps += [g for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
-                     if bodies[g] == bodies[c] and abs(params[g, 0] - radius) <= 1e-12
-                     and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10][:1]
+            caps += [
+                g
+                for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
+                if bodies[g] == bodies[c]
+                and abs(params[g, 0] - radius) <= 1e-12
+                and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10
+            ][:1]
         if len(caps) == 2 and caps[0] != caps[1]:
             used[[c, *caps]] = True
             fused.append(c)
@@ -257,9 +263,17 @@ class RobotCellQuery:
         ValueError: a model instance that is not in the plant.
     """
 
-    def __init__(self, diagram, robot_model_instances: Sequence[ModelInstanceIndex], grid: VoxelGrid, *,
-                 plant: MultibodyPlant | None = None, scene_graph=None, max_step: float | None = None,
-                 method: str = "kernel"):
+    def __init__(
+        self,
+        diagram,
+        robot_model_instances: Sequence[ModelInstanceIndex],
+        grid: VoxelGrid,
+        *,
+        plant: MultibodyPlant | None = None,
+        scene_graph=None,
+        max_step: float | None = None,
+        method: str = "kernel",
+    ):
         if method not in _METHODS:
             raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
         if not isinstance(grid, VoxelGrid):
@@ -293,8 +307,11 @@ class RobotCellQuery:
         self._sphere_radii = np.array(radii)
         # The compiled kernel's shapes (method "kernel"): primitives, each with its body and pose in it.
         self._method = method
-        fast = [] if method == "drake" else [g for g, i in enumerate(self._ids)
-                                             if _primitive(inspector.GetShape(i)) is not None]
+        fast = (
+            []
+            if method == "drake"
+            else [g for g, i in enumerate(self._ids) if _primitive(inspector.GetShape(i)) is not None]
+        )
         self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
         self._fast = np.array(fast, dtype=np.int64)
         self._fast_ids = [self._ids[g] for g in fast]
@@ -311,8 +328,11 @@ class RobotCellQuery:
         joint_bodies = np.zeros(positions, dtype=np.int64)
         self._moves = np.zeros((len(bodies), positions), dtype=bool)
         for k in np.flatnonzero(self._bounds):
-            joint = next(j for j in (self._plant.get_joint(i) for i in self._plant.GetJointIndices())
-                         if j.num_positions() == 1 and j.position_start() == k)
+            joint = next(
+                j
+                for j in (self._plant.get_joint(i) for i in self._plant.GetJointIndices())
+                if j.num_positions() == 1 and j.position_start() == k
+            )
             outboard = {int(b) for b in self._plant.GetBodiesKinematicallyAffectedBy([joint.index()])}
             self._moves[:, k] = [b in outboard for b in bodies]
             if joint.type_name() == "revolute":
@@ -326,10 +346,10 @@ class RobotCellQuery:
         self._pose_body_objects = [self._plant.get_body(BodyIndex(b)) for b in self._pose_bodies]
         self._shape_body = np.array([self._pose_bodies.index(bodies[g]) for g in fast], dtype=np.int64)
         self._sphere_pose = np.array([self._pose_bodies.index(b) for b in bodies], dtype=np.int64)
-        self._joint_pose = np.array([self._pose_bodies.index(b) if r else 0 for b, r in
-                                     zip(joint_bodies, self._revolute)], dtype=np.int64)
-        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]
-                              ).reshape(-1, 3, 4)
+        self._joint_pose = np.array(
+            [self._pose_bodies.index(b) if r else 0 for b, r in zip(joint_bodies, self._revolute)], dtype=np.int64
+        )
+        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
         self._touch_shapes = _capsules(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
@@ -382,8 +402,16 @@ class RobotCellQuery:
         joint k's axis plus the sphere's radius; prismatic k moving g: 1; else 0.
         """
         return _shape_distance.lever_arms(
-            np.ascontiguousarray(X_WB), self._sphere_pose, self._sphere_centres_B, self._sphere_radii,
-            self._joint_pose, self._X_CM, self._axes_M, self._moves, self._revolute, self._prismatic,
+            np.ascontiguousarray(X_WB),
+            self._sphere_pose,
+            self._sphere_centres_B,
+            self._sphere_radii,
+            self._joint_pose,
+            self._X_CM,
+            self._axes_M,
+            self._moves,
+            self._revolute,
+            self._prismatic,
         )
 
     def _steps(self, q: np.ndarray, arms: np.ndarray) -> np.ndarray:
@@ -427,8 +455,9 @@ class RobotCellQuery:
                 return times, q, False
             # Split each long interval into as many pieces as its bound asks for.
             pieces = np.ceil(step[long] / limit).astype(int)
-            new_times = np.concatenate([times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m
-                                        for i, m in zip(long, pieces)])
+            new_times = np.concatenate(
+                [times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m for i, m in zip(long, pieces)]
+            )
             times = np.union1d(times, new_times)
             return times, evaluate(times), True
 
@@ -480,7 +509,7 @@ class RobotCellQuery:
             return np.zeros((0, 3), dtype=np.int64)
         mask = np.zeros(grid.shape, dtype=bool)
         for g in boxes:
-            mask[begin[g, 0]:end[g, 0], begin[g, 1]:end[g, 1], begin[g, 2]:end[g, 2]] = True
+            mask[begin[g, 0] : end[g, 0], begin[g, 1] : end[g, 1], begin[g, 2] : end[g, 2]] = True
         mask &= ~exclude
         return np.argwhere(mask)
 
@@ -492,8 +521,9 @@ class RobotCellQuery:
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
         return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))
 
-    def _cells(self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray, X_WB=None
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def _cells(
+        self, configurations: np.ndarray, threshold: float, take_inside: np.ndarray, X_WB=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) over the configurations: touched at ``threshold``, inside at the ``take_inside`` ones."""
         touched = np.zeros(self._grid.shape, dtype=bool)
         inside = np.zeros(self._grid.shape, dtype=bool)
@@ -527,10 +557,20 @@ class RobotCellQuery:
             flat_touched[:] = False
             flat_inside[:] = False
             count = _shape_distance.sweep_cells(
-                X_WG, *touch, np.arange(self._kinds.size), self._kinds, self._params,
+                X_WG,
+                *touch,
+                np.arange(self._kinds.size),
+                self._kinds,
+                self._params,
                 np.asarray(grid.shape, dtype=np.int64),
-                np.asarray(grid.origin, dtype=np.float64), float(grid.resolution), float(threshold), depth,
-                np.ascontiguousarray(take_inside, dtype=np.bool_), flat_touched, flat_inside, ambiguous,
+                np.asarray(grid.origin, dtype=np.float64),
+                float(grid.resolution),
+                float(threshold),
+                depth,
+                np.ascontiguousarray(take_inside, dtype=np.bool_),
+                flat_touched,
+                flat_inside,
+                ambiguous,
             )
             if count <= room:
                 break
@@ -612,8 +652,9 @@ class RobotCellQuery:
         return MotionCells(touched, inside, times, configurations, displacement, threshold)
 
 
-def motion_collision_probability(posterior, query: RobotCellQuery, motion, *, current=None,
-                                 ignore_objects: Sequence[int] = ()) -> float:
+def motion_collision_probability(
+    posterior, query: RobotCellQuery, motion, *, current=None, ignore_objects: Sequence[int] = ()
+) -> float:
     """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
 
     The robot's current cells (touched at ``current``, by default the motion's

@@ -79,8 +79,14 @@ class ObjectFilter(LeafSystem):
             detection and the value, and nothing of the step is integrated.
     """
 
-    def __init__(self, objects: Sequence[ObjectSpec], period: float, *,
-                 process_noise: Sequence[float] = (1e-3, 1e-3, 1e-3, 1e-2), gate: float = DEFAULT_GATE):
+    def __init__(
+        self,
+        objects: Sequence[ObjectSpec],
+        period: float,
+        *,
+        process_noise: Sequence[float] = (1e-3, 1e-3, 1e-3, 1e-2),
+        gate: float = DEFAULT_GATE,
+    ):
         super().__init__()
         self._specs = validate_object_specs(objects)
         noise = np.asarray(process_noise, dtype=np.float64).reshape(-1)
@@ -134,20 +140,24 @@ class ObjectFilter(LeafSystem):
         detections = [] if value is None else list(value)
         object_indices = [
             validate_detection(d, self._specs, self._index_of, f"ObjectFilter input 'detections': detection {k}")
-            for k, d in enumerate(detections)]
+            for k, d in enumerate(detections)
+        ]
         new_state = self.get_filter_state(context).copy()
         new_state.predict(self._process_noise_covariance, self._period)
         for detection, i in zip(detections, object_indices):
             # Against the newest detection integrated so far, this step's included.
             if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
-            if not new_state.integrate(i, self._num_types[i], detection, gate=self._gate) \
-                    and not self._warned_rejected:
+            if not new_state.integrate(i, self._num_types[i], detection, gate=self._gate) and not self._warned_rejected:
                 self._warned_rejected = True
-                _logger.warning("ObjectFilter: rejected a detection of object %r at pose %s: farther than the "
-                                "gate (squared Mahalanobis distance %.3g) from every type's Gaussian; later "
-                                "rejections are only counted in the filter state's num_rejected",
-                                detection.object_name, np.asarray(detection.pose).tolist(), self._gate)
+                _logger.warning(
+                    "ObjectFilter: rejected a detection of object %r at pose %s: farther than the "
+                    "gate (squared Mahalanobis distance %.3g) from every type's Gaussian; later "
+                    "rejections are only counted in the filter state's num_rejected",
+                    detection.object_name,
+                    np.asarray(detection.pose).tolist(),
+                    self._gate,
+                )
         state.get_mutable_abstract_state(self._state_index).set_value(new_state)
 
     def _CalcObjectBelief(self, context: Context, output: AbstractValue) -> None:

@@ -217,8 +217,12 @@ class OccupancyGridFilter(LeafSystem):
                 raise ValueError("give prior, sensor_model and swept_occupancy through the OccupancyGrid, not both")
             self._template = grid.copy()
         elif isinstance(grid, VoxelGrid):
-            self._template = OccupancyGrid(grid, 0.5 if prior is None else prior, sensor_model,
-                                           0.001 if swept_occupancy is None else swept_occupancy)
+            self._template = OccupancyGrid(
+                grid,
+                0.5 if prior is None else prior,
+                sensor_model,
+                0.001 if swept_occupancy is None else swept_occupancy,
+            )
         else:
             raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
         self._grid = self._template.grid
@@ -250,7 +254,8 @@ class OccupancyGridFilter(LeafSystem):
         self._depth_port = None
         if self._intrinsics is not None:
             self._depth_port = self.DeclareAbstractInputPort(
-                "depth_image", AbstractValue.Make(ImageDepth32F(self._intrinsics.width, self._intrinsics.height)))
+                "depth_image", AbstractValue.Make(ImageDepth32F(self._intrinsics.width, self._intrinsics.height))
+            )
         self._X_WC_port = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._point_cloud_port = self.DeclareAbstractInputPort("point_cloud_W", AbstractValue.Make(PointCloud()))
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
@@ -356,7 +361,8 @@ class OccupancyGridFilter(LeafSystem):
             return np.zeros((0, 3))
         if contacts.ndim != 2 or contacts.shape[1] != 3 or not np.all(np.isfinite(contacts)):
             raise InvalidSensorDataError(
-                f"OccupancyGridFilter input 'contacts_W' must be a finite (N, 3) array, got shape {contacts.shape}")
+                f"OccupancyGridFilter input 'contacts_W' must be a finite (N, 3) array, got shape {contacts.shape}"
+            )
         return contacts
 
     def _read_point_cloud(self, context: Context) -> np.ndarray | None:
@@ -379,7 +385,8 @@ class OccupancyGridFilter(LeafSystem):
         if points_W is not None and points_W.shape[0] and origin_W is None:
             raise InvalidSensorDataError(
                 "OccupancyGridFilter input 'point_cloud_W' needs a sensor origin: connect 'X_WC' "
-                "or construct with point_cloud_origin_W")
+                "or construct with point_cloud_origin_W"
+            )
         contacts = self._read_contacts(context)
         query_object = None
         if self._robot_ids:
@@ -389,7 +396,8 @@ class OccupancyGridFilter(LeafSystem):
                 raise InvalidSensorDataError(
                     f"{_NAME} input 'query_object' is not connected, but the filter was given "
                     f"{len(self._robot_ids)} robot geometries: connect the SceneGraph's query object "
-                    "(or construct the filter without robot_model_instances)")
+                    "(or construct the filter without robot_model_instances)"
+                )
 
         # The update's one copy of the state, changed in place below (the previous
         # state, which the ``occupancy`` output may share, is left as it is).
@@ -403,15 +411,20 @@ class OccupancyGridFilter(LeafSystem):
             with _named_port("depth_image"):
                 if query_object is not None:
                     points = back_project(depth, self._intrinsics, X_WC)
-                    on_robot = points_within_distance(query_object, self._robot_ids, points, self._robot_margin,
-                                                      snapshot=snapshot)
+                    on_robot = points_within_distance(
+                        query_object, self._robot_ids, points, self._robot_margin, snapshot=snapshot
+                    )
                     depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
-                occupancy.integrate_depth_image(depth, self._intrinsics, X_WC, max_range=self._max_range,
-                                                no_return_is_free=self._no_return_is_free)
+                occupancy.integrate_depth_image(
+                    depth, self._intrinsics, X_WC, max_range=self._max_range, no_return_is_free=self._no_return_is_free
+                )
         if points_W is not None and points_W.shape[0]:
             if query_object is not None:
-                points_W = points_W[~points_within_distance(query_object, self._robot_ids, points_W,
-                                                            self._robot_margin, snapshot=snapshot)]
+                points_W = points_W[
+                    ~points_within_distance(
+                        query_object, self._robot_ids, points_W, self._robot_margin, snapshot=snapshot
+                    )
+                ]
             with _named_port("point_cloud_W"):
                 occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
         if contacts.shape[0] == 0:

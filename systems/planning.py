@@ -90,8 +90,13 @@ def belief_obstacle_mask(posterior, threshold: float = 0.5, *, unobserved_occupi
     return mask
 
 
-def AddBoxObstacles(plant: MultibodyPlant, boxes: np.ndarray, *, name: str = "belief_box",
-                    color: Sequence[float] | None = (0.9, 0.3, 0.2, 0.4)) -> list:
+def AddBoxObstacles(
+    plant: MultibodyPlant,
+    boxes: np.ndarray,
+    *,
+    name: str = "belief_box",
+    color: Sequence[float] | None = (0.9, 0.3, 0.2, 0.4),
+) -> list:
     """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world) as collision geometry
     on the world body of a plant that is not finalised yet. Returns their geometry ids.
 
@@ -180,16 +185,20 @@ def BuildBeliefPlanningModel(
     AddBoxObstacles(plant, boxes)
     plant.Finalize()
     diagram = builder.Build()
-    checker = SceneGraphCollisionChecker(model=diagram, robot_model_instances=instances,
-                                         edge_step_size=edge_step_size, env_collision_padding=env_collision_padding,
-                                         self_collision_padding=self_collision_padding)
+    checker = SceneGraphCollisionChecker(
+        model=diagram,
+        robot_model_instances=instances,
+        edge_step_size=edge_step_size,
+        env_collision_padding=env_collision_padding,
+        self_collision_padding=self_collision_padding,
+    )
     return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
 
 
 # -- the sweep that settles the question ----------------------------------------------------------
 
-def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] | None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+
+def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> tuple[np.ndarray, np.ndarray]:
     """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``."""
     index = _check_object(posterior, object)
     object_posterior = posterior.objects[index]
@@ -200,8 +209,9 @@ def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] |
     class_probability = np.bincount(classes, weights=probabilities, minlength=count)
     entry_class = np.repeat(classes, belief.footprint_sizes)
     entry_weight = np.repeat(probabilities, belief.footprint_sizes)
-    coverage = np.bincount(entry_class * cells + belief.footprint_indices, weights=entry_weight,
-                           minlength=count * cells).reshape(count, cells)
+    coverage = np.bincount(
+        entry_class * cells + belief.footprint_indices, weights=entry_weight, minlength=count * cells
+    ).reshape(count, cells)
     with np.errstate(invalid="ignore", divide="ignore"):
         coverage = np.where(class_probability[:, None] > 0, coverage / class_probability[:, None], 0.0)
     return class_probability, coverage
@@ -405,25 +415,62 @@ def plan_disambiguating_sweep(
                 waypoints[:, 2] = height
                 candidate = SweepCandidate(axis, offset, height, waypoints)
                 candidates.append(candidate)
-                _evaluate_candidate(candidate, posterior, query if screen_query is None else screen_query, q_start,
-                                    index, key, agreed, plant, context, frame, R_WHand, approach_height,
-                                    hand_speed, move_time, start_time, threshold, stuff_threshold,
-                                    count_unobserved, checker)
-    ranked = sorted((n for n, c in enumerate(candidates) if c.rejected is None),
-                    key=lambda n: -candidates[n].gain_per_second)
+                _evaluate_candidate(
+                    candidate,
+                    posterior,
+                    query if screen_query is None else screen_query,
+                    q_start,
+                    index,
+                    key,
+                    agreed,
+                    plant,
+                    context,
+                    frame,
+                    R_WHand,
+                    approach_height,
+                    hand_speed,
+                    move_time,
+                    start_time,
+                    threshold,
+                    stuff_threshold,
+                    count_unobserved,
+                    checker,
+                )
+    ranked = sorted(
+        (n for n, c in enumerate(candidates) if c.rejected is None), key=lambda n: -candidates[n].gain_per_second
+    )
     if screen_query is not None:
         # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
         # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
         for n in ranked[:refine]:
             old = candidates[n]
             fine = SweepCandidate(old.axis, old.offset, old.height, old.waypoints)
-            _evaluate_candidate(fine, posterior, query, q_start, index, key, agreed, plant, context, frame,
-                                R_WHand, approach_height, hand_speed, move_time, start_time, threshold,
-                                stuff_threshold, count_unobserved, checker)
+            _evaluate_candidate(
+                fine,
+                posterior,
+                query,
+                q_start,
+                index,
+                key,
+                agreed,
+                plant,
+                context,
+                frame,
+                R_WHand,
+                approach_height,
+                hand_speed,
+                move_time,
+                start_time,
+                threshold,
+                stuff_threshold,
+                count_unobserved,
+                checker,
+            )
             fine.screened = True
             candidates[n] = fine
-        ranked = sorted((n for n in ranked[:refine] if candidates[n].rejected is None),
-                        key=lambda n: -candidates[n].gain_per_second)
+        ranked = sorted(
+            (n for n in ranked[:refine] if candidates[n].rejected is None), key=lambda n: -candidates[n].gain_per_second
+        )
     if not ranked:
         return SweepPlan(None, None, candidates, disagreement)
     chosen = ranked[0]
@@ -443,9 +490,27 @@ def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.nd
     return False
 
 
-def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed, plant, context, frame, R_WHand,
-                        approach_height, hand_speed, move_time, start_time, threshold, stuff_threshold,
-                        count_unobserved, checker):
+def _evaluate_candidate(
+    candidate,
+    posterior,
+    query,
+    q_start,
+    index,
+    key,
+    agreed,
+    plant,
+    context,
+    frame,
+    R_WHand,
+    approach_height,
+    hand_speed,
+    move_time,
+    start_time,
+    threshold,
+    stuff_threshold,
+    count_unobserved,
+    checker,
+):
     waypoints = candidate.waypoints
     above_first = waypoints[0].copy()
     above_first[2] = approach_height
@@ -484,8 +549,9 @@ def _evaluate_candidate(candidate, posterior, query, q_start, index, key, agreed
     if candidate.risk > threshold:
         candidate.rejected = f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}"
     elif candidate.known_contact > threshold:
-        candidate.rejected = (f"touches the object where its hypotheses agree "
-                              f"(probability {candidate.known_contact:.3g})")
+        candidate.rejected = (
+            f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})"
+        )
     elif checker is not None and _hits_environment(checker, cells.configurations):
         candidate.rejected = "a sampled configuration collides with the environment"
     elif candidate.gain <= 0.0:

@@ -143,11 +143,16 @@ def _classify(
     levels = min(_LEVELS, (63 - int(top_code.max()).bit_length()) // 3)
     if levels < 1:
         raise ValueError(f"{points.shape[0]} points span too many blocks of {top_block_size} m")
-    low = np.floor(((points - block_origin) / top_block_size - np.floor((points - block_origin) / top_block_size))
-                   * 2.0**levels).astype(np.int64)
+    low = np.floor(
+        ((points - block_origin) / top_block_size - np.floor((points - block_origin) / top_block_size)) * 2.0**levels
+    ).astype(np.int64)
     low = np.clip(low, 0, (1 << levels) - 1).astype(np.uint64)
-    codes = (top_code << np.uint64(3 * levels)) | _part1by2(low[:, 0]) | (_part1by2(low[:, 1]) << np.uint64(1)) \
+    codes = (
+        (top_code << np.uint64(3 * levels))
+        | _part1by2(low[:, 0])
+        | (_part1by2(low[:, 1]) << np.uint64(1))
         | (_part1by2(low[:, 2]) << np.uint64(2))
+    )
     pending = np.argsort(codes, kind="stable")
     compute = query_object.ComputeSignedDistanceToPoint
     level = 0
@@ -185,8 +190,16 @@ def _classify(
         point_decided = block_decided[block_of]
         if top_block_size * 0.5**level <= _HYPERPLANE_MAX_BLOCK_SIZE:  # on big blocks it rarely decides a point
             _hyperplane_outside(
-                query_object, convex, threshold, block_decided, block_of, offsets, pair_block_array,
-                pair_distance_array, pair_result, point_decided,
+                query_object,
+                convex,
+                threshold,
+                block_decided,
+                block_of,
+                offsets,
+                pair_block_array,
+                pair_distance_array,
+                pair_result,
+                point_decided,
             )
         inside = block_inside[block_of] & point_decided
         result[pending[inside]] = True
@@ -206,8 +219,18 @@ def _part1by2(values: np.ndarray) -> np.ndarray:
     return x
 
 
-def _hyperplane_outside(query_object, convex, threshold, block_decided, block_of, offsets, pair_block,
-                        pair_distance, pair_result, point_decided) -> None:
+def _hyperplane_outside(
+    query_object,
+    convex,
+    threshold,
+    block_decided,
+    block_of,
+    offsets,
+    pair_block,
+    pair_distance,
+    pair_result,
+    point_decided,
+) -> None:
     """Mark points of undecided blocks that every nearby convex geometry's tangent plane rules out."""
     open_pair = np.flatnonzero(~block_decided[pair_block]) if pair_block.size else pair_block
     if open_pair.size == 0:
@@ -230,8 +253,11 @@ def _hyperplane_outside(query_object, convex, threshold, block_decided, block_of
     per_point = pair_count[block_of[points]]
     entry_point = np.repeat(points, per_point)
     first = np.cumsum(per_point) - per_point
-    entry_pair = (np.arange(entry_point.shape[0]) - np.repeat(first, per_point)
-                  + np.repeat(pair_start[block_of[points]], per_point))
+    entry_pair = (
+        np.arange(entry_point.shape[0])
+        - np.repeat(first, per_point)
+        + np.repeat(pair_start[block_of[points]], per_point)
+    )
     bound = distances[entry_pair] + np.einsum("ij,ij->i", offsets[entry_point], gradients[entry_pair])
     lowest = np.minimum.reduceat(bound, first)
     point_decided[points[lowest > threshold + _DECISION_MARGIN]] = True
@@ -268,8 +294,9 @@ def points_within_distance(
     candidate_points = points[candidates]
     slack = max(float(distance), 0.0) + 1e-6
     # First the union of the boxes (one pass over all points), then each box.
-    in_union = np.all((candidate_points >= lower.min(axis=0) - slack) & (candidate_points <= upper.max(axis=0) + slack),
-                      axis=1)
+    in_union = np.all(
+        (candidate_points >= lower.min(axis=0) - slack) & (candidate_points <= upper.max(axis=0) + slack), axis=1
+    )
     candidates, candidate_points = candidates[in_union], candidate_points[in_union]
     near = np.zeros(candidates.shape[0], dtype=bool)
     for g in range(lower.shape[0]):
@@ -278,14 +305,23 @@ def points_within_distance(
     if candidates.size == 0:
         return result
     result[candidates] = _classify(
-        query_object, geometry, points[candidates], float(distance),
-        block_origin=points[candidates].min(axis=0), top_block_size=_TOP_BLOCK_SIZE,
+        query_object,
+        geometry,
+        points[candidates],
+        float(distance),
+        block_origin=points[candidates].min(axis=0),
+        top_block_size=_TOP_BLOCK_SIZE,
     )
     return result
 
 
-def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Sequence[GeometryId], *,
-                 snapshot: GeometrySnapshot | None = None) -> np.ndarray:
+def cells_inside(
+    query_object: QueryObject,
+    grid: VoxelGrid,
+    geometry_ids: Sequence[GeometryId],
+    *,
+    snapshot: GeometrySnapshot | None = None,
+) -> np.ndarray:
     """Bool array of ``grid.shape``: cells wholly inside the given geometries.
 
     A cell counts when the signed distance from its centre to the geometries is
@@ -313,7 +349,7 @@ def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Seque
     for g in range(lower.shape[0]):
         begin, end = grid.index_range_of_box(lower[g], upper[g])
         if np.all(end > begin):
-            candidate[begin[0]:end[0], begin[1]:end[1], begin[2]:end[2]] = True
+            candidate[begin[0] : end[0], begin[1] : end[1], begin[2] : end[2]] = True
     ijk = np.argwhere(candidate)
     if ijk.shape[0] == 0:
         return mask
@@ -321,8 +357,12 @@ def cells_inside(query_object: QueryObject, grid: VoxelGrid, geometry_ids: Seque
     # Blocks of 2^k cells aligned with the grid, so that each block holds whole cells.
     top = resolution * 2.0 ** max(0, int(np.ceil(np.log2(_TOP_BLOCK_SIZE / resolution))))
     inside = _classify(
-        query_object, geometry, grid.cell_center(ijk), threshold,
-        block_origin=np.asarray(grid.origin, dtype=np.float64), top_block_size=top,
+        query_object,
+        geometry,
+        grid.cell_center(ijk),
+        threshold,
+        block_origin=np.asarray(grid.origin, dtype=np.float64),
+        top_block_size=top,
     )
     mask[tuple(ijk[inside].T)] = True
     return mask

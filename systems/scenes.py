@@ -122,7 +122,9 @@ class BodyPosesFromPositions(LeafSystem):
         self._plant_context = plant.CreateDefaultContext()
         self._position_port = self.DeclareVectorInputPort("position", plant.num_positions())
         self._body_poses_port = self.DeclareAbstractOutputPort(
-            "body_poses", lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()), self._CalcBodyPoses,
+            "body_poses",
+            lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()),
+            self._CalcBodyPoses,
             prerequisites_of_calc={self.input_port_ticket(self._position_port.get_index())},
         )
 
@@ -137,10 +139,15 @@ class BodyPosesFromPositions(LeafSystem):
         output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
 
 
-def ConnectKinematicPositions(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph: SceneGraph,
-                              positions: OutputPort, *, geometry_pose_name: str = "to_geometry_pose",
-                              body_poses_name: str = "body_poses",
-                              ) -> tuple[MultibodyPositionToGeometryPose, BodyPosesFromPositions]:
+def ConnectKinematicPositions(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    positions: OutputPort,
+    *,
+    geometry_pose_name: str = "to_geometry_pose",
+    body_poses_name: str = "body_poses",
+) -> tuple[MultibodyPositionToGeometryPose, BodyPosesFromPositions]:
     """Drive a plant that nothing integrates (a kinematic scene) from a positions port.
 
     The positions set the geometry poses in ``scene_graph`` (``MultibodyPositionToGeometryPose``)
@@ -160,8 +167,9 @@ def ConnectKinematicPositions(builder: DiagramBuilder, plant: MultibodyPlant, sc
     return to_pose, body_poses
 
 
-def camera_pose_looking_at(eye: Sequence[float], target: Sequence[float],
-                           up: Sequence[float] = (0.0, 0.0, 1.0)) -> RigidTransform:
+def camera_pose_looking_at(
+    eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0.0, 0.0, 1.0)
+) -> RigidTransform:
     """Pose X_WC of an RgbdSensor body at ``eye`` looking at ``target`` (camera +z forward, +y down).
 
     Raises:
@@ -239,7 +247,8 @@ def MakeTableTopScene(
     except FileNotFoundError as error:
         raise FileNotFoundError(
             'the demo scene needs the Panda of example-robot-data: pip install "drake-belief[panda]" '
-            f"(or pip install example-robot-data). {error}") from None
+            f"(or pip install example-robot-data). {error}"
+        ) from None
     kinematic = time_step is None
     if kinematic:
         plant = MultibodyPlant(0.0)
@@ -250,16 +259,23 @@ def MakeTableTopScene(
     scene_graph.set_name("scene_graph")
     panda = AddPanda(plant)
     table_box = SceneBox(
-        "table", tuple(table_size),
-        RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]]), (0.55, 0.4, 0.3, 1.0),
+        "table",
+        tuple(table_size),
+        RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]]),
+        (0.55, 0.4, 0.3, 1.0),
     )
     table = _add_welded_box(plant, table_box)
     instances = {box.name: _add_welded_box(plant, box) for box in objects}
     plant.Finalize()
 
     scene = TableTopScene(
-        plant=plant, scene_graph=scene_graph, panda=panda, table=table, objects=instances,
-        X_WC=camera_pose_looking_at(camera_eye, camera_target), robot_model_instances=[panda],
+        plant=plant,
+        scene_graph=scene_graph,
+        panda=panda,
+        table=table,
+        objects=instances,
+        X_WC=camera_pose_looking_at(camera_eye, camera_target),
+        robot_model_instances=[panda],
     )
     if kinematic:
         if panda_trajectory is not None:
@@ -275,8 +291,9 @@ def MakeTableTopScene(
                 raise ValueError(f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}")
             source = builder.AddSystem(ConstantVectorSource(positions))
         source.set_name("panda_positions")
-        to_pose, body_poses = ConnectKinematicPositions(builder, plant, scene_graph, source.get_output_port(),
-                                                        geometry_pose_name="panda_to_geometry_pose")
+        to_pose, body_poses = ConnectKinematicPositions(
+            builder, plant, scene_graph, source.get_output_port(), geometry_pose_name="panda_to_geometry_pose"
+        )
         scene.position_source = source
         scene.to_geometry_pose = to_pose
         scene.body_poses = body_poses

@@ -74,7 +74,8 @@ class DetectableObject:
         elif not isinstance(body, RigidBody):
             hint = f" (for a body named {body!r} give plant.GetBodyByName({body!r}))" if isinstance(body, str) else ""
             raise InvalidParameterError(
-                f"{where}: body must be a RigidBody or a BodyIndex, got {type(body).__name__} {body!r}{hint}")
+                f"{where}: body must be a RigidBody or a BodyIndex, got {type(body).__name__} {body!r}{hint}"
+            )
         X_BO = pose_matrix(self.X_BO, f"{where}: X_BO")
         X_BO.flags.writeable = False  # the dataclass is frozen: so is its pose
         object.__setattr__(self, "X_BO", X_BO)
@@ -82,21 +83,28 @@ class DetectableObject:
             labels = tuple(self.labels) if isinstance(self.labels, (list, tuple, np.ndarray)) else None
             label_limit = np.iinfo(np.int16).max  # ImageLabel16I
             if not labels or not all(
-                    isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v <= label_limit
-                    for v in labels):
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v <= label_limit for v in labels
+            ):
                 raise InvalidParameterError(
                     f"{where}: labels must be a non-empty sequence of render labels (integers in "
-                    f"[0, {label_limit}]), got {self.labels!r}")
+                    f"[0, {label_limit}]), got {self.labels!r}"
+                )
             object.__setattr__(self, "labels", tuple(int(v) for v in labels))
         try:
             likelihoods = np.asarray(self.type_likelihoods, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             raise InvalidParameterError(
-                f"{where}: type_likelihoods {self.type_likelihoods!r} are not numbers") from None
-        if likelihoods.size == 0 or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0) \
-                or likelihoods.sum() <= 0:
+                f"{where}: type_likelihoods {self.type_likelihoods!r} are not numbers"
+            ) from None
+        if (
+            likelihoods.size == 0
+            or not np.all(np.isfinite(likelihoods))
+            or np.any(likelihoods < 0)
+            or likelihoods.sum() <= 0
+        ):
             raise InvalidParameterError(
-                f"{where}: bad type_likelihoods {self.type_likelihoods!r} (finite, non-negative, not all zero)")
+                f"{where}: bad type_likelihoods {self.type_likelihoods!r} (finite, non-negative, not all zero)"
+            )
         object.__setattr__(self, "type_likelihoods", tuple(float(v) for v in likelihoods))
 
 
@@ -170,8 +178,11 @@ class SimulatedObjectDetector(LeafSystem):
         super().__init__()
         self._period = check_period("SimulatedObjectDetector", period)
         standard_deviations = np.asarray(noise, dtype=np.float64).reshape(-1)
-        if standard_deviations.shape != (4,) or not np.all(np.isfinite(standard_deviations)) \
-                or np.any(standard_deviations <= 0):
+        if (
+            standard_deviations.shape != (4,)
+            or not np.all(np.isfinite(standard_deviations))
+            or np.any(standard_deviations <= 0)
+        ):
             raise ValueError(f"noise must be 4 positive standard deviations, got {noise!r}")
         self._min_pixels = check_integer(min_pixels, "min_pixels", 1)
         self._seed = check_integer(seed, "seed", 0)
@@ -189,7 +200,8 @@ class SimulatedObjectDetector(LeafSystem):
             body_index = int(obj.body.index() if isinstance(obj.body, RigidBody) else obj.body)
             if not 0 <= body_index < plant.num_bodies():
                 raise ValueError(
-                    f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)")
+                    f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)"
+                )
             X_BO = np.array(obj.X_BO, dtype=np.float64)
             labels = obj.labels if obj.labels is not None else (body_index,)
             likelihoods = np.array(obj.type_likelihoods, dtype=np.float64)
@@ -201,7 +213,9 @@ class SimulatedObjectDetector(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)
         self._detections_port = self.DeclareAbstractOutputPort(
-            "detections", lambda: AbstractValue.Make([]), self._CalcDetections,
+            "detections",
+            lambda: AbstractValue.Make([]),
+            self._CalcDetections,
             prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
         )
 
@@ -229,13 +243,15 @@ class SimulatedObjectDetector(LeafSystem):
                 rng = np.random.default_rng([self._seed, step])
                 for name, body_index, X_BO, _, likelihoods in seen:
                     X_WO = body_poses[body_index].GetAsMatrix4() @ X_BO
-                    detections.append(Detection(
-                        object_name=name,
-                        pose=noisy_pose(X_WO, self._noise, rng),
-                        covariance=self._covariance.copy(),
-                        type_likelihoods=likelihoods.copy(),
-                        time=float(context.get_time()),
-                    ))
+                    detections.append(
+                        Detection(
+                            object_name=name,
+                            pose=noisy_pose(X_WO, self._noise, rng),
+                            covariance=self._covariance.copy(),
+                            type_likelihoods=likelihoods.copy(),
+                            time=float(context.get_time()),
+                        )
+                    )
         state.get_mutable_abstract_state(self._state_index).set_value(DetectorState(step + 1, detections))
 
     def _CalcDetections(self, context: Context, output: AbstractValue) -> None:
@@ -280,7 +296,9 @@ class ContactSensor(LeafSystem):
         self._robot_ids = frozenset(robot_geometry_ids(plant, list(robot_model_instances)))
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts_port = self.DeclareAbstractOutputPort(
-            "contacts_W", lambda: AbstractValue.Make(np.zeros((0, 3))), self._CalcContacts,
+            "contacts_W",
+            lambda: AbstractValue.Make(np.zeros((0, 3))),
+            self._CalcContacts,
             prerequisites_of_calc={self.input_port_ticket(self._query_port.get_index())},
         )
 

@@ -170,8 +170,11 @@ def voxel_surface_mesh(
     faces = np.concatenate(
         [np.stack([first, first + 1, first + 2], axis=1), np.stack([first, first + 2, first + 3], axis=1)]
     )
-    return (np.asfortranarray(vertices.T), np.asfortranarray(faces.T.astype(np.int32)),
-            np.asfortranarray(vertex_colors.T))
+    return (
+        np.asfortranarray(vertices.T),
+        np.asfortranarray(faces.T.astype(np.int32)),
+        np.asfortranarray(vertex_colors.T),
+    )
 
 
 # Seven-segment glyphs: segments a..g as (start, end) in a unit cell 0.6 wide, 1 high.
@@ -185,8 +188,18 @@ _SEGMENTS = {
     "g": ((0.0, 0.5), (0.6, 0.5)),
 }
 _GLYPHS = {
-    "0": "abcdef", "1": "bc", "2": "abged", "3": "abgcd", "4": "fgbc", "5": "afgcd",
-    "6": "afgedc", "7": "abc", "8": "abcdefg", "9": "abcdfg", "-": "g", " ": "",
+    "0": "abcdef",
+    "1": "bc",
+    "2": "abged",
+    "3": "abgcd",
+    "4": "fgbc",
+    "5": "afgcd",
+    "6": "afgedc",
+    "7": "abc",
+    "8": "abcdefg",
+    "9": "abcdfg",
+    "-": "g",
+    " ": "",
 }
 
 
@@ -346,7 +359,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
         for k, spec in enumerate(objects):
             if not isinstance(spec, ObjectSpec):
                 raise InvalidParameterError(
-                    f"MeshcatBeliefVisualizer objects[{k}] must be an ObjectSpec, got {type(spec).__name__}")
+                    f"MeshcatBeliefVisualizer objects[{k}] must be an ObjectSpec, got {type(spec).__name__}"
+                )
             if spec.name in self._specs:
                 raise InvalidParameterError(f"MeshcatBeliefVisualizer objects: name {spec.name!r} appears twice")
             self._specs[spec.name] = spec
@@ -354,8 +368,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
             raise InvalidParameterError(f"MeshcatBeliefVisualizer prefix must be a non-empty path, got {prefix!r}")
         self._prefix = "/" + prefix.strip("/")
         self._object_threshold = check_unit_interval(object_threshold, "MeshcatBeliefVisualizer object_threshold")
-        self._occupied_threshold = check_unit_interval(
-            occupied_threshold, "MeshcatBeliefVisualizer occupied_threshold")
+        self._occupied_threshold = check_unit_interval(occupied_threshold, "MeshcatBeliefVisualizer occupied_threshold")
         if not isinstance(draw_free, (bool, np.bool_)):
             raise InvalidParameterError(f"MeshcatBeliefVisualizer draw_free must be a bool, got {draw_free!r}")
         self._draw_free = bool(draw_free)
@@ -364,7 +377,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
         if self._min_box_opacity > self._max_box_opacity:
             raise InvalidParameterError(
                 f"MeshcatBeliefVisualizer min_box_opacity {min_box_opacity!r} is above max_box_opacity "
-                f"{max_box_opacity!r}")
+                f"{max_box_opacity!r}"
+            )
         self._label_height = check_positive(label_height, "MeshcatBeliefVisualizer label_height")
 
         self._occupancy_posterior_port = self.DeclareAbstractInputPort(
@@ -515,7 +529,10 @@ class MeshcatBeliefVisualizer(LeafSystem):
         meshcat = self._meshcat
         if drawing.faces.shape[1]:
             meshcat.SetTriangleColorMesh(
-                f"{path}/voxels", drawing.vertices, drawing.faces, drawing.vertex_colors,
+                f"{path}/voxels",
+                drawing.vertices,
+                drawing.faces,
+                drawing.vertex_colors,
                 side=Meshcat.SideOfFaceToRender.kFrontSide,
             )
         for object_path, type_path, k, size, X_WB, rgba in drawing.boxes:
@@ -546,8 +563,13 @@ def _empty_occupancy_posterior() -> OccupancyPosteriorMessage:
     """Model value of the ``occupancy_posterior`` port (an empty grid: draws nothing)."""
     empty = np.zeros((0, 0, 0))
     return OccupancyPosteriorMessage(
-        grid=None, occupied=empty, object_cells=np.zeros((0, 0, 0, 0), dtype=np.float32), object_type_cells=[],
-        robot_cells=empty.astype(bool), observed=empty.astype(bool), grid_probabilities=empty,
+        grid=None,
+        occupied=empty,
+        object_cells=np.zeros((0, 0, 0, 0), dtype=np.float32),
+        object_type_cells=[],
+        robot_cells=empty.astype(bool),
+        observed=empty.astype(bool),
+        grid_probabilities=empty,
     )
 
 

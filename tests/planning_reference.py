@@ -73,8 +73,9 @@ def brute_force_sweep(footprints_per_object, priors_per_object, p, psi, cells, k
                     weight *= 1 - psi
             if weight == 0.0:
                 continue
-            contact = any((label[j] is not None and label[j] not in ignore) or (stuff[j] and j in stuff_cells)
-                          for j in cells)
+            contact = any(
+                (label[j] is not None and label[j] not in ignore) or (stuff[j] and j in stuff_cells) for j in cells
+            )
             total += weight
             contact_weight += weight if contact else 0.0
             for i, h in enumerate(x):

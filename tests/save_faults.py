@@ -70,13 +70,19 @@ class CountedStream:
 @contextlib.contextmanager
 def instrumented(counter: StepCounter) -> Iterator[StepCounter]:
     """Within the block, every file-system call save_belief makes is a counted step."""
-    real = {"mkstemp": tempfile.mkstemp, "fdopen": os.fdopen, "chmod": os.chmod, "fsync": os.fsync,
-            "replace": os.replace}
+    real = {
+        "mkstemp": tempfile.mkstemp,
+        "fdopen": os.fdopen,
+        "chmod": os.chmod,
+        "fsync": os.fsync,
+        "replace": os.replace,
+    }
 
     def counted(name):
         def call(*args, **kwargs):
             counter.step(name)
             return real[name](*args, **kwargs)
+
         return call
 
     tempfile.mkstemp = counted("mkstemp")
@@ -93,10 +99,17 @@ def belief_state(seed: int) -> tuple[OccupancyGrid, list[ObjectBelief]]:
     """A grid with evidence and one object belief, the same for the same seed."""
     rng = np.random.default_rng(seed)
     occupancy = OccupancyGrid(VoxelGrid((12, 10, 8), 0.05), prior=0.3)
-    occupancy.set_probabilities(rng.uniform(0.05, 0.95, occupancy.grid.shape),
-                                observed=rng.random(occupancy.grid.shape) < 0.6)
-    beliefs = [ObjectBelief([rng.choice(960, size=20, replace=False) for _ in range(30)], rng.random(30) + 0.1,
-                            labels=list(range(30)), name=f"object{seed}")]
+    occupancy.set_probabilities(
+        rng.uniform(0.05, 0.95, occupancy.grid.shape), observed=rng.random(occupancy.grid.shape) < 0.6
+    )
+    beliefs = [
+        ObjectBelief(
+            [rng.choice(960, size=20, replace=False) for _ in range(30)],
+            rng.random(30) + 0.1,
+            labels=list(range(30)),
+            name=f"object{seed}",
+        )
+    ]
     return occupancy, beliefs
 
 

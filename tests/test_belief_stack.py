@@ -45,11 +45,15 @@ def build_diagram(meshcat=None, *, period: float = 0.1):
     moved[0] += 0.4
     trajectory = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([PANDA_HOME_POSITIONS, moved]))
     scene = MakeTableTopScene(
-        builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)], panda_trajectory=trajectory,
+        builder,
+        objects=[SceneBox("box", BOX_SIZE, X_WBox)],
+        panda_trajectory=trajectory,
     )
     box_body = scene.plant.GetBodyByName("box")
     stack = AddBeliefStack(
-        builder, scene.plant, scene.scene_graph,
+        builder,
+        scene.plant,
+        scene.scene_graph,
         objects=[BOX_SPEC],
         detectable_objects=[DetectableObject("box", box_body.index(), type_likelihoods=(1.0, 1.0))],
         grid=GRID,
@@ -76,21 +80,27 @@ def test_stack_has_every_system_and_no_visualizer_when_headless(simulated):
     _, _, stack, _ = simulated
     assert isinstance(stack, BeliefStack)
     assert stack.visualizer is None
-    expected = {"camera": RgbdSensor, "detector": SimulatedObjectDetector, "object_filter": ObjectFilter,
-                "contact_sensor": ContactSensor, "occupancy_filter": OccupancyGridFilter, "fusion": BeliefFusion}
+    expected = {
+        "camera": RgbdSensor,
+        "detector": SimulatedObjectDetector,
+        "object_filter": ObjectFilter,
+        "contact_sensor": ContactSensor,
+        "occupancy_filter": OccupancyGridFilter,
+        "fusion": BeliefFusion,
+    }
     for name, system_type in expected.items():
         assert isinstance(getattr(stack, name), system_type), name
 
 
 def test_one_second_updates_both_filters_and_fuses(simulated):
     _, _, stack, context = simulated
-    belief = stack.object_filter.get_object_belief_output_port().Eval(
-        stack.object_filter.GetMyContextFromRoot(context))
+    belief = stack.object_filter.get_object_belief_output_port().Eval(stack.object_filter.GetMyContextFromRoot(context))
     assert belief.num_detections[0] >= 5  # the camera sees the box at (almost) every 0.1 s step
     np.testing.assert_allclose(belief.means[0][0][:3], [0.5, 0.0, 0.035], atol=0.01)
 
     occupancy = stack.occupancy_filter.get_occupancy_output_port().Eval(
-        stack.occupancy_filter.GetMyContextFromRoot(context))
+        stack.occupancy_filter.GetMyContextFromRoot(context)
+    )
     observed = np.asarray(occupancy.occupancy.observed)
     assert observed.sum() > 100
     assert occupancy.robot_cells.any()  # the Panda's links are in the grid
@@ -109,21 +119,32 @@ def test_one_second_updates_both_filters_and_fuses(simulated):
     assert probabilities[0] > 0.9
 
 
-
 @pytest.mark.parametrize(
     "detectable, match",
     [
-        (DetectableObject("crate", 0, type_likelihoods=(1.0, 1.0)),
-         r"named 'crate', which is not among the objects \['box'\]"),
-        (DetectableObject("box", 0, type_likelihoods=(1.0,)),
-         r"'box'.* 1 type likelihoods.* 2 types \['small', 'tall'\]"),
+        (
+            DetectableObject("crate", 0, type_likelihoods=(1.0, 1.0)),
+            r"named 'crate', which is not among the objects \['box'\]",
+        ),
+        (
+            DetectableObject("box", 0, type_likelihoods=(1.0,)),
+            r"'box'.* 1 type likelihoods.* 2 types \['small', 'tall'\]",
+        ),
     ],
 )
 def test_detectable_objects_must_match_the_objects(detectable, match):
     builder = DiagramBuilder()
     scene = MakeTableTopScene(builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)])
     with pytest.raises(ValueError, match=match):
-        AddBeliefStack(builder, scene.plant, scene.scene_graph, objects=[BOX_SPEC], detectable_objects=[detectable],
-                       grid=GRID, robot_model_instances=scene.robot_model_instances, X_PC=RigidTransform(),
-                       body_poses=scene.body_poses_output_port)
+        AddBeliefStack(
+            builder,
+            scene.plant,
+            scene.scene_graph,
+            objects=[BOX_SPEC],
+            detectable_objects=[detectable],
+            grid=GRID,
+            robot_model_instances=scene.robot_model_instances,
+            X_PC=RigidTransform(),
+            body_poses=scene.body_poses_output_port,
+        )
     assert builder.GetSystems()[-1].get_name() != "belief_camera"  # nothing was added

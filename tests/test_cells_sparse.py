@@ -41,8 +41,12 @@ def random_scene(seed, objects):
                 continue
             corner = rng.integers(0, [10, 8, 6]) if i == 0 else rng.integers([0, 0, 0], [12, 9, 7])
             extent = rng.integers(1, 4, size=3)
-            ijk = np.stack(np.meshgrid(*[np.arange(c, min(c + e, n)) for c, e, n in zip(corner, extent, grid.shape)],
-                                       indexing="ij"), axis=-1).reshape(-1, 3)
+            ijk = np.stack(
+                np.meshgrid(
+                    *[np.arange(c, min(c + e, n)) for c, e, n in zip(corner, extent, grid.shape)], indexing="ij"
+                ),
+                axis=-1,
+            ).reshape(-1, 3)
             footprints.append(grid.flat_index(ijk))
         beliefs.append(ObjectBelief(footprints, rng.random(len(footprints)) + 0.01, name=f"o{i}"))
     return occupancy, beliefs
@@ -72,8 +76,9 @@ def test_sparse_occupancy_is_the_dense_formula(seed, objects):
     assert np.array_equal(occupancy_near_objects(occupancy, cells, s), posterior.occupancy.reshape(-1)[cells])
     assert np.array_equal(near_cells, cells)
     assert np.array_equal(near_values, posterior.occupancy.reshape(-1)[cells])
-    assert np.array_equal(posterior.occupancy.reshape(-1)[elsewhere],
-                          posterior.evidence_probabilities().reshape(-1)[elsewhere])
+    assert np.array_equal(
+        posterior.occupancy.reshape(-1)[elsewhere], posterior.evidence_probabilities().reshape(-1)[elsewhere]
+    )
 
 
 def test_no_objects_gives_the_grid_itself():

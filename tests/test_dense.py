@@ -73,8 +73,9 @@ def test_fft_path_matches_the_direct_sum_over_every_hypothesis(seed):
     templates = random_templates(rng, count, tuple(int(n) for n in rng.integers(1, 4, size=3)))
     prior = valid_anchors(templates, shape) * rng.random((count, *shape))
     prior[rng.random(prior.shape) < 0.2] = 0.0  # some anchors ruled out by the filter itself
-    occupancy = random_occupancy(rng, shape, prior=float(rng.uniform(0.1, 0.6)),
-                                 impossible_fraction=[0.0, 0.01, 0.05][seed % 3])
+    occupancy = random_occupancy(
+        rng, shape, prior=float(rng.uniform(0.1, 0.6)), impossible_fraction=[0.0, 0.01, 0.05][seed % 3]
+    )
     belief = DensePoseBelief(templates, prior, name="thing")
 
     dense = fuse_dense(belief, occupancy)
@@ -250,8 +251,12 @@ def _prior(shape=(4, 3, 2)):
     [
         (np.zeros((0, 2, 2, 2), dtype=bool), np.zeros((0, 4, 3, 2)), InvalidHypothesesError, "K = 0"),
         (np.array([[[[True]]], [[[False]]]]), np.ones((2, 4, 3, 2)), InvalidGeometryError, r"templates\[1\] is empty"),
-        (np.ones((2, 5, 1, 1), dtype=bool), np.ones((2, 4, 3, 2)), InvalidGeometryError,
-         r"templates\[0\] spans \(5, 1, 1\) cells, larger than the grid"),
+        (
+            np.ones((2, 5, 1, 1), dtype=bool),
+            np.ones((2, 4, 3, 2)),
+            InvalidGeometryError,
+            r"templates\[0\] spans \(5, 1, 1\) cells, larger than the grid",
+        ),
         (np.ones((2, 2, 1, 1)), np.ones((2, 4, 3, 2)), InvalidGeometryError, "bool"),
         (np.ones((2, 2, 1), dtype=bool), np.ones((2, 4, 3, 2)), InvalidGeometryError, r"shape \(K, tx, ty, tz\)"),
         (_templates(), np.ones((3, 4, 3, 2)), InvalidHypothesesError, "prior must have shape"),

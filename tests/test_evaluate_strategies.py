@@ -52,20 +52,35 @@ def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
     times = [0.1 * k for k in range(1, 41)]
     p_truth = [0.5 + 0.5 * (1.0 - math.exp(-rate * max(0.0, t - 1.0))) for t in times]
     p_one = [p if cars == 1 else 1.0 - p for p in p_truth]
-    return SimpleNamespace(times=times, p_one_car=p_one, p_one_car_final=p_one[-1],
-                           contact=bool(cars == 2 and strategy == "sweep"), chosen_action=None,
-                           simulated_seconds=times[-1], action_time=2.5)
+    return SimpleNamespace(
+        times=times,
+        p_one_car=p_one,
+        p_one_car_final=p_one[-1],
+        contact=bool(cars == 2 and strategy == "sweep"),
+        chosen_action=None,
+        simulated_seconds=times[-1],
+        action_time=2.5,
+    )
 
 
 def run_fake(out, **kwargs):
-    kwargs = {"scenes": 6, "strategies": ("board", "none"), "scene_function": FAKE, "out": out, "seed": 11,
-              "plot": False, **kwargs}
+    kwargs = {
+        "scenes": 6,
+        "strategies": ("board", "none"),
+        "scene_function": FAKE,
+        "out": out,
+        "seed": 11,
+        "plot": False,
+        **kwargs,
+    }
     return ev.evaluate(**kwargs)
 
 
 def without_wall_time(rows):
-    return sorted(({k: v for k, v in row.items() if k != "wall_time"} for row in rows),
-                  key=lambda row: (row["seed"], row["strategy"]))
+    return sorted(
+        ({k: v for k, v in row.items() if k != "wall_time"} for row in rows),
+        key=lambda row: (row["seed"], row["strategy"]),
+    )
 
 
 def file_rows(out):
@@ -122,8 +137,14 @@ def test_in_process_run_writes_rows_summary_and_plot(tmp_path):
             assert row["error"] == f"RuntimeError: forced failure at seed {row['seed']}"
             assert row["correct"] is None and row["wall_time"] is not None
             continue
-        expected = fake_scene(cars=truth, strategy=row["strategy"], seed=row["seed"], camera_size=(160, 120),
-                              num_samples=64, verbose=False)
+        expected = fake_scene(
+            cars=truth,
+            strategy=row["strategy"],
+            seed=row["seed"],
+            camera_size=(160, 120),
+            num_samples=64,
+            verbose=False,
+        )
         p_truth = expected.p_one_car[-1] if truth == 1 else 1.0 - expected.p_one_car[-1]
         assert row["final_p_truth"] == pytest.approx(p_truth)
         assert row["correct"] == (p_truth >= 0.95) and row["error"] is None
@@ -156,8 +177,21 @@ def test_resume_after_a_killed_run_finishes_without_duplicates(tmp_path):
     """The command line, killed (SIGKILL) once 3 rows are in the file, then --resume."""
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")])}
-    command = [sys.executable, str(ROOT / "examples" / "evaluate_strategies.py"), "--scenes", "6",
-               "--strategies", "slow", "--scene-function", FAKE, "--out", str(out), "--seed", "11", "--no-plot"]
+    command = [
+        sys.executable,
+        str(ROOT / "examples" / "evaluate_strategies.py"),
+        "--scenes",
+        "6",
+        "--strategies",
+        "slow",
+        "--scene-function",
+        FAKE,
+        "--out",
+        str(out),
+        "--seed",
+        "11",
+        "--no-plot",
+    ]
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     results = out / ev.RESULTS_FILE
     deadline = time.monotonic() + 120
@@ -179,7 +213,7 @@ def test_resume_after_a_killed_run_finishes_without_duplicates(tmp_path):
     assert evaluation.skipped == len(before) and evaluation.new_rows == 6 - len(before)
     after = file_rows(out)
     assert len(after) == 6 and len({(row["seed"], row["strategy"]) for row in after}) == 6
-    assert after[:len(before)] == before
+    assert after[: len(before)] == before
     fresh = run_fake(tmp_path / "fresh", strategies=("slow",))
     assert without_wall_time(after) == without_wall_time(fresh.rows)
 
@@ -208,12 +242,19 @@ def test_retry_failed_reruns_failed_rows_and_counts_each_scene_once(tmp_path):
 
 
 def test_bad_arguments_name_the_argument(tmp_path):
-    for kwargs, match in [({"scenes": 0}, "scenes"), ({"strategies": ("board", "board")}, "strategies"),
-                          ({"cars": (3,)}, "cars"), ({"workers": 0}, "workers"), ({"seed": -1}, "seed"),
-                          ({"camera_size": (80,)}, "camera_size"), ({"num_samples": 0}, "num_samples"),
-                          ({"threshold": 1.0}, "threshold"), ({"strategies": ("teleport",)}, "teleport"),
-                          ({"scene_function": "nope_module:run"}, "nope_module"),
-                          ({"scene_function": "train_demo"}, "module:attr")]:
+    for kwargs, match in [
+        ({"scenes": 0}, "scenes"),
+        ({"strategies": ("board", "board")}, "strategies"),
+        ({"cars": (3,)}, "cars"),
+        ({"workers": 0}, "workers"),
+        ({"seed": -1}, "seed"),
+        ({"camera_size": (80,)}, "camera_size"),
+        ({"num_samples": 0}, "num_samples"),
+        ({"threshold": 1.0}, "threshold"),
+        ({"strategies": ("teleport",)}, "teleport"),
+        ({"scene_function": "nope_module:run"}, "nope_module"),
+        ({"scene_function": "train_demo"}, "module:attr"),
+    ]:
         with pytest.raises(InvalidParameterError, match=match):
             run_fake(tmp_path / "bad", **kwargs)
     assert not (tmp_path / "bad").exists()
@@ -245,8 +286,9 @@ def ray_run(tmp_path_factory):
             else:
                 os.environ[name] = value
     in_process = run_fake(base / "local", strategies=("board", "none", "explode"), workers=1)
-    return SimpleNamespace(on_ray=on_ray, in_process=in_process, die_seed=die_seed, marks=marks,
-                           rows=file_rows(base / "ray"))
+    return SimpleNamespace(
+        on_ray=on_ray, in_process=in_process, die_seed=die_seed, marks=marks, rows=file_rows(base / "ray")
+    )
 
 
 def test_ray_gives_the_same_rows_as_in_process(ray_run):
@@ -279,8 +321,14 @@ def test_ray_retries_a_killed_worker_once_and_counts_nothing_twice(ray_run):
 def test_the_real_scenario_in_process_and_on_ray(tmp_path):
     """Two scenes of train_demo.run, in-process and on 2 Ray workers: the same rows; the rerun command agrees."""
     pytest.importorskip("ray")
-    kwargs = {"scenes": 2, "strategies": ("board",), "seed": 1, "plot": False, "camera_size": (80, 60),
-              "num_samples": 16}
+    kwargs = {
+        "scenes": 2,
+        "strategies": ("board",),
+        "seed": 1,
+        "plot": False,
+        "camera_size": (80, 60),
+        "num_samples": 16,
+    }
     local = ev.evaluate(out=tmp_path / "local", workers=1, **kwargs)
     on_ray = ev.evaluate(out=tmp_path / "ray", workers=2, **kwargs)
     assert all(row["error"] is None for row in local.rows), local.rows
@@ -288,7 +336,8 @@ def test_the_real_scenario_in_process_and_on_ray(tmp_path):
     import train_demo
 
     row = local.rows[0]
-    alone = train_demo.run(cars=row["truth_cars"], strategy="board", seed=row["seed"], camera_size=(80, 60),
-                           num_samples=16, verbose=False)
+    alone = train_demo.run(
+        cars=row["truth_cars"], strategy="board", seed=row["seed"], camera_size=(80, 60), num_samples=16, verbose=False
+    )
     p_truth = alone.p_one_car_final if row["truth_cars"] == 1 else 1.0 - alone.p_one_car_final
     assert row["final_p_truth"] == p_truth

@@ -34,8 +34,7 @@ def test_tiny_run_saves_an_html_replay(tmp_path, capsys):
 
 def test_tiny_run_saves_a_still_snapshot(tmp_path, capsys):
     path = tmp_path / "end.html"
-    result = arm_sweep.run(duration=0.2, snapshot_html_out=path, resolution=0.04, camera_size=(80, 60),
-                           num_samples=16)
+    result = arm_sweep.run(duration=0.2, snapshot_html_out=path, resolution=0.04, camera_size=(80, 60), num_samples=16)
     assert result.snapshot_html_out == path and result.html_out is None
     html = path.read_text()
     commands = html_commands(html)
@@ -87,7 +86,7 @@ def test_the_sweep_is_planned_and_follows_its_pass(full_run):
     context = scene.plant.CreateDefaultContext()
     hand = scene.plant.GetFrameByName("panda_hand")
     times = trajectory.get_segment_times()
-    pass_times = times[3:3 + len(best.waypoints)] if arm_sweep.LOOK_UNTIL > 0 else times[2:]
+    pass_times = times[3 : 3 + len(best.waypoints)] if arm_sweep.LOOK_UNTIL > 0 else times[2:]
     for t, waypoint in zip(pass_times, best.waypoints):
         scene.plant.SetPositions(context, trajectory.value(t).reshape(-1))
         np.testing.assert_allclose(hand.CalcPoseInWorld(context).translation(), waypoint, atol=2e-3)

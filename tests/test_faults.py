@@ -61,7 +61,7 @@ def test_the_save_has_the_expected_steps(tmp_path):
     steps = save_steps(tmp_path)
     assert steps[:2] == ["mkstemp", "chmod"]
     assert steps.count("write") >= 5  # local headers, compressed data, the central directory
-    tail = steps[steps.index("replace") - 2:]
+    tail = steps[steps.index("replace") - 2 :]
     assert tail == ["flush", "fsync", "replace", "fsync"]  # file data, rename, then the directory
 
 
@@ -103,8 +103,13 @@ def test_a_save_killed_at_any_step_leaves_the_old_file(tmp_path):
     before = prepare(tmp_path, len(steps))
     # One BLAS thread and no pydrake: the driver forks from a single-threaded process.
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    driver = subprocess.run([sys.executable, str(Path(__file__).with_name("save_faults.py")), str(tmp_path),
-                             str(len(steps))], env=env, capture_output=True, text=True, timeout=600)
+    driver = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("save_faults.py")), str(tmp_path), str(len(steps))],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert driver.returncode == 0, driver.stdout + driver.stderr
     for k in range(1, len(steps) + 1):
         target = tmp_path / f"step{k}" / "belief.npz"
@@ -114,8 +119,10 @@ def test_a_save_killed_at_any_step_leaves_the_old_file(tmp_path):
         else:
             assert_same(load_belief(target), *new)
         # A crash may leave the temporary file (hidden, beside the target); the next save still works.
-        assert all(p.name == "belief.npz" or (p.name.startswith(".belief.npz.") and p.name.endswith(".tmp"))
-                   for p in target.parent.iterdir())
+        assert all(
+            p.name == "belief.npz" or (p.name.startswith(".belief.npz.") and p.name.endswith(".tmp"))
+            for p in target.parent.iterdir()
+        )
         save_belief(target, *new)
         assert_same(load_belief(target), *new)
 
@@ -144,14 +151,18 @@ def test_the_stack_runs_ten_minutes_without_its_memory_growing(capsys):
     scene = MakeTableTopScene(builder, objects=[SceneBox("box", (0.07, 0.07, 0.07), RigidTransform([0.5, 0.0, 0.035]))])
     spec = ObjectSpec(
         name="box",
-        types=(ObjectType("small", (BoxPart((0.07, 0.07, 0.07)),)),
-               ObjectType("tall", (BoxPart((0.07, 0.07, 0.19), RigidTransform([0, 0, 0.06]).GetAsMatrix4()),))),
+        types=(
+            ObjectType("small", (BoxPart((0.07, 0.07, 0.07)),)),
+            ObjectType("tall", (BoxPart((0.07, 0.07, 0.19), RigidTransform([0, 0, 0.06]).GetAsMatrix4()),)),
+        ),
         type_prior=(0.5, 0.5),
         initial_pose=(0.5, 0.0, 0.035, 0.0),
     )
     meshcat = Meshcat(MeshcatParams(host="localhost"))
     stack = AddBeliefStack(
-        builder, scene.plant, scene.scene_graph,
+        builder,
+        scene.plant,
+        scene.scene_graph,
         objects=[spec],
         detectable_objects=[DetectableObject("box", scene.plant.GetBodyByName("box"), type_likelihoods=(1, 1))],
         grid=VoxelGrid((10, 12, 8), 0.05, (0.25, -0.3, 0.0)),
@@ -183,8 +194,10 @@ def test_the_stack_runs_ten_minutes_without_its_memory_growing(capsys):
     posterior = stack.fusion.get_object_posterior_output_port().Eval(stack.fusion.GetMyContextFromRoot(context))
     assert posterior.consistent and posterior.type_probabilities[0][0] > 0.9
     with capsys.disabled():
-        print(f"\nRSS over {SIMULATED_SECONDS:.0f} s simulated ({frames} camera frames): "
-              + ", ".join(f"t={t:.0f}s {rss:.1f} MiB" for t, rss in samples)
-              + f"; growth after warm-up {end - start:+.1f} MiB (bound {MEMORY_GROWTH_BOUND_MIB} MiB); "
-              f"gc-tracked Python objects {objects_at_start} -> {objects_at_end}")
+        print(
+            f"\nRSS over {SIMULATED_SECONDS:.0f} s simulated ({frames} camera frames): "
+            + ", ".join(f"t={t:.0f}s {rss:.1f} MiB" for t, rss in samples)
+            + f"; growth after warm-up {end - start:+.1f} MiB (bound {MEMORY_GROWTH_BOUND_MIB} MiB); "
+            f"gc-tracked Python objects {objects_at_start} -> {objects_at_end}"
+        )
     assert end - start < MEMORY_GROWTH_BOUND_MIB, samples

@@ -27,7 +27,7 @@ def assert_same_as_one_by_one(grid, sizes, X_OBs, X_WOs):
     assert indices.dtype == np.int64 and offsets.dtype == np.int64
     assert offsets.shape == (len(X_WOs) + 1,) and offsets[0] == 0 and offsets[-1] == indices.shape[0]
     for n, X_WO in enumerate(X_WOs):
-        np.testing.assert_array_equal(indices[offsets[n]:offsets[n + 1]], boxes_footprint(grid, sizes, X_OBs, X_WO))
+        np.testing.assert_array_equal(indices[offsets[n] : offsets[n + 1]], boxes_footprint(grid, sizes, X_OBs, X_WO))
     return indices, offsets
 
 

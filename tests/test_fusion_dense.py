@@ -35,10 +35,12 @@ def random_explicit(rng, shape, hypotheses, name, region=None):
     footprints = []
     for _ in range(hypotheses):
         size = rng.integers(1, 3, size=3)
-        corner = [int(rng.integers(lo, max(lo + 1, min(up, n - s) + 1)))
-                  for lo, up, n, s in zip(lower, upper, shape, size)]
-        ijk = np.stack(np.meshgrid(*[np.arange(c, min(c + e, n)) for c, e, n in zip(corner, size, shape)],
-                                   indexing="ij"), axis=-1).reshape(-1, 3)
+        corner = [
+            int(rng.integers(lo, max(lo + 1, min(up, n - s) + 1))) for lo, up, n, s in zip(lower, upper, shape, size)
+        ]
+        ijk = np.stack(
+            np.meshgrid(*[np.arange(c, min(c + e, n)) for c, e, n in zip(corner, size, shape)], indexing="ij"), axis=-1
+        ).reshape(-1, 3)
         footprints.append(np.ravel_multi_index(ijk.T, shape))
     return ObjectBelief(footprints, rng.random(hypotheses) + 0.05, name=name)
 
@@ -49,35 +51,39 @@ def compare(dense_posterior, direct_posterior, objects, rtol=1e-9):
         if isinstance(dense_object, DenseObjectPosterior):
             support = dense_object.belief.support()
             probabilities = dense_object.probabilities.reshape(-1)
-            np.testing.assert_allclose(probabilities[support], direct_posterior.objects[i].probabilities,
-                                       rtol=rtol, atol=1e-300)
+            np.testing.assert_allclose(
+                probabilities[support], direct_posterior.objects[i].probabilities, rtol=rtol, atol=1e-300
+            )
             outside = np.ones(probabilities.shape[0], dtype=bool)
             outside[support] = False
             assert np.all(probabilities[outside] == 0.0)
             assert dense_object.probabilities.shape == dense_object.belief.prior.shape
         else:
-            np.testing.assert_allclose(dense_object.probabilities, direct_posterior.objects[i].probabilities,
-                                       rtol=rtol, atol=1e-300)
+            np.testing.assert_allclose(
+                dense_object.probabilities, direct_posterior.objects[i].probabilities, rtol=rtol, atol=1e-300
+            )
         overlap = dense_posterior.overlap(i)
         assert overlap.shape == dense_posterior.grid.shape
         np.testing.assert_allclose(overlap, direct_posterior.overlap(i), rtol=rtol, atol=1e-13)
     np.testing.assert_allclose(dense_posterior.occupancy, direct_posterior.occupancy, rtol=rtol, atol=1e-13)
-    np.testing.assert_allclose(dense_posterior.object_cell_probability(), direct_posterior.object_cell_probability(),
-                               rtol=rtol, atol=1e-13)
+    np.testing.assert_allclose(
+        dense_posterior.object_cell_probability(), direct_posterior.object_cell_probability(), rtol=rtol, atol=1e-13
+    )
 
 
 @pytest.mark.parametrize("seed", range(6))
 def test_dense_alone_in_its_group_is_the_direct_sum(seed):
     rng = np.random.default_rng(seed)
     shape = tuple(int(n) for n in rng.integers(6, 10, size=3))
-    occupancy = random_occupancy(rng, shape, prior=float(rng.uniform(0.1, 0.6)),
-                                 impossible_fraction=[0.0, 0.01][seed % 2])
+    occupancy = random_occupancy(
+        rng, shape, prior=float(rng.uniform(0.1, 0.6)), impossible_fraction=[0.0, 0.01][seed % 2]
+    )
     # The dense object lives in the lower x half, the explicit one beyond it: separate groups.
     half = shape[0] // 2
     count = int(rng.integers(1, 3))
     templates = random_templates(rng, count, (2, 2, 2))
     prior = valid_anchors(templates, shape) * rng.random((count, *shape))
-    prior[:, half - 2:] = 0.0
+    prior[:, half - 2 :] = 0.0
     dense = DensePoseBelief(templates, prior, name="dense")
     explicit = random_explicit(rng, shape, 7, "box", region=((half + 1, 0, 0), shape))
     posterior = fuse([dense, explicit], occupancy)
@@ -149,16 +155,28 @@ def test_planning_queries_on_dense_objects_match_the_explicit_form(seed):
     posterior, direct = fuse(beliefs, occupancy), fuse(direct_beliefs, occupancy)
     for _ in range(3):
         cells = np.flatnonzero(rng.random(occupancy.grid.num_cells) < 0.08)
-        np.testing.assert_allclose(collision_probability(posterior, cells), collision_probability(direct, cells),
-                                   rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(collision_probability(posterior, cells, ignore_objects=[0]),
-                                   collision_probability(direct, cells, ignore_objects=[0]), rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(expected_information_gain(posterior, cells, 0),
-                                   expected_information_gain(direct, cells, 0), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            collision_probability(posterior, cells), collision_probability(direct, cells), rtol=1e-9, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            collision_probability(posterior, cells, ignore_objects=[0]),
+            collision_probability(direct, cells, ignore_objects=[0]),
+            rtol=1e-9,
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            expected_information_gain(posterior, cells, 0),
+            expected_information_gain(direct, cells, 0),
+            rtol=1e-9,
+            atol=1e-12,
+        )
         # key: a dense object's key sees the bin label; the explicit form's labels are (k, i, j, l).
-        np.testing.assert_allclose(expected_information_gain(posterior, cells, 0, key=lambda label: label),
-                                   expected_information_gain(direct, cells, 0, key=lambda label: label[0]),
-                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            expected_information_gain(posterior, cells, 0, key=lambda label: label),
+            expected_information_gain(direct, cells, 0, key=lambda label: label[0]),
+            rtol=1e-9,
+            atol=1e-12,
+        )
 
 
 def test_poses_meeting_is_the_footprint_test():

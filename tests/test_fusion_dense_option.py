@@ -43,8 +43,14 @@ def small_spec():
     # Two types of few cells: a 2x1x1 bar and an L of three boxes (asymmetric, so every yaw bin differs).
     bar = ObjectType("bar", (BoxPart((0.04, 0.02, 0.02)),))
     cube = (0.02, 0.02, 0.02)
-    ell = ObjectType("ell", (BoxPart((0.04, 0.02, 0.02)), BoxPart(cube, pose_to_matrix([0.0, 0.03, 0, 0])),
-                             BoxPart(cube, pose_to_matrix([-0.03, 0.0, 0.02, 0.3]))))
+    ell = ObjectType(
+        "ell",
+        (
+            BoxPart((0.04, 0.02, 0.02)),
+            BoxPart(cube, pose_to_matrix([0.0, 0.03, 0, 0])),
+            BoxPart(cube, pose_to_matrix([-0.03, 0.0, 0.02, 0.3])),
+        ),
+    )
     return ObjectSpec("toy", (bar, ell), (0.4, 0.6))
 
 
@@ -56,8 +62,13 @@ def gaussians(spec, mean, std, type_probabilities=None):
 
 
 def message(specs, entries):
-    return ObjectBeliefMessage(tuple(specs), [e[0] for e in entries], [e[1] for e in entries],
-                               [e[2] for e in entries], np.ones(len(specs), dtype=np.int64))
+    return ObjectBeliefMessage(
+        tuple(specs),
+        [e[0] for e in entries],
+        [e[1] for e in entries],
+        [e[2] for e in entries],
+        np.ones(len(specs), dtype=np.int64),
+    )
 
 
 def evaluate(dut, object_belief, occupancy, robot_cells=None):
@@ -65,8 +76,11 @@ def evaluate(dut, object_belief, occupancy, robot_cells=None):
     robot = np.zeros(occupancy.grid.shape, dtype=bool) if robot_cells is None else robot_cells
     dut.get_object_belief_input_port().FixValue(context, object_belief)
     dut.get_occupancy_input_port().FixValue(context, OccupancyMessage(occupancy, robot))
-    return (dut.get_object_posterior_output_port().Eval(context),
-            dut.get_occupancy_posterior_output_port().Eval(context), dut.EvalFusion(context).posterior)
+    return (
+        dut.get_object_posterior_output_port().Eval(context),
+        dut.get_occupancy_posterior_output_port().Eval(context),
+        dut.EvalFusion(context).posterior,
+    )
 
 
 def random_occupancy(grid, seed, prior=0.3):
@@ -87,12 +101,13 @@ def hand_built_belief(spec, grid, yaw_bins, probabilities, means, covariances, s
         sigma_yaw = math.sqrt(covariances[t][3, 3])
         sigma = np.sqrt(np.diag(covariances[t])[:3])
         weights = np.exp(-0.5 * (wrap_angle(yaws - means[t][3]) / sigma_yaw) ** 2)
-        prior = gaussian_pose_prior(templates[bins], grid, means[t][:3], sigma, centers=centers[bins],
-                                    orientation_weights=weights)
+        prior = gaussian_pose_prior(
+            templates[bins], grid, means[t][:3], sigma, centers=centers[bins], orientation_weights=weights
+        )
         if support_stddevs is not None:
             for k, b in enumerate(range(t * yaw_bins, (t + 1) * yaw_bins)):
                 distances = np.sum(((cell_centres + centers[b] - means[t][:3]) / sigma) ** 2, axis=1)
-                prior[k][(distances > support_stddevs ** 2).reshape(grid.shape)] = 0.0
+                prior[k][(distances > support_stddevs**2).reshape(grid.shape)] = 0.0
             prior /= prior.sum()
         priors.append(probabilities[t] * prior)
     return DensePoseBelief(templates, np.concatenate(priors), name=spec.name), centers, yaws
@@ -111,12 +126,14 @@ def test_templates_are_the_voxelised_boxes_at_every_bin_and_anchor():
             anchors = np.argwhere(valid[b])
             for anchor in anchors[rng.choice(anchors.shape[0], 4, replace=False)]:
                 position = grid.origin + (anchor + 0.5) * grid.resolution + centers[b]
-                expected = boxes_footprint(grid, [p.size for p in object_type.parts],
-                                           [p.X_OB for p in object_type.parts],
-                                           pose_to_matrix([*position, yaws[b % 8]]))
+                expected = boxes_footprint(
+                    grid,
+                    [p.size for p in object_type.parts],
+                    [p.X_OB for p in object_type.parts],
+                    pose_to_matrix([*position, yaws[b % 8]]),
+                )
                 cells = np.argwhere(templates[b]) + anchor
-                np.testing.assert_array_equal(np.sort(np.ravel_multi_index(cells.T, grid.shape)),
-                                              np.sort(expected))
+                np.testing.assert_array_equal(np.sort(np.ravel_multi_index(cells.T, grid.shape)), np.sort(expected))
 
 
 def test_axis_aligned_box_covers_exactly_its_cells():
@@ -169,8 +186,9 @@ def test_outputs_equal_core_fuse_on_the_hand_built_belief():
             poses.append(np.column_stack([centres + centers[b], np.full(len(anchors), yaws[b % 8])]))
             weights.append(probabilities[b].reshape(-1))
         poses, weights = np.concatenate(poses), np.concatenate(weights)
-        np.testing.assert_allclose(objects.type_mean_poses[0][t], circular_mean_pose(poses, weights / weights.sum()),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            objects.type_mean_poses[0][t], circular_mean_pose(poses, weights / weights.sum()), atol=1e-9
+        )
 
 
 def test_type_probabilities_equal_the_explicit_hypothesis_form():
@@ -184,13 +202,14 @@ def test_type_probabilities_equal_the_explicit_hypothesis_form():
     direct = fuse([explicit], occupancy)
     weights = direct.objects[0].probabilities
     types = np.array([label[0] // 6 for label in explicit.labels])
-    np.testing.assert_allclose(objects.type_probabilities[0], np.bincount(types, weights=weights, minlength=2),
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        objects.type_probabilities[0], np.bincount(types, weights=weights, minlength=2), rtol=1e-9, atol=1e-12
+    )
     assert not np.allclose(objects.type_probabilities[0], entry[0], atol=1e-3)  # the grid moved them
     # Per-type cell maps: the direct sum of each hypothesis's probability over its cells.
     expected = np.zeros((2, SMALL.num_cells))
     for h in range(explicit.num_hypotheses):
-        cells_h = explicit.footprint_indices[explicit.footprint_offsets[h]:explicit.footprint_offsets[h + 1]]
+        cells_h = explicit.footprint_indices[explicit.footprint_offsets[h] : explicit.footprint_offsets[h + 1]]
         expected[types[h], cells_h] += weights[h]
     np.testing.assert_allclose(cells.object_type_cells[0].reshape(2, -1), expected, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(cells.occupied, direct.occupancy, rtol=1e-9, atol=1e-12)
@@ -198,12 +217,17 @@ def test_type_probabilities_equal_the_explicit_hypothesis_form():
 
 def test_a_sampled_object_beside_a_dense_one_keeps_its_samples():
     specs = [train_spec("near"), train_spec("far")]
-    entries = [gaussians(specs[0], [0.2, 0.1, 0.05, 0.0], (0.005, 0.005, 0.001, 0.02)),
-               gaussians(specs[1], [0.45, 0.3, 0.05, 0.0], (0.03, 0.02, 0.01, 0.2))]
+    entries = [
+        gaussians(specs[0], [0.2, 0.1, 0.05, 0.0], (0.005, 0.005, 0.001, 0.02)),
+        gaussians(specs[1], [0.45, 0.3, 0.05, 0.0], (0.03, 0.02, 0.01, 0.2)),
+    ]
     occupancy = random_occupancy(GRID, 4)
     plain = evaluate(BeliefFusion(specs, GRID, num_samples=16), message(specs, entries), occupancy)
-    mixed = evaluate(BeliefFusion(specs, GRID, num_samples=16, dense_objects={"far": DensePoseOptions(4)}),
-                     message(specs, entries), occupancy)
+    mixed = evaluate(
+        BeliefFusion(specs, GRID, num_samples=16, dense_objects={"far": DensePoseOptions(4)}),
+        message(specs, entries),
+        occupancy,
+    )
     np.testing.assert_array_equal(mixed[0].sample_poses[0], plain[0].sample_poses[0])
     assert mixed[0].sample_poses[1].shape == (0, 4) and plain[0].sample_poses[1].shape == (32, 4)
     # The two objects never touch (far apart), so the sampled one's posterior is unchanged.
@@ -211,9 +235,11 @@ def test_a_sampled_object_beside_a_dense_one_keeps_its_samples():
     np.testing.assert_allclose(mixed[1].object_cells[0], plain[1].object_cells[0], atol=1e-7)
     # The dense object's support is cut at 5 standard deviations: it is fused alone, exactly (fuse_dense).
     assert [tuple(g) for g in mixed[2].groups] == [(0,), (1,)]
-    whole = evaluate(BeliefFusion(specs, GRID, num_samples=16,
-                                  dense_objects={"far": DensePoseOptions(4, support_stddevs=None)}),
-                     message(specs, entries), occupancy)
+    whole = evaluate(
+        BeliefFusion(specs, GRID, num_samples=16, dense_objects={"far": DensePoseOptions(4, support_stddevs=None)}),
+        message(specs, entries),
+        occupancy,
+    )
     assert [tuple(g) for g in whole[2].groups] == [(0, 1)]
 
 
@@ -222,8 +248,9 @@ def test_inconsistent_evidence_reports_the_dense_prior():
     occupancy = OccupancyGrid(GRID, prior=0.3)
     occupancy.set_probabilities(np.zeros(GRID.shape))
     dut = BeliefFusion([spec], GRID, dense_objects={"train": DensePoseOptions(yaw_bins=4)})
-    objects, cells, posterior = evaluate(dut, message([spec], [gaussians(spec, [0.3, 0.2, 0.05, 0], [0.05] * 4)]),
-                                         occupancy)
+    objects, cells, posterior = evaluate(
+        dut, message([spec], [gaussians(spec, [0.3, 0.2, 0.05, 0], [0.05] * 4)]), occupancy
+    )
     assert not objects.consistent and not cells.consistent and objects.message
     np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5], rtol=1e-12)
     np.testing.assert_allclose(posterior.objects[0].probabilities, posterior.objects[0].belief.prior)

@@ -22,8 +22,7 @@ def random_world(seed, hypotheses=30, types=3):
     occupancy.set_probabilities(np.where(observed, probabilities, 0.3), observed)
     occupancy.mark_swept(rng.random(GRID.shape) < 0.05)
     footprints = [rng.choice(GRID.num_cells, size=rng.integers(0, 12), replace=False) for _ in range(hypotheses)]
-    belief = ObjectBelief(footprints, rng.random(hypotheses) + 0.01, name="o",
-                          types=rng.integers(0, types, hypotheses))
+    belief = ObjectBelief(footprints, rng.random(hypotheses) + 0.01, name="o", types=rng.integers(0, types, hypotheses))
     return occupancy, belief
 
 
@@ -31,16 +30,22 @@ def random_world(seed, hypotheses=30, types=3):
 def test_each_cell_scored_once_equals_the_per_entry_sum(seed):
     occupancy, belief = random_world(seed)
     ratios = cell_log_ratios(occupancy, belief.footprint_indices)
-    expected = np.array([ratios[belief.footprint_offsets[h]:belief.footprint_offsets[h + 1]].sum()
-                         for h in range(belief.num_hypotheses)])
+    expected = np.array(
+        [
+            ratios[belief.footprint_offsets[h] : belief.footprint_offsets[h + 1]].sum()
+            for h in range(belief.num_hypotheses)
+        ]
+    )
     np.testing.assert_allclose(hypothesis_log_scores(belief, occupancy), expected, rtol=1e-12, atol=1e-12)
 
 
 def test_certain_cells_give_minus_infinity_and_untouched_cells_exactly_zero():
     occupancy = OccupancyGrid(GRID, prior=0.3)
     free = np.zeros(GRID.shape)
-    occupancy.set_probabilities(np.where(np.arange(GRID.num_cells).reshape(GRID.shape) == 0, free, 0.3),
-                                np.arange(GRID.num_cells).reshape(GRID.shape) == 0)
+    occupancy.set_probabilities(
+        np.where(np.arange(GRID.num_cells).reshape(GRID.shape) == 0, free, 0.3),
+        np.arange(GRID.num_cells).reshape(GRID.shape) == 0,
+    )
     scores = hypothesis_log_scores(ObjectBelief([[0, 1], [5, 6], []], [1, 1, 1]), occupancy)
     assert scores[0] == -np.inf and scores[1] == 0.0 and scores[2] == 0.0
 
@@ -55,8 +60,9 @@ def test_type_overlap_is_the_sum_over_each_types_hypotheses(seed):
         expected[belief.types[h], belief.footprint(h)] += p[h]
     by_type = posterior.type_overlap(0, 4)
     np.testing.assert_allclose(by_type.reshape(4, -1), np.minimum(expected, 1.0), rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(posterior.overlap(0).reshape(-1), np.minimum(expected.sum(axis=0), 1.0),
-                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        posterior.overlap(0).reshape(-1), np.minimum(expected.sum(axis=0), 1.0), rtol=1e-12, atol=1e-15
+    )
     s = posterior.object_cell_probability()
     np.testing.assert_array_equal(posterior.occupancy, s + occupancy.fusion_probabilities() * (1.0 - s))
     with pytest.raises(InvalidParameterError, match="num_types"):

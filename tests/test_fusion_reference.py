@@ -180,8 +180,10 @@ def test_sampled_three_object_group_matches_enumeration_within_tolerance():
     occupancy = OccupancyGrid(grid, prior=0.35)
     rng = np.random.default_rng(4)
     occupancy.set_probabilities(rng.uniform(0.1, 0.9, grid.shape))
-    beliefs = [ObjectBelief([segment_footprint(grid, s, 2) for s in range(8)], rng.random(8) + 0.1, name=f"o{k}")
-               for k in range(3)]
+    beliefs = [
+        ObjectBelief([segment_footprint(grid, s, 2) for s in range(8)], rng.random(8) + 0.1, name=f"o{k}")
+        for k in range(3)
+    ]
     exact = fuse(beliefs, occupancy)
     assert exact.groups == [(0, 1, 2)] and exact.sampled_groups == []
     sampled = fuse(beliefs, occupancy, max_joint_hypotheses=100, num_joint_samples=20_000, rng=5)
@@ -213,8 +215,9 @@ def test_pair_marginals_equal_the_log_space_enumeration(seed):
         log_weights = [np.log(b.probabilities) + s for b, s in zip(beliefs, scores)]
     group, marginals = fusion._Group((0, 1)), [None, None]
     overlaps = {(0, 1): fusion.footprint_overlaps(*beliefs)}
-    fusion._enumerate_group(group, (0, 1), [b.num_hypotheses for b in beliefs], log_weights, overlaps,
-                            ["a", "b"], marginals)
+    fusion._enumerate_group(
+        group, (0, 1), [b.num_hypotheses for b in beliefs], log_weights, overlaps, ["a", "b"], marginals
+    )
     for i in range(2):
         np.testing.assert_allclose(posterior.objects[i].probabilities, marginals[i], rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(posterior.joint(0, 1), group.joint, rtol=1e-12, atol=1e-300)

@@ -36,8 +36,9 @@ def belief(specs, means, std=(0.005, 0.005, 0.001, 0.02), type_probabilities=Non
     covariance = np.diag(np.asarray(std) ** 2)
     return ObjectBeliefMessage(
         specs=tuple(specs),
-        type_probabilities=[np.array([0.5, 0.5]) if type_probabilities is None else np.asarray(type_probabilities)
-                            for _ in specs],
+        type_probabilities=[
+            np.array([0.5, 0.5]) if type_probabilities is None else np.asarray(type_probabilities) for _ in specs
+        ],
         means=[np.tile(np.asarray(mean, dtype=float), (2, 1)) for mean in means],
         covariances=[np.tile(covariance, (2, 1, 1)) for _ in specs],
         num_detections=np.ones(len(specs), dtype=np.int64),
@@ -94,8 +95,9 @@ def test_free_space_behind_the_engine_rules_out_the_second_car():
     probabilities.reshape(-1)[second_car] = 0.01
     occupancy.set_probabilities(probabilities)
     dut, context = make()
-    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
-                              occupancy_message(occupancy))
+    objects, cells = evaluate(
+        dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message(occupancy)
+    )
     assert objects.consistent
     assert objects.type_probabilities[0][1] < 0.01
     assert objects.type_probabilities[0][0] > 0.99
@@ -107,13 +109,15 @@ def test_robot_cells_cannot_hold_the_object():
     robot = np.zeros(GRID.shape, dtype=bool)
     robot.reshape(-1)[box_footprint(GRID, (0.14, 0.10, 0.10), pose_to_matrix([0.18, 0.2, 0.05, 0.0]))] = True
     dut, context = make()
-    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
-                              occupancy_message(robot_cells=robot))
+    objects, cells = evaluate(
+        dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message(robot_cells=robot)
+    )
     assert objects.type_probabilities[0][1] < 0.05
     np.testing.assert_array_equal(cells.robot_cells, robot)
     dut, context = make(robot_cells_exclude_objects=False)
-    objects, _ = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
-                          occupancy_message(robot_cells=robot))
+    objects, _ = evaluate(
+        dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message(robot_cells=robot)
+    )
     np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])
 
 
@@ -121,8 +125,12 @@ def test_two_objects_may_not_share_cells():
     specs = [train_spec("a"), train_spec("b")]
     # b's engine sits where a's second car would be: "a has two cars" is ruled out.
     dut, context = make(specs)
-    objects, cells = evaluate(dut, context, belief(specs, [[0.3, 0.2, 0.05, 0.0], [0.18, 0.2, 0.05, 0.0]],
-                                                   type_probabilities=[0.5, 0.5]), occupancy_message())
+    objects, cells = evaluate(
+        dut,
+        context,
+        belief(specs, [[0.3, 0.2, 0.05, 0.0], [0.18, 0.2, 0.05, 0.0]], type_probabilities=[0.5, 0.5]),
+        occupancy_message(),
+    )
     assert objects.names == ("a", "b")
     assert objects.type_probabilities[0][1] < 0.05
     assert np.all(cells.object_cells.sum(axis=0) <= 1.0 + 1e-6)
@@ -182,8 +190,9 @@ def test_inconsistent_evidence_reports_the_filter_belief_and_warns_once(caplog):
     occupancy.set_probabilities(np.zeros(GRID.shape))  # certainly free everywhere
     dut, context = make()
     with caplog.at_level(logging.WARNING, logger="drake_belief.systems.fusion_system"):
-        objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]),
-                                  occupancy_message(occupancy))
+        objects, cells = evaluate(
+            dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]]), occupancy_message(occupancy)
+        )
         assert not objects.consistent and not cells.consistent
         assert "train" in objects.message and objects.message == cells.message
         np.testing.assert_allclose(objects.type_probabilities[0], [0.5, 0.5])  # the filter's
@@ -195,8 +204,12 @@ def test_inconsistent_evidence_reports_the_filter_belief_and_warns_once(caplog):
 
 def test_zero_probability_type_has_no_samples():
     dut, context = make()
-    objects, cells = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]],
-                                                   type_probabilities=[1.0, 0.0]), occupancy_message())
+    objects, cells = evaluate(
+        dut,
+        context,
+        belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]], type_probabilities=[1.0, 0.0]),
+        occupancy_message(),
+    )
     assert set(objects.sample_types[0].tolist()) == {0}
     np.testing.assert_allclose(objects.type_probabilities[0], [1.0, 0.0])
     assert not cells.object_type_cells[0][1].any()
@@ -216,7 +229,8 @@ def test_bad_inputs():
         dut.get_output_port(0).Eval(context)
     # Same object names, other types: a belief of different objects.
     other_types = ObjectSpec(
-        "train", (ObjectType("one car", (BoxPart(CAR),)), ObjectType("three cars", (BoxPart(CAR),))), (0.5, 0.5))
+        "train", (ObjectType("one car", (BoxPart(CAR),)), ObjectType("three cars", (BoxPart(CAR),))), (0.5, 0.5)
+    )
     dut.get_input_port(0).FixValue(context, belief([other_types], [[0.3, 0.2, 0.05, 0.0]]))
     with pytest.raises(ValueError, match=r"object 'train' has types \['one car', 'three cars'\], expected"):
         dut.get_output_port(0).Eval(context)
@@ -236,8 +250,12 @@ def test_bad_inputs():
 
 def test_type_mean_poses_are_each_types_weighted_mean():
     dut, context = make()
-    objects, _ = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]],
-                                               type_probabilities=[1.0, 0.0]), occupancy_message())
+    objects, _ = evaluate(
+        dut,
+        context,
+        belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]], type_probabilities=[1.0, 0.0]),
+        occupancy_message(),
+    )
     means = objects.type_mean_poses[0]
     assert means.shape == (2, 4)
     poses, weights = objects.sample_poses[0], objects.sample_weights[0]
@@ -256,16 +274,24 @@ def test_unconnected_object_belief_uses_the_prior():
 @pytest.mark.parametrize("inconsistent", [False, True])
 def test_outputs_are_exactly_the_core_posteriors_views(inconsistent):
     occupancy = OccupancyGrid(GRID, prior=0.3)
-    occupancy.set_probabilities(np.zeros(GRID.shape) if inconsistent else np.full(GRID.shape, 0.2),
-                                np.ones(GRID.shape, dtype=bool))
+    occupancy.set_probabilities(
+        np.zeros(GRID.shape) if inconsistent else np.full(GRID.shape, 0.2), np.ones(GRID.shape, dtype=bool)
+    )
     robot = np.zeros(GRID.shape, dtype=bool)
     robot[:8] = True
     dut, context = make()
     object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
     objects, cells = evaluate(dut, context, object_belief, occupancy_message(occupancy, robot))
     # The same computation done with the core alone, outside the system.
-    sampled = fusion_system.sample_objects(dut.objects, object_belief.type_probabilities, object_belief.means,
-                                           object_belief.covariances, GRID, 32, np.random.default_rng(0))
+    sampled = fusion_system.sample_objects(
+        dut.objects,
+        object_belief.type_probabilities,
+        object_belief.means,
+        object_belief.covariances,
+        GRID,
+        32,
+        np.random.default_rng(0),
+    )
     posterior = fuse([s.belief for s in sampled], occupancy, robot_cells=robot, on_inconsistent="filter")
     assert posterior.consistent is not inconsistent and objects.consistent is not inconsistent
     assert objects.message == cells.message == posterior.message
@@ -280,8 +306,10 @@ def test_outputs_are_exactly_the_core_posteriors_views(inconsistent):
     equal(objects.sample_weights[0], posterior.objects[0].probabilities)
     equal(objects.sample_poses[0], sampled[0].poses)
     equal(objects.sample_types[0], sampled[0].belief.types)
-    equal(objects.type_probabilities[0], np.bincount(sampled[0].belief.types,
-                                                     weights=posterior.objects[0].probabilities, minlength=2))
+    equal(
+        objects.type_probabilities[0],
+        np.bincount(sampled[0].belief.types, weights=posterior.objects[0].probabilities, minlength=2),
+    )
     assert np.array_equal(dut.EvalFusion(context).posterior.occupancy, posterior.occupancy)
 
 
@@ -290,12 +318,16 @@ def test_a_rigid_transform_box_part_gives_the_same_outputs_as_its_matrix():
 
     X = pose_to_matrix([-0.12, 0.0, 0.0, 0.0])
     with_matrix = ObjectSpec("train", (ObjectType("two", (BoxPart(CAR), BoxPart(CAR, X))),), (1.0,))
-    with_transform = ObjectSpec("train", (ObjectType("two", (BoxPart(CAR), BoxPart(CAR, RigidTransform(X)))),),
-                                (1.0,))
+    with_transform = ObjectSpec("train", (ObjectType("two", (BoxPart(CAR), BoxPart(CAR, RigidTransform(X)))),), (1.0,))
     outputs = []
     for spec in (with_matrix, with_transform):
         dut, context = make([spec])
-        message = ObjectBeliefMessage((spec,), [np.ones(1)], [np.array([[0.3, 0.2, 0.05, 0.0]])],
-                                      [np.diag([1e-4, 1e-4, 1e-6, 1e-3])[None]], np.ones(1, dtype=np.int64))
+        message = ObjectBeliefMessage(
+            (spec,),
+            [np.ones(1)],
+            [np.array([[0.3, 0.2, 0.05, 0.0]])],
+            [np.diag([1e-4, 1e-4, 1e-6, 1e-3])[None]],
+            np.ones(1, dtype=np.int64),
+        )
         outputs.append(evaluate(dut, context, message, occupancy_message())[1].object_cells)
     np.testing.assert_array_equal(outputs[0], outputs[1])

@@ -43,6 +43,7 @@ def scanned_grid() -> OccupancyGrid:
 
 # -- copy-on-write -----------------------------------------------------------------------------------------
 
+
 def test_a_scan_with_no_other_holder_updates_the_arrays_in_place():
     occupancy = scanned_grid()
     log_odds = weakref.ref(occupancy.log_odds)
@@ -136,6 +137,7 @@ def test_a_cloned_drake_context_never_sees_a_later_update():
 
 # -- hit and miss cells: the one clamp-and-update ----------------------------------------------------------
 
+
 @pytest.mark.parametrize("method", ["integrate_hits", "integrate_misses"])
 def test_hit_and_miss_cells_follow_octomaps_update(method):
     rng = np.random.default_rng(3)
@@ -171,6 +173,7 @@ def test_bad_hit_cells_change_nothing():
 
 # -- RigidTransform (or anything with GetAsMatrix4) wherever a pose is taken -----------------------------------
 
+
 class Pose:
     """A pose that is not an array: only ``GetAsMatrix4()``, as pydrake's RigidTransform has."""
 
@@ -203,8 +206,9 @@ def test_poses_may_be_rigid_transforms(pose_type):
     np.testing.assert_allclose(back_project(depth, intrinsics, pose), back_project(depth, intrinsics, X_WC))
     with_matrix = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1))
     with_pose = OccupancyGrid(VoxelGrid((10, 3, 3), 0.1))
-    assert with_matrix.integrate_depth_image(depth, intrinsics, X_WC, max_range=1.0) == \
-        with_pose.integrate_depth_image(depth, intrinsics, pose, max_range=1.0)
+    assert with_matrix.integrate_depth_image(depth, intrinsics, X_WC, max_range=1.0) == with_pose.integrate_depth_image(
+        depth, intrinsics, pose, max_range=1.0
+    )
     np.testing.assert_array_equal(with_pose.log_odds, with_matrix.log_odds)
     assert with_pose.observed.any()
 
@@ -231,6 +235,7 @@ def test_back_projection_is_the_pinhole_model():
 
 
 # -- layout: no import cycle in the core, no pydrake --------------------------------------------------------
+
 
 def module_imports(path: Path) -> set[str]:
     """drake_belief modules that a module imports when it is imported (not inside functions or TYPE_CHECKING)."""

@@ -19,7 +19,7 @@ def assert_same_cells_as_box_footprint(grid, parts, X_WOs):
     assert offsets.shape == (X_WOs.shape[0] + 1,) and offsets[0] == 0 and offsets[-1] == indices.shape[0]
     for n, X_WO in enumerate(X_WOs):
         expected = boxes_footprint(grid, [p.size for p in parts], [p.X_OB for p in parts], X_WO)
-        np.testing.assert_array_equal(indices[offsets[n]:offsets[n + 1]], expected, err_msg=f"pose {n}")
+        np.testing.assert_array_equal(indices[offsets[n] : offsets[n + 1]], expected, err_msg=f"pose {n}")
 
 
 def test_random_yawed_boxes_match_box_footprint_cell_for_cell():
@@ -51,9 +51,15 @@ def test_boxes_on_cell_boundaries_match():
 
 
 def test_boxes_at_the_grid_corner_and_wholly_outside_match():
-    X_WOs = pose_to_matrix(np.array([[GRID.lower[0], GRID.lower[1], GRID.lower[2], 0.3],
-                                     [GRID.upper[0], GRID.upper[1], GRID.upper[2], -1.0],
-                                     [GRID.upper[0] + 1.0, 0.0, 0.0, 0.0]]))
+    X_WOs = pose_to_matrix(
+        np.array(
+            [
+                [GRID.lower[0], GRID.lower[1], GRID.lower[2], 0.3],
+                [GRID.upper[0], GRID.upper[1], GRID.upper[2], -1.0],
+                [GRID.upper[0] + 1.0, 0.0, 0.0, 0.0],
+            ]
+        )
+    )
     assert_same_cells_as_box_footprint(GRID, [BoxPart((0.1, 0.08, 0.06))], X_WOs)
     indices, offsets = voxelise_boxes(GRID, [BoxPart((0.1, 0.08, 0.06))], X_WOs)
     assert offsets[3] == offsets[2]  # wholly outside: empty footprint
@@ -61,8 +67,11 @@ def test_boxes_at_the_grid_corner_and_wholly_outside_match():
 
 def test_several_overlapping_boxes_are_one_sorted_duplicate_free_union():
     rng = np.random.default_rng(3)
-    parts = [BoxPart((0.1, 0.06, 0.06)), BoxPart((0.1, 0.06, 0.06), pose_to_matrix([-0.06, 0.0, 0.0, 0.3])),
-             BoxPart((0.03, 0.03, 0.08), pose_to_matrix([0.02, 0.01, 0.02, 1.0]))]
+    parts = [
+        BoxPart((0.1, 0.06, 0.06)),
+        BoxPart((0.1, 0.06, 0.06), pose_to_matrix([-0.06, 0.0, 0.0, 0.3])),
+        BoxPart((0.03, 0.03, 0.08), pose_to_matrix([0.02, 0.01, 0.02, 1.0])),
+    ]
     poses = np.column_stack([rng.uniform(GRID.lower, GRID.upper, (40, 3)), rng.uniform(-np.pi, np.pi, 40)])
     assert_same_cells_as_box_footprint(GRID, parts, pose_to_matrix(poses))
 
@@ -75,8 +84,9 @@ def test_a_single_box_is_box_footprint():
 
 def spec():
     one = ObjectType("one", (BoxPart((0.06, 0.04, 0.04)),))
-    two = ObjectType("two", (BoxPart((0.06, 0.04, 0.04)), BoxPart((0.06, 0.04, 0.04),
-                                                                   pose_to_matrix([-0.07, 0, 0, 0]))))
+    two = ObjectType(
+        "two", (BoxPart((0.06, 0.04, 0.04)), BoxPart((0.06, 0.04, 0.04), pose_to_matrix([-0.07, 0, 0, 0])))
+    )
     return ObjectSpec("train", (one, two), (0.5, 0.5))
 
 
@@ -96,8 +106,9 @@ def test_sample_object_weights_labels_types_and_shared_draws():
     np.testing.assert_allclose(belief.poses, pose_to_matrix(sampled.poses))
     for h in range(20):
         t = h // 10
-        expected = boxes_footprint(GRID, [p.size for p in spec().types[t].parts],
-                                   [p.X_OB for p in spec().types[t].parts], belief.poses[h])
+        expected = boxes_footprint(
+            GRID, [p.size for p in spec().types[t].parts], [p.X_OB for p in spec().types[t].parts], belief.poses[h]
+        )
         np.testing.assert_array_equal(belief.footprint(h), expected)
 
 

@@ -22,7 +22,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 COPY_IGNORED = shutil.ignore_patterns(
-    ".git", ".venv*", "build", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache", ".hypothesis",
+    ".git",
+    ".venv*",
+    "build",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    ".ruff_cache",
+    ".hypothesis",
     "demo_output",
 )
 
@@ -37,7 +44,7 @@ def readme_snippet() -> str:
 def readme_extra() -> str:
     """The extra the README tells a user to install for the snippet's demo scene (said just before the snippet)."""
     readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index("## In a Drake diagram"):readme.index("<!-- readme-snippet")]
+    section = readme[readme.index("## In a Drake diagram") : readme.index("<!-- readme-snippet")]
     match = re.search(r'pip install "drake-belief\[(\w+)\]"', section)
     assert match, 'README does not say which extra the diagram snippet needs (pip install "drake-belief[...]")'
     return match.group(1)
@@ -54,8 +61,11 @@ def test_plain_install_in_a_fresh_environment_runs_the_readme_snippet(tmp_path):
     environment = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(environment)], check=True, timeout=300)
     python = str(environment / "bin" / "python")
-    env = {key: value for key, value in os.environ.items()
-           if key not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "EXAMPLE_ROBOT_DATA_PREFIX")}
+    env = {
+        key: value
+        for key, value in os.environ.items()
+        if key not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "EXAMPLE_ROBOT_DATA_PREFIX")
+    }
     work = tmp_path / "user"
     work.mkdir()
     snippet = work / "snippet.py"

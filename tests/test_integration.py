@@ -278,8 +278,7 @@ def test_far_sensors_and_long_rays_equal_reference(case):
     for trial in range(12):
         resolution = float(rng.choice([0.05, 0.1]))
         shape = tuple(int(v) for v in rng.integers(3, 12, size=3))
-        occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-4, 4, size=3) * resolution),
-                                  prior=0.4)
+        occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-4, 4, size=3) * resolution), prior=0.4)
         lower, upper = occupancy.grid.lower, occupancy.grid.upper
         centre = 0.5 * (lower + upper)
         direction = rng.normal(size=3)
@@ -417,8 +416,9 @@ def test_depth_image_accepts_float64_drake_shape_and_duck_intrinsics():
     depth = np.full((2, 4, 1), 0.4)  # ImageDepth32F.data layout, here float64
     first, second = OccupancyGrid(grid), OccupancyGrid(grid)
     first.integrate_depth_image(depth, CameraInfoLike(), camera_along_x())
-    second.integrate_depth_image(depth[:, :, 0].astype(np.float32), PinholeIntrinsics(4, 2, 5.0, 5.0, 1.5, 0.5),
-                                 camera_along_x())
+    second.integrate_depth_image(
+        depth[:, :, 0].astype(np.float32), PinholeIntrinsics(4, 2, 5.0, 5.0, 1.5, 0.5), camera_along_x()
+    )
     assert first.observed.any()
     np.testing.assert_array_equal(first.log_odds, second.log_odds)
     assert PinholeIntrinsics.from_any(CameraInfoLike()) == PinholeIntrinsics(4, 2, 5.0, 5.0, 1.5, 0.5)
@@ -430,7 +430,11 @@ def test_drake_camera_info_is_accepted_as_intrinsics():
     intrinsics = PinholeIntrinsics.from_any(info)
     assert (intrinsics.width, intrinsics.height) == (8, 6)
     assert (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy) == (
-        info.focal_x(), info.focal_y(), info.center_x(), info.center_y())
+        info.focal_x(),
+        info.focal_y(),
+        info.center_x(),
+        info.center_y(),
+    )
     occupancy = OccupancyGrid(VoxelGrid((20, 20, 20), 0.05))
     assert occupancy.integrate_depth_image(np.full((6, 8), 0.5), info, camera_along_x()).cells_hit > 0
 
@@ -454,36 +458,46 @@ def assert_unchanged(occupancy, call, match):
     np.testing.assert_array_equal(occupancy.observed, observed)
 
 
-@pytest.mark.parametrize("points, match", [
-    (np.zeros((4, 2)), r"shape \(N, 3\).*\(4, 2\)"),
-    (np.zeros(3), r"shape \(N, 3\).*\(3,\)"),
-    (np.zeros((2, 3, 1)), r"shape \(N, 3\)"),
-    (np.zeros((2, 3), dtype=complex), "dtype complex128"),
-    (np.array([["a", "b", "c"]]), "dtype <U1"),
-    (np.zeros((2, 3), dtype=bool), "dtype bool"),
-    (np.array([[0.1, 0.2, None]], dtype=object), "dtype object"),
-])
+@pytest.mark.parametrize(
+    "points, match",
+    [
+        (np.zeros((4, 2)), r"shape \(N, 3\).*\(4, 2\)"),
+        (np.zeros(3), r"shape \(N, 3\).*\(3,\)"),
+        (np.zeros((2, 3, 1)), r"shape \(N, 3\)"),
+        (np.zeros((2, 3), dtype=complex), "dtype complex128"),
+        (np.array([["a", "b", "c"]]), "dtype <U1"),
+        (np.zeros((2, 3), dtype=bool), "dtype bool"),
+        (np.array([[0.1, 0.2, None]], dtype=object), "dtype object"),
+    ],
+)
 def test_bad_points(seen_world, points, match):
     assert_unchanged(seen_world, lambda: seen_world.integrate_points(points, SENSOR), match)
 
 
-@pytest.mark.parametrize("origin, match", [
-    ([0.0, np.nan, 0.0], "sensor_origin_W"),
-    ([0.0, 0.0, np.inf], "sensor_origin_W"),
-    ([0.0, 0.0], "sensor_origin_W"),
-    ("here", "sensor_origin_W"),
-])
+@pytest.mark.parametrize(
+    "origin, match",
+    [
+        ([0.0, np.nan, 0.0], "sensor_origin_W"),
+        ([0.0, 0.0, np.inf], "sensor_origin_W"),
+        ([0.0, 0.0], "sensor_origin_W"),
+        ("here", "sensor_origin_W"),
+    ],
+)
 def test_bad_sensor_origin(seen_world, origin, match):
     assert_unchanged(seen_world, lambda: seen_world.integrate_points(along(0.3), origin), match)
 
 
 @pytest.mark.parametrize("max_range", [0.0, -1.0, np.nan, -np.inf, "1.0", True])
 def test_bad_max_range(seen_world, max_range):
-    assert_unchanged(seen_world, lambda: seen_world.integrate_points(along(0.3), SENSOR, max_range=max_range),
-                     "max_range")
+    assert_unchanged(
+        seen_world, lambda: seen_world.integrate_points(along(0.3), SENSOR, max_range=max_range), "max_range"
+    )
     intrinsics = PinholeIntrinsics(2, 2, 2.0, 2.0, 0.5, 0.5)
-    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(
-        np.ones((2, 2)), intrinsics, camera_along_x(), max_range=max_range), "max_range")
+    assert_unchanged(
+        seen_world,
+        lambda: seen_world.integrate_depth_image(np.ones((2, 2)), intrinsics, camera_along_x(), max_range=max_range),
+        "max_range",
+    )
 
 
 def bad_poses():
@@ -495,43 +509,61 @@ def bad_poses():
     mirrored[:3, 0] *= -1.0
     bottom = camera_along_x()
     bottom[3, 0] = 1.0
-    return [(nan_pose, "finite"), (scaled, "rigid"), (mirrored, "rigid"), (bottom, "rigid"),
-            (np.eye(3), r"4x4.*\(3, 3\)")]
+    return [
+        (nan_pose, "finite"),
+        (scaled, "rigid"),
+        (mirrored, "rigid"),
+        (bottom, "rigid"),
+        (np.eye(3), r"4x4.*\(3, 3\)"),
+    ]
 
 
 @pytest.mark.parametrize("pose, match", bad_poses())
 def test_bad_camera_pose(seen_world, pose, match):
     intrinsics = PinholeIntrinsics(2, 2, 2.0, 2.0, 0.5, 0.5)
-    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(np.ones((2, 2)), intrinsics, pose),
-                     f"X_WC.*{match}|{match}")
+    assert_unchanged(
+        seen_world,
+        lambda: seen_world.integrate_depth_image(np.ones((2, 2)), intrinsics, pose),
+        f"X_WC.*{match}|{match}",
+    )
 
 
-@pytest.mark.parametrize("depth, match", [
-    (np.ones((3, 2)), r"\(3, 2\) disagrees with the intrinsics' \(height, width\) = \(2, 3\)"),
-    (np.ones(6), r"shape \(height, width\)"),
-    (np.ones((2, 3), dtype=np.int32), "float32 or float64.*int32"),
-    (np.array([[1.0, -0.5, 1.0], [1.0, 1.0, 1.0]]), r"negative value -0.5 at pixel \(row 0, column 1\)"),
-    (np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -np.inf]]), "negative value -inf"),
-])
+@pytest.mark.parametrize(
+    "depth, match",
+    [
+        (np.ones((3, 2)), r"\(3, 2\) disagrees with the intrinsics' \(height, width\) = \(2, 3\)"),
+        (np.ones(6), r"shape \(height, width\)"),
+        (np.ones((2, 3), dtype=np.int32), "float32 or float64.*int32"),
+        (np.array([[1.0, -0.5, 1.0], [1.0, 1.0, 1.0]]), r"negative value -0.5 at pixel \(row 0, column 1\)"),
+        (np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -np.inf]]), "negative value -inf"),
+    ],
+)
 def test_bad_depth_image(seen_world, depth, match):
     intrinsics = PinholeIntrinsics(3, 2, 2.0, 2.0, 1.0, 0.5)
-    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(depth, intrinsics, camera_along_x()),
-                     match)
+    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(depth, intrinsics, camera_along_x()), match)
 
 
 def test_bad_no_return_flag(seen_world):
     intrinsics = PinholeIntrinsics(3, 2, 2.0, 2.0, 1.0, 0.5)
-    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(
-        np.ones((2, 3)), intrinsics, camera_along_x(), max_range=1.0, no_return_is_free="yes"), "no_return_is_free")
+    assert_unchanged(
+        seen_world,
+        lambda: seen_world.integrate_depth_image(
+            np.ones((2, 3)), intrinsics, camera_along_x(), max_range=1.0, no_return_is_free="yes"
+        ),
+        "no_return_is_free",
+    )
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"width": 0}, "width must be a positive integer"),
-    ({"height": 2.5}, "height must be a positive integer"),
-    ({"fx": -1.0}, "fx must be positive"),
-    ({"fy": np.nan}, "fy must be positive"),
-    ({"cx": np.inf}, "cx must be finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"width": 0}, "width must be a positive integer"),
+        ({"height": 2.5}, "height must be a positive integer"),
+        ({"fx": -1.0}, "fx must be positive"),
+        ({"fy": np.nan}, "fy must be positive"),
+        ({"cx": np.inf}, "cx must be finite"),
+    ],
+)
 def test_bad_intrinsics(kwargs, match):
     values = {"width": 3, "height": 2, "fx": 2.0, "fy": 2.0, "cx": 1.0, "cy": 0.5, **kwargs}
     with pytest.raises(InvalidSensorDataError, match=match):
@@ -539,5 +571,6 @@ def test_bad_intrinsics(kwargs, match):
 
 
 def test_intrinsics_object_without_attributes(seen_world):
-    assert_unchanged(seen_world, lambda: seen_world.integrate_depth_image(np.ones((2, 2)), object(),
-                                                                          camera_along_x()), "no 'width'")
+    assert_unchanged(
+        seen_world, lambda: seen_world.integrate_depth_image(np.ones((2, 2)), object(), camera_along_x()), "no 'width'"
+    )

@@ -57,9 +57,7 @@ def test_round_trip_is_lossless(tmp_path):
         assert a.equals(b)
     assert loaded.beliefs[0].labels[0] == ("L=3", 4)
     assert loaded.beliefs[0].labels[2] == ["nested", (1, 2.5)]
-    np.testing.assert_array_equal(
-        fuse(loaded.beliefs, loaded.occupancy).occupancy, fuse(beliefs, occupancy).occupancy
-    )
+    np.testing.assert_array_equal(fuse(loaded.beliefs, loaded.occupancy).occupancy, fuse(beliefs, occupancy).occupancy)
 
 
 def test_suffix_is_added_and_beliefs_alone_can_be_saved(tmp_path):

@@ -61,11 +61,25 @@ def colour_masks(path) -> dict[str, np.ndarray]:
 def screenshot(page, tmp_path, name: str):
     shot = tmp_path / f"{name}.png"
     subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run",
-         f"--user-data-dir={tmp_path / (name + '_profile')}", "--window-size=800,600", "--virtual-time-budget=5000",
-         f"--screenshot={shot}", page.as_uri()],
-        check=True, capture_output=True, timeout=120,
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-quic",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / (name + '_profile')}",
+            "--window-size=800,600",
+            "--virtual-time-budget=5000",
+            f"--screenshot={shot}",
+            page.as_uri(),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
     )
     return colour_masks(shot)
 

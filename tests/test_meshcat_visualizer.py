@@ -37,8 +37,15 @@ TRAIN = ObjectSpec(
     name="train",
     types=(
         ObjectType("one_car", (BoxPart((0.08, 0.08, 0.08)),)),
-        ObjectType("two_cars", (BoxPart((0.08, 0.08, 0.08)), BoxPart((0.08, 0.08, 0.08), np.array(
-            [[1.0, 0, 0, 0], [0, 1.0, 0, 0.1], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])))),
+        ObjectType(
+            "two_cars",
+            (
+                BoxPart((0.08, 0.08, 0.08)),
+                BoxPart(
+                    (0.08, 0.08, 0.08), np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0.1], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+                ),
+            ),
+        ),
     ),
     type_prior=(0.5, 0.5),
 )
@@ -268,10 +275,12 @@ class _ChangingPosterior(LeafSystem):
 
     def __init__(self):
         super().__init__()
-        self.DeclareAbstractOutputPort("occupancy_posterior", lambda: AbstractValue.Make(posterior_message()),
-                                       self._CalcOccupancy)
-        self.DeclareAbstractOutputPort("object_posterior", lambda: AbstractValue.Make(object_message()),
-                                       self._CalcObjects)
+        self.DeclareAbstractOutputPort(
+            "occupancy_posterior", lambda: AbstractValue.Make(posterior_message()), self._CalcOccupancy
+        )
+        self.DeclareAbstractOutputPort(
+            "object_posterior", lambda: AbstractValue.Make(object_message()), self._CalcObjects
+        )
 
     def _CalcOccupancy(self, context, output):
         output.set_value(posterior_message(step=int(context.get_time() * 10 + 1e-9)))

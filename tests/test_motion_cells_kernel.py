@@ -38,18 +38,21 @@ def test_signed_distance_equals_drakes(name):
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    query_object = diagram.scene_graph().get_query_output_port().Eval(
-        diagram.scene_graph().GetMyContextFromRoot(context))
+    query_object = (
+        diagram.scene_graph().get_query_output_port().Eval(diagram.scene_graph().GetMyContextFromRoot(context))
+    )
     inspector = query_object.inspector()
     for X_WG in poses:
         # Points near and inside the shape (its scale is ~0.1 m) and a few far away.
-        points = np.vstack([X_WG.translation() + rng.normal(0.0, 0.1, (300, 3)),
-                            rng.uniform(-1.5, 1.5, (30, 3))])
+        points = np.vstack([X_WG.translation() + rng.normal(0.0, 0.1, (300, 3)), rng.uniform(-1.5, 1.5, (30, 3))])
         ours = kernel.signed_distances(kind, np.array(params), X_WG.GetAsMatrix34(), points)
         assert np.any(ours < 0) and np.any(ours > 0)
         for point, distance in zip(points, ours):
-            found = [d for d in query_object.ComputeSignedDistanceToPoint(point, 10.0)
-                     if np.allclose(query_object.GetPoseInWorld(d.id_G).GetAsMatrix34(), X_WG.GetAsMatrix34())]
+            found = [
+                d
+                for d in query_object.ComputeSignedDistanceToPoint(point, 10.0)
+                if np.allclose(query_object.GetPoseInWorld(d.id_G).GetAsMatrix34(), X_WG.GetAsMatrix34())
+            ]
             assert len(found) == 1, inspector.GetName(found[0].id_G) if found else "none"
             assert abs(found[0].distance - distance) <= 1e-12
 
@@ -63,8 +66,10 @@ def panda():
 
 
 def both(diagram, instances, grid, **kwargs):
-    return (RobotCellQuery(diagram, instances, grid, **kwargs),
-            RobotCellQuery(diagram, instances, grid, method="drake", **kwargs))
+    return (
+        RobotCellQuery(diagram, instances, grid, **kwargs),
+        RobotCellQuery(diagram, instances, grid, method="drake", **kwargs),
+    )
 
 
 def test_panda_cells_equal_the_drake_path_at_random_configurations(panda):
@@ -93,8 +98,10 @@ def test_panda_motion_cells_equal_the_drake_path(panda):
     end = PANDA_HOME_POSITIONS.copy()
     end[[0, 1, 3]] += [0.1, 0.4, 0.5]
     knots = np.column_stack([PANDA_HOME_POSITIONS, middle, end])
-    for trajectory in (PiecewisePolynomial.FirstOrderHold([0.0, 1.0], knots[:, [0, 2]]),
-                       PiecewisePolynomial.CubicShapePreserving([0.0, 0.5, 1.0], knots)):
+    for trajectory in (
+        PiecewisePolynomial.FirstOrderHold([0.0, 1.0], knots[:, [0, 2]]),
+        PiecewisePolynomial.CubicShapePreserving([0.0, 0.5, 1.0], knots),
+    ):
         cells = fast.motion_cells(trajectory)
         reference = slow.motion_cells(trajectory)
         np.testing.assert_array_equal(cells.configurations, reference.configurations)
@@ -125,11 +132,15 @@ def toy_robot(shapes):
 def test_boxes_capsules_and_drake_only_shapes_equal_the_drake_path():
     """Box and capsule by the kernel, an ellipsoid (not the kernel's) by Drake's queries, mixed in one robot."""
     tilt = RigidTransform(RollPitchYaw(0.3, -0.5, 0.2), [0.25, 0.05, 0.0])
-    diagram, instance = toy_robot([
-        [(Box(0.3, 0.12, 0.08), tilt), (Capsule(0.05, 0.2), RigidTransform([0.0, 0.1, 0.1]))],
-        [(Ellipsoid(0.1, 0.06, 0.05), RigidTransform([0.1, 0.3, 0.0])),
-         (Box(0.05, 0.05, 0.4), RigidTransform(RollPitchYaw(0.7, 0.0, 0.0), [0.0, 0.4, 0.1]))],
-    ])
+    diagram, instance = toy_robot(
+        [
+            [(Box(0.3, 0.12, 0.08), tilt), (Capsule(0.05, 0.2), RigidTransform([0.0, 0.1, 0.1]))],
+            [
+                (Ellipsoid(0.1, 0.06, 0.05), RigidTransform([0.1, 0.3, 0.0])),
+                (Box(0.05, 0.05, 0.4), RigidTransform(RollPitchYaw(0.7, 0.0, 0.0), [0.0, 0.4, 0.1])),
+            ],
+        ]
+    )
     grid = VoxelGrid((30, 30, 25), 0.03, (-0.45, -0.45, -0.1))
     fast, slow = both(diagram, [instance], grid)
     assert fast._slow.size == 1 and fast._fast.size == 3  # the ellipsoid goes to Drake
@@ -161,9 +172,20 @@ def test_distances_at_the_threshold_are_decided_by_drake():
     X_WG = np.zeros((1, 1, 3, 4))
     X_WG[0, 0, :, :3] = np.eye(3)
     one = (np.zeros(1, dtype=np.int64), np.array([kernel.SPHERE]), np.array([[0.05, 0.0, 0.0]]))
-    count = kernel.sweep_cells(X_WG, *one, *one,
-                           np.array(grid.shape), np.asarray(grid.origin), 0.1, 0.05, -0.5,
-                           np.ones(1, dtype=bool), touched, inside, ambiguous)
+    count = kernel.sweep_cells(
+        X_WG,
+        *one,
+        *one,
+        np.array(grid.shape),
+        np.asarray(grid.origin),
+        0.1,
+        0.05,
+        -0.5,
+        np.ones(1, dtype=bool),
+        touched,
+        inside,
+        ambiguous,
+    )
     assert count == 6 and touched.sum() == 1 and np.all(ambiguous[:6, 2] == 0)
 
 

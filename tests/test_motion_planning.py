@@ -55,8 +55,9 @@ def test_home_pose_is_free_of_self_collision(panda):
     assert checker.CheckConfigCollisionFree(HOME)
     link1, link3 = (checker.plant().GetBodyByName(n) for n in ("panda_link1", "panda_link3"))
     assert checker.IsCollisionFilteredBetween(link1, link3)
-    assert not checker.IsCollisionFilteredBetween(checker.plant().GetBodyByName("panda_link1"),
-                                                  checker.plant().GetBodyByName("panda_link5"))
+    assert not checker.IsCollisionFilteredBetween(
+        checker.plant().GetBodyByName("panda_link1"), checker.plant().GetBodyByName("panda_link5")
+    )
 
 
 def test_displacement_bounds_bound_how_far_geometry_moves(panda):
@@ -230,15 +231,15 @@ def test_the_planner_bridge_plans_around_belief_boxes():
     goal = HOME.copy()
     goal[0] = 0.6
     # A wall of occupied cells that the hand crosses on the straight joint-space path (at x ~ 0.4-0.5 m).
-    posterior, in_block = block_posterior(grid, np.array([0.35, -0.05, 0.3]), np.array([0.65, 0.05, 0.6]),
-                                          p_free=0.0)
+    posterior, in_block = block_posterior(grid, np.array([0.35, -0.05, 0.3]), np.array([0.65, 0.05, 0.6]), p_free=0.0)
     mask = belief_obstacle_mask(posterior, 0.5)
     boxes = cells_to_boxes(grid, mask)
     assert 0 < boxes.shape[0] < mask.sum()
     # With a padding of a cell the checker keeps the robot off every cell centre that the risk's
     # conservative touched test ((sqrt(3)/2)·res + half a sample step) could count.
-    model = BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask,
-                                     env_collision_padding=0.02)
+    model = BuildBeliefPlanningModel(
+        lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask, env_collision_padding=0.02
+    )
     checker = model.checker
     assert checker.CheckConfigCollisionFree(start) and checker.CheckConfigCollisionFree(goal)
     assert not checker.CheckEdgeCollisionFree(start, goal)
@@ -247,8 +248,11 @@ def test_the_planner_bridge_plans_around_belief_boxes():
     plan = None
     for _ in range(200):
         via = 0.5 * (start + goal) + np.r_[rng.normal(0, 0.6, 7), 0, 0]
-        if (checker.CheckConfigCollisionFree(via) and checker.CheckEdgeCollisionFree(start, via)
-                and checker.CheckEdgeCollisionFree(via, goal)):
+        if (
+            checker.CheckConfigCollisionFree(via)
+            and checker.CheckEdgeCollisionFree(start, via)
+            and checker.CheckEdgeCollisionFree(via, goal)
+        ):
             plan = [start, via, goal]
             break
     assert plan is not None
@@ -260,8 +264,9 @@ def test_the_planner_bridge_plans_around_belief_boxes():
     from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
 
     context = model.diagram.CreateDefaultContext()
-    constraint = MinimumDistanceLowerBoundConstraint(model.plant, 0.005, model.plant.GetMyMutableContextFromRoot(
-        context))
+    constraint = MinimumDistanceLowerBoundConstraint(
+        model.plant, 0.005, model.plant.GetMyMutableContextFromRoot(context)
+    )
     straight = [s * goal + (1 - s) * start for s in np.linspace(0, 1, 50)]
     midway = min(straight, key=lambda q: checker.CalcRobotClearance(q, 0.05).distances().min())
     assert checker.CalcRobotClearance(midway, 0.05).distances().min() < 0.0  # into a belief box
@@ -282,8 +287,10 @@ def test_disagreement_map_matches_a_loop():
     classes = sorted({label[0] for label in labels})
     p_class = {c: sum(p[h] for h, label in enumerate(labels) if label[0] == c) for c in classes}
     for j in range(8):
-        cover = {c: sum(p[h] for h, label in enumerate(labels) if label[0] == c and j in footprints[h]) / p_class[c]
-                 for c in classes}
+        cover = {
+            c: sum(p[h] for h, label in enumerate(labels) if label[0] == c and j in footprints[h]) / p_class[c]
+            for c in classes
+        }
         mean = sum(p_class[c] * cover[c] for c in classes)
         expected[j] = sum(p_class[c] * abs(cover[c] - mean) for c in classes)
     np.testing.assert_allclose(d, expected, atol=1e-12)

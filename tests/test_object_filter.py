@@ -29,8 +29,9 @@ def train_spec(name="train", prior=(0.5, 0.5), initial_pose=(0.0, 0.0, 0.0, 0.0)
 
 def detection(pose=(0.5, 0.2, 0.1, 0.3), covariance=None, likelihoods=(0.8, 0.2), name="train", time=None):
     covariance = np.diag([1e-4, 1e-4, 1e-4, 1e-2]) if covariance is None else covariance
-    return Detection(name, np.array(pose, dtype=float), np.asarray(covariance, dtype=float), np.array(likelihoods),
-                     time=time)
+    return Detection(
+        name, np.array(pose, dtype=float), np.asarray(covariance, dtype=float), np.array(likelihoods), time=time
+    )
 
 
 def step(dut, context):
@@ -159,8 +160,9 @@ def test_bad_object_descriptions_are_rejected():
 def gaussian_log_density(x, mean, covariance):
     """log N(x; mean, covariance), written out (the closed form the filter's Bayes step must match)."""
     difference = np.asarray(x, dtype=float) - mean
-    return float(-0.5 * (difference @ np.linalg.inv(covariance) @ difference
-                         + np.log(np.linalg.det(2.0 * np.pi * covariance))))
+    return float(
+        -0.5 * (difference @ np.linalg.inv(covariance) @ difference + np.log(np.linalg.det(2.0 * np.pi * covariance)))
+    )
 
 
 def test_type_update_weighs_each_types_own_gaussian():
@@ -178,8 +180,11 @@ def test_type_update_weighs_each_types_own_gaussian():
     likelihoods = np.array([0.4, 0.6])
     dut.get_input_port(0).FixValue(context, [detection(pose=z, covariance=R, likelihoods=likelihoods)])
     step(dut, context)
-    log_weights = np.log([0.3, 0.7]) + np.log(likelihoods) + [
-        gaussian_log_density(z, means[t], covariances[t] + R) for t in range(2)]
+    log_weights = (
+        np.log([0.3, 0.7])
+        + np.log(likelihoods)
+        + [gaussian_log_density(z, means[t], covariances[t] + R) for t in range(2)]
+    )
     expected = np.exp(log_weights - log_weights.max())
     expected /= expected.sum()
     belief = dut.get_output_port(0).Eval(context)

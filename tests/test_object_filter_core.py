@@ -63,8 +63,7 @@ def test_update_wraps_the_yaw_innovation_and_the_new_yaw():
     # mu_yaw = pi - 0.1, z_yaw = -pi + 0.1: the wrapped innovation is +0.2 (not -2 pi + 0.2).
     # P_yaw = 3, R_yaw = 1: K = 3/4, new yaw = pi - 0.1 + 0.15 = pi + 0.05 -> wrapped -pi + 0.05.
     P = np.diag([1.0, 1.0, 1.0, 3.0])
-    mean, covariance, _ = update(np.array([0, 0, 0, math.pi - 0.1]), P, np.array([0, 0, 0, -math.pi + 0.1]),
-                                 np.eye(4))
+    mean, covariance, _ = update(np.array([0, 0, 0, math.pi - 0.1]), P, np.array([0, 0, 0, -math.pi + 0.1]), np.eye(4))
     assert mean[3] == pytest.approx(-math.pi + 0.05, abs=1e-12)
     assert covariance[3, 3] == pytest.approx(0.75, abs=1e-12)  # (1 - 3/4)^2 * 3 + (3/4)^2 * 1
 
@@ -72,8 +71,9 @@ def test_update_wraps_the_yaw_innovation_and_the_new_yaw():
 def test_mahalanobis_squared_by_hand():
     # v = (2, 0, 0, 0), S = P + R = 2I: v^T S^-1 v = 2; the yaw wraps: v_yaw = 0.2 for (pi - 0.1, -pi + 0.1).
     assert mahalanobis_squared(np.zeros(4), np.eye(4), np.array([2.0, 0, 0, 0]), np.eye(4)) == pytest.approx(2.0)
-    assert mahalanobis_squared(np.array([0, 0, 0, math.pi - 0.1]), np.eye(4), np.array([0, 0, 0, -math.pi + 0.1]),
-                               np.eye(4)) == pytest.approx(0.04 / 2)
+    assert mahalanobis_squared(
+        np.array([0, 0, 0, math.pi - 0.1]), np.eye(4), np.array([0, 0, 0, -math.pi + 0.1]), np.eye(4)
+    ) == pytest.approx(0.04 / 2)
 
 
 def test_update_rejects_bad_arrays_by_name():
@@ -88,8 +88,9 @@ def test_update_rejects_bad_arrays_by_name():
 def test_kalman_update_wraps_the_yaw():
     mean = np.array([0.0, 0.0, 0.0, np.pi - 0.05])
     covariance = np.diag([1.0, 1.0, 1.0, 0.1])
-    new_mean, new_covariance, _ = kalman_update(mean, covariance, np.array([0, 0, 0, -np.pi + 0.05]),
-                                                np.diag([1.0, 1.0, 1.0, 0.1]))
+    new_mean, new_covariance, _ = kalman_update(
+        mean, covariance, np.array([0, 0, 0, -np.pi + 0.05]), np.diag([1.0, 1.0, 1.0, 0.1])
+    )
     # The measurement is 0.1 rad away across the +-pi seam: the mean moves 0.05 across it, not to 0.
     assert abs(abs(new_mean[3]) - np.pi) < 1e-9
     assert new_covariance[3, 3] == pytest.approx(0.05)
@@ -98,8 +99,9 @@ def test_kalman_update_wraps_the_yaw():
 def gaussian_log_density(x, mean, covariance):
     """log N(x; mean, covariance), written out (the closed form the filter's Bayes step must match)."""
     difference = np.asarray(x, dtype=float) - mean
-    return float(-0.5 * (difference @ np.linalg.inv(covariance) @ difference
-                         + np.log(np.linalg.det(2.0 * np.pi * covariance))))
+    return float(
+        -0.5 * (difference @ np.linalg.inv(covariance) @ difference + np.log(np.linalg.det(2.0 * np.pi * covariance)))
+    )
 
 
 def test_kalman_update_log_likelihood_is_the_innovation_density():
@@ -122,8 +124,13 @@ def test_kalman_update_log_likelihood_is_the_innovation_density():
 
 def spec():
     box = BoxPart((0.1, 0.05, 0.05))
-    return ObjectSpec("train", (ObjectType("one", (box,)), ObjectType("two", (box, box))), (0.25, 0.75),
-                      initial_pose=(0.0, 0.0, 0.0, 0.0), initial_covariance=np.eye(4))
+    return ObjectSpec(
+        "train",
+        (ObjectType("one", (box,)), ObjectType("two", (box, box))),
+        (0.25, 0.75),
+        initial_pose=(0.0, 0.0, 0.0, 0.0),
+        initial_covariance=np.eye(4),
+    )
 
 
 def test_state_integrates_a_detection_as_the_procedural_update_and_a_bayes_step():
@@ -152,6 +159,5 @@ def test_the_gate_rejects_a_far_detection_and_counts_it():
     # d^2 = 1000^2 / 2 here; with the gate off it is integrated.
     assert integrate_detection(state, 0, 2, far, gate=math.inf)
     # Just inside the default gate (d^2 = x^2 / 2 with S = 2I): integrated.
-    near = Detection("train", np.array([math.sqrt(2 * DEFAULT_GATE) * 0.99, 0, 0, 0]), np.eye(4),
-                     np.array([1.0, 1.0]))
+    near = Detection("train", np.array([math.sqrt(2 * DEFAULT_GATE) * 0.99, 0, 0, 0]), np.eye(4), np.array([1.0, 1.0]))
     assert integrate_detection(initial_state([spec()]), 0, 2, near)

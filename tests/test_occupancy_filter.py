@@ -223,8 +223,9 @@ def test_a_failed_update_changes_nothing(panda):
     dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
     step(dut, context)
     before = dut.get_filter_state(context)
-    arrays_before = [np.array(a, copy=True) for a in (before.log_odds, before.observed, before.swept,
-                                                      before.robot_cells)]
+    arrays_before = [
+        np.array(a, copy=True) for a in (before.log_odds, before.observed, before.swept, before.robot_cells)
+    ]
     assert arrays_before[1].any() and arrays_before[2].any()
     # The robot moved, a contact was sensed, and one pixel is negative: the integration rejects the image.
     dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS + 0.2))
@@ -237,8 +238,9 @@ def test_a_failed_update_changes_nothing(panda):
         step(dut, context)
     assert isinstance(info.value.__cause__, InvalidSensorDataError)
     after = dut.get_filter_state(context)
-    for array_before, array_after in zip(arrays_before, (after.log_odds, after.observed, after.swept,
-                                                         after.robot_cells)):
+    for array_before, array_after in zip(
+        arrays_before, (after.log_odds, after.observed, after.swept, after.robot_cells)
+    ):
         np.testing.assert_array_equal(array_after, array_before)
 
 
@@ -252,7 +254,7 @@ def test_a_contact_un_sweeps_the_cells_it_touches(panda):
     contact = PANDA_GRID.cell_center(np.argwhere(swept)[len(np.argwhere(swept)) // 2][None])
     dut.GetInputPort("contacts_W").FixValue(context, contact)
     message = step(dut, context)
-    touched = (np.linalg.norm(PANDA_GRID.cell_centers() - contact[0], axis=-1) <= 0.05 + 1e-9)
+    touched = np.linalg.norm(PANDA_GRID.cell_centers() - contact[0], axis=-1) <= 0.05 + 1e-9
     assert np.any(swept & touched) and np.any(swept & ~touched)
     np.testing.assert_array_equal(message.occupancy.swept, swept & ~touched)
     probabilities = message.occupancy.probabilities()
@@ -277,8 +279,9 @@ def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
 
     def occupied_after(query, robot_margin):
         instances = [panda.instance] if query is not None else []  # a filter with no robot needs no query object
-        dut = OccupancyGridFilter(PANDA_GRID, None, instances, 0.1, plant=panda.plant,
-                                  robot_margin=robot_margin, point_cloud_origin_W=origin)
+        dut = OccupancyGridFilter(
+            PANDA_GRID, None, instances, 0.1, plant=panda.plant, robot_margin=robot_margin, point_cloud_origin_W=origin
+        )
         context = dut.CreateDefaultContext()
         dut.GetInputPort("point_cloud_W").FixValue(context, cloud)
         if query is not None:
@@ -297,9 +300,14 @@ def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"max_range": -1.0}, "max_range"), ({"max_range": float("inf")}, "max_range"),
-     ({"robot_margin": -0.1}, "robot_margin"), ({"contact_radius": 0.0}, "contact_radius"),
-     ({"period": True}, "period"), ({"period": 0.0}, "period")],
+    [
+        ({"max_range": -1.0}, "max_range"),
+        ({"max_range": float("inf")}, "max_range"),
+        ({"robot_margin": -0.1}, "robot_margin"),
+        ({"contact_radius": 0.0}, "contact_radius"),
+        ({"period": True}, "period"),
+        ({"period": 0.0}, "period"),
+    ],
 )
 def test_bad_parameters_are_rejected_at_construction(kwargs, match):
     arguments = {"period": 0.1, **kwargs}
@@ -315,8 +323,9 @@ def test_unknown_robot_model_instance_is_named_at_the_constructor(panda):
 
 
 def test_the_output_shares_the_state_and_later_updates_leave_it_alone(panda):
-    dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant,
-                              point_cloud_origin_W=(0.4, 0.4, 0.9))
+    dut = OccupancyGridFilter(
+        PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant, point_cloud_origin_W=(0.4, 0.4, 0.9)
+    )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[0.41, 0.41, 0.05]]))
     dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
@@ -324,14 +333,17 @@ def test_the_output_shares_the_state_and_later_updates_leave_it_alone(panda):
     state = dut.get_filter_state(context)
     assert np.shares_memory(message.occupancy.log_odds, state.log_odds)  # no copy for the output
     assert not message.robot_cells.flags.writeable
-    kept = [np.array(a, copy=True) for a in (message.occupancy.log_odds, message.occupancy.observed,
-                                             message.occupancy.swept, message.robot_cells)]
+    kept = [
+        np.array(a, copy=True)
+        for a in (message.occupancy.log_odds, message.occupancy.observed, message.occupancy.swept, message.robot_cells)
+    ]
     # Another update with new evidence, a moved robot and a contact: the old message is as it was.
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[-0.41, 0.41, 0.05]]))
     dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS + 0.3))
     dut.GetInputPort("contacts_W").FixValue(context, np.array([[0.3, 0.1, 0.2]]))
     new_message = step(dut, context)
     assert not np.array_equal(new_message.occupancy.log_odds, kept[0])
-    for array_kept, array_now in zip(kept, (message.occupancy.log_odds, message.occupancy.observed,
-                                            message.occupancy.swept, message.robot_cells)):
+    for array_kept, array_now in zip(
+        kept, (message.occupancy.log_odds, message.occupancy.observed, message.occupancy.swept, message.robot_cells)
+    ):
         np.testing.assert_array_equal(array_now, array_kept)

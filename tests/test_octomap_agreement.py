@@ -10,7 +10,6 @@ agreement is printed over the cells that either map touched (the harder
 measure) and over the whole grid.
 """
 
-
 import numpy as np
 import pyoctomap  # a test dependency: an import error, not a skip, when it is missing
 import pytest
@@ -27,8 +26,10 @@ def float32(array):
 
 def check_agreement(occupancy, tree, label, at_least=0.999):
     all_cells, touched, mismatches = bench.agreement(occupancy, tree)
-    print(f"{label}: {touched:.5%} of touched cells agree with OctoMap ({mismatches} differ), "
-          f"{all_cells:.5%} of all {occupancy.grid.num_cells} cells")
+    print(
+        f"{label}: {touched:.5%} of touched cells agree with OctoMap ({mismatches} differ), "
+        f"{all_cells:.5%} of all {occupancy.grid.num_cells} cells"
+    )
     assert touched >= at_least and all_cells >= at_least
     return touched
 
@@ -111,4 +112,3 @@ def test_several_scans_accumulate_and_clamp_like_octomap(table_top):
     assert np.any(ours.log_odds == ours.sensor_model.clamping_max_log_odds)
     assert np.any(ours.log_odds == ours.sensor_model.clamping_min_log_odds)
     check_agreement(ours, tree, "seven scans from three poses")
-

@@ -6,7 +6,6 @@ Cell numbers in comments and names are the paper's (1-based); indices in code
 are 0-based, so "cell 7" is index 6.
 """
 
-
 import numpy as np
 import pytest
 from fusion_reference import brute_force_posterior
@@ -73,7 +72,7 @@ def test_fig3_posterior_matches_eqn_9_by_hand():
     """P(x | w) ∝ prod_{j in [x, x+2]} p_j / psi, uniform filter (Eqn 9)."""
     world = paper.fig3_world()
     p = world.occupancy.probabilities().reshape(-1)
-    weights = np.array([np.prod(p[x:x + 3] / PSI) for x in range(8)])
+    weights = np.array([np.prod(p[x : x + 3] / PSI) for x in range(8)])
     expected = weights / weights.sum()
     posterior = world.posterior()
     np.testing.assert_allclose(posterior.objects[0].probabilities, expected, rtol=1e-6)
@@ -83,7 +82,7 @@ def test_fig3_posterior_is_multimodal_and_prefers_x_2():
     posterior = paper.fig3_world().posterior()
     location = posterior.objects[0].probabilities  # hypotheses are the starts 0..7
     # Locations 3-7 overlap the free cells 5-7: "highly unlikely".
-    assert location[cell(3):cell(7) + 1].sum() < 0.05
+    assert location[cell(3) : cell(7) + 1].sum() < 0.05
     # Modes on both sides of the free cells; the weak hit of cell 4 favours x = 2 over x = 1.
     assert int(np.argmax(location)) == cell(2)
     assert location[cell(2)] > location[cell(1)] > location[cell(3)]

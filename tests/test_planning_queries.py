@@ -61,8 +61,14 @@ def reference(occupancy, beliefs, cells, key=None):
             values = [key(label) for label in belief.labels]
             classes = {v: n for n, v in enumerate(dict.fromkeys(values))}
             keys.append([classes[v] for v in values])
-    return brute_force_sweep([[set(f.tolist()) for f in b.footprints] for b in beliefs],
-                             [b.probabilities for b in beliefs], p, occupancy.effective_prior, set(cells), keys)
+    return brute_force_sweep(
+        [[set(f.tolist()) for f in b.footprints] for b in beliefs],
+        [b.probabilities for b in beliefs],
+        p,
+        occupancy.effective_prior,
+        set(cells),
+        keys,
+    )
 
 
 def random_cells(rng, grid):
@@ -87,8 +93,7 @@ def test_queries_match_brute_force(seed, objects):
         for i in range(objects):
             np.testing.assert_allclose(posterior.objects[i].probabilities, expected["marginals"][i], atol=1e-9)
             assert abs(expected_information_gain(posterior, cells, object=i) - expected["gains"][i]) < 1e-9
-            assert abs(expected_information_gain(posterior, mask, object=i, key=type_key)
-                       - by_type["gains"][i]) < 1e-9
+            assert abs(expected_information_gain(posterior, mask, object=i, key=type_key) - by_type["gains"][i]) < 1e-9
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -102,8 +107,14 @@ def test_collision_ignoring_an_object_matches_brute_force(seed):
     for _ in range(3):
         cells = random_cells(rng, grid)
         for ignore in [(0,), tuple(range(objects))]:
-            expected = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p,
-                                         occupancy.effective_prior, set(cells.tolist()), ignore=ignore)
+            expected = brute_force_sweep(
+                footprints,
+                [b.probabilities for b in beliefs],
+                p,
+                occupancy.effective_prior,
+                set(cells.tolist()),
+                ignore=ignore,
+            )
             assert abs(collision_probability(posterior, cells, ignore_objects=ignore) - expected["contact"]) < 1e-9
     with pytest.raises(InvalidParameterError, match="object index 5"):
         collision_probability(posterior, [0], ignore_objects=[5])
@@ -120,16 +131,30 @@ def test_stuff_in_some_cells_only_matches_brute_force(seed):
     for _ in range(3):
         cells = random_cells(rng, grid)
         stuff = np.flatnonzero(rng.random(grid.num_cells) < 0.5)
-        expected = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p, occupancy.effective_prior,
-                                     set(cells.tolist()), stuff_cells=stuff.tolist())
+        expected = brute_force_sweep(
+            footprints,
+            [b.probabilities for b in beliefs],
+            p,
+            occupancy.effective_prior,
+            set(cells.tolist()),
+            stuff_cells=stuff.tolist(),
+        )
         assert abs(collision_probability(posterior, cells, stuff_cells=stuff) - expected["contact"]) < 1e-9
         for i in range(objects):
-            assert abs(expected_information_gain(posterior, cells, i, stuff_cells=stuff)
-                       - expected["gains"][i]) < 1e-9
-        ignored = brute_force_sweep(footprints, [b.probabilities for b in beliefs], p, occupancy.effective_prior,
-                                    set(cells.tolist()), ignore=(0,), stuff_cells=stuff.tolist())
-        assert abs(collision_probability(posterior, cells, ignore_objects=[0], stuff_cells=stuff)
-                   - ignored["contact"]) < 1e-9
+            assert abs(expected_information_gain(posterior, cells, i, stuff_cells=stuff) - expected["gains"][i]) < 1e-9
+        ignored = brute_force_sweep(
+            footprints,
+            [b.probabilities for b in beliefs],
+            p,
+            occupancy.effective_prior,
+            set(cells.tolist()),
+            ignore=(0,),
+            stuff_cells=stuff.tolist(),
+        )
+        assert (
+            abs(collision_probability(posterior, cells, ignore_objects=[0], stuff_cells=stuff) - ignored["contact"])
+            < 1e-9
+        )
 
 
 def test_the_two_references_agree():
@@ -137,9 +162,12 @@ def test_the_two_references_agree():
     rng = np.random.default_rng(3)
     _, occupancy, beliefs = random_world(rng, 6, 2)
     sweep = reference(occupancy, beliefs, [1, 2])
-    fusion = brute_force_posterior([[set(f.tolist()) for f in b.footprints] for b in beliefs],
-                                   [b.probabilities for b in beliefs], occupancy.fusion_probabilities().reshape(-1),
-                                   occupancy.effective_prior)
+    fusion = brute_force_posterior(
+        [[set(f.tolist()) for f in b.footprints] for b in beliefs],
+        [b.probabilities for b in beliefs],
+        occupancy.fusion_probabilities().reshape(-1),
+        occupancy.effective_prior,
+    )
     for i in range(2):
         np.testing.assert_allclose(sweep["marginals"][i], fusion["marginals"][i], atol=1e-12)
 
@@ -151,10 +179,14 @@ def test_independent_groups_match_brute_force(seed):
     grid = VoxelGrid((8, 1, 1), 1.0)
     occupancy = OccupancyGrid(grid, prior=0.3)
     occupancy.set_probabilities(rng.uniform(0.05, 0.9, size=8).reshape(grid.shape))
-    left = ObjectBelief([segment_footprint(grid, s, 2) for s in range(0, 3)], rng.random(3) + 0.1,
-                        labels=[("a", s) for s in range(3)])
-    right = ObjectBelief([segment_footprint(grid, s, 1) for s in range(5, 8)] + [np.zeros(0, dtype=np.int64)],
-                         rng.random(4) + 0.1, labels=[("b", 5), ("b", 6), ("c", 7), ("d", 0)])
+    left = ObjectBelief(
+        [segment_footprint(grid, s, 2) for s in range(0, 3)], rng.random(3) + 0.1, labels=[("a", s) for s in range(3)]
+    )
+    right = ObjectBelief(
+        [segment_footprint(grid, s, 1) for s in range(5, 8)] + [np.zeros(0, dtype=np.int64)],
+        rng.random(4) + 0.1,
+        labels=[("b", 5), ("b", 6), ("c", 7), ("d", 0)],
+    )
     posterior = fuse([left, right], occupancy)
     assert sorted(posterior.groups) == [(0,), (1,)]
     for cells in ([1], [3, 6], [0, 4, 7], [2, 5]):
@@ -202,8 +234,13 @@ def test_sampled_group_uses_its_samples():
     many = fuse(beliefs, occupancy, max_joint_hypotheses=1, num_joint_samples=400_000, rng=5)
     for cells in ([2], [0, 5]):
         assert abs(collision_probability(many, cells) - collision_probability(exact, cells)) < 0.01
-        assert abs(expected_information_gain(many, cells, 1, key=type_key)
-                   - expected_information_gain(exact, cells, 1, key=type_key)) < 0.01
+        assert (
+            abs(
+                expected_information_gain(many, cells, 1, key=type_key)
+                - expected_information_gain(exact, cells, 1, key=type_key)
+            )
+            < 0.01
+        )
 
 
 def test_weighted_samples_are_weighted():

@@ -27,8 +27,9 @@ def test_pose_matrix_round_trip_and_batch_equals_one_by_one():
 
 
 def test_wrap_angle_range():
-    np.testing.assert_allclose(wrap_angle([math.pi, -math.pi, 3 * math.pi + 0.1, -0.1]),
-                               [-math.pi, -math.pi, -math.pi + 0.1, -0.1], atol=1e-12)
+    np.testing.assert_allclose(
+        wrap_angle([math.pi, -math.pi, 3 * math.pi + 0.1, -0.1]), [-math.pi, -math.pi, -math.pi + 0.1, -0.1], atol=1e-12
+    )
 
 
 def test_circular_mean_across_the_cut():
@@ -50,7 +51,6 @@ def test_mean_poses_equal_one_circular_mean_per_type():
     np.testing.assert_allclose(overall, circular_mean_pose(poses, weights), atol=1e-12)
     for t, w in ((0, weights), (2, weights), (1, np.ones(60))):
         mask = types == t
-        np.testing.assert_allclose(per_type[t], circular_mean_pose(poses[mask], w[mask] / w[mask].sum()),
-                                   atol=1e-12)
+        np.testing.assert_allclose(per_type[t], circular_mean_pose(poses[mask], w[mask] / w[mask].sum()), atol=1e-12)
     np.testing.assert_array_equal(per_type[3], fallback[3])
     np.testing.assert_array_equal(type_mean_poses(poses, types, weights, fallback), per_type)

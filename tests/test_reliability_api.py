@@ -49,8 +49,10 @@ from drake_belief.systems.scenes import BodyPosesFromPositions, MakeTableTopScen
 BOX_SIZE = (0.07, 0.07, 0.07)
 BOX_SPEC = ObjectSpec(
     name="box",
-    types=(ObjectType("small", (BoxPart(BOX_SIZE),)),
-           ObjectType("tall", (BoxPart((0.07, 0.07, 0.19), RigidTransform([0.0, 0.0, 0.06]).GetAsMatrix4()),))),
+    types=(
+        ObjectType("small", (BoxPart(BOX_SIZE),)),
+        ObjectType("tall", (BoxPart((0.07, 0.07, 0.19), RigidTransform([0.0, 0.0, 0.06]).GetAsMatrix4()),)),
+    ),
     type_prior=(0.5, 0.5),
     initial_pose=(0.5, 0.0, 0.035, 0.0),
 )
@@ -94,8 +96,12 @@ def system_names(builder: DiagramBuilder) -> list[str]:
 def test_two_stacks_in_one_builder_build_and_simulate():
     builder, scene = make_scene()
     left = AddBeliefStack(builder, scene.plant, scene.scene_graph, **stack_arguments(scene))
-    right = AddBeliefStack(builder, scene.plant, scene.scene_graph, **stack_arguments(
-        scene, X_PC=camera_pose_looking_at((0.5, 0.7, 0.3), (0.5, 0.0, 0.04))))
+    right = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        **stack_arguments(scene, X_PC=camera_pose_looking_at((0.5, 0.7, 0.3), (0.5, 0.0, 0.04))),
+    )
     named = AddBeliefStack(builder, scene.plant, scene.scene_graph, **stack_arguments(scene), name="overhead")
     assert left.fusion.get_name() == "belief_fusion"
     assert right.fusion.get_name() == "belief_2_fusion"
@@ -110,7 +116,8 @@ def test_two_stacks_in_one_builder_build_and_simulate():
         belief = stack.object_filter.get_object_belief_output_port().Eval(context)
         assert belief.num_detections[0] >= 3, stack.camera.get_name()  # every camera sees the box
         posterior = stack.fusion.get_object_posterior_output_port().Eval(
-            stack.fusion.GetMyContextFromRoot(simulator.get_context()))
+            stack.fusion.GetMyContextFromRoot(simulator.get_context())
+        )
         assert posterior.names == ("box",) and abs(posterior.type_probabilities[0].sum() - 1.0) < 1e-9
 
 
@@ -177,8 +184,12 @@ def test_a_plant_outside_the_builder_needs_body_poses():
     other_builder = DiagramBuilder()
     foreign = other_builder.AddSystem(BodyPosesFromPositions(scene.plant))
     with pytest.raises(InvalidParameterError, match="body_poses must be an output port of a system in builder"):
-        AddBeliefStack(builder, scene.plant, scene.scene_graph,
-                       **stack_arguments(scene, body_poses=foreign.get_body_poses_output_port()))
+        AddBeliefStack(
+            builder,
+            scene.plant,
+            scene.scene_graph,
+            **stack_arguments(scene, body_poses=foreign.get_body_poses_output_port()),
+        )
     assert not scene.scene_graph.HasRenderer(DEFAULT_RENDERER_NAME)
 
 
@@ -188,10 +199,12 @@ def test_a_plant_outside_the_builder_needs_body_poses():
 def test_X_PC_may_be_a_4x4_array():
     X_PC = camera_pose_looking_at((0.5, -0.7, 0.3), (0.5, 0.0, 0.04))
     builder, scene = make_scene()
-    from_matrix = AddBeliefStack(builder, scene.plant, scene.scene_graph,
-                                 **stack_arguments(scene, X_PC=X_PC.GetAsMatrix4()))
-    from_list = AddBeliefStack(builder, scene.plant, scene.scene_graph,
-                               **stack_arguments(scene, X_PC=X_PC.GetAsMatrix4().tolist()))
+    from_matrix = AddBeliefStack(
+        builder, scene.plant, scene.scene_graph, **stack_arguments(scene, X_PC=X_PC.GetAsMatrix4())
+    )
+    from_list = AddBeliefStack(
+        builder, scene.plant, scene.scene_graph, **stack_arguments(scene, X_PC=X_PC.GetAsMatrix4().tolist())
+    )
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     for stack in (from_matrix, from_list):
@@ -215,8 +228,11 @@ def test_a_bad_X_PC_is_named(X_PC, match):
 
 
 def test_detectable_object_body_must_be_a_body_or_an_index():
-    with pytest.raises(InvalidParameterError, match=r"body must be a RigidBody or a BodyIndex, got str 'box'.*"
-                                                    r"GetBodyByName\('box'\)"):
+    with pytest.raises(
+        InvalidParameterError,
+        match=r"body must be a RigidBody or a BodyIndex, got str 'box'.*"
+        r"GetBodyByName\('box'\)",
+    ):
         DetectableObject(name="box", body="box")
     for bad in (-1, 1.5, None, True):
         with pytest.raises(InvalidParameterError, match="'box': body must be"):
@@ -347,8 +363,11 @@ def test_an_array_header_claiming_a_huge_array_is_a_belief_file_error(tmp_path):
     np.lib.format.write_array_header_1_0(Sink(), header)
     crafted = tmp_path / "huge_array.npz"
     rewrite_member(path, crafted, "occupancy_log_odds.npy", bytes(fake) + b"\0" * 64)
-    with pytest.raises(BeliefFileError, match=r"huge_array.npz' is damaged: array 'occupancy_log_odds.npy' of "
-                                              r"shape \(2000, 2000, 2000\)"):
+    with pytest.raises(
+        BeliefFileError,
+        match=r"huge_array.npz' is damaged: array 'occupancy_log_odds.npy' of "
+        r"shape \(2000, 2000, 2000\)",
+    ):
         load_belief(crafted)
 
 
@@ -408,13 +427,31 @@ def test_beliefs_alone_round_trip_with_the_new_checks(tmp_path):
 
 
 def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
-    needed = {"AddBeliefStack", "BeliefStack", "ObjectSpec", "ObjectType", "BoxPart", "Detection", "DetectableObject",
-              "VoxelGrid", "OccupancyGrid", "ObjectBeliefMessage", "OccupancyMessage", "ObjectPosteriorMessage",
-              "OccupancyPosteriorMessage", "ObjectFilter", "OccupancyGridFilter", "BeliefFusion", "ContactSensor",
-              "SimulatedObjectDetector", "MeshcatBeliefVisualizer"}
+    needed = {
+        "AddBeliefStack",
+        "BeliefStack",
+        "ObjectSpec",
+        "ObjectType",
+        "BoxPart",
+        "Detection",
+        "DetectableObject",
+        "VoxelGrid",
+        "OccupancyGrid",
+        "ObjectBeliefMessage",
+        "OccupancyMessage",
+        "ObjectPosteriorMessage",
+        "OccupancyPosteriorMessage",
+        "ObjectFilter",
+        "OccupancyGridFilter",
+        "BeliefFusion",
+        "ContactSensor",
+        "SimulatedObjectDetector",
+        "MeshcatBeliefVisualizer",
+    }
     assert needed <= set(systems_package.__all__)
-    assert not {"AddPanda", "MakeTableTopScene", "SceneBox", "camera_pose_looking_at",
-                "panda_urdf_path"} & set(systems_package.__all__)
+    assert not {"AddPanda", "MakeTableTopScene", "SceneBox", "camera_pose_looking_at", "panda_urdf_path"} & set(
+        systems_package.__all__
+    )
     for name in systems_package.__all__:
         assert getattr(systems_package, name) is not None
     from drake_belief.systems import messages, sensors
@@ -439,14 +476,22 @@ def test_demo_helpers_live_in_scenes_and_their_old_names_warn():
 def stack_and_scene_systems(meshcat) -> list[LeafSystem]:
     builder, scene = make_scene()
     stack = AddBeliefStack(builder, scene.plant, scene.scene_graph, **stack_arguments(scene), meshcat=meshcat)
-    return [stack.detector, stack.object_filter, stack.contact_sensor, stack.occupancy_filter, stack.fusion,
-            stack.visualizer, scene.body_poses]
+    return [
+        stack.detector,
+        stack.object_filter,
+        stack.contact_sensor,
+        stack.occupancy_filter,
+        stack.fusion,
+        stack.visualizer,
+        scene.body_poses,
+    ]
 
 
 def test_every_port_of_every_stack_system_has_an_accessor(meshcat):
     for system in stack_and_scene_systems(meshcat):
-        accessors = [getattr(system, name) for name in dir(type(system))
-                     if re.fullmatch(r"get_\w+_(input|output)_port", name)]
+        accessors = [
+            getattr(system, name) for name in dir(type(system)) if re.fullmatch(r"get_\w+_(input|output)_port", name)
+        ]
         ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
         ports += [system.get_output_port(i) for i in range(system.num_output_ports())]
         reached = {(type(port).__name__, port.get_index()) for port in (accessor() for accessor in accessors)}
@@ -476,8 +521,7 @@ def test_pydrake_system_blocks_list_the_declared_ports_and_mark_optional_inputs(
         system = systems[name]
         ports = documented_ports(type(system))
         assert ports["input_ports"] == [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
-        assert ports["output_ports"] == [
-            system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
+        assert ports["output_ports"] == [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
     # Inputs that may stay unconnected say so.
     assert "- label_image (optional)" in type(systems["SimulatedObjectDetector"]).__doc__
     assert "- query_object (optional)" in type(systems["ContactSensor"]).__doc__

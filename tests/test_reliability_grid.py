@@ -42,18 +42,28 @@ def _drop_file_permission_override() -> None:
             raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP) failed")
 
 
-def run_python(code: str, timeout: float, env: dict | None = None, cwd: str | None = None,
-               obey_permissions: bool = False) -> subprocess.CompletedProcess:
+def run_python(
+    code: str, timeout: float, env: dict | None = None, cwd: str | None = None, obey_permissions: bool = False
+) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter; a hang fails the test (TimeoutExpired) instead of the suite."""
     preexec = _drop_file_permission_override if obey_permissions and os.geteuid() == 0 else None
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=cwd, preexec_fn=preexec)
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=cwd,
+        preexec_fn=preexec,
+    )
 
 
 # -- item 1: the uninterruptible hang, and precision loss far from the grid -------------------------------------
 
+
 def test_sensor_origin_at_1e307_is_an_error_not_a_hang():
-    result = run_python("""
+    result = run_python(
+        """
         import numpy as np
         from drake_belief import OccupancyGrid, VoxelGrid, InvalidSensorDataError
         occupancy = OccupancyGrid(VoxelGrid((20, 20, 20), 0.05), prior=0.3)
@@ -63,14 +73,17 @@ def test_sensor_origin_at_1e307_is_an_error_not_a_hang():
             print("ERROR", error)
         else:
             print("NO ERROR")
-    """, timeout=120)
+    """,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     assert "ERROR sensor_origin_W" in result.stdout and "1e+307" in result.stdout
 
 
 def test_traversal_is_bounded_whatever_the_origin():
     """The ray kernel itself returns on origins that validation would refuse (NaN, inf, 1e300 cells)."""
-    result = run_python("""
+    result = run_python(
+        """
         import numpy as np
         from drake_belief import _raycast
         shape = np.array([20, 20, 20], dtype=np.int64)
@@ -83,7 +96,9 @@ def test_traversal_is_bounded_whatever_the_origin():
             hits, frees = _raycast.mark_scan(np.array(origin), ends, cut, np.arange(3), shape, marks, dirty)
             assert not marks.any() and not dirty.any() and len(frees) <= 3 * 60
         print("RETURNED")
-    """, timeout=300)
+    """,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert "RETURNED" in result.stdout
 
@@ -117,21 +132,29 @@ def test_depth_camera_too_far_from_the_grid_is_an_error_not_skipped_pixels(trans
 
 # -- item 2: importing from a read-only install with no writable home ----------------------------------------
 
+
 def _read_only_install(root: Path) -> Path:
     """A copy of the core package under ``root``, made read-only; returns the folder to put on sys.path."""
     site = root / "site"
-    shutil.copytree(REPOSITORY / "drake_belief", site / "drake_belief",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    shutil.copytree(
+        REPOSITORY / "drake_belief",
+        site / "drake_belief",
+        ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"),
+    )
     for path in [site, *site.rglob("*")]:
         mode = path.stat().st_mode
-        path.chmod(mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH) | stat.S_IROTH
-                   | (stat.S_IXOTH if path.is_dir() else 0))
+        path.chmod(
+            mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH) | stat.S_IROTH | (stat.S_IXOTH if path.is_dir() else 0)
+        )
     return site
 
 
 def _clean_environment(site: Path, home: Path, temporary: Path) -> dict:
-    env = {key: value for key, value in os.environ.items()
-           if key not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "PYTHONPATH", "HOME", "TMPDIR", "TEMP", "TMP")}
+    env = {
+        key: value
+        for key, value in os.environ.items()
+        if key not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "PYTHONPATH", "HOME", "TMPDIR", "TEMP", "TMP")
+    }
     env.update(PYTHONPATH=str(site), HOME=str(home), TMPDIR=str(temporary), PYTHONDONTWRITEBYTECODE="1")
     return env
 
@@ -156,7 +179,8 @@ def test_import_works_on_a_read_only_install_without_a_writable_home(temporary_s
             unsafe = temporary / f"drake_belief-numba-cache-{os.getuid()}"
             unsafe.mkdir()
             unsafe.chmod(0o777)
-        result = run_python(f"""
+        result = run_python(
+            f"""
             import numpy as np
             import drake_belief
             from drake_belief import OccupancyGrid, VoxelGrid, _jit, _raycast
@@ -168,7 +192,12 @@ def test_import_works_on_a_read_only_install_without_a_writable_home(temporary_s
             else:  # one small kernel, cached in the private temporary folder
                 assert _raycast.length3(3.0, 4.0, 0.0) == 5.0
             print("CACHES", _jit.caches(_raycast.length3))
-        """, timeout=600, env=_clean_environment(site, home, temporary), cwd=str(root), obey_permissions=True)
+        """,
+            timeout=600,
+            env=_clean_environment(site, home, temporary),
+            cwd=str(root),
+            obey_permissions=True,
+        )
         assert result.returncode == 0, result.stderr
         assert f"CACHES {temporary_safe}" in result.stdout, result.stdout
         cached = list((temporary / f"drake_belief-numba-cache-{os.getuid()}").rglob("*.nbi"))
@@ -188,12 +217,14 @@ def test_jit_uses_numbas_cache_where_it_can():
 
 # -- item 4: robot instances without a query object --------------------------------------------------------
 
+
 def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_port(panda):
     from drake_belief.systems import OccupancyGridFilter
 
     grid = VoxelGrid((20, 20, 20), 0.05, (-0.5, -0.5, 0.0))
-    dut = OccupancyGridFilter(grid, None, [panda.instance], 0.1, plant=panda.plant,
-                              point_cloud_origin_W=(0.0, 0.0, 1.0))
+    dut = OccupancyGridFilter(
+        grid, None, [panda.instance], 0.1, plant=panda.plant, point_cloud_origin_W=(0.0, 0.0, 1.0)
+    )
     context = dut.CreateDefaultContext()
     from pydrake.perception import PointCloud
 
@@ -213,13 +244,17 @@ def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_
 
 # -- item 8: the grid's arithmetic and memory ------------------------------------------------------------------
 
-@pytest.mark.parametrize("shape, resolution, origin, match", [
-    ((20, 20, 20), 1e-320, (0.0, 0.0, 0.0), "too small"),
-    ((20, 20, 20), 1e308, (0.0, 0.0, 0.0), "non-finite upper corner"),
-    ((20, 20, 20), 1e-3, (1e9, 0.0, 0.0), "2\\*\\*32 cells"),
-    ((10, 10, 10), 0.1, (1.7e308, 0.0, 0.0), "2\\*\\*32 cells"),
-    ((10, 10, 10), 1e307, (1.7e308, 0.0, 0.0), "non-finite upper corner"),
-])
+
+@pytest.mark.parametrize(
+    "shape, resolution, origin, match",
+    [
+        ((20, 20, 20), 1e-320, (0.0, 0.0, 0.0), "too small"),
+        ((20, 20, 20), 1e308, (0.0, 0.0, 0.0), "non-finite upper corner"),
+        ((20, 20, 20), 1e-3, (1e9, 0.0, 0.0), "2\\*\\*32 cells"),
+        ((10, 10, 10), 0.1, (1.7e308, 0.0, 0.0), "2\\*\\*32 cells"),
+        ((10, 10, 10), 1e307, (1.7e308, 0.0, 0.0), "non-finite upper corner"),
+    ],
+)
 def test_grid_arithmetic_is_validated_at_construction(shape, resolution, origin, match):
     with pytest.raises(InvalidGridError, match=match):
         VoxelGrid(shape, resolution, origin)

@@ -69,7 +69,7 @@ def test_segment_footprint_is_bounded_by_the_grid_not_by_the_length():
     grid = VoxelGrid((10, 1, 1), 1.0)
     start = time.perf_counter()
     np.testing.assert_array_equal(segment_footprint(grid, 0, 10**12), np.arange(10))
-    np.testing.assert_array_equal(segment_footprint(grid, -10**12, 2 * 10**12 + 3), np.arange(10))
+    np.testing.assert_array_equal(segment_footprint(grid, -(10**12), 2 * 10**12 + 3), np.arange(10))
     assert segment_footprint(grid, 10**12, 5).size == 0
     assert time.perf_counter() - start < 5.0  # (a guard against the 7 TiB allocation, not a timing test)
     with pytest.raises(InvalidGeometryError, match="length"):
@@ -83,24 +83,34 @@ CAR = (0.06, 0.04, 0.04)
 
 
 def train_spec():
-    return ObjectSpec("train", (ObjectType("one", (BoxPart(CAR),)), ObjectType("two", (BoxPart(CAR),))),
-                      (0.5, 0.5), initial_pose=(0.2, 0.1, 0.05, 0.0), initial_covariance=np.eye(4) * 1e-4)
+    return ObjectSpec(
+        "train",
+        (ObjectType("one", (BoxPart(CAR),)), ObjectType("two", (BoxPart(CAR),))),
+        (0.5, 0.5),
+        initial_pose=(0.2, 0.1, 0.05, 0.0),
+        initial_covariance=np.eye(4) * 1e-4,
+    )
 
 
 def fusion_outputs(belief):
     dut = BeliefFusion([train_spec()], GRID, num_samples=8)
     context = dut.CreateDefaultContext()
     dut.get_object_belief_input_port().FixValue(context, belief)
-    dut.get_occupancy_input_port().FixValue(context, OccupancyMessage(OccupancyGrid(GRID, prior=0.3),
-                                                                      np.zeros(GRID.shape, dtype=bool)))
+    dut.get_occupancy_input_port().FixValue(
+        context, OccupancyMessage(OccupancyGrid(GRID, prior=0.3), np.zeros(GRID.shape, dtype=bool))
+    )
     return dut.get_object_posterior_output_port().Eval(context)
 
 
 def belief_message(type_probabilities=(0.5, 0.5), covariance=None):
     covariance = np.eye(4) * 1e-4 if covariance is None else covariance
-    return ObjectBeliefMessage((train_spec(),), [np.asarray(type_probabilities, dtype=float)],
-                               [np.tile([0.2, 0.1, 0.05, 0.0], (2, 1))], [np.stack([covariance, covariance])],
-                               np.ones(1, dtype=np.int64))
+    return ObjectBeliefMessage(
+        (train_spec(),),
+        [np.asarray(type_probabilities, dtype=float)],
+        [np.tile([0.2, 0.1, 0.05, 0.0], (2, 1))],
+        [np.stack([covariance, covariance])],
+        np.ones(1, dtype=np.int64),
+    )
 
 
 def test_a_non_positive_definite_covariance_is_named_not_a_bare_linalg_error():
@@ -110,7 +120,8 @@ def test_a_non_positive_definite_covariance_is_named_not_a_bare_linalg_error():
     dut = ObjectFilter([train_spec()], 0.1)
     context = dut.CreateDefaultContext()
     dut.get_detections_input_port().FixValue(
-        context, [Detection("train", np.zeros(4), np.diag([1.0, 1.0, 0.0, 1.0]), np.ones(2))])
+        context, [Detection("train", np.zeros(4), np.diag([1.0, 1.0, 0.0, 1.0]), np.ones(2))]
+    )
     with pytest.raises(ValueError, match="covariance that is not a symmetric positive-definite"):
         dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
 
@@ -142,8 +153,9 @@ def test_the_core_takes_objects_with_get_as_matrix4_as_poses():
     part = BoxPart(CAR, FakeTransform(X))
     np.testing.assert_array_equal(part.X_OB, X)
     np.testing.assert_array_equal(box_footprint(GRID, CAR, FakeTransform(X)), box_footprint(GRID, CAR, X))
-    np.testing.assert_array_equal(boxes_footprint(GRID, [CAR], [FakeTransform(np.eye(4))], FakeTransform(X)),
-                                  box_footprint(GRID, CAR, X))
+    np.testing.assert_array_equal(
+        boxes_footprint(GRID, [CAR], [FakeTransform(np.eye(4))], FakeTransform(X)), box_footprint(GRID, CAR, X)
+    )
     np.testing.assert_allclose(matrix_to_pose(FakeTransform(X)), [0.1, 0.1, 0.05, 0.4])
     with pytest.raises(InvalidGeometryError, match="BoxPart.X_OB"):
         BoxPart(CAR, FakeTransform(np.diag([1.0, 3.0, 1.0, 1.0])))

@@ -30,8 +30,9 @@ def random_scan(rng):
     """A random grid, sensor and cloud: long rays leaving the grid, rays missing it, rays along cell boundaries."""
     shape = tuple(int(v) for v in rng.integers(5, 16, size=3))
     resolution = float(rng.choice([0.05, 0.1, 0.2]))
-    occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-5, 5, size=3) * resolution),
-                              prior=float(rng.uniform(0.2, 0.8)))
+    occupancy = OccupancyGrid(
+        VoxelGrid(shape, resolution, rng.integers(-5, 5, size=3) * resolution), prior=float(rng.uniform(0.2, 0.8))
+    )
     lower, upper = occupancy.grid.lower, occupancy.grid.upper
     span = upper - lower
     kind = rng.integers(4)
@@ -98,9 +99,13 @@ def test_random_scan_in_two_threads_agrees_with_octomap(always_split):
     resolution = 0.1
     grid = VoxelGrid((40, 40, 20), resolution, (-2.0, -2.0, -1.0))
     sensor = np.float32([0.013, -0.027, 0.0519]).astype(np.float64)
-    points = np.concatenate([rng.uniform(-2.0, 2.0, size=(3000, 3)),
-                             rng.normal((1.0, 0.5, 0.3), 0.2, size=(3000, 3)),
-                             rng.uniform(-50.0, 50.0, size=(200, 3))])  # rays leaving the grid
+    points = np.concatenate(
+        [
+            rng.uniform(-2.0, 2.0, size=(3000, 3)),
+            rng.normal((1.0, 0.5, 0.3), 0.2, size=(3000, 3)),
+            rng.uniform(-50.0, 50.0, size=(200, 3)),
+        ]
+    )  # rays leaving the grid
     points = points.astype(np.float32).astype(np.float64)
     tree = pyoctomap.OcTree(resolution)
     tree.insertPointCloud(points, sensor)
@@ -151,8 +156,9 @@ def test_bad_thread_count(threads):
     with pytest.raises(InvalidParameterError, match="threads"):
         occupancy.integrate_points(np.array([[0.55, 0.55, 0.55]]), (0.05, 0.05, 0.05), threads=threads)
     with pytest.raises(InvalidParameterError, match="threads"):
-        occupancy.integrate_depth_image(np.ones((2, 2), np.float32), PinholeIntrinsics(2, 2, 1.0, 1.0, 0.5, 0.5),
-                                        np.eye(4), threads=threads)
+        occupancy.integrate_depth_image(
+            np.ones((2, 2), np.float32), PinholeIntrinsics(2, 2, 1.0, 1.0, 0.5, 0.5), np.eye(4), threads=threads
+        )
     assert occupancy.state_id == state and not occupancy.observed.any()
 
 

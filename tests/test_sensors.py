@@ -36,7 +36,7 @@ def scene(box_position=(0.5, 0.0, 0.05), with_camera=False):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     panda = None if with_camera else AddPanda(plant)
     box_instance = plant.AddModelInstance("box")
-    box = plant.AddRigidBody("box", box_instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(.1, .1, .1)))
+    box = plant.AddRigidBody("box", box_instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.1, 0.1, 0.1)))
     plant.RegisterVisualGeometry(box, RigidTransform(), Box(0.1, 0.1, 0.1), "box_visual", [0.8, 0.2, 0.2, 1.0])
     plant.RegisterCollisionGeometry(box, RigidTransform(), Box(0.1, 0.1, 0.1), "box_collision", CoulombFriction())
     plant.WeldFrames(plant.world_frame(), box.body_frame(), RigidTransform(RollPitchYaw(0, 0, 0.3), box_position))
@@ -46,8 +46,14 @@ def scene(box_position=(0.5, 0.0, 0.05), with_camera=False):
         scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
         core = RenderCameraCore("vtk", CameraInfo(64, 48, np.pi / 3), ClippingRange(0.05, 5.0), RigidTransform())
         X_WB = RigidTransform(RollPitchYaw(np.pi, 0.0, np.pi / 2), [box_position[0], box_position[1], 1.0])
-        camera = builder.AddSystem(RgbdSensor(scene_graph.world_frame_id(), X_WB, ColorRenderCamera(core, False),
-                                              DepthRenderCamera(core, DepthRange(0.05, 5.0))))
+        camera = builder.AddSystem(
+            RgbdSensor(
+                scene_graph.world_frame_id(),
+                X_WB,
+                ColorRenderCamera(core, False),
+                DepthRenderCamera(core, DepthRange(0.05, 5.0)),
+            )
+        )
         builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
     return builder, plant, scene_graph, panda, box, camera
 
@@ -142,8 +148,11 @@ def test_detector_behind_a_rendered_camera_feeds_the_object_filter():
     detector = builder.AddSystem(make_detector(plant, box, min_pixels=10))
     builder.Connect(camera.label_image_output_port(), detector.get_input_port(0))
     builder.Connect(plant.get_body_poses_output_port(), detector.get_input_port(1))
-    spec = ObjectSpec("box", (ObjectType("cube", (BoxPart((0.1, 0.1, 0.1)),)),
-                              ObjectType("slab", (BoxPart((0.2, 0.1, 0.1)),))), (0.5, 0.5))
+    spec = ObjectSpec(
+        "box",
+        (ObjectType("cube", (BoxPart((0.1, 0.1, 0.1)),)), ObjectType("slab", (BoxPart((0.2, 0.1, 0.1)),))),
+        (0.5, 0.5),
+    )
     object_filter = builder.AddSystem(ObjectFilter([spec], 0.1))
     builder.Connect(detector.get_output_port(0), object_filter.get_input_port(0))
     diagram = builder.Build()
@@ -179,7 +188,8 @@ def test_contact_sensor_reports_robot_world_contacts_only():
     dut = ContactSensor(plant, [panda])
     context = dut.CreateDefaultContext()
     dut.get_input_port(0).FixValue(
-        context, scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(diagram_context)))
+        context, scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(diagram_context))
+    )
     assert dut.get_output_port(0).Eval(context).shape == (0, 3)
 
 

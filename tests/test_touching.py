@@ -11,8 +11,9 @@ from drake_belief._touching import footprint_overlaps_sparse
 
 def naive_overlaps(a, b):
     """Every pair of footprints, intersected as Python sets."""
-    return np.array([[bool(set(fa.tolist()) & set(fb.tolist())) for fb in b.footprints] for fa in a.footprints],
-                    dtype=bool).reshape(a.num_hypotheses, b.num_hypotheses)
+    return np.array(
+        [[bool(set(fa.tolist()) & set(fb.tolist())) for fb in b.footprints] for fa in a.footprints], dtype=bool
+    ).reshape(a.num_hypotheses, b.num_hypotheses)
 
 
 def random_belief(rng, hypotheses, cells, size):
@@ -26,8 +27,9 @@ def random_belief(rng, hypotheses, cells, size):
     return ObjectBelief(footprints, np.ones(hypotheses))
 
 
-@pytest.mark.parametrize(("seed", "count_a", "count_b"),
-                         [(0, 1, 1), (1, 5, 70), (2, 64, 64), (3, 130, 3), (4, 200, 257)])
+@pytest.mark.parametrize(
+    ("seed", "count_a", "count_b"), [(0, 1, 1), (1, 5, 70), (2, 64, 64), (3, 130, 3), (4, 200, 257)]
+)
 def test_sparse_overlaps_are_the_incidence_product(seed, count_a, count_b):
     rng = np.random.default_rng(seed)
     a = random_belief(rng, count_a, 400, 30)

@@ -144,8 +144,12 @@ def test_unwritable_outputs_fail_before_the_simulation(tmp_path, argument, monke
 
 
 def test_bad_flag_values_are_argparse_errors(capsys, tmp_path):
-    for argv in (["--strategy", "wave"], ["--cars", "3"], ["--seed", "-2"],
-                 ["--report", str(tmp_path / "missing" / "r.json")]):
+    for argv in (
+        ["--strategy", "wave"],
+        ["--cars", "3"],
+        ["--seed", "-2"],
+        ["--report", str(tmp_path / "missing" / "r.json")],
+    ):
         with pytest.raises(SystemExit) as exit_:
             train_demo.main(argv)
         assert exit_.value.code == 2
@@ -169,8 +173,18 @@ def test_board_settles_the_question(cars, tmp_path):
     check_run(result, cars)
     assert not result.contact
     data = json.loads(report.read_text())
-    for key in ("truth_cars", "strategy", "seed", "times", "p_one_car", "p_one_car_initial", "p_one_car_final",
-                "contact", "chosen_action", "realtime_factor"):
+    for key in (
+        "truth_cars",
+        "strategy",
+        "seed",
+        "times",
+        "p_one_car",
+        "p_one_car_initial",
+        "p_one_car_final",
+        "contact",
+        "chosen_action",
+        "realtime_factor",
+    ):
         assert key in data, key
     assert data["truth_cars"] == cars and data["strategy"] == "board" and data["chosen_action"] is None
     assert len(data["times"]) == len(data["p_one_car"]) >= 25
@@ -226,10 +240,12 @@ def test_planned_sweep_cells_are_swept_in_the_simulation():
     demo.simulator.AdvanceTo(train_demo.LOOK_UNTIL)
     plan = train_belief.plan_sweep(demo.posterior(), start_time=train_demo.LOOK_UNTIL)
     assert plan.trajectory.start_time() == pytest.approx(train_demo.LOOK_UNTIL)
-    np.testing.assert_allclose(plan.trajectory.value(train_demo.LOOK_UNTIL).reshape(-1),
-                               train_belief.PANDA_HOME_POSITIONS)
-    np.testing.assert_allclose(plan.trajectory.value(plan.trajectory.end_time()).reshape(-1),
-                               train_belief.PANDA_HOME_POSITIONS)
+    np.testing.assert_allclose(
+        plan.trajectory.value(train_demo.LOOK_UNTIL).reshape(-1), train_belief.PANDA_HOME_POSITIONS
+    )
+    np.testing.assert_allclose(
+        plan.trajectory.value(plan.trajectory.end_time()).reshape(-1), train_belief.PANDA_HOME_POSITIONS
+    )
     assert plan.figures["duration"] == pytest.approx(plan.trajectory.end_time() - train_demo.LOOK_UNTIL)
     demo.set_plan(train_scene.MotionPlan(arm=plan.trajectory))
     demo.simulator.AdvanceTo(plan.trajectory.end_time())
@@ -323,11 +339,25 @@ def test_replay_draws_the_voxel_colours_in_a_browser(tmp_path):
     shot = tmp_path / "shot.png"
     # The page opens on its last frame; a short virtual-time budget renders it.
     subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run",
-         f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600", "--virtual-time-budget=3000",
-         f"--screenshot={shot}", html.as_uri()],
-        check=True, capture_output=True, timeout=180, env={**os.environ, "HOME": str(tmp_path)},
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=800,600",
+            "--virtual-time-budget=3000",
+            f"--screenshot={shot}",
+            html.as_uri(),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=180,
+        env={**os.environ, "HOME": str(tmp_path)},
     )
     pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
     r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
