@@ -293,7 +293,7 @@ def train_posterior_occupancy(args, rng) -> None:
         """Posterior.occupancy as it was computed before: per-object type sums over every cell, dense arithmetic."""
         total = np.zeros(grid.num_cells)
         for i in range(len(posterior.objects)):
-            total += posterior._raw_type_sums(i).sum(axis=0)
+            total += posterior.type_cell_sums(i).sum(axis=0)
         s = np.minimum(total, 1.0).reshape(grid.shape)
         return s + occupancy.fusion_probabilities() * (1.0 - s)
 

@@ -28,6 +28,7 @@ from drake_belief.errors import (
     InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
+    InvalidTypeError,
 )
 from drake_belief.footprints import (
     box_footprint,
@@ -37,7 +38,7 @@ from drake_belief.footprints import (
     sphere_footprint,
     union_footprint,
 )
-from drake_belief.fusion import ObjectPosterior, Posterior, fuse
+from drake_belief.fusion import GroupDistribution, ObjectPosterior, Posterior, fuse
 from drake_belief.grid import (
     IntegrationStats,
     OccupancyGrid,
@@ -66,6 +67,7 @@ __all__ = [
     "InconsistentEvidenceError",
     "IntegrationStats",
     "InvalidGeometryError",
+    "InvalidTypeError",
     "InvalidGridError",
     "InvalidHypothesesError",
     "InvalidParameterError",
@@ -73,6 +75,7 @@ __all__ = [
     "InvalidSensorDataError",
     "ObjectBelief",
     "ObjectFilterState",
+    "GroupDistribution",
     "ObjectPosterior",
     "ObjectSpec",
     "ObjectType",

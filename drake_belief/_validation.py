@@ -56,6 +56,17 @@ def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = I
     return pose
 
 
+def check_object_index(count: int, index: object) -> int:
+    """``index`` as an int; an integer (not a bool) in [0, count) naming one of ``count`` fused objects.
+
+    Raises:
+        InvalidParameterError: names the index and the count.
+    """
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < count:
+        raise InvalidParameterError(f"object index {index!r} is out of range for {count} fused objects")
+    return int(index)
+
+
 def validate_points(points_W: ArrayLike, name: str = "points_W") -> np.ndarray:
     """An (N, 3) real array as C-ordered float64."""
     array = np.asarray(points_W)

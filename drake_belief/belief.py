@@ -171,7 +171,7 @@ class ObjectBelief:
         return self
 
     @classmethod
-    def _from_trusted_flat(
+    def from_trusted_flat(
         cls,
         footprint_indices: np.ndarray,
         footprint_offsets: np.ndarray,
@@ -182,9 +182,16 @@ class ObjectBelief:
         types: np.ndarray,
         grid: VoxelGrid,
     ) -> ObjectBelief:
-        """:meth:`from_flat` for fresh arrays that a producer inside the package made valid by construction.
+        """:meth:`from_flat` without its per-entry checks, for arrays valid by construction.
 
-        For the pose-sample hypotheses (:mod:`drake_belief.hypotheses`): int64
+        A producer that builds footprints with a kernel whose output is valid
+        (the pose-sample hypotheses of :mod:`drake_belief.hypotheses`) skips the
+        checks that :meth:`from_flat` makes of every footprint entry. Nothing
+        but the probabilities is checked, so a caller that passes anything else
+        gets undefined results: use :meth:`from_flat` unless the arrays are
+        known to be valid.
+
+        The arrays must be: int64
         footprints sorted and duplicate-free per slice and inside ``grid`` (the
         voxelisation kernel's output, checked cell for cell in the tests),
         finite (H, 4, 4) float64 poses and (H,) int64 types, which are taken

@@ -1,7 +1,8 @@
 """Exception types of drake-belief.
 
 Every bad value raises a subclass of both :class:`DrakeBeliefError` and
-:class:`ValueError`, with a message that names the offending value. A failed
+:class:`ValueError` (an argument of the wrong type: :class:`InvalidTypeError`,
+also a :class:`TypeError`), with a message that names the offending value. A failed
 call never changes the state of the object it was called on.
 """
 
@@ -40,6 +41,10 @@ class FootprintOutOfGridError(CellOutOfGridError):
 
 class InvalidParameterError(DrakeBeliefError, ValueError):
     """A bad argument: a mask or point array of the wrong shape or dtype, a bad count or bound."""
+
+
+class InvalidTypeError(DrakeBeliefError, TypeError, ValueError):
+    """An argument of the wrong type (a TypeError, and a ValueError like every other bad value)."""
 
 
 class InvalidGeometryError(DrakeBeliefError, ValueError):

@@ -39,6 +39,7 @@ described in :func:`fuse`.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -54,8 +55,21 @@ from drake_belief._jit import njit
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
 from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, fuse_dense
-from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
+from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
+
+__all__ = [
+    "DEFAULT_MAX_JOINT_HYPOTHESES",
+    "DEFAULT_NUM_JOINT_SAMPLES",
+    "ON_INCONSISTENT",
+    "GroupDistribution",
+    "ObjectPosterior",
+    "Posterior",
+    "cell_log_ratios",
+    "footprint_overlaps",
+    "fuse",
+    "hypothesis_log_scores",
+]
 
 ON_INCONSISTENT = ("raise", "filter")
 
@@ -187,6 +201,31 @@ class ObjectPosterior:
         )
 
 
+@dataclass(frozen=True)
+class GroupDistribution:
+    """The fused joint distribution of one group of objects (:meth:`Posterior.group_distributions`).
+
+    Hypotheses are numbered as in :meth:`Posterior.hypothesis_probabilities`
+    (a dense object's poses as its support). Exactly one of ``joint``,
+    ``samples`` or ``probabilities`` is set:
+
+    Attributes:
+        members: the object indices of the group, in the order of the axes below.
+        joint: an exact group of two or more objects: the normalised joint, an
+            array of the members' hypothesis counts (read-only).
+        samples: a sampled group: (N, len(members)) hypothesis indices of the
+            accepted joint samples, with ``weights`` (N,) summing to 1.
+        weights: the samples' normalised importance weights (None unless sampled).
+        probabilities: a group of one: its object's posterior over hypotheses.
+    """
+
+    members: tuple[int, ...]
+    joint: np.ndarray | None = None
+    samples: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    probabilities: np.ndarray | None = None
+
+
 class _Group:
     """One connected group of objects, fused jointly.
 
@@ -230,7 +269,7 @@ class _Group:
         this is the number of accepted samples.
         """
         if self.samples is None:
-            raise ValueError(f"group {self.members} is not sampled")
+            raise InvalidParameterError(f"group {self.members} is not sampled")
         weights = self.sample_weights
         return float(weights.sum() ** 2 / np.dot(weights, weights))
 
@@ -366,6 +405,37 @@ class Posterior:
     def _is_dense(self, i: int) -> bool:
         return isinstance(self.objects[i], DenseObjectPosterior)
 
+    def is_dense(self, i: int) -> bool:
+        """Whether object i has a dense pose belief (``objects[i]`` a :class:`~drake_belief.DenseObjectPosterior`)."""
+        return self._is_dense(self._check_index(i))
+
+    def group_distributions(self) -> list[GroupDistribution]:
+        """The fused joint distribution of each group of :attr:`groups`, in that order.
+
+        An exact group holds its joint (built when first read), a sampled one
+        its accepted samples and weights, a group of one its object's
+        :meth:`hypothesis_probabilities`.
+        """
+        result = []
+        for group in self._groups:
+            members = tuple(int(i) for i in group.members)
+            joint = group.joint
+            if joint is not None:
+                result.append(GroupDistribution(members, joint=joint))
+            elif group.samples is not None:
+                weights = group.sample_weights
+                result.append(GroupDistribution(members, samples=group.samples, weights=weights / weights.sum()))
+            else:
+                result.append(GroupDistribution(members, probabilities=self.hypothesis_probabilities(members[0])))
+        return result
+
+    def evidence_grid(self) -> OccupancyGrid:
+        """A copy of the grid fusion weighed the hypotheses by: the robot's cells counted as swept.
+
+        Costs nothing per cell (copy-on-write); its p_j are :meth:`evidence_probabilities`.
+        """
+        return self._snapshot.copy()
+
     def hypothesis_probabilities(self, i: int) -> np.ndarray:
         """(H_i,) P(x_i = h | z, w) in the numbering of :meth:`joint` and the groups.
 
@@ -394,8 +464,13 @@ class Posterior:
         np.add.at(counts, (group.samples[:, a], group.samples[:, b]), group.sample_weights)
         return counts / counts.sum()
 
-    def _raw_type_sums(self, i: int) -> np.ndarray:
-        """(T, num_cells) unclipped sum of P(h) over object i's hypotheses of type t covering each cell."""
+    def type_cell_sums(self, i: int) -> np.ndarray:
+        """(T, num_cells) sum of P(h) over object i's hypotheses of type t covering each cell, unclipped.
+
+        :meth:`type_overlap` is this clipped to at most 1 (it guards rounding) and
+        shaped as the grid; a dense object has one type. Cached per object.
+        """
+        i = self._check_index(i)
         if i not in self._type_sums and self._is_dense(i):
             self._type_sums[i] = self.objects[i].overlap().reshape(1, -1)  # one type: the shape of every bin
         if i not in self._type_sums:
@@ -421,7 +496,7 @@ class Posterior:
         type index + 1) pads types without hypotheses with zeros.
         """
         i = self._check_index(i)
-        sums = self._raw_type_sums(i)
+        sums = self.type_cell_sums(i)
         count = sums.shape[0] if num_types is None else int(num_types)
         if count < sums.shape[0]:
             raise InvalidParameterError(f"num_types {num_types!r} is below the {sums.shape[0]} types of object {i}")
@@ -440,7 +515,7 @@ class Posterior:
         if self._is_dense(i):
             return self.objects[i].overlap()
         if i not in self._overlaps:
-            values = np.minimum(self._raw_type_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
+            values = np.minimum(self.type_cell_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
             self._overlaps[i] = values
         return self._overlaps[i]
@@ -571,7 +646,9 @@ def fuse(
     seen: dict[str, int] = {}
     for i, belief in enumerate(belief_list):
         if not isinstance(belief, (ObjectBelief, DensePoseBelief)):
-            raise TypeError(f"beliefs[{i}] must be an ObjectBelief or a DensePoseBelief, got {type(belief).__name__}")
+            raise InvalidTypeError(
+                f"beliefs[{i}] must be an ObjectBelief or a DensePoseBelief, got {type(belief).__name__}"
+            )
         belief.check_grid(occupancy.grid)
         if belief.name is not None:
             if belief.name in seen:

@@ -206,7 +206,7 @@ def sample_object(
     def make_labels(types=tuple(sampled_types), count=num_samples):  # (t, k), built when first read
         return itertools.chain.from_iterable(zip(itertools.repeat(t, count), range(count)) for t in types)
 
-    belief = ObjectBelief._from_trusted_flat(
+    belief = ObjectBelief.from_trusted_flat(
         np.concatenate(index_chunks),
         offsets,
         np.concatenate(weight_chunks),

@@ -34,79 +34,16 @@ from __future__ import annotations
 import collections
 import math
 from collections.abc import Callable, Hashable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from drake_belief._jit import njit
-from drake_belief.errors import CellOutOfGridError, InvalidParameterError
+from drake_belief._validation import check_object_index
+from drake_belief.errors import CellOutOfGridError, InvalidParameterError, InvalidTypeError
+from drake_belief.fusion import GroupDistribution, Posterior
 from drake_belief.grid import VoxelGrid, check_flat_indices, probability_from_log_odds
 
 ArrayLike = np.typing.ArrayLike
-
-
-# -- access to the Posterior's groups (the one place that reads its internals) ------------------
-
-
-@dataclass(frozen=True)
-class _GroupDistribution:
-    """The fused joint of one group of objects, in one of three forms.
-
-    Exactly one of ``joint``, ``samples`` or ``probabilities`` is set:
-
-    - ``joint``: dense normalised array over the members' hypotheses;
-    - ``samples``: (N, len(members)) hypothesis indices with ``weights`` (N,) summing to 1;
-    - ``probabilities``: a group of one, its posterior over hypotheses.
-    """
-
-    members: tuple[int, ...]
-    joint: np.ndarray | None = None
-    samples: np.ndarray | None = None
-    weights: np.ndarray | None = None
-    probabilities: np.ndarray | None = None
-
-
-def _group_distributions(posterior) -> list[_GroupDistribution]:
-    """The joint distribution of each fused group of ``posterior``, read from its internals.
-
-    ``posterior._groups`` holds objects with ``members``, ``joint`` (dense or
-    None), ``samples`` ((N, m) or None) and optionally ``sample_weights`` ((N,)
-    or None for uniform); a group of one has neither joint nor samples.
-    """
-    result = []
-    for group in posterior._groups:
-        members = tuple(int(i) for i in group.members)
-        joint = getattr(group, "joint", None)
-        samples = getattr(group, "samples", None)
-        if joint is not None:
-            result.append(_GroupDistribution(members, joint=np.asarray(joint, dtype=np.float64)))
-        elif samples is not None:
-            samples = np.asarray(samples, dtype=np.int64).reshape(-1, len(members))
-            weights = getattr(group, "sample_weights", None)
-            if weights is None:
-                weights = np.full(samples.shape[0], 1.0 / samples.shape[0])
-            else:
-                weights = np.asarray(weights, dtype=np.float64).reshape(-1)
-                weights = weights / weights.sum()
-            result.append(_GroupDistribution(members, samples=samples, weights=weights))
-        else:
-            if len(members) != 1:
-                raise ValueError(f"fused group {members} has neither a joint nor samples")
-            result.append(_GroupDistribution(members, probabilities=_hypothesis_probabilities(posterior, members[0])))
-    return result
-
-
-def _is_dense(object_posterior) -> bool:
-    """A dense object's posterior (:class:`~drake_belief.DenseObjectPosterior`): its hypotheses are poses."""
-    return hasattr(object_posterior, "support_probabilities")
-
-
-def _hypothesis_probabilities(posterior, i: int) -> np.ndarray:
-    """(H,) object i's posterior over its hypotheses (a dense object: over its support's poses)."""
-    object_posterior = posterior.objects[i]
-    if _is_dense(object_posterior):
-        return object_posterior.support_probabilities()
-    return object_posterior.probabilities
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -155,13 +92,6 @@ def cell_probabilities(occupancy, flat: np.ndarray) -> np.ndarray:
     return values
 
 
-def _check_object(posterior, index) -> int:
-    count = len(posterior.objects)
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < count:
-        raise InvalidParameterError(f"object index {index!r} is out of range for {count} fused objects")
-    return int(index)
-
-
 # -- the queries ----------------------------------------------------------------------------------
 
 
@@ -191,20 +121,24 @@ class _Evaluation:
     """
 
     def __init__(
-        self, posterior, flat: np.ndarray, ignore: frozenset = frozenset(), stuff_flat: np.ndarray | None = None
+        self,
+        posterior: Posterior,
+        flat: np.ndarray,
+        ignore: frozenset = frozenset(),
+        stuff_flat: np.ndarray | None = None,
     ):
-        self.groups = _group_distributions(posterior)
+        self.groups = posterior.group_distributions()
         grid = posterior.grid
         mask = _cell_mask(grid, flat)
         if stuff_flat is not None:
             stuff_flat = flat[_cell_mask(grid, stuff_flat)[flat]]  # stuff counts in these cells of C only
         else:
             stuff_flat = flat
-        p = cell_probabilities(posterior._snapshot, stuff_flat)
+        p = cell_probabilities(posterior.evidence_grid(), stuff_flat)
         self.free = []
         for i, object_posterior in enumerate(posterior.objects):
             belief = object_posterior.belief
-            if _is_dense(object_posterior):
+            if posterior.is_dense(i):
                 # Pose (k, a) meets C iff a lies in C dilated by -T_k: one exact pass per bin.
                 support = belief.support()
                 if i in ignore:
@@ -227,7 +161,7 @@ class _Evaluation:
         self.cells_free = float(np.prod(1.0 - p)) if p.size else 1.0  # prod_{j in C} (1 - p_j)
         self.group_free = [self._group_free(g) for g in self.groups]
 
-    def _joint_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
+    def _joint_free(self, group: GroupDistribution, keep: int | None = None) -> np.ndarray:
         """joint · prod over members (but ``keep``) of their factors, on the states with non-zero factor."""
         joint = group.joint
         selection = [
@@ -244,14 +178,14 @@ class _Evaluation:
                     values = values * factor.reshape(shape)
         return values
 
-    def _sample_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
+    def _sample_free(self, group: GroupDistribution, keep: int | None = None) -> np.ndarray:
         free = np.ones(group.samples.shape[0])
         for a, i in enumerate(group.members):
             if a != keep:
                 free *= self.free[i][group.samples[:, a]]
         return free
 
-    def _group_free(self, group: _GroupDistribution) -> float:
+    def _group_free(self, group: GroupDistribution) -> float:
         """sum_x P_g(x) prod over members of their no-contact factors."""
         if group.probabilities is not None:
             return float(np.dot(group.probabilities, self.free[group.members[0]]))
@@ -296,7 +230,7 @@ def _sum_over_footprints(belief, values: np.ndarray) -> np.ndarray:
 
 
 def collision_probability(
-    posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = (), stuff_cells: ArrayLike | None = None
+    posterior: Posterior, cells: ArrayLike, *, ignore_objects: Sequence[int] = (), stuff_cells: ArrayLike | None = None
 ) -> float:
     """P(some cell of ``cells`` holds an object or stuff | z, w), exact under the model.
 
@@ -330,7 +264,7 @@ def collision_probability(
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)
-    ignore = frozenset(_check_object(posterior, i) for i in ignore_objects)
+    ignore = frozenset(check_object_index(len(posterior.objects), i) for i in ignore_objects)
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     if flat.size == 0:
         return 0.0
@@ -341,11 +275,15 @@ _KEY_CACHE: collections.OrderedDict = collections.OrderedDict()
 _KEY_CACHE_SIZE = 16
 
 
-def _key_classes(labels: tuple, key: Callable[[Hashable], Hashable] | None, name: str) -> tuple[np.ndarray, int]:
+def hypothesis_key_classes(
+    labels: tuple, key: Callable[[Hashable], Hashable] | None, name: str
+) -> tuple[np.ndarray, int]:
     """(class index per hypothesis, number of classes) for ``key`` over ``labels``.
 
-    Cached per (labels tuple, key function) so a planner that asks many cell
-    sets of one posterior calls ``key`` once per label. The cache holds the
+    ``name`` names the object in the error message. Cached per (labels
+    tuple, key function) so a planner that asks many cell sets of one
+    posterior (here and in :mod:`drake_belief.systems.planning`) calls ``key``
+    once per label. The cache holds the
     labels and the key, so their ids are not reused while cached.
     """
     if key is None:
@@ -378,7 +316,7 @@ def _entropy_bits(probabilities: np.ndarray) -> float:
 
 
 def expected_information_gain(
-    posterior,
+    posterior: Posterior,
     cells: ArrayLike,
     object: int = 0,
     key: Callable[[Hashable], Hashable] | None = None,
@@ -423,18 +361,18 @@ def expected_information_gain(
     """
     flat = flat_cells(posterior.grid, cells)
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
-    index = _check_object(posterior, object)
+    index = check_object_index(len(posterior.objects), object)
     object_posterior = posterior.objects[index]
-    if _is_dense(object_posterior):
+    if posterior.is_dense(index):
         # A dense object's hypotheses are its poses (k, a); ``key`` sees the bin's label, None every pose.
         support = object_posterior.belief.support()
         if key is None:
             classes, count = np.arange(support.shape[0]), support.shape[0]
         else:
-            bin_classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
+            bin_classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
             classes = bin_classes[support // int(np.prod(object_posterior.belief.grid_shape))]
     else:
-        classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
+        classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
     if flat.size == 0:
         return 0.0
     marginal, free_marginal, others = _Evaluation(posterior, flat, stuff_flat=stuff).object_terms(index)
@@ -506,7 +444,7 @@ def _greedy_boxes(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - compile
 def cells_to_index_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
     """(N, 2, 3) int64 cell-index boxes ``[begin, end)`` that :func:`cells_to_boxes` returns in metres."""
     if not isinstance(grid, VoxelGrid):
-        raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+        raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
     array = np.asarray(mask)
     if array.shape != grid.shape:
         raise InvalidParameterError(f"mask must have the grid's shape {grid.shape}, got shape {array.shape}")
@@ -556,4 +494,5 @@ __all__ = [
     "expected_information_gain",
     "flat_cells",
     "footprints_meet",
+    "hypothesis_key_classes",
 ]

@@ -71,6 +71,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
@@ -78,6 +79,7 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
+from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
 
@@ -365,7 +367,13 @@ class RobotCellQuery:
         """L_k of :func:`displacement_bounds` (m per unit of each position)."""
         return self._bounds
 
-    def _check_configurations(self, values, name: str) -> np.ndarray:
+    def check_configurations(self, values: ArrayLike, name: str) -> np.ndarray:
+        """``values`` as a float64 (N, num_positions) array: one configuration (a vector) or a stack of them.
+
+        Raises:
+            InvalidParameterError: not numbers, not finite, or not of the
+                plant's number of positions (the message names ``name``).
+        """
         try:
             array = np.asarray(values, dtype=np.float64)
         except (TypeError, ValueError):
@@ -440,7 +448,7 @@ class RobotCellQuery:
             times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
             trajectory = motion
         else:
-            knots = self._check_configurations(motion, "configurations")
+            knots = self.check_configurations(motion, "configurations")
             if knots.shape[0] == 1:
                 return np.zeros(1), knots, 0.0, self._body_poses(knots), np.zeros(0)
             times = np.arange(knots.shape[0], dtype=np.float64)
@@ -515,7 +523,7 @@ class RobotCellQuery:
 
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
-        (q_checked,) = self._check_configurations(q, "q")
+        (q_checked,) = self.check_configurations(q, "q")
         limit = _SQRT3_2 * self._grid.resolution if threshold is None else float(threshold)
         if not np.isfinite(limit):
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
@@ -653,7 +661,7 @@ class RobotCellQuery:
 
 
 def motion_collision_probability(
-    posterior, query: RobotCellQuery, motion, *, current=None, ignore_objects: Sequence[int] = ()
+    posterior: Posterior, query: RobotCellQuery, motion, *, current=None, ignore_objects: Sequence[int] = ()
 ) -> float:
     """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
 

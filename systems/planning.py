@@ -49,14 +49,15 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
+from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
 from drake_belief.planning import (
-    _check_object,
-    _key_classes,
     cells_to_boxes,
     collision_probability,
     expected_information_gain,
+    hypothesis_key_classes,
 )
 from drake_belief.systems.motion import RobotCellQuery
 
@@ -71,7 +72,9 @@ def _check_threshold(value, name: str) -> float:
     return number
 
 
-def belief_obstacle_mask(posterior, threshold: float = 0.5, *, unobserved_occupied: bool = False) -> np.ndarray:
+def belief_obstacle_mask(
+    posterior: Posterior, threshold: float = 0.5, *, unobserved_occupied: bool = False
+) -> np.ndarray:
     """Bool mask of ``grid.shape``: fused occupancy P(m_j occupied | z, w) >= ``threshold``.
 
     Args:
@@ -198,11 +201,13 @@ def BuildBeliefPlanningModel(
 # -- the sweep that settles the question ----------------------------------------------------------
 
 
-def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> tuple[np.ndarray, np.ndarray]:
+def class_coverage(
+    posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None
+) -> tuple[np.ndarray, np.ndarray]:
     """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``."""
-    index = _check_object(posterior, object)
+    index = check_object_index(len(posterior.objects), object)
     object_posterior = posterior.objects[index]
-    classes, count = _key_classes(object_posterior.labels, key, f"object {index}")
+    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
     belief = object_posterior.belief
     cells = posterior.grid.num_cells
     probabilities = np.asarray(object_posterior.probabilities)
@@ -217,7 +222,7 @@ def class_coverage(posterior, object: int, key: Callable[[Hashable], Hashable] |
     return class_probability, coverage
 
 
-def disagreement_map(posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> np.ndarray:
+def disagreement_map(posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> np.ndarray:
     """Array of ``grid.shape``: d_j = sum_y P(y) |P(j covered | y) - P(j covered)|.
 
     Large where a cell is covered under some values of ``key`` and not others
@@ -302,7 +307,7 @@ def hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e
 
 
 def plan_disambiguating_sweep(
-    posterior,
+    posterior: Posterior,
     query: RobotCellQuery,
     start: Sequence[float],
     *,
@@ -382,9 +387,9 @@ def plan_disambiguating_sweep(
         InvalidParameterError: a bad object index or start configuration, a failing key.
     """
     threshold = _check_threshold(risk_threshold, "risk_threshold")
-    index = _check_object(posterior, object)
+    index = check_object_index(len(posterior.objects), object)
     plant = query.plant
-    (q_start,) = query._check_configurations(start, "start")
+    (q_start,) = query.check_configurations(start, "start")
     grid = query.grid
     if R_WHand is None:
         R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
@@ -492,7 +497,7 @@ def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.nd
 
 def _evaluate_candidate(
     candidate,
-    posterior,
+    posterior: Posterior,
     query,
     q_start,
     index,

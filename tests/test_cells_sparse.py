@@ -18,7 +18,7 @@ def dense_reference(posterior, occupancy):
     """s_j and P(m_j occupied) of every cell, as Posterior computed them before: per-object type sums, dense."""
     total = np.zeros(occupancy.grid.num_cells)
     for i in range(len(posterior.objects)):
-        total += posterior._raw_type_sums(i).sum(axis=0)
+        total += posterior.type_cell_sums(i).sum(axis=0)
     s = np.minimum(total, 1.0)
     p = occupancy.fusion_probabilities().reshape(-1)
     return s, (s + p * (1.0 - s)).reshape(occupancy.grid.shape)

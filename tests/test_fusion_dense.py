@@ -135,7 +135,7 @@ def test_dense_in_a_large_group_is_sampled_within_tolerance():
     np.testing.assert_allclose(sampled.overlap(0), exact.overlap(0), atol=0.02)
     np.testing.assert_allclose(sampled.occupancy, exact.occupancy, atol=0.02)
     # Every kept sample is a joint state free of overlap (checked here by explicit footprints).
-    group = [g for g in sampled._groups if g.samples is not None][0]
+    group = [g for g in sampled.group_distributions() if g.samples is not None][0]
     stand_in = dense.to_object_belief()
     for h_dense, h_box in group.samples[:200]:
         assert not set(stand_in.footprints[h_dense].tolist()) & set(explicit.footprints[h_box].tolist())

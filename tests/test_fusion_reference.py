@@ -192,8 +192,8 @@ def test_sampled_three_object_group_matches_enumeration_within_tolerance():
     accepted, proposed = sampled.sampling_acceptance()[(0, 1, 2)]
     assert proposed == 20_000 and ess == pytest.approx(accepted)  # equal weights: ESS = accepted samples
     assert ess > 2_500
-    group = [g for g in sampled._groups if g.samples is not None][0]
-    assert group.sample_weights.shape == (accepted,) and group.sample_weights.sum() == pytest.approx(1.0)
+    group = [g for g in sampled.group_distributions() if g.samples is not None][0]
+    assert group.weights.shape == (accepted,) and group.weights.sum() == pytest.approx(1.0)
     for i in range(3):
         np.testing.assert_allclose(sampled.objects[i].probabilities, exact.objects[i].probabilities, atol=0.02)
     np.testing.assert_allclose(sampled.joint(0, 2), exact.joint(0, 2), atol=0.02)

@@ -19,7 +19,7 @@ from drake_belief import (
     fuse,
     segment_footprint,
 )
-from drake_belief.planning import _group_distributions, cell_probabilities, cells_to_index_boxes, footprints_meet
+from drake_belief.planning import cell_probabilities, cells_to_index_boxes, footprints_meet
 
 
 def type_key(label):
@@ -200,11 +200,11 @@ def test_independent_groups_match_brute_force(seed):
 
 def slow_sampled_reference(posterior, cells, index, weights=None):
     """Collision probability and gain from a posterior's sampled group, one sample at a time."""
-    (group,) = [g for g in posterior._groups if g.samples is not None]
+    (group,) = [g for g in posterior.group_distributions() if g.samples is not None]
     samples = group.samples
     weights = np.full(samples.shape[0], 1.0 / samples.shape[0]) if weights is None else weights / weights.sum()
     cells = set(int(c) for c in cells)
-    p = posterior._snapshot.fusion_probabilities().reshape(-1)
+    p = posterior.evidence_grid().fusion_probabilities().reshape(-1)
     cells_free = float(np.prod([1 - p[j] for j in cells]))
     objects = posterior.objects
     sizes = objects[index].probabilities.shape[0]
@@ -256,7 +256,7 @@ def test_weighted_samples_are_weighted():
             contact, gain = slow_sampled_reference(sampled, cells, index, weights)
             assert abs(collision_probability(sampled, cells) - contact) < 1e-12
             assert abs(expected_information_gain(sampled, cells, index) - gain) < 1e-12
-    distributions = _group_distributions(sampled)
+    distributions = sampled.group_distributions()
     assert abs(distributions[0].weights.sum() - 1.0) < 1e-12
 
 
