@@ -38,7 +38,8 @@ from drake_belief import (
     expected_information_gain,
     fuse,
 )
-from drake_belief.footprints import boxes_footprints, pose_from_xyz_yaw
+from drake_belief.footprints import boxes_footprints
+from drake_belief.poses import pose_from_xyz_yaw
 
 ROOT = Path(__file__).resolve().parents[1]
 

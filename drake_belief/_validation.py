@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
+from drake_belief.poses import as_matrix4
 
 ArrayLike = np.typing.ArrayLike
 
@@ -20,39 +21,54 @@ def is_real(value: object) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def as_matrix4(X: object) -> object:
-    """``X.GetAsMatrix4()`` for a pydrake ``RigidTransform`` (or anything with that method), else ``X``."""
-    get = getattr(X, "GetAsMatrix4", None)
-    if callable(get):
-        return get()
-    return X
+# How far a 4x4 pose may be from a rigid transform, per entry: |R^T R - I| and |bottom row - (0 0 0 1)| at most
+# this, with det R > 0. A pose stored as float32 (a file's, a depth camera driver's) is off by about 1e-7 per entry,
+# and a chain of a few dozen float64 compositions by far less, so such poses pass; a scale or shear of 1e-6 moves a
+# point 1 m away by a micrometre, far below any grid cell, so what passes is rigid for every use here. (Drake's own
+# RigidTransform check is a few ulps, so the systems project an accepted array onto a rotation before handing it to
+# Drake.)
+RIGID_TOLERANCE = 1e-6
+
+
+def rigid_transform_mask(poses: np.ndarray) -> np.ndarray:
+    """(N,) bool: which of the finite float64 poses (N, 4, 4) are rigid within :data:`RIGID_TOLERANCE`."""
+    rotations = poses[:, :3, :3]
+    gram = np.swapaxes(rotations, 1, 2) @ rotations
+    return (
+        np.all(np.abs(gram - np.eye(3)) <= RIGID_TOLERANCE, axis=(1, 2))
+        & (np.linalg.det(rotations) > 0.0)
+        & np.all(np.abs(poses[:, 3] - (0.0, 0.0, 0.0, 1.0)) <= RIGID_TOLERANCE, axis=1)
+    )
+
+
+def not_rigid_message(name: str, pose: np.ndarray) -> str:
+    """The message of every "not a rigid transform" error, naming ``name`` and the value."""
+    return (
+        f"{name} must be a rigid transform (orthonormal rotation with determinant +1, last row 0 0 0 1, "
+        f"within {RIGID_TOLERANCE:g}), got {pose.tolist()!r}"
+    )
 
 
 def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    """``X`` as a float64 4x4 array, checked to be a finite rigid transform.
+    """``X`` as a float64 4x4 array, checked to be a finite rigid transform (within :data:`RIGID_TOLERANCE`).
 
     ``X`` may be a 4x4 array or a pydrake ``RigidTransform`` (anything with
-    ``GetAsMatrix4()``); pydrake is not imported.
+    ``GetAsMatrix4()``); pydrake is not imported. The array is ``X``'s own
+    where it already is a float64 array.
 
     Raises:
-        ``error``: not 4x4, not finite, or not rigid (orthonormal rotation with
-            determinant +1, last row 0 0 0 1); the message names ``name`` and the value.
+        ``error``: not 4x4 numbers, not finite, or not rigid; the message names ``name`` and the value.
     """
     try:
         pose = np.asarray(as_matrix4(X), dtype=np.float64)
     except (TypeError, ValueError):
-        raise error(f"{name} must be a 4x4 homogeneous transform, got {X!r}") from None
+        raise error(f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got {X!r}") from None
     if pose.shape != (4, 4):
-        raise error(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
+        raise error(f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got shape {pose.shape}")
     if not np.all(np.isfinite(pose)):
         raise error(f"{name} must be finite, got {pose.tolist()!r}")
-    rotation = pose[:3, :3]
-    if (
-        not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
-        or np.linalg.det(rotation) < 0.0
-        or not np.array_equal(pose[3], [0.0, 0.0, 0.0, 1.0])
-    ):
-        raise error(f"{name} must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {pose.tolist()!r}")
+    if not rigid_transform_mask(pose[np.newaxis])[0]:
+        raise error(not_rigid_message(name, pose))
     return pose
 
 

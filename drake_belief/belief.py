@@ -12,7 +12,7 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from drake_belief.errors import FootprintOutOfGridError, InvalidHypothesesError
+from drake_belief.errors import FootprintOutOfGridError, InvalidHypothesesError, InvalidTypeError
 from drake_belief.grid import VoxelGrid, check_flat_indices
 
 ArrayLike = np.typing.ArrayLike
@@ -220,7 +220,7 @@ class ObjectBelief:
             if len(label_tuple) != count:
                 raise InvalidHypothesesError(f"labels has {len(label_tuple)} entries for {count} hypotheses")
         if name is not None and not isinstance(name, str):
-            raise TypeError(f"name must be a str or None, got {name!r}")
+            raise InvalidTypeError(f"name must be a str or None, got {name!r}")
         pose_array = None
         if poses is not None:
             pose_array = np.array(poses, dtype=np.float64)

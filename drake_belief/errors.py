@@ -10,6 +10,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+__all__ = [
+    "DrakeBeliefError",
+    "InvalidGridError",
+    "GridTooLargeError",
+    "InvalidProbabilityError",
+    "InvalidHypothesesError",
+    "CellOutOfGridError",
+    "FootprintOutOfGridError",
+    "InvalidParameterError",
+    "InvalidTypeError",
+    "InvalidGeometryError",
+    "InvalidSensorDataError",
+    "BeliefFileError",
+    "InconsistentEvidenceError",
+]
+
 
 class DrakeBeliefError(Exception):
     """Base class of every exception that drake-belief raises on purpose."""

@@ -13,12 +13,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from drake_belief.errors import InvalidGeometryError, InvalidGridError
-from drake_belief.grid import VoxelGrid, validate_rigid_transform
-from drake_belief.poses import (
-    as_matrix4,
-    pose_from_xyz_yaw,  # noqa: F401  (its former home: still importable here)
-)
+from drake_belief._validation import not_rigid_message, rigid_transform_mask, validate_rigid_transform
+from drake_belief.errors import InvalidGeometryError, InvalidGridError, InvalidParameterError
+from drake_belief.grid import VoxelGrid
+
+__all__ = [
+    "box_footprint",
+    "boxes_footprint",
+    "boxes_footprints",
+    "cylinder_footprint",
+    "segment_footprint",
+    "sphere_footprint",
+    "union_footprint",
+]
 
 ArrayLike = np.typing.ArrayLike
 
@@ -28,7 +35,7 @@ _TOLERANCE = 1e-9
 def _as_pose(X_WB: ArrayLike | None, name: str = "X_WB") -> np.ndarray:
     if X_WB is None:
         return np.eye(4)
-    return validate_rigid_transform(as_matrix4(X_WB), name, InvalidGeometryError)
+    return validate_rigid_transform(X_WB, name, InvalidGeometryError)
 
 
 def _positive_vector(values: ArrayLike, count: int, name: str) -> np.ndarray:
@@ -178,7 +185,7 @@ def boxes_footprints(
     Raises:
         InvalidGeometryError: poses that are not an (N, 4, 4) array of finite
             rigid transforms (as :func:`boxes_footprint` checks each), bad box sizes.
-        ValueError: as many box sizes as box poses are needed.
+        InvalidParameterError: as many box sizes as box poses are needed.
     """
     try:
         poses = np.asarray(X_WOs, dtype=np.float64)
@@ -186,20 +193,12 @@ def boxes_footprints(
         raise InvalidGeometryError(f"X_WOs must be an (N, 4, 4) array of transforms, got {X_WOs!r}") from None
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
         raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
-    rotations_WO = poses[:, :3, :3]
-    gram = np.swapaxes(rotations_WO, 1, 2) @ rotations_WO
-    rigid = (
-        np.all(np.isclose(gram, np.eye(3), atol=1e-6), axis=(1, 2))
-        & (np.linalg.det(rotations_WO) >= 0.0)
-        & np.all(poses[:, 3] == [0.0, 0.0, 0.0, 1.0], axis=1)
-    )
+    rigid = rigid_transform_mask(poses)
     if not np.all(rigid):
         n = int(np.argmin(rigid))
-        raise InvalidGeometryError(
-            f"X_WOs[{n}] must be a rigid transform (orthonormal rotation, last row 0 0 0 1), got {poses[n].tolist()!r}"
-        )
+        raise InvalidGeometryError(not_rigid_message(f"X_WOs[{n}]", poses[n]))
     if len(sizes) != len(X_OBs):
-        raise ValueError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
+        raise InvalidParameterError(f"got {len(sizes)} box sizes for {len(X_OBs)} box poses")
     count = poses.shape[0]
     pose_chunks, flat_chunks = [], []
     for size, X_OB in zip(sizes, X_OBs):

@@ -31,8 +31,16 @@ from pathlib import Path
 import numpy as np
 
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import BeliefFileError, InvalidParameterError
+from drake_belief.errors import BeliefFileError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "SavedBelief",
+    "load_belief",
+    "save_belief",
+]
 
 FORMAT_NAME = "drake-belief"
 FORMAT_VERSION = 1
@@ -55,7 +63,7 @@ def _encode_label(label, where: str):
         return {"tuple": [_encode_label(v, where) for v in label]}
     if isinstance(label, list):
         return {"list": [_encode_label(v, where) for v in label]}
-    raise TypeError(
+    raise InvalidTypeError(
         f"label {label!r} of {where} cannot be saved: labels must be str, int, float, bool, None "
         "or tuples / lists of these"
     )
@@ -109,7 +117,7 @@ def save_belief(
         The path written.
 
     Raises:
-        TypeError: a label that cannot be stored (nothing is written).
+        InvalidTypeError: a label that cannot be stored (nothing is written).
         FootprintOutOfGridError: with ``occupancy``, a footprint outside its grid
             (nothing is written).
         InvalidParameterError: ``overwrite`` is not None, True or False.
@@ -126,7 +134,7 @@ def save_belief(
     arrays: dict[str, np.ndarray] = {}
     if occupancy is not None:
         if not isinstance(occupancy, OccupancyGrid):
-            raise TypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
+            raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
         model = occupancy.sensor_model
         header["occupancy"] = {
             "grid": occupancy.grid.to_dict(),
@@ -144,7 +152,7 @@ def save_belief(
         arrays["occupancy_swept"] = np.ascontiguousarray(occupancy.swept)
     for i, belief in enumerate(beliefs):
         if not isinstance(belief, ObjectBelief):
-            raise TypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
+            raise InvalidTypeError(f"beliefs[{i}] must be an ObjectBelief, got {type(belief).__name__}")
         if occupancy is not None:
             belief.check_grid(occupancy.grid)  # a file load_belief would refuse is never written
         where = f"object {belief.display_name(i)!r}"

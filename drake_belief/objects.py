@@ -16,9 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_belief._validation import validate_rigid_transform
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidSensorDataError
-from drake_belief.grid import validate_rigid_transform
-from drake_belief.poses import as_matrix4
 
 
 @dataclass(frozen=True)
@@ -45,7 +44,7 @@ class BoxPart:
             raise InvalidGeometryError(f"BoxPart.size must be three positive numbers, got {self.size!r}") from None
         if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
             raise InvalidGeometryError(f"BoxPart.size must be three positive finite numbers, got {self.size!r}")
-        X_OB = np.array(validate_rigid_transform(as_matrix4(self.X_OB), "BoxPart.X_OB", InvalidGeometryError))
+        X_OB = np.array(validate_rigid_transform(self.X_OB, "BoxPart.X_OB", InvalidGeometryError))
         X_OB.setflags(write=False)
         object.__setattr__(self, "size", tuple(float(v) for v in size))
         object.__setattr__(self, "X_OB", X_OB)

@@ -13,20 +13,18 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort
 
+from drake_belief._validation import validate_rigid_transform
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidSensorDataError
-
-# How far a 4x4 pose may be from a rigid transform (rotation orthonormal, bottom row 0 0 0 1).
-RIGID_TOLERANCE = 1e-6
 
 
 def check_period(owner: str, period: object, name: str = "period") -> float:
     """``period`` as a float; a positive finite real number (not a bool).
 
     Raises:
-        ValueError: names ``owner`` and the value.
+        InvalidParameterError: names ``owner`` and the value.
     """
     if isinstance(period, bool) or not isinstance(period, numbers.Real) or not math.isfinite(period) or period <= 0:
-        raise ValueError(f"{owner} {name} must be positive and finite, got {period!r}")
+        raise InvalidParameterError(f"{owner} {name} must be positive and finite, got {period!r}")
     return float(period)
 
 
@@ -34,11 +32,11 @@ def check_integer(value: object, name: str, minimum: int) -> int:
     """``value`` as an int; an integer (not a bool) of at least ``minimum``.
 
     Raises:
-        ValueError: names the parameter and the value.
+        InvalidParameterError: names the parameter and the value.
     """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         kind = {0: "a non-negative integer", 1: "a positive integer"}.get(minimum, f"an integer >= {minimum}")
-        raise ValueError(f"{name} must be {kind}, got {value!r}")
+        raise InvalidParameterError(f"{name} must be {kind}, got {value!r}")
     return int(value)
 
 
@@ -67,36 +65,14 @@ def check_positive(value: object, name: str) -> float:
 def pose_matrix(value: object, name: str) -> np.ndarray:
     """A rigid pose as a new 4x4 float64 array: a RigidTransform (anything with ``GetAsMatrix4()``) or a 4x4 array.
 
+    The core's check (:func:`drake_belief._validation.validate_rigid_transform`, one tolerance for the whole package).
+
     Raises:
         InvalidGeometryError: names ``name`` when the value is not 4x4 numbers,
             not finite, or not rigid (rotation part orthonormal with
             determinant +1, bottom row 0 0 0 1, within RIGID_TOLERANCE).
     """
-    matrix = value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else value
-    try:
-        array = np.array(matrix, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidGeometryError(
-            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got {value!r}"
-        ) from None
-    if array.shape != (4, 4):
-        raise InvalidGeometryError(
-            f"{name} must be a RigidTransform or a 4x4 homogeneous transform, got an array of shape {array.shape}"
-        )
-    if not np.all(np.isfinite(array)):
-        raise InvalidGeometryError(f"{name} has entries that are not finite: {array.tolist()}")
-    rotation = array[:3, :3]
-    rigid = (
-        np.allclose(array[3], (0.0, 0.0, 0.0, 1.0), rtol=0.0, atol=RIGID_TOLERANCE)
-        and np.allclose(rotation.T @ rotation, np.eye(3), rtol=0.0, atol=RIGID_TOLERANCE)
-        and np.linalg.det(rotation) > 0
-    )
-    if not rigid:
-        raise InvalidGeometryError(
-            f"{name} is not a rigid transform (its rotation part must be orthonormal with determinant +1 and "
-            f"its bottom row 0 0 0 1): {array.tolist()}"
-        )
-    return array
+    return np.array(validate_rigid_transform(value, name, InvalidGeometryError))
 
 
 def as_rigid_transform(value: object, name: str) -> RigidTransform:

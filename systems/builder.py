@@ -32,7 +32,7 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_belief import OccupancyGrid, VoxelGrid
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.systems._checks import as_rigid_transform, check_period
 from drake_belief.systems.fusion_system import BeliefFusion
 from drake_belief.systems.messages import ObjectSpec
@@ -40,6 +40,14 @@ from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
+
+__all__ = [
+    "DEFAULT_RENDERER_NAME",
+    "DEFAULT_STACK_NAME",
+    "AddBeliefStack",
+    "BeliefStack",
+    "MakeDepthCamera",
+]
 
 DEFAULT_RENDERER_NAME = "drake_belief_vtk"
 
@@ -76,7 +84,7 @@ def MakeDepthCamera(
     """A DepthRenderCamera with the given intrinsics and depth range (clipping just outside it)."""
     near, far = float(depth_range[0]), float(depth_range[1])
     if not 0.0 < near < far:
-        raise ValueError(f"depth_range must be 0 < min < max, got {depth_range!r}")
+        raise InvalidParameterError(f"depth_range must be 0 < min < max, got {depth_range!r}")
     core = RenderCameraCore(renderer_name, camera_info, ClippingRange(0.5 * near, 1.5 * far), RigidTransform())
     return DepthRenderCamera(core, DepthRange(near, far))
 
@@ -87,13 +95,13 @@ def _check_detectable_objects(specs: tuple[ObjectSpec, ...], detectable_objects:
     for k, detectable in enumerate(detectable_objects):
         name = getattr(detectable, "name", None)
         if name not in types_of:
-            raise ValueError(
+            raise InvalidParameterError(
                 f"detectable_objects[{k}] is named {name!r}, which is not among the objects {sorted(types_of)}"
             )
         count = np.asarray(detectable.type_likelihoods).reshape(-1).shape[0]
         if count != len(types_of[name]):
             type_names = [t.name for t in types_of[name]]
-            raise ValueError(
+            raise InvalidParameterError(
                 f"detectable_objects[{k}] ({name!r}) has {count} type likelihoods, but object {name!r} has "
                 f"{len(type_names)} types {type_names}"
             )
@@ -238,22 +246,23 @@ def AddBeliefStack(
             that is not in ``builder``, a bad ``depth_range``, ``camera_info``
             or ``camera_parent_frame``.
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
-        ValueError: a detectable object whose name is not among ``objects``'
+        InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
             object; any error of the systems' constructors (bad period,
             samples, options, ...).
-        TypeError: arguments of the wrong kind (for example an unknown key in
+        InvalidTypeError: a ``builder``, ``plant`` or ``scene_graph`` of the wrong type.
+        TypeError: other arguments of the wrong kind (for example an unknown key in
             ``occupancy_filter_options``).
     """
     # 1. Check the arguments that no system constructor sees.
     if not isinstance(builder, DiagramBuilder):
-        raise TypeError(f"builder must be a DiagramBuilder, got {type(builder).__name__}")
+        raise InvalidTypeError(f"builder must be a DiagramBuilder, got {type(builder).__name__}")
     if not isinstance(plant, MultibodyPlant):
-        raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+        raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
     if not plant.is_finalized():
         raise InvalidParameterError("plant must be finalised (plant.Finalize()) before AddBeliefStack")
     if not isinstance(scene_graph, SceneGraph):
-        raise TypeError(f"scene_graph must be a SceneGraph, got {type(scene_graph).__name__}")
+        raise InvalidTypeError(f"scene_graph must be a SceneGraph, got {type(scene_graph).__name__}")
     if not _in_builder(builder, scene_graph):
         raise InvalidParameterError("scene_graph is not a system of builder (add it to the builder first)")
     stack_name = _stack_name(builder, name)

@@ -78,7 +78,7 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
@@ -262,7 +262,7 @@ class RobotCellQuery:
 
     Raises:
         InvalidParameterError: a non-positive ``max_step``, an unknown ``method``, or an unsupported robot joint.
-        ValueError: a model instance that is not in the plant.
+        InvalidParameterError: a model instance that is not in the plant.
     """
 
     def __init__(
@@ -279,7 +279,7 @@ class RobotCellQuery:
         if method not in _METHODS:
             raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
         if not isinstance(grid, VoxelGrid):
-            raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+            raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._plant = plant if plant is not None else diagram.plant()
         self._scene_graph = scene_graph if scene_graph is not None else diagram.scene_graph()
         self._grid = grid

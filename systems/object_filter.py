@@ -14,6 +14,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 
+from drake_belief.errors import InvalidParameterError
 from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
 from drake_belief.systems._checks import check_period, read_input
@@ -71,7 +72,7 @@ class ObjectFilter(LeafSystem):
             freedom, 18.47; ``math.inf`` turns gating off).
 
     Raises:
-        ValueError: bad object descriptions, period, process noise or gate.
+        InvalidParameterError: bad object descriptions, period, process noise or gate.
         InvalidSensorDataError: (during an update) a detection of an unknown
             object, a covariance that is not positive definite, a non-finite
             pose, wrong type likelihoods, a time that is not a finite number,
@@ -91,7 +92,7 @@ class ObjectFilter(LeafSystem):
         self._specs = validate_object_specs(objects)
         noise = np.asarray(process_noise, dtype=np.float64).reshape(-1)
         if noise.shape != (4,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
+            raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
         self._period = check_period("ObjectFilter", period)
         self._gate = check_gate(gate)
         self._process_noise_covariance = np.diag(noise**2)

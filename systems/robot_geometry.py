@@ -30,6 +30,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryOb
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import VoxelGrid
 
 # Blocks are decided only when their distance interval clears the threshold by
@@ -50,19 +51,19 @@ def robot_geometry_ids(plant: MultibodyPlant, model_instances: Iterable[ModelIns
     """Collision (proximity) geometry ids of every body of the given model instances.
 
     Raises:
-        ValueError: a model instance that does not exist in the plant (named in the
+        InvalidParameterError: a model instance that does not exist in the plant (named in the
             message), or a plant not registered with a SceneGraph.
     """
     instances = list(model_instances)
     if not plant.geometry_source_is_registered():
-        raise ValueError("the plant is not registered with a SceneGraph, so the robot has no geometry")
+        raise InvalidParameterError("the plant is not registered with a SceneGraph, so the robot has no geometry")
     count = plant.num_model_instances()
     ids: list[GeometryId] = []
     for instance in instances:
         if not isinstance(instance, ModelInstanceIndex):
-            raise ValueError(f"robot model instance {instance!r} is not a ModelInstanceIndex")
+            raise InvalidParameterError(f"robot model instance {instance!r} is not a ModelInstanceIndex")
         if not 0 <= int(instance) < count:
-            raise ValueError(
+            raise InvalidParameterError(
                 f"robot model instance {int(instance)} does not exist: the plant has {count} model instances"
             )
         for body_index in plant.GetBodyIndices(instance):
@@ -142,7 +143,7 @@ def _classify(
     top_code = np.ravel_multi_index(top_keys.T, top_keys.max(axis=0) + 1).astype(np.uint64)
     levels = min(_LEVELS, (63 - int(top_code.max()).bit_length()) // 3)
     if levels < 1:
-        raise ValueError(f"{points.shape[0]} points span too many blocks of {top_block_size} m")
+        raise InvalidParameterError(f"{points.shape[0]} points span too many blocks of {top_block_size} m")
     low = np.floor(
         ((points - block_origin) / top_block_size - np.floor((points - block_origin) / top_block_size)) * 2.0**levels
     ).astype(np.int64)

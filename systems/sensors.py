@@ -162,7 +162,7 @@ class SimulatedObjectDetector(LeafSystem):
         min_pixels: pixels an object needs in the label image to count as seen.
 
     Raises:
-        ValueError: an object body the plant does not have, repeated names, bad parameters.
+        InvalidParameterError: an object body the plant does not have, repeated names, bad parameters.
     """
 
     def __init__(
@@ -183,7 +183,7 @@ class SimulatedObjectDetector(LeafSystem):
             or not np.all(np.isfinite(standard_deviations))
             or np.any(standard_deviations <= 0)
         ):
-            raise ValueError(f"noise must be 4 positive standard deviations, got {noise!r}")
+            raise InvalidParameterError(f"noise must be 4 positive standard deviations, got {noise!r}")
         self._min_pixels = check_integer(min_pixels, "min_pixels", 1)
         self._seed = check_integer(seed, "seed", 0)
         self._noise = standard_deviations
@@ -192,14 +192,14 @@ class SimulatedObjectDetector(LeafSystem):
         names = set()
         for k, obj in enumerate(objects):
             if not isinstance(obj, DetectableObject):
-                raise ValueError(f"objects[{k}] must be a DetectableObject, got {type(obj).__name__}")
+                raise InvalidParameterError(f"objects[{k}] must be a DetectableObject, got {type(obj).__name__}")
             if obj.name in names:
-                raise ValueError(f"object name {obj.name!r} appears twice")
+                raise InvalidParameterError(f"object name {obj.name!r} appears twice")
             names.add(obj.name)
             # DetectableObject checked its fields; what is left is whether the body is the plant's.
             body_index = int(obj.body.index() if isinstance(obj.body, RigidBody) else obj.body)
             if not 0 <= body_index < plant.num_bodies():
-                raise ValueError(
+                raise InvalidParameterError(
                     f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)"
                 )
             X_BO = np.array(obj.X_BO, dtype=np.float64)
@@ -238,6 +238,7 @@ class SimulatedObjectDetector(LeafSystem):
             seen = [obj for obj in self._objects if count_labels(labels, obj[3]) >= self._min_pixels]
             if seen:
                 if not self._body_poses_port.HasValue(context):
+                    # A diagram wired wrong, not a bad value: a RuntimeError, as Drake raises for unconnected ports.
                     raise RuntimeError("SimulatedObjectDetector input 'body_poses' is not connected")
                 body_poses = self._body_poses_port.Eval(context)
                 rng = np.random.default_rng([self._seed, step])
@@ -288,7 +289,7 @@ class ContactSensor(LeafSystem):
         robot_model_instances: the model instances that make up the robot.
 
     Raises:
-        ValueError: a robot model instance the plant does not have.
+        InvalidParameterError: a robot model instance the plant does not have.
     """
 
     def __init__(self, plant: MultibodyPlant, robot_model_instances: Sequence[ModelInstanceIndex]):

@@ -7,7 +7,8 @@ import pytest
 
 from drake_belief import VoxelGrid, footprints
 from drake_belief.errors import InvalidGeometryError
-from drake_belief.footprints import boxes_footprint, boxes_footprints, pose_from_xyz_yaw
+from drake_belief.footprints import boxes_footprint, boxes_footprints
+from drake_belief.poses import pose_from_xyz_yaw
 
 
 def random_pose(rng, lower, upper):

@@ -216,9 +216,9 @@ def test_X_PC_may_be_a_4x4_array():
     "X_PC, match",
     [
         (np.eye(3), r"X_PC must be a RigidTransform or a 4x4 .* shape \(3, 3\)"),
-        (np.diag([2.0, 2.0, 2.0, 1.0]), "X_PC is not a rigid transform"),
-        (np.diag([1.0, 1.0, -1.0, 1.0]), "X_PC is not a rigid transform"),  # a reflection
-        (np.full((4, 4), np.nan), "X_PC has entries that are not finite"),
+        (np.diag([2.0, 2.0, 2.0, 1.0]), "X_PC must be a rigid transform"),
+        (np.diag([1.0, 1.0, -1.0, 1.0]), "X_PC must be a rigid transform"),  # a reflection
+        (np.full((4, 4), np.nan), "X_PC must be finite"),
     ],
 )
 def test_a_bad_X_PC_is_named(X_PC, match):
@@ -254,7 +254,7 @@ def test_detectable_object_accepts_a_body_an_index_and_a_rigid_transform():
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [
-        ({"X_BO": np.diag([1.0, 1.0, 1.0, 2.0])}, InvalidGeometryError, "'box': X_BO is not a rigid transform"),
+        ({"X_BO": np.diag([1.0, 1.0, 1.0, 2.0])}, InvalidGeometryError, "'box': X_BO must be a rigid transform"),
         ({"X_BO": np.zeros((3, 4))}, InvalidGeometryError, "'box': X_BO must be"),
         ({"labels": ()}, InvalidParameterError, "labels must be"),
         ({"labels": (70000,)}, InvalidParameterError, "labels must be"),
