@@ -7,7 +7,6 @@ import math
 import numpy as np
 
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
-from drake_belief.poses import as_matrix4
 
 ArrayLike = np.typing.ArrayLike
 
@@ -19,6 +18,14 @@ MAX_GRID_UNITS = 2.0**32
 def is_real(value: object) -> bool:
     """A Python or numpy int or float, not a bool."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def as_matrix4(X: object) -> object:
+    """``X.GetAsMatrix4()`` for an object that has it (a pydrake ``RigidTransform``), else ``X`` unchanged.
+
+    The core takes such objects wherever it takes a 4x4 pose, without importing pydrake.
+    """
+    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
 
 
 # How far a 4x4 pose may be from a rigid transform, per entry: |R^T R - I| and |bottom row - (0 0 0 1)| at most

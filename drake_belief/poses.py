@@ -9,15 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_belief._validation import as_matrix4  # public here: the core's one conversion of Drake poses
+
 ArrayLike = np.typing.ArrayLike
-
-
-def as_matrix4(X: object) -> object:
-    """``X.GetAsMatrix4()`` for an object that has it (a pydrake ``RigidTransform``), else ``X`` unchanged.
-
-    The core takes such objects wherever it takes a 4x4 pose, without importing pydrake.
-    """
-    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
 
 
 def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
