@@ -7,14 +7,8 @@ Information" (ICRA 2014).
 
 from drake_belief.belief import ObjectBelief, entropy
 from drake_belief.camera import PinholeIntrinsics, back_project
-from drake_belief.dense import (
-    DenseObjectPosterior,
-    DensePoseBelief,
-    box_templates,
-    fuse_dense,
-    gaussian_pose_prior,
-    uniform_pose_prior,
-)
+from drake_belief.dense import DensePoseBelief, box_templates, gaussian_pose_prior, uniform_pose_prior
+from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,

@@ -1,4 +1,4 @@
-"""Argument checks shared by the grid and the camera (private; every check raises a named error)."""
+"""Argument checks shared by several modules of the core (private; every check raises a named error)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,12 @@ import math
 
 import numpy as np
 
-from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
+from drake_belief.errors import (
+    InvalidGeometryError,
+    InvalidHypothesesError,
+    InvalidParameterError,
+    InvalidSensorDataError,
+)
 
 ArrayLike = np.typing.ArrayLike
 
@@ -114,3 +119,60 @@ def validate_depth(depth: ArrayLike, height: int, width: int) -> np.ndarray:
             "Drake's convention is 0 too close, +inf too far, NaN invalid"
         )
     return image
+
+
+def validate_resolution_and_yaws(resolution: float, yaws: int | ArrayLike) -> tuple[float, np.ndarray]:
+    """A checked cell size, and the yaw of every bin: ``yaws`` bins evenly spaced, or the given yaws.
+
+    Raises:
+        InvalidGeometryError: a resolution that is not positive and finite, a
+            bin count below 1, no yaws or a non-finite yaw.
+    """
+    res = float(resolution)
+    if not math.isfinite(res) or res <= 0:
+        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
+    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
+        if yaws < 1:
+            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
+        return res, 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
+    yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
+    if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
+        raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
+    return res, yaw_array
+
+
+def validate_type_gaussians(
+    name: str | None, count: int, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An object's type probabilities (T,), pose means (T, 4) and covariances (T, 4, 4) as float64 arrays.
+
+    The probabilities are returned as given (not normalised).
+
+    Args:
+        name: the object's name (for the messages).
+        count: T, the object's number of types.
+        type_probabilities, means, covariances: the filter's belief of the object.
+
+    Raises:
+        InvalidHypothesesError: not numbers, shapes other than (T,), (T, 4) and
+            (T, 4, 4), or type probabilities negative, non-finite or all zero.
+    """
+    try:
+        probabilities = np.asarray(type_probabilities, dtype=np.float64)
+        mean_array = np.asarray(means, dtype=np.float64)
+        covariance_array = np.asarray(covariances, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidHypothesesError(
+            f"object {name!r}: type probabilities, means and covariances must be numbers"
+        ) from None
+    shapes = (probabilities.shape, mean_array.shape, covariance_array.shape)
+    if shapes != ((count,), (count, 4), (count, 4, 4)):
+        raise InvalidHypothesesError(
+            f"object {name!r} has {count} types, but its type probabilities, means and covariances have shapes {shapes}"
+        )
+    if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
+        raise InvalidHypothesesError(
+            f"type probabilities of object {name!r} must be non-negative and finite, not all zero: "
+            f"{probabilities.tolist()}"
+        )
+    return probabilities, mean_array, covariance_array

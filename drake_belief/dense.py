@@ -1,4 +1,4 @@
-"""Dense pose beliefs: every grid cell as an anchor, for each of K orientation bins.
+"""Dense pose beliefs: every grid cell as an anchor, for each of K orientation bins; their templates and priors.
 
 A :class:`DensePoseBelief` is the filter's distribution over one object's pose
 when the pose is known only coarsely: for each orientation bin k the object's
@@ -8,22 +8,9 @@ the grid. The object then covers the cells ``a + t`` for every set cell t of
 ``templates[k]``; anchors where the shape would leave the grid are excluded (their
 prior must be zero).
 
-Fusing it with an occupancy grid is Eqn 14 of the paper for one object,
-
-    P(k, a | z, w)  ∝  P(k, a | z) · prod_{t in T_k} (p_{a+t} / psi),
-
-and the cell posterior is Eqn 6 with Eqn 10's object label,
-
-    P(object covers cell j | z, w) = sum_k sum_{t in T_k} P(k, j - t | z, w).
-
-The direct evaluation costs O(K · N · |T|) for N cells; here the log-likelihood
-of every anchor at once is the cross-correlation of the per-cell log(p_j / psi)
-with each template and the cell posterior is the convolution of the pose
-posterior with the template, both by FFT (O(K · N log N)). A cell whose
-p_j / psi is below ``exp(IMPOSSIBLE_LOG_RATIO)`` (p_j = 0: certainly free) rules out
-exactly the anchors whose template covers it: a separate correlation of the
-indicator of such cells counts them (an integer up to rounding, thresholded at
-0.5), and the finite part carries 0 there.
+:func:`box_templates` voxelises a box at K yaws; :func:`uniform_pose_prior`
+and :func:`gaussian_pose_prior` build priors. Fusion with an occupancy grid
+(by FFT) is :func:`drake_belief.dense_fusion.fuse_dense`.
 """
 
 from __future__ import annotations
@@ -32,39 +19,14 @@ import math
 from collections.abc import Hashable, Sequence
 
 import numpy as np
-import scipy.fft
 
-from drake_belief._jit import njit
+from drake_belief._dense_kernels import TemplateSpectra, anchor_sums_kernel, convolve_templates
+from drake_belief._validation import validate_resolution_and_yaws
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import (
-    InconsistentEvidenceError,
-    InvalidGeometryError,
-    InvalidHypothesesError,
-    InvalidParameterError,
-)
-from drake_belief.grid import OccupancyGrid, VoxelGrid
-from drake_belief.hypotheses import voxelise_boxes
-from drake_belief.poses import pose_to_matrix
+from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError
+from drake_belief.grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
-
-# log(p_j / psi) below this is "impossible" (the cell rules out every pose that covers it). Every cell whose
-# p_j is positive in float64 has log(p_j / psi) >= log(5e-324) > -745, so only cells at p_j = 0 fall below.
-IMPOSSIBLE_LOG_RATIO = -800.0
-
-# scipy.fft worker threads when the caller names none: one, so that fusion's speed does not depend on how
-# loaded the machine is (threaded numerical libraries were 2-3x slower on a loaded 2-core machine).
-DEFAULT_FFT_WORKERS = 1
-
-# Shifted log weights below this are flushed to weight 0 before exponentiating: exp into the subnormal range
-# (below 2.2e-308) is ~70x slower on x86, and so is arithmetic on subnormals. Probabilities under about
-# 1e-300 therefore come out as 0, where the direct sum gives subnormal numbers.
-_LOG_SMALLEST_NORMAL = -708.0
-_SMALLEST_NORMAL = float(np.finfo(np.float64).tiny)
-
-# A belief keeps the FFTs of its distinct templates (for one FFT shape) while they take at most this many
-# bytes (16 distinct 128^3 templates: 272 MB); larger sets are transformed anew on every fusion.
-TEMPLATE_SPECTRA_CACHE_BYTES = 512 * 2**20
 
 # Tolerance (metres) of the voxelisation's inside test, as in drake_belief.footprints.
 _TOLERANCE = 1e-9
@@ -235,7 +197,7 @@ class DensePoseBelief:
         self._labels = label_tuple
         self._extents = extents
         self._log_prior = None
-        self._spectra: dict = {}
+        self._spectra = TemplateSpectra(template_array)
         self._support = None
         self._covered = None
 
@@ -281,6 +243,11 @@ class DensePoseBelief:
     def extents(self) -> np.ndarray:
         """(K, 3) see :func:`template_extents`."""
         return self._extents
+
+    @property
+    def template_spectra(self) -> TemplateSpectra:
+        """The FFTs of the distinct templates, kept with the belief (fusion's correlations and convolutions)."""
+        return self._spectra
 
     def display_name(self, index: int) -> str:
         return self._name if self._name is not None else str(index)
@@ -329,7 +296,7 @@ class DensePoseBelief:
         """
         if self._covered is None:
             indicator = (self._prior > 0.0).astype(np.float64)
-            counts = _dense_overlap(self, indicator, 1, clip=False)
+            counts = convolve_templates(self._spectra, indicator, 1, clip=False)
             values = np.flatnonzero(counts.reshape(-1) > 0.5)
             values.setflags(write=False)
             self._covered = values
@@ -353,7 +320,7 @@ class DensePoseBelief:
         weights = np.ones(flat.shape[0]) if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
         out = np.zeros((self.num_orientations, *self.grid_shape))
         for k in range(self.num_orientations):
-            _anchor_sums(ijk, weights, self.template_cells(k), out[k])
+            anchor_sums_kernel(ijk, weights, self.template_cells(k), out[k])
         return out > 0.5 if values is None else out
 
     def to_object_belief(self, min_probability: float = 0.0, hypotheses: np.ndarray | None = None) -> ObjectBelief:
@@ -420,21 +387,6 @@ class DensePoseBelief:
 
 
 # -- building templates and priors --------------------------------------------------------------------------------
-def _resolution_and_yaws(resolution, yaws) -> tuple[float, np.ndarray]:
-    """A checked cell size, and the yaw of every bin: ``yaws`` bins evenly spaced, or the given yaws."""
-    res = float(resolution)
-    if not math.isfinite(res) or res <= 0:
-        raise InvalidGeometryError(f"resolution must be positive and finite, got {resolution!r}")
-    if isinstance(yaws, (int, np.integer)) and not isinstance(yaws, bool):
-        if yaws < 1:
-            raise InvalidGeometryError(f"yaws must be a bin count >= 1 or an array of yaws, got {yaws!r}")
-        return res, 2.0 * np.pi * np.arange(int(yaws)) / int(yaws)
-    yaw_array = np.asarray(yaws, dtype=np.float64).reshape(-1)
-    if yaw_array.size == 0 or not np.all(np.isfinite(yaw_array)):
-        raise InvalidGeometryError(f"yaws must be finite and not empty, got {yaws!r}")
-    return res, yaw_array
-
-
 def box_templates(size: ArrayLike, resolution: float, yaws: int | ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Voxel templates of a box at several yaws (rotations about z), for :class:`DensePoseBelief`.
 
@@ -463,7 +415,7 @@ def box_templates(size: ArrayLike, resolution: float, yaws: int | ArrayLike) -> 
     sizes = np.asarray(size, dtype=np.float64).reshape(-1)
     if sizes.shape != (3,) or not np.all(np.isfinite(sizes)) or np.any(sizes <= 0):
         raise InvalidGeometryError(f"box size must be three positive finite numbers, got {size!r}")
-    res, yaw_array = _resolution_and_yaws(resolution, yaws)
+    res, yaw_array = validate_resolution_and_yaws(resolution, yaws)
     half = sizes / 2.0
     cells_at_zero = np.round(sizes / res).astype(np.int64)
     phase = np.where(cells_at_zero % 2 == 1, 0.5, 0.0)  # box centre in cell units, within cell 0
@@ -562,557 +514,11 @@ def gaussian_pose_prior(
     return prior / prior.sum()
 
 
-# -- fusion ----------------------------------------------------------------------------------------------------
-def _log_sigmoid(log_odds: np.ndarray) -> np.ndarray:
-    """log(1 / (1 + exp(-l))), stable for large |l| and exact at +-inf (the formula of fusion's cell ratios)."""
-    values = np.asarray(log_odds, dtype=np.float64)
-    with np.errstate(over="ignore"):
-        return np.minimum(values, 0.0) - np.log1p(np.exp(-np.abs(values)))
-
-
-def grid_log_ratios(occupancy: OccupancyGrid) -> np.ndarray:
-    """log(p_j / psi) of every cell, array of ``grid.shape``, swept cells at ``swept_occupancy``.
-
-    The same formula as fusion's per-cell ratios: psi is the prior as the grid
-    stores it (float32 log-odds), so an untouched cell gives exactly 0.
-    """
-    log_odds = occupancy.log_odds.astype(np.float64)
-    swept = occupancy.swept
-    if np.any(swept):
-        swept_log_odds = np.log(occupancy.swept_occupancy) - np.log1p(-occupancy.swept_occupancy)
-        log_odds[swept] = swept_log_odds
-    return _log_sigmoid(log_odds) - float(_log_sigmoid(np.float64(occupancy.prior_log_odds)))
-
-
-def _fft_shape(shape: tuple[int, int, int]) -> tuple[int, ...]:
-    # The grid's own shape already avoids wrap-around (a valid anchor's cells never pass the grid's end);
-    # padding only rounds up to sizes the FFT handles fast.
-    return tuple(scipy.fft.next_fast_len(int(n), real=True) for n in shape)
-
-
-def _template_spectrum(template: np.ndarray, fft_shape: tuple[int, ...], workers: int) -> np.ndarray:
-    """rfftn of the template zero-padded to ``fft_shape``, pruned: each pass transforms only non-zero lines."""
-    spectrum = scipy.fft.rfft(template.astype(np.float64), n=fft_shape[2], axis=2, workers=workers)
-    spectrum = scipy.fft.fft(spectrum, n=fft_shape[1], axis=1, workers=workers)
-    return scipy.fft.fft(spectrum, n=fft_shape[0], axis=0, workers=workers)
-
-
-def _template_spectra(belief: DensePoseBelief, fft_shape: tuple[int, ...], workers: int):
-    """(bins, spectrum) for each distinct template; kept on the belief when they fit the cache bound."""
-    groups = _unique_templates(belief.templates)
-    cached = belief._spectra.get(fft_shape)
-    if cached is not None:
-        return cached
-    spectrum_bytes = 16 * fft_shape[0] * fft_shape[1] * (fft_shape[2] // 2 + 1)
-    if len(groups) * spectrum_bytes > TEMPLATE_SPECTRA_CACHE_BYTES:
-        return ((bins, _template_spectrum(belief.templates[bins[0]], fft_shape, workers)) for bins in groups)
-    spectra = []
-    for bins in groups:
-        spectrum = _template_spectrum(belief.templates[bins[0]], fft_shape, workers)
-        spectrum.setflags(write=False)
-        spectra.append((bins, spectrum))
-    belief._spectra.clear()
-    belief._spectra[fft_shape] = spectra
-    return spectra
-
-
-class DenseObjectPosterior:
-    """The fused distribution of one dense belief: P(k, a | z, w) for every bin and anchor.
-
-    Attributes:
-        belief: the :class:`DensePoseBelief` fused.
-        probabilities: (K, nx, ny, nz) P(orientation k, anchor cell a | z, w), read-only.
-        log_evidence: log of the normaliser sum_{k,a} P(k, a | z) exp(sum_t log(p_{a+t} / psi)).
-    """
-
-    __slots__ = ("belief", "probabilities", "log_evidence", "_snapshot", "_workers", "_overlap", "_log_scores")
-
-    def __init__(
-        self,
-        belief: DensePoseBelief,
-        probabilities: np.ndarray,
-        snapshot: OccupancyGrid,
-        log_evidence: float,
-        workers: int,
-    ):
-        probabilities.setflags(write=False)
-        self.belief = belief
-        self.probabilities = probabilities
-        self.log_evidence = log_evidence
-        self._snapshot = snapshot  # shares the grid's read-only state arrays
-        self._workers = workers
-        self._overlap = None
-        self._log_scores = None
-
-    @property
-    def log_scores(self) -> np.ndarray:
-        """(K, nx, ny, nz) sum over the covered cells of log(p_j / psi), read-only.
-
-        -inf where a covered cell is impossible or the shape would leave the
-        grid. Computed when first asked for (the correlations once more, from
-        the grid as it was fused), so that fusion writes one array, not two.
-        """
-        if self._log_scores is None:
-            scores = dense_log_scores(self.belief, self._snapshot, workers=self._workers)
-            scores.setflags(write=False)
-            self._log_scores = scores
-        return self._log_scores
-
-    @property
-    def name(self) -> str | None:
-        return self.belief.name
-
-    @property
-    def labels(self) -> tuple:
-        return self.belief.labels
-
-    def support_probabilities(self) -> np.ndarray:
-        """(H,) P(pose | z, w) over the poses of :meth:`DensePoseBelief.support` (their hypothesis numbering)."""
-        return self.probabilities.reshape(-1)[self.belief.support()]
-
-    def orientation_probabilities(self) -> np.ndarray:
-        """(K,) P(orientation bin k | z, w)."""
-        return self.probabilities.reshape(self.probabilities.shape[0], -1).sum(axis=1)
-
-    def overlap(self) -> np.ndarray:
-        """P(object covers cell j | z, w), array of the grid's shape (computed once, read-only).
-
-        The convolution of each bin's pose posterior with its template, summed
-        over the bins, by FFT; clipped to [0, 1] (FFT rounding is ~1e-16).
-        """
-        if self._overlap is None:
-            self._overlap = _dense_overlap(self.belief, self.probabilities, self._workers)
-            self._overlap.setflags(write=False)
-        return self._overlap
-
-    def __repr__(self) -> str:
-        best = np.unravel_index(int(np.argmax(self.probabilities)), self.probabilities.shape)
-        return (
-            f"DenseObjectPosterior(name={self.name!r}, orientations={self.probabilities.shape[0]}, "
-            f"best=(bin {self.labels[best[0]]!r}, anchor {tuple(int(v) for v in best[1:])}) "
-            f"at {self.probabilities[best]:.3g})"
-        )
-
-
-@njit
-def _anchor_sums(cells, values, offsets, out):  # pragma: no cover (compiled)
-    """out[c - t] += values[c] for every cell c and template offset t with c - t inside the grid."""
-    nx, ny, nz = out.shape
-    for n in range(cells.shape[0]):
-        for m in range(offsets.shape[0]):
-            a0 = cells[n, 0] - offsets[m, 0]
-            a1 = cells[n, 1] - offsets[m, 1]
-            a2 = cells[n, 2] - offsets[m, 2]
-            if 0 <= a0 < nx and 0 <= a1 < ny and 0 <= a2 < nz:
-                out[a0, a1, a2] += values[n]
-
-
-def _dense_overlap(belief: DensePoseBelief, probabilities: np.ndarray, workers: int, clip: bool = True) -> np.ndarray:
-    shape = belief.grid_shape
-    fft_shape = _fft_shape(shape)
-    total = None
-    for bins, template_spectrum in _template_spectra(belief, fft_shape, workers):
-        # Bins with one template share one convolution: of the sum of their pose posteriors.
-        poses = probabilities[bins[0]] if len(bins) == 1 else probabilities[bins].sum(axis=0)
-        if not np.any(poses):
-            continue
-        spectrum = scipy.fft.rfftn(poses, s=fft_shape, workers=workers)
-        spectrum *= template_spectrum
-        total = spectrum if total is None else np.add(total, spectrum, out=total)
-    if total is None:
-        return np.zeros(shape)
-    values = scipy.fft.irfftn(total, s=fft_shape, workers=workers, overwrite_x=True)[: shape[0], : shape[1], : shape[2]]
-    return np.clip(values, 0.0, 1.0) if clip else values
-
-
-def _unique_templates(templates: np.ndarray) -> list[list[int]]:
-    """Bins grouped by identical template (a box at yaw and yaw + pi, say): each group needs one correlation."""
-    groups: dict[bytes, list[int]] = {}
-    for k in range(templates.shape[0]):
-        groups.setdefault(templates[k].tobytes(), []).append(k)
-    return list(groups.values())
-
-
-def _correlate(
-    belief: DensePoseBelief,
-    occupancy: OccupancyGrid,
-    workers: int,
-    out: np.ndarray,
-    log_prior: np.ndarray | None = None,
-) -> tuple[float, float]:
-    """Fill ``out`` (K, nx, ny, nz) bin by bin from the FFT correlations.
-
-    Without ``log_prior``: the log scores sum_{t in T_k} log(p_{a+t} / psi), -inf
-    where a covered cell is impossible or the shape would leave the grid;
-    returns (their peak, nan).
-
-    With ``log_prior``: the normalised posterior. Each bin's log weights
-    (score + log prior) are exponentiated while the bin is fresh in cache,
-    shifted by the running peak s_b (so every value is at most 1); a last pass
-    scales bin b by exp(s_b - peak) / total. Returns (peak, total): the log
-    normaliser is ``peak + log(total)``; a peak of -inf means every pose is ruled out.
-    """
-    shape = belief.grid_shape
-    fft_shape = _fft_shape(shape)
-    ratios = grid_log_ratios(occupancy)
-    impossible = ratios < IMPOSSIBLE_LOG_RATIO
-    any_impossible = bool(np.any(impossible))
-    if any_impossible:
-        ratios[impossible] = 0.0  # the finite part; the count of impossible cells is correlated on its own
-    ratio_spectrum = scipy.fft.rfftn(ratios, s=fft_shape, workers=workers)
-    del ratios
-    impossible_spectrum = (
-        scipy.fft.rfftn(impossible.astype(np.float64), s=fft_shape, workers=workers) if any_impossible else None
-    )
-    peak = -np.inf
-    shifts = np.full(belief.num_orientations, -np.inf)
-    sums = np.zeros(belief.num_orientations)
-    product = None
-    for bins, template_spectrum in _template_spectra(belief, fft_shape, workers):
-        ends = tuple(int(n - e + 1) for n, e in zip(shape, belief.extents[bins[0]]))
-        inside = (slice(0, ends[0]), slice(0, ends[1]), slice(0, ends[2]))
-        # Cross-correlation: score(a) = sum_t T(t) R(a + t)  <=>  R^ . conj(T^); no wrap-around reaches a
-        # valid anchor, since its cells a + t all lie inside the grid.
-        product = np.conjugate(template_spectrum, out=product)
-        np.multiply(product, ratio_spectrum, out=product)
-        block = scipy.fft.irfftn(product, s=fft_shape, workers=workers)[inside]
-        if any_impossible:
-            np.conjugate(template_spectrum, out=product)
-            np.multiply(product, impossible_spectrum, out=product)
-            counts = scipy.fft.irfftn(product, s=fft_shape, workers=workers)[inside]
-            block[counts > 0.5] = -np.inf
-        for b in bins:
-            target = out[b]
-            values = target[inside]
-            if log_prior is None:
-                values[...] = block
-                peak = max(peak, float(values.max()))
-                outside_value = -np.inf
-            else:
-                np.add(block, log_prior[b][inside], out=values)
-                peak = max(peak, float(values.max()))
-                shifts[b] = peak
-                if peak > -np.inf:
-                    np.subtract(values, peak, out=values)
-                    np.putmask(values, values < _LOG_SMALLEST_NORMAL, -np.inf)
-                    np.exp(values, out=values)
-                    sums[b] = float(values.sum())
-                else:
-                    values[...] = 0.0
-                outside_value = 0.0
-            # Anchors where the shape would leave the grid: the faces beyond ``ends``.
-            target[ends[0] :] = outside_value
-            target[:, ends[1] :] = outside_value
-            target[:, :, ends[2] :] = outside_value
-    if log_prior is None or peak == -np.inf:
-        return peak, np.nan
-    with np.errstate(invalid="ignore"):
-        factors = np.where(shifts > -np.inf, np.exp(shifts - peak), 0.0)
-    total = float(np.dot(sums, factors))
-    for b in range(belief.num_orientations):
-        factor = factors[b] / total
-        if factor == 0.0:
-            out[b] = 0.0  # a bin whose every pose was ruled out before the peak was found
-            continue
-        if factor < 1.0:
-            # Values whose product would be subnormal become 0 first (see _LOG_SMALLEST_NORMAL).
-            np.putmask(out[b], out[b] < _SMALLEST_NORMAL / factor, 0.0)
-        np.multiply(out[b], factor, out=out[b])
-    return peak, total
-
-
-def dense_log_scores(
-    belief: DensePoseBelief, occupancy: OccupancyGrid, *, workers: int = DEFAULT_FFT_WORKERS
-) -> np.ndarray:
-    """sum_{t in T_k} log(p_{a+t} / psi) for every bin k and anchor a, by FFT cross-correlation.
-
-    Returns:
-        (K, nx, ny, nz) float64; -inf where a covered cell has log(p_j / psi) below
-        :data:`IMPOSSIBLE_LOG_RATIO` (p_j = 0) and where the shape would leave the grid.
-    """
-    _check_fuse_arguments(belief, occupancy)
-    scores = np.empty((belief.num_orientations, *belief.grid_shape))
-    _correlate(belief, occupancy, _worker_count(workers), scores)
-    return scores
-
-
-def fuse_dense(
-    belief: DensePoseBelief, occupancy: OccupancyGrid, *, workers: int = DEFAULT_FFT_WORKERS
-) -> DenseObjectPosterior:
-    """Fuse one dense pose belief with an occupancy grid (Eqn 14 for one object, every anchor at once).
-
-    The log-weights ``log P(k, a | z) + sum_t log(p_{a+t} / psi)`` are shifted
-    by a peak, exponentiated and normalised as :func:`drake_belief.fuse` does
-    for an explicit hypothesis list; here each bin is exponentiated as soon as
-    its correlation is done, against the running peak, and rescaled at the end
-    (the same values to a few ulps; probabilities below about 1e-300, which
-    the direct sum gives as subnormal numbers, come out as 0).
-
-    Args:
-        belief: the dense belief; its prior's grid shape must be the grid's.
-        occupancy: the metric filter; swept cells count at ``swept_occupancy``.
-        workers: scipy.fft worker threads (a positive integer).
-
-    Returns:
-        A :class:`DenseObjectPosterior`.
-
-    Raises:
-        TypeError: ``belief`` is not a :class:`DensePoseBelief` or ``occupancy`` not an OccupancyGrid.
-        InvalidParameterError: a grid of another shape than the belief's, a bad ``workers``.
-        InconsistentEvidenceError: every pose with prior mass covers a cell known to be free.
-    """
-    _check_fuse_arguments(belief, occupancy)
-    workers = _worker_count(workers)
-    probabilities = np.empty((belief.num_orientations, *belief.grid_shape))
-    peak, total = _correlate(belief, occupancy, workers, probabilities, log_prior=belief.log_prior())
-    if peak == -np.inf:
-        raise InconsistentEvidenceError([0], [belief.display_name(0)], "every pose covers a cell known to be free")
-    return DenseObjectPosterior(belief, probabilities, occupancy.copy(), peak + math.log(total), workers)
-
-
-def _check_fuse_arguments(belief, occupancy) -> None:
-    if not isinstance(belief, DensePoseBelief):
-        raise TypeError(f"belief must be a DensePoseBelief, got {type(belief).__name__}")
-    if not isinstance(occupancy, OccupancyGrid):
-        raise TypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
-    belief.check_grid(occupancy.grid)
-
-
-def _worker_count(workers) -> int:
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise InvalidParameterError(f"workers must be a positive integer, got {workers!r}")
-    return int(workers)
-
-
-# -- dense beliefs of multi-box object types -------------------------------------------------------------------
-# Where the object frame's origin sits inside its anchor-side cell while voxelising a type (in cells, per axis):
-# a quarter cell off the centre, so that no axis-aligned face of a box centred on the origin lies on a cell
-# centre (a box of n cells along an axis then covers exactly n cells, as box_templates arranges by parity).
-_OBJECT_ORIGIN_PHASE = 0.75
-
-
-def object_type_templates(
-    types: Sequence, resolution: float, yaws: int | ArrayLike
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Voxel templates of several object types (each a union of boxes) at K yaws, one bin per (type, yaw).
-
-    Each type's :class:`~drake_belief.BoxPart` s are voxelised together, at the
-    object pose (0, 0, 0, yaw), by :func:`drake_belief.hypotheses.voxelise_boxes`
-    (a cell is covered when its centre lies in some box) on a local grid
-    whose cells are those of the world grid shifted so that the object frame's
-    origin lies a quarter cell off a cell centre; each template is the union
-    of the type's boxes' cells, shifted so that its lowest covered cell on
-    each axis is 0, and all are padded to one common shape. Bin ``b = t * K + k``
-    is type t at ``yaws[k]``.
-
-    Args:
-        types: the :class:`~drake_belief.ObjectType` s (each with one or more boxes).
-        resolution: the grid's cell edge in metres.
-        yaws: the yaw of each bin in radians, or a bin count K for yaws ``2 pi k / K``.
-
-    Returns:
-        ``(templates, centers, yaw_values)``: bool (T * K, tx, ty, tz); (T * K, 3)
-        the object frame's origin relative to the centre of the anchor cell, in
-        metres (in hypothesis (b, a) the object is at
-        ``(grid.cell_center(a) + centers[b], yaw_values[b % K])``, and covers the
-        cells of ``templates[b]`` at ``a``); (K,) the yaws.
-
-    Raises:
-        InvalidGeometryError: no types, a type without boxes, a bad resolution,
-            no yaws or a non-finite yaw, a type that covers no cell centre.
-    """
-    type_list = tuple(types)
-    if not type_list:
-        raise InvalidGeometryError("types is empty: a dense object needs at least one type")
-    res, yaw_array = _resolution_and_yaws(resolution, yaws)
-    cell_sets, lows = [], []
-    for object_type in type_list:
-        parts = tuple(object_type.parts)
-        if not parts:
-            raise InvalidGeometryError(f"object type {object_type.name!r} has no boxes")
-        # Every box's farthest corner from the object origin bounds the type at any yaw (about z).
-        reach = np.zeros(3)
-        for part in parts:
-            corners = np.array(np.meshgrid(*[[-s / 2.0, s / 2.0] for s in part.size], indexing="ij")).reshape(3, -1)
-            points = part.X_OB[:3, :3] @ corners + part.X_OB[:3, 3:4]
-            reach[:2] = np.maximum(reach[:2], np.hypot(points[0], points[1]).max())
-            reach[2] = max(reach[2], float(np.abs(points[2]).max()))
-        margin = np.ceil(reach / res).astype(np.int64) + 2
-        local = VoxelGrid(tuple(int(v) for v in 2 * margin + 1), res, (0.0, 0.0, 0.0))
-        origin = (margin + _OBJECT_ORIGIN_PHASE) * res  # the object origin in the local grid
-        X_WOs = pose_to_matrix(np.column_stack([np.tile(origin, (yaw_array.size, 1)), yaw_array]))
-        indices, offsets = voxelise_boxes(local, parts, X_WOs.reshape(-1, 4, 4))
-        for k in range(yaw_array.size):
-            flat = indices[offsets[k] : offsets[k + 1]]
-            if flat.size == 0:
-                raise InvalidGeometryError(
-                    f"object type {object_type.name!r} covers no cell centre at yaw {float(yaw_array[k])!r} "
-                    f"and resolution {res}"
-                )
-            cells = np.stack(np.unravel_index(flat, local.shape), axis=1).astype(np.int64)
-            low = cells.min(axis=0)
-            cell_sets.append(cells - low)
-            # The object origin relative to the anchor cell's centre (the anchor is local cell ``low``).
-            lows.append(origin - (low + 0.5) * res)
-    shape = np.max([cells.max(axis=0) + 1 for cells in cell_sets], axis=0)
-    templates = np.zeros((len(cell_sets), *shape), dtype=bool)
-    for b, cells in enumerate(cell_sets):
-        templates[b, cells[:, 0], cells[:, 1], cells[:, 2]] = True
-    return templates, np.array(lows), yaw_array
-
-
-def wrapped_normal_weights(yaws: ArrayLike, mean: float, variance: float) -> np.ndarray:
-    """(K,) the wrapped normal density of a yaw Gaussian at each of ``yaws``, scaled so the largest is 1.
-
-    Summed over the wraps ``yaw + 2 pi n`` within 8 standard deviations and
-    computed in the log domain, so that a narrow Gaussian far from every bin
-    still gives its nearest bin weight 1.
-
-    Raises:
-        InvalidParameterError: a non-finite mean or a variance that is not positive and finite.
-    """
-    values = np.asarray(yaws, dtype=np.float64).reshape(-1)
-    mu, var = float(mean), float(variance)
-    if not math.isfinite(mu):
-        raise InvalidParameterError(f"yaw mean must be finite, got {mean!r}")
-    if not (math.isfinite(var) and var > 0):
-        raise InvalidParameterError(f"yaw variance must be positive and finite, got {variance!r}")
-    sigma = math.sqrt(var)
-    wraps = int(math.ceil(8.0 * sigma / (2.0 * math.pi))) + 1
-    shifts = 2.0 * np.pi * np.arange(-wraps, wraps + 1)
-    centred = np.angle(np.exp(1j * (values - mu)))  # in (-pi, pi]
-    logs = -0.5 * ((centred[:, None] + shifts[None, :]) / sigma) ** 2
-    peak = logs.max()
-    weights = np.exp(logs - peak).sum(axis=1)
-    return weights / weights.max()
-
-
-def typed_dense_belief(
-    templates: np.ndarray,
-    centers: np.ndarray,
-    yaw_values: np.ndarray,
-    grid: VoxelGrid,
-    type_probabilities: ArrayLike,
-    means: ArrayLike,
-    covariances: ArrayLike,
-    name: str | None = None,
-    support_stddevs: float | None = None,
-) -> DensePoseBelief:
-    """A :class:`DensePoseBelief` over (type, yaw) bins from the filter's Gaussian per type.
-
-    The templates and centres come from :func:`object_type_templates` (bin
-    ``t * K + k``: type t at ``yaw_values[k]``). The prior of type t's bins is
-    ``P(t)`` times :func:`gaussian_pose_prior` of its templates (normalised over
-    them) with the mean ``means[t][:3]``, the per-axis standard deviations
-    ``sqrt(diag(covariances[t])[:3])`` and ``orientation_weights`` from
-    :func:`wrapped_normal_weights` of the yaw's mean and variance: the
-    Gaussian's cross-covariances (between axes, and between position and yaw)
-    are dropped. Zero where the shape would leave the grid. Labels are
-    ``(t, yaw)``.
-
-    With ``support_stddevs`` = r, the prior is also zero where the object's
-    centre lies farther than r from the mean in the per-axis standardised
-    distance (``sum_a ((c_a - m_a) / sigma_a)^2 > r^2``), so that the belief's
-    support, and with it the cells it can cover, is bounded: fusion then
-    groups the object only with objects that can reach those cells. For r = 5
-    the mass left out is under 2e-5 of the Gaussian's.
-
-    Raises:
-        InvalidHypothesesError: arrays of the wrong shapes, type probabilities
-            negative, non-finite or all zero.
-        InvalidParameterError: a non-finite mean, a non-positive variance.
-    """
-    count = yaw_values.shape[0]
-    num_types = templates.shape[0] // count
-    probabilities = np.asarray(type_probabilities, dtype=np.float64).reshape(-1)
-    mean_array = np.asarray(means, dtype=np.float64)
-    covariance_array = np.asarray(covariances, dtype=np.float64)
-    if (
-        templates.shape[0] != num_types * count
-        or probabilities.shape != (num_types,)
-        or mean_array.shape != (num_types, 4)
-        or covariance_array.shape != (num_types, 4, 4)
-    ):
-        raise InvalidHypothesesError(
-            f"object {name!r}: {num_types} types x {count} yaws, but type probabilities, means and covariances "
-            f"have shapes {probabilities.shape}, {mean_array.shape}, {covariance_array.shape}"
-        )
-    if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
-        raise InvalidHypothesesError(
-            f"type probabilities of object {name!r} must be non-negative and finite, not all zero: "
-            f"{probabilities.tolist()}"
-        )
-    prior = np.zeros((templates.shape[0], *grid.shape))
-    for t in range(num_types):
-        if probabilities[t] == 0.0:
-            continue
-        bins = slice(t * count, (t + 1) * count)
-        variances = np.diag(covariance_array[t])
-        weights = wrapped_normal_weights(yaw_values, mean_array[t, 3], variances[3])
-        if not np.all(np.isfinite(variances[:3])) or np.any(variances[:3] <= 0):
-            raise InvalidParameterError(
-                f"object {name!r}: position variances of type {t} must be positive and finite, got "
-                f"{variances[:3].tolist()}"
-            )
-        sigma = np.sqrt(variances[:3])
-        values = gaussian_pose_prior(
-            templates[bins], grid, mean_array[t, :3], sigma, centers=centers[bins], orientation_weights=weights
-        )
-        if support_stddevs is not None:
-            axes = [grid.origin[a] + (np.arange(n) + 0.5) * grid.resolution for a, n in enumerate(grid.shape)]
-            for k, b in enumerate(range(t * count, (t + 1) * count)):
-                terms = [((axes[a] + centers[b, a] - mean_array[t, a]) / sigma[a]) ** 2 for a in range(3)]
-                far = (
-                    terms[0][:, None, None] + terms[1][None, :, None] + terms[2][None, None, :]
-                    > float(support_stddevs) ** 2
-                )
-                values[k][far] = 0.0
-            total = float(values.sum())
-            if not total > 0.0:
-                raise InvalidParameterError(
-                    f"object {name!r}: type {t}'s Gaussian puts no anchor where the shape fits within "
-                    f"{support_stddevs!r} standard deviations of its mean {mean_array[t, :3].tolist()}"
-                )
-            values /= total
-        prior[bins] = probabilities[t] * values
-    labels = [(t, float(yaw)) for t in range(num_types) for yaw in yaw_values]
-    return DensePoseBelief(templates, prior, name=name, labels=labels)
-
-
-def bin_group_overlaps(posterior: DenseObjectPosterior, groups: Sequence[Sequence[int]]) -> np.ndarray:
-    """P(object covers cell j and its bin is in ``groups[g]`` | z, w) for each group, (G,) + grid shape.
-
-    For bins = (type, yaw) pairs grouped by type these are the per-type cell
-    maps (Eqn 10 per type): the convolution, by FFT, of the group's bins' pose
-    posterior with their templates (the other bins set to 0); clipped to [0, 1].
-    """
-    out = np.zeros((len(groups), *posterior.belief.grid_shape))
-    for g, bins in enumerate(groups):
-        members = np.asarray(list(bins), dtype=np.int64)
-        if members.size == 0:
-            continue
-        masked = np.zeros_like(posterior.probabilities)
-        masked[members] = posterior.probabilities[members]
-        if np.any(masked):
-            out[g] = _dense_overlap(posterior.belief, masked, posterior._workers)
-    return out
-
-
 __all__ = [
-    "DEFAULT_FFT_WORKERS",
-    "IMPOSSIBLE_LOG_RATIO",
-    "DenseObjectPosterior",
     "DensePoseBelief",
-    "bin_group_overlaps",
     "box_templates",
-    "dense_log_scores",
-    "fuse_dense",
     "gaussian_pose_prior",
-    "grid_log_ratios",
-    "object_type_templates",
     "template_extents",
-    "typed_dense_belief",
     "uniform_pose_prior",
     "valid_anchors",
-    "wrapped_normal_weights",
 ]

@@ -51,9 +51,11 @@ from drake_belief._fusion_kernels import (
     type_cell_sums_kernel,
 )
 from drake_belief._jit import njit
+from drake_belief._log_odds import swept_log_odds
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
-from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, fuse_dense
+from drake_belief.dense import DensePoseBelief
+from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
 
@@ -63,43 +65,18 @@ DEFAULT_MAX_JOINT_HYPOTHESES = 4_000_000  # 32 MB of float64: two objects of 200
 DEFAULT_NUM_JOINT_SAMPLES = 20_000
 
 
-def _log_sigmoid(log_odds: np.ndarray) -> np.ndarray:
-    """log(1 / (1 + exp(-l))), stable for large |l| and exact at +-inf."""
-    values = np.asarray(log_odds, dtype=np.float64)
-    # log(sigmoid(l)) = min(l, 0) - log1p(exp(-|l|)): one branch-free form, exact at +-inf.
-    with np.errstate(over="ignore"):
-        return np.minimum(values, 0.0) - np.log1p(np.exp(-np.abs(values)))
-
-
-def cell_log_ratios(occupancy: OccupancyGrid, flat_cells: np.ndarray) -> np.ndarray:
-    """log(p_j / psi) for the given flat cells, with swept cells at ``swept_occupancy``.
-
-    psi is the prior as the grid stores it, so an untouched cell gives exactly 0.
-    """
-    log_odds = occupancy.log_odds.reshape(-1)[flat_cells].astype(np.float64)
-    swept = occupancy.swept.reshape(-1)[flat_cells]
-    if np.any(swept):
-        swept_log_odds = np.log(occupancy.swept_occupancy) - np.log1p(-occupancy.swept_occupancy)
-        log_odds[swept] = swept_log_odds
-    return _log_sigmoid(log_odds) - float(_log_sigmoid(np.float64(occupancy.prior_log_odds)))
-
-
-def _swept_log_odds(occupancy: OccupancyGrid) -> float:
-    return float(np.log(occupancy.swept_occupancy) - np.log1p(-occupancy.swept_occupancy))
-
-
 def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.ndarray:
     """sum_{j in J(h)} log(p_j / psi) for every hypothesis h (0 for an empty footprint).
 
     Each cell's log ratio is computed once however many footprints hold it
-    (a numba kernel; :func:`cell_log_ratios` is the per-entry reference).
+    (a numba kernel; :func:`drake_belief._log_odds.cell_log_ratios` is the per-entry reference).
     """
     return hypothesis_scores_kernel(
         belief.footprint_indices,
         belief.footprint_offsets,
         occupancy.log_odds.reshape(-1),
         occupancy.swept.reshape(-1),
-        _swept_log_odds(occupancy),
+        swept_log_odds(occupancy),
         float(np.float64(occupancy.prior_log_odds)),
         occupancy.grid.num_cells,
     )
@@ -606,7 +583,7 @@ def fuse(
         ratios = cell_log_ratios_kernel(
             evidence.log_odds.reshape(-1),
             evidence.swept.reshape(-1),
-            _swept_log_odds(evidence),
+            swept_log_odds(evidence),
             float(np.float64(evidence.prior_log_odds)),
         )
         scores = [

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_belief._validation import validate_type_gaussians
 from drake_belief._voxelise import box_footprints_kernel, merge_footprints_kernel
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError
@@ -119,26 +120,10 @@ class SampledObject:
 
 
 def _check_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+    probabilities, mean_array, covariance_array = validate_type_gaussians(
+        spec.name, len(spec.types), type_probabilities, means, covariances
+    )
     count = len(spec.types)
-    try:
-        probabilities = np.asarray(type_probabilities, dtype=np.float64)
-        mean_array = np.asarray(means, dtype=np.float64)
-        covariance_array = np.asarray(covariances, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidHypothesesError(
-            f"object {spec.name!r}: type probabilities, means and covariances must be numbers"
-        ) from None
-    shapes = (probabilities.shape, mean_array.shape, covariance_array.shape)
-    if shapes != ((count,), (count, 4), (count, 4, 4)):
-        raise InvalidHypothesesError(
-            f"object {spec.name!r} has {count} types, but its type probabilities, means and covariances have "
-            f"shapes {shapes}"
-        )
-    if not np.all(np.isfinite(probabilities)) or np.any(probabilities < 0) or probabilities.sum() <= 0:
-        raise InvalidHypothesesError(
-            f"type probabilities of object {spec.name!r} must be non-negative and finite, not all zero: "
-            f"{probabilities.tolist()}"
-        )
     if not np.all(np.isfinite(mean_array)):
         raise InvalidHypothesesError(f"pose means of object {spec.name!r} must be finite: {mean_array.tolist()}")
     for t in range(count):

@@ -15,7 +15,7 @@ An object whose pose the filter knows only coarsely can instead be given a
 dense pose belief (``dense_objects={"train": DensePoseOptions(yaw_bins=16)}``):
 a :class:`~drake_belief.DensePoseBelief` over every anchor cell of the grid for
 each (type, yaw bin) pair, its prior the filter's Gaussian per type times the
-type probability (:func:`drake_belief.dense.typed_dense_belief`), fused by FFT
+type probability (:func:`drake_belief._typed_dense.typed_dense_belief`), fused by FFT
 correlation (:func:`drake_belief.fuse_dense`) instead of over pose samples.
 """
 
@@ -30,7 +30,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, ValueProducer
 
-from drake_belief.dense import object_type_templates, template_extents, typed_dense_belief
+from drake_belief._typed_dense import object_type_templates, typed_dense_belief
+from drake_belief.dense import template_extents
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid, VoxelGrid
@@ -58,7 +59,7 @@ class DensePoseOptions:
     every anchor cell of the grid for each (type, yaw bin) pair: bin
     ``t * yaw_bins + k`` is type t at yaw ``2 pi k / yaw_bins``, its template the
     union of the type's boxes' cells at that yaw
-    (:func:`drake_belief.dense.object_type_templates`).
+    (:func:`drake_belief._typed_dense.object_type_templates`).
 
     Attributes:
         yaw_bins: number of yaw bins per type (a positive integer).
@@ -67,7 +68,7 @@ class DensePoseOptions:
             filter's mean, so that the object is fused jointly only with
             objects that can reach the cells it may cover (an unbounded
             Gaussian would touch every object on the grid); None keeps the
-            whole Gaussian. See :func:`drake_belief.dense.typed_dense_belief`.
+            whole Gaussian. See :func:`drake_belief._typed_dense.typed_dense_belief`.
 
     Raises:
         InvalidParameterError: ``yaw_bins`` not a positive integer, or
@@ -157,9 +158,9 @@ class BeliefFusion(LeafSystem):
             sample arrays (``sample_poses`` (0, 4), ``sample_types`` and
             ``sample_weights`` (0,)); their ``object_type_cells`` are each
             type's bins convolved with their templates
-            (:func:`drake_belief.dense.bin_group_overlaps`). The filter's
+            (:func:`drake_belief._typed_dense.bin_group_overlaps`). The filter's
             position and yaw variances are used per axis; cross-covariances
-            are dropped (:func:`drake_belief.dense.typed_dense_belief`).
+            are dropped (:func:`drake_belief._typed_dense.typed_dense_belief`).
 
     Raises:
         InvalidParameterError: ``dense_objects`` not a mapping, or naming an

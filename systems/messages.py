@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, bin_group_overlaps
+from drake_belief._typed_dense import bin_group_overlaps
+from drake_belief.dense import DensePoseBelief
+from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.fusion import Posterior
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.hypotheses import SampledObject
@@ -222,7 +224,7 @@ def posterior_messages(
     An object given as :class:`DenseHypotheses` (a dense pose belief) has empty
     sample arrays, its type probabilities and mean poses from
     :func:`dense_pose_summary`, and its per-type cell maps from
-    :func:`drake_belief.dense.bin_group_overlaps` over each type's bins.
+    :func:`drake_belief._typed_dense.bin_group_overlaps` over each type's bins.
     """
     counts = [len(spec.types) for spec in specs]
     type_probabilities, sample_poses, sample_types, sample_weights, overall_means, per_type_means = (

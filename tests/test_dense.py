@@ -208,7 +208,7 @@ def test_gaussian_prior_is_zero_outside_and_peaks_at_the_mean():
 
 
 def test_kept_template_spectra_give_the_same_answer(monkeypatch):
-    import drake_belief.dense as dense_module
+    import drake_belief._dense_kernels as dense_kernels
 
     rng = np.random.default_rng(6)
     shape = (10, 9, 8)
@@ -217,7 +217,7 @@ def test_kept_template_spectra_give_the_same_answer(monkeypatch):
     occupancy = random_occupancy(rng, shape, prior=0.4, impossible_fraction=0.02)
     belief = DensePoseBelief(templates, uniform_pose_prior(templates, shape))
     kept = [fuse_dense(belief, occupancy) for _ in range(2)]  # the second uses the kept spectra
-    monkeypatch.setattr(dense_module, "TEMPLATE_SPECTRA_CACHE_BYTES", 0)
+    monkeypatch.setattr(dense_kernels, "TEMPLATE_SPECTRA_CACHE_BYTES", 0)
     fresh = fuse_dense(DensePoseBelief(templates, uniform_pose_prior(templates, shape)), occupancy)
     for posterior in kept:
         np.testing.assert_array_equal(posterior.probabilities, fresh.probabilities)

@@ -8,12 +8,8 @@ import numpy as np
 import pytest
 
 from drake_belief import DensePoseBelief, OccupancyGrid, VoxelGrid, fuse
-from drake_belief.dense import (
-    gaussian_pose_prior,
-    object_type_templates,
-    valid_anchors,
-    wrapped_normal_weights,
-)
+from drake_belief._typed_dense import object_type_templates, wrapped_normal_weights
+from drake_belief.dense import gaussian_pose_prior, valid_anchors
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError
 from drake_belief.footprints import boxes_footprint
 from drake_belief.poses import circular_mean_pose, wrap_angle

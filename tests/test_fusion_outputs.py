@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
+from drake_belief._log_odds import cell_log_ratios
 from drake_belief.belief import ObjectBelief as BeliefClass
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
-from drake_belief.fusion import cell_log_ratios, hypothesis_log_scores
+from drake_belief.fusion import hypothesis_log_scores
 
 GRID = VoxelGrid((6, 5, 4), 0.1)
 
