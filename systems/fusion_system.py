@@ -313,12 +313,12 @@ class BeliefFusion(LeafSystem):
         )
         where = "BeliefFusion input 'object_belief'"
         if [s.name for s in belief.specs] != [s.name for s in self._specs]:
-            raise ValueError(
+            raise InvalidParameterError(
                 f"{where} describes objects {[s.name for s in belief.specs]}, expected {[s.name for s in self._specs]}"
             )
         for theirs, ours in zip(belief.specs, self._specs):
             if [t.name for t in theirs.types] != [t.name for t in ours.types]:
-                raise ValueError(
+                raise InvalidParameterError(
                     f"{where}: object {ours.name!r} has types {[t.name for t in theirs.types]}, "
                     f"expected {[t.name for t in ours.types]}"
                 )
@@ -362,7 +362,7 @@ class BeliefFusion(LeafSystem):
         if occupancy is None:
             raise RuntimeError("BeliefFusion input port 'occupancy' is not connected (connect OccupancyGridFilter)")
         if occupancy.occupancy.grid != self._grid:
-            raise ValueError(
+            raise InvalidParameterError(
                 f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, expected {self._grid!r}"
             )
         hypotheses = self._hypotheses_cache.Eval(context)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import drake_belief.systems.fusion_system as fusion_system
-from drake_belief import OccupancyGrid, VoxelGrid, fuse
+from drake_belief import InvalidHypothesesError, InvalidParameterError, OccupancyGrid, VoxelGrid, fuse
 from drake_belief.footprints import box_footprint
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
@@ -221,27 +221,27 @@ def test_bad_inputs():
         dut.get_output_port(0).Eval(context)
     other = OccupancyGrid(VoxelGrid((3, 3, 3), 0.1), 0.3)
     dut.get_input_port(1).FixValue(context, occupancy_message(other))
-    with pytest.raises(ValueError, match="'occupancy' has grid"):
+    with pytest.raises(InvalidParameterError, match="'occupancy' has grid"):
         dut.get_output_port(0).Eval(context)
     dut.get_input_port(1).FixValue(context, occupancy_message())
     dut.get_input_port(0).FixValue(context, belief([train_spec("other")], [[0.3, 0.2, 0.05, 0.0]]))
-    with pytest.raises(ValueError, match="'object_belief' describes objects"):
+    with pytest.raises(InvalidParameterError, match="'object_belief' describes objects"):
         dut.get_output_port(0).Eval(context)
     # Same object names, other types: a belief of different objects.
     other_types = ObjectSpec(
         "train", (ObjectType("one car", (BoxPart(CAR),)), ObjectType("three cars", (BoxPart(CAR),))), (0.5, 0.5)
     )
     dut.get_input_port(0).FixValue(context, belief([other_types], [[0.3, 0.2, 0.05, 0.0]]))
-    with pytest.raises(ValueError, match=r"object 'train' has types \['one car', 'three cars'\], expected"):
+    with pytest.raises(InvalidParameterError, match=r"object 'train' has types \['one car', 'three cars'\], expected"):
         dut.get_output_port(0).Eval(context)
     one_type = ObjectSpec("train", (ObjectType("one car", (BoxPart(CAR),)),), (1.0,))
     dut.get_input_port(0).FixValue(context, belief([one_type], [[0.3, 0.2, 0.05, 0.0]]))
-    with pytest.raises(ValueError, match=r"types \['one car'\], expected \['one car', 'two cars'\]"):
+    with pytest.raises(InvalidParameterError, match=r"types \['one car'\], expected \['one car', 'two cars'\]"):
         dut.get_output_port(0).Eval(context)
     short = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
     short.means[0] = short.means[0][:1]
     dut.get_input_port(0).FixValue(context, short)
-    with pytest.raises(ValueError, match="has 2 types, but its type probabilities, means and covariances"):
+    with pytest.raises(InvalidHypothesesError, match="has 2 types, but its type probabilities, means and covariances"):
         dut.get_output_port(0).Eval(context)
     for bad in ({"num_samples": 0}, {"num_samples": True}, {"seed": -1}, {"seed": 1.5}):
         with pytest.raises(ValueError, match=next(iter(bad))):
