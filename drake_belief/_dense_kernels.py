@@ -9,6 +9,7 @@ templates (the cells it covers), and the exact compiled anchor sums that
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import cast
 
 import numpy as np
 import scipy.fft
@@ -26,14 +27,14 @@ def fft_shape(shape: tuple[int, ...]) -> tuple[int, ...]:
     The grid's own shape already avoids wrap-around (a valid anchor's cells
     never pass the grid's end); padding only rounds up.
     """
-    return tuple(scipy.fft.next_fast_len(int(n), real=True) for n in shape)
+    return tuple(cast(int, scipy.fft.next_fast_len(int(n), real=True)) for n in shape)
 
 
 def template_spectrum(template: np.ndarray, shape: tuple[int, ...], workers: int) -> np.ndarray:
     """rfftn of the template zero-padded to ``shape``, pruned: each pass transforms only non-zero lines."""
     spectrum = scipy.fft.rfft(template.astype(np.float64), n=shape[2], axis=2, workers=workers)
     spectrum = scipy.fft.fft(spectrum, n=shape[1], axis=1, workers=workers)
-    return scipy.fft.fft(spectrum, n=shape[0], axis=0, workers=workers)
+    return cast(np.ndarray, scipy.fft.fft(spectrum, n=shape[0], axis=0, workers=workers))
 
 
 def unique_templates(templates: np.ndarray) -> list[list[int]]:
@@ -109,7 +110,8 @@ def convolve_templates(
         total = spectrum if total is None else np.add(total, spectrum, out=total)
     if total is None:
         return np.zeros(shape)
-    values = scipy.fft.irfftn(total, s=padded, workers=workers, overwrite_x=True)[: shape[0], : shape[1], : shape[2]]
+    values = cast(np.ndarray, scipy.fft.irfftn(total, s=padded, workers=workers, overwrite_x=True))
+    values = values[: shape[0], : shape[1], : shape[2]]
     return np.clip(values, 0.0, 1.0) if clip else values
 
 

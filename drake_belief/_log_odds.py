@@ -12,7 +12,7 @@ import numpy as np
 from drake_belief.grid import OccupancyGrid
 
 
-def log_sigmoid(log_odds: np.ndarray) -> np.ndarray:
+def log_sigmoid(log_odds: np.typing.ArrayLike) -> np.ndarray:
     """log(1 / (1 + exp(-l))), stable for large |l| and exact at +-inf."""
     values = np.asarray(log_odds, dtype=np.float64)
     # log(sigmoid(l)) = min(l, 0) - log1p(exp(-|l|)): one branch-free form, exact at +-inf.

@@ -59,12 +59,12 @@ def template_extents(templates: ArrayLike) -> np.ndarray:
     extents = np.zeros((array.shape[0], 3), dtype=np.int64)
     for axis in range(3):
         other = tuple(ax for ax in (1, 2, 3) if ax != axis + 1)
-        occupied = array.any(axis=other)  # (K, t_axis)
+        occupied = np.asarray(array.any(axis=other))  # (K, t_axis)
         extents[:, axis] = occupied.shape[1] - np.argmax(occupied[:, ::-1], axis=1)
     return extents
 
 
-def valid_anchors(templates: ArrayLike, shape: Sequence[int]) -> np.ndarray:
+def valid_anchors(templates: ArrayLike, shape: Sequence[int] | VoxelGrid) -> np.ndarray:
     """Bool (K, nx, ny, nz): the anchors at which each template stays inside a grid of ``shape``."""
     extents = template_extents(templates)
     grid_shape = _grid_shape(shape)
@@ -232,7 +232,8 @@ class DensePoseBelief:
 
     @property
     def grid_shape(self) -> tuple[int, int, int]:
-        return tuple(int(n) for n in self._prior.shape[1:])
+        nx, ny, nz = self._prior.shape[1:]
+        return int(nx), int(ny), int(nz)
 
     @property
     def num_hypotheses(self) -> int:
@@ -492,7 +493,7 @@ def gaussian_pose_prior(
         raise InvalidParameterError(f"stddev must be one or three positive finite numbers, got {stddev!r}")
     offsets = np.zeros((count, 3)) if centers is None else np.asarray(centers, dtype=np.float64)
     if offsets.shape != (count, 3) or not np.all(np.isfinite(offsets)):
-        raise InvalidParameterError(f"centers must be a finite ({count}, 3) array, got shape {np.shape(centers)}")
+        raise InvalidParameterError(f"centers must be a finite ({count}, 3) array, got shape {offsets.shape}")
     weights = np.ones(count) if orientation_weights is None else np.asarray(orientation_weights, dtype=np.float64)
     if weights.shape != (count,) or not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights.sum() <= 0:
         raise InvalidParameterError(

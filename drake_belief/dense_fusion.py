@@ -21,6 +21,7 @@ indicator of such cells counts them (an integer up to rounding, thresholded at
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 import scipy.fft
@@ -155,10 +156,12 @@ def _correlate(
     any_impossible = bool(np.any(impossible))
     if any_impossible:
         ratios[impossible] = 0.0  # the finite part; the count of impossible cells is correlated on its own
-    ratio_spectrum = scipy.fft.rfftn(ratios, s=padded, workers=workers)
+    ratio_spectrum = cast(np.ndarray, scipy.fft.rfftn(ratios, s=padded, workers=workers))
     del ratios
     impossible_spectrum = (
-        scipy.fft.rfftn(impossible.astype(np.float64), s=padded, workers=workers) if any_impossible else None
+        cast(np.ndarray, scipy.fft.rfftn(impossible.astype(np.float64), s=padded, workers=workers))
+        if any_impossible
+        else None
     )
     peak = -np.inf
     shifts = np.full(belief.num_orientations, -np.inf)
@@ -171,11 +174,11 @@ def _correlate(
         # valid anchor, since its cells a + t all lie inside the grid.
         product = np.conjugate(template_spectrum, out=product)
         np.multiply(product, ratio_spectrum, out=product)
-        block = scipy.fft.irfftn(product, s=padded, workers=workers)[inside]
-        if any_impossible:
+        block = cast(np.ndarray, scipy.fft.irfftn(product, s=padded, workers=workers))[inside]
+        if impossible_spectrum is not None:
             np.conjugate(template_spectrum, out=product)
             np.multiply(product, impossible_spectrum, out=product)
-            counts = scipy.fft.irfftn(product, s=padded, workers=workers)[inside]
+            counts = cast(np.ndarray, scipy.fft.irfftn(product, s=padded, workers=workers))[inside]
             block[counts > 0.5] = -np.inf
         for b in bins:
             target = out[b]
