@@ -40,6 +40,17 @@ def test_each_cell_scored_once_equals_the_per_entry_sum(seed):
     np.testing.assert_allclose(hypothesis_log_scores(belief, occupancy), expected, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_every_cell_ratios_are_the_per_cell_ratios(seed):
+    """The grid-wide log ratios (dense fusion's input) are the per-cell ones (explicit fusion's), bit for bit."""
+    occupancy, _ = random_world(seed)
+    every = cell_log_ratios(occupancy)
+    assert every.shape == GRID.shape
+    cells = np.arange(GRID.num_cells)
+    assert np.array_equal(every.reshape(-1), cell_log_ratios(occupancy, cells))
+    assert np.all(every[~occupancy.observed & ~occupancy.swept] == 0.0)
+
+
 def test_certain_cells_give_minus_infinity_and_untouched_cells_exactly_zero():
     occupancy = OccupancyGrid(GRID, prior=0.3)
     free = np.zeros(GRID.shape)
