@@ -23,7 +23,7 @@ import numpy as np
 from drake_belief._dense_kernels import TemplateSpectra, anchor_sums_kernel, convolve_templates
 from drake_belief._validation import validate_resolution_and_yaws
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError
+from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
@@ -188,7 +188,7 @@ class DensePoseBelief:
             if len(label_tuple) != count:
                 raise InvalidHypothesesError(f"labels has {len(label_tuple)} entries for {count} orientation bins")
         if name is not None and not isinstance(name, str):
-            raise TypeError(f"name must be a str or None, got {name!r}")
+            raise InvalidTypeError(f"name must be a str or None, got {name!r}")
         for array in (template_array, prior_array, extents):
             array.setflags(write=False)
         self._templates = template_array

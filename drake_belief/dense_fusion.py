@@ -29,7 +29,7 @@ import scipy.fft
 from drake_belief._dense_kernels import convolve_templates, fft_shape
 from drake_belief._log_odds import cell_log_ratios
 from drake_belief.dense import DensePoseBelief
-from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
+from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
 
 # log(p_j / psi) below this is "impossible" (the cell rules out every pose that covers it). Every cell whose
@@ -271,9 +271,9 @@ def fuse_dense(
 
 def _check_fuse_arguments(belief, occupancy) -> None:
     if not isinstance(belief, DensePoseBelief):
-        raise TypeError(f"belief must be a DensePoseBelief, got {type(belief).__name__}")
+        raise InvalidTypeError(f"belief must be a DensePoseBelief, got {type(belief).__name__}")
     if not isinstance(occupancy, OccupancyGrid):
-        raise TypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
+        raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
     belief.check_grid(occupancy.grid)
 
 

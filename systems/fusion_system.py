@@ -32,7 +32,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from drake_belief._typed_dense import object_type_templates, typed_dense_belief
 from drake_belief.dense import template_extents
-from drake_belief.errors import InvalidGeometryError, InvalidParameterError
+from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
@@ -185,7 +185,7 @@ class BeliefFusion(LeafSystem):
         if isinstance(grid, OccupancyGrid):
             grid = grid.grid
         if not isinstance(grid, VoxelGrid):
-            raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
+            raise InvalidTypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
         self._grid = grid
         self._num_samples = check_integer(num_samples, "num_samples", 1)
         self._seed = check_integer(seed, "seed", 0)
@@ -250,7 +250,9 @@ class BeliefFusion(LeafSystem):
             if name not in names:
                 raise InvalidParameterError(f"dense_objects names unknown object {name!r}; the objects are {names}")
             if not isinstance(options, DensePoseOptions):
-                raise TypeError(f"dense_objects[{name!r}] must be a DensePoseOptions, got {type(options).__name__}")
+                raise InvalidTypeError(
+                    f"dense_objects[{name!r}] must be a DensePoseOptions, got {type(options).__name__}"
+                )
         result = {}
         for name, options in dense_objects.items():
             index = names.index(name)

@@ -24,16 +24,13 @@ JUSTIFIED = {
     # A diagram wired without a port the system needs: a wiring error, not a bad value (a RuntimeError, as Drake
     # raises for an unconnected port).
     ("systems/sensors.py", "RuntimeError"): 1,
+    ("systems/fusion_system.py", "RuntimeError"): 1,
 }
 
 # Bare raises in files that other work is rewriting; to be emptied once those changes are merged.
 KNOWN_OFFENDERS = {
-    ("drake_belief/dense.py", "TypeError"): 3,
     ("drake_belief/grid.py", "TypeError"): 2,
     ("drake_belief/grid.py", "ValueError"): 1,
-    ("systems/fusion_system.py", "RuntimeError"): 1,
-    ("systems/fusion_system.py", "TypeError"): 2,
-    ("systems/fusion_system.py", "ValueError"): 3,
     ("systems/occupancy_filter.py", "RuntimeError"): 1,
     ("systems/occupancy_filter.py", "TypeError"): 2,
     ("systems/occupancy_filter.py", "ValueError"): 6,
