@@ -1,8 +1,8 @@
-"""examples/evaluate_strategies.py: scenes in-process and on a local Ray cluster, failures, resume, the summary.
+"""drake_belief.evaluation: scenes in-process and on a local Ray cluster, failures, resume, the summary.
 
-The mechanics run with a cheap stand-in for the train scenario (:func:`fake_scene`,
-imported by the Ray workers by its ``module:attr`` name); one slow test runs the
-real scenario.
+The mechanics run with a cheap stand-in for the train scenario
+(``evaluation_scenes.fake_scene``, which the Ray workers receive through the
+runtime environment's ``py_modules``); one slow test runs the real scenario.
 """
 
 from __future__ import annotations
@@ -10,57 +10,24 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
+import shlex
 import subprocess
 import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import evaluation_scenes
 import numpy as np
 import pytest
-from repo_modules import ROOT, load_script
+from evaluation_scenes import DIE_SEED_ENV, MARKS_ENV, fake_scene
 
+from drake_belief import evaluation as ev
 from drake_belief.errors import InvalidParameterError
 
-ev = load_script("examples/evaluate_strategies.py")  # it puts examples/ on sys.path, for its Ray workers too
-
-STRATEGIES = ("board", "sweep", "auto", "none", "explode", "die-once", "die", "slow")
-FAKE = "test_evaluate_strategies:fake_scene"
-DIE_SEED_ENV = "DRAKE_BELIEF_TEST_DIE_SEED"
-MARKS_ENV = "DRAKE_BELIEF_TEST_MARKS"
-
-
-def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
-    """A cheap, deterministic stand-in for ``train_demo.run``: P(one car) moves towards the truth by the seed.
-
-    Test-only strategies: "explode" raises; "die-once" kills its own process the first time it runs the seed
-    in $DRAKE_BELIEF_TEST_DIE_SEED (a mark file in $DRAKE_BELIEF_TEST_MARKS remembers it), "die" every time;
-    "slow" sleeps 0.4 s.
-    """
-    if strategy == "explode":
-        raise RuntimeError(f"forced failure at seed {seed}")
-    if strategy in ("die-once", "die") and str(seed) == os.environ.get(DIE_SEED_ENV):
-        mark = Path(os.environ[MARKS_ENV]) / f"{strategy}-{seed}"
-        if strategy == "die" or not mark.exists():
-            mark.touch()
-            os.kill(os.getpid(), signal.SIGKILL)
-    if strategy == "slow":
-        time.sleep(0.4)
-    rng = np.random.default_rng([seed, len(strategy), num_samples, camera_size[0]])
-    rate = 0.0 if strategy == "none" else rng.uniform(0.5, 3.0)
-    times = [0.1 * k for k in range(1, 41)]
-    p_truth = [0.5 + 0.5 * (1.0 - math.exp(-rate * max(0.0, t - 1.0))) for t in times]
-    p_one = [p if cars == 1 else 1.0 - p for p in p_truth]
-    return SimpleNamespace(
-        times=times,
-        p_one_car=p_one,
-        p_one_car_final=p_one[-1],
-        contact=bool(cars == 2 and strategy == "sweep"),
-        chosen_action=None,
-        simulated_seconds=times[-1],
-        action_time=2.5,
-    )
+TESTS = Path(__file__).resolve().parent
+FAKE = evaluation_scenes.SPEC
+SHIP_FAKE = {"py_modules": [evaluation_scenes]}  # the Ray workers import the fake scene from this
 
 
 def run_fake(out, **kwargs):
@@ -71,6 +38,7 @@ def run_fake(out, **kwargs):
         "out": out,
         "seed": 11,
         "plot": False,
+        "ray_runtime_env": SHIP_FAKE,
         **kwargs,
     }
     return ev.evaluate(**kwargs)
@@ -169,17 +137,38 @@ def test_in_process_run_writes_rows_summary_and_plot(tmp_path):
     board = table["board"]
     assert f"| board | {board['scenes']} | {board['correct']} | " in markdown
     assert "| explode | 0 | 0 | - |" in markdown and "RuntimeError: forced failure" in markdown
-    assert "python examples/train_demo.py --seed" in markdown
+    settings = summary["settings"]
+    for row in rows:
+        if row["strategy"] == "explode":  # each failure comes with the command that reruns it alone
+            assert f"- rerun: `{ev.rerun_command(row, settings)}`" in markdown
     assert (tmp_path / "summary.png").stat().st_size > 1000
+
+
+def test_the_rerun_command_reruns_the_scene_alone(tmp_path):
+    """The printed command runs from a fresh shell (here: where the fake scene's module is) and gives the row."""
+    run_fake(tmp_path, scenes=2, strategies=("board",))
+    settings = json.loads((tmp_path / "summary.json").read_text())["settings"]
+    for row in file_rows(tmp_path):
+        command = ev.rerun_command(row, settings)
+        assert command.startswith("python -c ")
+        printed = subprocess.run(
+            [sys.executable, *shlex.split(command)[1:]], cwd=TESTS, capture_output=True, text=True, check=True
+        ).stdout
+        p_one_car = float(printed.split()[-1])
+        assert (p_one_car if row["truth_cars"] == 1 else 1.0 - p_one_car) == row["final_p_truth"]
+    default = ev.rerun_command(
+        {"seed": 7, "truth_cars": 2, "strategy": "board"}, {**settings, "scene_function": ev.DEFAULT_SCENE_FUNCTION}
+    )
+    assert "from drake_belief.systems.scenes.train_run import run" in default and "num_samples=64" in default
 
 
 def test_resume_after_a_killed_run_finishes_without_duplicates(tmp_path):
     """The command line, killed (SIGKILL) once 3 rows are in the file, then --resume."""
     out = tmp_path / "run"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")])}
     command = [
         sys.executable,
-        str(ROOT / "examples" / "evaluate_strategies.py"),
+        "-m",
+        "drake_belief.evaluation",
         "--scenes",
         "6",
         "--strategies",
@@ -192,7 +181,8 @@ def test_resume_after_a_killed_run_finishes_without_duplicates(tmp_path):
         "11",
         "--no-plot",
     ]
-    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # from the tests' directory: `python -m` puts it on sys.path, where the fake scene's module is
+    process = subprocess.Popen(command, cwd=TESTS, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     results = out / ev.RESULTS_FILE
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and process.poll() is None:
@@ -253,7 +243,7 @@ def test_bad_arguments_name_the_argument(tmp_path):
         ({"threshold": 1.0}, "threshold"),
         ({"strategies": ("teleport",)}, "teleport"),
         ({"scene_function": "nope_module:run"}, "nope_module"),
-        ({"scene_function": "train_demo"}, "module:attr"),
+        ({"scene_function": "evaluation_scenes"}, "module:attr"),
     ]:
         with pytest.raises(InvalidParameterError, match=match):
             run_fake(tmp_path / "bad", **kwargs)
@@ -319,7 +309,8 @@ def test_ray_retries_a_killed_worker_once_and_counts_nothing_twice(ray_run):
 # -- the real scenario -------------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_the_real_scenario_in_process_and_on_ray(tmp_path):
-    """Two scenes of train_demo.run, in-process and on 2 Ray workers: the same rows; the rerun command agrees."""
+    """Two scenes of the train scenario (the default), in-process and on 2 Ray workers (the installed package
+    only): the same rows; the scene run alone agrees."""
     pytest.importorskip("ray")
     kwargs = {
         "scenes": 2,
@@ -333,11 +324,17 @@ def test_the_real_scenario_in_process_and_on_ray(tmp_path):
     on_ray = ev.evaluate(out=tmp_path / "ray", workers=2, **kwargs)
     assert all(row["error"] is None for row in local.rows), local.rows
     assert without_wall_time(local.rows) == without_wall_time(on_ray.rows)
-    import train_demo
-
+    run = ev.resolve_scene_function(ev.DEFAULT_SCENE_FUNCTION)
     row = local.rows[0]
-    alone = train_demo.run(
+    alone = run(
         cars=row["truth_cars"], strategy="board", seed=row["seed"], camera_size=(80, 60), num_samples=16, verbose=False
     )
     p_truth = alone.p_one_car_final if row["truth_cars"] == 1 else 1.0 - alone.p_one_car_final
     assert row["final_p_truth"] == p_truth
+
+
+def test_the_example_script_is_the_command_line():
+    """examples/evaluate_strategies.py runs drake_belief.evaluation's command line, with its flags."""
+    script = TESTS.parent / "examples" / "evaluate_strategies.py"
+    printed = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, check=True)
+    assert "--scene-function" in printed.stdout and "--resume" in printed.stdout
