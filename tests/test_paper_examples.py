@@ -1,19 +1,19 @@
 """The 1-D examples of the paper (Figs. 2-5, Secs. IV-D, VI-A, VI-B) as tests of the belief core.
 
-The worlds come from ``examples/paper_1d.py`` (its setup functions are the single
-source of each figure's parameters); the claims checked are the paper's text.
+The worlds come from ``paper_worlds`` (built with the core API; the example
+``examples/paper_1d.py`` draws the same worlds, and ``test_examples_paper_1d.py``
+checks that its numbers are these); the claims checked are the paper's text.
 Cell numbers in comments and names are the paper's (1-based); indices in code
 are 0-based, so "cell 7" is index 6.
 """
 
 import numpy as np
+import paper_worlds as paper
 import pytest
 from fusion_reference import brute_force_posterior
-from repo_modules import load_script
 
 from drake_belief import entropy
 
-paper = load_script("examples/paper_1d.py")
 PSI = paper.PSI
 
 
