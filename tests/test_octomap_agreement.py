@@ -13,11 +13,9 @@ measure) and over the whole grid.
 import numpy as np
 import pyoctomap  # a test dependency: an import error, not a skip, when it is missing
 import pytest
-from repo_modules import load_script
 
 from drake_belief import OccupancyGrid, VoxelGrid
-
-bench = load_script("benchmarks/integrate_vs_octomap.py")
+from drake_belief.testing import cloud_of, look_at, octomap_agreement, table_top_grid, table_top_scene
 
 
 def float32(array):
@@ -25,7 +23,7 @@ def float32(array):
 
 
 def check_agreement(occupancy, tree, label, at_least=0.999):
-    all_cells, touched, mismatches = bench.agreement(occupancy, tree)
+    all_cells, touched, mismatches = octomap_agreement(occupancy, tree)
     print(
         f"{label}: {touched:.5%} of touched cells agree with OctoMap ({mismatches} differ), "
         f"{all_cells:.5%} of all {occupancy.grid.num_cells} cells"
@@ -36,15 +34,15 @@ def check_agreement(occupancy, tree, label, at_least=0.999):
 
 @pytest.fixture(scope="module")
 def table_top():
-    depth, intrinsics, X_WC = bench.table_top_scene(320, 240)
-    points_W, origin_W = bench.cloud_of(depth, intrinsics, X_WC)
+    depth, intrinsics, X_WC = table_top_scene(320, 240)
+    points_W, origin_W = cloud_of(depth, intrinsics, X_WC)
     return points_W, origin_W
 
 
 @pytest.mark.parametrize("resolution", [0.04, 0.02])
 def test_table_top_depth_cloud_agrees_with_octomap(table_top, resolution):
     points_W, origin_W = table_top
-    grid = bench.grid_for(resolution)
+    grid = table_top_grid(resolution)
     tree = pyoctomap.OcTree(resolution)
     tree.insertPointCloud(points_W, origin_W)
     ours = OccupancyGrid(grid, prior=0.5)
@@ -99,13 +97,13 @@ def test_sensor_outside_the_grid_and_rays_beyond_it_agree_with_octomap():
 def test_several_scans_accumulate_and_clamp_like_octomap(table_top):
     """Three scans from different poses, then the first again and again: log-odds sums and clamping agree."""
     resolution = 0.04
-    grid = bench.grid_for(resolution)
+    grid = table_top_grid(resolution)
     tree = pyoctomap.OcTree(resolution)
     ours = OccupancyGrid(grid, prior=0.5)
     scans = []
     for eye in [(0.05, -0.62, 1.5), (0.7, -0.4, 1.3), (-0.6, -0.5, 1.4)]:
-        depth, intrinsics, X_WC = bench.table_top_scene(160, 120, bench.look_at(eye, (0.0, 0.1, 0.75)))
-        scans.append(bench.cloud_of(depth, intrinsics, X_WC))
+        depth, intrinsics, X_WC = table_top_scene(160, 120, look_at(eye, (0.0, 0.1, 0.75)))
+        scans.append(cloud_of(depth, intrinsics, X_WC))
     for points_W, origin_W in scans + [scans[0]] * 4:
         tree.insertPointCloud(points_W, origin_W)
         ours.integrate_points(points_W, origin_W)

@@ -12,12 +12,10 @@ import numpy as np
 import pyoctomap
 import pytest
 from integration_reference import reference_integrate_points
-from repo_modules import load_script
 
 from drake_belief import InvalidParameterError, OccupancyGrid, PinholeIntrinsics, VoxelGrid, _ray_selection, _raycast
 from drake_belief import grid as grid_module
-
-bench = load_script("benchmarks/integrate_vs_octomap.py")
+from drake_belief.testing import octomap_agreement, outdoor_grid, outdoor_scene
 
 
 @pytest.fixture
@@ -112,20 +110,20 @@ def test_random_scan_in_two_threads_agrees_with_octomap(always_split):
     for every_ray, at_least in ((True, 1.0), (False, 0.999)):
         ours = OccupancyGrid(grid, prior=0.5)
         ours.integrate_points(points, sensor, every_ray=every_ray, threads=2)
-        _, touched, mismatches = bench.agreement(ours, tree)
+        _, touched, mismatches = octomap_agreement(ours, tree)
         assert touched >= at_least, (every_ray, mismatches)
 
 
 @pytest.fixture(scope="module")
 def lidar_scan():
-    return bench.outdoor_scene(rings=32, azimuths=800)
+    return outdoor_scene(rings=32, azimuths=800)
 
 
 def test_lidar_scan_agrees_with_octomap_in_any_thread_count(lidar_scan):
     """A 360-degree scan: its edge rays are found in azimuth and elevation, and collapsing stays accurate."""
     points, sensor = lidar_scan
     resolution = 0.4
-    grid = bench.outdoor_grid_for(resolution)
+    grid = outdoor_grid(resolution)
     tree = pyoctomap.OcTree(resolution)
     tree.insertPointCloud(points, sensor)
     scans = {}
@@ -133,7 +131,7 @@ def test_lidar_scan_agrees_with_octomap_in_any_thread_count(lidar_scan):
         ours = OccupancyGrid(grid, prior=0.5)
         ours.integrate_points(points, sensor, threads=threads)
         scans[threads] = ours
-        _, touched, mismatches = bench.agreement(ours, tree)
+        _, touched, mismatches = octomap_agreement(ours, tree)
         print(f"lidar, {len(points)} points, {threads} threads: {touched:.5%} of touched cells agree ({mismatches})")
         assert touched >= 0.999
     np.testing.assert_array_equal(scans[1].log_odds, scans[2].log_odds)
