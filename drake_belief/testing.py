@@ -118,7 +118,7 @@ def cloud_of(depth: np.ndarray, intrinsics: PinholeIntrinsics, X_WC: np.ndarray)
 def table_top_grid(resolution: float) -> VoxelGrid:
     """The grid around the table-top scene (2 m x 2.2 m x 1.6 m) at ``resolution``."""
     shape = np.round((GRID_UPPER - GRID_LOWER) / resolution).astype(int)
-    return VoxelGrid(shape, resolution, GRID_LOWER)
+    return VoxelGrid(tuple(int(n) for n in shape), resolution, tuple(float(v) for v in GRID_LOWER))
 
 
 # -- the outdoor scene ------------------------------------------------------------------------------
@@ -146,7 +146,7 @@ def outdoor_scene(rings: int = 64, azimuths: int = 1600, seed: int = 3):
         (np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)), axis=-1
     ).reshape(-1, 3)
     ground = -LIDAR_HEIGHT
-    boxes = [((-30.0, -30.0, ground - 0.5), (30.0, 30.0, ground))]  # the ground
+    boxes: list[tuple[tuple[float, ...], tuple[float, ...]]] = [((-30.0, -30.0, ground - 0.5), (30.0, 30.0, ground))]
     for side in range(4):  # a street: a row of buildings on each side, the street's ends closed by walls
         for _ in range(6):
             along = rng.uniform(-26.0, 22.0)
@@ -183,7 +183,7 @@ def outdoor_scene(rings: int = 64, azimuths: int = 1600, seed: int = 3):
 def outdoor_grid(resolution: float) -> VoxelGrid:
     """The grid around the outdoor scene (60.8 m x 60.8 m x 6.4 m) at ``resolution``."""
     shape = np.round((OUTDOOR_UPPER - OUTDOOR_LOWER) / resolution).astype(int)
-    return VoxelGrid(shape, resolution, OUTDOOR_LOWER)
+    return VoxelGrid(tuple(int(n) for n in shape), resolution, tuple(float(v) for v in OUTDOOR_LOWER))
 
 
 # -- reading OctoMap back ---------------------------------------------------------------------------

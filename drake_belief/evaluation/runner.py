@@ -317,7 +317,7 @@ def evaluate(
     done = {(row["seed"], row["strategy"]) for row in existing if not (retry_failed and row["error"] is not None)}
     all_scenes = make_scenes(scenes, seed, cars)
     tasks = [
-        Task(scene, strategy, scene_function, camera_size, num_samples, float(threshold))
+        Task(scene, strategy, scene_function, (int(camera_size[0]), int(camera_size[1])), num_samples, float(threshold))
         for scene in all_scenes
         for strategy in strategies
         if (scene.seed, strategy) not in done
