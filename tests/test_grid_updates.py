@@ -262,7 +262,14 @@ def module_imports(path: Path) -> set[str]:
 
 
 def core_modules() -> dict[str, Path]:
-    return {f"drake_belief.{path.stem}": path for path in sorted(CORE.glob("*.py")) if path.stem != "__init__"}
+    """Every module of the core, its subpackages' (``drake_belief.evaluation``) included, but not the package."""
+    modules = {}
+    for path in sorted(CORE.rglob("*.py")):
+        parts = path.relative_to(CORE).with_suffix("").parts
+        parts = parts[:-1] if parts[-1] == "__init__" else parts
+        if parts:
+            modules[".".join(("drake_belief", *parts))] = path
+    return modules
 
 
 def test_the_core_has_no_import_cycle_and_never_imports_pydrake():
