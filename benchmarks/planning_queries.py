@@ -22,10 +22,7 @@ Medians over ``--repetitions`` runs, one process. Run::
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -39,17 +36,6 @@ from drake_belief import (
     fuse,
 )
 from drake_belief.footprints import boxes_footprints, pose_from_xyz_yaw
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _load_example(name: str):
-    path = ROOT / "examples" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def _median_ms(function, repetitions: int) -> float:
@@ -130,10 +116,13 @@ def bench_queries(repetitions: int) -> None:
     print(f"  ... with stuff_cells:      {t:8.3f} ms   {_goal(t, 1.0)}")
 
 
-def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> None:
+def bench_swept_cells(repetitions: int, reference: bool = True) -> None:
+    from drake_belief.systems import hand_rotation
     from drake_belief.systems.motion import RobotCellQuery
+    from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
+    from drake_belief.systems.scenes.arm_sweep import arm_sweep_grid
 
-    model = arm_sweep.planning_model()
+    model = BuildPandaTablePlanningModel()
     # A 2 s motion: the example's kind of pass (lower to 13 cm, 40 cm along x at y = 16 cm, lift).
     from pydrake.trajectories import PiecewisePolynomial
 
@@ -142,15 +131,15 @@ def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> No
     plant = model.plant
     context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName("panda_hand")
-    q = arm_sweep.PANDA_HOME_POSITIONS
+    q = PANDA_HOME_POSITIONS
     knots = []
     for position in [(0.3, 0.16, 0.3), *[(x, 0.16, 0.132) for x in np.arange(0.3, 0.701, 0.05)], (0.7, 0.16, 0.3)]:
-        q = hand_ik(plant, context, frame, arm_sweep.R_WHand, position, q)
+        q = hand_ik(plant, context, frame, hand_rotation(), position, q)
         knots.append(q)
     times = np.r_[0.0, np.linspace(0.3, 1.7, len(knots) - 2), 2.0]
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
     for name, grid in [
-        ("example grid 40x60x28 cm", arm_sweep.train_grid(0.02)),
+        ("example grid 40x60x28 cm", arm_sweep_grid(0.02)),
         ("Panda's reach 1.8x1.8x1.35 m", VoxelGrid((90, 90, 68), 0.02, (-0.9, -0.9, -0.15))),
     ]:
         query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
@@ -174,18 +163,18 @@ def bench_swept_cells(repetitions: int, arm_sweep, reference: bool = True) -> No
             )
 
 
-def bench_boxes(repetitions: int, arm_sweep) -> None:
+def bench_boxes(repetitions: int) -> None:
     from pydrake.systems.analysis import Simulator
 
     from drake_belief.systems.planning import BuildBeliefPlanningModel, belief_obstacle_mask
-    from drake_belief.systems.robots import AddPanda
+    from drake_belief.systems.scenes import AddPanda
+    from drake_belief.systems.scenes.arm_sweep import LOOK_UNTIL, BuildArmSweepScenario, fused_posterior
 
-    diagram, stack, _, grid = arm_sweep._build(
-        None, resolution=0.02, camera_size=(160, 120), period=0.1, num_samples=64, seed=0
-    )
-    simulator = Simulator(diagram)
-    simulator.AdvanceTo(arm_sweep.LOOK_UNTIL)
-    posterior = arm_sweep.fused_posterior(stack, simulator.get_context())
+    scenario = BuildArmSweepScenario(None, resolution=0.02, camera_size=(160, 120), period=0.1, num_samples=64, seed=0)
+    grid = scenario.grid
+    simulator = Simulator(scenario.diagram)
+    simulator.AdvanceTo(LOOK_UNTIL)
+    posterior = fused_posterior(scenario.stack, simulator.get_context())
     for label, threshold, unobserved in (
         ("fused occupancy >= 0.9", 0.9, False),
         ("fused occupancy >= 0.6", 0.6, False),
@@ -213,9 +202,8 @@ def main(argv=None) -> None:
     )
     args = parser.parse_args(argv)
     bench_queries(args.repetitions)
-    arm_sweep = _load_example("arm_sweep")
-    bench_swept_cells(args.repetitions, arm_sweep, reference=not args.no_reference)
-    bench_boxes(args.repetitions, arm_sweep)
+    bench_swept_cells(args.repetitions, reference=not args.no_reference)
+    bench_boxes(args.repetitions)
 
 
 if __name__ == "__main__":

@@ -44,67 +44,22 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import (
-    Box,
-    Meshcat,
-    MeshcatParams,
-    MeshcatVisualizer,
-    MeshcatVisualizerParams,
-    ProximityProperties,
-)
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import CameraInfo
 
-from drake_belief.systems import AddBeliefStack, BoxPart, DetectableObject, ObjectSpec, ObjectType, VoxelGrid
-from drake_belief.systems.motion import RobotCellQuery
-from drake_belief.systems.planning import (
-    BeliefPlanningModel,
-    BuildBeliefPlanningModel,
-    SweepPlan,
-    plan_disambiguating_sweep,
+from drake_belief.errors import InvalidParameterError
+from drake_belief.systems import RobotCellQuery, SweepPlan, VoxelGrid, hand_rotation, plan_disambiguating_sweep
+from drake_belief.systems.planning import BeliefPlanningModel
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
+from drake_belief.systems.scenes.arm_sweep import (
+    LOOK_UNTIL,
+    TRAIN,
+    VIEW_EYE,
+    VIEW_TARGET,
+    BuildArmSweepScenario,
+    fused_posterior,
+    train_type,
 )
-from drake_belief.systems.scenes import (
-    PANDA_HOME_POSITIONS,
-    AddPanda,
-    MakeTableTopScene,
-    SceneBox,
-    camera_pose_looking_at,
-)
-
-# The train. The grid's cell boundaries are at whole multiples of 2 cm in x
-# and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm
-# outside a boundary, so the cells of its footprint (centres inside it) are
-# wholly inside the box: no camera ray crosses them, and the hits on a face
-# land in the cells just outside. The footprint then never contradicts the
-# camera (a cell half in the box would be both seen free and covered).
-CAR_SIZE = (0.086, 0.106, 0.085)
-ENGINE_CENTER = (0.5, -0.07, 0.0425)  # the object frame O is the engine's centre; the engine stands on z = 0
-SECOND_CAR_OFFSET_Y = 0.126  # the second car's centre in O (a 2 cm coupling gap)
-X_OSecondCar = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, SECOND_CAR_OFFSET_Y], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
-TRAIN = ObjectSpec(
-    name="train",
-    types=(
-        ObjectType("one_car", (BoxPart(CAR_SIZE),)),
-        ObjectType("two_cars", (BoxPart(CAR_SIZE), BoxPart(CAR_SIZE, X_OSecondCar))),
-    ),
-    type_prior=(0.5, 0.5),
-    initial_pose=(*ENGINE_CENTER, 0.0),
-    initial_covariance=np.diag([0.03**2, 0.03**2, 0.005**2, 0.1**2]),
-)
-
-# The detector's standard deviations (x, y, z in m, yaw in rad), the library's
-# default. Fusion gives both types the same pose draws, so before the sweep the
-# types differ only where a sampled second car would poke into space the camera
-# saw free: P(one_car) starts a little above 0.5.
-DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
-
-# The camera looks along the train at the engine's mid-height: the second car
-# would be wholly hidden behind the engine.
-CAMERA_EYE = (0.5, -0.75, 0.0425)
-CAMERA_TARGET = (0.5, 0.0, 0.0425)
 
 # The sweep is planned (``plan_disambiguating_sweep``): after the look, the
 # fused belief says where the two types disagree (the second car's place in
@@ -113,22 +68,7 @@ CAMERA_TARGET = (0.5, 0.0, 0.0425)
 # keeps those whose collision risk with anything but the train is low and that
 # stay off the engine (where both types agree), and picks the one whose cells
 # wholly inside the hand tell the types apart best per second.
-R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
-
-# Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
-LOOK_UNTIL = 1.0
-TABLE_SIZE = (0.9, 1.2, 0.05)  # MakeTableTopScene's default table, top at z = 0
-TABLE_CENTER_XY = (0.65, 0.0)
-
-# The Meshcat's initial view (Drake's z-up world frame): from inside the space
-# the depth camera saw free, near the grid's corner on the camera's side. The
-# voxel mesh's faces point outwards and are drawn front side only, so from
-# outside the yellow free cells hide everything in the grid, while from in
-# here they are invisible: the engine's cells, the boxes of both types, the
-# labels (they read along +x, so from this side) and the Panda show. Zoom out
-# to see the free space itself.
-VIEW_EYE = (0.69, -0.25, 0.13)
-VIEW_TARGET = (0.48, 0.04, 0.06)
+R_WHand = hand_rotation()
 
 
 @dataclass
@@ -157,25 +97,12 @@ class ArmSweepResult:
     plan: SweepPlan | None = None
 
 
-def _add_table(plant: MultibodyPlant) -> None:
-    """The scene's table as collision geometry of a planning plant (the belief grid starts above it)."""
-    X_WT = RigidTransform([TABLE_CENTER_XY[0], TABLE_CENTER_XY[1], -0.5 * TABLE_SIZE[2]])
-    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", ProximityProperties())
-
-
-def planning_model() -> BeliefPlanningModel:
-    """The planning plant: the Panda and the table (no belief boxes), with its collision checker."""
-    return BuildBeliefPlanningModel(
-        lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)), add_environment=_add_table
-    )
-
-
 def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
     """The sweep that best settles the train's type, planned on the belief after the look.
 
     Starts from the home pose at ``LOOK_UNTIL`` and returns home at the end.
     """
-    model = planning_model() if model is None else model
+    model = BuildPandaTablePlanningModel() if model is None else model
     query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
     screen = RobotCellQuery(model.diagram, model.robot_model_instances, grid, max_step=2 * grid.resolution)
     return plan_disambiguating_sweep(
@@ -194,70 +121,6 @@ def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = N
     )
 
 
-def train_type(label) -> int:
-    """The type index of a fused hypothesis (its label is (type, sample))."""
-    return label[0]
-
-
-def fused_posterior(stack, root):
-    """The core ``Posterior`` the stack's ``BeliefFusion`` holds at the root context ``root``."""
-    return stack.fusion.EvalFusion(stack.fusion.GetMyContextFromRoot(root)).posterior
-
-
-def train_grid(resolution: float) -> VoxelGrid:
-    """The belief grid: the space around the train, 40 x 60 x 28 cm, at ``resolution`` (origin z = 22 mm).
-
-    The grid starts one 2 cm layer above the table: the camera looks along the
-    table top at a grazing angle, where the rendered depth scatters the table's
-    points up to about 9 mm above it, which would otherwise mark a stripe of
-    cells just above the table occupied.
-    """
-    lower, upper = np.array([0.3, -0.3, 0.022]), np.array([0.7, 0.3, 0.302])
-    shape = np.ceil((upper - lower) / resolution - 1e-9).astype(int)
-    return VoxelGrid(shape, resolution, lower)
-
-
-def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, viewer=None, saving=False):
-    """The simulated scene and belief stack, the Panda following ``trajectory`` (None: at home)."""
-    builder = DiagramBuilder()
-    scene = MakeTableTopScene(
-        builder,
-        objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
-        panda_trajectory=trajectory,
-        table_size=TABLE_SIZE,
-        table_center_xy=TABLE_CENTER_XY,
-    )
-    illustration = None
-    if viewer is not None:
-        illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
-    grid = train_grid(resolution)
-    width, height = camera_size
-    stack = AddBeliefStack(
-        builder,
-        scene.plant,
-        scene.scene_graph,
-        objects=[TRAIN],
-        detectable_objects=[
-            DetectableObject("train", scene.plant.GetBodyByName("engine").index(), type_likelihoods=(1.0, 1.0))
-        ],  # it sees the engine only
-        grid=grid,
-        robot_model_instances=scene.robot_model_instances,
-        X_PC=camera_pose_looking_at(CAMERA_EYE, CAMERA_TARGET),
-        camera_info=CameraInfo(int(width), int(height), np.pi / 4),
-        depth_range=(0.1, 2.0),
-        body_poses=scene.body_poses_output_port,
-        period=period,
-        num_samples=num_samples,
-        seed=seed,
-        detector_noise=DETECTOR_NOISE,
-        meshcat=viewer,
-        # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
-        visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
-    )
-    diagram = builder.Build()
-    return diagram, stack, illustration, grid
-
-
 def look_and_plan(
     *,
     resolution: float = 0.02,
@@ -271,13 +134,13 @@ def look_and_plan(
     Returns:
         (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
     """
-    diagram, stack, _, grid = _build(
+    scenario = BuildArmSweepScenario(
         None, resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed
     )
-    simulator = Simulator(diagram)
+    simulator = Simulator(scenario.diagram)
     simulator.AdvanceTo(LOOK_UNTIL)
-    posterior = fused_posterior(stack, simulator.get_context())
-    return posterior, plan_sweep(posterior, grid)
+    posterior = fused_posterior(scenario.stack, simulator.get_context())
+    return posterior, plan_sweep(posterior, scenario.grid)
 
 
 def run(
@@ -318,9 +181,9 @@ def run(
         An :class:`ArmSweepResult`.
     """
     if duration is not None and not duration > 0:
-        raise ValueError(f"duration must be positive, got {duration!r}")
+        raise InvalidParameterError(f"duration must be positive, got {duration!r}")
     if html_out is not None and snapshot_html_out is not None:
-        raise ValueError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
+        raise InvalidParameterError("give html_out or snapshot_html_out, not both (a replay's page holds every frame)")
     saving = html_out is not None or snapshot_html_out is not None
     options = dict(resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed)
     plan = None
@@ -344,7 +207,8 @@ def run(
     if meshcat or saving:
         viewer = Meshcat(MeshcatParams(host="localhost"))
         viewer.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
-    diagram, stack, illustration, grid = _build(trajectory, viewer=viewer, saving=saving, **options)
+    scenario = BuildArmSweepScenario(trajectory, viewer=viewer, saving=saving, **options)
+    diagram, stack, illustration = scenario.diagram, scenario.stack, scenario.illustration
     simulator = Simulator(diagram)
     if meshcat and not saving:
         simulator.set_target_realtime_rate(1.0)

@@ -1,6 +1,6 @@
 """Plan around the belief: reaching past a train whose second car hides in the camera's shadow.
 
-The arm-sweep example's scene (``arm_sweep.py``), but the train truly has two
+The arm-sweep example's scene (:mod:`drake_belief.systems.scenes.arm_sweep`), but the train truly has two
 cars: the camera, looking along the train, sees the engine and the free space
 around it, not the second car behind it. The Panda's hand must move from one
 side of the train to the other, low over the table, through the place where a
@@ -31,27 +31,32 @@ Example:
 from __future__ import annotations
 
 import argparse
-import sys
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Box, ProximityProperties
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import arm_sweep  # noqa: E402  (the scene, camera and belief of the arm-sweep example)
-
-from drake_belief import collision_probability  # noqa: E402
-from drake_belief.systems.motion import RobotCellQuery  # noqa: E402
-from drake_belief.systems.planning import (  # noqa: E402
+from drake_belief import collision_probability
+from drake_belief.systems import (
     BuildBeliefPlanningModel,
+    RobotCellQuery,
     belief_obstacle_mask,
     hand_ik,
+    hand_rotation,
 )
-from drake_belief.systems.robots import AddPanda  # noqa: E402
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda, AddTableCollision
+from drake_belief.systems.scenes.arm_sweep import (
+    CAR_SIZE,
+    ENGINE_CENTER,
+    LOOK_UNTIL,
+    SECOND_CAR_OFFSET_Y,
+    BuildArmSweepScenario,
+    fused_posterior,
+)
 
 # The reach: hand pointing down, from beside the train to its other side, through the second car's place.
 REACH_START = (0.74, 0.06, 0.15)
@@ -61,12 +66,8 @@ BELIEF_THRESHOLD = 0.3
 # panda_collision.urdf's wrist spheres (link5 / link7) overlap by a few mm with the hand pointing down: tolerated.
 SELF_PADDING = -0.01
 # The hand points down with its finger-to-finger axis along x, the direction of the reach (it is narrow across).
-R_WHand = RotationMatrix(np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
-SECOND_CAR_CENTER = (
-    arm_sweep.ENGINE_CENTER[0],
-    arm_sweep.ENGINE_CENTER[1] + arm_sweep.SECOND_CAR_OFFSET_Y,
-    arm_sweep.ENGINE_CENTER[2],
-)
+R_WHand = hand_rotation(-0.5 * math.pi)
+SECOND_CAR_CENTER = (ENGINE_CENTER[0], ENGINE_CENTER[1] + SECOND_CAR_OFFSET_Y, ENGINE_CENTER[2])
 
 
 @dataclass
@@ -88,15 +89,11 @@ class PlanResult:
     contact: bool
 
 
-def _add_table(plant) -> None:
-    arm_sweep._add_table(plant)
-
-
 def _add_true_train(plant) -> None:
-    arm_sweep._add_table(plant)
-    for name, centre in (("engine", arm_sweep.ENGINE_CENTER), ("second_car", SECOND_CAR_CENTER)):
+    AddTableCollision(plant)
+    for name, centre in (("engine", ENGINE_CENTER), ("second_car", SECOND_CAR_CENTER)):
         plant.RegisterCollisionGeometry(
-            plant.world_body(), RigidTransform(centre), Box(*arm_sweep.CAR_SIZE), name, ProximityProperties()
+            plant.world_body(), RigidTransform(centre), Box(*CAR_SIZE), name, ProximityProperties()
         )
 
 
@@ -128,12 +125,13 @@ def _contact(checker, configurations: np.ndarray) -> bool:
 
 def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbose: bool = True) -> list[PlanResult]:
     """Look, fuse, plan twice, score both plans under the belief and against the truth."""
-    diagram, stack, _, grid = arm_sweep._build(
+    scenario = BuildArmSweepScenario(
         None, resolution=resolution, camera_size=(160, 120), period=0.1, num_samples=num_samples, seed=seed
     )
-    simulator = Simulator(diagram)
-    simulator.AdvanceTo(arm_sweep.LOOK_UNTIL)
-    posterior = arm_sweep.fused_posterior(stack, simulator.get_context())
+    grid = scenario.grid
+    simulator = Simulator(scenario.diagram)
+    simulator.AdvanceTo(LOOK_UNTIL)
+    posterior = fused_posterior(scenario.stack, simulator.get_context())
     types = posterior.objects[0].probabilities.reshape(2, -1).sum(axis=1)
     if verbose:
         print(f"after the look: P(one_car) = {types[0]:.3f}, P(two_cars) = {types[1]:.3f} (truth: two cars)")
@@ -153,14 +151,14 @@ def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbo
             lambda plant: [AddPanda(plant, visuals="none")],
             grid=grid,
             mask=mask,
-            add_environment=_add_table,
+            add_environment=AddTableCollision,
             env_collision_padding=0.01,
             self_collision_padding=SELF_PADDING,
         )
         plant = model.plant
         context = plant.CreateDefaultContext()
         frame = plant.GetFrameByName("panda_hand")
-        start = hand_ik(plant, context, frame, R_WHand, REACH_START, arm_sweep.PANDA_HOME_POSITIONS)
+        start = hand_ik(plant, context, frame, R_WHand, REACH_START, PANDA_HOME_POSITIONS)
         goal = hand_ik(plant, context, frame, R_WHand, REACH_GOAL, start)
         configurations = _plan(model, start, goal)
         query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)

@@ -14,8 +14,10 @@ and the sweep that settles a question (:func:`plan_disambiguating_sweep`). The d
 import warnings
 
 from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
+from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
 from drake_belief.systems.messages import (
     BoxPart,
     Detection,
@@ -36,7 +38,9 @@ from drake_belief.systems.planning import (
     SweepCandidate,
     SweepPlan,
     belief_obstacle_mask,
+    class_coverage,
     disagreement_map,
+    hand_ik,
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.robot_geometry import cells_inside
@@ -44,6 +48,7 @@ from drake_belief.systems.sensors import ContactSensor, DetectableObject, Simula
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
 __all__ = [
+    "ActionChoice",
     "AddBeliefStack",
     "AddBoxObstacles",
     "BeliefFusion",
@@ -72,8 +77,14 @@ __all__ = [
     "SweepPlan",
     "VoxelGrid",
     "belief_obstacle_mask",
+    "capsule_swept_cells",
     "cells_inside",
+    "choose_action",
+    "class_coverage",
     "disagreement_map",
+    "hand_ik",
+    "hand_rotation",
+    "key_coverage",
     "motion_collision_probability",
     "plan_disambiguating_sweep",
 ]

@@ -14,7 +14,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief import VoxelGrid
 from drake_belief import _shape_distance as kernel
 from drake_belief.systems.motion import RobotCellQuery
-from drake_belief.systems.robots import AddPanda
+from drake_belief.systems.scenes import AddPanda
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 
 SHAPES = {

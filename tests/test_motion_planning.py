@@ -26,7 +26,7 @@ from drake_belief.systems.planning import (
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
-from drake_belief.systems.robots import AddPanda
+from drake_belief.systems.scenes import AddPanda
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 
 HOME = PANDA_HOME_POSITIONS

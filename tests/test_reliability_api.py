@@ -461,9 +461,10 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
 
 
 def test_demo_helpers_live_in_scenes_and_their_old_names_warn():
-    from drake_belief.systems import robots, scenes
+    from drake_belief.systems import scenes
+    from drake_belief.systems.scenes import panda
 
-    assert scenes.AddPanda is robots.AddPanda and scenes.panda_urdf_path is robots.panda_urdf_path
+    assert scenes.AddPanda is panda.AddPanda and scenes.panda_urdf_path is panda.panda_urdf_path
     for name in ("AddPanda", "MakeTableTopScene", "panda_urdf_path"):
         with pytest.warns(DeprecationWarning, match=f"drake_belief.systems.{name} .* drake_belief.systems.scenes"):
             assert getattr(systems_package, name) is getattr(scenes, name)

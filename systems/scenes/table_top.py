@@ -2,8 +2,9 @@
 
 Demo helpers, kept out of ``drake_belief.systems`` (whose names are the belief
 stack itself): :func:`MakeTableTopScene`, :class:`SceneBox`,
-:func:`camera_pose_looking_at`, and, from ``drake_belief.systems.robots``,
-:func:`AddPanda` and :func:`panda_urdf_path`. The Panda comes from the
+:func:`camera_pose_looking_at`, the table as planning geometry
+(:func:`AddTableCollision`, :func:`BuildPandaTablePlanningModel`), and, from
+:mod:`drake_belief.systems.scenes.panda`, :func:`AddPanda` and :func:`panda_urdf_path`. The Panda comes from the
 ``example-robot-data`` package, which the ``panda`` extra installs
 (``pip install "drake-belief[panda]"``).
 
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, SceneGraph
+from pydrake.geometry import Box, ProximityProperties, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
@@ -32,10 +33,16 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import Trajectory
 
-from drake_belief.systems.robots import AddPanda, panda_urdf_path
+from drake_belief.errors import InvalidGeometryError, InvalidParameterError
+from drake_belief.systems.planning import BeliefPlanningModel, BuildBeliefPlanningModel
+from drake_belief.systems.scenes.panda import AddPanda, panda_urdf_path
 
 # A comfortable Panda configuration: elbow up, hand above the table in front of the base.
 PANDA_HOME_POSITIONS = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
+# The demo table: its full edge lengths and its centre in x, y; its top face is at z = 0.
+TABLE_SIZE = (0.9, 1.2, 0.05)
+TABLE_CENTER_XY = (0.65, 0.0)
+TABLE_COLOR = (0.55, 0.4, 0.3, 1.0)
 
 
 @dataclass(frozen=True)
@@ -173,22 +180,30 @@ def camera_pose_looking_at(
     """Pose X_WC of an RgbdSensor body at ``eye`` looking at ``target`` (camera +z forward, +y down).
 
     Raises:
-        ValueError: eye and target coincide, or the view direction is parallel to ``up``.
+        InvalidGeometryError (a ValueError): eye and target coincide, or the view direction is parallel to ``up``.
     """
     eye_array, target_array = np.asarray(eye, dtype=float), np.asarray(target, dtype=float)
     forward = target_array - eye_array
     if np.linalg.norm(forward) < 1e-12:
-        raise ValueError(f"camera eye {tuple(eye)} and target {tuple(target)} coincide")
+        raise InvalidGeometryError(f"camera eye {tuple(eye)} and target {tuple(target)} coincide")
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, np.asarray(up, dtype=float))
     if np.linalg.norm(right) < 1e-9:
-        raise ValueError(f"view direction {tuple(forward)} is parallel to up {tuple(up)}")
+        raise InvalidGeometryError(f"view direction {tuple(forward)} is parallel to up {tuple(up)}")
     right /= np.linalg.norm(right)
     down = np.cross(forward, right)
     return RigidTransform(RotationMatrix(np.column_stack([right, down, forward])), eye_array)
 
 
-def _add_welded_box(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
+def AddWeldedBox(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
+    """Adds ``box`` to ``plant`` as a model instance of one body, welded to the world.
+
+    The body (named ``box.name``) has a collision and a visual box; the visual
+    one has the illustration and perception roles, so cameras see and label it.
+
+    Returns:
+        The new model instance.
+    """
     instance = plant.AddModelInstance(box.name)
     body = plant.AddRigidBody(box.name, instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*box.size)))
     shape = Box(*box.size)
@@ -200,12 +215,45 @@ def _add_welded_box(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
     return instance
 
 
+def table_scene_box(
+    table_size: Sequence[float] = TABLE_SIZE, table_center_xy: Sequence[float] = TABLE_CENTER_XY
+) -> SceneBox:
+    """The demo table as a :class:`SceneBox`: edge lengths ``table_size``, centre ``table_center_xy``, top at z = 0."""
+    X_WT = RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]])
+    return SceneBox("table", tuple(float(v) for v in table_size), X_WT, TABLE_COLOR)
+
+
+def AddTableCollision(
+    plant: MultibodyPlant,
+    table_size: Sequence[float] = TABLE_SIZE,
+    table_center_xy: Sequence[float] = TABLE_CENTER_XY,
+) -> None:
+    """Registers the demo table as collision geometry of ``plant``'s world body (a planning plant's environment)."""
+    box = table_scene_box(table_size, table_center_xy)
+    plant.RegisterCollisionGeometry(plant.world_body(), box.X_WB, Box(*box.size), "table", ProximityProperties())
+
+
+def BuildPandaTablePlanningModel(
+    table_size: Sequence[float] = TABLE_SIZE, table_center_xy: Sequence[float] = TABLE_CENTER_XY
+) -> BeliefPlanningModel:
+    """The planning plant of the demo scenes: the Panda (no visuals) and the table, with its collision checker.
+
+    The belief's boxes are left out (none are given): the planners read the
+    belief themselves. About a second to build.
+    """
+    return BuildBeliefPlanningModel(
+        lambda plant: [AddPanda(plant, visuals="none")],
+        boxes=np.zeros((0, 2, 3)),
+        add_environment=lambda plant: AddTableCollision(plant, table_size, table_center_xy),
+    )
+
+
 def MakeTableTopScene(
     builder: DiagramBuilder,
     *,
     objects: Sequence[SceneBox] = (),
-    table_size: tuple[float, float, float] = (0.9, 1.2, 0.05),
-    table_center_xy: tuple[float, float] = (0.65, 0.0),
+    table_size: tuple[float, float, float] = TABLE_SIZE,
+    table_center_xy: tuple[float, float] = TABLE_CENTER_XY,
     panda_trajectory: Trajectory | None = None,
     panda_positions: Sequence[float] | None = None,
     time_step: float | None = None,
@@ -258,14 +306,8 @@ def MakeTableTopScene(
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     scene_graph.set_name("scene_graph")
     panda = AddPanda(plant)
-    table_box = SceneBox(
-        "table",
-        tuple(table_size),
-        RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]]),
-        (0.55, 0.4, 0.3, 1.0),
-    )
-    table = _add_welded_box(plant, table_box)
-    instances = {box.name: _add_welded_box(plant, box) for box in objects}
+    table = AddWeldedBox(plant, table_scene_box(table_size, table_center_xy))
+    instances = {box.name: AddWeldedBox(plant, box) for box in objects}
     plant.Finalize()
 
     scene = TableTopScene(
@@ -280,7 +322,7 @@ def MakeTableTopScene(
     if kinematic:
         if panda_trajectory is not None:
             if panda_trajectory.rows() != plant.num_positions():
-                raise ValueError(
+                raise InvalidParameterError(
                     f"panda_trajectory has {panda_trajectory.rows()} rows; "
                     f"the plant has {plant.num_positions()} positions"
                 )
@@ -288,7 +330,9 @@ def MakeTableTopScene(
         else:
             positions = np.asarray(PANDA_HOME_POSITIONS if panda_positions is None else panda_positions, dtype=float)
             if positions.shape != (plant.num_positions(),):
-                raise ValueError(f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}")
+                raise InvalidParameterError(
+                    f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}"
+                )
             source = builder.AddSystem(ConstantVectorSource(positions))
         source.set_name("panda_positions")
         to_pose, body_poses = ConnectKinematicPositions(
@@ -298,18 +342,23 @@ def MakeTableTopScene(
         scene.to_geometry_pose = to_pose
         scene.body_poses = body_poses
     elif panda_trajectory is not None or panda_positions is not None:
-        raise ValueError("panda_trajectory / panda_positions need the kinematic Panda (time_step=None)")
+        raise InvalidParameterError("panda_trajectory / panda_positions need the kinematic Panda (time_step=None)")
     return scene
 
 
 __all__ = [
     "PANDA_HOME_POSITIONS",
-    "AddPanda",
+    "TABLE_CENTER_XY",
+    "TABLE_COLOR",
+    "TABLE_SIZE",
+    "AddTableCollision",
+    "AddWeldedBox",
     "BodyPosesFromPositions",
+    "BuildPandaTablePlanningModel",
     "ConnectKinematicPositions",
     "MakeTableTopScene",
     "SceneBox",
     "TableTopScene",
     "camera_pose_looking_at",
-    "panda_urdf_path",
+    "table_scene_box",
 ]

@@ -1,4 +1,4 @@
-"""Belief-side pieces of the toy-train demo: the planned sweep and the question's key.
+"""Belief-side pieces of the toy-train scenario: the planned sweep and the question's key.
 
 Everything here reads the belief and never the true scene. The belief is the
 core :class:`~drake_belief.fusion.Posterior` that the stack's BeliefFusion
@@ -23,27 +23,27 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import Box, ProximityProperties
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.math import RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.fusion import Posterior
-from drake_belief.grid import VoxelGrid
+from drake_belief.systems.actions import key_coverage
+from drake_belief.systems.hand import (
+    HAND_CAPSULE_OFFSET,
+    HAND_HALF_LENGTH,
+    HAND_RADIUS,
+    capsule_swept_cells,
+    hand_rotation,
+)
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.planning import (
     BeliefPlanningModel,
-    BuildBeliefPlanningModel,
-    class_coverage,
     hand_ik,
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.planning import SweepPlan as LibrarySweepPlan
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
-
-TABLE_SIZE = (0.9, 1.2, 0.05)  # train_scene's table, its top at z = 0
-TABLE_CENTER = (0.65, 0.0, -0.025)
+from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
 
 # The sweep's hand: pointing down, its long (finger-to-finger) y axis along the
 # world's y (along the train, to within the pose's +-20 degrees), passing along x
@@ -53,7 +53,7 @@ TABLE_CENTER = (0.65, 0.0, -0.025)
 # end reached the board at the end of every pass; turned with the train's yaw,
 # its end swung into the board's cells on trains yawed towards the board
 # (seed 3, -12 degrees: every pass at risk 1).
-R_WHAND = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
+R_WHAND = hand_rotation()
 # The hand frame's height above the disagreement region's top (m). The cells
 # wholly inside the hand lie 0 to 6 cm below its frame: the frame at most
 # 5 cm above the second car's top cells keeps some of them inside the hand
@@ -82,28 +82,13 @@ def type_key(label) -> int:
 
 
 def type_coverage(posterior: Posterior, num_types: int = 2) -> np.ndarray:
-    """(num_types, num_cells): P(cell covered | type t), the library's ``class_coverage`` indexed by type."""
-    class_probability, coverage = class_coverage(posterior, 0, type_key)
-    # class_coverage numbers the key's values in the order they first occur among the labels.
-    order = list(dict.fromkeys(type_key(label) for label in posterior.objects[0].labels))
-    result = np.zeros((num_types, posterior.grid.num_cells))
-    for index, value in enumerate(order):
-        result[value] = coverage[index]
-    return result
-
-
-def _add_table(plant: MultibodyPlant) -> None:
-    """The scene's table as collision geometry of a planning plant."""
-    plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform(TABLE_CENTER), Box(*TABLE_SIZE), "table", ProximityProperties()
-    )
+    """(num_types, num_cells): P(cell covered | type t) of the train (the library's :func:`key_coverage`)."""
+    return key_coverage(posterior, 0, type_key, list(range(num_types)))
 
 
 def planning_model() -> BeliefPlanningModel:
     """The planning plant: the Panda and the table (the rest is the belief's), with its collision checker."""
-    return BuildBeliefPlanningModel(
-        lambda plant: [AddPanda(plant, visuals="none")], boxes=np.zeros((0, 2, 3)), add_environment=_add_table
-    )
+    return BuildPandaTablePlanningModel()
 
 
 @dataclass
@@ -232,22 +217,9 @@ def plan_sweep(
 
 
 # -- the sweep --------------------------------------------------------------------------------------
-# The hand (panda_collision.urdf): a capsule along its y axis, 3 cm below the
-# hand frame's origin (towards the fingers), radius 5 cm, 25 cm end to end; the
-# fingertips are 11.8 cm below the origin.
-HAND_CAPSULE_OFFSET = 0.03
-HAND_RADIUS = 0.05
-HAND_HALF_LENGTH = 0.125
-HAND_HALF_SEGMENT = 0.075
 SWEEP_HEIGHT = 0.118  # hand frame height: the fingertips 1 cm above the table
 CLEARANCE = 0.012  # between the hand's end and the nearest cell the types share
 APPROACH_HEIGHT = 0.30
-
-
-def hand_rotation(yaw: float) -> RotationMatrix:
-    """R_WHand of the sweeping hand: pointing down, its finger-to-finger (y) axis along a train of yaw ``yaw``."""
-    down = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
-    return RotationMatrix.MakeZRotation(yaw).multiply(down)
 
 
 def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarray:
@@ -261,25 +233,6 @@ def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarr
     if q is None:
         raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
     return q
-
-
-def capsule_swept_cells(grid: VoxelGrid, centres: np.ndarray, axis: np.ndarray, *, touched: bool = False) -> np.ndarray:
-    """Flat indices of cells wholly inside (or, with ``touched``, touched by) the hand's capsule at some centre.
-
-    A cell is wholly inside when its centre lies within radius - (sqrt(3)/2)·resolution
-    of the capsule's segment (the test the occupancy filter uses, on the hand alone),
-    and may be touched when it lies within radius + (sqrt(3)/2)·resolution.
-    """
-    centres_cells = grid.cell_centers().reshape(-1, 3)
-    half_diagonal = 0.5 * math.sqrt(3.0) * grid.resolution
-    inner = HAND_RADIUS + half_diagonal if touched else HAND_RADIUS - half_diagonal
-    inside = np.zeros(grid.num_cells, dtype=bool)
-    for centre in centres:
-        rel = centres_cells - centre
-        along = np.clip(rel @ axis, -HAND_HALF_SEGMENT, HAND_HALF_SEGMENT)
-        distance = np.linalg.norm(rel - along[:, None] * axis[None, :], axis=1)
-        inside |= distance <= inner
-    return np.flatnonzero(inside)
 
 
 def scripted_sweep(
@@ -403,13 +356,13 @@ def scripted_sweep(
 
 
 __all__ = [
-    "capsule_swept_cells",
-    "scripted_sweep",
-    "type_coverage",
     "HAND_HEIGHT_OFFSETS",
+    "PASS_MARGIN",
     "R_WHAND",
     "TrainSweep",
     "plan_sweep",
     "planning_model",
+    "scripted_sweep",
+    "type_coverage",
     "type_key",
 ]

@@ -20,6 +20,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from drake_belief.errors import InvalidParameterError
+
 _PANDA_RELATIVE = Path("share/example-robot-data/robots/panda_description/urdf/panda_collision.urdf")
 
 
@@ -70,7 +72,7 @@ def panda_urdf_text(*, visuals: str = "collision", model_name: str = "panda") ->
     Also drops the ``<safety_controller>`` tags that Drake warns about.
     """
     if visuals not in ("collision", "none"):
-        raise ValueError(f"visuals must be 'collision' or 'none', got {visuals!r}")
+        raise InvalidParameterError(f"visuals must be 'collision' or 'none', got {visuals!r}")
     root = ElementTree.parse(panda_urdf_path()).getroot()
     root.set("name", model_name)
     for link in root.iter("link"):

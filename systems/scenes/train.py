@@ -1,4 +1,4 @@
-"""The toy-train scene of ``train_demo.py``: a table, a train of one or two cars, a sliding board, a Panda.
+"""The toy-train scene (``examples/train_demo.py``): a table, a train of one or two cars, a sliding board, a Panda.
 
 The paper's robot demonstration (Sec. VI-C, Fig. 6 of Wong, Kaelbling and
 Lozano-Perez, ICRA 2014) as a Drake scene. World frame: the Panda's base at
@@ -23,7 +23,7 @@ The belief grid is the paper's: 1 m x 0.4 m x 0.2 m over the table at 2 cm
 Nothing is placed against the cells: the train's faces fall anywhere in them,
 and the grid starts at the table top. How the demo keeps a cell that a car
 covers only in part from contradicting the true hypothesis is the sensor
-model's business (``train_demo.py``, ``SENSOR_MODEL``); why the footprints
+model's business (:mod:`drake_belief.systems.scenes.train_run`, ``SENSOR_MODEL``); why the footprints
 leave the table's surface layer out, :func:`train_spec`'s.
 """
 
@@ -38,24 +38,22 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import (
-    FixedOffsetFrame,
-    ModelInstanceIndex,
-    PrismaticJoint,
-    SpatialInertia,
-    UnitInertia,
-)
+from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, PrismaticJoint, SpatialInertia, UnitInertia
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 from pydrake.trajectories import Trajectory
 
+from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
-from drake_belief.systems.scenes import (
+from drake_belief.systems.scenes.panda import AddPanda
+from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
-    AddPanda,
+    AddWeldedBox,
     BodyPosesFromPositions,
     ConnectKinematicPositions,
+    SceneBox,
     camera_pose_looking_at,
+    table_scene_box,
 )
 
 # -- the grid ------------------------------------------------------------------------------------
@@ -129,10 +127,10 @@ def train_pose(seed: int) -> tuple[float, float, float]:
     uniform within +-20 degrees: continuous draws, so faces fall anywhere in the cells.
 
     Raises:
-        ValueError: a negative or non-integer seed.
+        InvalidParameterError: a negative or non-integer seed (a ValueError).
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        raise InvalidParameterError(f"seed must be a non-negative integer, got {seed!r}")
     if seed == 0:
         return NOMINAL_TRAIN_POSE
     rng = np.random.default_rng([0x7261, int(seed)])
@@ -202,13 +200,10 @@ class TrainScene:
         return self.body_poses.get_output_port()
 
 
-def _add_box_body(plant: MultibodyPlant, name: str, size, rgba) -> object:
-    instance = plant.AddModelInstance(name)
-    body = plant.AddRigidBody(name, instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*size)))
-    shape = Box(*size)
-    plant.RegisterCollisionGeometry(body, RigidTransform(), shape, f"{name}_collision", CoulombFriction(0.5, 0.5))
-    plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{name}_visual", np.asarray(rgba))
-    return body
+def _add_box_body(plant: MultibodyPlant, name: str, size, rgba, X_WB: RigidTransform):
+    """A welded box body of the scene (the library's :func:`AddWeldedBox`); returns the body."""
+    instance = AddWeldedBox(plant, SceneBox(name, tuple(size), X_WB, tuple(rgba)))
+    return plant.GetBodyByName(name, instance)
 
 
 def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, float, float]) -> TrainScene:
@@ -220,23 +215,26 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
         pose: the engine's (x, y, yaw) on the table (see :func:`train_pose`).
 
     Raises:
-        ValueError: ``cars`` not 1 or 2.
+        InvalidParameterError: ``cars`` not 1 or 2 (a ValueError).
     """
     if cars not in (1, 2):
-        raise ValueError(f"cars must be 1 or 2, got {cars!r}")
+        raise InvalidParameterError(f"cars must be 1 or 2, got {cars!r}")
     plant = MultibodyPlant(0.0)
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.set_name("scene_graph")
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     panda = AddPanda(plant)
-    table = _add_box_body(plant, "table", (0.9, 1.2, 0.05), (0.55, 0.4, 0.3, 1.0))
-    plant.WeldFrames(plant.world_frame(), table.body_frame(), RigidTransform([0.65, 0.0, -0.025]))
-    engine = _add_box_body(plant, "engine", CAR_SIZE, TRAIN_COLOR)
-    plant.WeldFrames(plant.world_frame(), engine.body_frame(), engine_pose(pose))
+    AddWeldedBox(plant, table_scene_box())
+    engine = _add_box_body(plant, "engine", CAR_SIZE, TRAIN_COLOR, engine_pose(pose))
     if cars == 2:
-        second = _add_box_body(plant, "second_car", CAR_SIZE, SECOND_CAR_COLOR)
-        plant.WeldFrames(plant.world_frame(), second.body_frame(), second_car_pose(pose))
-    board = _add_box_body(plant, "board", BOARD_SIZE, BOARD_COLOR)
+        _add_box_body(plant, "second_car", CAR_SIZE, SECOND_CAR_COLOR, second_car_pose(pose))
+    board_instance = plant.AddModelInstance("board")
+    board = plant.AddRigidBody(
+        "board", board_instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*BOARD_SIZE))
+    )
+    shape = Box(*BOARD_SIZE)
+    plant.RegisterCollisionGeometry(board, RigidTransform(), shape, "board_collision", CoulombFriction(0.5, 0.5))
+    plant.RegisterVisualGeometry(board, RigidTransform(), shape, "board_visual", np.asarray(BOARD_COLOR))
     X_WJ = RigidTransform([BOARD_X, board_edge_y(pose) + 0.5 * BOARD_SIZE[1], 0.5 * BOARD_SIZE[2]])
     # The joint slides along world y from a rail frame at the board's starting pose.
     rail = plant.AddFrame(FixedOffsetFrame("board_rail", plant.world_frame(), X_WJ))
@@ -415,6 +413,15 @@ class TrainSceneDriver(LeafSystem):
 
 
 __all__ = [
+    "BOARD_SIZE",
+    "BOARD_TRAVEL",
+    "BOARD_X",
+    "CAMERA_EYE",
+    "CAMERA_TARGET",
+    "CAR_SIZE",
+    "NOMINAL_TRAIN_POSE",
+    "RESOLUTION",
+    "SECOND_CAR_OFFSET",
     "AddTrainScene",
     "DriverState",
     "MotionPlan",

@@ -1,0 +1,188 @@
+"""The arm-sweep scene: a toy train in front of a Panda, a camera looking along it, and the belief stack.
+
+The scene of ``examples/arm_sweep.py`` (the planned sweep through the engine's
+shadow) and ``examples/plan_around_belief.py`` (a reach past a hidden second
+car): :data:`TRAIN` (one car or two, 50/50), the camera (:data:`CAMERA_EYE`,
+looking along the train, so the second car's place is in the engine's
+shadow), the grid (:func:`arm_sweep_grid`) and :func:`BuildArmSweepScenario`,
+which adds the table-top scene (:func:`~drake_belief.systems.scenes.table_top.MakeTableTopScene`,
+the engine the only body on the table) and the belief stack to a diagram.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.sensors import CameraInfo
+from pydrake.trajectories import Trajectory
+
+from drake_belief.grid import VoxelGrid
+from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.scenes.table_top import MakeTableTopScene, SceneBox, camera_pose_looking_at
+from drake_belief.systems.sensors import DetectableObject
+
+# The train. The grid's cell boundaries are at whole multiples of 2 cm in x
+# and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm
+# outside a boundary, so the cells of its footprint (centres inside it) are
+# wholly inside the box: no camera ray crosses them, and the hits on a face
+# land in the cells just outside. The footprint then never contradicts the
+# camera (a cell half in the box would be both seen free and covered).
+CAR_SIZE = (0.086, 0.106, 0.085)
+ENGINE_CENTER = (0.5, -0.07, 0.0425)  # the object frame O is the engine's centre; the engine stands on z = 0
+SECOND_CAR_OFFSET_Y = 0.126  # the second car's centre in O (a 2 cm coupling gap)
+X_OSecondCar = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, SECOND_CAR_OFFSET_Y], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+TRAIN = ObjectSpec(
+    name="train",
+    types=(
+        ObjectType("one_car", (BoxPart(CAR_SIZE),)),
+        ObjectType("two_cars", (BoxPart(CAR_SIZE), BoxPart(CAR_SIZE, X_OSecondCar))),
+    ),
+    type_prior=(0.5, 0.5),
+    initial_pose=(*ENGINE_CENTER, 0.0),
+    initial_covariance=np.diag([0.03**2, 0.03**2, 0.005**2, 0.1**2]),
+)
+
+# The detector's standard deviations (x, y, z in m, yaw in rad), the library's
+# default. Fusion gives both types the same pose draws, so before the sweep the
+# types differ only where a sampled second car would poke into space the camera
+# saw free: P(one_car) starts a little above 0.5.
+DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
+
+# The camera looks along the train at the engine's mid-height: the second car
+# would be wholly hidden behind the engine.
+CAMERA_EYE = (0.5, -0.75, 0.0425)
+CAMERA_TARGET = (0.5, 0.0, 0.0425)
+
+# Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
+LOOK_UNTIL = 1.0
+
+# The Meshcat's initial view (Drake's z-up world frame): from inside the space
+# the depth camera saw free, near the grid's corner on the camera's side. The
+# voxel mesh's faces point outwards and are drawn front side only, so from
+# outside the yellow free cells hide everything in the grid, while from in
+# here they are invisible: the engine's cells, the boxes of both types, the
+# labels (they read along +x, so from this side) and the Panda show. Zoom out
+# to see the free space itself.
+VIEW_EYE = (0.69, -0.25, 0.13)
+VIEW_TARGET = (0.48, 0.04, 0.06)
+
+
+def train_type(label) -> int:
+    """The type index of a fused hypothesis (its label is (type, sample))."""
+    return label[0]
+
+
+def fused_posterior(stack, root):
+    """The core ``Posterior`` the stack's ``BeliefFusion`` holds at the root context ``root``."""
+    return stack.fusion.EvalFusion(stack.fusion.GetMyContextFromRoot(root)).posterior
+
+
+def arm_sweep_grid(resolution: float = 0.02) -> VoxelGrid:
+    """The belief grid: the space around the train, 40 x 60 x 28 cm, at ``resolution`` (origin z = 22 mm).
+
+    The grid starts one 2 cm layer above the table: the camera looks along the
+    table top at a grazing angle, where the rendered depth scatters the table's
+    points up to about 9 mm above it, which would otherwise mark a stripe of
+    cells just above the table occupied.
+    """
+    lower, upper = np.array([0.3, -0.3, 0.022]), np.array([0.7, 0.3, 0.302])
+    shape = np.ceil((upper - lower) / resolution - 1e-9).astype(int)
+    return VoxelGrid(shape, resolution, lower)
+
+
+@dataclass
+class ArmSweepScenario:
+    """What :func:`BuildArmSweepScenario` built: the diagram, the belief stack, the scene's visualizer, the grid."""
+
+    diagram: Diagram
+    stack: BeliefStack
+    illustration: MeshcatVisualizer | None
+    grid: VoxelGrid
+
+    def fused_posterior(self, root: Context):
+        """The core ``Posterior`` the stack's ``BeliefFusion`` holds at the root context ``root``."""
+        return fused_posterior(self.stack, root)
+
+
+def BuildArmSweepScenario(
+    trajectory: Trajectory | None = None,
+    *,
+    resolution: float = 0.02,
+    camera_size: tuple[int, int] = (160, 120),
+    period: float = 0.1,
+    num_samples: int = 64,
+    seed: int = 0,
+    viewer: Meshcat | None = None,
+    saving: bool = False,
+) -> ArmSweepScenario:
+    """The simulated scene and belief stack, the Panda following ``trajectory`` (None: at home).
+
+    Args:
+        trajectory: the Panda's 9 joint positions over time, or None to stay at home.
+        resolution: the grid's cell edge (m).
+        camera_size: the depth camera's width and height in pixels.
+        period: the update period of the detector and the filters (s).
+        num_samples: pose samples per type in fusion.
+        seed: the detector's and fusion's seed.
+        viewer: draw the scene and the belief in this Meshcat.
+        saving: the Meshcat is saved to a page (the belief is drawn at most 5 times a second).
+    """
+    builder = DiagramBuilder()
+    scene = MakeTableTopScene(
+        builder,
+        objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
+        panda_trajectory=trajectory,
+    )
+    illustration = None
+    if viewer is not None:
+        illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
+    grid = arm_sweep_grid(resolution)
+    width, height = camera_size
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        objects=[TRAIN],
+        detectable_objects=[
+            DetectableObject("train", scene.plant.GetBodyByName("engine").index(), type_likelihoods=(1.0, 1.0))
+        ],  # it sees the engine only
+        grid=grid,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=camera_pose_looking_at(CAMERA_EYE, CAMERA_TARGET),
+        camera_info=CameraInfo(int(width), int(height), np.pi / 4),
+        depth_range=(0.1, 2.0),
+        body_poses=scene.body_poses_output_port,
+        period=period,
+        num_samples=num_samples,
+        seed=seed,
+        detector_noise=DETECTOR_NOISE,
+        meshcat=viewer,
+        # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
+        visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
+    )
+    diagram = builder.Build()
+    return ArmSweepScenario(diagram, stack, illustration, grid)
+
+
+__all__ = [
+    "CAMERA_EYE",
+    "CAMERA_TARGET",
+    "CAR_SIZE",
+    "DETECTOR_NOISE",
+    "ENGINE_CENTER",
+    "LOOK_UNTIL",
+    "SECOND_CAR_OFFSET_Y",
+    "TRAIN",
+    "VIEW_EYE",
+    "VIEW_TARGET",
+    "ArmSweepScenario",
+    "BuildArmSweepScenario",
+    "arm_sweep_grid",
+    "fused_posterior",
+    "train_type",
+]

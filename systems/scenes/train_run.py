@@ -1,0 +1,592 @@
+"""The toy-train scenario run: build the diagram, look, act by a strategy, look on; P(one car) at every step.
+
+The paper's robot demonstration (Sec. VI-C and Fig. 6 of Wong, Kaelbling and
+Lozano-Perez, "Not Seeing Is Also Believing", ICRA 2014) as a Drake
+simulation, on the scene of :mod:`drake_belief.systems.scenes.train`. A toy
+train stands on a table; a camera across the table sees the engine's front,
+and a board hides where a second car would stand. The object filter holds
+both types (one car, two cars) at equal prior, and the occupancy grid
+(1 m x 0.4 m x 0.2 m at 2 cm, 10^4 cells) what the camera and the arm found.
+Fusion, asked at every step, gives P(one car):
+
+- at the first look the question is open (the board hides the answer);
+- ``strategy="board"``: the board slides away; the camera sees free space
+  where the second car would be (one car), or sees the car (two cars);
+- ``strategy="sweep"``: the Panda sweeps its hand through the board's shadow,
+  where the types disagree. The cells wholly inside the hand held nothing
+  (no contact): that rules the second car out. If the car is there the hand
+  touches it: the contact is occupied evidence, the arm stops and withdraws;
+- ``strategy="none"``: look on;
+- ``strategy="auto"``: choose among looking, the board and the sweep by
+  expected information gain per second of action
+  (:func:`drake_belief.systems.actions.choose_action`).
+
+:func:`run_train_scenario` is the run (``examples/train_demo.py`` is its
+command line, with pictures; the evaluation harness calls it per scene);
+:func:`build_train_scenario` builds the simulation alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.sensors import CameraInfo
+
+from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
+from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.messages import ObjectSpec, OccupancyMessage
+from drake_belief.systems.replay import BeliefReplayRecorder
+from drake_belief.systems.scenes import train as train_scene
+from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
+from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
+from drake_belief.systems.sensors import DetectableObject
+
+STRATEGIES = ("board", "sweep", "none", "auto")
+ACTIONS = ("look", "board", "sweep")
+
+# Timeline: the first look ends at LOOK_UNTIL; the action starts then.
+LOOK_UNTIL = 1.0
+SETTLE = 0.5  # seconds of looking on after the action
+BOARD_SPEED = 0.15  # m/s (0.45 m of travel: 3 s)
+PERIOD = 0.1  # camera, detector and filters at 10 Hz
+PROGRESS_EVERY = 0.5  # seconds of simulated time between progress lines
+
+# The sensor model: OctoMap's, except that a cell seen free keeps at least 0.4
+# (OctoMap: 0.12). At 2 cm a ray that crosses a cell says that the ray's part of
+# the cell is empty, not the whole cell: a cell that a car's face passes through
+# is crossed by rays that graze the car (through the gap between the cars, past
+# its ends) although the car is there. With OctoMap's clamp every such cell of a
+# true hypothesis' footprint costs it a factor 0.24, with this one 0.8, while a
+# car's whole volume seen free (some 90 cells) still costs a false hypothesis
+# 0.8^90 ~ 2e-9. Swept cells (wholly inside the robot) keep the grid's 0.001.
+SENSOR_MODEL = SensorModel(clamping_min=0.4)
+# Cells within this distance of a contact point get the contact's occupied
+# evidence: the point is on the touched surface, and the object's cells are the
+# cell there and the next one in.
+CONTACT_RADIUS = 2.5 * train_scene.RESOLUTION
+
+# The replay opens on its last frame (the answer) and does not play by itself:
+# play it from Meshcat's controls (Open Controls > Animation > play).
+AUTOPLAY = False
+REPLAY_PERIOD = 0.5  # seconds between the replay's belief frames
+
+# The Meshcat's initial view: from inside the space the camera saw free, beside
+# the engine, looking along the train. Voxel faces point outwards and are drawn
+# front side only, so from in here the yellow free cells are invisible and the
+# train's cells (blue, green), the black board and the red arm show; zoom out to
+# see the free space itself.
+VIEW_EYE = (0.66, -0.30, 0.08)
+VIEW_TARGET = (0.48, 0.02, 0.04)
+
+
+# -- the diagram ---------------------------------------------------------------------------------------
+class WithoutRobotEvidence(LeafSystem):
+    """The occupancy message with the robot's evidence removed (the ``robot_evidence=False`` ablation).
+
+    .. pydrake_system::
+
+        name: WithoutRobotEvidence
+        input_ports:
+        - occupancy
+        output_ports:
+        - occupancy
+
+    The output is the input's grid with the swept mask cleared and no robot
+    cells, so fusion sees the camera's evidence only (contacts, which the
+    sweep on one car never makes, stay in the grid's log-odds).
+    """
+
+    def __init__(self, grid: VoxelGrid):
+        super().__init__()
+        model = OccupancyMessage(OccupancyGrid(grid), np.zeros(grid.shape, dtype=bool))
+        self._input = self.DeclareAbstractInputPort("occupancy", AbstractValue.Make(model))
+        self._output = self.DeclareAbstractOutputPort(
+            "occupancy",
+            lambda: AbstractValue.Make(model),
+            self._Calc,
+            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
+        )
+        self._no_cells = np.zeros(grid.shape, dtype=bool)
+        self._no_cells.setflags(write=False)
+
+    def get_occupancy_input_port(self):
+        return self._input
+
+    def get_occupancy_output_port(self):
+        return self._output
+
+    def _Calc(self, context, output) -> None:
+        message = self._input.Eval(context)
+        grid = message.occupancy
+        if np.any(grid.swept):
+            grid = grid.copy()
+            grid.set_swept(self._no_cells)
+        output.set_value(OccupancyMessage(grid, self._no_cells))
+
+
+@dataclass
+class TrainScenario:
+    """The built simulation (see :func:`build_train_scenario`)."""
+
+    diagram: object
+    simulator: Simulator
+    scene: train_scene.TrainScene
+    stack: BeliefStack
+    grid: VoxelGrid
+    spec: ObjectSpec
+    num_samples: int
+    seed: int
+    robot_evidence: bool
+    meshcat: Meshcat | None = None
+    illustration: MeshcatVisualizer | None = None
+    ablation: WithoutRobotEvidence | None = None
+    recorder: BeliefReplayRecorder | None = None
+
+    @property
+    def context(self):
+        return self.simulator.get_context()
+
+    def occupancy(self) -> OccupancyMessage:
+        """What fusion is given (after the ablation, if any)."""
+        system = self.ablation if self.ablation is not None else self.stack.occupancy_filter
+        return system.get_occupancy_output_port().Eval(system.GetMyContextFromRoot(self.context))
+
+    def fusion_result(self):
+        fusion = self.stack.fusion
+        return fusion.EvalFusion(fusion.GetMyContextFromRoot(self.context))
+
+    def belief(self):
+        system = self.stack.object_filter
+        return system.get_object_belief_output_port().Eval(system.GetMyContextFromRoot(self.context))
+
+    def posterior(self):
+        """The core Posterior that BeliefFusion holds now (the hypotheses with their footprints)."""
+        return self.fusion_result().posterior
+
+    def driver_state(self) -> train_scene.DriverState:
+        driver = self.scene.driver
+        return driver.driver_state(driver.GetMyContextFromRoot(self.context))
+
+    def set_plan(self, plan: train_scene.MotionPlan) -> None:
+        driver = self.scene.driver
+        driver.set_plan(driver.GetMyMutableContextFromRoot(self.simulator.get_mutable_context()), plan)
+
+
+def build_train_scenario(
+    *,
+    cars: int,
+    seed: int,
+    camera_size: tuple[int, int] = (160, 120),
+    num_samples: int = 64,
+    robot_evidence: bool = True,
+    meshcat: Meshcat | None = None,
+    record: bool = False,
+) -> TrainScenario:
+    """Builds the scene, the belief stack and the simulator (see the module docstring).
+
+    Args:
+        cars: the true train's cars (1 or 2).
+        seed: the scene (:func:`~drake_belief.systems.scenes.train.train_pose`), the detector's and fusion's seed.
+        camera_size: the camera's width and height in pixels.
+        num_samples: pose samples per type in fusion.
+        robot_evidence: False for the ablation that ignores the arm's cells.
+        meshcat: draw the scene there. Without ``record`` the library's
+            MeshcatBeliefVisualizer draws the belief live; with it, a
+            :class:`~drake_belief.systems.replay.BeliefReplayRecorder` collects the
+            belief's colours for a small replay, and the scene's MeshcatVisualizer
+            its bodies.
+        record: record a replay into ``meshcat`` (which must be given).
+
+    Raises:
+        InvalidParameterError: ``record`` without a ``meshcat``, or a bad ``cars`` or ``seed``.
+    """
+    if record and meshcat is None:
+        raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
+    builder = DiagramBuilder()
+    pose = train_scene.train_pose(seed)
+    scene = train_scene.AddTrainScene(builder, cars=cars, pose=pose)
+    grid = train_scene.train_grid()
+    spec = train_scene.train_spec()
+    illustration = None
+    if meshcat is not None:
+        meshcat.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
+        illustration = MeshcatVisualizer.AddToBuilder(
+            builder, scene.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32)
+        )
+    width, height = camera_size
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        objects=[spec],
+        detectable_objects=[DetectableObject("train", scene.engine_body_index, type_likelihoods=(1.0, 1.0))],
+        grid=grid,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=train_scene.camera_pose(),
+        camera_info=CameraInfo(int(width), int(height), np.pi / 4),
+        depth_range=(0.1, 2.0),
+        body_poses=scene.body_poses_output_port,
+        period=PERIOD,
+        num_samples=num_samples,
+        seed=seed,
+        occupancy_filter_options={"sensor_model": SENSOR_MODEL, "contact_radius": CONTACT_RADIUS},
+        meshcat=meshcat if not record else None,
+    )
+    builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
+    ablation = None
+    if not robot_evidence:
+        ablation = builder.AddSystem(WithoutRobotEvidence(grid))
+        ablation.set_name("without_robot_evidence")
+        builder.Disconnect(stack.occupancy_filter.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
+        builder.Connect(stack.occupancy_filter.get_occupancy_output_port(), ablation.get_occupancy_input_port())
+        builder.Connect(ablation.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    recorder = BeliefReplayRecorder(meshcat, grid, len(spec.types)) if record else None
+    return TrainScenario(
+        diagram,
+        simulator,
+        scene,
+        stack,
+        grid,
+        spec,
+        num_samples,
+        seed,
+        robot_evidence,
+        meshcat,
+        illustration,
+        ablation,
+        recorder,
+    )
+
+
+# -- the actions -------------------------------------------------------------------------------------------
+SweepPlanner = Callable[..., TrainSweep]
+# The sweep planner: the posterior in, the Panda's trajectory out (the library's
+# ``plan_disambiguating_sweep``, wrapped for the driver by :func:`plan_sweep`).
+SWEEP_PLANNER: SweepPlanner = plan_sweep
+
+
+@dataclass
+class Stage:
+    """A picture's moment: name, time, P(one car) and the occupancy posterior then."""
+
+    name: str
+    time: float
+    p_one_car: float
+    occupancy_posterior: object
+
+
+# -- the run -----------------------------------------------------------------------------------------------
+@dataclass
+class TrainScenarioResult:
+    """What :func:`run_train_scenario` measured (:meth:`report` is its JSON report).
+
+    ``realtime_factor`` is simulated seconds per wall-clock second of the
+    simulation itself; the simulation waits while the robot plans (the sweep,
+    ``auto``'s gains), and that time is ``planning_seconds``, apart
+    (``wall_seconds`` holds both). ``snapshots`` (each stage with its
+    occupancy posterior, for pictures), ``marks`` (the timeline's moments) and
+    the replay's counts are not part of the report.
+    """
+
+    truth_cars: int
+    strategy: str
+    seed: int
+    times: list[float]
+    p_one_car: list[float]
+    p_one_car_initial: float
+    p_one_car_final: float
+    contact: bool
+    chosen_action: str | None
+    realtime_factor: float
+    consistent: bool
+    robot_evidence: bool
+    train_pose: tuple[float, float, float]
+    stages: list[dict] = field(default_factory=list)
+    choice: dict | None = None
+    sweep: dict | None = None
+    contact_time: float | None = None
+    simulated_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    planning_seconds: float = 0.0
+    snapshots: list[Stage] = field(default_factory=list)
+    marks: dict[str, float] = field(default_factory=dict)
+    replay_frames: int = 0
+    replay_meshes: int = 0
+    written: list[str] = field(default_factory=list)
+
+    def report(self) -> dict:
+        """The JSON report: every measured field but the snapshots, marks and replay counts."""
+        return {
+            "truth_cars": self.truth_cars,
+            "strategy": self.strategy,
+            "seed": self.seed,
+            "times": self.times,
+            "p_one_car": self.p_one_car,
+            "p_one_car_initial": self.p_one_car_initial,
+            "p_one_car_final": self.p_one_car_final,
+            "contact": self.contact,
+            "contact_time": self.contact_time,
+            "chosen_action": self.chosen_action,
+            "realtime_factor": self.realtime_factor,
+            "simulated_seconds": self.simulated_seconds,
+            "wall_seconds": self.wall_seconds,
+            "planning_seconds": self.planning_seconds,
+            "consistent": self.consistent,
+            "robot_evidence": self.robot_evidence,
+            "train_pose": list(self.train_pose),
+            "stages": self.stages,
+            "choice": self.choice,
+            "sweep": self.sweep,
+        }
+
+
+def check_scenario_arguments(*, cars: int, strategy: str, seed: int, board_speed: float) -> None:
+    """Checks :func:`run_train_scenario`'s scene arguments (a caller may check them before writing anything).
+
+    Raises:
+        InvalidParameterError: a bad strategy, number of cars, seed or board speed.
+    """
+    if strategy not in STRATEGIES:
+        raise InvalidParameterError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    if cars not in (1, 2):
+        raise InvalidParameterError(f"cars must be 1 or 2, got {cars!r}")
+    if not (isinstance(board_speed, (int, float)) and math.isfinite(board_speed) and board_speed > 0):
+        raise InvalidParameterError(f"board_speed must be a positive number of m/s, got {board_speed!r}")
+    train_scene.train_pose(seed)  # checks the seed
+
+
+def run_train_scenario(
+    *,
+    cars: int = 1,
+    strategy: str = "auto",
+    seed: int = 0,
+    board_speed: float = BOARD_SPEED,
+    robot_evidence: bool = True,
+    camera_size: tuple[int, int] = (160, 120),
+    num_samples: int = 64,
+    meshcat: Meshcat | None = None,
+    record: bool = False,
+    verbose: bool = True,
+) -> TrainScenarioResult:
+    """Runs the scenario: look, act by ``strategy``, look on; P(one car) at every filter step.
+
+    Args:
+        cars: the true train's cars (1 or 2).
+        strategy: "board", "sweep", "none" or "auto".
+        seed: the scene (0: the default pose; N: a random pose) and the detector's and fusion's seed.
+        board_speed: the board's speed in m/s.
+        robot_evidence: False for the ablation that ignores the arm's cells.
+        camera_size: the camera's width and height in pixels.
+        num_samples: pose samples per type in fusion.
+        meshcat: draw in this Meshcat: live, in real time, without ``record``.
+        record: record a replay into ``meshcat`` (as fast as it simulates); the
+            recording is published when the run ends (``meshcat.StaticHtml()`` is then the replay's page).
+        verbose: print the stages and progress.
+
+    Returns:
+        A :class:`TrainScenarioResult`; its :meth:`~TrainScenarioResult.report` is the
+        JSON report (``truth_cars``, ``strategy``, ``seed``, ``times``,
+        ``p_one_car``, ``p_one_car_initial``, ``p_one_car_final``, ``contact``,
+        ``chosen_action``, ``realtime_factor``, ``consistent``, ``stages``,
+        ``choice`` (auto's gains), ``sweep`` (the planner's figures), ...). For
+        the same arguments every field is the same from run to run (the scene,
+        the detector, fusion and the planner are seeded or deterministic),
+        except the wall-clock ones: ``realtime_factor`` and ``wall_seconds``.
+        Safe to call from worker processes (nothing global is changed; Meshcat
+        only with ``meshcat``).
+
+    Raises:
+        InvalidParameterError: a bad strategy, number of cars, speed or seed, or
+            ``record`` without a ``meshcat`` (checked before anything is simulated).
+        InconsistentEvidenceError: the evidence ruled out every hypothesis on the way.
+    """
+    check_scenario_arguments(cars=cars, strategy=strategy, seed=seed, board_speed=board_speed)
+    if record and meshcat is None:
+        raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
+    say = print if verbose else (lambda *args, **kwargs: None)
+
+    demo = build_train_scenario(
+        cars=cars,
+        seed=seed,
+        camera_size=camera_size,
+        num_samples=num_samples,
+        robot_evidence=robot_evidence,
+        meshcat=meshcat,
+        record=record,
+    )
+    simulator = demo.simulator
+    if meshcat is not None and not record:
+        simulator.set_target_realtime_rate(1.0)
+    if demo.meshcat is not None:
+        say(f"Meshcat: {demo.meshcat.web_url()}")
+    if record:
+        demo.illustration.StartRecording()
+
+    times: list[float] = []
+    p_one: list[float] = []
+    stages: list[Stage] = []
+    consistent = True
+    last_progress = [-1.0]
+
+    def sample(label: str = "") -> float:
+        nonlocal consistent
+        result = demo.fusion_result()
+        if not result.object_posterior.consistent:
+            consistent = False
+            raise InconsistentEvidenceError([0], ["train"], result.object_posterior.message)
+        value = float(result.object_posterior.type_probabilities[0][0])
+        now = float(demo.context.get_time())
+        if not times or now > times[-1] + 1e-9:
+            times.append(now)
+            p_one.append(value)
+            if demo.recorder is not None and (
+                not demo.recorder.times or now >= demo.recorder.times[-1] + REPLAY_PERIOD - 1e-9
+            ):
+                demo.recorder.add(now, result.occupancy_posterior)
+        if now >= last_progress[0] + PROGRESS_EVERY - 1e-9:
+            last_progress[0] = now
+            say(f"  t = {now:4.1f} s  P(one car) = {value:.3f}{'  ' + label if label else ''}")
+        return value
+
+    def stage(name: str) -> Stage:
+        value = sample()
+        taken = Stage(name, float(demo.context.get_time()), value, demo.fusion_result().occupancy_posterior)
+        stages.append(taken)
+        say(f"{name} (t = {taken.time:.1f} s): P(one car) = {value:.3f}")
+        return taken
+
+    def advance(until: float, label: str) -> None:
+        now = demo.context.get_time()
+        for t in np.arange(now + PERIOD, until + 1e-9, PERIOD):
+            simulator.AdvanceTo(float(t))
+            sample(label)
+            if demo.driver_state().contact_time is not None and not any(s.name == "contact" for s in stages):
+                stage("contact")
+
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    advance(LOOK_UNTIL, "looking")
+    stage("first look")
+    marks = {"first look": LOOK_UNTIL}
+
+    action = strategy
+    choice = sweep = None
+    posterior = None
+    planning_start = time.perf_counter()
+    if strategy in ("sweep", "auto"):
+        posterior = demo.posterior()
+        sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL)
+        if sweep.figures.get("planner") != "plan_disambiguating_sweep":
+            say(
+                f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
+                f"using the scripted pass"
+            )
+    if strategy == "auto":
+        choice = choose_train_action(
+            posterior, demo.occupancy(), sweep, board_speed=board_speed, train_pose=demo.scene.pose
+        )
+        action = choice.action
+        say(f"auto: expected information gain per second: {choice.reason}; chose {action!r}")
+    planning = time.perf_counter() - planning_start  # the simulation waits while the robot plans
+    plan = train_scene.MotionPlan(board_speed=board_speed)
+    if action == "board":
+        plan.board_start = LOOK_UNTIL
+        end = LOOK_UNTIL + train_scene.BOARD_TRAVEL / board_speed
+    elif action == "sweep":
+        plan.arm = sweep.trajectory
+        end = sweep.trajectory.end_time()
+    else:
+        end = LOOK_UNTIL + LOOK_DURATION
+    demo.set_plan(plan)
+    marks[f"{action} starts" if action not in ("none", "look") else "looking on"] = LOOK_UNTIL
+
+    doing = "looking on" if action in ("none", "look") else action
+    middle = LOOK_UNTIL + 0.5 * (end - LOOK_UNTIL)
+    if action == "sweep":  # the hand in the shadow: the middle of the pass
+        middle = 0.5 * (sweep.figures["pass_start"] + sweep.figures["pass_end"])
+    advance(middle, doing)
+    if demo.driver_state().contact_time is None:
+        stage(f"during {doing}")
+    advance(end, doing)
+    contact_time = demo.driver_state().contact_time
+    if contact_time is not None:
+        marks["contact"] = contact_time
+        end = max(end, demo.scene.driver.withdrawn_time(demo.driver_state()))
+        advance(end, "withdrawing")
+    marks["done"] = end
+    advance(end + SETTLE, "looking on")
+    final = stage(f"after {doing}")
+    wall = time.perf_counter() - wall_start
+    simulated = float(demo.context.get_time())
+
+    if record:
+        demo.recorder.add(simulated, demo.fusion_result().occupancy_posterior)
+        demo.recorder.send()
+        if not AUTOPLAY:
+            demo.meshcat.get_mutable_recording().set_autoplay(False)
+        demo.illustration.StopRecording()
+        demo.illustration.PublishRecording()
+    result = TrainScenarioResult(
+        truth_cars=cars,
+        strategy=strategy,
+        seed=seed,
+        times=times,
+        p_one_car=p_one,
+        p_one_car_initial=stages[0].p_one_car,
+        p_one_car_final=final.p_one_car,
+        contact=contact_time is not None,
+        chosen_action=choice.action if choice else None,
+        realtime_factor=simulated / (wall - planning),
+        consistent=consistent,
+        robot_evidence=robot_evidence,
+        train_pose=tuple(demo.scene.pose),
+        stages=[{"name": s.name, "time": s.time, "p_one_car": s.p_one_car} for s in stages],
+        choice=choice.as_dict() if choice else None,
+        sweep=sweep.figures if sweep else None,
+        contact_time=contact_time,
+        simulated_seconds=simulated,
+        wall_seconds=wall,
+        planning_seconds=planning,
+        snapshots=stages,
+        marks=marks,
+        replay_frames=len(demo.recorder.frames) if record else 0,
+        replay_meshes=demo.recorder.num_meshes if record else 0,
+    )
+    say(
+        f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
+        f"final {result.p_one_car_final:.3f}; contact: {result.contact}; "
+        f"{simulated:.1f} s simulated in {wall - planning:.1f} s (real-time factor {result.realtime_factor:.2f}), "
+        f"planning {planning:.1f} s"
+    )
+    return result
+
+
+__all__ = [
+    "ACTIONS",
+    "BOARD_SPEED",
+    "CONTACT_RADIUS",
+    "LOOK_DURATION",
+    "LOOK_UNTIL",
+    "PERIOD",
+    "SENSOR_MODEL",
+    "SETTLE",
+    "STRATEGIES",
+    "Stage",
+    "TrainScenario",
+    "TrainScenarioResult",
+    "WithoutRobotEvidence",
+    "build_train_scenario",
+    "check_scenario_arguments",
+    "run_train_scenario",
+]
