@@ -48,27 +48,15 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems import RobotCellQuery, SweepPlan, VoxelGrid, hand_rotation, plan_disambiguating_sweep
-from drake_belief.systems.planning import BeliefPlanningModel
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
+from drake_belief.systems import SweepPlan
 from drake_belief.systems.scenes.arm_sweep import (
     LOOK_UNTIL,
     TRAIN,
     VIEW_EYE,
     VIEW_TARGET,
     BuildArmSweepScenario,
-    fused_posterior,
-    train_type,
+    look_and_plan_arm_sweep,
 )
-
-# The sweep is planned (``plan_disambiguating_sweep``): after the look, the
-# fused belief says where the two types disagree (the second car's place in
-# the engine's shadow); the planner tries straight hand passes through it, the
-# hand pointing down with its long axis (its finger-to-finger y axis) along y,
-# keeps those whose collision risk with anything but the train is low and that
-# stay off the engine (where both types agree), and picks the one whose cells
-# wholly inside the hand tell the types apart best per second.
-R_WHand = hand_rotation()
 
 
 @dataclass
@@ -95,52 +83,6 @@ class ArmSweepResult:
     html_out: Path | None
     snapshot_html_out: Path | None = None
     plan: SweepPlan | None = None
-
-
-def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
-    """The sweep that best settles the train's type, planned on the belief after the look.
-
-    Starts from the home pose at ``LOOK_UNTIL`` and returns home at the end.
-    """
-    model = BuildPandaTablePlanningModel() if model is None else model
-    query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
-    screen = RobotCellQuery(model.diagram, model.robot_model_instances, grid, max_step=2 * grid.resolution)
-    return plan_disambiguating_sweep(
-        posterior,
-        query,
-        PANDA_HOME_POSITIONS,
-        object=0,
-        key=train_type,
-        R_WHand=R_WHand,
-        start_time=LOOK_UNTIL,
-        checker=model.checker,
-        screen_query=screen,
-        axes=(0,),
-        num_offsets=5,
-        hand_height_offsets=(0.04, 0.05, 0.06),
-    )
-
-
-def look_and_plan(
-    *,
-    resolution: float = 0.02,
-    camera_size: tuple[int, int] = (160, 120),
-    period: float = 0.1,
-    num_samples: int = 64,
-    seed: int = 0,
-):
-    """Simulate the look (the arm at home until ``LOOK_UNTIL``), fuse, and plan the sweep.
-
-    Returns:
-        (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
-    """
-    scenario = BuildArmSweepScenario(
-        None, resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed
-    )
-    simulator = Simulator(scenario.diagram)
-    simulator.AdvanceTo(LOOK_UNTIL)
-    posterior = fused_posterior(scenario.stack, simulator.get_context())
-    return posterior, plan_sweep(posterior, scenario.grid)
 
 
 def run(
@@ -189,7 +131,7 @@ def run(
     plan = None
     trajectory = None
     if duration is None or duration > LOOK_UNTIL:
-        _, plan = look_and_plan(**options)
+        _, plan = look_and_plan_arm_sweep(**options)
         if plan.trajectory is None:
             raise RuntimeError("no sweep candidate passed: " + "; ".join(f"{c.rejected}" for c in plan.candidates))
         trajectory = plan.trajectory
@@ -283,15 +225,24 @@ def main(argv: Sequence[str] | None = None) -> ArmSweepResult:
     )
     parser.add_argument("--resolution", type=float, default=0.02, help="grid cell edge in metres (default: 0.02)")
     parser.add_argument("--seed", type=int, default=0, help="detector and fusion seed (default: 0)")
-    args = parser.parse_args(argv)
-    result = run(
-        duration=args.duration,
-        meshcat=args.meshcat,
-        html_out=args.html,
-        snapshot_html_out=args.snapshot_html,
-        resolution=args.resolution,
-        seed=args.seed,
+    parser.add_argument(
+        "--camera-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"), help="camera pixels"
     )
+    parser.add_argument("--num-samples", type=int, default=64, help="pose samples per type in fusion (default: 64)")
+    args = parser.parse_args(argv)
+    try:
+        result = run(
+            duration=args.duration,
+            meshcat=args.meshcat,
+            html_out=args.html,
+            snapshot_html_out=args.snapshot_html,
+            resolution=args.resolution,
+            seed=args.seed,
+            camera_size=tuple(args.camera_size),
+            num_samples=args.num_samples,
+        )
+    except InvalidParameterError as error:
+        parser.error(str(error))
     if args.meshcat and sys.stdin.isatty():
         input("Press Enter to exit (the Meshcat closes with this process).")
     return result

@@ -1,8 +1,10 @@
-"""The toy-train demo (examples/train_demo.py): its queries against brute force, its driver, and its results.
+"""The toy-train scenario (drake_belief.systems.scenes.train*, examples/train_demo.py): its queries against
+brute force, its driver, its results, and the script's pictures, replay and report.
 
 The scenario tests run the whole simulation (camera, filters, fusion at every
 step) with a small camera and a fast board; the many-seed matrix is marked
-``slow`` (it still runs in ``make test``).
+``slow`` (it still runs in ``make test``). The script is run as a user runs it,
+in a subprocess.
 """
 
 from __future__ import annotations
@@ -13,20 +15,22 @@ import math
 import os
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
-from repo_modules import load_script
 
 from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
 from drake_belief.errors import InvalidParameterError
 from drake_belief.planning import expected_information_gain, footprints_meet
+from drake_belief.systems.scenes import train as train_scene
+from drake_belief.systems.scenes import train_run
+from drake_belief.systems.scenes import train_sweep as train_belief
 
-train_scene = load_script("examples/train_scene.py")
-train_belief = load_script("examples/train_belief.py")
-train_demo = load_script("examples/train_demo.py")
-
+SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "train_demo.py"
 FAST = {"camera_size": (96, 72), "board_speed": 0.3, "verbose": False}
+FAST_FLAGS = ["--camera-size", "96", "72", "--board-speed", "0.3"]
 RANDOM_SEEDS = (1, 2, 3, 4, 5)
 
 
@@ -133,27 +137,58 @@ def test_driver_stops_at_contact_holds_and_withdraws_along_its_path():
 
 
 # -- bad input ---------------------------------------------------------------------------------------------------
+def run_script(*arguments, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``python examples/train_demo.py ARGUMENTS`` as a user runs it."""
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *map(str, arguments)], capture_output=True, text=True, timeout=timeout
+    )
+
+
 @pytest.mark.parametrize("argument", ["out", "report", "html"])
-def test_unwritable_outputs_fail_before_the_simulation(tmp_path, argument, monkeypatch):
-    monkeypatch.setattr(train_demo, "build", lambda **kwargs: pytest.fail("the simulation was built"))
+def test_unwritable_outputs_fail_before_the_simulation(tmp_path, argument):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     target = blocker / "sub" if argument == "out" else blocker / "x.json"
-    with pytest.raises(InvalidParameterError, match=f"--{argument}"):
-        train_demo.run(**{{"out": "out", "report": "report_out", "html": "html_out"}[argument]: target}, **FAST)
+    done = run_script(f"--{argument}", target, *FAST_FLAGS, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert f"--{argument}" in done.stderr and "Traceback" not in done.stderr
+    assert "first look" not in done.stdout  # nothing was simulated
 
 
-def test_bad_flag_values_are_argparse_errors(capsys, tmp_path):
+def test_bad_flag_values_are_argparse_errors(tmp_path):
+    errors = []
     for argv in (
         ["--strategy", "wave"],
         ["--cars", "3"],
         ["--seed", "-2"],
         ["--report", str(tmp_path / "missing" / "r.json")],
     ):
-        with pytest.raises(SystemExit) as exit_:
-            train_demo.main(argv)
-        assert exit_.value.code == 2
-    assert "invalid choice: 'wave'" in capsys.readouterr().err
+        done = run_script(*argv, timeout=120)
+        assert done.returncode == 2, (argv, done.stderr)
+        assert "first look" not in done.stdout
+        errors.append(done.stderr)
+    assert "invalid choice: 'wave'" in errors[0]
+    assert "does not exist" in errors[3]
+
+
+@pytest.mark.parametrize(
+    "arguments, match",
+    [
+        ({"strategy": "wave"}, "wave"),
+        ({"cars": 3}, "3"),
+        ({"seed": -2}, "-2"),
+        ({"board_speed": 0.0}, "board_speed"),
+    ],
+)
+def test_bad_scenario_arguments_raise_before_the_simulation(arguments, match, monkeypatch):
+    monkeypatch.setattr(train_run, "build_train_scenario", lambda **kwargs: pytest.fail("the simulation was built"))
+    with pytest.raises(InvalidParameterError, match=match):
+        train_run.run_train_scenario(**{**FAST, **arguments})
+
+
+def test_recording_needs_a_meshcat():
+    with pytest.raises(InvalidParameterError, match="meshcat"):
+        train_run.run_train_scenario(record=True, **FAST)
 
 
 # -- the scenario --------------------------------------------------------------------------------------------------
@@ -167,12 +202,11 @@ def check_run(result, cars: int) -> None:
 
 
 @pytest.mark.parametrize("cars", [1, 2])
-def test_board_settles_the_question(cars, tmp_path):
-    report = tmp_path / "report.json"
-    result = train_demo.run(cars=cars, strategy="board", report_out=report, **FAST)
+def test_board_settles_the_question(cars):
+    result = train_run.run_train_scenario(cars=cars, strategy="board", **FAST)
     check_run(result, cars)
     assert not result.contact
-    data = json.loads(report.read_text())
+    data = json.loads(json.dumps(result.report()))
     for key in (
         "truth_cars",
         "strategy",
@@ -193,7 +227,7 @@ def test_board_settles_the_question(cars, tmp_path):
 
 @pytest.mark.parametrize("cars", [1, 2])
 def test_sweep_settles_the_question(cars):
-    result = train_demo.run(cars=cars, strategy="sweep", **FAST)
+    result = train_run.run_train_scenario(cars=cars, strategy="sweep", **FAST)
     check_run(result, cars)
     assert result.contact == (cars == 2)  # the hand touches the second car exactly when it is there
     assert result.sweep["planner"] == "plan_disambiguating_sweep"  # the library's plan, not the fallback
@@ -204,24 +238,24 @@ def test_sweep_settles_the_question(cars):
 def test_run_is_deterministic_for_a_seed():
     """Two runs with the same arguments give the same report, but for the wall-clock fields."""
     wall = ("realtime_factor", "wall_seconds", "planning_seconds")
-    first, second = (train_demo.run(cars=2, strategy="board", seed=4, **FAST).report() for _ in range(2))
+    first, second = (train_run.run_train_scenario(cars=2, strategy="board", seed=4, **FAST).report() for _ in range(2))
     assert {k: v for k, v in first.items() if k not in wall} == {k: v for k, v in second.items() if k not in wall}
 
 
 def test_looking_on_leaves_the_question_open():
-    result = train_demo.run(cars=1, strategy="none", **FAST)
+    result = train_run.run_train_scenario(cars=1, strategy="none", **FAST)
     assert result.consistent and 0.3 <= result.p_one_car_final <= 0.7
 
 
 def test_without_robot_evidence_the_sweep_leaves_it_open():
-    result = train_demo.run(cars=1, strategy="sweep", robot_evidence=False, **FAST)
+    result = train_run.run_train_scenario(cars=1, strategy="sweep", robot_evidence=False, **FAST)
     assert result.consistent and not result.contact
     assert result.p_one_car_final < 0.9
 
 
 @pytest.mark.parametrize("cars", [1, 2])
 def test_auto_picks_an_action_that_settles_it(cars, capsys):
-    result = train_demo.run(cars=cars, strategy="auto", **{**FAST, "verbose": True})
+    result = train_run.run_train_scenario(cars=cars, strategy="auto", **{**FAST, "verbose": True})
     assert result.chosen_action in ("board", "sweep")
     check_run(result, cars)
     gains, rates = result.choice["gains_bits"], result.choice["bits_per_second"]
@@ -236,17 +270,17 @@ def test_auto_picks_an_action_that_settles_it(cars, capsys):
 def test_planned_sweep_cells_are_swept_in_the_simulation():
     """The planner's cells wholly inside the arm (Drake's query on the planning plant) against the
     occupancy filter's swept cells after the simulated sweep, and what they tell apart."""
-    demo = train_demo.build(cars=1, seed=2, camera_size=(96, 72))
-    demo.simulator.AdvanceTo(train_demo.LOOK_UNTIL)
-    plan = train_belief.plan_sweep(demo.posterior(), start_time=train_demo.LOOK_UNTIL)
-    assert plan.trajectory.start_time() == pytest.approx(train_demo.LOOK_UNTIL)
+    demo = train_run.build_train_scenario(cars=1, seed=2, camera_size=(96, 72))
+    demo.simulator.AdvanceTo(train_run.LOOK_UNTIL)
+    plan = train_belief.plan_sweep(demo.posterior(), start_time=train_run.LOOK_UNTIL)
+    assert plan.trajectory.start_time() == pytest.approx(train_run.LOOK_UNTIL)
     np.testing.assert_allclose(
-        plan.trajectory.value(train_demo.LOOK_UNTIL).reshape(-1), train_belief.PANDA_HOME_POSITIONS
+        plan.trajectory.value(train_run.LOOK_UNTIL).reshape(-1), train_belief.PANDA_HOME_POSITIONS
     )
     np.testing.assert_allclose(
         plan.trajectory.value(plan.trajectory.end_time()).reshape(-1), train_belief.PANDA_HOME_POSITIONS
     )
-    assert plan.figures["duration"] == pytest.approx(plan.trajectory.end_time() - train_demo.LOOK_UNTIL)
+    assert plan.figures["duration"] == pytest.approx(plan.trajectory.end_time() - train_run.LOOK_UNTIL)
     demo.set_plan(train_scene.MotionPlan(arm=plan.trajectory))
     demo.simulator.AdvanceTo(plan.trajectory.end_time())
     swept = np.asarray(demo.occupancy().occupancy.swept).reshape(-1)
@@ -262,10 +296,68 @@ def test_planned_sweep_cells_are_swept_in_the_simulation():
     assert meets[types == 1].all() and not meets[types == 0].any()
 
 
+def sampled_revealed_cells(grid, pose, occupancy, samples: int = 60) -> np.ndarray:
+    """The former reference: the cells behind the board whose sight line, sampled at ``samples`` points, meets
+    no cell seen occupied past the board."""
+    eye = np.asarray(train_scene.CAMERA_EYE)
+    centres = grid.cell_centers().reshape(-1, 3)
+    observed = np.asarray(occupancy.occupancy.observed).reshape(-1)
+    occupied = observed & (occupancy.occupancy.probabilities().reshape(-1) >= 0.5)
+    candidates = np.flatnonzero(~observed)
+    edge = train_scene.board_edge_y(pose)
+    fraction = (eye[0] - train_scene.BOARD_X) / (eye[0] - centres[candidates, 0])
+    at_board = eye + fraction[:, None] * (centres[candidates] - eye)
+    in_board = (
+        (fraction > 0)
+        & (fraction < 1)
+        & (at_board[:, 1] >= edge)
+        & (at_board[:, 1] <= edge + train_scene.BOARD_SIZE[1])
+        & (at_board[:, 2] <= train_scene.BOARD_SIZE[2])
+    )
+    candidates = candidates[in_board]
+    blocked = np.zeros(candidates.shape[0], dtype=bool)
+    for f in np.linspace(0.02, 0.98, samples):
+        points = eye + f * (centres[candidates] - eye)
+        inside = grid.contains_point(points)
+        flat = np.full(points.shape[0], -1)
+        flat[inside] = grid.point_to_flat_index(points[inside])
+        past_board = points[:, 0] < train_scene.BOARD_X - 0.5 * train_scene.BOARD_SIZE[0] - grid.resolution
+        hit = inside & past_board & (flat != candidates)
+        blocked[hit] |= occupied[flat[hit]]
+    return candidates[~blocked]
+
+
+def test_revealed_cells_agree_with_sampled_sight_lines():
+    """The exact traversal against 60 sample points per sight line: the same cells, but for lines that only
+    clip a seen-occupied cell between two samples (the exact caster sees those; brute force confirms each)."""
+    from geometry_reference import segment_crosses_box
+
+    from drake_belief.systems.scenes.train_actions import revealed_cells
+
+    demo = train_run.build_train_scenario(cars=1, seed=0, camera_size=(96, 72))
+    demo.simulator.AdvanceTo(train_run.LOOK_UNTIL)
+    occupancy = demo.occupancy()
+    grid = demo.grid
+    exact = revealed_cells(grid, demo.scene.pose, occupancy)
+    sampled = sampled_revealed_cells(grid, demo.scene.pose, occupancy)
+    assert exact.size > 1000
+    assert np.setdiff1d(exact, sampled).size == 0
+    missed = np.setdiff1d(sampled, exact)
+    assert missed.size <= 0.01 * exact.size
+    observed = np.asarray(occupancy.occupancy.observed).reshape(-1)
+    occupied = np.flatnonzero(observed & (occupancy.occupancy.probabilities().reshape(-1) >= 0.5))
+    half = 0.5 * grid.resolution
+    eye = np.asarray(train_scene.CAMERA_EYE)
+    for cell in missed:  # each sight line the sampling let through does cross a seen-occupied cell
+        target = grid.flat_cell_center(np.array([cell]))[0]
+        centres = grid.flat_cell_center(occupied[occupied != cell])
+        assert any(segment_crosses_box(eye, target, c - half, c + half) > 0 for c in centres), cell
+
+
 @pytest.mark.slow
 def test_auto_sweeps_when_the_board_is_slow():
     """With the board at 5 cm/s (9 s of travel) the sweep gives more bits per second: auto sweeps, and settles it."""
-    result = train_demo.run(cars=1, strategy="auto", **{**FAST, "board_speed": 0.05})
+    result = train_run.run_train_scenario(cars=1, strategy="auto", **{**FAST, "board_speed": 0.05})
     rates = result.choice["bits_per_second"]
     assert result.chosen_action == "sweep" and rates["sweep"] > rates["board"], result.choice
     check_run(result, 1)
@@ -277,7 +369,7 @@ def test_auto_sweeps_when_the_board_is_slow():
 def test_random_poses_settle_the_question(strategy, cars):
     finals, planners = [], []
     for seed in RANDOM_SEEDS:
-        result = train_demo.run(cars=cars, strategy=strategy, seed=seed, **FAST)
+        result = train_run.run_train_scenario(cars=cars, strategy=strategy, seed=seed, **FAST)
         check_run(result, cars)
         if strategy == "sweep":
             assert result.contact == (cars == 2), seed
@@ -293,16 +385,23 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 def test_pictures_replay_and_report(tmp_path):
+    """The script's outputs: its pictures, its replay page and its JSON report."""
     out = tmp_path / "pictures"
     html = tmp_path / "replay.html"
-    result = train_demo.run(cars=2, strategy="sweep", out=out, html_out=html, report_out=tmp_path / "r.json", **FAST)
+    report = tmp_path / "r.json"
+    argv = ["--cars", "2", "--strategy", "sweep", "--out", out, "--html", html, "--report", report, *FAST_FLAGS]
+    done = run_script(*argv)
+    assert done.returncode == 0, done.stderr
+    assert f"wrote {html}" in done.stdout and f"wrote {report}" in done.stdout
+    result = json.loads(report.read_text())
+    assert result["truth_cars"] == 2 and result["strategy"] == "sweep" and result["p_one_car_final"] <= 0.05
     names = sorted(p.name for p in out.iterdir())
     assert "train_stages.png" in names and "train_p_one_car.png" in names
     assert any(name.startswith("train_stage_1_contact") for name in names)
     size = html.stat().st_size
     print(f"replay: {size / 1e6:.1f} MB")
     assert size < 6e6  # Meshcat's own page is 2.2 MB; the drawn runs add about 1 MB
-    assert result.contact
+    assert result["contact"]
 
     from PIL import Image
 
@@ -314,7 +413,11 @@ def test_pictures_replay_and_report(tmp_path):
 
 def test_replay_records_each_cell_once_per_run():
     """The replay's runs reproduce every recorded frame exactly (the slow reference: one frame at a time)."""
-    demo = train_demo.build(cars=1, seed=0, camera_size=(96, 72), record=True)
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    demo = train_run.build_train_scenario(
+        cars=1, seed=0, camera_size=(96, 72), meshcat=Meshcat(MeshcatParams(host="localhost")), record=True
+    )
     demo.set_plan(train_scene.MotionPlan(board_start=0.3, board_speed=0.4))
     for t in np.arange(0.1, 1.6, 0.1):
         demo.simulator.AdvanceTo(float(t))
@@ -335,7 +438,8 @@ def test_replay_draws_the_voxel_colours_in_a_browser(tmp_path):
     from PIL import Image
 
     html = tmp_path / "replay.html"
-    train_demo.run(cars=2, strategy="board", html_out=html, **FAST)
+    done = run_script("--cars", "2", "--strategy", "board", "--html", html, *FAST_FLAGS)
+    assert done.returncode == 0, done.stderr
     shot = tmp_path / "shot.png"
     # The page opens on its last frame; a short virtual-time budget renders it.
     subprocess.run(

@@ -4,9 +4,11 @@ The scene of ``examples/arm_sweep.py`` (the planned sweep through the engine's
 shadow) and ``examples/plan_around_belief.py`` (a reach past a hidden second
 car): :data:`TRAIN` (one car or two, 50/50), the camera (:data:`CAMERA_EYE`,
 looking along the train, so the second car's place is in the engine's
-shadow), the grid (:func:`arm_sweep_grid`) and :func:`BuildArmSweepScenario`,
+shadow), the grid (:func:`arm_sweep_grid`), :func:`BuildArmSweepScenario`,
 which adds the table-top scene (:func:`~drake_belief.systems.scenes.table_top.MakeTableTopScene`,
-the engine the only body on the table) and the belief stack to a diagram.
+the engine the only body on the table) and the belief stack to a diagram, and
+the planned sweep through the engine's shadow (:func:`plan_arm_sweep`,
+:func:`look_and_plan_arm_sweep`).
 """
 
 from __future__ import annotations
@@ -16,14 +18,24 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import Trajectory
 
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
-from drake_belief.systems.scenes.table_top import MakeTableTopScene, SceneBox, camera_pose_looking_at
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.planning import BeliefPlanningModel, SweepPlan, plan_disambiguating_sweep
+from drake_belief.systems.scenes.table_top import (
+    PANDA_HOME_POSITIONS,
+    BuildPandaTablePlanningModel,
+    MakeTableTopScene,
+    SceneBox,
+    camera_pose_looking_at,
+)
 from drake_belief.systems.sensors import DetectableObject
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
@@ -57,6 +69,9 @@ DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
 # would be wholly hidden behind the engine.
 CAMERA_EYE = (0.5, -0.75, 0.0425)
 CAMERA_TARGET = (0.5, 0.0, 0.0425)
+
+# The sweeping hand: pointing down, its finger-to-finger (y) axis along the world's y.
+R_WHAND = hand_rotation()
 
 # Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
 LOOK_UNTIL = 1.0
@@ -169,6 +184,65 @@ def BuildArmSweepScenario(
     return ArmSweepScenario(diagram, stack, illustration, grid)
 
 
+def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
+    """The sweep that best settles the train's type, planned on the belief after the look.
+
+    The library's :func:`~drake_belief.systems.planning.plan_disambiguating_sweep`:
+    after the look, the fused belief says where the two types disagree (the
+    second car's place in the engine's shadow); the planner tries straight hand
+    passes through it, the hand pointing down with its long axis (its
+    finger-to-finger y axis) along y (:data:`R_WHAND`), keeps those whose
+    collision risk with anything but the train is low and that stay off the
+    engine (where both types agree), and picks the one whose cells wholly inside
+    the hand tell the types apart best per second. Starts from the home pose at
+    ``LOOK_UNTIL`` and returns home at the end.
+
+    Args:
+        posterior: the fused posterior after the look.
+        grid: the belief grid.
+        model: the planning model (default: the Panda and the table, about 1 s to build).
+    """
+    model = BuildPandaTablePlanningModel() if model is None else model
+    query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
+    screen = RobotCellQuery(model.diagram, model.robot_model_instances, grid, max_step=2 * grid.resolution)
+    return plan_disambiguating_sweep(
+        posterior,
+        query,
+        PANDA_HOME_POSITIONS,
+        object=0,
+        key=train_type,
+        R_WHand=R_WHAND,
+        start_time=LOOK_UNTIL,
+        checker=model.checker,
+        screen_query=screen,
+        axes=(0,),
+        num_offsets=5,
+        hand_height_offsets=(0.04, 0.05, 0.06),
+    )
+
+
+def look_and_plan_arm_sweep(
+    *,
+    resolution: float = 0.02,
+    camera_size: tuple[int, int] = (160, 120),
+    period: float = 0.1,
+    num_samples: int = 64,
+    seed: int = 0,
+):
+    """Simulate the look (the arm at home until ``LOOK_UNTIL``), fuse, and plan the sweep.
+
+    Returns:
+        (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
+    """
+    scenario = BuildArmSweepScenario(
+        None, resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed
+    )
+    simulator = Simulator(scenario.diagram)
+    simulator.AdvanceTo(LOOK_UNTIL)
+    posterior = fused_posterior(scenario.stack, simulator.get_context())
+    return posterior, plan_arm_sweep(posterior, scenario.grid)
+
+
 __all__ = [
     "CAMERA_EYE",
     "CAMERA_TARGET",
@@ -176,6 +250,7 @@ __all__ = [
     "DETECTOR_NOISE",
     "ENGINE_CENTER",
     "LOOK_UNTIL",
+    "R_WHAND",
     "SECOND_CAR_OFFSET_Y",
     "TRAIN",
     "VIEW_EYE",
@@ -184,5 +259,7 @@ __all__ = [
     "BuildArmSweepScenario",
     "arm_sweep_grid",
     "fused_posterior",
+    "look_and_plan_arm_sweep",
+    "plan_arm_sweep",
     "train_type",
 ]
