@@ -14,8 +14,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief import VoxelGrid
 from drake_belief import _shape_distance as kernel
 from drake_belief.systems.motion import RobotCellQuery
-from drake_belief.systems.scenes import AddPanda
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
 
 SHAPES = {
     "sphere": (Sphere(0.07), kernel.SPHERE, (0.07, 0.0, 0.0)),

@@ -26,8 +26,7 @@ from drake_belief.systems.planning import (
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
-from drake_belief.systems.scenes import AddPanda
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
 
 HOME = PANDA_HOME_POSITIONS
 
