@@ -43,6 +43,7 @@ from drake_belief.systems.planning import (
     hand_ik,
     plan_disambiguating_sweep,
 )
+from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
@@ -53,6 +54,7 @@ __all__ = [
     "AddBoxObstacles",
     "BeliefFusion",
     "BeliefPlanningModel",
+    "BeliefReplayRecorder",
     "BeliefStack",
     "BoxPart",
     "BuildBeliefPlanningModel",

@@ -295,8 +295,10 @@ class TrainScenarioResult:
     simulation itself; the simulation waits while the robot plans (the sweep,
     ``auto``'s gains), and that time is ``planning_seconds``, apart
     (``wall_seconds`` holds both). ``snapshots`` (each stage with its
-    occupancy posterior, for pictures), ``marks`` (the timeline's moments) and
-    the replay's counts are not part of the report.
+    occupancy posterior, for pictures), ``marks`` (the timeline's moments),
+    ``action_time`` (simulated seconds from the first look's end to the end of
+    the action and its withdrawal, what an evaluation counts as the action's
+    time) and the replay's counts are not part of the report.
     """
 
     truth_cars: int
@@ -319,6 +321,7 @@ class TrainScenarioResult:
     simulated_seconds: float = 0.0
     wall_seconds: float = 0.0
     planning_seconds: float = 0.0
+    action_time: float | None = None
     snapshots: list[Stage] = field(default_factory=list)
     marks: dict[str, float] = field(default_factory=dict)
     replay_frames: int = 0
@@ -558,6 +561,7 @@ def run_train_scenario(
         simulated_seconds=simulated,
         wall_seconds=wall,
         planning_seconds=planning,
+        action_time=simulated - LOOK_UNTIL - SETTLE,
         snapshots=stages,
         marks=marks,
         replay_frames=len(demo.recorder.frames) if record else 0,
