@@ -1,6 +1,6 @@
 """Evaluate information-gathering strategies over many random scenes, in-process or on Ray.
 
-The default scenario is the toy train (``drake_belief.systems.scenes.train_run:run``,
+The default scenario is the toy train (``drake_belief.systems.scenes.train_run:run_train_scenario``,
 the scenario of ``examples/train_demo.py``): the train's pose (and with it where
 the board stands: its edge is on the camera's line of sight through the engine),
 the camera's noise and the fusion's samples are drawn from the scene's seed, and

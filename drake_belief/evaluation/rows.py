@@ -42,7 +42,7 @@ __all__ = [
     "time_to_decision",
 ]
 
-DEFAULT_SCENE_FUNCTION = "drake_belief.systems.scenes.train_run:run"
+DEFAULT_SCENE_FUNCTION = "drake_belief.systems.scenes.train_run:run_train_scenario"
 RESULTS_FILE = "results.jsonl"
 SETTINGS_FILE = "run.json"
 COLUMNS = (

@@ -253,7 +253,7 @@ def evaluate(
         num_samples: fusion's pose samples per type in each scene.
         threshold: P(truth) that counts as settled.
         scene_function: ``module:attr`` of the scenario's run function (default: the toy train,
-            ``drake_belief.systems.scenes.train_run:run``); it takes ``cars, strategy, seed, camera_size,
+            ``drake_belief.systems.scenes.train_run:run_train_scenario``); it takes ``cars, strategy, seed, camera_size,
             num_samples, verbose`` as keywords and gives a result with ``times, p_one_car, p_one_car_final,
             contact, chosen_action`` and either ``action_time`` or ``simulated_seconds`` (with the module's
             ``LOOK_UNTIL`` and ``SETTLE``). The module's ``STRATEGIES``, if it has one, are the strategies it
