@@ -48,7 +48,7 @@ _LONG_RAY = 2.0**40
 
 @njit
 def to_units(x, y, z, scale, shift, aligned, grid_origin):
-    """One point in grid units (:meth:`drake_belief.grid.VoxelGrid.to_units`)."""
+    """One point in grid units (:meth:`drake_belief.voxel_grid.VoxelGrid.to_units`)."""
     if aligned:
         return x * scale - shift[0], y * scale - shift[1], z * scale - shift[2]
     return (x - grid_origin[0]) * scale, (y - grid_origin[1]) * scale, (z - grid_origin[2]) * scale

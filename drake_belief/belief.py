@@ -13,7 +13,7 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from drake_belief.errors import FootprintOutOfGridError, InvalidHypothesesError
-from drake_belief.grid import VoxelGrid, check_flat_indices
+from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
 
 ArrayLike = np.typing.ArrayLike
 

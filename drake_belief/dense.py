@@ -42,9 +42,10 @@ from drake_belief.errors import (
     InvalidHypothesesError,
     InvalidParameterError,
 )
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import voxelise_boxes
 from drake_belief.poses import pose_to_matrix
+from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
 

@@ -13,12 +13,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from drake_belief._validation import validate_rigid_transform
 from drake_belief.errors import InvalidGeometryError, InvalidGridError
-from drake_belief.grid import VoxelGrid, validate_rigid_transform
 from drake_belief.poses import (
     as_matrix4,
     pose_from_xyz_yaw,  # noqa: F401  (its former home: still importable here)
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
 

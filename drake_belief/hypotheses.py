@@ -19,9 +19,9 @@ import numpy as np
 from drake_belief._voxelise import box_footprints_kernel, merge_footprints_kernel
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError
-from drake_belief.grid import VoxelGrid
 from drake_belief.objects import BoxPart, ObjectSpec, is_positive_definite
 from drake_belief.poses import pose_to_matrix, wrap_angle
+from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
 

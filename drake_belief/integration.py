@@ -29,9 +29,9 @@ cells are OctoMap's voxels when the origin is a multiple of the resolution.
 
 Where it lives. :class:`~drake_belief.grid.OccupancyGrid` owns every update
 (its ``integrate_points``, ``integrate_depth_image``, ``integrate_hits``,
-``integrate_misses``, ``mark_swept``), with one clamp-and-update routine, as
-OctoMap's ``OccupancyOcTreeBase`` does; the functions here are the same calls
-in procedural form. Depth pixels are back-projected by
+``integrate_misses``, ``integrate_contacts``, ``mark_swept``), with one update
+path and one clamp-and-update routine, as OctoMap's ``OccupancyOcTreeBase``
+does; the functions here are the same calls in procedural form. Depth pixels are back-projected by
 :func:`drake_belief.camera.back_project`. The compiled kernels take arrays and
 return cell lists, and never touch a grid: ``drake_belief._raycast`` (units,
 max range, the traversal) and ``drake_belief._ray_selection`` (which rays to
@@ -54,17 +54,16 @@ rays, and rays on the edge of the scan's coverage are always cast
 (``drake_belief._ray_selection.select_rays``). Hits never change, and a sparse cloud is
 cast exactly. A dense cloud is not quite exact, because rays to different
 points of one cell cross different cells, and a cell that only a dropped ray
-clips is missed. On the table-top benchmark (``benchmarks/integrate_vs_octomap.py``,
-640x480 depth image) casting every ray agrees with OctoMap in every cell, and
-collapsing agrees with it in 99.95% (2 cm) and 99.99% (1 cm) of the cells that
-either touched (99.993% and 99.999% of all grid cells), for about 2.7 (2 cm)
-and 1.6 (1 cm) times the speed of casting every ray. A wide scan (a rotating
+clips is missed. Casting every ray (``every_ray=True``) agrees with OctoMap in
+every cell; how closely collapsing agrees, and how much faster it is, is
+measured by ``benchmarks/integrate_vs_octomap.py`` (the README's Performance
+section). A wide scan (a rotating
 lidar) finds the edge of its coverage in azimuth and elevation, the azimuth
 wrapping around (``drake_belief._ray_selection.boundary_rays``).
 
 Threads. A scan's rays may be cast in several threads at once (the ``threads``
-argument of ``integrate_points`` and ``integrate_depth_image``; by default
-``drake_belief.grid.DEFAULT_SCAN_THREADS``, 2 where two cores are available).
+argument of ``integrate_points`` and ``integrate_depth_image``; by default 2
+where two cores are available, ``drake_belief._workspace.DEFAULT_SCAN_THREADS``).
 The rays are split into consecutive parts of about equal estimated work
 (``drake_belief._raycast.plan_scan``), each part cast by one thread into the
 scan's shared mark array; the casting only ever stores the same value there,

@@ -32,7 +32,9 @@ import numpy as np
 
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import BeliefFileError, InvalidParameterError
-from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.grid import OccupancyGrid
+from drake_belief.sensor_model import SensorModel
+from drake_belief.voxel_grid import VoxelGrid
 
 FORMAT_NAME = "drake-belief"
 FORMAT_VERSION = 1

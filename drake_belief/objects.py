@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_belief._validation import validate_rigid_transform
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidSensorDataError
-from drake_belief.grid import validate_rigid_transform
 from drake_belief.poses import as_matrix4
 
 

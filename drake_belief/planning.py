@@ -40,7 +40,8 @@ import numpy as np
 
 from drake_belief._jit import njit
 from drake_belief.errors import CellOutOfGridError, InvalidParameterError
-from drake_belief.grid import VoxelGrid, check_flat_indices, probability_from_log_odds
+from drake_belief.sensor_model import probability_from_log_odds
+from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
 
 ArrayLike = np.typing.ArrayLike
 

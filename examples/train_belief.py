@@ -30,7 +30,6 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.fusion import Posterior
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.planning import (
     BeliefPlanningModel,
@@ -41,6 +40,7 @@ from drake_belief.systems.planning import (
 )
 from drake_belief.systems.planning import SweepPlan as LibrarySweepPlan
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
+from drake_belief.voxel_grid import VoxelGrid
 
 TABLE_SIZE = (0.9, 1.2, 0.05)  # train_scene's table, its top at z = 0
 TABLE_CENTER = (0.65, 0.0, -0.025)

@@ -57,8 +57,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
 from pydrake.systems.sensors import CameraInfo  # noqa: E402
 
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError  # noqa: E402
-from drake_belief.grid import SensorModel  # noqa: E402
 from drake_belief.planning import expected_information_gain  # noqa: E402
+from drake_belief.sensor_model import SensorModel  # noqa: E402
 from drake_belief.systems import AddBeliefStack  # noqa: E402
 from drake_belief.systems.messages import OccupancyMessage  # noqa: E402
 from drake_belief.systems.planning import class_coverage  # noqa: E402
@@ -499,7 +499,7 @@ def write_pictures(out: Path, stages: Sequence[Stage], times, p_one, marks: dict
 
     written = []
     grid = stages[0].occupancy_posterior.grid
-    lower, upper = grid.lower, grid.upper
+    lower, upper = grid.origin, grid.upper
     extent = (lower[1], upper[1], lower[0], upper[0])  # y across, x up: the robot below
     figure, axes = plt.subplots(1, len(stages), figsize=(3.3 * len(stages), 2.2), squeeze=False)
     for k, (stage, axis) in enumerate(zip(stages, axes[0])):

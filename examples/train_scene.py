@@ -48,7 +48,6 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 from pydrake.trajectories import Trajectory
 
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.scenes import (
     PANDA_HOME_POSITIONS,
@@ -57,6 +56,7 @@ from drake_belief.systems.scenes import (
     ConnectKinematicPositions,
     camera_pose_looking_at,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 # -- the grid ------------------------------------------------------------------------------------
 RESOLUTION = 0.02

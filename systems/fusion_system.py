@@ -33,7 +33,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 from drake_belief.dense import object_type_templates, template_extents, typed_dense_belief
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError
 from drake_belief.fusion import fuse
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
 from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
@@ -46,6 +46,7 @@ from drake_belief.systems.messages import (
     empty_fusion_result,
     posterior_messages,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 _logger = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from drake_belief.dense import DenseObjectPosterior, DensePoseBelief, bin_group_overlaps
 from drake_belief.fusion import Posterior
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.poses import (
@@ -29,6 +29,7 @@ from drake_belief.poses import (
     type_mean_poses,
     wrap_angle,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 
 @dataclass

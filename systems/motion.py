@@ -78,8 +78,8 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
+from drake_belief.voxel_grid import VoxelGrid
 
 _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")

@@ -9,9 +9,9 @@ Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the pape
    sensor model, :meth:`~drake_belief.grid.OccupancyGrid.integrate_depth_image`);
 3. marks the robot's cells as swept, only when no contact is reported at this
    step (if the arm touched something, its cells may hold it);
-4. gives the cells within ``contact_radius`` of each reported contact point an
-   occupied update (the sensor model's hit,
-   :meth:`~drake_belief.grid.OccupancyGrid.integrate_hits`), and un-sweeps them.
+4. gives the cells within ``contact_radius`` of each reported contact point
+   the grid's contact update (an occupied update, the sensor model's hit, and
+   un-sweeping: :meth:`~drake_belief.grid.OccupancyGrid.integrate_contacts`).
 
 This module only converts Drake types (ports, ``RigidTransform``, images,
 ``QueryObject``) and calls the grid's update methods; every update and the
@@ -40,7 +40,8 @@ from drake_belief._validation import is_real
 from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import InvalidSensorDataError
 from drake_belief.footprints import sphere_footprint
-from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.grid import OccupancyGrid
+from drake_belief.sensor_model import SensorModel
 from drake_belief.systems._checks import check_period, read_input
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.robot_geometry import (
@@ -49,6 +50,7 @@ from drake_belief.systems.robot_geometry import (
     points_within_distance,
     robot_geometry_ids,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 _NAME = "OccupancyGridFilter"
 
@@ -431,12 +433,7 @@ class OccupancyGridFilter(LeafSystem):
             if robot_cells is not self._no_robot_cells and robot_cells.any():
                 occupancy.mark_swept(robot_cells)
         else:
-            touched = contact_cells(self._grid, contacts, self._contact_radius)
-            occupancy.integrate_hits(touched)
-            if np.any(occupancy.swept.reshape(-1)[touched]):
-                swept = occupancy.swept.copy()
-                swept.reshape(-1)[touched] = False  # a touched cell may hold something
-                occupancy.set_swept(swept)
+            occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
         state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))
 
     def _CalcOccupancy(self, context: Context, output: AbstractValue) -> None:

@@ -50,7 +50,6 @@ from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
-from drake_belief.grid import VoxelGrid
 from drake_belief.planning import (
     _check_object,
     _key_classes,
@@ -59,6 +58,7 @@ from drake_belief.planning import (
     expected_information_gain,
 )
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.voxel_grid import VoxelGrid
 
 
 def _check_threshold(value, name: str) -> float:

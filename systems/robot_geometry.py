@@ -30,7 +30,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryOb
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from drake_belief.grid import VoxelGrid
+from drake_belief.voxel_grid import VoxelGrid
 
 # Blocks are decided only when their distance interval clears the threshold by
 # this much, which covers Drake's point-distance error (<= 6e-15 m for every
@@ -343,7 +343,7 @@ def cells_inside(
     threshold = -np.sqrt(3.0) / 2.0 * grid.resolution
     lower, upper = geometry.lower, geometry.upper
     # A centre at depth |threshold| inside a shape lies in its box shrunk by that much.
-    lower = np.maximum(lower - threshold, grid.lower)
+    lower = np.maximum(lower - threshold, grid.origin)
     upper = np.minimum(upper + threshold, grid.upper)  # (also bounds unbounded shapes)
     candidate = np.zeros(grid.shape, dtype=bool)
     for g in range(lower.shape[0]):

@@ -10,7 +10,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems import (
     AddBeliefStack,
     BeliefFusion,
@@ -23,6 +22,7 @@ from drake_belief.systems import (
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType, OccupancyPosteriorMessage
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, MakeTableTopScene, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
+from drake_belief.voxel_grid import VoxelGrid
 
 # Box faces off the 4 cm cell boundaries, so the camera's hits on the box land in the box's cells.
 BOX_SIZE = (0.07, 0.07, 0.07)

@@ -1,4 +1,4 @@
-"""The grid as the one owner of updates: copy-on-write snapshots, sparse in-place scans, hit and miss cells,
+"""The grid as the one owner of updates: copy-on-write snapshots, sparse in-place scans, hit, miss and contact cells,
 RigidTransform poses, and a core without import cycles."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from drake_belief import (
     back_project,
     fuse,
 )
-from drake_belief.grid import validate_rigid_transform
+from drake_belief._validation import validate_rigid_transform
 
 CORE = Path(__file__).resolve().parents[1] / "drake_belief"
 POINT = np.array([[0.85, 0.15, 0.15]])
@@ -171,6 +171,85 @@ def test_bad_hit_cells_change_nothing():
     np.testing.assert_array_equal(occupancy.log_odds, before)
 
 
+# -- contacts: a hit, then out of the swept mask ---------------------------------------------------------------
+
+
+def contact_reference(occupancy: OccupancyGrid, cells) -> dict[str, np.ndarray]:
+    """The contact rule done by hand, cell by cell: OctoMap's hit update, then the cell is no longer swept."""
+    model = occupancy.sensor_model
+    log_odds = np.array(occupancy.log_odds).reshape(-1)
+    observed = np.array(occupancy.observed).reshape(-1)
+    swept = np.array(occupancy.swept).reshape(-1)
+    touched = np.flatnonzero(cells) if np.asarray(cells).dtype == bool else sorted(set(int(c) for c in cells))
+    for cell in touched:
+        log_odds[cell] = octomap_update(log_odds[cell], model.hit_log_odds, model)
+        observed[cell] = True
+        swept[cell] = False
+    shape = occupancy.grid.shape
+    return {"log_odds": log_odds.reshape(shape), "observed": observed.reshape(shape), "swept": swept.reshape(shape)}
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_contacts_are_a_hit_then_unswept_as_done_by_hand(seed):
+    rng = np.random.default_rng(seed)
+    occupancy = OccupancyGrid(VoxelGrid((6, 5, 4), 0.1), prior=float(rng.uniform(0.2, 0.8)))
+    start = rng.choice([-np.inf, -2.5, -2.0, -1.0, 0.0, 1.0, 3.5, 3.6, np.inf], size=occupancy.grid.shape)
+    occupancy.set_log_odds(start.astype(np.float32), observed=rng.random(occupancy.grid.shape) < 0.3)
+    occupancy.set_swept(rng.random(occupancy.grid.shape) < 0.5)
+    held = occupancy.copy()
+    held_arrays = (held.log_odds.copy(), held.observed.copy(), held.swept.copy())
+    if seed % 2:
+        cells = rng.random(occupancy.grid.shape) < 0.2
+    else:
+        cells = rng.choice(occupancy.grid.num_cells, size=int(rng.integers(1, 60)))  # with repeats: each cell once
+    expected = contact_reference(occupancy, cells)
+    state_before = occupancy.state_id
+    count = occupancy.integrate_contacts(cells)
+    assert count == (int(cells.sum()) if cells.dtype == bool else len(np.unique(cells)))
+    assert occupancy.state_id != state_before
+    for name, array in expected.items():
+        np.testing.assert_array_equal(getattr(occupancy, name), array, err_msg=name)
+    # A copy taken before never sees the contacts (copy-on-write).
+    for array, before in zip((held.log_odds, held.observed, held.swept), held_arrays):
+        np.testing.assert_array_equal(array, before)
+
+
+def test_contacts_on_unswept_cells_and_no_contacts():
+    occupancy = scanned_grid()
+    occupancy.mark_swept(np.ones(occupancy.grid.shape, dtype=bool))
+    occupancy.integrate_contacts([0, 1])
+    assert not occupancy.swept.reshape(-1)[[0, 1]].any() and occupancy.swept.reshape(-1)[2:].all()
+    swept = occupancy.swept
+    assert occupancy.integrate_contacts([0]) == 1  # already unswept: a hit only
+    np.testing.assert_array_equal(occupancy.swept, swept)
+    state = occupancy.state_id
+    assert occupancy.integrate_contacts(np.zeros(0, dtype=np.int64)) == 0
+    assert occupancy.integrate_contacts(np.zeros(occupancy.grid.shape, dtype=bool)) == 0
+    assert occupancy.state_id == state  # nothing touched: the state is the same
+
+
+@pytest.mark.parametrize(
+    "cells, error, match",
+    [
+        ([3, 90], CellOutOfGridError, "90"),
+        ([-1], CellOutOfGridError, "-1"),
+        ([1.5], CellOutOfGridError, "integers"),
+        (np.zeros((2, 2), dtype=bool), InvalidParameterError, "shape"),
+    ],
+)
+def test_bad_contact_cells_change_nothing(cells, error, match):
+    occupancy = scanned_grid()
+    occupancy.mark_swept(np.ones(occupancy.grid.shape, dtype=bool))
+    before = (occupancy.log_odds.copy(), occupancy.observed.copy(), occupancy.swept.copy())
+    state = occupancy.state_id
+    with pytest.raises(error, match=match) as info:
+        occupancy.integrate_contacts(cells)
+    assert isinstance(info.value, ValueError)
+    assert occupancy.state_id == state
+    for array, expected in zip((occupancy.log_odds, occupancy.observed, occupancy.swept), before):
+        np.testing.assert_array_equal(array, expected)
+
+
 # -- RigidTransform (or anything with GetAsMatrix4) wherever a pose is taken -----------------------------------
 
 
@@ -287,6 +366,12 @@ def test_the_core_has_no_import_cycle_and_never_imports_pydrake():
     for name in graph:
         visit(name, [])
     assert "drake_belief.integration" not in graph["drake_belief.grid"]
+    # the grid's layers: index maths, then the sensor model and the workspace, then the occupancy grid
+    assert not {"drake_belief.grid", "drake_belief.sensor_model", "drake_belief._workspace"} & set(
+        graph["drake_belief.voxel_grid"]
+    )
+    assert "drake_belief.grid" not in graph["drake_belief.sensor_model"]
+    assert "drake_belief.grid" not in graph["drake_belief._workspace"]
     # kernels never touch the grid
     assert graph["drake_belief._raycast"] == ["drake_belief._jit", "drake_belief.camera"]
     assert "drake_belief.grid" not in graph["drake_belief._ray_selection"]
@@ -315,7 +400,7 @@ def test_many_scans_into_one_grid_equal_the_reference_scan_by_scan():
 
     rng = np.random.default_rng(11)
     occupancy = OccupancyGrid(VoxelGrid((13, 9, 7), 0.1, (-0.3, 0.2, 0.0)), prior=0.45)
-    lower, upper = occupancy.grid.lower, occupancy.grid.upper
+    lower, upper = occupancy.grid.origin, occupancy.grid.upper
     for scan in range(25):
         sensor = rng.uniform(lower - 0.5, upper + 0.5)
         points = rng.uniform(lower - 0.2, upper + 0.2, size=(int(rng.integers(1, 80)), 3))

@@ -24,7 +24,7 @@ def assert_same_cells_as_box_footprint(grid, parts, X_WOs):
 
 def test_random_yawed_boxes_match_box_footprint_cell_for_cell():
     rng = np.random.default_rng(7)
-    lower, upper = GRID.lower, GRID.upper
+    lower, upper = GRID.origin, GRID.upper
     for _ in range(20):
         size = tuple(rng.uniform(0.01, 0.15, 3))
         count = 50
@@ -54,7 +54,7 @@ def test_boxes_at_the_grid_corner_and_wholly_outside_match():
     X_WOs = pose_to_matrix(
         np.array(
             [
-                [GRID.lower[0], GRID.lower[1], GRID.lower[2], 0.3],
+                [GRID.origin[0], GRID.origin[1], GRID.origin[2], 0.3],
                 [GRID.upper[0], GRID.upper[1], GRID.upper[2], -1.0],
                 [GRID.upper[0] + 1.0, 0.0, 0.0, 0.0],
             ]
@@ -72,7 +72,7 @@ def test_several_overlapping_boxes_are_one_sorted_duplicate_free_union():
         BoxPart((0.1, 0.06, 0.06), pose_to_matrix([-0.06, 0.0, 0.0, 0.3])),
         BoxPart((0.03, 0.03, 0.08), pose_to_matrix([0.02, 0.01, 0.02, 1.0])),
     ]
-    poses = np.column_stack([rng.uniform(GRID.lower, GRID.upper, (40, 3)), rng.uniform(-np.pi, np.pi, 40)])
+    poses = np.column_stack([rng.uniform(GRID.origin, GRID.upper, (40, 3)), rng.uniform(-np.pi, np.pi, 40)])
     assert_same_cells_as_box_footprint(GRID, parts, pose_to_matrix(poses))
 
 

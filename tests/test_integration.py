@@ -242,7 +242,7 @@ def random_case(rng, aligned):
     if not aligned:
         origin = origin + rng.uniform(-0.5, 0.5, size=3) * resolution
     occupancy = OccupancyGrid(VoxelGrid(shape, resolution, origin), prior=float(rng.uniform(0.2, 0.8)))
-    lower, upper = occupancy.grid.lower, occupancy.grid.upper
+    lower, upper = occupancy.grid.origin, occupancy.grid.upper
     span = upper - lower
     if rng.random() < 0.6:
         sensor = rng.uniform(lower, upper)
@@ -279,7 +279,7 @@ def test_far_sensors_and_long_rays_equal_reference(case):
         resolution = float(rng.choice([0.05, 0.1]))
         shape = tuple(int(v) for v in rng.integers(3, 12, size=3))
         occupancy = OccupancyGrid(VoxelGrid(shape, resolution, rng.integers(-4, 4, size=3) * resolution), prior=0.4)
-        lower, upper = occupancy.grid.lower, occupancy.grid.upper
+        lower, upper = occupancy.grid.origin, occupancy.grid.upper
         centre = 0.5 * (lower + upper)
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)

@@ -16,9 +16,9 @@ from PIL import Image
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.messages import OccupancyPosteriorMessage
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
+from drake_belief.voxel_grid import VoxelGrid
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium)")

@@ -12,7 +12,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.systems.messages import (
     BoxPart,
     ObjectPosteriorMessage,
@@ -31,6 +31,7 @@ from drake_belief.systems.visualizer import (
     stroke_text_segments,
     voxel_surface_mesh,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 GRID = VoxelGrid((6, 5, 4), 0.04, (0.0, -0.1, 0.0))
 TRAIN = ObjectSpec(

@@ -389,4 +389,4 @@ def test_boxes_of_a_solid_block_and_of_nothing():
     grid = VoxelGrid((4, 5, 6), 0.1)
     assert cells_to_boxes(grid, np.zeros(grid.shape, dtype=bool)).shape == (0, 2, 3)
     boxes = cells_to_boxes(grid, np.ones(grid.shape, dtype=bool))
-    np.testing.assert_allclose(boxes, [[grid.lower, grid.upper]])
+    np.testing.assert_allclose(boxes, [[grid.origin, grid.upper]])

@@ -26,7 +26,7 @@ from drake_belief import (
     PinholeIntrinsics,
     VoxelGrid,
 )
-from drake_belief.grid import available_memory_bytes
+from drake_belief._workspace import available_memory_bytes
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
@@ -270,10 +270,10 @@ def test_grid_too_large_for_the_machine_is_a_clear_error_before_allocating():
 
 
 def test_grid_memory_check_uses_the_machines_figure(monkeypatch):
-    from drake_belief import grid as grid_module
+    from drake_belief import _workspace
 
-    monkeypatch.setattr(grid_module, "available_memory_bytes", lambda: 6_999)
+    monkeypatch.setattr(_workspace, "available_memory_bytes", lambda: 6_999)
     with pytest.raises(GridTooLargeError, match="only 6.8 KiB"):
         OccupancyGrid(VoxelGrid((10, 10, 10), 0.1))  # 7,000 bytes
-    monkeypatch.setattr(grid_module, "available_memory_bytes", lambda: None)  # unknown: allocate and see
+    monkeypatch.setattr(_workspace, "available_memory_bytes", lambda: None)  # unknown: allocate and see
     assert OccupancyGrid(VoxelGrid((10, 10, 10), 0.1)).log_odds.shape == (10, 10, 10)

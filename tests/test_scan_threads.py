@@ -14,8 +14,15 @@ import pytest
 from integration_reference import reference_integrate_points
 from repo_modules import load_script
 
-from drake_belief import InvalidParameterError, OccupancyGrid, PinholeIntrinsics, VoxelGrid, _ray_selection, _raycast
-from drake_belief import grid as grid_module
+from drake_belief import (
+    InvalidParameterError,
+    OccupancyGrid,
+    PinholeIntrinsics,
+    VoxelGrid,
+    _ray_selection,
+    _raycast,
+    _workspace,
+)
 
 bench = load_script("benchmarks/integrate_vs_octomap.py")
 
@@ -33,7 +40,7 @@ def random_scan(rng):
     occupancy = OccupancyGrid(
         VoxelGrid(shape, resolution, rng.integers(-5, 5, size=3) * resolution), prior=float(rng.uniform(0.2, 0.8))
     )
-    lower, upper = occupancy.grid.lower, occupancy.grid.upper
+    lower, upper = occupancy.grid.origin, occupancy.grid.upper
     span = upper - lower
     kind = rng.integers(4)
     if kind == 0:
@@ -163,7 +170,7 @@ def test_bad_thread_count(threads):
 
 
 def test_default_thread_count_is_sensible():
-    assert 1 <= grid_module.DEFAULT_SCAN_THREADS <= 2
+    assert 1 <= _workspace.DEFAULT_SCAN_THREADS <= 2
 
 
 def test_a_gone_grids_work_arrays_serve_the_next_grid_of_its_size():

@@ -108,7 +108,7 @@ def test_random_poses_stay_near_the_nominal_pose_and_differ():
 def test_grid_is_the_papers():
     grid = train_scene.train_grid()
     assert grid.num_cells == 10_000 and grid.resolution == 0.02
-    np.testing.assert_allclose(grid.upper - grid.lower, [0.4, 1.0, 0.2])
+    np.testing.assert_allclose(grid.upper - grid.origin, [0.4, 1.0, 0.2])
 
 
 def test_driver_stops_at_contact_holds_and_withdraws_along_its_path():
