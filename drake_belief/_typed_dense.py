@@ -19,9 +19,9 @@ from drake_belief._validation import validate_resolution_and_yaws, validate_type
 from drake_belief.dense import DensePoseBelief, gaussian_pose_prior
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError
-from drake_belief.grid import VoxelGrid
 from drake_belief.hypotheses import voxelise_boxes
 from drake_belief.poses import pose_to_matrix
+from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
 

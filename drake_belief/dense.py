@@ -24,7 +24,7 @@ from drake_belief._dense_kernels import TemplateSpectra, anchor_sums_kernel, con
 from drake_belief._validation import validate_resolution_and_yaws
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError, InvalidTypeError
-from drake_belief.grid import VoxelGrid
+from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
 

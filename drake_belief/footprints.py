@@ -15,7 +15,7 @@ import numpy as np
 
 from drake_belief._validation import not_rigid_message, rigid_transform_mask, validate_rigid_transform
 from drake_belief.errors import InvalidGeometryError, InvalidGridError, InvalidParameterError
-from drake_belief.grid import VoxelGrid
+from drake_belief.voxel_grid import VoxelGrid
 
 __all__ = [
     "box_footprint",

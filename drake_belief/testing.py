@@ -27,7 +27,8 @@ import numpy as np
 
 from drake_belief._jit import njit
 from drake_belief.camera import PinholeIntrinsics
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
+from drake_belief.voxel_grid import VoxelGrid
 
 __all__ = [
     "CAMERA_RANGE",

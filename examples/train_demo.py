@@ -145,7 +145,7 @@ def write_pictures(out: Path, stages: Sequence[Stage], times, p_one, marks: dict
 
     written = []
     grid = stages[0].occupancy_posterior.grid
-    lower, upper = grid.lower, grid.upper
+    lower, upper = grid.origin, grid.upper
     extent = (lower[1], upper[1], lower[0], upper[0])  # y across, x up: the robot below
     figure, axes = plt.subplots(1, len(stages), figsize=(3.3 * len(stages), 2.2), squeeze=False)
     for k, (stage, axis) in enumerate(zip(stages, axes[0])):

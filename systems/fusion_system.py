@@ -34,7 +34,7 @@ from drake_belief._typed_dense import object_type_templates, typed_dense_belief
 from drake_belief.dense import template_extents
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError
 from drake_belief.fusion import fuse
-from drake_belief.grid import OccupancyGrid, VoxelGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
 from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
@@ -47,6 +47,7 @@ from drake_belief.systems.messages import (
     empty_fusion_result,
     posterior_messages,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 _logger = logging.getLogger(__name__)
 

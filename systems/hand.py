@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.math import RotationMatrix
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.grid import VoxelGrid
+from drake_belief.voxel_grid import VoxelGrid
 
 # The hand of panda_collision.urdf: a capsule along the hand frame's y axis,
 # HAND_CAPSULE_OFFSET below the frame's origin (towards the fingers), radius

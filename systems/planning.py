@@ -52,7 +52,6 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
 from drake_belief.fusion import Posterior
-from drake_belief.grid import VoxelGrid
 from drake_belief.planning import (
     cells_to_boxes,
     collision_probability,
@@ -60,6 +59,7 @@ from drake_belief.planning import (
     hypothesis_key_classes,
 )
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.voxel_grid import VoxelGrid
 
 
 def _check_threshold(value, name: str) -> float:

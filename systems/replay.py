@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.geometry import Meshcat
 
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems import visualizer
+from drake_belief.voxel_grid import VoxelGrid
 
 
 class BeliefReplayRecorder:

@@ -23,7 +23,6 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import Trajectory
 
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
@@ -37,6 +36,7 @@ from drake_belief.systems.scenes.table_top import (
     camera_pose_looking_at,
 )
 from drake_belief.systems.sensors import DetectableObject
+from drake_belief.voxel_grid import VoxelGrid
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
 # and y and at 2 mm + 2 cm multiples in z (from 22 mm up); every face of a car lies 3 mm

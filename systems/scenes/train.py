@@ -43,7 +43,6 @@ from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 from pydrake.trajectories import Trajectory
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.grid import VoxelGrid
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.scenes.panda import AddPanda
 from drake_belief.systems.scenes.table_top import (
@@ -55,6 +54,7 @@ from drake_belief.systems.scenes.table_top import (
     camera_pose_looking_at,
     table_scene_box,
 )
+from drake_belief.voxel_grid import VoxelGrid
 
 # -- the grid ------------------------------------------------------------------------------------
 RESOLUTION = 0.02

@@ -11,12 +11,12 @@ import numpy as np
 
 from drake_belief import _raycast
 from drake_belief.fusion import Posterior
-from drake_belief.grid import VoxelGrid
 from drake_belief.planning import expected_information_gain
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_sweep import TrainSweep, type_key
+from drake_belief.voxel_grid import VoxelGrid
 
 # The "look" action (and the "none" strategy) looks on this long (s).
 LOOK_DURATION = 2.0

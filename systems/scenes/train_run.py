@@ -41,7 +41,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo
 
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
-from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.grid import OccupancyGrid
+from drake_belief.sensor_model import SensorModel
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.messages import ObjectSpec, OccupancyMessage
 from drake_belief.systems.replay import BeliefReplayRecorder
@@ -49,6 +50,7 @@ from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
 from drake_belief.systems.sensors import DetectableObject
+from drake_belief.voxel_grid import VoxelGrid
 
 STRATEGIES = ("board", "sweep", "none", "auto")
 ACTIONS = ("look", "board", "sweep")
