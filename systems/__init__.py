@@ -11,8 +11,6 @@ and the sweep that settles a question (:func:`plan_disambiguating_sweep`). The d
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
-import warnings
-
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
@@ -77,20 +75,3 @@ __all__ = [
     "motion_collision_probability",
     "plan_disambiguating_sweep",
 ]
-
-# Demo helpers that version 0.1 exported here; they live in drake_belief.systems.scenes now.
-_MOVED_TO_SCENES = ("AddPanda", "MakeTableTopScene", "panda_urdf_path")
-
-
-def __getattr__(name: str):
-    """``drake_belief.systems.AddPanda`` etc. still work, with a DeprecationWarning naming the new module."""
-    if name in _MOVED_TO_SCENES:
-        warnings.warn(
-            f"drake_belief.systems.{name} is a demo helper and moved: import it from drake_belief.systems.scenes",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from drake_belief.systems import scenes
-
-        return getattr(scenes, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

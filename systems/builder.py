@@ -346,7 +346,7 @@ def AddBeliefStack(
     # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
     builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
     builder.Connect(query, occupancy_filter.get_query_object_input_port())
-    builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_input_port())
+    builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_W_input_port())
 
     builder.Connect(object_filter.get_object_belief_output_port(), fusion.get_object_belief_input_port())
     builder.Connect(occupancy_filter.get_occupancy_output_port(), fusion.get_occupancy_input_port())

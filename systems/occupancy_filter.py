@@ -295,18 +295,10 @@ class OccupancyGridFilter(LeafSystem):
     def get_point_cloud_W_input_port(self) -> InputPort:
         return self._point_cloud_port
 
-    def get_point_cloud_input_port(self) -> InputPort:
-        """Same as :meth:`get_point_cloud_W_input_port`."""
-        return self._point_cloud_port
-
     def get_query_object_input_port(self) -> InputPort:
         return self._query_port
 
     def get_contacts_W_input_port(self) -> InputPort:
-        return self._contacts_port
-
-    def get_contacts_input_port(self) -> InputPort:
-        """Same as :meth:`get_contacts_W_input_port`."""
         return self._contacts_port
 
     def get_occupancy_output_port(self) -> OutputPort:

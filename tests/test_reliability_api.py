@@ -13,7 +13,6 @@ import json
 import os
 import re
 import stat
-import warnings
 import zipfile
 
 import numpy as np
@@ -460,17 +459,16 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
     assert systems_package.DetectableObject is sensors.DetectableObject
 
 
-def test_demo_helpers_live_in_scenes_and_their_old_names_warn():
+def test_demo_helpers_live_only_in_scenes():
     from drake_belief.systems import robots, scenes
+    from drake_belief.systems.scenes import AddPanda, MakeTableTopScene, panda_urdf_path
 
     assert scenes.AddPanda is robots.AddPanda and scenes.panda_urdf_path is robots.panda_urdf_path
-    for name in ("AddPanda", "MakeTableTopScene", "panda_urdf_path"):
-        with pytest.warns(DeprecationWarning, match=f"drake_belief.systems.{name} .* drake_belief.systems.scenes"):
-            assert getattr(systems_package, name) is getattr(scenes, name)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        with pytest.raises(AttributeError, match="no attribute 'SceneBox'"):
-            systems_package.SceneBox  # noqa: B018
+    assert callable(AddPanda) and callable(MakeTableTopScene) and callable(panda_urdf_path)
+    for name in ("AddPanda", "MakeTableTopScene", "panda_urdf_path", "SceneBox"):
+        assert not hasattr(systems_package, name), name
+        with pytest.raises(AttributeError, match=f"no attribute '{name}'"):
+            getattr(systems_package, name)
 
 
 def stack_and_scene_systems(meshcat) -> list[LeafSystem]:
