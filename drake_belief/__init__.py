@@ -28,6 +28,7 @@ from drake_belief.errors import (
     InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
+    MissingPortError,
 )
 from drake_belief.footprints import (
     box_footprint,
@@ -71,6 +72,7 @@ __all__ = [
     "InvalidParameterError",
     "InvalidProbabilityError",
     "InvalidSensorDataError",
+    "MissingPortError",
     "ObjectBelief",
     "ObjectFilterState",
     "ObjectPosterior",

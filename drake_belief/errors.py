@@ -50,6 +50,10 @@ class InvalidSensorDataError(DrakeBeliefError, ValueError):
     """Sensor input (points, depth image, intrinsics, pose) of the wrong shape or value."""
 
 
+class MissingPortError(DrakeBeliefError, RuntimeError):
+    """A port the system was built without (for example ``depth_image`` of a filter made without ``camera_info``)."""
+
+
 class BeliefFileError(DrakeBeliefError, ValueError):
     """A belief file that is not one drake-belief wrote, or that is damaged."""
 

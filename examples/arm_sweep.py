@@ -58,7 +58,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 
-from drake_belief.systems import AddBeliefStack, BoxPart, DetectableObject, ObjectSpec, ObjectType, VoxelGrid
+from drake_belief.systems import (
+    AddBeliefStack,
+    BoxPart,
+    DetectableObject,
+    ObjectSpec,
+    ObjectType,
+    SweepOptions,
+    VisualizerOptions,
+    VoxelGrid,
+)
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.planning import (
     BeliefPlanningModel,
@@ -184,13 +193,11 @@ def plan_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = N
         PANDA_HOME_POSITIONS,
         object=0,
         key=train_type,
-        R_WHand=R_WHand,
-        start_time=LOOK_UNTIL,
         checker=model.checker,
         screen_query=screen,
-        axes=(0,),
-        num_offsets=5,
-        hand_height_offsets=(0.04, 0.05, 0.06),
+        options=SweepOptions(
+            R_WHand=R_WHand, start_time=LOOK_UNTIL, axes=(0,), num_offsets=5, hand_height_offsets=(0.04, 0.05, 0.06)
+        ),
     )
 
 
@@ -252,7 +259,7 @@ def _build(trajectory, *, resolution, camera_size, period, num_samples, seed, vi
         detector_noise=DETECTOR_NOISE,
         meshcat=viewer,
         # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
-        visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
+        visualizer_options=VisualizerOptions(publish_period=max(period, 0.2)) if saving else None,
     )
     diagram = builder.Build()
     return diagram, stack, illustration, grid

@@ -32,6 +32,7 @@ from drake_belief.errors import InvalidParameterError
 from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import (
     BeliefPlanningModel,
     BuildBeliefPlanningModel,
@@ -182,13 +183,15 @@ def plan_sweep(
         PANDA_HOME_POSITIONS,
         object=0,
         key=type_key,
-        R_WHand=R_WHand,
-        start_time=start_time,
         checker=model.checker,
-        axes=(0,),
-        num_offsets=num_offsets,
-        hand_height_offsets=tuple(hand_height_offsets),
-        margin=PASS_MARGIN,
+        options=SweepOptions(
+            R_WHand=R_WHand,
+            start_time=start_time,
+            axes=(0,),
+            num_offsets=num_offsets,
+            hand_height_offsets=tuple(hand_height_offsets),
+            margin=PASS_MARGIN,
+        ),
     )
     if plan.best is None:
         reasons = sorted({c.rejected for c in plan.candidates if c.rejected})

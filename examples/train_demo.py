@@ -59,10 +59,11 @@ from pydrake.systems.sensors import CameraInfo  # noqa: E402
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError  # noqa: E402
 from drake_belief.grid import SensorModel  # noqa: E402
 from drake_belief.planning import expected_information_gain  # noqa: E402
-from drake_belief.systems import AddBeliefStack  # noqa: E402
+from drake_belief.systems import AddBeliefStack, OccupancyFilterOptions  # noqa: E402
 from drake_belief.systems.messages import OccupancyMessage  # noqa: E402
 from drake_belief.systems.planning import class_coverage  # noqa: E402
 from drake_belief.systems.sensors import DetectableObject  # noqa: E402
+from drake_belief.systems.visualizer import FREE_COLOR, OCCUPIED_COLOR, ROBOT_COLOR, type_color  # noqa: E402
 
 STRATEGIES = ("board", "sweep", "none", "auto")
 ACTIONS = ("look", "board", "sweep")
@@ -281,7 +282,7 @@ def build(
         period=PERIOD,
         num_samples=num_samples,
         seed=seed,
-        occupancy_filter_options={"sensor_model": SENSOR_MODEL, "contact_radius": CONTACT_RADIUS},
+        occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
         meshcat=viewer if meshcat and not record else None,
     )
     builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
@@ -442,11 +443,7 @@ def choose_action(demo: Demo, posterior, sweep: train_belief.TrainSweep | None, 
     return Choice(best, gains, durations, rates, reason)
 
 
-# -- pictures -------------------------------------------------------------------------------------------------
-FREE_RGB = np.array([1.0, 0.85, 0.1])
-OCCUPIED_RGB = np.array([0.05, 0.05, 0.05])
-ROBOT_RGB = np.array([0.85, 0.1, 0.1])
-TYPE_RGB = (np.array([0.1, 0.3, 0.95]), np.array([0.1, 0.7, 0.2]))
+# -- pictures (in the belief visualiser's colours) ------------------------------------------------------------
 
 
 def top_down_rgb(posterior_message, *, min_probability: float = 0.02, surface_layers: int = 1) -> np.ndarray:
@@ -467,16 +464,17 @@ def top_down_rgb(posterior_message, *, min_probability: float = 0.02, surface_la
     robot = np.asarray(posterior_message.robot_cells, dtype=bool).any(axis=2)
     type_cells = np.asarray(posterior_message.object_type_cells[0], dtype=np.float64).max(axis=3)  # (T, nx, ny)
     image = np.ones(free.shape + (3,))
-    image[free] = FREE_RGB
+    image[free] = FREE_COLOR
     best = np.argmax(type_cells, axis=0)
     value = np.take_along_axis(type_cells, best[None], axis=0)[0]
     inferred = value >= min_probability
-    for t, rgb in enumerate(TYPE_RGB):
+    for t in range(type_cells.shape[0]):
+        rgb = np.array(type_color(t))
         mask = inferred & (best == t)
         shade = 0.25 + 0.75 * value[mask]
         image[mask] = (1.0 - shade[:, None]) * 1.0 + shade[:, None] * rgb * (1.15 - 0.5 * value[mask][:, None])
-    image[occupied] = OCCUPIED_RGB
-    image[robot] = ROBOT_RGB
+    image[occupied] = OCCUPIED_COLOR
+    image[robot] = ROBOT_COLOR
     return np.clip(image, 0.0, 1.0)
 
 
@@ -864,8 +862,7 @@ class ReplayRecorder:
         self._meshcat = meshcat
         self._grid = grid
         self._prefix = prefix
-        colors = [(0.0, 0.0, 0.0), visualizer.FREE_COLOR, visualizer.OCCUPIED_COLOR, visualizer.ROBOT_COLOR]
-        self._palette = np.array(colors + [visualizer.type_color(t) for t in range(num_types)])
+        self._palette = visualizer.category_colors(num_types)
         self.times: list[float] = []
         self.frames: list[np.ndarray] = []
         self.num_meshes = 0

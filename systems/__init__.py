@@ -7,7 +7,9 @@ the messages on the ports, and the grid types the stack takes
 (:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). Planning with
 the belief: the cells a motion sweeps (:class:`RobotCellQuery`), its collision
 risk, belief obstacles in a planning plant (:func:`BuildBeliefPlanningModel`)
-and the sweep that settles a question (:func:`plan_disambiguating_sweep`). The demo scene
+and the sweep that settles a question (:func:`plan_disambiguating_sweep`). Options are
+typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
+:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`). The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
@@ -27,6 +29,7 @@ from drake_belief.systems.messages import (
 from drake_belief.systems.motion import MotionCells, RobotCellQuery, motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
+from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
@@ -61,13 +64,16 @@ __all__ = [
     "ObjectSpec",
     "ObjectType",
     "OccupancyGrid",
+    "OccupancyFilterOptions",
     "OccupancyGridFilter",
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "RobotCellQuery",
     "SimulatedObjectDetector",
     "SweepCandidate",
+    "SweepOptions",
     "SweepPlan",
+    "VisualizerOptions",
     "VoxelGrid",
     "belief_obstacle_mask",
     "cells_inside",

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.geometry import (
@@ -38,6 +38,7 @@ from drake_belief.systems.fusion_system import BeliefFusion
 from drake_belief.systems.messages import ObjectSpec
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
+from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions, check_options
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
@@ -167,9 +168,9 @@ def AddBeliefStack(
     seed: int = 0,
     detector_noise: Sequence[float] = (0.005, 0.005, 0.005, 0.05),
     min_pixels: int = 20,
-    occupancy_filter_options: dict | None = None,
+    occupancy_filter_options: OccupancyFilterOptions | None = None,
     meshcat: Meshcat | None = None,
-    visualizer_options: dict | None = None,
+    visualizer_options: VisualizerOptions | None = None,
     name: str | None = None,
 ) -> BeliefStack:
     """Adds the belief stack: camera, detector, object filter, contact sensor, occupancy filter, fusion, visualiser.
@@ -187,6 +188,11 @@ def AddBeliefStack(
     ``<name>_occupancy_filter``, ``<name>_fusion`` and ``<name>_visualizer``,
     and the visualiser draws under the Meshcat path ``/<name>`` (unless
     ``visualizer_options`` gives a ``prefix``).
+
+    Options are typed (:class:`~drake_belief.systems.OccupancyFilterOptions`,
+    :class:`~drake_belief.systems.VisualizerOptions`) and check their fields
+    when they are made; a dict of keyword arguments is refused with an error
+    that names the class to use.
 
     Every argument is checked, and every system constructed, before anything is
     added to ``builder`` or ``scene_graph``: a call that raises leaves both as
@@ -221,10 +227,15 @@ def AddBeliefStack(
         seed: seed of the detector's noise and of fusion's samples.
         detector_noise: the detector's standard deviations (x, y, z in m, yaw in rad).
         min_pixels: label pixels an object needs to count as seen.
-        occupancy_filter_options: extra keyword arguments of OccupancyGridFilter
-            (e.g. ``prior``, ``robot_margin``).
+        occupancy_filter_options: the occupancy filter's
+            :class:`~drake_belief.systems.OccupancyFilterOptions` (e.g.
+            ``prior``, ``robot_margin``), or None for the defaults; a
+            ``max_range`` of None becomes ``depth_range``'s max.
         meshcat: a Meshcat to draw in, or None for none.
-        visualizer_options: extra keyword arguments of MeshcatBeliefVisualizer.
+        visualizer_options: the visualiser's
+            :class:`~drake_belief.systems.VisualizerOptions`, or None for the
+            defaults; a ``publish_period`` of None becomes ``period``, a
+            ``prefix`` of None the stack's ``name``.
         name: the stack's name (its systems' name prefix); default
             ``"belief"``, or ``"belief_2"``, ``"belief_3"``, ... when the
             builder already holds a stack of that name.
@@ -236,14 +247,15 @@ def AddBeliefStack(
         InvalidParameterError: a ``name`` whose system names the builder
             already has, a ``scene_graph`` or default ``body_poses`` source
             that is not in ``builder``, a bad ``depth_range``, ``camera_info``
-            or ``camera_parent_frame``.
+            or ``camera_parent_frame``, options that are not an
+            OccupancyFilterOptions / VisualizerOptions (a dict included).
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
         ValueError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
             object; any error of the systems' constructors (bad period,
             samples, options, ...).
-        TypeError: arguments of the wrong kind (for example an unknown key in
-            ``occupancy_filter_options``).
+        TypeError: arguments of the wrong kind (a builder that is not a
+            DiagramBuilder, ...).
     """
     # 1. Check the arguments that no system constructor sees.
     if not isinstance(builder, DiagramBuilder):
@@ -282,12 +294,15 @@ def AddBeliefStack(
         body_poses = plant.get_body_poses_output_port()
     elif not isinstance(body_poses, OutputPort) or not _in_builder(builder, body_poses.get_system()):
         raise InvalidParameterError(f"body_poses must be an output port of a system in builder, got {body_poses!r}")
-    for option_name, options in (
-        ("occupancy_filter_options", occupancy_filter_options),
-        ("visualizer_options", visualizer_options),
-    ):
-        if options is not None and not isinstance(options, dict):
-            raise InvalidParameterError(f"{option_name} must be a dict or None, got {type(options).__name__}")
+    filter_options = check_options(occupancy_filter_options, OccupancyFilterOptions, "occupancy_filter_options")
+    if filter_options.max_range is None:
+        filter_options = replace(filter_options, max_range=far)
+    visualizer_options = check_options(visualizer_options, VisualizerOptions, "visualizer_options")
+    visualizer_options = replace(
+        visualizer_options,
+        publish_period=period if visualizer_options.publish_period is None else visualizer_options.publish_period,
+        prefix=stack_name if visualizer_options.prefix is None else visualizer_options.prefix,
+    )
     objects = tuple(objects)
     detectable_objects = tuple(detectable_objects)
     robot_model_instances = list(robot_model_instances)
@@ -307,15 +322,13 @@ def AddBeliefStack(
         plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels
     )
     contact_sensor = ContactSensor(plant, robot_model_instances)
-    options = {"max_range": far}
-    options.update(occupancy_filter_options or {})
-    occupancy_filter = OccupancyGridFilter(grid, camera_info, robot_model_instances, period, plant=plant, **options)
+    occupancy_filter = OccupancyGridFilter(
+        grid, camera_info, robot_model_instances, period, plant=plant, options=filter_options
+    )
     fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
     visualizer = None
     if meshcat is not None:
-        visualizer_kwargs = {"publish_period": period, "prefix": stack_name}
-        visualizer_kwargs.update(visualizer_options or {})
-        visualizer = MeshcatBeliefVisualizer(meshcat, objects, **visualizer_kwargs)
+        visualizer = MeshcatBeliefVisualizer(meshcat, objects, options=visualizer_options)
     systems = {
         "camera": camera,
         "detector": detector,
@@ -356,3 +369,12 @@ def AddBeliefStack(
         builder.Connect(fusion.get_object_posterior_output_port(), visualizer.get_object_posterior_input_port())
 
     return BeliefStack(**systems)
+
+
+__all__ = [
+    "DEFAULT_RENDERER_NAME",
+    "DEFAULT_STACK_NAME",
+    "AddBeliefStack",
+    "BeliefStack",
+    "MakeDepthCamera",
+]

@@ -22,7 +22,6 @@ live in the core.
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -36,13 +35,13 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageDepth32F
 
-from drake_belief._validation import is_real
 from drake_belief.camera import PinholeIntrinsics, back_project
-from drake_belief.errors import InvalidSensorDataError
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, MissingPortError
 from drake_belief.footprints import sphere_footprint
-from drake_belief.grid import OccupancyGrid, SensorModel, VoxelGrid
+from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.systems._checks import check_period, read_input
 from drake_belief.systems.messages import OccupancyMessage
+from drake_belief.systems.options import OccupancyFilterOptions, check_options
 from drake_belief.systems.robot_geometry import (
     cells_inside,
     geometry_snapshot,
@@ -161,7 +160,7 @@ class OccupancyGridFilter(LeafSystem):
 
     Args:
         grid: a VoxelGrid, or an OccupancyGrid whose parameters and evidence
-            are the initial state (then prior, sensor_model and
+            are the initial state (then the options' prior, sensor_model and
             swept_occupancy must be left at None).
         camera_info: the depth camera's intrinsics (pydrake CameraInfo or any
             object with width, height, fx, fy, cx, cy), or None for no
@@ -170,22 +169,16 @@ class OccupancyGridFilter(LeafSystem):
         period: update period in seconds.
         plant: the MultibodyPlant (registered with the SceneGraph whose query
             object is connected).
-        prior, sensor_model, swept_occupancy: of a new OccupancyGrid (defaults
-            0.5, OctoMap's, 0.001).
-        robot_margin: depth points within this distance of the robot's
-            geometry are dropped (metres).
-        contact_radius: cells within this distance of a contact point get
-            occupied evidence (default: the grid resolution).
-        max_range: the depth sensor's range (rays longer are cut), or None.
-        no_return_is_free: depth pixels with no return carve free space up to
-            ``max_range``.
-        point_cloud_origin_W: sensor origin of ``point_cloud_W`` when ``X_WC``
-            is not connected.
+        options: an :class:`~drake_belief.systems.OccupancyFilterOptions`
+            (the new grid's prior, sensor model and swept occupancy, the robot
+            margin, contact radius, max range, ...); None: the defaults.
 
     Raises:
-        ValueError: a robot model instance the plant does not have, bad
-            parameters (a period, margin, radius or max_range that is not a
-            positive finite number, a bool period).
+        InvalidParameterError: a robot model instance the plant does not have,
+            a period that is not a positive finite number (or a bool), options
+            that are not an OccupancyFilterOptions (a dict included), a prior,
+            sensor model or swept occupancy in the options beside an
+            OccupancyGrid (all ValueErrors).
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
             pose, an unconnected ``query_object`` with robot model instances,
@@ -202,26 +195,24 @@ class OccupancyGridFilter(LeafSystem):
         period: float,
         *,
         plant: MultibodyPlant,
-        prior: float | None = None,
-        sensor_model: SensorModel | None = None,
-        swept_occupancy: float | None = None,
-        robot_margin: float = 0.02,
-        contact_radius: float | None = None,
-        max_range: float | None = None,
-        no_return_is_free: bool = True,
-        point_cloud_origin_W: Sequence[float] | None = None,
+        options: OccupancyFilterOptions | None = None,
     ):
         super().__init__()
+        options = check_options(options, OccupancyFilterOptions, "OccupancyGridFilter options")
         if isinstance(grid, OccupancyGrid):
-            if prior is not None or sensor_model is not None or swept_occupancy is not None:
-                raise ValueError("give prior, sensor_model and swept_occupancy through the OccupancyGrid, not both")
+            given = [n for n in ("prior", "sensor_model", "swept_occupancy") if getattr(options, n) is not None]
+            if given:
+                raise InvalidParameterError(
+                    f"OccupancyGridFilter was given an OccupancyGrid and options {given}: give prior, sensor_model "
+                    "and swept_occupancy through the OccupancyGrid, not both"
+                )
             self._template = grid.copy()
         elif isinstance(grid, VoxelGrid):
             self._template = OccupancyGrid(
                 grid,
-                0.5 if prior is None else prior,
-                sensor_model,
-                0.001 if swept_occupancy is None else swept_occupancy,
+                0.5 if options.prior is None else options.prior,
+                options.sensor_model,
+                0.001 if options.swept_occupancy is None else options.swept_occupancy,
             )
         else:
             raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
@@ -231,24 +222,14 @@ class OccupancyGridFilter(LeafSystem):
             raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
-        if not (is_real(robot_margin) and math.isfinite(robot_margin) and robot_margin >= 0):
-            raise ValueError(f"robot_margin must be non-negative and finite, got {robot_margin!r}")
-        self._robot_margin = float(robot_margin)
-        if contact_radius is None:
-            contact_radius = self._grid.resolution
-        if not (is_real(contact_radius) and math.isfinite(contact_radius) and contact_radius > 0):
-            raise ValueError(f"contact_radius must be positive and finite, got {contact_radius!r}")
-        self._contact_radius = float(contact_radius)
-        if max_range is not None and not (is_real(max_range) and math.isfinite(max_range) and max_range > 0):
-            raise ValueError(f"max_range must be positive and finite, or None, got {max_range!r}")
-        self._max_range = None if max_range is None else float(max_range)
-        self._no_return_is_free = bool(no_return_is_free)
+        self._options = options
+        self._robot_margin = options.robot_margin
+        self._contact_radius = self._grid.resolution if options.contact_radius is None else options.contact_radius
+        self._max_range = options.max_range
+        self._no_return_is_free = options.no_return_is_free
         self._point_cloud_origin_W = None
-        if point_cloud_origin_W is not None:
-            origin = np.asarray(point_cloud_origin_W, dtype=np.float64).reshape(-1)
-            if origin.shape != (3,) or not np.all(np.isfinite(origin)):
-                raise ValueError(f"point_cloud_origin_W must be 3 finite numbers, got {point_cloud_origin_W!r}")
-            self._point_cloud_origin_W = origin
+        if options.point_cloud_origin_W is not None:
+            self._point_cloud_origin_W = np.array(options.point_cloud_origin_W, dtype=np.float64)
         self._intrinsics = None if camera_info is None else PinholeIntrinsics.from_any(camera_info)
 
         self._depth_port = None
@@ -284,9 +265,16 @@ class OccupancyGridFilter(LeafSystem):
     def period(self) -> float:
         return self._period
 
+    @property
+    def options(self) -> OccupancyFilterOptions:
+        """The options it was made with (contact_radius None: the grid's resolution is used)."""
+        return self._options
+
     def get_depth_image_input_port(self) -> InputPort:
         if self._depth_port is None:
-            raise RuntimeError("this OccupancyGridFilter has no depth_image port (constructed with camera_info=None)")
+            raise MissingPortError(
+                "this OccupancyGridFilter has no depth_image port (constructed with camera_info=None)"
+            )
         return self._depth_port
 
     def get_X_WC_input_port(self) -> InputPort:
@@ -309,9 +297,13 @@ class OccupancyGridFilter(LeafSystem):
         return context.get_abstract_state(self._state_index).get_value()
 
     def set_occupancy(self, context: Context, occupancy: OccupancyGrid) -> None:
-        """Replace the grid evidence in a context (e.g. a saved belief)."""
+        """Replace the grid evidence in a context (e.g. a saved belief).
+
+        Raises:
+            InvalidParameterError: ``occupancy`` is on another grid (the state is left as it was).
+        """
         if occupancy.grid != self._grid:
-            raise ValueError(f"occupancy has grid {occupancy.grid!r}, expected {self._grid!r}")
+            raise InvalidParameterError(f"occupancy has grid {occupancy.grid!r}, expected {self._grid!r}")
         context.get_mutable_abstract_state(self._state_index).set_value(state_from_grid(occupancy))
 
     # -- reading the ports -----------------------------------------------------------------------

@@ -59,6 +59,7 @@ from drake_belief.planning import (
     expected_information_gain,
 )
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.options import SweepOptions, check_options
 
 
 def _check_threshold(value, name: str) -> float:
@@ -308,26 +309,14 @@ def plan_disambiguating_sweep(
     *,
     object: int = 0,
     key: Callable[[Hashable], Hashable] | None = None,
-    hand_frame: str = "panda_hand",
-    R_WHand: RotationMatrix | None = None,
-    hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05),
-    num_offsets: int = 5,
-    lateral_spread: float = 0.06,
-    axes: Sequence[int] = (0, 1),
-    margin: float = 0.06,
-    waypoint_spacing: float = 0.05,
-    approach_height: float = 0.3,
-    hand_speed: float = 0.2,
-    move_time: float = 1.0,
-    start_time: float = 0.0,
-    risk_threshold: float = 0.05,
-    stuff_threshold: float = 0.5,
-    count_unobserved: bool = False,
     checker: SceneGraphCollisionChecker | None = None,
     screen_query: RobotCellQuery | None = None,
-    refine: int = 2,
+    options: SweepOptions | None = None,
 ) -> SweepPlan:
     """Plans a hand pass that best tells the values of ``key`` of one object apart.
+
+    The tuning knobs (named below as fields) are those of ``options``, a
+    :class:`~drake_belief.systems.SweepOptions`.
 
     1. The disagreement map (:func:`disagreement_map`); its region is the cells
        at >= 1/4 of its maximum.
@@ -364,8 +353,6 @@ def plan_disambiguating_sweep(
         query: the robot's :class:`RobotCellQuery` (its plant is used for IK).
         start: the robot's current configuration.
         object, key: the object and the question (for example its type: ``key=lambda label: label[0]``).
-        R_WHand: the hand's orientation during the pass (default: pointing
-            down, fingers along y).
         checker: optional collision checker of the environment (same plant
             positions) to reject passes that hit known geometry (robot
             self-contact is not counted).
@@ -373,19 +360,23 @@ def plan_disambiguating_sweep(
             ``max_step``: fewer samples, a looser touched threshold) to
             evaluate every candidate with first; the ``refine`` best are then
             evaluated with ``query`` and the best of those is chosen.
+        options: the :class:`~drake_belief.systems.SweepOptions` (hand frame
+            and orientation, candidate passes, timing, thresholds); None: the
+            defaults.
 
     Returns:
         A :class:`SweepPlan`.
 
     Raises:
-        InvalidProbabilityError: a risk threshold outside [0, 1].
-        InvalidParameterError: a bad object index or start configuration, a failing key.
+        InvalidParameterError: options that are not a SweepOptions (a dict
+            included), a bad object index or start configuration, a failing key.
     """
-    threshold = _check_threshold(risk_threshold, "risk_threshold")
+    options = check_options(options, SweepOptions, "plan_disambiguating_sweep options")
     index = _check_object(posterior, object)
     plant = query.plant
     (q_start,) = query._check_configurations(start, "start")
     grid = query.grid
+    R_WHand = options.R_WHand
     if R_WHand is None:
         R_WHand = RotationMatrix(np.column_stack([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]))
     disagreement = disagreement_map(posterior, index, key)
@@ -400,72 +391,49 @@ def plan_disambiguating_sweep(
     centres = grid.cell_center(ijk)
     half = 0.5 * grid.resolution
     lower, upper = centres.min(axis=0) - half, centres.max(axis=0) + half
-    context = plant.CreateDefaultContext()
-    frame = plant.GetFrameByName(hand_frame)
-    for axis in axes:
+    plant_context = plant.CreateDefaultContext()
+    sweep = _SweepContext(
+        posterior=posterior,
+        q_start=q_start,
+        object_index=index,
+        key=key,
+        agreed=agreed,
+        plant=plant,
+        plant_context=plant_context,
+        hand_frame=plant.GetFrameByName(options.hand_frame),
+        R_WHand=R_WHand,
+        checker=checker,
+        options=options,
+    )
+    for axis in options.axes:
         across = 1 - axis
-        for offset in np.linspace(lower[across] - lateral_spread, upper[across] + lateral_spread, num_offsets):
+        for offset in np.linspace(
+            lower[across] - options.lateral_spread, upper[across] + options.lateral_spread, options.num_offsets
+        ):
             offset = float(offset)
-            for dz in hand_height_offsets:
+            for dz in options.hand_height_offsets:
                 height = float(upper[2] + dz)
-                along = np.arange(lower[axis] - margin, upper[axis] + margin + 1e-9, waypoint_spacing)
+                along = np.arange(
+                    lower[axis] - options.margin, upper[axis] + options.margin + 1e-9, options.waypoint_spacing
+                )
                 waypoints = np.zeros((along.shape[0], 3))
                 waypoints[:, axis] = along
                 waypoints[:, across] = offset
                 waypoints[:, 2] = height
                 candidate = SweepCandidate(axis, offset, height, waypoints)
                 candidates.append(candidate)
-                _evaluate_candidate(
-                    candidate,
-                    posterior,
-                    query if screen_query is None else screen_query,
-                    q_start,
-                    index,
-                    key,
-                    agreed,
-                    plant,
-                    context,
-                    frame,
-                    R_WHand,
-                    approach_height,
-                    hand_speed,
-                    move_time,
-                    start_time,
-                    threshold,
-                    stuff_threshold,
-                    count_unobserved,
-                    checker,
-                )
+                _evaluate_candidate(candidate, query if screen_query is None else screen_query, sweep)
     ranked = sorted(
         (n for n, c in enumerate(candidates) if c.rejected is None), key=lambda n: -candidates[n].gain_per_second
     )
     if screen_query is not None:
         # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
         # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
+        refine = options.refine
         for n in ranked[:refine]:
             old = candidates[n]
             fine = SweepCandidate(old.axis, old.offset, old.height, old.waypoints)
-            _evaluate_candidate(
-                fine,
-                posterior,
-                query,
-                q_start,
-                index,
-                key,
-                agreed,
-                plant,
-                context,
-                frame,
-                R_WHand,
-                approach_height,
-                hand_speed,
-                move_time,
-                start_time,
-                threshold,
-                stuff_threshold,
-                count_unobserved,
-                checker,
-            )
+            _evaluate_candidate(fine, query, sweep)
             fine.screened = True
             candidates[n] = fine
         ranked = sorted(
@@ -475,6 +443,23 @@ def plan_disambiguating_sweep(
         return SweepPlan(None, None, candidates, disagreement)
     chosen = ranked[0]
     return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement)
+
+
+@dataclass(frozen=True)
+class _SweepContext:
+    """What every candidate of one :func:`plan_disambiguating_sweep` call is evaluated against."""
+
+    posterior: object
+    q_start: np.ndarray
+    object_index: int
+    key: Callable[[Hashable], Hashable] | None
+    agreed: np.ndarray  # cells every key value covers with probability >= 1/2
+    plant: MultibodyPlant
+    plant_context: object
+    hand_frame: object
+    R_WHand: RotationMatrix
+    checker: SceneGraphCollisionChecker | None
+    options: SweepOptions
 
 
 def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.ndarray) -> bool:
@@ -490,27 +475,12 @@ def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.nd
     return False
 
 
-def _evaluate_candidate(
-    candidate,
-    posterior,
-    query,
-    q_start,
-    index,
-    key,
-    agreed,
-    plant,
-    context,
-    frame,
-    R_WHand,
-    approach_height,
-    hand_speed,
-    move_time,
-    start_time,
-    threshold,
-    stuff_threshold,
-    count_unobserved,
-    checker,
-):
+def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep: _SweepContext) -> None:
+    """Fills in ``candidate``'s trajectory and figures from ``query``'s motion cells, or why it is rejected."""
+    options = sweep.options
+    posterior, q_start, index, key = sweep.posterior, sweep.q_start, sweep.object_index, sweep.key
+    approach_height, hand_speed = options.approach_height, options.hand_speed
+    move_time, start_time, threshold = options.move_time, options.start_time, options.risk_threshold
     waypoints = candidate.waypoints
     above_first = waypoints[0].copy()
     above_first[2] = approach_height
@@ -518,7 +488,7 @@ def _evaluate_candidate(
     above_last[2] = approach_height
     knots, q = [], q_start
     for position in [above_first, *waypoints, above_last]:
-        q = hand_ik(plant, context, frame, R_WHand, position, q)
+        q = hand_ik(sweep.plant, sweep.plant_context, sweep.hand_frame, sweep.R_WHand, position, q)
         if q is None:
             candidate.rejected = f"no IK solution with the hand at {tuple(np.round(position, 3))}"
             return
@@ -538,12 +508,12 @@ def _evaluate_candidate(
     own, _ = query.cells_at(q_start)
     touched = cells.touched & ~own
     known = posterior.observed | posterior.swept
-    stuff = known & (posterior.evidence_probabilities() >= stuff_threshold)
-    if count_unobserved:
+    stuff = known & (posterior.evidence_probabilities() >= options.stuff_threshold)
+    if options.count_unobserved:
         stuff |= ~known
     candidate.risk = collision_probability(posterior, touched, ignore_objects=[index], stuff_cells=stuff)
     candidate.unobserved_cells = int(np.count_nonzero(touched & ~known))
-    candidate.known_contact = collision_probability(posterior, touched & agreed, stuff_cells=stuff)
+    candidate.known_contact = collision_probability(posterior, touched & sweep.agreed, stuff_cells=stuff)
     candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key, stuff_cells=stuff)
     candidate.gain_per_second = candidate.gain / candidate.duration
     if candidate.risk > threshold:
@@ -552,7 +522,7 @@ def _evaluate_candidate(
         candidate.rejected = (
             f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})"
         )
-    elif checker is not None and _hits_environment(checker, cells.configurations):
+    elif sweep.checker is not None and _hits_environment(sweep.checker, cells.configurations):
         candidate.rejected = "a sampled configuration collides with the environment"
     elif candidate.gain <= 0.0:
         candidate.rejected = "no information gain"

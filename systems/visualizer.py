@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort, LeafSystem
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems._checks import check_period, check_positive, check_unit_interval
+from drake_belief.systems._checks import check_positive
 from drake_belief.systems.messages import (
     ObjectPosteriorMessage,
     ObjectSpec,
@@ -38,6 +38,7 @@ from drake_belief.systems.messages import (
     pose_to_matrix,
     type_mean_poses,
 )
+from drake_belief.systems.options import DEFAULT_PREFIX, DEFAULT_PUBLISH_PERIOD, VisualizerOptions, check_options
 
 # Cell categories of the voxel mesh (0 is "not drawn").
 HIDDEN = 0
@@ -47,10 +48,12 @@ ROBOT = 3
 FIRST_TYPE = 4  # object type t of any object has category FIRST_TYPE + t
 
 
-FREE_COLOR = (1.0, 0.85, 0.1)  # yellow
-OCCUPIED_COLOR = (0.05, 0.05, 0.05)  # black
-ROBOT_COLOR = (0.85, 0.1, 0.1)  # red
-TYPE_COLORS = (
+# The belief's palette (RGB in [0, 1]), the one home of these colours: the live drawing, the HTML replay and
+# the examples' top-down pictures all take them from here.
+FREE_COLOR = (1.0, 0.85, 0.1)  # yellow: observed free (or swept)
+OCCUPIED_COLOR = (0.05, 0.05, 0.05)  # black: observed occupied
+ROBOT_COLOR = (0.85, 0.1, 0.1)  # red: inside the robot
+TYPE_COLORS = (  # object type t of any object: TYPE_COLORS[t % 6]
     (0.1, 0.3, 0.95),  # blue
     (0.1, 0.7, 0.2),  # green
     (0.6, 0.2, 0.8),  # purple
@@ -65,9 +68,16 @@ def type_color(type_index: int) -> tuple[float, float, float]:
     return TYPE_COLORS[int(type_index) % len(TYPE_COLORS)]
 
 
-def _palette(num_types: int) -> np.ndarray:
+def category_colors(num_types: int) -> np.ndarray:
+    """The palette indexed by cell category, as :func:`voxel_surface_mesh` takes it.
+
+    Returns:
+        (FIRST_TYPE + max(num_types, 1), 3) float64 RGB: HIDDEN (black, never
+        drawn), OBSERVED_FREE, OBSERVED_OCCUPIED, ROBOT, then one colour per
+        object type (:func:`type_color`).
+    """
     colors = [(0.0, 0.0, 0.0), FREE_COLOR, OCCUPIED_COLOR, ROBOT_COLOR]
-    colors += [type_color(t) for t in range(max(num_types, 1))]
+    colors += [type_color(t) for t in range(max(int(num_types), 1))]
     return np.array(colors, dtype=np.float64)
 
 
@@ -211,7 +221,7 @@ def stroke_text_segments(text: str, height: float) -> tuple[np.ndarray, np.ndarr
     ``Meshcat.SetLineSegments``.
 
     Raises:
-        ValueError: a character that has no glyph (the message names it).
+        InvalidParameterError: a character that has no glyph (the message names it).
     """
     starts, ends = [], []
     cursor = 0.0
@@ -222,7 +232,7 @@ def stroke_text_segments(text: str, height: float) -> tuple[np.ndarray, np.ndarr
             cursor += 0.4
             continue
         if character not in _GLYPHS:
-            raise ValueError(f"no stroke glyph for {character!r} in {text!r}")
+            raise InvalidParameterError(f"no stroke glyph for {character!r} in {text!r}")
         for segment in _GLYPHS[character]:
             (x0, z0), (x1, z1) = _SEGMENTS[segment]
             starts.append((cursor + x0, z0))
@@ -314,26 +324,17 @@ class MeshcatBeliefVisualizer(LeafSystem):
         meshcat: the Meshcat to draw in.
         objects: the ObjectSpecs (their types' box parts are drawn); objects
             not listed get labels but no boxes.
-        publish_period: seconds between periodic publishes.
-        prefix: Meshcat path under which everything is drawn.
-        object_threshold: P(m_j = object i) at or above which a cell is drawn
-            as that object's.
-        occupied_threshold: the grid's p_j at or above which an observed cell
-            is drawn as occupied (below it: free).
-        draw_free: draw observed free cells (they can hide the rest).
-        min_box_opacity, max_box_opacity: box opacity at type probability 0 and
-            1, each in [0, 1], the first at most the second.
-        label_height: height of a label's digits, in metres.
+        options: a :class:`~drake_belief.systems.VisualizerOptions` (publish
+            period, Meshcat prefix, thresholds, opacities, label height); None:
+            the defaults (a publish period of 1/32 s, the prefix ``"belief"``).
 
     Raises:
         TypeError: ``meshcat`` is not a Meshcat.
-        ValueError: a bad ``publish_period``; InvalidParameterError (a
-            ValueError) for every other bad option, naming it: an ``objects``
-            entry that is not an ObjectSpec or repeats a name, an empty or
-            non-string ``prefix``, a threshold or opacity outside [0, 1] (NaN
-            included), ``min_box_opacity`` above ``max_box_opacity``, a
-            non-positive ``label_height``, a non-bool ``draw_free``. All are
-            checked here, not at the first publish.
+        InvalidParameterError: (a ValueError) ``options`` that are not a
+            VisualizerOptions (a dict included), an ``objects`` entry that is
+            not an ObjectSpec or repeats a name. The options check their own
+            fields when they are made, so every bad value is caught here, not
+            at the first publish.
     """
 
     def __init__(
@@ -341,19 +342,12 @@ class MeshcatBeliefVisualizer(LeafSystem):
         meshcat: Meshcat,
         objects: Sequence[ObjectSpec] = (),
         *,
-        publish_period: float = 1.0 / 32,  # Drake's default: exactly representable in binary
-        prefix: str = "belief",
-        object_threshold: float = 0.5,
-        occupied_threshold: float = 0.5,
-        draw_free: bool = True,
-        min_box_opacity: float = 0.08,
-        max_box_opacity: float = 0.6,
-        label_height: float = 0.03,
+        options: VisualizerOptions | None = None,
     ):
         super().__init__()
         if not isinstance(meshcat, Meshcat):
             raise TypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
-        self._publish_period = check_period("MeshcatBeliefVisualizer", publish_period, "publish_period")
+        options = check_options(options, VisualizerOptions, "MeshcatBeliefVisualizer options")
         self._meshcat = meshcat
         self._specs = {}
         for k, spec in enumerate(objects):
@@ -364,22 +358,15 @@ class MeshcatBeliefVisualizer(LeafSystem):
             if spec.name in self._specs:
                 raise InvalidParameterError(f"MeshcatBeliefVisualizer objects: name {spec.name!r} appears twice")
             self._specs[spec.name] = spec
-        if not isinstance(prefix, str) or not prefix.strip("/"):
-            raise InvalidParameterError(f"MeshcatBeliefVisualizer prefix must be a non-empty path, got {prefix!r}")
-        self._prefix = "/" + prefix.strip("/")
-        self._object_threshold = check_unit_interval(object_threshold, "MeshcatBeliefVisualizer object_threshold")
-        self._occupied_threshold = check_unit_interval(occupied_threshold, "MeshcatBeliefVisualizer occupied_threshold")
-        if not isinstance(draw_free, (bool, np.bool_)):
-            raise InvalidParameterError(f"MeshcatBeliefVisualizer draw_free must be a bool, got {draw_free!r}")
-        self._draw_free = bool(draw_free)
-        self._min_box_opacity = check_unit_interval(min_box_opacity, "MeshcatBeliefVisualizer min_box_opacity")
-        self._max_box_opacity = check_unit_interval(max_box_opacity, "MeshcatBeliefVisualizer max_box_opacity")
-        if self._min_box_opacity > self._max_box_opacity:
-            raise InvalidParameterError(
-                f"MeshcatBeliefVisualizer min_box_opacity {min_box_opacity!r} is above max_box_opacity "
-                f"{max_box_opacity!r}"
-            )
-        self._label_height = check_positive(label_height, "MeshcatBeliefVisualizer label_height")
+        self._options = options
+        self._publish_period = DEFAULT_PUBLISH_PERIOD if options.publish_period is None else options.publish_period
+        self._prefix = "/" + (DEFAULT_PREFIX if options.prefix is None else options.prefix).strip("/")
+        self._object_threshold = options.object_threshold
+        self._occupied_threshold = options.occupied_threshold
+        self._draw_free = options.draw_free
+        self._min_box_opacity = options.min_box_opacity
+        self._max_box_opacity = options.max_box_opacity
+        self._label_height = options.label_height
 
         self._occupancy_posterior_port = self.DeclareAbstractInputPort(
             "occupancy_posterior", AbstractValue.Make(_empty_occupancy_posterior())
@@ -445,6 +432,11 @@ class MeshcatBeliefVisualizer(LeafSystem):
     def prefix(self) -> str:
         return self._prefix
 
+    @property
+    def options(self) -> VisualizerOptions:
+        """The options it was made with (None fields: the defaults, see :attr:`prefix`)."""
+        return self._options
+
     # -- events ---------------------------------------------------------------------
     def _OnInitialization(self, context: Context):
         self._meshcat.Delete(self._prefix)
@@ -491,7 +483,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 )
                 num_types = max([np.shape(t)[0] for t in posterior.object_type_cells] + [1])
                 vertices, faces, vertex_colors = voxel_surface_mesh(
-                    categories, _palette(num_types), posterior.grid.resolution, posterior.grid.origin
+                    categories, category_colors(num_types), posterior.grid.resolution, posterior.grid.origin
                 )
         boxes, labels = [], []
         if self._object_posterior_port.HasValue(context):
@@ -578,3 +570,23 @@ def _empty_object_posterior() -> ObjectPosteriorMessage:
     return ObjectPosteriorMessage(
         names=(), type_probabilities=[], sample_poses=[], sample_types=[], sample_weights=[], mean_poses=[]
     )
+
+
+__all__ = [
+    "FIRST_TYPE",
+    "FREE_COLOR",
+    "HIDDEN",
+    "OBSERVED_FREE",
+    "OBSERVED_OCCUPIED",
+    "OCCUPIED_COLOR",
+    "ROBOT",
+    "ROBOT_COLOR",
+    "TYPE_COLORS",
+    "BeliefDrawing",
+    "MeshcatBeliefVisualizer",
+    "category_colors",
+    "cell_categories",
+    "stroke_text_segments",
+    "type_color",
+    "voxel_surface_mesh",
+]

@@ -114,12 +114,14 @@ def test_a_cloned_drake_context_never_sees_a_later_update():
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.perception import PointCloud
 
-    from drake_belief.systems import OccupancyGridFilter
+    from drake_belief.systems import OccupancyFilterOptions, OccupancyGridFilter
 
     plant = MultibodyPlant(0.0)
     plant.Finalize()
     grid = VoxelGrid((10, 3, 3), 0.1)
-    dut = OccupancyGridFilter(grid, None, [], 0.1, plant=plant, point_cloud_origin_W=SENSOR)
+    dut = OccupancyGridFilter(
+        grid, None, [], 0.1, plant=plant, options=OccupancyFilterOptions(point_cloud_origin_W=SENSOR)
+    )
     context = dut.CreateDefaultContext()
     cloud = PointCloud(1)
     cloud.mutable_xyzs()[:] = POINT.T

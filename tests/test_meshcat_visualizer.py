@@ -12,6 +12,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import OccupancyGrid, VoxelGrid
 from drake_belief.systems.messages import (
     BoxPart,
@@ -20,15 +21,21 @@ from drake_belief.systems.messages import (
     ObjectType,
     OccupancyPosteriorMessage,
 )
+from drake_belief.systems.options import VisualizerOptions
 from drake_belief.systems.visualizer import (
     FIRST_TYPE,
+    FREE_COLOR,
     OBSERVED_FREE,
     OBSERVED_OCCUPIED,
+    OCCUPIED_COLOR,
     ROBOT,
+    ROBOT_COLOR,
+    TYPE_COLORS,
     MeshcatBeliefVisualizer,
-    _palette,
+    category_colors,
     cell_categories,
     stroke_text_segments,
+    type_color,
     voxel_surface_mesh,
 )
 
@@ -123,19 +130,21 @@ def object_message(one_car_probability: float = 0.7) -> ObjectPosteriorMessage:
 def test_mesh_culls_shared_faces_of_a_block():
     categories = np.zeros((4, 4, 4), dtype=np.int16)
     categories[1:3, 1:3, 1:3] = OBSERVED_OCCUPIED
-    vertices, faces, colors = voxel_surface_mesh(categories, _palette(2), 0.1, (0.0, 0.0, 0.0))
+    vertices, faces, colors = voxel_surface_mesh(categories, category_colors(2), 0.1, (0.0, 0.0, 0.0))
     assert faces.shape == (3, 2 * 24)  # 24 outer quads, not 8 cells x 6 quads
     assert vertices.shape == colors.shape == (3, 4 * 24)
     assert faces.dtype == np.int32 and vertices.flags.f_contiguous and faces.flags.f_contiguous
     np.testing.assert_allclose(vertices.min(axis=1), [0.1, 0.1, 0.1])
     np.testing.assert_allclose(vertices.max(axis=1), [0.3, 0.3, 0.3])
-    np.testing.assert_allclose(colors, np.repeat(_palette(2)[OBSERVED_OCCUPIED][:, None], colors.shape[1], axis=1))
+    np.testing.assert_allclose(
+        colors, np.repeat(category_colors(2)[OBSERVED_OCCUPIED][:, None], colors.shape[1], axis=1)
+    )
 
 
 def test_mesh_faces_point_outwards():
     categories = np.zeros((3, 3, 3), dtype=np.int16)
     categories[1, 1, 1] = ROBOT
-    vertices, faces, _ = voxel_surface_mesh(categories, _palette(1), 1.0, (0.0, 0.0, 0.0))
+    vertices, faces, _ = voxel_surface_mesh(categories, category_colors(1), 1.0, (0.0, 0.0, 0.0))
     triangles = vertices[:, faces]  # (3 coords, 3 corners, M)
     normals = np.cross((triangles[:, 1] - triangles[:, 0]).T, (triangles[:, 2] - triangles[:, 0]).T)
     outward = triangles.mean(axis=1).T - 1.5
@@ -147,12 +156,14 @@ def test_mesh_face_count_matches_naive_reference():
     rng = np.random.default_rng(4)
     categories = rng.integers(0, 4, size=(5, 6, 7)).astype(np.int16)
     categories[rng.random(categories.shape) < 0.4] = 0
-    _, faces, _ = voxel_surface_mesh(categories, _palette(1), 0.05, (0.0, 0.0, 0.0))
+    _, faces, _ = voxel_surface_mesh(categories, category_colors(1), 0.05, (0.0, 0.0, 0.0))
     assert faces.shape[1] == 2 * count_boundary_faces(categories)
 
 
 def test_empty_mesh():
-    vertices, faces, colors = voxel_surface_mesh(np.zeros((2, 2, 2), dtype=np.int16), _palette(1), 0.1, (0, 0, 0))
+    vertices, faces, colors = voxel_surface_mesh(
+        np.zeros((2, 2, 2), dtype=np.int16), category_colors(1), 0.1, (0, 0, 0)
+    )
     assert vertices.shape == (3, 0) and faces.shape == (3, 0) and colors.shape == (3, 0)
 
 
@@ -173,8 +184,18 @@ def test_stroke_text():
     assert start.shape == end.shape and start.shape[0] == 3
     assert start.shape[1] == 6 + 2 + 6 + 5  # '0', '.', '9', '3'
     assert np.all(start[1] == 0.0) and np.all(end[2] <= 1.0)
-    with pytest.raises(ValueError, match="'x'"):
+    with pytest.raises(InvalidParameterError, match="'x'"):  # a ValueError
         stroke_text_segments("x", 1.0)
+
+
+def test_one_palette_indexed_by_category():
+    colors = category_colors(3)
+    assert colors.shape == (FIRST_TYPE + 3, 3)
+    assert tuple(colors[OBSERVED_FREE]) == FREE_COLOR and tuple(colors[OBSERVED_OCCUPIED]) == OCCUPIED_COLOR
+    assert tuple(colors[ROBOT]) == ROBOT_COLOR
+    assert [tuple(c) for c in colors[FIRST_TYPE:]] == [type_color(t) for t in range(3)] == list(TYPE_COLORS[:3])
+    assert type_color(len(TYPE_COLORS)) == TYPE_COLORS[0]  # the type colours repeat
+    assert category_colors(0).shape == (FIRST_TYPE + 1, 3)  # always one type colour
 
 
 # -- the system, with fixed input values -------------------------------------------------
@@ -182,7 +203,7 @@ def test_stroke_text():
 
 def test_dut_draws_one_mesh_boxes_and_labels(meshcat):
     meshcat.Delete()
-    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], prefix="dut")
+    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], options=VisualizerOptions(prefix="dut"))
     context = dut.CreateDefaultContext()
     message = posterior_message()
     dut.GetInputPort("occupancy_posterior").FixValue(context, AbstractValue.Make(message))
@@ -218,7 +239,7 @@ def test_dut_draws_one_mesh_boxes_and_labels(meshcat):
 
 
 def test_dut_with_unconnected_inputs_draws_nothing(meshcat):
-    dut = MeshcatBeliefVisualizer(meshcat, prefix="empty")
+    dut = MeshcatBeliefVisualizer(meshcat, options=VisualizerOptions(prefix="empty"))
     context = dut.CreateDefaultContext()
     dut.ForcedPublish(context)
     drawing = dut.CalcDrawing(context)
@@ -235,12 +256,12 @@ def test_ports_and_bad_arguments(meshcat):
         MeshcatBeliefVisualizer("not a meshcat")
     for bad in (0.0, True, float("inf")):
         with pytest.raises(ValueError, match="publish_period"):
-            MeshcatBeliefVisualizer(meshcat, publish_period=bad)
+            MeshcatBeliefVisualizer(meshcat, options=VisualizerOptions(publish_period=bad))
 
 
 def test_a_failed_send_is_sent_again_at_the_next_publish(meshcat, monkeypatch):
     meshcat.Delete()
-    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], prefix="retry")
+    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], options=VisualizerOptions(prefix="retry"))
     context = dut.CreateDefaultContext()
     dut.GetInputPort("occupancy_posterior").FixValue(context, AbstractValue.Make(posterior_message()))
     real_send = MeshcatBeliefVisualizer._Send
@@ -258,7 +279,7 @@ def test_a_failed_send_is_sent_again_at_the_next_publish(meshcat, monkeypatch):
 
 
 def test_type_mean_poses_of_the_message_place_the_boxes(meshcat):
-    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], prefix="means")
+    dut = MeshcatBeliefVisualizer(meshcat, [TRAIN], options=VisualizerOptions(prefix="means"))
     context = dut.CreateDefaultContext()
     message = object_message(0.7)
     from_samples = [box[4] for box in dut._ObjectGeometry(message)[0]]
@@ -293,7 +314,7 @@ def test_recording_makes_one_mesh_per_keyframe_and_toggles_visibility():
     meshcat = Meshcat(MeshcatParams(host="localhost"))
     builder = DiagramBuilder()
     source = builder.AddSystem(_ChangingPosterior())
-    dut = builder.AddSystem(MeshcatBeliefVisualizer(meshcat, [TRAIN], publish_period=0.1))
+    dut = builder.AddSystem(MeshcatBeliefVisualizer(meshcat, [TRAIN], options=VisualizerOptions(publish_period=0.1)))
     builder.Connect(source.GetOutputPort("occupancy_posterior"), dut.GetInputPort("occupancy_posterior"))
     builder.Connect(source.GetOutputPort("object_posterior"), dut.GetInputPort("object_posterior"))
     diagram = builder.Build()
@@ -354,7 +375,7 @@ def test_belief_stack_with_meshcat_has_a_visualizer_and_saves_a_replay(tmp_path)
 
 
 def test_objects_without_a_spec_get_labels_but_no_boxes(meshcat):
-    dut = MeshcatBeliefVisualizer(meshcat, prefix="nospec")
+    dut = MeshcatBeliefVisualizer(meshcat, options=VisualizerOptions(prefix="nospec"))
     context = dut.CreateDefaultContext()
     dut.GetInputPort("object_posterior").FixValue(context, AbstractValue.Make(object_message(0.7)))
     drawing = dut.CalcDrawing(context)

@@ -19,6 +19,7 @@ from drake_belief import (
     segment_footprint,
 )
 from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
+from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import (
     BuildBeliefPlanningModel,
     belief_obstacle_mask,
@@ -302,6 +303,8 @@ def test_sweep_planner_rejects_a_bad_threshold(panda):
     posterior, _ = block_posterior(grid, np.zeros(3), np.zeros(3))
     query = RobotCellQuery(diagram, [instance], grid)
     with pytest.raises(InvalidProbabilityError, match="risk_threshold must lie in"):
-        plan_disambiguating_sweep(posterior, query, HOME, risk_threshold=2.0)
+        plan_disambiguating_sweep(posterior, query, HOME, options=SweepOptions(risk_threshold=2.0))
+    with pytest.raises(InvalidParameterError, match="SweepOptions"):
+        plan_disambiguating_sweep(posterior, query, HOME, options={"risk_threshold": 0.1})
     with pytest.raises(InvalidParameterError, match="object index 3"):
         plan_disambiguating_sweep(posterior, query, HOME, object=3)

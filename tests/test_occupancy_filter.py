@@ -13,8 +13,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 
 from drake_belief import OccupancyGrid, VoxelGrid
-from drake_belief.errors import InvalidSensorDataError
-from drake_belief.systems import OccupancyGridFilter, cells_inside
+from drake_belief.errors import DrakeBeliefError, InvalidParameterError, InvalidSensorDataError, MissingPortError
+from drake_belief.systems import OccupancyFilterOptions, OccupancyGridFilter, cells_inside
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.robot_geometry import points_within_distance, robot_geometry_ids
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
@@ -53,7 +53,9 @@ def test_ports():
 
 def test_nothing_connected_is_fine():
     grid = VoxelGrid((4, 4, 4), 0.1)
-    dut = OccupancyGridFilter(grid, CameraInfo(8, 6, 1.0), [], 0.1, plant=empty_plant(), prior=0.3)
+    dut = OccupancyGridFilter(
+        grid, CameraInfo(8, 6, 1.0), [], 0.1, plant=empty_plant(), options=OccupancyFilterOptions(prior=0.3)
+    )
     simulator = Simulator(dut)
     simulator.AdvanceTo(0.25)
     message = dut.get_output_port(0).Eval(simulator.get_context())
@@ -64,7 +66,14 @@ def test_nothing_connected_is_fine():
 
 def test_point_cloud_only():
     grid = VoxelGrid((10, 1, 1), 0.1)
-    dut = OccupancyGridFilter(grid, None, [], 0.1, plant=empty_plant(), point_cloud_origin_W=(0.05, 0.05, 0.05))
+    dut = OccupancyGridFilter(
+        grid,
+        None,
+        [],
+        0.1,
+        plant=empty_plant(),
+        options=OccupancyFilterOptions(point_cloud_origin_W=(0.05, 0.05, 0.05)),
+    )
     context = dut.CreateDefaultContext()
     dut.get_input_port(0 + 1).FixValue(context, point_cloud([[0.75, 0.05, 0.05]]))  # point_cloud_W
     probabilities = step(dut, context).occupancy.probabilities()[:, 0, 0]
@@ -99,7 +108,14 @@ def test_robot_points_are_not_evidence_and_its_cells_are_swept(panda):
     # Points at robot cell centres (the camera sees the robot) and one far point.
     robot_points = PANDA_GRID.cell_center(np.argwhere(robot)[::7])
     far_point = np.array([[0.45, 0.45, 0.05]])
-    dut = OccupancyGridFilter(PANDA_GRID, None, [instance], 0.1, plant=plant, point_cloud_origin_W=(0.4, 0.4, 0.9))
+    dut = OccupancyGridFilter(
+        PANDA_GRID,
+        None,
+        [instance],
+        0.1,
+        plant=plant,
+        options=OccupancyFilterOptions(point_cloud_origin_W=(0.4, 0.4, 0.9)),
+    )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud(np.vstack([robot_points, far_point])))
     dut.GetInputPort("query_object").FixValue(context, query_object)
@@ -125,7 +141,9 @@ def test_depth_pixels_on_the_robot_are_dropped(panda):
     camera = CameraInfo(32, 24, np.pi / 2)
     X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 1.2])
     # Depth to the robot's cells straight below the camera: every pixel's point lies within the robot.
-    dut = OccupancyGridFilter(PANDA_GRID, camera, [instance], 0.1, plant=plant, robot_margin=0.02)
+    dut = OccupancyGridFilter(
+        PANDA_GRID, camera, [instance], 0.1, plant=plant, options=OccupancyFilterOptions(robot_margin=0.02)
+    )
     context = dut.CreateDefaultContext()
     image = ImageDepth32F(32, 24)
     image.mutable_data[:] = 1.2 - 0.333  # the plane z = 0.333, through the robot's shoulder
@@ -153,7 +171,9 @@ def test_depth_pixels_on_the_robot_are_dropped(panda):
 def test_contacts_give_occupied_evidence_and_stop_sweeping(panda):
     plant, instance = panda.plant, panda.instance
     query_object = panda.query_at(PANDA_HOME_POSITIONS)
-    dut = OccupancyGridFilter(PANDA_GRID, None, [instance], 0.1, plant=plant, contact_radius=0.03)
+    dut = OccupancyGridFilter(
+        PANDA_GRID, None, [instance], 0.1, plant=plant, options=OccupancyFilterOptions(contact_radius=0.03)
+    )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("query_object").FixValue(context, query_object)
     contact = np.array([[0.3, 0.1, 0.2]])
@@ -178,7 +198,7 @@ def test_initial_occupancy_grid_is_the_initial_state():
     assert message.occupancy.probabilities()[1, 1, 1] == pytest.approx(0.9)
     assert message.occupancy.prior == 0.2
     with pytest.raises(ValueError, match="not both"):
-        OccupancyGridFilter(initial, None, [], 0.1, plant=empty_plant(), prior=0.3)
+        OccupancyGridFilter(initial, None, [], 0.1, plant=empty_plant(), options=OccupancyFilterOptions(prior=0.3))
 
 
 def test_bad_inputs_are_named_at_the_port():
@@ -214,7 +234,14 @@ def test_bad_inputs_are_named_at_the_port():
 def test_a_failed_update_changes_nothing(panda):
     """A good update adds evidence; an update that fails late (in the integration) leaves the state as it was."""
     camera = CameraInfo(32, 24, np.pi / 2)
-    dut = OccupancyGridFilter(PANDA_GRID, camera, [panda.instance], 0.1, plant=panda.plant, contact_radius=0.03)
+    dut = OccupancyGridFilter(
+        PANDA_GRID,
+        camera,
+        [panda.instance],
+        0.1,
+        plant=panda.plant,
+        options=OccupancyFilterOptions(contact_radius=0.03),
+    )
     context = dut.CreateDefaultContext()
     image = ImageDepth32F(32, 24)
     image.mutable_data[:] = 1.2 - 0.333
@@ -246,7 +273,9 @@ def test_a_failed_update_changes_nothing(panda):
 
 def test_a_contact_un_sweeps_the_cells_it_touches(panda):
     """Step 1 sweeps the robot's cells; step 2 senses a contact inside them: those cells are swept no more."""
-    dut = OccupancyGridFilter(PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant, contact_radius=0.05)
+    dut = OccupancyGridFilter(
+        PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant, options=OccupancyFilterOptions(contact_radius=0.05)
+    )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("query_object").FixValue(context, panda.query_at(PANDA_HOME_POSITIONS))
     swept = step(dut, context).occupancy.swept.copy()
@@ -280,7 +309,12 @@ def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
     def occupied_after(query, robot_margin):
         instances = [panda.instance] if query is not None else []  # a filter with no robot needs no query object
         dut = OccupancyGridFilter(
-            PANDA_GRID, None, instances, 0.1, plant=panda.plant, robot_margin=robot_margin, point_cloud_origin_W=origin
+            PANDA_GRID,
+            None,
+            instances,
+            0.1,
+            plant=panda.plant,
+            options=OccupancyFilterOptions(robot_margin=robot_margin, point_cloud_origin_W=origin),
         )
         context = dut.CreateDefaultContext()
         dut.GetInputPort("point_cloud_W").FixValue(context, cloud)
@@ -301,19 +335,56 @@ def test_the_robot_seeing_itself_adds_no_occupied_cells_near_it(panda):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"max_range": -1.0}, "max_range"),
-        ({"max_range": float("inf")}, "max_range"),
-        ({"robot_margin": -0.1}, "robot_margin"),
-        ({"contact_radius": 0.0}, "contact_radius"),
-        ({"period": True}, "period"),
-        ({"period": 0.0}, "period"),
+        ({"max_range": -1.0}, "OccupancyFilterOptions.max_range"),
+        ({"max_range": float("inf")}, "OccupancyFilterOptions.max_range"),
+        ({"robot_margin": -0.1}, "OccupancyFilterOptions.robot_margin"),
+        ({"contact_radius": 0.0}, "OccupancyFilterOptions.contact_radius"),
+        ({"no_return_is_free": "yes"}, "OccupancyFilterOptions.no_return_is_free"),
+        ({"point_cloud_origin_W": (0.0, 1.0)}, "OccupancyFilterOptions.point_cloud_origin_W"),
+        ({"point_cloud_origin_W": (0.0, 1.0, float("nan"))}, "OccupancyFilterOptions.point_cloud_origin_W"),
+        ({"prior": 1.0}, "OccupancyFilterOptions.prior"),
+        ({"swept_occupancy": 0.0}, "OccupancyFilterOptions.swept_occupancy"),
+        ({"sensor_model": {"prob_hit": 0.7}}, "OccupancyFilterOptions.sensor_model"),
     ],
 )
-def test_bad_parameters_are_rejected_at_construction(kwargs, match):
-    arguments = {"period": 0.1, **kwargs}
-    period = arguments.pop("period")
-    with pytest.raises(ValueError, match=match):
-        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], period, plant=empty_plant(), **arguments)
+def test_bad_options_are_rejected_when_made(kwargs, match):
+    with pytest.raises(DrakeBeliefError, match=match) as raised:
+        OccupancyFilterOptions(**kwargs)
+    assert isinstance(raised.value, ValueError)
+
+
+@pytest.mark.parametrize("period", [True, 0.0])
+def test_bad_period_is_rejected_at_construction(period):
+    with pytest.raises(ValueError, match="period"):
+        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], period, plant=empty_plant())
+
+
+def test_options_must_be_an_options_object():
+    with pytest.raises(InvalidParameterError, match="OccupancyFilterOptions"):
+        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant(), options={"prior": 0.3})
+    with pytest.raises(TypeError, match="prior"):
+        OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant(), prior=0.3)
+    dut = OccupancyGridFilter(
+        VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant(), options=OccupancyFilterOptions(prior=0.3)
+    )
+    assert dut.options == OccupancyFilterOptions(prior=0.3)
+    message = dut.get_occupancy_output_port().Eval(dut.CreateDefaultContext())
+    assert message.occupancy.prior == 0.3
+
+
+def test_a_filter_without_a_camera_has_no_depth_port_and_says_so():
+    dut = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant())
+    with pytest.raises(MissingPortError, match="no depth_image port") as raised:
+        dut.get_depth_image_input_port()
+    assert isinstance(raised.value, RuntimeError)
+
+
+def test_set_occupancy_on_another_grid_is_refused():
+    dut = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant())
+    context = dut.CreateDefaultContext()
+    with pytest.raises(InvalidParameterError, match="occupancy has grid"):
+        dut.set_occupancy(context, OccupancyGrid(VoxelGrid((4, 4, 5), 0.1)))
+    assert not dut.get_filter_state(context).observed.any()
 
 
 def test_unknown_robot_model_instance_is_named_at_the_constructor(panda):
@@ -324,7 +395,12 @@ def test_unknown_robot_model_instance_is_named_at_the_constructor(panda):
 
 def test_the_output_shares_the_state_and_later_updates_leave_it_alone(panda):
     dut = OccupancyGridFilter(
-        PANDA_GRID, None, [panda.instance], 0.1, plant=panda.plant, point_cloud_origin_W=(0.4, 0.4, 0.9)
+        PANDA_GRID,
+        None,
+        [panda.instance],
+        0.1,
+        plant=panda.plant,
+        options=OccupancyFilterOptions(point_cloud_origin_W=(0.4, 0.4, 0.9)),
     )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("point_cloud_W").FixValue(context, point_cloud([[0.41, 0.41, 0.05]]))

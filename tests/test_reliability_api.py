@@ -9,6 +9,7 @@ only failed at the first publish, and X_PC given as a numpy array.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -43,6 +44,7 @@ from drake_belief.systems import (
     ObjectType,
 )
 from drake_belief.systems.builder import DEFAULT_RENDERER_NAME
+from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions
 from drake_belief.systems.scenes import BodyPosesFromPositions, MakeTableTopScene, SceneBox, camera_pose_looking_at
 
 BOX_SIZE = (0.07, 0.07, 0.07)
@@ -152,9 +154,14 @@ def test_two_stacks_with_visualizers_draw_under_their_own_names(meshcat):
         ({"camera_info": "160x120"}, ValueError, "camera_info"),
         ({"X_PC": np.ones((4, 4))}, InvalidGeometryError, "X_PC"),
         ({"X_PC": "up there"}, InvalidGeometryError, "X_PC"),
-        ({"occupancy_filter_options": {"robot_margin": -1.0}}, ValueError, "robot_margin"),
-        ({"occupancy_filter_options": {"no_such_option": 1}}, TypeError, "no_such_option"),
-        ({"visualizer_options": {"max_box_opacity": 7}}, ValueError, "max_box_opacity"),
+        ({"occupancy_filter_options": {"robot_margin": 0.01}}, InvalidParameterError, "OccupancyFilterOptions"),
+        ({"occupancy_filter_options": "robot_margin=0.01"}, InvalidParameterError, "OccupancyFilterOptions"),
+        (
+            {"grid": OccupancyGrid(GRID, 0.2), "occupancy_filter_options": OccupancyFilterOptions(prior=0.3)},
+            ValueError,
+            "not both",
+        ),
+        ({"visualizer_options": {"max_box_opacity": 0.5}}, InvalidParameterError, "VisualizerOptions"),
         ({"robot_model_instances": [12345]}, ValueError, "12345"),
         ({"objects": []}, ValueError, "objects"),
     ],
@@ -291,19 +298,71 @@ def test_detectable_object_name_is_checked():
         ("prefix", 3),
     ],
 )
-def test_visualizer_options_are_checked_at_construction(meshcat, option, value):
-    with pytest.raises(InvalidParameterError, match=f"MeshcatBeliefVisualizer {option}"):
-        MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], **{option: value})
+def test_visualizer_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"VisualizerOptions.{option}"):
+        VisualizerOptions(**{option: value})
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("robot_margin", -1.0),
+        ("robot_margin", float("nan")),
+        ("contact_radius", 0.0),
+        ("max_range", float("inf")),
+        ("no_return_is_free", 1),
+        ("point_cloud_origin_W", "origin"),
+    ],
+)
+def test_occupancy_filter_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"OccupancyFilterOptions.{option}"):
+        OccupancyFilterOptions(**{option: value})
+
+
+def test_options_take_only_their_fields_and_are_frozen():
+    with pytest.raises(TypeError, match="no_such_option"):
+        OccupancyFilterOptions(no_such_option=1)
+    with pytest.raises(TypeError, match="no_such_option"):
+        VisualizerOptions(no_such_option=1)
+    options = VisualizerOptions(draw_free=False)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.draw_free = True
+    with pytest.raises(InvalidParameterError, match="VisualizerOptions.label_height"):
+        dataclasses.replace(options, label_height=-1.0)  # replace checks again
+
+
+def test_stack_options_fill_in_the_stack_defaults(meshcat):
+    builder, scene = make_scene()
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        **stack_arguments(
+            scene,
+            occupancy_filter_options=OccupancyFilterOptions(robot_margin=0.03),
+            visualizer_options=VisualizerOptions(draw_free=False),
+            depth_range=(0.1, 2.5),
+            period=0.2,
+        ),
+        meshcat=meshcat,
+        name="filled",
+    )
+    assert stack.occupancy_filter.options == OccupancyFilterOptions(robot_margin=0.03, max_range=2.5)
+    assert stack.visualizer.options == VisualizerOptions(draw_free=False, publish_period=0.2, prefix="filled")
+    assert stack.visualizer.prefix == "/filled"
+    builder.Build()
 
 
 def test_visualizer_opacities_must_be_ordered_and_objects_must_be_specs(meshcat):
     with pytest.raises(InvalidParameterError, match="min_box_opacity 0.9 is above max_box_opacity 0.5"):
-        MeshcatBeliefVisualizer(meshcat, min_box_opacity=0.9, max_box_opacity=0.5)
+        VisualizerOptions(min_box_opacity=0.9, max_box_opacity=0.5)
     with pytest.raises(InvalidParameterError, match=r"objects\[1\] must be an ObjectSpec, got str"):
         MeshcatBeliefVisualizer(meshcat, [BOX_SPEC, "box"])
     with pytest.raises(InvalidParameterError, match="'box' appears twice"):
         MeshcatBeliefVisualizer(meshcat, [BOX_SPEC, BOX_SPEC])
-    dut = MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], prefix="checked")
+    with pytest.raises(InvalidParameterError, match="VisualizerOptions"):
+        MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], options={"prefix": "checked"})
+    dut = MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], options=VisualizerOptions(prefix="checked"))
     with pytest.raises(InvalidParameterError, match="frames_per_second"):
         dut.StartRecording(frames_per_second=0.0)
 

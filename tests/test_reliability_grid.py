@@ -219,11 +219,16 @@ def test_jit_uses_numbas_cache_where_it_can():
 
 
 def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_port(panda):
-    from drake_belief.systems import OccupancyGridFilter
+    from drake_belief.systems import OccupancyFilterOptions, OccupancyGridFilter
 
     grid = VoxelGrid((20, 20, 20), 0.05, (-0.5, -0.5, 0.0))
     dut = OccupancyGridFilter(
-        grid, None, [panda.instance], 0.1, plant=panda.plant, point_cloud_origin_W=(0.0, 0.0, 1.0)
+        grid,
+        None,
+        [panda.instance],
+        0.1,
+        plant=panda.plant,
+        options=OccupancyFilterOptions(point_cloud_origin_W=(0.0, 0.0, 1.0)),
     )
     context = dut.CreateDefaultContext()
     from pydrake.perception import PointCloud
@@ -235,7 +240,9 @@ def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_
         dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
     assert not dut.get_filter_state(context).observed.any()
     # Without robot instances nothing is needed.
-    plain = OccupancyGridFilter(grid, None, [], 0.1, plant=panda.plant, point_cloud_origin_W=(0.0, 0.0, 1.0))
+    plain = OccupancyGridFilter(
+        grid, None, [], 0.1, plant=panda.plant, options=OccupancyFilterOptions(point_cloud_origin_W=(0.0, 0.0, 1.0))
+    )
     plain_context = plain.CreateDefaultContext()
     plain.get_point_cloud_W_input_port().FixValue(plain_context, cloud)
     plain.CalcForcedUnrestrictedUpdate(plain_context, plain_context.get_mutable_state())

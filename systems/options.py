@@ -1,0 +1,311 @@
+"""The typed options of the systems and the sweep planner: frozen dataclasses, checked when they are made.
+
+- :class:`OccupancyFilterOptions`: the :class:`~drake_belief.systems.OccupancyGridFilter`'s
+  sensor model, robot margin, contact radius, range ... (``AddBeliefStack(...,
+  occupancy_filter_options=...)``).
+- :class:`VisualizerOptions`: what and how the
+  :class:`~drake_belief.systems.MeshcatBeliefVisualizer` draws
+  (``AddBeliefStack(..., visualizer_options=...)``).
+- :class:`SweepOptions`: the tuning knobs of
+  :func:`~drake_belief.systems.plan_disambiguating_sweep` (candidate passes,
+  timing, thresholds).
+
+Each field is checked in ``__post_init__``: a bad value raises an
+:class:`~drake_belief.errors.InvalidParameterError` (a probability an
+:class:`~drake_belief.errors.InvalidProbabilityError`; both ``ValueError``)
+whose message names the class, the field and the value. Sequences are stored
+as tuples of floats or ints, so an options object is immutable and can be
+shared. Change a field with :func:`dataclasses.replace`, which checks again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RotationMatrix
+
+from drake_belief._validation import is_real
+from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
+from drake_belief.grid import SensorModel
+
+# The visualiser's publish period when it is used on its own: Drake's default, exactly representable in binary.
+DEFAULT_PUBLISH_PERIOD = 1.0 / 32
+# The visualiser's Meshcat path when it is used on its own (AddBeliefStack uses the stack's name).
+DEFAULT_PREFIX = "belief"
+
+
+def _number(owner: str, name: str, value: object, sign: str | None = None) -> float:
+    """``value`` as a float: a finite real number (not a bool); ``sign`` "positive" or "non-negative" when given."""
+    if not (is_real(value) and math.isfinite(value)):
+        raise InvalidParameterError(f"{owner}.{name} must be a finite number, got {value!r}")
+    if (sign == "positive" and not value > 0) or (sign == "non-negative" and not value >= 0):
+        raise InvalidParameterError(f"{owner}.{name} must be {sign} and finite, got {value!r}")
+    return float(value)
+
+
+def _integer(owner: str, name: str, value: object, minimum: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InvalidParameterError(f"{owner}.{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _boolean(owner: str, name: str, value: object) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{owner}.{name} must be a bool, got {value!r}")
+    return bool(value)
+
+
+def _probability(owner: str, name: str, value: object, *, open_interval: bool) -> float:
+    """A real number in [0, 1] (or, with ``open_interval``, strictly between 0 and 1); NaN is not."""
+    inside = is_real(value) and (0.0 < value < 1.0 if open_interval else 0.0 <= value <= 1.0)
+    if not inside:
+        interval = "(0, 1)" if open_interval else "[0, 1]"
+        raise InvalidProbabilityError(f"{owner}.{name} must lie in {interval}, got {value!r}")
+    return float(value)
+
+
+def _numbers(owner: str, name: str, value: object, count: int | None = None) -> tuple[float, ...]:
+    """A tuple of finite floats (``count`` of them when given, else at least one)."""
+    try:
+        items = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        items = None
+    if items is None or not items or not all(is_real(v) and math.isfinite(v) for v in items):
+        what = f"{count} finite numbers" if count else "a non-empty sequence of finite numbers"
+        raise InvalidParameterError(f"{owner}.{name} must be {what}, got {value!r}")
+    if count is not None and len(items) != count:
+        raise InvalidParameterError(f"{owner}.{name} must be {count} finite numbers, got {value!r}")
+    return tuple(float(v) for v in items)
+
+
+def _set(options: object, name: str, value: object) -> None:
+    object.__setattr__(options, name, value)  # a frozen dataclass stores its checked, normalised fields
+
+
+@dataclass(frozen=True)
+class OccupancyFilterOptions:
+    """Options of :class:`~drake_belief.systems.OccupancyGridFilter` (and of ``AddBeliefStack``'s filter).
+
+    Attributes:
+        prior: psi of a new OccupancyGrid, in (0, 1); None: 0.5. Leave None
+            when the filter is given an OccupancyGrid (it has its own).
+        sensor_model: the inverse sensor model of a new OccupancyGrid; None:
+            OctoMap's (:class:`~drake_belief.SensorModel`). Leave None with an OccupancyGrid.
+        swept_occupancy: the occupancy fusion uses for swept cells of a new
+            OccupancyGrid, in (0, 1); None: 0.001. Leave None with an OccupancyGrid.
+        robot_margin: depth points within this distance of the robot's
+            geometry are dropped (metres, >= 0); default 0.02.
+        contact_radius: cells within this distance of a contact point get
+            occupied evidence (metres, > 0); None: the grid's resolution.
+        max_range: the depth sensor's range in metres (> 0; rays longer are
+            cut); None: no cut for the filter on its own, the camera's
+            ``depth_range`` maximum in ``AddBeliefStack``.
+        no_return_is_free: depth pixels with no return carve free space up to
+            ``max_range``; default True.
+        point_cloud_origin_W: sensor origin (x, y, z) of ``point_cloud_W`` in
+            the world when ``X_WC`` is not connected; None: none (then a point
+            cloud needs ``X_WC``).
+
+    Raises:
+        InvalidParameterError: a margin, radius or range that is not a finite
+            number of the right sign, a non-bool ``no_return_is_free``, an
+            origin that is not three finite numbers, a ``sensor_model`` that is
+            not a SensorModel.
+        InvalidProbabilityError: a ``prior`` or ``swept_occupancy`` outside (0, 1).
+    """
+
+    prior: float | None = None
+    sensor_model: SensorModel | None = None
+    swept_occupancy: float | None = None
+    robot_margin: float = 0.02
+    contact_radius: float | None = None
+    max_range: float | None = None
+    no_return_is_free: bool = True
+    point_cloud_origin_W: tuple[float, float, float] | None = None  # noqa: N815 (monogram: in the world W)
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        for name in ("prior", "swept_occupancy"):
+            if getattr(self, name) is not None:
+                _set(self, name, _probability(owner, name, getattr(self, name), open_interval=True))
+        if self.sensor_model is not None and not isinstance(self.sensor_model, SensorModel):
+            raise InvalidParameterError(
+                f"{owner}.sensor_model must be a SensorModel or None, got {type(self.sensor_model).__name__}"
+            )
+        _set(self, "robot_margin", _number(owner, "robot_margin", self.robot_margin, "non-negative"))
+        for name in ("contact_radius", "max_range"):
+            if getattr(self, name) is not None:
+                _set(self, name, _number(owner, name, getattr(self, name), "positive"))
+        _set(self, "no_return_is_free", _boolean(owner, "no_return_is_free", self.no_return_is_free))
+        if self.point_cloud_origin_W is not None:
+            _set(self, "point_cloud_origin_W", _numbers(owner, "point_cloud_origin_W", self.point_cloud_origin_W, 3))
+
+
+@dataclass(frozen=True)
+class VisualizerOptions:
+    """Options of :class:`~drake_belief.systems.MeshcatBeliefVisualizer` (and of ``AddBeliefStack``'s visualiser).
+
+    Attributes:
+        publish_period: seconds between periodic publishes (> 0); None: 1/32
+            for the visualiser on its own, the stack's ``period`` in ``AddBeliefStack``.
+        prefix: the Meshcat path under which everything is drawn (a non-empty
+            path); None: ``"belief"`` on its own, ``"/<stack name>"`` in ``AddBeliefStack``.
+        object_threshold: P(m_j = object i) at or above which a cell is drawn
+            as that object's, in [0, 1]; default 0.5.
+        occupied_threshold: the grid's p_j at or above which an observed cell
+            is drawn as occupied (below it: free), in [0, 1]; default 0.5.
+        draw_free: draw observed free cells (they can hide the rest); default True.
+        min_box_opacity, max_box_opacity: a hypothesis box's opacity at type
+            probability 0 and 1, each in [0, 1], the first at most the second;
+            defaults 0.08 and 0.6.
+        label_height: height of a probability label's digits in metres (> 0); default 0.03.
+
+    Raises:
+        InvalidParameterError: the message names the field: a non-positive or
+            non-finite ``publish_period`` or ``label_height``, an empty or
+            non-string ``prefix``, a threshold or opacity outside [0, 1] (NaN
+            included), ``min_box_opacity`` above ``max_box_opacity``, a
+            non-bool ``draw_free``.
+    """
+
+    publish_period: float | None = None
+    prefix: str | None = None
+    object_threshold: float = 0.5
+    occupied_threshold: float = 0.5
+    draw_free: bool = True
+    min_box_opacity: float = 0.08
+    max_box_opacity: float = 0.6
+    label_height: float = 0.03
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        if self.publish_period is not None:
+            _set(self, "publish_period", _number(owner, "publish_period", self.publish_period, "positive"))
+        if self.prefix is not None and (not isinstance(self.prefix, str) or not self.prefix.strip("/")):
+            raise InvalidParameterError(f"{owner}.prefix must be a non-empty Meshcat path or None, got {self.prefix!r}")
+        for name in ("object_threshold", "occupied_threshold", "min_box_opacity", "max_box_opacity"):
+            value = getattr(self, name)
+            if not (is_real(value) and 0.0 <= value <= 1.0):
+                raise InvalidParameterError(f"{owner}.{name} must be a number in [0, 1], got {value!r}")
+            _set(self, name, float(value))
+        if self.min_box_opacity > self.max_box_opacity:
+            raise InvalidParameterError(
+                f"{owner}.min_box_opacity {self.min_box_opacity!r} is above max_box_opacity {self.max_box_opacity!r}"
+            )
+        _set(self, "draw_free", _boolean(owner, "draw_free", self.draw_free))
+        _set(self, "label_height", _number(owner, "label_height", self.label_height, "positive"))
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """Tuning knobs of :func:`~drake_belief.systems.plan_disambiguating_sweep` (see it for the algorithm).
+
+    Attributes:
+        hand_frame: name of the robot's hand frame in the query's plant; default ``"panda_hand"``.
+        R_WHand: the hand's orientation during the pass; None: pointing down,
+            fingers along y.
+        hand_height_offsets: heights of the hand frame above the disagreement
+            region's top, one pass height each (metres); default (0.02, 0.036, 0.05).
+        num_offsets: cross positions per axis (>= 1); default 5.
+        lateral_spread: how far the cross positions reach beyond the region on
+            both sides (metres, >= 0); default 0.06.
+        axes: the pass directions, each 0 (along x) or 1 (along y); default (0, 1).
+        margin: how far a pass starts before and ends after the region (metres, >= 0); default 0.06.
+        waypoint_spacing: distance of a pass's waypoints (metres, > 0); default 0.05.
+        approach_height: the hand's height above the first and last waypoint
+            (metres); default 0.3.
+        hand_speed: hand speed along the pass (m/s, > 0); default 0.2.
+        move_time: seconds of the moves from and back to the start (> 0); default 1.0.
+        start_time: seconds the start configuration is held before moving (>= 0); default 0.
+        risk_threshold: largest collision probability a pass may have with
+            anything but the object, and with the object where its hypotheses
+            agree, in [0, 1]; default 0.05.
+        stuff_threshold: stuff counts only in cells observed with p_j at or
+            above it, in [0, 1]; default 0.5.
+        count_unobserved: also count unobserved cells as stuff; default False.
+        refine: with a ``screen_query``, how many of the best screened passes
+            are evaluated again with the fine query (>= 1); default 2.
+
+    Raises:
+        InvalidParameterError: the message names the field and the value.
+        InvalidProbabilityError: a threshold outside [0, 1].
+    """
+
+    hand_frame: str = "panda_hand"
+    R_WHand: RotationMatrix | None = None  # noqa: N815 (monogram pose name)
+    hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05)
+    num_offsets: int = 5
+    lateral_spread: float = 0.06
+    axes: Sequence[int] = (0, 1)
+    margin: float = 0.06
+    waypoint_spacing: float = 0.05
+    approach_height: float = 0.3
+    hand_speed: float = 0.2
+    move_time: float = 1.0
+    start_time: float = 0.0
+    risk_threshold: float = 0.05
+    stuff_threshold: float = 0.5
+    count_unobserved: bool = False
+    refine: int = 2
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        if not isinstance(self.hand_frame, str) or not self.hand_frame:
+            raise InvalidParameterError(f"{owner}.hand_frame must be a non-empty frame name, got {self.hand_frame!r}")
+        if self.R_WHand is not None and not isinstance(self.R_WHand, RotationMatrix):
+            raise InvalidParameterError(
+                f"{owner}.R_WHand must be a pydrake RotationMatrix or None, got {type(self.R_WHand).__name__}"
+            )
+        _set(self, "hand_height_offsets", _numbers(owner, "hand_height_offsets", self.hand_height_offsets))
+        _set(self, "num_offsets", _integer(owner, "num_offsets", self.num_offsets, 1))
+        try:
+            axes = tuple(self.axes)
+        except TypeError:
+            axes = ()
+        if not axes or any(isinstance(a, bool) or a not in (0, 1) for a in axes):
+            raise InvalidParameterError(f"{owner}.axes must be a non-empty sequence of 0 and 1, got {self.axes!r}")
+        _set(self, "axes", tuple(int(a) for a in axes))
+        for name, sign in (
+            ("lateral_spread", "non-negative"),
+            ("margin", "non-negative"),
+            ("waypoint_spacing", "positive"),
+            ("approach_height", None),
+            ("hand_speed", "positive"),
+            ("move_time", "positive"),
+            ("start_time", "non-negative"),
+        ):
+            _set(self, name, _number(owner, name, getattr(self, name), sign))
+        for name in ("risk_threshold", "stuff_threshold"):
+            _set(self, name, _probability(owner, name, getattr(self, name), open_interval=False))
+        _set(self, "count_unobserved", _boolean(owner, "count_unobserved", self.count_unobserved))
+        _set(self, "refine", _integer(owner, "refine", self.refine, 1))
+
+
+def check_options(value: object, expected: type, name: str) -> object:
+    """``value`` if it is an ``expected`` options object, ``expected()`` for None.
+
+    Raises:
+        InvalidParameterError: anything else (a dict of keyword arguments
+            included), naming ``name`` and the class to use.
+    """
+    if value is None:
+        return expected()
+    if isinstance(value, expected):
+        return value
+    hint = f" (make one: {expected.__name__}(**{{...}}))" if isinstance(value, dict) else ""
+    raise InvalidParameterError(
+        f"{name} must be a drake_belief.systems.{expected.__name__} or None, got {type(value).__name__}{hint}"
+    )
+
+
+__all__ = [
+    "DEFAULT_PREFIX",
+    "DEFAULT_PUBLISH_PERIOD",
+    "OccupancyFilterOptions",
+    "SweepOptions",
+    "VisualizerOptions",
+    "check_options",
+]
