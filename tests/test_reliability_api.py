@@ -10,8 +10,10 @@ only failed at the first publish, and X_PC given as a numpy array.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
+import pkgutil
 import re
 import stat
 import zipfile
@@ -29,6 +31,7 @@ from drake_belief import (
     BeliefFileError,
     InvalidGeometryError,
     InvalidParameterError,
+    InvalidProbabilityError,
     ObjectBelief,
     OccupancyGrid,
     VoxelGrid,
@@ -44,7 +47,7 @@ from drake_belief.systems import (
     ObjectType,
 )
 from drake_belief.systems.builder import DEFAULT_RENDERER_NAME
-from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions
+from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.scenes import BodyPosesFromPositions, MakeTableTopScene, SceneBox, camera_pose_looking_at
 
 BOX_SIZE = (0.07, 0.07, 0.07)
@@ -329,6 +332,52 @@ def test_options_take_only_their_fields_and_are_frozen():
         options.draw_free = True
     with pytest.raises(InvalidParameterError, match="VisualizerOptions.label_height"):
         dataclasses.replace(options, label_height=-1.0)  # replace checks again
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("hand_frame", ""),
+        ("R_WHand", np.eye(3)),
+        ("hand_height_offsets", ()),
+        ("hand_height_offsets", (0.02, float("nan"))),
+        ("num_offsets", 0),
+        ("num_offsets", 2.5),
+        ("lateral_spread", -0.01),
+        ("axes", (2,)),
+        ("axes", ()),
+        ("margin", float("inf")),
+        ("waypoint_spacing", 0.0),
+        ("approach_height", "high"),
+        ("hand_speed", -0.2),
+        ("move_time", 0.0),
+        ("start_time", -1.0),
+        ("count_unobserved", "no"),
+        ("refine", 0),
+    ],
+)
+def test_sweep_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"SweepOptions.{option}"):
+        SweepOptions(**{option: value})
+
+
+def test_sweep_options_thresholds_are_probabilities_and_sequences_become_tuples():
+    for name in ("risk_threshold", "stuff_threshold"):
+        with pytest.raises(InvalidProbabilityError, match=f"SweepOptions.{name} must lie in"):
+            SweepOptions(**{name: 1.5})
+    options = SweepOptions(axes=[0], hand_height_offsets=np.array([0.04, 0.05]), num_offsets=np.int64(3))
+    assert options.axes == (0,) and options.hand_height_offsets == (0.04, 0.05) and options.num_offsets == 3
+    assert type(options.num_offsets) is int and hash(options) == hash(dataclasses.replace(options))
+
+
+def test_every_public_systems_module_declares_its_names():
+    for info in pkgutil.iter_modules(systems_package.__path__):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"drake_belief.systems.{info.name}")
+        assert isinstance(getattr(module, "__all__", None), list), info.name
+        missing = [name for name in module.__all__ if not hasattr(module, name)]
+        assert not missing, (info.name, missing)
 
 
 def test_stack_options_fill_in_the_stack_defaults(meshcat):
