@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from pydrake.math import RotationMatrix
@@ -211,9 +212,10 @@ class SweepOptions:
             region's top, one pass height each (metres); default (0.02, 0.036, 0.05).
         num_offsets: cross positions per axis (>= 1); default 5.
         lateral_spread: how far the cross positions reach beyond the region on
-            both sides (metres, >= 0); default 0.06.
+            both sides (metres; negative: they stay inside it); default 0.06.
         axes: the pass directions, each 0 (along x) or 1 (along y); default (0, 1).
-        margin: how far a pass starts before and ends after the region (metres, >= 0); default 0.06.
+        margin: how far a pass starts before and ends after the region (metres;
+            negative: it starts and ends inside it); default 0.06.
         waypoint_spacing: distance of a pass's waypoints (metres, > 0); default 0.05.
         approach_height: the hand's height above the first and last waypoint
             (metres); default 0.3.
@@ -269,8 +271,8 @@ class SweepOptions:
             raise InvalidParameterError(f"{owner}.axes must be a non-empty sequence of 0 and 1, got {self.axes!r}")
         _set(self, "axes", tuple(int(a) for a in axes))
         for name, sign in (
-            ("lateral_spread", "non-negative"),
-            ("margin", "non-negative"),
+            ("lateral_spread", None),
+            ("margin", None),
             ("waypoint_spacing", "positive"),
             ("approach_height", None),
             ("hand_speed", "positive"),
@@ -284,7 +286,10 @@ class SweepOptions:
         _set(self, "refine", _integer(owner, "refine", self.refine, 1))
 
 
-def check_options(value: object, expected: type, name: str) -> object:
+OptionsT = TypeVar("OptionsT")
+
+
+def check_options(value: object, expected: type[OptionsT], name: str) -> OptionsT:
     """``value`` if it is an ``expected`` options object, ``expected()`` for None.
 
     Raises:

@@ -44,12 +44,14 @@ from pydrake.geometry import Box, ProximityProperties
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.solvers import Solve
+from pydrake.systems.framework import Context
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
+from drake_belief.fusion import Posterior
 from drake_belief.grid import VoxelGrid
 from drake_belief.planning import (
     _check_object,
@@ -449,14 +451,14 @@ def plan_disambiguating_sweep(
 class _SweepContext:
     """What every candidate of one :func:`plan_disambiguating_sweep` call is evaluated against."""
 
-    posterior: object
+    posterior: Posterior
     q_start: np.ndarray
     object_index: int
     key: Callable[[Hashable], Hashable] | None
     agreed: np.ndarray  # cells every key value covers with probability >= 1/2
     plant: MultibodyPlant
-    plant_context: object
-    hand_frame: object
+    plant_context: Context
+    hand_frame: Frame
     R_WHand: RotationMatrix
     checker: SceneGraphCollisionChecker | None
     options: SweepOptions

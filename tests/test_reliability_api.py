@@ -343,7 +343,7 @@ def test_options_take_only_their_fields_and_are_frozen():
         ("hand_height_offsets", (0.02, float("nan"))),
         ("num_offsets", 0),
         ("num_offsets", 2.5),
-        ("lateral_spread", -0.01),
+        ("lateral_spread", float("nan")),
         ("axes", (2,)),
         ("axes", ()),
         ("margin", float("inf")),
