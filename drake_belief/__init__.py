@@ -23,6 +23,7 @@ from drake_belief.errors import (
     InvalidProbabilityError,
     InvalidSensorDataError,
     InvalidTypeError,
+    MissingPortError,
 )
 from drake_belief.footprints import (
     box_footprint,
@@ -62,6 +63,7 @@ __all__ = [
     "InvalidParameterError",
     "InvalidProbabilityError",
     "InvalidSensorDataError",
+    "MissingPortError",
     "ObjectBelief",
     "ObjectFilterState",
     "GroupDistribution",

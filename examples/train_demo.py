@@ -58,6 +58,7 @@ from drake_belief.systems.scenes.train_run import (
     check_scenario_arguments,
     run_train_scenario,
 )
+from drake_belief.systems.visualizer import FREE_COLOR, OCCUPIED_COLOR, ROBOT_COLOR, type_color
 
 FIGURE_DPI = 110
 
@@ -123,16 +124,17 @@ def top_down_rgb(posterior_message, *, min_probability: float = 0.02, surface_la
     robot = np.asarray(posterior_message.robot_cells, dtype=bool).any(axis=2)
     type_cells = np.asarray(posterior_message.object_type_cells[0], dtype=np.float64).max(axis=3)  # (T, nx, ny)
     image = np.ones(free.shape + (3,))
-    image[free] = FREE_RGB
+    image[free] = FREE_COLOR
     best = np.argmax(type_cells, axis=0)
     value = np.take_along_axis(type_cells, best[None], axis=0)[0]
     inferred = value >= min_probability
-    for t, rgb in enumerate(TYPE_RGB):
+    for t in range(type_cells.shape[0]):
+        rgb = np.array(type_color(t))
         mask = inferred & (best == t)
         shade = 0.25 + 0.75 * value[mask]
         image[mask] = (1.0 - shade[:, None]) * 1.0 + shade[:, None] * rgb * (1.15 - 0.5 * value[mask][:, None])
-    image[occupied] = OCCUPIED_RGB
-    image[robot] = ROBOT_RGB
+    image[occupied] = OCCUPIED_COLOR
+    image[robot] = ROBOT_COLOR
     return np.clip(image, 0.0, 1.0)
 
 

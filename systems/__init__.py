@@ -7,11 +7,11 @@ the messages on the ports, and the grid types the stack takes
 (:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). Planning with
 the belief: the cells a motion sweeps (:class:`RobotCellQuery`), its collision
 risk, belief obstacles in a planning plant (:func:`BuildBeliefPlanningModel`)
-and the sweep that settles a question (:func:`plan_disambiguating_sweep`). The demo scene
+and the sweep that settles a question (:func:`plan_disambiguating_sweep`). Options are
+typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
+:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`). The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
-
-import warnings
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
@@ -31,6 +31,7 @@ from drake_belief.systems.messages import (
 from drake_belief.systems.motion import MotionCells, RobotCellQuery, motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
+from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
@@ -70,13 +71,16 @@ __all__ = [
     "ObjectSpec",
     "ObjectType",
     "OccupancyGrid",
+    "OccupancyFilterOptions",
     "OccupancyGridFilter",
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "RobotCellQuery",
     "SimulatedObjectDetector",
     "SweepCandidate",
+    "SweepOptions",
     "SweepPlan",
+    "VisualizerOptions",
     "VoxelGrid",
     "belief_obstacle_mask",
     "capsule_swept_cells",
@@ -90,20 +94,3 @@ __all__ = [
     "motion_collision_probability",
     "plan_disambiguating_sweep",
 ]
-
-# Demo helpers that version 0.1 exported here; they live in drake_belief.systems.scenes now.
-_MOVED_TO_SCENES = ("AddPanda", "MakeTableTopScene", "panda_urdf_path")
-
-
-def __getattr__(name: str):
-    """``drake_belief.systems.AddPanda`` etc. still work, with a DeprecationWarning naming the new module."""
-    if name in _MOVED_TO_SCENES:
-        warnings.warn(
-            f"drake_belief.systems.{name} is a demo helper and moved: import it from drake_belief.systems.scenes",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from drake_belief.systems import scenes
-
-        return getattr(scenes, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -27,8 +27,7 @@ class BeliefReplayRecorder:
         self._meshcat = meshcat
         self._grid = grid
         self._prefix = prefix
-        colors = [(0.0, 0.0, 0.0), visualizer.FREE_COLOR, visualizer.OCCUPIED_COLOR, visualizer.ROBOT_COLOR]
-        self._palette = np.array(colors + [visualizer.type_color(t) for t in range(num_types)])
+        self._palette = visualizer.category_colors(num_types)
         self.times: list[float] = []
         self.frames: list[np.ndarray] = []
         self.num_meshes = 0

@@ -9,11 +9,13 @@ only failed at the first publish, and X_PC given as a numpy array.
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import json
 import os
+import pkgutil
 import re
 import stat
-import warnings
 import zipfile
 
 import numpy as np
@@ -29,6 +31,7 @@ from drake_belief import (
     BeliefFileError,
     InvalidGeometryError,
     InvalidParameterError,
+    InvalidProbabilityError,
     ObjectBelief,
     OccupancyGrid,
     VoxelGrid,
@@ -44,6 +47,7 @@ from drake_belief.systems import (
     ObjectType,
 )
 from drake_belief.systems.builder import DEFAULT_RENDERER_NAME
+from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.scenes import BodyPosesFromPositions, MakeTableTopScene, SceneBox, camera_pose_looking_at
 
 BOX_SIZE = (0.07, 0.07, 0.07)
@@ -153,9 +157,14 @@ def test_two_stacks_with_visualizers_draw_under_their_own_names(meshcat):
         ({"camera_info": "160x120"}, ValueError, "camera_info"),
         ({"X_PC": np.ones((4, 4))}, InvalidGeometryError, "X_PC"),
         ({"X_PC": "up there"}, InvalidGeometryError, "X_PC"),
-        ({"occupancy_filter_options": {"robot_margin": -1.0}}, ValueError, "robot_margin"),
-        ({"occupancy_filter_options": {"no_such_option": 1}}, TypeError, "no_such_option"),
-        ({"visualizer_options": {"max_box_opacity": 7}}, ValueError, "max_box_opacity"),
+        ({"occupancy_filter_options": {"robot_margin": 0.01}}, InvalidParameterError, "OccupancyFilterOptions"),
+        ({"occupancy_filter_options": "robot_margin=0.01"}, InvalidParameterError, "OccupancyFilterOptions"),
+        (
+            {"grid": OccupancyGrid(GRID, 0.2), "occupancy_filter_options": OccupancyFilterOptions(prior=0.3)},
+            ValueError,
+            "not both",
+        ),
+        ({"visualizer_options": {"max_box_opacity": 0.5}}, InvalidParameterError, "VisualizerOptions"),
         ({"robot_model_instances": [12345]}, ValueError, "12345"),
         ({"objects": []}, ValueError, "objects"),
     ],
@@ -292,19 +301,117 @@ def test_detectable_object_name_is_checked():
         ("prefix", 3),
     ],
 )
-def test_visualizer_options_are_checked_at_construction(meshcat, option, value):
-    with pytest.raises(InvalidParameterError, match=f"MeshcatBeliefVisualizer {option}"):
-        MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], **{option: value})
+def test_visualizer_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"VisualizerOptions.{option}"):
+        VisualizerOptions(**{option: value})
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("robot_margin", -1.0),
+        ("robot_margin", float("nan")),
+        ("contact_radius", 0.0),
+        ("max_range", float("inf")),
+        ("no_return_is_free", 1),
+        ("point_cloud_origin_W", "origin"),
+    ],
+)
+def test_occupancy_filter_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"OccupancyFilterOptions.{option}"):
+        OccupancyFilterOptions(**{option: value})
+
+
+def test_options_take_only_their_fields_and_are_frozen():
+    with pytest.raises(TypeError, match="no_such_option"):
+        OccupancyFilterOptions(no_such_option=1)
+    with pytest.raises(TypeError, match="no_such_option"):
+        VisualizerOptions(no_such_option=1)
+    options = VisualizerOptions(draw_free=False)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.draw_free = True
+    with pytest.raises(InvalidParameterError, match="VisualizerOptions.label_height"):
+        dataclasses.replace(options, label_height=-1.0)  # replace checks again
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("hand_frame", ""),
+        ("R_WHand", np.eye(3)),
+        ("hand_height_offsets", ()),
+        ("hand_height_offsets", (0.02, float("nan"))),
+        ("num_offsets", 0),
+        ("num_offsets", 2.5),
+        ("lateral_spread", float("nan")),
+        ("axes", (2,)),
+        ("axes", ()),
+        ("margin", float("inf")),
+        ("waypoint_spacing", 0.0),
+        ("approach_height", "high"),
+        ("hand_speed", -0.2),
+        ("move_time", 0.0),
+        ("start_time", -1.0),
+        ("count_unobserved", "no"),
+        ("refine", 0),
+    ],
+)
+def test_sweep_options_are_checked_when_made(option, value):
+    with pytest.raises(InvalidParameterError, match=f"SweepOptions.{option}"):
+        SweepOptions(**{option: value})
+
+
+def test_sweep_options_thresholds_are_probabilities_and_sequences_become_tuples():
+    for name in ("risk_threshold", "stuff_threshold"):
+        with pytest.raises(InvalidProbabilityError, match=f"SweepOptions.{name} must lie in"):
+            SweepOptions(**{name: 1.5})
+    options = SweepOptions(axes=[0], hand_height_offsets=np.array([0.04, 0.05]), num_offsets=np.int64(3))
+    assert options.axes == (0,) and options.hand_height_offsets == (0.04, 0.05) and options.num_offsets == 3
+    assert type(options.num_offsets) is int and hash(options) == hash(dataclasses.replace(options))
+
+
+def test_every_public_systems_module_declares_its_names():
+    for info in pkgutil.iter_modules(systems_package.__path__):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"drake_belief.systems.{info.name}")
+        assert isinstance(getattr(module, "__all__", None), list), info.name
+        missing = [name for name in module.__all__ if not hasattr(module, name)]
+        assert not missing, (info.name, missing)
+
+
+def test_stack_options_fill_in_the_stack_defaults(meshcat):
+    builder, scene = make_scene()
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        **stack_arguments(
+            scene,
+            occupancy_filter_options=OccupancyFilterOptions(robot_margin=0.03),
+            visualizer_options=VisualizerOptions(draw_free=False),
+            depth_range=(0.1, 2.5),
+            period=0.2,
+        ),
+        meshcat=meshcat,
+        name="filled",
+    )
+    assert stack.occupancy_filter.options == OccupancyFilterOptions(robot_margin=0.03, max_range=2.5)
+    assert stack.visualizer.options == VisualizerOptions(draw_free=False, publish_period=0.2, prefix="filled")
+    assert stack.visualizer.prefix == "/filled"
+    builder.Build()
 
 
 def test_visualizer_opacities_must_be_ordered_and_objects_must_be_specs(meshcat):
     with pytest.raises(InvalidParameterError, match="min_box_opacity 0.9 is above max_box_opacity 0.5"):
-        MeshcatBeliefVisualizer(meshcat, min_box_opacity=0.9, max_box_opacity=0.5)
+        VisualizerOptions(min_box_opacity=0.9, max_box_opacity=0.5)
     with pytest.raises(InvalidParameterError, match=r"objects\[1\] must be an ObjectSpec, got str"):
         MeshcatBeliefVisualizer(meshcat, [BOX_SPEC, "box"])
     with pytest.raises(InvalidParameterError, match="'box' appears twice"):
         MeshcatBeliefVisualizer(meshcat, [BOX_SPEC, BOX_SPEC])
-    dut = MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], prefix="checked")
+    with pytest.raises(InvalidParameterError, match="VisualizerOptions"):
+        MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], options={"prefix": "checked"})
+    dut = MeshcatBeliefVisualizer(meshcat, [BOX_SPEC], options=VisualizerOptions(prefix="checked"))
     with pytest.raises(InvalidParameterError, match="frames_per_second"):
         dut.StartRecording(frames_per_second=0.0)
 
@@ -460,18 +567,16 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
     assert systems_package.DetectableObject is sensors.DetectableObject
 
 
-def test_demo_helpers_live_in_scenes_and_their_old_names_warn():
+def test_demo_helpers_live_only_in_scenes():
     from drake_belief.systems import scenes
-    from drake_belief.systems.scenes import panda
+    from drake_belief.systems.scenes import AddPanda, MakeTableTopScene, panda, panda_urdf_path
 
     assert scenes.AddPanda is panda.AddPanda and scenes.panda_urdf_path is panda.panda_urdf_path
-    for name in ("AddPanda", "MakeTableTopScene", "panda_urdf_path"):
-        with pytest.warns(DeprecationWarning, match=f"drake_belief.systems.{name} .* drake_belief.systems.scenes"):
-            assert getattr(systems_package, name) is getattr(scenes, name)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        with pytest.raises(AttributeError, match="no attribute 'SceneBox'"):
-            systems_package.SceneBox  # noqa: B018
+    assert callable(AddPanda) and callable(MakeTableTopScene) and callable(panda_urdf_path)
+    for name in ("AddPanda", "MakeTableTopScene", "panda_urdf_path", "SceneBox"):
+        assert not hasattr(systems_package, name), name
+        with pytest.raises(AttributeError, match=f"no attribute '{name}'"):
+            getattr(systems_package, name)
 
 
 def stack_and_scene_systems(meshcat) -> list[LeafSystem]:

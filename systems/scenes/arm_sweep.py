@@ -27,6 +27,7 @@ from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.options import SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import BeliefPlanningModel, SweepPlan, plan_disambiguating_sweep
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
@@ -178,7 +179,7 @@ def BuildArmSweepScenario(
         detector_noise=DETECTOR_NOISE,
         meshcat=viewer,
         # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
-        visualizer_options={"publish_period": max(period, 0.2)} if saving else None,
+        visualizer_options=VisualizerOptions(publish_period=max(period, 0.2)) if saving else None,
     )
     diagram = builder.Build()
     return ArmSweepScenario(diagram, stack, illustration, grid)
@@ -211,13 +212,11 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
         PANDA_HOME_POSITIONS,
         object=0,
         key=train_type,
-        R_WHand=R_WHAND,
-        start_time=LOOK_UNTIL,
         checker=model.checker,
         screen_query=screen,
-        axes=(0,),
-        num_offsets=5,
-        hand_height_offsets=(0.04, 0.05, 0.06),
+        options=SweepOptions(
+            R_WHand=R_WHAND, start_time=LOOK_UNTIL, axes=(0,), num_offsets=5, hand_height_offsets=(0.04, 0.05, 0.06)
+        ),
     )
 
 

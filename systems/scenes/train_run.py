@@ -45,6 +45,7 @@ from drake_belief.grid import OccupancyGrid
 from drake_belief.sensor_model import SensorModel
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.messages import ObjectSpec, OccupancyMessage
+from drake_belief.systems.options import OccupancyFilterOptions
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
@@ -240,7 +241,7 @@ def build_train_scenario(
         period=PERIOD,
         num_samples=num_samples,
         seed=seed,
-        occupancy_filter_options={"sensor_model": SENSOR_MODEL, "contact_radius": CONTACT_RADIUS},
+        occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
         meshcat=meshcat if not record else None,
     )
     builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
