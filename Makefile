@@ -1,12 +1,14 @@
-# Quick start: `make test` and `make demo` (the toy train; `make figures`: the paper's 1-D figures); each creates
-# .venv when it is missing.
+# Quick start: `make test` (the full suite) and `make demo` (the toy train; `make figures`: the paper's 1-D
+# figures); each creates .venv when it is missing.
+# Inner loop: `make test-fast` (the suite without the tests marked slow); `make lint` (ruff check, ruff format
+# --check, pyright in basic mode on drake_belief/ and systems/).
 # Another interpreter gets its own environment, e.g. `make test PYTHON=python3.12 VENV=.venv312`.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo figures lint bench clean
+.PHONY: test test-fast demo figures lint pyright-paths bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +21,9 @@ $(STAMP): $(BIN)/python pyproject.toml
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow"
+
 # The toy train (examples/train_demo.py): pictures, replay and report per run, under demo_output/.
 demo: $(STAMP)
 	$(BIN)/python examples/train_demo.py --cars 1 --strategy board --out demo_output/train_board --report demo_output/train_board/report.json --html demo_output/train_board/replay.html
@@ -28,8 +33,21 @@ demo: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/python examples/paper_1d.py --out demo_output
 
-lint: $(STAMP)
+lint: $(STAMP) pyright-paths
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/pyright --pythonpath $(BIN)/python
+
+# pyproject.toml installs systems/ as drake_belief.systems (package-dir), which pyright cannot follow: it reads
+# the package through build/pyright/drake_belief, a tree of links to drake_belief/'s entries plus systems/
+# (pyproject.toml's [tool.pyright] extraPaths). Rebuilt on every run, so added or moved modules are seen.
+pyright-paths:
+	rm -rf build/pyright
+	mkdir -p build/pyright/drake_belief
+	for entry in drake_belief/*; do \
+	  case "$$entry" in */__pycache__) ;; *) ln -s "../../../$$entry" build/pyright/drake_belief/ ;; esac; \
+	done
+	ln -s ../../../systems build/pyright/drake_belief/systems
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
@@ -40,4 +58,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/fusion_scale.py --repetitions 3
 
 clean:
-	rm -rf $(VENV) demo_output .pytest_cache
+	rm -rf $(VENV) demo_output .pytest_cache build
