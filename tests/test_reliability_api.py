@@ -1,4 +1,4 @@
-"""Reliability of the public API (issue "Reliability", items 3, 10, 11) and the systems' public names.
+"""Reliability of the public API (belief stacks, sensor poses, saved files) and the systems' public names.
 
 Each test here failed on the code before the fix: two belief stacks in one
 builder, a failing AddBeliefStack call that left systems behind, load_belief of
@@ -90,7 +90,7 @@ def system_names(builder: DiagramBuilder) -> list[str]:
     return [system.get_name() for system in builder.GetSystems()]
 
 
-# -- item 3: several stacks in one builder; a failing call adds nothing ---------------------------------------------
+# -- Several stacks in one builder; a failing call adds nothing ---------------------------------------------
 
 
 def test_two_stacks_in_one_builder_build_and_simulate():
@@ -193,7 +193,7 @@ def test_a_plant_outside_the_builder_needs_body_poses():
     assert not scene.scene_graph.HasRenderer(DEFAULT_RENDERER_NAME)
 
 
-# -- item 11: X_PC as an array, DetectableObject, visualiser options ------------------------------------------------
+# -- X_PC as an array, DetectableObject, visualiser options ------------------------------------------------
 
 
 def test_X_PC_may_be_a_4x4_array():
@@ -309,7 +309,7 @@ def test_visualizer_opacities_must_be_ordered_and_objects_must_be_specs(meshcat)
         dut.StartRecording(frames_per_second=0.0)
 
 
-# -- item 10: load_belief of odd files, save_belief over a protected file ----------------------------------------------
+# -- load_belief of odd files, save_belief over a protected file ----------------------------------------------
 
 
 def small_occupancy() -> OccupancyGrid:
@@ -423,7 +423,7 @@ def test_beliefs_alone_round_trip_with_the_new_checks(tmp_path):
     np.testing.assert_array_equal(loaded.probabilities, belief.probabilities)
 
 
-# -- issue 7 item 4: the public names of drake_belief.systems -------------------------------------------------------
+# -- The public names of drake_belief.systems -------------------------------------------------------
 
 
 def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():

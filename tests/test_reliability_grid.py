@@ -1,4 +1,4 @@
-"""Reliability of the grid side (issue "Reliability", items 1, 2, 4, 8): each test failed before the fix.
+"""Reliability of the grid side (hangs, read-only installs, robots, arithmetic): each test failed before the fix.
 
 Hangs run in a subprocess under a timeout, so that a regression fails instead of hanging the suite.
 """
@@ -58,7 +58,7 @@ def run_python(
     )
 
 
-# -- item 1: the uninterruptible hang, and precision loss far from the grid -------------------------------------
+# -- The uninterruptible hang, and precision loss far from the grid -------------------------------------
 
 
 def test_sensor_origin_at_1e307_is_an_error_not_a_hang():
@@ -130,7 +130,7 @@ def test_depth_camera_too_far_from_the_grid_is_an_error_not_skipped_pixels(trans
     assert not occupancy.observed.any()
 
 
-# -- item 2: importing from a read-only install with no writable home ----------------------------------------
+# -- Importing from a read-only install with no writable home ----------------------------------------
 
 
 def _read_only_install(root: Path) -> Path:
@@ -215,7 +215,7 @@ def test_jit_uses_numbas_cache_where_it_can():
     assert _jit.caches(_raycast.mark_scan)  # the repository is writable here
 
 
-# -- item 4: robot instances without a query object --------------------------------------------------------
+# -- Robot instances without a query object --------------------------------------------------------
 
 
 def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_port(panda):
@@ -242,7 +242,7 @@ def test_filter_with_robot_instances_and_no_query_object_is_an_error_naming_the_
     assert plain.get_filter_state(plain_context).observed.any()
 
 
-# -- item 8: the grid's arithmetic and memory ------------------------------------------------------------------
+# -- The grid's arithmetic and memory ------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""Reliability of the object side (issue 11, items 6, 7, 9, 11 (object parts) and 12).
+"""Reliability of the object side: weights, names, footprint helpers, detections and gating.
 
 Each test failed before the fix: a silent wrong answer, a bare numpy error, or a missing check.
 """
@@ -35,7 +35,7 @@ from drake_belief.systems.messages import ObjectBeliefMessage, OccupancyMessage
 GRID = VoxelGrid((20, 10, 5), 0.02)
 
 
-# -- item 6: huge weights normalise ---------------------------------------------------------------
+# -- Huge weights normalise ---------------------------------------------------------------
 def test_huge_probabilities_normalise_instead_of_overflowing_to_zeros():
     belief = ObjectBelief([[0], [1]], [1e308, 1e308], name="big")
     np.testing.assert_array_equal(belief.probabilities, [0.5, 0.5])
@@ -44,7 +44,7 @@ def test_huge_probabilities_normalise_instead_of_overflowing_to_zeros():
     np.testing.assert_allclose(ObjectBelief([[0], [1]], [1e308, 5e307]).probabilities, [2 / 3, 1 / 3])
 
 
-# -- item 7: duplicate names ------------------------------------------------------------------------
+# -- Duplicate names ------------------------------------------------------------------------
 def test_fuse_rejects_two_beliefs_with_the_same_name():
     grid = VoxelGrid((6, 1, 1), 1.0)
     a, b = ObjectBelief([[0], [1]], [1, 1], name="cup"), ObjectBelief([[4], [5]], [1, 1], name="cup")
@@ -54,7 +54,7 @@ def test_fuse_rejects_two_beliefs_with_the_same_name():
     fuse([ObjectBelief([[0]], [1]), ObjectBelief([[4]], [1])], OccupancyGrid(grid, prior=0.3))
 
 
-# -- item 9: footprint helpers ----------------------------------------------------------------------
+# -- Footprint helpers ----------------------------------------------------------------------
 def test_union_footprint_rejects_non_integer_and_negative_cells():
     with pytest.raises(InvalidGeometryError, match="1.7"):
         union_footprint([1.7, 2.2])
@@ -78,7 +78,7 @@ def test_segment_footprint_is_bounded_by_the_grid_not_by_the_length():
         segment_footprint(grid, math.inf, 2)
 
 
-# -- item 11 (objects): detections, type probabilities, BoxPart poses -------------------------------
+# -- Detections, type probabilities, BoxPart poses -------------------------------
 CAR = (0.06, 0.04, 0.04)
 
 
@@ -168,7 +168,7 @@ def test_box_part_accepts_a_pydrake_rigid_transform():
     assert not part.X_OB.flags.writeable
 
 
-# -- item 12: gating ---------------------------------------------------------------------------------
+# -- Gating ---------------------------------------------------------------------------------
 def test_a_far_detection_is_gated_counted_and_logged_once(caplog):
     dut = ObjectFilter([train_spec()], 0.1)
     context = dut.CreateDefaultContext()

@@ -1,4 +1,4 @@
-"""Scans cast in several threads, wide (lidar) scans, and a scan's work arrays (issue 13).
+"""Scans cast in several threads, wide (lidar) scans, and a scan's work arrays.
 
 The casting may split a scan's rays into parts cast at once; the result must
 not depend on the thread count, and the exact path (``every_ray``) must still
