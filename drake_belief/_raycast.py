@@ -82,7 +82,7 @@ def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
         # The ray-end rule (written out here and in pixels_to_rays: as a called function, numba compiled it
-        # about 10x slower).
+        # much slower).
         is_cut = False
         if max_range > 0.0:
             dx, dy, dz = x - ox, y - oy, z - oz
@@ -414,7 +414,7 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
     return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
 
 
-# Below this many estimated cell visits a scan is cast in one thread (a thread's start costs about 0.05 ms).
+# Below this many estimated cell visits a scan is cast in one thread (a thread's start costs more than it saves).
 MIN_VISITS_PER_THREAD = 100_000
 _POOL_LOCK = threading.Lock()
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None

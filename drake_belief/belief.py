@@ -53,7 +53,7 @@ def _sorted_unique_cells(indices: np.ndarray) -> np.ndarray:
 
     Footprints of pose samples cover a few thousand cells many times over
     (180,000 entries on 1,500 cells at the paper's scale), where marking a
-    bitmap is about 10x faster than numpy's sort or hash.
+    bitmap is much faster than numpy's sort or hash.
     """
     if indices.shape[0] == 0:
         return np.unique(indices)

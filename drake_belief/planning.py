@@ -529,7 +529,7 @@ def cells_to_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
     cells, 8,400 in the grid), the cells of fused occupancy >= 0.6 (the engine
     and the camera's hits on its face) are 140 cells in N = 3 boxes; with the
     unobserved cells too (the engine's shadow, a strip out of the camera's
-    view) 604 cells in N = 7 boxes: 47 to 86 cells per box, in 0.02 ms
+    view) 604 cells in N = 7 boxes: 47 to 86 cells per box
     (``benchmarks/planning_queries.py``). Scattered cells merge less (random
     masks of half the cells: about 2.4 cells per box).
 

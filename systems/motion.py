@@ -54,15 +54,11 @@ hulls, ellipsoids, half spaces) go to Drake's point queries
 (``points_within_distance``, which equals a query per cell centre), as every
 shape does with ``method="drake"``, the reference path.
 
-Cost (``benchmarks/planning_queries.py``, 2-core machine shared with other
-work, 396 samples, three runs): the 2 s Panda pass at 2 cm takes 18 to 31 ms
-on the arm-sweep example's 8,400-cell grid and 40 to 91 ms on a 551,000-cell
-grid over the Panda's whole reach (44 to 57 ms and 137 ms in two runs with
-the machine's load average at 7), of which about 10 to 20 ms is the sampling
-(Drake's body poses at every sample, driven from Python, about 20 µs a
-sample) and the rest the kernel (mostly visiting the rows of cells near each
-shape at every sample). Drake's point queries (``method="drake"``) take 1.7
-to 3.0 s and 17 to 26 s for the same cells.
+Cost (``benchmarks/planning_queries.py``; the README's Performance section
+gives its figures): the sampling (Drake's body poses at every sample, driven
+from Python) and the kernel (mostly visiting the rows of cells near each shape
+at every sample); Drake's point queries (``method="drake"``) are two orders of
+magnitude slower for the same cells.
 """
 
 from __future__ import annotations

@@ -11,13 +11,11 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   plant serves ``KinematicTrajectoryOptimization`` with
   ``MinimumDistanceLowerBoundConstraint``, ``IrisZo`` and GCS.
 
-  Costs measured with pydrake 1.51 and the Panda (2-core machine): adding
-  shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
-  collision filters on every add (``AddCollisionShapes`` of 200 boxes took
-  0.8 s, of 1,000 boxes 167 s), while registering 1,000 boxes in a plant
-  before ``Finalize`` took 0.8 s plus 1.0 s for the checker, 5,000 boxes 32 s
-  plus 51 s. Hence boxes, registered before ``Finalize``; keep their number in
-  the hundreds (a table-top posterior gives tens to a few hundred, see
+  Adding shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
+  collision filters on every add, so its cost grows far faster than the number
+  of boxes, while registering them in a plant before ``Finalize`` grows about
+  linearly (the README's Performance section gives the figures). Hence boxes,
+  registered before ``Finalize``; keep their number in the hundreds (a table-top posterior gives tens to a few hundred, see
   ``benchmarks/planning_queries.py``).
 
 - **The disambiguating sweep.** :func:`plan_disambiguating_sweep` finds where
@@ -28,10 +26,9 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   probability with anything but that object exceeds a threshold (or that
   touch the object where its hypotheses agree, or collide with the
   environment), and ranks the rest by expected information gain per second
-  of motion. Each candidate costs its motion cells (tens of milliseconds, see
+  of motion. Each candidate costs its motion cells (see
   :mod:`drake_belief.systems.motion`) and its inverse kinematics: the
-  arm-sweep example screens 15 passes with a coarse query and refines 2,
-  about 1 s in all.
+  arm-sweep example screens 15 passes with a coarse query and refines 2.
 """
 
 from __future__ import annotations
@@ -160,7 +157,7 @@ def BuildBeliefPlanningModel(
 
     Give either ``grid`` and ``mask`` (cells to avoid, merged with
     :func:`~drake_belief.cells_to_boxes`) or ``boxes``. See the module
-    docstring for what it costs (about 1.8 s for 1,000 boxes with the Panda).
+    docstring for how its cost grows with the number of boxes.
 
     Args:
         add_robot: adds the robot to the plant and returns its model instances
