@@ -15,7 +15,8 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   collision filters on every add, so its cost grows far faster than the number
   of boxes, while registering them in a plant before ``Finalize`` grows about
   linearly (the README's Performance section gives the figures). Hence boxes,
-  registered before ``Finalize``; keep their number in the hundreds (a table-top posterior gives tens to a few hundred, see
+  registered before ``Finalize``; keep their number in the hundreds (a
+  table-top posterior gives tens to a few hundred, see
   ``benchmarks/planning_queries.py``).
 
 - **The disambiguating sweep.** :func:`plan_disambiguating_sweep` finds where
