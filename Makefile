@@ -8,7 +8,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-fast demo figures lint pyright-paths bench clean
+.PHONY: test test-fast demo figures lint pyright-tree bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,21 +33,19 @@ demo: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/python examples/paper_1d.py --out demo_output
 
-lint: $(STAMP) pyright-paths
+lint: $(STAMP) pyright-tree
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/pyright --pythonpath $(BIN)/python
 
-# pyproject.toml installs systems/ as drake_belief.systems (package-dir), which pyright cannot follow: it reads
-# the package through build/pyright/drake_belief, a tree of links to drake_belief/'s entries plus systems/
-# (pyproject.toml's [tool.pyright] extraPaths). Rebuilt on every run, so added or moved modules are seen.
-pyright-paths:
+# pyright checks the package as installed: build/pyright/drake_belief mirrors drake_belief/ with systems/ as its
+# systems subpackage (links, `cp -s`), rebuilt on every run so that added or moved modules are seen
+# (pyproject.toml's [tool.pyright] says why).
+pyright-tree:
 	rm -rf build/pyright
-	mkdir -p build/pyright/drake_belief
-	for entry in drake_belief/*; do \
-	  case "$$entry" in */__pycache__) ;; *) ln -s "../../../$$entry" build/pyright/drake_belief/ ;; esac; \
-	done
-	ln -s ../../../systems build/pyright/drake_belief/systems
+	mkdir -p build/pyright
+	cp -rs "$(CURDIR)/drake_belief" build/pyright/drake_belief
+	cp -rs "$(CURDIR)/systems" build/pyright/drake_belief/systems
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/integrate_vs_octomap.py --repetitions 5
