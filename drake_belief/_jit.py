@@ -61,15 +61,16 @@ def _compile(function, options: dict):
     folder = _temporary_cache_dir()
     if folder is not None:
         with _LOCK:  # numba reads config.CACHE_DIR while it picks a locator, at decoration
-            saved = _numba_config.CACHE_DIR
-            _numba_config.CACHE_DIR = folder
+            # numba.core.config sets its options at run time (from the environment): pyright cannot see them.
+            saved = _numba_config.CACHE_DIR  # pyright: ignore[reportAttributeAccessIssue]
+            _numba_config.CACHE_DIR = folder  # pyright: ignore[reportAttributeAccessIssue]
             try:
                 return numba.njit(cache=True, **options)(function)
             except RuntimeError as error:
                 if "cache" not in str(error):
                     raise
             finally:
-                _numba_config.CACHE_DIR = saved
+                _numba_config.CACHE_DIR = saved  # pyright: ignore[reportAttributeAccessIssue]
     return numba.njit(**options)(function)
 
 

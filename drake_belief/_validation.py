@@ -28,7 +28,7 @@ def as_matrix4(X: object) -> object:
     return X
 
 
-def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+def validate_rigid_transform(X: object, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
     """``X`` as a float64 4x4 array, checked to be a finite rigid transform.
 
     ``X`` may be a 4x4 array or a pydrake ``RigidTransform`` (anything with

@@ -39,6 +39,7 @@ described in :func:`fuse`.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
@@ -81,7 +82,7 @@ def cell_log_ratios(occupancy: OccupancyGrid, flat_cells: np.ndarray) -> np.ndar
     if np.any(swept):
         swept_log_odds = np.log(occupancy.swept_occupancy) - np.log1p(-occupancy.swept_occupancy)
         log_odds[swept] = swept_log_odds
-    return _log_sigmoid(log_odds) - float(_log_sigmoid(np.float64(occupancy.prior_log_odds)))
+    return _log_sigmoid(log_odds) - float(_log_sigmoid(np.asarray(occupancy.prior_log_odds, dtype=np.float64)))
 
 
 def _swept_log_odds(occupancy: OccupancyGrid) -> float:
@@ -232,6 +233,7 @@ class _Group:
         if self.samples is None:
             raise ValueError(f"group {self.members} is not sampled")
         weights = self.sample_weights
+        assert weights is not None  # set with the samples
         return float(weights.sum() ** 2 / np.dot(weights, weights))
 
 
@@ -267,7 +269,7 @@ class Posterior:
     def __init__(
         self,
         occupancy: OccupancyGrid,
-        objects: list[ObjectPosterior],
+        objects: Sequence[ObjectPosterior | DenseObjectPosterior],
         groups: list[_Group],
         *,
         evidence: OccupancyGrid | None = None,
@@ -283,7 +285,7 @@ class Posterior:
             robot_cells = np.zeros(self._grid.shape, dtype=bool)
             robot_cells.setflags(write=False)
         self._robot_cells = robot_cells
-        self.objects = objects
+        self.objects = list(objects)
         self._groups = groups
         self._group_of = {i: g for g in groups for i in g.members}
         self.consistent = bool(consistent)
@@ -374,7 +376,9 @@ class Posterior:
         """
         i = self._check_index(i)
         posterior = self.objects[i]
-        return posterior.support_probabilities() if self._is_dense(i) else posterior.probabilities
+        if isinstance(posterior, DenseObjectPosterior):
+            return posterior.support_probabilities()
+        return posterior.probabilities
 
     def joint(self, i: int, k: int) -> np.ndarray:
         """P(x_i, x_k | z, w) as an array (H_i, H_k) (a dense object's poses numbered as its support)."""
@@ -391,15 +395,17 @@ class Posterior:
             pair = group.joint.sum(axis=other_axes)
             return pair if a < b else pair.T
         counts = np.zeros((p_i.shape[0], p_k.shape[0]))
+        assert group.samples is not None and group.sample_weights is not None  # no joint: a sampled group
         np.add.at(counts, (group.samples[:, a], group.samples[:, b]), group.sample_weights)
         return counts / counts.sum()
 
     def _raw_type_sums(self, i: int) -> np.ndarray:
         """(T, num_cells) unclipped sum of P(h) over object i's hypotheses of type t covering each cell."""
-        if i not in self._type_sums and self._is_dense(i):
-            self._type_sums[i] = self.objects[i].overlap().reshape(1, -1)  # one type: the shape of every bin
+        posterior = self.objects[i]
+        if i not in self._type_sums and isinstance(posterior, DenseObjectPosterior):
+            self._type_sums[i] = posterior.overlap().reshape(1, -1)  # one type: the shape of every bin
         if i not in self._type_sums:
-            posterior = self.objects[i]
+            assert isinstance(posterior, ObjectPosterior)  # a dense object's sums are set above
             belief = posterior.belief
             types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
             num_types = int(types.max()) + 1 if types.size else 1
@@ -437,8 +443,9 @@ class Posterior:
         of its pose posterior with its templates.
         """
         i = self._check_index(i)
-        if self._is_dense(i):
-            return self.objects[i].overlap()
+        dense = self.objects[i]
+        if isinstance(dense, DenseObjectPosterior):
+            return dense.overlap()
         if i not in self._overlaps:
             values = np.minimum(self._raw_type_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
@@ -625,7 +632,7 @@ def fuse(
         objects = [
             DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
             if isinstance(b, DensePoseBelief)
-            else ObjectPosterior(b, np.array(b.probabilities), scores[i])
+            else ObjectPosterior(b, np.array(b.probabilities), cast(np.ndarray, scores[i]))  # explicit: scored
             for i, b in enumerate(belief_list)
         ]
         groups = [_Group((i,)) for i in range(len(belief_list))]
@@ -713,7 +720,9 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
                 )
             objects.append(posterior)
         else:
-            objects.append(ObjectPosterior(belief, marginals[i], scores[i]))
+            marginal, log_scores = marginals[i], scores[i]
+            assert marginal is not None and log_scores is not None  # every object is fused; explicit ones scored
+            objects.append(ObjectPosterior(belief, marginal, log_scores))
     return objects, groups
 
 

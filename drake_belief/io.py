@@ -27,6 +27,7 @@ import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +62,7 @@ def _encode_label(label, where: str):
     )
 
 
-def _decode_label(value):
+def _decode_label(value: Any) -> Any:
     if isinstance(value, dict):
         if set(value) == {"tuple"}:
             return tuple(_decode_label(v) for v in value["tuple"])
@@ -171,7 +172,8 @@ def save_belief(
     try:
         with os.fdopen(descriptor, "wb") as stream:
             os.chmod(temporary, mode)  # mkstemp makes the file private (0600)
-            np.savez_compressed(stream, **arrays)
+            # numpy's stub lets a keyword array fill allow_pickle; no key here is named so.
+            np.savez_compressed(stream, **arrays)  # pyright: ignore[reportArgumentType]
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, target)

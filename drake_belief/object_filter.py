@@ -242,6 +242,7 @@ def integrate_detection(
         for t in live
     ]
     if min(distances) > gate:
+        assert state.num_rejected is not None  # set by __post_init__
         state.num_rejected[i] += 1
         return False
     likelihoods = np.asarray(detection.type_likelihoods, dtype=np.float64).reshape(-1)

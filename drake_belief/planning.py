@@ -230,6 +230,7 @@ class _Evaluation:
     def _joint_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
         """joint · prod over members (but ``keep``) of their factors, on the states with non-zero factor."""
         joint = group.joint
+        assert joint is not None  # called for groups fused exactly
         selection = [
             np.flatnonzero(self.free[i]) if a != keep else np.arange(joint.shape[a])
             for a, i in enumerate(group.members)
@@ -245,6 +246,7 @@ class _Evaluation:
         return values
 
     def _sample_free(self, group: _GroupDistribution, keep: int | None = None) -> np.ndarray:
+        assert group.samples is not None  # called for sampled groups
         free = np.ones(group.samples.shape[0])
         for a, i in enumerate(group.members):
             if a != keep:
@@ -257,6 +259,7 @@ class _Evaluation:
             return float(np.dot(group.probabilities, self.free[group.members[0]]))
         if group.joint is not None:
             return float(self._joint_free(group).sum())
+        assert group.weights is not None  # neither marginal nor joint: a sampled group
         return float(np.dot(group.weights, self._sample_free(group)))
 
     def probability_free(self) -> float:
@@ -278,6 +281,7 @@ class _Evaluation:
             free_marginal = self._joint_free(group, keep=axis).sum(axis=other_axes)
             return marginal, free_marginal * self.free[index], others
         count = self.free[index].shape[0]
+        assert group.samples is not None  # neither marginal nor joint: a sampled group
         column = group.samples[:, axis]
         marginal = np.bincount(column, weights=group.weights, minlength=count)
         free_marginal = np.bincount(column, weights=group.weights * self._sample_free(group), minlength=count)

@@ -17,7 +17,8 @@ def as_matrix4(X: object) -> object:
 
     The core takes such objects wherever it takes a 4x4 pose, without importing pydrake.
     """
-    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
+    get = getattr(X, "GetAsMatrix4", None)
+    return get() if callable(get) else X
 
 
 def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
