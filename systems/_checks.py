@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TypeVar, overload
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -48,7 +49,7 @@ def check_unit_interval(value: object, name: str) -> float:
     Raises:
         InvalidParameterError: names the parameter and the value (NaN included).
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= value <= 1.0:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= float(value) <= 1.0:
         raise InvalidParameterError(f"{name} must be a number in [0, 1], got {value!r}")
     return float(value)
 
@@ -72,7 +73,8 @@ def pose_matrix(value: object, name: str) -> np.ndarray:
             not finite, or not rigid (rotation part orthonormal with
             determinant +1, bottom row 0 0 0 1, within RIGID_TOLERANCE).
     """
-    matrix = value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else value
+    get = getattr(value, "GetAsMatrix4", None)
+    matrix = get() if callable(get) else value
     try:
         array = np.array(matrix, dtype=np.float64)
     except (TypeError, ValueError):
@@ -109,12 +111,44 @@ def as_rigid_transform(value: object, name: str) -> RigidTransform:
         return value
     array = pose_matrix(value, name)
     # Within the tolerance above, but perhaps not within Drake's own (a few ulps): project.
-    return RigidTransform(RotationMatrix.ProjectToRotationMatrix(array[:3, :3]), array[:3, 3])
+    # pydrake's stubs type matrix arguments as ndarray[float64, ...] (the dtype where the shape goes), which no
+    # array matches.
+    return RigidTransform(  # pyright: ignore[reportCallIssue]
+        RotationMatrix.ProjectToRotationMatrix(array[:3, :3]),  # pyright: ignore[reportArgumentType]
+        array[:3, 3],  # pyright: ignore[reportArgumentType]
+    )
 
 
 def port_name(owner: str, port: InputPort) -> str:
     """``"<owner> input '<port>'"``, the prefix of every message about a port's value."""
     return f"{owner} input '{port.get_name()}'"
+
+
+_Value = TypeVar("_Value")
+
+
+@overload
+def read_input(
+    owner: str,
+    port: InputPort,
+    context: Context,
+    expected: type[_Value],
+    description: str,
+    *,
+    error: type[Exception] = InvalidSensorDataError,
+) -> _Value | None: ...
+
+
+@overload
+def read_input(
+    owner: str,
+    port: InputPort,
+    context: Context,
+    expected: tuple[type[_Value], ...],
+    description: str,
+    *,
+    error: type[Exception] = InvalidSensorDataError,
+) -> _Value | None: ...
 
 
 def read_input(

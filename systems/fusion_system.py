@@ -25,6 +25,7 @@ import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -209,13 +210,15 @@ class BeliefFusion(LeafSystem):
         )
         self._hypotheses_cache = self.DeclareCacheEntry(
             "voxelised pose samples of object_belief",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Hypotheses([], [])), calc=self._CalcHypotheses),
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Hypotheses([], [])), calc=self._CalcHypotheses),  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc={self.input_port_ticket(self._object_belief_port.get_index())},
         )
         placeholder = empty_fusion_result(self._specs, grid)
         self._fusion_cache = self.DeclareCacheEntry(
             "fusion of the samples and occupancy",
-            ValueProducer(allocate=lambda: AbstractValue.Make(placeholder), calc=self._CalcFusion),
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            ValueProducer(allocate=lambda: AbstractValue.Make(placeholder), calc=self._CalcFusion),  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc={
                 self._hypotheses_cache.ticket(),
                 self.input_port_ticket(self._occupancy_port.get_index()),
@@ -225,13 +228,15 @@ class BeliefFusion(LeafSystem):
         self._object_posterior_port = self.DeclareAbstractOutputPort(
             "object_posterior",
             lambda: AbstractValue.Make(placeholder.object_posterior),
-            lambda context, out: out.set_value(self.EvalFusion(context).object_posterior),
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcObjectPosterior,  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc=fused,
         )
         self._occupancy_posterior_port = self.DeclareAbstractOutputPort(
             "occupancy_posterior",
             lambda: AbstractValue.Make(placeholder.occupancy_posterior),
-            lambda context, out: out.set_value(self.EvalFusion(context).occupancy_posterior),
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcOccupancyPosterior,  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc=fused,
         )
 
@@ -296,7 +301,13 @@ class BeliefFusion(LeafSystem):
 
     def EvalFusion(self, context: Context) -> FusionResult:
         """Both outputs at once and the core Posterior (the cached computation)."""
-        return self._fusion_cache.Eval(context)
+        return cast(FusionResult, self._fusion_cache.Eval(context))
+
+    def _CalcObjectPosterior(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self.EvalFusion(context).object_posterior)
+
+    def _CalcOccupancyPosterior(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self.EvalFusion(context).occupancy_posterior)
 
     def _CalcHypotheses(self, context: Context, value: AbstractValue) -> None:
         belief = (
@@ -364,7 +375,7 @@ class BeliefFusion(LeafSystem):
             raise ValueError(
                 f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, expected {self._grid!r}"
             )
-        hypotheses = self._hypotheses_cache.Eval(context)
+        hypotheses = cast(_Hypotheses, self._hypotheses_cache.Eval(context))
         robot_cells = np.asarray(occupancy.robot_cells, dtype=bool)
         posterior = fuse(
             [s.belief for s in hypotheses.objects],

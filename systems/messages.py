@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -96,7 +97,8 @@ class ObjectPosteriorMessage:
     mean_poses: list[np.ndarray]
     consistent: bool = True
     message: str = ""
-    type_mean_poses: list[np.ndarray] = None
+    # None: computed by __post_init__ (a dataclass default that pyright reads as the field's type).
+    type_mean_poses: list[np.ndarray] = None  # pyright: ignore[reportAssignmentType]
 
     def __post_init__(self):
         if self.type_mean_poses is None:
@@ -141,7 +143,8 @@ class OccupancyPosteriorMessage:
     grid_probabilities: np.ndarray
     consistent: bool = True
     message: str = ""
-    swept: np.ndarray = None
+    # None: no swept cells, filled by __post_init__ (a dataclass default that pyright reads as the field's type).
+    swept: np.ndarray = None  # pyright: ignore[reportAssignmentType]
 
     def __post_init__(self):
         if self.swept is None:
@@ -234,11 +237,14 @@ def posterior_messages(
         [],
     )
     for i, entry in enumerate(sampled):
+        object_posterior = posterior.objects[i]
         if isinstance(entry, DenseHypotheses):
-            probabilities, overall, per_type = dense_pose_summary(entry, posterior.objects[i], posterior.grid, means[i])
+            assert isinstance(object_posterior, DenseObjectPosterior)  # fused from the entry's dense belief
+            probabilities, overall, per_type = dense_pose_summary(entry, object_posterior, posterior.grid, means[i])
             poses, types, weights = np.zeros((0, 4)), np.zeros(0, dtype=np.int64), np.zeros(0)
         else:
-            poses, types, weights = entry.poses, entry.belief.types, posterior.objects[i].probabilities
+            poses, types, weights = entry.poses, entry.belief.types, object_posterior.probabilities
+            assert types is not None  # sample_objects labels every pose sample with its type
             overall, per_type = mean_poses(poses, types, weights, means[i])
             probabilities = np.bincount(types, weights=weights, minlength=counts[i])
         type_probabilities.append(probabilities)
@@ -263,7 +269,7 @@ def posterior_messages(
     for i in range(len(specs)):
         object_cells[i] = posterior.overlap(i)
     object_type_cells = [
-        bin_group_overlaps(posterior.objects[i], entry.type_bins()).astype(np.float32)
+        bin_group_overlaps(cast(DenseObjectPosterior, posterior.objects[i]), entry.type_bins()).astype(np.float32)
         if isinstance(entry, DenseHypotheses)
         else posterior.type_overlap(i, counts[i]).astype(np.float32)
         for i, entry in enumerate(sampled)

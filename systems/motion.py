@@ -65,11 +65,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
@@ -184,7 +185,8 @@ def displacement_bounds(
         start = joint.position_start()
         if kind == "revolute":
             p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
-            bounds[start] = reach(joint.child_body(), p_CM)
+            # pydrake's stubs type returned vectors as ndarray[float64, ...] (the dtype where the shape goes).
+            bounds[start] = reach(joint.child_body(), p_CM)  # pyright: ignore[reportArgumentType]
         elif kind == "prismatic":
             bounds[start] = 1.0
         else:
@@ -311,7 +313,7 @@ class RobotCellQuery:
         self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
         self._fast = np.array(fast, dtype=np.int64)
         self._fast_ids = [self._ids[g] for g in fast]
-        primitives = [_primitive(inspector.GetShape(self._ids[g])) for g in fast]
+        primitives = [p for g in fast if (p := _primitive(inspector.GetShape(self._ids[g]))) is not None]  # all of fast
         self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
         self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
         # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
@@ -333,7 +335,7 @@ class RobotCellQuery:
             self._moves[:, k] = [b in outboard for b in bodies]
             if joint.type_name() == "revolute":
                 self._revolute[k] = True
-                self._axes_M[k] = joint.revolute_axis()
+                self._axes_M[k] = cast(RevoluteJoint, joint).revolute_axis()
                 self._X_CM[k] = joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix34()
                 joint_bodies[k] = int(joint.child_body().index())
             else:
@@ -483,7 +485,8 @@ class RobotCellQuery:
         return times, q, float(steps.max(initial=0.0)), X_WB, steps
 
     def _set_positions(self, q: np.ndarray) -> None:
-        self._plant.SetPositions(self._plant_context, q)
+        # pydrake's stubs type vector arguments as ndarray[float64, ...], which no array matches.
+        self._plant.SetPositions(self._plant_context, q)  # pyright: ignore[reportArgumentType]
 
     def _geometry_spheres(self) -> tuple[np.ndarray, np.ndarray]:
         """World centres (G, 3) and radii (G,) of spheres bounding each robot geometry, now."""

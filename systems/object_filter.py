@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
+from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 
 from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
@@ -100,14 +101,16 @@ class ObjectFilter(LeafSystem):
         self._warned_rejected = False  # logging only; not state
 
         self._detections_port = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial_state(self._specs)))
+        # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
+        self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(initial_state(self._specs))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)  # one step on demand (tests, scripts)
         self._belief_port = self.DeclareAbstractOutputPort(
             "object_belief",
             lambda: AbstractValue.Make(belief_message(self._specs, initial_state(self._specs))),
-            self._CalcObjectBelief,
-            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcObjectBelief,  # pyright: ignore[reportArgumentType]
+            prerequisites_of_calc={self.abstract_state_ticket(AbstractStateIndex(self._state_index))},
         )
 
     @property
@@ -130,7 +133,7 @@ class ObjectFilter(LeafSystem):
 
     def get_filter_state(self, context: Context) -> ObjectFilterState:
         """The state in a context (do not modify it); ``num_rejected`` counts the gated detections."""
-        return context.get_abstract_state(self._state_index).get_value()
+        return cast(ObjectFilterState, context.get_abstract_state(self._state_index).get_value())
 
     def set_filter_state(self, context: Context, state: ObjectFilterState) -> None:
         context.get_mutable_abstract_state(self._state_index).set_value(state.copy())

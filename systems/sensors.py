@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -21,7 +22,7 @@ from pydrake.geometry import QueryObject
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
-from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
+from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageLabel16I
 
 from drake_belief.errors import InvalidParameterError
@@ -69,7 +70,7 @@ class DetectableObject:
         body = self.body
         is_index = isinstance(body, BodyIndex) or (isinstance(body, (int, np.integer)) and not isinstance(body, bool))
         if is_index:
-            if int(body) < 0:
+            if int(cast("BodyIndex | int", body)) < 0:
                 raise InvalidParameterError(f"{where}: body must be a RigidBody or a BodyIndex, got {body!r}")
         elif not isinstance(body, RigidBody):
             hint = f" (for a body named {body!r} give plant.GetBodyByName({body!r}))" if isinstance(body, str) else ""
@@ -197,7 +198,7 @@ class SimulatedObjectDetector(LeafSystem):
                 raise ValueError(f"object name {obj.name!r} appears twice")
             names.add(obj.name)
             # DetectableObject checked its fields; what is left is whether the body is the plant's.
-            body_index = int(obj.body.index() if isinstance(obj.body, RigidBody) else obj.body)
+            body_index = int(obj.body.index() if isinstance(obj.body, RigidBody) else cast("BodyIndex | int", obj.body))
             if not 0 <= body_index < plant.num_bodies():
                 raise ValueError(
                     f"object {obj.name!r}: body {obj.body!r} is not a body of the plant ({plant.num_bodies()} bodies)"
@@ -209,14 +210,16 @@ class SimulatedObjectDetector(LeafSystem):
 
         self._label_port = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._body_poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(DetectorState(0, [])))
+        # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
+        self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(DetectorState(0, []))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)
         self._detections_port = self.DeclareAbstractOutputPort(
             "detections",
             lambda: AbstractValue.Make([]),
-            self._CalcDetections,
-            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcDetections,  # pyright: ignore[reportArgumentType]
+            prerequisites_of_calc={self.abstract_state_ticket(AbstractStateIndex(self._state_index))},
         )
 
     def get_label_image_input_port(self) -> InputPort:
@@ -229,7 +232,7 @@ class SimulatedObjectDetector(LeafSystem):
         return self._detections_port
 
     def _Update(self, context: Context, state: State) -> None:
-        previous = context.get_abstract_state(self._state_index).get_value()
+        previous = cast(DetectorState, context.get_abstract_state(self._state_index).get_value())
         step = previous.step
         detections = []
         image = read_input("SimulatedObjectDetector", self._label_port, context, ImageLabel16I, "an ImageLabel16I")
@@ -239,7 +242,7 @@ class SimulatedObjectDetector(LeafSystem):
             if seen:
                 if not self._body_poses_port.HasValue(context):
                     raise RuntimeError("SimulatedObjectDetector input 'body_poses' is not connected")
-                body_poses = self._body_poses_port.Eval(context)
+                body_poses = cast("Sequence[RigidTransform]", self._body_poses_port.Eval(context))
                 rng = np.random.default_rng([self._seed, step])
                 for name, body_index, X_BO, _, likelihoods in seen:
                     X_WO = body_poses[body_index].GetAsMatrix4() @ X_BO
@@ -255,7 +258,8 @@ class SimulatedObjectDetector(LeafSystem):
         state.get_mutable_abstract_state(self._state_index).set_value(DetectorState(step + 1, detections))
 
     def _CalcDetections(self, context: Context, output: AbstractValue) -> None:
-        output.set_value(list(context.get_abstract_state(self._state_index).get_value().detections))
+        state = cast(DetectorState, context.get_abstract_state(self._state_index).get_value())
+        output.set_value(list(state.detections))
 
 
 def robot_contact_points(query_object: QueryObject, robot_ids: frozenset) -> np.ndarray:
@@ -263,7 +267,8 @@ def robot_contact_points(query_object: QueryObject, robot_ids: frozenset) -> np.
     points = []
     for pair in query_object.ComputePointPairPenetration():
         if (pair.id_A in robot_ids) != (pair.id_B in robot_ids):
-            points.append(0.5 * (pair.p_WCa + pair.p_WCb))
+            # pydrake's stubs type the points as ndarray[float64, ...] (the dtype where the shape goes).
+            points.append(0.5 * (pair.p_WCa + pair.p_WCb))  # pyright: ignore[reportOperatorIssue]
     return np.array(points, dtype=np.float64).reshape(-1, 3)
 
 
@@ -298,7 +303,8 @@ class ContactSensor(LeafSystem):
         self._contacts_port = self.DeclareAbstractOutputPort(
             "contacts_W",
             lambda: AbstractValue.Make(np.zeros((0, 3))),
-            self._CalcContacts,
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcContacts,  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc={self.input_port_ticket(self._query_port.get_index())},
         )
 
