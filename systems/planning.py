@@ -115,7 +115,9 @@ def AddBoxObstacles(
         shape = Box(*(upper - lower))
         ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
         if color is not None:
-            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", np.asarray(color, dtype=float))
+            # pydrake's stubs type the colour as ndarray[float64, ...] (the dtype where the shape goes).
+            rgba = np.asarray(color, dtype=float)
+            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
     return ids
 
 
@@ -183,12 +185,13 @@ def BuildBeliefPlanningModel(
     AddBoxObstacles(plant, boxes)
     plant.Finalize()
     diagram = builder.Build()
-    checker = SceneGraphCollisionChecker(
-        model=diagram,
-        robot_model_instances=instances,
-        edge_step_size=edge_step_size,
-        env_collision_padding=env_collision_padding,
-        self_collision_padding=self_collision_padding,
+    # pydrake's stubs give only the CollisionCheckerParams constructor, not the keyword form it binds (and documents).
+    checker = SceneGraphCollisionChecker(  # pyright: ignore[reportCallIssue]
+        model=diagram,  # pyright: ignore[reportCallIssue]
+        robot_model_instances=instances,  # pyright: ignore[reportCallIssue]
+        edge_step_size=edge_step_size,  # pyright: ignore[reportCallIssue]
+        env_collision_padding=env_collision_padding,  # pyright: ignore[reportCallIssue]
+        self_collision_padding=self_collision_padding,  # pyright: ignore[reportCallIssue]
     )
     return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
 
@@ -290,10 +293,11 @@ def hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e
     (within 0.01 rad), nearest ``q_guess``; None when IK finds none."""
     ik = InverseKinematics(plant, context)
     target = np.asarray(position, dtype=float)
-    ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)
+    # pydrake's stubs type vector and matrix arguments as ndarray[float64, ...], which no array matches.
+    ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)  # pyright: ignore[reportArgumentType]
     ik.AddOrientationConstraint(hand_frame, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
     program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())
+    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())  # pyright: ignore[reportArgumentType, reportCallIssue]
     program.SetInitialGuess(ik.q(), q_guess)
     result = Solve(program)
     return result.GetSolution(ik.q()) if result.is_success() else None
