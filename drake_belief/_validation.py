@@ -61,7 +61,7 @@ def not_rigid_message(name: str, pose: np.ndarray) -> str:
     )
 
 
-def validate_rigid_transform(X: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+def validate_rigid_transform(X: object, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
     """``X`` as a float64 4x4 array, checked to be a finite rigid transform (within :data:`RIGID_TOLERANCE`).
 
     ``X`` may be a 4x4 array or a pydrake ``RigidTransform`` (anything with

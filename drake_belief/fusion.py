@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -247,6 +248,7 @@ class _Group:
         if self.samples is None:
             raise InvalidParameterError(f"group {self.members} is not sampled")
         weights = self.sample_weights
+        assert weights is not None  # set with the samples
         return float(weights.sum() ** 2 / np.dot(weights, weights))
 
 
@@ -282,7 +284,7 @@ class Posterior:
     def __init__(
         self,
         occupancy: OccupancyGrid,
-        objects: list[ObjectPosterior],
+        objects: Sequence[ObjectPosterior | DenseObjectPosterior],
         groups: list[_Group],
         *,
         evidence: OccupancyGrid | None = None,
@@ -298,7 +300,7 @@ class Posterior:
             robot_cells = np.zeros(self._grid.shape, dtype=bool)
             robot_cells.setflags(write=False)
         self._robot_cells = robot_cells
-        self.objects = objects
+        self.objects = list(objects)
         self._groups = groups
         self._group_of = {i: g for g in groups for i in g.members}
         self.consistent = bool(consistent)
@@ -420,7 +422,9 @@ class Posterior:
         """
         i = self._check_index(i)
         posterior = self.objects[i]
-        return posterior.support_probabilities() if self._is_dense(i) else posterior.probabilities
+        if isinstance(posterior, DenseObjectPosterior):
+            return posterior.support_probabilities()
+        return posterior.probabilities
 
     def joint(self, i: int, k: int) -> np.ndarray:
         """P(x_i, x_k | z, w) as an array (H_i, H_k) (a dense object's poses numbered as its support)."""
@@ -437,6 +441,7 @@ class Posterior:
             pair = group.joint.sum(axis=other_axes)
             return pair if a < b else pair.T
         counts = np.zeros((p_i.shape[0], p_k.shape[0]))
+        assert group.samples is not None and group.sample_weights is not None  # no joint: a sampled group
         np.add.at(counts, (group.samples[:, a], group.samples[:, b]), group.sample_weights)
         return counts / counts.sum()
 
@@ -447,10 +452,11 @@ class Posterior:
         shaped as the grid; a dense object has one type. Cached per object.
         """
         i = self._check_index(i)
-        if i not in self._type_sums and self._is_dense(i):
-            self._type_sums[i] = self.objects[i].overlap().reshape(1, -1)  # one type: the shape of every bin
+        posterior = self.objects[i]
+        if i not in self._type_sums and isinstance(posterior, DenseObjectPosterior):
+            self._type_sums[i] = posterior.overlap().reshape(1, -1)  # one type: the shape of every bin
         if i not in self._type_sums:
-            posterior = self.objects[i]
+            assert isinstance(posterior, ObjectPosterior)  # a dense object's sums are set above
             belief = posterior.belief
             types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
             num_types = int(types.max()) + 1 if types.size else 1
@@ -488,8 +494,9 @@ class Posterior:
         of its pose posterior with its templates.
         """
         i = self._check_index(i)
-        if self._is_dense(i):
-            return self.objects[i].overlap()
+        dense = self.objects[i]
+        if isinstance(dense, DenseObjectPosterior):
+            return dense.overlap()
         if i not in self._overlaps:
             values = np.minimum(self.type_cell_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
             values.setflags(write=False)
@@ -678,7 +685,7 @@ def fuse(
         objects = [
             DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
             if isinstance(b, DensePoseBelief)
-            else ObjectPosterior(b, np.array(b.probabilities), scores[i])
+            else ObjectPosterior(b, np.array(b.probabilities), cast(np.ndarray, scores[i]))  # explicit: scored
             for i, b in enumerate(belief_list)
         ]
         groups = [_Group((i,)) for i in range(len(belief_list))]
@@ -766,7 +773,9 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
                 )
             objects.append(posterior)
         else:
-            objects.append(ObjectPosterior(belief, marginals[i], scores[i]))
+            marginal, log_scores = marginals[i], scores[i]
+            assert marginal is not None and log_scores is not None  # every object is fused; explicit ones scored
+            objects.append(ObjectPosterior(belief, marginal, log_scores))
     return objects, groups
 
 

@@ -11,13 +11,12 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   plant serves ``KinematicTrajectoryOptimization`` with
   ``MinimumDistanceLowerBoundConstraint``, ``IrisZo`` and GCS.
 
-  Costs measured with pydrake 1.51 and the Panda (2-core machine): adding
-  shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
-  collision filters on every add (``AddCollisionShapes`` of 200 boxes took
-  0.8 s, of 1,000 boxes 167 s), while registering 1,000 boxes in a plant
-  before ``Finalize`` took 0.8 s plus 1.0 s for the checker, 5,000 boxes 32 s
-  plus 51 s. Hence boxes, registered before ``Finalize``; keep their number in
-  the hundreds (a table-top posterior gives tens to a few hundred, see
+  Adding shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
+  collision filters on every add, so its cost grows far faster than the number
+  of boxes, while registering them in a plant before ``Finalize`` grows about
+  linearly (the README's Performance section gives the figures). Hence boxes,
+  registered before ``Finalize``; keep their number in the hundreds (a
+  table-top posterior gives tens to a few hundred, see
   ``benchmarks/planning_queries.py``).
 
 - **The disambiguating sweep.** :func:`plan_disambiguating_sweep` finds where
@@ -28,10 +27,9 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
   probability with anything but that object exceeds a threshold (or that
   touch the object where its hypotheses agree, or collide with the
   environment), and ranks the rest by expected information gain per second
-  of motion. Each candidate costs its motion cells (tens of milliseconds, see
+  of motion. Each candidate costs its motion cells (see
   :mod:`drake_belief.systems.motion`) and its inverse kinematics: the
-  arm-sweep example screens 15 passes with a coarse query and refines 2,
-  about 1 s in all.
+  arm-sweep example screens 15 passes with a coarse query and refines 2.
 """
 
 from __future__ import annotations
@@ -123,7 +121,9 @@ def AddBoxObstacles(
         shape = Box(*(upper - lower))
         ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
         if color is not None:
-            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", np.asarray(color, dtype=float))
+            # pydrake's stubs type the colour as ndarray[float64, ...] (the dtype where the shape goes).
+            rgba = np.asarray(color, dtype=float)
+            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
     return ids
 
 
@@ -166,7 +166,7 @@ def BuildBeliefPlanningModel(
 
     Give either ``grid`` and ``mask`` (cells to avoid, merged with
     :func:`~drake_belief.cells_to_boxes`) or ``boxes``. See the module
-    docstring for what it costs (about 1.8 s for 1,000 boxes with the Panda).
+    docstring for how its cost grows with the number of boxes.
 
     Args:
         add_robot: adds the robot to the plant and returns its model instances
@@ -191,12 +191,13 @@ def BuildBeliefPlanningModel(
     AddBoxObstacles(plant, boxes)
     plant.Finalize()
     diagram = builder.Build()
-    checker = SceneGraphCollisionChecker(
-        model=diagram,
-        robot_model_instances=instances,
-        edge_step_size=edge_step_size,
-        env_collision_padding=env_collision_padding,
-        self_collision_padding=self_collision_padding,
+    # pydrake's stubs give only the CollisionCheckerParams constructor, not the keyword form it binds (and documents).
+    checker = SceneGraphCollisionChecker(  # pyright: ignore[reportCallIssue]
+        model=diagram,  # pyright: ignore[reportCallIssue]
+        robot_model_instances=instances,  # pyright: ignore[reportCallIssue]
+        edge_step_size=edge_step_size,  # pyright: ignore[reportCallIssue]
+        env_collision_padding=env_collision_padding,  # pyright: ignore[reportCallIssue]
+        self_collision_padding=self_collision_padding,  # pyright: ignore[reportCallIssue]
     )
     return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
 
@@ -300,10 +301,11 @@ def hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e
     (within 0.01 rad), nearest ``q_guess``; None when IK finds none."""
     ik = InverseKinematics(plant, context)
     target = np.asarray(position, dtype=float)
-    ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)
+    # pydrake's stubs type vector and matrix arguments as ndarray[float64, ...], which no array matches.
+    ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)  # pyright: ignore[reportArgumentType]
     ik.AddOrientationConstraint(hand_frame, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
     program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())
+    program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())  # pyright: ignore[reportArgumentType, reportCallIssue]
     program.SetInitialGuess(ik.q(), q_guess)
     result = Solve(program)
     return result.GetSolution(ik.q()) if result.is_success() else None
