@@ -24,6 +24,7 @@ from drake_belief.errors import (
     InvalidSensorDataError,
     InvalidTypeError,
     MissingPortError,
+    NoSolutionError,
 )
 from drake_belief.footprints import (
     box_footprint,
@@ -64,6 +65,7 @@ __all__ = [
     "InvalidProbabilityError",
     "InvalidSensorDataError",
     "MissingPortError",
+    "NoSolutionError",
     "ObjectBelief",
     "ObjectFilterState",
     "GroupDistribution",

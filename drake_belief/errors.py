@@ -24,6 +24,8 @@ __all__ = [
     "InvalidSensorDataError",
     "BeliefFileError",
     "InconsistentEvidenceError",
+    "MissingPortError",
+    "NoSolutionError",
 ]
 
 
@@ -72,7 +74,12 @@ class InvalidSensorDataError(DrakeBeliefError, ValueError):
 
 
 class MissingPortError(DrakeBeliefError, RuntimeError):
-    """A port the system was built without (for example ``depth_image`` of a filter made without ``camera_info``)."""
+    """A port the system was built without (for example ``depth_image`` of a filter made without ``camera_info``),
+    or an input port the system needs that the diagram left unconnected."""
+
+
+class NoSolutionError(DrakeBeliefError, RuntimeError):
+    """A solver found no solution (for example inverse kinematics for an unreachable hand pose)."""
 
 
 class BeliefFileError(DrakeBeliefError, ValueError):

@@ -33,6 +33,7 @@ from drake_belief.errors import (
     InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
+    InvalidTypeError,
 )
 from drake_belief.sensor_model import (
     SensorModel,
@@ -136,13 +137,13 @@ class OccupancyGrid:
         swept_occupancy: float = 0.001,
     ):
         if not isinstance(grid, VoxelGrid):
-            raise TypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+            raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._grid = grid
         self._prior = validate_prior(prior)
         self._swept_occupancy = validate_prior(swept_occupancy, "swept_occupancy")
         self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
         if not isinstance(self._sensor_model, SensorModel):
-            raise TypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
+            raise InvalidTypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
         _workspace.check_memory_for_grid(grid.shape, grid.num_cells)
         self._marks = self._dirty = None
         try:

@@ -33,7 +33,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
 from drake_belief._typed_dense import object_type_templates, typed_dense_belief
 from drake_belief.dense import template_extents
-from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError
+from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError, MissingPortError
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
@@ -374,7 +374,7 @@ class BeliefFusion(LeafSystem):
             "BeliefFusion", self._occupancy_port, context, OccupancyMessage, "an OccupancyMessage", error=TypeError
         )
         if occupancy is None:
-            raise RuntimeError("BeliefFusion input port 'occupancy' is not connected (connect OccupancyGridFilter)")
+            raise MissingPortError("BeliefFusion input port 'occupancy' is not connected (connect OccupancyGridFilter)")
         if occupancy.occupancy.grid != self._grid:
             raise InvalidParameterError(
                 f"BeliefFusion input 'occupancy' has grid {occupancy.occupancy.grid!r}, expected {self._grid!r}"

@@ -36,7 +36,7 @@ from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 from pydrake.systems.sensors import ImageDepth32F
 
 from drake_belief.camera import PinholeIntrinsics, back_project
-from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, MissingPortError
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError, MissingPortError
 from drake_belief.footprints import sphere_footprint
 from drake_belief.grid import OccupancyGrid
 from drake_belief.systems._checks import check_period, read_input
@@ -216,11 +216,11 @@ class OccupancyGridFilter(LeafSystem):
                 0.001 if options.swept_occupancy is None else options.swept_occupancy,
             )
         else:
-            raise TypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
+            raise InvalidTypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
         self._grid = self._template.grid
         self._period = check_period("OccupancyGridFilter", period)
         if not isinstance(plant, MultibodyPlant):
-            raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+            raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
         self._options = options

@@ -25,7 +25,7 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageLabel16I
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, MissingPortError
 from drake_belief.systems._checks import check_integer, check_period, pose_matrix, read_input
 from drake_belief.systems.messages import Detection, matrix_to_pose, wrap_angle
 from drake_belief.systems.robot_geometry import robot_geometry_ids
@@ -242,7 +242,7 @@ class SimulatedObjectDetector(LeafSystem):
             if seen:
                 if not self._body_poses_port.HasValue(context):
                     # A diagram wired wrong, not a bad value: a RuntimeError, as Drake raises for unconnected ports.
-                    raise RuntimeError("SimulatedObjectDetector input 'body_poses' is not connected")
+                    raise MissingPortError("SimulatedObjectDetector input 'body_poses' is not connected")
                 body_poses = cast("Sequence[RigidTransform]", self._body_poses_port.Eval(context))
                 rng = np.random.default_rng([self._seed, step])
                 for name, body_index, X_BO, _, likelihoods in seen:

@@ -29,7 +29,7 @@ from pydrake.geometry import Box, Meshcat, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort, LeafSystem
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.systems._checks import check_positive
 from drake_belief.systems.messages import (
     ObjectPosteriorMessage,
@@ -346,7 +346,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
     ):
         super().__init__()
         if not isinstance(meshcat, Meshcat):
-            raise TypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
+            raise InvalidTypeError(f"meshcat must be a pydrake.geometry.Meshcat, got {type(meshcat).__name__}")
         options = check_options(options, VisualizerOptions, "MeshcatBeliefVisualizer options")
         self._meshcat = meshcat
         self._specs = {}

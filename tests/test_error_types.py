@@ -20,25 +20,10 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 BARE = ("ValueError", "TypeError", "RuntimeError")
 
 # Raises that are not about a bad value, each with its reason: (file, exception) -> how many.
-JUSTIFIED = {
-    # A diagram wired without a port the system needs: a wiring error, not a bad value (a RuntimeError, as Drake
-    # raises for an unconnected port).
-    ("systems/sensors.py", "RuntimeError"): 1,
-    ("systems/fusion_system.py", "RuntimeError"): 1,
-}
+JUSTIFIED: dict[tuple[str, str], int] = {}
 
-# Bare raises in files that other work is rewriting; to be emptied once those changes are merged.
-KNOWN_OFFENDERS = {
-    ("drake_belief/grid.py", "TypeError"): 2,
-    ("drake_belief/grid.py", "ValueError"): 1,
-    ("systems/occupancy_filter.py", "RuntimeError"): 1,
-    ("systems/occupancy_filter.py", "TypeError"): 2,
-    ("systems/occupancy_filter.py", "ValueError"): 6,
-    ("systems/robots.py", "ValueError"): 1,
-    ("systems/scenes.py", "ValueError"): 5,
-    ("systems/visualizer.py", "TypeError"): 1,
-    ("systems/visualizer.py", "ValueError"): 1,
-}
+# Bare raises awaiting conversion, as (file, exception) -> how many: none; keep it so.
+KNOWN_OFFENDERS: dict[tuple[str, str], int] = {}
 
 
 def bare_raises() -> collections.Counter:
@@ -77,7 +62,9 @@ def test_the_lists_of_exceptions_are_current():
 def test_every_bad_value_error_is_a_value_error(name):
     error = getattr(errors, name)
     assert issubclass(error, errors.DrakeBeliefError)
-    if name not in ("DrakeBeliefError", "InconsistentEvidenceError"):  # evidence, not a bad value
+    if name in ("MissingPortError", "NoSolutionError"):  # a wiring error or a failed solve, not a bad value
+        assert issubclass(error, RuntimeError) and not issubclass(error, ValueError)
+    elif name not in ("DrakeBeliefError", "InconsistentEvidenceError"):  # evidence, not a bad value
         assert issubclass(error, ValueError)
 
 

@@ -31,12 +31,8 @@ THIRD_PARTY_PRIVATE_USES = {
     ("drake_belief/_jit.py", "kernel._cache"),
 }
 
-# Offences in files that other work is rewriting; to be emptied once those changes are merged.
-KNOWN_OFFENDERS = {
-    ("benchmarks/planning_queries.py", "arm_sweep._build"),
-    ("examples/plan_around_belief.py", "arm_sweep._add_table"),
-    ("examples/plan_around_belief.py", "arm_sweep._build"),
-}
+# Private names read across modules awaiting a fix: none; keep it so.
+KNOWN_OFFENDERS: set[tuple[str, str]] = set()
 
 
 def is_private(name: str) -> bool:

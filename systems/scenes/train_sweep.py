@@ -26,7 +26,7 @@ import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, NoSolutionError
 from drake_belief.fusion import Posterior
 from drake_belief.systems.actions import key_coverage
 from drake_belief.systems.hand import (
@@ -229,12 +229,12 @@ def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarr
     """Panda positions with the hand frame at ``position`` and orientation ``R_WHand``, near ``q_guess``.
 
     Raises:
-        RuntimeError: no solution (the message names the position).
+        NoSolutionError: no solution (a RuntimeError; the message names the position).
     """
     plant = model.plant
     q = hand_ik(plant, plant.CreateDefaultContext(), plant.GetFrameByName("panda_hand"), R_WHand, position, q_guess)
     if q is None:
-        raise RuntimeError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
+        raise NoSolutionError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
     return q
 
 
