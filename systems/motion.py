@@ -69,7 +69,6 @@ from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike
-from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
@@ -77,36 +76,21 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.fusion import Posterior
-from drake_belief.systems.robot_geometry import geometry_snapshot, points_within_distance, robot_geometry_ids
+from drake_belief.systems.robot_geometry import (
+    capsule_shapes,
+    displacement_bounds,
+    geometry_snapshot,
+    points_within_distance,
+    primitive_shape,
+    robot_geometry_ids,
+    within_some_sphere,
+)
 from drake_belief.voxel_grid import VoxelGrid
 
 _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")
 # ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
 _COARSE = 8.0
-
-
-def _primitive(shape) -> tuple[int, tuple[float, float, float]] | None:
-    """(kind, parameters) of a shape the compiled kernel knows (``drake_belief._shape_distance``), else None."""
-    if isinstance(shape, Sphere):
-        return _shape_distance.SPHERE, (shape.radius(), 0.0, 0.0)
-    if isinstance(shape, Cylinder):
-        return _shape_distance.CYLINDER, (shape.radius(), shape.length(), 0.0)
-    if isinstance(shape, Box):
-        return _shape_distance.BOX, (0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height())
-    if isinstance(shape, Capsule):
-        return _shape_distance.CAPSULE, (shape.radius(), shape.length(), 0.0)
-    return None
-
-
-def _within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
-    """Bool (N,): is each point within radii[g] of centres[g] for some g."""
-    result = np.zeros(points.shape[0], dtype=bool)
-    for start in range(0, points.shape[0], chunk):
-        block = points[start : start + chunk]
-        squared = ((block[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-        result[start : start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
-    return result
 
 
 @dataclass(frozen=True)
@@ -130,110 +114,6 @@ class MotionCells:
     configurations: np.ndarray
     max_displacement: float
     threshold: float
-
-
-def displacement_bounds(
-    plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
-) -> np.ndarray:
-    """(plant.num_positions(),) L_k: a geometry point moves at most L_k per unit of position k.
-
-    Revolute joints: the largest distance from the joint's origin to any
-    collision-geometry point outboard of it (configuration independent, by the
-    triangle inequality down the tree). Prismatic joints: 1. Positions of
-    other model instances: 0 (they are not the robot's and do not move it).
-
-    Raises:
-        InvalidParameterError: a robot joint that is neither revolute,
-            prismatic nor weld (for example a floating base), named in the message.
-    """
-    instances = {int(i) for i in robot_model_instances}
-    children: dict[int, list] = {}
-    for joint_index in plant.GetJointIndices():
-        joint = plant.get_joint(joint_index)
-        children.setdefault(int(joint.parent_body().index()), []).append(joint)
-
-    def travel(joint) -> float:
-        if joint.type_name() != "prismatic":
-            return 0.0
-        limits = np.concatenate([joint.position_lower_limits(), joint.position_upper_limits()])
-        if not np.all(np.isfinite(limits)):
-            raise InvalidParameterError(f"prismatic joint {joint.name()!r} has unbounded limits {limits.tolist()}")
-        return float(np.max(np.abs(limits)))
-
-    def reach(body, point: np.ndarray) -> float:
-        """Largest distance from ``point`` (in ``body``'s frame) to any collision point on or outboard of body."""
-        best = 0.0
-        for geometry_id in plant.GetCollisionGeometriesForBody(body):
-            obb = inspector.GetObbInGeometryFrame(geometry_id)
-            X_BG = inspector.GetPoseInFrame(geometry_id)
-            if obb is None:
-                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
-            centre = X_BG.multiply(obb.pose().translation())
-            best = max(best, float(np.linalg.norm(centre - point) + np.linalg.norm(obb.half_width())))
-        for joint in children.get(int(body.index()), []):
-            p_BF = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
-            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
-            best = max(best, float(np.linalg.norm(p_BF - point)) + travel(joint) + reach(joint.child_body(), p_CM))
-        return best
-
-    bounds = np.zeros(plant.num_positions())
-    for joint_index in plant.GetJointIndices():
-        joint = plant.get_joint(joint_index)
-        if joint.num_positions() == 0:
-            continue
-        if int(joint.model_instance()) not in instances:
-            continue
-        kind = joint.type_name()
-        start = joint.position_start()
-        if kind == "revolute":
-            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
-            # pydrake's stubs type returned vectors as ndarray[float64, ...] (the dtype where the shape goes).
-            bounds[start] = reach(joint.child_body(), p_CM)  # pyright: ignore[reportArgumentType]
-        elif kind == "prismatic":
-            bounds[start] = 1.0
-        else:
-            raise InvalidParameterError(
-                f"joint {joint.name()!r} of type {kind!r}: only revolute and prismatic robot joints are supported"
-            )
-    return bounds
-
-
-def _capsules(
-    kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
-
-    A cylinder of radius r and length l whose body also carries balls of
-    radius r centred at its two end discs' centres (``panda_collision.urdf``
-    models every link so) is, with them, exactly the capsule (r, l). Outside
-    it the distance to the union is the least of the three distances, and
-    inside it both are at most 0, so for a threshold t >= 0 "some shape within
-    t" equals "the capsule within t", with a third of the work. (Rounding
-    differences are far below the kernel's AMBIGUITY, whose cells Drake's
-    query decides with the original shapes.)
-    """
-    used = np.zeros(kinds.shape[0], dtype=bool)
-    fused = []
-    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
-        radius, length = params[c, 0], params[c, 1]
-        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
-        caps = []
-        for end in ends.T:
-            caps += [
-                g
-                for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
-                if bodies[g] == bodies[c]
-                and abs(params[g, 0] - radius) <= 1e-12
-                and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10
-            ][:1]
-        if len(caps) == 2 and caps[0] != caps[1]:
-            used[[c, *caps]] = True
-            fused.append(c)
-    rest = np.flatnonzero(~used)
-    pose = np.r_[fused, rest].astype(np.int64)
-    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
-    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
-    return pose, kind, parameters
 
 
 class RobotCellQuery:
@@ -310,12 +190,14 @@ class RobotCellQuery:
         fast = (
             []
             if method == "drake"
-            else [g for g, i in enumerate(self._ids) if _primitive(inspector.GetShape(i)) is not None]
+            else [g for g, i in enumerate(self._ids) if primitive_shape(inspector.GetShape(i)) is not None]
         )
         self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
         self._fast = np.array(fast, dtype=np.int64)
         self._fast_ids = [self._ids[g] for g in fast]
-        primitives = [p for g in fast if (p := _primitive(inspector.GetShape(self._ids[g]))) is not None]  # all of fast
+        primitives = [
+            p for g in fast if (p := primitive_shape(inspector.GetShape(self._ids[g]))) is not None
+        ]  # all of fast
         self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
         self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
         # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
@@ -350,7 +232,7 @@ class RobotCellQuery:
             [self._pose_bodies.index(b) if r else 0 for b, r in zip(joint_bodies, self._revolute)], dtype=np.int64
         )
         self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
-        self._touch_shapes = _capsules(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
+        self._touch_shapes = capsule_shapes(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
     def grid(self) -> VoxelGrid:
@@ -556,7 +438,7 @@ class RobotCellQuery:
         X_WG = self._shape_poses(self._body_poses(configurations) if X_WB is None else X_WB)
         depth = -_SQRT3_2 * grid.resolution
         flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
-        # Capsules in place of capped cylinders: the same cells for thresholds >= 0 (see ``_capsules``).
+        # Capsules in place of capped cylinders: the same cells for thresholds >= 0 (see ``capsule_shapes``).
         touch = self._touch_shapes if threshold >= 0.0 else (np.arange(self._kinds.size), self._kinds, self._params)
         room = 4096
         while True:
@@ -608,7 +490,7 @@ class RobotCellQuery:
         touch_candidates = self._candidates(centres - reach[:, None], centres + reach[:, None], touched)
         touch_points = self._grid.cell_center(touch_candidates)
         # Only cells within some geometry's bounding sphere (+ the threshold) can be within the threshold of it.
-        keep = _within_some_sphere(touch_points, centres, reach)
+        keep = within_some_sphere(touch_points, centres, reach)
         touch_candidates, touch_points = touch_candidates[keep], touch_points[keep]
         if touch_candidates.shape[0] == 0 and inside is None:
             return  # nothing of the robot is near the grid's remaining cells
@@ -628,7 +510,7 @@ class RobotCellQuery:
         centres, shrunk = centres[deep_enough], shrunk[deep_enough]
         inside_candidates = self._candidates(centres - shrunk[:, None], centres + shrunk[:, None], inside)
         inside_points = self._grid.cell_center(inside_candidates)
-        keep = _within_some_sphere(inside_points, centres, shrunk)
+        keep = within_some_sphere(inside_points, centres, shrunk)
         if np.any(keep):
             deep = points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
             found = inside_candidates[keep][deep]
@@ -684,4 +566,4 @@ def motion_collision_probability(
     return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore_objects)
 
 
-__all__ = ["MotionCells", "RobotCellQuery", "displacement_bounds", "motion_collision_probability"]
+__all__ = ["MotionCells", "RobotCellQuery", "motion_collision_probability"]

@@ -30,6 +30,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryOb
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
 from drake_belief.voxel_grid import VoxelGrid
 
@@ -369,7 +370,138 @@ def cells_inside(
     return mask
 
 
+def primitive_shape(shape) -> tuple[int, tuple[float, float, float]] | None:
+    """(kind, parameters) of a shape the compiled kernel knows (``drake_belief._shape_distance``'s kinds), else None."""
+    if isinstance(shape, Sphere):
+        return _shape_distance.SPHERE, (shape.radius(), 0.0, 0.0)
+    if isinstance(shape, Cylinder):
+        return _shape_distance.CYLINDER, (shape.radius(), shape.length(), 0.0)
+    if isinstance(shape, Box):
+        return _shape_distance.BOX, (0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height())
+    if isinstance(shape, Capsule):
+        return _shape_distance.CAPSULE, (shape.radius(), shape.length(), 0.0)
+    return None
+
+
+def within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Bool (N,): is each point within radii[g] of centres[g] for some g."""
+    result = np.zeros(points.shape[0], dtype=bool)
+    for start in range(0, points.shape[0], chunk):
+        block = points[start : start + chunk]
+        squared = ((block[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        result[start : start + chunk] = np.any(squared <= (radii * radii)[None, :], axis=1)
+    return result
+
+
+def displacement_bounds(
+    plant: MultibodyPlant, inspector, robot_model_instances: Sequence[ModelInstanceIndex]
+) -> np.ndarray:
+    """(plant.num_positions(),) L_k: a geometry point moves at most L_k per unit of position k.
+
+    Revolute joints: the largest distance from the joint's origin to any
+    collision-geometry point outboard of it (configuration independent, by the
+    triangle inequality down the tree). Prismatic joints: 1. Positions of
+    other model instances: 0 (they are not the robot's and do not move it).
+
+    Raises:
+        InvalidParameterError: a robot joint that is neither revolute,
+            prismatic nor weld (for example a floating base), named in the message.
+    """
+    instances = {int(i) for i in robot_model_instances}
+    children: dict[int, list] = {}
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        children.setdefault(int(joint.parent_body().index()), []).append(joint)
+
+    def travel(joint) -> float:
+        if joint.type_name() != "prismatic":
+            return 0.0
+        limits = np.concatenate([joint.position_lower_limits(), joint.position_upper_limits()])
+        if not np.all(np.isfinite(limits)):
+            raise InvalidParameterError(f"prismatic joint {joint.name()!r} has unbounded limits {limits.tolist()}")
+        return float(np.max(np.abs(limits)))
+
+    def reach(body, point: np.ndarray) -> float:
+        """Largest distance from ``point`` (in ``body``'s frame) to any collision point on or outboard of body."""
+        best = 0.0
+        for geometry_id in plant.GetCollisionGeometriesForBody(body):
+            obb = inspector.GetObbInGeometryFrame(geometry_id)
+            X_BG = inspector.GetPoseInFrame(geometry_id)
+            if obb is None:
+                raise InvalidParameterError(f"robot geometry {inspector.GetName(geometry_id)!r} is unbounded")
+            centre = X_BG.multiply(obb.pose().translation())
+            best = max(best, float(np.linalg.norm(centre - point) + np.linalg.norm(obb.half_width())))
+        for joint in children.get(int(body.index()), []):
+            p_BF = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            best = max(best, float(np.linalg.norm(p_BF - point)) + travel(joint) + reach(joint.child_body(), p_CM))
+        return best
+
+    bounds = np.zeros(plant.num_positions())
+    for joint_index in plant.GetJointIndices():
+        joint = plant.get_joint(joint_index)
+        if joint.num_positions() == 0:
+            continue
+        if int(joint.model_instance()) not in instances:
+            continue
+        kind = joint.type_name()
+        start = joint.position_start()
+        if kind == "revolute":
+            p_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+            # pydrake's stubs type returned vectors as ndarray[float64, ...] (the dtype where the shape goes).
+            bounds[start] = reach(joint.child_body(), p_CM)  # pyright: ignore[reportArgumentType]
+        elif kind == "prismatic":
+            bounds[start] = 1.0
+        else:
+            raise InvalidParameterError(
+                f"joint {joint.name()!r} of type {kind!r}: only revolute and prismatic robot joints are supported"
+            )
+    return bounds
+
+
+def capsule_shapes(
+    kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
+
+    A cylinder of radius r and length l whose body also carries balls of
+    radius r centred at its two end discs' centres (``panda_collision.urdf``
+    models every link so) is, with them, exactly the capsule (r, l). Outside
+    it the distance to the union is the least of the three distances, and
+    inside it both are at most 0, so for a threshold t >= 0 "some shape within
+    t" equals "the capsule within t", with a third of the work. (Rounding
+    differences are far below the kernel's AMBIGUITY, whose cells Drake's
+    query decides with the original shapes.)
+    """
+    used = np.zeros(kinds.shape[0], dtype=bool)
+    fused = []
+    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
+        radius, length = params[c, 0], params[c, 1]
+        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
+        caps = []
+        for end in ends.T:
+            caps += [
+                g
+                for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
+                if bodies[g] == bodies[c]
+                and abs(params[g, 0] - radius) <= 1e-12
+                and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10
+            ][:1]
+        if len(caps) == 2 and caps[0] != caps[1]:
+            used[[c, *caps]] = True
+            fused.append(c)
+    rest = np.flatnonzero(~used)
+    pose = np.r_[fused, rest].astype(np.int64)
+    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
+    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
+    return pose, kind, parameters
+
+
 __all__ = [
+    "capsule_shapes",
+    "displacement_bounds",
+    "primitive_shape",
+    "within_some_sphere",
     "GeometrySnapshot",
     "cells_inside",
     "geometry_aabbs_W",
