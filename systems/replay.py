@@ -64,11 +64,16 @@ class BeliefReplayRecorder:
             drawn = np.zeros(self._grid.num_cells, dtype=np.int16)
             drawn[cells] = categories
             vertices, faces, colors = visualizer.voxel_surface_mesh(
-                drawn.reshape(self._grid.shape), self._palette, self._grid.resolution, self._grid.origin
+                drawn.reshape(self._grid.shape), self._palette, self._grid.resolution, tuple(self._grid.origin)
             )
             path = f"{self._prefix}/run_{begin:03d}_{end:03d}"
+            # pydrake's stubs type the arrays as ndarray[float64, ...] (the dtype as the shape), which no array matches.
             meshcat.SetTriangleColorMesh(
-                f"{path}/voxels", vertices, faces, colors, side=Meshcat.SideOfFaceToRender.kFrontSide
+                f"{path}/voxels",
+                vertices,  # pyright: ignore[reportArgumentType]
+                faces,  # pyright: ignore[reportArgumentType]
+                colors,  # pyright: ignore[reportArgumentType]
+                side=Meshcat.SideOfFaceToRender.kFrontSide,
             )
             meshcat.SetProperty(path, "visible", begin == 0, 0.0)
             if begin > 0:

@@ -108,7 +108,7 @@ def arm_sweep_grid(resolution: float = 0.02) -> VoxelGrid:
     """
     lower, upper = np.array([0.3, -0.3, 0.022]), np.array([0.7, 0.3, 0.302])
     shape = np.ceil((upper - lower) / resolution - 1e-9).astype(int)
-    return VoxelGrid(shape, resolution, lower)
+    return VoxelGrid(shape.tolist(), resolution, lower.tolist())
 
 
 @dataclass
@@ -149,9 +149,11 @@ def BuildArmSweepScenario(
         saving: the Meshcat is saved to a page (the belief is drawn at most 5 times a second).
     """
     builder = DiagramBuilder()
+    # pydrake's stubs type the position as an ndarray only (pybind11 takes any 3-sequence).
+    X_WE = RigidTransform(ENGINE_CENTER)  # pyright: ignore[reportCallIssue, reportArgumentType]
     scene = MakeTableTopScene(
         builder,
-        objects=[SceneBox("engine", CAR_SIZE, RigidTransform(ENGINE_CENTER), (0.2, 0.3, 0.8, 1.0))],
+        objects=[SceneBox("engine", CAR_SIZE, X_WE, (0.2, 0.3, 0.8, 1.0))],
         panda_trajectory=trajectory,
     )
     illustration = None
@@ -209,7 +211,7 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
     return plan_disambiguating_sweep(
         posterior,
         query,
-        PANDA_HOME_POSITIONS,
+        PANDA_HOME_POSITIONS.tolist(),
         object=0,
         key=train_type,
         checker=model.checker,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -131,7 +132,8 @@ class BodyPosesFromPositions(LeafSystem):
         self._body_poses_port = self.DeclareAbstractOutputPort(
             "body_poses",
             lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()),
-            self._CalcBodyPoses,
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcBodyPoses,  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc={self.input_port_ticket(self._position_port.get_index())},
         )
 
@@ -142,7 +144,9 @@ class BodyPosesFromPositions(LeafSystem):
         return self._body_poses_port
 
     def _CalcBodyPoses(self, context: Context, output: AbstractValue) -> None:
-        self._plant.SetPositions(self._plant_context, self._position_port.Eval(context))
+        positions = cast(np.ndarray, self._position_port.Eval(context))
+        # pydrake's stubs type the vector as ndarray[float64, ...] (float64 as the shape), which no array matches.
+        self._plant.SetPositions(self._plant_context, positions)  # pyright: ignore[reportArgumentType]
         output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
 
 
@@ -164,11 +168,14 @@ def ConnectKinematicPositions(
     Returns:
         (the MultibodyPositionToGeometryPose, the BodyPosesFromPositions), both added to ``builder``.
     """
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    source_id = plant.get_source_id()
+    if source_id is None:
+        raise InvalidParameterError(f"plant {plant.get_name()!r} is not registered as a source of a SceneGraph")
+    to_pose = cast(MultibodyPositionToGeometryPose, builder.AddSystem(MultibodyPositionToGeometryPose(plant)))
     to_pose.set_name(geometry_pose_name)
     builder.Connect(positions, to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
-    body_poses = builder.AddSystem(BodyPosesFromPositions(plant))
+    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(source_id))
+    body_poses = cast(BodyPosesFromPositions, builder.AddSystem(BodyPosesFromPositions(plant)))
     body_poses.set_name(body_poses_name)
     builder.Connect(positions, body_poses.get_position_input_port())
     return to_pose, body_poses
@@ -192,7 +199,8 @@ def camera_pose_looking_at(
         raise InvalidGeometryError(f"view direction {tuple(forward)} is parallel to up {tuple(up)}")
     right /= np.linalg.norm(right)
     down = np.cross(forward, right)
-    return RigidTransform(RotationMatrix(np.column_stack([right, down, forward])), eye_array)
+    # pydrake's stubs type matrices and vectors as ndarray[float64, ...] (float64 as the shape), which no array matches.
+    return RigidTransform(RotationMatrix(np.column_stack([right, down, forward])), eye_array)  # pyright: ignore[reportCallIssue, reportArgumentType]
 
 
 def AddWeldedBox(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
@@ -205,12 +213,15 @@ def AddWeldedBox(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
         The new model instance.
     """
     instance = plant.AddModelInstance(box.name)
-    body = plant.AddRigidBody(box.name, instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*box.size)))
+    # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array matches.
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*box.size))  # pyright: ignore[reportArgumentType]
+    body = plant.AddRigidBody(box.name, instance, inertia)
     shape = Box(*box.size)
     plant.RegisterCollisionGeometry(body, RigidTransform(), shape, f"{box.name}_collision", CoulombFriction(0.5, 0.5))
     # MultibodyPlant gives a visual geometry both the illustration and the
     # perception role (label = the body's index), so cameras see and label it.
-    plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{box.name}_visual", np.asarray(box.rgba))
+    rgba = np.asarray(box.rgba)
+    plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{box.name}_visual", rgba)  # pyright: ignore[reportArgumentType]
     plant.WeldFrames(plant.world_frame(), body.body_frame(), box.X_WB)
     return instance
 
@@ -219,8 +230,12 @@ def table_scene_box(
     table_size: Sequence[float] = TABLE_SIZE, table_center_xy: Sequence[float] = TABLE_CENTER_XY
 ) -> SceneBox:
     """The demo table as a :class:`SceneBox`: edge lengths ``table_size``, centre ``table_center_xy``, top at z = 0."""
-    X_WT = RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * table_size[2]])
-    return SceneBox("table", tuple(float(v) for v in table_size), X_WT, TABLE_COLOR)
+    if len(table_size) != 3:
+        raise InvalidParameterError(f"table_size must be three edge lengths, got {tuple(table_size)}")
+    size = (float(table_size[0]), float(table_size[1]), float(table_size[2]))
+    # pydrake's stubs type the position as an ndarray only (pybind11 takes any 3-sequence).
+    X_WT = RigidTransform([table_center_xy[0], table_center_xy[1], -0.5 * size[2]])  # pyright: ignore[reportCallIssue, reportArgumentType]
+    return SceneBox("table", size, X_WT, TABLE_COLOR)
 
 
 def AddTableCollision(
@@ -300,7 +315,7 @@ def MakeTableTopScene(
     kinematic = time_step is None
     if kinematic:
         plant = MultibodyPlant(0.0)
-        scene_graph = builder.AddSystem(SceneGraph())
+        scene_graph = cast(SceneGraph, builder.AddSystem(SceneGraph()))
         plant.RegisterAsSourceForSceneGraph(scene_graph)
     else:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
@@ -333,7 +348,8 @@ def MakeTableTopScene(
                 raise InvalidParameterError(
                     f"panda_positions must have {plant.num_positions()} entries, got {positions.shape}"
                 )
-            source = builder.AddSystem(ConstantVectorSource(positions))
+            # pydrake's stubs type the vector as ndarray[float64, ...] (float64 as the shape), which no array matches.
+            source = builder.AddSystem(ConstantVectorSource(positions))  # pyright: ignore[reportArgumentType]
         source.set_name("panda_positions")
         to_pose, body_poses = ConnectKinematicPositions(
             builder, plant, scene_graph, source.get_output_port(), geometry_pose_name="panda_to_geometry_pose"

@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -39,7 +40,16 @@ from pydrake.geometry import Box, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, PrismaticJoint, SpatialInertia, UnitInertia
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+from pydrake.systems.framework import (
+    AbstractStateIndex,
+    BasicVector,
+    Context,
+    DiagramBuilder,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+    State,
+)
 from pydrake.trajectories import Trajectory
 
 from drake_belief.errors import InvalidParameterError
@@ -142,12 +152,15 @@ def train_pose(seed: int) -> tuple[float, float, float]:
 def engine_pose(pose: tuple[float, float, float]) -> RigidTransform:
     """X_WE of the engine (its centre; it stands on the table) for a train pose (x, y, yaw)."""
     x, y, yaw = pose
-    return RigidTransform(RollPitchYaw(0.0, 0.0, yaw), [x, y, 0.5 * CAR_SIZE[2]])
+    # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array or list matches.
+    return RigidTransform(RollPitchYaw(0.0, 0.0, yaw), [x, y, 0.5 * CAR_SIZE[2]])  # pyright: ignore[reportCallIssue, reportArgumentType]
 
 
 def second_car_pose(pose: tuple[float, float, float]) -> RigidTransform:
     """X_WS of the second car's centre (it is coupled behind the engine, along the train's y axis)."""
-    return engine_pose(pose).multiply(RigidTransform([0.0, SECOND_CAR_OFFSET, 0.0]))
+    # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array or list matches.
+    X_ES = RigidTransform([0.0, SECOND_CAR_OFFSET, 0.0])  # pyright: ignore[reportCallIssue, reportArgumentType]
+    return engine_pose(pose).multiply(X_ES)
 
 
 def board_edge_y(pose: tuple[float, float, float]) -> float:
@@ -196,7 +209,8 @@ class TrainScene:
         return [self.panda]
 
     @property
-    def body_poses_output_port(self):
+    def body_poses_output_port(self) -> OutputPort:
+        assert self.body_poses is not None, "AddTrainScene sets body_poses"
         return self.body_poses.get_output_port()
 
 
@@ -219,8 +233,9 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
     """
     if cars not in (1, 2):
         raise InvalidParameterError(f"cars must be 1 or 2, got {cars!r}")
+    x, y, yaw = pose
     plant = MultibodyPlant(0.0)
-    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph = cast(SceneGraph, builder.AddSystem(SceneGraph()))
     scene_graph.set_name("scene_graph")
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     panda = AddPanda(plant)
@@ -229,16 +244,19 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
     if cars == 2:
         _add_box_body(plant, "second_car", CAR_SIZE, SECOND_CAR_COLOR, second_car_pose(pose))
     board_instance = plant.AddModelInstance("board")
-    board = plant.AddRigidBody(
-        "board", board_instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*BOARD_SIZE))
-    )
+    # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array or list matches.
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(*BOARD_SIZE))  # pyright: ignore[reportArgumentType]
+    board = plant.AddRigidBody("board", board_instance, inertia)
     shape = Box(*BOARD_SIZE)
     plant.RegisterCollisionGeometry(board, RigidTransform(), shape, "board_collision", CoulombFriction(0.5, 0.5))
-    plant.RegisterVisualGeometry(board, RigidTransform(), shape, "board_visual", np.asarray(BOARD_COLOR))
-    X_WJ = RigidTransform([BOARD_X, board_edge_y(pose) + 0.5 * BOARD_SIZE[1], 0.5 * BOARD_SIZE[2]])
+    rgba = np.asarray(BOARD_COLOR)
+    plant.RegisterVisualGeometry(board, RigidTransform(), shape, "board_visual", rgba)  # pyright: ignore[reportArgumentType]
+    p_WJ = [BOARD_X, board_edge_y(pose) + 0.5 * BOARD_SIZE[1], 0.5 * BOARD_SIZE[2]]
+    X_WJ = RigidTransform(p_WJ)  # pyright: ignore[reportCallIssue, reportArgumentType]
     # The joint slides along world y from a rail frame at the board's starting pose.
     rail = plant.AddFrame(FixedOffsetFrame("board_rail", plant.world_frame(), X_WJ))
-    board_joint = plant.AddJoint(PrismaticJoint("board_slide", rail, board.body_frame(), [0.0, 1.0, 0.0]))
+    slide = PrismaticJoint("board_slide", rail, board.body_frame(), [0.0, 1.0, 0.0])  # pyright: ignore[reportArgumentType]
+    board_joint = cast(PrismaticJoint, plant.AddJoint(slide))
     plant.Finalize()
 
     scene = TrainScene(
@@ -247,10 +265,10 @@ def AddTrainScene(builder: DiagramBuilder, *, cars: int, pose: tuple[float, floa
         panda=panda,
         board_joint=board_joint,
         engine_body_index=engine.index(),
-        pose=tuple(pose),
+        pose=(x, y, yaw),
         cars=cars,
     )
-    driver = builder.AddSystem(TrainSceneDriver(plant, panda, board_joint))
+    driver = cast(TrainSceneDriver, builder.AddSystem(TrainSceneDriver(plant, panda, board_joint)))
     driver.set_name("scene_driver")
     _, body_poses = ConnectKinematicPositions(builder, plant, scene_graph, driver.get_positions_output_port())
     scene.driver = driver
@@ -347,23 +365,27 @@ class TrainSceneDriver(LeafSystem):
         self._hold = float(hold)
         self._home = PANDA_HOME_POSITIONS.copy()
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(DriverState()))
+        # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
+        self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(DriverState())))
         self.DeclarePeriodicUnrestrictedUpdateEvent(check_period, 0.0, self._CheckContact)
         self._positions_port = self.DeclareVectorOutputPort(
             "positions",
             self._num_positions,
             self._CalcPositions,
-            prerequisites_of_calc={self.time_ticket(), self.abstract_state_ticket(self._state_index)},
+            prerequisites_of_calc={
+                self.time_ticket(),
+                self.abstract_state_ticket(AbstractStateIndex(self._state_index)),
+            },
         )
 
-    def get_contacts_input_port(self):
+    def get_contacts_input_port(self) -> InputPort:
         return self._contacts_port
 
-    def get_positions_output_port(self):
+    def get_positions_output_port(self) -> OutputPort:
         return self._positions_port
 
     def driver_state(self, context: Context) -> DriverState:
-        return context.get_abstract_state(self._state_index).get_value()
+        return cast(DriverState, context.get_abstract_state(self._state_index).get_value())
 
     def set_plan(self, context: Context, plan: MotionPlan) -> None:
         """Replace the plan (and forget any contact) in ``context``."""
@@ -389,7 +411,7 @@ class TrainSceneDriver(LeafSystem):
         return state.contact_time + self._hold + (state.contact_time - state.plan.arm.start_time())
 
     def _CheckContact(self, context: Context, state: State) -> None:
-        current = context.get_abstract_state(self._state_index).get_value()
+        current = cast(DriverState, context.get_abstract_state(self._state_index).get_value())
         arm = current.plan.arm
         if current.contact_time is not None or arm is None or not self._contacts_port.HasValue(context):
             return
@@ -403,13 +425,15 @@ class TrainSceneDriver(LeafSystem):
             updated.contact_points_W = contacts.copy()
             state.get_mutable_abstract_state(self._state_index).set_value(updated)
 
-    def _CalcPositions(self, context: Context, output) -> None:
+    def _CalcPositions(self, context: Context, output: BasicVector) -> None:
         state = self.driver_state(context)
         time = context.get_time()
         q = np.zeros(self._num_positions)
-        self._plant.SetPositionsInArray(self._panda, self.arm_positions(state, time), q)
+        # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array matches
+        # (here and in SetFromVector below).
+        self._plant.SetPositionsInArray(self._panda, self.arm_positions(state, time), q)  # pyright: ignore[reportArgumentType]
         q[self._board_start] = state.plan.board_position(time)
-        output.SetFromVector(q)
+        output.SetFromVector(q)  # pyright: ignore[reportArgumentType]
 
 
 __all__ = [

@@ -32,12 +32,13 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, DiagramBuilder, InputPort, LeafSystem, OutputPort
 from pydrake.systems.sensors import CameraInfo
 
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
@@ -115,20 +116,21 @@ class WithoutRobotEvidence(LeafSystem):
         self._output = self.DeclareAbstractOutputPort(
             "occupancy",
             lambda: AbstractValue.Make(model),
-            self._Calc,
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._Calc,  # pyright: ignore[reportArgumentType]
             prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
         )
         self._no_cells = np.zeros(grid.shape, dtype=bool)
         self._no_cells.setflags(write=False)
 
-    def get_occupancy_input_port(self):
+    def get_occupancy_input_port(self) -> InputPort:
         return self._input
 
-    def get_occupancy_output_port(self):
+    def get_occupancy_output_port(self) -> OutputPort:
         return self._output
 
-    def _Calc(self, context, output) -> None:
-        message = self._input.Eval(context)
+    def _Calc(self, context: Context, output: AbstractValue) -> None:
+        message = cast(OccupancyMessage, self._input.Eval(context))
         grid = message.occupancy
         if np.any(grid.swept):
             grid = grid.copy()
@@ -161,7 +163,9 @@ class TrainScenario:
     def occupancy(self) -> OccupancyMessage:
         """What fusion is given (after the ablation, if any)."""
         system = self.ablation if self.ablation is not None else self.stack.occupancy_filter
-        return system.get_occupancy_output_port().Eval(system.GetMyContextFromRoot(self.context))
+        return cast(
+            OccupancyMessage, system.get_occupancy_output_port().Eval(system.GetMyContextFromRoot(self.context))
+        )
 
     def fusion_result(self):
         fusion = self.stack.fusion
@@ -177,10 +181,12 @@ class TrainScenario:
 
     def driver_state(self) -> train_scene.DriverState:
         driver = self.scene.driver
+        assert driver is not None, "AddTrainScene sets the driver"
         return driver.driver_state(driver.GetMyContextFromRoot(self.context))
 
     def set_plan(self, plan: train_scene.MotionPlan) -> None:
         driver = self.scene.driver
+        assert driver is not None, "AddTrainScene sets the driver"
         driver.set_plan(driver.GetMyMutableContextFromRoot(self.simulator.get_mutable_context()), plan)
 
 
@@ -221,7 +227,8 @@ def build_train_scenario(
     spec = train_scene.train_spec()
     illustration = None
     if meshcat is not None:
-        meshcat.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))
+        # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array matches.
+        meshcat.SetCameraPose(np.array(VIEW_EYE), np.array(VIEW_TARGET))  # pyright: ignore[reportArgumentType]
         illustration = MeshcatVisualizer.AddToBuilder(
             builder, scene.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32)
         )
@@ -244,17 +251,19 @@ def build_train_scenario(
         occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
         meshcat=meshcat if not record else None,
     )
+    assert scene.driver is not None, "AddTrainScene sets the driver"
     builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
     ablation = None
     if not robot_evidence:
-        ablation = builder.AddSystem(WithoutRobotEvidence(grid))
+        ablation = cast(WithoutRobotEvidence, builder.AddSystem(WithoutRobotEvidence(grid)))
         ablation.set_name("without_robot_evidence")
         builder.Disconnect(stack.occupancy_filter.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
         builder.Connect(stack.occupancy_filter.get_occupancy_output_port(), ablation.get_occupancy_input_port())
         builder.Connect(ablation.get_occupancy_output_port(), stack.fusion.get_occupancy_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    recorder = BeliefReplayRecorder(meshcat, grid, len(spec.types)) if record else None
+    # record without a meshcat was refused above
+    recorder = BeliefReplayRecorder(meshcat, grid, len(spec.types)) if record and meshcat is not None else None
     return TrainScenario(
         diagram,
         simulator,
@@ -437,6 +446,7 @@ def run_train_scenario(
     if demo.meshcat is not None:
         say(f"Meshcat: {demo.meshcat.web_url()}")
     if record:
+        assert demo.illustration is not None, "a meshcat (which record needs) gets the illustration"
         demo.illustration.StartRecording()
 
     times: list[float] = []
@@ -499,6 +509,7 @@ def run_train_scenario(
                 f"using the scripted pass"
             )
     if strategy == "auto":
+        assert posterior is not None, "the auto strategy asks for the posterior above"
         choice = choose_train_action(
             posterior, demo.occupancy(), sweep, board_speed=board_speed, train_pose=demo.scene.pose
         )
@@ -510,6 +521,7 @@ def run_train_scenario(
         plan.board_start = LOOK_UNTIL
         end = LOOK_UNTIL + train_scene.BOARD_TRAVEL / board_speed
     elif action == "sweep":
+        assert sweep is not None, "the sweep strategies plan the sweep above"
         plan.arm = sweep.trajectory
         end = sweep.trajectory.end_time()
     else:
@@ -519,7 +531,7 @@ def run_train_scenario(
 
     doing = "looking on" if action in ("none", "look") else action
     middle = LOOK_UNTIL + 0.5 * (end - LOOK_UNTIL)
-    if action == "sweep":  # the hand in the shadow: the middle of the pass
+    if action == "sweep" and sweep is not None:  # the hand in the shadow: the middle of the pass
         middle = 0.5 * (sweep.figures["pass_start"] + sweep.figures["pass_end"])
     advance(middle, doing)
     if demo.driver_state().contact_time is None:
@@ -528,7 +540,11 @@ def run_train_scenario(
     contact_time = demo.driver_state().contact_time
     if contact_time is not None:
         marks["contact"] = contact_time
-        end = max(end, demo.scene.driver.withdrawn_time(demo.driver_state()))
+        driver = demo.scene.driver
+        assert driver is not None, "AddTrainScene sets the driver"
+        withdrawn = driver.withdrawn_time(demo.driver_state())
+        assert withdrawn is not None, "the driver records a contact only while the arm follows a plan"
+        end = max(end, withdrawn)
         advance(end, "withdrawing")
     marks["done"] = end
     advance(end + SETTLE, "looking on")
@@ -537,6 +553,7 @@ def run_train_scenario(
     simulated = float(demo.context.get_time())
 
     if record:
+        assert demo.recorder is not None and demo.meshcat is not None and demo.illustration is not None
         demo.recorder.add(simulated, demo.fusion_result().occupancy_posterior)
         demo.recorder.send()
         if not AUTOPLAY:
@@ -556,7 +573,7 @@ def run_train_scenario(
         realtime_factor=simulated / (wall - planning),
         consistent=consistent,
         robot_evidence=robot_evidence,
-        train_pose=tuple(demo.scene.pose),
+        train_pose=demo.scene.pose,
         stages=[{"name": s.name, "time": s.time, "p_one_car": s.p_one_car} for s in stages],
         choice=choice.as_dict() if choice else None,
         sweep=sweep.figures if sweep else None,
@@ -567,8 +584,8 @@ def run_train_scenario(
         action_time=simulated - LOOK_UNTIL - SETTLE,
         snapshots=stages,
         marks=marks,
-        replay_frames=len(demo.recorder.frames) if record else 0,
-        replay_meshes=demo.recorder.num_meshes if record else 0,
+        replay_frames=len(demo.recorder.frames) if demo.recorder is not None else 0,
+        replay_meshes=demo.recorder.num_meshes if demo.recorder is not None else 0,
     )
     say(
         f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "

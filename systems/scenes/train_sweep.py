@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from pydrake.math import RotationMatrix
@@ -165,7 +166,7 @@ def plan_sweep(
     plan = plan_disambiguating_sweep(
         posterior,
         query,
-        PANDA_HOME_POSITIONS,
+        PANDA_HOME_POSITIONS.tolist(),
         object=0,
         key=type_key,
         checker=model.checker,
@@ -192,6 +193,7 @@ def plan_sweep(
         return sweep
     best = plan.best
     trajectory = plan.trajectory
+    assert trajectory is not None, "a plan with a best pass has its trajectory"
     # The driver follows the trajectory from its start time: the library's starts at 0, holding home.
     if trajectory.start_time() < start_time - 1e-9:
         times = [t for t in trajectory.get_segment_times() if t >= start_time - 1e-9]
@@ -235,7 +237,8 @@ def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarr
     q = hand_ik(plant, plant.CreateDefaultContext(), plant.GetFrameByName("panda_hand"), R_WHand, position, q_guess)
     if q is None:
         raise NoSolutionError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
-    return q
+    # pydrake's stubs type the solution as ndarray[float64, ...] (float64 as the shape).
+    return cast(np.ndarray, q)
 
 
 def scripted_sweep(
