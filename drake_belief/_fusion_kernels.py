@@ -1,6 +1,6 @@
 """Numba kernels of fusion: per-hypothesis log scores and per-type cell sums.
 
-Private: :mod:`drake_belief.fusion` validates the arguments and calls them.
+Private: :mod:`drake_belief.fusion` and :mod:`drake_belief.posterior` validate the arguments and call them.
 """
 
 from __future__ import annotations

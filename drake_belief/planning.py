@@ -1,6 +1,6 @@
 """Planning queries on a fused belief: collision risk, information gain, boxes for planners.
 
-These answer, from a :class:`~drake_belief.fusion.Posterior`, the questions a
+These answer, from a :class:`~drake_belief.posterior.Posterior`, the questions a
 motion planner asks of the belief (``docs/design.md``, "Planning with the
 belief"). A motion is represented by the set C of grid cells it sweeps.
 
@@ -40,7 +40,7 @@ import numpy as np
 from drake_belief._jit import njit
 from drake_belief._validation import check_object_index
 from drake_belief.errors import CellOutOfGridError, InvalidParameterError, InvalidTypeError
-from drake_belief.fusion import GroupDistribution, Posterior
+from drake_belief.posterior import GroupDistribution, Posterior
 from drake_belief.sensor_model import probability_from_log_odds
 from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
 
@@ -245,7 +245,7 @@ def collision_probability(
     docstring. Sampled groups use their (weighted) joint samples.
 
     Args:
-        posterior: a :class:`~drake_belief.fusion.Posterior` from ``fuse``.
+        posterior: a :class:`~drake_belief.posterior.Posterior` from ``fuse``.
         cells: a bool mask of ``grid.shape``, or integer flat cell indices (a
             motion's swept cells); duplicates count once.
         ignore_objects: indices of objects that do not count: the probability
@@ -345,7 +345,7 @@ def expected_information_gain(
     around by the outcome is accounted for.
 
     Args:
-        posterior: a :class:`~drake_belief.fusion.Posterior`.
+        posterior: a :class:`~drake_belief.posterior.Posterior`.
         cells: a bool mask of ``grid.shape`` or integer flat cell indices.
         object: index of the object (into the list given to ``fuse``).
         key: None (over hypotheses) or a function of a hypothesis label

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.fusion import Posterior
+from drake_belief.posterior import Posterior
 from drake_belief.systems.planning import class_coverage
 
 

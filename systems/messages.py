@@ -20,7 +20,6 @@ import numpy as np
 from drake_belief._typed_dense import bin_group_overlaps
 from drake_belief.dense import DensePoseBelief
 from drake_belief.dense_fusion import DenseObjectPosterior
-from drake_belief.fusion import Posterior
 from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
@@ -32,6 +31,7 @@ from drake_belief.poses import (
     type_mean_poses,
     wrap_angle,
 )
+from drake_belief.posterior import Posterior
 from drake_belief.voxel_grid import VoxelGrid
 
 

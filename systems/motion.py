@@ -75,7 +75,7 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
-from drake_belief.fusion import Posterior
+from drake_belief.posterior import Posterior
 from drake_belief.systems.robot_geometry import (
     capsule_shapes,
     displacement_bounds,
@@ -551,7 +551,7 @@ def motion_collision_probability(
     evidence there is of the robot.
 
     Args:
-        posterior: a fused :class:`~drake_belief.fusion.Posterior` on ``query.grid``.
+        posterior: a fused :class:`~drake_belief.posterior.Posterior` on ``query.grid``.
         query: the :class:`RobotCellQuery` of the robot.
         motion: a ``Trajectory`` or a sequence of configurations.
         current: the robot's current configuration (default: the motion's start).

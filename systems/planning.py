@@ -50,13 +50,13 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
-from drake_belief.fusion import Posterior
 from drake_belief.planning import (
     cells_to_boxes,
     collision_probability,
     expected_information_gain,
     hypothesis_key_classes,
 )
+from drake_belief.posterior import Posterior
 from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions, check_options
@@ -79,7 +79,7 @@ def belief_obstacle_mask(
     """Bool mask of ``grid.shape``: fused occupancy P(m_j occupied | z, w) >= ``threshold``.
 
     Args:
-        posterior: a fused :class:`~drake_belief.fusion.Posterior`.
+        posterior: a fused :class:`~drake_belief.posterior.Posterior`.
         threshold: in [0, 1].
         unobserved_occupied: also count cells never observed (nor swept) as
             occupied, as a cautious planner would.

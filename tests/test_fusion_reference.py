@@ -204,6 +204,7 @@ def test_sampled_three_object_group_matches_enumeration_within_tolerance():
 def test_pair_marginals_equal_the_log_space_enumeration(seed):
     """Two touching objects: the one-pass pair kernel against the general joint enumeration in log space."""
     from drake_belief import fusion
+    from drake_belief.posterior import JointGroup
 
     rng = np.random.default_rng(seed)
     grid, occupancy, beliefs = random_world(rng, 12, 2)
@@ -213,7 +214,7 @@ def test_pair_marginals_equal_the_log_space_enumeration(seed):
     scores = [fusion.hypothesis_log_scores(b, occupancy) for b in beliefs]
     with np.errstate(divide="ignore"):
         log_weights = [np.log(b.probabilities) + s for b, s in zip(beliefs, scores)]
-    group, marginals = fusion._Group((0, 1)), [None, None]
+    group, marginals = JointGroup((0, 1)), [None, None]
     overlaps = {(0, 1): fusion.footprint_overlaps(*beliefs)}
     fusion._enumerate_group(
         group, (0, 1), [b.num_hypotheses for b in beliefs], log_weights, overlaps, ["a", "b"], marginals

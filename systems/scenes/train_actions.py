@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from drake_belief import _raycast
-from drake_belief.fusion import Posterior
 from drake_belief.planning import expected_information_gain
+from drake_belief.posterior import Posterior
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.scenes import train as train_scene

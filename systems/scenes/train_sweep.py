@@ -1,7 +1,7 @@
 """Belief-side pieces of the toy-train scenario: the planned sweep and the question's key.
 
 Everything here reads the belief and never the true scene. The belief is the
-core :class:`~drake_belief.fusion.Posterior` that the stack's BeliefFusion
+core :class:`~drake_belief.posterior.Posterior` that the stack's BeliefFusion
 holds (``stack.fusion.EvalFusion(context).posterior``); the planning queries
 are the library's (:func:`drake_belief.expected_information_gain`,
 :func:`drake_belief.systems.planning.plan_disambiguating_sweep`).
@@ -27,7 +27,7 @@ from pydrake.math import RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief.errors import InvalidParameterError, NoSolutionError
-from drake_belief.fusion import Posterior
+from drake_belief.posterior import Posterior
 from drake_belief.systems.actions import key_coverage
 from drake_belief.systems.hand import (
     HAND_CAPSULE_OFFSET,

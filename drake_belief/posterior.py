@@ -1,0 +1,467 @@
+"""The result of :func:`~drake_belief.fuse`: object, group and cell posteriors (Sec. V-VI of the paper).
+
+Object posterior (Eqn 14 with the labelled-cell link of Sec. VI-B), per
+object (:class:`ObjectPosterior`) and per group of touching objects
+(:class:`GroupDistribution`)::
+
+    P(x | z, w)  ∝  prod_i P(x_i | z_i) · prod_{j in J(x)} (p_j / psi) · [no cell in two footprints]
+
+Cell posterior (Eqns 6 and 10, with labels), in :class:`Posterior`::
+
+    P(m_j = object i | z, w) = P(object i's footprint contains j | z, w)
+    P(m_j occupied | z, w)   = s_j + p_j (1 - s_j),   s_j = sum_i P(m_j = object i | z, w)
+
+The cell posteriors are computed only at the cells some footprint covers
+(:mod:`drake_belief._cells`); elsewhere the posterior is the grid's p_j.
+:mod:`drake_belief.fusion` computes the object and group posteriors and builds
+a :class:`Posterior` from them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_belief import _cells
+from drake_belief._fusion_kernels import type_cell_sums_kernel
+from drake_belief.belief import ObjectBelief
+from drake_belief.dense_fusion import DenseObjectPosterior
+from drake_belief.errors import InvalidParameterError
+from drake_belief.grid import OccupancyGrid
+
+__all__ = [
+    "GroupDistribution",
+    "JointGroup",
+    "ObjectPosterior",
+    "Posterior",
+]
+
+
+class ObjectPosterior:
+    """The fused distribution of one object: P(x_i = h | z, w) over its hypotheses."""
+
+    __slots__ = ("belief", "probabilities", "log_scores")
+
+    def __init__(self, belief: ObjectBelief, probabilities: np.ndarray, log_scores: np.ndarray):
+        self.belief = belief
+        probabilities.setflags(write=False)
+        log_scores.setflags(write=False)
+        self.probabilities = probabilities
+        self.log_scores = log_scores  # sum over the footprint of log(p_j / psi)
+
+    @property
+    def name(self) -> str | None:
+        return self.belief.name
+
+    @property
+    def labels(self) -> tuple:
+        return self.belief.labels
+
+    def __repr__(self) -> str:
+        best = int(np.argmax(self.probabilities))
+        return (
+            f"ObjectPosterior(name={self.name!r}, hypotheses={self.probabilities.shape[0]}, "
+            f"best={self.labels[best]!r} at {self.probabilities[best]:.3g})"
+        )
+
+
+@dataclass(frozen=True)
+class GroupDistribution:
+    """The fused joint distribution of one group of objects (:meth:`Posterior.group_distributions`).
+
+    Hypotheses are numbered as in :meth:`Posterior.hypothesis_probabilities`
+    (a dense object's poses as its support). Exactly one of ``joint``,
+    ``samples`` or ``probabilities`` is set:
+
+    Attributes:
+        members: the object indices of the group, in the order of the axes below.
+        joint: an exact group of two or more objects: the normalised joint, an
+            array of the members' hypothesis counts (read-only).
+        samples: a sampled group: (N, len(members)) hypothesis indices of the
+            accepted joint samples, with ``weights`` (N,) summing to 1.
+        weights: the samples' normalised importance weights (None unless sampled).
+        probabilities: a group of one: its object's posterior over hypotheses.
+    """
+
+    members: tuple[int, ...]
+    joint: np.ndarray | None = None
+    samples: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    probabilities: np.ndarray | None = None
+
+
+class JointGroup:
+    """One connected group of objects, fused jointly.
+
+    Attributes:
+        members: the object indices of the group.
+        joint: the exact joint over the members (an array of their hypothesis
+            counts), or None for a group of one or a sampled group. A pair's
+            joint is built from its marginals' ingredients when first read.
+        samples: (N, len(members)) joint samples of a sampled group, else None.
+        sample_weights: (N,) normalised importance weights of those samples.
+        num_proposed: how many joint states were proposed to get them.
+    """
+
+    def __init__(self, members: tuple[int, ...]):
+        self.members = members
+        self._joint: np.ndarray | None = None
+        self._pair: tuple | None = None  # (p_a, p_b, overlaps, total): a pair's joint, unbuilt
+        self.samples: np.ndarray | None = None
+        self.sample_weights: np.ndarray | None = None
+        self.num_proposed = 0
+
+    @property
+    def joint(self) -> np.ndarray | None:
+        if self._joint is None and self._pair is not None:
+            p_a, p_b, overlaps, total = self._pair
+            joint = np.outer(p_a, p_b)
+            joint[overlaps] = 0.0
+            joint /= total
+            joint.setflags(write=False)
+            self._joint, self._pair = joint, None
+        return self._joint
+
+    @joint.setter
+    def joint(self, value: np.ndarray | None) -> None:
+        self._joint, self._pair = value, None
+
+    def set_pair_joint(self, p_a: np.ndarray, p_b: np.ndarray, overlaps: np.ndarray, total: float) -> None:
+        """Hold a pair's joint unbuilt: P_a(h_a) P_b(h_b) [no shared cell] / total, built when :attr:`joint` is read.
+
+        Args:
+            p_a: (H_a,) the first member's lone posterior.
+            p_b: (H_b,) the second member's lone posterior.
+            overlaps: bool (H_a, H_b): do the two hypotheses share a cell.
+            total: the sum of the unnormalised joint.
+        """
+        self._joint, self._pair = None, (p_a, p_b, overlaps, total)
+
+    def effective_sample_size(self) -> float:
+        """Kish's effective sample size (sum w)^2 / sum w^2 over every proposed joint state.
+
+        Rejected proposals have weight 0 and accepted ones equal weights, so
+        this is the number of accepted samples.
+        """
+        if self.samples is None:
+            raise InvalidParameterError(f"group {self.members} is not sampled")
+        weights = self.sample_weights
+        assert weights is not None  # set with the samples
+        return float(weights.sum() ** 2 / np.dot(weights, weights))
+
+
+class Posterior:
+    """Result of :func:`~drake_belief.fuse`: object posteriors, pairwise joints and cell posteriors.
+
+    ``objects[i]`` is an :class:`ObjectPosterior` for an explicit belief and a
+    :class:`~drake_belief.DenseObjectPosterior` (``probabilities`` of shape
+    (K, nx, ny, nz)) for a dense one; :meth:`overlap`, :meth:`type_overlap`,
+    :meth:`occupancy` and :meth:`joint` take both.
+
+    Memory per grid cell: the snapshots share the grid's state arrays
+    (copy-on-write, nothing per cell); the grid's fusion probabilities (8
+    bytes per cell) are shared by every posterior of one grid state; the
+    dense :attr:`occupancy` and :meth:`object_cell_probability` cost 8 bytes
+    per cell each once asked for; :meth:`occupancy_near_objects` 16 bytes per
+    covered cell and nothing per grid cell.
+
+    The cell arrays are computed when first asked for, from a snapshot of the
+    grid taken by :func:`~drake_belief.fuse` (later changes to the grid do not leak in).
+
+    Attributes:
+        objects: one :class:`ObjectPosterior` per fused belief, in the given order.
+        groups: tuples of object indices fused jointly (objects that may touch).
+        sampled_groups: the groups fused by sampling instead of enumeration.
+        consistent: False when the evidence ruled out every joint state of some
+            group and ``fuse(..., on_inconsistent="filter")`` fell back to the
+            filter-only belief (every object then alone, at its filter
+            probabilities, and the cell arrays follow from those).
+        message: why it is inconsistent ('' when consistent).
+    """
+
+    def __init__(
+        self,
+        occupancy: OccupancyGrid,
+        objects: Sequence[ObjectPosterior | DenseObjectPosterior],
+        groups: list[JointGroup],
+        *,
+        evidence: OccupancyGrid | None = None,
+        robot_cells: np.ndarray | None = None,
+        consistent: bool = True,
+        message: str = "",
+    ):
+        self._grid = occupancy.grid
+        self._original = occupancy.copy()
+        # The grid fusion weighed the hypotheses by: the robot's cells counted as swept.
+        self._snapshot = occupancy.copy() if evidence is None else evidence
+        if robot_cells is None:
+            robot_cells = np.zeros(self._grid.shape, dtype=bool)
+            robot_cells.setflags(write=False)
+        self._robot_cells = robot_cells
+        self.objects = list(objects)
+        self._groups = groups
+        self._group_of = {i: g for g in groups for i in g.members}
+        self.consistent = bool(consistent)
+        self.message = str(message)
+        self._type_sums: dict[int, np.ndarray] = {}
+        self._overlaps: dict[int, np.ndarray] = {}
+        self._object_cells: np.ndarray | None = None
+        self._sparse: tuple[np.ndarray, np.ndarray] | None = None
+        self._cell_probabilities: np.ndarray | None = None
+        self._evidence_probabilities: np.ndarray | None = None
+        self._grid_probabilities: np.ndarray | None = None
+
+    @property
+    def grid(self):
+        return self._grid
+
+    @property
+    def groups(self) -> list[tuple[int, ...]]:
+        return [g.members for g in self._groups]
+
+    @property
+    def sampled_groups(self) -> list[tuple[int, ...]]:
+        return [g.members for g in self._groups if g.samples is not None]
+
+    @property
+    def robot_cells(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells ``fuse`` counted as the robot's (no object there)."""
+        return self._robot_cells
+
+    @property
+    def observed(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells the grid has evidence for."""
+        return self._original.observed
+
+    @property
+    def swept(self) -> np.ndarray:
+        """Bool array of ``grid.shape`` (read-only): the cells the robot swept without contact."""
+        return self._original.swept
+
+    def grid_probabilities(self) -> np.ndarray:
+        """The grid's own p_j (:meth:`OccupancyGrid.fusion_probabilities`, swept cells included), read-only."""
+        if self._grid_probabilities is None:
+            self._grid_probabilities = _cells.grid_fusion_probabilities(self._original)  # shared per grid state
+        return self._grid_probabilities
+
+    def evidence_probabilities(self) -> np.ndarray:
+        """The p_j fusion used: :meth:`grid_probabilities` with the robot's cells counted as swept, read-only."""
+        if self._evidence_probabilities is None:
+            if self._snapshot is self._original or not self._robot_cells.any():
+                values = self.grid_probabilities()
+            else:
+                values = _cells.grid_fusion_probabilities(self._snapshot)
+            self._evidence_probabilities = values
+        return self._evidence_probabilities
+
+    def effective_sample_size(self) -> dict[tuple[int, ...], float]:
+        """Kish's effective sample size, (sum w)^2 / sum w^2, of each sampled group's weighted joint samples.
+
+        The estimate of a sampled group's marginals has a standard error of
+        about sqrt(P (1 - P) / ESS) per probability P.
+        """
+        return {g.members: g.effective_sample_size() for g in self._groups if g.samples is not None}
+
+    def sampling_acceptance(self) -> dict[tuple[int, ...], tuple[int, int]]:
+        """(accepted, proposed) joint samples of each sampled group: how much the estimate rests on."""
+        return {g.members: (g.samples.shape[0], g.num_proposed) for g in self._groups if g.samples is not None}
+
+    def index_of(self, name: str) -> int:
+        """Index of the object called ``name``."""
+        for i, posterior in enumerate(self.objects):
+            if posterior.name == name:
+                return i
+        raise KeyError(f"no object named {name!r}; objects are {[p.name for p in self.objects]}")
+
+    def _check_index(self, i: int) -> int:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < len(self.objects):
+            raise IndexError(f"object index {i!r} out of range for {len(self.objects)} objects")
+        return int(i)
+
+    def _is_dense(self, i: int) -> bool:
+        return isinstance(self.objects[i], DenseObjectPosterior)
+
+    def is_dense(self, i: int) -> bool:
+        """Whether object i has a dense pose belief (``objects[i]`` a :class:`~drake_belief.DenseObjectPosterior`)."""
+        return self._is_dense(self._check_index(i))
+
+    def group_distributions(self) -> list[GroupDistribution]:
+        """The fused joint distribution of each group of :attr:`groups`, in that order.
+
+        An exact group holds its joint (built when first read), a sampled one
+        its accepted samples and weights, a group of one its object's
+        :meth:`hypothesis_probabilities`.
+        """
+        result = []
+        for group in self._groups:
+            members = tuple(int(i) for i in group.members)
+            joint = group.joint
+            if joint is not None:
+                result.append(GroupDistribution(members, joint=joint))
+            elif group.samples is not None:
+                weights = group.sample_weights
+                result.append(GroupDistribution(members, samples=group.samples, weights=weights / weights.sum()))
+            else:
+                result.append(GroupDistribution(members, probabilities=self.hypothesis_probabilities(members[0])))
+        return result
+
+    def evidence_grid(self) -> OccupancyGrid:
+        """A copy of the grid fusion weighed the hypotheses by: the robot's cells counted as swept.
+
+        Costs nothing per cell (copy-on-write); its p_j are :meth:`evidence_probabilities`.
+        """
+        return self._snapshot.copy()
+
+    def hypothesis_probabilities(self, i: int) -> np.ndarray:
+        """(H_i,) P(x_i = h | z, w) in the numbering of :meth:`joint` and the groups.
+
+        An explicit object's ``probabilities``; a dense object's over the poses
+        of :meth:`DensePoseBelief.support` (those with prior above 0).
+        """
+        i = self._check_index(i)
+        posterior = self.objects[i]
+        if isinstance(posterior, DenseObjectPosterior):
+            return posterior.support_probabilities()
+        return posterior.probabilities
+
+    def joint(self, i: int, k: int) -> np.ndarray:
+        """P(x_i, x_k | z, w) as an array (H_i, H_k) (a dense object's poses numbered as its support)."""
+        i, k = self._check_index(i), self._check_index(k)
+        p_i, p_k = self.hypothesis_probabilities(i), self.hypothesis_probabilities(k)
+        if i == k:
+            return np.diag(p_i)
+        group = self._group_of[i]
+        if group is not self._group_of[k]:
+            return np.outer(p_i, p_k)
+        a, b = group.members.index(i), group.members.index(k)
+        if group.joint is not None:
+            other_axes = tuple(ax for ax in range(group.joint.ndim) if ax not in (a, b))
+            pair = group.joint.sum(axis=other_axes)
+            return pair if a < b else pair.T
+        counts = np.zeros((p_i.shape[0], p_k.shape[0]))
+        assert group.samples is not None and group.sample_weights is not None  # no joint: a sampled group
+        np.add.at(counts, (group.samples[:, a], group.samples[:, b]), group.sample_weights)
+        return counts / counts.sum()
+
+    def type_cell_sums(self, i: int) -> np.ndarray:
+        """(T, num_cells) sum of P(h) over object i's hypotheses of type t covering each cell, unclipped.
+
+        :meth:`type_overlap` is this clipped to at most 1 (it guards rounding) and
+        shaped as the grid; a dense object has one type. Cached per object.
+        """
+        i = self._check_index(i)
+        posterior = self.objects[i]
+        if i not in self._type_sums and isinstance(posterior, DenseObjectPosterior):
+            self._type_sums[i] = posterior.overlap().reshape(1, -1)  # one type: the shape of every bin
+        if i not in self._type_sums:
+            assert isinstance(posterior, ObjectPosterior)  # a dense object's sums are set above
+            belief = posterior.belief
+            types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
+            num_types = int(types.max()) + 1 if types.size else 1
+            self._type_sums[i] = type_cell_sums_kernel(
+                belief.footprint_indices,
+                belief.footprint_offsets,
+                posterior.probabilities,
+                types,
+                num_types,
+                self._grid.num_cells,
+            )
+        return self._type_sums[i]
+
+    def type_overlap(self, i: int, num_types: int | None = None) -> np.ndarray:
+        """P(m_j = object i with type t | z, w), array ``(num_types,) + grid.shape`` (Eqn 10 per type).
+
+        The hypotheses' ``types`` say which type each is (all type 0 without
+        them; a dense object has one type); ``num_types`` (by default the largest
+        type index + 1) pads types without hypotheses with zeros.
+        """
+        i = self._check_index(i)
+        sums = self.type_cell_sums(i)
+        count = sums.shape[0] if num_types is None else int(num_types)
+        if count < sums.shape[0]:
+            raise InvalidParameterError(f"num_types {num_types!r} is below the {sums.shape[0]} types of object {i}")
+        values = np.zeros((count, self._grid.num_cells))
+        # min(., 1) guards rounding above 1 (the sum over one object's hypotheses is a probability).
+        np.minimum(sums, 1.0, out=values[: sums.shape[0]])
+        return values.reshape((count,) + self._grid.shape)
+
+    def overlap(self, i: int) -> np.ndarray:
+        """P(object i occupies cell j | z, w), array of ``grid.shape`` (Eqn 10).
+
+        For a dense object, :meth:`DenseObjectPosterior.overlap`: the convolution
+        of its pose posterior with its templates.
+        """
+        i = self._check_index(i)
+        dense = self.objects[i]
+        if isinstance(dense, DenseObjectPosterior):
+            return dense.overlap()
+        if i not in self._overlaps:
+            values = np.minimum(self.type_cell_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
+            values.setflags(write=False)
+            self._overlaps[i] = values
+        return self._overlaps[i]
+
+    def _near_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sorted flat cells some footprint covers, and s_j there (:func:`._cells.sparse_object_cells`)."""
+        if self._sparse is None:
+            explicit = [p for p in self.objects if not isinstance(p, DenseObjectPosterior)]
+            cells, s = _cells.sparse_object_cells(explicit)
+            for i, posterior in enumerate(self.objects):
+                if isinstance(posterior, DenseObjectPosterior):
+                    # A dense object's overlap is zero outside the cells its support covers (there
+                    # its FFT convolution holds rounding only).
+                    covered = posterior.belief.covered_cells()
+                    values = self.overlap(i).reshape(-1)[covered]
+                    union = np.union1d(cells, covered)
+                    total = np.zeros(union.shape[0])
+                    total[np.searchsorted(union, cells)] += s
+                    total[np.searchsorted(union, covered)] += values
+                    cells, s = union, np.minimum(total, 1.0)
+            cells.setflags(write=False)
+            s.setflags(write=False)
+            self._sparse = (cells, s)
+        return self._sparse
+
+    def object_cell_probability(self) -> np.ndarray:
+        """s_j = sum_i P(m_j = object i | z, w), array of ``grid.shape``."""
+        if self._object_cells is None:
+            # The overlaps of different objects are exclusive, so the sum is a probability (up to rounding).
+            cells, s = self._near_objects()
+            values = np.zeros(self._grid.num_cells)
+            values[cells] = s
+            values = values.reshape(self.grid.shape)
+            values.setflags(write=False)
+            self._object_cells = values
+        return self._object_cells
+
+    def occupancy_near_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """The cell posterior only where it differs from the grid's own: ``(cells, values)``.
+
+        Every cell outside some footprint has s_j = 0, so its posterior is the
+        grid's p_j (:meth:`evidence_probabilities`); this returns the sorted flat
+        indices of the covered cells (int64) and s_j + p_j (1 - s_j) there
+        (Eqns 6 and 10), in O(covered cells) time and memory, nothing per grid
+        cell. Both arrays are read-only.
+        """
+        cells, s = self._near_objects()
+        values = _cells.occupancy_near_objects(self._snapshot, cells, s)
+        values.setflags(write=False)
+        return cells, values
+
+    @property
+    def occupancy(self) -> np.ndarray:
+        """P(m_j occupied | z, w) = s_j + p_j (1 - s_j) (Eqns 6 and 10), array of ``grid.shape``.
+
+        p_j is :meth:`evidence_probabilities`: the robot's cells hold no object.
+        Computed as a copy of the grid's probabilities (shared by every
+        posterior of one grid state) with the covered cells overwritten; see
+        :meth:`occupancy_near_objects` for the covered cells alone.
+        """
+        if self._cell_probabilities is None:
+            cells, s = self._near_objects()
+            values = _cells.sparse_occupancy(self._snapshot, cells, s)
+            values.setflags(write=False)
+            self._cell_probabilities = values
+        return self._cell_probabilities
