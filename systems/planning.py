@@ -49,6 +49,7 @@ from pydrake.systems.framework import Context
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief._validation import check_object_index
+from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
 from drake_belief.fusion import Posterior
 from drake_belief.planning import (
@@ -208,9 +209,15 @@ def BuildBeliefPlanningModel(
 def class_coverage(
     posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``."""
+    """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``.
+
+    Raises:
+        InvalidParameterError: a bad object index, or a dense object (its hypotheses have no footprint list).
+    """
     index = check_object_index(len(posterior.objects), object)
     object_posterior = posterior.objects[index]
+    if isinstance(object_posterior, DenseObjectPosterior):
+        raise InvalidParameterError(f"class_coverage needs an explicit object; object {index} is dense")
     classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
     belief = object_posterior.belief
     cells = posterior.grid.num_cells

@@ -8,6 +8,7 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief import (
+    DensePoseBelief,
     InvalidParameterError,
     InvalidProbabilityError,
     ObjectBelief,
@@ -23,6 +24,7 @@ from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import (
     BuildBeliefPlanningModel,
     belief_obstacle_mask,
+    class_coverage,
     disagreement_map,
     plan_disambiguating_sweep,
 )
@@ -294,6 +296,14 @@ def test_disagreement_map_matches_a_loop():
         mean = sum(p_class[c] * cover[c] for c in classes)
         expected[j] = sum(p_class[c] * abs(cover[c] - mean) for c in classes)
     np.testing.assert_allclose(d, expected, atol=1e-12)
+
+
+def test_class_coverage_rejects_a_dense_object():
+    grid = VoxelGrid((4, 4, 4), 1.0)
+    dense = DensePoseBelief(np.ones((1, 1, 1, 1), dtype=bool), np.ones((1, 4, 4, 4)))
+    posterior = fuse([dense], OccupancyGrid(grid, prior=0.3))
+    with pytest.raises(InvalidParameterError, match="object 0 is dense"):
+        class_coverage(posterior, 0, None)
 
 
 def test_sweep_planner_rejects_a_bad_threshold(panda):
