@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any, TypeGuard, cast
 
 import numpy as np
 
@@ -20,8 +21,8 @@ ArrayLike = np.typing.ArrayLike
 MAX_GRID_UNITS = 2.0**32
 
 
-def is_real(value: object) -> bool:
-    """A Python or numpy int or float, not a bool."""
+def is_real(value: object) -> TypeGuard[int | float | np.integer | np.floating]:
+    """A Python or numpy int or float, not a bool (a type guard: the checker then knows it is a number)."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
@@ -30,7 +31,8 @@ def as_matrix4(X: object) -> object:
 
     The core takes such objects wherever it takes a 4x4 pose, without importing pydrake.
     """
-    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
+    # Any: ``hasattr`` does not tell the type checker that ``X`` has the method.
+    return cast(Any, X).GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X
 
 
 # How far a 4x4 pose may be from a rigid transform, per entry: |R^T R - I| and |bottom row - (0 0 0 1)| at most

@@ -402,6 +402,7 @@ class Posterior:
                 result.append(GroupDistribution(members, joint=joint))
             elif group.samples is not None:
                 weights = group.sample_weights
+                assert weights is not None  # set with the samples
                 result.append(GroupDistribution(members, samples=group.samples, weights=weights / weights.sum()))
             else:
                 result.append(GroupDistribution(members, probabilities=self.hypothesis_probabilities(members[0])))

@@ -39,6 +39,7 @@ import numpy as np
 
 from drake_belief._jit import njit
 from drake_belief._validation import check_object_index
+from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import CellOutOfGridError, InvalidParameterError, InvalidTypeError
 from drake_belief.fusion import GroupDistribution, Posterior
 from drake_belief.sensor_model import probability_from_log_odds
@@ -138,8 +139,8 @@ class _Evaluation:
         p = cell_probabilities(posterior.evidence_grid(), stuff_flat)
         self.free = []
         for i, object_posterior in enumerate(posterior.objects):
-            belief = object_posterior.belief
-            if posterior.is_dense(i):
+            if isinstance(object_posterior, DenseObjectPosterior):
+                belief = object_posterior.belief
                 # Pose (k, a) meets C iff a lies in C dilated by -T_k: one exact pass per bin.
                 support = belief.support()
                 if i in ignore:
@@ -149,6 +150,7 @@ class _Evaluation:
                 else:
                     self.free.append((~belief.poses_meeting(flat).reshape(-1)[support]).astype(np.float64))
                 continue
+            belief = object_posterior.belief
             if i in ignore:
                 # p_j = 1 would make the factor infinite (and the cells' product 0); such a
                 # cell is taken as 1 - 1e-12 here, so the answer stays finite.
@@ -368,7 +370,7 @@ def expected_information_gain(
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     index = check_object_index(len(posterior.objects), object)
     object_posterior = posterior.objects[index]
-    if posterior.is_dense(index):
+    if isinstance(object_posterior, DenseObjectPosterior):
         # A dense object's hypotheses are its poses (k, a); ``key`` sees the bin's label, None every pose.
         support = object_posterior.belief.support()
         if key is None:

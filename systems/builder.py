@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
 from pydrake.geometry import (
@@ -146,7 +147,7 @@ def _stack_name(builder: DiagramBuilder, name: str | None) -> str:
     return name
 
 
-def _check_depth_range(depth_range: object) -> tuple[float, float]:
+def _check_depth_range(depth_range: tuple[float, float]) -> tuple[float, float]:
     try:
         near, far = (float(v) for v in depth_range)
     except (TypeError, ValueError):
@@ -299,7 +300,8 @@ def AddBeliefStack(
                 "the plant is not a system of builder, so its body_poses output cannot be used: give body_poses "
                 "(e.g. the TableTopScene's body_poses_output_port)"
             )
-        body_poses = plant.get_body_poses_output_port()
+        # pydrake's stubs leave this method's return untyped.
+        body_poses = cast(OutputPort, plant.get_body_poses_output_port())
     elif not isinstance(body_poses, OutputPort) or not _in_builder(builder, body_poses.get_system()):
         raise InvalidParameterError(f"body_poses must be an output port of a system in builder, got {body_poses!r}")
     filter_options = check_options(occupancy_filter_options, OccupancyFilterOptions, "occupancy_filter_options")

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -32,7 +33,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.perception import PointCloud
-from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, State
+from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageDepth32F
 
 from drake_belief.camera import PinholeIntrinsics, back_project
@@ -242,15 +243,17 @@ class OccupancyGridFilter(LeafSystem):
         self._point_cloud_port = self.DeclareAbstractInputPort("point_cloud_W", AbstractValue.Make(PointCloud()))
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(state_from_grid(self._template)))
+        # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
+        self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(state_from_grid(self._template))))
         self._no_robot_cells = _read_only(np.zeros(self._grid.shape, dtype=bool))  # shared by states
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)  # one step on demand (tests, scripts)
         self._occupancy_port = self.DeclareAbstractOutputPort(
             "occupancy",
             lambda: AbstractValue.Make(OccupancyMessage(self._template.copy(), np.zeros(self._grid.shape, bool))),
-            self._CalcOccupancy,
-            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._CalcOccupancy,  # pyright: ignore[reportArgumentType]
+            prerequisites_of_calc={self.abstract_state_ticket(AbstractStateIndex(self._state_index))},
         )
 
     # -- accessors -------------------------------------------------------------------------------
@@ -295,7 +298,7 @@ class OccupancyGridFilter(LeafSystem):
 
     def get_filter_state(self, context: Context) -> OccupancyFilterState:
         """The state in a context (do not modify it)."""
-        return context.get_abstract_state(self._state_index).get_value()
+        return cast(OccupancyFilterState, context.get_abstract_state(self._state_index).get_value())
 
     def set_occupancy(self, context: Context, occupancy: OccupancyGrid) -> None:
         """Replace the grid evidence in a context (e.g. a saved belief).
@@ -312,7 +315,8 @@ class OccupancyGridFilter(LeafSystem):
         value = read_input(_NAME, self._X_WC_port, context, RigidTransform, "a RigidTransform")
         if value is None:
             return None
-        X_WC = value.GetAsMatrix4()
+        # pydrake's stubs give GetAsMatrix4 a return type no numpy array matches.
+        X_WC = cast(np.ndarray, value.GetAsMatrix4())
         if not np.all(np.isfinite(X_WC)):
             raise InvalidSensorDataError(f"OccupancyGridFilter input 'X_WC' is not finite: {X_WC.tolist()}")
         return X_WC
@@ -324,6 +328,7 @@ class OccupancyGridFilter(LeafSystem):
         image = read_input(_NAME, self._depth_port, context, ImageDepth32F, "an ImageDepth32F")
         if image is None:
             return None
+        assert self._intrinsics is not None  # the depth port exists only with intrinsics
         expected = (self._intrinsics.width, self._intrinsics.height)
         if (image.width(), image.height()) != expected:
             raise InvalidSensorDataError(
@@ -393,6 +398,7 @@ class OccupancyGridFilter(LeafSystem):
             snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
             robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
         if depth is not None:
+            assert X_WC is not None and self._intrinsics is not None  # checked above; the depth port needs intrinsics
             with _named_port("depth_image"):
                 if query_object is not None:
                     points = back_project(depth, self._intrinsics, X_WC)
@@ -410,6 +416,7 @@ class OccupancyGridFilter(LeafSystem):
                         query_object, self._robot_ids, points_W, self._robot_margin, snapshot=snapshot
                     )
                 ]
+            assert origin_W is not None  # checked above
             with _named_port("point_cloud_W"):
                 occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
         if contacts.shape[0] == 0:

@@ -61,8 +61,7 @@ def _boolean(owner: str, name: str, value: object) -> bool:
 
 def _probability(owner: str, name: str, value: object, *, open_interval: bool) -> float:
     """A real number in [0, 1] (or, with ``open_interval``, strictly between 0 and 1); NaN is not."""
-    inside = is_real(value) and (0.0 < value < 1.0 if open_interval else 0.0 <= value <= 1.0)
-    if not inside:
+    if not (is_real(value) and (0.0 < value < 1.0 if open_interval else 0.0 <= value <= 1.0)):
         interval = "(0, 1)" if open_interval else "[0, 1]"
         raise InvalidProbabilityError(f"{owner}.{name} must lie in {interval}, got {value!r}")
     return float(value)

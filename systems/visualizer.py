@@ -22,6 +22,7 @@ import hashlib
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -129,7 +130,7 @@ _TANGENTS = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
 
 
 def voxel_surface_mesh(
-    categories: np.ndarray, colors: np.ndarray, resolution: float, origin: Sequence[float]
+    categories: np.ndarray, colors: np.ndarray, resolution: float, origin: Sequence[float] | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Boundary quads of the drawn cells, as a triangle mesh with per-vertex colours.
 
@@ -267,7 +268,7 @@ class BeliefDrawing:
     faces: np.ndarray
     vertex_colors: np.ndarray
     boxes: list
-    labels: list
+    labels: list[tuple[str, str, str, np.ndarray, tuple[float, float, float]]]
 
     def digest(self) -> str:
         hasher = hashlib.sha1()
@@ -473,8 +474,10 @@ class MeshcatBeliefVisualizer(LeafSystem):
         faces = np.zeros((3, 0), dtype=np.int32, order="F")
         vertex_colors = np.zeros((3, 0), order="F")
         if self._occupancy_posterior_port.HasValue(context):
-            posterior = self._occupancy_posterior_port.Eval(context)
+            posterior = cast(OccupancyPosteriorMessage, self._occupancy_posterior_port.Eval(context))
             if np.size(posterior.occupied):
+                grid = posterior.grid
+                assert grid is not None  # None only in the port's empty model value, which has no cells
                 categories = cell_categories(
                     posterior,
                     object_threshold=self._object_threshold,
@@ -483,11 +486,13 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 )
                 num_types = max([np.shape(t)[0] for t in posterior.object_type_cells] + [1])
                 vertices, faces, vertex_colors = voxel_surface_mesh(
-                    categories, category_colors(num_types), posterior.grid.resolution, posterior.grid.origin
+                    categories, category_colors(num_types), grid.resolution, grid.origin
                 )
         boxes, labels = [], []
         if self._object_posterior_port.HasValue(context):
-            boxes, labels = self._ObjectGeometry(self._object_posterior_port.Eval(context))
+            boxes, labels = self._ObjectGeometry(
+                cast(ObjectPosteriorMessage, self._object_posterior_port.Eval(context))
+            )
         return BeliefDrawing(vertices, faces, vertex_colors, boxes, labels)
 
     def _ObjectGeometry(self, posterior: ObjectPosteriorMessage):
@@ -520,11 +525,12 @@ class MeshcatBeliefVisualizer(LeafSystem):
     def _Send(self, path: str, drawing: BeliefDrawing) -> None:
         meshcat = self._meshcat
         if drawing.faces.shape[1]:
+            # pydrake's stubs give these arrays a type no numpy array matches (the dtype where the shape goes).
             meshcat.SetTriangleColorMesh(
                 f"{path}/voxels",
-                drawing.vertices,
-                drawing.faces,
-                drawing.vertex_colors,
+                drawing.vertices,  # pyright: ignore[reportArgumentType]
+                drawing.faces,  # pyright: ignore[reportArgumentType]
+                drawing.vertex_colors,  # pyright: ignore[reportArgumentType]
                 side=Meshcat.SideOfFaceToRender.kFrontSide,
             )
         for object_path, type_path, k, size, X_WB, rgba in drawing.boxes:
@@ -534,8 +540,9 @@ class MeshcatBeliefVisualizer(LeafSystem):
         for object_path, label_path, text, X_WL, rgb in drawing.labels:
             start, end = stroke_text_segments(text, self._label_height)
             label = f"{path}/labels/{object_path}/{label_path}"
-            meshcat.SetLineSegments(label, start, end, 2.0, Rgba(*rgb, 1.0))
-            meshcat.SetTransform(label, RigidTransform(X_WL[:3, 3]))
+            # The stubs' array type again (see SetTriangleColorMesh above).
+            meshcat.SetLineSegments(label, start, end, 2.0, Rgba(*rgb, 1.0))  # pyright: ignore[reportArgumentType]
+            meshcat.SetTransform(label, RigidTransform(X_WL[:3, 3]))  # pyright: ignore[reportArgumentType, reportCallIssue]
 
 
 def _type_mean_pose(posterior: ObjectPosteriorMessage, i: int, t: int, fallback: np.ndarray) -> np.ndarray:

@@ -137,10 +137,17 @@ def _run_on_ray(
                 log_to_driver=False,
                 runtime_env=runtime_env,
                 configure_logging=True,
-                logging_level="warning",
+                # Ray annotates logging_level as an int, but takes a level name too (its default is "info").
+                logging_level="warning",  # pyright: ignore[reportArgumentType]
             )
         else:
-            ray.init(address=address, log_to_driver=False, runtime_env=runtime_env, logging_level="warning")
+            ray.init(
+                address=address,
+                log_to_driver=False,
+                runtime_env=runtime_env,
+                # A level name, as above.
+                logging_level="warning",  # pyright: ignore[reportArgumentType]
+            )
     init_seconds = time.perf_counter() - start
     try:
         remote = ray.remote(num_cpus=1, max_retries=1)(run_task)
