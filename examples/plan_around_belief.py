@@ -48,7 +48,7 @@ from drake_belief.systems import (
     hand_ik,
     hand_rotation,
 )
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda, AddTableCollision
+from drake_belief.systems.scenes import PANDA_HAND_FRAME, PANDA_HOME_POSITIONS, AddPanda, AddTableCollision
 from drake_belief.systems.scenes.arm_sweep import (
     CAR_SIZE,
     ENGINE_CENTER,
@@ -103,7 +103,7 @@ def _plan(model, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         return np.array([start, goal])
     plant = model.plant
     context = plant.CreateDefaultContext()
-    frame = plant.GetFrameByName("panda_hand")
+    frame = plant.GetFrameByName(PANDA_HAND_FRAME)
     for height in VIA_HEIGHTS:
         # Up from the start, across above the grid, down to the goal.
         up = hand_ik(plant, context, frame, R_WHand, (REACH_START[0], REACH_START[1], height), start)
@@ -157,7 +157,7 @@ def run(*, resolution: float = 0.02, num_samples: int = 64, seed: int = 0, verbo
         )
         plant = model.plant
         context = plant.CreateDefaultContext()
-        frame = plant.GetFrameByName("panda_hand")
+        frame = plant.GetFrameByName(PANDA_HAND_FRAME)
         start = hand_ik(plant, context, frame, R_WHand, REACH_START, PANDA_HOME_POSITIONS)
         goal = hand_ik(plant, context, frame, R_WHand, REACH_GOAL, start)
         configurations = _plan(model, start, goal)

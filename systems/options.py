@@ -204,7 +204,6 @@ class SweepOptions:
     """Tuning knobs of :func:`~drake_belief.systems.plan_disambiguating_sweep` (see it for the algorithm).
 
     Attributes:
-        hand_frame: name of the robot's hand frame in the query's plant; default ``"panda_hand"``.
         R_WHand: the hand's orientation during the pass; None: pointing down,
             fingers along y.
         hand_height_offsets: heights of the hand frame above the disagreement
@@ -235,7 +234,6 @@ class SweepOptions:
         InvalidProbabilityError: a threshold outside [0, 1].
     """
 
-    hand_frame: str = "panda_hand"
     R_WHand: RotationMatrix | None = None  # noqa: N815 (monogram pose name)
     hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05)
     num_offsets: int = 5
@@ -254,8 +252,6 @@ class SweepOptions:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        if not isinstance(self.hand_frame, str) or not self.hand_frame:
-            raise InvalidParameterError(f"{owner}.hand_frame must be a non-empty frame name, got {self.hand_frame!r}")
         if self.R_WHand is not None and not isinstance(self.R_WHand, RotationMatrix):
             raise InvalidParameterError(
                 f"{owner}.R_WHand must be a pydrake RotationMatrix or None, got {type(self.R_WHand).__name__}"

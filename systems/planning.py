@@ -323,6 +323,7 @@ def plan_disambiguating_sweep(
     query: RobotCellQuery,
     start: Sequence[float],
     *,
+    hand_frame: str,
     object: int = 0,
     key: Callable[[Hashable], Hashable] | None = None,
     checker: SceneGraphCollisionChecker | None = None,
@@ -368,6 +369,9 @@ def plan_disambiguating_sweep(
         posterior: the fused belief (on ``query.grid``).
         query: the robot's :class:`RobotCellQuery` (its plant is used for IK).
         start: the robot's current configuration.
+        hand_frame: the name of the robot's hand frame in ``query``'s plant (the
+            frame that ``R_WHand`` orients and the pass moves; for example
+            ``"panda_hand"`` for the Franka Panda).
         object, key: the object and the question (for example its type: ``key=lambda label: label[0]``).
         checker: optional collision checker of the environment (same plant
             positions) to reject passes that hit known geometry (robot
@@ -376,8 +380,8 @@ def plan_disambiguating_sweep(
             ``max_step``: fewer samples, a looser touched threshold) to
             evaluate every candidate with first; the ``refine`` best are then
             evaluated with ``query`` and the best of those is chosen.
-        options: the :class:`~drake_belief.systems.SweepOptions` (hand frame
-            and orientation, candidate passes, timing, thresholds); None: the
+        options: the :class:`~drake_belief.systems.SweepOptions` (hand
+            orientation, candidate passes, timing, thresholds); None: the
             defaults.
 
     Returns:
@@ -385,11 +389,14 @@ def plan_disambiguating_sweep(
 
     Raises:
         InvalidParameterError: options that are not a SweepOptions (a dict
-            included), a bad object index or start configuration, a failing key.
+            included), a hand frame the plant does not have, a bad object index
+            or start configuration, a failing key.
     """
     options = check_options(options, SweepOptions, "plan_disambiguating_sweep options")
     index = check_object_index(len(posterior.objects), object)
     plant = query.plant
+    if not isinstance(hand_frame, str) or not hand_frame or not plant.HasFrameNamed(hand_frame):
+        raise InvalidParameterError(f"hand_frame must name a frame of the query's plant, got {hand_frame!r}")
     (q_start,) = query.check_configurations(start, "start")
     grid = query.grid
     R_WHand = options.R_WHand
@@ -416,7 +423,7 @@ def plan_disambiguating_sweep(
         agreed=agreed,
         plant=plant,
         plant_context=plant_context,
-        hand_frame=plant.GetFrameByName(options.hand_frame),
+        hand_frame=plant.GetFrameByName(hand_frame),
         R_WHand=R_WHand,
         checker=checker,
         options=options,

@@ -312,8 +312,13 @@ def test_sweep_planner_rejects_a_bad_threshold(panda):
     posterior, _ = block_posterior(grid, np.zeros(3), np.zeros(3))
     query = RobotCellQuery(diagram, [instance], grid)
     with pytest.raises(InvalidProbabilityError, match="risk_threshold must lie in"):
-        plan_disambiguating_sweep(posterior, query, HOME, options=SweepOptions(risk_threshold=2.0))
+        plan_disambiguating_sweep(
+            posterior, query, HOME, hand_frame="panda_hand", options=SweepOptions(risk_threshold=2.0)
+        )
     with pytest.raises(InvalidParameterError, match="SweepOptions"):
-        plan_disambiguating_sweep(posterior, query, HOME, options={"risk_threshold": 0.1})
+        plan_disambiguating_sweep(posterior, query, HOME, hand_frame="panda_hand", options={"risk_threshold": 0.1})
     with pytest.raises(InvalidParameterError, match="object index 3"):
-        plan_disambiguating_sweep(posterior, query, HOME, object=3)
+        plan_disambiguating_sweep(posterior, query, HOME, hand_frame="panda_hand", object=3)
+    for hand_frame in ("", "no_such_frame", 3):
+        with pytest.raises(InvalidParameterError, match=f"hand_frame must name a frame.*{hand_frame!r}"):
+            plan_disambiguating_sweep(posterior, query, HOME, hand_frame=hand_frame)  # type: ignore[arg-type]

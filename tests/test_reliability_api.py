@@ -337,7 +337,6 @@ def test_options_take_only_their_fields_and_are_frozen():
 @pytest.mark.parametrize(
     "option, value",
     [
-        ("hand_frame", ""),
         ("R_WHand", np.eye(3)),
         ("hand_height_offsets", ()),
         ("hand_height_offsets", (0.02, float("nan"))),

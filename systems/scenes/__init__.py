@@ -17,7 +17,7 @@ the ``panda`` extra installs (``pip install "drake-belief[panda]"``).
 Every public name of those modules but the train's constants is importable from here.
 """
 
-from drake_belief.systems.scenes.panda import AddPanda, panda_urdf_path, panda_urdf_text
+from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME, AddPanda, panda_urdf_path, panda_urdf_text
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
     TABLE_CENTER_XY,
@@ -53,6 +53,7 @@ from drake_belief.systems.scenes.train_run import (
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, scripted_sweep
 
 __all__ = [
+    "PANDA_HAND_FRAME",
     "PANDA_HOME_POSITIONS",
     "TABLE_CENTER_XY",
     "TABLE_SIZE",

@@ -29,6 +29,7 @@ from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import BeliefPlanningModel, SweepPlan, plan_disambiguating_sweep
+from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
     BuildPandaTablePlanningModel,
@@ -203,7 +204,7 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
     Args:
         posterior: the fused posterior after the look.
         grid: the belief grid.
-        model: the planning model (default: the Panda and the table, about 1 s to build).
+        model: the planning model (default: the Panda and the table, built anew).
     """
     model = BuildPandaTablePlanningModel() if model is None else model
     query = RobotCellQuery(model.diagram, model.robot_model_instances, grid)
@@ -212,6 +213,7 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
         posterior,
         query,
         PANDA_HOME_POSITIONS.tolist(),
+        hand_frame=PANDA_HAND_FRAME,
         object=0,
         key=train_type,
         checker=model.checker,

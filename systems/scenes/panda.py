@@ -22,6 +22,8 @@ from pydrake.multibody.tree import ModelInstanceIndex
 
 from drake_belief.errors import InvalidParameterError
 
+# The Panda's hand frame (its z axis along the fingers' approach), as planners of hand passes take it.
+PANDA_HAND_FRAME = "panda_hand"
 _PANDA_RELATIVE = Path("share/example-robot-data/robots/panda_description/urdf/panda_collision.urdf")
 
 
@@ -133,4 +135,4 @@ def AddPanda(
     return instance
 
 
-__all__ = ["AddPanda", "panda_urdf_path", "panda_urdf_text"]
+__all__ = ["PANDA_HAND_FRAME", "AddPanda", "panda_urdf_path", "panda_urdf_text"]

@@ -45,6 +45,7 @@ from drake_belief.systems.planning import (
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.planning import SweepPlan as LibrarySweepPlan
+from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
 from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
 
 # The sweep's hand: pointing down, its long (finger-to-finger) y axis along the
@@ -138,7 +139,7 @@ def plan_sweep(
     Args:
         posterior: the fused posterior (``BeliefFusion.EvalFusion(context).posterior``).
         start_time: when the motion starts (absolute simulation time).
-        model: the planning model (default: :func:`planning_model`, about 1 s to build).
+        model: the planning model (default: :func:`planning_model`, built anew).
         R_WHand: the hand's orientation during the pass (default: ``R_WHAND``).
         hand_height_offsets: hand frame heights above the disagreement region's top.
         num_offsets: cross positions of the passes.
@@ -167,6 +168,7 @@ def plan_sweep(
         posterior,
         query,
         PANDA_HOME_POSITIONS.tolist(),
+        hand_frame=PANDA_HAND_FRAME,
         object=0,
         key=type_key,
         checker=model.checker,
@@ -234,7 +236,7 @@ def _hand_ik(model: BeliefPlanningModel, position, R_WHand, q_guess) -> np.ndarr
         NoSolutionError: no solution (a RuntimeError; the message names the position).
     """
     plant = model.plant
-    q = hand_ik(plant, plant.CreateDefaultContext(), plant.GetFrameByName("panda_hand"), R_WHand, position, q_guess)
+    q = hand_ik(plant, plant.CreateDefaultContext(), plant.GetFrameByName(PANDA_HAND_FRAME), R_WHand, position, q_guess)
     if q is None:
         raise NoSolutionError(f"inverse kinematics found no Panda configuration with the hand at {tuple(position)}")
     # pydrake's stubs type the solution as ndarray[float64, ...] (float64 as the shape).
