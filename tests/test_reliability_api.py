@@ -369,14 +369,20 @@ def test_sweep_options_thresholds_are_probabilities_and_sequences_become_tuples(
     assert type(options.num_offsets) is int and hash(options) == hash(dataclasses.replace(options))
 
 
-def test_every_public_systems_module_declares_its_names():
-    for info in pkgutil.iter_modules(systems_package.__path__):
-        if info.name.startswith("_"):
+def test_every_public_module_declares_its_names():
+    import drake_belief
+
+    # drake_belief.systems is installed from systems/: walk it on its own path.
+    names = [info.name for info in pkgutil.walk_packages(drake_belief.__path__, "drake_belief.")]
+    names += [info.name for info in pkgutil.walk_packages(systems_package.__path__, "drake_belief.systems.")]
+    assert "drake_belief.systems.scenes.train" in names and "drake_belief.evaluation.rows" in names
+    for name in names:
+        if any(part.startswith("_") for part in name.split(".")):
             continue
-        module = importlib.import_module(f"drake_belief.systems.{info.name}")
-        assert isinstance(getattr(module, "__all__", None), list), info.name
-        missing = [name for name in module.__all__ if not hasattr(module, name)]
-        assert not missing, (info.name, missing)
+        module = importlib.import_module(name)
+        assert isinstance(getattr(module, "__all__", None), (list, tuple)), name
+        missing = [entry for entry in module.__all__ if not hasattr(module, entry)]
+        assert not missing, (name, missing)
 
 
 def test_stack_options_fill_in_the_stack_defaults(meshcat):
