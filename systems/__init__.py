@@ -14,17 +14,14 @@ typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 """
 
 from drake_belief import OccupancyGrid, VoxelGrid
+from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
 from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
 from drake_belief.systems.messages import (
-    BoxPart,
-    Detection,
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
-    ObjectSpec,
-    ObjectType,
     OccupancyMessage,
     OccupancyPosteriorMessage,
 )

@@ -34,9 +34,9 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.objects import ObjectSpec
 from drake_belief.systems._checks import as_rigid_transform, check_period
 from drake_belief.systems.fusion_system import BeliefFusion
-from drake_belief.systems.messages import ObjectSpec
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions, check_options

@@ -5,8 +5,8 @@ converts Drake types only at its edges, and cloning a Context stays cheap.
 Poses of objects resting on a surface are (x, y, z, yaw); ``pose_to_matrix``
 turns one (or an (N, 4) array of them) into a 4x4 X_WO. The object model
 (:class:`BoxPart`, :class:`ObjectType`, :class:`ObjectSpec`, :class:`Detection`)
-and the pose helpers are defined in the core (:mod:`drake_belief.objects`,
-:mod:`drake_belief.poses`) and re-exported here.
+and the pose helpers live in the core (:mod:`drake_belief.objects`,
+:mod:`drake_belief.poses`); :mod:`drake_belief.systems` exports the object model too.
 """
 
 from __future__ import annotations
@@ -22,14 +22,10 @@ from drake_belief.dense import DensePoseBelief
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject
-from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.objects import ObjectSpec
 from drake_belief.poses import (
-    circular_mean_pose,
-    matrix_to_pose,
     mean_poses,
-    pose_to_matrix,
     type_mean_poses,
-    wrap_angle,
 )
 from drake_belief.posterior import Posterior
 from drake_belief.voxel_grid import VoxelGrid
@@ -318,22 +314,13 @@ def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> Fusio
 
 
 __all__ = [
-    "BoxPart",
     "DenseHypotheses",
-    "Detection",
     "FusionResult",
     "ObjectBeliefMessage",
     "ObjectPosteriorMessage",
-    "ObjectSpec",
-    "ObjectType",
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
-    "circular_mean_pose",
     "dense_pose_summary",
     "empty_fusion_result",
-    "matrix_to_pose",
-    "pose_to_matrix",
     "posterior_messages",
-    "type_mean_poses",
-    "wrap_angle",
 ]

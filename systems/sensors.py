@@ -26,8 +26,9 @@ from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, Le
 from pydrake.systems.sensors import ImageLabel16I
 
 from drake_belief.errors import InvalidParameterError, MissingPortError
+from drake_belief.objects import Detection
+from drake_belief.poses import matrix_to_pose, wrap_angle
 from drake_belief.systems._checks import check_integer, check_period, pose_matrix, read_input
-from drake_belief.systems.messages import Detection, matrix_to_pose, wrap_angle
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 
 
@@ -145,7 +146,7 @@ class SimulatedObjectDetector(LeafSystem):
     plant's ``body_poses`` output (ground truth, read only for objects that are
     seen). Every ``period`` seconds the detector decides which objects are seen
     (at least ``min_pixels`` pixels with one of their labels) and stores one
-    :class:`~drake_belief.systems.messages.Detection` per seen object in its
+    :class:`~drake_belief.objects.Detection` per seen object in its
     state: the object frame's (x, y, z, yaw) plus Gaussian noise of standard
     deviations ``noise``, with covariance diag(noise**2) and the measurement
     time. The noise comes from a generator seeded by (seed, step number), so a

@@ -31,14 +31,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort, LeafSystem
 
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.objects import ObjectSpec
+from drake_belief.poses import pose_to_matrix, type_mean_poses
 from drake_belief.systems._checks import check_positive
-from drake_belief.systems.messages import (
-    ObjectPosteriorMessage,
-    ObjectSpec,
-    OccupancyPosteriorMessage,
-    pose_to_matrix,
-    type_mean_poses,
-)
+from drake_belief.systems.messages import ObjectPosteriorMessage, OccupancyPosteriorMessage
 from drake_belief.systems.options import DEFAULT_PREFIX, DEFAULT_PUBLISH_PERIOD, VisualizerOptions, check_options
 
 # Cell categories of the voxel mesh (0 is "not drawn").

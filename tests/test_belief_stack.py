@@ -10,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems import (
     AddBeliefStack,
     BeliefFusion,
@@ -19,7 +20,7 @@ from drake_belief.systems import (
     OccupancyGridFilter,
     SimulatedObjectDetector,
 )
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType, OccupancyPosteriorMessage
+from drake_belief.systems.messages import OccupancyPosteriorMessage
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, MakeTableTopScene, SceneBox, camera_pose_looking_at
 from drake_belief.systems.sensors import DetectableObject
 from drake_belief.voxel_grid import VoxelGrid

@@ -12,17 +12,11 @@ from drake_belief._typed_dense import object_type_templates, wrapped_normal_weig
 from drake_belief.dense import gaussian_pose_prior, valid_anchors
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError
 from drake_belief.footprints import boxes_footprint
-from drake_belief.poses import circular_mean_pose, wrap_angle
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
+from drake_belief.poses import circular_mean_pose, pose_to_matrix, wrap_angle
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.fusion_system import DensePoseOptions
-from drake_belief.systems.messages import (
-    BoxPart,
-    ObjectBeliefMessage,
-    ObjectSpec,
-    ObjectType,
-    OccupancyMessage,
-    pose_to_matrix,
-)
+from drake_belief.systems.messages import ObjectBeliefMessage, OccupancyMessage
 
 CAR = (0.10, 0.06, 0.06)
 GRID = VoxelGrid((30, 20, 10), 0.02, (0.0, 0.0, 0.0))  # 0.6 x 0.4 x 0.2 m

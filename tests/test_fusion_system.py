@@ -10,16 +10,14 @@ import pytest
 import drake_belief.systems.fusion_system as fusion_system
 from drake_belief import InvalidHypothesesError, InvalidParameterError, OccupancyGrid, VoxelGrid, fuse
 from drake_belief.footprints import box_footprint
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
+from drake_belief.poses import pose_to_matrix
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
-    BoxPart,
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
-    ObjectSpec,
-    ObjectType,
     OccupancyMessage,
     OccupancyPosteriorMessage,
-    pose_to_matrix,
 )
 
 CAR = (0.10, 0.06, 0.06)

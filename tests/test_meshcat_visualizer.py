@@ -14,13 +14,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.grid import OccupancyGrid
-from drake_belief.systems.messages import (
-    BoxPart,
-    ObjectPosteriorMessage,
-    ObjectSpec,
-    ObjectType,
-    OccupancyPosteriorMessage,
-)
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.messages import ObjectPosteriorMessage, OccupancyPosteriorMessage
 from drake_belief.systems.options import VisualizerOptions
 from drake_belief.systems.visualizer import (
     FIRST_TYPE,

@@ -7,15 +7,10 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_belief.errors import InvalidSensorDataError
+from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.poses import pose_to_matrix
 from drake_belief.systems import ObjectFilter
-from drake_belief.systems.messages import (
-    BoxPart,
-    Detection,
-    ObjectBeliefMessage,
-    ObjectSpec,
-    ObjectType,
-    pose_to_matrix,
-)
+from drake_belief.systems.messages import ObjectBeliefMessage
 
 CAR = (0.10, 0.05, 0.05)
 

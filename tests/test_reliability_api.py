@@ -566,9 +566,12 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
     )
     for name in systems_package.__all__:
         assert getattr(systems_package, name) is not None
+    from drake_belief import objects
     from drake_belief.systems import messages, sensors
 
-    assert systems_package.Detection is messages.Detection and systems_package.BoxPart is messages.BoxPart
+    assert systems_package.Detection is objects.Detection and systems_package.BoxPart is objects.BoxPart
+    # The object model has one home (the core); the messages module does not re-export it.
+    assert not {"BoxPart", "Detection", "ObjectSpec", "ObjectType", "pose_to_matrix"} & set(messages.__all__)
     assert systems_package.DetectableObject is sensors.DetectableObject
 
 

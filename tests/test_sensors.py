@@ -21,8 +21,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, ImageLabel16I, RgbdSensor
 
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems import ContactSensor, ObjectFilter, SimulatedObjectDetector
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
 from drake_belief.systems.sensors import DetectableObject
 

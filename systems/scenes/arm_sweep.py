@@ -23,9 +23,9 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import Trajectory
 
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.hand import hand_rotation
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import BeliefPlanningModel, SweepPlan, plan_disambiguating_sweep

@@ -53,7 +53,7 @@ from pydrake.systems.framework import (
 from pydrake.trajectories import Trajectory
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems.messages import BoxPart, ObjectSpec, ObjectType
+from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.scenes.panda import AddPanda
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,

@@ -43,9 +43,10 @@ from pydrake.systems.sensors import CameraInfo
 
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
+from drake_belief.objects import ObjectSpec
 from drake_belief.sensor_model import SensorModel
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
-from drake_belief.systems.messages import ObjectSpec, OccupancyMessage
+from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.options import OccupancyFilterOptions
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.scenes import train as train_scene
