@@ -1,11 +1,18 @@
 """Saving and loading beliefs: lossless, atomic, and strict about damaged files."""
 
+import io
+import json
+import zipfile
+
 import numpy as np
 import pytest
 
 from drake_belief import (
     BeliefFileError,
+    DensePoseBelief,
     FootprintOutOfGridError,
+    InvalidParameterError,
+    InvalidTypeError,
     ObjectBelief,
     OccupancyGrid,
     SensorModel,
@@ -13,6 +20,7 @@ from drake_belief import (
     fuse,
     load_belief,
     save_belief,
+    uniform_pose_prior,
 )
 from drake_belief import io as belief_io
 
@@ -142,3 +150,213 @@ def test_saved_file_has_the_usual_mode(tmp_path):
     os.umask(umask)
     path = save_belief(tmp_path / "belief.npz", occupancy)
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+# -- damaged and hostile files (issue 21): every one is a BeliefFileError, found before anything large is read --
+
+
+def rewrite_archive(source, target, replace=None, extra=None, compression=zipfile.ZIP_DEFLATED):
+    """Copies the .npz ``source`` to ``target`` with some members' bytes replaced (or added)."""
+    replace = replace or {}
+    with zipfile.ZipFile(source) as archive_in, zipfile.ZipFile(target, "w", compression) as archive_out:
+        for info in archive_in.infolist():
+            archive_out.writestr(info.filename, replace.get(info.filename, archive_in.read(info)))
+        for member, data in (extra or {}).items():
+            archive_out.writestr(member, data)
+
+
+def npy_bytes(array) -> bytes:
+    stream = io.BytesIO()
+    np.save(stream, array)
+    return stream.getvalue()
+
+
+def saved_header(path) -> dict:
+    with np.load(path) as data:
+        return json.loads(data["header"].tobytes())
+
+
+def test_a_flipped_compression_method_or_a_corrupt_deflate_stream_is_a_belief_file_error(tmp_path):
+    occupancy, beliefs = example(np.random.default_rng(8))
+    data = bytearray(save_belief(tmp_path / "belief.npz", occupancy, beliefs).read_bytes())
+    assert data[:4] == b"PK\x03\x04"
+    # The compression method in the central directory, where zipfile reads it: deflate (8) -> 99, which zipfile
+    # does not implement (NotImplementedError on today's main).
+    central = bytearray(data)
+    at = central.index(b"PK\x01\x02")
+    central[at + 10] = 99
+    (tmp_path / "central.npz").write_bytes(bytes(central))
+    # A deflate stream with garbage in it (zlib.error on today's main).
+    name_length = int.from_bytes(data[26:28], "little") + int.from_bytes(data[28:30], "little")
+    corrupt = bytearray(data)
+    corrupt[30 + name_length : 30 + name_length + 8] = b"\xff" * 8
+    (tmp_path / "deflate.npz").write_bytes(bytes(corrupt))
+    for name in ("central.npz", "deflate.npz"):
+        with pytest.raises(BeliefFileError, match=name):
+            load_belief(tmp_path / name)
+
+
+def test_every_bit_flip_of_a_sample_and_every_truncation_is_a_belief_file_error_or_loads(tmp_path):
+    occupancy, beliefs = example(np.random.default_rng(9))
+    data = save_belief(tmp_path / "belief.npz", occupancy, beliefs).read_bytes()
+    target = tmp_path / "damaged.npz"
+    rng = np.random.default_rng(21)
+    damaged = [bytes(data[:n]) for n in range(0, len(data), 7)]
+    for position in rng.integers(0, len(data), 400):
+        flipped = bytearray(data)
+        flipped[position] ^= 1 << int(rng.integers(8))
+        damaged.append(bytes(flipped))
+    others = []
+    for content in damaged:
+        target.write_bytes(content)
+        try:
+            load_belief(target)  # a flip in a name's padding or a timestamp may leave the file readable
+        except BeliefFileError:
+            pass
+        except Exception as error:  # noqa: BLE001 - collected, reported below
+            others.append(f"{type(error).__name__}: {error}")
+    assert others == []
+
+
+def test_a_label_nested_thousands_of_levels_deep_is_a_belief_file_error(tmp_path):
+    path = save_belief(tmp_path / "belief.npz", beliefs=[ObjectBelief([np.array([1])], [1.0])])
+    header = saved_header(path)
+    for depth, message in ((5000, "nested too deeply"), (200, "nests more than 32 levels")):
+        header["beliefs"][0]["labels"] = ["LABEL"]
+        label = '{"tuple": [' * depth + "1" + "]}" * depth  # json.dumps itself cannot write it
+        text = json.dumps(header).replace('"LABEL"', label)
+        crafted = tmp_path / f"deep{depth}.npz"
+        rewrite_archive(path, crafted, {"header.npy": npy_bytes(np.frombuffer(text.encode(), np.uint8))})
+        with pytest.raises(BeliefFileError, match=message):
+            load_belief(crafted)
+    # Labels that deep are refused when saved, so no file a user saved is refused when loaded.
+    label = 1
+    for _ in range(40):
+        label = (label,)
+    with pytest.raises(InvalidParameterError, match="more than 32 levels"):
+        save_belief(tmp_path / "deep.npz", beliefs=[ObjectBelief([np.array([1])], [1.0], labels=[label])])
+    selfish: list = []
+    selfish.append(selfish)
+    with pytest.raises(InvalidParameterError, match="more than 32 levels"):
+        save_belief(tmp_path / "loop.npz", beliefs=[ObjectBelief([np.array([1])], [1.0], labels=[selfish])])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["belief.npz", "deep200.npz", "deep5000.npz"]
+    # 32 levels is allowed both ways.
+    label = 1
+    for _ in range(32):
+        label = (label,)
+    saved = save_belief(tmp_path / "ok.npz", beliefs=[ObjectBelief([np.array([1])], [1.0], labels=[label])])
+    assert load_belief(saved).beliefs[0].labels == (label,)
+
+
+class CountingReads:
+    """Counts the bytes read out of zip members (decompressed), by wrapping ZipExtFile.read."""
+
+    def __init__(self, monkeypatch):
+        self.bytes = 0
+        original = zipfile.ZipExtFile.read
+
+        def read(member, n=-1):
+            data = original(member, n)
+            self.bytes += len(data)
+            return data
+
+        monkeypatch.setattr(zipfile.ZipExtFile, "read", read)
+
+
+def test_a_small_file_that_decompresses_to_a_wrong_sized_array_is_refused_before_decompressing(tmp_path, monkeypatch):
+    occupancy, beliefs = example(np.random.default_rng(10))
+    path = save_belief(tmp_path / "belief.npz", occupancy, beliefs)
+    # 48 MB of zeros as log-odds (a few tens of kB compressed) for a grid whose header says 6 x 5 x 4.
+    bomb = np.zeros((300, 200, 200), np.float32)
+    crafted = tmp_path / "bomb.npz"
+    rewrite_archive(path, crafted, {"occupancy_log_odds.npy": npy_bytes(bomb)})
+    assert crafted.stat().st_size < bomb.nbytes / 100
+    reads = CountingReads(monkeypatch)
+    with pytest.raises(BeliefFileError, match=r"bomb.npz.*grid has shape \(6, 5, 4\).*\(300, 200, 200\)"):
+        load_belief(crafted)
+    assert reads.bytes < 1 << 20  # today's main decompresses all 48 MB first
+    # The same for a belief's arrays: probabilities for 10^7 hypotheses where the header lists 3.
+    crafted = tmp_path / "probabilities.npz"
+    rewrite_archive(path, crafted, {"belief0_probabilities.npy": npy_bytes(np.zeros(10**7))})
+    reads = CountingReads(monkeypatch)
+    with pytest.raises(BeliefFileError, match=r"belief0_probabilities.npy' of shape \(10000000,\).*needs shape \(3,\)"):
+        load_belief(crafted)
+    assert reads.bytes < 1 << 20
+    # Footprint indices that do not end where the offsets say.
+    crafted = tmp_path / "indices.npz"
+    rewrite_archive(path, crafted, {"belief0_indices.npy": npy_bytes(np.zeros(10**7, np.int64))})
+    reads = CountingReads(monkeypatch)
+    with pytest.raises(BeliefFileError, match="offsets end at 4, its indices array holds 10000000"):
+        load_belief(crafted)
+    assert reads.bytes < 1 << 20
+
+
+def test_a_zip_entry_claiming_more_than_its_data_can_give_is_refused_unread(tmp_path, monkeypatch):
+    occupancy, beliefs = example(np.random.default_rng(11))
+    data = bytearray(save_belief(tmp_path / "belief.npz", occupancy, beliefs).read_bytes())
+    at = data.index(b"PK\x01\x02")  # the first central-directory entry: its uncompressed size at offset 24
+    data[at + 24 : at + 28] = (3_000_000_000).to_bytes(4, "little")
+    crafted = tmp_path / "claims.npz"
+    crafted.write_bytes(bytes(data))
+    reads = CountingReads(monkeypatch)
+    with pytest.raises(BeliefFileError, match="claims.npz.*more than deflate can give"):
+        load_belief(crafted)
+    assert reads.bytes == 0
+
+
+def test_unexpected_missing_or_mistyped_arrays_are_belief_file_errors(tmp_path):
+    occupancy, beliefs = example(np.random.default_rng(12))
+    path = save_belief(tmp_path / "belief.npz", occupancy, beliefs)
+    cases = {
+        "extra.npz": ({}, {"surprise.npy": npy_bytes(np.zeros(3))}, "unexpected arrays \\['surprise'\\]"),
+        "observed.npz": (
+            {"occupancy_observed.npy": npy_bytes(np.zeros((6, 5, 4), np.complex64))},
+            {},
+            "occupancy_observed.npy' \\(grid\\) has dtype complex64",
+        ),
+        "text.npz": ({"belief1_probabilities.npy": npy_bytes(np.array(["a"]))}, {}, "has dtype <U1"),
+        "header.npz": ({"header.npy": npy_bytes(np.zeros(3, np.float64))}, {}, "its header has dtype float64"),
+    }
+    for name, (replace, extra, message) in cases.items():
+        rewrite_archive(path, tmp_path / name, replace, extra)
+        with pytest.raises(BeliefFileError, match=message):
+            load_belief(tmp_path / name)
+    header = saved_header(path)
+    del header["beliefs"][1]
+    rewrite_archive(
+        path, tmp_path / "fewer.npz", {"header.npy": npy_bytes(np.frombuffer(json.dumps(header).encode(), np.uint8))}
+    )
+    with pytest.raises(BeliefFileError, match="unexpected arrays"):
+        load_belief(tmp_path / "fewer.npz")
+    header = saved_header(path)
+    header["beliefs"][0]["labels"] = {"not": "a list"}
+    rewrite_archive(
+        path, tmp_path / "labels.npz", {"header.npy": npy_bytes(np.frombuffer(json.dumps(header).encode(), np.uint8))}
+    )
+    with pytest.raises(BeliefFileError, match="belief 0 is malformed"):
+        load_belief(tmp_path / "labels.npz")
+    # The old checks' messages hold.
+    with pytest.raises(InvalidTypeError, match="path must be a str"):
+        load_belief(3)
+
+
+def test_save_names_an_empty_path_a_dense_belief_and_a_lone_belief(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    occupancy, beliefs = example(np.random.default_rng(13))
+    for path in ("", "/"):
+        with pytest.raises(InvalidParameterError, match="path must name a file"):
+            save_belief(path, occupancy)
+    with pytest.raises(InvalidTypeError, match="path must be a str"):
+        save_belief(None, occupancy)  # type: ignore[arg-type]
+    templates = np.ones((1, 2, 2, 1), bool)
+    dense = DensePoseBelief(templates, uniform_pose_prior(templates, occupancy.grid.shape), name="box")
+    with pytest.raises(
+        InvalidTypeError, match=r"beliefs\[0\] must be an ObjectBelief, got DensePoseBelief.*to_object_belief"
+    ):
+        save_belief(tmp_path / "dense.npz", occupancy, [dense])
+    with pytest.raises(InvalidTypeError, match=r"sequence.*got ObjectBelief \(pass \[belief\]\)"):
+        save_belief(tmp_path / "lone.npz", occupancy, beliefs[0])  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []
+    # What the message says works.
+    loaded = load_belief(save_belief(tmp_path / "dense.npz", occupancy, [dense.to_object_belief()]))
+    assert loaded.beliefs[0].equals(dense.to_object_belief())
