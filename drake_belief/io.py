@@ -473,7 +473,8 @@ def _load(source: Path, name: str) -> SavedBelief:
 
         occupancy = None
         if grid is not None:
-            settings: dict = header["occupancy"]
+            settings = header["occupancy"]
+            assert isinstance(settings, dict), "_read_header checked it"
             log_odds = _read_member(archive, members["occupancy_log_odds"])
             observed = _read_member(archive, members["occupancy_observed"])
             swept = _read_member(archive, members["occupancy_swept"])
