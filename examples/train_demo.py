@@ -50,6 +50,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
 from drake_belief.errors import InvalidParameterError
+from drake_belief.evaluation import quiet_library_logging
 from drake_belief.systems.scenes.train_run import (
     BOARD_SPEED,
     STRATEGIES,
@@ -215,6 +216,7 @@ def run(
     camera_size: tuple[int, int] = (160, 120),
     num_samples: int = 64,
     verbose: bool = True,
+    library_logging: bool = False,
 ) -> TrainScenarioResult:
     """Runs the scenario (the library's ``run_train_scenario``), then writes the replay, the pictures and the report.
 
@@ -223,12 +225,22 @@ def run(
         html_out: write a standalone Meshcat replay there.
         out: write the pictures into this directory (created).
         report_out: write the JSON report there.
+        library_logging: let the libraries' logging through as it comes (pydrake's INFO lines, drake-belief's
+            warnings); by default it is quiet, and the warnings are counted per kind in the report's
+            ``warnings`` and one line at the end.
         The others: as :func:`~drake_belief.systems.scenes.train_run.run_train_scenario`.
 
     Raises:
         InvalidParameterError: a bad output path (checked before anything is simulated), or a bad argument.
     """
-    check_scenario_arguments(cars=cars, strategy=strategy, seed=seed, board_speed=board_speed)
+    check_scenario_arguments(
+        cars=cars,
+        strategy=strategy,
+        seed=seed,
+        board_speed=board_speed,
+        camera_size=camera_size,
+        num_samples=num_samples,
+    )
     out = None if out is None else Path(out)
     html_out = None if html_out is None else Path(html_out)
     report_out = None if report_out is None else Path(report_out)
@@ -236,19 +248,26 @@ def run(
     check_writable_file(html_out, "--html")
     check_writable_file(report_out, "--report")
     say = print if verbose else (lambda *args, **kwargs: None)
-    viewer = Meshcat(MeshcatParams(host="localhost")) if meshcat or html_out is not None else None
-    result = run_train_scenario(
-        cars=cars,
-        strategy=strategy,
-        seed=seed,
-        board_speed=board_speed,
-        robot_evidence=robot_evidence,
-        camera_size=camera_size,
-        num_samples=num_samples,
-        meshcat=viewer,
-        record=html_out is not None,
-        verbose=verbose,
-    )
+    with quiet_library_logging(library_logging) as warnings:
+        viewer = Meshcat(MeshcatParams(host="localhost")) if meshcat or html_out is not None else None
+        result = run_train_scenario(
+            cars=cars,
+            strategy=strategy,
+            seed=seed,
+            board_speed=board_speed,
+            robot_evidence=robot_evidence,
+            camera_size=camera_size,
+            num_samples=num_samples,
+            meshcat=viewer,
+            record=html_out is not None,
+            verbose=verbose,
+        )
+    if warnings:
+        say(
+            "library warnings: "
+            + "; ".join(f"{count} x {kind}" for kind, count in sorted(warnings.items(), key=lambda kv: -kv[1]))
+            + " (--verbose shows them)"
+        )
     if html_out is not None:
         html_out.write_text(viewer.StaticHtml())
         result.written.append(str(html_out))
@@ -267,7 +286,7 @@ def run(
             result.written.append(str(path))
             say(f"wrote {path}")
     if report_out is not None:
-        report_out.write_text(json.dumps(result.report(), indent=1))
+        report_out.write_text(json.dumps({**result.report(), "warnings": dict(warnings)}, indent=1))
         result.written.append(str(report_out))
         say(f"wrote {report_out}")
     return result
@@ -292,6 +311,12 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
         metavar=("W", "H"),
         help="camera pixels (default: 160 120)",
     )
+    parser.add_argument(
+        "--verbose",
+        action="store_true",
+        help="show the libraries' logging (pydrake's INFO lines, drake-belief's warnings) as it comes; by "
+        "default they are quiet and the warnings are counted per kind at the end (and in --report)",
+    )
     args = parser.parse_args(argv)
     if args.seed < 0:
         parser.error(f"argument --seed: must be >= 0, got {args.seed}")
@@ -307,6 +332,7 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
             out=args.out,
             report_out=args.report,
             camera_size=tuple(args.camera_size),
+            library_logging=args.verbose,
         )
     except InvalidParameterError as error:
         parser.error(str(error))

@@ -8,6 +8,7 @@ through the runtime environment's ``py_modules`` (the harness's
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import signal
@@ -18,7 +19,17 @@ from types import SimpleNamespace
 import numpy as np
 
 SPEC = "evaluation_scenes:fake_scene"
-STRATEGIES = ("board", "sweep", "auto", "none", "explode", "die-once", "die", "slow")  # the harness checks these
+STRATEGIES = (
+    "board",
+    "sweep",
+    "auto",
+    "none",
+    "explode",
+    "die-once",
+    "die",
+    "slow",
+    "noisy",
+)  # the harness checks these
 DIE_SEED_ENV = "DRAKE_BELIEF_TEST_DIE_SEED"
 MARKS_ENV = "DRAKE_BELIEF_TEST_MARKS"
 
@@ -28,7 +39,8 @@ def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
 
     Test-only strategies: "explode" raises; "die-once" kills its own process the first time it runs the seed
     in $DRAKE_BELIEF_TEST_DIE_SEED (a mark file in $DRAKE_BELIEF_TEST_MARKS remembers it), "die" every time;
-    "slow" sleeps 0.4 s.
+    "slow" sleeps 0.4 s; "noisy" logs an INFO line to pydrake's logger and three warnings of one kind to
+    drake-belief's.
     """
     if strategy == "explode":
         raise RuntimeError(f"forced failure at seed {seed}")
@@ -39,6 +51,10 @@ def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
             os.kill(os.getpid(), signal.SIGKILL)
     if strategy == "slow":
         time.sleep(0.4)
+    if strategy == "noisy":  # what the train scenario's libraries log: pydrake's INFO, drake-belief's warnings
+        logging.getLogger("drake").info("Allocating contexts to support implicit context parallelism 16")
+        for k in range(3):
+            logging.getLogger("drake_belief.systems.object_filter").warning("rejected detection %d: gate", k)
     rng = np.random.default_rng([seed, len(strategy), num_samples, camera_size[0]])
     rate = 0.0 if strategy == "none" else rng.uniform(0.5, 3.0)
     times = [0.1 * k for k in range(1, 41)]

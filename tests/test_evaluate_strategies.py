@@ -8,6 +8,7 @@ runtime environment's ``py_modules``); one slow test runs the real scenario.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import shlex
@@ -338,3 +339,121 @@ def test_the_example_script_is_the_command_line():
     script = TESTS.parent / "examples" / "evaluate_strategies.py"
     printed = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, check=True)
     assert "--scene-function" in printed.stdout and "--resume" in printed.stdout
+
+
+# -- data integrity and the command line's messages (issue 21) ---------------------------------------------------
+def cli(*arguments, cwd=None):
+    """Runs ``python -m drake_belief.evaluation`` with the fake scene importable; gives the finished process."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run(
+        [sys.executable, "-m", "drake_belief.evaluation", "--scene-function", FAKE, "--no-plot", *arguments],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=120,
+    )
+
+
+def assert_one_line_error(process, *fragments):
+    """Exit status 2, no traceback, and the last line of stderr is argparse's ``error:`` line naming it."""
+    assert process.returncode == 2, process.stderr
+    assert "Traceback" not in process.stderr
+    last = process.stderr.strip().splitlines()[-1]
+    assert ": error: " in last
+    for fragment in fragments:
+        assert fragment in last, last
+
+
+def test_an_interrupted_rewrite_of_a_cut_results_file_keeps_every_row(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    run_fake(out, stop_after=5)
+    results = out / ev.RESULTS_FILE
+    complete = results.read_text()
+    results.write_text(complete + '{"seed": 12, "strat')  # the last line cut short by a kill
+    before = results.read_bytes()
+
+    def interrupted_write_text(self, text, *args, **kwargs):  # today's main: Path.write_text, truncating first
+        with open(self, "w") as stream:
+            stream.write(text[: len(text) // 3])
+        raise KeyboardInterrupt
+
+    def interrupted_fsync(descriptor):  # here: before the rename
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", interrupted_write_text)
+    monkeypatch.setattr(os, "fsync", interrupted_fsync)
+    with pytest.raises(KeyboardInterrupt):
+        ev.rewrite_complete_rows(results, ev.read_rows(results))
+    monkeypatch.undo()
+    assert results.read_bytes() == before  # every complete row still there, the cut line too
+    assert [p.name for p in out.iterdir() if p.name.endswith(".tmp")] == []
+    # Uninterrupted, the rewrite drops the cut line, atomically.
+    ev.rewrite_complete_rows(results, ev.read_rows(results))
+    assert results.read_text() == complete
+
+
+def test_resume_without_run_json_refuses_another_seed_and_finishes_its_own(tmp_path):
+    out = tmp_path / "run"
+    run_fake(out, seed=0, stop_after=5)
+    (out / ev.SETTINGS_FILE).unlink()
+    before = (out / ev.RESULTS_FILE).read_bytes()
+    with pytest.raises(InvalidParameterError, match=r"run.json is missing.*not of this run.*--seed 5 gives.*--seed 0"):
+        run_fake(out, seed=5, resume=True)
+    assert (out / ev.RESULTS_FILE).read_bytes() == before
+    assert not (out / ev.SETTINGS_FILE).exists()
+    with pytest.raises(InvalidParameterError, match="run.json is missing.*car"):
+        run_fake(out, seed=0, cars=(2,), resume=True)
+    assert (out / ev.RESULTS_FILE).read_bytes() == before
+    finished = run_fake(out, seed=0, resume=True)
+    assert finished.skipped == 5 and len(finished.rows) == 12
+    assert json.loads((out / ev.SETTINGS_FILE).read_text())["seed"] == 0
+
+
+def test_command_line_mistakes_are_one_line_and_status_2(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert_one_line_error(cli("--scenes", "2", "--out", str(blocker / "out")), "cannot be written")
+    # A run whose run.json is garbage, or whose last line is JSON but not a row.
+    out = tmp_path / "run"
+    run_fake(out, stop_after=3)
+    (out / ev.SETTINGS_FILE).write_text("garbage{")
+    assert_one_line_error(cli("--scenes", "6", "--out", str(out), "--seed", "11", "--resume"), "run.json")
+    (out / ev.SETTINGS_FILE).write_text("[1, 2]")
+    assert_one_line_error(cli("--scenes", "6", "--out", str(out), "--seed", "11", "--resume"), "not an object")
+    (out / ev.SETTINGS_FILE).unlink()
+    with (out / ev.RESULTS_FILE).open("a") as results:
+        results.write('{"not": "a row"}\n')
+    assert_one_line_error(
+        cli("--scenes", "6", "--out", str(out), "--seed", "11", "--resume"), "line 4 is JSON but not a results row"
+    )
+    assert_one_line_error(cli("--scenes", "2", "--camera-size", "0", "0", "--out", str(tmp_path / "x")), "camera_size")
+    assert not (tmp_path / "x").exists()
+
+
+def test_library_logging_is_quiet_and_counted_unless_verbose(tmp_path):
+    quiet = cli("--scenes", "2", "--strategies", "noisy,none", "--out", str(tmp_path / "quiet"))
+    assert quiet.returncode == 0, quiet.stderr
+    for text in (quiet.stdout, quiet.stderr):
+        assert "Allocating contexts" not in text and "rejected detection" not in text
+    assert "library warnings: 6 of 1 kind(s)" in quiet.stdout
+    summary = (tmp_path / "quiet" / "summary.md").read_text()
+    assert "- 6 x drake_belief.systems.object_filter: rejected detection %d: gate" in summary
+    assert json.loads((tmp_path / "quiet" / "summary.json").read_text())["warnings"] == {
+        "drake_belief.systems.object_filter: rejected detection %d: gate": 6
+    }
+    rows = file_rows(tmp_path / "quiet")
+    assert sorted(
+        row.get("warnings", {}).get("drake_belief.systems.object_filter: rejected detection %d: gate", 0)
+        for row in rows
+    ) == [0, 0, 3, 3]
+    verbose = cli("--scenes", "2", "--strategies", "noisy,none", "--out", str(tmp_path / "verbose"), "--verbose")
+    assert verbose.returncode == 0, verbose.stderr
+    assert verbose.stderr.count("rejected detection") == 6
+    assert "library warnings" not in verbose.stdout
+    # In this process: the loggers are as they were after a quiet scene, and its row holds the counts.
+    loggers = [logging.getLogger(name) for name in ev.LIBRARY_LOGGERS]
+    before = [(logger.level, logger.propagate, list(logger.handlers)) for logger in loggers]
+    row = run_fake(tmp_path / "here", scenes=1, strategies=("noisy",)).rows[0]
+    assert row["warnings"] == {"drake_belief.systems.object_filter: rejected detection %d: gate": 3}
+    assert [(logger.level, logger.propagate, list(logger.handlers)) for logger in loggers] == before

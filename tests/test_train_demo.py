@@ -162,13 +162,21 @@ def test_bad_flag_values_are_argparse_errors(tmp_path):
         ["--cars", "3"],
         ["--seed", "-2"],
         ["--report", str(tmp_path / "missing" / "r.json")],
+        ["--camera-size", "0", "0"],  # a Drake traceback on today's main
+        ["--camera-size", "100000", "60"],
+        ["--board-speed", "nan"],
     ):
         done = run_script(*argv, timeout=120)
         assert done.returncode == 2, (argv, done.stderr)
         assert "first look" not in done.stdout
+        assert "Traceback" not in done.stderr
+        assert ": error: " in done.stderr.strip().splitlines()[-1]
         errors.append(done.stderr)
     assert "invalid choice: 'wave'" in errors[0]
     assert "does not exist" in errors[3]
+    assert "camera_size must be two integers (W, H) from 8 to 4096, got (0, 0)" in errors[4]
+    assert "got (100000, 60)" in errors[5]
+    assert "board_speed" in errors[6]
 
 
 @pytest.mark.parametrize(
@@ -178,6 +186,11 @@ def test_bad_flag_values_are_argparse_errors(tmp_path):
         ({"cars": 3}, "3"),
         ({"seed": -2}, "-2"),
         ({"board_speed": 0.0}, "board_speed"),
+        ({"camera_size": (0, 0)}, r"camera_size .* got \(0, 0\)"),
+        ({"camera_size": (160,)}, "camera_size"),
+        ({"camera_size": (160.0, 120)}, "camera_size"),
+        ({"num_samples": 0}, "num_samples"),
+        ({"num_samples": True}, "num_samples"),
     ],
 )
 def test_bad_scenario_arguments_raise_before_the_simulation(arguments, match, monkeypatch):

@@ -22,7 +22,13 @@ The rows stream into ``--out``/``results.jsonl`` (JSON lines, one row per scene
 and strategy, flushed as each arrives), so an interrupted run keeps what it
 finished and ``--resume`` runs only what is missing. At the end the table per
 strategy is printed and ``summary.md``, ``summary.json`` and ``summary.png``
-(matplotlib: the ``examples`` extra) are written into ``--out``. A row's columns:
+(matplotlib: the ``examples`` extra) are written into ``--out``. Without
+``run.json`` (deleted, say) ``--resume`` checks that the rows are of this
+``--seed`` and ``--cars`` and refuses otherwise. The libraries' logging is quiet
+(``--verbose`` shows it): only progress and results are printed, and each row
+counts its warnings per kind (a ``warnings`` column), summed in ``summary.md``.
+Every mistake in the flags, ``--out`` or its files is one ``error:`` line and
+exit status 2. A row's columns:
 
 - ``seed``, ``truth_cars``, ``strategy``, ``index`` (the scene's index);
 - ``correct``: the final P(truth) >= ``--threshold`` (0.95): the question was
@@ -58,10 +64,10 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import DrakeBeliefError
 from drake_belief.evaluation.rows import DEFAULT_SCENE_FUNCTION, RESULTS_FILE
 from drake_belief.evaluation.runner import DEFAULT_STRATEGIES, Evaluation, evaluate
-from drake_belief.evaluation.summary import format_table
+from drake_belief.evaluation.summary import format_table, warning_counts
 
 __all__ = ["main"]
 
@@ -136,6 +142,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--retry-failed", action="store_true", help="with --resume: run the failed rows again")
     parser.add_argument("--no-plot", action="store_true", help="do not write summary.png")
+    parser.add_argument(
+        "--verbose",
+        action="store_true",
+        help="show the libraries' logging (pydrake's INFO lines, drake-belief's warnings) as it comes; by "
+        "default only progress and results are shown, and summary.md counts the warnings per kind",
+    )
     return parser
 
 
@@ -167,8 +179,9 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
             stop_after=args.stop_after,
             retry_failed=args.retry_failed,
             plot=not args.no_plot,
+            verbose=args.verbose,
         )
-    except InvalidParameterError as error:
+    except DrakeBeliefError as error:  # every mistake in the arguments, the out folder or its files
         parser.error(str(error))
     except KeyboardInterrupt:
         print(
@@ -181,4 +194,10 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
         f"wrote {evaluation.results_path}, {evaluation.summary_path}"
         + (f", {evaluation.plot_path}" if evaluation.plot_path else "")
     )
+    warnings = warning_counts(evaluation.rows)
+    if warnings:
+        print(
+            f"library warnings: {sum(warnings.values())} of {len(warnings)} kind(s), counted per kind in "
+            f"{evaluation.summary_path} (--verbose shows them)"
+        )
     return evaluation

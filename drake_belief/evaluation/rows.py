@@ -7,11 +7,16 @@ scenario (nor pydrake).
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
+import logging
+import os
+import stat
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -24,22 +29,29 @@ from drake_belief.errors import InvalidParameterError
 __all__ = [
     "COLUMNS",
     "DEFAULT_SCENE_FUNCTION",
+    "LIBRARY_LOGGERS",
     "MAX_SEED",
     "RESULTS_FILE",
     "SETTINGS_FILE",
     "Scene",
     "Task",
+    "WarningCounter",
     "action_time",
     "dedupe",
     "error_row",
+    "is_row",
     "make_scenes",
+    "make_scenes_at",
     "p_truth_series",
+    "quiet_library_logging",
     "read_rows",
     "resolve_scene_function",
     "rewrite_complete_rows",
     "run_task",
     "scene_seed",
+    "settings_from_rows",
     "time_to_decision",
+    "write_atomically",
 ]
 
 DEFAULT_SCENE_FUNCTION = "drake_belief.systems.scenes.train_run:run_train_scenario"
@@ -74,7 +86,11 @@ class Scene:
 
 @dataclass(frozen=True)
 class Task:
-    """One scene under one strategy, with the scene settings (what a worker needs)."""
+    """One scene under one strategy, with the scene settings (what a worker needs).
+
+    ``verbose``: let the libraries' logging (pydrake's INFO lines, drake-belief's warnings) through as it
+    comes; by default it is quiet and the row counts the warnings per kind.
+    """
 
     scene: Scene
     strategy: str
@@ -82,6 +98,55 @@ class Task:
     camera_size: tuple[int, int]
     num_samples: int
     threshold: float
+    verbose: bool = False
+
+
+LIBRARY_LOGGERS = ("drake", "drake_belief")  # pydrake's logger (its C++ spdlog follows its level) and ours
+
+
+class WarningCounter(logging.Handler):
+    """Counts log records per kind (the logger and the message's template, not its values)."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.counts: dict[str, int] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        template = " ".join(str(record.msg).split())
+        kind = f"{record.name}: {template[:100]}"
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+
+
+@contextlib.contextmanager
+def quiet_library_logging(verbose: bool = False) -> Iterator[dict[str, int]]:
+    """Within: the libraries' logging is quiet, its warnings counted per kind (the dict yielded).
+
+    pydrake's ``drake`` logger (which drives its C++ spdlog level, so ``INFO:drake:Allocating contexts...``
+    is not even formatted) and ``drake_belief``'s loggers are set to WARNING and kept from the root
+    logger's handlers; every warning is counted in the yielded dict, kind -> count. With ``verbose`` nothing
+    changes (the records reach the root logger as usual) and the dict stays empty. Levels, handlers and
+    propagation are restored on exit.
+    """
+    counts: dict[str, int] = {}
+    if verbose:
+        yield counts
+        return
+    counter = WarningCounter()
+    saved = []
+    for name in LIBRARY_LOGGERS:
+        logger = logging.getLogger(name)
+        saved.append((logger, logger.level, logger.propagate))
+        logger.setLevel(logging.WARNING)
+        logger.propagate = False
+        logger.addHandler(counter)
+    try:
+        yield counts
+    finally:
+        for logger, level, propagate in saved:
+            logger.removeHandler(counter)
+            logger.setLevel(level)
+            logger.propagate = propagate
+        counts.update(counter.counts)
 
 
 def scene_seed(base_seed: int, index: int) -> int:
@@ -92,8 +157,13 @@ def scene_seed(base_seed: int, index: int) -> int:
 
 def make_scenes(count: int, base_seed: int, cars: Sequence[int]) -> list[Scene]:
     """Scenes 0..count-1: seeds from :func:`scene_seed`, truths drawn uniformly from ``cars`` (by the same seeds)."""
+    return make_scenes_at(range(count), base_seed, cars)
+
+
+def make_scenes_at(indices: Iterable[int], base_seed: int, cars: Sequence[int]) -> list[Scene]:
+    """The scenes of these indices of a run (as :func:`make_scenes` gives them)."""
     scenes = []
-    for index in range(count):
+    for index in indices:
         seed = scene_seed(base_seed, index)
         truth = cars[int(np.random.default_rng([SEED_SALT, seed]).integers(len(cars)))]
         scenes.append(Scene(index, seed, int(truth)))
@@ -177,8 +247,20 @@ def error_row(task: Task, error: str, wall_time: float | None = None) -> dict:
 
 
 def run_task(task: Task) -> dict:
-    """Runs one scene under one strategy and gives its row; an exception becomes the row's ``error``."""
+    """Runs one scene under one strategy and gives its row; an exception becomes the row's ``error``.
+
+    The row's ``warnings`` (beside :data:`COLUMNS`) counts the libraries' warnings per kind
+    (:func:`quiet_library_logging`; empty with ``task.verbose``, when they were shown).
+    """
     start = time.perf_counter()
+    with quiet_library_logging(task.verbose) as warnings:
+        row = _scene_row(task)
+    row["wall_time"] = time.perf_counter() - start
+    row["warnings"] = dict(warnings)
+    return row
+
+
+def _scene_row(task: Task) -> dict:
     try:
         function = resolve_scene_function(task.scene_function)
         result = function(
@@ -207,37 +289,118 @@ def run_task(task: Task) -> dict:
         }
     except Exception as error:  # a scene that fails is a row, and the run goes on
         row = error_row(task, f"{type(error).__name__}: {error}")
-    row["wall_time"] = time.perf_counter() - start
     return row
+
+
+def is_row(value: Any) -> bool:
+    """True for a results row: a JSON object with every column, the key columns of their types."""
+    return (
+        isinstance(value, dict)
+        and all(key in value for key in COLUMNS)
+        and isinstance(value["seed"], int)
+        and not isinstance(value["seed"], bool)
+        and isinstance(value["index"], int)
+        and not isinstance(value["index"], bool)
+        and isinstance(value["strategy"], str)
+        and value["truth_cars"] in (1, 2)
+        and (value["error"] is None or isinstance(value["error"], str))
+    )
 
 
 def read_rows(path: Path) -> list[dict]:
     """The rows of a results file; a last line cut short (the run was killed while writing it) is dropped.
 
     Raises:
-        InvalidParameterError: a line before the last is not a JSON row (the file is not a results file).
+        InvalidParameterError: the file cannot be read, or a line is not a row (a line before the last that
+            is not JSON, or any line that is JSON but not a results row: the file is not a results file).
     """
     if not path.exists():
         return []
     rows = []
-    lines = path.read_text().splitlines()
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as error:
+        raise InvalidParameterError(f"{path}: cannot be read as a results file ({error})") from None
     for number, line in enumerate(lines, 1):
         if not line.strip():
             continue
         try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError as error:
+            row = json.loads(line)
+        except (json.JSONDecodeError, RecursionError) as error:
             if number == len(lines):
                 break
-            raise InvalidParameterError(f"{path}: line {number} is not a JSON row ({error})") from error
+            raise InvalidParameterError(f"{path}: line {number} is not a JSON row ({error})") from None
+        if not is_row(row):
+            raise InvalidParameterError(
+                f"{path}: line {number} is JSON but not a results row ({line[:80]!r}): not a results file"
+            )
+        rows.append(row)
     return rows
 
 
+def write_atomically(path: Path, text: str) -> None:
+    """Replaces ``path`` with ``text``: a temporary file beside it, flushed to disk, renamed over it.
+
+    An interruption at any point leaves the old file or the new one, whole (at worst a stray
+    ``.<name>.*.tmp`` beside it).
+    """
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(descriptor, "w") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        if path.exists():
+            os.chmod(temporary, stat.S_IMODE(path.stat().st_mode))
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    try:
+        directory = os.open(path.parent, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(directory)
+    except OSError:
+        pass
+    finally:
+        os.close(directory)
+
+
 def rewrite_complete_rows(path: Path, rows: list[dict]) -> None:
-    """Rewrites the file with complete rows only (drops a line cut short), before appending to it."""
+    """Rewrites the file with complete rows only (drops a line cut short), before appending to it.
+
+    The rewrite is atomic (:func:`write_atomically`): a Ctrl-C during it leaves the old file, never an empty
+    or half-written one.
+    """
     text = "".join(json.dumps(row) + "\n" for row in rows)
     if path.read_text() != text:
-        path.write_text(text)
+        write_atomically(path, text)
+
+
+def settings_from_rows(rows: Sequence[dict], seed: int, cars: Sequence[int]) -> str | None:
+    """Why ``rows`` are not of a run with ``seed`` and ``cars`` (None when every row fits).
+
+    A row's scene seed is ``scene_seed(seed, index)`` and its truth is drawn from ``cars`` by that seed, so the
+    rows themselves tell which run seed and truths they belong to (what ``run.json`` would have said).
+    """
+    drawn: dict[int, Scene] = {}
+    for row in rows:
+        index = row["index"]
+        if not 0 <= index <= 10**9:
+            return f"a row has scene index {index}"
+        if index not in drawn:
+            drawn[index] = make_scenes_at([index], seed, cars)[0]
+        scene = drawn[index]
+        if row["seed"] != scene.seed:
+            guess = next((s for s in range(1000) if scene_seed(s, index) == row["seed"]), None)
+            return f"scene {index}'s row has scene seed {row['seed']}, --seed {seed} gives {scene.seed}" + (
+                f" (the rows are of --seed {guess})" if guess is not None else " (the rows are of another seed)"
+            )
+        if row["truth_cars"] != scene.truth_cars:
+            return f"scene {index}'s row has {row['truth_cars']} car(s), --cars {list(cars)} draws {scene.truth_cars}"
+    return None
 
 
 def dedupe(rows: Iterable[dict]) -> list[dict]:

@@ -8,8 +8,10 @@ module that is not installed there can be shipped with Ray's own mechanism,
 
 from __future__ import annotations
 
+import errno
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -34,6 +36,8 @@ from drake_belief.evaluation.rows import (
     rewrite_complete_rows,
     run_task,
     scene_module,
+    settings_from_rows,
+    write_atomically,
 )
 from drake_belief.evaluation.summary import StrategySummary, summarize, write_plot, write_summary
 
@@ -183,6 +187,19 @@ class Evaluation:
     plot_path: Path | None
 
 
+def _read_settings(path: Path) -> dict:
+    """A run's ``run.json``; InvalidParameterError when it is not a settings file."""
+    try:
+        previous = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as error:
+        raise InvalidParameterError(f"resume: {str(path)!r} is not a run's settings file ({error})") from None
+    if not isinstance(previous, dict):
+        raise InvalidParameterError(
+            f"resume: {str(path)!r} is not a run's settings file (a JSON {type(previous).__name__}, not an object)"
+        )
+    return previous
+
+
 def _settings(**kwargs: Any) -> dict:
     return {key: list(value) if isinstance(value, tuple) else value for key, value in kwargs.items()}
 
@@ -242,6 +259,7 @@ def evaluate(
     progress_stream: TextIO | None = None,
     plot: bool = True,
     ray_runtime_env: Mapping[str, Any] | None = None,
+    verbose: bool = False,
 ) -> Evaluation:
     """Runs every scene under every strategy and writes the rows, the summary and the plot into ``out``.
 
@@ -274,11 +292,14 @@ def evaluate(
             ``{"py_modules": [module]}`` for a scenario module not installed on the workers' nodes); its
             ``env_vars`` are added to :data:`SINGLE_THREADED`. A Ray session started by the caller is used as
             it is.
+        verbose: let the libraries' logging through (pydrake's INFO lines, drake-belief's warnings); by
+            default it is quiet and each row counts its warnings per kind (``summary.md`` sums them).
 
     Raises:
         InvalidParameterError: a bad argument, a scene function that cannot be imported, a strategy it does
-            not know, an existing run in ``out`` without ``resume`` or with other settings (all before any
-            scene runs).
+            not know, an existing run in ``out`` without ``resume`` or with other settings (its ``run.json``,
+            or without one the seed and truths its rows are of), a ``run.json`` or ``results.jsonl`` that is
+            not one, an ``out`` that cannot be written (all before any scene runs).
     """
     strategies, cars = tuple(strategies), tuple(int(c) if isinstance(c, (int, np.integer)) else c for c in cars)
     camera_size = tuple(camera_size)
@@ -306,8 +327,9 @@ def evaluate(
             raise InvalidParameterError(
                 f"out {str(out)!r} holds a run ({RESULTS_FILE}): pass resume (--resume) to finish it, or another out"
             )
+        existing = read_rows(results_path)
         if settings_path.exists():
-            previous = json.loads(settings_path.read_text())
+            previous = _read_settings(settings_path)
             different = {
                 key: (previous.get(key), value) for key, value in settings.items() if previous.get(key) != value
             }
@@ -315,16 +337,37 @@ def evaluate(
                 raise InvalidParameterError(
                     f"resume: the run in {str(out)!r} has other settings (theirs, these): {different}"
                 )
-        existing = read_rows(results_path)
+        else:
+            # No run.json: the rows say which seed and truths they are of; a run they do not fit is refused.
+            mismatch = settings_from_rows(existing, seed, cars)
+            if mismatch is not None:
+                raise InvalidParameterError(
+                    f"resume: {SETTINGS_FILE} is missing from {str(out)!r} and its rows are not of this run: "
+                    f"{mismatch}; resume with that run's settings, or use another out"
+                )
 
-    out.mkdir(parents=True, exist_ok=True)
-    settings_path.write_text(json.dumps(settings, indent=1) + "\n")
-    if existing:
-        rewrite_complete_rows(results_path, existing)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise PermissionError(errno.EACCES, "permission denied")
+        write_atomically(settings_path, json.dumps(settings, indent=1) + "\n")
+        if existing:
+            rewrite_complete_rows(results_path, existing)
+        results = results_path.open("a")
+    except OSError as error:
+        raise InvalidParameterError(f"out {str(out)!r} cannot be written: {error.strerror or error}") from None
     done = {(row["seed"], row["strategy"]) for row in existing if not (retry_failed and row["error"] is not None)}
     all_scenes = make_scenes(scenes, seed, cars)
     tasks = [
-        Task(scene, strategy, scene_function, (int(camera_size[0]), int(camera_size[1])), num_samples, float(threshold))
+        Task(
+            scene,
+            strategy,
+            scene_function,
+            (int(camera_size[0]), int(camera_size[1])),
+            num_samples,
+            float(threshold),
+            bool(verbose),
+        )
         for scene in all_scenes
         for strategy in strategies
         if (scene.seed, strategy) not in done
@@ -337,11 +380,14 @@ def evaluate(
     new_rows = 0
     start = time.perf_counter()
     ray_init = None
-    with results_path.open("a") as results:
+    with results:
 
         def on_row(row: dict) -> None:
             nonlocal new_rows
-            results.write(json.dumps({key: row[key] for key in COLUMNS}) + "\n")
+            written = {key: row[key] for key in COLUMNS}
+            if row.get("warnings"):
+                written["warnings"] = row["warnings"]
+            results.write(json.dumps(written) + "\n")
             results.flush()
             new_rows += 1
             progress.update(row)

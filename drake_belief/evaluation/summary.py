@@ -19,6 +19,7 @@ __all__ = [
     "format_table",
     "rerun_command",
     "summarize",
+    "warning_counts",
     "wilson_interval",
     "write_plot",
     "write_summary",
@@ -155,6 +156,15 @@ def write_plot(path: Path, table: Sequence[StrategySummary], rows: Sequence[dict
     return path
 
 
+def warning_counts(rows: Sequence[Mapping]) -> dict[str, int]:
+    """The libraries' warnings of all rows, count per kind (most frequent first); rows without any count 0."""
+    counts: dict[str, int] = {}
+    for row in rows:
+        for kind, count in (row.get("warnings") or {}).items():
+            counts[str(kind)] = counts.get(str(kind), 0) + int(count)
+    return dict(sorted(counts.items(), key=lambda item: (-item[1], item[0])))
+
+
 def rerun_command(row: Mapping, settings: Mapping) -> str:
     """A shell command that reruns a row's scene alone, with the run's settings, and prints P(one car) at the end.
 
@@ -208,6 +218,11 @@ def write_summary(
         "for good",
         "",
     ]
+    warnings = warning_counts(rows)
+    if warnings:
+        lines += ["## Library warnings (count per kind, over all rows; `--verbose` shows them)", ""]
+        lines += [f"- {count} x {kind}" for kind, count in warnings.items()]
+        lines.append("")
     if failed:
         lines += ["## Failures", ""]
         for row in failed:
@@ -228,6 +243,7 @@ def write_summary(
                 "failed": len(failed),
                 "new_rows": new_rows,
                 "wall_seconds": wall_seconds,
+                "warnings": warnings,
                 "table": [asdict(s) for s in table],
             },
             indent=1,

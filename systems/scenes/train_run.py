@@ -367,12 +367,36 @@ class TrainScenarioResult:
         }
 
 
-def check_scenario_arguments(*, cars: int, strategy: str, seed: int, board_speed: float) -> None:
+MIN_CAMERA_PIXELS, MAX_CAMERA_PIXELS = 8, 4096  # the camera's width and height, each
+
+
+def check_scenario_arguments(
+    *,
+    cars: int,
+    strategy: str,
+    seed: int,
+    board_speed: float,
+    camera_size: tuple[int, int] = (160, 120),
+    num_samples: int = 64,
+) -> None:
     """Checks :func:`run_train_scenario`'s scene arguments (a caller may check them before writing anything).
 
     Raises:
-        InvalidParameterError: a bad strategy, number of cars, seed or board speed.
+        InvalidParameterError: a bad strategy, number of cars, seed, board speed, camera size (two integers
+            from MIN_CAMERA_PIXELS to MAX_CAMERA_PIXELS) or number of samples (a positive integer).
     """
+
+    def integer(value: object) -> bool:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+    size = tuple(camera_size) if isinstance(camera_size, (tuple, list, np.ndarray)) else ()
+    if len(size) != 2 or not all(integer(v) and MIN_CAMERA_PIXELS <= v <= MAX_CAMERA_PIXELS for v in size):
+        raise InvalidParameterError(
+            f"camera_size must be two integers (W, H) from {MIN_CAMERA_PIXELS} to {MAX_CAMERA_PIXELS}, "
+            f"got {camera_size!r}"
+        )
+    if not integer(num_samples) or num_samples < 1:
+        raise InvalidParameterError(f"num_samples must be a positive integer, got {num_samples!r}")
     if strategy not in STRATEGIES:
         raise InvalidParameterError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     if cars not in (1, 2):
@@ -423,11 +447,19 @@ def run_train_scenario(
         only with ``meshcat``).
 
     Raises:
-        InvalidParameterError: a bad strategy, number of cars, speed or seed, or
-            ``record`` without a ``meshcat`` (checked before anything is simulated).
+        InvalidParameterError: a bad strategy, number of cars, speed, seed, camera
+            size or number of samples, or ``record`` without a ``meshcat`` (checked
+            before anything is simulated).
         InconsistentEvidenceError: the evidence ruled out every hypothesis on the way.
     """
-    check_scenario_arguments(cars=cars, strategy=strategy, seed=seed, board_speed=board_speed)
+    check_scenario_arguments(
+        cars=cars,
+        strategy=strategy,
+        seed=seed,
+        board_speed=board_speed,
+        camera_size=camera_size,
+        num_samples=num_samples,
+    )
     if record and meshcat is None:
         raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
     say = print if verbose else (lambda *args, **kwargs: None)
@@ -603,6 +635,8 @@ __all__ = [
     "CONTACT_RADIUS",
     "LOOK_DURATION",
     "LOOK_UNTIL",
+    "MAX_CAMERA_PIXELS",
+    "MIN_CAMERA_PIXELS",
     "PERIOD",
     "SENSOR_MODEL",
     "SETTLE",
