@@ -45,16 +45,18 @@ def grid_fusion_probabilities(occupancy: OccupancyGrid) -> np.ndarray:
     The value is kept for the last ``_CACHE_SIZE`` grid states and returned
     again for any grid or snapshot in the same state (the same ``state_id``).
     """
-    key = _state_key(occupancy)
+    snapshot = occupancy.copy()  # the key and the values of one state, whatever another thread does to the grid
+    key = _state_key(snapshot)
     with _cache_lock:
         for cached_key, values in _cache:
             if cached_key == key:
                 return values
-    values = occupancy.fusion_probabilities()
+    values = snapshot.fusion_probabilities()
     values.setflags(write=False)
     with _cache_lock:
-        _cache.insert(0, (key, values))
-        del _cache[_CACHE_SIZE:]
+        if all(cached_key != key for cached_key, _ in _cache):  # another thread may have filled it meanwhile
+            _cache.insert(0, (key, values))
+            del _cache[_CACHE_SIZE:]
     return values
 
 

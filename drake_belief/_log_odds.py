@@ -39,6 +39,7 @@ def cell_log_ratios(occupancy: OccupancyGrid, flat_cells: np.ndarray | None = No
         float64, one value per entry of ``flat_cells``, or an array of
         ``grid.shape`` without it.
     """
+    occupancy = occupancy.copy()  # log-odds and swept of one state, whatever another thread does to the grid
     if flat_cells is None:
         log_odds = occupancy.log_odds.astype(np.float64)
         swept = occupancy.swept

@@ -165,7 +165,10 @@ def owned_array(owner: object, name: str) -> np.ndarray:
     Copy-on-write: an array that a copy of ``owner`` shares, or that a caller
     still holds, is copied (C order, read-only) before ``owner`` may write it in
     place, so that the other holders never see the write. The caller must hold
-    no reference to the array itself when it calls this.
+    no reference to the array itself when it calls this, and must hold the
+    owner's lock from this call to the end of its write, the lock that every
+    new holder (a copy, a property read) takes: otherwise a holder may appear
+    between the count and the write and see the write.
     """
     if _reference_count(owner, name) > _OWNED_REFERENCES:
         owner.__dict__[name] = owner.__dict__[name].copy()

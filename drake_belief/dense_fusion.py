@@ -261,6 +261,7 @@ def fuse_dense(
         InconsistentEvidenceError: every pose with prior mass covers a cell known to be free.
     """
     _check_fuse_arguments(belief, occupancy)
+    occupancy = occupancy.copy()  # one state for the scores and the posterior, whatever another thread does
     workers = _worker_count(workers)
     probabilities = np.empty((belief.num_orientations, *belief.grid_shape))
     peak, total = _correlate(belief, occupancy, workers, probabilities, log_prior=belief.log_prior())

@@ -224,6 +224,7 @@ def fuse(
     max_joint = _positive_count(max_joint_hypotheses, "max_joint_hypotheses")
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
     robot_mask = None
+    occupancy = occupancy.copy()  # one state for the whole fusion, whatever another thread does to the grid
     evidence = occupancy.copy()
     if robot_cells is not None:
         robot_mask = np.asarray(robot_cells)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -110,6 +111,16 @@ class OccupancyGrid:
     or ``swept`` and still referenced): otherwise it first copies that array.
     So a copy, or an array read earlier, never sees a later update.
 
+    Threads: one thread may update the grid while others read it (``fuse``,
+    :meth:`copy`, :meth:`probabilities`, the state properties). Each grid has
+    a lock that every update holds from its copy-on-write decision to the end
+    of its write, and that every read holds while it takes its references to
+    the state arrays; so every read sees one whole state the grid had, and
+    nothing it got changes later. Two reads of the live grid (``log_odds``,
+    then ``swept``) may see two states: read a :meth:`copy` for one state.
+    Updates from two threads are serialised. The lock is each grid's own: a
+    copy, deep copy or unpickled grid gets a new one.
+
     Args:
         grid: the voxel grid.
         prior: psi, the prior probability that a cell holds stuff, in (0, 1).
@@ -145,6 +156,7 @@ class OccupancyGrid:
         if not isinstance(self._sensor_model, SensorModel):
             raise InvalidTypeError(f"sensor_model must be a SensorModel, got {type(sensor_model).__name__}")
         _workspace.check_memory_for_grid(grid.shape, grid.num_cells)
+        self._lock = threading.Lock()  # taken by every update and by every read of the state (see the class)
         self._marks = self._dirty = None
         try:
             self.reset()
@@ -183,17 +195,20 @@ class OccupancyGrid:
     @property
     def log_odds(self) -> np.ndarray:
         """float32 array of ``grid.shape`` (read-only; later updates never change it)."""
-        return self._log_odds
+        with self._lock:
+            return self._log_odds
 
     @property
     def observed(self) -> np.ndarray:
         """bool array of ``grid.shape``: has the cell ever been updated (read-only; later updates never change it)."""
-        return self._observed
+        with self._lock:
+            return self._observed
 
     @property
     def swept(self) -> np.ndarray:
         """bool array of ``grid.shape``: swept by the robot without contact (read-only; never changed later)."""
-        return self._swept
+        with self._lock:
+            return self._swept
 
     @property
     def state_id(self) -> int:
@@ -203,17 +218,24 @@ class OccupancyGrid:
         identity of ``log_odds`` does not tell two states apart; this does. A
         value computed from the state (say, fusion probabilities) can be kept
         under this key. Unique within the process (an unpickled grid gets a new one).
+        With other threads updating the grid, read it from a :meth:`copy` (whose
+        state, and so whose ``state_id``, never changes unless the copy itself is updated).
         """
-        return self._state_id
+        with self._lock:
+            return self._state_id
 
     def probabilities(self) -> np.ndarray:
         """P(m_j occupied | w_j) for every cell, float64 array of ``grid.shape``."""
-        return probability_from_log_odds(self._log_odds)
+        with self._lock:
+            log_odds = self._log_odds  # held, so an update copies it before writing
+        return probability_from_log_odds(log_odds)
 
     def fusion_probabilities(self) -> np.ndarray:
         """The p_j that fusion uses: :meth:`probabilities`, with swept cells at ``swept_occupancy``."""
-        probabilities = self.probabilities()
-        probabilities[self._swept] = self._swept_occupancy
+        with self._lock:
+            log_odds, swept = self._log_odds, self._swept  # one state; held, so an update copies them first
+        probabilities = probability_from_log_odds(log_odds)
+        probabilities[swept] = self._swept_occupancy
         return probabilities
 
     # -- setting state -----------------------------------------------------------
@@ -258,9 +280,10 @@ class OccupancyGrid:
             where = tuple(int(v) for v in np.argwhere(np.isnan(array))[0])
             raise InvalidProbabilityError(f"log_odds must not be NaN; got NaN at cell {where}")
         observed_mask = self._validate_mask(observed, "observed") if observed is not None else None
-        if observed_mask is None:
-            observed_mask = self._observed | (array != self.prior_log_odds)
-        self._replace(log_odds=array, observed=observed_mask)
+        with self._lock:
+            if observed_mask is None:
+                observed_mask = self._observed | (array != self.prior_log_odds)
+            self._replace(log_odds=array, observed=observed_mask)
 
     # -- sensor integration --------------------------------------------------------
     def integrate_points(
@@ -418,7 +441,8 @@ class OccupancyGrid:
                 a mask of the wrong shape. The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
-        self._update((flat, self._sensor_model.hit_log_odds))
+        with self._lock:
+            self._update((flat, self._sensor_model.hit_log_odds))
         return int(flat.shape[0])
 
     def integrate_misses(self, cells: ArrayLike) -> int:
@@ -435,7 +459,8 @@ class OccupancyGrid:
                 a mask of the wrong shape. The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
-        self._update((flat, self._sensor_model.miss_log_odds))
+        with self._lock:
+            self._update((flat, self._sensor_model.miss_log_odds))
         return int(flat.shape[0])
 
     def integrate_contacts(self, cells: ArrayLike) -> int:
@@ -460,40 +485,46 @@ class OccupancyGrid:
                 (and its ``state_id``) is left unchanged.
         """
         flat = self._cells_argument(cells)
-        self._update((flat, self._sensor_model.hit_log_odds))
-        if np.any(self._swept.reshape(-1)[flat]):
-            with self._writing("_swept") as (swept,):
-                swept.reshape(-1)[flat] = False
+        with self._lock:  # one update: no reader sees the hits without the swept cells cleared
+            self._update((flat, self._sensor_model.hit_log_odds))
+            if np.any(self._swept.reshape(-1)[flat]):
+                with self._writing("_swept") as (swept,):
+                    swept.reshape(-1)[flat] = False
         return int(flat.shape[0])
 
     # -- swept cells ---------------------------------------------------------------
     def mark_swept(self, mask: ArrayLike) -> None:
         """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
         cells = self._validate_mask(mask, "swept mask")
-        with self._writing("_swept") as (swept,):
+        with self._lock, self._writing("_swept") as (swept,):
             np.logical_or(swept, cells, out=swept)
 
     def set_swept(self, mask: ArrayLike) -> None:
         """Replace the swept mask (bool array of ``grid.shape``)."""
-        self._replace(swept=self._validate_mask(mask, "swept mask"))
+        cells = self._validate_mask(mask, "swept mask")
+        with self._lock:
+            self._replace(swept=cells)
 
     def reset(self) -> None:
         """Forget all evidence: every cell back at the prior, unobserved, unswept."""
         shape = self._grid.shape
-        self._replace(
-            log_odds=np.full(shape, self.prior_log_odds, dtype=np.float32),
-            observed=np.zeros(shape, dtype=bool),
-            swept=np.zeros(shape, dtype=bool),
-        )
+        log_odds = np.full(shape, self.prior_log_odds, dtype=np.float32)
+        observed, swept = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
+        with self._lock:
+            self._replace(log_odds=log_odds, observed=observed, swept=swept)
 
     def copy(self) -> OccupancyGrid:
         """An independent copy: changing either grid later leaves the other as it was.
 
         Costs nothing per cell: the copy shares the state arrays, and whichever
-        grid is updated first copies them then (copy-on-write).
+        grid is updated first copies them then (copy-on-write). Safe while
+        another thread updates this grid: the copy holds one whole state, the
+        one before or the one after that update, and is never written by it.
         """
         other = OccupancyGrid.__new__(OccupancyGrid)
-        other.__dict__.update(self.__dict__)
+        with self._lock:  # one whole state, held before any update can decide to write it in place
+            other.__dict__.update(self.__dict__)
+        other._lock = threading.Lock()  # each grid its own lock
         other._marks = other._dirty = None  # a scan's work arrays are each grid's own
         return other
 
@@ -505,12 +536,15 @@ class OccupancyGrid:
         return self.copy()
 
     def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
+        with self._lock:  # one whole state, as copy() takes it
+            state = self.__dict__.copy()
+        del state["_lock"]  # a lock does not pickle; the unpickled grid gets its own
         state["_marks"] = state["_dirty"] = None  # work arrays, all zero: not worth pickling
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._lock = threading.Lock()
         self._state_id = next(_STATE_IDS)  # ids are per process
         for name in ("_log_odds", "_observed", "_swept"):
             self.__dict__[name].setflags(write=False)
@@ -536,6 +570,12 @@ class OccupancyGrid:
         """Mark hits, cast the rays, then update each marked cell once; returns (cells hit, cells freed)."""
         if ends.shape[0] == 0:
             return 0, 0
+        with self._lock:  # the work arrays too are the grid's: one scan at a time
+            return self._cast_and_update_locked(origin_units, ends, cut, collapse, threads)
+
+    def _cast_and_update_locked(
+        self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray, collapse: bool, threads: int
+    ) -> tuple[int, int]:
         if self._marks is None:  # a scan's work arrays, zero between scans: a gone grid's, or new ones
             self._marks, self._dirty = _workspace.take_work_arrays(self, self._grid.num_cells)
         rays = _ray_selection.select_rays(
@@ -554,6 +594,7 @@ class OccupancyGrid:
         Every log-odds change of the grid comes here: a scan's hits then its
         frees, hit cells, miss cells, contacts. ``cells`` are validated flat
         indices, each listed once per update; nothing is written when no cell is listed.
+        The caller holds ``_lock``.
         """
         if not any(cells.shape[0] for cells, _ in updates):
             return
@@ -571,7 +612,11 @@ class OccupancyGrid:
 
     @contextlib.contextmanager
     def _writing(self, *names: str) -> Iterator[tuple[np.ndarray, ...]]:
-        """The state arrays ``names``, this grid's own (:meth:`_writable`), writable inside the block only."""
+        """The state arrays ``names``, this grid's own (:meth:`_writable`), writable inside the block only.
+
+        The caller holds ``_lock`` from before this block to after it: the
+        copy-on-write decision and the write are one step for every other thread.
+        """
         arrays = tuple(self._writable(name) for name in names)
         for array in arrays:
             array.setflags(write=True)
@@ -598,7 +643,7 @@ class OccupancyGrid:
     def _replace(
         self, log_odds: np.ndarray | None = None, observed: np.ndarray | None = None, swept: np.ndarray | None = None
     ) -> None:
-        """Make already-validated C-ordered arrays of this grid's own the state, read-only."""
+        """Make already-validated C-ordered arrays of this grid's own the state, read-only (caller holds ``_lock``)."""
         self._state_id = next(_STATE_IDS)
         for name, array in (("_log_odds", log_odds), ("_observed", observed), ("_swept", swept)):
             if array is not None:
@@ -617,9 +662,11 @@ class OccupancyGrid:
         return np.array(array, order="C")
 
     def __repr__(self) -> str:
+        with self._lock:
+            observed, swept = self._observed, self._swept
         return (
             f"OccupancyGrid({self._grid!r}, prior={self._prior!r}, "
-            f"observed_cells={int(self._observed.sum())}, swept_cells={int(self._swept.sum())})"
+            f"observed_cells={int(observed.sum())}, swept_cells={int(swept.sum())})"
         )
 
 

@@ -138,6 +138,7 @@ def save_belief(
     if occupancy is not None:
         if not isinstance(occupancy, OccupancyGrid):
             raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
+        occupancy = occupancy.copy()  # one state of all three arrays, whatever another thread does to the grid
         model = occupancy.sensor_model
         header["occupancy"] = {
             "grid": occupancy.grid.to_dict(),

@@ -169,6 +169,11 @@ class Posterior:
 
     The cell arrays are computed when first asked for, from a snapshot of the
     grid taken by :func:`~drake_belief.fuse` (later changes to the grid do not leak in).
+    That one snapshot, taken when ``fuse`` starts, serves the fusion, the
+    cell arrays and :meth:`grid_probabilities` alike, so they agree even
+    while another thread updates the grid; a posterior may be read from
+    several threads (a lazily computed array may then be computed twice, to
+    the same values).
 
     Attributes:
         objects: one :class:`ObjectPosterior` per fused belief, in the given order.
