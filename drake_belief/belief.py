@@ -8,21 +8,36 @@ empty footprint is a valid hypothesis: "the object is not in this region".
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Iterable, Sequence
 
 import numpy as np
 
-from drake_belief.errors import FootprintOutOfGridError, InvalidHypothesesError, InvalidTypeError
+from drake_belief.errors import (
+    FootprintOutOfGridError,
+    InvalidHypothesesError,
+    InvalidParameterError,
+    InvalidProbabilityError,
+    InvalidTypeError,
+)
 from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
 
 ArrayLike = np.typing.ArrayLike
 
 
-def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name: str) -> np.ndarray:
+def _real_or_none(value: object) -> np.ndarray | None:
+    """``value`` as an array of real numbers (integer or float dtype), or None for anything else."""
     try:
-        values = np.array(probabilities, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise InvalidHypothesesError(f"{name} must be numbers, got {probabilities!r}") from None
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        return None
+    return array if array.dtype.kind in "iuf" else None
+
+
+def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name: str) -> np.ndarray:
+    raw = _real_or_none(probabilities)
+    if raw is None:  # bools, strings, complex numbers and objects are not probabilities
+        raise InvalidHypothesesError(f"{name} must be real numbers, got {probabilities!r}")
+    values = np.array(raw, dtype=np.float64).reshape(-1)
     if count is not None and values.shape[0] != count:
         raise InvalidHypothesesError(f"{name} has {values.shape[0]} entries for {count} hypotheses")
     if values.shape[0] == 0:
@@ -46,6 +61,15 @@ def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name:
     # Divided by the largest first, so that huge weights (a sum that overflows to inf) still normalise.
     scaled = values / peak
     return scaled / float(scaled.sum())
+
+
+def _as_int64(array: np.ndarray, what: str, error: type[Exception]) -> np.ndarray:
+    """An integer array as int64 (1-D); an unsigned entry above the int64 range is named as given, not wrapped."""
+    if not np.issubdtype(array.dtype, np.integer):
+        raise error(f"{what} must be integers, got dtype {array.dtype}")
+    if array.dtype.kind == "u" and array.size and array.max() > np.iinfo(np.int64).max:
+        raise error(f"{what} holds {int(array.max())}, beyond the int64 range")
+    return array.reshape(-1).astype(np.int64)
 
 
 def _sorted_unique_cells(indices: np.ndarray) -> np.ndarray:
@@ -110,6 +134,8 @@ class ObjectBelief:
         types: ArrayLike | None = None,
         grid: VoxelGrid | None = None,
     ):
+        if isinstance(footprints, (str, bytes)) or not isinstance(footprints, Iterable):
+            raise InvalidTypeError(f"footprints must be a sequence of cell index arrays, got {footprints!r}")
         footprint_list = list(footprints)
         cleaned = []
         for h, footprint in enumerate(footprint_list):
@@ -117,11 +143,7 @@ class ObjectBelief:
             if array.size == 0:
                 cleaned.append(np.zeros(0, dtype=np.int64))
                 continue
-            if not np.issubdtype(array.dtype, np.integer):
-                raise FootprintOutOfGridError(
-                    f"footprint of hypothesis {h} must hold integer cell indices, got dtype {array.dtype}"
-                )
-            array = np.unique(array.reshape(-1).astype(np.int64))
+            array = np.unique(_as_int64(array, f"footprint of hypothesis {h}", FootprintOutOfGridError))
             if array[0] < 0:
                 raise FootprintOutOfGridError(f"footprint of hypothesis {h} holds negative cell index {int(array[0])}")
             cleaned.append(array)
@@ -151,10 +173,10 @@ class ObjectBelief:
         """
         self = cls.__new__(cls)
         indices = np.asarray(footprint_indices)
-        if indices.size and not np.issubdtype(indices.dtype, np.integer):
-            raise FootprintOutOfGridError(f"footprint indices must be integers, got dtype {indices.dtype}")
-        indices = indices.reshape(-1).astype(np.int64)
-        offsets = np.asarray(footprint_offsets).reshape(-1).astype(np.int64)
+        if indices.size == 0:
+            indices = np.zeros(0, dtype=np.int64)
+        indices = _as_int64(indices, "footprint indices", FootprintOutOfGridError)
+        offsets = _as_int64(np.asarray(footprint_offsets), "footprint_offsets", InvalidHypothesesError)
         if offsets.shape[0] < 2 or offsets[0] != 0 or offsets[-1] != indices.shape[0] or np.any(np.diff(offsets) < 0):
             raise InvalidHypothesesError(
                 f"footprint_offsets must rise from 0 to {indices.shape[0]}, got {offsets.tolist()[:8]}..."
@@ -216,6 +238,8 @@ class ObjectBelief:
         if labels is None:
             label_tuple = tuple(range(count))
         else:
+            if isinstance(labels, (str, bytes)) or not isinstance(labels, Iterable):
+                raise InvalidTypeError(f"labels must be a sequence with one label per hypothesis, got {labels!r}")
             label_tuple = tuple(labels)
             if len(label_tuple) != count:
                 raise InvalidHypothesesError(f"labels has {len(label_tuple)} entries for {count} hypotheses")
@@ -223,7 +247,10 @@ class ObjectBelief:
             raise InvalidTypeError(f"name must be a str or None, got {name!r}")
         pose_array = None
         if poses is not None:
-            pose_array = np.array(poses, dtype=np.float64)
+            try:
+                pose_array = np.array(poses, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InvalidHypothesesError(f"poses must be numbers, got {poses!r}") from None
             if pose_array.shape != (count, 4, 4) or not np.all(np.isfinite(pose_array)):
                 raise InvalidHypothesesError(
                     f"poses must be a finite array of shape ({count}, 4, 4), got shape {pose_array.shape}"
@@ -232,9 +259,13 @@ class ObjectBelief:
         type_array = None
         if types is not None:
             type_array = np.array(types).reshape(-1)
-            if type_array.shape != (count,) or (type_array.size and not np.issubdtype(type_array.dtype, np.integer)):
+            if type_array.size == 0:
+                type_array = type_array.astype(np.int64)
+            if type_array.shape != (count,) or not np.issubdtype(type_array.dtype, np.integer):
                 raise InvalidHypothesesError(f"types must be {count} integers, got {types!r}")
-            type_array = type_array.astype(np.int64)
+            type_array = _as_int64(type_array, "types", InvalidHypothesesError)
+            if type_array.size and type_array.min() < 0:
+                raise InvalidHypothesesError(f"types must be non-negative type indices, got {int(type_array.min())}")
             type_array.setflags(write=False)
         if grid is not None:
             check_flat_indices(grid, indices, what="footprint cell index", error=FootprintOutOfGridError)
@@ -299,8 +330,15 @@ class ObjectBelief:
 
     def footprint(self, hypothesis: int) -> np.ndarray:
         """Sorted flat cell indices of one hypothesis (read-only)."""
-        if not -self.num_hypotheses <= hypothesis < self.num_hypotheses:
-            raise IndexError(f"hypothesis {hypothesis} out of range for {self.num_hypotheses} hypotheses")
+        if (
+            isinstance(hypothesis, (bool, np.bool_))
+            or not isinstance(hypothesis, (int, np.integer))
+            or not -self.num_hypotheses <= hypothesis < self.num_hypotheses
+        ):
+            raise InvalidParameterError(
+                f"hypothesis {hypothesis!r} is not an integer in range for {self.num_hypotheses} hypotheses"
+            )
+        hypothesis = int(hypothesis)
         hypothesis %= self.num_hypotheses
         return self._indices[self._offsets[hypothesis] : self._offsets[hypothesis + 1]]
 
@@ -321,7 +359,9 @@ class ObjectBelief:
         return self._cells
 
     def check_grid(self, grid: VoxelGrid) -> None:
-        """Raise FootprintOutOfGridError if a footprint index is not a cell of ``grid``."""
+        """Raise FootprintOutOfGridError if a footprint index is not a cell of ``grid``; InvalidTypeError: no grid."""
+        if not isinstance(grid, VoxelGrid):
+            raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         if self._checked_grid is not None and self._checked_grid == grid:
             return
         where = f" of object {self._name!r}" if self._name is not None else ""
@@ -359,8 +399,17 @@ class ObjectBelief:
 
 
 def entropy(probabilities: ArrayLike) -> float:
-    """Shannon entropy in nats of a discrete distribution."""
-    values = np.asarray(probabilities, dtype=np.float64)
+    """Shannon entropy in nats of a discrete distribution.
+
+    Raises:
+        InvalidProbabilityError: values that are not real numbers, negative or not finite.
+    """
+    raw = _real_or_none(probabilities)
+    if raw is None:
+        raise InvalidProbabilityError(f"probabilities must be real numbers, got {probabilities!r}")
+    values = np.asarray(raw, dtype=np.float64)
+    if not np.all(np.isfinite(values)) or np.any(values < 0):
+        raise InvalidProbabilityError(f"probabilities must be non-negative and finite, got {values.tolist()[:8]}")
     values = values[values > 0]
     return float(-(values * np.log(values)).sum()) if values.size else 0.0
 

@@ -39,7 +39,7 @@ and the object and group posteriors it holds) live in :mod:`drake_belief.posteri
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import cast
 
 import numpy as np
@@ -80,7 +80,16 @@ def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.
 
     Each cell's log ratio is computed once however many footprints hold it
     (a numba kernel; :func:`drake_belief._log_odds.cell_log_ratios` is the per-entry reference).
+
+    Raises:
+        InvalidTypeError: ``belief`` not an ObjectBelief or ``occupancy`` not an OccupancyGrid.
+        FootprintOutOfGridError: a footprint index outside the grid.
     """
+    if not isinstance(belief, ObjectBelief):
+        raise InvalidTypeError(f"belief must be an ObjectBelief, got {type(belief).__name__}")
+    if not isinstance(occupancy, OccupancyGrid):
+        raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
+    belief.check_grid(occupancy.grid)
     return hypothesis_scores_kernel(
         belief.footprint_indices,
         belief.footprint_offsets,
@@ -142,7 +151,13 @@ def footprint_overlaps(belief_a: ObjectBelief, belief_b: ObjectBelief) -> np.nda
     From the sorted cell lists of both objects and bitsets of the hypotheses
     covering each shared cell (:func:`drake_belief._touching.footprint_overlaps_sparse`):
     single-threaded compiled code, no incidence matrices and no BLAS product.
+
+    Raises:
+        InvalidTypeError: an argument that is not an ObjectBelief.
     """
+    for name, belief in (("belief_a", belief_a), ("belief_b", belief_b)):
+        if not isinstance(belief, ObjectBelief):
+            raise InvalidTypeError(f"{name} must be an ObjectBelief, got {type(belief).__name__}")
     return footprint_overlaps_sparse(belief_a, belief_b)
 
 
@@ -197,6 +212,9 @@ def fuse(
         A :class:`Posterior`.
 
     Raises:
+        InvalidTypeError: ``beliefs`` not a sequence of beliefs (one belief
+            alone included), ``occupancy`` not an OccupancyGrid, or ``rng`` not a
+            Generator, an integer seed or None.
         FootprintOutOfGridError: a footprint index outside the grid.
         InvalidParameterError: two beliefs with the same name (named), a bad
             ``robot_cells`` mask or ``on_inconsistent`` value.
@@ -204,6 +222,12 @@ def fuse(
             evidence rules out every joint state of some group of objects (the
             error names them).
     """
+    if isinstance(beliefs, (ObjectBelief, DensePoseBelief)):
+        raise InvalidTypeError("beliefs must be a sequence of beliefs; pass one belief as [belief]")
+    if isinstance(beliefs, (str, bytes)) or not isinstance(beliefs, Iterable):
+        raise InvalidTypeError(f"beliefs must be a sequence of ObjectBelief or DensePoseBelief, got {beliefs!r}")
+    if not isinstance(occupancy, OccupancyGrid):
+        raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__} {occupancy!r}")
     belief_list = list(beliefs)
     seen: dict[str, int] = {}
     for i, belief in enumerate(belief_list):
@@ -219,7 +243,7 @@ def fuse(
                     "object names must be unique"
                 )
             seen[belief.name] = i
-    if on_inconsistent not in ON_INCONSISTENT:
+    if not isinstance(on_inconsistent, str) or on_inconsistent not in ON_INCONSISTENT:
         raise InvalidParameterError(f"on_inconsistent must be one of {ON_INCONSISTENT}, got {on_inconsistent!r}")
     max_joint = _positive_count(max_joint_hypotheses, "max_joint_hypotheses")
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
@@ -236,7 +260,7 @@ def fuse(
         robot_mask.setflags(write=False)
         if robot_mask.any():
             evidence.mark_swept(robot_mask)
-    generator = np.random.default_rng(rng)  # one stream for every sampled group
+    generator = _generator(rng)  # one stream for every sampled group
 
     explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
     if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
@@ -416,6 +440,21 @@ def _sample_group_with_dense(group, members, belief_list, alone, names, marginal
                 rows_b,
             )
     _keep_samples(group, members, samples, valid, [p.shape[0] for p in proposals], names, marginals, count)
+
+
+def _generator(rng: object) -> np.random.Generator:
+    """``np.random.default_rng(rng)`` of a Generator, BitGenerator, SeedSequence, non-negative int seed or None."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if not (
+        rng is None
+        or isinstance(rng, (np.random.BitGenerator, np.random.SeedSequence))
+        or (isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)))
+    ):
+        raise InvalidTypeError(f"rng must be a numpy Generator, an integer seed or None, got {rng!r}")
+    if isinstance(rng, (int, np.integer)) and rng < 0:
+        raise InvalidParameterError(f"rng seed must be non-negative, got {rng!r}")
+    return np.random.default_rng(rng)
 
 
 def _positive_count(value, name: str) -> int:

@@ -30,25 +30,76 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief.errors import InvalidParameterError
-from drake_belief.objects import Detection, ObjectSpec, is_positive_definite
+from drake_belief._validation import is_real
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError
+from drake_belief.objects import Detection, ObjectSpec, is_positive_definite, validate_object_specs
 from drake_belief.poses import wrap_angle
 
 YAW = 3  # index of the yaw in a pose (x, y, z, yaw)
 DEFAULT_GATE = 18.4668269529  # chi-square quantile 0.999, 4 degrees of freedom
 
 
-# -- procedural form -------------------------------------------------------------------------------
-def _checked(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+# -- argument checks ---------------------------------------------------------------------------------
+def _real_array(value: object, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """``value`` as float64, from real numbers only (bools, strings, complex numbers and objects are refused)."""
     try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be numbers, got {value!r}") from None
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        array = None
+    if array is None or array.dtype.kind not in "iuf":
+        raise error(f"{name} must be real numbers, got {value!r}")
+    return np.asarray(array, dtype=np.float64)
+
+
+def _checked(value, shape: tuple[int, ...], name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    array = _real_array(value, name, error)
     if array.shape != shape or not np.all(np.isfinite(array)):
-        raise InvalidParameterError(f"{name} must be a finite array of shape {shape}, got {value!r}")
+        raise error(f"{name} must be a finite array of shape {shape}, got {value!r}")
     return array
 
 
+def _covariance(value, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """A finite symmetric positive-definite 4x4 (it has a Cholesky factor): singular and indefinite ones are refused."""
+    matrix = _checked(value, (4, 4), name, error)
+    if not is_positive_definite(matrix):
+        raise error(f"{name} must be symmetric positive definite (a Cholesky factor), got {matrix.tolist()!r}")
+    return matrix
+
+
+def _noise_covariance(value, name: str) -> np.ndarray:
+    """A finite symmetric positive semi-definite 4x4 (zero noise allowed; every eigenvalue >= -1e-12 of the largest)."""
+    matrix = _checked(value, (4, 4), name)
+    if not np.allclose(matrix, matrix.T, atol=1e-12):
+        raise InvalidParameterError(f"{name} must be symmetric, got {matrix.tolist()!r}")
+    eigenvalues = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
+    if eigenvalues[0] < -1e-12 * max(float(np.abs(eigenvalues).max()), 1e-300):
+        raise InvalidParameterError(
+            f"{name} must be positive semi-definite (a covariance), got {matrix.tolist()!r} "
+            f"with eigenvalue {float(eigenvalues[0])!r}"
+        )
+    return matrix
+
+
+def _check_dt(dt: object) -> float:
+    if not is_real(dt) or not math.isfinite(dt) or dt < 0:
+        raise InvalidParameterError(f"dt must be a non-negative finite number, got {dt!r}")
+    return float(dt)
+
+
+def _count(value: object, name: str, low: int, high: int) -> int:
+    """An int (not a bool or a float) in [low, high]."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise InvalidParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def _normalised(values: np.ndarray) -> np.ndarray:
+    """Non-negative finite weights, not all zero, normalised without overflow (divided by the largest first)."""
+    scaled = values / float(values.max())
+    return scaled / float(scaled.sum())
+
+
+# -- procedural form -------------------------------------------------------------------------------
 def predict(
     mean: np.ndarray, covariance: np.ndarray, process_noise_covariance: np.ndarray, dt: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -56,18 +107,17 @@ def predict(
 
     Returns:
         ``(mean, covariance + process_noise_covariance * dt)`` (new arrays).
+
+    Raises:
+        InvalidParameterError: a mean that is not 4 finite numbers, a covariance
+            that is not symmetric positive definite, a process noise that is not
+            symmetric positive semi-definite (zero is allowed), or a ``dt`` that is
+            not a non-negative finite number.
     """
     mean_array = _checked(mean, (4,), "mean")
-    covariance_array = _checked(covariance, (4, 4), "covariance")
-    noise = _checked(process_noise_covariance, (4, 4), "process_noise_covariance")
-    if (
-        isinstance(dt, bool)
-        or not isinstance(dt, (int, float, np.floating, np.integer))
-        or not math.isfinite(dt)
-        or dt < 0
-    ):
-        raise InvalidParameterError(f"dt must be a non-negative finite number, got {dt!r}")
-    return mean_array.copy(), covariance_array + noise * float(dt)
+    covariance_array = _covariance(covariance, "covariance")
+    noise = _noise_covariance(process_noise_covariance, "process_noise_covariance")
+    return mean_array.copy(), covariance_array + noise * _check_dt(dt)
 
 
 def _innovation(mean, covariance, measurement, measurement_covariance):
@@ -76,12 +126,29 @@ def _innovation(mean, covariance, measurement, measurement_covariance):
     return innovation, covariance + measurement_covariance
 
 
+def _mahalanobis_squared(mean, covariance, measurement, measurement_covariance) -> float:
+    innovation, innovation_covariance = _innovation(mean, covariance, measurement, measurement_covariance)
+    return float(innovation @ np.linalg.solve(innovation_covariance, innovation))
+
+
+def _checked_step(mean, covariance, measurement, measurement_covariance):
+    return (
+        _checked(mean, (4,), "mean"),
+        _covariance(covariance, "covariance"),
+        _checked(measurement, (4,), "measurement"),
+        _covariance(measurement_covariance, "measurement_covariance"),
+    )
+
+
 def mahalanobis_squared(
     mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray, measurement_covariance: np.ndarray
 ) -> float:
-    """Squared Mahalanobis distance of a measurement, v^T S^-1 v with v the wrapped innovation, S = P + R."""
-    innovation, innovation_covariance = _innovation(mean, covariance, measurement, measurement_covariance)
-    return float(innovation @ np.linalg.solve(innovation_covariance, innovation))
+    """Squared Mahalanobis distance of a measurement, v^T S^-1 v with v the wrapped innovation, S = P + R.
+
+    Raises:
+        InvalidParameterError: as :func:`update`.
+    """
+    return _mahalanobis_squared(*_checked_step(mean, covariance, measurement, measurement_covariance))
 
 
 def update(
@@ -96,18 +163,11 @@ def update(
         The new mean, the new covariance and log N(v; 0, S), the measurement's log-likelihood.
 
     Raises:
-        InvalidParameterError: arrays of the wrong shape or not finite, or a
-            measurement covariance that is not symmetric positive definite.
+        InvalidParameterError: arrays of the wrong shape, not real numbers or not
+            finite, or a covariance or measurement covariance that is not
+            symmetric positive definite (singular or indefinite: no Cholesky factor).
     """
-    mean = _checked(mean, (4,), "mean")
-    covariance = _checked(covariance, (4, 4), "covariance")
-    measurement = _checked(measurement, (4,), "measurement")
-    measurement_covariance = _checked(measurement_covariance, (4, 4), "measurement_covariance")
-    if not is_positive_definite(measurement_covariance):
-        raise InvalidParameterError(
-            f"measurement_covariance must be symmetric positive definite, got {measurement_covariance.tolist()!r}"
-        )
-    return _update(mean, covariance, measurement, measurement_covariance)
+    return _update(*_checked_step(mean, covariance, measurement, measurement_covariance))
 
 
 def _update(mean, covariance, measurement, measurement_covariance):
@@ -139,6 +199,9 @@ class ObjectFilterState:
         num_detections: (O,) detections integrated so far.
         last_detection_time: (O,) time of the newest integrated timed detection (-inf: none).
         num_rejected: (O,) detections rejected by the gate so far.
+
+    Raises:
+        InvalidParameterError: arrays that are not numbers or whose shapes disagree (named).
     """
 
     type_probabilities: np.ndarray
@@ -151,6 +214,35 @@ class ObjectFilterState:
     def __post_init__(self):
         if self.num_rejected is None:
             self.num_rejected = np.zeros(np.shape(self.num_detections), dtype=np.int64)
+        self.type_probabilities = _real_array(self.type_probabilities, "type_probabilities")
+        self.means = _real_array(self.means, "means")
+        self.covariances = _real_array(self.covariances, "covariances")
+        self.last_detection_time = _real_array(self.last_detection_time, "last_detection_time")
+        shape = self.type_probabilities.shape
+        if len(shape) != 2 or shape[1] < 1:
+            raise InvalidParameterError(f"type_probabilities must have shape (objects, types), got shape {shape}")
+        count = shape[0]
+        expected = {
+            "means": (self.means, shape + (4,)),
+            "covariances": (self.covariances, shape + (4, 4)),
+            "num_detections": (self.num_detections, (count,)),
+            "last_detection_time": (self.last_detection_time, (count,)),
+            "num_rejected": (self.num_rejected, (count,)),
+        }
+        for name, (array, wanted) in expected.items():
+            if np.shape(array) != wanted:
+                raise InvalidParameterError(
+                    f"{name} must have shape {wanted} (type_probabilities has shape {shape}), got {np.shape(array)}"
+                )
+        for name in ("num_detections", "num_rejected"):
+            counts = np.asarray(getattr(self, name))
+            if counts.dtype.kind not in "iu":
+                raise InvalidParameterError(f"{name} must be integer counts, got dtype {counts.dtype}")
+            setattr(self, name, counts)
+
+    @property
+    def num_objects(self) -> int:
+        return int(self.type_probabilities.shape[0])
 
     def copy(self) -> ObjectFilterState:
         return ObjectFilterState(
@@ -168,25 +260,36 @@ class ObjectFilterState:
         )
 
     def predict(self, process_noise_covariance: np.ndarray, dt: float) -> None:
-        """Grow every pose covariance by ``process_noise_covariance * dt``, in place."""
-        self.covariances += process_noise_covariance * dt
+        """Grow every pose covariance by ``process_noise_covariance * dt``, in place.
+
+        Raises:
+            InvalidParameterError: a process noise that is not a symmetric positive
+                semi-definite 4x4 or a ``dt`` that is not a non-negative finite
+                number; the state is left unchanged.
+        """
+        noise = _noise_covariance(process_noise_covariance, "process_noise_covariance")
+        self.covariances += noise * _check_dt(dt)
 
     def integrate(self, object_index: int, num_types: int, detection: Detection, *, gate: float = DEFAULT_GATE) -> bool:
-        """Integrate one validated detection of object ``object_index``, in place; see :func:`integrate_detection`."""
+        """Integrate one detection of object ``object_index``, in place; see :func:`integrate_detection`."""
         return integrate_detection(self, object_index, num_types, detection, gate=gate)
 
 
 def initial_state(specs: Sequence[ObjectSpec]) -> ObjectFilterState:
-    """The state before any detection: the type priors and the initial Gaussians (specs validated)."""
+    """The state before any detection: the type priors and the initial Gaussians.
+
+    Raises:
+        InvalidParameterError: bad object descriptions (:func:`drake_belief.objects.validate_object_specs`).
+    """
+    specs = validate_object_specs(specs)
     count = len(specs)
     width = max((len(s.types) for s in specs), default=1)
     probabilities = np.zeros((count, width))
     means = np.zeros((count, width, 4))
     covariances = np.tile(np.eye(4), (count, width, 1, 1))
     for i, spec in enumerate(specs):
-        prior = np.asarray(spec.type_prior, dtype=np.float64)
         types = len(spec.types)
-        probabilities[i, :types] = prior / prior.sum()
+        probabilities[i, :types] = _normalised(np.asarray(spec.type_prior, dtype=np.float64).reshape(-1))
         mean = np.asarray(spec.initial_pose, dtype=np.float64).reshape(4).copy()
         mean[YAW] = wrap_angle(mean[YAW])
         means[i, :types] = mean
@@ -205,16 +308,43 @@ def check_gate(gate: object) -> float:
     """``gate`` as a float: a positive number (``math.inf`` turns gating off).
 
     Raises:
-        InvalidParameterError: names the value.
+        InvalidParameterError: NaN, zero, negative, or not a number (a bool included); names the value.
     """
-    if (
-        isinstance(gate, bool)
-        or not isinstance(gate, (int, float, np.integer, np.floating))
-        or math.isnan(gate)
-        or gate <= 0
-    ):
+    if not is_real(gate) or math.isnan(gate) or gate <= 0:
         raise InvalidParameterError(f"gate (a squared Mahalanobis distance) must be positive, got {gate!r}")
     return float(gate)
+
+
+def _checked_detection(detection: object, num_types: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
+    """A detection's pose (4,), symmetrised covariance (4, 4), type likelihoods (num_types,) and time."""
+    if not isinstance(detection, Detection):
+        raise InvalidTypeError(f"detection must be a Detection, got {type(detection).__name__}")
+    where = f"detection of object {detection.object_name!r}"
+    pose = _real_array(detection.pose, f"{where}: pose", InvalidSensorDataError).reshape(-1)
+    if pose.shape != (4,) or not np.all(np.isfinite(pose)):
+        raise InvalidSensorDataError(f"{where} has pose {detection.pose!r}; it must be 4 finite numbers x, y, z, yaw")
+    covariance = _real_array(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
+    if not is_positive_definite(covariance):
+        raise InvalidSensorDataError(
+            f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()!r}"
+        )
+    likelihoods = _real_array(detection.type_likelihoods, f"{where}: type likelihoods", InvalidSensorDataError)
+    likelihoods = likelihoods.reshape(-1)
+    if likelihoods.shape != (num_types,) or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0):
+        raise InvalidSensorDataError(
+            f"{where} needs {num_types} non-negative finite type likelihoods, got {detection.type_likelihoods!r}"
+        )
+    if not likelihoods.max() > 0:
+        raise InvalidSensorDataError(f"{where} has type likelihoods that are all zero: {likelihoods.tolist()}")
+    time = detection.time
+    if time is not None:
+        if isinstance(time, np.ndarray) and time.ndim == 0:
+            time = time[()]
+        if not is_real(time) or not math.isfinite(time):
+            raise InvalidSensorDataError(f"{where} has time {detection.time!r}; it must be a finite number or None")
+        time = float(time)
+    # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
+    return pose, 0.5 * (covariance + covariance.T), likelihoods, time
 
 
 def integrate_detection(
@@ -222,40 +352,68 @@ def integrate_detection(
 ) -> bool:
     """Kalman step of every type's Gaussian and Bayes step on the types, in place.
 
-    The detection must be valid (:func:`drake_belief.objects.validate_detection`).
-    When its squared Mahalanobis distance exceeds ``gate`` for every type of
-    non-zero probability, nothing is integrated and ``num_rejected`` counts it
-    (the caller reports it: :class:`drake_belief.systems.ObjectFilter` logs
-    the first rejection as a warning).
+    When the detection's squared Mahalanobis distance exceeds ``gate`` for every
+    type of non-zero probability, nothing is integrated and ``num_rejected``
+    counts it (the caller reports it: :class:`drake_belief.systems.ObjectFilter`
+    logs the first rejection as a warning).
 
     Returns:
         True when the detection was integrated, False when the gate rejected it.
+
+    Raises:
+        InvalidTypeError: ``state`` is not an ObjectFilterState or ``detection`` not a Detection.
+        InvalidParameterError: an object index or type count that is not an
+            integer in range (a bool or a float included), a bad ``gate``, or a
+            state whose Gaussians of this object are not finite with symmetric
+            positive-definite covariances.
+        InvalidSensorDataError: a detection whose pose is not 4 finite numbers,
+            whose covariance is not symmetric positive definite, whose type
+            likelihoods are not ``num_types`` non-negative finite numbers (not all
+            zero), or whose time is not a finite number or None.
+
+        Every check is made before anything is written: a rejected call leaves the state unchanged.
     """
-    i = object_index
-    measurement = np.asarray(detection.pose, dtype=np.float64).reshape(4)
-    covariance = np.asarray(detection.covariance, dtype=np.float64)
-    # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
-    measurement_covariance = 0.5 * (covariance + covariance.T)
-    live = [t for t in range(num_types) if state.type_probabilities[i, t] > 0.0] or list(range(num_types))
+    if not isinstance(state, ObjectFilterState):
+        raise InvalidTypeError(f"state must be an ObjectFilterState, got {type(state).__name__}")
+    i = _count(object_index, "object_index (an object of the filter state)", 0, state.num_objects - 1)
+    num_types = _count(num_types, "num_types", 1, int(state.type_probabilities.shape[1]))
+    gate = check_gate(gate)
+    measurement, measurement_covariance, likelihoods, time = _checked_detection(detection, num_types)
+    prior = state.type_probabilities[i, :num_types]
+    if not np.all(np.isfinite(prior)) or np.any(prior < 0) or not prior.max() > 0:
+        raise InvalidParameterError(
+            f"the type probabilities of object {i} in the filter state must be non-negative and finite, not all zero, "
+            f"got {prior.tolist()}"
+        )
+    for t in range(num_types):
+        if not np.all(np.isfinite(state.means[i, t])) or not is_positive_definite(state.covariances[i, t]):
+            raise InvalidParameterError(
+                f"the filter state's Gaussian of object {i}, type {t} must have a finite mean and a symmetric "
+                f"positive-definite covariance, got mean {state.means[i, t].tolist()} and covariance "
+                f"{state.covariances[i, t].tolist()}"
+            )
+    live = [t for t in range(num_types) if prior[t] > 0.0]
     distances = [
-        mahalanobis_squared(state.means[i, t], state.covariances[i, t], measurement, measurement_covariance)
+        _mahalanobis_squared(state.means[i, t], state.covariances[i, t], measurement, measurement_covariance)
         for t in live
     ]
     if min(distances) > gate:
         assert state.num_rejected is not None  # set by __post_init__
         state.num_rejected[i] += 1
         return False
-    likelihoods = np.asarray(detection.type_likelihoods, dtype=np.float64).reshape(-1)
     log_weights = np.full(num_types, -np.inf)
     with np.errstate(divide="ignore"):
-        log_prior = np.log(state.type_probabilities[i, :num_types]) + np.log(likelihoods)
+        log_prior = np.log(prior) + np.log(likelihoods)
+    new_means = np.empty((num_types, 4))
+    new_covariances = np.empty((num_types, 4, 4))
     for t in range(num_types):
-        mean, new_covariance, log_likelihood = _update(
+        new_means[t], new_covariances[t], log_likelihood = _update(
             state.means[i, t], state.covariances[i, t], measurement, measurement_covariance
         )
-        state.means[i, t] = mean
-        state.covariances[i, t] = new_covariance
         log_weights[t] = log_prior[t] + log_likelihood
+    # Everything is computed: from here on nothing can fail, and the state is written.
+    state.means[i, :num_types] = new_means
+    state.covariances[i, :num_types] = new_covariances
     peak = np.max(log_weights)
     if np.isfinite(peak):
         weights = np.exp(log_weights - peak)
@@ -263,8 +421,8 @@ def integrate_detection(
     # else: the detection rules out every type the filter still believes in; it
     # carries no usable type evidence, so the type probabilities stay as they were.
     state.num_detections[i] += 1
-    if detection.time is not None:
-        state.last_detection_time[i] = max(state.last_detection_time[i], float(detection.time))
+    if time is not None:
+        state.last_detection_time[i] = max(state.last_detection_time[i], time)
     return True
 
 

@@ -10,8 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from drake_belief._validation import as_matrix4  # public here: the core's one conversion of Drake poses
+from drake_belief.errors import InvalidParameterError
 
 ArrayLike = np.typing.ArrayLike
+
+_TWO_PI = 2.0 * np.pi
 
 
 def pose_from_xyz_yaw(x: float, y: float, z: float, yaw: float) -> np.ndarray:
@@ -41,8 +44,30 @@ def matrix_to_pose(X_WO: object) -> np.ndarray:
 
 
 def wrap_angle(angle: ArrayLike) -> np.ndarray:
-    """Angle(s) wrapped into [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    """Angle(s) wrapped into [-pi, pi), as float64: ``angle`` minus the multiple of 2 pi that lands it there.
+
+    Every finite input lands in the range, the float edges included (-pi stays
+    -pi, pi and -pi - ulp become -pi and pi - ulp), and an angle already in the
+    range is returned unchanged. The remainder is exact for the float 2 pi
+    (``fmod``, then one exact shift by 2 pi: Sterbenz), so no rounding can push
+    the result onto pi, as ``(a + pi) % (2 pi) - pi`` can.
+
+    Raises:
+        InvalidParameterError: an angle that is not a finite real number (named).
+    """
+    try:
+        raw = np.asarray(angle)
+    except (TypeError, ValueError):  # ragged
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":
+        raise InvalidParameterError(f"angle must be real numbers, got {angle!r}")
+    angles = np.asarray(raw, dtype=np.float64)
+    if not np.all(np.isfinite(angles)):
+        bad = angles.reshape(-1)[np.argmin(np.isfinite(angles).reshape(-1))]
+        raise InvalidParameterError(f"angle must be finite, got {float(bad)!r}")
+    remainder = np.fmod(angles, _TWO_PI)  # exact, in (-2 pi, 2 pi) with the sign of the angle
+    remainder = np.where(remainder >= np.pi, remainder - _TWO_PI, remainder)  # [pi, 2 pi) -> [-pi, 0), exact
+    return np.where(remainder < -np.pi, remainder + _TWO_PI, remainder)  # (-2 pi, -pi) -> (0, pi), exact
 
 
 def circular_mean_pose(poses_xyzyaw: ArrayLike, weights: ArrayLike) -> np.ndarray:

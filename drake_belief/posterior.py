@@ -26,9 +26,10 @@ import numpy as np
 
 from drake_belief import _cells
 from drake_belief._fusion_kernels import type_cell_sums_kernel
+from drake_belief._validation import check_object_index
 from drake_belief.belief import ObjectBelief
 from drake_belief.dense_fusion import DenseObjectPosterior
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
 
 __all__ = [
@@ -269,16 +270,22 @@ class Posterior:
         return {g.members: (g.samples.shape[0], g.num_proposed) for g in self._groups if g.samples is not None}
 
     def index_of(self, name: str) -> int:
-        """Index of the object called ``name``."""
+        """Index of the object called ``name``.
+
+        Raises:
+            InvalidTypeError: ``name`` is not a str.
+            InvalidParameterError: no object has that name (the message lists the names).
+        """
+        if not isinstance(name, str):
+            raise InvalidTypeError(f"an object name must be a str, got {name!r}")
         for i, posterior in enumerate(self.objects):
             if posterior.name == name:
                 return i
-        raise KeyError(f"no object named {name!r}; objects are {[p.name for p in self.objects]}")
+        raise InvalidParameterError(f"no object named {name!r}; objects are {[p.name for p in self.objects]}")
 
     def _check_index(self, i: int) -> int:
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < len(self.objects):
-            raise IndexError(f"object index {i!r} out of range for {len(self.objects)} objects")
-        return int(i)
+        # An int (not a bool, a float or a name) in [0, len(objects)), named in the message as given.
+        return check_object_index(len(self.objects), i)
 
     def _is_dense(self, i: int) -> bool:
         return isinstance(self.objects[i], DenseObjectPosterior)
@@ -380,6 +387,10 @@ class Posterior:
         """
         i = self._check_index(i)
         sums = self.type_cell_sums(i)
+        if num_types is not None and (
+            isinstance(num_types, (bool, np.bool_)) or not isinstance(num_types, (int, np.integer))
+        ):
+            raise InvalidParameterError(f"num_types must be an integer or None, got {num_types!r}")
         count = sums.shape[0] if num_types is None else int(num_types)
         if count < sums.shape[0]:
             raise InvalidParameterError(f"num_types {num_types!r} is below the {sums.shape[0]} types of object {i}")

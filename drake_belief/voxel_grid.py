@@ -219,6 +219,9 @@ class VoxelGrid:
         index_array = np.asarray(indices)
         if index_array.size and not np.issubdtype(index_array.dtype, np.integer):
             raise CellOutOfGridError(f"cell indices must be integers, got dtype {index_array.dtype}")
+        if index_array.dtype.kind == "u" and index_array.size and index_array.max() > np.iinfo(np.int64).max:
+            # Named as given: a cast to int64 first would print it as a negative number.
+            raise CellOutOfGridError(f"cell index entry {int(index_array.max())} is outside grid shape {self._shape}")
         index_array = index_array.reshape(-1, 3).astype(np.int64)
         inside = self.contains_index(index_array)
         if not np.all(inside):
@@ -292,6 +295,8 @@ def check_flat_indices(
         return np.zeros(0, dtype=np.int64)
     if not np.issubdtype(array.dtype, np.integer):
         raise error(f"{what}s must be integers, got dtype {array.dtype}")
+    if array.dtype.kind == "u" and array.max() >= grid.num_cells:  # named as given, not cast to a negative int64
+        raise error(f"{what} {int(array.max())} is outside the grid of {grid.num_cells} cells (shape {grid.shape})")
     array = array.reshape(-1).astype(np.int64)
     bad = (array < 0) | (array >= grid.num_cells)
     if np.any(bad):

@@ -91,7 +91,13 @@ class ObjectFilter(LeafSystem):
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
-        noise = np.asarray(process_noise, dtype=np.float64).reshape(-1)
+        try:
+            noise = np.asarray(process_noise)
+        except (TypeError, ValueError):  # ragged
+            noise = np.zeros(0)
+        if noise.dtype.kind not in "iuf":  # bools, strings: not standard deviations
+            raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
+        noise = noise.astype(np.float64).reshape(-1)
         if noise.shape != (4,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
         self._period = check_period("ObjectFilter", period)

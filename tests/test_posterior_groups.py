@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from drake_belief import GroupDistribution, ObjectBelief, OccupancyGrid, VoxelGrid, fuse
+from drake_belief.errors import InvalidParameterError
 
 
 def three_objects():
@@ -64,7 +65,7 @@ def test_type_cell_sums_are_the_unclipped_type_overlap():
         np.testing.assert_allclose(
             np.minimum(sums, 1.0).reshape(posterior.type_overlap(i).shape), posterior.type_overlap(i)
         )
-    with pytest.raises(IndexError, match="out of range"):
+    with pytest.raises(InvalidParameterError, match="out of range"):
         posterior.type_cell_sums(3)
-    with pytest.raises(IndexError, match="out of range"):
+    with pytest.raises(InvalidParameterError, match="out of range"):
         posterior.is_dense(-1)
