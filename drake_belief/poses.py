@@ -7,6 +7,8 @@ mean of several yaws is their circular mean (the angle of the mean unit vector).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drake_belief._validation import as_matrix4  # public here: the core's one conversion of Drake poses
@@ -55,6 +57,16 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     Raises:
         InvalidParameterError: an angle that is not a finite real number (named).
     """
+    if isinstance(angle, (float, np.floating)):  # one angle (the filter's yaws): the same steps on a Python float
+        value = float(angle)
+        if not math.isfinite(value):
+            raise InvalidParameterError(f"angle must be finite, got {value!r}")
+        remainder = math.fmod(value, _TWO_PI)
+        if remainder >= math.pi:
+            remainder -= _TWO_PI
+        elif remainder < -math.pi:
+            remainder += _TWO_PI
+        return np.float64(remainder)  # pyright: ignore[reportReturnType]  # a numpy scalar, as for any 0-d input
     try:
         raw = np.asarray(angle)
     except (TypeError, ValueError):  # ragged

@@ -273,6 +273,9 @@ def assert_wrapped(angle: float) -> None:
     if -math.pi <= angle < math.pi:
         assert wrapped == angle
     assert float(wrap_angle(wrapped)) == wrapped  # idempotent
+    # The array path (numpy) gives the scalar path's (Python float) value bit for bit.
+    assert wrap_angle(np.array([angle, angle]))[1] == wrapped
+    assert float(wrap_angle(np.array(angle))) == wrapped  # a 0-d array takes the array path
 
 
 PI = math.pi
