@@ -82,10 +82,49 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(remainder < -np.pi, remainder + _TWO_PI, remainder)  # (-2 pi, -pi) -> (0, pi), exact
 
 
+def _real(value: object, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        array = None
+    if array is None or array.dtype.kind not in "iuf":
+        raise InvalidParameterError(f"{name} must be real numbers, got {value!r}")
+    return np.asarray(array, dtype=np.float64)
+
+
+def _checked_poses(value: object, name: str) -> np.ndarray:
+    poses = _real(value, name)
+    if poses.size == 0 or (poses.ndim == 1 and poses.shape[0] == 4):
+        poses = poses.reshape(-1, 4)
+    if poses.ndim != 2 or poses.shape[1] != 4 or not np.all(np.isfinite(poses)):
+        raise InvalidParameterError(f"{name} must be finite poses (x, y, z, yaw) of shape (N, 4), got {poses.shape}")
+    return poses
+
+
+def _scaled_weights(value: object, count: int) -> np.ndarray:
+    """(count,) non-negative finite weights divided by the largest (so that no sum of them overflows)."""
+    weights = _real(value, "weights").reshape(-1)
+    if weights.shape != (count,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise InvalidParameterError(f"weights must be {count} non-negative finite numbers, got {value!r}")
+    peak = float(weights.max()) if count else 0.0
+    return weights / peak if peak > 0.0 else weights
+
+
 def circular_mean_pose(poses_xyzyaw: ArrayLike, weights: ArrayLike) -> np.ndarray:
-    """Weighted mean of (N, 4) poses (x, y, z, yaw) with normalised weights; the yaw as a circular mean."""
-    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
-    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    """Weighted mean of (N, 4) poses (x, y, z, yaw); the yaw as a circular mean, in [-pi, pi).
+
+    The weights are normalised here (divided by the largest first, so that huge
+    weights cannot overflow); already-normalised weights give the same mean.
+
+    Raises:
+        InvalidParameterError: poses that are not finite (N, 4), or weights that
+            are not N non-negative finite numbers, not all zero.
+    """
+    poses = _checked_poses(poses_xyzyaw, "poses_xyzyaw")
+    w = _scaled_weights(weights, poses.shape[0])
+    if not w.size or not w.max() > 0.0:
+        raise InvalidParameterError(f"weights must not all be zero (or empty), got {w.tolist()[:8]}")
+    w = w / w.sum()
     mean = np.empty(4)
     # Explicit sums, not BLAS products (see the project's note on threaded BLAS on hot paths).
     mean[:3] = (w[:, None] * poses[:, :3]).sum(axis=0)
@@ -110,11 +149,14 @@ def mean_poses(
     weights normalised (``fallback`` averaged when every weight is 0); the
     per-type means are :func:`type_mean_poses`.
     """
-    means = np.array(fallback, dtype=np.float64).reshape(-1, 4)
+    means = np.array(_checked_poses(fallback, "fallback"))
     count = means.shape[0]
-    poses = np.asarray(poses_xyzyaw, dtype=np.float64).reshape(-1, 4)
-    types = np.asarray(types).reshape(-1).astype(np.int64)
-    weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+    poses = _checked_poses(poses_xyzyaw, "poses")
+    type_array = np.asarray(types).reshape(-1)
+    if type_array.shape != (poses.shape[0],) or (type_array.size and not np.issubdtype(type_array.dtype, np.integer)):
+        raise InvalidParameterError(f"types must be {poses.shape[0]} integers, got {types!r}")
+    types = type_array.astype(np.int64)
+    weights = _scaled_weights(weights, poses.shape[0])  # the means do not change with the scale
     if poses.shape[0] == 0:
         return means.mean(axis=0) if count else np.zeros(4), means
     inside = (types >= 0) & (types < count)

@@ -37,7 +37,7 @@ from drake_belief.object_filter import (
     predict,
     update,
 )
-from drake_belief.poses import circular_mean_pose, wrap_angle
+from drake_belief.poses import circular_mean_pose, mean_poses, wrap_angle
 from drake_belief.voxel_grid import check_flat_indices
 
 UINT64_MAX = 2**64 - 1
@@ -468,3 +468,20 @@ def test_entropy_checks_its_probabilities():
         entropy([-0.5, 1.5])
     with pytest.raises(InvalidProbabilityError, match="real numbers"):
         entropy(["a"])
+
+
+def test_circular_means_check_their_arguments_and_normalise_huge_weights():
+    poses = np.array([[1.0, 0.0, 0.0, 0.5], [3.0, 0.0, 0.0, 0.5]])
+    # Before: weights whose sum overflows gave an infinite or NaN mean.
+    np.testing.assert_allclose(circular_mean_pose(poses, [1e308, 1e308]), [2.0, 0.0, 0.0, 0.5], rtol=1e-15)
+    np.testing.assert_allclose(circular_mean_pose(poses, [2.0, 2.0]), [2.0, 0.0, 0.0, 0.5], rtol=1e-15)
+    overall, per_type = mean_poses(poses, [0, 0], [1e308, 1e308], np.zeros((1, 4)))
+    np.testing.assert_allclose(overall, [2.0, 0.0, 0.0, 0.5], rtol=1e-15)
+    np.testing.assert_allclose(per_type[0], [2.0, 0.0, 0.0, 0.5], rtol=1e-15)
+    for bad_weights in ([1.0], [1.0, math.nan], [1.0, -1.0], [0.0, 0.0], [True, False]):
+        with pytest.raises(InvalidParameterError, match="weights"):
+            circular_mean_pose(poses, bad_weights)
+    with pytest.raises(InvalidParameterError, match="poses"):
+        circular_mean_pose(np.zeros((2, 3)), [0.5, 0.5])  # before: reshaped into other poses
+    with pytest.raises(InvalidParameterError, match="types must be 2 integers"):
+        mean_poses(poses, [0.0, 1.0], [0.5, 0.5], np.zeros((2, 4)))
