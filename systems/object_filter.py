@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
 from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
 from drake_belief.systems._checks import check_period, read_input
@@ -154,11 +154,15 @@ class ObjectFilter(LeafSystem):
         ]
         new_state = self.get_filter_state(context).copy()
         new_state.predict(self._process_noise_covariance, self._period)
-        for detection, i in zip(detections, object_indices):
+        for k, (detection, i) in enumerate(zip(detections, object_indices)):
             # Against the newest detection integrated so far, this step's included.
             if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
-            if not new_state.integrate(i, self._num_types[i], detection, gate=self._gate) and not self._warned_rejected:
+            try:
+                integrated = new_state.integrate(i, self._num_types[i], detection, gate=self._gate)
+            except InvalidSensorDataError as error:  # what the core refuses beyond validate_detection (bools)
+                raise InvalidSensorDataError(f"ObjectFilter input 'detections': detection {k}: {error}") from None
+            if not integrated and not self._warned_rejected:
                 self._warned_rejected = True
                 _logger.warning(
                     "ObjectFilter: rejected a detection of object %r at pose %s: farther than the "

@@ -485,3 +485,16 @@ def test_circular_means_check_their_arguments_and_normalise_huge_weights():
         circular_mean_pose(np.zeros((2, 3)), [0.5, 0.5])  # before: reshaped into other poses
     with pytest.raises(InvalidParameterError, match="types must be 2 integers"):
         mean_poses(poses, [0.0, 1.0], [0.5, 0.5], np.zeros((2, 4)))
+
+
+def test_object_filter_system_names_the_port_for_likelihoods_the_core_refuses_and_keeps_its_state():
+    from drake_belief.systems import ObjectFilter
+
+    dut = ObjectFilter([two_type_spec()], 0.1, process_noise=(0, 0, 0, 0))
+    context = dut.CreateDefaultContext()
+    before = fields(dut.get_filter_state(context))
+    detections = [good_detection(), good_detection(type_likelihoods=[True, False])]
+    dut.get_detections_input_port().FixValue(context, detections)
+    with pytest.raises(InvalidSensorDataError, match=r"input 'detections': detection 1: .*real numbers"):
+        dut.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    assert_same_state(dut.get_filter_state(context), before)  # detection 0 was not kept either
