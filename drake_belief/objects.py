@@ -157,7 +157,7 @@ def validate_object_specs(objects: Sequence[ObjectSpec]) -> tuple[ObjectSpec, ..
             raise InvalidParameterError(
                 f"object {spec.name!r} has {len(spec.types)} types but {prior.shape[0]} type prior entries"
             )
-        if not np.all(np.isfinite(prior)) or np.any(prior < 0) or prior.sum() <= 0:
+        if not np.all(np.isfinite(prior)) or np.any(prior < 0) or not prior.max() > 0:  # no sum: it may overflow
             raise InvalidParameterError(
                 f"type prior of object {spec.name!r} must be non-negative, not all zero: {prior}"
             )
