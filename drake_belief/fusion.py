@@ -227,7 +227,7 @@ def fuse(
     if isinstance(beliefs, (str, bytes)) or not isinstance(beliefs, Iterable):
         raise InvalidTypeError(f"beliefs must be a sequence of ObjectBelief or DensePoseBelief, got {beliefs!r}")
     if not isinstance(occupancy, OccupancyGrid):
-        raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__} {occupancy!r}")
+        raise InvalidTypeError(f"occupancy must be an OccupancyGrid, got {type(occupancy).__name__}")
     belief_list = list(beliefs)
     seen: dict[str, int] = {}
     for i, belief in enumerate(belief_list):
