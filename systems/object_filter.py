@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
 from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
 from drake_belief.systems._checks import check_period, read_input
@@ -91,7 +91,13 @@ class ObjectFilter(LeafSystem):
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
-        noise = np.asarray(process_noise, dtype=np.float64).reshape(-1)
+        try:
+            noise = np.asarray(process_noise)
+        except (TypeError, ValueError):  # ragged
+            noise = np.zeros(0)
+        if noise.dtype.kind not in "iuf":  # bools, strings: not standard deviations
+            raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
+        noise = noise.astype(np.float64).reshape(-1)
         if noise.shape != (4,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
         self._period = check_period("ObjectFilter", period)
@@ -148,11 +154,15 @@ class ObjectFilter(LeafSystem):
         ]
         new_state = self.get_filter_state(context).copy()
         new_state.predict(self._process_noise_covariance, self._period)
-        for detection, i in zip(detections, object_indices):
+        for k, (detection, i) in enumerate(zip(detections, object_indices)):
             # Against the newest detection integrated so far, this step's included.
             if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
-            if not new_state.integrate(i, self._num_types[i], detection, gate=self._gate) and not self._warned_rejected:
+            try:
+                integrated = new_state.integrate(i, self._num_types[i], detection, gate=self._gate)
+            except InvalidSensorDataError as error:  # what the core refuses beyond validate_detection (bools)
+                raise InvalidSensorDataError(f"ObjectFilter input 'detections': detection {k}: {error}") from None
+            if not integrated and not self._warned_rejected:
                 self._warned_rejected = True
                 _logger.warning(
                     "ObjectFilter: rejected a detection of object %r at pose %s: farther than the "
