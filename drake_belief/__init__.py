@@ -23,6 +23,7 @@ from drake_belief.errors import (
     InvalidProbabilityError,
     InvalidSensorDataError,
     InvalidTypeError,
+    MissingDependencyError,
     MissingPortError,
     NoSolutionError,
 )
@@ -67,6 +68,7 @@ __all__ = [
     "InvalidSensorDataError",
     "MissingPortError",
     "NoSolutionError",
+    "MissingDependencyError",
     "ObjectBelief",
     "ObjectFilterState",
     "GroupDistribution",

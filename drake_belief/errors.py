@@ -26,6 +26,7 @@ __all__ = [
     "InconsistentEvidenceError",
     "MissingPortError",
     "NoSolutionError",
+    "MissingDependencyError",
 ]
 
 
@@ -80,6 +81,10 @@ class MissingPortError(DrakeBeliefError, RuntimeError):
 
 class NoSolutionError(DrakeBeliefError, RuntimeError):
     """A solver found no solution (for example inverse kinematics for an unreachable hand pose)."""
+
+
+class MissingDependencyError(DrakeBeliefError, ImportError):
+    """An optional dependency is not installed (the message names the extra that brings it)."""
 
 
 class BeliefFileError(DrakeBeliefError, ValueError):

@@ -315,6 +315,69 @@ class Posterior:
         """
         return self._snapshot.copy()
 
+    def sample_worlds(self, n: int, seed=None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw ``n`` joint worlds from the fused model: which cells are occupied, and by which object states.
+
+        Each group's joint state is drawn from its fused distribution (a group
+        of one from its object's posterior, an exact group from its joint, a
+        sampled group from its weighted joint samples); every cell an object's
+        footprint covers is occupied, and every other cell holds stuff
+        independently with its p_j (:meth:`evidence_probabilities`), the model
+        :func:`~drake_belief.collision_probability` computes exactly.
+
+        Args:
+            n: the number of worlds (at least 0).
+            seed: a seed or ``numpy.random.Generator``.
+
+        Returns:
+            ``(occupied, hypotheses)``: bool (n, num_cells) occupied cells (flat
+            indices), and int64 (n, num_objects) each object's hypothesis index
+            (numbered as :meth:`hypothesis_probabilities`).
+
+        Raises:
+            InvalidParameterError: ``n`` not a non-negative integer.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise InvalidParameterError(f"n must be a non-negative integer, got {n!r}")
+        count = int(n)
+        rng = np.random.default_rng(seed)
+        num_cells = self._grid.num_cells
+        hypotheses = np.zeros((count, len(self.objects)), dtype=np.int64)
+        for group in self.group_distributions():
+            members = list(group.members)
+            if group.probabilities is not None:
+                weights = np.asarray(group.probabilities, dtype=np.float64)
+                hypotheses[:, members[0]] = rng.choice(weights.shape[0], size=count, p=weights / weights.sum())
+            elif group.joint is not None:
+                joint = np.asarray(group.joint, dtype=np.float64).reshape(-1)
+                flat = rng.choice(joint.shape[0], size=count, p=joint / joint.sum())
+                hypotheses[:, members] = np.stack(np.unravel_index(flat, group.joint.shape), axis=1)
+            else:
+                assert group.samples is not None and group.weights is not None  # a sampled group
+                rows = rng.choice(group.samples.shape[0], size=count, p=group.weights / group.weights.sum())
+                hypotheses[:, members] = group.samples[rows]
+        p = np.asarray(self.evidence_probabilities(), dtype=np.float64).reshape(-1)
+        occupied = np.empty((count, num_cells), dtype=bool)
+        rows_per_chunk = max(1, (1 << 22) // max(num_cells, 1))
+        for begin in range(0, count, rows_per_chunk):
+            end = min(count, begin + rows_per_chunk)
+            occupied[begin:end] = rng.random((end - begin, num_cells)) < p
+        for i, posterior in enumerate(self.objects):
+            drawn = np.unique(hypotheses[:, i])
+            if isinstance(posterior, DenseObjectPosterior):
+                belief = posterior.belief.to_object_belief(hypotheses=drawn)
+                local = np.searchsorted(drawn, hypotheses[:, i])
+            else:
+                belief = posterior.belief
+                local = hypotheses[:, i]
+            offsets, indices = belief.footprint_offsets, belief.footprint_indices
+            for h in np.unique(local):
+                cells = indices[offsets[h] : offsets[h + 1]]
+                if cells.size:
+                    worlds = np.flatnonzero(local == h)
+                    occupied[np.ix_(worlds, cells)] = True
+        return occupied, hypotheses
+
     def hypothesis_probabilities(self, i: int) -> np.ndarray:
         """(H_i,) P(x_i = h | z, w) in the numbering of :meth:`joint` and the groups.
 

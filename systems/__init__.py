@@ -42,11 +42,15 @@ from drake_belief.systems.planning import (
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.replay import BeliefReplayRecorder
+from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_risks
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
 __all__ = [
+    "PlanUnderRisk",
+    "RiskPlan",
+    "cell_risks",
     "ActionChoice",
     "AddBeliefStack",
     "AddBoxObstacles",

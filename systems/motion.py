@@ -542,7 +542,13 @@ class RobotCellQuery:
 
 
 def motion_collision_probability(
-    posterior: Posterior, query: RobotCellQuery, motion, *, current=None, ignore_objects: Sequence[int] = ()
+    posterior: Posterior,
+    query: RobotCellQuery,
+    motion,
+    *,
+    current=None,
+    ignore_objects: Sequence[int] = (),
+    stuff_cells=None,
 ) -> float:
     """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
 
@@ -557,13 +563,16 @@ def motion_collision_probability(
         current: the robot's current configuration (default: the motion's start).
         ignore_objects: objects whose own footprints do not count as collisions
             (see :func:`drake_belief.planning.collision_probability`).
+        stuff_cells: where stuff counts (as in ``collision_probability``; default everywhere).
     """
     from drake_belief.planning import collision_probability
 
     cells = query.motion_cells(motion)
     start = cells.configurations[0] if current is None else current
     own, _ = query.cells_at(start)
-    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore_objects)
+    return collision_probability(
+        posterior, cells.touched & ~own, ignore_objects=ignore_objects, stuff_cells=stuff_cells
+    )
 
 
 __all__ = ["MotionCells", "RobotCellQuery", "motion_collision_probability"]

@@ -64,6 +64,8 @@ def test_every_bad_value_error_is_a_value_error(name):
     assert issubclass(error, errors.DrakeBeliefError)
     if name in ("MissingPortError", "NoSolutionError"):  # a wiring error or a failed solve, not a bad value
         assert issubclass(error, RuntimeError) and not issubclass(error, ValueError)
+    elif name == "MissingDependencyError":  # an optional package not installed, not a bad value
+        assert issubclass(error, ImportError) and not issubclass(error, ValueError)
     elif name not in ("DrakeBeliefError", "InconsistentEvidenceError"):  # evidence, not a bad value
         assert issubclass(error, ValueError)
 
