@@ -33,15 +33,20 @@ paths:
    fewest, found by bisection over the cells sorted by their risk) join the
    forbidden cells and RRT-Connect runs again, until the time limit. So the
    union of many small risks is handled path by path, lazily.
-4. *Shortening that never breaks the bound*: OMPL's path simplifier
-   (shortcutting and smoothing under the same validity checker) shortens a
-   path that meets the bound; the shortened path is kept only when its own
-   exact risk is still at most the bound. An asymptotically optimal planner
-   (RRT*, BIT*) would spend the time limit refining a cost that is not the
-   constraint; shortcutting gets most of the length for a fraction of it.
+4. *Shortening that never breaks the bound*: the straight joint-space
+   motion is tried first (free in the checker and within the bound, nothing
+   is shorter); a path found by RRT-Connect is shortened by OMPL's
+   ``PathSimplifier`` under the same validity checker (``reduceVertices``:
+   shortcuts between random vertices, then its whole ``simplify`` for a tenth
+   of the time limit), and the shortest of those paths whose own exact risk
+   is still at most the bound is kept. An asymptotically optimal
+   planner (RRT*, BIT*) would spend the time limit refining a cost that is
+   not the constraint, and each of its state checks costs a cell query;
+   shortcutting gets most of the length for a fraction of the checks.
 
-With ``risk_bound=1`` nothing is forbidden: the result is RRT-Connect's
-path in the checker, shortened. With ``risk_bound=0`` only cells of zero
+With ``risk_bound=1`` nothing is forbidden: the result is the straight
+motion when the checker finds it free, else RRT-Connect's path in the
+checker, shortened. With ``risk_bound=0`` only cells of zero
 risk may be touched.
 
 **Infeasible is an answer.** When no path within the time limit meets the
@@ -164,6 +169,11 @@ def _fewest_cells_to_bound(posterior, cells: np.ndarray, candidates: np.ndarray,
         else:
             low = middle + 1
     return order[: max(low, 1)]
+
+
+def _length(configurations: np.ndarray) -> float:
+    """Joint-space length of the straight lines between the knots."""
+    return float(np.linalg.norm(np.diff(configurations, axis=0), axis=1).sum())
 
 
 def PlanUnderRisk(
@@ -294,9 +304,11 @@ def PlanUnderRisk(
     def remaining() -> float:
         return limit - (time.perf_counter() - began)
 
-    def path_array() -> np.ndarray:
-        path = setup.getSolutionPath()
+    def path_of(path) -> np.ndarray:
         return np.array([to_array(path.getState(i)) for i in range(path.getStateCount())])
+
+    def path_array() -> np.ndarray:
+        return path_of(setup.getSolutionPath())
 
     def risk_of(configurations: np.ndarray) -> float:
         return motion_collision_probability(posterior, query, configurations, stuff_cells=stuff)
@@ -305,7 +317,12 @@ def PlanUnderRisk(
     solved = False
     iterations = 0
     try:
-        while remaining() > 0.0:
+        # The straight joint-space motion first: when it is free and within the bound, nothing is shorter.
+        if checker.CheckEdgeCollisionFree(start, goal):  # pyright: ignore[reportArgumentType]
+            straight = np.array([start, goal])
+            best = (risk_of(straight), straight)
+            solved = best[0] <= bound
+        while not solved and remaining() > 0.0:
             setup.clear()
             iterations += 1
             setup.solve(max(remaining(), 1e-3))
@@ -317,13 +334,21 @@ def PlanUnderRisk(
                 best = (raw_risk, raw)
             if raw_risk <= bound:
                 solved = True
-                if remaining() > 0.0:
-                    setup.simplifySolution(max(min(remaining(), 0.5 * limit), 1e-3))
-                    short = path_array()
-                    if short.shape[0] >= 2:
-                        short_risk = risk_of(short)
-                        if short_risk <= bound:
-                            best = (short_risk, short)
+                if remaining() > 0.0 and raw.shape[0] > 2:
+                    # Shortcuts between random vertices under the same validity checker, then OMPL's whole
+                    # simplification for a tenth of the time limit; the shortest result within the bound is kept.
+                    path = setup.getSolutionPath()
+                    simplifier = setup.getPathSimplifier()
+                    simplifier.reduceVertices(path)
+                    reduced = path_of(path)
+                    if remaining() > 0.0:
+                        simplifier.simplify(path, max(min(remaining(), 0.1 * limit), 1e-3))
+                    for short in sorted((path_of(path), reduced), key=_length):
+                        if _length(short) < _length(best[1]) and short.shape[0] >= 2:
+                            short_risk = risk_of(short)
+                            if short_risk <= bound:
+                                best = (short_risk, short)
+                                break
                 break
             # Over the bound: forbid the touched cells of highest risk that bring this path within it, and again.
             cells = flat_cells(grid, query.motion_cells(raw).touched & ~own.reshape(grid.shape))

@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_belief import InvalidParameterError, ObjectBelief, OccupancyGrid, VoxelGrid, collision_probability, fuse
+from drake_belief import (
+    DensePoseBelief,
+    InvalidParameterError,
+    ObjectBelief,
+    OccupancyGrid,
+    VoxelGrid,
+    collision_probability,
+    fuse,
+)
+from drake_belief.dense import valid_anchors
 
 
 def posteriors():
@@ -39,6 +48,27 @@ def test_fraction_of_worlds_meeting_a_motion_matches_collision_probability(index
         fraction = occupied[:, cells].any(axis=1).mean()
         standard_error = np.sqrt(max(exact * (1.0 - exact), 1e-12) / n)
         assert abs(fraction - exact) <= 3.0 * standard_error + 1e-12, (cells, fraction, exact)
+
+
+def test_a_dense_object_and_an_explicit_one_are_calibrated():
+    """A dense pose belief (every anchor, two orientations) touching an explicit object."""
+    grid = VoxelGrid((6, 4, 1), 0.1)
+    occupancy = OccupancyGrid(grid, prior=0.3)
+    occupancy.set_log_odds(np.linspace(-1.5, 1.0, grid.num_cells).reshape(grid.shape))
+    templates = np.zeros((2, 2, 2, 1), dtype=bool)
+    templates[0, :, 0, 0] = True  # along x
+    templates[1, 0, :, 0] = True  # along y
+    prior = valid_anchors(templates, grid.shape) * np.linspace(0.5, 1.5, 2 * grid.num_cells).reshape(2, *grid.shape)
+    dense = DensePoseBelief(templates, prior, name="dense")
+    explicit = ObjectBelief([[0, 1], [9], [17, 18]], [0.4, 0.4, 0.2], name="b")
+    posterior = fuse([dense, explicit], occupancy)
+    assert posterior.is_dense(0)
+    n = 20000
+    occupied, hypotheses = posterior.sample_worlds(n, seed=7)
+    for cells in ([0], [5, 6], [9, 13], list(range(0, 24, 5)), [20, 21, 22, 23]):
+        exact = collision_probability(posterior, np.array(cells))
+        fraction = occupied[:, cells].any(axis=1).mean()
+        assert abs(fraction - exact) <= 3.0 * np.sqrt(max(exact * (1.0 - exact), 1e-12) / n) + 1e-12, (cells, exact)
 
 
 def test_hypotheses_follow_the_group_joint_and_occupy_their_footprints():
