@@ -268,13 +268,11 @@ def PlanUnderRisk(
         bounds.setHigh(k, float(finite_high[k]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    counters = {"checks": 0}
 
     def to_array(state) -> np.ndarray:
         return np.fromiter((state[k] for k in range(n)), dtype=np.float64, count=n)
 
     def valid(state) -> bool:
-        counters["checks"] += 1
         q = to_array(state)
         # pydrake's stubs type vector arguments as ndarray[float64, ...], which no array matches.
         if not checker.CheckConfigCollisionFree(q):  # pyright: ignore[reportArgumentType]
