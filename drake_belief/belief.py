@@ -121,6 +121,10 @@ class ObjectBelief:
                 raise FootprintOutOfGridError(
                     f"footprint of hypothesis {h} must hold integer cell indices, got dtype {array.dtype}"
                 )
+            if array.ndim > 1:  # a grid-shaped 0/1 array is not a list of cells (voxel_grid.cell_indices)
+                raise FootprintOutOfGridError(
+                    f"footprint of hypothesis {h} must be a 1-D array of flat cell indices, got shape {array.shape}"
+                )
             array = np.unique(array.reshape(-1).astype(np.int64))
             if array[0] < 0:
                 raise FootprintOutOfGridError(f"footprint of hypothesis {h} holds negative cell index {int(array[0])}")

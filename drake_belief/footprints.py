@@ -132,7 +132,15 @@ def union_footprint(*footprints: ArrayLike) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     arrays = []
     for k, footprint in enumerate(footprints):
-        array = np.asarray(footprint).reshape(-1)
+        array = np.asarray(footprint)
+        if array.ndim > 1 and array.size:
+            # A grid-shaped 0/1 array would otherwise be read as the cells 0 and 1 (the cell-set rule,
+            # drake_belief.voxel_grid.cell_indices: flat indices are 1-D).
+            raise InvalidGeometryError(
+                f"footprints[{k}] must be 1-D flat cell indices, got an array of shape {array.shape}; "
+                "for a mask use np.flatnonzero(mask)"
+            )
+        array = array.reshape(-1)
         if array.size == 0:
             continue
         if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.number):

@@ -59,6 +59,7 @@ from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
 from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
 from drake_belief.posterior import JointGroup, ObjectPosterior, Posterior
+from drake_belief.voxel_grid import cell_mask
 
 __all__ = [
     "DEFAULT_MAX_JOINT_HYPOTHESES",
@@ -164,7 +165,8 @@ def fuse(
             :class:`~drake_belief.DensePoseBelief` (every anchor cell of the grid
             for each orientation bin). Names, where given, must be unique.
         occupancy: the metric filter; swept cells count as observed empty.
-        robot_cells: optional bool mask of ``grid.shape``: the cells the robot
+        robot_cells: optional cell set (a bool mask of ``grid.shape`` or flat
+            indices, :func:`~drake_belief.voxel_grid.cell_indices`): the cells the robot
             occupies now, which cannot hold an object (Sec. VI-C); fusion counts
             them as swept.
         on_inconsistent: ``"raise"`` (default) raises InconsistentEvidenceError
@@ -226,13 +228,7 @@ def fuse(
     robot_mask = None
     evidence = occupancy.copy()
     if robot_cells is not None:
-        robot_mask = np.asarray(robot_cells)
-        if robot_mask.shape != occupancy.grid.shape or robot_mask.dtype != np.bool_:
-            raise InvalidParameterError(
-                f"robot_cells must be a bool array of shape {occupancy.grid.shape}, got "
-                f"{robot_mask.dtype} of shape {robot_mask.shape}"
-            )
-        robot_mask = np.array(robot_mask, order="C")
+        robot_mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
         robot_mask.setflags(write=False)
         if robot_mask.any():
             evidence.mark_swept(robot_mask)

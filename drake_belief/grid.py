@@ -30,7 +30,6 @@ from drake_belief._validation import (
 )
 from drake_belief.camera import PinholeIntrinsics
 from drake_belief.errors import (
-    InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
     InvalidTypeError,
@@ -43,7 +42,7 @@ from drake_belief.sensor_model import (
     validate_prior,
     validate_probability_array,
 )
-from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
+from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
 
 ArrayLike = np.typing.ArrayLike
 
@@ -223,7 +222,7 @@ class OccupancyGrid:
         Args:
             probabilities: array of ``grid.shape`` in [0, 1]; 0 and 1 are allowed
                 and mean certainly free / occupied.
-            observed: bool array of ``grid.shape``; by default the cells observed
+            observed: the observed cells (a cell set, as for :meth:`integrate_hits`); by default the cells observed
                 before, and every cell whose value differs from the prior.
 
         Raises:
@@ -241,7 +240,7 @@ class OccupancyGrid:
 
         Args:
             log_odds: array of ``grid.shape``.
-            observed: bool array of ``grid.shape``; by default the cells observed
+            observed: the observed cells (a cell set, as for :meth:`integrate_hits`); by default the cells observed
                 before, and every cell whose value differs from the prior.
 
         Raises:
@@ -407,15 +406,17 @@ class OccupancyGrid:
         """One occupied (hit) update of the given cells, clamped as the sensor model says.
 
         Args:
-            cells: flat cell indices (each updated once, however often listed),
-                or a bool mask of ``grid.shape``.
+            cells: a cell set (:func:`~drake_belief.voxel_grid.cell_indices`): a
+                bool mask of ``grid.shape``, or integer flat indices (each updated
+                once, however often listed); an integer array of the grid's shape is refused.
 
         Returns:
             The number of cells updated.
 
         Raises:
             CellOutOfGridError: an index outside the grid; InvalidParameterError:
-                a mask of the wrong shape. The grid is left unchanged.
+                a mask of the wrong shape, an integer array of more than one
+                dimension, or another dtype. The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
         self._update((flat, self._sensor_model.hit_log_odds))
@@ -425,14 +426,14 @@ class OccupancyGrid:
         """One free (miss) update of the given cells, clamped as the sensor model says.
 
         Args:
-            cells: flat cell indices (each updated once), or a bool mask of ``grid.shape``.
+            cells: a cell set, as for :meth:`integrate_hits`.
 
         Returns:
             The number of cells updated.
 
         Raises:
             CellOutOfGridError: an index outside the grid; InvalidParameterError:
-                a mask of the wrong shape. The grid is left unchanged.
+                a bad cell set (as for :meth:`integrate_hits`). The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
         self._update((flat, self._sensor_model.miss_log_odds))
@@ -448,16 +449,15 @@ class OccupancyGrid:
         :func:`~drake_belief.footprints.sphere_footprint`) is the caller's choice.
 
         Args:
-            cells: flat cell indices (each updated once, however often listed),
-                or a bool mask of ``grid.shape``.
+            cells: a cell set, as for :meth:`integrate_hits`.
 
         Returns:
             The number of cells updated.
 
         Raises:
-            CellOutOfGridError: an index outside the grid, or indices that are not
-                integers; InvalidParameterError: a mask of the wrong shape. The grid
-                (and its ``state_id``) is left unchanged.
+            CellOutOfGridError: an index outside the grid; InvalidParameterError:
+                a bad cell set (as for :meth:`integrate_hits`). The grid (and its
+                ``state_id``) is left unchanged.
         """
         flat = self._cells_argument(cells)
         self._update((flat, self._sensor_model.hit_log_odds))
@@ -468,13 +468,13 @@ class OccupancyGrid:
 
     # -- swept cells ---------------------------------------------------------------
     def mark_swept(self, mask: ArrayLike) -> None:
-        """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
+        """Add cells to the swept mask (a cell set, as for :meth:`integrate_hits`); they stay swept."""
         cells = self._validate_mask(mask, "swept mask")
         with self._writing("_swept") as (swept,):
             np.logical_or(swept, cells, out=swept)
 
     def set_swept(self, mask: ArrayLike) -> None:
-        """Replace the swept mask (bool array of ``grid.shape``)."""
+        """Replace the swept mask by a cell set (as for :meth:`integrate_hits`)."""
         self._replace(swept=self._validate_mask(mask, "swept mask"))
 
     def reset(self) -> None:
@@ -582,13 +582,8 @@ class OccupancyGrid:
                 array.setflags(write=False)
 
     def _cells_argument(self, cells: ArrayLike) -> np.ndarray:
-        """Unique flat indices from flat indices or a bool mask of ``grid.shape``."""
-        array = np.asarray(cells)
-        if array.dtype == np.bool_:
-            if array.shape != self._grid.shape:
-                raise InvalidParameterError(f"cell mask must have shape {self._grid.shape}, got {array.shape}")
-            return np.flatnonzero(array).astype(np.int64)
-        return np.unique(check_flat_indices(self._grid, array))
+        """Unique flat indices of a cell set (:func:`~drake_belief.voxel_grid.cell_indices`: mask or flat indices)."""
+        return cell_indices(self._grid, cells)
 
     def _writable(self, name: str) -> np.ndarray:
         """The state array ``name``, copied first unless this grid is its only holder (copy-on-write)."""
@@ -608,13 +603,8 @@ class OccupancyGrid:
                 self.__dict__[name] = array
 
     def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
-        """A C-ordered copy of a bool mask of ``grid.shape``."""
-        array = np.asarray(mask)
-        if array.shape != self._grid.shape:
-            raise InvalidParameterError(f"{name} must have shape {self._grid.shape}, got {array.shape}")
-        if array.dtype != np.bool_:
-            raise InvalidParameterError(f"{name} must be a bool array, got dtype {array.dtype}")
-        return np.array(array, order="C")
+        """A new C-ordered bool array of ``grid.shape`` from a cell set (a bool mask or flat indices)."""
+        return cell_mask(self._grid, mask, name)
 
     def __repr__(self) -> str:
         return (

@@ -40,10 +40,10 @@ import numpy as np
 from drake_belief._jit import njit
 from drake_belief._validation import check_object_index
 from drake_belief.dense_fusion import DenseObjectPosterior
-from drake_belief.errors import CellOutOfGridError, InvalidParameterError, InvalidTypeError
+from drake_belief.errors import InvalidParameterError
 from drake_belief.posterior import GroupDistribution, Posterior
 from drake_belief.sensor_model import probability_from_log_odds
-from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
+from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
 
 ArrayLike = np.typing.ArrayLike
 
@@ -52,28 +52,18 @@ ArrayLike = np.typing.ArrayLike
 
 
 def flat_cells(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
-    """Sorted unique flat indices of ``cells``: a bool mask of ``grid.shape`` or integer flat indices.
+    """Sorted unique flat indices of a cell set: :func:`drake_belief.voxel_grid.cell_indices`.
+
+    A bool mask (of ``grid.shape``, or flat) or integer flat indices (1-D); an
+    integer array of the grid's shape is refused, never read as indices.
 
     Raises:
-        InvalidParameterError: a mask of the wrong shape, or an array that is
-            neither bool nor integer (the message names the shape or dtype).
+        InvalidParameterError: a mask of the wrong shape, an integer array of
+            more than one dimension, or an array that is neither bool nor
+            integer (the message names the shape or dtype).
         CellOutOfGridError: a flat index outside the grid (named in the message).
     """
-    array = np.asarray(cells)
-    if array.dtype == np.bool_:
-        if array.shape != grid.shape:
-            raise InvalidParameterError(
-                f"{name} as a bool mask must have the grid's shape {grid.shape}, got shape {array.shape}"
-            )
-        return np.flatnonzero(array)
-    if array.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    if not np.issubdtype(array.dtype, np.integer):
-        raise InvalidParameterError(
-            f"{name} must be a bool mask of shape {grid.shape} or integer flat cell indices, got dtype {array.dtype}"
-        )
-    flat = check_flat_indices(grid, array, what=f"{name} flat index", error=CellOutOfGridError)
-    return np.unique(flat)
+    return cell_indices(grid, cells, name)
 
 
 def _cell_mask(grid: VoxelGrid, flat: np.ndarray) -> np.ndarray:
@@ -249,7 +239,8 @@ def collision_probability(
     Args:
         posterior: a :class:`~drake_belief.posterior.Posterior` from ``fuse``.
         cells: a bool mask of ``grid.shape``, or integer flat cell indices (a
-            motion's swept cells); duplicates count once.
+            motion's swept cells); duplicates count once. An integer array of
+            the grid's shape is refused (:func:`~drake_belief.voxel_grid.cell_indices`).
         ignore_objects: indices of objects that do not count: the probability
             of meeting anything else (their cells then hold them, not stuff:
             each of their states h contributes 1 / prod_{j in J(h) and C} (1 - p_j)).
@@ -266,8 +257,8 @@ def collision_probability(
         The probability, in [0, 1]; 0 for an empty set.
 
     Raises:
-        InvalidParameterError: a mask of the wrong shape or dtype, an ignored
-            object index out of range.
+        InvalidParameterError: a mask of the wrong shape or dtype, an integer
+            array of more than one dimension, an ignored object index out of range.
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)
@@ -450,16 +441,10 @@ def _greedy_boxes(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - compile
 
 def cells_to_index_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
     """(N, 2, 3) int64 cell-index boxes ``[begin, end)`` that :func:`cells_to_boxes` returns in metres."""
-    if not isinstance(grid, VoxelGrid):
-        raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
-    array = np.asarray(mask)
-    if array.shape != grid.shape:
-        raise InvalidParameterError(f"mask must have the grid's shape {grid.shape}, got shape {array.shape}")
-    if array.dtype != np.bool_:
-        raise InvalidParameterError(f"mask must be a bool array, got dtype {array.dtype}")
+    array = cell_mask(grid, mask, "mask")
     if not array.any():
         return np.zeros((0, 2, 3), dtype=np.int64)
-    return _greedy_boxes(np.ascontiguousarray(array))
+    return _greedy_boxes(array)
 
 
 def cells_to_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
@@ -480,14 +465,17 @@ def cells_to_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
 
     Args:
         grid: the voxel grid.
-        mask: bool array of ``grid.shape``.
+        mask: the cells: a bool array of ``grid.shape`` (or flat indices,
+            :func:`~drake_belief.voxel_grid.cell_indices`).
 
     Returns:
         (N, 2, 3) float array: ``boxes[n, 0]`` the lower and ``boxes[n, 1]`` the
         upper corner of box n in the world frame.
 
     Raises:
-        InvalidParameterError: a mask of the wrong shape or not bool (the message names it).
+        InvalidParameterError: a mask of the wrong shape, an integer array of the
+            grid's shape, or another dtype (the message names it).
+        InvalidTypeError: ``grid`` is not a VoxelGrid.
     """
     index_boxes = cells_to_index_boxes(grid, mask)
     return grid.origin + index_boxes.astype(np.float64) * grid.resolution

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_belief._validation import MAX_GRID_UNITS
-from drake_belief.errors import CellOutOfGridError, InvalidGridError, InvalidParameterError
+from drake_belief.errors import CellOutOfGridError, InvalidGridError, InvalidParameterError, InvalidTypeError
 
 ArrayLike = np.typing.ArrayLike
 
@@ -283,20 +283,107 @@ def check_flat_indices(
 ) -> np.ndarray:
     """Validate flat cell indices against a grid and return them as int64 (1-D).
 
+    A scalar or a 1-D array; an integer array of more dimensions is refused
+    (it is a mask or 3-D indices, never flat indices: see :func:`cell_indices`).
+
     Raises:
-        CellOutOfGridError (or ``error``): a non-integer array, or an index
-            outside ``[0, grid.num_cells)``; the message names the first bad one.
+        CellOutOfGridError (or ``error``): a non-integer array, an array of more
+            than one dimension, or an index outside ``[0, grid.num_cells)``; the
+            message names the first bad one.
     """
     array = np.asarray(flat_indices)
     if array.size == 0:
         return np.zeros(0, dtype=np.int64)
-    if not np.issubdtype(array.dtype, np.integer):
+    if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.integer):
         raise error(f"{what}s must be integers, got dtype {array.dtype}")
-    array = array.reshape(-1).astype(np.int64)
+    if array.ndim > 1:
+        raise error(f"{what}s must be a 1-D array of flat indices, got an integer array of shape {array.shape}")
+    array = array.reshape(-1)
+    # Compared in the array's own dtype, so that a uint64 beyond int64 is named as it is (not wrapped negative).
     bad = (array < 0) | (array >= grid.num_cells)
     if np.any(bad):
         raise error(f"{what} {int(array[bad][0])} is outside the grid of {grid.num_cells} cells (shape {grid.shape})")
-    return array
+    return array.astype(np.int64)
 
 
-__all__ = ["VoxelGrid", "check_flat_indices"]
+# -- cell sets: the one rule for masks and indices ---------------------------------------------------------------
+
+CELLS_RULE = "a cell set is a bool mask (of the grid's shape, or flat of num_cells) or integer flat cell indices (1-D)"
+
+
+def _cell_set(grid: VoxelGrid, cells: ArrayLike, name: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(flat bool mask, None) or (None, int64 flat indices, unsorted, maybe repeated): the one rule, checked."""
+    if not isinstance(grid, VoxelGrid):
+        raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+    try:
+        array = np.asarray(cells)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name}: {CELLS_RULE}; got {cells!r}") from None
+    if array.dtype == np.bool_:
+        if array.shape != grid.shape and array.shape != (grid.num_cells,):
+            raise InvalidParameterError(
+                f"{name} as a bool mask must have the grid's shape {grid.shape} (or ({grid.num_cells},), flat), "
+                f"got shape {array.shape}"
+            )
+        return array.reshape(-1), None
+    if array.size == 0 and array.ndim == 1:
+        return None, np.zeros(0, dtype=np.int64)
+    if not np.issubdtype(array.dtype, np.integer):
+        raise InvalidParameterError(
+            f"{name} must be a bool mask of shape {grid.shape} or integer flat cell indices, got dtype {array.dtype}"
+        )
+    if array.ndim > 1:
+        if array.shape == grid.shape:
+            raise InvalidParameterError(
+                f"{name} is an integer array (dtype {array.dtype}) of the grid's shape {grid.shape}, which is "
+                f"neither a mask nor flat indices: pass a bool mask ({name}.astype(bool)) or flat indices "
+                f"(np.flatnonzero({name}))"
+            )
+        raise InvalidParameterError(
+            f"{name} as integer flat cell indices must be 1-D, got shape {array.shape} (dtype {array.dtype}); "
+            "3-D cell indices (N, 3) convert with VoxelGrid.flat_index"
+        )
+    return None, check_flat_indices(grid, array, what=f"{name} flat index")
+
+
+def cell_indices(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
+    """The sorted, unique flat indices (int64) of a cell set, checked against ``grid``.
+
+    The one rule of the whole API for an argument that names cells: a **bool**
+    array of ``grid.shape`` (or of shape ``(num_cells,)``, C order) is a mask;
+    an **integer** array (or list) of one dimension, or an integer scalar, is
+    flat C-order indices (duplicates count once); an empty list is no cells.
+    Anything else is refused, in particular an integer array of the grid's
+    shape (a 0/1 mask in ``uint8``, say), which would otherwise be read as the
+    indices 0 and 1: the message says to pass ``mask.astype(bool)`` or
+    ``np.flatnonzero(mask)``.
+
+    Raises:
+        InvalidParameterError: a bool array of another shape, an integer array
+            of more than one dimension, or a dtype that is neither bool nor
+            integer (the message names ``name``, the shape and the dtype).
+        InvalidTypeError: ``grid`` is not a :class:`VoxelGrid`.
+        CellOutOfGridError: a flat index outside the grid (named).
+    """
+    mask, flat = _cell_set(grid, cells, name)
+    if mask is not None:
+        return np.flatnonzero(mask).astype(np.int64)
+    assert flat is not None
+    return np.unique(flat)
+
+
+def cell_mask(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
+    """A new C-ordered bool array of ``grid.shape`` holding a cell set (:func:`cell_indices`'s rule).
+
+    Raises:
+        The errors of :func:`cell_indices`.
+    """
+    mask, flat = _cell_set(grid, cells, name)
+    if mask is not None:
+        return np.array(mask.reshape(grid.shape), dtype=np.bool_, order="C")
+    result = np.zeros(grid.num_cells, dtype=np.bool_)
+    result[flat] = True
+    return result.reshape(grid.shape)
+
+
+__all__ = ["CELLS_RULE", "VoxelGrid", "cell_indices", "cell_mask", "check_flat_indices"]

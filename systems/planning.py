@@ -172,7 +172,7 @@ def BuildBeliefPlanningModel(
     Args:
         add_robot: adds the robot to the plant and returns its model instances
             (for example ``lambda plant: [AddPanda(plant, visuals="none")]``).
-        grid, mask: the belief's grid and a bool mask of cells to avoid.
+        grid, mask: the belief's grid and the cells to avoid (a bool mask or flat indices).
         boxes: (N, 2, 3) boxes instead of a mask.
         add_environment: adds known fixed geometry (a table...) to the plant.
         edge_step_size, env_collision_padding, self_collision_padding: the

@@ -166,7 +166,7 @@ def test_bad_hit_cells_change_nothing():
     before = occupancy.log_odds.copy()
     with pytest.raises(CellOutOfGridError, match="90"):
         occupancy.integrate_hits([3, 90])
-    with pytest.raises(CellOutOfGridError, match="integers"):
+    with pytest.raises(InvalidParameterError, match="float64"):
         occupancy.integrate_misses([1.5])
     with pytest.raises(InvalidParameterError, match="shape"):
         occupancy.integrate_hits(np.zeros((2, 2), dtype=bool))
@@ -235,7 +235,7 @@ def test_contacts_on_unswept_cells_and_no_contacts():
     [
         ([3, 90], CellOutOfGridError, "90"),
         ([-1], CellOutOfGridError, "-1"),
-        ([1.5], CellOutOfGridError, "integers"),
+        ([1.5], InvalidParameterError, "float64"),
         (np.zeros((2, 2), dtype=bool), InvalidParameterError, "shape"),
     ],
 )

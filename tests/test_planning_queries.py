@@ -313,8 +313,8 @@ class TestBadInput:
         return fuse(beliefs, occupancy)
 
     def test_mask_of_wrong_shape(self, posterior):
-        with pytest.raises(InvalidParameterError, match=r"shape \(6, 1, 1\).*got shape \(6,\)"):
-            collision_probability(posterior, np.zeros(6, dtype=bool))
+        with pytest.raises(InvalidParameterError, match=r"shape \(6, 1, 1\).*got shape \(5,\)"):
+            collision_probability(posterior, np.zeros(5, dtype=bool))
 
     def test_mask_of_wrong_dtype(self, posterior):
         with pytest.raises(InvalidParameterError, match="float64"):
@@ -346,8 +346,8 @@ class TestBadInput:
 
     def test_boxes_bad_mask(self):
         grid = VoxelGrid((2, 3, 4), 0.5)
-        with pytest.raises(InvalidParameterError, match=r"shape \(2, 3, 4\), got shape \(24,\)"):
-            cells_to_boxes(grid, np.zeros(24, dtype=bool))
+        with pytest.raises(InvalidParameterError, match=r"shape \(2, 3, 4\).*got shape \(23,\)"):
+            cells_to_boxes(grid, np.zeros(23, dtype=bool))
         with pytest.raises(InvalidParameterError, match="dtype int64"):
             cells_to_boxes(grid, np.zeros((2, 3, 4), dtype=np.int64))
         with pytest.raises(TypeError, match="VoxelGrid"):
