@@ -106,8 +106,9 @@ def boundary_rays(origin, ends, bin_factor):
         return edge
     spacing = math.sqrt(max((high_u - low_u) * (high_v - low_v), 1e-300) / inside)
     size = bin_factor * max(spacing, 1e-12)
-    # At most about 4 bins per ray (a wide, thin fan makes the mean spacing misleading).
-    while (high_u - low_u) / size * (high_v - low_v) / size > 4.0 * inside + 1024.0:
+    # At most about 4 bins per ray (a wide, thin fan makes the mean spacing misleading), counting an axis the
+    # rays do not spread along (a flat fan: all v equal) as one bin, so that neither axis alone can have more.
+    while max((high_u - low_u) / size, 1.0) * max((high_v - low_v) / size, 1.0) > 4.0 * inside + 1024.0:
         size *= 1.5
     nu = int((high_u - low_u) / size) + 3
     nv = int((high_v - low_v) / size) + 3
@@ -190,7 +191,8 @@ def _spherical_edges(origin, ends, bin_factor):
     span_a = 4.0 * np.count_nonzero(covered) / _AZIMUTH_COVERAGE_BINS
     spacing = math.sqrt(max(span_a * (high_e - low_e), 1e-300) / inside)
     size = bin_factor * max(spacing, 1e-12)
-    while 4.0 / size * (high_e - low_e) / size > 4.0 * inside + 1024.0:
+    # As in boundary_rays: a scan at one elevation (a planar lidar) counts its elevation axis as one bin.
+    while max(4.0 / size, 1.0) * max((high_e - low_e) / size, 1.0) > 4.0 * inside + 1024.0:
         size *= 1.5
     nu = max(int(4.0 / size), 3)  # periodic: bins of 4 / nu, at least size wide
     nv = int((high_e - low_e) / size) + 3

@@ -434,3 +434,57 @@ def test_sparse_and_dense_scans_of_a_large_grid_equal_the_reference(rays):
         occupancy.integrate_points(points, sensor, every_ray=True)
         np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"])
         np.testing.assert_array_equal(occupancy.observed, expected["observed"])
+
+
+# -- extreme but finite scans: integrated in time and memory bounded by the cells they touch -----------------------
+
+
+def _extreme_scans():
+    rng = np.random.default_rng(21)
+    azimuth = np.linspace(0.0, 2.0 * np.pi, 3000, endpoint=False)
+    across = np.linspace(-0.3, 0.3, 3000)
+    far = rng.uniform(-2.0, 2.0, (3000, 3))
+    far[0] = (1e6, 0.0, 0.0)
+    huge = rng.uniform(-2.0, 2.0, (3000, 3))
+    huge[:1500] = 1e300 * rng.normal(size=(1500, 3))
+    return {
+        # One elevation (a planar lidar): the elevation axis has no spread, so the old binning sized its azimuth
+        # bins by an area of 1e-300 and allocated without bound (MemoryError).
+        "planar ring": np.stack([2.0 * np.cos(azimuth), 2.0 * np.sin(azimuth), np.zeros_like(azimuth)], axis=1),
+        # A flat fan (all rays in one plane through the sensor): the same in the image-plane binning.
+        "flat fan": np.stack([np.full_like(across, 2.0), across, np.zeros_like(across)], axis=1),
+        "fan 1e-9 m thick": np.stack(
+            [np.full(3000, 2.0), rng.uniform(-1e-9, 1e-9, 3000), rng.uniform(-1.0, 1.0, 3000)], axis=1
+        ),
+        "a point 1e6 m away": far,
+        "coordinates near 1e300": huge,
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_extreme_scans()))
+def test_extreme_finite_scans_integrate_like_every_ray(name):
+    points = _extreme_scans()[name]
+    grid = VoxelGrid((50, 50, 20), 0.1, origin=(-2.5, -2.5, -1.0))
+    default, every = OccupancyGrid(grid, prior=0.5), OccupancyGrid(grid, prior=0.5)
+    stats = default.integrate_points(points, np.zeros(3), max_range=None)
+    reference = every.integrate_points(points, np.zeros(3), max_range=None, every_ray=True)
+    assert stats.points_integrated == reference.points_integrated > 0
+    assert stats.cells_hit == reference.cells_hit
+    if name in ("planar ring", "flat fan"):  # every ray of a one-sided scan is on its edge: all are cast
+        np.testing.assert_array_equal(default.log_odds, every.log_odds)
+        np.testing.assert_array_equal(default.observed, every.observed)
+    else:  # collapsing may drop a ray; never a hit, and never a cell that no ray crosses
+        assert not np.any(default.observed & ~every.observed)
+
+
+def test_tiny_cells_and_a_far_sensor_are_integrated_or_refused_by_name():
+    rng = np.random.default_rng(22)
+    grid = VoxelGrid((40, 40, 40), 1e-9, origin=(0.0, 0.0, 0.0))
+    occupancy = OccupancyGrid(grid, prior=0.5)
+    points = rng.uniform(0.0, 4e-8, (2000, 3))
+    stats = occupancy.integrate_points(points, (0.5, 0.5, 0.5))  # 5e8 cells away: representable
+    assert stats.points_integrated == 2000 and stats.cells_hit > 0
+    before = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="too far from the grid"):
+        occupancy.integrate_points(points, (10.0, 0.0, 0.0))  # 1e10 cells away
+    assert occupancy.state_id == before
