@@ -26,6 +26,37 @@ def is_real(value: object) -> TypeGuard[int | float | np.integer | np.floating]:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
+def validate_real_array(values: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """``values`` as a float64 array, from an array of ints or floats only.
+
+    A bool array (True would read as 1), strings (``"0.5"`` would parse) and
+    objects are refused rather than converted.
+
+    Raises:
+        ``error``: the message names ``name`` and the dtype or value.
+    """
+    try:
+        array = np.asarray(values)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be an array of numbers, got {values!r}") from None
+    if array.dtype == np.bool_ or not (
+        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+    ):
+        raise error(f"{name} must be an array of numbers (int or float), got dtype {array.dtype}")
+    return array.astype(np.float64, copy=False)
+
+
+def validate_flag(value: object, name: str, error: type[Exception] = InvalidParameterError) -> bool:
+    """``value`` as a bool; only a Python or numpy bool is one (not 0, 1, None or a string).
+
+    Raises:
+        ``error``: the message names ``name`` and the value.
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise error(f"{name} must be a bool (True or False), got {value!r}")
+    return bool(value)
+
+
 def as_matrix4(X: object) -> object:
     """``X.GetAsMatrix4()`` for an object that has it (a pydrake ``RigidTransform``), else ``X`` unchanged.
 

@@ -103,7 +103,7 @@ class PinholeIntrinsics:
             values[name] = value
         for name in ("width", "height"):
             value = values[name]
-            if is_real(value) and not isinstance(value, bool) and float(value) == int(value):
+            if is_real(value) and math.isfinite(value) and float(value) == int(value):  # 640.0 is 640; inf is not
                 values[name] = int(value)
         return cls(**values)
 

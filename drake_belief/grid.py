@@ -22,9 +22,12 @@ import numpy as np
 from drake_belief import _ray_selection, _raycast, _workspace
 from drake_belief._validation import (
     MAX_GRID_UNITS,
+    is_real,
     validate_depth,
+    validate_flag,
     validate_max_range,
     validate_points,
+    validate_real_array,
     validate_rigid_transform,
     validate_vector3,
 )
@@ -138,6 +141,9 @@ class OccupancyGrid:
         if not isinstance(grid, VoxelGrid):
             raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._grid = grid
+        for value, name in ((prior, "prior"), (swept_occupancy, "swept_occupancy")):
+            if not is_real(value):  # not a bool, a string or an array that float() would take
+                raise InvalidProbabilityError(f"{name} must be a number in (0, 1), got {value!r}")
         self._prior = validate_prior(prior)
         self._swept_occupancy = validate_prior(swept_occupancy, "swept_occupancy")
         self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
@@ -230,7 +236,11 @@ class OccupancyGrid:
                 (the grid is left unchanged).
             InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        values = validate_probability_array(probabilities, self._grid.shape, "probabilities")
+        values = validate_probability_array(
+            validate_real_array(probabilities, "probabilities", InvalidProbabilityError),
+            self._grid.shape,
+            "probabilities",
+        )
         with np.errstate(divide="ignore"):
             log_odds = np.log(values) - np.log1p(-values)
         self.set_log_odds(log_odds, observed)
@@ -247,10 +257,9 @@ class OccupancyGrid:
             InvalidProbabilityError: wrong shape or NaN (the grid is left unchanged).
             InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        try:
-            array = np.array(log_odds, dtype=np.float32, order="C")
-        except (TypeError, ValueError):
-            raise InvalidProbabilityError(f"log_odds must be an array of numbers, got {log_odds!r}") from None
+        array = np.array(
+            validate_real_array(log_odds, "log_odds", InvalidProbabilityError), dtype=np.float32, order="C"
+        )
         if array.shape != self._grid.shape:
             raise InvalidProbabilityError(f"log_odds must have shape {self._grid.shape}, got {array.shape}")
         if np.any(np.isnan(array)):
@@ -296,21 +305,22 @@ class OccupancyGrid:
             Counts of points integrated, skipped, cut, and of cells hit and freed.
 
         Raises:
-            InvalidSensorDataError: bad shapes, dtypes or values, or a sensor
-                origin so far from the grid (more than 2**32 cells) that its
+            InvalidSensorDataError: bad shapes, dtypes or values, an ``every_ray``
+                that is not a bool, or a sensor origin so far from the grid (more than 2**32 cells) that its
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
         points = validate_points(points_W)
         origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
         max_range_value = validate_max_range(max_range)
+        collapse = not validate_flag(every_ray, "every_ray", InvalidSensorDataError)
         num_threads = _workspace.validate_threads(threads)
         origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
         scale, shift, aligned = self._grid.unit_transform
         ends, cut, num_cut = _raycast.points_to_rays(
             points, origin, max_range_value, scale, shift, aligned, self._grid.origin
         )
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray, threads=num_threads)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=collapse, threads=num_threads)
         return IntegrationStats(
             points_total=points.shape[0],
             points_integrated=ends.shape[0],
@@ -368,8 +378,7 @@ class OccupancyGrid:
         image = validate_depth(depth, camera.height, camera.width)
         pose = validate_rigid_transform(X_WC, "X_WC", InvalidSensorDataError)
         max_range_value = validate_max_range(max_range)
-        if not isinstance(no_return_is_free, (bool, np.bool_)):
-            raise InvalidSensorDataError(f"no_return_is_free must be a bool, got {no_return_is_free!r}")
+        validate_flag(no_return_is_free, "no_return_is_free", InvalidSensorDataError)
         num_threads = _workspace.validate_threads(threads)
         origin = pose[:3, 3].copy()
         origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")

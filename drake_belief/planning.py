@@ -32,6 +32,7 @@ probabilities; no dense matrix products.
 from __future__ import annotations
 
 import collections
+import collections.abc
 import math
 from collections.abc import Callable, Hashable, Sequence
 
@@ -262,6 +263,10 @@ def collision_probability(
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)
+    if isinstance(ignore_objects, (str, bytes)) or not isinstance(ignore_objects, collections.abc.Iterable):
+        raise InvalidParameterError(
+            f"ignore_objects must be a sequence of object indices (such as [0]), got {ignore_objects!r}"
+        )
     ignore = frozenset(check_object_index(len(posterior.objects), i) for i in ignore_objects)
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     if flat.size == 0:

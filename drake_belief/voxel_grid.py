@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from drake_belief._validation import MAX_GRID_UNITS
+from drake_belief._validation import MAX_GRID_UNITS, is_real
 from drake_belief.errors import CellOutOfGridError, InvalidGridError, InvalidParameterError, InvalidTypeError
 
 ArrayLike = np.typing.ArrayLike
@@ -51,8 +51,9 @@ class VoxelGrid:
         origin: Sequence[float] = (0.0, 0.0, 0.0),
     ):
         try:
-            shape_tuple = tuple(int(n) for n in shape)
-            integral = all(int(n) == n for n in shape)
+            # Counts: ints, or floats holding integers (np.ceil's output); not bools, strings or NaN.
+            integral = all(is_real(n) and math.isfinite(n) and int(n) == n for n in shape)
+            shape_tuple = tuple(int(n) for n in shape) if integral else ()
         except (TypeError, ValueError, OverflowError):
             shape_tuple, integral = (), False
         if not integral:
@@ -61,13 +62,19 @@ class VoxelGrid:
             raise InvalidGridError(f"grid shape must have three entries (x, y, z), got {shape!r}")
         if any(n <= 0 for n in shape_tuple):
             raise InvalidGridError(f"grid shape {shape_tuple!r} has zero cells; every entry must be >= 1")
-        try:
-            resolution_value = float(resolution)
-        except (TypeError, ValueError):
-            raise InvalidGridError(f"grid resolution must be a number, got {resolution!r}") from None
+        if not is_real(resolution):  # not a bool (True is not 1 m) nor a string
+            raise InvalidGridError(f"grid resolution must be a number, got {resolution!r}")
+        resolution_value = float(resolution)
         if not math.isfinite(resolution_value) or resolution_value <= 0.0:
             raise InvalidGridError(f"grid resolution must be positive and finite, got {resolution!r}")
-        origin_array = np.array(origin, dtype=np.float64).reshape(-1)
+        try:
+            origin_raw = np.asarray(origin)
+        except (TypeError, ValueError):
+            origin_raw = np.asarray(None)
+        real = np.issubdtype(origin_raw.dtype, np.floating) or np.issubdtype(origin_raw.dtype, np.integer)
+        if not real or origin_raw.dtype == np.bool_:
+            raise InvalidGridError(f"grid origin must be three finite numbers, got {origin!r}")
+        origin_array = np.array(origin_raw, dtype=np.float64).reshape(-1)
         if origin_array.shape != (3,) or not np.all(np.isfinite(origin_array)):
             raise InvalidGridError(f"grid origin must be three finite numbers, got {origin!r}")
         if math.prod(shape_tuple) >= 2**62:

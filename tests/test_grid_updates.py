@@ -19,7 +19,9 @@ from integration_reference import octomap_update
 
 from drake_belief import (
     CellOutOfGridError,
+    InvalidGridError,
     InvalidParameterError,
+    InvalidProbabilityError,
     InvalidSensorDataError,
     ObjectBelief,
     OccupancyGrid,
@@ -488,3 +490,70 @@ def test_tiny_cells_and_a_far_sensor_are_integrated_or_refused_by_name():
     with pytest.raises(InvalidSensorDataError, match="too far from the grid"):
         occupancy.integrate_points(points, (10.0, 0.0, 0.0))  # 1e10 cells away
     assert occupancy.state_id == before
+
+
+# -- numbers of the wrong kind are refused, not read as something else ------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (((True, 2, 2), 0.1), "shape must be three integers"),
+        ((("3", 2, 2), 0.1), "shape must be three integers"),
+        (((2, float("nan"), 2), 0.1), "shape must be three integers"),
+        (((2, 2, 2), True), "resolution must be a number"),
+        (((2, 2, 2), "0.1"), "resolution must be a number"),
+        (((2, 2, 2), 0.1, ("0", "0", "0")), "origin must be three finite numbers"),
+        (((2, 2, 2), 0.1, (True, False, False)), "origin must be three finite numbers"),
+    ],
+)
+def test_grid_counts_and_lengths_of_the_wrong_kind(args, match):
+    with pytest.raises(InvalidGridError, match=match):
+        VoxelGrid(*args)
+
+
+def test_integral_float_counts_still_make_a_grid():
+    assert VoxelGrid((2.0, np.int64(3), np.float32(4.0)), np.float32(0.5)).shape == (2, 3, 4)
+
+
+@pytest.mark.parametrize("kwargs", [{"prior": "0.5"}, {"prior": True}, {"swept_occupancy": np.array([0.01])}])
+def test_grid_probabilities_of_the_wrong_kind(kwargs):
+    with pytest.raises(InvalidProbabilityError, match="must be a number in"):
+        OccupancyGrid(VoxelGrid((2, 2, 2), 0.1), **kwargs)
+
+
+def test_state_arrays_of_the_wrong_kind_change_nothing():
+    occupancy = scanned_grid()
+    before, state = occupancy.log_odds.copy(), occupancy.state_id
+    shape = occupancy.grid.shape
+    for call, match in (
+        (lambda: occupancy.set_probabilities(np.ones(shape, dtype=bool)), "dtype bool"),
+        (lambda: occupancy.set_probabilities(np.full(shape, "0.5")), "dtype <U3"),
+        (lambda: occupancy.set_log_odds(np.zeros(shape, dtype=bool)), "dtype bool"),
+        (lambda: occupancy.set_log_odds(np.full(shape, "1.0")), "dtype <U3"),
+        (lambda: occupancy.set_log_odds(np.full(shape, None)), "dtype object"),
+    ):
+        with pytest.raises(InvalidProbabilityError, match=match):
+            call()
+    assert occupancy.state_id == state
+    np.testing.assert_array_equal(occupancy.log_odds, before)
+
+
+@pytest.mark.parametrize("every_ray", [1, 0, "yes", None])
+def test_every_ray_must_be_a_bool(every_ray):
+    occupancy = scanned_grid()
+    state = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="every_ray must be a bool"):
+        occupancy.integrate_points(np.array([[0.3, 0.1, 0.1]]), np.zeros(3), every_ray=every_ray)
+    assert occupancy.state_id == state
+
+
+@pytest.mark.parametrize("width", [float("inf"), float("nan"), True, 640.5])
+def test_intrinsics_sizes_of_the_wrong_kind(width):
+    class Camera:
+        height, fx, fy, cx, cy = 480, 500.0, 500.0, 320.0, 240.0
+
+    camera = Camera()
+    camera.width = width  # pyright: ignore[reportAttributeAccessIssue]
+    with pytest.raises(InvalidSensorDataError, match="width must be a positive integer"):
+        PinholeIntrinsics.from_any(camera)

@@ -333,6 +333,13 @@ class TestBadInput:
             with pytest.raises(InvalidParameterError, match=f"object index {bad!r}"):
                 expected_information_gain(posterior, [1], object=bad)
 
+    def test_ignore_objects_must_be_a_sequence(self, posterior):
+        for bad in (0, "0", 1.0):
+            with pytest.raises(InvalidParameterError, match="ignore_objects must be a sequence"):
+                collision_probability(posterior, [1], ignore_objects=bad)
+        with pytest.raises(InvalidParameterError, match="object index True"):
+            collision_probability(posterior, [1], ignore_objects=[True])
+
     def test_key_that_fails_on_a_label(self, posterior):
         def bad_key(label):
             return label[5]
