@@ -22,6 +22,11 @@ Every traversal loop is bounded by the grid's size (a ray crosses at most
 shortened, exactly (a power-of-two scale of its direction), before casting, so
 that no step underflows.
 
+With an OctoMap frame (:func:`octomap_frame`, for ``every_ray=True``), a ray
+whose end lies on or within rounding of a cell boundary is cast by
+:func:`_cast_ray_octomap` in OctoMap's own arithmetic (there rounding decides
+the last free cells); other rays, and the default path, as above.
+
 :func:`mark_scan_threaded` casts one scan's rays in several threads at once
 (:func:`plan_scan` splits them into consecutive parts of about equal estimated
 work; :func:`cast_part` casts one part, without the GIL): the threads share the
@@ -282,6 +287,108 @@ def _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks):
             dirty[flat >> CHUNK_BITS] = 1
 
 
+# An OctoMap frame (see :func:`octomap_frame`): a ray whose end lies within this many cells (plus
+# _NEAR_BOUNDARY_PER_CELL per cell of its length) of a cell boundary is cast in OctoMap's own arithmetic.
+_NEAR_BOUNDARY = 1e-4
+_NEAR_BOUNDARY_PER_CELL = 1e-5
+# ... when it is at most this many times nx + ny + nz cells long (it is cast from the sensor, in the grid or not).
+_OCTOMAP_CAST_LENGTH = 4.0
+_DOUBLE_MAX = 1.7976931348623157e308
+NO_FRAME = np.zeros(0)
+
+
+def octomap_frame(scale: float, shift: np.ndarray, aligned: bool, resolution: float) -> np.ndarray:
+    """The grid's OctoMap frame for the casting kernels: (1 / resolution, origin key (3), resolution).
+
+    Empty (:data:`NO_FRAME`) when the grid's origin is not a multiple of its
+    resolution: its cells are then not OctoMap's voxels.
+    """
+    if not aligned:
+        return NO_FRAME
+    return np.array([scale, shift[0], shift[1], shift[2], resolution], dtype=np.float64)
+
+
+@njit(inline="always")
+def _near_boundary(x, length):
+    fraction = x - math.floor(x)
+    return min(fraction, 1.0 - fraction) <= _NEAR_BOUNDARY + _NEAR_BOUNDARY_PER_CELL * length
+
+
+@njit
+def _cast_ray_octomap(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks, frame):  # pragma: no cover
+    """OctoMap's ``computeRayKeys`` in its own arithmetic, marking the cells in the grid; False if not cast.
+
+    A ray that ends on (or within rounding of) a cell boundary, a face, an
+    edge or a corner, has its last cells decided by rounding: OctoMap's
+    float32 points, direction and length, its float32 half cell, and its
+    double steps. This repeats them operation for operation (from the
+    points back in world coordinates, float32 as OctoMap stores them), so
+    such a ray frees exactly OctoMap's cells. It is cast from the sensor's
+    cell whether or not that is in the grid, so only rays up to
+    ``_OCTOMAP_CAST_LENGTH * (nx + ny + nz)`` cells long are cast here (and a
+    zero-length direction is left to :func:`_cast_ray`).
+    """
+    scale, resolution = frame[0], frame[4]
+    kx, ky, kz = int(math.floor(ox)), int(math.floor(oy)), int(math.floor(oz))
+    kex, key, kez = int(math.floor(ex)), int(math.floor(ey)), int(math.floor(ez))
+    if kx == kex and ky == key and kz == kez:
+        return True
+    # World coordinates as OctoMap's point3d holds them (float32), from grid units: x = (u + shift) / scale.
+    wox = np.float32((ox + frame[1]) / scale)
+    woy = np.float32((oy + frame[2]) / scale)
+    woz = np.float32((oz + frame[3]) / scale)
+    dx = np.float32((ex + frame[1]) / scale) - wox
+    dy = np.float32((ey + frame[2]) / scale) - woy
+    dz = np.float32((ez + frame[3]) / scale) - woz
+    length = np.float32(math.sqrt(np.float64(dx * dx + dy * dy + dz * dz)))
+    if not (length > 0.0 and math.isfinite(length)):
+        return False
+    dx, dy, dz = dx / length, dy / length, dz / length
+    half = np.float64(np.float32(resolution * 0.5))
+    sx, tmx, tdx = _octomap_axis(kx + int(frame[1]), np.float64(wox), np.float64(dx), resolution, half)
+    sy, tmy, tdy = _octomap_axis(ky + int(frame[2]), np.float64(woy), np.float64(dy), resolution, half)
+    sz, tmz, tdz = _octomap_axis(kz + int(frame[3]), np.float64(woz), np.float64(dz), resolution, half)
+    if 0 <= kx < nx and 0 <= ky < ny and 0 <= kz < nz:
+        flat = (kx * ny + ky) * nz + kz
+        marks[flat] = 1
+        if flag_chunks:
+            dirty[flat >> CHUNK_BITS] = 1
+    for _ in range(abs(kex - kx) + abs(key - ky) + abs(kez - kz) + 3):
+        if tmx < tmy:
+            if tmx < tmz:
+                kx += sx
+                tmx += tdx
+            else:
+                kz += sz
+                tmz += tdz
+        elif tmy < tmz:
+            ky += sy
+            tmy += tdy
+        else:
+            kz += sz
+            tmz += tdz
+        if kx == kex and ky == key and kz == kez:
+            break
+        if min(tmx, min(tmy, tmz)) > length:
+            break
+        if 0 <= kx < nx and 0 <= ky < ny and 0 <= kz < nz:
+            flat = (kx * ny + ky) * nz + kz
+            marks[flat] = 1
+            if flag_chunks:
+                dirty[flat >> CHUNK_BITS] = 1
+    return True
+
+
+@njit(inline="always")
+def _octomap_axis(k, w, d, resolution, half):
+    """OctoMap's set-up along one axis: step, tMax from the voxel border, tDelta (DBL_MAX: never)."""
+    if d > 0.0 or d < 0.0:
+        step = 1 if d > 0.0 else -1
+        border = (np.float64(k) + 0.5) * resolution + step * half  # keyToCoord, plus the float32 half cell
+        return step, (border - w) / d, resolution / abs(d)
+    return 0, _DOUBLE_MAX, _DOUBLE_MAX
+
+
 @njit(nogil=True)
 def _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks):
     """:func:`_cast_ray` for each listed ray (a function of its own: numba compiles the loop better so)."""
@@ -289,6 +396,27 @@ def _cast_rays(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks):
     for position in range(rays.shape[0]):
         r = rays[position]
         _cast_ray(ox, oy, oz, ends[r, 0], ends[r, 1], ends[r, 2], nx, ny, nz, marks, dirty, flag_chunks)
+
+
+@njit(nogil=True)
+def _cast_rays_octomap(origin, ends, rays, nx, ny, nz, marks, dirty, flag_chunks, frame):
+    """:func:`_cast_rays`, but a ray ending near a cell boundary is cast by :func:`_cast_ray_octomap`.
+
+    A loop of its own, so that :func:`_cast_rays` (the default path) compiles as it would without it.
+    """
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    longest = _OCTOMAP_CAST_LENGTH * (nx + ny + nz)
+    for position in range(rays.shape[0]):
+        r = rays[position]
+        ex, ey, ez = ends[r, 0], ends[r, 1], ends[r, 2]
+        cells = abs(ex - ox) + abs(ey - oy) + abs(ez - oz)
+        if (
+            cells <= longest
+            and (_near_boundary(ex, cells) or _near_boundary(ey, cells) or _near_boundary(ez, cells))
+            and _cast_ray_octomap(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks, frame)
+        ):
+            continue
+        _cast_ray(ox, oy, oz, ex, ey, ez, nx, ny, nz, marks, dirty, flag_chunks)
 
 
 def dirty_flags(num_cells: int) -> np.ndarray:
@@ -340,14 +468,19 @@ def plan_scan(origin, ends, rays, shape, parts):
 
 
 @njit(nogil=True)
-def cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, first, last):
+def cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, first, last, frame):
     """Cast ``rays[first:last]`` (one part of :func:`plan_scan`): free marks (1), and chunk flags if asked.
 
     Parts may run at once in several threads on the same ``marks`` and
     ``dirty``: the casting only ever stores the value 1 there (no loads), so
     the result is the same, whatever the parts and their order.
     """
-    _cast_rays(origin, ends, rays[first:last], shape[0], shape[1], shape[2], marks, dirty, flag_chunks)
+    if frame.shape[0] > 0:
+        _cast_rays_octomap(
+            origin, ends, rays[first:last], shape[0], shape[1], shape[2], marks, dirty, flag_chunks, frame
+        )
+    else:
+        _cast_rays(origin, ends, rays[first:last], shape[0], shape[1], shape[2], marks, dirty, flag_chunks)
 
 
 @njit(nogil=True)
@@ -390,7 +523,7 @@ def finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks):
 
 
 @njit(nogil=True)
-def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
+def mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame=NO_FRAME):
     """The cells one scan updates: (hit cells, free cells), flat indices, each once, occupied over free.
 
     Casts the rays (free marks, 1), then marks the end cells of uncut rays in
@@ -408,9 +541,11 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty):
         shape: (3,) int64 grid shape.
         marks: (num_cells,) uint8 work array, all zero; all zero again on return.
         dirty: :func:`dirty_flags` of the grid, all zero; all zero again on return.
+        frame: the grid's :func:`octomap_frame` (rays ending on a cell boundary cast
+            in OctoMap's arithmetic), or :data:`NO_FRAME`.
     """
     begin, end, flag_chunks, _, _ = plan_scan(origin, ends, rays, shape, 1)
-    cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0])
+    cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
     return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
 
 
@@ -435,7 +570,7 @@ def _pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
         return _POOL
 
 
-def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads):
+def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, frame=NO_FRAME):
     """:func:`mark_scan` with the casting split into ``threads`` parts of about equal work, run at once.
 
     The result is the same for every thread count (the casting's stores are
@@ -444,20 +579,20 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads):
     ``MIN_VISITS_PER_THREAD`` estimated cell visits per thread use fewer threads.
     """
     if threads <= 1 or rays.shape[0] < 2:
-        return mark_scan(origin, ends, cut, rays, shape, marks, dirty)
+        return mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame)
     begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads)
     if total < 2 * MIN_VISITS_PER_THREAD:
-        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0])
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
     futures = [
         _pool(threads - 1).submit(
-            cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1]
+            cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame
         )
         for p in range(1, threads)
         if bounds[p + 1] > bounds[p]
     ]
     try:
-        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1])
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1], frame)
     finally:
         for future in futures:
             future.result()

@@ -551,8 +551,13 @@ class OccupancyGrid:
             origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS, _ray_selection.EDGE_BIN_FACTOR
         )
         shape = np.array(self._grid.shape, dtype=np.int64)
+        # Casting every ray is OctoMap's semantics: rays ending on a cell boundary are cast in its arithmetic.
+        frame = _raycast.NO_FRAME
+        if not collapse:
+            scale, shift, aligned = self._grid.unit_transform
+            frame = _raycast.octomap_frame(scale, shift, aligned, self._grid.resolution)
         hits, frees = _raycast.mark_scan_threaded(
-            origin_units, ends, cut, rays, shape, self._marks, self._dirty, threads
+            origin_units, ends, cut, rays, shape, self._marks, self._dirty, threads, frame
         )
         self._update((hits, self._sensor_model.hit_log_odds), (frees, self._sensor_model.miss_log_odds))
         return int(hits.shape[0]), int(frees.shape[0])

@@ -55,10 +55,14 @@ rays, and rays on the edge of the scan's coverage are always cast
 cast exactly. A dense cloud is not quite exact, because rays to different
 points of one cell cross different cells, and a cell that only a dropped ray
 clips is missed. Casting every ray (``every_ray=True``) agrees with OctoMap in
-every cell; how closely collapsing agrees, and how much faster it is, is
-measured by ``benchmarks/integrate_vs_octomap.py`` (the README's Performance
-section). A wide scan (a rotating
-lidar) finds the edge of its coverage in azimuth and elevation, the azimuth
+every cell (on an aligned grid, for points OctoMap can hold, i.e. float32). A
+ray that ends on a cell face, edge or corner (or within rounding of one) is
+cast there in OctoMap's own arithmetic (float32 points, direction and length,
+its float32 half cell, its double steps), since rounding decides its last free
+cells (``drake_belief._raycast``); other rays need no such care. How closely
+collapsing agrees, and how much faster it is, is measured by
+``benchmarks/integrate_vs_octomap.py`` (the README's Performance section). A
+wide scan (a rotating lidar) finds the edge of its coverage in azimuth and elevation, the azimuth
 wrapping around (``drake_belief._ray_selection.boundary_rays``).
 
 Threads. A scan's rays may be cast in several threads at once (the ``threads``

@@ -452,11 +452,12 @@ def _extreme_scans():
     return {
         # One elevation (a planar lidar): the elevation axis has no spread, so the old binning sized its azimuth
         # bins by an area of 1e-300 and allocated without bound (MemoryError).
-        "planar ring": np.stack([2.0 * np.cos(azimuth), 2.0 * np.sin(azimuth), np.zeros_like(azimuth)], axis=1),
+        # (Ends off cell boundaries, where every_ray=True casts in OctoMap's arithmetic and may differ by a cell.)
+        "planar ring": np.stack([2.0 * np.cos(azimuth), 2.0 * np.sin(azimuth), np.full_like(azimuth, 0.013)], axis=1),
         # A flat fan (all rays in one plane through the sensor): the same in the image-plane binning.
-        "flat fan": np.stack([np.full_like(across, 2.0), across, np.zeros_like(across)], axis=1),
+        "flat fan": np.stack([np.full_like(across, 2.03), across, np.full_like(across, 0.013)], axis=1),
         "fan 1e-9 m thick": np.stack(
-            [np.full(3000, 2.0), rng.uniform(-1e-9, 1e-9, 3000), rng.uniform(-1.0, 1.0, 3000)], axis=1
+            [np.full(3000, 2.03), 0.013 + rng.uniform(-1e-9, 1e-9, 3000), rng.uniform(-1.0, 1.0, 3000)], axis=1
         ),
         "a point 1e6 m away": far,
         "coordinates near 1e300": huge,
@@ -468,8 +469,9 @@ def test_extreme_finite_scans_integrate_like_every_ray(name):
     points = _extreme_scans()[name]
     grid = VoxelGrid((50, 50, 20), 0.1, origin=(-2.5, -2.5, -1.0))
     default, every = OccupancyGrid(grid, prior=0.5), OccupancyGrid(grid, prior=0.5)
-    stats = default.integrate_points(points, np.zeros(3), max_range=None)
-    reference = every.integrate_points(points, np.zeros(3), max_range=None, every_ray=True)
+    sensor = np.array([0.0, 0.0, 0.013])  # in the plane of the flat scans
+    stats = default.integrate_points(points, sensor, max_range=None)
+    reference = every.integrate_points(points, sensor, max_range=None, every_ray=True)
     assert stats.points_integrated == reference.points_integrated > 0
     assert stats.cells_hit == reference.cells_hit
     if name in ("planar ring", "flat fan"):  # every ray of a one-sided scan is on its edge: all are cast

@@ -110,3 +110,35 @@ def test_several_scans_accumulate_and_clamp_like_octomap(table_top):
     assert np.any(ours.log_odds == ours.sensor_model.clamping_max_log_odds)
     assert np.any(ours.log_odds == ours.sensor_model.clamping_min_log_odds)
     check_agreement(ours, tree, "seven scans from three poses")
+
+
+@pytest.mark.parametrize("boundary", ["face", "edge", "corner", "mixed"])
+@pytest.mark.parametrize("sensor", ["inside", "outside"])
+def test_rays_ending_on_cell_boundaries_agree_with_octomap_in_every_cell(boundary, sensor):
+    """Rays whose end lies exactly on a cell face, edge or corner: there rounding decides the last free cells.
+
+    The every-ray path casts such rays in OctoMap's own arithmetic, so not one cell differs (before, about a
+    fifth to a half of such rays left a cell differing, most often the last cell before the end)."""
+    rng = np.random.default_rng({"face": 1, "edge": 2, "corner": 3, "mixed": 4}[boundary] + 10 * (sensor == "outside"))
+    resolution = 0.05
+    grid = VoxelGrid((40, 40, 30), resolution, origin=(-1.0, -1.0, -0.5))
+    origin_W = rng.uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 0.5]) + np.array([2.5, 0.4, 0.2]) * (sensor == "outside")
+    origin_W = float32(origin_W)
+    count = 1500
+    keys = rng.integers(-22, 22, size=(count, 3))
+    points_W = (keys + rng.uniform(0.02, 0.98, (count, 3))) * resolution
+    on = {"face": 1, "edge": 2, "corner": 3}
+    for i in range(count):
+        axes = rng.permutation(3)[: on.get(boundary, int(rng.integers(1, 4)))]
+        points_W[i, axes] = keys[i, axes] * resolution
+    points_W = float32(points_W)
+    for max_range in (None, 0.9):
+        tree = pyoctomap.OcTree(resolution)
+        if max_range is None:
+            tree.insertPointCloud(points_W, origin_W)
+        else:
+            tree.insertPointCloud(points_W, origin_W, max_range=max_range)
+        ours = OccupancyGrid(grid, prior=0.5)
+        ours.integrate_points(points_W, origin_W, max_range=max_range, every_ray=True)
+        _, _, mismatches = octomap_agreement(ours, tree)
+        assert mismatches == 0, f"{boundary}, sensor {sensor}, max range {max_range}: {mismatches} cells differ"
