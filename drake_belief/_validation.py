@@ -140,9 +140,11 @@ def validate_points(points_W: ArrayLike, name: str = "points_W") -> np.ndarray:
 
 
 def validate_vector3(value: ArrayLike, name: str) -> np.ndarray:
-    """Three finite numbers as a float64 array (3,)."""
+    """Three finite numbers as a float64 array (3,); not bools or strings (``True`` is not 1 m)."""
     try:
-        array = np.asarray(value, dtype=np.float64).reshape(-1)
+        raw = np.asarray(value)
+        real = raw.dtype != np.bool_ and (np.issubdtype(raw.dtype, np.floating) or np.issubdtype(raw.dtype, np.integer))
+        array = raw.astype(np.float64).reshape(-1) if real else np.zeros(0)
     except (TypeError, ValueError):
         raise InvalidSensorDataError(f"{name} must be three finite numbers, got {value!r}") from None
     if array.shape != (3,) or not np.all(np.isfinite(array)):

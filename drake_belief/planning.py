@@ -259,7 +259,8 @@ def collision_probability(
 
     Raises:
         InvalidParameterError: a mask of the wrong shape or dtype, an integer
-            array of more than one dimension, an ignored object index out of range.
+            array of more than one dimension, ``ignore_objects`` that is not a
+            sequence of object indices, or an ignored object index out of range.
         CellOutOfGridError: a flat index outside the grid.
     """
     flat = flat_cells(posterior.grid, cells)

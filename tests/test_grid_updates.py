@@ -541,6 +541,15 @@ def test_state_arrays_of_the_wrong_kind_change_nothing():
     np.testing.assert_array_equal(occupancy.log_odds, before)
 
 
+@pytest.mark.parametrize("origin", [(True, False, False), ("0", "0", "0"), np.zeros(3, dtype=bool)])
+def test_a_sensor_origin_of_the_wrong_kind(origin):
+    occupancy = scanned_grid()
+    state = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="sensor_origin_W must be three finite numbers"):
+        occupancy.integrate_points(np.array([[0.3, 0.1, 0.1]]), origin)
+    assert occupancy.state_id == state
+
+
 @pytest.mark.parametrize("every_ray", [1, 0, "yes", None])
 def test_every_ray_must_be_a_bool(every_ray):
     occupancy = scanned_grid()
