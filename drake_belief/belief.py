@@ -143,6 +143,10 @@ class ObjectBelief:
             if array.size == 0:
                 cleaned.append(np.zeros(0, dtype=np.int64))
                 continue
+            if array.ndim > 1:  # a grid-shaped 0/1 array is not a list of cells (voxel_grid.cell_indices)
+                raise FootprintOutOfGridError(
+                    f"footprint of hypothesis {h} must be a 1-D array of flat cell indices, got shape {array.shape}"
+                )
             array = np.unique(_as_int64(array, f"footprint of hypothesis {h}", FootprintOutOfGridError))
             if array[0] < 0:
                 raise FootprintOutOfGridError(f"footprint of hypothesis {h} holds negative cell index {int(array[0])}")

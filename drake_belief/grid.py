@@ -23,15 +23,17 @@ import numpy as np
 from drake_belief import _ray_selection, _raycast, _workspace
 from drake_belief._validation import (
     MAX_GRID_UNITS,
+    is_real,
     validate_depth,
+    validate_flag,
     validate_max_range,
     validate_points,
+    validate_real_array,
     validate_rigid_transform,
     validate_vector3,
 )
 from drake_belief.camera import PinholeIntrinsics
 from drake_belief.errors import (
-    InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
     InvalidTypeError,
@@ -44,7 +46,7 @@ from drake_belief.sensor_model import (
     validate_prior,
     validate_probability_array,
 )
-from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
+from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
 
 ArrayLike = np.typing.ArrayLike
 
@@ -150,6 +152,9 @@ class OccupancyGrid:
         if not isinstance(grid, VoxelGrid):
             raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         self._grid = grid
+        for value, name in ((prior, "prior"), (swept_occupancy, "swept_occupancy")):
+            if not is_real(value):  # not a bool, a string or an array that float() would take
+                raise InvalidProbabilityError(f"{name} must be a number in (0, 1), got {value!r}")
         self._prior = validate_prior(prior)
         self._swept_occupancy = validate_prior(swept_occupancy, "swept_occupancy")
         self._sensor_model = sensor_model if sensor_model is not None else SensorModel()
@@ -245,7 +250,7 @@ class OccupancyGrid:
         Args:
             probabilities: array of ``grid.shape`` in [0, 1]; 0 and 1 are allowed
                 and mean certainly free / occupied.
-            observed: bool array of ``grid.shape``; by default the cells observed
+            observed: the observed cells (a cell set, as for :meth:`integrate_hits`); by default the cells observed
                 before, and every cell whose value differs from the prior.
 
         Raises:
@@ -253,7 +258,11 @@ class OccupancyGrid:
                 (the grid is left unchanged).
             InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        values = validate_probability_array(probabilities, self._grid.shape, "probabilities")
+        values = validate_probability_array(
+            validate_real_array(probabilities, "probabilities", InvalidProbabilityError),
+            self._grid.shape,
+            "probabilities",
+        )
         with np.errstate(divide="ignore"):
             log_odds = np.log(values) - np.log1p(-values)
         self.set_log_odds(log_odds, observed)
@@ -263,17 +272,16 @@ class OccupancyGrid:
 
         Args:
             log_odds: array of ``grid.shape``.
-            observed: bool array of ``grid.shape``; by default the cells observed
+            observed: the observed cells (a cell set, as for :meth:`integrate_hits`); by default the cells observed
                 before, and every cell whose value differs from the prior.
 
         Raises:
             InvalidProbabilityError: wrong shape or NaN (the grid is left unchanged).
             InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        try:
-            array = np.array(log_odds, dtype=np.float32, order="C")
-        except (TypeError, ValueError):
-            raise InvalidProbabilityError(f"log_odds must be an array of numbers, got {log_odds!r}") from None
+        array = np.array(
+            validate_real_array(log_odds, "log_odds", InvalidProbabilityError), dtype=np.float32, order="C"
+        )
         if array.shape != self._grid.shape:
             raise InvalidProbabilityError(f"log_odds must have shape {self._grid.shape}, got {array.shape}")
         if np.any(np.isnan(array)):
@@ -320,21 +328,22 @@ class OccupancyGrid:
             Counts of points integrated, skipped, cut, and of cells hit and freed.
 
         Raises:
-            InvalidSensorDataError: bad shapes, dtypes or values, or a sensor
-                origin so far from the grid (more than 2**32 cells) that its
+            InvalidSensorDataError: bad shapes, dtypes or values, an ``every_ray``
+                that is not a bool, or a sensor origin so far from the grid (more than 2**32 cells) that its
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
         points = validate_points(points_W)
         origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
         max_range_value = validate_max_range(max_range)
+        collapse = not validate_flag(every_ray, "every_ray", InvalidSensorDataError)
         num_threads = _workspace.validate_threads(threads)
         origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
         scale, shift, aligned = self._grid.unit_transform
         ends, cut, num_cut = _raycast.points_to_rays(
             points, origin, max_range_value, scale, shift, aligned, self._grid.origin
         )
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=not every_ray, threads=num_threads)
+        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=collapse, threads=num_threads)
         return IntegrationStats(
             points_total=points.shape[0],
             points_integrated=ends.shape[0],
@@ -392,8 +401,7 @@ class OccupancyGrid:
         image = validate_depth(depth, camera.height, camera.width)
         pose = validate_rigid_transform(X_WC, "X_WC", InvalidSensorDataError)
         max_range_value = validate_max_range(max_range)
-        if not isinstance(no_return_is_free, (bool, np.bool_)):
-            raise InvalidSensorDataError(f"no_return_is_free must be a bool, got {no_return_is_free!r}")
+        validate_flag(no_return_is_free, "no_return_is_free", InvalidSensorDataError)
         num_threads = _workspace.validate_threads(threads)
         origin = pose[:3, 3].copy()
         origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")
@@ -430,15 +438,17 @@ class OccupancyGrid:
         """One occupied (hit) update of the given cells, clamped as the sensor model says.
 
         Args:
-            cells: flat cell indices (each updated once, however often listed),
-                or a bool mask of ``grid.shape``.
+            cells: a cell set (:func:`~drake_belief.voxel_grid.cell_indices`): a
+                bool mask of ``grid.shape``, or integer flat indices (each updated
+                once, however often listed); an integer array of the grid's shape is refused.
 
         Returns:
             The number of cells updated.
 
         Raises:
             CellOutOfGridError: an index outside the grid; InvalidParameterError:
-                a mask of the wrong shape. The grid is left unchanged.
+                a mask of the wrong shape, an integer array of more than one
+                dimension, or another dtype. The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
         with self._lock:
@@ -449,14 +459,14 @@ class OccupancyGrid:
         """One free (miss) update of the given cells, clamped as the sensor model says.
 
         Args:
-            cells: flat cell indices (each updated once), or a bool mask of ``grid.shape``.
+            cells: a cell set, as for :meth:`integrate_hits`.
 
         Returns:
             The number of cells updated.
 
         Raises:
             CellOutOfGridError: an index outside the grid; InvalidParameterError:
-                a mask of the wrong shape. The grid is left unchanged.
+                a bad cell set (as for :meth:`integrate_hits`). The grid is left unchanged.
         """
         flat = self._cells_argument(cells)
         with self._lock:
@@ -473,16 +483,15 @@ class OccupancyGrid:
         :func:`~drake_belief.footprints.sphere_footprint`) is the caller's choice.
 
         Args:
-            cells: flat cell indices (each updated once, however often listed),
-                or a bool mask of ``grid.shape``.
+            cells: a cell set, as for :meth:`integrate_hits`.
 
         Returns:
             The number of cells updated.
 
         Raises:
-            CellOutOfGridError: an index outside the grid, or indices that are not
-                integers; InvalidParameterError: a mask of the wrong shape. The grid
-                (and its ``state_id``) is left unchanged.
+            CellOutOfGridError: an index outside the grid; InvalidParameterError:
+                a bad cell set (as for :meth:`integrate_hits`). The grid (and its
+                ``state_id``) is left unchanged.
         """
         flat = self._cells_argument(cells)
         with self._lock:  # one update: no reader sees the hits without the swept cells cleared
@@ -494,13 +503,13 @@ class OccupancyGrid:
 
     # -- swept cells ---------------------------------------------------------------
     def mark_swept(self, mask: ArrayLike) -> None:
-        """Add cells to the swept mask (bool array of ``grid.shape``); they stay swept."""
+        """Add cells to the swept mask (a cell set, as for :meth:`integrate_hits`); they stay swept."""
         cells = self._validate_mask(mask, "swept mask")
         with self._lock, self._writing("_swept") as (swept,):
             np.logical_or(swept, cells, out=swept)
 
     def set_swept(self, mask: ArrayLike) -> None:
-        """Replace the swept mask (bool array of ``grid.shape``)."""
+        """Replace the swept mask by a cell set (as for :meth:`integrate_hits`)."""
         cells = self._validate_mask(mask, "swept mask")
         with self._lock:
             self._replace(swept=cells)
@@ -582,8 +591,13 @@ class OccupancyGrid:
             origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS, _ray_selection.EDGE_BIN_FACTOR
         )
         shape = np.array(self._grid.shape, dtype=np.int64)
+        # Casting every ray is OctoMap's semantics: rays ending on a cell boundary are cast in its arithmetic.
+        frame = _raycast.NO_FRAME
+        if not collapse:
+            scale, shift, aligned = self._grid.unit_transform
+            frame = _raycast.octomap_frame(scale, shift, aligned, self._grid.resolution)
         hits, frees = _raycast.mark_scan_threaded(
-            origin_units, ends, cut, rays, shape, self._marks, self._dirty, threads
+            origin_units, ends, cut, rays, shape, self._marks, self._dirty, threads, frame
         )
         self._update((hits, self._sensor_model.hit_log_odds), (frees, self._sensor_model.miss_log_odds))
         return int(hits.shape[0]), int(frees.shape[0])
@@ -627,13 +641,8 @@ class OccupancyGrid:
                 array.setflags(write=False)
 
     def _cells_argument(self, cells: ArrayLike) -> np.ndarray:
-        """Unique flat indices from flat indices or a bool mask of ``grid.shape``."""
-        array = np.asarray(cells)
-        if array.dtype == np.bool_:
-            if array.shape != self._grid.shape:
-                raise InvalidParameterError(f"cell mask must have shape {self._grid.shape}, got {array.shape}")
-            return np.flatnonzero(array).astype(np.int64)
-        return np.unique(check_flat_indices(self._grid, array))
+        """Unique flat indices of a cell set (:func:`~drake_belief.voxel_grid.cell_indices`: mask or flat indices)."""
+        return cell_indices(self._grid, cells)
 
     def _writable(self, name: str) -> np.ndarray:
         """The state array ``name``, copied first unless this grid is its only holder (copy-on-write)."""
@@ -653,13 +662,8 @@ class OccupancyGrid:
                 self.__dict__[name] = array
 
     def _validate_mask(self, mask: ArrayLike, name: str) -> np.ndarray:
-        """A C-ordered copy of a bool mask of ``grid.shape``."""
-        array = np.asarray(mask)
-        if array.shape != self._grid.shape:
-            raise InvalidParameterError(f"{name} must have shape {self._grid.shape}, got {array.shape}")
-        if array.dtype != np.bool_:
-            raise InvalidParameterError(f"{name} must be a bool array, got dtype {array.dtype}")
-        return np.array(array, order="C")
+        """A new C-ordered bool array of ``grid.shape`` from a cell set (a bool mask or flat indices)."""
+        return cell_mask(self._grid, mask, name)
 
     def __repr__(self) -> str:
         with self._lock:

@@ -19,7 +19,9 @@ from integration_reference import octomap_update
 
 from drake_belief import (
     CellOutOfGridError,
+    InvalidGridError,
     InvalidParameterError,
+    InvalidProbabilityError,
     InvalidSensorDataError,
     ObjectBelief,
     OccupancyGrid,
@@ -166,7 +168,7 @@ def test_bad_hit_cells_change_nothing():
     before = occupancy.log_odds.copy()
     with pytest.raises(CellOutOfGridError, match="90"):
         occupancy.integrate_hits([3, 90])
-    with pytest.raises(CellOutOfGridError, match="integers"):
+    with pytest.raises(InvalidParameterError, match="float64"):
         occupancy.integrate_misses([1.5])
     with pytest.raises(InvalidParameterError, match="shape"):
         occupancy.integrate_hits(np.zeros((2, 2), dtype=bool))
@@ -235,7 +237,7 @@ def test_contacts_on_unswept_cells_and_no_contacts():
     [
         ([3, 90], CellOutOfGridError, "90"),
         ([-1], CellOutOfGridError, "-1"),
-        ([1.5], CellOutOfGridError, "integers"),
+        ([1.5], InvalidParameterError, "float64"),
         (np.zeros((2, 2), dtype=bool), InvalidParameterError, "shape"),
     ],
 )
@@ -434,3 +436,135 @@ def test_sparse_and_dense_scans_of_a_large_grid_equal_the_reference(rays):
         occupancy.integrate_points(points, sensor, every_ray=True)
         np.testing.assert_array_equal(occupancy.log_odds, expected["log_odds"])
         np.testing.assert_array_equal(occupancy.observed, expected["observed"])
+
+
+# -- extreme but finite scans: integrated in time and memory bounded by the cells they touch -----------------------
+
+
+def _extreme_scans():
+    rng = np.random.default_rng(21)
+    azimuth = np.linspace(0.0, 2.0 * np.pi, 3000, endpoint=False)
+    across = np.linspace(-0.3, 0.3, 3000)
+    far = rng.uniform(-2.0, 2.0, (3000, 3))
+    far[0] = (1e6, 0.0, 0.0)
+    huge = rng.uniform(-2.0, 2.0, (3000, 3))
+    huge[:1500] = 1e300 * rng.normal(size=(1500, 3))
+    return {
+        # One elevation (a planar lidar): the elevation axis has no spread, so the old binning sized its azimuth
+        # bins by an area of 1e-300 and allocated without bound (MemoryError).
+        # (Ends off cell boundaries, where every_ray=True casts in OctoMap's arithmetic and may differ by a cell.)
+        "planar ring": np.stack([2.0 * np.cos(azimuth), 2.0 * np.sin(azimuth), np.full_like(azimuth, 0.013)], axis=1),
+        # A flat fan (all rays in one plane through the sensor): the same in the image-plane binning.
+        "flat fan": np.stack([np.full_like(across, 2.03), across, np.full_like(across, 0.013)], axis=1),
+        "fan 1e-9 m thick": np.stack(
+            [np.full(3000, 2.03), 0.013 + rng.uniform(-1e-9, 1e-9, 3000), rng.uniform(-1.0, 1.0, 3000)], axis=1
+        ),
+        "a point 1e6 m away": far,
+        "coordinates near 1e300": huge,
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_extreme_scans()))
+def test_extreme_finite_scans_integrate_like_every_ray(name):
+    points = _extreme_scans()[name]
+    grid = VoxelGrid((50, 50, 20), 0.1, origin=(-2.5, -2.5, -1.0))
+    default, every = OccupancyGrid(grid, prior=0.5), OccupancyGrid(grid, prior=0.5)
+    sensor = np.array([0.0, 0.0, 0.013])  # in the plane of the flat scans
+    stats = default.integrate_points(points, sensor, max_range=None)
+    reference = every.integrate_points(points, sensor, max_range=None, every_ray=True)
+    assert stats.points_integrated == reference.points_integrated > 0
+    assert stats.cells_hit == reference.cells_hit
+    if name in ("planar ring", "flat fan"):  # every ray of a one-sided scan is on its edge: all are cast
+        np.testing.assert_array_equal(default.log_odds, every.log_odds)
+        np.testing.assert_array_equal(default.observed, every.observed)
+    else:  # collapsing may drop a ray; never a hit, and never a cell that no ray crosses
+        assert not np.any(default.observed & ~every.observed)
+
+
+def test_tiny_cells_and_a_far_sensor_are_integrated_or_refused_by_name():
+    rng = np.random.default_rng(22)
+    grid = VoxelGrid((40, 40, 40), 1e-9, origin=(0.0, 0.0, 0.0))
+    occupancy = OccupancyGrid(grid, prior=0.5)
+    points = rng.uniform(0.0, 4e-8, (2000, 3))
+    stats = occupancy.integrate_points(points, (0.5, 0.5, 0.5))  # 5e8 cells away: representable
+    assert stats.points_integrated == 2000 and stats.cells_hit > 0
+    before = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="too far from the grid"):
+        occupancy.integrate_points(points, (10.0, 0.0, 0.0))  # 1e10 cells away
+    assert occupancy.state_id == before
+
+
+# -- numbers of the wrong kind are refused, not read as something else ------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (((True, 2, 2), 0.1), "shape must be three integers"),
+        ((("3", 2, 2), 0.1), "shape must be three integers"),
+        (((2, float("nan"), 2), 0.1), "shape must be three integers"),
+        (((2, 2, 2), True), "resolution must be a number"),
+        (((2, 2, 2), "0.1"), "resolution must be a number"),
+        (((2, 2, 2), 0.1, ("0", "0", "0")), "origin must be three finite numbers"),
+        (((2, 2, 2), 0.1, (True, False, False)), "origin must be three finite numbers"),
+    ],
+)
+def test_grid_counts_and_lengths_of_the_wrong_kind(args, match):
+    with pytest.raises(InvalidGridError, match=match):
+        VoxelGrid(*args)
+
+
+def test_integral_float_counts_still_make_a_grid():
+    assert VoxelGrid((2.0, np.int64(3), np.float32(4.0)), np.float32(0.5)).shape == (2, 3, 4)
+
+
+@pytest.mark.parametrize("kwargs", [{"prior": "0.5"}, {"prior": True}, {"swept_occupancy": np.array([0.01])}])
+def test_grid_probabilities_of_the_wrong_kind(kwargs):
+    with pytest.raises(InvalidProbabilityError, match="must be a number in"):
+        OccupancyGrid(VoxelGrid((2, 2, 2), 0.1), **kwargs)
+
+
+def test_state_arrays_of_the_wrong_kind_change_nothing():
+    occupancy = scanned_grid()
+    before, state = occupancy.log_odds.copy(), occupancy.state_id
+    shape = occupancy.grid.shape
+    for call, match in (
+        (lambda: occupancy.set_probabilities(np.ones(shape, dtype=bool)), "dtype bool"),
+        (lambda: occupancy.set_probabilities(np.full(shape, "0.5")), "dtype <U3"),
+        (lambda: occupancy.set_log_odds(np.zeros(shape, dtype=bool)), "dtype bool"),
+        (lambda: occupancy.set_log_odds(np.full(shape, "1.0")), "dtype <U3"),
+        (lambda: occupancy.set_log_odds(np.full(shape, None)), "dtype object"),
+    ):
+        with pytest.raises(InvalidProbabilityError, match=match):
+            call()
+    assert occupancy.state_id == state
+    np.testing.assert_array_equal(occupancy.log_odds, before)
+
+
+@pytest.mark.parametrize("origin", [(True, False, False), ("0", "0", "0"), np.zeros(3, dtype=bool)])
+def test_a_sensor_origin_of_the_wrong_kind(origin):
+    occupancy = scanned_grid()
+    state = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="sensor_origin_W must be three finite numbers"):
+        occupancy.integrate_points(np.array([[0.3, 0.1, 0.1]]), origin)
+    assert occupancy.state_id == state
+
+
+@pytest.mark.parametrize("every_ray", [1, 0, "yes", None])
+def test_every_ray_must_be_a_bool(every_ray):
+    occupancy = scanned_grid()
+    state = occupancy.state_id
+    with pytest.raises(InvalidSensorDataError, match="every_ray must be a bool"):
+        occupancy.integrate_points(np.array([[0.3, 0.1, 0.1]]), np.zeros(3), every_ray=every_ray)
+    assert occupancy.state_id == state
+
+
+@pytest.mark.parametrize("width", [float("inf"), float("nan"), True, 640.5])
+def test_intrinsics_sizes_of_the_wrong_kind(width):
+    class Camera:
+        height, fx, fy, cx, cy = 480, 500.0, 500.0, 320.0, 240.0
+
+    camera = Camera()
+    camera.width = width  # pyright: ignore[reportAttributeAccessIssue]
+    with pytest.raises(InvalidSensorDataError, match="width must be a positive integer"):
+        PinholeIntrinsics.from_any(camera)
