@@ -237,6 +237,8 @@ class ObjectBelief:
         return self
 
     def _init_from_arrays(self, indices, offsets, probabilities, labels, name, poses, types, grid):
+        if grid is not None and not isinstance(grid, VoxelGrid):
+            raise InvalidTypeError(f"grid must be a VoxelGrid or None, got {type(grid).__name__}")
         count = offsets.shape[0] - 1
         probability_array = _normalised_probabilities(probabilities, count, "hypothesis probabilities")
         if labels is None:

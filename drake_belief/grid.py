@@ -276,12 +276,16 @@ class OccupancyGrid:
                 before, and every cell whose value differs from the prior.
 
         Raises:
-            InvalidProbabilityError: wrong shape or NaN (the grid is left unchanged).
+            InvalidProbabilityError: wrong shape, NaN, or a finite value beyond float32 (the grid is left unchanged).
             InvalidParameterError: an ``observed`` mask of the wrong shape or dtype.
         """
-        array = np.array(
-            validate_real_array(log_odds, "log_odds", InvalidProbabilityError), dtype=np.float32, order="C"
-        )
+        values = np.asarray(validate_real_array(log_odds, "log_odds", InvalidProbabilityError), dtype=np.float64)
+        beyond = np.isfinite(values) & (np.abs(values) > np.finfo(np.float32).max)
+        if np.any(beyond):  # float32 would turn it into +-inf: certainty the caller did not ask for
+            raise InvalidProbabilityError(
+                f"log_odds must be +-inf or within float32's range; got {float(values[beyond][0])!r}"
+            )
+        array = np.array(values, dtype=np.float32, order="C")
         if array.shape != self._grid.shape:
             raise InvalidProbabilityError(f"log_odds must have shape {self._grid.shape}, got {array.shape}")
         if np.any(np.isnan(array)):

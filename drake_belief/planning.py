@@ -41,7 +41,7 @@ import numpy as np
 from drake_belief._jit import njit
 from drake_belief._validation import check_object_index
 from drake_belief.dense_fusion import DenseObjectPosterior
-from drake_belief.errors import InvalidParameterError
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.posterior import GroupDistribution, Posterior
 from drake_belief.sensor_model import probability_from_log_odds
 from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
@@ -103,6 +103,17 @@ def footprints_meet(belief, cell_mask: np.ndarray) -> np.ndarray:
     # reduceat of a slice [a, a) returns entry a, so only non-empty slices are reduced.
     result[nonempty] = np.logical_or.reduceat(hit, starts[nonempty])
     return result
+
+
+def check_posterior(posterior: object) -> Posterior:
+    """``posterior`` if it is a :class:`~drake_belief.posterior.Posterior` (what :func:`~drake_belief.fuse` returns).
+
+    Raises:
+        InvalidTypeError: anything else, named.
+    """
+    if not isinstance(posterior, Posterior):
+        raise InvalidTypeError(f"posterior must be a Posterior (what fuse returns), got {type(posterior).__name__}")
+    return posterior
 
 
 class _Evaluation:
@@ -263,6 +274,7 @@ def collision_probability(
             sequence of object indices, or an ignored object index out of range.
         CellOutOfGridError: a flat index outside the grid.
     """
+    check_posterior(posterior)
     flat = flat_cells(posterior.grid, cells)
     if isinstance(ignore_objects, (str, bytes)) or not isinstance(ignore_objects, collections.abc.Iterable):
         raise InvalidParameterError(
@@ -363,6 +375,7 @@ def expected_information_gain(
             ``key`` that raises on some label (the label is named).
         CellOutOfGridError: a flat index outside the grid.
     """
+    check_posterior(posterior)
     flat = flat_cells(posterior.grid, cells)
     stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
     index = check_object_index(len(posterior.objects), object)
@@ -489,6 +502,7 @@ def cells_to_boxes(grid: VoxelGrid, mask: ArrayLike) -> np.ndarray:
 
 __all__ = [
     "cell_probabilities",
+    "check_posterior",
     "cells_to_boxes",
     "cells_to_index_boxes",
     "collision_probability",

@@ -341,7 +341,7 @@ def test_the_example_script_is_the_command_line():
     assert "--scene-function" in printed.stdout and "--resume" in printed.stdout
 
 
-# -- data integrity and the command line's messages (issue 21) ---------------------------------------------------
+# -- data integrity and the command line's messages ---------------------------------------------------
 def cli(*arguments, cwd=None):
     """Runs ``python -m drake_belief.evaluation`` with the fake scene importable; gives the finished process."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}

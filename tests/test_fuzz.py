@@ -7,10 +7,6 @@ something other than a :class:`~drake_belief.errors.DrakeBeliefError`
 all. A call may also succeed (a flipped bit in a timestamp, a bad value that
 happens to be a good one); a grid method that raises must leave the grid as it
 was (its ``state_id`` and arrays).
-
-Cases whose remaining failures belong to another part of issue 21 (the object
-filter's checks; the rule for masks vs indices and for numeric kinds) are marked
-``xfail(strict=False)`` with the rule named, so they pass once that part lands.
 """
 
 from __future__ import annotations
@@ -303,18 +299,6 @@ def equal_snapshots(a, b) -> bool:
     return all((np.array_equal(x, y, equal_nan=True) if isinstance(x, np.ndarray) else x == y) for x, y in zip(a, b))
 
 
-# Failures left to other parts of issue 21 (see the module docstring); each xfail names its rule.
-KINDS_RULE = (
-    "issue 21, numeric kinds (helper rmasks): arrays of the wrong numeric kind (complex, strings, values that "
-    "overflow float32) reach numpy's casts (ComplexWarning, RuntimeWarning, ValueError) instead of a named error"
-)
-TYPES_RULE = (
-    "issue 21, messages and numeric kinds (helper rmasks): arguments of the wrong type (a number for a list of "
-    "beliefs, footprints or ignore_objects, a str for the grid or the occupancy) raise plain TypeError / "
-    "AttributeError / ValueError instead of InvalidTypeError / InvalidParameterError"
-)
-
-
 def grid_method_case(method: str):
     rng, grid, occupancy, _ = world(2)
     points = rng.uniform(0.0, 0.2, (20, 3))
@@ -353,20 +337,11 @@ GRID_METHODS = [
 ]
 
 
-@pytest.mark.parametrize(
-    "method",
-    [
-        pytest.param(method, marks=pytest.mark.xfail(strict=False, reason=KINDS_RULE))
-        if method in ("integrate_points", "set_probabilities", "set_log_odds")
-        else method
-        for method in GRID_METHODS
-    ],
-)
+@pytest.mark.parametrize("method", GRID_METHODS)
 def test_occupancy_grid_methods_take_malformed_arguments_with_named_errors(method):
     report(grid_method_case(method))
 
 
-@pytest.mark.xfail(strict=False, reason=TYPES_RULE)
 def test_constructors_take_malformed_arguments_with_named_errors():
     rng, grid, _, _ = world(3)
     values = bad_values(rng, grid)
@@ -404,7 +379,6 @@ def test_constructors_take_malformed_arguments_with_named_errors():
     report(failures)
 
 
-@pytest.mark.xfail(strict=False, reason=TYPES_RULE)
 def test_fuse_takes_malformed_arguments_with_named_errors():
     rng, grid, occupancy, beliefs = world(4)
     good = {
@@ -419,7 +393,6 @@ def test_fuse_takes_malformed_arguments_with_named_errors():
     report(fuzz_calls(lambda a: lambda: fuse(**a), good, rng, bad_values(rng, grid)))
 
 
-@pytest.mark.xfail(strict=False, reason=TYPES_RULE)
 def test_planning_queries_take_malformed_arguments_with_named_errors():
     rng, grid, occupancy, beliefs = world(5)
     posterior = fuse(beliefs, occupancy)
@@ -439,7 +412,7 @@ def test_planning_queries_take_malformed_arguments_with_named_errors():
     failures += fuzz_calls(
         lambda a: lambda: cells_to_boxes(**a), {"grid": grid, "mask": np.zeros(grid.shape, bool)}, rng, values
     )
-    failures += fuzz_calls(lambda a: lambda: posterior.overlap(**a), {"object": 0}, rng, values)
+    failures += fuzz_calls(lambda a: lambda: posterior.overlap(**a), {"i": 0}, rng, values)
     report(failures)
 
 
@@ -457,13 +430,6 @@ def test_save_and_load_take_malformed_arguments_with_named_errors(tmp_path, monk
     report(failures)
 
 
-FILTER_RULE = (
-    "issue 21, object filter (helper rfilter): the procedural API takes covariances that are not positive "
-    "definite, negative dt, NaN or wrongly shaped Q, NaN poses and singular covariances without a named error"
-)
-
-
-@pytest.mark.xfail(strict=False, reason=FILTER_RULE)
 def test_object_filter_takes_malformed_arguments_with_named_errors():
     from drake_belief.object_filter import predict, update
 

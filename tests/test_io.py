@@ -152,7 +152,7 @@ def test_saved_file_has_the_usual_mode(tmp_path):
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
-# -- damaged and hostile files (issue 21): every one is a BeliefFileError, found before anything large is read --
+# -- damaged and hostile files: every one is a BeliefFileError, found before anything large is read --
 
 
 def rewrite_archive(source, target, replace=None, extra=None, compression=zipfile.ZIP_DEFLATED):

@@ -1,4 +1,4 @@
-"""Reliability of the object filter, the poses and the fused results' arguments (issue 21, round two).
+"""Reliability of the object filter, the poses and the fused results' arguments.
 
 Each test failed before its fix: a covariance that is not positive definite
 accepted, a state changed by a rejected call, a plain numpy or Python error
