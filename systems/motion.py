@@ -74,6 +74,7 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
+from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.posterior import Posterior
 from drake_belief.systems.robot_geometry import (
@@ -91,6 +92,10 @@ _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")
 # ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
 _COARSE = 8.0
+# The largest excess over a position limit that a configuration may have (rad or m).
+JOINT_LIMIT_TOLERANCE = 1e-6
+# The most samples a motion may need (each costs Drake's kinematics and about 3 KB).
+MAX_SAMPLES = 50_000
 
 
 @dataclass(frozen=True)
@@ -130,6 +135,10 @@ class RobotCellQuery:
             ``diagram.plant()`` and ``diagram.scene_graph()``).
         max_step: the largest travel of any geometry point between two samples
             (m); default half a cell.
+        joint_limit_tolerance: how far (rad or m) a configuration may lie
+            outside the plant's position limits (default
+            :data:`JOINT_LIMIT_TOLERANCE`); ``math.inf`` turns the check off.
+        max_samples: the most samples one motion may need (default :data:`MAX_SAMPLES`).
         method: ``"kernel"`` (default): spheres, cylinders, boxes and capsules
             are tested by the compiled kernel of ``drake_belief._shape_distance``
             (closed-form signed distance at every cell of each shape's bounding
@@ -139,7 +148,9 @@ class RobotCellQuery:
             Drake's point queries (``points_within_distance``), the reference.
 
     Raises:
-        InvalidParameterError: a non-positive ``max_step``, an unknown ``method``, or an unsupported robot joint.
+        InvalidParameterError: a non-positive ``max_step``, a negative or NaN
+            ``joint_limit_tolerance``, a ``max_samples`` that is not a positive
+            integer, an unknown ``method``, or an unsupported robot joint.
         InvalidParameterError: a model instance that is not in the plant.
     """
 
@@ -152,6 +163,8 @@ class RobotCellQuery:
         plant: MultibodyPlant | None = None,
         scene_graph=None,
         max_step: float | None = None,
+        joint_limit_tolerance: float = JOINT_LIMIT_TOLERANCE,
+        max_samples: int = MAX_SAMPLES,
         method: str = "kernel",
     ):
         if method not in _METHODS:
@@ -167,6 +180,25 @@ class RobotCellQuery:
         if not np.isfinite(step) or step <= 0.0:
             raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
         self._max_step = step
+        try:
+            tolerance = float(joint_limit_tolerance)
+        except (TypeError, ValueError):
+            tolerance = float("nan")
+        if isinstance(joint_limit_tolerance, bool) or not tolerance >= 0.0:
+            raise InvalidParameterError(
+                f"joint_limit_tolerance must be a non-negative number, got {joint_limit_tolerance!r}"
+            )
+        if isinstance(max_samples, bool) or not isinstance(max_samples, (int, np.integer)) or max_samples < 1:
+            raise InvalidParameterError(f"max_samples must be a positive integer, got {max_samples!r}")
+        self._max_samples = int(max_samples)
+        self._lower_limits = np.asarray(self._plant.GetPositionLowerLimits(), dtype=np.float64) - tolerance
+        self._upper_limits = np.asarray(self._plant.GetPositionUpperLimits(), dtype=np.float64) + tolerance
+        self._position_names = [f"position {k}" for k in range(self._plant.num_positions())]
+        for joint_index in self._plant.GetJointIndices():
+            joint = self._plant.get_joint(joint_index)
+            for k in range(joint.num_positions()):
+                suffix = f"[{k}]" if joint.num_positions() > 1 else ""
+                self._position_names[joint.position_start() + k] = f"joint {joint.name()!r}{suffix}"
         self._inside_step = 0.5 * grid.resolution
         self._context = diagram.CreateDefaultContext()
         self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
@@ -251,8 +283,10 @@ class RobotCellQuery:
         """``values`` as a float64 (N, num_positions) array: one configuration (a vector) or a stack of them.
 
         Raises:
-            InvalidParameterError: not numbers, not finite, or not of the
-                plant's number of positions (the message names ``name``).
+            InvalidParameterError: not numbers, none (an empty stack), not of
+                the plant's number of positions, not finite, or outside the
+                position limits by more than the tolerance (the message names
+                ``name``, and the joint and value).
         """
         try:
             array = np.asarray(values, dtype=np.float64)
@@ -265,9 +299,32 @@ class RobotCellQuery:
             raise InvalidParameterError(
                 f"{name} must hold configurations of the plant's {n} positions, got shape {np.shape(values)}"
             )
-        if not np.all(np.isfinite(array)):
-            raise InvalidParameterError(f"{name} must be finite")
+        if array.shape[0] == 0:
+            raise InvalidParameterError(f"{name} must hold at least one configuration, got shape {np.shape(values)}")
+        self._check_values(array, name)
         return array
+
+    def check_configuration(self, value: ArrayLike, name: str) -> np.ndarray:
+        """``value`` as a float64 (num_positions,) array: exactly one configuration, checked as above."""
+        array = self.check_configurations(value, name)
+        if array.shape[0] != 1:
+            raise InvalidParameterError(f"{name} must be one configuration, got shape {np.shape(value)}")
+        return array[0]
+
+    def _check_values(self, array: np.ndarray, name: str, times: np.ndarray | None = None) -> None:
+        """Raise unless every row of (N, n) ``array`` is finite and within the widened position limits."""
+        bad = ~np.isfinite(array) | (array < self._lower_limits) | (array > self._upper_limits)
+        if not np.any(bad):
+            return
+        s, k = (int(i) for i in np.argwhere(bad)[0])
+        where = f"at t = {float(times[s])!r}" if times is not None else f"in configuration {s}"
+        value = float(array[s, k])
+        if not np.isfinite(value):
+            raise InvalidParameterError(f"{name} must be finite: {self._position_names[k]} is {value!r} {where}")
+        raise InvalidParameterError(
+            f"{name}: {self._position_names[k]} is {value!r} {where}, outside its limits "
+            f"[{self._lower_limits[k]!r}, {self._upper_limits[k]!r}] (with the tolerance)"
+        )
 
     def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
         """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
@@ -322,27 +379,52 @@ class RobotCellQuery:
                     f"the trajectory has size {motion.rows()}x{motion.cols()}; the plant has {n} positions"
                 )
             start, end = motion.start_time(), motion.end_time()
+            if not (np.isfinite(start) and np.isfinite(end)):
+                raise InvalidParameterError(f"the trajectory's times must be finite, got [{start!r}, {end!r}]")
             times = [start, end]
             if isinstance(motion, PiecewisePolynomial):
+                if motion.get_number_of_segments() + 1 > self._max_samples:
+                    raise InvalidParameterError(
+                        f"the trajectory has {motion.get_number_of_segments()} segments; "
+                        f"the query takes at most max_samples = {self._max_samples} samples"
+                    )
                 times += list(motion.get_segment_times())
             times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
             trajectory = motion
+            name = "the trajectory"
         else:
             knots = self.check_configurations(motion, "configurations")
+            if knots.shape[0] > self._max_samples:
+                raise InvalidParameterError(
+                    f"configurations holds {knots.shape[0]} configurations; "
+                    f"the query takes at most max_samples = {self._max_samples} samples"
+                )
             if knots.shape[0] == 1:
                 return np.zeros(1), knots, 0.0, self._body_poses(knots), np.zeros(0)
             times = np.arange(knots.shape[0], dtype=np.float64)
             trajectory = PiecewisePolynomial.FirstOrderHold(times, knots.T)
+            name = "configurations"
 
         def evaluate(t):
-            return np.asarray(trajectory.vector_values(np.asarray(t, dtype=np.float64).tolist())).T.reshape(-1, n)
+            # Every value Drake will be given is checked first (a NaN would abort the process in SetPositions).
+            t = np.asarray(t, dtype=np.float64)
+            values = np.asarray(trajectory.vector_values(t.tolist())).T.reshape(-1, n)
+            self._check_values(values, name, t)
+            return values
 
         def split(times, q, step, limit):
             long = np.flatnonzero(step > limit)
             if long.size == 0:
                 return times, q, False
-            # Split each long interval into as many pieces as its bound asks for.
-            pieces = np.ceil(step[long] / limit).astype(int)
+            # Split each long interval into as many pieces as its bound asks for, counted before allocating.
+            wanted = np.ceil(step[long] / limit)
+            total = float(times.shape[0] + np.sum(wanted - 1.0))
+            if not total <= self._max_samples:
+                raise InvalidParameterError(
+                    f"{name} would need {total:.4g} samples to keep every step within {limit:.3g} m; "
+                    f"the query takes at most max_samples = {self._max_samples}"
+                )
+            pieces = wanted.astype(int)
             new_times = np.concatenate(
                 [times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m for i, m in zip(long, pieces)]
             )
@@ -375,6 +457,8 @@ class RobotCellQuery:
         return times, q, float(steps.max(initial=0.0)), X_WB, steps
 
     def _set_positions(self, q: np.ndarray) -> None:
+        # Every caller checked q; a non-finite one here would end the process (Drake's DRAKE_DEMAND).
+        assert np.all(np.isfinite(q))
         # pydrake's stubs type vector arguments as ndarray[float64, ...], which no array matches.
         self._plant.SetPositions(self._plant_context, q)  # pyright: ignore[reportArgumentType]
 
@@ -404,7 +488,7 @@ class RobotCellQuery:
 
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
-        (q_checked,) = self.check_configurations(q, "q")
+        q_checked = self.check_configuration(q, "q")
         limit = _SQRT3_2 * self._grid.resolution if threshold is None else float(threshold)
         if not np.isfinite(limit):
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
@@ -521,7 +605,11 @@ class RobotCellQuery:
 
         Raises:
             InvalidParameterError: a trajectory or configurations whose size differs
-                from the plant's positions (the size is named), or non-finite values.
+                from the plant's positions (the size is named), an empty stack of
+                configurations, a non-finite value or one outside the position
+                limits (the joint and value are named), non-finite trajectory
+                times, or a motion that would need more than ``max_samples``
+                samples (the count is named).
         """
         times, configurations, displacement, X_WB, between = self._sample(motion)
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
@@ -556,14 +644,74 @@ def motion_collision_probability(
         motion: a ``Trajectory`` or a sequence of configurations.
         current: the robot's current configuration (default: the motion's start).
         ignore_objects: objects whose own footprints do not count as collisions
-            (see :func:`drake_belief.planning.collision_probability`).
+            (see :func:`drake_belief.planning.collision_probability`): a
+            sequence of object indices, such as ``[0]``.
+
+    Raises:
+        InvalidTypeError: a posterior that is not a ``Posterior`` or a query that
+            is not a ``RobotCellQuery``.
+        InvalidParameterError: a posterior on another grid than the query's, an
+            ``ignore_objects`` that is not a sequence of object indices (a bare
+            index included), or a bad motion or ``current`` (see
+            :meth:`RobotCellQuery.motion_cells`); all checked before any motion
+            cell is computed.
     """
     from drake_belief.planning import collision_probability
 
+    check_posterior_and_query(posterior, query)
+    ignore = check_ignore_objects(ignore_objects, len(posterior.objects))
+    start = None if current is None else query.check_configuration(current, "current")
     cells = query.motion_cells(motion)
-    start = cells.configurations[0] if current is None else current
-    own, _ = query.cells_at(start)
-    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore_objects)
+    own, _ = query.cells_at(cells.configurations[0] if start is None else start)
+    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore)
 
 
-__all__ = ["MotionCells", "RobotCellQuery", "motion_collision_probability"]
+def check_posterior_and_query(posterior: object, query: object) -> None:
+    """Raise unless ``posterior`` is a ``Posterior`` and ``query`` a ``RobotCellQuery`` on the same grid.
+
+    Raises:
+        InvalidTypeError: either of the wrong type (named).
+        InvalidParameterError: the grids differ (both shapes named).
+    """
+    if not isinstance(posterior, Posterior):
+        raise InvalidTypeError(f"posterior must be a fused Posterior, got {type(posterior).__name__}")
+    if not isinstance(query, RobotCellQuery):
+        raise InvalidTypeError(f"query must be a RobotCellQuery, got {type(query).__name__}")
+    grid, other = posterior.grid, query.grid
+    same = (
+        grid.shape == other.shape
+        and grid.resolution == other.resolution
+        and np.array_equal(np.asarray(grid.origin), np.asarray(other.origin))
+    )
+    if not same:
+        raise InvalidParameterError(
+            f"the posterior's grid (shape {grid.shape}, resolution {grid.resolution}, origin "
+            f"{tuple(np.asarray(grid.origin).tolist())}) is not the query's (shape {other.shape}, "
+            f"resolution {other.resolution}, origin {tuple(np.asarray(other.origin).tolist())})"
+        )
+
+
+def check_ignore_objects(ignore_objects: object, count: int) -> list[int]:
+    """``ignore_objects`` as a list of object indices of ``count`` fused objects.
+
+    Raises:
+        InvalidParameterError: not a sequence (a bare index, a string, None), or
+            an entry that is not an index in [0, count) (both named).
+    """
+    sequence = isinstance(ignore_objects, (Sequence, np.ndarray, set, frozenset))
+    if isinstance(ignore_objects, (str, bytes)) or not sequence:
+        raise InvalidParameterError(
+            f"ignore_objects must be a sequence of object indices (such as [0]), got {ignore_objects!r}"
+        )
+    return [check_object_index(count, index) for index in ignore_objects]
+
+
+__all__ = [
+    "JOINT_LIMIT_TOLERANCE",
+    "MAX_SAMPLES",
+    "MotionCells",
+    "RobotCellQuery",
+    "check_ignore_objects",
+    "check_posterior_and_query",
+    "motion_collision_probability",
+]

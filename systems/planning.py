@@ -34,6 +34,8 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
@@ -50,7 +52,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief._validation import check_object_index
 from drake_belief.dense_fusion import DenseObjectPosterior
-from drake_belief.errors import InvalidParameterError, InvalidProbabilityError
+from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidTypeError
 from drake_belief.planning import (
     cells_to_boxes,
     collision_probability,
@@ -59,8 +61,9 @@ from drake_belief.planning import (
 )
 from drake_belief.posterior import Posterior
 from drake_belief.systems.hand import hand_rotation
-from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.motion import RobotCellQuery, check_ignore_objects, check_posterior_and_query
 from drake_belief.systems.options import SweepOptions, check_options
+from drake_belief.systems.robot_geometry import robot_geometry_ids
 from drake_belief.voxel_grid import VoxelGrid
 
 
@@ -72,6 +75,11 @@ def _check_threshold(value, name: str) -> float:
     if not 0.0 <= number <= 1.0:  # also NaN
         raise InvalidProbabilityError(f"{name} must lie in [0, 1], got {value!r}")
     return number
+
+
+def _check_posterior(posterior: object) -> None:
+    if not isinstance(posterior, Posterior):
+        raise InvalidTypeError(f"posterior must be a fused Posterior, got {type(posterior).__name__}")
 
 
 def belief_obstacle_mask(
@@ -87,12 +95,57 @@ def belief_obstacle_mask(
 
     Raises:
         InvalidProbabilityError: a threshold outside [0, 1] (named in the message).
+        InvalidParameterError: an ``unobserved_occupied`` that is not a bool.
+        InvalidTypeError: a posterior that is not a ``Posterior``.
     """
+    _check_posterior(posterior)
     value = _check_threshold(threshold, "threshold")
+    if not isinstance(unobserved_occupied, (bool, np.bool_)):
+        raise InvalidParameterError(f"unobserved_occupied must be a bool, got {unobserved_occupied!r}")
     mask = np.asarray(posterior.occupancy) >= value
     if unobserved_occupied:
         mask = mask | ~(posterior.observed | posterior.swept)
     return mask
+
+
+def check_boxes(boxes: object, name: str = "boxes") -> np.ndarray:
+    """``boxes`` as a float64 (N, 2, 3) array of axis-aligned boxes (lower, upper corners), each of positive size.
+
+    Raises:
+        InvalidParameterError: not numbers, not of shape (N, 2, 3), a corner that
+            is not finite, or an upper corner not above its lower one (the box and
+            its corners are named). Drake's ``Box`` would end the process on the
+            last two.
+    """
+    try:
+        array = np.asarray(boxes, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be numbers of shape (N, 2, 3), got {boxes!r}") from None
+    if array.ndim != 3 or array.shape[1:] != (2, 3):
+        raise InvalidParameterError(f"{name} must have shape (N, 2, 3), got {array.shape}")
+    finite = np.all(np.isfinite(array), axis=(1, 2))
+    if not np.all(finite):
+        n = int(np.argmin(finite))
+        raise InvalidParameterError(f"{name}[{n}] has a corner that is not finite: {array[n].tolist()}")
+    positive = np.all(array[:, 1] > array[:, 0], axis=1)
+    if not np.all(positive):
+        n = int(np.argmin(positive))
+        raise InvalidParameterError(
+            f"{name}[{n}] has a non-positive size: lower {array[n, 0].tolist()}, upper {array[n, 1].tolist()}"
+        )
+    return array
+
+
+def _check_color(color: object) -> np.ndarray | None:
+    if color is None:
+        return None
+    try:
+        rgba = np.asarray(color, dtype=np.float64)
+    except (TypeError, ValueError):
+        rgba = np.zeros(0)
+    if rgba.shape != (4,) or not np.all((rgba >= 0.0) & (rgba <= 1.0)):
+        raise InvalidParameterError(f"color must be None or 4 numbers in [0, 1] (RGBA), got {color!r}")
+    return rgba
 
 
 def AddBoxObstacles(
@@ -105,25 +158,34 @@ def AddBoxObstacles(
     """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world) as collision geometry
     on the world body of a plant that is not finalised yet. Returns their geometry ids.
 
+    Each box is one proximity geometry (and, with ``color``, one illustration
+    geometry) anchored to the world; see :func:`BuildBeliefPlanningModel` for
+    what that costs per box.
+
     Raises:
-        InvalidParameterError: boxes not of shape (N, 2, 3), with an upper corner not above its lower.
-        RuntimeError: (Drake) the plant is finalised or has no SceneGraph.
+        InvalidParameterError: boxes as :func:`check_boxes` refuses them, a
+            ``name`` that is not a non-empty string, a bad ``color``, or a
+            plant that is finalised or has no SceneGraph.
+        InvalidTypeError: a plant that is not a ``MultibodyPlant``.
     """
-    array = np.asarray(boxes, dtype=np.float64)
-    if array.ndim != 3 or array.shape[1:] != (2, 3):
-        raise InvalidParameterError(f"boxes must have shape (N, 2, 3), got {array.shape}")
-    size = array[:, 1] - array[:, 0]
-    if np.any(~(size > 0)):
-        raise InvalidParameterError(f"box {int(np.argmax(~np.all(size > 0, axis=1)))} has a non-positive size")
+    if not isinstance(plant, MultibodyPlant):
+        raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+    array = check_boxes(boxes)
+    if not isinstance(name, str) or not name:
+        raise InvalidParameterError(f"name must be a non-empty string, got {name!r}")
+    rgba = _check_color(color)
+    if plant.is_finalized():
+        raise InvalidParameterError("the plant is finalised: register belief boxes before Finalize")
+    if not plant.geometry_source_is_registered():
+        raise InvalidParameterError("the plant is not registered with a SceneGraph, so it can hold no geometry")
     world = plant.world_body()
     ids = []
     for n, (lower, upper) in enumerate(array):
         X_WB = RigidTransform(0.5 * (lower + upper))
         shape = Box(*(upper - lower))
         ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
-        if color is not None:
+        if rgba is not None:
             # pydrake's stubs type the colour as ndarray[float64, ...] (the dtype where the shape goes).
-            rgba = np.asarray(color, dtype=float)
             plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
     return ids
 
@@ -152,6 +214,69 @@ class BeliefPlanningModel:
         return self.checker.plant()
 
 
+def merge_boxes(boxes: np.ndarray) -> np.ndarray:
+    """Fewer axis-aligned boxes with exactly the same union: runs of boxes merged where their union is a box.
+
+    Two boxes merge when they have the same extent (equal floats) along two
+    axes and overlap or touch along the third; this is repeated along x, y and
+    z until nothing merges. Boxes of one cell each (or the greedy boxes of
+    :func:`~drake_belief.cells_to_boxes`) that line up merge into one per run;
+    boxes that merge with nothing are returned as they are. The union, and so
+    every collision answer against it, is unchanged. About linear in the
+    number of boxes (a sort per pass).
+
+    Raises:
+        InvalidParameterError: boxes as :func:`check_boxes` refuses them.
+    """
+    array = check_boxes(boxes)
+    count = -1
+    while array.shape[0] != count:
+        count = array.shape[0]
+        for axis in range(3):
+            array = _merge_along(array, axis)
+    return array
+
+
+def _merge_along(boxes: np.ndarray, axis: int) -> np.ndarray:
+    """One pass of :func:`merge_boxes` along ``axis``."""
+    if boxes.shape[0] < 2:
+        return boxes
+    others = [a for a in range(3) if a != axis]
+    keys = np.concatenate([boxes[:, 0, others], boxes[:, 1, others]], axis=1)
+    _, group = np.unique(keys, axis=0, return_inverse=True)
+    order = np.lexsort((boxes[:, 0, axis], group.reshape(-1)))
+    merged = []
+    current = boxes[order[0]].copy()
+    current_group = group.reshape(-1)[order[0]]
+    for n in order[1:]:
+        box, box_group = boxes[n], group.reshape(-1)[n]
+        if box_group == current_group and box[0, axis] <= current[1, axis]:
+            current[1, axis] = max(current[1, axis], box[1, axis])
+        else:
+            merged.append(current)
+            current, current_group = box.copy(), box_group
+    merged.append(current)
+    return np.array(merged)
+
+
+def _check_callable(value: object, name: str, optional: bool = False) -> None:
+    if (value is None and optional) or callable(value):
+        return
+    kind = "None or a function" if optional else "a function"
+    raise InvalidTypeError(f"{name} must be {kind} of the plant, got {value!r}")
+
+
+def _check_finite(value: object, name: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        number = float("nan")
+    else:
+        number = float(value)
+    if not math.isfinite(number) or (positive and number <= 0.0):
+        kind = "positive and finite" if positive else "a finite number"
+        raise InvalidParameterError(f"{name} must be {kind}, got {value!r}")
+    return number
+
+
 def BuildBeliefPlanningModel(
     add_robot: Callable[[MultibodyPlant], Sequence[ModelInstanceIndex]],
     *,
@@ -162,12 +287,22 @@ def BuildBeliefPlanningModel(
     edge_step_size: float = 0.05,
     env_collision_padding: float = 0.0,
     self_collision_padding: float = 0.0,
+    merge: bool = True,
 ) -> BeliefPlanningModel:
     """Builds a planning plant (``RobotDiagramBuilder``) with belief boxes registered before ``Finalize``.
 
     Give either ``grid`` and ``mask`` (cells to avoid, merged with
-    :func:`~drake_belief.cells_to_boxes`) or ``boxes``. See the module
-    docstring for how its cost grows with the number of boxes.
+    :func:`~drake_belief.cells_to_boxes`) or ``boxes``. With ``merge`` the
+    boxes are first merged by :func:`merge_boxes` (the same union, so the same
+    collision answers, with fewer geometries).
+
+    Cost: Drake's SceneGraph (pydrake 1.51) keeps a collision-filter entry for
+    every pair of proximity geometries, whatever filters are declared and
+    whichever bodies they sit on, and copies that table into every context the
+    checker makes, so time and memory grow with the square of the number of
+    geometries (the README's Performance section gives the figures;
+    ``benchmarks/planning_model_scale.py`` measures them). Fewer, merged boxes
+    are the only lever; keep their number in the hundreds.
 
     Args:
         add_robot: adds the robot to the plant and returns its model instances
@@ -179,28 +314,49 @@ def BuildBeliefPlanningModel(
             checker's parameters (a negative self padding tolerates the
             overlaps of a coarse collision model, such as panda_collision.urdf's
             link5 / link7 spheres by about 3 mm with the hand pointing down).
+        merge: merge the boxes first (default True); ``model.boxes`` holds
+            the boxes registered.
+
+    Raises:
+        InvalidParameterError: neither grid and mask nor boxes; bad boxes (see
+            :func:`check_boxes`); an ``edge_step_size`` that is not positive and
+            finite, or a padding that is not finite (Drake's checker would end
+            the process on these); ``add_robot`` returning no model instance or
+            one not in the plant; a ``merge`` that is not a bool.
+        InvalidTypeError: ``add_robot`` or ``add_environment`` not callable.
     """
+    _check_callable(add_robot, "add_robot")
+    _check_callable(add_environment, "add_environment", optional=True)
+    step = _check_finite(edge_step_size, "edge_step_size", positive=True)
+    env_padding = _check_finite(env_collision_padding, "env_collision_padding")
+    self_padding = _check_finite(self_collision_padding, "self_collision_padding")
+    if not isinstance(merge, (bool, np.bool_)):
+        raise InvalidParameterError(f"merge must be a bool, got {merge!r}")
     if boxes is None:
         if grid is None or mask is None:
             raise InvalidParameterError("give grid and mask, or boxes")
         boxes = cells_to_boxes(grid, mask)
+    array = merge_boxes(boxes) if merge else check_boxes(boxes)
     builder = RobotDiagramBuilder(0.0)
     plant = builder.plant()
     instances = list(add_robot(plant))
+    if not instances:
+        raise InvalidParameterError("add_robot returned no model instance")
+    robot_geometry_ids(plant, instances)  # names a bad model instance
     if add_environment is not None:
         add_environment(plant)
-    AddBoxObstacles(plant, boxes)
+    AddBoxObstacles(plant, array)
     plant.Finalize()
     diagram = builder.Build()
     # pydrake's stubs give only the CollisionCheckerParams constructor, not the keyword form it binds (and documents).
     checker = SceneGraphCollisionChecker(  # pyright: ignore[reportCallIssue]
         model=diagram,  # pyright: ignore[reportCallIssue]
         robot_model_instances=instances,  # pyright: ignore[reportCallIssue]
-        edge_step_size=edge_step_size,  # pyright: ignore[reportCallIssue]
-        env_collision_padding=env_collision_padding,  # pyright: ignore[reportCallIssue]
-        self_collision_padding=self_collision_padding,  # pyright: ignore[reportCallIssue]
+        edge_step_size=step,  # pyright: ignore[reportCallIssue]
+        env_collision_padding=env_padding,  # pyright: ignore[reportCallIssue]
+        self_collision_padding=self_padding,  # pyright: ignore[reportCallIssue]
     )
-    return BeliefPlanningModel(checker, instances, np.asarray(boxes, dtype=np.float64))
+    return BeliefPlanningModel(checker, instances, array)
 
 
 # -- the sweep that settles the question ----------------------------------------------------------
@@ -213,7 +369,9 @@ def class_coverage(
 
     Raises:
         InvalidParameterError: a bad object index, or a dense object (its hypotheses have no footprint list).
+        InvalidTypeError: a posterior that is not a ``Posterior``.
     """
+    _check_posterior(posterior)
     index = check_object_index(len(posterior.objects), object)
     object_posterior = posterior.objects[index]
     if isinstance(object_posterior, DenseObjectPosterior):
@@ -303,17 +461,41 @@ class SweepPlan:
         return None if self.chosen is None else self.candidates[self.chosen]
 
 
+def _finite_vector(value: object, size: int, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        array = np.zeros(0)
+    if array.shape != (size,) or not np.all(np.isfinite(array)):
+        raise InvalidParameterError(f"{name} must be {size} finite numbers, got {value!r}")
+    return array
+
+
 def hand_ik(plant, context, hand_frame, R_WHand, position, q_guess, tolerance=1e-3):
     """Joint positions with ``hand_frame`` at ``position`` (within ``tolerance``) and orientation ``R_WHand``
-    (within 0.01 rad), nearest ``q_guess``; None when IK finds none."""
+    (within 0.01 rad), nearest ``q_guess``; None when IK finds none.
+
+    Raises:
+        InvalidParameterError: a position that is not 3 finite numbers, a
+            ``q_guess`` that is not the plant's number of finite positions, or a
+            tolerance that is not a non-negative finite number (checked before
+            Drake sees them: a NaN bound ends the process).
+        InvalidTypeError: ``R_WHand`` not a ``RotationMatrix``.
+    """
+    target = _finite_vector(position, 3, "position")
+    q_guess = _finite_vector(q_guess, plant.num_positions(), "q_guess")
+    tolerance = _check_finite(tolerance, "tolerance")
+    if tolerance < 0.0:
+        raise InvalidParameterError(f"tolerance must be non-negative, got {tolerance!r}")
+    if not isinstance(R_WHand, RotationMatrix):
+        raise InvalidTypeError(f"R_WHand must be a RotationMatrix, got {type(R_WHand).__name__}")
     ik = InverseKinematics(plant, context)
-    target = np.asarray(position, dtype=float)
     # pydrake's stubs type vector and matrix arguments as ndarray[float64, ...], which no array matches.
     ik.AddPositionConstraint(hand_frame, np.zeros(3), plant.world_frame(), target - tolerance, target + tolerance)  # pyright: ignore[reportArgumentType]
     ik.AddOrientationConstraint(hand_frame, RotationMatrix(), plant.world_frame(), R_WHand, 0.01)
     program = ik.get_mutable_prog()
     program.AddQuadraticErrorCost(np.eye(plant.num_positions()), q_guess, ik.q())  # pyright: ignore[reportArgumentType, reportCallIssue]
-    program.SetInitialGuess(ik.q(), q_guess)
+    program.SetInitialGuess(ik.q(), q_guess)  # pyright: ignore[reportArgumentType, reportCallIssue]
     result = Solve(program)
     return result.GetSolution(ik.q()) if result.is_success() else None
 
@@ -390,14 +572,21 @@ def plan_disambiguating_sweep(
     Raises:
         InvalidParameterError: options that are not a SweepOptions (a dict
             included), a hand frame the plant does not have, a bad object index
-            or start configuration, a failing key.
+            or start configuration, a failing key, a query (or screen query) on
+            another grid than the posterior's.
+        InvalidTypeError: a posterior, query, screen query or checker of the wrong type.
     """
     options = check_options(options, SweepOptions, "plan_disambiguating_sweep options")
+    check_posterior_and_query(posterior, query)
+    if screen_query is not None:
+        check_posterior_and_query(posterior, screen_query)
+    if checker is not None and not isinstance(checker, SceneGraphCollisionChecker):
+        raise InvalidTypeError(f"checker must be None or a SceneGraphCollisionChecker, got {type(checker).__name__}")
     index = check_object_index(len(posterior.objects), object)
     plant = query.plant
     if not isinstance(hand_frame, str) or not hand_frame or not plant.HasFrameNamed(hand_frame):
         raise InvalidParameterError(f"hand_frame must name a frame of the query's plant, got {hand_frame!r}")
-    (q_start,) = query.check_configurations(start, "start")
+    q_start = query.check_configuration(start, "start")
     grid = query.grid
     R_WHand = options.R_WHand
     if R_WHand is None:
@@ -534,7 +723,8 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
     stuff = known & (posterior.evidence_probabilities() >= options.stuff_threshold)
     if options.count_unobserved:
         stuff |= ~known
-    candidate.risk = collision_probability(posterior, touched, ignore_objects=[index], stuff_cells=stuff)
+    ignore = check_ignore_objects([index], len(posterior.objects))
+    candidate.risk = collision_probability(posterior, touched, ignore_objects=ignore, stuff_cells=stuff)
     candidate.unobserved_cells = int(np.count_nonzero(touched & ~known))
     candidate.known_contact = collision_probability(posterior, touched & sweep.agreed, stuff_cells=stuff)
     candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key, stuff_cells=stuff)
@@ -555,6 +745,8 @@ __all__ = [
     "AddBoxObstacles",
     "BeliefPlanningModel",
     "BuildBeliefPlanningModel",
+    "check_boxes",
+    "merge_boxes",
     "SweepCandidate",
     "SweepPlan",
     "belief_obstacle_mask",
