@@ -13,11 +13,14 @@ Two bridges (``docs/design.md``, "Planning with the belief"):
 
   Adding shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
   collision filters on every add, so its cost grows far faster than the number
-  of boxes, while registering them in a plant before ``Finalize`` grows about
-  linearly (the README's Performance section gives the figures). Hence boxes,
-  registered before ``Finalize``; keep their number in the hundreds (a
-  table-top posterior gives tens to a few hundred, see
-  ``benchmarks/planning_queries.py``).
+  of boxes; registered in a plant before ``Finalize`` each box is still one
+  proximity geometry, and Drake's SceneGraph keeps a collision-filter entry for
+  every pair of those (and copies it into every context), so the cost grows
+  with the square of the geometry count (the README's Performance section
+  gives the figures, ``benchmarks/planning_model_scale.py`` measures them).
+  Hence few boxes: :func:`merge_boxes` merges runs whose union is a box before
+  they are registered; keep their number in the hundreds (a table-top
+  posterior gives tens to a few hundred, see ``benchmarks/planning_queries.py``).
 
 - **The disambiguating sweep.** :func:`plan_disambiguating_sweep` finds where
   an object's hypotheses disagree (cells covered under some values of ``key``
