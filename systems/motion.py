@@ -98,6 +98,16 @@ JOINT_LIMIT_TOLERANCE = 1e-6
 MAX_SAMPLES = 50_000
 
 
+def _as_float(value: object) -> float:
+    """``value`` as a float; NaN for anything that is not a real number (a bool, a string), for the caller to name."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return float("nan")
+    try:
+        return float(value)  # pyright: ignore[reportArgumentType]
+    except (TypeError, ValueError):
+        return float("nan")
+
+
 @dataclass(frozen=True)
 class MotionCells:
     """The cells of one motion.
@@ -171,12 +181,18 @@ class RobotCellQuery:
             raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
         if not isinstance(grid, VoxelGrid):
             raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+        if plant is None and not callable(getattr(diagram, "plant", None)):
+            raise InvalidTypeError(
+                f"diagram must be a RobotDiagram (or give plant and scene_graph), got {type(diagram).__name__}"
+            )
+        if plant is not None and not isinstance(plant, MultibodyPlant):
+            raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         self._plant = plant if plant is not None else diagram.plant()
         self._scene_graph = scene_graph if scene_graph is not None else diagram.scene_graph()
         self._grid = grid
         self._instances = list(robot_model_instances)
         self._ids = robot_geometry_ids(self._plant, self._instances)
-        step = 0.5 * grid.resolution if max_step is None else float(max_step)
+        step = 0.5 * grid.resolution if max_step is None else _as_float(max_step)
         if not np.isfinite(step) or step <= 0.0:
             raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
         self._max_step = step
@@ -489,7 +505,7 @@ class RobotCellQuery:
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
         q_checked = self.check_configuration(q, "q")
-        limit = _SQRT3_2 * self._grid.resolution if threshold is None else float(threshold)
+        limit = _SQRT3_2 * self._grid.resolution if threshold is None else _as_float(threshold)
         if not np.isfinite(limit):
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
         return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))

@@ -305,3 +305,13 @@ def test_merged_boxes_give_the_checker_the_same_answers():
     free_without = [without.CheckConfigCollisionFree(q) for q in configurations]
     assert sum(a != b for a, b in zip(ours, free_without)) > 10
     assert sum(ours) > 10
+
+
+def test_bad_query_numbers_and_types_are_named(panda, query):
+    diagram, instance = panda
+    with pytest.raises(InvalidParameterError, match="threshold must be finite, got 'a'"):
+        query.cells_at(HOME, threshold="a")  # pyright: ignore[reportArgumentType]
+    with pytest.raises(InvalidParameterError, match="max_step must be positive and finite, got 'x'"):
+        RobotCellQuery(diagram, [instance], query.grid, max_step="x")  # pyright: ignore[reportArgumentType]
+    with pytest.raises(InvalidTypeError, match="diagram must be a RobotDiagram"):
+        RobotCellQuery(None, [instance], query.grid)
