@@ -1,4 +1,4 @@
-"""How the planning model's cost grows with the number of belief boxes (issue 21), printed against its goal.
+"""How the planning model's cost grows with the number of belief boxes, printed against its goal.
 
 ``BuildBeliefPlanningModel`` (the Panda, the boxes, ``Finalize``, a
 ``SceneGraphCollisionChecker``) with 200 and with 2,000 boxes. Goal: 2,000

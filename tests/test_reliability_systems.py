@@ -1,4 +1,4 @@
-"""Issue 21 for the Drake side: bad motions and planning-model numbers get named errors before Drake aborts,
+"""The Drake side of reliability: bad motions and planning-model numbers get named errors before Drake aborts,
 misused planning arguments are named, and merged belief boxes give the checker the same answers.
 
 A failed DRAKE_DEMAND reaches Python as ``SystemExit`` (and ends a script): each case here asserts that the
