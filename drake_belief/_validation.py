@@ -226,14 +226,11 @@ def validate_type_gaussians(
         InvalidHypothesesError: not numbers, shapes other than (T,), (T, 4) and
             (T, 4, 4), or type probabilities negative, non-finite or all zero.
     """
-    try:
-        probabilities = np.asarray(type_probabilities, dtype=np.float64)
-        mean_array = np.asarray(means, dtype=np.float64)
-        covariance_array = np.asarray(covariances, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidHypothesesError(
-            f"object {name!r}: type probabilities, means and covariances must be numbers"
-        ) from None
+    what = f"object {name!r}: type probabilities, means and covariances"
+    # Arrays of ints or floats only: a bool (True would read as 1) or a string ("0.5" would parse) is refused.
+    probabilities = validate_real_array(type_probabilities, f"{what} (type probabilities)", InvalidHypothesesError)
+    mean_array = validate_real_array(means, f"{what} (means)", InvalidHypothesesError)
+    covariance_array = validate_real_array(covariances, f"{what} (covariances)", InvalidHypothesesError)
     shapes = (probabilities.shape, mean_array.shape, covariance_array.shape)
     if shapes != ((count,), (count, 4), (count, 4, 4)):
         raise InvalidHypothesesError(

@@ -23,7 +23,13 @@ import numpy as np
 from drake_belief._dense_kernels import TemplateSpectra, anchor_sums_kernel, convolve_templates
 from drake_belief._validation import validate_resolution_and_yaws
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError, InvalidTypeError
+from drake_belief.errors import (
+    CellOutOfGridError,
+    InvalidGeometryError,
+    InvalidHypothesesError,
+    InvalidParameterError,
+    InvalidTypeError,
+)
 from drake_belief.voxel_grid import VoxelGrid
 
 ArrayLike = np.typing.ArrayLike
@@ -316,7 +322,17 @@ class DensePoseBelief:
             where a + t is in ``cells``. Exact (a compiled loop over
             |cells| · |T_k| per bin, no FFT).
         """
-        flat = np.asarray(cells, dtype=np.int64).reshape(-1)
+        flat = np.asarray(cells)
+        if flat.dtype == np.bool_ or (flat.size and not np.issubdtype(flat.dtype, np.integer)):  # never read as 0/1
+            raise InvalidParameterError(
+                f"poses_meeting takes flat cell indices (integers), got dtype {flat.dtype}; "
+                "for a bool mask pass np.flatnonzero(mask)"
+            )
+        flat = flat.reshape(-1).astype(np.int64)
+        num_cells = int(np.prod(self.grid_shape))
+        if flat.size and (int(flat.min()) < 0 or int(flat.max()) >= num_cells):
+            bad = int(flat[(flat < 0) | (flat >= num_cells)][0])
+            raise CellOutOfGridError(f"poses_meeting cell {bad} is outside the grid of {num_cells} cells")
         ijk = np.stack(np.unravel_index(flat, self.grid_shape), axis=1).astype(np.int64)
         weights = np.ones(flat.shape[0]) if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
         out = np.zeros((self.num_orientations, *self.grid_shape))

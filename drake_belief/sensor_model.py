@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_belief._jit import njit
+from drake_belief._validation import is_real, validate_real_array
 from drake_belief.errors import InvalidProbabilityError
 
 ArrayLike = np.typing.ArrayLike
@@ -88,7 +89,7 @@ def validate_probability_array(values: ArrayLike, shape: tuple[int, ...], name: 
     Raises:
         InvalidProbabilityError: another shape, NaN or a value outside [0, 1] (the message names the cell).
     """
-    array = np.asarray(values, dtype=np.float64)
+    array = validate_real_array(values, name, InvalidProbabilityError)
     if array.shape != shape:
         raise InvalidProbabilityError(f"{name} must have shape {shape}, got {array.shape}")
     bad = ~((array >= 0.0) & (array <= 1.0))  # NaN fails both comparisons
@@ -104,10 +105,11 @@ def validate_prior(prior: float, name: str = "prior") -> float:
     Raises:
         InvalidProbabilityError: not a number, NaN, or outside (0, 1).
     """
-    try:
-        value = float(prior)
-    except (TypeError, ValueError):
-        raise InvalidProbabilityError(f"{name} must be a number in (0, 1), got {prior!r}") from None
+    if isinstance(prior, np.ndarray) and prior.ndim == 0 and prior.dtype.kind in "iuf":
+        prior = prior.item()
+    if not is_real(prior):  # a string ("0.3" would parse) or a bool is not a probability
+        raise InvalidProbabilityError(f"{name} must be a number in (0, 1), got {prior!r}")
+    value = float(prior)
     if not 0.0 < value < 1.0:  # also rejects NaN
         raise InvalidProbabilityError(f"{name} must be strictly between 0 and 1, got {prior!r}")
     return value
