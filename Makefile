@@ -54,6 +54,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/fusion_query.py --runs 50
 	$(BIN)/python benchmarks/planning_queries.py --repetitions 30
 	$(BIN)/python benchmarks/planning_model_scale.py --repetitions 3
+	$(BIN)/python benchmarks/plan_under_risk.py --pairs 20
 	$(BIN)/python benchmarks/fusion_scale.py --repetitions 3
 
 clean:
