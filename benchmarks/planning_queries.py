@@ -127,7 +127,7 @@ def bench_swept_cells(repetitions: int, reference: bool = True) -> None:
     # A 2 s motion: the example's kind of pass (lower to 13 cm, 40 cm along x at y = 16 cm, lift).
     from pydrake.trajectories import PiecewisePolynomial
 
-    from drake_belief.systems.planning import hand_ik
+    from drake_belief.systems.sweep import hand_ik
 
     plant = model.plant
     context = plant.CreateDefaultContext()

@@ -298,7 +298,7 @@ def hypothesis_key_classes(
 
     ``name`` names the object in the error message. Cached per (labels
     tuple, key function) so a planner that asks many cell sets of one
-    posterior (here and in :mod:`drake_belief.systems.planning`) calls ``key``
+    posterior (here and in :mod:`drake_belief.systems.sweep`) calls ``key``
     once per label. The cache holds the
     labels and the key, so their ids are not reused while cached.
     """

@@ -33,18 +33,20 @@ from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
     BuildBeliefPlanningModel,
-    SweepCandidate,
-    SweepPlan,
     belief_obstacle_mask,
-    class_coverage,
-    disagreement_map,
-    hand_ik,
-    plan_disambiguating_sweep,
 )
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_risks
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
+from drake_belief.systems.sweep import (
+    SweepCandidate,
+    SweepPlan,
+    class_coverage,
+    disagreement_map,
+    hand_ik,
+    plan_disambiguating_sweep,
+)
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
 __all__ = [

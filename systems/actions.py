@@ -6,7 +6,7 @@ over the cells the action would reveal or sweep) and its duration (seconds),
 take the action with the most bits per second; with no positive rate, the
 fallback (typically "look on"). :func:`key_coverage` is the per-key-value
 coverage a scenario reads to find the cells where the question's answers
-disagree (the library's :func:`~drake_belief.systems.planning.class_coverage`,
+disagree (the library's :func:`~drake_belief.systems.sweep.class_coverage`,
 indexed by the key's value).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.posterior import Posterior
-from drake_belief.systems.planning import class_coverage
+from drake_belief.systems.sweep import class_coverage
 
 
 @dataclass
@@ -115,7 +115,7 @@ def key_coverage(
 ) -> np.ndarray:
     """(len(values), num_cells): P(cell covered | key = value) for each of ``values``, in their order.
 
-    The library's :func:`~drake_belief.systems.planning.class_coverage`, indexed by
+    The library's :func:`~drake_belief.systems.sweep.class_coverage`, indexed by
     the key's value instead of the order in which values first occur among the
     labels; a value no hypothesis has covers nothing (a row of zeros).
     """

@@ -21,15 +21,10 @@ from drake_belief import (
 )
 from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
 from drake_belief.systems.options import SweepOptions
-from drake_belief.systems.planning import (
-    BuildBeliefPlanningModel,
-    belief_obstacle_mask,
-    class_coverage,
-    disagreement_map,
-    plan_disambiguating_sweep,
-)
+from drake_belief.systems.planning import BuildBeliefPlanningModel, belief_obstacle_mask
 from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
+from drake_belief.systems.sweep import class_coverage, disagreement_map, plan_disambiguating_sweep
 
 HOME = PANDA_HOME_POSITIONS
 

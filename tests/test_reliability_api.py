@@ -575,6 +575,29 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
     assert systems_package.DetectableObject is sensors.DetectableObject
 
 
+def test_planning_model_and_sweep_each_have_one_home():
+    from drake_belief.systems import planning, sweep
+
+    obstacles = {"AddBoxObstacles", "BeliefPlanningModel", "BuildBeliefPlanningModel", "belief_obstacle_mask"}
+    sweeping = {
+        "SweepCandidate",
+        "SweepPlan",
+        "class_coverage",
+        "disagreement_map",
+        "hand_ik",
+        "plan_disambiguating_sweep",
+    }
+    assert obstacles <= set(planning.__all__) and sweeping <= set(sweep.__all__)
+    # The sweep moved out of planning.py: the former home neither defines nor re-exports it.
+    assert not sweeping & set(planning.__all__) and not any(hasattr(planning, name) for name in sweeping)
+    assert not obstacles & set(sweep.__all__)
+    for name in obstacles:
+        assert getattr(systems_package, name) is getattr(planning, name), name
+    for name in sweeping:
+        assert getattr(systems_package, name) is getattr(sweep, name), name
+        assert getattr(sweep, name).__module__ == "drake_belief.systems.sweep", name
+
+
 def test_demo_helpers_live_only_in_scenes():
     from drake_belief.systems import scenes
     from drake_belief.systems.scenes import AddPanda, MakeTableTopScene, panda, panda_urdf_path

@@ -24,15 +24,9 @@ from drake_belief import (
 )
 from drake_belief.systems import hand_rotation
 from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
-from drake_belief.systems.planning import (
-    AddBoxObstacles,
-    BuildBeliefPlanningModel,
-    belief_obstacle_mask,
-    class_coverage,
-    hand_ik,
-    merge_boxes,
-)
+from drake_belief.systems.planning import AddBoxObstacles, BuildBeliefPlanningModel, belief_obstacle_mask, merge_boxes
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
+from drake_belief.systems.sweep import class_coverage, hand_ik
 
 HOME = PANDA_HOME_POSITIONS
 

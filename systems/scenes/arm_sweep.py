@@ -28,7 +28,7 @@ from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions, VisualizerOptions
-from drake_belief.systems.planning import BeliefPlanningModel, SweepPlan, plan_disambiguating_sweep
+from drake_belief.systems.planning import BeliefPlanningModel
 from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
@@ -38,6 +38,7 @@ from drake_belief.systems.scenes.table_top import (
     camera_pose_looking_at,
 )
 from drake_belief.systems.sensors import DetectableObject
+from drake_belief.systems.sweep import SweepPlan, plan_disambiguating_sweep
 from drake_belief.voxel_grid import VoxelGrid
 
 # The train. The grid's cell boundaries are at whole multiples of 2 cm in x
@@ -191,7 +192,7 @@ def BuildArmSweepScenario(
 def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None = None) -> SweepPlan:
     """The sweep that best settles the train's type, planned on the belief after the look.
 
-    The library's :func:`~drake_belief.systems.planning.plan_disambiguating_sweep`:
+    The library's :func:`~drake_belief.systems.sweep.plan_disambiguating_sweep`:
     after the look, the fused belief says where the two types disagree (the
     second car's place in the engine's shadow); the planner tries straight hand
     passes through it, the hand pointing down with its long axis (its

@@ -94,7 +94,7 @@ def revealed_cells(grid: VoxelGrid, train_pose: tuple[float, float, float], occu
 def sweep_stuff_cells(posterior) -> np.ndarray:
     """Where the sweep's contact may come from stuff: cells observed (or swept) with p_j >= 0.5.
 
-    The reading :func:`~drake_belief.systems.planning.plan_disambiguating_sweep`
+    The reading :func:`~drake_belief.systems.sweep.plan_disambiguating_sweep`
     uses (its ``stuff_threshold``): the board and the engine's seen face count,
     cells seen free and the unobserved shadow do not (counted at the prior, the
     shadow's hundreds of cells would make contact with *something* all but certain).

@@ -4,7 +4,7 @@ Everything here reads the belief and never the true scene. The belief is the
 core :class:`~drake_belief.posterior.Posterior` that the stack's BeliefFusion
 holds (``stack.fusion.EvalFusion(context).posterior``); the planning queries
 are the library's (:func:`drake_belief.expected_information_gain`,
-:func:`drake_belief.systems.planning.plan_disambiguating_sweep`).
+:func:`drake_belief.systems.sweep.plan_disambiguating_sweep`).
 
 - :func:`type_key` is the question: the type of a fused hypothesis (one car
   or two);
@@ -39,14 +39,11 @@ from drake_belief.systems.hand import (
 )
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions
-from drake_belief.systems.planning import (
-    BeliefPlanningModel,
-    hand_ik,
-    plan_disambiguating_sweep,
-)
-from drake_belief.systems.planning import SweepPlan as LibrarySweepPlan
+from drake_belief.systems.planning import BeliefPlanningModel
 from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
 from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
+from drake_belief.systems.sweep import SweepPlan as LibrarySweepPlan
+from drake_belief.systems.sweep import hand_ik, plan_disambiguating_sweep
 
 # The sweep's hand: pointing down, its long (finger-to-finger) y axis along the
 # world's y (along the train, to within the pose's +-20 degrees), passing along x
@@ -106,7 +103,7 @@ class TrainSweep:
         figures: what the planner computed for the chosen pass (for the report):
             its axis, offset, height, duration (s), risk, gain (bits), gain per
             second, and how many candidates were tried and rejected.
-        plan: the library's :class:`~drake_belief.systems.planning.SweepPlan`
+        plan: the library's :class:`~drake_belief.systems.sweep.SweepPlan`
             with every candidate's figures.
     """
 
@@ -128,7 +125,7 @@ def plan_sweep(
 ) -> TrainSweep:
     """The sweep that best tells one car from two, planned on the fused belief (the library's planner).
 
-    Calls :func:`~drake_belief.systems.planning.plan_disambiguating_sweep` with
+    Calls :func:`~drake_belief.systems.sweep.plan_disambiguating_sweep` with
     the question :func:`type_key`, passes along x (from the robot's side towards
     the board, through the board's shadow), the hand pointing down with its long
     axis along the pass, the Panda starting from and returning to home. Stuff
