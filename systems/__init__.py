@@ -25,7 +25,8 @@ from drake_belief.systems.messages import (
     OccupancyMessage,
     OccupancyPosteriorMessage,
 )
-from drake_belief.systems.motion import MotionCells, RobotCellQuery, motion_collision_probability
+from drake_belief.systems.motion import MotionCells, RobotCellQuery
+from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions

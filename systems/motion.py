@@ -74,9 +74,21 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
-from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
-from drake_belief.posterior import Posterior
+from drake_belief.systems.motion_checks import (
+    JOINT_LIMIT_TOLERANCE,
+    MAX_SAMPLES,
+    as_float,
+    check_configuration_shape,
+    check_configuration_values,
+    check_joint_limit_tolerance,
+    check_knot_count,
+    check_max_samples,
+    check_max_step,
+    check_sample_total,
+    position_names,
+    trajectory_times,
+)
 from drake_belief.systems.robot_geometry import (
     capsule_shapes,
     displacement_bounds,
@@ -92,20 +104,6 @@ _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")
 # ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
 _COARSE = 8.0
-# The largest excess over a position limit that a configuration may have (rad or m).
-JOINT_LIMIT_TOLERANCE = 1e-6
-# The most samples a motion may need (each costs Drake's kinematics and about 3 KB).
-MAX_SAMPLES = 50_000
-
-
-def _as_float(value: object) -> float:
-    """``value`` as a float; NaN for anything that is not a real number (a bool, a string), for the caller to name."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        return float("nan")
-    try:
-        return float(value)  # pyright: ignore[reportArgumentType]
-    except (TypeError, ValueError):
-        return float("nan")
 
 
 @dataclass(frozen=True)
@@ -192,29 +190,12 @@ class RobotCellQuery:
         self._grid = grid
         self._instances = list(robot_model_instances)
         self._ids = robot_geometry_ids(self._plant, self._instances)
-        step = 0.5 * grid.resolution if max_step is None else _as_float(max_step)
-        if not np.isfinite(step) or step <= 0.0:
-            raise InvalidParameterError(f"max_step must be positive and finite, got {max_step!r}")
-        self._max_step = step
-        try:
-            tolerance = float(joint_limit_tolerance)
-        except (TypeError, ValueError):
-            tolerance = float("nan")
-        if isinstance(joint_limit_tolerance, bool) or not tolerance >= 0.0:
-            raise InvalidParameterError(
-                f"joint_limit_tolerance must be a non-negative number, got {joint_limit_tolerance!r}"
-            )
-        if isinstance(max_samples, bool) or not isinstance(max_samples, (int, np.integer)) or max_samples < 1:
-            raise InvalidParameterError(f"max_samples must be a positive integer, got {max_samples!r}")
-        self._max_samples = int(max_samples)
+        self._max_step = check_max_step(max_step, grid.resolution)
+        tolerance = check_joint_limit_tolerance(joint_limit_tolerance)
+        self._max_samples = check_max_samples(max_samples)
         self._lower_limits = np.asarray(self._plant.GetPositionLowerLimits(), dtype=np.float64) - tolerance
         self._upper_limits = np.asarray(self._plant.GetPositionUpperLimits(), dtype=np.float64) + tolerance
-        self._position_names = [f"position {k}" for k in range(self._plant.num_positions())]
-        for joint_index in self._plant.GetJointIndices():
-            joint = self._plant.get_joint(joint_index)
-            for k in range(joint.num_positions()):
-                suffix = f"[{k}]" if joint.num_positions() > 1 else ""
-                self._position_names[joint.position_start() + k] = f"joint {joint.name()!r}{suffix}"
+        self._position_names = position_names(self._plant)
         self._inside_step = 0.5 * grid.resolution
         self._context = diagram.CreateDefaultContext()
         self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
@@ -304,19 +285,7 @@ class RobotCellQuery:
                 position limits by more than the tolerance (the message names
                 ``name``, and the joint and value).
         """
-        try:
-            array = np.asarray(values, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InvalidParameterError(f"{name} must be numbers, got {values!r}") from None
-        if array.ndim == 1:
-            array = array.reshape(1, -1)
-        n = self._plant.num_positions()
-        if array.ndim != 2 or array.shape[1] != n:
-            raise InvalidParameterError(
-                f"{name} must hold configurations of the plant's {n} positions, got shape {np.shape(values)}"
-            )
-        if array.shape[0] == 0:
-            raise InvalidParameterError(f"{name} must hold at least one configuration, got shape {np.shape(values)}")
+        array = check_configuration_shape(values, name, self._plant.num_positions())
         self._check_values(array, name)
         return array
 
@@ -329,18 +298,7 @@ class RobotCellQuery:
 
     def _check_values(self, array: np.ndarray, name: str, times: np.ndarray | None = None) -> None:
         """Raise unless every row of (N, n) ``array`` is finite and within the widened position limits."""
-        bad = ~np.isfinite(array) | (array < self._lower_limits) | (array > self._upper_limits)
-        if not np.any(bad):
-            return
-        s, k = (int(i) for i in np.argwhere(bad)[0])
-        where = f"at t = {float(times[s])!r}" if times is not None else f"in configuration {s}"
-        value = float(array[s, k])
-        if not np.isfinite(value):
-            raise InvalidParameterError(f"{name} must be finite: {self._position_names[k]} is {value!r} {where}")
-        raise InvalidParameterError(
-            f"{name}: {self._position_names[k]} is {value!r} {where}, outside its limits "
-            f"[{self._lower_limits[k]!r}, {self._upper_limits[k]!r}] (with the tolerance)"
-        )
+        check_configuration_values(array, name, self._lower_limits, self._upper_limits, self._position_names, times)
 
     def sample(self, motion) -> tuple[np.ndarray, np.ndarray, float]:
         """(times, configurations, max displacement) of ``motion``, sampled as the module docstring says."""
@@ -390,31 +348,12 @@ class RobotCellQuery:
         """``sample``, with the body poses at the samples (``_body_poses``) and the (S - 1,) step bounds."""
         n = self._plant.num_positions()
         if isinstance(motion, Trajectory):
-            if motion.rows() != n or motion.cols() != 1:
-                raise InvalidParameterError(
-                    f"the trajectory has size {motion.rows()}x{motion.cols()}; the plant has {n} positions"
-                )
-            start, end = motion.start_time(), motion.end_time()
-            if not (np.isfinite(start) and np.isfinite(end)):
-                raise InvalidParameterError(f"the trajectory's times must be finite, got [{start!r}, {end!r}]")
-            times = [start, end]
-            if isinstance(motion, PiecewisePolynomial):
-                if motion.get_number_of_segments() + 1 > self._max_samples:
-                    raise InvalidParameterError(
-                        f"the trajectory has {motion.get_number_of_segments()} segments; "
-                        f"the query takes at most max_samples = {self._max_samples} samples"
-                    )
-                times += list(motion.get_segment_times())
-            times = np.unique(np.clip(np.asarray(times, dtype=np.float64), start, end))
+            times = trajectory_times(motion, n, self._max_samples)
             trajectory = motion
             name = "the trajectory"
         else:
             knots = self.check_configurations(motion, "configurations")
-            if knots.shape[0] > self._max_samples:
-                raise InvalidParameterError(
-                    f"configurations holds {knots.shape[0]} configurations; "
-                    f"the query takes at most max_samples = {self._max_samples} samples"
-                )
+            check_knot_count(knots.shape[0], self._max_samples)
             if knots.shape[0] == 1:
                 return np.zeros(1), knots, 0.0, self._body_poses(knots), np.zeros(0)
             times = np.arange(knots.shape[0], dtype=np.float64)
@@ -435,11 +374,7 @@ class RobotCellQuery:
             # Split each long interval into as many pieces as its bound asks for, counted before allocating.
             wanted = np.ceil(step[long] / limit)
             total = float(times.shape[0] + np.sum(wanted - 1.0))
-            if not total <= self._max_samples:
-                raise InvalidParameterError(
-                    f"{name} would need {total:.4g} samples to keep every step within {limit:.3g} m; "
-                    f"the query takes at most max_samples = {self._max_samples}"
-                )
+            check_sample_total(total, self._max_samples, name, limit)
             pieces = wanted.astype(int)
             new_times = np.concatenate(
                 [times[i] + (times[i + 1] - times[i]) * np.arange(1, m) / m for i, m in zip(long, pieces)]
@@ -505,7 +440,7 @@ class RobotCellQuery:
     def cells_at(self, q, *, threshold: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(touched, inside) bool masks at one configuration (touched at (sqrt(3)/2)·res unless given)."""
         q_checked = self.check_configuration(q, "q")
-        limit = _SQRT3_2 * self._grid.resolution if threshold is None else _as_float(threshold)
+        limit = _SQRT3_2 * self._grid.resolution if threshold is None else as_float(threshold)
         if not np.isfinite(limit):
             raise InvalidParameterError(f"threshold must be finite, got {threshold!r}")
         return self._cells(q_checked.reshape(1, -1), limit, np.ones(1, dtype=bool))
@@ -645,97 +580,7 @@ class RobotCellQuery:
         return MotionCells(touched, inside, times, configurations, displacement, threshold)
 
 
-def motion_collision_probability(
-    posterior: Posterior,
-    query: RobotCellQuery,
-    motion,
-    *,
-    current=None,
-    ignore_objects: Sequence[int] = (),
-    stuff_cells=None,
-) -> float:
-    """Risk of a motion: ``collision_probability`` of its touched cells minus the robot's own current cells.
-
-    The robot's current cells (touched at ``current``, by default the motion's
-    first configuration) are taken out: the robot is there now, so the grid's
-    evidence there is of the robot.
-
-    Args:
-        posterior: a fused :class:`~drake_belief.posterior.Posterior` on ``query.grid``.
-        query: the :class:`RobotCellQuery` of the robot.
-        motion: a ``Trajectory`` or a sequence of configurations.
-        current: the robot's current configuration (default: the motion's start).
-        ignore_objects: objects whose own footprints do not count as collisions
-            (see :func:`drake_belief.planning.collision_probability`): a
-            sequence of object indices, such as ``[0]``.
-        stuff_cells: where stuff counts (a cell set, as in ``collision_probability``; default everywhere).
-
-    Raises:
-        InvalidTypeError: a posterior that is not a ``Posterior`` or a query that
-            is not a ``RobotCellQuery``.
-        InvalidParameterError: a posterior on another grid than the query's, an
-            ``ignore_objects`` that is not a sequence of object indices (a bare
-            index included), a bad ``stuff_cells``, or a bad motion or ``current``
-            (see :meth:`RobotCellQuery.motion_cells`); all checked before any
-            motion cell is computed.
-    """
-    from drake_belief.planning import collision_probability, flat_cells
-
-    check_posterior_and_query(posterior, query)
-    ignore = check_ignore_objects(ignore_objects, len(posterior.objects))
-    start = None if current is None else query.check_configuration(current, "current")
-    stuff = None if stuff_cells is None else flat_cells(posterior.grid, stuff_cells, "stuff_cells")
-    cells = query.motion_cells(motion)
-    own, _ = query.cells_at(cells.configurations[0] if start is None else start)
-    return collision_probability(posterior, cells.touched & ~own, ignore_objects=ignore, stuff_cells=stuff)
-
-
-def check_posterior_and_query(posterior: object, query: object) -> None:
-    """Raise unless ``posterior`` is a ``Posterior`` and ``query`` a ``RobotCellQuery`` on the same grid.
-
-    Raises:
-        InvalidTypeError: either of the wrong type (named).
-        InvalidParameterError: the grids differ (both shapes named).
-    """
-    if not isinstance(posterior, Posterior):
-        raise InvalidTypeError(f"posterior must be a fused Posterior, got {type(posterior).__name__}")
-    if not isinstance(query, RobotCellQuery):
-        raise InvalidTypeError(f"query must be a RobotCellQuery, got {type(query).__name__}")
-    grid, other = posterior.grid, query.grid
-    same = (
-        grid.shape == other.shape
-        and grid.resolution == other.resolution
-        and np.array_equal(np.asarray(grid.origin), np.asarray(other.origin))
-    )
-    if not same:
-        raise InvalidParameterError(
-            f"the posterior's grid (shape {grid.shape}, resolution {grid.resolution}, origin "
-            f"{tuple(np.asarray(grid.origin).tolist())}) is not the query's (shape {other.shape}, "
-            f"resolution {other.resolution}, origin {tuple(np.asarray(other.origin).tolist())})"
-        )
-
-
-def check_ignore_objects(ignore_objects: object, count: int) -> list[int]:
-    """``ignore_objects`` as a list of object indices of ``count`` fused objects.
-
-    Raises:
-        InvalidParameterError: not a sequence (a bare index, a string, None), or
-            an entry that is not an index in [0, count) (both named).
-    """
-    sequence = isinstance(ignore_objects, (Sequence, np.ndarray, set, frozenset))
-    if isinstance(ignore_objects, (str, bytes)) or not sequence:
-        raise InvalidParameterError(
-            f"ignore_objects must be a sequence of object indices (such as [0]), got {ignore_objects!r}"
-        )
-    return [check_object_index(count, index) for index in ignore_objects]
-
-
 __all__ = [
-    "JOINT_LIMIT_TOLERANCE",
-    "MAX_SAMPLES",
     "MotionCells",
     "RobotCellQuery",
-    "check_ignore_objects",
-    "check_posterior_and_query",
-    "motion_collision_probability",
 ]

@@ -64,7 +64,8 @@ from drake_belief.planning import (
 )
 from drake_belief.posterior import Posterior
 from drake_belief.systems.hand import hand_rotation
-from drake_belief.systems.motion import RobotCellQuery, check_ignore_objects, check_posterior_and_query
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.motion_risk import check_ignore_objects, check_posterior_and_query
 from drake_belief.systems.options import SweepOptions, check_options
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 from drake_belief.voxel_grid import VoxelGrid

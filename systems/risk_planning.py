@@ -4,7 +4,7 @@
 lines) from a start to a goal that the model's checker finds free of the
 known geometry and of self collision, and whose **risk** under the fused
 belief is at most ``risk_bound``. A path's risk is
-:func:`~drake_belief.systems.motion.motion_collision_probability` of the
+:func:`~drake_belief.systems.motion_risk.motion_collision_probability` of the
 whole path: the collision probability of the *union* of the cells it touches
 (never a sum of its edges' risks), exact under the fused model
 (``docs/design.md``, "Planning with the belief").
@@ -73,7 +73,8 @@ import numpy as np
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidTypeError, MissingDependencyError
 from drake_belief.planning import collision_probability, flat_cells
 from drake_belief.posterior import Posterior
-from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.planning import BeliefPlanningModel
 
 __all__ = ["RiskPlan", "PlanUnderRisk", "cell_risks"]

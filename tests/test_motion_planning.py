@@ -19,7 +19,8 @@ from drake_belief import (
     fuse,
     segment_footprint,
 )
-from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import (
     BuildBeliefPlanningModel,

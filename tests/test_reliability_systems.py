@@ -23,7 +23,8 @@ from drake_belief import (
     fuse,
 )
 from drake_belief.systems import hand_rotation
-from drake_belief.systems.motion import RobotCellQuery, motion_collision_probability
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.planning import (
     AddBoxObstacles,
     BuildBeliefPlanningModel,
