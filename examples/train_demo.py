@@ -51,11 +51,10 @@ from pydrake.geometry import Meshcat, MeshcatParams
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.evaluation import quiet_library_logging
+from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
 from drake_belief.systems.scenes.train_run import (
     BOARD_SPEED,
     STRATEGIES,
-    Stage,
-    TrainScenarioResult,
     check_scenario_arguments,
     run_train_scenario,
 )

@@ -12,7 +12,8 @@ the ``panda`` extra installs (``pip install "drake-belief[panda]"``).
 - :mod:`~drake_belief.systems.scenes.train_sweep`: its planned sweep;
 - :mod:`~drake_belief.systems.scenes.train_actions`: its actions' expected gains;
 - :mod:`~drake_belief.systems.scenes.train_run`: the scenario's run
-  (:func:`run_train_scenario`; ``examples/train_demo.py`` is its command line).
+  (:func:`run_train_scenario`; ``examples/train_demo.py`` is its command line);
+- :mod:`~drake_belief.systems.scenes.train_result`: what a run measured (:class:`TrainScenarioResult`).
 
 Every public name of those modules but the train's constants is importable from here.
 """
@@ -44,12 +45,8 @@ from drake_belief.systems.scenes.train import (
     train_spec,
 )
 from drake_belief.systems.scenes.train_actions import choose_train_action, revealed_cells
-from drake_belief.systems.scenes.train_run import (
-    TrainScenario,
-    TrainScenarioResult,
-    build_train_scenario,
-    run_train_scenario,
-)
+from drake_belief.systems.scenes.train_result import TrainScenarioResult
+from drake_belief.systems.scenes.train_run import TrainScenario, build_train_scenario, run_train_scenario
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, scripted_sweep
 
 __all__ = [

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -51,6 +51,7 @@ from drake_belief.systems.options import OccupancyFilterOptions
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
+from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
 from drake_belief.systems.sensors import DetectableObject
 from drake_belief.voxel_grid import VoxelGrid
@@ -289,84 +290,7 @@ SweepPlanner = Callable[..., TrainSweep]
 SWEEP_PLANNER: SweepPlanner = plan_sweep
 
 
-@dataclass
-class Stage:
-    """A picture's moment: name, time, P(one car) and the occupancy posterior then."""
-
-    name: str
-    time: float
-    p_one_car: float
-    occupancy_posterior: object
-
-
 # -- the run -----------------------------------------------------------------------------------------------
-@dataclass
-class TrainScenarioResult:
-    """What :func:`run_train_scenario` measured (:meth:`report` is its JSON report).
-
-    ``realtime_factor`` is simulated seconds per wall-clock second of the
-    simulation itself; the simulation waits while the robot plans (the sweep,
-    ``auto``'s gains), and that time is ``planning_seconds``, apart
-    (``wall_seconds`` holds both). ``snapshots`` (each stage with its
-    occupancy posterior, for pictures), ``marks`` (the timeline's moments),
-    ``action_time`` (simulated seconds from the first look's end to the end of
-    the action and its withdrawal, what an evaluation counts as the action's
-    time) and the replay's counts are not part of the report.
-    """
-
-    truth_cars: int
-    strategy: str
-    seed: int
-    times: list[float]
-    p_one_car: list[float]
-    p_one_car_initial: float
-    p_one_car_final: float
-    contact: bool
-    chosen_action: str | None
-    realtime_factor: float
-    consistent: bool
-    robot_evidence: bool
-    train_pose: tuple[float, float, float]
-    stages: list[dict] = field(default_factory=list)
-    choice: dict | None = None
-    sweep: dict | None = None
-    contact_time: float | None = None
-    simulated_seconds: float = 0.0
-    wall_seconds: float = 0.0
-    planning_seconds: float = 0.0
-    action_time: float | None = None
-    snapshots: list[Stage] = field(default_factory=list)
-    marks: dict[str, float] = field(default_factory=dict)
-    replay_frames: int = 0
-    replay_meshes: int = 0
-    written: list[str] = field(default_factory=list)
-
-    def report(self) -> dict:
-        """The JSON report: every measured field but the snapshots, marks and replay counts."""
-        return {
-            "truth_cars": self.truth_cars,
-            "strategy": self.strategy,
-            "seed": self.seed,
-            "times": self.times,
-            "p_one_car": self.p_one_car,
-            "p_one_car_initial": self.p_one_car_initial,
-            "p_one_car_final": self.p_one_car_final,
-            "contact": self.contact,
-            "contact_time": self.contact_time,
-            "chosen_action": self.chosen_action,
-            "realtime_factor": self.realtime_factor,
-            "simulated_seconds": self.simulated_seconds,
-            "wall_seconds": self.wall_seconds,
-            "planning_seconds": self.planning_seconds,
-            "consistent": self.consistent,
-            "robot_evidence": self.robot_evidence,
-            "train_pose": list(self.train_pose),
-            "stages": self.stages,
-            "choice": self.choice,
-            "sweep": self.sweep,
-        }
-
-
 MIN_CAMERA_PIXELS, MAX_CAMERA_PIXELS = 8, 4096  # the camera's width and height, each
 
 
@@ -641,9 +565,7 @@ __all__ = [
     "SENSOR_MODEL",
     "SETTLE",
     "STRATEGIES",
-    "Stage",
     "TrainScenario",
-    "TrainScenarioResult",
     "WithoutRobotEvidence",
     "build_train_scenario",
     "check_scenario_arguments",
