@@ -36,7 +36,7 @@ from drake_belief.footprints import (
     union_footprint,
 )
 from drake_belief.fusion import fuse
-from drake_belief.grid import IntegrationStats, OccupancyGrid
+from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, sample_object, sample_objects, sample_poses, voxelise_boxes
 from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
@@ -44,6 +44,7 @@ from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.planning import cells_to_boxes, collision_probability, expected_information_gain
 from drake_belief.poses import circular_mean_pose, matrix_to_pose, pose_from_xyz_yaw, pose_to_matrix, wrap_angle
 from drake_belief.posterior import GroupDistribution, ObjectPosterior, Posterior
+from drake_belief.scan_rays import IntegrationStats
 from drake_belief.sensor_model import SensorModel, logit, probability_from_log_odds
 from drake_belief.voxel_grid import VoxelGrid
 

@@ -7,7 +7,9 @@ a :class:`~drake_belief.voxel_grid.VoxelGrid`. It owns every update of them
 every log-odds change goes through one clamp-and-update routine, OctoMap's
 ``updateNode``, with the :class:`~drake_belief.sensor_model.SensorModel`'s
 parameters. The process-wide work arrays, thread default, memory check and
-copy-on-write it relies on are in ``drake_belief._workspace``.
+copy-on-write it relies on are in ``drake_belief._workspace``; a scan's checked
+arguments and rays, and its :class:`~drake_belief.scan_rays.IntegrationStats`,
+come from :mod:`drake_belief.scan_rays`.
 """
 
 from __future__ import annotations
@@ -16,28 +18,13 @@ import contextlib
 import itertools
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief import _ray_selection, _raycast, _workspace
-from drake_belief._validation import (
-    MAX_GRID_UNITS,
-    is_real,
-    validate_depth,
-    validate_flag,
-    validate_max_range,
-    validate_points,
-    validate_real_array,
-    validate_rigid_transform,
-    validate_vector3,
-)
-from drake_belief.camera import PinholeIntrinsics
-from drake_belief.errors import (
-    InvalidProbabilityError,
-    InvalidSensorDataError,
-    InvalidTypeError,
-)
+from drake_belief import _ray_selection, _raycast, _workspace, scan_rays
+from drake_belief._validation import is_real, validate_real_array
+from drake_belief.errors import InvalidProbabilityError, InvalidTypeError
+from drake_belief.scan_rays import IntegrationStats
 from drake_belief.sensor_model import (
     SensorModel,
     logit,
@@ -49,42 +36,6 @@ from drake_belief.sensor_model import (
 from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
 
 ArrayLike = np.typing.ArrayLike
-
-
-@dataclass(frozen=True)
-class IntegrationStats:
-    """What one call of ``integrate_points`` / ``integrate_depth_image`` did.
-
-    Attributes:
-        points_total: points given (pixels, for a depth image).
-        points_integrated: points that cast a ray ending at a return, including
-            those cut at max range.
-        points_skipped_nonfinite: points skipped because a coordinate is NaN or
-            +-inf (for a depth image: NaN pixels, and no-return pixels that did not
-            carve free space).
-        points_cut_at_max_range: integrated points farther than ``max_range``,
-            whose ray was cut there and updated free cells only.
-        points_too_close: depth-image pixels at 0 (Drake: closer than the
-            camera's minimum depth); skipped. Always 0 for a point cloud.
-        no_return_rays_carved: depth-image pixels with no return (+inf) whose ray
-            carved free space up to ``max_range``. Always 0 for a point cloud.
-        cells_hit: grid cells updated as occupied.
-        cells_freed: grid cells updated as free.
-    """
-
-    points_total: int = 0
-    points_integrated: int = 0
-    points_skipped_nonfinite: int = 0
-    points_cut_at_max_range: int = 0
-    points_too_close: int = 0
-    no_return_rays_carved: int = 0
-    cells_hit: int = 0
-    cells_freed: int = 0
-
-    @property
-    def cells_updated(self) -> int:
-        """Cells updated by the scan (hit or freed)."""
-        return self.cells_hit + self.cells_freed
 
 
 # Every state of every grid in this process gets a new number (see OccupancyGrid.state_id).
@@ -337,25 +288,9 @@ class OccupancyGrid:
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
-        points = validate_points(points_W)
-        origin = validate_vector3(sensor_origin_W, "sensor_origin_W")
-        max_range_value = validate_max_range(max_range)
-        collapse = not validate_flag(every_ray, "every_ray", InvalidSensorDataError)
-        num_threads = _workspace.validate_threads(threads)
-        origin_units = self._sensor_origin_units(origin, "sensor_origin_W")
-        scale, shift, aligned = self._grid.unit_transform
-        ends, cut, num_cut = _raycast.points_to_rays(
-            points, origin, max_range_value, scale, shift, aligned, self._grid.origin
-        )
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=collapse, threads=num_threads)
-        return IntegrationStats(
-            points_total=points.shape[0],
-            points_integrated=ends.shape[0],
-            points_skipped_nonfinite=points.shape[0] - ends.shape[0],
-            points_cut_at_max_range=int(num_cut),
-            cells_hit=hit,
-            cells_freed=freed,
-        )
+        rays = scan_rays.point_cloud_rays(self._grid, points_W, sensor_origin_W, max_range, every_ray, threads)
+        hit, freed = self._cast_and_update(rays.origin_units, rays.ends, rays.cut, rays.collapse, rays.threads)
+        return rays.stats(hit, freed)
 
     def integrate_depth_image(
         self,
@@ -401,42 +336,9 @@ class OccupancyGrid:
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
-        camera = PinholeIntrinsics.from_any(intrinsics)
-        image = validate_depth(depth, camera.height, camera.width)
-        pose = validate_rigid_transform(X_WC, "X_WC", InvalidSensorDataError)
-        max_range_value = validate_max_range(max_range)
-        validate_flag(no_return_is_free, "no_return_is_free", InvalidSensorDataError)
-        num_threads = _workspace.validate_threads(threads)
-        origin = pose[:3, 3].copy()
-        origin_units = self._sensor_origin_units(origin, "X_WC (its translation)")
-        carve_range = max_range_value if bool(no_return_is_free) and max_range_value > 0.0 else -1.0
-        x_scale, y_scale = camera.pixel_scales()
-        scale, shift, aligned = self._grid.unit_transform
-        ends, cut, counts = _raycast.pixels_to_rays(
-            np.ascontiguousarray(image),
-            x_scale,
-            y_scale,
-            np.ascontiguousarray(pose[:3, :3]),
-            origin,
-            carve_range,
-            max_range_value,
-            scale,
-            shift,
-            aligned,
-            self._grid.origin,
-        )
-        too_close, invalid, no_return, num_cut, carved = (int(v) for v in counts)
-        hit, freed = self._cast_and_update(origin_units, ends, cut, collapse=True, threads=num_threads)
-        return IntegrationStats(
-            points_total=image.size,
-            points_integrated=ends.shape[0] - carved,
-            points_skipped_nonfinite=invalid + no_return - carved,
-            points_cut_at_max_range=num_cut,
-            points_too_close=too_close,
-            no_return_rays_carved=carved,
-            cells_hit=hit,
-            cells_freed=freed,
-        )
+        rays = scan_rays.depth_image_rays(self._grid, depth, intrinsics, X_WC, max_range, no_return_is_free, threads)
+        hit, freed = self._cast_and_update(rays.origin_units, rays.ends, rays.cut, rays.collapse, rays.threads)
+        return rays.stats(hit, freed)
 
     def integrate_hits(self, cells: ArrayLike) -> int:
         """One occupied (hit) update of the given cells, clamped as the sensor model says.
@@ -563,20 +465,6 @@ class OccupancyGrid:
             self.__dict__[name].setflags(write=False)
 
     # -- internals -----------------------------------------------------------------
-    def _sensor_origin_units(self, origin: np.ndarray, name: str) -> np.ndarray:
-        """The sensor origin in grid units, checked to be representable to a cell's precision."""
-        scale, _, _ = self._grid.unit_transform
-        with np.errstate(over="ignore", invalid="ignore"):
-            units = self._grid.to_units(origin)[0]
-            magnitude = np.maximum(np.abs(origin) * scale, np.abs(units))
-        if not np.all(magnitude < MAX_GRID_UNITS):
-            raise InvalidSensorDataError(
-                f"{name} = {origin.tolist()!r} is too far from the grid to cast rays to a cell's precision: "
-                f"coordinates must stay within 2**32 cells ({MAX_GRID_UNITS * self._grid.resolution:.6g} m "
-                f"at resolution {self._grid.resolution!r})"
-            )
-        return units
-
     def _cast_and_update(
         self, origin_units: np.ndarray, ends: np.ndarray, cut: np.ndarray, collapse: bool, threads: int = 1
     ) -> tuple[int, int]:
@@ -678,4 +566,4 @@ class OccupancyGrid:
         )
 
 
-__all__ = ["IntegrationStats", "OccupancyGrid"]
+__all__ = ["OccupancyGrid"]

@@ -83,7 +83,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drake_belief.camera import PinholeIntrinsics
-from drake_belief.grid import IntegrationStats
+from drake_belief.scan_rays import IntegrationStats
 
 if TYPE_CHECKING:
     from drake_belief.grid import OccupancyGrid

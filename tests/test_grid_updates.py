@@ -405,6 +405,45 @@ def test_public_names_stay_importable():
     assert importlib.import_module("drake_belief.camera").PinholeIntrinsics is drake_belief.PinholeIntrinsics
 
 
+def test_integration_stats_lives_in_scan_rays_and_grid_stays_within_the_module_size_rule():
+    """Issue 16's rule (about 600 lines a module): the scan preparation and ``IntegrationStats`` left grid.py."""
+    import drake_belief
+    from drake_belief import grid, scan_rays
+
+    assert drake_belief.IntegrationStats is scan_rays.IntegrationStats
+    assert drake_belief.IntegrationStats.__module__ == "drake_belief.scan_rays"
+    assert "IntegrationStats" not in grid.__all__  # one home, no re-export
+    lines = Path(grid.__file__).read_text(encoding="utf-8").count("\n")
+    assert lines < 600, f"drake_belief/grid.py has {lines} lines"
+
+
+def test_scan_rays_count_what_the_grid_reports():
+    """The prepared rays carry the point counts that integrate_points / integrate_depth_image report."""
+    from drake_belief import scan_rays
+
+    voxels = VoxelGrid((16, 16, 16), 0.1)
+    points = np.array([[0.55, 0.55, 0.55], [1.2, 0.3, 0.4], [np.nan, 0.1, 0.1], [5.0, 0.2, 0.2]])
+    origin = np.array([0.05, 0.05, 0.05])
+    rays = scan_rays.point_cloud_rays(voxels, points, origin, 1.0, False, None)
+    assert rays.ends.shape == (3, 3) and rays.cut.tolist() == [False, True, True] and rays.collapse
+    occupancy = OccupancyGrid(voxels)
+    stats = occupancy.integrate_points(points, origin, 1.0)
+    assert rays.stats(stats.cells_hit, stats.cells_freed) == stats
+    assert stats.points_skipped_nonfinite == 1 and stats.points_cut_at_max_range == 2
+
+    camera = PinholeIntrinsics(width=4, height=3, fx=3.0, fy=3.0, cx=2.0, cy=1.5)
+    depth = np.array([[0.5, 0.0, np.inf, np.nan], [0.5, 0.5, 0.5, 0.5], [0.5, 0.5, 0.5, 3.0]])
+    X_WC = np.eye(4)
+    X_WC[:3, 3] = [0.8, 0.8, 0.05]
+    rays = scan_rays.depth_image_rays(voxels, depth, camera, X_WC, 1.0, True, 1)
+    stats = occupancy.integrate_depth_image(depth, camera, X_WC, 1.0, threads=1)
+    assert rays.threads == 1 and rays.cut.sum() >= 1
+    assert rays.stats(stats.cells_hit, stats.cells_freed) == stats
+    assert (stats.points_too_close, stats.no_return_rays_carved, stats.points_skipped_nonfinite) == (1, 1, 1)
+    with pytest.raises(InvalidSensorDataError, match="sensor_origin_W"):
+        scan_rays.sensor_origin_units(voxels, np.array([1e12, 0.0, 0.0]), "sensor_origin_W")
+
+
 def test_many_scans_into_one_grid_equal_the_reference_scan_by_scan():
     """The scan's work marks are cleared after each scan: a sequence of scans stays exact."""
     from integration_reference import reference_integrate_points
