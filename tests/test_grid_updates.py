@@ -406,7 +406,7 @@ def test_public_names_stay_importable():
 
 
 def test_integration_stats_lives_in_scan_rays_and_grid_stays_within_the_module_size_rule():
-    """Issue 16's rule (about 600 lines a module): the scan preparation and ``IntegrationStats`` left grid.py."""
+    """The module-size rule (about 600 lines at most): the scan preparation and ``IntegrationStats`` left grid.py."""
     import drake_belief
     from drake_belief import grid, scan_rays
 
