@@ -26,23 +26,45 @@ def is_real(value: object) -> TypeGuard[int | float | np.integer | np.floating]:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def validate_real_array(values: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    """``values`` as a float64 array, from an array of ints or floats only.
+def real_array_or_none(values: object) -> np.ndarray | None:
+    """``values`` as an array if it holds real numbers (an integer or float dtype), else None.
 
-    A bool array (True would read as 1), strings (``"0.5"`` would parse) and
-    objects are refused rather than converted.
-
-    Raises:
-        ``error``: the message names ``name`` and the dtype or value.
+    The one rule for "real numbers": a bool array (True would read as 1),
+    strings (``"0.5"`` would parse), complex numbers, objects and ragged
+    sequences are not real numbers and are refused rather than converted.
     """
     try:
         array = np.asarray(values)
-    except (TypeError, ValueError):
-        raise error(f"{name} must be an array of numbers, got {values!r}") from None
-    if array.dtype == np.bool_ or not (
-        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
-    ):
-        raise error(f"{name} must be an array of numbers (int or float), got dtype {array.dtype}")
+    except (TypeError, ValueError):  # ragged
+        return None
+    return array if array.dtype.kind in "iuf" else None
+
+
+def validate_real_numbers(values: object, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """``values`` as float64, from real numbers only (:func:`real_array_or_none`).
+
+    Raises:
+        ``error``: "``name`` must be real numbers", with the value.
+    """
+    array = real_array_or_none(values)
+    if array is None:
+        raise error(f"{name} must be real numbers, got {values!r}")
+    return np.asarray(array, dtype=np.float64)
+
+
+def validate_real_array(values: ArrayLike, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
+    """``values`` as a float64 array, from an array of ints or floats only (:func:`real_array_or_none`).
+
+    Raises:
+        ``error``: the message names ``name`` and the dtype (or the value, for a ragged sequence).
+    """
+    array = real_array_or_none(values)
+    if array is None:
+        try:
+            got = f"dtype {np.asarray(values).dtype}"
+        except (TypeError, ValueError):  # ragged
+            got = repr(values)
+        raise error(f"{name} must be an array of numbers (int or float), got {got}")
     return array.astype(np.float64, copy=False)
 
 

@@ -12,6 +12,7 @@ from collections.abc import Hashable, Iterable, Sequence
 
 import numpy as np
 
+from drake_belief._validation import real_array_or_none
 from drake_belief.errors import (
     FootprintOutOfGridError,
     InvalidHypothesesError,
@@ -24,17 +25,8 @@ from drake_belief.voxel_grid import VoxelGrid, check_flat_indices
 ArrayLike = np.typing.ArrayLike
 
 
-def _real_or_none(value: object) -> np.ndarray | None:
-    """``value`` as an array of real numbers (integer or float dtype), or None for anything else."""
-    try:
-        array = np.asarray(value)
-    except (TypeError, ValueError):  # ragged
-        return None
-    return array if array.dtype.kind in "iuf" else None
-
-
 def _normalised_probabilities(probabilities: ArrayLike, count: int | None, name: str) -> np.ndarray:
-    raw = _real_or_none(probabilities)
+    raw = real_array_or_none(probabilities)
     if raw is None:  # bools, strings, complex numbers and objects are not probabilities
         raise InvalidHypothesesError(f"{name} must be real numbers, got {probabilities!r}")
     values = np.array(raw, dtype=np.float64).reshape(-1)
@@ -410,7 +402,7 @@ def entropy(probabilities: ArrayLike) -> float:
     Raises:
         InvalidProbabilityError: values that are not real numbers, negative or not finite.
     """
-    raw = _real_or_none(probabilities)
+    raw = real_array_or_none(probabilities)
     if raw is None:
         raise InvalidProbabilityError(f"probabilities must be real numbers, got {probabilities!r}")
     values = np.asarray(raw, dtype=np.float64)

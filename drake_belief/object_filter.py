@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_belief._validation import is_real
+from drake_belief._validation import is_real, validate_real_numbers
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError
 from drake_belief.objects import Detection, ObjectSpec, validate_object_specs
 from drake_belief.poses import wrap_angle
@@ -40,19 +40,8 @@ DEFAULT_GATE = 18.4668269529  # chi-square quantile 0.999, 4 degrees of freedom
 
 
 # -- argument checks ---------------------------------------------------------------------------------
-def _real_array(value: object, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    """``value`` as float64, from real numbers only (bools, strings, complex numbers and objects are refused)."""
-    try:
-        array = np.asarray(value)
-    except (TypeError, ValueError):  # ragged
-        array = None
-    if array is None or array.dtype.kind not in "iuf":
-        raise error(f"{name} must be real numbers, got {value!r}")
-    return np.asarray(array, dtype=np.float64)
-
-
 def _checked(value, shape: tuple[int, ...], name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    array = _real_array(value, name, error)
+    array = validate_real_numbers(value, name, error)
     if array.shape != shape or not np.all(np.isfinite(array)):
         raise error(f"{name} must be a finite array of shape {shape}, got {value!r}")
     return array
@@ -230,10 +219,10 @@ class ObjectFilterState:
     def __post_init__(self):
         if self.num_rejected is None:
             self.num_rejected = np.zeros(np.shape(self.num_detections), dtype=np.int64)
-        self.type_probabilities = _real_array(self.type_probabilities, "type_probabilities")
-        self.means = _real_array(self.means, "means")
-        self.covariances = _real_array(self.covariances, "covariances")
-        self.last_detection_time = _real_array(self.last_detection_time, "last_detection_time")
+        self.type_probabilities = validate_real_numbers(self.type_probabilities, "type_probabilities")
+        self.means = validate_real_numbers(self.means, "means")
+        self.covariances = validate_real_numbers(self.covariances, "covariances")
+        self.last_detection_time = validate_real_numbers(self.last_detection_time, "last_detection_time")
         shape = self.type_probabilities.shape
         if len(shape) != 2 or shape[1] < 1:
             raise InvalidParameterError(f"type_probabilities must have shape (objects, types), got shape {shape}")
@@ -336,15 +325,17 @@ def _checked_detection(detection: object, num_types: int) -> tuple[np.ndarray, n
     if not isinstance(detection, Detection):
         raise InvalidTypeError(f"detection must be a Detection, got {type(detection).__name__}")
     where = f"detection of object {detection.object_name!r}"
-    pose = _real_array(detection.pose, f"{where}: pose", InvalidSensorDataError).reshape(-1)
+    pose = validate_real_numbers(detection.pose, f"{where}: pose", InvalidSensorDataError).reshape(-1)
     if pose.shape != (4,) or not np.all(np.isfinite(pose)):
         raise InvalidSensorDataError(f"{where} has pose {detection.pose!r}; it must be 4 finite numbers x, y, z, yaw")
-    covariance = _real_array(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
+    covariance = validate_real_numbers(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
     if not _is_spd(covariance):
         raise InvalidSensorDataError(
             f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()!r}"
         )
-    likelihoods = _real_array(detection.type_likelihoods, f"{where}: type likelihoods", InvalidSensorDataError)
+    likelihoods = validate_real_numbers(
+        detection.type_likelihoods, f"{where}: type likelihoods", InvalidSensorDataError
+    )
     likelihoods = likelihoods.reshape(-1)
     if likelihoods.shape != (num_types,) or not np.all(np.isfinite(likelihoods)) or np.any(likelihoods < 0):
         raise InvalidSensorDataError(

@@ -11,7 +11,10 @@ import math
 
 import numpy as np
 
-from drake_belief._validation import as_matrix4  # public here: the core's one conversion of Drake poses
+from drake_belief._validation import (
+    as_matrix4,  # public here: the core's one conversion of Drake poses
+    validate_real_numbers,
+)
 from drake_belief.errors import InvalidParameterError
 
 ArrayLike = np.typing.ArrayLike
@@ -67,13 +70,7 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
         elif remainder < -math.pi:
             remainder += _TWO_PI
         return np.float64(remainder)  # pyright: ignore[reportReturnType]  # a numpy scalar, as for any 0-d input
-    try:
-        raw = np.asarray(angle)
-    except (TypeError, ValueError):  # ragged
-        raw = None
-    if raw is None or raw.dtype.kind not in "iuf":
-        raise InvalidParameterError(f"angle must be real numbers, got {angle!r}")
-    angles = np.asarray(raw, dtype=np.float64)
+    angles = validate_real_numbers(angle, "angle")
     if not np.all(np.isfinite(angles)):
         bad = angles.reshape(-1)[np.argmin(np.isfinite(angles).reshape(-1))]
         raise InvalidParameterError(f"angle must be finite, got {float(bad)!r}")
@@ -82,18 +79,8 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(remainder < -np.pi, remainder + _TWO_PI, remainder)  # (-2 pi, -pi) -> (0, pi), exact
 
 
-def _real(value: object, name: str) -> np.ndarray:
-    try:
-        array = np.asarray(value)
-    except (TypeError, ValueError):  # ragged
-        array = None
-    if array is None or array.dtype.kind not in "iuf":
-        raise InvalidParameterError(f"{name} must be real numbers, got {value!r}")
-    return np.asarray(array, dtype=np.float64)
-
-
 def _checked_poses(value: object, name: str) -> np.ndarray:
-    poses = _real(value, name)
+    poses = validate_real_numbers(value, name)
     if poses.size == 0 or (poses.ndim == 1 and poses.shape[0] == 4):
         poses = poses.reshape(-1, 4)
     if poses.ndim != 2 or poses.shape[1] != 4 or not np.all(np.isfinite(poses)):
@@ -103,7 +90,7 @@ def _checked_poses(value: object, name: str) -> np.ndarray:
 
 def _scaled_weights(value: object, count: int) -> np.ndarray:
     """(count,) non-negative finite weights divided by the largest (so that no sum of them overflows)."""
-    weights = _real(value, "weights").reshape(-1)
+    weights = validate_real_numbers(value, "weights").reshape(-1)
     if weights.shape != (count,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
         raise InvalidParameterError(f"weights must be {count} non-negative finite numbers, got {value!r}")
     peak = float(weights.max()) if count else 0.0

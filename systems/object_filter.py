@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 
+from drake_belief._validation import real_array_or_none
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
 from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
@@ -91,11 +92,8 @@ class ObjectFilter(LeafSystem):
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
-        try:
-            noise = np.asarray(process_noise)
-        except (TypeError, ValueError):  # ragged
-            noise = np.zeros(0)
-        if noise.dtype.kind not in "iuf":  # bools, strings: not standard deviations
+        noise = real_array_or_none(process_noise)  # bools, strings: not standard deviations
+        if noise is None:
             raise InvalidParameterError(f"process_noise must be 4 non-negative numbers, got {process_noise!r}")
         noise = noise.astype(np.float64).reshape(-1)
         if noise.shape != (4,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
