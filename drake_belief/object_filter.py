@@ -32,7 +32,7 @@ import numpy as np
 
 from drake_belief._validation import is_real, validate_real_numbers
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError
-from drake_belief.objects import Detection, ObjectSpec, validate_object_specs
+from drake_belief.objects import Detection, ObjectSpec, is_positive_definite, validate_object_specs
 from drake_belief.poses import wrap_angle
 
 YAW = 3  # index of the yaw in a pose (x, y, z, yaw)
@@ -47,26 +47,10 @@ def _checked(value, shape: tuple[int, ...], name: str, error: type[Exception] = 
     return array
 
 
-def _is_spd(matrix: np.ndarray) -> bool:
-    """:func:`drake_belief.objects.is_positive_definite` of a 4x4 (the same tolerances), without ``np.allclose``'s cost.
-
-    Symmetric to 1e-12 + 1e-5 |m_kj| per entry (``np.allclose``'s test), finite, with a Cholesky factor.
-    """
-    if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
-        return False
-    if not (np.abs(matrix - matrix.T) <= 1e-12 + 1e-5 * np.abs(matrix.T)).all():
-        return False
-    try:
-        np.linalg.cholesky(matrix)
-    except np.linalg.LinAlgError:
-        return False
-    return True
-
-
 def _covariance(value, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
     """A finite symmetric positive-definite 4x4 (it has a Cholesky factor): singular and indefinite ones are refused."""
     matrix = _checked(value, (4, 4), name, error)
-    if not _is_spd(matrix):
+    if not is_positive_definite(matrix):
         raise error(f"{name} must be symmetric positive definite (a Cholesky factor), got {matrix.tolist()!r}")
     return matrix
 
@@ -329,7 +313,7 @@ def _checked_detection(detection: object, num_types: int) -> tuple[np.ndarray, n
     if pose.shape != (4,) or not np.all(np.isfinite(pose)):
         raise InvalidSensorDataError(f"{where} has pose {detection.pose!r}; it must be 4 finite numbers x, y, z, yaw")
     covariance = validate_real_numbers(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
-    if not _is_spd(covariance):
+    if not is_positive_definite(covariance):
         raise InvalidSensorDataError(
             f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()!r}"
         )
@@ -393,7 +377,7 @@ def integrate_detection(
             f"got {prior.tolist()}"
         )
     for t in range(num_types):
-        if not np.all(np.isfinite(state.means[i, t])) or not _is_spd(state.covariances[i, t]):
+        if not np.all(np.isfinite(state.means[i, t])) or not is_positive_definite(state.covariances[i, t]):
             raise InvalidParameterError(
                 f"the filter state's Gaussian of object {i}, type {t} must have a finite mean and a symmetric "
                 f"positive-definite covariance, got mean {state.means[i, t].tolist()} and covariance "

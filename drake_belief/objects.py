@@ -103,8 +103,14 @@ class Detection:
 
 
 def is_positive_definite(matrix: np.ndarray, size: int = 4) -> bool:
-    """A finite, symmetric (to 1e-12) ``size`` x ``size`` matrix with a Cholesky factor."""
-    if matrix.shape != (size, size) or not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, atol=1e-12):
+    """A finite, symmetric ``size`` x ``size`` matrix with a Cholesky factor.
+
+    Symmetric as ``np.allclose(matrix, matrix.T, atol=1e-12)`` tests it (1e-12 + 1e-5 |m_kj| per entry),
+    written out: the object filter asks this at every step, where ``np.allclose``'s overhead shows.
+    """
+    if matrix.shape != (size, size) or not np.isfinite(matrix).all():
+        return False
+    if not (np.abs(matrix - matrix.T) <= 1e-12 + 1e-5 * np.abs(matrix.T)).all():
         return False
     try:
         np.linalg.cholesky(matrix)
