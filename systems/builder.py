@@ -379,12 +379,3 @@ def AddBeliefStack(
         builder.Connect(fusion.get_object_posterior_output_port(), visualizer.get_object_posterior_input_port())
 
     return BeliefStack(**systems)
-
-
-__all__ = [
-    "DEFAULT_RENDERER_NAME",
-    "DEFAULT_STACK_NAME",
-    "AddBeliefStack",
-    "BeliefStack",
-    "MakeDepthCamera",
-]
