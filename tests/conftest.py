@@ -38,3 +38,16 @@ def panda() -> PandaWorld:
     plant.Finalize()
     diagram = builder.Build()
     return PandaWorld(plant, scene_graph, instance, diagram, diagram.CreateDefaultContext())
+
+
+@pytest.fixture(scope="session")
+def panda_robot_diagram():
+    """(RobotDiagram, model instance) of a Panda alone, collision geometry only: what planning queries take."""
+    from pydrake.planning import RobotDiagramBuilder
+
+    from drake_belief.systems.scenes import AddPanda
+
+    builder = RobotDiagramBuilder(0.0)
+    instance = AddPanda(builder.plant(), visuals="none")
+    builder.plant().Finalize()
+    return builder.Build(), instance

@@ -14,7 +14,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief import VoxelGrid
 from drake_belief import _shape_distance as kernel
 from drake_belief.systems.motion import RobotCellQuery
-from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
+from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
 
 SHAPES = {
     "sphere": (Sphere(0.07), kernel.SPHERE, (0.07, 0.0, 0.0)),
@@ -57,11 +57,8 @@ def test_signed_distance_equals_drakes(name):
 
 
 @pytest.fixture(scope="module")
-def panda():
-    builder = RobotDiagramBuilder(0.0)
-    instance = AddPanda(builder.plant(), visuals="none")
-    builder.plant().Finalize()
-    return builder.Build(), instance
+def panda(panda_robot_diagram):
+    return panda_robot_diagram
 
 
 def both(diagram, instances, grid, **kwargs):

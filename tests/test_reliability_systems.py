@@ -33,11 +33,8 @@ HOME = PANDA_HOME_POSITIONS
 
 
 @pytest.fixture(scope="module")
-def panda():
-    builder = RobotDiagramBuilder(0.0)
-    instance = AddPanda(builder.plant(), visuals="none")
-    builder.plant().Finalize()
-    return builder.Build(), instance
+def panda(panda_robot_diagram):
+    return panda_robot_diagram
 
 
 @pytest.fixture(scope="module")
