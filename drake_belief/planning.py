@@ -112,7 +112,9 @@ def check_posterior(posterior: object) -> Posterior:
         InvalidTypeError: anything else, named.
     """
     if not isinstance(posterior, Posterior):
-        raise InvalidTypeError(f"posterior must be a Posterior (what fuse returns), got {type(posterior).__name__}")
+        raise InvalidTypeError(
+            f"posterior must be a fused Posterior, got {type(posterior).__name__} (fuse returns one)"
+        )
     return posterior
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from drake_belief._validation import check_object_index
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.planning import check_posterior, collision_probability, flat_cells
 from drake_belief.posterior import Posterior
 from drake_belief.systems.motion import RobotCellQuery
 
@@ -53,8 +54,6 @@ def motion_collision_probability(
             (see :meth:`RobotCellQuery.motion_cells`); all checked before any
             motion cell is computed.
     """
-    from drake_belief.planning import collision_probability, flat_cells
-
     check_posterior_and_query(posterior, query)
     ignore = check_ignore_objects(ignore_objects, len(posterior.objects))
     start = None if current is None else query.check_configuration(current, "current")
@@ -71,11 +70,10 @@ def check_posterior_and_query(posterior: object, query: object) -> None:
         InvalidTypeError: either of the wrong type (named).
         InvalidParameterError: the grids differ (both shapes named).
     """
-    if not isinstance(posterior, Posterior):
-        raise InvalidTypeError(f"posterior must be a fused Posterior, got {type(posterior).__name__}")
+    fused = check_posterior(posterior)
     if not isinstance(query, RobotCellQuery):
         raise InvalidTypeError(f"query must be a RobotCellQuery, got {type(query).__name__}")
-    grid, other = posterior.grid, query.grid
+    grid, other = fused.grid, query.grid
     same = (
         grid.shape == other.shape
         and grid.resolution == other.resolution

@@ -37,7 +37,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidTypeError
-from drake_belief.planning import cells_to_boxes
+from drake_belief.planning import cells_to_boxes, check_posterior
 from drake_belief.posterior import Posterior
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 from drake_belief.voxel_grid import VoxelGrid
@@ -51,12 +51,6 @@ def _check_threshold(value, name: str) -> float:
     if not 0.0 <= number <= 1.0:  # also NaN
         raise InvalidProbabilityError(f"{name} must lie in [0, 1], got {value!r}")
     return number
-
-
-def check_posterior(posterior: object) -> None:
-    """Raises InvalidTypeError unless ``posterior`` is a fused :class:`~drake_belief.posterior.Posterior`."""
-    if not isinstance(posterior, Posterior):
-        raise InvalidTypeError(f"posterior must be a fused Posterior, got {type(posterior).__name__}")
 
 
 def belief_obstacle_mask(
@@ -348,6 +342,5 @@ __all__ = [
     "belief_obstacle_mask",
     "check_boxes",
     "check_finite_number",
-    "check_posterior",
     "merge_boxes",
 ]

@@ -33,13 +33,18 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief._validation import check_object_index
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
-from drake_belief.planning import collision_probability, expected_information_gain, hypothesis_key_classes
+from drake_belief.planning import (
+    check_posterior,
+    collision_probability,
+    expected_information_gain,
+    hypothesis_key_classes,
+)
 from drake_belief.posterior import Posterior
 from drake_belief.systems.hand import hand_rotation
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.motion_risk import check_ignore_objects, check_posterior_and_query
 from drake_belief.systems.options import SweepOptions, check_options
-from drake_belief.systems.planning import check_finite_number, check_posterior
+from drake_belief.systems.planning import check_finite_number
 
 
 def class_coverage(
