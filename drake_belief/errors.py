@@ -24,6 +24,7 @@ __all__ = [
     "InvalidSensorDataError",
     "BeliefFileError",
     "InconsistentEvidenceError",
+    "ContactSetsTooLargeError",
     "MissingPortError",
     "NoSolutionError",
     "MissingDependencyError",
@@ -102,9 +103,22 @@ class InconsistentEvidenceError(DrakeBeliefError):
     def __init__(self, object_indices: Sequence[int], object_names: Sequence[str], detail: str = ""):
         self.object_indices = tuple(int(i) for i in object_indices)
         self.object_names = tuple(object_names)
-        message = "the evidence rules out every joint hypothesis of object(s) " + ", ".join(
-            f"{name!r} (index {i})" for i, name in zip(self.object_indices, self.object_names)
-        )
+        if self.object_indices:
+            message = "the evidence rules out every joint hypothesis of object(s) " + ", ".join(
+                f"{name!r} (index {i})" for i, name in zip(self.object_indices, self.object_names)
+            )
+        else:  # evidence about no object (a contact set that no object reaches)
+            message = "the evidence is inconsistent"
         if detail:
             message += f": {detail}"
         super().__init__(message)
+
+
+class ContactSetsTooLargeError(InvalidParameterError):
+    """Contact sets whose exact conditioning would cost more than the stated bound.
+
+    Raised for a component of overlapping contact sets with more sets or more
+    (cells x 2^sets) work than :mod:`drake_belief.contact_sets` allows, or for a
+    group of objects coupled by contact sets whose joint is too large to
+    enumerate (the message names the sizes and the bound).
+    """

@@ -54,9 +54,15 @@ from drake_belief._jit import njit
 from drake_belief._log_odds import swept_log_odds
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.belief import ObjectBelief
+from drake_belief.contact_sets import ContactState, contact_components, contact_set_indices, merge_groups
 from drake_belief.dense import DensePoseBelief
 from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
-from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError, InvalidTypeError
+from drake_belief.errors import (
+    ContactSetsTooLargeError,
+    InconsistentEvidenceError,
+    InvalidParameterError,
+    InvalidTypeError,
+)
 from drake_belief.grid import OccupancyGrid
 from drake_belief.posterior import JointGroup, ObjectPosterior, Posterior
 from drake_belief.voxel_grid import cell_mask
@@ -167,6 +173,7 @@ def fuse(
     occupancy: OccupancyGrid,
     *,
     robot_cells: np.ndarray | None = None,
+    contact_sets: Sequence | None = None,
     on_inconsistent: str = "raise",
     max_joint_hypotheses: int = DEFAULT_MAX_JOINT_HYPOTHESES,
     num_joint_samples: int = DEFAULT_NUM_JOINT_SAMPLES,
@@ -184,6 +191,17 @@ def fuse(
             indices, :func:`~drake_belief.voxel_grid.cell_indices`): the cells the robot
             occupies now, which cannot hold an object (Sec. VI-C); fusion counts
             them as swept.
+        contact_sets: optional list of cell sets (each a bool mask or flat
+            indices, the rule of ``robot_cells``), each saying that at least
+            one of its cells is occupied, by an object or by stuff (a contact
+            of unknown location). Conditioned on exactly
+            (:mod:`drake_belief.contact_sets`): each joint object state is
+            weighed by P(every set holds an occupied cell | x, w); objects whose
+            hypotheses reach sets that share cells are fused as one group
+            (enumerated exactly, never sampled); the cell posteriors,
+            :meth:`Posterior.sample_worlds` and the planning queries condition
+            on the sets too. The p_j of the sets' cells are those fusion uses
+            (the robot's cells counted as swept).
         on_inconsistent: ``"raise"`` (default) raises InconsistentEvidenceError
             when the evidence rules out every joint state of some group;
             ``"filter"`` returns the filter-only belief instead, with
@@ -216,13 +234,18 @@ def fuse(
     Raises:
         InvalidTypeError: ``beliefs`` not a sequence of beliefs (one belief
             alone included), ``occupancy`` not an OccupancyGrid, or ``rng`` not a
-            Generator, an integer seed or None.
+            Generator, an integer seed or None; ``contact_sets`` not a list or tuple.
         FootprintOutOfGridError: a footprint index outside the grid.
         InvalidParameterError: two beliefs with the same name (named), a bad
-            ``robot_cells`` mask or ``on_inconsistent`` value.
+            ``robot_cells`` mask or ``on_inconsistent`` value, a bad or empty
+            contact set (named ``contact_sets[k]``).
+        ContactSetsTooLargeError: overlapping contact sets past the size
+            :mod:`drake_belief.contact_sets` states, or a group coupled by
+            contact sets whose joint has more than ``max_joint_hypotheses`` states.
         InconsistentEvidenceError: (with ``on_inconsistent="raise"``) the
             evidence rules out every joint state of some group of objects (the
-            error names them).
+            error names them), contact sets included (a set whose every cell
+            is known free, p_j = 0, and that no hypothesis reaches).
     """
     if isinstance(beliefs, (ObjectBelief, DensePoseBelief)):
         raise InvalidTypeError("beliefs must be a sequence of beliefs; pass one belief as [belief]")
@@ -257,7 +280,9 @@ def fuse(
         robot_mask.setflags(write=False)
         if robot_mask.any():
             evidence.mark_swept(robot_mask)
+    flats = None if contact_sets is None else contact_set_indices(occupancy.grid, contact_sets)
     generator = _generator(rng)  # one stream for every sampled group
+    components = contact_components(flats, evidence) if flats else None
 
     explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
     if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
@@ -278,7 +303,9 @@ def fuse(
     else:
         scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
     try:
-        objects, groups = _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator)
+        objects, groups, contact = _fuse_groups(
+            belief_list, scores, evidence, max_joint, sample_count, generator, flats, components
+        )
     except InconsistentEvidenceError as error:
         if on_inconsistent == "raise":
             raise
@@ -292,10 +319,10 @@ def fuse(
         return Posterior(
             occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask, consistent=False, message=str(error)
         )
-    return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask)
+    return Posterior(occupancy, objects, groups, evidence=evidence, robot_cells=robot_mask, contact=contact)
 
 
-def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator):
+def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generator, flats=None, components=None):
     """The object posteriors and groups of :func:`fuse` (raises InconsistentEvidenceError)."""
     names = [b.display_name(i) for i, b in enumerate(belief_list)]
     # Each object fused alone (Eqn 14 for one object): the answer for a group of one,
@@ -320,9 +347,24 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
 
     marginals: list[np.ndarray | None] = [None] * len(belief_list)
     groups = []
-    for members in _groups_of_touching_objects(belief_list):
+    touching = _groups_of_touching_objects(belief_list)
+    reach: list[set[int]] = [set() for _ in belief_list]
+    if components:
+        for i, belief in enumerate(belief_list):
+            cells = _object_cells(belief)
+            reach[i] = {c for c, component in enumerate(components) if np.isin(component.cells, cells).any()}
+        touching = merge_groups(touching, reach)
+    contact = None if not components else ContactState(flats, components, [None] * len(components), {}, {})
+    for members in touching:
         group = JointGroup(members)
         groups.append(group)
+        reached = sorted(set().union(*(reach[i] for i in members)))
+        if reached:
+            assert contact is not None and components is not None  # reach is empty without contact sets
+            _fuse_contact_group(
+                group, members, reached, belief_list, log_weights, evidence, names, marginals, contact, max_joint
+            )
+            continue
         if len(members) == 1:
             marginals[members[0]] = alone[members[0]]
             continue
@@ -361,6 +403,13 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
             _sample_group(
                 group, members, [alone[i] for i in members], pair_overlaps, names, marginals, sample_count, generator
             )
+    if contact is not None:
+        for c, component in enumerate(contact.components):
+            if contact.group_of[c] is None and not component.satisfied[component.full] > 0.0:
+                numbers = list(component.set_numbers)
+                raise InconsistentEvidenceError(
+                    [], [], f"contact_sets {numbers}: every cell is known to be free and no object reaches them"
+                )
     objects = []
     for i, belief in enumerate(belief_list):
         if isinstance(belief, DensePoseBelief):
@@ -376,7 +425,46 @@ def _fuse_groups(belief_list, scores, evidence, max_joint, sample_count, generat
             marginal, log_scores = marginals[i], scores[i]
             assert marginal is not None and log_scores is not None  # every object is fused; explicit ones scored
             objects.append(ObjectPosterior(belief, marginal, log_scores))
-    return objects, groups
+    return objects, groups, contact
+
+
+def _fuse_contact_group(
+    group, members, reached, belief_list, log_weights, evidence, names, marginals, contact, max_joint
+):
+    """Enumerate a group that reaches contact sets: joint weights times P(E | x) (:mod:`.contact_sets`)."""
+    stand_ins, member_weights = {}, {}
+    for i in members:
+        belief = belief_list[i]
+        if isinstance(belief, DensePoseBelief):
+            belief = belief.to_object_belief(hypotheses=np.arange(belief.support().shape[0]))
+            with np.errstate(divide="ignore"):
+                member_weights[i] = np.log(belief.probabilities) + hypothesis_log_scores(belief, evidence)
+        else:
+            member_weights[i] = log_weights[i]
+        stand_ins[i] = belief
+    sizes = [stand_ins[i].num_hypotheses for i in members]
+    states = float(np.prod(np.array(sizes, dtype=np.float64)))
+    if states > max_joint:
+        raise ContactSetsTooLargeError(
+            f"objects {[names[i] for i in members]} are coupled by contact sets; their joint has {states:.0f} states "
+            f"(hypotheses {sizes}), more than max_joint_hypotheses={max_joint}: contact sets are conditioned on "
+            "exactly, never by sampling"
+        )
+    for c in reached:
+        contact.group_of[c] = tuple(members)
+        for i in members:
+            contact.object_bits[(i, c)] = contact.components[c].bits(stand_ins[i])
+    for i in members:
+        contact.footprints[i] = stand_ins[i]
+    pair_overlaps = {
+        (a, b): footprint_overlaps(stand_ins[members[a]], stand_ins[members[b]])
+        for a in range(len(members))
+        for b in range(a + 1, len(members))
+    }
+    extra = contact.log_likelihood(members, tuple(sizes), reached)
+    _enumerate_group(group, members, sizes, member_weights, pair_overlaps, names, marginals, extra)
+    if len(members) == 1:
+        group.joint = None  # a group of one holds its marginal only
 
 
 @njit
@@ -478,9 +566,9 @@ def _fuse_pair(group, members, alone, overlaps, marginals) -> bool:
     return True
 
 
-def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals):
+def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, marginals, extra_log=None):
     dims = len(members)
-    joint_log = np.zeros(sizes, dtype=np.float64)
+    joint_log = np.zeros(sizes, dtype=np.float64) if extra_log is None else np.array(extra_log, dtype=np.float64)
     for a, i in enumerate(members):
         shape = [1] * dims
         shape[a] = sizes[a]
@@ -496,7 +584,8 @@ def _enumerate_group(group, members, sizes, log_weights, pair_overlaps, names, m
         raise InconsistentEvidenceError(
             list(members),
             [names[i] for i in members],
-            "every joint state either overlaps two objects or covers a cell known to be free",
+            "every joint state either overlaps two objects or covers a cell known to be free"
+            + ("" if extra_log is None else ", or leaves a contact set that it does not meet with no possible stuff"),
         )
     joint = joint.reshape(sizes)
     group.joint = joint

@@ -40,10 +40,10 @@ import numpy as np
 
 from drake_belief._jit import njit
 from drake_belief._validation import check_object_index
+from drake_belief.contact_sets import footprints_meet, stuff_probabilities
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.posterior import GroupDistribution, Posterior
-from drake_belief.sensor_model import probability_from_log_odds
 from drake_belief.voxel_grid import VoxelGrid, cell_indices, cell_mask
 
 ArrayLike = np.typing.ArrayLike
@@ -73,36 +73,10 @@ def _cell_mask(grid: VoxelGrid, flat: np.ndarray) -> np.ndarray:
     return mask
 
 
-def cell_probabilities(occupancy, flat: np.ndarray) -> np.ndarray:
-    """The fusion probabilities p_j of the given flat cells (swept cells at the swept value).
-
-    The same numbers as ``occupancy.fusion_probabilities().reshape(-1)[flat]``,
-    computed for these cells only.
-    """
-    values = probability_from_log_odds(np.asarray(occupancy.log_odds).reshape(-1)[flat])
-    swept = np.asarray(occupancy.swept).reshape(-1)[flat]
-    values[swept] = occupancy.swept_occupancy
-    return values
+cell_probabilities = stuff_probabilities  # the fusion probabilities p_j of given flat cells
 
 
 # -- the queries ----------------------------------------------------------------------------------
-
-
-def footprints_meet(belief, cell_mask: np.ndarray) -> np.ndarray:
-    """Bool (H,): does hypothesis h's footprint hold a cell of ``cell_mask`` (flat bool of num_cells).
-
-    One gather over every footprint entry and one OR-reduction per hypothesis.
-    """
-    result = np.zeros(belief.num_hypotheses, dtype=bool)
-    indices = belief.footprint_indices
-    if indices.shape[0] == 0:
-        return result
-    hit = cell_mask[indices]
-    starts = belief.footprint_offsets[:-1]
-    nonempty = starts < belief.footprint_offsets[1:]
-    # reduceat of a slice [a, a) returns entry a, so only non-empty slices are reduced.
-    result[nonempty] = np.logical_or.reduceat(hit, starts[nonempty])
-    return result
 
 
 def check_posterior(posterior: object) -> Posterior:
@@ -166,10 +140,40 @@ class _Evaluation:
         if ignore:
             p = np.minimum(p, 1.0 - 1e-12)
         self.cells_free = float(np.prod(1.0 - p)) if p.size else 1.0  # prod_{j in C} (1 - p_j)
+        self.joint_factor: dict[int, np.ndarray] = {}  # group number -> contact factor over its joint
+        if posterior.contact is not None:
+            self._contact_factors(posterior, _cell_mask(grid, stuff_flat))
         self.group_free = [self._group_free(g) for g in self.groups]
 
+    def _contact_factors(self, posterior: Posterior, stuff_mask: np.ndarray) -> None:
+        """P(no stuff in C | x, E) / prod_{j in C} (1 - p_j) = f_{C free}(U(x)) / f(U(x)) per contact component.
+
+        A group of one takes it into its object's factors, a larger group into
+        ``joint_factor``, a component no object reaches into ``cells_free``.
+        """
+        contact = posterior.contact
+        assert contact is not None  # called with contact sets only
+        number_of = {g.members: n for n, g in enumerate(self.groups)}
+        for c, component in enumerate(contact.components):
+            free = stuff_mask[component.cells]
+            if not free.any():
+                continue
+            ratio = component.free_ratio(free)
+            members = contact.group_of[c]
+            if members is None:
+                self.cells_free *= float(ratio[component.full])
+            elif len(members) == 1:
+                i = members[0]
+                self.free[i] = self.free[i] * ratio[component.full & ~contact.object_bits[(i, c)]]
+            else:
+                n = number_of[members]
+                shape = tuple(self.free[i].shape[0] for i in members)
+                factor = ratio[contact.unmet_pattern(c, shape)]
+                self.joint_factor[n] = self.joint_factor[n] * factor if n in self.joint_factor else factor
+
     def _joint_free(self, group: GroupDistribution, keep: int | None = None) -> np.ndarray:
-        """joint · prod over members (but ``keep``) of their factors, on the states with non-zero factor."""
+        """joint · prod over members (but ``keep``) of their factors (and the contact factor), on the states with
+        non-zero factor."""
         joint = group.joint
         assert joint is not None  # called for groups fused exactly
         selection = [
@@ -177,6 +181,9 @@ class _Evaluation:
             for a, i in enumerate(group.members)
         ]
         values = joint[np.ix_(*selection)]
+        contact = self.joint_factor.get(next(n for n, g in enumerate(self.groups) if g is group))
+        if contact is not None:
+            values = values * contact[np.ix_(*selection)]
         for a, i in enumerate(group.members):
             if a != keep:
                 shape = [1] * joint.ndim

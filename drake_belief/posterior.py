@@ -28,6 +28,7 @@ from drake_belief import _cells
 from drake_belief._fusion_kernels import type_cell_sums_kernel
 from drake_belief._validation import check_object_index
 from drake_belief.belief import ObjectBelief
+from drake_belief.contact_sets import ContactState
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
@@ -183,8 +184,16 @@ class Posterior:
         consistent: False when the evidence ruled out every joint state of some
             group and ``fuse(..., on_inconsistent="filter")`` fell back to the
             filter-only belief (every object then alone, at its filter
-            probabilities, and the cell arrays follow from those).
+            probabilities, and the cell arrays follow from those; contact sets
+            are then left out too).
         message: why it is inconsistent ('' when consistent).
+
+    With contact sets (``fuse(..., contact_sets=...)``) the object posteriors
+    and joints are conditioned on them, and so are :attr:`occupancy` and
+    :meth:`occupancy_near_objects` at the sets' cells: P(m_j occupied) =
+    s_j + sum_x P(x | z, w, E) [j not in J(x)] P(stuff_j | x, E, w)
+    (:mod:`drake_belief.contact_sets`); :attr:`contact` holds what the
+    queries need. :meth:`object_cell_probability` stays the object part s_j.
     """
 
     def __init__(
@@ -197,6 +206,7 @@ class Posterior:
         robot_cells: np.ndarray | None = None,
         consistent: bool = True,
         message: str = "",
+        contact: ContactState | None = None,
     ):
         self._grid = occupancy.grid
         self._original = occupancy.copy()
@@ -218,6 +228,8 @@ class Posterior:
         self._cell_probabilities: np.ndarray | None = None
         self._evidence_probabilities: np.ndarray | None = None
         self._grid_probabilities: np.ndarray | None = None
+        self._contact = contact
+        self._contact_values: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def grid(self):
@@ -230,6 +242,50 @@ class Posterior:
     @property
     def sampled_groups(self) -> list[tuple[int, ...]]:
         return [g.members for g in self._groups if g.samples is not None]
+
+    @property
+    def contact(self) -> ContactState | None:
+        """The contact sets fusion conditioned on (:class:`~drake_belief.contact_sets.ContactState`), or None."""
+        return self._contact
+
+    @property
+    def contact_sets(self) -> tuple[np.ndarray, ...]:
+        """Each contact set given to ``fuse``, as sorted flat cells (read-only); empty without any."""
+        return () if self._contact is None else self._contact.sets
+
+    def group_array(self, members: tuple[int, ...]) -> np.ndarray:
+        """The exact joint of the group with these members (1-D for a group of one; not for a sampled group)."""
+        group = next(g for g in self._groups if tuple(g.members) == tuple(members))
+        if len(members) == 1:
+            return self.hypothesis_probabilities(members[0])
+        joint = group.joint
+        assert joint is not None  # a contact group is enumerated exactly
+        return joint
+
+    def _contact_occupancy(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cells, P(m_j occupied | z, w, contact sets)) at every contact set's cells (sorted)."""
+        if self._contact_values is None:
+            contact = self._contact
+            assert contact is not None  # called with contact sets only
+            near_cells, near_s = self._near_objects()
+            cells, values = [], []
+            for c, component in enumerate(contact.components):
+                members = contact.group_of[c]
+                joint = None if members is None else self.group_array(members)
+                s = np.zeros(component.cells.shape[0])
+                if near_cells.shape[0]:
+                    positions = np.minimum(np.searchsorted(near_cells, component.cells), near_cells.shape[0] - 1)
+                    hit = near_cells[positions] == component.cells
+                    s[hit] = near_s[positions[hit]]
+                cells.append(component.cells)
+                values.append(np.minimum(s + contact.stuff_occupancy(c, joint), 1.0))
+            flat, values_flat = np.concatenate(cells), np.concatenate(values)
+            order = np.argsort(flat)
+            flat, values_flat = flat[order], values_flat[order]
+            flat.setflags(write=False)
+            values_flat.setflags(write=False)
+            self._contact_values = (flat, values_flat)
+        return self._contact_values
 
     @property
     def robot_cells(self) -> np.ndarray:
@@ -335,7 +391,10 @@ class Posterior:
         sampled group from its weighted joint samples); every cell an object's
         footprint covers is occupied, and every other cell holds stuff
         independently with its p_j (:meth:`evidence_probabilities`), the model
-        :func:`~drake_belief.collision_probability` computes exactly.
+        :func:`~drake_belief.collision_probability` computes exactly. With
+        contact sets, the stuff of their cells is drawn exactly given that
+        every set holds an occupied cell (cell by cell, from the dynamic
+        programme of :mod:`drake_belief.contact_sets`).
 
         Args:
             n: the number of worlds (at least 0).
@@ -348,6 +407,8 @@ class Posterior:
 
         Raises:
             InvalidParameterError: ``n`` not a non-negative integer.
+            ContactSetsTooLargeError: a component of contact sets too large to
+                sample (more than ``contact_sets.MAX_SAMPLING_TABLE`` table entries).
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise InvalidParameterError(f"n must be a non-negative integer, got {n!r}")
@@ -374,6 +435,14 @@ class Posterior:
         for begin in range(0, count, rows_per_chunk):
             end = min(count, begin + rows_per_chunk)
             occupied[begin:end] = rng.random((end - begin, num_cells)) < p
+        if self._contact is not None:
+            # The contact sets' cells: stuff drawn given every set holds an occupied cell and each world's objects.
+            for c, component in enumerate(self._contact.components):
+                members = self._contact.group_of[c]
+                unmet = np.full(count, component.full, dtype=np.int64)
+                for i in members or ():
+                    unmet &= ~self._contact.object_bits[(i, c)][hypotheses[:, i]]
+                occupied[:, component.cells] = component.sample(unmet, rng)
         for i, posterior in enumerate(self.objects):
             drawn = np.unique(hypotheses[:, i])
             if isinstance(posterior, DenseObjectPosterior):
@@ -527,6 +596,14 @@ class Posterior:
         """
         cells, s = self._near_objects()
         values = _cells.occupancy_near_objects(self._snapshot, cells, s)
+        if self._contact is not None:
+            # The contact sets' cells differ from the grid's own too: their values replace or join these.
+            contact_cells, contact_values = self._contact_occupancy()
+            union = np.union1d(cells, contact_cells)
+            merged = np.zeros(union.shape[0])
+            merged[np.searchsorted(union, cells)] = values
+            merged[np.searchsorted(union, contact_cells)] = contact_values
+            cells, values = union, merged
         values.setflags(write=False)
         return cells, values
 
@@ -542,6 +619,9 @@ class Posterior:
         if self._cell_probabilities is None:
             cells, s = self._near_objects()
             values = _cells.sparse_occupancy(self._snapshot, cells, s)
+            if self._contact is not None:
+                contact_cells, contact_values = self._contact_occupancy()
+                values.reshape(-1)[contact_cells] = contact_values
             values.setflags(write=False)
             self._cell_probabilities = values
         return self._cell_probabilities
