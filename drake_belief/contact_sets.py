@@ -335,6 +335,60 @@ class ContactState:
         self.object_bits = dict(object_bits)
         self.footprints = dict(footprints)
 
+    def add_group(self, members, reached, footprints, max_joint: int, names) -> list[int]:
+        """Record a fused group that reaches the components ``reached``; returns its hypothesis counts.
+
+        Args:
+            members: the group's object indices.
+            reached: the components its hypotheses reach.
+            footprints: per member, the explicit belief of its hypotheses.
+            max_joint: the most joint states fusion enumerates.
+            names: every object's display name.
+
+        Raises:
+            ContactSetsTooLargeError: more than ``max_joint`` joint states.
+        """
+        sizes = [footprints[i].num_hypotheses for i in members]
+        states = float(np.prod(np.array(sizes, dtype=np.float64)))
+        if states > max_joint:
+            raise ContactSetsTooLargeError(
+                f"objects {[names[i] for i in members]} are coupled by contact sets; their joint has {states:.0f} "
+                f"states (hypotheses {sizes}), more than max_joint_hypotheses={max_joint}: contact sets are "
+                "conditioned on exactly, never by sampling"
+            )
+        for c in reached:
+            self.group_of[c] = tuple(members)
+            for i in members:
+                self.object_bits[(i, c)] = self.components[c].bits(footprints[i])
+        for i in members:
+            self.footprints[i] = footprints[i]
+        return sizes
+
+    def occupancy(self, near_cells: np.ndarray, near_s: np.ndarray, group_array) -> tuple[np.ndarray, np.ndarray]:
+        """(sorted cells, P(m_j occupied | z, w, E)) at every contact set's cells.
+
+        Args:
+            near_cells, near_s: the sorted cells some footprint covers and s_j there.
+            group_array: members -> the group's exact joint (1-D for a group of one).
+        """
+        cells, values = [], []
+        for c, component in enumerate(self.components):
+            members = self.group_of[c]
+            joint = None if members is None else group_array(members)
+            s = np.zeros(component.cells.shape[0])
+            if near_cells.shape[0]:
+                positions = np.minimum(np.searchsorted(near_cells, component.cells), near_cells.shape[0] - 1)
+                hit = near_cells[positions] == component.cells
+                s[hit] = near_s[positions[hit]]
+            cells.append(component.cells)
+            values.append(np.minimum(s + self.stuff_occupancy(c, joint), 1.0))
+        flat, values_flat = np.concatenate(cells), np.concatenate(values)
+        order = np.argsort(flat)
+        flat, values_flat = flat[order], values_flat[order]
+        flat.setflags(write=False)
+        values_flat.setflags(write=False)
+        return flat, values_flat
+
     def cells(self) -> np.ndarray:
         """Sorted flat cells of every contact set."""
         if not self.components:

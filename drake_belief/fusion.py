@@ -57,12 +57,7 @@ from drake_belief.belief import ObjectBelief
 from drake_belief.contact_sets import ContactState, contact_components, contact_set_indices, merge_groups
 from drake_belief.dense import DensePoseBelief
 from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
-from drake_belief.errors import (
-    ContactSetsTooLargeError,
-    InconsistentEvidenceError,
-    InvalidParameterError,
-    InvalidTypeError,
-)
+from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
 from drake_belief.posterior import JointGroup, ObjectPosterior, Posterior
 from drake_belief.voxel_grid import cell_mask
@@ -442,20 +437,7 @@ def _fuse_contact_group(
         else:
             member_weights[i] = log_weights[i]
         stand_ins[i] = belief
-    sizes = [stand_ins[i].num_hypotheses for i in members]
-    states = float(np.prod(np.array(sizes, dtype=np.float64)))
-    if states > max_joint:
-        raise ContactSetsTooLargeError(
-            f"objects {[names[i] for i in members]} are coupled by contact sets; their joint has {states:.0f} states "
-            f"(hypotheses {sizes}), more than max_joint_hypotheses={max_joint}: contact sets are conditioned on "
-            "exactly, never by sampling"
-        )
-    for c in reached:
-        contact.group_of[c] = tuple(members)
-        for i in members:
-            contact.object_bits[(i, c)] = contact.components[c].bits(stand_ins[i])
-    for i in members:
-        contact.footprints[i] = stand_ins[i]
+    sizes = contact.add_group(members, reached, stand_ins, max_joint, names)
     pair_overlaps = {
         (a, b): footprint_overlaps(stand_ins[members[a]], stand_ins[members[b]])
         for a in range(len(members))

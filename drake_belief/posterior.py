@@ -265,26 +265,8 @@ class Posterior:
     def _contact_occupancy(self) -> tuple[np.ndarray, np.ndarray]:
         """(cells, P(m_j occupied | z, w, contact sets)) at every contact set's cells (sorted)."""
         if self._contact_values is None:
-            contact = self._contact
-            assert contact is not None  # called with contact sets only
-            near_cells, near_s = self._near_objects()
-            cells, values = [], []
-            for c, component in enumerate(contact.components):
-                members = contact.group_of[c]
-                joint = None if members is None else self.group_array(members)
-                s = np.zeros(component.cells.shape[0])
-                if near_cells.shape[0]:
-                    positions = np.minimum(np.searchsorted(near_cells, component.cells), near_cells.shape[0] - 1)
-                    hit = near_cells[positions] == component.cells
-                    s[hit] = near_s[positions[hit]]
-                cells.append(component.cells)
-                values.append(np.minimum(s + contact.stuff_occupancy(c, joint), 1.0))
-            flat, values_flat = np.concatenate(cells), np.concatenate(values)
-            order = np.argsort(flat)
-            flat, values_flat = flat[order], values_flat[order]
-            flat.setflags(write=False)
-            values_flat.setflags(write=False)
-            self._contact_values = (flat, values_flat)
+            assert self._contact is not None  # called with contact sets only
+            self._contact_values = self._contact.occupancy(*self._near_objects(), self.group_array)
         return self._contact_values
 
     @property

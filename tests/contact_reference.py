@@ -6,7 +6,7 @@ impossible), every other cell holds stuff with probability psi, and the
 grid's evidence enters as the likelihood ratio odds(p_j) / odds(psi), as in
 :mod:`fusion_reference`. A world counts only if every contact set holds an
 occupied cell (labelled or stuff). Only for tiny worlds; used by
-``tests/test_contact_sets.py`` and ``benchmarks/contact_sets_vs_peer.py``.
+``tests/test_contact_sets.py``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import itertools
 import numpy as np
 
 
-def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contact_sets, motions=(), keys=None):
+def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contact_sets, motions=()):
     """Exact posteriors given the contact sets.
 
     Args:
@@ -25,8 +25,9 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
         p: (C,) the grid's fusion probabilities p_j, in [0, 1).
         psi: prior occupancy.
         contact_sets: lists of cell indices, each holding at least one occupied cell.
-        motions: cell lists C whose collision probability P(some cell of C occupied) is wanted.
-        keys: ignored (reserved).
+        motions: cell lists C whose collision probability P(some cell of C occupied) is wanted, or
+            ``(cells, ignore, stuff_cells)``: P(an object not in ``ignore`` meets C, or stuff lies in C and
+            ``stuff_cells``; None: all of C), the meaning of ``collision_probability``'s options.
 
     Returns:
         dict with 'marginals' (list of arrays), 'joints' (dict (i, k) -> array), 'occupancy' ((C,)),
@@ -35,6 +36,16 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
     """
     p = np.asarray(p, dtype=np.float64)
     cells = p.shape[0]
+    queries = []
+    for motion in motions:
+        motion_cells, ignore, stuff_cells = motion if isinstance(motion, tuple) else (motion, (), None)
+        in_motion = np.zeros(cells, dtype=bool)
+        in_motion[list(motion_cells)] = True
+        stuff_mask = in_motion.copy()
+        if stuff_cells is not None:
+            stuff_mask[:] = False
+            stuff_mask[[j for j in stuff_cells if in_motion[j]]] = True
+        queries.append((in_motion, set(ignore), stuff_mask))
     ratio = (p / (1 - p)) / (psi / (1 - psi))
     sizes = [len(f) for f in footprints_per_object]
     objects = len(sizes)
@@ -74,8 +85,9 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
             for (i, k), joint in joints.items():
                 joint[x[i], x[k]] += weight
             occupied += weight * full
-            for m, motion in enumerate(motions):
-                hit = bool(full[list(motion)].any())
+            for m, (in_motion, ignore, stuff_mask) in enumerate(queries):
+                counted = covered & np.array([label[j] not in ignore for j in range(cells)])
+                hit = bool((counted & in_motion).any() or (stuff & stuff_mask).any())
                 collision[m] += weight * hit
                 for i, h in enumerate(x):
                     outcome[m][i][h, int(hit)] += weight
