@@ -12,6 +12,7 @@ from drake_belief.dense_fusion import DenseObjectPosterior, fuse_dense
 from drake_belief.errors import (
     BeliefFileError,
     CellOutOfGridError,
+    ContactSetsTooLargeError,
     DrakeBeliefError,
     FootprintOutOfGridError,
     GridTooLargeError,
@@ -52,6 +53,7 @@ __all__ = [
     "BeliefFileError",
     "BoxPart",
     "CellOutOfGridError",
+    "ContactSetsTooLargeError",
     "DenseObjectPosterior",
     "DensePoseBelief",
     "Detection",

@@ -33,8 +33,10 @@ depend on BLAS threading):
   (:mod:`drake_belief._cells`); elsewhere the posterior is the grid's p_j.
 
 Dense pose beliefs (:class:`~drake_belief.DensePoseBelief`) take part as
-described in :func:`fuse`. The result types (:class:`~drake_belief.posterior.Posterior`
-and the object and group posteriors it holds) live in :mod:`drake_belief.posterior`.
+described in :func:`fuse`. Contact sets (evidence that some cell of a set is
+occupied) multiply each joint state by P(E | x, w) (:mod:`drake_belief.contact_sets`).
+The result types (:class:`~drake_belief.posterior.Posterior` and the object and
+group posteriors it holds) live in :mod:`drake_belief.posterior`.
 """
 
 from __future__ import annotations

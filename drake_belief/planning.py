@@ -14,7 +14,11 @@ swept cells at the swept value). So::
     P(no contact | z, w) = prod_groups sum_x P(x | z, w) [no footprint of x meets C] · prod_{j in C} (1 - p_j)
 
 where groups are the independently fused groups of objects (their joint is
-exact, or a set of weighted joint samples).
+exact, or a set of weighted joint samples). With contact sets (E: each set
+holds an occupied cell), each joint state's term also carries
+P(no stuff in C | x, E) / prod_{j in C} (1 - p_j) = f_{C free}(U(x)) / f(U(x))
+per component of sets (:mod:`drake_belief.contact_sets`), exact too; groups
+reaching contact sets are always enumerated, never sampled.
 
 Expected information gain of a sweep through C that reports one bit (contact
 or not) about object k: the mutual information between that bit and x_k (or

@@ -8,6 +8,7 @@ from contact_reference import brute_force_contact, information_gain_bits
 
 from drake_belief import (
     CellOutOfGridError,
+    ContactSetsTooLargeError,
     DensePoseBelief,
     InconsistentEvidenceError,
     InvalidParameterError,
@@ -20,7 +21,6 @@ from drake_belief import (
     fuse,
 )
 from drake_belief.contact_sets import MAX_SETS_PER_COMPONENT, ContactComponent
-from drake_belief.errors import ContactSetsTooLargeError
 
 PSI = 0.3
 TOLERANCE = 1e-9
