@@ -574,7 +574,8 @@ class Posterior:
         grid's p_j (:meth:`evidence_probabilities`); this returns the sorted flat
         indices of the covered cells (int64) and s_j + p_j (1 - s_j) there
         (Eqns 6 and 10), in O(covered cells) time and memory, nothing per grid
-        cell. Both arrays are read-only.
+        cell. Both arrays are read-only. With contact sets their cells are
+        included too (there the posterior is conditioned on the sets).
         """
         cells, s = self._near_objects()
         values = _cells.occupancy_near_objects(self._snapshot, cells, s)

@@ -113,8 +113,6 @@ def test_object_and_cell_posteriors_and_queries_match_enumeration(case):
     np.testing.assert_allclose(posterior.evidence_probabilities().reshape(-1)[outside], reference["occupancy"][outside])
     for m, query in enumerate(queries):
         motion, ignore, stuff = query if isinstance(query, tuple) else (query, (), None)
-        if ignore and len(beliefs) > 1 and len(ignore) == len(beliefs):
-            continue
         value = collision_probability(posterior, np.array(motion), ignore_objects=ignore, stuff_cells=stuff)
         assert abs(value - reference["collision"][m]) <= TOLERANCE, (query, value, reference["collision"][m])
         if ignore:
@@ -260,3 +258,17 @@ def test_the_dynamic_programme_equals_inclusion_exclusion():
             union = np.unique(np.concatenate(picked)) if picked else np.zeros(0, dtype=int)
             expected += (-1) ** len(picked) * float(np.prod(1 - p[union]))
         assert component.satisfied[unmet] == pytest.approx(expected, abs=1e-12)
+
+
+def test_robot_cells_in_a_set_count_as_swept_as_fusion_counts_them():
+    case = CASES[2]
+    _, probabilities, footprints, priors, sets, _ = case
+    grid, occupancy = world(probabilities)
+    _, swept = world(probabilities, robot=[4])
+    beliefs = [ObjectBelief(f, q) for f, q in zip(footprints, priors)]
+    with_robot = fuse(beliefs, occupancy, contact_sets=sets, robot_cells=[4])
+    marked = fuse(beliefs, swept, contact_sets=sets)
+    np.testing.assert_allclose(with_robot.occupancy, marked.occupancy, atol=1e-12)
+    for cells in MOTIONS:
+        expected = collision_probability(marked, cells)
+        assert collision_probability(with_robot, cells) == pytest.approx(expected, abs=1e-12)
