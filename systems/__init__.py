@@ -7,7 +7,10 @@ the messages on the ports, and the grid types the stack takes
 (:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). Planning with
 the belief: the cells a motion sweeps (:class:`RobotCellQuery`), its collision
 risk, belief obstacles in a planning plant (:func:`BuildBeliefPlanningModel`)
-and the sweep that settles a question (:func:`plan_disambiguating_sweep`). Options are
+and the sweep that settles a question (:func:`plan_disambiguating_sweep`). Generic
+helpers for any robot: :func:`camera_pose_looking_at`, :func:`MakeDepthCamera`,
+:func:`ConnectKinematicPositions` (a kinematic plant driven from a positions port) and
+:func:`hand_ik`; the core ``Posterior`` of a fusion is ``BeliefFusion.EvalPosterior(context)``. Options are
 typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 :class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`). The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
@@ -16,9 +19,10 @@ typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
-from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.builder import AddBeliefStack, BeliefStack, MakeDepthCamera
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
 from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
+from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
 from drake_belief.systems.messages import (
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
@@ -34,6 +38,8 @@ from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
     BuildBeliefPlanningModel,
+    ThresholdAtPriorWarning,
+    belief_box_padding,
     belief_obstacle_mask,
 )
 from drake_belief.systems.replay import BeliefReplayRecorder
@@ -61,12 +67,15 @@ __all__ = [
     "BeliefPlanningModel",
     "BeliefReplayRecorder",
     "BeliefStack",
+    "BodyPosesFromPositions",
     "BoxPart",
     "BuildBeliefPlanningModel",
+    "ConnectKinematicPositions",
     "ContactSensor",
     "DensePoseOptions",
     "DetectableObject",
     "Detection",
+    "MakeDepthCamera",
     "MeshcatBeliefVisualizer",
     "MotionCells",
     "ObjectBeliefMessage",
@@ -84,9 +93,12 @@ __all__ = [
     "SweepCandidate",
     "SweepOptions",
     "SweepPlan",
+    "ThresholdAtPriorWarning",
     "VisualizerOptions",
     "VoxelGrid",
+    "belief_box_padding",
     "belief_obstacle_mask",
+    "camera_pose_looking_at",
     "capsule_swept_cells",
     "cells_inside",
     "choose_action",

@@ -39,6 +39,7 @@ from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, sample_objects
 from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
+from drake_belief.posterior import Posterior
 from drake_belief.systems._checks import check_integer, read_input
 from drake_belief.systems.messages import (
     DenseHypotheses,
@@ -306,6 +307,32 @@ class BeliefFusion(LeafSystem):
     def EvalFusion(self, context: Context) -> FusionResult:
         """Both outputs at once and the core Posterior (the cached computation)."""
         return cast(FusionResult, self._fusion_cache.Eval(context))
+
+    def EvalPosterior(self, context: Context) -> Posterior:
+        """The core :class:`~drake_belief.posterior.Posterior` of the fusion: what every planning query takes.
+
+        ``EvalFusion(context).posterior`` (the same cached object). ``context``
+        is this system's context, or the root context of a diagram that holds
+        it (a simulator's ``get_context()``), whose subcontext is then taken.
+
+        Raises:
+            InvalidParameterError: a context that is neither this system's nor
+                the root context of a diagram that holds it.
+        """
+        try:
+            self.ValidateContext(context)
+            mine = context
+        except RuntimeError:
+            try:
+                mine = self.GetMyContextFromRoot(context)
+            except RuntimeError:
+                raise InvalidParameterError(
+                    f"context must be BeliefFusion {self.get_name()!r}'s context or the root context of a diagram "
+                    "that holds it"
+                ) from None
+        posterior = self.EvalFusion(mine).posterior
+        assert posterior is not None  # the fusion always sets it
+        return posterior
 
     def _CalcObjectPosterior(self, context: Context, output: AbstractValue) -> None:
         output.set_value(self.EvalFusion(context).object_posterior)

@@ -6,8 +6,12 @@ a threshold (optionally counting unobserved cells as occupied);
 :func:`BuildBeliefPlanningModel` registers those boxes as collision geometry in
 a planning plant built with ``RobotDiagramBuilder`` *before* ``Finalize``, and
 returns a ``SceneGraphCollisionChecker`` on it (``docs/design.md``, "Planning
-with the belief"). The same plant serves ``KinematicTrajectoryOptimization``
-with ``MinimumDistanceLowerBoundConstraint``, ``IrisZo`` and GCS. The sweep that
+with the belief"). The belief boxes are grown by their own padding
+(:func:`belief_box_padding`), apart from the checker's environment padding,
+so that a configuration the checker calls free touches no cell of the mask
+as :class:`~drake_belief.systems.motion.RobotCellQuery` counts touched cells.
+The same plant serves ``KinematicTrajectoryOptimization`` with
+``MinimumDistanceLowerBoundConstraint``, ``IrisZo`` and GCS. The sweep that
 settles a question is in :mod:`drake_belief.systems.sweep`.
 
 Adding shapes to an existing ``SceneGraphCollisionChecker`` re-applies its
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -33,14 +38,21 @@ import numpy as np
 from pydrake.geometry import Box, ProximityProperties
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import ModelInstanceIndex, RigidBody, SpatialInertia
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidTypeError
 from drake_belief.planning import cells_to_boxes, check_posterior
 from drake_belief.posterior import Posterior
+from drake_belief.systems.motion_checks import check_max_step
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 from drake_belief.voxel_grid import VoxelGrid
+
+_SQRT3_2 = 0.5 * math.sqrt(3.0)
+
+
+class ThresholdAtPriorWarning(UserWarning):
+    """An obstacle threshold at or below the grid's prior: every cell never observed counts as an obstacle."""
 
 
 def _check_threshold(value, name: str) -> float:
@@ -58,6 +70,15 @@ def belief_obstacle_mask(
 ) -> np.ndarray:
     """Bool mask of ``grid.shape``: fused occupancy P(m_j occupied | z, w) >= ``threshold``.
 
+    A cell never observed (nor swept) sits at the grid's prior psi (or above,
+    in an object's footprint), so a ``threshold`` at or below psi takes every
+    such cell, as ``unobserved_occupied=True`` would; with
+    ``unobserved_occupied=False`` and some cell unobserved that is warned
+    about (:class:`ThresholdAtPriorWarning`, naming the threshold, the prior
+    and the count): give a threshold above the prior, or
+    ``unobserved_occupied=True`` to count them on purpose. (With the default
+    prior 0.5, the default threshold 0.5 is such a call.)
+
     Args:
         posterior: a fused :class:`~drake_belief.posterior.Posterior`.
         threshold: in [0, 1].
@@ -68,15 +89,61 @@ def belief_obstacle_mask(
         InvalidProbabilityError: a threshold outside [0, 1] (named in the message).
         InvalidParameterError: an ``unobserved_occupied`` that is not a bool.
         InvalidTypeError: a posterior that is not a ``Posterior``.
+
+    Warns:
+        ThresholdAtPriorWarning: ``threshold`` <= the grid's prior, some cell is
+            unobserved and ``unobserved_occupied`` is False.
     """
     check_posterior(posterior)
     value = _check_threshold(threshold, "threshold")
     if not isinstance(unobserved_occupied, (bool, np.bool_)):
         raise InvalidParameterError(f"unobserved_occupied must be a bool, got {unobserved_occupied!r}")
+    unobserved = ~(posterior.observed | posterior.swept)
+    if not unobserved_occupied:
+        grid = posterior.evidence_grid()
+        # An unobserved cell's occupancy is the stored prior (float32 log-odds) or more.
+        prior = min(grid.prior, grid.effective_prior)
+        count = int(np.count_nonzero(unobserved))
+        if value <= prior and count:
+            warnings.warn(
+                f"belief_obstacle_mask: threshold {value!r} is at or below the grid's prior {grid.prior!r}, so "
+                f"all {count} unobserved cells count as obstacles; give a threshold above the prior, or "
+                "unobserved_occupied=True to count them on purpose",
+                ThresholdAtPriorWarning,
+                stacklevel=2,
+            )
     mask = np.asarray(posterior.occupancy) >= value
     if unobserved_occupied:
-        mask = mask | ~(posterior.observed | posterior.swept)
+        mask = mask | unobserved
     return mask
+
+
+def belief_box_padding(resolution: float, max_step: float | None = None) -> float:
+    """How far to grow belief boxes so that the checker's "free" means "no cell of the mask touched".
+
+    :class:`~drake_belief.systems.motion.RobotCellQuery` counts a cell as
+    touched when its centre lies within t = (sqrt(3)/2)·h + d/2 of the robot's
+    geometry (h the resolution, d <= ``max_step`` the most any geometry point
+    moves between two samples; ``cells_at`` uses d = 0). A cell's box grown by
+    m on every side holds every point within h/2 + m of the cell's centre, so a
+    robot that touches the cell meets the grown box once h/2 + m >= t:
+
+        m = (sqrt(3)/2 - 1/2)·h + max_step/2,
+
+    which is (sqrt(3)/2 - 1/4)·h ~ 0.616·h at the query's default ``max_step``
+    of h/2 (12.3 mm at 2 cm). The union of grown boxes is the union of the grown
+    cells, so merging first changes nothing.
+
+    Args:
+        resolution: the grid's cell size h (m).
+        max_step: the ``RobotCellQuery``'s ``max_step`` (default h/2, its default).
+
+    Raises:
+        InvalidParameterError: a resolution or ``max_step`` that is not positive and finite.
+    """
+    h = check_finite_number(resolution, "resolution", positive=True)
+    step = check_max_step(max_step, h)
+    return (_SQRT3_2 - 0.5) * h + 0.5 * step
 
 
 def check_boxes(boxes: object, name: str = "boxes") -> np.ndarray:
@@ -125,18 +192,25 @@ def AddBoxObstacles(
     *,
     name: str = "belief_box",
     color: Sequence[float] | None = (0.9, 0.3, 0.2, 0.4),
+    padding: float = 0.0,
 ) -> list:
-    """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world) as collision geometry
-    on the world body of a plant that is not finalised yet. Returns their geometry ids.
+    """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world), each grown by
+    ``padding`` on every side, as collision geometry of a plant that is not finalised yet. Returns their geometry ids.
 
-    Each box is one proximity geometry (and, with ``color``, one illustration
-    geometry) anchored to the world; see :func:`BuildBeliefPlanningModel` for
-    what that costs per box.
+    The boxes sit on a body of their own, ``name``, in a model instance
+    ``name``, welded to the world: a checker can then pad the robot against
+    them apart from the rest of the environment (as
+    :func:`BuildBeliefPlanningModel` does; :func:`belief_obstacle_body` finds
+    the body). Each box is one proximity geometry (and, with ``color``, one
+    illustration geometry); see :func:`BuildBeliefPlanningModel` for what that
+    costs per box.
 
     Raises:
         InvalidParameterError: boxes as :func:`check_boxes` refuses them, a
-            ``name`` that is not a non-empty string, a bad ``color``, or a
-            plant that is finalised or has no SceneGraph.
+            ``name`` that is not a non-empty string or that names a model
+            instance the plant has, a bad ``color``, a ``padding`` that is not
+            finite or shrinks a box to nothing, or a plant that is finalised or
+            has no SceneGraph.
         InvalidTypeError: a plant that is not a ``MultibodyPlant``.
     """
     if not isinstance(plant, MultibodyPlant):
@@ -145,20 +219,38 @@ def AddBoxObstacles(
     if not isinstance(name, str) or not name:
         raise InvalidParameterError(f"name must be a non-empty string, got {name!r}")
     rgba = _check_color(color)
+    grow = check_finite_number(padding, "padding")
+    grown = array + np.array([-grow, grow])[None, :, None]
+    if array.shape[0] and not np.all(grown[:, 1] > grown[:, 0]):
+        raise InvalidParameterError(f"padding {padding!r} shrinks some box to nothing")
     if plant.is_finalized():
         raise InvalidParameterError("the plant is finalised: register belief boxes before Finalize")
     if not plant.geometry_source_is_registered():
         raise InvalidParameterError("the plant is not registered with a SceneGraph, so it can hold no geometry")
-    world = plant.world_body()
+    if plant.HasModelInstanceNamed(name):
+        raise InvalidParameterError(f"the plant already has a model instance named {name!r}: give another name")
+    body = plant.AddRigidBody(name, plant.AddModelInstance(name), SpatialInertia.Zero())
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform())
     ids = []
-    for n, (lower, upper) in enumerate(array):
+    for n, (lower, upper) in enumerate(grown):
         X_WB = RigidTransform(0.5 * (lower + upper))
         shape = Box(*(upper - lower))
-        ids.append(plant.RegisterCollisionGeometry(world, X_WB, shape, f"{name}_{n}", ProximityProperties()))
+        ids.append(plant.RegisterCollisionGeometry(body, X_WB, shape, f"{name}_{n}", ProximityProperties()))
         if rgba is not None:
             # pydrake's stubs type the colour as ndarray[float64, ...] (the dtype where the shape goes).
-            plant.RegisterVisualGeometry(world, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
+            plant.RegisterVisualGeometry(body, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
     return ids
+
+
+def belief_obstacle_body(plant: MultibodyPlant, name: str = "belief_box") -> RigidBody:
+    """The body :func:`AddBoxObstacles` put its boxes on (``name`` as given to it).
+
+    Raises:
+        InvalidParameterError: the plant has no such body.
+    """
+    if not plant.HasModelInstanceNamed(name) or not plant.HasBodyNamed(name, plant.GetModelInstanceByName(name)):
+        raise InvalidParameterError(f"the plant has no belief obstacle body {name!r} (see AddBoxObstacles)")
+    return plant.GetBodyByName(name, plant.GetModelInstanceByName(name))
 
 
 @dataclass
@@ -169,12 +261,16 @@ class BeliefPlanningModel:
         checker: a ``SceneGraphCollisionChecker``; ``checker.model()`` is the
             ``RobotDiagram`` (plant and scene graph), ``checker.plant()`` its plant.
         robot_model_instances: the robot's model instances in that plant.
-        boxes: (N, 2, 3) the obstacle boxes registered (world frame).
+        boxes: (N, 2, 3) the obstacle boxes (world frame) before padding:
+            the merged cell boxes (or the boxes given).
+        belief_padding: how far each box was grown on every side when it was
+            registered (the registered geometry is ``boxes`` grown by it).
     """
 
     checker: SceneGraphCollisionChecker
     robot_model_instances: list[ModelInstanceIndex]
     boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    belief_padding: float = 0.0
 
     @property
     def diagram(self):
@@ -263,14 +359,31 @@ def BuildBeliefPlanningModel(
     edge_step_size: float = 0.05,
     env_collision_padding: float = 0.0,
     self_collision_padding: float = 0.0,
+    belief_padding: float | None = None,
     merge: bool = True,
 ) -> BeliefPlanningModel:
     """Builds a planning plant (``RobotDiagramBuilder``) with belief boxes registered before ``Finalize``.
 
     Give either ``grid`` and ``mask`` (cells to avoid, merged with
-    :func:`~drake_belief.cells_to_boxes`) or ``boxes``. With ``merge`` the
-    boxes are first merged by :func:`merge_boxes` (the same union, so the same
-    collision answers, with fewer geometries).
+    :func:`~drake_belief.cells_to_boxes`) or ``boxes`` (with ``grid`` too for
+    the default padding). With ``merge`` the boxes are first merged by
+    :func:`merge_boxes` (the same union, so the same collision answers, with
+    fewer geometries).
+
+    Padding: the belief boxes are grown by ``belief_padding`` on every side
+    (:func:`AddBoxObstacles`), and the checker pads the robot against them by
+    nothing more; ``env_collision_padding`` pads the robot against the
+    environment that ``add_environment`` adds (and anything else in the
+    plant), not the belief boxes. So raising one never pads the other. The
+    default, :func:`belief_box_padding` of ``grid.resolution``, makes a
+    configuration the checker calls free touch no cell of the mask as a
+    :class:`~drake_belief.systems.motion.RobotCellQuery` on that grid (at its
+    default ``max_step``) counts touched cells, so the risk
+    (:func:`~drake_belief.systems.motion_risk.motion_collision_probability`)
+    counts none of them there. The checker tests configurations (edges at
+    ``edge_step_size``); the risk tests a motion at its own samples
+    (``query.motion_cells(path).configurations``), so the promise holds for a
+    path whose samples the checker calls free.
 
     Cost: Drake's SceneGraph (pydrake 1.51) keeps a collision-filter entry for
     every pair of proximity geometries, whatever filters are declared and
@@ -289,7 +402,11 @@ def BuildBeliefPlanningModel(
         edge_step_size, env_collision_padding, self_collision_padding: the
             checker's parameters (a negative self padding tolerates the
             overlaps of a coarse collision model, such as panda_collision.urdf's
-            link5 / link7 spheres by about 3 mm with the hand pointing down).
+            link5 / link7 spheres by about 3 mm with the hand pointing down);
+            the environment padding leaves the belief boxes out.
+        belief_padding: how far to grow each belief box (m); default
+            ``belief_box_padding(grid.resolution)``, or 0 for ``boxes`` given
+            without a grid. ``model.belief_padding`` holds the value used.
         merge: merge the boxes first (default True); ``model.boxes`` holds
             the boxes registered.
 
@@ -297,7 +414,8 @@ def BuildBeliefPlanningModel(
         InvalidParameterError: neither grid and mask nor boxes; bad boxes (see
             :func:`check_boxes`); an ``edge_step_size`` that is not positive and
             finite, or a padding that is not finite (Drake's checker would end
-            the process on these); ``add_robot`` returning no model instance or
+            the process on these), a ``belief_padding`` that shrinks a box to
+            nothing; ``add_robot`` returning no model instance or
             one not in the plant; a ``merge`` that is not a bool.
         InvalidTypeError: ``add_robot`` or ``add_environment`` not callable.
     """
@@ -308,11 +426,19 @@ def BuildBeliefPlanningModel(
     self_padding = check_finite_number(self_collision_padding, "self_collision_padding")
     if not isinstance(merge, (bool, np.bool_)):
         raise InvalidParameterError(f"merge must be a bool, got {merge!r}")
+    if grid is not None and not isinstance(grid, VoxelGrid):
+        raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
+    if belief_padding is not None:
+        padding = check_finite_number(belief_padding, "belief_padding")
+    else:
+        padding = 0.0 if grid is None else belief_box_padding(grid.resolution)
     if boxes is None:
         if grid is None or mask is None:
             raise InvalidParameterError("give grid and mask, or boxes")
         boxes = cells_to_boxes(grid, mask)
     array = merge_boxes(boxes) if merge else check_boxes(boxes)
+    if array.shape[0] and not np.all(array[:, 1] - array[:, 0] > -2.0 * padding):
+        raise InvalidParameterError(f"belief_padding {belief_padding!r} shrinks some box to nothing")
     builder = RobotDiagramBuilder(0.0)
     plant = builder.plant()
     instances = list(add_robot(plant))
@@ -321,7 +447,7 @@ def BuildBeliefPlanningModel(
     robot_geometry_ids(plant, instances)  # names a bad model instance
     if add_environment is not None:
         add_environment(plant)
-    AddBoxObstacles(plant, array)
+    AddBoxObstacles(plant, array, padding=padding)
     plant.Finalize()
     diagram = builder.Build()
     # pydrake's stubs give only the CollisionCheckerParams constructor, not the keyword form it binds (and documents).
@@ -332,13 +458,21 @@ def BuildBeliefPlanningModel(
         env_collision_padding=env_padding,  # pyright: ignore[reportCallIssue]
         self_collision_padding=self_padding,  # pyright: ignore[reportCallIssue]
     )
-    return BeliefPlanningModel(checker, instances, array)
+    # The belief boxes carry their own padding in their geometry: none of the environment's on top.
+    belief = belief_obstacle_body(plant).index()
+    for instance in instances:
+        for index in plant.GetBodyIndices(instance):
+            checker.SetPaddingBetween(index, belief, 0.0)
+    return BeliefPlanningModel(checker, instances, array, padding)
 
 
 __all__ = [
     "AddBoxObstacles",
     "BeliefPlanningModel",
     "BuildBeliefPlanningModel",
+    "ThresholdAtPriorWarning",
+    "belief_box_padding",
+    "belief_obstacle_body",
     "belief_obstacle_mask",
     "check_boxes",
     "check_finite_number",

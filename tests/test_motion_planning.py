@@ -230,11 +230,9 @@ def test_the_planner_bridge_plans_around_belief_boxes():
     mask = belief_obstacle_mask(posterior, 0.5)
     boxes = cells_to_boxes(grid, mask)
     assert 0 < boxes.shape[0] < mask.sum()
-    # With a padding of a cell the checker keeps the robot off every cell centre that the risk's
-    # conservative touched test ((sqrt(3)/2)·res + half a sample step) could count.
-    model = BuildBeliefPlanningModel(
-        lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask, env_collision_padding=0.02
-    )
+    # The belief boxes' default padding (belief_box_padding) keeps the robot off every cell centre that the
+    # risk's conservative touched test ((sqrt(3)/2)·res + half a sample step) could count.
+    model = BuildBeliefPlanningModel(lambda plant: [AddPanda(plant, visuals="none")], grid=grid, mask=mask)
     checker = model.checker
     assert checker.CheckConfigCollisionFree(start) and checker.CheckConfigCollisionFree(goal)
     assert not checker.CheckEdgeCollisionFree(start, goal)

@@ -561,9 +561,17 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
         "MeshcatBeliefVisualizer",
     }
     assert needed <= set(systems_package.__all__)
-    assert not {"AddPanda", "MakeTableTopScene", "SceneBox", "camera_pose_looking_at", "panda_urdf_path"} & set(
+    assert not {"AddPanda", "MakeTableTopScene", "SceneBox", "panda_urdf_path", "PANDA_HAND_FRAME"} & set(
         systems_package.__all__
     )
+    # The generic helpers have one home, exported from drake_belief.systems (the scenes re-export them).
+    from drake_belief.systems import helpers, scenes
+
+    for name in ("camera_pose_looking_at", "ConnectKinematicPositions", "BodyPosesFromPositions"):
+        assert getattr(systems_package, name) is getattr(helpers, name) is getattr(scenes, name), name
+        assert getattr(helpers, name).__module__ == "drake_belief.systems.helpers", name
+    assert systems_package.MakeDepthCamera.__module__ == "drake_belief.systems.builder"
+    assert systems_package.hand_ik.__module__ == "drake_belief.systems.sweep"
     for name in systems_package.__all__:
         assert getattr(systems_package, name) is not None
     from drake_belief import objects

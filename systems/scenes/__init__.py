@@ -6,7 +6,7 @@ the ``panda`` extra installs (``pip install "drake-belief[panda]"``).
 
 - :mod:`~drake_belief.systems.scenes.panda`: :func:`AddPanda`, :func:`panda_urdf_path`;
 - :mod:`~drake_belief.systems.scenes.table_top`: :func:`MakeTableTopScene`, the
-  table (:func:`AddTableCollision`, :func:`BuildPandaTablePlanningModel`), a camera pose;
+  table (:func:`AddTableCollision`, :func:`BuildPandaTablePlanningModel`);
 - :mod:`~drake_belief.systems.scenes.train`: the toy train's scene and its driver
   (:func:`AddTrainScene`, :class:`TrainSceneDriver`);
 - :mod:`~drake_belief.systems.scenes.train_sweep`: its planned sweep;
@@ -15,9 +15,14 @@ the ``panda`` extra installs (``pip install "drake-belief[panda]"``).
   (:func:`run_train_scenario`; ``examples/train_demo.py`` is its command line);
 - :mod:`~drake_belief.systems.scenes.train_result`: what a run measured (:class:`TrainScenarioResult`).
 
-Every public name of those modules but the train's constants is importable from here.
+Every public name of those modules but the train's constants is importable from here, and so are the
+generic helpers of :mod:`drake_belief.systems.helpers` (:func:`camera_pose_looking_at`,
+:func:`ConnectKinematicPositions`, :class:`BodyPosesFromPositions`), whose home is ``drake_belief.systems``.
 """
 
+# The generic helpers' home is drake_belief.systems.helpers (exported from drake_belief.systems); the scenes
+# re-export them so that code written against the scenes keeps working.
+from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
 from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME, AddPanda, panda_urdf_path, panda_urdf_text
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
@@ -25,13 +30,10 @@ from drake_belief.systems.scenes.table_top import (
     TABLE_SIZE,
     AddTableCollision,
     AddWeldedBox,
-    BodyPosesFromPositions,
     BuildPandaTablePlanningModel,
-    ConnectKinematicPositions,
     MakeTableTopScene,
     SceneBox,
     TableTopScene,
-    camera_pose_looking_at,
     table_scene_box,
 )
 from drake_belief.systems.scenes.train import (

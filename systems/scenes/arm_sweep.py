@@ -26,6 +26,7 @@ from pydrake.trajectories import Trajectory
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.hand import hand_rotation
+from drake_belief.systems.helpers import camera_pose_looking_at
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import BeliefPlanningModel
@@ -35,7 +36,6 @@ from drake_belief.systems.scenes.table_top import (
     BuildPandaTablePlanningModel,
     MakeTableTopScene,
     SceneBox,
-    camera_pose_looking_at,
 )
 from drake_belief.systems.sensors import DetectableObject
 from drake_belief.systems.sweep import SweepPlan, plan_disambiguating_sweep

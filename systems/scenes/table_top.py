@@ -1,8 +1,7 @@
 """Demo scenes for the belief stack: a Panda at a table with box objects, and a camera pose.
 
 Demo helpers, kept out of ``drake_belief.systems`` (whose names are the belief
-stack itself): :func:`MakeTableTopScene`, :class:`SceneBox`,
-:func:`camera_pose_looking_at`, the table as planning geometry
+stack itself): :func:`MakeTableTopScene`, :class:`SceneBox`, the table as planning geometry
 (:func:`AddTableCollision`, :func:`BuildPandaTablePlanningModel`), and, from
 :mod:`drake_belief.systems.scenes.panda`, :func:`AddPanda` and :func:`panda_urdf_path`. The Panda comes from the
 ``example-robot-data`` package, which the ``panda`` extra installs
@@ -24,17 +23,17 @@ from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, ProximityProperties, SceneGraph
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
-from pydrake.systems.framework import Context, DiagramBuilder, InputPort, LeafSystem, OutputPort
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import Trajectory
 
-from drake_belief.errors import InvalidGeometryError, InvalidParameterError
+from drake_belief.errors import InvalidParameterError
+from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
 from drake_belief.systems.planning import BeliefPlanningModel, BuildBeliefPlanningModel
 from drake_belief.systems.scenes.panda import AddPanda, panda_urdf_path
 
@@ -101,106 +100,6 @@ class TableTopScene:
         if self.body_poses is not None:
             return self.body_poses.get_body_poses_output_port()
         return self.plant.get_body_poses_output_port()
-
-
-class BodyPosesFromPositions(LeafSystem):
-    """The body poses of a plant at given positions, for a plant that is not simulated.
-
-    .. pydrake_system::
-
-        name: BodyPosesFromPositions
-        input_ports:
-        - position
-        output_ports:
-        - body_poses
-
-    ``position`` is the plant's position vector; ``body_poses`` is a list of
-    RigidTransform X_WB indexed by BodyIndex, like MultibodyPlant's own
-    ``body_poses`` output. The system keeps a plant Context as scratch space
-    (as Drake's MultibodyPositionToGeometryPose does): it is overwritten from
-    the input in every calculation, so it holds no state between them.
-
-    Args:
-        plant: a finalised MultibodyPlant (it must outlive this system).
-    """
-
-    def __init__(self, plant: MultibodyPlant):
-        super().__init__()
-        self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
-        self._position_port = self.DeclareVectorInputPort("position", plant.num_positions())
-        self._body_poses_port = self.DeclareAbstractOutputPort(
-            "body_poses",
-            lambda: AbstractValue.Make([RigidTransform()] * plant.num_bodies()),
-            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
-            self._CalcBodyPoses,  # pyright: ignore[reportArgumentType]
-            prerequisites_of_calc={self.input_port_ticket(self._position_port.get_index())},
-        )
-
-    def get_position_input_port(self) -> InputPort:
-        return self._position_port
-
-    def get_body_poses_output_port(self) -> OutputPort:
-        return self._body_poses_port
-
-    def _CalcBodyPoses(self, context: Context, output: AbstractValue) -> None:
-        positions = cast(np.ndarray, self._position_port.Eval(context))
-        # pydrake's stubs type the vector as ndarray[float64, ...] (float64 as the shape), which no array matches.
-        self._plant.SetPositions(self._plant_context, positions)  # pyright: ignore[reportArgumentType]
-        output.set_value(list(self._plant.get_body_poses_output_port().Eval(self._plant_context)))
-
-
-def ConnectKinematicPositions(
-    builder: DiagramBuilder,
-    plant: MultibodyPlant,
-    scene_graph: SceneGraph,
-    positions: OutputPort,
-    *,
-    geometry_pose_name: str = "to_geometry_pose",
-    body_poses_name: str = "body_poses",
-) -> tuple[MultibodyPositionToGeometryPose, BodyPosesFromPositions]:
-    """Drive a plant that nothing integrates (a kinematic scene) from a positions port.
-
-    The positions set the geometry poses in ``scene_graph`` (``MultibodyPositionToGeometryPose``)
-    and the bodies' world poses (:class:`BodyPosesFromPositions`, which stands in for the
-    plant's ``body_poses`` output).
-
-    Returns:
-        (the MultibodyPositionToGeometryPose, the BodyPosesFromPositions), both added to ``builder``.
-    """
-    source_id = plant.get_source_id()
-    if source_id is None:
-        raise InvalidParameterError(f"plant {plant.get_name()!r} is not registered as a source of a SceneGraph")
-    to_pose = cast(MultibodyPositionToGeometryPose, builder.AddSystem(MultibodyPositionToGeometryPose(plant)))
-    to_pose.set_name(geometry_pose_name)
-    builder.Connect(positions, to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(source_id))
-    body_poses = cast(BodyPosesFromPositions, builder.AddSystem(BodyPosesFromPositions(plant)))
-    body_poses.set_name(body_poses_name)
-    builder.Connect(positions, body_poses.get_position_input_port())
-    return to_pose, body_poses
-
-
-def camera_pose_looking_at(
-    eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0.0, 0.0, 1.0)
-) -> RigidTransform:
-    """Pose X_WC of an RgbdSensor body at ``eye`` looking at ``target`` (camera +z forward, +y down).
-
-    Raises:
-        InvalidGeometryError (a ValueError): eye and target coincide, or the view direction is parallel to ``up``.
-    """
-    eye_array, target_array = np.asarray(eye, dtype=float), np.asarray(target, dtype=float)
-    forward = target_array - eye_array
-    if np.linalg.norm(forward) < 1e-12:
-        raise InvalidGeometryError(f"camera eye {tuple(eye)} and target {tuple(target)} coincide")
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, np.asarray(up, dtype=float))
-    if np.linalg.norm(right) < 1e-9:
-        raise InvalidGeometryError(f"view direction {tuple(forward)} is parallel to up {tuple(up)}")
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    # pydrake's stubs type matrices and vectors as ndarray[float64, ...] (float64 as the shape), which no array matches.
-    return RigidTransform(RotationMatrix(np.column_stack([right, down, forward])), eye_array)  # pyright: ignore[reportCallIssue, reportArgumentType]
 
 
 def AddWeldedBox(plant: MultibodyPlant, box: SceneBox) -> ModelInstanceIndex:
@@ -369,12 +268,9 @@ __all__ = [
     "TABLE_SIZE",
     "AddTableCollision",
     "AddWeldedBox",
-    "BodyPosesFromPositions",
     "BuildPandaTablePlanningModel",
-    "ConnectKinematicPositions",
     "MakeTableTopScene",
     "SceneBox",
     "TableTopScene",
-    "camera_pose_looking_at",
     "table_scene_box",
 ]

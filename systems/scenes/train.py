@@ -54,16 +54,9 @@ from pydrake.trajectories import Trajectory
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
+from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
 from drake_belief.systems.scenes.panda import AddPanda
-from drake_belief.systems.scenes.table_top import (
-    PANDA_HOME_POSITIONS,
-    AddWeldedBox,
-    BodyPosesFromPositions,
-    ConnectKinematicPositions,
-    SceneBox,
-    camera_pose_looking_at,
-    table_scene_box,
-)
+from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, AddWeldedBox, SceneBox, table_scene_box
 from drake_belief.voxel_grid import VoxelGrid
 
 # -- the grid ------------------------------------------------------------------------------------
