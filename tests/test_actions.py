@@ -19,7 +19,7 @@ from drake_belief.systems import (
     hand_rotation,
     key_coverage,
 )
-from drake_belief.systems.hand import HAND_HALF_SEGMENT, HAND_RADIUS
+from drake_belief.systems.scenes.panda import PANDA_HAND_HALF_SEGMENT, PANDA_HAND_RADIUS
 from drake_belief.systems.scenes.train_actions import blocked_sight_lines
 
 
@@ -99,15 +99,16 @@ def test_capsule_cells_against_brute_force_distances():
     rng = np.random.default_rng(3)
     centres = rng.uniform([0.1, 0.1, 0.05], [0.3, 0.3, 0.15], (3, 3))
     axis = np.array([math.cos(0.4), math.sin(0.4), 0.0])
-    inside = capsule_swept_cells(grid, centres, axis)
-    touched = capsule_swept_cells(grid, centres, axis, touched=True)
+    capsule = {"radius": PANDA_HAND_RADIUS, "half_segment": PANDA_HAND_HALF_SEGMENT}
+    inside = capsule_swept_cells(grid, centres, axis, **capsule)
+    touched = capsule_swept_cells(grid, centres, axis, touched=True, **capsule)
     assert inside.size > 0 and set(inside.tolist()) < set(touched.tolist())
     points = grid.cell_centers().reshape(-1, 3)
     half_diagonal = 0.5 * math.sqrt(3.0) * grid.resolution
-    for cells, radius in ((inside, HAND_RADIUS - half_diagonal), (touched, HAND_RADIUS + half_diagonal)):
+    for cells, radius in ((inside, PANDA_HAND_RADIUS - half_diagonal), (touched, PANDA_HAND_RADIUS + half_diagonal)):
         distance = np.full(grid.num_cells, np.inf)
         for centre in centres:  # distance to the segment, by sampling it every 1.5 mm
-            segment = centre + np.linspace(-HAND_HALF_SEGMENT, HAND_HALF_SEGMENT, 101)[:, None] * axis
+            segment = centre + np.linspace(-PANDA_HAND_HALF_SEGMENT, PANDA_HAND_HALF_SEGMENT, 101)[:, None] * axis
             distance = np.minimum(distance, np.linalg.norm(points[:, None, :] - segment[None], axis=2).min(axis=1))
         expected = np.flatnonzero(distance <= radius)
         # Sampling the segment every 1.5 mm over-estimates a distance by at most 0.75 mm: compare off the margin.
@@ -118,9 +119,14 @@ def test_capsule_cells_against_brute_force_distances():
 def test_capsule_cells_bad_input():
     grid = VoxelGrid((4, 4, 4), 0.02, (0.0, 0.0, 0.0))
     with pytest.raises(InvalidParameterError, match="centres"):
-        capsule_swept_cells(grid, np.zeros((2, 2)), np.array([1.0, 0.0, 0.0]))
+        capsule_swept_cells(grid, np.zeros((2, 2)), np.array([1.0, 0.0, 0.0]), radius=0.05, half_segment=0.07)
     with pytest.raises(InvalidParameterError, match="axis"):
-        capsule_swept_cells(grid, np.zeros((1, 3)), np.array([2.0, 0.0, 0.0]))
+        capsule_swept_cells(grid, np.zeros((1, 3)), np.array([2.0, 0.0, 0.0]), radius=0.05, half_segment=0.07)
+    for radius, half_segment, name in ((0.0, 0.07, "radius"), (np.nan, 0.07, "radius"), (0.05, -0.01, "half_segment")):
+        with pytest.raises(InvalidParameterError, match=f"{name} must be"):
+            capsule_swept_cells(
+                grid, np.zeros((1, 3)), np.array([1.0, 0.0, 0.0]), radius=radius, half_segment=half_segment
+            )
 
 
 # -- sight lines ------------------------------------------------------------------------------------------------------

@@ -23,7 +23,17 @@ generic helpers of :mod:`drake_belief.systems.helpers` (:func:`camera_pose_looki
 # The generic helpers' home is drake_belief.systems.helpers (exported from drake_belief.systems); the scenes
 # re-export them so that code written against the scenes keeps working.
 from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
-from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME, AddPanda, panda_urdf_path, panda_urdf_text
+from drake_belief.systems.scenes.panda import (
+    PANDA_HAND_CAPSULE_OFFSET,
+    PANDA_HAND_FINGERTIP_DEPTH,
+    PANDA_HAND_FRAME,
+    PANDA_HAND_HALF_LENGTH,
+    PANDA_HAND_HALF_SEGMENT,
+    PANDA_HAND_RADIUS,
+    AddPanda,
+    panda_urdf_path,
+    panda_urdf_text,
+)
 from drake_belief.systems.scenes.table_top import (
     PANDA_HOME_POSITIONS,
     TABLE_CENTER_XY,
@@ -52,7 +62,12 @@ from drake_belief.systems.scenes.train_run import TrainScenario, build_train_sce
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, scripted_sweep
 
 __all__ = [
+    "PANDA_HAND_CAPSULE_OFFSET",
+    "PANDA_HAND_FINGERTIP_DEPTH",
     "PANDA_HAND_FRAME",
+    "PANDA_HAND_HALF_LENGTH",
+    "PANDA_HAND_HALF_SEGMENT",
+    "PANDA_HAND_RADIUS",
     "PANDA_HOME_POSITIONS",
     "TABLE_CENTER_XY",
     "TABLE_SIZE",

@@ -24,6 +24,15 @@ from drake_belief.errors import InvalidParameterError
 
 # The Panda's hand frame (its z axis along the fingers' approach), as planners of hand passes take it.
 PANDA_HAND_FRAME = "panda_hand"
+# The hand of panda_collision.urdf: a capsule along the hand frame's y axis,
+# PANDA_HAND_CAPSULE_OFFSET below the frame's origin (towards the fingers), radius
+# PANDA_HAND_RADIUS, PANDA_HAND_HALF_LENGTH from its centre to either end; the
+# fingertips are PANDA_HAND_FINGERTIP_DEPTH below the origin (for capsule_swept_cells).
+PANDA_HAND_CAPSULE_OFFSET = 0.03
+PANDA_HAND_RADIUS = 0.05
+PANDA_HAND_HALF_LENGTH = 0.125
+PANDA_HAND_HALF_SEGMENT = PANDA_HAND_HALF_LENGTH - PANDA_HAND_RADIUS
+PANDA_HAND_FINGERTIP_DEPTH = 0.118
 _PANDA_RELATIVE = Path("share/example-robot-data/robots/panda_description/urdf/panda_collision.urdf")
 
 
@@ -135,4 +144,14 @@ def AddPanda(
     return instance
 
 
-__all__ = ["PANDA_HAND_FRAME", "AddPanda", "panda_urdf_path", "panda_urdf_text"]
+__all__ = [
+    "PANDA_HAND_CAPSULE_OFFSET",
+    "PANDA_HAND_FINGERTIP_DEPTH",
+    "PANDA_HAND_FRAME",
+    "PANDA_HAND_HALF_LENGTH",
+    "PANDA_HAND_HALF_SEGMENT",
+    "PANDA_HAND_RADIUS",
+    "AddPanda",
+    "panda_urdf_path",
+    "panda_urdf_text",
+]

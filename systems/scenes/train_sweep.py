@@ -30,17 +30,17 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief.errors import InvalidParameterError, NoSolutionError
 from drake_belief.posterior import Posterior
 from drake_belief.systems.actions import key_coverage
-from drake_belief.systems.hand import (
-    HAND_CAPSULE_OFFSET,
-    HAND_HALF_LENGTH,
-    HAND_RADIUS,
-    capsule_swept_cells,
-    hand_rotation,
-)
+from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import BeliefPlanningModel
-from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
+from drake_belief.systems.scenes.panda import (
+    PANDA_HAND_CAPSULE_OFFSET,
+    PANDA_HAND_FRAME,
+    PANDA_HAND_HALF_LENGTH,
+    PANDA_HAND_HALF_SEGMENT,
+    PANDA_HAND_RADIUS,
+)
 from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
 from drake_belief.systems.sweep import SweepPlan as LibrarySweepPlan
 from drake_belief.systems.sweep import hand_ik, plan_disambiguating_sweep
@@ -54,6 +54,8 @@ from drake_belief.systems.sweep import hand_ik, plan_disambiguating_sweep
 # its end swung into the board's cells on trains yawed towards the board
 # (seed 3, -12 degrees: every pass at risk 1).
 R_WHAND = hand_rotation()
+# The Panda hand's capsule, as capsule_swept_cells takes it.
+_PANDA_CAPSULE = {"radius": PANDA_HAND_RADIUS, "half_segment": PANDA_HAND_HALF_SEGMENT}
 # The hand frame's height above the disagreement region's top (m). The cells
 # wholly inside the hand lie 0 to 6 cm below its frame: the frame at most
 # 5 cm above the second car's top cells keeps some of them inside the hand
@@ -293,9 +295,9 @@ def scripted_sweep(
     if across[0] < 0:  # sweep away from the robot (its base is at the origin)
         across = -across
     shared_end = float(np.max((shared_xy - origin) @ direction)) + math.sqrt(2.0) * grid.resolution
-    s_hand = shared_end + HAND_HALF_LENGTH + CLEARANCE
+    s_hand = shared_end + PANDA_HAND_HALF_LENGTH + CLEARANCE
     region_across = (region_xy - origin) @ across
-    start_across = float(region_across.min()) - HAND_RADIUS - 0.02
+    start_across = float(region_across.min()) - PANDA_HAND_RADIUS - 0.02
     end_across = float(region_across.mean())
     yaw = math.atan2(-direction[0], direction[1])  # hand y axis along the train
     base = origin + s_hand * direction
@@ -310,8 +312,8 @@ def scripted_sweep(
     seen_occupied = np.asarray(posterior.evidence_probabilities()).reshape(-1) > 0.6
     reached = len(positions)
     for k, position in enumerate(positions):
-        centre = position - np.array([0.0, 0.0, HAND_CAPSULE_OFFSET])
-        if seen_occupied[capsule_swept_cells(grid, centre[None], axis, touched=True)].any():
+        centre = position - np.array([0.0, 0.0, PANDA_HAND_CAPSULE_OFFSET])
+        if seen_occupied[capsule_swept_cells(grid, centre[None], axis, touched=True, **_PANDA_CAPSULE)].any():
             reached = max(k, 2)
             break
     positions = positions[:reached]
@@ -336,13 +338,13 @@ def scripted_sweep(
     times.append(start_time + approach + lower + sweep + lift + back)
     knots.append(home)
     trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(knots))
-    capsule_centres = np.array([[p[0], p[1], p[2] - HAND_CAPSULE_OFFSET] for p in positions])
+    capsule_centres = np.array([[p[0], p[1], p[2] - PANDA_HAND_CAPSULE_OFFSET] for p in positions])
     # Densify the sweep's capsule centres to 1 cm steps for the prediction.
     dense = np.concatenate(
         [np.linspace(a, b, 4, endpoint=False) for a, b in zip(capsule_centres[:-1], capsule_centres[1:])]
         + [capsule_centres[-1:]]
     )
-    swept = capsule_swept_cells(grid, dense, axis)
+    swept = capsule_swept_cells(grid, dense, axis, **_PANDA_CAPSULE)
     figures = {
         "planner": "scripted",
         "pass_start": start_time + approach + lower,
