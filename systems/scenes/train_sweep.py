@@ -54,8 +54,6 @@ from drake_belief.systems.sweep import hand_ik, plan_disambiguating_sweep
 # its end swung into the board's cells on trains yawed towards the board
 # (seed 3, -12 degrees: every pass at risk 1).
 R_WHAND = hand_rotation()
-# The Panda hand's capsule, as capsule_swept_cells takes it.
-_PANDA_CAPSULE = {"radius": PANDA_HAND_RADIUS, "half_segment": PANDA_HAND_HALF_SEGMENT}
 # The hand frame's height above the disagreement region's top (m). The cells
 # wholly inside the hand lie 0 to 6 cm below its frame: the frame at most
 # 5 cm above the second car's top cells keeps some of them inside the hand
@@ -313,7 +311,11 @@ def scripted_sweep(
     reached = len(positions)
     for k, position in enumerate(positions):
         centre = position - np.array([0.0, 0.0, PANDA_HAND_CAPSULE_OFFSET])
-        if seen_occupied[capsule_swept_cells(grid, centre[None], axis, touched=True, **_PANDA_CAPSULE)].any():
+        if seen_occupied[
+            capsule_swept_cells(
+                grid, centre[None], axis, touched=True, radius=PANDA_HAND_RADIUS, half_segment=PANDA_HAND_HALF_SEGMENT
+            )
+        ].any():
             reached = max(k, 2)
             break
     positions = positions[:reached]
@@ -344,7 +346,7 @@ def scripted_sweep(
         [np.linspace(a, b, 4, endpoint=False) for a, b in zip(capsule_centres[:-1], capsule_centres[1:])]
         + [capsule_centres[-1:]]
     )
-    swept = capsule_swept_cells(grid, dense, axis, **_PANDA_CAPSULE)
+    swept = capsule_swept_cells(grid, dense, axis, radius=PANDA_HAND_RADIUS, half_segment=PANDA_HAND_HALF_SEGMENT)
     figures = {
         "planner": "scripted",
         "pass_start": start_time + approach + lower,
