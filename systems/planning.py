@@ -193,23 +193,28 @@ def AddBoxObstacles(
     name: str = "belief_box",
     color: Sequence[float] | None = (0.9, 0.3, 0.2, 0.4),
     padding: float = 0.0,
+    own_body: bool = False,
 ) -> list:
     """Registers axis-aligned boxes (N, 2, 3) (lower, upper corners in the world), each grown by
     ``padding`` on every side, as collision geometry of a plant that is not finalised yet. Returns their geometry ids.
 
-    The boxes sit on a body of their own, ``name``, in a model instance
-    ``name``, welded to the world: a checker can then pad the robot against
-    them apart from the rest of the environment (as
-    :func:`BuildBeliefPlanningModel` does; :func:`belief_obstacle_body` finds
-    the body). Each box is one proximity geometry (and, with ``color``, one
-    illustration geometry); see :func:`BuildBeliefPlanningModel` for what that
-    costs per box.
+    The boxes sit on the world body (anchored geometry, the cheapest for
+    Drake's queries), or, with ``own_body``, on a body of their own, ``name``,
+    in a model instance ``name``, welded to the world: a checker can then pad
+    the robot against them apart from the rest of the environment (as
+    :func:`BuildBeliefPlanningModel` does). Geometry on a body other than the
+    world's is dynamic in SceneGraph, so each collision check updates its
+    poses: with 227 boxes, checks took about 1.8x as long as with the same
+    boxes on the world body (pydrake 1.51). Each box is one proximity geometry
+    (and, with ``color``, one illustration geometry); see
+    :func:`BuildBeliefPlanningModel` for what that costs per box.
 
     Raises:
         InvalidParameterError: boxes as :func:`check_boxes` refuses them, a
-            ``name`` that is not a non-empty string or that names a model
-            instance the plant has, a bad ``color``, a ``padding`` that is not
-            finite or shrinks a box to nothing, or a plant that is finalised or
+            ``name`` that is not a non-empty string (or, with ``own_body``,
+            that names a model instance the plant has), a bad ``color``, a
+            ``padding`` that is not finite or shrinks a box to nothing, an
+            ``own_body`` that is not a bool, or a plant that is finalised or
             has no SceneGraph.
         InvalidTypeError: a plant that is not a ``MultibodyPlant``.
     """
@@ -223,14 +228,18 @@ def AddBoxObstacles(
     grown = array + np.array([-grow, grow])[None, :, None]
     if array.shape[0] and not np.all(grown[:, 1] > grown[:, 0]):
         raise InvalidParameterError(f"padding {padding!r} shrinks some box to nothing")
+    if not isinstance(own_body, (bool, np.bool_)):
+        raise InvalidParameterError(f"own_body must be a bool, got {own_body!r}")
     if plant.is_finalized():
         raise InvalidParameterError("the plant is finalised: register belief boxes before Finalize")
     if not plant.geometry_source_is_registered():
         raise InvalidParameterError("the plant is not registered with a SceneGraph, so it can hold no geometry")
-    if plant.HasModelInstanceNamed(name):
-        raise InvalidParameterError(f"the plant already has a model instance named {name!r}: give another name")
-    body = plant.AddRigidBody(name, plant.AddModelInstance(name), SpatialInertia.Zero())
-    plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform())
+    body = plant.world_body()
+    if own_body:
+        if plant.HasModelInstanceNamed(name):
+            raise InvalidParameterError(f"the plant already has a model instance named {name!r}: give another name")
+        body = plant.AddRigidBody(name, plant.AddModelInstance(name), SpatialInertia.Zero())
+        plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform())
     ids = []
     for n, (lower, upper) in enumerate(grown):
         X_WB = RigidTransform(0.5 * (lower + upper))
@@ -240,17 +249,6 @@ def AddBoxObstacles(
             # pydrake's stubs type the colour as ndarray[float64, ...] (the dtype where the shape goes).
             plant.RegisterVisualGeometry(body, X_WB, shape, f"{name}_{n}_visual", rgba)  # pyright: ignore[reportArgumentType]
     return ids
-
-
-def belief_obstacle_body(plant: MultibodyPlant, name: str = "belief_box") -> RigidBody:
-    """The body :func:`AddBoxObstacles` put its boxes on (``name`` as given to it).
-
-    Raises:
-        InvalidParameterError: the plant has no such body.
-    """
-    if not plant.HasModelInstanceNamed(name) or not plant.HasBodyNamed(name, plant.GetModelInstanceByName(name)):
-        raise InvalidParameterError(f"the plant has no belief obstacle body {name!r} (see AddBoxObstacles)")
-    return plant.GetBodyByName(name, plant.GetModelInstanceByName(name))
 
 
 @dataclass
@@ -265,12 +263,15 @@ class BeliefPlanningModel:
             the merged cell boxes (or the boxes given).
         belief_padding: how far each box was grown on every side when it was
             registered (the registered geometry is ``boxes`` grown by it).
+        belief_body: the body the boxes sit on: the world body, or, with an
+            environment padding, a body of their own (see :func:`BuildBeliefPlanningModel`).
     """
 
     checker: SceneGraphCollisionChecker
     robot_model_instances: list[ModelInstanceIndex]
     boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     belief_padding: float = 0.0
+    belief_body: RigidBody | None = None
 
     @property
     def diagram(self):
@@ -374,7 +375,12 @@ def BuildBeliefPlanningModel(
     (:func:`AddBoxObstacles`), and the checker pads the robot against them by
     nothing more; ``env_collision_padding`` pads the robot against the
     environment that ``add_environment`` adds (and anything else in the
-    plant), not the belief boxes. So raising one never pads the other. The
+    plant), not the belief boxes. So raising one never pads the other. With
+    an environment padding of 0 (the default) the boxes sit on the world body;
+    with another, on a body of their own welded to the world, whose padding
+    against the robot the checker sets to 0 (``model.belief_body``; its
+    geometry is dynamic in SceneGraph, which made collision checks about 1.8x
+    slower with 227 boxes). The
     default, :func:`belief_box_padding` of ``grid.resolution``, makes a
     configuration the checker calls free touch no cell of the mask as a
     :class:`~drake_belief.systems.motion.RobotCellQuery` on that grid (at its
@@ -447,7 +453,8 @@ def BuildBeliefPlanningModel(
     robot_geometry_ids(plant, instances)  # names a bad model instance
     if add_environment is not None:
         add_environment(plant)
-    AddBoxObstacles(plant, array, padding=padding)
+    own_body = env_padding != 0.0
+    AddBoxObstacles(plant, array, padding=padding, own_body=own_body)
     plant.Finalize()
     diagram = builder.Build()
     # pydrake's stubs give only the CollisionCheckerParams constructor, not the keyword form it binds (and documents).
@@ -458,12 +465,14 @@ def BuildBeliefPlanningModel(
         env_collision_padding=env_padding,  # pyright: ignore[reportCallIssue]
         self_collision_padding=self_padding,  # pyright: ignore[reportCallIssue]
     )
-    # The belief boxes carry their own padding in their geometry: none of the environment's on top.
-    belief = belief_obstacle_body(plant).index()
-    for instance in instances:
-        for index in plant.GetBodyIndices(instance):
-            checker.SetPaddingBetween(index, belief, 0.0)
-    return BeliefPlanningModel(checker, instances, array, padding)
+    belief = plant.world_body()
+    if own_body:
+        # The belief boxes carry their own padding in their geometry: none of the environment's on top.
+        belief = plant.GetBodyByName("belief_box", plant.GetModelInstanceByName("belief_box"))
+        for instance in instances:
+            for index in plant.GetBodyIndices(instance):
+                checker.SetPaddingBetween(index, belief.index(), 0.0)
+    return BeliefPlanningModel(checker, instances, array, padding, belief)
 
 
 __all__ = [
@@ -472,7 +481,6 @@ __all__ = [
     "BuildBeliefPlanningModel",
     "ThresholdAtPriorWarning",
     "belief_box_padding",
-    "belief_obstacle_body",
     "belief_obstacle_mask",
     "check_boxes",
     "check_finite_number",

@@ -25,7 +25,7 @@ from drake_belief.systems import (
     motion_collision_probability,
 )
 from drake_belief.systems.messages import OccupancyMessage
-from drake_belief.systems.planning import AddBoxObstacles, belief_obstacle_body
+from drake_belief.systems.planning import AddBoxObstacles
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda, AddTableCollision
 
 HOME = PANDA_HOME_POSITIONS
@@ -58,14 +58,20 @@ def test_the_default_padding_is_the_touched_rules_reach_past_half_a_cell():
         belief_box_padding(h, max_step=0.0)
 
 
-def test_a_configuration_the_checker_calls_free_touches_no_counted_cell():
+@pytest.mark.parametrize("env_padding", [0.0, 0.05])
+def test_a_configuration_the_checker_calls_free_touches_no_counted_cell(env_padding):
     """Along a line into a wall: every configuration the checker calls free touches no wall cell, and a path of
-    such configurations has risk 0; without the padding some free configuration does touch one."""
+    such configurations has risk 0; without the padding some free configuration does touch one. The
+    environment's padding (here padding nothing: no environment) changes none of that."""
     posterior, wall = wall_posterior(WALL_GRID, np.array([0.35, -0.05, 0.3]), np.array([0.65, 0.05, 0.6]))
     mask = belief_obstacle_mask(posterior, 0.5)
     np.testing.assert_array_equal(mask, wall)
-    padded = BuildBeliefPlanningModel(add_panda, grid=WALL_GRID, mask=mask)
-    bare = BuildBeliefPlanningModel(add_panda, grid=WALL_GRID, mask=mask, belief_padding=0.0)
+    padded = BuildBeliefPlanningModel(add_panda, grid=WALL_GRID, mask=mask, env_collision_padding=env_padding)
+    bare = BuildBeliefPlanningModel(
+        add_panda, grid=WALL_GRID, mask=mask, belief_padding=0.0, env_collision_padding=env_padding
+    )
+    world = padded.plant.world_body()
+    assert (padded.belief_body is world) == (env_padding == 0.0)  # on a body of their own only when needed
     assert padded.belief_padding == belief_box_padding(WALL_GRID.resolution) and bare.belief_padding == 0.0
     np.testing.assert_array_equal(padded.boxes, bare.boxes)  # the cells' boxes; the geometry is grown
     query = RobotCellQuery(padded.diagram, padded.robot_model_instances, WALL_GRID)
@@ -94,8 +100,9 @@ def test_the_environment_padding_and_the_belief_padding_stay_apart():
         add_panda, boxes=boxes, add_environment=AddTableCollision, env_collision_padding=0.07, belief_padding=0.03
     )
     plant, checker = model.plant, model.checker
-    belief = belief_obstacle_body(plant)
+    belief = model.belief_body
     world = plant.world_body()
+    assert belief is not None and belief is not world
     for index in plant.GetBodyIndices(model.robot_model_instances[0]):
         assert checker.GetPaddingBetween(index, belief.index()) == 0.0  # the belief boxes: no environment padding
         assert checker.GetPaddingBetween(index, world.index()) == 0.07  # the table: the environment padding
@@ -105,18 +112,21 @@ def test_the_environment_padding_and_the_belief_padding_stay_apart():
     np.testing.assert_allclose(inspector.GetShape(geometry).size(), boxes[0, 1] - boxes[0, 0] + 0.06)
     (table,) = inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(world.index()), Role.kProximity)
     np.testing.assert_allclose(inspector.GetShape(table).size(), (0.9, 1.2, 0.05))  # the table is not grown
-    # Without a grid, boxes given are taken as they are.
-    assert BuildBeliefPlanningModel(add_panda, boxes=boxes).belief_padding == 0.0
+    # Without a grid, boxes given are taken as they are; with no environment padding they are on the world body.
+    plain = BuildBeliefPlanningModel(add_panda, boxes=boxes)
+    assert plain.belief_padding == 0.0 and plain.belief_body is plain.plant.world_body()
     with pytest.raises(InvalidParameterError, match="belief_padding -0.06 shrinks"):
         BuildBeliefPlanningModel(add_panda, boxes=boxes, belief_padding=-0.06)
     with pytest.raises(InvalidParameterError, match="belief_padding must be a finite number"):
         BuildBeliefPlanningModel(add_panda, boxes=boxes, belief_padding=math.inf)
     builder = RobotDiagramBuilder(0.0)
-    AddBoxObstacles(builder.plant(), boxes)
+    AddBoxObstacles(builder.plant(), boxes, own_body=True)
     with pytest.raises(InvalidParameterError, match="already has a model instance named 'belief_box'"):
-        AddBoxObstacles(builder.plant(), boxes)
-    with pytest.raises(InvalidParameterError, match="no belief obstacle body 'other'"):
-        belief_obstacle_body(builder.plant(), "other")
+        AddBoxObstacles(builder.plant(), boxes, own_body=True)
+    with pytest.raises(InvalidParameterError, match="own_body must be a bool"):
+        AddBoxObstacles(builder.plant(), boxes, own_body="yes")  # pyright: ignore[reportArgumentType]
+    with pytest.raises(InvalidParameterError, match="padding -0.06 shrinks"):
+        AddBoxObstacles(builder.plant(), boxes, padding=-0.06)
 
 
 def hand_grid(resolution=0.04):
