@@ -29,6 +29,16 @@ Example:
     python examples/train_demo.py --strategy board --seed 3 --out pictures --report report.json
     python examples/train_demo.py --strategy sweep --html replay.html   # a standalone Meshcat replay
     python examples/train_demo.py --meshcat                       # watch live (localhost), in real time
+    python examples/train_demo.py --depth-noise --miss-rate --clutter-rate   # sensors with a real one's errors
+
+Sensor errors (each off unless its flag is given; a flag alone takes the stated default):
+``--depth-noise`` gives the depth camera a structured-light camera's errors
+(Kinect v1: Gaussian noise of sigma(z) = 1.425e-3 z^2 m, after Khoshelham and
+Elberink 2012, 2 % of the pixels invalid, 50 % at depth edges; see
+:mod:`drake_belief.systems.depth_noise`); ``--miss-rate [P]`` makes the
+detector miss a seen train with probability P (default 0.2); ``--clutter-rate
+[R]`` adds R clutter reports per frame on average (default 0.1: a train at a
+random pose over the table), which the object filter's gate should reject.
 
 The pictures (``--out``) are the paper's Fig. 6(e)-(i): the grid seen from
 above, its vertical axis collapsed; yellow: seen free (or swept by the arm);
@@ -54,6 +64,9 @@ from drake_belief.evaluation import quiet_library_logging
 from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
 from drake_belief.systems.scenes.train_run import (
     BOARD_SPEED,
+    DEFAULT_CLUTTER_RATE,
+    DEFAULT_DEPTH_NOISE,
+    DEFAULT_MISS_RATE,
     STRATEGIES,
     check_scenario_arguments,
     run_train_scenario,
@@ -216,6 +229,9 @@ def run(
     num_samples: int = 64,
     verbose: bool = True,
     library_logging: bool = False,
+    depth_noise: bool = False,
+    miss_rate: float = 0.0,
+    clutter_rate: float = 0.0,
 ) -> TrainScenarioResult:
     """Runs the scenario (the library's ``run_train_scenario``), then writes the replay, the pictures and the report.
 
@@ -227,6 +243,7 @@ def run(
         library_logging: let the libraries' logging through as it comes (pydrake's INFO lines, drake-belief's
             warnings); by default it is quiet, and the warnings are counted per kind in the report's
             ``warnings`` and one line at the end.
+        depth_noise: give the depth camera a structured-light camera's errors (``DEFAULT_DEPTH_NOISE``).
         The others: as :func:`~drake_belief.systems.scenes.train_run.run_train_scenario`.
 
     Raises:
@@ -239,6 +256,8 @@ def run(
         board_speed=board_speed,
         camera_size=camera_size,
         num_samples=num_samples,
+        miss_rate=miss_rate,
+        clutter_rate=clutter_rate,
     )
     out = None if out is None else Path(out)
     html_out = None if html_out is None else Path(html_out)
@@ -260,6 +279,9 @@ def run(
             meshcat=viewer,
             record=html_out is not None,
             verbose=verbose,
+            depth_noise=DEFAULT_DEPTH_NOISE if depth_noise else None,
+            miss_rate=miss_rate,
+            clutter_rate=clutter_rate,
         )
     if warnings:
         say(
@@ -311,6 +333,30 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
         help="camera pixels (default: 160 120)",
     )
     parser.add_argument(
+        "--depth-noise",
+        action="store_true",
+        help="a structured-light camera's depth errors: sigma(z) = 1.425e-3 z^2 m (Kinect v1), 2%% invalid "
+        "pixels, 50%% at depth edges",
+    )
+    parser.add_argument(
+        "--miss-rate",
+        type=float,
+        nargs="?",
+        const=DEFAULT_MISS_RATE,
+        default=0.0,
+        metavar="P",
+        help=f"the detector misses a seen train with probability P (flag alone: {DEFAULT_MISS_RATE}; default 0)",
+    )
+    parser.add_argument(
+        "--clutter-rate",
+        type=float,
+        nargs="?",
+        const=DEFAULT_CLUTTER_RATE,
+        default=0.0,
+        metavar="R",
+        help=f"clutter reports per frame, a train at a random pose (flag alone: {DEFAULT_CLUTTER_RATE}; default 0)",
+    )
+    parser.add_argument(
         "--verbose",
         action="store_true",
         help="show the libraries' logging (pydrake's INFO lines, drake-belief's warnings) as it comes; by "
@@ -332,6 +378,9 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
             report_out=args.report,
             camera_size=tuple(args.camera_size),
             library_logging=args.verbose,
+            depth_noise=args.depth_noise,
+            miss_rate=args.miss_rate,
+            clutter_rate=args.clutter_rate,
         )
     except InvalidParameterError as error:
         parser.error(str(error))

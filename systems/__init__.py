@@ -9,7 +9,9 @@ the belief: the cells a motion sweeps (:class:`RobotCellQuery`), its collision
 risk, belief obstacles in a planning plant (:func:`BuildBeliefPlanningModel`)
 and the sweep that settles a question (:func:`plan_disambiguating_sweep`). Options are
 typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
-:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`). The demo scene
+:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`,
+:class:`DepthNoiseOptions`). :class:`DepthNoise` gives a rendered depth image a
+structured-light camera's noise and invalid pixels. The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
@@ -17,9 +19,11 @@ from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.depth_noise import DepthNoise, DepthNoiseOptions
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
 from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
 from drake_belief.systems.messages import (
+    ContactBodiesMessage,
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
     OccupancyMessage,
@@ -63,7 +67,10 @@ __all__ = [
     "BeliefStack",
     "BoxPart",
     "BuildBeliefPlanningModel",
+    "ContactBodiesMessage",
     "ContactSensor",
+    "DepthNoise",
+    "DepthNoiseOptions",
     "DensePoseOptions",
     "DetectableObject",
     "Detection",

@@ -6,6 +6,8 @@ Data flows one way (docs/design.md)::
         │                     └──label──> SimulatedObjectDetector ──> ObjectFilter ──object_belief─┤
         ├──query──> ContactSensor ──contacts_W──> OccupancyGridFilter                             v
         └──query──> OccupancyGridFilter (robot cells)                  BeliefFusion ──> MeshcatBeliefVisualizer
+
+With ``depth_noise`` a DepthNoise system sits on the depth image's way (RgbdSensor ──> DepthNoise ──> filter).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.objects import ObjectSpec
 from drake_belief.systems._checks import as_rigid_transform, check_period
+from drake_belief.systems.depth_noise import DepthNoise, DepthNoiseOptions
 from drake_belief.systems.fusion_system import BeliefFusion
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
@@ -66,6 +69,7 @@ class BeliefStack:
         occupancy_filter: the OccupancyGridFilter (-> ``occupancy``).
         fusion: the BeliefFusion (-> ``object_posterior``, ``occupancy_posterior``).
         visualizer: the MeshcatBeliefVisualizer, or None when built headless.
+        depth_noise: the DepthNoise between the camera and the occupancy filter, or None (exact depth).
     """
 
     camera: RgbdSensor
@@ -75,6 +79,7 @@ class BeliefStack:
     occupancy_filter: OccupancyGridFilter
     fusion: BeliefFusion
     visualizer: MeshcatBeliefVisualizer | None = None
+    depth_noise: DepthNoise | None = None
 
 
 def MakeDepthCamera(
@@ -118,6 +123,7 @@ _SYSTEM_SUFFIXES = (
     ("occupancy_filter", "occupancy_filter"),
     ("fusion", "fusion"),
     ("visualizer", "visualizer"),
+    ("depth_noise", "depth_noise"),
 )
 DEFAULT_STACK_NAME = "belief"
 
@@ -177,10 +183,14 @@ def AddBeliefStack(
     seed: int = 0,
     detector_noise: Sequence[float] = (0.005, 0.005, 0.005, 0.05),
     min_pixels: int = 20,
+    detection_probability: float = 1.0,
+    wrong_object_probability: float = 0.0,
+    clutter_rate: float = 0.0,
     occupancy_filter_options: OccupancyFilterOptions | None = None,
     meshcat: Meshcat | None = None,
     visualizer_options: VisualizerOptions | None = None,
     name: str | None = None,
+    depth_noise: DepthNoiseOptions | None = None,
 ) -> BeliefStack:
     """Adds the belief stack: camera, detector, object filter, contact sensor, occupancy filter, fusion, visualiser.
 
@@ -233,9 +243,15 @@ def AddBeliefStack(
             of ``builder``).
         period: update period of the detector and the filters, in seconds.
         num_samples: pose samples per object type in fusion.
-        seed: seed of the detector's noise and of fusion's samples.
+        seed: seed of the detector's noise and errors, of the depth noise and of fusion's samples.
         detector_noise: the detector's standard deviations (x, y, z in m, yaw in rad).
         min_pixels: label pixels an object needs to count as seen.
+        detection_probability: the detector's probability of reporting a seen
+            object (1: it never misses; see :class:`SimulatedObjectDetector`).
+        wrong_object_probability: its probability of reporting a seen object
+            under another object's name.
+        clutter_rate: its mean clutter reports per update (objects at random
+            poses), drawn in the grid's bounds.
         occupancy_filter_options: the occupancy filter's
             :class:`~drake_belief.systems.OccupancyFilterOptions` (e.g.
             ``prior``, ``robot_margin``), or None for the defaults; a
@@ -245,6 +261,11 @@ def AddBeliefStack(
             :class:`~drake_belief.systems.VisualizerOptions`, or None for the
             defaults; a ``publish_period`` of None becomes ``period``, a
             ``prefix`` of None the stack's ``name``.
+        depth_noise: a :class:`~drake_belief.systems.DepthNoiseOptions` to
+            put a :class:`~drake_belief.systems.DepthNoise` (seeded by ``seed``)
+            between the camera's depth image and the occupancy filter, named
+            ``<name>_depth_noise``; None (the default): the filter gets the
+            rendered depth, exact.
         name: the stack's name (its systems' name prefix); default
             ``"belief"``, or ``"belief_2"``, ``"belief_3"``, ... when the
             builder already holds a stack of that name.
@@ -257,7 +278,7 @@ def AddBeliefStack(
             already has, a ``scene_graph`` or default ``body_poses`` source
             that is not in ``builder``, a bad ``depth_range``, ``camera_info``
             or ``camera_parent_frame``, options that are not an
-            OccupancyFilterOptions / VisualizerOptions (a dict included).
+            OccupancyFilterOptions / VisualizerOptions / DepthNoiseOptions (a dict included).
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
         InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
@@ -308,6 +329,10 @@ def AddBeliefStack(
     if filter_options.max_range is None:
         filter_options = replace(filter_options, max_range=far)
     visualizer_options = check_options(visualizer_options, VisualizerOptions, "visualizer_options")
+    if depth_noise is not None and not isinstance(depth_noise, DepthNoiseOptions):
+        raise InvalidParameterError(
+            f"depth_noise must be a DepthNoiseOptions or None, got {type(depth_noise).__name__} {depth_noise!r}"
+        )
     visualizer_options = replace(
         visualizer_options,
         publish_period=period if visualizer_options.publish_period is None else visualizer_options.publish_period,
@@ -328,17 +353,27 @@ def AddBeliefStack(
     )
     object_filter = ObjectFilter(objects, period)
     _check_detectable_objects(objects, detectable_objects)
-    detector = SimulatedObjectDetector(
-        plant, detectable_objects, period, seed=seed, noise=detector_noise, min_pixels=min_pixels
-    )
-    contact_sensor = ContactSensor(plant, robot_model_instances)
     occupancy_filter = OccupancyGridFilter(
         grid, camera_info, robot_model_instances, period, plant=plant, options=filter_options
     )
+    detector = SimulatedObjectDetector(
+        plant,
+        detectable_objects,
+        period,
+        seed=seed,
+        noise=detector_noise,
+        min_pixels=min_pixels,
+        detection_probability=detection_probability,
+        wrong_object_probability=wrong_object_probability,
+        clutter_rate=clutter_rate,
+        clutter_region=(occupancy_filter.grid.origin, occupancy_filter.grid.upper),
+    )
+    contact_sensor = ContactSensor(plant, robot_model_instances)
     fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatBeliefVisualizer(meshcat, objects, options=visualizer_options)
+    noise = None if depth_noise is None else DepthNoise(depth_noise, seed=seed)
     systems = {
         "camera": camera,
         "detector": detector,
@@ -347,6 +382,7 @@ def AddBeliefStack(
         "occupancy_filter": occupancy_filter,
         "fusion": fusion,
         "visualizer": visualizer,
+        "depth_noise": noise,
     }
 
     # 3. Add and connect (nothing below raises for arguments that passed the checks above).
@@ -365,7 +401,11 @@ def AddBeliefStack(
 
     builder.Connect(query, contact_sensor.get_query_object_input_port())
 
-    builder.Connect(camera.depth_image_32F_output_port(), occupancy_filter.get_depth_image_input_port())
+    if noise is None:
+        builder.Connect(camera.depth_image_32F_output_port(), occupancy_filter.get_depth_image_input_port())
+    else:
+        builder.Connect(camera.depth_image_32F_output_port(), noise.get_depth_image_input_port())
+        builder.Connect(noise.get_depth_image_output_port(), occupancy_filter.get_depth_image_input_port())
     # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
     builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
     builder.Connect(query, occupancy_filter.get_query_object_input_port())

@@ -42,6 +42,9 @@ class ObjectBeliefMessage:
         means: list of (T_i, 4) arrays.
         covariances: list of (T_i, 4, 4) arrays.
         num_detections: (num_objects,) detections integrated so far.
+        rejected_detections: (num_objects,) detections the filter's gate rejected
+            so far (clutter, a detector's wrong-object reports); None from an
+            older producer.
     """
 
     specs: tuple[ObjectSpec, ...]
@@ -49,6 +52,7 @@ class ObjectBeliefMessage:
     means: list[np.ndarray]
     covariances: list[np.ndarray]
     num_detections: np.ndarray
+    rejected_detections: np.ndarray | None = None
 
 
 @dataclass
@@ -64,6 +68,26 @@ class OccupancyMessage:
 
     occupancy: OccupancyGrid
     robot_cells: np.ndarray
+
+
+@dataclass(frozen=True)
+class ContactBodiesMessage:
+    """Output ``contact_bodies`` of :class:`~drake_belief.systems.ContactSensor`: which robot bodies touch something.
+
+    What a joint-torque observer (or an external-force estimate per link) knows
+    of a contact: the link, not the point on it. Empty tuples: no contact.
+
+    Attributes:
+        body_indices: the plant's BodyIndex (as ints, ascending) of every robot body
+            in contact with a non-robot geometry at this moment.
+        body_names: their names (``plant.get_body(BodyIndex(i)).name()``), in the same order.
+    """
+
+    body_indices: tuple[int, ...] = ()
+    body_names: tuple[str, ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.body_indices)
 
 
 @dataclass
@@ -314,6 +338,7 @@ def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> Fusio
 
 
 __all__ = [
+    "ContactBodiesMessage",
     "DenseHypotheses",
     "FusionResult",
     "ObjectBeliefMessage",

@@ -17,7 +17,13 @@ from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, Le
 
 from drake_belief._validation import real_array_or_none
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
-from drake_belief.object_filter import DEFAULT_GATE, ObjectFilterState, check_gate, initial_state
+from drake_belief.object_filter import (
+    DEFAULT_GATE,
+    ObjectFilterState,
+    check_gate,
+    initial_state,
+    mahalanobis_squared,
+)
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
 from drake_belief.systems._checks import check_period, read_input
 from drake_belief.systems.messages import ObjectBeliefMessage
@@ -34,6 +40,7 @@ def belief_message(specs: tuple[ObjectSpec, ...], state: ObjectFilterState) -> O
         means=[state.means[i, :c].copy() for i, c in enumerate(counts)],
         covariances=[state.covariances[i, :c].copy() for i, c in enumerate(counts)],
         num_detections=state.num_detections.copy(),
+        rejected_detections=None if state.num_rejected is None else state.num_rejected.copy(),
     )
 
 
@@ -60,8 +67,15 @@ class ObjectFilter(LeafSystem):
     always integrated, unless the gate rejects them: a detection farther than
     ``gate`` (squared Mahalanobis distance) from every type's Gaussian is
     counted in the state's ``num_rejected`` and not integrated; the first
-    rejection logs a warning.
-    ``object_belief`` is a :class:`~drake_belief.systems.messages.ObjectBeliefMessage`.
+    rejection logs a warning. Several new timed reports of one object with the
+    same time (a detector's clutter beside the true report: at most one of them
+    is the object) are associated by nearest neighbour: only the one nearest
+    the belief (the smallest squared Mahalanobis distance to a type's Gaussian
+    of non-zero probability; the first of equals) goes on to the gate, and the
+    others are counted in ``num_rejected`` too.
+    ``object_belief`` is a :class:`~drake_belief.systems.messages.ObjectBeliefMessage`;
+    its ``rejected_detections`` is that count per object (a detector's clutter
+    and wrong-object reports end there when they are outside the gate).
 
     Args:
         objects: one ObjectSpec per object (names unique).
@@ -152,7 +166,12 @@ class ObjectFilter(LeafSystem):
         ]
         new_state = self.get_filter_state(context).copy()
         new_state.predict(self._process_noise_covariance, self._period)
+        not_nearest = self._not_nearest(new_state, detections, object_indices)
         for k, (detection, i) in enumerate(zip(detections, object_indices)):
+            if k in not_nearest:
+                assert new_state.num_rejected is not None  # set by ObjectFilterState.__post_init__
+                new_state.num_rejected[i] += 1
+                continue
             # Against the newest detection integrated so far, this step's included.
             if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
@@ -171,6 +190,39 @@ class ObjectFilter(LeafSystem):
                     self._gate,
                 )
         state.get_mutable_abstract_state(self._state_index).set_value(new_state)
+
+    def _not_nearest(self, state: ObjectFilterState, detections: list, object_indices: list[int]) -> set[int]:
+        """Positions in ``detections`` of the new timed reports that another report of the same object and time beats.
+
+        A report is new when its time is after the object's newest integrated one;
+        of each (object, time) group of new reports all but the one nearest the
+        belief (squared Mahalanobis distance, minimised over the types of non-zero
+        probability; the first of equals) are returned.
+        """
+        groups: dict[tuple[int, float], list[int]] = {}
+        for k, (detection, i) in enumerate(zip(detections, object_indices)):
+            if detection.time is not None and float(detection.time) > state.last_detection_time[i]:
+                groups.setdefault((i, float(detection.time)), []).append(k)
+        beaten: set[int] = set()
+        for (i, _), members in groups.items():
+            if len(members) < 2:
+                continue
+            live = [t for t in range(self._num_types[i]) if state.type_probabilities[i, t] > 0.0]
+            distances = [
+                min(
+                    mahalanobis_squared(
+                        state.means[i, t],
+                        state.covariances[i, t],
+                        np.asarray(detections[k].pose, dtype=np.float64).reshape(4),
+                        np.asarray(detections[k].covariance, dtype=np.float64),
+                    )
+                    for t in live
+                )
+                for k in members
+            ]
+            nearest = members[int(np.argmin(distances))]
+            beaten.update(k for k in members if k != nearest)
+        return beaten
 
     def _CalcObjectBelief(self, context: Context, output: AbstractValue) -> None:
         output.set_value(belief_message(self._specs, self.get_filter_state(context)))

@@ -8,7 +8,9 @@ A :class:`Stage` is one snapshot for the pictures (a moment's name, time, P(one 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
 
 
 @dataclass
@@ -61,6 +63,7 @@ class TrainScenarioResult:
     replay_frames: int = 0
     replay_meshes: int = 0
     written: list[str] = field(default_factory=list)
+    sensors: dict | None = None
 
     def report(self) -> dict:
         """The JSON report: every measured field but the snapshots, marks and replay counts."""
@@ -85,10 +88,30 @@ class TrainScenarioResult:
             "stages": self.stages,
             "choice": self.choice,
             "sweep": self.sweep,
+            "sensors": self.sensors,
         }
+
+
+def sensor_report(detector_state, filter_state, depth_noise, miss_rate: float, clutter_rate: float) -> dict:
+    """A report's ``sensors``: the errors asked for, and what the detector and the object filter's gate counted.
+
+    ``detector_state`` is a :class:`~drake_belief.systems.sensors.DetectorState`, ``filter_state`` an
+    :class:`~drake_belief.object_filter.ObjectFilterState`, ``depth_noise`` a
+    :class:`~drake_belief.systems.DepthNoiseOptions` or None.
+    """
+    return {
+        "depth_noise": None if depth_noise is None else asdict(depth_noise),
+        "miss_rate": float(miss_rate),
+        "clutter_rate": float(clutter_rate),
+        "detector_missed": int(detector_state.num_missed),
+        "detector_clutter": int(detector_state.num_clutter),
+        "detections_integrated": int(np.sum(filter_state.num_detections)),
+        "rejected_detections": int(np.sum(np.asarray(filter_state.num_rejected))),
+    }
 
 
 __all__ = [
     "Stage",
     "TrainScenarioResult",
+    "sensor_report",
 ]

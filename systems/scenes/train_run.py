@@ -45,15 +45,17 @@ from drake_belief.errors import InconsistentEvidenceError, InvalidParameterError
 from drake_belief.grid import OccupancyGrid
 from drake_belief.objects import ObjectSpec
 from drake_belief.sensor_model import SensorModel
+from drake_belief.systems._checks import check_unit_interval
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
+from drake_belief.systems.depth_noise import DepthNoiseOptions
 from drake_belief.systems.messages import OccupancyMessage
 from drake_belief.systems.options import OccupancyFilterOptions
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
-from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
+from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult, sensor_report
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
-from drake_belief.systems.sensors import DetectableObject
+from drake_belief.systems.sensors import DetectableObject, check_clutter_rate
 from drake_belief.voxel_grid import VoxelGrid
 
 STRATEGIES = ("board", "sweep", "none", "auto")
@@ -79,6 +81,14 @@ SENSOR_MODEL = SensorModel(clamping_min=0.4)
 # evidence: the point is on the touched surface, and the object's cells are the
 # cell there and the next one in.
 CONTACT_RADIUS = 2.5 * train_scene.RESOLUTION
+
+# The demo's sensor errors when their flags are given without a value (each is off by default):
+# a structured-light camera's depth (DepthNoiseOptions' Kinect v1 defaults: sigma(z) = 1.425e-3 z^2 m,
+# 2 % invalid pixels, 50 % at depth edges), a detector that misses one seen object in five and
+# reports one clutter object (at a random pose over the table) every ten frames.
+DEFAULT_DEPTH_NOISE = DepthNoiseOptions()
+DEFAULT_MISS_RATE = 0.2
+DEFAULT_CLUTTER_RATE = 0.1
 
 # The replay opens on its last frame (the answer) and does not play by itself:
 # play it from Meshcat's controls (Open Controls > Animation > play).
@@ -201,6 +211,9 @@ def build_train_scenario(
     robot_evidence: bool = True,
     meshcat: Meshcat | None = None,
     record: bool = False,
+    depth_noise: DepthNoiseOptions | None = None,
+    miss_rate: float = 0.0,
+    clutter_rate: float = 0.0,
 ) -> TrainScenario:
     """Builds the scene, the belief stack and the simulator (see the module docstring).
 
@@ -216,6 +229,10 @@ def build_train_scenario(
             belief's colours for a small replay, and the scene's MeshcatVisualizer
             its bodies.
         record: record a replay into ``meshcat`` (which must be given).
+        depth_noise: the camera's depth errors (``DEFAULT_DEPTH_NOISE``: a
+            structured-light camera's), or None for exact depth.
+        miss_rate: the probability that the detector misses the train when it sees it.
+        clutter_rate: the detector's mean clutter reports per frame (a train at a random pose over the table).
 
     Raises:
         InvalidParameterError: ``record`` without a ``meshcat``, or a bad ``cars`` or ``seed``.
@@ -250,6 +267,9 @@ def build_train_scenario(
         period=PERIOD,
         num_samples=num_samples,
         seed=seed,
+        detection_probability=1.0 - float(miss_rate),
+        clutter_rate=clutter_rate,
+        depth_noise=depth_noise,
         occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
         meshcat=meshcat if not record else None,
     )
@@ -302,12 +322,16 @@ def check_scenario_arguments(
     board_speed: float,
     camera_size: tuple[int, int] = (160, 120),
     num_samples: int = 64,
+    depth_noise: DepthNoiseOptions | None = None,
+    miss_rate: float = 0.0,
+    clutter_rate: float = 0.0,
 ) -> None:
     """Checks :func:`run_train_scenario`'s scene arguments (a caller may check them before writing anything).
 
     Raises:
         InvalidParameterError: a bad strategy, number of cars, seed, board speed, camera size (two integers
-            from MIN_CAMERA_PIXELS to MAX_CAMERA_PIXELS) or number of samples (a positive integer).
+            from MIN_CAMERA_PIXELS to MAX_CAMERA_PIXELS), number of samples (a positive integer), depth noise
+            (a DepthNoiseOptions or None), miss rate (in [0, 1]) or clutter rate (non-negative).
     """
 
     def integer(value: object) -> bool:
@@ -328,6 +352,10 @@ def check_scenario_arguments(
     if not (isinstance(board_speed, (int, float)) and math.isfinite(board_speed) and board_speed > 0):
         raise InvalidParameterError(f"board_speed must be a positive number of m/s, got {board_speed!r}")
     train_scene.train_pose(seed)  # checks the seed
+    if depth_noise is not None and not isinstance(depth_noise, DepthNoiseOptions):
+        raise InvalidParameterError(f"depth_noise must be a DepthNoiseOptions or None, got {depth_noise!r}")
+    check_unit_interval(miss_rate, "miss_rate")
+    check_clutter_rate(clutter_rate)
 
 
 def run_train_scenario(
@@ -342,6 +370,9 @@ def run_train_scenario(
     meshcat: Meshcat | None = None,
     record: bool = False,
     verbose: bool = True,
+    depth_noise: DepthNoiseOptions | None = None,
+    miss_rate: float = 0.0,
+    clutter_rate: float = 0.0,
 ) -> TrainScenarioResult:
     """Runs the scenario: look, act by ``strategy``, look on; P(one car) at every filter step.
 
@@ -357,13 +388,17 @@ def run_train_scenario(
         record: record a replay into ``meshcat`` (as fast as it simulates); the
             recording is published when the run ends (``meshcat.StaticHtml()`` is then the replay's page).
         verbose: print the stages and progress.
+        depth_noise, miss_rate, clutter_rate: the sensors' errors, as
+            :func:`build_train_scenario` (all off by default).
 
     Returns:
         A :class:`TrainScenarioResult`; its :meth:`~TrainScenarioResult.report` is the
         JSON report (``truth_cars``, ``strategy``, ``seed``, ``times``,
         ``p_one_car``, ``p_one_car_initial``, ``p_one_car_final``, ``contact``,
         ``chosen_action``, ``realtime_factor``, ``consistent``, ``stages``,
-        ``choice`` (auto's gains), ``sweep`` (the planner's figures), ...). For
+        ``choice`` (auto's gains), ``sweep`` (the planner's figures),
+        ``sensors`` (the sensor errors asked for, and what the detector and the
+        object filter's gate counted), ...). For
         the same arguments every field is the same from run to run (the scene,
         the detector, fusion and the planner are seeded or deterministic),
         except the wall-clock ones: ``realtime_factor`` and ``wall_seconds``.
@@ -383,6 +418,9 @@ def run_train_scenario(
         board_speed=board_speed,
         camera_size=camera_size,
         num_samples=num_samples,
+        depth_noise=depth_noise,
+        miss_rate=miss_rate,
+        clutter_rate=clutter_rate,
     )
     if record and meshcat is None:
         raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
@@ -396,6 +434,9 @@ def run_train_scenario(
         robot_evidence=robot_evidence,
         meshcat=meshcat,
         record=record,
+        depth_noise=depth_noise,
+        miss_rate=miss_rate,
+        clutter_rate=clutter_rate,
     )
     simulator = demo.simulator
     if meshcat is not None and not record:
@@ -543,6 +584,13 @@ def run_train_scenario(
         marks=marks,
         replay_frames=len(demo.recorder.frames) if demo.recorder is not None else 0,
         replay_meshes=demo.recorder.num_meshes if demo.recorder is not None else 0,
+        sensors=sensor_report(
+            demo.stack.detector.detector_state(demo.stack.detector.GetMyContextFromRoot(demo.context)),
+            demo.stack.object_filter.get_filter_state(demo.stack.object_filter.GetMyContextFromRoot(demo.context)),
+            depth_noise,
+            miss_rate,
+            clutter_rate,
+        ),
     )
     say(
         f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
@@ -550,6 +598,14 @@ def run_train_scenario(
         f"{simulated:.1f} s simulated in {wall - planning:.1f} s (real-time factor {result.realtime_factor:.2f}), "
         f"planning {planning:.1f} s"
     )
+    if depth_noise is not None or miss_rate or clutter_rate:
+        counts = result.sensors or {}
+        say(
+            f"sensors: depth noise {'on' if depth_noise is not None else 'off'}, miss rate {miss_rate:g}, "
+            f"clutter rate {clutter_rate:g}; detector missed {counts.get('detector_missed')}, reported "
+            f"{counts.get('detector_clutter')} clutter; the filter integrated {counts.get('detections_integrated')} "
+            f"detections and its gate rejected {counts.get('rejected_detections')}"
+        )
     return result
 
 
@@ -557,6 +613,9 @@ __all__ = [
     "ACTIONS",
     "BOARD_SPEED",
     "CONTACT_RADIUS",
+    "DEFAULT_CLUTTER_RATE",
+    "DEFAULT_DEPTH_NOISE",
+    "DEFAULT_MISS_RATE",
     "LOOK_DURATION",
     "LOOK_UNTIL",
     "MAX_CAMERA_PIXELS",
