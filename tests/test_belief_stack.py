@@ -10,12 +10,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_belief.errors import InvalidParameterError
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems import (
     AddBeliefStack,
     BeliefFusion,
     BeliefStack,
     ContactSensor,
+    DepthNoise,
+    DepthNoiseOptions,
     ObjectFilter,
     OccupancyGridFilter,
     SimulatedObjectDetector,
@@ -39,7 +42,7 @@ BOX_SPEC = ObjectSpec(
 GRID = VoxelGrid((16, 20, 16), 0.04, (0.2, -0.4, 0.0))
 
 
-def build_diagram(meshcat=None, *, period: float = 0.1):
+def build_diagram(meshcat=None, *, period: float = 0.1, **stack_arguments):
     """Panda (kinematic, moving its elbow), table, one box, a 160x120 camera and the belief stack."""
     builder = DiagramBuilder()
     moved = PANDA_HOME_POSITIONS.copy()
@@ -65,6 +68,7 @@ def build_diagram(meshcat=None, *, period: float = 0.1):
         period=period,
         num_samples=32,
         meshcat=meshcat,
+        **stack_arguments,
     )
     return builder.Build(), scene, stack
 
@@ -91,6 +95,27 @@ def test_stack_has_every_system_and_no_visualizer_when_headless(simulated):
     }
     for name, system_type in expected.items():
         assert isinstance(getattr(stack, name), system_type), name
+    assert stack.depth_noise is None  # exact depth unless asked for
+
+
+def test_depth_noise_sits_between_the_camera_and_the_occupancy_filter():
+    diagram, _, stack = build_diagram(
+        depth_noise=DepthNoiseOptions(dropout=0.3), detection_probability=0.5, clutter_rate=1.0
+    )
+    assert isinstance(stack.depth_noise, DepthNoise) and stack.depth_noise.get_name() == "belief_depth_noise"
+    assert stack.detector.detection_probability == 0.5 and stack.detector.clutter_rate == 1.0
+    context = diagram.CreateDefaultContext()
+    filter_depth = stack.occupancy_filter.get_depth_image_input_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(context)
+    )
+    rendered = stack.camera.depth_image_32F_output_port().Eval(stack.camera.GetMyContextFromRoot(context))
+    noisy = np.array(filter_depth.data).reshape(-1)
+    exact = np.array(rendered.data).reshape(-1)
+    assert np.isnan(noisy).mean() == pytest.approx(0.3, abs=0.05) and not np.isnan(exact).any()
+    seen = np.isfinite(noisy) & np.isfinite(exact)
+    assert 0 < np.abs(noisy[seen] - exact[seen]).max() < 0.05  # millimetres of noise at about 1 m
+    with pytest.raises(InvalidParameterError, match="depth_noise must be a DepthNoiseOptions or None, got dict"):
+        build_diagram(depth_noise={"dropout": 0.1})
 
 
 def test_one_second_updates_both_filters_and_fuses(simulated):
