@@ -239,7 +239,8 @@ class DepthNoise(LeafSystem):
         nanoseconds = int(round(float(context.get_time()) * 1e9))
         rng = np.random.default_rng([self._seed, max(nanoseconds, 0)])
         noisy = ImageDepth32F(image.width(), image.height())
-        noisy.mutable_data[:, :, 0] = apply_depth_noise(depth, self._options, rng)
+        pixels = cast(np.ndarray, noisy.mutable_data)  # pydrake's stubs type it as object
+        pixels[:, :, 0] = apply_depth_noise(depth, self._options, rng)
         output.set_value(noisy)
 
 

@@ -222,7 +222,7 @@ class SimulatedObjectDetector(LeafSystem):
         detection_probability: float = 1.0,
         wrong_object_probability: float = 0.0,
         clutter_rate: float = 0.0,
-        clutter_region: tuple[Sequence[float], Sequence[float]] | None = None,
+        clutter_region: tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray] | None = None,
     ):
         super().__init__()
         self._period = check_period("SimulatedObjectDetector", period)
