@@ -12,7 +12,9 @@ helpers for any robot: :func:`camera_pose_looking_at`, :func:`MakeDepthCamera`,
 :func:`ConnectKinematicPositions` (a kinematic plant driven from a positions port) and
 :func:`hand_ik`; the core ``Posterior`` of a fusion is ``BeliefFusion.EvalPosterior(context)``. Options are
 typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
-:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`). The demo scene
+:class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`,
+:class:`DepthNoiseOptions`). :class:`DepthNoise` gives a rendered depth image a
+structured-light camera's noise and invalid pixels. The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
@@ -20,10 +22,12 @@ from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack, MakeDepthCamera
+from drake_belief.systems.depth_noise import DepthNoise, DepthNoiseOptions
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
 from drake_belief.systems.hand import capsule_swept_cells, hand_rotation
 from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
 from drake_belief.systems.messages import (
+    ContactBodiesMessage,
     ObjectBeliefMessage,
     ObjectPosteriorMessage,
     OccupancyMessage,
@@ -71,7 +75,10 @@ __all__ = [
     "BoxPart",
     "BuildBeliefPlanningModel",
     "ConnectKinematicPositions",
+    "ContactBodiesMessage",
     "ContactSensor",
+    "DepthNoise",
+    "DepthNoiseOptions",
     "DensePoseOptions",
     "DetectableObject",
     "Detection",
