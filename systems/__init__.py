@@ -39,6 +39,7 @@ from drake_belief.systems.planning import (
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_risks
 from drake_belief.systems.robot_geometry import cells_inside
+from drake_belief.systems.robot_motion import RobotMotionEvidence, align_knots
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.sweep import (
     SweepCandidate,
@@ -80,12 +81,14 @@ __all__ = [
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "RobotCellQuery",
+    "RobotMotionEvidence",
     "SimulatedObjectDetector",
     "SweepCandidate",
     "SweepOptions",
     "SweepPlan",
     "VisualizerOptions",
     "VoxelGrid",
+    "align_knots",
     "belief_obstacle_mask",
     "capsule_swept_cells",
     "cells_inside",

@@ -6,6 +6,7 @@ Data flows one way (docs/design.md)::
         │                     └──label──> SimulatedObjectDetector ──> ObjectFilter ──object_belief─┤
         ├──query──> ContactSensor ──contacts_W──> OccupancyGridFilter                             v
         └──query──> OccupancyGridFilter (robot cells)                  BeliefFusion ──> MeshcatBeliefVisualizer
+    robot positions ──robot_positions──> OccupancyGridFilter (the motion's swept cells, with a robot query)
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_belief import OccupancyGrid, VoxelGrid
@@ -37,6 +39,7 @@ from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.objects import ObjectSpec
 from drake_belief.systems._checks import as_rigid_transform, check_period
 from drake_belief.systems.fusion_system import BeliefFusion
+from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions, check_options
@@ -178,6 +181,8 @@ def AddBeliefStack(
     detector_noise: Sequence[float] = (0.005, 0.005, 0.005, 0.05),
     min_pixels: int = 20,
     occupancy_filter_options: OccupancyFilterOptions | None = None,
+    robot_query: RobotCellQuery | None = None,
+    robot_positions: OutputPort | None = None,
     meshcat: Meshcat | None = None,
     visualizer_options: VisualizerOptions | None = None,
     name: str | None = None,
@@ -240,6 +245,17 @@ def AddBeliefStack(
             :class:`~drake_belief.systems.OccupancyFilterOptions` (e.g.
             ``prior``, ``robot_margin``), or None for the defaults; a
             ``max_range`` of None becomes ``depth_range``'s max.
+        robot_query: a :class:`~drake_belief.systems.RobotCellQuery` on the
+            robot's model (the one the sweep planner uses, on ``grid``): the
+            occupancy filter then sweeps the cells wholly inside the robot
+            along its motion between updates, linear in joint space between
+            recorded configurations (``OccupancyGridFilter``'s docstring);
+            None: the cells inside it at the update instants.
+        robot_positions: with ``robot_query``, an output port of ``plant``'s
+            position vector, of a system in ``builder`` (a kinematic scene's
+            positions source); default: the positions of ``plant``'s state
+            output (then the plant must be a system of ``builder``; a
+            MatrixGain ``<name>_robot_positions`` selects them).
         meshcat: a Meshcat to draw in, or None for none.
         visualizer_options: the visualiser's
             :class:`~drake_belief.systems.VisualizerOptions`, or None for the
@@ -257,7 +273,10 @@ def AddBeliefStack(
             already has, a ``scene_graph`` or default ``body_poses`` source
             that is not in ``builder``, a bad ``depth_range``, ``camera_info``
             or ``camera_parent_frame``, options that are not an
-            OccupancyFilterOptions / VisualizerOptions (a dict included).
+            OccupancyFilterOptions / VisualizerOptions (a dict included), a
+            ``robot_positions`` port that is not of a system in ``builder`` or
+            not of ``plant``'s number of positions, or none where ``plant`` is
+            not in ``builder`` (with ``robot_query``).
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
         InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
@@ -316,6 +335,24 @@ def AddBeliefStack(
     objects = tuple(objects)
     detectable_objects = tuple(detectable_objects)
     robot_model_instances = list(robot_model_instances)
+    positions_selector = None
+    if robot_query is not None:
+        if robot_positions is None:
+            if not _in_builder(builder, plant):
+                raise InvalidParameterError(
+                    "robot_query needs the robot's positions: give robot_positions (e.g. the kinematic scene's "
+                    "positions source), since the plant is not a system of builder"
+                )
+            nq, nv = plant.num_positions(), plant.num_velocities()
+            positions_selector = MatrixGain(np.hstack([np.eye(nq), np.zeros((nq, nv))]))
+        elif not isinstance(robot_positions, OutputPort) or not _in_builder(builder, robot_positions.get_system()):
+            raise InvalidParameterError(
+                f"robot_positions must be an output port of a system in builder, got {robot_positions!r}"
+            )
+        elif robot_positions.size() != plant.num_positions():
+            raise InvalidParameterError(
+                f"robot_positions has size {robot_positions.size()}; the plant has {plant.num_positions()} positions"
+            )
 
     # 2. Construct every system (their constructors check the rest); nothing is added yet.
     if camera_parent_frame is None:
@@ -333,7 +370,7 @@ def AddBeliefStack(
     )
     contact_sensor = ContactSensor(plant, robot_model_instances)
     occupancy_filter = OccupancyGridFilter(
-        grid, camera_info, robot_model_instances, period, plant=plant, options=filter_options
+        grid, camera_info, robot_model_instances, period, plant=plant, options=filter_options, robot_query=robot_query
     )
     fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
     visualizer = None
@@ -370,6 +407,14 @@ def AddBeliefStack(
     builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
     builder.Connect(query, occupancy_filter.get_query_object_input_port())
     builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_W_input_port())
+    if robot_query is not None:
+        if positions_selector is not None:
+            builder.AddSystem(positions_selector)
+            positions_selector.set_name(f"{stack_name}_robot_positions")
+            builder.Connect(plant.get_state_output_port(), positions_selector.get_input_port())
+            robot_positions = positions_selector.get_output_port()
+        assert robot_positions is not None  # checked above
+        builder.Connect(robot_positions, occupancy_filter.get_robot_positions_input_port())
 
     builder.Connect(object_filter.get_object_belief_output_port(), fusion.get_object_belief_input_port())
     builder.Connect(occupancy_filter.get_occupancy_output_port(), fusion.get_occupancy_input_port())

@@ -11,7 +11,10 @@ to planning with the belief (``docs/design.md``, "Planning with the belief"):
   hitting (:func:`drake_belief.collision_probability`);
 - **inside** cells, wholly inside the robot at some sampled instant (centre at
   signed distance <= -(sqrt(3)/2)·res, as ``cells_inside``): the evidence
-  that an executed, contact-free motion gives (Sec. VI-C of the paper).
+  that an executed, contact-free motion gives (Sec. VI-C of the paper). They
+  are taken at every knot of the motion and wherever the robot has moved half
+  a cell since, so a piecewise motion's inside cells are the union of its
+  pieces': what ``OccupancyGridFilter`` records between its updates.
 
 **Sampling so that no cell is skipped.** A point p of a body moves, under a
 revolute joint k's rate q̇_k, at speed |q̇_k| · dist(p, axis_k), and under a
@@ -270,6 +273,11 @@ class RobotCellQuery:
     @property
     def plant(self) -> MultibodyPlant:
         return self._plant
+
+    @property
+    def robot_model_instances(self) -> list[ModelInstanceIndex]:
+        """The robot's model instances (in the order given)."""
+        return list(self._instances)
 
     @property
     def displacement_bounds(self) -> np.ndarray:
@@ -566,12 +574,18 @@ class RobotCellQuery:
         threshold = _SQRT3_2 * self._grid.resolution + 0.5 * displacement
         steps = np.r_[0.0, between]
         # Inside cells are evidence at any subset of instants: they are taken again only once the
-        # robot has moved by half a cell since the last time (sound, and half the queries).
+        # robot has moved by half a cell since the last time (sound, and half the queries), and at
+        # every knot (start, end, break times), so that a piecewise motion's inside cells are the
+        # union of its pieces' (the occupancy filter records a motion piece by piece).
+        if isinstance(motion, Trajectory):
+            knots = np.isin(times, trajectory_times(motion, self._plant.num_positions(), self._max_samples))
+        else:
+            knots = np.isin(times, np.arange(round(float(times[-1])) + 1))
         take_inside = np.zeros(configurations.shape[0], dtype=bool)
         travelled = np.inf
         for s, step in enumerate(steps):
             travelled += step
-            if travelled >= self._inside_step:
+            if travelled >= self._inside_step or knots[s]:
                 take_inside[s] = True
                 travelled = 0.0
         touched, inside = self._cells(configurations, threshold, take_inside, X_WB)

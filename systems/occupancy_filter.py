@@ -2,16 +2,42 @@
 
 Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the paper):
 
-1. finds the cells wholly inside the robot's collision geometry
-   (:func:`~drake_belief.systems.robot_geometry.cells_inside`);
+1. finds the cells wholly inside the robot's collision geometry now
+   (:func:`~drake_belief.systems.robot_geometry.cells_inside`, the message's
+   ``robot_cells``);
 2. drops the depth points within ``robot_margin`` of the robot's geometry (the
    robot seeing itself is not evidence) and integrates the rest (OctoMap's
    sensor model, :meth:`~drake_belief.grid.OccupancyGrid.integrate_depth_image`);
-3. marks the robot's cells as swept, only when no contact is reported at this
-   step (if the arm touched something, its cells may hold it);
+3. marks as swept the cells the robot filled since the last update, only when
+   no contact is reported at this update nor at the last one (below);
 4. gives the cells within ``contact_radius`` of each reported contact point
    the grid's contact update (an occupied update, the sensor model's hit, and
    un-sweeping: :meth:`~drake_belief.grid.OccupancyGrid.integrate_contacts`).
+
+**Evidence from the motion.** Given a ``robot_query`` (a
+:class:`~drake_belief.systems.RobotCellQuery` on the robot's model, the one
+the sweep planner uses) and the robot's positions (the ``robot_positions``
+port), the swept cells of step 3 are those wholly inside the robot anywhere
+along the motion from the last update's configuration to this one's, through
+the configurations recorded in between (``motion_substeps`` per period),
+**taken as linear in joint space between recorded configurations**
+(:class:`~drake_belief.systems.robot_motion.RobotMotionEvidence`: the query's
+``motion_cells(...).inside``, the planner's own prediction). A trajectory
+piecewise linear in joint space whose knots fall on the record times
+(:func:`~drake_belief.systems.robot_motion.align_knots`) is recorded exactly
+as predicted; a motion that is not linear between records is followed only
+approximately (more ``motion_substeps``, closer). Without a query the filter
+marks the cells inside the robot at the update instants only (the robot's
+geometry on the ``query_object``), which misses what a short or fast motion
+fills between updates.
+
+**Contacts inside an interval.** Contacts are sensed at the updates only. A
+contact reported at an update voids the swept evidence of the interval that
+ends there and of the one that starts there: the arm touched something at an
+unknown time within them (the kinematic simulations also push the arm into
+what it touches before it stops), so any cell it filled then may hold the
+thing. Cells swept in earlier, contact-free intervals stay swept, except those
+within ``contact_radius`` of the contact, which the contact update un-sweeps.
 
 This module only converts Drake types (ports, ``RigidTransform``, images,
 ``QueryObject``) and calls the grid's update methods; every update and the
@@ -42,6 +68,7 @@ from drake_belief.footprints import sphere_footprint
 from drake_belief.grid import OccupancyGrid
 from drake_belief.systems._checks import check_period, read_input
 from drake_belief.systems.messages import OccupancyMessage
+from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import OccupancyFilterOptions, check_options
 from drake_belief.systems.robot_geometry import (
     cells_inside,
@@ -49,6 +76,7 @@ from drake_belief.systems.robot_geometry import (
     points_within_distance,
     robot_geometry_ids,
 )
+from drake_belief.systems.robot_motion import RobotMotionEvidence
 from drake_belief.voxel_grid import VoxelGrid
 
 _NAME = "OccupancyGridFilter"
@@ -110,6 +138,21 @@ def _read_only(array: np.ndarray) -> np.ndarray:
     return array
 
 
+@dataclass(frozen=True)
+class RobotMotionRecord:
+    """The filter's record of the robot's motion since its last update (with a robot query).
+
+    Attributes:
+        configuration: the robot query's configuration at the last update (None before the first).
+        samples: the configurations recorded since (``motion_substeps`` > 1).
+        contact: a contact was reported at the last update.
+    """
+
+    configuration: np.ndarray | None = None
+    samples: tuple[np.ndarray, ...] = ()
+    contact: bool = False
+
+
 def state_from_grid(occupancy: OccupancyGrid) -> OccupancyFilterState:
     """A state holding a copy of ``occupancy`` and no robot cells."""
     return OccupancyFilterState(occupancy.copy(), _read_only(np.zeros(occupancy.grid.shape, dtype=bool)))
@@ -136,6 +179,7 @@ class OccupancyGridFilter(LeafSystem):
         - point_cloud_W (optional)
         - query_object (optional; required with robot_model_instances)
         - contacts_W (optional)
+        - robot_positions (optional; only with robot_query)
         output_ports:
         - occupancy
 
@@ -154,6 +198,9 @@ class OccupancyGridFilter(LeafSystem):
     - ``query_object``: the SceneGraph's query object, for the robot's geometry.
     - ``contacts_W``: (N, 3) numpy array of points where the robot touched
       something at this step (e.g. :class:`ContactSensor`).
+    - ``robot_positions``: ``plant``'s position vector (e.g. a kinematic
+      scene's positions source, or the positions of a simulated plant's
+      state); required with ``robot_query``.
 
     ``occupancy`` is an :class:`~drake_belief.systems.messages.OccupancyMessage`
     (the grid and the robot's cells at the last update, shared with the state
@@ -173,20 +220,29 @@ class OccupancyGridFilter(LeafSystem):
             object is connected).
         options: an :class:`~drake_belief.systems.OccupancyFilterOptions`
             (the new grid's prior, sensor model and swept occupancy, the robot
-            margin, contact radius, max range, ...); None: the defaults.
+            margin, contact radius, max range, motion substeps, ...); None: the defaults.
+        robot_query: a :class:`~drake_belief.systems.RobotCellQuery` on the
+            robot's model (on this filter's grid; its robot model instances
+            correspond, in order, to ``robot_model_instances``): the swept
+            cells are those of the motion between updates (module docstring);
+            None: those at the update instants.
 
     Raises:
         InvalidParameterError: a robot model instance the plant does not have,
             a period that is not a positive finite number (or a bool), options
             that are not an OccupancyFilterOptions (a dict included), a prior,
             sensor model or swept occupancy in the options beside an
-            OccupancyGrid (all ValueErrors).
+            OccupancyGrid (all ValueErrors), a robot query on another grid or
+            for other model instances.
+        InvalidTypeError: a robot query that is not a RobotCellQuery.
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
             pose, an unconnected ``query_object`` with robot model instances,
             contacts that are not a finite (N, 3) array of numbers, a point
-            cloud with no sensor origin or bad points; the message names the
-            port, and the state is left as it was.
+            cloud with no sensor origin or bad points, robot positions that
+            are unconnected (with a robot query), not finite or outside the
+            query plant's limits; the message names the port, and the state is
+            left as it was.
     """
 
     def __init__(
@@ -198,6 +254,7 @@ class OccupancyGridFilter(LeafSystem):
         *,
         plant: MultibodyPlant,
         options: OccupancyFilterOptions | None = None,
+        robot_query: RobotCellQuery | None = None,
     ):
         super().__init__()
         options = check_options(options, OccupancyFilterOptions, "OccupancyGridFilter options")
@@ -224,6 +281,14 @@ class OccupancyGridFilter(LeafSystem):
             raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
+        self._plant = plant
+        self._motion = None
+        if robot_query is not None:
+            self._motion = RobotMotionEvidence(robot_query, plant, instances)
+            if robot_query.grid != self._grid:
+                raise InvalidParameterError(
+                    f"robot_query is on grid {robot_query.grid!r}, the filter on {self._grid!r}"
+                )
         self._options = options
         self._robot_margin = options.robot_margin
         self._contact_radius = self._grid.resolution if options.contact_radius is None else options.contact_radius
@@ -243,10 +308,19 @@ class OccupancyGridFilter(LeafSystem):
         self._point_cloud_port = self.DeclareAbstractInputPort("point_cloud_W", AbstractValue.Make(PointCloud()))
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
+        self._positions_port = None
+        if self._motion is not None:
+            self._positions_port = self.DeclareVectorInputPort("robot_positions", plant.num_positions())
         # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
         self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(state_from_grid(self._template))))
+        # The motion record is a state of its own: recording a sub-sample leaves the occupancy output alone.
+        self._record_index = int(self.DeclareAbstractState(AbstractValue.Make(RobotMotionRecord())))
         self._no_robot_cells = _read_only(np.zeros(self._grid.shape, dtype=bool))  # shared by states
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
+        self._substeps = options.motion_substeps if self._motion is not None else 1
+        if self._substeps == 1:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
+        else:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period / self._substeps, 0.0, self._Tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._Update)  # one step on demand (tests, scripts)
         self._occupancy_port = self.DeclareAbstractOutputPort(
             "occupancy",
@@ -293,6 +367,22 @@ class OccupancyGridFilter(LeafSystem):
     def get_contacts_W_input_port(self) -> InputPort:
         return self._contacts_port
 
+    def get_robot_positions_input_port(self) -> InputPort:
+        if self._positions_port is None:
+            raise MissingPortError(
+                "this OccupancyGridFilter has no robot_positions port (constructed without robot_query)"
+            )
+        return self._positions_port
+
+    @property
+    def robot_query(self) -> RobotCellQuery | None:
+        """The robot cell query the motion evidence comes from (None: the update instants)."""
+        return None if self._motion is None else self._motion.query
+
+    def get_motion_record(self, context: Context) -> RobotMotionRecord:
+        """The record of the robot's motion since the last update in a context (do not modify it)."""
+        return cast(RobotMotionRecord, context.get_abstract_state(self._record_index).get_value())
+
     def get_occupancy_output_port(self) -> OutputPort:
         return self._occupancy_port
 
@@ -309,6 +399,7 @@ class OccupancyGridFilter(LeafSystem):
         if occupancy.grid != self._grid:
             raise InvalidParameterError(f"occupancy has grid {occupancy.grid!r}, expected {self._grid!r}")
         context.get_mutable_abstract_state(self._state_index).set_value(state_from_grid(occupancy))
+        context.get_mutable_abstract_state(self._record_index).set_value(RobotMotionRecord())
 
     # -- reading the ports -----------------------------------------------------------------------
     def _read_X_WC(self, context: Context) -> np.ndarray | None:
@@ -355,6 +446,21 @@ class OccupancyGridFilter(LeafSystem):
             )
         return contacts
 
+    def _read_robot_configuration(self, context: Context) -> np.ndarray | None:
+        """The robot query's configuration for ``robot_positions`` (None without a robot query)."""
+        if self._motion is None:
+            return None
+        assert self._positions_port is not None  # declared with the motion evidence
+        if not self._positions_port.HasValue(context):
+            raise InvalidSensorDataError(
+                f"{_NAME} input 'robot_positions' is not connected, but the filter was given a robot_query: "
+                "connect the plant's positions"
+            )
+        positions = np.asarray(self._positions_port.Eval(context), dtype=np.float64)
+        if not np.all(np.isfinite(positions)):
+            raise InvalidSensorDataError(f"{_NAME} input 'robot_positions' is not finite: {positions.tolist()}")
+        return self._motion.configuration(positions)
+
     def _read_point_cloud(self, context: Context) -> np.ndarray | None:
         cloud = read_input(_NAME, self._point_cloud_port, context, PointCloud, "a PointCloud")
         if cloud is None:
@@ -364,6 +470,33 @@ class OccupancyGridFilter(LeafSystem):
         return np.array(cloud.xyzs(), dtype=np.float64).T
 
     # -- the update ------------------------------------------------------------------------------
+    def _Tick(self, context: Context, state: State) -> None:
+        """With ``motion_substeps`` > 1: an update every ``motion_substeps``-th tick, else a recorded sample."""
+        tick = round(context.get_time() * self._substeps / self._period)
+        if tick % self._substeps == 0:
+            self._Update(context, state)
+            return
+        q = self._read_robot_configuration(context)
+        assert q is not None  # substeps > 1 only with the motion evidence
+        record = self.get_motion_record(context)
+        updated = RobotMotionRecord(record.configuration, (*record.samples, _read_only(q)), record.contact)
+        state.get_mutable_abstract_state(self._record_index).set_value(updated)
+
+    def _swept_cells(
+        self, record: RobotMotionRecord, q: np.ndarray | None, contact: bool, robot_cells: np.ndarray
+    ) -> np.ndarray | None:
+        """The cells to mark swept at this update (None: none), by the rules of the module docstring."""
+        if self._motion is None:
+            return None if contact or not robot_cells.any() else robot_cells
+        assert q is not None  # read with the motion evidence
+        if contact or record.contact:
+            return None
+        motion = [q] if record.configuration is None else [record.configuration, *record.samples, q]
+        try:
+            return self._motion.inside_cells(motion)
+        except InvalidParameterError as error:
+            raise InvalidSensorDataError(f"{_NAME} input 'robot_positions': {error}") from error
+
     def _Update(self, context: Context, state: State) -> None:
         # Read (and check) every input before changing anything.
         X_WC = self._read_X_WC(context)
@@ -378,6 +511,7 @@ class OccupancyGridFilter(LeafSystem):
                 "or construct with point_cloud_origin_W"
             )
         contacts = self._read_contacts(context)
+        q = self._read_robot_configuration(context)
         query_object = None
         if self._robot_ids:
             query_object = read_input(_NAME, self._query_port, context, QueryObject, "a QueryObject")
@@ -397,6 +531,8 @@ class OccupancyGridFilter(LeafSystem):
         if query_object is not None:
             snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
             robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
+        record = self.get_motion_record(context)
+        swept = self._swept_cells(record, q, contacts.shape[0] > 0, robot_cells)
         if depth is not None:
             assert X_WC is not None and self._intrinsics is not None  # checked above; the depth port needs intrinsics
             with _named_port("depth_image"):
@@ -419,12 +555,15 @@ class OccupancyGridFilter(LeafSystem):
             assert origin_W is not None  # checked above
             with _named_port("point_cloud_W"):
                 occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
-        if contacts.shape[0] == 0:
-            if robot_cells is not self._no_robot_cells and robot_cells.any():
-                occupancy.mark_swept(robot_cells)
-        else:
+        if swept is not None and swept.any():
+            occupancy.mark_swept(swept)
+        if contacts.shape[0]:
             occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
         state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))
+        if q is not None:
+            state.get_mutable_abstract_state(self._record_index).set_value(
+                RobotMotionRecord(_read_only(q), (), contacts.shape[0] > 0)
+            )
 
     def _CalcOccupancy(self, context: Context, output: AbstractValue) -> None:
         # Shares the state's arrays: no update changes a state once it is stored.
@@ -435,6 +574,7 @@ class OccupancyGridFilter(LeafSystem):
 __all__ = [
     "OccupancyFilterState",
     "OccupancyGridFilter",
+    "RobotMotionRecord",
     "contact_cells",
     "state_from_grid",
 ]

@@ -108,12 +108,17 @@ class OccupancyFilterOptions:
         point_cloud_origin_W: sensor origin (x, y, z) of ``point_cloud_W`` in
             the world when ``X_WC`` is not connected; None: none (then a point
             cloud needs ``X_WC``).
+        motion_substeps: with a robot cell query, how many robot
+            configurations the filter records per period (an integer >= 1):
+            the motion between two records is taken as linear in joint space,
+            so a motion that is not linear between updates is followed more
+            closely with more; default 1 (the update instants only).
 
     Raises:
         InvalidParameterError: a margin, radius or range that is not a finite
             number of the right sign, a non-bool ``no_return_is_free``, an
             origin that is not three finite numbers, a ``sensor_model`` that is
-            not a SensorModel.
+            not a SensorModel, a ``motion_substeps`` that is not a positive integer.
         InvalidProbabilityError: a ``prior`` or ``swept_occupancy`` outside (0, 1).
     """
 
@@ -125,9 +130,14 @@ class OccupancyFilterOptions:
     max_range: float | None = None
     no_return_is_free: bool = True
     point_cloud_origin_W: tuple[float, float, float] | None = None  # noqa: N815 (monogram: in the world W)
+    motion_substeps: int = 1
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        substeps = self.motion_substeps
+        if isinstance(substeps, (bool, np.bool_)) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise InvalidParameterError(f"{owner}.motion_substeps must be a positive integer, got {substeps!r}")
+        _set(self, "motion_substeps", int(substeps))
         for name in ("prior", "swept_occupancy"):
             if getattr(self, name) is not None:
                 _set(self, name, _probability(owner, name, getattr(self, name), open_interval=True))

@@ -281,11 +281,17 @@ def test_auto_picks_an_action_that_settles_it(cars, capsys):
 
 
 def test_planned_sweep_cells_are_swept_in_the_simulation():
-    """The planner's cells wholly inside the arm (Drake's query on the planning plant) against the
-    occupancy filter's swept cells after the simulated sweep, and what they tell apart."""
+    """The planner's cells wholly inside the arm (its RobotCellQuery's motion cells) are exactly the cells the
+    occupancy filter records along the simulated sweep (its knots on the filter's updates), and they tell the
+    types apart."""
     demo = train_run.build_train_scenario(cars=1, seed=2, camera_size=(96, 72))
     demo.simulator.AdvanceTo(train_run.LOOK_UNTIL)
-    plan = train_belief.plan_sweep(demo.posterior(), start_time=train_run.LOOK_UNTIL)
+    before = np.asarray(demo.occupancy().occupancy.swept).reshape(-1).copy()
+    plan = train_belief.plan_sweep(
+        demo.posterior(), start_time=train_run.LOOK_UNTIL, model=demo.planning_model, period=train_run.PERIOD
+    )
+    knots = np.asarray(plan.trajectory.get_segment_times()) / train_run.PERIOD
+    np.testing.assert_allclose(knots, np.round(knots), atol=1e-9)  # every knot on a filter update
     assert plan.trajectory.start_time() == pytest.approx(train_run.LOOK_UNTIL)
     np.testing.assert_allclose(
         plan.trajectory.value(train_run.LOOK_UNTIL).reshape(-1), train_belief.PANDA_HOME_POSITIONS
@@ -299,7 +305,9 @@ def test_planned_sweep_cells_are_swept_in_the_simulation():
     swept = np.asarray(demo.occupancy().occupancy.swept).reshape(-1)
     predicted = plan.swept_cells
     assert predicted.size > 100 and demo.driver_state().contact_time is None
-    assert swept[predicted].mean() > 0.9, swept[predicted].mean()
+    expected = before.copy()
+    expected[predicted] = True
+    np.testing.assert_array_equal(swept, expected)  # recorded == predicted (and what was swept before)
     # The sweep reaches into every two-car hypothesis' second car, none of the one-car ones.
     posterior = demo.posterior()
     mask = np.zeros(posterior.grid.num_cells, dtype=bool)

@@ -47,12 +47,14 @@ from drake_belief.objects import ObjectSpec
 from drake_belief.sensor_model import SensorModel
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.messages import OccupancyMessage
+from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import OccupancyFilterOptions
+from drake_belief.systems.planning import BeliefPlanningModel
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
 from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
-from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
+from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, planning_model
 from drake_belief.systems.sensors import DetectableObject
 from drake_belief.voxel_grid import VoxelGrid
 
@@ -157,6 +159,7 @@ class TrainScenario:
     illustration: MeshcatVisualizer | None = None
     ablation: WithoutRobotEvidence | None = None
     recorder: BeliefReplayRecorder | None = None
+    planning_model: BeliefPlanningModel | None = None
 
     @property
     def context(self):
@@ -235,6 +238,10 @@ def build_train_scenario(
             builder, scene.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=0.1 if record else 1 / 32)
         )
     width, height = camera_size
+    # The Panda's model the planner uses: the occupancy filter sweeps the cells its query finds along the
+    # arm's motion between updates (the planner's own prediction of them).
+    model = planning_model()
+    assert scene.driver is not None, "AddTrainScene sets the driver"
     stack = AddBeliefStack(
         builder,
         scene.plant,
@@ -251,9 +258,10 @@ def build_train_scenario(
         num_samples=num_samples,
         seed=seed,
         occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
+        robot_query=RobotCellQuery(model.diagram, model.robot_model_instances, grid),
+        robot_positions=scene.driver.get_positions_output_port(),
         meshcat=meshcat if not record else None,
     )
-    assert scene.driver is not None, "AddTrainScene sets the driver"
     builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
     ablation = None
     if not robot_evidence:
@@ -280,6 +288,7 @@ def build_train_scenario(
         illustration,
         ablation,
         recorder,
+        model,
     )
 
 
@@ -459,7 +468,8 @@ def run_train_scenario(
     planning_start = time.perf_counter()
     if strategy in ("sweep", "auto"):
         posterior = demo.posterior()
-        sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL)
+        # Knots on the filters' updates: the filter records the motion as the planner predicted it.
+        sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL, model=demo.planning_model, period=PERIOD)
         if sweep.figures.get("planner") != "plan_disambiguating_sweep":
             say(
                 f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "

@@ -40,6 +40,7 @@ from drake_belief.systems.hand import (
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import BeliefPlanningModel
+from drake_belief.systems.robot_motion import align_knots
 from drake_belief.systems.scenes.panda import PANDA_HAND_FRAME
 from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, BuildPandaTablePlanningModel
 from drake_belief.systems.sweep import SweepPlan as LibrarySweepPlan
@@ -122,6 +123,7 @@ def plan_sweep(
     hand_height_offsets=HAND_HEIGHT_OFFSETS,
     num_offsets: int = 5,
     fallback: bool = True,
+    period: float | None = None,
 ) -> TrainSweep:
     """The sweep that best tells one car from two, planned on the fused belief (the library's planner).
 
@@ -142,6 +144,12 @@ def plan_sweep(
         num_offsets: cross positions of the passes.
         fallback: when the planner rejects every pass, use :func:`scripted_sweep`
             (its figures say ``"planner": "scripted"`` and why) instead of raising.
+        period: the occupancy filter's period: the planned trajectory's knots
+            are moved to its multiples (:func:`~drake_belief.systems.robot_motion.align_knots`,
+            each segment a whole number of periods, none faster), so that the
+            filter, which takes the motion between its updates as linear in
+            joint space, records the cells the plan predicts; None: the
+            planner's timing.
 
     Returns:
         A :class:`TrainSweep`.
@@ -198,6 +206,8 @@ def plan_sweep(
         times = [t for t in trajectory.get_segment_times() if t >= start_time - 1e-9]
         knots = np.column_stack([trajectory.value(t).reshape(-1) for t in times])
         trajectory = PiecewisePolynomial.FirstOrderHold(times, knots)
+    if period is not None:
+        trajectory = align_knots(trajectory, period)
     swept = np.flatnonzero(query.motion_cells(trajectory).inside.reshape(-1))
     # Knots: start, above the first waypoint, the pass's waypoints, above the last, home.
     segment_times = trajectory.get_segment_times()
