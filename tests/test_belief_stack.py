@@ -7,6 +7,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -18,6 +19,7 @@ from drake_belief.systems import (
     ContactSensor,
     ObjectFilter,
     OccupancyGridFilter,
+    RobotCellQuery,
     SimulatedObjectDetector,
 )
 from drake_belief.systems.messages import OccupancyPosteriorMessage
@@ -39,12 +41,16 @@ BOX_SPEC = ObjectSpec(
 GRID = VoxelGrid((16, 20, 16), 0.04, (0.2, -0.4, 0.0))
 
 
-def build_diagram(meshcat=None, *, period: float = 0.1):
-    """Panda (kinematic, moving its elbow), table, one box, a 160x120 camera and the belief stack."""
-    builder = DiagramBuilder()
+def panda_trajectory() -> PiecewisePolynomial:
     moved = PANDA_HOME_POSITIONS.copy()
     moved[0] += 0.4
-    trajectory = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([PANDA_HOME_POSITIONS, moved]))
+    return PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([PANDA_HOME_POSITIONS, moved]))
+
+
+def build_diagram(meshcat=None, *, period: float = 0.1, robot_query=None):
+    """Panda (kinematic, moving its elbow), table, one box, a 160x120 camera and the belief stack."""
+    builder = DiagramBuilder()
+    trajectory = panda_trajectory()
     scene = MakeTableTopScene(
         builder,
         objects=[SceneBox("box", BOX_SIZE, X_WBox)],
@@ -65,8 +71,89 @@ def build_diagram(meshcat=None, *, period: float = 0.1):
         period=period,
         num_samples=32,
         meshcat=meshcat,
+        robot_query=robot_query,
+        robot_positions=None if robot_query is None else scene.position_source.get_output_port(),  # pyright: ignore[reportOptionalMemberAccess, reportAttributeAccessIssue]
     )
     return builder.Build(), scene, stack
+
+
+def test_with_a_robot_query_the_stack_sweeps_the_cells_of_the_motion(panda_robot_diagram):
+    """The Panda's planning model's query: the swept cells are the trajectory's motion cells, not the instants'."""
+    robot, instance = panda_robot_diagram
+    query = RobotCellQuery(robot, [instance], GRID)
+    diagram, _, stack = build_diagram(robot_query=query)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.05)  # the update at 1 s included
+    state = stack.occupancy_filter.get_filter_state(
+        stack.occupancy_filter.GetMyContextFromRoot(simulator.get_context())
+    )
+    predicted = query.motion_cells(panda_trajectory()).inside
+    assert predicted.sum() > 20
+    np.testing.assert_array_equal(state.swept, predicted)
+
+
+def box_detectable(scene) -> DetectableObject:
+    return DetectableObject("box", scene.plant.GetBodyByName("box").index(), type_likelihoods=(1.0, 1.0))
+
+
+def test_a_simulated_plant_gives_its_positions_to_the_filter(panda_robot_diagram):
+    """Without robot_positions the stack selects the positions of the plant's state (a MatrixGain)."""
+    robot, instance = panda_robot_diagram
+    query = RobotCellQuery(robot, [instance], GRID)
+    builder = DiagramBuilder()
+    scene = MakeTableTopScene(builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)], time_step=0.001)
+    scene.plant.SetDefaultPositions(scene.panda, PANDA_HOME_POSITIONS)
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        objects=[BOX_SPEC],
+        detectable_objects=[
+            DetectableObject("box", scene.plant.GetBodyByName("box").index(), type_likelihoods=(1.0, 1.0))
+        ],
+        grid=GRID,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=camera_pose_looking_at((0.5, -0.7, 0.3), (0.5, 0.0, 0.04)),
+        camera_info=CameraInfo(32, 24, np.pi / 4),
+        robot_query=query,
+    )
+    diagram = builder.Build()
+    assert diagram.HasSubsystemNamed("belief_robot_positions")
+    context = diagram.CreateDefaultContext()
+    dut = stack.occupancy_filter
+    dut_context = dut.GetMyMutableContextFromRoot(context)
+    dut.CalcForcedUnrestrictedUpdate(dut_context, dut_context.get_mutable_state())
+    np.testing.assert_array_equal(dut.get_motion_record(dut_context).configuration, PANDA_HOME_POSITIONS)
+
+
+def test_bad_robot_positions_are_refused_before_anything_is_added(panda_robot_diagram):
+    robot, instance = panda_robot_diagram
+    query = RobotCellQuery(robot, [instance], GRID)
+    builder = DiagramBuilder()
+    scene = MakeTableTopScene(builder, objects=[SceneBox("box", BOX_SIZE, X_WBox)])
+    arguments = dict(
+        objects=[BOX_SPEC],
+        detectable_objects=[
+            DetectableObject("box", scene.plant.GetBodyByName("box").index(), type_likelihoods=(1.0, 1.0))
+        ],
+        grid=GRID,
+        robot_model_instances=scene.robot_model_instances,
+        X_PC=camera_pose_looking_at((0.5, -0.7, 0.3), (0.5, 0.0, 0.04)),
+        body_poses=scene.body_poses_output_port,
+        robot_query=query,
+    )
+    count = len(builder.GetSystems())
+    with pytest.raises(ValueError, match="robot_positions"):
+        AddBeliefStack(builder, scene.plant, scene.scene_graph, **arguments)  # a kinematic plant: none to select
+    with pytest.raises(ValueError, match="robot_positions has size 2"):
+        AddBeliefStack(
+            builder,
+            scene.plant,
+            scene.scene_graph,
+            **arguments,
+            robot_positions=builder.AddSystem(ConstantVectorSource(np.zeros(2))).get_output_port(),
+        )
+    assert len(builder.GetSystems()) == count + 1  # the test's own source only
 
 
 @pytest.fixture(scope="module")
