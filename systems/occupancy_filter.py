@@ -38,6 +38,9 @@ unknown time within them (the kinematic simulations also push the arm into
 what it touches before it stops), so any cell it filled then may hold the
 thing. Cells swept in earlier, contact-free intervals stay swept, except those
 within ``contact_radius`` of the contact, which the contact update un-sweeps.
+(Without a query, a contact voids the cells of its own update instant.) A
+touch that begins and ends between two updates is not sensed: the robot's
+contact sensing must hold a contact until an update.
 
 This module only converts Drake types (ports, ``RigidTransform``, images,
 ``QueryObject``) and calls the grid's update methods; every update and the
