@@ -344,7 +344,8 @@ def AddBeliefStack(
                     "positions source), since the plant is not a system of builder"
                 )
             nq, nv = plant.num_positions(), plant.num_velocities()
-            positions_selector = MatrixGain(np.hstack([np.eye(nq), np.zeros((nq, nv))]))
+            # pydrake's stubs type matrices as ndarray[float64, ...] (float64 as the shape), which no array matches.
+            positions_selector = MatrixGain(np.hstack([np.eye(nq), np.zeros((nq, nv))]))  # pyright: ignore[reportArgumentType]
         elif not isinstance(robot_positions, OutputPort) or not _in_builder(builder, robot_positions.get_system()):
             raise InvalidParameterError(
                 f"robot_positions must be an output port of a system in builder, got {robot_positions!r}"

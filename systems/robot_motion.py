@@ -80,8 +80,8 @@ class RobotMotionEvidence:
         """The query plant's configuration for the scene plant's ``positions`` (checked by the caller)."""
         q = self._defaults.copy()
         for mine, other in self._pairs:
-            values = self._plant.GetPositionsFromArray(mine, positions)
             # pydrake's stubs type vectors as ndarray[float64, ...] (float64 as the shape), which no array matches.
+            values = self._plant.GetPositionsFromArray(mine, positions)  # pyright: ignore[reportArgumentType]
             self._query.plant.SetPositionsInArray(other, values, q)  # pyright: ignore[reportArgumentType]
         return q
 
