@@ -38,6 +38,7 @@ from drake_belief import (
     load_belief,
     save_belief,
 )
+from drake_belief.errors import MissingPortError
 from drake_belief.systems import (
     AddBeliefStack,
     BoxPart,
@@ -631,7 +632,13 @@ def test_every_port_of_every_stack_system_has_an_accessor(meshcat):
         ]
         ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
         ports += [system.get_output_port(i) for i in range(system.num_output_ports())]
-        reached = {(type(port).__name__, port.get_index()) for port in (accessor() for accessor in accessors)}
+        reached = set()
+        for accessor in accessors:
+            try:
+                port = accessor()
+            except MissingPortError:  # a port this configuration does not have (robot_positions without a query)
+                continue
+            reached.add((type(port).__name__, port.get_index()))
         for port in ports:
             assert (type(port).__name__, port.get_index()) in reached, (type(system).__name__, port.get_name())
 
