@@ -48,7 +48,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems import SweepPlan
+from drake_belief.systems import SweepPlan, align_knots
 from drake_belief.systems.scenes.arm_sweep import (
     LOOK_UNTIL,
     TRAIN,
@@ -134,7 +134,8 @@ def run(
         _, plan = look_and_plan_arm_sweep(**options)
         if plan.trajectory is None:
             raise RuntimeError("no sweep candidate passed: " + "; ".join(f"{c.rejected}" for c in plan.candidates))
-        trajectory = plan.trajectory
+        # Knots on the filter's updates: the occupancy filter records the cells the plan predicts.
+        trajectory = align_knots(plan.trajectory, period)
         if verbose:
             best = plan.best
             print(

@@ -14,12 +14,13 @@ the planned sweep through the engine's shadow (:func:`plan_arm_sweep`,
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.sensors import CameraInfo
 from pydrake.trajectories import Trajectory
 
@@ -137,8 +138,15 @@ def BuildArmSweepScenario(
     seed: int = 0,
     viewer: Meshcat | None = None,
     saving: bool = False,
+    model: BeliefPlanningModel | None = None,
 ) -> ArmSweepScenario:
     """The simulated scene and belief stack, the Panda following ``trajectory`` (None: at home).
+
+    The occupancy filter sweeps the cells wholly inside the Panda along its
+    motion between updates (linear in joint space between them), from the
+    planning model's :class:`RobotCellQuery`, as the planner predicts them: a
+    trajectory with its knots on the filter's updates
+    (:func:`~drake_belief.systems.robot_motion.align_knots`) is recorded as planned.
 
     Args:
         trajectory: the Panda's 9 joint positions over time, or None to stay at home.
@@ -149,6 +157,7 @@ def BuildArmSweepScenario(
         seed: the detector's and fusion's seed.
         viewer: draw the scene and the belief in this Meshcat.
         saving: the Meshcat is saved to a page (the belief is drawn at most 5 times a second).
+        model: the Panda's planning model (default: the Panda and the table, built anew).
     """
     builder = DiagramBuilder()
     # pydrake's stubs type the position as an ndarray only (pybind11 takes any 3-sequence).
@@ -163,6 +172,8 @@ def BuildArmSweepScenario(
         illustration = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, viewer, MeshcatVisualizerParams())
     grid = arm_sweep_grid(resolution)
     width, height = camera_size
+    model = BuildPandaTablePlanningModel() if model is None else model
+    assert scene.position_source is not None, "the kinematic Panda has a positions source"
     stack = AddBeliefStack(
         builder,
         scene.plant,
@@ -181,6 +192,8 @@ def BuildArmSweepScenario(
         num_samples=num_samples,
         seed=seed,
         detector_noise=DETECTOR_NOISE,
+        robot_query=RobotCellQuery(model.diagram, model.robot_model_instances, grid),
+        robot_positions=cast(System, scene.position_source).get_output_port(),
         meshcat=viewer,
         # A replay keeps one voxel mesh per drawn frame: 5 per second keeps a 6 s replay near 20 MB.
         visualizer_options=VisualizerOptions(publish_period=max(period, 0.2)) if saving else None,
@@ -238,13 +251,20 @@ def look_and_plan_arm_sweep(
     Returns:
         (posterior at ``LOOK_UNTIL``, the :class:`SweepPlan`).
     """
+    model = BuildPandaTablePlanningModel()
     scenario = BuildArmSweepScenario(
-        None, resolution=resolution, camera_size=camera_size, period=period, num_samples=num_samples, seed=seed
+        None,
+        resolution=resolution,
+        camera_size=camera_size,
+        period=period,
+        num_samples=num_samples,
+        seed=seed,
+        model=model,
     )
     simulator = Simulator(scenario.diagram)
     simulator.AdvanceTo(LOOK_UNTIL)
     posterior = fused_posterior(scenario.stack, simulator.get_context())
-    return posterior, plan_arm_sweep(posterior, scenario.grid)
+    return posterior, plan_arm_sweep(posterior, scenario.grid, model)
 
 
 __all__ = [
