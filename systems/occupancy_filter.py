@@ -284,7 +284,6 @@ class OccupancyGridFilter(LeafSystem):
             raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
-        self._plant = plant
         self._motion = None
         if robot_query is not None:
             self._motion = RobotMotionEvidence(robot_query, plant, instances)
@@ -394,7 +393,8 @@ class OccupancyGridFilter(LeafSystem):
         return cast(OccupancyFilterState, context.get_abstract_state(self._state_index).get_value())
 
     def set_occupancy(self, context: Context, occupancy: OccupancyGrid) -> None:
-        """Replace the grid evidence in a context (e.g. a saved belief).
+        """Replace the grid evidence in a context (e.g. a saved belief), forgetting the robot's motion record
+        (the next update's motion evidence starts from its own configuration).
 
         Raises:
             InvalidParameterError: ``occupancy`` is on another grid (the state is left as it was).
