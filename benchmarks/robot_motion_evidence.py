@@ -6,7 +6,8 @@ wholly inside the Panda along the interval's motion
 (``RobotMotionEvidence.inside_cells``, the planner's ``RobotCellQuery``) and
 the cells inside it at the interval's end instant (``cells_inside`` on the
 SceneGraph's query object, the filter's former evidence), with how many cells
-each finds. Medians and maxima over the intervals (each timed
+each finds, and the union of each over the sweep against the planner's
+predicted cells. Medians and maxima over the intervals (each timed
 ``--repetitions`` times, the median kept), one process. Run::
 
     .venv/bin/python benchmarks/robot_motion_evidence.py [--repetitions 5]
@@ -63,11 +64,14 @@ def main() -> None:
 
     times = np.arange(trajectory.start_time(), trajectory.end_time() + 1e-9, train_run.PERIOD)
     motion_ms, instant_ms, motion_cells, instant_cells = [], [], [], []
+    motion_union = np.zeros(demo.grid.shape, dtype=bool)
+    instant_union = np.zeros(demo.grid.shape, dtype=bool)
     for a, b in zip(times[:-1], times[1:]):
         qa, qb = trajectory.value(a).reshape(-1), trajectory.value(b).reshape(-1)
         seconds, inside = timed(lambda qa=qa, qb=qb: evidence.inside_cells([qa, qb]))
         motion_ms.append(1e3 * seconds)
         motion_cells.append(int(np.count_nonzero(inside)))
+        motion_union |= inside
 
         def instant(qb=qb):
             plant.SetPositions(plant_context, qb)
@@ -77,12 +81,18 @@ def main() -> None:
         seconds, inside = timed(instant)
         instant_ms.append(1e3 * seconds)
         instant_cells.append(int(np.count_nonzero(inside)))
+        instant_union |= inside
     print(f"{len(motion_ms)} update intervals of the planned sweep ({trajectory.end_time() - times[0]:.1f} s)")
     for name, ms, cells in (("motion", motion_ms, motion_cells), ("instant", instant_ms, instant_cells)):
         print(
             f"{name:8s}: median {np.median(ms):5.1f} ms, max {np.max(ms):5.1f} ms per update; "
             f"cells per update median {np.median(cells):.0f}, max {np.max(cells)}"
         )
+    predicted = np.zeros(demo.grid.num_cells, dtype=bool)
+    predicted[sweep.swept_cells] = True
+    for name, union in (("motion", motion_union), ("instant", instant_union)):
+        found = int(np.count_nonzero(union.reshape(-1) & predicted))
+        print(f"{name:8s}: {int(union.sum())} cells over the sweep, {found} of the {int(predicted.sum())} predicted")
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ the configurations recorded in between (``motion_substeps`` per period),
 **taken as linear in joint space between recorded configurations**
 (:class:`~drake_belief.systems.robot_motion.RobotMotionEvidence`: the query's
 ``motion_cells(...).inside``, the planner's own prediction). A trajectory
-piecewise linear in joint space whose knots fall on the record times
-(:func:`~drake_belief.systems.robot_motion.align_knots`) is recorded exactly
-as predicted; a motion that is not linear between records is followed only
+piecewise linear in joint space with a knot at every record time (and none
+between: :func:`~drake_belief.systems.robot_motion.align_knots`) is recorded
+exactly as predicted; a motion that is not linear between records is followed only
 approximately (more ``motion_substeps``, closer). Without a query the filter
 marks the cells inside the robot at the update instants only (the robot's
 geometry on the ``query_object``), which misses what a short or fast motion

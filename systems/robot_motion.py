@@ -9,8 +9,9 @@ the evidence of the motion between two updates is
 **linear in joint space between recorded configurations**. That is the
 computation the sweep planner predicts its cells with
 (:func:`~drake_belief.systems.sweep.plan_disambiguating_sweep` on the same
-query), so a piecewise-linear trajectory whose knots fall on the filter's
-record times (:func:`align_knots`) is recorded exactly as it was predicted.
+query), so a piecewise-linear trajectory with a knot at every one of the
+filter's record times (:func:`align_knots`) is recorded exactly as it was
+predicted.
 
 The query is on the planner's model of the robot (a ``RobotDiagram``; the
 scene's own plant may be simulated or kinematic and hold more than the
@@ -100,15 +101,18 @@ class RobotMotionEvidence:
 def align_knots(
     trajectory: PiecewisePolynomial, period: float, *, start_time: float | None = None
 ) -> PiecewisePolynomial:
-    """The same joint path, piecewise linear, with every knot moved to a multiple of ``period``.
+    """The same joint path, piecewise linear, with its knots moved to multiples of ``period`` and a knot at
+    every multiple in between.
 
     Each segment keeps its order and takes a whole number of periods (at least
     one, and at least as long as it was), so no joint moves faster than it
-    did; the first knot goes to ``start_time`` (default: the trajectory's
+    did; a segment of n periods gets n - 1 knots on its straight line, one per
+    period. The first knot goes to ``start_time`` (default: the trajectory's
     start, rounded up to a multiple of ``period``). An
-    :class:`~drake_belief.systems.OccupancyGridFilter` of that period then
-    records the motion exactly as planned (the motion between its updates is
-    linear in joint space).
+    :class:`~drake_belief.systems.OccupancyGridFilter` of that period, which
+    takes the motion between its updates as linear in joint space, then
+    records the cells ``RobotCellQuery.motion_cells`` finds along the result:
+    each of its pieces is one update interval.
 
     Raises:
         InvalidTypeError: not a PiecewisePolynomial.
@@ -119,12 +123,16 @@ def align_knots(
     if isinstance(period, bool) or not isinstance(period, (int, float)) or not (math.isfinite(period) and period > 0):
         raise InvalidParameterError(f"period must be a positive finite number, got {period!r}")
     times = np.asarray(trajectory.get_segment_times(), dtype=np.float64)
-    knots = np.column_stack([trajectory.value(t).reshape(-1) for t in times])
-    start = math.ceil(times[0] / period - 1e-9) if start_time is None else round(start_time / period)
-    ticks = [start]
-    for duration in np.diff(times):
-        ticks.append(ticks[-1] + max(1, math.ceil(duration / period - 1e-9)))
-    return PiecewisePolynomial.FirstOrderHold([k * period for k in ticks], knots)
+    values = [trajectory.value(t).reshape(-1) for t in times]
+    tick = math.ceil(times[0] / period - 1e-9) if start_time is None else round(start_time / period)
+    ticks, knots = [tick], [values[0]]
+    for duration, a, b in zip(np.diff(times), values[:-1], values[1:]):
+        pieces = max(1, math.ceil(duration / period - 1e-9))
+        for j in range(1, pieces + 1):
+            ticks.append(tick + j)
+            knots.append(b if j == pieces else a + (b - a) * (j / pieces))
+        tick += pieces
+    return PiecewisePolynomial.FirstOrderHold([k * period for k in ticks], np.column_stack(knots))
 
 
 __all__ = [

@@ -3,7 +3,7 @@
 The reference is the query itself: the cells wholly inside the robot along a
 motion linear in joint space between the filter's records are
 ``RobotCellQuery.motion_cells(...).inside`` of those records, and for a
-piecewise-linear trajectory with its knots on the records, of the trajectory.
+piecewise-linear trajectory with a knot at every record, of the trajectory.
 """
 
 from __future__ import annotations
@@ -113,9 +113,9 @@ def simulate(query, trajectory, *, robot_query=True, options=None, contacts_at=(
 
 
 def sweep_trajectory() -> PiecewisePolynomial:
-    """A fast swing and a bend, piecewise linear with knots on the filter's updates."""
+    """A fast swing and a bend, piecewise linear with a knot at every update of the filter."""
     knots = np.array([[-0.6, 0.0], [0.9, 0.0], [0.9, 0.5], [0.2, -0.4]]).T
-    return PiecewisePolynomial.FirstOrderHold([0.0, 0.2, 0.4, 0.6], knots)
+    return align_knots(PiecewisePolynomial.FirstOrderHold([0.0, 0.2, 0.4, 0.6], knots), PERIOD)
 
 
 def test_the_recorded_cells_are_the_motions_cells(arm_query):
@@ -185,9 +185,13 @@ def test_substeps_follow_a_motion_that_is_not_linear_between_updates(arm_query):
 def test_align_knots_puts_every_knot_on_a_period_and_keeps_the_path():
     trajectory = PiecewisePolynomial.FirstOrderHold([1.0, 1.37, 1.42, 2.0], np.array([[0.0, 1.0, 1.5, 0.5]]))
     aligned = align_knots(trajectory, PERIOD)
-    np.testing.assert_allclose(aligned.get_segment_times(), [1.0, 1.4, 1.5, 2.1])
-    for old, new in zip(trajectory.get_segment_times(), aligned.get_segment_times()):
-        np.testing.assert_array_equal(trajectory.value(old), aligned.value(new))
+    np.testing.assert_allclose(aligned.get_segment_times(), np.arange(10.0, 21.5) * PERIOD)
+    # The old knots at 1.0, 1.4, 1.5 and 2.1 s, the new ones on the straight lines between them.
+    expected = np.interp(np.arange(10, 22), [10, 14, 15, 21], [0.0, 1.0, 1.5, 0.5])
+    values = [aligned.value(t)[0, 0] for t in aligned.get_segment_times()]
+    np.testing.assert_allclose(values, expected, atol=1e-12)
+    for old, new in zip(trajectory.get_segment_times(), [1.0, 1.4, 1.5, 2.1]):
+        np.testing.assert_allclose(trajectory.value(old), aligned.value(new), atol=1e-12)
     with pytest.raises(InvalidParameterError, match="period"):
         align_knots(trajectory, 0.0)
     with pytest.raises(InvalidTypeError, match="PiecewisePolynomial"):

@@ -282,7 +282,7 @@ def test_auto_picks_an_action_that_settles_it(cars, capsys):
 
 def test_planned_sweep_cells_are_swept_in_the_simulation():
     """The planner's cells wholly inside the arm (its RobotCellQuery's motion cells) are exactly the cells the
-    occupancy filter records along the simulated sweep (its knots on the filter's updates), and they tell the
+    occupancy filter records along the simulated sweep (a knot at every filter update), and they tell the
     types apart."""
     demo = train_run.build_train_scenario(cars=1, seed=2, camera_size=(96, 72))
     demo.simulator.AdvanceTo(train_run.LOOK_UNTIL)
@@ -291,13 +291,13 @@ def test_planned_sweep_cells_are_swept_in_the_simulation():
         demo.posterior(), start_time=train_run.LOOK_UNTIL, model=demo.planning_model, period=train_run.PERIOD
     )
     knots = np.asarray(plan.trajectory.get_segment_times()) / train_run.PERIOD
-    np.testing.assert_allclose(knots, np.round(knots), atol=1e-9)  # every knot on a filter update
+    np.testing.assert_allclose(np.diff(knots), 1.0, atol=1e-9)  # a knot at every filter update, none between
     assert plan.trajectory.start_time() == pytest.approx(train_run.LOOK_UNTIL)
     np.testing.assert_allclose(
         plan.trajectory.value(train_run.LOOK_UNTIL).reshape(-1), train_belief.PANDA_HOME_POSITIONS
     )
     np.testing.assert_allclose(
-        plan.trajectory.value(plan.trajectory.end_time()).reshape(-1), train_belief.PANDA_HOME_POSITIONS
+        plan.trajectory.value(plan.trajectory.end_time()).reshape(-1), train_belief.PANDA_HOME_POSITIONS, atol=1e-12
     )
     assert plan.figures["duration"] == pytest.approx(plan.trajectory.end_time() - train_run.LOOK_UNTIL)
     demo.set_plan(train_scene.MotionPlan(arm=plan.trajectory))

@@ -145,7 +145,7 @@ def BuildArmSweepScenario(
     The occupancy filter sweeps the cells wholly inside the Panda along its
     motion between updates (linear in joint space between them), from the
     planning model's :class:`RobotCellQuery`, as the planner predicts them: a
-    trajectory with its knots on the filter's updates
+    trajectory with a knot at every update of the filter
     (:func:`~drake_belief.systems.robot_motion.align_knots`) is recorded as planned.
 
     Args:
