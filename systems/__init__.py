@@ -49,6 +49,7 @@ from drake_belief.systems.planning import (
 from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_risks
 from drake_belief.systems.robot_geometry import cells_inside
+from drake_belief.systems.robot_motion import RobotMotionEvidence, align_knots
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.sweep import (
     SweepCandidate,
@@ -96,6 +97,7 @@ __all__ = [
     "OccupancyMessage",
     "OccupancyPosteriorMessage",
     "RobotCellQuery",
+    "RobotMotionEvidence",
     "SimulatedObjectDetector",
     "SweepCandidate",
     "SweepOptions",
@@ -104,6 +106,7 @@ __all__ = [
     "VisualizerOptions",
     "VoxelGrid",
     "belief_box_padding",
+    "align_knots",
     "belief_obstacle_mask",
     "camera_pose_looking_at",
     "capsule_swept_cells",
