@@ -1,4 +1,4 @@
-"""Dense pose beliefs of multi-box object types from the object filter's Gaussians (private to the package).
+"""Dense pose beliefs of multi-part object types from the object filter's Gaussians (private to the package).
 
 What :class:`drake_belief.systems.BeliefFusion` needs for its ``dense_objects``:
 one voxel template per (type, yaw) bin (:func:`object_type_templates`), a
@@ -19,7 +19,7 @@ from drake_belief._validation import validate_resolution_and_yaws, validate_type
 from drake_belief.dense import DensePoseBelief, gaussian_pose_prior
 from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError, InvalidParameterError
-from drake_belief.hypotheses import voxelise_boxes
+from drake_belief.part_cells import part_bounding_points, voxelise_parts
 from drake_belief.poses import pose_to_matrix
 from drake_belief.voxel_grid import VoxelGrid
 
@@ -34,19 +34,20 @@ _OBJECT_ORIGIN_PHASE = 0.75
 def object_type_templates(
     types: Sequence, resolution: float, yaws: int | ArrayLike
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Voxel templates of several object types (each a union of boxes) at K yaws, one bin per (type, yaw).
+    """Voxel templates of several object types (each a union of parts) at K yaws, one bin per (type, yaw).
 
-    Each type's :class:`~drake_belief.BoxPart` s are voxelised together, at the
-    object pose (0, 0, 0, yaw), by :func:`drake_belief.hypotheses.voxelise_boxes`
-    (a cell is covered when its centre lies in some box) on a local grid
+    Each type's parts (boxes, cylinders, spheres, capsules, meshes) are voxelised
+    together, at the object pose (0, 0, 0, yaw), by
+    :func:`drake_belief.part_cells.voxelise_parts` (a cell is covered when its
+    centre lies in some part) on a local grid
     whose cells are those of the world grid shifted so that the object frame's
     origin lies a quarter cell off a cell centre; each template is the union
-    of the type's boxes' cells, shifted so that its lowest covered cell on
+    of the type's parts' cells, shifted so that its lowest covered cell on
     each axis is 0, and all are padded to one common shape. Bin ``b = t * K + k``
     is type t at ``yaws[k]``.
 
     Args:
-        types: the :class:`~drake_belief.ObjectType` s (each with one or more boxes).
+        types: the :class:`~drake_belief.ObjectType` s (each with one or more parts).
         resolution: the grid's cell edge in metres.
         yaws: the yaw of each bin in radians, or a bin count K for yaws ``2 pi k / K``.
 
@@ -58,7 +59,7 @@ def object_type_templates(
         cells of ``templates[b]`` at ``a``); (K,) the yaws.
 
     Raises:
-        InvalidGeometryError: no types, a type without boxes, a bad resolution,
+        InvalidGeometryError: no types, a type without parts, a bad resolution,
             no yaws or a non-finite yaw, a type that covers no cell centre.
     """
     type_list = tuple(types)
@@ -69,19 +70,18 @@ def object_type_templates(
     for object_type in type_list:
         parts = tuple(object_type.parts)
         if not parts:
-            raise InvalidGeometryError(f"object type {object_type.name!r} has no boxes")
-        # Every box's farthest corner from the object origin bounds the type at any yaw (about z).
+            raise InvalidGeometryError(f"object type {object_type.name!r} has no parts")
+        # Every part's farthest bounding point from the object origin bounds the type at any yaw (about z).
         reach = np.zeros(3)
         for part in parts:
-            corners = np.array(np.meshgrid(*[[-s / 2.0, s / 2.0] for s in part.size], indexing="ij")).reshape(3, -1)
-            points = part.X_OB[:3, :3] @ corners + part.X_OB[:3, 3:4]
-            reach[:2] = np.maximum(reach[:2], np.hypot(points[0], points[1]).max())
-            reach[2] = max(reach[2], float(np.abs(points[2]).max()))
+            points = part_bounding_points(part)
+            reach[:2] = np.maximum(reach[:2], np.hypot(points[:, 0], points[:, 1]).max())
+            reach[2] = max(reach[2], float(np.abs(points[:, 2]).max()))
         margin = np.ceil(reach / res).astype(np.int64) + 2
         local = VoxelGrid(tuple(int(v) for v in 2 * margin + 1), res, (0.0, 0.0, 0.0))
         origin = (margin + _OBJECT_ORIGIN_PHASE) * res  # the object origin in the local grid
         X_WOs = pose_to_matrix(np.column_stack([np.tile(origin, (yaw_array.size, 1)), yaw_array]))
-        indices, offsets = voxelise_boxes(local, parts, X_WOs.reshape(-1, 4, 4))
+        indices, offsets = voxelise_parts(local, parts, X_WOs.reshape(-1, 4, 4))
         for k in range(yaw_array.size):
             flat = indices[offsets[k] : offsets[k + 1]]
             if flat.size == 0:

@@ -19,7 +19,7 @@ TOLERANCE = 1e-9  # the tolerance of drake_belief.footprints
 
 
 @njit
-def _axis_range(centre, radius, origin, resolution, count):
+def axis_range(centre, radius, origin, resolution, count):
     """[begin, end) of the cells whose centres may lie in [centre - radius, centre + radius] on one axis.
 
     The arithmetic of VoxelGrid.index_range_of_box with the footprint's widening by TOLERANCE.
@@ -34,7 +34,7 @@ def _axis_range(centre, radius, origin, resolution, count):
 
 
 @njit
-def _grow(indices, size, need):
+def grow_indices(indices, size, need):
     capacity = indices.shape[0]
     if need <= capacity:
         return indices
@@ -92,11 +92,11 @@ def box_footprints_kernel(X_WBs, half, origin, resolution, shape):
         rx = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
         ry = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
         rz = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
-        bi, ei = _axis_range(tx, rx, ox, resolution, nx)
-        bj, ej = _axis_range(ty, ry, oy, resolution, ny)
-        bk, ek = _axis_range(tz, rz, oz, resolution, nz)
+        bi, ei = axis_range(tx, rx, ox, resolution, nx)
+        bj, ej = axis_range(ty, ry, oy, resolution, ny)
+        bk, ek = axis_range(tz, rz, oz, resolution, nz)
         if ei > bi and ej > bj and ek > bk:
-            indices = _grow(indices, size, size + (ei - bi) * (ej - bj) * (ek - bk))
+            indices = grow_indices(indices, size, size + (ei - bi) * (ej - bj) * (ek - bk))
             if r20 == 0.0 and r21 == 0.0 and r02 == 0.0 and r12 == 0.0:
                 # z axis along the world's: the z test on k alone, a contiguous run (dz is monotonic in k).
                 run_begin, run_end = ek, ek

@@ -21,6 +21,8 @@ __all__ = [
     "InvalidParameterError",
     "InvalidTypeError",
     "InvalidGeometryError",
+    "InvalidMeshError",
+    "UnsupportedShapeError",
     "InvalidSensorDataError",
     "BeliefFileError",
     "InconsistentEvidenceError",
@@ -68,6 +70,14 @@ class InvalidTypeError(DrakeBeliefError, TypeError, ValueError):
 
 class InvalidGeometryError(DrakeBeliefError, ValueError):
     """A shape size, pose or centre that is not finite, positive or rigid."""
+
+
+class InvalidMeshError(InvalidGeometryError):
+    """A mesh file that cannot be read as an OBJ, or a mesh that is not closed (the message names the file)."""
+
+
+class UnsupportedShapeError(InvalidGeometryError):
+    """A geometry of a shape that has no object part (the message names the shape and the geometry)."""
 
 
 class InvalidSensorDataError(DrakeBeliefError, ValueError):

@@ -2,7 +2,7 @@
 
 For object i and type t with filter probability P(t) and pose Gaussian
 N(mu_t, P_t), N poses (x, y, z, yaw) are drawn and each is voxelised into a
-footprint (the cells whose centres lie in one of the type's boxes); each sample
+footprint (the cells whose centres lie in one of the type's parts); each sample
 is one hypothesis of weight P(t) / N. The types of one object share their
 standard-normal draws (common random numbers), so their fused weights differ
 by the types' shapes, not by which type happened to get luckier samples.
@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_belief._validation import validate_type_gaussians
-from drake_belief._voxelise import box_footprints_kernel, merge_footprints_kernel
 from drake_belief.belief import ObjectBelief
-from drake_belief.errors import InvalidGeometryError, InvalidHypothesesError
-from drake_belief.objects import BoxPart, ObjectSpec, is_positive_definite
+from drake_belief.errors import InvalidHypothesesError
+from drake_belief.objects import ObjectSpec, is_positive_definite
+from drake_belief.part_cells import voxelise_parts
+from drake_belief.parts import ObjectPart
 from drake_belief.poses import pose_to_matrix, wrap_angle
 from drake_belief.voxel_grid import VoxelGrid
 
@@ -61,17 +62,13 @@ def sample_poses(
 
 
 def voxelise_boxes(
-    grid: VoxelGrid, parts: Sequence[BoxPart], X_WOs: np.ndarray, _cache: dict | None = None
+    grid: VoxelGrid, parts: Sequence[ObjectPart], X_WOs: np.ndarray, _cache: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Footprints of an object made of boxes at N poses (numba; the cells of
-    :func:`drake_belief.footprints.boxes_footprint` at each pose).
+    """Footprints of an object made of parts at N poses: :func:`drake_belief.part_cells.voxelise_parts`.
 
-    Each box is voxelised on its own and the boxes' footprints are merged per pose.
-
-    Args:
-        grid: the voxel grid.
-        parts: the object's boxes (validated :class:`BoxPart`).
-        X_WOs: (N, 4, 4) rigid poses of the object.
+    The name is the historical one: the parts may be of any shape
+    (:class:`BoxPart`, :class:`CylinderPart`, ...); for boxes alone the cells of
+    :func:`drake_belief.footprints.boxes_footprint` at each pose.
 
     Returns:
         ``(indices, offsets)``: int64 flat cell indices, sorted and
@@ -80,29 +77,7 @@ def voxelise_boxes(
     Raises:
         InvalidGeometryError: poses that are not a finite (N, 4, 4) array.
     """
-    poses = np.asarray(X_WOs, dtype=np.float64)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
-        raise InvalidGeometryError(f"X_WOs must be a finite (N, 4, 4) array of transforms, got shape {poses.shape}")
-    result = None
-    for part in parts:
-        # A box shared by several types at the same poses (common random numbers) is voxelised once.
-        key = (tuple(part.size), part.X_OB.tobytes())
-        if _cache is not None and key in _cache:
-            footprints = _cache[key]
-        else:
-            footprints = box_footprints_kernel(
-                poses @ part.X_OB,
-                np.asarray(part.size, dtype=np.float64) / 2.0,
-                np.asarray(grid.origin, dtype=np.float64),
-                float(grid.resolution),
-                np.array(grid.shape, dtype=np.int64),
-            )
-            if _cache is not None:
-                _cache[key] = footprints
-        result = footprints if result is None else merge_footprints_kernel(*result, *footprints)
-    if result is None:
-        return np.zeros(0, dtype=np.int64), np.zeros(poses.shape[0] + 1, dtype=np.int64)
-    return result
+    return voxelise_parts(grid, parts, X_WOs, _cache)
 
 
 @dataclass(frozen=True)

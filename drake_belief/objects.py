@@ -1,7 +1,9 @@
-"""The object model: candidate types made of boxes, object descriptions and detections.
+"""The object model: candidate types made of parts, object descriptions and detections.
 
-An object has a finite set of candidate types (shapes), each one or more boxes
-(:class:`BoxPart`) in the object frame O, and a pose (x, y, z, yaw) of O in the
+An object has a finite set of candidate types (shapes), each one or more parts
+(:class:`BoxPart`, :class:`CylinderPart`, :class:`SpherePart`,
+:class:`CapsulePart`, :class:`MeshPart`; see :mod:`drake_belief.parts`) at
+poses in the object frame O, and a pose (x, y, z, yaw) of O in the
 world (see :mod:`drake_belief.poses`). A :class:`Detection` is one measurement
 of that pose with a covariance and a likelihood of each type; the object
 filter (:mod:`drake_belief.object_filter`) integrates detections.
@@ -16,50 +18,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_belief._validation import validate_rigid_transform
-from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidSensorDataError
-
-
-@dataclass(frozen=True)
-class BoxPart:
-    """One box of an object type: full edge lengths ``size`` at pose ``X_OB`` in the object frame.
-
-    Args:
-        size: three positive finite edge lengths (m).
-        X_OB: a rigid 4x4 transform, or anything with ``GetAsMatrix4()`` (a
-            pydrake ``RigidTransform``); stored as a read-only 4x4 array.
-
-    Raises:
-        InvalidGeometryError: a bad size, or an X_OB that is not a rigid
-            transform (scaled, sheared, mirrored, not finite); names the field.
-    """
-
-    size: tuple[float, float, float]
-    X_OB: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-    def __post_init__(self):
-        try:
-            size = np.asarray(self.size, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise InvalidGeometryError(f"BoxPart.size must be three positive numbers, got {self.size!r}") from None
-        if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
-            raise InvalidGeometryError(f"BoxPart.size must be three positive finite numbers, got {self.size!r}")
-        X_OB = np.array(validate_rigid_transform(self.X_OB, "BoxPart.X_OB", InvalidGeometryError))
-        X_OB.setflags(write=False)
-        object.__setattr__(self, "size", tuple(float(v) for v in size))
-        object.__setattr__(self, "X_OB", X_OB)
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
+from drake_belief.parts import PART_TYPES, BoxPart, CapsulePart, CylinderPart, MeshPart, ObjectPart, SpherePart
 
 
 @dataclass(frozen=True)
 class ObjectType:
-    """A candidate type (shape) of an object: a name and one or more boxes.
+    """A candidate type (shape) of an object: a name and one or more parts of any shapes, mixed.
 
     The object frame O is at the part a detector sees (for a toy train, the
-    engine), so every type of one object shares the detected pose.
+    engine), so every type of one object shares the detected pose. The type
+    covers the cells whose centres lie in at least one of its parts.
     """
 
     name: str
-    parts: tuple[BoxPart, ...]
+    parts: tuple[ObjectPart, ...]
 
 
 @dataclass(frozen=True)
@@ -127,7 +100,7 @@ def _float_array(value: object, error: type[Exception], where: str, what: str) -
 
 
 def validate_object_specs(objects: Sequence[ObjectSpec]) -> tuple[ObjectSpec, ...]:
-    """Check the object descriptions (unique names, types with boxes, priors, covariances).
+    """Check the object descriptions (unique names, types with parts, priors, covariances).
 
     Raises:
         InvalidParameterError: (a ValueError) the message names the object and the bad field.
@@ -149,13 +122,18 @@ def validate_object_specs(objects: Sequence[ObjectSpec]) -> tuple[ObjectSpec, ..
                 raise InvalidParameterError(
                     f"types of object {spec.name!r} must be ObjectTypes, got {type(type_).__name__}"
                 )
+            if not isinstance(type_.parts, (tuple, list)):
+                raise InvalidParameterError(
+                    f"parts of type {type_.name!r} of object {spec.name!r} must be a tuple of parts, "
+                    f"got {type(type_.parts).__name__}"
+                )
             if len(type_.parts) == 0:
-                raise InvalidParameterError(f"type {type_.name!r} of object {spec.name!r} has no boxes")
+                raise InvalidParameterError(f"type {type_.name!r} of object {spec.name!r} has no parts")
             for part in type_.parts:
-                if not isinstance(part, BoxPart):
+                if not isinstance(part, PART_TYPES):
                     raise InvalidParameterError(
-                        f"parts of type {type_.name!r} of object {spec.name!r} must be BoxParts, "
-                        f"got {type(part).__name__}"
+                        f"parts of type {type_.name!r} of object {spec.name!r} must be "
+                        f"{', '.join(t.__name__ for t in PART_TYPES)}, got {type(part).__name__}"
                     )
         prior = _float_array(spec.type_prior, InvalidParameterError, f"object {spec.name!r}", "type prior")
         prior = prior.reshape(-1)
@@ -241,6 +219,11 @@ def validate_detection(
 
 __all__ = [
     "BoxPart",
+    "CapsulePart",
+    "CylinderPart",
+    "MeshPart",
+    "ObjectPart",
+    "SpherePart",
     "Detection",
     "ObjectSpec",
     "ObjectType",
