@@ -19,6 +19,7 @@ from drake_belief.errors import (
     InvalidGeometryError,
     InvalidGridError,
     InvalidHypothesesError,
+    InvalidMeshError,
     InvalidParameterError,
     InvalidProbabilityError,
     InvalidSensorDataError,
@@ -26,6 +27,7 @@ from drake_belief.errors import (
     MissingDependencyError,
     MissingPortError,
     NoSolutionError,
+    UnsupportedShapeError,
 )
 from drake_belief.footprints import (
     box_footprint,
@@ -41,6 +43,8 @@ from drake_belief.hypotheses import SampledObject, sample_object, sample_objects
 from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.part_cells import voxelise_parts
+from drake_belief.parts import CapsulePart, CylinderPart, MeshPart, SpherePart, read_obj
 from drake_belief.planning import cells_to_boxes, collision_probability, expected_information_gain
 from drake_belief.poses import circular_mean_pose, matrix_to_pose, pose_from_xyz_yaw, pose_to_matrix, wrap_angle
 from drake_belief.posterior import GroupDistribution, ObjectPosterior, Posterior
@@ -51,6 +55,8 @@ from drake_belief.voxel_grid import VoxelGrid
 __all__ = [
     "BeliefFileError",
     "BoxPart",
+    "CapsulePart",
+    "CylinderPart",
     "CellOutOfGridError",
     "DenseObjectPosterior",
     "DensePoseBelief",
@@ -64,12 +70,14 @@ __all__ = [
     "InvalidTypeError",
     "InvalidGridError",
     "InvalidHypothesesError",
+    "InvalidMeshError",
     "InvalidParameterError",
     "InvalidProbabilityError",
     "InvalidSensorDataError",
     "MissingPortError",
     "NoSolutionError",
     "MissingDependencyError",
+    "MeshPart",
     "ObjectBelief",
     "ObjectFilterState",
     "GroupDistribution",
@@ -82,6 +90,8 @@ __all__ = [
     "SampledObject",
     "SavedBelief",
     "SensorModel",
+    "SpherePart",
+    "UnsupportedShapeError",
     "VoxelGrid",
     "back_project",
     "box_footprint",
@@ -102,6 +112,7 @@ __all__ = [
     "pose_from_xyz_yaw",
     "pose_to_matrix",
     "probability_from_log_odds",
+    "read_obj",
     "sample_object",
     "sample_objects",
     "sample_poses",
@@ -111,5 +122,6 @@ __all__ = [
     "uniform_pose_prior",
     "union_footprint",
     "voxelise_boxes",
+    "voxelise_parts",
     "wrap_angle",
 ]

@@ -255,7 +255,8 @@ def mesh_footprints_kernel(X_WBs, vertices, triangles, origin, resolution, shape
                         grown_up[:found] = cross_up[:found]
                         cross_column, cross_z, cross_up = grown_column, grown_z, grown_up
                     cross_column[found] = (i - bi) * cj + (j - bj)
-                    cross_z[found] = (w_a * zs[a] + w_b * zs[b] + w_c * zs[c]) / total
+                    # From vertex a, so that a horizontal triangle's crossings are its exact z.
+                    cross_z[found] = zs[a] + (w_b * ez1 + w_c * ez2) / total
                     cross_up[found] = up
                     found += 1
         # The crossings by column (a counting sort), then by z within each column.

@@ -11,9 +11,10 @@ B; a mesh's vertices are in B, scaled by ``scale``.
 A grid cell belongs to a part when the cell's centre lies inside it
 (:mod:`drake_belief.part_cells` voxelises them): boundary included up to
 1e-9 m for the primitive shapes (the rule of :mod:`drake_belief.footprints`);
-for a mesh, a centre exactly on the surface counts as the point moved by an
-infinitesimal (e, e^2, e^3) does, so a face facing -x, -y or -z keeps the
-centres on it and a face facing +x, +y or +z does not.
+for a mesh, a centre exactly on the surface (in floating point) counts as the
+point moved by an infinitesimal (e, e^2, e^3) does, so an axis-aligned face
+facing -x, -y or -z keeps the centres on it and one facing +x, +y or +z does
+not (a centre within rounding of the surface may go either way).
 
 A :class:`MeshPart` reads a Wavefront OBJ file (``v`` and ``f`` lines;
 polygons are triangulated as fans; texture and normal indices are ignored)

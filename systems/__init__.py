@@ -1,7 +1,9 @@
 """Drake systems of drake-belief: filters, fusion, sensors, visualisation, and the builder that wires them.
 
 Everything a user of :func:`AddBeliefStack` needs is here: the systems, the
-object model (:class:`ObjectSpec`, :class:`ObjectType`, :class:`BoxPart`), what
+object model (:class:`ObjectSpec`, :class:`ObjectType` and its parts :class:`BoxPart`,
+:class:`CylinderPart`, :class:`SpherePart`, :class:`CapsulePart`, :class:`MeshPart`;
+:func:`ObjectTypeFromBody` makes a type from a body's collision geometry), what
 the simulated detector reports (:class:`DetectableObject`, :class:`Detection`),
 the messages on the ports, and the grid types the stack takes
 (:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). Planning with
@@ -15,6 +17,7 @@ typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.parts import CapsulePart, CylinderPart, MeshPart, SpherePart
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack
 from drake_belief.systems.fusion_system import BeliefFusion, DensePoseOptions
@@ -62,6 +65,10 @@ __all__ = [
     "BeliefReplayRecorder",
     "BeliefStack",
     "BoxPart",
+    "CapsulePart",
+    "CylinderPart",
+    "MeshPart",
+    "SpherePart",
     "BuildBeliefPlanningModel",
     "ContactSensor",
     "DensePoseOptions",
