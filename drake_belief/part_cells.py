@@ -35,7 +35,7 @@ def part_key(part: ObjectPart) -> tuple:
         return ("capsule", part.radius, part.length, pose)
     vertices = np.asarray(part.vertices)
     triangles = np.asarray(part.triangles)
-    return ("mesh", vertices.tobytes(), triangles.tobytes(), tuple(part.scale), pose)
+    return ("mesh", vertices.tobytes(), triangles.tobytes(), np.asarray(part.scale).tobytes(), pose)
 
 
 def mesh_vertices(part: MeshPart) -> np.ndarray:

@@ -156,6 +156,15 @@ def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         text = Path(name).read_text(encoding="utf-8", errors="replace")
     except OSError as error:
         raise InvalidMeshError(f"mesh file {name!r} cannot be read: {error.strerror or error}") from None
+    return parse_obj(text, name)
+
+
+def parse_obj(text: str, name: str = "<OBJ text>") -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_obj` of the text of an OBJ file; ``name`` names it in messages.
+
+    Raises:
+        InvalidMeshError: as :func:`read_obj`.
+    """
     vertices: list[list[float]] = []
     triangles: list[tuple[int, int, int]] = []
     for number, line in enumerate(text.splitlines(), start=1):
@@ -227,7 +236,7 @@ class MeshPart:
 
     path: str
     X_OB: np.ndarray = field(default_factory=lambda: np.eye(4))
-    scale: tuple[float, float, float] | float = 1.0
+    scale: tuple[float, ...] | float = 1.0
     vertices: np.ndarray | None = field(default=None, repr=False, compare=False)
     triangles: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -312,5 +321,6 @@ __all__ = [
     "ObjectPart",
     "SpherePart",
     "open_edges",
+    "parse_obj",
     "read_obj",
 ]

@@ -31,6 +31,7 @@ from drake_belief.systems.messages import (
 from drake_belief.systems.motion import MotionCells, RobotCellQuery
 from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
+from drake_belief.systems.object_types import ObjectTypeFromBody
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import (
@@ -75,6 +76,7 @@ __all__ = [
     "DetectableObject",
     "Detection",
     "MeshcatBeliefVisualizer",
+    "ObjectTypeFromBody",
     "MotionCells",
     "ObjectBeliefMessage",
     "ObjectFilter",

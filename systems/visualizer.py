@@ -26,16 +26,18 @@ from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, Meshcat, Rgba
+from pydrake.geometry import Meshcat, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, InputPort, LeafSystem
 
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.objects import ObjectSpec
+from drake_belief.part_cells import part_bounding_points
 from drake_belief.poses import pose_to_matrix, type_mean_poses
 from drake_belief.systems._checks import check_positive
 from drake_belief.systems.messages import ObjectPosteriorMessage, OccupancyPosteriorMessage
 from drake_belief.systems.options import DEFAULT_PREFIX, DEFAULT_PUBLISH_PERIOD, VisualizerOptions, check_options
+from drake_belief.systems.part_drawing import draw_part, part_shape
 
 # Cell categories of the voxel mesh (0 is "not drawn").
 HIDDEN = 0
@@ -256,22 +258,31 @@ class BeliefDrawing:
 
     Attributes:
         vertices, faces, vertex_colors: the voxel mesh (see :func:`voxel_surface_mesh`).
-        boxes: per box, (object path, type path, part index, size, X_WB 4x4, rgba).
+        parts: per object part, (object path, type path, part index, shape, X_WB 4x4, rgba), the shape
+            a tuple: ``("box", sx, sy, sz)``, ``("cylinder", radius, length)``, ``("sphere", radius)``,
+            ``("capsule", radius, length)`` or ``("mesh", path, vertices (V, 3) scaled, triangles (F, 3))``.
         labels: per label, (object path, label path, text, X_WL 4x4, rgb).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     vertex_colors: np.ndarray
-    boxes: list
+    parts: list
     labels: list[tuple[str, str, str, np.ndarray, tuple[float, float, float]]]
+
+    @property
+    def boxes(self) -> list:
+        """The parts' old name (from when every part was a box)."""
+        return self.parts
 
     def digest(self) -> str:
         hasher = hashlib.sha1()
         for array in (self.vertices, self.faces, self.vertex_colors):
             hasher.update(np.ascontiguousarray(array).tobytes())
-        for box in self.boxes:
-            hasher.update(repr(box[:4]).encode())
+        for box in self.parts:
+            hasher.update(repr(box[:3]).encode())
+            for value in box[3]:  # a mesh's arrays in full (their repr elides)
+                hasher.update(value.tobytes() if isinstance(value, np.ndarray) else repr(value).encode())
             hasher.update(np.round(box[4], 6).tobytes())
             hasher.update(repr(box[5]).encode())
         for label in self.labels:
@@ -296,9 +307,9 @@ class MeshcatBeliefVisualizer(LeafSystem):
     occupies in the colour of its most likely type there (blue, green, purple,
     ...), cells inside the robot red, unobserved cells not at all.
     ``object_posterior`` (an ObjectPosteriorMessage) is drawn, for each object
-    and each of its types, as translucent boxes (the type's parts, from
-    ``objects``) at the weighted mean pose of that type's samples, opaquer the
-    likelier the type. Either input may be left unconnected.
+    and each of its types, as its translucent parts (boxes, cylinders,
+    spheres, capsules, meshes, from ``objects``) at the weighted mean pose of
+    that type's samples, opaquer the likelier the type. Either input may be left unconnected.
 
     Text: pydrake's Meshcat has no text API (SetObject takes Drake shapes,
     point clouds and meshes, never raw three.js JSON, so meshcat's own text
@@ -319,8 +330,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
 
     Args:
         meshcat: the Meshcat to draw in.
-        objects: the ObjectSpecs (their types' box parts are drawn); objects
-            not listed get labels but no boxes.
+        objects: the ObjectSpecs (their types' parts are drawn); objects
+            not listed get labels but no parts.
         options: a :class:`~drake_belief.systems.VisualizerOptions` (publish
             period, Meshcat prefix, thresholds, opacities, label height); None:
             the defaults (a publish period of 1/32 s, the prefix ``"belief"``).
@@ -507,9 +518,8 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 rgba = (*type_color(t), round(alpha, 4))
                 for k, part in enumerate(types[t].parts):
                     X_WB = X_WO @ np.asarray(part.X_OB, dtype=np.float64)
-                    top = max(top, X_WB[2, 3] + 0.5 * float(np.abs(X_WB[2, :3]) @ np.asarray(part.size)))
-                    size = tuple(float(v) for v in part.size)
-                    boxes.append((object_path, _path_name(type_names[t]), k, size, X_WB, rgba))
+                    top = max(top, float((X_WO[2, :3] @ part_bounding_points(part).T).max()) + X_WO[2, 3])
+                    boxes.append((object_path, _path_name(type_names[t]), k, part_shape(part), X_WB, rgba))
             line = 1.6 * self._label_height
             for t, probability in enumerate(probabilities):
                 text = f"{float(probability):.2f}"
@@ -529,9 +539,9 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 drawing.vertex_colors,  # pyright: ignore[reportArgumentType]
                 side=Meshcat.SideOfFaceToRender.kFrontSide,
             )
-        for object_path, type_path, k, size, X_WB, rgba in drawing.boxes:
+        for object_path, type_path, k, shape, X_WB, rgba in drawing.parts:
             box_path = f"{path}/objects/{object_path}/{type_path}/part{k}"
-            meshcat.SetObject(box_path, Box(*size), Rgba(*rgba))
+            draw_part(meshcat, box_path, shape, Rgba(*rgba))
             meshcat.SetTransform(box_path, RigidTransform(RotationMatrix(X_WB[:3, :3]), X_WB[:3, 3]))
         for object_path, label_path, text, X_WL, rgb in drawing.labels:
             start, end = stroke_text_segments(text, self._label_height)
