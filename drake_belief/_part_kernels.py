@@ -31,9 +31,10 @@ def round_footprints_kernel(X_WBs, kind, radius, half_length, origin, resolution
 
     The candidates are the cells of the shape's world AABB (widened by
     TOLERANCE); a candidate is inside when its centre's body coordinates
-    ``b = R^T (c - t)`` pass the shape's test: cylinder ``hypot(b_x, b_y) <= r``
-    and ``|b_z| <= h``; sphere ``|c - t| <= r``; capsule: the distance from b
-    to the segment ``[-h, h]`` on z at most r (each limit + TOLERANCE). When
+    ``b = R^T (c - t)`` pass the shape's test: cylinder ``b_x^2 + b_y^2 <= r^2``
+    and ``|b_z| <= h``; sphere ``|c - t|^2 <= r^2``; capsule: the squared
+    distance from b to the segment ``[-h, h]`` on z at most r^2 (each limit r
+    or h + TOLERANCE). When
     the body's z axis is the world's (rotations about z) the cylinder's z test
     is evaluated once per k and its radial test once per (i, j), with the same
     expressions (the terms dropped are products with an exact zero).
@@ -53,10 +54,15 @@ def round_footprints_kernel(X_WBs, kind, radius, half_length, origin, resolution
     nx, ny, nz = shape[0], shape[1], shape[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
     limit_r = radius + TOLERANCE
+    limit_r2 = limit_r * limit_r  # squared distances: no square roots in the loops
     limit_h = half_length + TOLERANCE
     offsets = np.zeros(count + 1, dtype=np.int64)
-    reach = radius + half_length
-    first = (int(2.0 * reach / resolution) + 3) ** 3
+    # Sized for every pose's candidates as many as a yawed shape's (grown if a pose needs more).
+    across = int(2.0 * (radius + half_length) / resolution) + 3
+    first = across * across * (int(2.0 * (radius + half_length) / resolution) + 3)
+    if kind == CYLINDER or kind == CAPSULE:
+        side = int(2.0 * radius / resolution) + 3
+        first = side * side * (int(2.0 * (half_length + radius) / resolution) + 3)
     indices = np.empty(max(1024, min(count * first, 1 << 24)), dtype=np.int64)
     size = 0
     for n in range(count):
@@ -92,7 +98,9 @@ def round_footprints_kernel(X_WBs, kind, radius, half_length, origin, resolution
                     dx = ox + (i + 0.5) * resolution - tx
                     for j in range(bj, ej):
                         dy = oy + (j + 0.5) * resolution - ty
-                        if math.hypot(dx * r00 + dy * r10, dx * r01 + dy * r11) > limit_r:
+                        bx = dx * r00 + dy * r10
+                        by = dx * r01 + dy * r11
+                        if bx * bx + by * by > limit_r2:
                             continue
                         base = (i * ny + j) * nz
                         for k in range(run_begin, run_end):
@@ -106,18 +114,18 @@ def round_footprints_kernel(X_WBs, kind, radius, half_length, origin, resolution
                         for k in range(bk, ek):
                             dz = oz + (k + 0.5) * resolution - tz
                             if kind == SPHERE:
-                                if math.sqrt(dx * dx + dy * dy + dz * dz) > limit_r:
+                                if dx * dx + dy * dy + dz * dz > limit_r2:
                                     continue
                             else:
                                 bx = dx * r00 + dy * r10 + dz * r20
                                 by = dx * r01 + dy * r11 + dz * r21
                                 bz = dx * r02 + dy * r12 + dz * r22
                                 if kind == CYLINDER:
-                                    if abs(bz) > limit_h or math.hypot(bx, by) > limit_r:
+                                    if abs(bz) > limit_h or bx * bx + by * by > limit_r2:
                                         continue
                                 else:
                                     along = bz - min(max(bz, -half_length), half_length)
-                                    if math.sqrt(bx * bx + by * by + along * along) > limit_r:
+                                    if bx * bx + by * by + along * along > limit_r2:
                                         continue
                             indices[size] = (i * ny + j) * nz + k
                             size += 1
