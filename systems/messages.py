@@ -4,9 +4,11 @@ All of them hold plain numpy arrays (and core objects), so the systems layer
 converts Drake types only at its edges, and cloning a Context stays cheap.
 Poses of objects resting on a surface are (x, y, z, yaw); ``pose_to_matrix``
 turns one (or an (N, 4) array of them) into a 4x4 X_WO. The object model
-(:class:`BoxPart`, :class:`ObjectType`, :class:`ObjectSpec`, :class:`Detection`)
-and the pose helpers live in the core (:mod:`drake_belief.objects`,
-:mod:`drake_belief.poses`); :mod:`drake_belief.systems` exports the object model too.
+(the parts :class:`BoxPart`, :class:`CylinderPart`, :class:`SpherePart`,
+:class:`CapsulePart`, :class:`MeshPart`; :class:`ObjectType`, :class:`ObjectSpec`,
+:class:`Detection`) and the pose helpers live in the core (:mod:`drake_belief.parts`,
+:mod:`drake_belief.objects`, :mod:`drake_belief.poses`); :mod:`drake_belief.systems`
+exports the object model too.
 """
 
 from __future__ import annotations

@@ -182,3 +182,26 @@ def test_the_visualiser_draws_every_part_shape():
     # The labels sit above the tallest part: the 0.3 m box on the object at z = 0.05.
     label_heights = [label[3][2, 3] for label in drawing.labels]
     assert min(label_heights) > 0.05 + 0.15
+
+
+@pytest.mark.parametrize("dense", [False, True], ids=["sampled", "dense"])
+def test_belief_fusion_settles_a_mug_or_a_bottle_from_free_space(dense):
+    """BeliefFusion, sampled and with dense_objects, on the core test's mug-or-bottle cases."""
+    from test_object_parts_fusion import BOTTLE, COVARIANCE, GRID, MEAN, MUG, free_space
+
+    from drake_belief.systems import BeliefFusion, DensePoseOptions
+    from drake_belief.systems.messages import ObjectBeliefMessage, OccupancyMessage
+
+    spec = ObjectSpec("cup", (MUG, BOTTLE), (0.5, 0.5), initial_pose=tuple(MEAN), initial_covariance=COVARIANCE)
+    options = {"dense_objects": {"cup": DensePoseOptions(yaw_bins=8)}} if dense else {"num_samples": 200}
+    dut = BeliefFusion([spec], GRID, **options)
+    belief = ObjectBeliefMessage(
+        (spec,), [np.array([0.5, 0.5])], [np.tile(MEAN, (2, 1))], [np.tile(COVARIANCE, (2, 1, 1))], np.ones(1, int)
+    )
+    for truth, expected in (("mug", 0), ("bottle", 1)):
+        context = dut.CreateDefaultContext()
+        dut.get_object_belief_input_port().FixValue(context, belief)
+        occupancy = OccupancyMessage(free_space(truth), np.zeros(GRID.shape, dtype=bool))
+        dut.get_occupancy_input_port().FixValue(context, occupancy)
+        probabilities = dut.get_object_posterior_output_port().Eval(context).type_probabilities[0]
+        assert probabilities[expected] > 0.99, (truth, probabilities)
