@@ -20,7 +20,8 @@ A :class:`MeshPart` reads a Wavefront OBJ file (``v`` and ``f`` lines;
 polygons are triangulated as fans; texture and normal indices are ignored)
 and must be closed: every edge is shared by an even number of triangles (two
 for a manifold), so that a ray from any point crosses the surface an odd
-number of times exactly when the point is inside.
+number of times exactly when the point is inside. Vertices at exactly the
+same position are merged first (exporters split them at seams).
 """
 
 from __future__ import annotations
@@ -203,6 +204,24 @@ def parse_obj(text: str, name: str = "<OBJ text>") -> tuple[np.ndarray, np.ndarr
     return np.array(vertices, dtype=np.float64).reshape(-1, 3), np.array(triangles, dtype=np.int64).reshape(-1, 3)
 
 
+def merge_duplicate_vertices(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One vertex per distinct position (exactly equal coordinates), in order of first use, and the
+    triangles renumbered, those that then repeat a vertex dropped.
+
+    Exporters often split a vertex where faces meet (for normals or texture seams); merged, the
+    faces share their edges again, so a closed surface reads as closed.
+    """
+    if vertices.shape[0] == 0:
+        return vertices, triangles
+    _, first, inverse = np.unique(vertices, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    merged = rank[np.asarray(inverse).reshape(-1)][triangles]
+    keep = (merged[:, 0] != merged[:, 1]) & (merged[:, 1] != merged[:, 2]) & (merged[:, 2] != merged[:, 0])
+    return np.ascontiguousarray(vertices[first[order]]), np.ascontiguousarray(merged[keep])
+
+
 def open_edges(triangles: np.ndarray) -> np.ndarray:
     """(E, 2) the undirected edges (vertex pairs, smaller index first) used by an odd number of triangles."""
     edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
@@ -278,12 +297,7 @@ class MeshPart:
                     f"vertices, got shape {triangles.shape}"
                 )
             triangles = triangles.astype(np.int64)
-            keep = (
-                (triangles[:, 0] != triangles[:, 1])
-                & (triangles[:, 1] != triangles[:, 2])
-                & (triangles[:, 2] != triangles[:, 0])
-            )
-            triangles = triangles[keep]
+        vertices, triangles = merge_duplicate_vertices(vertices, triangles)
         if triangles.shape[0] < 4:
             raise InvalidMeshError(
                 f"mesh {name!r} is not closed: {triangles.shape[0]} triangles cannot enclose a volume; "
@@ -320,6 +334,7 @@ __all__ = [
     "MeshPart",
     "ObjectPart",
     "SpherePart",
+    "merge_duplicate_vertices",
     "open_edges",
     "parse_obj",
     "read_obj",

@@ -225,6 +225,21 @@ def test_mesh_box_at_random_poses_matches_the_analytic_box(tmp_path):
             np.testing.assert_array_equal(found, expected, err_msg=f"pose {n}, upright {upright}")
 
 
+def test_split_vertices_are_merged_so_a_closed_surface_reads_as_closed(tmp_path):
+    """Each face with its own four corners (as exporters write meshes with per-face normals): 24 vertices
+    merged into 8, and the cells those of the shared-vertex box."""
+    size = (0.071, 0.113, 0.052)
+    vertices, faces = box_mesh(size, divisions=1)
+    split = np.array([vertices[i] for face in faces for i in face])
+    split_faces = [[4 * f + k for k in range(4)] for f in range(len(faces))]
+    mesh = MeshPart(write_obj(tmp_path / "split.obj", split, split_faces))
+    assert mesh.vertices.shape == (8, 3) and mesh.triangles.shape == (12, 3)
+    X_WOs = random_poses(np.random.default_rng(1), 3, upright=True)
+    np.testing.assert_array_equal(
+        voxelise_parts(GRID, [mesh], X_WOs)[0], voxelise_parts(GRID, [BoxPart(size)], X_WOs)[0]
+    )
+
+
 def test_mesh_octahedron_with_scale_and_pose_matches_the_analytic_octahedron(tmp_path):
     rng = np.random.default_rng(6)
     path = write_obj(tmp_path / "octahedron.obj", OCTAHEDRON_VERTICES, OCTAHEDRON_FACES)
