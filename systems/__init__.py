@@ -1,7 +1,9 @@
 """Drake systems of drake-belief: filters, fusion, sensors, visualisation, and the builder that wires them.
 
 Everything a user of :func:`AddBeliefStack` needs is here: the systems, the
-object model (:class:`ObjectSpec`, :class:`ObjectType`, :class:`BoxPart`), what
+object model (:class:`ObjectSpec`, :class:`ObjectType` and its parts :class:`BoxPart`,
+:class:`CylinderPart`, :class:`SpherePart`, :class:`CapsulePart`, :class:`MeshPart`;
+:func:`ObjectTypeFromBody` makes a type from a body's collision geometry), what
 the simulated detector reports (:class:`DetectableObject`, :class:`Detection`),
 the messages on the ports, and the grid types the stack takes
 (:class:`VoxelGrid`, :class:`OccupancyGrid`, the core's own). Planning with
@@ -20,6 +22,7 @@ structured-light camera's noise and invalid pixels. The demo scene
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
+from drake_belief.parts import CapsulePart, CylinderPart, MeshPart, SpherePart
 from drake_belief.systems.actions import ActionChoice, choose_action, key_coverage
 from drake_belief.systems.builder import AddBeliefStack, BeliefStack, MakeDepthCamera
 from drake_belief.systems.depth_noise import DepthNoise, DepthNoiseOptions
@@ -36,6 +39,7 @@ from drake_belief.systems.messages import (
 from drake_belief.systems.motion import MotionCells, RobotCellQuery
 from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
+from drake_belief.systems.object_types import ObjectTypeFromBody
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
 from drake_belief.systems.planning import (
@@ -74,6 +78,10 @@ __all__ = [
     "BeliefStack",
     "BodyPosesFromPositions",
     "BoxPart",
+    "CapsulePart",
+    "CylinderPart",
+    "MeshPart",
+    "SpherePart",
     "BuildBeliefPlanningModel",
     "ConnectKinematicPositions",
     "ContactBodiesMessage",
@@ -85,6 +93,7 @@ __all__ = [
     "Detection",
     "MakeDepthCamera",
     "MeshcatBeliefVisualizer",
+    "ObjectTypeFromBody",
     "MotionCells",
     "ObjectBeliefMessage",
     "ObjectFilter",
