@@ -132,16 +132,19 @@ def run(
     trajectory = None
     if duration is None or duration > LOOK_UNTIL:
         _, plan = look_and_plan_arm_sweep(**options)
-        if plan.trajectory is None:
-            raise RuntimeError("no sweep candidate passed: " + "; ".join(f"{c.rejected}" for c in plan.candidates))
         trajectory = plan.trajectory
-        if verbose:
-            best = plan.best
+        best = plan.best
+        if trajectory is None or best is None:
+            if verbose:
+                print(f"no sweep worth taking: {plan.reason}; the arm stays home")
+        elif verbose:
             print(
-                f"planned sweep: pass along {'xy'[best.axis]} at {'yx'[best.axis]} = {best.offset:.3f} m, "
-                f"hand height {best.height:.3f} m: {best.gain:.3f} bits in {best.duration:.2f} s, "
-                f"risk {best.risk:.3g} ({len(plan.candidates)} candidates, "
-                f"{sum(c.rejected is None for c in plan.candidates)} kept)"
+                f"planned sweep: pass {best.direction} the train (yaw {best.yaw:.2f} rad), "
+                f"{best.offset:+.3f} m off its centre line, hand height {best.height:.3f} m, "
+                f"{best.length:.3f} m long: {best.gain:.3f} bits in {best.duration:.2f} s, clears "
+                f"{best.cleared:.0%} of the question, risk {best.risk:.3g} ({len(plan.candidates)} candidates, "
+                f"{sum(c.evaluated for c in plan.candidates)} evaluated, "
+                f"{sum(c.evaluated and c.rejected is None for c in plan.candidates)} kept)"
             )
     if duration is None:
         duration = trajectory.end_time()

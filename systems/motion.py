@@ -272,6 +272,11 @@ class RobotCellQuery:
         return self._plant
 
     @property
+    def scene_graph(self):
+        """The scene graph holding the plant's geometry (its inspector gives the robot's shapes)."""
+        return self._scene_graph
+
+    @property
     def displacement_bounds(self) -> np.ndarray:
         """L_k of :func:`displacement_bounds` (m per unit of each position)."""
         return self._bounds

@@ -203,18 +203,53 @@ class VisualizerOptions:
 class SweepOptions:
     """Tuning knobs of :func:`~drake_belief.systems.plan_disambiguating_sweep` (see it for the algorithm).
 
+    Nothing here is a robot's or a scene's: the hand frame is the caller's,
+    and the heights come from the hand's own collision geometry and from
+    where the question's mass is.
+
     Attributes:
-        R_WHand: the hand's orientation during the pass; None: pointing down,
-            fingers along y.
-        hand_height_offsets: heights of the hand frame above the disagreement
-            region's top, one pass height each (metres); default (0.02, 0.036, 0.05).
-        num_offsets: cross positions per axis (>= 1); default 5.
-        lateral_spread: how far the cross positions reach beyond the region on
-            both sides (metres; negative: they stay inside it); default 0.06.
-        axes: the pass directions, each 0 (along x) or 1 (along y); default (0, 1).
-        margin: how far a pass starts before and ends after the region (metres;
-            negative: it starts and ends inside it); default 0.06.
-        waypoint_spacing: distance of a pass's waypoints (metres, > 0); default 0.05.
+        R_PHand: the hand's orientation in the pass frame P (x along the pass,
+            z up); each pass turns it about the vertical to its direction.
+            None: pointing down (the hand frame's z along -z), its y axis
+            across the pass (:func:`~drake_belief.systems.hand.hand_rotation`).
+        directions: pass directions in the object's own frame, each
+            ``"along"`` or ``"across"`` its axis (the principal axis of its
+            expected occupancy); default both.
+        height_quantiles: quantiles (each in [0, 1]) of the height
+            distribution of the question's mass (the disagreement map) at
+            which the lowest cells the hand holds wholly inside are put, one
+            pass height each; default (0.5, 0.75, 0.9).
+        hand_depth: (top, bottom): how far below the hand frame its geometry
+            reaches, its highest and its lowest point (metres; top negative
+            above the frame). None (default): from the collision geometry of the
+            hand frame's body (and the bodies welded to it) in the plant's scene graph.
+        num_offsets: pass lines across each direction (>= 1); default 5.
+        lateral_spread: how far the lines reach beyond the question's region
+            on both sides across the pass (metres; negative: they stay inside
+            it). None (default): the hand's half-width across the pass less
+            half a cell (a hand is wide: the pass that reaches into the region
+            may have its axis outside it).
+        margin: how far a pass starts before and ends after the region
+            (metres; negative: inside it). None (default): the hand's reach
+            ahead of its frame along the pass, so that the hand enters the
+            region from outside it.
+        waypoint_spacing: largest distance of a pass's waypoints (metres, > 0);
+            the pass's end is always one; default 0.05.
+        max_evaluated: how many candidates (those whose hand box holds the
+            most of the question's mass) get inverse kinematics and motion
+            cells (>= 1); default 8.
+        truncate: end a pass at the first waypoint from which the next
+            segment's touched cells (the whole robot's) meet a cell seen
+            occupied (observed with p_j >= ``stuff_threshold``) instead of
+            rejecting it; default True.
+        min_pass_length: shortest pass (after truncation) that is kept
+            (metres, >= 0). None (default): two grid cells.
+        min_pass_duration: the pass takes at least this long (seconds, > 0),
+            slower than ``hand_speed`` if it is short, so that the occupancy
+            filter's updates see it; default 1.0.
+        min_cleared: the share of the question's mass a pass should clear (in
+            [0, 1]): a pass clearing less is chosen only when none clears
+            more; default 0.9.
         approach_height: the hand's height above the first and last waypoint
             (metres); default 0.3.
         hand_speed: hand speed along the pass (m/s, > 0); default 0.2.
@@ -231,16 +266,22 @@ class SweepOptions:
 
     Raises:
         InvalidParameterError: the message names the field and the value.
-        InvalidProbabilityError: a threshold outside [0, 1].
+        InvalidProbabilityError: a threshold or quantile outside [0, 1].
     """
 
-    R_WHand: RotationMatrix | None = None  # noqa: N815 (monogram pose name)
-    hand_height_offsets: Sequence[float] = (0.02, 0.036, 0.05)
+    R_PHand: RotationMatrix | None = None  # noqa: N815 (monogram pose name)
+    directions: Sequence[str] = ("along", "across")
+    height_quantiles: Sequence[float] = (0.5, 0.75, 0.9)
+    hand_depth: Sequence[float] | None = None
     num_offsets: int = 5
-    lateral_spread: float = 0.06
-    axes: Sequence[int] = (0, 1)
-    margin: float = 0.06
+    lateral_spread: float | None = None
+    margin: float | None = None
     waypoint_spacing: float = 0.05
+    max_evaluated: int = 8
+    truncate: bool = True
+    min_pass_length: float | None = None
+    min_pass_duration: float = 1.0
+    min_cleared: float = 0.9
     approach_height: float = 0.3
     hand_speed: float = 0.2
     move_time: float = 1.0
@@ -252,32 +293,48 @@ class SweepOptions:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        if self.R_WHand is not None and not isinstance(self.R_WHand, RotationMatrix):
+        if self.R_PHand is not None and not isinstance(self.R_PHand, RotationMatrix):
             raise InvalidParameterError(
-                f"{owner}.R_WHand must be a pydrake RotationMatrix or None, got {type(self.R_WHand).__name__}"
+                f"{owner}.R_PHand must be a pydrake RotationMatrix or None, got {type(self.R_PHand).__name__}"
             )
-        _set(self, "hand_height_offsets", _numbers(owner, "hand_height_offsets", self.hand_height_offsets))
-        _set(self, "num_offsets", _integer(owner, "num_offsets", self.num_offsets, 1))
         try:
-            axes = tuple(self.axes)
+            directions = tuple(self.directions)
         except TypeError:
-            axes = ()
-        if not axes or any(isinstance(a, bool) or a not in (0, 1) for a in axes):
-            raise InvalidParameterError(f"{owner}.axes must be a non-empty sequence of 0 and 1, got {self.axes!r}")
-        _set(self, "axes", tuple(int(a) for a in axes))
+            directions = ()
+        if not directions or any(d not in ("along", "across") for d in directions):
+            raise InvalidParameterError(
+                f"{owner}.directions must be a non-empty sequence of 'along' and 'across', got {self.directions!r}"
+            )
+        _set(self, "directions", tuple(dict.fromkeys(directions)))
+        quantiles = _numbers(owner, "height_quantiles", self.height_quantiles)
+        for value in quantiles:
+            _probability(owner, "height_quantiles", value, open_interval=False)
+        _set(self, "height_quantiles", quantiles)
+        if self.hand_depth is not None:
+            depth = _numbers(owner, "hand_depth", self.hand_depth, 2)
+            if not depth[0] < depth[1]:
+                raise InvalidParameterError(
+                    f"{owner}.hand_depth must be (top, bottom) with top < bottom, got {depth!r}"
+                )
+            _set(self, "hand_depth", depth)
+        _set(self, "num_offsets", _integer(owner, "num_offsets", self.num_offsets, 1))
+        _set(self, "max_evaluated", _integer(owner, "max_evaluated", self.max_evaluated, 1))
+        for name, sign in (("lateral_spread", None), ("margin", None), ("min_pass_length", "non-negative")):
+            if getattr(self, name) is not None:
+                _set(self, name, _number(owner, name, getattr(self, name), sign))
         for name, sign in (
-            ("lateral_spread", None),
-            ("margin", None),
             ("waypoint_spacing", "positive"),
+            ("min_pass_duration", "positive"),
             ("approach_height", None),
             ("hand_speed", "positive"),
             ("move_time", "positive"),
             ("start_time", "non-negative"),
         ):
             _set(self, name, _number(owner, name, getattr(self, name), sign))
-        for name in ("risk_threshold", "stuff_threshold"):
+        for name in ("risk_threshold", "stuff_threshold", "min_cleared"):
             _set(self, name, _probability(owner, name, getattr(self, name), open_interval=False))
-        _set(self, "count_unobserved", _boolean(owner, "count_unobserved", self.count_unobserved))
+        for name in ("count_unobserved", "truncate"):
+            _set(self, name, _boolean(owner, name, getattr(self, name)))
         _set(self, "refine", _integer(owner, "refine", self.refine, 1))
 
 

@@ -2,21 +2,24 @@
 
 :func:`plan_disambiguating_sweep` finds where an object's hypotheses disagree
 (cells covered under some values of ``key`` and not others, weighted by the
-posterior: :func:`disagreement_map`), proposes straight hand passes through
-that region (inverse kinematics to waypoints along each pass,
-:func:`hand_ik`, a piecewise-linear joint trajectory), rejects those whose
+posterior: :func:`disagreement_map`), proposes straight hand passes along and
+across the object's own axis at heights taken from where that disagreement
+is (:mod:`drake_belief.systems.sweep_candidates`), follows each with inverse
+kinematics (:func:`hand_ik`, a piecewise-linear joint trajectory), ends it
+before the robot would touch what the camera saw occupied, rejects those whose
 collision probability with anything but that object exceeds a threshold (or
 that touch the object where its hypotheses agree, or collide with the
-environment), and ranks the rest by expected information gain per second of
-motion (``docs/design.md``, "Planning with the belief"). Each candidate costs
-its motion cells (see :mod:`drake_belief.systems.motion`) and its inverse
-kinematics: the arm-sweep example screens 15 passes with a coarse query and
-refines 2. Belief obstacles for Drake's planners are in
-:mod:`drake_belief.systems.planning`.
+environment), and ranks the rest by how much of the question they clear and
+by expected information gain per second of motion (``docs/design.md``,
+"Planning with the belief"). Each evaluated candidate costs its inverse
+kinematics and its motion cells (see :mod:`drake_belief.systems.motion`);
+only the ``max_evaluated`` most promising are evaluated. Belief obstacles for
+Drake's planners are in :mod:`drake_belief.systems.planning`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
@@ -45,6 +48,15 @@ from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.motion_risk import check_ignore_objects, check_posterior_and_query
 from drake_belief.systems.options import SweepOptions, check_options
 from drake_belief.systems.planning import check_finite_number
+from drake_belief.systems.sweep_candidates import (
+    HandExtent,
+    PassLine,
+    cleared_share,
+    hand_extent,
+    object_yaw,
+    pass_heights,
+    pass_lines,
+)
 
 
 def class_coverage(
@@ -93,11 +105,16 @@ class SweepCandidate:
     """One candidate pass and what was computed for it.
 
     Attributes:
-        axis: 0 (along x) or 1 (along y).
-        offset: the pass's fixed horizontal coordinate across ``axis`` (m).
+        direction: ``"along"`` or ``"across"`` the object's axis.
+        yaw: the pass's direction in the world (radians from x towards y).
+        offset: the pass line's distance from the region's centre line, across the pass (m).
         height: the hand frame's height (m).
-        waypoints: (K, 3) hand positions of the pass.
-        trajectory: the joint trajectory, or None when IK failed.
+        waypoints: (K, 3) hand positions of the pass as planned (its end included).
+        potential: the question's mass within the hand's box along the planned pass (orders the candidates).
+        kept: how many of ``waypoints`` the pass keeps (fewer when truncated or
+            when inverse kinematics failed part-way; 0 before evaluation).
+        trajectory: the joint trajectory, or None when it was not built.
+        length: the kept pass's length (m).
         duration: seconds of motion (without the initial hold).
         risk: collision probability with anything but the object (stuff
             counted as :func:`plan_disambiguating_sweep` says).
@@ -106,23 +123,43 @@ class SweepCandidate:
             of ``key`` covers (touching the object where it certainly is).
         gain: expected information gain (bits) of the cells wholly inside the robot.
         gain_per_second: gain / duration.
+        cleared: the share of the question's mass the pass clears when it
+            meets nothing (:func:`cleared_share`).
+        truncated: why the pass was shortened, or None.
         rejected: why it was rejected, or None.
+        rejection: the kind of rejection: ``"ik"``, ``"short"``, ``"risk"``,
+            ``"known contact"``, ``"environment"`` or ``"no gain"`` (None when kept).
+        evaluated: inverse kinematics and motion cells were computed (only the
+            ``max_evaluated`` most promising candidates are).
         screened: evaluated again with the fine query after the screen.
     """
 
-    axis: int
+    direction: str
+    yaw: float
     offset: float
     height: float
     waypoints: np.ndarray
+    potential: float = 0.0
+    kept: int = 0
     trajectory: PiecewisePolynomial | None = None
+    length: float = 0.0
     duration: float = float("nan")
     risk: float = float("nan")
     unobserved_cells: int = 0
     known_contact: float = float("nan")
     gain: float = 0.0
     gain_per_second: float = 0.0
+    cleared: float = 0.0
+    truncated: str | None = None
     rejected: str | None = None
+    rejection: str | None = None
+    evaluated: bool = False
     screened: bool = False
+
+    @property
+    def pass_waypoints(self) -> np.ndarray:
+        """The waypoints the pass keeps (its end is the last)."""
+        return self.waypoints[: self.kept]
 
 
 @dataclass
@@ -130,16 +167,23 @@ class SweepPlan:
     """The result of :func:`plan_disambiguating_sweep`.
 
     Attributes:
-        trajectory: the chosen joint trajectory (None when every candidate was rejected).
+        trajectory: the chosen joint trajectory (None when no pass is worth taking).
         chosen: index of the chosen candidate in ``candidates`` (or None).
-        candidates: every candidate with its figures.
+        candidates: every candidate with its figures (those not evaluated too).
         disagreement: the disagreement map it planned through.
+        reason: why no pass was chosen (the rejections counted by kind, or
+            that the values of ``key`` disagree nowhere); None when one was.
+        object_yaw: the object's axis (radians) the passes were laid along and across.
+        hand: the hand's extent about its frame (:class:`HandExtent`), None when nothing was planned.
     """
 
     trajectory: PiecewisePolynomial | None
     chosen: int | None
     candidates: list[SweepCandidate]
     disagreement: np.ndarray
+    reason: str | None = None
+    object_yaw: float = 0.0
+    hand: HandExtent | None = None
 
     @property
     def best(self) -> SweepCandidate | None:
@@ -200,65 +244,84 @@ def plan_disambiguating_sweep(
     """Plans a hand pass that best tells the values of ``key`` of one object apart.
 
     The tuning knobs (named below as fields) are those of ``options``, a
-    :class:`~drake_belief.systems.SweepOptions`.
+    :class:`~drake_belief.systems.SweepOptions`; nothing is a particular
+    robot's: ``hand_frame`` is the caller's and the heights derive from that
+    hand's collision geometry.
 
-    1. The disagreement map (:func:`disagreement_map`); its region is the cells
-       at >= 1/4 of its maximum.
-    2. Candidates: for each axis in ``axes``, ``num_offsets`` cross positions
-       evenly from the region's lower to its upper bound across the axis,
-       widened by ``lateral_spread`` on both sides (a hand is wide: the pass
-       that reaches into the region may have its axis outside it), and for
-       each hand height (the region's top plus ``hand_height_offsets``, for a
-       hand pointing down whose inside reaches that far below its frame), a
-       straight pass over the region's extent (+ ``margin``) with waypoints
-       ``waypoint_spacing`` apart. The trajectory: hold ``start`` until
+    1. The disagreement map (:func:`disagreement_map`, the question's mass);
+       its region is the cells at >= 1/4 of its maximum. The object's axis is
+       the principal axis of its expected occupancy in the horizontal plane.
+    2. Candidates (:func:`~drake_belief.systems.sweep_candidates.pass_lines`):
+       for each of ``directions`` (along or across that axis; the hand,
+       oriented ``R_PHand`` in the pass frame, turns with the pass),
+       ``num_offsets`` lines across the region (widened by ``lateral_spread``),
+       each over the region's extent along the pass (+ ``margin``), with
+       waypoints at most ``waypoint_spacing`` apart, the pass's end included;
+       at each height that puts the lowest cells the hand holds wholly inside
+       (its collision geometry's depth below the frame, ``hand_depth``) at
+       the ``height_quantiles`` of the height distribution of the question's
+       mass. A pass starts at the end farther from what was seen occupied.
+    3. The ``max_evaluated`` candidates whose hand box holds the most of the
+       question's mass are evaluated: inverse kinematics (a half turn of the
+       hand about the vertical is tried when the first pose fails), and the
+       motion cells (:class:`RobotCellQuery`) of the approach, of each pass
+       segment in turn and of the retreat. With ``truncate``, the pass ends at
+       the first waypoint whose next segment's touched cells (the whole
+       robot's: the wrist too) meet a cell seen occupied; it ends where
+       inverse kinematics first fails too. A kept pass shorter than
+       ``min_pass_length`` is rejected. The trajectory: hold ``start`` until
        ``start_time``, move above the first waypoint at ``approach_height``
-       (``move_time``), lower, pass at ``hand_speed``, lift, and return to
-       ``start``, piecewise linear in joint space between IK solutions.
-    3. Figures per candidate, from its motion cells (:class:`RobotCellQuery`):
-       ``risk``, collision probability of its touched cells (minus the robot's
-       cells at ``start``) with anything except the object
-       (``ignore_objects``); ``known_contact``, collision probability within
-       cells that every key value covers with probability >= 1/2; ``gain``,
+       (``move_time``), lower, pass at ``hand_speed`` (taking at least
+       ``min_pass_duration``), lift, and return to ``start``, piecewise linear
+       in joint space between IK solutions.
+    4. Figures per candidate, from its motion cells: ``risk``, collision
+       probability of its touched cells (minus the robot's cells at
+       ``start``) with anything except the object; ``known_contact``,
+       collision probability within cells that every key value covers with
+       probability >= 1/2; ``gain``,
        :func:`~drake_belief.expected_information_gain` of its inside cells
-       (the evidence a contact-free pass gives). In all three, stuff counts
+       (the evidence a contact-free pass gives), on ``posterior`` itself (the
+       hypothesis set the execution is judged on: nothing is resampled);
+       ``cleared`` (:func:`cleared_share`). In the first three, stuff counts
        only in cells observed with p_j >= ``stuff_threshold`` (and in
-       unobserved cells with ``count_unobserved``), objects everywhere
-       (``stuff_cells``): under the independent-cell model, the hundreds of
-       cells a pass crosses at OctoMap's clamped free value (0.12) or tens of
-       unseen cells at the prior would make contact all but certain (0.88^300
-       is 2e-17), so every pass would be rejected and none could inform.
-    4. Rejected: IK failure, ``risk`` or ``known_contact`` above
-       ``risk_threshold``, a sampled configuration in collision (with
-       ``checker``), or no gain. The rest are ranked by gain per second.
+       unobserved cells with ``count_unobserved``), objects everywhere:
+       under the independent-cell model, the hundreds of cells a pass crosses
+       at OctoMap's clamped free value (0.12) or tens of unseen cells at the
+       prior would make contact all but certain (0.88^300 is 2e-17), so every
+       pass would be rejected and none could inform.
+    5. Rejected: IK failure, a pass too short, ``risk`` or ``known_contact``
+       above ``risk_threshold``, a sampled configuration in collision (with
+       ``checker``), or no gain. Of the rest, those clearing at least
+       ``min_cleared`` of the question's mass (or, when none does, those
+       clearing the most) are ranked by gain per second, and the first is chosen.
 
     Args:
         posterior: the fused belief (on ``query.grid``).
-        query: the robot's :class:`RobotCellQuery` (its plant is used for IK).
+        query: the robot's :class:`RobotCellQuery` (its plant is used for IK
+            and its scene graph for the hand's geometry).
         start: the robot's current configuration.
         hand_frame: the name of the robot's hand frame in ``query``'s plant (the
-            frame that ``R_WHand`` orients and the pass moves; for example
-            ``"panda_hand"`` for the Franka Panda).
+            frame the pass moves; for example ``"panda_hand"`` for the Franka Panda).
         object, key: the object and the question (for example its type: ``key=lambda label: label[0]``).
         checker: optional collision checker of the environment (same plant
             positions) to reject passes that hit known geometry (robot
             self-contact is not counted).
         screen_query: optional coarser :class:`RobotCellQuery` (a larger
             ``max_step``: fewer samples, a looser touched threshold) to
-            evaluate every candidate with first; the ``refine`` best are then
+            evaluate the candidates with first; the ``refine`` best are then
             evaluated with ``query`` and the best of those is chosen.
-        options: the :class:`~drake_belief.systems.SweepOptions` (hand
-            orientation, candidate passes, timing, thresholds); None: the
-            defaults.
+        options: the :class:`~drake_belief.systems.SweepOptions`; None: the defaults.
 
     Returns:
-        A :class:`SweepPlan`.
+        A :class:`SweepPlan`; when no pass is worth taking, its ``best`` is
+        None and its ``reason`` says why.
 
     Raises:
         InvalidParameterError: options that are not a SweepOptions (a dict
-            included), a hand frame the plant does not have, a bad object index
-            or start configuration, a failing key, a query (or screen query) on
-            another grid than the posterior's.
+            included), a hand frame the plant does not have, a hand whose
+            geometry's extent is not known (give ``hand_depth``), a bad object
+            index or start configuration, a failing key, a query (or screen
+            query) on another grid than the posterior's.
         InvalidTypeError: a posterior, query, screen query or checker of the wrong type.
     """
     options = check_options(options, SweepOptions, "plan_disambiguating_sweep options")
@@ -273,73 +336,115 @@ def plan_disambiguating_sweep(
         raise InvalidParameterError(f"hand_frame must name a frame of the query's plant, got {hand_frame!r}")
     q_start = query.check_configuration(start, "start")
     grid = query.grid
-    R_WHand = options.R_WHand
-    if R_WHand is None:
-        R_WHand = hand_rotation()
+    R_PHand = hand_rotation() if options.R_PHand is None else options.R_PHand
+    frame = plant.GetFrameByName(hand_frame)
     disagreement = disagreement_map(posterior, index, key)
     class_probability, coverage = class_coverage(posterior, index, key)
     agreed = (coverage[class_probability > 0].min(axis=0) >= 0.5).reshape(grid.shape)
     candidates: list[SweepCandidate] = []
     peak = float(disagreement.max())
     if peak <= 0.0:
-        return SweepPlan(None, None, candidates, disagreement)
-    region = disagreement >= 0.25 * peak
-    ijk = np.argwhere(region)
-    centres = grid.cell_center(ijk)
-    half = 0.5 * grid.resolution
-    lower, upper = centres.min(axis=0) - half, centres.max(axis=0) + half
-    plant_context = plant.CreateDefaultContext()
+        return SweepPlan(
+            None, None, candidates, disagreement, reason=f"the values of key disagree on no cell of object {index}"
+        )
+    extent = hand_extent(plant, query.scene_graph, frame, R_PHand)
+    if options.hand_depth is not None:
+        extent = HandExtent(tuple(options.hand_depth), extent.along, extent.across)  # type: ignore[arg-type]
+    expected = (class_probability[:, None] * coverage).sum(axis=0)
+    occupied = expected > 0
+    yaw = object_yaw(grid.flat_cell_center(np.flatnonzero(occupied))[:, :2], expected[occupied])
+    known = posterior.observed | posterior.swept
+    # A pass ends before the robot touches what was seen occupied or where the object certainly is.
+    blocking = (posterior.observed & (posterior.evidence_probabilities() >= options.stuff_threshold)) | agreed
+    stuff = known & (posterior.evidence_probabilities() >= options.stuff_threshold)
+    if options.count_unobserved:
+        stuff |= ~known
+    lines = pass_lines(
+        grid,
+        disagreement,
+        disagreement >= 0.25 * peak,
+        blocking,
+        axis_yaw=yaw,
+        directions=options.directions,
+        heights=pass_heights(grid, disagreement, extent, options.height_quantiles),
+        extent=extent,
+        num_offsets=options.num_offsets,
+        lateral_spread=options.lateral_spread,
+        margin=options.margin,
+        spacing=options.waypoint_spacing,
+    )
+    candidates = [_candidate(line) for line in lines]
     sweep = _SweepContext(
         posterior=posterior,
         q_start=q_start,
         object_index=index,
         key=key,
         agreed=agreed,
+        blocking=blocking,
+        stuff=stuff,
         plant=plant,
-        plant_context=plant_context,
-        hand_frame=plant.GetFrameByName(hand_frame),
-        R_WHand=R_WHand,
+        plant_context=plant.CreateDefaultContext(),
+        hand_frame=frame,
+        R_PHand=R_PHand,
         checker=checker,
         options=options,
+        min_length=2 * grid.resolution if options.min_pass_length is None else options.min_pass_length,
     )
-    for axis in options.axes:
-        across = 1 - axis
-        for offset in np.linspace(
-            lower[across] - options.lateral_spread, upper[across] + options.lateral_spread, options.num_offsets
-        ):
-            offset = float(offset)
-            for dz in options.hand_height_offsets:
-                height = float(upper[2] + dz)
-                along = np.arange(
-                    lower[axis] - options.margin, upper[axis] + options.margin + 1e-9, options.waypoint_spacing
-                )
-                waypoints = np.zeros((along.shape[0], 3))
-                waypoints[:, axis] = along
-                waypoints[:, across] = offset
-                waypoints[:, 2] = height
-                candidate = SweepCandidate(axis, offset, height, waypoints)
-                candidates.append(candidate)
-                _evaluate_candidate(candidate, query if screen_query is None else screen_query, sweep)
-    ranked = sorted(
-        (n for n, c in enumerate(candidates) if c.rejected is None), key=lambda n: -candidates[n].gain_per_second
-    )
+    # A candidate whose hand box holds none of the question's mass (or starts in an obstacle) cannot gain.
+    promising = [n for n in range(len(candidates)) if candidates[n].potential > 0.0]
+    order = sorted(promising, key=lambda n: -candidates[n].potential)[: options.max_evaluated]
+    for n in order:
+        _evaluate_candidate(candidates[n], query if screen_query is None else screen_query, sweep)
+    ranked = _ranked([n for n in order if candidates[n].rejected is None], candidates, options.min_cleared)
     if screen_query is not None:
         # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
         # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
-        refine = options.refine
-        for n in ranked[:refine]:
-            old = candidates[n]
-            fine = SweepCandidate(old.axis, old.offset, old.height, old.waypoints)
+        for n in ranked[: options.refine]:
+            fine = _candidate(candidates[n])
             _evaluate_candidate(fine, query, sweep)
             fine.screened = True
             candidates[n] = fine
-        ranked = sorted(
-            (n for n in ranked[:refine] if candidates[n].rejected is None), key=lambda n: -candidates[n].gain_per_second
+        ranked = _ranked(
+            [n for n in ranked[: options.refine] if candidates[n].rejected is None], candidates, options.min_cleared
         )
     if not ranked:
-        return SweepPlan(None, None, candidates, disagreement)
+        return SweepPlan(None, None, candidates, disagreement, _no_pass_reason(candidates), yaw, extent)
     chosen = ranked[0]
-    return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement)
+    return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement, None, yaw, extent)
+
+
+def _candidate(line: PassLine | SweepCandidate) -> SweepCandidate:
+    """A fresh (not evaluated) candidate of a pass line (or of another candidate's line)."""
+    return SweepCandidate(line.direction, line.yaw, line.offset, line.height, line.waypoints, line.potential)
+
+
+def _ranked(indices: list[int], candidates: list[SweepCandidate], min_cleared: float) -> list[int]:
+    """The accepted ``indices``: those clearing min(min_cleared, the most any clears), by gain per second."""
+    if not indices:
+        return []
+    bar = min(min_cleared, max(candidates[n].cleared for n in indices)) - 1e-12
+    eligible = [n for n in indices if candidates[n].cleared >= bar]
+    return sorted(eligible, key=lambda n: -candidates[n].gain_per_second)
+
+
+def _no_pass_reason(candidates: list[SweepCandidate]) -> str:
+    """Why no candidate was chosen: the evaluated candidates' rejections counted by kind, with an example each."""
+    evaluated = [c for c in candidates if c.evaluated]
+    if not evaluated:
+        return f"none of the {len(candidates)} candidate passes would hold any of the question's cells in the hand"
+    kinds: dict[str, list[SweepCandidate]] = {}
+    for c in evaluated:
+        kinds.setdefault(c.rejection or "unknown", []).append(c)
+    parts = [
+        f"{len(group)} {kind} ({group[0].rejected})"
+        for kind, group in sorted(kinds.items(), key=lambda kv: -len(kv[1]))
+    ]
+    skipped = len(candidates) - len(evaluated)
+    return (
+        f"all {len(evaluated)} evaluated passes rejected: "
+        + "; ".join(parts)
+        + (f" ({skipped} less promising passes not evaluated)" if skipped else "")
+    )
 
 
 @dataclass(frozen=True)
@@ -351,12 +456,15 @@ class _SweepContext:
     object_index: int
     key: Callable[[Hashable], Hashable] | None
     agreed: np.ndarray  # cells every key value covers with probability >= 1/2
+    blocking: np.ndarray  # cells seen occupied or agreed: a pass ends before touching one
+    stuff: np.ndarray  # cells where stuff counts in the risk
     plant: MultibodyPlant
     plant_context: Context
     hand_frame: Frame
-    R_WHand: RotationMatrix
+    R_PHand: RotationMatrix
     checker: SceneGraphCollisionChecker | None
     options: SweepOptions
+    min_length: float
 
 
 def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.ndarray) -> bool:
@@ -374,56 +482,93 @@ def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.nd
 
 def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep: _SweepContext) -> None:
     """Fills in ``candidate``'s trajectory and figures from ``query``'s motion cells, or why it is rejected."""
+    candidate.evaluated = True
     options = sweep.options
     posterior, q_start, index, key = sweep.posterior, sweep.q_start, sweep.object_index, sweep.key
     approach_height, hand_speed = options.approach_height, options.hand_speed
     move_time, start_time, threshold = options.move_time, options.start_time, options.risk_threshold
     waypoints = candidate.waypoints
-    above_first = waypoints[0].copy()
-    above_first[2] = approach_height
-    above_last = waypoints[-1].copy()
-    above_last[2] = approach_height
-    knots, q = [], q_start
-    for position in [above_first, *waypoints, above_last]:
-        q = hand_ik(sweep.plant, sweep.plant_context, sweep.hand_frame, sweep.R_WHand, position, q)
-        if q is None:
-            candidate.rejected = f"no IK solution with the hand at {tuple(np.round(position, 3))}"
-            return
-        knots.append(q)
-    lower_time = max(0.25, (approach_height - waypoints[0, 2]) / (2 * hand_speed))
-    pass_time = max(0.25, np.linalg.norm(waypoints[-1] - waypoints[0]) / hand_speed)
+
+    def above(position: np.ndarray) -> np.ndarray:
+        return np.array([position[0], position[1], approach_height])
+
+    def ik(position: np.ndarray, guess: np.ndarray, R_WHand: RotationMatrix) -> np.ndarray | None:
+        return hand_ik(sweep.plant, sweep.plant_context, sweep.hand_frame, R_WHand, position, guess)
+
+    def reject(kind: str, why: str) -> None:
+        candidate.rejection, candidate.rejected = kind, why
+
+    # The hand turned with the pass; a half turn about the vertical when the arm cannot reach that pose.
+    R_WHand, q_above = None, None
+    for turn in (0.0, math.pi):
+        R_WHand = RotationMatrix.MakeZRotation(candidate.yaw + turn).multiply(sweep.R_PHand)
+        q_above = ik(above(waypoints[0]), q_start, R_WHand)
+        if q_above is not None:
+            break
+    if q_above is None or R_WHand is None:
+        return reject("ik", f"no IK solution with the hand at {tuple(np.round(above(waypoints[0]), 3))}")
+    q_first = ik(waypoints[0], q_above, R_WHand)
+    if q_first is None:
+        return reject("ik", f"no IK solution with the hand at {tuple(np.round(waypoints[0], 3))}")
+    if sweep.checker is not None and _hits_environment(sweep.checker, q_first[None]):
+        return reject("environment", "the pass's first configuration collides with the environment")
+    own, _ = query.cells_at(q_start)
+    pieces = [query.motion_cells(np.stack([q_start, q_above, q_first]))]
+    knots = [q_first]
+    for k in range(1, waypoints.shape[0]):
+        q_next = ik(waypoints[k], knots[-1], R_WHand)
+        if q_next is None:
+            candidate.truncated = f"no IK solution with the hand at {tuple(np.round(waypoints[k], 3))}"
+            break
+        segment = query.motion_cells(np.stack([knots[-1], q_next]))
+        if options.truncate and np.any(segment.touched & ~own & sweep.blocking):
+            candidate.truncated = f"the robot would touch a cell seen occupied or of the object after waypoint {k - 1}"
+            break
+        pieces.append(segment)
+        knots.append(q_next)
+    candidate.kept = len(knots)
+    kept = waypoints[: candidate.kept]
+    candidate.length = float(np.linalg.norm(kept[-1] - kept[0]))
+    if candidate.length < sweep.min_length - 1e-9:
+        why = candidate.truncated or "the planned pass"
+        return reject("short", f"a pass of {candidate.length:.3f} m ({why}) is shorter than {sweep.min_length:.3f} m")
+    q_lift = ik(above(kept[-1]), knots[-1], R_WHand)
+    if q_lift is None:
+        return reject("ik", f"no IK solution with the hand at {tuple(np.round(above(kept[-1]), 3))}")
+    pieces.append(query.motion_cells(np.stack([knots[-1], q_lift, q_start])))
+    lower_time = max(0.25, (approach_height - kept[0, 2]) / (2 * hand_speed))
+    pass_time = max(options.min_pass_duration, candidate.length / hand_speed)
     times = [0.0, start_time, start_time + move_time, start_time + move_time + lower_time]
-    times += list(times[-1] + pass_time * np.linspace(0, 1, len(waypoints))[1:])
+    times += list(times[-1] + pass_time * np.linspace(0, 1, len(knots))[1:])
     times += [times[-1] + lower_time, times[-1] + lower_time + move_time]
-    configurations = [q_start, q_start, *knots, q_start]
+    configurations = [q_start, q_start, q_above, *knots, q_lift, q_start]
     if start_time <= 0.0:
         times, configurations = times[1:], configurations[1:]
-    trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(configurations))
-    candidate.trajectory = trajectory
+    candidate.trajectory = PiecewisePolynomial.FirstOrderHold(times, np.column_stack(configurations))
     candidate.duration = float(times[-1] - max(start_time, 0.0))
-    cells = query.motion_cells(trajectory)
-    own, _ = query.cells_at(q_start)
-    touched = cells.touched & ~own
+    touched = np.logical_or.reduce([p.touched for p in pieces]) & ~own
+    inside = np.logical_or.reduce([p.inside for p in pieces])
     known = posterior.observed | posterior.swept
-    stuff = known & (posterior.evidence_probabilities() >= options.stuff_threshold)
-    if options.count_unobserved:
-        stuff |= ~known
     ignore = check_ignore_objects([index], len(posterior.objects))
-    candidate.risk = collision_probability(posterior, touched, ignore_objects=ignore, stuff_cells=stuff)
+    candidate.risk = collision_probability(posterior, touched, ignore_objects=ignore, stuff_cells=sweep.stuff)
     candidate.unobserved_cells = int(np.count_nonzero(touched & ~known))
-    candidate.known_contact = collision_probability(posterior, touched & sweep.agreed, stuff_cells=stuff)
-    candidate.gain = expected_information_gain(posterior, cells.inside, object=index, key=key, stuff_cells=stuff)
+    candidate.known_contact = collision_probability(posterior, touched & sweep.agreed, stuff_cells=sweep.stuff)
+    candidate.gain = expected_information_gain(posterior, inside, object=index, key=key, stuff_cells=sweep.stuff)
     candidate.gain_per_second = candidate.gain / candidate.duration
+    candidate.cleared = cleared_share(posterior, index, key, inside, sweep.agreed)
     if candidate.risk > threshold:
-        candidate.rejected = f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}"
+        reject("risk", f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}")
     elif candidate.known_contact > threshold:
-        candidate.rejected = (
-            f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})"
+        reject(
+            "known contact",
+            f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})",
         )
-    elif sweep.checker is not None and _hits_environment(sweep.checker, cells.configurations):
-        candidate.rejected = "a sampled configuration collides with the environment"
+    elif sweep.checker is not None and _hits_environment(
+        sweep.checker, np.concatenate([p.configurations for p in pieces])
+    ):
+        reject("environment", "a sampled configuration collides with the environment")
     elif candidate.gain <= 0.0:
-        candidate.rejected = "no information gain"
+        reject("no gain", "no information gain")
 
 
 __all__ = [

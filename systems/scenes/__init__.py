@@ -47,7 +47,7 @@ from drake_belief.systems.scenes.train import (
 from drake_belief.systems.scenes.train_actions import choose_train_action, revealed_cells
 from drake_belief.systems.scenes.train_result import TrainScenarioResult
 from drake_belief.systems.scenes.train_run import TrainScenario, build_train_scenario, run_train_scenario
-from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, scripted_sweep
+from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep
 
 __all__ = [
     "PANDA_HAND_FRAME",
@@ -79,7 +79,6 @@ __all__ = [
     "plan_sweep",
     "revealed_cells",
     "run_train_scenario",
-    "scripted_sweep",
     "table_scene_box",
     "train_grid",
     "train_pose",

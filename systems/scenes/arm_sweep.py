@@ -73,8 +73,8 @@ DETECTOR_NOISE = (0.005, 0.005, 0.005, 0.05)
 CAMERA_EYE = (0.5, -0.75, 0.0425)
 CAMERA_TARGET = (0.5, 0.0, 0.0425)
 
-# The sweeping hand: pointing down, its finger-to-finger (y) axis along the world's y.
-R_WHAND = hand_rotation()
+# The sweeping hand in each pass's frame: pointing down, its finger-to-finger (y) axis across the pass.
+R_PHAND = hand_rotation()
 
 # Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
 LOOK_UNTIL = 1.0
@@ -195,8 +195,10 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
     The library's :func:`~drake_belief.systems.sweep.plan_disambiguating_sweep`:
     after the look, the fused belief says where the two types disagree (the
     second car's place in the engine's shadow); the planner tries straight hand
-    passes through it, the hand pointing down with its long axis (its
-    finger-to-finger y axis) along y (:data:`R_WHAND`), keeps those whose
+    passes along and across the train through it, the hand pointing down with
+    its long axis (its finger-to-finger y axis) across the pass
+    (:data:`R_PHAND`), shortens those that would touch what was seen
+    occupied, keeps those whose
     collision risk with anything but the train is low and that stay off the
     engine (where both types agree), and picks the one whose cells wholly inside
     the hand tell the types apart best per second. Starts from the home pose at
@@ -219,9 +221,7 @@ def plan_arm_sweep(posterior, grid: VoxelGrid, model: BeliefPlanningModel | None
         key=train_type,
         checker=model.checker,
         screen_query=screen,
-        options=SweepOptions(
-            R_WHand=R_WHAND, start_time=LOOK_UNTIL, axes=(0,), num_offsets=5, hand_height_offsets=(0.04, 0.05, 0.06)
-        ),
+        options=SweepOptions(R_PHand=R_PHAND, start_time=LOOK_UNTIL),
     )
 
 
@@ -254,7 +254,7 @@ __all__ = [
     "DETECTOR_NOISE",
     "ENGINE_CENTER",
     "LOOK_UNTIL",
-    "R_WHAND",
+    "R_PHAND",
     "SECOND_CAR_OFFSET_Y",
     "TRAIN",
     "VIEW_EYE",

@@ -460,15 +460,15 @@ def run_train_scenario(
     if strategy in ("sweep", "auto"):
         posterior = demo.posterior()
         sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL)
-        if sweep.figures.get("planner") != "plan_disambiguating_sweep":
-            say(
-                f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
-                f"using the scripted pass"
-            )
+        if not sweep.found:
+            say(f"sweep: no pass worth taking ({sweep.figures.get('reason')}); looking on instead")
+            if strategy == "sweep":
+                action = "look"
     if strategy == "auto":
         assert posterior is not None, "the auto strategy asks for the posterior above"
+        found = sweep if sweep is not None and sweep.found else None
         choice = choose_train_action(
-            posterior, demo.occupancy(), sweep, board_speed=board_speed, train_pose=demo.scene.pose
+            posterior, demo.occupancy(), found, board_speed=board_speed, train_pose=demo.scene.pose
         )
         action = choice.action
         say(f"auto: expected information gain per second: {choice.reason}; chose {action!r}")
@@ -478,7 +478,7 @@ def run_train_scenario(
         plan.board_start = LOOK_UNTIL
         end = LOOK_UNTIL + train_scene.BOARD_TRAVEL / board_speed
     elif action == "sweep":
-        assert sweep is not None, "the sweep strategies plan the sweep above"
+        assert sweep is not None and sweep.trajectory is not None, "the sweep is taken only when a pass was found"
         plan.arm = sweep.trajectory
         end = sweep.trajectory.end_time()
     else:
