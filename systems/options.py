@@ -222,7 +222,7 @@ class SweepOptions:
         hand_depth: (top, bottom): how far below the hand frame its geometry
             reaches, its highest and its lowest point (metres; top negative
             above the frame). None (default): from the collision geometry of the
-            hand frame's body (and the bodies welded to it) in the plant's scene graph.
+            hand frame's body in the plant's scene graph.
         num_offsets: pass lines across each direction (>= 1); default 5.
         lateral_spread: how far the lines reach beyond the question's region
             on both sides across the pass (metres; negative: they stay inside
@@ -238,12 +238,12 @@ class SweepOptions:
         max_evaluated: how many candidates (those whose hand box holds the
             most of the question's mass) get inverse kinematics and motion
             cells (>= 1); default 8.
-        truncate: end a pass at the first waypoint from which the next
-            segment's touched cells (the whole robot's) meet a cell seen
-            occupied (observed with p_j >= ``stuff_threshold``) instead of
-            rejecting it; default True.
+        truncate: end a pass before the first segment whose touched cells
+            (the whole robot's) meet a cell seen occupied (observed with p_j
+            >= ``stuff_threshold``) or one the object covers under every value
+            of the key, instead of rejecting it; default True.
         min_pass_length: shortest pass (after truncation) that is kept
-            (metres, >= 0). None (default): two grid cells.
+            (metres, >= 0). None (default): one grid cell.
         min_pass_duration: the pass takes at least this long (seconds, > 0),
             slower than ``hand_speed`` if it is short, so that the occupancy
             filter's updates see it; default 1.0.

@@ -34,13 +34,10 @@ from pydrake.systems.framework import Context
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief._validation import check_object_index
-from drake_belief.dense_fusion import DenseObjectPosterior
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.planning import (
-    check_posterior,
     collision_probability,
     expected_information_gain,
-    hypothesis_key_classes,
 )
 from drake_belief.posterior import Posterior
 from drake_belief.systems.hand import hand_rotation
@@ -51,53 +48,14 @@ from drake_belief.systems.planning import check_finite_number
 from drake_belief.systems.sweep_candidates import (
     HandExtent,
     PassLine,
+    class_coverage,
     cleared_share,
+    disagreement_map,
     hand_extent,
     object_yaw,
     pass_heights,
     pass_lines,
 )
-
-
-def class_coverage(
-    posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``.
-
-    Raises:
-        InvalidParameterError: a bad object index, or a dense object (its hypotheses have no footprint list).
-        InvalidTypeError: a posterior that is not a ``Posterior``.
-    """
-    check_posterior(posterior)
-    index = check_object_index(len(posterior.objects), object)
-    object_posterior = posterior.objects[index]
-    if isinstance(object_posterior, DenseObjectPosterior):
-        raise InvalidParameterError(f"class_coverage needs an explicit object; object {index} is dense")
-    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
-    belief = object_posterior.belief
-    cells = posterior.grid.num_cells
-    probabilities = np.asarray(object_posterior.probabilities)
-    class_probability = np.bincount(classes, weights=probabilities, minlength=count)
-    entry_class = np.repeat(classes, belief.footprint_sizes)
-    entry_weight = np.repeat(probabilities, belief.footprint_sizes)
-    coverage = np.bincount(
-        entry_class * cells + belief.footprint_indices, weights=entry_weight, minlength=count * cells
-    ).reshape(count, cells)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        coverage = np.where(class_probability[:, None] > 0, coverage / class_probability[:, None], 0.0)
-    return class_probability, coverage
-
-
-def disagreement_map(posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> np.ndarray:
-    """Array of ``grid.shape``: d_j = sum_y P(y) |P(j covered | y) - P(j covered)|.
-
-    Large where a cell is covered under some values of ``key`` and not others
-    (weighted by the posterior); 0 where every value agrees.
-    """
-    class_probability, coverage = class_coverage(posterior, object, key)
-    mean = (class_probability[:, None] * coverage).sum(axis=0)
-    values = (class_probability[:, None] * np.abs(coverage - mean[None, :])).sum(axis=0)
-    return values.reshape(posterior.grid.shape)
 
 
 @dataclass
@@ -111,8 +69,9 @@ class SweepCandidate:
         height: the hand frame's height (m).
         waypoints: (K, 3) hand positions of the pass as planned (its end included).
         potential: the question's mass within the hand's box along the planned pass (orders the candidates).
-        kept: how many of ``waypoints`` the pass keeps (fewer when truncated or
-            when inverse kinematics failed part-way; 0 before evaluation).
+        kept: how many waypoints the pass keeps (``kept_waypoints``; fewer than
+            ``waypoints`` when truncated or when inverse kinematics failed
+            part-way; 0 before evaluation).
         trajectory: the joint trajectory, or None when it was not built.
         length: the kept pass's length (m).
         duration: seconds of motion (without the initial hold).
@@ -132,6 +91,12 @@ class SweepCandidate:
         evaluated: inverse kinematics and motion cells were computed (only the
             ``max_evaluated`` most promising candidates are).
         screened: evaluated again with the fine query after the screen.
+        configurations: the motion's sampled joint positions (None before evaluation).
+        environment_checked: the collision checker was asked about them (it
+            is asked lazily, in rank order, so only about the passes that could be chosen).
+        kept_waypoints: (kept, 3) the hand positions the pass keeps: the
+            planned ones up to the truncation, and where a segment would touch
+            what blocks it, the farthest clear point of 1/4, 1/2 or 3/4 of it.
     """
 
     direction: str
@@ -155,11 +120,14 @@ class SweepCandidate:
     rejection: str | None = None
     evaluated: bool = False
     screened: bool = False
+    configurations: np.ndarray | None = None
+    environment_checked: bool = False
+    kept_waypoints: np.ndarray | None = None
 
     @property
     def pass_waypoints(self) -> np.ndarray:
-        """The waypoints the pass keeps (its end is the last)."""
-        return self.waypoints[: self.kept]
+        """The waypoints the pass keeps (its end is the last; empty before evaluation)."""
+        return self.kept_waypoints if self.kept_waypoints is not None else np.zeros((0, 3))
 
 
 @dataclass
@@ -267,8 +235,10 @@ def plan_disambiguating_sweep(
        motion cells (:class:`RobotCellQuery`) of the approach, of each pass
        segment in turn and of the retreat. With ``truncate``, the pass ends at
        the first waypoint whose next segment's touched cells (the whole
-       robot's: the wrist too) meet a cell seen occupied; it ends where
-       inverse kinematics first fails too. A kept pass shorter than
+       robot's: the wrist too) meet a cell seen occupied (or one the object
+       covers under every value of ``key``), at the farthest clear quarter of
+       that segment (two halvings); it ends where inverse kinematics first
+       fails too. A kept pass shorter than
        ``min_pass_length`` is rejected. The trajectory: hold ``start`` until
        ``start_time``, move above the first waypoint at ``approach_height``
        (``move_time``), lower, pass at ``hand_speed`` (taking at least
@@ -290,10 +260,11 @@ def plan_disambiguating_sweep(
        prior would make contact all but certain (0.88^300 is 2e-17), so every
        pass would be rejected and none could inform.
     5. Rejected: IK failure, a pass too short, ``risk`` or ``known_contact``
-       above ``risk_threshold``, a sampled configuration in collision (with
-       ``checker``), or no gain. Of the rest, those clearing at least
-       ``min_cleared`` of the question's mass (or, when none does, those
-       clearing the most) are ranked by gain per second, and the first is chosen.
+       above ``risk_threshold``, or no gain. Of the rest, those clearing at
+       least ``min_cleared`` of the question's mass (or, when none does, those
+       clearing the most) are ranked by gain per second, and the first whose
+       sampled configurations stay off the environment (``checker``; asked in
+       rank order, a pass that fails is rejected and the rest ranked again) is chosen.
 
     Args:
         posterior: the fused belief (on ``query.grid``).
@@ -347,6 +318,7 @@ def plan_disambiguating_sweep(
         return SweepPlan(
             None, None, candidates, disagreement, reason=f"the values of key disagree on no cell of object {index}"
         )
+    region = disagreement >= 0.25 * peak
     extent = hand_extent(plant, query.scene_graph, frame, R_PHand)
     if options.hand_depth is not None:
         extent = HandExtent(tuple(options.hand_depth), extent.along, extent.across)  # type: ignore[arg-type]
@@ -362,7 +334,7 @@ def plan_disambiguating_sweep(
     lines = pass_lines(
         grid,
         disagreement,
-        disagreement >= 0.25 * peak,
+        region,
         blocking,
         axis_yaw=yaw,
         directions=options.directions,
@@ -380,6 +352,7 @@ def plan_disambiguating_sweep(
         object_index=index,
         key=key,
         agreed=agreed,
+        region=region,
         blocking=blocking,
         stuff=stuff,
         plant=plant,
@@ -388,25 +361,25 @@ def plan_disambiguating_sweep(
         R_PHand=R_PHand,
         checker=checker,
         options=options,
-        min_length=2 * grid.resolution if options.min_pass_length is None else options.min_pass_length,
+        min_length=grid.resolution if options.min_pass_length is None else options.min_pass_length,
     )
     # A candidate whose hand box holds none of the question's mass (or starts in an obstacle) cannot gain.
     promising = [n for n in range(len(candidates)) if candidates[n].potential > 0.0]
     order = sorted(promising, key=lambda n: -candidates[n].potential)[: options.max_evaluated]
     for n in order:
         _evaluate_candidate(candidates[n], query if screen_query is None else screen_query, sweep)
-    ranked = _ranked([n for n in order if candidates[n].rejected is None], candidates, options.min_cleared)
+    ranked = _clear_ranked([n for n in order if candidates[n].rejected is None], candidates, sweep, 1)
     if screen_query is not None:
         # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
         # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
-        for n in ranked[: options.refine]:
+        accepted = [n for n in order if candidates[n].rejected is None]
+        screened = _clear_ranked(accepted, candidates, sweep, options.refine)
+        for n in screened:
             fine = _candidate(candidates[n])
             _evaluate_candidate(fine, query, sweep)
             fine.screened = True
             candidates[n] = fine
-        ranked = _ranked(
-            [n for n in ranked[: options.refine] if candidates[n].rejected is None], candidates, options.min_cleared
-        )
+        ranked = _clear_ranked([n for n in screened if candidates[n].rejected is None], candidates, sweep, 1)
     if not ranked:
         return SweepPlan(None, None, candidates, disagreement, _no_pass_reason(candidates), yaw, extent)
     chosen = ranked[0]
@@ -425,6 +398,32 @@ def _ranked(indices: list[int], candidates: list[SweepCandidate], min_cleared: f
     bar = min(min_cleared, max(candidates[n].cleared for n in indices)) - 1e-12
     eligible = [n for n in indices if candidates[n].cleared >= bar]
     return sorted(eligible, key=lambda n: -candidates[n].gain_per_second)
+
+
+def _clear_ranked(indices: list[int], candidates: list[SweepCandidate], sweep: _SweepContext, count: int) -> list[int]:
+    """The first ``count`` of :func:`_ranked` whose sampled configurations stay off the environment.
+
+    The collision checker is asked lazily, in rank order (it is the costliest
+    check and only the chosen passes need it); a pass that fails it is
+    rejected and the ranking is made again without it (its share cleared may
+    have set the bar).
+    """
+    accepted = list(indices)
+    while True:
+        ranked = _ranked(accepted, candidates, sweep.options.min_cleared)
+        clear = []
+        for n in ranked[:count]:
+            candidate = candidates[n]
+            if sweep.checker is not None and candidate.configurations is not None and not candidate.environment_checked:
+                candidate.environment_checked = True
+                if _hits_environment(sweep.checker, candidate.configurations):
+                    candidate.rejection = "environment"
+                    candidate.rejected = "a sampled configuration collides with the environment"
+                    break
+            clear.append(n)
+        else:
+            return clear
+        accepted = [n for n in accepted if candidates[n].rejected is None]
 
 
 def _no_pass_reason(candidates: list[SweepCandidate]) -> str:
@@ -456,6 +455,7 @@ class _SweepContext:
     object_index: int
     key: Callable[[Hashable], Hashable] | None
     agreed: np.ndarray  # cells every key value covers with probability >= 1/2
+    region: np.ndarray  # the question's region: the disagreement map at >= 1/4 of its maximum
     blocking: np.ndarray  # cells seen occupied or agreed: a pass ends before touching one
     stuff: np.ndarray  # cells where stuff counts in the risk
     plant: MultibodyPlant
@@ -514,7 +514,7 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
         return reject("environment", "the pass's first configuration collides with the environment")
     own, _ = query.cells_at(q_start)
     pieces = [query.motion_cells(np.stack([q_start, q_above, q_first]))]
-    knots = [q_first]
+    knots, kept = [q_first], [waypoints[0]]
     for k in range(1, waypoints.shape[0]):
         q_next = ik(waypoints[k], knots[-1], R_WHand)
         if q_next is None:
@@ -523,11 +523,28 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
         segment = query.motion_cells(np.stack([knots[-1], q_next]))
         if options.truncate and np.any(segment.touched & ~own & sweep.blocking):
             candidate.truncated = f"the robot would touch a cell seen occupied or of the object after waypoint {k - 1}"
+            # The farthest of 1/4, 1/2, 3/4 of the segment that is clear (two halvings) ends the pass instead.
+            low, high, best = 0.0, 1.0, None
+            for _ in range(2):
+                middle = 0.5 * (low + high)
+                point = kept[-1] + middle * (waypoints[k] - kept[-1])
+                q_point = ik(point, knots[-1], R_WHand)
+                part = None if q_point is None else query.motion_cells(np.stack([knots[-1], q_point]))
+                if part is not None and not np.any(part.touched & ~own & sweep.blocking):
+                    low, best = middle, (point, q_point, part)
+                else:
+                    high = middle
+            if best is not None:
+                kept.append(best[0])
+                knots.append(best[1])
+                pieces.append(best[2])
             break
         pieces.append(segment)
         knots.append(q_next)
-    candidate.kept = len(knots)
-    kept = waypoints[: candidate.kept]
+        kept.append(waypoints[k])
+    candidate.kept = len(kept)
+    candidate.kept_waypoints = np.array(kept)
+    kept = candidate.kept_waypoints
     candidate.length = float(np.linalg.norm(kept[-1] - kept[0]))
     if candidate.length < sweep.min_length - 1e-9:
         why = candidate.truncated or "the planned pass"
@@ -539,7 +556,8 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
     lower_time = max(0.25, (approach_height - kept[0, 2]) / (2 * hand_speed))
     pass_time = max(options.min_pass_duration, candidate.length / hand_speed)
     times = [0.0, start_time, start_time + move_time, start_time + move_time + lower_time]
-    times += list(times[-1] + pass_time * np.linspace(0, 1, len(knots))[1:])
+    travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(kept, axis=0), axis=1))]
+    times += list(times[-1] + pass_time * travelled[1:] / max(travelled[-1], 1e-12))
     times += [times[-1] + lower_time, times[-1] + lower_time + move_time]
     configurations = [q_start, q_start, q_above, *knots, q_lift, q_start]
     if start_time <= 0.0:
@@ -555,7 +573,8 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
     candidate.known_contact = collision_probability(posterior, touched & sweep.agreed, stuff_cells=sweep.stuff)
     candidate.gain = expected_information_gain(posterior, inside, object=index, key=key, stuff_cells=sweep.stuff)
     candidate.gain_per_second = candidate.gain / candidate.duration
-    candidate.cleared = cleared_share(posterior, index, key, inside, sweep.agreed)
+    candidate.cleared = cleared_share(posterior, index, key, inside, sweep.region)
+    candidate.configurations = np.concatenate([p.configurations for p in pieces])
     if candidate.risk > threshold:
         reject("risk", f"collision probability {candidate.risk:.3g} with anything but the object > {threshold}")
     elif candidate.known_contact > threshold:
@@ -563,10 +582,6 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
             "known contact",
             f"touches the object where its hypotheses agree (probability {candidate.known_contact:.3g})",
         )
-    elif sweep.checker is not None and _hits_environment(
-        sweep.checker, np.concatenate([p.configurations for p in pieces])
-    ):
-        reject("environment", "a sampled configuration collides with the environment")
     elif candidate.gain <= 0.0:
         reject("no gain", "no information gain")
 

@@ -3,6 +3,9 @@
 What :func:`~drake_belief.systems.sweep.plan_disambiguating_sweep` computes
 before any inverse kinematics or motion-cell query, for any robot and object:
 
+- :func:`class_coverage` and :func:`disagreement_map`: where the values of
+  the question's key disagree (the question's mass);
+
 - :func:`hand_extent`: how far the hand body's collision geometry reaches
   below its frame (and along and across a pass), from the plant's scene graph,
   in the orientation the pass holds it;
@@ -38,6 +41,47 @@ from drake_belief.voxel_grid import VoxelGrid
 
 # Half the diagonal of a unit cell: a cell is wholly inside a shape when its centre is this many cells inside.
 SQRT3_2 = 0.5 * math.sqrt(3.0)
+
+
+def class_coverage(
+    posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(P(class) (Y,), coverage (Y, cells)): P(cell j in the footprint | class y, z, w) for object ``object``.
+
+    Raises:
+        InvalidParameterError: a bad object index, or a dense object (its hypotheses have no footprint list).
+        InvalidTypeError: a posterior that is not a ``Posterior``.
+    """
+    check_posterior(posterior)
+    index = check_object_index(len(posterior.objects), object)
+    object_posterior = posterior.objects[index]
+    if isinstance(object_posterior, DenseObjectPosterior):
+        raise InvalidParameterError(f"class_coverage needs an explicit object; object {index} is dense")
+    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
+    belief = object_posterior.belief
+    cells = posterior.grid.num_cells
+    probabilities = np.asarray(object_posterior.probabilities)
+    class_probability = np.bincount(classes, weights=probabilities, minlength=count)
+    entry_class = np.repeat(classes, belief.footprint_sizes)
+    entry_weight = np.repeat(probabilities, belief.footprint_sizes)
+    coverage = np.bincount(
+        entry_class * cells + belief.footprint_indices, weights=entry_weight, minlength=count * cells
+    ).reshape(count, cells)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coverage = np.where(class_probability[:, None] > 0, coverage / class_probability[:, None], 0.0)
+    return class_probability, coverage
+
+
+def disagreement_map(posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None) -> np.ndarray:
+    """Array of ``grid.shape``: d_j = sum_y P(y) |P(j covered | y) - P(j covered)|.
+
+    Large where a cell is covered under some values of ``key`` and not others
+    (weighted by the posterior); 0 where every value agrees.
+    """
+    class_probability, coverage = class_coverage(posterior, object, key)
+    mean = (class_probability[:, None] * coverage).sum(axis=0)
+    values = (class_probability[:, None] * np.abs(coverage - mean[None, :])).sum(axis=0)
+    return values.reshape(posterior.grid.shape)
 
 
 @dataclass(frozen=True)
@@ -81,7 +125,8 @@ def _support(shape, X_FG_rotation: np.ndarray, p_FG: np.ndarray, u_F: np.ndarray
 
 
 def hand_extent(plant, scene_graph, hand_frame: Frame, R_PHand: RotationMatrix) -> HandExtent:  # noqa: N803
-    """The extent of the collision geometry of ``hand_frame``'s body (and the bodies welded to it) about the frame.
+    """The extent of the collision geometry of ``hand_frame``'s body about the frame (other bodies, the fingers or
+    the wrist, are not the hand's: the planner's motion cells count them).
 
     ``R_PHand`` orients the hand in the pass frame P (x along the pass, z up);
     the extents are along P's axes.
@@ -94,19 +139,10 @@ def hand_extent(plant, scene_graph, hand_frame: Frame, R_PHand: RotationMatrix) 
     body = hand_frame.body()
     X_BF = hand_frame.GetFixedPoseInBodyFrame()
     X_FB = X_BF.inverse()
-    bodies = [body, *(b for b in plant.GetBodiesWeldedTo(body) if b.index() != body.index())]
     shapes = []
-    for welded in bodies:
-        X_FW = (
-            X_FB.multiply(
-                plant.CalcRelativeTransform(plant.CreateDefaultContext(), body.body_frame(), welded.body_frame())
-            )
-            if welded.index() != body.index()
-            else X_FB
-        )
-        for geometry in plant.GetCollisionGeometriesForBody(welded):
-            X_FG = X_FW.multiply(inspector.GetPoseInFrame(geometry))
-            shapes.append((inspector.GetShape(geometry), X_FG.rotation().matrix(), X_FG.translation()))
+    for geometry in plant.GetCollisionGeometriesForBody(body):
+        X_FG = X_FB.multiply(inspector.GetPoseInFrame(geometry))
+        shapes.append((inspector.GetShape(geometry), X_FG.rotation().matrix(), X_FG.translation()))
     if not shapes:
         raise InvalidParameterError(
             f"the hand frame {hand_frame.name()!r}'s body {body.name()!r} has no collision geometry: "
@@ -327,14 +363,17 @@ def cleared_share(
     object: int,
     key: Callable[[Hashable], Hashable] | None,
     cells: np.ndarray,
-    agreed: np.ndarray,
+    region: np.ndarray,
 ) -> float:
     """The share of the question's mass that a contact-free pass holding ``cells`` wholly inside clears.
 
     For each value y of ``key``: the posterior mass, given y, of the
-    hypotheses whose footprint meets ``cells`` outside ``agreed`` (the cells
-    every value covers), which a contact-free pass rules out; the largest
-    over the values. 1: the pass, if it meets nothing, rules a whole value out.
+    hypotheses whose footprint meets ``cells`` within ``region`` (the cells
+    where the values disagree: the planner's is the disagreement map's cells at
+    >= 1/4 of its maximum), which a contact-free pass rules out; the largest
+    over the values. 1: the pass, if it meets nothing, rules a whole value
+    out. Cells outside the region are not counted: a cell that every value
+    covers as often rules hypotheses of every value out and tells nothing.
     """
     check_posterior(posterior)
     index = check_object_index(len(posterior.objects), object)
@@ -344,7 +383,7 @@ def cleared_share(
     classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
     belief = object_posterior.belief
     probabilities = np.asarray(object_posterior.probabilities)
-    hits = (np.asarray(cells, dtype=bool) & ~np.asarray(agreed, dtype=bool)).reshape(-1)[belief.footprint_indices]
+    hits = (np.asarray(cells, dtype=bool) & np.asarray(region, dtype=bool)).reshape(-1)[belief.footprint_indices]
     owner = np.repeat(np.arange(probabilities.shape[0]), belief.footprint_sizes)
     refuted = np.bincount(owner, weights=hits.astype(float), minlength=probabilities.shape[0]) > 0
     class_probability = np.bincount(classes, weights=probabilities, minlength=count)
@@ -354,6 +393,8 @@ def cleared_share(
 
 
 __all__ = [
+    "class_coverage",
+    "disagreement_map",
     "cleared_share",
     "SQRT3_2",
     "HandExtent",
