@@ -80,7 +80,7 @@ def test_full_sweep_concludes_the_one_car_type():
     assert done.returncode == 0, done.stderr
     np.testing.assert_allclose(printed_probabilities(done.stdout, "before the sweep"), [0.5, 0.5], atol=0.05)
     assert printed_probabilities(done.stdout, "after the sweep")[0] >= 0.99
-    assert "planned sweep: pass along x" in done.stdout
+    assert "planned sweep: pass along the train" in done.stdout or "planned sweep: pass across the train" in done.stdout
     swept = int(re.search(r"\((\d+) cells swept without contact\)", done.stdout).group(1))
     assert swept > 100
 
@@ -109,7 +109,7 @@ def test_the_sweep_is_planned_and_follows_its_pass(plan):
     context = scene.plant.CreateDefaultContext()
     hand = scene.plant.GetFrameByName("panda_hand")
     times = trajectory.get_segment_times()
-    pass_times = times[3 : 3 + len(best.waypoints)] if LOOK_UNTIL > 0 else times[2:]
-    for t, waypoint in zip(pass_times, best.waypoints):
+    pass_times = times[3 : 3 + best.kept] if LOOK_UNTIL > 0 else times[2:]
+    for t, waypoint in zip(pass_times, best.pass_waypoints):
         scene.plant.SetPositions(context, trajectory.value(t).reshape(-1))
         np.testing.assert_allclose(hand.CalcPoseInWorld(context).translation(), waypoint, atol=2e-3)

@@ -337,14 +337,20 @@ def test_options_take_only_their_fields_and_are_frozen():
 @pytest.mark.parametrize(
     "option, value",
     [
-        ("R_WHand", np.eye(3)),
-        ("hand_height_offsets", ()),
-        ("hand_height_offsets", (0.02, float("nan"))),
+        ("R_PHand", np.eye(3)),
+        ("height_quantiles", ()),
+        ("height_quantiles", (0.5, float("nan"))),
+        ("hand_depth", (0.08, -0.02)),
+        ("hand_depth", (0.0,)),
+        ("directions", ("sideways",)),
+        ("directions", ()),
+        ("max_evaluated", 0),
+        ("truncate", 1),
+        ("min_pass_length", -0.01),
+        ("min_pass_duration", 0.0),
         ("num_offsets", 0),
         ("num_offsets", 2.5),
         ("lateral_spread", float("nan")),
-        ("axes", (2,)),
-        ("axes", ()),
         ("margin", float("inf")),
         ("waypoint_spacing", 0.0),
         ("approach_height", "high"),
@@ -361,11 +367,11 @@ def test_sweep_options_are_checked_when_made(option, value):
 
 
 def test_sweep_options_thresholds_are_probabilities_and_sequences_become_tuples():
-    for name in ("risk_threshold", "stuff_threshold"):
+    for name in ("risk_threshold", "stuff_threshold", "min_cleared", "height_quantiles"):
         with pytest.raises(InvalidProbabilityError, match=f"SweepOptions.{name} must lie in"):
-            SweepOptions(**{name: 1.5})
-    options = SweepOptions(axes=[0], hand_height_offsets=np.array([0.04, 0.05]), num_offsets=np.int64(3))
-    assert options.axes == (0,) and options.hand_height_offsets == (0.04, 0.05) and options.num_offsets == 3
+            SweepOptions(**{name: (1.5,) if name == "height_quantiles" else 1.5})
+    options = SweepOptions(directions=["along"], height_quantiles=np.array([0.5, 0.9]), num_offsets=np.int64(3))
+    assert options.directions == ("along",) and options.height_quantiles == (0.5, 0.9) and options.num_offsets == 3
     assert type(options.num_offsets) is int and hash(options) == hash(dataclasses.replace(options))
 
 

@@ -243,7 +243,7 @@ def test_sweep_settles_the_question(cars):
     result = train_run.run_train_scenario(cars=cars, strategy="sweep", **FAST)
     check_run(result, cars)
     assert result.contact == (cars == 2)  # the hand touches the second car exactly when it is there
-    assert result.sweep["planner"] == "plan_disambiguating_sweep"  # the library's plan, not the fallback
+    assert result.sweep["planner"] == "plan_disambiguating_sweep" and result.sweep["found"]
     assert result.sweep["risk"] <= 0.05 and result.sweep["gain_bits"] > 0.5
     print(f"sweep, {cars} car(s): real-time factor {result.realtime_factor:.2f}")
 
@@ -386,11 +386,11 @@ def test_random_poses_settle_the_question(strategy, cars):
         check_run(result, cars)
         if strategy == "sweep":
             assert result.contact == (cars == 2), seed
-            planners.append(result.sweep["planner"])
+            planners.append(result.sweep["found"])
         finals.append(round(result.p_one_car_final, 4))
     print(f"{strategy}, {cars} car(s), seeds {RANDOM_SEEDS}: final P(one car) {finals}, sweeps {planners}")
-    if strategy == "sweep":  # the scripted pass is the fallback, not the rule
-        assert planners.count("plan_disambiguating_sweep") >= 3, planners
+    if strategy == "sweep":  # the library's planner finds a pass at every seed (there is no other)
+        assert all(planners), planners
 
 
 # -- the pictures and the replay -------------------------------------------------------------------------------------
