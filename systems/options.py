@@ -221,8 +221,9 @@ class SweepOptions:
             pass height each; default (0.5, 0.75, 0.9).
         hand_depth: (top, bottom): how far below the hand frame its geometry
             reaches, its highest and its lowest point (metres; top negative
-            above the frame). None (default): from the collision geometry of the
-            hand frame's body in the plant's scene graph.
+            above the frame), to override what the collision geometry of the
+            hand frame's body says (its extent along and across the pass still
+            comes from that geometry). None (default): from the geometry.
         num_offsets: pass lines across each direction (>= 1); default 5.
         lateral_spread: how far the lines reach beyond the question's region
             on both sides across the pass (metres; negative: they stay inside

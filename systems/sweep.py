@@ -289,8 +289,9 @@ def plan_disambiguating_sweep(
 
     Raises:
         InvalidParameterError: options that are not a SweepOptions (a dict
-            included), a hand frame the plant does not have, a hand whose
-            geometry's extent is not known (give ``hand_depth``), a bad object
+            included), a hand frame the plant does not have, a hand body
+            without collision geometry or with a shape whose extent is not
+            computed (a mesh: give the hand primitive shapes), a bad object
             index or start configuration, a failing key, a query (or screen
             query) on another grid than the posterior's.
         InvalidTypeError: a posterior, query, screen query or checker of the wrong type.
@@ -362,17 +363,20 @@ def plan_disambiguating_sweep(
         checker=checker,
         options=options,
         min_length=grid.resolution if options.min_pass_length is None else options.min_pass_length,
+        query=query,
+        own=query.cells_at(q_start)[0],
     )
     # A candidate whose hand box holds none of the question's mass (or starts in an obstacle) cannot gain.
     promising = [n for n in range(len(candidates)) if candidates[n].potential > 0.0]
     order = sorted(promising, key=lambda n: -candidates[n].potential)[: options.max_evaluated]
     for n in order:
         _evaluate_candidate(candidates[n], query if screen_query is None else screen_query, sweep)
-    ranked = _clear_ranked([n for n in order if candidates[n].rejected is None], candidates, sweep, 1)
-    if screen_query is not None:
+    accepted = [n for n in order if candidates[n].rejected is None]
+    if screen_query is None:
+        ranked = _clear_ranked(accepted, candidates, sweep, 1)
+    else:
         # The screen's touched cells are a superset (looser threshold) and its inside cells a subset
         # (fewer samples) of the fine query's: the best screened passes are evaluated again, finely.
-        accepted = [n for n in order if candidates[n].rejected is None]
         screened = _clear_ranked(accepted, candidates, sweep, options.refine)
         for n in screened:
             fine = _candidate(candidates[n])
@@ -465,6 +469,8 @@ class _SweepContext:
     checker: SceneGraphCollisionChecker | None
     options: SweepOptions
     min_length: float
+    query: RobotCellQuery  # the fine query, whose cells at the start are ``own``
+    own: np.ndarray  # the robot's touched cells at the start (never counted against a pass)
 
 
 def _hits_environment(checker: SceneGraphCollisionChecker, configurations: np.ndarray) -> bool:
@@ -512,7 +518,7 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
         return reject("ik", f"no IK solution with the hand at {tuple(np.round(waypoints[0], 3))}")
     if sweep.checker is not None and _hits_environment(sweep.checker, q_first[None]):
         return reject("environment", "the pass's first configuration collides with the environment")
-    own, _ = query.cells_at(q_start)
+    own = sweep.own if query is sweep.query else query.cells_at(q_start)[0]
     pieces = [query.motion_cells(np.stack([q_start, q_above, q_first]))]
     knots, kept = [q_first], [waypoints[0]]
     for k in range(1, waypoints.shape[0]):

@@ -120,7 +120,7 @@ def _support(shape, X_FG_rotation: np.ndarray, p_FG: np.ndarray, u_F: np.ndarray
         return centre + float(np.linalg.norm(axes * u_G))
     raise InvalidParameterError(
         f"the hand's collision geometry has a {type(shape).__name__}, whose extent the sweep planner does not "
-        "compute (spheres, capsules, cylinders, boxes, ellipsoids): give SweepOptions.hand_depth"
+        "compute (it does spheres, capsules, cylinders, boxes and ellipsoids)"
     )
 
 
@@ -145,8 +145,8 @@ def hand_extent(plant, scene_graph, hand_frame: Frame, R_PHand: RotationMatrix) 
         shapes.append((inspector.GetShape(geometry), X_FG.rotation().matrix(), X_FG.translation()))
     if not shapes:
         raise InvalidParameterError(
-            f"the hand frame {hand_frame.name()!r}'s body {body.name()!r} has no collision geometry: "
-            "give SweepOptions.hand_depth"
+            f"the hand frame {hand_frame.name()!r}'s body {body.name()!r} has no collision geometry "
+            "(the sweep planner reads the hand's extent from it)"
         )
     R_HP = R_PHand.inverse().matrix()
 
