@@ -40,14 +40,8 @@ from drake_belief.systems.replay import BeliefReplayRecorder
 from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_risks
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
-from drake_belief.systems.sweep import (
-    SweepCandidate,
-    SweepPlan,
-    class_coverage,
-    disagreement_map,
-    hand_ik,
-    plan_disambiguating_sweep,
-)
+from drake_belief.systems.sweep import SweepCandidate, SweepPlan, hand_ik, plan_disambiguating_sweep
+from drake_belief.systems.sweep_candidates import class_coverage, cleared_share, disagreement_map
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
 __all__ = [
@@ -91,6 +85,7 @@ __all__ = [
     "cells_inside",
     "choose_action",
     "class_coverage",
+    "cleared_share",
     "disagreement_map",
     "hand_ik",
     "hand_rotation",

@@ -19,7 +19,7 @@ import numpy as np
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.posterior import Posterior
-from drake_belief.systems.sweep import class_coverage
+from drake_belief.systems.sweep_candidates import class_coverage
 
 
 @dataclass

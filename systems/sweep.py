@@ -499,7 +499,8 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
         return np.array([position[0], position[1], approach_height])
 
     def ik(position: np.ndarray, guess: np.ndarray, R_WHand: RotationMatrix) -> np.ndarray | None:
-        return hand_ik(sweep.plant, sweep.plant_context, sweep.hand_frame, R_WHand, position, guess)
+        q = hand_ik(sweep.plant, sweep.plant_context, sweep.hand_frame, R_WHand, position, guess)
+        return None if q is None else np.asarray(q, dtype=np.float64)
 
     def reject(kind: str, why: str) -> None:
         candidate.rejection, candidate.rejected = kind, why
@@ -536,7 +537,7 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
                 point = kept[-1] + middle * (waypoints[k] - kept[-1])
                 q_point = ik(point, knots[-1], R_WHand)
                 part = None if q_point is None else query.motion_cells(np.stack([knots[-1], q_point]))
-                if part is not None and not np.any(part.touched & ~own & sweep.blocking):
+                if q_point is not None and part is not None and not np.any(part.touched & ~own & sweep.blocking):
                     low, best = middle, (point, q_point, part)
                 else:
                     high = middle
@@ -595,8 +596,6 @@ def _evaluate_candidate(candidate: SweepCandidate, query: RobotCellQuery, sweep:
 __all__ = [
     "SweepCandidate",
     "SweepPlan",
-    "class_coverage",
-    "disagreement_map",
     "hand_ik",
     "plan_disambiguating_sweep",
 ]

@@ -25,7 +25,8 @@ from drake_belief.systems.options import SweepOptions
 from drake_belief.systems.planning import BuildBeliefPlanningModel, belief_obstacle_mask
 from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
-from drake_belief.systems.sweep import class_coverage, disagreement_map, plan_disambiguating_sweep
+from drake_belief.systems.sweep import plan_disambiguating_sweep
+from drake_belief.systems.sweep_candidates import class_coverage, disagreement_map
 
 HOME = PANDA_HOME_POSITIONS
 

@@ -582,17 +582,16 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
 
 
 def test_planning_model_and_sweep_each_have_one_home():
-    from drake_belief.systems import planning, sweep
+    from drake_belief.systems import planning, sweep, sweep_candidates
 
     obstacles = {"AddBoxObstacles", "BeliefPlanningModel", "BuildBeliefPlanningModel", "belief_obstacle_mask"}
-    sweeping = {
-        "SweepCandidate",
-        "SweepPlan",
-        "class_coverage",
-        "disagreement_map",
-        "hand_ik",
-        "plan_disambiguating_sweep",
-    }
+    sweeping = {"SweepCandidate", "SweepPlan", "hand_ik", "plan_disambiguating_sweep"}
+    # Where the question's mass is, and what a pass clears, live with the candidates' geometry.
+    geometry = {"class_coverage", "disagreement_map", "cleared_share"}
+    assert geometry <= set(sweep_candidates.__all__) and not geometry & set(sweep.__all__)
+    for name in geometry:
+        assert getattr(systems_package, name) is getattr(sweep_candidates, name), name
+        assert getattr(sweep_candidates, name).__module__ == "drake_belief.systems.sweep_candidates", name
     assert obstacles <= set(planning.__all__) and sweeping <= set(sweep.__all__)
     # The sweep moved out of planning.py: the former home neither defines nor re-exports it.
     assert not sweeping & set(planning.__all__) and not any(hasattr(planning, name) for name in sweeping)

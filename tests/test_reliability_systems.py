@@ -27,7 +27,8 @@ from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.planning import AddBoxObstacles, BuildBeliefPlanningModel, belief_obstacle_mask, merge_boxes
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS, AddPanda
-from drake_belief.systems.sweep import class_coverage, hand_ik
+from drake_belief.systems.sweep import hand_ik
+from drake_belief.systems.sweep_candidates import class_coverage
 
 HOME = PANDA_HOME_POSITIONS
 
