@@ -347,7 +347,10 @@ def run_train_scenario(
 
     Args:
         cars: the true train's cars (1 or 2).
-        strategy: "board", "sweep", "none" or "auto".
+        strategy: "board", "sweep", "none" or "auto". When the planner finds
+            no pass worth taking, "sweep" looks on instead and "auto" chooses
+            between looking and the board; the report's ``sweep`` says so
+            (``found`` False, and the planner's ``reason``).
         seed: the scene (0: the default pose; N: a random pose) and the detector's and fusion's seed.
         board_speed: the board's speed in m/s.
         robot_evidence: False for the ablation that ignores the arm's cells.
@@ -366,7 +369,7 @@ def run_train_scenario(
         ``choice`` (auto's gains), ``sweep`` (the planner's figures), ...). For
         the same arguments every field is the same from run to run (the scene,
         the detector, fusion and the planner are seeded or deterministic),
-        except the wall-clock ones: ``realtime_factor`` and ``wall_seconds``.
+        except the wall-clock ones: ``realtime_factor``, ``wall_seconds`` and ``planning_seconds``.
         Safe to call from worker processes (nothing global is changed; Meshcat
         only with ``meshcat``).
 
