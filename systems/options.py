@@ -239,6 +239,9 @@ class SweepOptions:
         max_evaluated: how many candidates (those whose hand box holds the
             most of the question's mass) get inverse kinematics and motion
             cells (>= 1); default 8.
+        min_potential: a candidate whose hand box holds no more than this
+            share of what the best candidate's holds is not evaluated (in
+            [0, 1]; 0: every candidate whose box holds any); default 0.05.
         truncate: end a pass before the first segment whose touched cells
             (the whole robot's) meet a cell seen occupied (observed with p_j
             >= ``stuff_threshold``) or one the object covers under every value
@@ -279,6 +282,7 @@ class SweepOptions:
     margin: float | None = None
     waypoint_spacing: float = 0.05
     max_evaluated: int = 8
+    min_potential: float = 0.05
     truncate: bool = True
     min_pass_length: float | None = None
     min_pass_duration: float = 1.0
@@ -332,7 +336,7 @@ class SweepOptions:
             ("start_time", "non-negative"),
         ):
             _set(self, name, _number(owner, name, getattr(self, name), sign))
-        for name in ("risk_threshold", "stuff_threshold", "min_cleared"):
+        for name in ("risk_threshold", "stuff_threshold", "min_cleared", "min_potential"):
             _set(self, name, _probability(owner, name, getattr(self, name), open_interval=False))
         for name in ("count_unobserved", "truncate"):
             _set(self, name, _boolean(owner, name, getattr(self, name)))

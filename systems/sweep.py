@@ -52,9 +52,11 @@ from drake_belief.systems.sweep_candidates import (
     cleared_share,
     disagreement_map,
     hand_extent,
+    no_pass_reason,
     object_yaw,
     pass_heights,
     pass_lines,
+    rank_passes,
 )
 
 
@@ -228,10 +230,14 @@ def plan_disambiguating_sweep(
        at each height that puts the lowest cells the hand holds wholly inside
        (its collision geometry's depth below the frame, ``hand_depth``) at
        the ``height_quantiles`` of the height distribution of the question's
-       mass. A pass starts at the end farther from what was seen occupied.
-    3. The ``max_evaluated`` candidates whose hand box holds the most of the
-       question's mass are evaluated: inverse kinematics (a half turn of the
-       hand about the vertical is tried when the first pose fails), and the
+       mass. Of a line's two senses of travel, the one whose hand box (the
+       hand's collision geometry's bounds) holds more of the question's mass
+       before it meets what blocks it is taken: its ``potential``.
+    3. The ``max_evaluated`` candidates of the highest potential (and above
+       ``min_potential`` of the best one's) are evaluated: inverse
+       kinematics (a half turn of the hand about the vertical is tried when
+       the first pose fails; the first pass pose is checked against
+       ``checker`` at once), and the
        motion cells (:class:`RobotCellQuery`) of the approach, of each pass
        segment in turn and of the retreat. With ``truncate``, the pass ends at
        the first waypoint whose next segment's touched cells (the whole
@@ -366,8 +372,10 @@ def plan_disambiguating_sweep(
         query=query,
         own=query.cells_at(q_start)[0],
     )
-    # A candidate whose hand box holds none of the question's mass (or starts in an obstacle) cannot gain.
-    promising = [n for n in range(len(candidates)) if candidates[n].potential > 0.0]
+    # A candidate whose hand box holds none of the question's mass (or starts in an obstacle) cannot gain;
+    # one that holds a small share of what the best holds is not worth its inverse kinematics.
+    bar = options.min_potential * max((c.potential for c in candidates), default=0.0)
+    promising = [n for n in range(len(candidates)) if candidates[n].potential > max(bar, 0.0)]
     order = sorted(promising, key=lambda n: -candidates[n].potential)[: options.max_evaluated]
     for n in order:
         _evaluate_candidate(candidates[n], query if screen_query is None else screen_query, sweep)
@@ -385,7 +393,7 @@ def plan_disambiguating_sweep(
             candidates[n] = fine
         ranked = _clear_ranked([n for n in screened if candidates[n].rejected is None], candidates, sweep, 1)
     if not ranked:
-        return SweepPlan(None, None, candidates, disagreement, _no_pass_reason(candidates), yaw, extent)
+        return SweepPlan(None, None, candidates, disagreement, no_pass_reason(candidates), yaw, extent)
     chosen = ranked[0]
     return SweepPlan(candidates[chosen].trajectory, chosen, candidates, disagreement, None, yaw, extent)
 
@@ -395,17 +403,8 @@ def _candidate(line: PassLine | SweepCandidate) -> SweepCandidate:
     return SweepCandidate(line.direction, line.yaw, line.offset, line.height, line.waypoints, line.potential)
 
 
-def _ranked(indices: list[int], candidates: list[SweepCandidate], min_cleared: float) -> list[int]:
-    """The accepted ``indices``: those clearing min(min_cleared, the most any clears), by gain per second."""
-    if not indices:
-        return []
-    bar = min(min_cleared, max(candidates[n].cleared for n in indices)) - 1e-12
-    eligible = [n for n in indices if candidates[n].cleared >= bar]
-    return sorted(eligible, key=lambda n: -candidates[n].gain_per_second)
-
-
 def _clear_ranked(indices: list[int], candidates: list[SweepCandidate], sweep: _SweepContext, count: int) -> list[int]:
-    """The first ``count`` of :func:`_ranked` whose sampled configurations stay off the environment.
+    """The first ``count`` of :func:`rank_passes` whose sampled configurations stay off the environment.
 
     The collision checker is asked lazily, in rank order (it is the costliest
     check and only the chosen passes need it); a pass that fails it is
@@ -414,7 +413,12 @@ def _clear_ranked(indices: list[int], candidates: list[SweepCandidate], sweep: _
     """
     accepted = list(indices)
     while True:
-        ranked = _ranked(accepted, candidates, sweep.options.min_cleared)
+        ranked = rank_passes(
+            [candidates[n].cleared for n in accepted],
+            [candidates[n].gain_per_second for n in accepted],
+            sweep.options.min_cleared,
+        )
+        ranked = [accepted[r] for r in ranked]
         clear = []
         for n in ranked[:count]:
             candidate = candidates[n]
@@ -428,26 +432,6 @@ def _clear_ranked(indices: list[int], candidates: list[SweepCandidate], sweep: _
         else:
             return clear
         accepted = [n for n in accepted if candidates[n].rejected is None]
-
-
-def _no_pass_reason(candidates: list[SweepCandidate]) -> str:
-    """Why no candidate was chosen: the evaluated candidates' rejections counted by kind, with an example each."""
-    evaluated = [c for c in candidates if c.evaluated]
-    if not evaluated:
-        return f"none of the {len(candidates)} candidate passes would hold any of the question's cells in the hand"
-    kinds: dict[str, list[SweepCandidate]] = {}
-    for c in evaluated:
-        kinds.setdefault(c.rejection or "unknown", []).append(c)
-    parts = [
-        f"{len(group)} {kind} ({group[0].rejected})"
-        for kind, group in sorted(kinds.items(), key=lambda kv: -len(kv[1]))
-    ]
-    skipped = len(candidates) - len(evaluated)
-    return (
-        f"all {len(evaluated)} evaluated passes rejected: "
-        + "; ".join(parts)
-        + (f" ({skipped} less promising passes not evaluated)" if skipped else "")
-    )
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,9 @@ before any inverse kinematics or motion-cell query, for any robot and object:
   with its waypoints (the pass's end included) and a bound on the question's
   mass the hand's box could hold (``potential``), by which the planner decides
   which candidates it evaluates;
-- :func:`cleared_share`: how much of the question a contact-free pass settles.
+- :func:`cleared_share`: how much of the question a contact-free pass
+  settles, and :func:`rank_passes` the rule that takes it into account;
+  :func:`no_pass_reason` says why none was taken.
 """
 
 from __future__ import annotations
@@ -392,7 +394,41 @@ def cleared_share(
     return float(shares.max()) if count else 0.0
 
 
+def rank_passes(cleared, gain_per_second, min_cleared: float) -> list[int]:
+    """Indices of accepted passes in the order the planner takes them: the rule for a pass that clears too little.
+
+    Those clearing at least min(``min_cleared``, the most any clears) of the
+    question's mass, by decreasing gain per second (the others are left out:
+    a pass that clears less than ``min_cleared`` is taken only when none
+    clears more).
+    """
+    if len(cleared) == 0:
+        return []
+    bar = min(min_cleared, max(cleared)) - 1e-12
+    eligible = [n for n, share in enumerate(cleared) if share >= bar]
+    return sorted(eligible, key=lambda n: -gain_per_second[n])
+
+
+def no_pass_reason(candidates) -> str:
+    """Why no candidate was chosen: the evaluated candidates' rejections counted by kind, with an example each."""
+    evaluated = [c for c in candidates if c.evaluated]
+    if not evaluated:
+        return f"none of the {len(candidates)} candidate passes would hold any of the question's cells in the hand"
+    kinds: dict[str, list] = {}
+    for c in evaluated:
+        kinds.setdefault(c.rejection or "unknown", []).append(c)
+    parts = [
+        f"{len(group)} {kind} ({group[0].rejected})"
+        for kind, group in sorted(kinds.items(), key=lambda kv: -len(kv[1]))
+    ]
+    skipped = len(candidates) - len(evaluated)
+    tail = f" ({skipped} less promising passes not evaluated)" if skipped else ""
+    return f"all {len(evaluated)} evaluated passes rejected: " + "; ".join(parts) + tail
+
+
 __all__ = [
+    "no_pass_reason",
+    "rank_passes",
     "class_coverage",
     "disagreement_map",
     "cleared_share",

@@ -22,6 +22,7 @@ from drake_belief.systems.sweep_candidates import (
     object_yaw,
     pass_heights,
     pass_waypoints,
+    rank_passes,
     weighted_quantiles,
 )
 
@@ -294,3 +295,17 @@ def posterior_grid(posterior):
     occupancy = OccupancyGrid(posterior.grid, prior=0.5)
     occupancy.set_probabilities(posterior.evidence_probabilities(), observed=posterior.observed)
     return occupancy
+
+
+def test_a_pass_clearing_too_little_is_taken_only_when_none_clears_more():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(1, 6))
+        cleared = list(rng.choice([0.2, 0.5, 0.89, 0.9, 0.95, 1.0], n))
+        rates = list(rng.random(n))
+        order = rank_passes(cleared, rates, 0.9)
+        # The reference: the best rate among the passes clearing >= 0.9, else among those clearing the most.
+        good = [k for k in range(n) if cleared[k] >= 0.9] or [k for k in range(n) if cleared[k] == max(cleared)]
+        assert order and order[0] == max(good, key=lambda k: rates[k])
+        assert sorted(order) == sorted(good)
+    assert rank_passes([], [], 0.9) == []
