@@ -338,14 +338,20 @@ def test_options_take_only_their_fields_and_are_frozen():
 @pytest.mark.parametrize(
     "option, value",
     [
-        ("R_WHand", np.eye(3)),
-        ("hand_height_offsets", ()),
-        ("hand_height_offsets", (0.02, float("nan"))),
+        ("R_PHand", np.eye(3)),
+        ("height_quantiles", ()),
+        ("height_quantiles", (0.5, float("nan"))),
+        ("hand_depth", (0.08, -0.02)),
+        ("hand_depth", (0.0,)),
+        ("directions", ("sideways",)),
+        ("directions", ()),
+        ("max_evaluated", 0),
+        ("truncate", 1),
+        ("min_pass_length", -0.01),
+        ("min_pass_duration", 0.0),
         ("num_offsets", 0),
         ("num_offsets", 2.5),
         ("lateral_spread", float("nan")),
-        ("axes", (2,)),
-        ("axes", ()),
         ("margin", float("inf")),
         ("waypoint_spacing", 0.0),
         ("approach_height", "high"),
@@ -362,11 +368,11 @@ def test_sweep_options_are_checked_when_made(option, value):
 
 
 def test_sweep_options_thresholds_are_probabilities_and_sequences_become_tuples():
-    for name in ("risk_threshold", "stuff_threshold"):
+    for name in ("risk_threshold", "stuff_threshold", "min_cleared", "height_quantiles"):
         with pytest.raises(InvalidProbabilityError, match=f"SweepOptions.{name} must lie in"):
-            SweepOptions(**{name: 1.5})
-    options = SweepOptions(axes=[0], hand_height_offsets=np.array([0.04, 0.05]), num_offsets=np.int64(3))
-    assert options.axes == (0,) and options.hand_height_offsets == (0.04, 0.05) and options.num_offsets == 3
+            SweepOptions(**{name: (1.5,) if name == "height_quantiles" else 1.5})
+    options = SweepOptions(directions=["along"], height_quantiles=np.array([0.5, 0.9]), num_offsets=np.int64(3))
+    assert options.directions == ("along",) and options.height_quantiles == (0.5, 0.9) and options.num_offsets == 3
     assert type(options.num_offsets) is int and hash(options) == hash(dataclasses.replace(options))
 
 
@@ -585,17 +591,16 @@ def test_systems_exports_every_type_a_stack_user_needs_and_no_demo_helper():
 
 
 def test_planning_model_and_sweep_each_have_one_home():
-    from drake_belief.systems import planning, sweep
+    from drake_belief.systems import planning, sweep, sweep_candidates
 
     obstacles = {"AddBoxObstacles", "BeliefPlanningModel", "BuildBeliefPlanningModel", "belief_obstacle_mask"}
-    sweeping = {
-        "SweepCandidate",
-        "SweepPlan",
-        "class_coverage",
-        "disagreement_map",
-        "hand_ik",
-        "plan_disambiguating_sweep",
-    }
+    sweeping = {"SweepCandidate", "SweepPlan", "hand_ik", "plan_disambiguating_sweep"}
+    # Where the question's mass is, and what a pass clears, live with the candidates' geometry.
+    geometry = {"class_coverage", "disagreement_map", "cleared_share"}
+    assert geometry <= set(sweep_candidates.__all__) and not geometry & set(sweep.__all__)
+    for name in geometry:
+        assert getattr(systems_package, name) is getattr(sweep_candidates, name), name
+        assert getattr(sweep_candidates, name).__module__ == "drake_belief.systems.sweep_candidates", name
     assert obstacles <= set(planning.__all__) and sweeping <= set(sweep.__all__)
     # The sweep moved out of planning.py: the former home neither defines nor re-exports it.
     assert not sweeping & set(planning.__all__) and not any(hasattr(planning, name) for name in sweeping)

@@ -387,7 +387,10 @@ def run_train_scenario(
 
     Args:
         cars: the true train's cars (1 or 2).
-        strategy: "board", "sweep", "none" or "auto".
+        strategy: "board", "sweep", "none" or "auto". When the planner finds
+            no pass worth taking, "sweep" looks on instead and "auto" chooses
+            between looking and the board; the report's ``sweep`` says so
+            (``found`` False, and the planner's ``reason``).
         seed: the scene (0: the default pose; N: a random pose) and the detector's and fusion's seed.
         board_speed: the board's speed in m/s.
         robot_evidence: False for the ablation that ignores the arm's cells.
@@ -410,7 +413,7 @@ def run_train_scenario(
         object filter's gate counted), ...). For
         the same arguments every field is the same from run to run (the scene,
         the detector, fusion and the planner are seeded or deterministic),
-        except the wall-clock ones: ``realtime_factor`` and ``wall_seconds``.
+        except the wall-clock ones: ``realtime_factor``, ``wall_seconds`` and ``planning_seconds``.
         Safe to call from worker processes (nothing global is changed; Meshcat
         only with ``meshcat``).
 
@@ -511,15 +514,15 @@ def run_train_scenario(
         posterior = demo.posterior()
         # Knots on the filters' updates: the filter records the motion as the planner predicted it.
         sweep = SWEEP_PLANNER(posterior, start_time=LOOK_UNTIL, model=demo.planning_model, period=PERIOD)
-        if sweep.figures.get("planner") != "plan_disambiguating_sweep":
-            say(
-                f"sweep: the planner rejected every pass ({sweep.figures.get('fallback_because')}); "
-                f"using the scripted pass"
-            )
+        if not sweep.found:
+            say(f"sweep: no pass worth taking ({sweep.figures.get('reason')}); looking on instead")
+            if strategy == "sweep":
+                action = "look"
     if strategy == "auto":
         assert posterior is not None, "the auto strategy asks for the posterior above"
+        found = sweep if sweep is not None and sweep.found else None
         choice = choose_train_action(
-            posterior, demo.occupancy(), sweep, board_speed=board_speed, train_pose=demo.scene.pose
+            posterior, demo.occupancy(), found, board_speed=board_speed, train_pose=demo.scene.pose
         )
         action = choice.action
         say(f"auto: expected information gain per second: {choice.reason}; chose {action!r}")
@@ -529,7 +532,7 @@ def run_train_scenario(
         plan.board_start = LOOK_UNTIL
         end = LOOK_UNTIL + train_scene.BOARD_TRAVEL / board_speed
     elif action == "sweep":
-        assert sweep is not None, "the sweep strategies plan the sweep above"
+        assert sweep is not None and sweep.trajectory is not None, "the sweep is taken only when a pass was found"
         plan.arm = sweep.trajectory
         end = sweep.trajectory.end_time()
     else:
