@@ -1,4 +1,4 @@
-"""Signed distance from points to primitive shapes, and the grid cells near posed shapes, compiled with numba.
+"""Signed distance from points to kernel shapes, and the grid cells near posed shapes, compiled with numba.
 
 The robot's cells along a motion (``drake_belief.systems.motion``) ask, at
 every sample of the motion, which grid cells have their centre at signed
@@ -13,7 +13,11 @@ Shapes are described in their own frame G, as Drake (and SDFormat) define them:
 - sphere (``SPHERE``): radius r at the origin;
 - cylinder (``CYLINDER``): radius r, length l along z, centred at the origin;
 - box (``BOX``): half sizes (a, b, c), centred at the origin;
-- capsule (``CAPSULE``): the points within r of the segment z in [-l/2, l/2].
+- capsule (``CAPSULE``): the points within r of the segment z in [-l/2, l/2];
+- convex polytope (``CONVEX``): parameter a is the index of a polytope of the
+  packed hulls (``drake_belief._convex_distance``), in a frame H centred on it
+  (a ``Convex`` shape's hull, or a closed convex ``Mesh``): its signed distance
+  is exact there too, and its bounds are the box and capsule of ``hull_info``.
 
 Signed distance is negative inside (minus the distance to the boundary).
 Floating-point differences from Drake's own evaluation are far below
@@ -28,12 +32,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_belief._convex_distance import convex_signed_distance
 from drake_belief._jit import njit
 
 SPHERE = 0
 CYLINDER = 1
 BOX = 2
 CAPSULE = 3
+CONVEX = 4
 
 # Distances within this of a threshold are left to the caller (Drake's own query).
 AMBIGUITY = 1e-9
@@ -185,15 +191,43 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
 
 
 @njit
-def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
-    """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
+def _phi(kind, a, b, c, hulls, x, y, z, cutoff):
+    """Signed distance of (x, y, z) of the shape's frame (a polytope's: exact up to ``cutoff``, see its kernel)."""
+    if kind == CONVEX:
+        return convex_signed_distance(hulls[0], hulls[1], hulls[2], hulls[3], int(a), x, y, z, cutoff)
+    return _signed_distance_local(kind, a, b, c, x, y, z)
+
+
+@njit
+def _bounds(kind, a, b, c, offset, info) -> tuple:
+    """(hx, hy, hz, s, radius): the box and capsule of G holding every point with phi <= offset.
+
+    For a polytope (the box and capsule of its vertices in ``info``): the points within offset
+    of it lie within offset of its box and capsule, and for offset < 0 the points at least
+    -offset deep lie at least that deep in them, so both grow (or shrink) by offset.
+    """
+    if kind == CONVEX:
+        h = int(a)
+        return (
+            info[h, 2] + offset,
+            info[h, 3] + offset,
+            info[h, 4] + offset,
+            info[h, 5],
+            info[h, 6] + offset,
+        )
     hx, hy, hz = local_half_extents(kind, a, b, c)
+    s, radius = bounding_capsule(kind, a, b, c, offset)
+    return hx + offset, hy + offset, hz + offset, s, radius
+
+
+@njit
+def _mark(X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
+    """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
     # Every point with phi <= threshold + AMBIGUITY lies in the shape's box grown by ``offset`` and in its
     # bounding capsule for that offset (widened by a micrometre against rounding).
-    hx, hy, hz = hx + offset, hy + offset, hz + offset
+    hx, hy, hz, s, radius = _bounds(kind, a, b, c, offset, hulls[0])
     if hx < 0.0 or hy < 0.0 or hz < 0.0:
         return count
-    s, radius = bounding_capsule(kind, a, b, c, offset)
     if radius < 0.0:
         return count
     radius += 1e-6
@@ -234,9 +268,7 @@ def _mark(X, kind, a, b, c, offset, threshold, origin, resolution, shape, mask, 
                         if mask[cell]:
                             continue
                         pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                        phi = _signed_distance_local(
-                            kind, a, b, c, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                        )
+                        phi = _phi(kind, a, b, c, hulls, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz, outer)
                         if phi <= inner:
                             mask[cell] = True
                         elif phi <= outer:
@@ -262,6 +294,10 @@ def sweep_cells(
     touched: np.ndarray,
     inside: np.ndarray,
     ambiguous: np.ndarray,
+    hull_info: np.ndarray,
+    hull_planes: np.ndarray,
+    hull_loop_start: np.ndarray,
+    hull_loops: np.ndarray,
 ) -> int:
     """Mark the cells near shapes posed at every sample; return how many undecided (sample, cell, test) there were.
 
@@ -281,14 +317,17 @@ def sweep_cells(
     Args:
         X_WG: (S, P, 3, 4) world poses at each sample (rotation | translation).
         touch_shapes, inside_shapes: (G,) the pose (index into P) of each shape of the two tests.
-        touch_kinds, inside_kinds: (G,) shape kinds (``SPHERE``, ``CYLINDER``, ``BOX``, ``CAPSULE``).
+        touch_kinds, inside_kinds: (G,) shape kinds (``SPHERE``, ``CYLINDER``, ``BOX``, ``CAPSULE``, ``CONVEX``).
         touch_params, inside_params: (G, 3) shape parameters (see the module docstring).
         shape: (3,) the grid's cells per axis; origin: (3,) its lowest corner; resolution: the cell edge.
         touch_threshold, inside_threshold: the two distance thresholds.
         take_inside: (S,) bool, the samples at which inside cells are taken.
         touched, inside: flat (C-order) bool masks of the grid, updated in place.
         ambiguous: (K, 3) int64 room for the undecided rows.
+        hull_info, hull_planes, hull_loop_start, hull_loops: the ``CONVEX`` shapes' polytopes
+            (``drake_belief._convex_distance.PackedHulls.arrays()``; empty arrays when there are none).
     """
+    hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
     count = 0
     for s in range(X_WG.shape[0]):
         for g in range(touch_kinds.shape[0]):
@@ -298,6 +337,7 @@ def sweep_cells(
                 touch_params[g, 0],
                 touch_params[g, 1],
                 touch_params[g, 2],
+                hulls,
                 touch_threshold + AMBIGUITY,
                 touch_threshold,
                 origin,
@@ -317,6 +357,7 @@ def sweep_cells(
                     inside_params[g, 0],
                     inside_params[g, 1],
                     inside_params[g, 2],
+                    hulls,
                     inside_threshold + AMBIGUITY,
                     inside_threshold,
                     origin,

@@ -75,6 +75,7 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape, warn_slow_shape
 from drake_belief.systems.motion_checks import (
     JOINT_LIMIT_TOLERANCE,
     MAX_SAMPLES,
@@ -94,7 +95,6 @@ from drake_belief.systems.robot_geometry import (
     displacement_bounds,
     geometry_snapshot,
     points_within_distance,
-    primitive_shape,
     robot_geometry_ids,
     within_some_sphere,
 )
@@ -214,21 +214,22 @@ class RobotCellQuery:
         self._sphere_bodies = bodies
         self._sphere_centres_B = np.array(centres).reshape(-1, 3)
         self._sphere_radii = np.array(radii)
-        # The compiled kernel's shapes (method "kernel"): primitives, each with its body and pose in it.
+        # The compiled kernel's shapes (method "kernel"): primitives and convex polytopes, each with its
+        # body and the pose in it of the kernel's frame; the others go to Drake's queries, said once.
         self._method = method
-        fast = (
-            []
-            if method == "drake"
-            else [g for g, i in enumerate(self._ids) if primitive_shape(inspector.GetShape(i)) is not None]
-        )
+        fast, shapes = [], []
+        for g, geometry_id in enumerate(self._ids if method == "kernel" else []):
+            shape = inspector.GetShape(geometry_id)
+            compiled, reason = kernel_shape(shape)
+            if compiled is None:
+                warn_slow_shape(shape, inspector.GetName(geometry_id), reason)
+            else:
+                fast.append(g)
+                shapes.append(compiled)
         self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
         self._fast = np.array(fast, dtype=np.int64)
         self._fast_ids = [self._ids[g] for g in fast]
-        primitives = [
-            p for g in fast if (p := primitive_shape(inspector.GetShape(self._ids[g]))) is not None
-        ]  # all of fast
-        self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
-        self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
+        self._kinds, self._params, X_GS, self._hulls = compile_shapes(shapes)
         # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
         # joint's kind, child frame and axis, and which geometries it moves (A[g, k]).
         positions = self._plant.num_positions()
@@ -260,7 +261,11 @@ class RobotCellQuery:
         self._joint_pose = np.array(
             [self._pose_bodies.index(b) if r else 0 for b, r in zip(joint_bodies, self._revolute)], dtype=np.int64
         )
-        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
+        X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
+        # X_BS = X_BG X_GS: the kernel's frame of each shape in its body.
+        self._X_BG = np.concatenate(
+            [X_BG[:, :, :3] @ X_GS[:, :, :3], (X_BG[:, :, :3] @ X_GS[:, :, 3:]) + X_BG[:, :, 3:]], axis=2
+        )
         self._touch_shapes = capsule_shapes(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
@@ -495,6 +500,7 @@ class RobotCellQuery:
                 flat_touched,
                 flat_inside,
                 ambiguous,
+                *self._hulls.arrays(),
             )
             if count <= room:
                 break

@@ -32,6 +32,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
+from drake_belief.systems.kernel_shapes import primitive_shape
 from drake_belief.voxel_grid import VoxelGrid
 
 # Blocks are decided only when their distance interval clears the threshold by
@@ -368,19 +369,6 @@ def cells_inside(
     )
     mask[tuple(ijk[inside].T)] = True
     return mask
-
-
-def primitive_shape(shape) -> tuple[int, tuple[float, float, float]] | None:
-    """(kind, parameters) of a shape the compiled kernel knows (``drake_belief._shape_distance``'s kinds), else None."""
-    if isinstance(shape, Sphere):
-        return _shape_distance.SPHERE, (shape.radius(), 0.0, 0.0)
-    if isinstance(shape, Cylinder):
-        return _shape_distance.CYLINDER, (shape.radius(), shape.length(), 0.0)
-    if isinstance(shape, Box):
-        return _shape_distance.BOX, (0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height())
-    if isinstance(shape, Capsule):
-        return _shape_distance.CAPSULE, (shape.radius(), shape.length(), 0.0)
-    return None
 
 
 def within_some_sphere(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, chunk: int = 4096) -> np.ndarray:
