@@ -139,16 +139,18 @@ def convex_signed_distance(
 ) -> float:
     """Signed distance of (x, y, z) (in the polytope's frame) to polytope ``hull``.
 
-    Exact, except that a point whose face-plane bound exceeds ``cutoff`` gets that
-    bound (a lower bound of its distance, so it is still known to be beyond ``cutoff``).
+    Exact, except for a point beyond some face plane by more than ``cutoff``: it gets
+    that plane's value, a lower bound of its distance (so it is still known to be beyond).
     """
     first, end = int(info[hull, 0]), int(info[hull, 1])
     bound = -np.inf
     for f in range(first, end):
         h = planes[f, 0] * x + planes[f, 1] * y + planes[f, 2] * z - planes[f, 3]
+        if h > cutoff:
+            return h  # beyond the cutoff already: the rest cannot bring it back
         if h > bound:
             bound = h
-    if bound <= 0.0 or bound > cutoff:
+    if bound <= 0.0:
         return bound
     best = np.inf
     for f in range(first, end):

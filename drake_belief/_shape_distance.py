@@ -373,6 +373,67 @@ def sweep_cells(
 
 
 @njit
+def min_signed_distances(
+    points_W: np.ndarray,
+    X_WG: np.ndarray,
+    kinds: np.ndarray,
+    params: np.ndarray,
+    cutoff: float,
+    hull_info: np.ndarray,
+    hull_planes: np.ndarray,
+    hull_loop_start: np.ndarray,
+    hull_loops: np.ndarray,
+) -> np.ndarray:
+    """(N,) the least signed distance of each world point to the shapes posed at X_WG ((G, 3, 4)).
+
+    Exact wherever it is at most ``cutoff``; elsewhere some value above ``cutoff``
+    (+inf for a point outside every shape's box grown by ``cutoff``).
+    """
+    hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
+    shapes = kinds.shape[0]
+    lower = np.empty((shapes, 3))
+    upper = np.empty((shapes, 3))
+    usable = np.zeros(shapes, dtype=np.bool_)
+    for g in range(shapes):
+        hx, hy, hz, _, _ = _bounds(kinds[g], params[g, 0], params[g, 1], params[g, 2], cutoff, hull_info)
+        if hx < 0.0 or hy < 0.0 or hz < 0.0:
+            continue
+        usable[g] = True
+        X = X_WG[g]
+        for axis in range(3):
+            half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
+            lower[g, axis] = X[axis, 3] - half
+            upper[g, axis] = X[axis, 3] + half
+    result = np.full(points_W.shape[0], np.inf)
+    for i in range(points_W.shape[0]):
+        best = np.inf
+        for g in range(shapes):
+            if not usable[g]:
+                continue
+            if (
+                points_W[i, 0] < lower[g, 0]
+                or points_W[i, 0] > upper[g, 0]
+                or points_W[i, 1] < lower[g, 1]
+                or points_W[i, 1] > upper[g, 1]
+                or points_W[i, 2] < lower[g, 2]
+                or points_W[i, 2] > upper[g, 2]
+            ):
+                continue
+            X = X_WG[g]
+            px = points_W[i, 0] - X[0, 3]
+            py = points_W[i, 1] - X[1, 3]
+            pz = points_W[i, 2] - X[2, 3]
+            x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
+            y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
+            z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
+            phi = _phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, cutoff)
+            if phi < best:
+                best = phi
+        result[i] = best
+    return result
+
+
+@njit
 def lever_arms(
     X_WB: np.ndarray,
     sphere_pose: np.ndarray,

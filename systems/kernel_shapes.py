@@ -46,7 +46,7 @@ _PLANE_TOLERANCE = 1e-12
 _VOLUME_TOLERANCE = 1e-9
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared (and hashed) by identity: see ``compiled_shapes``
 class KernelShape:
     """One shape as the kernel takes it.
 
@@ -201,4 +201,107 @@ def compile_shapes(shapes: list[KernelShape]) -> tuple[np.ndarray, np.ndarray, n
     return kinds, params, X_GS, pack_hulls(polytopes)
 
 
-__all__ = ["KernelShape", "compile_shapes", "kernel_shape", "primitive_shape", "warn_slow_shape"]
+def capsule_shapes(
+    kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
+
+    A cylinder of radius r and length l whose body also carries balls of
+    radius r centred at its two end discs' centres (``panda_collision.urdf``
+    models every link so) is, with them, exactly the capsule (r, l). Outside
+    it the distance to the union is the least of the three distances, and
+    inside it both are at most 0, so for a threshold t >= 0 "some shape within
+    t" equals "the capsule within t", with a third of the work. (Rounding
+    differences are far below the kernel's AMBIGUITY, whose cells Drake's
+    query decides with the original shapes.)
+    """
+    used = np.zeros(kinds.shape[0], dtype=bool)
+    fused = []
+    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
+        radius, length = params[c, 0], params[c, 1]
+        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
+        caps = []
+        for end in ends.T:
+            caps += [
+                g
+                for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
+                if bodies[g] == bodies[c]
+                and abs(params[g, 0] - radius) <= 1e-12
+                and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10
+            ][:1]
+        if len(caps) == 2 and caps[0] != caps[1]:
+            used[[c, *caps]] = True
+            fused.append(c)
+    rest = np.flatnonzero(~used)
+    pose = np.r_[fused, rest].astype(np.int64)
+    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
+    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
+    return pose, kind, parameters
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledShapes:
+    """Geometries split into the kernel's (compiled) and the others (Drake's point queries).
+
+    Attributes:
+        ids: the kernel's geometries; slow_ids: the others.
+        kinds, params, X_GS, hulls: the kernel's shapes (see :func:`compile_shapes`), in the order of ``ids``.
+    """
+
+    ids: tuple
+    slow_ids: tuple
+    kinds: np.ndarray
+    params: np.ndarray
+    X_GS: np.ndarray
+    hulls: PackedHulls
+
+    def world_poses(self, query_object) -> np.ndarray:
+        """(G, 3, 4) X_WS of the kernel's shapes at ``query_object``'s poses."""
+        X_WG = np.array([query_object.GetPoseInWorld(g).GetAsMatrix34() for g in self.ids]).reshape(-1, 3, 4)
+        X_WS = np.empty_like(X_WG)
+        X_WS[..., :3] = X_WG[..., :3] @ self.X_GS[..., :3]
+        X_WS[..., 3] = (X_WG[..., :3] @ self.X_GS[..., 3:])[..., 0] + X_WG[..., 3]
+        return X_WS
+
+
+# compiled_shapes' results, by the geometries and their kernel shapes (a key holds the polytope
+# shapes themselves, so that their identities stay unique while cached).
+_compiled: dict[tuple, CompiledShapes] = {}
+_COMPILED_ENTRIES = 64
+
+
+def compiled_shapes(inspector, geometry_ids) -> CompiledShapes:
+    """The kernel's form of the geometries (``inspector``'s shapes), cached; the others are warned about once."""
+    fast, shapes, slow, key = [], [], [], []
+    for geometry_id in geometry_ids:
+        shape = inspector.GetShape(geometry_id)
+        compiled, reason = kernel_shape(shape)
+        if compiled is None:
+            warn_slow_shape(shape, inspector.GetName(geometry_id), reason)
+            slow.append(geometry_id)
+            key.append((geometry_id, None))
+            continue
+        fast.append(geometry_id)
+        shapes.append(compiled)
+        key.append((geometry_id, compiled.kind, compiled.params, compiled if compiled.polytope is not None else None))
+    cache_key = tuple(key)
+    found = _compiled.get(cache_key)
+    if found is None:
+        kinds, params, X_GS, hulls = compile_shapes(shapes)
+        found = CompiledShapes(tuple(fast), tuple(slow), kinds, params, X_GS, hulls)
+        if len(_compiled) >= _COMPILED_ENTRIES:
+            _compiled.pop(next(iter(_compiled)))
+        _compiled[cache_key] = found
+    return found
+
+
+__all__ = [
+    "capsule_shapes",
+    "CompiledShapes",
+    "KernelShape",
+    "compile_shapes",
+    "compiled_shapes",
+    "kernel_shape",
+    "primitive_shape",
+    "warn_slow_shape",
+]

@@ -93,8 +93,8 @@ from drake_belief.systems.motion_checks import (
 from drake_belief.systems.robot_geometry import (
     capsule_shapes,
     displacement_bounds,
+    drake_points_within_distance,
     geometry_snapshot,
-    points_within_distance,
     robot_geometry_ids,
     within_some_sphere,
 )
@@ -515,7 +515,9 @@ class RobotCellQuery:
             for test, mask, limit in ((0, flat_touched, threshold), (1, flat_inside, depth)):
                 cells = mine[mine[:, 2] == test, 1]
                 if cells.size:
-                    near = points_within_distance(query_object, self._fast_ids, grid.flat_cell_center(cells), limit)
+                    near = drake_points_within_distance(
+                        query_object, self._fast_ids, grid.flat_cell_center(cells), limit
+                    )
                     mask[cells[near]] = True
 
     def _accumulate(self, q, touched, inside, threshold, geometries=None):
@@ -538,7 +540,7 @@ class RobotCellQuery:
         query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
         snapshot = geometry_snapshot(query_object, ids)
         if touch_candidates.shape[0]:
-            near = points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
+            near = drake_points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
             touched[tuple(touch_candidates[near].T)] = True
         if inside is None:
             return
@@ -553,7 +555,7 @@ class RobotCellQuery:
         inside_points = self._grid.cell_center(inside_candidates)
         keep = within_some_sphere(inside_points, centres, shrunk)
         if np.any(keep):
-            deep = points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
+            deep = drake_points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
             found = inside_candidates[keep][deep]
             inside[tuple(found.T)] = True
 

@@ -32,7 +32,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems.kernel_shapes import primitive_shape
+from drake_belief.systems.kernel_shapes import capsule_shapes, compiled_shapes, primitive_shape
 from drake_belief.voxel_grid import VoxelGrid
 
 # Blocks are decided only when their distance interval clears the threshold by
@@ -278,7 +278,52 @@ def points_within_distance(
 
     The signed distance to several geometries is the least of the distances to
     each (negative inside). Non-finite points are never within. Exactly the
-    answer of querying ``ComputeSignedDistanceToPoint`` at every point.
+    answer of querying ``ComputeSignedDistanceToPoint`` at every point: the
+    kernel's shapes (``drake_belief.systems.kernel_shapes``) by the compiled
+    closed form, with every point within 1e-9 m of ``distance`` decided by
+    Drake's query, and the other shapes by Drake's queries
+    (:func:`drake_points_within_distance`).
+
+    Args:
+        snapshot: :func:`geometry_snapshot` of these geometries at this query
+            object, when the caller has it already (saves computing it again).
+    """
+    points = np.asarray(points_W, dtype=np.float64).reshape(-1, 3)
+    result = np.zeros(points.shape[0], dtype=bool)
+    if not len(geometry_ids) or points.shape[0] == 0:
+        return result
+    compiled = compiled_shapes(query_object.inspector(), geometry_ids)
+    if not compiled.ids:
+        return drake_points_within_distance(query_object, geometry_ids, points, distance, snapshot=snapshot)
+    finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
+    limit = float(distance)
+    phi = _shape_distance.min_signed_distances(
+        points[finite],
+        compiled.world_poses(query_object),
+        compiled.kinds,
+        compiled.params,
+        limit + _shape_distance.AMBIGUITY,
+        *compiled.hulls.arrays(),
+    )
+    result[finite[phi <= limit - _shape_distance.AMBIGUITY]] = True
+    undecided = finite[np.abs(phi - limit) <= _shape_distance.AMBIGUITY]
+    if undecided.size:
+        result[undecided] = drake_points_within_distance(query_object, compiled.ids, points[undecided], limit)
+    if compiled.slow_ids:
+        rest = finite[~result[finite]]
+        result[rest] = drake_points_within_distance(query_object, compiled.slow_ids, points[rest], limit)
+    return result
+
+
+def drake_points_within_distance(
+    query_object: QueryObject,
+    geometry_ids: Sequence[GeometryId],
+    points_W: np.ndarray,
+    distance: float,
+    *,
+    snapshot: GeometrySnapshot | None = None,
+) -> np.ndarray:
+    """:func:`points_within_distance` by Drake's point queries alone (the reference, for every shape).
 
     Args:
         snapshot: :func:`geometry_snapshot` of these geometries at this query
@@ -329,8 +374,74 @@ def cells_inside(
 
     A cell counts when the signed distance from its centre to the geometries is
     at most -(sqrt(3)/2)·resolution, so no corner can stick out (Sec. VI-C).
-    Only cells whose centres lie in some geometry's bounding box are examined;
-    the answer equals querying Drake's point signed distance at every cell.
+    The answer equals querying Drake's point signed distance at every cell: the
+    kernel's shapes (``drake_belief.systems.kernel_shapes``) are tested by the
+    compiled kernel of ``drake_belief._shape_distance`` at the cells of their
+    bounds, the cells within 1e-9 m of the threshold decided by Drake's query,
+    and the other shapes by Drake's queries (:func:`drake_cells_inside`).
+
+    Args:
+        query_object: the SceneGraph's query object (geometry poses of the current context).
+        grid: the voxel grid.
+        geometry_ids: the robot's geometries (see :func:`robot_geometry_ids`).
+        snapshot: :func:`geometry_snapshot` of these geometries at this query
+            object, when the caller has it already (saves computing it again).
+    """
+    if not len(geometry_ids):
+        return np.zeros(grid.shape, dtype=bool)
+    compiled = compiled_shapes(query_object.inspector(), geometry_ids)
+    if not compiled.ids:
+        return drake_cells_inside(query_object, grid, geometry_ids, snapshot=snapshot)
+    threshold = -np.sqrt(3.0) / 2.0 * grid.resolution
+    mask = np.zeros(grid.num_cells, dtype=bool)
+    none = np.zeros(0, dtype=np.int64)
+    room = 1024
+    while True:
+        ambiguous = np.empty((room, 3), dtype=np.int64)
+        mask[:] = False
+        count = _shape_distance.sweep_cells(
+            compiled.world_poses(query_object)[None],
+            none,
+            none,
+            np.zeros((0, 3)),
+            np.arange(compiled.kinds.size),
+            compiled.kinds,
+            compiled.params,
+            np.asarray(grid.shape, dtype=np.int64),
+            np.asarray(grid.origin, dtype=np.float64),
+            float(grid.resolution),
+            0.0,
+            float(threshold),
+            np.ones(1, dtype=np.bool_),
+            np.zeros(1, dtype=np.bool_),
+            mask,
+            ambiguous,
+            *compiled.hulls.arrays(),
+        )
+        if count <= room:
+            break
+        room = count
+    cells = np.unique(ambiguous[:count, 1])
+    cells = cells[~mask[cells]]
+    if cells.size:
+        mask[cells] = drake_points_within_distance(query_object, compiled.ids, grid.flat_cell_center(cells), threshold)
+    mask = mask.reshape(grid.shape)
+    if compiled.slow_ids:
+        mask |= drake_cells_inside(query_object, grid, compiled.slow_ids)
+    return mask
+
+
+def drake_cells_inside(
+    query_object: QueryObject,
+    grid: VoxelGrid,
+    geometry_ids: Sequence[GeometryId],
+    *,
+    snapshot: GeometrySnapshot | None = None,
+) -> np.ndarray:
+    """:func:`cells_inside` by Drake's point queries alone (the reference, for every shape).
+
+    Only cells whose centres lie in some geometry's bounding box are examined,
+    by the block hierarchy of this module's docstring.
 
     Args:
         query_object: the SceneGraph's query object (geometry poses of the current context).
@@ -447,44 +558,6 @@ def displacement_bounds(
     return bounds
 
 
-def capsule_shapes(
-    kinds: np.ndarray, params: np.ndarray, X_BG: np.ndarray, bodies: list[int]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The touch test's shapes: (pose index, kind, parameters), a cylinder capped by two balls as one capsule.
-
-    A cylinder of radius r and length l whose body also carries balls of
-    radius r centred at its two end discs' centres (``panda_collision.urdf``
-    models every link so) is, with them, exactly the capsule (r, l). Outside
-    it the distance to the union is the least of the three distances, and
-    inside it both are at most 0, so for a threshold t >= 0 "some shape within
-    t" equals "the capsule within t", with a third of the work. (Rounding
-    differences are far below the kernel's AMBIGUITY, whose cells Drake's
-    query decides with the original shapes.)
-    """
-    used = np.zeros(kinds.shape[0], dtype=bool)
-    fused = []
-    for c in np.flatnonzero(kinds == _shape_distance.CYLINDER):
-        radius, length = params[c, 0], params[c, 1]
-        ends = X_BG[c, :, :3] @ np.array([[0.0, 0.0, -0.5 * length], [0.0, 0.0, 0.5 * length]]).T + X_BG[c, :, 3:]
-        caps = []
-        for end in ends.T:
-            caps += [
-                g
-                for g in np.flatnonzero((kinds == _shape_distance.SPHERE) & ~used)
-                if bodies[g] == bodies[c]
-                and abs(params[g, 0] - radius) <= 1e-12
-                and np.linalg.norm(X_BG[g, :, 3] - end) <= 1e-10
-            ][:1]
-        if len(caps) == 2 and caps[0] != caps[1]:
-            used[[c, *caps]] = True
-            fused.append(c)
-    rest = np.flatnonzero(~used)
-    pose = np.r_[fused, rest].astype(np.int64)
-    kind = np.r_[np.full(len(fused), _shape_distance.CAPSULE), kinds[rest]].astype(np.int64)
-    parameters = np.vstack([params[fused], params[rest]]).reshape(-1, 3)
-    return pose, kind, parameters
-
-
 __all__ = [
     "capsule_shapes",
     "displacement_bounds",
@@ -492,6 +565,8 @@ __all__ = [
     "within_some_sphere",
     "GeometrySnapshot",
     "cells_inside",
+    "drake_cells_inside",
+    "drake_points_within_distance",
     "geometry_aabbs_W",
     "geometry_snapshot",
     "points_within_distance",

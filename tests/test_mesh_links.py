@@ -18,7 +18,7 @@ from drake_belief import _shape_distance as kernel
 from drake_belief._convex_distance import convex_signed_distances
 from drake_belief.systems import kernel_shapes
 from drake_belief.systems.motion import RobotCellQuery
-from drake_belief.systems.robot_geometry import robot_geometry_ids
+from drake_belief.systems.robot_geometry import cells_inside, points_within_distance, robot_geometry_ids
 
 
 def write_cylinder_obj(path, radius, length, segments=24, offset=(0.0, 0.0, 0.0)):
@@ -156,3 +156,46 @@ def test_motion_cells_of_polytope_links_equal_the_drake_path(obj_files, kind):
     assert cells.touched.sum() > 100 and cells.inside.sum() > 10
     np.testing.assert_array_equal(cells.touched, reference.touched)
     np.testing.assert_array_equal(cells.inside, reference.inside)
+
+
+def brute_force_min_distance(query_object, ids, points, threshold):
+    """Drake's point signed distance at every point, least over ``ids`` (inf beyond ``threshold``)."""
+    wanted = set(ids)
+    values = np.full(points.shape[0], np.inf)
+    for n, point in enumerate(points):
+        for found in query_object.ComputeSignedDistanceToPoint(point, threshold):
+            if found.id_G in wanted:
+                values[n] = min(values[n], found.distance)
+    return values
+
+
+@pytest.mark.parametrize("kind", ["convex", "mesh", "mixed"])
+def test_cells_inside_and_points_within_distance_equal_drakes(obj_files, kind):
+    """Every cell centre and random points near the links, against a query per point."""
+    links = {
+        "convex": [Convex(obj_files["cylinder"]), Convex(obj_files["offset"], 1.3), Convex(obj_files["l"])],
+        "mesh": [Mesh(obj_files["cylinder"]), Mesh(obj_files["offset"], [1.1, 1.3, 0.9]), Mesh(obj_files["cylinder"])],
+        "mixed": [Mesh(obj_files["l"]), Convex(obj_files["offset"], 1.3), Cylinder(0.05, 0.26)],
+    }[kind]
+    diagram, instance = arm(links)
+    plant = diagram.plant()
+    ids = robot_geometry_ids(plant, [instance])
+    grid = VoxelGrid((36, 36, 24), 0.02, (-0.36, -0.36, -0.24))
+    rng = np.random.default_rng({"convex": 11, "mesh": 12, "mixed": 13}[kind])
+    depth = -np.sqrt(3.0) / 2.0 * grid.resolution
+    for _ in range(2):
+        query_object = query_object_of(diagram, rng.uniform(-np.pi, np.pi, 3))
+        mask = cells_inside(query_object, grid, ids)
+        centres = grid.cell_center(np.argwhere(np.ones(grid.shape, dtype=bool)))
+        expected = (brute_force_min_distance(query_object, ids, centres, 0.0) <= depth).reshape(grid.shape)
+        assert mask.sum() > 20
+        np.testing.assert_array_equal(mask, expected)
+        centres_W = np.array([query_object.GetPoseInWorld(g).translation() for g in ids])
+        points = (centres_W[:, None, :] + rng.normal(0.0, 0.08, (len(ids), 300, 3))).reshape(-1, 3)
+        points[::97] = np.nan
+        for distance in (0.02, 0.0, -0.01):
+            within = points_within_distance(query_object, ids, points, distance)
+            reference = brute_force_min_distance(query_object, ids, points, max(distance, 0.0) + 0.01) <= distance
+            reference[::97] = False  # non-finite points are never within
+            assert 0 < within.sum() < within.size
+            np.testing.assert_array_equal(within, reference)

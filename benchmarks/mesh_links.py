@@ -1,0 +1,189 @@
+"""Time a robot with convex mesh links against the same robot with primitive links.
+
+A 3-link arm (revolute joints, links 30 cm long, 4.5 cm in radius) is loaded
+from a URDF three ways: cylinder links (``<cylinder>``), convex OBJ links
+(``<mesh>`` with ``<drake:declare_convex/>``: Drake's ``Convex``) and plain
+OBJ links (``<mesh>``: Drake's ``Mesh``, closed and convex). The OBJ files, a
+32-sided prism of each link's cylinder, are written to a temporary folder at
+run time. For each arm, on a 2 cm grid over its reach:
+
+1. ``motion_collision_probability`` of random 1 s straight joint-space motions
+   (``RobotCellQuery``'s touched and inside cells, then the risk sum);
+2. ``cells_inside`` at random configurations;
+3. one step of ``OccupancyGridFilter`` (its robot cells, and a 320 x 240
+   depth image of a plane through the arm with the robot's pixels dropped).
+
+Each mesh arm's median is printed beside the cylinder arm's, with the ratio
+and the goal (at most 2x the primitive links). The cells of each mesh arm are
+checked once against Drake's reference path (``method="drake"``) on the first
+motion. The UR5 of example-robot-data is not measured: its STL/DAE meshes do
+not load in Drake. Run::
+
+    .venv/bin/python benchmarks/mesh_links.py [--repetitions 5] [--motions 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import Parser
+from pydrake.planning import RobotDiagramBuilder
+from pydrake.systems.sensors import CameraInfo, ImageDepth32F
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_belief import OccupancyGrid, VoxelGrid, fuse
+from drake_belief.systems import OccupancyGridFilter, RobotCellQuery, cells_inside, motion_collision_probability
+from drake_belief.systems.robot_geometry import robot_geometry_ids
+
+RADIUS = 0.045
+LENGTH = 0.3
+SEGMENTS = 32
+GRID = VoxelGrid((50, 50, 36), 0.02, (-0.5, -0.5, -0.36))
+GOAL = 2.0
+
+
+def write_prism_obj(path: Path) -> str:
+    """A closed convex prism along z (SEGMENTS sides) around the link's cylinder, outward triangles."""
+    n = SEGMENTS
+    lines = [
+        f"v {RADIUS * np.cos(2 * np.pi * k / n):.17g} {RADIUS * np.sin(2 * np.pi * k / n):.17g} {z:.17g}"
+        for z in (-0.5 * LENGTH, 0.5 * LENGTH)
+        for k in range(n)
+    ]
+    for k in range(n):
+        k1 = (k + 1) % n
+        lines += [f"f {k + 1} {k1 + 1} {n + k1 + 1}", f"f {k + 1} {n + k1 + 1} {n + k + 1}"]
+    for k in range(1, n - 1):
+        lines += [f"f 1 {k + 2} {k + 1}", f"f {n + 1} {n + k + 1} {n + k + 2}"]
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def arm_urdf(geometry: str) -> str:
+    links, joints = [], []
+    for n in range(3):
+        links.append(
+            f"""<link name="link{n}"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01"
+              ixy="0" ixz="0" iyz="0"/></inertial><collision><origin xyz="0.15 0 0" rpy="0 1.5707963267948966 0"/>
+              <geometry>{geometry}</geometry></collision></link>"""
+        )
+        parent = "base" if n == 0 else f"link{n - 1}"
+        offset = "0 0 0" if n == 0 else "0.3 0 0"
+        axis = "0 0 1" if n == 0 else "0 1 0"
+        joints.append(
+            f"""<joint name="joint{n}" type="revolute"><parent link="{parent}"/><child link="link{n}"/>
+              <origin xyz="{offset}"/><axis xyz="{axis}"/><limit lower="-3.1" upper="3.1"/></joint>"""
+        )
+    return f"""<?xml version="1.0"?><robot name="arm" xmlns:drake="http://drake.mit.edu"><link name="base"/>
+      <joint name="fix" type="fixed"><parent link="world"/><child link="base"/></joint>
+      {"".join(links)}{"".join(joints)}</robot>"""
+
+
+def build(geometry: str, urdf: Path):
+    urdf.write_text(arm_urdf(geometry))
+    builder = RobotDiagramBuilder(0.0)
+    (instance,) = Parser(builder.plant()).AddModels(str(urdf))
+    builder.plant().Finalize()
+    return builder.Build(), instance
+
+
+def median_ms(function, inputs, repetitions: int) -> float:
+    function(inputs[0])  # warm (compilation, caches)
+    times = []
+    for _ in range(repetitions):
+        for value in inputs:
+            start = time.perf_counter()
+            function(value)
+            times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def measure(diagram, instance, motions, configurations, repetitions: int) -> dict[str, float]:
+    plant = diagram.plant()
+    query = RobotCellQuery(diagram, [instance], GRID)
+    posterior = fuse([], OccupancyGrid(GRID))
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    scene_graph_context = diagram.scene_graph().GetMyContextFromRoot(context)
+    ids = robot_geometry_ids(plant, [instance])
+
+    def query_at(q):
+        plant.SetPositions(plant_context, q)
+        return diagram.scene_graph().get_query_output_port().Eval(scene_graph_context)
+
+    camera = CameraInfo(320, 240, np.pi / 2)
+    X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 0.8])
+    image = ImageDepth32F(320, 240)
+    image.mutable_data[:] = 0.8  # the plane z = 0, through the arm
+    dut = OccupancyGridFilter(GRID, camera, [instance], 0.1, plant=plant)
+    filter_context = dut.CreateDefaultContext()
+    dut.GetInputPort("depth_image").FixValue(filter_context, image)
+    dut.GetInputPort("X_WC").FixValue(filter_context, X_WC)
+
+    def filter_step(q):
+        dut.GetInputPort("query_object").FixValue(filter_context, query_at(q))
+        dut.CalcForcedUnrestrictedUpdate(filter_context, filter_context.get_mutable_state())
+
+    return {
+        "motion_collision_probability": median_ms(
+            lambda m: motion_collision_probability(posterior, query, m), motions, repetitions
+        ),
+        "cells_inside": median_ms(lambda q: cells_inside(query_at(q), GRID, ids), configurations, repetitions),
+        "occupancy filter step": median_ms(filter_step, configurations, repetitions),
+    }
+
+
+def same_cells_as_drake(diagram, instance, motion) -> bool:
+    fast = RobotCellQuery(diagram, [instance], GRID).motion_cells(motion)
+    slow = RobotCellQuery(diagram, [instance], GRID, method="drake").motion_cells(motion)
+    return bool(np.array_equal(fast.touched, slow.touched) and np.array_equal(fast.inside, slow.inside))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repetitions", type=int, default=5)
+    parser.add_argument("--motions", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    motions = [
+        PiecewisePolynomial.FirstOrderHold([0.0, 1.0], rng.uniform(-1.5, 1.5, (3, 2))) for _ in range(args.motions)
+    ]
+    configurations = [rng.uniform(-1.5, 1.5, 3) for _ in range(args.motions)]
+    with tempfile.TemporaryDirectory() as folder:
+        write_prism_obj(Path(folder) / "link.obj")
+        obj = "link.obj"  # beside the URDF
+        arms = {
+            "cylinder links": f'<cylinder radius="{RADIUS}" length="{LENGTH}"/>',
+            "convex OBJ links": f'<mesh filename="{obj}"><drake:declare_convex/></mesh>',
+            "mesh OBJ links": f'<mesh filename="{obj}"/>',
+        }
+        results = {}
+        for name, geometry in arms.items():
+            diagram, instance = build(geometry, Path(folder) / f"{name.split()[0]}_arm.urdf")
+            results[name] = measure(diagram, instance, motions, configurations, args.repetitions)
+            if name != "cylinder links":
+                same = same_cells_as_drake(diagram, instance, motions[0])
+                print(f"{name}: cells equal Drake's reference path (method='drake'): {same}")
+    base = results["cylinder links"]
+    print(
+        f"3-link arm, grid {GRID.shape} at {GRID.resolution * 100:g} cm, medians over {args.repetitions} x "
+        f"{args.motions} runs"
+    )
+    for name in ("convex OBJ links", "mesh OBJ links"):
+        for what, value in results[name].items():
+            ratio = value / base[what]
+            verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
+            print(
+                f"{what}: {name} {value:.2f} ms, cylinder links {base[what]:.2f} ms, ratio {ratio:.2f} "
+                f"(goal <= {GOAL:g}x: {verdict})"
+            )
+
+
+if __name__ == "__main__":
+    main()
