@@ -92,18 +92,8 @@ def build(geometry: str, urdf: Path):
     return builder.Build(), instance
 
 
-def median_ms(function, inputs, repetitions: int) -> float:
-    function(inputs[0])  # warm (compilation, caches)
-    times = []
-    for _ in range(repetitions):
-        for value in inputs:
-            start = time.perf_counter()
-            function(value)
-            times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
-
-
-def measure(diagram, instance, motions, configurations, repetitions: int) -> dict[str, float]:
+def workloads(diagram, instance) -> dict:
+    """The three measured calls of one arm, each a function of one input (a motion or a configuration)."""
     plant = diagram.plant()
     query = RobotCellQuery(diagram, [instance], GRID)
     posterior = fuse([], OccupancyGrid(GRID))
@@ -130,12 +120,26 @@ def measure(diagram, instance, motions, configurations, repetitions: int) -> dic
         dut.CalcForcedUnrestrictedUpdate(filter_context, filter_context.get_mutable_state())
 
     return {
-        "motion_collision_probability": median_ms(
-            lambda m: motion_collision_probability(posterior, query, m), motions, repetitions
-        ),
-        "cells_inside": median_ms(lambda q: cells_inside(query_at(q), GRID, ids), configurations, repetitions),
-        "occupancy filter step": median_ms(filter_step, configurations, repetitions),
+        "motion_collision_probability": lambda m: motion_collision_probability(posterior, query, m),
+        "cells_inside": lambda q: cells_inside(query_at(q), GRID, ids),
+        "occupancy filter step": filter_step,
     }
+
+
+def interleaved_medians(arms: dict, inputs: dict, repetitions: int) -> dict:
+    """Median ms of each arm's calls, the arms taking turns on every input of every repetition."""
+    times: dict = {(arm, what): [] for arm in arms for what in inputs}
+    for calls in arms.values():  # warm (compilation, caches)
+        for what, values in inputs.items():
+            calls[what](values[0])
+    for _ in range(repetitions):
+        for what, values in inputs.items():
+            for value in values:
+                for arm, calls in arms.items():
+                    start = time.perf_counter()
+                    calls[what](value)
+                    times[arm, what].append(time.perf_counter() - start)
+    return {key: 1e3 * float(np.median(value)) for key, value in times.items()}
 
 
 def same_cells_as_drake(diagram, instance, motion) -> bool:
@@ -158,29 +162,35 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         write_prism_obj(Path(folder) / "link.obj")
         obj = "link.obj"  # beside the URDF
-        arms = {
+        geometries = {
             "cylinder links": f'<cylinder radius="{RADIUS}" length="{LENGTH}"/>',
             "convex OBJ links": f'<mesh filename="{obj}"><drake:declare_convex/></mesh>',
             "mesh OBJ links": f'<mesh filename="{obj}"/>',
         }
-        results = {}
-        for name, geometry in arms.items():
+        arms = {}
+        for name, geometry in geometries.items():
             diagram, instance = build(geometry, Path(folder) / f"{name.split()[0]}_arm.urdf")
-            results[name] = measure(diagram, instance, motions, configurations, args.repetitions)
+            arms[name] = workloads(diagram, instance)
             if name != "cylinder links":
                 same = same_cells_as_drake(diagram, instance, motions[0])
                 print(f"{name}: cells equal Drake's reference path (method='drake'): {same}")
-    base = results["cylinder links"]
+        inputs = {
+            "motion_collision_probability": motions,
+            "cells_inside": configurations,
+            "occupancy filter step": configurations,
+        }
+        medians = interleaved_medians(arms, inputs, args.repetitions)
     print(
         f"3-link arm, grid {GRID.shape} at {GRID.resolution * 100:g} cm, medians over {args.repetitions} x "
-        f"{args.motions} runs"
+        f"{args.motions} inputs, the arms interleaved"
     )
     for name in ("convex OBJ links", "mesh OBJ links"):
-        for what, value in results[name].items():
-            ratio = value / base[what]
+        for what in inputs:
+            value, primitive = medians[name, what], medians["cylinder links", what]
+            ratio = value / primitive
             verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
             print(
-                f"{what}: {name} {value:.2f} ms, cylinder links {base[what]:.2f} ms, ratio {ratio:.2f} "
+                f"{what}: {name} {value:.2f} ms, cylinder links {primitive:.2f} ms, ratio {ratio:.2f} "
                 f"(goal <= {GOAL:g}x: {verdict})"
             )
 

@@ -35,8 +35,12 @@ from drake_belief._jit import njit
 __all__ = ["HULL_INFO_COLUMNS", "PackedHulls", "convex_signed_distance", "convex_signed_distances", "pack_hulls"]
 
 # Columns of ``hull_info``: first face, end face, half extents (x, y, z) of the polytope's box in
-# its frame H, the half length s of its bounding capsule's segment along z and the capsule's radius.
-HULL_INFO_COLUMNS = 7
+# its frame H, the half length s of its bounding capsule's segment along z and the capsule's radius
+# (also the radius of its bounding cylinder, of half length s), and the radius and half length of a
+# cylinder inside it (radius 0: none), all about H's z axis.
+HULL_INFO_COLUMNS = 9
+# Half lengths tried for the inner cylinder, as fractions of the polytope's half length.
+_INNER_STEPS = 32
 # Faces whose plane the point is beyond by more than this (m, negative: a little before) are examined outside.
 _FACE_SLACK = -1e-12
 
@@ -104,12 +108,37 @@ def pack_hulls(polytopes: list[tuple[np.ndarray, list[np.ndarray]]]) -> PackedHu
         info[h, 2:5] = np.abs(vertices).max(axis=0)
         info[h, 5] = info[h, 4]
         info[h, 6] = np.sqrt(vertices[:, 0] ** 2 + vertices[:, 1] ** 2).max()
+        info[h, 7:9] = _inner_cylinder(np.array(planes[int(info[h, 0]) :]), info[h, 4])
     return PackedHulls(
         info,
         np.array(planes, dtype=np.float64).reshape(-1, 4),
         np.array(loop_start, dtype=np.int64),
         np.vstack(loops) if loops else np.zeros((0, 3)),
     )
+
+
+def _inner_cylinder(planes: np.ndarray, half_length: float) -> tuple[float, float]:
+    """(radius, half length) of a large cylinder about z, centred at the origin, inside the faces' half spaces.
+
+    The cylinder (r, h) lies in n . x <= d when |n_z| h + |n_xy| r <= d; of the half
+    lengths tried, the one with the largest r^2 h. (0, 0) when the origin is not inside.
+    """
+    normals, offsets = planes[:, :3], planes[:, 3]
+    if planes.shape[0] == 0 or np.any(offsets <= 0.0):
+        return 0.0, 0.0
+    radial = np.hypot(normals[:, 0], normals[:, 1])
+    best = (0.0, 0.0, 0.0)
+    for h in half_length * np.arange(1, _INNER_STEPS + 1) / _INNER_STEPS:
+        room = offsets - np.abs(normals[:, 2]) * h
+        if np.any(room[radial <= 1e-12] < 0.0):
+            break
+        r = float(np.min(room[radial > 1e-12] / radial[radial > 1e-12], initial=np.inf))
+        if r <= 0.0 or not np.isfinite(r):
+            break
+        if r * r * h > best[0]:
+            best = (r * r * h, r, h)
+    # Shrunk by a part in 10^9 against rounding: the cylinder must lie inside.
+    return best[1] * (1.0 - 1e-9), best[2] * (1.0 - 1e-9)
 
 
 @njit
@@ -136,43 +165,81 @@ def convex_signed_distance(
     y: float,
     z: float,
     cutoff: float,
+    inner: float = -np.inf,
 ) -> float:
     """Signed distance of (x, y, z) (in the polytope's frame) to polytope ``hull``.
 
-    Exact, except for a point beyond some face plane by more than ``cutoff``: it gets
-    that plane's value, a lower bound of its distance (so it is still known to be beyond).
+    Exact, except for a point known to be beyond ``cutoff`` (it gets a lower bound
+    of its distance above ``cutoff``: a face plane's value, or the distance to the
+    bounding cylinder, which holds the polytope) or within ``inner`` (it gets an
+    upper bound at most ``inner``: the distance to the inner cylinder, which the
+    polytope holds).
     """
+    # Most points the kernel asks about lie well inside the touch threshold: the inner cylinder first.
+    if info[hull, 7] > 0.0:
+        upper = _cylinder_distance(info[hull, 7], info[hull, 8], x, y, z)
+        if upper <= inner:
+            return upper
+    lower = _cylinder_distance(info[hull, 6], info[hull, 5], x, y, z)
+    if lower > cutoff:
+        return lower
     first, end = int(info[hull, 0]), int(info[hull, 1])
     bound = -np.inf
+    top = first
     for f in range(first, end):
         h = planes[f, 0] * x + planes[f, 1] * y + planes[f, 2] * z - planes[f, 3]
         if h > cutoff:
             return h  # beyond the cutoff already: the rest cannot bring it back
         if h > bound:
             bound = h
+            top = f
     if bound <= 0.0:
+        return bound
+    # Most often the point projects into the face of the largest plane value: then that value is the distance.
+    if _face_distance(planes, loop_start, loops, top, x, y, z, bound, False) == bound:
         return bound
     best = np.inf
     for f in range(first, end):
-        nx, ny, nz = planes[f, 0], planes[f, 1], planes[f, 2]
-        h = nx * x + ny * y + nz * z - planes[f, 3]
-        if h <= _FACE_SLACK:
-            continue
-        begin, stop = loop_start[f], loop_start[f + 1]
-        inside = True
-        for k in range(begin, stop):
-            a = loops[k]
-            b = loops[k + 1] if k + 1 < stop else loops[begin]
-            ex, ey, ez = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-            wx, wy, wz = x - a[0], y - a[1], z - a[2]
-            # (e x w) . n < 0: the projection is beyond this edge's side of the polygon.
-            side = (ey * wz - ez * wy) * nx + (ez * wx - ex * wz) * ny + (ex * wy - ey * wx) * nz
-            if side < 0.0:
-                inside = False
-                best = min(best, _segment_distance(x, y, z, a, b))
-        if inside:
-            best = min(best, h)
+        h = planes[f, 0] * x + planes[f, 1] * y + planes[f, 2] * z - planes[f, 3]
+        if h > _FACE_SLACK:
+            best = min(best, _face_distance(planes, loop_start, loops, f, x, y, z, h, True))
     return best
+
+
+@njit
+def _cylinder_distance(radius: float, half_length: float, x: float, y: float, z: float) -> float:
+    """Signed distance to the cylinder about z (the same formula as the kernel's ``CYLINDER``)."""
+    radial = np.sqrt(x * x + y * y) - radius
+    axial = abs(z) - half_length
+    if radial > 0.0 and axial > 0.0:
+        return np.sqrt(radial * radial + axial * axial)
+    return max(radial, axial)
+
+
+@njit
+def _face_distance(planes, loop_start, loops, f, x, y, z, h, edges) -> float:
+    """Distance from (x, y, z), at plane value h, to face f: h if it projects into the polygon.
+
+    Otherwise the least distance to the edges whose side the projection is beyond
+    when ``edges``, else +inf (the caller only asked whether it projects inside).
+    """
+    nx, ny, nz = planes[f, 0], planes[f, 1], planes[f, 2]
+    begin, stop = loop_start[f], loop_start[f + 1]
+    best = np.inf
+    inside = True
+    for k in range(begin, stop):
+        a = loops[k]
+        b = loops[k + 1] if k + 1 < stop else loops[begin]
+        ex, ey, ez = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        wx, wy, wz = x - a[0], y - a[1], z - a[2]
+        # (e x w) . n < 0: the projection is beyond this edge's side of the polygon.
+        side = (ey * wz - ez * wy) * nx + (ez * wx - ex * wz) * ny + (ex * wy - ey * wx) * nz
+        if side < 0.0:
+            if not edges:
+                return np.inf
+            inside = False
+            best = min(best, _segment_distance(x, y, z, a, b))
+    return h if inside else best
 
 
 @njit

@@ -191,10 +191,10 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
 
 
 @njit
-def _phi(kind, a, b, c, hulls, x, y, z, cutoff):
-    """Signed distance of (x, y, z) of the shape's frame (a polytope's: exact up to ``cutoff``, see its kernel)."""
+def _phi(kind, a, b, c, hulls, x, y, z, inner, cutoff):
+    """Signed distance of (x, y, z) of the shape's frame (a polytope's: exact in (inner, cutoff], see its kernel)."""
     if kind == CONVEX:
-        return convex_signed_distance(hulls[0], hulls[1], hulls[2], hulls[3], int(a), x, y, z, cutoff)
+        return convex_signed_distance(hulls[0], hulls[1], hulls[2], hulls[3], int(a), x, y, z, cutoff, inner)
     return _signed_distance_local(kind, a, b, c, x, y, z)
 
 
@@ -268,7 +268,8 @@ def _mark(X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape,
                         if mask[cell]:
                             continue
                         pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                        phi = _phi(kind, a, b, c, hulls, x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz, outer)
+                        x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
+                        phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
                         if phi <= inner:
                             mask[cell] = True
                         elif phi <= outer:
@@ -378,6 +379,7 @@ def min_signed_distances(
     X_WG: np.ndarray,
     kinds: np.ndarray,
     params: np.ndarray,
+    inner: float,
     cutoff: float,
     hull_info: np.ndarray,
     hull_planes: np.ndarray,
@@ -386,8 +388,8 @@ def min_signed_distances(
 ) -> np.ndarray:
     """(N,) the least signed distance of each world point to the shapes posed at X_WG ((G, 3, 4)).
 
-    Exact wherever it is at most ``cutoff``; elsewhere some value above ``cutoff``
-    (+inf for a point outside every shape's box grown by ``cutoff``).
+    Exact wherever it lies in (``inner``, ``cutoff``]; elsewhere a value on the same
+    side of that interval (+inf for a point outside every shape's box grown by ``cutoff``).
     """
     hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
     shapes = kinds.shape[0]
@@ -426,7 +428,7 @@ def min_signed_distances(
             x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
             y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
             z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
-            phi = _phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, cutoff)
+            phi = _phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, inner, cutoff)
             if phi < best:
                 best = phi
         result[i] = best

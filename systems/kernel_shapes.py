@@ -134,7 +134,9 @@ def _closed_convex_mesh(triangles: np.ndarray, vertices: np.ndarray, hull) -> st
 @functools.lru_cache(maxsize=256)
 def _polytope_of_file(kind: str, path: str, scale3: tuple[float, float, float]):
     """(KernelShape or None, reason) for a ``Convex`` or ``Mesh`` read from ``path`` (cached: read once)."""
-    shape = Convex(path, np.array(scale3)) if kind == "Convex" else Mesh(path, np.array(scale3))
+    scale = np.array(scale3, dtype=np.float64)
+    # pydrake's stubs type vector arguments as ndarray[float64, ...], which no array matches.
+    shape = Convex(path, scale) if kind == "Convex" else Mesh(path, scale)  # pyright: ignore[reportCallIssue, reportArgumentType]
     return _polytope_of(shape)
 
 
@@ -147,7 +149,8 @@ def _polytope_of(shape) -> tuple[KernelShape | None, str]:
         source = shape.source()
         if not source.is_path() or shape.extension() != ".obj":
             return None, "only .obj meshes read from a file are compiled"
-        surface = ReadObjToTriangleSurfaceMesh(source.path(), np.asarray(shape.scale3(), dtype=np.float64))
+        scale3 = np.asarray(shape.scale3(), dtype=np.float64)
+        surface = ReadObjToTriangleSurfaceMesh(source.path(), scale3)  # pyright: ignore[reportCallIssue, reportArgumentType]
         vertices = np.array(surface.vertices(), dtype=np.float64).reshape(-1, 3)
         triangles = np.array(
             [[t.vertex(0), t.vertex(1), t.vertex(2)] for t in surface.triangles()], dtype=np.int64

@@ -41,18 +41,21 @@ from 534 to 396: L_k is the whole arm's reach for the shoulder joints, about
 1.26 m, while the hand is about 0.6 m from their axes.)
 
 **The tests at the samples.** ``method="kernel"`` (the default): spheres,
-cylinders, boxes and capsules are tested by the compiled kernel of
-``drake_belief._shape_distance``, which computes the closed-form signed
-distance (Drake's) at the cell centres of each shape's bounding box and
-capsule, for all samples at once, from the shapes' world poses at the samples
-(Drake's kinematics: ``EvalBodyPoseInWorld`` per body, X_BG from the
-inspector). A cylinder capped by two balls of its radius (every link of
-``panda_collision.urdf``) is one capsule for the touch test (the same cells
-for thresholds >= 0). Distances within 1e-9 m of a threshold are decided by
-Drake's query, so the cells equal Drake's. Other shapes (meshes, convex
-hulls, ellipsoids, half spaces) go to Drake's point queries
-(``points_within_distance``, which equals a query per cell centre), as every
-shape does with ``method="drake"``, the reference path.
+cylinders, boxes, capsules, ``Convex`` shapes (Drake's distance is to their
+convex hull) and closed convex ``Mesh`` links (see
+``drake_belief.systems.kernel_shapes``) are tested by the compiled kernel of
+``drake_belief._shape_distance``, which computes the signed distance Drake
+computes (closed form, or exactly over a polytope's faces and edges) at the
+cell centres of each shape's bounding box and capsule, for all samples at
+once, from the shapes' world poses at the samples (Drake's kinematics:
+``EvalBodyPoseInWorld`` per body, X_BG from the inspector). A cylinder capped
+by two balls of its radius (every link of ``panda_collision.urdf``) is one
+capsule for the touch test (the same cells for thresholds >= 0). Distances
+within 1e-9 m of a threshold are decided by Drake's query, so the cells equal
+Drake's. Other shapes (non-convex or open meshes, ellipsoids, half spaces) go
+to Drake's point queries (``drake_points_within_distance``, which equals a
+query per cell centre), with a warning naming the first geometry of each such
+shape kind, as every shape does with ``method="drake"``, the reference path.
 
 Cost (``benchmarks/planning_queries.py``; the README's Performance section
 gives its figures): the sampling (Drake's body poses at every sample, driven
@@ -147,13 +150,15 @@ class RobotCellQuery:
             outside the plant's position limits (default
             :data:`JOINT_LIMIT_TOLERANCE`); ``math.inf`` turns the check off.
         max_samples: the most samples one motion may need (default :data:`MAX_SAMPLES`).
-        method: ``"kernel"`` (default): spheres, cylinders, boxes and capsules
-            are tested by the compiled kernel of ``drake_belief._shape_distance``
-            (closed-form signed distance at every cell of each shape's bounding
-            box, all samples at once; distances within 1e-9 m of a threshold
-            are decided by Drake's query, so the cells equal Drake's), other
-            shapes by Drake's point queries; ``"drake"``: every shape by
-            Drake's point queries (``points_within_distance``), the reference.
+        method: ``"kernel"`` (default): spheres, cylinders, boxes, capsules,
+            ``Convex`` shapes and closed convex ``Mesh`` shapes are tested by
+            the compiled kernel of ``drake_belief._shape_distance`` (Drake's
+            signed distance at every cell of each shape's bounds, all samples
+            at once; distances within 1e-9 m of a threshold are decided by
+            Drake's query, so the cells equal Drake's), other shapes by Drake's
+            point queries (logged once per shape kind); ``"drake"``: every
+            shape by Drake's point queries (``drake_points_within_distance``),
+            the reference.
 
     Raises:
         InvalidParameterError: a non-positive ``max_step``, a negative or NaN

@@ -8,9 +8,15 @@ signed distance from this point to the robot at most t?":
 - :func:`points_within_distance`: depth points on or near the robot (the robot
   seeing itself is not evidence), t = the padding margin.
 
-The distances come from ``QueryObject.ComputeSignedDistanceToPoint`` (Drake's
-own shape maths). One query per point costs a few microseconds, too slow for
-every candidate cell of the robot at every step. The signed
+Shapes the compiled kernel knows (``drake_belief.systems.kernel_shapes``:
+spheres, cylinders, boxes, capsules, ``Convex`` shapes and closed convex
+``Mesh`` shapes) are answered by it, with the signed distance Drake computes
+at each point or cell centre of the shapes' bounds; an answer within 1e-9 m of
+the threshold is left to Drake's query. The other shapes, and those undecided
+points, go to Drake's ``QueryObject.ComputeSignedDistanceToPoint``
+(:func:`drake_cells_inside`, :func:`drake_points_within_distance`: the
+reference path, for every shape). One query per point costs a few
+microseconds, too slow for every candidate cell of the robot at every step. The signed
 distance to a union of shapes, min_g phi_g, is 1-Lipschitz, so one query at the
 centre c of a block of points that lie within r of c bounds every point's
 distance to [D - r, D + r]: the block is decided whole when that interval is
@@ -302,6 +308,7 @@ def points_within_distance(
         compiled.world_poses(query_object),
         compiled.kinds,
         compiled.params,
+        limit - _shape_distance.AMBIGUITY,
         limit + _shape_distance.AMBIGUITY,
         *compiled.hulls.arrays(),
     )

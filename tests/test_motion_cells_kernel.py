@@ -168,7 +168,7 @@ def test_distances_at_the_threshold_are_decided_by_drake():
     X_WG = np.zeros((1, 1, 3, 4))
     X_WG[0, 0, :, :3] = np.eye(3)
     one = (np.zeros(1, dtype=np.int64), np.array([kernel.SPHERE]), np.array([[0.05, 0.0, 0.0]]))
-    no_hulls = (np.zeros((0, 7)), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 3)))
+    no_hulls = (np.zeros((0, 9)), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 3)))
     count = kernel.sweep_cells(
         X_WG,
         *one,
