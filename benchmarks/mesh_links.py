@@ -13,8 +13,10 @@ run time. For each arm, on a 2 cm grid over its reach:
 3. one step of ``OccupancyGridFilter`` (its robot cells, and a 320 x 240
    depth image of a plane through the arm with the robot's pixels dropped).
 
-Each mesh arm's median is printed beside the cylinder arm's, with the ratio
-and the goal (at most 2x the primitive links). The cells of each mesh arm are
+The arms take turns on every input. Each mesh arm's medians (wall-clock
+and the process's CPU time, which the other jobs of a shared machine disturb
+less) are printed beside the cylinder arm's, with the ratios and the goal (at
+most 2x the primitive links). The cells of each mesh arm are
 checked once against Drake's reference path (``method="drake"``) on the first
 motion. The UR5 of example-robot-data is not measured: its STL/DAE meshes do
 not load in Drake. Run::
@@ -127,7 +129,7 @@ def workloads(diagram, instance) -> dict:
 
 
 def interleaved_medians(arms: dict, inputs: dict, repetitions: int) -> dict:
-    """Median ms of each arm's calls, the arms taking turns on every input of every repetition."""
+    """Median (wall, CPU) ms of each arm's calls, the arms taking turns on every input of every repetition."""
     times: dict = {(arm, what): [] for arm in arms for what in inputs}
     for calls in arms.values():  # warm (compilation, caches)
         for what, values in inputs.items():
@@ -136,10 +138,10 @@ def interleaved_medians(arms: dict, inputs: dict, repetitions: int) -> dict:
         for what, values in inputs.items():
             for value in values:
                 for arm, calls in arms.items():
-                    start = time.perf_counter()
+                    wall, cpu = time.perf_counter(), time.process_time()
                     calls[what](value)
-                    times[arm, what].append(time.perf_counter() - start)
-    return {key: 1e3 * float(np.median(value)) for key, value in times.items()}
+                    times[arm, what].append((time.perf_counter() - wall, time.process_time() - cpu))
+    return {key: 1e3 * np.median(np.array(value), axis=0) for key, value in times.items()}
 
 
 def same_cells_as_drake(diagram, instance, motion) -> bool:
@@ -186,13 +188,15 @@ def main() -> None:
     )
     for name in ("convex OBJ links", "mesh OBJ links"):
         for what in inputs:
-            value, primitive = medians[name, what], medians["cylinder links", what]
-            ratio = value / primitive
-            verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
-            print(
-                f"{what}: {name} {value:.2f} ms, cylinder links {primitive:.2f} ms, ratio {ratio:.2f} "
-                f"(goal <= {GOAL:g}x: {verdict})"
-            )
+            parts = []
+            for clock, column in (("wall", 0), ("CPU", 1)):
+                value, primitive = medians[name, what][column], medians["cylinder links", what][column]
+                ratio = value / primitive
+                verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
+                parts.append(
+                    f"{clock} {value:.2f} vs {primitive:.2f} ms, ratio {ratio:.2f} (goal <= {GOAL:g}x: {verdict})"
+                )
+            print(f"{what}, {name} vs cylinder links: " + "; ".join(parts))
 
 
 if __name__ == "__main__":

@@ -199,3 +199,27 @@ def test_cells_inside_and_points_within_distance_equal_drakes(obj_files, kind):
             reference[::97] = False  # non-finite points are never within
             assert 0 < within.sum() < within.size
             np.testing.assert_array_equal(within, reference)
+
+
+def test_polytope_bounds_keep_every_decision(obj_files):
+    """With thresholds, the kernel's value is exact between them and on the right side of each outside them."""
+    from drake_belief._convex_distance import convex_signed_distance
+
+    for shape in (Convex(obj_files["cylinder"]), Convex(obj_files["l"]), Mesh(obj_files["offset"], [1.2, 0.8, 1.5])):
+        compiled, _ = kernel_shapes.kernel_shape(shape)
+        assert compiled is not None
+        _, _, _, hulls = kernel_shapes.compile_shapes([compiled])
+        arrays = hulls.arrays()
+        assert arrays[0][0, 7] > 0.0  # an inner cylinder was found
+        rng = np.random.default_rng(4)
+        points = rng.normal(0.0, 0.08, (3000, 3))
+        exact = convex_signed_distances(*arrays, 0, np.eye(4)[:3], points)
+        for point, value in zip(points, exact):
+            inner, cutoff = np.sort(rng.uniform(-0.03, 0.03, 2))
+            got = convex_signed_distance(*arrays, 0, point[0], point[1], point[2], cutoff, inner)
+            if inner < value <= cutoff:
+                assert abs(got - value) <= 1e-15
+            elif value <= inner:
+                assert got <= inner and got >= value - 1e-15
+            else:
+                assert got > cutoff and got <= value + 1e-15
