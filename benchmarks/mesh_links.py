@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F
@@ -41,6 +41,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief import OccupancyGrid, VoxelGrid, fuse
 from drake_belief.systems import OccupancyGridFilter, RobotCellQuery, cells_inside, motion_collision_probability
 from drake_belief.systems.robot_geometry import robot_geometry_ids
+from drake_belief.systems.scenes import panda_urdf_path
 
 RADIUS = 0.045
 LENGTH = 0.3
@@ -94,11 +95,11 @@ def build(geometry: str, urdf: Path):
     return builder.Build(), instance
 
 
-def workloads(diagram, instance) -> dict:
+def workloads(diagram, instance, grid: VoxelGrid = GRID) -> dict:
     """The three measured calls of one arm, each a function of one input (a motion or a configuration)."""
     plant = diagram.plant()
-    query = RobotCellQuery(diagram, [instance], GRID)
-    posterior = fuse([], OccupancyGrid(GRID))
+    query = RobotCellQuery(diagram, [instance], grid)
+    posterior = fuse([], OccupancyGrid(grid))
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     scene_graph_context = diagram.scene_graph().GetMyContextFromRoot(context)
@@ -112,7 +113,7 @@ def workloads(diagram, instance) -> dict:
     X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 0.8])
     image = ImageDepth32F(320, 240)
     image.mutable_data[:] = 0.8  # the plane z = 0, through the arm
-    dut = OccupancyGridFilter(GRID, camera, [instance], 0.1, plant=plant)
+    dut = OccupancyGridFilter(grid, camera, [instance], 0.1, plant=plant)
     filter_context = dut.CreateDefaultContext()
     dut.GetInputPort("depth_image").FixValue(filter_context, image)
     dut.GetInputPort("X_WC").FixValue(filter_context, X_WC)
@@ -123,7 +124,7 @@ def workloads(diagram, instance) -> dict:
 
     return {
         "motion_collision_probability": lambda m: motion_collision_probability(posterior, query, m),
-        "cells_inside": lambda q: cells_inside(query_at(q), GRID, ids),
+        "cells_inside": lambda q: cells_inside(query_at(q), grid, ids),
         "occupancy filter step": filter_step,
     }
 
@@ -144,10 +145,147 @@ def interleaved_medians(arms: dict, inputs: dict, repetitions: int) -> dict:
     return {key: 1e3 * np.median(np.array(value), axis=0) for key, value in times.items()}
 
 
+def read_binary_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), triangles (T, 3)) of a binary STL, equal corners welded into one vertex."""
+    data = path.read_bytes()
+    count = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
+    record = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
+    corners = np.frombuffer(data, dtype=record, count=count, offset=84)["corners"].reshape(-1, 3)
+    vertices, index = np.unique(corners.astype(np.float64), axis=0, return_inverse=True)
+    return vertices, index.reshape(-1, 3)
+
+
+def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray) -> None:
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in triangles]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def ur5_urdfs(folder: Path) -> tuple[Path, Path] | None:
+    """The UR5 of example-robot-data with (convex OBJ, bounding-cylinder) collision links.
+
+    Its collision meshes are binary STL, which Drake does not load: each is read
+    here and written as OBJ (declared convex), and, for the primitive arm, replaced
+    by the cylinder about its vertices' principal axis that holds them all.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        robots = panda_urdf_path().parents[2]  # example-robot-data's robots folder
+    except FileNotFoundError:
+        return None
+    urdf = robots / "ur_description/urdf/ur5_robot.urdf"
+    if not urdf.is_file():
+        return None
+    outputs = []
+    for variant in ("convex", "cylinder"):
+        tree = ElementTree.parse(urdf)
+        root = tree.getroot()
+        for link in root.findall("link"):
+            for visual in link.findall("visual"):
+                link.remove(visual)
+            for collision in link.findall("collision"):
+                geometry = collision.find("geometry")
+                mesh = None if geometry is None else geometry.find("mesh")
+                if geometry is None or mesh is None:
+                    continue
+                stl = robots / mesh.get("filename", "").split("/robots/", 1)[1]
+                vertices, triangles = read_binary_stl(stl)
+                if variant == "convex":
+                    obj = folder / (stl.stem + ".obj")
+                    write_obj(obj, vertices, triangles)
+                    mesh.set("filename", str(obj))
+                    ElementTree.SubElement(mesh, "drake:declare_convex")
+                    continue
+                spread = vertices - vertices.mean(axis=0)
+                _, axes = np.linalg.eigh(spread.T @ spread)
+                if np.linalg.det(axes) < 0.0:
+                    axes[:, 0] = -axes[:, 0]
+                local = vertices @ axes
+                centre = 0.5 * (local.min(axis=0) + local.max(axis=0))
+                local -= centre
+                origin = collision.find("origin")
+                X_LG = (
+                    RigidTransform()
+                    if origin is None
+                    else RigidTransform(
+                        RollPitchYaw(*map(float, origin.get("rpy", "0 0 0").split())),
+                        np.array(list(map(float, origin.get("xyz", "0 0 0").split()))),
+                    )
+                )
+                X_LC = X_LG.multiply(RigidTransform(RotationMatrix(axes), axes @ centre))
+                if origin is None:
+                    origin = ElementTree.SubElement(collision, "origin")
+                origin.set("xyz", " ".join(f"{v:.17g}" for v in X_LC.translation()))
+                origin.set("rpy", " ".join(f"{v:.17g}" for v in RollPitchYaw(X_LC.rotation()).vector()))
+                geometry.remove(mesh)
+                radius = float(np.hypot(local[:, 0], local[:, 1]).max())
+                length = float(2.0 * np.abs(local[:, 2]).max())
+                ElementTree.SubElement(geometry, "cylinder", radius=f"{radius:.17g}", length=f"{length:.17g}")
+        root.set("xmlns:drake", "http://drake.mit.edu")
+        path = folder / f"ur5_{variant}.urdf"
+        tree.write(path)
+        outputs.append(path)
+    return outputs[0], outputs[1]
+
+
 def same_cells_as_drake(diagram, instance, motion) -> bool:
     fast = RobotCellQuery(diagram, [instance], GRID).motion_cells(motion)
     slow = RobotCellQuery(diagram, [instance], GRID, method="drake").motion_cells(motion)
     return bool(np.array_equal(fast.touched, slow.touched) and np.array_equal(fast.inside, slow.inside))
+
+
+def report(title: str, medians: dict, inputs: dict, base: str, others: list[str]) -> None:
+    print(title)
+    for name in others:
+        for what in inputs:
+            parts = []
+            for clock, column in (("wall", 0), ("CPU", 1)):
+                value, primitive = medians[name, what][column], medians[base, what][column]
+                ratio = value / primitive
+                verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
+                parts.append(
+                    f"{clock} {value:.2f} vs {primitive:.2f} ms, ratio {ratio:.2f} (goal <= {GOAL:g}x: {verdict})"
+                )
+            print(f"{what}, {name} vs {base}: " + "; ".join(parts))
+
+
+def ur5(folder: Path, rng, count: int, repetitions: int) -> None:
+    """The UR5 with convex OBJ links against the UR5 with bounding cylinders (if example-robot-data is there)."""
+    urdfs = ur5_urdfs(folder)
+    if urdfs is None:
+        print("UR5: example-robot-data not found, skipped")
+        return
+    grid = VoxelGrid((90, 90, 60), 0.02, (-0.9, -0.9, -0.3))
+    arms = {}
+    for name, path in zip(("UR5 convex OBJ links", "UR5 cylinder links"), urdfs):
+        builder = RobotDiagramBuilder(0.0)
+        (instance,) = Parser(builder.plant()).AddModels(str(path))
+        builder.plant().Finalize()
+        diagram = builder.Build()
+        arms[name] = workloads(diagram, instance, grid)
+        if name == "UR5 convex OBJ links":
+            q = rng.uniform(-1.5, 1.5, 6)
+            fast = RobotCellQuery(diagram, [instance], grid).cells_at(q)
+            slow = RobotCellQuery(diagram, [instance], grid, method="drake").cells_at(q)
+            same = all(np.array_equal(a, b) for a, b in zip(fast, slow))
+            print(f"{name}: cells at a random configuration equal Drake's reference path: {same}")
+    inputs = {
+        "motion_collision_probability": [
+            PiecewisePolynomial.FirstOrderHold([0.0, 1.0], rng.uniform(-1.5, 1.5, (6, 2))) for _ in range(count)
+        ],
+        "cells_inside": [rng.uniform(-1.5, 1.5, 6) for _ in range(count)],
+        "occupancy filter step": [rng.uniform(-1.5, 1.5, 6) for _ in range(count)],
+    }
+    medians = interleaved_medians(arms, inputs, repetitions)
+    report(
+        f"UR5 (example-robot-data, STL collision meshes as OBJ), grid {grid.shape} at 2 cm, medians over "
+        f"{repetitions} x {count} inputs, the arms interleaved",
+        medians,
+        inputs,
+        "UR5 cylinder links",
+        ["UR5 convex OBJ links"],
+    )
 
 
 def main() -> None:
@@ -155,6 +293,7 @@ def main() -> None:
     parser.add_argument("--repetitions", type=int, default=5)
     parser.add_argument("--motions", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-ur5", action="store_true", help="skip the UR5")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     motions = [
@@ -182,21 +321,16 @@ def main() -> None:
             "occupancy filter step": configurations,
         }
         medians = interleaved_medians(arms, inputs, args.repetitions)
-    print(
-        f"3-link arm, grid {GRID.shape} at {GRID.resolution * 100:g} cm, medians over {args.repetitions} x "
-        f"{args.motions} inputs, the arms interleaved"
-    )
-    for name in ("convex OBJ links", "mesh OBJ links"):
-        for what in inputs:
-            parts = []
-            for clock, column in (("wall", 0), ("CPU", 1)):
-                value, primitive = medians[name, what][column], medians["cylinder links", what][column]
-                ratio = value / primitive
-                verdict = "met" if ratio <= GOAL else f"missed by {ratio - GOAL:.2f}x"
-                parts.append(
-                    f"{clock} {value:.2f} vs {primitive:.2f} ms, ratio {ratio:.2f} (goal <= {GOAL:g}x: {verdict})"
-                )
-            print(f"{what}, {name} vs cylinder links: " + "; ".join(parts))
+        report(
+            f"3-link arm, grid {GRID.shape} at {GRID.resolution * 100:g} cm, medians over {args.repetitions} x "
+            f"{args.motions} inputs, the arms interleaved",
+            medians,
+            inputs,
+            "cylinder links",
+            ["convex OBJ links", "mesh OBJ links"],
+        )
+        if not args.no_ur5:
+            ur5(Path(folder), rng, args.motions, args.repetitions)
 
 
 if __name__ == "__main__":
