@@ -18,10 +18,15 @@ and the process's CPU time, which the other jobs of a shared machine disturb
 less) are printed beside the cylinder arm's, with the ratios and the goal (at
 most 2x the primitive links). The cells of each mesh arm are
 checked once against Drake's reference path (``method="drake"``) on the first
-motion. The UR5 of example-robot-data is not measured: its STL/DAE meshes do
-not load in Drake. Run::
+motion.
 
-    .venv/bin/python benchmarks/mesh_links.py [--repetitions 5] [--motions 5]
+Then, when example-robot-data is installed, its UR5: the collision meshes are
+binary STL, which Drake does not load, so each is read here and written as an
+OBJ declared convex (Drake's ``Convex``: its hull), against the UR5 with, per
+link, the cylinder about the mesh's principal axis that holds it (the cells
+checked against Drake's at one configuration). Run::
+
+    .venv/bin/python benchmarks/mesh_links.py [--repetitions 5] [--motions 5] [--no-ur5]
 """
 
 from __future__ import annotations

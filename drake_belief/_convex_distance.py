@@ -19,7 +19,10 @@ counter-clockwise order about n_f. The signed distance of a point x is then
 
 max_f (n_f . x - d_f) is a lower bound of the signed distance everywhere (the
 polytope lies in each face's half space), so a point whose bound exceeds a
-threshold is outside it without the edge work (``cutoff``).
+threshold is outside it without the edge work (``cutoff``). Two cylinders about
+the polytope's z axis bound it more cheaply still: the signed distance to one
+that holds the polytope is a lower bound, to one inside it an upper bound, so
+a point below ``inner`` or beyond ``cutoff`` by them needs no face at all.
 
 Polytopes are packed into flat arrays (:func:`pack_hulls`), one row of
 ``hull_info`` per polytope, so that one compiled kernel serves any number of
