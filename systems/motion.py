@@ -44,18 +44,21 @@ from 534 to 396: L_k is the whole arm's reach for the shoulder joints, about
 1.26 m, while the hand is about 0.6 m from their axes.)
 
 **The tests at the samples.** ``method="kernel"`` (the default): spheres,
-cylinders, boxes and capsules are tested by the compiled kernel of
-``drake_belief._shape_distance``, which computes the closed-form signed
-distance (Drake's) at the cell centres of each shape's bounding box and
-capsule, for all samples at once, from the shapes' world poses at the samples
-(Drake's kinematics: ``EvalBodyPoseInWorld`` per body, X_BG from the
-inspector). A cylinder capped by two balls of its radius (every link of
-``panda_collision.urdf``) is one capsule for the touch test (the same cells
-for thresholds >= 0). Distances within 1e-9 m of a threshold are decided by
-Drake's query, so the cells equal Drake's. Other shapes (meshes, convex
-hulls, ellipsoids, half spaces) go to Drake's point queries
-(``points_within_distance``, which equals a query per cell centre), as every
-shape does with ``method="drake"``, the reference path.
+cylinders, boxes, capsules, ``Convex`` shapes (Drake's distance is to their
+convex hull) and closed convex ``Mesh`` links (see
+``drake_belief.systems.kernel_shapes``) are tested by the compiled kernel of
+``drake_belief._shape_distance``, which computes the signed distance Drake
+computes (closed form, or exactly over a polytope's faces and edges) at the
+cell centres of each shape's bounding box and capsule, for all samples at
+once, from the shapes' world poses at the samples (Drake's kinematics:
+``EvalBodyPoseInWorld`` per body, X_BG from the inspector). A cylinder capped
+by two balls of its radius (every link of ``panda_collision.urdf``) is one
+capsule for the touch test (the same cells for thresholds >= 0). Distances
+within 1e-9 m of a threshold are decided by Drake's query, so the cells equal
+Drake's. Other shapes (non-convex or open meshes, ellipsoids, half spaces) go
+to Drake's point queries (``drake_points_within_distance``, which equals a
+query per cell centre), with a warning naming the first geometry of each such
+shape kind, as every shape does with ``method="drake"``, the reference path.
 
 Cost (``benchmarks/planning_queries.py``; the README's Performance section
 gives its figures): the sampling (Drake's body poses at every sample, driven
@@ -78,6 +81,7 @@ from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape, warn_slow_shape
 from drake_belief.systems.motion_checks import (
     JOINT_LIMIT_TOLERANCE,
     MAX_SAMPLES,
@@ -95,9 +99,8 @@ from drake_belief.systems.motion_checks import (
 from drake_belief.systems.robot_geometry import (
     capsule_shapes,
     displacement_bounds,
+    drake_points_within_distance,
     geometry_snapshot,
-    points_within_distance,
-    primitive_shape,
     robot_geometry_ids,
     within_some_sphere,
 )
@@ -150,13 +153,15 @@ class RobotCellQuery:
             outside the plant's position limits (default
             :data:`JOINT_LIMIT_TOLERANCE`); ``math.inf`` turns the check off.
         max_samples: the most samples one motion may need (default :data:`MAX_SAMPLES`).
-        method: ``"kernel"`` (default): spheres, cylinders, boxes and capsules
-            are tested by the compiled kernel of ``drake_belief._shape_distance``
-            (closed-form signed distance at every cell of each shape's bounding
-            box, all samples at once; distances within 1e-9 m of a threshold
-            are decided by Drake's query, so the cells equal Drake's), other
-            shapes by Drake's point queries; ``"drake"``: every shape by
-            Drake's point queries (``points_within_distance``), the reference.
+        method: ``"kernel"`` (default): spheres, cylinders, boxes, capsules,
+            ``Convex`` shapes and closed convex ``Mesh`` shapes are tested by
+            the compiled kernel of ``drake_belief._shape_distance`` (Drake's
+            signed distance at every cell of each shape's bounds, all samples
+            at once; distances within 1e-9 m of a threshold are decided by
+            Drake's query, so the cells equal Drake's), other shapes by Drake's
+            point queries (logged once per shape kind); ``"drake"``: every
+            shape by Drake's point queries (``drake_points_within_distance``),
+            the reference.
 
     Raises:
         InvalidParameterError: a non-positive ``max_step``, a negative or NaN
@@ -217,21 +222,22 @@ class RobotCellQuery:
         self._sphere_bodies = bodies
         self._sphere_centres_B = np.array(centres).reshape(-1, 3)
         self._sphere_radii = np.array(radii)
-        # The compiled kernel's shapes (method "kernel"): primitives, each with its body and pose in it.
+        # The compiled kernel's shapes (method "kernel"): primitives and convex polytopes, each with its
+        # body and the pose in it of the kernel's frame; the others go to Drake's queries, said once.
         self._method = method
-        fast = (
-            []
-            if method == "drake"
-            else [g for g, i in enumerate(self._ids) if primitive_shape(inspector.GetShape(i)) is not None]
-        )
+        fast, shapes = [], []
+        for g, geometry_id in enumerate(self._ids if method == "kernel" else []):
+            shape = inspector.GetShape(geometry_id)
+            compiled, reason = kernel_shape(shape)
+            if compiled is None:
+                warn_slow_shape(shape, inspector.GetName(geometry_id), reason)
+            else:
+                fast.append(g)
+                shapes.append(compiled)
         self._slow = np.array([g for g in range(len(self._ids)) if g not in set(fast)], dtype=np.int64)
         self._fast = np.array(fast, dtype=np.int64)
         self._fast_ids = [self._ids[g] for g in fast]
-        primitives = [
-            p for g in fast if (p := primitive_shape(inspector.GetShape(self._ids[g]))) is not None
-        ]  # all of fast
-        self._kinds = np.array([kind for kind, _ in primitives], dtype=np.int64)
-        self._params = np.array([params for _, params in primitives], dtype=np.float64).reshape(-1, 3)
+        self._kinds, self._params, X_GS, self._hulls = compile_shapes(shapes)
         # Robot joints for the configuration-dependent bound of ``sample``: for each position k, its
         # joint's kind, child frame and axis, and which geometries it moves (A[g, k]).
         positions = self._plant.num_positions()
@@ -263,7 +269,11 @@ class RobotCellQuery:
         self._joint_pose = np.array(
             [self._pose_bodies.index(b) if r else 0 for b, r in zip(joint_bodies, self._revolute)], dtype=np.int64
         )
-        self._X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
+        X_BG = np.array([inspector.GetPoseInFrame(self._ids[g]).GetAsMatrix34() for g in fast]).reshape(-1, 3, 4)
+        # X_BS = X_BG X_GS: the kernel's frame of each shape in its body.
+        self._X_BG = np.concatenate(
+            [X_BG[:, :, :3] @ X_GS[:, :, :3], (X_BG[:, :, :3] @ X_GS[:, :, 3:]) + X_BG[:, :, 3:]], axis=2
+        )
         self._touch_shapes = capsule_shapes(self._kinds, self._params, self._X_BG, [bodies[g] for g in fast])
 
     @property
@@ -508,6 +518,7 @@ class RobotCellQuery:
                 flat_touched,
                 flat_inside,
                 ambiguous,
+                *self._hulls.arrays(),
             )
             if count <= room:
                 break
@@ -522,7 +533,9 @@ class RobotCellQuery:
             for test, mask, limit in ((0, flat_touched, threshold), (1, flat_inside, depth)):
                 cells = mine[mine[:, 2] == test, 1]
                 if cells.size:
-                    near = points_within_distance(query_object, self._fast_ids, grid.flat_cell_center(cells), limit)
+                    near = drake_points_within_distance(
+                        query_object, self._fast_ids, grid.flat_cell_center(cells), limit
+                    )
                     mask[cells[near]] = True
 
     def _accumulate(self, q, touched, inside, threshold, geometries=None):
@@ -545,7 +558,7 @@ class RobotCellQuery:
         query_object = self._scene_graph.get_query_output_port().Eval(self._scene_graph_context)
         snapshot = geometry_snapshot(query_object, ids)
         if touch_candidates.shape[0]:
-            near = points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
+            near = drake_points_within_distance(query_object, ids, touch_points, threshold, snapshot=snapshot)
             touched[tuple(touch_candidates[near].T)] = True
         if inside is None:
             return
@@ -560,7 +573,7 @@ class RobotCellQuery:
         inside_points = self._grid.cell_center(inside_candidates)
         keep = within_some_sphere(inside_points, centres, shrunk)
         if np.any(keep):
-            deep = points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
+            deep = drake_points_within_distance(query_object, ids, inside_points[keep], -depth, snapshot=snapshot)
             found = inside_candidates[keep][deep]
             inside[tuple(found.T)] = True
 
