@@ -119,7 +119,8 @@ class SampledObject:
     poses: np.ndarray
 
 
-def _check_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+def checked_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+    """An object's type probabilities (normalised), means and covariances, checked (see :func:`sample_object`)."""
     probabilities, mean_array, covariance_array = validate_type_gaussians(
         spec.name, len(spec.types), type_probabilities, means, covariances
     )
@@ -161,7 +162,7 @@ def sample_object(
             means, or a covariance that is not positive definite (each names
             the object and, where it applies, the type).
     """
-    probabilities, mean_array, covariance_array = _check_gaussians(spec, type_probabilities, means, covariances)
+    probabilities, mean_array, covariance_array = checked_gaussians(spec, type_probabilities, means, covariances)
     shared_draws = rng.standard_normal((num_samples, 4))
     index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, sampled_types = [], [], [], [], [], []
     weight_chunks = []
@@ -221,4 +222,4 @@ def sample_objects(
     ]
 
 
-__all__ = ["SampledObject", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]
+__all__ = ["SampledObject", "checked_gaussians", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]

@@ -19,6 +19,7 @@ a :class:`Posterior` from them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -59,6 +60,37 @@ class ObjectPosterior:
     @property
     def labels(self) -> tuple:
         return self.belief.labels
+
+    @property
+    def effective_sample_size(self) -> float:
+        """Kish's effective sample size (sum w)^2 / sum w^2 of the posterior weights over every hypothesis.
+
+        For pose samples drawn from a proposal these weights are the
+        importance weights times the grid's likelihood, so a value far below
+        the hypothesis count says the estimate rests on few samples
+        (:mod:`drake_belief.sampling`). See :attr:`type_effective_sample_sizes` per type.
+        """
+        w = self.probabilities
+        square = float(np.dot(w, w))
+        return 0.0 if square <= 0.0 else float(w.sum()) ** 2 / square
+
+    @property
+    def type_effective_sample_sizes(self) -> np.ndarray:
+        """(T,) Kish's effective sample size of each type's posterior weights (0 for a type without mass).
+
+        A type's samples estimate that type's pose posterior; its ESS against
+        its sample count is how representative they stay. Hypotheses without
+        types count as type 0.
+        """
+        types = self.belief.types
+        if types is None:
+            types = np.zeros(self.probabilities.shape[0], dtype=np.int64)
+        count = int(types.max()) + 1 if types.size else 1
+        sums = np.bincount(types, weights=self.probabilities, minlength=count)
+        squares = np.bincount(types, weights=self.probabilities**2, minlength=count)
+        result = np.zeros(count)
+        np.divide(sums**2, squares, out=result, where=squares > 0)
+        return result
 
     def __repr__(self) -> str:
         best = int(np.argmax(self.probabilities))
@@ -269,6 +301,17 @@ class Posterior:
         about sqrt(P (1 - P) / ESS) per probability P.
         """
         return {g.members: g.effective_sample_size() for g in self._groups if g.samples is not None}
+
+    def object_effective_sample_sizes(self) -> list[float]:
+        """Each object's effective sample size, in object order.
+
+        An explicit object's :attr:`ObjectPosterior.effective_sample_size`; a
+        dense object's posterior is enumerated over every pose, with no
+        sampling error, so its ESS is ``math.inf``.
+        """
+        return [
+            math.inf if isinstance(p, DenseObjectPosterior) else float(p.effective_sample_size) for p in self.objects
+        ]
 
     def sampling_acceptance(self) -> dict[tuple[int, ...], tuple[int, int]]:
         """(accepted, proposed) joint samples of each sampled group: how much the estimate rests on."""

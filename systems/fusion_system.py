@@ -1,15 +1,24 @@
-"""BeliefFusion: the paper's combine-on-demand (:func:`drake_belief.fuse`) as a stateless Drake system.
+"""BeliefFusion: the paper's combine-on-demand (:func:`drake_belief.fuse`) as a Drake system.
 
 The object filter's Gaussians become weighted, voxelised pose samples
-(:func:`drake_belief.hypotheses.sample_objects`, end of Sec. V), which are fused
+(:func:`drake_belief.sampling.draw_sample_set`, end of Sec. V), which are fused
 with the occupancy grid by :func:`drake_belief.fuse` (Eqn 14 for the object
 posterior, Eqns 6 and 10 for the cell posterior). Both outputs are views of the
 one :class:`~drake_belief.Posterior`; this module computes no equation.
 
-The samples come from a generator seeded at construction and created afresh
-for every computation, so equal inputs give equal outputs, and Drake's cache
-keeps them until the object belief changes: an occupancy change alone re-fuses
-the cached samples.
+The sample sets are kept: the system's one abstract state holds each object's
+:class:`~drake_belief.sampling.PoseSampleSet`, stored by a per-step (and a
+forced) unrestricted update from the set the outputs used. A kept set serves
+while the filter's Gaussians stay within the tolerance of
+:class:`~drake_belief.sampling.SamplingOptions` (``redraw_mean_mahalanobis``,
+``redraw_covariance_ratio``) of the Gaussians it was drawn for: the same poses
+and footprints, re-weighted to the new Gaussian
+(:func:`~drake_belief.sampling.reweighted`), so a plan scored on a set is judged
+on that set. Beyond the tolerance (or with no set stored yet) a set is drawn
+afresh, seeded from the system's seed and the Gaussians
+(:func:`~drake_belief.sampling.sample_set_seed`) and adapted to the grid's
+evidence at that moment; a change of the grid alone never redraws. Equal
+states and inputs give equal outputs.
 
 An object whose pose the filter knows only coarsely can instead be given a
 dense pose belief (``dense_objects={"train": DensePoseOptions(yaw_bins=16)}``):
@@ -29,16 +38,25 @@ from typing import cast
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort, ValueProducer
+from pydrake.systems.framework import (
+    AbstractStateIndex,
+    Context,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+    State,
+    ValueProducer,
+)
 
 from drake_belief._typed_dense import object_type_templates, typed_dense_belief
 from drake_belief.dense import template_extents
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError, MissingPortError
 from drake_belief.fusion import fuse
 from drake_belief.grid import OccupancyGrid
-from drake_belief.hypotheses import SampledObject, sample_objects
+from drake_belief.hypotheses import SampledObject
 from drake_belief.object_filter import initial_state
 from drake_belief.objects import ObjectSpec, validate_object_specs
+from drake_belief.sampling import PoseSampleSet, SamplingOptions, draw_sample_set, reweighted, sample_set_seed
 from drake_belief.systems._checks import check_integer, read_input
 from drake_belief.systems.messages import (
     DenseHypotheses,
@@ -116,10 +134,18 @@ class _Hypotheses:
 
     objects: list[SampledObject | DenseHypotheses]
     means: list[np.ndarray]
+    sets: tuple[PoseSampleSet | None, ...] = ()
+
+
+@dataclass(frozen=True)
+class _SampleSets:
+    """BeliefFusion's state: each object's kept pose-sample set (None: none yet, or a dense object)."""
+
+    sets: tuple[PoseSampleSet | None, ...]
 
 
 class BeliefFusion(LeafSystem):
-    """Query-time fusion of the object filter and the occupancy grid (no state, no events).
+    """Query-time fusion of the object filter and the occupancy grid; its state is the kept sample sets.
 
     .. pydrake_system::
 
@@ -134,8 +160,10 @@ class BeliefFusion(LeafSystem):
     ``object_belief`` is ObjectFilter's :class:`~drake_belief.systems.messages.ObjectBeliefMessage`
     (unconnected: the objects' initial Gaussians and type priors); ``occupancy`` is
     OccupancyGridFilter's :class:`~drake_belief.systems.messages.OccupancyMessage` (required).
-    Two cache entries: the voxelised samples depend on ``object_belief`` only, the
-    fusion on the samples and ``occupancy``; both outputs are views of the fusion.
+    Two cache entries: the sample sets depend on ``object_belief``, the kept sets
+    (the state) and, when a set is drawn, ``occupancy``; the fusion on the sets
+    and ``occupancy``; both outputs are views of the fusion. A per-step and a
+    forced unrestricted update store the sets the outputs used (module docstring).
 
     ``object_posterior`` is an :class:`~drake_belief.systems.messages.ObjectPosteriorMessage`,
     ``occupancy_posterior`` an :class:`~drake_belief.systems.messages.OccupancyPosteriorMessage`.
@@ -147,7 +175,10 @@ class BeliefFusion(LeafSystem):
         objects: the ObjectSpecs, as given to the ObjectFilter.
         grid: the voxel grid of the occupancy filter (a VoxelGrid, or an OccupancyGrid whose grid is taken).
         num_samples: pose samples per object type.
-        seed: seed of the pose samples (the same inputs give the same outputs).
+        seed: seed of the pose samples (the same state and inputs give the same outputs).
+        sampling: :class:`~drake_belief.sampling.SamplingOptions`: the
+            proposal's adaptation to the grid and the tolerance within which
+            a kept sample set serves a moved Gaussian (default: its defaults).
         robot_cells_exclude_objects: the cells the robot occupies now cannot
             hold an object (Sec. VI-C): ``fuse(..., robot_cells=...)``.
         dense_objects: optional mapping from object name to
@@ -181,6 +212,7 @@ class BeliefFusion(LeafSystem):
         seed: int = 0,
         robot_cells_exclude_objects: bool = True,
         dense_objects: Mapping[str, DensePoseOptions] | None = None,
+        sampling: SamplingOptions | None = None,
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
@@ -193,6 +225,10 @@ class BeliefFusion(LeafSystem):
         self._seed = check_integer(seed, "seed", 0)
         self._robot_cells_exclude_objects = bool(robot_cells_exclude_objects)
         self._dense = self._dense_templates(dense_objects)
+        sampling = SamplingOptions() if sampling is None else sampling
+        if not isinstance(sampling, SamplingOptions):
+            raise InvalidTypeError(f"sampling must be SamplingOptions, got {type(sampling).__name__}")
+        self._sampling = sampling
         self._warned_inconsistent = False  # logging only; not state
 
         prior = initial_state(self._specs)
@@ -210,11 +246,21 @@ class BeliefFusion(LeafSystem):
         self._occupancy_port = self.DeclareAbstractInputPort(
             "occupancy", AbstractValue.Make(OccupancyMessage(OccupancyGrid(grid), np.zeros(grid.shape, dtype=bool)))
         )
+        # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
+        self._state_index = int(
+            self.DeclareAbstractState(AbstractValue.Make(_SampleSets(tuple(None for _ in self._specs))))
+        )
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._UpdateSampleSets)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._UpdateSampleSets)
         self._hypotheses_cache = self.DeclareCacheEntry(
             "voxelised pose samples of object_belief",
             # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
             ValueProducer(allocate=lambda: AbstractValue.Make(_Hypotheses([], [])), calc=self._CalcHypotheses),  # pyright: ignore[reportArgumentType]
-            prerequisites_of_calc={self.input_port_ticket(self._object_belief_port.get_index())},
+            prerequisites_of_calc={
+                self.input_port_ticket(self._object_belief_port.get_index()),
+                self.input_port_ticket(self._occupancy_port.get_index()),
+                self.abstract_state_ticket(AbstractStateIndex(self._state_index)),
+            },
         )
         placeholder = empty_fusion_result(self._specs, grid)
         self._fusion_cache = self.DeclareCacheEntry(
@@ -283,6 +329,18 @@ class BeliefFusion(LeafSystem):
         return self._grid
 
     @property
+    def sampling(self) -> SamplingOptions:
+        return self._sampling
+
+    def get_sample_sets(self, context: Context) -> tuple[PoseSampleSet | None, ...]:
+        """The kept sample set of each object in a context's state (None: none yet, or a dense object)."""
+        return cast(_SampleSets, context.get_abstract_state(self._state_index).get_value()).sets
+
+    def _UpdateSampleSets(self, context: Context, state: State) -> None:
+        hypotheses = cast(_Hypotheses, self._hypotheses_cache.Eval(context))
+        state.get_mutable_abstract_state(self._state_index).set_value(_SampleSets(hypotheses.sets))
+
+    @property
     def dense_objects(self) -> tuple[str, ...]:
         """Names of the objects with a dense pose belief, in object order."""
         return tuple(self._specs[i].name for i in sorted(self._dense))
@@ -336,24 +394,39 @@ class BeliefFusion(LeafSystem):
                     f"{where}: object {ours.name!r} has types {[t.name for t in theirs.types]}, "
                     f"expected {[t.name for t in ours.types]}"
                 )
-        # The sampled objects draw from one generator in order (dense objects draw nothing).
-        sampled_indices = [i for i in range(len(self._specs)) if i not in self._dense]
-        sampled = iter(
-            sample_objects(
-                [self._specs[i] for i in sampled_indices],
-                [belief.type_probabilities[i] for i in sampled_indices],
-                [belief.means[i] for i in sampled_indices],
-                [belief.covariances[i] for i in sampled_indices],
+        occupancy = read_input(
+            "BeliefFusion", self._occupancy_port, context, OccupancyMessage, "an OccupancyMessage", error=TypeError
+        )
+        kept = self.get_sample_sets(context)
+        sets: list[PoseSampleSet | None] = [None] * len(self._specs)
+        sampled = {}
+        for i, spec in enumerate(self._specs):
+            if i in self._dense:
+                continue
+            probabilities, means, covariances = belief.type_probabilities[i], belief.means[i], belief.covariances[i]
+            stored = kept[i] if i < len(kept) else None
+            if stored is not None and not self._sampling.moved(stored, probabilities, means, covariances):
+                sets[i], sampled[i] = stored, reweighted(stored, probabilities, means, covariances)
+                continue
+            usable = occupancy is not None and occupancy.occupancy.grid == self._grid
+            drawn = draw_sample_set(
+                spec,
+                probabilities,
+                means,
+                covariances,
                 self._grid,
                 self._num_samples,
-                np.random.default_rng(self._seed),
+                sample_set_seed(self._seed, i, probabilities, means, covariances),
+                occupancy=occupancy.occupancy if usable else None,
+                robot_cells=occupancy.robot_cells if usable and self._robot_cells_exclude_objects else None,
+                options=self._sampling,
             )
-        )
+            sets[i], sampled[i] = drawn, drawn.sampled
         hypotheses = []
         for i, spec in enumerate(self._specs):
             dense = self._dense.get(i)
             if dense is None:
-                hypotheses.append(next(sampled))
+                hypotheses.append(sampled[i])
             else:
                 dense_belief = typed_dense_belief(
                     dense.templates,
@@ -367,7 +440,8 @@ class BeliefFusion(LeafSystem):
                     support_stddevs=dense.support_stddevs,
                 )
                 hypotheses.append(DenseHypotheses(dense_belief, dense.centers, dense.yaws, len(spec.types)))
-        value.set_value(_Hypotheses(hypotheses, [np.asarray(m, dtype=np.float64) for m in belief.means]))
+        means = [np.asarray(m, dtype=np.float64) for m in belief.means]
+        value.set_value(_Hypotheses(hypotheses, means, tuple(sets)))
 
     def _CalcFusion(self, context: Context, value: AbstractValue) -> None:
         occupancy = read_input(
@@ -396,4 +470,4 @@ class BeliefFusion(LeafSystem):
         value.set_value(posterior_messages(self._specs, hypotheses.objects, hypotheses.means, posterior, robot_cells))
 
 
-__all__ = ["BeliefFusion", "DenseHypotheses", "DensePoseOptions", "FusionResult"]
+__all__ = ["BeliefFusion", "DenseHypotheses", "DensePoseOptions", "FusionResult", "SamplingOptions"]

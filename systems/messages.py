@@ -11,6 +11,7 @@ and the pose helpers live in the core (:mod:`drake_belief.objects`,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -27,7 +28,8 @@ from drake_belief.poses import (
     mean_poses,
     type_mean_poses,
 )
-from drake_belief.posterior import Posterior
+from drake_belief.posterior import ObjectPosterior, Posterior
+from drake_belief.sampling import effective_sample_size
 from drake_belief.voxel_grid import VoxelGrid
 
 
@@ -86,6 +88,13 @@ class ObjectPosteriorMessage:
             samples (circular mean yaw; the object's mean pose for a type
             without samples). BeliefFusion gives them; when a producer leaves
             them out they are computed from the samples at construction.
+        effective_sample_sizes: list of each object's effective sample size,
+            Kish's (sum w)^2 / sum w^2 of its ``sample_weights``
+            (:attr:`drake_belief.posterior.ObjectPosterior.effective_sample_size`);
+            ``math.inf`` for a dense object (enumerated, no sampling error).
+        type_effective_sample_sizes: list of (T_i,) the same per type (0 for
+            a type without mass; ``inf`` for a dense object). Computed from
+            the samples at construction when a producer leaves them out.
     """
 
     names: tuple[str, ...]
@@ -98,8 +107,19 @@ class ObjectPosteriorMessage:
     message: str = ""
     # None: computed by __post_init__ (a dataclass default that pyright reads as the field's type).
     type_mean_poses: list[np.ndarray] = None  # pyright: ignore[reportAssignmentType]
+    effective_sample_sizes: list[float] = None  # pyright: ignore[reportAssignmentType]
+    type_effective_sample_sizes: list[np.ndarray] = None  # pyright: ignore[reportAssignmentType]
 
     def __post_init__(self):
+        if self.type_effective_sample_sizes is None:
+            self.type_effective_sample_sizes = [
+                _type_ess(self.sample_types[i], self.sample_weights[i], len(self.type_probabilities[i]))
+                for i in range(len(self.names))
+            ]
+        if self.effective_sample_sizes is None:
+            self.effective_sample_sizes = [
+                math.inf if np.size(w) == 0 else effective_sample_size(w) for w in self.sample_weights
+            ]
         if self.type_mean_poses is None:
             self.type_mean_poses = [
                 type_mean_poses(
@@ -113,6 +133,19 @@ class ObjectPosteriorMessage:
                 )
                 for i in range(len(self.names))
             ]
+
+
+def _type_ess(types, weights, count: int) -> np.ndarray:
+    """(count,) Kish's ESS of each type's weights; inf for an object without samples (a dense one)."""
+    if np.size(weights) == 0:
+        return np.full(count, math.inf)
+    w = np.asarray(weights, dtype=np.float64)
+    kinds = np.asarray(types, dtype=np.int64)
+    sums = np.bincount(kinds, weights=w, minlength=count)
+    squares = np.bincount(kinds, weights=w**2, minlength=count)
+    result = np.zeros(sums.shape[0])
+    np.divide(sums**2, squares, out=result, where=squares > 0)
+    return result
 
 
 @dataclass
@@ -262,6 +295,13 @@ def posterior_messages(
         consistent=posterior.consistent,
         message=posterior.message,
         type_mean_poses=per_type_means,
+        effective_sample_sizes=posterior.object_effective_sample_sizes(),
+        type_effective_sample_sizes=[
+            np.full(counts[i], math.inf)
+            if isinstance(entry, DenseHypotheses)
+            else _padded(cast(ObjectPosterior, posterior.objects[i]).type_effective_sample_sizes, counts[i])
+            for i, entry in enumerate(sampled)
+        ],
     )
     grid = posterior.grid
     object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
@@ -286,6 +326,12 @@ def posterior_messages(
         swept=posterior.swept,
     )
     return FusionResult(objects, cells, posterior)
+
+
+def _padded(values: np.ndarray, count: int) -> np.ndarray:
+    result = np.zeros(count)
+    result[: min(count, values.shape[0])] = values[:count]
+    return result
 
 
 def empty_fusion_result(specs: tuple[ObjectSpec, ...], grid: VoxelGrid) -> FusionResult:

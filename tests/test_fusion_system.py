@@ -12,6 +12,7 @@ from drake_belief import InvalidHypothesesError, InvalidParameterError, Occupanc
 from drake_belief.footprints import box_footprint
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.poses import pose_to_matrix
+from drake_belief.sampling import PoseSampleSet, SamplingOptions, draw_sample_set, sample_set_seed
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
     ObjectBeliefMessage,
@@ -65,7 +66,7 @@ def test_ports():
     dut, _ = make()
     assert [dut.get_input_port(i).get_name() for i in range(2)] == ["object_belief", "occupancy"]
     assert [dut.get_output_port(i).get_name() for i in range(2)] == ["object_posterior", "occupancy_posterior"]
-    assert dut.num_abstract_states() == 0 and dut.num_discrete_state_groups() == 0
+    assert dut.num_abstract_states() == 1 and dut.num_discrete_state_groups() == 0  # the kept sample sets
 
 
 def test_without_grid_evidence_the_posterior_is_the_filter():
@@ -145,9 +146,16 @@ def test_same_inputs_give_same_outputs_and_the_seed_matters():
     assert not np.array_equal(first.sample_poses[0], third.sample_poses[0])
 
 
+def keep_sets(dut, context):
+    """Run the forced unrestricted update: the context's state keeps the sets the outputs used."""
+    scratch = context.Clone()
+    dut.CalcForcedUnrestrictedUpdate(context, scratch.get_mutable_state())  # computed from context's own cache
+    context.get_mutable_abstract_state(0).set_value(scratch.get_abstract_state(0).get_value())
+
+
 def test_fusion_is_cached_until_an_input_changes_and_an_occupancy_change_reuses_the_samples(monkeypatch):
     sampled, fused = [], []
-    real_sample, real_fuse = fusion_system.sample_objects, fusion_system.fuse
+    real_sample, real_fuse = fusion_system.draw_sample_set, fusion_system.fuse
 
     def counting_sample(*args, **kwargs):
         sampled.append(1)
@@ -157,7 +165,7 @@ def test_fusion_is_cached_until_an_input_changes_and_an_occupancy_change_reuses_
         fused.append(1)
         return real_fuse(*args, **kwargs)
 
-    monkeypatch.setattr(fusion_system, "sample_objects", counting_sample)
+    monkeypatch.setattr(fusion_system, "draw_sample_set", counting_sample)
     monkeypatch.setattr(fusion_system, "fuse", counting_fuse)
     dut, context = make()
     object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
@@ -166,21 +174,23 @@ def test_fusion_is_cached_until_an_input_changes_and_an_occupancy_change_reuses_
     dut.get_output_port(1).Eval(context)
     dut.get_output_port(0).Eval(context)
     assert (len(sampled), len(fused)) == (1, 1)
-    dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.32, 0.2, 0.05, 0.0]]))
+    dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.32, 0.2, 0.05, 0.0]]))  # 4 sigma: redrawn
     dut.get_output_port(1).Eval(context)
     dut.get_output_port(0).Eval(context)
     assert (len(sampled), len(fused)) == (2, 2)
+    keep_sets(dut, context)  # the state keeps the set: evaluating again draws nothing
     samples_before = dut.get_output_port(0).Eval(context).sample_poses[0]
-    # An occupancy change alone re-fuses the cached samples: no new voxelisation.
+    assert (len(sampled), len(fused)) == (2, 3)
+    # An occupancy change alone re-fuses the kept samples: no new draw or voxelisation.
     occupancy = OccupancyGrid(GRID, prior=0.3)
     occupancy.mark_swept(np.ones(GRID.shape, dtype=bool) & (np.arange(GRID.shape[0]) < 5)[:, None, None])
     dut.get_input_port(1).FixValue(context, occupancy_message(occupancy))
     objects = dut.get_output_port(0).Eval(context)
-    assert (len(sampled), len(fused)) == (2, 3)
-    assert objects.sample_poses[0] is samples_before  # the very same cached samples
+    assert (len(sampled), len(fused)) == (2, 4)
+    assert objects.sample_poses[0] is samples_before  # the very same kept samples
     context.SetTime(5.0)  # time is not a prerequisite
     dut.get_output_port(0).Eval(context)
-    assert (len(sampled), len(fused)) == (2, 3)
+    assert (len(sampled), len(fused)) == (2, 4)
 
 
 def test_inconsistent_evidence_reports_the_filter_belief_and_warns_once(caplog):
@@ -281,15 +291,10 @@ def test_outputs_are_exactly_the_core_posteriors_views(inconsistent):
     object_belief = belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]])
     objects, cells = evaluate(dut, context, object_belief, occupancy_message(occupancy, robot))
     # The same computation done with the core alone, outside the system.
-    sampled = fusion_system.sample_objects(
-        dut.objects,
-        object_belief.type_probabilities,
-        object_belief.means,
-        object_belief.covariances,
-        GRID,
-        32,
-        np.random.default_rng(0),
-    )
+    spec = dut.objects[0]
+    args = (object_belief.type_probabilities[0], object_belief.means[0], object_belief.covariances[0])
+    drawn = draw_sample_set(spec, *args, GRID, 32, sample_set_seed(0, 0, *args), occupancy=occupancy, robot_cells=robot)
+    sampled = [drawn.sampled]
     posterior = fuse([s.belief for s in sampled], occupancy, robot_cells=robot, on_inconsistent="filter")
     assert posterior.consistent is not inconsistent and objects.consistent is not inconsistent
     assert objects.message == cells.message == posterior.message
@@ -329,3 +334,35 @@ def test_a_rigid_transform_box_part_gives_the_same_outputs_as_its_matrix():
         )
         outputs.append(evaluate(dut, context, message, occupancy_message())[1].object_cells)
     np.testing.assert_array_equal(outputs[0], outputs[1])
+
+
+def test_a_kept_set_serves_a_small_move_reweighted_and_a_big_move_redraws():
+    dut, context = make(sampling=SamplingOptions(redraw_mean_mahalanobis=0.5, redraw_covariance_ratio=1.5))
+    std = np.array([0.005, 0.005, 0.001, 0.02])
+    first, _ = evaluate(dut, context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]], std=std), occupancy_message())
+    keep_sets(dut, context)
+    kept = dut.get_sample_sets(context)[0]
+    assert isinstance(kept, PoseSampleSet)
+    # Equal states give equal sets: a second system with the same seed draws the same poses.
+    other, other_context = make()
+    again, _ = evaluate(
+        other, other_context, belief([train_spec()], [[0.3, 0.2, 0.05, 0.0]], std=std), occupancy_message()
+    )
+    np.testing.assert_array_equal(again.sample_poses[0], first.sample_poses[0])
+    # A small move (0.2 sigma in x): the same poses, weights N_new / q per type.
+    small = belief([train_spec()], [[0.301, 0.2, 0.05, 0.0]], std=std)
+    dut.get_input_port(0).FixValue(context, small)
+    moved = dut.get_output_port(0).Eval(context)
+    np.testing.assert_array_equal(moved.sample_poses[0], first.sample_poses[0])
+    d = (kept.draws - np.array([0.301, 0.2, 0.05, 0.0])) / std
+    log_w = -0.5 * (d * d).sum(axis=1) - kept.log_proposal
+    for t in range(2):
+        rows = kept.sampled.belief.types == t
+        w = np.exp(log_w[rows] - log_w[rows].max())
+        np.testing.assert_allclose(moved.sample_weights[0][rows], 0.5 * w / w.sum(), rtol=1e-9)
+    assert not np.allclose(moved.sample_weights[0], first.sample_weights[0])
+    assert moved.effective_sample_sizes[0] == pytest.approx(1 / np.sum(moved.sample_weights[0] ** 2))
+    # A big move (2 sigma): a new set.
+    dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.31, 0.2, 0.05, 0.0]], std=std))
+    redrawn = dut.get_output_port(0).Eval(context)
+    assert not np.array_equal(redrawn.sample_poses[0], first.sample_poses[0])

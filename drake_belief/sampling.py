@@ -1,0 +1,515 @@
+"""Pose-sample sets that stay representative: stratified draws, a proposal adapted to the grid, kept sets.
+
+The fused posterior over an object's pose samples is an importance-sampling
+estimate: a sample u of type t drawn from a proposal q_t carries the prior
+weight P(t) N(u; mu_t, P_t) / q_t(u) (normalised within the type, so the types
+keep the filter's probabilities), and :func:`~drake_belief.fuse` multiplies it
+by the grid's likelihood prod_{j in J(u)} p_j / psi. With q_t the filter's
+Gaussian every weight is P(t) / N, which is what
+:func:`drake_belief.hypotheses.sample_objects` does; but when the grid knows the
+object far better than the filter (camera hits in a cell whose centre only a
+sample in the Gaussian's tail covers) nearly all the posterior mass falls on
+one or two samples. :func:`draw_sample_set` then adapts the proposal:
+
+1. the pilot: ``N`` draws of the filter's Gaussian, stratified per whitened
+   axis (a Latin hypercube of standard normals, shared by the object's types);
+   a type whose pilot already has an effective sample size (Kish's
+   (sum w)^2 / sum w^2 of its posterior weights) of at least
+   ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
+2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
+   prior · L^beta / q keep the ESS at ``min_ess_fraction * N`` gives a weighted
+   mean and covariance; the next proposal is the mixture
+   ``(1 - defensive_fraction) N(fit) + defensive_fraction N(mu_t, P_t)`` (the
+   filter's Gaussian in the mixture bounds every weight by 1 / defensive_fraction);
+   ``N`` stratified draws of it are scored; this repeats until beta = 1 and the
+   ESS target is met, or for ``max_stages`` stages.
+
+Whatever the proposal, the weights prior / proposal are exact, so the fused
+posterior is a consistent estimate of the same posterior (the tests compare it
+with a fine enumeration). Differences of yaw are wrapped to the nearest
+image; the error against the wrapped Gaussian is below exp(-pi^2 / (2 sigma^2)).
+
+A set drawn for one Gaussian serves a nearby one (:func:`reweighted`): the
+same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
+(normalised per type), exact in the same sense. :meth:`SamplingOptions.moved`
+says when the Gaussian moved too far for that (then a set is drawn afresh).
+The random numbers of a draw come from the caller's seed and a digest of the
+filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
+Gaussians and an equal grid give equal sets.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import ndtri
+
+from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
+from drake_belief._log_odds import swept_log_odds
+from drake_belief.belief import ObjectBelief
+from drake_belief.errors import InvalidParameterError, InvalidTypeError
+from drake_belief.grid import OccupancyGrid
+from drake_belief.hypotheses import SampledObject, checked_gaussians, voxelise_boxes
+from drake_belief.objects import ObjectSpec
+from drake_belief.poses import pose_to_matrix, wrap_angle
+from drake_belief.voxel_grid import VoxelGrid, cell_mask
+
+__all__ = [
+    "PoseSampleSet",
+    "SamplingOptions",
+    "draw_sample_set",
+    "effective_sample_size",
+    "reweighted",
+    "sample_set_seed",
+]
+
+ArrayLike = np.typing.ArrayLike
+
+
+def _check_fraction(value, name: str, low: float, high: float, *, open_low: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"SamplingOptions.{name} must be a number, got {value!r}")
+    number = float(value)
+    if not (math.isfinite(number) and (number > low if open_low else number >= low) and number <= high):
+        raise InvalidParameterError(f"SamplingOptions.{name} must lie in ({low}, {high}], got {value!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class SamplingOptions:
+    """How pose-sample sets are drawn and when a set is redrawn.
+
+    Attributes:
+        adapt_to_grid: adapt the proposal to the grid's evidence when the
+            pilot's ESS is below ``min_ess_fraction`` (False: always the
+            filter's Gaussian, stratified).
+        min_ess_fraction: the adaptation's target ESS per type, as a fraction
+            of the sample count, in (0, 1].
+        max_stages: at most this many adapted proposals per draw (a
+            non-negative integer; 0: no adaptation).
+        defensive_fraction: the share of each adapted proposal's draws taken
+            from the filter's Gaussian, in (0, 1].
+        redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
+            every type, the Mahalanobis distance between the set's mean and
+            the new mean under the new covariance is at most this;
+        redraw_covariance_ratio: and every generalised eigenvalue of the new
+            covariance against the set's lies within [1/ratio, ratio] (> 1).
+
+    Raises:
+        InvalidParameterError: a value out of its range (the message names it).
+    """
+
+    adapt_to_grid: bool = True
+    min_ess_fraction: float = 0.5
+    max_stages: int = 8
+    defensive_fraction: float = 0.1
+    redraw_mean_mahalanobis: float = 0.5
+    redraw_covariance_ratio: float = 1.5
+
+    def __post_init__(self):
+        object.__setattr__(self, "adapt_to_grid", bool(self.adapt_to_grid))
+        object.__setattr__(
+            self, "min_ess_fraction", _check_fraction(self.min_ess_fraction, "min_ess_fraction", 0.0, 1.0)
+        )
+        object.__setattr__(
+            self, "defensive_fraction", _check_fraction(self.defensive_fraction, "defensive_fraction", 0.0, 1.0)
+        )
+        stages = self.max_stages
+        if isinstance(stages, bool) or not isinstance(stages, (int, np.integer)) or stages < 0:
+            raise InvalidParameterError(f"SamplingOptions.max_stages must be a non-negative integer, got {stages!r}")
+        object.__setattr__(self, "max_stages", int(stages))
+        distance = _check_fraction(
+            self.redraw_mean_mahalanobis, "redraw_mean_mahalanobis", 0.0, math.inf, open_low=False
+        )
+        object.__setattr__(self, "redraw_mean_mahalanobis", distance)
+        ratio = self.redraw_covariance_ratio
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float, np.integer, np.floating)) or not ratio >= 1:
+            raise InvalidParameterError(f"SamplingOptions.redraw_covariance_ratio must be at least 1, got {ratio!r}")
+        object.__setattr__(self, "redraw_covariance_ratio", float(ratio))
+
+    def moved(
+        self, sample_set: PoseSampleSet, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
+    ) -> bool:
+        """Whether the Gaussians moved beyond the tolerance from those ``sample_set`` was drawn for.
+
+        True also when a type gained or lost all its probability (the set has
+        no samples of a type that now has mass, or the reverse).
+        """
+        probabilities = np.asarray(type_probabilities, dtype=np.float64)
+        if not np.array_equal(probabilities > 0, sample_set.support):
+            return True
+        mean_array, covariance_array = np.asarray(means, dtype=np.float64), np.asarray(covariances, dtype=np.float64)
+        for t in np.flatnonzero(sample_set.support):
+            step = mean_array[t] - sample_set.means[t]
+            step[3] = wrap_angle(step[3])
+            try:
+                factor = np.linalg.cholesky(covariance_array[t])
+                reference = np.linalg.cholesky(sample_set.covariances[t])
+            except np.linalg.LinAlgError:
+                return True
+            whitened = np.linalg.solve(factor, step)
+            if float(np.sqrt(whitened @ whitened)) > self.redraw_mean_mahalanobis:
+                return True
+            # eig(P_ref^-1 P_new) = eig(R^-1 P_new R^-T) with P_ref = R R^T (symmetric).
+            inner = np.linalg.solve(reference, np.linalg.solve(reference, covariance_array[t]).T)
+            eigenvalues = np.linalg.eigvalsh(0.5 * (inner + inner.T))
+            ratio = self.redraw_covariance_ratio
+            if eigenvalues.min() < 1.0 / ratio or eigenvalues.max() > ratio:
+                return True
+        return False
+
+
+@dataclass(frozen=True)
+class PoseSampleSet:
+    """One object's drawn pose samples, the proposal they came from and the Gaussians they were drawn for.
+
+    Attributes:
+        sampled: the hypotheses (:class:`~drake_belief.hypotheses.SampledObject`) with the weights
+            for the Gaussians they were drawn for.
+        draws: (H, 4) the unwrapped draws (``sampled.poses`` wraps their yaw).
+        log_proposal: (H,) log q_t(u) of each draw under its type's proposal.
+        means: (T, 4), covariances: (T, 4, 4): the filter's Gaussians at the draw.
+        support: (T,) bool: the types with probability above 0 at the draw (the others have no samples).
+        adapted: (T,) bool: the types whose proposal was adapted to the grid.
+        grid: the voxel grid the footprints index.
+    """
+
+    sampled: SampledObject
+    draws: np.ndarray
+    log_proposal: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    support: np.ndarray
+    adapted: np.ndarray
+    grid: VoxelGrid
+
+
+def effective_sample_size(weights: ArrayLike) -> float:
+    """Kish's effective sample size (sum w)^2 / sum w^2 of non-negative weights (0 when they are all 0)."""
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    square = float(np.dot(w, w))
+    return 0.0 if square <= 0.0 else float(w.sum()) ** 2 / square
+
+
+def _ess_of_logs(log_weights: np.ndarray) -> float:
+    peak = float(np.max(log_weights))
+    if peak == -np.inf:
+        return 0.0
+    return effective_sample_size(np.exp(log_weights - peak))
+
+
+def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike):
+    """The seed of a draw: the caller's seed, the object's index and a digest of its Gaussians (equal in, equal out)."""
+    digest = hashlib.blake2b(digest_size=16)
+    for array in (type_probabilities, means, covariances):
+        digest.update(np.ascontiguousarray(np.asarray(array, dtype=np.float64)).tobytes())
+    words = np.frombuffer(digest.digest(), dtype=np.uint32).tolist()
+    return np.random.SeedSequence([int(seed), int(index), *words])
+
+
+def _stratified_normals(rng: np.random.Generator, count: int) -> np.ndarray:
+    """(count, 4) standard normals stratified per axis: a Latin hypercube mapped through the normal quantile."""
+    strata = np.stack([rng.permutation(count) for _ in range(4)], axis=1)
+    return ndtri((strata + rng.random((count, 4))) / count)
+
+
+def _log_gaussian(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """log N(u; mean, covariance) of each row, the yaw difference wrapped to its nearest image."""
+    factor = np.linalg.cholesky(covariance)
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    whitened = np.linalg.solve(factor, difference.T)
+    log_det = 2.0 * float(np.log(np.diag(factor)).sum())
+    return -0.5 * (np.einsum("ij,ij->j", whitened, whitened) + log_det + 4.0 * math.log(2.0 * math.pi))
+
+
+def _from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    return mean + normals @ np.linalg.cholesky(covariance).T
+
+
+def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> np.ndarray:
+    """Each cell's log(p_j / psi) as :func:`~drake_belief.fuse` weighs it (the robot's cells counted as swept)."""
+    evidence = occupancy.copy()
+    if robot_cells is not None:
+        mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
+        if mask.any():
+            evidence.mark_swept(mask)
+    return cell_log_ratios_kernel(
+        evidence.log_odds.reshape(-1),
+        evidence.swept.reshape(-1),
+        swept_log_odds(evidence),
+        float(np.float64(evidence.prior_log_odds)),
+    )
+
+
+def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
+    poses = draws.copy()
+    poses[:, 3] = wrap_angle(poses[:, 3])
+    matrices = pose_to_matrix(poses)
+    indices, offsets = voxelise_boxes(grid, parts, matrices, cache)
+    return poses, matrices, indices, offsets
+
+
+def _weighted_fit(draws: np.ndarray, log_weights: np.ndarray, mean: np.ndarray, covariance: np.ndarray):
+    """Weighted mean and covariance of draws (yaw relative to ``mean``), floored by a small share of the prior's."""
+    weights = np.exp(log_weights - np.max(log_weights))
+    weights /= weights.sum()
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    centre = weights @ difference
+    spread = difference - centre
+    fitted = (spread * weights[:, None]).T @ spread
+    return mean + centre, fitted + 1e-4 * covariance
+
+
+def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
+    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
+    footprints = []
+    total = None
+    for k, parts in enumerate(parts_list):
+        prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
+        footprints.append(prints)
+        term = log_mix[k] + footprint_sums_kernel(prints[2], prints[3], ratios)
+        total = term if total is None else np.logaddexp(total, term)
+    assert total is not None  # a group has a type
+    return total, footprints
+
+
+def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
+    """Adaptive tempering (see the module docstring): (mean, covariance) of the last fitted component."""
+    target = options.min_ess_fraction * count
+    draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
+    log_prior = _log_gaussian(draws, mean, covariance)
+    log_proposal = log_prior
+    scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
+        return None
+    beta = 0.0
+    fit_mean, fit_covariance = mean, covariance
+    defensive = max(1, int(round(options.defensive_fraction * count)))
+    for _ in range(options.max_stages):
+        base = log_prior - log_proposal
+        if beta >= 1.0 and _ess_of_logs(base + scores) >= target:
+            break
+        if _ess_of_logs(base + scores) >= target:
+            beta = 1.0
+        else:
+            low, high = beta, 1.0
+            for _ in range(30):
+                middle = 0.5 * (low + high)
+                if _ess_of_logs(base + middle * scores) >= target:
+                    low = middle
+                else:
+                    high = middle
+            beta = max(low, beta + 1e-3 * (1.0 - beta))
+        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
+        fit_mean, fit_covariance = _weighted_fit(draws, base + tempered, mean, covariance)
+        draws, log_proposal = _draw_mixture(rng, count, defensive, fit_mean, fit_covariance, mean, covariance)
+        log_prior = _log_gaussian(draws, mean, covariance)
+        scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    return fit_mean, fit_covariance
+
+
+def _draw_mixture(rng, count, defensive, fit_mean, fit_covariance, mean, covariance):
+    """``count`` stratified draws of (1 - f) N(fit) + f N(mean, covariance), ``defensive`` of them from the
+    second component (a deterministic allocation), and log q of each under the whole mixture."""
+    normals = _stratified_normals(rng, count)
+    draws = np.concatenate(
+        [
+            _from_normals(normals[: count - defensive], fit_mean, fit_covariance),
+            _from_normals(normals[count - defensive :], mean, covariance),
+        ]
+    )
+    fraction = defensive / count
+    log_fit = _log_gaussian(draws, fit_mean, fit_covariance) if fraction < 1.0 else np.full(count, -np.inf)
+    log_proposal = np.logaddexp(
+        (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
+        math.log(fraction) + _log_gaussian(draws, mean, covariance),
+    )
+    return draws, log_proposal
+
+
+ADAPTATION_OVERSAMPLING = 4  # the adaptation's stages draw this many times the sample count
+
+
+def draw_sample_set(
+    spec: ObjectSpec,
+    type_probabilities: ArrayLike,
+    means: ArrayLike,
+    covariances: ArrayLike,
+    grid: VoxelGrid,
+    num_samples: int,
+    seed: np.random.SeedSequence | int,
+    *,
+    occupancy: OccupancyGrid | None = None,
+    robot_cells=None,
+    options: SamplingOptions | None = None,
+) -> PoseSampleSet:
+    """``num_samples`` pose samples per type of non-zero probability, adapted to ``occupancy`` where it helps.
+
+    Types with the same Gaussian (the filter gives every type the same Kalman
+    steps) share their draws and proposal (common random numbers: their fused
+    weights differ by the types' shapes, not by luck), adapted to the
+    mixture of their likelihoods weighted by the type probabilities.
+
+    Args:
+        spec, type_probabilities, means, covariances, grid, num_samples: as
+            :func:`drake_belief.hypotheses.sample_object`.
+        seed: the draw's seed (:func:`sample_set_seed` gives one from the Gaussians).
+        occupancy: the grid fusion will weigh the samples by (None: no adaptation).
+        robot_cells: cells counted as swept, as ``fuse(..., robot_cells=...)``.
+        options: :class:`SamplingOptions` (default: its defaults).
+
+    Raises:
+        InvalidHypothesesError: bad probabilities, means or covariances (as sample_object).
+        InvalidTypeError: ``occupancy`` not an OccupancyGrid on ``grid``, or ``options`` not SamplingOptions.
+    """
+    options = SamplingOptions() if options is None else options
+    if not isinstance(options, SamplingOptions):
+        raise InvalidTypeError(f"options must be SamplingOptions, got {type(options).__name__}")
+    if occupancy is not None and (not isinstance(occupancy, OccupancyGrid) or occupancy.grid != grid):
+        raise InvalidTypeError(f"occupancy must be an OccupancyGrid on {grid!r}, got {occupancy!r}")
+    probabilities, mean_array, covariance_array = checked_gaussians(spec, type_probabilities, means, covariances)
+    rng = np.random.default_rng(seed)
+    pilot_normals = _stratified_normals(rng, num_samples)  # shared by the types (common random numbers)
+    ratios = _log_ratios(occupancy, robot_cells) if occupancy is not None and options.adapt_to_grid else None
+    groups: dict[bytes, list[int]] = {}
+    for t in range(len(spec.types)):
+        if probabilities[t] > 0.0:
+            groups.setdefault(mean_array[t].tobytes() + covariance_array[t].tobytes(), []).append(t)
+    per_type: dict[int, tuple] = {}
+    adapted = np.zeros(len(spec.types), dtype=bool)
+    for members in groups.values():
+        mean, covariance = mean_array[members[0]], covariance_array[members[0]]
+        parts_list = [spec.types[t].parts for t in members]
+        masses = probabilities[members]
+        log_mix = np.log(masses / masses.sum())
+        draws = _from_normals(pilot_normals, mean, covariance)
+        log_prior = _log_gaussian(draws, mean, covariance)
+        log_proposal = log_prior
+        caches = [{}]  # boxes shared by the types are voxelised once
+        footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
+        if ratios is not None and options.max_stages > 0:
+            scores = log_mix[0] + footprint_sums_kernel(footprints[0][2], footprints[0][3], ratios)
+            for k in range(1, len(members)):
+                scores = np.logaddexp(
+                    scores, log_mix[k] + footprint_sums_kernel(footprints[k][2], footprints[k][3], ratios)
+                )
+            if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
+                fit = _adapt(
+                    grid,
+                    parts_list,
+                    log_mix,
+                    ratios,
+                    mean,
+                    covariance,
+                    rng,
+                    ADAPTATION_OVERSAMPLING * num_samples,
+                    options,
+                )
+                if fit is not None:
+                    fit_mean, fit_covariance = fit
+                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+                    draws, log_proposal = _draw_mixture(
+                        rng, num_samples, defensive, fit_mean, fit_covariance, mean, covariance
+                    )
+                    log_prior = _log_gaussian(draws, mean, covariance)
+                    cache: dict = {}
+                    footprints = [_footprints(grid, parts, draws, cache) for parts in parts_list]
+                    adapted[members] = True
+        log_w = log_prior - log_proposal
+        weights = np.exp(log_w - np.max(log_w))
+        weights /= weights.sum()
+        for k, t in enumerate(members):
+            per_type[t] = (draws, log_proposal, footprints[k], probabilities[t] * weights)
+    chunks = {name: [] for name in ("indices", "sizes", "weights", "types", "poses", "matrices", "draws", "log_q")}
+    for t in sorted(per_type):
+        draws, log_proposal, (poses, matrices, indices, offsets), weights = per_type[t]
+        chunks["indices"].append(indices)
+        chunks["sizes"].append(np.diff(offsets))
+        chunks["weights"].append(weights)
+        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
+        chunks["poses"].append(poses)
+        chunks["matrices"].append(matrices)
+        chunks["draws"].append(draws)
+        chunks["log_q"].append(log_proposal)
+    sampled = _assemble(spec, grid, chunks, num_samples)
+    return PoseSampleSet(
+        sampled,
+        np.concatenate(chunks["draws"]),
+        np.concatenate(chunks["log_q"]),
+        mean_array.copy(),
+        covariance_array.copy(),
+        probabilities > 0,
+        adapted,
+        grid,
+    )
+
+
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
+    offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
+    types = np.concatenate(chunks["types"])
+    sampled_types = [int(c[0]) for c in chunks["types"]]
+
+    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
+        return [(t, k) for t in kinds for k in range(n)]
+
+    belief = ObjectBelief.from_trusted_flat(
+        np.concatenate(chunks["indices"]),
+        offsets,
+        np.concatenate(chunks["weights"]) if weights is None else weights,
+        make_labels,
+        spec.name,
+        np.concatenate(chunks["matrices"]),
+        types,
+        grid,
+    )
+    return SampledObject(belief, np.concatenate(chunks["poses"]))
+
+
+def reweighted(
+    sample_set: PoseSampleSet, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
+) -> SampledObject:
+    """The set's poses and footprints weighed for new Gaussians: P'(t) N(u; mu'_t, P'_t) / q_t(u), per type normalised.
+
+    Exact importance weights (the proposal q is the set's own), so the fused
+    posterior stays a consistent estimate however far the Gaussians moved;
+    the ESS falls as they move, which :meth:`SamplingOptions.moved` bounds.
+
+    Raises:
+        InvalidParameterError: a type with probability above 0 that the set has no samples of.
+    """
+    probabilities = np.asarray(type_probabilities, dtype=np.float64)
+    probabilities = probabilities / probabilities.sum()
+    missing = (probabilities > 0) & ~sample_set.support
+    if np.any(missing):
+        raise InvalidParameterError(f"the sample set has no samples of types {np.flatnonzero(missing).tolist()}")
+    belief = sample_set.sampled.belief
+    types = belief.types
+    assert types is not None  # a sample set labels every sample with its type
+    mean_array, covariance_array = np.asarray(means, dtype=np.float64), np.asarray(covariances, dtype=np.float64)
+    weights = np.zeros(types.shape[0])
+    for t in np.flatnonzero(sample_set.support):
+        rows = types == t
+        if probabilities[t] <= 0.0:
+            continue
+        log_w = (
+            _log_gaussian(sample_set.draws[rows], mean_array[t], covariance_array[t]) - sample_set.log_proposal[rows]
+        )
+        w = np.exp(log_w - np.max(log_w))
+        weights[rows] = probabilities[t] * w / w.sum()
+    new_belief = ObjectBelief.from_trusted_flat(
+        belief.footprint_indices,
+        belief.footprint_offsets,
+        weights,
+        lambda old=belief: old.labels,
+        belief.name,
+        belief.poses,
+        types,
+        sample_set.grid,
+    )
+    return SampledObject(new_belief, sample_set.sampled.poses)
