@@ -6,6 +6,11 @@ footprint (the cells whose centres lie in one of the type's boxes); each sample
 is one hypothesis of weight P(t) / N. The types of one object share their
 standard-normal draws (common random numbers), so their fused weights differ
 by the types' shapes, not by which type happened to get luckier samples.
+
+These are plain draws of the filter's Gaussian. :mod:`drake_belief.sampling`
+builds on them: stratified draws, a proposal adapted to the grid's evidence
+(with exact importance weights) and sets kept across small moves of the
+Gaussian, which is what BeliefFusion uses.
 """
 
 from __future__ import annotations

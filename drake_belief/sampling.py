@@ -17,12 +17,18 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
    (sum w)^2 / sum w^2 of its posterior weights) of at least
    ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
 2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
-   prior · L^beta / q keep the ESS at ``min_ess_fraction * N`` gives a weighted
-   mean and covariance; the next proposal is the mixture
-   ``(1 - defensive_fraction) N(fit) + defensive_fraction N(mu_t, P_t)`` (the
-   filter's Gaussian in the mixture bounds every weight by 1 / defensive_fraction);
-   ``N`` stratified draws of it are scored; this repeats until beta = 1 and the
-   ESS target is met, or for ``max_stages`` stages.
+   prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
+   ``min_ess_fraction`` of their number gives, on each axis whitened by the
+   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (0.2 sigma bins
+   over +-8 sigma, 10% of the standard normal's bin masses mixed in); the next
+   proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
+   defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
+   bounds every prior weight by 1 / defensive_fraction), drawn stratified per
+   axis; this repeats until beta = 1 and the ESS target is met, or for
+   ``max_stages`` stages; the set is then ``N`` fresh draws of the last
+   proposal. A product of per-axis histograms follows what the grid makes of
+   a pose posterior: a sharp step where a face's cells begin, over a broad
+   plateau, on each axis (a Gaussian fit cannot, and left an ESS near 8 of 64).
 
 Whatever the proposal, the weights prior / proposal are exact, so the fused
 posterior is a consistent estimate of the same posterior (the tests compare it
@@ -45,7 +51,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtri
+from scipy.special import ndtr, ndtri
 
 from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
 from drake_belief._log_odds import swept_log_odds
@@ -97,6 +103,13 @@ class SamplingOptions:
             the new mean under the new covariance is at most this;
         redraw_covariance_ratio: and every generalised eigenvalue of the new
             covariance against the set's lies within [1/ratio, ratio] (> 1).
+        redraw_ess_fraction: and, under the current grid, every type that holds
+            at least ``redraw_min_mass`` of the object's posterior keeps an ESS
+            of at least this fraction of its sample count (:meth:`unrepresentative`;
+            0 turns the test off): new evidence that leaves a set unrepresentative
+            redraws it, other grid changes never do.
+        redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
+            out has no posterior to represent).
 
     Raises:
         InvalidParameterError: a value out of its range (the message names it).
@@ -104,10 +117,12 @@ class SamplingOptions:
 
     adapt_to_grid: bool = True
     min_ess_fraction: float = 0.5
-    max_stages: int = 8
+    max_stages: int = 20
     defensive_fraction: float = 0.1
-    redraw_mean_mahalanobis: float = 0.5
+    redraw_mean_mahalanobis: float = 1.0
     redraw_covariance_ratio: float = 1.5
+    redraw_ess_fraction: float = 0.25
+    redraw_min_mass: float = 0.05
 
     def __post_init__(self):
         object.__setattr__(self, "adapt_to_grid", bool(self.adapt_to_grid))
@@ -129,6 +144,42 @@ class SamplingOptions:
         if isinstance(ratio, bool) or not isinstance(ratio, (int, float, np.integer, np.floating)) or not ratio >= 1:
             raise InvalidParameterError(f"SamplingOptions.redraw_covariance_ratio must be at least 1, got {ratio!r}")
         object.__setattr__(self, "redraw_covariance_ratio", float(ratio))
+        for name in ("redraw_ess_fraction", "redraw_min_mass"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.integer, np.floating))
+                or not 0.0 <= value <= 1.0
+            ):
+                raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
+        """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
+        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
+        if self.redraw_ess_fraction <= 0.0:
+            return False
+        belief = sampled.belief
+        types = belief.types
+        assert types is not None  # sample sets label every sample with its type
+        scores = footprint_sums_kernel(
+            belief.footprint_indices, belief.footprint_offsets, _log_ratios(occupancy, robot_cells)
+        )
+        with np.errstate(divide="ignore"):
+            log_w = np.log(belief.probabilities) + scores
+        peak = float(np.max(log_w))
+        if peak == -np.inf:
+            return False  # nothing to represent: fusion reports the inconsistency
+        w = np.exp(log_w - peak)
+        w /= w.sum()
+        count = int(types.max()) + 1
+        masses = np.bincount(types, weights=w, minlength=count)
+        squares = np.bincount(types, weights=w * w, minlength=count)
+        sizes = np.bincount(types, minlength=count)
+        for t in range(count):
+            if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
+                return True
+        return False
 
     def moved(
         self, sample_set: PoseSampleSet, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
@@ -253,16 +304,59 @@ def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
     return poses, matrices, indices, offsets
 
 
-def _weighted_fit(draws: np.ndarray, log_weights: np.ndarray, mean: np.ndarray, covariance: np.ndarray):
-    """Weighted mean and covariance of draws (yaw relative to ``mean``), floored by a small share of the prior's."""
-    weights = np.exp(log_weights - np.max(log_weights))
-    weights /= weights.sum()
+AXIS_BINS = np.linspace(-8.0, 8.0, 81)  # the proposal's bins on each whitened axis (0.2 sigma wide)
+AXIS_FLOOR = 0.1  # the share of the standard normal's bin masses in each fitted axis
+
+
+@dataclass(frozen=True)
+class _AxisProposal:
+    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
+
+    masses: np.ndarray  # (4, bins): each axis's bin probabilities
+
+    def log_density(self, z: np.ndarray) -> np.ndarray:
+        """log q_z(z) (-inf outside the bins)."""
+        widths = np.diff(AXIS_BINS)
+        result = np.zeros(z.shape[0])
+        for axis in range(4):
+            bins = np.searchsorted(AXIS_BINS, z[:, axis], side="right") - 1
+            inside = (bins >= 0) & (bins < widths.shape[0])
+            values = np.full(z.shape[0], -np.inf)
+            with np.errstate(divide="ignore"):
+                values[inside] = np.log(self.masses[axis, bins[inside]] / widths[bins[inside]])
+            result += values
+        return result
+
+    def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
+        z = np.empty((count, 4))
+        for axis in range(4):
+            uniforms = (rng.permutation(count) + rng.random(count)) / count
+            cumulative = np.concatenate([[0.0], np.cumsum(self.masses[axis])])
+            cumulative /= cumulative[-1]
+            bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
+            within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
+            z[:, axis] = AXIS_BINS[bins] + np.clip(within, 0.0, 1.0) * (AXIS_BINS[bins + 1] - AXIS_BINS[bins])
+        return z
+
+
+def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     difference = draws - mean
     difference[:, 3] = wrap_angle(difference[:, 3])
-    centre = weights @ difference
-    spread = difference - centre
-    fitted = (spread * weights[:, None]).T @ spread
-    return mean + centre, fitted + 1e-4 * covariance
+    return np.linalg.solve(np.linalg.cholesky(covariance), difference.T).T
+
+
+def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
+    """Each whitened axis's weighted histogram, with 2% of the standard normal's bin masses mixed in."""
+    weights = np.exp(log_weights - np.max(log_weights))
+    weights /= weights.sum()
+    normal = np.diff(ndtr(AXIS_BINS))
+    masses = np.stack([np.histogram(z[:, axis], bins=AXIS_BINS, weights=weights)[0] for axis in range(4)])
+    floor = AXIS_FLOOR
+    masses = (1.0 - floor) * masses / np.maximum(
+        masses.sum(axis=1, keepdims=True), 1e-300
+    ) + floor * normal / normal.sum()
+    return _AxisProposal(masses)
 
 
 def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
@@ -279,7 +373,7 @@ def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
 
 
 def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
-    """Adaptive tempering (see the module docstring): (mean, covariance) of the last fitted component."""
+    """Adaptive tempering (see the module docstring): the last fitted axis proposal, or None."""
     target = options.min_ess_fraction * count
     draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
     log_prior = _log_gaussian(draws, mean, covariance)
@@ -288,7 +382,7 @@ def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, opti
     if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
         return None
     beta = 0.0
-    fit_mean, fit_covariance = mean, covariance
+    fit = None
     defensive = max(1, int(round(options.defensive_fraction * count)))
     for _ in range(options.max_stages):
         base = log_prior - log_proposal
@@ -306,25 +400,22 @@ def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, opti
                     high = middle
             beta = max(low, beta + 1e-3 * (1.0 - beta))
         tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
-        fit_mean, fit_covariance = _weighted_fit(draws, base + tempered, mean, covariance)
-        draws, log_proposal = _draw_mixture(rng, count, defensive, fit_mean, fit_covariance, mean, covariance)
+        fit = _axis_fit(_whiten(draws, mean, covariance), base + tempered)
+        draws, log_proposal = _draw_mixture(rng, count, defensive, fit, mean, covariance)
         log_prior = _log_gaussian(draws, mean, covariance)
         scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
-    return fit_mean, fit_covariance
+    return fit
 
 
-def _draw_mixture(rng, count, defensive, fit_mean, fit_covariance, mean, covariance):
-    """``count`` stratified draws of (1 - f) N(fit) + f N(mean, covariance), ``defensive`` of them from the
+def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
+    """``count`` stratified draws of (1 - f) fit + f N(mean, covariance), ``defensive`` of them from the
     second component (a deterministic allocation), and log q of each under the whole mixture."""
-    normals = _stratified_normals(rng, count)
-    draws = np.concatenate(
-        [
-            _from_normals(normals[: count - defensive], fit_mean, fit_covariance),
-            _from_normals(normals[count - defensive :], mean, covariance),
-        ]
-    )
+    factor = np.linalg.cholesky(covariance)
+    z = np.concatenate([fit.draw(rng, count - defensive), _stratified_normals(rng, defensive)])
+    draws = mean + z @ factor.T
     fraction = defensive / count
-    log_fit = _log_gaussian(draws, fit_mean, fit_covariance) if fraction < 1.0 else np.full(count, -np.inf)
+    log_jacobian = float(np.log(np.diag(factor)).sum())
+    log_fit = fit.log_density(_whiten(draws, mean, covariance)) - log_jacobian
     log_proposal = np.logaddexp(
         (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
         math.log(fraction) + _log_gaussian(draws, mean, covariance),
@@ -332,7 +423,8 @@ def _draw_mixture(rng, count, defensive, fit_mean, fit_covariance, mean, covaria
     return draws, log_proposal
 
 
-ADAPTATION_OVERSAMPLING = 4  # the adaptation's stages draw this many times the sample count
+ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
+FINAL_RETRIES = 3  # a final set below the ESS target refits the proposal from it and is redrawn, at most this often
 
 
 def draw_sample_set(
@@ -411,14 +503,17 @@ def draw_sample_set(
                     options,
                 )
                 if fit is not None:
-                    fit_mean, fit_covariance = fit
                     defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    draws, log_proposal = _draw_mixture(
-                        rng, num_samples, defensive, fit_mean, fit_covariance, mean, covariance
-                    )
-                    log_prior = _log_gaussian(draws, mean, covariance)
-                    cache: dict = {}
-                    footprints = [_footprints(grid, parts, draws, cache) for parts in parts_list]
+                    for retry in range(FINAL_RETRIES + 1):
+                        draws, log_proposal = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+                        log_prior = _log_gaussian(draws, mean, covariance)
+                        final_scores, footprints = _group_scores(grid, parts_list, log_mix, draws, ratios)
+                        log_final = log_prior - log_proposal + final_scores
+                        if retry == FINAL_RETRIES or _ess_of_logs(log_final) >= options.min_ess_fraction * num_samples:
+                            break
+                        # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
+                        refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
+                        fit = _AxisProposal(0.5 * fit.masses + 0.5 * refit.masses)
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))
@@ -502,13 +597,15 @@ def reweighted(
         )
         w = np.exp(log_w - np.max(log_w))
         weights[rows] = probabilities[t] * w / w.sum()
+    matrices = belief.poses
+    assert matrices is not None  # a sample set gives every sample its pose
     new_belief = ObjectBelief.from_trusted_flat(
         belief.footprint_indices,
         belief.footprint_offsets,
         weights,
         lambda old=belief: old.labels,
         belief.name,
-        belief.poses,
+        matrices,
         types,
         sample_set.grid,
     )

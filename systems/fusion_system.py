@@ -405,10 +405,15 @@ class BeliefFusion(LeafSystem):
                 continue
             probabilities, means, covariances = belief.type_probabilities[i], belief.means[i], belief.covariances[i]
             stored = kept[i] if i < len(kept) else None
+            grid_now = occupancy.occupancy if occupancy is not None and occupancy.occupancy.grid == self._grid else None
+            robot_cells = None
+            if grid_now is not None and occupancy is not None and self._robot_cells_exclude_objects:
+                robot_cells = occupancy.robot_cells
             if stored is not None and not self._sampling.moved(stored, probabilities, means, covariances):
-                sets[i], sampled[i] = stored, reweighted(stored, probabilities, means, covariances)
-                continue
-            usable = occupancy is not None and occupancy.occupancy.grid == self._grid
+                kept_sample = reweighted(stored, probabilities, means, covariances)
+                if grid_now is None or not self._sampling.unrepresentative(kept_sample, grid_now, robot_cells):
+                    sets[i], sampled[i] = stored, kept_sample
+                    continue
             drawn = draw_sample_set(
                 spec,
                 probabilities,
@@ -417,8 +422,8 @@ class BeliefFusion(LeafSystem):
                 self._grid,
                 self._num_samples,
                 sample_set_seed(self._seed, i, probabilities, means, covariances),
-                occupancy=occupancy.occupancy if usable else None,
-                robot_cells=occupancy.robot_cells if usable and self._robot_cells_exclude_objects else None,
+                occupancy=grid_now,
+                robot_cells=robot_cells,
                 options=self._sampling,
             )
             sets[i], sampled[i] = drawn, drawn.sampled

@@ -133,7 +133,7 @@ def test_a_kept_set_is_reweighted_to_the_new_gaussian_exactly():
         log_w = log_gaussian(drawn.draws[rows], new_mean, STD * 1.1) - drawn.log_proposal[rows]
         w = np.exp(log_w - log_w.max())
         np.testing.assert_allclose(kept.belief.probabilities[rows], mass * w / w.sum(), rtol=1e-9)
-    assert options.moved(drawn, *gaussians(MEAN + 0.6 * STD * np.array([1, 0, 0, 0])))  # mean beyond 0.5 sigma
+    assert options.moved(drawn, *gaussians(MEAN + 1.2 * STD * np.array([1, 0, 0, 0])))  # mean beyond 1 sigma
     assert options.moved(drawn, *gaussians(MEAN, STD * 1.3))  # variance ratio 1.69 > 1.5
     assert options.moved(drawn, np.array([1.0, 0.0]), args[1], args[2])  # a type lost its mass
     with pytest.raises(InvalidParameterError, match="no samples of types"):
