@@ -38,7 +38,12 @@ image; the error against the wrapped Gaussian is below exp(-pi^2 / (2 sigma^2)).
 A set drawn for one Gaussian serves a nearby one (:func:`reweighted`): the
 same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 (normalised per type), exact in the same sense. :meth:`SamplingOptions.moved`
-says when the Gaussian moved too far for that (then a set is drawn afresh).
+says when the Gaussian moved too far for that, and
+:meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
+ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
+rules of the adaptation (the stages' ESS; a final set below the target refits
+the proposal from itself and is redrawn, at most ``FINAL_RETRIES`` times) make
+the estimate consistent rather than unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.

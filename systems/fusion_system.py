@@ -17,8 +17,10 @@ and footprints, re-weighted to the new Gaussian
 on that set. Beyond the tolerance (or with no set stored yet) a set is drawn
 afresh, seeded from the system's seed and the Gaussians
 (:func:`~drake_belief.sampling.sample_set_seed`) and adapted to the grid's
-evidence at that moment; a change of the grid alone never redraws. Equal
-states and inputs give equal outputs.
+evidence at that moment. A change of the grid redraws a kept set only when it
+leaves the set unrepresentative (``SamplingOptions.redraw_ess_fraction``:
+:meth:`~drake_belief.sampling.SamplingOptions.unrepresentative`). Equal states
+and inputs give equal outputs.
 
 An object whose pose the filter knows only coarsely can instead be given a
 dense pose belief (``dense_objects={"train": DensePoseOptions(yaw_bins=16)}``):

@@ -366,3 +366,34 @@ def test_a_kept_set_serves_a_small_move_reweighted_and_a_big_move_redraws():
     dut.get_input_port(0).FixValue(context, belief([train_spec()], [[0.31, 0.2, 0.05, 0.0]], std=std))
     redrawn = dut.get_output_port(0).Eval(context)
     assert not np.array_equal(redrawn.sample_poses[0], first.sample_poses[0])
+
+
+def test_new_evidence_redraws_a_kept_set_only_when_it_leaves_the_set_unrepresentative():
+    # The engine's top at 6.8 cm: hits in the 6-8 cm layer (centres at 7 cm) only samples 2 sigma up explain.
+    object_belief = belief([train_spec()], [[0.3, 0.2, 0.038, 0.0]])
+    dut, context = make()
+    first, _ = evaluate(dut, context, object_belief, occupancy_message())
+    keep_sets(dut, context)
+    mild = OccupancyGrid(GRID, prior=0.3)
+    far = np.zeros(GRID.shape, dtype=bool)
+    far[25:, :, :] = True  # far from the train: every sample weighs the same
+    mild.set_probabilities(np.where(far, 0.05, 0.3), far)
+    dut.get_input_port(1).FixValue(context, occupancy_message(mild))
+    same = dut.get_output_port(0).Eval(context)
+    np.testing.assert_array_equal(same.sample_poses[0], first.sample_poses[0])
+    tail = OccupancyGrid(GRID, prior=0.3)
+    p = np.full(GRID.shape, 0.3)
+    p.reshape(-1)[box_footprint(GRID, (0.10, 0.06, 0.004), pose_to_matrix([0.3, 0.2, 0.07, 0.0]))] = 0.97
+    tail.set_probabilities(p, np.ones(GRID.shape, dtype=bool))
+    plain = fuse([dut.get_sample_sets(context)[0].sampled.belief], tail).objects[0]
+    assert plain.type_effective_sample_sizes[0] < 0.25 * 32  # the kept set would collapse
+    dut.get_input_port(1).FixValue(context, occupancy_message(tail))
+    redrawn = dut.get_output_port(0).Eval(context)
+    assert not np.array_equal(redrawn.sample_poses[0], first.sample_poses[0])
+    assert min(redrawn.type_effective_sample_sizes[0]) > plain.type_effective_sample_sizes[0]
+    # Turned off, the kept set stays whatever the grid says.
+    dut, context = make(sampling=SamplingOptions(redraw_ess_fraction=0.0))
+    evaluate(dut, context, object_belief, occupancy_message())
+    keep_sets(dut, context)
+    dut.get_input_port(1).FixValue(context, occupancy_message(tail))
+    np.testing.assert_array_equal(dut.get_output_port(0).Eval(context).sample_poses[0], first.sample_poses[0])
