@@ -6,8 +6,10 @@ strategy, number of cars and seed, records every fusion the run reads (its
 ESS / num_samples of each type (Kish's ESS of the type's posterior weights,
 :attr:`drake_belief.posterior.ObjectPosterior.type_effective_sample_sizes`),
 over the fusions where the type holds at least ``--min-mass`` of the posterior
-(a type the evidence ruled out has no posterior to represent), and the number
-of sample-set redraws (BeliefFusion's kept sets, ``SamplingOptions``).
+(a type the evidence ruled out has no posterior to represent), the same after
+``--after`` seconds (the first fusion, before the filter has a detection, has
+the prior's 5 cm Gaussian against a first camera frame), and the number of
+distinct sample sets the run used (BeliefFusion's kept sets, ``SamplingOptions``).
 
     python benchmarks/train_ess.py --strategies board,sweep --seeds 0-5 --cars 1,2
 """
@@ -37,6 +39,12 @@ def main() -> None:
     parser.add_argument("--camera", default="80x60")
     parser.add_argument("--num-samples", type=int, default=64)
     parser.add_argument("--min-mass", type=float, default=0.05)
+    parser.add_argument(
+        "--after",
+        type=float,
+        default=0.15,
+        help="also the minimum over fusions after this time (s), once the filter has a detection",
+    )
     args = parser.parse_args()
     width, height = (int(v) for v in args.camera.split("x"))
     records: list[tuple[float, np.ndarray, np.ndarray, bytes]] = []
@@ -53,7 +61,8 @@ def main() -> None:
 
     train_run.TrainScenario.fusion_result = recording
     overall = []
-    print("strategy cars seed  P(one)  min ESS/N one_car  min ESS/N two_cars  sets  wall")
+    late = []
+    print(f"strategy cars seed  P(one)  min ESS/N one_car, two_cars (all fusions)  (after {args.after} s)  sets  wall")
     for strategy in args.strategies.split(","):
         for cars in (int(v) for v in args.cars.split(",")):
             for seed in _seeds(args.seeds):
@@ -68,19 +77,27 @@ def main() -> None:
                     verbose=False,
                 )
                 wall = time.perf_counter() - start
-                minima = []
+                minima, later = [], []
                 for t in range(2):
-                    values = [ess[t] / args.num_samples for _, mass, ess, _ in records if mass[t] >= args.min_mass]
-                    minima.append(min(values) if values else float("nan"))
+                    values = [
+                        (time_, ess[t] / args.num_samples)
+                        for time_, mass, ess, _ in records
+                        if mass[t] >= args.min_mass
+                    ]
+                    minima.append(min(v for _, v in values) if values else float("nan"))
+                    after = [v for time_, v in values if time_ > args.after]
+                    later.append(min(after) if after else float("nan"))
                 overall.extend(v for v in minima if v == v)
+                late.extend(v for v in later if v == v)
                 sets = len({key for *_, key in records})
                 print(
-                    f"{strategy:8s} {cars:4d} {seed:4d}  {result.p_one_car_final:6.3f}  {minima[0]:17.3f}  "
-                    f"{minima[1]:18.3f}  {sets:4d}  {wall:4.0f}s",
+                    f"{strategy:8s} {cars:4d} {seed:4d}  {result.p_one_car_final:6.3f}  {minima[0]:6.3f} {minima[1]:6.3f}"
+                    f"{'':30s}{later[0]:6.3f} {later[1]:6.3f}  {sets:4d}  {wall:4.0f}s",
                     flush=True,
                 )
     if overall:
-        print(f"minimum over every run and type: {min(overall):.3f} (goal 0.25)")
+        print(f"minimum over every run and type: {min(overall):.3f}; after {args.after} s: {min(late):.3f} (goal 0.25)")
+        print(f"median over runs and types of the minimum after {args.after} s: {np.median(late):.3f}")
 
 
 if __name__ == "__main__":

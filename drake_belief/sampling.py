@@ -19,9 +19,10 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
 2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
    prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
    ``min_ess_fraction`` of their number gives, on each axis whitened by the
-   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (0.2 sigma bins
-   over +-8 sigma, 10% of the standard normal's bin masses mixed in); the next
-   proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
+   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (80 bins over
+   the weighted mean +- 8 weighted standard deviations, so the bins narrow as
+   the posterior does; 10% of the mass as a normal of that mean and spread);
+   the next proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
    defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
    bounds every prior weight by 1 / defensive_fraction), drawn stratified per
    axis; this repeats until beta = 1 and the ESS target is met, or for
@@ -309,22 +310,24 @@ def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
     return poses, matrices, indices, offsets
 
 
-AXIS_BINS = np.linspace(-8.0, 8.0, 81)  # the proposal's bins on each whitened axis (0.2 sigma wide)
-AXIS_FLOOR = 0.1  # the share of the standard normal's bin masses in each fitted axis
+AXIS_BINS = 80  # the bins of each whitened axis's histogram (0.2 of its weighted standard deviation wide)
+AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
 
 
 @dataclass(frozen=True)
 class _AxisProposal:
     """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
 
+    edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
     masses: np.ndarray  # (4, bins): each axis's bin probabilities
 
     def log_density(self, z: np.ndarray) -> np.ndarray:
         """log q_z(z) (-inf outside the bins)."""
-        widths = np.diff(AXIS_BINS)
         result = np.zeros(z.shape[0])
         for axis in range(4):
-            bins = np.searchsorted(AXIS_BINS, z[:, axis], side="right") - 1
+            edges = self.edges[axis]
+            widths = np.diff(edges)
+            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
             inside = (bins >= 0) & (bins < widths.shape[0])
             values = np.full(z.shape[0], -np.inf)
             with np.errstate(divide="ignore"):
@@ -336,13 +339,36 @@ class _AxisProposal:
         """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
         z = np.empty((count, 4))
         for axis in range(4):
+            edges = self.edges[axis]
             uniforms = (rng.permutation(count) + rng.random(count)) / count
             cumulative = np.concatenate([[0.0], np.cumsum(self.masses[axis])])
             cumulative /= cumulative[-1]
             bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
             within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
-            z[:, axis] = AXIS_BINS[bins] + np.clip(within, 0.0, 1.0) * (AXIS_BINS[bins + 1] - AXIS_BINS[bins])
+            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
         return z
+
+
+def _mixed(first: _AxisProposal, second: _AxisProposal) -> _AxisProposal:
+    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
+    count = first.edges.shape[1] + second.edges.shape[1]
+    edges = np.empty((4, count))
+    masses = np.empty((4, count - 1))
+    for axis in range(4):
+        merged = np.union1d(first.edges[axis], second.edges[axis])
+        edges[axis, : merged.shape[0]] = merged
+        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
+        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
+        lengths = np.diff(edges[axis])
+        total = np.zeros(count - 1)
+        for part in (first, second):
+            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
+            inside = (bins >= 0) & (bins < part.masses.shape[1])
+            density = np.zeros(count - 1)
+            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
+            total += 0.5 * density * lengths
+        masses[axis] = total
+    return _AxisProposal(edges, masses)
 
 
 def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -351,17 +377,24 @@ def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.n
     return np.linalg.solve(np.linalg.cholesky(covariance), difference.T).T
 
 
+UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
+UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
+
+
 def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
-    """Each whitened axis's weighted histogram, with 2% of the standard normal's bin masses mixed in."""
+    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
+    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
     weights = np.exp(log_weights - np.max(log_weights))
     weights /= weights.sum()
-    normal = np.diff(ndtr(AXIS_BINS))
-    masses = np.stack([np.histogram(z[:, axis], bins=AXIS_BINS, weights=weights)[0] for axis in range(4)])
-    floor = AXIS_FLOOR
-    masses = (1.0 - floor) * masses / np.maximum(
-        masses.sum(axis=1, keepdims=True), 1e-300
-    ) + floor * normal / normal.sum()
-    return _AxisProposal(masses)
+    edges = np.empty((4, AXIS_BINS + 1))
+    masses = np.empty((4, AXIS_BINS))
+    for axis in range(4):
+        centre = float(weights @ z[:, axis])
+        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
+        edges[axis] = centre + spread * UNIT_EDGES
+        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
+        masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
+    return _AxisProposal(edges, masses)
 
 
 def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
@@ -518,7 +551,7 @@ def draw_sample_set(
                             break
                         # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
                         refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
-                        fit = _AxisProposal(0.5 * fit.masses + 0.5 * refit.masses)
+                        fit = _mixed(fit, refit)
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))
