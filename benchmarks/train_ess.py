@@ -91,8 +91,9 @@ def main() -> None:
                 late.extend(v for v in later if v == v)
                 sets = len({key for *_, key in records})
                 print(
-                    f"{strategy:8s} {cars:4d} {seed:4d}  {result.p_one_car_final:6.3f}  {minima[0]:6.3f} {minima[1]:6.3f}"
-                    f"{'':30s}{later[0]:6.3f} {later[1]:6.3f}  {sets:4d}  {wall:4.0f}s",
+                    f"{strategy:8s} {cars:4d} {seed:4d}  {result.p_one_car_final:6.3f}  "
+                    f"{minima[0]:6.3f} {minima[1]:6.3f}{'':30s}{later[0]:6.3f} {later[1]:6.3f}"
+                    f"  {sets:4d}  {wall:4.0f}s",
                     flush=True,
                 )
     if overall:
