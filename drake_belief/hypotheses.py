@@ -6,6 +6,11 @@ footprint (the cells whose centres lie in one of the type's parts); each sample
 is one hypothesis of weight P(t) / N. The types of one object share their
 standard-normal draws (common random numbers), so their fused weights differ
 by the types' shapes, not by which type happened to get luckier samples.
+
+These are plain draws of the filter's Gaussian. :mod:`drake_belief.sampling`
+builds on them: stratified draws, a proposal adapted to the grid's evidence
+(with exact importance weights) and sets kept across small moves of the
+Gaussian, which is what BeliefFusion uses.
 """
 
 from __future__ import annotations
@@ -94,7 +99,8 @@ class SampledObject:
     poses: np.ndarray
 
 
-def _check_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+def checked_gaussians(spec: ObjectSpec, type_probabilities, means, covariances):
+    """An object's type probabilities (normalised), means and covariances, checked (see :func:`sample_object`)."""
     probabilities, mean_array, covariance_array = validate_type_gaussians(
         spec.name, len(spec.types), type_probabilities, means, covariances
     )
@@ -136,7 +142,7 @@ def sample_object(
             means, or a covariance that is not positive definite (each names
             the object and, where it applies, the type).
     """
-    probabilities, mean_array, covariance_array = _check_gaussians(spec, type_probabilities, means, covariances)
+    probabilities, mean_array, covariance_array = checked_gaussians(spec, type_probabilities, means, covariances)
     shared_draws = rng.standard_normal((num_samples, 4))
     index_chunks, size_chunks, type_chunks, pose_chunks, matrix_chunks, sampled_types = [], [], [], [], [], []
     weight_chunks = []
@@ -196,4 +202,4 @@ def sample_objects(
     ]
 
 
-__all__ = ["SampledObject", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]
+__all__ = ["SampledObject", "checked_gaussians", "sample_object", "sample_objects", "sample_poses", "voxelise_boxes"]
