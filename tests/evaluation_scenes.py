@@ -34,7 +34,7 @@ DIE_SEED_ENV = "DRAKE_BELIEF_TEST_DIE_SEED"
 MARKS_ENV = "DRAKE_BELIEF_TEST_MARKS"
 
 
-def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
+def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose, robot_evidence=True):
     """P(one car) moves towards the truth at a rate drawn from the seed ("none" never moves).
 
     Test-only strategies: "explode" raises; "die-once" kills its own process the first time it runs the seed
@@ -57,6 +57,8 @@ def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose):
             logging.getLogger("drake_belief.systems.object_filter").warning("rejected detection %d: gate", k)
     rng = np.random.default_rng([seed, len(strategy), num_samples, camera_size[0]])
     rate = 0.0 if strategy == "none" else rng.uniform(0.5, 3.0)
+    if not robot_evidence and strategy == "sweep":  # the ablation: the sweep's evidence is ignored
+        rate = 0.0
     times = [0.1 * k for k in range(1, 41)]
     p_truth = [0.5 + 0.5 * (1.0 - math.exp(-rate * max(0.0, t - 1.0))) for t in times]
     p_one = [p if cars == 1 else 1.0 - p for p in p_truth]

@@ -457,3 +457,32 @@ def test_library_logging_is_quiet_and_counted_unless_verbose(tmp_path):
     row = run_fake(tmp_path / "here", scenes=1, strategies=("noisy",)).rows[0]
     assert row["warnings"] == {"drake_belief.systems.object_filter: rejected detection %d: gate": 3}
     assert [(logger.level, logger.propagate, list(logger.handlers)) for logger in loggers] == before
+
+
+def test_the_ablation_reaches_the_scene_function_run_json_and_the_rerun_command(tmp_path):
+    """--no-robot-evidence calls the scene with robot_evidence=False, records it, and its rerun commands say so."""
+    evaluation = run_fake(tmp_path, strategies=("sweep", "board"), robot_evidence=False)
+    rows = file_rows(tmp_path)
+    assert len(rows) == 12 and evaluation.new_rows == 12
+    for row in rows:  # the fake's ablated sweep never moves; its board does
+        expected = fake_scene(
+            cars=row["truth_cars"],
+            strategy=row["strategy"],
+            seed=row["seed"],
+            camera_size=(160, 120),
+            num_samples=64,
+            verbose=False,
+            robot_evidence=False,
+        )
+        truth = expected.p_one_car_final if row["truth_cars"] == 1 else 1.0 - expected.p_one_car_final
+        assert row["final_p_truth"] == pytest.approx(truth)
+    assert not any(row["correct"] for row in rows if row["strategy"] == "sweep")
+    settings = json.loads((tmp_path / ev.SETTINGS_FILE).read_text())
+    assert settings["robot_evidence"] is False
+    command = ev.rerun_command(rows[0], settings)
+    assert "robot_evidence=False" in command
+    # Resuming with the evidence on is another run: refused, naming the setting.
+    with pytest.raises(InvalidParameterError, match="robot_evidence"):
+        run_fake(tmp_path, strategies=("sweep", "board"), resume=True)
+    with pytest.raises(InvalidParameterError, match="robot_evidence must be True or False"):
+        run_fake(tmp_path / "other", robot_evidence="no")

@@ -143,6 +143,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--retry-failed", action="store_true", help="with --resume: run the failed rows again")
     parser.add_argument("--no-plot", action="store_true", help="do not write summary.png")
     parser.add_argument(
+        "--no-robot-evidence",
+        action="store_true",
+        help="the ablation: the scenes ignore the arm's swept cells (the scene function's robot_evidence=False)",
+    )
+    parser.add_argument(
         "--verbose",
         action="store_true",
         help="show the libraries' logging (pydrake's INFO lines, drake-belief's warnings) as it comes; by "
@@ -180,6 +185,7 @@ def main(argv: Sequence[str] | None = None) -> Evaluation:
             retry_failed=args.retry_failed,
             plot=not args.no_plot,
             verbose=args.verbose,
+            robot_evidence=not args.no_robot_evidence,
         )
     except DrakeBeliefError as error:  # every mistake in the arguments, the out folder or its files
         parser.error(str(error))

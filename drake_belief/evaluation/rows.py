@@ -99,6 +99,7 @@ class Task:
     num_samples: int
     threshold: float
     verbose: bool = False
+    robot_evidence: bool = True
 
 
 LIBRARY_LOGGERS = ("drake", "drake_belief")  # pydrake's logger (its C++ spdlog follows its level) and ours
@@ -270,6 +271,8 @@ def _scene_row(task: Task) -> dict:
             camera_size=tuple(task.camera_size),
             num_samples=task.num_samples,
             verbose=False,
+            # The ablation's keyword only when asked for, so scene functions without it still run.
+            **({} if task.robot_evidence else {"robot_evidence": False}),
         )
         p_truth = p_truth_series(result, task.scene.truth_cars)
         final = float(result.p_one_car_final) if task.scene.truth_cars == 1 else 1.0 - float(result.p_one_car_final)

@@ -260,6 +260,7 @@ def evaluate(
     plot: bool = True,
     ray_runtime_env: Mapping[str, Any] | None = None,
     verbose: bool = False,
+    robot_evidence: bool = True,
 ) -> Evaluation:
     """Runs every scene under every strategy and writes the rows, the summary and the plot into ``out``.
 
@@ -294,6 +295,9 @@ def evaluate(
             it is.
         verbose: let the libraries' logging through (pydrake's INFO lines, drake-belief's warnings); by
             default it is quiet and each row counts its warnings per kind (``summary.md`` sums them).
+        robot_evidence: False for the ablation (``--no-robot-evidence``): the scene function is called with
+            ``robot_evidence=False`` (the train scenario then ignores the arm's swept cells); it is recorded in
+            ``run.json`` and in the rerun commands.
 
     Raises:
         InvalidParameterError: a bad argument, a scene function that cannot be imported, a strategy it does
@@ -321,6 +325,10 @@ def evaluate(
         threshold=threshold,
         scene_function=scene_function,
     )
+    if not isinstance(robot_evidence, (bool, np.bool_)):
+        raise InvalidParameterError(f"robot_evidence must be True or False, got {robot_evidence!r}")
+    if not robot_evidence:  # recorded only for the ablation, so that earlier runs' settings still match
+        settings["robot_evidence"] = False
     existing: list[dict] = []
     if results_path.exists() and results_path.stat().st_size > 0:
         if not resume:
@@ -331,7 +339,9 @@ def evaluate(
         if settings_path.exists():
             previous = _read_settings(settings_path)
             different = {
-                key: (previous.get(key), value) for key, value in settings.items() if previous.get(key) != value
+                key: (previous.get(key), settings.get(key))
+                for key in dict.fromkeys([*settings, *previous])
+                if previous.get(key) != settings.get(key)
             }
             if different:
                 raise InvalidParameterError(
@@ -367,6 +377,7 @@ def evaluate(
             num_samples,
             float(threshold),
             bool(verbose),
+            bool(robot_evidence),
         )
         for scene in all_scenes
         for strategy in strategies

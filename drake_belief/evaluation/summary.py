@@ -176,7 +176,9 @@ def rerun_command(row: Mapping, settings: Mapping) -> str:
     code = (
         f"from {module_name} import {attr}; "
         f"print({attr}(cars={row['truth_cars']}, strategy={row['strategy']!r}, seed={row['seed']}, "
-        f"camera_size=({width}, {height}), num_samples={settings['num_samples']}, verbose=True).p_one_car_final)"
+        f"camera_size=({width}, {height}), num_samples={settings['num_samples']}, "
+        + ("robot_evidence=False, " if settings.get("robot_evidence") is False else "")
+        + "verbose=True).p_one_car_final)"
     )
     return f"python -c {shlex.quote(code)}"
 
@@ -211,7 +213,8 @@ def write_summary(
         + ", ".join(f"{cars} car{'s' if cars == 2 else ''}: {n} scenes" for cars, n in truths.items()),
         f"- settings: seed {settings['seed']}, camera {settings['camera_size'][0]}x{settings['camera_size'][1]}, "
         f"{settings['num_samples']} samples per type, settled at P(truth) >= {settings['threshold']}, "
-        f"scene function {settings['scene_function']}",
+        f"scene function {settings['scene_function']}"
+        + (" (the ablation: robot_evidence=False)" if settings.get("robot_evidence") is False else ""),
         f"- this invocation: {new_rows} new rows, {where}, {wall_seconds:.1f} s wall",
         "- success rate: scenes that ended with P(truth) >= the threshold, of those that ran to the end; "
         "95% Wilson interval; time to decision: simulated seconds until P(truth) reached the threshold "
