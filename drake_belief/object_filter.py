@@ -1,25 +1,38 @@
 """The object filter: per object, type probabilities and a Gaussian pose per type.
 
 Each object has a finite set of candidate types (shapes) and a pose
-(x, y, z, yaw) of the frame a detector sees. For every type the filter keeps a
-Gaussian over that pose; a detection (a measured pose with its covariance and a
-likelihood of each type) is one Kalman step per type with the identity
-measurement model, with the yaw innovation wrapped into [-pi, pi), and a Bayes
-step on the types (the object filter of the paper's Sec. V):
+(x, y, z, yaw) of the frame a detector sees; roll and pitch are not modelled
+(objects rest upright). For every type the filter keeps a Gaussian over that
+pose; a detection (a measurement of some of the pose's components with its
+covariance, and a likelihood of each type) is one Kalman step per type whose
+measurement model H selects the components the detection observes
+(``Detection.observed``: all four, or a subset such as a centroid detector's
+x, y, z), with the yaw innovation wrapped into [-pi, pi), and a Bayes step on
+the types (the object filter of the paper's Sec. V):
 
-    P(t | z_1..k)  ∝  P(t | z_1..k-1) · P(z_k | t) · N(z_k; mu_t, S_t)
+    P(t | z_1..k)  ∝  P(t | z_1..k-1) · P(z_k | t) · N(H z_k; H mu_t, S_t)
 
-where S_t = P_t + R is the innovation covariance. Between steps every pose
-covariance grows by the process noise (objects are static but may be nudged).
+where S_t = H P_t H^T + R is the innovation covariance. A component a
+detection does not observe keeps its mean and variance (but for its
+correlation with observed ones, none with diagonal covariances). A type's
+rotational symmetry about z (``ObjectType.symmetry``: k-fold, or continuous)
+makes the filter wrap its yaw innovations modulo 2 pi / k, or not track its
+yaw at all (detections' yaws are ignored for it; its yaw mean and variance
+stay). Between steps every pose covariance grows by the process noise
+(objects are static but may be nudged).
 
 Two forms, as filterpy has them: :func:`predict` and :func:`update` act on
 arrays (one Gaussian) and return new ones; :class:`ObjectFilterState` holds
-every object's types and Gaussians and integrates whole detections.
+every object's types and Gaussians and integrates whole detections. The
+Kalman step itself lives in :mod:`drake_belief._kalman`.
 
 Gating: a detection whose squared Mahalanobis distance to every type's
-Gaussian (with S_t) exceeds ``gate`` is rejected (not integrated) and counted.
-The default is the 0.999 quantile of the chi-square distribution with 4
-degrees of freedom, so a detection that fits is rejected once in 1000.
+Gaussian (with S_t, over the components compared) exceeds the gate is
+rejected (not integrated) and counted. ``gate`` is given for four components;
+the default is the 0.999 quantile of the chi-square distribution with 4
+degrees of freedom, so a detection that fits is rejected once in 1000, and a
+detection comparing m components is held to the m-dof quantile of the same
+tail probability (:func:`gate_log_tail`, :func:`detection_log_fit`).
 """
 
 from __future__ import annotations
@@ -30,51 +43,41 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_belief._kalman import (
+    YAW,
+    check_dt,
+    checked_array,
+    checked_covariance,
+    checked_step,
+    chi_square_log_survival,
+    kalman_step,
+    log_density,
+    noise_covariance,
+    padded_covariance,
+    step_components,
+    symmetry_period,
+    tracked_components,
+    wrap_period,
+    wrapped_innovation,
+)
 from drake_belief._validation import is_real, validate_real_numbers
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError
-from drake_belief.objects import Detection, ObjectSpec, is_positive_definite, validate_object_specs
+from drake_belief.objects import (
+    POSE_COMPONENTS,
+    Detection,
+    ObjectSpec,
+    check_symmetry,
+    is_positive_definite,
+    observed_covariance,
+    observed_mask,
+    validate_object_specs,
+)
 from drake_belief.poses import wrap_angle
 
-YAW = 3  # index of the yaw in a pose (x, y, z, yaw)
 DEFAULT_GATE = 18.4668269529  # chi-square quantile 0.999, 4 degrees of freedom
 
 
 # -- argument checks ---------------------------------------------------------------------------------
-def _checked(value, shape: tuple[int, ...], name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    array = validate_real_numbers(value, name, error)
-    if array.shape != shape or not np.all(np.isfinite(array)):
-        raise error(f"{name} must be a finite array of shape {shape}, got {value!r}")
-    return array
-
-
-def _covariance(value, name: str, error: type[Exception] = InvalidParameterError) -> np.ndarray:
-    """A finite symmetric positive-definite 4x4 (it has a Cholesky factor): singular and indefinite ones are refused."""
-    matrix = _checked(value, (4, 4), name, error)
-    if not is_positive_definite(matrix):
-        raise error(f"{name} must be symmetric positive definite (a Cholesky factor), got {matrix.tolist()!r}")
-    return matrix
-
-
-def _noise_covariance(value, name: str) -> np.ndarray:
-    """A finite symmetric positive semi-definite 4x4 (zero noise allowed; every eigenvalue >= -1e-12 of the largest)."""
-    matrix = _checked(value, (4, 4), name)
-    if not np.allclose(matrix, matrix.T, atol=1e-12):
-        raise InvalidParameterError(f"{name} must be symmetric, got {matrix.tolist()!r}")
-    eigenvalues = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
-    if eigenvalues[0] < -1e-12 * max(float(np.abs(eigenvalues).max()), 1e-300):
-        raise InvalidParameterError(
-            f"{name} must be positive semi-definite (a covariance), got {matrix.tolist()!r} "
-            f"with eigenvalue {float(eigenvalues[0])!r}"
-        )
-    return matrix
-
-
-def _check_dt(dt: object) -> float:
-    if not is_real(dt) or not math.isfinite(dt) or dt < 0:
-        raise InvalidParameterError(f"dt must be a non-negative finite number, got {dt!r}")
-    return float(dt)
-
-
 def _count(value: object, name: str, low: int, high: int) -> int:
     """An int (not a bool or a float) in [low, high]."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
@@ -103,74 +106,90 @@ def predict(
             symmetric positive semi-definite (zero is allowed), or a ``dt`` that is
             not a non-negative finite number.
     """
-    mean_array = _checked(mean, (4,), "mean")
-    covariance_array = _covariance(covariance, "covariance")
-    noise = _noise_covariance(process_noise_covariance, "process_noise_covariance")
-    return mean_array.copy(), covariance_array + noise * _check_dt(dt)
+    mean_array = checked_array(mean, (4,), "mean")
+    covariance_array = checked_covariance(covariance, "covariance")
+    noise = noise_covariance(process_noise_covariance, "process_noise_covariance")
+    return mean_array.copy(), covariance_array + noise * check_dt(dt)
 
 
-def _innovation(mean, covariance, measurement, measurement_covariance):
-    innovation = np.asarray(measurement, dtype=np.float64) - mean
-    innovation[YAW] = wrap_angle(innovation[YAW])
-    return innovation, covariance + measurement_covariance
+def gate_log_tail(gate: float) -> float:
+    """log P(chi-square_4 > gate): a detection comparing m components passes at the m-dof quantile of this tail.
 
-
-def _mahalanobis_squared(mean, covariance, measurement, measurement_covariance) -> float:
-    innovation, innovation_covariance = _innovation(mean, covariance, measurement, measurement_covariance)
-    return float(innovation @ np.linalg.solve(innovation_covariance, innovation))
-
-
-def _checked_step(mean, covariance, measurement, measurement_covariance):
-    return (
-        _checked(mean, (4,), "mean"),
-        _covariance(covariance, "covariance"),
-        _checked(measurement, (4,), "measurement"),
-        _covariance(measurement_covariance, "measurement_covariance"),
-    )
+    Raises:
+        InvalidParameterError: a gate :func:`check_gate` refuses.
+    """
+    return chi_square_log_survival(check_gate(gate), 4)
 
 
 def mahalanobis_squared(
-    mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray, measurement_covariance: np.ndarray
+    mean: np.ndarray,
+    covariance: np.ndarray,
+    measurement: np.ndarray,
+    measurement_covariance: np.ndarray,
+    *,
+    observed: Sequence[str] | Sequence[bool] | None = None,
+    symmetry: int | str = 1,
 ) -> float:
     """Squared Mahalanobis distance of a measurement, v^T S^-1 v with v the wrapped innovation, S = P + R.
+
+    Over the observed components the type tracks (see :func:`update`); 0 when there are none.
 
     Raises:
         InvalidParameterError: as :func:`update`.
     """
-    return _mahalanobis_squared(*_checked_step(mean, covariance, measurement, measurement_covariance))
+    mean, covariance, measurement, noise, components, symmetry = checked_step(
+        mean, covariance, measurement, measurement_covariance, observed, symmetry
+    )
+    period = symmetry_period(symmetry)
+    innovation, innovation_covariance = wrapped_innovation(mean, covariance, measurement, noise, components, period)
+    return log_density(innovation, innovation_covariance)[0]
 
 
 def update(
-    mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray, measurement_covariance: np.ndarray
+    mean: np.ndarray,
+    covariance: np.ndarray,
+    measurement: np.ndarray,
+    measurement_covariance: np.ndarray,
+    *,
+    observed: Sequence[str] | Sequence[bool] | None = None,
+    symmetry: int | str = 1,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """One Kalman step for a direct measurement of (x, y, z, yaw), the yaw innovation wrapped.
+    """One Kalman step for a direct measurement of some of (x, y, z, yaw), the yaw innovation wrapped.
 
-    With v = wrap(z - mu), S = P + R and K = P S^-1: mu' = mu + K v (yaw wrapped),
-    P' = (I - K) P (I - K)^T + K R K^T (Joseph form, symmetrised).
+    The measurement model is z = H x + noise with H the rows of the identity of
+    the components compared: those ``observed`` (names or a bool mask, default
+    all four) that the type tracks (every one but the yaw of a ``symmetry ==
+    "continuous"`` type). With v = z_H - H mu (its yaw wrapped into
+    [-pi / k, pi / k) for a k-fold ``symmetry``), S = H P H^T + R and
+    K = P H^T S^-1: mu' = mu + K v (yaw wrapped into [-pi, pi)),
+    P' = (I - K H) P (I - K H)^T + K R K^T (Joseph form, symmetrised). A
+    component not compared changes only through its correlation with the
+    compared ones in P (not at all when P is block diagonal between them); a
+    continuous type's yaw does not change at all (its row of K is zero).
+
+    Args:
+        mean, covariance: the prior Gaussian over (x, y, z, yaw).
+        measurement: 4 numbers (x, y, z, yaw); only the observed ones are read
+            (the others may be anything, NaN included).
+        measurement_covariance: R of the observed components, m x m in pose
+            order, or a 4x4 of which only the observed rows and columns are read.
+        observed: which components the measurement has (default: all four).
+        symmetry: the type's rotational symmetry about z (an int k >= 1 or "continuous").
 
     Returns:
-        The new mean, the new covariance and log N(v; 0, S), the measurement's log-likelihood.
+        The new mean, the new covariance and log N(v; 0, S), the measurement's
+        log-likelihood over the components compared (0 when there are none).
 
     Raises:
         InvalidParameterError: arrays of the wrong shape, not real numbers or not
-            finite, or a covariance or measurement covariance that is not
-            symmetric positive definite (singular or indefinite: no Cholesky factor).
+            finite (where read), a covariance or measurement covariance that is not
+            symmetric positive definite (singular or indefinite: no Cholesky
+            factor), a bad ``observed`` or ``symmetry``.
     """
-    return _update(*_checked_step(mean, covariance, measurement, measurement_covariance))
-
-
-def _update(mean, covariance, measurement, measurement_covariance):
-    innovation, innovation_covariance = _innovation(mean, covariance, measurement, measurement_covariance)
-    gain = np.linalg.solve(innovation_covariance, covariance).T  # P S^-1 (S and P symmetric)
-    new_mean = mean + gain @ innovation
-    new_mean[YAW] = wrap_angle(new_mean[YAW])
-    identity_minus_gain = np.eye(4) - gain
-    new_covariance = identity_minus_gain @ covariance @ identity_minus_gain.T + gain @ measurement_covariance @ gain.T
-    new_covariance = 0.5 * (new_covariance + new_covariance.T)
-    _, log_determinant = np.linalg.slogdet(innovation_covariance)
-    mahalanobis = float(innovation @ np.linalg.solve(innovation_covariance, innovation))
-    log_likelihood = -0.5 * (mahalanobis + log_determinant + 4.0 * math.log(2.0 * math.pi))
-    return new_mean, new_covariance, log_likelihood
+    mean, covariance, measurement, noise, components, symmetry = checked_step(
+        mean, covariance, measurement, measurement_covariance, observed, symmetry
+    )
+    return kalman_step(mean, covariance, measurement, noise, components, symmetry)
 
 
 kalman_update = update  # the name of the update in earlier versions
@@ -256,12 +275,20 @@ class ObjectFilterState:
                 semi-definite 4x4 or a ``dt`` that is not a non-negative finite
                 number; the state is left unchanged.
         """
-        noise = _noise_covariance(process_noise_covariance, "process_noise_covariance")
-        self.covariances += noise * _check_dt(dt)
+        noise = noise_covariance(process_noise_covariance, "process_noise_covariance")
+        self.covariances += noise * check_dt(dt)
 
-    def integrate(self, object_index: int, num_types: int, detection: Detection, *, gate: float = DEFAULT_GATE) -> bool:
+    def integrate(
+        self,
+        object_index: int,
+        num_types: int,
+        detection: Detection,
+        *,
+        gate: float = DEFAULT_GATE,
+        symmetries: Sequence[int | str] | None = None,
+    ) -> bool:
         """Integrate one detection of object ``object_index``, in place; see :func:`integrate_detection`."""
-        return integrate_detection(self, object_index, num_types, detection, gate=gate)
+        return integrate_detection(self, object_index, num_types, detection, gate=gate, symmetries=symmetries)
 
 
 def initial_state(specs: Sequence[ObjectSpec]) -> ObjectFilterState:
@@ -304,18 +331,28 @@ def check_gate(gate: object) -> float:
     return float(gate)
 
 
-def _checked_detection(detection: object, num_types: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
-    """A detection's pose (4,), symmetrised covariance (4, 4), type likelihoods (num_types,) and time."""
+def _checked_detection(
+    detection: object, num_types: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None, np.ndarray]:
+    """A detection's pose (4,; 0 where not observed), symmetrised covariance padded to a 4x4 (zeros where not
+    observed), type likelihoods (num_types,), time and observed mask (4,)."""
     if not isinstance(detection, Detection):
         raise InvalidTypeError(f"detection must be a Detection, got {type(detection).__name__}")
     where = f"detection of object {detection.object_name!r}"
+    mask = observed_mask(detection.observed, f"{where}: observed")
+    names = ", ".join(n for n, keep in zip(POSE_COMPONENTS, mask) if keep)
     pose = validate_real_numbers(detection.pose, f"{where}: pose", InvalidSensorDataError).reshape(-1)
-    if pose.shape != (4,) or not np.all(np.isfinite(pose)):
-        raise InvalidSensorDataError(f"{where} has pose {detection.pose!r}; it must be 4 finite numbers x, y, z, yaw")
-    covariance = validate_real_numbers(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
-    if not is_positive_definite(covariance):
+    if pose.shape != (4,) or not np.all(np.isfinite(pose[mask])):
         raise InvalidSensorDataError(
-            f"{where} has a covariance that is not a symmetric positive-definite 4x4: {covariance.tolist()!r}"
+            f"{where} has pose {detection.pose!r}; it must be 4 numbers x, y, z, yaw, finite where observed ({names})"
+        )
+    covariance = validate_real_numbers(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
+    block = observed_covariance(covariance, mask)
+    count = int(mask.sum())
+    if block is None or not is_positive_definite(block, count):
+        raise InvalidSensorDataError(
+            f"{where} has a covariance that is not a symmetric positive-definite {count}x{count} of its observed "
+            f"components ({names}; or a 4x4 whose observed block is one): {covariance.tolist()!r}"
         )
     likelihoods = validate_real_numbers(
         detection.type_likelihoods, f"{where}: type likelihoods", InvalidSensorDataError
@@ -335,16 +372,112 @@ def _checked_detection(detection: object, num_types: int) -> tuple[np.ndarray, n
             raise InvalidSensorDataError(f"{where} has time {detection.time!r}; it must be a finite number or None")
         time = float(time)
     # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
-    return pose, 0.5 * (covariance + covariance.T), likelihoods, time
+    padded = padded_covariance(0.5 * (block + block.T), mask)
+    return np.where(mask, pose, 0.0), padded, likelihoods, time, mask
+
+
+def _checked_symmetries(symmetries: Sequence[int | str] | None, num_types: int) -> tuple[int | str, ...]:
+    if symmetries is None:
+        return (1,) * num_types
+    if isinstance(symmetries, str) or not isinstance(symmetries, Sequence):
+        raise InvalidParameterError(f"symmetries must be a sequence of one symmetry per type, got {symmetries!r}")
+    if len(symmetries) != num_types:
+        raise InvalidParameterError(f"symmetries must have {num_types} entries (one per type), got {symmetries!r}")
+    return tuple(check_symmetry(s, f"symmetries[{t}]") for t, s in enumerate(symmetries))
+
+
+def _checked_object(state: object, object_index: object, num_types: object, symmetries) -> tuple[int, int, tuple]:
+    """The object index, type count and symmetries, checked, with the state's Gaussians of that object."""
+    if not isinstance(state, ObjectFilterState):
+        raise InvalidTypeError(f"state must be an ObjectFilterState, got {type(state).__name__}")
+    i = _count(object_index, "object_index (an object of the filter state)", 0, state.num_objects - 1)
+    count = _count(num_types, "num_types", 1, int(state.type_probabilities.shape[1]))
+    checked_symmetries = _checked_symmetries(symmetries, count)
+    prior = state.type_probabilities[i, :count]
+    if not np.all(np.isfinite(prior)) or np.any(prior < 0) or not prior.max() > 0:
+        raise InvalidParameterError(
+            f"the type probabilities of object {i} in the filter state must be non-negative and finite, not all zero, "
+            f"got {prior.tolist()}"
+        )
+    for t in range(count):
+        if not np.all(np.isfinite(state.means[i, t])) or not is_positive_definite(state.covariances[i, t]):
+            raise InvalidParameterError(
+                f"the filter state's Gaussian of object {i}, type {t} must have a finite mean and a symmetric "
+                f"positive-definite covariance, got mean {state.means[i, t].tolist()} and covariance "
+                f"{state.covariances[i, t].tolist()}"
+            )
+    return i, count, checked_symmetries
+
+
+def _log_fit(state: ObjectFilterState, i: int, symmetries: tuple, measurement, noise, mask) -> float:
+    """max over the types of non-zero probability of log P(chi-square_m > d_t), m the components compared."""
+    best = -math.inf
+    for t, symmetry in enumerate(symmetries):
+        if not state.type_probabilities[i, t] > 0.0:
+            continue
+        components = step_components(mask, symmetry)
+        innovation, innovation_covariance = wrapped_innovation(
+            state.means[i, t], state.covariances[i, t], measurement, noise, components, symmetry_period(symmetry)
+        )
+        distance, _ = log_density(innovation, innovation_covariance)
+        best = max(best, chi_square_log_survival(distance, int(components.size)))
+    return best
+
+
+def detection_log_fit(
+    state: ObjectFilterState,
+    object_index: int,
+    num_types: int,
+    detection: Detection,
+    *,
+    symmetries: Sequence[int | str] | None = None,
+) -> float:
+    """How well a detection fits object ``object_index``'s belief: a log tail probability, 0 (best) to -inf.
+
+    For each type of non-zero probability, d_t is the squared Mahalanobis
+    distance of the detection over the m_t components compared (those it
+    observes that the type tracks) and its fit is log P(chi-square with m_t
+    degrees of freedom > d_t) (0 when nothing is compared); the detection's fit
+    is the best over the types. :func:`integrate_detection` rejects a detection
+    whose fit is below :func:`gate_log_tail` of its gate; among reports that
+    compare the same components it orders them as their distances do.
+
+    Raises:
+        As :func:`integrate_detection` (but for the gate).
+    """
+    i, count, checked_symmetries = _checked_object(state, object_index, num_types, symmetries)
+    measurement, noise, _, _, mask = _checked_detection(detection, count)
+    return _log_fit(state, i, checked_symmetries, measurement, noise, mask)
 
 
 def integrate_detection(
-    state: ObjectFilterState, object_index: int, num_types: int, detection: Detection, *, gate: float = DEFAULT_GATE
+    state: ObjectFilterState,
+    object_index: int,
+    num_types: int,
+    detection: Detection,
+    *,
+    gate: float = DEFAULT_GATE,
+    symmetries: Sequence[int | str] | None = None,
 ) -> bool:
     """Kalman step of every type's Gaussian and Bayes step on the types, in place.
 
-    When the detection's squared Mahalanobis distance exceeds ``gate`` for every
-    type of non-zero probability, nothing is integrated and ``num_rejected``
+    Each type's Kalman step (:func:`update`) compares the components the
+    detection observes (``detection.observed``) that the type tracks (all but
+    the yaw of a continuously symmetric type), its yaw innovation wrapped
+    modulo 2 pi / k for a k-fold type (``symmetries[t]``, from
+    :attr:`drake_belief.objects.ObjectType.symmetry`; default: no symmetry).
+    The Bayes step on the types uses each type's likelihood over the
+    components every type of the object compares (the yaw only when no type is
+    continuously symmetric: a yaw a symmetric type cannot explain is no
+    evidence against it), times ``detection.type_likelihoods``.
+
+    Gating: ``gate`` is the squared Mahalanobis distance threshold of a
+    detection compared on all four components; one compared on m components
+    is held to the chi-square quantile of m degrees of freedom with the same
+    tail probability (for the default, the 0.999 quantile: 18.47, 16.27,
+    13.82, 10.83 for 4, 3, 2, 1 components). When the detection is outside
+    the gate for every type of non-zero probability (:func:`detection_log_fit`
+    below :func:`gate_log_tail`), nothing is integrated and ``num_rejected``
     counts it (the caller reports it: :class:`drake_belief.systems.ObjectFilter`
     logs the first rejection as a warning).
 
@@ -354,53 +487,46 @@ def integrate_detection(
     Raises:
         InvalidTypeError: ``state`` is not an ObjectFilterState or ``detection`` not a Detection.
         InvalidParameterError: an object index or type count that is not an
-            integer in range (a bool or a float included), a bad ``gate``, or a
-            state whose Gaussians of this object are not finite with symmetric
-            positive-definite covariances.
-        InvalidSensorDataError: a detection whose pose is not 4 finite numbers,
-            whose covariance is not symmetric positive definite, whose type
+            integer in range (a bool or a float included), a bad ``gate``, bad
+            ``symmetries`` (not one :func:`~drake_belief.objects.check_symmetry`
+            value per type), or a state whose Gaussians of this object are not
+            finite with symmetric positive-definite covariances.
+        InvalidSensorDataError: a detection whose ``observed`` is bad, whose
+            pose is not 4 numbers finite where observed, whose covariance is not
+            symmetric positive definite on the observed components, whose type
             likelihoods are not ``num_types`` non-negative finite numbers (not all
             zero), or whose time is not a finite number or None.
 
         Every check is made before anything is written: a rejected call leaves the state unchanged.
     """
-    if not isinstance(state, ObjectFilterState):
-        raise InvalidTypeError(f"state must be an ObjectFilterState, got {type(state).__name__}")
-    i = _count(object_index, "object_index (an object of the filter state)", 0, state.num_objects - 1)
-    num_types = _count(num_types, "num_types", 1, int(state.type_probabilities.shape[1]))
+    i, num_types, checked_symmetries = _checked_object(state, object_index, num_types, symmetries)
     gate = check_gate(gate)
-    measurement, measurement_covariance, likelihoods, time = _checked_detection(detection, num_types)
+    measurement, measurement_covariance, likelihoods, time, mask = _checked_detection(detection, num_types)
     prior = state.type_probabilities[i, :num_types]
-    if not np.all(np.isfinite(prior)) or np.any(prior < 0) or not prior.max() > 0:
-        raise InvalidParameterError(
-            f"the type probabilities of object {i} in the filter state must be non-negative and finite, not all zero, "
-            f"got {prior.tolist()}"
-        )
-    for t in range(num_types):
-        if not np.all(np.isfinite(state.means[i, t])) or not is_positive_definite(state.covariances[i, t]):
-            raise InvalidParameterError(
-                f"the filter state's Gaussian of object {i}, type {t} must have a finite mean and a symmetric "
-                f"positive-definite covariance, got mean {state.means[i, t].tolist()} and covariance "
-                f"{state.covariances[i, t].tolist()}"
-            )
-    live = [t for t in range(num_types) if prior[t] > 0.0]
-    distances = [
-        _mahalanobis_squared(state.means[i, t], state.covariances[i, t], measurement, measurement_covariance)
-        for t in live
-    ]
-    if min(distances) > gate:
+    if _log_fit(state, i, checked_symmetries, measurement, measurement_covariance, mask) < gate_log_tail(gate):
         assert state.num_rejected is not None  # set by __post_init__
         state.num_rejected[i] += 1
         return False
+    common = mask.copy()
+    for symmetry in checked_symmetries:
+        common &= tracked_components(symmetry)
+    common_components = np.flatnonzero(common)
     log_weights = np.full(num_types, -np.inf)
     with np.errstate(divide="ignore"):
         log_prior = np.log(prior) + np.log(likelihoods)
     new_means = np.empty((num_types, 4))
     new_covariances = np.empty((num_types, 4, 4))
-    for t in range(num_types):
-        new_means[t], new_covariances[t], log_likelihood = _update(
-            state.means[i, t], state.covariances[i, t], measurement, measurement_covariance
+    for t, symmetry in enumerate(checked_symmetries):
+        mean, covariance = state.means[i, t], state.covariances[i, t]
+        components = step_components(mask, symmetry)
+        new_means[t], new_covariances[t], log_likelihood = kalman_step(
+            mean, covariance, measurement, measurement_covariance, components, symmetry
         )
+        if components.size != common_components.size:  # the type compares more than every type does
+            innovation, innovation_covariance = wrapped_innovation(
+                mean, covariance, measurement, measurement_covariance, common_components, symmetry_period(symmetry)
+            )
+            _, log_likelihood = log_density(innovation, innovation_covariance)
         log_weights[t] = log_prior[t] + log_likelihood
     # Everything is computed: from here on nothing can fail, and the state is written.
     state.means[i, :num_types] = new_means
@@ -421,10 +547,14 @@ __all__ = [
     "DEFAULT_GATE",
     "ObjectFilterState",
     "check_gate",
+    "chi_square_log_survival",
+    "detection_log_fit",
+    "gate_log_tail",
     "initial_state",
     "integrate_detection",
     "kalman_update",
     "mahalanobis_squared",
     "predict",
     "update",
+    "wrap_period",
 ]

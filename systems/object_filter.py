@@ -21,8 +21,8 @@ from drake_belief.object_filter import (
     DEFAULT_GATE,
     ObjectFilterState,
     check_gate,
+    detection_log_fit,
     initial_state,
-    mahalanobis_squared,
 )
 from drake_belief.objects import ObjectSpec, validate_detection, validate_object_specs
 from drake_belief.systems._checks import check_period, read_input
@@ -59,19 +59,27 @@ class ObjectFilter(LeafSystem):
     (an empty list, or an unconnected port, means nothing was seen). Every
     ``period`` seconds the filter grows each pose covariance by the process
     noise and integrates the detections on the port, in order
-    (:func:`drake_belief.object_filter.integrate_detection`). A detection
+    (:func:`drake_belief.object_filter.integrate_detection`): each type's
+    Gaussian is updated on the components the detection observes
+    (``Detection.observed``; a position-only detection leaves the yaw as it
+    was) and its yaw tracked modulo 2 pi / k for a k-fold symmetric type, not
+    at all for a continuously symmetric one (``ObjectType.symmetry``). Roll
+    and pitch are not modelled: objects rest upright. A detection
     with a ``time`` is integrated only when it is strictly newer than every
     timed detection of its object integrated before it (in earlier steps or
     earlier in this list); otherwise it is skipped, so a slower detector can
     hold its output over several filter steps. Detections without a time are
     always integrated, unless the gate rejects them: a detection farther than
-    ``gate`` (squared Mahalanobis distance) from every type's Gaussian is
+    ``gate`` (squared Mahalanobis distance; for a detection compared on fewer
+    than four components, the chi-square quantile of as many degrees of
+    freedom with the same tail probability) from every type's Gaussian is
     counted in the state's ``num_rejected`` and not integrated; the first
     rejection logs a warning. Several new timed reports of one object with the
     same time (a detector's clutter beside the true report: at most one of them
     is the object) are associated by nearest neighbour: only the one nearest
     the belief (the smallest squared Mahalanobis distance to a type's Gaussian
-    of non-zero probability; the first of equals) goes on to the gate, and the
+    of non-zero probability, as a chi-square tail probability when the reports
+    observe different components; the first of equals) goes on to the gate, and the
     others are counted in ``num_rejected`` too.
     ``object_belief`` is a :class:`~drake_belief.systems.messages.ObjectBeliefMessage`;
     its ``rejected_detections`` is that count per object (a detector's clutter
@@ -83,15 +91,18 @@ class ObjectFilter(LeafSystem):
         process_noise: standard deviations (x, y, z in m, yaw in rad) of the
             pose random walk per sqrt(second); the covariance grows by
             diag(process_noise**2) * period every step.
-        gate: squared Mahalanobis distance beyond which a detection is
-            rejected (default: the chi-square 0.999 quantile for 4 degrees of
-            freedom, 18.47; ``math.inf`` turns gating off).
+        gate: squared Mahalanobis distance beyond which a detection of all
+            four components is rejected (default: the chi-square 0.999
+            quantile for 4 degrees of freedom, 18.47; with fewer components
+            the quantile of the same tail: 16.27, 13.82, 10.83 for 3, 2, 1;
+            ``math.inf`` turns gating off).
 
     Raises:
         InvalidParameterError: bad object descriptions, period, process noise or gate.
         InvalidSensorDataError: (during an update) a detection of an unknown
-            object, a covariance that is not positive definite, a non-finite
-            pose, wrong type likelihoods, a time that is not a finite number,
+            object, a bad ``observed``, a covariance that is not positive
+            definite on the observed components, a pose not finite where
+            observed, wrong type likelihoods, a time that is not a finite number,
             or fields that are not numbers; the message names the port, the
             detection and the value, and nothing of the step is integrated.
     """
@@ -117,6 +128,7 @@ class ObjectFilter(LeafSystem):
         self._process_noise_covariance = np.diag(noise**2)
         self._index_of = {spec.name: i for i, spec in enumerate(self._specs)}
         self._num_types = [len(spec.types) for spec in self._specs]
+        self._symmetries = [tuple(t.symmetry for t in spec.types) for spec in self._specs]
         self._warned_rejected = False  # logging only; not state
 
         self._detections_port = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
@@ -176,7 +188,9 @@ class ObjectFilter(LeafSystem):
             if detection.time is not None and float(detection.time) <= new_state.last_detection_time[i]:
                 continue
             try:
-                integrated = new_state.integrate(i, self._num_types[i], detection, gate=self._gate)
+                integrated = new_state.integrate(
+                    i, self._num_types[i], detection, gate=self._gate, symmetries=self._symmetries[i]
+                )
             except InvalidSensorDataError as error:  # what the core refuses beyond validate_detection (bools)
                 raise InvalidSensorDataError(f"ObjectFilter input 'detections': detection {k}: {error}") from None
             if not integrated and not self._warned_rejected:
@@ -207,20 +221,11 @@ class ObjectFilter(LeafSystem):
         for (i, _), members in groups.items():
             if len(members) < 2:
                 continue
-            live = [t for t in range(self._num_types[i]) if state.type_probabilities[i, t] > 0.0]
-            distances = [
-                min(
-                    mahalanobis_squared(
-                        state.means[i, t],
-                        state.covariances[i, t],
-                        np.asarray(detections[k].pose, dtype=np.float64).reshape(4),
-                        np.asarray(detections[k].covariance, dtype=np.float64),
-                    )
-                    for t in live
-                )
+            fits = [
+                detection_log_fit(state, i, self._num_types[i], detections[k], symmetries=self._symmetries[i])
                 for k in members
             ]
-            nearest = members[int(np.argmin(distances))]
+            nearest = members[int(np.argmax(fits))]
             beaten.update(k for k in members if k != nearest)
         return beaten
 

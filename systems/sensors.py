@@ -30,8 +30,8 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import AbstractStateIndex, Context, InputPort, LeafSystem, OutputPort, State
 from pydrake.systems.sensors import ImageLabel16I
 
-from drake_belief.errors import InvalidParameterError, MissingPortError
-from drake_belief.objects import Detection
+from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, MissingPortError
+from drake_belief.objects import Detection, observed_components, observed_mask
 from drake_belief.poses import matrix_to_pose, wrap_angle
 from drake_belief.systems._checks import check_integer, check_period, check_unit_interval, pose_matrix, read_input
 from drake_belief.systems.messages import ContactBodiesMessage
@@ -166,7 +166,12 @@ class SimulatedObjectDetector(LeafSystem):
     :class:`~drake_belief.objects.Detection` per seen object in its
     state: the object frame's (x, y, z, yaw) plus Gaussian noise of standard
     deviations ``noise``, with covariance diag(noise**2) and the measurement
-    time. The noise comes from a generator seeded by (seed, step number), so a
+    time. With ``observed`` a subset of ("x", "y", "z", "yaw") (for example
+    ``("x", "y", "z")``: a centroid detector, which has no yaw) the detections
+    carry that ``observed``, NaN in the pose components not observed and the
+    covariance of the observed ones only (m x m); the noise is drawn for all
+    four either way, so the observed components are those of a full detector
+    with the same seed. The noise comes from a generator seeded by (seed, step number), so a
     simulation is reproducible and the output (the state) caches normally.
     ``detections`` is that list (empty before the first update). With
     ``label_image`` unconnected nothing is seen (no detections); ``body_poses``
@@ -202,12 +207,15 @@ class SimulatedObjectDetector(LeafSystem):
         clutter_region: (lower, upper) world corners (metres) of the box clutter is
             drawn in; needed when ``clutter_rate`` > 0 (e.g. the grid's bounds,
             the space the camera looks at).
+        observed: the pose components the detections report (names from
+            ("x", "y", "z", "yaw") or a bool mask of length 4; default all four).
 
     Raises:
         InvalidParameterError: an object body the plant does not have, repeated names, bad parameters
             (a probability outside [0, 1], a negative or non-finite clutter rate, a
             clutter rate without a clutter region, a region that is not two finite
-            corners with lower < upper).
+            corners with lower < upper, an ``observed`` that is not a non-empty
+            set of pose components).
     """
 
     def __init__(
@@ -223,8 +231,14 @@ class SimulatedObjectDetector(LeafSystem):
         wrong_object_probability: float = 0.0,
         clutter_rate: float = 0.0,
         clutter_region: tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray] | None = None,
+        observed: Sequence[str] | Sequence[bool] = ("x", "y", "z", "yaw"),
     ):
         super().__init__()
+        try:
+            self._observed = observed_components(observed, "SimulatedObjectDetector observed")
+        except InvalidSensorDataError as error:  # a constructor argument, not sensor data
+            raise InvalidParameterError(str(error)) from None
+        self._observed_mask = observed_mask(self._observed)
         self._period = check_period("SimulatedObjectDetector", period)
         self._detection_probability = check_unit_interval(detection_probability, "detection_probability")
         self._wrong_object_probability = check_unit_interval(wrong_object_probability, "wrong_object_probability")
@@ -244,7 +258,8 @@ class SimulatedObjectDetector(LeafSystem):
         self._min_pixels = check_integer(min_pixels, "min_pixels", 1)
         self._seed = check_integer(seed, "seed", 0)
         self._noise = standard_deviations
-        self._covariance = np.diag(standard_deviations**2)
+        mask = self._observed_mask
+        self._covariance = np.diag(standard_deviations**2)[np.ix_(mask, mask)]  # of the observed components
         self._objects = []  # (name, body index, X_BO, labels, likelihoods): constants, not state
         names = set()
         for k, obj in enumerate(objects):
@@ -299,6 +314,11 @@ class SimulatedObjectDetector(LeafSystem):
     def clutter_rate(self) -> float:
         return self._clutter_rate
 
+    @property
+    def observed(self) -> tuple[str, ...]:
+        """The pose components the detections report, in pose order."""
+        return self._observed
+
     def detector_state(self, context: Context) -> DetectorState:
         """The state in a context (do not modify it): the last detections and the error counts."""
         return cast(DetectorState, context.get_abstract_state(self._state_index).get_value())
@@ -307,10 +327,11 @@ class SimulatedObjectDetector(LeafSystem):
         _, _, _, _, likelihoods = self._objects[k]
         return Detection(
             object_name=self._objects[k][0],
-            pose=pose,
+            pose=np.where(self._observed_mask, pose, np.nan),
             covariance=self._covariance.copy(),
             type_likelihoods=likelihoods.copy(),
             time=time,
+            observed=self._observed,
         )
 
     def _Update(self, context: Context, state: State) -> None:
