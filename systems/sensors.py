@@ -171,8 +171,9 @@ class SimulatedObjectDetector(LeafSystem):
     carry that ``observed``, NaN in the pose components not observed and the
     covariance of the observed ones only (m x m); the noise is drawn for all
     four either way, so the observed components are those of a full detector
-    with the same seed. The noise comes from a generator seeded by (seed, step number), so a
-    simulation is reproducible and the output (the state) caches normally.
+    with the same seed. The noise comes from a generator seeded by (seed,
+    step number), so a simulation is reproducible and the output (the state)
+    caches normally.
     ``detections`` is that list (empty before the first update). With
     ``label_image`` unconnected nothing is seen (no detections); ``body_poses``
     must be connected once something is seen.
