@@ -135,6 +135,10 @@ def padded_covariance(block: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def wrapped_innovation(mean, covariance, measurement, measurement_covariance, components, period):
     """Innovation v and its covariance S = P + R over ``components`` (indices), the yaw wrapped modulo ``period``."""
+    if components.size == 4:  # every component: no index arrays
+        innovation = measurement - mean
+        innovation[YAW] = wrap_period(innovation[YAW], period)
+        return innovation, covariance + measurement_covariance
     innovation = measurement[components] - mean[components]
     if components.size and components[-1] == YAW:
         innovation[-1] = wrap_period(innovation[-1], period)
@@ -142,18 +146,37 @@ def wrapped_innovation(mean, covariance, measurement, measurement_covariance, co
     return innovation, covariance[rows] + measurement_covariance[rows]
 
 
-def log_density(innovation: np.ndarray, innovation_covariance: np.ndarray) -> tuple[float, float]:
-    """(v^T S^-1 v, log N(v; 0, S)); (0, 0) for no components."""
+def mahalanobis(innovation: np.ndarray, innovation_covariance: np.ndarray) -> float:
+    """v^T S^-1 v; 0 for no components."""
+    if innovation.size == 0:
+        return 0.0
+    return float(innovation @ np.linalg.solve(innovation_covariance, innovation))
+
+
+def log_density(
+    innovation: np.ndarray, innovation_covariance: np.ndarray, distance: float | None = None
+) -> tuple[float, float]:
+    """(v^T S^-1 v, log N(v; 0, S)); (0, 0) for no components. ``distance``: v^T S^-1 v when known already."""
     if innovation.size == 0:
         return 0.0, 0.0
-    mahalanobis = float(innovation @ np.linalg.solve(innovation_covariance, innovation))
+    if distance is None:
+        distance = mahalanobis(innovation, innovation_covariance)
     _, log_determinant = np.linalg.slogdet(innovation_covariance)
-    return mahalanobis, -0.5 * (mahalanobis + log_determinant + innovation.size * math.log(TWO_PI))
+    return distance, -0.5 * (distance + log_determinant + innovation.size * math.log(TWO_PI))
+
+
+_COMPONENTS: dict[tuple[bytes, int | str], np.ndarray] = {}
 
 
 def step_components(mask: np.ndarray, symmetry: int | str) -> np.ndarray:
-    """Indices of the components a Kalman step compares: observed (``mask``) and tracked by the type."""
-    return np.flatnonzero(mask & tracked_components(symmetry))
+    """Indices of the components a Kalman step compares: observed (``mask``) and tracked by the type (read-only)."""
+    key = (np.asarray(mask, dtype=bool).tobytes(), symmetry)
+    components = _COMPONENTS.get(key)
+    if components is None:
+        components = np.flatnonzero(mask & tracked_components(symmetry))
+        components.setflags(write=False)
+        _COMPONENTS[key] = components  # at most 16 masks x the symmetries in use
+    return components
 
 
 def checked_step(mean, covariance, measurement, measurement_covariance, observed, symmetry):
@@ -187,24 +210,37 @@ def checked_step(mean, covariance, measurement, measurement_covariance, observed
     )
 
 
-def kalman_step(mean, covariance, measurement, measurement_covariance, components, symmetry):
-    """The Kalman step over ``components``; the measurement covariance is a 4x4 read on those rows only."""
-    innovation, innovation_covariance = wrapped_innovation(
-        mean, covariance, measurement, measurement_covariance, components, symmetry_period(symmetry)
-    )
+def kalman_step(
+    mean, covariance, measurement, measurement_covariance, components, symmetry, innovation=None, distance=None
+):
+    """The Kalman step over ``components``; the measurement covariance is a 4x4 read on those rows only.
+
+    ``innovation``: the ``(v, S)`` of :func:`wrapped_innovation` and ``distance`` v^T S^-1 v, when the
+    caller has them already.
+    """
+    if innovation is None:
+        innovation = wrapped_innovation(
+            mean, covariance, measurement, measurement_covariance, components, symmetry_period(symmetry)
+        )
     if components.size == 0:
         return mean.copy(), covariance.copy(), 0.0
-    gain = np.linalg.solve(innovation_covariance, covariance[components]).T  # P H^T S^-1 (S and P symmetric)
+    v, innovation_covariance = innovation
+    full = components.size == 4
+    gain = np.linalg.solve(innovation_covariance, covariance if full else covariance[components]).T  # P H^T S^-1
     if symmetry == CONTINUOUS_SYMMETRY:
         gain[YAW] = 0.0  # the yaw is not tracked: no correlation moves it
-    new_mean = mean + gain @ innovation
+    new_mean = mean + gain @ v
     new_mean[YAW] = wrap_angle(new_mean[YAW])
-    identity_minus_gain = np.eye(4)
-    identity_minus_gain[:, components] -= gain
-    noise = measurement_covariance[np.ix_(components, components)]
+    if full:
+        identity_minus_gain = np.eye(4) - gain
+        noise = measurement_covariance
+    else:
+        identity_minus_gain = np.eye(4)
+        identity_minus_gain[:, components] -= gain
+        noise = measurement_covariance[np.ix_(components, components)]
     new_covariance = identity_minus_gain @ covariance @ identity_minus_gain.T + gain @ noise @ gain.T
     new_covariance = 0.5 * (new_covariance + new_covariance.T)
-    _, log_likelihood = log_density(innovation, innovation_covariance)
+    _, log_likelihood = log_density(v, innovation_covariance, distance)
     return new_mean, new_covariance, log_likelihood
 
 
@@ -219,6 +255,7 @@ __all__ = [
     "wrapped_innovation",
     "kalman_step",
     "log_density",
+    "mahalanobis",
     "noise_covariance",
     "padded_covariance",
     "step_components",

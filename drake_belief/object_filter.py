@@ -52,6 +52,7 @@ from drake_belief._kalman import (
     chi_square_log_survival,
     kalman_step,
     log_density,
+    mahalanobis,
     noise_covariance,
     padded_covariance,
     step_components,
@@ -141,8 +142,7 @@ def mahalanobis_squared(
         mean, covariance, measurement, measurement_covariance, observed, symmetry
     )
     period = symmetry_period(symmetry)
-    innovation, innovation_covariance = wrapped_innovation(mean, covariance, measurement, noise, components, period)
-    return log_density(innovation, innovation_covariance)[0]
+    return mahalanobis(*wrapped_innovation(mean, covariance, measurement, noise, components, period))
 
 
 def update(
@@ -409,18 +409,24 @@ def _checked_object(state: object, object_index: object, num_types: object, symm
     return i, count, checked_symmetries
 
 
-def _log_fit(state: ObjectFilterState, i: int, symmetries: tuple, measurement, noise, mask) -> float:
-    """max over the types of non-zero probability of log P(chi-square_m > d_t), m the components compared."""
-    best = -math.inf
+def _innovations(state: ObjectFilterState, i: int, symmetries: tuple, measurement, noise, mask) -> list:
+    """Per type: (components compared, (v, S), v^T S^-1 v) of the detection against the type's Gaussian."""
+    result = []
     for t, symmetry in enumerate(symmetries):
-        if not state.type_probabilities[i, t] > 0.0:
-            continue
         components = step_components(mask, symmetry)
-        innovation, innovation_covariance = wrapped_innovation(
+        innovation = wrapped_innovation(
             state.means[i, t], state.covariances[i, t], measurement, noise, components, symmetry_period(symmetry)
         )
-        distance, _ = log_density(innovation, innovation_covariance)
-        best = max(best, chi_square_log_survival(distance, int(components.size)))
+        result.append((components, innovation, mahalanobis(*innovation)))
+    return result
+
+
+def _log_fit(state: ObjectFilterState, i: int, innovations: list) -> float:
+    """max over the types of non-zero probability of log P(chi-square_m > d_t), m the components compared."""
+    best = -math.inf
+    for t, (components, _, distance) in enumerate(innovations):
+        if state.type_probabilities[i, t] > 0.0:
+            best = max(best, chi_square_log_survival(distance, int(components.size)))
     return best
 
 
@@ -447,7 +453,7 @@ def detection_log_fit(
     """
     i, count, checked_symmetries = _checked_object(state, object_index, num_types, symmetries)
     measurement, noise, _, _, mask = _checked_detection(detection, count)
-    return _log_fit(state, i, checked_symmetries, measurement, noise, mask)
+    return _log_fit(state, i, _innovations(state, i, checked_symmetries, measurement, noise, mask))
 
 
 def integrate_detection(
@@ -503,7 +509,8 @@ def integrate_detection(
     gate = check_gate(gate)
     measurement, measurement_covariance, likelihoods, time, mask = _checked_detection(detection, num_types)
     prior = state.type_probabilities[i, :num_types]
-    if _log_fit(state, i, checked_symmetries, measurement, measurement_covariance, mask) < gate_log_tail(gate):
+    innovations = _innovations(state, i, checked_symmetries, measurement, measurement_covariance, mask)
+    if _log_fit(state, i, innovations) < gate_log_tail(gate):
         assert state.num_rejected is not None  # set by __post_init__
         state.num_rejected[i] += 1
         return False
@@ -518,15 +525,15 @@ def integrate_detection(
     new_covariances = np.empty((num_types, 4, 4))
     for t, symmetry in enumerate(checked_symmetries):
         mean, covariance = state.means[i, t], state.covariances[i, t]
-        components = step_components(mask, symmetry)
+        components, innovation, distance = innovations[t]
         new_means[t], new_covariances[t], log_likelihood = kalman_step(
-            mean, covariance, measurement, measurement_covariance, components, symmetry
+            mean, covariance, measurement, measurement_covariance, components, symmetry, innovation, distance
         )
         if components.size != common_components.size:  # the type compares more than every type does
-            innovation, innovation_covariance = wrapped_innovation(
+            common_innovation = wrapped_innovation(
                 mean, covariance, measurement, measurement_covariance, common_components, symmetry_period(symmetry)
             )
-            _, log_likelihood = log_density(innovation, innovation_covariance)
+            _, log_likelihood = log_density(*common_innovation)
         log_weights[t] = log_prior[t] + log_likelihood
     # Everything is computed: from here on nothing can fail, and the state is written.
     state.means[i, :num_types] = new_means
