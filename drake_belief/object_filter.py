@@ -76,6 +76,8 @@ from drake_belief.objects import (
 from drake_belief.poses import wrap_angle
 
 DEFAULT_GATE = 18.4668269529  # chi-square quantile 0.999, 4 degrees of freedom
+_ALL_COMPONENTS = np.ones(4, dtype=bool)
+_ALL_COMPONENTS.setflags(write=False)
 
 
 # -- argument checks ---------------------------------------------------------------------------------
@@ -339,7 +341,8 @@ def _checked_detection(
     if not isinstance(detection, Detection):
         raise InvalidTypeError(f"detection must be a Detection, got {type(detection).__name__}")
     where = f"detection of object {detection.object_name!r}"
-    mask = observed_mask(detection.observed, f"{where}: observed")
+    full = detection.observed == POSE_COMPONENTS  # the common case: no masks to apply
+    mask = _ALL_COMPONENTS if full else observed_mask(detection.observed, f"{where}: observed")
     names = ", ".join(n for n, keep in zip(POSE_COMPONENTS, mask) if keep)
     pose = validate_real_numbers(detection.pose, f"{where}: pose", InvalidSensorDataError).reshape(-1)
     if pose.shape != (4,) or not np.all(np.isfinite(pose[mask])):
@@ -347,7 +350,7 @@ def _checked_detection(
             f"{where} has pose {detection.pose!r}; it must be 4 numbers x, y, z, yaw, finite where observed ({names})"
         )
     covariance = validate_real_numbers(detection.covariance, f"{where}: covariance", InvalidSensorDataError)
-    block = observed_covariance(covariance, mask)
+    block = covariance if full else observed_covariance(covariance, mask)
     count = int(mask.sum())
     if block is None or not is_positive_definite(block, count):
         raise InvalidSensorDataError(
@@ -372,8 +375,10 @@ def _checked_detection(
             raise InvalidSensorDataError(f"{where} has time {detection.time!r}; it must be a finite number or None")
         time = float(time)
     # Validated symmetric to 1e-12; made exactly symmetric so the Kalman step keeps P symmetric.
-    padded = padded_covariance(0.5 * (block + block.T), mask)
-    return np.where(mask, pose, 0.0), padded, likelihoods, time, mask
+    symmetric = 0.5 * (block + block.T)
+    if full:
+        return pose, symmetric, likelihoods, time, mask
+    return np.where(mask, pose, 0.0), padded_covariance(symmetric, mask), likelihoods, time, mask
 
 
 def _checked_symmetries(symmetries: Sequence[int | str] | None, num_types: int) -> tuple[int | str, ...]:
