@@ -122,7 +122,9 @@ class ObjectSpec:
         types: candidate types.
         type_prior: prior over types (normalised).
         initial_pose: (x, y, z, yaw) mean before the first detection.
-        initial_covariance: 4x4 covariance before the first detection.
+        initial_covariance: 4x4 covariance before the first detection (a
+            component no detection observes, and a continuously symmetric
+            type's yaw, keep their variance, grown only by the process noise).
     """
 
     name: str
