@@ -25,7 +25,6 @@ import numpy as np
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError
 from drake_belief.parts import PART_TYPES, BoxPart, CapsulePart, CylinderPart, MeshPart, ObjectPart, SpherePart
 
-
 POSE_COMPONENTS = ("x", "y", "z", "yaw")  # the components of a pose, in order
 CONTINUOUS_SYMMETRY = "continuous"  # ObjectType.symmetry of a shape symmetric under every rotation about z
 
