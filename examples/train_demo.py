@@ -30,6 +30,7 @@ Example:
     python examples/train_demo.py --strategy sweep --html replay.html   # a standalone Meshcat replay
     python examples/train_demo.py --meshcat                       # watch live (localhost), in real time
     python examples/train_demo.py --depth-noise --miss-rate --clutter-rate   # sensors with a real one's errors
+    python examples/train_demo.py --cars 2 --strategy sweep --contact link   # the arm knows the link, not the point
 
 Sensor errors (each off unless its flag is given; a flag alone takes the stated default):
 ``--depth-noise`` gives the depth camera a structured-light camera's errors
@@ -64,6 +65,7 @@ from drake_belief.evaluation import quiet_library_logging
 from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult
 from drake_belief.systems.scenes.train_run import (
     BOARD_SPEED,
+    CONTACT_MODES,
     DEFAULT_CLUTTER_RATE,
     DEFAULT_DEPTH_NOISE,
     DEFAULT_MISS_RATE,
@@ -232,6 +234,7 @@ def run(
     depth_noise: bool = False,
     miss_rate: float = 0.0,
     clutter_rate: float = 0.0,
+    contact: str = "point",
 ) -> TrainScenarioResult:
     """Runs the scenario (the library's ``run_train_scenario``), then writes the replay, the pictures and the report.
 
@@ -258,6 +261,7 @@ def run(
         num_samples=num_samples,
         miss_rate=miss_rate,
         clutter_rate=clutter_rate,
+        contact=contact,
     )
     out = None if out is None else Path(out)
     html_out = None if html_out is None else Path(html_out)
@@ -282,6 +286,7 @@ def run(
             depth_noise=DEFAULT_DEPTH_NOISE if depth_noise else None,
             miss_rate=miss_rate,
             clutter_rate=clutter_rate,
+            contact=contact,
         )
     if warnings:
         say(
@@ -357,6 +362,13 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
         help=f"clutter reports per frame, a train at a random pose (flag alone: {DEFAULT_CLUTTER_RATE}; default 0)",
     )
     parser.add_argument(
+        "--contact",
+        choices=CONTACT_MODES,
+        default="point",
+        help="how the arm senses a contact: point (where; occupied cells there) or link (which link only, as a "
+        "joint-torque observer: a contact set of the link's cells) (default: point)",
+    )
+    parser.add_argument(
         "--verbose",
         action="store_true",
         help="show the libraries' logging (pydrake's INFO lines, drake-belief's warnings) as it comes; by "
@@ -381,6 +393,7 @@ def main(argv: Sequence[str] | None = None) -> TrainScenarioResult:
             depth_noise=args.depth_noise,
             miss_rate=args.miss_rate,
             clutter_rate=args.clutter_rate,
+            contact=args.contact,
         )
     except InvalidParameterError as error:
         parser.error(str(error))

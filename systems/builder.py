@@ -5,6 +5,7 @@ Data flows one way (docs/design.md)::
     SceneGraph ──query──> RgbdSensor ──depth, X_WC──────────────> OccupancyGridFilter ──occupancy──┐
         │                     └──label──> SimulatedObjectDetector ──> ObjectFilter ──object_belief─┤
         ├──query──> ContactSensor ──contacts_W──> OccupancyGridFilter                             v
+        │           (contact_mode="link": ──contact_bodies──>)
         └──query──> OccupancyGridFilter (robot cells)                  BeliefFusion ──> MeshcatBeliefVisualizer
     robot positions ──robot_positions──> OccupancyGridFilter (the motion's swept cells, with a robot query)
 
@@ -68,7 +69,8 @@ class BeliefStack:
         camera: the RgbdSensor (depth and label images, ``body_pose_in_world``).
         detector: the SimulatedObjectDetector (label image -> ``detections``).
         object_filter: the ObjectFilter (``detections`` -> ``object_belief``).
-        contact_sensor: the ContactSensor (``query_object`` -> ``contacts_W``).
+        contact_sensor: the ContactSensor (``query_object`` -> ``contacts_W`` or, in
+            ``contact_mode="link"``, ``contact_bodies``).
         occupancy_filter: the OccupancyGridFilter (-> ``occupancy``).
         fusion: the BeliefFusion (-> ``object_posterior``, ``occupancy_posterior``).
         visualizer: the MeshcatBeliefVisualizer, or None when built headless.
@@ -196,6 +198,7 @@ def AddBeliefStack(
     visualizer_options: VisualizerOptions | None = None,
     name: str | None = None,
     depth_noise: DepthNoiseOptions | None = None,
+    contact_mode: str = "point",
 ) -> BeliefStack:
     """Adds the belief stack: camera, detector, object filter, contact sensor, occupancy filter, fusion, visualiser.
 
@@ -282,6 +285,12 @@ def AddBeliefStack(
             between the camera's depth image and the occupancy filter, named
             ``<name>_depth_noise``; None (the default): the filter gets the
             rendered depth, exact.
+        contact_mode: what the contact sensor reports to the occupancy filter:
+            ``"point"`` (default) the contact points (``contacts_W``: occupied
+            evidence near each), ``"link"`` only the robot bodies in contact
+            (``contact_bodies``: a contact set each, see
+            :mod:`~drake_belief.systems.link_contacts`); the
+            :class:`~drake_belief.systems.ContactSensor`'s ``mode``.
         name: the stack's name (its systems' name prefix); default
             ``"belief"``, or ``"belief_2"``, ``"belief_3"``, ... when the
             builder already holds a stack of that name.
@@ -302,7 +311,7 @@ def AddBeliefStack(
         InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
             object; any error of the systems' constructors (bad period,
-            samples, options, ...).
+            samples, options, a ``contact_mode`` not in ``CONTACT_MODES``, ...).
         InvalidTypeError: a ``builder``, ``plant`` or ``scene_graph`` of the wrong type.
         TypeError: other arguments of the wrong kind (an options dict instead of its dataclass, ...).
     """
@@ -406,7 +415,7 @@ def AddBeliefStack(
         clutter_rate=clutter_rate,
         clutter_region=(occupancy_filter.grid.origin, occupancy_filter.grid.upper),
     )
-    contact_sensor = ContactSensor(plant, robot_model_instances)
+    contact_sensor = ContactSensor(plant, robot_model_instances, mode=contact_mode)
     fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
     visualizer = None
     if meshcat is not None:
@@ -447,7 +456,12 @@ def AddBeliefStack(
     # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
     builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
     builder.Connect(query, occupancy_filter.get_query_object_input_port())
-    builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_W_input_port())
+    if contact_sensor.mode == "link":
+        builder.Connect(
+            contact_sensor.get_contact_bodies_output_port(), occupancy_filter.get_contact_bodies_input_port()
+        )
+    else:
+        builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_W_input_port())
     if robot_query is not None:
         if positions_selector is not None:
             builder.AddSystem(positions_selector)

@@ -140,9 +140,13 @@ class BeliefFusion(LeafSystem):
 
     ``object_posterior`` is an :class:`~drake_belief.systems.messages.ObjectPosteriorMessage`,
     ``occupancy_posterior`` an :class:`~drake_belief.systems.messages.OccupancyPosteriorMessage`.
-    When the evidence rules out every hypothesis of some object, both carry
-    ``consistent=False``, a message, and the filter-only belief
-    (``fuse(..., on_inconsistent="filter")``); a warning is logged the first time.
+    The message's ``contact_sets`` (link contacts, kept by the occupancy
+    filter) are passed on as ``fuse(..., contact_sets=...)``.
+    When the evidence rules out every hypothesis of some object, or the
+    contact sets cannot all hold (every cell known free and no hypothesis
+    reaching one), both carry ``consistent=False``, a message, and the
+    filter-only belief (``fuse(..., on_inconsistent="filter")``); a warning is
+    logged the first time, and :attr:`inconsistent_count` counts such fusions.
 
     Args:
         objects: the ObjectSpecs, as given to the ObjectFilter.
@@ -195,6 +199,7 @@ class BeliefFusion(LeafSystem):
         self._robot_cells_exclude_objects = bool(robot_cells_exclude_objects)
         self._dense = self._dense_templates(dense_objects)
         self._warned_inconsistent = False  # logging only; not state
+        self._inconsistent_count = 0  # a diagnostic only; not state
 
         prior = initial_state(self._specs)
         counts = [len(s.types) for s in self._specs]
@@ -282,6 +287,11 @@ class BeliefFusion(LeafSystem):
     @property
     def grid(self) -> VoxelGrid:
         return self._grid
+
+    @property
+    def inconsistent_count(self) -> int:
+        """How many fusions so far (over every context) found the evidence inconsistent (a diagnostic, not state)."""
+        return self._inconsistent_count
 
     @property
     def dense_objects(self) -> tuple[str, ...]:
@@ -412,9 +422,12 @@ class BeliefFusion(LeafSystem):
             [s.belief for s in hypotheses.objects],
             occupancy.occupancy,
             robot_cells=robot_cells if self._robot_cells_exclude_objects else None,
+            contact_sets=list(occupancy.contact_sets) or None,
             on_inconsistent="filter",
             rng=np.random.default_rng((self._seed, 1)),
         )
+        if not posterior.consistent:
+            self._inconsistent_count += 1
         if not posterior.consistent and not self._warned_inconsistent:
             self._warned_inconsistent = True
             _logger.warning(

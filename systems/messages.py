@@ -64,10 +64,14 @@ class OccupancyMessage:
             state (no update changes a stored state): read it, copy it before
             changing it.
         robot_cells: bool array of grid.shape (read-only): cells wholly inside the robot now.
+        contact_sets: the link contacts' sets kept so far (each sorted flat
+            cell indices, read-only): at least one cell of each is occupied
+            (``drake_belief.fuse(..., contact_sets=...)``); () for none.
     """
 
     occupancy: OccupancyGrid
     robot_cells: np.ndarray
+    contact_sets: tuple[np.ndarray, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,11 @@ Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the pape
    no contact is reported at this update nor at the last one (below);
 4. gives the cells within ``contact_radius`` of each reported contact point
    the grid's contact update (an occupied update, the sensor model's hit, and
-   un-sweeping: :meth:`~drake_belief.grid.OccupancyGrid.integrate_contacts`).
+   un-sweeping: :meth:`~drake_belief.grid.OccupancyGrid.integrate_contacts`);
+5. turns each robot body reported in contact (``contact_bodies``, a link
+   contact of unknown place) into a contact set, kept in the state and passed
+   on in the message (:mod:`~drake_belief.systems.link_contacts`: the cells the
+   body's padded geometry touches now, minus those known free).
 
 **Evidence from the motion.** Given a ``robot_query`` (a
 :class:`~drake_belief.systems.RobotCellQuery` on the robot's model, the one
@@ -37,7 +41,8 @@ ends there and of the one that starts there: the arm touched something at an
 unknown time within them (the kinematic simulations also push the arm into
 what it touches before it stops), so any cell it filled then may hold the
 thing. Cells swept in earlier, contact-free intervals stay swept, except those
-within ``contact_radius`` of the contact, which the contact update un-sweeps.
+within ``contact_radius`` of a contact point, which the contact update un-sweeps
+(a link contact's set leaves those cells out instead: they are known free).
 (Without a query, a contact voids the cells of its own update instant.) A
 touch that begins and ends between two updates is not sensed: the robot's
 contact sensing must hold a contact until an update.
@@ -52,7 +57,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -67,11 +71,18 @@ from pydrake.systems.sensors import ImageDepth32F
 
 from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError, MissingPortError
-from drake_belief.footprints import sphere_footprint
 from drake_belief.grid import OccupancyGrid
 from drake_belief.systems._checks import check_period, read_input
-from drake_belief.systems.messages import OccupancyMessage
+from drake_belief.systems.link_contacts import add_contact_set, body_geometries, link_contact_set, read_contact_bodies
+from drake_belief.systems.messages import ContactBodiesMessage, OccupancyMessage
 from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.occupancy_state import (
+    OccupancyFilterState,
+    RobotMotionRecord,
+    contact_cells,
+    read_only,
+    state_from_grid,
+)
 from drake_belief.systems.options import OccupancyFilterOptions, check_options
 from drake_belief.systems.robot_geometry import (
     cells_inside,
@@ -94,81 +105,6 @@ def _named_port(port: str):
         raise type(error)(f"{_NAME} input {port!r}: {error}") from error
 
 
-# -- state and pure helpers ----------------------------------------------------------------------
-@dataclass
-class OccupancyFilterState:
-    """The filter's state: the grid (log-odds, observed and swept masks) and the robot's cells.
-
-    A state is never changed once it is in a Context: an update works on a copy
-    of the grid and stores a new state, so the ``occupancy`` output can share
-    the state's arrays instead of copying them.
-
-    Attributes:
-        occupancy: the OccupancyGrid (do not modify it; copy it first).
-        robot_cells: bool array of ``grid.shape`` (read-only): the cells wholly
-            inside the robot at the last update.
-    """
-
-    occupancy: OccupancyGrid
-    robot_cells: np.ndarray
-
-    @property
-    def log_odds(self) -> np.ndarray:
-        """float32 occupancy log-odds (read-only view)."""
-        return self.occupancy.log_odds
-
-    @property
-    def observed(self) -> np.ndarray:
-        """bool: the cell has evidence (read-only view)."""
-        return self.occupancy.observed
-
-    @property
-    def swept(self) -> np.ndarray:
-        """bool: the robot occupied the cell without contact (read-only view)."""
-        return self.occupancy.swept
-
-    def copy(self) -> OccupancyFilterState:
-        return OccupancyFilterState(self.occupancy.copy(), _read_only(self.robot_cells.copy()))
-
-    def __deepcopy__(self, memo: dict) -> OccupancyFilterState:
-        # pydrake deep-copies a Python state value whenever it clones a context: the grid's copy shares its
-        # arrays copy-on-write (a later update of either copies them first), and robot_cells is read-only.
-        return OccupancyFilterState(self.occupancy.copy(), self.robot_cells)
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
-
-
-@dataclass(frozen=True)
-class RobotMotionRecord:
-    """The filter's record of the robot's motion since its last update (with a robot query).
-
-    Attributes:
-        configuration: the robot query's configuration at the last update (None before the first).
-        samples: the configurations recorded since (``motion_substeps`` > 1).
-        contact: a contact was reported at the last update.
-    """
-
-    configuration: np.ndarray | None = None
-    samples: tuple[np.ndarray, ...] = ()
-    contact: bool = False
-
-
-def state_from_grid(occupancy: OccupancyGrid) -> OccupancyFilterState:
-    """A state holding a copy of ``occupancy`` and no robot cells."""
-    return OccupancyFilterState(occupancy.copy(), _read_only(np.zeros(occupancy.grid.shape, dtype=bool)))
-
-
-def contact_cells(grid: VoxelGrid, contacts_W: np.ndarray, radius: float) -> np.ndarray:
-    """Flat indices (sorted, unique) of the cells whose centres lie within ``radius`` of some contact point."""
-    cells = [sphere_footprint(grid, radius, point) for point in contacts_W]
-    if not cells:
-        return np.zeros(0, dtype=np.int64)
-    return np.unique(np.concatenate(cells)).astype(np.int64)
-
-
 # -- the system ------------------------------------------------------------------------------------
 class OccupancyGridFilter(LeafSystem):
     """The metric filter: an occupancy grid updated from depth, the robot's body and its contacts.
@@ -182,6 +118,7 @@ class OccupancyGridFilter(LeafSystem):
         - point_cloud_W (optional)
         - query_object (optional; required with robot_model_instances)
         - contacts_W (optional)
+        - contact_bodies (optional)
         - robot_positions (optional; only with robot_query)
         output_ports:
         - occupancy
@@ -201,12 +138,18 @@ class OccupancyGridFilter(LeafSystem):
     - ``query_object``: the SceneGraph's query object, for the robot's geometry.
     - ``contacts_W``: (N, 3) numpy array of points where the robot touched
       something at this step (e.g. :class:`ContactSensor`).
+    - ``contact_bodies``: a :class:`~drake_belief.systems.messages.ContactBodiesMessage`,
+      the robot bodies in contact at this step, place unknown (a
+      ``ContactSensor(..., mode="link")``): each becomes a contact set
+      (module docstring, step 5) and voids the swept evidence as a contact
+      point does. Connect it or ``contacts_W``, not both from one sensor in
+      ``mode="point"`` (one contact would count twice).
     - ``robot_positions``: ``plant``'s position vector (e.g. a kinematic
       scene's positions source, or the positions of a simulated plant's
       state); required with ``robot_query``.
 
     ``occupancy`` is an :class:`~drake_belief.systems.messages.OccupancyMessage`
-    (the grid and the robot's cells at the last update, shared with the state
+    (the grid, the robot's cells at the last update and the kept contact sets, shared with the state
     without a copy: an update never changes a stored state, so read them, and
     copy the grid before changing it).
 
@@ -241,7 +184,9 @@ class OccupancyGridFilter(LeafSystem):
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
             pose, an unconnected ``query_object`` with robot model instances,
-            contacts that are not a finite (N, 3) array of numbers, a point
+            contacts that are not a finite (N, 3) array of numbers, a
+            ``contact_bodies`` value that is not a ContactBodiesMessage of the
+            robot's bodies (or one given without ``query_object``), a point
             cloud with no sensor origin or bad points, robot positions that
             are unconnected (with a robot query), not finite or outside the
             query plant's limits; the message names the port, and the state is
@@ -284,6 +229,7 @@ class OccupancyGridFilter(LeafSystem):
             raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
+        self._body_geometries = body_geometries(plant, instances)
         self._motion = None
         if robot_query is not None:
             self._motion = RobotMotionEvidence(robot_query, plant, instances)
@@ -294,6 +240,8 @@ class OccupancyGridFilter(LeafSystem):
         self._options = options
         self._robot_margin = options.robot_margin
         self._contact_radius = self._grid.resolution if options.contact_radius is None else options.contact_radius
+        padding = options.link_contact_padding
+        self._link_padding = 0.5 * self._grid.resolution if padding is None else padding
         self._max_range = options.max_range
         self._no_return_is_free = options.no_return_is_free
         self._point_cloud_origin_W = None
@@ -310,6 +258,7 @@ class OccupancyGridFilter(LeafSystem):
         self._point_cloud_port = self.DeclareAbstractInputPort("point_cloud_W", AbstractValue.Make(PointCloud()))
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
+        self._bodies_port = self.DeclareAbstractInputPort("contact_bodies", AbstractValue.Make(ContactBodiesMessage()))
         self._positions_port = None
         if self._motion is not None:
             self._positions_port = self.DeclareVectorInputPort("robot_positions", plant.num_positions())
@@ -317,7 +266,7 @@ class OccupancyGridFilter(LeafSystem):
         self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(state_from_grid(self._template))))
         # The motion record is a state of its own: recording a sub-sample leaves the occupancy output alone.
         self._record_index = int(self.DeclareAbstractState(AbstractValue.Make(RobotMotionRecord())))
-        self._no_robot_cells = _read_only(np.zeros(self._grid.shape, dtype=bool))  # shared by states
+        self._no_robot_cells = read_only(np.zeros(self._grid.shape, dtype=bool))  # shared by states
         self._substeps = options.motion_substeps if self._motion is not None else 1
         if self._substeps == 1:
             self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Update)
@@ -347,7 +296,8 @@ class OccupancyGridFilter(LeafSystem):
 
     @property
     def options(self) -> OccupancyFilterOptions:
-        """The options it was made with (contact_radius None: the grid's resolution is used)."""
+        """The options it was made with (contact_radius None: the grid's resolution is used; link_contact_padding
+        None: half of it)."""
         return self._options
 
     def get_depth_image_input_port(self) -> InputPort:
@@ -368,6 +318,9 @@ class OccupancyGridFilter(LeafSystem):
 
     def get_contacts_W_input_port(self) -> InputPort:
         return self._contacts_port
+
+    def get_contact_bodies_input_port(self) -> InputPort:
+        return self._bodies_port
 
     def get_robot_positions_input_port(self) -> InputPort:
         if self._positions_port is None:
@@ -482,7 +435,7 @@ class OccupancyGridFilter(LeafSystem):
         q = self._read_robot_configuration(context)
         assert q is not None  # substeps > 1 only with the motion evidence
         record = self.get_motion_record(context)
-        updated = RobotMotionRecord(record.configuration, (*record.samples, _read_only(q)), record.contact)
+        updated = RobotMotionRecord(record.configuration, (*record.samples, read_only(q)), record.contact)
         state.get_mutable_abstract_state(self._record_index).set_value(updated)
 
     def _swept_cells(
@@ -514,10 +467,18 @@ class OccupancyGridFilter(LeafSystem):
                 "or construct with point_cloud_origin_W"
             )
         contacts = self._read_contacts(context)
+        bodies = ()
+        if self._bodies_port.HasValue(context):
+            bodies = read_contact_bodies(self._bodies_port.Eval(context), self._body_geometries, _NAME)
         q = self._read_robot_configuration(context)
         query_object = None
-        if self._robot_ids:
+        if self._robot_ids or bodies:
             query_object = read_input(_NAME, self._query_port, context, QueryObject, "a QueryObject")
+            if query_object is None and bodies:
+                raise InvalidSensorDataError(
+                    f"{_NAME} input 'contact_bodies' reports bodies {list(bodies)} in contact, but 'query_object' "
+                    "is not connected: the filter needs their geometry"
+                )
             if query_object is None:
                 # Without the robot's geometry the camera's points on the robot would be integrated as obstacles.
                 raise InvalidSensorDataError(
@@ -528,14 +489,16 @@ class OccupancyGridFilter(LeafSystem):
 
         # The update's one copy of the state, changed in place below (the previous
         # state, which the ``occupancy`` output may share, is left as it is).
-        occupancy = self.get_filter_state(context).occupancy.copy()
+        previous = self.get_filter_state(context)
+        occupancy = previous.occupancy.copy()
         robot_cells = self._no_robot_cells
+        contact = contacts.shape[0] > 0 or bool(bodies)
         snapshot = None
-        if query_object is not None:
+        if query_object is not None and self._robot_ids:
             snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
-            robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
+            robot_cells = read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
         record = self.get_motion_record(context)
-        swept = self._swept_cells(record, q, contacts.shape[0] > 0, robot_cells)
+        swept = self._swept_cells(record, q, contact, robot_cells)
         if depth is not None:
             assert X_WC is not None and self._intrinsics is not None  # checked above; the depth port needs intrinsics
             with _named_port("depth_image"):
@@ -562,16 +525,27 @@ class OccupancyGridFilter(LeafSystem):
             occupancy.mark_swept(swept)
         if contacts.shape[0]:
             occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
-        state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))
-        if q is not None:
-            state.get_mutable_abstract_state(self._record_index).set_value(
-                RobotMotionRecord(_read_only(q), (), contacts.shape[0] > 0)
+        contact_sets = previous.contact_sets
+        for body in bodies:  # after this step's evidence: its free cells are left out of the sets
+            assert query_object is not None  # checked above
+            found = link_contact_set(
+                query_object,
+                occupancy,
+                self._body_geometries[body],
+                padding=self._link_padding,
+                free_threshold=self._options.contact_free_threshold,
             )
+            contact_sets = add_contact_set(contact_sets, found)
+        state.get_mutable_abstract_state(self._state_index).set_value(
+            OccupancyFilterState(occupancy, robot_cells, contact_sets)
+        )
+        if q is not None:
+            state.get_mutable_abstract_state(self._record_index).set_value(RobotMotionRecord(read_only(q), (), contact))
 
     def _CalcOccupancy(self, context: Context, output: AbstractValue) -> None:
         # Shares the state's arrays: no update changes a state once it is stored.
         state = self.get_filter_state(context)
-        output.set_value(OccupancyMessage(state.occupancy, state.robot_cells))
+        output.set_value(OccupancyMessage(state.occupancy, state.robot_cells, state.contact_sets))
 
 
 __all__ = [

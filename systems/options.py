@@ -113,13 +113,26 @@ class OccupancyFilterOptions:
             the motion between two records is taken as linear in joint space,
             so a motion that is not linear between updates is followed more
             closely with more; default 1 (the update instants only).
+        link_contact_padding: a link contact's set (the ``contact_bodies``
+            input) holds the cells whose centre lies within
+            (sqrt(3)/2)·resolution + this padding of the body's collision
+            geometry at the update (metres, >= 0): the robot model's error and
+            the arm's travel between the touch and the update; None: half the
+            grid's resolution.
+        contact_free_threshold: cells whose fusion probability (swept cells at
+            ``swept_occupancy``) is below this are known free and left out of
+            a link contact's set, in [0, 1); default 0.01, below OctoMap's
+            clamp (0.12), so only swept cells are left out, never cells the
+            camera saw free (0: none are).
 
     Raises:
         InvalidParameterError: a margin, radius or range that is not a finite
             number of the right sign, a non-bool ``no_return_is_free``, an
             origin that is not three finite numbers, a ``sensor_model`` that is
-            not a SensorModel, a ``motion_substeps`` that is not a positive integer.
-        InvalidProbabilityError: a ``prior`` or ``swept_occupancy`` outside (0, 1).
+            not a SensorModel, a ``motion_substeps`` that is not a positive
+            integer, a negative or non-finite ``link_contact_padding``.
+        InvalidProbabilityError: a ``prior`` or ``swept_occupancy`` outside (0, 1), a
+            ``contact_free_threshold`` outside [0, 1).
     """
 
     prior: float | None = None
@@ -131,9 +144,21 @@ class OccupancyFilterOptions:
     no_return_is_free: bool = True
     point_cloud_origin_W: tuple[float, float, float] | None = None  # noqa: N815 (monogram: in the world W)
     motion_substeps: int = 1
+    link_contact_padding: float | None = None
+    contact_free_threshold: float = 0.01
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        if self.link_contact_padding is not None:
+            _set(
+                self,
+                "link_contact_padding",
+                _number(owner, "link_contact_padding", self.link_contact_padding, "non-negative"),
+            )
+        threshold = _probability(owner, "contact_free_threshold", self.contact_free_threshold, open_interval=False)
+        if threshold >= 1.0:
+            raise InvalidProbabilityError(f"{owner}.contact_free_threshold must lie in [0, 1), got {threshold!r}")
+        _set(self, "contact_free_threshold", threshold)
         substeps = self.motion_substeps
         if isinstance(substeps, (bool, np.bool_)) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise InvalidParameterError(f"{owner}.motion_substeps must be a positive integer, got {substeps!r}")

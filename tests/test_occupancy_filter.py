@@ -45,7 +45,7 @@ def test_ports():
     camera = CameraInfo(8, 6, np.pi / 3)
     dut = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), camera, [], 0.1, plant=empty_plant())
     names = [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())]
-    assert names == ["depth_image", "X_WC", "point_cloud_W", "query_object", "contacts_W"]
+    assert names == ["depth_image", "X_WC", "point_cloud_W", "query_object", "contacts_W", "contact_bodies"]
     assert dut.get_output_port(0).get_name() == "occupancy"
     no_camera = OccupancyGridFilter(VoxelGrid((4, 4, 4), 0.1), None, [], 0.1, plant=empty_plant())
     assert not no_camera.HasInputPort("depth_image")

@@ -55,6 +55,7 @@ from pydrake.trajectories import Trajectory
 from drake_belief.errors import InvalidParameterError
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems.helpers import BodyPosesFromPositions, ConnectKinematicPositions, camera_pose_looking_at
+from drake_belief.systems.messages import ContactBodiesMessage
 from drake_belief.systems.scenes.panda import AddPanda
 from drake_belief.systems.scenes.table_top import PANDA_HOME_POSITIONS, AddWeldedBox, SceneBox, table_scene_box
 from drake_belief.voxel_grid import VoxelGrid
@@ -304,11 +305,12 @@ class MotionPlan:
 
 @dataclass
 class DriverState:
-    """The driver's state: the plan, and the first contact (time and arm positions) if any."""
+    """The driver's state: the plan, and the first contact (time, points or body names) if any."""
 
     plan: MotionPlan = field(default_factory=MotionPlan)
     contact_time: float | None = None
     contact_points_W: np.ndarray | None = None  # noqa: N815 - monogram frame suffix
+    contact_bodies: tuple[str, ...] = ()
 
 
 class TrainSceneDriver(LeafSystem):
@@ -319,13 +321,16 @@ class TrainSceneDriver(LeafSystem):
         name: TrainSceneDriver
         input_ports:
         - contacts_W (optional)
+        - contact_bodies (optional)
         output_ports:
         - positions
 
     ``positions`` is the plant's position vector: the Panda's 9 joints and the
     board's slide. The arm follows ``plan.arm``; every ``check_period`` seconds
-    the driver reads ``contacts_W`` (the ContactSensor's (N, 3) contact points),
-    and at the first contact while the arm moves it records the time: from then
+    the driver reads ``contacts_W`` (the ContactSensor's (N, 3) contact points)
+    and ``contact_bodies`` (its ContactBodiesMessage, the one report of a
+    ``mode="link"`` sensor), whichever is connected, and at the first contact
+    while the arm moves it records the time: from then
     on the arm holds still for ``hold`` seconds (the contact stays sensed, so
     the occupancy filter gets its occupied evidence on a few updates), then
     withdraws along the path it came, at the speed it came, back to where the
@@ -358,6 +363,7 @@ class TrainSceneDriver(LeafSystem):
         self._hold = float(hold)
         self._home = PANDA_HOME_POSITIONS.copy()
         self._contacts_port = self.DeclareAbstractInputPort("contacts_W", AbstractValue.Make(np.zeros((0, 3))))
+        self._bodies_port = self.DeclareAbstractInputPort("contact_bodies", AbstractValue.Make(ContactBodiesMessage()))
         # An int, as pydrake's stubs of get_abstract_state take it (the ticket below takes an AbstractStateIndex).
         self._state_index = int(self.DeclareAbstractState(AbstractValue.Make(DriverState())))
         self.DeclarePeriodicUnrestrictedUpdateEvent(check_period, 0.0, self._CheckContact)
@@ -373,6 +379,9 @@ class TrainSceneDriver(LeafSystem):
 
     def get_contacts_input_port(self) -> InputPort:
         return self._contacts_port
+
+    def get_contact_bodies_input_port(self) -> InputPort:
+        return self._bodies_port
 
     def get_positions_output_port(self) -> OutputPort:
         return self._positions_port
@@ -406,16 +415,22 @@ class TrainSceneDriver(LeafSystem):
     def _CheckContact(self, context: Context, state: State) -> None:
         current = cast(DriverState, context.get_abstract_state(self._state_index).get_value())
         arm = current.plan.arm
-        if current.contact_time is not None or arm is None or not self._contacts_port.HasValue(context):
+        if current.contact_time is not None or arm is None:
             return
         time = context.get_time()
         if not arm.start_time() <= time <= arm.end_time():
             return
-        contacts = np.asarray(self._contacts_port.Eval(context), dtype=float).reshape(-1, 3)
-        if contacts.shape[0]:
+        contacts = np.zeros((0, 3))
+        if self._contacts_port.HasValue(context):
+            contacts = np.asarray(self._contacts_port.Eval(context), dtype=float).reshape(-1, 3)
+        bodies = ContactBodiesMessage()
+        if self._bodies_port.HasValue(context):
+            bodies = cast(ContactBodiesMessage, self._bodies_port.Eval(context))
+        if contacts.shape[0] or bodies:
             updated = copy.copy(current)
             updated.contact_time = float(time)
-            updated.contact_points_W = contacts.copy()
+            updated.contact_points_W = contacts.copy() if contacts.shape[0] else None
+            updated.contact_bodies = tuple(bodies.body_names)
             state.get_mutable_abstract_state(self._state_index).set_value(updated)
 
     def _CalcPositions(self, context: Context, output: BasicVector) -> None:

@@ -57,7 +57,7 @@ from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes.train_actions import LOOK_DURATION, choose_train_action
 from drake_belief.systems.scenes.train_result import Stage, TrainScenarioResult, sensor_report
 from drake_belief.systems.scenes.train_sweep import TrainSweep, plan_sweep, planning_model
-from drake_belief.systems.sensors import DetectableObject, check_clutter_rate
+from drake_belief.systems.sensors import CONTACT_MODES, DetectableObject, check_clutter_rate
 from drake_belief.voxel_grid import VoxelGrid
 
 STRATEGIES = ("board", "sweep", "none", "auto")
@@ -83,6 +83,9 @@ SENSOR_MODEL = SensorModel(clamping_min=0.4)
 # evidence: the point is on the touched surface, and the object's cells are the
 # cell there and the next one in.
 CONTACT_RADIUS = 2.5 * train_scene.RESOLUTION
+# A link contact's set (``--contact link``): the cells within (sqrt(3)/2) res + this of the touching
+# body's geometry at the update, minus the swept ones (OccupancyFilterOptions.link_contact_padding).
+LINK_CONTACT_PADDING = 0.5 * train_scene.RESOLUTION
 
 # The demo's sensor errors when their flags are given without a value (each is off by default):
 # a structured-light camera's depth (DepthNoiseOptions' Kinect v1 defaults: sigma(z) = 1.425e-3 z^2 m,
@@ -120,7 +123,7 @@ class WithoutRobotEvidence(LeafSystem):
 
     The output is the input's grid with the swept mask cleared and no robot
     cells, so fusion sees the camera's evidence only (contacts, which the
-    sweep on one car never makes, stay in the grid's log-odds).
+    sweep on one car never makes, stay in the grid's log-odds and contact sets).
     """
 
     def __init__(self, grid: VoxelGrid):
@@ -149,7 +152,7 @@ class WithoutRobotEvidence(LeafSystem):
         if np.any(grid.swept):
             grid = grid.copy()
             grid.set_swept(self._no_cells)
-        output.set_value(OccupancyMessage(grid, self._no_cells))
+        output.set_value(OccupancyMessage(grid, self._no_cells, message.contact_sets))
 
 
 @dataclass
@@ -217,6 +220,7 @@ def build_train_scenario(
     depth_noise: DepthNoiseOptions | None = None,
     miss_rate: float = 0.0,
     clutter_rate: float = 0.0,
+    contact: str = "point",
 ) -> TrainScenario:
     """Builds the scene, the belief stack and the simulator (see the module docstring).
 
@@ -236,9 +240,11 @@ def build_train_scenario(
             structured-light camera's), or None for exact depth.
         miss_rate: the probability that the detector misses the train when it sees it.
         clutter_rate: the detector's mean clutter reports per frame (a train at a random pose over the table).
+        contact: how the arm senses a contact: ``"point"`` (where) or ``"link"`` (which link only; the
+            occupancy filter keeps a contact set, and the driver stops on ``contact_bodies``).
 
     Raises:
-        InvalidParameterError: ``record`` without a ``meshcat``, or a bad ``cars`` or ``seed``.
+        InvalidParameterError: ``record`` without a ``meshcat``, or a bad ``cars``, ``seed`` or ``contact``.
     """
     if record and meshcat is None:
         raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
@@ -277,12 +283,22 @@ def build_train_scenario(
         detection_probability=1.0 - float(miss_rate),
         clutter_rate=clutter_rate,
         depth_noise=depth_noise,
-        occupancy_filter_options=OccupancyFilterOptions(sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS),
+        occupancy_filter_options=OccupancyFilterOptions(
+            sensor_model=SENSOR_MODEL, contact_radius=CONTACT_RADIUS, link_contact_padding=LINK_CONTACT_PADDING
+        ),
         robot_query=RobotCellQuery(model.diagram, model.robot_model_instances, grid),
         robot_positions=scene.driver.get_positions_output_port(),
         meshcat=meshcat if not record else None,
+        contact_mode=contact,
     )
-    builder.Connect(stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port())
+    if contact == "link":
+        sensed, driver_input = (
+            stack.contact_sensor.get_contact_bodies_output_port(),
+            scene.driver.get_contact_bodies_input_port(),
+        )
+    else:
+        sensed, driver_input = stack.contact_sensor.get_contacts_output_port(), scene.driver.get_contacts_input_port()
+    builder.Connect(sensed, driver_input)
     ablation = None
     if not robot_evidence:
         ablation = cast(WithoutRobotEvidence, builder.AddSystem(WithoutRobotEvidence(grid)))
@@ -334,13 +350,15 @@ def check_scenario_arguments(
     depth_noise: DepthNoiseOptions | None = None,
     miss_rate: float = 0.0,
     clutter_rate: float = 0.0,
+    contact: str = "point",
 ) -> None:
     """Checks :func:`run_train_scenario`'s scene arguments (a caller may check them before writing anything).
 
     Raises:
         InvalidParameterError: a bad strategy, number of cars, seed, board speed, camera size (two integers
             from MIN_CAMERA_PIXELS to MAX_CAMERA_PIXELS), number of samples (a positive integer), depth noise
-            (a DepthNoiseOptions or None), miss rate (in [0, 1]) or clutter rate (non-negative).
+            (a DepthNoiseOptions or None), miss rate (in [0, 1]), clutter rate (non-negative) or contact mode
+            (one of ``CONTACT_MODES``).
     """
 
     def integer(value: object) -> bool:
@@ -365,6 +383,8 @@ def check_scenario_arguments(
         raise InvalidParameterError(f"depth_noise must be a DepthNoiseOptions or None, got {depth_noise!r}")
     check_unit_interval(miss_rate, "miss_rate")
     check_clutter_rate(clutter_rate)
+    if not isinstance(contact, str) or contact not in CONTACT_MODES:
+        raise InvalidParameterError(f"contact must be one of {CONTACT_MODES}, got {contact!r}")
 
 
 def run_train_scenario(
@@ -382,6 +402,7 @@ def run_train_scenario(
     depth_noise: DepthNoiseOptions | None = None,
     miss_rate: float = 0.0,
     clutter_rate: float = 0.0,
+    contact: str = "point",
 ) -> TrainScenarioResult:
     """Runs the scenario: look, act by ``strategy``, look on; P(one car) at every filter step.
 
@@ -399,6 +420,7 @@ def run_train_scenario(
         verbose: print the stages and progress.
         depth_noise, miss_rate, clutter_rate: the sensors' errors, as
             :func:`build_train_scenario` (all off by default).
+        contact: ``"point"`` (default) or ``"link"``, as :func:`build_train_scenario`.
 
     Returns:
         A :class:`TrainScenarioResult`; its :meth:`~TrainScenarioResult.report` is the
@@ -430,6 +452,7 @@ def run_train_scenario(
         depth_noise=depth_noise,
         miss_rate=miss_rate,
         clutter_rate=clutter_rate,
+        contact=contact,
     )
     if record and meshcat is None:
         raise InvalidParameterError("record=True needs a meshcat to record into, got meshcat=None")
@@ -446,6 +469,7 @@ def run_train_scenario(
         depth_noise=depth_noise,
         miss_rate=miss_rate,
         clutter_rate=clutter_rate,
+        contact=contact,
     )
     simulator = demo.simulator
     if meshcat is not None and not record:
@@ -600,7 +624,8 @@ def run_train_scenario(
             depth_noise,
             miss_rate,
             clutter_rate,
-        ),
+        )
+        | {"contact": contact, "contact_sets": len(demo.occupancy().contact_sets)},
     )
     say(
         f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
@@ -622,7 +647,9 @@ def run_train_scenario(
 __all__ = [
     "ACTIONS",
     "BOARD_SPEED",
+    "CONTACT_MODES",
     "CONTACT_RADIUS",
+    "LINK_CONTACT_PADDING",
     "DEFAULT_CLUTTER_RATE",
     "DEFAULT_DEPTH_NOISE",
     "DEFAULT_MISS_RATE",
