@@ -347,7 +347,7 @@ class OccupancyGridFilter(LeafSystem):
 
     def set_occupancy(self, context: Context, occupancy: OccupancyGrid) -> None:
         """Replace the grid evidence in a context (e.g. a saved belief), forgetting the robot's motion record
-        (the next update's motion evidence starts from its own configuration).
+        (the next update's motion evidence starts from its own configuration) and the kept contact sets.
 
         Raises:
             InvalidParameterError: ``occupancy`` is on another grid (the state is left as it was).

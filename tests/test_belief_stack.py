@@ -205,6 +205,22 @@ def test_depth_noise_sits_between_the_camera_and_the_occupancy_filter():
         build_diagram(depth_noise={"dropout": 0.1})
 
 
+def test_contact_mode_link_wires_the_contact_bodies_to_the_filter():
+    diagram, _, stack = build_diagram(contact_mode="link")
+    assert stack.contact_sensor.mode == "link"
+    context = diagram.CreateDefaultContext()
+    mine = stack.occupancy_filter.GetMyContextFromRoot(context)
+    assert stack.occupancy_filter.get_contact_bodies_input_port().HasValue(mine)
+    assert not stack.occupancy_filter.get_contacts_W_input_port().HasValue(mine)
+    diagram, _, stack = build_diagram()  # point, the default: the contact points
+    mine = stack.occupancy_filter.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    assert stack.contact_sensor.mode == "point"
+    assert stack.occupancy_filter.get_contacts_W_input_port().HasValue(mine)
+    assert not stack.occupancy_filter.get_contact_bodies_input_port().HasValue(mine)
+    with pytest.raises(InvalidParameterError, match="ContactSensor mode must be one of"):
+        build_diagram(contact_mode="torque")
+
+
 def test_one_second_updates_both_filters_and_fuses(simulated):
     _, _, stack, context = simulated
     belief = stack.object_filter.get_object_belief_output_port().Eval(stack.object_filter.GetMyContextFromRoot(context))

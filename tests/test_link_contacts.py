@@ -301,3 +301,10 @@ def test_the_train_driver_stops_on_contact_bodies():
     assert driver.driver_state(context).contact_time == pytest.approx(1.3)  # the first check after it
     assert driver.driver_state(context).contact_bodies == ("panda_hand",)
     assert driver.driver_state(context).contact_points_W is None
+
+
+def test_the_train_scenario_names_a_bad_contact_mode():
+    from drake_belief.systems.scenes.train_run import check_scenario_arguments
+
+    with pytest.raises(InvalidParameterError, match="contact must be one of"):
+        check_scenario_arguments(cars=2, strategy="sweep", seed=0, board_speed=0.15, contact="torque")

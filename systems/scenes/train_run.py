@@ -15,7 +15,8 @@ Fusion, asked at every step, gives P(one car):
 - ``strategy="sweep"``: the Panda sweeps its hand through the board's shadow,
   where the types disagree. The cells wholly inside the hand held nothing
   (no contact): that rules the second car out. If the car is there the hand
-  touches it: the contact is occupied evidence, the arm stops and withdraws;
+  touches it: the contact is occupied evidence, the arm stops and withdraws
+  (``contact="link"``: the arm knows only which link touched, a contact set);
 - ``strategy="none"``: look on;
 - ``strategy="auto"``: choose among looking, the board and the sweep by
   expected information gain per second of action
@@ -625,7 +626,7 @@ def run_train_scenario(
             miss_rate,
             clutter_rate,
         )
-        | {"contact": contact, "contact_sets": len(demo.occupancy().contact_sets)},
+        | {"contact": contact, "contact_sets": [int(cells.size) for cells in demo.occupancy().contact_sets]},
     )
     say(
         f"truth: {cars} car{'s' if cars == 2 else ''}; P(one car): first look {result.p_one_car_initial:.3f}, "
