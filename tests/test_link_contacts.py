@@ -18,7 +18,6 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_belief import OccupancyGrid, VoxelGrid, fuse
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidSensorDataError
-from drake_belief.hypotheses import sample_objects
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems import ContactBodiesMessage, ContactSensor, OccupancyFilterOptions, OccupancyGridFilter
 from drake_belief.systems.fusion_system import BeliefFusion
@@ -225,26 +224,20 @@ SPEC = ObjectSpec(
 
 
 def fused(message: OccupancyMessage, seed: int = 3):
+    """BeliefFusion on ``message``, its kept sample set stored (a forced update), and its posterior."""
     dut = BeliefFusion([SPEC], GRID, num_samples=16, seed=seed)
     context = dut.CreateDefaultContext()
     dut.get_occupancy_input_port().FixValue(context, message)
-    return dut, dut.EvalPosterior(context)
+    dut.ExecuteForcedEvents(context)
+    return dut, context, dut.EvalPosterior(context)
 
 
-def direct(message: OccupancyMessage, contact_sets, seed: int = 3):
-    """What BeliefFusion computes, called directly (the prior belief: the spec's Gaussian and type prior)."""
-    prior = np.asarray(SPEC.type_prior, dtype=np.float64)
-    sampled = sample_objects(
-        [SPEC],
-        [prior / prior.sum()],
-        [np.tile(np.asarray(SPEC.initial_pose, dtype=np.float64), (2, 1))],
-        [np.tile(SPEC.initial_covariance, (2, 1, 1))],
-        GRID,
-        16,
-        np.random.default_rng(seed),
-    )
+def direct(dut: BeliefFusion, context, message: OccupancyMessage, contact_sets, seed: int = 3):
+    """What BeliefFusion computes, called directly on the hypotheses it keeps."""
+    (kept,) = dut.get_sample_sets(context)
+    assert kept is not None
     return fuse(
-        [s.belief for s in sampled],
+        [kept.sampled.belief],
         message.occupancy,
         robot_cells=message.robot_cells,
         contact_sets=contact_sets,
@@ -262,9 +255,9 @@ def test_fusion_with_link_contact_sets_is_fuse_with_contact_sets(scene):
     probabilities[message.contact_sets[0]] = 0.002
     occupancy.set_probabilities(probabilities.reshape(GRID.shape), np.ones(GRID.shape, dtype=bool))
     message = OccupancyMessage(occupancy, message.robot_cells, message.contact_sets)
-    _, system = fused(message)
-    reference = direct(message, list(message.contact_sets))
-    without = direct(message, None)
+    dut, context, system = fused(message)
+    reference = direct(dut, context, message, list(message.contact_sets))
+    without = direct(dut, context, message, None)
     np.testing.assert_allclose(system.objects[0].probabilities, reference.objects[0].probabilities, atol=1e-12)
     np.testing.assert_allclose(system.occupancy, reference.occupancy, atol=1e-12)
     assert not np.allclose(reference.occupancy, without.occupancy)  # the set is evidence
@@ -276,7 +269,7 @@ def test_inconsistent_contact_sets_give_the_filter_only_belief_and_are_counted()
     probabilities[0, 0, 0] = 0.0  # a cell no hypothesis reaches, known empty: it cannot hold the contact
     occupancy.set_probabilities(probabilities)
     message = OccupancyMessage(occupancy, np.zeros(GRID.shape, dtype=bool), (np.array([0]),))
-    dut, posterior = fused(message)
+    dut, _, posterior = fused(message)
     assert not posterior.consistent and "contact" in posterior.message and dut.inconsistent_count == 1
 
 
