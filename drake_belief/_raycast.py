@@ -71,10 +71,12 @@ def length3(dx, dy, dz):
 
 
 @njit
-def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin):
+def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin, free_only):
     """Finite points as ray ends in grid units, cut at max range (OctoMap's ``computeUpdate``).
 
-    Rows with a NaN or +-inf coordinate are dropped. Returns (ends, cut, number cut).
+    Rows with a NaN or +-inf coordinate are dropped; a point flagged in
+    ``free_only`` ((N,) bool) is a ray cut where it ends (counted as cut).
+    Returns (ends, cut, number cut).
     """
     n = points.shape[0]
     ends = np.empty((n, 3), dtype=np.float64)
@@ -97,6 +99,8 @@ def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin
                 y = oy + dy / length * max_range
                 z = oz + dz / length * max_range
                 is_cut = True
+        if free_only[i]:
+            is_cut = True
         ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
         if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
             continue  # finite, but beyond 1e308 grid cells: as good as infinite
@@ -108,10 +112,13 @@ def points_to_rays(points, origin, max_range, scale, shift, aligned, grid_origin
 
 
 @njit
-def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_range, scale, shift, aligned, grid_origin):
+def pixels_to_rays(
+    depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_range, scale, shift, aligned, grid_origin, free_only
+):
     """A depth image's pixels as ray ends in grid units (:func:`drake_belief.camera.pixel_point`, then as points).
 
-    A no-return pixel carved to ``no_return_range`` is a ray cut where it ends.
+    A no-return pixel carved to ``no_return_range`` is a ray cut where it ends;
+    so is a return pixel flagged in ``free_only`` ((height, width) bool, counted as cut).
     Returns (ends, cut, counts) with counts = (too close, invalid, no return,
     cut at max range, no return carved); a finite depth beyond 1e308 cells
     counts as invalid.
@@ -144,6 +151,8 @@ def pixels_to_rays(depth, x_scale, y_scale, R_WC, p_WC, no_return_range, max_ran
                     y = oy + dy / length * max_range
                     z = oz + dz / length * max_range
                     is_cut = True
+            if free_only[row, column] and not carved:
+                is_cut = True
             ux, uy, uz = to_units(x, y, z, scale, shift, aligned, grid_origin)
             if not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(uz)):
                 if not carved:

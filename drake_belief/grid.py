@@ -257,6 +257,7 @@ class OccupancyGrid:
         *,
         every_ray: bool = False,
         threads: int | None = None,
+        free_only: ArrayLike | None = None,
     ) -> IntegrationStats:
         """Integrate one point cloud scan, with OctoMap's semantics (:mod:`drake_belief.integration`).
 
@@ -278,6 +279,9 @@ class OccupancyGrid:
             threads: threads that cast the rays (the result is the same for
                 any number); None for the default, 2 (1 on a one-core machine).
                 Small scans use one thread whatever this says.
+            free_only: None, or an (N,) bool mask of points whose rays carve
+                free space up to the point and hit nothing there (like a ray
+                cut at max range; counted as cut).
 
         Returns:
             Counts of points integrated, skipped, cut, and of cells hit and freed.
@@ -288,7 +292,9 @@ class OccupancyGrid:
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
-        rays = scan_rays.point_cloud_rays(self._grid, points_W, sensor_origin_W, max_range, every_ray, threads)
+        rays = scan_rays.point_cloud_rays(
+            self._grid, points_W, sensor_origin_W, max_range, every_ray, threads, free_only
+        )
         hit, freed = self._cast_and_update(rays.origin_units, rays.ends, rays.cut, rays.collapse, rays.threads)
         return rays.stats(hit, freed)
 
@@ -301,6 +307,7 @@ class OccupancyGrid:
         no_return_is_free: bool = True,
         *,
         threads: int | None = None,
+        free_only: ArrayLike | None = None,
     ) -> IntegrationStats:
         """Integrate one depth image (Drake's convention), with OctoMap's semantics.
 
@@ -326,6 +333,10 @@ class OccupancyGrid:
             no_return_is_free: with a ``max_range``, no-return pixels carve free
                 space along their ray up to ``max_range``.
             threads: threads that cast the rays, as in :meth:`integrate_points`.
+            free_only: None, or a (height, width) bool mask of pixels whose
+                rays carve free space up to their point and hit nothing there
+                (like a ray cut at max range; counted as cut): returns on
+                geometry that is known, not evidence of an obstacle.
 
         Returns:
             Counts of pixels integrated, skipped, cut, carved, and of cells hit and freed.
@@ -336,7 +347,9 @@ class OccupancyGrid:
                 rays cannot be cast to a cell's precision (the grid is left unchanged).
             InvalidParameterError: ``threads`` not None or an int from 1 to 64.
         """
-        rays = scan_rays.depth_image_rays(self._grid, depth, intrinsics, X_WC, max_range, no_return_is_free, threads)
+        rays = scan_rays.depth_image_rays(
+            self._grid, depth, intrinsics, X_WC, max_range, no_return_is_free, threads, free_only
+        )
         hit, freed = self._cast_and_update(rays.origin_units, rays.ends, rays.cut, rays.collapse, rays.threads)
         return rays.stats(hit, freed)
 

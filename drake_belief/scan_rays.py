@@ -119,6 +119,22 @@ def sensor_origin_units(grid: VoxelGrid, origin: np.ndarray, name: str) -> np.nd
     return units
 
 
+def free_only_mask(free_only: ArrayLike | None, shape: tuple[int, ...]) -> np.ndarray:
+    """A scan's ``free_only`` argument as a contiguous bool array of ``shape`` (None: all False).
+
+    Raises:
+        InvalidSensorDataError: not a bool array of that shape.
+    """
+    if free_only is None:
+        return np.zeros(shape, dtype=np.bool_)
+    mask = np.asarray(free_only)
+    if mask.dtype != np.bool_ or mask.shape != shape:
+        raise InvalidSensorDataError(
+            f"free_only must be a bool mask of shape {shape}, got dtype {mask.dtype} and shape {mask.shape}"
+        )
+    return np.ascontiguousarray(mask)
+
+
 def point_cloud_rays(
     grid: VoxelGrid,
     points_W: ArrayLike,
@@ -126,11 +142,16 @@ def point_cloud_rays(
     max_range: float | None,
     every_ray: bool,
     threads: int | None,
+    free_only: ArrayLike | None = None,
 ) -> ScanRays:
     """The rays of one point cloud (the arguments of ``OccupancyGrid.integrate_points``, checked).
 
+    ``free_only``: None, or an (N,) bool mask of points whose rays update free
+    cells only (cut where they end, counted as cut).
+
     Raises:
-        InvalidSensorDataError: bad points, origin, max range or ``every_ray``, or an origin too far from the grid.
+        InvalidSensorDataError: bad points, origin, max range, ``every_ray`` or
+            ``free_only`` mask, or an origin too far from the grid.
         InvalidParameterError: ``threads`` not None or an int from 1 to 64.
     """
     points = validate_points(points_W)
@@ -140,7 +161,10 @@ def point_cloud_rays(
     num_threads = _workspace.validate_threads(threads)
     origin_units = sensor_origin_units(grid, origin, "sensor_origin_W")
     scale, shift, aligned = grid.unit_transform
-    ends, cut, num_cut = _raycast.points_to_rays(points, origin, max_range_value, scale, shift, aligned, grid.origin)
+    free_mask = free_only_mask(free_only, (points.shape[0],))
+    ends, cut, num_cut = _raycast.points_to_rays(
+        points, origin, max_range_value, scale, shift, aligned, grid.origin, free_mask
+    )
     total, integrated = points.shape[0], ends.shape[0]
     counts = (total, integrated, total - integrated, int(num_cut), 0, 0)
     return ScanRays(origin_units, ends, cut, collapse, num_threads, counts)
@@ -154,11 +178,16 @@ def depth_image_rays(
     max_range: float | None,
     no_return_is_free: bool,
     threads: int | None,
+    free_only: ArrayLike | None = None,
 ) -> ScanRays:
     """The rays of one depth image (the arguments of ``OccupancyGrid.integrate_depth_image``, checked).
 
+    ``free_only``: None, or a (height, width) bool mask of return pixels whose
+    rays update free cells only (cut where they end, counted as cut).
+
     Raises:
-        InvalidSensorDataError: bad image, intrinsics, pose, max range or flag, or a camera too far from the grid.
+        InvalidSensorDataError: bad image, intrinsics, pose, max range, flag or
+            ``free_only`` mask, or a camera too far from the grid.
         InvalidParameterError: ``threads`` not None or an int from 1 to 64.
     """
     camera = PinholeIntrinsics.from_any(intrinsics)
@@ -167,6 +196,7 @@ def depth_image_rays(
     max_range_value = validate_max_range(max_range)
     validate_flag(no_return_is_free, "no_return_is_free", InvalidSensorDataError)
     num_threads = _workspace.validate_threads(threads)
+    free_mask = free_only_mask(free_only, image.shape)
     origin = pose[:3, 3].copy()
     origin_units = sensor_origin_units(grid, origin, "X_WC (its translation)")
     carve_range = max_range_value if bool(no_return_is_free) and max_range_value > 0.0 else -1.0
@@ -184,10 +214,18 @@ def depth_image_rays(
         shift,
         aligned,
         grid.origin,
+        free_mask,
     )
     too_close, invalid, no_return, num_cut, carved = (int(v) for v in pixel_counts)
     counts = (image.size, ends.shape[0] - carved, invalid + no_return - carved, num_cut, too_close, carved)
     return ScanRays(origin_units, ends, cut, True, num_threads, counts)
 
 
-__all__ = ["IntegrationStats", "ScanRays", "depth_image_rays", "point_cloud_rays", "sensor_origin_units"]
+__all__ = [
+    "IntegrationStats",
+    "ScanRays",
+    "depth_image_rays",
+    "free_only_mask",
+    "point_cloud_rays",
+    "sensor_origin_units",
+]

@@ -9,6 +9,9 @@ Data flows one way (docs/design.md)::
     robot positions ──robot_positions──> OccupancyGridFilter (the motion's swept cells, with a robot query)
 
 With ``depth_noise`` a DepthNoise system sits on the depth image's way (RgbdSensor ──> DepthNoise ──> filter).
+With ``detections=`` (your detector's output port) no SimulatedObjectDetector is added: the port feeds the
+ObjectFilter; with ``depth_image=`` and ``X_WC=`` (your camera's ports) no RgbdSensor is added: they feed the
+OccupancyGridFilter (through DepthNoise when asked for).
 """
 
 from __future__ import annotations
@@ -32,9 +35,9 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
-from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.framework import DiagramBuilder, OutputPort, PortDataType
 from pydrake.systems.primitives import MatrixGain
-from pydrake.systems.sensors import CameraInfo, RgbdSensor
+from pydrake.systems.sensors import CameraInfo, ImageDepth16U, ImageDepth32F, RgbdSensor
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
@@ -65,8 +68,10 @@ class BeliefStack:
     """The systems :func:`AddBeliefStack` added (all in the builder).
 
     Attributes:
-        camera: the RgbdSensor (depth and label images, ``body_pose_in_world``).
-        detector: the SimulatedObjectDetector (label image -> ``detections``).
+        camera: the RgbdSensor (depth and label images, ``body_pose_in_world``),
+            or None when the stack was given your camera's ``depth_image`` and ``X_WC``.
+        detector: the SimulatedObjectDetector (label image -> ``detections``),
+            or None when the stack was given your detector's ``detections``.
         object_filter: the ObjectFilter (``detections`` -> ``object_belief``).
         contact_sensor: the ContactSensor (``query_object`` -> ``contacts_W``).
         occupancy_filter: the OccupancyGridFilter (-> ``occupancy``).
@@ -75,8 +80,8 @@ class BeliefStack:
         depth_noise: the DepthNoise between the camera and the occupancy filter, or None (exact depth).
     """
 
-    camera: RgbdSensor
-    detector: SimulatedObjectDetector
+    camera: RgbdSensor | None
+    detector: SimulatedObjectDetector | None
     object_filter: ObjectFilter
     contact_sensor: ContactSensor
     occupancy_filter: OccupancyGridFilter
@@ -166,16 +171,111 @@ def _check_depth_range(depth_range: tuple[float, float]) -> tuple[float, float]:
     return near, far
 
 
+def _check_port(builder: DiagramBuilder, port: object, name: str, expected: tuple[type, ...], what: str) -> None:
+    """``port`` is an abstract-valued output port of a system in ``builder`` whose value is one of ``expected``.
+
+    Raises:
+        InvalidTypeError: not an OutputPort, a vector-valued port, or a value of another type (named).
+        InvalidParameterError: its system is not in ``builder``.
+    """
+    if not isinstance(port, OutputPort):
+        raise InvalidTypeError(f"{name} must be an OutputPort ({what}), got {type(port).__name__} {port!r}")
+    system = port.get_system()
+    if not _in_builder(builder, system):
+        raise InvalidParameterError(
+            f"{name}: port {port.get_name()!r} of system {system.get_name()!r} is not of a system in builder "
+            "(add the system to the builder first)"
+        )
+    if port.get_data_type() != PortDataType.kAbstractValued:
+        raise InvalidTypeError(
+            f"{name} must be an abstract-valued port ({what}); port {port.get_name()!r} of "
+            f"{system.get_name()!r} is vector-valued (size {port.size()})"
+        )
+    value = port.Allocate().get_value()
+    if not isinstance(value, expected):
+        hint = ""
+        if isinstance(value, ImageDepth16U):
+            hint = (
+                ": the occupancy filter reads depth in metres (ImageDepth32F); give RgbdSensor's "
+                "depth_image_32F_output_port, or convert millimetres to metres first"
+            )
+        kind = next(
+            (
+                label
+                for label, image in (("ImageDepth16U", ImageDepth16U), ("ImageDepth32F", ImageDepth32F))
+                if isinstance(value, image)
+            ),
+            type(value).__name__,
+        )
+        raise InvalidTypeError(
+            f"{name} must carry {what}; port {port.get_name()!r} of {system.get_name()!r} carries {kind}{hint}"
+        )
+
+
+def _check_own_sensors(
+    builder: DiagramBuilder,
+    *,
+    detections: object,
+    detectable_objects: object,
+    depth_image: object,
+    X_WC: object,
+    camera_info: object,
+    X_PC: object,
+    camera_parent_frame: object,
+) -> None:
+    """The user's detector and camera ports (``AddBeliefStack``'s Raises), before anything is added."""
+    if detections is not None and detectable_objects is not None:
+        raise InvalidParameterError(
+            "give detections (your detector's port) or detectable_objects (the simulated detector's objects), not both"
+        )
+    if detections is None and detectable_objects is None:
+        raise InvalidParameterError(
+            "give detectable_objects (the simulated detector reports them) or detections (your detector's "
+            "output port, a list of Detection)"
+        )
+    if detections is not None:
+        _check_port(builder, detections, "detections", (list, tuple), "a list of drake_belief Detection")
+    if (depth_image is None) != (X_WC is None):
+        given, missing = ("depth_image", "X_WC") if X_WC is None else ("X_WC", "depth_image")
+        raise InvalidParameterError(
+            f"{given} was given without {missing}: your camera needs both ports (the depth image and its pose)"
+        )
+    if depth_image is None:
+        if X_PC is None:
+            raise InvalidParameterError("X_PC (the stack's camera pose) is needed unless you give depth_image and X_WC")
+        return
+    _check_port(builder, depth_image, "depth_image", (ImageDepth32F,), "an ImageDepth32F (metres)")
+    _check_port(builder, X_WC, "X_WC", (RigidTransform,), "a RigidTransform (the camera's optical frame in world)")
+    if camera_info is None:
+        raise InvalidParameterError("depth_image needs camera_info: your camera's intrinsics (a CameraInfo)")
+    if X_PC is not None or camera_parent_frame is not None:
+        raise InvalidParameterError(
+            "X_PC and camera_parent_frame place the stack's own camera; with your depth_image and X_WC leave them None"
+        )
+    if detectable_objects is not None:
+        raise InvalidParameterError(
+            "the simulated detector (detectable_objects) reads the stack's own camera's label image: with your "
+            "depth_image and X_WC give your detector's detections too"
+        )
+    image = cast(ImageDepth32F, depth_image.Allocate().get_value())  # pyright: ignore[reportAttributeAccessIssue]
+    size = (image.width(), image.height())
+    expected = (camera_info.width(), camera_info.height()) if isinstance(camera_info, CameraInfo) else size
+    if size != (0, 0) and size != expected:
+        raise InvalidParameterError(
+            f"depth_image is {size[0]}x{size[1]} pixels, but camera_info says {expected[0]}x{expected[1]}"
+        )
+
+
 def AddBeliefStack(
     builder: DiagramBuilder,
     plant: MultibodyPlant,
     scene_graph: SceneGraph,
     *,
     objects: Sequence[ObjectSpec],
-    detectable_objects: Sequence[DetectableObject],
+    detectable_objects: Sequence[DetectableObject] | None = None,
     grid: VoxelGrid | OccupancyGrid,
     robot_model_instances: Sequence[ModelInstanceIndex],
-    X_PC: RigidTransform | np.ndarray,
+    X_PC: RigidTransform | np.ndarray | None = None,
     camera_parent_frame: Frame | None = None,
     camera_info: CameraInfo | None = None,
     depth_range: tuple[float, float] = (0.1, 3.0),
@@ -196,8 +296,34 @@ def AddBeliefStack(
     visualizer_options: VisualizerOptions | None = None,
     name: str | None = None,
     depth_noise: DepthNoiseOptions | None = None,
+    detections: OutputPort | None = None,
+    depth_image: OutputPort | None = None,
+    X_WC: OutputPort | None = None,  # noqa: N803 (monogram pose name)
+    static_geometry: Sequence[object] = (),
 ) -> BeliefStack:
     """Adds the belief stack: camera, detector, object filter, contact sensor, occupancy filter, fusion, visualiser.
+
+    **Your own detector and camera.** ``detections=`` (an output port of your
+    detector, carrying a list of :class:`~drake_belief.systems.Detection`)
+    feeds the ObjectFilter and no SimulatedObjectDetector is added (then leave
+    ``detectable_objects`` None; ``body_poses`` and the detector's noise
+    arguments are not used). ``depth_image=`` (an ImageDepth32F port, metres)
+    with ``X_WC=`` (a RigidTransform port: the pose of the depth image's
+    optical frame in the world) and ``camera_info=`` (its intrinsics) feed the
+    OccupancyGridFilter and no RgbdSensor is added (then leave ``X_PC`` and
+    ``camera_parent_frame`` None, and give ``detections`` too: the simulated
+    detector reads the stack's own camera's label image). Each port is checked
+    (its system is in ``builder``, it is abstract-valued, its value is of the
+    type the stack's input takes) before anything is added, and it is wired
+    only into systems this call adds, whose inputs are free; the
+    :class:`BeliefStack`'s ``camera`` / ``detector`` is then None.
+
+    **Known static geometry.** ``static_geometry=`` (GeometryIds, model
+    instances or bodies of ``plant``: their collision geometries, e.g. the
+    table) is known, not believed: depth points within the options'
+    ``static_margin`` of it carve free space but mark nothing occupied, and
+    the cells wholly inside it are marked swept
+    (:mod:`~drake_belief.systems.static_geometry`).
 
     The camera is an RgbdSensor (depth image and label image) rendered by a VTK
     render engine ``renderer_name``, added to ``scene_graph`` unless it already
@@ -228,17 +354,19 @@ def AddBeliefStack(
         scene_graph: the SceneGraph.
         objects: the ObjectSpecs of the objects to believe about.
         detectable_objects: what the simulated detector reports (names must be
-            among ``objects``' names; type likelihoods one per type).
+            among ``objects``' names; type likelihoods one per type); None
+            with ``detections``.
         grid: the occupancy grid's VoxelGrid (or an OccupancyGrid with its prior and evidence).
         robot_model_instances: the robot's model instances (its cells are swept,
             its own points in the depth image are dropped).
         X_PC: the camera body's pose in ``camera_parent_frame``: a
             RigidTransform or a 4x4 homogeneous transform (RgbdSensor
             convention: +z forward, +y down; see
-            ``drake_belief.systems.scenes.camera_pose_looking_at``).
+            ``drake_belief.systems.camera_pose_looking_at``); None with ``depth_image``.
         camera_parent_frame: a plant frame the camera is attached to (it moves
             with it), or None for the world.
-        camera_info: the camera's intrinsics (default 160x120, 45 degree vertical field of view).
+        camera_info: the camera's intrinsics (default 160x120, 45 degree
+            vertical field of view); required with ``depth_image`` (yours).
         depth_range: the depth camera's (min, max) range in metres; max is also
             the occupancy filter's max range.
         renderer_name: the SceneGraph renderer the camera uses.
@@ -282,6 +410,13 @@ def AddBeliefStack(
             between the camera's depth image and the occupancy filter, named
             ``<name>_depth_noise``; None (the default): the filter gets the
             rendered depth, exact.
+        detections: your detector's output port (a list of Detection), or
+            None for the simulated detector.
+        depth_image: your camera's depth port (ImageDepth32F in metres; an
+            ImageDepth16U is refused: convert it), or None for the stack's RgbdSensor.
+        X_WC: your camera's pose port (RigidTransform of the depth image's
+            optical frame in the world), with ``depth_image``.
+        static_geometry: known static geometry (above); default none.
         name: the stack's name (its systems' name prefix); default
             ``"belief"``, or ``"belief_2"``, ``"belief_3"``, ... when the
             builder already holds a stack of that name.
@@ -298,6 +433,16 @@ def AddBeliefStack(
             ``robot_positions`` port that is not of a system in ``builder`` or
             not of ``plant``'s number of positions, or none where ``plant`` is
             not in ``builder`` (with ``robot_query``).
+        InvalidParameterError: both ``detections`` and ``detectable_objects``
+            or neither, ``depth_image`` without ``X_WC`` (or the other way),
+            ``depth_image`` without ``camera_info`` or with ``X_PC`` /
+            ``camera_parent_frame`` / ``detectable_objects``, no ``X_PC``
+            for the stack's camera, a port of a system not in ``builder``, a
+            depth port whose image size disagrees with ``camera_info``, bad
+            ``static_geometry`` (or ``static_margin``).
+        InvalidTypeError: a ``detections``, ``depth_image`` or ``X_WC`` that
+            is not an OutputPort, is vector-valued, or carries another type
+            (an ImageDepth16U depth image included).
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
         InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
@@ -320,7 +465,19 @@ def AddBeliefStack(
     stack_name = _stack_name(builder, name)
     names = _system_names(stack_name)
     period = check_period("AddBeliefStack", period)
-    X_PC = as_rigid_transform(X_PC, "AddBeliefStack X_PC")
+    _check_own_sensors(
+        builder,
+        detections=detections,
+        detectable_objects=detectable_objects,
+        depth_image=depth_image,
+        X_WC=X_WC,
+        camera_info=camera_info,
+        X_PC=X_PC,
+        camera_parent_frame=camera_parent_frame,
+    )
+    own_camera = depth_image is None
+    if X_PC is not None:
+        X_PC = as_rigid_transform(X_PC, "AddBeliefStack X_PC")
     if camera_info is None:
         camera_info = CameraInfo(160, 120, np.pi / 4)
     elif not isinstance(camera_info, CameraInfo):
@@ -334,7 +491,9 @@ def AddBeliefStack(
         raise InvalidParameterError(
             f"camera_parent_frame must be a plant Frame or None, got {type(camera_parent_frame).__name__}"
         )
-    if body_poses is None:
+    if detectable_objects is None:
+        pass  # your detector: no ground truth read
+    elif body_poses is None:
         if not _in_builder(builder, plant):
             raise InvalidParameterError(
                 "the plant is not a system of builder, so its body_poses output cannot be used: give body_poses "
@@ -358,7 +517,6 @@ def AddBeliefStack(
         prefix=stack_name if visualizer_options.prefix is None else visualizer_options.prefix,
     )
     objects = tuple(objects)
-    detectable_objects = tuple(detectable_objects)
     robot_model_instances = list(robot_model_instances)
     positions_selector = None
     if robot_query is not None:
@@ -381,31 +539,45 @@ def AddBeliefStack(
             )
 
     # 2. Construct every system (their constructors check the rest); nothing is added yet.
-    if camera_parent_frame is None:
-        parent_id, X_PB = scene_graph.world_frame_id(), X_PC
-    else:
-        parent_id = plant.GetBodyFrameIdOrThrow(camera_parent_frame.body().index())
-        X_PB = camera_parent_frame.GetFixedPoseInBodyFrame().multiply(X_PC)
-    camera = RgbdSensor(
-        parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=(near, far))
-    )
+    camera = None
+    if own_camera:
+        assert isinstance(X_PC, RigidTransform)  # checked above
+        if camera_parent_frame is None:
+            parent_id, X_PB = scene_graph.world_frame_id(), X_PC
+        else:
+            parent_id = plant.GetBodyFrameIdOrThrow(camera_parent_frame.body().index())
+            X_PB = camera_parent_frame.GetFixedPoseInBodyFrame().multiply(X_PC)
+        camera = RgbdSensor(
+            parent_id, X_PB, MakeDepthCamera(camera_info, renderer_name=renderer_name, depth_range=(near, far))
+        )
     object_filter = ObjectFilter(objects, period)
-    _check_detectable_objects(objects, detectable_objects)
+    if detectable_objects is not None:
+        detectable_objects = tuple(detectable_objects)
+        _check_detectable_objects(objects, detectable_objects)
     occupancy_filter = OccupancyGridFilter(
-        grid, camera_info, robot_model_instances, period, plant=plant, options=filter_options, robot_query=robot_query
-    )
-    detector = SimulatedObjectDetector(
-        plant,
-        detectable_objects,
+        grid,
+        camera_info,
+        robot_model_instances,
         period,
-        seed=seed,
-        noise=detector_noise,
-        min_pixels=min_pixels,
-        detection_probability=detection_probability,
-        wrong_object_probability=wrong_object_probability,
-        clutter_rate=clutter_rate,
-        clutter_region=(occupancy_filter.grid.origin, occupancy_filter.grid.upper),
+        plant=plant,
+        options=filter_options,
+        robot_query=robot_query,
+        static_geometry=static_geometry,
     )
+    detector = None
+    if detectable_objects is not None:
+        detector = SimulatedObjectDetector(
+            plant,
+            detectable_objects,
+            period,
+            seed=seed,
+            noise=detector_noise,
+            min_pixels=min_pixels,
+            detection_probability=detection_probability,
+            wrong_object_probability=wrong_object_probability,
+            clutter_rate=clutter_rate,
+            clutter_region=(occupancy_filter.grid.origin, occupancy_filter.grid.upper),
+        )
     contact_sensor = ContactSensor(plant, robot_model_instances)
     fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
     visualizer = None
@@ -424,28 +596,37 @@ def AddBeliefStack(
     }
 
     # 3. Add and connect (nothing below raises for arguments that passed the checks above).
-    if not scene_graph.HasRenderer(renderer_name):
+    if camera is not None and not scene_graph.HasRenderer(renderer_name):
         scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
     for attribute, system in systems.items():
         if system is not None:
             builder.AddSystem(system)
             system.set_name(names[attribute])
+    # Every input port below is of a system added just above, so none is wired yet.
     query = scene_graph.get_query_output_port()
-    builder.Connect(query, camera.query_object_input_port())
+    if camera is not None:
+        builder.Connect(query, camera.query_object_input_port())
+        depth_image = camera.depth_image_32F_output_port()
+        # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
+        X_WC = camera.body_pose_in_world_output_port()
+    assert depth_image is not None and X_WC is not None  # yours, checked above, or the stack's camera's
 
-    builder.Connect(camera.label_image_output_port(), detector.get_label_image_input_port())
-    builder.Connect(body_poses, detector.get_body_poses_input_port())
-    builder.Connect(detector.get_detections_output_port(), object_filter.get_detections_input_port())
+    if detector is not None:
+        assert camera is not None  # the simulated detector needs the stack's camera (checked above)
+        builder.Connect(camera.label_image_output_port(), detector.get_label_image_input_port())
+        builder.Connect(body_poses, detector.get_body_poses_input_port())
+        detections = detector.get_detections_output_port()
+    assert detections is not None  # yours, checked above, or the simulated detector's
+    builder.Connect(detections, object_filter.get_detections_input_port())
 
     builder.Connect(query, contact_sensor.get_query_object_input_port())
 
     if noise is None:
-        builder.Connect(camera.depth_image_32F_output_port(), occupancy_filter.get_depth_image_input_port())
+        builder.Connect(depth_image, occupancy_filter.get_depth_image_input_port())
     else:
-        builder.Connect(camera.depth_image_32F_output_port(), noise.get_depth_image_input_port())
+        builder.Connect(depth_image, noise.get_depth_image_input_port())
         builder.Connect(noise.get_depth_image_output_port(), occupancy_filter.get_depth_image_input_port())
-    # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
-    builder.Connect(camera.body_pose_in_world_output_port(), occupancy_filter.get_X_WC_input_port())
+    builder.Connect(X_WC, occupancy_filter.get_X_WC_input_port())
     builder.Connect(query, occupancy_filter.get_query_object_input_port())
     builder.Connect(contact_sensor.get_contacts_output_port(), occupancy_filter.get_contacts_W_input_port())
     if robot_query is not None:

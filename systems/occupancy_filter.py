@@ -14,6 +14,11 @@ Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the pape
    the grid's contact update (an occupied update, the sensor model's hit, and
    un-sweeping: :meth:`~drake_belief.grid.OccupancyGrid.integrate_contacts`).
 
+With ``static_geometry`` (known geometry such as a table), depth points within
+``static_margin`` of it carve free space up to themselves but mark nothing
+occupied, and the cells wholly inside it are marked swept at every update
+(:mod:`~drake_belief.systems.static_geometry`).
+
 **Evidence from the motion.** Given a ``robot_query`` (a
 :class:`~drake_belief.systems.RobotCellQuery` on the robot's model, the one
 the sweep planner uses) and the robot's positions (the ``robot_positions``
@@ -80,6 +85,7 @@ from drake_belief.systems.robot_geometry import (
     robot_geometry_ids,
 )
 from drake_belief.systems.robot_motion import RobotMotionEvidence
+from drake_belief.systems.static_geometry import StaticGeometry, static_geometry_ids
 from drake_belief.voxel_grid import VoxelGrid
 
 _NAME = "OccupancyGridFilter"
@@ -229,6 +235,10 @@ class OccupancyGridFilter(LeafSystem):
             correspond, in order, to ``robot_model_instances``): the swept
             cells are those of the motion between updates (module docstring);
             None: those at the update instants.
+        static_geometry: known static geometry (GeometryIds, model instances
+            or bodies of ``plant``, their collision geometries; e.g. the
+            table): its points are not obstacle evidence and its cells are
+            swept (module docstring); default none.
 
     Raises:
         InvalidParameterError: a robot model instance the plant does not have,
@@ -236,7 +246,7 @@ class OccupancyGridFilter(LeafSystem):
             that are not an OccupancyFilterOptions (a dict included), a prior,
             sensor model or swept occupancy in the options beside an
             OccupancyGrid (all ValueErrors), a robot query on another grid or
-            for other model instances.
+            for other model instances, bad ``static_geometry``.
         InvalidTypeError: a robot query that is not a RobotCellQuery.
         InvalidSensorDataError: (during an update) a depth image of the wrong
             size or with bad values (e.g. negative depth), a non-finite camera
@@ -258,6 +268,7 @@ class OccupancyGridFilter(LeafSystem):
         plant: MultibodyPlant,
         options: OccupancyFilterOptions | None = None,
         robot_query: RobotCellQuery | None = None,
+        static_geometry: Sequence[object] = (),
     ):
         super().__init__()
         options = check_options(options, OccupancyFilterOptions, "OccupancyGridFilter options")
@@ -284,6 +295,8 @@ class OccupancyGridFilter(LeafSystem):
             raise InvalidTypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         instances = list(robot_model_instances)
         self._robot_ids = robot_geometry_ids(plant, instances) if instances else []
+        static_ids = static_geometry_ids(plant, static_geometry)
+        self._static = StaticGeometry(static_ids, self._grid, options.static_margin) if static_ids else None
         self._motion = None
         if robot_query is not None:
             self._motion = RobotMotionEvidence(robot_query, plant, instances)
@@ -340,6 +353,11 @@ class OccupancyGridFilter(LeafSystem):
     @property
     def robot_geometry_ids(self) -> list:
         return list(self._robot_ids)
+
+    @property
+    def static_geometry_ids(self) -> list:
+        """The known static geometries' ids (empty: none)."""
+        return [] if self._static is None else self._static.geometry_ids
 
     @property
     def period(self) -> float:
@@ -516,14 +534,14 @@ class OccupancyGridFilter(LeafSystem):
         contacts = self._read_contacts(context)
         q = self._read_robot_configuration(context)
         query_object = None
-        if self._robot_ids:
+        if self._robot_ids or self._static is not None:
             query_object = read_input(_NAME, self._query_port, context, QueryObject, "a QueryObject")
             if query_object is None:
                 # Without the robot's geometry the camera's points on the robot would be integrated as obstacles.
                 raise InvalidSensorDataError(
                     f"{_NAME} input 'query_object' is not connected, but the filter was given "
-                    f"{len(self._robot_ids)} robot geometries: connect the SceneGraph's query object "
-                    "(or construct the filter without robot_model_instances)"
+                    f"{len(self._robot_ids)} robot geometries and {len(self.static_geometry_ids)} static ones: "
+                    "connect the SceneGraph's query object (or construct the filter without them)"
                 )
 
         # The update's one copy of the state, changed in place below (the previous
@@ -531,13 +549,14 @@ class OccupancyGridFilter(LeafSystem):
         occupancy = self.get_filter_state(context).occupancy.copy()
         robot_cells = self._no_robot_cells
         snapshot = None
-        if query_object is not None:
+        if query_object is not None and self._robot_ids:
             snapshot = geometry_snapshot(query_object, self._robot_ids)  # once for the step's three queries
             robot_cells = _read_only(cells_inside(query_object, self._grid, self._robot_ids, snapshot=snapshot))
         record = self.get_motion_record(context)
         swept = self._swept_cells(record, q, contacts.shape[0] > 0, robot_cells)
         if depth is not None:
             assert X_WC is not None and self._intrinsics is not None  # checked above; the depth port needs intrinsics
+            on_static = None
             with _named_port("depth_image"):
                 if query_object is not None:
                     points = back_project(depth, self._intrinsics, X_WC)
@@ -545,21 +564,32 @@ class OccupancyGridFilter(LeafSystem):
                         query_object, self._robot_ids, points, self._robot_margin, snapshot=snapshot
                     )
                     depth.reshape(-1)[on_robot] = np.nan  # NaN pixels are skipped: no evidence
+                    if self._static is not None:  # returns on known geometry: free up to them, no hit
+                        on_static = (self._static.points_on(query_object, points) & ~on_robot).reshape(depth.shape)
                 occupancy.integrate_depth_image(
-                    depth, self._intrinsics, X_WC, max_range=self._max_range, no_return_is_free=self._no_return_is_free
+                    depth,
+                    self._intrinsics,
+                    X_WC,
+                    max_range=self._max_range,
+                    no_return_is_free=self._no_return_is_free,
+                    free_only=on_static,
                 )
         if points_W is not None and points_W.shape[0]:
+            cloud_on_static = None
             if query_object is not None:
                 points_W = points_W[
                     ~points_within_distance(
                         query_object, self._robot_ids, points_W, self._robot_margin, snapshot=snapshot
                     )
                 ]
+                cloud_on_static = None if self._static is None else self._static.points_on(query_object, points_W)
             assert origin_W is not None  # checked above
             with _named_port("point_cloud_W"):
-                occupancy.integrate_points(points_W, origin_W, max_range=self._max_range)
+                occupancy.integrate_points(points_W, origin_W, max_range=self._max_range, free_only=cloud_on_static)
         if swept is not None and swept.any():
             occupancy.mark_swept(swept)
+        if self._static is not None and query_object is not None:
+            occupancy.mark_swept(self._static.cells_inside(query_object))
         if contacts.shape[0]:
             occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
         state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))

@@ -113,6 +113,10 @@ class OccupancyFilterOptions:
             the motion between two records is taken as linear in joint space,
             so a motion that is not linear between updates is followed more
             closely with more; default 1 (the update instants only).
+        static_margin: with ``static_geometry`` (the filter's and
+            ``AddBeliefStack``'s), depth points within this distance of that
+            known geometry are returns on it, not obstacle evidence (metres,
+            >= 0; :mod:`~drake_belief.systems.static_geometry`); default 0.01.
 
     Raises:
         InvalidParameterError: a margin, radius or range that is not a finite
@@ -131,6 +135,7 @@ class OccupancyFilterOptions:
     no_return_is_free: bool = True
     point_cloud_origin_W: tuple[float, float, float] | None = None  # noqa: N815 (monogram: in the world W)
     motion_substeps: int = 1
+    static_margin: float = 0.01
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -146,6 +151,7 @@ class OccupancyFilterOptions:
                 f"{owner}.sensor_model must be a SensorModel or None, got {type(self.sensor_model).__name__}"
             )
         _set(self, "robot_margin", _number(owner, "robot_margin", self.robot_margin, "non-negative"))
+        _set(self, "static_margin", _number(owner, "static_margin", self.static_margin, "non-negative"))
         for name in ("contact_radius", "max_range"):
             if getattr(self, name) is not None:
                 _set(self, name, _number(owner, name, getattr(self, name), "positive"))
