@@ -45,7 +45,8 @@ class IntegrationStats:
             +-inf (for a depth image: NaN pixels, and no-return pixels that did not
             carve free space).
         points_cut_at_max_range: integrated points farther than ``max_range``,
-            whose ray was cut there and updated free cells only.
+            whose ray was cut there and updated free cells only (and points
+            flagged ``free_only``, whose ray is cut at the point).
         points_too_close: depth-image pixels at 0 (Drake: closer than the
             camera's minimum depth); skipped. Always 0 for a point cloud.
         no_return_rays_carved: depth-image pixels with no return (+inf) whose ray

@@ -67,8 +67,10 @@ def test_your_detector_and_camera_feed_the_filters():
         X_WC=camera.body_pose_in_world_output_port(),
         camera_info=INFO,
         num_samples=8,
+        static_geometry=[scene.table],
     )
     assert stack.camera is None and stack.detector is None
+    assert len(stack.occupancy_filter.static_geometry_ids) == 1  # the table's box
     assert len(builder.GetSystems()) == count + 4  # object filter, contact sensor, occupancy filter, fusion
     assert not scene.scene_graph.HasRenderer("drake_belief_vtk")  # no camera of the stack's: no renderer
     simulator = Simulator(builder.Build())
