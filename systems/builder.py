@@ -35,9 +35,9 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
-from pydrake.systems.framework import DiagramBuilder, OutputPort, PortDataType
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import MatrixGain
-from pydrake.systems.sensors import CameraInfo, ImageDepth16U, ImageDepth32F, RgbdSensor
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_belief import OccupancyGrid, VoxelGrid
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
@@ -49,6 +49,7 @@ from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions, check_options
+from drake_belief.systems.own_sensors import check_own_sensors
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
@@ -169,101 +170,6 @@ def _check_depth_range(depth_range: tuple[float, float]) -> tuple[float, float]:
     if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
         raise InvalidParameterError(f"depth_range must be 0 < min < max, finite, got {depth_range!r}")
     return near, far
-
-
-def _check_port(builder: DiagramBuilder, port: object, name: str, expected: tuple[type, ...], what: str) -> None:
-    """``port`` is an abstract-valued output port of a system in ``builder`` whose value is one of ``expected``.
-
-    Raises:
-        InvalidTypeError: not an OutputPort, a vector-valued port, or a value of another type (named).
-        InvalidParameterError: its system is not in ``builder``.
-    """
-    if not isinstance(port, OutputPort):
-        raise InvalidTypeError(f"{name} must be an OutputPort ({what}), got {type(port).__name__} {port!r}")
-    system = port.get_system()
-    if not _in_builder(builder, system):
-        raise InvalidParameterError(
-            f"{name}: port {port.get_name()!r} of system {system.get_name()!r} is not of a system in builder "
-            "(add the system to the builder first)"
-        )
-    if port.get_data_type() != PortDataType.kAbstractValued:
-        raise InvalidTypeError(
-            f"{name} must be an abstract-valued port ({what}); port {port.get_name()!r} of "
-            f"{system.get_name()!r} is vector-valued (size {port.size()})"
-        )
-    value = port.Allocate().get_value()
-    if not isinstance(value, expected):
-        hint = ""
-        if isinstance(value, ImageDepth16U):
-            hint = (
-                ": the occupancy filter reads depth in metres (ImageDepth32F); give RgbdSensor's "
-                "depth_image_32F_output_port, or convert millimetres to metres first"
-            )
-        kind = next(
-            (
-                label
-                for label, image in (("ImageDepth16U", ImageDepth16U), ("ImageDepth32F", ImageDepth32F))
-                if isinstance(value, image)
-            ),
-            type(value).__name__,
-        )
-        raise InvalidTypeError(
-            f"{name} must carry {what}; port {port.get_name()!r} of {system.get_name()!r} carries {kind}{hint}"
-        )
-
-
-def _check_own_sensors(
-    builder: DiagramBuilder,
-    *,
-    detections: object,
-    detectable_objects: object,
-    depth_image: object,
-    X_WC: object,
-    camera_info: object,
-    X_PC: object,
-    camera_parent_frame: object,
-) -> None:
-    """The user's detector and camera ports (``AddBeliefStack``'s Raises), before anything is added."""
-    if detections is not None and detectable_objects is not None:
-        raise InvalidParameterError(
-            "give detections (your detector's port) or detectable_objects (the simulated detector's objects), not both"
-        )
-    if detections is None and detectable_objects is None:
-        raise InvalidParameterError(
-            "give detectable_objects (the simulated detector reports them) or detections (your detector's "
-            "output port, a list of Detection)"
-        )
-    if detections is not None:
-        _check_port(builder, detections, "detections", (list, tuple), "a list of drake_belief Detection")
-    if (depth_image is None) != (X_WC is None):
-        given, missing = ("depth_image", "X_WC") if X_WC is None else ("X_WC", "depth_image")
-        raise InvalidParameterError(
-            f"{given} was given without {missing}: your camera needs both ports (the depth image and its pose)"
-        )
-    if depth_image is None:
-        if X_PC is None:
-            raise InvalidParameterError("X_PC (the stack's camera pose) is needed unless you give depth_image and X_WC")
-        return
-    _check_port(builder, depth_image, "depth_image", (ImageDepth32F,), "an ImageDepth32F (metres)")
-    _check_port(builder, X_WC, "X_WC", (RigidTransform,), "a RigidTransform (the camera's optical frame in world)")
-    if camera_info is None:
-        raise InvalidParameterError("depth_image needs camera_info: your camera's intrinsics (a CameraInfo)")
-    if X_PC is not None or camera_parent_frame is not None:
-        raise InvalidParameterError(
-            "X_PC and camera_parent_frame place the stack's own camera; with your depth_image and X_WC leave them None"
-        )
-    if detectable_objects is not None:
-        raise InvalidParameterError(
-            "the simulated detector (detectable_objects) reads the stack's own camera's label image: with your "
-            "depth_image and X_WC give your detector's detections too"
-        )
-    image = cast(ImageDepth32F, depth_image.Allocate().get_value())  # pyright: ignore[reportAttributeAccessIssue]
-    size = (image.width(), image.height())
-    expected = (camera_info.width(), camera_info.height()) if isinstance(camera_info, CameraInfo) else size
-    if size != (0, 0) and size != expected:
-        raise InvalidParameterError(
-            f"depth_image is {size[0]}x{size[1]} pixels, but camera_info says {expected[0]}x{expected[1]}"
-        )
 
 
 def AddBeliefStack(
@@ -465,7 +371,7 @@ def AddBeliefStack(
     stack_name = _stack_name(builder, name)
     names = _system_names(stack_name)
     period = check_period("AddBeliefStack", period)
-    _check_own_sensors(
+    check_own_sensors(
         builder,
         detections=detections,
         detectable_objects=detectable_objects,
@@ -614,6 +520,7 @@ def AddBeliefStack(
     if detector is not None:
         assert camera is not None  # the simulated detector needs the stack's camera (checked above)
         builder.Connect(camera.label_image_output_port(), detector.get_label_image_input_port())
+        assert body_poses is not None  # checked above, with the simulated detector
         builder.Connect(body_poses, detector.get_body_poses_input_port())
         detections = detector.get_detections_output_port()
     assert detections is not None  # yours, checked above, or the simulated detector's

@@ -568,6 +568,8 @@ def run_train_scenario(
             demo.meshcat.get_mutable_recording().set_autoplay(False)
         demo.illustration.StopRecording()
         demo.illustration.PublishRecording()
+    detector = demo.stack.detector
+    assert detector is not None  # the train scene's stack adds its simulated detector
     result = TrainScenarioResult(
         truth_cars=cars,
         strategy=strategy,
@@ -595,7 +597,7 @@ def run_train_scenario(
         replay_frames=len(demo.recorder.frames) if demo.recorder is not None else 0,
         replay_meshes=demo.recorder.num_meshes if demo.recorder is not None else 0,
         sensors=sensor_report(
-            demo.stack.detector.detector_state(demo.stack.detector.GetMyContextFromRoot(demo.context)),
+            detector.detector_state(detector.GetMyContextFromRoot(demo.context)),
             demo.stack.object_filter.get_filter_state(demo.stack.object_filter.GetMyContextFromRoot(demo.context)),
             depth_noise,
             miss_rate,
