@@ -13,8 +13,10 @@ helpers for any robot: :func:`camera_pose_looking_at`, :func:`MakeDepthCamera`,
 :func:`hand_ik`; the core ``Posterior`` of a fusion is ``BeliefFusion.EvalPosterior(context)``. Options are
 typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 :class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`,
-:class:`DepthNoiseOptions`). :class:`DepthNoise` gives a rendered depth image a
-structured-light camera's noise and invalid pixels. The demo scene
+:class:`DepthNoiseOptions`). Your own detector and camera plug into
+:func:`AddBeliefStack` as ports (``detections=``, ``depth_image=`` with ``X_WC=``), and
+known static geometry (a table) as ``static_geometry=`` (:func:`static_geometry_ids`).
+:class:`DepthNoise` gives a rendered depth image a structured-light camera's noise and invalid pixels. The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
@@ -51,6 +53,7 @@ from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_ris
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.robot_motion import RobotMotionEvidence, align_knots
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
+from drake_belief.systems.static_geometry import static_geometry_ids
 from drake_belief.systems.sweep import (
     SweepCandidate,
     SweepPlan,
@@ -119,4 +122,5 @@ __all__ = [
     "key_coverage",
     "motion_collision_probability",
     "plan_disambiguating_sweep",
+    "static_geometry_ids",
 ]
