@@ -589,7 +589,9 @@ class OccupancyGridFilter(LeafSystem):
         if swept is not None and swept.any():
             occupancy.mark_swept(swept)
         if self._static is not None and query_object is not None:
-            occupancy.mark_swept(self._static.cells_inside(query_object))
+            inside = self._static.cells_inside(query_object)
+            if (inside & ~occupancy.swept).any():  # (marking an unchanged mask would copy it)
+                occupancy.mark_swept(inside)
         if contacts.shape[0]:
             occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
         state.get_mutable_abstract_state(self._state_index).set_value(OccupancyFilterState(occupancy, robot_cells))

@@ -50,6 +50,8 @@ def static_geometry_ids(plant: MultibodyPlant, items: Sequence[object]) -> list[
         raise InvalidParameterError(
             f"static_geometry must be a sequence of GeometryId, ModelInstanceIndex or RigidBody, got {items!r}"
         )
+    if not items:
+        return []
     if not plant.geometry_source_is_registered():
         raise InvalidParameterError("static_geometry needs a plant registered with a SceneGraph")
     collision: dict[GeometryId, None] = {}
@@ -82,7 +84,7 @@ def static_geometry_ids(plant: MultibodyPlant, items: Sequence[object]) -> list[
                 f"static_geometry[{k}] must be a GeometryId, ModelInstanceIndex or RigidBody, "
                 f"got {type(item).__name__} {item!r}"
             )
-    if items and not ids:
+    if not ids:
         raise InvalidParameterError(f"static_geometry {list(items)!r} has no collision geometry")
     return list(ids)
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, MakeRenderEngineVtk, ProximityProperties, RenderEngineVtkParams
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_belief.errors import InvalidParameterError
@@ -29,7 +32,8 @@ ABOVE = VoxelGrid((20, 20, 8), 0.02, (0.3, -0.2, 0.002))
 INTO = VoxelGrid((20, 20, 8), 0.02, (0.3, -0.2, -0.08))
 
 
-def table_diagram(grid: VoxelGrid, static: bool, **options):
+def table_diagram(grid: VoxelGrid, static: bool, cloud: np.ndarray | None = None, **options):
+    """The table, and the filter fed by a camera looking at it (or by ``cloud``, points seen from above)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     table = plant.AddRigidBody("table", SpatialInertia.SolidBoxWithMass(1.0, *TABLE_SIZE))
@@ -38,26 +42,33 @@ def table_diagram(grid: VoxelGrid, static: bool, **options):
     plant.RegisterCollisionGeometry(table, RigidTransform(), Box(*TABLE_SIZE), "table", ProximityProperties())
     plant.RegisterVisualGeometry(table, RigidTransform(), Box(*TABLE_SIZE), "table", np.array([0.6, 0.4, 0.2, 1.0]))
     plant.Finalize()
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-    X_WC = camera_pose_looking_at((0.5, -0.6, 0.5), (0.5, 0.0, 0.0))
-    camera = builder.AddSystem(
-        RgbdSensor(scene_graph.world_frame_id(), X_WC, MakeDepthCamera(INFO, renderer_name="vtk"))
+    if cloud is not None:
+        options = dict(options, point_cloud_origin_W=(0.5, -0.6, 0.5))
+    dut = OccupancyGridFilter(
+        grid,
+        INFO,
+        [],
+        0.1,
+        plant=plant,
+        options=OccupancyFilterOptions(max_range=3.0, **options),
+        static_geometry=[table] if static else (),
     )
-    dut = builder.AddSystem(
-        OccupancyGridFilter(
-            grid,
-            INFO,
-            [],
-            0.1,
-            plant=plant,
-            options=OccupancyFilterOptions(max_range=3.0, **options),
-            static_geometry=[table] if static else (),
-        )
-    )
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    builder.AddSystem(dut)
     builder.Connect(scene_graph.get_query_output_port(), dut.get_query_object_input_port())
-    builder.Connect(camera.depth_image_32F_output_port(), dut.get_depth_image_input_port())
-    builder.Connect(camera.body_pose_in_world_output_port(), dut.get_X_WC_input_port())
+    if cloud is None:
+        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+        X_WC = camera_pose_looking_at((0.5, -0.6, 0.5), (0.5, 0.0, 0.0))
+        camera = RgbdSensor(scene_graph.world_frame_id(), X_WC, MakeDepthCamera(INFO, renderer_name="vtk"))
+        builder.AddSystem(camera)
+        builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+        builder.Connect(camera.depth_image_32F_output_port(), dut.get_depth_image_input_port())
+        builder.Connect(camera.body_pose_in_world_output_port(), dut.get_X_WC_input_port())
+    else:
+        points = PointCloud(cloud.shape[0])
+        points.mutable_xyzs()[:] = cloud.T
+        source = ConstantValueSource(AbstractValue.Make(points))
+        builder.AddSystem(source)
+        builder.Connect(source.get_output_port(), dut.get_point_cloud_W_input_port())
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     dut_context = dut.GetMyMutableContextFromRoot(context)
@@ -91,6 +102,18 @@ def test_cells_wholly_inside_the_table_are_swept_and_none_occupied():
     assert inside.any() and not occupied(known).any()
     _, _, _, plain = table_diagram(INTO, static=False)
     assert occupied(plain).any() and not plain.swept.any()
+
+
+def test_point_cloud_points_on_the_table_mark_nothing_occupied():
+    xy = np.stack(np.meshgrid(np.linspace(0.32, 0.68, 10), np.linspace(-0.18, 0.18, 10)), -1).reshape(-1, 2)
+    cloud = np.column_stack([xy, np.full(xy.shape[0], 0.004)])  # 4 mm above the top, like the rendered table
+    cloud = np.vstack([cloud, [[0.5, 0.0, 0.06]]])  # and one point off the table, 6 cm above it
+    _, _, _, plain = table_diagram(ABOVE, static=False, cloud=cloud)
+    _, _, _, known = table_diagram(ABOVE, static=True, cloud=cloud)
+    assert occupied(plain).sum() > 50
+    off_table = ABOVE.point_to_index([0.5, 0.0, 0.06])[0]
+    np.testing.assert_array_equal(np.argwhere(occupied(known)), [off_table])  # only the point off the table
+    assert (known.observed & (known.log_odds < 0)).sum() >= (plain.observed & (plain.log_odds < 0)).sum()
 
 
 def test_a_wider_margin_is_an_option_and_bad_static_geometry_is_refused():
