@@ -40,6 +40,7 @@ from drake_belief.systems.motion_risk import motion_collision_probability
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
+from drake_belief.systems.own_sensors import DepthImageTo32F
 from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
@@ -81,6 +82,7 @@ __all__ = [
     "ConnectKinematicPositions",
     "ContactBodiesMessage",
     "ContactSensor",
+    "DepthImageTo32F",
     "DepthNoise",
     "DepthNoiseOptions",
     "DensePoseOptions",

@@ -11,7 +11,7 @@ Data flows one way (docs/design.md)::
 With ``depth_noise`` a DepthNoise system sits on the depth image's way (RgbdSensor ──> DepthNoise ──> filter).
 With ``detections=`` (your detector's output port) no SimulatedObjectDetector is added: the port feeds the
 ObjectFilter; with ``depth_image=`` and ``X_WC=`` (your camera's ports) no RgbdSensor is added: they feed the
-OccupancyGridFilter (through DepthNoise when asked for).
+OccupancyGridFilter (through DepthImageTo32F for a depth image in millimetres, and DepthNoise when asked for).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, VisualizerOptions, check_options
-from drake_belief.systems.own_sensors import check_own_sensors
+from drake_belief.systems.own_sensors import DepthImageTo32F, check_own_sensors
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
 
@@ -79,6 +79,8 @@ class BeliefStack:
         fusion: the BeliefFusion (-> ``object_posterior``, ``occupancy_posterior``).
         visualizer: the MeshcatBeliefVisualizer, or None when built headless.
         depth_noise: the DepthNoise between the camera and the occupancy filter, or None (exact depth).
+        depth_converter: the DepthImageTo32F (millimetres to metres) after your
+            camera's ImageDepth16U port, or None.
     """
 
     camera: RgbdSensor | None
@@ -89,6 +91,7 @@ class BeliefStack:
     fusion: BeliefFusion
     visualizer: MeshcatBeliefVisualizer | None = None
     depth_noise: DepthNoise | None = None
+    depth_converter: DepthImageTo32F | None = None
 
 
 def MakeDepthCamera(
@@ -133,6 +136,7 @@ _SYSTEM_SUFFIXES = (
     ("fusion", "fusion"),
     ("visualizer", "visualizer"),
     ("depth_noise", "depth_noise"),
+    ("depth_converter", "depth_to_32f"),
 )
 DEFAULT_STACK_NAME = "belief"
 
@@ -213,7 +217,8 @@ def AddBeliefStack(
     detector, carrying a list of :class:`~drake_belief.systems.Detection`)
     feeds the ObjectFilter and no SimulatedObjectDetector is added (then leave
     ``detectable_objects`` None; ``body_poses`` and the detector's noise
-    arguments are not used). ``depth_image=`` (an ImageDepth32F port, metres)
+    arguments are not used). ``depth_image=`` (an ImageDepth32F port in
+    metres, or ImageDepth16U in millimetres, converted)
     with ``X_WC=`` (a RigidTransform port: the pose of the depth image's
     optical frame in the world) and ``camera_info=`` (its intrinsics) feed the
     OccupancyGridFilter and no RgbdSensor is added (then leave ``X_PC`` and
@@ -318,8 +323,9 @@ def AddBeliefStack(
             rendered depth, exact.
         detections: your detector's output port (a list of Detection), or
             None for the simulated detector.
-        depth_image: your camera's depth port (ImageDepth32F in metres; an
-            ImageDepth16U is refused: convert it), or None for the stack's RgbdSensor.
+        depth_image: your camera's depth port (ImageDepth32F in metres, or
+            ImageDepth16U in millimetres: a DepthImageTo32F ``<name>_depth_to_32f``
+            converts it), or None for the stack's RgbdSensor.
         X_WC: your camera's pose port (RigidTransform of the depth image's
             optical frame in the world), with ``depth_image``.
         static_geometry: known static geometry (above); default none.
@@ -347,8 +353,7 @@ def AddBeliefStack(
             depth port whose image size disagrees with ``camera_info``, bad
             ``static_geometry`` (or ``static_margin``).
         InvalidTypeError: a ``detections``, ``depth_image`` or ``X_WC`` that
-            is not an OutputPort, is vector-valued, or carries another type
-            (an ImageDepth16U depth image included).
+            is not an OutputPort, is vector-valued, or carries another type.
         InvalidGeometryError: ``X_PC`` is not a rigid transform.
         InvalidParameterError: a detectable object whose name is not among ``objects``'
             names, or whose type likelihoods are not one per type of that
@@ -371,7 +376,7 @@ def AddBeliefStack(
     stack_name = _stack_name(builder, name)
     names = _system_names(stack_name)
     period = check_period("AddBeliefStack", period)
-    check_own_sensors(
+    depth_in_millimetres = check_own_sensors(
         builder,
         detections=detections,
         detectable_objects=detectable_objects,
@@ -490,6 +495,9 @@ def AddBeliefStack(
     if meshcat is not None:
         visualizer = MeshcatBeliefVisualizer(meshcat, objects, options=visualizer_options)
     noise = None if depth_noise is None else DepthNoise(depth_noise, seed=seed)
+    converter = None
+    if depth_in_millimetres:
+        converter = DepthImageTo32F(camera_info.width(), camera_info.height())
     systems = {
         "camera": camera,
         "detector": detector,
@@ -499,6 +507,7 @@ def AddBeliefStack(
         "fusion": fusion,
         "visualizer": visualizer,
         "depth_noise": noise,
+        "depth_converter": converter,
     }
 
     # 3. Add and connect (nothing below raises for arguments that passed the checks above).
@@ -516,6 +525,9 @@ def AddBeliefStack(
         # The depth image is in the sensor frame, which RgbdSensor puts at its body (X_BS = identity above).
         X_WC = camera.body_pose_in_world_output_port()
     assert depth_image is not None and X_WC is not None  # yours, checked above, or the stack's camera's
+    if converter is not None:
+        builder.Connect(depth_image, converter.get_depth_image_input_port())
+        depth_image = converter.get_depth_image_output_port()
 
     if detector is not None:
         assert camera is not None  # the simulated detector needs the stack's camera (checked above)

@@ -2,22 +2,23 @@
 
 ``AddBeliefStack(..., detections=...)`` and ``(..., depth_image=..., X_WC=..., camera_info=...)`` wire these
 ports into systems the call adds (whose inputs are free); a port of a system not in the builder, a
-vector-valued port, a value of another type (an ImageDepth16U depth image included) or a missing companion
-argument raises a named error here, so Drake's own connection checks (some of which end the process) are
-never reached.
+vector-valued port, a value of another type or a missing companion argument raises a named error here, so
+Drake's own connection checks (some of which end the process) are never reached. A depth image in
+millimetres (ImageDepth16U) is converted to metres by :class:`DepthImageTo32F`.
 """
 
 from __future__ import annotations
 
 from typing import cast
 
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import DiagramBuilder, OutputPort, PortDataType, System
-from pydrake.systems.sensors import CameraInfo, ImageDepth16U, ImageDepth32F
+from pydrake.systems.framework import Context, DiagramBuilder, InputPort, LeafSystem, OutputPort, PortDataType, System
+from pydrake.systems.sensors import CameraInfo, ConvertDepth16UTo32F, ImageDepth16U, ImageDepth32F
 
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 
-__all__ = ["check_output_port", "check_own_sensors", "in_builder"]
+__all__ = ["DepthImageTo32F", "check_output_port", "check_own_sensors", "in_builder"]
 
 
 def in_builder(builder: DiagramBuilder, system: object) -> bool:
@@ -47,12 +48,6 @@ def check_output_port(builder: DiagramBuilder, port: object, name: str, expected
         )
     value = port.Allocate().get_value()
     if not isinstance(value, expected):
-        hint = ""
-        if isinstance(value, ImageDepth16U):
-            hint = (
-                ": the occupancy filter reads depth in metres (ImageDepth32F); give RgbdSensor's "
-                "depth_image_32F_output_port, or convert millimetres to metres first"
-            )
         kind = next(
             (
                 label
@@ -62,7 +57,7 @@ def check_output_port(builder: DiagramBuilder, port: object, name: str, expected
             type(value).__name__,
         )
         raise InvalidTypeError(
-            f"{name} must carry {what}; port {port.get_name()!r} of {system.get_name()!r} carries {kind}{hint}"
+            f"{name} must carry {what}; port {port.get_name()!r} of {system.get_name()!r} carries {kind}"
         )
 
 
@@ -76,8 +71,12 @@ def check_own_sensors(
     camera_info: object,
     X_PC: object,
     camera_parent_frame: object,
-) -> None:
-    """The user's detector and camera ports (``AddBeliefStack``'s Raises), before anything is added."""
+) -> bool:
+    """The user's detector and camera ports (``AddBeliefStack``'s Raises), before anything is added.
+
+    Returns:
+        Whether ``depth_image`` carries an ImageDepth16U (millimetres), to be converted (:class:`DepthImageTo32F`).
+    """
     if detections is not None and detectable_objects is not None:
         raise InvalidParameterError(
             "give detections (your detector's port) or detectable_objects (the simulated detector's objects), not both"
@@ -97,8 +96,9 @@ def check_own_sensors(
     if depth_image is None:
         if X_PC is None:
             raise InvalidParameterError("X_PC (the stack's camera pose) is needed unless you give depth_image and X_WC")
-        return
-    check_output_port(builder, depth_image, "depth_image", (ImageDepth32F,), "an ImageDepth32F (metres)")
+        return False
+    depth_types = (ImageDepth32F, ImageDepth16U)
+    check_output_port(builder, depth_image, "depth_image", depth_types, "an ImageDepth32F (metres) or ImageDepth16U")
     check_output_port(builder, X_WC, "X_WC", (RigidTransform,), "a RigidTransform (the optical frame in world)")
     if camera_info is None:
         raise InvalidParameterError("depth_image needs camera_info: your camera's intrinsics (a CameraInfo)")
@@ -111,10 +111,51 @@ def check_own_sensors(
             "the simulated detector (detectable_objects) reads the stack's own camera's label image: with your "
             "depth_image and X_WC give your detector's detections too"
         )
-    image = cast(ImageDepth32F, depth_image.Allocate().get_value())  # pyright: ignore[reportAttributeAccessIssue]
+    image = depth_image.Allocate().get_value()  # pyright: ignore[reportAttributeAccessIssue]
     size = (image.width(), image.height())
     expected = (camera_info.width(), camera_info.height()) if isinstance(camera_info, CameraInfo) else size
     if size != (0, 0) and size != expected:
         raise InvalidParameterError(
             f"depth_image is {size[0]}x{size[1]} pixels, but camera_info says {expected[0]}x{expected[1]}"
         )
+    return isinstance(image, ImageDepth16U)
+
+
+class DepthImageTo32F(LeafSystem):
+    """A depth image in millimetres (ImageDepth16U) as metres (ImageDepth32F), by Drake's ``ConvertDepth16UTo32F``.
+
+    0 (too close) stays 0 and 65535 (too far) becomes +inf: the occupancy
+    filter's convention. ``AddBeliefStack`` puts one between a camera of yours
+    with an ImageDepth16U port and the filter.
+
+    .. pydrake_system::
+
+        name: DepthImageTo32F
+        input_ports:
+        - depth_image_16u
+        output_ports:
+        - depth_image
+
+    Args:
+        width, height: the image size (the camera's intrinsics').
+    """
+
+    def __init__(self, width: int, height: int):
+        super().__init__()
+        self._input = self.DeclareAbstractInputPort("depth_image_16u", AbstractValue.Make(ImageDepth16U(width, height)))
+        self._output = self.DeclareAbstractOutputPort(
+            "depth_image",
+            lambda: AbstractValue.Make(ImageDepth32F(width, height)),
+            # pydrake's stubs type calc as (object, object) -> None, which no typed callback matches.
+            self._Convert,  # pyright: ignore[reportArgumentType]
+        )
+
+    def get_depth_image_input_port(self) -> InputPort:
+        return self._input
+
+    def get_depth_image_output_port(self) -> OutputPort:
+        return self._output
+
+    def _Convert(self, context: Context, output: AbstractValue) -> None:
+        # pydrake's stubs name the image types apart from their aliases, so no cast matches them.
+        ConvertDepth16UTo32F(self._input.Eval(context), output.get_mutable_value())  # pyright: ignore[reportArgumentType]

@@ -115,11 +115,39 @@ def test_your_detector_with_the_stacks_camera_and_your_camera_through_depth_nois
     assert np.isnan(np.asarray(depth.data)).mean() == pytest.approx(0.5, abs=0.15)  # through the noise
 
 
+def test_a_depth_image_in_millimetres_is_converted_to_metres():
+    builder, scene, camera, detector = user_setup()
+    millimetres = ImageDepth16U(32, 24)
+    millimetres.mutable_data[:] = 1500
+    millimetres.mutable_data[0, :3, 0] = (0, 65535, 2000)  # too close, too far, 2 m
+    source = ConstantValueSource(AbstractValue.Make(millimetres))
+    builder.AddSystem(source)
+    stack = AddBeliefStack(
+        builder,
+        scene.plant,
+        scene.scene_graph,
+        **common(scene),
+        detections=detector.get_output_port(),
+        depth_image=source.get_output_port(),
+        X_WC=camera.body_pose_in_world_output_port(),
+        camera_info=INFO,
+    )
+    assert stack.depth_converter is not None and stack.depth_converter.get_name() == "belief_depth_to_32f"
+    context = builder.Build().CreateDefaultContext()
+    depth = stack.occupancy_filter.get_depth_image_input_port().Eval(
+        stack.occupancy_filter.GetMyContextFromRoot(context)
+    )
+    assert isinstance(depth, ImageDepth32F)
+    values = np.asarray(depth.data)[:, :, 0]
+    np.testing.assert_array_equal(values[0, :3], [0.0, np.inf, 2.0])
+    assert (values[1:] == 1.5).all()
+
+
 def _mistakes(builder, scene, camera, detector):
     """(keyword arguments, error type, message pattern) of every refused call."""
     other = DiagramBuilder().AddSystem(ConstantValueSource(AbstractValue.Make([])))
     vector = builder.AddSystem(ConstantVectorSource(np.zeros(7)))
-    image16 = builder.AddSystem(ConstantValueSource(AbstractValue.Make(ImageDepth16U(32, 24))))
+    image16 = builder.AddSystem(ConstantValueSource(AbstractValue.Make(ImageDepth16U(16, 12))))
     wrong_size = builder.AddSystem(ConstantValueSource(AbstractValue.Make(ImageDepth32F(64, 48))))
     a_list = builder.AddSystem(ConstantValueSource(AbstractValue.Make([])))
     a_dict = builder.AddSystem(ConstantValueSource(AbstractValue.Make({"box": 1})))
@@ -140,7 +168,8 @@ def _mistakes(builder, scene, camera, detector):
         (dict(mine, depth_image=depth, camera_info=INFO), InvalidParameterError, "depth_image was given without X_WC"),
         (dict(mine, X_WC=pose, X_PC=X_WCamera), InvalidParameterError, "X_WC was given without depth_image"),
         (dict(yours, camera_info=None), InvalidParameterError, "depth_image needs camera_info"),
-        (dict(yours, depth_image=image16.get_output_port()), InvalidTypeError, "ImageDepth16U.*metres"),
+        (dict(yours, depth_image=image16.get_output_port()), InvalidParameterError, "16x12 pixels.*32x24"),
+        (dict(yours, depth_image=pose), InvalidTypeError, "depth_image must carry an ImageDepth32F .* RigidTransform"),
         (dict(yours, depth_image=wrong_size.get_output_port()), InvalidParameterError, "64x48 pixels.*32x24"),
         (dict(yours, X_WC=vector.get_output_port()), InvalidTypeError, "X_WC must be an abstract-valued"),
         (dict(yours, X_WC=a_list.get_output_port()), InvalidTypeError, "X_WC must carry a RigidTransform"),
