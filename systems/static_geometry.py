@@ -30,8 +30,14 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 
+from drake_belief import _shape_distance
 from drake_belief.errors import InvalidParameterError
-from drake_belief.systems.robot_geometry import cells_inside, geometry_snapshot, points_within_distance
+from drake_belief.systems.robot_geometry import (
+    cells_inside,
+    geometry_snapshot,
+    points_within_distance,
+    primitive_shape,
+)
 from drake_belief.voxel_grid import VoxelGrid
 
 __all__ = ["StaticGeometry", "static_geometry_ids"]
@@ -114,8 +120,40 @@ class StaticGeometry:
         return self._margin
 
     def points_on(self, query_object: QueryObject, points_W: np.ndarray) -> np.ndarray:
-        """Bool (N,): each point's signed distance to the static geometry is at most the margin."""
-        return points_within_distance(query_object, self._ids, points_W, self._margin)
+        """Bool (N,): each point's signed distance to the static geometry is at most the margin.
+
+        Exactly :func:`~drake_belief.systems.robot_geometry.points_within_distance`
+        (Drake's point query at every point), faster: a sphere, cylinder, box
+        or capsule is decided by its closed-form signed distance (the compiled
+        kernel of the motion cells), and only points within ``AMBIGUITY`` of
+        the margin, and every point for other shapes, are left to Drake.
+        """
+        points = np.ascontiguousarray(np.asarray(points_W, dtype=np.float64).reshape(-1, 3))
+        result = np.zeros(points.shape[0], dtype=bool)
+        finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
+        if finite.size == 0:
+            return result
+        inspector = query_object.inspector()
+        ambiguous = np.zeros(finite.size, dtype=bool)
+        slow = []
+        for geometry_id in self._ids:
+            primitive = primitive_shape(inspector.GetShape(geometry_id))
+            if primitive is None:
+                slow.append(geometry_id)
+                continue
+            kind, parameters = primitive
+            X_WG = np.ascontiguousarray(query_object.GetPoseInWorld(geometry_id).GetAsMatrix34())
+            distance = _shape_distance.signed_distances(kind, np.array(parameters), X_WG, points[finite])
+            result[finite] |= distance <= self._margin - _shape_distance.AMBIGUITY
+            ambiguous |= np.abs(distance - self._margin) < _shape_distance.AMBIGUITY
+        # Drake decides the points no closed form settled: near the margin, or near other shapes.
+        open_points = finite[ambiguous & ~result[finite]]
+        if open_points.size:
+            result[open_points] = points_within_distance(query_object, self._ids, points[open_points], self._margin)
+        if slow:
+            rest = finite[~result[finite]]
+            result[rest] = points_within_distance(query_object, slow, points[rest], self._margin)
+        return result
 
     def cells_inside(self, query_object: QueryObject) -> np.ndarray:
         """Bool array of the grid's shape: the cells wholly inside the static geometry (read-only).

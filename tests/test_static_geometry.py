@@ -129,3 +129,39 @@ def test_a_wider_margin_is_an_option_and_bad_static_geometry_is_refused():
         static_geometry_ids(plant, [ModelInstanceIndex(99)])
     with pytest.raises(InvalidParameterError, match="no collision geometry"):
         static_geometry_ids(plant, [plant.world_body()])
+
+
+def test_points_on_static_geometry_equal_drakes_query_at_every_point():
+    """The closed-form fast path against points_within_distance (Drake's point query at every point)."""
+    from pydrake.geometry import Capsule, Cylinder, HalfSpace, Sphere
+
+    from drake_belief.systems.robot_geometry import points_within_distance
+    from drake_belief.systems.static_geometry import StaticGeometry
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    world = plant.world_body()
+    shapes = [
+        (Box(0.4, 0.3, 0.1), RigidTransform([0.0, 0.0, -0.05])),
+        (Sphere(0.05), RigidTransform([0.3, 0.0, 0.1])),
+        (Cylinder(0.04, 0.2), RigidTransform([-0.3, 0.1, 0.1])),
+        (Capsule(0.03, 0.1), RigidTransform([0.0, 0.3, 0.1])),
+        (HalfSpace(), RigidTransform([0.0, 0.0, -0.2])),  # no closed form here: Drake decides
+    ]
+    for k, (shape, pose) in enumerate(shapes):
+        plant.RegisterCollisionGeometry(world, pose, shape, f"static_{k}", ProximityProperties())
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    query_object = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    ids = static_geometry_ids(plant, [world])
+    rng = np.random.default_rng(7)
+    points = rng.uniform([-0.45, -0.25, -0.25], [0.45, 0.45, 0.2], size=(4000, 3))
+    margin = 0.01
+    on_top = np.column_stack([rng.uniform(-0.2, 0.2, (50, 2)), np.full(50, margin)])  # at the margin, exactly
+    points = np.vstack([points, on_top, [[np.nan, 0.0, 0.0], [np.inf, 0.0, 0.0]]])
+    for subset in (ids, ids[:4]):
+        static = StaticGeometry(subset, INTO, margin)
+        expected = points_within_distance(query_object, subset, points, margin)
+        np.testing.assert_array_equal(static.points_on(query_object, points), expected)
+        assert 100 < expected.sum() < points.shape[0] - 100
