@@ -15,8 +15,10 @@ helpers for any robot: :func:`camera_pose_looking_at`, :func:`MakeDepthCamera`,
 :func:`hand_ik`; the core ``Posterior`` of a fusion is ``BeliefFusion.EvalPosterior(context)``. Options are
 typed, frozen and checked when made (:class:`OccupancyFilterOptions`,
 :class:`VisualizerOptions`, :class:`SweepOptions`, :class:`DensePoseOptions`,
-:class:`DepthNoiseOptions`). :class:`DepthNoise` gives a rendered depth image a
-structured-light camera's noise and invalid pixels. The demo scene
+:class:`DepthNoiseOptions`). Your own detector and camera plug into
+:func:`AddBeliefStack` as ports (``detections=``, ``depth_image=`` with ``X_WC=``), and
+known static geometry (a table) as ``static_geometry=`` (:func:`static_geometry_ids`).
+:class:`DepthNoise` gives a rendered depth image a structured-light camera's noise and invalid pixels. The demo scene
 (a Panda at a table) is in :mod:`drake_belief.systems.scenes`.
 """
 
@@ -42,6 +44,7 @@ from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.object_types import ObjectTypeFromBody
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
 from drake_belief.systems.options import OccupancyFilterOptions, SweepOptions, VisualizerOptions
+from drake_belief.systems.own_sensors import DepthImageTo32F
 from drake_belief.systems.planning import (
     AddBoxObstacles,
     BeliefPlanningModel,
@@ -55,6 +58,7 @@ from drake_belief.systems.risk_planning import PlanUnderRisk, RiskPlan, cell_ris
 from drake_belief.systems.robot_geometry import cells_inside
 from drake_belief.systems.robot_motion import RobotMotionEvidence, align_knots
 from drake_belief.systems.sensors import ContactSensor, DetectableObject, SimulatedObjectDetector
+from drake_belief.systems.static_geometry import static_geometry_ids
 from drake_belief.systems.sweep import SweepCandidate, SweepPlan, hand_ik, plan_disambiguating_sweep
 from drake_belief.systems.sweep_candidates import class_coverage, cleared_share, disagreement_map
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
@@ -80,6 +84,7 @@ __all__ = [
     "ConnectKinematicPositions",
     "ContactBodiesMessage",
     "ContactSensor",
+    "DepthImageTo32F",
     "DepthNoise",
     "DepthNoiseOptions",
     "DensePoseOptions",
@@ -123,4 +128,5 @@ __all__ = [
     "key_coverage",
     "motion_collision_probability",
     "plan_disambiguating_sweep",
+    "static_geometry_ids",
 ]

@@ -124,6 +124,10 @@ class OccupancyFilterOptions:
             a link contact's set, in [0, 1); default 0.01, below OctoMap's
             clamp (0.12), so only swept cells are left out, never cells the
             camera saw free (0: none are).
+        static_margin: with ``static_geometry`` (the filter's and
+            ``AddBeliefStack``'s), depth points within this distance of that
+            known geometry are returns on it, not obstacle evidence (metres,
+            >= 0; :mod:`~drake_belief.systems.static_geometry`); default 0.01.
 
     Raises:
         InvalidParameterError: a margin, radius or range that is not a finite
@@ -146,6 +150,7 @@ class OccupancyFilterOptions:
     motion_substeps: int = 1
     link_contact_padding: float | None = None
     contact_free_threshold: float = 0.01
+    static_margin: float = 0.01
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -171,6 +176,7 @@ class OccupancyFilterOptions:
                 f"{owner}.sensor_model must be a SensorModel or None, got {type(self.sensor_model).__name__}"
             )
         _set(self, "robot_margin", _number(owner, "robot_margin", self.robot_margin, "non-negative"))
+        _set(self, "static_margin", _number(owner, "static_margin", self.static_margin, "non-negative"))
         for name in ("contact_radius", "max_range"):
             if getattr(self, name) is not None:
                 _set(self, name, _number(owner, name, getattr(self, name), "positive"))
