@@ -36,6 +36,8 @@ from drake_belief.grid import SensorModel
 DEFAULT_PUBLISH_PERIOD = 1.0 / 32
 # The visualiser's Meshcat path when it is used on its own (AddBeliefStack uses the stack's name).
 DEFAULT_PREFIX = "belief"
+# How the visualiser can draw observed free cells (VisualizerOptions.free_style).
+FREE_STYLES = ("translucent", "outline", "solid")
 
 
 def _number(owner: str, name: str, value: object, sign: str | None = None) -> float:
@@ -167,7 +169,25 @@ class VisualizerOptions:
             as that object's, in [0, 1]; default 0.5.
         occupied_threshold: the grid's p_j at or above which an observed cell
             is drawn as occupied (below it: free), in [0, 1]; default 0.5.
-        draw_free: draw observed free cells (they can hide the rest); default True.
+        draw_free: draw observed free cells at all; default True (False: not
+            drawn, whatever ``free_style``).
+        free_style: how observed free cells are drawn, so that they do not hide
+            what lies inside them: ``"translucent"`` (the default: the free
+            region's surface in yellow at ``free_opacity`` with its outline
+            edges in opaque yellow lines; the object, occupied and robot cells
+            inside it are seen through it), ``"outline"`` (only the outline
+            edges: the borders of the free region's flat faces) or ``"solid"``
+            (opaque yellow cells, as in a top-down picture; they hide what
+            they enclose).
+        free_opacity: the ``"translucent"`` surface's opacity, in (0, 1]; default 0.15.
+        camera_direction: frame the grid: on the first publish with a grid
+            (and in a replay) the Meshcat camera is placed outside the grid's
+            bounding box along this direction from its centre, looking at the
+            centre, far enough for the whole grid to fit in view
+            (:func:`~drake_belief.systems.visualizer.framing_camera_pose`); three
+            finite numbers, not all zero; default (1, -1, 1): from above at three
+            quarters. None: leave Meshcat's camera alone (a camera set with
+            ``meshcat.SetCameraPose`` stays).
         min_box_opacity, max_box_opacity: a hypothesis box's opacity at type
             probability 0 and 1, each in [0, 1], the first at most the second;
             defaults 0.08 and 0.6.
@@ -178,7 +198,9 @@ class VisualizerOptions:
             non-finite ``publish_period`` or ``label_height``, an empty or
             non-string ``prefix``, a threshold or opacity outside [0, 1] (NaN
             included), ``min_box_opacity`` above ``max_box_opacity``, a
-            non-bool ``draw_free``.
+            non-bool ``draw_free``, an unknown ``free_style``, a ``free_opacity``
+            outside (0, 1], a ``camera_direction`` that is not three finite
+            numbers or is zero.
     """
 
     publish_period: float | None = None
@@ -189,6 +211,9 @@ class VisualizerOptions:
     min_box_opacity: float = 0.08
     max_box_opacity: float = 0.6
     label_height: float = 0.03
+    free_style: str = "translucent"
+    free_opacity: float = 0.15
+    camera_direction: tuple[float, float, float] | None = (1.0, -1.0, 1.0)
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -207,6 +232,16 @@ class VisualizerOptions:
             )
         _set(self, "draw_free", _boolean(owner, "draw_free", self.draw_free))
         _set(self, "label_height", _number(owner, "label_height", self.label_height, "positive"))
+        if not isinstance(self.free_style, str) or self.free_style not in FREE_STYLES:
+            raise InvalidParameterError(f"{owner}.free_style must be one of {FREE_STYLES}, got {self.free_style!r}")
+        if not (is_real(self.free_opacity) and 0.0 < self.free_opacity <= 1.0):
+            raise InvalidParameterError(f"{owner}.free_opacity must be a number in (0, 1], got {self.free_opacity!r}")
+        _set(self, "free_opacity", float(self.free_opacity))
+        if self.camera_direction is not None:
+            direction = _numbers(owner, "camera_direction", self.camera_direction, 3)
+            if not any(direction):
+                raise InvalidParameterError(f"{owner}.camera_direction must not be zero, got {self.camera_direction!r}")
+            _set(self, "camera_direction", direction)
 
 
 @dataclass(frozen=True)
@@ -314,6 +349,7 @@ def check_options(value: object, expected: type[OptionsT], name: str) -> Options
 __all__ = [
     "DEFAULT_PREFIX",
     "DEFAULT_PUBLISH_PERIOD",
+    "FREE_STYLES",
     "OccupancyFilterOptions",
     "SweepOptions",
     "VisualizerOptions",

@@ -1,5 +1,9 @@
 """Meshcat drawing of the fused belief: one voxel mesh, translucent hypotheses, probability labels.
 
+The palette, the cells' categories, the voxel mesh, the free-space drawing and
+the camera framing live in :mod:`drake_belief.systems.voxel_view` (the palette
+names are re-exported here).
+
 The occupancy posterior is drawn as ONE triangle mesh with per-vertex colours
 (``Meshcat.SetTriangleColorMesh``), never as one Meshcat object per voxel. A
 quad is emitted only where a drawn cell meets a cell of another colour (or an
@@ -35,154 +39,31 @@ from drake_belief.objects import ObjectSpec
 from drake_belief.poses import pose_to_matrix, type_mean_poses
 from drake_belief.systems._checks import check_positive
 from drake_belief.systems.messages import ObjectPosteriorMessage, OccupancyPosteriorMessage
-from drake_belief.systems.options import DEFAULT_PREFIX, DEFAULT_PUBLISH_PERIOD, VisualizerOptions, check_options
-
-# Cell categories of the voxel mesh (0 is "not drawn").
-HIDDEN = 0
-OBSERVED_FREE = 1
-OBSERVED_OCCUPIED = 2
-ROBOT = 3
-FIRST_TYPE = 4  # object type t of any object has category FIRST_TYPE + t
-
-
-# The belief's palette (RGB in [0, 1]), the one home of these colours: the live drawing, the HTML replay and
-# the examples' top-down pictures all take them from here.
-FREE_COLOR = (1.0, 0.85, 0.1)  # yellow: observed free (or swept)
-OCCUPIED_COLOR = (0.05, 0.05, 0.05)  # black: observed occupied
-ROBOT_COLOR = (0.85, 0.1, 0.1)  # red: inside the robot
-TYPE_COLORS = (  # object type t of any object: TYPE_COLORS[t % 6]
-    (0.1, 0.3, 0.95),  # blue
-    (0.1, 0.7, 0.2),  # green
-    (0.6, 0.2, 0.8),  # purple
-    (1.0, 0.5, 0.0),  # orange
-    (0.0, 0.75, 0.8),  # cyan
-    (0.9, 0.3, 0.6),  # pink
+from drake_belief.systems.options import (
+    DEFAULT_PREFIX,
+    DEFAULT_PUBLISH_PERIOD,
+    VisualizerOptions,
+    check_options,
 )
-
-
-def type_color(type_index: int) -> tuple[float, float, float]:
-    """Colour of an object's type ``type_index`` (the same for voxels, boxes and labels)."""
-    return TYPE_COLORS[int(type_index) % len(TYPE_COLORS)]
-
-
-def category_colors(num_types: int) -> np.ndarray:
-    """The palette indexed by cell category, as :func:`voxel_surface_mesh` takes it.
-
-    Returns:
-        (FIRST_TYPE + max(num_types, 1), 3) float64 RGB: HIDDEN (black, never
-        drawn), OBSERVED_FREE, OBSERVED_OCCUPIED, ROBOT, then one colour per
-        object type (:func:`type_color`).
-    """
-    colors = [(0.0, 0.0, 0.0), FREE_COLOR, OCCUPIED_COLOR, ROBOT_COLOR]
-    colors += [type_color(t) for t in range(max(int(num_types), 1))]
-    return np.array(colors, dtype=np.float64)
-
-
-def cell_categories(
-    posterior: OccupancyPosteriorMessage,
-    *,
-    object_threshold: float = 0.5,
-    occupied_threshold: float = 0.5,
-    draw_free: bool = True,
-) -> np.ndarray:
-    """Category of every cell (int16 array of the grid's shape), by priority.
-
-    Robot cells are ROBOT; else a cell with P(m_j = object i) >= object_threshold
-    for some object gets FIRST_TYPE + t, t the object's type most likely to cover
-    it; else an observed cell with the grid's own p_j >= occupied_threshold is
-    OBSERVED_OCCUPIED, and an observed cell below it OBSERVED_FREE (when
-    ``draw_free``); every other cell (unobserved) is HIDDEN. A cell swept by the
-    robot (``posterior.swept``) counts as observed free.
-    """
-    shape = np.shape(posterior.occupied)
-    categories = np.zeros(shape, dtype=np.int16)
-    observed = np.asarray(posterior.observed, dtype=bool)
-    grid_probabilities = np.asarray(posterior.grid_probabilities)
-    # Swept cells are not "observed" by a sensor but count as seen free (the message's ``swept``).
-    swept = np.asarray(posterior.swept, dtype=bool)
-    observed = observed | swept
-    grid_probabilities = np.where(swept, 0.0, grid_probabilities)
-    if draw_free:
-        categories[observed & (grid_probabilities < occupied_threshold)] = OBSERVED_FREE
-    categories[observed & (grid_probabilities >= occupied_threshold)] = OBSERVED_OCCUPIED
-    object_cells = np.asarray(posterior.object_cells)
-    if object_cells.size:
-        best_object = np.argmax(object_cells, axis=0)
-        best_value = np.take_along_axis(object_cells, best_object[None], axis=0)[0]
-        for i, type_cells in enumerate(posterior.object_type_cells):
-            type_cells = np.asarray(type_cells)
-            if type_cells.shape[0] == 0:
-                continue
-            mask = (best_object == i) & (best_value >= object_threshold)
-            if np.any(mask):
-                categories[mask] = FIRST_TYPE + np.argmax(type_cells, axis=0)[mask]
-    categories[np.asarray(posterior.robot_cells, dtype=bool)] = ROBOT
-    return categories
-
-
-# Per axis a: the two tangent unit vectors (u, v) with u x v = +e_a, so a quad
-# p, p+u, p+u+v, p+v is counter-clockwise (front-facing) seen from +e_a.
-_TANGENTS = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
-
-
-def voxel_surface_mesh(
-    categories: np.ndarray, colors: np.ndarray, resolution: float, origin: Sequence[float] | np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Boundary quads of the drawn cells, as a triangle mesh with per-vertex colours.
-
-    A cell's face is emitted when the cell is drawn (category > 0) and its
-    neighbour across that face has another category (or lies outside the grid):
-    faces shared by two cells of one colour are culled.
-
-    Args:
-        categories: integer array (nx, ny, nz), 0 = not drawn.
-        colors: (num_categories, 3) RGB in [0, 1], indexed by category.
-        resolution: cell edge length.
-        origin: lowest corner of cell (0, 0, 0).
-
-    Returns:
-        ``(vertices, faces, vertex_colors)``: 3xN float64, 3xM int32 and 3xN
-        float64, Fortran-ordered as ``Meshcat.SetTriangleColorMesh`` wants them
-        (four vertices and two triangles per quad). Quads share no vertices on
-        purpose: Meshcat computes the missing normals per vertex, so shared
-        corners would shade the cubes as smooth blobs.
-    """
-    categories = np.asarray(categories)
-    origin_array = np.asarray(origin, dtype=np.float64)
-    corner_chunks, color_chunks = [], []
-    for axis in range(3):
-        u_axis, v_axis = _TANGENTS[axis]
-        for direction in (1, -1):
-            padded = np.pad(categories, [(1, 1) if a == axis else (0, 0) for a in range(3)])
-            neighbour = np.roll(padded, -direction, axis=axis)
-            neighbour = np.take(neighbour, np.arange(1, categories.shape[axis] + 1), axis=axis)
-            face = (categories > 0) & (categories != neighbour)
-            ijk = np.argwhere(face)
-            if ijk.shape[0] == 0:
-                continue
-            base = ijk.astype(np.float64)
-            if direction == 1:
-                base[:, axis] += 1.0
-                u, v = np.eye(3)[u_axis], np.eye(3)[v_axis]
-            else:
-                u, v = np.eye(3)[v_axis], np.eye(3)[u_axis]
-            quad = np.stack([base, base + u, base + u + v, base + v], axis=1)  # (F, 4, 3)
-            corner_chunks.append(quad.reshape(-1, 3))
-            color_chunks.append(np.repeat(colors[categories[face]], 4, axis=0))
-    if not corner_chunks:
-        return np.zeros((3, 0), order="F"), np.zeros((3, 0), dtype=np.int32, order="F"), np.zeros((3, 0), order="F")
-    vertices = origin_array + np.concatenate(corner_chunks) * float(resolution)
-    vertex_colors = np.concatenate(color_chunks)
-    first = np.arange(0, vertices.shape[0], 4, dtype=np.int32)
-    faces = np.concatenate(
-        [np.stack([first, first + 1, first + 2], axis=1), np.stack([first, first + 2, first + 3], axis=1)]
-    )
-    return (
-        np.asfortranarray(vertices.T),
-        np.asfortranarray(faces.T.astype(np.int32)),
-        np.asfortranarray(vertex_colors.T),
-    )
-
+from drake_belief.systems.voxel_view import (
+    FIRST_TYPE,
+    FREE_COLOR,
+    HIDDEN,
+    OBSERVED_FREE,
+    OBSERVED_OCCUPIED,
+    OCCUPIED_COLOR,
+    ROBOT,
+    ROBOT_COLOR,
+    TYPE_COLORS,
+    category_colors,
+    cell_categories,
+    frame_grid,
+    free_space_geometry,
+    opaque_categories,
+    send_free_space,
+    type_color,
+    voxel_surface_mesh,
+)
 
 # Seven-segment glyphs: segments a..g as (start, end) in a unit cell 0.6 wide, 1 high.
 _SEGMENTS = {
@@ -258,6 +139,9 @@ class BeliefDrawing:
         vertices, faces, vertex_colors: the voxel mesh (see :func:`voxel_surface_mesh`).
         boxes: per box, (object path, type path, part index, size, X_WB 4x4, rgba).
         labels: per label, (object path, label path, text, X_WL 4x4, rgb).
+        free_style: how the observed free cells are drawn (``VisualizerOptions.free_style``).
+        free_geometry: their drawing apart from the voxel mesh (:func:`free_space_geometry`;
+            empty for ``"solid"``, whose free cells are in the voxel mesh).
     """
 
     vertices: np.ndarray
@@ -265,6 +149,8 @@ class BeliefDrawing:
     vertex_colors: np.ndarray
     boxes: list
     labels: list[tuple[str, str, str, np.ndarray, tuple[float, float, float]]]
+    free_style: str = "solid"
+    free_geometry: tuple[np.ndarray, ...] = ()
 
     def digest(self) -> str:
         hasher = hashlib.sha1()
@@ -277,6 +163,9 @@ class BeliefDrawing:
         for label in self.labels:
             hasher.update(repr(label[:3]).encode())
             hasher.update(np.round(label[3], 6).tobytes())
+        hasher.update(self.free_style.encode())
+        for array in self.free_geometry:
+            hasher.update(np.ascontiguousarray(array).tobytes())
         return hasher.hexdigest()
 
 
@@ -361,6 +250,10 @@ class MeshcatBeliefVisualizer(LeafSystem):
         self._object_threshold = options.object_threshold
         self._occupied_threshold = options.occupied_threshold
         self._draw_free = options.draw_free
+        self._free_style = options.free_style
+        self._free_opacity = options.free_opacity
+        self._camera_direction = options.camera_direction
+        self._camera_framed = False
         self._min_box_opacity = options.min_box_opacity
         self._max_box_opacity = options.max_box_opacity
         self._label_height = options.label_height
@@ -437,12 +330,15 @@ class MeshcatBeliefVisualizer(LeafSystem):
     # -- events ---------------------------------------------------------------------
     def _OnInitialization(self, context: Context):
         self._meshcat.Delete(self._prefix)
+        self._camera_framed = False
         self._keyframe_count = 0
         self._last_keyframe_path = None
         self._last_digest = None
         self._Publish(context)
 
     def _Publish(self, context: Context):
+        if self._camera_direction is not None and not self._camera_framed:
+            self._FrameCamera(context)
         drawing = self.CalcDrawing(context)
         digest = drawing.digest()
         if digest == self._last_digest:
@@ -464,11 +360,23 @@ class MeshcatBeliefVisualizer(LeafSystem):
         # Only once it was sent: a publish that failed half way is sent again next time.
         self._last_digest = digest
 
+    def _FrameCamera(self, context: Context) -> None:
+        """Points the camera at the grid, once it has one (``VisualizerOptions.camera_direction``)."""
+        if not self._occupancy_posterior_port.HasValue(context):
+            return
+        posterior = cast(OccupancyPosteriorMessage, self._occupancy_posterior_port.Eval(context))
+        if posterior.grid is None or not np.size(posterior.occupied):
+            return
+        assert self._camera_direction is not None
+        frame_grid(self._meshcat, posterior.grid, self._camera_direction)
+        self._camera_framed = True
+
     def CalcDrawing(self, context: Context) -> BeliefDrawing:
         """What a publish at ``context`` draws (mesh arrays, boxes and labels), without drawing it."""
         vertices = np.zeros((3, 0), order="F")
         faces = np.zeros((3, 0), dtype=np.int32, order="F")
         vertex_colors = np.zeros((3, 0), order="F")
+        free_geometry: tuple[np.ndarray, ...] = ()
         if self._occupancy_posterior_port.HasValue(context):
             posterior = cast(OccupancyPosteriorMessage, self._occupancy_posterior_port.Eval(context))
             if np.size(posterior.occupied):
@@ -482,14 +390,18 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 )
                 num_types = max([np.shape(t)[0] for t in posterior.object_type_cells] + [1])
                 vertices, faces, vertex_colors = voxel_surface_mesh(
-                    categories, category_colors(num_types), grid.resolution, grid.origin
+                    opaque_categories(categories, self._free_style),
+                    category_colors(num_types),
+                    grid.resolution,
+                    grid.origin,
                 )
+                free_geometry = free_space_geometry(categories, grid.resolution, grid.origin, self._free_style)
         boxes, labels = [], []
         if self._object_posterior_port.HasValue(context):
             boxes, labels = self._ObjectGeometry(
                 cast(ObjectPosteriorMessage, self._object_posterior_port.Eval(context))
             )
-        return BeliefDrawing(vertices, faces, vertex_colors, boxes, labels)
+        return BeliefDrawing(vertices, faces, vertex_colors, boxes, labels, self._free_style, free_geometry)
 
     def _ObjectGeometry(self, posterior: ObjectPosteriorMessage):
         boxes, labels = [], []
@@ -529,6 +441,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
                 drawing.vertex_colors,  # pyright: ignore[reportArgumentType]
                 side=Meshcat.SideOfFaceToRender.kFrontSide,
             )
+        send_free_space(meshcat, f"{path}/free", drawing.free_geometry, drawing.free_style, self._free_opacity)
         for object_path, type_path, k, size, X_WB, rgba in drawing.boxes:
             box_path = f"{path}/objects/{object_path}/{type_path}/part{k}"
             meshcat.SetObject(box_path, Box(*size), Rgba(*rgba))

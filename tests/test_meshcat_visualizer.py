@@ -33,6 +33,7 @@ from drake_belief.systems.visualizer import (
     type_color,
     voxel_surface_mesh,
 )
+from drake_belief.systems.voxel_view import opaque_categories
 from drake_belief.voxel_grid import VoxelGrid
 
 GRID = VoxelGrid((6, 5, 4), 0.04, (0.0, -0.1, 0.0))
@@ -213,8 +214,11 @@ def test_dut_draws_one_mesh_boxes_and_labels(meshcat):
     drawing = dut.CalcDrawing(context)
     categories = cell_categories(message)
     num_drawn = int(np.count_nonzero(categories))
-    assert drawing.faces.shape[1] == 2 * count_boundary_faces(categories)
+    # By default free cells are a translucent surface apart from the coloured (opaque) mesh.
+    assert np.any(categories == OBSERVED_FREE)
+    assert drawing.faces.shape[1] == 2 * count_boundary_faces(opaque_categories(categories, "translucent"))
     assert drawing.faces.shape[1] < 12 * num_drawn  # shared faces culled
+    assert meshcat.HasPath("/dut/current/free/surface") and meshcat.HasPath("/dut/current/free/outline")
     # The boxes of both types (one part, two parts) and a label per type.
     assert meshcat.HasPath("/dut/current/objects/train/one_car/part0")
     assert meshcat.HasPath("/dut/current/objects/train/two_cars/part1")
