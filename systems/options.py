@@ -173,13 +173,12 @@ class VisualizerOptions:
             drawn, whatever ``free_style``).
         free_style: how observed free cells are drawn, so that they do not hide
             what lies inside them: ``"translucent"`` (the default: the free
-            region's surface in yellow at ``free_opacity`` with its outline
-            edges in opaque yellow lines; the object, occupied and robot cells
-            inside it are seen through it), ``"outline"`` (only the outline
-            edges: the borders of the free region's flat faces) or ``"solid"``
-            (opaque yellow cells, as in a top-down picture; they hide what
-            they enclose).
-        free_opacity: the ``"translucent"`` surface's opacity, in (0, 1]; default 0.15.
+            region's surface in yellow at ``free_opacity``; the object, occupied
+            and robot cells inside it are seen through it), ``"outline"``
+            (yellow lines along the free region's edges: the borders of its
+            flat faces) or ``"solid"`` (opaque yellow cells, as in a top-down
+            picture; they hide what they enclose).
+        free_opacity: the ``"translucent"`` surface's opacity, in (0, 1]; default 0.2.
         camera_direction: frame the grid: on the first publish with a grid
             (and in a replay) the Meshcat camera is placed outside the grid's
             bounding box along this direction from its centre, looking at the
@@ -212,7 +211,7 @@ class VisualizerOptions:
     max_box_opacity: float = 0.6
     label_height: float = 0.03
     free_style: str = "translucent"
-    free_opacity: float = 0.15
+    free_opacity: float = 0.2
     camera_direction: tuple[float, float, float] | None = (1.0, -1.0, 1.0)
 
     def __post_init__(self) -> None:

@@ -303,43 +303,40 @@ def free_space_geometry(
     """What :func:`send_free_space` draws of the OBSERVED_FREE cells of ``categories`` in ``style``.
 
     Returns:
-        ``"translucent"``: ``(vertices, faces, start, end)``, the surface
-        (:func:`free_surface_mesh`) and its outline (:func:`region_outline_segments`);
-        ``"outline"``: ``(start, end)``, the outline only; ``"solid"``: ``()``
-        (solid free cells belong to the coloured voxel mesh, see :func:`opaque_categories`).
+        ``"translucent"``: ``(vertices, faces)``, the free region's surface
+        (:func:`free_surface_mesh`); ``"outline"``: ``(start, end)``, its
+        outline (:func:`region_outline_segments`); ``"solid"``: ``()`` (solid
+        free cells belong to the coloured voxel mesh, see :func:`opaque_categories`).
 
     Raises:
         InvalidParameterError: an unknown ``style`` (one of ``FREE_STYLES``).
     """
-    if style not in FREE_STYLES:
-        raise InvalidParameterError(f"free-space style must be one of {FREE_STYLES}, got {style!r}")
+    if style == "translucent":
+        return free_surface_mesh(categories, resolution, origin)
+    if style == "outline":
+        return region_outline_segments(np.asarray(categories) == OBSERVED_FREE, resolution, origin)
     if style == "solid":
         return ()
-    outline = region_outline_segments(np.asarray(categories) == OBSERVED_FREE, resolution, origin)
-    if style == "outline":
-        return outline
-    return (*free_surface_mesh(categories, resolution, origin), *outline)
+    raise InvalidParameterError(f"free-space style must be one of {FREE_STYLES}, got {style!r}")
 
 
 def send_free_space(meshcat: Meshcat, path: str, geometry: tuple[np.ndarray, ...], style: str, opacity: float) -> None:
-    """Draws :func:`free_space_geometry`'s ``geometry`` under ``path``: ``{path}/surface``, a yellow mesh
-    at ``opacity`` (front side only), and ``{path}/outline``, yellow lines; nothing for what is empty."""
-    if not geometry or style == "solid":
+    """Draws :func:`free_space_geometry`'s ``geometry`` at ``path``: for ``"translucent"`` a yellow mesh at
+    ``opacity`` (front side only), for ``"outline"`` yellow lines; nothing when it is empty."""
+    if not geometry or geometry[1].shape[1] == 0:
         return
     if style == "translucent":
-        vertices, faces, start, end = geometry
-        if faces.shape[1]:
-            meshcat.SetTriangleMesh(
-                f"{path}/surface",
-                vertices,  # pyright: ignore[reportArgumentType]
-                faces.astype(np.int32),  # pyright: ignore[reportArgumentType]
-                Rgba(*FREE_COLOR, float(opacity)),
-                side=Meshcat.SideOfFaceToRender.kFrontSide,
-            )
-    else:
+        vertices, faces = geometry
+        meshcat.SetTriangleMesh(
+            path,
+            vertices,  # pyright: ignore[reportArgumentType]
+            faces.astype(np.int32),  # pyright: ignore[reportArgumentType]
+            Rgba(*FREE_COLOR, float(opacity)),
+            side=Meshcat.SideOfFaceToRender.kFrontSide,
+        )
+    elif style == "outline":
         start, end = geometry
-    if start.shape[1]:
-        meshcat.SetLineSegments(f"{path}/outline", start, end, 1.0, Rgba(*FREE_COLOR, 1.0))  # pyright: ignore[reportArgumentType]
+        meshcat.SetLineSegments(path, start, end, 1.0, Rgba(*FREE_COLOR, 1.0))  # pyright: ignore[reportArgumentType]
 
 
 def opaque_categories(categories: np.ndarray, style: str) -> np.ndarray:

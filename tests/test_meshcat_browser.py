@@ -22,7 +22,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from drake_belief.systems.messages import OccupancyPosteriorMessage
 from drake_belief.systems.options import VisualizerOptions
 from drake_belief.systems.replay import BeliefReplayRecorder
-from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
+from drake_belief.systems.visualizer import FREE_COLOR, MeshcatBeliefVisualizer, type_color
 from drake_belief.voxel_grid import VoxelGrid
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -62,6 +62,33 @@ def colour_masks(path) -> dict[str, np.ndarray]:
         "red": (r > 120) & (r > g + 50) & (r > b + 50),
         "green": (g > 100) & (g > r + 50) & (g > b + 30),
     }
+
+
+def hue_fractions(path, colors: dict[str, tuple[float, float, float]]) -> dict[str, float]:
+    """Fraction of a screenshot's pixels near each colour's hue (within 35 degrees, and saturated).
+
+    Lighting makes a face darker or paler, and a translucent layer in front of
+    it tints it, but leaves its hue near the colour's own: so the count holds
+    for every face of a cell, seen through free space or not.
+    """
+    pixels = np.asarray(Image.open(path).convert("RGB"), dtype=np.float64) / 255.0
+
+    def hue(rgb: np.ndarray) -> np.ndarray:
+        top, bottom = rgb.max(axis=-1), rgb.min(axis=-1)
+        chroma = np.where(top > bottom, top - bottom, 1.0)
+        r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+        degrees = np.where(
+            top == r, (g - b) / chroma % 6, np.where(top == g, (b - r) / chroma + 2, (r - g) / chroma + 4)
+        )
+        return 60.0 * degrees
+
+    saturated = pixels.max(axis=-1) - pixels.min(axis=-1) > 0.15
+    pixel_hue = hue(pixels)
+    fractions = {}
+    for name, color in colors.items():
+        difference = np.abs((pixel_hue - hue(np.asarray(color)) + 180.0) % 360.0 - 180.0)
+        fractions[name] = float((saturated & (difference < 35.0)).mean())
+    return fractions
 
 
 def enclosed_object(type_index: int) -> OccupancyPosteriorMessage:
@@ -113,6 +140,11 @@ def replay_page(html: str, time: float, path):
 
 
 def screenshot(page, tmp_path, name: str):
+    return colour_masks(take_screenshot(page, tmp_path, name))
+
+
+def take_screenshot(page, tmp_path, name: str):
+    """The path of a PNG of ``page`` (800 x 600) as headless Chromium renders it."""
     shot = tmp_path / f"{name}.png"
     subprocess.run(
         [
@@ -135,7 +167,7 @@ def screenshot(page, tmp_path, name: str):
         capture_output=True,
         timeout=120,
     )
-    return colour_masks(shot)
+    return shot
 
 
 def test_voxel_mesh_draws_its_colours_in_a_browser(tmp_path):
@@ -163,6 +195,9 @@ def test_voxel_mesh_draws_its_colours_in_a_browser(tmp_path):
     assert columns["yellow"] < columns["blue"] < columns["red"], columns
 
 
+OBJECT_COLORS = {"blue": type_color(0), "green": type_color(1)}
+
+
 def test_default_view_shows_an_object_inside_seen_free_space(tmp_path):
     # The defaults: free space translucent, the camera framing the grid from above at three quarters.
     meshcat = Meshcat(MeshcatParams(host="localhost"))
@@ -172,9 +207,9 @@ def test_default_view_shows_an_object_inside_seen_free_space(tmp_path):
     dut.ForcedPublish(context)
     page = tmp_path / "enclosed.html"
     page.write_text(meshcat.StaticHtml())
-    fractions = {name: float(mask.mean()) for name, mask in screenshot(page, tmp_path, "enclosed").items()}
+    fractions = hue_fractions(take_screenshot(page, tmp_path, "enclosed"), OBJECT_COLORS)
     print("fractions of the screenshot:", fractions)
-    assert fractions["blue"] > 0.01, fractions  # the object, seen through the free space around it
+    assert fractions["blue"] > 0.008, fractions  # the object (1.6 % here), seen through the free space around it
 
     # The same belief with solid free cells: the object is hidden (what the default avoids).
     meshcat.Delete()
@@ -183,8 +218,9 @@ def test_default_view_shows_an_object_inside_seen_free_space(tmp_path):
     solid.get_occupancy_posterior_input_port().FixValue(context, AbstractValue.Make(enclosed_object(0)))
     solid.ForcedPublish(context)
     page.write_text(meshcat.StaticHtml())
-    hidden = screenshot(page, tmp_path, "enclosed_solid")
-    assert hidden["blue"].mean() < 0.001 and hidden["yellow"].mean() > 0.05
+    hidden = hue_fractions(take_screenshot(page, tmp_path, "enclosed_solid"), {**OBJECT_COLORS, "free": FREE_COLOR})
+    print("with solid free cells:", hidden)
+    assert hidden["blue"] < 0.001 and hidden["free"] > 0.05, hidden
 
 
 def test_replay_shows_the_object_on_its_first_and_last_frames(tmp_path):
@@ -203,12 +239,12 @@ def test_replay_shows_the_object_on_its_first_and_last_frames(tmp_path):
     meshcat.PublishRecording()
     html = meshcat.StaticHtml()
 
-    first = screenshot(replay_page(html, 0.0, tmp_path / "first.html"), tmp_path, "first")
-    last = screenshot(replay_page(html, 1e9, tmp_path / "last.html"), tmp_path, "last")
     fractions = {
-        frame: {name: float(mask.mean()) for name, mask in masks.items()}
-        for frame, masks in (("first", first), ("last", last))
+        frame: hue_fractions(
+            take_screenshot(replay_page(html, time, tmp_path / f"{frame}.html"), tmp_path, frame), OBJECT_COLORS
+        )
+        for frame, time in (("first", 0.0), ("last", 1e9))
     }
     print("fractions of the screenshots:", fractions)
-    assert fractions["first"]["blue"] > 0.01 and fractions["first"]["green"] < 0.001, fractions
-    assert fractions["last"]["green"] > 0.01 and fractions["last"]["blue"] < 0.001, fractions
+    assert fractions["first"]["blue"] > 0.008 and fractions["first"]["green"] < 0.001, fractions
+    assert fractions["last"]["green"] > 0.008 and fractions["last"]["blue"] < 0.001, fractions

@@ -218,7 +218,7 @@ def test_dut_draws_one_mesh_boxes_and_labels(meshcat):
     assert np.any(categories == OBSERVED_FREE)
     assert drawing.faces.shape[1] == 2 * count_boundary_faces(opaque_categories(categories, "translucent"))
     assert drawing.faces.shape[1] < 12 * num_drawn  # shared faces culled
-    assert meshcat.HasPath("/dut/current/free/surface") and meshcat.HasPath("/dut/current/free/outline")
+    assert meshcat.HasPath("/dut/current/free")
     # The boxes of both types (one part, two parts) and a label per type.
     assert meshcat.HasPath("/dut/current/objects/train/one_car/part0")
     assert meshcat.HasPath("/dut/current/objects/train/two_cars/part1")
