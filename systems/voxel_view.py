@@ -258,15 +258,17 @@ def framing_camera_pose(
     upper: Sequence[float] | np.ndarray,
     direction: Sequence[float] | np.ndarray = (1.0, -1.0, 1.0),
     *,
-    margin: float = 1.15,
+    margin: float = 1.1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A camera position and target (for ``Meshcat.SetCameraPose``) that frame a box from outside.
 
     The target is the box's centre; the camera lies along ``direction`` from
     it (normalised; the default is from above at three quarters), at the
-    distance at which the box's bounding sphere fits Meshcat's default field
-    of view (75 degrees vertically) ``margin`` times over. That distance is
-    at least the sphere's radius, so the camera is outside the box.
+    least distance at which every corner of the box lies inside the cone
+    ``margin`` times narrower than Meshcat's default field of view (75
+    degrees, vertically; a landscape window is wider across), whatever the
+    camera's roll. Every corner is then nearer than the camera along
+    ``direction``, so the camera is outside the box, looking at it.
 
     Raises:
         InvalidParameterError: ``lower`` or ``upper`` not three finite numbers,
@@ -284,9 +286,15 @@ def framing_camera_pose(
     if not (np.isfinite(margin) and margin >= 1.0):
         raise InvalidParameterError(f"framing_camera_pose margin must be a finite number >= 1, got {margin!r}")
     centre = 0.5 * (low + high)
-    radius = 0.5 * float(np.linalg.norm(high - low))
-    distance = margin * radius / np.sin(np.radians(0.5 * MESHCAT_FIELD_OF_VIEW_DEGREES))
-    return centre + distance * view / np.linalg.norm(view), centre
+    unit = view / np.linalg.norm(view)
+    corners = np.array(np.meshgrid(*zip(low, high), indexing="ij")).reshape(3, -1).T - centre  # (8, 3)
+    along = corners @ unit  # each corner's height above the centre along the view direction
+    off_axis = np.linalg.norm(corners - along[:, None] * unit, axis=1)
+    slope = np.tan(np.radians(0.5 * MESHCAT_FIELD_OF_VIEW_DEGREES)) / margin
+    # A corner at depth (distance - along) from the camera is in view when off_axis <= slope * depth.
+    clearance = 0.05 * float(np.linalg.norm(high - low))
+    distance = float(np.max(np.maximum(off_axis / slope, clearance) + along))
+    return centre + distance * unit, centre
 
 
 def frame_grid(meshcat: Meshcat, grid, direction: Sequence[float] | np.ndarray) -> None:

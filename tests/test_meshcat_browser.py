@@ -15,6 +15,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from meshcat_html import hue_fractions
 from PIL import Image
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -62,33 +63,6 @@ def colour_masks(path) -> dict[str, np.ndarray]:
         "red": (r > 120) & (r > g + 50) & (r > b + 50),
         "green": (g > 100) & (g > r + 50) & (g > b + 30),
     }
-
-
-def hue_fractions(path, colors: dict[str, tuple[float, float, float]]) -> dict[str, float]:
-    """Fraction of a screenshot's pixels near each colour's hue (within 35 degrees, and saturated).
-
-    Lighting makes a face darker or paler, and a translucent layer in front of
-    it tints it, but leaves its hue near the colour's own: so the count holds
-    for every face of a cell, seen through free space or not.
-    """
-    pixels = np.asarray(Image.open(path).convert("RGB"), dtype=np.float64) / 255.0
-
-    def hue(rgb: np.ndarray) -> np.ndarray:
-        top, bottom = rgb.max(axis=-1), rgb.min(axis=-1)
-        chroma = np.where(top > bottom, top - bottom, 1.0)
-        r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-        degrees = np.where(
-            top == r, (g - b) / chroma % 6, np.where(top == g, (b - r) / chroma + 2, (r - g) / chroma + 4)
-        )
-        return 60.0 * degrees
-
-    saturated = pixels.max(axis=-1) - pixels.min(axis=-1) > 0.15
-    pixel_hue = hue(pixels)
-    fractions = {}
-    for name, color in colors.items():
-        difference = np.abs((pixel_hue - hue(np.asarray(color)) + 180.0) % 360.0 - 180.0)
-        fractions[name] = float((saturated & (difference < 35.0)).mean())
-    return fractions
 
 
 def enclosed_object(type_index: int) -> OccupancyPosteriorMessage:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from meshcat_html import hue_fractions
 
 from drake_belief import ObjectBelief, OccupancyGrid, VoxelGrid, fuse
 from drake_belief.errors import InvalidParameterError
@@ -27,6 +28,7 @@ from drake_belief.planning import expected_information_gain, footprints_meet
 from drake_belief.systems.scenes import train as train_scene
 from drake_belief.systems.scenes import train_run
 from drake_belief.systems.scenes import train_sweep as train_belief
+from drake_belief.systems.visualizer import type_color
 
 SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "train_demo.py"
 FAST = {"camera_size": (96, 72), "board_speed": 0.3, "verbose": False}
@@ -486,11 +488,13 @@ def test_replay_draws_the_voxel_colours_in_a_browser(tmp_path):
     )
     pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
     r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    # The replay frames the whole grid from above at three quarters, free space a translucent yellow layer.
     fractions = {
-        "green": float(((g > 120) & (g > r + 50) & (g > b + 40)).mean()),  # the seen second car's cells
+        **hue_fractions(shot, {"green": type_color(1)}),  # the seen second car's cells (through free space)
         "black": float(((r < 40) & (g < 40) & (b < 40)).mean()),  # seen occupied
         "yellow": float(((r > 150) & (g > 130) & (b < g - 40) & (np.abs(r - g) < 60)).mean()),  # seen free
     }
     print("fractions of the screenshot:", fractions)
-    # The scene's own bodies are orange, white and brown: these colours are the voxels'.
-    assert all(value > 0.005 for value in fractions.values()), fractions
+    # The scene's own bodies are orange, white and brown: these colours are the voxels'. The car's cells are
+    # small in the framed 1 m grid (0.25 % of the picture here).
+    assert fractions["green"] > 0.001 and fractions["black"] > 0.005 and fractions["yellow"] > 0.005, fractions

@@ -197,11 +197,20 @@ def test_framing_camera_is_outside_the_box_looking_at_its_centre(direction):
     np.testing.assert_allclose(target, 0.5 * (lower + upper))
     assert np.any(eye < lower) or np.any(eye > upper)
     offset = eye - target
-    np.testing.assert_allclose(offset / np.linalg.norm(offset), np.asarray(direction) / np.linalg.norm(direction))
-    # The box's bounding sphere fits the vertical field of view.
-    radius = 0.5 * np.linalg.norm(upper - lower)
-    half_angle = np.degrees(np.arcsin(radius / np.linalg.norm(offset)))
-    assert half_angle < 0.5 * MESHCAT_FIELD_OF_VIEW_DEGREES
+    forward = -offset / np.linalg.norm(offset)
+    np.testing.assert_allclose(-forward, np.asarray(direction) / np.linalg.norm(direction))
+    # Every corner is in front of the camera, inside the field of view (whatever the roll) with the margin.
+    angles = []
+    for corner in itertools.product(*zip(lower, upper)):
+        ray = np.asarray(corner) - eye
+        assert ray @ forward > 0
+        angles.append(np.degrees(np.arccos(ray @ forward / np.linalg.norm(ray))))
+    assert max(angles) < 0.5 * MESHCAT_FIELD_OF_VIEW_DEGREES
+    # ... and the box fills it: nearer than the bounding sphere would put it (the box is not a cube).
+    limit = np.degrees(np.arctan(np.tan(np.radians(0.5 * MESHCAT_FIELD_OF_VIEW_DEGREES)) / 1.1))
+    assert max(angles) == pytest.approx(limit, abs=1e-6)
+    sphere = 0.5 * np.linalg.norm(upper - lower) / np.sin(np.radians(limit))  # its sphere, in the same cone
+    assert np.linalg.norm(offset) < sphere
 
 
 def test_framing_camera_refuses_bad_boxes_and_directions():
