@@ -60,6 +60,7 @@ from drake_belief.systems.sweep import (
     plan_disambiguating_sweep,
 )
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
+from drake_belief.systems.voxel_view import framing_camera_pose
 
 __all__ = [
     "PlanUnderRisk",
@@ -109,6 +110,7 @@ __all__ = [
     "align_knots",
     "belief_obstacle_mask",
     "camera_pose_looking_at",
+    "framing_camera_pose",
     "capsule_swept_cells",
     "cells_inside",
     "choose_action",

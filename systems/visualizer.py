@@ -180,10 +180,15 @@ class MeshcatBeliefVisualizer(LeafSystem):
         - object_posterior (optional)
 
     ``occupancy_posterior`` (an OccupancyPosteriorMessage, from BeliefFusion) is
-    drawn as one coloured triangle mesh at ``{prefix}/.../voxels``: observed free
-    cells yellow, observed occupied black, cells that an object most likely
-    occupies in the colour of its most likely type there (blue, green, purple,
-    ...), cells inside the robot red, unobserved cells not at all.
+    drawn as one coloured triangle mesh at ``{prefix}/.../voxels``: observed
+    occupied cells black, cells that an object most likely occupies in the
+    colour of its most likely type there (blue, green, purple, ...), cells
+    inside the robot red, unobserved cells not at all; observed free cells are
+    yellow, by default one translucent surface at ``{prefix}/.../free`` through
+    which what they enclose shows (``VisualizerOptions.free_style``: also an
+    outline, or solid cells in the mesh). At the first publish with a grid the
+    camera is pointed at the grid from outside, from above at three quarters
+    (``VisualizerOptions.camera_direction``; None leaves the camera alone).
     ``object_posterior`` (an ObjectPosteriorMessage) is drawn, for each object
     and each of its types, as translucent boxes (the type's parts, from
     ``objects``) at the weighted mean pose of that type's samples, opaquer the
@@ -211,7 +216,7 @@ class MeshcatBeliefVisualizer(LeafSystem):
         objects: the ObjectSpecs (their types' box parts are drawn); objects
             not listed get labels but no boxes.
         options: a :class:`~drake_belief.systems.VisualizerOptions` (publish
-            period, Meshcat prefix, thresholds, opacities, label height); None:
+            period, Meshcat prefix, thresholds, opacities, label height, free-space style, camera); None:
             the defaults (a publish period of 1/32 s, the prefix ``"belief"``).
 
     Raises:
