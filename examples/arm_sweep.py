@@ -31,8 +31,9 @@ Example:
 ``--snapshot-html`` records nothing: it draws the state at ``--duration`` and
 writes the Meshcat's current scene as a standalone HTML page with no animation
 (about 3 MB, against the replay's 20 MB).
-Every view (live or saved) opens with the Meshcat camera inside the seen free
-space, looking at the train (see ``VIEW_EYE``); zoom out to see the grid from outside.
+Every view (live or saved) opens with the grid framed from above at three
+quarters, the seen free space a translucent yellow layer (the visualiser's
+defaults; see the README's colour legend).
 """
 
 from __future__ import annotations

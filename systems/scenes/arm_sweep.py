@@ -80,13 +80,12 @@ R_WHAND = hand_rotation()
 # Timeline (seconds): look until LOOK_UNTIL, then the planned sweep (approach, lower, pass, lift, home).
 LOOK_UNTIL = 1.0
 
-# The Meshcat's initial view (Drake's z-up world frame): from inside the space
-# the depth camera saw free, near the grid's corner on the camera's side. The
-# voxel mesh's faces point outwards and are drawn front side only, so from
-# outside the yellow free cells hide everything in the grid, while from in
-# here they are invisible: the engine's cells, the boxes of both types, the
-# labels (they read along +x, so from this side) and the Panda show. Zoom out
-# to see the free space itself.
+# A close view (Drake's z-up world frame): from inside the space the depth
+# camera saw free, near the grid's corner on the camera's side, looking at the
+# train. The example sets it first; the belief's visualiser then frames the
+# whole grid from above at three quarters at its first publish (its default
+# VisualizerOptions.camera_direction), so this view stays only with
+# camera_direction=None.
 VIEW_EYE = (0.69, -0.25, 0.13)
 VIEW_TARGET = (0.48, 0.04, 0.06)
 

@@ -97,11 +97,11 @@ DEFAULT_CLUTTER_RATE = 0.1
 AUTOPLAY = False
 REPLAY_PERIOD = 0.5  # seconds between the replay's belief frames
 
-# The Meshcat's initial view: from inside the space the camera saw free, beside
-# the engine, looking along the train. Voxel faces point outwards and are drawn
-# front side only, so from in here the yellow free cells are invisible and the
-# train's cells (blue, green), the black board and the red arm show; zoom out to
-# see the free space itself.
+# A close view: from inside the space the camera saw free, beside the engine,
+# looking along the train. It is set first; the belief's visualiser (live) or
+# replay recorder (--html) then frames the whole grid from above at three
+# quarters (their default VisualizerOptions.camera_direction), so this view
+# stays only with camera_direction=None.
 VIEW_EYE = (0.66, -0.30, 0.08)
 VIEW_TARGET = (0.48, 0.02, 0.04)
 
