@@ -62,6 +62,7 @@ from drake_belief.systems.static_geometry import static_geometry_ids
 from drake_belief.systems.sweep import SweepCandidate, SweepPlan, hand_ik, plan_disambiguating_sweep
 from drake_belief.systems.sweep_candidates import class_coverage, cleared_share, disagreement_map
 from drake_belief.systems.visualizer import MeshcatBeliefVisualizer
+from drake_belief.systems.voxel_view import framing_camera_pose
 
 __all__ = [
     "PlanUnderRisk",
@@ -117,6 +118,7 @@ __all__ = [
     "align_knots",
     "belief_obstacle_mask",
     "camera_pose_looking_at",
+    "framing_camera_pose",
     "capsule_swept_cells",
     "cells_inside",
     "choose_action",
