@@ -44,13 +44,13 @@ from pydrake.geometry import (
     Meshcat,
     MeshcatParams,
     MeshcatVisualizer,
+    ProximityProperties,
     RenderEngineVtkParams,
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
@@ -60,6 +60,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_belief.systems import (
     AddBeliefStack,
     BoxPart,
+    BuildBeliefPlanningModel,
     ConnectKinematicPositions,
     CylinderPart,
     Detection,
@@ -68,26 +69,34 @@ from drake_belief.systems import (
     ObjectType,
     RobotCellQuery,
     VoxelGrid,
+    belief_obstacle_mask,
     camera_pose_looking_at,
     motion_collision_probability,
 )
 
 # The arm: link lengths (m) and radius; the column stands at the origin on the table.
 COLUMN, UPPER, FORE, RADIUS = 0.3, 0.3, 0.3, 0.045
+BASE_HEIGHT = 0.005  # the column's foot, just clear of the table (the checker counts touching as collision)
 LOOK_POSITIONS = (math.pi, -0.6, 1.2)  # turned away from the mug while the camera looks
-# The sweep: the forearm horizontal at 20 cm (its underside 5.5 cm above the mug's rim), over the mug.
-SWEEP_HEIGHT = 0.20
-SHOULDER = math.asin((COLUMN - SWEEP_HEIGHT) / UPPER)
-SWEEP = ((-0.5, SHOULDER, -SHOULDER), (0.5, SHOULDER, -SHOULDER))
-# The mug: a cylinder and a handle; its frame at the cylinder's centre.
-MUG_RADIUS, MUG_HEIGHT = 0.04, 0.10
+# The sweep: the forearm horizontal at 20 cm (its underside 6 cm above the mug's rim), over the mug.
+SWEEP_HEIGHT, SWEEP_YAWS = 0.20, (-0.5, 0.5)
+# The mug: a cylinder (9.5 cm tall: its top face inside the cells below z = 0.10) and a handle; its frame at the
+# cylinder's centre.
+MUG_RADIUS, MUG_HEIGHT = 0.04, 0.095
 HANDLE_SIZE, HANDLE_OFFSET = (0.03, 0.015, 0.06), 0.055
 BOTTLE_HEIGHT = 0.25
 MUG_XY, MUG_YAW = (0.45, 0.0), 0.8
+TABLE_SIZE, X_WTABLE = (1.1, 1.2, 0.05), RigidTransform([0.45, 0.0, -0.025])  # top at z = 0
 CAMERA_INFO = CameraInfo(320, 240, math.pi / 4)
 CAMERA_EYE, CAMERA_TARGET = (0.45, -0.7, 0.45), (0.45, 0.0, 0.08)
 GRID = VoxelGrid((25, 30, 16), 0.02, (0.2, -0.3, 0.0))  # table top at z = 0: the grid's first layer sits on it
 PERIOD, LOOK_UNTIL = 0.1, 0.6
+
+
+def sweep_positions(height: float) -> np.ndarray:
+    """(2, 3) start and end of the sweep: the column turning, the forearm horizontal at ``height`` (m)."""
+    shoulder = math.asin((BASE_HEIGHT + COLUMN - height) / UPPER)
+    return np.array([(yaw, shoulder, -shoulder) for yaw in SWEEP_YAWS])
 
 
 def translation(x: float, y: float, z: float) -> np.ndarray:
@@ -100,7 +109,7 @@ def mug_spec() -> ObjectSpec:
     """The belief: a mug (cylinder and handle) or a tall bottle (one cylinder, symmetric about z), both standing."""
     handle = BoxPart(HANDLE_SIZE, translation(HANDLE_OFFSET, 0.0, 0.0))
     mug = ObjectType("mug", (CylinderPart(MUG_RADIUS, MUG_HEIGHT), handle))
-    # Same footprint and frame (the lowest 10 cm's centre): only its height tells it apart.
+    # Same footprint and frame (the centre of its lowest MUG_HEIGHT): only its height tells it apart.
     bottle_part = CylinderPart(MUG_RADIUS, BOTTLE_HEIGHT, translation(0.0, 0.0, 0.5 * (BOTTLE_HEIGHT - MUG_HEIGHT)))
     bottle = ObjectType("tall_bottle", (bottle_part,), symmetry="continuous")
     return ObjectSpec(
@@ -151,7 +160,8 @@ def write_arm_urdf(folder: Path) -> Path:
     urdf = folder / "arm.urdf"
     urdf.write_text(
         '<?xml version="1.0"?><robot name="arm" xmlns:drake="http://drake.mit.edu"><link name="base"/>'
-        '<joint name="fix" type="fixed"><parent link="world"/><child link="base"/></joint>'
+        '<joint name="fix" type="fixed"><parent link="world"/><child link="base"/>'
+        f'<origin xyz="0 0 {BASE_HEIGHT}"/></joint>'
         + "".join(links) + "".join(joints) + "</robot>"
     )  # fmt: skip
     return urdf
@@ -163,9 +173,9 @@ def add_scene(plant: MultibodyPlant, urdf: Path):
     world = plant.world_body()
     table = plant.AddModelInstance("table")
     top = plant.AddRigidBody("table", table)
-    plant.RegisterCollisionGeometry(top, RigidTransform(), Box(1.1, 1.2, 0.05), "table", CoulombFriction(0.5, 0.5))
-    plant.RegisterVisualGeometry(top, RigidTransform(), Box(1.1, 1.2, 0.05), "table", np.array([0.6, 0.45, 0.3, 1]))
-    plant.WeldFrames(world.body_frame(), top.body_frame(), RigidTransform([0.45, 0.0, -0.025]))
+    plant.RegisterCollisionGeometry(top, RigidTransform(), Box(*TABLE_SIZE), "table", CoulombFriction(0.5, 0.5))
+    plant.RegisterVisualGeometry(top, RigidTransform(), Box(*TABLE_SIZE), "table", np.array([0.6, 0.45, 0.3, 1]))
+    plant.WeldFrames(world.body_frame(), top.body_frame(), X_WTABLE)
     mug = plant.AddRigidBody("mug", plant.AddModelInstance("mug"))
     for name, shape, X in (
         ("cup", Cylinder(MUG_RADIUS, MUG_HEIGHT), RigidTransform()),
@@ -217,13 +227,20 @@ class CentroidDetector(LeafSystem):
         output.set_value([detection])
 
 
-def run(*, num_samples: int = 64, seed: int = 0, meshcat: Meshcat | None = None, verbose: bool = True) -> dict:
+def run(
+    *,
+    sweep_height: float = SWEEP_HEIGHT,
+    num_samples: int = 64,
+    seed: int = 0,
+    meshcat: Meshcat | None = None,
+    verbose: bool = True,
+) -> dict:
     """Look at the mug with your camera and detector, fuse, and score the sweep over it before and after."""
     with tempfile.TemporaryDirectory() as folder:  # the arm's URDF and OBJ links, for the run's length
-        return _run(write_arm_urdf(Path(folder)), num_samples, seed, meshcat, verbose)
+        return _run(write_arm_urdf(Path(folder)), sweep_height, num_samples, seed, meshcat, verbose)
 
 
-def _run(urdf: Path, num_samples: int, seed: int, meshcat: Meshcat | None, verbose: bool) -> dict:
+def _run(urdf: Path, sweep_height: float, num_samples: int, seed: int, meshcat: Meshcat | None, verbose: bool) -> dict:
     spec = mug_spec()
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
@@ -233,11 +250,16 @@ def _run(urdf: Path, num_samples: int, seed: int, meshcat: Meshcat | None, verbo
     plant.Finalize()
     positions = builder.AddSystem(ConstantVectorSource(np.array(LOOK_POSITIONS)))
     ConnectKinematicPositions(builder, plant, scene_graph, positions.get_output_port())
-    # For planning: the same arm alone, in a RobotDiagram for the cell queries.
-    robot_builder = RobotDiagramBuilder(0.0)
-    (robot,) = Parser(robot_builder.plant()).AddModels(str(urdf))
-    robot_builder.plant().Finalize()
-    robot_diagram = robot_builder.Build()
+
+    # For planning: the arm and the table in a planning plant (RobotDiagram and collision checker), no belief yet.
+    def add_arm(planning_plant: MultibodyPlant):
+        return Parser(planning_plant).AddModels(str(urdf))
+
+    def add_table(planning_plant: MultibodyPlant) -> None:
+        world_body = planning_plant.world_body()
+        planning_plant.RegisterCollisionGeometry(world_body, X_WTABLE, Box(*TABLE_SIZE), "table", ProximityProperties())
+
+    bare = BuildBeliefPlanningModel(add_arm, boxes=np.zeros((0, 2, 3)), add_environment=add_table)
 
     # Your camera, fixed in the world, with a renderer of your own.
     scene_graph.AddRenderer("my_renderer", MakeRenderEngineVtk(RenderEngineVtkParams()))
@@ -272,8 +294,8 @@ def _run(urdf: Path, num_samples: int, seed: int, meshcat: Meshcat | None, verbo
     if meshcat is not None:  # the scene itself, beside the stack's drawing of the belief
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     simulator = Simulator(builder.Build())
-    query = RobotCellQuery(robot_diagram, [robot], GRID)
-    sweep = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array(SWEEP).T)
+    query = RobotCellQuery(bare.diagram, bare.robot_model_instances, GRID)
+    sweep = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], sweep_positions(sweep_height).T)
 
     def report(when: str) -> dict:
         posterior = stack.fusion.EvalPosterior(simulator.get_context())
@@ -283,6 +305,9 @@ def _run(urdf: Path, num_samples: int, seed: int, meshcat: Meshcat | None, verbo
         result = {"P(mug)": float(p_types[0]), "P(tall_bottle)": float(p_types[1]), "sweep_risk": float(risk)}
         result["observed_cells"] = int(posterior.observed.sum())
         result["seen_occupied_cells"] = int(seen_occupied.sum())
+        hypotheses = posterior.objects[0]  # the pose samples of both types, weighted by fusion
+        weights = hypotheses.probabilities / hypotheses.probabilities.sum()
+        result["fused_position"] = (weights @ hypotheses.belief.poses[:, :3, 3]).tolist()
         if verbose:
             print(
                 f"{when}: P(mug) = {p_types[0]:.3f}, P(tall_bottle) = {p_types[1]:.3f}; {result['observed_cells']} "
@@ -299,12 +324,23 @@ def _run(urdf: Path, num_samples: int, seed: int, meshcat: Meshcat | None, verbo
         stack.object_filter.GetMyContextFromRoot(simulator.get_context())
     )
     after["detections"] = int(belief.num_detections[0])
-    after["pose_mean"] = belief.means[0][0].tolist()  # the mug type's mean
+    # The checker's view: the table and boxes over the cells the belief calls occupied (p >= 0.6), padded so that
+    # "free in the checker" means "no such cell touched" by the risk's count.
+    mask = belief_obstacle_mask(stack.fusion.EvalPosterior(simulator.get_context()), 0.6)
+    model = BuildBeliefPlanningModel(add_arm, grid=GRID, mask=mask, add_environment=add_table)
+    after["belief_boxes"] = int(model.boxes.shape[0])
+    after["checker_free"] = bool(model.checker.CheckEdgeCollisionFree(*sweep_positions(sweep_height)))
+    after["filtered_position"] = belief.means[0][0][:3].tolist()  # the mug type's mean (no yaw observed)
     if verbose:
-        x, y, z, _ = after["pose_mean"]
+        show = lambda p: "({:.3f}, {:.3f}, {:.3f})".format(*p)  # noqa: E731
         print(
             f"detections fused: {after['detections']} (position only, from your detector); the mug's position "
-            f"({x:.3f}, {y:.3f}, {z:.3f}) m, truly ({MUG_XY[0]:.3f}, {MUG_XY[1]:.3f}, {0.5 * MUG_HEIGHT:.3f})"
+            f"filtered {show(after['filtered_position'])}, fused {show(after['fused_position'])}, "
+            f"truly {show((*MUG_XY, 0.5 * MUG_HEIGHT))} m"
+        )
+        print(
+            f"the planning model's checker (the table, {after['belief_boxes']} belief boxes): the sweep is "
+            + ("collision-free" if after["checker_free"] else "IN COLLISION")
         )
     return {"before": before, "after": after}
 
@@ -313,6 +349,9 @@ def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="fusion's seed (default: 0)")
     parser.add_argument("--num-samples", type=int, default=64, help="pose samples per type in fusion (default: 64)")
+    parser.add_argument(
+        "--sweep-height", type=float, default=SWEEP_HEIGHT, help="the forearm's height over the mug (default: 0.2 m)"
+    )
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object instead")
     parser.add_argument("--meshcat", action="store_true", help="draw the belief in a Meshcat on localhost")
     args = parser.parse_args(argv)
@@ -322,7 +361,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
         params.host = "localhost"
         meshcat = Meshcat(params)
         print(f"Meshcat: {meshcat.web_url()}")
-    results = run(num_samples=args.num_samples, seed=args.seed, meshcat=meshcat, verbose=not args.json)
+    results = run(
+        sweep_height=args.sweep_height, num_samples=args.num_samples, seed=args.seed, meshcat=meshcat,
+        verbose=not args.json,
+    )  # fmt: skip
     if args.json:
         print(json.dumps(results))
     if meshcat is not None:

@@ -34,11 +34,11 @@ def test_the_mug_settles_from_free_space_and_the_sweep_over_it_is_scored():
     # Unseen space is not counted as stuff: before the look the sweep's risk is that of the bottle's place.
     assert float(risk_before) > 0.3 and float(risk) < 0.05, stdout
     assert re.search(r"^detections fused: [1-9]\d* \(position only, from your detector\)", stdout, re.M), stdout
+    assert stdout.rstrip().endswith("belief boxes): the sweep is collision-free"), stdout
 
 
-def test_json_output_and_help():
-    results = json.loads(_run("--json", "--seed", "1"))
-    assert results["after"]["P(mug)"] >= 0.95
-    assert 0.0 <= results["after"]["sweep_risk"] <= 1.0
-    assert results["after"]["detections"] >= 1
+def test_a_sweep_through_the_mug_is_refused_by_the_risk_and_the_checker_alike():
+    after = json.loads(_run("--json", "--seed", "1", "--sweep-height", "0.12"))["after"]
+    assert after["P(mug)"] >= 0.95 and after["detections"] >= 1
+    assert after["sweep_risk"] >= 0.95 and not after["checker_free"]  # the forearm at 12 cm meets the 9.5 cm mug
     assert "position-only" in _run("--help")
