@@ -368,7 +368,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
     if args.json:
         print(json.dumps(results))
     if meshcat is not None:
-        input("press Enter to quit")
+        try:
+            input("press Enter to quit")
+        except EOFError:  # no terminal
+            pass
     return results
 
 
