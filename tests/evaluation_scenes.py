@@ -70,4 +70,5 @@ def fake_scene(*, cars, strategy, seed, camera_size, num_samples, verbose, robot
         chosen_action=None,
         simulated_seconds=times[-1],
         action_time=2.5,
+        planning_seconds=0.25 if strategy == "sweep" else 0.0,
     )

@@ -97,7 +97,9 @@ def test_in_process_run_writes_rows_summary_and_plot(tmp_path):
     evaluation = run_fake(tmp_path, strategies=("board", "none", "explode"), plot=True)
     rows = file_rows(tmp_path)
     assert len(rows) == 18 and evaluation.new_rows == 18
-    assert all(list(row) == list(ev.COLUMNS) for row in rows)
+    # The columns in order, then what travels beside them (the fake scene reports planning_seconds).
+    assert all(list(row)[: len(ev.COLUMNS)] == list(ev.COLUMNS) for row in rows)
+    assert all(set(row) - set(ev.COLUMNS) <= {"warnings", "planning_seconds"} for row in rows)
     seeds = [s.seed for s in ev.make_scenes(6, 11, (1, 2))]
     assert sorted({row["seed"] for row in rows}) == sorted(seeds)
     for row in rows:
@@ -477,6 +479,8 @@ def test_the_ablation_reaches_the_scene_function_run_json_and_the_rerun_command(
         truth = expected.p_one_car_final if row["truth_cars"] == 1 else 1.0 - expected.p_one_car_final
         assert row["final_p_truth"] == pytest.approx(truth)
     assert not any(row["correct"] for row in rows if row["strategy"] == "sweep")
+    assert all(row["planning_seconds"] == 0.25 for row in rows if row["strategy"] == "sweep")
+    assert all(row["planning_seconds"] == 0.0 for row in rows if row["strategy"] == "board")
     settings = json.loads((tmp_path / ev.SETTINGS_FILE).read_text())
     assert settings["robot_evidence"] is False
     command = ev.rerun_command(rows[0], settings)
@@ -486,3 +490,19 @@ def test_the_ablation_reaches_the_scene_function_run_json_and_the_rerun_command(
         run_fake(tmp_path, strategies=("sweep", "board"), resume=True)
     with pytest.raises(InvalidParameterError, match="robot_evidence must be True or False"):
         run_fake(tmp_path / "other", robot_evidence="no")
+
+
+def test_planning_seconds_travel_beside_the_columns_and_the_table_gives_their_median(tmp_path):
+    """A scene result's planning_seconds is written beside the columns; the table takes its median (of > 0)."""
+    rows = [
+        {**dict.fromkeys(ev.COLUMNS), "seed": s, "index": s, "truth_cars": 1, "strategy": "sweep", "correct": True}
+        for s in range(4)
+    ]
+    for row, seconds in zip(rows, (0.2, 0.4, 0.0, None)):
+        if seconds is not None:
+            row["planning_seconds"] = seconds
+    (summary,) = ev.summarize(rows, ["sweep"])
+    assert summary.median_planning_seconds == pytest.approx(0.3)  # of 0.2 and 0.4: 0 means nothing was planned
+    assert "0.30 s |" in ev.format_table([summary])
+    (none,) = ev.summarize(rows[2:], ["sweep"])
+    assert none.median_planning_seconds is None and ev.format_table([none]).endswith("| - |")

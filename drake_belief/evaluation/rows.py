@@ -11,6 +11,7 @@ import contextlib
 import importlib
 import json
 import logging
+import math
 import os
 import stat
 import sys
@@ -251,7 +252,9 @@ def run_task(task: Task) -> dict:
     """Runs one scene under one strategy and gives its row; an exception becomes the row's ``error``.
 
     The row's ``warnings`` (beside :data:`COLUMNS`) counts the libraries' warnings per kind
-    (:func:`quiet_library_logging`; empty with ``task.verbose``, when they were shown).
+    (:func:`quiet_library_logging`; empty with ``task.verbose``, when they were shown), and its
+    ``planning_seconds`` (beside them too, when the scene function's result has it) is the time the scene spent
+    planning its action (the train scenario's sweep planner and auto's choice).
     """
     start = time.perf_counter()
     with quiet_library_logging(task.verbose) as warnings:
@@ -290,6 +293,9 @@ def _scene_row(task: Task) -> dict:
             "wall_time": None,
             "error": None,
         }
+        planning = getattr(result, "planning_seconds", None)  # beside the columns, where the scene reports it
+        if isinstance(planning, (int, float)) and not isinstance(planning, bool) and math.isfinite(planning):
+            row["planning_seconds"] = float(planning)
     except Exception as error:  # a scene that fails is a row, and the run goes on
         row = error_row(task, f"{type(error).__name__}: {error}")
     return row

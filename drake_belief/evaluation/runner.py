@@ -398,6 +398,8 @@ def evaluate(
             written = {key: row[key] for key in COLUMNS}
             if row.get("warnings"):
                 written["warnings"] = row["warnings"]
+            if row.get("planning_seconds") is not None:
+                written["planning_seconds"] = row["planning_seconds"]
             results.write(json.dumps(written) + "\n")
             results.flush()
             new_rows += 1

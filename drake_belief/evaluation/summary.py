@@ -58,6 +58,7 @@ class StrategySummary:
     contacts: int
     contact_rate: float | None
     median_wall_time: float | None
+    median_planning_seconds: float | None = None  # over the rows that planned (planning_seconds > 0)
 
 
 def summarize(rows: Sequence[dict], strategies: Sequence[str]) -> list[StrategySummary]:
@@ -72,6 +73,7 @@ def summarize(rows: Sequence[dict], strategies: Sequence[str]) -> list[StrategyS
         actions = [row["action_time"] for row in good if row["action_time"] is not None]
         contacts = sum(1 for row in good if row["contacts"])
         walls = [row["wall_time"] for row in mine if row["wall_time"] is not None]
+        plans = [row["planning_seconds"] for row in good if (row.get("planning_seconds") or 0.0) > 0.0]
         table.append(
             StrategySummary(
                 strategy=strategy,
@@ -88,6 +90,7 @@ def summarize(rows: Sequence[dict], strategies: Sequence[str]) -> list[StrategyS
                 contacts=contacts,
                 contact_rate=contacts / len(good) if good else None,
                 median_wall_time=statistics.median(walls) if walls else None,
+                median_planning_seconds=statistics.median(plans) if plans else None,
             )
         )
     return table
@@ -101,8 +104,8 @@ def format_table(table: Sequence[StrategySummary]) -> str:
     """The table as Markdown (also readable as plain text)."""
     lines = [
         "| strategy | scenes | correct | success rate (95% CI) | median time to decision | "
-        "median action time | contact rate | failures | median wall time |",
-        "|---|---:|---:|---|---:|---:|---:|---:|---:|",
+        "median action time | contact rate | failures | median wall time | median planning time |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for s in table:
         rate = (
@@ -115,7 +118,7 @@ def format_table(table: Sequence[StrategySummary]) -> str:
         lines.append(
             f"| {s.strategy} | {s.scenes} | {s.correct} | {rate} | {decided} | "
             f"{_number(s.median_action_time, '.1f', ' s')} | {contact} | {s.failures} | "
-            f"{_number(s.median_wall_time, '.2f', ' s')} |"
+            f"{_number(s.median_wall_time, '.2f', ' s')} | {_number(s.median_planning_seconds, '.2f', ' s')} |"
         )
     return "\n".join(lines)
 
