@@ -57,17 +57,30 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
-from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
-from drake_belief._log_odds import swept_log_odds
+from drake_belief._fusion_kernels import footprint_sums_kernel
+from drake_belief._proposals import (
+    adapt,
+    axis_fit,
+    draw_mixture,
+    effective_sample_size,
+    ess_of_logs,
+    footprints_of,
+    from_normals,
+    group_scores,
+    log_gaussian,
+    log_ratios,
+    mixed,
+    stratified_normals,
+    whiten,
+)
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
-from drake_belief.hypotheses import SampledObject, checked_gaussians, voxelise_boxes
+from drake_belief.hypotheses import SampledObject, checked_gaussians
 from drake_belief.objects import ObjectSpec
-from drake_belief.poses import pose_to_matrix, wrap_angle
-from drake_belief.voxel_grid import VoxelGrid, cell_mask
+from drake_belief.poses import wrap_angle
+from drake_belief.voxel_grid import VoxelGrid
 
 __all__ = [
     "PoseSampleSet",
@@ -76,6 +89,7 @@ __all__ = [
     "effective_sample_size",
     "reweighted",
     "sample_set_seed",
+    "systematic_resample",
 ]
 
 ArrayLike = np.typing.ArrayLike
@@ -116,6 +130,13 @@ class SamplingOptions:
             redraws it, other grid changes never do.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
+        initial_pool_multiple: a resampled set's pool starts with this many
+            times the sample count of draws (a positive integer);
+        pool_ess_multiple: and doubles until every type holding at least
+            ``redraw_min_mass`` of the pool's posterior has a pool ESS of at
+            least this many times the sample count (> 0),
+        max_pool_multiple: or until doubling would pass this many times the
+            sample count (an integer, at least ``initial_pool_multiple``).
 
     Raises:
         InvalidParameterError: a value out of its range (the message names it).
@@ -129,6 +150,9 @@ class SamplingOptions:
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
     redraw_min_mass: float = 0.05
+    initial_pool_multiple: int = 8
+    pool_ess_multiple: float = 4.0
+    max_pool_multiple: int = 64
 
     def __post_init__(self):
         object.__setattr__(self, "adapt_to_grid", bool(self.adapt_to_grid))
@@ -159,17 +183,36 @@ class SamplingOptions:
             ):
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
+        for name in ("initial_pool_multiple", "max_pool_multiple"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InvalidParameterError(f"SamplingOptions.{name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.max_pool_multiple < self.initial_pool_multiple:
+            raise InvalidParameterError(
+                f"SamplingOptions.max_pool_multiple ({self.max_pool_multiple}) must be at least "
+                f"initial_pool_multiple ({self.initial_pool_multiple})"
+            )
+        multiple = self.pool_ess_multiple
+        if isinstance(multiple, bool) or not isinstance(multiple, (int, float, np.integer, np.floating)):
+            raise InvalidParameterError(f"SamplingOptions.pool_ess_multiple must be a number, got {multiple!r}")
+        if not (math.isfinite(float(multiple)) and multiple > 0):
+            raise InvalidParameterError(f"SamplingOptions.pool_ess_multiple must be above 0, got {multiple!r}")
+        object.__setattr__(self, "pool_ess_multiple", float(multiple))
 
-    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
+    def unrepresentative(
+        self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None, num_samples: int | None = None
+    ) -> bool:
         """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
-        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
+        posterior has an ESS below ``redraw_ess_fraction`` of ``num_samples`` (None: of the type's number of
+        hypotheses, which merged duplicates make smaller; never, at fraction 0)."""
         if self.redraw_ess_fraction <= 0.0:
             return False
         belief = sampled.belief
         types = belief.types
         assert types is not None  # sample sets label every sample with its type
         scores = footprint_sums_kernel(
-            belief.footprint_indices, belief.footprint_offsets, _log_ratios(occupancy, robot_cells)
+            belief.footprint_indices, belief.footprint_offsets, log_ratios(occupancy, robot_cells)
         )
         with np.errstate(divide="ignore"):
             log_w = np.log(belief.probabilities) + scores
@@ -181,7 +224,7 @@ class SamplingOptions:
         count = int(types.max()) + 1
         masses = np.bincount(types, weights=w, minlength=count)
         squares = np.bincount(types, weights=w * w, minlength=count)
-        sizes = np.bincount(types, minlength=count)
+        sizes = np.bincount(types, minlength=count) if num_samples is None else np.full(count, num_samples)
         for t in range(count):
             if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
                 return True
@@ -227,11 +270,18 @@ class PoseSampleSet:
         sampled: the hypotheses (:class:`~drake_belief.hypotheses.SampledObject`) with the weights
             for the Gaussians they were drawn for.
         draws: (H, 4) the unwrapped draws (``sampled.poses`` wraps their yaw).
-        log_proposal: (H,) log q_t(u) of each draw under its type's proposal.
+        log_proposal: (H,) log q(u) of each hypothesis, so that its prior weight is P(t) N(u; mu_t, P_t) / q(u):
+            for a type drawn from the filter's Gaussian log N(u) + log N; for a resampled type
+            log N(u) + s(u) - log Z_t - log(m / N) (the pool posterior per unit multiplicity, s the
+            grid's log score at the draw, Z_t the pool's evidence estimate, m the multiplicity).
         means: (T, 4), covariances: (T, 4, 4): the filter's Gaussians at the draw.
         support: (T,) bool: the types with probability above 0 at the draw (the others have no samples).
-        adapted: (T,) bool: the types whose proposal was adapted to the grid.
+        adapted: (T,) bool: the types whose pool came from a proposal adapted to the grid.
         grid: the voxel grid the footprints index.
+        resampled: (T,) bool: the types resampled from a pool (their hypotheses are distinct pool draws).
+        multiplicities: (H,) how often the resampling selected each hypothesis (1 when not resampled).
+        pool_effective_sample_sizes: (T,) the ESS of each resampled type's pool weights (nan otherwise): the
+            estimate rests on this many samples, whatever the ESS of the selected set.
     """
 
     sampled: SampledObject
@@ -242,20 +292,9 @@ class PoseSampleSet:
     support: np.ndarray
     adapted: np.ndarray
     grid: VoxelGrid
-
-
-def effective_sample_size(weights: ArrayLike) -> float:
-    """Kish's effective sample size (sum w)^2 / sum w^2 of non-negative weights (0 when they are all 0)."""
-    w = np.asarray(weights, dtype=np.float64).reshape(-1)
-    square = float(np.dot(w, w))
-    return 0.0 if square <= 0.0 else float(w.sum()) ** 2 / square
-
-
-def _ess_of_logs(log_weights: np.ndarray) -> float:
-    peak = float(np.max(log_weights))
-    if peak == -np.inf:
-        return 0.0
-    return effective_sample_size(np.exp(log_weights - peak))
+    resampled: np.ndarray
+    multiplicities: np.ndarray
+    pool_effective_sample_sizes: np.ndarray
 
 
 def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike):
@@ -267,202 +306,134 @@ def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means:
     return np.random.SeedSequence([int(seed), int(index), *words])
 
 
-def _stratified_normals(rng: np.random.Generator, count: int) -> np.ndarray:
-    """(count, 4) standard normals stratified per axis: a Latin hypercube mapped through the normal quantile."""
-    strata = np.stack([rng.permutation(count) for _ in range(4)], axis=1)
-    return ndtri((strata + rng.random((count, 4))) / count)
+ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
 
 
-def _log_gaussian(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    """log N(u; mean, covariance) of each row, the yaw difference wrapped to its nearest image."""
-    factor = np.linalg.cholesky(covariance)
-    difference = draws - mean
-    difference[:, 3] = wrap_angle(difference[:, 3])
-    whitened = np.linalg.solve(factor, difference.T)
-    log_det = 2.0 * float(np.log(np.diag(factor)).sum())
-    return -0.5 * (np.einsum("ij,ij->j", whitened, whitened) + log_det + 4.0 * math.log(2.0 * math.pi))
+def _csr_rows(indices: np.ndarray, offsets: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The footprints ``rows`` of a flat (indices, offsets) list, as a new flat list."""
+    sizes = offsets[rows + 1] - offsets[rows]
+    new_offsets = np.zeros(rows.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=new_offsets[1:])
+    positions = np.repeat(offsets[rows] - new_offsets[:-1], sizes) + np.arange(new_offsets[-1], dtype=np.int64)
+    return indices[positions], new_offsets
 
 
-def _from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    return mean + normals @ np.linalg.cholesky(covariance).T
-
-
-def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> np.ndarray:
-    """Each cell's log(p_j / psi) as :func:`~drake_belief.fuse` weighs it (the robot's cells counted as swept)."""
-    evidence = occupancy.copy()
-    if robot_cells is not None:
-        mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
-        if mask.any():
-            evidence.mark_swept(mask)
-    return cell_log_ratios_kernel(
-        evidence.log_odds.reshape(-1),
-        evidence.swept.reshape(-1),
-        swept_log_odds(evidence),
-        float(np.float64(evidence.prior_log_odds)),
-    )
-
-
-def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
-    poses = draws.copy()
-    poses[:, 3] = wrap_angle(poses[:, 3])
-    matrices = pose_to_matrix(poses)
-    indices, offsets = voxelise_boxes(grid, parts, matrices, cache)
+def _concatenated_footprints(parts):
+    """One flat footprint list from several (poses, matrices, indices, offsets) batches."""
+    poses = np.concatenate([p[0] for p in parts])
+    matrices = np.concatenate([p[1] for p in parts])
+    indices = np.concatenate([p[2] for p in parts])
+    sizes = np.concatenate([np.diff(p[3]) for p in parts])
+    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
     return poses, matrices, indices, offsets
 
 
-AXIS_BINS = 80  # the bins of each whitened axis's histogram (0.2 of its weighted standard deviation wide)
-AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
+def systematic_resample(weights: ArrayLike, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` systematic draws from normalised ``weights``: the distinct indices drawn and how often each was.
+
+    One uniform u in [0, 1) places the draws at (u + k) / count on the weights'
+    cumulative sum, so an index of weight w is drawn floor(count w) or
+    ceil(count w) times (the lowest variance of the standard resamplers).
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    cumulative = np.cumsum(w / w.sum())
+    cumulative[-1] = 1.0
+    positions = (rng.random() + np.arange(count)) / count
+    drawn = np.minimum(np.searchsorted(cumulative, positions, side="right"), w.shape[0] - 1)
+    return np.unique(drawn, return_counts=True)
 
 
-@dataclass(frozen=True)
-class _AxisProposal:
-    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
-
-    edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
-    masses: np.ndarray  # (4, bins): each axis's bin probabilities
-
-    def log_density(self, z: np.ndarray) -> np.ndarray:
-        """log q_z(z) (-inf outside the bins)."""
-        result = np.zeros(z.shape[0])
-        for axis in range(4):
-            edges = self.edges[axis]
-            widths = np.diff(edges)
-            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
-            inside = (bins >= 0) & (bins < widths.shape[0])
-            values = np.full(z.shape[0], -np.inf)
-            with np.errstate(divide="ignore"):
-                values[inside] = np.log(self.masses[axis, bins[inside]] / widths[bins[inside]])
-            result += values
-        return result
-
-    def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
-        z = np.empty((count, 4))
-        for axis in range(4):
-            edges = self.edges[axis]
-            uniforms = (rng.permutation(count) + rng.random(count)) / count
-            cumulative = np.concatenate([[0.0], np.cumsum(self.masses[axis])])
-            cumulative /= cumulative[-1]
-            bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
-            within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
-            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
-        return z
-
-
-def _mixed(first: _AxisProposal, second: _AxisProposal) -> _AxisProposal:
-    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
-    count = first.edges.shape[1] + second.edges.shape[1]
-    edges = np.empty((4, count))
-    masses = np.empty((4, count - 1))
-    for axis in range(4):
-        merged = np.union1d(first.edges[axis], second.edges[axis])
-        edges[axis, : merged.shape[0]] = merged
-        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
-        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
-        lengths = np.diff(edges[axis])
-        total = np.zeros(count - 1)
-        for part in (first, second):
-            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
-            inside = (bins >= 0) & (bins < part.masses.shape[1])
-            density = np.zeros(count - 1)
-            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
-            total += 0.5 * density * lengths
-        masses[axis] = total
-    return _AxisProposal(edges, masses)
-
-
-def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    difference = draws - mean
-    difference[:, 3] = wrap_angle(difference[:, 3])
-    return np.linalg.solve(np.linalg.cholesky(covariance), difference.T).T
-
-
-UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
-UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
-
-
-def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
-    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
-    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
-    weights = np.exp(log_weights - np.max(log_weights))
-    weights /= weights.sum()
-    edges = np.empty((4, AXIS_BINS + 1))
-    masses = np.empty((4, AXIS_BINS))
-    for axis in range(4):
-        centre = float(weights @ z[:, axis])
-        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
-        edges[axis] = centre + spread * UNIT_EDGES
-        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
-        masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
-    return _AxisProposal(edges, masses)
-
-
-def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
-    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
-    footprints = []
-    total = None
-    for k, parts in enumerate(parts_list):
-        prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
-        footprints.append(prints)
-        term = log_mix[k] + footprint_sums_kernel(prints[2], prints[3], ratios)
-        total = term if total is None else np.logaddexp(total, term)
-    assert total is not None  # a group has a type
-    return total, footprints
-
-
-def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
-    """Adaptive tempering (see the module docstring): the last fitted axis proposal, or None."""
-    target = options.min_ess_fraction * count
-    draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
-    log_prior = _log_gaussian(draws, mean, covariance)
-    log_proposal = log_prior
-    scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
-    if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
-        return None
-    beta = 0.0
-    fit = None
-    defensive = max(1, int(round(options.defensive_fraction * count)))
-    for _ in range(options.max_stages):
-        base = log_prior - log_proposal
-        if beta >= 1.0 and _ess_of_logs(base + scores) >= target:
-            break
-        if _ess_of_logs(base + scores) >= target:
-            beta = 1.0
-        else:
-            low, high = beta, 1.0
-            for _ in range(30):
-                middle = 0.5 * (low + high)
-                if _ess_of_logs(base + middle * scores) >= target:
-                    low = middle
-                else:
-                    high = middle
-            beta = max(low, beta + 1e-3 * (1.0 - beta))
-        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
-        fit = _axis_fit(_whiten(draws, mean, covariance), base + tempered)
-        draws, log_proposal = _draw_mixture(rng, count, defensive, fit, mean, covariance)
-        log_prior = _log_gaussian(draws, mean, covariance)
-        scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
-    return fit
-
-
-def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
-    """``count`` stratified draws of (1 - f) fit + f N(mean, covariance), ``defensive`` of them from the
-    second component (a deterministic allocation), and log q of each under the whole mixture."""
-    factor = np.linalg.cholesky(covariance)
-    z = np.concatenate([fit.draw(rng, count - defensive), _stratified_normals(rng, defensive)])
-    draws = mean + z @ factor.T
-    fraction = defensive / count
-    log_jacobian = float(np.log(np.diag(factor)).sum())
-    log_fit = fit.log_density(_whiten(draws, mean, covariance)) - log_jacobian
-    log_proposal = np.logaddexp(
-        (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
-        math.log(fraction) + _log_gaussian(draws, mean, covariance),
+def _pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng, count, options):
+    """The adapted pool of one group of types (see the module docstring): draws, per-type log pool weights
+    log N(u) - log q(u) + s_t(u), per-type scores and footprints, and whether the proposal was adapted."""
+    fit = adapt(
+        grid,
+        parts_list,
+        log_mix,
+        ratios,
+        mean,
+        covariance,
+        rng,
+        ADAPTATION_OVERSAMPLING * count,
+        options.min_ess_fraction,
+        options.max_stages,
+        options.defensive_fraction,
     )
-    return draws, log_proposal
+    components: list[tuple[object, int]] = []  # (axis proposal or None for the Gaussian, number of draws)
+    batches: list[np.ndarray] = []
+    prints: list[list[tuple]] = [[] for _ in parts_list]
+    size = options.initial_pool_multiple * count
+    cap = options.max_pool_multiple * count
+    while True:
+        if fit is None:
+            draws = from_normals(stratified_normals(rng, size), mean, covariance)
+        else:
+            defensive = max(1, int(round(options.defensive_fraction * size)))
+            draws, _ = draw_mixture(rng, size, defensive, fit, mean, covariance)
+        components.append((fit, size))
+        batches.append(draws)
+        cache: dict = {}  # boxes shared by the types are voxelised once per batch
+        for k, parts in enumerate(parts_list):
+            prints[k].append(footprints_of(grid, parts, draws, cache))
+        pool = np.concatenate(batches)
+        total = pool.shape[0]
+        log_prior = log_gaussian(pool, mean, covariance)
+        # The balance heuristic: the pool is one draw of the mixture of its batches' proposals.
+        log_terms = []
+        for part, number in components:
+            if part is None:
+                log_q = log_prior
+            else:
+                defensive = max(1, int(round(options.defensive_fraction * number))) / number
+                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(  # type: ignore[attr-defined]
+                    np.log(np.diag(np.linalg.cholesky(covariance))).sum()
+                )
+                log_q = np.logaddexp(
+                    (math.log(1.0 - defensive) if defensive < 1.0 else -np.inf) + log_fit,
+                    math.log(defensive) + log_prior,
+                )
+            log_terms.append(math.log(number / total) + log_q)
+        log_proposal = np.logaddexp.reduce(np.stack(log_terms), axis=0)
+        scores = [
+            footprint_sums_kernel(np.concatenate([b[2] for b in prints[k]]), _offsets(prints[k]), ratios)
+            for k in range(len(parts_list))
+        ]
+        log_weights = [log_prior - log_proposal + s for s in scores]
+        evidences = np.array([_log_mean_exp(lw) for lw in log_weights])  # log Z_t, the pool's estimate
+        with np.errstate(divide="ignore"):
+            shares = np.log(masses) + evidences
+        shares = np.exp(shares - np.max(shares)) if np.isfinite(shares).any() else np.zeros_like(shares)
+        shares /= max(float(shares.sum()), 1e-300)
+        needed = options.pool_ess_multiple * count
+        short = [
+            k
+            for k in range(len(parts_list))
+            if shares[k] >= options.redraw_min_mass and ess_of_logs(log_weights[k]) < needed
+        ]
+        if not short or 2 * total > cap:
+            break
+        combined = np.logaddexp.reduce(np.stack([log_mix[k] + log_weights[k] for k in range(len(parts_list))]), axis=0)
+        if np.isfinite(combined).any():
+            refit = axis_fit(whiten(pool, mean, covariance), combined)
+            fit = refit if fit is None else mixed(fit, refit)  # type: ignore[arg-type]
+        size = total
+    footprints = [_concatenated_footprints(p) for p in prints]
+    return pool, log_prior, log_proposal, log_weights, evidences, scores, footprints, fit is not None
 
 
-ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-FINAL_RETRIES = 3  # a final set below the ESS target refits the proposal from it and is redrawn, at most this often
+def _offsets(batches) -> np.ndarray:
+    sizes = np.concatenate([np.diff(b[3]) for b in batches])
+    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    return offsets
+
+
+def _log_mean_exp(values: np.ndarray) -> float:
+    peak = float(np.max(values))
+    if peak == -np.inf:
+        return -np.inf
+    return peak + math.log(float(np.mean(np.exp(values - peak))))
 
 
 def draw_sample_set(
@@ -478,18 +449,20 @@ def draw_sample_set(
     robot_cells=None,
     options: SamplingOptions | None = None,
 ) -> PoseSampleSet:
-    """``num_samples`` pose samples per type of non-zero probability, adapted to ``occupancy`` where it helps.
+    """At most ``num_samples`` hypotheses per type of non-zero probability, resampled from a grid-adapted pool.
 
     Types with the same Gaussian (the filter gives every type the same Kalman
-    steps) share their draws and proposal (common random numbers: their fused
-    weights differ by the types' shapes, not by luck), adapted to the
-    mixture of their likelihoods weighted by the type probabilities.
+    steps) share their pilot, proposal and pool (common random numbers: their
+    evidence estimates differ by the types' shapes, not by luck), adapted to
+    the mixture of their likelihoods weighted by the type probabilities. A
+    resampled type has one hypothesis per distinct pool draw selected, with
+    its multiplicity in the weight (so fewer than ``num_samples`` hypotheses).
 
     Args:
         spec, type_probabilities, means, covariances, grid, num_samples: as
             :func:`drake_belief.hypotheses.sample_object`.
         seed: the draw's seed (:func:`sample_set_seed` gives one from the Gaussians).
-        occupancy: the grid fusion will weigh the samples by (None: no adaptation).
+        occupancy: the grid fusion will weigh the samples by (None: the filter's Gaussian, stratified).
         robot_cells: cells counted as swept, as ``fuse(..., robot_cells=...)``.
         options: :class:`SamplingOptions` (default: its defaults).
 
@@ -504,72 +477,68 @@ def draw_sample_set(
         raise InvalidTypeError(f"occupancy must be an OccupancyGrid on {grid!r}, got {occupancy!r}")
     probabilities, mean_array, covariance_array = checked_gaussians(spec, type_probabilities, means, covariances)
     rng = np.random.default_rng(seed)
-    pilot_normals = _stratified_normals(rng, num_samples)  # shared by the types (common random numbers)
-    ratios = _log_ratios(occupancy, robot_cells) if occupancy is not None and options.adapt_to_grid else None
+    pilot_normals = stratified_normals(rng, num_samples)  # shared by the types (common random numbers)
+    ratios = log_ratios(occupancy, robot_cells) if occupancy is not None and options.adapt_to_grid else None
     groups: dict[bytes, list[int]] = {}
     for t in range(len(spec.types)):
         if probabilities[t] > 0.0:
             groups.setdefault(mean_array[t].tobytes() + covariance_array[t].tobytes(), []).append(t)
+    count = len(spec.types)
     per_type: dict[int, tuple] = {}
-    adapted = np.zeros(len(spec.types), dtype=bool)
+    adapted, resampled = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
+    pool_ess = np.full(count, np.nan)
+    log_n = math.log(num_samples)
     for members in groups.values():
         mean, covariance = mean_array[members[0]], covariance_array[members[0]]
         parts_list = [spec.types[t].parts for t in members]
         masses = probabilities[members]
         log_mix = np.log(masses / masses.sum())
-        draws = _from_normals(pilot_normals, mean, covariance)
-        log_prior = _log_gaussian(draws, mean, covariance)
-        log_proposal = log_prior
-        caches = [{}]  # boxes shared by the types are voxelised once
-        footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
-        if ratios is not None and options.max_stages > 0:
-            scores = log_mix[0] + footprint_sums_kernel(footprints[0][2], footprints[0][3], ratios)
-            for k in range(1, len(members)):
-                scores = np.logaddexp(
-                    scores, log_mix[k] + footprint_sums_kernel(footprints[k][2], footprints[k][3], ratios)
-                )
-            if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
-                fit = _adapt(
-                    grid,
-                    parts_list,
-                    log_mix,
-                    ratios,
-                    mean,
-                    covariance,
-                    rng,
-                    ADAPTATION_OVERSAMPLING * num_samples,
-                    options,
-                )
-                if fit is not None:
-                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    for retry in range(FINAL_RETRIES + 1):
-                        draws, log_proposal = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
-                        log_prior = _log_gaussian(draws, mean, covariance)
-                        final_scores, footprints = _group_scores(grid, parts_list, log_mix, draws, ratios)
-                        log_final = log_prior - log_proposal + final_scores
-                        if retry == FINAL_RETRIES or _ess_of_logs(log_final) >= options.min_ess_fraction * num_samples:
-                            break
-                        # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
-                        refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
-                        fit = _mixed(fit, refit)
-                    adapted[members] = True
-        log_w = log_prior - log_proposal
-        weights = np.exp(log_w - np.max(log_w))
-        weights /= weights.sum()
+        draws = from_normals(pilot_normals, mean, covariance)
+        log_prior = log_gaussian(draws, mean, covariance)
+        cache: dict = {}  # boxes shared by the types are voxelised once
+        footprints = [footprints_of(grid, parts, draws, cache) for parts in parts_list]
+        plain = True
+        if ratios is not None:
+            scores, _ = group_scores(grid, parts_list, log_mix, draws, ratios)
+            plain = ess_of_logs(scores) >= options.min_ess_fraction * num_samples
+        if plain:
+            for k, t in enumerate(members):  # weight P(t) / N: log q = log N(u) + log N
+                per_type[t] = (draws, log_prior + log_n, footprints[k], np.ones(num_samples, dtype=np.int64))
+            continue
+        pool, pool_prior, pool_q, log_weights, evidences, pool_scores, pool_prints, fitted = _pool(
+            grid, parts_list, log_mix, masses, ratios, mean, covariance, rng, num_samples, options
+        )
+        adapted[members] = fitted
         for k, t in enumerate(members):
-            per_type[t] = (draws, log_proposal, footprints[k], probabilities[t] * weights)
-    chunks = {name: [] for name in ("indices", "sizes", "weights", "types", "poses", "matrices", "draws", "log_q")}
+            if evidences[k] == -np.inf:  # the grid rules the type out: its first draws, weighted N(u) / (N q(u))
+                rows = np.arange(num_samples)
+                log_q = pool_q[rows] + log_n
+                multiplicity = np.ones(num_samples, dtype=np.int64)
+            else:
+                w = np.exp(log_weights[k] - np.max(log_weights[k]))
+                rows, multiplicity = systematic_resample(w, num_samples, rng)
+                pool_ess[t] = effective_sample_size(w)
+                resampled[t] = True
+                # The weight P(t) (m / N) Z_t exp(-s) = P(t) N(u) / q with q = N(u) e^s / (Z_t m / N).
+                log_q = pool_prior[rows] + pool_scores[k][rows] - evidences[k] - np.log(multiplicity / num_samples)
+            poses, matrices, indices, offsets = pool_prints[k]
+            sub_indices, sub_offsets = _csr_rows(indices, offsets, rows)
+            per_type[t] = (pool[rows], log_q, (poses[rows], matrices[rows], sub_indices, sub_offsets), multiplicity)
+    chunks = {name: [] for name in ("indices", "sizes", "types", "poses", "matrices", "draws", "log_q", "counts")}
+    weights = []
     for t in sorted(per_type):
-        draws, log_proposal, (poses, matrices, indices, offsets), weights = per_type[t]
+        draws, log_q, (poses, matrices, indices, offsets), multiplicity = per_type[t]
         chunks["indices"].append(indices)
         chunks["sizes"].append(np.diff(offsets))
-        chunks["weights"].append(weights)
-        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
+        chunks["types"].append(np.full(draws.shape[0], t, dtype=np.int64))
         chunks["poses"].append(poses)
         chunks["matrices"].append(matrices)
         chunks["draws"].append(draws)
-        chunks["log_q"].append(log_proposal)
-    sampled = _assemble(spec, grid, chunks, num_samples)
+        chunks["log_q"].append(log_q)
+        chunks["counts"].append(multiplicity)
+        weights.append(math.log(probabilities[t]) + log_gaussian(draws, mean_array[t], covariance_array[t]) - log_q)
+    log_w = np.concatenate(weights)
+    sampled = _assemble(spec, grid, chunks, np.exp(log_w - np.max(log_w)))
     return PoseSampleSet(
         sampled,
         np.concatenate(chunks["draws"]),
@@ -579,22 +548,25 @@ def draw_sample_set(
         probabilities > 0,
         adapted,
         grid,
+        resampled,
+        np.concatenate(chunks["counts"]),
+        pool_ess,
     )
 
 
-def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights: np.ndarray) -> SampledObject:
     offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
     types = np.concatenate(chunks["types"])
-    sampled_types = [int(c[0]) for c in chunks["types"]]
+    counts = tuple((int(c[0]), c.shape[0]) for c in chunks["types"])
 
-    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
-        return [(t, k) for t in kinds for k in range(n)]
+    def make_labels(kinds=counts):  # (t, k), built when first read
+        return [(t, k) for t, n in kinds for k in range(n)]
 
     belief = ObjectBelief.from_trusted_flat(
         np.concatenate(chunks["indices"]),
         offsets,
-        np.concatenate(chunks["weights"]) if weights is None else weights,
+        weights,
         make_labels,
         spec.name,
         np.concatenate(chunks["matrices"]),
@@ -607,11 +579,16 @@ def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weigh
 def reweighted(
     sample_set: PoseSampleSet, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
 ) -> SampledObject:
-    """The set's poses and footprints weighed for new Gaussians: P'(t) N(u; mu'_t, P'_t) / q_t(u), per type normalised.
+    """The set's poses and footprints weighed for new Gaussians: P'(t) N(u; mu'_t, P'_t) / q(u).
 
-    Exact importance weights (the proposal q is the set's own), so the fused
-    posterior stays a consistent estimate however far the Gaussians moved;
-    the ESS falls as they move, which :meth:`SamplingOptions.moved` bounds.
+    ``q`` is the set's :attr:`PoseSampleSet.log_proposal`: for a resampled
+    type the old pool posterior per unit multiplicity, so the weight is the
+    stored one times N_new(u) / N_old(u), not normalised per type (its sum
+    over the type estimates the moved prior's evidence ratio, see
+    docs/design.md); for a type drawn from a proposal, normalised per type
+    (self-normalised importance sampling). Consistent however far the
+    Gaussians moved; the ESS falls as they move, which
+    :meth:`SamplingOptions.moved` bounds.
 
     Raises:
         InvalidParameterError: a type with probability above 0 that the set has no samples of.
@@ -625,22 +602,21 @@ def reweighted(
     types = belief.types
     assert types is not None  # a sample set labels every sample with its type
     mean_array, covariance_array = np.asarray(means, dtype=np.float64), np.asarray(covariances, dtype=np.float64)
-    weights = np.zeros(types.shape[0])
+    log_w = np.full(types.shape[0], -np.inf)
     for t in np.flatnonzero(sample_set.support):
         rows = types == t
         if probabilities[t] <= 0.0:
             continue
-        log_w = (
-            _log_gaussian(sample_set.draws[rows], mean_array[t], covariance_array[t]) - sample_set.log_proposal[rows]
-        )
-        w = np.exp(log_w - np.max(log_w))
-        weights[rows] = probabilities[t] * w / w.sum()
+        ratio = log_gaussian(sample_set.draws[rows], mean_array[t], covariance_array[t]) - sample_set.log_proposal[rows]
+        if not sample_set.resampled[t]:
+            ratio = ratio - (float(np.max(ratio)) + math.log(float(np.sum(np.exp(ratio - np.max(ratio))))))
+        log_w[rows] = math.log(probabilities[t]) + ratio
     matrices = belief.poses
     assert matrices is not None  # a sample set gives every sample its pose
     new_belief = ObjectBelief.from_trusted_flat(
         belief.footprint_indices,
         belief.footprint_offsets,
-        weights,
+        np.exp(log_w - np.max(log_w)),
         lambda old=belief: old.labels,
         belief.name,
         matrices,

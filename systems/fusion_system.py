@@ -440,7 +440,9 @@ class BeliefFusion(LeafSystem):
                 robot_cells = occupancy.robot_cells
             if stored is not None and not self._sampling.moved(stored, probabilities, means, covariances):
                 kept_sample = reweighted(stored, probabilities, means, covariances)
-                if grid_now is None or not self._sampling.unrepresentative(kept_sample, grid_now, robot_cells):
+                if grid_now is None or not self._sampling.unrepresentative(
+                    kept_sample, grid_now, robot_cells, self._num_samples
+                ):
                     sets[i], sampled[i] = stored, kept_sample
                     continue
             drawn = draw_sample_set(

@@ -1,0 +1,257 @@
+"""The proposals of :mod:`drake_belief.sampling`: stratified normals, per-axis histogram proposals, tempering.
+
+Everything here works in the coordinates the filter's Gaussian whitens
+(z = L^-1 (u - mu), P = L L^T, the yaw difference wrapped to its nearest
+image): :class:`AxisProposal` is a product over the four whitened axes of
+piecewise-constant densities, :func:`axis_fit` fits one to weighted draws,
+:func:`adapt` finds one by adaptive tempering and :func:`draw_mixture` draws
+the defensive mixture with the filter's Gaussian. :func:`group_scores` gives
+the grid's log-likelihood of draws for a group of types sharing a Gaussian.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import ndtr, ndtri
+
+from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
+from drake_belief._log_odds import swept_log_odds
+from drake_belief.grid import OccupancyGrid
+from drake_belief.hypotheses import voxelise_boxes
+from drake_belief.poses import pose_to_matrix, wrap_angle
+from drake_belief.voxel_grid import VoxelGrid, cell_mask
+
+__all__ = [
+    "AXIS_BINS",
+    "AXIS_FLOOR",
+    "AxisProposal",
+    "adapt",
+    "axis_fit",
+    "draw_mixture",
+    "effective_sample_size",
+    "ess_of_logs",
+    "footprints_of",
+    "from_normals",
+    "group_scores",
+    "log_gaussian",
+    "log_ratios",
+    "mixed",
+    "stratified_normals",
+    "whiten",
+]
+
+ArrayLike = np.typing.ArrayLike
+
+
+def effective_sample_size(weights: ArrayLike) -> float:
+    """Kish's effective sample size (sum w)^2 / sum w^2 of non-negative weights (0 when they are all 0)."""
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    square = float(np.dot(w, w))
+    return 0.0 if square <= 0.0 else float(w.sum()) ** 2 / square
+
+
+def ess_of_logs(log_weights: np.ndarray) -> float:
+    peak = float(np.max(log_weights))
+    if peak == -np.inf:
+        return 0.0
+    return effective_sample_size(np.exp(log_weights - peak))
+
+
+def stratified_normals(rng: np.random.Generator, count: int) -> np.ndarray:
+    """(count, 4) standard normals stratified per axis: a Latin hypercube mapped through the normal quantile."""
+    strata = np.stack([rng.permutation(count) for _ in range(4)], axis=1)
+    return ndtri((strata + rng.random((count, 4))) / count)
+
+
+def log_gaussian(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """log N(u; mean, covariance) of each row, the yaw difference wrapped to its nearest image."""
+    factor = np.linalg.cholesky(covariance)
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    whitened = np.linalg.solve(factor, difference.T)
+    log_det = 2.0 * float(np.log(np.diag(factor)).sum())
+    return -0.5 * (np.einsum("ij,ij->j", whitened, whitened) + log_det + 4.0 * math.log(2.0 * math.pi))
+
+
+def from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    return mean + normals @ np.linalg.cholesky(covariance).T
+
+
+def log_ratios(occupancy: OccupancyGrid, robot_cells) -> np.ndarray:
+    """Each cell's log(p_j / psi) as :func:`~drake_belief.fuse` weighs it (the robot's cells counted as swept)."""
+    evidence = occupancy.copy()
+    if robot_cells is not None:
+        mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
+        if mask.any():
+            evidence.mark_swept(mask)
+    return cell_log_ratios_kernel(
+        evidence.log_odds.reshape(-1),
+        evidence.swept.reshape(-1),
+        swept_log_odds(evidence),
+        float(np.float64(evidence.prior_log_odds)),
+    )
+
+
+def footprints_of(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
+    poses = draws.copy()
+    poses[:, 3] = wrap_angle(poses[:, 3])
+    matrices = pose_to_matrix(poses)
+    indices, offsets = voxelise_boxes(grid, parts, matrices, cache)
+    return poses, matrices, indices, offsets
+
+
+AXIS_BINS = 80  # the bins of each whitened axis's histogram (0.2 of its weighted standard deviation wide)
+AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
+
+
+@dataclass(frozen=True)
+class AxisProposal:
+    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
+
+    edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
+    masses: np.ndarray  # (4, bins): each axis's bin probabilities
+
+    def log_density(self, z: np.ndarray) -> np.ndarray:
+        """log q_z(z) (-inf outside the bins)."""
+        result = np.zeros(z.shape[0])
+        for axis in range(4):
+            edges = self.edges[axis]
+            widths = np.diff(edges)
+            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
+            inside = (bins >= 0) & (bins < widths.shape[0])
+            values = np.full(z.shape[0], -np.inf)
+            with np.errstate(divide="ignore"):
+                values[inside] = np.log(self.masses[axis, bins[inside]] / widths[bins[inside]])
+            result += values
+        return result
+
+    def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
+        z = np.empty((count, 4))
+        for axis in range(4):
+            edges = self.edges[axis]
+            uniforms = (rng.permutation(count) + rng.random(count)) / count
+            cumulative = np.concatenate([[0.0], np.cumsum(self.masses[axis])])
+            cumulative /= cumulative[-1]
+            bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
+            within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
+            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
+        return z
+
+
+def mixed(first: AxisProposal, second: AxisProposal) -> AxisProposal:
+    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
+    count = first.edges.shape[1] + second.edges.shape[1]
+    edges = np.empty((4, count))
+    masses = np.empty((4, count - 1))
+    for axis in range(4):
+        merged = np.union1d(first.edges[axis], second.edges[axis])
+        edges[axis, : merged.shape[0]] = merged
+        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
+        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
+        lengths = np.diff(edges[axis])
+        total = np.zeros(count - 1)
+        for part in (first, second):
+            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
+            inside = (bins >= 0) & (bins < part.masses.shape[1])
+            density = np.zeros(count - 1)
+            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
+            total += 0.5 * density * lengths
+        masses[axis] = total
+    return AxisProposal(edges, masses)
+
+
+def whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    return np.linalg.solve(np.linalg.cholesky(covariance), difference.T).T
+
+
+UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
+UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
+
+
+def axis_fit(z: np.ndarray, log_weights: np.ndarray) -> AxisProposal:
+    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
+    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
+    weights = np.exp(log_weights - np.max(log_weights))
+    weights /= weights.sum()
+    edges = np.empty((4, AXIS_BINS + 1))
+    masses = np.empty((4, AXIS_BINS))
+    for axis in range(4):
+        centre = float(weights @ z[:, axis])
+        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
+        edges[axis] = centre + spread * UNIT_EDGES
+        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
+        masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
+    return AxisProposal(edges, masses)
+
+
+def group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
+    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
+    footprints = []
+    total = None
+    for k, parts in enumerate(parts_list):
+        prints = footprints_of(grid, parts, draws, None if caches is None else caches[k])
+        footprints.append(prints)
+        term = log_mix[k] + footprint_sums_kernel(prints[2], prints[3], ratios)
+        total = term if total is None else np.logaddexp(total, term)
+    assert total is not None  # a group has a type
+    return total, footprints
+
+
+def adapt(
+    grid, parts_list, log_mix, ratios, mean, covariance, rng, count, ess_fraction, max_stages, defensive_fraction
+):
+    """Adaptive tempering (:mod:`drake_belief.sampling`'s docstring) with ``count`` draws a stage: the last fitted
+    axis proposal, or None."""
+    target = ess_fraction * count
+    draws = from_normals(stratified_normals(rng, count), mean, covariance)
+    log_prior = log_gaussian(draws, mean, covariance)
+    log_proposal = log_prior
+    scores, _ = group_scores(grid, parts_list, log_mix, draws, ratios)
+    if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
+        return None
+    beta = 0.0
+    fit = None
+    defensive = max(1, int(round(defensive_fraction * count)))
+    for _ in range(max_stages):
+        base = log_prior - log_proposal
+        if beta >= 1.0 and ess_of_logs(base + scores) >= target:
+            break
+        if ess_of_logs(base + scores) >= target:
+            beta = 1.0
+        else:
+            low, high = beta, 1.0
+            for _ in range(30):
+                middle = 0.5 * (low + high)
+                if ess_of_logs(base + middle * scores) >= target:
+                    low = middle
+                else:
+                    high = middle
+            beta = max(low, beta + 1e-3 * (1.0 - beta))
+        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
+        fit = axis_fit(whiten(draws, mean, covariance), base + tempered)
+        draws, log_proposal = draw_mixture(rng, count, defensive, fit, mean, covariance)
+        log_prior = log_gaussian(draws, mean, covariance)
+        scores, _ = group_scores(grid, parts_list, log_mix, draws, ratios)
+    return fit
+
+
+def draw_mixture(rng, count, defensive, fit: AxisProposal, mean, covariance):
+    """``count`` stratified draws of (1 - f) fit + f N(mean, covariance), ``defensive`` of them from the
+    second component (a deterministic allocation), and log q of each under the whole mixture."""
+    factor = np.linalg.cholesky(covariance)
+    z = np.concatenate([fit.draw(rng, count - defensive), stratified_normals(rng, defensive)])
+    draws = mean + z @ factor.T
+    fraction = defensive / count
+    log_jacobian = float(np.log(np.diag(factor)).sum())
+    log_fit = fit.log_density(whiten(draws, mean, covariance)) - log_jacobian
+    log_proposal = np.logaddexp(
+        (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
+        math.log(fraction) + log_gaussian(draws, mean, covariance),
+    )
+    return draws, log_proposal
