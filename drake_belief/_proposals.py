@@ -26,6 +26,13 @@ from drake_belief.voxel_grid import VoxelGrid, cell_mask
 
 __all__ = [
     "AXIS_BINS",
+    "KernelProposal",
+    "kernel_fit",
+    "batch_offsets",
+    "concatenated_footprints",
+    "footprint_rows",
+    "grown_pool",
+    "log_mean_exp",
     "AXIS_FLOOR",
     "AxisProposal",
     "adapt",
@@ -255,3 +262,192 @@ def draw_mixture(rng, count, defensive, fit: AxisProposal, mean, covariance):
         math.log(fraction) + log_gaussian(draws, mean, covariance),
     )
     return draws, log_proposal
+
+
+def footprint_rows(indices: np.ndarray, offsets: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The footprints ``rows`` of a flat (indices, offsets) list, as a new flat list."""
+    sizes = offsets[rows + 1] - offsets[rows]
+    new_offsets = np.zeros(rows.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=new_offsets[1:])
+    positions = np.repeat(offsets[rows] - new_offsets[:-1], sizes) + np.arange(new_offsets[-1], dtype=np.int64)
+    return indices[positions], new_offsets
+
+
+def concatenated_footprints(parts):
+    """One flat footprint list from several (poses, matrices, indices, offsets) batches."""
+    poses = np.concatenate([p[0] for p in parts])
+    matrices = np.concatenate([p[1] for p in parts])
+    indices = np.concatenate([p[2] for p in parts])
+    sizes = np.concatenate([np.diff(p[3]) for p in parts])
+    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    return poses, matrices, indices, offsets
+
+
+def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng, count, options, stage_multiple):
+    """The adapted pool of one group of types (:mod:`drake_belief.sampling`; ``options`` its SamplingOptions).
+
+    Returns the draws, log N(u), log q(u) (the balance heuristic over the
+    pool's batches), per type the log pool weights log N(u) - log q(u) + s_t(u),
+    the log evidence estimate log Z_t, the scores s_t and the footprints, and
+    whether the proposal was adapted.
+    """
+    fit = adapt(
+        grid,
+        parts_list,
+        log_mix,
+        ratios,
+        mean,
+        covariance,
+        rng,
+        stage_multiple * count,
+        options.min_ess_fraction,
+        options.max_stages,
+        options.defensive_fraction,
+    )
+    components: list[tuple[object, int]] = []  # (axis proposal or None for the Gaussian, number of draws)
+    batches: list[np.ndarray] = []
+    prints: list[list[tuple]] = [[] for _ in parts_list]
+    size = options.initial_pool_multiple * count
+    cap = options.max_pool_multiple * count
+    while True:
+        if fit is None:
+            draws = from_normals(stratified_normals(rng, size), mean, covariance)
+        else:
+            defensive = max(1, int(round(options.defensive_fraction * size)))
+            draws, _ = draw_mixture(rng, size, defensive, fit, mean, covariance)
+        components.append((fit, size))
+        batches.append(draws)
+        cache: dict = {}  # boxes shared by the types are voxelised once per batch
+        for k, parts in enumerate(parts_list):
+            prints[k].append(footprints_of(grid, parts, draws, cache))
+        pool = np.concatenate(batches)
+        total = pool.shape[0]
+        log_prior = log_gaussian(pool, mean, covariance)
+        # The balance heuristic: the pool is one draw of the mixture of its batches' proposals.
+        log_terms = []
+        for part, number in components:
+            if part is None:
+                log_q = log_prior
+            else:
+                defensive = max(1, int(round(options.defensive_fraction * number))) / number
+                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(  # type: ignore[attr-defined]
+                    np.log(np.diag(np.linalg.cholesky(covariance))).sum()
+                )
+                log_q = np.logaddexp(
+                    (math.log(1.0 - defensive) if defensive < 1.0 else -np.inf) + log_fit,
+                    math.log(defensive) + log_prior,
+                )
+            log_terms.append(math.log(number / total) + log_q)
+        log_proposal = np.logaddexp.reduce(np.stack(log_terms), axis=0)
+        scores = [
+            footprint_sums_kernel(np.concatenate([b[2] for b in prints[k]]), batch_offsets(prints[k]), ratios)
+            for k in range(len(parts_list))
+        ]
+        log_weights = [log_prior - log_proposal + s for s in scores]
+        evidences = np.array([log_mean_exp(lw) for lw in log_weights])  # log Z_t, the pool's estimate
+        with np.errstate(divide="ignore"):
+            shares = np.log(masses) + evidences
+        shares = np.exp(shares - np.max(shares)) if np.isfinite(shares).any() else np.zeros_like(shares)
+        shares /= max(float(shares.sum()), 1e-300)
+        needed = options.pool_ess_multiple * count
+        short = [
+            k
+            for k in range(len(parts_list))
+            if shares[k] >= options.redraw_min_mass and ess_of_logs(log_weights[k]) < needed
+        ]
+        if not short or 2 * total > cap:
+            break
+        # The next batch follows the short types' posteriors, each with equal weight, by a kernel mixture.
+        combined = np.logaddexp.reduce(
+            np.stack(
+                [
+                    log_weights[k]
+                    - float(np.max(log_weights[k]))
+                    - math.log(np.exp(log_weights[k] - float(np.max(log_weights[k]))).sum())
+                    for k in short
+                ]
+            ),
+            axis=0,
+        )
+        fit = kernel_fit(whiten(pool, mean, covariance), combined, count, rng)
+        size = total
+    footprints = [concatenated_footprints(p) for p in prints]
+    return pool, log_prior, log_proposal, log_weights, evidences, scores, footprints, fit is not None
+
+
+KERNEL_SHRINK = 0.5  # a kernel's covariance is this squared times the weighted covariance, times Silverman's factor
+
+
+@dataclass(frozen=True)
+class KernelProposal:
+    """A mixture of equal-shaped Gaussian kernels in whitened coordinates (weights, centres, a Cholesky factor)."""
+
+    weights: np.ndarray  # (J,), summing to 1
+    centres: np.ndarray  # (J, 4)
+    factor: np.ndarray  # (4, 4) lower-triangular: the kernels' covariance is factor @ factor.T
+
+    def log_density(self, z: np.ndarray) -> np.ndarray:
+        """log q_z(z) at each row of ``z``."""
+        log_det = float(np.log(np.diag(self.factor)).sum())
+        result = np.full(z.shape[0], -np.inf)
+        for j in range(self.centres.shape[0]):
+            whitened = np.linalg.solve(self.factor, (z - self.centres[j]).T)
+            term = math.log(self.weights[j]) - 0.5 * np.einsum("ij,ij->j", whitened, whitened) - log_det
+            result = np.logaddexp(result, term)
+        return result - 2.0 * math.log(2.0 * math.pi)
+
+    def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, 4) draws: the kernels chosen systematically by weight, stratified normals within."""
+        cumulative = np.cumsum(self.weights)
+        cumulative[-1] = 1.0
+        chosen = np.minimum(
+            np.searchsorted(cumulative, (rng.random() + np.arange(count)) / count, side="right"),
+            self.weights.shape[0] - 1,
+        )
+        return self.centres[rng.permutation(chosen)] + stratified_normals(rng, count) @ self.factor.T
+
+
+def kernel_fit(z: np.ndarray, log_weights: np.ndarray, count: int, rng: np.random.Generator) -> KernelProposal:
+    """Kernels at ``count`` systematic draws of the weighted ``z`` (duplicates merged, weight by multiplicity),
+    each with the weighted covariance times (KERNEL_SHRINK times Silverman's factor for the kernels' ESS)^2."""
+    weights = np.exp(log_weights - np.max(log_weights))
+    weights /= weights.sum()
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0
+    drawn = np.minimum(
+        np.searchsorted(cumulative, (rng.random() + np.arange(count)) / count, side="right"), weights.shape[0] - 1
+    )
+    rows, multiplicity = np.unique(drawn, return_counts=True)
+    # The kernels' shape from the weights tempered until their ESS is half the kernel count (a few heavy draws
+    # alone would make the kernels too narrow to explore).
+    low, high = 0.0, 1.0
+    finite = np.isfinite(log_weights)
+    for _ in range(30):
+        middle = 0.5 * (low + high)
+        if ess_of_logs(np.where(finite, middle * log_weights, -np.inf)) >= 0.5 * count:
+            low = middle
+        else:
+            high = middle
+    tempered = np.exp(np.where(finite, low * (log_weights - np.max(log_weights)), -np.inf))
+    tempered /= tempered.sum()
+    centre = tempered @ z
+    spread = (z - centre).T @ ((z - centre) * tempered[:, None])
+    ess = 1.0 / float(np.sum(tempered**2))
+    bandwidth = KERNEL_SHRINK * (4.0 / (6.0 * max(ess, 1.0))) ** (1.0 / 8.0)
+    covariance = bandwidth**2 * (spread + 1e-6 * np.eye(4))
+    return KernelProposal(multiplicity / count, z[rows], np.linalg.cholesky(covariance))
+
+
+def batch_offsets(batches) -> np.ndarray:
+    sizes = np.concatenate([np.diff(b[3]) for b in batches])
+    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    return offsets
+
+
+def log_mean_exp(values: np.ndarray) -> float:
+    peak = float(np.max(values))
+    if peak == -np.inf:
+        return -np.inf
+    return peak + math.log(float(np.mean(np.exp(values - peak))))

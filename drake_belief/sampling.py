@@ -1,53 +1,50 @@
-"""Pose-sample sets that stay representative: stratified draws, a proposal adapted to the grid, kept sets.
+"""Pose-sample sets that stay representative: a grid-adapted pool, resampled, kept while it represents.
 
 The fused posterior over an object's pose samples is an importance-sampling
-estimate: a sample u of type t drawn from a proposal q_t carries the prior
-weight P(t) N(u; mu_t, P_t) / q_t(u) (normalised within the type, so the types
-keep the filter's probabilities), and :func:`~drake_belief.fuse` multiplies it
-by the grid's likelihood prod_{j in J(u)} p_j / psi. With q_t the filter's
-Gaussian every weight is P(t) / N, which is what
-:func:`drake_belief.hypotheses.sample_objects` does; but when the grid knows the
-object far better than the filter (camera hits in a cell whose centre only a
-sample in the Gaussian's tail covers) nearly all the posterior mass falls on
-one or two samples. :func:`draw_sample_set` then adapts the proposal:
+estimate: a hypothesis u of type t carries a prior weight P(t) N(u; mu_t, P_t) / q(u)
+and :func:`~drake_belief.fuse` multiplies it by the grid's likelihood
+L_t(u) = exp(s_t(u)), s_t(u) = sum_{j in J(u)} log(p_j / psi). With q the
+filter's Gaussian every weight is P(t) / N (what
+:func:`drake_belief.hypotheses.sample_objects` does); but when the grid knows
+the object far better than the filter (camera hits in a cell whose centre only
+a sample in the Gaussian's tail covers) nearly all the posterior mass falls on
+one or two samples. :func:`draw_sample_set` therefore:
 
 1. the pilot: ``N`` draws of the filter's Gaussian, stratified per whitened
-   axis (a Latin hypercube of standard normals, shared by the object's types);
-   a type whose pilot already has an effective sample size (Kish's
-   (sum w)^2 / sum w^2 of its posterior weights) of at least
-   ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
-2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
-   prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
-   ``min_ess_fraction`` of their number gives, on each axis whitened by the
-   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (80 bins over
-   the weighted mean +- 8 weighted standard deviations, so the bins narrow as
-   the posterior does; 10% of the mass as a normal of that mean and spread);
-   the next proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
-   defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
-   bounds every prior weight by 1 / defensive_fraction), drawn stratified per
-   axis; this repeats until beta = 1 and the ESS target is met, or for
-   ``max_stages`` stages; the set is then ``N`` fresh draws of the last
-   proposal. A product of per-axis histograms follows what the grid makes of
-   a pose posterior: a sharp step where a face's cells begin, over a broad
-   plateau, on each axis (a Gaussian fit cannot, and left an ESS near 8 of 64).
+   axis (a Latin hypercube of standard normals, shared by the types of one
+   Gaussian); when the pilot's effective sample size (Kish's
+   (sum w)^2 / sum w^2 of its posterior weights) is at least
+   ``min_ess_fraction * N`` it is the set, with weights exactly P(t) / N;
+2. otherwise a proposal adapted by tempering (:func:`drake_belief._proposals.adapt`:
+   per whitened axis a weighted histogram of the tempered posterior, mixed
+   with ``defensive_fraction`` of the filter's Gaussian; a product of
+   per-axis histograms follows the sharp step a face's cells make over a
+   broad plateau, which a Gaussian fit cannot);
+3. a pool of ``initial_pool_multiple * N`` draws of it, doubled (each new
+   batch drawn from the proposal refitted to the pool's posterior, the pool
+   weighed by the balance heuristic over its batches) until every type
+   holding at least ``redraw_min_mass`` of the pool's posterior has a pool
+   ESS of ``pool_ess_multiple * N``, or ``max_pool_multiple * N`` draws;
+4. per type, ``N`` systematic draws from the pool's posterior weights
+   w_i ∝ N(u_i) L_t(u_i) / q(u_i); a draw selected m times is one hypothesis
+   of multiplicity m, with prior weight P(t) (m / N) Z_t exp(-s_t(u)), Z_t the
+   pool's estimate of E_N[L_t]. Fused with the grid it was drawn for, a type
+   then holds P(t) Z_t (normalised over types) and, within it, m / N: the
+   resampled posterior, and the ESS counts each merged draw once.
 
-Whatever the proposal, the weights prior / proposal are exact, so the fused
-posterior is a consistent estimate of the same posterior (the tests compare it
-with a fine enumeration). Differences of yaw are wrapped to the nearest
-image; the error against the wrapped Gaussian is below exp(-pi^2 / (2 sigma^2)).
-
-A set drawn for one Gaussian serves a nearby one (:func:`reweighted`): the
-same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
-(normalised per type), exact in the same sense. :meth:`SamplingOptions.moved`
-says when the Gaussian moved too far for that, and
-:meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
-ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS; a final set below the target refits
-the proposal from itself and is redrawn, at most ``FINAL_RETRIES`` times) make
-the estimate consistent rather than unbiased.
-The random numbers of a draw come from the caller's seed and a digest of the
-filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
-Gaussians and an equal grid give equal sets.
+A later grid multiplies each weight by exp(s' - s): importance weights of the
+new posterior against the old one (:meth:`SamplingOptions.unrepresentative`
+says when their ESS is too low and the set is redrawn). A set drawn for one
+Gaussian serves a nearby one (:func:`reweighted`): weights times
+N_new(u) / N_old(u), not normalised per type for a resampled type (their sum
+estimates E_N_new[L] / E_N_old[L], a ratio of evidences);
+:meth:`SamplingOptions.moved` says when the Gaussian moved too far. docs/design.md
+works the algebra out. The estimate is consistent, not unbiased (the tests
+bound its error against a 40 000-sample plain Monte Carlo). Differences of
+yaw are wrapped to the nearest image; the error against the wrapped Gaussian
+is below exp(-pi^2 / (2 sigma^2)). The random numbers of a draw come from the
+caller's seed and a digest of the filter's Gaussians (:func:`sample_set_seed`),
+never from a call counter: equal Gaussians and an equal grid give equal sets.
 """
 
 from __future__ import annotations
@@ -60,19 +57,16 @@ import numpy as np
 
 from drake_belief._fusion_kernels import footprint_sums_kernel
 from drake_belief._proposals import (
-    adapt,
-    axis_fit,
-    draw_mixture,
     effective_sample_size,
     ess_of_logs,
+    footprint_rows,
     footprints_of,
     from_normals,
     group_scores,
+    grown_pool,
     log_gaussian,
     log_ratios,
-    mixed,
     stratified_normals,
-    whiten,
 )
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
@@ -109,13 +103,14 @@ class SamplingOptions:
     """How pose-sample sets are drawn and when a set is redrawn.
 
     Attributes:
-        adapt_to_grid: adapt the proposal to the grid's evidence when the
-            pilot's ESS is below ``min_ess_fraction`` (False: always the
-            filter's Gaussian, stratified).
-        min_ess_fraction: the adaptation's target ESS per type, as a fraction
-            of the sample count, in (0, 1].
-        max_stages: at most this many adapted proposals per draw (a
-            non-negative integer; 0: no adaptation).
+        adapt_to_grid: when the pilot's ESS is below ``min_ess_fraction``,
+            resample the set from a pool drawn from a proposal adapted to the
+            grid's evidence (False: always the filter's Gaussian, stratified).
+        min_ess_fraction: the pilot's ESS below which a set is resampled, and
+            the tempering's target ESS per stage, as a fraction of the sample
+            count, in (0, 1].
+        max_stages: at most this many tempering stages per draw (a
+            non-negative integer; 0: the pool is drawn from the filter's Gaussian).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
@@ -152,7 +147,7 @@ class SamplingOptions:
     redraw_min_mass: float = 0.05
     initial_pool_multiple: int = 8
     pool_ess_multiple: float = 4.0
-    max_pool_multiple: int = 64
+    max_pool_multiple: int = 128
 
     def __post_init__(self):
         object.__setattr__(self, "adapt_to_grid", bool(self.adapt_to_grid))
@@ -306,27 +301,7 @@ def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means:
     return np.random.SeedSequence([int(seed), int(index), *words])
 
 
-ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-
-
-def _csr_rows(indices: np.ndarray, offsets: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The footprints ``rows`` of a flat (indices, offsets) list, as a new flat list."""
-    sizes = offsets[rows + 1] - offsets[rows]
-    new_offsets = np.zeros(rows.shape[0] + 1, dtype=np.int64)
-    np.cumsum(sizes, out=new_offsets[1:])
-    positions = np.repeat(offsets[rows] - new_offsets[:-1], sizes) + np.arange(new_offsets[-1], dtype=np.int64)
-    return indices[positions], new_offsets
-
-
-def _concatenated_footprints(parts):
-    """One flat footprint list from several (poses, matrices, indices, offsets) batches."""
-    poses = np.concatenate([p[0] for p in parts])
-    matrices = np.concatenate([p[1] for p in parts])
-    indices = np.concatenate([p[2] for p in parts])
-    sizes = np.concatenate([np.diff(p[3]) for p in parts])
-    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
-    np.cumsum(sizes, out=offsets[1:])
-    return poses, matrices, indices, offsets
+STAGE_MULTIPLE = 8  # the adaptation's stages draw this many times the sample count
 
 
 def systematic_resample(weights: ArrayLike, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -342,98 +317,6 @@ def systematic_resample(weights: ArrayLike, count: int, rng: np.random.Generator
     positions = (rng.random() + np.arange(count)) / count
     drawn = np.minimum(np.searchsorted(cumulative, positions, side="right"), w.shape[0] - 1)
     return np.unique(drawn, return_counts=True)
-
-
-def _pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng, count, options):
-    """The adapted pool of one group of types (see the module docstring): draws, per-type log pool weights
-    log N(u) - log q(u) + s_t(u), per-type scores and footprints, and whether the proposal was adapted."""
-    fit = adapt(
-        grid,
-        parts_list,
-        log_mix,
-        ratios,
-        mean,
-        covariance,
-        rng,
-        ADAPTATION_OVERSAMPLING * count,
-        options.min_ess_fraction,
-        options.max_stages,
-        options.defensive_fraction,
-    )
-    components: list[tuple[object, int]] = []  # (axis proposal or None for the Gaussian, number of draws)
-    batches: list[np.ndarray] = []
-    prints: list[list[tuple]] = [[] for _ in parts_list]
-    size = options.initial_pool_multiple * count
-    cap = options.max_pool_multiple * count
-    while True:
-        if fit is None:
-            draws = from_normals(stratified_normals(rng, size), mean, covariance)
-        else:
-            defensive = max(1, int(round(options.defensive_fraction * size)))
-            draws, _ = draw_mixture(rng, size, defensive, fit, mean, covariance)
-        components.append((fit, size))
-        batches.append(draws)
-        cache: dict = {}  # boxes shared by the types are voxelised once per batch
-        for k, parts in enumerate(parts_list):
-            prints[k].append(footprints_of(grid, parts, draws, cache))
-        pool = np.concatenate(batches)
-        total = pool.shape[0]
-        log_prior = log_gaussian(pool, mean, covariance)
-        # The balance heuristic: the pool is one draw of the mixture of its batches' proposals.
-        log_terms = []
-        for part, number in components:
-            if part is None:
-                log_q = log_prior
-            else:
-                defensive = max(1, int(round(options.defensive_fraction * number))) / number
-                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(  # type: ignore[attr-defined]
-                    np.log(np.diag(np.linalg.cholesky(covariance))).sum()
-                )
-                log_q = np.logaddexp(
-                    (math.log(1.0 - defensive) if defensive < 1.0 else -np.inf) + log_fit,
-                    math.log(defensive) + log_prior,
-                )
-            log_terms.append(math.log(number / total) + log_q)
-        log_proposal = np.logaddexp.reduce(np.stack(log_terms), axis=0)
-        scores = [
-            footprint_sums_kernel(np.concatenate([b[2] for b in prints[k]]), _offsets(prints[k]), ratios)
-            for k in range(len(parts_list))
-        ]
-        log_weights = [log_prior - log_proposal + s for s in scores]
-        evidences = np.array([_log_mean_exp(lw) for lw in log_weights])  # log Z_t, the pool's estimate
-        with np.errstate(divide="ignore"):
-            shares = np.log(masses) + evidences
-        shares = np.exp(shares - np.max(shares)) if np.isfinite(shares).any() else np.zeros_like(shares)
-        shares /= max(float(shares.sum()), 1e-300)
-        needed = options.pool_ess_multiple * count
-        short = [
-            k
-            for k in range(len(parts_list))
-            if shares[k] >= options.redraw_min_mass and ess_of_logs(log_weights[k]) < needed
-        ]
-        if not short or 2 * total > cap:
-            break
-        combined = np.logaddexp.reduce(np.stack([log_mix[k] + log_weights[k] for k in range(len(parts_list))]), axis=0)
-        if np.isfinite(combined).any():
-            refit = axis_fit(whiten(pool, mean, covariance), combined)
-            fit = refit if fit is None else mixed(fit, refit)  # type: ignore[arg-type]
-        size = total
-    footprints = [_concatenated_footprints(p) for p in prints]
-    return pool, log_prior, log_proposal, log_weights, evidences, scores, footprints, fit is not None
-
-
-def _offsets(batches) -> np.ndarray:
-    sizes = np.concatenate([np.diff(b[3]) for b in batches])
-    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
-    np.cumsum(sizes, out=offsets[1:])
-    return offsets
-
-
-def _log_mean_exp(values: np.ndarray) -> float:
-    peak = float(np.max(values))
-    if peak == -np.inf:
-        return -np.inf
-    return peak + math.log(float(np.mean(np.exp(values - peak))))
 
 
 def draw_sample_set(
@@ -505,8 +388,18 @@ def draw_sample_set(
             for k, t in enumerate(members):  # weight P(t) / N: log q = log N(u) + log N
                 per_type[t] = (draws, log_prior + log_n, footprints[k], np.ones(num_samples, dtype=np.int64))
             continue
-        pool, pool_prior, pool_q, log_weights, evidences, pool_scores, pool_prints, fitted = _pool(
-            grid, parts_list, log_mix, masses, ratios, mean, covariance, rng, num_samples, options
+        pool, pool_prior, pool_q, log_weights, evidences, pool_scores, pool_prints, fitted = grown_pool(
+            grid,
+            parts_list,
+            log_mix,
+            masses,
+            ratios,
+            mean,
+            covariance,
+            rng,
+            num_samples,
+            options,
+            STAGE_MULTIPLE,
         )
         adapted[members] = fitted
         for k, t in enumerate(members):
@@ -522,7 +415,7 @@ def draw_sample_set(
                 # The weight P(t) (m / N) Z_t exp(-s) = P(t) N(u) / q with q = N(u) e^s / (Z_t m / N).
                 log_q = pool_prior[rows] + pool_scores[k][rows] - evidences[k] - np.log(multiplicity / num_samples)
             poses, matrices, indices, offsets = pool_prints[k]
-            sub_indices, sub_offsets = _csr_rows(indices, offsets, rows)
+            sub_indices, sub_offsets = footprint_rows(indices, offsets, rows)
             per_type[t] = (pool[rows], log_q, (poses[rows], matrices[rows], sub_indices, sub_offsets), multiplicity)
     chunks = {name: [] for name in ("indices", "sizes", "types", "poses", "matrices", "draws", "log_q", "counts")}
     weights = []
