@@ -7,6 +7,10 @@ piecewise-constant densities, :func:`axis_fit` fits one to weighted draws,
 :func:`adapt` finds one by adaptive tempering and :func:`draw_mixture` draws
 the defensive mixture with the filter's Gaussian. :func:`group_scores` gives
 the grid's log-likelihood of draws for a group of types sharing a Gaussian.
+:func:`grown_pool` draws the pool a set is resampled from: a first batch of
+the tempered proposal, then batches of :class:`KernelProposal` mixtures
+(:func:`kernel_fit`) until the pool is large enough, every draw weighed by the
+balance heuristic over the batches (docs/design.md, "Representative samples").
 """
 
 from __future__ import annotations
@@ -45,7 +49,6 @@ __all__ = [
     "group_scores",
     "log_gaussian",
     "log_ratios",
-    "mixed",
     "stratified_normals",
     "whiten",
 ]
@@ -147,28 +150,6 @@ class AxisProposal:
             within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
             z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
         return z
-
-
-def mixed(first: AxisProposal, second: AxisProposal) -> AxisProposal:
-    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
-    count = first.edges.shape[1] + second.edges.shape[1]
-    edges = np.empty((4, count))
-    masses = np.empty((4, count - 1))
-    for axis in range(4):
-        merged = np.union1d(first.edges[axis], second.edges[axis])
-        edges[axis, : merged.shape[0]] = merged
-        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
-        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
-        lengths = np.diff(edges[axis])
-        total = np.zeros(count - 1)
-        for part in (first, second):
-            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
-            inside = (bins >= 0) & (bins < part.masses.shape[1])
-            density = np.zeros(count - 1)
-            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
-            total += 0.5 * density * lengths
-        masses[axis] = total
-    return AxisProposal(edges, masses)
 
 
 def whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -308,7 +289,7 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
     components: list[tuple[object, int]] = []  # (axis proposal or None for the Gaussian, number of draws)
     batches: list[np.ndarray] = []
     prints: list[list[tuple]] = [[] for _ in parts_list]
-    size = options.initial_pool_multiple * count
+    size = options.pool_batch_multiple * count
     cap = options.max_pool_multiple * count
     while True:
         if fit is None:
@@ -356,7 +337,7 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
             for k in range(len(parts_list))
             if shares[k] >= options.redraw_min_mass and ess_of_logs(log_weights[k]) < needed
         ]
-        if not short or 2 * total > cap:
+        if not short or total + size > cap:
             break
         # The next batch follows the short types' posteriors, each with equal weight, by a kernel mixture.
         combined = np.logaddexp.reduce(
@@ -371,7 +352,6 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
             axis=0,
         )
         fit = kernel_fit(whiten(pool, mean, covariance), combined, count, rng)
-        size = total
     footprints = [concatenated_footprints(p) for p in prints]
     return pool, log_prior, log_proposal, log_weights, evidences, scores, footprints, fit is not None
 

@@ -20,9 +20,11 @@ one or two samples. :func:`draw_sample_set` therefore:
    with ``defensive_fraction`` of the filter's Gaussian; a product of
    per-axis histograms follows the sharp step a face's cells make over a
    broad plateau, which a Gaussian fit cannot);
-3. a pool of ``initial_pool_multiple * N`` draws of it, doubled (each new
-   batch drawn from the proposal refitted to the pool's posterior, the pool
-   weighed by the balance heuristic over its batches) until every type
+3. a pool of ``pool_batch_multiple * N`` draws of it, grown by batches of
+   as many (each new batch drawn from a kernel mixture fitted to the short types' pool
+   posteriors, :func:`drake_belief._proposals.kernel_fit`, mixed with the
+   filter's Gaussian; the pool weighed by the balance heuristic over its
+   batches) until every type
    holding at least ``redraw_min_mass`` of the pool's posterior has a pool
    ESS of ``pool_ess_multiple * N``, or ``max_pool_multiple * N`` draws;
 4. per type, ``N`` systematic draws from the pool's posterior weights
@@ -125,13 +127,13 @@ class SamplingOptions:
             redraws it, other grid changes never do.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
-        initial_pool_multiple: a resampled set's pool starts with this many
-            times the sample count of draws (a positive integer);
-        pool_ess_multiple: and doubles until every type holding at least
+        pool_batch_multiple: a resampled set's pool grows by batches of this
+            many times the sample count of draws (a positive integer),
+        pool_ess_multiple: until every type holding at least
             ``redraw_min_mass`` of the pool's posterior has a pool ESS of at
             least this many times the sample count (> 0),
-        max_pool_multiple: or until doubling would pass this many times the
-            sample count (an integer, at least ``initial_pool_multiple``).
+        max_pool_multiple: or until one more batch would pass this many times
+            the sample count (an integer, at least ``pool_batch_multiple``).
 
     Raises:
         InvalidParameterError: a value out of its range (the message names it).
@@ -145,7 +147,7 @@ class SamplingOptions:
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
     redraw_min_mass: float = 0.05
-    initial_pool_multiple: int = 8
+    pool_batch_multiple: int = 8
     pool_ess_multiple: float = 4.0
     max_pool_multiple: int = 128
 
@@ -178,15 +180,15 @@ class SamplingOptions:
             ):
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
-        for name in ("initial_pool_multiple", "max_pool_multiple"):
+        for name in ("pool_batch_multiple", "max_pool_multiple"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise InvalidParameterError(f"SamplingOptions.{name} must be a positive integer, got {value!r}")
             object.__setattr__(self, name, int(value))
-        if self.max_pool_multiple < self.initial_pool_multiple:
+        if self.max_pool_multiple < self.pool_batch_multiple:
             raise InvalidParameterError(
                 f"SamplingOptions.max_pool_multiple ({self.max_pool_multiple}) must be at least "
-                f"initial_pool_multiple ({self.initial_pool_multiple})"
+                f"pool_batch_multiple ({self.pool_batch_multiple})"
             )
         multiple = self.pool_ess_multiple
         if isinstance(multiple, bool) or not isinstance(multiple, (int, float, np.integer, np.floating)):

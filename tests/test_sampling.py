@@ -172,7 +172,7 @@ def test_effective_sample_sizes_of_the_posterior():
         ("max_stages", -1),
         ("redraw_mean_mahalanobis", -0.1),
         ("redraw_covariance_ratio", 0.9),
-        ("initial_pool_multiple", 0),
+        ("pool_batch_multiple", 0),
         ("max_pool_multiple", 2),
         ("pool_ess_multiple", 0.0),
     ],
@@ -212,7 +212,7 @@ def test_a_resampled_set_merges_duplicates_and_fuses_to_its_multiplicities():
         assert posterior.type_effective_sample_sizes[t] == pytest.approx(64**2 / np.sum(m**2))
     assert min(posterior.type_effective_sample_sizes) >= 0.25 * 64
     # A pool of 64 draws only (no growth): the selection repeats draws, each merged into one hypothesis.
-    small = SamplingOptions(initial_pool_multiple=1, max_pool_multiple=1)
+    small = SamplingOptions(pool_batch_multiple=1, max_pool_multiple=1)
     drawn = draw_sample_set(spec(), probabilities, means, covariances, GRID, 64, 7, occupancy=occupancy, options=small)
     posterior = fuse([drawn.sampled.belief], occupancy).objects[0]
     rows = drawn.sampled.belief.types == 0
@@ -241,3 +241,26 @@ def test_a_resampled_set_reweighted_for_a_new_grid_and_a_moved_gaussian_agrees_w
     assert np.mean([e[0] for e in estimates]) == pytest.approx(ref_two, abs=0.03)
     assert np.mean([e[1] for e in estimates]) == pytest.approx(ref_z, abs=0.0005)
     assert np.max(np.abs(np.mean([e[2] for e in estimates], axis=0) - ref_cells)) < 0.06
+
+
+def test_the_kernel_proposal_density_and_draws_match_a_written_out_mixture():
+    from scipy.stats import multivariate_normal
+
+    from drake_belief._proposals import kernel_fit
+
+    rng = np.random.default_rng(3)
+    z = rng.standard_normal((400, 4)) * [1.0, 2.0, 0.5, 1.0]
+    log_w = -0.5 * ((z[:, 0] - 1.0) / 0.3) ** 2  # a narrow posterior along the first axis
+    fit = kernel_fit(z, log_w, 32, np.random.default_rng(1))
+    assert fit.weights.sum() == pytest.approx(1.0) and fit.centres.shape[0] <= 32
+    covariance = fit.factor @ fit.factor.T
+    points = rng.standard_normal((50, 4))
+    reference = np.log(
+        sum(w * multivariate_normal(c, covariance).pdf(points) for w, c in zip(fit.weights, fit.centres))
+    )
+    np.testing.assert_allclose(fit.log_density(points), reference, rtol=1e-9)
+    draws = fit.draw(np.random.default_rng(2), 20_000)
+    mean = fit.weights @ fit.centres
+    np.testing.assert_allclose(draws.mean(axis=0), mean, atol=0.03)
+    spread = covariance + (fit.centres - mean).T @ ((fit.centres - mean) * fit.weights[:, None])
+    np.testing.assert_allclose(np.cov(draws.T), spread, atol=0.05)
