@@ -229,7 +229,7 @@ def adapt(
     return fit
 
 
-def draw_mixture(rng, count, defensive, fit: AxisProposal, mean, covariance):
+def draw_mixture(rng, count, defensive, fit: AxisProposal | KernelProposal, mean, covariance):
     """``count`` stratified draws of (1 - f) fit + f N(mean, covariance), ``defensive`` of them from the
     second component (a deterministic allocation), and log q of each under the whole mixture."""
     factor = np.linalg.cholesky(covariance)
@@ -286,7 +286,9 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
         options.max_stages,
         options.defensive_fraction,
     )
-    components: list[tuple[object, int]] = []  # (axis proposal or None for the Gaussian, number of draws)
+    components: list[
+        tuple[AxisProposal | KernelProposal | None, int]
+    ] = []  # (axis proposal or None for the Gaussian, number of draws)
     batches: list[np.ndarray] = []
     prints: list[list[tuple]] = [[] for _ in parts_list]
     size = options.pool_batch_multiple * count
@@ -312,7 +314,7 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
                 log_q = log_prior
             else:
                 defensive = max(1, int(round(options.defensive_fraction * number))) / number
-                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(  # type: ignore[attr-defined]
+                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(
                     np.log(np.diag(np.linalg.cholesky(covariance))).sum()
                 )
                 log_q = np.logaddexp(
