@@ -32,7 +32,6 @@ __all__ = [
     "AXIS_BINS",
     "KernelProposal",
     "kernel_fit",
-    "batch_offsets",
     "concatenated_footprints",
     "footprint_rows",
     "grown_pool",
@@ -286,11 +285,12 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
         options.max_stages,
         options.defensive_fraction,
     )
-    components: list[
-        tuple[AxisProposal | KernelProposal | None, int]
-    ] = []  # (axis proposal or None for the Gaussian, number of draws)
+    numbers: list[int] = []  # each batch's number of draws
+    component_logs: list[np.ndarray] = []  # log q_b of each batch's proposal at every pool draw so far
+    proposals: list[AxisProposal | KernelProposal | None] = []  # None: the filter's Gaussian
     batches: list[np.ndarray] = []
     prints: list[list[tuple]] = [[] for _ in parts_list]
+    type_scores: list[list[np.ndarray]] = [[] for _ in parts_list]
     size = options.pool_batch_multiple * count
     cap = options.max_pool_multiple * count
     while True:
@@ -299,34 +299,27 @@ def grown_pool(grid, parts_list, log_mix, masses, ratios, mean, covariance, rng,
         else:
             defensive = max(1, int(round(options.defensive_fraction * size)))
             draws, _ = draw_mixture(rng, size, defensive, fit, mean, covariance)
-        components.append((fit, size))
         batches.append(draws)
         cache: dict = {}  # boxes shared by the types are voxelised once per batch
         for k, parts in enumerate(parts_list):
             prints[k].append(footprints_of(grid, parts, draws, cache))
+            type_scores[k].append(footprint_sums_kernel(prints[k][-1][2], prints[k][-1][3], ratios))
         pool = np.concatenate(batches)
         total = pool.shape[0]
         log_prior = log_gaussian(pool, mean, covariance)
-        # The balance heuristic: the pool is one draw of the mixture of its batches' proposals.
-        log_terms = []
-        for part, number in components:
-            if part is None:
-                log_q = log_prior
-            else:
-                defensive = max(1, int(round(options.defensive_fraction * number))) / number
-                log_fit = part.log_density(whiten(pool, mean, covariance)) - float(
-                    np.log(np.diag(np.linalg.cholesky(covariance))).sum()
-                )
-                log_q = np.logaddexp(
-                    (math.log(1.0 - defensive) if defensive < 1.0 else -np.inf) + log_fit,
-                    math.log(defensive) + log_prior,
-                )
-            log_terms.append(math.log(number / total) + log_q)
-        log_proposal = np.logaddexp.reduce(np.stack(log_terms), axis=0)
-        scores = [
-            footprint_sums_kernel(np.concatenate([b[2] for b in prints[k]]), batch_offsets(prints[k]), ratios)
-            for k in range(len(parts_list))
-        ]
+        # The balance heuristic: the pool is one draw of the mixture of its batches' proposals (each proposal's
+        # density at the earlier draws kept, so each batch adds only its draws and its proposal's column).
+        for b in range(len(component_logs)):
+            component_logs[b] = np.concatenate(
+                [component_logs[b], _batch_log_density(proposals[b], numbers[b], draws, mean, covariance, options)]
+            )
+        proposals.append(fit)
+        numbers.append(size)
+        component_logs.append(_batch_log_density(fit, size, pool, mean, covariance, options))
+        log_proposal = np.logaddexp.reduce(
+            np.stack([math.log(n / total) + logs for n, logs in zip(numbers, component_logs)]), axis=0
+        )
+        scores = [np.concatenate(parts) for parts in type_scores]
         log_weights = [log_prior - log_proposal + s for s in scores]
         evidences = np.array([log_mean_exp(lw) for lw in log_weights])  # log Z_t, the pool's estimate
         with np.errstate(divide="ignore"):
@@ -421,11 +414,18 @@ def kernel_fit(z: np.ndarray, log_weights: np.ndarray, count: int, rng: np.rando
     return KernelProposal(multiplicity / count, z[rows], np.linalg.cholesky(covariance))
 
 
-def batch_offsets(batches) -> np.ndarray:
-    sizes = np.concatenate([np.diff(b[3]) for b in batches])
-    offsets = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
-    np.cumsum(sizes, out=offsets[1:])
-    return offsets
+def _batch_log_density(proposal, number, points, mean, covariance, options) -> np.ndarray:
+    """log q of one batch's proposal at ``points``: the filter's Gaussian (None), or the defensive mixture
+    :func:`draw_mixture` drew ``number`` draws of."""
+    log_prior = log_gaussian(points, mean, covariance)
+    if proposal is None:
+        return log_prior
+    defensive = max(1, int(round(options.defensive_fraction * number))) / number
+    log_jacobian = float(np.log(np.diag(np.linalg.cholesky(covariance))).sum())
+    log_fit = proposal.log_density(whiten(points, mean, covariance)) - log_jacobian
+    return np.logaddexp(
+        (math.log(1.0 - defensive) if defensive < 1.0 else -np.inf) + log_fit, math.log(defensive) + log_prior
+    )
 
 
 def log_mean_exp(values: np.ndarray) -> float:
