@@ -1,52 +1,53 @@
-"""Pose-sample sets that stay representative: a grid-adapted pool, resampled, kept while it represents.
+"""Pose-sample sets that stay representative: stratified draws, a proposal adapted to the grid, kept sets.
 
 The fused posterior over an object's pose samples is an importance-sampling
-estimate: a hypothesis u of type t carries a prior weight P(t) N(u; mu_t, P_t) / q(u)
-and :func:`~drake_belief.fuse` multiplies it by the grid's likelihood
-L_t(u) = exp(s_t(u)), s_t(u) = sum_{j in J(u)} log(p_j / psi). With q the
-filter's Gaussian every weight is P(t) / N (what
-:func:`drake_belief.hypotheses.sample_objects` does); but when the grid knows
-the object far better than the filter (camera hits in a cell whose centre only
-a sample in the Gaussian's tail covers) nearly all the posterior mass falls on
-one or two samples. :func:`draw_sample_set` therefore:
+estimate: a sample u of type t drawn from a proposal q_t carries the prior
+weight P(t) N(u; mu_t, P_t) / q_t(u) (normalised within the type, so the types
+keep the filter's probabilities), and :func:`~drake_belief.fuse` multiplies it
+by the grid's likelihood prod_{j in J(u)} p_j / psi. With q_t the filter's
+Gaussian every weight is P(t) / N, which is what
+:func:`drake_belief.hypotheses.sample_objects` does; but when the grid knows the
+object far better than the filter (camera hits in a cell whose centre only a
+sample in the Gaussian's tail covers) nearly all the posterior mass falls on
+one or two samples. :func:`draw_sample_set` then adapts the proposal:
 
 1. the pilot: ``N`` draws of the filter's Gaussian, stratified per whitened
-   axis (a Latin hypercube of standard normals, shared by the types of one
-   Gaussian); when the pilot's effective sample size (Kish's
-   (sum w)^2 / sum w^2 of its posterior weights) is at least
-   ``min_ess_fraction * N`` it is the set, with weights exactly P(t) / N;
-2. otherwise a proposal adapted by tempering (:func:`drake_belief._proposals.adapt`:
-   per whitened axis a weighted histogram of the tempered posterior, mixed
-   with ``defensive_fraction`` of the filter's Gaussian; a product of
-   per-axis histograms follows the sharp step a face's cells make over a
-   broad plateau, which a Gaussian fit cannot);
-3. a pool of ``pool_batch_multiple * N`` draws of it, grown by batches of
-   as many (each new batch drawn from a kernel mixture fitted to the short types' pool
-   posteriors, :func:`drake_belief._proposals.kernel_fit`, mixed with the
-   filter's Gaussian; the pool weighed by the balance heuristic over its
-   batches) until every type
-   holding at least ``redraw_min_mass`` of the pool's posterior has a pool
-   ESS of ``pool_ess_multiple * N``, or ``max_pool_multiple * N`` draws;
-4. per type, ``N`` systematic draws from the pool's posterior weights
-   w_i ∝ N(u_i) L_t(u_i) / q(u_i); a draw selected m times is one hypothesis
-   of multiplicity m, with prior weight P(t) (m / N) Z_t exp(-s_t(u)), Z_t the
-   pool's estimate of E_N[L_t]. Fused with the grid it was drawn for, a type
-   then holds P(t) Z_t (normalised over types) and, within it, m / N: the
-   resampled posterior, and the ESS counts each merged draw once.
+   axis (a Latin hypercube of standard normals, shared by the object's types);
+   a type whose pilot already has an effective sample size (Kish's
+   (sum w)^2 / sum w^2 of its posterior weights) of at least
+   ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
+2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
+   prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
+   ``min_ess_fraction`` of their number gives, on each axis whitened by the
+   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (80 bins over
+   the weighted mean +- 8 weighted standard deviations, so the bins narrow as
+   the posterior does; 10% of the mass as a normal of that mean and spread);
+   the next proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
+   defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
+   bounds every prior weight by 1 / defensive_fraction), drawn stratified per
+   axis; this repeats until beta = 1 and the ESS target is met, or for
+   ``max_stages`` stages; the set is then ``N`` fresh draws of the last
+   proposal. A product of per-axis histograms follows what the grid makes of
+   a pose posterior: a sharp step where a face's cells begin, over a broad
+   plateau, on each axis (a Gaussian fit cannot, and left an ESS near 8 of 64).
 
-A later grid multiplies each weight by exp(s' - s): importance weights of the
-new posterior against the old one (:meth:`SamplingOptions.unrepresentative`
-says when their ESS is too low and the set is redrawn). A set drawn for one
-Gaussian serves a nearby one (:func:`reweighted`): weights times
-N_new(u) / N_old(u), not normalised per type for a resampled type (their sum
-estimates E_N_new[L] / E_N_old[L], a ratio of evidences);
-:meth:`SamplingOptions.moved` says when the Gaussian moved too far. docs/design.md
-works the algebra out. The estimate is consistent, not unbiased (the tests
-bound its error against a 40 000-sample plain Monte Carlo). Differences of
-yaw are wrapped to the nearest image; the error against the wrapped Gaussian
-is below exp(-pi^2 / (2 sigma^2)). The random numbers of a draw come from the
-caller's seed and a digest of the filter's Gaussians (:func:`sample_set_seed`),
-never from a call counter: equal Gaussians and an equal grid give equal sets.
+Whatever the proposal, the weights prior / proposal are exact, so the fused
+posterior is a consistent estimate of the same posterior (the tests compare it
+with a fine enumeration). Differences of yaw are wrapped to the nearest
+image; the error against the wrapped Gaussian is below exp(-pi^2 / (2 sigma^2)).
+
+A set drawn for one Gaussian serves a nearby one (:func:`reweighted`): the
+same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
+(normalised per type), exact in the same sense. :meth:`SamplingOptions.moved`
+says when the Gaussian moved too far for that, and
+:meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
+ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
+rules of the adaptation (the stages' ESS; a final set below the target refits
+the proposal from itself and is redrawn, at most ``FINAL_RETRIES`` times) make
+the estimate consistent rather than unbiased.
+The random numbers of a draw come from the caller's seed and a digest of the
+filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
+Gaussians and an equal grid give equal sets.
 """
 
 from __future__ import annotations
@@ -56,27 +57,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr, ndtri
 
-from drake_belief._fusion_kernels import footprint_sums_kernel
-from drake_belief._proposals import (
-    effective_sample_size,
-    ess_of_logs,
-    footprint_rows,
-    footprints_of,
-    from_normals,
-    group_scores,
-    grown_pool,
-    log_gaussian,
-    log_ratios,
-    stratified_normals,
-)
+from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
+from drake_belief._log_odds import swept_log_odds
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
-from drake_belief.hypotheses import SampledObject, checked_gaussians
+from drake_belief.hypotheses import SampledObject, checked_gaussians, voxelise_boxes
 from drake_belief.objects import ObjectSpec
-from drake_belief.poses import wrap_angle
-from drake_belief.voxel_grid import VoxelGrid
+from drake_belief.poses import pose_to_matrix, wrap_angle
+from drake_belief.voxel_grid import VoxelGrid, cell_mask
 
 __all__ = [
     "PoseSampleSet",
@@ -85,7 +76,6 @@ __all__ = [
     "effective_sample_size",
     "reweighted",
     "sample_set_seed",
-    "systematic_resample",
 ]
 
 ArrayLike = np.typing.ArrayLike
@@ -105,14 +95,13 @@ class SamplingOptions:
     """How pose-sample sets are drawn and when a set is redrawn.
 
     Attributes:
-        adapt_to_grid: when the pilot's ESS is below ``min_ess_fraction``,
-            resample the set from a pool drawn from a proposal adapted to the
-            grid's evidence (False: always the filter's Gaussian, stratified).
-        min_ess_fraction: the pilot's ESS below which a set is resampled, and
-            the tempering's target ESS per stage, as a fraction of the sample
-            count, in (0, 1].
-        max_stages: at most this many tempering stages per draw (a
-            non-negative integer; 0: the pool is drawn from the filter's Gaussian).
+        adapt_to_grid: adapt the proposal to the grid's evidence when the
+            pilot's ESS is below ``min_ess_fraction`` (False: always the
+            filter's Gaussian, stratified).
+        min_ess_fraction: the adaptation's target ESS per type, as a fraction
+            of the sample count, in (0, 1].
+        max_stages: at most this many adapted proposals per draw (a
+            non-negative integer; 0: no adaptation).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
@@ -127,13 +116,6 @@ class SamplingOptions:
             redraws it, other grid changes never do.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
-        pool_batch_multiple: a resampled set's pool grows by batches of this
-            many times the sample count of draws (a positive integer),
-        pool_ess_multiple: until every type holding at least
-            ``redraw_min_mass`` of the pool's posterior has a pool ESS of at
-            least this many times the sample count (> 0),
-        max_pool_multiple: or until one more batch would pass this many times
-            the sample count (an integer, at least ``pool_batch_multiple``).
 
     Raises:
         InvalidParameterError: a value out of its range (the message names it).
@@ -147,9 +129,6 @@ class SamplingOptions:
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
     redraw_min_mass: float = 0.05
-    pool_batch_multiple: int = 8
-    pool_ess_multiple: float = 4.0
-    max_pool_multiple: int = 128
 
     def __post_init__(self):
         object.__setattr__(self, "adapt_to_grid", bool(self.adapt_to_grid))
@@ -180,36 +159,17 @@ class SamplingOptions:
             ):
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
-        for name in ("pool_batch_multiple", "max_pool_multiple"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise InvalidParameterError(f"SamplingOptions.{name} must be a positive integer, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        if self.max_pool_multiple < self.pool_batch_multiple:
-            raise InvalidParameterError(
-                f"SamplingOptions.max_pool_multiple ({self.max_pool_multiple}) must be at least "
-                f"pool_batch_multiple ({self.pool_batch_multiple})"
-            )
-        multiple = self.pool_ess_multiple
-        if isinstance(multiple, bool) or not isinstance(multiple, (int, float, np.integer, np.floating)):
-            raise InvalidParameterError(f"SamplingOptions.pool_ess_multiple must be a number, got {multiple!r}")
-        if not (math.isfinite(float(multiple)) and multiple > 0):
-            raise InvalidParameterError(f"SamplingOptions.pool_ess_multiple must be above 0, got {multiple!r}")
-        object.__setattr__(self, "pool_ess_multiple", float(multiple))
 
-    def unrepresentative(
-        self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None, num_samples: int | None = None
-    ) -> bool:
+    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
         """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
-        posterior has an ESS below ``redraw_ess_fraction`` of ``num_samples`` (None: of the type's number of
-        hypotheses, which merged duplicates make smaller; never, at fraction 0)."""
+        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
         if self.redraw_ess_fraction <= 0.0:
             return False
         belief = sampled.belief
         types = belief.types
         assert types is not None  # sample sets label every sample with its type
         scores = footprint_sums_kernel(
-            belief.footprint_indices, belief.footprint_offsets, log_ratios(occupancy, robot_cells)
+            belief.footprint_indices, belief.footprint_offsets, _log_ratios(occupancy, robot_cells)
         )
         with np.errstate(divide="ignore"):
             log_w = np.log(belief.probabilities) + scores
@@ -221,7 +181,7 @@ class SamplingOptions:
         count = int(types.max()) + 1
         masses = np.bincount(types, weights=w, minlength=count)
         squares = np.bincount(types, weights=w * w, minlength=count)
-        sizes = np.bincount(types, minlength=count) if num_samples is None else np.full(count, num_samples)
+        sizes = np.bincount(types, minlength=count)
         for t in range(count):
             if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
                 return True
@@ -267,18 +227,11 @@ class PoseSampleSet:
         sampled: the hypotheses (:class:`~drake_belief.hypotheses.SampledObject`) with the weights
             for the Gaussians they were drawn for.
         draws: (H, 4) the unwrapped draws (``sampled.poses`` wraps their yaw).
-        log_proposal: (H,) log q(u) of each hypothesis, so that its prior weight is P(t) N(u; mu_t, P_t) / q(u):
-            for a type drawn from the filter's Gaussian log N(u) + log N; for a resampled type
-            log N(u) + s(u) - log Z_t - log(m / N) (the pool posterior per unit multiplicity, s the
-            grid's log score at the draw, Z_t the pool's evidence estimate, m the multiplicity).
+        log_proposal: (H,) log q_t(u) of each draw under its type's proposal.
         means: (T, 4), covariances: (T, 4, 4): the filter's Gaussians at the draw.
         support: (T,) bool: the types with probability above 0 at the draw (the others have no samples).
-        adapted: (T,) bool: the types whose pool came from a proposal adapted to the grid.
+        adapted: (T,) bool: the types whose proposal was adapted to the grid.
         grid: the voxel grid the footprints index.
-        resampled: (T,) bool: the types resampled from a pool (their hypotheses are distinct pool draws).
-        multiplicities: (H,) how often the resampling selected each hypothesis (1 when not resampled).
-        pool_effective_sample_sizes: (T,) the ESS of each resampled type's pool weights (nan otherwise): the
-            estimate rests on this many samples, whatever the ESS of the selected set.
     """
 
     sampled: SampledObject
@@ -289,9 +242,20 @@ class PoseSampleSet:
     support: np.ndarray
     adapted: np.ndarray
     grid: VoxelGrid
-    resampled: np.ndarray
-    multiplicities: np.ndarray
-    pool_effective_sample_sizes: np.ndarray
+
+
+def effective_sample_size(weights: ArrayLike) -> float:
+    """Kish's effective sample size (sum w)^2 / sum w^2 of non-negative weights (0 when they are all 0)."""
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    square = float(np.dot(w, w))
+    return 0.0 if square <= 0.0 else float(w.sum()) ** 2 / square
+
+
+def _ess_of_logs(log_weights: np.ndarray) -> float:
+    peak = float(np.max(log_weights))
+    if peak == -np.inf:
+        return 0.0
+    return effective_sample_size(np.exp(log_weights - peak))
 
 
 def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike):
@@ -303,22 +267,202 @@ def sample_set_seed(seed: int, index: int, type_probabilities: ArrayLike, means:
     return np.random.SeedSequence([int(seed), int(index), *words])
 
 
-STAGE_MULTIPLE = 8  # the adaptation's stages draw this many times the sample count
+def _stratified_normals(rng: np.random.Generator, count: int) -> np.ndarray:
+    """(count, 4) standard normals stratified per axis: a Latin hypercube mapped through the normal quantile."""
+    strata = np.stack([rng.permutation(count) for _ in range(4)], axis=1)
+    return ndtri((strata + rng.random((count, 4))) / count)
 
 
-def systematic_resample(weights: ArrayLike, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``count`` systematic draws from normalised ``weights``: the distinct indices drawn and how often each was.
+def _log_gaussian(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """log N(u; mean, covariance) of each row, the yaw difference wrapped to its nearest image."""
+    factor = np.linalg.cholesky(covariance)
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    whitened = np.linalg.solve(factor, difference.T)
+    log_det = 2.0 * float(np.log(np.diag(factor)).sum())
+    return -0.5 * (np.einsum("ij,ij->j", whitened, whitened) + log_det + 4.0 * math.log(2.0 * math.pi))
 
-    One uniform u in [0, 1) places the draws at (u + k) / count on the weights'
-    cumulative sum, so an index of weight w is drawn floor(count w) or
-    ceil(count w) times (the lowest variance of the standard resamplers).
-    """
-    w = np.asarray(weights, dtype=np.float64)
-    cumulative = np.cumsum(w / w.sum())
-    cumulative[-1] = 1.0
-    positions = (rng.random() + np.arange(count)) / count
-    drawn = np.minimum(np.searchsorted(cumulative, positions, side="right"), w.shape[0] - 1)
-    return np.unique(drawn, return_counts=True)
+
+def _from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    return mean + normals @ np.linalg.cholesky(covariance).T
+
+
+def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> np.ndarray:
+    """Each cell's log(p_j / psi) as :func:`~drake_belief.fuse` weighs it (the robot's cells counted as swept)."""
+    evidence = occupancy.copy()
+    if robot_cells is not None:
+        mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
+        if mask.any():
+            evidence.mark_swept(mask)
+    return cell_log_ratios_kernel(
+        evidence.log_odds.reshape(-1),
+        evidence.swept.reshape(-1),
+        swept_log_odds(evidence),
+        float(np.float64(evidence.prior_log_odds)),
+    )
+
+
+def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):
+    poses = draws.copy()
+    poses[:, 3] = wrap_angle(poses[:, 3])
+    matrices = pose_to_matrix(poses)
+    indices, offsets = voxelise_boxes(grid, parts, matrices, cache)
+    return poses, matrices, indices, offsets
+
+
+AXIS_BINS = 80  # the bins of each whitened axis's histogram (0.2 of its weighted standard deviation wide)
+AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
+
+
+@dataclass(frozen=True)
+class _AxisProposal:
+    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
+
+    edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
+    masses: np.ndarray  # (4, bins): each axis's bin probabilities
+
+    def log_density(self, z: np.ndarray) -> np.ndarray:
+        """log q_z(z) (-inf outside the bins)."""
+        result = np.zeros(z.shape[0])
+        for axis in range(4):
+            edges = self.edges[axis]
+            widths = np.diff(edges)
+            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
+            inside = (bins >= 0) & (bins < widths.shape[0])
+            values = np.full(z.shape[0], -np.inf)
+            with np.errstate(divide="ignore"):
+                values[inside] = np.log(self.masses[axis, bins[inside]] / widths[bins[inside]])
+            result += values
+        return result
+
+    def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
+        z = np.empty((count, 4))
+        for axis in range(4):
+            edges = self.edges[axis]
+            uniforms = (rng.permutation(count) + rng.random(count)) / count
+            cumulative = np.concatenate([[0.0], np.cumsum(self.masses[axis])])
+            cumulative /= cumulative[-1]
+            bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
+            within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
+            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
+        return z
+
+
+def _mixed(first: _AxisProposal, second: _AxisProposal) -> _AxisProposal:
+    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
+    count = first.edges.shape[1] + second.edges.shape[1]
+    edges = np.empty((4, count))
+    masses = np.empty((4, count - 1))
+    for axis in range(4):
+        merged = np.union1d(first.edges[axis], second.edges[axis])
+        edges[axis, : merged.shape[0]] = merged
+        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
+        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
+        lengths = np.diff(edges[axis])
+        total = np.zeros(count - 1)
+        for part in (first, second):
+            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
+            inside = (bins >= 0) & (bins < part.masses.shape[1])
+            density = np.zeros(count - 1)
+            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
+            total += 0.5 * density * lengths
+        masses[axis] = total
+    return _AxisProposal(edges, masses)
+
+
+def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    difference = draws - mean
+    difference[:, 3] = wrap_angle(difference[:, 3])
+    return np.linalg.solve(np.linalg.cholesky(covariance), difference.T).T
+
+
+UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
+UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
+
+
+def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
+    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
+    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
+    weights = np.exp(log_weights - np.max(log_weights))
+    weights /= weights.sum()
+    edges = np.empty((4, AXIS_BINS + 1))
+    masses = np.empty((4, AXIS_BINS))
+    for axis in range(4):
+        centre = float(weights @ z[:, axis])
+        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
+        edges[axis] = centre + spread * UNIT_EDGES
+        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
+        masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
+    return _AxisProposal(edges, masses)
+
+
+def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
+    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
+    footprints = []
+    total = None
+    for k, parts in enumerate(parts_list):
+        prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
+        footprints.append(prints)
+        term = log_mix[k] + footprint_sums_kernel(prints[2], prints[3], ratios)
+        total = term if total is None else np.logaddexp(total, term)
+    assert total is not None  # a group has a type
+    return total, footprints
+
+
+def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
+    """Adaptive tempering (see the module docstring): the last fitted axis proposal, or None."""
+    target = options.min_ess_fraction * count
+    draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
+    log_prior = _log_gaussian(draws, mean, covariance)
+    log_proposal = log_prior
+    scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
+        return None
+    beta = 0.0
+    fit = None
+    defensive = max(1, int(round(options.defensive_fraction * count)))
+    for _ in range(options.max_stages):
+        base = log_prior - log_proposal
+        if beta >= 1.0 and _ess_of_logs(base + scores) >= target:
+            break
+        if _ess_of_logs(base + scores) >= target:
+            beta = 1.0
+        else:
+            low, high = beta, 1.0
+            for _ in range(30):
+                middle = 0.5 * (low + high)
+                if _ess_of_logs(base + middle * scores) >= target:
+                    low = middle
+                else:
+                    high = middle
+            beta = max(low, beta + 1e-3 * (1.0 - beta))
+        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
+        fit = _axis_fit(_whiten(draws, mean, covariance), base + tempered)
+        draws, log_proposal = _draw_mixture(rng, count, defensive, fit, mean, covariance)
+        log_prior = _log_gaussian(draws, mean, covariance)
+        scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    return fit
+
+
+def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
+    """``count`` stratified draws of (1 - f) fit + f N(mean, covariance), ``defensive`` of them from the
+    second component (a deterministic allocation), and log q of each under the whole mixture."""
+    factor = np.linalg.cholesky(covariance)
+    z = np.concatenate([fit.draw(rng, count - defensive), _stratified_normals(rng, defensive)])
+    draws = mean + z @ factor.T
+    fraction = defensive / count
+    log_jacobian = float(np.log(np.diag(factor)).sum())
+    log_fit = fit.log_density(_whiten(draws, mean, covariance)) - log_jacobian
+    log_proposal = np.logaddexp(
+        (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
+        math.log(fraction) + _log_gaussian(draws, mean, covariance),
+    )
+    return draws, log_proposal
+
+
+ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
+FINAL_RETRIES = 3  # a final set below the ESS target refits the proposal from it and is redrawn, at most this often
 
 
 def draw_sample_set(
@@ -334,20 +478,18 @@ def draw_sample_set(
     robot_cells=None,
     options: SamplingOptions | None = None,
 ) -> PoseSampleSet:
-    """At most ``num_samples`` hypotheses per type of non-zero probability, resampled from a grid-adapted pool.
+    """``num_samples`` pose samples per type of non-zero probability, adapted to ``occupancy`` where it helps.
 
     Types with the same Gaussian (the filter gives every type the same Kalman
-    steps) share their pilot, proposal and pool (common random numbers: their
-    evidence estimates differ by the types' shapes, not by luck), adapted to
-    the mixture of their likelihoods weighted by the type probabilities. A
-    resampled type has one hypothesis per distinct pool draw selected, with
-    its multiplicity in the weight (so fewer than ``num_samples`` hypotheses).
+    steps) share their draws and proposal (common random numbers: their fused
+    weights differ by the types' shapes, not by luck), adapted to the
+    mixture of their likelihoods weighted by the type probabilities.
 
     Args:
         spec, type_probabilities, means, covariances, grid, num_samples: as
             :func:`drake_belief.hypotheses.sample_object`.
         seed: the draw's seed (:func:`sample_set_seed` gives one from the Gaussians).
-        occupancy: the grid fusion will weigh the samples by (None: the filter's Gaussian, stratified).
+        occupancy: the grid fusion will weigh the samples by (None: no adaptation).
         robot_cells: cells counted as swept, as ``fuse(..., robot_cells=...)``.
         options: :class:`SamplingOptions` (default: its defaults).
 
@@ -362,78 +504,72 @@ def draw_sample_set(
         raise InvalidTypeError(f"occupancy must be an OccupancyGrid on {grid!r}, got {occupancy!r}")
     probabilities, mean_array, covariance_array = checked_gaussians(spec, type_probabilities, means, covariances)
     rng = np.random.default_rng(seed)
-    pilot_normals = stratified_normals(rng, num_samples)  # shared by the types (common random numbers)
-    ratios = log_ratios(occupancy, robot_cells) if occupancy is not None and options.adapt_to_grid else None
+    pilot_normals = _stratified_normals(rng, num_samples)  # shared by the types (common random numbers)
+    ratios = _log_ratios(occupancy, robot_cells) if occupancy is not None and options.adapt_to_grid else None
     groups: dict[bytes, list[int]] = {}
     for t in range(len(spec.types)):
         if probabilities[t] > 0.0:
             groups.setdefault(mean_array[t].tobytes() + covariance_array[t].tobytes(), []).append(t)
-    count = len(spec.types)
     per_type: dict[int, tuple] = {}
-    adapted, resampled = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
-    pool_ess = np.full(count, np.nan)
-    log_n = math.log(num_samples)
+    adapted = np.zeros(len(spec.types), dtype=bool)
     for members in groups.values():
         mean, covariance = mean_array[members[0]], covariance_array[members[0]]
         parts_list = [spec.types[t].parts for t in members]
         masses = probabilities[members]
         log_mix = np.log(masses / masses.sum())
-        draws = from_normals(pilot_normals, mean, covariance)
-        log_prior = log_gaussian(draws, mean, covariance)
-        cache: dict = {}  # boxes shared by the types are voxelised once
-        footprints = [footprints_of(grid, parts, draws, cache) for parts in parts_list]
-        plain = True
-        if ratios is not None:
-            scores, _ = group_scores(grid, parts_list, log_mix, draws, ratios)
-            plain = ess_of_logs(scores) >= options.min_ess_fraction * num_samples
-        if plain:
-            for k, t in enumerate(members):  # weight P(t) / N: log q = log N(u) + log N
-                per_type[t] = (draws, log_prior + log_n, footprints[k], np.ones(num_samples, dtype=np.int64))
-            continue
-        pool, pool_prior, pool_q, log_weights, evidences, pool_scores, pool_prints, fitted = grown_pool(
-            grid,
-            parts_list,
-            log_mix,
-            masses,
-            ratios,
-            mean,
-            covariance,
-            rng,
-            num_samples,
-            options,
-            STAGE_MULTIPLE,
-        )
-        adapted[members] = fitted
+        draws = _from_normals(pilot_normals, mean, covariance)
+        log_prior = _log_gaussian(draws, mean, covariance)
+        log_proposal = log_prior
+        caches = [{}]  # boxes shared by the types are voxelised once
+        footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
+        if ratios is not None and options.max_stages > 0:
+            scores = log_mix[0] + footprint_sums_kernel(footprints[0][2], footprints[0][3], ratios)
+            for k in range(1, len(members)):
+                scores = np.logaddexp(
+                    scores, log_mix[k] + footprint_sums_kernel(footprints[k][2], footprints[k][3], ratios)
+                )
+            if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
+                fit = _adapt(
+                    grid,
+                    parts_list,
+                    log_mix,
+                    ratios,
+                    mean,
+                    covariance,
+                    rng,
+                    ADAPTATION_OVERSAMPLING * num_samples,
+                    options,
+                )
+                if fit is not None:
+                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+                    for retry in range(FINAL_RETRIES + 1):
+                        draws, log_proposal = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+                        log_prior = _log_gaussian(draws, mean, covariance)
+                        final_scores, footprints = _group_scores(grid, parts_list, log_mix, draws, ratios)
+                        log_final = log_prior - log_proposal + final_scores
+                        if retry == FINAL_RETRIES or _ess_of_logs(log_final) >= options.min_ess_fraction * num_samples:
+                            break
+                        # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
+                        refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
+                        fit = _mixed(fit, refit)
+                    adapted[members] = True
+        log_w = log_prior - log_proposal
+        weights = np.exp(log_w - np.max(log_w))
+        weights /= weights.sum()
         for k, t in enumerate(members):
-            if evidences[k] == -np.inf:  # the grid rules the type out: its first draws, weighted N(u) / (N q(u))
-                rows = np.arange(num_samples)
-                log_q = pool_q[rows] + log_n
-                multiplicity = np.ones(num_samples, dtype=np.int64)
-            else:
-                w = np.exp(log_weights[k] - np.max(log_weights[k]))
-                rows, multiplicity = systematic_resample(w, num_samples, rng)
-                pool_ess[t] = effective_sample_size(w)
-                resampled[t] = True
-                # The weight P(t) (m / N) Z_t exp(-s) = P(t) N(u) / q with q = N(u) e^s / (Z_t m / N).
-                log_q = pool_prior[rows] + pool_scores[k][rows] - evidences[k] - np.log(multiplicity / num_samples)
-            poses, matrices, indices, offsets = pool_prints[k]
-            sub_indices, sub_offsets = footprint_rows(indices, offsets, rows)
-            per_type[t] = (pool[rows], log_q, (poses[rows], matrices[rows], sub_indices, sub_offsets), multiplicity)
-    chunks = {name: [] for name in ("indices", "sizes", "types", "poses", "matrices", "draws", "log_q", "counts")}
-    weights = []
+            per_type[t] = (draws, log_proposal, footprints[k], probabilities[t] * weights)
+    chunks = {name: [] for name in ("indices", "sizes", "weights", "types", "poses", "matrices", "draws", "log_q")}
     for t in sorted(per_type):
-        draws, log_q, (poses, matrices, indices, offsets), multiplicity = per_type[t]
+        draws, log_proposal, (poses, matrices, indices, offsets), weights = per_type[t]
         chunks["indices"].append(indices)
         chunks["sizes"].append(np.diff(offsets))
-        chunks["types"].append(np.full(draws.shape[0], t, dtype=np.int64))
+        chunks["weights"].append(weights)
+        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
         chunks["poses"].append(poses)
         chunks["matrices"].append(matrices)
         chunks["draws"].append(draws)
-        chunks["log_q"].append(log_q)
-        chunks["counts"].append(multiplicity)
-        weights.append(math.log(probabilities[t]) + log_gaussian(draws, mean_array[t], covariance_array[t]) - log_q)
-    log_w = np.concatenate(weights)
-    sampled = _assemble(spec, grid, chunks, np.exp(log_w - np.max(log_w)))
+        chunks["log_q"].append(log_proposal)
+    sampled = _assemble(spec, grid, chunks, num_samples)
     return PoseSampleSet(
         sampled,
         np.concatenate(chunks["draws"]),
@@ -443,25 +579,22 @@ def draw_sample_set(
         probabilities > 0,
         adapted,
         grid,
-        resampled,
-        np.concatenate(chunks["counts"]),
-        pool_ess,
     )
 
 
-def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights: np.ndarray) -> SampledObject:
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
     offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
     types = np.concatenate(chunks["types"])
-    counts = tuple((int(c[0]), c.shape[0]) for c in chunks["types"])
+    sampled_types = [int(c[0]) for c in chunks["types"]]
 
-    def make_labels(kinds=counts):  # (t, k), built when first read
-        return [(t, k) for t, n in kinds for k in range(n)]
+    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
+        return [(t, k) for t in kinds for k in range(n)]
 
     belief = ObjectBelief.from_trusted_flat(
         np.concatenate(chunks["indices"]),
         offsets,
-        weights,
+        np.concatenate(chunks["weights"]) if weights is None else weights,
         make_labels,
         spec.name,
         np.concatenate(chunks["matrices"]),
@@ -474,16 +607,11 @@ def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights: np.ndarr
 def reweighted(
     sample_set: PoseSampleSet, type_probabilities: ArrayLike, means: ArrayLike, covariances: ArrayLike
 ) -> SampledObject:
-    """The set's poses and footprints weighed for new Gaussians: P'(t) N(u; mu'_t, P'_t) / q(u).
+    """The set's poses and footprints weighed for new Gaussians: P'(t) N(u; mu'_t, P'_t) / q_t(u), per type normalised.
 
-    ``q`` is the set's :attr:`PoseSampleSet.log_proposal`: for a resampled
-    type the old pool posterior per unit multiplicity, so the weight is the
-    stored one times N_new(u) / N_old(u), not normalised per type (its sum
-    over the type estimates the moved prior's evidence ratio, see
-    docs/design.md); for a type drawn from a proposal, normalised per type
-    (self-normalised importance sampling). Consistent however far the
-    Gaussians moved; the ESS falls as they move, which
-    :meth:`SamplingOptions.moved` bounds.
+    Exact importance weights (the proposal q is the set's own), so the fused
+    posterior stays a consistent estimate however far the Gaussians moved;
+    the ESS falls as they move, which :meth:`SamplingOptions.moved` bounds.
 
     Raises:
         InvalidParameterError: a type with probability above 0 that the set has no samples of.
@@ -497,21 +625,22 @@ def reweighted(
     types = belief.types
     assert types is not None  # a sample set labels every sample with its type
     mean_array, covariance_array = np.asarray(means, dtype=np.float64), np.asarray(covariances, dtype=np.float64)
-    log_w = np.full(types.shape[0], -np.inf)
+    weights = np.zeros(types.shape[0])
     for t in np.flatnonzero(sample_set.support):
         rows = types == t
         if probabilities[t] <= 0.0:
             continue
-        ratio = log_gaussian(sample_set.draws[rows], mean_array[t], covariance_array[t]) - sample_set.log_proposal[rows]
-        if not sample_set.resampled[t]:
-            ratio = ratio - (float(np.max(ratio)) + math.log(float(np.sum(np.exp(ratio - np.max(ratio))))))
-        log_w[rows] = math.log(probabilities[t]) + ratio
+        log_w = (
+            _log_gaussian(sample_set.draws[rows], mean_array[t], covariance_array[t]) - sample_set.log_proposal[rows]
+        )
+        w = np.exp(log_w - np.max(log_w))
+        weights[rows] = probabilities[t] * w / w.sum()
     matrices = belief.poses
     assert matrices is not None  # a sample set gives every sample its pose
     new_belief = ObjectBelief.from_trusted_flat(
         belief.footprint_indices,
         belief.footprint_offsets,
-        np.exp(log_w - np.max(log_w)),
+        weights,
         lambda old=belief: old.labels,
         belief.name,
         matrices,

@@ -16,12 +16,10 @@ and footprints, re-weighted to the new Gaussian
 (:func:`~drake_belief.sampling.reweighted`), so a plan scored on a set is judged
 on that set. Beyond the tolerance (or with no set stored yet) a set is drawn
 afresh, seeded from the system's seed and the Gaussians
-(:func:`~drake_belief.sampling.sample_set_seed`) and, when the grid knows the
-pose better than the filter, resampled from a pool adapted to the grid's
-evidence at that moment (at most ``num_samples`` distinct hypotheses per type,
-duplicates merged). A change of the grid redraws a kept set only when it
-leaves the set unrepresentative (an ESS below ``SamplingOptions.redraw_ess_fraction``
-of ``num_samples``: :meth:`~drake_belief.sampling.SamplingOptions.unrepresentative`). Equal states
+(:func:`~drake_belief.sampling.sample_set_seed`) and adapted to the grid's
+evidence at that moment. A change of the grid redraws a kept set only when it
+leaves the set unrepresentative (``SamplingOptions.redraw_ess_fraction``:
+:meth:`~drake_belief.sampling.SamplingOptions.unrepresentative`). Equal states
 and inputs give equal outputs.
 
 An object whose pose the filter knows only coarsely can instead be given a
@@ -183,7 +181,7 @@ class BeliefFusion(LeafSystem):
     Args:
         objects: the ObjectSpecs, as given to the ObjectFilter.
         grid: the voxel grid of the occupancy filter (a VoxelGrid, or an OccupancyGrid whose grid is taken).
-        num_samples: pose samples per object type (a resampled type has at most this many distinct ones).
+        num_samples: pose samples per object type.
         seed: seed of the pose samples (the same state and inputs give the same outputs).
         sampling: :class:`~drake_belief.sampling.SamplingOptions`: the
             proposal's adaptation to the grid and the tolerance within which
@@ -452,9 +450,7 @@ class BeliefFusion(LeafSystem):
                 robot_cells = occupancy.robot_cells
             if stored is not None and not self._sampling.moved(stored, probabilities, means, covariances):
                 kept_sample = reweighted(stored, probabilities, means, covariances)
-                if grid_now is None or not self._sampling.unrepresentative(
-                    kept_sample, grid_now, robot_cells, self._num_samples
-                ):
+                if grid_now is None or not self._sampling.unrepresentative(kept_sample, grid_now, robot_cells):
                     sets[i], sampled[i] = stored, kept_sample
                     continue
             drawn = draw_sample_set(

@@ -16,7 +16,6 @@ from drake_belief.sampling import (
     effective_sample_size,
     reweighted,
     sample_set_seed,
-    systematic_resample,
 )
 
 GRID = VoxelGrid((16, 12, 8), 0.02, (0.0, 0.0, 0.0))
@@ -35,12 +34,12 @@ def gaussians(mean=MEAN, std=STD):
     return np.array([0.5, 0.5]), np.tile(mean, (2, 1)), np.tile(np.diag(np.asarray(std) ** 2), (2, 1, 1))
 
 
-def tail_evidence(hit=0.97):
+def tail_evidence():
     """Hits in a cell layer that only samples 2 sigma high cover, free cells around the car: a tail posterior."""
     occupancy = OccupancyGrid(GRID, prior=0.5)
     p = np.full(GRID.shape, 0.5)
     top = box_footprint(GRID, (CAR[0], CAR[1], 0.004), pose_to_matrix([*MEAN[:2], 0.05, 0.0]))
-    p.reshape(-1)[top] = hit
+    p.reshape(-1)[top] = 0.97
     occupancy.set_probabilities(p, np.ones(GRID.shape, dtype=bool))
     return occupancy
 
@@ -121,7 +120,6 @@ def test_a_kept_set_is_reweighted_to_the_new_gaussian_exactly():
     occupancy = tail_evidence()
     args = gaussians()
     drawn = draw_sample_set(spec(), *args, GRID, 32, 5, occupancy=occupancy)
-    assert drawn.resampled.all()
     new_mean = MEAN + 0.3 * STD * np.array([1, -1, 1, 0])
     new = gaussians(new_mean, STD * 1.1)
     options = SamplingOptions()
@@ -129,18 +127,12 @@ def test_a_kept_set_is_reweighted_to_the_new_gaussian_exactly():
     kept = reweighted(drawn, np.array([0.3, 0.7]), new[1], new[2])
     np.testing.assert_array_equal(kept.poses, drawn.sampled.poses)
     np.testing.assert_array_equal(kept.belief.footprint_indices, drawn.sampled.belief.footprint_indices)
-    # Reference: P'(t) N(u; mu', P') / q(u), written out; a resampled type is not normalised on its own (its sum
-    # estimates the moved prior's evidence against the old posterior), so only the whole set is.
-    types = drawn.sampled.belief.types
-    log_w = log_gaussian(drawn.draws, new_mean, STD * 1.1) - drawn.log_proposal + np.log(np.where(types == 0, 0.3, 0.7))
-    np.testing.assert_allclose(kept.belief.probabilities, np.exp(log_w) / np.exp(log_w).sum(), rtol=1e-9)
-    plain = draw_sample_set(spec(), *args, GRID, 32, 5)  # drawn from the Gaussian: normalised per type
-    moved = reweighted(plain, np.array([0.3, 0.7]), new[1], new[2])
+    # Reference: P'(t) N(u; mu', P') / q(u), normalised per type, written out.
     for t, mass in ((0, 0.3), (1, 0.7)):
-        rows = plain.sampled.belief.types == t
-        log_w = log_gaussian(plain.draws[rows], new_mean, STD * 1.1) - plain.log_proposal[rows]
+        rows = drawn.sampled.belief.types == t
+        log_w = log_gaussian(drawn.draws[rows], new_mean, STD * 1.1) - drawn.log_proposal[rows]
         w = np.exp(log_w - log_w.max())
-        np.testing.assert_allclose(moved.belief.probabilities[rows], mass * w / w.sum(), rtol=1e-9)
+        np.testing.assert_allclose(kept.belief.probabilities[rows], mass * w / w.sum(), rtol=1e-9)
     assert options.moved(drawn, *gaussians(MEAN + 1.2 * STD * np.array([1, 0, 0, 0])))  # mean beyond 1 sigma
     assert options.moved(drawn, *gaussians(MEAN, STD * 1.3))  # variance ratio 1.69 > 1.5
     assert options.moved(drawn, np.array([1.0, 0.0]), args[1], args[2])  # a type lost its mass
@@ -172,95 +164,8 @@ def test_effective_sample_sizes_of_the_posterior():
         ("max_stages", -1),
         ("redraw_mean_mahalanobis", -0.1),
         ("redraw_covariance_ratio", 0.9),
-        ("pool_batch_multiple", 0),
-        ("max_pool_multiple", 2),
-        ("pool_ess_multiple", 0.0),
     ],
 )
 def test_bad_sampling_options_are_refused_by_name(field, value):
     with pytest.raises(InvalidParameterError, match=field):
         SamplingOptions(**{field: value})
-
-
-def test_systematic_resampling_draws_each_index_floor_or_ceil_of_its_share():
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        w = rng.random(50) ** 4
-        rows, counts = systematic_resample(w, 64, np.random.default_rng(int(rng.integers(1 << 30))))
-        assert counts.sum() == 64 and np.all(np.diff(rows) > 0)
-        expected = np.zeros(50)
-        expected[rows] = counts
-        share = 64 * w / w.sum()
-        assert np.all((expected >= np.floor(share) - 1e-9) & (expected <= np.ceil(share) + 1e-9))
-
-
-def test_a_resampled_set_merges_duplicates_and_fuses_to_its_multiplicities():
-    occupancy = tail_evidence()
-    probabilities, means, covariances = gaussians()
-    drawn = draw_sample_set(spec(), probabilities, means, covariances, GRID, 64, 7, occupancy=occupancy)
-    belief = drawn.sampled.belief
-    posterior = fuse([belief], occupancy).objects[0]
-    for t in range(2):
-        rows = belief.types == t
-        m = drawn.multiplicities[rows]
-        assert m.sum() == 64 and m.shape[0] == np.unique(drawn.draws[rows], axis=0).shape[0]  # distinct draws
-        assert drawn.pool_effective_sample_sizes[t] >= 4 * 64  # the pool grew until it reached 4 N
-        # Fused with the grid it was drawn for, a type's posterior within it is the resampled one: m / N.
-        p = posterior.probabilities[rows]
-        np.testing.assert_allclose(p / p.sum(), m / 64, rtol=1e-9)
-        # The ESS counts a merged duplicate once, with its multiplicity as its weight.
-        assert posterior.type_effective_sample_sizes[t] == pytest.approx(64**2 / np.sum(m**2))
-    assert min(posterior.type_effective_sample_sizes) >= 0.25 * 64
-    # A pool of 64 draws only (no growth): the selection repeats draws, each merged into one hypothesis.
-    small = SamplingOptions(pool_batch_multiple=1, max_pool_multiple=1)
-    drawn = draw_sample_set(spec(), probabilities, means, covariances, GRID, 64, 7, occupancy=occupancy, options=small)
-    posterior = fuse([drawn.sampled.belief], occupancy).objects[0]
-    rows = drawn.sampled.belief.types == 0
-    m = drawn.multiplicities[rows]
-    assert m.sum() == 64 and m.max() > 1 and m.shape[0] == np.unique(drawn.draws[rows], axis=0).shape[0]
-    ess = posterior.type_effective_sample_sizes[0]
-    assert ess == pytest.approx(64**2 / np.sum(m**2)) and ess < m.shape[0]  # not the 64 draws selected
-
-
-def test_a_resampled_set_reweighted_for_a_new_grid_and_a_moved_gaussian_agrees_with_monte_carlo():
-    occupancy = tail_evidence()
-    probabilities, means, covariances = gaussians()
-    # Weaker evidence (the hit cells at 0.8, not 0.97): the posterior moves back toward the filter's Gaussian.
-    later = tail_evidence(0.8)
-    new = gaussians(MEAN + 0.3 * STD * np.array([1, 1, 0, 0]), STD * 1.1)
-    reference = sample_objects([spec()], [new[0]], [new[1]], [new[2]], GRID, 40_000, 2)[0].belief
-    ref_two, ref_z, ref_cells = summary(reference, fuse([reference], later).objects[0].probabilities)
-    assert (
-        abs(summary(reference, fuse([reference], occupancy).objects[0].probabilities)[1] - ref_z) > 0.001
-    )  # twice the tolerance
-    estimates = []
-    for seed in range(6):
-        drawn = draw_sample_set(spec(), probabilities, means, covariances, GRID, 64, seed, occupancy=occupancy)
-        kept = reweighted(drawn, *new)
-        estimates.append(summary(kept.belief, fuse([kept.belief], later).objects[0].probabilities))
-    assert np.mean([e[0] for e in estimates]) == pytest.approx(ref_two, abs=0.03)
-    assert np.mean([e[1] for e in estimates]) == pytest.approx(ref_z, abs=0.0005)
-    assert np.max(np.abs(np.mean([e[2] for e in estimates], axis=0) - ref_cells)) < 0.06
-
-
-def test_the_kernel_proposal_density_and_draws_match_a_written_out_mixture():
-    from scipy.stats import multivariate_normal
-
-    from drake_belief._proposals import kernel_fit
-
-    rng = np.random.default_rng(3)
-    z = rng.standard_normal((400, 4)) * [1.0, 2.0, 0.5, 1.0]
-    log_w = -0.5 * ((z[:, 0] - 1.0) / 0.3) ** 2  # a narrow posterior along the first axis
-    fit = kernel_fit(z, log_w, 32, np.random.default_rng(1))
-    assert fit.weights.sum() == pytest.approx(1.0) and fit.centres.shape[0] <= 32
-    covariance = fit.factor @ fit.factor.T
-    points = rng.standard_normal((50, 4))
-    reference = np.log(
-        sum(w * multivariate_normal(c, covariance).pdf(points) for w, c in zip(fit.weights, fit.centres))
-    )
-    np.testing.assert_allclose(fit.log_density(points), reference, rtol=1e-9)
-    draws = fit.draw(np.random.default_rng(2), 20_000)
-    mean = fit.weights @ fit.centres
-    np.testing.assert_allclose(draws.mean(axis=0), mean, atol=0.03)
-    spread = covariance + (fit.centres - mean).T @ ((fit.centres - mean) * fit.weights[:, None])
-    np.testing.assert_allclose(np.cov(draws.T), spread, atol=0.05)
