@@ -68,6 +68,31 @@ class ObjectPosterior:
         np.divide(sums**2, squares, out=result, where=squares > 0)
         return result
 
+    def type_probabilities(self, num_types: int | None = None) -> np.ndarray:
+        """(T,) P(type t | z, w): the posterior summed over each type's hypotheses (``belief.types``).
+
+        Types do not hold equally many hypotheses (a resampled set merges its
+        duplicates), so sum by type index, never by reshaping the hypotheses.
+        Hypotheses without types count as type 0.
+
+        Args:
+            num_types: the length of the result (at least the largest type index + 1); default that.
+
+        Raises:
+            InvalidParameterError: ``num_types`` is not an integer above every hypothesis' type index.
+        """
+        types = self.belief.types
+        if types is None:
+            types = np.zeros(self.probabilities.shape[0], dtype=np.int64)
+        needed = int(types.max()) + 1 if types.size else 1
+        if num_types is None:
+            num_types = needed
+        elif isinstance(num_types, bool) or not isinstance(num_types, (int, np.integer)) or num_types < needed:
+            raise InvalidParameterError(
+                f"num_types must be an integer of at least {needed} (the hypotheses' types), got {num_types!r}"
+            )
+        return np.bincount(types, weights=self.probabilities, minlength=int(num_types))
+
     def __repr__(self) -> str:
         best = int(np.argmax(self.probabilities))
         return (

@@ -105,7 +105,7 @@ def run(
     simulator = Simulator(scenario.diagram)
     simulator.AdvanceTo(LOOK_UNTIL)
     posterior = fused_posterior(scenario.stack, simulator.get_context())
-    types = posterior.objects[0].probabilities.reshape(2, -1).sum(axis=1)
+    types = posterior.objects[0].type_probabilities(2)
     if verbose:
         print(f"after the look: P(one_car) = {types[0]:.3f}, P(two_cars) = {types[1]:.3f} (truth: two cars)")
 

@@ -299,7 +299,7 @@ def _run(urdf: Path, sweep_height: float, num_samples: int, seed: int, meshcat: 
 
     def report(when: str) -> dict:
         posterior = stack.fusion.EvalPosterior(simulator.get_context())
-        p_types = posterior.objects[0].probabilities.reshape(len(spec.types), -1).sum(axis=1)
+        p_types = posterior.objects[0].type_probabilities(len(spec.types))
         seen_occupied = posterior.observed & (posterior.grid_probabilities() >= 0.5)
         risk = motion_collision_probability(posterior, query, sweep, stuff_cells=seen_occupied)
         result = {"P(mug)": float(p_types[0]), "P(tall_bottle)": float(p_types[1]), "sweep_risk": float(risk)}

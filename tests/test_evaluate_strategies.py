@@ -46,8 +46,9 @@ def run_fake(out, **kwargs):
 
 
 def without_wall_time(rows):
+    """The rows without their wall-clock fields (wall_time, planning_seconds), which differ from run to run."""
     return sorted(
-        ({k: v for k, v in row.items() if k != "wall_time"} for row in rows),
+        ({k: v for k, v in row.items() if k not in ("wall_time", "planning_seconds")} for row in rows),
         key=lambda row: (row["seed"], row["strategy"]),
     )
 

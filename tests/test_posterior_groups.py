@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_belief import GroupDistribution, ObjectBelief, OccupancyGrid, VoxelGrid, fuse
+from drake_belief import GroupDistribution, ObjectBelief, OccupancyGrid, VoxelGrid, fuse, segment_footprint
 from drake_belief.errors import InvalidParameterError
 
 
@@ -69,3 +69,16 @@ def test_type_cell_sums_are_the_unclipped_type_overlap():
         posterior.type_cell_sums(3)
     with pytest.raises(InvalidParameterError, match="out of range"):
         posterior.is_dense(-1)
+
+
+def test_type_probabilities_sum_by_type_index_not_by_position():
+    """Types with unequal hypothesis counts (a resampled set merges duplicates): sums follow belief.types."""
+    grid = VoxelGrid((10, 1, 1), 1.0, (0.0, 0.0, 0.0))
+    footprints = [segment_footprint(grid, start, 2) for start in (0, 2, 4, 6, 8)]
+    belief = ObjectBelief(footprints, [1.0, 1.0, 1.0, 1.0, 1.0], types=[0, 0, 0, 1, 1], name="o")
+    posterior = fuse([belief], OccupancyGrid(grid, prior=0.3))
+    p = posterior.objects[0].probabilities
+    np.testing.assert_allclose(posterior.objects[0].type_probabilities(), [p[:3].sum(), p[3:].sum()], rtol=1e-12)
+    np.testing.assert_allclose(posterior.objects[0].type_probabilities(3), [p[:3].sum(), p[3:].sum(), 0.0])
+    with pytest.raises(InvalidParameterError, match="num_types must be an integer of at least 2"):
+        posterior.objects[0].type_probabilities(1)
