@@ -27,8 +27,9 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
 - **grid bookkeeping**: the step's copy of the grid (copy-on-write) and ``mark_swept`` of the motion cells;
 - **fusion**: ``BeliefFusion`` (the train of ``benchmarks/fusion_query.py``, two
   types, ``--samples`` pose samples per type) given a changed object belief and
-  the step's new occupancy message every step, both outputs evaluated (sampling,
-  voxelising, fusing and building the posterior messages).
+  the step's new occupancy message every step: ``EvalFusion`` (drawing and
+  voxelising the pose samples, fusing);
+- **fusion messages**: its two outputs evaluated (the posterior messages).
 
 The depth image is the scene's own: the Panda is not rendered into it, so the
 points dropped are those near the arm (few) while every point is tested, as
@@ -40,7 +41,7 @@ smaller of the two scans' ratios of median OctoMap time to median step time.
 
 Run::
 
-    .venv/bin/python benchmarks/belief_step.py [--repetitions 5] [--threads T] [--samples 256]
+    .venv/bin/python benchmarks/belief_step.py [--repetitions 3] [--threads T] [--samples 256]
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ Q_START = np.array([-0.8, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 Q_END = np.array([0.8, 0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 CAR = (0.08, 0.05, 0.06)
 PARTS = ("robot cells now", "robot motion cells", "robot points dropped", "depth integration", "grid bookkeeping")
-PARTS += ("fusion",)
+PARTS += ("fusion", "fusion messages")
 GOAL_RATIO = 10.0
 GOAL_FPS = 30.0
 
@@ -223,28 +224,37 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     context = scene.fusion_context
     scene.fusion.get_object_belief_input_port().FixValue(context, scene.beliefs[k % len(scene.beliefs)])
     scene.fusion.get_occupancy_input_port().FixValue(context, OccupancyMessage(occupancy, robot_cells))
+    scene.fusion.EvalFusion(context)
+    times["fusion"] = time.perf_counter() - start
+
+    start = time.perf_counter()
     scene.fusion.get_object_posterior_output_port().Eval(context)
     scene.fusion.get_occupancy_posterior_output_port().Eval(context)
-    times["fusion"] = time.perf_counter() - start
+    times["fusion messages"] = time.perf_counter() - start
     found["swept"] = swept
     found["robot cells"] = robot_cells
     return occupancy, times, found
 
 
-def cell_visits(scene: BeliefStepScene) -> tuple[int, int, int]:
-    """(rays cast by the default path, cell visits of those rays, rays in the scan), on the image as given.
+def cell_visits(scene: BeliefStepScene) -> tuple[int, int, int, float]:
+    """(rays cast by the default path, cell visits of those rays, rays in the scan, seconds the ray selection
+    takes alone), on the image as given.
 
     A ray's visits are the cells its 3-D walk crosses, inside the grid or not: 1 + the sum over axes of the cell
     boundaries it crosses (an upper bound on the walk's work, which stops at the grid's faces).
     """
     rays = depth_image_rays(scene.grid, scene.depth, scene.intrinsics, scene.X_WC, CAMERA_RANGE, True, scene.threads)
-    chosen = select_rays(rays.origin_units, rays.ends, rays.cut, True, EXTREME_DIRECTIONS, EDGE_BIN_FACTOR)
+    arguments = (rays.origin_units, rays.ends, rays.cut, True, EXTREME_DIRECTIONS, EDGE_BIN_FACTOR)
+    select_rays(*arguments)  # compile / load
+    start = time.perf_counter()
+    chosen = select_rays(*arguments)
+    seconds = time.perf_counter() - start
     ends = np.floor(rays.ends[chosen])
     visits = np.abs(ends - np.floor(rays.origin_units)).sum(axis=1) + 1
-    return int(chosen.shape[0]), int(visits.sum()), int(rays.ends.shape[0])
+    return int(chosen.shape[0]), int(visits.sum()), int(rays.ends.shape[0]), seconds
 
 
-def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256, scans=None) -> list[dict]:
+def run(*, repetitions: int = 3, threads: int | None = None, samples: int = 256, scans=None) -> list[dict]:
     """Time the step and OctoMap's insertion on each scan, interleaved; print and return one row per scan."""
     import pyoctomap
 
@@ -272,7 +282,7 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
             wholes.append(time.perf_counter() - start)
             for name in PARTS:
                 parts[name].append(times[name])
-        cast, visits, total_rays = cell_visits(scene)
+        cast, visits, total_rays, selection = cell_visits(scene)
         whole = float(np.median(wholes))
         row = {
             "scan": f"{width}x{height} at {resolution * 100:g} cm",
@@ -287,6 +297,7 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
             "rays": total_rays,
             "rays_cast": cast,
             "visits": visits,
+            "selection_ms": 1e3 * selection,
             "motion_samples": found["motion samples"],
             "geometries": len(scene.ids),
             "points_on_robot": found["points on robot"],
@@ -311,6 +322,7 @@ def _print_row(row: dict) -> None:
         f"  whole step             {row['whole_ms']:8.2f} ms (min {row['whole_range_ms'][0]:.1f}, max "
         f"{row['whole_range_ms'][1]:.1f}): {row['fps']:.1f} frames per second"
     )
+    print(f"  (of depth integration: ray selection alone, timed apart once: {row['selection_ms']:.2f} ms)")
     print(f"  OctoMap insertPointCloud {row['octomap_ms']:6.1f} ms: ratio {row['ratio']:.1f}x")
     samples = row["motion_samples"] * row["geometries"]
     print(
@@ -336,7 +348,7 @@ def _print_verdicts(rows: list[dict]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repetitions", type=int, default=5, help="timed steps of each scan (default 5)")
+    parser.add_argument("--repetitions", type=int, default=3, help="timed steps of each scan (default 3)")
     parser.add_argument("--threads", type=int, default=None, help="grid threads per scan (default: the grid's)")
     parser.add_argument("--samples", type=int, default=256, help="pose samples per object type (default 256)")
     args = parser.parse_args()
