@@ -28,8 +28,9 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
 - **fusion**: ``BeliefFusion`` (the train of ``benchmarks/fusion_query.py``, two
   types, ``--samples`` pose samples per type) given a changed object belief and
   the step's new occupancy message every step: ``EvalFusion`` (drawing and
-  voxelising the pose samples, fusing);
-- **fusion messages**: its two outputs evaluated (the posterior messages).
+  voxelising the pose samples, fusing, and the posterior messages it caches,
+  whose per-cell maps are passes over the whole grid);
+- **fusion messages**: its two outputs evaluated (taken from that cache).
 
 The depth image is the scene's own: the Panda is not rendered into it, so the
 points dropped are those near the arm (few) while every point is tested, as
@@ -83,6 +84,8 @@ X_W_BASE = RigidTransform(RollPitchYaw(0.0, 0.0, -np.pi / 2), [0.0, 0.55, 0.745]
 Q_START = np.array([-0.8, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 Q_END = np.array([0.8, 0.3, 0.0, -2.2, 0.0, 2.0, 0.785, 0.02, 0.02])
 CAR = (0.08, 0.05, 0.06)
+# The front car's centre over the scene's box at x 0.103..0.283, y 0.097..0.253 (the two cars span its length).
+TRAIN_X, TRAIN_Y = 0.243, 0.175
 PARTS = ("robot cells now", "robot motion cells", "robot points dropped", "depth integration", "grid bookkeeping")
 PARTS += ("fusion", "fusion messages")
 GOAL_RATIO = 10.0
@@ -90,10 +93,11 @@ GOAL_FPS = 30.0
 
 
 def train() -> ObjectSpec:
-    """The two-type train of benchmarks/fusion_query.py, on the table top (z = 0.745 m)."""
+    """The two-type train of benchmarks/fusion_query.py, on the table top (z = 0.745 m), believed where the
+    scene has a box of its length (the evidence agrees with the belief)."""
     one = ObjectType("one car", (BoxPart(CAR),))
     two = ObjectType("two cars", (BoxPart(CAR), BoxPart(CAR, pose_to_matrix([-0.10, 0.0, 0.0, 0.0]))))
-    return ObjectSpec("train", (one, two), (0.5, 0.5), initial_pose=(0.35, -0.15, 0.775, 0.0))
+    return ObjectSpec("train", (one, two), (0.5, 0.5), initial_pose=(TRAIN_X, TRAIN_Y, 0.775, 0.0))
 
 
 def belief(spec: ObjectSpec, x: float) -> ObjectBeliefMessage:
@@ -101,7 +105,7 @@ def belief(spec: ObjectSpec, x: float) -> ObjectBeliefMessage:
     return ObjectBeliefMessage(
         specs=(spec,),
         type_probabilities=[np.array([0.4, 0.6])],
-        means=[np.tile([x, -0.15, 0.775, 0.1], (2, 1))],
+        means=[np.tile([x, TRAIN_Y, 0.775, 0.02], (2, 1))],
         covariances=[np.tile(covariance, (2, 1, 1))],
         num_detections=np.ones(1, dtype=np.int64),
     )
@@ -168,7 +172,7 @@ def make_scene(
         diagram=diagram,
         context=diagram.CreateDefaultContext(),
         fusion_context=fusion.CreateDefaultContext(),
-        beliefs=[belief(spec, 0.35 + 0.002 * k) for k in range(7)],
+        beliefs=[belief(spec, TRAIN_X + 0.002 * (k - 3)) for k in range(7)],
         steps=round(DURATION / PERIOD),
     )
     return scene
@@ -329,7 +333,8 @@ def _print_row(row: dict) -> None:
         f"  per unit: integration {1e6 * parts['depth integration'] / row['visits']:.2f} ns per cell visit; "
         f"motion cells {1e3 * parts['robot motion cells'] / samples:.1f} us per robot geometry sample "
         f"({row['motion_samples']} samples x {row['geometries']} geometries); "
-        f"fusion {1e3 * parts['fusion'] / row['hypotheses']:.2f} us per hypothesis ({row['hypotheses']}); "
+        f"fusion {1e3 * parts['fusion'] / row['hypotheses']:.0f} us per hypothesis ({row['hypotheses']}), "
+        f"{1e6 * parts['fusion'] / row['cells']:.0f} ns per grid cell; "
         f"points dropped {1e6 * parts['robot points dropped'] / max(1, row['points']):.0f} ns per point"
     )
 
