@@ -57,7 +57,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/plan_under_risk.py --pairs 20
 	$(BIN)/python benchmarks/fusion_scale.py --repetitions 3
 	$(BIN)/python benchmarks/mesh_links.py --repetitions 5
-	$(BIN)/python benchmarks/belief_step.py --repetitions 3
+	$(BIN)/python benchmarks/belief_step.py --repetitions 5
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache build

@@ -42,7 +42,7 @@ smaller of the two scans' ratios of median OctoMap time to median step time.
 
 Run::
 
-    .venv/bin/python benchmarks/belief_step.py [--repetitions 3] [--threads T] [--samples 256]
+    .venv/bin/python benchmarks/belief_step.py [--repetitions 5] [--threads T] [--samples 256]
 """
 
 from __future__ import annotations
@@ -258,7 +258,7 @@ def cell_visits(scene: BeliefStepScene) -> tuple[int, int, int, float]:
     return int(chosen.shape[0]), int(visits.sum()), int(rays.ends.shape[0]), seconds
 
 
-def run(*, repetitions: int = 3, threads: int | None = None, samples: int = 256, scans=None) -> list[dict]:
+def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256, scans=None) -> list[dict]:
     """Time the step and OctoMap's insertion on each scan, interleaved; print and return one row per scan."""
     import pyoctomap
 
@@ -353,7 +353,7 @@ def _print_verdicts(rows: list[dict]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repetitions", type=int, default=3, help="timed steps of each scan (default 3)")
+    parser.add_argument("--repetitions", type=int, default=5, help="timed steps of each scan (default 5)")
     parser.add_argument("--threads", type=int, default=None, help="grid threads per scan (default: the grid's)")
     parser.add_argument("--samples", type=int, default=256, help="pose samples per object type (default 256)")
     args = parser.parse_args()
