@@ -32,12 +32,12 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
   whose per-cell maps are passes over the whole grid);
 - **fusion messages**: its two outputs evaluated (taken from that cache).
 
-The depth image is the scene's own: the Panda is not rendered into it, so the
-points dropped are those near the arm (few) while every point is tested, as
-the filter tests them. Beside each step, in the same loop, OctoMap's
-``insertPointCloud`` (the ``pyoctomap`` binding, as in
-``benchmarks/integrate_vs_octomap.py``) inserts the same image's cloud into a
-fresh tree. The last line is ``whole step vs OctoMap insertion: R.Rx``, the
+Each step's depth image is the scene's with the Panda at the step's end
+rendered into it (Drake's VTK engine, its collision shapes as its visuals;
+rendered before the clocks start, as a camera would). Beside each step, in the
+same loop, OctoMap's ``insertPointCloud`` (the ``pyoctomap`` binding, as in
+``benchmarks/integrate_vs_octomap.py``) inserts the same image's cloud (the
+Panda's points included) into a fresh tree. The last line is ``whole step vs OctoMap insertion: R.Rx``, the
 smaller of the two scans' ratios of median OctoMap time to median step time.
 
 Run::
@@ -56,8 +56,17 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")  # BLAS serial; the grid's own threads are --threads
 
 import numpy as np  # noqa: E402
+from pydrake.geometry import (  # noqa: E402
+    ClippingRange,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+)
 from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
 from pydrake.planning import RobotDiagramBuilder  # noqa: E402
+from pydrake.systems.sensors import CameraInfo  # noqa: E402
 
 from drake_belief import BoxPart, ObjectSpec, ObjectType, OccupancyGrid, VoxelGrid  # noqa: E402
 from drake_belief._ray_selection import EDGE_BIN_FACTOR, EXTREME_DIRECTIONS, select_rays  # noqa: E402
@@ -116,10 +125,9 @@ class BeliefStepScene:
     """Everything a step needs, built once: the scan, the Panda's model and query, the fusion system."""
 
     grid: VoxelGrid
-    depth: np.ndarray
+    depth: np.ndarray  # the table-top scene without the robot
     intrinsics: object
     X_WC: np.ndarray
-    points_W: np.ndarray  # noqa: N815 (monogram: in the world W); the image's cloud, for OctoMap
     origin_W: np.ndarray  # noqa: N815 (monogram: in the world W)
     query: RobotCellQuery
     ids: list
@@ -128,8 +136,32 @@ class BeliefStepScene:
     diagram: object = None
     context: object = None
     fusion_context: object = None
+    camera: object = None
     beliefs: list = field(default_factory=list)
     steps: int = 0
+    images: dict = field(default_factory=dict)
+
+    def depth_at(self, j: int) -> np.ndarray:
+        """The camera's depth image after j steps: the scene's, with the Panda (rendered by Drake's VTK engine)
+        where it is nearer (computed once per configuration, read-only)."""
+        j %= 2 * self.steps
+        if j not in self.images:
+            plant = self.diagram.plant()  # pyright: ignore[reportAttributeAccessIssue]
+            scene_graph = self.diagram.scene_graph()  # pyright: ignore[reportAttributeAccessIssue]
+            context = self.diagram.CreateDefaultContext()  # pyright: ignore[reportAttributeAccessIssue]
+            plant.SetPositions(plant.GetMyMutableContextFromRoot(context), self.configuration(j))
+            query_object = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+            image = query_object.RenderDepthImage(self.camera, scene_graph.world_frame_id(), RigidTransform(self.X_WC))
+            robot = np.array(image.data, dtype=np.float32).reshape(self.depth.shape)
+            nearer = np.isfinite(robot) & (robot > 0) & ~(robot >= self.depth)
+            depth = np.where(nearer, robot, self.depth).astype(np.float32)
+            depth.setflags(write=False)
+            self.images[j] = depth
+        return self.images[j]
+
+    def cloud_at(self, j: int) -> np.ndarray:
+        """The world points of ``depth_at(j)``'s finite pixels (float32-rounded, as OctoMap gets them)."""
+        return cloud_of(self.depth_at(j), self.intrinsics, self.X_WC)[0]  # pyright: ignore[reportArgumentType]
 
     def configuration(self, j: int) -> np.ndarray:
         """The arm's configuration after j steps: the swing out and back, linear in time."""
@@ -147,11 +179,12 @@ def make_scene(
 ) -> BeliefStepScene:
     """The table-top scan at ``width`` x ``height`` into a grid at ``resolution``, the Panda, the train's fusion."""
     depth, intrinsics, X_WC = table_top_scene(width, height)
-    points_W, origin_W = cloud_of(depth, intrinsics, X_WC)
+    _, origin_W = cloud_of(depth, intrinsics, X_WC)
     grid = table_top_grid(resolution)
     robot = RobotDiagramBuilder(0.0)
     plant = robot.plant()
-    panda = AddPanda(plant, visuals="none", weld_to_world=False)
+    robot.scene_graph().AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    panda = AddPanda(plant, visuals="collision", weld_to_world=False)  # its collision shapes, seen by the camera
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), X_W_BASE)
     plant.Finalize()
     diagram = robot.Build()
@@ -163,7 +196,6 @@ def make_scene(
         depth=depth,
         intrinsics=intrinsics,
         X_WC=X_WC,
-        points_W=points_W,
         origin_W=origin_W,
         query=query,
         ids=robot_geometry_ids(plant, [panda]),
@@ -172,6 +204,15 @@ def make_scene(
         diagram=diagram,
         context=diagram.CreateDefaultContext(),
         fusion_context=fusion.CreateDefaultContext(),
+        camera=DepthRenderCamera(
+            RenderCameraCore(
+                "vtk",
+                CameraInfo(width, height, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy),
+                ClippingRange(0.05, 2.0 * CAMERA_RANGE),
+                RigidTransform(),
+            ),
+            DepthRange(0.1, 1.5 * CAMERA_RANGE),
+        ),
         beliefs=[belief(spec, TRAIN_X + 0.002 * (k - 3)) for k in range(7)],
         steps=round(DURATION / PERIOD),
     )
@@ -201,7 +242,7 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     found["motion samples"] = motion.configurations.shape[0]
 
     start = time.perf_counter()
-    depth = np.array(scene.depth, dtype=np.float32)  # the filter's one copy of the image
+    depth = np.array(scene.depth_at(k + 1), dtype=np.float32)  # the filter's one copy of the image
     points = back_project(depth, scene.intrinsics, scene.X_WC)
     on_robot = points_within_distance(query_object, scene.ids, points, ROBOT_MARGIN, snapshot=snapshot)
     depth.reshape(-1)[on_robot] = np.nan
@@ -240,14 +281,14 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     return occupancy, times, found
 
 
-def cell_visits(scene: BeliefStepScene) -> tuple[int, int, int, float]:
+def cell_visits(scene: BeliefStepScene, depth: np.ndarray) -> tuple[int, int, int, float]:
     """(rays cast by the default path, cell visits of those rays, rays in the scan, seconds the ray selection
-    takes alone), on the image as given.
+    takes alone), on ``depth`` with the robot's pixels dropped.
 
     A ray's visits are the cells its 3-D walk crosses, inside the grid or not: 1 + the sum over axes of the cell
     boundaries it crosses (an upper bound on the walk's work, which stops at the grid's faces).
     """
-    rays = depth_image_rays(scene.grid, scene.depth, scene.intrinsics, scene.X_WC, CAMERA_RANGE, True, scene.threads)
+    rays = depth_image_rays(scene.grid, depth, scene.intrinsics, scene.X_WC, CAMERA_RANGE, True, scene.threads)
     arguments = (rays.origin_units, rays.ends, rays.cut, True, EXTREME_DIRECTIONS, EDGE_BIN_FACTOR)
     select_rays(*arguments)  # compile / load
     start = time.perf_counter()
@@ -272,13 +313,16 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
         scene = make_scene(width, height, resolution, samples=samples, threads=threads)
         occupancy = OccupancyGrid(scene.grid, prior=0.5)
         occupancy, _, _ = step(scene, 0, occupancy)  # compile / load every kernel
-        pyoctomap.OcTree(resolution).insertPointCloud(scene.points_W[:100], scene.origin_W)
+        pyoctomap.OcTree(resolution).insertPointCloud(scene.cloud_at(1)[:100], scene.origin_W)
         parts = {name: [] for name in PARTS}
         wholes, octomap, found = [], [], {}
+        points = []
         for k in range(1, repetitions + 1):
+            cloud = scene.cloud_at(k + 1)  # the step's image (rendered before the clocks start)
+            points.append(cloud.shape[0])
             tree = pyoctomap.OcTree(resolution)
             start = time.perf_counter()
-            tree.insertPointCloud(scene.points_W, scene.origin_W)
+            tree.insertPointCloud(cloud, scene.origin_W)
             octomap.append(time.perf_counter() - start)
             del tree
             start = time.perf_counter()
@@ -286,12 +330,12 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
             wholes.append(time.perf_counter() - start)
             for name in PARTS:
                 parts[name].append(times[name])
-        cast, visits, total_rays, selection = cell_visits(scene)
+        cast, visits, total_rays, selection = cell_visits(scene, found["depth"])
         whole = float(np.median(wholes))
         row = {
             "scan": f"{width}x{height} at {resolution * 100:g} cm",
             "cells": scene.grid.num_cells,
-            "points": scene.points_W.shape[0],
+            "points": int(np.median(points)),
             "parts_ms": {name: 1e3 * float(np.median(values)) for name, values in parts.items()},
             "whole_ms": 1e3 * whole,
             "whole_range_ms": (1e3 * min(wholes), 1e3 * max(wholes)),

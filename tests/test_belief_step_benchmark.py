@@ -55,11 +55,12 @@ def test_the_step_equals_its_parts_by_hand(bench):
     context = scene.diagram.CreateDefaultContext()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context), qb)
     query_object = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    depth = np.array(scene.depth, dtype=np.float32)
+    depth = np.array(scene.depth_at(k + 1), dtype=np.float32)
     points = back_project(depth, scene.intrinsics, scene.X_WC)
     finite = np.all(np.isfinite(points), axis=1)
     on_robot = np.zeros(points.shape[0], dtype=bool)
     on_robot[finite] = drake_points_within_distance(query_object, scene.ids, points[finite], bench.ROBOT_MARGIN)
+    assert on_robot.any() and np.any(scene.depth_at(k + 1) < scene.depth)  # the Panda is in view
     depth.reshape(-1)[on_robot] = np.nan
     np.testing.assert_array_equal(np.isnan(found["depth"]), np.isnan(depth))
 
