@@ -27,6 +27,7 @@ along z is tight for a long link), centred on its box there. X_GH is
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 from dataclasses import dataclass
@@ -267,35 +268,44 @@ class CompiledShapes:
         return X_WS
 
 
-# compiled_shapes' results, by the geometries and their kernel shapes (a key holds the polytope
-# shapes themselves, so that their identities stay unique while cached).
+# compiled_shapes' results, by the geometries' id values and their kernel shapes (a key holds the polytope
+# shapes themselves, so that their identities stay unique while cached). The key holds the ids' integer
+# values, never GeometryId objects: a GeometryId that pydrake returned by reference (a plant's
+# GetCollisionGeometriesForBody) reads freed memory once its owner is gone, and a key whose hash changes
+# can be neither found nor evicted.
 _compiled: dict[tuple, CompiledShapes] = {}
 _COMPILED_ENTRIES = 64
 
 
 def compiled_shapes(inspector, geometry_ids) -> CompiledShapes:
-    """The kernel's form of the geometries (``inspector``'s shapes), cached; the others are warned about once."""
+    """The kernel's form of the geometries (``inspector``'s shapes), cached; the others are warned about once.
+
+    The result's ``ids`` and ``slow_ids`` are always the objects given in this call (a cached entry
+    keeps only the compiled arrays).
+    """
     fast, shapes, slow, key = [], [], [], []
     for geometry_id in geometry_ids:
         shape = inspector.GetShape(geometry_id)
         compiled, reason = kernel_shape(shape)
+        value = int(geometry_id.get_value())
         if compiled is None:
             warn_slow_shape(shape, inspector.GetName(geometry_id), reason)
             slow.append(geometry_id)
-            key.append((geometry_id, None))
+            key.append((value, None))
             continue
         fast.append(geometry_id)
         shapes.append(compiled)
-        key.append((geometry_id, compiled.kind, compiled.params, compiled if compiled.polytope is not None else None))
+        key.append((value, compiled.kind, compiled.params, compiled if compiled.polytope is not None else None))
     cache_key = tuple(key)
     found = _compiled.get(cache_key)
     if found is None:
         kinds, params, X_GS, hulls = compile_shapes(shapes)
         found = CompiledShapes(tuple(fast), tuple(slow), kinds, params, X_GS, hulls)
-        if len(_compiled) >= _COMPILED_ENTRIES:
+        while len(_compiled) >= _COMPILED_ENTRIES:
             _compiled.pop(next(iter(_compiled)))
         _compiled[cache_key] = found
-    return found
+        return found
+    return dataclasses.replace(found, ids=tuple(fast), slow_ids=tuple(slow))
 
 
 __all__ = [
