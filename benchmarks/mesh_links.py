@@ -43,7 +43,7 @@ from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief import OccupancyGrid, VoxelGrid, fuse
+from drake_belief import OccupancyGrid, VoxelGrid, fuse, prism_mesh, write_obj
 from drake_belief.systems import OccupancyGridFilter, RobotCellQuery, cells_inside, motion_collision_probability
 from drake_belief.systems.robot_geometry import robot_geometry_ids
 from drake_belief.systems.scenes import panda_urdf_path
@@ -57,18 +57,7 @@ GOAL = 2.0
 
 def write_prism_obj(path: Path) -> str:
     """A closed convex prism along z (SEGMENTS sides) around the link's cylinder, outward triangles."""
-    n = SEGMENTS
-    lines = [
-        f"v {RADIUS * np.cos(2 * np.pi * k / n):.17g} {RADIUS * np.sin(2 * np.pi * k / n):.17g} {z:.17g}"
-        for z in (-0.5 * LENGTH, 0.5 * LENGTH)
-        for k in range(n)
-    ]
-    for k in range(n):
-        k1 = (k + 1) % n
-        lines += [f"f {k + 1} {k1 + 1} {n + k1 + 1}", f"f {k + 1} {n + k1 + 1} {n + k + 1}"]
-    for k in range(1, n - 1):
-        lines += [f"f 1 {k + 2} {k + 1}", f"f {n + 1} {n + k + 1} {n + k + 2}"]
-    path.write_text("\n".join(lines) + "\n")
+    write_obj(path, *prism_mesh(RADIUS, LENGTH, SEGMENTS))
     return str(path)
 
 
@@ -158,12 +147,6 @@ def read_binary_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
     corners = np.frombuffer(data, dtype=record, count=count, offset=84)["corners"].reshape(-1, 3)
     vertices, index = np.unique(corners.astype(np.float64), axis=0, return_inverse=True)
     return vertices, index.reshape(-1, 3)
-
-
-def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray) -> None:
-    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in vertices]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in triangles]
-    path.write_text("\n".join(lines) + "\n")
 
 
 def ur5_urdfs(folder: Path) -> tuple[Path, Path] | None:

@@ -45,7 +45,7 @@ from drake_belief.io import SavedBelief, load_belief, save_belief
 from drake_belief.object_filter import ObjectFilterState
 from drake_belief.objects import BoxPart, Detection, ObjectSpec, ObjectType
 from drake_belief.part_cells import voxelise_parts
-from drake_belief.parts import CapsulePart, CylinderPart, MeshPart, SpherePart, read_obj
+from drake_belief.parts import CapsulePart, CylinderPart, MeshPart, SpherePart, prism_mesh, read_obj, write_obj
 from drake_belief.planning import cells_to_boxes, collision_probability, expected_information_gain
 from drake_belief.poses import circular_mean_pose, matrix_to_pose, pose_from_xyz_yaw, pose_to_matrix, wrap_angle
 from drake_belief.posterior import GroupDistribution, ObjectPosterior, Posterior
@@ -114,7 +114,9 @@ __all__ = [
     "pose_from_xyz_yaw",
     "pose_to_matrix",
     "probability_from_log_odds",
+    "prism_mesh",
     "read_obj",
+    "write_obj",
     "sample_object",
     "sample_objects",
     "sample_poses",

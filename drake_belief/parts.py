@@ -160,6 +160,38 @@ def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return parse_obj(text, name)
 
 
+def write_obj(path: str | os.PathLike, vertices: np.ndarray, triangles: np.ndarray) -> None:
+    """Writes vertices (V, 3) and triangles (F, 3) (0-based) as a Wavefront OBJ file that :func:`read_obj` reads back.
+
+    Coordinates are written with 17 significant digits, so the floats read back are the ones given.
+    """
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.asarray(vertices, dtype=np.float64)]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(triangles, dtype=np.int64)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def prism_mesh(
+    radius: float, length: float, sides: int = 32, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> tuple[np.ndarray, np.ndarray]:
+    """A closed convex prism along z: a cylinder of ``radius`` and ``length`` tessellated with ``sides`` sides.
+
+    Centred at ``offset``; vertices (2 sides, 3) (the bottom ring, then the top), triangles (4 sides - 4, 3)
+    with outward normals (for :func:`write_obj`, or :class:`MeshPart` from arrays).
+    """
+    angles = 2.0 * np.pi * np.arange(sides) / sides
+    ring = np.column_stack([radius * np.cos(angles), radius * np.sin(angles)])
+    vertices = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in (-0.5 * length, 0.5 * length)])
+    vertices += np.asarray(offset, dtype=np.float64)
+    n = sides
+    triangles = []
+    for k in range(n):
+        k1 = (k + 1) % n
+        triangles += [(k, k1, n + k1), (k, n + k1, n + k)]
+    for k in range(1, n - 1):
+        triangles += [(0, k + 1, k), (n, n + k, n + k + 1)]
+    return vertices, np.array(triangles, dtype=np.int64)
+
+
 def parse_obj(text: str, name: str = "<OBJ text>") -> tuple[np.ndarray, np.ndarray]:
     """:func:`read_obj` of the text of an OBJ file; ``name`` names it in messages.
 
@@ -337,5 +369,7 @@ __all__ = [
     "merge_duplicate_vertices",
     "open_edges",
     "parse_obj",
+    "prism_mesh",
     "read_obj",
+    "write_obj",
 ]

@@ -57,6 +57,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageLabel16I, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_belief import prism_mesh, write_obj
 from drake_belief.systems import (
     AddBeliefStack,
     BoxPart,
@@ -121,21 +122,6 @@ def mug_spec() -> ObjectSpec:
     )
 
 
-def write_prism_obj(path: Path, radius: float, length: float, sides: int = 32) -> None:
-    """A closed convex prism along z (``sides`` sides, centred at the origin), outward triangles."""
-    lines = [
-        f"v {radius * math.cos(2 * math.pi * k / sides):.17g} {radius * math.sin(2 * math.pi * k / sides):.17g} {z}"
-        for z in (-0.5 * length, 0.5 * length)
-        for k in range(sides)
-    ]
-    for k in range(sides):
-        k1 = (k + 1) % sides
-        lines += [f"f {k + 1} {k1 + 1} {sides + k1 + 1}", f"f {k + 1} {sides + k1 + 1} {sides + k + 1}"]
-    for k in range(1, sides - 1):
-        lines += [f"f 1 {k + 2} {k + 1}", f"f {sides + 1} {sides + k + 1} {sides + k + 2}"]
-    path.write_text("\n".join(lines) + "\n")
-
-
 def write_arm_urdf(folder: Path) -> Path:
     """The arm's URDF and its convex OBJ links in ``folder``: column (yaw about z), upper arm and forearm (pitch)."""
     links, joints = [], []
@@ -144,7 +130,7 @@ def write_arm_urdf(folder: Path) -> Path:
              ("fore", FORE, "0 1 0", f"{UPPER} 0 0", f"{0.5 * FORE} 0 0", "0 1.5707963267948966 0"))  # fmt: skip
     parent = "base"
     for name, length, axis, joint_xyz, link_xyz, link_rpy in chain:
-        write_prism_obj(folder / f"{name}.obj", RADIUS, length)
+        write_obj(folder / f"{name}.obj", *prism_mesh(RADIUS, length))  # a 32-sided convex prism
         geometry = f'<geometry><mesh filename="{name}.obj"><drake:declare_convex/></mesh></geometry>'
         origin = f'<origin xyz="{link_xyz}" rpy="{link_rpy}"/>'
         links.append(

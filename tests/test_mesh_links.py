@@ -13,7 +13,7 @@ from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInert
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief import VoxelGrid
+from drake_belief import VoxelGrid, prism_mesh, write_obj
 from drake_belief import _shape_distance as kernel
 from drake_belief._convex_distance import convex_signed_distances
 from drake_belief.systems import kernel_shapes
@@ -23,19 +23,7 @@ from drake_belief.systems.robot_geometry import cells_inside, points_within_dist
 
 def write_cylinder_obj(path, radius, length, segments=24, offset=(0.0, 0.0, 0.0)):
     """A closed convex prism (a tessellated cylinder along z), outward triangles."""
-    lines = []
-    for z in (-0.5 * length, 0.5 * length):
-        for k in range(segments):
-            angle = 2.0 * np.pi * k / segments
-            x, y = radius * np.cos(angle) + offset[0], radius * np.sin(angle) + offset[1]
-            lines.append(f"v {x:.17g} {y:.17g} {z + offset[2]:.17g}")
-    n = segments
-    for k in range(n):
-        k1 = (k + 1) % n
-        lines += [f"f {k + 1} {k1 + 1} {n + k1 + 1}", f"f {k + 1} {n + k1 + 1} {n + k + 1}"]
-    for k in range(1, n - 1):
-        lines += [f"f 1 {k + 2} {k + 1}", f"f {n + 1} {n + k + 1} {n + k + 2}"]
-    path.write_text("\n".join(lines) + "\n")
+    write_obj(path, *prism_mesh(radius, length, segments, offset))
     return str(path)
 
 

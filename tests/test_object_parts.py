@@ -372,3 +372,18 @@ def test_mesh_part_arrays_are_read_only_and_types_mix_parts():
         validate_object_specs([ObjectSpec("thing", (ObjectType("bad", CylinderPart(1, 1)),), (1.0,))])  # type: ignore[arg-type]
     with pytest.raises(InvalidParameterError, match="has no parts"):
         validate_object_specs([ObjectSpec("thing", (ObjectType("none", ()),), (1.0,))])
+
+
+def test_prism_mesh_is_a_closed_convex_mesh_that_round_trips_through_obj(tmp_path):
+    """prism_mesh + write_obj: read_obj gives the same arrays back, and the mesh is closed (a MeshPart takes it)."""
+    from drake_belief.parts import open_edges, prism_mesh, read_obj, write_obj
+
+    vertices, triangles = prism_mesh(0.04, 0.2, 16, offset=(0.01, -0.02, 0.03))
+    assert vertices.shape == (32, 3) and triangles.shape == (60, 3)
+    np.testing.assert_allclose(vertices[:, 2], np.repeat([-0.07, 0.13], 16), atol=1e-15)
+    np.testing.assert_allclose(np.hypot(vertices[:, 0] - 0.01, vertices[:, 1] + 0.02), 0.04, rtol=1e-12)
+    write_obj(tmp_path / "prism.obj", vertices, triangles)
+    read_vertices, read_triangles = read_obj(tmp_path / "prism.obj")
+    np.testing.assert_array_equal(read_vertices, vertices)
+    np.testing.assert_array_equal(read_triangles, triangles)
+    assert len(open_edges(triangles)) == 0
