@@ -9,12 +9,9 @@ fusion was given the step's grid.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from script_module import load_script
 
 pytest.importorskip("pydrake")
 
@@ -23,20 +20,10 @@ from drake_belief.camera import back_project  # noqa: E402
 from drake_belief.systems.robot_geometry import cells_inside, drake_points_within_distance  # noqa: E402
 from drake_belief.testing import CAMERA_RANGE  # noqa: E402
 
-BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "belief_step.py"
-
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("belief_step", BENCHMARK)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while the script runs
-    try:
-        spec.loader.exec_module(module)
-    finally:
-        del sys.modules[spec.name]
-    return module
+    return load_script("benchmarks/belief_step.py", "belief_step")
 
 
 def test_the_step_equals_its_parts_by_hand(bench):

@@ -9,28 +9,15 @@ exact numbers are also checked against brute-force enumeration.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from contact_reference import brute_force_contact
-
-BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "contact_sets_vs_peer.py"
+from script_module import load_script
 
 
 @pytest.fixture(scope="module")
 def peer():
-    spec = importlib.util.spec_from_file_location("contact_sets_vs_peer", BENCHMARK)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while the script runs
-    try:
-        spec.loader.exec_module(module)
-    finally:
-        del sys.modules[spec.name]
-    return module
+    return load_script("benchmarks/contact_sets_vs_peer.py", "contact_sets_vs_peer")
 
 
 def world(peer, name):

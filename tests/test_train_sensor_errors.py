@@ -6,16 +6,13 @@ marked ``slow``. FAST is the small camera and fast board of tests/test_train_dem
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
+from script_module import load_script as load_script_module
 
 from drake_belief.errors import InvalidParameterError
 from drake_belief.systems import DepthNoiseOptions
 from drake_belief.systems.scenes import train_run
 
-SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "train_demo.py"
 FAST = {"camera_size": (96, 72), "board_speed": 0.3, "verbose": False}
 ERRORS_ON = {
     "depth_noise": train_run.DEFAULT_DEPTH_NOISE,
@@ -25,11 +22,7 @@ ERRORS_ON = {
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("train_demo_script", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script_module("examples/train_demo.py", "train_demo_script")
 
 
 def settled(result, cars: int) -> bool:
