@@ -64,14 +64,18 @@ MAX_COMPONENT_WORK = 1 << 26  # cells x 2^sets of one component's dynamic progra
 MAX_SAMPLING_TABLE = 1 << 22  # (cells + 1) x 2^sets floats kept to sample a component's stuff (32 MiB)
 
 
-def stuff_probabilities(occupancy, flat: np.ndarray) -> np.ndarray:
+def stuff_probabilities(occupancy, flat: np.ndarray, unobserved: float | None = None) -> np.ndarray:
     """The fusion probabilities p_j of the given flat cells (swept cells at the swept value).
 
     The same numbers as ``occupancy.fusion_probabilities().reshape(-1)[flat]``,
-    computed for these cells only.
+    computed for these cells only. With ``unobserved`` (a contact stuff prior,
+    ``fuse(..., contact_stuff_prior=...)``), the cells without evidence (never
+    observed, not swept) take that value instead of the grid's prior.
     """
     values = probability_from_log_odds(np.asarray(occupancy.log_odds).reshape(-1)[flat])
     swept = np.asarray(occupancy.swept).reshape(-1)[flat]
+    if unobserved is not None:
+        values[~np.asarray(occupancy.observed).reshape(-1)[flat] & ~swept] = unobserved
     values[swept] = occupancy.swept_occupancy
     return values
 
@@ -240,11 +244,14 @@ class ContactComponent:
         return out
 
 
-def contact_components(flats: Sequence[np.ndarray], occupancy) -> list[ContactComponent]:
+def contact_components(
+    flats: Sequence[np.ndarray], occupancy, unobserved: float | None = None
+) -> list[ContactComponent]:
     """The components of the "shares a cell" graph of the sets, each with its f(U) table.
 
     ``occupancy`` gives the p_j (:func:`stuff_probabilities`; fusion passes its
-    evidence grid, the robot's cells counted as swept).
+    evidence grid, the robot's cells counted as swept), the cells without
+    evidence at ``unobserved`` where given (the contact stuff prior).
 
     Raises:
         ContactSetsTooLargeError: a component past the stated size.
@@ -269,7 +276,7 @@ def contact_components(flats: Sequence[np.ndarray], occupancy) -> list[ContactCo
             if root_a != root_b:
                 parent[max(root_a, root_b)] = min(root_a, root_b)
         union = np.unique(cells)
-        p_of = dict(zip(union.tolist(), stuff_probabilities(occupancy, union).tolist()))
+        p_of = dict(zip(union.tolist(), stuff_probabilities(occupancy, union, unobserved).tolist()))
     else:
         p_of = {}
     members: dict[int, list[int]] = {}

@@ -55,6 +55,7 @@ from drake_belief._fusion_kernels import (
 from drake_belief._jit import njit
 from drake_belief._log_odds import swept_log_odds
 from drake_belief._touching import footprint_overlaps_sparse
+from drake_belief._validation import is_real
 from drake_belief.belief import ObjectBelief
 from drake_belief.contact_sets import ContactState, contact_components, contact_set_indices, merge_groups
 from drake_belief.dense import DensePoseBelief
@@ -171,6 +172,7 @@ def fuse(
     *,
     robot_cells: np.ndarray | None = None,
     contact_sets: Sequence | None = None,
+    contact_stuff_prior: float | None = None,
     on_inconsistent: str = "raise",
     max_joint_hypotheses: int = DEFAULT_MAX_JOINT_HYPOTHESES,
     num_joint_samples: int = DEFAULT_NUM_JOINT_SAMPLES,
@@ -199,6 +201,15 @@ def fuse(
             :meth:`Posterior.sample_worlds` and the planning queries condition
             on the sets too. The p_j of the sets' cells are those fusion uses
             (the robot's cells counted as swept).
+        contact_stuff_prior: the probability that a cell with no evidence
+            (never observed, not swept) holds stuff, for the contact sets'
+            cells: a number in (0, 1), or None (default) for the grid's prior
+            (the literal model). A cell without evidence has p_j / psi = 1 in
+            every object's likelihood whatever its stuff prior, so this
+            changes only how well stuff explains a contact set (and the
+            cell posteriors, samples and planning queries in the sets' cells);
+            docs/design.md, "Contact sets", says why the grid's prior (0.5, an
+            uninformed log-odds origin) is no frequency of matter.
         on_inconsistent: ``"raise"`` (default) raises InconsistentEvidenceError
             when the evidence rules out every joint state of some group;
             ``"filter"`` returns the filter-only belief instead, with
@@ -235,7 +246,8 @@ def fuse(
         FootprintOutOfGridError: a footprint index outside the grid.
         InvalidParameterError: two beliefs with the same name (named), a bad
             ``robot_cells`` mask or ``on_inconsistent`` value, a bad or empty
-            contact set (named ``contact_sets[k]``).
+            contact set (named ``contact_sets[k]``), a ``contact_stuff_prior``
+            that is not a number in (0, 1).
         ContactSetsTooLargeError: overlapping contact sets past the size
             :mod:`drake_belief.contact_sets` states, or a group coupled by
             contact sets whose joint has more than ``max_joint_hypotheses`` states.
@@ -267,6 +279,12 @@ def fuse(
             seen[belief.name] = i
     if not isinstance(on_inconsistent, str) or on_inconsistent not in ON_INCONSISTENT:
         raise InvalidParameterError(f"on_inconsistent must be one of {ON_INCONSISTENT}, got {on_inconsistent!r}")
+    if contact_stuff_prior is not None and not (
+        is_real(contact_stuff_prior) and 0.0 < float(contact_stuff_prior) < 1.0
+    ):
+        raise InvalidParameterError(
+            f"contact_stuff_prior must be a number in (0, 1) or None, got {contact_stuff_prior!r}"
+        )
     max_joint = _positive_count(max_joint_hypotheses, "max_joint_hypotheses")
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
     robot_mask = None
@@ -279,7 +297,8 @@ def fuse(
             evidence.mark_swept(robot_mask)
     flats = None if contact_sets is None else contact_set_indices(occupancy.grid, contact_sets)
     generator = _generator(rng)  # one stream for every sampled group
-    components = contact_components(flats, evidence) if flats else None
+    stuff_prior = None if contact_stuff_prior is None else float(contact_stuff_prior)
+    components = contact_components(flats, evidence, stuff_prior) if flats else None
 
     explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
     if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:

@@ -119,6 +119,11 @@ class _Evaluation:
         else:
             stuff_flat = flat
         p = cell_probabilities(posterior.evidence_grid(), stuff_flat)
+        if posterior.contact is not None:  # the sets' cells hold stuff with the p_j fusion gave them
+            for component in posterior.contact.components:
+                positions = np.minimum(np.searchsorted(component.cells, stuff_flat), component.cells.shape[0] - 1)
+                inside = component.cells[positions] == stuff_flat
+                p[inside] = component.p[positions[inside]]
         self.free = []
         for i, object_posterior in enumerate(posterior.objects):
             if isinstance(object_posterior, DenseObjectPosterior):

@@ -45,7 +45,7 @@ from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.objects import ObjectSpec
 from drake_belief.systems._checks import as_rigid_transform, check_period
 from drake_belief.systems.depth_noise import DepthNoise, DepthNoiseOptions
-from drake_belief.systems.fusion_system import BeliefFusion
+from drake_belief.systems.fusion_system import DEFAULT_CONTACT_STUFF_DENSITY, BeliefFusion
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.object_filter import ObjectFilter
 from drake_belief.systems.occupancy_filter import OccupancyGridFilter
@@ -209,6 +209,7 @@ def AddBeliefStack(
     name: str | None = None,
     depth_noise: DepthNoiseOptions | None = None,
     contact_mode: str = "point",
+    contact_stuff_density: float | None = DEFAULT_CONTACT_STUFF_DENSITY,
     detections: OutputPort | None = None,
     depth_image: OutputPort | None = None,
     X_WC: OutputPort | None = None,  # noqa: N803 (monogram pose name)
@@ -330,6 +331,11 @@ def AddBeliefStack(
             (``contact_bodies``: a contact set each, see
             :mod:`~drake_belief.systems.link_contacts`); the
             :class:`~drake_belief.systems.ContactSensor`'s ``mode``.
+        contact_stuff_density: the BeliefFusion's: untracked matter in unseen
+            space, lumps per cubic metre, the stuff prior of a contact set's
+            cells without evidence (default
+            :data:`~drake_belief.systems.fusion_system.DEFAULT_CONTACT_STUFF_DENSITY`;
+            None: the grid's prior). Used only with link contacts.
         detections: your detector's output port (a list of Detection), or
             None for the simulated detector.
         depth_image: your camera's depth port (ImageDepth32F in metres, or
@@ -499,7 +505,9 @@ def AddBeliefStack(
             clutter_region=(occupancy_filter.grid.origin, occupancy_filter.grid.upper),
         )
     contact_sensor = ContactSensor(plant, robot_model_instances, mode=contact_mode)
-    fusion = BeliefFusion(objects, grid, num_samples=num_samples, seed=seed)
+    fusion = BeliefFusion(
+        objects, grid, num_samples=num_samples, seed=seed, contact_stuff_density=contact_stuff_density
+    )
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatBeliefVisualizer(meshcat, objects, options=visualizer_options)

@@ -51,6 +51,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_belief._typed_dense import object_type_templates, typed_dense_belief
+from drake_belief._validation import is_real
 from drake_belief.dense import template_extents
 from drake_belief.errors import InvalidGeometryError, InvalidParameterError, InvalidTypeError, MissingPortError
 from drake_belief.fusion import fuse
@@ -72,6 +73,27 @@ from drake_belief.systems.messages import (
 from drake_belief.voxel_grid import VoxelGrid
 
 _logger = logging.getLogger(__name__)
+
+# Untracked matter in space nobody has seen, as a Poisson process of lumps per cubic metre (each lump
+# occupies its cell): a contact set's cell without evidence holds stuff with 1 - exp(-density res^3)
+# (``fuse(..., contact_stuff_prior=...)``; docs/design.md, "Contact sets"). One lump per cubic metre: a
+# workspace whose matter is the believed objects and known geometry, but for a rare unknown thing.
+DEFAULT_CONTACT_STUFF_DENSITY = 1.0
+
+
+def contact_stuff_prior(density: float | None, grid: VoxelGrid) -> float | None:
+    """The per-cell stuff prior 1 - exp(-density res^3) of ``density`` lumps per cubic metre (None: None).
+
+    Raises:
+        InvalidParameterError: a density that is not a positive finite number, nor None.
+    """
+    if density is None:
+        return None
+    if not (is_real(density) and math.isfinite(float(density)) and float(density) > 0.0):
+        raise InvalidParameterError(
+            f"contact_stuff_density must be a positive finite number (per cubic metre) or None, got {density!r}"
+        )
+    return float(-math.expm1(-float(density) * grid.resolution**3))
 
 
 @dataclass(frozen=True)
@@ -171,7 +193,9 @@ class BeliefFusion(LeafSystem):
     ``object_posterior`` is an :class:`~drake_belief.systems.messages.ObjectPosteriorMessage`,
     ``occupancy_posterior`` an :class:`~drake_belief.systems.messages.OccupancyPosteriorMessage`.
     The message's ``contact_sets`` (link contacts, kept by the occupancy
-    filter) are passed on as ``fuse(..., contact_sets=...)``.
+    filter) are passed on as ``fuse(..., contact_sets=...)``, with the stuff
+    prior of ``contact_stuff_density`` for their cells without evidence
+    (docs/design.md, "Contact sets").
     When the evidence rules out every hypothesis of some object, or the
     contact sets cannot all hold (every cell known free and no hypothesis
     reaching one), both carry ``consistent=False``, a message, and the
@@ -186,6 +210,13 @@ class BeliefFusion(LeafSystem):
         sampling: :class:`~drake_belief.sampling.SamplingOptions`: the
             proposal's adaptation to the grid and the tolerance within which
             a kept sample set serves a moved Gaussian (default: its defaults).
+        contact_stuff_density: untracked matter in unseen space, lumps per
+            cubic metre (default :data:`DEFAULT_CONTACT_STUFF_DENSITY`): a
+            contact set's cell without evidence holds stuff with
+            1 - exp(-density res^3) (:func:`contact_stuff_prior`, passed as
+            ``fuse(..., contact_stuff_prior=...)``); None: the grid's prior,
+            the literal model. Used only with contact sets (link contacts), so
+            point contacts are unaffected.
         robot_cells_exclude_objects: the cells the robot occupies now cannot
             hold an object (Sec. VI-C): ``fuse(..., robot_cells=...)``.
         dense_objects: optional mapping from object name to
@@ -203,7 +234,9 @@ class BeliefFusion(LeafSystem):
             are dropped (:func:`drake_belief._typed_dense.typed_dense_belief`).
 
     Raises:
-        InvalidParameterError: ``dense_objects`` not a mapping, or naming an
+        InvalidParameterError: a ``contact_stuff_density`` that is not a
+            positive finite number nor None;
+            ``dense_objects`` not a mapping, or naming an
             unknown object (the message names it and lists the objects).
         TypeError: a ``dense_objects`` value that is not a DensePoseOptions.
         InvalidGeometryError: a dense object's type whose template (at some
@@ -220,6 +253,7 @@ class BeliefFusion(LeafSystem):
         robot_cells_exclude_objects: bool = True,
         dense_objects: Mapping[str, DensePoseOptions] | None = None,
         sampling: SamplingOptions | None = None,
+        contact_stuff_density: float | None = DEFAULT_CONTACT_STUFF_DENSITY,
     ):
         super().__init__()
         self._specs = validate_object_specs(objects)
@@ -228,6 +262,7 @@ class BeliefFusion(LeafSystem):
         if not isinstance(grid, VoxelGrid):
             raise InvalidTypeError(f"grid must be a VoxelGrid or OccupancyGrid, got {type(grid).__name__}")
         self._grid = grid
+        self._contact_stuff_prior = contact_stuff_prior(contact_stuff_density, grid)
         self._num_samples = check_integer(num_samples, "num_samples", 1)
         self._seed = check_integer(seed, "seed", 0)
         self._robot_cells_exclude_objects = bool(robot_cells_exclude_objects)
@@ -504,6 +539,7 @@ class BeliefFusion(LeafSystem):
             occupancy.occupancy,
             robot_cells=robot_cells if self._robot_cells_exclude_objects else None,
             contact_sets=list(occupancy.contact_sets) or None,
+            contact_stuff_prior=self._contact_stuff_prior,
             on_inconsistent="filter",
             rng=np.random.default_rng((self._seed, 1)),
         )
@@ -517,4 +553,12 @@ class BeliefFusion(LeafSystem):
         value.set_value(posterior_messages(self._specs, hypotheses.objects, hypotheses.means, posterior, robot_cells))
 
 
-__all__ = ["BeliefFusion", "DenseHypotheses", "DensePoseOptions", "FusionResult", "SamplingOptions"]
+__all__ = [
+    "DEFAULT_CONTACT_STUFF_DENSITY",
+    "BeliefFusion",
+    "DenseHypotheses",
+    "DensePoseOptions",
+    "FusionResult",
+    "SamplingOptions",
+    "contact_stuff_prior",
+]

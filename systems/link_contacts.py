@@ -29,7 +29,10 @@ the sets (:func:`add_contact_set`): a set that another kept set is a subset
 of says nothing more (some cell of the smaller one is occupied, so one of the
 larger's is), so it is not kept, and a new set drops the kept sets it is a
 subset of; identical reports at successive updates (an arm held at its
-contact) therefore leave one set.
+contact) therefore leave one set. At every update the kept sets lose the cells
+that have become known free since (:func:`prune_contact_sets`: objects are
+static, so a cell the arm sweeps after the contact did not hold what it
+touched).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from drake_belief.contact_sets import stuff_probabilities
 from drake_belief.errors import InvalidSensorDataError
 from drake_belief.grid import OccupancyGrid
 from drake_belief.systems.messages import ContactBodiesMessage
@@ -124,6 +128,32 @@ def add_contact_set(sets: tuple[np.ndarray, ...], new: np.ndarray) -> tuple[np.n
     return (*others, new)
 
 
+def prune_contact_sets(
+    sets: tuple[np.ndarray, ...], occupancy: OccupancyGrid, free_threshold: float
+) -> tuple[np.ndarray, ...]:
+    """The kept sets without the cells now known free (fusion probability below ``free_threshold``).
+
+    Objects are static, so a cell found free after the contact (the arm swept
+    it on the way back) could not have held what was touched: it leaves the
+    set, by the rule that made the set (module docstring, step 2). A set whose
+    every cell is now known free keeps them all (the evidence disagrees; fusion
+    weighs it). The result is rebuilt with :func:`add_contact_set`, so no kept
+    set contains another. Unchanged sets are the same arrays.
+    """
+    if not sets:
+        return sets
+    pruned: tuple[np.ndarray, ...] = ()
+    changed = False
+    for kept in sets:
+        unknown = stuff_probabilities(occupancy, kept) >= free_threshold  # the fusion probabilities there
+        if np.any(unknown) and not np.all(unknown):
+            kept = kept[unknown]
+            kept.setflags(write=False)
+            changed = True
+        pruned = add_contact_set(pruned, kept)
+    return pruned if changed else sets
+
+
 def read_contact_bodies(value: object, bodies: dict[int, tuple[GeometryId, ...]], owner: str) -> tuple[int, ...]:
     """The body indices of a ``contact_bodies`` value, checked (the message names ``owner``'s port).
 
@@ -157,5 +187,6 @@ __all__ = [
     "body_geometries",
     "cells_near",
     "link_contact_set",
+    "prune_contact_sets",
     "read_contact_bodies",
 ]

@@ -16,7 +16,8 @@ Every period the filter (docs/design.md, "Robot evidence"; Sec. VI-C of the pape
 5. turns each robot body reported in contact (``contact_bodies``, a link
    contact of unknown place) into a contact set, kept in the state and passed
    on in the message (:mod:`~drake_belief.systems.link_contacts`: the cells the
-   body's padded geometry touches now, minus those known free).
+   body's padded geometry touches now, minus those known free); the kept
+   sets lose the cells found free since (swept after the contact).
 
 With ``static_geometry`` (known geometry such as a table), depth points within
 ``static_margin`` of it carve free space up to themselves but mark nothing
@@ -78,7 +79,13 @@ from drake_belief.camera import PinholeIntrinsics, back_project
 from drake_belief.errors import InvalidParameterError, InvalidSensorDataError, InvalidTypeError, MissingPortError
 from drake_belief.grid import OccupancyGrid
 from drake_belief.systems._checks import check_period, read_input
-from drake_belief.systems.link_contacts import add_contact_set, body_geometries, link_contact_set, read_contact_bodies
+from drake_belief.systems.link_contacts import (
+    add_contact_set,
+    body_geometries,
+    link_contact_set,
+    prune_contact_sets,
+    read_contact_bodies,
+)
 from drake_belief.systems.messages import ContactBodiesMessage, OccupancyMessage
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.occupancy_state import (
@@ -557,7 +564,8 @@ class OccupancyGridFilter(LeafSystem):
                 occupancy.mark_swept(inside)
         if contacts.shape[0]:
             occupancy.integrate_contacts(contact_cells(self._grid, contacts, self._contact_radius))
-        contact_sets = previous.contact_sets
+        # Cells found free since a set was made (swept on the way back) leave it: objects are static.
+        contact_sets = prune_contact_sets(previous.contact_sets, occupancy, self._options.contact_free_threshold)
         for body in bodies:  # after this step's evidence: its free cells are left out of the sets
             assert query_object is not None  # checked above
             found = link_contact_set(

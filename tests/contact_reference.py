@@ -2,7 +2,7 @@
 
 Every joint object state x and every stuff state of the cells is enumerated:
 cells in a footprint hold that object's label (two labels in one cell are
-impossible), every other cell holds stuff with probability psi, and the
+impossible), every other cell holds stuff with probability psi (or a per-cell stuff prior), and the
 grid's evidence enters as the likelihood ratio odds(p_j) / odds(psi), as in
 :mod:`fusion_reference`. A world counts only if every contact set holds an
 occupied cell (labelled or stuff). Only for tiny worlds; used by
@@ -16,7 +16,7 @@ import itertools
 import numpy as np
 
 
-def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contact_sets, motions=()):
+def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contact_sets, motions=(), stuff_prior=None):
     """Exact posteriors given the contact sets.
 
     Args:
@@ -28,6 +28,9 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
         motions: cell lists C whose collision probability P(some cell of C occupied) is wanted, or
             ``(cells, ignore, stuff_cells)``: P(an object not in ``ignore`` meets C, or stuff lies in C and
             ``stuff_cells``; None: all of C), the meaning of ``collision_probability``'s options.
+        stuff_prior: optional (C,) per-cell stuff priors psi_j (default psi everywhere): a cell not in a
+            footprint holds stuff with psi_j, its evidence still entering as odds(p_j) / odds(psi) (the
+            likelihood ratio of its observations, whatever the prior).
 
     Returns:
         dict with 'marginals' (list of arrays), 'joints' (dict (i, k) -> array), 'occupancy' ((C,)),
@@ -47,6 +50,7 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
             stuff_mask[[j for j in stuff_cells if in_motion[j]]] = True
         queries.append((in_motion, set(ignore), stuff_mask))
     ratio = (p / (1 - p)) / (psi / (1 - psi))
+    prior = np.full(cells, float(psi)) if stuff_prior is None else np.asarray(stuff_prior, dtype=np.float64)
     sizes = [len(f) for f in footprints_per_object]
     objects = len(sizes)
     marginals = [np.zeros(n) for n in sizes]
@@ -73,7 +77,7 @@ def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contac
         for stuff in stuff_states:
             if np.any(stuff & covered):
                 continue  # a labelled cell is not also stuff: count each m once
-            weight = weight_x * float(np.prod(np.where(covered, ratio, np.where(stuff, psi * ratio, 1 - psi))))
+            weight = weight_x * float(np.prod(np.where(covered, ratio, np.where(stuff, prior * ratio, 1 - prior))))
             if weight == 0.0:
                 continue
             full = covered | stuff
