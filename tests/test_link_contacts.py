@@ -20,8 +20,8 @@ from drake_belief import OccupancyGrid, VoxelGrid, fuse
 from drake_belief.errors import InvalidParameterError, InvalidProbabilityError, InvalidSensorDataError
 from drake_belief.objects import BoxPart, ObjectSpec, ObjectType
 from drake_belief.systems import ContactBodiesMessage, ContactSensor, OccupancyFilterOptions, OccupancyGridFilter
-from drake_belief.systems.fusion_system import BeliefFusion
-from drake_belief.systems.link_contacts import add_contact_set
+from drake_belief.systems.fusion_system import DEFAULT_CONTACT_STUFF_DENSITY, BeliefFusion, contact_stuff_prior
+from drake_belief.systems.link_contacts import add_contact_set, prune_contact_sets
 from drake_belief.systems.messages import OccupancyMessage
 
 GRID = VoxelGrid((15, 12, 10), 0.02, (0.0, 0.0, 0.0))
@@ -168,6 +168,32 @@ def test_add_contact_set_keeps_the_smallest_implying_sets():
     assert [s.tolist() for s in add_contact_set((a,), c)] == [[1, 2, 3], [7, 8]]
 
 
+def test_kept_sets_lose_the_cells_found_free_since():
+    occupancy = OccupancyGrid(GRID)
+    a, b = np.array([1, 2, 3], dtype=np.int64), np.array([3, 4], dtype=np.int64)
+    for kept in (a, b):
+        kept.setflags(write=False)
+    unchanged = prune_contact_sets((a, b), occupancy, 0.01)
+    assert len(unchanged) == 2 and unchanged[0] is a and unchanged[1] is b  # nothing known free: the same arrays
+    swept = np.zeros(GRID.num_cells, dtype=bool)
+    swept[[1, 4]] = True  # swept after the contact: could not have held what was touched
+    occupancy.mark_swept(swept.reshape(GRID.shape))
+    # a -> [2, 3], b -> [3]; [3] implies [2, 3], so one set is kept.
+    assert [s.tolist() for s in prune_contact_sets((a, b), occupancy, 0.01)] == [[3]]
+    swept[[2, 3]] = True
+    occupancy.mark_swept(swept.reshape(GRID.shape))
+    # Every cell of each set known free now: each keeps its cells (the evidence disagrees; fusion weighs it).
+    assert [s.tolist() for s in prune_contact_sets((a, b), occupancy, 0.01)] == [[1, 2, 3], [3, 4]]
+    # A set pruned to a subset of another replaces it (no kept set contains another).
+    c = np.array([3, 5], dtype=np.int64)
+    c.setflags(write=False)
+    occupancy = OccupancyGrid(GRID)
+    swept[:] = False
+    swept[5] = True
+    occupancy.mark_swept(swept.reshape(GRID.shape))
+    assert [s.tolist() for s in prune_contact_sets((a, c), occupancy, 0.01)] == [[3]]
+
+
 def test_bad_contact_bodies_are_named_and_leave_the_state_unchanged(scene):
     dut = make_filter(scene)
     context = connected(dut, scene, sensed(scene))
@@ -232,7 +258,7 @@ def fused(message: OccupancyMessage, seed: int = 3):
     return dut, context, dut.EvalPosterior(context)
 
 
-def direct(dut: BeliefFusion, context, message: OccupancyMessage, contact_sets, seed: int = 3):
+def direct(dut: BeliefFusion, context, message: OccupancyMessage, contact_sets, seed: int = 3, **options):
     """What BeliefFusion computes, called directly on the hypotheses it keeps."""
     (kept,) = dut.get_sample_sets(context)
     assert kept is not None
@@ -243,6 +269,7 @@ def direct(dut: BeliefFusion, context, message: OccupancyMessage, contact_sets, 
         contact_sets=contact_sets,
         on_inconsistent="filter",
         rng=np.random.default_rng((seed, 1)),
+        **options,
     )
 
 
@@ -261,6 +288,32 @@ def test_fusion_with_link_contact_sets_is_fuse_with_contact_sets(scene):
     np.testing.assert_allclose(system.objects[0].probabilities, reference.objects[0].probabilities, atol=1e-12)
     np.testing.assert_allclose(system.occupancy, reference.occupancy, atol=1e-12)
     assert not np.allclose(reference.occupancy, without.occupancy)  # the set is evidence
+
+
+def test_fusion_gives_a_sets_cells_without_evidence_the_stuff_prior_of_its_density(scene):
+    dut = make_filter(scene)
+    message = step(dut, connected(dut, scene, sensed(scene)))
+    assert not message.occupancy.observed.reshape(-1)[message.contact_sets[0]].any()  # no camera: no evidence
+    prior = contact_stuff_prior(DEFAULT_CONTACT_STUFF_DENSITY, GRID)
+    assert prior == pytest.approx(1.0 - np.exp(-DEFAULT_CONTACT_STUFF_DENSITY * GRID.resolution**3), rel=1e-12)
+    fusion, context, system = fused(message)
+    reference = direct(fusion, context, message, list(message.contact_sets), contact_stuff_prior=prior)
+    np.testing.assert_allclose(system.objects[0].probabilities, reference.objects[0].probabilities, atol=1e-12)
+    np.testing.assert_allclose(system.occupancy, reference.occupancy, atol=1e-12)
+    literal = BeliefFusion([SPEC], GRID, num_samples=16, seed=3, contact_stuff_density=None)
+    literal_context = literal.CreateDefaultContext()
+    literal.get_occupancy_input_port().FixValue(literal_context, message)
+    literal.ExecuteForcedEvents(literal_context)
+    expected = direct(fusion, context, message, list(message.contact_sets))
+    np.testing.assert_allclose(
+        literal.EvalPosterior(literal_context).objects[0].probabilities, expected.objects[0].probabilities, atol=1e-12
+    )
+
+
+@pytest.mark.parametrize("density", [0.0, -1.0, float("inf"), float("nan"), True, "1"])
+def test_a_bad_contact_stuff_density_is_named(density):
+    with pytest.raises(InvalidParameterError, match="contact_stuff_density"):
+        BeliefFusion([SPEC], GRID, contact_stuff_density=density)
 
 
 def test_inconsistent_contact_sets_give_the_filter_only_belief_and_are_counted():
