@@ -384,6 +384,12 @@ class BeliefFusion(LeafSystem):
         state.get_mutable_abstract_state(self._state_index).set_value(_SampleSets(hypotheses.sets))
 
     @property
+    def contact_stuff_prior(self) -> float | None:
+        """The per-cell stuff prior given to ``fuse`` for the contact sets' cells without evidence (None: the
+        grid's prior), from ``contact_stuff_density``."""
+        return self._contact_stuff_prior
+
+    @property
     def inconsistent_count(self) -> int:
         """How many fusions so far (over every context) found the evidence inconsistent (a diagnostic, not state)."""
         return self._inconsistent_count

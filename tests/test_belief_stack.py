@@ -221,6 +221,16 @@ def test_contact_mode_link_wires_the_contact_bodies_to_the_filter():
         build_diagram(contact_mode="torque")
 
 
+def test_the_contact_stuff_density_reaches_the_fusion():
+    resolution = GRID.resolution
+    _, _, stack = build_diagram(contact_mode="link", contact_stuff_density=2.0)
+    assert stack.fusion.contact_stuff_prior == pytest.approx(-np.expm1(-2.0 * resolution**3), rel=1e-12)
+    _, _, stack = build_diagram(contact_mode="link", contact_stuff_density=None)
+    assert stack.fusion.contact_stuff_prior is None
+    with pytest.raises(InvalidParameterError, match="contact_stuff_density"):
+        build_diagram(contact_stuff_density=-1.0)
+
+
 def test_one_second_updates_both_filters_and_fuses(simulated):
     _, _, stack, context = simulated
     belief = stack.object_filter.get_object_belief_output_port().Eval(stack.object_filter.GetMyContextFromRoot(context))
