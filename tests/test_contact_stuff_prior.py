@@ -100,3 +100,15 @@ def test_a_bad_contact_stuff_prior_is_refused_and_named(prior):
     with pytest.raises(InvalidParameterError, match="contact_stuff_prior"):
         fuse([ObjectBelief(footprints[0], priors[0])], occupancy, contact_sets=sets, contact_stuff_prior=prior)
     np.testing.assert_array_equal(occupancy.log_odds, before)
+
+
+def test_sample_worlds_draw_the_sets_stuff_with_the_prior():
+    case = CASES[2]
+    _, _, _, posterior = fused_with_prior(case, STUFF_PRIOR)
+    n = 20000
+    occupied, _ = posterior.sample_worlds(n, seed=5)
+    for cells in case[4]:
+        assert occupied[:, cells].any(axis=1).all()  # every world satisfies every set
+    expected = posterior.occupancy.reshape(-1)  # exact against enumeration above
+    standard_error = np.sqrt(np.maximum(expected * (1 - expected), 1e-12) / n)
+    assert np.all(np.abs(occupied.mean(axis=0) - expected) <= 4.0 * standard_error + 1e-12)
