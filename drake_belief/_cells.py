@@ -137,3 +137,67 @@ def occupancy_near_objects(occupancy: OccupancyGrid, cells: np.ndarray, object_c
         p = 1.0 / (1.0 + np.exp(-log_odds))
     p[occupancy.swept.reshape(-1)[cells]] = occupancy.swept_occupancy
     return object_cells + p * (1.0 - object_cells)
+
+
+@njit
+def _type_sums_at_cells(indices, offsets, probabilities, types, num_types, cells):  # pragma: no cover (compiled)
+    """(num_types, len(cells)): sum over hypotheses h of type t of P(h) [j in J(h)], at the sorted ``cells``
+    (which must hold every footprint entry), added in the order of the dense per-type sums (so bit for bit)."""
+    count = cells.shape[0]
+    sums = np.zeros((num_types, count), dtype=np.float64)
+    if count == 0:
+        return sums
+    low = cells[0]
+    span = cells[-1] - low + 1
+    compact = span <= 4 * indices.shape[0] + 65536
+    local = np.empty(span if compact else 0, dtype=np.int64)
+    if compact:
+        for k in range(count):
+            local[cells[k] - low] = k
+    for h in range(offsets.shape[0] - 1):
+        p = probabilities[h]
+        if p == 0.0:
+            continue
+        t = types[h]
+        for e in range(offsets[h], offsets[h + 1]):
+            k = local[indices[e] - low] if compact else np.searchsorted(cells, indices[e])
+            sums[t, k] += p
+    return sums
+
+
+def type_sums_near(belief, probabilities: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """An explicit object's per-type cell sums at the cells its footprints cover, nothing per grid cell.
+
+    Args:
+        belief: an :class:`~drake_belief.ObjectBelief` (its ``types``; none: all type 0).
+        probabilities: (H,) P(h) of its hypotheses.
+
+    Returns:
+        ``(cells, sums, num_types)``: ``belief.cells()`` (sorted, read-only), the (num_types, len(cells))
+        sums there (read-only), equal bit for bit to ``Posterior.type_cell_sums`` at those cells (it is
+        zero elsewhere), and the number of types (the largest type index + 1).
+    """
+    types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
+    num_types = int(types.max()) + 1 if types.size else 1
+    cells = belief.cells()
+    sums = _type_sums_at_cells(
+        belief.footprint_indices,
+        belief.footprint_offsets,
+        np.asarray(probabilities, dtype=np.float64),
+        types,
+        num_types,
+        cells,
+    )
+    sums.setflags(write=False)
+    return cells, sums, num_types
+
+
+def scatter(num_cells: int, cells: np.ndarray, values: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """A new array (rows of ``values``, num_cells) of ``dtype``: zero, with ``values`` (cast) at ``cells``.
+
+    ``values`` is 1-D (one per cell) or 2-D (rows of them). The zeros come from ``np.zeros`` (pages the
+    operating system zeroes when first touched), so only the pages that hold a covered cell are written.
+    """
+    result = np.zeros(values.shape[:-1] + (num_cells,), dtype=dtype)
+    result[..., cells] = values
+    return result

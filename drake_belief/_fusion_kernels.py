@@ -35,26 +35,34 @@ def hypothesis_scores_kernel(indices, offsets, log_odds, swept, swept_log_odds, 
         num_cells: the grid's cell count.
     """
     prior_log_sigmoid = _log_sigmoid(prior_log_odds)
-    ratio = np.empty(num_cells, dtype=np.float64)
-    known = np.zeros(num_cells, dtype=np.bool_)
     count = offsets.shape[0] - 1
     scores = np.zeros(count, dtype=np.float64)
+    if indices.shape[0] == 0:
+        return scores
+    # Work arrays over the span of flat indices the footprints reach, not the whole grid.
+    low, high = indices.min(), indices.max()
+    ratio = np.empty(high - low + 1, dtype=np.float64)
+    known = np.zeros(high - low + 1, dtype=np.bool_)
     for h in range(count):
         total = 0.0
         for e in range(offsets[h], offsets[h + 1]):
             j = indices[e]
-            if not known[j]:
+            if not known[j - low]:
                 value = swept_log_odds if swept[j] else np.float64(log_odds[j])
-                ratio[j] = _log_sigmoid(value) - prior_log_sigmoid
-                known[j] = True
-            total += ratio[j]
+                ratio[j - low] = _log_sigmoid(value) - prior_log_sigmoid
+                known[j - low] = True
+            total += ratio[j - low]
         scores[h] = total
     return scores
 
 
 @njit
 def type_cell_sums_kernel(indices, offsets, probabilities, types, num_types, num_cells):
-    """(num_types, num_cells): sum over hypotheses h of type t of P(h) [j in J(h)] (Eqn 10 per type)."""
+    """(num_types, num_cells): sum over hypotheses h of type t of P(h) [j in J(h)] (Eqn 10 per type).
+
+    The dense form, kept as the reference of the sums at the covered cells that ``Posterior`` computes
+    (:func:`drake_belief._cells.type_sums_near`, the same additions in the same order).
+    """
     sums = np.zeros((num_types, num_cells), dtype=np.float64)
     for h in range(offsets.shape[0] - 1):
         p = probabilities[h]
@@ -96,15 +104,37 @@ def pair_marginals_kernel(overlaps, p_a, p_b):  # pragma: no cover (compiled)
     return m_a, m_b, m_a.sum()
 
 
-@njit
-def cell_log_ratios_kernel(log_odds, swept, swept_log_odds, prior_log_odds):  # pragma: no cover (compiled)
-    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel."""
-    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+def cell_log_ratios_kernel(log_odds, swept, swept_log_odds, prior_log_odds):
+    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel.
+
+    The result is allocated by numpy, which asks the operating system for huge pages for a large array
+    (where it offers them only on request, a first touch of numba's own allocation costs several times more
+    per cell than the arithmetic), then filled by a compiled pass.
+    """
     ratio = np.empty(log_odds.shape[0], dtype=np.float64)
-    for j in range(log_odds.shape[0]):
-        value = swept_log_odds if swept[j] else np.float64(log_odds[j])
-        ratio[j] = _log_sigmoid(value) - prior_log_sigmoid
+    _cell_log_ratios_into(log_odds, swept, swept_log_odds, prior_log_odds, ratio)
     return ratio
+
+
+@njit
+def _cell_log_ratios_into(log_odds, swept, swept_log_odds, prior_log_odds, ratio):  # pragma: no cover (compiled)
+    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+    swept_ratio = _log_sigmoid(swept_log_odds) - prior_log_sigmoid
+    # The formula is a function of the cell's value alone, so a cell at the prior (exactly 0) or at the value
+    # of the cell before it takes the value already known, to the bit, without an exp and a log1p.
+    last_value, last_ratio = prior_log_odds, 0.0
+    for j in range(log_odds.shape[0]):
+        if swept[j]:
+            ratio[j] = swept_ratio
+            continue
+        value = np.float64(log_odds[j])
+        if value == prior_log_odds:
+            ratio[j] = 0.0
+        elif value == last_value:
+            ratio[j] = last_ratio
+        else:
+            last_value, last_ratio = value, _log_sigmoid(value) - prior_log_sigmoid
+            ratio[j] = last_ratio
 
 
 @njit

@@ -25,7 +25,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_belief import _cells
-from drake_belief._fusion_kernels import type_cell_sums_kernel
 from drake_belief._validation import check_object_index
 from drake_belief.contact_sets import ContactState
 from drake_belief.dense_fusion import DenseObjectPosterior
@@ -109,6 +108,7 @@ class Posterior:
         self.consistent = bool(consistent)
         self.message = str(message)
         self._type_sums: dict[int, np.ndarray] = {}
+        self._sparse_type_sums: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._overlaps: dict[int, np.ndarray] = {}
         self._object_cells: np.ndarray | None = None
         self._sparse: tuple[np.ndarray, np.ndarray] | None = None
@@ -178,14 +178,31 @@ class Posterior:
         return self._grid_probabilities
 
     def evidence_probabilities(self) -> np.ndarray:
-        """The p_j fusion used: :meth:`grid_probabilities` with the robot's cells counted as swept, read-only."""
+        """The p_j fusion used: :meth:`grid_probabilities` with the robot's cells counted as swept, read-only.
+
+        A copy of :meth:`grid_probabilities` (computed once per grid state)
+        with the robot's cells at ``swept_occupancy``: the same values as the
+        evidence grid's own :meth:`~OccupancyGrid.fusion_probabilities`.
+        """
         if self._evidence_probabilities is None:
             if self._snapshot is self._original or not self._robot_cells.any():
                 values = self.grid_probabilities()
             else:
-                values = _cells.grid_fusion_probabilities(self._snapshot)
+                values = self._evidence_copy()
+                values.setflags(write=False)
             self._evidence_probabilities = values
         return self._evidence_probabilities
+
+    def _evidence_copy(self) -> np.ndarray:
+        """A new, writable array of :meth:`evidence_probabilities`' values."""
+        if self._evidence_probabilities is not None or self._snapshot is self._original or not self._robot_cells.any():
+            return np.array(self.evidence_probabilities())
+        if self._snapshot.log_odds is not self._original.log_odds:
+            return np.array(_cells.grid_fusion_probabilities(self._snapshot))
+        # fuse's evidence: the grid's own state with the robot's cells marked swept.
+        values = np.array(self.grid_probabilities())
+        values[self._robot_cells] = self._snapshot.swept_occupancy
+        return values
 
     def effective_sample_size(self) -> dict[tuple[int, ...], float]:
         """Kish's effective sample size, (sum w)^2 / sum w^2, of each sampled group's weighted joint samples.
@@ -374,26 +391,39 @@ class Posterior:
         """(T, num_cells) sum of P(h) over object i's hypotheses of type t covering each cell, unclipped.
 
         :meth:`type_overlap` is this clipped to at most 1 (it guards rounding) and
-        shaped as the grid; a dense object has one type. Cached per object.
+        shaped as the grid; a dense object has one type. Cached per object. An
+        explicit object's sums are computed at its covered cells only
+        (:meth:`type_cell_sums_near`) and are zero elsewhere.
         """
         i = self._check_index(i)
         posterior = self.objects[i]
         if i not in self._type_sums and isinstance(posterior, DenseObjectPosterior):
             self._type_sums[i] = posterior.overlap().reshape(1, -1)  # one type: the shape of every bin
         if i not in self._type_sums:
-            assert isinstance(posterior, ObjectPosterior)  # a dense object's sums are set above
-            belief = posterior.belief
-            types = belief.types if belief.types is not None else np.zeros(belief.num_hypotheses, dtype=np.int64)
-            num_types = int(types.max()) + 1 if types.size else 1
-            self._type_sums[i] = type_cell_sums_kernel(
-                belief.footprint_indices,
-                belief.footprint_offsets,
-                posterior.probabilities,
-                types,
-                num_types,
-                self._grid.num_cells,
-            )
+            cells, sums = self.type_cell_sums_near(i)
+            self._type_sums[i] = _cells.scatter(self._grid.num_cells, cells, sums)
         return self._type_sums[i]
+
+    def type_cell_sums_near(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """An explicit object's :meth:`type_cell_sums` at the cells its footprints cover only: ``(cells, sums)``.
+
+        ``cells`` is ``belief.cells()`` (sorted flat indices, read-only) and
+        ``sums`` the (T, len(cells)) sums there (read-only), the same values bit
+        for bit; every other cell's sums are 0. O(footprint entries + covered
+        cells), nothing per grid cell. Cached per object.
+
+        Raises:
+            InvalidParameterError: object i has a dense pose belief (its sums are
+                a convolution over the grid: :meth:`type_cell_sums`).
+        """
+        i = self._check_index(i)
+        posterior = self.objects[i]
+        if isinstance(posterior, DenseObjectPosterior):
+            raise InvalidParameterError(f"object {i} has a dense pose belief; use type_cell_sums({i})")
+        if i not in self._sparse_type_sums:
+            cells, sums, _ = _cells.type_sums_near(posterior.belief, posterior.probabilities)
+            self._sparse_type_sums[i] = (cells, sums)
+        return self._sparse_type_sums[i]
 
     def type_overlap(self, i: int, num_types: int | None = None) -> np.ndarray:
         """P(m_j = object i with type t | z, w), array ``(num_types,) + grid.shape`` (Eqn 10 per type).
@@ -403,18 +433,33 @@ class Posterior:
         type index + 1) pads types without hypotheses with zeros.
         """
         i = self._check_index(i)
-        sums = self.type_cell_sums(i)
+        return self.type_overlap_flat(i, num_types).reshape((-1,) + self._grid.shape)
+
+    def type_overlap_flat(self, i: int, num_types: int | None = None, dtype=np.float64) -> np.ndarray:
+        """:meth:`type_overlap` as a new (num_types, num_cells) array of ``dtype`` (each value cast from float64).
+
+        An explicit object's array is written at its covered cells only (the
+        rest are the zeros of ``np.zeros``, pages untouched until read).
+        """
+        i = self._check_index(i)
         if num_types is not None and (
             isinstance(num_types, (bool, np.bool_)) or not isinstance(num_types, (int, np.integer))
         ):
             raise InvalidParameterError(f"num_types must be an integer or None, got {num_types!r}")
+        dense = isinstance(self.objects[i], DenseObjectPosterior)
+        sums = self.type_cell_sums(i) if dense else self.type_cell_sums_near(i)[1]
         count = sums.shape[0] if num_types is None else int(num_types)
         if count < sums.shape[0]:
             raise InvalidParameterError(f"num_types {num_types!r} is below the {sums.shape[0]} types of object {i}")
-        values = np.zeros((count, self._grid.num_cells))
         # min(., 1) guards rounding above 1 (the sum over one object's hypotheses is a probability).
-        np.minimum(sums, 1.0, out=values[: sums.shape[0]])
-        return values.reshape((count,) + self._grid.shape)
+        if dense:
+            values = np.zeros((count, self._grid.num_cells), dtype=dtype)
+            values[: sums.shape[0]] = np.minimum(sums, 1.0)
+            return values
+        cells = self.type_cell_sums_near(i)[0]
+        padded = np.zeros((count, cells.shape[0]))
+        np.minimum(sums, 1.0, out=padded[: sums.shape[0]])
+        return _cells.scatter(self._grid.num_cells, cells, padded, dtype)
 
     def overlap(self, i: int) -> np.ndarray:
         """P(object i occupies cell j | z, w), array of ``grid.shape`` (Eqn 10).
@@ -427,10 +472,26 @@ class Posterior:
         if isinstance(dense, DenseObjectPosterior):
             return dense.overlap()
         if i not in self._overlaps:
-            values = np.minimum(self.type_cell_sums(i).sum(axis=0), 1.0).reshape(self.grid.shape)
-            values.setflags(write=False)
-            self._overlaps[i] = values
+            cells, values = self.overlap_near(i)
+            dense = _cells.scatter(self._grid.num_cells, cells, values).reshape(self.grid.shape)
+            dense.setflags(write=False)
+            self._overlaps[i] = dense
         return self._overlaps[i]
+
+    def overlap_near(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`overlap` of an explicit object at the cells its footprints cover: ``(cells, values)``.
+
+        ``cells`` as :meth:`type_cell_sums_near`, ``values`` P(object i occupies
+        cell j | z, w) there (read-only; the same values bit for bit as
+        :meth:`overlap`, which is 0 at every other cell).
+
+        Raises:
+            InvalidParameterError: object i has a dense pose belief.
+        """
+        cells, sums = self.type_cell_sums_near(i)
+        values = np.minimum(sums.sum(axis=0), 1.0)
+        values.setflags(write=False)
+        return cells, values
 
     def _near_objects(self) -> tuple[np.ndarray, np.ndarray]:
         """The sorted flat cells some footprint covers, and s_j there (:func:`._cells.sparse_object_cells`)."""
@@ -493,13 +554,16 @@ class Posterior:
         """P(m_j occupied | z, w) = s_j + p_j (1 - s_j) (Eqns 6 and 10), array of ``grid.shape``.
 
         p_j is :meth:`evidence_probabilities`: the robot's cells hold no object.
-        Computed as a copy of the grid's probabilities (shared by every
-        posterior of one grid state) with the covered cells overwritten; see
+        Computed when first read, as a copy of :meth:`evidence_probabilities`
+        with the covered cells overwritten; see
         :meth:`occupancy_near_objects` for the covered cells alone.
         """
         if self._cell_probabilities is None:
             cells, s = self._near_objects()
-            values = _cells.sparse_occupancy(self._snapshot, cells, s)
+            values = self._evidence_copy()  # with the covered cells overwritten
+            flat = values.reshape(-1)
+            p = flat[cells]
+            flat[cells] = s + p * (1.0 - s)
             if self._contact is not None:
                 contact_cells, contact_values = self._contact_occupancy()
                 values.reshape(-1)[contact_cells] = contact_values

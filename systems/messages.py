@@ -194,6 +194,12 @@ class OccupancyPosteriorMessage:
         consistent, message: as in ObjectPosteriorMessage.
         swept: bool array of grid.shape: cells the robot swept without contact
             (BeliefFusion gives them; a producer that leaves them out means none).
+
+    BeliefFusion's messages compute ``occupied``, ``object_cells``,
+    ``object_type_cells`` and ``grid_probabilities`` when each is first read
+    (then keep it), from the posterior's sums at the cells its hypotheses
+    cover: a step whose reader does not ask for a dense map costs nothing per
+    grid cell for it. Every field reads as the array described above.
     """
 
     grid: VoxelGrid | None
@@ -211,6 +217,47 @@ class OccupancyPosteriorMessage:
     def __post_init__(self):
         if self.swept is None:
             self.swept = np.zeros(np.shape(self.observed), dtype=bool)
+
+
+class _Deferred:
+    """A dense map of an :class:`OccupancyPosteriorMessage` not computed yet: ``compute()`` makes it.
+
+    It reads a posterior that no one changes, so a deep copy (a Drake context's clone) shares it.
+    """
+
+    __slots__ = ("compute",)
+
+    def __init__(self, compute):
+        self.compute = compute
+
+    def __deepcopy__(self, memo: dict) -> _Deferred:
+        return self
+
+
+def _computed_when_read(name: str, doc: str) -> property:
+    """A field of OccupancyPosteriorMessage that may hold a :class:`_Deferred`, computed on first read."""
+    private = "_" + name
+
+    def get(self):
+        value = self.__dict__[private]
+        if isinstance(value, _Deferred):
+            value = value.compute()
+            self.__dict__[private] = value
+        return value
+
+    def set(self, value):
+        self.__dict__[private] = value
+
+    return property(get, set, doc=doc)
+
+
+# BeliefFusion's dense per-cell maps are computed when a reader first asks for them (posterior_messages).
+for _name in ("occupied", "object_cells", "object_type_cells", "grid_probabilities"):
+    setattr(
+        OccupancyPosteriorMessage,
+        _name,
+        _computed_when_read(_name, f"The message's ``{_name}`` (see the class), computed when first read."),
+    )
 
 
 @dataclass
@@ -334,28 +381,49 @@ def posterior_messages(
         ],
     )
     grid = posterior.grid
-    object_cells = np.zeros((len(specs),) + grid.shape, dtype=np.float32)
-    for i in range(len(specs)):
-        object_cells[i] = posterior.overlap(i)
-    object_type_cells = [
-        bin_group_overlaps(cast(DenseObjectPosterior, posterior.objects[i]), entry.type_bins()).astype(np.float32)
-        if isinstance(entry, DenseHypotheses)
-        else posterior.type_overlap(i, counts[i]).astype(np.float32)
-        for i, entry in enumerate(sampled)
-    ]
+    # The dense per-cell maps (8 or 4 bytes per grid cell each) are computed when a reader first asks for them,
+    # from the posterior's sparse sums at the cells the hypotheses cover: nothing per grid cell until then.
+    entries = tuple(sampled)
+    # (A _Deferred stands where the field's array will be; the field's property computes it when first read.)
     cells = OccupancyPosteriorMessage(
         grid=grid,
-        occupied=posterior.occupancy,
-        object_cells=object_cells,
-        object_type_cells=object_type_cells,
+        occupied=cast(np.ndarray, _Deferred(lambda: posterior.occupancy)),
+        object_cells=cast(np.ndarray, _Deferred(lambda: _object_cells(posterior, len(specs)))),
+        object_type_cells=cast(list, _Deferred(lambda: _object_type_cells(posterior, entries, counts))),
         robot_cells=robot_cells,
         observed=posterior.observed,
-        grid_probabilities=posterior.grid_probabilities(),
+        grid_probabilities=cast(np.ndarray, _Deferred(posterior.grid_probabilities)),
         consistent=posterior.consistent,
         message=posterior.message,
         swept=posterior.swept,
     )
     return FusionResult(objects, cells, posterior)
+
+
+def _object_cells(posterior: Posterior, count: int) -> np.ndarray:
+    """(count, *grid.shape) float32: each object's ``posterior.overlap(i)``, written at its covered cells only."""
+    grid = posterior.grid
+    values = np.zeros((count, grid.num_cells), dtype=np.float32)
+    for i in range(count):
+        if posterior.is_dense(i):
+            values[i] = posterior.overlap(i).reshape(-1)
+        else:
+            cells, overlap = posterior.overlap_near(i)
+            values[i, cells] = overlap
+    return values.reshape((count,) + grid.shape)
+
+
+def _object_type_cells(
+    posterior: Posterior, sampled: Sequence[SampledObject | DenseHypotheses], counts: list[int]
+) -> list[np.ndarray]:
+    """Per object (T_i, *grid.shape) float32: P(m_j = object i with type t), a dense object's by its bins."""
+    shape = posterior.grid.shape
+    return [
+        bin_group_overlaps(cast(DenseObjectPosterior, posterior.objects[i]), entry.type_bins()).astype(np.float32)
+        if isinstance(entry, DenseHypotheses)
+        else posterior.type_overlap_flat(i, counts[i], np.float32).reshape((counts[i],) + shape)
+        for i, entry in enumerate(sampled)
+    ]
 
 
 def _padded(values: np.ndarray, count: int) -> np.ndarray:
