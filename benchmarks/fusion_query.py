@@ -7,7 +7,8 @@ part of the table. Timed, as medians over ``--runs`` runs in this process:
 
 - ``BeliefFusion`` output Eval after an object-belief change (new samples are
   drawn and voxelised, then fused): goal at most 2 ms;
-- after an occupancy change only (the cached samples are re-fused): at most 1 ms;
+- after an occupancy change only (the sample set the state keeps, as the belief stack's per-step update
+  stores it, is re-fused; without a kept set every evaluation would draw one): at most 1 ms;
 - the core ``fuse`` of the 4,000-hypothesis belief: at most 1 ms.
 
 Run::
@@ -135,6 +136,11 @@ def main() -> None:
         return statistics.median(times), min(times), max(times)
 
     report("BeliefFusion Eval after an object-belief change", timed_after(prepare_belief), 2.0, "87 ms")
+    # As the belief stack's per-step update does: the state keeps the sample set the outputs used, so an
+    # occupancy change re-fuses that set (re-weighed, checked still representative) instead of drawing one.
+    scratch = context.Clone()
+    fusion.CalcForcedUnrestrictedUpdate(context, scratch.get_mutable_state())
+    context.get_mutable_abstract_state(0).set_value(scratch.get_abstract_state(0).get_value())
     report("BeliefFusion Eval after an occupancy change only", timed_after(prepare_occupancy), 1.0)
 
     hypotheses = sample_objects(

@@ -238,6 +238,7 @@ class BeliefFusion(LeafSystem):
         self._sampling = sampling
         self._warned_inconsistent = False  # logging only; not state
         self._inconsistent_count = 0  # a diagnostic only; not state
+        self._kept_samples: dict[int, tuple] = {}  # per object: the last (set, Gaussians, re-weighed set); not state
 
         prior = initial_state(self._specs)
         counts = [len(s.types) for s in self._specs]
@@ -448,8 +449,8 @@ class BeliefFusion(LeafSystem):
             robot_cells = None
             if grid_now is not None and occupancy is not None and self._robot_cells_exclude_objects:
                 robot_cells = occupancy.robot_cells
-            if stored is not None and not self._sampling.moved(stored, probabilities, means, covariances):
-                kept_sample = reweighted(stored, probabilities, means, covariances)
+            kept_sample = None if stored is None else self._kept_sample(i, stored, probabilities, means, covariances)
+            if stored is not None and kept_sample is not None:
                 if grid_now is None or not self._sampling.unrepresentative(kept_sample, grid_now, robot_cells):
                     sets[i], sampled[i] = stored, kept_sample
                     continue
@@ -486,6 +487,23 @@ class BeliefFusion(LeafSystem):
                 hypotheses.append(DenseHypotheses(dense_belief, dense.centers, dense.yaws, len(spec.types)))
         means = [np.asarray(m, dtype=np.float64) for m in belief.means]
         value.set_value(_Hypotheses(hypotheses, means, tuple(sets)))
+
+    def _kept_sample(self, i: int, stored: PoseSampleSet, probabilities, means, covariances) -> SampledObject | None:
+        """The kept set re-weighed for these Gaussians (:func:`~drake_belief.sampling.reweighted`), or None when
+        they moved beyond the tolerance (:meth:`~drake_belief.sampling.SamplingOptions.moved`).
+
+        A function of the set and the Gaussians alone, so the last answer per object is kept and given again
+        for the same set and equal Gaussians (an occupancy change with an unchanged object belief).
+        """
+        key = tuple(np.asarray(a, dtype=np.float64).tobytes() for a in (probabilities, means, covariances))
+        last = self._kept_samples.get(i)
+        if last is not None and last[0] is stored and last[1] == key:
+            return last[2]
+        kept = None
+        if not self._sampling.moved(stored, probabilities, means, covariances):
+            kept = reweighted(stored, probabilities, means, covariances)
+        self._kept_samples[i] = (stored, key, kept)  # a cache of a pure function, not state
+        return kept
 
     def _CalcFusion(self, context: Context, value: AbstractValue) -> None:
         occupancy = read_input(
