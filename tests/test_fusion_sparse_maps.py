@@ -247,3 +247,49 @@ def test_an_inconsistent_fusion_gives_the_same_maps_lazily():
 
 def test_object_belief_message_is_unchanged():
     assert dataclasses.is_dataclass(ObjectBeliefMessage)
+
+
+def test_an_occupancy_change_reuses_the_reweighed_set_and_gives_what_a_fresh_system_gives():
+    """The last re-weighed kept set per object is given again for the same set and Gaussians; outputs as fresh."""
+    specs = [train_spec()]
+    object_belief = belief(specs, [[0.3, 0.2, 0.05, 0.0]])
+    grids = []
+    for free_until in (3, 6):
+        occupancy = OccupancyGrid(GRID, prior=0.3)
+        free = np.zeros(GRID.shape, dtype=bool)
+        free[:free_until] = True
+        occupancy.set_probabilities(np.where(free, 0.2, 0.3), free)
+        grids.append(OccupancyMessage(occupancy, np.zeros(GRID.shape, dtype=bool)))
+
+    def system():
+        dut = BeliefFusion(specs, GRID, num_samples=32)
+        context = dut.CreateDefaultContext()
+        dut.get_input_port(0).FixValue(context, object_belief)
+        dut.get_input_port(1).FixValue(context, grids[0])
+        dut.get_output_port(0).Eval(context)
+        scratch = context.Clone()  # the state keeps the set the outputs used
+        dut.CalcForcedUnrestrictedUpdate(context, scratch.get_mutable_state())
+        context.get_mutable_abstract_state(0).set_value(scratch.get_abstract_state(0).get_value())
+        return dut, context
+
+    dut, context = system()
+    first = None
+    for k in (1, 0, 1):
+        dut.get_input_port(1).FixValue(context, grids[k])
+        result = dut.EvalFusion(context)
+        posterior = result.posterior
+        assert posterior is not None
+        if first is None:
+            first = posterior.objects[0].belief
+        assert posterior.objects[0].belief is first  # the same re-weighed set, not re-weighed again
+        fresh, fresh_context = system()
+        fresh.get_input_port(1).FixValue(fresh_context, grids[k])
+        expected = fresh.EvalFusion(fresh_context)
+        np.testing.assert_array_equal(
+            result.object_posterior.sample_weights[0], expected.object_posterior.sample_weights[0]
+        )
+        np.testing.assert_array_equal(result.occupancy_posterior.occupied, expected.occupancy_posterior.occupied)
+    moved = belief(specs, [[0.4, 0.2, 0.05, 0.0]])  # far beyond the tolerance: drawn afresh
+    dut.get_input_port(0).FixValue(context, moved)
+    posterior = dut.EvalFusion(context).posterior
+    assert posterior is not None and posterior.objects[0].belief is not first
