@@ -27,6 +27,7 @@ from drake_belief.errors import InvalidProbabilityError, InvalidTypeError
 from drake_belief.scan_rays import IntegrationStats
 from drake_belief.sensor_model import (
     SensorModel,
+    fusion_probabilities_of,
     logit,
     probability_from_log_odds,
     update_log_odds,
@@ -190,15 +191,7 @@ class OccupancyGrid:
         """The p_j that fusion uses: :meth:`probabilities`, with swept cells at ``swept_occupancy``."""
         with self._lock:
             log_odds, swept = self._log_odds, self._swept  # one state; held, so an update copies them first
-        # probability_from_log_odds' arithmetic, step by step in one new array (no temporaries per cell).
-        probabilities = np.array(log_odds, dtype=np.float64)
-        np.negative(probabilities, out=probabilities)
-        with np.errstate(over="ignore"):
-            np.exp(probabilities, out=probabilities)
-        np.add(probabilities, 1.0, out=probabilities)
-        np.divide(1.0, probabilities, out=probabilities)
-        np.copyto(probabilities, self._swept_occupancy, where=swept)
-        return probabilities
+        return fusion_probabilities_of(log_odds, swept, self._swept_occupancy)
 
     # -- setting state -----------------------------------------------------------
     def set_probabilities(self, probabilities: ArrayLike, observed: ArrayLike | None = None) -> None:

@@ -139,8 +139,98 @@ def update_log_odds(log_odds, observed, cells, update, clamp_min, clamp_max):
         observed[flat] = True
 
 
+# A grid's log-odds come from few sums of the hit and miss updates, clamped: at most this many distinct values
+# are looked up in a table of their probabilities; more, and every cell's probability is computed.
+DISTINCT_LOG_ODDS_LIMIT = 1024
+_TABLE_SLOTS = 4096  # a power of two, above twice the limit (open addressing stays short)
+
+
+@njit
+def _slot(bits, keys, used):  # pragma: no cover (compiled)
+    mask = keys.shape[0] - 1
+    h = (np.uint64(bits) * np.uint64(2654435761)) & np.uint64(mask)
+    while used[h] and keys[h] != bits:
+        h = (h + np.uint64(1)) & np.uint64(mask)
+    return h
+
+
+@njit
+def _distinct_values(log_odds, swept, limit, slots):  # pragma: no cover (compiled)
+    """A hash table of the distinct float32 bit patterns of the unswept cells: (keys, used, index, values,
+    changes); ``values`` is empty when there are more than ``limit`` of them; ``changes`` counts the unswept
+    cells whose value differs from the unswept cell before them (each costs the fill a table look-up)."""
+    keys = np.zeros(slots, dtype=np.uint32)
+    used = np.zeros(slots, dtype=np.bool_)
+    index = np.zeros(slots, dtype=np.int64)
+    values = np.empty(limit, dtype=np.float32)
+    bits = log_odds.view(np.uint32)
+    count, changes, last, have_last = 0, 0, np.uint32(0), False
+    for j in range(bits.shape[0]):
+        if swept[j]:
+            continue
+        b = bits[j]
+        if have_last and b == last:
+            continue
+        last, have_last = b, True
+        changes += 1
+        h = _slot(b, keys, used)
+        if not used[h]:
+            if count == limit:
+                return keys, used, index, values[:0], changes
+            used[h], keys[h], index[h] = True, b, count
+            values[count] = log_odds[j]
+            count += 1
+    return keys, used, index, values[:count], changes
+
+
+@njit
+def _fill_from_table(log_odds, swept, swept_value, keys, used, index, table, out):  # pragma: no cover (compiled)
+    bits = log_odds.view(np.uint32)
+    last, last_value, have_last = np.uint32(0), 0.0, False
+    for j in range(bits.shape[0]):
+        if swept[j]:
+            out[j] = swept_value
+            continue
+        b = bits[j]
+        if not (have_last and b == last):
+            last, last_value, have_last = b, table[index[_slot(b, keys, used)]], True
+        out[j] = last_value
+
+
+def fusion_probabilities_of(log_odds: np.ndarray, swept: np.ndarray, swept_occupancy: float) -> np.ndarray:
+    """:func:`probability_from_log_odds` of float32 ``log_odds`` with the ``swept`` cells at ``swept_occupancy``.
+
+    A new float64 array of the same shape, equal bit for bit to computing every
+    cell: while the unswept cells hold at most :data:`DISTINCT_LOG_ODDS_LIMIT`
+    distinct values (a grid's updates are sums of the hit and miss log-odds,
+    clamped) and at most a quarter of the cells differ from the one before,
+    their probabilities are computed once each, by the same numpy arithmetic,
+    and two compiled passes fill the cells from that table; otherwise numpy
+    computes every cell in one array, step by step.
+    """
+    flat, swept_flat = np.ascontiguousarray(log_odds, dtype=np.float32).reshape(-1), swept.reshape(-1)
+    keys, used, index, values, changes = _distinct_values(flat, swept_flat, DISTINCT_LOG_ODDS_LIMIT, _TABLE_SLOTS)
+    # The table pays while runs of equal values are long (a grid's free space, its unobserved cells).
+    if (values.shape[0] and 4 * changes <= flat.shape[0]) or not flat.shape[0] or swept_flat.all():
+        out = np.empty(flat.shape[0], dtype=np.float64)  # numpy's allocation (huge pages where offered)
+        table = probability_from_log_odds(values)
+        _fill_from_table(flat, swept_flat, float(swept_occupancy), keys, used, index, table, out)
+        return out.reshape(np.shape(log_odds))
+    # probability_from_log_odds' arithmetic, step by step in one new array (no temporaries per cell).
+    probabilities = np.array(log_odds, dtype=np.float64)
+    np.negative(probabilities, out=probabilities)
+    with np.errstate(over="ignore"):
+        np.exp(probabilities, out=probabilities)
+    np.add(probabilities, 1.0, out=probabilities)
+    np.divide(1.0, probabilities, out=probabilities)
+    np.copyto(probabilities, swept_occupancy, where=swept)
+    return probabilities
+
+
 __all__ = [
+    "DISTINCT_LOG_ODDS_LIMIT",
     "SensorModel",
+    "fusion_probabilities_of",
     "logit",
     "probability_from_log_odds",
     "update_log_odds",

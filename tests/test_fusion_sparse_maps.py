@@ -14,6 +14,7 @@ from drake_belief import InvalidParameterError, ObjectBelief, OccupancyGrid, Vox
 from drake_belief._cells import type_sums_near
 from drake_belief._fusion_kernels import cell_log_ratios_kernel, hypothesis_scores_kernel, type_cell_sums_kernel
 from drake_belief._log_odds import cell_log_ratios, swept_log_odds
+from drake_belief.sensor_model import DISTINCT_LOG_ODDS_LIMIT, fusion_probabilities_of, probability_from_log_odds
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
     ObjectBeliefMessage,
@@ -293,3 +294,41 @@ def test_an_occupancy_change_reuses_the_reweighed_set_and_gives_what_a_fresh_sys
     dut.get_input_port(0).FixValue(context, moved)
     posterior = dut.EvalFusion(context).posterior
     assert posterior is not None and posterior.objects[0].belief is not first
+
+
+def numpy_fusion_probabilities(log_odds, swept, swept_occupancy):
+    """Every cell's probability by numpy, swept cells at ``swept_occupancy`` (the formula the table replaces)."""
+    values = probability_from_log_odds(log_odds)
+    values[swept] = swept_occupancy
+    return values
+
+
+@pytest.mark.parametrize(
+    "case", ["runs of few values", "few values alternating", "many values", "every cell swept", "specials"]
+)
+def test_fusion_probabilities_from_a_table_of_distinct_values_are_numpys(case):
+    rng = np.random.default_rng(3)
+    shape = (40, 30, 20)
+    few = np.array([-2.0, -0.405, 0.0, 0.847, 3.5, -1.2], dtype=np.float32)
+    swept = rng.random(shape) < 0.05
+    if case == "runs of few values":
+        log_odds = np.repeat(rng.choice(few, shape[0] * shape[1]), shape[2]).reshape(shape)
+    elif case == "few values alternating":  # more changes than the table pays for: every cell computed
+        log_odds = rng.choice(few, shape)
+    elif case == "many values":  # more distinct values than the table holds
+        log_odds = np.repeat(rng.normal(0.0, 2.0, DISTINCT_LOG_ODDS_LIMIT + 5).astype(np.float32), 20)[:24000]
+        log_odds = np.resize(log_odds, shape)
+    elif case == "every cell swept":
+        log_odds, swept = np.zeros(shape, dtype=np.float32), np.ones(shape, dtype=bool)
+    else:
+        log_odds = np.repeat(np.array([np.inf, -np.inf, np.nan, -0.0, 0.0, 88.0, -104.0], np.float32), 4)
+        log_odds = np.resize(log_odds, shape)
+    values = fusion_probabilities_of(log_odds, swept, 0.01)
+    expected = numpy_fusion_probabilities(log_odds, swept, 0.01)
+    assert values.shape == shape and values.dtype == np.float64 and values.flags.writeable
+    np.testing.assert_array_equal(values, expected)  # bit for bit (NaN where numpy gives NaN)
+    occupancy = OccupancyGrid(VoxelGrid(shape, 0.05), prior=0.3, swept_occupancy=0.01)
+    if case != "specials":
+        occupancy.set_log_odds(log_odds)
+        occupancy.set_swept(swept)
+        np.testing.assert_array_equal(occupancy.fusion_probabilities(), expected)
