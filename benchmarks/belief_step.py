@@ -28,8 +28,10 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
 - **fusion**: ``BeliefFusion`` (the train of ``benchmarks/fusion_query.py``, two
   types, ``--samples`` pose samples per type) given a changed object belief and
   the step's new occupancy message every step: ``EvalFusion`` (drawing and
-  voxelising the pose samples, fusing, and the posterior messages it caches,
-  whose per-cell maps are passes over the whole grid);
+  voxelising the pose samples, fusing, and the posterior messages it caches;
+  their dense per-cell maps are computed only when a reader asks for them, so
+  none is here: what is left per grid cell is the sampler's per-cell log ratios
+  and marking the robot's cells swept in fusion's copy of the grid);
 - **fusion messages**: its two outputs evaluated (taken from that cache).
 
 Each step's depth image is the scene's with the Panda at the step's end

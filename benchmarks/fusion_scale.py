@@ -32,7 +32,10 @@ today's ``Posterior.occupancy`` against the sparse form of
 ``drake_belief._cells`` (the covered cells and their s_j, then the grid's
 probabilities with those cells overwritten), cold (first posterior of a grid
 state: the grid's probabilities are computed) and warm (shared by every
-posterior of that state), with the peak memory of each (tracemalloc).
+posterior of that state), with the peak memory of each (tracemalloc); the
+cold case's floor (numpy's exp of every cell: the grid's log-odds here are all
+distinct), and cold on a scanned grid's few distinct log-odds in runs of cells
+(the table of :func:`drake_belief.sensor_model.fusion_probabilities_of`).
 
 Each figure is the range (min - max) and median over ``--repetitions`` runs.
 
@@ -63,6 +66,7 @@ from drake_belief import (
 from drake_belief._cells import grid_fusion_probabilities
 from drake_belief._touching import footprint_overlaps_sparse
 from drake_belief.footprints import boxes_footprints
+from drake_belief.sensor_model import probability_from_log_odds
 
 RESOLUTION = 0.01
 BOX_SIZE = (0.10, 0.06, 0.06)  # 10 x 6 x 6 cells
@@ -353,6 +357,32 @@ def train_posterior_occupancy(args, rng) -> None:
     goal("under 20 ms (near objects only)", median < 0.020, f"median {1e3 * median:.1f} ms")
     median = float(np.median(cold))
     goal("under 20 ms (cold, dense array)", median < 0.020, f"median {1e3 * median:.1f} ms")
+    # The floor of that cold case: one exp per cell, every cell's log-odds distinct.
+    exps, _ = timed(lambda: np.exp(log_odds.astype(np.float64)), args.repetitions)
+    print(f"  floor of the cold case: numpy's exp of {grid.num_cells:,} distinct values {describe(exps)}")
+    # A scanned grid's log-odds are few clamped sums of the hit and miss updates, in runs of neighbouring
+    # cells (free space, unobserved space): their probabilities come from a table of the distinct values.
+    miss = -0.4055
+    levels = np.clip(np.round(rng.normal(-1.0, 2.0, grid.num_cells // 16) / miss) * miss, -2.0, 3.5)
+    scanned = np.repeat(levels.astype(np.float32), 16).reshape(grid.shape)
+    scanned_cold = []
+    for _ in range(args.repetitions):
+        occupancy.set_log_odds(scanned)  # a new grid state
+        posterior = fuse([train], occupancy)
+        values, elapsed, _ = measure(lambda: posterior.occupancy)  # noqa: B023
+        scanned_cold.append(elapsed)
+    total = np.zeros(grid.num_cells)
+    for i in range(len(posterior.objects)):
+        total += posterior.type_cell_sums(i).sum(axis=0)
+    s = np.minimum(total, 1.0).reshape(grid.shape)
+    reference = s + probability_from_log_odds(scanned) * (1.0 - s)  # every cell's exp, by numpy
+    same = bool(np.array_equal(values, reference))
+    print(
+        f"  Posterior.occupancy, cold, a scanned grid ({np.unique(scanned).shape[0]} distinct log-odds in runs of "
+        f"16 cells) {describe(np.array(scanned_cold))}; bit for bit numpy's: {same}"
+    )
+    median = float(np.median(scanned_cold))
+    goal("under 20 ms (cold, dense array, a scanned grid)", median < 0.020, f"median {1e3 * median:.1f} ms")
 
 
 def touching_pair(args, rng) -> None:
