@@ -192,7 +192,7 @@ def type_sums_near(belief, probabilities: np.ndarray) -> tuple[np.ndarray, np.nd
     return cells, sums, num_types
 
 
-def scatter(num_cells: int, cells: np.ndarray, values: np.ndarray, dtype=np.float64) -> np.ndarray:
+def scatter(num_cells: int, cells: np.ndarray, values: np.ndarray, dtype: type = np.float64) -> np.ndarray:
     """A new array (rows of ``values``, num_cells) of ``dtype``: zero, with ``values`` (cast) at ``cells``.
 
     ``values`` is 1-D (one per cell) or 2-D (rows of them). The zeros come from ``np.zeros`` (pages the

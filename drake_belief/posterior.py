@@ -435,7 +435,7 @@ class Posterior:
         i = self._check_index(i)
         return self.type_overlap_flat(i, num_types).reshape((-1,) + self._grid.shape)
 
-    def type_overlap_flat(self, i: int, num_types: int | None = None, dtype=np.float64) -> np.ndarray:
+    def type_overlap_flat(self, i: int, num_types: int | None = None, dtype: type = np.float64) -> np.ndarray:
         """:meth:`type_overlap` as a new (num_types, num_cells) array of ``dtype`` (each value cast from float64).
 
         An explicit object's array is written at its covered cells only (the
