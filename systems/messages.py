@@ -13,6 +13,7 @@ exports the object model too.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -251,13 +252,36 @@ def _computed_when_read(name: str, doc: str) -> property:
     return property(get, set, doc=doc)
 
 
+_DEFERRED_FIELDS = ("occupied", "object_cells", "object_type_cells", "grid_probabilities")
+
+
+def _message_state(self) -> dict:
+    """What pickling an OccupancyPosteriorMessage keeps: every field computed (a deferred one is computed now)."""
+    for name in _DEFERRED_FIELDS:
+        getattr(self, name)
+    return dict(self.__dict__)
+
+
 # BeliefFusion's dense per-cell maps are computed when a reader first asks for them (posterior_messages).
-for _name in ("occupied", "object_cells", "object_type_cells", "grid_probabilities"):
+for _name in _DEFERRED_FIELDS:
     setattr(
         OccupancyPosteriorMessage,
         _name,
         _computed_when_read(_name, f"The message's ``{_name}`` (see the class), computed when first read."),
     )
+
+
+def _message_deepcopy(self, memo: dict):
+    """A deep copy that leaves a deferred field deferred (a Drake context's clone stays cheap)."""
+    result = object.__new__(type(self))
+    memo[id(self)] = result
+    for key, value in self.__dict__.items():
+        result.__dict__[key] = copy.deepcopy(value, memo)  # a _Deferred gives itself
+    return result
+
+
+OccupancyPosteriorMessage.__getstate__ = _message_state  # pyright: ignore[reportAttributeAccessIssue]
+OccupancyPosteriorMessage.__deepcopy__ = _message_deepcopy  # pyright: ignore[reportAttributeAccessIssue]
 
 
 @dataclass

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -206,6 +207,11 @@ def test_beliefusion_maps_are_computed_when_read_and_equal_the_eager_ones():
             assert got.dtype == np.float32
             np.testing.assert_array_equal(got, expected)
     assert cells.occupied is cells.occupied  # computed once, then kept
+    fresh = fused_messages().occupancy_posterior
+    unpickled = pickle.loads(pickle.dumps(fresh))  # pickling computes the deferred maps
+    np.testing.assert_array_equal(unpickled.object_cells, object_cells)
+    np.testing.assert_array_equal(unpickled.occupied, posterior.occupancy)
+    assert unpickled.grid == GRID and unpickled.consistent
     assert object_cells[0].any() and object_cells[1].any()
 
 
@@ -229,6 +235,9 @@ def test_a_message_given_arrays_keeps_them_and_stays_a_dataclass():
     assert message.occupied is ones
     assert not message.swept.any()
     assert "OccupancyPosteriorMessage(grid=" in repr(message)
+    copied = copy.deepcopy(message)
+    assert copied.occupied is not message.occupied and np.array_equal(copied.occupied, message.occupied)
+    assert pickle.loads(pickle.dumps(message)).grid == GRID
 
 
 def test_an_inconsistent_fusion_gives_the_same_maps_lazily():
