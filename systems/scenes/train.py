@@ -103,10 +103,24 @@ def train_spec(*, prior_one_car: float = 0.5, surface_layer: float = RESOLUTION)
     z = 0, inside the grid's first layer, so every first-layer cell the camera
     sees holds the table's hits, car or no car. Those cells say nothing about the
     train, and its footprint leaves them out (the boxes start at z = 2 cm).
+
+    At the top, the box reaches the upper face of the layer that holds the
+    car's top face (z = 8.5 cm lies in the 8-10 cm layer, so the box ends at
+    10 cm). A depth camera marks occupied the cell a surface point falls in, and
+    the camera's hits on the top face fill that layer; a footprint counts a cell
+    when its centre is inside the box, and a box ending at 8.5 cm would leave out
+    the 9 cm centres, so only samples more than 4.5 mm too high (about 3.5 of the
+    filter's standard deviations) would explain the hits: the weights would
+    collapse onto them, and a sweep through that layer would rule out the second
+    car of those samples only. With the box reaching the layer's upper face, each
+    car's footprint is the four layers its surface falls in, the same for any
+    height error under a centimetre.
     """
-    height = CAR_SIZE[2] - surface_layer
+    layers = math.ceil((CAR_SIZE[2] - GRID_LOWER[2]) / RESOLUTION - 1e-9)
+    top = GRID_LOWER[2] + layers * RESOLUTION
+    height = top - surface_layer
     part = (CAR_SIZE[0], CAR_SIZE[1], height)
-    lift = 0.5 * surface_layer  # the box's centre above the car's centre (O)
+    lift = 0.5 * (surface_layer + top) - 0.5 * CAR_SIZE[2]  # the box's centre above the car's centre (O)
     X_OEngine = np.eye(4)
     X_OEngine[2, 3] = lift
     X_OSecond = X_OEngine.copy()
