@@ -386,13 +386,6 @@ def test_auto_sweeps_when_the_board_is_slow():
     check_run(result, 1)
 
 
-# A known miss, left open: with this small camera (96x72) the train at seed 3 leaves the planner no pass
-# worth taking, with one car or two (two passes start in the table, one touches the engine, one risks the
-# board; the rest hold under 5% of the best one's share of the question), so the run looks on and stays
-# at P(one car) 0.5. At the default camera the same seed finds its pass and settles.
-KNOWN_SWEEP_MISSES = {(1, 3), (2, 3)}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["board", "sweep"])
 @pytest.mark.parametrize("cars", [1, 2])
@@ -400,18 +393,13 @@ def test_random_poses_settle_the_question(strategy, cars):
     finals, planners = [], []
     for seed in RANDOM_SEEDS:
         result = train_run.run_train_scenario(cars=cars, strategy=strategy, seed=seed, **FAST)
-        if strategy == "sweep" and (cars, seed) in KNOWN_SWEEP_MISSES:
-            # Not settled, and said so: no pass was found and the report gives the reason.
-            assert not result.sweep["found"] and result.sweep["reason"], result.sweep
-            finals.append(round(result.p_one_car_final, 4))
-            continue
         check_run(result, cars)
         if strategy == "sweep":
             assert result.contact == (cars == 2), seed
             planners.append(result.sweep["found"])
         finals.append(round(result.p_one_car_final, 4))
     print(f"{strategy}, {cars} car(s), seeds {RANDOM_SEEDS}: final P(one car) {finals}, sweeps {planners}")
-    if strategy == "sweep":  # the library's planner finds a pass at every other seed (there is no other planner)
+    if strategy == "sweep":  # the library's planner finds a pass at every seed (there is no other planner)
         assert all(planners), planners
 
 

@@ -72,24 +72,11 @@ def test_two_cars_settle_by_the_board_with_every_sensor_error_on():
     assert sensors["detector_clutter"] - 1 <= sensors["rejected_detections"] <= sensors["detector_clutter"]
 
 
-# Open: with misses, one car at seed 5 is not settled by the sweep (P(one car) stays 0.5). The first look has
-# fewer detections (6, not 9) and a z estimate 1.4 mm higher; one pose sample in 64 then reaches the grid's fifth
-# layer, where the camera's hits on the engine's top face lie, and takes the fused weight; the planner lifts the
-# pass by a cell (hand frame at 0.15 m, not 0.13 m) to sweep that layer, and the later filter steps, resampling
-# from a z that settles lower, leave no sample under the hand. More samples (128, 256) do not change the pass.
-KNOWN_UNSETTLED = {("sweep", 1, 5)}
-
-
 def seed_cases():
     for strategy in ("board", "sweep"):
         for cars in (1, 2):
             for seed in (0, 1, 2, 3, 4, 5):
-                marks = ()
-                if (strategy, cars, seed) in KNOWN_UNSETTLED:
-                    marks = pytest.mark.xfail(
-                        reason="the sweep planned on a sample-concentrated posterior", strict=False
-                    )
-                yield pytest.param(strategy, cars, seed, marks=marks, id=f"{strategy}-{cars}car-seed{seed}")
+                yield pytest.param(strategy, cars, seed, id=f"{strategy}-{cars}car-seed{seed}")
 
 
 @pytest.mark.slow
