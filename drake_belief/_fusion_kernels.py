@@ -148,3 +148,93 @@ def footprint_sums_kernel(indices, offsets, ratio):  # pragma: no cover (compile
             total += ratio[indices[e]]
         scores[h] = total
     return scores
+
+
+class FootprintScorer:
+    """sum over footprints of log(p_j / psi), each cell's ratio computed once, only at the cells footprints index.
+
+    The per-cell formula of :func:`cell_log_ratios_kernel` and :func:`hypothesis_scores_kernel` (swept cells
+    and the robot's cells at ``swept_log_odds``), summed in entry order as :func:`footprint_sums_kernel` sums
+    that kernel's whole-grid array: the same numbers to the bit, with no pass over the grid's other cells.
+    The ratios are kept over the span of flat indices the footprints reached so far, across calls (the stages
+    of one draw score many footprint sets against one grid state); the span grows when a call reaches past it.
+
+    Args:
+        log_odds: flat float32 log odds of the grid; swept: its flat bool swept mask (one state, not changed
+            while the scorer is used).
+        swept_log_odds: log odds of a swept cell; prior_log_odds: the prior psi as log odds.
+        robot_mask: a flat bool mask of the grid's cells counted as swept too, or None;
+        robot_indices: or their sorted, unique flat indices (int64), or None.
+    """
+
+    def __init__(self, log_odds, swept, swept_log_odds, prior_log_odds, robot_mask=None, robot_indices=None):
+        self._log_odds, self._swept = log_odds, swept
+        self._swept_log_odds, self._prior_log_odds = float(swept_log_odds), float(prior_log_odds)
+        self._robot_mask, self._robot_indices = robot_mask, robot_indices
+        self._low, self._ratio, self._known = 0, np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.bool_)
+        self._robot = np.zeros(0, dtype=np.bool_)
+
+    def sums(self, indices, offsets):
+        """(H,) float64: sum over ``indices[offsets[h]:offsets[h + 1]]`` of each cell's log ratio."""
+        count = offsets.shape[0] - 1
+        if indices.shape[0] == 0:
+            return np.zeros(count, dtype=np.float64)
+        low, high = int(indices.min()), int(indices.max())
+        if low < self._low or high >= self._low + self._ratio.shape[0]:
+            self._grow(low, high)
+        robot, robot_low = self._robot, self._low
+        if self._robot_mask is not None:
+            robot, robot_low = self._robot_mask, 0
+        return _footprint_scores(
+            indices,
+            offsets,
+            self._log_odds,
+            self._swept,
+            robot,
+            robot_low,
+            self._swept_log_odds,
+            self._prior_log_odds,
+            self._ratio,
+            self._known,
+            self._low,
+        )
+
+    def _grow(self, low: int, high: int) -> None:
+        if self._ratio.shape[0]:
+            low, high = min(low, self._low), max(high, self._low + self._ratio.shape[0] - 1)
+        ratio = np.empty(high - low + 1, dtype=np.float64)
+        known = np.zeros(high - low + 1, dtype=np.bool_)
+        if self._ratio.shape[0]:
+            start = self._low - low
+            ratio[start : start + self._ratio.shape[0]] = self._ratio
+            known[start : start + self._known.shape[0]] = self._known
+        if self._robot_indices is not None:
+            robot = np.zeros(high - low + 1, dtype=np.bool_)
+            first, last = np.searchsorted(self._robot_indices, [low, high + 1])
+            robot[self._robot_indices[first:last] - low] = True
+            self._robot = robot
+        self._low, self._ratio, self._known = low, ratio, known
+
+
+@njit
+def _footprint_scores(
+    indices, offsets, log_odds, swept, robot, robot_low, swept_log_odds, prior_log_odds, ratio, known, low
+):  # pragma: no cover (compiled)
+    prior_log_sigmoid = _log_sigmoid(prior_log_odds)
+    count = offsets.shape[0] - 1
+    scores = np.zeros(count, dtype=np.float64)
+    robot_count = robot.shape[0]
+    for h in range(count):
+        total = 0.0
+        for e in range(offsets[h], offsets[h + 1]):
+            j = indices[e]
+            k = j - low
+            if not known[k]:
+                r = j - robot_low
+                in_robot = r >= 0 and r < robot_count and robot[r]
+                value = swept_log_odds if swept[j] or in_robot else np.float64(log_odds[j])
+                ratio[k] = _log_sigmoid(value) - prior_log_sigmoid
+                known[k] = True
+            total += ratio[k]
+        scores[h] = total
+    return scores

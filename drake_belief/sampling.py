@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr, ndtri
 
-from drake_belief._fusion_kernels import cell_log_ratios_kernel, footprint_sums_kernel
+from drake_belief._fusion_kernels import FootprintScorer
 from drake_belief._log_odds import swept_log_odds
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
@@ -67,7 +67,7 @@ from drake_belief.grid import OccupancyGrid
 from drake_belief.hypotheses import SampledObject, checked_gaussians, voxelise_boxes
 from drake_belief.objects import ObjectSpec
 from drake_belief.poses import pose_to_matrix, wrap_angle
-from drake_belief.voxel_grid import VoxelGrid, cell_mask
+from drake_belief.voxel_grid import VoxelGrid, cell_set
 
 __all__ = [
     "PoseSampleSet",
@@ -168,9 +168,7 @@ class SamplingOptions:
         belief = sampled.belief
         types = belief.types
         assert types is not None  # sample sets label every sample with its type
-        scores = footprint_sums_kernel(
-            belief.footprint_indices, belief.footprint_offsets, _log_ratios(occupancy, robot_cells)
-        )
+        scores = _log_ratios(occupancy, robot_cells).sums(belief.footprint_indices, belief.footprint_offsets)
         with np.errstate(divide="ignore"):
             log_w = np.log(belief.probabilities) + scores
         peak = float(np.max(log_w))
@@ -287,18 +285,20 @@ def _from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray)
     return mean + normals @ np.linalg.cholesky(covariance).T
 
 
-def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> np.ndarray:
-    """Each cell's log(p_j / psi) as :func:`~drake_belief.fuse` weighs it (the robot's cells counted as swept)."""
-    evidence = occupancy.copy()
+def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> FootprintScorer:
+    """Footprint sums of log(p_j / psi) as :func:`~drake_belief.fuse` weighs the cells (the robot's cells counted
+    as swept), each cell's ratio computed when a footprint first reaches it: no pass over the grid's other cells."""
+    state = occupancy.copy()  # one state (copy-on-write: nothing copied)
+    mask = flat = None
     if robot_cells is not None:
-        mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
-        if mask.any():
-            evidence.mark_swept(mask)
-    return cell_log_ratios_kernel(
-        evidence.log_odds.reshape(-1),
-        evidence.swept.reshape(-1),
-        swept_log_odds(evidence),
-        float(np.float64(evidence.prior_log_odds)),
+        mask, flat = cell_set(occupancy.grid, robot_cells, "robot_cells")
+    return FootprintScorer(
+        state.log_odds.reshape(-1),
+        state.swept.reshape(-1),
+        swept_log_odds(state),
+        float(np.float64(state.prior_log_odds)),
+        robot_mask=mask,
+        robot_indices=flat,
     )
 
 
@@ -404,7 +404,7 @@ def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
     for k, parts in enumerate(parts_list):
         prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
         footprints.append(prints)
-        term = log_mix[k] + footprint_sums_kernel(prints[2], prints[3], ratios)
+        term = log_mix[k] + ratios.sums(prints[2], prints[3])
         total = term if total is None else np.logaddexp(total, term)
     assert total is not None  # a group has a type
     return total, footprints
@@ -523,11 +523,9 @@ def draw_sample_set(
         caches = [{}]  # boxes shared by the types are voxelised once
         footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
         if ratios is not None and options.max_stages > 0:
-            scores = log_mix[0] + footprint_sums_kernel(footprints[0][2], footprints[0][3], ratios)
+            scores = log_mix[0] + ratios.sums(footprints[0][2], footprints[0][3])
             for k in range(1, len(members)):
-                scores = np.logaddexp(
-                    scores, log_mix[k] + footprint_sums_kernel(footprints[k][2], footprints[k][3], ratios)
-                )
+                scores = np.logaddexp(scores, log_mix[k] + ratios.sums(footprints[k][2], footprints[k][3]))
             if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
                 fit = _adapt(
                     grid,

@@ -382,6 +382,23 @@ def cell_indices(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.n
     return np.unique(flat)
 
 
+def cell_set(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A cell set checked against ``grid`` (:func:`cell_indices`'s rule) with no pass over the grid's cells.
+
+    Returns:
+        ``(mask, None)`` for a bool mask: the caller's array as a flat view (a copy only when it is not
+        contiguous); ``(None, indices)`` for flat indices: sorted, unique, int64.
+
+    Raises:
+        The errors of :func:`cell_indices`.
+    """
+    mask, flat = _cell_set(grid, cells, name)
+    if mask is not None:
+        return mask, None
+    assert flat is not None
+    return None, np.unique(flat)
+
+
 def cell_mask(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndarray:
     """A new C-ordered bool array of ``grid.shape`` holding a cell set (:func:`cell_indices`'s rule).
 
@@ -396,4 +413,4 @@ def cell_mask(grid: VoxelGrid, cells: ArrayLike, name: str = "cells") -> np.ndar
     return result.reshape(grid.shape)
 
 
-__all__ = ["CELLS_RULE", "VoxelGrid", "cell_indices", "cell_mask", "check_flat_indices"]
+__all__ = ["CELLS_RULE", "VoxelGrid", "cell_indices", "cell_mask", "cell_set", "check_flat_indices"]
