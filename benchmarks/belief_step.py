@@ -27,11 +27,15 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
 - **grid bookkeeping**: the step's copy of the grid (copy-on-write) and ``mark_swept`` of the motion cells;
 - **fusion**: ``BeliefFusion`` (the train of ``benchmarks/fusion_query.py``, two
   types, ``--samples`` pose samples per type) given a changed object belief and
-  the step's new occupancy message every step: ``EvalFusion`` (drawing and
-  voxelising the pose samples, fusing, and the posterior messages it caches;
-  their dense per-cell maps are computed only when a reader asks for them, so
-  none is here: what is left per grid cell is the sampler's per-cell log ratios
-  and marking the robot's cells swept in fusion's copy of the grid);
+  the step's new occupancy message every step: ``EvalFusion`` (the kept pose
+  samples re-weighed for the new belief, or drawn and voxelised afresh when
+  the belief moved too far or the new grid leaves them unrepresentative;
+  fusing; the posterior messages it caches, whose dense per-cell maps are
+  computed only when a reader asks for them, so none is here: what is left per
+  grid cell is marking the robot's cells swept in fusion's copy of the grid),
+  then the per-step unrestricted update a simulator runs, which keeps the
+  step's sample sets in the fusion's state (``BeliefFusion.get_sample_sets``),
+  as ``AddBeliefStack`` in a simulator does;
 - **fusion messages**: its two outputs evaluated (taken from that cache).
 
 Each step's depth image is the scene's with the Panda at the step's end
@@ -278,6 +282,12 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     scene.fusion.get_object_posterior_output_port().Eval(context)
     scene.fusion.get_occupancy_posterior_output_port().Eval(context)
     times["fusion messages"] = time.perf_counter() - start
+
+    # The simulator's per-step unrestricted update: the step's sample sets become the kept ones (from the cache
+    # just evaluated), which the next step re-weighs instead of drawing afresh while they stay representative.
+    start = time.perf_counter()
+    scene.fusion.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    times["fusion"] += time.perf_counter() - start
     found["swept"] = swept
     found["robot cells"] = robot_cells
     return occupancy, times, found

@@ -76,3 +76,17 @@ def test_the_swing_is_continuous_and_returns(bench):
         assert np.max(np.abs(b - a)) <= np.max(np.abs(bench.Q_END - bench.Q_START)) / scene.steps + 1e-12
     np.testing.assert_allclose(scene.configuration(2 * scene.steps), bench.Q_START)
     np.testing.assert_allclose(scene.configuration(scene.steps), bench.Q_END)
+
+
+def test_the_step_keeps_the_sample_sets_as_the_stack_does(bench):
+    scene = bench.make_scene(64, 48, 0.04, samples=8, threads=1)
+    occupancy, _, _ = bench.step(scene, 0, OccupancyGrid(scene.grid, prior=0.5))
+    kept = scene.fusion.get_sample_sets(scene.fusion_context)
+    assert len(kept) == 1 and kept[0] is not None  # the per-step update stored the step's set
+    for k in (1, 2):
+        occupancy, _, _ = bench.step(scene, k, occupancy)
+        stored = scene.fusion.get_sample_sets(scene.fusion_context)[0]
+        assert stored is not None
+        # The stored set is the one the step fused (kept or redrawn): the fused hypotheses are its poses.
+        posterior = scene.fusion.EvalPosterior(scene.fusion_context)
+        np.testing.assert_array_equal(posterior.objects[0].belief.poses, stored.sampled.belief.poses)
