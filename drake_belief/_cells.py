@@ -130,12 +130,17 @@ def sparse_occupancy(occupancy: OccupancyGrid, cells: np.ndarray, object_cells: 
     return values
 
 
-def occupancy_near_objects(occupancy: OccupancyGrid, cells: np.ndarray, object_cells: np.ndarray) -> np.ndarray:
-    """s_j + p_j (1 - s_j) at the given cells only (elsewhere the posterior is the grid's p_j)."""
+def occupancy_near_objects(
+    occupancy: OccupancyGrid, cells: np.ndarray, object_cells: np.ndarray, robot_cells: np.ndarray | None = None
+) -> np.ndarray:
+    """s_j + p_j (1 - s_j) at the given cells only (elsewhere the posterior is the grid's p_j); a bool mask
+    ``robot_cells`` of the grid's shape counts those cells as swept too (read at ``cells`` only)."""
     log_odds = occupancy.log_odds.reshape(-1)[cells].astype(np.float64)
     with np.errstate(over="ignore"):
         p = 1.0 / (1.0 + np.exp(-log_odds))
     p[occupancy.swept.reshape(-1)[cells]] = occupancy.swept_occupancy
+    if robot_cells is not None:
+        p[robot_cells.reshape(-1)[cells]] = occupancy.swept_occupancy
     return object_cells + p * (1.0 - object_cells)
 
 

@@ -47,6 +47,7 @@ from typing import cast
 import numpy as np
 
 from drake_belief._fusion_kernels import (
+    FootprintScorer,
     cell_log_ratios_kernel,
     footprint_sums_kernel,
     hypothesis_scores_kernel,
@@ -103,6 +104,17 @@ def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.
         swept_log_odds(occupancy),
         float(np.float64(occupancy.prior_log_odds)),
         occupancy.grid.num_cells,
+    )
+
+
+def _scorer(occupancy: OccupancyGrid, robot_flat: np.ndarray | None) -> FootprintScorer:
+    """Footprint sums of log(p_j / psi) with the robot's cells (a flat bool mask, or None) counted as swept."""
+    return FootprintScorer(
+        occupancy.log_odds.reshape(-1),
+        occupancy.swept.reshape(-1),
+        swept_log_odds(occupancy),
+        float(np.float64(occupancy.prior_log_odds)),
+        robot_mask=robot_flat,
     )
 
 
@@ -289,19 +301,33 @@ def fuse(
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
     robot_mask = None
     occupancy = occupancy.copy()  # one state for the whole fusion, whatever another thread does to the grid
-    evidence = occupancy.copy()
     if robot_cells is not None:
         robot_mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
         robot_mask.setflags(write=False)
-        if robot_mask.any():
-            evidence.mark_swept(robot_mask)
     flats = None if contact_sets is None else contact_set_indices(occupancy.grid, contact_sets)
     generator = _generator(rng)  # one stream for every sampled group
     stuff_prior = None if contact_stuff_prior is None else float(contact_stuff_prior)
+    explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
+    shared = len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells
+    evidence = None  # explicit beliefs alone: the robot's cells folded in where footprints reach them
+    if flats or any(isinstance(b, DensePoseBelief) for b in belief_list):
+        # Dense fusion and contact sets read the whole grid: the robot's cells marked swept on a copy.
+        evidence = occupancy.copy()
+        if robot_mask is not None and robot_mask.any():
+            evidence.mark_swept(robot_mask)
     components = contact_components(flats, evidence, stuff_prior) if flats else None
 
-    explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
-    if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
+    if evidence is None:
+        # Each cell's ratio computed once, where a footprint first reaches it (the per-cell formula and summation
+        # order of hypothesis_log_scores with the robot's cells swept, so the same numbers); one scorer for
+        # every object when they hold many entries per cell.
+        robot_flat = None if robot_mask is None else robot_mask.reshape(-1)
+        scorer = _scorer(occupancy, robot_flat) if shared else None
+        scores = []
+        for b in belief_list:
+            assert isinstance(b, ObjectBelief)  # a dense belief needs the evidence grid
+            scores.append((scorer or _scorer(occupancy, robot_flat)).sums(b.footprint_indices, b.footprint_offsets))
+    elif shared:
         # Many footprint entries per cell: every cell's ratio once, then one gather per entry (the same
         # per-cell formula and summation order as hypothesis_log_scores, so the same numbers).
         ratios = cell_log_ratios_kernel(
@@ -326,7 +352,7 @@ def fuse(
         if on_inconsistent == "raise":
             raise
         objects = [
-            DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
+            DenseObjectPosterior(b, np.array(b.prior), cast(OccupancyGrid, evidence).copy(), float("nan"), 1)
             if isinstance(b, DensePoseBelief)
             else ObjectPosterior(b, np.array(b.probabilities), cast(np.ndarray, scores[i]))  # explicit: scored
             for i, b in enumerate(belief_list)

@@ -96,8 +96,9 @@ class Posterior:
     ):
         self._grid = occupancy.grid
         self._original = occupancy.copy()
-        # The grid fusion weighed the hypotheses by: the robot's cells counted as swept.
-        self._snapshot = occupancy.copy() if evidence is None else evidence
+        # The grid fusion weighed the hypotheses by: the robot's cells counted as swept (None: this grid with
+        # ``robot_cells`` marked swept, built when first read; the cell arrays need only the robot's mask).
+        self._snapshot = evidence
         if robot_cells is None:
             robot_cells = np.zeros(self._grid.shape, dtype=bool)
             robot_cells.setflags(write=False)
@@ -185,7 +186,7 @@ class Posterior:
         evidence grid's own :meth:`~OccupancyGrid.fusion_probabilities`.
         """
         if self._evidence_probabilities is None:
-            if self._snapshot is self._original or not self._robot_cells.any():
+            if not self._robot_cells.any():
                 values = self.grid_probabilities()
             else:
                 values = self._evidence_copy()
@@ -195,14 +196,23 @@ class Posterior:
 
     def _evidence_copy(self) -> np.ndarray:
         """A new, writable array of :meth:`evidence_probabilities`' values."""
-        if self._evidence_probabilities is not None or self._snapshot is self._original or not self._robot_cells.any():
+        if self._evidence_probabilities is not None or not self._robot_cells.any():
             return np.array(self.evidence_probabilities())
-        if self._snapshot.log_odds is not self._original.log_odds:
+        if self._snapshot is not None and self._snapshot.log_odds is not self._original.log_odds:
             return np.array(_cells.grid_fusion_probabilities(self._snapshot))
         # fuse's evidence: the grid's own state with the robot's cells marked swept.
         values = np.array(self.grid_probabilities())
-        values[self._robot_cells] = self._snapshot.swept_occupancy
+        values[self._robot_cells] = self._original.swept_occupancy
         return values
+
+    def _evidence(self) -> OccupancyGrid:
+        """The grid fusion weighed the hypotheses by (built on first read: a whole-grid mark of the robot's cells)."""
+        if self._snapshot is None:
+            snapshot = self._original.copy()
+            if self._robot_cells.any():
+                snapshot.mark_swept(self._robot_cells)
+            self._snapshot = snapshot
+        return self._snapshot
 
     def effective_sample_size(self) -> dict[tuple[int, ...], float]:
         """Kish's effective sample size, (sum w)^2 / sum w^2, of each sampled group's weighted joint samples.
@@ -278,7 +288,7 @@ class Posterior:
 
         Costs nothing per cell (copy-on-write); its p_j are :meth:`evidence_probabilities`.
         """
-        return self._snapshot.copy()
+        return self._evidence().copy()
 
     def sample_worlds(self, n: int, seed=None) -> tuple[np.ndarray, np.ndarray]:
         """Draw ``n`` joint worlds from the fused model: which cells are occupied, and by which object states.
@@ -537,7 +547,10 @@ class Posterior:
         included too (there the posterior is conditioned on the sets).
         """
         cells, s = self._near_objects()
-        values = _cells.occupancy_near_objects(self._snapshot, cells, s)
+        if self._snapshot is None:  # the grid's own values, the robot's cells at the swept occupancy
+            values = _cells.occupancy_near_objects(self._original, cells, s, self._robot_cells)
+        else:
+            values = _cells.occupancy_near_objects(self._snapshot, cells, s)
         if self._contact is not None:
             # The contact sets' cells differ from the grid's own too: their values replace or join these.
             contact_cells, contact_values = self._contact_occupancy()
