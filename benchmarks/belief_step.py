@@ -142,6 +142,7 @@ class BeliefStepScene:
     diagram: object = None
     context: object = None
     fusion_context: object = None
+    update_context: object = None  # the fusion's scratch context, whose state receives its per-step update
     camera: object = None
     beliefs: list = field(default_factory=list)
     steps: int = 0
@@ -210,6 +211,7 @@ def make_scene(
         diagram=diagram,
         context=diagram.CreateDefaultContext(),
         fusion_context=fusion.CreateDefaultContext(),
+        update_context=fusion.CreateDefaultContext(),
         camera=DepthRenderCamera(
             RenderCameraCore(
                 "vtk",
@@ -283,10 +285,14 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     scene.fusion.get_occupancy_posterior_output_port().Eval(context)
     times["fusion messages"] = time.perf_counter() - start
 
-    # The simulator's per-step unrestricted update: the step's sample sets become the kept ones (from the cache
-    # just evaluated), which the next step re-weighs instead of drawing afresh while they stay representative.
+    # The simulator's per-step unrestricted update: computed from the context as it is (the cache just
+    # evaluated) into a separate state, then made the context's, so the step's sample sets become the kept ones,
+    # which the next step re-weighs instead of drawing afresh while they stay representative.
     start = time.perf_counter()
-    scene.fusion.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    update = scene.update_context.get_mutable_state()
+    scene.fusion.CalcForcedUnrestrictedUpdate(context, update)
+    for index in range(context.num_abstract_states()):
+        context.SetAbstractState(index, update.get_abstract_state().get_value(index).get_value())
     times["fusion"] += time.perf_counter() - start
     found["swept"] = swept
     found["robot cells"] = robot_cells
