@@ -31,8 +31,10 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
   samples re-weighed for the new belief, or drawn and voxelised afresh when
   the belief moved too far or the new grid leaves them unrepresentative;
   fusing; the posterior messages it caches, whose dense per-cell maps are
-  computed only when a reader asks for them, so none is here: what is left per
-  grid cell is marking the robot's cells swept in fusion's copy of the grid),
+  computed only when a reader asks for them, so none is here; hypotheses are
+  scored from the cells their footprints index, the robot's cells folded in
+  there: what is left per grid cell is ``fuse``'s checked copy of the robot's
+  cell mask),
   then the per-step unrestricted update a simulator runs, which keeps the
   step's sample sets in the fusion's state (``BeliefFusion.get_sample_sets``),
   as ``AddBeliefStack`` in a simulator does;

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from drake_belief._jit import njit
+from drake_belief._log_odds import swept_log_odds
 
 
 @njit
@@ -105,7 +106,8 @@ def pair_marginals_kernel(overlaps, p_a, p_b):  # pragma: no cover (compiled)
 
 
 def cell_log_ratios_kernel(log_odds, swept, swept_log_odds, prior_log_odds):
-    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel.
+    """log(p_j / psi) of every cell (swept cells at ``swept_log_odds``), the formula of hypothesis_scores_kernel
+    (the whole-grid reference of :class:`FootprintScorer`).
 
     The result is allocated by numpy, which asks the operating system for huge pages for a large array
     (where it offers them only on request, a first touch of numba's own allocation costs several times more
@@ -173,6 +175,19 @@ class FootprintScorer:
         self._robot_mask, self._robot_indices = robot_mask, robot_indices
         self._low, self._ratio, self._known = 0, np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.bool_)
         self._robot = np.zeros(0, dtype=np.bool_)
+
+    @classmethod
+    def of_grid(cls, occupancy, robot_mask=None, robot_indices=None) -> FootprintScorer:
+        """The scorer of an :class:`~drake_belief.grid.OccupancyGrid`'s state (the robot's cells as above)."""
+        state = occupancy.copy()  # one state (copy-on-write: nothing copied)
+        return cls(
+            state.log_odds.reshape(-1),
+            state.swept.reshape(-1),
+            swept_log_odds(state),
+            float(np.float64(state.prior_log_odds)),
+            robot_mask=robot_mask,
+            robot_indices=robot_indices,
+        )
 
     def sums(self, indices, offsets):
         """(H,) float64: sum over ``indices[offsets[h]:offsets[h + 1]]`` of each cell's log ratio."""

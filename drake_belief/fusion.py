@@ -48,8 +48,6 @@ import numpy as np
 
 from drake_belief._fusion_kernels import (
     FootprintScorer,
-    cell_log_ratios_kernel,
-    footprint_sums_kernel,
     hypothesis_scores_kernel,
     pair_marginals_kernel,
 )
@@ -104,17 +102,6 @@ def hypothesis_log_scores(belief: ObjectBelief, occupancy: OccupancyGrid) -> np.
         swept_log_odds(occupancy),
         float(np.float64(occupancy.prior_log_odds)),
         occupancy.grid.num_cells,
-    )
-
-
-def _scorer(occupancy: OccupancyGrid, robot_flat: np.ndarray | None) -> FootprintScorer:
-    """Footprint sums of log(p_j / psi) with the robot's cells (a flat bool mask, or None) counted as swept."""
-    return FootprintScorer(
-        occupancy.log_odds.reshape(-1),
-        occupancy.swept.reshape(-1),
-        swept_log_odds(occupancy),
-        float(np.float64(occupancy.prior_log_odds)),
-        robot_mask=robot_flat,
     )
 
 
@@ -317,33 +304,20 @@ def fuse(
             evidence.mark_swept(robot_mask)
     components = contact_components(flats, evidence, stuff_prior) if flats else None
 
-    if evidence is None:
-        # Each cell's ratio computed once, where a footprint first reaches it (the per-cell formula and summation
-        # order of hypothesis_log_scores with the robot's cells swept, so the same numbers); one scorer for
-        # every object when they hold many entries per cell.
-        robot_flat = None if robot_mask is None else robot_mask.reshape(-1)
-        scorer = _scorer(occupancy, robot_flat) if shared else None
-        scores = []
-        for b in belief_list:
-            assert isinstance(b, ObjectBelief)  # a dense belief needs the evidence grid
-            scores.append((scorer or _scorer(occupancy, robot_flat)).sums(b.footprint_indices, b.footprint_offsets))
-    elif shared:
-        # Many footprint entries per cell: every cell's ratio once, then one gather per entry (the same
-        # per-cell formula and summation order as hypothesis_log_scores, so the same numbers).
-        ratios = cell_log_ratios_kernel(
-            evidence.log_odds.reshape(-1),
-            evidence.swept.reshape(-1),
-            swept_log_odds(evidence),
-            float(np.float64(evidence.prior_log_odds)),
+    # Each cell's ratio computed once, where a footprint first reaches it, the robot's cells counted as swept
+    # there (or already marked on the evidence grid); one scorer for every object when they hold many entries
+    # per cell. The per-cell formula and summation order of hypothesis_log_scores, so the same numbers.
+    grid_scored, robot_flat = (occupancy, robot_mask) if evidence is None else (evidence, None)
+    robot_flat = None if robot_flat is None else robot_flat.reshape(-1)
+    shared_scorer = FootprintScorer.of_grid(grid_scored, robot_flat) if shared else None
+    scores = [
+        None
+        if isinstance(b, DensePoseBelief)
+        else (shared_scorer or FootprintScorer.of_grid(grid_scored, robot_flat)).sums(
+            b.footprint_indices, b.footprint_offsets
         )
-        scores = [
-            None
-            if isinstance(b, DensePoseBelief)
-            else footprint_sums_kernel(b.footprint_indices, b.footprint_offsets, ratios)
-            for b in belief_list
-        ]
-    else:
-        scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
+        for b in belief_list
+    ]
     try:
         objects, groups, contact = _fuse_groups(
             belief_list, scores, evidence, max_joint, sample_count, generator, flats, components

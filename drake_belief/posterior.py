@@ -286,7 +286,9 @@ class Posterior:
     def evidence_grid(self) -> OccupancyGrid:
         """A copy of the grid fusion weighed the hypotheses by: the robot's cells counted as swept.
 
-        Costs nothing per cell (copy-on-write); its p_j are :meth:`evidence_probabilities`.
+        Copy-on-write; with robot cells, the first read marks them swept on a copy of the grid (``fuse``
+        scores hypotheses from the robot's mask at their cells, and builds this grid only for dense
+        beliefs and contact sets). Its p_j are :meth:`evidence_probabilities`.
         """
         return self._evidence().copy()
 

@@ -60,7 +60,6 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from drake_belief._fusion_kernels import FootprintScorer
-from drake_belief._log_odds import swept_log_odds
 from drake_belief.belief import ObjectBelief
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.grid import OccupancyGrid
@@ -288,18 +287,10 @@ def _from_normals(normals: np.ndarray, mean: np.ndarray, covariance: np.ndarray)
 def _log_ratios(occupancy: OccupancyGrid, robot_cells) -> FootprintScorer:
     """Footprint sums of log(p_j / psi) as :func:`~drake_belief.fuse` weighs the cells (the robot's cells counted
     as swept), each cell's ratio computed when a footprint first reaches it: no pass over the grid's other cells."""
-    state = occupancy.copy()  # one state (copy-on-write: nothing copied)
     mask = flat = None
     if robot_cells is not None:
         mask, flat = cell_set(occupancy.grid, robot_cells, "robot_cells")
-    return FootprintScorer(
-        state.log_odds.reshape(-1),
-        state.swept.reshape(-1),
-        swept_log_odds(state),
-        float(np.float64(state.prior_log_odds)),
-        robot_mask=mask,
-        robot_indices=flat,
-    )
+    return FootprintScorer.of_grid(occupancy, mask, flat)
 
 
 def _footprints(grid: VoxelGrid, parts, draws: np.ndarray, cache=None):

@@ -15,15 +15,22 @@ def same(a, b):
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
-@pytest.mark.parametrize("objects, shape", [(1, (16, 12, 9)), (2, (16, 12, 9)), (5, (7, 6, 5)), (3, (9, 8, 6))])
+# (A contact set couples the objects it may meet into one enumerated group: only few objects with one.)
+CASES = [(1, (16, 12, 9), False), (2, (16, 12, 9), False), (5, (7, 6, 5), False), (3, (9, 8, 6), False)]
+CASES += [(1, (16, 12, 9), True), (2, (16, 12, 9), True)]
+
+
+@pytest.mark.parametrize("objects, shape, contact", CASES)
 @pytest.mark.parametrize("seed", range(3))
-def test_robot_cells_folded_in_equal_the_grid_with_them_marked_swept(seed, objects, shape):
+def test_robot_cells_folded_in_equal_the_grid_with_them_marked_swept(seed, objects, shape, contact):
     occupancy, beliefs, robot = scene(seed, objects, shape)
     marked = occupancy.copy()
     marked.mark_swept(robot)
+    # A contact set (the evidence grid built whole) at cells the first object's hypotheses cover.
+    sets = [np.unique(beliefs[0].footprint_indices)[:3]] if contact else None
     for cells in (robot, np.flatnonzero(robot)):
-        ours = fuse(beliefs, occupancy, robot_cells=cells, on_inconsistent="filter", rng=5)
-        reference = fuse(beliefs, marked, on_inconsistent="filter", rng=5)
+        ours = fuse(beliefs, occupancy, robot_cells=cells, contact_sets=sets, on_inconsistent="filter", rng=5)
+        reference = fuse(beliefs, marked, contact_sets=sets, on_inconsistent="filter", rng=5)
         assert ours.consistent == reference.consistent and ours.groups == reference.groups
         for a, b in zip(ours.objects, reference.objects):
             assert same(a.probabilities, b.probabilities) and same(a.log_scores, b.log_scores)
