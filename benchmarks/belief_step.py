@@ -27,11 +27,17 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
 - **grid bookkeeping**: the step's copy of the grid (copy-on-write) and ``mark_swept`` of the motion cells;
 - **fusion**: ``BeliefFusion`` (the train of ``benchmarks/fusion_query.py``, two
   types, ``--samples`` pose samples per type) given a changed object belief and
-  the step's new occupancy message every step: ``EvalFusion`` (drawing and
-  voxelising the pose samples, fusing, and the posterior messages it caches;
-  their dense per-cell maps are computed only when a reader asks for them, so
-  none is here: what is left per grid cell is the sampler's per-cell log ratios
-  and marking the robot's cells swept in fusion's copy of the grid);
+  the step's new occupancy message every step: ``EvalFusion`` (the kept pose
+  samples re-weighed for the new belief, or drawn and voxelised afresh when
+  the belief moved too far or the new grid leaves them unrepresentative;
+  fusing; the posterior messages it caches, whose dense per-cell maps are
+  computed only when a reader asks for them, so none is here; hypotheses are
+  scored from the cells their footprints index, the robot's cells folded in
+  there: what is left per grid cell is ``fuse``'s checked copy of the robot's
+  cell mask),
+  then the per-step unrestricted update a simulator runs, which keeps the
+  step's sample sets in the fusion's state (``BeliefFusion.get_sample_sets``),
+  as ``AddBeliefStack`` in a simulator does;
 - **fusion messages**: its two outputs evaluated (taken from that cache).
 
 Each step's depth image is the scene's with the Panda at the step's end
@@ -138,6 +144,7 @@ class BeliefStepScene:
     diagram: object = None
     context: object = None
     fusion_context: object = None
+    update_context: object = None  # the fusion's scratch context, whose state receives its per-step update
     camera: object = None
     beliefs: list = field(default_factory=list)
     steps: int = 0
@@ -206,6 +213,7 @@ def make_scene(
         diagram=diagram,
         context=diagram.CreateDefaultContext(),
         fusion_context=fusion.CreateDefaultContext(),
+        update_context=fusion.CreateDefaultContext(),
         camera=DepthRenderCamera(
             RenderCameraCore(
                 "vtk",
@@ -278,6 +286,16 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     scene.fusion.get_object_posterior_output_port().Eval(context)
     scene.fusion.get_occupancy_posterior_output_port().Eval(context)
     times["fusion messages"] = time.perf_counter() - start
+
+    # The simulator's per-step unrestricted update: computed from the context as it is (the cache just
+    # evaluated) into a separate state, then made the context's, so the step's sample sets become the kept ones,
+    # which the next step re-weighs instead of drawing afresh while they stay representative.
+    start = time.perf_counter()
+    update = scene.update_context.get_mutable_state()
+    scene.fusion.CalcForcedUnrestrictedUpdate(context, update)
+    for index in range(context.num_abstract_states()):
+        context.SetAbstractState(index, update.get_abstract_state().get_value(index).get_value())
+    times["fusion"] += time.perf_counter() - start
     found["swept"] = swept
     found["robot cells"] = robot_cells
     return occupancy, times, found

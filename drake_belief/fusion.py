@@ -47,8 +47,7 @@ from typing import cast
 import numpy as np
 
 from drake_belief._fusion_kernels import (
-    cell_log_ratios_kernel,
-    footprint_sums_kernel,
+    FootprintScorer,
     hypothesis_scores_kernel,
     pair_marginals_kernel,
 )
@@ -289,35 +288,36 @@ def fuse(
     sample_count = _positive_count(num_joint_samples, "num_joint_samples")
     robot_mask = None
     occupancy = occupancy.copy()  # one state for the whole fusion, whatever another thread does to the grid
-    evidence = occupancy.copy()
     if robot_cells is not None:
         robot_mask = cell_mask(occupancy.grid, robot_cells, "robot_cells")
         robot_mask.setflags(write=False)
-        if robot_mask.any():
-            evidence.mark_swept(robot_mask)
     flats = None if contact_sets is None else contact_set_indices(occupancy.grid, contact_sets)
     generator = _generator(rng)  # one stream for every sampled group
     stuff_prior = None if contact_stuff_prior is None else float(contact_stuff_prior)
+    explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
+    shared = len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells
+    evidence = None  # explicit beliefs alone: the robot's cells folded in where footprints reach them
+    if flats or any(isinstance(b, DensePoseBelief) for b in belief_list):
+        # Dense fusion and contact sets read the whole grid: the robot's cells marked swept on a copy.
+        evidence = occupancy.copy()
+        if robot_mask is not None and robot_mask.any():
+            evidence.mark_swept(robot_mask)
     components = contact_components(flats, evidence, stuff_prior) if flats else None
 
-    explicit_entries = sum(b.footprint_indices.shape[0] for b in belief_list if isinstance(b, ObjectBelief))
-    if len(belief_list) > 1 and explicit_entries >= occupancy.grid.num_cells:
-        # Many footprint entries per cell: every cell's ratio once, then one gather per entry (the same
-        # per-cell formula and summation order as hypothesis_log_scores, so the same numbers).
-        ratios = cell_log_ratios_kernel(
-            evidence.log_odds.reshape(-1),
-            evidence.swept.reshape(-1),
-            swept_log_odds(evidence),
-            float(np.float64(evidence.prior_log_odds)),
+    # Each cell's ratio computed once, where a footprint first reaches it, the robot's cells counted as swept
+    # there (or already marked on the evidence grid); one scorer for every object when they hold many entries
+    # per cell. The per-cell formula and summation order of hypothesis_log_scores, so the same numbers.
+    grid_scored, robot_flat = (occupancy, robot_mask) if evidence is None else (evidence, None)
+    robot_flat = None if robot_flat is None else robot_flat.reshape(-1)
+    shared_scorer = FootprintScorer.of_grid(grid_scored, robot_flat) if shared else None
+    scores = [
+        None
+        if isinstance(b, DensePoseBelief)
+        else (shared_scorer or FootprintScorer.of_grid(grid_scored, robot_flat)).sums(
+            b.footprint_indices, b.footprint_offsets
         )
-        scores = [
-            None
-            if isinstance(b, DensePoseBelief)
-            else footprint_sums_kernel(b.footprint_indices, b.footprint_offsets, ratios)
-            for b in belief_list
-        ]
-    else:
-        scores = [None if isinstance(b, DensePoseBelief) else hypothesis_log_scores(b, evidence) for b in belief_list]
+        for b in belief_list
+    ]
     try:
         objects, groups, contact = _fuse_groups(
             belief_list, scores, evidence, max_joint, sample_count, generator, flats, components
@@ -326,7 +326,7 @@ def fuse(
         if on_inconsistent == "raise":
             raise
         objects = [
-            DenseObjectPosterior(b, np.array(b.prior), evidence.copy(), float("nan"), 1)
+            DenseObjectPosterior(b, np.array(b.prior), cast(OccupancyGrid, evidence).copy(), float("nan"), 1)
             if isinstance(b, DensePoseBelief)
             else ObjectPosterior(b, np.array(b.probabilities), cast(np.ndarray, scores[i]))  # explicit: scored
             for i, b in enumerate(belief_list)
