@@ -6,7 +6,7 @@ impossible), every other cell holds stuff with probability psi (or a per-cell st
 grid's evidence enters as the likelihood ratio odds(p_j) / odds(psi), as in
 :mod:`fusion_reference`. A world counts only if every contact set holds an
 occupied cell (labelled or stuff). Only for tiny worlds; used by
-``tests/test_contact_sets.py``.
+``tests/test_contact_sets.py`` and ``tests/test_contact_stuff_prior.py``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+
+from drake_belief import collision_probability, expected_information_gain
 
 
 def brute_force_contact(footprints_per_object, priors_per_object, p, psi, contact_sets, motions=(), stuff_prior=None):
@@ -113,3 +115,22 @@ def information_gain_bits(table: np.ndarray) -> float:
         return float(-(values * np.log2(values)).sum())
 
     return entropy(table.sum(axis=1)) + entropy(table.sum(axis=0)) - entropy(table.reshape(-1))
+
+
+def assert_agrees_with_enumeration(posterior, reference, queries, tolerance):
+    """The posterior's marginals, joints, cell occupancy and its queries' values (collision probability,
+    information gain) against :func:`brute_force_contact`'s ``reference`` for the same ``queries``."""
+    for i in range(len(posterior.objects)):
+        np.testing.assert_allclose(posterior.objects[i].probabilities, reference["marginals"][i], atol=tolerance)
+    for (i, k), joint in reference["joints"].items():
+        np.testing.assert_allclose(posterior.joint(i, k), joint, atol=tolerance)
+    np.testing.assert_allclose(posterior.occupancy.reshape(-1), reference["occupancy"], atol=tolerance)
+    for m, query in enumerate(queries):
+        motion, ignore, stuff = query if isinstance(query, tuple) else (query, (), None)
+        value = collision_probability(posterior, np.array(motion), ignore_objects=ignore, stuff_cells=stuff)
+        assert abs(value - reference["collision"][m]) <= tolerance, (query, value, reference["collision"][m])
+        if ignore:
+            continue
+        for i in range(len(posterior.objects)):
+            gain = expected_information_gain(posterior, np.array(motion), i, stuff_cells=stuff)
+            assert abs(gain - information_gain_bits(reference["contact"][m][i])) <= tolerance, (query, i)

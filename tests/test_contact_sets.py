@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from contact_reference import brute_force_contact, information_gain_bits
+from contact_reference import assert_agrees_with_enumeration, brute_force_contact
 
 from drake_belief import (
     CellOutOfGridError,
@@ -17,7 +17,6 @@ from drake_belief import (
     OccupancyGrid,
     VoxelGrid,
     collision_probability,
-    expected_information_gain,
     fuse,
 )
 from drake_belief.contact_sets import MAX_SETS_PER_COMPONENT, ContactComponent
@@ -26,9 +25,9 @@ PSI = 0.3
 TOLERANCE = 1e-9
 
 
-def world(probabilities, robot=None):
+def world(probabilities, robot=None, psi=PSI):
     grid = VoxelGrid((len(probabilities), 1, 1), 1.0)
-    occupancy = OccupancyGrid(grid, prior=PSI)
+    occupancy = OccupancyGrid(grid, prior=psi)
     occupancy.set_probabilities(np.array(probabilities, dtype=np.float64).reshape(grid.shape))
     if robot is not None:
         mask = np.zeros(grid.num_cells, dtype=bool)
@@ -85,9 +84,9 @@ CASES = [
 ]
 
 
-def fused(case, **options):
+def fused(case, psi=PSI, **options):
     _, probabilities, footprints, priors, sets, robot = case
-    grid, occupancy = world(probabilities, robot)
+    grid, occupancy = world(probabilities, robot, psi)
     beliefs = [ObjectBelief(f, q, name=f"o{i}") for i, (f, q) in enumerate(zip(footprints, priors))]
     return grid, occupancy, beliefs, fuse(beliefs, occupancy, contact_sets=sets, **options)
 
@@ -102,24 +101,11 @@ def test_object_and_cell_posteriors_and_queries_match_enumeration(case):
     p = occupancy.fusion_probabilities().reshape(-1)
     queries = MOTIONS + [([2, 3, 4], (0,), None), ([1, 4, 5, 6], (), [4, 6]), ([0, 1, 2], (0,), [2])]
     reference = brute_force_contact(footprints, priors, p, PSI, sets, queries)
-    for i in range(len(beliefs)):
-        np.testing.assert_allclose(posterior.objects[i].probabilities, reference["marginals"][i], atol=TOLERANCE)
-    for (i, k), joint in reference["joints"].items():
-        np.testing.assert_allclose(posterior.joint(i, k), joint, atol=TOLERANCE)
-    np.testing.assert_allclose(posterior.occupancy.reshape(-1), reference["occupancy"], atol=TOLERANCE)
+    assert_agrees_with_enumeration(posterior, reference, queries, TOLERANCE)
     cells, values = posterior.occupancy_near_objects()
     np.testing.assert_allclose(values, reference["occupancy"][cells], atol=TOLERANCE)
     outside = np.setdiff1d(np.arange(grid.num_cells), cells)
     np.testing.assert_allclose(posterior.evidence_probabilities().reshape(-1)[outside], reference["occupancy"][outside])
-    for m, query in enumerate(queries):
-        motion, ignore, stuff = query if isinstance(query, tuple) else (query, (), None)
-        value = collision_probability(posterior, np.array(motion), ignore_objects=ignore, stuff_cells=stuff)
-        assert abs(value - reference["collision"][m]) <= TOLERANCE, (query, value, reference["collision"][m])
-        if ignore:
-            continue
-        for i in range(len(beliefs)):
-            gain = expected_information_gain(posterior, np.array(motion), i, stuff_cells=stuff)
-            assert abs(gain - information_gain_bits(reference["contact"][m][i])) <= TOLERANCE, (query, i)
 
 
 def test_a_set_coupling_two_objects_merges_their_groups():

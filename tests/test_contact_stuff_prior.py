@@ -12,17 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from contact_reference import brute_force_contact, information_gain_bits
+from contact_reference import assert_agrees_with_enumeration, brute_force_contact
 from test_contact_sets import CASES as GIVEN_CASES
-from test_contact_sets import MOTIONS, TOLERANCE
+from test_contact_sets import MOTIONS, TOLERANCE, fused, world
 
 from drake_belief import (
     InvalidParameterError,
     ObjectBelief,
-    OccupancyGrid,
-    VoxelGrid,
-    collision_probability,
-    expected_information_gain,
     fuse,
 )
 
@@ -31,22 +27,8 @@ STUFF_PRIOR = 0.02
 CASES = [(name, [PSI if v == 0.3 else v for v in p], *rest) for name, p, *rest in GIVEN_CASES]
 
 
-def world(probabilities, robot=None):
-    grid = VoxelGrid((len(probabilities), 1, 1), 1.0)
-    occupancy = OccupancyGrid(grid, prior=PSI)
-    occupancy.set_probabilities(np.array(probabilities, dtype=np.float64).reshape(grid.shape))
-    if robot is not None:
-        mask = np.zeros(grid.num_cells, dtype=bool)
-        mask[robot] = True
-        occupancy.mark_swept(mask.reshape(grid.shape))
-    return grid, occupancy
-
-
 def fused_with_prior(case, prior):
-    _, probabilities, footprints, priors, sets, robot = case
-    grid, occupancy = world(probabilities, robot)
-    beliefs = [ObjectBelief(f, q, name=f"o{i}") for i, (f, q) in enumerate(zip(footprints, priors))]
-    return grid, occupancy, beliefs, fuse(beliefs, occupancy, contact_sets=sets, contact_stuff_prior=prior)
+    return fused(case, psi=PSI, contact_stuff_prior=prior)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
@@ -61,20 +43,7 @@ def test_posteriors_and_queries_match_enumeration_with_a_contact_stuff_prior(cas
     stuff_prior = np.where(no_evidence & in_a_set, STUFF_PRIOR, PSI)
     queries = MOTIONS + [([2, 3, 4], (0,), None), ([1, 4, 5, 6], (), [4, 6]), ([0, 1, 2], (0,), [2])]
     reference = brute_force_contact(footprints, priors, p, PSI, sets, queries, stuff_prior=stuff_prior)
-    for i in range(len(beliefs)):
-        np.testing.assert_allclose(posterior.objects[i].probabilities, reference["marginals"][i], atol=TOLERANCE)
-    for (i, k), joint in reference["joints"].items():
-        np.testing.assert_allclose(posterior.joint(i, k), joint, atol=TOLERANCE)
-    np.testing.assert_allclose(posterior.occupancy.reshape(-1), reference["occupancy"], atol=TOLERANCE)
-    for m, query in enumerate(queries):
-        motion, ignore, stuff = query if isinstance(query, tuple) else (query, (), None)
-        value = collision_probability(posterior, np.array(motion), ignore_objects=ignore, stuff_cells=stuff)
-        assert abs(value - reference["collision"][m]) <= TOLERANCE, (query, value, reference["collision"][m])
-        if ignore:
-            continue
-        for i in range(len(beliefs)):
-            gain = expected_information_gain(posterior, np.array(motion), i, stuff_cells=stuff)
-            assert abs(gain - information_gain_bits(reference["contact"][m][i])) <= TOLERANCE, (query, i)
+    assert_agrees_with_enumeration(posterior, reference, queries, TOLERANCE)
 
 
 def test_the_grids_prior_as_the_contact_stuff_prior_is_the_literal_model():
@@ -95,7 +64,7 @@ def test_a_rarer_stuff_prior_makes_a_contact_stronger_evidence_for_the_object_th
 @pytest.mark.parametrize("prior", [0.0, 1.0, -0.1, 1.5, float("nan"), True, "0.1", [0.1]])
 def test_a_bad_contact_stuff_prior_is_refused_and_named(prior):
     _, probabilities, footprints, priors, sets, _ = CASES[0]
-    _, occupancy = world(probabilities)
+    _, occupancy = world(probabilities, psi=PSI)
     before = occupancy.log_odds.copy()
     with pytest.raises(InvalidParameterError, match="contact_stuff_prior"):
         fuse([ObjectBelief(footprints[0], priors[0])], occupancy, contact_sets=sets, contact_stuff_prior=prior)
