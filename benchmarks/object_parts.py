@@ -25,20 +25,9 @@ import numpy as np
 
 from drake_belief import BoxPart, CapsulePart, CylinderPart, MeshPart, SpherePart, VoxelGrid, voxelise_parts
 from drake_belief.poses import pose_to_matrix
+from drake_belief.testing import random_rotation
 
 RADIUS, LENGTH = 0.04, 0.10
-
-
-def random_rotation(rng):
-    q = rng.standard_normal(4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def exact_cylinder_cells(grid, X_WO):

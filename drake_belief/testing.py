@@ -13,7 +13,9 @@ cell by cell. Pure numpy (and numba for reading the tree back):
   :func:`outdoor_grid` is the grid around it;
 - :func:`octree_to_dense` reads an OctoMap tree's leaves onto a grid, and
   :func:`octomap_agreement` gives the fraction of cells on which the two maps
-  agree.
+  agree;
+- :func:`random_rotation`: a uniformly random rotation matrix, for tests and
+  benchmarks at random poses.
 
 Points are rounded to float32, as OctoMap stores them; the grids' origins are
 multiples of their resolutions, so that their cells are OctoMap's voxels.
@@ -40,9 +42,24 @@ __all__ = [
     "octree_to_dense",
     "outdoor_grid",
     "outdoor_scene",
+    "random_rotation",
     "table_top_grid",
     "table_top_scene",
 ]
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """A (3, 3) rotation matrix drawn uniformly (the normalised quaternion of four standard normals)."""
+    q = rng.standard_normal(4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
 
 # -- the table-top scene --------------------------------------------------------------------------------------
 

@@ -32,21 +32,10 @@ from drake_belief import (
 )
 from drake_belief.objects import validate_object_specs
 from drake_belief.poses import pose_to_matrix
+from drake_belief.testing import random_rotation
 
 GRID = VoxelGrid((18, 16, 14), 0.02, (-0.05, 0.02, 0.0))
 TOL = 1e-9
-
-
-def random_rotation(rng):
-    q = rng.standard_normal(4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def random_poses(rng, count, upright):
