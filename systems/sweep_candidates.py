@@ -45,6 +45,18 @@ from drake_belief.voxel_grid import VoxelGrid
 SQRT3_2 = 0.5 * math.sqrt(3.0)
 
 
+def _explicit_object_classes(posterior: Posterior, object: int, key, caller: str):
+    """(the object's posterior, each hypothesis's class under ``key``, the number of classes), checked:
+    the posterior, the object index, and that the object is explicit (a dense one has no footprint list)."""
+    check_posterior(posterior)
+    index = check_object_index(len(posterior.objects), object)
+    object_posterior = posterior.objects[index]
+    if isinstance(object_posterior, DenseObjectPosterior):
+        raise InvalidParameterError(f"{caller} needs an explicit object; object {index} is dense")
+    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
+    return object_posterior, classes, count
+
+
 def class_coverage(
     posterior: Posterior, object: int, key: Callable[[Hashable], Hashable] | None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -54,12 +66,7 @@ def class_coverage(
         InvalidParameterError: a bad object index, or a dense object (its hypotheses have no footprint list).
         InvalidTypeError: a posterior that is not a ``Posterior``.
     """
-    check_posterior(posterior)
-    index = check_object_index(len(posterior.objects), object)
-    object_posterior = posterior.objects[index]
-    if isinstance(object_posterior, DenseObjectPosterior):
-        raise InvalidParameterError(f"class_coverage needs an explicit object; object {index} is dense")
-    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
+    object_posterior, classes, count = _explicit_object_classes(posterior, object, key, "class_coverage")
     belief = object_posterior.belief
     cells = posterior.grid.num_cells
     probabilities = np.asarray(object_posterior.probabilities)
@@ -377,12 +384,7 @@ def cleared_share(
     out. Cells outside the region are not counted: a cell that every value
     covers as often rules hypotheses of every value out and tells nothing.
     """
-    check_posterior(posterior)
-    index = check_object_index(len(posterior.objects), object)
-    object_posterior = posterior.objects[index]
-    if isinstance(object_posterior, DenseObjectPosterior):
-        raise InvalidParameterError(f"cleared_share needs an explicit object; object {index} is dense")
-    classes, count = hypothesis_key_classes(object_posterior.labels, key, f"object {index}")
+    object_posterior, classes, count = _explicit_object_classes(posterior, object, key, "cleared_share")
     belief = object_posterior.belief
     probabilities = np.asarray(object_posterior.probabilities)
     hits = (np.asarray(cells, dtype=bool) & np.asarray(region, dtype=bool)).reshape(-1)[belief.footprint_indices]
