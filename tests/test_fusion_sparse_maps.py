@@ -13,8 +13,9 @@ from test_fusion_system import GRID, belief, train_spec
 
 from drake_belief import InvalidParameterError, ObjectBelief, OccupancyGrid, VoxelGrid, fuse
 from drake_belief._cells import type_sums_near
-from drake_belief._fusion_kernels import cell_log_ratios_kernel, hypothesis_scores_kernel, type_cell_sums_kernel
+from drake_belief._fusion_kernels import cell_log_ratios_kernel, type_cell_sums_kernel
 from drake_belief._log_odds import cell_log_ratios, swept_log_odds
+from drake_belief.fusion import hypothesis_log_scores
 from drake_belief.sensor_model import DISTINCT_LOG_ODDS_LIMIT, fusion_probabilities_of, probability_from_log_odds
 from drake_belief.systems import BeliefFusion
 from drake_belief.systems.messages import (
@@ -156,15 +157,7 @@ def test_cell_log_ratios_kernel_is_the_per_cell_formula(seed):
     rng = np.random.default_rng(seed)
     footprints = [rng.choice(occupancy.grid.num_cells, size=int(rng.integers(0, 30)), replace=False) for _ in range(20)]
     one = ObjectBelief(footprints, np.full(20, 0.05))
-    scores = hypothesis_scores_kernel(
-        one.footprint_indices,
-        one.footprint_offsets,
-        occupancy.log_odds.reshape(-1),
-        occupancy.swept.reshape(-1),
-        swept_log_odds(occupancy),
-        float(np.float64(occupancy.prior_log_odds)),
-        occupancy.grid.num_cells,
-    )
+    scores = hypothesis_log_scores(one, occupancy)  # the span-sized kernel
     expected = [reference[np.asarray(f, dtype=np.int64)].sum() for f in one.footprints]
     np.testing.assert_allclose(scores, expected, rtol=1e-12, atol=1e-12)
 
