@@ -13,23 +13,35 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
 
 1. the pilot: ``N`` draws of the filter's Gaussian, stratified per whitened
    axis (a Latin hypercube of standard normals, shared by the object's types);
-   a type whose pilot already has an effective sample size (Kish's
-   (sum w)^2 / sum w^2 of its posterior weights) of at least
-   ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
-2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
-   prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
-   ``min_ess_fraction`` of their number gives, on each axis whitened by the
-   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (80 bins over
-   the weighted mean +- 8 weighted standard deviations, so the bins narrow as
-   the posterior does; 10% of the mass as a normal of that mean and spread);
-   the next proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
-   defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
-   bounds every prior weight by 1 / defensive_fraction), drawn stratified per
-   axis; this repeats until beta = 1 and the ESS target is met, or for
-   ``max_stages`` stages; the set is then ``N`` fresh draws of the last
-   proposal. A product of per-axis histograms follows what the grid makes of
-   a pose posterior: a sharp step where a face's cells begin, over a broad
-   plateau, on each axis (a Gaussian fit cannot, and left an ESS near 8 of 64).
+   the types sharing it keep it, with weights exactly P(t) / N, when each of
+   them that holds at least ``redraw_min_mass`` of their posterior has an
+   effective sample size (Kish's (sum w)^2 / sum w^2 of its posterior
+   weights) of at least ``min_ess_fraction * N``;
+2. otherwise, adaptive tempering: the
+   largest beta in (0, 1] whose weights prior · L^beta / q keep the ESS of a
+   stage's ``8 N`` draws at ``min_ess_fraction`` of their number gives, in the
+   pose whitened by the filter's Gaussian (z = L^-1 (u - mu)), the weighted
+   draws' principal axes (the eigenvectors of their weighted covariance) and on
+   each a weighted histogram (80 bins over +- 8 weighted standard deviations,
+   so the bins narrow as the posterior does; 10% of the mass as a normal of
+   that spread); the next proposal is the mixture ``(1 - defensive_fraction)
+   prod_axes hist + defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian
+   in the mixture bounds every prior weight by 1 / defensive_fraction), drawn
+   stratified per axis; at beta = 1 a fit pools the draws of the last
+   ``POOLED_STAGES`` stages; this repeats until beta = 1 and the ESS target is
+   met, or for ``max_stages`` stages, and the proposal kept is the one whose
+   draws had the largest ESS under the full likelihood;
+3. the set: ``N`` fresh draws of that proposal, redrawn (fresh random numbers)
+   while some type that holds at least ``redraw_min_mass`` of the group's
+   posterior has an ESS below the target, at most ``FINAL_RETRIES`` times, the
+   draw with the largest least ESS kept.
+
+A product of histograms on the principal axes follows what the grid makes of
+a pose posterior: a sharp step where a face's cells begin, over a broad
+plateau (a Gaussian fit cannot, and left an ESS near 8 of 64), and the
+rotation follows the coupling of position and yaw that a yawed face gives
+(histograms on the filter's own axes reached about 0.4 of the draws' number
+where these reach about 0.6).
 
 Whatever the proposal, the weights prior / proposal are exact, so the fused
 posterior is a consistent estimate of the same posterior (the tests compare it
@@ -42,9 +54,9 @@ same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 says when the Gaussian moved too far for that, and
 :meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
 ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS; a final set below the target refits
-the proposal from itself and is redrawn, at most ``FINAL_RETRIES`` times) make
-the estimate consistent rather than unbiased.
+rules of the adaptation (the stages' ESS, the best of at most
+``FINAL_RETRIES + 1`` final draws) make the estimate consistent rather than
+unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.
@@ -307,18 +319,22 @@ AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
 
 @dataclass(frozen=True)
 class _AxisProposal:
-    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
+    """A product of piecewise-constant densities over rotated axes y = (z - centre) @ basis of the whitened
+    pose z = L^-1 (u - mu) (``basis`` orthonormal, so the density of z is the product's: no Jacobian)."""
 
+    centre: np.ndarray  # (4,): the axes' origin in z
+    basis: np.ndarray  # (4, 4): orthonormal columns, the axes' directions in z
     edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
     masses: np.ndarray  # (4, bins): each axis's bin probabilities
 
     def log_density(self, z: np.ndarray) -> np.ndarray:
         """log q_z(z) (-inf outside the bins)."""
+        y = (z - self.centre) @ self.basis
         result = np.zeros(z.shape[0])
         for axis in range(4):
             edges = self.edges[axis]
             widths = np.diff(edges)
-            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
+            bins = np.searchsorted(edges, y[:, axis], side="right") - 1
             inside = (bins >= 0) & (bins < widths.shape[0])
             values = np.full(z.shape[0], -np.inf)
             with np.errstate(divide="ignore"):
@@ -327,8 +343,8 @@ class _AxisProposal:
         return result
 
     def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
-        z = np.empty((count, 4))
+        """(count, 4) draws of z, stratified per rotated axis (inverse CDF of a Latin hypercube)."""
+        y = np.empty((count, 4))
         for axis in range(4):
             edges = self.edges[axis]
             uniforms = (rng.permutation(count) + rng.random(count)) / count
@@ -336,30 +352,8 @@ class _AxisProposal:
             cumulative /= cumulative[-1]
             bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
             within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
-            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
-        return z
-
-
-def _mixed(first: _AxisProposal, second: _AxisProposal) -> _AxisProposal:
-    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
-    count = first.edges.shape[1] + second.edges.shape[1]
-    edges = np.empty((4, count))
-    masses = np.empty((4, count - 1))
-    for axis in range(4):
-        merged = np.union1d(first.edges[axis], second.edges[axis])
-        edges[axis, : merged.shape[0]] = merged
-        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
-        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
-        lengths = np.diff(edges[axis])
-        total = np.zeros(count - 1)
-        for part in (first, second):
-            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
-            inside = (bins >= 0) & (bins < part.masses.shape[1])
-            density = np.zeros(count - 1)
-            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
-            total += 0.5 * density * lengths
-        masses[axis] = total
-    return _AxisProposal(edges, masses)
+            y[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
+        return self.centre + y @ self.basis.T
 
 
 def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -370,54 +364,73 @@ def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.n
 
 UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
 UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
+MIN_SPREAD = 1e-3  # the least standard deviation of a fitted axis, in the filter's standard deviations
 
 
 def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
-    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
-    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
+    """The weighted draws' principal axes (eigenvectors of their weighted covariance in z) and, on each, a
+    weighted histogram of ``AXIS_BINS`` bins over the weighted mean +- 8 weighted standard deviations (at
+    least ``MIN_SPREAD``), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
     weights = np.exp(log_weights - np.max(log_weights))
     weights /= weights.sum()
+    centre = weights @ z
+    difference = z - centre
+    covariance = difference.T @ (difference * weights[:, None])
+    _, basis = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    y = difference @ basis
     edges = np.empty((4, AXIS_BINS + 1))
     masses = np.empty((4, AXIS_BINS))
     for axis in range(4):
-        centre = float(weights @ z[:, axis])
-        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
-        edges[axis] = centre + spread * UNIT_EDGES
-        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
+        spread = max(float(np.sqrt(weights @ y[:, axis] ** 2)), MIN_SPREAD)
+        edges[axis] = spread * UNIT_EDGES
+        counts = np.histogram(y[:, axis], bins=edges[axis], weights=weights)[0]
         masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
-    return _AxisProposal(edges, masses)
+    return _AxisProposal(centre, basis, edges, masses)
 
 
 def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
-    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
+    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, the types' footprints
+    and each type's log L_t(u)."""
     footprints = []
+    per_type = []
     total = None
     for k, parts in enumerate(parts_list):
         prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
         footprints.append(prints)
-        term = log_mix[k] + ratios.sums(prints[2], prints[3])
+        scores = ratios.sums(prints[2], prints[3])
+        per_type.append(scores)
+        term = log_mix[k] + scores
         total = term if total is None else np.logaddexp(total, term)
     assert total is not None  # a group has a type
-    return total, footprints
+    return total, footprints, per_type
+
+
+POOLED_STAGES = 4  # a fit at full likelihood pools the draws of at most this many stages at full likelihood
 
 
 def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
-    """Adaptive tempering (see the module docstring): the last fitted axis proposal, or None."""
+    """Adaptive tempering (see the module docstring): the fitted axis proposal whose draws had the largest
+    ESS under the full likelihood, or None."""
     target = options.min_ess_fraction * count
     draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
     log_prior = _log_gaussian(draws, mean, covariance)
     log_proposal = log_prior
-    scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    scores, _, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
     if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
         return None
     beta = 0.0
-    fit = None
+    fit = best = None
+    best_ess = -1.0
+    pool: list[tuple[np.ndarray, np.ndarray]] = []  # (z, log weight) of stages at full likelihood
     defensive = max(1, int(round(options.defensive_fraction * count)))
     for _ in range(options.max_stages):
         base = log_prior - log_proposal
-        if beta >= 1.0 and _ess_of_logs(base + scores) >= target:
+        ess = _ess_of_logs(base + scores)
+        if fit is not None and ess > best_ess:  # the quality of the fit these draws came from
+            best, best_ess = fit, ess
+        if beta >= 1.0 and ess >= target:
             break
-        if _ess_of_logs(base + scores) >= target:
+        if ess >= target:
             beta = 1.0
         else:
             low, high = beta, 1.0
@@ -428,12 +441,20 @@ def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, opti
                 else:
                     high = middle
             beta = max(low, beta + 1e-3 * (1.0 - beta))
-        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
-        fit = _axis_fit(_whiten(draws, mean, covariance), base + tempered)
+        z = _whiten(draws, mean, covariance)
+        if beta >= 1.0:
+            pool = [*pool[1 - POOLED_STAGES :], (z, base + scores)]
+            fit = _axis_fit(np.concatenate([p[0] for p in pool]), np.concatenate([p[1] for p in pool]))
+        else:
+            fit = _axis_fit(z, base + np.where(np.isfinite(scores), beta * scores, -np.inf))
         draws, log_proposal = _draw_mixture(rng, count, defensive, fit, mean, covariance)
         log_prior = _log_gaussian(draws, mean, covariance)
-        scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
-    return fit
+        scores, _, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    else:
+        ess = _ess_of_logs(log_prior - log_proposal + scores)
+        if fit is not None and ess > best_ess:
+            best = fit
+    return best
 
 
 def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
@@ -452,8 +473,21 @@ def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
     return draws, log_proposal
 
 
+def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.ndarray], min_mass: float) -> float:
+    """The least ESS, over the group's types holding at least ``min_mass`` of the group's posterior, of the
+    type's posterior weights w(u) L_t(u) (the mixture's when no type holds that much)."""
+    terms = [log_mix[k] + log_w + scores for k, scores in enumerate(per_type)]
+    peak = max(float(np.max(t)) for t in terms)
+    if peak == -np.inf:
+        return 0.0
+    masses = np.array([float(np.exp(t - peak).sum()) for t in terms])
+    masses /= masses.sum()
+    sizes = [_ess_of_logs(t) for t, m in zip(terms, masses) if m >= min_mass]
+    return min(sizes) if sizes else _ess_of_logs(np.logaddexp.reduce(np.stack(terms), axis=0))
+
+
 ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-FINAL_RETRIES = 3  # a final set below the ESS target refits the proposal from it and is redrawn, at most this often
+FINAL_RETRIES = 7  # a final set below the ESS target is redrawn (fresh random numbers) at most this often, best kept
 
 
 def draw_sample_set(
@@ -514,10 +548,9 @@ def draw_sample_set(
         caches = [{}]  # boxes shared by the types are voxelised once
         footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
         if ratios is not None and options.max_stages > 0:
-            scores = log_mix[0] + ratios.sums(footprints[0][2], footprints[0][3])
-            for k in range(1, len(members)):
-                scores = np.logaddexp(scores, log_mix[k] + ratios.sums(footprints[k][2], footprints[k][3]))
-            if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
+            pilot_scores = [ratios.sums(prints[2], prints[3]) for prints in footprints]
+            least = _least_type_ess(np.zeros(num_samples), log_mix, pilot_scores, options.redraw_min_mass)
+            if least < options.min_ess_fraction * num_samples:
                 fit = _adapt(
                     grid,
                     parts_list,
@@ -531,16 +564,20 @@ def draw_sample_set(
                 )
                 if fit is not None:
                     defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    for retry in range(FINAL_RETRIES + 1):
-                        draws, log_proposal = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
-                        log_prior = _log_gaussian(draws, mean, covariance)
-                        final_scores, footprints = _group_scores(grid, parts_list, log_mix, draws, ratios)
-                        log_final = log_prior - log_proposal + final_scores
-                        if retry == FINAL_RETRIES or _ess_of_logs(log_final) >= options.min_ess_fraction * num_samples:
+                    best = None
+                    for _ in range(FINAL_RETRIES + 1):
+                        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+                        log_prior_drawn = _log_gaussian(drawn, mean, covariance)
+                        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
+                        least = _least_type_ess(
+                            log_prior_drawn - log_drawn, log_mix, type_scores, options.redraw_min_mass
+                        )
+                        if best is None or least > best[0]:
+                            best = (least, drawn, log_drawn, log_prior_drawn, prints)
+                        if least >= options.min_ess_fraction * num_samples:
                             break
-                        # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
-                        refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
-                        fit = _mixed(fit, refit)
+                    assert best is not None  # at least one draw
+                    _, draws, log_proposal, log_prior, footprints = best
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))

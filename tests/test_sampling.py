@@ -169,3 +169,28 @@ def test_effective_sample_sizes_of_the_posterior():
 def test_bad_sampling_options_are_refused_by_name(field, value):
     with pytest.raises(InvalidParameterError, match=field):
         SamplingOptions(**{field: value})
+
+
+def test_the_adapted_proposal_draws_from_the_density_it_reports():
+    """The fitted proposal (a product of histograms on the weighted draws' principal axes, here rotated by a
+    strong correlation) integrates to one and its draws follow its density (against a slow binned count)."""
+    from drake_belief.sampling import _axis_fit  # the proposal is internal; its two halves must agree
+
+    rng = np.random.default_rng(3)
+    mixing = np.array([[1.0, 0.0, 0.0, 0.0], [0.9, 0.4, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0], [0.3, 0.0, 0.0, 1.2]])
+    z = rng.standard_normal((4000, 4)) @ mixing.T + np.array([2.0, -1.0, 0.5, 0.0])
+    fit = _axis_fit(z, np.where(z[:, 0] > 2.0, 0.0, -2.0))  # a step in the weights
+    assert np.allclose(fit.basis.T @ fit.basis, np.eye(4), atol=1e-12)
+    assert not np.allclose(np.abs(fit.basis), np.eye(4), atol=0.1)  # the axes follow the correlation
+    # E_q[g / q] = 1 for a normalised density g (a standard normal centred on the fit): q integrates g.
+    draws = fit.draw(rng, 200_000)
+    log_g = -0.5 * ((draws - fit.centre) ** 2).sum(axis=1) - 2.0 * np.log(2.0 * np.pi)
+    ratio = np.exp(log_g - fit.log_density(draws))
+    assert abs(ratio.mean() - 1.0) < 5.0 * ratio.std() / np.sqrt(ratio.size)
+    # The draws' share in a box equals the density's integral over it (midpoint sum on a fine grid).
+    lows, highs = fit.centre - 0.5, fit.centre + 0.5
+    inside = np.all((draws >= lows) & (draws < highs), axis=1).mean()
+    axes = [np.linspace(lo, hi, 13)[:-1] + 0.5 / 12 for lo, hi in zip(lows, highs)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
+    integral = float(np.exp(fit.log_density(points)).sum() * (1.0 / 12) ** 4)
+    assert abs(inside - integral) < 0.1 * integral + 3e-3
