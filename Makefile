@@ -3,7 +3,9 @@
 # Inner loop: `make test-fast` (the suite without the tests marked slow); `make lint` (ruff check, ruff format
 # --check, pyright in basic mode on drake_belief/ and systems/).
 # Another interpreter gets its own environment, e.g. `make test PYTHON=python3.12 VENV=.venv312`.
+# The suites run in TEST_WORKERS processes (pytest-xdist; `make test TEST_WORKERS=0` runs them in this one).
 PYTHON ?= python3
+TEST_WORKERS ?= 2
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -19,10 +21,10 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) -m "not slow"
 
 # The toy train (examples/train_demo.py): pictures, replay and report per run, under demo_output/.
 demo: $(STAMP)
