@@ -115,6 +115,13 @@ class SamplingOptions:
             non-negative integer; 0: no adaptation).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
+        max_sample_factor: an adapted set whose best draw of ``N`` keeps a
+            type below ``redraw_ess_fraction * N`` of ESS is drawn again with
+            2 N, 4 N, ... samples per type, up to this many times ``N`` (an
+            integer >= 1; 1: never more than ``N``): the number of samples
+            adapts to what the proposal can represent (as KLD-sampling adapts
+            a particle filter's), so that the fused posterior keeps an ESS of
+            ``redraw_ess_fraction * N`` where one draw of ``N`` cannot.
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
             every type, the Mahalanobis distance between the set's mean and
             the new mean under the new covariance is at most this;
@@ -124,7 +131,8 @@ class SamplingOptions:
             at least ``redraw_min_mass`` of the object's posterior keeps an ESS
             of at least this fraction of its sample count (:meth:`unrepresentative`;
             0 turns the test off): new evidence that leaves a set unrepresentative
-            redraws it, other grid changes never do.
+            redraws it, other grid changes never do. ``N`` is the sample count
+            asked for (``num_samples``), also for a set that grew.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
 
@@ -136,6 +144,7 @@ class SamplingOptions:
     min_ess_fraction: float = 0.5
     max_stages: int = 20
     defensive_fraction: float = 0.1
+    max_sample_factor: int = 4
     redraw_mean_mahalanobis: float = 1.0
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
@@ -153,6 +162,10 @@ class SamplingOptions:
         if isinstance(stages, bool) or not isinstance(stages, (int, np.integer)) or stages < 0:
             raise InvalidParameterError(f"SamplingOptions.max_stages must be a non-negative integer, got {stages!r}")
         object.__setattr__(self, "max_stages", int(stages))
+        factor = self.max_sample_factor
+        if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+            raise InvalidParameterError(f"SamplingOptions.max_sample_factor must be an integer >= 1, got {factor!r}")
+        object.__setattr__(self, "max_sample_factor", int(factor))
         distance = _check_fraction(
             self.redraw_mean_mahalanobis, "redraw_mean_mahalanobis", 0.0, math.inf, open_low=False
         )
@@ -171,9 +184,12 @@ class SamplingOptions:
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
 
-    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
+    def unrepresentative(
+        self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None, num_samples: int | None = None
+    ) -> bool:
         """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
-        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
+        posterior has an ESS below ``redraw_ess_fraction * num_samples`` (the sample count the set was drawn
+        for; None: each type's number of samples in ``sampled``); never, at fraction 0."""
         if self.redraw_ess_fraction <= 0.0:
             return False
         belief = sampled.belief
@@ -190,7 +206,7 @@ class SamplingOptions:
         count = int(types.max()) + 1
         masses = np.bincount(types, weights=w, minlength=count)
         squares = np.bincount(types, weights=w * w, minlength=count)
-        sizes = np.bincount(types, minlength=count)
+        sizes = np.bincount(types, minlength=count) if num_samples is None else np.full(count, num_samples)
         for t in range(count):
             if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
                 return True
@@ -490,6 +506,32 @@ ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the 
 FINAL_RETRIES = 7  # a final set below the ESS target is redrawn (fresh random numbers) at most this often, best kept
 
 
+def _final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options: SamplingOptions):
+    """The set of an adapted proposal (step 3 of the module docstring): ``num_samples`` draws of ``fit``,
+    redrawn at most ``FINAL_RETRIES`` times while a type that holds at least ``redraw_min_mass`` of the group's
+    posterior has an ESS below ``min_ess_fraction * num_samples`` (the best kept); then, while the best's is
+    below ``redraw_ess_fraction * num_samples``, twice as many draws, up to ``max_sample_factor`` times
+    ``num_samples``. Returns (draws, log q, log prior, the types' footprints)."""
+    best = None
+    count = num_samples
+    retries = 0
+    while True:
+        defensive = max(1, int(round(options.defensive_fraction * count)))
+        drawn, log_drawn = _draw_mixture(rng, count, defensive, fit, mean, covariance)
+        log_prior = _log_gaussian(drawn, mean, covariance)
+        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
+        least = _least_type_ess(log_prior - log_drawn, log_mix, type_scores, options.redraw_min_mass)
+        if best is None or least > best[0]:
+            best = (least, drawn, log_drawn, log_prior, prints)
+        if count == num_samples and best[0] < options.min_ess_fraction * num_samples and retries < FINAL_RETRIES:
+            retries += 1
+            continue
+        largest = options.max_sample_factor * num_samples
+        if best[0] >= options.redraw_ess_fraction * num_samples or count >= largest:
+            return best[1:]
+        count = min(2 * count, largest)
+
+
 def draw_sample_set(
     spec: ObjectSpec,
     type_probabilities: ArrayLike,
@@ -563,21 +605,9 @@ def draw_sample_set(
                     options,
                 )
                 if fit is not None:
-                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    best = None
-                    for _ in range(FINAL_RETRIES + 1):
-                        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
-                        log_prior_drawn = _log_gaussian(drawn, mean, covariance)
-                        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
-                        least = _least_type_ess(
-                            log_prior_drawn - log_drawn, log_mix, type_scores, options.redraw_min_mass
-                        )
-                        if best is None or least > best[0]:
-                            best = (least, drawn, log_drawn, log_prior_drawn, prints)
-                        if least >= options.min_ess_fraction * num_samples:
-                            break
-                    assert best is not None  # at least one draw
-                    _, draws, log_proposal, log_prior, footprints = best
+                    draws, log_proposal, log_prior, footprints = _final_set(
+                        grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options
+                    )
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))
@@ -590,12 +620,12 @@ def draw_sample_set(
         chunks["indices"].append(indices)
         chunks["sizes"].append(np.diff(offsets))
         chunks["weights"].append(weights)
-        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
+        chunks["types"].append(np.full(draws.shape[0], t, dtype=np.int64))
         chunks["poses"].append(poses)
         chunks["matrices"].append(matrices)
         chunks["draws"].append(draws)
         chunks["log_q"].append(log_proposal)
-    sampled = _assemble(spec, grid, chunks, num_samples)
+    sampled = _assemble(spec, grid, chunks)
     return PoseSampleSet(
         sampled,
         np.concatenate(chunks["draws"]),
@@ -608,14 +638,14 @@ def draw_sample_set(
     )
 
 
-def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights=None) -> SampledObject:
     offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
     types = np.concatenate(chunks["types"])
-    sampled_types = [int(c[0]) for c in chunks["types"]]
+    sampled_types = tuple((int(c[0]), c.shape[0]) for c in chunks["types"])
 
-    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
-        return [(t, k) for t in kinds for k in range(n)]
+    def make_labels(kinds=sampled_types):  # (t, k), built when first read
+        return [(t, k) for t, n in kinds for k in range(n)]
 
     belief = ObjectBelief.from_trusted_flat(
         np.concatenate(chunks["indices"]),

@@ -205,7 +205,8 @@ class BeliefFusion(LeafSystem):
     Args:
         objects: the ObjectSpecs, as given to the ObjectFilter.
         grid: the voxel grid of the occupancy filter (a VoxelGrid, or an OccupancyGrid whose grid is taken).
-        num_samples: pose samples per object type.
+        num_samples: pose samples per object type (an adapted set may hold up to
+            ``SamplingOptions.max_sample_factor`` times as many, where fewer cannot represent the posterior).
         seed: seed of the pose samples (the same state and inputs give the same outputs).
         sampling: :class:`~drake_belief.sampling.SamplingOptions`: the
             proposal's adaptation to the grid and the tolerance within which
@@ -492,7 +493,9 @@ class BeliefFusion(LeafSystem):
                 robot_cells = occupancy.robot_cells
             kept_sample = None if stored is None else self._kept_sample(i, stored, probabilities, means, covariances)
             if stored is not None and kept_sample is not None:
-                if grid_now is None or not self._sampling.unrepresentative(kept_sample, grid_now, robot_cells):
+                if grid_now is None or not self._sampling.unrepresentative(
+                    kept_sample, grid_now, robot_cells, self._num_samples
+                ):
                     sets[i], sampled[i] = stored, kept_sample
                     continue
             drawn = draw_sample_set(

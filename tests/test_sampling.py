@@ -164,6 +164,8 @@ def test_effective_sample_sizes_of_the_posterior():
         ("max_stages", -1),
         ("redraw_mean_mahalanobis", -0.1),
         ("redraw_covariance_ratio", 0.9),
+        ("max_sample_factor", 0),
+        ("max_sample_factor", 2.0),
     ],
 )
 def test_bad_sampling_options_are_refused_by_name(field, value):
@@ -194,3 +196,36 @@ def test_the_adapted_proposal_draws_from_the_density_it_reports():
     points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
     integral = float(np.exp(fit.log_density(points)).sum() * (1.0 / 12) ** 4)
     assert abs(inside - integral) < 0.1 * integral + 3e-3
+
+
+def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
+    """With an ESS floor that one draw of N cannot reach (redraw_ess_fraction 0.9), the adapted set grows to
+    2 N and 4 N samples per type (max_sample_factor 4) and reaches it; capped at 1 it keeps N; the grown
+    set's estimate agrees with 40 000 plain samples; the redraw test counts the floor in the N asked for."""
+    occupancy = tail_evidence()
+    probabilities, means, covariances = gaussians()
+    reference = sample_objects([spec()], [probabilities], [means], [covariances], GRID, 40_000, 1)[0].belief
+    ref_two, ref_z, _ = summary(reference, fuse([reference], occupancy).objects[0].probabilities)
+    grown_estimates = []
+    for seed in range(4):
+        sizes = {}
+        for factor in (1, 4):
+            options = SamplingOptions(redraw_ess_fraction=0.9, max_sample_factor=factor)
+            drawn = draw_sample_set(
+                spec(), probabilities, means, covariances, GRID, 64, seed, occupancy=occupancy, options=options
+            )
+            belief = drawn.sampled.belief
+            counts = np.bincount(belief.types, minlength=2)
+            assert counts[0] == counts[1] and drawn.draws.shape[0] == belief.num_hypotheses
+            assert len(belief.labels) == belief.num_hypotheses and belief.labels[-1] == (1, counts[1] - 1)
+            posterior = fuse([belief], occupancy).objects[0]
+            sizes[factor] = (counts[0], posterior.type_effective_sample_sizes)
+            if factor == 4:
+                grown_estimates.append(summary(belief, posterior.probabilities))
+                reached = posterior.type_effective_sample_sizes.min() >= 0.9 * 64
+                assert reached or counts[0] == 256  # it stops growing once the floor is reached
+                assert options.unrepresentative(drawn.sampled, occupancy, num_samples=64) == (not reached)
+        assert sizes[1][0] == 64 and sizes[1][1].min() < 0.9 * 64  # one draw of N falls short of the floor
+        assert sizes[4][0] in (128, 256) and sizes[4][1].min() > sizes[1][1].min()
+    assert np.mean([e[0] for e in grown_estimates]) == pytest.approx(ref_two, abs=0.02)
+    assert np.mean([e[1] for e in grown_estimates]) == pytest.approx(ref_z, abs=0.0005)
