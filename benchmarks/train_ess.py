@@ -23,6 +23,8 @@ import numpy as np
 
 from drake_belief.systems.scenes import train_run
 
+GOAL = 0.25  # the least ESS / num_samples of a type holding at least --min-mass, after the first detection
+
 
 def _seeds(text: str) -> list[int]:
     if "-" in text:
@@ -97,8 +99,14 @@ def main() -> None:
                     flush=True,
                 )
     if overall:
-        print(f"minimum over every run and type: {min(overall):.3f}; after {args.after} s: {min(late):.3f} (goal 0.25)")
+        print(f"minimum over every run and type: {min(overall):.4f}; after {args.after} s: {min(late):.4f}")
         print(f"median over runs and types of the minimum after {args.after} s: {np.median(late):.3f}")
+        reached = sum(v >= GOAL for v in late)
+        verdict = "met" if reached == len(late) else f"missed by {GOAL - min(late):.4f} in {len(late) - reached}"
+        print(
+            f"runs and types whose minimum after {args.after} s is at least {GOAL}: {reached} of {len(late)}: "
+            f"goal {verdict}"
+        )
 
 
 if __name__ == "__main__":

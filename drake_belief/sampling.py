@@ -31,10 +31,12 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
    ``POOLED_STAGES`` stages; this repeats until beta = 1 and the ESS target is
    met, or for ``max_stages`` stages, and the proposal kept is the one whose
    draws had the largest ESS under the full likelihood;
-3. the set: ``N`` fresh draws of that proposal, redrawn (fresh random numbers)
-   while some type that holds at least ``redraw_min_mass`` of the group's
-   posterior has an ESS below the target, at most ``FINAL_RETRIES`` times, the
-   draw with the largest least ESS kept.
+3. the set: ``N`` fresh draws of that proposal; while some type that holds at
+   least ``redraw_min_mass`` of the group's posterior has an ESS below
+   ``redraw_ess_fraction * N`` in the set, another ``N`` draws of the same
+   proposal join it (at most ``max_sample_factor`` batches): draws of one
+   proposal pool with their weights unchanged, so the number of samples adapts
+   to what the proposal can represent and no draw is chosen by its weights.
 
 A product of histograms on the principal axes follows what the grid makes of
 a pose posterior: a sharp step where a face's cells begin, over a broad
@@ -54,9 +56,8 @@ same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 says when the Gaussian moved too far for that, and
 :meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
 ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS, the best of at most
-``FINAL_RETRIES + 1`` final draws) make the estimate consistent rather than
-unbiased.
+rules of the adaptation (the stages' ESS) and of the pooling make the estimate
+consistent rather than unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.
@@ -115,13 +116,13 @@ class SamplingOptions:
             non-negative integer; 0: no adaptation).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
-        max_sample_factor: an adapted set whose best draw of ``N`` keeps a
-            type below ``redraw_ess_fraction * N`` of ESS is drawn again with
-            2 N, 4 N, ... samples per type, up to this many times ``N`` (an
-            integer >= 1; 1: never more than ``N``): the number of samples
-            adapts to what the proposal can represent (as KLD-sampling adapts
-            a particle filter's), so that the fused posterior keeps an ESS of
-            ``redraw_ess_fraction * N`` where one draw of ``N`` cannot.
+        max_sample_factor: an adapted set whose ``N`` draws leave a type
+            holding at least ``redraw_min_mass`` of the posterior below an ESS
+            of ``redraw_ess_fraction * N`` gets another ``N`` draws of the same
+            proposal, pooled, until it does or holds this many times ``N``
+            samples per type (an integer >= 1; 1: never more than ``N``): the
+            number of samples adapts to what the proposal can represent (as
+            KLD-sampling adapts a particle filter's).
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
             every type, the Mahalanobis distance between the set's mean and
             the new mean under the new covariance is at most this;
@@ -449,10 +450,14 @@ def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, opti
         if ess >= target:
             beta = 1.0
         else:
+            # A fit that missed its target (the draws' ESS at this beta is below it) still moves on: the stage
+            # keeps half of the ESS it has, as sequential Monte Carlo's conditional-ESS rule does.
+            here = _ess_of_logs(base + np.where(np.isfinite(scores), beta * scores, -np.inf))
+            stage_target = min(target, 0.5 * here)
             low, high = beta, 1.0
             for _ in range(30):
                 middle = 0.5 * (low + high)
-                if _ess_of_logs(base + middle * scores) >= target:
+                if _ess_of_logs(base + middle * scores) >= stage_target:
                     low = middle
                 else:
                     high = middle
@@ -503,33 +508,45 @@ def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.nd
 
 
 ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-FINAL_RETRIES = 7  # a final set below the ESS target is redrawn (fresh random numbers) at most this often, best kept
 
 
 def _final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options: SamplingOptions):
-    """The set of an adapted proposal (step 3 of the module docstring): ``num_samples`` draws of ``fit``,
-    redrawn at most ``FINAL_RETRIES`` times while a type that holds at least ``redraw_min_mass`` of the group's
-    posterior has an ESS below ``min_ess_fraction * num_samples`` (the best kept); then, while the best's is
-    below ``redraw_ess_fraction * num_samples``, twice as many draws, up to ``max_sample_factor`` times
-    ``num_samples``. Returns (draws, log q, log prior, the types' footprints)."""
-    best = None
-    count = num_samples
-    retries = 0
+    """The set of an adapted proposal (step 3 of the module docstring): batches of ``num_samples`` stratified
+    draws of ``fit``, pooled, until each type that holds at least ``redraw_min_mass`` of the group's posterior
+    has an ESS of at least ``redraw_ess_fraction * num_samples`` in the pool, or the pool holds
+    ``max_sample_factor`` batches. Returns (draws, log q, log prior, the types' footprints)."""
+    floor = options.redraw_ess_fraction * num_samples
+    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+    batches = []
     while True:
-        defensive = max(1, int(round(options.defensive_fraction * count)))
-        drawn, log_drawn = _draw_mixture(rng, count, defensive, fit, mean, covariance)
+        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
         log_prior = _log_gaussian(drawn, mean, covariance)
         _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
-        least = _least_type_ess(log_prior - log_drawn, log_mix, type_scores, options.redraw_min_mass)
-        if best is None or least > best[0]:
-            best = (least, drawn, log_drawn, log_prior, prints)
-        if count == num_samples and best[0] < options.min_ess_fraction * num_samples and retries < FINAL_RETRIES:
-            retries += 1
-            continue
-        largest = options.max_sample_factor * num_samples
-        if best[0] >= options.redraw_ess_fraction * num_samples or count >= largest:
-            return best[1:]
-        count = min(2 * count, largest)
+        batches.append((drawn, log_drawn, log_prior, prints, type_scores))
+        log_w = np.concatenate([b[2] - b[1] for b in batches])
+        scores = [np.concatenate([b[4][k] for b in batches]) for k in range(len(parts_list))]
+        least = _least_type_ess(log_w, log_mix, scores, options.redraw_min_mass)
+        if least >= floor or len(batches) >= options.max_sample_factor:
+            break
+    if len(batches) == 1:
+        return drawn, log_drawn, log_prior, prints
+    footprints = [_joined_footprints([b[3][k] for b in batches]) for k in range(len(parts_list))]
+    return (*(np.concatenate([b[i] for b in batches]) for i in range(3)), footprints)
+
+
+def _joined_footprints(parts: list[tuple]) -> tuple:
+    """One (poses, matrices, indices, offsets) of several, in order (the offsets shifted to the joined indices)."""
+    offsets = [parts[0][3]]
+    shift = parts[0][3][-1]
+    for part in parts[1:]:
+        offsets.append(part[3][1:] + shift)
+        shift += part[3][-1]
+    return (
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] for p in parts]),
+        np.concatenate(offsets),
+    )
 
 
 def draw_sample_set(

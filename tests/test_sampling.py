@@ -226,6 +226,6 @@ def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
                 assert reached or counts[0] == 256  # it stops growing once the floor is reached
                 assert options.unrepresentative(drawn.sampled, occupancy, num_samples=64) == (not reached)
         assert sizes[1][0] == 64 and sizes[1][1].min() < 0.9 * 64  # one draw of N falls short of the floor
-        assert sizes[4][0] in (128, 256) and sizes[4][1].min() > sizes[1][1].min()
+        assert sizes[4][0] in (128, 192, 256) and sizes[4][1].min() > sizes[1][1].min()
     assert np.mean([e[0] for e in grown_estimates]) == pytest.approx(ref_two, abs=0.02)
     assert np.mean([e[1] for e in grown_estimates]) == pytest.approx(ref_z, abs=0.0005)
