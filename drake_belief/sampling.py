@@ -31,10 +31,12 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
    ``POOLED_STAGES`` stages; this repeats until beta = 1 and the ESS target is
    met, or for ``max_stages`` stages, and the proposal kept is the one whose
    draws had the largest ESS under the full likelihood;
-3. the set: ``N`` fresh draws of that proposal, redrawn (fresh random numbers)
-   while some type that holds at least ``redraw_min_mass`` of the group's
-   posterior has an ESS below the target, at most ``FINAL_RETRIES`` times, the
-   draw with the largest least ESS kept.
+3. the set: ``N`` fresh draws of that proposal; while some type that holds at
+   least ``redraw_min_mass`` of the group's posterior has an ESS below
+   ``redraw_ess_fraction * N`` in the set, another ``N`` draws of the same
+   proposal join it (at most ``max_sample_factor`` batches): draws of one
+   proposal pool with their weights unchanged, so the number of samples adapts
+   to what the proposal can represent and no draw is chosen by its weights.
 
 A product of histograms on the principal axes follows what the grid makes of
 a pose posterior: a sharp step where a face's cells begin, over a broad
@@ -54,9 +56,8 @@ same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 says when the Gaussian moved too far for that, and
 :meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
 ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS, the best of at most
-``FINAL_RETRIES + 1`` final draws) make the estimate consistent rather than
-unbiased.
+rules of the adaptation (the stages' ESS) and of the pooling make the estimate
+consistent rather than unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.
@@ -115,6 +116,13 @@ class SamplingOptions:
             non-negative integer; 0: no adaptation).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
+        max_sample_factor: an adapted set whose ``N`` draws leave a type
+            holding at least ``redraw_min_mass`` of the posterior below an ESS
+            of ``redraw_ess_fraction * N`` gets another ``N`` draws of the same
+            proposal, pooled, until it does or holds this many times ``N``
+            samples per type (an integer >= 1; 1: never more than ``N``): the
+            number of samples adapts to what the proposal can represent (as
+            KLD-sampling adapts a particle filter's).
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
             every type, the Mahalanobis distance between the set's mean and
             the new mean under the new covariance is at most this;
@@ -124,7 +132,8 @@ class SamplingOptions:
             at least ``redraw_min_mass`` of the object's posterior keeps an ESS
             of at least this fraction of its sample count (:meth:`unrepresentative`;
             0 turns the test off): new evidence that leaves a set unrepresentative
-            redraws it, other grid changes never do.
+            redraws it, other grid changes never do. ``N`` is the sample count
+            asked for (``num_samples``), also for a set that grew.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
 
@@ -136,6 +145,7 @@ class SamplingOptions:
     min_ess_fraction: float = 0.5
     max_stages: int = 20
     defensive_fraction: float = 0.1
+    max_sample_factor: int = 4
     redraw_mean_mahalanobis: float = 1.0
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
@@ -153,6 +163,10 @@ class SamplingOptions:
         if isinstance(stages, bool) or not isinstance(stages, (int, np.integer)) or stages < 0:
             raise InvalidParameterError(f"SamplingOptions.max_stages must be a non-negative integer, got {stages!r}")
         object.__setattr__(self, "max_stages", int(stages))
+        factor = self.max_sample_factor
+        if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+            raise InvalidParameterError(f"SamplingOptions.max_sample_factor must be an integer >= 1, got {factor!r}")
+        object.__setattr__(self, "max_sample_factor", int(factor))
         distance = _check_fraction(
             self.redraw_mean_mahalanobis, "redraw_mean_mahalanobis", 0.0, math.inf, open_low=False
         )
@@ -171,9 +185,12 @@ class SamplingOptions:
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
 
-    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
+    def unrepresentative(
+        self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None, num_samples: int | None = None
+    ) -> bool:
         """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
-        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
+        posterior has an ESS below ``redraw_ess_fraction * num_samples`` (the sample count the set was drawn
+        for; None: each type's number of samples in ``sampled``); never, at fraction 0."""
         if self.redraw_ess_fraction <= 0.0:
             return False
         belief = sampled.belief
@@ -190,7 +207,7 @@ class SamplingOptions:
         count = int(types.max()) + 1
         masses = np.bincount(types, weights=w, minlength=count)
         squares = np.bincount(types, weights=w * w, minlength=count)
-        sizes = np.bincount(types, minlength=count)
+        sizes = np.bincount(types, minlength=count) if num_samples is None else np.full(count, num_samples)
         for t in range(count):
             if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
                 return True
@@ -433,10 +450,14 @@ def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, opti
         if ess >= target:
             beta = 1.0
         else:
+            # A fit that missed its target (the draws' ESS at this beta is below it) still moves on: the stage
+            # keeps half of the ESS it has, as sequential Monte Carlo's conditional-ESS rule does.
+            here = _ess_of_logs(base + np.where(np.isfinite(scores), beta * scores, -np.inf))
+            stage_target = min(target, 0.5 * here)
             low, high = beta, 1.0
             for _ in range(30):
                 middle = 0.5 * (low + high)
-                if _ess_of_logs(base + middle * scores) >= target:
+                if _ess_of_logs(base + middle * scores) >= stage_target:
                     low = middle
                 else:
                     high = middle
@@ -487,7 +508,45 @@ def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.nd
 
 
 ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-FINAL_RETRIES = 7  # a final set below the ESS target is redrawn (fresh random numbers) at most this often, best kept
+
+
+def _final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options: SamplingOptions):
+    """The set of an adapted proposal (step 3 of the module docstring): batches of ``num_samples`` stratified
+    draws of ``fit``, pooled, until each type that holds at least ``redraw_min_mass`` of the group's posterior
+    has an ESS of at least ``redraw_ess_fraction * num_samples`` in the pool, or the pool holds
+    ``max_sample_factor`` batches. Returns (draws, log q, log prior, the types' footprints)."""
+    floor = options.redraw_ess_fraction * num_samples
+    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+    batches = []
+    while True:
+        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+        log_prior = _log_gaussian(drawn, mean, covariance)
+        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
+        batches.append((drawn, log_drawn, log_prior, prints, type_scores))
+        log_w = np.concatenate([b[2] - b[1] for b in batches])
+        scores = [np.concatenate([b[4][k] for b in batches]) for k in range(len(parts_list))]
+        least = _least_type_ess(log_w, log_mix, scores, options.redraw_min_mass)
+        if least >= floor or len(batches) >= options.max_sample_factor:
+            break
+    if len(batches) == 1:
+        return drawn, log_drawn, log_prior, prints
+    footprints = [_joined_footprints([b[3][k] for b in batches]) for k in range(len(parts_list))]
+    return (*(np.concatenate([b[i] for b in batches]) for i in range(3)), footprints)
+
+
+def _joined_footprints(parts: list[tuple]) -> tuple:
+    """One (poses, matrices, indices, offsets) of several, in order (the offsets shifted to the joined indices)."""
+    offsets = [parts[0][3]]
+    shift = parts[0][3][-1]
+    for part in parts[1:]:
+        offsets.append(part[3][1:] + shift)
+        shift += part[3][-1]
+    return (
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] for p in parts]),
+        np.concatenate(offsets),
+    )
 
 
 def draw_sample_set(
@@ -563,21 +622,9 @@ def draw_sample_set(
                     options,
                 )
                 if fit is not None:
-                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    best = None
-                    for _ in range(FINAL_RETRIES + 1):
-                        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
-                        log_prior_drawn = _log_gaussian(drawn, mean, covariance)
-                        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
-                        least = _least_type_ess(
-                            log_prior_drawn - log_drawn, log_mix, type_scores, options.redraw_min_mass
-                        )
-                        if best is None or least > best[0]:
-                            best = (least, drawn, log_drawn, log_prior_drawn, prints)
-                        if least >= options.min_ess_fraction * num_samples:
-                            break
-                    assert best is not None  # at least one draw
-                    _, draws, log_proposal, log_prior, footprints = best
+                    draws, log_proposal, log_prior, footprints = _final_set(
+                        grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options
+                    )
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))
@@ -590,12 +637,12 @@ def draw_sample_set(
         chunks["indices"].append(indices)
         chunks["sizes"].append(np.diff(offsets))
         chunks["weights"].append(weights)
-        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
+        chunks["types"].append(np.full(draws.shape[0], t, dtype=np.int64))
         chunks["poses"].append(poses)
         chunks["matrices"].append(matrices)
         chunks["draws"].append(draws)
         chunks["log_q"].append(log_proposal)
-    sampled = _assemble(spec, grid, chunks, num_samples)
+    sampled = _assemble(spec, grid, chunks)
     return PoseSampleSet(
         sampled,
         np.concatenate(chunks["draws"]),
@@ -608,14 +655,14 @@ def draw_sample_set(
     )
 
 
-def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights=None) -> SampledObject:
     offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
     types = np.concatenate(chunks["types"])
-    sampled_types = [int(c[0]) for c in chunks["types"]]
+    sampled_types = tuple((int(c[0]), c.shape[0]) for c in chunks["types"])
 
-    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
-        return [(t, k) for t in kinds for k in range(n)]
+    def make_labels(kinds=sampled_types):  # (t, k), built when first read
+        return [(t, k) for t, n in kinds for k in range(n)]
 
     belief = ObjectBelief.from_trusted_flat(
         np.concatenate(chunks["indices"]),
