@@ -33,10 +33,17 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
    draws had the largest ESS under the full likelihood;
 3. the set: ``N`` fresh draws of that proposal; while some type that holds at
    least ``redraw_min_mass`` of the group's posterior has an ESS below
-   ``redraw_ess_fraction * N`` in the set, another ``N`` draws of the same
-   proposal join it (at most ``max_sample_factor`` batches): draws of one
-   proposal pool with their weights unchanged, so the number of samples adapts
-   to what the proposal can represent and no draw is chosen by its weights.
+   ``redraw_ess_fraction * N`` in the set, another batch of ``N`` draws joins
+   it (at most ``max_sample_factor`` batches), half of them from the same
+   proposal and half from Gaussian kernels (``KERNEL_SD`` per whitened axis)
+   at the pool's heavy draws (each holding at least ``HEAVY_SHARE`` of its
+   posterior weight: mass the proposal gives little density to), and every
+   draw of the pool is weighed by the equal mixture of the batches' proposals
+   (the balance heuristic of multiple importance sampling), so that a draw
+   that found a narrow peak no longer holds most of the weight once kernels
+   cover it. The number of samples adapts to what the proposal can represent
+   (as KLD-sampling adapts a particle filter's), and no draw is chosen by its
+   weight.
 
 A product of histograms on the principal axes follows what the grid makes of
 a pose posterior: a sharp step where a face's cells begin, over a broad
@@ -56,8 +63,8 @@ same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 says when the Gaussian moved too far for that, and
 :meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
 ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS) and of the pooling make the estimate
-consistent rather than unbiased.
+rules of the adaptation (the stages' ESS) and of the pooling, and the kernels
+placed from earlier draws, make the estimate consistent rather than unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.
@@ -484,14 +491,17 @@ def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
     factor = np.linalg.cholesky(covariance)
     z = np.concatenate([fit.draw(rng, count - defensive), _stratified_normals(rng, defensive)])
     draws = mean + z @ factor.T
-    fraction = defensive / count
-    log_jacobian = float(np.log(np.diag(factor)).sum())
+    return draws, _mixture_log_density(draws, fit, defensive / count, mean, covariance)
+
+
+def _mixture_log_density(draws, fit: _AxisProposal, fraction: float, mean, covariance) -> np.ndarray:
+    """log of (1 - fraction) fit + fraction N(mean, covariance) at ``draws`` (fit's density taken to pose units)."""
+    log_jacobian = float(np.log(np.diag(np.linalg.cholesky(covariance))).sum())
     log_fit = fit.log_density(_whiten(draws, mean, covariance)) - log_jacobian
-    log_proposal = np.logaddexp(
+    return np.logaddexp(
         (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
         math.log(fraction) + _log_gaussian(draws, mean, covariance),
     )
-    return draws, log_proposal
 
 
 def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.ndarray], min_mass: float) -> float:
@@ -510,28 +520,85 @@ def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.nd
 ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
 
 
+KERNEL_SD = 0.3  # the Gaussian kernels at heavy draws: their standard deviation per whitened axis
+HEAVY_SHARE = 0.02  # a draw holding at least this share of the pooled posterior weight gets a kernel
+NEW_KERNELS = 8  # at most this many kernels join per batch (the heaviest draws), ...
+MAX_KERNELS = 16  # ... and at most this many in all (the latest kept)
+
+
+def _kernel_log_density(z: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """log of the equal mixture of N(centre, KERNEL_SD^2 I) over ``centres`` at each whitened row of ``z``."""
+    squares = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+    peak = (-0.5 * squares / KERNEL_SD**2).max(axis=1)
+    total = np.exp(-0.5 * squares / KERNEL_SD**2 - peak[:, None]).sum(axis=1)
+    return peak + np.log(total / centres.shape[0]) - 4.0 * math.log(KERNEL_SD) - 2.0 * math.log(2.0 * math.pi)
+
+
 def _final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options: SamplingOptions):
     """The set of an adapted proposal (step 3 of the module docstring): batches of ``num_samples`` stratified
-    draws of ``fit``, pooled, until each type that holds at least ``redraw_min_mass`` of the group's posterior
-    has an ESS of at least ``redraw_ess_fraction * num_samples`` in the pool, or the pool holds
-    ``max_sample_factor`` batches. Returns (draws, log q, log prior, the types' footprints)."""
+    draws, pooled, until each type that holds at least ``redraw_min_mass`` of the group's posterior has an ESS
+    of at least ``redraw_ess_fraction * num_samples`` in the pool, or the pool holds ``max_sample_factor``
+    batches. The first batch draws ``fit`` (with the filter's Gaussian); each later one draws it for half its
+    samples and, for the other half, Gaussian kernels at the pool's heavy draws; every draw is weighed by the
+    equal mixture of the batches' proposals (the balance heuristic). Returns (draws, log q, log prior, the
+    types' footprints)."""
     floor = options.redraw_ess_fraction * num_samples
     defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+    factor = np.linalg.cholesky(covariance)
     batches = []
+    kernels: list[np.ndarray | None] = []  # per batch: its kernels' centres (None: the fit alone)
+    centres = None
     while True:
-        drawn, log_drawn = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+        if centres is None:
+            drawn, _ = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+        else:
+            half = num_samples // 2
+            from_fit, _ = _draw_mixture(rng, num_samples - half, defensive, fit, mean, covariance)
+            z = centres[np.arange(half) % centres.shape[0]] + KERNEL_SD * rng.standard_normal((half, 4))
+            drawn = np.concatenate([from_fit, mean + z @ factor.T])
+        kernels.append(centres)
         log_prior = _log_gaussian(drawn, mean, covariance)
         _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
-        batches.append((drawn, log_drawn, log_prior, prints, type_scores))
-        log_w = np.concatenate([b[2] - b[1] for b in batches])
-        scores = [np.concatenate([b[4][k] for b in batches]) for k in range(len(parts_list))]
+        batches.append((drawn, log_prior, prints, type_scores))
+        pooled = np.concatenate([b[0] for b in batches])
+        log_q = _pooled_log_density(pooled, fit, kernels, defensive / num_samples, mean, covariance)
+        log_w = np.concatenate([b[1] for b in batches]) - log_q
+        scores = [np.concatenate([b[3][k] for b in batches]) for k in range(len(parts_list))]
         least = _least_type_ess(log_w, log_mix, scores, options.redraw_min_mass)
         if least >= floor or len(batches) >= options.max_sample_factor:
             break
+        # The pool's heaviest draws found mass the proposal gives little density to: kernels there.
+        mixture = np.logaddexp.reduce(np.stack([log_mix[k] + scores[k] for k in range(len(parts_list))]), axis=0)
+        posterior = np.exp(log_w + mixture - np.max(log_w + mixture))
+        posterior /= posterior.sum()
+        heavy = np.flatnonzero(posterior >= HEAVY_SHARE)
+        heavy = heavy[np.argsort(-posterior[heavy], kind="stable")][:NEW_KERNELS]
+        if heavy.size:
+            new = _whiten(pooled[heavy], mean, covariance)
+            centres = new if centres is None else np.concatenate([centres, new])[-MAX_KERNELS:]
     if len(batches) == 1:
-        return drawn, log_drawn, log_prior, prints
-    footprints = [_joined_footprints([b[3][k] for b in batches]) for k in range(len(parts_list))]
-    return (*(np.concatenate([b[i] for b in batches]) for i in range(3)), footprints)
+        return drawn, log_q, log_prior, prints
+    footprints = [_joined_footprints([b[2][k] for b in batches]) for k in range(len(parts_list))]
+    return pooled, log_q, np.concatenate([b[1] for b in batches]), footprints
+
+
+def _pooled_log_density(draws, fit: _AxisProposal, kernels: list, fraction: float, mean, covariance) -> np.ndarray:
+    """log of the equal mixture of the batches' proposals at ``draws``: the fit's mixture (with the filter's
+    Gaussian, ``fraction``) for a batch without kernels, half that and half its kernels' mixture otherwise."""
+    log_fit = _mixture_log_density(draws, fit, fraction, mean, covariance)
+    z = None
+    terms = []
+    for centres in kernels:
+        if centres is None:
+            terms.append(log_fit)
+            continue
+        z = _whiten(draws, mean, covariance) if z is None else z
+        log_kernels = _kernel_log_density(z, centres) - float(np.log(np.diag(np.linalg.cholesky(covariance))).sum())
+        terms.append(np.logaddexp(log_fit, log_kernels) + math.log(0.5))
+    stacked = np.stack(terms)
+    peak = stacked.max(axis=0)
+    with np.errstate(invalid="ignore"):
+        return peak + np.log(np.exp(stacked - peak).sum(axis=0) / len(terms))
 
 
 def _joined_footprints(parts: list[tuple]) -> tuple:

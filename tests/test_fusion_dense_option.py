@@ -219,7 +219,8 @@ def test_a_sampled_object_beside_a_dense_one_keeps_its_samples():
         occupancy,
     )
     np.testing.assert_array_equal(mixed[0].sample_poses[0], plain[0].sample_poses[0])
-    assert mixed[0].sample_poses[1].shape == (0, 4) and plain[0].sample_poses[1].shape == (32, 4)
+    # Sampled, 16 per type of the two (or a multiple, where the adapted set grew: SamplingOptions.max_sample_factor).
+    assert mixed[0].sample_poses[1].shape == (0, 4) and plain[0].sample_poses[1].shape[0] in (32, 64, 96, 128)
     # The two objects never touch (far apart), so the sampled one's posterior is unchanged.
     np.testing.assert_allclose(mixed[0].sample_weights[0], plain[0].sample_weights[0], rtol=1e-12)
     np.testing.assert_allclose(mixed[1].object_cells[0], plain[1].object_cells[0], atol=1e-7)

@@ -229,3 +229,29 @@ def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
         assert sizes[4][0] in (128, 192, 256) and sizes[4][1].min() > sizes[1][1].min()
     assert np.mean([e[0] for e in grown_estimates]) == pytest.approx(ref_two, abs=0.02)
     assert np.mean([e[1] for e in grown_estimates]) == pytest.approx(ref_z, abs=0.0005)
+
+
+def test_pooled_batches_are_weighed_by_the_density_they_were_drawn_from():
+    """The balance heuristic's density (the equal mixture of the batches' proposals: the fit with the filter's
+    Gaussian, then half that and half kernels at heavy draws) integrates to one over draws made batch by batch."""
+    from drake_belief.sampling import KERNEL_SD, _axis_fit, _draw_mixture, _pooled_log_density
+
+    rng = np.random.default_rng(5)
+    mean, covariance = np.array([0.1, 0.2, 0.03, 0.4]), np.diag([0.01, 0.02, 0.005, 0.3]) ** 2
+    z = rng.standard_normal((3000, 4)) * 0.6 + np.array([1.0, 0.0, -0.5, 0.2])
+    fit = _axis_fit(z, np.zeros(3000))
+    centres = np.array([[2.5, 0.0, 0.0, -3.0], [0.0, 1.0, 1.0, 0.0]])
+    count, defensive = 40_000, 4_000
+    first, _ = _draw_mixture(rng, count, defensive, fit, mean, covariance)
+    half, _ = _draw_mixture(rng, count // 2, defensive // 2, fit, mean, covariance)
+    factor = np.linalg.cholesky(covariance)
+    kernel_z = centres[np.arange(count // 2) % 2] + KERNEL_SD * rng.standard_normal((count // 2, 4))
+    draws = np.concatenate([first, half, mean + kernel_z @ factor.T])
+    log_q = _pooled_log_density(draws, fit, [None, centres], defensive / count, mean, covariance)
+    # g: a normalised Gaussian in pose units that reaches both the fit and the kernels.
+    spread = covariance * 4.0
+    log_g = -0.5 * np.einsum("ij,ij->i", (draws - mean) @ np.linalg.inv(spread), draws - mean) - 0.5 * np.log(
+        np.linalg.det(2.0 * np.pi * spread)
+    )
+    ratio = np.exp(log_g - log_q)
+    assert abs(ratio.mean() - 1.0) < 5.0 * ratio.std() / np.sqrt(ratio.size)
