@@ -13,23 +13,44 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
 
 1. the pilot: ``N`` draws of the filter's Gaussian, stratified per whitened
    axis (a Latin hypercube of standard normals, shared by the object's types);
-   a type whose pilot already has an effective sample size (Kish's
-   (sum w)^2 / sum w^2 of its posterior weights) of at least
-   ``min_ess_fraction * N`` keeps it, with weights exactly P(t) / N;
-2. otherwise, adaptive tempering: the largest beta in (0, 1] whose weights
-   prior · L^beta / q keep the ESS of a stage's ``8 N`` draws at
-   ``min_ess_fraction`` of their number gives, on each axis whitened by the
-   filter's Gaussian (z = L^-1 (u - mu)), a weighted histogram (80 bins over
-   the weighted mean +- 8 weighted standard deviations, so the bins narrow as
-   the posterior does; 10% of the mass as a normal of that mean and spread);
-   the next proposal is the mixture ``(1 - defensive_fraction) prod_axes hist +
-   defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian in the mixture
-   bounds every prior weight by 1 / defensive_fraction), drawn stratified per
-   axis; this repeats until beta = 1 and the ESS target is met, or for
-   ``max_stages`` stages; the set is then ``N`` fresh draws of the last
-   proposal. A product of per-axis histograms follows what the grid makes of
-   a pose posterior: a sharp step where a face's cells begin, over a broad
-   plateau, on each axis (a Gaussian fit cannot, and left an ESS near 8 of 64).
+   the types sharing it keep it, with weights exactly P(t) / N, when each of
+   them that holds at least ``redraw_min_mass`` of their posterior has an
+   effective sample size (Kish's (sum w)^2 / sum w^2 of its posterior
+   weights) of at least ``min_ess_fraction * N``;
+2. otherwise, adaptive tempering: the
+   largest beta in (0, 1] whose weights prior · L^beta / q keep the ESS of a
+   stage's ``8 N`` draws at ``min_ess_fraction`` of their number gives, in the
+   pose whitened by the filter's Gaussian (z = L^-1 (u - mu)), the weighted
+   draws' principal axes (the eigenvectors of their weighted covariance) and on
+   each a weighted histogram (80 bins over +- 8 weighted standard deviations,
+   so the bins narrow as the posterior does; 10% of the mass as a normal of
+   that spread); the next proposal is the mixture ``(1 - defensive_fraction)
+   prod_axes hist + defensive_fraction N(mu_t, P_t)`` (the filter's Gaussian
+   in the mixture bounds every prior weight by 1 / defensive_fraction), drawn
+   stratified per axis; at beta = 1 a fit pools the draws of the last
+   ``POOLED_STAGES`` stages; this repeats until beta = 1 and the ESS target is
+   met, or for ``max_stages`` stages, and the proposal kept is the one whose
+   draws had the largest ESS under the full likelihood;
+3. the set: ``N`` fresh draws of that proposal; while some type that holds at
+   least ``redraw_min_mass`` of the group's posterior has an ESS below
+   ``redraw_ess_fraction * N`` in the set, another batch of ``N`` draws joins
+   it (at most ``max_sample_factor`` batches), half of them from the same
+   proposal and half from Gaussian kernels (``KERNEL_SD`` per whitened axis)
+   at the pool's heavy draws (each holding at least ``HEAVY_SHARE`` of its
+   posterior weight: mass the proposal gives little density to), and every
+   draw of the pool is weighed by the equal mixture of the batches' proposals
+   (the balance heuristic of multiple importance sampling), so that a draw
+   that found a narrow peak no longer holds most of the weight once kernels
+   cover it. The number of samples adapts to what the proposal can represent
+   (as KLD-sampling adapts a particle filter's), and no draw is chosen by its
+   weight.
+
+A product of histograms on the principal axes follows what the grid makes of
+a pose posterior: a sharp step where a face's cells begin, over a broad
+plateau (a Gaussian fit cannot, and left an ESS near 8 of 64), and the
+rotation follows the coupling of position and yaw that a yawed face gives
+(histograms on the filter's own axes reached about 0.4 of the draws' number
+where these reach about 0.6).
 
 Whatever the proposal, the weights prior / proposal are exact, so the fused
 posterior is a consistent estimate of the same posterior (the tests compare it
@@ -42,9 +63,8 @@ same poses and footprints, each weight multiplied by N(u; mu', P') / N(u; mu, P)
 says when the Gaussian moved too far for that, and
 :meth:`SamplingOptions.unrepresentative` when new grid evidence left a type's
 ESS below ``redraw_ess_fraction`` (then a set is drawn afresh). The stopping
-rules of the adaptation (the stages' ESS; a final set below the target refits
-the proposal from itself and is redrawn, at most ``FINAL_RETRIES`` times) make
-the estimate consistent rather than unbiased.
+rules of the adaptation (the stages' ESS) and of the pooling, and the kernels
+placed from earlier draws, make the estimate consistent rather than unbiased.
 The random numbers of a draw come from the caller's seed and a digest of the
 filter's Gaussians (:func:`sample_set_seed`), never from a call counter: equal
 Gaussians and an equal grid give equal sets.
@@ -103,6 +123,13 @@ class SamplingOptions:
             non-negative integer; 0: no adaptation).
         defensive_fraction: the share of each adapted proposal's draws taken
             from the filter's Gaussian, in (0, 1].
+        max_sample_factor: an adapted set whose ``N`` draws leave a type
+            holding at least ``redraw_min_mass`` of the posterior below an ESS
+            of ``redraw_ess_fraction * N`` gets another ``N`` draws of the same
+            proposal, pooled, until it does or holds this many times ``N``
+            samples per type (an integer >= 1; 1: never more than ``N``): the
+            number of samples adapts to what the proposal can represent (as
+            KLD-sampling adapts a particle filter's).
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
             every type, the Mahalanobis distance between the set's mean and
             the new mean under the new covariance is at most this;
@@ -112,7 +139,8 @@ class SamplingOptions:
             at least ``redraw_min_mass`` of the object's posterior keeps an ESS
             of at least this fraction of its sample count (:meth:`unrepresentative`;
             0 turns the test off): new evidence that leaves a set unrepresentative
-            redraws it, other grid changes never do.
+            redraws it, other grid changes never do. ``N`` is the sample count
+            asked for (``num_samples``), also for a set that grew.
         redraw_min_mass: see ``redraw_ess_fraction`` (a type the evidence ruled
             out has no posterior to represent).
 
@@ -124,6 +152,7 @@ class SamplingOptions:
     min_ess_fraction: float = 0.5
     max_stages: int = 20
     defensive_fraction: float = 0.1
+    max_sample_factor: int = 4
     redraw_mean_mahalanobis: float = 1.0
     redraw_covariance_ratio: float = 1.5
     redraw_ess_fraction: float = 0.25
@@ -141,6 +170,10 @@ class SamplingOptions:
         if isinstance(stages, bool) or not isinstance(stages, (int, np.integer)) or stages < 0:
             raise InvalidParameterError(f"SamplingOptions.max_stages must be a non-negative integer, got {stages!r}")
         object.__setattr__(self, "max_stages", int(stages))
+        factor = self.max_sample_factor
+        if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+            raise InvalidParameterError(f"SamplingOptions.max_sample_factor must be an integer >= 1, got {factor!r}")
+        object.__setattr__(self, "max_sample_factor", int(factor))
         distance = _check_fraction(
             self.redraw_mean_mahalanobis, "redraw_mean_mahalanobis", 0.0, math.inf, open_low=False
         )
@@ -159,9 +192,12 @@ class SamplingOptions:
                 raise InvalidParameterError(f"SamplingOptions.{name} must lie in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
 
-    def unrepresentative(self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None) -> bool:
+    def unrepresentative(
+        self, sampled: SampledObject, occupancy: OccupancyGrid, robot_cells=None, num_samples: int | None = None
+    ) -> bool:
         """Whether, fused alone with ``occupancy``, some type holding at least ``redraw_min_mass`` of the
-        posterior has an ESS below ``redraw_ess_fraction`` of its sample count (never, at fraction 0)."""
+        posterior has an ESS below ``redraw_ess_fraction * num_samples`` (the sample count the set was drawn
+        for; None: each type's number of samples in ``sampled``); never, at fraction 0."""
         if self.redraw_ess_fraction <= 0.0:
             return False
         belief = sampled.belief
@@ -178,7 +214,7 @@ class SamplingOptions:
         count = int(types.max()) + 1
         masses = np.bincount(types, weights=w, minlength=count)
         squares = np.bincount(types, weights=w * w, minlength=count)
-        sizes = np.bincount(types, minlength=count)
+        sizes = np.bincount(types, minlength=count) if num_samples is None else np.full(count, num_samples)
         for t in range(count):
             if masses[t] >= self.redraw_min_mass and masses[t] ** 2 / squares[t] < self.redraw_ess_fraction * sizes[t]:
                 return True
@@ -307,18 +343,22 @@ AXIS_FLOOR = 0.1  # the share of each axis's mass spread evenly over its bins
 
 @dataclass(frozen=True)
 class _AxisProposal:
-    """A product over the whitened axes z = L^-1 (u - mu) of piecewise-constant densities (one per axis)."""
+    """A product of piecewise-constant densities over rotated axes y = (z - centre) @ basis of the whitened
+    pose z = L^-1 (u - mu) (``basis`` orthonormal, so the density of z is the product's: no Jacobian)."""
 
+    centre: np.ndarray  # (4,): the axes' origin in z
+    basis: np.ndarray  # (4, 4): orthonormal columns, the axes' directions in z
     edges: np.ndarray  # (4, bins + 1): each axis's bin edges, increasing
     masses: np.ndarray  # (4, bins): each axis's bin probabilities
 
     def log_density(self, z: np.ndarray) -> np.ndarray:
         """log q_z(z) (-inf outside the bins)."""
+        y = (z - self.centre) @ self.basis
         result = np.zeros(z.shape[0])
         for axis in range(4):
             edges = self.edges[axis]
             widths = np.diff(edges)
-            bins = np.searchsorted(edges, z[:, axis], side="right") - 1
+            bins = np.searchsorted(edges, y[:, axis], side="right") - 1
             inside = (bins >= 0) & (bins < widths.shape[0])
             values = np.full(z.shape[0], -np.inf)
             with np.errstate(divide="ignore"):
@@ -327,8 +367,8 @@ class _AxisProposal:
         return result
 
     def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """(count, 4) draws, stratified per axis (inverse CDF of a Latin hypercube)."""
-        z = np.empty((count, 4))
+        """(count, 4) draws of z, stratified per rotated axis (inverse CDF of a Latin hypercube)."""
+        y = np.empty((count, 4))
         for axis in range(4):
             edges = self.edges[axis]
             uniforms = (rng.permutation(count) + rng.random(count)) / count
@@ -336,30 +376,8 @@ class _AxisProposal:
             cumulative /= cumulative[-1]
             bins = np.clip(np.searchsorted(cumulative, uniforms, side="right") - 1, 0, self.masses.shape[1] - 1)
             within = (uniforms - cumulative[bins]) / np.maximum(cumulative[bins + 1] - cumulative[bins], 1e-300)
-            z[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
-        return z
-
-
-def _mixed(first: _AxisProposal, second: _AxisProposal) -> _AxisProposal:
-    """Half of each, per axis, on the union of their edges (each bin's mass split by length)."""
-    count = first.edges.shape[1] + second.edges.shape[1]
-    edges = np.empty((4, count))
-    masses = np.empty((4, count - 1))
-    for axis in range(4):
-        merged = np.union1d(first.edges[axis], second.edges[axis])
-        edges[axis, : merged.shape[0]] = merged
-        edges[axis, merged.shape[0] :] = merged[-1] + np.arange(1, count - merged.shape[0] + 1) * 1e-9
-        centres = 0.5 * (edges[axis, 1:] + edges[axis, :-1])
-        lengths = np.diff(edges[axis])
-        total = np.zeros(count - 1)
-        for part in (first, second):
-            bins = np.searchsorted(part.edges[axis], centres, side="right") - 1
-            inside = (bins >= 0) & (bins < part.masses.shape[1])
-            density = np.zeros(count - 1)
-            density[inside] = part.masses[axis, bins[inside]] / np.diff(part.edges[axis])[bins[inside]]
-            total += 0.5 * density * lengths
-        masses[axis] = total
-    return _AxisProposal(edges, masses)
+            y[:, axis] = edges[bins] + np.clip(within, 0.0, 1.0) * (edges[bins + 1] - edges[bins])
+        return self.centre + y @ self.basis.T
 
 
 def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -370,70 +388,101 @@ def _whiten(draws: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.n
 
 UNIT_EDGES = np.linspace(-8.0, 8.0, AXIS_BINS + 1)  # bins over +-8 of an axis's weighted standard deviations
 UNIT_FLOOR = np.diff(ndtr(UNIT_EDGES)) / np.diff(ndtr(UNIT_EDGES)).sum()  # a standard normal's bin masses
+MIN_SPREAD = 1e-3  # the least standard deviation of a fitted axis, in the filter's standard deviations
 
 
 def _axis_fit(z: np.ndarray, log_weights: np.ndarray) -> _AxisProposal:
-    """Each whitened axis's weighted histogram on ``AXIS_BINS`` bins over its weighted mean +- 8 weighted
-    standard deviations (at least 0.001), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
+    """The weighted draws' principal axes (eigenvectors of their weighted covariance in z) and, on each, a
+    weighted histogram of ``AXIS_BINS`` bins over the weighted mean +- 8 weighted standard deviations (at
+    least ``MIN_SPREAD``), with ``AXIS_FLOOR`` of the mass as a normal's of that mean and spread."""
     weights = np.exp(log_weights - np.max(log_weights))
     weights /= weights.sum()
+    centre = weights @ z
+    difference = z - centre
+    covariance = difference.T @ (difference * weights[:, None])
+    _, basis = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    y = difference @ basis
     edges = np.empty((4, AXIS_BINS + 1))
     masses = np.empty((4, AXIS_BINS))
     for axis in range(4):
-        centre = float(weights @ z[:, axis])
-        spread = max(float(np.sqrt(weights @ (z[:, axis] - centre) ** 2)), 1e-3)
-        edges[axis] = centre + spread * UNIT_EDGES
-        counts = np.histogram(z[:, axis], bins=edges[axis], weights=weights)[0]
+        spread = max(float(np.sqrt(weights @ y[:, axis] ** 2)), MIN_SPREAD)
+        edges[axis] = spread * UNIT_EDGES
+        counts = np.histogram(y[:, axis], bins=edges[axis], weights=weights)[0]
         masses[axis] = (1.0 - AXIS_FLOOR) * counts / max(float(counts.sum()), 1e-300) + AXIS_FLOOR * UNIT_FLOOR
-    return _AxisProposal(edges, masses)
+    return _AxisProposal(centre, basis, edges, masses)
 
 
 def _group_scores(grid, parts_list, log_mix, draws, ratios, caches=None):
-    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, and the types' footprints."""
+    """log of the group's mixture likelihood sum_t P(t | group) L_t(u) at each draw, the types' footprints
+    and each type's log L_t(u)."""
     footprints = []
+    per_type = []
     total = None
     for k, parts in enumerate(parts_list):
         prints = _footprints(grid, parts, draws, None if caches is None else caches[k])
         footprints.append(prints)
-        term = log_mix[k] + ratios.sums(prints[2], prints[3])
+        scores = ratios.sums(prints[2], prints[3])
+        per_type.append(scores)
+        term = log_mix[k] + scores
         total = term if total is None else np.logaddexp(total, term)
     assert total is not None  # a group has a type
-    return total, footprints
+    return total, footprints, per_type
+
+
+POOLED_STAGES = 4  # a fit at full likelihood pools the draws of at most this many stages at full likelihood
 
 
 def _adapt(grid, parts_list, log_mix, ratios, mean, covariance, rng, count, options: SamplingOptions):
-    """Adaptive tempering (see the module docstring): the last fitted axis proposal, or None."""
+    """Adaptive tempering (see the module docstring): the fitted axis proposal whose draws had the largest
+    ESS under the full likelihood, or None."""
     target = options.min_ess_fraction * count
     draws = _from_normals(_stratified_normals(rng, count), mean, covariance)
     log_prior = _log_gaussian(draws, mean, covariance)
     log_proposal = log_prior
-    scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    scores, _, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
     if not np.isfinite(scores).any():  # every draw covers a cell known to be free: nothing to adapt to
         return None
     beta = 0.0
-    fit = None
+    fit = best = None
+    best_ess = -1.0
+    pool: list[tuple[np.ndarray, np.ndarray]] = []  # (z, log weight) of stages at full likelihood
     defensive = max(1, int(round(options.defensive_fraction * count)))
     for _ in range(options.max_stages):
         base = log_prior - log_proposal
-        if beta >= 1.0 and _ess_of_logs(base + scores) >= target:
+        ess = _ess_of_logs(base + scores)
+        if fit is not None and ess > best_ess:  # the quality of the fit these draws came from
+            best, best_ess = fit, ess
+        if beta >= 1.0 and ess >= target:
             break
-        if _ess_of_logs(base + scores) >= target:
+        if ess >= target:
             beta = 1.0
         else:
+            # A fit that missed its target (the draws' ESS at this beta is below it) still moves on: the stage
+            # keeps half of the ESS it has, as sequential Monte Carlo's conditional-ESS rule does.
+            here = _ess_of_logs(base + np.where(np.isfinite(scores), beta * scores, -np.inf))
+            stage_target = min(target, 0.5 * here)
             low, high = beta, 1.0
             for _ in range(30):
                 middle = 0.5 * (low + high)
-                if _ess_of_logs(base + middle * scores) >= target:
+                if _ess_of_logs(base + middle * scores) >= stage_target:
                     low = middle
                 else:
                     high = middle
             beta = max(low, beta + 1e-3 * (1.0 - beta))
-        tempered = np.where(np.isfinite(scores), beta * scores, -np.inf)
-        fit = _axis_fit(_whiten(draws, mean, covariance), base + tempered)
+        z = _whiten(draws, mean, covariance)
+        if beta >= 1.0:
+            pool = [*pool[1 - POOLED_STAGES :], (z, base + scores)]
+            fit = _axis_fit(np.concatenate([p[0] for p in pool]), np.concatenate([p[1] for p in pool]))
+        else:
+            fit = _axis_fit(z, base + np.where(np.isfinite(scores), beta * scores, -np.inf))
         draws, log_proposal = _draw_mixture(rng, count, defensive, fit, mean, covariance)
         log_prior = _log_gaussian(draws, mean, covariance)
-        scores, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
-    return fit
+        scores, _, _ = _group_scores(grid, parts_list, log_mix, draws, ratios)
+    else:
+        ess = _ess_of_logs(log_prior - log_proposal + scores)
+        if fit is not None and ess > best_ess:
+            best = fit
+    return best
 
 
 def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
@@ -442,18 +491,129 @@ def _draw_mixture(rng, count, defensive, fit: _AxisProposal, mean, covariance):
     factor = np.linalg.cholesky(covariance)
     z = np.concatenate([fit.draw(rng, count - defensive), _stratified_normals(rng, defensive)])
     draws = mean + z @ factor.T
-    fraction = defensive / count
-    log_jacobian = float(np.log(np.diag(factor)).sum())
+    return draws, _mixture_log_density(draws, fit, defensive / count, mean, covariance)
+
+
+def _mixture_log_density(draws, fit: _AxisProposal, fraction: float, mean, covariance) -> np.ndarray:
+    """log of (1 - fraction) fit + fraction N(mean, covariance) at ``draws`` (fit's density taken to pose units)."""
+    log_jacobian = float(np.log(np.diag(np.linalg.cholesky(covariance))).sum())
     log_fit = fit.log_density(_whiten(draws, mean, covariance)) - log_jacobian
-    log_proposal = np.logaddexp(
+    return np.logaddexp(
         (math.log(1.0 - fraction) if fraction < 1.0 else -np.inf) + log_fit,
         math.log(fraction) + _log_gaussian(draws, mean, covariance),
     )
-    return draws, log_proposal
+
+
+def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.ndarray], min_mass: float) -> float:
+    """The least ESS, over the group's types holding at least ``min_mass`` of the group's posterior, of the
+    type's posterior weights w(u) L_t(u) (the mixture's when no type holds that much)."""
+    terms = [log_mix[k] + log_w + scores for k, scores in enumerate(per_type)]
+    peak = max(float(np.max(t)) for t in terms)
+    if peak == -np.inf:
+        return 0.0
+    masses = np.array([float(np.exp(t - peak).sum()) for t in terms])
+    masses /= masses.sum()
+    sizes = [_ess_of_logs(t) for t, m in zip(terms, masses) if m >= min_mass]
+    return min(sizes) if sizes else _ess_of_logs(np.logaddexp.reduce(np.stack(terms), axis=0))
 
 
 ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
-FINAL_RETRIES = 3  # a final set below the ESS target refits the proposal from it and is redrawn, at most this often
+
+
+KERNEL_SD = 0.3  # the Gaussian kernels at heavy draws: their standard deviation per whitened axis
+HEAVY_SHARE = 0.02  # a draw holding at least this share of the pooled posterior weight gets a kernel
+NEW_KERNELS = 8  # at most this many kernels join per batch (the heaviest draws), ...
+MAX_KERNELS = 16  # ... and at most this many in all (the latest kept)
+
+
+def _kernel_log_density(z: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """log of the equal mixture of N(centre, KERNEL_SD^2 I) over ``centres`` at each whitened row of ``z``."""
+    squares = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+    peak = (-0.5 * squares / KERNEL_SD**2).max(axis=1)
+    total = np.exp(-0.5 * squares / KERNEL_SD**2 - peak[:, None]).sum(axis=1)
+    return peak + np.log(total / centres.shape[0]) - 4.0 * math.log(KERNEL_SD) - 2.0 * math.log(2.0 * math.pi)
+
+
+def _final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options: SamplingOptions):
+    """The set of an adapted proposal (step 3 of the module docstring): batches of ``num_samples`` stratified
+    draws, pooled, until each type that holds at least ``redraw_min_mass`` of the group's posterior has an ESS
+    of at least ``redraw_ess_fraction * num_samples`` in the pool, or the pool holds ``max_sample_factor``
+    batches. The first batch draws ``fit`` (with the filter's Gaussian); each later one draws it for half its
+    samples and, for the other half, Gaussian kernels at the pool's heavy draws; every draw is weighed by the
+    equal mixture of the batches' proposals (the balance heuristic). Returns (draws, log q, log prior, the
+    types' footprints)."""
+    floor = options.redraw_ess_fraction * num_samples
+    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
+    factor = np.linalg.cholesky(covariance)
+    batches = []
+    kernels: list[np.ndarray | None] = []  # per batch: its kernels' centres (None: the fit alone)
+    centres = None
+    while True:
+        if centres is None:
+            drawn, _ = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
+        else:
+            half = num_samples // 2
+            from_fit, _ = _draw_mixture(rng, num_samples - half, defensive, fit, mean, covariance)
+            z = centres[np.arange(half) % centres.shape[0]] + KERNEL_SD * rng.standard_normal((half, 4))
+            drawn = np.concatenate([from_fit, mean + z @ factor.T])
+        kernels.append(centres)
+        log_prior = _log_gaussian(drawn, mean, covariance)
+        _, prints, type_scores = _group_scores(grid, parts_list, log_mix, drawn, ratios)
+        batches.append((drawn, log_prior, prints, type_scores))
+        pooled = np.concatenate([b[0] for b in batches])
+        log_q = _pooled_log_density(pooled, fit, kernels, defensive / num_samples, mean, covariance)
+        log_w = np.concatenate([b[1] for b in batches]) - log_q
+        scores = [np.concatenate([b[3][k] for b in batches]) for k in range(len(parts_list))]
+        least = _least_type_ess(log_w, log_mix, scores, options.redraw_min_mass)
+        if least >= floor or len(batches) >= options.max_sample_factor:
+            break
+        # The pool's heaviest draws found mass the proposal gives little density to: kernels there.
+        mixture = np.logaddexp.reduce(np.stack([log_mix[k] + scores[k] for k in range(len(parts_list))]), axis=0)
+        posterior = np.exp(log_w + mixture - np.max(log_w + mixture))
+        posterior /= posterior.sum()
+        heavy = np.flatnonzero(posterior >= HEAVY_SHARE)
+        heavy = heavy[np.argsort(-posterior[heavy], kind="stable")][:NEW_KERNELS]
+        if heavy.size:
+            new = _whiten(pooled[heavy], mean, covariance)
+            centres = new if centres is None else np.concatenate([centres, new])[-MAX_KERNELS:]
+    if len(batches) == 1:
+        return drawn, log_q, log_prior, prints
+    footprints = [_joined_footprints([b[2][k] for b in batches]) for k in range(len(parts_list))]
+    return pooled, log_q, np.concatenate([b[1] for b in batches]), footprints
+
+
+def _pooled_log_density(draws, fit: _AxisProposal, kernels: list, fraction: float, mean, covariance) -> np.ndarray:
+    """log of the equal mixture of the batches' proposals at ``draws``: the fit's mixture (with the filter's
+    Gaussian, ``fraction``) for a batch without kernels, half that and half its kernels' mixture otherwise."""
+    log_fit = _mixture_log_density(draws, fit, fraction, mean, covariance)
+    z = None
+    terms = []
+    for centres in kernels:
+        if centres is None:
+            terms.append(log_fit)
+            continue
+        z = _whiten(draws, mean, covariance) if z is None else z
+        log_kernels = _kernel_log_density(z, centres) - float(np.log(np.diag(np.linalg.cholesky(covariance))).sum())
+        terms.append(np.logaddexp(log_fit, log_kernels) + math.log(0.5))
+    stacked = np.stack(terms)
+    peak = stacked.max(axis=0)
+    with np.errstate(invalid="ignore"):
+        return peak + np.log(np.exp(stacked - peak).sum(axis=0) / len(terms))
+
+
+def _joined_footprints(parts: list[tuple]) -> tuple:
+    """One (poses, matrices, indices, offsets) of several, in order (the offsets shifted to the joined indices)."""
+    offsets = [parts[0][3]]
+    shift = parts[0][3][-1]
+    for part in parts[1:]:
+        offsets.append(part[3][1:] + shift)
+        shift += part[3][-1]
+    return (
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] for p in parts]),
+        np.concatenate(offsets),
+    )
 
 
 def draw_sample_set(
@@ -514,10 +674,9 @@ def draw_sample_set(
         caches = [{}]  # boxes shared by the types are voxelised once
         footprints = [_footprints(grid, parts, draws, caches[0]) for parts in parts_list]
         if ratios is not None and options.max_stages > 0:
-            scores = log_mix[0] + ratios.sums(footprints[0][2], footprints[0][3])
-            for k in range(1, len(members)):
-                scores = np.logaddexp(scores, log_mix[k] + ratios.sums(footprints[k][2], footprints[k][3]))
-            if _ess_of_logs(scores) < options.min_ess_fraction * num_samples:
+            pilot_scores = [ratios.sums(prints[2], prints[3]) for prints in footprints]
+            least = _least_type_ess(np.zeros(num_samples), log_mix, pilot_scores, options.redraw_min_mass)
+            if least < options.min_ess_fraction * num_samples:
                 fit = _adapt(
                     grid,
                     parts_list,
@@ -530,17 +689,9 @@ def draw_sample_set(
                     options,
                 )
                 if fit is not None:
-                    defensive = max(1, int(round(options.defensive_fraction * num_samples)))
-                    for retry in range(FINAL_RETRIES + 1):
-                        draws, log_proposal = _draw_mixture(rng, num_samples, defensive, fit, mean, covariance)
-                        log_prior = _log_gaussian(draws, mean, covariance)
-                        final_scores, footprints = _group_scores(grid, parts_list, log_mix, draws, ratios)
-                        log_final = log_prior - log_proposal + final_scores
-                        if retry == FINAL_RETRIES or _ess_of_logs(log_final) >= options.min_ess_fraction * num_samples:
-                            break
-                        # The set found mass the proposal missed: half the proposal follows it, and the set is redrawn.
-                        refit = _axis_fit(_whiten(draws, mean, covariance), log_final)
-                        fit = _mixed(fit, refit)
+                    draws, log_proposal, log_prior, footprints = _final_set(
+                        grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num_samples, options
+                    )
                     adapted[members] = True
         log_w = log_prior - log_proposal
         weights = np.exp(log_w - np.max(log_w))
@@ -553,12 +704,12 @@ def draw_sample_set(
         chunks["indices"].append(indices)
         chunks["sizes"].append(np.diff(offsets))
         chunks["weights"].append(weights)
-        chunks["types"].append(np.full(num_samples, t, dtype=np.int64))
+        chunks["types"].append(np.full(draws.shape[0], t, dtype=np.int64))
         chunks["poses"].append(poses)
         chunks["matrices"].append(matrices)
         chunks["draws"].append(draws)
         chunks["log_q"].append(log_proposal)
-    sampled = _assemble(spec, grid, chunks, num_samples)
+    sampled = _assemble(spec, grid, chunks)
     return PoseSampleSet(
         sampled,
         np.concatenate(chunks["draws"]),
@@ -571,14 +722,14 @@ def draw_sample_set(
     )
 
 
-def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, count: int, weights=None) -> SampledObject:
+def _assemble(spec: ObjectSpec, grid: VoxelGrid, chunks: dict, weights=None) -> SampledObject:
     offsets = np.zeros(sum(c.shape[0] for c in chunks["sizes"]) + 1, dtype=np.int64)
     np.cumsum(np.concatenate(chunks["sizes"]), out=offsets[1:])
     types = np.concatenate(chunks["types"])
-    sampled_types = [int(c[0]) for c in chunks["types"]]
+    sampled_types = tuple((int(c[0]), c.shape[0]) for c in chunks["types"])
 
-    def make_labels(kinds=tuple(sampled_types), n=count):  # (t, k), built when first read
-        return [(t, k) for t in kinds for k in range(n)]
+    def make_labels(kinds=sampled_types):  # (t, k), built when first read
+        return [(t, k) for t, n in kinds for k in range(n)]
 
     belief = ObjectBelief.from_trusted_flat(
         np.concatenate(chunks["indices"]),

@@ -164,8 +164,94 @@ def test_effective_sample_sizes_of_the_posterior():
         ("max_stages", -1),
         ("redraw_mean_mahalanobis", -0.1),
         ("redraw_covariance_ratio", 0.9),
+        ("max_sample_factor", 0),
+        ("max_sample_factor", 2.0),
     ],
 )
 def test_bad_sampling_options_are_refused_by_name(field, value):
     with pytest.raises(InvalidParameterError, match=field):
         SamplingOptions(**{field: value})
+
+
+def test_the_adapted_proposal_draws_from_the_density_it_reports():
+    """The fitted proposal (a product of histograms on the weighted draws' principal axes, here rotated by a
+    strong correlation) integrates to one and its draws follow its density (against a slow binned count)."""
+    from drake_belief.sampling import _axis_fit  # the proposal is internal; its two halves must agree
+
+    rng = np.random.default_rng(3)
+    mixing = np.array([[1.0, 0.0, 0.0, 0.0], [0.9, 0.4, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0], [0.3, 0.0, 0.0, 1.2]])
+    z = rng.standard_normal((4000, 4)) @ mixing.T + np.array([2.0, -1.0, 0.5, 0.0])
+    fit = _axis_fit(z, np.where(z[:, 0] > 2.0, 0.0, -2.0))  # a step in the weights
+    assert np.allclose(fit.basis.T @ fit.basis, np.eye(4), atol=1e-12)
+    assert not np.allclose(np.abs(fit.basis), np.eye(4), atol=0.1)  # the axes follow the correlation
+    # E_q[g / q] = 1 for a normalised density g (a standard normal centred on the fit): q integrates g.
+    draws = fit.draw(rng, 200_000)
+    log_g = -0.5 * ((draws - fit.centre) ** 2).sum(axis=1) - 2.0 * np.log(2.0 * np.pi)
+    ratio = np.exp(log_g - fit.log_density(draws))
+    assert abs(ratio.mean() - 1.0) < 5.0 * ratio.std() / np.sqrt(ratio.size)
+    # The draws' share in a box equals the density's integral over it (midpoint sum on a fine grid).
+    lows, highs = fit.centre - 0.5, fit.centre + 0.5
+    inside = np.all((draws >= lows) & (draws < highs), axis=1).mean()
+    axes = [np.linspace(lo, hi, 13)[:-1] + 0.5 / 12 for lo, hi in zip(lows, highs)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
+    integral = float(np.exp(fit.log_density(points)).sum() * (1.0 / 12) ** 4)
+    assert abs(inside - integral) < 0.1 * integral + 3e-3
+
+
+def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
+    """With an ESS floor that one draw of N cannot reach (redraw_ess_fraction 0.9), the adapted set grows to
+    2 N and 4 N samples per type (max_sample_factor 4) and reaches it; capped at 1 it keeps N; the grown
+    set's estimate agrees with 40 000 plain samples; the redraw test counts the floor in the N asked for."""
+    occupancy = tail_evidence()
+    probabilities, means, covariances = gaussians()
+    reference = sample_objects([spec()], [probabilities], [means], [covariances], GRID, 40_000, 1)[0].belief
+    ref_two, ref_z, _ = summary(reference, fuse([reference], occupancy).objects[0].probabilities)
+    grown_estimates = []
+    for seed in range(4):
+        sizes = {}
+        for factor in (1, 4):
+            options = SamplingOptions(redraw_ess_fraction=0.9, max_sample_factor=factor)
+            drawn = draw_sample_set(
+                spec(), probabilities, means, covariances, GRID, 64, seed, occupancy=occupancy, options=options
+            )
+            belief = drawn.sampled.belief
+            counts = np.bincount(belief.types, minlength=2)
+            assert counts[0] == counts[1] and drawn.draws.shape[0] == belief.num_hypotheses
+            assert len(belief.labels) == belief.num_hypotheses and belief.labels[-1] == (1, counts[1] - 1)
+            posterior = fuse([belief], occupancy).objects[0]
+            sizes[factor] = (counts[0], posterior.type_effective_sample_sizes)
+            if factor == 4:
+                grown_estimates.append(summary(belief, posterior.probabilities))
+                reached = posterior.type_effective_sample_sizes.min() >= 0.9 * 64
+                assert reached or counts[0] == 256  # it stops growing once the floor is reached
+                assert options.unrepresentative(drawn.sampled, occupancy, num_samples=64) == (not reached)
+        assert sizes[1][0] == 64 and sizes[1][1].min() < 0.9 * 64  # one draw of N falls short of the floor
+        assert sizes[4][0] in (128, 192, 256) and sizes[4][1].min() > sizes[1][1].min()
+    assert np.mean([e[0] for e in grown_estimates]) == pytest.approx(ref_two, abs=0.02)
+    assert np.mean([e[1] for e in grown_estimates]) == pytest.approx(ref_z, abs=0.0005)
+
+
+def test_pooled_batches_are_weighed_by_the_density_they_were_drawn_from():
+    """The balance heuristic's density (the equal mixture of the batches' proposals: the fit with the filter's
+    Gaussian, then half that and half kernels at heavy draws) integrates to one over draws made batch by batch."""
+    from drake_belief.sampling import KERNEL_SD, _axis_fit, _draw_mixture, _pooled_log_density
+
+    rng = np.random.default_rng(5)
+    mean, covariance = np.array([0.1, 0.2, 0.03, 0.4]), np.diag([0.01, 0.02, 0.005, 0.3]) ** 2
+    z = rng.standard_normal((3000, 4)) * 0.6 + np.array([1.0, 0.0, -0.5, 0.2])
+    fit = _axis_fit(z, np.zeros(3000))
+    centres = np.array([[2.5, 0.0, 0.0, -3.0], [0.0, 1.0, 1.0, 0.0]])
+    count, defensive = 40_000, 4_000
+    first, _ = _draw_mixture(rng, count, defensive, fit, mean, covariance)
+    half, _ = _draw_mixture(rng, count // 2, defensive // 2, fit, mean, covariance)
+    factor = np.linalg.cholesky(covariance)
+    kernel_z = centres[np.arange(count // 2) % 2] + KERNEL_SD * rng.standard_normal((count // 2, 4))
+    draws = np.concatenate([first, half, mean + kernel_z @ factor.T])
+    log_q = _pooled_log_density(draws, fit, [None, centres], defensive / count, mean, covariance)
+    # g: a normalised Gaussian in pose units that reaches both the fit and the kernels.
+    spread = covariance * 4.0
+    log_g = -0.5 * np.einsum("ij,ij->i", (draws - mean) @ np.linalg.inv(spread), draws - mean) - 0.5 * np.log(
+        np.linalg.det(2.0 * np.pi * spread)
+    )
+    ratio = np.exp(log_g - log_q)
+    assert abs(ratio.mean() - 1.0) < 5.0 * ratio.std() / np.sqrt(ratio.size)
