@@ -129,7 +129,7 @@ def write_plot(path: Path, table: Sequence[StrategySummary], rows: Sequence[dict
 
     names = [s.strategy for s in table]
     labels = [f"{s.strategy}\n({s.scenes} scenes)" for s in table]
-    figure = Figure(figsize=(9, 3.6), dpi=110)
+    figure = Figure(figsize=(max(9.0, 2.8 * len(table)), 3.6), dpi=110)  # room for each strategy's label
     left, right = figure.subplots(1, 2)
     rates = [100 * (s.success_rate or 0.0) for s in table]
     lows = [max(0.0, 100 * ((s.success_rate or 0.0) - (s.success_low or 0.0))) for s in table]
