@@ -19,7 +19,7 @@ one or two samples. :func:`draw_sample_set` then adapts the proposal:
    weights) of at least ``min_ess_fraction * N``;
 2. otherwise, adaptive tempering: the
    largest beta in (0, 1] whose weights prior · L^beta / q keep the ESS of a
-   stage's ``8 N`` draws at ``min_ess_fraction`` of their number gives, in the
+   stage's ``max(512, 2 N)`` draws at ``min_ess_fraction`` of their number gives, in the
    pose whitened by the filter's Gaussian (z = L^-1 (u - mu)), the weighted
    draws' principal axes (the eigenvectors of their weighted covariance) and on
    each a weighted histogram (80 bins over +- 8 weighted standard deviations,
@@ -517,7 +517,10 @@ def _least_type_ess(log_w: np.ndarray, log_mix: np.ndarray, per_type: list[np.nd
     return min(sizes) if sizes else _ess_of_logs(np.logaddexp.reduce(np.stack(terms), axis=0))
 
 
-ADAPTATION_OVERSAMPLING = 8  # the adaptation's stages draw this many times the sample count
+# The adaptation's stages draw max(ADAPTATION_DRAWS, ADAPTATION_OVERSAMPLING * N): enough for the histograms
+# (80 bins per axis) whatever N, and no more than twice the set's own draws where N is large.
+ADAPTATION_DRAWS = 512
+ADAPTATION_OVERSAMPLING = 2
 
 
 KERNEL_SD = 0.3  # the Gaussian kernels at heavy draws: their standard deviation per whitened axis
@@ -685,7 +688,7 @@ def draw_sample_set(
                     mean,
                     covariance,
                     rng,
-                    ADAPTATION_OVERSAMPLING * num_samples,
+                    max(ADAPTATION_DRAWS, ADAPTATION_OVERSAMPLING * num_samples),
                     options,
                 )
                 if fit is not None:
