@@ -125,11 +125,12 @@ class SamplingOptions:
             from the filter's Gaussian, in (0, 1].
         max_sample_factor: an adapted set whose ``N`` draws leave a type
             holding at least ``redraw_min_mass`` of the posterior below an ESS
-            of ``redraw_ess_fraction * N`` gets another ``N`` draws of the same
-            proposal, pooled, until it does or holds this many times ``N``
-            samples per type (an integer >= 1; 1: never more than ``N``): the
-            number of samples adapts to what the proposal can represent (as
-            KLD-sampling adapts a particle filter's).
+            of ``redraw_ess_fraction * N`` gets another batch of ``N`` draws
+            (half of the same proposal, half of kernels at its heaviest draws;
+            step 3 of the module docstring), pooled, until it does or holds
+            this many times ``N`` samples per type (an integer >= 1; 1: never
+            more than ``N``): the number of samples adapts to what the proposal
+            can represent (as KLD-sampling adapts a particle filter's).
         redraw_mean_mahalanobis: a kept set serves a new Gaussian while, for
             every type, the Mahalanobis distance between the set's mean and
             the new mean under the new covariance is at most this;
