@@ -176,12 +176,12 @@ def test_bad_sampling_options_are_refused_by_name(field, value):
 def test_the_adapted_proposal_draws_from_the_density_it_reports():
     """The fitted proposal (a product of histograms on the weighted draws' principal axes, here rotated by a
     strong correlation) integrates to one and its draws follow its density (against a slow binned count)."""
-    from drake_belief.sampling import _axis_fit  # the proposal is internal; its two halves must agree
+    from drake_belief._proposal import axis_fit  # the proposal is internal; its two halves must agree
 
     rng = np.random.default_rng(3)
     mixing = np.array([[1.0, 0.0, 0.0, 0.0], [0.9, 0.4, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0], [0.3, 0.0, 0.0, 1.2]])
     z = rng.standard_normal((4000, 4)) @ mixing.T + np.array([2.0, -1.0, 0.5, 0.0])
-    fit = _axis_fit(z, np.where(z[:, 0] > 2.0, 0.0, -2.0))  # a step in the weights
+    fit = axis_fit(z, np.where(z[:, 0] > 2.0, 0.0, -2.0))  # a step in the weights
     assert np.allclose(fit.basis.T @ fit.basis, np.eye(4), atol=1e-12)
     assert not np.allclose(np.abs(fit.basis), np.eye(4), atol=0.1)  # the axes follow the correlation
     # E_q[g / q] = 1 for a normalised density g (a standard normal centred on the fit): q integrates g.
@@ -234,20 +234,20 @@ def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
 def test_pooled_batches_are_weighed_by_the_density_they_were_drawn_from():
     """The balance heuristic's density (the equal mixture of the batches' proposals: the fit with the filter's
     Gaussian, then half that and half kernels at heavy draws) integrates to one over draws made batch by batch."""
-    from drake_belief.sampling import KERNEL_SD, _axis_fit, _draw_mixture, _pooled_log_density
+    from drake_belief._proposal import KERNEL_SD, axis_fit, draw_mixture, pooled_log_density
 
     rng = np.random.default_rng(5)
     mean, covariance = np.array([0.1, 0.2, 0.03, 0.4]), np.diag([0.01, 0.02, 0.005, 0.3]) ** 2
     z = rng.standard_normal((3000, 4)) * 0.6 + np.array([1.0, 0.0, -0.5, 0.2])
-    fit = _axis_fit(z, np.zeros(3000))
+    fit = axis_fit(z, np.zeros(3000))
     centres = np.array([[2.5, 0.0, 0.0, -3.0], [0.0, 1.0, 1.0, 0.0]])
     count, defensive = 40_000, 4_000
-    first, _ = _draw_mixture(rng, count, defensive, fit, mean, covariance)
-    half, _ = _draw_mixture(rng, count // 2, defensive // 2, fit, mean, covariance)
+    first, _ = draw_mixture(rng, count, defensive, fit, mean, covariance)
+    half, _ = draw_mixture(rng, count // 2, defensive // 2, fit, mean, covariance)
     factor = np.linalg.cholesky(covariance)
     kernel_z = centres[np.arange(count // 2) % 2] + KERNEL_SD * rng.standard_normal((count // 2, 4))
     draws = np.concatenate([first, half, mean + kernel_z @ factor.T])
-    log_q = _pooled_log_density(draws, fit, [None, centres], defensive / count, mean, covariance)
+    log_q = pooled_log_density(draws, fit, [None, centres], defensive / count, mean, covariance)
     # g: a normalised Gaussian in pose units that reaches both the fit and the kernels.
     spread = covariance * 4.0
     log_g = -0.5 * np.einsum("ij,ij->i", (draws - mean) @ np.linalg.inv(spread), draws - mean) - 0.5 * np.log(
