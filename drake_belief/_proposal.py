@@ -317,8 +317,8 @@ def final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num
             drawn = np.concatenate([from_fit, mean + z @ factor.T])
         kernels.append(centres)
         log_prior = log_gaussian(drawn, mean, covariance)
-        _, prints, type_scores = group_scores(grid, parts_list, log_mix, drawn, ratios)
-        batches.append((drawn, log_prior, prints, type_scores))
+        mixture_scores, prints, type_scores = group_scores(grid, parts_list, log_mix, drawn, ratios)
+        batches.append((drawn, log_prior, prints, type_scores, mixture_scores))
         pooled = np.concatenate([b[0] for b in batches])
         log_q = pooled_log_density(pooled, fit, kernels, defensive / num_samples, mean, covariance)
         log_w = np.concatenate([b[1] for b in batches]) - log_q
@@ -327,8 +327,8 @@ def final_set(grid, parts_list, log_mix, ratios, mean, covariance, rng, fit, num
         if least >= floor or len(batches) >= options.max_sample_factor:
             break
         # The pool's heaviest draws found mass the proposal gives little density to: kernels there.
-        mixture = np.logaddexp.reduce(np.stack([log_mix[k] + scores[k] for k in range(len(parts_list))]), axis=0)
-        posterior = np.exp(log_w + mixture - np.max(log_w + mixture))
+        log_posterior = log_w + np.concatenate([b[4] for b in batches])
+        posterior = np.exp(log_posterior - np.max(log_posterior))
         posterior /= posterior.sum()
         heavy = np.flatnonzero(posterior >= HEAVY_SHARE)
         heavy = heavy[np.argsort(-posterior[heavy], kind="stable")][:NEW_KERNELS]
