@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -54,13 +56,19 @@ def summary(belief, probabilities):
     return float(probabilities[types == 1].sum()), float(probabilities @ z), covered
 
 
+@functools.cache
+def plain_reference():
+    """``summary`` of 40 000 plain samples per type of the filter's Gaussian fused with the tail evidence
+    (obviously correct, slow): computed once for the tests that compare with it."""
+    probabilities, means, covariances = gaussians()
+    reference = sample_objects([spec()], [probabilities], [means], [covariances], GRID, 40_000, 1)[0].belief
+    return summary(reference, fuse([reference], tail_evidence()).objects[0].probabilities)
+
+
 def test_adapted_samples_agree_with_a_large_plain_monte_carlo_and_are_more_representative():
     occupancy = tail_evidence()
     probabilities, means, covariances = gaussians()
-    # Reference: 40 000 plain samples per type of the filter's Gaussian (obviously correct, slow).
-    reference = sample_objects([spec()], [probabilities], [means], [covariances], GRID, 40_000, 1)[0].belief
-    ref_post = fuse([reference], occupancy).objects[0].probabilities
-    ref_two, ref_z, ref_cells = summary(reference, ref_post)
+    ref_two, ref_z, ref_cells = plain_reference()
     plain_ess, adapted_ess, estimates = [], [], []
     for seed in range(8):
         plain = draw_sample_set(spec(), probabilities, means, covariances, GRID, 64, seed, occupancy=None)
@@ -204,8 +212,7 @@ def test_a_set_that_n_draws_cannot_represent_grows_and_stays_consistent():
     set's estimate agrees with 40 000 plain samples; the redraw test counts the floor in the N asked for."""
     occupancy = tail_evidence()
     probabilities, means, covariances = gaussians()
-    reference = sample_objects([spec()], [probabilities], [means], [covariances], GRID, 40_000, 1)[0].belief
-    ref_two, ref_z, _ = summary(reference, fuse([reference], occupancy).objects[0].probabilities)
+    ref_two, ref_z, _ = plain_reference()
     grown_estimates = []
     for seed in range(4):
         sizes = {}
