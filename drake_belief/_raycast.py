@@ -10,7 +10,8 @@ flags (all zero on entry and on return): :func:`mark_scan` marks every cell a
 cast ray crosses before its end cell free (1), then the end cells of uncut rays
 occupied (2, over free), flagging each marked cell's chunk of 64 consecutive
 cells; it then collects the marked cells from the flagged chunks into two
-lists (hits, frees), each cell once, and clears what it marked. So "each cell
+lists (hits, frees), each cell once, and clears what it marked (reading the
+marks eight at a time, skipping empty words). So "each cell
 once per scan, occupied wins" (OctoMap's free set minus its occupied set)
 costs write-only stores in the traversal, and the scan's cost depends on the
 cells it touches, not on the size of the grid (but for reading the flags of
@@ -514,8 +515,8 @@ def finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks):
             for c in range(8 * w, 8 * w + 8):
                 num_dirty += dirty[c]
     num_cells = nx * ny * nz
-    hits = np.empty(ends.shape[0], dtype=np.int64)
-    frees = np.empty(num_dirty << CHUNK_BITS, dtype=np.int64)
+    hits = np.empty(ends.shape[0] + WORD_SLACK, dtype=np.int64)
+    frees = np.empty((num_dirty << CHUNK_BITS) + WORD_SLACK, dtype=np.int64)
     num_hits = 0
     num_frees = 0
     for w in range(first_word, last_word):
@@ -609,8 +610,8 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, fr
 
 
 @njit(inline="always")
-def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
-    """Move the marked cells of ``marks[begin:end]`` into the lists (2: hit, 1: free) and clear them."""
+def _collect_bytes(marks, begin, end, hits, num_hits, frees, num_frees):
+    """Move the marked cells of ``marks[begin:end]`` into the lists (2: hit, 1: free) and clear them, byte by byte."""
     for flat in range(begin, end):
         m = marks[flat]
         if m == 0:
@@ -625,9 +626,53 @@ def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
     return num_hits, num_frees
 
 
+@njit(inline="always")
+def _collect_into(marks, begin, end, hits, num_hits, frees, num_frees):
+    """:func:`_collect_bytes`, but reading eight bytes at a time: the same cells, in the same order.
+
+    A scan marks a small share of its slab, in runs along the grid's last
+    axis, so most 8-byte words are empty and are skipped; a word with a mark
+    is taken without a branch per byte (each byte's cell is written at the end of
+    both lists, and a list grows by one where the byte is its mark), so
+    ``hits`` and ``frees`` need room for ``WORD_SLACK`` more cells than they receive.
+    """
+    first_word = (begin + 7) >> 3
+    last_word = end >> 3
+    if last_word <= first_word:
+        return _collect_bytes(marks, begin, end, hits, num_hits, frees, num_frees)
+    num_hits, num_frees = _collect_bytes(marks, begin, first_word << 3, hits, num_hits, frees, num_frees)
+    words = marks[: marks.shape[0] >> 3 << 3].view(np.uint64)
+    for w in range(first_word, last_word):
+        if words[w] == 0:
+            continue
+        base = w << 3
+        for flat in range(base, base + 8):
+            m = marks[flat]
+            hits[num_hits] = flat
+            num_hits += m == 2
+            frees[num_frees] = flat
+            num_frees += m == 1
+        words[w] = 0
+    return _collect_bytes(marks, last_word << 3, end, hits, num_hits, frees, num_frees)
+
+
+# Room at the end of the collected lists for :func:`_collect_into`'s writes past the last cell.
+WORD_SLACK = 8
+
+
 @njit(nogil=True)
 def _collect(marks, begin, end, max_hits, max_cells):
-    hits = np.empty(max_hits, dtype=np.int64)
-    frees = np.empty(max_cells, dtype=np.int64)
+    """The marked cells of ``marks[begin:end]`` as (hits, frees), cleared; the lists sized by the words marked.
+
+    Sizing the free list by the marked words, not by the slab, keeps it small
+    enough to come from reused memory instead of fresh pages.
+    """
+    words = marks[: marks.shape[0] >> 3 << 3].view(np.uint64)
+    marked_words = 0
+    for w in range((begin + 7) >> 3, end >> 3):
+        marked_words += words[w] != 0
+    capacity = min(max_cells, 8 * marked_words + 16) + WORD_SLACK  # (+16: the bytes before and after the words)
+    hits = np.empty(max_hits + WORD_SLACK, dtype=np.int64)
+    frees = np.empty(capacity, dtype=np.int64)
     num_hits, num_frees = _collect_into(marks, begin, end, hits, 0, frees, 0)
     return hits[:num_hits], frees[:num_frees]

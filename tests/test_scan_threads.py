@@ -167,6 +167,33 @@ def test_bad_thread_count(threads):
     assert occupancy.state_id == state and not occupancy.observed.any()
 
 
+@pytest.mark.parametrize("flag_chunks", [False, True])
+def test_collecting_the_marks_word_by_word_equals_numpy(flag_chunks):
+    """The collection reads eight marks at a time: the same hit and free cells, in order, for any slab bounds."""
+    rng = np.random.default_rng(5)
+    shape = np.array([7, 11, 13], dtype=np.int64)  # 1001 cells: the slabs end off word boundaries
+    num_cells = int(np.prod(shape))
+    for trial in range(40):
+        marks = np.zeros(num_cells, dtype=np.uint8)
+        begin, end = sorted(int(v) for v in rng.integers(0, num_cells + 1, size=2))
+        density = rng.choice([0.0, 0.01, 0.3, 1.0])
+        inside = np.arange(begin, end)
+        marked = inside[rng.random(inside.size) < density]
+        marks[marked] = rng.choice(np.array([1, 2], dtype=np.uint8), size=marked.size, p=[0.8, 0.2])
+        if trial % 4 == 0 and end > begin:  # marks on the slab's first and last cells
+            marks[[begin, end - 1]] = 1
+        expected_hits, expected_frees = np.flatnonzero(marks == 2), np.flatnonzero(marks == 1)
+        dirty = _raycast.dirty_flags(num_cells)
+        if flag_chunks:
+            dirty[np.unique(np.flatnonzero(marks) >> _raycast.CHUNK_BITS)] = 1
+        ends = np.zeros((expected_hits.size, 3))  # a hit list's room is one cell per ray; these rays are cut
+        cut = np.ones(expected_hits.size, dtype=np.bool_)
+        hits, frees = _raycast.finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
+        np.testing.assert_array_equal(hits, expected_hits, err_msg=f"trial {trial}")
+        np.testing.assert_array_equal(frees, expected_frees, err_msg=f"trial {trial}")
+        assert not marks.any() and not dirty.any()
+
+
 def test_default_thread_count_is_sensible():
     assert 1 <= _workspace.DEFAULT_SCAN_THREADS <= 2
 
