@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from drake_belief._jit import njit
-from drake_belief._raycast import length3
+from drake_belief._raycast import length3, scan_pool
 
 
 @njit(inline="always")
@@ -38,7 +38,7 @@ EXTREME_DIRECTIONS = np.array([[math.cos(a), math.sin(a)] for a in np.arange(3) 
 EDGE_BIN_FACTOR = 3.0  # angular bins for finding the edge of the scan, in mean ray spacings
 
 
-@njit
+@njit(nogil=True)
 def boundary_rays(origin, ends, bin_factor):
     """Rays on the edge of the scan's angular coverage (the image border, the rim of a hole).
 
@@ -227,8 +227,11 @@ def _spherical_edges(origin, ends, bin_factor):
     return edge
 
 
-@njit
-def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
+# A scan of at least this many rays finds its edge rays in a second thread while it groups them.
+MIN_RAYS_FOR_TWO_THREADS = 20_000
+
+
+def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor, threads=1):
     """Choose the rays to cast: all of them, or with ``collapse`` one set per crowded endpoint cell.
 
     Collapsing duplicate endpoints: rays are grouped by the cell of their end
@@ -244,11 +247,31 @@ def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
     of the scan, every ray is cast (:func:`boundary_rays`). Hits (the end cells)
     do not depend on the choice.
 
+    With ``threads`` > 1, a scan of at least ``MIN_RAYS_FOR_TWO_THREADS`` rays
+    finds its edge rays in a worker thread while this one groups them; the
+    result is the same.
+
     Returns the indices of the rays to cast, in input order.
     """
     n = ends.shape[0]
     if not collapse:
         return np.arange(n)
+    if threads > 1 and n >= MIN_RAYS_FOR_TWO_THREADS:
+        future = scan_pool(1).submit(boundary_rays, origin, ends, edge_bin_factor)
+        try:
+            group_of, counts, extreme_ray = group_rays(origin, ends, cut, directions)
+        finally:
+            edge = future.result()
+    else:
+        group_of, counts, extreme_ray = group_rays(origin, ends, cut, directions)
+        edge = boundary_rays(origin, ends, edge_bin_factor)
+    return choose_rays(group_of, counts, extreme_ray, edge)
+
+
+@njit(nogil=True)
+def group_rays(origin, ends, cut, directions):
+    """:func:`select_rays`' groups: (group of each ray, -1 alone; rays per group; each group's extreme rays)."""
+    n = ends.shape[0]
     # Group by end cell: packed cell keys, then an open-addressing hash table from key to group id,
     # consulted only where the key changes (consecutive rays of a depth image often share their cell).
     half = 1 << (_KEY_BITS - 1)
@@ -335,7 +358,14 @@ def select_rays(origin, ends, cut, collapse, directions, edge_bin_factor):
                 extreme_value[g, 2 * e + 1] = value
                 extreme_ray[g, 2 * e + 1] = r
         counts[g] += 1
-    edge = boundary_rays(origin, ends, edge_bin_factor)
+    return group_of, counts, extreme_ray
+
+
+@njit(nogil=True)
+def choose_rays(group_of, counts, extreme_ray, edge):
+    """:func:`select_rays`' choice: a ray alone, on the edge, in a small group, or one of its group's extremes."""
+    n = group_of.shape[0]
+    num_extremes = extreme_ray.shape[1]
     selected = np.empty(n, dtype=np.int64)
     num_selected = 0
     for r in range(n):

@@ -567,7 +567,7 @@ _POOL_SIZE = 0
 _POOL_PID = 0
 
 
-def _pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
+def scan_pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
     """The module's worker threads (at least ``workers``), made on first use and again in a forked child."""
     global _POOL, _POOL_SIZE, _POOL_PID
     with _POOL_LOCK:
@@ -595,7 +595,7 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, fr
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
     futures = [
-        _pool(threads - 1).submit(
+        scan_pool(threads - 1).submit(
             cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame
         )
         for p in range(1, threads)

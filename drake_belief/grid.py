@@ -492,7 +492,13 @@ class OccupancyGrid:
         if self._marks is None:  # a scan's work arrays, zero between scans: a gone grid's, or new ones
             self._marks, self._dirty = _workspace.take_work_arrays(self, self._grid.num_cells)
         rays = _ray_selection.select_rays(
-            origin_units, ends, cut, collapse, _ray_selection.EXTREME_DIRECTIONS, _ray_selection.EDGE_BIN_FACTOR
+            origin_units,
+            ends,
+            cut,
+            collapse,
+            _ray_selection.EXTREME_DIRECTIONS,
+            _ray_selection.EDGE_BIN_FACTOR,
+            threads,
         )
         shape = np.array(self._grid.shape, dtype=np.int64)
         # Casting every ray is OctoMap's semantics: rays ending on a cell boundary are cast in its arithmetic.

@@ -74,6 +74,9 @@ scan's shared mark array; the casting only ever stores the same value there,
 and the hits and the collection of the marked cells run after every part has
 finished, so the result is the same for every thread count. Scans of fewer
 than ``2 * MIN_VISITS_PER_THREAD`` estimated cell visits use one thread.
+With two threads or more, a scan of many rays also finds the edge of its
+coverage in a worker thread while it groups its rays by endpoint cell
+(``drake_belief._ray_selection.select_rays``), with the same result.
 """
 
 from __future__ import annotations

@@ -27,8 +27,9 @@ from drake_belief.testing import octomap_agreement, outdoor_grid, outdoor_scene
 
 @pytest.fixture
 def always_split(monkeypatch):
-    """Split every scan, however small, into the parts its thread count asks for."""
+    """Split every scan, however small, into the parts its thread count asks for (the ray selection too)."""
     monkeypatch.setattr(_raycast, "MIN_VISITS_PER_THREAD", 0)
+    monkeypatch.setattr(_ray_selection, "MIN_RAYS_FOR_TWO_THREADS", 0)
 
 
 def random_scan(rng):
