@@ -309,7 +309,7 @@ def cell_visits(scene: BeliefStepScene, depth: np.ndarray) -> tuple[int, int, in
     boundaries it crosses (an upper bound on the walk's work, which stops at the grid's faces).
     """
     rays = depth_image_rays(scene.grid, depth, scene.intrinsics, scene.X_WC, CAMERA_RANGE, True, scene.threads)
-    arguments = (rays.origin_units, rays.ends, rays.cut, True, EXTREME_DIRECTIONS, EDGE_BIN_FACTOR)
+    arguments = (rays.origin_units, rays.ends, rays.cut, True, EXTREME_DIRECTIONS, EDGE_BIN_FACTOR, rays.threads)
     select_rays(*arguments)  # compile / load
     start = time.perf_counter()
     chosen = select_rays(*arguments)
