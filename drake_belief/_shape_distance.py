@@ -191,7 +191,7 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
 
 
 @njit
-def _phi(kind, a, b, c, hulls, x, y, z, inner, cutoff):
+def local_phi(kind, a, b, c, hulls, x, y, z, inner, cutoff):
     """Signed distance of (x, y, z) of the shape's frame (a polytope's: exact in (inner, cutoff], see its kernel)."""
     if kind == CONVEX:
         return convex_signed_distance(hulls[0], hulls[1], hulls[2], hulls[3], int(a), x, y, z, cutoff, inner)
@@ -269,7 +269,7 @@ def _mark(X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape,
                             continue
                         pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
                         x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                        phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                        phi = local_phi(kind, a, b, c, hulls, x, y, z, inner, outer)
                         if phi <= inner:
                             mask[cell] = True
                         elif phi <= outer:
@@ -374,6 +374,29 @@ def sweep_cells(
 
 
 @njit
+def grown_world_boxes(X_WG: np.ndarray, kinds: np.ndarray, params: np.ndarray, cutoff: float, hull_info: np.ndarray):
+    """(lower, upper, usable): each posed shape's world box ((G, 3) each) holding every point with phi <= cutoff.
+
+    ``usable[g]`` is False (its box unset) for a shape with no such point (a bound shrunk below zero).
+    """
+    shapes = kinds.shape[0]
+    lower = np.empty((shapes, 3))
+    upper = np.empty((shapes, 3))
+    usable = np.zeros(shapes, dtype=np.bool_)
+    for g in range(shapes):
+        hx, hy, hz, _, _ = _bounds(kinds[g], params[g, 0], params[g, 1], params[g, 2], cutoff, hull_info)
+        if hx < 0.0 or hy < 0.0 or hz < 0.0:
+            continue
+        usable[g] = True
+        X = X_WG[g]
+        for axis in range(3):
+            half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
+            lower[g, axis] = X[axis, 3] - half
+            upper[g, axis] = X[axis, 3] + half
+    return lower, upper, usable
+
+
+@njit
 def min_signed_distances(
     points_W: np.ndarray,
     X_WG: np.ndarray,
@@ -390,22 +413,12 @@ def min_signed_distances(
 
     Exact wherever it lies in (``inner``, ``cutoff``]; elsewhere a value on the same
     side of that interval (+inf for a point outside every shape's box grown by ``cutoff``).
+    The plain loop over every shape at every point: the reference of
+    ``drake_belief._point_distance.binned_min_signed_distances`` (the same values, faster on many points).
     """
     hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
     shapes = kinds.shape[0]
-    lower = np.empty((shapes, 3))
-    upper = np.empty((shapes, 3))
-    usable = np.zeros(shapes, dtype=np.bool_)
-    for g in range(shapes):
-        hx, hy, hz, _, _ = _bounds(kinds[g], params[g, 0], params[g, 1], params[g, 2], cutoff, hull_info)
-        if hx < 0.0 or hy < 0.0 or hz < 0.0:
-            continue
-        usable[g] = True
-        X = X_WG[g]
-        for axis in range(3):
-            half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
-            lower[g, axis] = X[axis, 3] - half
-            upper[g, axis] = X[axis, 3] + half
+    lower, upper, usable = grown_world_boxes(X_WG, kinds, params, cutoff, hull_info)
     result = np.full(points_W.shape[0], np.inf)
     for i in range(points_W.shape[0]):
         best = np.inf
@@ -428,7 +441,7 @@ def min_signed_distances(
             x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
             y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
             z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
-            phi = _phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, inner, cutoff)
+            phi = local_phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, inner, cutoff)
             if phi < best:
                 best = phi
         result[i] = best

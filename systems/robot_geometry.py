@@ -36,7 +36,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryOb
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from drake_belief import _shape_distance
+from drake_belief import _point_distance, _shape_distance
 from drake_belief.errors import InvalidParameterError
 from drake_belief.systems.kernel_shapes import capsule_shapes, compiled_shapes, primitive_shape
 from drake_belief.voxel_grid import VoxelGrid
@@ -288,7 +288,10 @@ def points_within_distance(
     kernel's shapes (``drake_belief.systems.kernel_shapes``) by the compiled
     closed form, with every point within 1e-9 m of ``distance`` decided by
     Drake's query, and the other shapes by Drake's queries
-    (:func:`drake_points_within_distance`).
+    (:func:`drake_points_within_distance`). Each point visits only the shapes
+    listed in its bin of a coarse grid over their grown boxes
+    (``drake_belief._point_distance``), and stops at the first shape that puts
+    it clearly within, which changes no answer.
 
     Args:
         snapshot: :func:`geometry_snapshot` of these geometries at this query
@@ -301,23 +304,26 @@ def points_within_distance(
     compiled = compiled_shapes(query_object.inspector(), geometry_ids)
     if not compiled.ids:
         return drake_points_within_distance(query_object, geometry_ids, points, distance, snapshot=snapshot)
-    finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
     limit = float(distance)
-    phi = _shape_distance.min_signed_distances(
-        points[finite],
+    # NaN at non-finite points, so they are neither within nor undecided.
+    phi = _point_distance.binned_min_signed_distances(
+        points,
         compiled.world_poses(query_object),
         compiled.kinds,
         compiled.params,
         limit - _shape_distance.AMBIGUITY,
         limit + _shape_distance.AMBIGUITY,
+        # A point is within once one shape puts it this far inside the limit (the least over all would too).
+        limit - 3.0 * _shape_distance.AMBIGUITY,
+        _point_distance.bins_for(points.shape[0]),
         *compiled.hulls.arrays(),
     )
-    result[finite[phi <= limit - _shape_distance.AMBIGUITY]] = True
-    undecided = finite[np.abs(phi - limit) <= _shape_distance.AMBIGUITY]
+    result = phi <= limit - _shape_distance.AMBIGUITY
+    undecided = np.flatnonzero(np.abs(phi - limit) <= _shape_distance.AMBIGUITY)
     if undecided.size:
         result[undecided] = drake_points_within_distance(query_object, compiled.ids, points[undecided], limit)
     if compiled.slow_ids:
-        rest = finite[~result[finite]]
+        rest = np.flatnonzero(~result & np.all(np.isfinite(points), axis=1))
         result[rest] = drake_points_within_distance(query_object, compiled.slow_ids, points[rest], limit)
     return result
 
