@@ -305,21 +305,17 @@ def points_within_distance(
     if not compiled.ids:
         return drake_points_within_distance(query_object, geometry_ids, points, distance, snapshot=snapshot)
     limit = float(distance)
-    # NaN at non-finite points, so they are neither within nor undecided.
-    phi = _point_distance.binned_min_signed_distances(
+    # Non-finite points are neither within nor undecided.
+    result, undecided = _point_distance.points_within_threshold(
         points,
         compiled.world_poses(query_object),
         compiled.kinds,
         compiled.params,
-        limit - _shape_distance.AMBIGUITY,
-        limit + _shape_distance.AMBIGUITY,
-        # A point is within once one shape puts it this far inside the limit (the least over all would too).
-        limit - 3.0 * _shape_distance.AMBIGUITY,
+        limit,
+        _shape_distance.AMBIGUITY,
         _point_distance.bins_for(points.shape[0]),
         *compiled.hulls.arrays(),
     )
-    result = phi <= limit - _shape_distance.AMBIGUITY
-    undecided = np.flatnonzero(np.abs(phi - limit) <= _shape_distance.AMBIGUITY)
     if undecided.size:
         result[undecided] = drake_points_within_distance(query_object, compiled.ids, points[undecided], limit)
     if compiled.slow_ids:

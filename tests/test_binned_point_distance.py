@@ -15,7 +15,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Sphere
 from pydrake.math import RollPitchYaw
 
 from drake_belief import prism_mesh, write_obj
-from drake_belief._point_distance import MAX_BINS, binned_min_signed_distances, bins_for
+from drake_belief._point_distance import MAX_BINS, binned_min_signed_distances, bins_for, points_within_threshold
 from drake_belief._shape_distance import grown_world_boxes, min_signed_distances
 from drake_belief.systems import kernel_shapes
 from drake_belief.systems.robot_geometry import (
@@ -100,6 +100,19 @@ def test_stopping_below_a_value_only_changes_values_below_it(posed_shapes):
     assert below.sum() > 50
     assert np.all((ours[below] >= expected[below]) & (ours[below] < stop))
     np.testing.assert_array_equal(ours[~below].view(np.int64), expected[~below].view(np.int64))
+
+
+@pytest.mark.parametrize("threshold, ambiguity", [(0.02, 1e-9), (0.0, 1e-9), (-0.01, 1e-9), (0.02, 0.005)])
+def test_within_and_undecided_are_the_plain_loops_decisions(posed_shapes, threshold, ambiguity):
+    X_WS, kinds, params, hulls = posed_shapes
+    inner, cutoff = threshold - ambiguity, threshold + ambiguity
+    lower, upper, usable = grown_world_boxes(X_WS, kinds, params, cutoff, hulls[0])
+    points = awkward_points(lower, upper, usable, 16, np.random.default_rng(3))
+    expected = plain(points, X_WS, kinds, params, hulls, inner, cutoff)
+    within, undecided = points_within_threshold(points, X_WS, kinds, params, threshold, ambiguity, 16, *hulls)
+    np.testing.assert_array_equal(within, expected <= inner)
+    np.testing.assert_array_equal(undecided, np.flatnonzero(np.abs(expected - threshold) <= ambiguity))
+    assert within.sum() > 20 and (ambiguity < 1e-6 or undecided.size > 10)
 
 
 @pytest.mark.parametrize("cutoff", [np.inf, -1.0])
