@@ -305,9 +305,9 @@ def points_within_distance(
     if not compiled.ids:
         return drake_points_within_distance(query_object, geometry_ids, points, distance, snapshot=snapshot)
     limit = float(distance)
-    # Non-finite points are neither within nor undecided.
+    # Non-finite points are neither within nor undecided. (C order: the kernel's one compiled layout.)
     result, undecided = _point_distance.points_within_threshold(
-        points,
+        np.ascontiguousarray(points),
         compiled.world_poses(query_object),
         compiled.kinds,
         compiled.params,

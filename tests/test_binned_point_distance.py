@@ -148,3 +148,5 @@ def test_points_within_distance_on_awkward_points_equals_drakes(panda):
         within = points_within_distance(query_object, ids, points, margin)
         np.testing.assert_array_equal(within, drake_points_within_distance(query_object, ids, points, margin))
         assert within.sum() > 30 and not within[~np.all(np.isfinite(points), axis=1)].any()
+        strided = np.hstack([points, points])[:, :3]  # not C-contiguous
+        np.testing.assert_array_equal(points_within_distance(query_object, ids, strided, margin), within)
