@@ -190,7 +190,7 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
     return lo, hi
 
 
-@njit
+@njit(inline="always")  # no call, so no reference counting of the hull arrays per point
 def _phi(kind, a, b, c, hulls, x, y, z, inner, cutoff):
     """Signed distance of (x, y, z) of the shape's frame (a polytope's: exact in (inner, cutoff], see its kernel)."""
     if kind == CONVEX:
@@ -221,7 +221,9 @@ def _bounds(kind, a, b, c, offset, info) -> tuple:
 
 
 @njit
-def _mark(X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape, mask, ambiguous, count, sample, test):
+def _mark(
+    X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape, mask, solid, ambiguous, count, sample, test
+):
     """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
     # Every point with phi <= threshold + AMBIGUITY lies in the shape's box grown by ``offset`` and in its
     # bounding capsule for that offset (widened by a micrometre against rounding).
@@ -259,21 +261,65 @@ def _mark(X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape,
                 px = origin[0] + (i + 0.5) * resolution - X[0, 3]
                 for j in range(j0, min(j0 + _ROW_BLOCK, end[1])):
                     py = origin[1] + (j + 0.5) * resolution - X[1, 3]
+                    # The row's own interval, inside the block's.
+                    row_lo, row_hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius)
+                    if row_lo > row_hi:
+                        continue
+                    row_begin = max(k_begin, int(np.ceil((row_lo - origin[2]) / resolution - 0.5 - 1e-9)))
+                    row_end = min(k_end, int(np.floor((row_hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
                     row = (i * ny + j) * nz
                     x0 = X[0, 0] * px + X[1, 0] * py
                     y0 = X[0, 1] * px + X[1, 1] * py
                     z0 = X[0, 2] * px + X[1, 2] * py
-                    for k in range(k_begin, k_end):
-                        cell = row + k
-                        if mask[cell]:
+                    # The row's cells with phi <= inner are one run (phi is convex along a line): find its
+                    # first and last cells from the two ends, then mark the run between them untested.
+                    # Cells already marked are skipped, as their answer cannot change; so is the row's
+                    # known run of marked cells, solid[r] (empty when its start exceeds its end).
+                    r = i * ny + j
+                    lo, hi = solid[r, 0], solid[r, 1]
+                    first = -1
+                    k = row_begin
+                    while k < row_end:
+                        if lo <= k <= hi:
+                            k = hi + 1
                             continue
-                        pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                        x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                        phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
-                        if phi <= inner:
-                            mask[cell] = True
-                        elif phi <= outer:
-                            count = _record(ambiguous, count, sample, cell, test)
+                        cell = row + k
+                        if not mask[cell]:
+                            pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+                            x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
+                            phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            if phi <= inner:
+                                first = k
+                                break
+                            if phi <= outer:
+                                count = _record(ambiguous, count, sample, cell, test)
+                        k += 1
+                    if first < 0:
+                        continue
+                    last = first
+                    k = row_end - 1
+                    while k > first:
+                        if lo <= k <= hi:
+                            k = lo - 1
+                            continue
+                        cell = row + k
+                        if not mask[cell]:
+                            pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+                            x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
+                            phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            if phi <= inner:
+                                last = k
+                                break
+                            if phi <= outer:
+                                count = _record(ambiguous, count, sample, cell, test)
+                        k -= 1
+                    for k in range(first, last + 1):
+                        mask[row + k] = True
+                    # The union of two runs that overlap or meet is one run; else keep the longer.
+                    if lo > hi or (first <= hi + 1 and last >= lo - 1) or last - first > hi - lo:
+                        if lo <= hi and first <= hi + 1 and last >= lo - 1:
+                            first, last = min(first, lo), max(last, hi)
+                        solid[r, 0], solid[r, 1] = first, last
     return count
 
 
@@ -330,6 +376,11 @@ def sweep_cells(
     """
     hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
     count = 0
+    # Per row (i, j) of each mask, a run of cells known to be marked (see ``_mark``); none yet.
+    solid_touched = np.empty((shape[0] * shape[1], 2), dtype=np.int64)
+    solid_touched[:, 0] = 1
+    solid_touched[:, 1] = 0
+    solid_inside = solid_touched.copy()
     for s in range(X_WG.shape[0]):
         for g in range(touch_kinds.shape[0]):
             count = _mark(
@@ -345,6 +396,7 @@ def sweep_cells(
                 resolution,
                 shape,
                 touched,
+                solid_touched,
                 ambiguous,
                 count,
                 s,
@@ -365,6 +417,7 @@ def sweep_cells(
                     resolution,
                     shape,
                     inside,
+                    solid_inside,
                     ambiguous,
                     count,
                     s,

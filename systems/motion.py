@@ -491,7 +491,7 @@ class RobotCellQuery:
         return X_WG
 
     def _kernel_cells(self, configurations, threshold, take_inside, touched, inside, X_WB=None) -> None:
-        """Add the kernel shapes' cells to ``touched`` and ``inside`` (flat views are written in place)."""
+        """Add the kernel shapes' cells to the empty ``touched`` and ``inside`` (flat views are written in place)."""
         grid = self._grid
         X_WG = self._shape_poses(self._body_poses(configurations) if X_WB is None else X_WB)
         depth = -_SQRT3_2 * grid.resolution
@@ -501,8 +501,6 @@ class RobotCellQuery:
         room = 4096
         while True:
             ambiguous = np.empty((room, 3), dtype=np.int64)
-            flat_touched[:] = False
-            flat_inside[:] = False
             count = _shape_distance.sweep_cells(
                 X_WG,
                 *touch,
@@ -523,6 +521,8 @@ class RobotCellQuery:
             if count <= room:
                 break
             room = count
+            flat_touched[:] = False  # (the masks came in empty: cleared only for a rerun)
+            flat_inside[:] = False
         # Distances within 1e-9 m of a threshold: Drake's query decides, as in the reference.
         rows = ambiguous[:count]
         open_rows = rows[np.where(rows[:, 2] == 0, ~flat_touched[rows[:, 1]], ~flat_inside[rows[:, 1]])]

@@ -405,7 +405,6 @@ def cells_inside(
     room = 1024
     while True:
         ambiguous = np.empty((room, 3), dtype=np.int64)
-        mask[:] = False
         count = _shape_distance.sweep_cells(
             compiled.world_poses(query_object)[None],
             none,
@@ -428,6 +427,7 @@ def cells_inside(
         if count <= room:
             break
         room = count
+        mask[:] = False  # (cleared only for a rerun)
     cells = np.unique(ambiguous[:count, 1])
     cells = cells[~mask[cells]]
     if cells.size:
