@@ -44,7 +44,7 @@ CONVEX = 4
 # Distances within this of a threshold are left to the caller (Drake's own query).
 AMBIGUITY = 1e-9
 # Rows of cells share one z interval in blocks of this many by this many (see ``_mark``).
-_ROW_BLOCK = 2
+_ROW_BLOCK = 4
 
 
 @njit
@@ -136,12 +136,38 @@ def bounding_capsule(kind: int, a: float, b: float, c: float, offset: float) -> 
 
 
 @njit
-def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, s: float, radius: float) -> tuple:
+def _axis_constants(ux: float, uy: float, uz: float) -> tuple:
+    """(1 / uz, or 0 for an axis across z; |B|^2 for B = e_z - uz u; 1 / |B|^2, or 0 for an axis along z).
+
+    What ``_row_interval`` needs of a posed capsule's axis u, computed once per pose.
+    """
+    inv_uz = 1.0 / uz if abs(uz) > 1e-12 else 0.0
+    bx, by, bz = -uz * ux, -uz * uy, 1.0 - uz * uz
+    bb = bx * bx + by * by + bz * bz
+    inv_bb = 1.0 / bb if bb > 1e-18 else 0.0
+    return inv_uz, bb, inv_bb
+
+
+@njit
+def _row_interval(
+    wx: float,
+    wy: float,
+    wz: float,
+    ux: float,
+    uy: float,
+    uz: float,
+    s: float,
+    radius: float,
+    inv_uz: float,
+    bb: float,
+    inv_bb: float,
+) -> tuple:
     """World z interval (lo, hi; empty when lo > hi) of the line w + z e_z within ``radius`` of the segment [-s u, s u].
 
     The points within a distance of a segment (a capsule) form a convex set, so
     its intersection with the line is the hull of the line's intersections with
-    the two end balls and with the finite cylinder between them.
+    the two end balls and with the finite cylinder between them. ``inv_uz``,
+    ``bb`` and ``inv_bb``: ``_axis_constants(ux, uy, uz)``.
     """
     lo = np.inf
     hi = -np.inf
@@ -155,38 +181,38 @@ def _row_interval(wx: float, wy: float, wz: float, ux: float, uy: float, uz: flo
             centre = sign * s * uz - wz
             lo = min(lo, centre - root)
             hi = max(hi, centre + root)
-    if s > 0.0:
-        wu = wx * ux + wy * uy + wz * uz
-        # Axial: -s <= wu + z uz <= s.
-        if abs(uz) > 1e-12:
-            z0 = (-s - wu) / uz
-            z1 = (s - wu) / uz
-            axial_lo, axial_hi = min(z0, z1), max(z0, z1)
-        elif abs(wu) <= s:
-            axial_lo, axial_hi = -np.inf, np.inf
-        else:
-            axial_lo, axial_hi = np.inf, -np.inf
-        # Radial: |A + z B|^2 <= r^2 with A = w - (w.u) u, B = e_z - u_z u.
-        ax, ay, az = wx - wu * ux, wy - wu * uy, wz - wu * uz
-        bx, by, bz = -uz * ux, -uz * uy, 1.0 - uz * uz
-        bb = bx * bx + by * by + bz * bz
-        ab = ax * bx + ay * by + az * bz
-        aa = ax * ax + ay * ay + az * az
-        if bb > 1e-18:
-            disc = ab * ab - bb * (aa - r2)
-            if disc >= 0.0:
-                root = np.sqrt(disc)
-                radial_lo, radial_hi = (-ab - root) / bb, (-ab + root) / bb
-            else:
-                radial_lo, radial_hi = np.inf, -np.inf
-        elif aa <= r2:
-            radial_lo, radial_hi = -np.inf, np.inf
+        if s == 0.0:
+            return lo, hi  # a ball: its two ends are one
+    wu = wx * ux + wy * uy + wz * uz
+    # Axial: -s <= wu + z uz <= s.
+    if inv_uz != 0.0:
+        z0 = (-s - wu) * inv_uz
+        z1 = (s - wu) * inv_uz
+        axial_lo, axial_hi = min(z0, z1), max(z0, z1)
+    elif abs(wu) <= s:
+        axial_lo, axial_hi = -np.inf, np.inf
+    else:
+        axial_lo, axial_hi = np.inf, -np.inf
+    # Radial: |A + z B|^2 <= r^2 with A = w - (w.u) u, B = e_z - u_z u.
+    ax, ay, az = wx - wu * ux, wy - wu * uy, wz - wu * uz
+    bx, by, bz = -uz * ux, -uz * uy, 1.0 - uz * uz
+    ab = ax * bx + ay * by + az * bz
+    aa = ax * ax + ay * ay + az * az
+    if inv_bb != 0.0:
+        disc = ab * ab - bb * (aa - r2)
+        if disc >= 0.0:
+            root = np.sqrt(disc)
+            radial_lo, radial_hi = (-ab - root) * inv_bb, (-ab + root) * inv_bb
         else:
             radial_lo, radial_hi = np.inf, -np.inf
-        part_lo, part_hi = max(axial_lo, radial_lo), min(axial_hi, radial_hi)
-        if part_lo <= part_hi:
-            lo = min(lo, part_lo)
-            hi = max(hi, part_hi)
+    elif aa <= r2:
+        radial_lo, radial_hi = -np.inf, np.inf
+    else:
+        radial_lo, radial_hi = np.inf, -np.inf
+    part_lo, part_hi = max(axial_lo, radial_lo), min(axial_hi, radial_hi)
+    if part_lo <= part_hi:
+        lo = min(lo, part_lo)
+        hi = max(hi, part_hi)
     return lo, hi
 
 
@@ -221,48 +247,70 @@ def _bounds(kind, a, b, c, offset, info) -> tuple:
 
 
 @njit
+def _extent(X, hx, hy, hz, origin, resolution, shape, axis) -> tuple:
+    """(begin, end): the grid indices along ``axis`` of the cell centres in the box (hx, hy, hz) posed at X."""
+    half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
+    begin = max(0, int(np.ceil((X[axis, 3] - half - origin[axis]) / resolution - 0.5 - 1e-9)))
+    end = min(shape[axis], int(np.floor((X[axis, 3] + half - origin[axis]) / resolution - 0.5 + 1e-9)) + 1)
+    return begin, end
+
+
+@njit
 def _mark(
-    X, kind, a, b, c, hulls, offset, threshold, origin, resolution, shape, mask, solid, ambiguous, count, sample, test
+    X,
+    kind,
+    a,
+    b,
+    c,
+    hulls,
+    offset,
+    threshold,
+    origin,
+    resolution,
+    shape,
+    mask,
+    solid,
+    footprint,
+    ambiguous,
+    count,
+    sample,
+    test,
 ):
     """Set mask[cell] for the cells of one posed shape with phi <= threshold - AMBIGUITY; record the undecided."""
     # Every point with phi <= threshold + AMBIGUITY lies in the shape's box grown by ``offset`` and in its
     # bounding capsule for that offset (widened by a micrometre against rounding).
     hx, hy, hz, s, radius = _bounds(kind, a, b, c, offset, hulls[0])
-    if hx < 0.0 or hy < 0.0 or hz < 0.0:
-        return count
-    if radius < 0.0:
+    if hx < 0.0 or hy < 0.0 or hz < 0.0 or radius < 0.0:
         return count
     radius += 1e-6
-    begin = np.empty(3, dtype=np.int64)
-    end = np.empty(3, dtype=np.int64)
-    for axis in range(3):
-        half = abs(X[axis, 0]) * hx + abs(X[axis, 1]) * hy + abs(X[axis, 2]) * hz + 1e-6
-        begin[axis] = max(0, int(np.ceil((X[axis, 3] - half - origin[axis]) / resolution - 0.5 - 1e-9)))
-        end[axis] = min(shape[axis], int(np.floor((X[axis, 3] + half - origin[axis]) / resolution - 0.5 + 1e-9)) + 1)
-        if end[axis] <= begin[axis]:
-            return count
+    begin_x, end_x = _extent(X, hx, hy, hz, origin, resolution, shape, 0)
+    begin_y, end_y = _extent(X, hx, hy, hz, origin, resolution, shape, 1)
+    begin_z, end_z = _extent(X, hx, hy, hz, origin, resolution, shape, 2)
+    if end_x <= begin_x or end_y <= begin_y or end_z <= begin_z:
+        return count
     ny, nz = shape[1], shape[2]
     inner = threshold - AMBIGUITY
     outer = threshold + AMBIGUITY
     ux, uy, uz = X[0, 2], X[1, 2], X[2, 2]
+    inv_uz, bb, inv_bb = _axis_constants(ux, uy, uz)
     # Rows (along z) in blocks of B x B: every row's line lies within (B - 1) res / sqrt(2) of the
     # block's centre line, so one z interval, of the capsule widened by that much, holds all their cells.
     block_radius = radius + (_ROW_BLOCK - 1) * 0.7072 * resolution
-    for i0 in range(begin[0], end[0], _ROW_BLOCK):
+    for i0 in range(begin_x, end_x, _ROW_BLOCK):
         bx = origin[0] + (i0 + 0.5 * _ROW_BLOCK) * resolution - X[0, 3]
-        for j0 in range(begin[1], end[1], _ROW_BLOCK):
+        for j0 in range(begin_y, end_y, _ROW_BLOCK):
             by = origin[1] + (j0 + 0.5 * _ROW_BLOCK) * resolution - X[1, 3]
-            lo, hi = _row_interval(bx, by, -X[2, 3], ux, uy, uz, s, block_radius)
+            lo, hi = _row_interval(bx, by, -X[2, 3], ux, uy, uz, s, block_radius, inv_uz, bb, inv_bb)
             if lo > hi:
                 continue
-            k_begin = max(begin[2], int(np.ceil((lo - origin[2]) / resolution - 0.5 - 1e-9)))
-            k_end = min(end[2], int(np.floor((hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
-            for i in range(i0, min(i0 + _ROW_BLOCK, end[0])):
+            k_begin = max(begin_z, int(np.ceil((lo - origin[2]) / resolution - 0.5 - 1e-9)))
+            k_end = min(end_z, int(np.floor((hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
+            for i in range(i0, min(i0 + _ROW_BLOCK, end_x)):
                 px = origin[0] + (i + 0.5) * resolution - X[0, 3]
-                for j in range(j0, min(j0 + _ROW_BLOCK, end[1])):
+                for j in range(j0, min(j0 + _ROW_BLOCK, end_y)):
                     py = origin[1] + (j + 0.5) * resolution - X[1, 3]
                     # The row's own interval, inside the block's.
-                    row_lo, row_hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius)
+                    row_lo, row_hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius, inv_uz, bb, inv_bb)
                     if row_lo > row_hi:
                         continue
                     row_begin = max(k_begin, int(np.ceil((row_lo - origin[2]) / resolution - 0.5 - 1e-9)))
@@ -275,7 +323,7 @@ def _mark(
                     # first and last cells from the two ends, then mark the run between them untested.
                     # Cells already marked are skipped, as their answer cannot change; so is the row's
                     # known run of marked cells, solid[r] (empty when its start exceeds its end).
-                    r = i * ny + j
+                    r = (i - footprint[0]) * footprint[1] + j - footprint[2]
                     lo, hi = solid[r, 0], solid[r, 1]
                     first = -1
                     k = row_begin
@@ -321,6 +369,49 @@ def _mark(
                             first, last = min(first, lo), max(last, hi)
                         solid[r, 0], solid[r, 1] = first, last
     return count
+
+
+@njit
+def _footprint(
+    X_WG,
+    touch_shapes,
+    touch_kinds,
+    touch_params,
+    inside_shapes,
+    inside_kinds,
+    inside_params,
+    touch_offset,
+    inside_offset,
+    take_inside,
+    origin,
+    resolution,
+    shape,
+    hull_info,
+) -> np.ndarray:
+    """(first i, rows in j, first j, rows in i): the grid rows (i, j) that some shape's box reaches at some sample."""
+    lo_i, hi_i, lo_j, hi_j = shape[0], 0, shape[1], 0
+    for test in range(2):
+        shapes = touch_shapes if test == 0 else inside_shapes
+        kinds = touch_kinds if test == 0 else inside_kinds
+        params = touch_params if test == 0 else inside_params
+        offset = touch_offset if test == 0 else inside_offset
+        for g in range(kinds.shape[0]):
+            hx, hy, hz, _, radius = _bounds(kinds[g], params[g, 0], params[g, 1], params[g, 2], offset, hull_info)
+            if hx < 0.0 or hy < 0.0 or hz < 0.0 or radius < 0.0:
+                continue
+            for s in range(X_WG.shape[0]):
+                if test == 1 and not take_inside[s]:
+                    continue
+                X = X_WG[s, shapes[g]]
+                begin_x, end_x = _extent(X, hx, hy, hz, origin, resolution, shape, 0)
+                begin_y, end_y = _extent(X, hx, hy, hz, origin, resolution, shape, 1)
+                if end_x > begin_x and end_y > begin_y:
+                    lo_i, hi_i = min(lo_i, begin_x), max(hi_i, end_x)
+                    lo_j, hi_j = min(lo_j, begin_y), max(hi_j, end_y)
+    result = np.zeros(4, dtype=np.int64)
+    if hi_i > lo_i and hi_j > lo_j:
+        result[0], result[1], result[2], result[3] = lo_i, hi_j - lo_j, lo_j, hi_i - lo_i
+    return result
 
 
 @njit
@@ -376,8 +467,25 @@ def sweep_cells(
     """
     hulls = (hull_info, hull_planes, hull_loop_start, hull_loops)
     count = 0
-    # Per row (i, j) of each mask, a run of cells known to be marked (see ``_mark``); none yet.
-    solid_touched = np.empty((shape[0] * shape[1], 2), dtype=np.int64)
+    # Per row (i, j) of each mask, a run of cells known to be marked (see ``_mark``); none yet. Only the
+    # rows of the shapes' footprints: i in [footprint[0], + rows), j in [footprint[2], + footprint[1]).
+    footprint = _footprint(
+        X_WG,
+        touch_shapes,
+        touch_kinds,
+        touch_params,
+        inside_shapes,
+        inside_kinds,
+        inside_params,
+        touch_threshold + AMBIGUITY,
+        inside_threshold + AMBIGUITY,
+        take_inside,
+        origin,
+        resolution,
+        shape,
+        hull_info,
+    )
+    solid_touched = np.empty((footprint[3] * footprint[1], 2), dtype=np.int64)
     solid_touched[:, 0] = 1
     solid_touched[:, 1] = 0
     solid_inside = solid_touched.copy()
@@ -397,6 +505,7 @@ def sweep_cells(
                 shape,
                 touched,
                 solid_touched,
+                footprint,
                 ambiguous,
                 count,
                 s,
@@ -418,6 +527,7 @@ def sweep_cells(
                     shape,
                     inside,
                     solid_inside,
+                    footprint,
                     ambiguous,
                     count,
                     s,
