@@ -8,6 +8,19 @@ the same one Drake's ``QueryObject.ComputeSignedDistanceToPoint`` evaluates
 (exact to a few ulps), so the kernel here answers for all samples at once and
 visits only the cells of each shape's world-aligned bounding box.
 
+Within that box it works row by row (a row: the cells of one (i, j), along z),
+each row clipped to the z interval of the line within the shape's bounding
+capsule. A convex shape's signed distance is convex along a line, so the
+row's cells with phi <= t are one run: the kernel tests cells from the row's
+two ends inwards until each end meets one at phi <= t, and marks the run
+between those two untested (every cell in it is at most the larger of their
+values, so at most t; rounding moves that bound by ulps, far inside
+``AMBIGUITY``, so Drake's answer for those cells is the same). Cells already
+marked are skipped, and so is one run per row known to be marked (the union
+of the runs met there), so along a motion, where a shape moves by about half
+a cell per sample, a row costs its interval and a test or two at its ends
+rather than a test per cell.
+
 Shapes are described in their own frame G, as Drake (and SDFormat) define them:
 
 - sphere (``SPHERE``): radius r at the origin;
@@ -293,6 +306,7 @@ def _mark(
     outer = threshold + AMBIGUITY
     ux, uy, uz = X[0, 2], X[1, 2], X[2, 2]
     inv_uz, bb, inv_bb = _axis_constants(ux, uy, uz)
+    inv_res = 1.0 / resolution
     # Rows (along z) in blocks of B x B: every row's line lies within (B - 1) res / sqrt(2) of the
     # block's centre line, so one z interval, of the capsule widened by that much, holds all their cells.
     block_radius = radius + (_ROW_BLOCK - 1) * 0.7072 * resolution
@@ -309,12 +323,16 @@ def _mark(
                 px = origin[0] + (i + 0.5) * resolution - X[0, 3]
                 for j in range(j0, min(j0 + _ROW_BLOCK, end_y)):
                     py = origin[1] + (j + 0.5) * resolution - X[1, 3]
+                    r = (i - footprint[0]) * footprint[1] + j - footprint[2]
+                    # A row whose known run covers the block's interval has nothing left to mark.
+                    if solid[r, 0] <= k_begin and solid[r, 1] >= k_end - 1:
+                        continue
                     # The row's own interval, inside the block's.
                     row_lo, row_hi = _row_interval(px, py, -X[2, 3], ux, uy, uz, s, radius, inv_uz, bb, inv_bb)
                     if row_lo > row_hi:
                         continue
-                    row_begin = max(k_begin, int(np.ceil((row_lo - origin[2]) / resolution - 0.5 - 1e-9)))
-                    row_end = min(k_end, int(np.floor((row_hi - origin[2]) / resolution - 0.5 + 1e-9)) + 1)
+                    row_begin = max(k_begin, int(np.ceil((row_lo - origin[2]) * inv_res - 0.5 - 1e-9)))
+                    row_end = min(k_end, int(np.floor((row_hi - origin[2]) * inv_res - 0.5 + 1e-9)) + 1)
                     row = (i * ny + j) * nz
                     x0 = X[0, 0] * px + X[1, 0] * py
                     y0 = X[0, 1] * px + X[1, 1] * py
@@ -323,19 +341,22 @@ def _mark(
                     # first and last cells from the two ends, then mark the run between them untested.
                     # Cells already marked are skipped, as their answer cannot change; so is the row's
                     # known run of marked cells, solid[r] (empty when its start exceeds its end).
-                    r = (i - footprint[0]) * footprint[1] + j - footprint[2]
-                    lo, hi = solid[r, 0], solid[r, 1]
+                    run_lo, run_hi = solid[r, 0], solid[r, 1]
                     first = -1
                     k = row_begin
                     while k < row_end:
-                        if lo <= k <= hi:
-                            k = hi + 1
+                        if run_lo <= k <= run_hi:
+                            k = run_hi + 1
                             continue
                         cell = row + k
                         if not mask[cell]:
                             pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
                             x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                            phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            phi = (
+                                _signed_distance_local(kind, a, b, c, x, y, z)
+                                if kind != CONVEX
+                                else _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            )
                             if phi <= inner:
                                 first = k
                                 break
@@ -347,26 +368,37 @@ def _mark(
                     last = first
                     k = row_end - 1
                     while k > first:
-                        if lo <= k <= hi:
-                            k = lo - 1
+                        if run_lo <= k <= run_hi:
+                            k = run_lo - 1
                             continue
                         cell = row + k
                         if not mask[cell]:
                             pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
                             x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                            phi = _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            phi = (
+                                _signed_distance_local(kind, a, b, c, x, y, z)
+                                if kind != CONVEX
+                                else _phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            )
                             if phi <= inner:
                                 last = k
                                 break
                             if phi <= outer:
                                 count = _record(ambiguous, count, sample, cell, test)
                         k -= 1
-                    for k in range(first, last + 1):
+                    # (the known run is marked already)
+                    for k in range(first, min(last, run_lo - 1) + 1):
+                        mask[row + k] = True
+                    for k in range(max(first, run_hi + 1), last + 1):
                         mask[row + k] = True
                     # The union of two runs that overlap or meet is one run; else keep the longer.
-                    if lo > hi or (first <= hi + 1 and last >= lo - 1) or last - first > hi - lo:
-                        if lo <= hi and first <= hi + 1 and last >= lo - 1:
-                            first, last = min(first, lo), max(last, hi)
+                    if (
+                        run_lo > run_hi
+                        or (first <= run_hi + 1 and last >= run_lo - 1)
+                        or last - first > run_hi - run_lo
+                    ):
+                        if run_lo <= run_hi and first <= run_hi + 1 and last >= run_lo - 1:
+                            first, last = min(first, run_lo), max(last, run_hi)
                         solid[r, 0], solid[r, 1] = first, last
     return count
 
@@ -450,7 +482,11 @@ def sweep_cells(
     flat cell, 0 for touched / 1 for inside) while rows remain (the count
     returned counts them all, so a count above ``ambiguous.shape[0]`` asks for
     a rerun with more room). The masks, with the ambiguous rows decided,
-    therefore equal testing every cell centre at every sample.
+    therefore equal testing every cell centre at every sample (the cells of a
+    row's run between its two ends are marked untested, see the module
+    docstring; the order of the work changes which undecided rows are met
+    while their cell is still unmarked, never the masks or the set of cells
+    left unmarked that have one).
 
     Args:
         X_WG: (S, P, 3, 4) world poses at each sample (rotation | translation).
