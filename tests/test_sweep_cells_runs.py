@@ -1,4 +1,5 @@
-"""The shape kernel's sweep (runs of cells per row, per-row bounds) against testing every cell at every sample."""
+"""The shape kernel's sweep (runs of cells per row, per-row bounds) against testing every cell at every sample,
+and a second robot's cells (capped cylinders, a box, a ball) against Drake's point queries."""
 
 from __future__ import annotations
 
@@ -6,11 +7,16 @@ import numpy as np
 import pytest
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import CoulombFriction
+from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
+from pydrake.planning import RobotDiagramBuilder
 
 from drake_belief import VoxelGrid, prism_mesh, write_obj
 from drake_belief import _shape_distance as kernel
 from drake_belief._convex_distance import convex_signed_distances
 from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape
+from drake_belief.systems.motion import RobotCellQuery
+from drake_belief.systems.robot_geometry import cells_inside, drake_cells_inside, robot_geometry_ids
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +135,54 @@ def test_cells_at_the_threshold_are_left_undecided_inside_runs():
     np.testing.assert_array_equal(inside, expected_inside)
     np.testing.assert_array_equal(open_touched, expected_open_touched)
     np.testing.assert_array_equal(open_inside, expected_open_inside)
+
+
+def capped_arm():
+    """A second robot: three revolute links of capped cylinders (a cylinder and a ball at each end, as the
+    Panda's links are: one capsule for the touch test), a box and a lone ball, along different axes."""
+    builder = RobotDiagramBuilder(0.0)
+    plant = builder.plant()
+    instance = plant.AddModelInstance("capped")
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.1, 0.1, 0.1))
+    parent, X_PJ = plant.world_body(), RigidTransform()
+    axes = ([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.2])
+    for n, axis in enumerate(axes):
+        body = plant.AddRigidBody(f"link{n}", instance, inertia)
+        frame = plant.AddFrame(FixedOffsetFrame(f"mount{n}", parent.body_frame(), X_PJ))
+        plant.AddJoint(RevoluteJoint(f"joint{n}", frame, body.body_frame(), np.array(axis) / np.linalg.norm(axis)))
+        X_BG = RigidTransform(RollPitchYaw(0.0, np.pi / 2, 0.1 * n), [0.12, 0.0, 0.0])
+        radius = 0.05 - 0.01 * n
+        shapes = [(Cylinder(radius, 0.24), X_BG)]
+        shapes += [(Sphere(radius), RigidTransform([x, 0.0, 0.0])) for x in (0.0, 0.24)]
+        if n == 1:
+            shapes.append((Box(0.08, 0.05, 0.12), RigidTransform(RollPitchYaw(0.4, 0.2, 0.0), [0.12, 0.07, 0.0])))
+        if n == 2:
+            shapes.append((Sphere(0.045), RigidTransform([0.3, 0.0, 0.03])))
+        for k, (shape, X) in enumerate(shapes):
+            plant.RegisterCollisionGeometry(body, X, shape, f"g{n}_{k}", CoulombFriction())
+        parent, X_PJ = body, RigidTransform([0.24, 0.0, 0.0])
+    plant.Finalize()
+    return builder.Build(), instance
+
+
+def test_a_second_robots_motion_and_cells_inside_equal_drakes():
+    """The capped-cylinder arm along a motion (kernel against Drake's point queries), and its cells now."""
+    diagram, instance = capped_arm()
+    grid = VoxelGrid((40, 40, 22), 0.02, (-0.4, -0.4, -0.22))
+    fast = RobotCellQuery(diagram, [instance], grid)
+    slow = RobotCellQuery(diagram, [instance], grid, method="drake")
+    motion = np.array([[0.0, 0.3, -0.5], [0.6, -0.2, 0.4]])
+    cells = fast.motion_cells(motion)
+    reference = slow.motion_cells(motion)
+    assert cells.touched.sum() > 500 and cells.inside.sum() > 50
+    np.testing.assert_array_equal(cells.touched, reference.touched)
+    np.testing.assert_array_equal(cells.inside, reference.inside)
+    plant = diagram.plant()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), motion[1])
+    scene_graph = diagram.scene_graph()
+    query_object = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    ids = robot_geometry_ids(plant, [instance])
+    now = cells_inside(query_object, grid, ids)
+    assert now.sum() > 20
+    np.testing.assert_array_equal(now, drake_cells_inside(query_object, grid, ids))
