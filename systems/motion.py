@@ -79,7 +79,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
-from drake_belief import _shape_distance
+from drake_belief import _cell_sweep, _shape_distance
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape, warn_slow_shape
 from drake_belief.systems.motion_checks import (
@@ -501,7 +501,7 @@ class RobotCellQuery:
         room = 4096
         while True:
             ambiguous = np.empty((room, 3), dtype=np.int64)
-            count = _shape_distance.sweep_cells(
+            count = _cell_sweep.sweep_cells(
                 X_WG,
                 *touch,
                 np.arange(self._kinds.size),

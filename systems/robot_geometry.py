@@ -36,7 +36,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, GeometryId, QueryOb
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from drake_belief import _shape_distance
+from drake_belief import _cell_sweep, _shape_distance
 from drake_belief.errors import InvalidParameterError
 from drake_belief.systems.kernel_shapes import capsule_shapes, compiled_shapes, primitive_shape
 from drake_belief.voxel_grid import VoxelGrid
@@ -405,7 +405,7 @@ def cells_inside(
     room = 1024
     while True:
         ambiguous = np.empty((room, 3), dtype=np.int64)
-        count = _shape_distance.sweep_cells(
+        count = _cell_sweep.sweep_cells(
             compiled.world_poses(query_object)[None],
             none,
             none,

@@ -11,7 +11,7 @@ from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_belief import VoxelGrid
+from drake_belief import VoxelGrid, _cell_sweep
 from drake_belief import _shape_distance as kernel
 from drake_belief.systems.motion import RobotCellQuery
 from drake_belief.systems.scenes import PANDA_HOME_POSITIONS
@@ -169,7 +169,7 @@ def test_distances_at_the_threshold_are_decided_by_drake():
     X_WG[0, 0, :, :3] = np.eye(3)
     one = (np.zeros(1, dtype=np.int64), np.array([kernel.SPHERE]), np.array([[0.05, 0.0, 0.0]]))
     no_hulls = (np.zeros((0, 9)), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 3)))
-    count = kernel.sweep_cells(
+    count = _cell_sweep.sweep_cells(
         X_WG,
         *one,
         *one,

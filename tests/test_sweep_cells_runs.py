@@ -11,7 +11,7 @@ from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.planning import RobotDiagramBuilder
 
-from drake_belief import VoxelGrid, prism_mesh, write_obj
+from drake_belief import VoxelGrid, _cell_sweep, prism_mesh, write_obj
 from drake_belief import _shape_distance as kernel
 from drake_belief._convex_distance import convex_signed_distances
 from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape
@@ -56,7 +56,7 @@ def sweep(grid, X_WG, kinds, params, hulls, take, touch_threshold, inside_thresh
         ambiguous = np.zeros((room, 3), dtype=np.int64)
         touched[:] = False
         inside[:] = False
-        count = kernel.sweep_cells(
+        count = _cell_sweep.sweep_cells(
             X_WG,
             *every,
             *every,
