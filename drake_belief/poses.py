@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from drake_belief._jit import njit
 from drake_belief._validation import (
     as_matrix4,  # public here: the core's one conversion of Drake poses
     validate_real_numbers,
@@ -97,6 +98,28 @@ def _scaled_weights(value: object, count: int) -> np.ndarray:
     return weights / peak if peak > 0.0 else weights
 
 
+@njit
+def type_sums(types, weights, poses, sin, cos, count):  # pragma: no cover (compiled)
+    """((6, count) per-type sums of w, w x, w y, w z, w sin(yaw), w cos(yaw); (count,) samples per type).
+
+    One pass, in sample order: the sums ``np.bincount(types, weights=w * v)`` makes, to the bit (each
+    product rounded, then added in order). Types must lie in [0, count).
+    """
+    sums = np.zeros((6, count))
+    samples = np.zeros(count, dtype=np.int64)
+    for i in range(types.shape[0]):
+        t = types[i]
+        w = weights[i]
+        sums[0, t] += w * 1.0
+        sums[1, t] += w * poses[i, 0]
+        sums[2, t] += w * poses[i, 1]
+        sums[3, t] += w * poses[i, 2]
+        sums[4, t] += w * sin[i]
+        sums[5, t] += w * cos[i]
+        samples[t] += 1
+    return sums, samples
+
+
 def circular_mean_pose(poses_xyzyaw: ArrayLike, weights: ArrayLike) -> np.ndarray:
     """Weighted mean of (N, 4) poses (x, y, z, yaw); the yaw as a circular mean, in [-pi, pi).
 
@@ -144,28 +167,18 @@ def mean_poses(
         raise InvalidParameterError(f"types must be {poses.shape[0]} integers, got {types!r}")
     types = type_array.astype(np.int64)
     weights = _scaled_weights(weights, poses.shape[0])  # the means do not change with the scale
+    inside = (types >= 0) & (types < count)
+    if not inside.all():  # samples of no listed type count for no mean
+        poses, types, weights = poses[inside], types[inside], weights[inside]
     if poses.shape[0] == 0:
         return means.mean(axis=0) if count else np.zeros(4), means
-    inside = (types >= 0) & (types < count)
-    if not inside.all():
-        poses, types, weights = poses[inside], types[inside], weights[inside]
     sin, cos = np.sin(poses[:, 3]), np.cos(poses[:, 3])
-
-    def sums(w):
-        # Per-type weighted sums by bincount: one pass per quantity, no BLAS products.
-        return np.stack(
-            [
-                np.bincount(types, weights=w * v, minlength=count)[:count]
-                for v in (np.ones_like(w), poses[:, 0], poses[:, 1], poses[:, 2], sin, cos)
-            ]
-        )
-
-    per_type = sums(weights)
+    per_type, samples = type_sums(types, weights, poses, sin, cos, count)
     overall = per_type.sum(axis=1)
-    samples = np.bincount(types, minlength=count)[:count]
     unweighted = (per_type[0] <= 0.0) & (samples > 0)
     if unweighted.any():  # a type whose samples all weigh 0: their unweighted mean
-        per_type[:, unweighted] = sums(np.where(unweighted[types], 1.0, 0.0))[:, unweighted]
+        ones = np.where(unweighted[types], 1.0, 0.0)
+        per_type[:, unweighted] = type_sums(types, ones, poses, sin, cos, count)[0][:, unweighted]
     present = samples > 0
     totals = per_type[0, present]
     for a in range(3):
@@ -188,5 +201,6 @@ __all__ = [
     "pose_from_xyz_yaw",
     "pose_to_matrix",
     "type_mean_poses",
+    "type_sums",
     "wrap_angle",
 ]

@@ -13,6 +13,7 @@ from drake_belief.poses import (
     pose_from_xyz_yaw,
     pose_to_matrix,
     type_mean_poses,
+    type_sums,
     wrap_angle,
 )
 
@@ -54,3 +55,25 @@ def test_mean_poses_equal_one_circular_mean_per_type():
         np.testing.assert_allclose(per_type[t], circular_mean_pose(poses[mask], w[mask] / w[mask].sum()), atol=1e-12)
     np.testing.assert_array_equal(per_type[3], fallback[3])
     np.testing.assert_array_equal(type_mean_poses(poses, types, weights, fallback), per_type)
+
+
+def test_type_sums_equal_bincount_to_the_bit():
+    """The compiled per-type sums: numpy's bincount of each weighted quantity, the same numbers exactly."""
+    rng = np.random.default_rng(8)
+    for n, count in ((0, 2), (1, 1), (57, 3), (4000, 2)):
+        poses = rng.normal(size=(n, 4)) * 10.0 ** rng.uniform(-3, 3, size=(n, 1))
+        types = rng.integers(0, count, n)
+        weights = rng.random(n) * (rng.random(n) < 0.7)
+        sin, cos = np.sin(poses[:, 3]), np.cos(poses[:, 3])
+        sums, samples = type_sums(types, weights, poses, sin, cos, count)
+        quantities = (np.ones(n), poses[:, 0], poses[:, 1], poses[:, 2], sin, cos)
+        expected = np.stack([np.bincount(types, weights=weights * v, minlength=count) for v in quantities])
+        np.testing.assert_array_equal(sums, expected)
+        np.testing.assert_array_equal(samples, np.bincount(types, minlength=count))
+
+
+def test_mean_poses_of_samples_of_no_listed_type_fall_back():
+    fallback = np.array([[1.0, 2.0, 3.0, 0.0], [3.0, 2.0, 1.0, 0.0]])
+    overall, per_type = mean_poses(np.ones((3, 4)), [2, 5, -1], [0.2, 0.3, 0.5], fallback)
+    np.testing.assert_array_equal(per_type, fallback)
+    np.testing.assert_array_equal(overall, fallback.mean(axis=0))
