@@ -46,8 +46,8 @@ from 534 to 396: L_k is the whole arm's reach for the shoulder joints, about
 **The tests at the samples.** ``method="kernel"`` (the default): spheres,
 cylinders, boxes, capsules, ``Convex`` shapes (Drake's distance is to their
 convex hull) and closed convex ``Mesh`` links (see
-``drake_belief.systems.kernel_shapes``) are tested by the compiled kernel of
-``drake_belief._shape_distance``, which computes the signed distance Drake
+``drake_belief.systems.kernel_shapes``) are tested by the compiled sweep of
+``drake_belief._cell_sweep``, which computes the signed distance Drake
 computes (closed form, or exactly over a polytope's faces and edges) at the
 cell centres of each shape's bounding box and capsule, for all samples at
 once, from the shapes' world poses at the samples (Drake's kinematics:
@@ -155,7 +155,7 @@ class RobotCellQuery:
         max_samples: the most samples one motion may need (default :data:`MAX_SAMPLES`).
         method: ``"kernel"`` (default): spheres, cylinders, boxes, capsules,
             ``Convex`` shapes and closed convex ``Mesh`` shapes are tested by
-            the compiled kernel of ``drake_belief._shape_distance`` (Drake's
+            the compiled sweep of ``drake_belief._cell_sweep`` (Drake's
             signed distance at every cell of each shape's bounds, all samples
             at once; distances within 1e-9 m of a threshold are decided by
             Drake's query, so the cells equal Drake's), other shapes by Drake's

@@ -385,7 +385,7 @@ def cells_inside(
     at most -(sqrt(3)/2)·resolution, so no corner can stick out (Sec. VI-C).
     The answer equals querying Drake's point signed distance at every cell: the
     kernel's shapes (``drake_belief.systems.kernel_shapes``) are tested by the
-    compiled kernel of ``drake_belief._shape_distance`` at the cells of their
+    compiled sweep of ``drake_belief._cell_sweep`` at the cells of their
     bounds, the cells within 1e-9 m of the threshold decided by Drake's query,
     and the other shapes by Drake's queries (:func:`drake_cells_inside`).
 
