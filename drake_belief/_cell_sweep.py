@@ -132,6 +132,16 @@ def _extent(X, hx, hy, hz, origin, resolution, shape, axis) -> tuple:
     return begin, end
 
 
+@njit(inline="always")  # (inlined: no call, so no reference counting of the arrays per cell)
+def _row_cell_phi(X, kind, a, b, c, hulls, x0, y0, z0, origin, resolution, k, inner, outer):
+    """phi of cell k's centre of a row whose shape-frame point at world z = 0 is (x0, y0, z0)."""
+    pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
+    x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
+    if kind != CONVEX:
+        return signed_distance_local(kind, a, b, c, x, y, z)
+    return shape_phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+
+
 @njit
 def _mark(
     X,
@@ -214,12 +224,8 @@ def _mark(
                             continue
                         cell = row + k
                         if not mask[cell]:
-                            pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                            x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                            phi = (
-                                signed_distance_local(kind, a, b, c, x, y, z)
-                                if kind != CONVEX
-                                else shape_phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            phi = _row_cell_phi(
+                                X, kind, a, b, c, hulls, x0, y0, z0, origin, resolution, k, inner, outer
                             )
                             if phi <= inner:
                                 first = k
@@ -237,12 +243,8 @@ def _mark(
                             continue
                         cell = row + k
                         if not mask[cell]:
-                            pz = origin[2] + (k + 0.5) * resolution - X[2, 3]
-                            x, y, z = x0 + X[2, 0] * pz, y0 + X[2, 1] * pz, z0 + X[2, 2] * pz
-                            phi = (
-                                signed_distance_local(kind, a, b, c, x, y, z)
-                                if kind != CONVEX
-                                else shape_phi(kind, a, b, c, hulls, x, y, z, inner, outer)
+                            phi = _row_cell_phi(
+                                X, kind, a, b, c, hulls, x0, y0, z0, origin, resolution, k, inner, outer
                             )
                             if phi <= inner:
                                 last = k

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from drake_belief._jit import njit
-from drake_belief._shape_distance import grown_world_boxes, shape_phi
+from drake_belief._shape_distance import grown_world_boxes, world_phi
 
 # The most bins along an axis of the grid over the shapes' boxes (on a robot arm's 39 shapes and a depth
 # image's points, 8 to 24 bins per axis cost the same, 64 more: the bins' lists outgrow the cache).
@@ -136,14 +136,7 @@ def _scan(points_W, X_WG, kinds, params, hulls, cutoff, stop, bins, threshold, a
                     or pz > upper[g, 2]
                 ):
                     continue
-                X = X_WG[g]
-                qx = px - X[0, 3]
-                qy = py - X[1, 3]
-                qz = pz - X[2, 3]
-                x = X[0, 0] * qx + X[1, 0] * qy + X[2, 0] * qz
-                y = X[0, 1] * qx + X[1, 1] * qy + X[2, 1] * qz
-                z = X[0, 2] * qx + X[1, 2] * qy + X[2, 2] * qz
-                phi = shape_phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, inner, cutoff)
+                phi = world_phi(X_WG[g], kinds[g], params[g], hulls, px, py, pz, inner, cutoff)
                 if phi < best:
                     best = phi
                     if best < stop:

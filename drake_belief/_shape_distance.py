@@ -156,6 +156,18 @@ def shape_bounds(kind, a, b, c, offset, info) -> tuple:
     return hx + offset, hy + offset, hz + offset, s, radius
 
 
+@njit(inline="always")  # (inlined: no call, so no reference counting of the arrays per point)
+def world_phi(X, kind, param, hulls, px, py, pz, inner, cutoff):
+    """phi (:func:`shape_phi`) of the world point (px, py, pz) for the shape posed at X ((3, 4))."""
+    qx = px - X[0, 3]
+    qy = py - X[1, 3]
+    qz = pz - X[2, 3]
+    x = X[0, 0] * qx + X[1, 0] * qy + X[2, 0] * qz
+    y = X[0, 1] * qx + X[1, 1] * qy + X[2, 1] * qz
+    z = X[0, 2] * qx + X[1, 2] * qy + X[2, 2] * qz
+    return shape_phi(kind, param[0], param[1], param[2], hulls, x, y, z, inner, cutoff)
+
+
 @njit
 def grown_world_boxes(X_WG: np.ndarray, kinds: np.ndarray, params: np.ndarray, cutoff: float, hull_info: np.ndarray):
     """(lower, upper, usable): each posed shape's world box ((G, 3) each) holding every point with phi <= cutoff.
@@ -217,14 +229,9 @@ def min_signed_distances(
                 or points_W[i, 2] > upper[g, 2]
             ):
                 continue
-            X = X_WG[g]
-            px = points_W[i, 0] - X[0, 3]
-            py = points_W[i, 1] - X[1, 3]
-            pz = points_W[i, 2] - X[2, 3]
-            x = X[0, 0] * px + X[1, 0] * py + X[2, 0] * pz
-            y = X[0, 1] * px + X[1, 1] * py + X[2, 1] * pz
-            z = X[0, 2] * px + X[1, 2] * py + X[2, 2] * pz
-            phi = shape_phi(kinds[g], params[g, 0], params[g, 1], params[g, 2], hulls, x, y, z, inner, cutoff)
+            phi = world_phi(
+                X_WG[g], kinds[g], params[g], hulls, points_W[i, 0], points_W[i, 1], points_W[i, 2], inner, cutoff
+            )
             if phi < best:
                 best = phi
         result[i] = best
@@ -322,4 +329,5 @@ __all__ = [
     "shape_phi",
     "signed_distance_local",
     "signed_distances",
+    "world_phi",
 ]
