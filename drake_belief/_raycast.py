@@ -561,6 +561,8 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame=NO_FRAME):
 
 # Below this many estimated cell visits a scan is cast in one thread (a thread's start costs more than it saves).
 MIN_VISITS_PER_THREAD = 100_000
+# A threaded scan's rays are cut into this many parts per thread, which the threads share out as they go.
+PARTS_PER_THREAD = 8
 _POOL_LOCK = threading.Lock()
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
@@ -580,29 +582,66 @@ def scan_pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
         return _POOL
 
 
-def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, frame=NO_FRAME):
-    """:func:`mark_scan` with the casting split into ``threads`` parts of about equal work, run at once.
+class SharedParts:
+    """The parts ``0 .. num_parts - 1`` of one scan, shared out among ``threads`` threads as they go.
 
-    The result is the same for every thread count (the casting's stores are
-    all the same value; hits and the collection run in the calling thread,
-    after every part has finished). Scans of fewer than
-    ``MIN_VISITS_PER_THREAD`` estimated cell visits per thread use fewer threads.
+    Thread ``t`` first takes the parts of its own run of consecutive parts
+    (the ``t``-th of ``threads`` about equal runs), front to back; once its run
+    is done, it takes the last part of the run with the most parts left. So a
+    thread slowed by the rest of the machine (another process on its core)
+    does less of the scan instead of holding up the others, and each thread's
+    rays stay mostly neighbours (the cells they mark, too). Every part is
+    taken exactly once; :meth:`take` is safe from any thread.
+    """
+
+    def __init__(self, num_parts: int, threads: int) -> None:
+        runs = [num_parts * t // threads for t in range(threads + 1)]
+        self._front = runs[:-1]
+        self._back = runs[1:]
+        self._lock = threading.Lock()
+
+    def take(self, thread: int) -> int:
+        """The next part for ``thread`` (0 .. threads - 1), or -1 when every part is taken."""
+        with self._lock:
+            front, back = self._front, self._back
+            if front[thread] < back[thread]:
+                front[thread] += 1
+                return front[thread] - 1
+            victim = max(range(len(front)), key=lambda t: back[t] - front[t])
+            if back[victim] <= front[victim]:
+                return -1
+            back[victim] -= 1
+            return back[victim]
+
+
+def _cast_shared(parts: SharedParts, thread: int, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds, frame):
+    """Cast the parts that ``thread`` takes from ``parts`` until none is left."""
+    while (p := parts.take(thread)) >= 0:
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame)
+
+
+def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, frame=NO_FRAME):
+    """:func:`mark_scan` with the casting shared among ``threads`` threads, run at once.
+
+    The rays are cut into ``PARTS_PER_THREAD`` parts per thread of about
+    equal estimated work (:func:`plan_scan`), which the threads share out as
+    they go (:class:`SharedParts`). The result is the same for every thread
+    count and every sharing (the casting's stores are all the same value;
+    hits and the collection run in the calling thread, after every part has
+    finished). Scans of fewer than ``MIN_VISITS_PER_THREAD`` estimated cell
+    visits per thread use one thread.
     """
     if threads <= 1 or rays.shape[0] < 2:
         return mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame)
-    begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads)
+    begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads * PARTS_PER_THREAD)
     if total < 2 * MIN_VISITS_PER_THREAD:
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
-    futures = [
-        scan_pool(threads - 1).submit(
-            cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame
-        )
-        for p in range(1, threads)
-        if bounds[p + 1] > bounds[p]
-    ]
+    parts = SharedParts(threads * PARTS_PER_THREAD, threads)
+    arguments = (origin, ends, rays, shape, marks, dirty, flag_chunks, bounds, frame)
+    futures = [scan_pool(threads - 1).submit(_cast_shared, parts, t, *arguments) for t in range(1, threads)]
     try:
-        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1], frame)
+        _cast_shared(parts, 0, *arguments)
     finally:
         for future in futures:
             future.result()

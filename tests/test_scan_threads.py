@@ -100,6 +100,69 @@ def test_split_scan_leaves_the_work_arrays_clean(always_split):
     assert not occupancy._marks.any() and not occupancy._dirty.any()
 
 
+def test_shared_parts_go_to_their_own_thread_first_then_to_whoever_is_free():
+    parts = _raycast.SharedParts(10, 3)  # runs [0, 3), [3, 6), [6, 10)
+    assert [parts.take(0) for _ in range(3)] == [0, 1, 2]
+    assert parts.take(0) == 9  # its run done: the last part of the longest run left (thread 2's)
+    assert parts.take(2) == 6
+    assert parts.take(1) == 3
+    assert parts.take(0) == 5  # runs left: [4, 6) and [7, 9), as long: the first one's last part
+    assert [parts.take(2), parts.take(2), parts.take(2)] == [7, 8, 4]
+    assert parts.take(0) == parts.take(1) == parts.take(2) == -1
+    few = _raycast.SharedParts(2, 3)  # more threads than parts: thread 0's run is empty
+    assert sorted([few.take(0), few.take(0), few.take(0)]) == [-1, 0, 1]
+    assert few.take(1) == few.take(2) == -1
+
+
+def test_shared_parts_are_each_taken_once_by_racing_threads():
+    import threading
+
+    parts = _raycast.SharedParts(5000, 4)
+    taken = [[] for _ in range(4)]
+
+    def drain(thread):
+        while (p := parts.take(thread)) >= 0:
+            taken[thread].append(p)
+
+    workers = [threading.Thread(target=drain, args=(t,)) for t in range(4)]
+    for worker in workers:
+        worker.start()
+    for worker in workers:
+        worker.join()
+    assert sorted(sum(taken, [])) == list(range(5000))
+
+
+def test_a_slowed_thread_casts_less_of_the_scan_and_the_scan_is_the_same(always_split, monkeypatch):
+    """A worker slowed (by another process on its core) leaves its parts to the calling thread; each part is
+    cast once, and the grid is the one-thread scan's."""
+    import threading
+    import time
+
+    rng = np.random.default_rng(23)
+    occupancy = OccupancyGrid(VoxelGrid((30, 30, 30), 0.1))
+    points = rng.uniform(-1.0, 4.0, size=(3000, 3))
+    one = occupancy.copy()
+    one.integrate_points(points, (1.5, 1.5, 1.5), threads=1)
+    cast_part = _raycast.cast_part
+    cast = []
+
+    def slowed(*arguments):
+        if threading.current_thread() is not threading.main_thread():
+            time.sleep(0.05)
+        cast.append((threading.current_thread() is threading.main_thread(), int(arguments[7]), int(arguments[8])))
+        cast_part(*arguments)
+
+    monkeypatch.setattr(_raycast, "cast_part", slowed)
+    two = occupancy.copy()
+    two.integrate_points(points, (1.5, 1.5, 1.5), threads=2)
+    np.testing.assert_array_equal(two.log_odds, one.log_odds)
+    np.testing.assert_array_equal(two.observed, one.observed)
+    spans = sorted((first, last) for _, first, last in cast)
+    assert len(spans) == 2 * _raycast.PARTS_PER_THREAD
+    assert spans[0][0] == 0 and all(a[1] == b[0] for a, b in zip(spans, spans[1:]))  # consecutive, none twice
+    assert sum(main for main, _, _ in cast) > _raycast.PARTS_PER_THREAD  # the calling thread took the worker's
+
+
 def test_random_scan_in_two_threads_agrees_with_octomap(always_split):
     rng = np.random.default_rng(5)
     resolution = 0.1
