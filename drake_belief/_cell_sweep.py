@@ -28,6 +28,7 @@ import numpy as np
 
 from drake_belief._jit import njit
 from drake_belief._shape_distance import AMBIGUITY, CONVEX, shape_bounds, shape_phi, signed_distance_local
+from drake_belief._threads import run_shared
 
 # Rows of cells share one z interval in blocks of this many by this many (see ``_mark``).
 _ROW_BLOCK = 4
@@ -312,7 +313,7 @@ def _footprint(
     return result
 
 
-@njit
+@njit(nogil=True)
 def sweep_cells(
     X_WG: np.ndarray,
     touch_shapes: np.ndarray,
@@ -438,4 +439,79 @@ def sweep_cells(
     return count
 
 
-__all__ = ["sweep_cells"]
+# A sweep in several threads cuts its shapes into this many parts per thread (by pose: a robot's links in runs).
+PARTS_PER_THREAD = 2
+
+
+def sweep_cells_shared(X_WG, touch, inside, arguments, touched, inside_mask, hulls, threads, room) -> np.ndarray:
+    """:func:`sweep_cells` with the shapes in parts by pose, swept in ``threads`` threads at once; its undecided rows.
+
+    The parts are about equal runs of the poses (a robot's links), each swept
+    with all its shapes at every sample, shared out as the threads go
+    (:func:`drake_belief._threads.run_shared`). The marks are stores of True
+    and a cell marked meanwhile needs no undecided row, so the masks, and the
+    set of cells left unmarked that have an undecided row, do not depend on
+    the parts or their order. (Parts by sample would mark the same cells from
+    both threads, which is slower.) A part whose rows overflow ``room`` is
+    swept again with room for all, the masks as they are.
+
+    Args:
+        X_WG: (S, P, 3, 4) as for :func:`sweep_cells`.
+        touch, inside: (shapes, kinds, params) of the touch and the inside test.
+        arguments: (shape, origin, resolution, touch_threshold, inside_threshold, take_inside).
+        touched, inside_mask: the flat masks, updated in place.
+        hulls: the ``CONVEX`` shapes' packed arrays (``PackedHulls.arrays()``).
+        threads: at most this many threads (at most one per pose).
+        room: the undecided rows each part has room for at first.
+
+    Returns:
+        (K, 3) int64: every part's undecided rows (sample, flat cell, 0 touched / 1 inside).
+    """
+    poses = X_WG.shape[1]
+    threads = max(1, min(threads, poses))
+    num_parts = min(poses, threads * PARTS_PER_THREAD) if threads > 1 else 1
+    bounds = [poses * p // num_parts for p in range(num_parts + 1)]
+    found = [np.empty((0, 3), dtype=np.int64)] * num_parts
+
+    grid_shape, origin, resolution, touch_threshold, inside_threshold, take_inside = arguments
+
+    def sweep(p: int) -> None:
+        touch_part = (touch[0] >= bounds[p]) & (touch[0] < bounds[p + 1])
+        inside_part = (inside[0] >= bounds[p]) & (inside[0] < bounds[p + 1])
+        touch_shapes, touch_kinds, touch_params = (array[touch_part] for array in touch)
+        inside_shapes, inside_kinds, inside_params = (array[inside_part] for array in inside)
+        size = room
+        while True:
+            ambiguous = np.empty((size, 3), dtype=np.int64)
+            count = sweep_cells(
+                X_WG,
+                touch_shapes,
+                touch_kinds,
+                touch_params,
+                inside_shapes,
+                inside_kinds,
+                inside_params,
+                grid_shape,
+                origin,
+                resolution,
+                touch_threshold,
+                inside_threshold,
+                take_inside,
+                touched,
+                inside_mask,
+                ambiguous,
+                *hulls,
+            )
+            if count <= size:
+                break
+            size = count
+        found[p] = ambiguous[:count]
+
+    if num_parts == 1:
+        sweep(0)
+    else:
+        run_shared(num_parts, threads, sweep)
+    return np.concatenate(found)
+
+
+__all__ = ["PARTS_PER_THREAD", "sweep_cells", "sweep_cells_shared"]

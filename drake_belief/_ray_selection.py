@@ -15,7 +15,8 @@ import math
 import numpy as np
 
 from drake_belief._jit import njit
-from drake_belief._raycast import length3, scan_pool
+from drake_belief._raycast import length3
+from drake_belief._threads import scan_pool
 
 
 @njit(inline="always")

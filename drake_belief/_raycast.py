@@ -38,14 +38,12 @@ not depend on the thread count.
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import os
-import threading
 
 import numpy as np
 
 from drake_belief._jit import njit
+from drake_belief._threads import run_shared
 from drake_belief.camera import INVALID, NO_RETURN, NO_RETURN_CARVED, RETURN, pixel_point
 
 # A ray whose end is outside the grid and farther than this (grid units, per axis) is scaled down to about it.
@@ -563,61 +561,6 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame=NO_FRAME):
 MIN_VISITS_PER_THREAD = 100_000
 # A threaded scan's rays are cut into this many parts per thread, which the threads share out as they go.
 PARTS_PER_THREAD = 8
-_POOL_LOCK = threading.Lock()
-_POOL: concurrent.futures.ThreadPoolExecutor | None = None
-_POOL_SIZE = 0
-_POOL_PID = 0
-
-
-def scan_pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
-    """The module's worker threads (at least ``workers``), made on first use and again in a forked child."""
-    global _POOL, _POOL_SIZE, _POOL_PID
-    with _POOL_LOCK:
-        if _POOL is None or _POOL_SIZE < workers or _POOL_PID != os.getpid():
-            if _POOL is not None and _POOL_PID == os.getpid():
-                _POOL.shutdown(wait=False)
-            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="drake_belief-scan")
-            _POOL_SIZE = workers
-            _POOL_PID = os.getpid()
-        return _POOL
-
-
-class SharedParts:
-    """The parts ``0 .. num_parts - 1`` of one scan, shared out among ``threads`` threads as they go.
-
-    Thread ``t`` first takes the parts of its own run of consecutive parts
-    (the ``t``-th of ``threads`` about equal runs), front to back; once its run
-    is done, it takes the last part of the run with the most parts left. So a
-    thread slowed by the rest of the machine (another process on its core)
-    does less of the scan instead of holding up the others, and each thread's
-    rays stay mostly neighbours (the cells they mark, too). Every part is
-    taken exactly once; :meth:`take` is safe from any thread.
-    """
-
-    def __init__(self, num_parts: int, threads: int) -> None:
-        runs = [num_parts * t // threads for t in range(threads + 1)]
-        self._front = runs[:-1]
-        self._back = runs[1:]
-        self._lock = threading.Lock()
-
-    def take(self, thread: int) -> int:
-        """The next part for ``thread`` (0 .. threads - 1), or -1 when every part is taken."""
-        with self._lock:
-            front, back = self._front, self._back
-            if front[thread] < back[thread]:
-                front[thread] += 1
-                return front[thread] - 1
-            victim = max(range(len(front)), key=lambda t: back[t] - front[t])
-            if back[victim] <= front[victim]:
-                return -1
-            back[victim] -= 1
-            return back[victim]
-
-
-def _cast_shared(parts: SharedParts, thread: int, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds, frame):
-    """Cast the parts that ``thread`` takes from ``parts`` until none is left."""
-    while (p := parts.take(thread)) >= 0:
-        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame)
 
 
 def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, frame=NO_FRAME):
@@ -625,7 +568,7 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, fr
 
     The rays are cut into ``PARTS_PER_THREAD`` parts per thread of about
     equal estimated work (:func:`plan_scan`), which the threads share out as
-    they go (:class:`SharedParts`). The result is the same for every thread
+    they go (:func:`drake_belief._threads.run_shared`). The result is the same for every thread
     count and every sharing (the casting's stores are all the same value;
     hits and the collection run in the calling thread, after every part has
     finished). Scans of fewer than ``MIN_VISITS_PER_THREAD`` estimated cell
@@ -637,14 +580,11 @@ def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, fr
     if total < 2 * MIN_VISITS_PER_THREAD:
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
-    parts = SharedParts(threads * PARTS_PER_THREAD, threads)
-    arguments = (origin, ends, rays, shape, marks, dirty, flag_chunks, bounds, frame)
-    futures = [scan_pool(threads - 1).submit(_cast_shared, parts, t, *arguments) for t in range(1, threads)]
-    try:
-        _cast_shared(parts, 0, *arguments)
-    finally:
-        for future in futures:
-            future.result()
+
+    def cast(p: int) -> None:
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame)
+
+    run_shared(threads * PARTS_PER_THREAD, threads, cast)
     return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
 
 

@@ -80,6 +80,7 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RevoluteJoint
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from drake_belief import _cell_sweep, _shape_distance
+from drake_belief._workspace import validate_threads
 from drake_belief.errors import InvalidParameterError, InvalidTypeError
 from drake_belief.systems.kernel_shapes import compile_shapes, kernel_shape, warn_slow_shape
 from drake_belief.systems.motion_checks import (
@@ -110,6 +111,8 @@ _SQRT3_2 = np.sqrt(3.0) / 2.0
 _METHODS = ("kernel", "drake")
 # ``sample`` first splits a motion by the configuration-independent bound into pieces of this many steps.
 _COARSE = 8.0
+# Room for the sweep's undecided rows at first (a part with more is swept again with room for all).
+_AMBIGUOUS_ROOM = 4096
 
 
 @dataclass(frozen=True)
@@ -162,11 +165,15 @@ class RobotCellQuery:
             point queries (logged once per shape kind); ``"drake"``: every
             shape by Drake's point queries (``drake_points_within_distance``),
             the reference.
+        threads: how many threads sweep a motion's samples at once (method
+            ``"kernel"``; default: as many as cast a scan's rays, 2 where two
+            cores are available). The cells do not depend on it.
 
     Raises:
         InvalidParameterError: a non-positive ``max_step``, a negative or NaN
             ``joint_limit_tolerance``, a ``max_samples`` that is not a positive
-            integer, an unknown ``method``, or an unsupported robot joint.
+            integer, an unknown ``method``, a ``threads`` that is not an int
+            from 1 to 64, or an unsupported robot joint.
         InvalidParameterError: a model instance that is not in the plant.
     """
 
@@ -182,9 +189,11 @@ class RobotCellQuery:
         joint_limit_tolerance: float = JOINT_LIMIT_TOLERANCE,
         max_samples: int = MAX_SAMPLES,
         method: str = "kernel",
+        threads: int | None = None,
     ):
         if method not in _METHODS:
             raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
+        self._threads = validate_threads(threads)
         if not isinstance(grid, VoxelGrid):
             raise InvalidTypeError(f"grid must be a VoxelGrid, got {type(grid).__name__}")
         if plant is None and not callable(getattr(diagram, "plant", None)):
@@ -498,33 +507,26 @@ class RobotCellQuery:
         flat_touched, flat_inside = touched.reshape(-1), inside.reshape(-1)
         # Capsules in place of capped cylinders: the same cells for thresholds >= 0 (see ``capsule_shapes``).
         touch = self._touch_shapes if threshold >= 0.0 else (np.arange(self._kinds.size), self._kinds, self._params)
-        room = 4096
-        while True:
-            ambiguous = np.empty((room, 3), dtype=np.int64)
-            count = _cell_sweep.sweep_cells(
-                X_WG,
-                *touch,
-                np.arange(self._kinds.size),
-                self._kinds,
-                self._params,
-                np.asarray(grid.shape, dtype=np.int64),
-                np.asarray(grid.origin, dtype=np.float64),
-                float(grid.resolution),
-                float(threshold),
-                depth,
-                np.ascontiguousarray(take_inside, dtype=np.bool_),
-                flat_touched,
-                flat_inside,
-                ambiguous,
-                *self._hulls.arrays(),
-            )
-            if count <= room:
-                break
-            room = count
-            flat_touched[:] = False  # (the masks came in empty: cleared only for a rerun)
-            flat_inside[:] = False
+        arguments = (np.asarray(grid.shape, dtype=np.int64), np.asarray(grid.origin, dtype=np.float64))
+        arguments += (
+            float(grid.resolution),
+            float(threshold),
+            depth,
+            np.ascontiguousarray(take_inside, dtype=np.bool_),
+        )
+        inside_shapes = (np.arange(self._kinds.size), self._kinds, self._params)  # (shape g has pose g)
+        rows = _cell_sweep.sweep_cells_shared(
+            X_WG,
+            touch,
+            inside_shapes,
+            arguments,
+            flat_touched,
+            flat_inside,
+            self._hulls.arrays(),
+            self._threads,
+            _AMBIGUOUS_ROOM,
+        )
         # Distances within 1e-9 m of a threshold: Drake's query decides, as in the reference.
-        rows = ambiguous[:count]
         open_rows = rows[np.where(rows[:, 2] == 0, ~flat_touched[rows[:, 1]], ~flat_inside[rows[:, 1]])]
         for sample in np.unique(open_rows[:, 0]):
             mine = open_rows[open_rows[:, 0] == sample]

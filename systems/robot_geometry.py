@@ -404,33 +404,20 @@ def cells_inside(
     threshold = -np.sqrt(3.0) / 2.0 * grid.resolution
     mask = np.zeros(grid.num_cells, dtype=bool)
     none = np.zeros(0, dtype=np.int64)
-    room = 1024
-    while True:
-        ambiguous = np.empty((room, 3), dtype=np.int64)
-        count = _cell_sweep.sweep_cells(
-            compiled.world_poses(query_object)[None],
-            none,
-            none,
-            np.zeros((0, 3)),
-            np.arange(compiled.kinds.size),
-            compiled.kinds,
-            compiled.params,
-            np.asarray(grid.shape, dtype=np.int64),
-            np.asarray(grid.origin, dtype=np.float64),
-            float(grid.resolution),
-            0.0,
-            float(threshold),
-            np.ones(1, dtype=np.bool_),
-            np.zeros(1, dtype=np.bool_),
-            mask,
-            ambiguous,
-            *compiled.hulls.arrays(),
-        )
-        if count <= room:
-            break
-        room = count
-        mask[:] = False  # (cleared only for a rerun)
-    cells = np.unique(ambiguous[:count, 1])
+    arguments = (np.asarray(grid.shape, dtype=np.int64), np.asarray(grid.origin, dtype=np.float64))
+    arguments += (float(grid.resolution), 0.0, float(threshold), np.ones(1, dtype=np.bool_))
+    rows = _cell_sweep.sweep_cells_shared(
+        compiled.world_poses(query_object)[None],
+        (none, none, np.zeros((0, 3))),
+        (np.arange(compiled.kinds.size), compiled.kinds, compiled.params),
+        arguments,
+        np.zeros(1, dtype=np.bool_),
+        mask,
+        compiled.hulls.arrays(),
+        1,  # one thread: the parts of a single configuration's sweep cost about what they save
+        1024,
+    )
+    cells = np.unique(rows[:, 1])
     cells = cells[~mask[cells]]
     if cells.size:
         mask[cells] = drake_points_within_distance(query_object, compiled.ids, grid.flat_cell_center(cells), threshold)

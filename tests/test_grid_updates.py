@@ -384,7 +384,8 @@ def test_the_core_has_no_import_cycle_and_never_imports_pydrake():
     assert "drake_belief.grid" not in graph["drake_belief.sensor_model"]
     assert "drake_belief.grid" not in graph["drake_belief._workspace"]
     # kernels never touch the grid
-    assert graph["drake_belief._raycast"] == ["drake_belief._jit", "drake_belief.camera"]
+    assert graph["drake_belief._raycast"] == ["drake_belief._jit", "drake_belief._threads", "drake_belief.camera"]
+    assert graph["drake_belief._threads"] == []  # the worker threads know no kernel either
     assert "drake_belief.grid" not in graph["drake_belief._ray_selection"]
 
 

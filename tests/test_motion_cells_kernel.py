@@ -187,12 +187,74 @@ def test_distances_at_the_threshold_are_decided_by_drake():
     assert count == 6 and touched.sum() == 1 and np.all(ambiguous[:6, 2] == 0)
 
 
+def test_motion_cells_do_not_depend_on_the_thread_count(panda):
+    """The shapes swept in parts by several threads at once: the Panda and a second robot (boxes, a capsule, a
+    ball, an ellipsoid left to Drake) give Drake's cells in any thread count."""
+    diagram, instance = panda
+    grid = VoxelGrid((15, 20, 20), 0.04, (0.1, -0.4, 0.0))
+    end = PANDA_HOME_POSITIONS.copy()
+    end[[0, 1, 3]] += [0.5, 0.4, 0.5]
+    panda_motion = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([PANDA_HOME_POSITIONS, end]))
+    toy, toy_instance = toy_robot(
+        [
+            [(Box(0.3, 0.12, 0.08), RigidTransform([0.25, 0.05, 0.0])), (Capsule(0.05, 0.2), RigidTransform())],
+            [
+                (Ellipsoid(0.1, 0.06, 0.05), RigidTransform([0.1, 0.3, 0.0])),
+                (Box(0.05, 0.05, 0.4), RigidTransform(RollPitchYaw(0.7, 0.0, 0.0), [0.0, 0.4, 0.1])),
+                (Sphere(0.05), RigidTransform([0.0, 0.5, 0.0])),
+            ],
+        ]
+    )
+    toy_grid = VoxelGrid((30, 30, 25), 0.03, (-0.45, -0.45, -0.1))
+    toy_motion = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, 2.5], [-0.4, 0.9]]))
+    for robot, instances, robot_grid, trajectory in (
+        (diagram, [instance], grid, panda_motion),
+        (toy, [toy_instance], toy_grid, toy_motion),
+    ):
+        reference = RobotCellQuery(robot, instances, robot_grid, method="drake").motion_cells(trajectory)
+        assert reference.touched.sum() > 100 and reference.inside.sum() > 10
+        for threads in (1, 2, 3, 64):
+            cells = RobotCellQuery(robot, instances, robot_grid, threads=threads).motion_cells(trajectory)
+            np.testing.assert_array_equal(cells.touched, reference.touched, err_msg=f"{threads} threads")
+            np.testing.assert_array_equal(cells.inside, reference.inside, err_msg=f"{threads} threads")
+
+
+@pytest.mark.parametrize("room", [4096, 1])
+def test_undecided_cells_in_several_threads_are_decided_by_drake(monkeypatch, room):
+    """Three balls centred on cells, their face neighbours' centres at the threshold, swept in three threads:
+    Drake decides every undecided cell, also when the rows overflow their first room (each part swept again
+    with the masks as the threads left them)."""
+    from drake_belief.systems import motion
+
+    monkeypatch.setattr(motion, "_AMBIGUOUS_ROOM", room)
+    diagram, instance = toy_robot(
+        [[(Sphere(0.05), RigidTransform(p)) for p in ([0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.0, 0.2, 0.0])]]
+    )
+    grid = VoxelGrid((7, 7, 5), 0.1, (-0.25, -0.25, -0.25))
+    slow = RobotCellQuery(diagram, [instance], grid, method="drake")
+    counts = []
+    for threshold in (0.05, 0.05 + 1e-12, 0.05 - 1e-12):
+        expected_touched, expected_inside = slow.cells_at([0.0], threshold=threshold)
+        counts.append(int(expected_touched.sum()))
+        for threads in (1, 3):
+            fast = RobotCellQuery(diagram, [instance], grid, threads=threads)
+            touched, inside = fast.cells_at([0.0], threshold=threshold)
+            np.testing.assert_array_equal(touched, expected_touched, err_msg=f"{threshold}, {threads} threads")
+            np.testing.assert_array_equal(inside, expected_inside, err_msg=f"{threshold}, {threads} threads")
+    assert counts[1:] == [19, 3]  # 7 and 1 cells per ball (two face neighbours shared)
+
+
 def test_a_bad_method_is_named(panda):
     diagram, instance = panda
     from drake_belief import InvalidParameterError
 
     with pytest.raises(InvalidParameterError, match="method must be one of .* got 'fast'"):
         RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1), method="fast")
+    for threads in (0, 65, 1.5, True, "2"):
+        with pytest.raises(
+            InvalidParameterError, match=f"threads must be an int from 1 to 64 or None, got {threads!r}"
+        ):
+            RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1), threads=threads)
     query = RobotCellQuery(diagram, [instance], VoxelGrid((2, 2, 2), 0.1))
     with pytest.raises(InvalidParameterError, match="threshold must be finite, got nan"):
         query.cells_at(PANDA_HOME_POSITIONS, threshold=float("nan"))

@@ -20,6 +20,7 @@ from drake_belief import (
     VoxelGrid,
     _ray_selection,
     _raycast,
+    _threads,
     _workspace,
 )
 from drake_belief.testing import octomap_agreement, outdoor_grid, outdoor_scene
@@ -101,7 +102,7 @@ def test_split_scan_leaves_the_work_arrays_clean(always_split):
 
 
 def test_shared_parts_go_to_their_own_thread_first_then_to_whoever_is_free():
-    parts = _raycast.SharedParts(10, 3)  # runs [0, 3), [3, 6), [6, 10)
+    parts = _threads.SharedParts(10, 3)  # runs [0, 3), [3, 6), [6, 10)
     assert [parts.take(0) for _ in range(3)] == [0, 1, 2]
     assert parts.take(0) == 9  # its run done: the last part of the longest run left (thread 2's)
     assert parts.take(2) == 6
@@ -109,7 +110,7 @@ def test_shared_parts_go_to_their_own_thread_first_then_to_whoever_is_free():
     assert parts.take(0) == 5  # runs left: [4, 6) and [7, 9), as long: the first one's last part
     assert [parts.take(2), parts.take(2), parts.take(2)] == [7, 8, 4]
     assert parts.take(0) == parts.take(1) == parts.take(2) == -1
-    few = _raycast.SharedParts(2, 3)  # more threads than parts: thread 0's run is empty
+    few = _threads.SharedParts(2, 3)  # more threads than parts: thread 0's run is empty
     assert sorted([few.take(0), few.take(0), few.take(0)]) == [-1, 0, 1]
     assert few.take(1) == few.take(2) == -1
 
@@ -117,7 +118,7 @@ def test_shared_parts_go_to_their_own_thread_first_then_to_whoever_is_free():
 def test_shared_parts_are_each_taken_once_by_racing_threads():
     import threading
 
-    parts = _raycast.SharedParts(5000, 4)
+    parts = _threads.SharedParts(5000, 4)
     taken = [[] for _ in range(4)]
 
     def drain(thread):
