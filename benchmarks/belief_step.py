@@ -40,6 +40,11 @@ step is one 0.1 s interval of that motion. The parts of a step, each timed:
   as ``AddBeliefStack`` in a simulator does;
 - **fusion messages**: its two outputs evaluated (taken from that cache).
 
+Inside the depth integration, the casting of the rays and the collection of
+the cells they marked (``_raycast.mark_scan_threaded``) is timed in every
+step too; the step without it says how many frames per second the rest of the
+step leaves, were the casting free.
+
 Each step's depth image is the scene's with the Panda at the step's end
 rendered into it (Drake's VTK engine, its collision shapes as its visuals;
 rendered before the clocks start, as a camera would). Beside each step, in the
@@ -56,8 +61,10 @@ Run::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -76,7 +83,7 @@ from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
 from pydrake.planning import RobotDiagramBuilder  # noqa: E402
 from pydrake.systems.sensors import CameraInfo  # noqa: E402
 
-from drake_belief import BoxPart, ObjectSpec, ObjectType, OccupancyGrid, VoxelGrid  # noqa: E402
+from drake_belief import BoxPart, ObjectSpec, ObjectType, OccupancyGrid, VoxelGrid, _raycast  # noqa: E402
 from drake_belief._ray_selection import EDGE_BIN_FACTOR, EXTREME_DIRECTIONS, select_rays  # noqa: E402
 from drake_belief.camera import back_project  # noqa: E402
 from drake_belief.poses import pose_to_matrix  # noqa: E402
@@ -229,6 +236,26 @@ def make_scene(
     return scene
 
 
+@contextlib.contextmanager
+def timing_the_casting(seconds: list[float]) -> Iterator[None]:
+    """Inside the block, each scan's casting and collection of its marks (``_raycast.mark_scan_threaded``, called
+    by the grid) appends its seconds to ``seconds``."""
+    original = _raycast.mark_scan_threaded
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            seconds.append(time.perf_counter() - start)
+
+    _raycast.mark_scan_threaded = timed
+    try:
+        yield
+    finally:
+        _raycast.mark_scan_threaded = original
+
+
 def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[OccupancyGrid, dict[str, float], dict]:
     """Step k of the belief stack from the grid ``previous``: (the new grid, seconds per part, what it found)."""
     times: dict[str, float] = {}
@@ -265,10 +292,13 @@ def step(scene: BeliefStepScene, k: int, previous: OccupancyGrid) -> tuple[Occup
     times["grid bookkeeping"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    found["stats"] = occupancy.integrate_depth_image(
-        depth, scene.intrinsics, scene.X_WC, max_range=CAMERA_RANGE, no_return_is_free=True, threads=scene.threads
-    )
+    casting: list[float] = []
+    with timing_the_casting(casting):
+        found["stats"] = occupancy.integrate_depth_image(
+            depth, scene.intrinsics, scene.X_WC, max_range=CAMERA_RANGE, no_return_is_free=True, threads=scene.threads
+        )
     times["depth integration"] = time.perf_counter() - start
+    found["casting"] = sum(casting)
 
     start = time.perf_counter()
     if swept.any():
@@ -335,7 +365,7 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
         occupancy, _, _ = step(scene, 0, occupancy)  # compile / load every kernel
         pyoctomap.OcTree(resolution).insertPointCloud(scene.cloud_at(1)[:100], scene.origin_W)
         parts = {name: [] for name in PARTS}
-        wholes, octomap, found = [], [], {}
+        wholes, octomap, found, casts = [], [], {}, []
         points = []
         for k in range(1, repetitions + 1):
             cloud = scene.cloud_at(k + 1)  # the step's image (rendered before the clocks start)
@@ -348,6 +378,7 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
             start = time.perf_counter()
             occupancy, times, found = step(scene, k, occupancy)
             wholes.append(time.perf_counter() - start)
+            casts.append(found["casting"])
             for name in PARTS:
                 parts[name].append(times[name])
         cast, visits, total_rays, selection = cell_visits(scene, found["depth"])
@@ -359,6 +390,8 @@ def run(*, repetitions: int = 5, threads: int | None = None, samples: int = 256,
             "parts_ms": {name: 1e3 * float(np.median(values)) for name, values in parts.items()},
             "whole_ms": 1e3 * whole,
             "whole_range_ms": (1e3 * min(wholes), 1e3 * max(wholes)),
+            "casting_ms": 1e3 * float(np.median(casts)),
+            "rest_ms": 1e3 * float(np.median(np.subtract(wholes, casts))),
             "octomap_ms": 1e3 * float(np.median(octomap)),
             "ratio": float(np.median(octomap)) / whole,
             "fps": 1.0 / whole,
@@ -391,6 +424,11 @@ def _print_row(row: dict) -> None:
         f"{row['whole_range_ms'][1]:.1f}): {row['fps']:.1f} frames per second"
     )
     print(f"  (of depth integration: ray selection alone, timed apart once: {row['selection_ms']:.2f} ms)")
+    print(
+        f"  (of depth integration: the casting and collecting of the marks, timed in the steps: "
+        f"{row['casting_ms']:.2f} ms; the step without them: {row['rest_ms']:.2f} ms, at most "
+        f"{1e3 / row['rest_ms']:.1f} frames per second were the casting free)"
+    )
     print(f"  OctoMap insertPointCloud {row['octomap_ms']:6.1f} ms: ratio {row['ratio']:.1f}x")
     samples = row["motion_samples"] * row["geometries"]
     print(

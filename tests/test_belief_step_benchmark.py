@@ -33,6 +33,7 @@ def test_the_step_equals_its_parts_by_hand(bench):
     k = 3
     occupancy, times, found = bench.step(scene, k, first)
     assert set(times) == set(bench.PARTS)
+    assert 0.0 < found["casting"] < times["depth integration"]  # timed inside the integration
     assert start.state_id != first.state_id and first.state_id != occupancy.state_id
 
     # By hand: the robot at the step's end, its points dropped by Drake's queries, the image integrated,
