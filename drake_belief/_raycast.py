@@ -38,14 +38,12 @@ not depend on the thread count.
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import os
-import threading
 
 import numpy as np
 
 from drake_belief._jit import njit
+from drake_belief._threads import run_shared
 from drake_belief.camera import INVALID, NO_RETURN, NO_RETURN_CARVED, RETURN, pixel_point
 
 # A ray whose end is outside the grid and farther than this (grid units, per axis) is scaled down to about it.
@@ -561,51 +559,32 @@ def mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame=NO_FRAME):
 
 # Below this many estimated cell visits a scan is cast in one thread (a thread's start costs more than it saves).
 MIN_VISITS_PER_THREAD = 100_000
-_POOL_LOCK = threading.Lock()
-_POOL: concurrent.futures.ThreadPoolExecutor | None = None
-_POOL_SIZE = 0
-_POOL_PID = 0
-
-
-def scan_pool(workers: int) -> concurrent.futures.ThreadPoolExecutor:
-    """The module's worker threads (at least ``workers``), made on first use and again in a forked child."""
-    global _POOL, _POOL_SIZE, _POOL_PID
-    with _POOL_LOCK:
-        if _POOL is None or _POOL_SIZE < workers or _POOL_PID != os.getpid():
-            if _POOL is not None and _POOL_PID == os.getpid():
-                _POOL.shutdown(wait=False)
-            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="drake_belief-scan")
-            _POOL_SIZE = workers
-            _POOL_PID = os.getpid()
-        return _POOL
+# A threaded scan's rays are cut into this many parts per thread, which the threads share out as they go.
+PARTS_PER_THREAD = 8
 
 
 def mark_scan_threaded(origin, ends, cut, rays, shape, marks, dirty, threads, frame=NO_FRAME):
-    """:func:`mark_scan` with the casting split into ``threads`` parts of about equal work, run at once.
+    """:func:`mark_scan` with the casting shared among ``threads`` threads, run at once.
 
-    The result is the same for every thread count (the casting's stores are
-    all the same value; hits and the collection run in the calling thread,
-    after every part has finished). Scans of fewer than
-    ``MIN_VISITS_PER_THREAD`` estimated cell visits per thread use fewer threads.
+    The rays are cut into ``PARTS_PER_THREAD`` parts per thread of about
+    equal estimated work (:func:`plan_scan`), which the threads share out as
+    they go (:func:`drake_belief._threads.run_shared`). The result is the same for every thread
+    count and every sharing (the casting's stores are all the same value;
+    hits and the collection run in the calling thread, after every part has
+    finished). Scans of fewer than ``MIN_VISITS_PER_THREAD`` estimated cell
+    visits per thread use one thread.
     """
     if threads <= 1 or rays.shape[0] < 2:
         return mark_scan(origin, ends, cut, rays, shape, marks, dirty, frame)
-    begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads)
+    begin, end, flag_chunks, bounds, total = plan_scan(origin, ends, rays, shape, threads * PARTS_PER_THREAD)
     if total < 2 * MIN_VISITS_PER_THREAD:
         cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, 0, rays.shape[0], frame)
         return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
-    futures = [
-        scan_pool(threads - 1).submit(
-            cast_part, origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame
-        )
-        for p in range(1, threads)
-        if bounds[p + 1] > bounds[p]
-    ]
-    try:
-        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[0], bounds[1], frame)
-    finally:
-        for future in futures:
-            future.result()
+
+    def cast(p: int) -> None:
+        cast_part(origin, ends, rays, shape, marks, dirty, flag_chunks, bounds[p], bounds[p + 1], frame)
+
+    run_shared(threads * PARTS_PER_THREAD, threads, cast)
     return finish_scan(ends, cut, shape, marks, dirty, begin, end, flag_chunks)
 
 
