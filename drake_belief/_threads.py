@@ -51,6 +51,11 @@ class SharedParts:
         self._back = runs[1:]
         self._lock = threading.Lock()
 
+    def stop(self) -> None:
+        """Take every part that is left: from now on :meth:`take` gives -1 to every thread."""
+        with self._lock:
+            self._back = list(self._front)
+
     def take(self, thread: int) -> int:
         """The next part for ``thread`` (0 .. threads - 1), or -1 when every part is taken."""
         with self._lock:
@@ -70,22 +75,29 @@ def run_shared(num_parts: int, threads: int, work: Callable[[int], None]) -> Non
 
     The calling thread is one of them and the pool's workers are the others;
     the parts are shared out by :class:`SharedParts`. Returns when every
-    part is done; the first exception raised by a part is raised here, after
-    the other threads have finished theirs. ``work`` should spend its time in
-    code that releases the GIL.
+    part is done. A part that raises stops the sharing (no thread starts
+    another part), and once every thread has stopped its exception is raised
+    here (the calling thread's, else the first worker's). ``work`` should
+    spend its time in code that releases the GIL.
     """
     parts = SharedParts(num_parts, threads)
 
     def drain(thread: int) -> None:
         while (p := parts.take(thread)) >= 0:
-            work(p)
+            try:
+                work(p)
+            except BaseException:
+                parts.stop()
+                raise
 
     futures = [scan_pool(threads - 1).submit(drain, t) for t in range(1, threads)]
     try:
         drain(0)
     finally:
-        for future in futures:
-            future.result()
+        errors = [future.exception() for future in futures]  # (waits for each)
+    for error in errors:
+        if error is not None:
+            raise error
 
 
 __all__ = ["SharedParts", "run_shared", "scan_pool"]

@@ -70,11 +70,12 @@ argument of ``integrate_points`` and ``integrate_depth_image``; by default 2
 where two cores are available, ``drake_belief._workspace.DEFAULT_SCAN_THREADS``).
 The rays are split into consecutive parts of about equal estimated work
 (``drake_belief._raycast.plan_scan``, ``PARTS_PER_THREAD`` parts per thread),
-which the threads share out as they go: each casts its own run of parts, then
-takes the remaining parts of the others (``drake_belief._threads.SharedParts``),
-so a thread slowed by the rest of the machine holds up none of the others.
-Every part is cast into the scan's shared mark array; the casting only ever stores the same value there,
-and the hits and the collection of the marked cells run after every part has
+which the threads share out as they go: each casts its own run of parts,
+then takes the remaining parts of the others
+(``drake_belief._threads.SharedParts``), so a thread slowed by the rest of
+the machine holds up none of the others. Every part is cast into the scan's
+shared mark array; the casting only ever stores the same value there, and
+the hits and the collection of the marked cells run after every part has
 finished, so the result is the same for every thread count. Scans of fewer
 than ``2 * MIN_VISITS_PER_THREAD`` estimated cell visits use one thread.
 With two threads or more, a scan of many rays also finds the edge of its

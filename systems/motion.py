@@ -165,9 +165,10 @@ class RobotCellQuery:
             point queries (logged once per shape kind); ``"drake"``: every
             shape by Drake's point queries (``drake_points_within_distance``),
             the reference.
-        threads: how many threads sweep a motion's samples at once (method
-            ``"kernel"``; default: as many as cast a scan's rays, 2 where two
-            cores are available). The cells do not depend on it.
+        threads: how many threads sweep the robot's shapes at once, in
+            parts by link (method ``"kernel"``; default: as many as cast a
+            scan's rays, 2 where two cores are available). The cells do not
+            depend on it.
 
     Raises:
         InvalidParameterError: a non-positive ``max_step``, a negative or NaN

@@ -133,6 +133,34 @@ def test_shared_parts_are_each_taken_once_by_racing_threads():
     assert sorted(sum(taken, [])) == list(range(5000))
 
 
+def test_a_failing_part_stops_the_sharing_and_its_error_is_raised():
+    import threading
+    import time
+
+    done = []
+    started = threading.Event()
+
+    def work(p):
+        if p == 0:  # the calling thread's first part fails once the worker has begun
+            started.wait(5.0)
+            raise MemoryError(f"part {p}")
+        started.set()
+        time.sleep(0.001)
+        done.append(p)
+
+    with pytest.raises(MemoryError, match="part 0"):
+        _threads.run_shared(1000, 2, work)
+    assert 0 < len(done) < 999  # the worker stopped taking parts
+
+    def worker_fails(p):
+        if threading.current_thread() is not threading.main_thread():
+            raise ValueError(f"worker part {p}")
+        time.sleep(0.01)  # (so that the worker gets a part before the calling thread has taken them all)
+
+    with pytest.raises(ValueError, match="worker part"):
+        _threads.run_shared(16, 2, worker_fails)
+
+
 def test_a_slowed_thread_casts_less_of_the_scan_and_the_scan_is_the_same(always_split, monkeypatch):
     """A worker slowed (by another process on its core) leaves its parts to the calling thread; each part is
     cast once, and the grid is the one-thread scan's."""
